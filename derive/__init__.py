@@ -1,0 +1,1 @@
+"""First-principles SymPy derivations of the motor-bearing model and the code generators."""

@@ -1,0 +1,3 @@
+"""Placeholder replaced below."""
+def audit_module_text():
+    return '"""GENERATED audit (pending)."""\nAUDIT = ()\n'

@@ -1,0 +1,267 @@
+"""Code generators: SymPy expressions to NumPy and CasADi source text.
+
+Text generation is pure: every function here returns strings; writing files is the job of
+:mod:`derive.generate`. Common subexpressions are eliminated per function (and per stage of
+intermediates) with :func:`sympy.cse`, and zero outputs are not emitted.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import sympy as sp
+from sympy.printing.numpy import NumPyPrinter
+from sympy.printing.pycode import PythonCodePrinter
+
+__all__ = ["Input", "Output", "Call", "FunctionSpec", "numpy_function", "casadi_function"]
+
+
+@dataclass(frozen=True)
+class Call:
+    """A stage item that calls another generated function.
+
+    ``args`` are, per argument, either the name of an input passed through (``"p"``) or a
+    tuple of expressions stacked into a vector; ``targets`` bind symbols to entries of the
+    callee's (first) output.
+    """
+
+    function: str
+    args: tuple
+    targets: tuple[tuple[sp.Symbol, tuple[int, ...]], ...]
+
+    def free_symbols(self) -> set:
+        out = set()
+        for a in self.args:
+            if not isinstance(a, str):
+                for e in a:
+                    out |= sp.sympify(e).free_symbols
+        return out
+
+
+@dataclass(frozen=True)
+class Input:
+    """A function argument: its trailing shape and the symbols of its entries (row-major).
+
+    ``shape == ()`` is a scalar that broadcasts over the batch.
+    """
+
+    name: str
+    symbols: tuple[sp.Symbol, ...]
+    shape: tuple[int, ...]
+    doc: str
+
+
+@dataclass(frozen=True)
+class Output:
+    name: str
+    expr: sp.Matrix
+    doc: str
+
+
+@dataclass(frozen=True)
+class FunctionSpec:
+    """One generated function: inputs, staged intermediates, outputs."""
+
+    name: str
+    summary: str
+    inputs: tuple[Input, ...]
+    outputs: tuple[Output, ...]
+    stages: tuple[tuple[tuple[sp.Symbol, sp.Expr], ...], ...] = field(default=())
+    notes: str = ""
+
+
+class _NumPyPrinter(NumPyPrinter):
+    def __init__(self):
+        super().__init__({"fully_qualified_modules": True, "inline": True})
+
+
+class _CasadiPrinter(PythonCodePrinter):
+    _functions = {
+        "sin": "sin", "cos": "cos", "tan": "tan", "atan": "atan", "asin": "asin", "acos": "acos",
+        "exp": "exp", "log": "log", "sqrt": "sqrt", "Abs": "fabs", "atan2": "atan2",
+    }
+
+    def _print_Function(self, expr):
+        name = type(expr).__name__
+        if name not in self._functions:
+            raise ValueError(f"no CasADi counterpart for {name}")
+        return f"casadi.{self._functions[name]}({', '.join(self._print(a) for a in expr.args)})"
+
+    _print_sin = _print_cos = _print_tan = _print_atan = _print_exp = _print_log = _print_Function
+    _print_Abs = _print_atan2 = _print_Function
+
+    def _print_Pow(self, expr, rational=False):
+        if expr.exp == sp.Rational(1, 2):
+            return f"casadi.sqrt({self._print(expr.base)})"
+        if expr.exp == -sp.Rational(1, 2):
+            return f"(1/casadi.sqrt({self._print(expr.base)}))"
+        return super()._print_Pow(expr, rational)
+
+    def _print_Pi(self, expr):
+        return "math.pi"
+
+
+def _symbol_name(sym: sp.Symbol) -> str:
+    name = str(sym)
+    return name if name.isidentifier() else "_" + "".join(c if c.isalnum() else "_" for c in name)
+
+
+def _stage_lines(spec: FunctionSpec, printer, zero_free: list[tuple[str, sp.Expr]],
+                 call_text) -> tuple[list[str], list]:
+    """CSE and print the stages, then return lines and the output expressions after CSE."""
+    lines: list[str] = []
+    rename = {}
+    for k, stage in enumerate(spec.stages):
+        plain = [item for item in stage if not isinstance(item, Call)]
+        calls = [item for item in stage if isinstance(item, Call)]
+        if plain:
+            exprs = [e.xreplace(rename) for _, e in plain]
+            reps, reduced = sp.cse(exprs, symbols=sp.numbered_symbols(f"_s{k}_"))
+            for sym, e in reps:
+                lines.append(f"{sym} = {printer.doprint(e)}")
+            for (sym, _), e in zip(plain, reduced):
+                lines.append(f"{_symbol_name(sym)} = {printer.doprint(e)}")
+        for c, call in enumerate(calls):
+            args = [a if isinstance(a, str) else tuple(printer.doprint(sp.sympify(e).xreplace(rename)) for e in a)
+                    for a in call.args]
+            var = f"_c{k}_{c}"
+            lines.append(f"{var} = {call_text(call.function, args)}")
+            for sym, idx in call.targets:
+                lines.append(f"{_symbol_name(sym)} = {call_text.index(var, idx)}")
+        rename.update({sym: sp.Symbol(_symbol_name(sym)) for item in stage
+                       for sym in ([item[0]] if not isinstance(item, Call) else [t for t, _ in item.targets])})
+    exprs = [e.xreplace(rename) for _, e in zero_free]
+    reps, reduced = sp.cse(exprs, symbols=sp.numbered_symbols("_o"))
+    for sym, e in reps:
+        lines.append(f"{sym} = {printer.doprint(e)}")
+    return lines, reduced
+
+
+class _NumpyCalls:
+    def __call__(self, function, args):
+        parts = [a if isinstance(a, str) else
+                 f"numpy.stack(numpy.broadcast_arrays({', '.join(a)}), axis=-1)" for a in args]
+        return f"{function}({', '.join(parts)})"
+
+    @staticmethod
+    def index(var, idx):
+        return f"{var}[..., {', '.join(map(str, idx))}]"
+
+
+class _CasadiCalls:
+    def __call__(self, function, args):
+        parts = [f"_in_{a}" if isinstance(a, str) else f"casadi.vertcat({', '.join(a)})" for a in args]
+        return f"_build_{function}()({', '.join(parts)})"
+
+    @staticmethod
+    def index(var, idx):
+        return f"{var}[{', '.join(map(str, idx))}]"
+
+
+def _unpack_lines(spec: FunctionSpec, index: str) -> list[str]:
+    lines = []
+    used = set()
+    for st in spec.stages:
+        for item in st:
+            used |= {str(s) for s in (item.free_symbols() if isinstance(item, Call)
+                                      else sp.sympify(item[1]).free_symbols)}
+    for o in spec.outputs:
+        used |= {str(s) for s in sp.sympify(o.expr).free_symbols}
+    for inp in spec.inputs:
+        if inp.shape == ():
+            if str(inp.symbols[0]) != inp.name:
+                lines.append(f"{_symbol_name(inp.symbols[0])} = {inp.name}")
+            continue
+        for k, sym in enumerate(inp.symbols):
+            if str(sym) in used:
+                idx = index.format(name=inp.name, k=k)
+                lines.append(f"{_symbol_name(sym)} = {idx}")
+    return lines
+
+
+def _as_matrix(expr) -> sp.Matrix:
+    return expr if isinstance(expr, sp.MatrixBase) else sp.Matrix([[expr]])
+
+
+def _entries(spec: FunctionSpec) -> list[tuple[str, int, int, sp.Expr]]:
+    out = []
+    for o in spec.outputs:
+        M = _as_matrix(o.expr)
+        for i in range(M.rows):
+            for j in range(M.cols):
+                if M[i, j] != 0:
+                    out.append((o.name, i, j, M[i, j]))
+    return out
+
+
+def _shape_text(expr) -> tuple[int, ...]:
+    if not isinstance(expr, sp.MatrixBase):
+        return ()
+    return (expr.rows,) if expr.cols == 1 else (expr.rows, expr.cols)
+
+
+def numpy_function(spec: FunctionSpec) -> str:
+    """Source of a NumPy function broadcasting over leading batch axes of every input."""
+    printer = _NumPyPrinter()
+    args = ", ".join(i.name for i in spec.inputs)
+    doc = [f'    """{spec.summary}', "", "    Parameters", "    ----------"]
+    for i in spec.inputs:
+        shape = "(...)" if i.shape == () else f"(..., {', '.join(map(str, i.shape))})"
+        doc += [f"    {i.name} : array_like, shape {shape}", f"        {i.doc}"]
+    doc += ["", "    Returns", "    -------"]
+    for o in spec.outputs:
+        dims = "".join(f", {d}" for d in _shape_text(o.expr))
+        doc += [f"    {o.name} : ndarray, shape (...{dims})", f"        {o.doc}"]
+    if spec.notes:
+        doc += ["", "    Notes", "    -----", *[f"    {ln}" if ln else "" for ln in spec.notes.splitlines()]]
+    doc.append('    """')
+    body = []
+    for i in spec.inputs:
+        body.append(f"{i.name} = _as_array({i.name}, {i.name!r}, {i.shape!r})")
+    batch = ", ".join(f"{i.name}.shape[:{len(i.shape) and -len(i.shape) or None}]" if i.shape else f"{i.name}.shape"
+                      for i in spec.inputs)
+    body.append(f"_batch = numpy.broadcast_shapes({batch},)" if len(spec.inputs) == 1 else f"_batch = numpy.broadcast_shapes({batch})")
+    body += _unpack_lines(spec, "{name}[..., {k}]")
+    entries = _entries(spec)
+    lines, reduced = _stage_lines(spec, printer, [(f"{n}[{i},{j}]", e) for n, i, j, e in entries],
+                                  _NumpyCalls())
+    body += lines
+    for o in spec.outputs:
+        dims = _shape_text(o.expr)
+        body.append(f"_out_{o.name} = numpy.zeros(_batch + {dims!r})")
+    for (name, i, j, _), e in zip(entries, reduced):
+        dims = _shape_text(next(o.expr for o in spec.outputs if o.name == name))
+        idx = {0: "...", 1: f"..., {i}", 2: f"..., {i}, {j}"}[len(dims)]
+        body.append(f"_out_{name}[{idx}] = {printer.doprint(e)}")
+    rets = ", ".join(f"_out_{o.name}" for o in spec.outputs)
+    body.append(f"return {rets}")
+    return "\n".join([f"def {spec.name}({args}):", *doc, *["    " + ln for ln in body]]) + "\n"
+
+
+def casadi_function(spec: FunctionSpec) -> str:
+    """Source of a builder returning a ``casadi.Function`` with named inputs and outputs."""
+    printer = _CasadiPrinter()
+    body = []
+    for i in spec.inputs:
+        n = 1 if i.shape == () else i.shape[0]
+        body.append(f"_in_{i.name} = casadi.SX.sym({i.name!r}, {n})")
+    body += _unpack_lines(spec, "_in_{name}[{k}]")
+    for i in spec.inputs:
+        if i.shape == ():
+            body.append(f"{_symbol_name(i.symbols[0])} = _in_{i.name}[0]")
+    entries = _entries(spec)
+    lines, reduced = _stage_lines(spec, printer, [(f"{n}[{i},{j}]", e) for n, i, j, e in entries],
+                                  _CasadiCalls())
+    body += lines
+    for o in spec.outputs:
+        M = _as_matrix(o.expr)
+        body.append(f"_out_{o.name} = casadi.SX.zeros({M.rows}, {M.cols})")
+    for (name, i, j, _), e in zip(entries, reduced):
+        body.append(f"_out_{name}[{i}, {j}] = {printer.doprint(e)}")
+    ins = ", ".join(f"_in_{i.name}" for i in spec.inputs)
+    outs = ", ".join(f"_out_{o.name}" for o in spec.outputs)
+    in_names = ", ".join(repr(i.name) for i in spec.inputs)
+    out_names = ", ".join(repr(o.name) for o in spec.outputs)
+    body.append(f"return casadi.Function({spec.name!r}, [{ins}], [{outs}], [{in_names}], [{out_names}])")
+    sig = ", ".join(i.name for i in spec.inputs)
+    doc = f'    """``{spec.name}({sig}) -> ({", ".join(o.name for o in spec.outputs)})``: {spec.summary}"""'
+    return "\n".join(["@functools.cache", f"def _build_{spec.name}():", doc, *["    " + ln for ln in body]]) + "\n"

@@ -1,0 +1,1 @@
+"""Code emitted by ``python -m derive``. Never edit by hand."""

@@ -1,0 +1,2 @@
+"""GENERATED audit (pending)."""
+AUDIT = ()

@@ -1,0 +1,1 @@
+"""mancal's numerics: models, designs, analysis and simulation. Does not import SymPy."""

@@ -1,0 +1,59 @@
+"""The ``mancal`` command line.
+
+Each subcommand lives in its own module under :mod:`solver.commands`, which defines
+``NAME`` (the subcommand), ``HELP`` (one line), ``ORDER`` (position in ``--help``),
+``configure(parser)`` and ``run(args) -> int``.
+"""
+from __future__ import annotations
+
+import argparse
+import importlib
+import pkgutil
+import sys
+import warnings
+
+from . import commands
+
+__all__ = ["main", "build_parser"]
+
+
+def _command_modules():
+    mods = [importlib.import_module(f"{commands.__name__}.{info.name}")
+            for info in pkgutil.iter_modules(commands.__path__) if not info.name.startswith("_")]
+    return sorted((m for m in mods if hasattr(m, "NAME")), key=lambda m: (getattr(m, "ORDER", 100), m.NAME))
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="mancal",
+        description="Magnetic motor-bearings: derived models, structured optimal control, analysis.",
+    )
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
+    for mod in _command_modules():
+        p = sub.add_parser(mod.NAME, help=mod.HELP, description=getattr(mod, "DESCRIPTION", mod.HELP))
+        mod.configure(p)
+        p.set_defaults(_run=mod.run)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    # Parameter warnings go to stderr once, in one line, so that --json stdout stays clean.
+    def _show(message, category, filename, lineno, file=None, line=None):
+        print(f"warning: {message}", file=sys.stderr)
+
+    warnings.showwarning = _show
+    from .params import ParameterError
+
+    try:
+        return int(args._run(args) or 0)
+    except ParameterError as exc:
+        print(f"mancal {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+    except (ValueError, FileNotFoundError) as exc:
+        print(f"mancal {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

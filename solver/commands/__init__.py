@@ -1,0 +1,1 @@
+"""Subcommands of ``mancal``; one module each (see :mod:`solver.cli`)."""
