@@ -146,8 +146,13 @@ def bearing_forces(convention: str = "ch2", alpha: sp.Expr | None = None) -> Bea
 
 def linearise(expr: sp.Expr, variables: Sequence[sp.Symbol] = (x, y, u_x, u_y)) -> tuple[sp.Expr, ...]:
     """Coefficients of the first-order Taylor expansion at the centred rotor, zero control."""
-    at0 = {v: 0 for v in variables}
-    return tuple(sp.factor(sp.cancel(sp.diff(expr, v).subs(at0))) for v in variables)
+    out = []
+    for v in variables:
+        # A partial derivative at the origin only needs the restriction to the v axis,
+        # which is far smaller than the full expression.
+        on_axis = expr.subs({w: 0 for w in variables if w is not v})
+        out.append(sp.factor(sp.cancel(sp.diff(on_axis, v).subs(v, 0))))
+    return tuple(out)
 
 
 def time_average(expr: sp.Expr) -> sp.Expr:
