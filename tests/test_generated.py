@@ -1,0 +1,188 @@
+"""The generated model against an independent plain-NumPy assembly of SPEC 3-4, against
+the CasADi functions, and its nonlinear parts against finite differences."""
+import math
+import warnings
+
+import numpy as np
+import pytest
+
+import generated.casadi_model as gc
+import generated.numpy_model as gn
+from solver.model import PARAMETERS, magnetics, pack
+from solver.params import ParameterWarning
+
+
+def independent_model(p: dict) -> tuple[np.ndarray, np.ndarray]:
+    """SPEC 2.1, 2.2 and 3-4 assembled by hand (no SymPy, no generated code).
+
+    M uses I_yy for the tilt beta about y and I_xx for -alpha: the derivation audit finds
+    the printed diag(m, I_xx, m, I_yy) swapped (see ``mancal audit``, "[4] M").
+    """
+    sw = p["sigma"] * p["w"]
+    alpha2 = (1 + (p["tau_r"] * sw) ** 2) / (1 + ((p["tau_r"] + p["tau_mag"]) * sw) ** 2)
+    neq = p["gamma"] * p["n"]
+    kp = p["mu0"] * p["S_a"] * neq**2 * p["I_0"] ** 2 * alpha2 / p["h"] ** 3
+    ki = p["mu0"] * p["S_a"] * neq**2 * p["I_0"] * alpha2 / p["h"] ** 2
+    a, b, c, d, g = (p[k] for k in "abcdg")
+    w_r = (1 - p["sigma"]) * p["w"] / p["pole_pairs"]
+    M = np.diag([p["m"], p["I_yy"], p["m"], p["I_xx"]])
+    G = np.zeros((4, 4))
+    G[1, 3], G[3, 1] = p["I_zz"] * w_r, -p["I_zz"] * w_r
+    Sg = np.array([[1, g, 0, 0], [g, g * g, 0, 0], [0, 0, 1, g], [0, 0, g, g * g]])
+    S, C = p["K_h"] * Sg, p["C_h"] * Sg
+    T_B = np.array([[b, -a, 0, 0], [-1, 1, 0, 0], [0, 0, b, -a], [0, 0, -1, 1]]) / (b - a)
+    T_D = np.array([[1, c, 0, 0], [1, d, 0, 0], [0, 0, 1, c], [0, 0, 1, d]])
+    K_Z, K_u = 2 * kp * np.eye(4), ki * np.eye(4)
+    T_S = T_D @ T_B
+    T_Si = np.linalg.inv(T_S)
+    cong = lambda X: T_B.T @ X @ T_B  # noqa: E731
+    sim = lambda X: T_S @ X @ T_Si  # noqa: E731
+    M_S, G_S, C_S, S_S = (sim(cong(X)) for X in (M, G, C, S))
+    K_S = sim(K_Z)
+    MSi = np.linalg.inv(M_S)
+    A = np.block([[np.zeros((4, 4)), np.eye(4)], [MSi @ (K_S - S_S), -MSi @ (G_S + C_S)]])
+    B = np.vstack([np.zeros((4, 4)), MSi @ T_S @ K_u])
+    return A, B
+
+
+def perturbed(base: np.ndarray, rng) -> np.ndarray:
+    """Valid random parameters: each within +-30 % of the prototype, I_xx != I_yy."""
+    p = base * rng.uniform(0.7, 1.3, base.shape)
+    p[PARAMETERS.index("pole_pairs")] = rng.integers(1, 4)
+    p[PARAMETERS.index("sigma")] = rng.uniform(0.01, 0.2)
+    p[PARAMETERS.index("I_zz")] = rng.uniform(1e-3, 2e-2)  # plausible, so gyroscopics count
+    return p
+
+
+def rel(x, y):
+    return np.max(np.abs(x - y)) / np.max(np.abs(y))
+
+
+@pytest.fixture(scope="module")
+def base(prototype_params):
+    return pack(prototype_params)
+
+
+def test_parameter_order_is_the_dataclass_fields(prototype_params):
+    assert set(PARAMETERS) <= set(type(prototype_params).__dataclass_fields__)
+    assert gn.PARAMETERS == gc.PARAMETERS == PARAMETERS
+
+
+def test_prototype_against_independent_assembly(base):
+    A, B = independent_model(dict(zip(PARAMETERS, base)))
+    assert rel(gn.A(base), A) < 1e-12
+    assert rel(gn.B(base), B) < 1e-12
+
+
+def test_random_parameters_numpy_casadi_independent(base):
+    rng = np.random.default_rng(1)
+    batch = np.stack([perturbed(base, rng) for _ in range(20)])
+    A_b, B_b = gn.A(batch), gn.B(batch)
+    assert A_b.shape == (20, 8, 8) and B_b.shape == (20, 8, 4)
+    fA, fB = gc.function("A"), gc.function("B")
+    for p, A, B in zip(batch, A_b, B_b):
+        Ai, Bi = independent_model(dict(zip(PARAMETERS, p)))
+        assert rel(A, Ai) < 1e-12 and rel(B, Bi) < 1e-12
+        assert rel(np.array(fA(p)), A) < 1e-12 and rel(np.array(fB(p)), B) < 1e-12
+        # gyroscopic coupling present with a plausible I_zz
+        assert abs(A[4, 6]) > 0
+
+
+def test_magnetics_at_prototype(prototype_params):
+    mg = magnetics(prototype_params)
+    sw = 0.05 * 240 * math.pi
+    alpha = math.sqrt((1 + (2.45e-3 * sw) ** 2) / (1 + ((2.45e-3 + 2.508e-2) * sw) ** 2))
+    beta = math.atan(-sw * 2.508e-2 / (1 + sw**2 * 2.45e-3 * (2.45e-3 + 2.508e-2)))
+    kp = 4e-7 * math.pi * 3.734e-3 * 99**2 * 1.17**2 * alpha**2 / 4e-4**3
+    assert mg.alpha == pytest.approx(alpha, rel=1e-14)
+    assert mg.beta == pytest.approx(beta, rel=1e-14)
+    assert mg.k_p == pytest.approx(kp, rel=1e-12)
+    assert mg.k_i == pytest.approx(kp * 4e-4 / 1.17, rel=1e-12)
+    assert mg.w_r == pytest.approx(0.95 * 240 * math.pi / 2)
+
+
+def test_periodic_input_matrix(base):
+    w = base[PARAMETERS.index("w")]
+    beta = gn.beta(base)
+    t = np.linspace(0, 2 * math.pi / w, 7)
+    Bt = gn.B_t(base, t)
+    assert Bt.shape == (7, 8, 4)
+    expect = gn.B(base)[None] * (1 - np.cos(2 * w * t + 2 * beta))[:, None, None]
+    np.testing.assert_allclose(Bt, expect, rtol=1e-12, atol=0)
+    # its period average is the averaged model's B
+    tt = np.linspace(0, math.pi / w, 401)[:-1]
+    np.testing.assert_allclose(gn.B_t(base, tt).mean(axis=0), gn.B(base), rtol=1e-12)
+
+
+def test_sensor_maps(base):
+    TS, TSi = gn.sensor_map(base), gn.sensor_to_bearing(base)
+    np.testing.assert_allclose(TS @ TSi, np.eye(4), atol=1e-12)
+
+
+def test_rhs_linearises_to_design_model(base):
+    """At the centre the nonlinear Jacobian is (A, B(t)); with the 2w ripple averaged, B."""
+    Jx, Ju = gn.rhs_jacobian(np.zeros(8), np.zeros(4), 0.0123, base)
+    assert rel(Jx, gn.A(base)) < 1e-12
+    assert rel(Ju, gn.B_t(base, 0.0123)) < 1e-12
+    np.testing.assert_array_equal(gn.rhs(np.zeros(8), np.zeros(4), 0.3, base), np.zeros(8))
+
+
+def test_rhs_jacobian_against_finite_differences(base):
+    rng = np.random.default_rng(3)
+    x = np.concatenate([rng.uniform(-1e-4, 1e-4, 4), rng.uniform(-1e-2, 1e-2, 4)])
+    u = rng.uniform(-0.3, 0.3, 4)
+    t = 0.0071
+    Jx, Ju = gn.rhs_jacobian(x, u, t, base)
+    # Central differences; the steps are ~1e-6 of the scale of each variable, so the
+    # truncation error ~ step^2 |f'''| is far below the 1e-6 relative tolerance.
+    for J, var, step, n in ((Jx, x, np.r_[[1e-9] * 4, [1e-7] * 4], 8), (Ju, u, np.full(4, 1e-6), 4)):
+        fd = np.empty((8, n))
+        for k in range(n):
+            e = np.zeros(n)
+            e[k] = step[k]
+            if n == 8:
+                fd[:, k] = (gn.rhs(x + e, u, t, base) - gn.rhs(x - e, u, t, base)) / (2 * step[k])
+            else:
+                fd[:, k] = (gn.rhs(x, u + e, t, base) - gn.rhs(x, u - e, t, base)) / (2 * step[k])
+        assert rel(J, fd) < 1e-6
+
+
+def test_bearing_force_physics(base):
+    """Centred rotor, no control: no force; pushing u_x pulls towards +x; the force grows
+    without bound as the gap closes (negative stiffness)."""
+    for t in (0.0, 0.001, 0.0042):
+        np.testing.assert_allclose(gn.bearing_force([0, 0], [0, 0], t, base), 0, atol=1e-9)
+    assert gn.bearing_force([0, 0], [0.1, 0], 0.002, base)[0] > 0
+    assert gn.bearing_force([0, 0], [0, 0.1], 0.002, base)[1] > 0
+    h = base[PARAMETERS.index("h")]
+    f = [gn.bearing_force([s * h, 0], [0, 0], 0.002, base)[0] for s in (0.5, 0.9, 0.99)]
+    assert 0 < f[0] < f[1] < f[2]
+
+
+def test_force_jacobian_numpy_vs_casadi(base):
+    fJ = gc.function("bearing_force_jacobian")
+    frhs = gc.function("rhs")
+    rng = np.random.default_rng(5)
+    for _ in range(5):
+        q, u, t = rng.uniform(-2e-4, 2e-4, 2), rng.uniform(-0.5, 0.5, 2), rng.uniform(0, 0.01)
+        J = gn.bearing_force_jacobian(q, u, t, base)
+        assert rel(np.array(fJ(q, u, t, base)), J) < 1e-12
+        x = np.r_[rng.uniform(-1e-4, 1e-4, 4), rng.uniform(-1e-2, 1e-2, 4)]
+        uu = rng.uniform(-0.5, 0.5, 4)
+        assert rel(np.array(frhs(x, uu, t, base)).ravel(), gn.rhs(x, uu, t, base)) < 1e-12
+
+
+def test_casadi_names():
+    f = gc.function("rhs")
+    assert f.name_in() == ["x", "u", "t", "p"] and f.name_out() == ["dx"]
+    with pytest.raises(KeyError, match="available"):
+        gc.function("nope")
+
+
+def test_broadcasting_and_shape_errors(base):
+    X = np.zeros((3, 5, 8))
+    assert gn.rhs(X, np.zeros(4), np.zeros(5), base).shape == (3, 5, 8)
+    with pytest.raises(ValueError, match="p must have trailing shape"):
+        gn.A(base[:-1])
+    with pytest.raises(ValueError, match="x must have trailing shape"):
+        gn.rhs(np.zeros(7), np.zeros(4), 0.0, base)

@@ -1,0 +1,160 @@
+"""PD2p Case II fixed point [6.70-6.71] (SPEC 5.3, Ex. 6.1, 6.3, SPEC 8.1 item 7)."""
+import numpy as np
+import pytest
+
+from solver.cost import evaluate_gain
+from solver.lqr import lqr_gain
+from solver.lyapunov import controllability_lyapunov, observability_lyapunov
+from solver.pd2p import pd2p, pd2p_gain, pd2p_update
+from solver.report import MATLAB_RAND_STATE0
+from solver.systems import load_system
+
+TOL4 = 5e-5
+F1 = np.array([[0.9501, 0.6068, 0.8913, 0.4565], [0.2311, 0.4860, 0.7621, 0.0185]])
+F2 = np.array([[0.8214, 0.6154, 0.9218, 0.1763], [0.4447, 0.7919, 0.7382, 0.4057]])
+FD_PUB = np.array([[-3.2271, 0, -4.4479, 0], [0, -4.7713, 0, -4.2231]])
+OPT_EIGS = np.sort_complex([-2.4212 + 0.8475j, -2.4212 - 0.8475j, -0.9579 + 0.1867j, -0.9579 - 0.1867j])
+
+
+@pytest.fixture(scope="module")
+def acad():
+    return load_system("academic")
+
+
+def test_ex61_eigenvalues(acad):
+    ev = np.sort_complex(evaluate_gain(acad, pd2p_gain(-4.0, -4.5, 4)).eigenvalues)
+    pub = np.sort_complex([-2.4571 + 0.88941j, -2.4571 - 0.88941j, -1.0429 + 0.28974j, -1.0429 - 0.28974j])
+    np.testing.assert_allclose(ev.real, pub.real, atol=TOL4)
+    np.testing.assert_allclose(ev.imag, pub.imag, atol=5e-6)
+
+
+def test_ex63_from_lqr(acad):
+    d = pd2p(acad, tol=1e-11)
+    assert d.ok and d.law == "pd2p"
+    assert d.p == pytest.approx(-3.6959, abs=TOL4)
+    assert d.d == pytest.approx(-4.3791, abs=TOL4)
+    assert d.cost_trace == pytest.approx(3.8324, abs=TOL4)
+    np.testing.assert_allclose(np.sort_complex(d.eigenvalues), OPT_EIGS, atol=TOL4 * np.sqrt(2))
+    assert abs(d.iterations - 37) <= 3
+    np.testing.assert_allclose(d.F, pd2p_gain(d.p, d.d, 4))
+
+
+@pytest.mark.parametrize("start", [FD_PUB, pd2p_gain(-4.0, -4.5, 4)], ids=["F_D", "[-4I,-4.5I]"])
+def test_ex63_other_stabilizing_starts(acad, start):
+    d = pd2p(acad, init=start, tol=1e-11)
+    assert d.ok
+    assert (d.p, d.d) == (pytest.approx(-3.6959, abs=TOL4), pytest.approx(-4.3791, abs=TOL4))
+    assert abs(d.iterations - 10) <= 3
+
+
+def test_first_random_start_gives_non_stabilizing_fixed_point(acad):
+    d = pd2p(acad, init=F1, tol=1e-11)
+    assert d.converged and not d.stabilizing and not d.ok
+    assert d.p == pytest.approx(-3.8777, abs=TOL4) and d.d == pytest.approx(2.3565, abs=TOL4)
+    pub = np.sort_complex([0.5840, 1.5257 + 1.3128j, 1.5257 - 1.3128j, 3.0776])
+    np.testing.assert_allclose(np.sort_complex(d.eigenvalues), pub, atol=TOL4 * np.sqrt(2))
+    assert abs(d.iterations - 22) <= 3
+    assert d.cost_trace == np.inf  # never the (negative) value of the indefinite Lyapunov solution
+    assert "NON-stabilizing" in d.message and "not an optimum" in d.message
+    # It is a genuine fixed point of [6.70-6.71]: one more update does not move it.
+    p, dd = pd2p_update(acad.A, acad.B, acad.Q, acad.R, d.F)
+    assert (p, dd) == (pytest.approx(d.p, abs=1e-5), pytest.approx(d.d, abs=1e-5))
+
+
+def test_second_random_start_what_really_happens(acad):
+    # SPEC 8.1 item 7. As printed (4 digits), the second start does NOT reach the optimum: it
+    # converges to the same non-stabilizing fixed point as the first.
+    d = pd2p(acad, init=F2, tol=1e-11)
+    assert d.converged and not d.stabilizing
+    assert d.p == pytest.approx(-3.8777, abs=TOL4)
+    # The printed starts are MATLAB's legacy rand stream (state 0) rounded; at full precision
+    # the second start reaches the optimum, within a few iterations of the thesis's 21.
+    r = np.array(MATLAB_RAND_STATE0)
+    np.testing.assert_allclose(np.round(r[:8].reshape(4, 2).T, 4), F1)
+    np.testing.assert_allclose(np.round(r[8:].reshape(4, 2).T, 4), F2)
+    full = pd2p(acad, init=r[8:].reshape(4, 2).T, tol=1e-11)
+    assert full.ok and full.p == pytest.approx(-3.6959, abs=TOL4)
+    assert abs(full.iterations - 21) <= 3
+
+
+def test_trace_form_equals_thesis_block_form(acad):
+    # [6.70-6.71] in blocks, computed independently of pd2p_update's trace form.
+    F, _ = lqr_gain(acad.A, acad.B, acad.Q, acad.R)
+    AF = acad.A + acad.B @ F
+    M = controllability_lyapunov(AF, np.eye(4))
+    P = observability_lyapunov(AF, acad.Q + F.T @ acad.R @ F)
+    M1, M2, M3 = M[:2, :2], M[:2, 2:], M[2:, 2:]
+    P2, P3 = P[:2, 2:], P[2:, 2:]
+    B2, R = acad.B[2:], acad.R
+    G = np.array([[np.trace(R @ M1), np.trace(R @ M2.T)], [np.trace(R @ M2), np.trace(R @ M3)]])
+    h = -np.array([np.trace(B2.T @ P2.T @ M1) + np.trace(B2.T @ P3 @ M2.T),
+                   np.trace(B2.T @ P2.T @ M2) + np.trace(B2.T @ P3 @ M3)])
+    np.testing.assert_allclose(pd2p_update(acad.A, acad.B, acad.Q, acad.R, F), np.linalg.solve(G, h), rtol=1e-12)
+
+
+def test_optimum_is_a_local_minimum_by_finite_differences(acad):
+    d = pd2p(acad, tol=1e-20, max_iter=400)
+    J = lambda p, q: evaluate_gain(acad, pd2p_gain(p, q, 4)).cost_trace
+    h = 1e-5
+    gp = (J(d.p + h, d.d) - J(d.p - h, d.d)) / (2 * h)
+    gd = (J(d.p, d.d + h) - J(d.p, d.d - h)) / (2 * h)
+    assert abs(gp) < 1e-7 and abs(gd) < 1e-7
+    k = 1e-3
+    H = np.array([[J(d.p + k, d.d) - 2 * J(d.p, d.d) + J(d.p - k, d.d),
+                   (J(d.p + k, d.d + k) - J(d.p + k, d.d - k) - J(d.p - k, d.d + k) + J(d.p - k, d.d - k)) / 4],
+                  [0.0, J(d.p, d.d + k) - 2 * J(d.p, d.d) + J(d.p, d.d - k)]]) / k**2
+    H[1, 0] = H[0, 1]
+    assert np.linalg.eigvalsh(H).min() > 0
+
+
+def test_trace_cost_invariant_under_channel_swap(acad):
+    Pi = np.eye(4)[[1, 0, 3, 2]]
+    Sg = np.eye(2)[[1, 0]]
+    sys2 = (Pi @ acad.A @ Pi.T, Pi @ acad.B @ Sg.T, Pi @ acad.Q @ Pi.T, Sg @ acad.R @ Sg.T)
+    d1, d2 = pd2p(acad, tol=1e-14), pd2p(sys2, tol=1e-14)
+    assert d2.cost_trace == pytest.approx(d1.cost_trace, rel=1e-10)
+    assert (d2.p, d2.d) == (pytest.approx(d1.p, rel=1e-7), pytest.approx(d1.d, rel=1e-7))
+
+
+def test_max_iter_and_errors(acad):
+    d = pd2p(acad, max_iter=3)
+    assert not d.converged and not d.ok and "did not converge in 3" in d.message
+    with pytest.raises(ValueError, match="init must have shape 2x4"):
+        pd2p(acad, init=np.zeros((2, 3)))
+    with pytest.raises(ValueError, match="one input per position"):
+        pd2p((np.eye(4) * -1, np.ones((4, 1)), np.eye(4), np.eye(1)))
+    with pytest.raises(ValueError, match="even number of states"):
+        pd2p((-np.eye(3), np.ones((3, 1)), np.eye(3), np.eye(1)))
+    with pytest.raises(ValueError, match="tol must be a positive"):
+        pd2p(acad, tol=0.0)
+
+
+def test_to_dict_has_cli_keys(acad):
+    out = pd2p(acad).to_dict()
+    for key in ("law", "F", "cost_trace", "cost_x0", "eigenvalues", "iterations", "converged", "stabilizing",
+                "p", "d"):
+        assert key in out
+    bad = pd2p(acad, init=F1, tol=1e-11).to_dict()
+    assert bad["stabilizing"] is False and bad["cost_trace"] is None
+
+
+def test_prototype_optimum_is_stationary():
+    import warnings
+
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            proto = load_system("prototype")
+    except Exception as exc:
+        pytest.skip(f"prototype model unavailable: {exc}")
+    d = pd2p(proto)
+    assert d.ok, d.message
+    J = lambda p, q: evaluate_gain(proto, pd2p_gain(p, q, 8)).cost_trace
+    # Relative central differences at 1e-4 of each gain: the gradient is ~0 against the curvature.
+    hp, hd = 1e-4 * abs(d.p), 1e-4 * abs(d.d)
+    gp = (J(d.p + hp, d.d) - J(d.p - hp, d.d)) / 2
+    gd = (J(d.p, d.d + hd) - J(d.p, d.d - hd)) / 2
+    cp = J(d.p + hp, d.d) - 2 * J(d.p, d.d) + J(d.p - hp, d.d)
+    cd = J(d.p, d.d + hd) - 2 * J(d.p, d.d) + J(d.p, d.d - hd)
+    assert cp > 0 and cd > 0
+    assert abs(gp) < 1e-2 * cp and abs(gd) < 1e-2 * cd
