@@ -74,6 +74,13 @@ class _NumPyPrinter(NumPyPrinter):
         super().__init__({"fully_qualified_modules": True, "inline": True})
 
 
+class _MathPrinter(PythonCodePrinter):
+    """Plain Python floats and the math module: the fast path for one unbatched call."""
+
+    def __init__(self):
+        super().__init__({"fully_qualified_modules": True, "inline": True})
+
+
 class _CasadiPrinter(PythonCodePrinter):
     _functions = {
         "sin": "sin", "cos": "cos", "tan": "tan", "atan": "atan", "asin": "asin", "acos": "acos",
@@ -105,35 +112,56 @@ def _symbol_name(sym: sp.Symbol) -> str:
     return name if name.isidentifier() else "_" + "".join(c if c.isalnum() else "_" for c in name)
 
 
-def _stage_lines(spec: FunctionSpec, printer, zero_free: list[tuple[str, sp.Expr]],
-                 call_text) -> tuple[list[str], list]:
-    """CSE and print the stages, then return lines and the output expressions after CSE."""
-    lines: list[str] = []
-    rename = {}
+@dataclass(frozen=True)
+class _Plan:
+    """The result of CSE for one function, ready to be printed by any printer.
+
+    ``steps`` are ``("assign", name, expr)`` or ``("call", var, Call, args)`` with ``args``
+    already renamed; ``outputs`` are the non-zero output entries after CSE.
+    """
+
+    steps: tuple
+    entries: tuple
+    outputs: tuple
+
+
+def _plan(spec: FunctionSpec) -> _Plan:
+    """Common subexpressions of the stages (stage by stage) and of the outputs."""
+    steps: list = []
+    rename: dict = {}
     for k, stage in enumerate(spec.stages):
         plain = [item for item in stage if not isinstance(item, Call)]
         calls = [item for item in stage if isinstance(item, Call)]
         if plain:
             exprs = [e.xreplace(rename) for _, e in plain]
             reps, reduced = sp.cse(exprs, symbols=sp.numbered_symbols(f"_s{k}_"))
-            for sym, e in reps:
-                lines.append(f"{sym} = {printer.doprint(e)}")
-            for (sym, _), e in zip(plain, reduced):
-                lines.append(f"{_symbol_name(sym)} = {printer.doprint(e)}")
+            steps += [("assign", str(sym), e) for sym, e in reps]
+            steps += [("assign", _symbol_name(sym), e) for (sym, _), e in zip(plain, reduced)]
         for c, call in enumerate(calls):
-            args = [a if isinstance(a, str) else tuple(printer.doprint(sp.sympify(e).xreplace(rename)) for e in a)
-                    for a in call.args]
-            var = f"_c{k}_{c}"
-            lines.append(f"{var} = {call_text(call.function, args)}")
-            for sym, idx in call.targets:
-                lines.append(f"{_symbol_name(sym)} = {call_text.index(var, idx)}")
+            args = tuple(a if isinstance(a, str) else tuple(sp.sympify(e).xreplace(rename) for e in a)
+                         for a in call.args)
+            steps.append(("call", f"_c{k}_{c}", call, args))
         rename.update({sym: sp.Symbol(_symbol_name(sym)) for item in stage
                        for sym in ([item[0]] if not isinstance(item, Call) else [t for t, _ in item.targets])})
-    exprs = [e.xreplace(rename) for _, e in zero_free]
+    entries = _entries(spec)
+    exprs = [e.xreplace(rename) for *_, e in entries]
     reps, reduced = sp.cse(exprs, symbols=sp.numbered_symbols("_o"))
-    for sym, e in reps:
-        lines.append(f"{sym} = {printer.doprint(e)}")
-    return lines, reduced
+    steps += [("assign", str(sym), e) for sym, e in reps]
+    return _Plan(tuple(steps), tuple(entries), tuple(reduced))
+
+
+def _plan_lines(plan: _Plan, printer, call_text) -> list[str]:
+    lines = []
+    for step in plan.steps:
+        if step[0] == "assign":
+            lines.append(f"{step[1]} = {printer.doprint(step[2])}")
+        else:
+            _, var, call, args = step
+            printed = [a if isinstance(a, str) else tuple(printer.doprint(e) for e in a) for a in args]
+            lines.append(f"{var} = {call_text(call.function, printed)}")
+            for sym, idx in call.targets:
+                lines.append(f"{_symbol_name(sym)} = {call_text.index(var, idx)}")
+    return lines
 
 
 class _NumpyCalls:
@@ -145,6 +173,16 @@ class _NumpyCalls:
     @staticmethod
     def index(var, idx):
         return f"{var}[..., {', '.join(map(str, idx))}]"
+
+
+class _ScalarCalls:
+    def __call__(self, function, args):
+        parts = [a if isinstance(a, str) else f"[{', '.join(a)}]" for a in args]
+        return f"{function}({', '.join(parts)})"
+
+    @staticmethod
+    def index(var, idx):
+        return f"float({var}[{', '.join(map(str, idx))}])"
 
 
 class _CasadiCalls:
@@ -214,21 +252,40 @@ def numpy_function(spec: FunctionSpec) -> str:
     if spec.notes:
         doc += ["", "    Notes", "    -----", *[f"    {ln}" if ln else "" for ln in spec.notes.splitlines()]]
     doc.append('    """')
+    plan = _plan(spec)
     body = []
     for i in spec.inputs:
         body.append(f"{i.name} = _as_array({i.name}, {i.name!r}, {i.shape!r})")
     batch = ", ".join(f"{i.name}.shape[:{len(i.shape) and -len(i.shape) or None}]" if i.shape else f"{i.name}.shape"
                       for i in spec.inputs)
     body.append(f"_batch = numpy.broadcast_shapes({batch},)" if len(spec.inputs) == 1 else f"_batch = numpy.broadcast_shapes({batch})")
+    # One unbatched call: Python floats and the math module are an order of magnitude faster
+    # than 0-d NumPy arithmetic. A division by zero (a closed gap) falls through to the
+    # array path, which returns inf/nan as NumPy does.
+    scalar = ["if _batch == ():", "    try:"]
+    for i in spec.inputs:
+        if i.shape == ():
+            scalar.append(f"        {_symbol_name(i.symbols[0])} = float({i.name})")
+        else:
+            scalar.append(f"        _{i.name} = {i.name}.tolist()")
+    scalar += ["        " + ln for ln in _unpack_lines(spec, "_{name}[{k}]")]
+    scalar += ["        " + ln for ln in _plan_lines(plan, _MathPrinter(), _ScalarCalls())]
+    for o in spec.outputs:
+        dims = _shape_text(o.expr)
+        scalar.append(f"        _out_{o.name} = numpy.zeros({dims!r})")
+    for (name, i, j, _), e in zip(plan.entries, plan.outputs):
+        dims = _shape_text(next(o.expr for o in spec.outputs if o.name == name))
+        idx = {0: "()", 1: f"{i}", 2: f"{i}, {j}"}[len(dims)]
+        scalar.append(f"        _out_{name}[{idx}] = {_MathPrinter().doprint(e)}")
+    scalar.append(f"        return {', '.join(f'_out_{o.name}' for o in spec.outputs)}")
+    scalar += ["    except ZeroDivisionError:", "        pass"]
+    body += scalar
     body += _unpack_lines(spec, "{name}[..., {k}]")
-    entries = _entries(spec)
-    lines, reduced = _stage_lines(spec, printer, [(f"{n}[{i},{j}]", e) for n, i, j, e in entries],
-                                  _NumpyCalls())
-    body += lines
+    body += _plan_lines(plan, printer, _NumpyCalls())
     for o in spec.outputs:
         dims = _shape_text(o.expr)
         body.append(f"_out_{o.name} = numpy.zeros(_batch + {dims!r})")
-    for (name, i, j, _), e in zip(entries, reduced):
+    for (name, i, j, _), e in zip(plan.entries, plan.outputs):
         dims = _shape_text(next(o.expr for o in spec.outputs if o.name == name))
         idx = {0: "...", 1: f"..., {i}", 2: f"..., {i}, {j}"}[len(dims)]
         body.append(f"_out_{name}[{idx}] = {printer.doprint(e)}")
@@ -248,14 +305,12 @@ def casadi_function(spec: FunctionSpec) -> str:
     for i in spec.inputs:
         if i.shape == ():
             body.append(f"{_symbol_name(i.symbols[0])} = _in_{i.name}[0]")
-    entries = _entries(spec)
-    lines, reduced = _stage_lines(spec, printer, [(f"{n}[{i},{j}]", e) for n, i, j, e in entries],
-                                  _CasadiCalls())
-    body += lines
+    plan = _plan(spec)
+    body += _plan_lines(plan, printer, _CasadiCalls())
     for o in spec.outputs:
         M = _as_matrix(o.expr)
         body.append(f"_out_{o.name} = casadi.SX.zeros({M.rows}, {M.cols})")
-    for (name, i, j, _), e in zip(entries, reduced):
+    for (name, i, j, _), e in zip(plan.entries, plan.outputs):
         body.append(f"_out_{name}[{i}, {j}] = {printer.doprint(e)}")
     ins = ", ".join(f"_in_{i.name}" for i in spec.inputs)
     outs = ", ".join(f"_out_{o.name}" for o in spec.outputs)

@@ -103,7 +103,7 @@ def generate() -> dict[str, str]:
     specs = function_specs()
     np_parts = [
         _header("NumPy functions of the motor-bearing model; every function broadcasts over leading batch axes."),
-        "import numpy\n\n",
+        "import math\n\nimport numpy\n\n",
         _parameter_block(),
         _AS_ARRAY,
     ]

@@ -186,3 +186,24 @@ def test_broadcasting_and_shape_errors(base):
         gn.A(base[:-1])
     with pytest.raises(ValueError, match="x must have trailing shape"):
         gn.rhs(np.zeros(7), np.zeros(4), 0.0, base)
+
+
+def test_scalar_fast_path_equals_batched_path(base):
+    """One unbatched call takes a pure-Python path; it must agree with the array path."""
+    rng = np.random.default_rng(7)
+    x = np.r_[rng.uniform(-1e-4, 1e-4, 4), rng.uniform(-1e-2, 1e-2, 4)]
+    u, t = rng.uniform(-0.5, 0.5, 4), 0.0037
+    for name in ("A", "B", "alpha", "beta", "k_p", "k_i", "sensor_to_bearing"):
+        f = getattr(gn, name)
+        np.testing.assert_allclose(f(base), f(base[None])[0], rtol=1e-14, atol=0)
+    np.testing.assert_allclose(gn.B_t(base, t), gn.B_t(base[None], np.array([t]))[0], rtol=1e-14)
+    np.testing.assert_allclose(gn.rhs(x, u, t, base), gn.rhs(x[None], u, t, base)[0], rtol=1e-13, atol=1e-300)
+    for a, b in zip(gn.rhs_jacobian(x, u, t, base), gn.rhs_jacobian(x[None], u, t, base)):
+        np.testing.assert_allclose(a, b[0], rtol=1e-13, atol=1e-300)
+
+
+def test_closed_gap_gives_inf_not_an_exception(base):
+    h = base[PARAMETERS.index("h")]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        f = gn.bearing_force([h, 0.0], [0.0, 0.0], 0.002, base)
+    assert not np.all(np.isfinite(f))

@@ -1,0 +1,99 @@
+"""Regeneration time and evaluation speed of the generated model.
+
+Compares, in the same run, the generated NumPy ``A(p), B(p)`` against ``sympy.lambdify`` of
+the raw (uncompressed, no CSE) derived expressions and against the generated CasADi
+functions, for one parameter set and for a batch of 10 000.
+
+    python benchmarks/bench_derive.py
+"""
+from __future__ import annotations
+
+import os
+
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
+import subprocess  # noqa: E402
+import sys  # noqa: E402
+import time  # noqa: E402
+import warnings  # noqa: E402
+from pathlib import Path  # noqa: E402
+
+import numpy as np  # noqa: E402
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+
+
+def best_of(fn, repeat=5, number=1):
+    times = []
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        for _ in range(number):
+            fn()
+        times.append((time.perf_counter() - t0) / number)
+    return min(times)
+
+
+def main() -> None:
+    import sympy as sp
+
+    import generated.casadi_model as gc
+    import generated.numpy_model as gn
+    from derive.statespace import state_space
+    from derive.symbols import P, PARAMETERS
+    from solver.model import pack
+    from solver.params import load_parameters
+
+    t0 = time.perf_counter()
+    subprocess.run([sys.executable, "-m", "derive", "--check"], cwd=ROOT, check=True, capture_output=True)
+    regen = time.perf_counter() - t0
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        p0 = pack(load_parameters("prototype"))
+    rng = np.random.default_rng(0)
+    batch = p0 * rng.uniform(0.9, 1.1, (10_000, p0.size))
+    batch[:, PARAMETERS.index("pole_pairs")] = 2
+
+    ss = state_space()
+    syms = [P[k] for k in PARAMETERS]
+    raw_A = sp.lambdify(syms, ss.A, modules="numpy", cse=False)
+    raw_B = sp.lambdify(syms, ss.B, modules="numpy", cse=False)
+    n_ops = sum(sp.count_ops(e) for e in (*ss.A, *ss.B))
+
+    def lam_single():
+        raw_A(*p0), raw_B(*p0)
+
+    def lam_batch():
+        # lambdify of a Matrix cannot broadcast (zeros are scalars): loop over the batch.
+        for p in batch:
+            raw_A(*p), raw_B(*p)
+
+    fA, fB = gc.function("A"), gc.function("B")
+    fA_map, fB_map = fA.map(batch.shape[0]), fB.map(batch.shape[0])
+    bT = batch.T.copy()
+    rows = [
+        ("generated NumPy, 1 set", best_of(lambda: (gn.A(p0), gn.B(p0)), number=200)),
+        ("sympy.lambdify raw, 1 set", best_of(lam_single, number=50)),
+        ("CasADi Function, 1 set", best_of(lambda: (fA(p0), fB(p0)), number=200)),
+        ("generated NumPy, 10 000 sets (batched)", best_of(lambda: (gn.A(batch), gn.B(batch)), repeat=5)),
+        ("sympy.lambdify raw, 10 000 sets (loop)", best_of(lam_batch, repeat=1)),
+        ("CasADi Function.map, 10 000 sets", best_of(lambda: (fA_map(bT), fB_map(bT)), repeat=5)),
+    ]
+    # correctness of what is timed
+    assert np.allclose(raw_A(*p0), gn.A(p0), rtol=1e-12, atol=0)
+    assert np.allclose(np.array(fA_map(bT)).reshape(8, 8, -1, order="F").transpose(2, 0, 1)[:3], gn.A(batch[:3]),
+                       rtol=1e-12)
+
+    print(f"regeneration (python -m derive --check, full derivation + audit): {regen:.1f} s")
+    print(f"raw A, B expressions: {n_ops} operations before CSE")
+    print()
+    print(f"{'evaluation of A, B':44s} {'time':>12s} {'per set':>12s} {'vs NumPy':>9s}")
+    ref = {1: rows[0][1], 10_000: rows[3][1]}
+    for name, t in rows:
+        n = 10_000 if "10 000" in name else 1
+        print(f"{name:44s} {t * 1e3:10.3f} ms {t / n * 1e6:10.2f} us {t / ref[n]:8.1f}x")
+
+
+if __name__ == "__main__":
+    main()
