@@ -8,11 +8,17 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import pkgutil
 import sys
 import warnings
 
-from . import commands
+# The designs solve many small (8x8 .. 28x28) Lyapunov and eigenvalue problems, for which a
+# multithreaded BLAS is slower (measured 10x on 2 shared cores). Set before NumPy loads; a
+# user's explicit setting wins.
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
+from . import commands  # noqa: E402
 
 __all__ = ["main", "build_parser"]
 

@@ -7,17 +7,22 @@ NAME = "reproduce"
 HELP = "recompute the thesis's numbers and figures and write a report (Markdown, PNG, JSON)"
 DESCRIPTION = """Write report.md, merit.json and the figures to --out: every published number of the
 academic system beside ours, the stabilizing regions and closed-loop responses of both systems,
-and the prototype's model, gains and costs. Progress goes to stderr."""
+the prototype's model, gains and costs, and (unless --thesis-only) the analyses that go beyond
+the thesis: time-periodic and nonlinear responses, Floquet multipliers against the electrical
+frequency, ISO 14839-3 sensitivities and the region of attraction. Progress goes to stderr."""
 ORDER = 90
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", default="report", metavar="DIR", help="output directory (default ./report)")
+    parser.add_argument("--thesis-only", action="store_true",
+                        help="skip the beyond-the-thesis section (time-periodic/nonlinear models, margins)")
 
 
 def run(args: argparse.Namespace) -> int:
+    from ..beyond import beyond_section
     from ..report import build_report
 
-    res = build_report(args.out)
+    res = build_report(args.out, extra_sections=() if args.thesis_only else (beyond_section,))
     print(f"wrote {res.markdown} and {res.merit} with {len(res.figures)} figure files in {res.seconds:.1f} s")
     return 0
