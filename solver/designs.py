@@ -9,10 +9,20 @@ law         method           algorithm
             (or ``riccati``) uniform command line)
 ``lqrd``    ``fixed-point``  Bleuler's fixed point for a given ``x0`` (:mod:`solver.lqrd`)
 ``pd2p``    ``fixed-point``  Case II fixed point [6.70-6.71] (:mod:`solver.pd2p`)
+``lqrd``,   ``nlp-reduced``  structured LQR by Newton's method in the gain parameters with exact
+``pd2p``,                    adjoint gradients and Hessians (:mod:`solver.structured`); the
+``structu-                   default for these laws
+red``
+same        ``nlp``          the full-space CasADi/IPOPT NLP (:mod:`solver.nlp_full`)
 ==========  ===============  ==================================================================
 
-Further methods (e.g. the NLP ones) are added by registering a function in :data:`METHODS`
-under ``(law, method)``; such a function is called as
+``lqrd`` is the ``decentralized`` structure and ``pd2p`` the ``pd2p`` one; ``structured``
+takes any structure (``structure=`` preset name, file or :class:`~solver.structure.GainStructure`).
+The NLP methods take ``criterion`` ``"trace"``, ``"x0"`` or ``"lambda_max"`` (default ``"x0"``
+when ``x0`` is given, else ``"trace"``); the fixed points solve one criterion each (lqrd:
+``x0``; pd2p: ``trace``).
+
+Methods are functions registered in :data:`METHODS` under ``(law, method)``, called as
 ``fn(system, x0=..., init=..., tol=..., max_iter=..., **kw) -> Design`` with ``init`` already
 resolved to a gain matrix (or ``None``).
 """
@@ -31,9 +41,13 @@ from .lyapunov import UnstableError, check_matrix, is_hurwitz
 from .pd2p import pd2p
 from .results import Design
 
-__all__ = ["LAWS", "METHODS", "design", "resolve_init", "load_gain", "available_methods"]
+__all__ = ["LAWS", "METHODS", "DEFAULT_METHODS", "design", "resolve_init", "load_gain", "available_methods"]
 
-LAWS = ("lqr", "lqrd", "pd2p")
+LAWS = ("lqr", "lqrd", "pd2p", "structured")
+
+#: Method used when none is given.
+DEFAULT_METHODS = {"lqr": "riccati", "lqrd": "nlp-reduced", "pd2p": "nlp-reduced", "structured": "nlp-reduced"}
+_PRESET_OF_LAW = {"lqrd": "decentralized", "pd2p": "pd2p"}
 
 
 def _lqr(system, x0=None, init=None, tol=None, max_iter=None, **kw) -> Design:
@@ -45,7 +59,10 @@ def _lqr(system, x0=None, init=None, tol=None, max_iter=None, **kw) -> Design:
     return lqr(system, x0=x0)
 
 
-def _lqrd(system, x0=None, init=None, tol=None, max_iter=None, mask=None, **kw) -> Design:
+def _lqrd(system, x0=None, init=None, tol=None, max_iter=None, mask=None, criterion=None, **kw) -> Design:
+    if criterion not in (None, "x0"):
+        raise ValueError(f"the lqrd fixed point minimizes x0'P x0 only (criterion x0), not {criterion!r}; "
+                         "use method nlp-reduced for other criteria")
     if kw:
         raise ValueError(f"lqrd fixed-point takes no options {sorted(kw)}")
     if x0 is None:
@@ -56,7 +73,10 @@ def _lqrd(system, x0=None, init=None, tol=None, max_iter=None, mask=None, **kw) 
     return lqrd(system, x0, **args)
 
 
-def _pd2p(system, x0=None, init=None, tol=None, max_iter=None, **kw) -> Design:
+def _pd2p(system, x0=None, init=None, tol=None, max_iter=None, criterion=None, **kw) -> Design:
+    if criterion not in (None, "trace"):
+        raise ValueError(f"the pd2p fixed point solves Case II (criterion trace) only, not {criterion!r}; "
+                         "use method nlp-reduced (Case I is criterion x0)")
     if kw:
         raise ValueError(f"pd2p fixed-point takes no options {sorted(kw)}")
     args: dict[str, Any] = {"init": init, "tol": tol, "x0": x0}
@@ -65,12 +85,44 @@ def _pd2p(system, x0=None, init=None, tol=None, max_iter=None, **kw) -> Design:
     return pd2p(system, **args)
 
 
-#: ``(law, method) -> function``; the lead adds the NLP methods here.
-METHODS: dict[tuple[str, str], Callable[..., Design]] = {
+def _structured(law: str, method: str) -> Callable[..., Any]:
+    def run(system, x0=None, init=None, tol=None, max_iter=None, structure=None, criterion=None, W=None,
+            global_check_grid=None, **kw):
+        from dataclasses import replace
+
+        from .structured import design_structured
+
+        if kw:
+            raise ValueError(f"{law} {method} takes no options {sorted(kw)}")
+        if law in _PRESET_OF_LAW:
+            if structure is not None:
+                raise ValueError(f"law {law} is the {_PRESET_OF_LAW[law]!r} structure; use law structured "
+                                 "to give another structure")
+            structure = _PRESET_OF_LAW[law]
+        elif structure is None:
+            raise ValueError("law structured needs a structure (a preset: full, decentralized, pd2p, "
+                             "diagonal-blocks; or a .json/.npy/.csv file)")
+        if criterion is None:
+            criterion = "x0" if x0 is not None else "trace"
+        args: dict[str, Any] = {"criterion": criterion, "method": method, "x0": x0, "W": W, "init": init,
+                                "global_check_grid": global_check_grid}
+        if tol is not None:
+            args["tol"] = tol
+        if max_iter is not None:
+            args["max_iter"] = max_iter
+        d = design_structured(system, structure, **args)
+        return replace(d, law=law) if law != "structured" else d
+
+    return run
+
+
+#: ``(law, method) -> function``.
+METHODS: dict[tuple[str, str], Callable[..., Any]] = {
     ("lqr", "fixed-point"): _lqr,
     ("lqr", "riccati"): _lqr,
     ("lqrd", "fixed-point"): _lqrd,
     ("pd2p", "fixed-point"): _pd2p,
+    **{(law, m): _structured(law, m) for law in ("lqrd", "pd2p", "structured") for m in ("nlp-reduced", "nlp")},
 }
 
 
@@ -140,16 +192,17 @@ def resolve_init(system, law: str, init, x0=None) -> np.ndarray | None:
     return check_matrix(init, "init", (m, n))
 
 
-def design(system, law: str, method: str = "fixed-point", x0=None, init=None, tol: float | None = None,
+def design(system, law: str, method: str | None = None, x0=None, init=None, tol: float | None = None,
            max_iter: int | None = None, **kw) -> Design:
     """Design a static state feedback ``u = F x``.
 
     Parameters
     ----------
     system : System or tuple (A, B, Q, R)
-    law : {"lqr", "lqrd", "pd2p"}
-    method : str
-        See :func:`available_methods`; ``"fixed-point"`` for all three laws here.
+    law : {"lqr", "lqrd", "pd2p", "structured"}
+    method : str, optional
+        See :func:`available_methods`; default :data:`DEFAULT_METHODS` (``nlp-reduced``
+        except for lqr).
     x0 : array_like (n,), optional
         Initial state: required for ``lqrd``; for the others only ``cost_x0`` is reported.
     init : None, "lqr", "decentralized", path or array_like (m, n)
@@ -161,7 +214,7 @@ def design(system, law: str, method: str = "fixed-point", x0=None, init=None, to
 
     Returns
     -------
-    Design
+    Design or StructuredDesign
         Check ``design.ok``: a design that did not converge or does not stabilize is returned
         with ``converged``/``stabilizing`` false and a ``message``, never as a solution.
 
@@ -172,6 +225,8 @@ def design(system, law: str, method: str = "fixed-point", x0=None, init=None, to
     """
     if law not in {l for (l, _) in METHODS}:
         raise ValueError(f"unknown law {law!r}; available: {', '.join(sorted({l for (l, _) in METHODS}))}")
+    if method is None:
+        method = DEFAULT_METHODS[law]
     fn = METHODS.get((law, method))
     if fn is None:
         raise ValueError(f"unknown method {method!r} for law {law!r}; available: "

@@ -67,12 +67,18 @@ def test_reproduce_writes_report(tmp_path):
     assert runs["random 2 (full MATLAB rand)"]["stabilizing"] is True
     assert isinstance(acad["region"]["rays"], int) and acad["region"]["rays"] == 1801
     assert res.seconds < 60
-    if "error" not in merit["prototype"]:
-        assert merit["prototype"]["designs"]["PD2p"]["stabilizing"] is True
-        assert (res.markdown.parent / "region_prototype.png").exists()
+    assert "error" not in merit["prototype"]
+    assert merit["prototype"]["designs"]["PD2p"]["stabilizing"] is True
+    assert (res.markdown.parent / "region_prototype.png").exists()
 
 
 def test_reproduce_command(tmp_path, capsys):
+    """The command as a user runs it, with the beyond-the-thesis section."""
     rc = main(["reproduce", "--out", str(tmp_path / "r")])
     out, err = capsys.readouterr()
-    assert rc == 0 and "report.md" in out and "[1/10]" in err
+    assert rc == 0 and "report.md" in out and "[1/11]" in err
+    merit = json.loads((tmp_path / "r" / "merit.json").read_text())
+    assert "beyond_section" in merit
+    for name in ("responses", "floquet", "sensitivity", "attraction"):
+        assert (tmp_path / "r" / f"beyond_{name}.png").exists()
+    assert "beyond" in (tmp_path / "r" / "report.md").read_text().lower()
