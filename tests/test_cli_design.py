@@ -38,12 +38,13 @@ def test_lqrd_academic_gives_FD(capsys):
 
 def test_lqrd_thesis_tolerance_iterations(capsys):
     rc, out, _ = run(capsys, "design", "lqrd", "--system", "academic", "--x0", "1e-4,1e-4,0,0",
-                     "--tol", "1.3457e-6", "--json")
+                     "--tol", "1.3457e-6", "--method", "fixed-point", "--json")
     assert rc == 0 and abs(json.loads(out)["iterations"] - 40) <= 3
 
 
 def test_lqrd_failure_from_e1(capsys):
-    rc, out, err = run(capsys, "design", "lqrd", "--system", "academic", "--x0", "1e-4,0,0,0", "--json")
+    rc, out, err = run(capsys, "design", "lqrd", "--system", "academic", "--x0", "1e-4,0,0,0",
+                       "--method", "fixed-point", "--json")
     assert rc == 1
     d = json.loads(out)
     assert d["stabilizing"] is False and d["converged"] is False and d["cost_trace"] is None
@@ -55,7 +56,7 @@ def test_pd2p_non_stabilizing_fixed_point_fails(capsys, tmp_path):
     f = tmp_path / "F1.json"
     f.write_text(json.dumps(F1))
     rc, out, err = run(capsys, "design", "pd2p", "--system", "academic", "--init", str(f), "--tol", "1e-11",
-                       "--json")
+                       "--method", "fixed-point", "--json")
     assert rc == 1
     d = json.loads(out)
     assert d["converged"] is True and d["stabilizing"] is False
@@ -74,23 +75,28 @@ def test_init_file_formats(capsys, tmp_path, suffix):
     else:
         path.write_text(json.dumps(F.tolist()))
     rc, out, err = run(capsys, "design", "pd2p", "--system", "academic", "--init", str(path), "--tol", "1e-11",
-                       "--json")
+                       "--method", "fixed-point", "--json")
     assert rc == 0, err
     assert abs(json.loads(out)["iterations"] - 10) <= 3
 
 
 def test_init_decentralized_for_pd2p(capsys):
     rc, out, err = run(capsys, "design", "pd2p", "--system", "academic", "--init", "decentralized",
-                       "--x0", "1,1,0,0", "--json")
+                       "--x0", "1,1,0,0", "--method", "fixed-point", "--json")
     assert rc == 0, err
     assert json.loads(out)["p"] == pytest.approx(-3.6959, abs=5e-5)
 
 
 @pytest.mark.parametrize("argv, match", [
-    (["design", "lqrd", "--system", "academic"], "lqrd needs an initial state x0"),
+    (["design", "lqrd", "--system", "academic", "--method", "fixed-point"], "lqrd needs an initial state x0"),
     (["design", "lqrd", "--system", "academic", "--x0", "1,2"], "--x0 must have 4 entries"),
     (["design", "lqrd", "--system", "academic", "--x0", "1,a,0,0"], "--x0 must be comma-separated"),
-    (["design", "pd2p", "--system", "academic", "--method", "nlp"], "unknown method 'nlp'.*available: fixed-point"),
+    (["design", "pd2p", "--system", "academic", "--method", "magic"],
+     "unknown method 'magic'.*available: fixed-point, nlp, nlp-reduced"),
+    (["design", "structured", "--system", "academic"], "needs a structure"),
+    (["design", "pd2p", "--system", "academic", "--method", "fixed-point", "--criterion", "x0", "--x0", "1,0,0,0"],
+     "Case II"),
+    (["design", "lqrd", "--system", "academic", "--structure", "full"], "use law structured"),
     (["design", "lqr", "--system", "academic", "--init", "lqr"], "lqr is solved in closed form"),
     (["design", "pd2p", "--system", "academic", "--tol", "-1"], "tol must be a positive"),
     (["design", "pd2p", "--system", "academic", "--init", "missing.npy"], "not found"),
@@ -108,8 +114,15 @@ def test_bad_arguments_exit_2(capsys, argv, match):
 def test_non_stabilizing_init_for_lqrd(capsys, tmp_path):
     f = tmp_path / "zero.json"
     f.write_text(json.dumps([[0, 0, 0, 0], [0, 0, 0, 0]]))
-    rc, _, err = run(capsys, "design", "lqrd", "--system", "academic", "--x0", "1,1,0,0", "--init", str(f))
+    rc, _, err = run(capsys, "design", "lqrd", "--system", "academic", "--x0", "1,1,0,0", "--init", str(f),
+                     "--method", "fixed-point")
     assert rc == 2 and "init does not stabilize" in err
+    # the NLP first finds a stabilizing gain inside the structure, then optimizes
+    rc, out, err = run(capsys, "design", "lqrd", "--system", "academic", "--x0", "1,1,0,0", "--init", str(f),
+                       "--json")
+    assert rc == 0, err
+    assert json.loads(out)["stabilizing"] is True
+    assert json.loads(out)["F"][0][0] == pytest.approx(-3.2271, abs=5e-5)
 
 
 def test_wrong_shape_init(capsys, tmp_path):
@@ -138,7 +151,11 @@ def test_unstabilizable_system_file(capsys, tmp_path):
 def test_text_output(capsys):
     rc, out, _ = run(capsys, "design", "lqr", "--system", "academic", "--x0", "1e-4,0,0,0")
     assert rc == 0
-    assert "tr(P)/n = 3.13071" in out and "x0' P x0 = 3.10147e-08" in out
+    import re
+
+    trace = float(re.search(r"tr\(P\)/n = (\S+)", out).group(1))
+    cost = float(re.search(r"x0' P x0 = (\S+)", out).group(1))
+    assert trace == pytest.approx(3.1307, abs=5e-5) and cost == pytest.approx(3.1015e-8, abs=5e-13)
 
 
 def test_prototype_pd2p(capsys):

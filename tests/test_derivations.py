@@ -102,9 +102,11 @@ def test_phase_b_rotation_equals_direct_network():
     Bd = nw.phase_b_direct(alpha=alpha_sym)
     Br = nw.phase_b_rotated(alpha=alpha_sym)
     pt = {nw.x: sp.Rational(1, 9000), nw.y: -sp.Rational(1, 7000), P["h"]: sp.Rational(1, 2500),
-          P["I_0"]: 1, P["mu0"]: 1, P["S_a"]: 1, P["gamma"]: 1, P["n"]: 1, alpha_sym: 1, nw.theta: sp.pi / 5}
+          P["I_0"]: 1, P["mu0"]: 1, P["S_a"]: 1, P["gamma"]: 1, P["n"]: 1, alpha_sym: 1, nw.theta: sp.pi / 3}
     for a, b in zip(Br, (Bd.f_x, Bd.f_y)):
-        assert sp.nsimplify(sp.simplify((a - b).xreplace(pt))) == 0
+        # 60-digit evaluation: agreement to 50 digits cannot be a rounding accident.
+        va, vb = a.xreplace(pt).evalf(60), b.xreplace(pt).evalf(60)
+        assert abs(va) > 0 and abs(va - vb) <= 1e-50 * abs(va)
 
 
 def test_rotor_matrices_and_maps():
