@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import argparse
+import importlib.util
 import subprocess
 import sys
 from pathlib import Path
@@ -20,10 +21,8 @@ def run(args: argparse.Namespace) -> int:
     root = Path(__file__).resolve().parents[2]
     if not (root / "derive" / "__main__.py").is_file():
         raise ValueError(f"no derive/ package next to solver/ in {root}: regenerate from a source checkout")
-    try:
-        import sympy  # noqa: F401
-    except ImportError:
-        raise ValueError("regeneration needs SymPy: pip install 'mancal[derive]'") from None
+    if importlib.util.find_spec("sympy") is None:
+        raise ValueError("regeneration needs SymPy: pip install 'mancal[derive]'")
     # A subprocess: derive re-executes itself with a fixed hash seed for byte-identical output.
     cmd = [sys.executable, "-m", "derive", *(["--check"] if args.check else [])]
     return subprocess.call(cmd, cwd=root)

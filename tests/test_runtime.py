@@ -1,0 +1,27 @@
+"""The runtime (generated/ and solver/) never needs SymPy."""
+import subprocess
+import sys
+
+SCRIPT = """
+import sys, io, contextlib, warnings
+warnings.simplefilter("ignore")
+from solver.cli import main
+with contextlib.redirect_stdout(io.StringIO()):
+    assert main(["model", "--system", "prototype", "--json"]) == 0
+    assert main(["design", "pd2p", "--system", "prototype", "--json"]) == 0
+    assert main(["audit", "--json"]) == 0
+import generated.casadi_model, solver.simulate, solver.floquet, solver.margins, solver.structured, solver.report
+print("sympy" in sys.modules)
+"""
+
+
+def test_runtime_does_not_import_sympy():
+    out = subprocess.run([sys.executable, "-c", SCRIPT], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "False", out.stderr
+
+
+def test_derive_check_command_reports_current(tmp_path):
+    from solver.cli import main
+
+    # `mancal derive --check` runs the derivation in a subprocess; generated/ must be current.
+    assert main(["derive", "--check"]) == 0
