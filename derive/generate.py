@@ -8,7 +8,7 @@ from __future__ import annotations
 import sympy as sp
 
 from . import codegen as cg
-from .statespace import (alpha_sym, magnetics, nonlinear_model, state_space, t_sym, u_syms,
+from .statespace import (magnetics, nonlinear_model, state_space, t_sym, u_syms,
                          x_syms)
 from . import network as nw
 from .symbols import P, PARAMETER_DOCS, PARAMETERS

@@ -131,18 +131,29 @@ def available_methods(law: str | None = None) -> list[str]:
     return sorted({m for (l, m) in METHODS if law is None or l == law})
 
 
-def load_gain(path: str | Path, shape: tuple[int, int] | None = None) -> np.ndarray:
-    """Read a gain matrix from ``.npy``, ``.csv`` (comma separated) or ``.json`` (nested list).
+def load_gain(path: str | Path, shape: tuple[int, int] | None = None, name: str | None = None) -> np.ndarray:
+    """Read a gain matrix from ``.npy``, ``.csv`` (comma separated) or ``.json``.
+
+    A JSON file holds a nested list, or an object with key ``"F"`` such as the output of
+    ``mancal design --json``.
+
+    Parameters
+    ----------
+    path : str or Path
+    shape : (m, n), optional
+        Required shape.
+    name : str, optional
+        What the gain is, for error messages (default ``"init gain in <file>"``).
 
     Raises
     ------
-    FileNotFoundError
     ValueError
-        Unknown suffix, unreadable content, wrong shape or non-finite entries.
+        Missing file, unknown suffix, unreadable content, wrong shape or non-finite entries.
     """
     path = Path(path)
+    label = name or f"init gain in {path.name}"
     if not path.is_file():
-        raise FileNotFoundError(f"init gain file not found: {path}")
+        raise ValueError(f"{label}: no such file {str(path)!r} (gain file not found)")
     suffix = path.suffix.lower()
     try:
         if suffix == ".npy":
@@ -150,12 +161,17 @@ def load_gain(path: str | Path, shape: tuple[int, int] | None = None) -> np.ndar
         elif suffix == ".csv":
             F = np.loadtxt(path, delimiter=",", ndmin=2)
         elif suffix == ".json":
-            F = np.asarray(json.loads(path.read_text()), dtype=float)
+            data = json.loads(path.read_text())
+            if isinstance(data, dict):
+                if "F" not in data:
+                    raise ValueError("the JSON object has no key 'F'")
+                data = data["F"]
+            F = np.asarray(data, dtype=float)
         else:
-            raise ValueError(f"init gain file must be .npy, .csv or .json, got {path.name!r}")
-    except ValueError as exc:
-        raise ValueError(f"cannot read init gain from {path}: {exc}") from None
-    return check_matrix(F, f"init gain in {path.name}", shape)
+            raise ValueError(f"the file must be .npy, .csv or .json, got {path.name!r}")
+    except (OSError, ValueError, TypeError) as exc:
+        raise ValueError(f"{label}: cannot read {str(path)!r}: {exc}") from None
+    return check_matrix(F, label, shape)
 
 
 def resolve_init(system, law: str, init, x0=None) -> np.ndarray | None:

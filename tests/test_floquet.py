@@ -204,7 +204,7 @@ def test_cli_errors(capsys, tmp_path):
     bad = tmp_path / "F.npy"
     np.save(bad, np.zeros((4, 7)))
     assert main(["analyze", "margins", "--gain", str(bad), "--system", "prototype"]) == 2
-    assert "--gain: the gain must be 4 x 8" in capsys.readouterr().err
+    assert "--gain must have shape 4x8" in capsys.readouterr().err
     np.save(bad, np.zeros((4, 8)))
     assert main(["analyze", "margins", "--gain", str(bad), "--system", "prototype"]) == 2
     assert "does not stabilize" in capsys.readouterr().err

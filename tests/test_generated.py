@@ -1,7 +1,6 @@
 """The generated model against an independent plain-NumPy assembly of SPEC 3-4, against
 the CasADi functions, and its nonlinear parts against finite differences."""
 import math
-import warnings
 
 import numpy as np
 import pytest
@@ -9,7 +8,6 @@ import pytest
 import generated.casadi_model as gc
 import generated.numpy_model as gn
 from solver.model import PARAMETERS, magnetics, pack
-from solver.params import ParameterWarning
 
 
 def independent_model(p: dict) -> tuple[np.ndarray, np.ndarray]:

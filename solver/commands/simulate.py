@@ -5,7 +5,6 @@ Also holds the gain-source arguments (``--law`` / ``--gain``) shared with ``manc
 from __future__ import annotations
 
 import argparse
-import json
 import math
 from pathlib import Path
 
@@ -42,37 +41,10 @@ def add_gain_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def load_gain_file(path: str, m: int, n: int) -> np.ndarray:
-    """Read a gain matrix from ``.npy``, ``.csv`` or ``.json``; errors name ``--gain``."""
-    p = Path(path)
-    if not p.is_file():
-        raise ValueError(f"--gain: no such file {path!r}")
-    suffix = p.suffix.lower()
-    try:
-        if suffix == ".npy":
-            F = np.load(p, allow_pickle=False)
-        elif suffix == ".csv":
-            F = np.loadtxt(p, delimiter=",", ndmin=2)
-        elif suffix == ".json":
-            data = json.loads(p.read_text())
-            if isinstance(data, dict):
-                if "F" not in data:
-                    raise ValueError(f"--gain: JSON object in {path!r} has no key 'F'")
-                data = data["F"]
-            F = np.array(data, dtype=float)
-        else:
-            raise ValueError(f"--gain: unsupported file type {suffix!r} (use .npy, .csv or .json)")
-    except (OSError, json.JSONDecodeError, TypeError) as exc:
-        raise ValueError(f"--gain: cannot read {path!r}: {exc}") from None
-    except ValueError as exc:
-        if str(exc).startswith("--gain"):
-            raise
-        raise ValueError(f"--gain: cannot read {path!r}: {exc}") from None
-    F = np.asarray(F, dtype=float)
-    if F.shape != (m, n):
-        raise ValueError(f"--gain: the gain must be {m} x {n} (inputs x states) for this system, got shape {F.shape}")
-    if not np.all(np.isfinite(F)):
-        raise ValueError(f"--gain: {path!r} has non-finite entries")
-    return F
+    """Read a gain matrix (m, n) from ``.npy``, ``.csv`` or ``.json``; errors name ``--gain``."""
+    from ..designs import load_gain
+
+    return load_gain(path, (m, n), name="--gain")
 
 
 def default_design_x0(system) -> np.ndarray:
