@@ -4,9 +4,19 @@ import math
 import numpy as np
 import pytest
 
+import solver.region as region_module
 from solver.lyapunov import UnstableError, is_hurwitz
 from solver.pd2p import pd2p_gain
-from solver.region import plot_region, ray_angles, stabilizing_region, stabilizing_region_loop
+from solver.region import (
+    _complex_form,
+    _hurwitz_from_coefficients,
+    _pencil_charpoly,
+    _second_order_blocks,
+    plot_region,
+    ray_angles,
+    stabilizing_region,
+    stabilizing_region_loop,
+)
 from solver.systems import load_system
 
 # q'' = -k q + u with F = [p, d]: s^2 - d s + (k - p), stable iff d < 0 and p < k.
@@ -46,7 +56,7 @@ def test_analytic_region(method):
 
 
 def test_batched_bisection_equals_loop_port(acad):
-    kw = dict(angles=(-45, 180), step_deg=2.5)
+    kw = {"angles": (-45, 180), "step_deg": 2.5}
     loop = stabilizing_region_loop(acad, (-4.0, -4.5), **kw)
     bis = stabilizing_region(acad, (-4.0, -4.5), method="bisection", **kw)
     assert (loop.bounded == bis.bounded).all()
@@ -55,7 +65,7 @@ def test_batched_bisection_equals_loop_port(acad):
 
 
 def test_crossing_agrees_with_loop_and_brackets_boundary(acad):
-    kw = dict(angles=(-45, 180), step_deg=2.5)
+    kw = {"angles": (-45, 180), "step_deg": 2.5}
     loop = stabilizing_region_loop(acad, (-4.0, -4.5), **kw)
     cr = stabilizing_region(acad, (-4.0, -4.5), **kw)
     assert (loop.bounded == cr.bounded).all()
@@ -111,18 +121,147 @@ def test_plot_writes_png_and_svg(acad, tmp_path):
     assert d["unbounded_rays"] == reg.n_unbounded and len(d["points"]) == reg.angles_deg.size
 
 
-def test_prototype_region_crossing_vs_bisection():
+def test_prototype_region_crossing_vs_loop():
     try:
         proto = load_system("prototype")
-    except Exception as exc:  # the generated model is not there yet in a partial checkout
+    except (ImportError, OSError, ValueError) as exc:  # no generated model in a partial checkout
         pytest.skip(f"prototype model unavailable: {exc}")
     from solver.pd2p import pd2p
 
     d = pd2p(proto)
     assert d.ok, d.message
-    kw = dict(angles=(-45, 180), step_deg=15.0)
+    # Rays through both kinds of boundary: -45..0 deg end on p = const (a real eigenvalue
+    # through -margin), 0.25..175 deg on d = const (the x/y pairs of complex eigenvalues).
+    kw = {"angles": (-45, 180), "step_deg": 11.25}
+    loop = stabilizing_region_loop(proto, (d.p, d.d), **kw)
     cr = stabilizing_region(proto, (d.p, d.d), **kw)
-    bis = stabilizing_region(proto, (d.p, d.d), method="bisection", **kw)
-    assert (cr.bounded == bis.bounded).all()
+    assert cr.fallback_rays == 0 and cr.evaluations <= 2 * cr.angles_deg.size + 3
+    assert (loop.bounded == cr.bounded).all() and loop.n_unbounded == 1  # along d = const, p -> -inf
     b = cr.bounded
-    np.testing.assert_allclose(cr.radii[b], bis.radii[b], atol=2 * cr.tol, rtol=1e-9)
+    np.testing.assert_allclose(cr.radii[b], loop.radii[b], atol=cr.tol)
+    u = np.stack([np.cos(np.deg2rad(cr.angles_deg)), np.sin(np.deg2rad(cr.angles_deg))], 1)
+    for r, uu in zip(cr.radii[b], u[b]):
+        assert is_hurwitz(proto.A + proto.B @ pd2p_gain(*(cr.center + r * uu), 8))
+        assert not is_hurwitz(proto.A + proto.B @ pd2p_gain(*(cr.center + (r + cr.tol) * uu), 8))
+
+
+# --- the polynomial locator of method="crossing" ---------------------------------------------
+
+@pytest.mark.parametrize("complex_coefficients", [False, True])
+def test_hurwitz_from_coefficients_matches_roots(complex_coefficients):
+    # Independent check: polynomials built from known roots (numpy.poly), some stable, some not.
+    rng = np.random.default_rng(7)
+    for N in range(1, 9):
+        roots = rng.standard_normal((300, N)) - 0.6 + 2j * rng.standard_normal((300, N))
+        if not complex_coefficients:
+            # Real polynomials: conjugate pairs, and one real root when N is odd.
+            h = N // 2
+            roots = np.concatenate([roots[:, :h], roots[:, :h].conj(), roots[:, h:N - h].real], axis=1)
+        a = np.array([np.poly(r) for r in roots]).T
+        a = a.real if not complex_coefficients else a
+        stable, r = _hurwitz_from_coefficients(a)
+        truth = (roots.real < 0).all(axis=1)
+        clear = np.abs(roots.real).min(axis=1) > 1e-6  # not decided by rounding
+        assert r.shape == (N, roots.shape[0])
+        assert (stable == truth)[clear].all()
+        assert 0 < truth.mean() < 1  # both cases are exercised
+        np.testing.assert_array_equal(stable, (r > 0).all(axis=0))
+        if not complex_coefficients:
+            # For real polynomials r is the Routh column Delta_i / Delta_{i-1} (Hurwitz
+            # determinants from the Hurwitz matrix H[i, j] = a[2j - i + 1]).
+            for col in range(5):
+                H = np.zeros((N, N))
+                for i in range(N):
+                    for j in range(N):
+                        if 0 <= 2 * j - i + 1 <= N:
+                            H[i, j] = a[2 * j - i + 1, col]
+                dets = np.array([np.linalg.det(H[:i, :i]) for i in range(1, N + 1)])
+                np.testing.assert_allclose(r[:, col], dets / np.concatenate([[1.0], dets[:-1]]), rtol=1e-8)
+
+
+@pytest.mark.parametrize("q,cplx", [(1, False), (2, False), (4, False), (1, True), (2, True), (3, True)])
+def test_pencil_charpoly_matches_eigenvalues(q, cplx):
+    rng = np.random.default_rng(q + 10 * cplx)
+    K0, D0, B2 = (rng.standard_normal((q, q)) + (1j * rng.standard_normal((q, q)) if cplx else 0) for _ in range(3))
+    C = _pencil_charpoly(K0, D0, B2)
+    assert C.shape == (2 * q + 1, q + 1, q + 1) and C[2 * q, 0, 0] == 1
+    for p, d in ((0.7, -1.3), (-2.0, 0.4)):
+        coef = np.einsum("kij,i,j->k", C, p ** np.arange(q + 1), d ** np.arange(q + 1))[::-1]
+        A = np.block([[np.zeros((q, q)), np.eye(q)], [K0 + p * B2, D0 + d * B2]])
+        np.testing.assert_allclose(coef, np.poly(np.linalg.eigvals(A)), rtol=1e-10, atol=1e-10)
+
+
+def _isotropic_plant(h: int, seed: int):
+    """Second-order plant whose blocks are [[X, -Y], [Y, X]] (an isotropic rotor in x, y)."""
+    rng = np.random.default_rng(seed)
+
+    def xy(scale, split):
+        X, Y = scale * rng.standard_normal((h, h)), split * rng.standard_normal((h, h))
+        return np.block([[X, -Y], [Y, X]])
+
+    m = 2 * h
+    A = np.block([[np.zeros((m, m)), np.eye(m)], [xy(100.0, 1.0), xy(1.0, 0.01)]])
+    B = np.vstack([np.zeros((m, m)), xy(1.0, 0.05) + 3.0 * np.eye(m)])
+    return A, B, np.eye(2 * m), np.eye(m)
+
+
+def test_complex_form_of_isotropic_plant(acad):
+    A, B, _, _ = _isotropic_plant(2, 1)
+    blocks = _second_order_blocks(A, B)
+    Kc, Dc, _ = _complex_form(blocks)
+    assert Kc.shape == (2, 2) and np.iscomplexobj(Kc)
+    Ac = np.block([[np.zeros((2, 2)), np.eye(2)], [Kc, Dc]])
+    ev_c = np.linalg.eigvals(Ac)
+    expect = np.sort_complex(np.concatenate([ev_c, ev_c.conj()]))
+    np.testing.assert_allclose(np.sort_complex(np.linalg.eigvals(A)), expect, rtol=1e-10)
+    # The academic plant is second-order but not isotropic; a plant not in [[0, I], [., .]]
+    # form has no pencil at all.
+    assert _complex_form(_second_order_blocks(acad.A, acad.B)) is None
+    A2 = A.copy()
+    A2[0, 0] = 1e-3
+    assert _second_order_blocks(A2, B) is None
+
+
+def test_isotropic_plant_region_agrees_with_loop():
+    plant = _isotropic_plant(1, 4)
+    center = (-200.0, -5.0)
+    kw = {"angles": (-45, 180), "step_deg": 7.5}
+    loop = stabilizing_region_loop(plant, center, **kw)
+    cr = stabilizing_region(plant, center, **kw)
+    assert cr.polynomial_tests > 0 and cr.fallback_rays == 0  # the complex locator found them all
+    assert (loop.bounded == cr.bounded).all() and cr.bounded.any()
+    b = cr.bounded
+    np.testing.assert_allclose(cr.radii[b], loop.radii[b], atol=cr.tol)
+
+
+def test_plant_without_pencil_uses_eigenvalue_bisection(acad):
+    # A11 != 0: no second-order pencil; "crossing" must still give the thesis's answer.
+    A = acad.A.copy()
+    A[0, 1] = 0.1
+    plant = (A, acad.B, acad.Q, acad.R)
+    kw = {"angles": (-45, 180), "step_deg": 15.0}
+    cr = stabilizing_region(plant, (-4.0, -4.5), **kw)
+    bis = stabilizing_region(plant, (-4.0, -4.5), method="bisection", **kw)
+    assert cr.polynomial_tests == 0 and cr.fallback_rays == cr.angles_deg.size
+    np.testing.assert_array_equal(cr.radii, bis.radii)
+
+
+def test_wrong_locator_is_caught_and_bisected(acad, monkeypatch):
+    # Sabotage the polynomial locator on every other ray: the eigenvalue check must reject
+    # those brackets and the fallback bisection must still give the loop's boundary.
+    real_locate = region_module._locate
+
+    def bad_locate(*args, **kwargs):
+        t, bounded, levels = real_locate(*args, **kwargs)
+        t = t.copy()
+        t[::2] *= 1.01
+        return t, bounded, levels
+
+    monkeypatch.setattr(region_module, "_locate", bad_locate)
+    kw = {"angles": (-45, 180), "step_deg": 5.0}
+    cr = stabilizing_region(acad, (-4.0, -4.5), **kw)
+    loop = stabilizing_region_loop(acad, (-4.0, -4.5), **kw)
+    assert cr.fallback_rays >= (cr.bounded[::2]).sum() > 0
+    assert (loop.bounded == cr.bounded).all()
+    b = cr.bounded
+    np.testing.assert_allclose(cr.radii[b], loop.radii[b], atol=cr.tol)

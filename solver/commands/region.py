@@ -24,7 +24,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
                         help="stabilizing point the rays start from, e.g. --center=-4,-4.5 (default: the PD2p optimum)")
     parser.add_argument("--tol", type=float, default=1e-6, help="bracket width on each ray (default 1e-6)")
     parser.add_argument("--method", choices=("crossing", "bisection"), default="crossing",
-                        help="crossing (default; exact first crossing, verified) or bisection (thesis rule)")
+                        help="crossing (default; boundary located from the characteristic polynomial, verified by eigenvalues) or bisection (thesis rule)")
     parser.add_argument("--json", action="store_true", help="print the boundary points as JSON on stdout")
 
 
