@@ -26,3 +26,13 @@ def academic():
     from solver.systems import load_system
 
     return load_system("academic")
+
+
+# CI runs the property tests on a fixed set of examples (a red CI must mean a regression, not
+# a new random draw); locally they keep exploring.
+import os  # noqa: E402
+
+from hypothesis import settings  # noqa: E402
+
+settings.register_profile("ci", derandomize=True, print_blob=True)
+settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "default"))
