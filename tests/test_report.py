@@ -76,9 +76,16 @@ def test_reproduce_command(tmp_path, capsys):
     """The command as a user runs it, with the beyond-the-thesis section."""
     rc = main(["reproduce", "--out", str(tmp_path / "r")])
     out, err = capsys.readouterr()
-    assert rc == 0 and "report.md" in out and "[1/11]" in err
+    assert rc == 0 and "report.md" in out and "[1/12]" in err
     merit = json.loads((tmp_path / "r" / "merit.json").read_text())
     assert "beyond_section" in merit
+    st = merit["structured_section"]
+    assert all(v["nlp_stabilizing"] for v in st["random_starts"].values())
+    assert not st["random_starts"]["random 1 (printed)"]["fixed_point_stabilizing"]
+    case1 = st["academic PD2p, Case I, x0 = 1e-4 e1"]
+    assert case1["second_order"] and case1["global"] and case1["stationarity"] < 1e-9
+    assert st["landscape"]["grid_min"] >= st["landscape"]["optimum"] * (1 - 1e-12)
+    assert (tmp_path / "r" / "structured_landscape.png").exists()
     for name in ("responses", "floquet", "sensitivity", "attraction"):
         assert (tmp_path / "r" / f"beyond_{name}.png").exists()
     assert "beyond" in (tmp_path / "r" / "report.md").read_text().lower()
