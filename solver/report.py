@@ -435,11 +435,14 @@ def _response_section(system, designs: dict, steps: _Steps, out: Path, label: st
     curves = {}
     merit = {}
     fig = first_fig
+    # The prototype's states are sensor displacements in metres; the academic system has none.
+    units = ("x1 = x_c (m)", "x2 = x_d (m)") if system.is_physical else ("x1", "x2")
     for name, d in designs.items():
         t, x = closed_loop_response(system.A, system.B, d.F, x0, T)
         curves[name] = x[:, 0]
         f = _plot_states(out / f"response_{label}_{name.lower()}", t, x,
-                         f"{name}, {label}: states 1 and 2 from x0 = 1e-4 e1 (cf. Fig. 7.{fig})")
+                         f"{name}, {label}: states 1 and 2 from x0 = 1e-4 e1 (cf. Fig. 7.{fig})",
+                         labels=units)
         fig += 1
         files += f
         md.append(f"![{name} response]({f[0].name})")
@@ -447,7 +450,7 @@ def _response_section(system, designs: dict, steps: _Steps, out: Path, label: st
         merit[name] = {"peak_x2": float(np.abs(x[:, 1]).max()), "peak_u": float(np.abs(u).max()),
                        "x1_at_end": float(x[-1, 0])}
     f = _plot_compare(out / f"response_{label}_state1", t, curves,
-                      f"All laws, {label}: state 1 from x0 = 1e-4 e1 (cf. Fig. 7.{fig})")
+                      f"All laws, {label}: state 1 from x0 = 1e-4 e1 (cf. Fig. 7.{fig})", ylabel=units[0])
     files += f
     md += [f"![state 1, all laws]({f[0].name})", ""]
     return "\n".join(md), merit, files
