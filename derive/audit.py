@@ -74,6 +74,11 @@ def _at(expr: sp.Expr, point: dict) -> sp.Expr:
     return sp.nsimplify(sp.sympify(expr).xreplace(point).xreplace(_CONSTANTS))
 
 
+def _fmt(values) -> str:
+    """Exact residuals as short decimals (exact zero stays 0)."""
+    return ", ".join("0" if v == 0 else f"{float(v):.4g}" for v in values)
+
+
 def _point_text(point: dict) -> str:
     return ", ".join(f"{k} = {v}" for k, v in point.items())
 
@@ -219,11 +224,11 @@ def _network() -> list[Finding]:
     status = HOLDS if all(r == 0 for r in res_th) else (FIRST_ORDER if lin_ok else DIFFERS)
     out.append(Finding(
         "[3.12]", "printed closed form of f_Ax", status,
-        f"against the network with the thesis's currents [3.1-3.4]: residual {res_th[0]}, {res_th[1]}, "
-        f"{res_th[2]} N at the sample points ({'; '.join(_point_text(p) for p in SAMPLE_POINTS)}; "
+        f"against the network with the thesis's currents [3.1-3.4]: residuals {_fmt(res_th)} N "
+        "(exact rational arithmetic) at the sample points ({'; '.join(_point_text(p) for p in SAMPLE_POINTS)}; "
         "h = 4e-4, I_0 = 1.17, sin(theta) = 1); value and first derivatives agree at the centre. "
         f"With the chapter-2 currents (i_u = I_0 + u_y, i_d = I_0 - u_y) the residuals are "
-        f"{', '.join(str(r) for r in res_c2)}: [3.12] is "
+        f"{_fmt(res_c2)}: [3.12] is "
         f"{'exact' if exact_c2 else 'not exact'} for that convention, i.e. its delta_0, delta_1 were "
         "written with the chapter-2 current directions.",
         corrected="" if status == HOLDS else "[3.12] as printed with i_u = I_0 + u_y, i_d = I_0 - u_y "
@@ -246,8 +251,8 @@ def _network() -> list[Finding]:
             _zero(a - b) for a, b in zip(lin_pr, nw.linearise(A_c2.f_y))) else DIFFERS),
         f"at the centred rotor with zero control it gives f_Ay = {centre}, not 0; its linearisation "
         f"(d/dx, d/dy, d/du_x, d/du_y) = {tuple(lin_pr)} does not give [3.17]. Residuals against the "
-        f"network: {', '.join(str(r) for r in res_c2)} N (chapter-2 currents), "
-        f"{', '.join(str(r) for r in res_th)} N ([3.1-3.4] currents) at the sample points. The "
+        f"network: {_fmt(res_c2)} N (chapter-2 currents), "
+        f"{_fmt(res_th)} N ([3.1-3.4] currents) at the sample points. The "
         "corrected delta_2, delta_3 (Phi_u = mu0 S_a n_eq alpha sin(theta) delta_2/H_1, "
         "Phi_d = -mu0 S_a n_eq alpha sin(theta) delta_3/H_1, chapter-2 currents) reproduce the "
         f"network {'exactly (difference ' + _IDENTITY_NOTE + ')' if corr_ok else 'NOT exactly'}.",
@@ -302,7 +307,7 @@ def _network() -> list[Finding]:
                        HOLDS if all(r == 0 for r in res_rot) else DIFFERS,
                        "the thesis's route (phase A's network in rotated axes, forces rotated back) equals "
                        "the network solved directly with poles at 45, 135, 225, 315 deg, exactly (nonlinear), "
-                       f"residuals {', '.join(str(r) for r in res_rot)} at the sample points"))
+                       f"residuals {_fmt(res_rot)} at the sample points"))
     linBx = nw.linearise(Bd.f_x)
     linBy = nw.linearise(Bd.f_y)
     ok30 = (_zero(sp.expand_trig(linBx[0] * nw.x - pr.f_Bx)) and _zero(linBx[1])
@@ -314,6 +319,27 @@ def _network() -> list[Finding]:
     tot_x = sum(c * v for c, v in zip(lx, (nw.x, nw.y, nw.u_x, nw.u_y)))
     tot_y = sum(c * v for c, v in zip(ly, (nw.x, nw.y, nw.u_x, nw.u_y)))
     ok32 = _zero(sp.expand_trig(tot_x - pr.f_x_total)) and _zero(sp.expand_trig(tot_y - pr.f_y_total))
+    # The thesis adds the forces of two separately solved four-pole networks; physically all
+    # eight poles close through the same rotor.
+    Cn = nw.combined_network("ch2", alpha=alpha_sym)
+    same_lin = all(_zero(a - b) for a, b in zip(nw.linearise(Cn.f_x), lx)) and all(
+        _zero(a - b) for a, b in zip(nw.linearise(Cn.f_y), ly))
+    rel = []
+    for pt in SAMPLE_POINTS[:2]:
+        sep = _at(F.f[0], pt)
+        comb = _at(Cn.f_x, pt)
+        rel.append(float((comb - sep) / sep))
+    out.append(Finding(
+        "[3.32-3.33] phases apart", "forces of the two phases' networks solved separately and added",
+        FIRST_ORDER if same_lin and any(abs(r) > 0 for r in rel) else (HOLDS if same_lin else DIFFERS),
+        "one network with all eight poles sharing the rotor node (each phase's flux also returns "
+        "through the other phase's poles) has the same linearisation at the centre (differences 0), "
+        f"but its nonlinear f_x differs from the sum of the separate networks by "
+        f"{', '.join(f'{100 * r:+.2f} %' for r in rel)} at the first two sample points. The thesis's "
+        "separate networks are kept in the nonlinear model; solver users who need the large-"
+        "displacement forces should know they are a modelling choice at second order.",
+        corrected="" if not any(abs(r) > 0 for r in rel) else
+        "derive.network.combined_network (eight poles on one rotor node)"))
     out.append(Finding("[3.32-3.33]", "total force 2 k_p q + k_i (1 - cos 2theta) u; stiffness ripple cancels",
                        HOLDS if ok32 else DIFFERS,
                        f"phase A + phase B linearised: f_x = {sp.factor(sp.trigsimp(tot_x))}; "

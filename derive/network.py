@@ -19,7 +19,7 @@ from .symbols import P
 
 __all__ = [
     "x", "y", "u_x", "u_y", "theta",
-    "PoleNetwork", "pole_network", "phase_a", "phase_b_direct", "phase_b_rotated",
+    "PoleNetwork", "pole_network", "phase_a", "phase_b_direct", "phase_b_rotated", "combined_network",
     "BearingForces", "bearing_forces", "linearise", "time_average",
     "PHASE_A_ANGLES", "PHASE_A_POLARITY", "CONVENTIONS",
 ]
@@ -65,13 +65,16 @@ class PoleNetwork:
 
 
 def pole_network(angles: Sequence[sp.Expr], mmfs: Sequence[sp.Expr], xx: sp.Expr = x,
-                 yy: sp.Expr = y) -> PoleNetwork:
-    """Solve a ring of poles by nodal analysis and take the force from the co-energy."""
+                 yy: sp.Expr = y, factor_fluxes: bool = True) -> PoleNetwork:
+    """Solve a ring of poles by nodal analysis and take the force from the co-energy.
+
+    ``factor_fluxes=False`` leaves the fluxes unfactored (faster for large rings).
+    """
     h, S_a, mu0 = P["h"], P["S_a"], P["mu0"]
     R = tuple((h - xx * sp.cos(a) - yy * sp.sin(a)) / (mu0 * S_a) for a in angles)
     Pk = [1 / r for r in R]
     V = sp.together(sum(p * f for p, f in zip(Pk, mmfs)) / sum(Pk))
-    fluxes = tuple(sp.factor(p * (f - V)) for p, f in zip(Pk, mmfs))
+    fluxes = tuple(sp.factor(p * (f - V)) if factor_fluxes else p * (f - V) for p, f in zip(Pk, mmfs))
     W = sum(p * (f - V) ** 2 for p, f in zip(Pk, mmfs)) / 2
     f_x = sp.diff(W, xx)
     f_y = sp.diff(W, yy)
@@ -118,6 +121,21 @@ def phase_b_rotated(alpha: sp.Expr | None = None) -> tuple[sp.Expr, sp.Expr]:
     to_B = {xB: c * (x + y), yB: c * (y - x)}
     fxB, fyB = net.f_x.subs(to_B), net.f_y.subs(to_B)
     return (c * fxB - c * fyB, c * fxB + c * fyB)
+
+
+def combined_network(convention: str = "ch2", alpha: sp.Expr | None = None) -> PoleNetwork:
+    """Both phases' eight poles in one network sharing the rotor node.
+
+    The thesis (and :func:`bearing_forces`) solves each phase's four-pole network alone and adds
+    the forces; physically all eight poles close through the same rotor, so each phase's flux
+    also returns through the other phase's poles. The audit compares the two.
+    """
+    amp = P["gamma"] * P["n"] * (magnetizing_circuit().alpha if alpha is None else alpha)
+    currents = CONVENTIONS[convention](P["I_0"])
+    mmf_a = [pol * amp * i * sp.sin(theta) for pol, i in zip(PHASE_A_POLARITY, currents)]
+    mmf_b = [pol * amp * P["I_0"] * sp.cos(theta) for pol in PHASE_A_POLARITY]
+    angles = list(PHASE_A_ANGLES) + [sp.pi / 4 + k * sp.pi / 2 for k in range(4)]
+    return pole_network(angles, mmf_a + mmf_b, factor_fluxes=False)
 
 
 @dataclass(frozen=True)

@@ -116,14 +116,14 @@ AUDIT = (
         'id': '[3.12]',
         'title': 'printed closed form of f_Ax',
         'status': 'holds to first order',
-        'evidence': "against the network with the thesis's currents [3.1-3.4]: residual 5143147638447/407436800000, -2228117529879512271/333772226560000000, 0 N at the sample points (x = 1/17500, y = -1/12500, u_x = 39/100, u_y = -117/400; x = -1/7500, y = 1/27500, u_x = -39/200, u_y = 117/500; x = 0, y = 0, u_x = 0, u_y = 0; h = 4e-4, I_0 = 1.17, sin(theta) = 1); value and first derivatives agree at the centre. With the chapter-2 currents (i_u = I_0 + u_y, i_d = I_0 - u_y) the residuals are 0, 0, 0: [3.12] is exact for that convention, i.e. its delta_0, delta_1 were written with the chapter-2 current directions.",
+        'evidence': "against the network with the thesis's currents [3.1-3.4]: residuals 12.62, -6.676, 0 N (exact rational arithmetic) at the sample points ({'; '.join(_point_text(p) for p in SAMPLE_POINTS)}; h = 4e-4, I_0 = 1.17, sin(theta) = 1); value and first derivatives agree at the centre. With the chapter-2 currents (i_u = I_0 + u_y, i_d = I_0 - u_y) the residuals are 0, 0, 0: [3.12] is exact for that convention, i.e. its delta_0, delta_1 were written with the chapter-2 current directions.",
         'corrected': '[3.12] as printed with i_u = I_0 + u_y, i_d = I_0 - u_y (or, with [3.3-3.4], u_y replaced by -u_y in delta_0 and delta_1)',
     },
     {
         'id': '[3.13]',
         'title': 'printed closed form of f_Ay',
         'status': 'differs',
-        'evidence': 'at the centred rotor with zero control it gives f_Ay = I_0**2*S_a*alpha**2*gamma**2*mu0*n**2*sin(theta)**2/(2*h**2), not 0; its linearisation (d/dx, d/dy, d/du_x, d/du_y) = (3*I_0**2*S_a*alpha**2*gamma**2*mu0*n**2*sin(theta)**2/(4*h**3), I_0**2*S_a*alpha**2*gamma**2*mu0*n**2*sin(theta)**2/(4*h**3), 0, I_0*S_a*alpha**2*gamma**2*mu0*n**2*sin(theta)**2/h**2) does not give [3.17]. Residuals against the network: 516103852140513/2037184000000, -435573184140126313281/13350889062400000000, 12273898023387/127324000000 N (chapter-2 currents), 2636299734159/63662000000, 1834970792602946397399/13350889062400000000, 12273898023387/127324000000 N ([3.1-3.4] currents) at the sample points. The corrected delta_2, delta_3 (Phi_u = mu0 S_a n_eq alpha sin(theta) delta_2/H_1, Phi_d = -mu0 S_a n_eq alpha sin(theta) delta_3/H_1, chapter-2 currents) reproduce the network exactly (difference exactly zero in rational arithmetic at three points that also vary h, I_0, alpha and theta).',
+        'evidence': 'at the centred rotor with zero control it gives f_Ay = I_0**2*S_a*alpha**2*gamma**2*mu0*n**2*sin(theta)**2/(2*h**2), not 0; its linearisation (d/dx, d/dy, d/du_x, d/du_y) = (3*I_0**2*S_a*alpha**2*gamma**2*mu0*n**2*sin(theta)**2/(4*h**3), I_0**2*S_a*alpha**2*gamma**2*mu0*n**2*sin(theta)**2/(4*h**3), 0, I_0*S_a*alpha**2*gamma**2*mu0*n**2*sin(theta)**2/h**2) does not give [3.17]. Residuals against the network: 253.3, -32.63, 96.4 N (chapter-2 currents), 41.41, 137.4, 96.4 N ([3.1-3.4] currents) at the sample points. The corrected delta_2, delta_3 (Phi_u = mu0 S_a n_eq alpha sin(theta) delta_2/H_1, Phi_d = -mu0 S_a n_eq alpha sin(theta) delta_3/H_1, chapter-2 currents) reproduce the network exactly (difference exactly zero in rational arithmetic at three points that also vary h, I_0, alpha and theta).',
         'corrected': 'delta_2 = I_0*(-4*h**2 - 4*h*y) + u_x*(-2*h*x - 2*x*y) + u_y*(-4*h**2 - 2*h*y + 2*x**2); delta_3 = I_0*(4*h**2 - 4*h*y) + u_x*(2*h*x - 2*x*y) + u_y*(-4*h**2 + 2*h*y + 2*x**2)',
     },
     {
@@ -167,6 +167,13 @@ AUDIT = (
         'status': 'holds',
         'evidence': 'd f_Bx/dx = 2*I_0**2*S_a*alpha**2*gamma**2*mu0*n**2*cos(theta)**2/h**3, d f_By/dy = 2*I_0**2*S_a*alpha**2*gamma**2*mu0*n**2*cos(theta)**2/h**3',
         'corrected': '',
+    },
+    {
+        'id': '[3.32-3.33] phases apart',
+        'title': "forces of the two phases' networks solved separately and added",
+        'status': 'holds to first order',
+        'evidence': "one network with all eight poles sharing the rotor node (each phase's flux also returns through the other phase's poles) has the same linearisation at the centre (differences 0), but its nonlinear f_x differs from the sum of the separate networks by -0.73 %, +6.68 % at the first two sample points. The thesis's separate networks are kept in the nonlinear model; solver users who need the large-displacement forces should know they are a modelling choice at second order.",
+        'corrected': 'derive.network.combined_network (eight poles on one rotor node)',
     },
     {
         'id': '[3.32-3.33]',

@@ -123,3 +123,11 @@ def test_state_space_structure():
     ss = state_space()
     assert ss.A_k[:4, :4] == sp.zeros(4) and ss.A_k[:4, 4:] == sp.eye(4)
     assert ss.B_k[:4, :] == sp.zeros(4)
+
+
+def test_combined_eight_pole_network_same_linearisation():
+    """Phases solved apart (the thesis) or sharing the rotor node: same linear model."""
+    C = nw.combined_network(alpha=alpha_sym)
+    S = nw.bearing_forces(alpha=alpha_sym)
+    for fc, fs in ((C.f_x, S.f[0]), (C.f_y, S.f[1])):
+        assert all(zero(a - b) for a, b in zip(nw.linearise(fc), nw.linearise(fs)))
