@@ -34,6 +34,13 @@ def build_parser() -> argparse.ArgumentParser:
         prog="mancal",
         description="Magnetic motor-bearings: derived models, structured optimal control, analysis.",
     )
+    try:
+        from importlib.metadata import version
+
+        ver = version("mancal")
+    except Exception:  # running from a source tree that is not installed
+        ver = "unknown (not installed)"
+    parser.add_argument("--version", action="version", version=f"mancal {ver}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
     for mod in _command_modules():
         p = sub.add_parser(mod.NAME, help=mod.HELP, description=getattr(mod, "DESCRIPTION", mod.HELP))
