@@ -60,6 +60,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ._figures import save_png_svg
 from .cost import system_matrices
 from .lyapunov import UnstableError, hurwitz_margin, is_hurwitz
 from .pd2p import pd2p_selectors
@@ -749,8 +750,4 @@ def plot_region(region: Region, path, *, marks: dict[str, tuple[float, float]] |
     ax.set_title(title or f"Stabilizing region of F = [pI, dI] ({region.system})")
     ax.legend(fontsize=7, loc="best")
     fig.tight_layout()
-    out = [stem.with_suffix(".png"), stem.with_suffix(".svg")]
-    fig.savefig(out[0], dpi=130)
-    fig.savefig(out[1])
-    plt.close(fig)
-    return out
+    return save_png_svg(fig, stem, dpi=130)

@@ -24,6 +24,8 @@ from typing import Any, Callable, Iterable, Sequence
 import numpy as np
 import scipy.linalg
 
+from ._figures import save_png_svg
+
 __all__ = ["build_report", "ReportResult", "Published", "MATLAB_RAND_STATE0", "closed_loop_response", "compare_scalar",
            "compare_matrix", "compare_eigenvalues"]
 
@@ -161,11 +163,7 @@ def _plot_states(path: Path, t: np.ndarray, x: np.ndarray, title: str, labels=("
     axes[0].set_title(title)
     axes[-1].set_xlabel("t (s)")
     fig.tight_layout()
-    out = [path.with_suffix(".png"), path.with_suffix(".svg")]
-    fig.savefig(out[0], dpi=110)
-    fig.savefig(out[1])
-    plt.close(fig)
-    return out
+    return save_png_svg(fig, path, dpi=110)
 
 
 def _plot_compare(path: Path, t: np.ndarray, curves: dict[str, np.ndarray], title: str,
@@ -184,11 +182,7 @@ def _plot_compare(path: Path, t: np.ndarray, curves: dict[str, np.ndarray], titl
     ax.grid(True, alpha=0.3)
     ax.legend()
     fig.tight_layout()
-    out = [path.with_suffix(".png"), path.with_suffix(".svg")]
-    fig.savefig(out[0], dpi=110)
-    fig.savefig(out[1])
-    plt.close(fig)
-    return out
+    return save_png_svg(fig, path, dpi=110)
 
 
 # ----------------------------------------------------------------------------- markdown

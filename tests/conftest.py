@@ -22,6 +22,15 @@ def prototype(prototype_params):
 
 
 @pytest.fixture(scope="session")
+def proto_lqr(prototype):
+    """The prototype's LQR gain (u = F x)."""
+    from solver.lqr import lqr_gain
+
+    F, _ = lqr_gain(prototype.A, prototype.B, prototype.Q, prototype.R)
+    return F
+
+
+@pytest.fixture(scope="session")
 def academic():
     from solver.systems import load_system
 

@@ -7,20 +7,8 @@ import numpy as np
 import pytest
 
 from solver.attraction import default_directions, integrate_batch, plot_attraction, region_of_attraction
-from solver.lqr import lqr_gain
 from solver.simulate import Limits, closed_loop_rhs, simulate
 from solver.systems import load_system
-
-
-@pytest.fixture(scope="module")
-def prototype():
-    return load_system("prototype")
-
-
-@pytest.fixture(scope="module")
-def proto_lqr(prototype):
-    F, _ = lqr_gain(prototype.A, prototype.B, prototype.Q, prototype.R)
-    return F
 
 
 @pytest.fixture(scope="module")

@@ -19,17 +19,6 @@ def academic():
     return load_system("academic")
 
 
-@pytest.fixture(scope="module")
-def prototype():
-    return load_system("prototype")
-
-
-@pytest.fixture(scope="module")
-def proto_lqr(prototype):
-    F, _ = lqr_gain(prototype.A, prototype.B, prototype.Q, prototype.R)
-    return F
-
-
 def _periodic_rhs(A, B, F, omega, phase):
     def f(t, y):
         n = A.shape[0]

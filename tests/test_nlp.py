@@ -320,14 +320,6 @@ def test_global_check_reports_the_unique_minimum(academic):
 
 # --- the prototype (SPEC 7.1, derived model) --------------------------------------------------
 
-@pytest.fixture(scope="module")
-def prototype():
-    import warnings
-
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")  # the I_zz plausibility warning
-        return load_system("prototype")
-
 
 def test_prototype_pd2p_trace_matches_fixed_point(prototype):
     d = design_structured(prototype, "pd2p", global_check_grid=0)

@@ -7,21 +7,9 @@ import numpy as np
 import pytest
 from scipy.linalg import expm
 
-from solver.lqr import lqr_gain
 from solver.simulate import (Limits, closed_loop_rhs, contact_margin, mean_input_matrix, physical_limits,
                              plot_responses, simulate)
 from solver.systems import System, load_system
-
-
-@pytest.fixture(scope="module")
-def prototype():
-    return load_system("prototype")
-
-
-@pytest.fixture(scope="module")
-def proto_lqr(prototype):
-    F, _ = lqr_gain(prototype.A, prototype.B, prototype.Q, prototype.R)
-    return F
 
 
 @pytest.fixture(scope="module")
