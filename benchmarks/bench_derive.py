@@ -23,15 +23,7 @@ import numpy as np  # noqa: E402
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-
-def best_of(fn, repeat=5, number=1):
-    times = []
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        for _ in range(number):
-            fn()
-        times.append((time.perf_counter() - t0) / number)
-    return min(times)
+from _timing import best_of  # noqa: E402  (benchmarks/ is the script directory)
 
 
 def main() -> None:
@@ -73,12 +65,12 @@ def main() -> None:
     fA_map, fB_map = fA.map(batch.shape[0]), fB.map(batch.shape[0])
     bT = batch.T.copy()
     rows = [
-        ("generated NumPy, 1 set", best_of(lambda: (gn.A(p0), gn.B(p0)), number=200)),
-        ("sympy.lambdify raw, 1 set", best_of(lam_single, number=50)),
-        ("CasADi Function, 1 set", best_of(lambda: (fA(p0), fB(p0)), number=200)),
-        ("generated NumPy, 10 000 sets (batched)", best_of(lambda: (gn.A(batch), gn.B(batch)), repeat=5)),
-        ("sympy.lambdify raw, 10 000 sets (loop)", best_of(lam_batch, repeat=1)),
-        ("CasADi Function.map, 10 000 sets", best_of(lambda: (fA_map(bT), fB_map(bT)), repeat=5)),
+        ("generated NumPy, 1 set", best_of(lambda: (gn.A(p0), gn.B(p0)), number=200)[0]),
+        ("sympy.lambdify raw, 1 set", best_of(lam_single, number=50)[0]),
+        ("CasADi Function, 1 set", best_of(lambda: (fA(p0), fB(p0)), number=200)[0]),
+        ("generated NumPy, 10 000 sets (batched)", best_of(lambda: (gn.A(batch), gn.B(batch)), repeat=5)[0]),
+        ("sympy.lambdify raw, 10 000 sets (loop)", best_of(lam_batch, repeat=1)[0]),
+        ("CasADi Function.map, 10 000 sets", best_of(lambda: (fA_map(bT), fB_map(bT)), repeat=5)[0]),
     ]
     # correctness of what is timed
     assert np.allclose(raw_A(*p0), gn.A(p0), rtol=1e-12, atol=0)

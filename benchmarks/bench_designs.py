@@ -13,7 +13,6 @@ import os
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 import argparse
-import time
 import warnings
 
 import numpy as np
@@ -23,17 +22,10 @@ from solver.lqrd import lqrd
 from solver.pd2p import pd2p
 from solver.systems import load_system
 
+from _timing import best_of  # noqa: E402  (benchmarks/ is the script directory)
+
 X0 = {"academic": 1e-4 * np.array([1.0, 1.0, 0.0, 0.0]),
       "prototype": 1e-4 * np.array([1.0, 1.0, 1.0, 1.0, 0.0, 0.0, 0.0, 0.0])}
-
-
-def _best(fn, repeat: int):
-    best, out = np.inf, None
-    for _ in range(repeat):
-        t = time.perf_counter()
-        out = fn()
-        best = min(best, time.perf_counter() - t)
-    return best, out
 
 
 def main() -> None:
@@ -58,7 +50,7 @@ def main() -> None:
             cases.insert(2, ("lqrd (thesis tol 1.3457e-6)", lambda: lqrd(system, x0, tol=1.3457e-6)))
             cases.append(("pd2p (thesis tol 1e-11)", lambda: pd2p(system, tol=1e-11)))
         for label, fn in cases:
-            t, d = _best(fn, args.repeat)
+            t, d = best_of(fn, args.repeat)
             print(f"{name:10s} {label:28s} {1e3 * t:9.2f} {d.iterations:6d} {str(d.ok):>4s}  {d.cost_trace:.6g}")
 
 

@@ -18,7 +18,6 @@ and total times of the reduced method and of the PD2p fixed point at its default
 from __future__ import annotations
 
 import argparse
-import time
 import warnings
 
 import numpy as np
@@ -33,14 +32,7 @@ from solver.pd2p import pd2p
 from solver.structure import preset
 from solver.structured import design_structured
 
-
-def _best(fn, repeat: int):
-    best, out = np.inf, None
-    for _ in range(repeat):
-        t = time.perf_counter()
-        out = fn()
-        best = min(best, time.perf_counter() - t)
-    return best, out
+from _timing import best_of  # noqa: E402  (benchmarks/ is the script directory)
 
 
 def stationarity_of(system, structure: str, theta, W) -> float:
@@ -90,16 +82,16 @@ def table_methods(repeat: int) -> None:
         x0e1 = np.zeros(n)
         x0e1[0] = 1e-4
         rows = []
-        t, fp = _best(lambda: pd2p(tup), repeat)
+        t, fp = best_of(lambda: pd2p(tup), repeat)
         rows.append(("pd2p trace", "fixed-point", t, fp.iterations,
                      stationarity_of(tup, "pd2p", [fp.p, fp.d], np.eye(n) / n) if fp.stabilizing else np.inf,
                      fp.cost_trace))
         for method in ("nlp-reduced", "nlp"):
-            _, d = _best(lambda: design_structured(tup, "pd2p", "trace", method=method, global_check_grid=0), 1)
+            _, d = best_of(lambda: design_structured(tup, "pd2p", "trace", method=method, global_check_grid=0), 1)
             t = min(design_structured(tup, "pd2p", "trace", method=method, global_check_grid=0).time_s
                     for _ in range(repeat))
             rows.append(("pd2p trace", method, t, d.iterations, d.stationarity, d.cost))
-        t, fd = _best(lambda: lqrd(tup, x0), repeat)
+        t, fd = best_of(lambda: lqrd(tup, x0), repeat)
         th = preset("decentralized", m, n).project(fd.F).theta
         rows.append(("decentralized x0", "fixed-point", t, fd.iterations,
                      stationarity_of(tup, "decentralized", th, np.outer(x0, x0)) if fd.stabilizing else np.inf,
@@ -149,14 +141,14 @@ def table_scaling(sizes, repeat: int) -> None:
         sp, sc = scale_problem(A, B, Q, R, W, s.basis, s.offset)
         th0 = sc.to_scaled(s.project(lqr_gain(A, B, Q, R)[0]).theta)
         th0 = stabilize(sp, th0).theta
-        t_newton, r = _best(lambda: newton(sp, th0, stationarity=lambda e: relative_stationarity(sc, e)), repeat)
+        t_newton, r = best_of(lambda: newton(sp, th0, stationarity=lambda e: relative_stationarity(sc, e)), repeat)
         F = s.gain(sc.from_scaled(r.theta))
         AF = A + B @ F
         K = Q + F.T @ R @ F
-        t_lyap, _ = _best(lambda: (sla.solve_continuous_lyapunov(AF.T, -K), sla.solve_continuous_lyapunov(AF, -W)),
+        t_lyap, _ = best_of(lambda: (sla.solve_continuous_lyapunov(AF.T, -K), sla.solve_continuous_lyapunov(AF, -W)),
                           max(repeat, 3))
-        t_red, d = _best(lambda: design_structured((A, B, Q, R), "pd2p", global_check_grid=0), 1)
-        t_fp, fp = _best(lambda: pd2p((A, B, Q, R)), 1)
+        t_red, d = best_of(lambda: design_structured((A, B, Q, R), "pd2p", global_check_grid=0), 1)
+        t_fp, fp = best_of(lambda: pd2p((A, B, Q, R)), 1)
         fp_stat = stationarity_of((A, B, Q, R), "pd2p", [fp.p, fp.d], W) if fp.stabilizing else np.inf
         per_iter = t_newton / max(r.iterations, 1)
         print(f"{p:4d} {n:4d} {1e3 * t_lyap:10.2f} {r.iterations:6d} {1e3 * per_iter:9.2f} {per_iter / t_lyap:11.2f} "

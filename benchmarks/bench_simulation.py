@@ -14,20 +14,12 @@ from __future__ import annotations
 
 import argparse
 import math
-import time
 import warnings
 
 import numpy as np
 from scipy.integrate import solve_ivp
 
-
-def best_of(fun, repeat: int):
-    times, out = [], None
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        out = fun()
-        times.append(time.perf_counter() - t0)
-    return min(times), out
+from _timing import best_of  # benchmarks/ is the script directory
 
 
 def naive_monodromy(A, B, F, w, phase):

@@ -47,6 +47,32 @@ def _num(x: float | None) -> float | None:
     return x if math.isfinite(x) else None
 
 
+def core_dict(design) -> dict[str, Any]:
+    """The keys every design result shares in ``mancal design --json``.
+
+    ``law``, ``method``, ``system``, ``F``, ``cost_trace``, ``cost_x0`` (``null`` when infinite
+    or absent), ``x0``, ``eigenvalues`` (``[re, im]`` sorted by real then imaginary part),
+    ``iterations``, ``converged``, ``stabilizing`` and ``message``; used by :class:`Design` and
+    :class:`solver.structured.StructuredDesign`.
+    """
+    ev = np.asarray(design.eigenvalues, dtype=complex)
+    ev = ev[np.lexsort((ev.imag, ev.real))]
+    return {
+        "law": design.law,
+        "method": design.method,
+        "system": design.system,
+        "F": np.asarray(design.F, dtype=float).tolist(),
+        "cost_trace": _num(design.cost_trace),
+        "cost_x0": _num(design.cost_x0),
+        "x0": None if design.x0 is None else np.asarray(design.x0, dtype=float).tolist(),
+        "eigenvalues": [[float(z.real), float(z.imag)] for z in ev],
+        "iterations": int(design.iterations),
+        "converged": bool(design.converged),
+        "stabilizing": bool(design.stabilizing),
+        "message": design.message,
+    }
+
+
 @dataclass(frozen=True)
 class Design:
     """A static state feedback ``u = F x`` and how it was obtained.
@@ -118,22 +144,7 @@ class Design:
         pairs sorted by real then imaginary part), ``iterations``, ``converged``,
         ``stabilizing``, ``message``; ``p`` and ``d`` for pd2p; ``history`` if asked.
         """
-        ev = np.asarray(self.eigenvalues, dtype=complex)
-        ev = ev[np.lexsort((ev.imag, ev.real))]
-        out: dict[str, Any] = {
-            "law": self.law,
-            "method": self.method,
-            "system": self.system,
-            "F": np.asarray(self.F, dtype=float).tolist(),
-            "cost_trace": _num(self.cost_trace),
-            "cost_x0": _num(self.cost_x0),
-            "x0": None if self.x0 is None else np.asarray(self.x0, dtype=float).tolist(),
-            "eigenvalues": [[float(z.real), float(z.imag)] for z in ev],
-            "iterations": int(self.iterations),
-            "converged": bool(self.converged),
-            "stabilizing": bool(self.stabilizing),
-            "message": self.message,
-        }
+        out = core_dict(self)
         if self.law == "pd2p" or self.p is not None or self.d is not None:
             out["p"] = _num(self.p)
             out["d"] = _num(self.d)

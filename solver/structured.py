@@ -40,6 +40,7 @@ from .lambda_max import LambdaMaxCost
 from .lqcost import TraceCost, scale_problem
 from .lqr import lqr_gain
 from .lyapunov import check_matrix, is_hurwitz
+from .results import _num, core_dict
 from .nlp_full import solve_full_space
 from .nlp_reduced import newton, stabilize
 from .structure import GainStructure, resolve_structure
@@ -162,25 +163,13 @@ class StructuredDesign:
 
     def to_dict(self, history: bool = False) -> dict[str, Any]:
         """Plain-JSON form: the keys of :meth:`solver.results.Design.to_dict` plus the NLP's."""
-        ev = np.asarray(self.eigenvalues, dtype=complex)
-        ev = ev[np.lexsort((ev.imag, ev.real))]
-        out: dict[str, Any] = {
-            "law": self.law,
-            "method": self.method,
-            "system": self.system,
+        out = core_dict(self)
+        out.update({
             "structure": self.structure,
             "criterion": self.criterion,
             "parameters": dict(zip(self.parameter_names, map(float, self.theta))),
             "theta": [float(t) for t in self.theta],
-            "F": np.asarray(self.F, dtype=float).tolist(),
             "cost": _num(self.cost),
-            "cost_trace": _num(self.cost_trace),
-            "cost_x0": _num(self.cost_x0),
-            "x0": None if self.x0 is None else np.asarray(self.x0, dtype=float).tolist(),
-            "eigenvalues": [[float(z.real), float(z.imag)] for z in ev],
-            "iterations": int(self.iterations),
-            "converged": bool(self.converged),
-            "stabilizing": bool(self.stabilizing),
             "gradient": [float(g) for g in self.gradient],
             "gradient_norm": _num(self.gradient_norm),
             "stationarity": _num(self.stationarity),
@@ -190,8 +179,7 @@ class StructuredDesign:
             "time_s": float(self.time_s),
             "projection_residual": _num(self.projection_residual),
             "stabilization": {k: (list(v) if isinstance(v, tuple) else v) for k, v in self.stabilization.items()},
-            "message": self.message,
-        }
+        })
         if self.cost_lambda_max is not None:
             out["cost_lambda_max"] = _num(self.cost_lambda_max)
         if self.structure == "pd2p":
@@ -201,13 +189,6 @@ class StructuredDesign:
         if history:
             out["history"] = [dict(h) for h in self.history]
         return out
-
-
-def _num(x) -> float | None:
-    if x is None:
-        return None
-    x = float(x)
-    return x if math.isfinite(x) else None
 
 
 def _weight(criterion: str, n: int, x0v, W) -> np.ndarray:
