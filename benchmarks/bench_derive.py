@@ -29,15 +29,15 @@ from _timing import best_of  # noqa: E402  (benchmarks/ is the script directory)
 def main() -> None:
     import sympy as sp
 
-    import generated.casadi_model as gc
-    import generated.numpy_model as gn
-    from derive.statespace import state_space
-    from derive.symbols import P, PARAMETERS
-    from solver.model import pack
-    from solver.params import load_parameters
+    import mancal.generated.casadi_model as gc
+    import mancal.generated.numpy_model as gn
+    from mancal.derive.statespace import state_space
+    from mancal.derive.symbols import P, PARAMETERS
+    from mancal.model.evaluate import pack
+    from mancal.model.params import load_parameters
 
     t0 = time.perf_counter()
-    subprocess.run([sys.executable, "-m", "derive", "--check"], cwd=ROOT, check=True, capture_output=True)
+    subprocess.run([sys.executable, "-m", "mancal.derive", "--check"], cwd=ROOT, check=True, capture_output=True)
     regen = time.perf_counter() - t0
 
     with warnings.catch_warnings():
@@ -77,7 +77,7 @@ def main() -> None:
     assert np.allclose(np.array(fA_map(bT)).reshape(8, 8, -1, order="F").transpose(2, 0, 1)[:3], gn.A(batch[:3]),
                        rtol=1e-12)
 
-    print(f"regeneration (python -m derive --check, full derivation + audit): {regen:.1f} s")
+    print(f"regeneration (mancal derive --check, full derivation + audit): {regen:.1f} s")
     print(f"raw A, B expressions: {n_ops} operations before CSE")
     print()
     print(f"{'evaluation of A, B':44s} {'time':>12s} {'per set':>12s} {'vs NumPy':>9s}")

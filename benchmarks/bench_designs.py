@@ -17,10 +17,10 @@ import warnings
 
 import numpy as np
 
-from solver.lqr import lqr
-from solver.lqrd import lqrd
-from solver.pd2p import pd2p
-from solver.systems import load_system
+from mancal.design.lqr import lqr
+from mancal.design.lqrd import lqrd
+from mancal.design.pd2p import pd2p
+from mancal.model.systems import load_system
 
 from _timing import best_of  # noqa: E402  (benchmarks/ is the script directory)
 

@@ -23,14 +23,14 @@ import warnings
 import numpy as np
 import scipy.linalg as sla
 
-from solver.certificate import relative_stationarity
-from solver.lqcost import evaluate, scale_problem
-from solver.lqr import lqr_gain
-from solver.lqrd import lqrd
-from solver.nlp_reduced import newton, stabilize
-from solver.pd2p import pd2p
-from solver.structure import preset
-from solver.structured import design_structured
+from mancal.nlp.certificate import relative_stationarity
+from mancal.nlp.lqcost import evaluate, scale_problem
+from mancal.design.lqr import lqr_gain
+from mancal.design.lqrd import lqrd
+from mancal.nlp.reduced_space import newton, stabilize
+from mancal.design.pd2p import pd2p
+from mancal.design.structure import preset
+from mancal.nlp.structured import design_structured
 
 from _timing import best_of  # noqa: E402  (benchmarks/ is the script directory)
 
@@ -57,7 +57,7 @@ def stiff_standin():
 
 
 def systems():
-    from solver.systems import load_system
+    from mancal.model.systems import load_system
 
     out = {"academic": load_system("academic")}
     try:

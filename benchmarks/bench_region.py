@@ -26,9 +26,9 @@ import warnings
 
 import numpy as np
 
-from solver.pd2p import pd2p
-from solver.region import stabilizing_region, stabilizing_region_loop
-from solver.systems import load_system
+from mancal.design.pd2p import pd2p
+from mancal.analysis.region import stabilizing_region, stabilizing_region_loop
+from mancal.model.systems import load_system
 
 METHODS = ("loop", "bisection", "crossing")
 

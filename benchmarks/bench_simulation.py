@@ -1,9 +1,9 @@
 """Timing of the beyond-the-averaged-model numerics on the prototype.
 
-1. One closed-loop nonlinear simulation of 0.1 s (DOP853, the tolerances of solver.simulate),
+1. One closed-loop nonlinear simulation of 0.1 s (DOP853, the tolerances of mancal.simulation.simulate),
    beside the same simulation on the LTI and LTP models.
 2. The Floquet sweep over 200 electrical frequencies: the batched fixed-step RK4 monodromy of
-   solver.floquet against a naive baseline measured in the same run (one solve_ivp DOP853
+   mancal.analysis.floquet against a naive baseline measured in the same run (one solve_ivp DOP853
    fundamental-matrix integration per frequency, rtol 1e-10), with the largest difference of
    the multiplier moduli between the two.
 3. The region of attraction (24 directions, vectorised bisection).
@@ -41,21 +41,21 @@ def main() -> None:
     args = ap.parse_args()
     warnings.simplefilter("ignore")
 
-    from solver.attraction import region_of_attraction
-    from solver.beyond import LQRD_X0
-    from solver.floquet import _models_at, floquet_sweep, periodic_loop, fundamental_matrix
-    from solver.simulate import simulate
-    from solver.systems import load_system
+    from mancal.analysis.attraction import region_of_attraction
+    from mancal.report.beyond import LQRD_X0
+    from mancal.analysis.floquet import _models_at, floquet_sweep, periodic_loop, fundamental_matrix
+    from mancal.simulation.simulate import simulate
+    from mancal.model.systems import load_system
 
     system = load_system("prototype")
     try:
-        from solver.designs import design
+        from mancal.design.dispatch import design
 
         F = design(system, args.law, x0=LQRD_X0 if args.law == "lqrd" else None).F
     except ImportError:
         if args.law != "lqr":
             raise
-        from solver.lqr import lqr_gain
+        from mancal.design.lqr import lqr_gain
 
         F = lqr_gain(system.A, system.B, system.Q, system.R)[0]
     x0 = 1e-4 * np.eye(8)[0]

@@ -1,4 +1,10 @@
-"""``python -m derive [--check]``: regenerate ``generated/`` or check that it is current."""
+"""``mancal derive [--check] [--out DIR]``: regenerate ``generated/`` or check that it is current.
+
+Also ``python -m mancal.derive``. In a source checkout the default output is the checkout's
+``generated/`` folder. An installed (non-editable) package has no such folder to write: the
+generated modules live inside site-packages, and rewriting them there would silently change an
+installation. There ``--out DIR`` is required.
+"""
 from __future__ import annotations
 
 import argparse
@@ -7,43 +13,71 @@ import sys
 import time
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parent.parent
+__all__ = ["main", "source_checkout"]
+
+
+def source_checkout() -> Path | None:
+    """The repository root when this package runs from a source checkout, else ``None``.
+
+    A checkout has ``pyproject.toml``, ``derive/`` (this package) and ``generated/`` side by side.
+    """
+    root = Path(__file__).resolve().parent.parent
+    if (root / "pyproject.toml").is_file() and (root / "generated").is_dir() and (root / "derive").is_dir():
+        return root
+    return None
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m derive", description=__doc__)
+    argv = list(sys.argv[1:] if argv is None else argv)
+    parser = argparse.ArgumentParser(prog="mancal derive", description=__doc__.split("\n\n")[0])
     parser.add_argument("--check", action="store_true",
-                        help="do not write; exit 1 and name the stale files if generated/ is out of date")
-    parser.add_argument("--root", type=Path, default=ROOT, help="repository root (default: this checkout)")
+                        help="do not write; exit 1 and name the stale files if the output is out of date")
+    parser.add_argument("--out", type=Path, default=None, metavar="DIR",
+                        help="folder that receives the generated modules (default: the source "
+                             "checkout's generated/)")
     args = parser.parse_args(argv)
+    if args.out is None:
+        root = source_checkout()
+        if root is None:
+            print("mancal derive: error: this mancal is installed, not a source checkout; "
+                  "pass --out DIR to write the generated modules into a folder of your own",
+                  file=sys.stderr)
+            return 2
+        out = root / "generated"
+    else:
+        out = args.out
+        if out.exists() and not out.is_dir():
+            print(f"mancal derive: error: --out {out} exists and is not a folder", file=sys.stderr)
+            return 2
     # SymPy's term ordering can depend on set iteration order, hence on string hashing:
     # fix the hash seed so that regeneration is byte-identical.
     if os.environ.get("PYTHONHASHSEED") != "0":
         env = dict(os.environ, PYTHONHASHSEED="0")
-        os.execve(sys.executable, [sys.executable, "-m", "derive", *(argv if argv is not None else sys.argv[1:])], env)
-    from .generate import generate
+        sys.stdout.flush()
+        os.execve(sys.executable, [sys.executable, "-m", "mancal.derive", *argv], env)
+    from mancal.derive.generate import generate
 
     start = time.perf_counter()
     files = generate()
     elapsed = time.perf_counter() - start
     stale = []
-    for rel, text in sorted(files.items()):
-        path = args.root / rel
+    for name, text in sorted(files.items()):
+        path = out / name
         current = path.read_text() if path.is_file() else None
         if current != text:
-            stale.append(rel)
+            stale.append(name)
             if not args.check:
                 path.parent.mkdir(parents=True, exist_ok=True)
                 path.write_text(text)
     if args.check:
         if stale:
-            print("generated/ is stale; run `python -m derive` to regenerate:", file=sys.stderr)
-            for rel in stale:
-                print(f"  {rel}", file=sys.stderr)
+            print(f"{out} is stale; run `mancal derive` to regenerate:", file=sys.stderr)
+            for name in stale:
+                print(f"  {name}", file=sys.stderr)
             return 1
-        print(f"generated/ is up to date ({len(files)} files, derived in {elapsed:.1f} s)")
+        print(f"{out} is up to date ({len(files)} files, derived in {elapsed:.1f} s)")
         return 0
-    print(f"derived in {elapsed:.1f} s; wrote {len(stale)} of {len(files)} files"
+    print(f"derived in {elapsed:.1f} s; wrote {len(stale)} of {len(files)} files to {out}"
           + (f": {', '.join(stale)}" if stale else " (all unchanged)"))
     return 0
 

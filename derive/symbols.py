@@ -2,7 +2,7 @@
 
 The packed order :data:`PARAMETERS` is the contract between ``derive`` and the runtime: the
 generated functions take a parameter vector ``p`` with ``p[..., k]`` the value of
-``PARAMETERS[k]``. Names match the fields of :class:`solver.params.MotorBearingParameters`.
+``PARAMETERS[k]``. Names match the fields of :class:`mancal.model.params.MotorBearingParameters`.
 """
 from __future__ import annotations
 
@@ -57,3 +57,15 @@ def parameter_symbols() -> dict[str, sp.Symbol]:
 
 #: The shared parameter symbols, by name. Symbols are immutable, so sharing them is safe.
 P: dict[str, sp.Symbol] = parameter_symbols()
+
+
+def sympy_series() -> str:
+    """The SymPy release series the generated code is tied to, as the ``derive`` extra pins it.
+
+    Generated text is byte-identical within one minor series (``1.14.x``), not across them, so
+    the header records ``1.14.x``: a patch release must not make ``--check`` fail.
+    """
+    import sympy
+
+    major, minor = sympy.__version__.split(".")[:2]
+    return f"{major}.{minor}.x"

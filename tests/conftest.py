@@ -2,12 +2,12 @@ import warnings
 
 import pytest
 
-from solver.params import ParameterWarning
+from mancal.model.params import ParameterWarning
 
 
 @pytest.fixture(scope="session")
 def prototype_params():
-    from solver.params import load_parameters
+    from mancal.model.params import load_parameters
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", ParameterWarning)
@@ -16,7 +16,7 @@ def prototype_params():
 
 @pytest.fixture(scope="session")
 def prototype(prototype_params):
-    from solver.systems import load_system
+    from mancal.model.systems import load_system
 
     return load_system(prototype_params)
 
@@ -24,7 +24,7 @@ def prototype(prototype_params):
 @pytest.fixture(scope="session")
 def proto_lqr(prototype):
     """The prototype's LQR gain (u = F x)."""
-    from solver.lqr import lqr_gain
+    from mancal.design.lqr import lqr_gain
 
     F, _ = lqr_gain(prototype.A, prototype.B, prototype.Q, prototype.R)
     return F
@@ -32,7 +32,7 @@ def proto_lqr(prototype):
 
 @pytest.fixture(scope="session")
 def academic():
-    from solver.systems import load_system
+    from mancal.model.systems import load_system
 
     return load_system("academic")
 

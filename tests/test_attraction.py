@@ -6,9 +6,9 @@ import math
 import numpy as np
 import pytest
 
-from solver.attraction import default_directions, integrate_batch, plot_attraction, region_of_attraction
-from solver.simulate import Limits, closed_loop_rhs, simulate
-from solver.systems import load_system
+from mancal.analysis.attraction import default_directions, integrate_batch, plot_attraction, region_of_attraction
+from mancal.simulation.simulate import Limits, closed_loop_rhs, simulate
+from mancal.model.systems import load_system
 
 
 @pytest.fixture(scope="module")

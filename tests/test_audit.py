@@ -3,8 +3,8 @@ import json
 
 import pytest
 
-from generated.audit import AUDIT, STATUSES
-from solver.cli import main
+from mancal.generated.audit import AUDIT, STATUSES
+from mancal.cli.main import main
 
 REQUIRED = ["[2.6]", "[2.7]", "[2.13]", "[3.6]", "alpha", "beta", "[3.16]", "[3.17] / SPEC 8.1.2", "[3.20]",
             "[3.30-3.31]", "[3.32-3.33]", "[4.13]", "[4.14-4.15]", "T_B' T_c = I", "[3.5] / SPEC 8.1.4",
@@ -33,7 +33,7 @@ def test_generated_audit_is_current():
     pytest.importorskip("sympy")
     from dataclasses import asdict
 
-    from derive.audit import run_audit
+    from mancal.derive.audit import run_audit
 
     assert [asdict(f) for f in run_audit()] == list(AUDIT)
 

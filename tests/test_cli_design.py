@@ -4,7 +4,7 @@ import json
 import numpy as np
 import pytest
 
-from solver.cli import main
+from mancal.cli.main import main
 
 F1 = [[0.9501, 0.6068, 0.8913, 0.4565], [0.2311, 0.4860, 0.7621, 0.0185]]
 KEYS = {"law", "F", "cost_trace", "cost_x0", "eigenvalues", "iterations", "converged", "stabilizing"}
@@ -116,7 +116,7 @@ def test_non_stabilizing_init_for_lqrd(capsys, tmp_path):
     f.write_text(json.dumps([[0, 0, 0, 0], [0, 0, 0, 0]]))
     rc, _, err = run(capsys, "design", "lqrd", "--system", "academic", "--x0", "1,1,0,0", "--init", str(f),
                      "--method", "fixed-point")
-    assert rc == 2 and "init does not stabilize" in err
+    assert rc == 3 and "init does not stabilize" in err
     # the NLP first finds a stabilizing gain inside the structure, then optimizes
     rc, out, err = run(capsys, "design", "lqrd", "--system", "academic", "--x0", "1,1,0,0", "--init", str(f),
                        "--json")
@@ -145,7 +145,7 @@ def test_unstabilizable_system_file(capsys, tmp_path):
                  'A = [[1.0, 0.0], [0.0, -1.0]]\nB = [[0.0], [1.0]]\n'
                  '[weights]\nQ_diag = [1, 1]\nR_diag = [1]\n')
     rc, _, err = run(capsys, "design", "lqr", "--system", str(f))
-    assert rc == 2 and "not stabilizable" in err
+    assert rc == 3 and "not stabilizable" in err
 
 
 def test_text_output(capsys):
@@ -160,7 +160,7 @@ def test_text_output(capsys):
 
 def test_prototype_pd2p(capsys):
     try:
-        from solver.systems import load_system
+        from mancal.model.systems import load_system
 
         load_system("prototype")
     except Exception as exc:
@@ -181,4 +181,4 @@ def test_region_command(capsys, tmp_path):
     assert d["center"] == [-4.0, -4.5] and len(d["angles_deg"]) == 46
     assert out_file.exists() and out_file.with_suffix(".svg").exists()
     rc, _, err = run(capsys, "region", "--system", "academic", "--out", str(out_file), "--center=0,0")
-    assert rc == 2 and "does not stabilize" in err
+    assert rc == 3 and "does not stabilize" in err

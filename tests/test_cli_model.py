@@ -3,7 +3,7 @@ import json
 import numpy as np
 import pytest
 
-from solver.cli import main
+from mancal.cli.main import main
 
 
 def run_json(capsys, *argv):

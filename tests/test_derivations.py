@@ -6,13 +6,13 @@ import pytest
 
 sp = pytest.importorskip("sympy")
 
-from derive import network as nw  # noqa: E402
-from derive import printed as pr  # noqa: E402
-from derive.electromagnet import differential_pair, u_magnet  # noqa: E402
-from derive.magnetizing import magnetizing_circuit  # noqa: E402
-from derive.rotor import rigid_rotor  # noqa: E402
-from derive.statespace import alpha_sym, magnetics, state_space  # noqa: E402
-from derive.symbols import P  # noqa: E402
+from mancal.derive import network as nw  # noqa: E402
+from mancal.derive import printed as pr  # noqa: E402
+from mancal.derive.electromagnet import differential_pair, u_magnet  # noqa: E402
+from mancal.derive.magnetizing import magnetizing_circuit  # noqa: E402
+from mancal.derive.rotor import rigid_rotor  # noqa: E402
+from mancal.derive.statespace import alpha_sym, magnetics, state_space  # noqa: E402
+from mancal.derive.symbols import P  # noqa: E402
 
 X = (nw.x, nw.y, nw.u_x, nw.u_y)
 
@@ -83,7 +83,7 @@ def test_3_13_printed_is_not_zero_at_centre():
 
 
 def test_superposition_signs_match_nodal_analysis(phase_a):
-    from derive.audit import _superposition
+    from mancal.derive.audit import _superposition
 
     sup = _superposition(nw.CONVENTIONS["thesis"](P["I_0"]))
     for a, b in zip(sup, phase_a["thesis"].fluxes):

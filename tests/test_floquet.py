@@ -8,10 +8,10 @@ import pytest
 from scipy.integrate import solve_ivp
 from scipy.linalg import expm
 
-from solver.floquet import (PeriodicLoop, amplification_threshold, floquet_analysis, floquet_sweep,
+from mancal.analysis.floquet import (PeriodicLoop, amplification_threshold, floquet_analysis, floquet_sweep,
                             fundamental_matrix, periodic_loop, plot_multipliers)
-from solver.lqr import lqr_gain
-from solver.systems import load_system
+from mancal.design.lqr import lqr_gain
+from mancal.model.systems import load_system
 
 
 @pytest.fixture(scope="module")
@@ -69,8 +69,8 @@ def test_monodromy_against_dop853(academic):
 
 def test_generated_ripple_matches_closed_form(prototype):
     """The floquet module uses B (1 - cos(2wt + 2 beta)); the generated B_t must be exactly that."""
-    from generated import numpy_model
-    from solver.model import magnetics, pack
+    from mancal.generated import numpy_model
+    from mancal.model.evaluate import magnetics, pack
 
     p = pack(prototype.parameters)
     beta = magnetics(prototype.parameters).beta
@@ -82,7 +82,7 @@ def test_generated_ripple_matches_closed_form(prototype):
 
 def test_floquet_against_long_simulation(prototype):
     """Decay rate of the time-periodic simulation over many periods = ln|mu_max| / T."""
-    from solver.simulate import simulate
+    from mancal.simulation.simulate import simulate
 
     # A PD gain (near the prototype's PD2p optimum) whose slowest mode the ripple does slow
     # down, so that the test tells the Floquet exponent from the averaged model's abscissa.
@@ -136,7 +136,7 @@ def test_critical_frequency_is_a_boundary(prototype, proto_lqr):
 
 
 def sw_scale(system):
-    from solver.simulate import natural_frequency
+    from mancal.simulation.simulate import natural_frequency
 
     return natural_frequency(system.A)
 
@@ -173,7 +173,7 @@ def test_plot(tmp_path, prototype, proto_lqr):
 def test_cli_floquet_json(capsys):
     import json
 
-    from solver.cli import main
+    from mancal.cli.main import main
 
     assert main(["analyze", "floquet", "--law", "lqr", "--system", "prototype", "--json", "--count", "12"]) == 0
     out = json.loads(capsys.readouterr().out)
@@ -186,7 +186,7 @@ def test_cli_floquet_json(capsys):
 
 
 def test_cli_errors(capsys, tmp_path):
-    from solver.cli import main
+    from mancal.cli.main import main
 
     assert main(["analyze", "floquet", "--law", "lqr", "--system", "academic"]) == 2
     assert "give omega" in capsys.readouterr().err

@@ -5,9 +5,9 @@ import math
 import numpy as np
 import pytest
 
-import generated.casadi_model as gc
-import generated.numpy_model as gn
-from solver.model import PARAMETERS, magnetics, pack
+import mancal.generated.casadi_model as gc
+import mancal.generated.numpy_model as gn
+from mancal.model.evaluate import PARAMETERS, magnetics, pack
 
 
 def independent_model(p: dict) -> tuple[np.ndarray, np.ndarray]:

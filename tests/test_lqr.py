@@ -2,10 +2,10 @@
 import numpy as np
 import pytest
 
-from solver.cost import evaluate_gain
-from solver.lqr import lqr, lqr_gain
-from solver.lyapunov import NotStabilizableError, care_residual, default_rtol
-from solver.systems import load_system
+from mancal.design.cost import evaluate_gain
+from mancal.design.lqr import lqr, lqr_gain
+from mancal.linalg.lyapunov import NotStabilizableError, care_residual, default_rtol
+from mancal.model.systems import load_system
 
 control = pytest.importorskip("control")
 

@@ -2,11 +2,11 @@
 import numpy as np
 import pytest
 
-from solver.cost import evaluate_gain
-from solver.lqr import lqr_gain
-from solver.lqrd import check_mask, lqrd, masked_stationary_gain, pd_mask
-from solver.lyapunov import UnstableError, controllability_lyapunov, observability_lyapunov
-from solver.systems import load_system
+from mancal.design.cost import evaluate_gain
+from mancal.design.lqr import lqr_gain
+from mancal.design.lqrd import check_mask, lqrd, masked_stationary_gain, pd_mask
+from mancal.linalg.lyapunov import UnstableError, controllability_lyapunov, observability_lyapunov
+from mancal.model.systems import load_system
 
 TOL4 = 5e-5
 X11 = 1e-4 * np.array([1.0, 1.0, 0.0, 0.0])

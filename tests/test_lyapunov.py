@@ -4,10 +4,10 @@ import pytest
 import scipy.integrate
 from hypothesis import given, settings, strategies as st
 
-from solver.lyapunov import (LyapunovResidualError, NotStabilizableError, UnstableError, care, care_residual,
+from mancal.linalg.lyapunov import (LyapunovResidualError, NotStabilizableError, UnstableError, care, care_residual,
                              controllability_lyapunov, default_rtol, is_hurwitz, lyapunov_condition,
                              lyapunov_residual, observability_lyapunov, solve_lyapunov, spectral_abscissa)
-from solver.systems import load_system
+from mancal.model.systems import load_system
 
 A_STABLE = np.array([[-1.0, 2.0, 0.0], [0.0, -3.0, 1.0], [0.5, 0.0, -2.0]])
 Q3 = np.diag([1.0, 2.0, 0.5])

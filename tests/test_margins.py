@@ -8,10 +8,10 @@ import pytest
 
 control = pytest.importorskip("control")
 
-from solver.lqr import lqr_gain
-from solver.margins import (ZONE_LIMITS, input_sensitivity, iso_zone, loop_gain_interval, loop_transfer,
+from mancal.design.lqr import lqr_gain
+from mancal.analysis.margins import (ZONE_LIMITS, input_sensitivity, iso_zone, loop_gain_interval, loop_transfer,
                             plot_sensitivities, stability_margins)
-from solver.systems import load_system
+from mancal.model.systems import load_system
 
 
 @pytest.fixture(scope="module")
@@ -178,7 +178,7 @@ def test_plot(tmp_path, academic):
 def test_cli_margins_json(capsys):
     import json
 
-    from solver.cli import main
+    from mancal.cli.main import main
 
     assert main(["analyze", "margins", "--law", "lqr", "--system", "prototype", "--json"]) == 0
     out = json.loads(capsys.readouterr().out)

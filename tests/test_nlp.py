@@ -3,17 +3,17 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from solver.certificate import _grid_costs
-from solver.lambda_max import LambdaMaxCost
-from solver.lqcost import LQProblem, evaluate, scale_problem
-from solver.lqr import lqr_gain
-from solver.lqrd import lqrd
-from solver.nlp_full import solve_full_space
-from solver.nlp_reduced import newton, stabilize
-from solver.pd2p import pd2p
-from solver.structure import preset
-from solver.structured import StructuredDesignError, design_structured
-from solver.systems import load_system
+from mancal.nlp.certificate import _grid_costs
+from mancal.nlp.lambda_max import LambdaMaxCost
+from mancal.nlp.lqcost import LQProblem, evaluate, scale_problem
+from mancal.design.lqr import lqr_gain
+from mancal.design.lqrd import lqrd
+from mancal.nlp.full_space import solve_full_space
+from mancal.nlp.reduced_space import newton, stabilize
+from mancal.design.pd2p import pd2p
+from mancal.design.structure import preset
+from mancal.nlp.structured import StructuredDesignError, design_structured
+from mancal.model.systems import load_system
 
 F_RANDOM_1 = np.array([[0.9501, 0.6068, 0.8913, 0.4565], [0.2311, 0.4860, 0.7621, 0.0185]])
 F_RANDOM_2 = np.array([[0.8214, 0.6154, 0.9218, 0.1763], [0.4447, 0.7919, 0.7382, 0.4057]])
@@ -259,7 +259,7 @@ def test_structure_that_cannot_stabilize_is_reported(academic):
     # Only the (1,1) entry: the academic plant stays unstable for every value of it.
     mask = np.zeros((2, 4))
     mask[0, 0] = 1
-    from solver.structure import from_mask
+    from mancal.design.structure import from_mask
     with pytest.raises(StructuredDesignError, match="spectral abscissa"):
         design_structured(academic, from_mask(mask))
 

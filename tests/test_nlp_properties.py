@@ -8,9 +8,9 @@ relative; the stiff, prototype-like case is tested in test_nlp.py.
 import numpy as np
 from hypothesis import given, settings, strategies as st
 
-from solver.cost import evaluate_gain
-from solver.structure import preset
-from solver.structured import StructuredDesignError, design_structured
+from mancal.design.cost import evaluate_gain
+from mancal.design.structure import preset
+from mancal.nlp.structured import StructuredDesignError, design_structured
 
 
 def random_plant(seed: int, p: int):

@@ -7,7 +7,7 @@ import warnings
 import numpy as np
 import pytest
 
-from solver.params import (MatrixSystemParameters, MotorBearingParameters, ParameterError,
+from mancal.model.params import (MatrixSystemParameters, MotorBearingParameters, ParameterError,
                            ParameterWarning, load_parameters, parse_parameters, shipped_path)
 
 

@@ -2,12 +2,12 @@
 import numpy as np
 import pytest
 
-from solver.cost import evaluate_gain
-from solver.lqr import lqr_gain
-from solver.lyapunov import controllability_lyapunov, observability_lyapunov
-from solver.pd2p import pd2p, pd2p_gain, pd2p_update
-from solver.report import MATLAB_RAND_STATE0
-from solver.systems import load_system
+from mancal.design.cost import evaluate_gain
+from mancal.design.lqr import lqr_gain
+from mancal.linalg.lyapunov import controllability_lyapunov, observability_lyapunov
+from mancal.design.pd2p import pd2p, pd2p_gain, pd2p_update
+from mancal.report.thesis import MATLAB_RAND_STATE0
+from mancal.model.systems import load_system
 
 TOL4 = 5e-5
 F1 = np.array([[0.9501, 0.6068, 0.8913, 0.4565], [0.2311, 0.4860, 0.7621, 0.0185]])

@@ -4,10 +4,10 @@ import math
 import numpy as np
 import pytest
 
-import solver.region as region_module
-from solver.lyapunov import UnstableError, is_hurwitz
-from solver.pd2p import pd2p_gain
-from solver.region import (
+import mancal.analysis.region as region_module
+from mancal.linalg.lyapunov import UnstableError, is_hurwitz
+from mancal.design.pd2p import pd2p_gain
+from mancal.analysis.region import (
     _complex_form,
     _hurwitz_from_coefficients,
     _pencil_charpoly,
@@ -17,7 +17,7 @@ from solver.region import (
     stabilizing_region,
     stabilizing_region_loop,
 )
-from solver.systems import load_system
+from mancal.model.systems import load_system
 
 # q'' = -k q + u with F = [p, d]: s^2 - d s + (k - p), stable iff d < 0 and p < k.
 K = 2.0
@@ -126,7 +126,7 @@ def test_prototype_region_crossing_vs_loop():
         proto = load_system("prototype")
     except (ImportError, OSError, ValueError) as exc:  # no generated model in a partial checkout
         pytest.skip(f"prototype model unavailable: {exc}")
-    from solver.pd2p import pd2p
+    from mancal.design.pd2p import pd2p
 
     d = pd2p(proto)
     assert d.ok, d.message

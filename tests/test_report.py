@@ -5,8 +5,8 @@ import numpy as np
 import pytest
 import scipy.integrate
 
-from solver.cli import main
-from solver.report import (Published, build_report, closed_loop_response, compare_eigenvalues, compare_matrix,
+from mancal.cli.main import main
+from mancal.report.thesis import (Published, build_report, closed_loop_response, compare_eigenvalues, compare_matrix,
                            compare_scalar)
 
 

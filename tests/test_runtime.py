@@ -5,12 +5,12 @@ import sys
 SCRIPT = """
 import sys, io, contextlib, warnings
 warnings.simplefilter("ignore")
-from solver.cli import main
+from mancal.cli.main import main
 with contextlib.redirect_stdout(io.StringIO()):
     assert main(["model", "--system", "prototype", "--json"]) == 0
     assert main(["design", "pd2p", "--system", "prototype", "--json"]) == 0
     assert main(["audit", "--json"]) == 0
-import generated.casadi_model, solver.simulate, solver.floquet, solver.margins, solver.structured, solver.report
+import mancal.generated.casadi_model, mancal.simulation.simulate, mancal.analysis.floquet, mancal.analysis.margins, mancal.nlp.structured, mancal.report.thesis
 print("sympy" in sys.modules)
 """
 
@@ -21,7 +21,7 @@ def test_runtime_does_not_import_sympy():
 
 
 def test_derive_check_command_reports_current(tmp_path):
-    from solver.cli import main
+    from mancal.cli.main import main
 
     # `mancal derive --check` runs the derivation in a subprocess; generated/ must be current.
     assert main(["derive", "--check"]) == 0

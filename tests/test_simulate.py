@@ -7,14 +7,14 @@ import numpy as np
 import pytest
 from scipy.linalg import expm
 
-from solver.simulate import (Limits, closed_loop_rhs, contact_margin, mean_input_matrix, physical_limits,
+from mancal.simulation.simulate import (Limits, closed_loop_rhs, contact_margin, mean_input_matrix, physical_limits,
                              plot_responses, simulate)
-from solver.systems import System, load_system
+from mancal.model.systems import System, load_system
 
 
 @pytest.fixture(scope="module")
 def packed(prototype):
-    from solver.model import pack
+    from mancal.model.evaluate import pack
 
     return pack(prototype.parameters)
 
@@ -51,7 +51,7 @@ def test_mean_of_generated_ripple_is_averaged_input_matrix(prototype):
 
 
 def test_nonlinear_jacobian_at_centre_is_linear_model(prototype, packed):
-    from generated import numpy_model
+    from mancal.generated import numpy_model
 
     w = prototype.parameters.w
     for t in np.linspace(0.0, math.pi / w, 7):
@@ -66,7 +66,7 @@ def test_nonlinear_jacobian_at_centre_is_linear_model(prototype, packed):
 
 
 def test_generated_jacobian_against_finite_differences(prototype, packed):
-    from generated import numpy_model
+    from mancal.generated import numpy_model
 
     rng = np.random.default_rng(0)
     x = np.r_[rng.uniform(-1e-4, 1e-4, 4), rng.uniform(-1e-2, 1e-2, 4)]
@@ -194,7 +194,7 @@ def test_plot(tmp_path, prototype, proto_lqr):
 def test_cli_simulate(tmp_path, capsys, prototype, proto_lqr):
     import json
 
-    from solver.cli import main
+    from mancal.cli.main import main
 
     gain = tmp_path / "F.json"
     gain.write_text(json.dumps({"F": proto_lqr.tolist()}))

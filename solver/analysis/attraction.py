@@ -1,0 +1,424 @@
+"""Region of attraction of the nonlinear closed loop ``u = F x`` under the physical limits.
+
+For a direction ``d`` of initial sensor displacement (at rest), the radius is the largest
+``r`` such that the rotor released from ``z_S = r d`` *recovers*:
+
+* within ``t_end`` the scaled state norm ``||S x|| = sqrt(||z_S||^2 + ||z_S'||^2 / w_n^2)``
+  falls below ``recovery`` (1 %) of the initial displacement norm, and
+* no event (bearing contact, radial criterion of :mod:`mancal.simulation.simulate`, or a coil amplitude
+  ``I_0 -+ u_k`` reaching zero) occurs before that.
+
+Once there the rotor is within a few micrometres of the centre, where the forces are linear to
+about 1 % and the loop's transient amplification (a few units, see :mod:`mancal.analysis.floquet`) is far
+from the factor 100 it would need to return to the start, so the trajectory is not integrated
+further.
+
+The radius of a direction is the largest radial displacement at a sensor,
+``max_s sqrt(x_s^2 + y_s^2)``: along a sensor axis it is that axis's displacement.
+
+Directions (24 by default): the four sensor axes ``x_c, x_d, y_c, y_d``; radial directions at
+30, 60, 120 and 150 degrees in the lower (``c``) and upper (``d``) sensor planes, the other
+sensor at zero; and at 0..150 degrees in 30 degree steps for a translation (``cyl``:
+``z_c = z_d``) and a tilt (``con``: ``z_c = -z_d``). Angles 180 degrees apart give the same
+radius: the four-pole network is symmetric under a half turn (``f(-x, -u, t) = -f(x, u, t)``).
+
+Integration: all directions of a bisection step are integrated together by a fixed-step RK4
+over the batch (the generated right-hand side broadcasts over a leading axis), step
+``dt = min(T_ripple/32, 0.2/rho(A + B F))`` (``h rho <= 0.2``: RK4's local error ``~(0.2)^5/120``
+per step, well inside its stability region; the ripple ``cos(2wt)`` resolved by 32 steps, a
+phase error of RK4 ``~(2 pi/32)^4/120 ~ 1e-5``). Limits are tested
+after every step; a trajectory stops being integrated at its first violation. Bisection
+between ``0`` and the radius at which the initial state itself violates a limit, ``iterations``
+halvings (default 12: the bracket is ``2^-12`` of the initial one, ~0.1 micrometre).
+
+As a reference the same limits are evaluated on the time-periodic *linear* model, where the
+radius scales exactly: ``r_lin = min(h / max_t r_j(t), I_0 / max_t |u_k(t)|)`` for the unit
+displacement — the difference is what the force nonlinearity costs.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Mapping, Sequence
+
+import numpy as np
+
+from mancal.plot.figures import save_png_svg
+from mancal.simulation.simulate import (Limits, closed_loop_rhs, contact_margin, current_margin, natural_frequency,
+                       physical_limits, ripple_period)
+
+__all__ = [
+    "default_directions",
+    "AttractionResult",
+    "integrate_batch",
+    "region_of_attraction",
+    "plot_attraction",
+]
+
+#: Failure reasons, by code.
+_REASONS = {0: "recovers", 1: "contact", 2: "current", 3: "no recovery"}
+
+
+def default_directions() -> tuple[tuple[str, ...], np.ndarray]:
+    """The 24 default directions, normalised to unit radius (largest sensor radial displacement).
+
+    Returns
+    -------
+    names : tuple of str
+    vectors : ndarray, shape (24, 4)
+        Sensor displacements ``[x_c, x_d, y_c, y_d]``.
+    """
+    names, vecs = ["x_c", "x_d", "y_c", "y_d"], list(np.eye(4))
+    for plane in ("c", "d"):
+        for deg in (30, 60, 120, 150):
+            th = math.radians(deg)
+            v = np.zeros(4)
+            i = 0 if plane == "c" else 1
+            v[i], v[2 + i] = math.cos(th), math.sin(th)
+            names.append(f"{plane}@{deg}deg")
+            vecs.append(v)
+    for plane, sign in (("cyl", 1.0), ("con", -1.0)):
+        for deg in range(0, 180, 30):
+            th = math.radians(deg)
+            names.append(f"{plane}@{deg}deg")
+            vecs.append(np.array([math.cos(th), sign * math.cos(th), math.sin(th), sign * math.sin(th)]))
+    V = np.array(vecs)
+    return tuple(names), V / _radius(V)[:, None]
+
+
+def _radius(Z: np.ndarray) -> np.ndarray:
+    """Largest sensor radial displacement of (..., 4) sensor displacements."""
+    return np.maximum(np.hypot(Z[..., 0], Z[..., 2]), np.hypot(Z[..., 1], Z[..., 3]))
+
+
+@dataclass(frozen=True, eq=False)
+class AttractionResult:
+    """Largest recovering initial displacement per direction.
+
+    Attributes
+    ----------
+    names : tuple of str
+    directions : ndarray, shape (D, p)
+        Unit-radius sensor displacement directions.
+    radius : ndarray, shape (D,)
+        Largest recovering radius found (m); 0 if even the smallest tried fails.
+    failing_radius : ndarray, shape (D,)
+        Smallest radius found not to recover (m) (the bisection's upper bracket).
+    limited_by : tuple of str
+        Why ``failing_radius`` fails: ``"contact"``, ``"current"``, ``"no recovery"``, or
+        ``"initial contact"``/``"initial current"`` when every radius below the one at which the
+        initial state itself violates a limit recovers.
+    linear_radius : ndarray, shape (D,)
+        The same limits on the time-periodic linear model (exact scaling), for reference.
+    t_end, dt : float
+        Integration horizon and step (s).
+    recovery : float
+        Recovery ratio.
+    model : str
+    """
+
+    names: tuple[str, ...]
+    directions: np.ndarray = field(repr=False)
+    radius: np.ndarray = field(repr=False)
+    failing_radius: np.ndarray = field(repr=False)
+    limited_by: tuple[str, ...]
+    linear_radius: np.ndarray = field(repr=False)
+    t_end: float
+    dt: float
+    recovery: float
+    model: str
+
+    def to_dict(self) -> dict:
+        return {
+            "model": self.model,
+            "t_end_s": self.t_end,
+            "dt_s": self.dt,
+            "recovery_ratio": self.recovery,
+            "min_radius_m": float(np.min(self.radius)),
+            "radii_m": {n: float(r) for n, r in zip(self.names, self.radius)},
+            "failing_radius_m": {n: float(r) for n, r in zip(self.names, self.failing_radius)},
+            "limited_by": dict(zip(self.names, self.limited_by)),
+            "linear_radius_m": {n: float(r) for n, r in zip(self.names, self.linear_radius)},
+        }
+
+
+def integrate_batch(rhs, X0: np.ndarray, t_end: float, dt: float, limits: Limits, F: np.ndarray,
+                    scale: np.ndarray, record_peaks: bool = False, settle=None):
+    """Fixed-step RK4 of a batch of closed-loop trajectories with limit checks.
+
+    Parameters
+    ----------
+    rhs : callable ``g(t, X)``, X of shape (D, n)
+    X0 : ndarray, shape (D, n)
+    t_end, dt : float
+    limits : Limits
+    F : ndarray, shape (m, n)
+    scale : ndarray, shape (n,)
+        Diagonal of the norm scaling ``S``.
+    record_peaks : bool
+        Also return the largest radial bearing displacement and ``|u_k|`` over time.
+    settle : array_like, shape (D,), optional
+        A row whose scaled norm ``||S x||`` falls to ``settle`` stops being integrated (it has
+        recovered); its code stays 0 and it is flagged in ``settled``.
+
+    Returns
+    -------
+    X : ndarray, shape (D, n)
+        Final states (state at the violation, or at settling, for rows that stopped early).
+    code : ndarray of int, shape (D,)
+        0 no violation, 1 contact, 2 current.
+    peaks : (ndarray (D, nb), ndarray (D, m)) or None
+    settled : ndarray of bool, shape (D,)
+    """
+    X = np.array(X0, dtype=float)
+    D = X.shape[0]
+    code = np.zeros(D, dtype=int)
+    active = np.ones(D, dtype=bool)
+    settled = np.zeros(D, dtype=bool)
+    settle = None if settle is None else np.broadcast_to(np.asarray(settle, dtype=float), (D,))
+    steps = max(int(math.ceil(t_end / dt)), 1)
+    h = t_end / steps
+    pk_c = np.zeros((D, contact_margin(limits, X[:1]).shape[-1])) if record_peaks else None
+    pk_u = np.zeros((D, F.shape[0])) if record_peaks else None
+
+    def check(rows, Xr):
+        bad_c = np.any(contact_margin(limits, Xr) <= 0, axis=-1) | ~np.all(np.isfinite(Xr), axis=-1)
+        bad_u = np.any(current_margin(limits, Xr @ F.T) <= 0, axis=-1) & ~bad_c
+        code[rows[bad_c]] = 1
+        code[rows[bad_u]] = 2
+        active[rows[bad_c | bad_u]] = False
+        if settle is not None:
+            done = ~(bad_c | bad_u) & (np.sqrt(np.sum((Xr * scale) ** 2, axis=-1)) <= settle[rows])
+            settled[rows[done]] = True
+            active[rows[done]] = False
+        if record_peaks:
+            good = np.all(np.isfinite(Xr), axis=-1)
+            pk_c[rows[good]] = np.maximum(pk_c[rows[good]], limits.gap - contact_margin(limits, Xr[good]))
+            pk_u[rows[good]] = np.maximum(pk_u[rows[good]], np.abs(Xr[good] @ F.T))
+
+    check(np.arange(D), X)
+    with np.errstate(all="ignore"):
+        for i in range(steps):
+            rows = np.nonzero(active)[0]
+            if rows.size == 0:
+                break
+            t = i * h
+            Y = X[rows]
+            k1 = rhs(t, Y)
+            k2 = rhs(t + 0.5 * h, Y + (0.5 * h) * k1)
+            k3 = rhs(t + 0.5 * h, Y + (0.5 * h) * k2)
+            k4 = rhs(t + h, Y + h * k3)
+            Y = Y + (h / 6.0) * (k1 + 2 * k2 + 2 * k3 + k4)
+            X[rows] = Y
+            check(rows, Y)
+    return X, code, ((pk_c, pk_u) if record_peaks else None), settled
+
+
+def _horizon(system, F, t_end, dt, recovery):
+    AF = system.A + system.B @ F
+    ev = np.linalg.eigvals(AF)
+    absc = float(np.max(ev.real))
+    T = ripple_period(system)
+    if t_end is None:
+        if absc >= 0:
+            t_end = 20 * T
+        else:
+            # Three times the time the slowest averaged mode needs to decay to `recovery`.
+            t_end = min(max(3 * math.log(1 / recovery) / -absc, 10 * T), 2.0)
+    if dt is None:
+        dt = min(T / 32, 0.2 / float(np.max(np.abs(ev))))
+    t_end, dt = float(t_end), float(dt)
+    if not (math.isfinite(t_end) and t_end > 0):
+        raise ValueError(f"t_end must be positive, got {t_end!r}")
+    if not (math.isfinite(dt) and 0 < dt <= t_end):
+        raise ValueError(f"dt must be positive and at most t_end, got {dt!r}")
+    return t_end, dt
+
+
+def region_of_attraction(system, F, directions=None, *, names: Sequence[str] | None = None,
+                         model: str = "nonlinear", t_end: float | None = None, dt: float | None = None,
+                         recovery: float = 0.01, iterations: int = 12,
+                         limits: Limits | None = None) -> AttractionResult:
+    """Largest recovering initial displacement along each direction, by vectorised bisection.
+
+    Parameters
+    ----------
+    system : System
+        A motor-bearing system.
+    F : array_like, shape (m, n)
+    directions : array_like, shape (D, p), optional
+        Sensor displacement directions (any length; normalised to unit radius); default
+        :func:`default_directions`.
+    names : sequence of str, optional
+        One per direction (default ``d0, d1, ...`` for given directions).
+    model : {"nonlinear", "ltp", "lti"}
+    t_end : float, optional
+        Horizon (s); default three times the averaged loop's decay time to ``recovery``, at
+        least ten ripple periods.
+    dt : float, optional
+        RK4 step (s); see the module docstring.
+    recovery : float
+        Required ratio of final scaled state norm to initial displacement, in (0, 1).
+    iterations : int
+        Bisection halvings.
+    limits : Limits, optional
+        Default :func:`mancal.simulation.simulate.physical_limits`.
+
+    Returns
+    -------
+    AttractionResult
+    """
+    if not getattr(system, "is_physical", False):
+        raise ValueError(f"a region of attraction needs a motor-bearing system; {system.name!r} is given by its matrices")
+    F = np.asarray(F, dtype=float)
+    if F.shape != (system.m, system.n):
+        raise ValueError(f"gain F must have shape ({system.m}, {system.n}), got {F.shape}")
+    if not (0 < recovery < 1):
+        raise ValueError(f"recovery must be in (0, 1), got {recovery!r}")
+    if not (isinstance(iterations, (int, np.integer)) and iterations >= 1):
+        raise ValueError(f"iterations must be a positive integer, got {iterations!r}")
+    p = system.n // 2
+    if directions is None:
+        default_names, V = default_directions()
+        names = default_names if names is None else names
+    else:
+        V = np.atleast_2d(np.asarray(directions, dtype=float))
+        if V.ndim != 2 or V.shape[1] != p:
+            raise ValueError(f"directions must have shape (D, {p}), got {V.shape}")
+        r = _radius(V)
+        if np.any(~np.isfinite(r)) or np.any(r <= 0):
+            raise ValueError("every direction must be a finite non-zero displacement")
+        V = V / r[:, None]
+        names = tuple(names) if names is not None else tuple(f"d{i}" for i in range(V.shape[0]))
+    names = tuple(names)
+    if len(names) != V.shape[0]:
+        raise ValueError(f"names must have one entry per direction ({V.shape[0]}), got {len(names)}")
+    limits = physical_limits(system) if limits is None else limits
+    t_end, dt = _horizon(system, F, t_end, dt, recovery)
+    wn = natural_frequency(system.A)
+    scale = np.r_[np.ones(p), np.full(system.n - p, 1.0 / wn)]
+    rhs = closed_loop_rhs(system, F, model)
+    D = V.shape[0]
+    Xdir = np.hstack([V, np.zeros((D, system.n - p))])
+
+    # Radius at which the initial state itself violates a limit (upper bracket).
+    c_unit = limits.gap - contact_margin(limits, Xdir)       # displacement per unit radius
+    u_unit = np.abs(Xdir @ F.T)
+    with np.errstate(divide="ignore"):
+        r_c = limits.gap / np.max(c_unit, axis=-1)
+        r_u = np.where(np.max(u_unit, axis=-1) > 0, limits.bias_current / np.max(u_unit, axis=-1), np.inf)
+    upper = np.minimum(r_c, r_u)
+    initial_reason = np.where(r_c <= r_u, "initial contact", "initial current")
+
+    def trial_dirs(idx: np.ndarray, r: np.ndarray) -> np.ndarray:
+        """Outcome codes of the directions ``idx`` released at radii ``r``."""
+        X, code, _, settled = integrate_batch(rhs, Xdir[idx] * r[:, None], t_end, dt, limits, F, scale,
+                                              settle=recovery * r)
+        code = code.copy()
+        code[(code == 0) & ~settled] = 3
+        return code
+
+    # Just below the initial violation: if that recovers, the geometry/current is the limit.
+    top = trial_dirs(np.arange(D), upper * (1 - 1e-9))
+    lo = np.where(top == 0, upper, 0.0)
+    hi = upper.copy()
+    reason = np.array([initial_reason[i] if top[i] == 0 else _REASONS[top[i]] for i in range(D)], dtype=object)
+    todo = top != 0
+    for _ in range(iterations):
+        if not np.any(todo):
+            break
+        idx = np.nonzero(todo)[0]
+        mid = 0.5 * (lo[idx] + hi[idx])
+        code = trial_dirs(idx, mid)
+        ok = code == 0
+        lo[idx[ok]] = mid[ok]
+        hi[idx[~ok]] = mid[~ok]
+        for j, c in zip(idx[~ok], code[~ok]):
+            reason[j] = _REASONS[int(c)]
+
+    # Linear reference: the time-periodic model scales exactly with the radius.
+    lin_rhs = closed_loop_rhs(system, F, "ltp")
+    X, code, (pk_c, pk_u), _ = integrate_batch(lin_rhs, Xdir * 1e-6, t_end, dt,
+                                            Limits(1.0, 1.0, limits.sensor_to_bearing, limits.contact),
+                                            F, scale, record_peaks=True)
+    with np.errstate(divide="ignore"):
+        lin = np.minimum(limits.gap / (np.max(pk_c, axis=-1) / 1e-6),
+                         limits.bias_current / (np.max(pk_u, axis=-1) / 1e-6))
+    final = np.sqrt(np.sum((X * scale) ** 2, axis=-1)) / 1e-6
+    lin = np.where(final <= recovery, lin, 0.0)
+    return AttractionResult(names=names, directions=V, radius=lo, failing_radius=hi,
+                            limited_by=tuple(str(r) for r in reason), linear_radius=lin,
+                            t_end=t_end, dt=dt, recovery=recovery, model=model)
+
+
+def plot_attraction(results: Mapping[str, AttractionResult], path, *, gap: float | None = None,
+                    title: str | None = None) -> list[Path]:
+    """Radii of attraction: bars per direction, and polar curves for the planar directions.
+
+    Parameters
+    ----------
+    results : mapping design name -> AttractionResult
+    path : str or Path
+        Written as ``.png`` and ``.svg``.
+    gap : float, optional
+        Draw the gap ``h`` for scale.
+    title : str, optional
+
+    Returns
+    -------
+    list of Path
+    """
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    if not results:
+        raise ValueError("results is empty: nothing to plot")
+    fig = plt.figure(figsize=(13, 4.6))
+    ax = fig.add_subplot(1, 2, 1)
+    designs = list(results)
+    first = results[designs[0]]
+    D = len(first.names)
+    width = 0.8 / len(designs)
+    for k, name in enumerate(designs):
+        r = results[name]
+        x = np.arange(D) + (k - (len(designs) - 1) / 2) * width
+        bars = ax.bar(x, 1e6 * r.radius, width, label=f"{name} (nonlinear)")
+        ax.plot(x, 1e6 * r.linear_radius, "_", ms=7, color=bars.patches[0].get_facecolor(), mew=1.5)
+    if gap is not None:
+        ax.axhline(1e6 * gap, color="k", lw=0.8, ls="--", label="gap h")
+    ax.set_xticks(np.arange(D))
+    ax.set_xticklabels(first.names, rotation=70, fontsize=7)
+    ax.set_ylabel("largest recovering displacement (µm)")
+    ax.set_title("radius per direction (bars: nonlinear; ticks: linear periodic model)", fontsize=9)
+    ax.legend(fontsize=7)
+    ax.grid(True, axis="y", lw=0.3)
+    pax = fig.add_subplot(1, 2, 2, projection="polar")
+    for k, name in enumerate(designs):
+        r = results[name]
+        for plane, ls in (("cyl", "-"), ("c", "--")):
+            sel = [(i, n) for i, n in enumerate(r.names) if n.startswith(f"{plane}@")
+                   or (plane == "c" and n in ("x_c", "y_c"))]
+            if plane == "c":
+                sel = [(i, n) for i, n in sel if n in ("x_c", "y_c") or n.startswith("c@")]
+            if len(sel) < 2:
+                continue
+            ang = []
+            for i, n in sel:
+                ang.append(0.0 if n == "x_c" else 90.0 if n == "y_c" else float(n.split("@")[1][:-3]))
+            order = np.argsort(ang)
+            th = np.radians(np.array(ang)[order])
+            rad = 1e6 * r.radius[[sel[i][0] for i in order]]
+            th = np.r_[th, th + math.pi, th[0] + 2 * math.pi]
+            rad = np.r_[rad, rad, rad[0]]
+            pax.plot(th, rad, ls=ls, color=f"C{k}", label=f"{name}: {'translation' if plane == 'cyl' else 'lower sensor'}")
+    pax.set_title("radial directions in the x-y plane (µm)", fontsize=9)
+    if pax.get_lines():
+        pax.legend(fontsize=7, loc="center left", bbox_to_anchor=(1.12, 0.5))
+    else:
+        pax.text(0.5, 0.5, "fewer than two planar directions", transform=pax.transAxes, ha="center", fontsize=8)
+    if title:
+        fig.suptitle(title)
+    fig.tight_layout()
+    return save_png_svg(fig, path)

@@ -1,0 +1,711 @@
+"""Floquet analysis of the time-periodic closed loop [5.4] under ``u = F x``.
+
+The loop is ``x' = (A + B(t) F) x`` with ``B(t) = B (1 - cos(2wt + 2beta))``, i.e.
+
+    x' = (A0 - cos(2 pi t/T + phi) A1) x,   A0 = A + B F,  A1 = B F,  T = pi/w,  phi = 2 beta.
+
+Monodromy
+---------
+The fundamental matrix ``Phi(t, 0)`` is integrated over one period in the normalised time
+``tau = t/T`` (so that every frequency of a sweep shares one grid and the whole sweep is one
+batched computation) with the classical fourth-order Runge-Kutta method at a fixed step, run
+twice (``K`` and ``2K`` steps) and Richardson-extrapolated: ``M = Phi_2K + (Phi_2K - Phi_K)/15``.
+The difference of the two runs is the error estimate of the fine run (the extrapolated
+result is more accurate still: on the prototype sweep, 1e-7 true error for a 6e-7 estimate);
+``K`` (a power of two, at least 32) starts from ``h T rho <= 0.8`` with ``rho`` the largest
+eigenvalue modulus of the coefficient (well inside RK4's stability interval, ``|h lambda| < 2.78``)
+and is doubled until the estimate is below ``tol`` (default ``1e-9`` relative for one loop,
+``1e-6`` in a sweep, where the multiplier moduli only decide stability and draw a curve). A fixed
+step suits the problem: the coefficients are smooth and periodic (one harmonic), there is no
+stiffness (``|eig| T`` of order 10 at the nominal ``w``), and a common grid makes a sweep a
+handful of batched 8x8 products — frequencies needing the same step count (longer periods
+need more) are integrated together, and within a pass all step matrices of a block are formed
+at once and multiplied pairwise (see :func:`_rk4`), so that the Python loop runs over 128
+blocks, not over the steps.
+
+Amplification
+-------------
+``max_{0 <= t <= T} ||S Phi(t, 0) S^-1||_2`` with ``S = diag(I_p, I_p / w_n)``: displacements in
+metres, velocities divided by ``w_n = sqrt(max |eig(A21)|)``, the open-loop negative-stiffness
+frequency of the plant (about 620 rad/s for the prototype). The scale is a property of the
+plant, not of the gain, so the amplification of different designs is measured in the same norm,
+and a state at rest has the norm of its displacement. It is sampled at 128 equally spaced
+points of the period, a relative sampling error of order ``(T rho / 128)^2 / 8`` (about 1e-3
+at the nominal ``w``; the tests compare it with a dense independent evaluation). The all-time
+peak ``sup_{t >= 0}`` and the worst over the ripple phase at the start are also reported by
+:func:`floquet_analysis`.
+
+Threshold
+---------
+An initial displacement ``z0`` at rest has ``||S x0|| = ||z0||``; the radial displacement at
+bearing ``j`` is ``||T_j z_S|| <= ||T_j||_2 ||S x(t)||`` (``T_j`` the two rows of the
+sensor-to-bearing map for ``x_j, y_j``). So an amplification below
+``h / (max_j ||T_j||_2 ||z0||)`` guarantees that no initial displacement of norm ``||z0||`` (the
+thesis's ``1e-4 m``) reaches the gap ``h = 4e-4 m`` in the linearised loop. With the bearings
+between the sensors ``||T_j|| < 1``, so the threshold is above ``h/||z0|| = 4`` (5.08 for the
+prototype, whose bearing rows are ``[0.746, 0.254]`` and ``[0.258, 0.742]``).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Mapping
+
+import numpy as np
+
+from mancal.plot.figures import save_png_svg
+from mancal.simulation.simulate import natural_frequency
+
+__all__ = [
+    "PeriodicLoop",
+    "periodic_loop",
+    "FloquetResult",
+    "FloquetSweep",
+    "fundamental_matrix",
+    "floquet_analysis",
+    "floquet_sweep",
+    "amplification_threshold",
+    "plot_multipliers",
+]
+
+
+@dataclass(frozen=True, eq=False)
+class PeriodicLoop:
+    """The closed loop ``x' = (A0 - cos(2 pi t / T + phi) A1) x``, batched.
+
+    Attributes
+    ----------
+    A0 : ndarray, shape (N, n, n)
+        Averaged closed-loop matrix ``A + B F``.
+    A1 : ndarray, shape (N, n, n)
+        Ripple amplitude ``B F``.
+    phase : ndarray, shape (N,)
+        ``phi = 2 beta`` (rad).
+    period : ndarray, shape (N,)
+        ``T = pi / w`` (s).
+    """
+
+    A0: np.ndarray
+    A1: np.ndarray
+    phase: np.ndarray
+    period: np.ndarray
+
+
+def periodic_loop(A, B, F, omega, phase) -> PeriodicLoop:
+    """Build a :class:`PeriodicLoop` from (stacks of) ``A``, ``B``, a gain and the ripple data.
+
+    Parameters
+    ----------
+    A : array_like, shape (n, n) or (N, n, n)
+    B : array_like, shape (n, m) or (N, n, m)
+    F : array_like, shape (m, n)
+    omega : float or array_like, shape (N,)
+        Electrical frequency ``w`` (rad/s); the ripple is at ``2w``, period ``pi/w``.
+    phase : float or array_like, shape (N,)
+        ``2 beta`` (rad).
+    """
+    A = np.asarray(A, dtype=float)
+    B = np.asarray(B, dtype=float)
+    F = np.asarray(F, dtype=float)
+    if A.ndim == 2:
+        A = A[None]
+    if B.ndim == 2:
+        B = B[None]
+    n = A.shape[-1]
+    if A.shape[-2] != n:
+        raise ValueError(f"A must be square, got shape {A.shape}")
+    if B.shape[-2] != n:
+        raise ValueError(f"B must have {n} rows, got shape {B.shape}")
+    m = B.shape[-1]
+    if F.shape != (m, n):
+        raise ValueError(f"gain F must have shape ({m}, {n}) (inputs x states), got {F.shape}")
+    if not (np.all(np.isfinite(A)) and np.all(np.isfinite(B)) and np.all(np.isfinite(F))):
+        raise ValueError("A, B and F must be finite")
+    omega = np.atleast_1d(np.asarray(omega, dtype=float))
+    if np.any(~np.isfinite(omega)) or np.any(omega <= 0):
+        raise ValueError(f"omega (electrical frequency, rad/s) must be positive, got {omega}")
+    phase = np.atleast_1d(np.asarray(phase, dtype=float))
+    N = max(A.shape[0], B.shape[0], omega.size, phase.size)
+    A1 = np.broadcast_to(B @ F, (N, n, n))
+    A0 = np.broadcast_to(A, (N, n, n)) + A1
+    return PeriodicLoop(A0=np.ascontiguousarray(A0), A1=np.ascontiguousarray(A1),
+                        phase=np.broadcast_to(phase, (N,)).copy(),
+                        period=np.broadcast_to(math.pi / omega, (N,)).copy())
+
+
+def _scaled_norm(X: np.ndarray, s: np.ndarray) -> np.ndarray:
+    """``||S X S^-1||_2`` for a stack X (..., n, n) and the diagonal of S, s (n,).
+
+    Through the largest eigenvalue of the Gram matrix (symmetric eigensolver, faster than an
+    SVD for small stacked matrices; the square root keeps the relative accuracy ~1e-15 that
+    matters here, far below the 1e-3 sampling error of the amplification).
+    """
+    Y = X * (s[:, None] / s[None, :])
+    G = np.swapaxes(Y, -1, -2) @ Y
+    return np.sqrt(np.maximum(np.linalg.eigvalsh(G)[..., -1], 0.0))
+
+
+#: Samples per period at which the within-period amplification is evaluated (at most; every
+#: step when a pass has fewer steps).
+AMPLIFICATION_SAMPLES = 128
+
+
+def _rk4(loop: PeriodicLoop, steps: int, s: np.ndarray | None = None, store: bool = False):
+    """One RK4 pass over a period, vectorised over the steps.
+
+    For a linear ODE one classical RK4 step is the matrix
+    ``P = I + h/6 (k1 + 2 k2 + 2 k3 + k4)`` with ``k1 = M0``, ``k2 = Mh (I + h/2 k1)``,
+    ``k3 = Mh (I + h/2 k2)``, ``k4 = M1 (I + h k3)`` (``M0, Mh, M1`` the coefficient at the
+    step's start, middle and end), independent of the state. The period is cut into
+    ``nb = min(steps, AMPLIFICATION_SAMPLES)`` blocks; within a block all step matrices are
+    formed at once and multiplied by a pairwise (tree) reduction, and the blocks are chained in
+    a short loop, which gives ``Phi`` at the block ends — where the amplification is sampled.
+
+    Returns
+    -------
+    (Phi(T) (N, n, n), max scaled norm over the samples (N,) or None, Phi at the nb + 1 block
+    boundaries (N, nb + 1, n, n) or None)
+    """
+    N, n = loop.A0.shape[0], loop.A0.shape[-1]
+    h = 1.0 / steps
+    nb = min(steps, AMPLIFICATION_SAMPLES)
+    b = steps // nb  # steps is a power of two, so is b
+    T = loop.period[:, None, None, None]
+    TA0, TA1 = (T * loop.A0[:, None]), (T * loop.A1[:, None])  # (N, 1, n, n)
+    eye = np.eye(n)
+    j = np.arange(b)
+    Phi = np.broadcast_to(eye, (N, n, n)).copy()
+    amp = np.ones(N) if s is not None else None
+    stored = [Phi.copy()] if store else None
+    for blk in range(nb):
+        tau0 = (blk * b + j) * h  # (b,)
+        ang = 2 * math.pi * tau0[None, :] + loop.phase[:, None]  # (N, b)
+        c0 = np.cos(ang)[..., None, None]
+        ch = np.cos(ang + math.pi * h)[..., None, None]
+        c1 = np.cos(ang + 2 * math.pi * h)[..., None, None]
+        M0 = TA0 - c0 * TA1
+        Mh = TA0 - ch * TA1
+        M1 = TA0 - c1 * TA1
+        k2 = Mh + (0.5 * h) * (Mh @ M0)
+        k3 = Mh + (0.5 * h) * (Mh @ k2)
+        k4 = M1 + h * (M1 @ k3)
+        P = eye + (h / 6.0) * (M0 + 2.0 * k2 + 2.0 * k3 + k4)  # (N, b, n, n)
+        while P.shape[1] > 1:  # later steps multiply on the left
+            P = P[:, 1::2] @ P[:, 0::2]
+        Phi = P[:, 0] @ Phi
+        if s is not None:
+            np.maximum(amp, _scaled_norm(Phi, s), out=amp)
+        if store:
+            stored.append(Phi.copy())
+    return Phi, amp, (np.stack(stored, axis=1) if store else None)
+
+
+def _initial_steps(loop: PeriodicLoop) -> np.ndarray:
+    """Starting coarse RK4 steps per period for each loop: ``h T rho <= 0.8`` (power of two, >= 32).
+
+    ``rho`` is the largest eigenvalue modulus of the coefficient over the period (its extremes
+    ``A0 -+ A1`` and its mean ``A0``); the Richardson loop then doubles the count as needed.
+    """
+    rho = np.max(np.stack([np.max(np.abs(np.linalg.eigvals(M)), axis=-1)
+                           for M in (loop.A0, loop.A0 - loop.A1, loop.A0 + loop.A1)]), axis=0)
+    size = loop.period * rho / 0.8
+    return np.left_shift(1, np.maximum(5, np.ceil(np.log2(np.maximum(size, 1.0)))).astype(int))
+
+
+def _subset(loop: PeriodicLoop, idx: np.ndarray) -> PeriodicLoop:
+    return PeriodicLoop(A0=loop.A0[idx], A1=loop.A1[idx], phase=loop.phase[idx], period=loop.period[idx])
+
+
+def fundamental_matrix(loop: PeriodicLoop, *, scale=None, steps: int | None = None, tol: float = 1e-9,
+                       max_steps: int = 1 << 16, store: bool = False):
+    """Monodromy ``Phi(T, 0)`` of a batch of periodic loops, with the within-period amplification.
+
+    Parameters
+    ----------
+    loop : PeriodicLoop
+    scale : array_like, shape (n,), optional
+        Diagonal of ``S``; default ``[1]*p + [1/w_n]*p`` with :func:`natural_frequency` of
+        the first ``A0 - A1`` (the plant ``A``).
+    steps : int, optional
+        RK4 steps per period for the coarse pass (the fine pass uses twice as many), for every
+        loop of the batch. Default: per loop, from ``T rho`` (:func:`_initial_steps`), loops
+        needing the same count integrated together, the count doubled until the Richardson
+        error estimate is below ``tol``.
+    tol : float
+        Relative error target for the monodromy (fine pass).
+    max_steps : int
+        Upper limit for the automatic fine-pass step count.
+    store : bool
+        Also return ``Phi`` at the amplification samples of the fine pass (needs a single step
+        count: a batch of one loop, or ``steps`` given).
+
+    Returns
+    -------
+    monodromy : ndarray, shape (N, n, n)
+        Richardson-extrapolated.
+    amplification : ndarray, shape (N,)
+        ``max_t ||S Phi(t, 0) S^-1||`` sampled on at least :data:`AMPLIFICATION_SAMPLES` points
+        of the fine pass.
+    error : ndarray, shape (N,)
+        Richardson estimate of the relative error of the fine pass (the extrapolated monodromy
+        is more accurate still).
+    steps : ndarray of int, shape (N,)
+        Fine-pass steps per period used for each loop.
+    stored : ndarray, shape (N, min(2*steps, AMPLIFICATION_SAMPLES) + 1, n, n) or None
+        At ``t = k T / (samples)``, ``k = 0 .. samples``.
+    """
+    N, n = loop.A0.shape[0], loop.A0.shape[-1]
+    if scale is None:
+        p = n // 2
+        wn = natural_frequency(loop.A0[0] - loop.A1[0])
+        scale = np.r_[np.ones(p), np.full(n - p, 1.0 / wn)]
+    s = np.asarray(scale, dtype=float)
+    if not (isinstance(max_steps, (int, np.integer)) and max_steps >= 2):
+        raise ValueError(f"max_steps must be an integer >= 2, got {max_steps!r}")
+    if s.shape != (n,) or np.any(~np.isfinite(s)) or np.any(s <= 0):
+        raise ValueError(f"scale must be {n} positive numbers")
+    auto = steps is None
+    if auto:
+        k0 = _initial_steps(loop)
+    elif isinstance(steps, (int, np.integer)) and steps >= 1:
+        k0 = np.full(N, int(steps))
+    else:
+        raise ValueError(f"steps must be a positive integer, got {steps!r}")
+    if store and np.unique(k0).size > 1:
+        raise ValueError("store needs one step count for the whole batch (give steps)")
+    M = np.empty((N, n, n))
+    amp = np.empty(N)
+    err = np.empty(N)
+    used = np.empty(N, dtype=int)
+    stored = None
+    for k in np.unique(k0):
+        idx = np.nonzero(k0 == k)[0]
+        sub, K = _subset(loop, idx), int(k)
+        while True:
+            coarse, _, _ = _rk4(sub, K)
+            fine, a, st = _rk4(sub, 2 * K, s, store)
+            diff = fine - coarse
+            e = _scaled_norm(diff, s) / 15.0 / np.maximum(_scaled_norm(fine, s), 1e-300)
+            if not auto or np.all(e <= tol) or 4 * K > max_steps:
+                break
+            K *= 2
+        M[idx], amp[idx], err[idx], used[idx] = fine + diff / 15.0, a, e, 2 * K
+        stored = st
+    return M, amp, err, used, stored
+
+
+@dataclass(frozen=True, eq=False)
+class FloquetResult:
+    """Floquet stability of one periodic closed loop.
+
+    Attributes
+    ----------
+    multipliers : ndarray of complex, shape (n,)
+        Eigenvalues of the monodromy, by decreasing modulus.
+    max_abs_multiplier : float
+    equivalent_exponent : float
+        ``ln(max |mu|) / T`` (1/s): the averaged growth rate; < 0 is stable.
+    lti_spectral_abscissa : float
+        ``max Re eig(A + B F)`` of the averaged model.
+    period_s : float
+        ``T = pi/w``.
+    max_amplification : float
+        ``max_{0<=t<=T} ||S Phi(t, 0) S^-1||`` (ripple phase of ``t = 0`` as in the simulations).
+    peak_amplification : float
+        ``sup_{t >= 0} ||S Phi(t, 0) S^-1||`` over at most 1000 periods (``inf`` if not
+        Floquet-stable).
+    worst_phase_amplification : float
+        ``max`` over start times ``t0`` (16 per period) of ``max_{0<=s<=T} ||S Phi(t0+s, t0) S^-1||``
+        (each start integrated directly, as a loop with the ripple phase advanced).
+    lti_amplification : float
+        ``max_{0<=t<=T} ||S exp(A_F t) S^-1||`` of the averaged loop, for comparison.
+    scale_frequency : float
+        ``w_n`` dividing the velocities in ``S`` (rad/s).
+    omega : float
+        Electrical frequency ``w`` (rad/s).
+    monodromy : ndarray, shape (n, n)
+    error_estimate : float
+        Relative error estimate of the monodromy.
+    steps : int
+        RK4 steps per period.
+    """
+
+    multipliers: np.ndarray = field(repr=False)
+    max_abs_multiplier: float
+    equivalent_exponent: float
+    lti_spectral_abscissa: float
+    period_s: float
+    max_amplification: float
+    peak_amplification: float
+    worst_phase_amplification: float
+    lti_amplification: float
+    scale_frequency: float
+    omega: float
+    monodromy: np.ndarray = field(repr=False)
+    error_estimate: float
+    steps: int
+
+    @property
+    def stable(self) -> bool:
+        """Floquet-stable: every multiplier inside the unit circle."""
+        return self.max_abs_multiplier < 1.0
+
+    def to_dict(self) -> dict:
+        return {
+            "max_abs_multiplier": self.max_abs_multiplier,
+            "equivalent_exponent": self.equivalent_exponent,
+            "lti_spectral_abscissa": self.lti_spectral_abscissa,
+            "period_s": self.period_s,
+            "max_amplification": self.max_amplification,
+            "peak_amplification": self.peak_amplification,
+            "worst_phase_amplification": self.worst_phase_amplification,
+            "lti_amplification": self.lti_amplification,
+            "floquet_stable": self.stable,
+            "multipliers": self.multipliers,
+            "scale_frequency_rad_s": self.scale_frequency,
+            "omega_rad_s": self.omega,
+            "monodromy_error_estimate": self.error_estimate,
+            "steps_per_period": self.steps,
+        }
+
+
+def _ripple_data(system, omega, phase):
+    """(A, B, w, 2 beta) of a system: physical parameters by default, else the given values."""
+    physical = getattr(system, "is_physical", False)
+    if physical and omega is not None and not math.isclose(float(omega), float(system.parameters.w), rel_tol=1e-12):
+        raise ValueError("omega differs from the motor-bearing's w, but alpha, beta, k_p and k_i depend on it: "
+                         "analyse system.with_parameters(w=omega) instead")
+    if omega is None:
+        if not physical:
+            raise ValueError(f"system {system.name!r} has no electrical frequency: give omega (rad/s)")
+        omega = float(system.parameters.w)
+    if phase is None:
+        if physical:
+            from mancal.model.evaluate import magnetics
+
+            phase = 2.0 * float(magnetics(system.parameters).beta)
+        else:
+            phase = 0.0
+    return system.A, system.B, float(omega), float(phase)
+
+
+def _scale_vector(A, omega_n):
+    n = A.shape[0]
+    p = n // 2
+    wn = natural_frequency(A) if omega_n is None else float(omega_n)
+    if not (math.isfinite(wn) and wn > 0):
+        raise ValueError(f"omega_n must be positive, got {omega_n!r}")
+    return np.r_[np.ones(p), np.full(n - p, 1.0 / wn)], wn
+
+
+def floquet_analysis(system, F, *, omega: float | None = None, phase: float | None = None,
+                     omega_n: float | None = None, steps: int | None = None, tol: float = 1e-9) -> FloquetResult:
+    """Floquet multipliers and within-period amplification of ``u = F x`` on [5.4].
+
+    Parameters
+    ----------
+    system : System
+        A motor-bearing system (``w`` and ``beta`` from its parameters), or a matrix system
+        with ``omega`` given (ripple ``B (1 - cos(2 omega t + phase))``).
+    F : array_like, shape (m, n)
+    omega : float, optional
+        Electrical frequency (rad/s) of a matrix system. A motor-bearing uses its own ``w``
+        (to analyse another, re-derive it: ``system.with_parameters(w=...)``).
+    phase : float, optional
+        ``2 beta`` (rad); default from the system's magnetics (0 for a matrix system).
+    omega_n : float, optional
+        Velocity scale of the norm; default ``sqrt(max |eig(A21)|)``.
+    steps, tol
+        See :func:`fundamental_matrix`.
+
+    Returns
+    -------
+    FloquetResult
+    """
+    A, B, omega, phase = _ripple_data(system, omega, phase)
+    F = np.asarray(F, dtype=float)
+    loop = periodic_loop(A, B, F, omega, phase)
+    s, wn = _scale_vector(A, omega_n)
+    M, amp, err, used, stored = fundamental_matrix(loop, scale=s, steps=steps, tol=tol, store=True)
+    M, Phis = M[0], stored[0]  # Phis: (samples + 1, n, n) on [0, T]
+    mu = np.linalg.eigvals(M)
+    mu = mu[np.argsort(-np.abs(mu))]
+    mu_max = float(np.abs(mu[0]))
+    T = float(loop.period[0])
+    AF = A + B @ F
+    # All-time peak: sup over k of max_j ||S Phi_j M^k S^-1||; stop when the bound
+    # max_j ||S Phi_j S^-1|| * ||S M^k S^-1|| cannot beat the best value found.
+    peak = float(amp[0])
+    if mu_max < 1.0:
+        grid_max = float(np.max(_scaled_norm(Phis, s)))
+        Mk = M.copy()
+        for _ in range(1000):  # periods; a loop decaying slower than that is reported as computed
+            mk = float(_scaled_norm(Mk, s))
+            if grid_max * mk <= peak:
+                break
+            peak = max(peak, float(np.max(_scaled_norm(Phis @ Mk, s))))
+            Mk = M @ Mk
+    else:
+        peak = math.inf
+    # Worst start phase: the loop started at t0 is the same loop with the phase advanced by
+    # 2 pi t0 / T; integrating those directly avoids inverting Phi(t0), which the transient
+    # growth can make numerically singular at low w.
+    shifts = np.arange(16) / 16.0
+    shifted = PeriodicLoop(A0=np.repeat(loop.A0, 16, axis=0), A1=np.repeat(loop.A1, 16, axis=0),
+                           phase=phase + 2 * math.pi * shifts, period=np.full(16, loop.period[0]))
+    _, amp_shift, _, _, _ = fundamental_matrix(shifted, scale=s, steps=used[0] // 2, tol=tol)
+    worst = float(max(np.max(amp_shift), amp[0]))
+    # The averaged loop over the same window, for comparison.
+    from scipy.linalg import expm
+
+    ts = np.linspace(0.0, T, 65)
+    lti_amp = float(np.max(_scaled_norm(np.stack([expm(AF * t) for t in ts]), s)))
+    return FloquetResult(multipliers=mu, max_abs_multiplier=mu_max,
+                         equivalent_exponent=math.log(mu_max) / T if mu_max > 0 else -math.inf,
+                         lti_spectral_abscissa=float(np.max(np.linalg.eigvals(AF).real)), period_s=T,
+                         max_amplification=float(amp[0]), peak_amplification=peak,
+                         worst_phase_amplification=worst, lti_amplification=lti_amp, scale_frequency=wn,
+                         omega=omega, monodromy=M, error_estimate=float(err[0]), steps=int(used[0]))
+
+
+def amplification_threshold(system, displacement: float = 1e-4) -> float:
+    """Amplification below which no initial displacement of norm ``displacement`` reaches the gap.
+
+    ``h / (max_j ||T_j||_2 * displacement)``, see the module docstring.
+
+    Parameters
+    ----------
+    system : System
+        A motor-bearing system.
+    displacement : float
+        Norm (m) of the initial sensor displacement (at rest); the thesis's ``1e-4``.
+    """
+    if not (math.isfinite(displacement) and displacement > 0):
+        raise ValueError(f"displacement must be positive (m), got {displacement!r}")
+    from mancal.simulation.simulate import physical_limits
+
+    lim = physical_limits(system)
+    T = lim.sensor_to_bearing
+    half = T.shape[0] // 2
+    kappa = max(np.linalg.norm(T[[j, half + j]], 2) for j in range(half))
+    return float(lim.gap / (kappa * displacement))
+
+
+@dataclass(frozen=True, eq=False)
+class FloquetSweep:
+    """Floquet quantities of a fixed gain against the electrical frequency ``w``.
+
+    Attributes
+    ----------
+    w : ndarray, shape (N,)
+        Electrical frequencies (rad/s), increasing.
+    max_abs_multiplier, equivalent_exponent, lti_spectral_abscissa, max_amplification : ndarray, shape (N,)
+    threshold : float
+        Amplification limit used for ``critical_w_amplification`` (nan if none).
+    nominal_w : float
+        The system's own ``w``.
+    critical_w_stability : float
+        Lowest ``w`` such that the loop is Floquet-stable at every swept ``w`` above it
+        (refined by bisection); ``nan`` if it is unstable at the top of the sweep; equal to
+        ``w[0]`` (and ``below_sweep_stability``) if stable everywhere.
+    critical_w_amplification : float
+        The same for "stable and amplification below ``threshold``".
+    below_sweep_stability, below_sweep_amplification : bool
+        The criterion holds on the whole sweep (the critical ``w`` is at most ``w[0]``).
+    """
+
+    w: np.ndarray = field(repr=False)
+    max_abs_multiplier: np.ndarray = field(repr=False)
+    equivalent_exponent: np.ndarray = field(repr=False)
+    lti_spectral_abscissa: np.ndarray = field(repr=False)
+    max_amplification: np.ndarray = field(repr=False)
+    threshold: float
+    nominal_w: float
+    critical_w_stability: float
+    critical_w_amplification: float
+    below_sweep_stability: bool
+    below_sweep_amplification: bool
+
+    @property
+    def critical_w(self) -> float:
+        """The larger (more restrictive) of the two critical frequencies."""
+        vals = [v for v in (self.critical_w_stability, self.critical_w_amplification) if math.isfinite(v)]
+        return max(vals) if vals else math.nan
+
+    def to_dict(self, curves: bool = False) -> dict:
+        d = {
+            "nominal_w_rad_s": self.nominal_w,
+            "threshold": self.threshold,
+            "critical_w_stability_rad_s": self.critical_w_stability,
+            "critical_w_amplification_rad_s": self.critical_w_amplification,
+            "critical_w_rad_s": self.critical_w,
+            "critical_f_hz": self.critical_w / (2 * math.pi),
+            "below_sweep_stability": self.below_sweep_stability,
+            "below_sweep_amplification": self.below_sweep_amplification,
+            "w_range_rad_s": [float(self.w[0]), float(self.w[-1])],
+            "points": int(self.w.size),
+        }
+        if curves:
+            d.update(w=self.w, max_abs_multiplier=self.max_abs_multiplier,
+                     equivalent_exponent=self.equivalent_exponent,
+                     lti_spectral_abscissa=self.lti_spectral_abscissa, max_amplification=self.max_amplification)
+        return d
+
+
+def _models_at(system, w: np.ndarray):
+    """(A, B, 2 beta) stacks of a motor-bearing system re-derived at each electrical frequency.
+
+    One call of the generated (broadcasting) model on a stack of packed parameter vectors that
+    differ only in ``w``: the same as ``system.with_parameters(w=...)`` point by point (the
+    tests check it), without re-validating a parameter file per frequency.
+    """
+    from mancal.generated import numpy_model as gen
+
+    from mancal.model.evaluate import pack
+
+    P = np.tile(np.asarray(pack(system.parameters), dtype=float), (w.size, 1))
+    P[:, gen.PARAMETERS.index("w")] = w
+    return np.asarray(gen.A(P)), np.asarray(gen.B(P)), 2.0 * np.asarray(gen.beta(P))
+
+
+def floquet_sweep(system, F, w=None, *, w_range: tuple[float, float] | None = None, count: int = 200,
+                  threshold: float | None = "auto", omega_n: float | None = None, steps: int | None = None,
+                  tol: float = 1e-6, refine: int = 12) -> FloquetSweep:
+    """Sweep the electrical frequency with the gain fixed (the slip kept).
+
+    Parameters
+    ----------
+    system : System
+        A motor-bearing system; the model is re-derived at each ``w`` (the generated model on
+        the packed parameters with ``w`` replaced, as :meth:`System.with_parameters` would), so
+        ``alpha``, ``beta``, ``k_p``, ``k_i`` and the rotor speed follow ``w``.
+    F : array_like, shape (m, n)
+    w : array_like, optional
+        Frequencies (rad/s); default ``count`` log-spaced points over ``w_range``.
+    w_range : (float, float), optional
+        Default ``(w_nom / 20, 4 w_nom)`` (6 Hz to 480 Hz for the prototype; below, the
+        within-period growth of the prototype's designs exceeds 1e4 and keeps rising).
+    count : int
+    threshold : float, None or "auto"
+        Amplification limit; ``"auto"``: :func:`amplification_threshold` with ``1e-4 m``.
+    omega_n : float, optional
+        Velocity scale of the norm; default that of the nominal system (fixed over the sweep).
+    steps, tol
+        See :func:`fundamental_matrix` (the sweep uses one step count for all ``w``).
+    refine : int
+        Bisection steps on each critical frequency (relative bracket ``~ ratio^(2^-refine)``).
+
+    Returns
+    -------
+    FloquetSweep
+    """
+    if not getattr(system, "is_physical", False):
+        raise ValueError(f"a frequency sweep needs a motor-bearing system; {system.name!r} is given by its matrices")
+    F = np.asarray(F, dtype=float)
+    w_nom = float(system.parameters.w)
+    if w is None:
+        lo, hi = w_range if w_range is not None else (w_nom / 20, 4 * w_nom)
+        if not (0 < lo < hi and math.isfinite(hi)):
+            raise ValueError(f"w_range must satisfy 0 < low < high, got {w_range!r}")
+        if not (isinstance(count, (int, np.integer)) and count >= 2):
+            raise ValueError(f"count must be an integer >= 2, got {count!r}")
+        w = np.geomspace(lo, hi, count)
+    w = np.asarray(w, dtype=float)
+    if w.ndim != 1 or w.size < 1 or np.any(w <= 0) or np.any(np.diff(w) <= 0):
+        raise ValueError("w must be an increasing 1-D array of positive frequencies (rad/s)")
+    if isinstance(threshold, str):
+        if threshold != "auto":
+            raise ValueError(f"threshold must be a number, None or 'auto', got {threshold!r}")
+        threshold = amplification_threshold(system)
+    s, _ = _scale_vector(system.A, omega_n)
+
+    def evaluate(ws: np.ndarray):
+        A, B, ph = _models_at(system, ws)
+        loop = periodic_loop(A, B, F, ws, ph)
+        M, amp, _, used, _ = fundamental_matrix(loop, scale=s, steps=steps, tol=tol)
+        mu = np.max(np.abs(np.linalg.eigvals(M)), axis=-1)
+        absc = np.max(np.linalg.eigvals(A + B @ F).real, axis=-1)
+        return mu, amp, absc
+
+    mu, amp, absc = evaluate(w)
+    T = math.pi / w
+    with np.errstate(divide="ignore"):
+        expo = np.log(mu) / T
+
+    def ok_stab(m, a):
+        return m < 1.0
+
+    def ok_amp(m, a):
+        return (m < 1.0) & (a < threshold) if threshold is not None else m < 1.0
+
+    def critical(ok) -> tuple[float, bool]:
+        good = ok(mu, amp)
+        if not good[-1]:
+            return math.nan, False
+        bad = np.nonzero(~good)[0]
+        if bad.size == 0:
+            return float(w[0]), True
+        i = int(bad[-1])  # w[i] fails, w[i+1 ...] all hold
+        lo, hi = math.log(w[i]), math.log(w[i + 1])
+        for _ in range(refine):
+            mid = 0.5 * (lo + hi)
+            m_, a_, _ = evaluate(np.array([math.exp(mid)]))
+            if ok(m_, a_)[0]:
+                hi = mid
+            else:
+                lo = mid
+        return math.exp(hi), False
+
+    crit_s, below_s = critical(ok_stab)
+    crit_a, below_a = critical(ok_amp) if threshold is not None else (math.nan, False)
+    return FloquetSweep(w=w, max_abs_multiplier=mu, equivalent_exponent=expo, lti_spectral_abscissa=absc,
+                        max_amplification=amp, threshold=math.nan if threshold is None else float(threshold),
+                        nominal_w=w_nom, critical_w_stability=crit_s, critical_w_amplification=crit_a,
+                        below_sweep_stability=below_s, below_sweep_amplification=below_a)
+
+
+def plot_multipliers(sweeps: Mapping[str, FloquetSweep], path, *, title: str | None = None) -> list[Path]:
+    """Largest Floquet multiplier modulus and within-period amplification against ``w``.
+
+    Parameters
+    ----------
+    sweeps : mapping design name -> FloquetSweep
+    path : str or Path
+        Written as ``.png`` and ``.svg``.
+    title : str, optional
+
+    Returns
+    -------
+    list of Path
+    """
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    if not sweeps:
+        raise ValueError("sweeps is empty: nothing to plot")
+    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(11, 4))
+    for name, sw in sweeps.items():
+        f = sw.w / (2 * math.pi)
+        line, = ax1.loglog(f, sw.max_abs_multiplier, lw=1.3, label=name)
+        ax2.loglog(f, sw.max_amplification, lw=1.3, color=line.get_color(), label=name)
+        for ax in (ax1, ax2):
+            if math.isfinite(sw.critical_w):
+                ax.axvline(sw.critical_w / (2 * math.pi), color=line.get_color(), lw=0.8, ls=":")
+    any_sw = next(iter(sweeps.values()))
+    for ax in (ax1, ax2):
+        ax.axvline(any_sw.nominal_w / (2 * math.pi), color="0.3", lw=0.8, ls="--", label="nominal w")
+        ax.set_xlabel("electrical frequency w/2π (Hz)")
+        ax.grid(True, which="both", lw=0.3)
+    ax1.axhline(1.0, color="k", lw=0.8)
+    ax1.set_ylabel("max |Floquet multiplier|")
+    ax1.legend(fontsize=8)
+    if math.isfinite(any_sw.threshold):
+        ax2.axhline(any_sw.threshold, color="k", lw=0.8, label=f"threshold {any_sw.threshold:.2f}")
+    ax2.set_ylabel("max amplification within a period")
+    ax2.legend(fontsize=8)
+    if title:
+        fig.suptitle(title)
+    fig.tight_layout()
+    return save_png_svg(fig, path)

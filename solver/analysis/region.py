@@ -1,0 +1,753 @@
+"""The stabilizing region of PD2p gains ``F = [p I, d I]`` in the (p, d) plane (SPEC section 5.3).
+
+The thesis's procedure (ch. 6.2): from a stabilizing point ``c = (p0, d0)``, for each ray angle
+``theta`` in [-45 deg, 180 deg] (0.125 deg steps), bracket the boundary between ``c`` (stable) and
+the point at distance 100 along the ray (scaled up x1000 while still stable), then bisect until
+the bracket is below 1e-6. The boundary points outline the region.
+
+A point is stable when ``max Re eig(A_F) < -margin`` with the margin of
+:func:`mancal.linalg.lyapunov.hurwitz_margin` (``100 n eps ||A_F||_F``); every method here, and the loop
+port, decides stability by that rule, and every returned bracket ``[r, r + w]``, ``w < tol``, has
+been checked by it: stable at ``r``, unstable at ``r + w``. Along ray ``k`` the closed loop is
+affine in the distance, ``A_F(t) = A0 + t E_k``, ``A0 = A + B F(c)``,
+``E_k = B (cos theta_k Delta_p + sin theta_k Delta_d)``. Two methods, all rays batched:
+
+``"bisection"``
+    The thesis's rule: every round forms one ``(rays, n, n)`` stack of closed loops at the
+    bracket midpoints and decides all of them with one batched :func:`numpy.linalg.eigvals`
+    (~30 rounds). Batching buys only a factor of 3-10 over a per-ray loop: LAPACK's ``geev``
+    costs ~5 us (n = 4) to ~14 us (n = 8) per small matrix even in a batch.
+``"crossing"`` (default)
+    Locate the boundary with polynomial arithmetic, then spend only two eigenvalue tests per
+    ray on verifying it. For the second-order plants of this project,
+    ``A = [[0, I], [A21, A22]]``, ``B = [0; B2]``, the closed-loop characteristic polynomial is
+    ``det(s^2 I - s (A22 + d B2) - (A21 + p B2))``, whose coefficients are polynomials of degree
+    ``<= m`` in ``(p, d)``; they are expanded once (:func:`_pencil_charpoly`), and on each
+    ray become polynomials in ``t``. A Hurwitz test of ``p(s - margin)`` from the coefficients
+    (:func:`_hurwitz_from_coefficients`, a Routh / Hermite-Biehler recursion, in the time scale
+    ``s = w0 x``, ``w0 ~ sqrt(||A21||)``) costs ~0.1 us per ray, about 100 times less than an
+    eigenvalue test, so the far-end rule, a scan for the first exit and a bisection down to
+    ``tol / 20`` are done with it. The bracket ``[t - 0.45 tol, t + 0.45 tol]`` around the
+    located point is then checked with one batched eigenvalue call (both ends), which is most
+    of the cost: two eigenvalue tests per ray against the loop's ~31 bound the speed-up (to
+    about 30x for n = 8, where the loop's Python overhead per test is about one batched
+    eigenvalue call).
+    Rays where that check fails fall back to eigenvalue bisection (a bracket widened about
+    ``t``, and as a last resort the thesis's procedure from scratch), so the result is a
+    verified bracket in every case; plants without the second-order form are handled by the
+    fallback alone.
+
+Why the polynomial route is accurate enough: an isotropic rotor (the prototype) has pairs of
+nearly equal closed-loop eigenvalues (the x and y motions, split only by the gyroscopic
+coupling), and near-double roots are ill-conditioned functions of the coefficients: the real
+characteristic polynomial of the prototype locates the boundary too coarsely for the
+``0.9 tol`` check on about 2/3 of the rays. When ``A21``, ``A22`` and ``B2`` have the form
+``[[X, -Y], [Y, X]]`` on the (x, y) halves of the positions, the plant is a complex one of half
+the size in ``x + j y`` (the real spectrum is the complex one and its conjugate), and the
+locator uses that complex polynomial, whose roots are simple (:func:`_complex_form`).
+
+The region between the sampled rays is assumed star-shaped about ``c`` (the thesis's
+assumption too). On a ray that leaves and re-enters the region, ``"crossing"`` returns the
+first exit it sees on an 8-point scan of each far-end interval, the thesis's bisection some
+sign change. :func:`stabilizing_region_loop` is a straightforward per-ray, per-step port of the
+thesis's procedure, kept as the reference the batched code is tested and benchmarked against.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from mancal.plot.figures import save_png_svg
+from mancal.design.cost import system_matrices
+from mancal.linalg.lyapunov import UnstableError, hurwitz_margin, is_hurwitz
+from mancal.design.pd2p import pd2p_selectors
+
+__all__ = ["Region", "default_center", "plot_region", "ray_angles", "stabilizing_region",
+           "stabilizing_region_loop"]
+
+DEFAULT_RADIUS = 100.0
+DEFAULT_SCALE = 1000.0
+DEFAULT_MAX_SCALE_UPS = 2
+DEFAULT_TOL = 1e-6
+DEFAULT_ANGLES = (-45.0, 180.0)
+DEFAULT_STEP_DEG = 0.125
+
+_EPS = np.finfo(float).eps
+# Samples per far-end interval in the scan for the first exit (polynomial tests: cheap).
+_SCAN = 8
+# Widenings (x10 each) of a bracket that failed to verify before starting over on that ray.
+_WIDENINGS = 8
+# Width (in units of tol) to which the polynomial test narrows the boundary before the
+# eigenvalue check of [t - 0.45 tol, t + 0.45 tol].
+_LOCATE_WIDTH = 0.05
+# Largest pencil size for the exact expansion of the characteristic polynomial (q 2^(q-1)
+# products); larger plants use eigenvalue bisection.
+_MAX_EXPANSION = 10
+
+
+@dataclass(frozen=True)
+class Region:
+    """Boundary of the stabilizing (p, d) region found along rays from ``center``.
+
+    Attributes
+    ----------
+    system : str
+    center : ndarray, shape (2,)
+        The stabilizing ``(p, d)`` the rays start from.
+    angles_deg : ndarray, shape (k,)
+        Ray angles; ray direction ``(cos theta, sin theta)`` in the (p, d) plane.
+    radii : ndarray, shape (k,)
+        Distance from ``center`` to the stable end of the final bracket; ``inf`` if unbounded.
+    points : ndarray, shape (k, 2)
+        Boundary points ``center + radii * direction`` (``nan`` rows for unbounded rays).
+    bounded : ndarray of bool, shape (k,)
+    tol : float
+        Bracket width at termination is below this.
+    max_radius : float
+        Largest distance tested (``radius * scale**max_scale_ups``).
+    method : str
+        ``"crossing"``, ``"bisection"`` or ``"loop"``.
+    evaluations : int
+        Number of closed-loop eigenvalue tests performed.
+    polynomial_tests : int
+        Number of Hurwitz tests from characteristic-polynomial coefficients (``"crossing"``).
+    fallback_rays : int
+        Rays whose located boundary did not verify and were bisected with eigenvalues
+        (``"crossing"``; all rays for a plant without the second-order form).
+    """
+
+    system: str
+    center: np.ndarray = field(repr=False)
+    angles_deg: np.ndarray = field(repr=False)
+    radii: np.ndarray = field(repr=False)
+    points: np.ndarray = field(repr=False)
+    bounded: np.ndarray = field(repr=False)
+    tol: float
+    max_radius: float
+    method: str
+    evaluations: int
+    polynomial_tests: int = 0
+    fallback_rays: int = 0
+
+    @property
+    def n_unbounded(self) -> int:
+        return int(np.count_nonzero(~self.bounded))
+
+    def to_dict(self) -> dict:
+        pts = [[float(x), float(y)] if b else None for (x, y), b in zip(self.points, self.bounded)]
+        return {"system": self.system, "center": self.center.tolist(), "angles_deg": self.angles_deg.tolist(),
+                "radii": [float(r) if math.isfinite(r) else None for r in self.radii], "points": pts,
+                "bounded": self.bounded.tolist(), "tol": self.tol, "max_radius": self.max_radius,
+                "method": self.method, "evaluations": self.evaluations,
+                "polynomial_tests": self.polynomial_tests, "fallback_rays": self.fallback_rays,
+                "unbounded_rays": self.n_unbounded}
+
+
+def ray_angles(angles: tuple[float, float] = DEFAULT_ANGLES, step_deg: float = DEFAULT_STEP_DEG) -> np.ndarray:
+    """Ray angles in degrees from ``angles[0]`` to ``angles[1]`` inclusive, ``step_deg`` apart."""
+    lo, hi = float(angles[0]), float(angles[1])
+    if not (math.isfinite(lo) and math.isfinite(hi) and hi > lo):
+        raise ValueError(f"angles must be two finite numbers, first < second, got {angles}")
+    if not (math.isfinite(step_deg) and step_deg > 0):
+        raise ValueError(f"step_deg must be a positive number, got {step_deg}")
+    k = math.floor((hi - lo) / step_deg + 1e-9)
+    return lo + step_deg * np.arange(k + 1)
+
+
+def default_center(system) -> np.ndarray:
+    """The PD2p Case II optimum (from the LQR gain), the natural stabilizing point to start from.
+
+    Raises
+    ------
+    ValueError
+        If that iteration does not reach a stabilizing fixed point (give a center then).
+    """
+    from mancal.design.pd2p import pd2p
+
+    d = pd2p(system)
+    if not d.ok:
+        raise ValueError(f"no default center: the PD2p iteration from the LQR gain did not reach a "
+                         f"stabilizing fixed point ({d.message}); give a stabilizing center (p, d)")
+    return np.array([d.p, d.d])
+
+
+def _setup(system, center, angles, step_deg, radius, scale, max_scale_ups, tol):
+    A, B, _, _ = system_matrices(system)
+    n, m = B.shape
+    Dp, Dd = pd2p_selectors(n, m)
+    c = default_center(system) if center is None else np.asarray(center, dtype=float).ravel()
+    if c.shape != (2,) or not np.all(np.isfinite(c)):
+        raise ValueError(f"center must be two finite numbers (p, d), got {center!r}")
+    A0 = A + B @ (c[0] * Dp + c[1] * Dd)
+    if not is_hurwitz(A0):
+        raise UnstableError(f"center (p, d) = ({c[0]:.6g}, {c[1]:.6g}) does not stabilize the system; "
+                            f"the rays must start inside the region", np.linalg.eigvals(A0))
+    for val, name in ((radius, "radius"), (tol, "tol")):
+        if not (math.isfinite(val) and val > 0):
+            raise ValueError(f"{name} must be a positive number, got {val}")
+    if not (math.isfinite(scale) and scale > 1):
+        raise ValueError(f"scale must be a number > 1, got {scale}")
+    if int(max_scale_ups) < 0:
+        raise ValueError(f"max_scale_ups must be >= 0, got {max_scale_ups}")
+    ang = ray_angles(angles, step_deg)
+    th = np.deg2rad(ang)
+    u = np.stack([np.cos(th), np.sin(th)], axis=1)
+    return A0, B @ Dp, B @ Dd, c, ang, u
+
+
+def _margin_fn(A0: np.ndarray, BDp: np.ndarray, BDd: np.ndarray):
+    """``g(t, u)`` for a batch: spectral abscissa plus Hurwitz margin (stable iff ``g < 0``)."""
+    def g(t: np.ndarray, u: np.ndarray) -> np.ndarray:
+        stack = A0 + t[:, None, None] * (u[:, 0, None, None] * BDp + u[:, 1, None, None] * BDd)
+        alpha = np.linalg.eigvals(stack).real.max(axis=-1)
+        return alpha + hurwitz_margin(stack)
+    return g
+
+
+def _bracket_far_end(g, u, radius, scale, max_scale_ups):
+    """Far bracket ends by the thesis's rule; returns (hi, bounded, evaluations)."""
+    k = u.shape[0]
+    hi = np.full(k, float(radius))
+    g_hi = g(hi, u)
+    evals = k
+    for _ in range(int(max_scale_ups)):
+        still = np.nonzero(g_hi < 0)[0]
+        if still.size == 0:
+            break
+        hi[still] *= scale
+        g_hi[still] = g(hi[still], u[still])
+        evals += still.size
+    return hi, g_hi >= 0, evals
+
+
+def _bisect(g, u, lo, hi, tol, max_rounds):
+    """Batched bisection: every bracket ``[lo, hi]`` (stable, unstable) halves each round."""
+    lo, hi = lo.copy(), hi.copy()
+    act = np.nonzero(hi - lo > tol)[0]
+    evals = 0
+    rounds = 0
+    while act.size:
+        rounds += 1
+        if rounds > max_rounds:
+            raise RuntimeError(f"ray bisection did not finish in {max_rounds} rounds")
+        mid = 0.5 * (lo[act] + hi[act])
+        stable = g(mid, u[act]) < 0
+        evals += act.size
+        lo[act] = np.where(stable, mid, lo[act])
+        hi[act] = np.where(stable, hi[act], mid)
+        act = act[hi[act] - lo[act] > tol]
+    return lo, evals
+
+
+def _second_order_blocks(A0: np.ndarray, B: np.ndarray):
+    """``(K0, D0, B2)`` when ``A0 = [[0, I], [K0, D0]]`` and ``B = [0; B2]`` exactly, else ``None``."""
+    n = A0.shape[0]
+    h = n // 2
+    if np.any(A0[:h, :h] != 0.0) or np.any(A0[:h, h:] != np.eye(h)) or np.any(B[:h] != 0.0):
+        return None
+    return A0[h:, :h], A0[h:, h:], B[h:]
+
+
+def _complex_form(blocks, rtol: float = 1e-12):
+    """The blocks as complex matrices of half the size, if each is ``[[X, -Y], [Y, X]]``.
+
+    A real matrix of that form acts on ``(x, y)`` as ``X + jY`` acts on ``x + j y``; its
+    eigenvalues are those of ``X + jY`` and their conjugates. ``None`` if any block (to
+    ``rtol`` relative to its largest entry) is not of that form or the size is odd. Only the
+    locator uses the result, so a near miss of the structure costs speed, not correctness.
+    """
+    m = blocks[0].shape[0]
+    if m % 2:
+        return None
+    h = m // 2
+    out = []
+    for M in blocks:
+        X, Y = M[:h, :h], M[h:, :h]
+        big = np.abs(M).max()
+        if max(np.abs(M[h:, h:] - X).max(), np.abs(M[:h, h:] + Y).max()) > rtol * big:
+            return None
+        out.append(X + 1j * Y)
+    return tuple(out)
+
+
+def _pencil_charpoly(K0: np.ndarray, D0: np.ndarray, B2: np.ndarray) -> np.ndarray:
+    """Coefficients of ``det(s^2 I - s (D0 + d B2) - (K0 + p B2))`` in ``(s, p, d)``.
+
+    Parameters
+    ----------
+    K0, D0, B2 : ndarray, shape (q, q), real or complex
+
+    Returns
+    -------
+    ndarray, shape (2q + 1, q + 1, q + 1)
+        ``C[k, i, j]`` multiplies ``s^k p^i d^j``. Exact expansion (Laplace along the rows,
+        minors memoised by their column set: ``q 2^(q-1)`` polynomial products), so the only
+        errors are the roundings of the sums of products.
+    """
+    q = K0.shape[0]
+    shape = (2 * q + 1, q + 1, q + 1)
+    dtype = np.result_type(K0, D0, B2, float)
+
+    def entry(a: int, b: int):
+        terms = [((0, 0, 0), -K0[a, b]), ((0, 1, 0), -B2[a, b]), ((1, 0, 0), -D0[a, b]),
+                 ((1, 0, 1), -B2[a, b]), ((2, 0, 0), 1.0 if a == b else 0.0)]
+        return [(e, c) for e, c in terms if c != 0]
+
+    rows = [[entry(a, b) for b in range(q)] for a in range(q)]
+    one = np.zeros(shape, dtype=dtype)
+    one[0, 0, 0] = 1.0
+    memo: dict[tuple[int, ...], np.ndarray] = {(): one}
+
+    def minor(cols: tuple[int, ...]) -> np.ndarray:
+        # Determinant of rows q - len(cols) .. q - 1 restricted to the columns ``cols``.
+        if cols in memo:
+            return memo[cols]
+        row = q - len(cols)
+        acc = np.zeros(shape, dtype=dtype)
+        for pos, col in enumerate(cols):
+            sub = minor(cols[:pos] + cols[pos + 1:])
+            sign = -1.0 if pos % 2 else 1.0
+            for (ks, ip, jd), c in rows[row][col]:
+                acc[ks:, ip:, jd:] += (sign * c) * sub[: shape[0] - ks, : shape[1] - ip, : shape[2] - jd]
+        memo[cols] = acc
+        return acc
+
+    return minor(tuple(range(q)))
+
+
+def _taylor_shift(a: np.ndarray, h: np.ndarray) -> np.ndarray:
+    """Coefficients of ``p(x + h)``: ``a`` shape (N + 1, k), highest power first; ``h`` (k,)."""
+    a = a.copy()
+    N = a.shape[0] - 1
+    for i in range(N):
+        for j in range(1, N - i + 1):
+            a[j] += h * a[j - 1]
+    return a
+
+
+def _hurwitz_from_coefficients(a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Whether each monic polynomial has all its roots in the open left half-plane.
+
+    Parameters
+    ----------
+    a : ndarray, shape (N + 1, k), real or complex
+        Coefficients of ``k`` polynomials, highest power first, ``a[0] == 1``.
+
+    Returns
+    -------
+    stable : ndarray of bool, shape (k,)
+    r : ndarray, shape (N, k)
+        The recursion's normalised leading coefficients; ``stable`` is ``all(r > 0)``.
+
+    Notes
+    -----
+    Hermite-Biehler in Routh form, valid for complex coefficients: with ``s = j w``,
+    ``p(j w) / j^N = U(w) + j V(w)`` (``U`` monic of degree ``N``, ``V`` of degree ``N - 1``,
+    both real), ``p`` is Hurwitz iff the Euclidean sequence ``F0 = U``, ``F1 = V``,
+    ``F_{i+1} = q_i F_i - F_{i-1}`` runs ``N`` steps with linear quotients ``q_i`` whose
+    leading coefficients ``lc(F_{i-1}) / lc(F_i)`` are all negative, i.e. iff
+    ``r_i = (-1)^i lc(F_i) > 0`` for ``i = 1..N``. For a real polynomial the ``r_i`` are the
+    first column of the Routh array (``r_i = Delta_i / Delta_{i-1}``, Hurwitz determinants),
+    and ``r_N = a_N``. Operations on rows of ``k`` values: all polynomials at once.
+    """
+    N = a.shape[0] - 1
+    b = a * ((-1j) ** np.arange(N + 1))[:, None]  # coefficient of w^(N - i) in p(j w) / j^N
+    F0 = [row for row in b.real]
+    F1 = [row for row in b.imag[1:]]
+    r = np.empty((N, a.shape[1]))
+    sign = -1.0
+    with np.errstate(divide="ignore", over="ignore", invalid="ignore"):
+        for i in range(N):
+            lead = F1[0]
+            r[i] = sign * lead
+            if len(F1) == 1:
+                break
+            alpha = F0[0] / lead
+            beta = (F0[1] - alpha * F1[1]) / lead
+            nxt = [beta * F1[j + 1] - F0[j + 2] for j in range(len(F1) - 1)]
+            for j in range(len(F1) - 2):
+                nxt[j] += alpha * F1[j + 2]
+            F0, F1 = F1, nxt
+            sign = -sign
+    return np.all(r > 0, axis=0), r
+
+
+class _RayPolynomials:
+    """The closed loop's characteristic polynomial along every ray, and its Hurwitz test.
+
+    Parameters
+    ----------
+    C : ndarray, shape (2q + 1, q + 1, q + 1)
+        :func:`_pencil_charpoly` about the center (so ``p``, ``d`` are offsets ``t u``).
+    u : ndarray, shape (k, 2)
+        Ray directions.
+    norms : tuple of 6 floats
+        ``||A0||^2, <A0, B Dp>, <A0, B Dd>, ||B Dp||^2, <B Dp, B Dd>, ||B Dd||^2`` (Frobenius),
+        for the margin ``100 n eps ||A0 + t E||_F`` of the real closed loop.
+    n : int
+        Order of the real closed loop (for the margin).
+    w0 : float
+        Time scale, a power of two: ``s = w0 x`` makes the coefficients O(1) near the
+        center; a power of two so that the scaling is exact (it changes no rounding).
+    """
+
+    def __init__(self, C: np.ndarray, u: np.ndarray, norms, n: int, w0: float):
+        q = C.shape[1] - 1
+        self.q = q
+        N = C.shape[0] - 1
+        cp = u[:, 0] ** np.arange(q + 1)[:, None]
+        sp = u[:, 1] ** np.arange(q + 1)[:, None]
+        # coef[l, i, ray]: coefficient of t^l x^(N - i) on the ray, x = s / w0.
+        coef = np.zeros((q + 1, N + 1, u.shape[0]), dtype=C.dtype)
+        powers = w0 ** np.arange(N, -1, -1.0)  # s^k = w0^k x^k; divided by w0^N: monic in x
+        Cx = C[::-1] * (powers / w0 ** N)[:, None, None]
+        for l in range(q + 1):
+            for i in range(l + 1):
+                coef[l] += Cx[:, i, l - i, None] * (cp[i] * sp[l - i])[None, :]
+        self.coef = coef
+        a0, ap, ad, pp, pd, dd = norms
+        self.norm_c = (a0, 2.0 * (u[:, 0] * ap + u[:, 1] * ad),
+                       u[:, 0] ** 2 * pp + 2.0 * u[:, 0] * u[:, 1] * pd + u[:, 1] ** 2 * dd)
+        self.margin_factor = 100.0 * n * _EPS / w0
+        self.tests = 0
+
+    def test(self, t: np.ndarray, idx: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """Stability (with the margin) of ray ``idx[i]`` at distance ``t[i]`` (all rays if
+        ``idx`` is None), and the recursion coefficients ``r`` of
+        :func:`_hurwitz_from_coefficients`."""
+        co = self.coef if idx is None else self.coef[:, :, idx]
+        a = co[self.q]
+        for l in range(self.q - 1, -1, -1):
+            a = a * t + co[l]
+        a0, a1, a2 = self.norm_c
+        if idx is not None:
+            a1, a2 = a1[idx], a2[idx]
+        mu = self.margin_factor * np.sqrt(np.maximum(a0 + t * (a1 + t * a2), 0.0))
+        self.tests += t.size
+        # Roots of p(s) left of -mu  <=>  roots of p(x - mu) in the open left half-plane.
+        return _hurwitz_from_coefficients(_taylor_shift(a, -mu))
+
+
+def _ray_polynomials(A0, B, BDp, BDd, u):
+    """:class:`_RayPolynomials` for a second-order plant, or ``None`` (no fast locator)."""
+    blocks = _second_order_blocks(A0, B)
+    if blocks is None:
+        return None
+    K0, D0, B2 = blocks
+    cplx = _complex_form((K0, D0, B2))
+    if cplx is not None:
+        K0, D0, B2 = cplx
+    if K0.shape[0] > _MAX_EXPANSION:
+        return None
+    # Offsets (p, d) = t u from the center: the center's gains are already in K0 and D0.
+    C = _pencil_charpoly(K0, D0, B2)
+    norms = (np.vdot(A0, A0), np.vdot(A0, BDp), np.vdot(A0, BDd), np.vdot(BDp, BDp), np.vdot(BDp, BDd),
+             np.vdot(BDd, BDd))
+    # Closed-loop frequencies scale like sqrt(||K||) (the brief's omega0 ~ sqrt(||A21||)).
+    w0 = 2.0 ** round(0.5 * math.log2(max(np.abs(K0).max(), np.abs(D0).max() ** 2, 1e-300)))
+    return _RayPolynomials(C, u, norms, A0.shape[0], w0)
+
+
+def _locate(poly: _RayPolynomials, u: np.ndarray, radius: float, scale: float, max_scale_ups: int,
+            tol: float, max_rounds: int):
+    """Boundary estimates from the polynomial test alone: ``(t, bounded, levels)``.
+
+    The thesis's far-end rule, then on each bounded ray a scan of each far-end interval
+    (``_SCAN`` points, to catch an earlier exit than bisection would), then bisection of the
+    first stable/unstable pair of samples down to ``_LOCATE_WIDTH * tol`` (or a few ulps of ``t``).
+    ``t`` is the final bracket's midpoint; ``nan`` where unbounded. (Each test costs ~0.2 us
+    per ray, so ~40 bisection rounds cost less than one batched eigenvalue call; regula falsi
+    on the recursion coefficients was tried and is not worth its complexity: near the
+    x/y eigenvalue pairs several coefficients change sign within a tiny interval.)
+    """
+    k = u.shape[0]
+    levels = [float(radius * scale ** j) for j in range(int(max_scale_ups) + 1)]
+    level = np.full(k, -1)
+    pending = np.arange(k)
+    for j, R in enumerate(levels):
+        st, _ = poly.test(np.full(pending.size, R), pending)
+        level[pending[~st]] = j
+        pending = pending[st]
+        if pending.size == 0:
+            break
+    bounded = level >= 0
+    lo, hi = np.zeros(k), np.full(k, np.nan)
+    frac = np.arange(_SCAN + 1) / _SCAN
+    for j in range(len(levels)):
+        rays = np.nonzero(level == j)[0]
+        if rays.size == 0:
+            continue
+        grid = np.unique(np.concatenate([R * frac for R in levels[: j + 1]]))[1:]  # (0, levels[j]]
+        st, _ = poly.test(np.tile(grid, rays.size), np.repeat(rays, grid.size))
+        # The last grid point is the far end found unstable above (same test, same answer).
+        first = np.argmin(st.reshape(rays.size, grid.size), axis=1)
+        hi[rays] = grid[first]
+        lo[rays] = np.where(first > 0, grid[first - 1], 0.0)
+    act = np.nonzero(bounded)[0]
+    rounds = 0
+    while act.size:
+        act = act[hi[act] - lo[act] > np.maximum(_LOCATE_WIDTH * tol, 8.0 * _EPS * hi[act])]
+        if act.size == 0:
+            break
+        rounds += 1
+        if rounds > max_rounds:
+            raise RuntimeError(f"ray bisection did not finish in {max_rounds} rounds")
+        mid = 0.5 * (lo[act] + hi[act])
+        st, _ = poly.test(mid, None if act.size == k else act)  # all rays: no gather needed
+        lo[act] = np.where(st, mid, lo[act])
+        hi[act] = np.where(st, hi[act], mid)
+    return np.where(bounded, 0.5 * (lo + hi), np.nan), bounded, levels
+
+
+def _verify_or_bisect(g, u, t, bounded, levels, tol, max_rounds, radius, scale, max_scale_ups):
+    """Check each located boundary with eigenvalues; bisect (eigenvalues) where it fails.
+
+    Returns ``(lo, bounded, evaluations, fallback_rays)``: ``[lo, lo + w]``, ``w < tol``, is
+    stable/unstable by the eigenvalue rule on every bounded ray; an unbounded ray is stable at
+    every far end.
+    """
+    k = u.shape[0]
+    lo = np.zeros(k)
+    evals = 0
+    fallback = np.zeros(k, dtype=bool)
+    idx = np.nonzero(bounded)[0]
+    if idx.size:
+        a = np.maximum(t[idx] - 0.45 * tol, 0.0)
+        b = t[idx] + 0.45 * tol
+        gg = g(np.concatenate([a, b]), np.concatenate([u[idx], u[idx]]))  # one batched call
+        ok = (gg[: idx.size] < 0) & (gg[idx.size:] >= 0)
+        evals += 2 * idx.size
+        lo[idx] = a
+        fallback[idx[~ok]] = True
+    idx = np.nonzero(~bounded)[0]
+    if idx.size:  # no boundary found: the far ends must all be stable (the thesis's rule)
+        R = np.repeat(np.asarray(levels), idx.size)
+        ok = (g(R, np.tile(u[idx], (len(levels), 1))) < 0).reshape(len(levels), idx.size).all(axis=0)
+        evals += R.size
+        fallback[idx[~ok]] = True
+    n_fallback = int(fallback.sum())
+    # Where the +-0.45 tol bracket does not verify (the locator missed, e.g. close eigenvalues
+    # it could not separate), widen the bracket about t by factors of 10 and bisect it down
+    # once it has a stable and an unstable end.
+    idx = np.nonzero(fallback & bounded)[0]
+    w = np.full(idx.size, 0.45 * tol)
+    for _ in range(_WIDENINGS):
+        if idx.size == 0:
+            break
+        w *= 10.0
+        a = np.maximum(t[idx] - w, 0.0)
+        b = t[idx] + w
+        gg = g(np.concatenate([a, b]), np.concatenate([u[idx], u[idx]]))
+        ok = (gg[: idx.size] < 0) & (gg[idx.size:] >= 0)
+        evals += 2 * idx.size
+        if ok.any():
+            j = idx[ok]
+            lo[j], e = _bisect(g, u[j], a[ok], b[ok], tol, max_rounds)
+            evals += e
+            fallback[j] = False
+        idx, w = idx[~ok], w[~ok]
+    idx = np.nonzero(fallback)[0]
+    bounded = bounded.copy()
+    if idx.size:  # last resort: the thesis's procedure from scratch on these rays
+        hi, bnd, e = _bracket_far_end(g, u[idx], radius, scale, max_scale_ups)
+        evals += e
+        bounded[idx] = bnd
+        j = idx[bnd]
+        lo[j], e = _bisect(g, u[j], np.zeros(j.size), hi[bnd], tol, max_rounds)
+        evals += e
+    return lo, bounded, evals, n_fallback
+
+
+def stabilizing_region(system, center=None, *, angles: tuple[float, float] = DEFAULT_ANGLES,
+                       step_deg: float = DEFAULT_STEP_DEG, radius: float = DEFAULT_RADIUS,
+                       scale: float = DEFAULT_SCALE, max_scale_ups: int = DEFAULT_MAX_SCALE_UPS,
+                       tol: float = DEFAULT_TOL, method: str = "crossing",
+                       max_rounds: int = 400) -> Region:
+    """Stabilizing region of ``F = [pI, dI]`` along rays, all rays batched.
+
+    Parameters
+    ----------
+    system : System or tuple (A, B, Q, R)
+        ``n`` even, ``m = n/2`` (positions then velocities).
+    center : array_like (2,), optional
+        Stabilizing ``(p, d)``; default :func:`default_center`.
+    angles : (float, float)
+        First and last ray angle in degrees (thesis: -45, 180).
+    step_deg : float
+        Angle step (thesis: 0.125).
+    radius, scale, max_scale_ups
+        First bracket end at ``radius``; multiplied by ``scale`` while stable, at most
+        ``max_scale_ups`` times (thesis: 100, x1000). Rays stable at the last distance are
+        reported unbounded.
+    tol : float
+        Final bracket width (thesis: 1e-6), in the units of (p, d).
+    method : {"crossing", "bisection"}
+        ``"bisection"``: the thesis's rule, all rays bisecting together with batched
+        eigenvalue tests. ``"crossing"`` (default): the boundary located on all rays with the
+        polynomial Hurwitz test (second-order plants; see the module notes), then a bracket
+        of width ``0.9 tol`` about it verified by eigenvalues, with eigenvalue bisection on
+        the rays where that fails (and on every ray of a plant without the second-order
+        form). Both return brackets verified by the same eigenvalue rule.
+    max_rounds : int
+        Safety cap on bisection rounds (about ``log2(max_radius / tol)`` are needed).
+
+    Returns
+    -------
+    Region
+    """
+    if method not in ("crossing", "bisection"):
+        raise ValueError(f"method must be 'crossing' or 'bisection', got {method!r}")
+    A0, BDp, BDd, c, ang, u = _setup(system, center, angles, step_deg, radius, scale, max_scale_ups, tol)
+    g = _margin_fn(A0, BDp, BDd)
+    k = ang.size
+    max_radius = float(radius * scale ** int(max_scale_ups))
+    poly_tests = 0
+    poly = None
+    if method == "crossing":
+        _, B, _, _ = system_matrices(system)
+        poly = _ray_polynomials(A0, B, BDp, BDd, u)
+    if poly is None:
+        hi, bounded, evals = _bracket_far_end(g, u, radius, scale, max_scale_ups)
+        lo = np.zeros(k)
+        idx = np.nonzero(bounded)[0]
+        lo[idx], e = _bisect(g, u[idx], lo[idx], hi[idx], tol, max_rounds)
+        evals += e
+        n_fallback = k if method == "crossing" else 0
+    else:
+        t, bounded, levels = _locate(poly, u, radius, scale, max_scale_ups, tol, max_rounds)
+        poly_tests = poly.tests
+        lo, bounded, evals, n_fallback = _verify_or_bisect(g, u, t, bounded, levels, tol, max_rounds,
+                                                            radius, scale, max_scale_ups)
+    radii = np.where(bounded, lo, np.inf)
+    points = np.where(bounded[:, None], c + lo[:, None] * u, np.nan)
+    return Region(system=str(getattr(system, "name", "")), center=c, angles_deg=ang, radii=radii,
+                  points=points, bounded=bounded, tol=float(tol), max_radius=max_radius, method=method,
+                  evaluations=int(evals), polynomial_tests=int(poly_tests), fallback_rays=n_fallback)
+
+
+def stabilizing_region_loop(system, center=None, *, angles: tuple[float, float] = DEFAULT_ANGLES,
+                            step_deg: float = DEFAULT_STEP_DEG, radius: float = DEFAULT_RADIUS,
+                            scale: float = DEFAULT_SCALE, max_scale_ups: int = DEFAULT_MAX_SCALE_UPS,
+                            tol: float = DEFAULT_TOL) -> Region:
+    """Reference: the thesis's procedure ported literally, one ray and one test at a time.
+
+    Same parameters, stability rule and output as :func:`stabilizing_region` with
+    ``method="bisection"`` (the boundary points agree to ``tol``); it exists to test and
+    benchmark the batched version.
+    """
+    A, B, _, _ = system_matrices(system)
+    m = B.shape[1]
+    _, _, _, c, ang, _ = _setup(system, center, angles, step_deg, radius, scale, max_scale_ups, tol)
+    I = np.eye(m)
+    evals = 0
+
+    def stable(p: float, d: float) -> bool:
+        F = np.hstack([p * I, d * I])
+        AF = A + B @ F
+        return bool(np.linalg.eigvals(AF).real.max() < -hurwitz_margin(AF))
+
+    radii = np.empty(ang.size)
+    bounded = np.ones(ang.size, dtype=bool)
+    for i, th in enumerate(np.deg2rad(ang)):
+        u = np.array([math.cos(th), math.sin(th)])
+        r = float(radius)
+        ok = stable(*(c + r * u))
+        evals += 1
+        ups = 0
+        while ok and ups < int(max_scale_ups):
+            r *= scale
+            ups += 1
+            ok = stable(*(c + r * u))
+            evals += 1
+        if ok:
+            bounded[i] = False
+            radii[i] = np.inf
+            continue
+        lo, hi = 0.0, r
+        while hi - lo > tol:
+            mid = 0.5 * (lo + hi)
+            evals += 1
+            if stable(*(c + mid * u)):
+                lo = mid
+            else:
+                hi = mid
+        radii[i] = lo
+    th = np.deg2rad(ang)
+    uu = np.stack([np.cos(th), np.sin(th)], axis=1)
+    points = np.where(bounded[:, None], c + np.where(bounded, radii, 0.0)[:, None] * uu, np.nan)
+    return Region(system=str(getattr(system, "name", "")), center=c, angles_deg=ang, radii=radii,
+                  points=points, bounded=bounded, tol=float(tol),
+                  max_radius=float(radius * scale ** int(max_scale_ups)), method="loop", evaluations=evals)
+
+
+def plot_region(region: Region, path, *, marks: dict[str, tuple[float, float]] | None = None,
+                title: str | None = None, view_radius: float | None = None) -> list[Path]:
+    """Draw the region and write it as PNG and SVG.
+
+    Parameters
+    ----------
+    region : Region
+    path : str or Path
+        Output file; its suffix (if any) is replaced by ``.png`` and ``.svg``.
+    marks : dict of label -> (p, d), optional
+        Points to mark (e.g. the PD2p optimum); the center is always marked.
+    title : str, optional
+    view_radius : float, optional
+        Half-width of a square window around the center. Default: the 5-95 % range of each
+        coordinate of the boundary points (a few rays may reach far out, e.g. along
+        d = const; they are clipped, not dropped).
+
+    Returns
+    -------
+    list of Path
+        The two files written.
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    path = Path(path)
+    stem = path.with_suffix("") if path.suffix.lower() in (".png", ".svg", ".pdf") else path
+    stem.parent.mkdir(parents=True, exist_ok=True)
+    fig, ax = plt.subplots(figsize=(6.0, 5.0))
+    b = region.bounded
+    pts = region.points[b]
+    if pts.shape[0] >= 2:
+        poly = np.vstack([region.center, pts, region.center])
+        ax.fill(poly[:, 0], poly[:, 1], color="tab:blue", alpha=0.18, lw=0, label="stabilizing (sampled rays)")
+        ax.plot(pts[:, 0], pts[:, 1], ".", ms=1.5, color="tab:blue", label="boundary points")
+    if (~b).any():
+        th = np.deg2rad(region.angles_deg[~b])
+        L = 10.0 * (np.nanmax(np.abs(pts - region.center)) if pts.size else 1.0)
+        for t in th[:: max(1, th.size // 24)]:
+            ax.plot([region.center[0], region.center[0] + L * math.cos(t)],
+                    [region.center[1], region.center[1] + L * math.sin(t)], color="tab:green", lw=0.5, alpha=0.6)
+        ax.plot([], [], color="tab:green", lw=0.8,
+                label=f"{int((~b).sum())} rays stable to {region.max_radius:.0e}")
+    ax.plot(*region.center, "k+", ms=10, label=f"center ({region.center[0]:.4g}, {region.center[1]:.4g})")
+    for label, (p, d) in (marks or {}).items():
+        ax.plot(p, d, "o", ms=5, label=f"{label} ({p:.4g}, {d:.4g})")
+    if view_radius is not None:
+        cx, cy = region.center
+        ax.set_xlim(cx - view_radius, cx + view_radius)
+        ax.set_ylim(cy - view_radius, cy + view_radius)
+    elif pts.shape[0] >= 2:
+        # p and d may differ by orders of magnitude (prototype: p ~ 1e4, d ~ 1e1), and a few
+        # rays reach far out: frame the 5-95 % range of each coordinate, with the center.
+        allp = np.vstack([pts, region.center])
+        lo_, hi_ = np.percentile(allp, 5, axis=0), np.percentile(allp, 95, axis=0)
+        lo_, hi_ = np.minimum(lo_, region.center), np.maximum(hi_, region.center)
+        pad = 0.15 * np.maximum(hi_ - lo_, 1e-12)
+        ax.set_xlim(lo_[0] - pad[0], hi_[0] + pad[0])
+        ax.set_ylim(lo_[1] - pad[1], hi_[1] + pad[1])
+    ax.set_xlabel("p (proportional gain)")
+    ax.set_ylabel("d (derivative gain)")
+    ax.grid(True, alpha=0.3)
+    ax.set_title(title or f"Stabilizing region of F = [pI, dI] ({region.system})")
+    ax.legend(fontsize=7, loc="best")
+    fig.tight_layout()
+    return save_png_svg(fig, stem, dpi=130)

@@ -1,0 +1,4 @@
+"""The ``mancal`` command line."""
+from mancal.cli.main import build_parser, main
+
+__all__ = ["main", "build_parser"]

@@ -1,0 +1,151 @@
+"""``mancal analyze {floquet,margins,attraction}``: what the averaged model does not tell."""
+from __future__ import annotations
+
+import argparse
+import math
+
+import numpy as np
+
+from mancal.cli.commands._common import add_system_argument, print_json
+from mancal.cli.commands.simulate import add_gain_arguments, resolve_gain
+
+NAME = "analyze"
+HELP = "Floquet stability of the 2w ripple, ISO 14839-3 margins, nonlinear region of attraction"
+DESCRIPTION = (
+    "floquet: monodromy of the time-periodic loop [5.4] over one ripple period pi/w, largest "
+    "multiplier, equivalent exponent, within-period amplification, and (motor-bearing) a sweep of "
+    "the electrical frequency giving the lowest w where the loop stays stable / below the "
+    "amplification threshold. margins: input sensitivity per channel (loop broken at each plant "
+    "input, the others closed), ISO 14839-3 zone, gain and phase margins, MIMO peak. attraction: "
+    "largest initial displacement per direction from which the nonlinear loop recovers without "
+    "contact or current violation.")
+ORDER = 45
+
+
+def configure(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("analysis", choices=("floquet", "margins", "attraction"))
+    add_system_argument(parser)
+    add_gain_arguments(parser)
+    parser.add_argument("--json", action="store_true", help="print the result as JSON")
+    parser.add_argument("--out", metavar="FILE", help="plot to FILE (.png and .svg)")
+    g = parser.add_argument_group("floquet")
+    g.add_argument("--omega", type=float,
+                   help="electrical frequency w (rad/s) of a matrix system (a motor-bearing uses its own; "
+                        "change it in the parameter file)")
+    g.add_argument("--no-sweep", action="store_true", help="skip the frequency sweep")
+    g.add_argument("--count", type=int, default=200, help="sweep points (default 200)")
+    g.add_argument("--w-min", type=float, help="sweep start (rad/s; default w/20)")
+    g.add_argument("--w-max", type=float, help="sweep end (rad/s; default 4 w)")
+    g.add_argument("--curves", action="store_true", help="with --json: include the sweep curves")
+    a = parser.add_argument_group("attraction")
+    a.add_argument("--model", choices=("nonlinear", "ltp", "lti"), default="nonlinear",
+                   help="model for the region of attraction (default nonlinear)")
+    a.add_argument("--iterations", type=int, default=12, help="bisection halvings (default 12)")
+    a.add_argument("--t-end", type=float, help="horizon in s (default from the decay rate)")
+
+
+def _floquet(args, system, F, source):
+    from mancal.analysis.floquet import floquet_analysis, floquet_sweep, plot_multipliers
+
+    if args.omega is not None and not (math.isfinite(args.omega) and args.omega > 0):
+        raise ValueError(f"--omega must be a positive frequency in rad/s, got {args.omega}")
+    if args.omega is not None and system.is_physical:
+        raise ValueError("--omega applies to matrix systems; a motor-bearing's w is a parameter "
+                         "(motor.w in its TOML file), and the sweep covers other values")
+    res = floquet_analysis(system, F, omega=args.omega)
+    out = {"system": system.name, "gain_source": source, **res.to_dict()}
+    sweep = None
+    if system.is_physical and not args.no_sweep:
+        if args.count < 2:
+            raise ValueError(f"--count must be at least 2, got {args.count}")
+        w0 = float(system.parameters.w)
+        lo = args.w_min if args.w_min is not None else w0 / 20
+        hi = args.w_max if args.w_max is not None else 4 * w0
+        if not (0 < lo < hi):
+            raise ValueError(f"--w-min/--w-max must satisfy 0 < w-min < w-max, got {lo}, {hi}")
+        sweep = floquet_sweep(system, F, w_range=(lo, hi), count=args.count)
+        out["sweep"] = sweep.to_dict(curves=args.curves)
+    files = []
+    if args.out:
+        if sweep is None:
+            raise ValueError("--out plots the frequency sweep: it needs a motor-bearing system and no --no-sweep")
+        files = plot_multipliers({args.law or "gain": sweep}, args.out, title=f"{system.name}: {source}")
+    out["files"] = [str(f) for f in files]
+    if args.json:
+        print_json(out)
+        return
+    print(f"system {system.name}: {source}")
+    print(f"  ripple period T = pi/w = {res.period_s:.6g} s (w = {res.omega:.6g} rad/s)")
+    print(f"  largest Floquet multiplier |mu| = {res.max_abs_multiplier:.6g} "
+          f"({'stable' if res.stable else 'UNSTABLE'}); equivalent exponent ln|mu|/T = {res.equivalent_exponent:.6g} 1/s")
+    print(f"  averaged (LTI) spectral abscissa = {res.lti_spectral_abscissa:.6g} 1/s")
+    print(f"  amplification in one period (velocities / {res.scale_frequency:.4g} rad/s): "
+          f"{res.max_amplification:.4g} from t = 0, {res.worst_phase_amplification:.4g} worst start phase, "
+          f"{res.peak_amplification:.4g} over all t; averaged loop {res.lti_amplification:.4g}")
+    if sweep is not None:
+        d = sweep.to_dict()
+        def fmt(w, below):
+            if not math.isfinite(w):
+                return "fails even at the top of the sweep"
+            return (f"<= {w:.5g} rad/s (holds on the whole sweep)" if below
+                    else f"{w:.5g} rad/s ({w / (2 * math.pi):.4g} Hz)")
+        print(f"  sweep {d['w_range_rad_s'][0]:.4g}..{d['w_range_rad_s'][1]:.4g} rad/s, {d['points']} points:")
+        print(f"    lowest w with Floquet stability above it: {fmt(sweep.critical_w_stability, sweep.below_sweep_stability)}")
+        print(f"    lowest w with amplification < {sweep.threshold:.3g} above it: "
+              f"{fmt(sweep.critical_w_amplification, sweep.below_sweep_amplification)}")
+    for f in files:
+        print(f"wrote {f}")
+
+
+def _margins(args, system, F, source):
+    from mancal.analysis.margins import plot_sensitivities, stability_margins
+
+    res = stability_margins(system, F)
+    names = (["u_ax", "u_bx", "u_ay", "u_by"] if system.is_physical and system.m == 4
+             else [f"u{k + 1}" for k in range(system.m)])
+    files = (plot_sensitivities({args.law or "gain": res}, args.out, channel_names=names,
+                                title=f"{system.name}: {source}") if args.out else [])
+    if args.json:
+        d = res.to_dict()
+        for ch, name in zip(d["channels"], names):
+            ch["name"] = name
+        print_json({"system": system.name, "gain_source": source, **d, "files": [str(f) for f in files]})
+        return
+    print(f"system {system.name}: {source}; loop broken at each plant input, the others closed")
+    print("  channel  peak |S|   dB     zone  GM up (dB)  GM down (dB)  PM (deg)")
+    for lp, name in zip(res.loops, names):
+        print(f"  {name:7s} {lp.sensitivity_peak:8.4f} {20 * math.log10(lp.sensitivity_peak):6.2f}   {lp.zone}"
+              f"   {lp.gain_margin_db:10.3f}  {lp.gain_reduction_margin_db:12.3f}  {lp.phase_margin_deg:8.2f}")
+    print(f"  MIMO input sensitivity peak sigma_max = {res.mimo_sensitivity_peak:.4f} "
+          f"({20 * math.log10(res.mimo_sensitivity_peak):.2f} dB)")
+    for f in files:
+        print(f"wrote {f}")
+
+
+def _attraction(args, system, F, source):
+    from mancal.analysis.attraction import plot_attraction, region_of_attraction
+
+    if args.iterations < 1:
+        raise ValueError(f"--iterations must be at least 1, got {args.iterations}")
+    res = region_of_attraction(system, F, model=args.model, t_end=args.t_end, iterations=args.iterations)
+    files = (plot_attraction({args.law or "gain": res}, args.out, gap=float(system.parameters.h),
+                             title=f"{system.name}: {source}") if args.out else [])
+    if args.json:
+        print_json({"system": system.name, "gain_source": source, **res.to_dict(), "files": [str(f) for f in files]})
+        return
+    print(f"system {system.name}: {source}; model {res.model}, horizon {res.t_end:.4g} s, step {res.dt:.3g} s")
+    print("  direction     radius (um)  fails at (um)  limited by        linear model (um)")
+    for n, r, f, why, lin in zip(res.names, res.radius, res.failing_radius, res.limited_by, res.linear_radius):
+        print(f"  {n:12s} {1e6 * r:11.2f} {1e6 * f:14.2f}  {why:16s} {1e6 * lin:10.2f}")
+    print(f"  smallest radius {1e6 * float(np.min(res.radius)):.2f} um (gap h = {1e6 * system.parameters.h:.0f} um)")
+    for f in files:
+        print(f"wrote {f}")
+
+
+def run(args) -> int:
+    from mancal.model.systems import load_system
+
+    system = load_system(args.system)
+    F, source = resolve_gain(args, system)
+    {"floquet": _floquet, "margins": _margins, "attraction": _attraction}[args.analysis](args, system, F, source)
+    return 0

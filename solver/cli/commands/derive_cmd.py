@@ -1,0 +1,30 @@
+"""``mancal derive [--check] [--out DIR]``: regenerate the generated model from the derivations."""
+from __future__ import annotations
+
+import argparse
+import importlib.util
+import subprocess
+import sys
+
+NAME = "derive"
+HELP = "regenerate generated/ from the SymPy derivations (needs the 'derive' extra: sympy)"
+ORDER = 10
+
+
+def configure(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--check", action="store_true",
+                        help="exit 1 and name the stale files when the output is out of date; write nothing")
+    parser.add_argument("--out", default=None, metavar="DIR",
+                        help="folder for the generated modules (default: generated/ of the source "
+                             "checkout; required when mancal is installed, not a checkout)")
+
+
+def run(args: argparse.Namespace) -> int:
+    from mancal.errors import ArgumentError
+
+    if importlib.util.find_spec("sympy") is None:
+        raise ArgumentError("regeneration needs SymPy: pip install 'mancal[derive]'")
+    # A subprocess: derive re-executes itself with a fixed hash seed for byte-identical output.
+    cmd = [sys.executable, "-m", "mancal.derive", *(["--check"] if args.check else []),
+           *(["--out", args.out] if args.out else [])]
+    return subprocess.call(cmd)

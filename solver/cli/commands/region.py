@@ -1,0 +1,50 @@
+"""``mancal region``: the stabilizing region of F = [pI, dI] in the (p, d) plane."""
+from __future__ import annotations
+
+import argparse
+import sys
+
+from mancal.cli.commands._common import add_system_argument, parse_vector, print_json
+
+NAME = "region"
+HELP = "draw the stabilizing region of the two-parameter PD gain F = [pI, dI]"
+DESCRIPTION = """Trace the boundary of the (p, d) region where F = [pI, dI] stabilizes, along rays
+from a stabilizing center (thesis ch. 6.2), and write it as PNG and SVG."""
+ORDER = 30
+
+
+def configure(parser: argparse.ArgumentParser) -> None:
+    add_system_argument(parser)
+    parser.add_argument("--out", default="region.png", metavar="FILE",
+                        help="output figure; .png and .svg are written (default region.png)")
+    parser.add_argument("--step-deg", type=float, default=0.125, help="ray angle step in degrees (default 0.125)")
+    parser.add_argument("--angles", default="-45,180", metavar="FROM,TO",
+                        help="first and last ray angle in degrees (default -45,180; write --angles=-45,180 for negative values)")
+    parser.add_argument("--center", metavar="p,d",
+                        help="stabilizing point the rays start from, e.g. --center=-4,-4.5 (default: the PD2p optimum)")
+    parser.add_argument("--tol", type=float, default=1e-6, help="bracket width on each ray (default 1e-6)")
+    parser.add_argument("--method", choices=("crossing", "bisection"), default="crossing",
+                        help="crossing (default; boundary located from the characteristic polynomial, verified by eigenvalues) or bisection (thesis rule)")
+    parser.add_argument("--json", action="store_true", help="print the boundary points as JSON on stdout")
+
+
+def run(args: argparse.Namespace) -> int:
+    from mancal.analysis.region import plot_region, stabilizing_region
+    from mancal.model.systems import load_system
+
+    system = load_system(args.system)
+    angles = parse_vector(args.angles, "--angles", 2)
+    center = None if args.center is None else parse_vector(args.center, "--center", 2)
+    region = stabilizing_region(system, center, angles=(angles[0], angles[1]), step_deg=args.step_deg,
+                                tol=args.tol, method=args.method)
+    files = plot_region(region, args.out)
+    if args.json:
+        print_json(region.to_dict() | {"files": [str(f) for f in files]})
+    else:
+        print(f"{region.angles_deg.size} rays from ({region.center[0]:.6g}, {region.center[1]:.6g}), "
+              f"{region.n_unbounded} unbounded (stable to distance {region.max_radius:.3g}); "
+              f"wrote {', '.join(str(f) for f in files)}")
+    if region.n_unbounded:
+        print(f"note: {region.n_unbounded} ray(s) stay stable out to distance {region.max_radius:.3g}",
+              file=sys.stderr)
+    return 0

@@ -1,0 +1,31 @@
+"""``mancal reproduce``: recompute the thesis's results and write the comparison report."""
+from __future__ import annotations
+
+import argparse
+
+NAME = "reproduce"
+HELP = "recompute the thesis's numbers and figures and write a report (Markdown, PNG, JSON)"
+DESCRIPTION = """Write report.md, merit.json and the figures to --out: every published number of the
+academic system beside ours, the stabilizing regions and closed-loop responses of both systems,
+the prototype's model, gains and costs, and (unless --thesis-only) what goes beyond the thesis:
+its open problems solved by the structured NLPs (Case I, second-order and global certificates,
+lambda_max, the random starts), time-periodic and nonlinear responses, Floquet multipliers against the electrical
+frequency, ISO 14839-3 sensitivities and the region of attraction. Progress goes to stderr."""
+ORDER = 90
+
+
+def configure(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--out", default="report", metavar="DIR", help="output directory (default ./report)")
+    parser.add_argument("--thesis-only", action="store_true",
+                        help="skip the beyond-the-thesis section (time-periodic/nonlinear models, margins)")
+
+
+def run(args: argparse.Namespace) -> int:
+    from mancal.report.beyond import beyond_section
+    from mancal.report.thesis import build_report
+    from mancal.report.structured import structured_section
+
+    extra = () if args.thesis_only else (structured_section, beyond_section)
+    res = build_report(args.out, extra_sections=extra)
+    print(f"wrote {res.markdown} and {res.merit} with {len(res.figures)} figure files in {res.seconds:.1f} s")
+    return 0

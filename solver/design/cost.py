@@ -1,0 +1,122 @@
+"""The quadratic cost of a static state feedback ``u = F x``.
+
+For a stabilizing ``F`` (``A_F = A + B F`` Hurwitz) the cost from ``x0`` is
+``J = int_0^inf (x'Qx + u'Ru) dt = x0' P x0`` with ``A_F' P + P A_F + Q + F'RF = 0``; the
+``x0``-independent cost of SPEC section 5.3 Case II is ``tr(P)/n`` (the mean of ``x0' P x0``
+over ``x0`` uniform on the unit sphere). For a non-stabilizing ``F`` the cost is infinite: the
+Lyapunov equation may still have an (indefinite) solution, but it is not a cost, so it is never
+returned as one.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from mancal.linalg.lyapunov import check_matrix, is_hurwitz, lyapunov_residual, observability_lyapunov
+
+__all__ = ["GainEvaluation", "evaluate_gain", "system_matrices", "check_x0"]
+
+
+@dataclass(frozen=True)
+class GainEvaluation:
+    """Cost and spectrum of one gain.
+
+    Attributes
+    ----------
+    F : ndarray, shape (m, n)
+    eigenvalues : ndarray of complex, shape (n,)
+        Of ``A + B F``.
+    stabilizing : bool
+        ``A + B F`` Hurwitz (see :func:`mancal.linalg.lyapunov.is_hurwitz`).
+    P : ndarray, shape (n, n), or None
+        Cost matrix; ``None`` when not stabilizing.
+    cost_trace : float
+        ``tr(P)/n``; ``inf`` when not stabilizing.
+    cost_x0 : float or None
+        ``x0' P x0`` when ``x0`` was given (``inf`` when not stabilizing), else ``None``.
+    x0 : ndarray, shape (n,), or None
+    residual : float
+        Relative residual of the Lyapunov equation for ``P`` (``nan`` when not stabilizing).
+    """
+
+    F: np.ndarray = field(repr=False)
+    eigenvalues: np.ndarray = field(repr=False)
+    stabilizing: bool
+    P: np.ndarray | None = field(repr=False)
+    cost_trace: float
+    cost_x0: float | None
+    x0: np.ndarray | None = field(repr=False)
+    residual: float
+
+
+def system_matrices(system) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """``(A, B, Q, R)`` of a :class:`mancal.model.systems.System` or of a 4-tuple, validated.
+
+    Parameters
+    ----------
+    system : System or tuple (A, B, Q, R)
+
+    Raises
+    ------
+    ValueError
+        Wrong shapes or non-finite entries, naming the matrix.
+    """
+    if hasattr(system, "A") and hasattr(system, "B") and hasattr(system, "Q") and hasattr(system, "R"):
+        A, B, Q, R = system.A, system.B, system.Q, system.R
+    else:
+        try:
+            A, B, Q, R = system
+        except (TypeError, ValueError):
+            raise ValueError("system must be a System or a tuple (A, B, Q, R)") from None
+    A = check_matrix(A, "A", square=True)
+    n = A.shape[0]
+    B = check_matrix(B, "B", (n, None))
+    Q = check_matrix(Q, "Q", (n, n))
+    R = check_matrix(R, "R", (B.shape[1], B.shape[1]))
+    return A, B, Q, R
+
+
+def check_x0(x0, n: int, name: str = "x0") -> np.ndarray:
+    """Validate an initial state: real, finite, shape ``(n,)``, not zero."""
+    try:
+        arr = np.asarray(x0, dtype=float).ravel()
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be a vector of numbers") from None
+    if arr.size != n:
+        raise ValueError(f"{name} must have {n} entries (one per state), got {arr.size}")
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"{name} has non-finite entries")
+    if not np.any(arr):
+        raise ValueError(f"{name} must not be the zero vector (the cost would be zero for every gain)")
+    return arr
+
+
+def evaluate_gain(system, F, x0=None) -> GainEvaluation:
+    """Closed-loop eigenvalues and cost of ``u = F x``.
+
+    Parameters
+    ----------
+    system : System or tuple (A, B, Q, R)
+    F : array_like, shape (m, n)
+    x0 : array_like, shape (n,), optional
+
+    Returns
+    -------
+    GainEvaluation
+    """
+    A, B, Q, R = system_matrices(system)
+    n, m = B.shape
+    F = check_matrix(F, "F", (m, n))
+    x0v = None if x0 is None else check_x0(x0, n)
+    AF = A + B @ F
+    eigs = np.linalg.eigvals(AF)
+    if not is_hurwitz(AF):
+        return GainEvaluation(F=F, eigenvalues=eigs, stabilizing=False, P=None, cost_trace=math.inf,
+                              cost_x0=None if x0v is None else math.inf, x0=x0v, residual=math.nan)
+    K0 = Q + F.T @ R @ F
+    P = observability_lyapunov(AF, K0, name="closed loop A + B F")
+    return GainEvaluation(F=F, eigenvalues=eigs, stabilizing=True, P=P, cost_trace=float(np.trace(P)) / n,
+                          cost_x0=None if x0v is None else float(x0v @ P @ x0v), x0=x0v,
+                          residual=lyapunov_residual(AF, P, K0, transpose=True))

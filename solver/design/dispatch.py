@@ -1,0 +1,258 @@
+"""One entry point for every design: ``design(system, law, method, ...) -> Design``.
+
+Laws and methods available here:
+
+==========  ===============  ==================================================================
+law         method           algorithm
+==========  ===============  ==================================================================
+``lqr``     ``fixed-point``  Riccati solution (closed form; the method name is accepted for a
+            (or ``riccati``) uniform command line)
+``lqrd``    ``fixed-point``  Bleuler's fixed point for a given ``x0`` (:mod:`mancal.design.lqrd`)
+``pd2p``    ``fixed-point``  Case II fixed point [6.70-6.71] (:mod:`mancal.design.pd2p`)
+``lqrd``,   ``nlp-reduced``  structured LQR by Newton's method in the gain parameters with exact
+``pd2p``,                    adjoint gradients and Hessians (:mod:`mancal.nlp.structured`); the
+``structu-                   default for these laws
+red``
+same        ``nlp``          the full-space CasADi/IPOPT NLP (:mod:`mancal.nlp.full_space`)
+==========  ===============  ==================================================================
+
+``lqrd`` is the ``decentralized`` structure and ``pd2p`` the ``pd2p`` one; ``structured``
+takes any structure (``structure=`` preset name, file or :class:`~mancal.design.structure.GainStructure`).
+The NLP methods take ``criterion`` ``"trace"``, ``"x0"`` or ``"lambda_max"`` (default ``"x0"``
+when ``x0`` is given, else ``"trace"``); the fixed points solve one criterion each (lqrd:
+``x0``; pd2p: ``trace``).
+
+Methods are functions registered in :data:`METHODS` under ``(law, method)``, called as
+``fn(system, x0=..., init=..., tol=..., max_iter=..., **kw) -> Design`` with ``init`` already
+resolved to a gain matrix (or ``None``).
+"""
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any, Callable
+
+import numpy as np
+
+from mancal.design.cost import check_x0, system_matrices
+from mancal.design.lqr import lqr, lqr_gain
+from mancal.design.lqrd import lqrd, pd_mask
+from mancal.linalg.lyapunov import UnstableError, check_matrix, is_hurwitz
+from mancal.design.pd2p import pd2p
+from mancal.design.results import Design
+
+__all__ = ["LAWS", "METHODS", "DEFAULT_METHODS", "design", "resolve_init", "load_gain", "available_methods"]
+
+LAWS = ("lqr", "lqrd", "pd2p", "structured")
+
+#: Method used when none is given.
+DEFAULT_METHODS = {"lqr": "riccati", "lqrd": "nlp-reduced", "pd2p": "nlp-reduced", "structured": "nlp-reduced"}
+_PRESET_OF_LAW = {"lqrd": "decentralized", "pd2p": "pd2p"}
+
+
+def _lqr(system, x0=None, init=None, tol=None, max_iter=None, **kw) -> Design:
+    if kw:
+        raise ValueError(f"lqr takes no options {sorted(kw)}")
+    given = [name for name, v in (("init", init), ("tol", tol), ("max_iter", max_iter)) if v is not None]
+    if given:
+        raise ValueError(f"lqr is solved in closed form (Riccati); {', '.join(given)} do(es) not apply")
+    return lqr(system, x0=x0)
+
+
+def _lqrd(system, x0=None, init=None, tol=None, max_iter=None, mask=None, criterion=None, **kw) -> Design:
+    if criterion not in (None, "x0"):
+        raise ValueError(f"the lqrd fixed point minimizes x0'P x0 only (criterion x0), not {criterion!r}; "
+                         "use method nlp-reduced for other criteria")
+    if kw:
+        raise ValueError(f"lqrd fixed-point takes no options {sorted(kw)}")
+    if x0 is None:
+        raise ValueError("lqrd needs an initial state x0 (its gain depends on x0; e.g. --x0 1e-4,1e-4,0,0)")
+    args: dict[str, Any] = {"mask": mask, "init": init, "tol": tol}
+    if max_iter is not None:
+        args["max_iter"] = max_iter
+    return lqrd(system, x0, **args)
+
+
+def _pd2p(system, x0=None, init=None, tol=None, max_iter=None, criterion=None, **kw) -> Design:
+    if criterion not in (None, "trace"):
+        raise ValueError(f"the pd2p fixed point solves Case II (criterion trace) only, not {criterion!r}; "
+                         "use method nlp-reduced (Case I is criterion x0)")
+    if kw:
+        raise ValueError(f"pd2p fixed-point takes no options {sorted(kw)}")
+    args: dict[str, Any] = {"init": init, "tol": tol, "x0": x0}
+    if max_iter is not None:
+        args["max_iter"] = max_iter
+    return pd2p(system, **args)
+
+
+def _structured(law: str, method: str) -> Callable[..., Any]:
+    def run(system, x0=None, init=None, tol=None, max_iter=None, structure=None, criterion=None, W=None,
+            global_check_grid=None, **kw):
+        from dataclasses import replace
+
+        from mancal.nlp.structured import design_structured
+
+        if kw:
+            raise ValueError(f"{law} {method} takes no options {sorted(kw)}")
+        if law in _PRESET_OF_LAW:
+            if structure is not None:
+                raise ValueError(f"law {law} is the {_PRESET_OF_LAW[law]!r} structure; use law structured "
+                                 "to give another structure")
+            structure = _PRESET_OF_LAW[law]
+        elif structure is None:
+            raise ValueError("law structured needs a structure (a preset: full, decentralized, pd2p, "
+                             "diagonal-blocks; or a .json/.npy/.csv file)")
+        if criterion is None:
+            criterion = "x0" if x0 is not None else "trace"
+        args: dict[str, Any] = {"criterion": criterion, "method": method, "x0": x0, "W": W, "init": init,
+                                "global_check_grid": global_check_grid}
+        if tol is not None:
+            args["tol"] = tol
+        if max_iter is not None:
+            args["max_iter"] = max_iter
+        d = design_structured(system, structure, **args)
+        return replace(d, law=law) if law != "structured" else d
+
+    return run
+
+
+#: ``(law, method) -> function``.
+METHODS: dict[tuple[str, str], Callable[..., Any]] = {
+    ("lqr", "fixed-point"): _lqr,
+    ("lqr", "riccati"): _lqr,
+    ("lqrd", "fixed-point"): _lqrd,
+    ("pd2p", "fixed-point"): _pd2p,
+    **{(law, m): _structured(law, m) for law in ("lqrd", "pd2p", "structured") for m in ("nlp-reduced", "nlp")},
+}
+
+
+def available_methods(law: str | None = None) -> list[str]:
+    """Method names registered (for ``law``, or all)."""
+    return sorted({m for (l, m) in METHODS if law is None or l == law})
+
+
+def load_gain(path: str | Path, shape: tuple[int, int] | None = None, name: str | None = None) -> np.ndarray:
+    """Read a gain matrix from ``.npy``, ``.csv`` (comma separated) or ``.json``.
+
+    A JSON file holds a nested list, or an object with key ``"F"`` such as the output of
+    ``mancal design --json``.
+
+    Parameters
+    ----------
+    path : str or Path
+    shape : (m, n), optional
+        Required shape.
+    name : str, optional
+        What the gain is, for error messages (default ``"init gain in <file>"``).
+
+    Raises
+    ------
+    ValueError
+        Missing file, unknown suffix, unreadable content, wrong shape or non-finite entries.
+    """
+    path = Path(path)
+    label = name or f"init gain in {path.name}"
+    if not path.is_file():
+        raise ValueError(f"{label}: no such file {str(path)!r} (gain file not found)")
+    suffix = path.suffix.lower()
+    try:
+        if suffix == ".npy":
+            F = np.load(path, allow_pickle=False)
+        elif suffix == ".csv":
+            F = np.loadtxt(path, delimiter=",", ndmin=2)
+        elif suffix == ".json":
+            data = json.loads(path.read_text())
+            if isinstance(data, dict):
+                if "F" not in data:
+                    raise ValueError("the JSON object has no key 'F'")
+                data = data["F"]
+            F = np.asarray(data, dtype=float)
+        else:
+            raise ValueError(f"the file must be .npy, .csv or .json, got {path.name!r}")
+    except (OSError, ValueError, TypeError) as exc:
+        raise ValueError(f"{label}: cannot read {str(path)!r}: {exc}") from None
+    return check_matrix(F, label, shape)
+
+
+def resolve_init(system, law: str, init, x0=None) -> np.ndarray | None:
+    """Turn ``init`` into a gain matrix.
+
+    Parameters
+    ----------
+    init : None, "lqr", "decentralized", path, or array_like (m, n)
+        ``"lqr"``: the LQR gain. ``"decentralized"``: for ``lqrd``, the LQR gain restricted
+        to the PD pattern (must stabilize); for the other laws, the LQRd gain for ``x0``
+        (as the thesis starts PD2p from ``F_D``). A path: :func:`load_gain`.
+    """
+    A, B, Q, R = system_matrices(system)
+    n, m = B.shape
+    if init is None:
+        return None
+    if isinstance(init, str) and init == "lqr":
+        return lqr_gain(A, B, Q, R)[0]
+    if isinstance(init, str) and init == "decentralized":
+        if law == "lqrd":
+            F = lqr_gain(A, B, Q, R)[0] * pd_mask(n, m)
+            if not is_hurwitz(A + B @ F):
+                raise UnstableError("init 'decentralized' (the LQR gain restricted to the PD pattern) does "
+                                    "not stabilize; start from 'lqr'", np.linalg.eigvals(A + B @ F))
+            return F
+        if x0 is None:
+            raise ValueError("init 'decentralized' means the LQRd gain, which needs x0 (give --x0)")
+        d = lqrd(system, x0)
+        if not d.ok:
+            raise ValueError(f"init 'decentralized': the LQRd design failed: {d.message}")
+        return d.F
+    if isinstance(init, (str, Path)):
+        return load_gain(init, (m, n))
+    return check_matrix(init, "init", (m, n))
+
+
+def design(system, law: str, method: str | None = None, x0=None, init=None, tol: float | None = None,
+           max_iter: int | None = None, **kw) -> Design:
+    """Design a static state feedback ``u = F x``.
+
+    Parameters
+    ----------
+    system : System or tuple (A, B, Q, R)
+    law : {"lqr", "lqrd", "pd2p", "structured"}
+    method : str, optional
+        See :func:`available_methods`; default :data:`DEFAULT_METHODS` (``nlp-reduced``
+        except for lqr).
+    x0 : array_like (n,), optional
+        Initial state: required for ``lqrd``; for the others only ``cost_x0`` is reported.
+    init : None, "lqr", "decentralized", path or array_like (m, n)
+        Starting gain (see :func:`resolve_init`); default the law's own default (LQR).
+    tol, max_iter : optional
+        Stopping rule of the iteration (law defaults when ``None``).
+    **kw
+        Passed to the method (e.g. ``mask=`` for lqrd).
+
+    Returns
+    -------
+    Design or StructuredDesign
+        Check ``design.ok``: a design that did not converge or does not stabilize is returned
+        with ``converged``/``stabilizing`` false and a ``message``, never as a solution.
+
+    Raises
+    ------
+    ValueError
+        Unknown law or method (the message lists the available ones), bad inputs.
+    """
+    if law not in {l for (l, _) in METHODS}:
+        raise ValueError(f"unknown law {law!r}; available: {', '.join(sorted({l for (l, _) in METHODS}))}")
+    if method is None:
+        method = DEFAULT_METHODS[law]
+    fn = METHODS.get((law, method))
+    if fn is None:
+        raise ValueError(f"unknown method {method!r} for law {law!r}; available: "
+                         f"{', '.join(available_methods(law))}")
+    A, B, Q, R = system_matrices(system)
+    if x0 is not None:
+        x0 = check_x0(x0, A.shape[0])
+    if tol is not None and not (np.isfinite(tol) and tol > 0):
+        raise ValueError(f"tol must be a positive number, got {tol}")
+    if max_iter is not None and int(max_iter) < 1:
+        raise ValueError(f"max_iter must be a positive integer, got {max_iter}")
+    F0 = resolve_init(system, law, init, x0)
+    return fn(system, x0=x0, init=F0, tol=tol, max_iter=max_iter, **kw)

@@ -1,0 +1,214 @@
+"""Decentralized LQR (LQRd, SPEC section 5.2): Bleuler's fixed-point iteration for a given ``x0``.
+
+The gain ``F`` (``u = F x``) is restricted to a 0/1 pattern ``S`` (``F[i, j] = 0`` where
+``S[i, j] = 0``); the default is the PD pattern of thesis [5.9], in which input ``i`` sees
+position ``i`` and its velocity ``p + i``. The cost is ``J = x0' P x0``; its stationarity
+conditions over the free entries [5.13-5.15] are, with ``X0 = x0 x0'``,
+
+    A_F X + X A_F' + X0 = 0,     A_F' P + P A_F + Q + F'RF = 0,
+    (R F X + B' P X)[i, j] = 0   for every free (i, j).
+
+For fixed ``X`` and ``P`` the last line is linear in the free entries. With ``R`` diagonal it
+separates by input into Bleuler's ``F_i = -r_i^-1 B_i' P X C_i' (C_i X C_i')^-1`` (``C_i``
+selects the states input ``i`` sees); this module solves the linear system over all free
+entries at once, which is the same thing for diagonal ``R`` and also right for a coupled ``R``.
+
+The iteration starts from a stabilizing gain (default the LQR gain), solves the two Lyapunov
+equations with the current gain, updates ``F`` and stops when the spectral norm of the change
+is below ``tol`` (the thesis's rule: 40 iterations at 1.3457e-6 on the academic system). It is
+not a descent method; it stops, with ``converged=False`` and a message saying why, when an
+iterate loses stability, the gain grows without bound, ``C_i X C_i'`` becomes singular, or
+``max_iter`` is reached (SPEC 8.1 item 1: from ``x0 = e1`` the academic iteration loses
+stability on its first update).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+
+import numpy as np
+
+from mancal.design.cost import check_x0, system_matrices
+from mancal.design.lqr import lqr_gain
+from mancal.linalg.lyapunov import (UnstableError, LyapunovResidualError, check_matrix, controllability_lyapunov,
+                       is_hurwitz, observability_lyapunov, format_eigenvalues)
+from mancal.design.results import Design, IterationRecord, design_from_gain
+
+__all__ = ["pd_mask", "check_mask", "masked_stationary_gain", "lqrd"]
+
+DEFAULT_MAX_ITER = 1000
+# Relative size of the default tolerance (times max(1, ||F_init||_2)); --tol overrides it with
+# the thesis's absolute rule.
+DEFAULT_RTOL = 1e-8
+# An iterate this many times larger than the start is taken as divergence.
+DIVERGENCE_FACTOR = 1e8
+
+
+def pd_mask(n: int, m: int) -> np.ndarray:
+    """The PD pattern [5.9]: ``S[i, i] = S[i, p + i] = 1`` with ``p = n / 2`` positions.
+
+    Parameters
+    ----------
+    n : int
+        Number of states (positions then velocities); must be even.
+    m : int
+        Number of inputs; must equal ``n / 2``.
+
+    Returns
+    -------
+    ndarray of bool, shape (m, n)
+    """
+    if n % 2:
+        raise ValueError(f"the PD pattern needs an even number of states (positions then velocities), got n = {n}")
+    p = n // 2
+    if m != p:
+        raise ValueError(f"the PD pattern needs one input per position (m = n/2 = {p}), got m = {m}")
+    S = np.zeros((m, n), dtype=bool)
+    idx = np.arange(p)
+    S[idx, idx] = True
+    S[idx, p + idx] = True
+    return S
+
+
+def check_mask(mask, m: int, n: int) -> np.ndarray:
+    """Validate a 0/1 gain pattern of shape ``(m, n)``; row ``i`` is input ``i``'s block."""
+    S = check_matrix(mask, "mask", (m, n))
+    if not np.all((S == 0) | (S == 1)):
+        raise ValueError("mask must contain only 0 and 1 (1 = free gain entry)")
+    S = S.astype(bool)
+    if not S.any():
+        raise ValueError("mask has no free entry")
+    return S
+
+
+def masked_stationary_gain(B, R, P, X, mask) -> np.ndarray:
+    """The gain on ``mask`` that zeroes the free entries of ``R F X + B' P X``.
+
+    Parameters
+    ----------
+    B : ndarray, shape (n, m)
+    R : ndarray, shape (m, m)
+    P, X : ndarray, shape (n, n)
+    mask : ndarray of bool, shape (m, n)
+
+    Returns
+    -------
+    F : ndarray, shape (m, n)
+        Zero outside ``mask``.
+
+    Raises
+    ------
+    numpy.linalg.LinAlgError
+        When the linear system is singular (``C_i X C_i'`` singular for diagonal ``R``).
+    """
+    rows, cols = np.nonzero(mask)
+    # (R F X)[i, j] = sum_{k, l} R[i, k] F[k, l] X[l, j]; keep free (i, j) and free (k, l).
+    G = R[np.ix_(rows, rows)] * X[np.ix_(cols, cols)].T
+    rhs = -(B.T @ P @ X)[rows, cols]
+    cond = np.linalg.cond(G)
+    if not np.isfinite(cond) or cond > 1.0 / (1e3 * np.finfo(float).eps):
+        raise np.linalg.LinAlgError(f"the gain equations are singular (condition number {cond:.3g}): "
+                                    f"x0 does not excite every state the inputs see (C_i X C_i' singular)")
+    f = np.linalg.solve(G, rhs)
+    F = np.zeros(mask.shape)
+    F[rows, cols] = f
+    return F
+
+
+def lqrd(system, x0, *, mask=None, init=None, tol: float | None = None,
+         max_iter: int = DEFAULT_MAX_ITER) -> Design:
+    """Decentralized LQR gain for an initial state, by the fixed-point iteration.
+
+    Parameters
+    ----------
+    system : System or tuple (A, B, Q, R)
+    x0 : array_like, shape (n,)
+        Initial state (``X0 = x0 x0'``); its scale does not change the gain.
+    mask : array_like of 0/1, shape (m, n), optional
+        Free entries of ``F``; default :func:`pd_mask`.
+    init : array_like, shape (m, n), optional
+        Starting gain; must stabilize. Default: the LQR gain. Entries outside ``mask`` are
+        used only for the first Lyapunov solves (as the thesis starts from the full ``F_c``).
+    tol : float, optional
+        Stop when ``||F_new - F||_2 < tol`` (spectral norm; the thesis's rule). Default
+        ``1e-8 * max(1, ||init||_2)``.
+    max_iter : int
+
+    Returns
+    -------
+    Design
+        ``law="lqrd"``. ``converged`` is ``True`` only if the stopping rule was met; the
+        ``message`` says why the iteration stopped otherwise. ``history[k]`` holds the cost
+        ``x0'Px0`` and spectral abscissa of the iterate update ``k+1`` started from, and the
+        step of that update.
+
+    Raises
+    ------
+    ValueError
+        Bad shapes, non-finite values, bad ``mask``, ``max_iter < 1`` or ``tol <= 0``.
+    UnstableError
+        ``init`` does not stabilize.
+    NotStabilizableError
+        Default ``init``: ``(A, B)`` is not stabilizable.
+    """
+    A, B, Q, R = system_matrices(system)
+    n, m = B.shape
+    x0v = check_x0(x0, n)
+    S = pd_mask(n, m) if mask is None else check_mask(mask, m, n)
+    if int(max_iter) < 1:
+        raise ValueError(f"max_iter must be a positive integer, got {max_iter}")
+    if init is None:
+        F, _ = lqr_gain(A, B, Q, R)
+    else:
+        F = check_matrix(init, "init", (m, n))
+    if not is_hurwitz(A + B @ F):
+        raise UnstableError("init does not stabilize the system (A + B F is not Hurwitz); the LQRd "
+                            "iteration must start from a stabilizing gain", np.linalg.eigvals(A + B @ F))
+    scale0 = max(1.0, float(np.linalg.norm(F, 2)))
+    if tol is None:
+        tol = DEFAULT_RTOL * scale0
+    elif not (math.isfinite(tol) and tol > 0):
+        raise ValueError(f"tol must be a positive number, got {tol}")
+
+    X0 = np.outer(x0v, x0v)
+    history: list[IterationRecord] = []
+    converged = False
+    message = ""
+    k = 0
+    for k in range(1, int(max_iter) + 1):
+        AF = A + B @ F
+        if not is_hurwitz(AF):
+            message = (f"LQRd iteration lost stability: the iterate after {k - 1} update(s) does not "
+                       f"stabilize (eigenvalues {format_eigenvalues(np.linalg.eigvals(AF))}); it does not "
+                       f"converge from this x0")
+            k -= 1
+            break
+        try:
+            X = controllability_lyapunov(AF, X0, name="closed loop A + B F")
+            P = observability_lyapunov(AF, Q + F.T @ R @ F, name="closed loop A + B F")
+            F_new = masked_stationary_gain(B, R, P, X, S)
+        except (LyapunovResidualError, np.linalg.LinAlgError) as exc:
+            message = f"LQRd iteration broke down at update {k}: {exc}"
+            k -= 1
+            break
+        step = float(np.linalg.norm(F_new - F, 2))
+        history.append(IterationRecord(k, float(x0v @ P @ x0v), step, float(np.linalg.eigvals(AF).real.max())))
+        F = F_new
+        if not np.all(np.isfinite(F)) or np.linalg.norm(F, 2) > DIVERGENCE_FACTOR * scale0:
+            message = f"LQRd iteration diverged: ||F||_2 = {np.linalg.norm(F, 2):.3g} at update {k}"
+            break
+        if step < tol:
+            converged = True
+            break
+    else:
+        message = (f"LQRd iteration did not converge in {max_iter} updates "
+                   f"(last step {history[-1].step:.3g} >= tol {tol:.3g})")
+
+    d = design_from_gain((A, B, Q, R), F, law="lqrd", x0=x0v, iterations=k, converged=converged,
+                         history=tuple(history), method="fixed-point")
+    if converged and not d.stabilizing:  # a converged iterate whose successor test was skipped
+        converged = False
+        message = f"LQRd iteration converged to a non-stabilizing gain (eigenvalues {format_eigenvalues(d.eigenvalues)})"
+    elif converged:
+        message = f"converged in {k} updates (||dF||_2 = {history[-1].step:.3g} < tol {tol:.3g})"
+    return replace(d, converged=converged, message=message, system=str(getattr(system, "name", "")))

@@ -1,0 +1,201 @@
+"""Two-parameter PD (PD2p, SPEC section 5.3), Case II: the fixed point of [6.70-6.71].
+
+``F = [p I, d I]`` (one proportional and one derivative gain shared by all ``m = n/2``
+channels; the first ``n/2`` states are positions). Case II minimizes ``Jbar = tr(P)/n``. With
+
+    A_F M + M A_F' + I = 0,     A_F' P + P A_F + Q + F'RF = 0,
+
+the stationarity conditions ``tr[D' (R F + B' P) M] = 0`` for ``D = Delta_p = [I, 0]`` and
+``D = Delta_d = [0, I]`` [6.63-6.64] are, for fixed ``M`` and ``P``, two linear equations in
+``(p, d)``::
+
+    [tr(Dp' R Dp M)  tr(Dp' R Dd M)] [p]     [tr(Dp' B' P M)]
+    [tr(Dd' R Dp M)  tr(Dd' R Dd M)] [d] = - [tr(Dd' B' P M)]
+
+which for ``B = [0; B2]`` are exactly the thesis's block form [6.70-6.71]
+(``tr(Dp' R Dp M) = tr(R M1)``, ``tr(Dp' B' P M) = tr(B2' P2' M1) + tr(B2' P3 M2')``, ...).
+This module uses the trace form, valid for any ``B``.
+
+The fixed-point iteration starts from any ``F`` (the LQR gain by default), solves the two
+Lyapunov equations, solves the 2x2 system and repeats until ``||(p,d)_new - (p,d)_old||^2``
+is below ``tol``. From a non-stabilizing start the "Lyapunov solutions" are only solutions of
+the linear equations (the thesis iterated with them anyway); they are used to reproduce the
+thesis, never reported as a cost. The iteration may converge to a **non-stabilizing** fixed
+point (SPEC 7.2, Ex. 6.3): the result then has ``converged=True``, ``stabilizing=False``,
+infinite ``cost_trace`` and a message saying that it is not an optimum.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+
+import numpy as np
+
+from mancal.design.cost import check_x0, system_matrices
+from mancal.design.lqr import lqr_gain
+from mancal.linalg.lyapunov import (LyapunovResidualError, format_eigenvalues, check_matrix, controllability_lyapunov,
+                       is_hurwitz, observability_lyapunov)
+from mancal.design.results import Design, IterationRecord, design_from_gain
+
+__all__ = ["pd2p_gain", "pd2p_selectors", "pd2p_update", "pd2p"]
+
+DEFAULT_MAX_ITER = 1000
+# Default tolerance on ||(p,d)_new - (p,d)_old||^2, relative to the squared size of the first
+# iterate: steps below 1e-7 of |(p,d)|, whatever the scale of the gains (1 on the academic
+# system, 1e4 on the prototype). An explicit tol is used as is (absolute, as in the thesis,
+# which used 1e-11).
+DEFAULT_TOL = 1e-14
+DIVERGENCE_LIMIT = 1e12
+
+
+def pd2p_selectors(n: int, m: int) -> tuple[np.ndarray, np.ndarray]:
+    """``Delta_p = [I, 0]`` and ``Delta_d = [0, I]``, shape (m, n); need ``m = n/2``."""
+    if n % 2:
+        raise ValueError(f"PD2p needs an even number of states (positions then velocities), got n = {n}")
+    p = n // 2
+    if m != p:
+        raise ValueError(f"PD2p F = [pI, dI] needs one input per position (m = n/2 = {p}), got m = {m}")
+    I, Z = np.eye(p), np.zeros((p, p))
+    return np.hstack([I, Z]), np.hstack([Z, I])
+
+
+def pd2p_gain(p: float, d: float, n: int, m: int | None = None) -> np.ndarray:
+    """``F = [p I, d I]``, shape (n/2, n)."""
+    Dp, Dd = pd2p_selectors(n, n // 2 if m is None else m)
+    return p * Dp + d * Dd + 0.0  # + 0.0 turns the -0.0 of p * 0 into 0.0 (cleaner output)
+
+
+def pd2p_update(A, B, Q, R, F, *, require_hurwitz: bool = False) -> tuple[float, float]:
+    """One fixed-point update: ``(p, d)`` solving [6.70-6.71] with ``M``, ``P`` of ``F``.
+
+    Parameters
+    ----------
+    A, B, Q, R : ndarray
+        Shapes (n, n), (n, m), (n, n), (m, m).
+    F : ndarray, shape (m, n)
+        Any gain (need not be of PD2p form nor stabilizing, unless ``require_hurwitz``).
+
+    Returns
+    -------
+    p, d : float
+
+    Raises
+    ------
+    numpy.linalg.LinAlgError
+        The 2x2 system is singular.
+    LyapunovResidualError, UnstableError
+        See :func:`mancal.linalg.lyapunov.solve_lyapunov`.
+    """
+    p, d, _ = _pd2p_step(A, B, Q, R, F, require_hurwitz)
+    return p, d
+
+
+def _pd2p_step(A, B, Q, R, F, require_hurwitz: bool) -> tuple[float, float, np.ndarray]:
+    """:func:`pd2p_update` that also returns the Lyapunov ``P`` of ``F`` (for the cost)."""
+    n, m = B.shape
+    Dp, Dd = pd2p_selectors(n, m)
+    AF = A + B @ F
+    M = controllability_lyapunov(AF, np.eye(n), name="closed loop A + B F", require_hurwitz=require_hurwitz)
+    P = observability_lyapunov(AF, Q + F.T @ R @ F, name="closed loop A + B F", require_hurwitz=require_hurwitz)
+    D = (Dp, Dd)
+    G = np.array([[np.trace(Di.T @ R @ Dj @ M) for Dj in D] for Di in D])
+    h = -np.array([np.trace(Di.T @ B.T @ P @ M) for Di in D])
+    if not np.all(np.isfinite(G)) or np.linalg.cond(G) > 1e12:
+        raise np.linalg.LinAlgError(f"the 2x2 PD2p equations are singular (matrix {G.tolist()})")
+    p, d = np.linalg.solve(G, h)
+    return float(p), float(d), P
+
+
+def pd2p(system, *, init=None, tol: float | None = None, max_iter: int = DEFAULT_MAX_ITER,
+         x0=None) -> Design:
+    """PD2p Case II gain ``F = [pI, dI]`` by the fixed-point iteration [6.70-6.71].
+
+    Parameters
+    ----------
+    system : System or tuple (A, B, Q, R)
+        ``n`` even, ``m = n/2``; states are positions then velocities.
+    init : array_like, shape (m, n), optional
+        Starting gain, any (stabilizing or not, PD2p form or not). Default: the LQR gain.
+    tol : float, optional
+        Stop when ``||(p,d)_k - (p,d)_{k-1}||^2 < tol`` (the thesis's rule; 1e-11 there).
+        Default ``1e-14 * max(1, ||(p,d)_1||^2)`` (relative steps below 1e-7).
+    max_iter : int
+    x0 : array_like, shape (n,), optional
+        Only to report ``cost_x0``; Case II does not depend on it.
+
+    Returns
+    -------
+    Design
+        ``law="pd2p"`` with ``p``, ``d``. Iteration ``k`` computes ``(p,d)_k`` from the gain of
+        iteration ``k-1`` (``init`` for ``k = 1``); the rule is tested from ``k = 2`` on (the
+        count that gives the thesis's 37 from ``F_c``). ``history[k-1]`` holds the criterion and
+        abscissa of the gain iteration ``k`` started from and the step of iteration ``k``
+        (``nan`` for ``k = 1``). A converged but non-stabilizing fixed point has
+        ``converged=True``, ``stabilizing=False``, ``cost_trace=inf``.
+
+    Raises
+    ------
+    ValueError
+        Bad shapes/values, ``m != n/2``.
+    """
+    A, B, Q, R = system_matrices(system)
+    n, m = B.shape
+    pd2p_selectors(n, m)  # shape check with a clear message
+    x0v = None if x0 is None else check_x0(x0, n)
+    if int(max_iter) < 1:
+        raise ValueError(f"max_iter must be a positive integer, got {max_iter}")
+    if tol is not None and not (math.isfinite(tol) and tol > 0):
+        raise ValueError(f"tol must be a positive number, got {tol}")
+    F = lqr_gain(A, B, Q, R)[0] if init is None else check_matrix(init, "init", (m, n))
+    init_stabilizing = bool(is_hurwitz(A + B @ F))
+
+    history: list[IterationRecord] = []
+    old: np.ndarray | None = None
+    converged = False
+    message = ""
+    pd = None
+    k = 0
+    for k in range(1, int(max_iter) + 1):
+        AF = A + B @ F
+        stable = bool(is_hurwitz(AF))
+        try:
+            p_new, d_new, P = _pd2p_step(A, B, Q, R, F, require_hurwitz=False)
+        except (LyapunovResidualError, np.linalg.LinAlgError) as exc:
+            message = f"PD2p iteration broke down at iteration {k}: {exc}"
+            k -= 1
+            break
+        pd_new = np.array([p_new, d_new])
+        cost = float(np.trace(P)) / n if stable else math.inf  # P is a cost only when stable
+        step = math.nan if old is None else float(np.sum((pd_new - old) ** 2))
+        history.append(IterationRecord(k, cost, step, float(np.linalg.eigvals(AF).real.max())))
+        pd = pd_new
+        F = pd2p_gain(pd[0], pd[1], n, m)
+        if not np.all(np.isfinite(pd)) or np.abs(pd).max() > DIVERGENCE_LIMIT:
+            message = f"PD2p iteration diverged: (p, d) = ({pd[0]:.3g}, {pd[1]:.3g}) at iteration {k}"
+            break
+        if old is None and tol is None:
+            tol = DEFAULT_TOL * max(1.0, float(pd @ pd))
+        if old is not None and step < tol:
+            converged = True
+            break
+        old = pd
+    else:
+        message = (f"PD2p iteration did not converge in {max_iter} iterations "
+                   f"(last step {history[-1].step:.3g} >= tol {tol:.3g})")
+
+    if pd is None:  # broke down on the first iteration: report the start, failed
+        d = design_from_gain((A, B, Q, R), F, law="pd2p", x0=x0v, iterations=0, converged=False,
+                             history=tuple(history), message=message)
+        return replace(d, system=str(getattr(system, "name", "")))
+    d = design_from_gain((A, B, Q, R), F, law="pd2p", x0=x0v, iterations=k, converged=converged,
+                         history=tuple(history), p=pd[0], d=pd[1])
+    start = "stabilizing" if init_stabilizing else "non-stabilizing"
+    if converged and d.stabilizing:
+        message = (f"converged in {k} iterations from a {start} start to a stabilizing fixed point "
+                   f"p = {pd[0]:.6g}, d = {pd[1]:.6g}")
+    elif converged:
+        message = (f"converged in {k} iterations from a {start} start to a NON-stabilizing fixed point "
+                   f"p = {pd[0]:.6g}, d = {pd[1]:.6g} (eigenvalues {format_eigenvalues(d.eigenvalues)}); "
+                   f"it satisfies the stationarity equations but is not an optimum")
+    return replace(d, message=message, system=str(getattr(system, "name", "")))
+

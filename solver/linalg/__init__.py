@@ -1,0 +1,1 @@
+"""Checked linear algebra: Lyapunov and Riccati solvers, Hurwitz tests."""

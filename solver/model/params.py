@@ -1,0 +1,429 @@
+"""Parameter files: loading, validation and the packed parameter vector.
+
+A parameter file is TOML with a top-level ``kind``:
+
+``motor-bearing``
+    Physical parameters of the rotor on two identical motor-bearings (SPEC section 7.1),
+    grouped in tables ``geometry``, ``rotor``, ``axial_bearing``, ``winding``,
+    ``magnetic``, ``motor`` and ``weights``.
+``second-order``
+    A system ``q'' = A21 q + A22 q' + B2 u`` given directly (table ``second_order``).
+``state-space``
+    A system ``x' = A x + B u`` given directly (table ``state_space``).
+
+Every file has a ``weights`` table with ``Q`` (or ``Q_diag``) and ``R`` (or ``R_diag``).
+Errors name the offending key as ``table.key``; soft inconsistencies are reported with
+:class:`ParameterWarning`.
+"""
+from __future__ import annotations
+
+import math
+import tomllib
+import warnings
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Mapping
+
+import numpy as np
+
+from mancal.errors import ParameterError, ParameterWarning
+
+__all__ = [
+    "ParameterError",
+    "ParameterWarning",
+    "MotorBearingParameters",
+    "MatrixSystemParameters",
+    "load_parameters",
+    "parse_parameters",
+    "shipped_systems",
+    "shipped_path",
+]
+
+DATA_DIR = Path(__file__).parent / "data"
+MU0 = 4e-7 * math.pi
+
+
+
+
+# table -> key -> (required, rule). Rules: "pos" > 0, "nonneg" >= 0, "real" finite,
+# "slip" in (0, 1), "frac" in (0, 1], "posint" positive integer.
+_MOTOR_BEARING_SCHEMA: dict[str, dict[str, tuple[bool, str]]] = {
+    "geometry": {k: (True, "real") for k in ("a", "b", "c", "d", "g")},
+    "rotor": {"m": (True, "pos"), "I_xx": (True, "pos"), "I_yy": (True, "pos"), "I_zz": (True, "pos")},
+    "axial_bearing": {"K_h": (True, "nonneg"), "C_h": (True, "nonneg")},
+    "winding": {"gamma": (True, "frac"), "n": (True, "pos"), "n_e": (False, "pos")},
+    "magnetic": {"h": (True, "pos"), "S_a": (True, "pos"), "I_0": (True, "pos"), "mu0": (False, "pos")},
+    "motor": {
+        "L_r": (True, "pos"),
+        "L_mag": (True, "pos"),
+        "R_r": (True, "pos"),
+        "tau_r": (False, "pos"),
+        "tau_mag": (False, "pos"),
+        "w": (True, "pos"),
+        "sigma": (True, "slip"),
+        "pole_pairs": (True, "posint"),
+    },
+}
+_TOP_KEYS = {"name", "kind", "description"}
+
+
+@dataclass(frozen=True)
+class MotorBearingParameters:
+    """Physical parameters of the prototype-like rotor (SI units).
+
+    ``tau_r`` and ``tau_mag`` are the time constants the model uses: the printed ones when
+    the file gives them (as the thesis did), else ``L_r/R_r`` and ``L_mag/R_r``.
+    """
+
+    name: str
+    a: float
+    b: float
+    c: float
+    d: float
+    g: float
+    m: float
+    I_xx: float
+    I_yy: float
+    I_zz: float
+    K_h: float
+    C_h: float
+    gamma: float
+    n: float
+    h: float
+    S_a: float
+    I_0: float
+    mu0: float
+    L_r: float
+    L_mag: float
+    R_r: float
+    tau_r: float
+    tau_mag: float
+    w: float
+    sigma: float
+    pole_pairs: int
+    Q: np.ndarray = field(repr=False)
+    R: np.ndarray = field(repr=False)
+    description: str = ""
+
+    @property
+    def n_eq(self) -> float:
+        """Equivalent turns ``gamma * n``."""
+        return self.gamma * self.n
+
+    @property
+    def w_r(self) -> float:
+        """Rotor mechanical speed ``(1 - sigma) w / pole_pairs`` (rad/s)."""
+        return (1.0 - self.sigma) * self.w / self.pole_pairs
+
+    def replace(self, **changes: Any) -> "MotorBearingParameters":
+        """Copy with some parameters changed, validated again.
+
+        Parameters
+        ----------
+        **changes
+            Field names and new values, e.g. ``w=2 * np.pi * 60``.
+        """
+        data = _to_document(self)
+        for key, value in changes.items():
+            for table, keys in _MOTOR_BEARING_SCHEMA.items():
+                if key in keys:
+                    data[table][key] = value
+                    break
+            else:
+                if key in ("Q", "R"):
+                    data["weights"].pop(f"{key}_diag", None)
+                    data["weights"][key] = np.asarray(value).tolist()
+                elif key == "name":
+                    data["name"] = value
+                else:
+                    raise ParameterError(f"unknown parameter {key!r}")
+        # Consistency warnings were already given when the file was loaded; a sweep that
+        # changes one parameter would otherwise repeat them at every point.
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", ParameterWarning)
+            return parse_parameters(data, source=f"{self.name} (modified)")
+
+
+@dataclass(frozen=True)
+class MatrixSystemParameters:
+    """A linear system given directly by its matrices.
+
+    Attributes
+    ----------
+    A : ndarray, shape (n, n)
+    B : ndarray, shape (n, m)
+    Q : ndarray, shape (n, n)
+    R : ndarray, shape (m, m)
+    """
+
+    name: str
+    A: np.ndarray = field(repr=False)
+    B: np.ndarray = field(repr=False)
+    Q: np.ndarray = field(repr=False)
+    R: np.ndarray = field(repr=False)
+    description: str = ""
+
+
+def shipped_systems() -> list[str]:
+    """Names of the parameter files shipped with mancal."""
+    return sorted(p.stem for p in DATA_DIR.glob("*.toml"))
+
+
+def shipped_path(name: str) -> Path:
+    """Path of a shipped parameter file, by name."""
+    path = DATA_DIR / f"{name}.toml"
+    if not path.is_file():
+        raise ParameterError(
+            f"unknown system {name!r}: shipped systems are {', '.join(shipped_systems())}, "
+            "or give the path of a TOML file"
+        )
+    return path
+
+
+def load_parameters(system: str | Path) -> MotorBearingParameters | MatrixSystemParameters:
+    """Load and validate a parameter file.
+
+    Parameters
+    ----------
+    system
+        A shipped system's name (``"prototype"``, ``"academic"``) or a path to a TOML file.
+    """
+    text_path = Path(system)
+    if text_path.suffix == ".toml" or text_path.exists():
+        path = text_path
+        if not path.is_file():
+            raise ParameterError(f"parameter file {str(path)!r} does not exist")
+    else:
+        path = shipped_path(str(system))
+    try:
+        data = tomllib.loads(path.read_text())
+    except tomllib.TOMLDecodeError as exc:
+        raise ParameterError(f"{path}: not valid TOML: {exc}") from None
+    return parse_parameters(data, source=str(path))
+
+
+def parse_parameters(
+    data: Mapping[str, Any], source: str = "<parameters>"
+) -> MotorBearingParameters | MatrixSystemParameters:
+    """Validate a parsed parameter document (a TOML mapping) and build the parameters."""
+    kind = data.get("kind")
+    if kind is None:
+        raise ParameterError(f"{source}: missing key 'kind' (motor-bearing, second-order or state-space)")
+    name = str(data.get("name", Path(source).stem))
+    description = str(data.get("description", ""))
+    if kind == "motor-bearing":
+        return _parse_motor_bearing(data, source, name, description)
+    if kind in ("second-order", "state-space"):
+        return _parse_matrix_system(data, source, name, description, kind)
+    raise ParameterError(
+        f"{source}: key 'kind' is {kind!r}; expected motor-bearing, second-order or state-space"
+    )
+
+
+def _number(value: Any, key: str, source: str) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise ParameterError(f"{source}: {key} must be a number, got {value!r}")
+    value = float(value)
+    if not math.isfinite(value):
+        raise ParameterError(f"{source}: {key} must be finite, got {value!r}")
+    return value
+
+
+def _check_rule(value: float, rule: str, key: str, source: str) -> None:
+    bad = {
+        "pos": value <= 0,
+        "nonneg": value < 0,
+        "real": False,
+        "slip": not (0.0 < value < 1.0),
+        "frac": not (0.0 < value <= 1.0),
+        "posint": value <= 0 or value != int(value),
+    }[rule]
+    if bad:
+        need = {
+            "pos": "positive",
+            "nonneg": "non-negative",
+            "slip": "in the open interval (0, 1)",
+            "frac": "in (0, 1]",
+            "posint": "a positive integer",
+        }[rule]
+        raise ParameterError(f"{source}: {key} must be {need}, got {value!r}")
+
+
+def _check_keys(table: Mapping[str, Any], allowed: set[str], where: str, source: str) -> None:
+    unknown = sorted(set(table) - allowed)
+    if unknown:
+        raise ParameterError(
+            f"{source}: unknown key(s) {', '.join(f'{where}{k}' for k in unknown)}; "
+            f"allowed: {', '.join(sorted(allowed))}"
+        )
+
+
+def _table(data: Mapping[str, Any], name: str, source: str) -> Mapping[str, Any]:
+    if name not in data:
+        raise ParameterError(f"{source}: missing table [{name}]")
+    table = data[name]
+    if not isinstance(table, Mapping):
+        raise ParameterError(f"{source}: {name} must be a table")
+    return table
+
+
+def _matrix(value: Any, key: str, source: str) -> np.ndarray:
+    if isinstance(value, (int, float)) and not isinstance(value, bool):
+        value = [[value]]
+    if not isinstance(value, (list, tuple, np.ndarray)) or len(value) == 0:
+        raise ParameterError(f"{source}: {key} must be a non-empty matrix (list of rows)")
+    rows = [list(r) if isinstance(r, (list, tuple, np.ndarray)) else None for r in value]
+    if any(r is None for r in rows):
+        raise ParameterError(f"{source}: {key} must be a list of rows (a list of lists)")
+    if len({len(r) for r in rows}) != 1 or len(rows[0]) == 0:
+        raise ParameterError(f"{source}: {key} has rows of different lengths")
+    out = np.array(
+        [[_number(v, f"{key}[{i}][{j}]", source) for j, v in enumerate(r)] for i, r in enumerate(rows)]
+    )
+    return out
+
+
+def _vector(value: Any, key: str, source: str) -> np.ndarray:
+    if not isinstance(value, (list, tuple)) or len(value) == 0:
+        raise ParameterError(f"{source}: {key} must be a non-empty list of numbers")
+    return np.array([_number(v, f"{key}[{i}]", source) for i, v in enumerate(value)])
+
+
+def _weights(data: Mapping[str, Any], n: int, m: int, source: str) -> tuple[np.ndarray, np.ndarray]:
+    table = _table(data, "weights", source)
+    _check_keys(table, {"Q", "Q_diag", "R", "R_diag"}, "weights.", source)
+    out = []
+    for name, size, definite in (("Q", n, False), ("R", m, True)):
+        if (name in table) == (f"{name}_diag" in table):
+            raise ParameterError(f"{source}: give exactly one of weights.{name} and weights.{name}_diag")
+        if name in table:
+            W = _matrix(table[name], f"weights.{name}", source)
+        else:
+            W = np.diag(_vector(table[f"{name}_diag"], f"weights.{name}_diag", source))
+        if W.shape != (size, size):
+            raise ParameterError(f"{source}: weights.{name} must be {size}x{size}, got {W.shape[0]}x{W.shape[1]}")
+        if not np.allclose(W, W.T, rtol=1e-12, atol=1e-14 * max(1.0, np.abs(W).max())):
+            raise ParameterError(f"{source}: weights.{name} must be symmetric")
+        W = 0.5 * (W + W.T)
+        ev = np.linalg.eigvalsh(W)
+        scale = max(1.0, float(np.abs(ev).max()))
+        if definite and ev.min() <= 1e-12 * scale:
+            raise ParameterError(
+                f"{source}: weights.{name} must be positive definite (smallest eigenvalue {ev.min():.3g})"
+            )
+        if not definite and ev.min() < -1e-12 * scale:
+            raise ParameterError(
+                f"{source}: weights.{name} must be positive semidefinite (smallest eigenvalue {ev.min():.3g})"
+            )
+        out.append(W)
+    return out[0], out[1]
+
+
+def _parse_motor_bearing(data, source, name, description) -> MotorBearingParameters:
+    _check_keys(data, _TOP_KEYS | set(_MOTOR_BEARING_SCHEMA) | {"weights"}, "", source)
+    values: dict[str, float] = {}
+    for table_name, schema in _MOTOR_BEARING_SCHEMA.items():
+        table = _table(data, table_name, source)
+        _check_keys(table, set(schema), f"{table_name}.", source)
+        for key, (required, rule) in schema.items():
+            full = f"{table_name}.{key}"
+            if key not in table:
+                if required:
+                    raise ParameterError(f"{source}: missing key {full}")
+                continue
+            value = _number(table[key], full, source)
+            _check_rule(value, rule, full, source)
+            values[key] = value
+    if values["a"] == values["b"]:
+        raise ParameterError(
+            f"{source}: geometry.a and geometry.b are equal ({values['a']!r}): coincident bearings "
+            "make the bearing-coordinate map T_B singular"
+        )
+    if values["c"] == values["d"]:
+        raise ParameterError(
+            f"{source}: geometry.c and geometry.d are equal ({values['c']!r}): coincident sensors "
+            "make the sensor-coordinate map T_D singular"
+        )
+    values.setdefault("mu0", MU0)
+    for tau, L in (("tau_r", "L_r"), ("tau_mag", "L_mag")):
+        derived = values[L] / values["R_r"]
+        if tau not in values:
+            values[tau] = derived
+        elif abs(values[tau] - derived) > 0.01 * derived:
+            warnings.warn(
+                f"{source}: motor.{tau} = {values[tau]:.6g} s differs from motor.{L}/motor.R_r = "
+                f"{derived:.6g} s by {100 * abs(values[tau] / derived - 1):.2f} % (> 1 %); "
+                f"the model uses motor.{tau} as given",
+                ParameterWarning,
+                stacklevel=3,
+            )
+    if "n_e" in values:
+        ne = values.pop("n_e")
+        derived = values["gamma"] * values["n"]
+        if abs(ne - derived) > 0.01 * derived:
+            warnings.warn(
+                f"{source}: winding.n_e = {ne:.6g} differs from winding.gamma*winding.n = {derived:.6g}; "
+                "the model uses gamma*n",
+                ParameterWarning,
+                stacklevel=3,
+            )
+    if abs(values["mu0"] / MU0 - 1) > 1e-6:
+        warnings.warn(f"{source}: magnetic.mu0 = {values['mu0']:.6g} is not 4 pi 1e-7", ParameterWarning, stacklevel=3)
+    # Solid cylinder: I_zz = m r^2 / 2. A radius of a few mm cannot carry a rotor of these
+    # transverse inertias; the gyroscopic coupling I_zz w_r is then negligible (SPEC 8.1.6).
+    radius = math.sqrt(2 * values["I_zz"] / values["m"])
+    if values["I_zz"] < 1e-3 * min(values["I_xx"], values["I_yy"]) or radius < 5e-3:
+        warnings.warn(
+            f"{source}: rotor.I_zz = {values['I_zz']:.3g} kg m^2 is implausibly small: a solid "
+            f"cylinder of mass {values['m']:.3g} kg would need a radius of {1e3 * radius:.2g} mm, and "
+            f"I_zz/I_xx = {values['I_zz'] / values['I_xx']:.2g}; the gyroscopic coupling is negligible "
+            "with it (kept as given)",
+            ParameterWarning,
+            stacklevel=3,
+        )
+    Q, R = _weights(data, 8, 4, source)
+    values["pole_pairs"] = int(values["pole_pairs"])
+    return MotorBearingParameters(name=name, description=description, Q=Q, R=R, **values)
+
+
+def _parse_matrix_system(data, source, name, description, kind) -> MatrixSystemParameters:
+    table_name = kind.replace("-", "_")
+    _check_keys(data, _TOP_KEYS | {table_name, "weights"}, "", source)
+    table = _table(data, table_name, source)
+    if kind == "second-order":
+        _check_keys(table, {"A21", "A22", "B2"}, f"{table_name}.", source)
+        mats = {}
+        for key in ("A21", "A22", "B2"):
+            if key not in table:
+                raise ParameterError(f"{source}: missing key {table_name}.{key}")
+            mats[key] = _matrix(table[key], f"{table_name}.{key}", source)
+        p = mats["A21"].shape[0]
+        for key in ("A21", "A22"):
+            if mats[key].shape != (p, p):
+                raise ParameterError(f"{source}: {table_name}.{key} must be square {p}x{p}, got {mats[key].shape}")
+        if mats["B2"].shape[0] != p:
+            raise ParameterError(f"{source}: {table_name}.B2 must have {p} rows, got {mats['B2'].shape[0]}")
+        m = mats["B2"].shape[1]
+        A = np.block([[np.zeros((p, p)), np.eye(p)], [mats["A21"], mats["A22"]]])
+        B = np.vstack([np.zeros((p, m)), mats["B2"]])
+    else:
+        _check_keys(table, {"A", "B"}, f"{table_name}.", source)
+        for key in ("A", "B"):
+            if key not in table:
+                raise ParameterError(f"{source}: missing key {table_name}.{key}")
+        A = _matrix(table["A"], f"{table_name}.A", source)
+        B = _matrix(table["B"], f"{table_name}.B", source)
+        if A.shape[0] != A.shape[1]:
+            raise ParameterError(f"{source}: {table_name}.A must be square, got {A.shape}")
+        if B.shape[0] != A.shape[0]:
+            raise ParameterError(f"{source}: {table_name}.B must have {A.shape[0]} rows, got {B.shape[0]}")
+    Q, R = _weights(data, A.shape[0], B.shape[1], source)
+    return MatrixSystemParameters(name=name, description=description, A=A, B=B, Q=Q, R=R)
+
+
+def _to_document(p: MotorBearingParameters) -> dict[str, Any]:
+    doc: dict[str, Any] = {"name": p.name, "kind": "motor-bearing", "description": p.description}
+    for table, keys in _MOTOR_BEARING_SCHEMA.items():
+        doc[table] = {k: getattr(p, k) for k in keys if k != "n_e"}
+    doc["weights"] = {"Q": p.Q.tolist(), "R": p.R.tolist()}
+    return doc

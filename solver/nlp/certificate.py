@@ -1,0 +1,288 @@
+"""Optimality certificates for structured gains: stationarity, second order, global check.
+
+:func:`certify` evaluates, at a parameter vector, the exact projected gradient, the relative
+stationarity ``||grad J|| ||theta|| / J``, the reduced Hessian and its eigenvalues (second-
+order sufficient condition: gradient zero and Hessian positive definite make the point a strict
+local minimum -- the question the thesis left open) and the spectral abscissa.
+
+:func:`global_check`, for two-parameter structures, evaluates the cost on a grid over a box
+of the parameter plane (vectorised: one batched eigendecomposition per grid, ``P`` from the
+diagonalized Lyapunov equation), keeps the stabilizing points, takes every grid point that is
+no worse than its eight neighbours as a candidate, refines each candidate with the reduced
+Newton method and reports the distinct local minima and whether the given optimum is the best
+of them. The box starts at four times the optimum's size and is doubled while a candidate sits
+on its edge (the cost still decreasing outward). The check needs only its own Hurwitz mask,
+so it works for any two-parameter structure (``mancal.analysis.region`` traces the PD2p region along
+rays and is not needed here); it is global *over the box*, which the result states.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from mancal.nlp.lqcost import Evaluation, LQProblem, Scaling, TraceCost
+from mancal.nlp.lambda_max import LambdaMaxCost
+
+__all__ = ["Certificate", "LocalMinimum", "GlobalCheck", "certify", "global_check", "relative_stationarity"]
+
+
+def relative_stationarity(scaling: Scaling, e: Evaluation) -> float:
+    """``||grad J|| ||theta|| / J`` in physical parameter units.
+
+    The cost factor cancels, so the scaled evaluation suffices. At ``theta = 0`` the norm of
+    ``theta`` is replaced by the physical size of a unit normalized parameter, so that the
+    measure stays a gradient test.
+    """
+    d = scaling.d
+    g = np.linalg.norm(d * e.gradient)
+    th = max(float(np.linalg.norm(e.theta / d)), float(1.0 / np.max(d)))
+    return float(g * th / abs(e.J))
+
+
+@dataclass(frozen=True)
+class Certificate:
+    """First- and second-order information at a gain, in physical parameter units.
+
+    Attributes
+    ----------
+    gradient : ndarray, shape (k,)
+        ``dJ/dtheta`` (projected gradient ``<dJ/dF, E_k>``).
+    gradient_norm : float
+    stationarity : float
+        ``||grad J|| ||theta|| / J``.
+    hessian : ndarray, shape (k, k)
+    hessian_eigenvalues : ndarray, shape (k,)
+        Ascending.
+    positive_definite : bool
+        Smallest eigenvalue of the *normalized* Hessian above ``1e-10`` times its largest
+        (decided in the well-scaled coordinates, where the test is not distorted by units).
+    spectral_abscissa : float
+        ``max Re eig(A + B F)`` (1/s).
+    smooth : bool
+        False when ``lambda_max`` is (numerically) multiple, where the gradient and Hessian
+        are those of one branch only.
+    """
+
+    gradient: np.ndarray
+    gradient_norm: float
+    stationarity: float
+    hessian: np.ndarray = field(repr=False)
+    hessian_eigenvalues: np.ndarray
+    positive_definite: bool
+    spectral_abscissa: float
+    smooth: bool = True
+
+
+def certify(model, scaling: Scaling, theta_scaled: np.ndarray) -> Certificate:
+    """Certificate of a stabilizing point of a cost model (``TraceCost`` or ``LambdaMaxCost``).
+
+    For ``lambda_max`` with an *accidental* multiple top eigenvalue (a nonsmooth point), the
+    gradient reported is the minimal-norm element of the subdifferential (zero at a
+    nonsmooth minimum) and the Hessian is that of the cluster mean.
+    """
+    th = np.asarray(theta_scaled, float)
+    e = model.evaluate(th, 2)
+    if not e.stable:
+        raise ValueError("certify: the gain is not stabilizing")
+    smooth = True
+    g_s = e.gradient
+    if isinstance(model, LambdaMaxCost) and model.multiplicity(e) > 1 and not model.structural_multiplicity(th):
+        smooth = False
+        g_s, _ = model.min_norm_subgradient(th)
+    g = scaling.gradient(g_s)
+    H = scaling.hessian(e.hessian)
+    if isinstance(model, LambdaMaxCost):
+        # lambda_max of the physical P is c_q lambda_max(D P~ D): no initial-state factor c_w.
+        g = g / scaling.c_w
+        H = H / scaling.c_w
+    lam_s = np.linalg.eigvalsh(e.hessian)
+    top = float(np.max(np.abs(lam_s))) if lam_s.size else 0.0
+    d = scaling.d
+    th_phys = max(float(np.linalg.norm(th / d)), float(1.0 / np.max(d)))
+    return Certificate(
+        gradient=g,
+        gradient_norm=float(np.linalg.norm(g)),
+        stationarity=float(np.linalg.norm(d * g_s) * th_phys / abs(e.J)),
+        hessian=H,
+        hessian_eigenvalues=np.linalg.eigvalsh(H),
+        positive_definite=bool(top > 0 and lam_s[0] > 1e-10 * top),
+        spectral_abscissa=float(e.abscissa * scaling.omega0),
+        smooth=smooth,
+    )
+
+
+@dataclass(frozen=True)
+class LocalMinimum:
+    """A refined local minimum of the global check (physical units)."""
+
+    theta: np.ndarray
+    cost: float
+    stationarity: float
+    positive_definite: bool
+
+
+@dataclass(frozen=True)
+class GlobalCheck:
+    """Result of :func:`global_check`.
+
+    Attributes
+    ----------
+    box : ndarray, shape (2, 2)
+        ``[[lo_1, hi_1], [lo_2, hi_2]]`` in physical parameter units.
+    grid : int
+        Points per axis.
+    stabilizing_fraction : float
+        Fraction of the grid with a Hurwitz closed loop.
+    minima : tuple of LocalMinimum
+        Distinct refined local minima, best first.
+    is_global : bool
+        The given optimum is (to ``1e-9`` relative cost) the best minimum found.
+    edge_limited : bool
+        A candidate was still on the box edge after the last enlargement.
+    message : str
+    """
+
+    box: np.ndarray
+    grid: int
+    stabilizing_fraction: float
+    minima: tuple
+    is_global: bool
+    edge_limited: bool
+    message: str
+
+    def to_dict(self) -> dict:
+        return {
+            "box": self.box.tolist(),
+            "grid": self.grid,
+            "stabilizing_fraction": self.stabilizing_fraction,
+            "minima": [{"theta": m.theta.tolist(), "cost": m.cost, "stationarity": m.stationarity,
+                        "positive_definite": m.positive_definite} for m in self.minima],
+            "is_global": self.is_global,
+            "edge_limited": self.edge_limited,
+            "message": self.message,
+        }
+
+
+def _grid_costs(problem: LQProblem, thetas: np.ndarray, D: np.ndarray | None, chunk: int = 4096) -> np.ndarray:
+    """Cost at many parameter points (``inf`` where not stabilizing), vectorised.
+
+    Diagonalizes each closed loop, ``A_F = V diag(lam) V^-1``; then ``P = V^-H Ph V^-1`` with
+    ``Ph_ij = -(V^H K V)_ij / (conj(lam_i) + lam_j)``. Accurate enough to locate basins (the
+    candidates are refined by the exact Newton method).
+    """
+    out = np.full(len(thetas), np.inf)
+    A, B, Q, R, W = problem.A, problem.B, problem.Q, problem.R, problem.W
+    for s in range(0, len(thetas), chunk):
+        th = thetas[s:s + chunk]
+        F = problem.offset[None] + np.tensordot(th, problem.basis, axes=1)
+        AF = A[None] + B[None] @ F
+        lam, V = np.linalg.eig(AF)
+        ok = np.all(lam.real < 0, axis=1)
+        if not ok.any():
+            continue
+        lam, V, F = lam[ok], V[ok], F[ok]
+        K = Q[None] + np.swapaxes(F, 1, 2) @ R[None] @ F
+        VH = np.conj(np.swapaxes(V, 1, 2))
+        Kh = VH @ K @ V
+        Ph = -Kh / (np.conj(lam)[:, :, None] + lam[:, None, :])
+        Vi = np.linalg.inv(V)
+        P = (np.conj(np.swapaxes(Vi, 1, 2)) @ Ph @ Vi).real
+        if D is None:
+            val = np.einsum("bij,ji->b", P, W)
+        else:
+            Pd = D[None, :, None] * P * D[None, None, :]
+            val = np.linalg.eigvalsh(0.5 * (Pd + np.swapaxes(Pd, 1, 2)))[:, -1]
+        idx = np.flatnonzero(ok) + s
+        good = np.isfinite(val) & (val > 0)
+        out[idx[good]] = val[good]
+    return out
+
+
+def global_check(
+    problem: LQProblem,
+    scaling: Scaling,
+    theta_opt_scaled: np.ndarray,
+    *,
+    lambda_scale: np.ndarray | None = None,
+    grid: int = 121,
+    max_enlarge: int = 3,
+) -> GlobalCheck:
+    """Grid search for every local minimum of a two-parameter structured cost.
+
+    Parameters
+    ----------
+    problem : LQProblem
+        Scaled problem with ``k = 2``.
+    scaling : Scaling
+    theta_opt_scaled : ndarray, shape (2,)
+        The optimum to check (normalized parameters).
+    lambda_scale : ndarray, shape (n,), optional
+        Check ``lambda_max(D P D)`` instead of ``tr(P W)``.
+    grid : int
+        Points per axis.
+    max_enlarge : int
+        Box doublings allowed while a candidate is on the edge.
+
+    Returns
+    -------
+    GlobalCheck
+    """
+    from mancal.nlp.reduced_space import newton
+
+    if problem.k != 2:
+        raise ValueError(f"the global check is for two-parameter structures, this one has {problem.k}")
+    model = TraceCost(problem) if lambda_scale is None else LambdaMaxCost(problem, lambda_scale)
+    th_opt = np.asarray(theta_opt_scaled, float)
+    J_opt = model.evaluate(th_opt, 0).J
+    rho = 4.0 * max(float(np.max(np.abs(th_opt))), 1.0)
+    edge = True
+    for _ in range(max_enlarge + 1):
+        axis = np.linspace(-rho, rho, grid)
+        T1, T2 = np.meshgrid(axis, axis, indexing="ij")
+        pts = np.column_stack([T1.ravel(), T2.ravel()])
+        Jg = _grid_costs(problem, pts, lambda_scale).reshape(grid, grid)
+        pad = np.pad(Jg, 1, constant_values=np.inf)
+        is_min = np.isfinite(Jg)
+        for di in (-1, 0, 1):
+            for dj in (-1, 0, 1):
+                if di or dj:
+                    is_min &= Jg <= pad[1 + di:1 + di + grid, 1 + dj:1 + dj + grid]
+        cand = np.argwhere(is_min)
+        on_edge = [(i in (0, grid - 1)) or (j in (0, grid - 1)) for i, j in cand]
+        edge = any(on_edge)
+        if not edge:
+            break
+        rho *= 2.0
+    minima: list[LocalMinimum] = []
+    seen: list[np.ndarray] = []
+    for i, j in cand:
+        r = newton(model, np.array([axis[i], axis[j]]), tol=1e-10, max_iter=60)
+        if not r.evaluation.stable:
+            continue
+        th = r.theta
+        if any(np.linalg.norm(th - s) <= 1e-6 * max(1.0, np.linalg.norm(s)) for s in seen):
+            continue
+        seen.append(th)
+        c = certify(model, scaling, th)
+        factor = scaling.c_q if lambda_scale is not None else scaling.cost_factor
+        minima.append(LocalMinimum(theta=scaling.from_scaled(th), cost=float(r.evaluation.J * factor),
+                                   stationarity=c.stationarity, positive_definite=c.positive_definite))
+    minima.sort(key=lambda m: m.cost)
+    factor = scaling.c_q if lambda_scale is not None else scaling.cost_factor
+    best = minima[0].cost if minima else np.inf
+    is_global = bool(J_opt * factor <= best * (1 + 1e-9))
+    box = np.array([[-rho, rho], [-rho, rho]]) / scaling.d[:, None]
+    frac = float(np.mean(np.isfinite(Jg)))
+    if not minima:
+        msg = "no stabilizing local minimum found on the grid"
+    elif is_global:
+        msg = (f"the optimum is the best of {len(minima)} local minimum(s) found on a {grid}x{grid} grid "
+               f"over the box (stabilizing fraction {frac:.2f})")
+    else:
+        msg = (f"NOT global: a better local minimum (cost {best:.10g} < {J_opt * factor:.10g}) exists at "
+               f"theta = {np.array2string(minima[0].theta, precision=6)}")
+    if edge:
+        msg += "; a candidate remained on the box edge, so the check is limited to the box"
+    return GlobalCheck(box=box, grid=grid, stabilizing_fraction=frac, minima=tuple(minima),
+                       is_global=is_global, edge_limited=bool(edge), message=msg)

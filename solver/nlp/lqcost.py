@@ -1,0 +1,408 @@
+"""The structured LQ cost ``J(theta) = tr(P W)``, its exact gradient and Hessian, and scaling.
+
+For a gain ``F(theta) = F0 + sum_k theta_k E_k`` and closed loop ``A_F = A + B F``,
+
+    A_F' P + P A_F + Q + F' R F = 0,      J = tr(P W),
+    A_F L + L A_F' + W = 0,               dJ/dF = 2 (R F + B' P) L,   g_k = <dJ/dF, E_k>,
+
+(Yudilevitch's gradient, SPEC section 5.3). The Hessian comes from the second-order adjoint:
+along a direction ``D = sum_l v_l E_l``, with ``dA = B D``,
+
+    A_F' dP + dP A_F + dA' P + P dA + D' R F + F' R D = 0,
+    A_F dL + dL A_F' + dA L + L dA' = 0,
+    d(dJ/dF) = 2 (R D + B' dP) L + 2 (R F + B' P) dL,      (H v)_k = <d(dJ/dF), E_k>,
+
+two more Lyapunov solves per direction. All solves at one ``theta`` share a single real Schur
+form ``A_F = U T U'`` and are done *in the Schur basis* (``P = U P^ U'`` etc.; traces and
+inner products are invariant under the orthogonal change), so each solve is one
+quasi-triangular Sylvester solve (LAPACK ``dtrsyl``) and no back-transformation is needed.
+The Schur form also gives the closed-loop eigenvalues, hence the stability test, for free.
+
+:func:`scale_problem` rescales time, states and inputs so that the prototype's ``1e5 s^-2``
+stiffnesses do not ruin the conditioning; the parameters keep their physical meaning up to a
+per-parameter factor and the cost is invariant up to a known constant.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+import scipy.linalg as sla
+from scipy.linalg.lapack import dtrsyl
+
+__all__ = [
+    "LQProblem",
+    "Evaluation",
+    "Scaling",
+    "evaluate",
+    "hessian_vector",
+    "cost_sensitivities",
+    "derivatives",
+    "TraceCost",
+    "scale_problem",
+    "closed_loop_eigenvalues",
+]
+
+
+@dataclass(frozen=True)
+class LQProblem:
+    """Data of a structured LQ problem.
+
+    Attributes
+    ----------
+    A : ndarray, shape (n, n)
+    B : ndarray, shape (n, m)
+    Q : ndarray, shape (n, n)
+    R : ndarray, shape (m, m)
+    W : ndarray, shape (n, n)
+        Weight of the initial states, ``E[x0 x0']``; PSD, may be rank one.
+    basis : ndarray, shape (k, m, n)
+    offset : ndarray, shape (m, n)
+    """
+
+    A: np.ndarray = field(repr=False)
+    B: np.ndarray = field(repr=False)
+    Q: np.ndarray = field(repr=False)
+    R: np.ndarray = field(repr=False)
+    W: np.ndarray = field(repr=False)
+    basis: np.ndarray = field(repr=False)
+    offset: np.ndarray = field(repr=False)
+
+    @property
+    def n(self) -> int:
+        return self.A.shape[0]
+
+    @property
+    def m(self) -> int:
+        return self.B.shape[1]
+
+    @property
+    def k(self) -> int:
+        return self.basis.shape[0]
+
+    def gain(self, theta: np.ndarray) -> np.ndarray:
+        """``F(theta)``, shape (m, n)."""
+        return self.offset + np.tensordot(theta, self.basis, axes=1)
+
+    def shifted(self, s: float) -> "LQProblem":
+        """The same problem for ``A - s I`` (used by the stabilization phase)."""
+        return replace(self, A=self.A - s * np.eye(self.n))
+
+
+@dataclass(frozen=True)
+class Evaluation:
+    """Everything known at one ``theta``.
+
+    Attributes
+    ----------
+    theta : ndarray, shape (k,)
+    F : ndarray, shape (m, n)
+    eigenvalues : ndarray, shape (n,), complex
+    abscissa : float
+        Largest real part of the closed-loop eigenvalues.
+    stable : bool
+        ``abscissa < 0`` and the Lyapunov solution is finite.
+    J : float
+        ``tr(P W)``; ``inf`` when not stable.
+    gradient : ndarray, shape (k,) or None
+    hessian : ndarray, shape (k, k) or None
+    """
+
+    theta: np.ndarray
+    F: np.ndarray = field(repr=False)
+    eigenvalues: np.ndarray = field(repr=False)
+    abscissa: float
+    stable: bool
+    J: float
+    gradient: np.ndarray | None = None
+    hessian: np.ndarray | None = field(default=None, repr=False)
+    # Schur-basis quantities kept for further derivatives at the same point.
+    T: np.ndarray | None = field(default=None, repr=False)
+    U: np.ndarray | None = field(default=None, repr=False)
+    Bh: np.ndarray | None = field(default=None, repr=False)
+    Fh: np.ndarray | None = field(default=None, repr=False)
+    Eh: np.ndarray | None = field(default=None, repr=False)
+    Ph: np.ndarray | None = field(default=None, repr=False)
+    Lh: np.ndarray | None = field(default=None, repr=False)
+    Nh: np.ndarray | None = field(default=None, repr=False)
+
+    def P(self) -> np.ndarray:
+        """The Lyapunov solution ``P`` in the problem's coordinates, shape (n, n)."""
+        return self.U @ self.Ph @ self.U.T
+
+    def L(self) -> np.ndarray:
+        """The adjoint ``L`` (``A_F L + L A_F' + W = 0``), shape (n, n)."""
+        return self.U @ self.Lh @ self.U.T
+
+
+def _schur_eigenvalues(T: np.ndarray) -> np.ndarray:
+    """Eigenvalues of a standardized real quasi-triangular Schur factor."""
+    n = T.shape[0]
+    ev = np.empty(n, dtype=complex)
+    i = 0
+    while i < n:
+        if i + 1 < n and T[i + 1, i] != 0.0:
+            a, b, c, d = T[i, i], T[i, i + 1], T[i + 1, i], T[i + 1, i + 1]
+            tr, det = 0.5 * (a + d), a * d - b * c
+            disc = complex(tr * tr - det) ** 0.5
+            ev[i], ev[i + 1] = tr + disc, tr - disc
+            i += 2
+        else:
+            ev[i] = T[i, i]
+            i += 1
+    return ev
+
+
+def closed_loop_eigenvalues(A: np.ndarray, B: np.ndarray, F: np.ndarray) -> np.ndarray:
+    """Eigenvalues of ``A + B F``."""
+    return np.linalg.eigvals(A + B @ F)
+
+
+def _solve(T: np.ndarray, C: np.ndarray, transpose_first: bool) -> np.ndarray:
+    """Solve ``T' X + X T = C`` (``transpose_first``) or ``T X + X T' = C``; symmetric X."""
+    if transpose_first:
+        X, scale, info = dtrsyl(T, T, C, trana="T", tranb="N")
+    else:
+        X, scale, info = dtrsyl(T, T, C, trana="N", tranb="T")
+    if info < 0:
+        raise RuntimeError(f"dtrsyl: illegal argument {-info}")
+    if scale != 1.0:
+        X = X / scale
+    return 0.5 * (X + X.T)
+
+
+def evaluate(problem: LQProblem, theta: np.ndarray, order: int = 0) -> Evaluation:
+    """Cost (``order=0``), gradient (1) and Hessian (2) at ``theta``.
+
+    Unstable gains get ``J = inf`` and no derivatives.
+
+    Parameters
+    ----------
+    problem : LQProblem
+    theta : ndarray, shape (k,)
+    order : {0, 1, 2}
+
+    Returns
+    -------
+    Evaluation
+    """
+    theta = np.asarray(theta, dtype=float)
+    F = problem.gain(theta)
+    AF = problem.A + problem.B @ F
+    if not np.all(np.isfinite(AF)):
+        ev = np.full(problem.n, np.nan + 0j)
+        return Evaluation(theta, F, ev, float("inf"), False, float("inf"))
+    T, U = sla.schur(AF, output="real")
+    ev = _schur_eigenvalues(T)
+    abscissa = float(np.max(np.diag(T)))
+    if not abscissa < 0.0:
+        return Evaluation(theta, F, ev, abscissa, False, float("inf"), T=T, U=U)
+    Bh = U.T @ problem.B
+    Fh = F @ U
+    Kh = U.T @ problem.Q @ U + Fh.T @ problem.R @ Fh
+    Ph = _solve(T, -Kh, transpose_first=True)
+    W = problem.W
+    J = float(np.sum(Ph * (U.T @ W @ U)))
+    if not np.isfinite(J):
+        return Evaluation(theta, F, ev, abscissa, False, float("inf"), T=T, U=U)
+    e = Evaluation(theta, F, ev, abscissa, True, J, T=T, U=U, Bh=Bh, Fh=Fh, Ph=Ph)
+    return derivatives(problem, e, order) if order > 0 else e
+
+
+def derivatives(problem: LQProblem, e: Evaluation, order: int = 2) -> Evaluation:
+    """Add the gradient (``order >= 1``) and Hessian (``order == 2``) to a stable evaluation."""
+    if not e.stable:
+        raise ValueError("derivatives need a stabilizing gain")
+    if order <= 0 or (order == 1 and e.gradient is not None) or (order == 2 and e.hessian is not None):
+        return e
+    U, T = e.U, e.T
+    if e.Lh is None:
+        Wh = U.T @ problem.W @ U
+        Lh = _solve(T, -Wh, transpose_first=False)
+        Eh = np.einsum("kmn,nj->kmj", problem.basis, U)
+        Nh = problem.R @ e.Fh + e.Bh.T @ e.Ph
+        G = 2.0 * Nh @ Lh
+        grad = np.einsum("mn,kmn->k", G, Eh)
+        e = replace(e, Lh=Lh, Eh=Eh, Nh=Nh, gradient=grad)
+    if order >= 2 and e.hessian is None:
+        H = np.empty((problem.k, problem.k))
+        for l in range(problem.k):
+            H[:, l] = _hessian_direction(problem, e, e.Eh[l])
+        e = replace(e, hessian=0.5 * (H + H.T))
+    return e
+
+
+def _hessian_direction(problem: LQProblem, e: Evaluation, Dh: np.ndarray) -> np.ndarray:
+    """``H v`` for the Schur-basis gain direction ``Dh = (sum_l v_l E_l) U``."""
+    R, T, Bh, Fh, Ph, Lh = problem.R, e.T, e.Bh, e.Fh, e.Ph, e.Lh
+    dA = Bh @ Dh
+    RD = R @ Dh
+    S = dA.T @ Ph + Dh.T @ (R @ Fh)
+    dP = _solve(T, -(S + S.T), transpose_first=True)
+    S = dA @ Lh
+    dL = _solve(T, -(S + S.T), transpose_first=False)
+    dG = 2.0 * (RD + Bh.T @ dP) @ Lh + 2.0 * e.Nh @ dL
+    return np.einsum("mn,kmn->k", dG, e.Eh)
+
+
+def cost_sensitivities(problem: LQProblem, e: Evaluation) -> np.ndarray:
+    """``dP/dtheta_k`` in the problem's coordinates, shape (k, n, n) (one solve per parameter)."""
+    if not e.stable:
+        raise ValueError("sensitivities need a stabilizing gain")
+    U, T = e.U, e.T
+    Eh = e.Eh if e.Eh is not None else np.einsum("kmn,nj->kmj", problem.basis, U)
+    RF = problem.R @ e.Fh
+    out = np.empty((problem.k, problem.n, problem.n))
+    for q in range(problem.k):
+        S = (e.Bh @ Eh[q]).T @ e.Ph + Eh[q].T @ RF
+        out[q] = U @ _solve(T, -(S + S.T), transpose_first=True) @ U.T
+    return out
+
+
+def hessian_vector(problem: LQProblem, e: Evaluation, v: np.ndarray) -> np.ndarray:
+    """Hessian-vector product ``H v`` at a stable evaluation (two Lyapunov solves)."""
+    e = derivatives(problem, e, 1)
+    Dh = np.tensordot(np.asarray(v, dtype=float), e.Eh, axes=1)
+    return _hessian_direction(problem, e, Dh)
+
+
+@dataclass(frozen=True)
+class Scaling:
+    """Change of variables between a physical problem and its well-conditioned form.
+
+    With ``x = S z`` (``S`` diagonal), ``t = tau / omega0``, ``u = sigma_u v``:
+
+        A~ = S^-1 A S / omega0        B~ = sigma_u S^-1 B / omega0
+        Q~ = S Q S / (omega0 c_q)     R~ = sigma_u^2 R / (omega0 c_q)
+        W~ = S^-1 W S^-1 / c_w        F~ = F S / sigma_u
+
+    and ``P~ = S P S / c_q``, so that ``tr(P W) = c_q c_w tr(P~ W~)`` exactly (the cost is the
+    same integral, measured in the new time unit). The parameters are normalized too,
+    ``theta~_k = d_k theta_k`` with ``d_k = ||E_k S / sigma_u||_F``, so every scaled basis
+    matrix has unit Frobenius norm.
+
+    Attributes
+    ----------
+    S : ndarray, shape (n,)
+        Diagonal of the state scaling.
+    omega0 : float
+        Time scale (rad/s).
+    sigma_u : float
+        Input scaling.
+    c_q, c_w : float
+        Cost and initial-state normalization.
+    d : ndarray, shape (k,)
+        Parameter normalization.
+    """
+
+    S: np.ndarray
+    omega0: float
+    sigma_u: float
+    c_q: float
+    c_w: float
+    d: np.ndarray
+
+    @property
+    def cost_factor(self) -> float:
+        """``J_physical = cost_factor * J_scaled``."""
+        return self.c_q * self.c_w
+
+    def to_scaled(self, theta: np.ndarray) -> np.ndarray:
+        return np.asarray(theta, dtype=float) * self.d
+
+    def from_scaled(self, theta_s: np.ndarray) -> np.ndarray:
+        return np.asarray(theta_s, dtype=float) / self.d
+
+    def gradient(self, g_s: np.ndarray) -> np.ndarray:
+        """Gradient with respect to the physical parameters."""
+        return self.cost_factor * self.d * g_s
+
+    def hessian(self, H_s: np.ndarray) -> np.ndarray:
+        """Hessian with respect to the physical parameters."""
+        return self.cost_factor * (self.d[:, None] * H_s * self.d[None, :])
+
+    def P(self, P_s: np.ndarray) -> np.ndarray:
+        """Physical ``P`` from the scaled one."""
+        Si = 1.0 / self.S
+        return self.c_q * (Si[:, None] * P_s * Si[None, :])
+
+
+def _second_order_p(A: np.ndarray) -> int | None:
+    """``p`` when ``A = [[0, I_p], [A21, A22]]``, else None."""
+    n = A.shape[0]
+    if n % 2:
+        return None
+    p = n // 2
+    if np.array_equal(A[:p, :p], np.zeros((p, p))) and np.array_equal(A[:p, p:], np.eye(p)):
+        return p
+    return None
+
+
+def scale_problem(A, B, Q, R, W, basis, offset) -> tuple[LQProblem, Scaling]:
+    """Well-conditioned form of a structured LQ problem (see :class:`Scaling`).
+
+    For a second-order state ``x = [q; q']`` the time scale is ``omega0 = sqrt(||A21||_2)``
+    (the natural frequency of the stiffness, about 4e2 rad/s on the prototype) and the
+    velocities are measured in ``omega0`` units of position per second (``S = diag(I, omega0 I)``),
+    which makes ``A~ = [[0, I], [A21/omega0^2, A22/omega0]]`` of order one. Other systems get
+    ``S`` from LAPACK's diagonal balancing of ``A`` and ``omega0 = ||S^-1 A S||_2``. The input
+    scale makes ``||B~||_2 = 1``; ``c_q`` makes ``||Q~||_2 + ||R~||_2 = 1`` and ``c_w`` makes
+    ``tr(W~) = 1``.
+    """
+    A = np.asarray(A, float)
+    B = np.asarray(B, float)
+    n = A.shape[0]
+    p = _second_order_p(A)
+    if p is not None:
+        w2 = np.linalg.norm(A[p:, :p], 2)
+        omega0 = float(np.sqrt(w2)) if w2 > 0 else max(float(np.linalg.norm(A[p:, p:], 2)), 1.0)
+        S = np.concatenate([np.ones(p), omega0 * np.ones(n - p)])
+    else:
+        _, (scale, _perm) = sla.matrix_balance(A, permute=False, separate=True)
+        S = np.asarray(scale, dtype=float)
+        omega0 = float(np.linalg.norm(A * (S[None, :] / S[:, None]), 2)) or 1.0
+    Si = 1.0 / S
+    As = (Si[:, None] * A * S[None, :]) / omega0
+    Bs0 = (Si[:, None] * B) / omega0
+    nb = float(np.linalg.norm(Bs0, 2))
+    sigma_u = 1.0 / nb if nb > 0 else 1.0
+    Bs = sigma_u * Bs0
+    Qs0 = (S[:, None] * np.asarray(Q, float) * S[None, :]) / omega0
+    Rs0 = sigma_u**2 * np.asarray(R, float) / omega0
+    c_q = float(np.linalg.norm(Qs0, 2) + np.linalg.norm(Rs0, 2))
+    Ws0 = Si[:, None] * np.asarray(W, float) * Si[None, :]
+    c_w = float(np.trace(Ws0))
+    if not c_w > 0:
+        raise ValueError("W must be positive semidefinite and nonzero")
+    Es = np.asarray(basis, float) * (S[None, None, :] / sigma_u)
+    d = np.linalg.norm(Es.reshape(Es.shape[0], -1), axis=1)
+    problem = LQProblem(
+        A=As,
+        B=Bs,
+        Q=Qs0 / c_q,
+        R=Rs0 / c_q,
+        W=Ws0 / c_w,
+        basis=Es / d[:, None, None],
+        offset=np.asarray(offset, float) * (S[None, :] / sigma_u),
+    )
+    return problem, Scaling(S=S, omega0=omega0, sigma_u=sigma_u, c_q=c_q, c_w=c_w, d=d)
+
+
+class TraceCost:
+    """``J(theta) = tr(P W)`` of an :class:`LQProblem` as a cost model for :func:`mancal.nlp.reduced_space.newton`."""
+
+    def __init__(self, problem: LQProblem):
+        self.problem = problem
+
+    @property
+    def k(self) -> int:
+        return self.problem.k
+
+    def evaluate(self, theta: np.ndarray, order: int = 0) -> Evaluation:
+        return evaluate(self.problem, theta, order)
+
+    def derivatives(self, e: Evaluation, order: int = 2) -> Evaluation:
+        return derivatives(self.problem, e, order)
+
+    def hessian_vector(self, e: Evaluation, v: np.ndarray) -> np.ndarray:
+        return hessian_vector(self.problem, e, v)

@@ -1,0 +1,1 @@
+"""``mancal reproduce``: the thesis's results recomputed and what goes beyond them."""

@@ -1,0 +1,1 @@
+"""Closed-loop simulation on the averaged, time-periodic and nonlinear models."""
