@@ -47,6 +47,7 @@ import numpy as np
 from mancal.plot.figures import save_png_svg
 from mancal.simulation.simulate import (Limits, closed_loop_rhs, contact_margin, current_margin, natural_frequency,
                        physical_limits, ripple_period)
+from mancal.errors import ArgumentError
 
 __all__ = [
     "default_directions",
@@ -230,9 +231,9 @@ def _horizon(system, F, t_end, dt, recovery):
         dt = min(T / 32, 0.2 / float(np.max(np.abs(ev))))
     t_end, dt = float(t_end), float(dt)
     if not (math.isfinite(t_end) and t_end > 0):
-        raise ValueError(f"t_end must be positive, got {t_end!r}")
+        raise ArgumentError(f"t_end must be positive, got {t_end!r}")
     if not (math.isfinite(dt) and 0 < dt <= t_end):
-        raise ValueError(f"dt must be positive and at most t_end, got {dt!r}")
+        raise ArgumentError(f"dt must be positive and at most t_end, got {dt!r}")
     return t_end, dt
 
 
@@ -270,14 +271,14 @@ def region_of_attraction(system, F, directions=None, *, names: Sequence[str] | N
     AttractionResult
     """
     if not getattr(system, "is_physical", False):
-        raise ValueError(f"a region of attraction needs a motor-bearing system; {system.name!r} is given by its matrices")
+        raise ArgumentError(f"a region of attraction needs a motor-bearing system; {system.name!r} is given by its matrices")
     F = np.asarray(F, dtype=float)
     if F.shape != (system.m, system.n):
-        raise ValueError(f"gain F must have shape ({system.m}, {system.n}), got {F.shape}")
+        raise ArgumentError(f"gain F must have shape ({system.m}, {system.n}), got {F.shape}")
     if not (0 < recovery < 1):
-        raise ValueError(f"recovery must be in (0, 1), got {recovery!r}")
+        raise ArgumentError(f"recovery must be in (0, 1), got {recovery!r}")
     if not (isinstance(iterations, (int, np.integer)) and iterations >= 1):
-        raise ValueError(f"iterations must be a positive integer, got {iterations!r}")
+        raise ArgumentError(f"iterations must be a positive integer, got {iterations!r}")
     p = system.n // 2
     if directions is None:
         default_names, V = default_directions()
@@ -285,15 +286,15 @@ def region_of_attraction(system, F, directions=None, *, names: Sequence[str] | N
     else:
         V = np.atleast_2d(np.asarray(directions, dtype=float))
         if V.ndim != 2 or V.shape[1] != p:
-            raise ValueError(f"directions must have shape (D, {p}), got {V.shape}")
+            raise ArgumentError(f"directions must have shape (D, {p}), got {V.shape}")
         r = _radius(V)
         if np.any(~np.isfinite(r)) or np.any(r <= 0):
-            raise ValueError("every direction must be a finite non-zero displacement")
+            raise ArgumentError("every direction must be a finite non-zero displacement")
         V = V / r[:, None]
         names = tuple(names) if names is not None else tuple(f"d{i}" for i in range(V.shape[0]))
     names = tuple(names)
     if len(names) != V.shape[0]:
-        raise ValueError(f"names must have one entry per direction ({V.shape[0]}), got {len(names)}")
+        raise ArgumentError(f"names must have one entry per direction ({V.shape[0]}), got {len(names)}")
     limits = physical_limits(system) if limits is None else limits
     t_end, dt = _horizon(system, F, t_end, dt, recovery)
     wn = natural_frequency(system.A)
@@ -374,7 +375,7 @@ def plot_attraction(results: Mapping[str, AttractionResult], path, *, gap: float
     import matplotlib.pyplot as plt
 
     if not results:
-        raise ValueError("results is empty: nothing to plot")
+        raise ArgumentError("results is empty: nothing to plot")
     fig = plt.figure(figsize=(13, 4.6))
     ax = fig.add_subplot(1, 2, 1)
     designs = list(results)

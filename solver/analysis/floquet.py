@@ -56,6 +56,7 @@ import numpy as np
 
 from mancal.plot.figures import save_png_svg
 from mancal.simulation.simulate import natural_frequency
+from mancal.errors import ArgumentError
 
 __all__ = [
     "PeriodicLoop",
@@ -114,17 +115,17 @@ def periodic_loop(A, B, F, omega, phase) -> PeriodicLoop:
         B = B[None]
     n = A.shape[-1]
     if A.shape[-2] != n:
-        raise ValueError(f"A must be square, got shape {A.shape}")
+        raise ArgumentError(f"A must be square, got shape {A.shape}")
     if B.shape[-2] != n:
-        raise ValueError(f"B must have {n} rows, got shape {B.shape}")
+        raise ArgumentError(f"B must have {n} rows, got shape {B.shape}")
     m = B.shape[-1]
     if F.shape != (m, n):
-        raise ValueError(f"gain F must have shape ({m}, {n}) (inputs x states), got {F.shape}")
+        raise ArgumentError(f"gain F must have shape ({m}, {n}) (inputs x states), got {F.shape}")
     if not (np.all(np.isfinite(A)) and np.all(np.isfinite(B)) and np.all(np.isfinite(F))):
-        raise ValueError("A, B and F must be finite")
+        raise ArgumentError("A, B and F must be finite")
     omega = np.atleast_1d(np.asarray(omega, dtype=float))
     if np.any(~np.isfinite(omega)) or np.any(omega <= 0):
-        raise ValueError(f"omega (electrical frequency, rad/s) must be positive, got {omega}")
+        raise ArgumentError(f"omega (electrical frequency, rad/s) must be positive, got {omega}")
     phase = np.atleast_1d(np.asarray(phase, dtype=float))
     N = max(A.shape[0], B.shape[0], omega.size, phase.size)
     A1 = np.broadcast_to(B @ F, (N, n, n))
@@ -262,18 +263,18 @@ def fundamental_matrix(loop: PeriodicLoop, *, scale=None, steps: int | None = No
         scale = np.r_[np.ones(p), np.full(n - p, 1.0 / wn)]
     s = np.asarray(scale, dtype=float)
     if not (isinstance(max_steps, (int, np.integer)) and max_steps >= 2):
-        raise ValueError(f"max_steps must be an integer >= 2, got {max_steps!r}")
+        raise ArgumentError(f"max_steps must be an integer >= 2, got {max_steps!r}")
     if s.shape != (n,) or np.any(~np.isfinite(s)) or np.any(s <= 0):
-        raise ValueError(f"scale must be {n} positive numbers")
+        raise ArgumentError(f"scale must be {n} positive numbers")
     auto = steps is None
     if auto:
         k0 = _initial_steps(loop)
     elif isinstance(steps, (int, np.integer)) and steps >= 1:
         k0 = np.full(N, int(steps))
     else:
-        raise ValueError(f"steps must be a positive integer, got {steps!r}")
+        raise ArgumentError(f"steps must be a positive integer, got {steps!r}")
     if store and np.unique(k0).size > 1:
-        raise ValueError("store needs one step count for the whole batch (give steps)")
+        raise ArgumentError("store needs one step count for the whole batch (give steps)")
     M = np.empty((N, n, n))
     amp = np.empty(N)
     err = np.empty(N)
@@ -374,11 +375,11 @@ def _ripple_data(system, omega, phase):
     """(A, B, w, 2 beta) of a system: physical parameters by default, else the given values."""
     physical = getattr(system, "is_physical", False)
     if physical and omega is not None and not math.isclose(float(omega), float(system.parameters.w), rel_tol=1e-12):
-        raise ValueError("omega differs from the motor-bearing's w, but alpha, beta, k_p and k_i depend on it: "
+        raise ArgumentError("omega differs from the motor-bearing's w, but alpha, beta, k_p and k_i depend on it: "
                          "analyse system.with_parameters(w=omega) instead")
     if omega is None:
         if not physical:
-            raise ValueError(f"system {system.name!r} has no electrical frequency: give omega (rad/s)")
+            raise ArgumentError(f"system {system.name!r} has no electrical frequency: give omega (rad/s)")
         omega = float(system.parameters.w)
     if phase is None:
         if physical:
@@ -395,7 +396,7 @@ def _scale_vector(A, omega_n):
     p = n // 2
     wn = natural_frequency(A) if omega_n is None else float(omega_n)
     if not (math.isfinite(wn) and wn > 0):
-        raise ValueError(f"omega_n must be positive, got {omega_n!r}")
+        raise ArgumentError(f"omega_n must be positive, got {omega_n!r}")
     return np.r_[np.ones(p), np.full(n - p, 1.0 / wn)], wn
 
 
@@ -482,7 +483,7 @@ def amplification_threshold(system, displacement: float = 1e-4) -> float:
         Norm (m) of the initial sensor displacement (at rest); the thesis's ``1e-4``.
     """
     if not (math.isfinite(displacement) and displacement > 0):
-        raise ValueError(f"displacement must be positive (m), got {displacement!r}")
+        raise ArgumentError(f"displacement must be positive (m), got {displacement!r}")
     from mancal.simulation.simulate import physical_limits
 
     lim = physical_limits(system)
@@ -601,22 +602,22 @@ def floquet_sweep(system, F, w=None, *, w_range: tuple[float, float] | None = No
     FloquetSweep
     """
     if not getattr(system, "is_physical", False):
-        raise ValueError(f"a frequency sweep needs a motor-bearing system; {system.name!r} is given by its matrices")
+        raise ArgumentError(f"a frequency sweep needs a motor-bearing system; {system.name!r} is given by its matrices")
     F = np.asarray(F, dtype=float)
     w_nom = float(system.parameters.w)
     if w is None:
         lo, hi = w_range if w_range is not None else (w_nom / 20, 4 * w_nom)
         if not (0 < lo < hi and math.isfinite(hi)):
-            raise ValueError(f"w_range must satisfy 0 < low < high, got {w_range!r}")
+            raise ArgumentError(f"w_range must satisfy 0 < low < high, got {w_range!r}")
         if not (isinstance(count, (int, np.integer)) and count >= 2):
-            raise ValueError(f"count must be an integer >= 2, got {count!r}")
+            raise ArgumentError(f"count must be an integer >= 2, got {count!r}")
         w = np.geomspace(lo, hi, count)
     w = np.asarray(w, dtype=float)
     if w.ndim != 1 or w.size < 1 or np.any(w <= 0) or np.any(np.diff(w) <= 0):
-        raise ValueError("w must be an increasing 1-D array of positive frequencies (rad/s)")
+        raise ArgumentError("w must be an increasing 1-D array of positive frequencies (rad/s)")
     if isinstance(threshold, str):
         if threshold != "auto":
-            raise ValueError(f"threshold must be a number, None or 'auto', got {threshold!r}")
+            raise ArgumentError(f"threshold must be a number, None or 'auto', got {threshold!r}")
         threshold = amplification_threshold(system)
     s, _ = _scale_vector(system.A, omega_n)
 
@@ -684,7 +685,7 @@ def plot_multipliers(sweeps: Mapping[str, FloquetSweep], path, *, title: str | N
     import matplotlib.pyplot as plt
 
     if not sweeps:
-        raise ValueError("sweeps is empty: nothing to plot")
+        raise ArgumentError("sweeps is empty: nothing to plot")
     fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(11, 4))
     for name, sw in sweeps.items():
         f = sw.w / (2 * math.pi)

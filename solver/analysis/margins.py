@@ -37,6 +37,7 @@ import numpy as np
 from scipy.optimize import brentq, minimize_scalar
 
 from mancal.plot.figures import save_png_svg
+from mancal.errors import ArgumentError
 
 __all__ = [
     "ZONE_LIMITS",
@@ -62,7 +63,7 @@ def iso_zone(peak: float) -> str:
     """
     peak = float(peak)
     if not math.isfinite(peak) or peak < 0:
-        raise ValueError(f"peak sensitivity must be a finite non-negative number, got {peak!r}")
+        raise ArgumentError(f"peak sensitivity must be a finite non-negative number, got {peak!r}")
     for zone, limit in zip("ABC", ZONE_LIMITS):
         if peak < limit:
             return zone
@@ -180,16 +181,16 @@ def _check_loop(A, B, F) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     B = np.asarray(B, dtype=float)
     F = np.asarray(F, dtype=float)
     if A.ndim != 2 or A.shape[0] != A.shape[1]:
-        raise ValueError(f"A must be square, got shape {A.shape}")
+        raise ArgumentError(f"A must be square, got shape {A.shape}")
     n = A.shape[0]
     if B.ndim != 2 or B.shape[0] != n:
-        raise ValueError(f"B must have shape ({n}, m), got {B.shape}")
+        raise ArgumentError(f"B must have shape ({n}, m), got {B.shape}")
     m = B.shape[1]
     if F.shape != (m, n):
-        raise ValueError(f"gain F must have shape ({m}, {n}) (inputs x states), got {F.shape}")
+        raise ArgumentError(f"gain F must have shape ({m}, {n}) (inputs x states), got {F.shape}")
     for name, M in (("A", A), ("B", B), ("F", F)):
         if not np.all(np.isfinite(M)):
-            raise ValueError(f"{name} has non-finite entries")
+            raise ArgumentError(f"{name} has non-finite entries")
     return A, B, F
 
 
@@ -197,7 +198,7 @@ def _closed_loop(A, B, F) -> np.ndarray:
     AF = A + B @ F
     abscissa = float(np.max(np.linalg.eigvals(AF).real))
     if abscissa >= 0:
-        raise ValueError(
+        raise ArgumentError(
             f"the gain does not stabilize the loop (spectral abscissa of A + B F = {abscissa:.4g}); "
             "sensitivity margins are defined only for a stable closed loop")
     return AF
@@ -279,7 +280,7 @@ def loop_transfer(A, B, F, channel: int, omega) -> np.ndarray:
     A, B, F = _check_loop(A, B, F)
     m = B.shape[1]
     if not (isinstance(channel, (int, np.integer)) and 0 <= channel < m):
-        raise ValueError(f"channel must be an integer in [0, {m - 1}], got {channel!r}")
+        raise ArgumentError(f"channel must be an integer in [0, {m - 1}], got {channel!r}")
     others = [j for j in range(m) if j != channel]
     A_k = A + B[:, others] @ F[others, :]
     omega = np.atleast_1d(np.asarray(omega, dtype=float))
@@ -453,7 +454,7 @@ def stability_margins(system, F, *, omega=None, points_per_decade: int = 200) ->
         omega = frequency_grid(AF, points_per_decade=points_per_decade)
     omega = np.asarray(omega, dtype=float)
     if omega.ndim != 1 or omega.size < 3 or np.any(omega <= 0) or np.any(np.diff(omega) <= 0):
-        raise ValueError("omega must be an increasing 1-D grid of at least 3 positive frequencies")
+        raise ArgumentError("omega must be an increasing 1-D grid of at least 3 positive frequencies")
     S = input_sensitivity(A, B, F, omega)
     siso = np.abs(np.diagonal(S, axis1=1, axis2=2))
     mimo = np.linalg.norm(S, ord=2, axis=(1, 2))
@@ -501,7 +502,7 @@ def plot_sensitivities(results: Mapping[str, MarginsResult], path, *,
     import matplotlib.pyplot as plt
 
     if not results:
-        raise ValueError("results is empty: nothing to plot")
+        raise ArgumentError("results is empty: nothing to plot")
     names = list(results)
     fig, axes = plt.subplots(1, len(names), figsize=(4.6 * len(names), 3.8), sharey=True, squeeze=False)
     for ax, name in zip(axes[0], names):

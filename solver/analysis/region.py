@@ -64,6 +64,7 @@ from mancal.plot.figures import save_png_svg
 from mancal.design.cost import system_matrices
 from mancal.linalg.lyapunov import UnstableError, hurwitz_margin, is_hurwitz
 from mancal.design.pd2p import pd2p_selectors
+from mancal.errors import ArgumentError
 
 __all__ = ["Region", "default_center", "plot_region", "ray_angles", "stabilizing_region",
            "stabilizing_region_loop"]
@@ -150,9 +151,9 @@ def ray_angles(angles: tuple[float, float] = DEFAULT_ANGLES, step_deg: float = D
     """Ray angles in degrees from ``angles[0]`` to ``angles[1]`` inclusive, ``step_deg`` apart."""
     lo, hi = float(angles[0]), float(angles[1])
     if not (math.isfinite(lo) and math.isfinite(hi) and hi > lo):
-        raise ValueError(f"angles must be two finite numbers, first < second, got {angles}")
+        raise ArgumentError(f"angles must be two finite numbers, first < second, got {angles}")
     if not (math.isfinite(step_deg) and step_deg > 0):
-        raise ValueError(f"step_deg must be a positive number, got {step_deg}")
+        raise ArgumentError(f"step_deg must be a positive number, got {step_deg}")
     k = math.floor((hi - lo) / step_deg + 1e-9)
     return lo + step_deg * np.arange(k + 1)
 
@@ -169,7 +170,7 @@ def default_center(system) -> np.ndarray:
 
     d = pd2p(system)
     if not d.ok:
-        raise ValueError(f"no default center: the PD2p iteration from the LQR gain did not reach a "
+        raise ArgumentError(f"no default center: the PD2p iteration from the LQR gain did not reach a "
                          f"stabilizing fixed point ({d.message}); give a stabilizing center (p, d)")
     return np.array([d.p, d.d])
 
@@ -180,18 +181,18 @@ def _setup(system, center, angles, step_deg, radius, scale, max_scale_ups, tol):
     Dp, Dd = pd2p_selectors(n, m)
     c = default_center(system) if center is None else np.asarray(center, dtype=float).ravel()
     if c.shape != (2,) or not np.all(np.isfinite(c)):
-        raise ValueError(f"center must be two finite numbers (p, d), got {center!r}")
+        raise ArgumentError(f"center must be two finite numbers (p, d), got {center!r}")
     A0 = A + B @ (c[0] * Dp + c[1] * Dd)
     if not is_hurwitz(A0):
         raise UnstableError(f"center (p, d) = ({c[0]:.6g}, {c[1]:.6g}) does not stabilize the system; "
                             f"the rays must start inside the region", np.linalg.eigvals(A0))
     for val, name in ((radius, "radius"), (tol, "tol")):
         if not (math.isfinite(val) and val > 0):
-            raise ValueError(f"{name} must be a positive number, got {val}")
+            raise ArgumentError(f"{name} must be a positive number, got {val}")
     if not (math.isfinite(scale) and scale > 1):
-        raise ValueError(f"scale must be a number > 1, got {scale}")
+        raise ArgumentError(f"scale must be a number > 1, got {scale}")
     if int(max_scale_ups) < 0:
-        raise ValueError(f"max_scale_ups must be >= 0, got {max_scale_ups}")
+        raise ArgumentError(f"max_scale_ups must be >= 0, got {max_scale_ups}")
     ang = ray_angles(angles, step_deg)
     th = np.deg2rad(ang)
     u = np.stack([np.cos(th), np.sin(th)], axis=1)
@@ -599,7 +600,7 @@ def stabilizing_region(system, center=None, *, angles: tuple[float, float] = DEF
     Region
     """
     if method not in ("crossing", "bisection"):
-        raise ValueError(f"method must be 'crossing' or 'bisection', got {method!r}")
+        raise ArgumentError(f"method must be 'crossing' or 'bisection', got {method!r}")
     A0, BDp, BDd, c, ang, u = _setup(system, center, angles, step_deg, radius, scale, max_scale_ups, tol)
     g = _margin_fn(A0, BDp, BDd)
     k = ang.size

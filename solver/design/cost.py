@@ -15,6 +15,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from mancal.linalg.lyapunov import check_matrix, is_hurwitz, lyapunov_residual, observability_lyapunov
+from mancal.errors import ArgumentError
 
 __all__ = ["GainEvaluation", "evaluate_gain", "system_matrices", "check_x0"]
 
@@ -69,7 +70,7 @@ def system_matrices(system) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndar
         try:
             A, B, Q, R = system
         except (TypeError, ValueError):
-            raise ValueError("system must be a System or a tuple (A, B, Q, R)") from None
+            raise ArgumentError("system must be a System or a tuple (A, B, Q, R)") from None
     A = check_matrix(A, "A", square=True)
     n = A.shape[0]
     B = check_matrix(B, "B", (n, None))
@@ -83,13 +84,13 @@ def check_x0(x0, n: int, name: str = "x0") -> np.ndarray:
     try:
         arr = np.asarray(x0, dtype=float).ravel()
     except (TypeError, ValueError):
-        raise ValueError(f"{name} must be a vector of numbers") from None
+        raise ArgumentError(f"{name} must be a vector of numbers") from None
     if arr.size != n:
-        raise ValueError(f"{name} must have {n} entries (one per state), got {arr.size}")
+        raise ArgumentError(f"{name} must have {n} entries (one per state), got {arr.size}")
     if not np.all(np.isfinite(arr)):
-        raise ValueError(f"{name} has non-finite entries")
+        raise ArgumentError(f"{name} has non-finite entries")
     if not np.any(arr):
-        raise ValueError(f"{name} must not be the zero vector (the cost would be zero for every gain)")
+        raise ArgumentError(f"{name} must not be the zero vector (the cost would be zero for every gain)")
     return arr
 
 

@@ -40,6 +40,7 @@ from mancal.design.lqrd import lqrd, pd_mask
 from mancal.linalg.lyapunov import UnstableError, check_matrix, is_hurwitz
 from mancal.design.pd2p import pd2p
 from mancal.design.results import Design
+from mancal.errors import ArgumentError
 
 __all__ = ["LAWS", "METHODS", "DEFAULT_METHODS", "design", "resolve_init", "load_gain", "available_methods"]
 
@@ -52,21 +53,21 @@ _PRESET_OF_LAW = {"lqrd": "decentralized", "pd2p": "pd2p"}
 
 def _lqr(system, x0=None, init=None, tol=None, max_iter=None, **kw) -> Design:
     if kw:
-        raise ValueError(f"lqr takes no options {sorted(kw)}")
+        raise ArgumentError(f"lqr takes no options {sorted(kw)}")
     given = [name for name, v in (("init", init), ("tol", tol), ("max_iter", max_iter)) if v is not None]
     if given:
-        raise ValueError(f"lqr is solved in closed form (Riccati); {', '.join(given)} do(es) not apply")
+        raise ArgumentError(f"lqr is solved in closed form (Riccati); {', '.join(given)} do(es) not apply")
     return lqr(system, x0=x0)
 
 
 def _lqrd(system, x0=None, init=None, tol=None, max_iter=None, mask=None, criterion=None, **kw) -> Design:
     if criterion not in (None, "x0"):
-        raise ValueError(f"the lqrd fixed point minimizes x0'P x0 only (criterion x0), not {criterion!r}; "
+        raise ArgumentError(f"the lqrd fixed point minimizes x0'P x0 only (criterion x0), not {criterion!r}; "
                          "use method nlp-reduced for other criteria")
     if kw:
-        raise ValueError(f"lqrd fixed-point takes no options {sorted(kw)}")
+        raise ArgumentError(f"lqrd fixed-point takes no options {sorted(kw)}")
     if x0 is None:
-        raise ValueError("lqrd needs an initial state x0 (its gain depends on x0; e.g. --x0 1e-4,1e-4,0,0)")
+        raise ArgumentError("lqrd needs an initial state x0 (its gain depends on x0; e.g. --x0 1e-4,1e-4,0,0)")
     args: dict[str, Any] = {"mask": mask, "init": init, "tol": tol}
     if max_iter is not None:
         args["max_iter"] = max_iter
@@ -75,10 +76,10 @@ def _lqrd(system, x0=None, init=None, tol=None, max_iter=None, mask=None, criter
 
 def _pd2p(system, x0=None, init=None, tol=None, max_iter=None, criterion=None, **kw) -> Design:
     if criterion not in (None, "trace"):
-        raise ValueError(f"the pd2p fixed point solves Case II (criterion trace) only, not {criterion!r}; "
+        raise ArgumentError(f"the pd2p fixed point solves Case II (criterion trace) only, not {criterion!r}; "
                          "use method nlp-reduced (Case I is criterion x0)")
     if kw:
-        raise ValueError(f"pd2p fixed-point takes no options {sorted(kw)}")
+        raise ArgumentError(f"pd2p fixed-point takes no options {sorted(kw)}")
     args: dict[str, Any] = {"init": init, "tol": tol, "x0": x0}
     if max_iter is not None:
         args["max_iter"] = max_iter
@@ -93,14 +94,14 @@ def _structured(law: str, method: str) -> Callable[..., Any]:
         from mancal.nlp.structured import design_structured
 
         if kw:
-            raise ValueError(f"{law} {method} takes no options {sorted(kw)}")
+            raise ArgumentError(f"{law} {method} takes no options {sorted(kw)}")
         if law in _PRESET_OF_LAW:
             if structure is not None:
-                raise ValueError(f"law {law} is the {_PRESET_OF_LAW[law]!r} structure; use law structured "
+                raise ArgumentError(f"law {law} is the {_PRESET_OF_LAW[law]!r} structure; use law structured "
                                  "to give another structure")
             structure = _PRESET_OF_LAW[law]
         elif structure is None:
-            raise ValueError("law structured needs a structure (a preset: full, decentralized, pd2p, "
+            raise ArgumentError("law structured needs a structure (a preset: full, decentralized, pd2p, "
                              "diagonal-blocks; or a .json/.npy/.csv file)")
         if criterion is None:
             criterion = "x0" if x0 is not None else "trace"
@@ -153,7 +154,7 @@ def load_gain(path: str | Path, shape: tuple[int, int] | None = None, name: str 
     path = Path(path)
     label = name or f"init gain in {path.name}"
     if not path.is_file():
-        raise ValueError(f"{label}: no such file {str(path)!r} (gain file not found)")
+        raise ArgumentError(f"{label}: no such file {str(path)!r} (gain file not found)")
     suffix = path.suffix.lower()
     try:
         if suffix == ".npy":
@@ -164,13 +165,13 @@ def load_gain(path: str | Path, shape: tuple[int, int] | None = None, name: str 
             data = json.loads(path.read_text())
             if isinstance(data, dict):
                 if "F" not in data:
-                    raise ValueError("the JSON object has no key 'F'")
+                    raise ArgumentError("the JSON object has no key 'F'")
                 data = data["F"]
             F = np.asarray(data, dtype=float)
         else:
-            raise ValueError(f"the file must be .npy, .csv or .json, got {path.name!r}")
+            raise ArgumentError(f"the file must be .npy, .csv or .json, got {path.name!r}")
     except (OSError, ValueError, TypeError) as exc:
-        raise ValueError(f"{label}: cannot read {str(path)!r}: {exc}") from None
+        raise ArgumentError(f"{label}: cannot read {str(path)!r}: {exc}") from None
     return check_matrix(F, label, shape)
 
 
@@ -198,10 +199,10 @@ def resolve_init(system, law: str, init, x0=None) -> np.ndarray | None:
                                     "not stabilize; start from 'lqr'", np.linalg.eigvals(A + B @ F))
             return F
         if x0 is None:
-            raise ValueError("init 'decentralized' means the LQRd gain, which needs x0 (give --x0)")
+            raise ArgumentError("init 'decentralized' means the LQRd gain, which needs x0 (give --x0)")
         d = lqrd(system, x0)
         if not d.ok:
-            raise ValueError(f"init 'decentralized': the LQRd design failed: {d.message}")
+            raise ArgumentError(f"init 'decentralized': the LQRd design failed: {d.message}")
         return d.F
     if isinstance(init, (str, Path)):
         return load_gain(init, (m, n))
@@ -240,19 +241,19 @@ def design(system, law: str, method: str | None = None, x0=None, init=None, tol:
         Unknown law or method (the message lists the available ones), bad inputs.
     """
     if law not in {l for (l, _) in METHODS}:
-        raise ValueError(f"unknown law {law!r}; available: {', '.join(sorted({l for (l, _) in METHODS}))}")
+        raise ArgumentError(f"unknown law {law!r}; available: {', '.join(sorted({l for (l, _) in METHODS}))}")
     if method is None:
         method = DEFAULT_METHODS[law]
     fn = METHODS.get((law, method))
     if fn is None:
-        raise ValueError(f"unknown method {method!r} for law {law!r}; available: "
+        raise ArgumentError(f"unknown method {method!r} for law {law!r}; available: "
                          f"{', '.join(available_methods(law))}")
     A, B, Q, R = system_matrices(system)
     if x0 is not None:
         x0 = check_x0(x0, A.shape[0])
     if tol is not None and not (np.isfinite(tol) and tol > 0):
-        raise ValueError(f"tol must be a positive number, got {tol}")
+        raise ArgumentError(f"tol must be a positive number, got {tol}")
     if max_iter is not None and int(max_iter) < 1:
-        raise ValueError(f"max_iter must be a positive integer, got {max_iter}")
+        raise ArgumentError(f"max_iter must be a positive integer, got {max_iter}")
     F0 = resolve_init(system, law, init, x0)
     return fn(system, x0=x0, init=F0, tol=tol, max_iter=max_iter, **kw)

@@ -33,6 +33,7 @@ from mancal.design.lqr import lqr_gain
 from mancal.linalg.lyapunov import (UnstableError, LyapunovResidualError, check_matrix, controllability_lyapunov,
                        is_hurwitz, observability_lyapunov, format_eigenvalues)
 from mancal.design.results import Design, IterationRecord, design_from_gain
+from mancal.errors import ArgumentError
 
 __all__ = ["pd_mask", "check_mask", "masked_stationary_gain", "lqrd"]
 
@@ -59,10 +60,10 @@ def pd_mask(n: int, m: int) -> np.ndarray:
     ndarray of bool, shape (m, n)
     """
     if n % 2:
-        raise ValueError(f"the PD pattern needs an even number of states (positions then velocities), got n = {n}")
+        raise ArgumentError(f"the PD pattern needs an even number of states (positions then velocities), got n = {n}")
     p = n // 2
     if m != p:
-        raise ValueError(f"the PD pattern needs one input per position (m = n/2 = {p}), got m = {m}")
+        raise ArgumentError(f"the PD pattern needs one input per position (m = n/2 = {p}), got m = {m}")
     S = np.zeros((m, n), dtype=bool)
     idx = np.arange(p)
     S[idx, idx] = True
@@ -74,10 +75,10 @@ def check_mask(mask, m: int, n: int) -> np.ndarray:
     """Validate a 0/1 gain pattern of shape ``(m, n)``; row ``i`` is input ``i``'s block."""
     S = check_matrix(mask, "mask", (m, n))
     if not np.all((S == 0) | (S == 1)):
-        raise ValueError("mask must contain only 0 and 1 (1 = free gain entry)")
+        raise ArgumentError("mask must contain only 0 and 1 (1 = free gain entry)")
     S = S.astype(bool)
     if not S.any():
-        raise ValueError("mask has no free entry")
+        raise ArgumentError("mask has no free entry")
     return S
 
 
@@ -156,7 +157,7 @@ def lqrd(system, x0, *, mask=None, init=None, tol: float | None = None,
     x0v = check_x0(x0, n)
     S = pd_mask(n, m) if mask is None else check_mask(mask, m, n)
     if int(max_iter) < 1:
-        raise ValueError(f"max_iter must be a positive integer, got {max_iter}")
+        raise ArgumentError(f"max_iter must be a positive integer, got {max_iter}")
     if init is None:
         F, _ = lqr_gain(A, B, Q, R)
     else:
@@ -168,7 +169,7 @@ def lqrd(system, x0, *, mask=None, init=None, tol: float | None = None,
     if tol is None:
         tol = DEFAULT_RTOL * scale0
     elif not (math.isfinite(tol) and tol > 0):
-        raise ValueError(f"tol must be a positive number, got {tol}")
+        raise ArgumentError(f"tol must be a positive number, got {tol}")
 
     X0 = np.outer(x0v, x0v)
     history: list[IterationRecord] = []

@@ -36,6 +36,7 @@ from mancal.design.lqr import lqr_gain
 from mancal.linalg.lyapunov import (LyapunovResidualError, format_eigenvalues, check_matrix, controllability_lyapunov,
                        is_hurwitz, observability_lyapunov)
 from mancal.design.results import Design, IterationRecord, design_from_gain
+from mancal.errors import ArgumentError
 
 __all__ = ["pd2p_gain", "pd2p_selectors", "pd2p_update", "pd2p"]
 
@@ -51,10 +52,10 @@ DIVERGENCE_LIMIT = 1e12
 def pd2p_selectors(n: int, m: int) -> tuple[np.ndarray, np.ndarray]:
     """``Delta_p = [I, 0]`` and ``Delta_d = [0, I]``, shape (m, n); need ``m = n/2``."""
     if n % 2:
-        raise ValueError(f"PD2p needs an even number of states (positions then velocities), got n = {n}")
+        raise ArgumentError(f"PD2p needs an even number of states (positions then velocities), got n = {n}")
     p = n // 2
     if m != p:
-        raise ValueError(f"PD2p F = [pI, dI] needs one input per position (m = n/2 = {p}), got m = {m}")
+        raise ArgumentError(f"PD2p F = [pI, dI] needs one input per position (m = n/2 = {p}), got m = {m}")
     I, Z = np.eye(p), np.zeros((p, p))
     return np.hstack([I, Z]), np.hstack([Z, I])
 
@@ -143,9 +144,9 @@ def pd2p(system, *, init=None, tol: float | None = None, max_iter: int = DEFAULT
     pd2p_selectors(n, m)  # shape check with a clear message
     x0v = None if x0 is None else check_x0(x0, n)
     if int(max_iter) < 1:
-        raise ValueError(f"max_iter must be a positive integer, got {max_iter}")
+        raise ArgumentError(f"max_iter must be a positive integer, got {max_iter}")
     if tol is not None and not (math.isfinite(tol) and tol > 0):
-        raise ValueError(f"tol must be a positive number, got {tol}")
+        raise ArgumentError(f"tol must be a positive number, got {tol}")
     F = lqr_gain(A, B, Q, R)[0] if init is None else check_matrix(init, "init", (m, n))
     init_stabilizing = bool(is_hurwitz(A + B @ F))
 

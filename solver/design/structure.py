@@ -23,6 +23,7 @@ from pathlib import Path
 from typing import Sequence
 
 import numpy as np
+from mancal.errors import ArgumentError
 
 __all__ = [
     "GainStructure",
@@ -85,24 +86,24 @@ class GainStructure:
     def __post_init__(self):
         basis = np.asarray(self.basis, dtype=float)
         if basis.ndim != 3:
-            raise ValueError(f"structure {self.name!r}: basis must have shape (k, m, n), got {basis.shape}")
+            raise ArgumentError(f"structure {self.name!r}: basis must have shape (k, m, n), got {basis.shape}")
         k, m, n = basis.shape
         if k == 0:
-            raise ValueError(f"structure {self.name!r} has no free entry (no parameter to design)")
+            raise ArgumentError(f"structure {self.name!r} has no free entry (no parameter to design)")
         offset = np.zeros((m, n)) if self.offset is None else np.asarray(self.offset, dtype=float)
         if offset.shape != (m, n):
-            raise ValueError(f"structure {self.name!r}: offset must have shape {(m, n)}, got {offset.shape}")
+            raise ArgumentError(f"structure {self.name!r}: offset must have shape {(m, n)}, got {offset.shape}")
         if not (np.all(np.isfinite(basis)) and np.all(np.isfinite(offset))):
-            raise ValueError(f"structure {self.name!r}: basis and offset must be finite")
+            raise ArgumentError(f"structure {self.name!r}: basis and offset must be finite")
         flat = basis.reshape(k, m * n)
         if np.any(np.linalg.norm(flat, axis=1) == 0):
             bad = int(np.flatnonzero(np.linalg.norm(flat, axis=1) == 0)[0])
-            raise ValueError(f"structure {self.name!r}: basis matrix {bad} is zero")
+            raise ArgumentError(f"structure {self.name!r}: basis matrix {bad} is zero")
         if np.linalg.matrix_rank(flat) < k:
-            raise ValueError(f"structure {self.name!r}: the {k} basis matrices are linearly dependent")
+            raise ArgumentError(f"structure {self.name!r}: the {k} basis matrices are linearly dependent")
         names = tuple(self.parameter_names) or tuple(f"theta{i + 1}" for i in range(k))
         if len(names) != k:
-            raise ValueError(f"structure {self.name!r}: {len(names)} parameter names for {k} parameters")
+            raise ArgumentError(f"structure {self.name!r}: {len(names)} parameter names for {k} parameters")
         object.__setattr__(self, "basis", basis)
         object.__setattr__(self, "offset", offset)
         object.__setattr__(self, "parameter_names", names)
@@ -121,13 +122,13 @@ class GainStructure:
         """The gain ``F(theta)``, shape (m, n)."""
         theta = np.asarray(theta, dtype=float)
         if theta.shape != (self.k,):
-            raise ValueError(f"theta must have shape ({self.k},) for structure {self.name!r}, got {theta.shape}")
+            raise ArgumentError(f"theta must have shape ({self.k},) for structure {self.name!r}, got {theta.shape}")
         return self.offset + np.tensordot(theta, self.basis, axes=1)
 
     def check_shape(self, m: int, n: int) -> None:
         """Raise ValueError unless the gains are ``m x n`` (inputs x states)."""
         if self.shape != (m, n):
-            raise ValueError(
+            raise ArgumentError(
                 f"structure {self.name!r} gives {self.shape[0]}x{self.shape[1]} gains, "
                 f"but the system needs {m}x{n} (inputs x states)"
             )
@@ -145,9 +146,9 @@ class GainStructure:
         """
         F = np.asarray(F, dtype=float)
         if F.shape != self.shape:
-            raise ValueError(f"gain must have shape {self.shape} for structure {self.name!r}, got {F.shape}")
+            raise ArgumentError(f"gain must have shape {self.shape} for structure {self.name!r}, got {F.shape}")
         if not np.all(np.isfinite(F)):
-            raise ValueError("gain to project must be finite")
+            raise ArgumentError("gain to project must be finite")
         flat = self.basis.reshape(self.k, -1).T
         theta = np.linalg.lstsq(flat, (F - self.offset).ravel(), rcond=None)[0]
         Fs = self.gain(theta)
@@ -173,11 +174,11 @@ def _finite_matrix(values, what: str) -> np.ndarray:
     try:
         arr = np.asarray(values, dtype=float)
     except (TypeError, ValueError):
-        raise ValueError(f"{what} must be a numeric matrix") from None
+        raise ArgumentError(f"{what} must be a numeric matrix") from None
     if arr.ndim != 2:
-        raise ValueError(f"{what} must be a 2-D matrix, got {arr.ndim} dimension(s)")
+        raise ArgumentError(f"{what} must be a 2-D matrix, got {arr.ndim} dimension(s)")
     if not np.all(np.isfinite(arr)):
-        raise ValueError(f"{what} must be finite")
+        raise ArgumentError(f"{what} must be finite")
     return arr
 
 
@@ -191,10 +192,10 @@ def from_mask(mask, name: str = "mask") -> GainStructure:
     """
     mask = _finite_matrix(mask, f"structure {name!r} mask")
     if not np.all((mask == 0) | (mask == 1)):
-        raise ValueError(f"structure {name!r}: a mask must contain only 0 and 1 (use labels to tie entries)")
+        raise ArgumentError(f"structure {name!r}: a mask must contain only 0 and 1 (use labels to tie entries)")
     idx = np.argwhere(mask == 1)
     if idx.size == 0:
-        raise ValueError(f"structure {name!r} has no free entry (the mask is all zero)")
+        raise ArgumentError(f"structure {name!r} has no free entry (the mask is all zero)")
     basis = np.zeros((len(idx),) + mask.shape)
     for k, (i, j) in enumerate(idx):
         basis[k, i, j] = 1.0
@@ -214,11 +215,11 @@ def from_labels(labels, name: str = "labels", parameter_names: Sequence[str] | N
     """
     lab = _finite_matrix(labels, f"structure {name!r} labels")
     if not np.all(lab == np.round(lab)):
-        raise ValueError(f"structure {name!r}: labels must be integers (0 = fixed zero, k = parameter k)")
+        raise ArgumentError(f"structure {name!r}: labels must be integers (0 = fixed zero, k = parameter k)")
     lab = lab.astype(int)
     keys = np.unique(np.abs(lab[lab != 0]))
     if keys.size == 0:
-        raise ValueError(f"structure {name!r} has no free entry (all labels are 0)")
+        raise ArgumentError(f"structure {name!r} has no free entry (all labels are 0)")
     basis = np.stack([np.sign(lab) * (np.abs(lab) == key) for key in keys]).astype(float)
     names = tuple(parameter_names) if parameter_names is not None else tuple(f"theta{key}" for key in keys)
     return GainStructure(name, basis, None, names)
@@ -229,7 +230,7 @@ def from_basis(basis, offset=None, name: str = "basis", parameter_names: Sequenc
     try:
         arr = np.asarray(basis, dtype=float)
     except (TypeError, ValueError):
-        raise ValueError(f"structure {name!r}: basis must be numeric, shape (k, m, n)") from None
+        raise ArgumentError(f"structure {name!r}: basis must be numeric, shape (k, m, n)") from None
     if arr.ndim == 2:
         arr = arr[None]
     return GainStructure(name, arr, offset, tuple(parameter_names) if parameter_names else ())
@@ -237,10 +238,10 @@ def from_basis(basis, offset=None, name: str = "basis", parameter_names: Sequenc
 
 def _second_order_split(m: int, n: int, name: str) -> int:
     if n % 2:
-        raise ValueError(f"structure {name!r} needs a second-order state [q; q'] (even n), got n = {n}")
+        raise ArgumentError(f"structure {name!r} needs a second-order state [q; q'] (even n), got n = {n}")
     p = n // 2
     if m != p:
-        raise ValueError(f"structure {name!r} needs one input per position (m = n/2 = {p}), got m = {m}")
+        raise ArgumentError(f"structure {name!r} needs one input per position (m = n/2 = {p}), got m = {m}")
     return p
 
 
@@ -262,7 +263,7 @@ def preset(name: str, m: int, n: int, block_size: int = 2) -> GainStructure:
         try:
             block_size = int(key.split(":", 1)[1])
         except ValueError:
-            raise ValueError(f"structure {name!r}: block size after ':' must be an integer") from None
+            raise ArgumentError(f"structure {name!r}: block size after ':' must be an integer") from None
         key = "diagonal-blocks"
     if key == "full":
         s = from_mask(np.ones((m, n)), name="full")
@@ -282,7 +283,7 @@ def preset(name: str, m: int, n: int, block_size: int = 2) -> GainStructure:
     if key == "diagonal-blocks":
         p = _second_order_split(m, n, key)
         if block_size < 1 or p % block_size:
-            raise ValueError(f"structure 'diagonal-blocks': block size {block_size} must divide m = {p}")
+            raise ArgumentError(f"structure 'diagonal-blocks': block size {block_size} must divide m = {p}")
         mask = np.zeros((m, n))
         for b0 in range(0, p, block_size):
             blk = slice(b0, b0 + block_size)
@@ -290,7 +291,7 @@ def preset(name: str, m: int, n: int, block_size: int = 2) -> GainStructure:
             mask[blk, p + b0:p + b0 + block_size] = 1.0
         s = from_mask(mask, name=f"diagonal-blocks:{block_size}")
         return s
-    raise ValueError(f"unknown structure preset {name!r}; choose one of {', '.join(PRESETS)} or give a file")
+    raise ArgumentError(f"unknown structure preset {name!r}; choose one of {', '.join(PRESETS)} or give a file")
 
 
 def _from_matrix(arr: np.ndarray, name: str) -> GainStructure:
@@ -298,7 +299,7 @@ def _from_matrix(arr: np.ndarray, name: str) -> GainStructure:
     if arr.ndim == 3:
         return from_basis(arr, name=name)
     if arr.ndim != 2:
-        raise ValueError(f"structure file {name!r}: expected a 2-D mask/labels matrix or a 3-D basis")
+        raise ArgumentError(f"structure file {name!r}: expected a 2-D mask/labels matrix or a 3-D basis")
     if np.all((arr == 0) | (arr == 1)):
         return from_mask(arr, name=name)
     return from_labels(arr, name=name)
@@ -316,7 +317,7 @@ def load_structure(path: str | Path) -> GainStructure:
     path = Path(path)
     name = path.name
     if not path.is_file():
-        raise ValueError(f"structure file {str(path)!r} does not exist")
+        raise ArgumentError(f"structure file {str(path)!r} does not exist")
     suffix = path.suffix.lower()
     try:
         if suffix == ".npy":
@@ -326,16 +327,16 @@ def load_structure(path: str | Path) -> GainStructure:
         if suffix == ".json":
             data = json.loads(path.read_text())
         else:
-            raise ValueError(f"structure file {name!r}: unknown format {suffix!r} (use .json, .npy or .csv)")
+            raise ArgumentError(f"structure file {name!r}: unknown format {suffix!r} (use .json, .npy or .csv)")
     except (OSError, json.JSONDecodeError) as exc:
-        raise ValueError(f"structure file {name!r} cannot be read: {exc}") from None
+        raise ArgumentError(f"structure file {name!r} cannot be read: {exc}") from None
     if isinstance(data, list):
         return _from_matrix(np.asarray(data, dtype=float), name)
     if not isinstance(data, dict):
-        raise ValueError(f"structure file {name!r}: expected a matrix or an object with mask/labels/basis")
+        raise ArgumentError(f"structure file {name!r}: expected a matrix or an object with mask/labels/basis")
     kinds = [k for k in ("mask", "labels", "basis") if k in data]
     if len(kinds) != 1:
-        raise ValueError(f"structure file {name!r}: give exactly one of 'mask', 'labels', 'basis', found {kinds}")
+        raise ArgumentError(f"structure file {name!r}: give exactly one of 'mask', 'labels', 'basis', found {kinds}")
     names = data.get("parameters")
     if kinds[0] == "mask":
         s = from_mask(data["mask"], name=name)
@@ -359,6 +360,6 @@ def resolve_structure(spec: "str | Path | GainStructure", m: int, n: int) -> Gai
         elif Path(text).suffix.lower() in (".json", ".npy", ".csv"):
             s = load_structure(text)
         else:
-            raise ValueError(f"unknown structure {text!r}: choose one of {', '.join(PRESETS)} or a .json/.npy/.csv file")
+            raise ArgumentError(f"unknown structure {text!r}: choose one of {', '.join(PRESETS)} or a .json/.npy/.csv file")
     s.check_shape(m, n)
     return s

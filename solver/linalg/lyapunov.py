@@ -48,7 +48,7 @@ import warnings
 
 import numpy as np
 
-from mancal.errors import NumericalError
+from mancal.errors import ArgumentError, NumericalError
 import scipy.linalg
 
 __all__ = [
@@ -158,25 +158,25 @@ def check_matrix(value, name: str, shape: tuple[int | None, int | None] | None =
     try:
         arr = np.asarray(value)
     except Exception as exc:  # ragged lists and the like
-        raise ValueError(f"{name} must be a 2-D numeric array: {exc}") from None
+        raise ArgumentError(f"{name} must be a 2-D numeric array: {exc}") from None
     if arr.dtype == object or not (np.issubdtype(arr.dtype, np.number) or arr.dtype == bool):
-        raise ValueError(f"{name} must be a 2-D numeric array, got dtype {arr.dtype}")
+        raise ArgumentError(f"{name} must be a 2-D numeric array, got dtype {arr.dtype}")
     if np.iscomplexobj(arr):
         if np.any(arr.imag != 0):
-            raise ValueError(f"{name} must be real, got complex entries")
+            raise ArgumentError(f"{name} must be real, got complex entries")
         arr = arr.real
     if arr.ndim != 2:
-        raise ValueError(f"{name} must be a 2-D array, got shape {arr.shape}")
+        raise ArgumentError(f"{name} must be a 2-D array, got shape {arr.shape}")
     arr = arr.astype(float)
     if square and arr.shape[0] != arr.shape[1]:
-        raise ValueError(f"{name} must be square, got shape {arr.shape}")
+        raise ArgumentError(f"{name} must be square, got shape {arr.shape}")
     if shape is not None:
         for axis, want in enumerate(shape):
             if want is not None and arr.shape[axis] != want:
                 want_txt = "x".join("?" if s is None else str(s) for s in shape)
-                raise ValueError(f"{name} must have shape {want_txt}, got {arr.shape[0]}x{arr.shape[1]}")
+                raise ArgumentError(f"{name} must have shape {want_txt}, got {arr.shape[0]}x{arr.shape[1]}")
     if not np.all(np.isfinite(arr)):
-        raise ValueError(f"{name} has non-finite entries (nan or inf)")
+        raise ArgumentError(f"{name} has non-finite entries (nan or inf)")
     return arr
 
 
@@ -199,9 +199,9 @@ def spectral_abscissa(A) -> float:
     """
     arr = np.asarray(A, dtype=float)
     if arr.ndim < 2 or arr.shape[-1] != arr.shape[-2]:
-        raise ValueError(f"A must be a square matrix or a stack of them, got shape {arr.shape}")
+        raise ArgumentError(f"A must be a square matrix or a stack of them, got shape {arr.shape}")
     if not np.all(np.isfinite(arr)):
-        raise ValueError("A has non-finite entries (nan or inf)")
+        raise ArgumentError("A has non-finite entries (nan or inf)")
     alpha = np.linalg.eigvals(arr).real.max(axis=-1)
     return float(alpha) if arr.ndim == 2 else alpha
 
@@ -232,7 +232,7 @@ def is_hurwitz(A, margin: float | None = None) -> bool | np.ndarray:
     """
     arr = np.asarray(A, dtype=float)
     if arr.ndim < 2 or arr.shape[-1] != arr.shape[-2]:
-        raise ValueError(f"A must be a square matrix or a stack of them, got shape {arr.shape}")
+        raise ArgumentError(f"A must be a square matrix or a stack of them, got shape {arr.shape}")
     finite = np.all(np.isfinite(arr), axis=(-2, -1))
     safe = np.where(finite[..., None, None], arr, 0.0)
     alpha = np.linalg.eigvals(safe).real.max(axis=-1)
@@ -365,15 +365,15 @@ def observability_lyapunov(A, Q, *, rtol: float | None = None, name: str = "A",
 
 def _check_weights(Q: np.ndarray, R: np.ndarray) -> None:
     if not np.allclose(Q, Q.T, rtol=1e-12, atol=1e-14 * max(1.0, np.abs(Q).max())):
-        raise ValueError("Q must be symmetric")
+        raise ArgumentError("Q must be symmetric")
     if not np.allclose(R, R.T, rtol=1e-12, atol=1e-14 * max(1.0, np.abs(R).max())):
-        raise ValueError("R must be symmetric")
+        raise ArgumentError("R must be symmetric")
     qmin = np.linalg.eigvalsh(0.5 * (Q + Q.T)).min()
     if qmin < -1e-12 * max(1.0, np.abs(Q).max()):
-        raise ValueError(f"Q must be positive semidefinite, smallest eigenvalue {qmin:.3g}")
+        raise ArgumentError(f"Q must be positive semidefinite, smallest eigenvalue {qmin:.3g}")
     rmin = np.linalg.eigvalsh(0.5 * (R + R.T)).min()
     if rmin <= 0:
-        raise ValueError(f"R must be positive definite, smallest eigenvalue {rmin:.3g}")
+        raise ArgumentError(f"R must be positive definite, smallest eigenvalue {rmin:.3g}")
 
 
 def check_stabilizable(A, B) -> None:

@@ -7,6 +7,7 @@ from pathlib import Path
 import numpy as np
 
 from mancal.model.params import MatrixSystemParameters, MotorBearingParameters, load_parameters
+from mancal.errors import ArgumentError
 
 __all__ = ["System", "load_system", "system_from_parameters"]
 
@@ -54,7 +55,7 @@ class System:
     def with_parameters(self, **changes) -> "System":
         """The same system re-derived with some physical parameters changed (e.g. ``w``)."""
         if not self.is_physical:
-            raise ValueError(f"system {self.name!r} is given by its matrices; it has no physical parameters")
+            raise ArgumentError(f"system {self.name!r} is given by its matrices; it has no physical parameters")
         return system_from_parameters(self.parameters.replace(**changes))
 
 

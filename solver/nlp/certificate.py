@@ -23,6 +23,7 @@ import numpy as np
 
 from mancal.nlp.lqcost import Evaluation, LQProblem, Scaling, TraceCost
 from mancal.nlp.lambda_max import LambdaMaxCost
+from mancal.errors import ArgumentError
 
 __all__ = ["Certificate", "LocalMinimum", "GlobalCheck", "certify", "global_check", "relative_stationarity"]
 
@@ -84,7 +85,7 @@ def certify(model, scaling: Scaling, theta_scaled: np.ndarray) -> Certificate:
     th = np.asarray(theta_scaled, float)
     e = model.evaluate(th, 2)
     if not e.stable:
-        raise ValueError("certify: the gain is not stabilizing")
+        raise ArgumentError("certify: the gain is not stabilizing")
     smooth = True
     g_s = e.gradient
     if isinstance(model, LambdaMaxCost) and model.multiplicity(e) > 1 and not model.structural_multiplicity(th):
@@ -231,7 +232,7 @@ def global_check(
     from mancal.nlp.reduced_space import newton
 
     if problem.k != 2:
-        raise ValueError(f"the global check is for two-parameter structures, this one has {problem.k}")
+        raise ArgumentError(f"the global check is for two-parameter structures, this one has {problem.k}")
     model = TraceCost(problem) if lambda_scale is None else LambdaMaxCost(problem, lambda_scale)
     th_opt = np.asarray(theta_opt_scaled, float)
     J_opt = model.evaluate(th_opt, 0).J

@@ -53,6 +53,7 @@ import casadi as ca
 import numpy as np
 
 from mancal.nlp.lqcost import LQProblem, _solve, evaluate
+from mancal.errors import ArgumentError
 
 __all__ = ["FullSpaceResult", "solve_full_space", "MAX_FULL_SPACE_STATES"]
 
@@ -171,15 +172,15 @@ def solve_full_space(
     """
     n, m, k = problem.n, problem.m, problem.k
     if n > MAX_FULL_SPACE_STATES:
-        raise ValueError(
+        raise ArgumentError(
             f"the full-space NLP has n(n+1) + k = {n * (n + 1) + k} unknowns for n = {n}; "
             f"it is limited to n <= {MAX_FULL_SPACE_STATES} states -- use method 'nlp-reduced'"
         )
     if criterion not in ("trace", "lambda_max"):
-        raise ValueError(f"criterion must be 'trace' or 'lambda_max', got {criterion!r}")
+        raise ArgumentError(f"criterion must be 'trace' or 'lambda_max', got {criterion!r}")
     e0 = evaluate(problem, theta0, 0)
     if not e0.stable:
-        raise ValueError("the full-space NLP needs a stabilizing starting gain")
+        raise ArgumentError("the full-space NLP needs a stabilizing starting gain")
     idx = np.tril_indices(n)
     nt = len(idx[0])
 

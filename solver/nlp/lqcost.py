@@ -29,6 +29,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 import scipy.linalg as sla
 from scipy.linalg.lapack import dtrsyl
+from mancal.errors import ArgumentError
 
 __all__ = [
     "LQProblem",
@@ -212,7 +213,7 @@ def evaluate(problem: LQProblem, theta: np.ndarray, order: int = 0) -> Evaluatio
 def derivatives(problem: LQProblem, e: Evaluation, order: int = 2) -> Evaluation:
     """Add the gradient (``order >= 1``) and Hessian (``order == 2``) to a stable evaluation."""
     if not e.stable:
-        raise ValueError("derivatives need a stabilizing gain")
+        raise ArgumentError("derivatives need a stabilizing gain")
     if order <= 0 or (order == 1 and e.gradient is not None) or (order == 2 and e.hessian is not None):
         return e
     U, T = e.U, e.T
@@ -248,7 +249,7 @@ def _hessian_direction(problem: LQProblem, e: Evaluation, Dh: np.ndarray) -> np.
 def cost_sensitivities(problem: LQProblem, e: Evaluation) -> np.ndarray:
     """``dP/dtheta_k`` in the problem's coordinates, shape (k, n, n) (one solve per parameter)."""
     if not e.stable:
-        raise ValueError("sensitivities need a stabilizing gain")
+        raise ArgumentError("sensitivities need a stabilizing gain")
     U, T = e.U, e.T
     Eh = e.Eh if e.Eh is not None else np.einsum("kmn,nj->kmj", problem.basis, U)
     RF = problem.R @ e.Fh
@@ -373,7 +374,7 @@ def scale_problem(A, B, Q, R, W, basis, offset) -> tuple[LQProblem, Scaling]:
     Ws0 = Si[:, None] * np.asarray(W, float) * Si[None, :]
     c_w = float(np.trace(Ws0))
     if not c_w > 0:
-        raise ValueError("W must be positive semidefinite and nonzero")
+        raise ArgumentError("W must be positive semidefinite and nonzero")
     Es = np.asarray(basis, float) * (S[None, None, :] / sigma_u)
     d = np.linalg.norm(Es.reshape(Es.shape[0], -1), axis=1)
     problem = LQProblem(

@@ -35,6 +35,7 @@ from typing import Callable
 import numpy as np
 
 from mancal.nlp.lqcost import Evaluation, LQProblem, TraceCost
+from mancal.errors import ArgumentError
 
 __all__ = ["NewtonResult", "StabilizationResult", "newton", "stabilize", "default_stationarity"]
 
@@ -151,7 +152,7 @@ def newton(
     order = 2 if dense else 1
     e = cost.evaluate(theta0, order)
     if not e.stable:
-        raise ValueError("newton: the starting gain is not stabilizing")
+        raise ArgumentError("newton: the starting gain is not stabilizing")
     n_eval = 1
     history = []
     message = "maximum number of iterations reached"
@@ -258,7 +259,7 @@ def stabilize(problem: LQProblem, theta0: np.ndarray, *, margin: float = 0.05, m
     theta = np.asarray(theta0, dtype=float)
     alpha = TraceCost(problem).evaluate(theta, 0).abscissa
     if not np.isfinite(alpha):
-        raise ValueError("stabilize: the initial gain gives a non-finite closed loop")
+        raise ArgumentError("stabilize: the initial gain gives a non-finite closed loop")
     if alpha < 0.0:
         return StabilizationResult(theta, True, alpha, (), 0, "initial gain already stabilizing")
     barrier = replace(problem, Q=np.eye(n), R=np.eye(problem.m), W=np.eye(n) / n)

@@ -34,7 +34,7 @@ from typing import Any
 
 import numpy as np
 
-from mancal.errors import NumericalError
+from mancal.errors import ArgumentError, NumericalError
 
 from mancal.nlp.certificate import Certificate, GlobalCheck, certify, global_check, relative_stationarity
 from mancal.design.cost import check_x0, evaluate_gain, system_matrices
@@ -196,22 +196,22 @@ class StructuredDesign:
 def _weight(criterion: str, n: int, x0v, W) -> np.ndarray:
     if criterion == "x0":
         if x0v is None:
-            raise ValueError("criterion 'x0' needs an initial state x0")
+            raise ArgumentError("criterion 'x0' needs an initial state x0")
         if W is not None:
-            raise ValueError("give either x0 (criterion 'x0') or W (criterion 'trace'), not both")
+            raise ArgumentError("give either x0 (criterion 'x0') or W (criterion 'trace'), not both")
         return np.outer(x0v, x0v)
     if criterion == "lambda_max":
         if W is not None:
-            raise ValueError("W is used only by criterion 'trace'; lambda_max does not depend on it")
+            raise ArgumentError("W is used only by criterion 'trace'; lambda_max does not depend on it")
         return np.eye(n) / n
     if W is None:
         return np.eye(n) / n
     W = check_matrix(W, "W", (n, n))
     if not np.allclose(W, W.T, rtol=1e-12, atol=1e-14 * np.abs(W).max()):
-        raise ValueError("W must be symmetric")
+        raise ArgumentError("W must be symmetric")
     lam = np.linalg.eigvalsh(0.5 * (W + W.T))
     if lam[-1] <= 0 or lam[0] < -1e-12 * lam[-1]:
-        raise ValueError(f"W must be positive semidefinite and nonzero (eigenvalues {lam[0]:.3g} .. {lam[-1]:.3g})")
+        raise ArgumentError(f"W must be positive semidefinite and nonzero (eigenvalues {lam[0]:.3g} .. {lam[-1]:.3g})")
     return 0.5 * (W + W.T)
 
 
@@ -223,12 +223,12 @@ def _initial_theta(structure: GainStructure, init, A, B, Q, R) -> tuple[np.ndarr
     arr = np.asarray(init, dtype=float) if not isinstance(init, np.ndarray) else init.astype(float)
     if arr.shape == (structure.k,):
         if not np.all(np.isfinite(arr)):
-            raise ValueError("init must be finite")
+            raise ArgumentError("init must be finite")
         return arr.copy(), None, "given parameters"
     m, n = structure.shape
     F = check_matrix(arr, "init", (m, n)) if arr.ndim == 2 else None
     if F is None:
-        raise ValueError(f"init must be a gain of shape {m}x{n} or {structure.k} structure parameters, got shape {arr.shape}")
+        raise ArgumentError(f"init must be a gain of shape {m}x{n} or {structure.k} structure parameters, got shape {arr.shape}")
     proj = structure.project(F)
     return proj.theta, proj.residual, "given gain projected onto the structure"
 
@@ -286,13 +286,13 @@ def design_structured(
     A, B, Q, R = system_matrices(system)
     n, m = B.shape
     if criterion not in CRITERIA:
-        raise ValueError(f"criterion must be one of {', '.join(CRITERIA)}, got {criterion!r}")
+        raise ArgumentError(f"criterion must be one of {', '.join(CRITERIA)}, got {criterion!r}")
     if method not in METHODS:
-        raise ValueError(f"method must be one of {', '.join(METHODS)}, got {method!r}")
+        raise ArgumentError(f"method must be one of {', '.join(METHODS)}, got {method!r}")
     if not (isinstance(tol, (int, float)) and math.isfinite(tol) and tol > 0):
-        raise ValueError(f"tol must be a positive number, got {tol!r}")
+        raise ArgumentError(f"tol must be a positive number, got {tol!r}")
     if int(max_iter) < 1:
-        raise ValueError(f"max_iter must be a positive integer, got {max_iter!r}")
+        raise ArgumentError(f"max_iter must be a positive integer, got {max_iter!r}")
     st = resolve_structure(structure, m, n)
     x0v = None if x0 is None else check_x0(x0, n)
     Wm = _weight(criterion, n, x0v, W)

@@ -14,6 +14,7 @@ from pathlib import Path
 from typing import Callable, Mapping
 
 import numpy as np
+from mancal.errors import ArgumentError
 
 __all__ = ["beyond_section", "prototype_designs", "LQRD_X0"]
 
@@ -85,7 +86,7 @@ def beyond_section(out_dir, progress: Callable[[str], None] | None = None, *,
     out_dir.mkdir(parents=True, exist_ok=True)
     sysm = load_system(system)
     if not sysm.is_physical:
-        raise ValueError(f"the beyond-the-thesis section needs a motor-bearing system, not {sysm.name!r}")
+        raise ArgumentError(f"the beyond-the-thesis section needs a motor-bearing system, not {sysm.name!r}")
     t0 = time.perf_counter()
     if designs is None:
         say("beyond: designing lqr, lqrd, pd2p")

@@ -25,6 +25,7 @@ import numpy as np
 import scipy.linalg
 
 from mancal.plot.figures import save_png_svg
+from mancal.errors import ArgumentError
 
 __all__ = ["build_report", "ReportResult", "Published", "MATLAB_RAND_STATE0", "closed_loop_response", "compare_scalar",
            "compare_matrix", "compare_eigenvalues"]
@@ -80,7 +81,7 @@ def compare_matrix(ours: np.ndarray, published: Sequence[Sequence[str]], slack: 
     pub = np.array([[Published(x).value for x in row] for row in published])
     half = np.array([[Published(x).half_unit for x in row] for row in published])
     if pub.shape != ours.shape:
-        raise ValueError(f"shape mismatch: ours {ours.shape}, published {pub.shape}")
+        raise ArgumentError(f"shape mismatch: ours {ours.shape}, published {pub.shape}")
     nz = pub != 0
     rel = float(np.max(np.abs(ours[nz] - pub[nz]) / np.abs(pub[nz]))) if nz.any() else 0.0
     ok = bool(np.all(np.abs(ours - pub) <= slack * half * (1 + 1e-9)))

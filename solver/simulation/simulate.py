@@ -56,6 +56,7 @@ import numpy as np
 from scipy.integrate import solve_ivp
 
 from mancal.plot.figures import save_png_svg
+from mancal.errors import ArgumentError
 
 __all__ = [
     "MODELS",
@@ -129,14 +130,14 @@ class Limits:
 
     def __post_init__(self):
         if not (math.isfinite(self.gap) and self.gap > 0):
-            raise ValueError(f"gap must be positive, got {self.gap!r}")
+            raise ArgumentError(f"gap must be positive, got {self.gap!r}")
         if not (math.isfinite(self.bias_current) and self.bias_current > 0):
-            raise ValueError(f"bias_current must be positive, got {self.bias_current!r}")
+            raise ArgumentError(f"bias_current must be positive, got {self.bias_current!r}")
         T = np.asarray(self.sensor_to_bearing, dtype=float)
         if T.ndim != 2 or T.shape[0] != T.shape[1] or T.shape[0] % 2:
-            raise ValueError(f"sensor_to_bearing must be square of even size, got shape {T.shape}")
+            raise ArgumentError(f"sensor_to_bearing must be square of even size, got shape {T.shape}")
         if self.contact not in ("radial", "axis"):
-            raise ValueError(f"contact must be 'radial' or 'axis', got {self.contact!r}")
+            raise ArgumentError(f"contact must be 'radial' or 'axis', got {self.contact!r}")
         object.__setattr__(self, "sensor_to_bearing", T)
 
 
@@ -204,7 +205,7 @@ def _packed(system) -> np.ndarray:
 
 def _require_physical(system, what: str) -> None:
     if not getattr(system, "is_physical", False):
-        raise ValueError(
+        raise ArgumentError(
             f"{what} needs a motor-bearing system (physical parameters); system "
             f"{getattr(system, 'name', '?')!r} is given by its matrices")
 
@@ -269,15 +270,15 @@ def ripple_period(system) -> float:
 def _check_gain(system, F) -> np.ndarray:
     F = np.asarray(F, dtype=float)
     if F.shape != (system.m, system.n):
-        raise ValueError(f"gain F must have shape ({system.m}, {system.n}) (inputs x states), got {F.shape}")
+        raise ArgumentError(f"gain F must have shape ({system.m}, {system.n}) (inputs x states), got {F.shape}")
     if not np.all(np.isfinite(F)):
-        raise ValueError("gain F has non-finite entries")
+        raise ArgumentError("gain F has non-finite entries")
     return F
 
 
 def _check_model(model: str) -> str:
     if model not in MODELS:
-        raise ValueError(f"model must be one of {', '.join(MODELS)}; got {model!r}")
+        raise ArgumentError(f"model must be one of {', '.join(MODELS)}; got {model!r}")
     return model
 
 
@@ -314,7 +315,7 @@ def closed_loop_rhs(system, F, model: str = "lti", ripple: float = 1.0) -> Calla
     _check_model(model)
     F = _check_gain(system, F)
     if not math.isfinite(ripple):
-        raise ValueError(f"ripple must be finite, got {ripple!r}")
+        raise ArgumentError(f"ripple must be finite, got {ripple!r}")
     if model == "lti":
         AF = system.A + system.B @ F
 
@@ -410,16 +411,16 @@ def simulate(system, F, x0, t_end: float, *, model: str = "lti", t_eval=None, ri
     F = _check_gain(system, F)
     x0 = np.asarray(x0, dtype=float)
     if x0.shape != (system.n,):
-        raise ValueError(f"x0 must have shape ({system.n},), got {x0.shape}")
+        raise ArgumentError(f"x0 must have shape ({system.n},), got {x0.shape}")
     if not np.all(np.isfinite(x0)):
-        raise ValueError("x0 has non-finite entries")
+        raise ArgumentError("x0 has non-finite entries")
     t_end = float(t_end)
     if not (math.isfinite(t_end) and t_end > 0):
-        raise ValueError(f"t_end must be a positive number of seconds, got {t_end!r}")
+        raise ArgumentError(f"t_end must be a positive number of seconds, got {t_end!r}")
     physical = getattr(system, "is_physical", False)
     if isinstance(limits, str):
         if limits != "auto":
-            raise ValueError(f"limits must be a Limits, None or 'auto', got {limits!r}")
+            raise ArgumentError(f"limits must be a Limits, None or 'auto', got {limits!r}")
         limits = physical_limits(system) if physical else None
     rhs = closed_loop_rhs(system, F, model, ripple)
     rt, at = default_tolerances(system, limits.gap if limits is not None else None)
@@ -434,18 +435,18 @@ def simulate(system, F, x0, t_end: float, *, model: str = "lti", t_eval=None, ri
     else:
         t_eval = np.asarray(t_eval, dtype=float)
         if t_eval.ndim != 1 or np.any(np.diff(t_eval) <= 0) or t_eval[0] < 0 or t_eval[-1] > t_end:
-            raise ValueError("t_eval must be increasing and lie in [0, t_end]")
+            raise ArgumentError("t_eval must be increasing and lie in [0, t_end]")
 
     if isinstance(terminal, (bool, np.bool_)):
         stops = {"contact", "current"} if terminal else set()
     else:
         stops = set(terminal)
         if not stops <= {"contact", "current"}:
-            raise ValueError(f"terminal must be a bool or a subset of ('contact', 'current'), got {terminal!r}")
+            raise ArgumentError(f"terminal must be a bool or a subset of ('contact', 'current'), got {terminal!r}")
     events, labels = [], []
     if limits is not None:
         if limits.sensor_to_bearing.shape[0] > system.n // 2:
-            raise ValueError("limits.sensor_to_bearing is larger than the number of displacements")
+            raise ArgumentError("limits.sensor_to_bearing is larger than the number of displacements")
         # Initial violations have no crossing to detect: report them (and stop if terminal).
         c0, i0 = contact_margin(limits, x0), current_margin(limits, F @ x0)
         initial = ([Event("contact", 0.0, int(j), _contact_value(limits, x0, j)) for j in np.nonzero(c0 <= 0)[0]]
@@ -467,7 +468,7 @@ def simulate(system, F, x0, t_end: float, *, model: str = "lti", t_eval=None, ri
     if sol.status < 0:
         hint = (" (past a contact the network model is singular: let contact stop the run)"
                 if model == "nonlinear" and "contact" not in stops else "")
-        raise ValueError(f"integration failed at t = {sol.t[-1]:.6g} s: {sol.message}{hint}")
+        raise ArgumentError(f"integration failed at t = {sol.t[-1]:.6g} s: {sol.message}{hint}")
     t, x = sol.t, sol.y.T
     found = list(initial) if limits is not None else []
     if events:
@@ -533,7 +534,7 @@ def plot_responses(responses: Mapping[str, Mapping[str, SimulationResult]], path
     import matplotlib.pyplot as plt
 
     if not responses:
-        raise ValueError("responses is empty: nothing to plot")
+        raise ArgumentError("responses is empty: nothing to plot")
     styles = {"lti": dict(color="k", lw=1.6), "ltp": dict(color="tab:blue", lw=1.0),
               "nonlinear": dict(color="tab:red", lw=1.0, ls="--")}
     rows = list(responses)

@@ -8,6 +8,7 @@ import sys
 from typing import Any
 
 import numpy as np
+from mancal.errors import ArgumentError
 
 
 def add_system_argument(parser: argparse.ArgumentParser, default: str = "prototype") -> None:
@@ -58,11 +59,11 @@ def parse_vector(text: str, name: str, n: int | None = None) -> np.ndarray:
     try:
         values = np.array([float(v) for v in text.split(",") if v.strip() != ""])
     except ValueError:
-        raise ValueError(f"{name} must be comma-separated numbers, got {text!r}") from None
+        raise ArgumentError(f"{name} must be comma-separated numbers, got {text!r}") from None
     if values.size == 0:
-        raise ValueError(f"{name} is empty")
+        raise ArgumentError(f"{name} is empty")
     if not np.all(np.isfinite(values)):
-        raise ValueError(f"{name} must be finite, got {text!r}")
+        raise ArgumentError(f"{name} must be finite, got {text!r}")
     if n is not None and values.size != n:
-        raise ValueError(f"{name} must have {n} entries (one per state), got {values.size}")
+        raise ArgumentError(f"{name} must have {n} entries (one per state), got {values.size}")
     return values

@@ -8,6 +8,7 @@ import numpy as np
 
 from mancal.cli.commands._common import add_system_argument, print_json
 from mancal.cli.commands.simulate import add_gain_arguments, resolve_gain
+from mancal.errors import ArgumentError
 
 NAME = "analyze"
 HELP = "Floquet stability of the 2w ripple, ISO 14839-3 margins, nonlinear region of attraction"
@@ -48,27 +49,27 @@ def _floquet(args, system, F, source):
     from mancal.analysis.floquet import floquet_analysis, floquet_sweep, plot_multipliers
 
     if args.omega is not None and not (math.isfinite(args.omega) and args.omega > 0):
-        raise ValueError(f"--omega must be a positive frequency in rad/s, got {args.omega}")
+        raise ArgumentError(f"--omega must be a positive frequency in rad/s, got {args.omega}")
     if args.omega is not None and system.is_physical:
-        raise ValueError("--omega applies to matrix systems; a motor-bearing's w is a parameter "
+        raise ArgumentError("--omega applies to matrix systems; a motor-bearing's w is a parameter "
                          "(motor.w in its TOML file), and the sweep covers other values")
     res = floquet_analysis(system, F, omega=args.omega)
     out = {"system": system.name, "gain_source": source, **res.to_dict()}
     sweep = None
     if system.is_physical and not args.no_sweep:
         if args.count < 2:
-            raise ValueError(f"--count must be at least 2, got {args.count}")
+            raise ArgumentError(f"--count must be at least 2, got {args.count}")
         w0 = float(system.parameters.w)
         lo = args.w_min if args.w_min is not None else w0 / 20
         hi = args.w_max if args.w_max is not None else 4 * w0
         if not (0 < lo < hi):
-            raise ValueError(f"--w-min/--w-max must satisfy 0 < w-min < w-max, got {lo}, {hi}")
+            raise ArgumentError(f"--w-min/--w-max must satisfy 0 < w-min < w-max, got {lo}, {hi}")
         sweep = floquet_sweep(system, F, w_range=(lo, hi), count=args.count)
         out["sweep"] = sweep.to_dict(curves=args.curves)
     files = []
     if args.out:
         if sweep is None:
-            raise ValueError("--out plots the frequency sweep: it needs a motor-bearing system and no --no-sweep")
+            raise ArgumentError("--out plots the frequency sweep: it needs a motor-bearing system and no --no-sweep")
         files = plot_multipliers({args.law or "gain": sweep}, args.out, title=f"{system.name}: {source}")
     out["files"] = [str(f) for f in files]
     if args.json:
@@ -126,7 +127,7 @@ def _attraction(args, system, F, source):
     from mancal.analysis.attraction import plot_attraction, region_of_attraction
 
     if args.iterations < 1:
-        raise ValueError(f"--iterations must be at least 1, got {args.iterations}")
+        raise ArgumentError(f"--iterations must be at least 1, got {args.iterations}")
     res = region_of_attraction(system, F, model=args.model, t_end=args.t_end, iterations=args.iterations)
     files = (plot_attraction({args.law or "gain": res}, args.out, gap=float(system.parameters.h),
                              title=f"{system.name}: {source}") if args.out else [])

@@ -11,6 +11,7 @@ from pathlib import Path
 import numpy as np
 
 from mancal.cli.commands._common import add_system_argument, parse_vector, print_json
+from mancal.errors import ArgumentError
 
 NAME = "simulate"
 HELP = "simulate u = F x on the averaged (LTI), time-periodic (LTP) or nonlinear model"
@@ -66,13 +67,13 @@ def resolve_gain(args, system) -> tuple[np.ndarray, str]:
             x0 = default_design_x0(system)
             note = " (design x0 not given: using 1e-4 on every position, 0 on velocities, as the thesis's Ex. 6.4)"
     elif args.design_x0:
-        raise ValueError(f"--design-x0 applies to --law lqrd only, not {args.law}")
+        raise ArgumentError(f"--design-x0 applies to --law lqrd only, not {args.law}")
     from mancal.design.dispatch import design
 
     d = design(system, args.law, x0=x0)
     if not d.ok:
         # A design that did not converge or does not stabilize is never used as a gain.
-        raise ValueError(f"the {args.law} design failed ({d.message}); nothing to analyse")
+        raise ArgumentError(f"the {args.law} design failed ({d.message}); nothing to analyse")
     return np.asarray(d.F, dtype=float), f"{args.law} design{note}"
 
 
@@ -113,14 +114,14 @@ def run(args) -> int:
     F, source = resolve_gain(args, system)
     x0 = parse_vector(args.x0, "--x0", system.n) if args.x0 else np.eye(system.n)[0] * 1e-4
     if args.t_end is not None and not (math.isfinite(args.t_end) and args.t_end > 0):
-        raise ValueError(f"--t-end must be a positive number of seconds, got {args.t_end}")
+        raise ArgumentError(f"--t-end must be a positive number of seconds, got {args.t_end}")
     t_end = args.t_end if args.t_end is not None else _default_t_end(system, F)
     if args.model:
         models = [args.model]
     else:
         models = ["lti", "ltp", "nonlinear"] if system.is_physical else ["lti"]
     if args.contact != "radial" and not system.is_physical:
-        raise ValueError("--contact applies to motor-bearing systems only")
+        raise ArgumentError("--contact applies to motor-bearing systems only")
     limits = physical_limits(system, args.contact) if system.is_physical else None
     terminal = {"contact": ("contact",), "any": True, "none": False}[args.stop]
     results = {m: simulate(system, F, x0, t_end, model=m, limits=limits, terminal=terminal) for m in models}
