@@ -205,3 +205,36 @@ def test_closed_gap_gives_inf_not_an_exception(base):
     with np.errstate(divide="ignore", invalid="ignore"):
         f = gn.bearing_force([h, 0.0], [0.0, 0.0], 0.002, base)
     assert not np.all(np.isfinite(f))
+
+
+def _alpha_spec_2_1(L_r: float, L_mag: float, R_r: float, sigma: float, w: float) -> float:
+    """SPEC 2.1 from the circuit values: tau_r = L_r/R_r, tau_mag = L_mag/R_r."""
+    tau_r, tau_mag = L_r / R_r, L_mag / R_r
+    sw = sigma * w
+    return math.sqrt((1 + (tau_r * sw) ** 2) / (1 + ((tau_r + tau_mag) * sw) ** 2))
+
+
+@pytest.mark.parametrize("key, factor", [("L_r", 3.0), ("L_mag", 0.4), ("R_r", 2.5), ("R_r", 0.3)])
+def test_replace_circuit_value_moves_tau_and_alpha(prototype_params, key, factor):
+    """Regression (issue 8, section 5): replace(L_r=...) kept the printed tau_r, so alpha
+    did not move in a sweep over the circuit values."""
+    p0 = prototype_params
+    q = p0.replace(**{key: factor * getattr(p0, key)})
+    tau_r = q.L_r / q.R_r if key in ("L_r", "R_r") else p0.tau_r
+    tau_mag = q.L_mag / q.R_r if key in ("L_mag", "R_r") else p0.tau_mag
+    assert q.tau_r == pytest.approx(tau_r, rel=1e-15) and q.tau_mag == pytest.approx(tau_mag, rel=1e-15)
+    a0, a1 = magnetics(p0).alpha, magnetics(q).alpha
+    assert abs(a1 - a0) > 1e-3 * a0
+    if key == "R_r":  # both time constants recomputed: alpha is SPEC 2.1's of the circuit values
+        assert a1 == pytest.approx(_alpha_spec_2_1(q.L_r, q.L_mag, q.R_r, q.sigma, q.w), rel=1e-13)
+    else:  # the untouched time constant keeps its printed value
+        sw = q.sigma * q.w
+        expect = math.sqrt((1 + (tau_r * sw) ** 2) / (1 + ((tau_r + tau_mag) * sw) ** 2))
+        assert a1 == pytest.approx(expect, rel=1e-13)
+
+
+def test_replace_with_tau_given_keeps_it(prototype_params):
+    q = prototype_params.replace(L_r=2 * prototype_params.L_r, tau_r=1e-3)
+    assert q.tau_r == 1e-3 and q.tau_mag == prototype_params.tau_mag
+    q = prototype_params.replace(w=100.0)  # no circuit value changed: printed taus stay
+    assert (q.tau_r, q.tau_mag) == (prototype_params.tau_r, prototype_params.tau_mag)

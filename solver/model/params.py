@@ -122,6 +122,29 @@ class MotorBearingParameters:
         ----------
         **changes
             Field names and new values, e.g. ``w=2 * np.pi * 60``.
+
+        Returns
+        -------
+        MotorBearingParameters
+            The modified copy.
+
+        Notes
+        -----
+        The time constants follow the circuit they come from (SPEC 2.1): ``tau_r = L_r/R_r``
+        and ``tau_mag = L_mag/R_r``. When a change touches ``L_r`` or ``R_r`` and does not give
+        ``tau_r`` in the same call, ``tau_r`` is recomputed as ``L_r/R_r`` from the new values;
+        likewise ``tau_mag`` from ``L_mag/R_r`` when ``L_mag`` or ``R_r`` changes. A time
+        constant given explicitly is used as given, and one whose circuit values did not change
+        keeps its value (a printed ``tau`` that only rounds to ``L/R`` stays printed). So a
+        sweep over ``L_r``, ``L_mag`` or ``R_r`` moves ``alpha`` and ``beta`` as the circuit says.
+
+        Examples
+        --------
+        >>> from mancal.model.params import load_parameters
+        >>> p = load_parameters("prototype")
+        >>> q = p.replace(L_r=2 * p.L_r)
+        >>> round(q.tau_r / (q.L_r / q.R_r), 12), q.tau_mag == p.tau_mag
+        (1.0, True)
         """
         data = _to_document(self)
         for key, value in changes.items():
@@ -137,6 +160,12 @@ class MotorBearingParameters:
                     data["name"] = value
                 else:
                     raise ParameterError(f"unknown parameter {key!r}")
+        # A time constant whose inductance or resistance changed, and that was not given
+        # itself, is dropped from the document so that the loader derives it as L/R; keeping
+        # the old value would leave alpha unchanged by the sweep.
+        for tau, circuit in (("tau_r", ("L_r", "R_r")), ("tau_mag", ("L_mag", "R_r"))):
+            if tau not in changes and any(k in changes for k in circuit):
+                data["motor"].pop(tau, None)
         # Consistency warnings were already given when the file was loaded; a sweep that
         # changes one parameter would otherwise repeat them at every point.
         with warnings.catch_warnings():
