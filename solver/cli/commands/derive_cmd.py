@@ -22,6 +22,13 @@ def configure(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     from mancal.errors import ArgumentError
 
+    if args.out is None:
+        from mancal.derive.__main__ import source_checkout
+
+        if source_checkout() is None:
+            raise ArgumentError("this mancal is installed, not a source checkout: its generated modules "
+                                "are part of the installation; pass --out DIR to write a model package "
+                                "into a folder of your own")
     if importlib.util.find_spec("sympy") is None:
         raise ArgumentError("regeneration needs SymPy: pip install 'mancal[derive]'")
     # A subprocess: derive re-executes itself with a fixed hash seed for byte-identical output.
