@@ -33,12 +33,49 @@ def test_shipped_prototype_values(prototype_params):
     np.testing.assert_array_equal(p.R, np.eye(4))
 
 
-def test_prototype_warns_on_izz_only():
+def test_shipped_prototype_loads_silently_with_its_acknowledged_izz():
+    # The printed I_zz is the documented oddity: the shipped file acknowledges it, so no warning.
     with warnings.catch_warnings(record=True) as rec:
         warnings.simplefilter("always")
-        load_parameters("prototype")
+        p = load_parameters("prototype")
+    assert [str(w.message) for w in rec if issubclass(w.category, ParameterWarning)] == []
+    assert dict(p.acknowledged) == {"rotor.I_zz": 2.26e-6}
+
+
+def test_user_copy_of_prototype_warns_on_izz_only(doc):
+    d = copy.deepcopy(doc)
+    del d["acknowledged"]
+    with warnings.catch_warnings(record=True) as rec:
+        warnings.simplefilter("always")
+        parse_parameters(d, "user.toml")
     msgs = [str(w.message) for w in rec if issubclass(w.category, ParameterWarning)]
-    assert len(msgs) == 1 and "rotor.I_zz" in msgs[0] and "0.96 mm" in msgs[0]
+    assert len(msgs) == 1 and "rotor.I_zz" in msgs[0] and "0.96 mm" in msgs[0] and "user.toml" in msgs[0]
+
+
+def test_acknowledgement_names_its_value(doc):
+    # A changed (still implausible) I_zz is not covered by the acknowledgement of the printed one.
+    d = copy.deepcopy(doc)
+    d["rotor"]["I_zz"] = 3e-6
+    with pytest.warns(ParameterWarning, match="rotor.I_zz is implausible"):
+        parse_parameters(d, "user.toml")
+
+
+def test_loader_uses_the_shared_spin_inertia_criterion(doc):
+    from mancal.model.plausibility import check_spin_inertia, spin_inertia_lower_bound
+
+    low = spin_inertia_lower_bound(4.91, 5.03e-2)
+    # an independent evaluation of the closed form 3 m^(5/2) / (10 sqrt(5) pi rho sqrt(I))
+    assert low == pytest.approx(3 * 4.91 ** 2.5 / (10 * math.sqrt(5) * math.pi * 22590 * math.sqrt(5.03e-2)))
+    d = copy.deepcopy(doc)
+    del d["acknowledged"]
+    for izz, warns in ((0.99 * low, True), (1.01 * low, False), (0.1, False), (0.11, True)):
+        d["rotor"]["I_zz"] = izz
+        with warnings.catch_warnings(record=True) as rec:
+            warnings.simplefilter("always")
+            parse_parameters(d, "user.toml")
+        got = any("rotor.I_zz" in str(w.message) for w in rec)
+        assert got is warns, izz
+        assert check_spin_inertia(4.91, 5.03e-2, izz, 358.0).plausible is (not warns)
 
 
 def test_academic_is_second_order():

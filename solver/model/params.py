@@ -27,6 +27,7 @@ from typing import Any, Mapping
 import numpy as np
 
 from mancal.errors import ParameterError, ParameterWarning
+from mancal.model.plausibility import MATRIX_ENTRY_LIMIT, check_range, check_spin_inertia
 
 __all__ = [
     "ParameterError",
@@ -64,7 +65,7 @@ _MOTOR_BEARING_SCHEMA: dict[str, dict[str, tuple[bool, str]]] = {
         "pole_pairs": (True, "posint"),
     },
 }
-_TOP_KEYS = {"name", "kind", "description"}
+_TOP_KEYS = {"name", "kind", "description", "acknowledged"}
 
 
 @dataclass(frozen=True)
@@ -104,6 +105,9 @@ class MotorBearingParameters:
     Q: np.ndarray = field(repr=False)
     R: np.ndarray = field(repr=False)
     description: str = ""
+    #: ``(table.key, value)`` pairs of the file's ``[acknowledged]`` table: plausibility warnings
+    #: the file acknowledges, silent while the parameter keeps exactly that value.
+    acknowledged: tuple[tuple[str, float], ...] = ()
 
     @property
     def n_eq(self) -> float:
@@ -307,15 +311,25 @@ def _matrix(value: Any, key: str, source: str) -> np.ndarray:
     if len({len(r) for r in rows}) != 1 or len(rows[0]) == 0:
         raise ParameterError(f"{source}: {key} has rows of different lengths")
     out = np.array(
-        [[_number(v, f"{key}[{i}][{j}]", source) for j, v in enumerate(r)] for i, r in enumerate(rows)]
+        [[_entry(v, f"{key}[{i}][{j}]", source) for j, v in enumerate(r)] for i, r in enumerate(rows)]
     )
     return out
+
+
+def _entry(value: Any, key: str, source: str) -> float:
+    """A matrix entry: a finite number whose products cannot overflow (see MATRIX_ENTRY_LIMIT)."""
+    value = _number(value, key, source)
+    if abs(value) > MATRIX_ENTRY_LIMIT:
+        raise ParameterError(
+            f"{source}: {key} = {value:.3g} exceeds {MATRIX_ENTRY_LIMIT:.0e} in magnitude: the designs "
+            "multiply entries, and such products overflow double precision (rescale the units)")
+    return value
 
 
 def _vector(value: Any, key: str, source: str) -> np.ndarray:
     if not isinstance(value, (list, tuple)) or len(value) == 0:
         raise ParameterError(f"{source}: {key} must be a non-empty list of numbers")
-    return np.array([_number(v, f"{key}[{i}]", source) for i, v in enumerate(value)])
+    return np.array([_entry(v, f"{key}[{i}]", source) for i, v in enumerate(value)])
 
 
 def _weights(data: Mapping[str, Any], n: int, m: int, source: str) -> tuple[np.ndarray, np.ndarray]:
@@ -348,8 +362,32 @@ def _weights(data: Mapping[str, Any], n: int, m: int, source: str) -> tuple[np.n
     return out[0], out[1]
 
 
+def _acknowledged(data: Mapping[str, Any], source: str) -> dict[str, float]:
+    """The ``[acknowledged]`` table: ``"table.key" = value`` for each warning the file accepts."""
+    table = data.get("acknowledged", {})
+    if not isinstance(table, Mapping):
+        raise ParameterError(f"{source}: acknowledged must be a table of \"table.key\" = value")
+    known = {f"{t}.{k}" for t, keys in _MOTOR_BEARING_SCHEMA.items() for k in keys}
+    out = {}
+    for key, value in table.items():
+        if key not in known:
+            raise ParameterError(f"{source}: acknowledged.{key} is not a parameter (write \"table.key\" = value, "
+                                 "e.g. \"rotor.I_zz\" = 2.26e-6)")
+        out[key] = _number(value, f"acknowledged.{key}", source)
+    return out
+
+
+def _warn_unless_acknowledged(key: str, value: float, acknowledged: Mapping[str, float], source: str,
+                              message: str) -> None:
+    # An acknowledgement names the value it accepts: a file that changes the value warns again.
+    if acknowledged.get(key) == value:
+        return
+    warnings.warn(f"{source}: {message}", ParameterWarning, stacklevel=4)
+
+
 def _parse_motor_bearing(data, source, name, description) -> MotorBearingParameters:
     _check_keys(data, _TOP_KEYS | set(_MOTOR_BEARING_SCHEMA) | {"weights"}, "", source)
+    acknowledged = _acknowledged(data, source)
     values: dict[str, float] = {}
     for table_name, schema in _MOTOR_BEARING_SCHEMA.items():
         table = _table(data, table_name, source)
@@ -362,6 +400,12 @@ def _parse_motor_bearing(data, source, name, description) -> MotorBearingParamet
                 continue
             value = _number(table[key], full, source)
             _check_rule(value, rule, full, source)
+            verdict = check_range(full, value)
+            if verdict.verdict == "meaningless":
+                raise ParameterError(f"{source}: {verdict.message}")
+            if verdict.verdict == "implausible":
+                _warn_unless_acknowledged(full, value, acknowledged, source,
+                                          f"{verdict.message} (a unit slip?); kept as given")
             values[key] = value
     if values["a"] == values["b"]:
         raise ParameterError(
@@ -398,21 +442,18 @@ def _parse_motor_bearing(data, source, name, description) -> MotorBearingParamet
             )
     if abs(values["mu0"] / MU0 - 1) > 1e-6:
         warnings.warn(f"{source}: magnetic.mu0 = {values['mu0']:.6g} is not 4 pi 1e-7", ParameterWarning, stacklevel=3)
-    # Solid cylinder: I_zz = m r^2 / 2. A radius of a few mm cannot carry a rotor of these
-    # transverse inertias; the gyroscopic coupling I_zz w_r is then negligible (SPEC 8.1.6).
-    radius = math.sqrt(2 * values["I_zz"] / values["m"])
-    if values["I_zz"] < 1e-3 * min(values["I_xx"], values["I_yy"]) or radius < 5e-3:
-        warnings.warn(
-            f"{source}: rotor.I_zz = {values['I_zz']:.3g} kg m^2 is implausibly small: a solid "
-            f"cylinder of mass {values['m']:.3g} kg would need a radius of {1e3 * radius:.2g} mm, and "
-            f"I_zz/I_xx = {values['I_zz'] / values['I_xx']:.2g}; the gyroscopic coupling is negligible "
-            "with it (kept as given)",
-            ParameterWarning,
-            stacklevel=3,
-        )
+    # The spin inertia has a computed criterion of its own, shared with the derivation audit.
+    verdict = check_spin_inertia(values["m"], min(values["I_xx"], values["I_yy"]), values["I_zz"],
+                                 (1.0 - values["sigma"]) * values["w"] / values["pole_pairs"])
+    if not verdict.plausible:
+        _warn_unless_acknowledged(
+            "rotor.I_zz", values["I_zz"], acknowledged, source,
+            f"rotor.I_zz is implausible: {verdict.criterion}; the gyroscopic coupling is "
+            f"{'negligible' if verdict.ratio < 1 else 'overstated'} with it (kept as given)")
     Q, R = _weights(data, 8, 4, source)
     values["pole_pairs"] = int(values["pole_pairs"])
-    return MotorBearingParameters(name=name, description=description, Q=Q, R=R, **values)
+    return MotorBearingParameters(name=name, description=description, Q=Q, R=R,
+                                  acknowledged=tuple(sorted(acknowledged.items())), **values)
 
 
 def _parse_matrix_system(data, source, name, description, kind) -> MatrixSystemParameters:
@@ -455,4 +496,6 @@ def _to_document(p: MotorBearingParameters) -> dict[str, Any]:
     for table, keys in _MOTOR_BEARING_SCHEMA.items():
         doc[table] = {k: getattr(p, k) for k in keys if k != "n_e"}
     doc["weights"] = {"Q": p.Q.tolist(), "R": p.R.tolist()}
+    if p.acknowledged:
+        doc["acknowledged"] = dict(p.acknowledged)
     return doc
