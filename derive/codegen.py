@@ -10,9 +10,13 @@ from dataclasses import dataclass, field
 
 import sympy as sp
 from sympy.printing.numpy import NumPyPrinter
+from sympy.core.function import Application
 from sympy.printing.pycode import PythonCodePrinter
 
-__all__ = ["Input", "Output", "Call", "FunctionSpec", "numpy_function", "casadi_function"]
+from mancal.errors import ArgumentError
+
+__all__ = ["Input", "Output", "Call", "FunctionSpec", "CodegenError", "FUNCTION_TABLE", "numpy_function",
+           "casadi_function"]
 
 
 @dataclass(frozen=True)
@@ -69,32 +73,87 @@ class FunctionSpec:
     notes: str = ""
 
 
-class _NumPyPrinter(NumPyPrinter):
+class CodegenError(ArgumentError):
+    """An expression holds something a target printer has no counterpart for.
+
+    The message names the SymPy function (or construct) and the printer's table.
+    """
+
+
+#: SymPy function -> its counterpart in each target, (NumPy, math, CasADi). The three agree
+#: on real arguments, so the NumPy array path, the scalar fast path and the CasADi functions
+#: compute the same thing. A function absent here is refused by every printer, by name:
+#: ``Max``/``Min`` (NaN handling differs between ``numpy.maximum``, ``max`` and
+#: ``casadi.fmax``), ``sign`` (``math`` has none), ``Piecewise`` (``casadi.if_else``
+#: evaluates both branches) and anything else are not silently printed as Python calls.
+FUNCTION_TABLE: dict[type, tuple[str, str, str]] = {
+    sp.sin: ("numpy.sin", "math.sin", "casadi.sin"),
+    sp.cos: ("numpy.cos", "math.cos", "casadi.cos"),
+    sp.tan: ("numpy.tan", "math.tan", "casadi.tan"),
+    sp.asin: ("numpy.arcsin", "math.asin", "casadi.asin"),
+    sp.acos: ("numpy.arccos", "math.acos", "casadi.acos"),
+    sp.atan: ("numpy.arctan", "math.atan", "casadi.atan"),
+    sp.atan2: ("numpy.arctan2", "math.atan2", "casadi.atan2"),
+    sp.sinh: ("numpy.sinh", "math.sinh", "casadi.sinh"),
+    sp.cosh: ("numpy.cosh", "math.cosh", "casadi.cosh"),
+    sp.tanh: ("numpy.tanh", "math.tanh", "casadi.tanh"),
+    sp.exp: ("numpy.exp", "math.exp", "casadi.exp"),
+    sp.log: ("numpy.log", "math.log", "casadi.log"),
+    sp.Abs: ("numpy.abs", "abs", "casadi.fabs"),
+}
+_TARGETS = ("NumPy", "math", "CasADi")
+
+
+class _TablePrinter:
+    """Mixin: functions only through :data:`FUNCTION_TABLE`; everything that is not plain
+    real arithmetic (symbols, real numbers, ``+``, ``*``, ``**``, ``pi``, ``E``) is refused.
+
+    The check sits in ``_print`` itself, before SymPy's own dispatch, because the base
+    printers know ``asin``, ``Max``, ``Piecewise``, ``sign`` ... and would print them as
+    Python or ``math`` calls that are wrong (or fail late) in the target.
+    """
+
+    _target: int  # index into the FUNCTION_TABLE tuples
+
+    def _print(self, expr, **kwargs):
+        if isinstance(expr, Application):  # every function, Max/Min, Piecewise, booleans
+            entry = FUNCTION_TABLE.get(type(expr))
+            if entry is None:
+                raise CodegenError(
+                    f"the {_TARGETS[self._target]} printer has no counterpart for the SymPy "
+                    f"function {type(expr).__name__} (in {expr}); add it to "
+                    "mancal.derive.codegen.FUNCTION_TABLE or rewrite the expression")
+            return f"{entry[self._target]}({', '.join(self._print(a) for a in expr.args)})"
+        if not isinstance(expr, _PLAIN) or (expr.is_Number and not (expr.is_real and expr.is_finite)):
+            raise CodegenError(
+                f"the {_TARGETS[self._target]} printer has no counterpart for "
+                f"{type(expr).__name__} (in {expr}): only real arithmetic and the functions of "
+                "mancal.derive.codegen.FUNCTION_TABLE are generated")
+        return super()._print(expr, **kwargs)
+
+
+# What the printers' own methods may print: real arithmetic on symbols and constants.
+_PLAIN = (sp.Symbol, sp.Number, sp.NumberSymbol, sp.Add, sp.Mul, sp.Pow)
+
+
+class _NumPyPrinter(_TablePrinter, NumPyPrinter):
+    _target = 0
+
     def __init__(self):
         super().__init__({"fully_qualified_modules": True, "inline": True})
 
 
-class _MathPrinter(PythonCodePrinter):
+class _MathPrinter(_TablePrinter, PythonCodePrinter):
     """Plain Python floats and the math module: the fast path for one unbatched call."""
 
+    _target = 1
+
     def __init__(self):
         super().__init__({"fully_qualified_modules": True, "inline": True})
 
 
-class _CasadiPrinter(PythonCodePrinter):
-    _functions = {
-        "sin": "sin", "cos": "cos", "tan": "tan", "atan": "atan", "asin": "asin", "acos": "acos",
-        "exp": "exp", "log": "log", "sqrt": "sqrt", "Abs": "fabs", "atan2": "atan2",
-    }
-
-    def _print_Function(self, expr):
-        name = type(expr).__name__
-        if name not in self._functions:
-            raise ValueError(f"no CasADi counterpart for {name}")
-        return f"casadi.{self._functions[name]}({', '.join(self._print(a) for a in expr.args)})"
-
-    _print_sin = _print_cos = _print_tan = _print_atan = _print_exp = _print_log = _print_Function
-    _print_Abs = _print_atan2 = _print_Function
+class _CasadiPrinter(_TablePrinter, PythonCodePrinter):
+    _target = 2
 
     def _print_Pow(self, expr, rational=False):
         if expr.exp == sp.Rational(1, 2):
@@ -260,8 +319,10 @@ def numpy_function(spec: FunctionSpec) -> str:
                       for i in spec.inputs)
     body.append(f"_batch = numpy.broadcast_shapes({batch},)" if len(spec.inputs) == 1 else f"_batch = numpy.broadcast_shapes({batch})")
     # One unbatched call: Python floats and the math module are an order of magnitude faster
-    # than 0-d NumPy arithmetic. A division by zero (a closed gap) falls through to the
-    # array path, which returns inf/nan as NumPy does.
+    # than 0-d NumPy arithmetic. Where Python raises and NumPy returns inf/nan -- a division
+    # by zero (a closed gap), an overflow (a parameter of 1e300: OverflowError, an
+    # ArithmeticError), a math domain error (ValueError) -- the call falls through to the
+    # array path, so the result is NumPy's and the caller's validation can report it.
     scalar = ["if _batch == ():", "    try:"]
     for i in spec.inputs:
         if i.shape == ():
@@ -278,7 +339,7 @@ def numpy_function(spec: FunctionSpec) -> str:
         idx = {0: "()", 1: f"{i}", 2: f"{i}, {j}"}[len(dims)]
         scalar.append(f"        _out_{name}[{idx}] = {_MathPrinter().doprint(e)}")
     scalar.append(f"        return {', '.join(f'_out_{o.name}' for o in spec.outputs)}")
-    scalar += ["    except ZeroDivisionError:", "        pass"]
+    scalar += ["    except (ArithmeticError, ValueError):", "        pass"]
     body += scalar
     body += _unpack_lines(spec, "{name}[..., {k}]")
     body += _plan_lines(plan, printer, _NumpyCalls())

@@ -70,7 +70,7 @@ def alpha(p):
             _out_alpha = numpy.zeros(())
             _out_alpha[()] = math.sqrt(_o1)/math.sqrt(_o0*tau_mag**2 + 2*_o0*tau_mag*tau_r + _o1)
             return _out_alpha
-        except ZeroDivisionError:
+        except (ArithmeticError, ValueError):
             pass
     tau_r = p[..., 17]
     tau_mag = p[..., 18]
@@ -109,7 +109,7 @@ def beta(p):
             _out_beta = numpy.zeros(())
             _out_beta[()] = -math.atan(sigma*tau_mag*w/(_o0*tau_mag*tau_r + _o0*tau_r**2 + 1))
             return _out_beta
-        except ZeroDivisionError:
+        except (ArithmeticError, ValueError):
             pass
     tau_r = p[..., 17]
     tau_mag = p[..., 18]
@@ -154,7 +154,7 @@ def k_p(p):
             _out_k_p = numpy.zeros(())
             _out_k_p[()] = I_0**2*S_a*_o1*gamma**2*mu0*n**2/(h**3*(_o0*tau_mag**2 + 2*_o0*tau_mag*tau_r + _o1))
             return _out_k_p
-        except ZeroDivisionError:
+        except (ArithmeticError, ValueError):
             pass
     gamma = p[..., 11]
     n = p[..., 12]
@@ -206,7 +206,7 @@ def k_i(p):
             _out_k_i = numpy.zeros(())
             _out_k_i[()] = I_0*S_a*_o1*gamma**2*mu0*n**2/(h**2*(_o0*tau_mag**2 + 2*_o0*tau_mag*tau_r + _o1))
             return _out_k_i
-        except ZeroDivisionError:
+        except (ArithmeticError, ValueError):
             pass
     gamma = p[..., 11]
     n = p[..., 12]
@@ -249,7 +249,7 @@ def w_r(p):
             _out_w_r = numpy.zeros(())
             _out_w_r[()] = w*(1 - sigma)/pole_pairs
             return _out_w_r
-        except ZeroDivisionError:
+        except (ArithmeticError, ValueError):
             pass
     w = p[..., 19]
     sigma = p[..., 20]
@@ -395,7 +395,7 @@ def A(p):
             _out_A[7, 6] = _o34*_o65
             _out_A[7, 7] = -_o37*_o65
             return _out_A
-        except ZeroDivisionError:
+        except (ArithmeticError, ValueError):
             pass
     a = p[..., 0]
     b = p[..., 1]
@@ -573,7 +573,7 @@ def B(p):
             _out_B[7, 2] = _o10*(I_xx + _o8)
             _out_B[7, 3] = _o10*(I_xx + _o9)
             return _out_B
-        except ZeroDivisionError:
+        except (ArithmeticError, ValueError):
             pass
     a = p[..., 0]
     b = p[..., 1]
@@ -676,7 +676,7 @@ def B_t(p, t):
             _out_B_t[7, 2] = _o11*(I_xx + _o9)
             _out_B_t[7, 3] = _o11*(I_xx + _o10)
             return _out_B_t
-        except ZeroDivisionError:
+        except (ArithmeticError, ValueError):
             pass
     a = p[..., 0]
     b = p[..., 1]
@@ -758,7 +758,7 @@ def sensor_map(p):
             _out_T_S[3, 2] = _o5
             _out_T_S[3, 3] = _o6
             return _out_T_S
-        except ZeroDivisionError:
+        except (ArithmeticError, ValueError):
             pass
     a = p[..., 0]
     b = p[..., 1]
@@ -822,7 +822,7 @@ def sensor_to_bearing(p):
             _out_T_S_inv[3, 2] = _o5
             _out_T_S_inv[3, 3] = _o6
             return _out_T_S_inv
-        except ZeroDivisionError:
+        except (ArithmeticError, ValueError):
             pass
     a = p[..., 0]
     b = p[..., 1]
@@ -993,7 +993,7 @@ def bearing_force(q, u, t, p):
             _out_f[0] = -_o24*_o25**2/_o5**2 + _o30*_o31 + _o30*_o33 + _o30*_o34 + _o30*_o36 + _o44*_o68 + _o68*_o76 + _o70*_o72 + _o72*_o74 - _o79 + _o80 + _o82 + _o22**2*_o24/_o0**2
             _out_f[1] = -_o24*_o32**2/_o6**2 + _o24*_o35**2/_o4**2 + _o31*_o84 + _o33*_o84 + _o34*_o84 + _o36*_o84 + _o44*_o86 + _o70*_o87 + _o74*_o87 + _o76*_o86 + _o79 - _o80 + _o82
             return _out_f
-        except ZeroDivisionError:
+        except (ArithmeticError, ValueError):
             pass
     x = q[..., 0]
     y = q[..., 1]
@@ -1371,7 +1371,7 @@ def bearing_force_jacobian(q, u, t, p):
             _out_J[1, 2] = _o151*_o171 + _o151*_o173 - _o153*_o198 + _o155*_o198 + _o199*_o54 + _o199*_o59 + _o199*_o61 + _o199*_o64 - _o200*_o58 - _o200*_o63
             _out_J[1, 3] = _o151*_o180 + _o151*_o181 + _o153*_o52*(-_o201 - _o30) - _o155*_o52*(-_o164 - _o201) + _o202*_o54 + _o202*_o59 + _o202*_o61 + _o202*_o64 - _o203*_o53 - _o203*_o60
             return _out_J
-        except ZeroDivisionError:
+        except (ArithmeticError, ValueError):
             pass
     x = q[..., 0]
     y = q[..., 1]
@@ -1755,7 +1755,7 @@ def rhs(x, u, t, p):
             _out_dx[6] = _o48*(_o11*_o42*_o45*_o5*_o7 - _o41*_o44) + _o50*(_o11*_o43*_o49 - _o44*_o45)
             _out_dx[7] = _o48*(_o40*_o42*_o45*_o5*_o7 - _o41*_o51) + _o50*(_o40*_o43*_o49 - _o45*_o51)
             return _out_dx
-        except ZeroDivisionError:
+        except (ArithmeticError, ValueError):
             pass
     x0 = x[..., 0]
     x1 = x[..., 1]
@@ -2135,7 +2135,7 @@ def rhs_jacobian(x, u, t, p):
             _out_J_u[7, 2] = UB22*_o93
             _out_J_u[7, 3] = UB33*_o95
             return _out_J_x, _out_J_u
-        except ZeroDivisionError:
+        except (ArithmeticError, ValueError):
             pass
     x0 = x[..., 0]
     x1 = x[..., 1]

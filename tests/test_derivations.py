@@ -131,3 +131,77 @@ def test_combined_eight_pole_network_same_linearisation():
     S = nw.bearing_forces(alpha=alpha_sym)
     for fc, fs in ((C.f_x, S.f[0]), (C.f_y, S.f[1])):
         assert all(zero(a - b) for a, b in zip(nw.linearise(fc), nw.linearise(fs)))
+
+
+# --- the code printers (issue 8, section 5): table-driven, refusing what they cannot print ---
+
+@pytest.fixture(scope="module")
+def printers():
+    from mancal.derive.codegen import _CasadiPrinter, _MathPrinter, _NumPyPrinter
+
+    return {"NumPy": _NumPyPrinter(), "math": _MathPrinter(), "CasADi": _CasadiPrinter()}
+
+
+_x, _y = sp.symbols("x y", real=True)
+
+
+@pytest.mark.parametrize("expr, name", [
+    (sp.Max(_x, _y), "Max"), (sp.Min(_x, _y), "Min"), (sp.sign(_x), "sign"),
+    (sp.Piecewise((_x, _x > 0), (_y, True)), "Piecewise"), (sp.Function("f")(_x), "f"),
+    (sp.erf(_x), "erf"), (sp.Heaviside(_x), "Heaviside"), (sp.floor(_x), "floor"),
+    (sp.cos(sp.Max(_x, 1)), "Max"),  # nested: found inside a mapped function
+])
+def test_printers_refuse_functions_without_counterpart(printers, expr, name):
+    """Regression: CasADi's guard never fired -- Max, Piecewise, sign printed as Python or
+    math calls inside CasADi code. Every printer now raises, naming the function."""
+    from mancal.derive.codegen import CodegenError
+    from mancal.errors import MancalError
+
+    for target, printer in printers.items():
+        with pytest.raises(CodegenError, match=rf"{target} printer .*function {name}\b") as info:
+            printer.doprint(expr + _y)
+        assert isinstance(info.value, MancalError)
+
+
+@pytest.mark.parametrize("expr", [sp.I * _x, _x > _y, sp.oo * _x, sp.nan + _x])
+def test_printers_refuse_non_real_arithmetic(printers, expr):
+    from mancal.derive.codegen import CodegenError
+
+    for printer in printers.values():
+        with pytest.raises(CodegenError, match="no counterpart"):
+            printer.doprint(expr)
+
+
+def test_printers_map_each_table_function_to_its_target(printers):
+    """asin printed as math.asin inside CasADi code before; now every table entry prints
+    as its own target's call, and the printed code evaluates to SymPy's value."""
+    import math
+
+    import casadi
+    import numpy
+
+    from mancal.derive.codegen import FUNCTION_TABLE
+
+    assert sp.asin in FUNCTION_TABLE
+    values = {"x": 0.3, "y": 0.7}
+    for func, names in FUNCTION_TABLE.items():
+        expr = func(_x, _y) if func is sp.atan2 else func(_x)
+        want = float(expr.subs({_x: values["x"], _y: values["y"]}).evalf(30))
+        for (target, printer), target_name in zip(printers.items(), names):
+            text = printer.doprint(expr)
+            assert text.startswith(target_name + "("), (func, target, text)
+            got = eval(text, {"math": math, "numpy": numpy, "casadi": casadi}, dict(values))
+            assert float(got) == pytest.approx(want, rel=1e-14), (func, target)
+
+
+def test_casadi_printer_prints_no_python_or_math_calls(printers):
+    """The derivation's expressions print with casadi.* functions only (math.pi is a float)."""
+    import re
+
+    from mancal.derive.generate import function_specs
+    from mancal.derive.codegen import casadi_function
+
+    spec = next(s for s in function_specs() if s.name == "beta")
+    text = casadi_function(spec)
+    assert "casadi.atan(" in text
+    assert not re.search(r"\bmath\.(?!pi\b)\w+", text)

@@ -238,3 +238,35 @@ def test_replace_with_tau_given_keeps_it(prototype_params):
     assert q.tau_r == 1e-3 and q.tau_mag == prototype_params.tau_mag
     q = prototype_params.replace(w=100.0)  # no circuit value changed: printed taus stay
     assert (q.tau_r, q.tau_mag) == (prototype_params.tau_r, prototype_params.tau_mag)
+
+
+@pytest.mark.parametrize("name", ["tau_r", "w", "h", "a", "gamma"])
+def test_huge_parameter_falls_back_to_numpy_not_overflowerror(base, name):
+    """Regression (issue 8, section 5): a parameter of 1e300 raised OverflowError from the
+    scalar fast path (which caught only ZeroDivisionError). Now it falls back to the array
+    path: the result is NumPy's (inf/nan), equal to the batched call, and no exception."""
+    p = base.copy()
+    p[PARAMETERS.index(name)] = 1e300
+    with np.errstate(all="ignore"):
+        for fname in ("alpha", "k_p", "A", "B"):
+            f = getattr(gn, fname)
+            scalar, batched = f(p), f(p[None])[0]
+            np.testing.assert_array_equal(scalar, batched)  # NaN == NaN for assert_array_equal
+    # An intermediate does overflow (NumPy says so when asked to raise), so the old fast
+    # path's OverflowError was reached and the fallback is what this test exercised.
+    with np.errstate(over="raise", divide="ignore", invalid="ignore"), pytest.raises(FloatingPointError):
+        gn.A(p[None])
+
+
+def test_generated_header_records_the_series_not_the_patch():
+    """Regression (issue 8, section 5): the header recorded SymPy's patch version, so a
+    1.14.x patch release made ``mancal derive --check`` fail."""
+    import importlib.resources as ir
+    import re
+
+    sympy = pytest.importorskip("sympy")
+    major, minor = sympy.__version__.split(".")[:2]
+    for name in ("numpy_model.py", "casadi_model.py", "audit.py"):
+        header = (ir.files("mancal.generated") / name).read_text().split('"""', 2)[1]
+        assert f"(SymPy {major}.{minor}.x)" in header, name
+        assert not re.search(r"SymPy \d+\.\d+\.\d", header), name  # no patch number
