@@ -33,7 +33,7 @@ def test_lqrd_academic_gives_FD(capsys):
     assert rc == 0, err
     d = json.loads(out)
     np.testing.assert_allclose(d["F"], [[-3.2271, 0, -4.4479, 0], [0, -4.7713, 0, -4.2231]], atol=5e-5)
-    assert d["cost_x0"] > 0 and "p" not in d
+    assert d["cost_x0"] > 0 and d["p"] is None and d["d"] is None  # every design has the keys; null here
 
 
 def test_lqrd_thesis_tolerance_iterations(capsys):
@@ -98,7 +98,7 @@ def test_init_decentralized_for_pd2p(capsys):
      "Case II"),
     (["design", "lqrd", "--system", "academic", "--structure", "full"], "use law structured"),
     (["design", "lqr", "--system", "academic", "--init", "lqr"], "lqr is solved in closed form"),
-    (["design", "pd2p", "--system", "academic", "--tol", "-1"], "tol must be a positive"),
+    (["design", "pd2p", "--system", "academic", "--tol", "-1"], "--tol: must be a positive"),
     (["design", "pd2p", "--system", "academic", "--init", "missing.npy"], "not found"),
     (["design", "pd2p", "--system", "academic", "--init", "decentralized"], "needs x0"),
 ])

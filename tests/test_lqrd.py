@@ -174,3 +174,26 @@ def test_state_permutation_channel_swap(acad):
     np.testing.assert_allclose(d2.F, Sg @ d1.F @ Pi.T, atol=1e-9)
     assert d2.cost_trace == pytest.approx(d1.cost_trace, rel=1e-10)
     assert d2.cost_x0 == pytest.approx(d1.cost_x0, rel=1e-10)
+
+
+def test_result_names_its_structure_and_channel_gains(acad):
+    from mancal.design.lqrd import mask_structure, pd_mask
+
+    d = lqrd(acad, X11)
+    assert d.structure == "decentralized" and d.criterion == "x0" and d.cost == d.cost_x0
+    assert d.parameter_names == ("p1", "p2", "d1", "d2")
+    np.testing.assert_array_equal(d.channel_gains, [[d.F[0, 0], d.F[0, 2]], [d.F[1, 1], d.F[1, 3]]])
+    assert d.theta.tolist() == [d.F[0, 0], d.F[1, 1], d.F[0, 2], d.F[1, 3]]
+    # Another mask is its own structure: one parameter per free entry, no channel pairs.
+    mask = np.array([[1, 1, 1, 0], [0, 1, 0, 1]])
+    dm = lqrd(acad, X11, mask=mask)
+    assert dm.structure == "mask" and dm.channel_gains is None
+    assert dm.parameter_names == ("F[0,0]", "F[0,1]", "F[0,2]", "F[1,1]", "F[1,3]")
+    np.testing.assert_array_equal(dm.theta, dm.F[mask == 1])
+    assert mask_structure(pd_mask(4, 2)).name == "decentralized"
+
+
+def test_absurd_tol_refused(acad):
+    for tol in (1.0, 1e9, 0.0, float("nan")):
+        with pytest.raises(ValueError, match="tol must be a positive number below 1"):
+            lqrd(acad, X11, tol=tol)

@@ -158,3 +158,18 @@ def test_prototype_optimum_is_stationary():
     cd = J(d.p, d.d + hd) - 2 * J(d.p, d.d) + J(d.p, d.d - hd)
     assert cp > 0 and cd > 0
     assert abs(gp) < 1e-2 * cp and abs(gd) < 1e-2 * cd
+
+
+def test_result_names_its_structure_and_criterion(acad):
+    d = pd2p(acad)
+    assert d.structure == "pd2p" and d.parameter_names == ("p", "d") and d.criterion == "trace"
+    assert d.theta.tolist() == [d.p, d.d] and d.cost == d.cost_trace
+    np.testing.assert_array_equal(d.channel_gains, [[d.p, d.d], [d.p, d.d]])
+    assert d.history[-1].cost == pytest.approx(d.cost_trace, rel=1e-6)
+    assert d.certificate is None and d.optimal is None  # certified by mancal.design, not here
+
+
+def test_absurd_tol_refused(acad):
+    for tol in (1.0, 1e9, float("inf"), float("nan")):
+        with pytest.raises(ValueError, match="tol must be a positive number below 1"):
+            pd2p(acad, tol=tol)

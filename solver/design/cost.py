@@ -17,7 +17,7 @@ import numpy as np
 from mancal.linalg.lyapunov import check_matrix, is_hurwitz, lyapunov_residual, observability_lyapunov
 from mancal.errors import ArgumentError
 
-__all__ = ["GainEvaluation", "evaluate_gain", "system_matrices", "check_x0"]
+__all__ = ["GainEvaluation", "evaluate_gain", "system_matrices", "check_x0", "check_tol", "check_max_iter"]
 
 
 @dataclass(frozen=True)
@@ -94,6 +94,68 @@ def check_x0(x0, n: int, name: str = "x0") -> np.ndarray:
     return arr
 
 
+def check_tol(tol, name: str = "tol") -> float:
+    """Validate a stopping tolerance: a real number with ``0 < tol < 1``.
+
+    Every tolerance of the designs is a relative stationarity or the size of a step, for
+    which 1 or more would stop before any work is done (and report "converged"), so such a
+    value is refused rather than obeyed.
+
+    Parameters
+    ----------
+    tol : float
+    name : str
+        The name to give in the message (``--tol`` on the command line).
+
+    Returns
+    -------
+    float
+
+    Raises
+    ------
+    ArgumentError
+        Not a real number, not finite, ``<= 0`` or ``>= 1``.
+
+    Examples
+    --------
+    >>> check_tol(1e-10)
+    1e-10
+    >>> check_tol(1e9)
+    Traceback (most recent call last):
+    ...
+    mancal.errors.ArgumentError: tol must be a positive number below 1, got 1e+09 (...)
+    """
+    if isinstance(tol, bool) or not isinstance(tol, (int, float, np.floating, np.integer)):
+        raise ArgumentError(f"{name} must be a positive number below 1, got {tol!r}")
+    value = float(tol)
+    if not (math.isfinite(value) and value > 0):
+        raise ArgumentError(f"{name} must be a positive number below 1, got {value:g}")
+    if value >= 1:
+        raise ArgumentError(f"{name} must be a positive number below 1, got {value:g} (it is a relative "
+                            "stationarity or step size: 1 or more would stop before any iteration)")
+    return value
+
+
+def check_max_iter(max_iter, name: str = "max_iter") -> int:
+    """Validate an iteration limit: a whole number ``>= 1``.
+
+    Raises
+    ------
+    ArgumentError
+        Not a whole number, or below 1.
+
+    Examples
+    --------
+    >>> check_max_iter(200)
+    200
+    """
+    integral = isinstance(max_iter, (int, np.integer)) or (
+        isinstance(max_iter, (float, np.floating)) and math.isfinite(max_iter) and float(max_iter).is_integer())
+    if isinstance(max_iter, bool) or not integral or int(max_iter) < 1:
+        raise ArgumentError(f"{name} must be a positive integer, got {max_iter!r}")
+    return int(max_iter)
+
+
 def evaluate_gain(system, F, x0=None) -> GainEvaluation:
     """Closed-loop eigenvalues and cost of ``u = F x``.
 
@@ -101,11 +163,32 @@ def evaluate_gain(system, F, x0=None) -> GainEvaluation:
     ----------
     system : System or tuple (A, B, Q, R)
     F : array_like, shape (m, n)
+        The gain of ``u = F x`` (input units per state unit).
     x0 : array_like, shape (n,), optional
+        Initial state, for ``cost_x0``.
 
     Returns
     -------
     GainEvaluation
+        ``eigenvalues`` of ``A + B F`` (1/s), ``stabilizing``, the cost matrix ``P`` (cost
+        units per squared state unit, ``None`` when not stabilizing), ``cost_trace = tr(P)/n``
+        and ``cost_x0 = x0' P x0`` (``inf`` when not stabilizing).
+
+    Raises
+    ------
+    ArgumentError
+        Wrong shapes or non-finite entries, naming the matrix.
+
+    Examples
+    --------
+    >>> import mancal
+    >>> system = mancal.load_system("academic")
+    >>> F = [[-4.0, 0.0, -4.5, 0.0], [0.0, -4.0, 0.0, -4.5]]
+    >>> e = mancal.evaluate_gain(system, F, x0=[1e-4, 0, 0, 0])
+    >>> e.stabilizing, e.P.shape, e.cost_x0 > 0
+    (True, (4, 4), True)
+    >>> mancal.evaluate_gain(system, [[1.0, 0, 0, 0], [0, 1.0, 0, 0]]).cost_trace
+    inf
     """
     A, B, Q, R = system_matrices(system)
     n, m = B.shape

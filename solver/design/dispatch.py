@@ -5,8 +5,8 @@ Laws and methods available here:
 ==========  ===============  ==================================================================
 law         method           algorithm
 ==========  ===============  ==================================================================
-``lqr``     ``fixed-point``  Riccati solution (closed form; the method name is accepted for a
-            (or ``riccati``) uniform command line)
+``lqr``     ``riccati``      Riccati solution (closed form; ``fixed-point`` is accepted as a
+                             name for a uniform command line)
 ``lqrd``    ``fixed-point``  Bleuler's fixed point for a given ``x0`` (:mod:`mancal.design.lqrd`)
 ``pd2p``    ``fixed-point``  Case II fixed point [6.70-6.71] (:mod:`mancal.design.pd2p`)
 ``lqrd``,   ``nlp-reduced``  structured LQR by Newton's method in the gain parameters with exact
@@ -22,6 +22,11 @@ The NLP methods take ``criterion`` ``"trace"``, ``"x0"`` or ``"lambda_max"`` (de
 when ``x0`` is given, else ``"trace"``); the fixed points solve one criterion each (lqrd:
 ``x0``; pd2p: ``trace``).
 
+Every combination returns the same :class:`~mancal.design.results.Design`. The fixed points'
+results get the structured NLPs' certificate (:func:`mancal.nlp.structured.attach_certificate`),
+so ``optimal`` -- the certificate's verdict -- means the same whatever the method; the LQR gain
+is optimal by the Riccati equation.
+
 Methods are functions registered in :data:`METHODS` under ``(law, method)``, called as
 ``fn(system, x0=..., init=..., tol=..., max_iter=..., **kw) -> Design`` with ``init`` already
 resolved to a gain matrix (or ``None``).
@@ -29,14 +34,16 @@ resolved to a gain matrix (or ``None``).
 from __future__ import annotations
 
 import json
+import time
+from dataclasses import replace
 from pathlib import Path
 from typing import Any, Callable
 
 import numpy as np
 
-from mancal.design.cost import check_x0, system_matrices
+from mancal.design.cost import check_max_iter, check_tol, check_x0, system_matrices
 from mancal.design.lqr import lqr, lqr_gain
-from mancal.design.lqrd import lqrd, pd_mask
+from mancal.design.lqrd import check_mask, lqrd, mask_structure, pd_mask
 from mancal.linalg.lyapunov import UnstableError, check_matrix, is_hurwitz
 from mancal.design.pd2p import pd2p
 from mancal.design.results import Design
@@ -57,10 +64,20 @@ def _lqr(system, x0=None, init=None, tol=None, max_iter=None, **kw) -> Design:
     given = [name for name, v in (("init", init), ("tol", tol), ("max_iter", max_iter)) if v is not None]
     if given:
         raise ArgumentError(f"lqr is solved in closed form (Riccati); {', '.join(given)} do(es) not apply")
-    return lqr(system, x0=x0)
+    t_start = time.perf_counter()
+    d = lqr(system, x0=x0)
+    # The Riccati gain minimizes every criterion over all gains: optimal by construction.
+    return replace(d, optimal=True, suboptimality=0.0, time_s=time.perf_counter() - t_start)
 
 
-def _lqrd(system, x0=None, init=None, tol=None, max_iter=None, mask=None, criterion=None, **kw) -> Design:
+def _certified(d: Design, system, structure, criterion: str, global_check_grid) -> Design:
+    from mancal.nlp.structured import attach_certificate
+
+    return attach_certificate(d, system, structure, criterion, global_check_grid=global_check_grid)
+
+
+def _lqrd(system, x0=None, init=None, tol=None, max_iter=None, mask=None, criterion=None, global_check_grid=None,
+          **kw) -> Design:
     if criterion not in (None, "x0"):
         raise ArgumentError(f"the lqrd fixed point minimizes x0'P x0 only (criterion x0), not {criterion!r}; "
                          "use method nlp-reduced for other criteria")
@@ -71,10 +88,15 @@ def _lqrd(system, x0=None, init=None, tol=None, max_iter=None, mask=None, criter
     args: dict[str, Any] = {"mask": mask, "init": init, "tol": tol}
     if max_iter is not None:
         args["max_iter"] = max_iter
-    return lqrd(system, x0, **args)
+    d = lqrd(system, x0, **args)
+    A, B, _, _ = system_matrices(system)
+    n, m = B.shape
+    S = pd_mask(n, m) if mask is None else check_mask(mask, m, n)
+    return _certified(d, system, mask_structure(S), "x0", global_check_grid)
 
 
-def _pd2p(system, x0=None, init=None, tol=None, max_iter=None, criterion=None, **kw) -> Design:
+def _pd2p(system, x0=None, init=None, tol=None, max_iter=None, criterion=None, global_check_grid=None,
+          **kw) -> Design:
     if criterion not in (None, "trace"):
         raise ArgumentError(f"the pd2p fixed point solves Case II (criterion trace) only, not {criterion!r}; "
                          "use method nlp-reduced (Case I is criterion x0)")
@@ -83,14 +105,12 @@ def _pd2p(system, x0=None, init=None, tol=None, max_iter=None, criterion=None, *
     args: dict[str, Any] = {"init": init, "tol": tol, "x0": x0}
     if max_iter is not None:
         args["max_iter"] = max_iter
-    return pd2p(system, **args)
+    return _certified(pd2p(system, **args), system, "pd2p", "trace", global_check_grid)
 
 
 def _structured(law: str, method: str) -> Callable[..., Any]:
     def run(system, x0=None, init=None, tol=None, max_iter=None, structure=None, criterion=None, W=None,
-            global_check_grid=None, **kw):
-        from dataclasses import replace
-
+            global_check_grid=None, **kw) -> Design:
         from mancal.nlp.structured import design_structured
 
         if kw:
@@ -211,34 +231,64 @@ def resolve_init(system, law: str, init, x0=None) -> np.ndarray | None:
 
 def design(system, law: str, method: str | None = None, x0=None, init=None, tol: float | None = None,
            max_iter: int | None = None, **kw) -> Design:
-    """Design a static state feedback ``u = F x``.
+    """Design a static state feedback ``u = F x``: every law and method, one result type.
 
     Parameters
     ----------
     system : System or tuple (A, B, Q, R)
+        E.g. ``mancal.load_system("academic")``; ``A`` (n, n), ``B`` (n, m), ``Q`` (n, n),
+        ``R`` (m, m).
     law : {"lqr", "lqrd", "pd2p", "structured"}
     method : str, optional
         See :func:`available_methods`; default :data:`DEFAULT_METHODS` (``nlp-reduced``
-        except for lqr).
-    x0 : array_like (n,), optional
-        Initial state: required for ``lqrd``; for the others only ``cost_x0`` is reported.
+        except for lqr, ``riccati``).
+    x0 : array_like, shape (n,), optional
+        Initial state (state units: m and m/s on the prototype): required for ``lqrd`` by the
+        fixed point, the default criterion ``x0`` of the NLPs when given; otherwise only
+        ``cost_x0`` is reported.
     init : None, "lqr", "decentralized", path or array_like (m, n)
         Starting gain (see :func:`resolve_init`); default the law's own default (LQR).
-    tol, max_iter : optional
-        Stopping rule of the iteration (law defaults when ``None``).
+    tol : float, optional
+        Stopping tolerance of the method, ``0 < tol < 1`` (a relative stationarity for the
+        NLPs, a step size for the fixed points); default the method's.
+    max_iter : int, optional
+        Iteration limit, ``>= 1``; default the method's.
     **kw
-        Passed to the method (e.g. ``mask=`` for lqrd).
+        Passed to the method: ``structure=`` (law structured), ``criterion=``, ``W=`` (NLPs),
+        ``mask=`` (lqrd fixed point), ``global_check_grid=`` (two-parameter structures; ``0``
+        skips the grid search).
 
     Returns
     -------
-    Design or StructuredDesign
-        Check ``design.ok``: a design that did not converge or does not stabilize is returned
-        with ``converged``/``stabilizing`` false and a ``message``, never as a solution.
+    Design
+        The same type and the same :meth:`~mancal.design.results.Design.to_dict` keys for
+        every law and method. Check ``result.ok`` (converged and stabilizing): a design that
+        did not converge or does not stabilize is returned with ``converged``/``stabilizing``
+        false and a ``message``, never as a solution; ``result.optimal`` is the certificate's
+        verdict on the gain (``True`` for lqr). ``p``/``d`` (pd2p), ``channel_gains`` (lqrd,
+        pd2p: (m, 2) array of ``(p_i, d_i)``) and ``theta``/``parameters`` (any structure)
+        give the gains by name.
 
     Raises
     ------
-    ValueError
-        Unknown law or method (the message lists the available ones), bad inputs.
+    ArgumentError
+        Unknown law or method (the message lists the available ones), bad inputs, ``tol``
+        outside ``(0, 1)``.
+    NumericalError
+        E.g. the system is not stabilizable, no stabilizing gain exists in the structure.
+
+    Examples
+    --------
+    >>> import mancal
+    >>> system = mancal.load_system("academic")
+    >>> r = mancal.design(system, "pd2p")
+    >>> r.method, r.ok, r.optimal, round(r.p, 4), round(r.d, 4)
+    ('nlp-reduced', True, True, -3.6959, -4.3791)
+    >>> fd = mancal.design(system, "lqrd", method="fixed-point", x0=[1e-4, 1e-4, 0, 0])
+    >>> fd.channel_gains.round(4).tolist()
+    [[-3.2271, -4.4479], [-4.7713, -4.2231]]
+    >>> mancal.design(system, "lqr").F.shape
+    (2, 4)
     """
     if law not in {l for (l, _) in METHODS}:
         raise ArgumentError(f"unknown law {law!r}; available: {', '.join(sorted({l for (l, _) in METHODS}))}")
@@ -251,9 +301,9 @@ def design(system, law: str, method: str | None = None, x0=None, init=None, tol:
     A, B, Q, R = system_matrices(system)
     if x0 is not None:
         x0 = check_x0(x0, A.shape[0])
-    if tol is not None and not (np.isfinite(tol) and tol > 0):
-        raise ArgumentError(f"tol must be a positive number, got {tol}")
-    if max_iter is not None and int(max_iter) < 1:
-        raise ArgumentError(f"max_iter must be a positive integer, got {max_iter}")
+    if tol is not None:
+        tol = check_tol(tol)
+    if max_iter is not None:
+        max_iter = check_max_iter(max_iter)
     F0 = resolve_init(system, law, init, x0)
     return fn(system, x0=x0, init=F0, tol=tol, max_iter=max_iter, **kw)

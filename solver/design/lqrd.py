@@ -23,19 +23,20 @@ stability on its first update).
 """
 from __future__ import annotations
 
-import math
+import time
 from dataclasses import replace
 
 import numpy as np
 
-from mancal.design.cost import check_x0, system_matrices
+from mancal.design.cost import check_max_iter, check_tol, check_x0, system_matrices
 from mancal.design.lqr import lqr_gain
 from mancal.linalg.lyapunov import (UnstableError, LyapunovResidualError, check_matrix, controllability_lyapunov,
                        is_hurwitz, observability_lyapunov, format_eigenvalues)
 from mancal.design.results import Design, IterationRecord, design_from_gain
+from mancal.design.structure import GainStructure, from_mask, preset
 from mancal.errors import ArgumentError
 
-__all__ = ["pd_mask", "check_mask", "masked_stationary_gain", "lqrd"]
+__all__ = ["pd_mask", "check_mask", "mask_structure", "masked_stationary_gain", "lqrd"]
 
 DEFAULT_MAX_ITER = 1000
 # Relative size of the default tolerance (times max(1, ||F_init||_2)); --tol overrides it with
@@ -80,6 +81,31 @@ def check_mask(mask, m: int, n: int) -> np.ndarray:
     if not S.any():
         raise ArgumentError("mask has no free entry")
     return S
+
+
+def mask_structure(mask) -> GainStructure:
+    """The gain structure of an lqrd mask: ``decentralized`` for the PD pattern, else ``mask``.
+
+    Parameters
+    ----------
+    mask : ndarray of bool, shape (m, n)
+
+    Returns
+    -------
+    GainStructure
+        The ``decentralized`` preset (parameters ``p1..pm, d1..dm``) when ``mask`` is
+        :func:`pd_mask`, otherwise one parameter ``F[i,j]`` per free entry.
+
+    Examples
+    --------
+    >>> mask_structure(pd_mask(4, 2)).parameter_names
+    ('p1', 'p2', 'd1', 'd2')
+    """
+    S = np.asarray(mask, dtype=bool)
+    m, n = S.shape
+    if n % 2 == 0 and m == n // 2 and np.array_equal(S, pd_mask(n, m)):
+        return preset("decentralized", m, n)
+    return from_mask(S.astype(float), name="mask")
 
 
 def masked_stationary_gain(B, R, P, X, mask) -> np.ndarray:
@@ -156,8 +182,10 @@ def lqrd(system, x0, *, mask=None, init=None, tol: float | None = None,
     n, m = B.shape
     x0v = check_x0(x0, n)
     S = pd_mask(n, m) if mask is None else check_mask(mask, m, n)
-    if int(max_iter) < 1:
-        raise ArgumentError(f"max_iter must be a positive integer, got {max_iter}")
+    max_iter = check_max_iter(max_iter)
+    if tol is not None:
+        tol = check_tol(tol)
+    t_start = time.perf_counter()  # includes the default LQR start
     if init is None:
         F, _ = lqr_gain(A, B, Q, R)
     else:
@@ -168,8 +196,6 @@ def lqrd(system, x0, *, mask=None, init=None, tol: float | None = None,
     scale0 = max(1.0, float(np.linalg.norm(F, 2)))
     if tol is None:
         tol = DEFAULT_RTOL * scale0
-    elif not (math.isfinite(tol) and tol > 0):
-        raise ArgumentError(f"tol must be a positive number, got {tol}")
 
     X0 = np.outer(x0v, x0v)
     history: list[IterationRecord] = []
@@ -205,11 +231,18 @@ def lqrd(system, x0, *, mask=None, init=None, tol: float | None = None,
         message = (f"LQRd iteration did not converge in {max_iter} updates "
                    f"(last step {history[-1].step:.3g} >= tol {tol:.3g})")
 
+    elapsed = time.perf_counter() - t_start
+    st = mask_structure(S)
+    proj = st.project(F)
+    # No update made (a breakdown on the first one): F is the start, not a gain of the structure.
+    theta = proj.theta if proj.relative_residual <= 1e-12 else None
     d = design_from_gain((A, B, Q, R), F, law="lqrd", x0=x0v, iterations=k, converged=converged,
-                         history=tuple(history), method="fixed-point")
+                         history=tuple(history), method="fixed-point", structure=st.name,
+                         parameter_names=st.parameter_names, theta=theta, criterion="x0", time_s=elapsed)
     if converged and not d.stabilizing:  # a converged iterate whose successor test was skipped
         converged = False
-        message = f"LQRd iteration converged to a non-stabilizing gain (eigenvalues {format_eigenvalues(d.eigenvalues)})"
+        message = ("LQRd iteration converged to a non-stabilizing gain "
+                   f"(eigenvalues {format_eigenvalues(d.eigenvalues)})")
     elif converged:
-        message = f"converged in {k} updates (||dF||_2 = {history[-1].step:.3g} < tol {tol:.3g})"
+        message = f"stopping rule met in {k} updates (||dF||_2 = {history[-1].step:.3g} < tol {tol:.3g})"
     return replace(d, converged=converged, message=message, system=str(getattr(system, "name", "")))

@@ -27,11 +27,12 @@ infinite ``cost_trace`` and a message saying that it is not an optimum.
 from __future__ import annotations
 
 import math
+import time
 from dataclasses import replace
 
 import numpy as np
 
-from mancal.design.cost import check_x0, system_matrices
+from mancal.design.cost import check_max_iter, check_tol, check_x0, system_matrices
 from mancal.design.lqr import lqr_gain
 from mancal.linalg.lyapunov import (LyapunovResidualError, format_eigenvalues, check_matrix, controllability_lyapunov,
                        is_hurwitz, observability_lyapunov)
@@ -143,10 +144,10 @@ def pd2p(system, *, init=None, tol: float | None = None, max_iter: int = DEFAULT
     n, m = B.shape
     pd2p_selectors(n, m)  # shape check with a clear message
     x0v = None if x0 is None else check_x0(x0, n)
-    if int(max_iter) < 1:
-        raise ArgumentError(f"max_iter must be a positive integer, got {max_iter}")
-    if tol is not None and not (math.isfinite(tol) and tol > 0):
-        raise ArgumentError(f"tol must be a positive number, got {tol}")
+    max_iter = check_max_iter(max_iter)
+    if tol is not None:
+        tol = check_tol(tol)
+    t_start = time.perf_counter()  # includes the default LQR start
     F = lqr_gain(A, B, Q, R)[0] if init is None else check_matrix(init, "init", (m, n))
     init_stabilizing = bool(is_hurwitz(A + B @ F))
 
@@ -176,7 +177,7 @@ def pd2p(system, *, init=None, tol: float | None = None, max_iter: int = DEFAULT
             break
         if old is None and tol is None:
             tol = DEFAULT_TOL * max(1.0, float(pd @ pd))
-        if old is not None and step < tol:
+        if old is not None and tol is not None and step < tol:
             converged = True
             break
         old = pd
@@ -184,18 +185,20 @@ def pd2p(system, *, init=None, tol: float | None = None, max_iter: int = DEFAULT
         message = (f"PD2p iteration did not converge in {max_iter} iterations "
                    f"(last step {history[-1].step:.3g} >= tol {tol:.3g})")
 
+    elapsed = time.perf_counter() - t_start
     if pd is None:  # broke down on the first iteration: report the start, failed
-        d = design_from_gain((A, B, Q, R), F, law="pd2p", x0=x0v, iterations=0, converged=False,
-                             history=tuple(history), message=message)
-        return replace(d, system=str(getattr(system, "name", "")))
+        return design_from_gain((A, B, Q, R), F, law="pd2p", x0=x0v, iterations=0, converged=False,
+                                history=tuple(history), message=message, structure="pd2p",
+                                parameter_names=("p", "d"), criterion="trace", time_s=elapsed,
+                                system=str(getattr(system, "name", "")))
     d = design_from_gain((A, B, Q, R), F, law="pd2p", x0=x0v, iterations=k, converged=converged,
-                         history=tuple(history), p=pd[0], d=pd[1])
+                         history=tuple(history), p=pd[0], d=pd[1], criterion="trace", time_s=elapsed)
     start = "stabilizing" if init_stabilizing else "non-stabilizing"
     if converged and d.stabilizing:
-        message = (f"converged in {k} iterations from a {start} start to a stabilizing fixed point "
+        message = (f"stopping rule met in {k} iterations from a {start} start at a stabilizing fixed point "
                    f"p = {pd[0]:.6g}, d = {pd[1]:.6g}")
     elif converged:
-        message = (f"converged in {k} iterations from a {start} start to a NON-stabilizing fixed point "
+        message = (f"stopping rule met in {k} iterations from a {start} start at a NON-stabilizing fixed point "
                    f"p = {pd[0]:.6g}, d = {pd[1]:.6g} (eigenvalues {format_eigenvalues(d.eigenvalues)}); "
                    f"it satisfies the stationarity equations but is not an optimum")
     return replace(d, message=message, system=str(getattr(system, "name", "")))

@@ -80,7 +80,7 @@ class GainStructure:
 
     name: str
     basis: np.ndarray = field(repr=False)
-    offset: np.ndarray = field(repr=False)
+    offset: np.ndarray | None = field(repr=False)
     parameter_names: tuple[str, ...] = ()
 
     def __post_init__(self):
@@ -120,10 +120,10 @@ class GainStructure:
 
     def gain(self, theta: Sequence[float]) -> np.ndarray:
         """The gain ``F(theta)``, shape (m, n)."""
-        theta = np.asarray(theta, dtype=float)
-        if theta.shape != (self.k,):
-            raise ArgumentError(f"theta must have shape ({self.k},) for structure {self.name!r}, got {theta.shape}")
-        return self.offset + np.tensordot(theta, self.basis, axes=1)
+        th = np.asarray(theta, dtype=float)
+        if th.shape != (self.k,):
+            raise ArgumentError(f"theta must have shape ({self.k},) for structure {self.name!r}, got {th.shape}")
+        return self.offset + np.tensordot(th, self.basis, axes=1)
 
     def check_shape(self, m: int, n: int) -> None:
         """Raise ValueError unless the gains are ``m x n`` (inputs x states)."""
@@ -166,7 +166,7 @@ class GainStructure:
             "name": self.name,
             "parameters": list(self.parameter_names),
             "basis": self.basis.tolist(),
-            "offset": self.offset.tolist(),
+            "offset": np.asarray(self.offset).tolist(),
         }
 
 
@@ -257,6 +257,30 @@ def preset(name: str, m: int, n: int, block_size: int = 2) -> GainStructure:
     block_size : int
         Channels per block of ``diagonal-blocks`` (must divide ``m``); for the prototype the
         sensor order ``[x_a, x_b, y_a, y_b]`` makes blocks of two the x-plane / y-plane split.
+
+    Returns
+    -------
+    GainStructure
+        Gains of shape (m, n): ``full`` has ``m n`` parameters ``F[i,j]``; ``decentralized``
+        ``2m`` (``p1..pm`` on ``F[i, i]``, ``d1..dm`` on ``F[i, m+i]``); ``pd2p`` two (``p``,
+        ``d``: ``F = [p I, d I]``); ``diagonal-blocks`` ``2 m b`` (one per entry of the
+        position and velocity blocks).
+
+    Raises
+    ------
+    ArgumentError
+        Unknown name, a bad block size, or a preset that needs ``n = 2m`` used otherwise.
+
+    Examples
+    --------
+    >>> from mancal import preset
+    >>> s = preset("pd2p", 2, 4)
+    >>> s.parameter_names, s.gain([-4.0, -4.5]).tolist()
+    (('p', 'd'), [[-4.0, 0.0, -4.5, 0.0], [0.0, -4.0, 0.0, -4.5]])
+    >>> preset("decentralized", 2, 4).parameter_names
+    ('p1', 'p2', 'd1', 'd2')
+    >>> preset("diagonal-blocks:2", 4, 8).k
+    16
     """
     key = name.strip().lower()
     if key.startswith("diagonal-blocks:"):
@@ -360,6 +384,7 @@ def resolve_structure(spec: "str | Path | GainStructure", m: int, n: int) -> Gai
         elif Path(text).suffix.lower() in (".json", ".npy", ".csv"):
             s = load_structure(text)
         else:
-            raise ArgumentError(f"unknown structure {text!r}: choose one of {', '.join(PRESETS)} or a .json/.npy/.csv file")
+            raise ArgumentError(f"unknown structure {text!r}: choose one of {', '.join(PRESETS)} "
+                                "or a .json/.npy/.csv file")
     s.check_shape(m, n)
     return s

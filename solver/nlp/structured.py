@@ -23,31 +23,39 @@
    returned (:class:`StructuredDesignError`);
 7. certifies the result (:mod:`mancal.nlp.certificate`): projected gradient, relative
    stationarity, reduced-Hessian eigenvalues, spectral abscissa, and for two-parameter
-   structures a global grid check.
+   structures a global grid check; ``optimal`` is the certificate's verdict (positive definite
+   reduced Hessian, a predicted relative cost excess of at most ``OPTIMALITY_RTOL``, not beaten
+   in the global check), reported beside ``converged`` (the stopping rule) and never hidden
+   behind it;
+8. assembles the one result type of every design, :class:`mancal.design.results.Design`
+   (``StructuredDesign`` is the same class, kept as a name).
+
+:func:`attach_certificate` gives the results of the other methods (the fixed points) the same
+certificate, so that ``optimal`` means the same whatever the method.
 """
 from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
 
-from mancal.errors import ArgumentError, NumericalError
-
-from mancal.nlp.certificate import Certificate, GlobalCheck, certify, global_check, relative_stationarity
-from mancal.design.cost import check_x0, evaluate_gain, system_matrices
-from mancal.nlp.lambda_max import LambdaMaxCost
-from mancal.nlp.lqcost import TraceCost, scale_problem
+from mancal.design.cost import check_max_iter, check_tol, check_x0, evaluate_gain, system_matrices
 from mancal.design.lqr import lqr_gain
-from mancal.linalg.lyapunov import check_matrix, is_hurwitz
-from mancal.design.results import _num, core_dict
-from mancal.nlp.full_space import solve_full_space
-from mancal.nlp.reduced_space import newton, stabilize
+from mancal.design.results import Design, IterationRecord
 from mancal.design.structure import GainStructure, resolve_structure
+from mancal.errors import ArgumentError, NumericalError
+from mancal.linalg.lyapunov import check_matrix, is_hurwitz
+from mancal.nlp.certificate import Certificate, GlobalCheck, certify, global_check, relative_stationarity
+from mancal.nlp.full_space import solve_full_space
+from mancal.nlp.lambda_max import LambdaMaxCost
+from mancal.nlp.lqcost import LQProblem, Scaling, TraceCost, scale_problem
+from mancal.nlp.reduced_space import newton, stabilize
 
-__all__ = ["StructuredDesign", "StructuredDesignError", "design_structured", "CRITERIA", "METHODS"]
+__all__ = ["StructuredDesign", "StructuredDesignError", "design_structured", "attach_certificate",
+           "criterion_weight", "CRITERIA", "METHODS", "OPTIMALITY_RTOL"]
 
 CRITERIA = ("trace", "x0", "lambda_max")
 POLISH_ITERATIONS = 5
@@ -55,151 +63,59 @@ POLISH_ITERATIONS = 5
 # abscissa (in the scaled time unit, 1/omega0) must be below -MIN_MARGIN.
 MIN_MARGIN = 1e-8
 METHODS = ("nlp-reduced", "nlp")
+#: ``optimal`` needs a predicted relative cost excess (:attr:`Design.suboptimality`) at most
+#: this: below the 8 significant digits to which costs are printed.
+OPTIMALITY_RTOL = 1e-8
+DEFAULT_GRID = 121
+
+#: The result type of every design; the name is kept for callers of the structured NLPs.
+StructuredDesign = Design
 
 
 class StructuredDesignError(NumericalError):
     """No stabilizing structured gain could be produced (the message says why)."""
 
 
-@dataclass(frozen=True)
-class StructuredDesign:
-    """A certified structured gain ``u = F x``.
+# ----------------------------------------------------------------------------------------------
+# Phase 1: the criterion's weight.
 
-    Attributes
+def criterion_weight(criterion: str, n: int, x0=None, W=None) -> np.ndarray:
+    """The initial-state weight ``W`` of a criterion, shape (n, n).
+
+    Parameters
     ----------
-    law : str
-        ``"structured"``.
-    structure : str
-        Name of the structure (preset or file).
-    parameter_names : tuple of str
-    F : ndarray, shape (m, n)
-    theta : ndarray, shape (k,)
-        ``F = F0 + sum_k theta_k E_k`` (physical units).
-    criterion : str
-        ``"trace"``, ``"x0"`` or ``"lambda_max"``.
-    method : str
-        ``"nlp-reduced"`` or ``"nlp"`` -- the method that produced the gain.
-    cost_trace : float
-        ``tr(P)/n`` (always).
-    cost_x0 : float or None
-        ``x0' P x0`` when ``x0`` was given.
-    cost_lambda_max : float or None
-        ``lambda_max(P)`` for the ``lambda_max`` criterion.
-    cost : float
-        The criterion's value (``tr(P W)``, ``x0'Px0`` or ``lambda_max(P)``).
-    x0 : ndarray or None
-    eigenvalues : ndarray of complex, shape (n,)
-        Of ``A + B F``.
-    iterations : int
-        Iterations of the optimization phase (Newton or IPOPT).
-    converged : bool
-        The optimizer met its stopping rule and the relative stationarity is ``<= tol``.
-    stabilizing : bool
-        Always True for a returned design (checked by the eigenvalues).
-    gradient : ndarray, shape (k,)
-        Projected gradient ``<dJ/dF, E_k>`` of the criterion.
-    gradient_norm : float
-    stationarity : float
-        ``||grad J|| ||theta|| / J``.
-    hessian_eigenvalues : ndarray, shape (k,)
-        Of the reduced Hessian (physical units); all positive = strict local minimum.
-    second_order : bool
-        Reduced Hessian positive definite (second-order sufficient condition, with zero
-        gradient).
-    spectral_abscissa : float
-        ``max Re eig(A + B F)`` (1/s).
-    time_s : float
-        Wall time of the start (LQR gain when ``init`` is None), scaling, stabilization and
-        optimization; not the certificate or the global check.
-    projection_residual : float or None
-        Frobenius residual of projecting a full ``init`` gain onto the structure.
-    stabilization : dict
-        ``needed``, ``success``, ``iterations``, ``shifts``, ``message``.
-    global_check : GlobalCheck or None
-        Two-parameter structures only.
-    history : tuple of dict
-        Per optimization iteration (Newton: ``J``, ``gradient_norm``, ``stationarity``, ``step``).
-    message : str
-    system : str
-    P : ndarray, shape (n, n)
-    scaling : dict
-        ``omega0``, ``sigma_u``, ``state_scale`` used internally.
+    criterion : {"trace", "x0", "lambda_max"}
+    n : int
+        Number of states.
+    x0 : ndarray, shape (n,), optional
+        Needed by ``x0`` (``W = x0 x0'``).
+    W : array_like, shape (n, n), optional
+        ``trace`` only: symmetric positive semidefinite, nonzero (default ``I/n``).
+
+    Returns
+    -------
+    ndarray, shape (n, n)
+        ``x0 x0'`` for ``x0``, ``W`` (symmetrized) or ``I/n`` for ``trace``, ``I/n`` for
+        ``lambda_max`` (used only by the scaling; the criterion does not depend on it).
+
+    Raises
+    ------
+    ArgumentError
+        ``x0`` missing for criterion ``x0``; ``W`` with another criterion; ``W`` not
+        symmetric positive semidefinite.
+
+    Examples
+    --------
+    >>> criterion_weight("x0", 2, x0=np.array([1.0, 2.0]))
+    array([[1., 2.],
+           [2., 4.]])
     """
-
-    law: str
-    structure: str
-    parameter_names: tuple
-    F: np.ndarray = field(repr=False)
-    theta: np.ndarray
-    criterion: str
-    method: str
-    cost_trace: float
-    cost_x0: float | None
-    cost_lambda_max: float | None
-    cost: float
-    x0: np.ndarray | None = field(repr=False)
-    eigenvalues: np.ndarray = field(repr=False)
-    iterations: int
-    converged: bool
-    stabilizing: bool
-    gradient: np.ndarray = field(repr=False)
-    gradient_norm: float
-    stationarity: float
-    hessian_eigenvalues: np.ndarray
-    second_order: bool
-    spectral_abscissa: float
-    time_s: float
-    projection_residual: float | None
-    stabilization: dict = field(repr=False)
-    global_check: GlobalCheck | None = field(repr=False)
-    history: tuple = field(repr=False)
-    message: str
-    system: str = ""
-    P: np.ndarray | None = field(repr=False, default=None)
-    scaling: dict = field(repr=False, default_factory=dict)
-
-    @property
-    def ok(self) -> bool:
-        """Converged and stabilizing."""
-        return bool(self.converged and self.stabilizing)
-
-    def to_dict(self, history: bool = False) -> dict[str, Any]:
-        """Plain-JSON form: the keys of :meth:`mancal.design.results.Design.to_dict` plus the NLP's."""
-        out = core_dict(self)
-        out.update({
-            "structure": self.structure,
-            "criterion": self.criterion,
-            "parameters": dict(zip(self.parameter_names, map(float, self.theta))),
-            "theta": [float(t) for t in self.theta],
-            "cost": _num(self.cost),
-            "gradient": [float(g) for g in self.gradient],
-            "gradient_norm": _num(self.gradient_norm),
-            "stationarity": _num(self.stationarity),
-            "hessian_eigenvalues": [float(h) for h in self.hessian_eigenvalues],
-            "second_order": bool(self.second_order),
-            "spectral_abscissa": _num(self.spectral_abscissa),
-            "time_s": float(self.time_s),
-            "projection_residual": _num(self.projection_residual),
-            "stabilization": {k: (list(v) if isinstance(v, tuple) else v) for k, v in self.stabilization.items()},
-        })
-        if self.cost_lambda_max is not None:
-            out["cost_lambda_max"] = _num(self.cost_lambda_max)
-        if self.structure == "pd2p":
-            out["p"], out["d"] = float(self.theta[0]), float(self.theta[1])
-        if self.global_check is not None:
-            out["global_check"] = self.global_check.to_dict()
-        if history:
-            out["history"] = [dict(h) for h in self.history]
-        return out
-
-
-def _weight(criterion: str, n: int, x0v, W) -> np.ndarray:
     if criterion == "x0":
-        if x0v is None:
+        if x0 is None:
             raise ArgumentError("criterion 'x0' needs an initial state x0")
         if W is not None:
             raise ArgumentError("give either x0 (criterion 'x0') or W (criterion 'trace'), not both")
-        return np.outer(x0v, x0v)
+        return np.outer(x0, x0)
     if criterion == "lambda_max":
         if W is not None:
             raise ArgumentError("W is used only by criterion 'trace'; lambda_max does not depend on it")
@@ -215,22 +131,258 @@ def _weight(criterion: str, n: int, x0v, W) -> np.ndarray:
     return 0.5 * (W + W.T)
 
 
-def _initial_theta(structure: GainStructure, init, A, B, Q, R) -> tuple[np.ndarray, float | None, str]:
+def _check_options(criterion: str, method: str, tol, max_iter) -> tuple[float, int]:
+    if criterion not in CRITERIA:
+        raise ArgumentError(f"criterion must be one of {', '.join(CRITERIA)}, got {criterion!r}")
+    if method not in METHODS:
+        raise ArgumentError(f"method must be one of {', '.join(METHODS)}, got {method!r}")
+    return check_tol(tol), check_max_iter(max_iter)
+
+
+# ----------------------------------------------------------------------------------------------
+# Phase 2: the initial point, and the scaled problem it lives in.
+
+@dataclass(frozen=True)
+class _Start:
+    theta: np.ndarray        # physical parameters
+    residual: float | None   # of projecting a full gain onto the structure
+    text: str                # where it came from, for the message
+
+
+def _initial_point(structure: GainStructure, init, A, B, Q, R) -> _Start:
     if init is None:
-        F = lqr_gain(A, B, Q, R)[0]
-        proj = structure.project(F)
-        return proj.theta, proj.residual, "LQR gain projected onto the structure"
+        proj = structure.project(lqr_gain(A, B, Q, R)[0])
+        return _Start(proj.theta, proj.residual, "LQR gain projected onto the structure")
     arr = np.asarray(init, dtype=float) if not isinstance(init, np.ndarray) else init.astype(float)
     if arr.shape == (structure.k,):
         if not np.all(np.isfinite(arr)):
             raise ArgumentError("init must be finite")
-        return arr.copy(), None, "given parameters"
+        return _Start(arr.copy(), None, "given parameters")
     m, n = structure.shape
-    F = check_matrix(arr, "init", (m, n)) if arr.ndim == 2 else None
-    if F is None:
-        raise ArgumentError(f"init must be a gain of shape {m}x{n} or {structure.k} structure parameters, got shape {arr.shape}")
-    proj = structure.project(F)
-    return proj.theta, proj.residual, "given gain projected onto the structure"
+    if arr.ndim != 2:
+        raise ArgumentError(f"init must be a gain of shape {m}x{n} or {structure.k} structure parameters, "
+                            f"got shape {arr.shape}")
+    proj = structure.project(check_matrix(arr, "init", (m, n)))
+    return _Start(proj.theta, proj.residual, "given gain projected onto the structure")
+
+
+@dataclass(frozen=True)
+class _Scaled:
+    """The structured problem in its well-conditioned form, with the criterion's cost model."""
+
+    structure: GainStructure
+    criterion: str
+    W: np.ndarray
+    problem: LQProblem
+    scaling: Scaling
+    D: np.ndarray            # scaled -> physical P, up to c_q
+    model: Any               # TraceCost or LambdaMaxCost
+
+    @property
+    def cost_factor(self) -> float:
+        """Physical criterion = cost_factor * the model's J."""
+        # lambda_max of the physical P is c_q lambda_max(D P~ D): no initial-state factor c_w.
+        return self.scaling.c_q if self.criterion == "lambda_max" else self.scaling.cost_factor
+
+
+def _scaled_problem(A, B, Q, R, W: np.ndarray, structure: GainStructure, criterion: str) -> _Scaled:
+    sp, sc = scale_problem(A, B, Q, R, W, structure.basis, structure.offset)
+    D = 1.0 / sc.S
+    model = LambdaMaxCost(sp, D) if criterion == "lambda_max" else TraceCost(sp)
+    return _Scaled(structure, criterion, W, sp, sc, D, model)
+
+
+# ----------------------------------------------------------------------------------------------
+# Phase 3: stabilization inside the structure.
+
+def _stabilization_phase(prob: _Scaled, theta_s: np.ndarray) -> tuple[np.ndarray, dict]:
+    sc = prob.scaling
+    stab = stabilize(prob.problem, theta_s)
+    if not stab.success:
+        raise StructuredDesignError(
+            f"structure {prob.structure.name!r}: {stab.message}; spectral abscissa {stab.abscissa * sc.omega0:.6g} "
+            f"1/s at theta = {np.array2string(sc.from_scaled(stab.theta), precision=6)}")
+    info = {"needed": bool(stab.shifts), "success": True, "iterations": stab.iterations,
+            "shifts": tuple(float(s * sc.omega0) for s in stab.shifts), "message": stab.message}
+    return stab.theta, info
+
+
+# ----------------------------------------------------------------------------------------------
+# Phase 4: the optimization.
+
+@dataclass(frozen=True)
+class _Solution:
+    theta: np.ndarray        # scaled parameters
+    iterations: int
+    converged: bool          # the optimizer's own stopping rule
+    history: tuple           # of IterationRecord
+    method: str              # the method that produced theta
+    notes: tuple             # sentences for the message
+
+
+def _records(prob: _Scaled, newton_history) -> tuple[IterationRecord, ...]:
+    """Newton's per-iteration dicts as :class:`IterationRecord` in physical units."""
+    omega0 = prob.scaling.omega0
+    return tuple(
+        IterationRecord(i + 1, prob.cost_factor * float(h["J"]), float(h.get("step", math.nan)),
+                        float(h.get("abscissa", math.nan)) * omega0, float(h.get("stationarity", math.nan)))
+        for i, h in enumerate(newton_history))
+
+
+def _solve_reduced(prob: _Scaled, theta_s: np.ndarray, tol: float, max_iter: int) -> _Solution:
+    model, sc = prob.model, prob.scaling
+
+    def measure(e):
+        return relative_stationarity(sc, e)
+
+    r = newton(model, theta_s, tol=tol, max_iter=max_iter, stationarity=measure)
+    notes = [f"Newton: {r.message} after {r.iterations} iterations"]
+    if prob.criterion == "lambda_max" and r.converged and model.multiplicity(r.evaluation) > 1:
+        notes.append(f"the {model.multiplicity(r.evaluation)} largest eigenvalues of P coincide at the "
+                     "solution and their mean is stationary with a positive definite Hessian: since the "
+                     "mean is <= lambda_max with equality there, the point is a local minimum of lambda_max")
+    if prob.criterion == "lambda_max" and not r.converged:
+        fr = solve_full_space(prob.problem, r.theta, criterion="lambda_max", lambda_scale=prob.D,
+                              max_iter=max_iter * 5)
+        notes.append("Newton did not converge (lambda_max is nonsmooth where the largest eigenvalues "
+                     f"cross): re-solved by the full-space epigraph NLP ({fr.status}, "
+                     f"{fr.iterations} iterations)")
+        return _Solution(fr.theta, fr.iterations, bool(fr.success), _records(prob, r.history), "nlp", tuple(notes))
+    return _Solution(r.theta, r.iterations, bool(r.converged), _records(prob, r.history), "nlp-reduced",
+                     tuple(notes))
+
+
+def _solve_ipopt(prob: _Scaled, theta_s: np.ndarray, tol: float, max_iter: int) -> _Solution:
+    model, sc = prob.model, prob.scaling
+    fr = solve_full_space(prob.problem, theta_s, criterion="lambda_max" if prob.criterion == "lambda_max" else "trace",
+                          lambda_scale=prob.D, max_iter=max_iter * 5)
+    theta, converged, history = fr.theta, bool(fr.success), ()
+    notes = [f"IPOPT: {fr.status} after {fr.iterations} iterations "
+             f"({fr.n_variables} variables, {fr.n_constraints} constraints; "
+             f"certificate lambda_min/eps = {fr.margin_ratio:.3g})"]
+    e_ip = model.evaluate(theta, 1)
+    if e_ip.stable:
+        stat_ip = relative_stationarity(sc, e_ip)
+        # The exact certificate decides: IPOPT may stop with e.g. "search direction too
+        # small" at a point that is stationary to 1e-13.
+        converged = bool(converged or stat_ip <= tol)
+        if stat_ip > tol:
+            # IPOPT's tolerances are absolute in its own scaling; on ill-conditioned problems
+            # they stop short of the relative stationarity asked for. A few Newton steps of
+            # the reduced problem from IPOPT's point (inside the quadratic convergence
+            # region) finish the job; reported, never hidden, and discarded if they fail.
+            r = newton(model, theta, tol=tol, max_iter=POLISH_ITERATIONS,
+                       stationarity=lambda e: relative_stationarity(sc, e))
+            if r.converged:
+                theta, history, converged = r.theta, _records(prob, r.history), True
+            notes.append(f"IPOPT's relative stationarity {stat_ip:.2e} > tol: "
+                         + (f"polished by {r.iterations} reduced Newton iteration(s) to {r.stationarity:.2e}"
+                            if r.converged else f"{POLISH_ITERATIONS} reduced Newton iterations did not "
+                                                "reach it; IPOPT's point is kept"))
+    return _Solution(theta, fr.iterations, converged, history, "nlp", tuple(notes))
+
+
+def _solve_phase(prob: _Scaled, theta_s: np.ndarray, method: str, tol: float, max_iter: int) -> _Solution:
+    if method == "nlp-reduced":
+        return _solve_reduced(prob, theta_s, tol, max_iter)
+    return _solve_ipopt(prob, theta_s, tol, max_iter)
+
+
+def _check_stabilizing(prob: _Scaled, sol: _Solution, A, B) -> tuple[np.ndarray, np.ndarray]:
+    """Physical ``theta`` and ``F`` of the solution; raises unless stabilizing with a margin."""
+    theta = prob.scaling.from_scaled(sol.theta)
+    F = prob.structure.gain(theta)
+    AF = A + B @ F
+    e_final = prob.model.evaluate(sol.theta, 0)
+    if not (is_hurwitz(AF) and e_final.stable and e_final.abscissa < -MIN_MARGIN):
+        hint = (" The x0 criterion with a rank-one W = x0 x0' can have no minimizer among stabilizing "
+                "gains: the cost stays bounded while an eigenvalue whose mode x0 does not excite "
+                "approaches the imaginary axis; use the trace criterion or a full-rank W."
+                if prob.criterion == "x0" else "")
+        raise StructuredDesignError(
+            f"the {sol.method} optimizer ended at a gain with spectral abscissa "
+            f"{np.linalg.eigvals(AF).real.max():.3g} 1/s: not stabilizing with a usable margin; no design "
+            f"is returned.{hint}")
+    return theta, F
+
+
+# ----------------------------------------------------------------------------------------------
+# Phase 5: the certificate (local: first and second order; global: grid, two parameters).
+
+@dataclass(frozen=True)
+class _Verdict:
+    certificate: Certificate
+    global_check: GlobalCheck | None
+    suboptimality: float
+    optimal: bool
+    reasons: tuple           # why not optimal (empty when optimal)
+    notes: tuple
+
+
+def _suboptimality(cert: Certificate, cost: float) -> float:
+    """``g' H^-1 g / (2 J)``: the relative decrease a Newton step predicts (``inf`` if H is not PD)."""
+    if not cert.positive_definite or not (math.isfinite(cost) and cost > 0):
+        return math.inf
+    H = np.asarray(cert.hessian, dtype=float)
+    # In the coordinates where H has a unit diagonal (the value is invariant): physical units
+    # can make H's entries differ by many orders of magnitude.
+    s = 1.0 / np.sqrt(np.abs(np.diag(H)))
+    Hn = s[:, None] * H * s[None, :]
+    gn = s * np.asarray(cert.gradient, dtype=float)
+    lam, V = np.linalg.eigh(0.5 * (Hn + Hn.T))
+    if lam[0] <= 0:
+        return math.inf
+    return float(np.sum((V.T @ gn) ** 2 / lam) / (2.0 * cost))
+
+
+def _certificate_phase(prob: _Scaled, theta_s: np.ndarray, cost: float, grid: int) -> _Verdict:
+    cert = certify(prob.model, prob.scaling, theta_s)
+    notes = []
+    if not cert.smooth:
+        notes.append("the largest eigenvalue of P is multiple at the solution (a nonsmooth point): the "
+                     "gradient reported is the minimal-norm subgradient, the Hessian that of the cluster mean")
+    gc = None
+    if prob.structure.k == 2 and grid > 0:
+        gc = global_check(prob.problem, prob.scaling, theta_s,
+                          lambda_scale=prob.D if prob.criterion == "lambda_max" else None, grid=grid)
+        notes.append(gc.message)
+    sub = _suboptimality(cert, cost)
+    reasons = []
+    if not cert.positive_definite:
+        reasons.append("reduced Hessian not positive definite")
+    elif sub > OPTIMALITY_RTOL:
+        reasons.append(f"a Newton step would lower the cost by {sub:.2g} (relative)")
+    if gc is not None and not gc.is_global:
+        reasons.append("the global check found a better minimum")
+    return _Verdict(cert, gc, sub, not reasons, tuple(reasons), tuple(notes))
+
+
+def _verdict_text(converged: bool, verdict: _Verdict, tol: float | None) -> str:
+    """The head of an NLP's message: never "converged" alone when the certificate disagrees."""
+    if not converged:
+        return "NOT converged"
+    if verdict.optimal:
+        return "converged and certified optimal"
+    rule = "stopping rule met" + ("" if tol is None else f" (tol {tol:.3g})")
+    return f"{rule} but NOT certified optimal ({'; '.join(verdict.reasons)})"
+
+
+def _attached_text(converged: bool, verdict: _Verdict) -> str:
+    """The head put before a fixed point's own message (which says how its iteration ended)."""
+    if verdict.optimal:
+        if converged:
+            return "converged and certified optimal"
+        return "certified optimal although the stopping rule was not met"
+    return f"NOT certified optimal ({'; '.join(verdict.reasons)})"
+
+
+# ----------------------------------------------------------------------------------------------
+# Phase 6: the result.
+
+def _criterion_costs(criterion: str, P: np.ndarray, W: np.ndarray, cost_x0) -> tuple[float, float | None]:
+    cost_lmax = float(np.linalg.eigvalsh(P)[-1]) if criterion == "lambda_max" else None
+    cost = {"trace": float(np.sum(P * W)), "x0": cost_x0, "lambda_max": cost_lmax}[criterion]
+    return cost, cost_lmax
 
 
 def design_structured(
@@ -244,7 +396,7 @@ def design_structured(
     tol: float = 1e-10,
     max_iter: int = 200,
     global_check_grid: int | None = None,
-) -> StructuredDesign:
+) -> Design:
     """Optimal gain within a linear structure, certified and guaranteed stabilizing.
 
     Parameters
@@ -264,7 +416,7 @@ def design_structured(
         Starting gain ``(m, n)`` (projected onto the structure) or parameters ``(k,)``.
         Default: the LQR gain, projected. Need not stabilize.
     tol : float
-        Relative stationarity ``||grad J|| ||theta|| / J`` to reach.
+        Relative stationarity ``||grad J|| ||theta|| / J`` to reach, ``0 < tol < 1``.
     max_iter : int
         Newton iterations (``nlp-reduced``); IPOPT gets ``5 * max_iter``.
     global_check_grid : int, optional
@@ -273,160 +425,140 @@ def design_structured(
 
     Returns
     -------
-    StructuredDesign
+    Design
+        ``law="structured"``, with ``structure``, ``parameter_names``, ``theta``,
+        ``criterion``, ``cost``, the ``certificate`` (and its flat ``stationarity``,
+        ``hessian_eigenvalues``, ``second_order``), ``optimal``, ``suboptimality``,
+        ``global_check`` (``k = 2``), ``stabilization``, ``history`` (one
+        :class:`~mancal.design.results.IterationRecord` per Newton iteration) and ``time_s``
+        (start, scaling, stabilization and optimization; not the certificate). ``converged``
+        is the optimizer's stopping rule confirmed by the certificate's stationarity.
 
     Raises
     ------
-    ValueError
-        Bad arguments (shapes, criterion, method, structure), naming them.
+    ArgumentError
+        Bad arguments (shapes, criterion, method, structure, ``tol`` outside ``(0, 1)``),
+        naming them.
     StructuredDesignError
         No stabilizing gain in the structure was found, or the optimizer ended at a gain that
         is not stabilizing (never returned as a solution).
+
+    Examples
+    --------
+    >>> import mancal
+    >>> r = design_structured(mancal.load_system("academic"), "pd2p")
+    >>> r.parameters == {"p": r.p, "d": r.d}, r.converged, r.optimal, r.second_order
+    (True, True, True, True)
+    >>> r.theta.round(4).tolist(), r.parameter_names
+    ([-3.6959, -4.3791], ('p', 'd'))
+    """
+    A, B, Q, R = system_matrices(system)
+    n, m = B.shape
+    tol, max_iter = _check_options(criterion, method, tol, max_iter)
+    st = resolve_structure(structure, m, n)
+    x0v = None if x0 is None else check_x0(x0, n)
+    Wm = criterion_weight(criterion, n, x0v, W)
+    t_start = time.perf_counter()  # includes the default LQR start, as the fixed points' times do
+    start = _initial_point(st, init, A, B, Q, R)
+    prob = _scaled_problem(A, B, Q, R, Wm, st, criterion)
+    theta_s, stab_info = _stabilization_phase(prob, prob.scaling.to_scaled(start.theta))
+    sol = _solve_phase(prob, theta_s, method, tol, max_iter)
+    elapsed = time.perf_counter() - t_start
+    theta, F = _check_stabilizing(prob, sol, A, B)
+
+    ge = evaluate_gain((A, B, Q, R), F, x0v)
+    cost, cost_lmax = _criterion_costs(criterion, ge.P, Wm, ge.cost_x0)
+    grid = DEFAULT_GRID if global_check_grid is None else int(global_check_grid)
+    verdict = _certificate_phase(prob, sol.theta, cost, grid)
+    cert = verdict.certificate
+    converged = bool(sol.converged and cert.stationarity <= tol)
+    notes = list(sol.notes)
+    if not converged and criterion == "x0":
+        notes.append("with a rank-one W = x0 x0' the x0 criterion may have no minimizer (the cost can keep "
+                     "decreasing toward infinite gains along directions that x0 does not excite); consider "
+                     "the trace criterion or a full-rank W")
+    notes.extend(verdict.notes)
+    head = (f"{_verdict_text(converged, verdict, tol)} ({sol.method}, {criterion}) from the {start.text}"
+            f"{' after a stabilization phase' if stab_info['needed'] else ''}; relative stationarity "
+            f"{cert.stationarity:.2e}, reduced Hessian "
+            f"{'positive definite' if cert.positive_definite else 'NOT positive definite'}")
+    sc = prob.scaling
+    return Design(
+        law="structured", F=F, cost_trace=ge.cost_trace, cost_x0=ge.cost_x0, x0=x0v,
+        eigenvalues=ge.eigenvalues, iterations=int(sol.iterations), converged=converged, stabilizing=True,
+        history=tuple(sol.history), message="; ".join([head] + notes), method=sol.method,
+        system=str(getattr(system, "name", "")), P=ge.P, structure=st.name, parameter_names=st.parameter_names,
+        theta=theta, criterion=criterion, cost=cost, cost_lambda_max=cost_lmax, certificate=cert,
+        global_check=verdict.global_check, optimal=verdict.optimal, suboptimality=verdict.suboptimality,
+        stabilization=stab_info, projection_residual=start.residual, time_s=float(elapsed),
+        scaling={"omega0": sc.omega0, "sigma_u": sc.sigma_u, "state_scale": sc.S.tolist()},
+    )
+
+
+def attach_certificate(design: Design, system, structure: "str | GainStructure", criterion: str, *,
+                       W=None, global_check_grid: int | None = None) -> Design:
+    """A design of another method (a fixed point), with the certificate of the structured NLPs.
+
+    The gain is projected onto ``structure`` (it lies in it for the fixed points) and
+    certified for ``criterion`` exactly as :func:`design_structured` certifies its own
+    results, so that ``optimal`` and ``suboptimality`` mean the same for every method. A
+    non-stabilizing gain gets ``optimal=False`` and no certificate.
+
+    Parameters
+    ----------
+    design : Design
+    system : System or tuple (A, B, Q, R)
+    structure : str or GainStructure
+    criterion : {"trace", "x0", "lambda_max"}
+        ``x0`` uses ``design.x0``.
+    W : array_like, shape (n, n), optional
+        Weight of ``trace`` (default ``I/n``).
+    global_check_grid : int, optional
+        As in :func:`design_structured`.
+
+    Returns
+    -------
+    Design
+        ``design`` with ``structure``, ``parameter_names``, ``theta``, ``criterion``, ``cost``,
+        ``certificate``, ``global_check``, ``optimal``, ``suboptimality`` set and the verdict
+        prepended to its ``message``.
+
+    Examples
+    --------
+    >>> import mancal
+    >>> from mancal.design.pd2p import pd2p
+    >>> system = mancal.load_system("academic")
+    >>> r = attach_certificate(pd2p(system), system, "pd2p", "trace")
+    >>> r.optimal, r.stationarity < 1e-6, r.global_check.is_global
+    (True, True, True)
     """
     A, B, Q, R = system_matrices(system)
     n, m = B.shape
     if criterion not in CRITERIA:
         raise ArgumentError(f"criterion must be one of {', '.join(CRITERIA)}, got {criterion!r}")
-    if method not in METHODS:
-        raise ArgumentError(f"method must be one of {', '.join(METHODS)}, got {method!r}")
-    if not (isinstance(tol, (int, float)) and math.isfinite(tol) and tol > 0):
-        raise ArgumentError(f"tol must be a positive number, got {tol!r}")
-    if int(max_iter) < 1:
-        raise ArgumentError(f"max_iter must be a positive integer, got {max_iter!r}")
     st = resolve_structure(structure, m, n)
-    x0v = None if x0 is None else check_x0(x0, n)
-    Wm = _weight(criterion, n, x0v, W)
-    t_start = time.perf_counter()  # includes the default LQR start, as the fixed points' times do
-    theta0, residual, init_text = _initial_theta(st, init, A, B, Q, R)
-    sp, sc = scale_problem(A, B, Q, R, Wm, st.basis, st.offset)
-    D = 1.0 / sc.S  # scaled -> physical P, up to c_q
-    th = sc.to_scaled(theta0)
-    stab = stabilize(sp, th)
-    if not stab.success:
-        raise StructuredDesignError(
-            f"structure {st.name!r}: {stab.message}; spectral abscissa {stab.abscissa * sc.omega0:.6g} 1/s "
-            f"at theta = {np.array2string(sc.from_scaled(stab.theta), precision=6)}")
-    stab_info = {"needed": bool(stab.shifts), "success": True, "iterations": stab.iterations,
-                 "shifts": tuple(float(s * sc.omega0) for s in stab.shifts), "message": stab.message}
-    th = stab.theta
-
-    def measure(e):
-        return relative_stationarity(sc, e)
-
-    used = method
-    notes = []
-    if criterion == "lambda_max":
-        model = LambdaMaxCost(sp, D)
-    else:
-        model = TraceCost(sp)
-    history: tuple = ()
-    if method == "nlp-reduced":
-        r = newton(model, th, tol=tol, max_iter=int(max_iter), stationarity=measure)
-        th_opt, iterations, converged, history = r.theta, r.iterations, r.converged, r.history
-        notes.append(f"Newton: {r.message} after {r.iterations} iterations")
-        if criterion == "lambda_max" and r.converged and model.multiplicity(r.evaluation) > 1:
-            notes.append(f"the {model.multiplicity(r.evaluation)} largest eigenvalues of P coincide at the "
-                         "solution and their mean is stationary with a positive definite Hessian: since the "
-                         "mean is <= lambda_max with equality there, the point is a local minimum of lambda_max")
-        if criterion == "lambda_max" and not r.converged:
-            fr = solve_full_space(sp, th_opt, criterion="lambda_max", lambda_scale=D, max_iter=int(max_iter) * 5)
-            notes.append("Newton did not converge (lambda_max is nonsmooth where the largest eigenvalues "
-                         f"cross): re-solved by the full-space epigraph NLP ({fr.status}, "
-                         f"{fr.iterations} iterations)")
-            used = "nlp"
-            th_opt, iterations = fr.theta, fr.iterations
-            converged = fr.success
-    else:
-        fr = solve_full_space(sp, th, criterion="lambda_max" if criterion == "lambda_max" else "trace",
-                              lambda_scale=D, max_iter=int(max_iter) * 5)
-        th_opt, iterations, converged = fr.theta, fr.iterations, fr.success
-        notes.append(f"IPOPT: {fr.status} after {fr.iterations} iterations "
-                     f"({fr.n_variables} variables, {fr.n_constraints} constraints; "
-                     f"certificate lambda_min/eps = {fr.margin_ratio:.3g})")
-        e_ip = model.evaluate(th_opt, 1)
-        if e_ip.stable:
-            stat_ip = relative_stationarity(sc, e_ip)
-            # The exact certificate decides: IPOPT may stop with e.g. "search direction too
-            # small" at a point that is stationary to 1e-13.
-            converged = bool(converged or stat_ip <= tol)
-            if stat_ip > tol:
-                # IPOPT's tolerances are absolute in its own scaling; on ill-conditioned problems
-                # they stop short of the relative stationarity asked for. A few Newton steps of
-                # the reduced problem from IPOPT's point (inside the quadratic convergence
-                # region) finish the job; reported, never hidden, and discarded if they fail.
-                r = newton(model, th_opt, tol=tol, max_iter=POLISH_ITERATIONS, stationarity=measure)
-                if r.converged:
-                    th_opt, history, converged = r.theta, r.history, True
-                notes.append(f"IPOPT's relative stationarity {stat_ip:.2e} > tol: "
-                             + (f"polished by {r.iterations} reduced Newton iteration(s) to {r.stationarity:.2e}"
-                                if r.converged else f"{POLISH_ITERATIONS} reduced Newton iterations did not "
-                                                    "reach it; IPOPT's point is kept"))
-    elapsed = time.perf_counter() - t_start
-
-    theta = sc.from_scaled(th_opt)
-    F = st.gain(theta)
-    AF = A + B @ F
-    e_final = model.evaluate(th_opt, 0)
-    if not (is_hurwitz(AF) and e_final.stable and e_final.abscissa < -MIN_MARGIN):
-        hint = (" The x0 criterion with a rank-one W = x0 x0' can have no minimizer among stabilizing "
-                "gains: the cost stays bounded while an eigenvalue whose mode x0 does not excite "
-                "approaches the imaginary axis; use the trace criterion or a full-rank W."
-                if criterion == "x0" else "")
-        raise StructuredDesignError(
-            f"the {used} optimizer ended at a gain with spectral abscissa "
-            f"{np.linalg.eigvals(AF).real.max():.3g} 1/s: not stabilizing with a usable margin; no design "
-            f"is returned.{hint}")
-    cert: Certificate = certify(model, sc, th_opt)
-    converged = bool(converged and cert.stationarity <= tol)
-    if not converged and criterion == "x0":
-        notes.append("with a rank-one W = x0 x0' the x0 criterion may have no minimizer (the cost can keep "
-                     "decreasing toward infinite gains along directions that x0 does not excite); consider "
-                     "the trace criterion or a full-rank W")
-    if not cert.smooth:
-        notes.append("the largest eigenvalue of P is multiple at the solution (a nonsmooth point): the "
-                     "gradient reported is the minimal-norm subgradient, the Hessian that of the cluster mean")
-    gc = None
-    grid = 121 if global_check_grid is None else int(global_check_grid)
-    if st.k == 2 and grid > 0:
-        gc = global_check(sp, sc, th_opt, lambda_scale=D if criterion == "lambda_max" else None, grid=grid)
-        notes.append(gc.message)
-    ge = evaluate_gain((A, B, Q, R), F, x0v)
-    P = ge.P
-    cost_lmax = float(np.linalg.eigvalsh(P)[-1]) if criterion == "lambda_max" else None
-    cost = {"trace": float(np.sum(P * Wm)), "x0": ge.cost_x0, "lambda_max": cost_lmax}[criterion]
-    head = (f"{'converged' if converged else 'NOT converged'} ({used}, {criterion}) from the {init_text}"
-            f"{' after a stabilization phase' if stab_info['needed'] else ''}; relative stationarity "
-            f"{cert.stationarity:.2e}, reduced Hessian {'positive definite' if cert.positive_definite else 'NOT positive definite'}")
-    return StructuredDesign(
-        law="structured",
-        structure=st.name,
-        parameter_names=st.parameter_names,
-        F=F,
-        theta=theta,
-        criterion=criterion,
-        method=used,
-        cost_trace=ge.cost_trace,
-        cost_x0=ge.cost_x0,
-        cost_lambda_max=cost_lmax,
-        cost=cost,
-        x0=x0v,
-        eigenvalues=ge.eigenvalues,
-        iterations=int(iterations),
-        converged=converged,
-        stabilizing=True,
-        gradient=cert.gradient,
-        gradient_norm=cert.gradient_norm,
-        stationarity=cert.stationarity,
-        hessian_eigenvalues=cert.hessian_eigenvalues,
-        second_order=cert.positive_definite,
-        spectral_abscissa=float(np.max(ge.eigenvalues.real)),
-        time_s=float(elapsed),
-        projection_residual=residual,
-        stabilization=stab_info,
-        global_check=gc,
-        history=tuple(history),
-        message="; ".join([head] + notes),
-        system=str(getattr(system, "name", "")),
-        P=P,
-        scaling={"omega0": sc.omega0, "sigma_u": sc.sigma_u, "state_scale": sc.S.tolist()},
-    )
+    proj = st.project(design.F)
+    in_structure = proj.relative_residual <= 1e-12
+    theta = proj.theta if in_structure else None
+    if in_structure and design.structure == st.name and design.theta is not None:
+        theta = design.theta  # the method's own parameters: exact, where the projection rounds
+    fields: dict[str, Any] = {"structure": st.name, "parameter_names": st.parameter_names,
+                              "theta": theta, "criterion": criterion}
+    if not design.stabilizing or not in_structure:
+        return replace(design, optimal=False, **fields)
+    Wm = criterion_weight(criterion, n, design.x0, W)
+    prob = _scaled_problem(A, B, Q, R, Wm, st, criterion)
+    theta_s = prob.scaling.to_scaled(theta)
+    if not prob.model.evaluate(theta_s, 0).stable:  # stable by eigenvalues but without a margin
+        return replace(design, optimal=False, **fields)
+    cost, cost_lmax = _criterion_costs(criterion, design.P, Wm, design.cost_x0)
+    grid = DEFAULT_GRID if global_check_grid is None else int(global_check_grid)
+    verdict = _certificate_phase(prob, theta_s, cost, grid)
+    head = _attached_text(design.converged, verdict)
+    cert = verdict.certificate
+    tail = (f"certificate ({criterion}): relative stationarity {cert.stationarity:.2e}, reduced Hessian "
+            f"{'positive definite' if cert.positive_definite else 'NOT positive definite'}")
+    message = "; ".join([head + ": " + design.message if design.message else head, tail, *verdict.notes])
+    return replace(design, cost=cost, cost_lambda_max=cost_lmax, certificate=cert,
+                   global_check=verdict.global_check, optimal=verdict.optimal,
+                   suboptimality=verdict.suboptimality, message=message, **fields)

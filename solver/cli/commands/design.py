@@ -6,7 +6,8 @@ import sys
 
 import numpy as np
 
-from mancal.cli.commands._common import add_system_argument, eigen_pairs, parse_vector, print_json
+from mancal.cli.commands._common import (add_system_argument, eigen_pairs, parse_vector, positive_float,
+                                         positive_int, print_json)
 
 NAME = "design"
 HELP = "design a gain: LQR, decentralized LQRd, two-parameter PD (PD2p), or any structure"
@@ -34,11 +35,16 @@ def configure(parser: argparse.ArgumentParser) -> None:
                              "or a .json/.npy/.csv mask or label matrix")
     parser.add_argument("--criterion", choices=("trace", "x0", "lambda_max"),
                         help="cost to minimize (NLP methods; default x0 with --x0, else trace)")
-    parser.add_argument("--x0", metavar="v1,...,vn", help="initial state (required for lqrd)")
+    parser.add_argument("--x0", metavar="v1,...,vn",
+                        help="initial state, one value per state in the order of `mancal model` (a "
+                             "motor-bearing: x_c, x_d, y_c, y_d in m, displacements at the lower sensor c and "
+                             "the upper sensor d, then their velocities in m/s); required by --method "
+                             "fixed-point for lqrd")
     parser.add_argument("--init", metavar="lqr|decentralized|FILE",
                         help="starting gain: lqr, decentralized, or a .npy/.csv/.json matrix file")
-    parser.add_argument("--tol", type=float, help="stopping tolerance (law's rule; default: the law's)")
-    parser.add_argument("--max-iter", type=int, help="iteration limit")
+    parser.add_argument("--tol", type=positive_float,
+                        help="stopping tolerance in (0, 1) (law's rule; default: the law's)")
+    parser.add_argument("--max-iter", type=positive_int, help="iteration limit")
     parser.add_argument("--json", action="store_true", help="print one JSON object on stdout")
 
 
@@ -58,7 +64,7 @@ def run(args: argparse.Namespace) -> int:
     if args.json:
         print_json(d.to_dict())
     else:
-        _print_text(d)
+        _print_text(d, system)
     if not d.ok:
         reason = d.message or ("the gain does not stabilize" if not d.stabilizing else "did not converge")
         print(f"mancal design: failed: {reason}", file=sys.stderr)
@@ -66,7 +72,12 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
-def _print_text(d) -> None:
+def _g(value, fmt: str = ".8g", none: str = "inf (the gain does not stabilize)") -> str:
+    # Costs of a non-stabilizing gain are infinite: JSON has null for them, the text says why.
+    return none if value is None else format(value, fmt)
+
+
+def _print_text(d, system=None) -> None:
     out = sys.stdout
     data = d.to_dict()
     print(f"law {data['law']} ({data.get('method')}) on {data.get('system')}: {data.get('message', '')}", file=out)
@@ -74,21 +85,24 @@ def _print_text(d) -> None:
         print("F =", file=out)
         print(np.asarray(d.F), file=out)
     if data.get("p") is not None:
-        print(f"p = {data['p']:.8g}   d = {data['d']:.8g}", file=out)
-    print(f"tr(P)/n = {data['cost_trace']:.8g}", file=out)
-    if data.get("cost_x0") is not None:
-        print(f"x0' P x0 = {data['cost_x0']:.8g}", file=out)
+        # u = p x + d x': A per m and A per m/s on a motor-bearing; a matrix system has no units.
+        units = (" A/m", " A s/m") if getattr(system, "is_physical", False) else ("", "")
+        print(f"p = {_g(data['p'], none='n/a')}{units[0]}   d = {_g(data['d'], none='n/a')}{units[1]}", file=out)
+    print(f"tr(P)/n = {_g(data.get('cost_trace'))}", file=out)
+    if data.get("cost_x0") is not None or data.get("x0") is not None:
+        print(f"x0' P x0 = {_g(data.get('cost_x0'))}", file=out)
     if data.get("cost_lambda_max") is not None:
         print(f"lambda_max(P) = {data['cost_lambda_max']:.8g}", file=out)
     ev = ", ".join(f"{re:.5g}{im:+.5g}j" if im else f"{re:.5g}" for re, im in eigen_pairs(d.eigenvalues))
     print(f"closed-loop eigenvalues: {ev}", file=out)
     print(f"iterations {data['iterations']}, converged {data['converged']}, stabilizing {data['stabilizing']}",
           file=out)
-    if "gradient_norm" in data:
+    if data.get("gradient_norm") is not None:
         hess = ", ".join(f"{h:.4g}" for h in data["hessian_eigenvalues"])
-        print(f"certificate ({data['criterion']}): |grad| = {data['gradient_norm']:.3g}, relative stationarity "
-              f"{data['stationarity']:.3g}, reduced Hessian eigenvalues [{hess}] "
-              f"({'positive definite' if data['second_order'] else 'NOT positive definite'}), "
-              f"spectral abscissa {data['spectral_abscissa']:.5g}, {data['time_s'] * 1e3:.1f} ms", file=out)
+        print(f"certificate ({data['criterion']}): |grad| = {_g(data['gradient_norm'], '.3g', 'n/a')}, "
+              f"relative stationarity {_g(data.get('stationarity'), '.3g', 'n/a')}, reduced Hessian eigenvalues "
+              f"[{hess}] ({'positive definite' if data['second_order'] else 'NOT positive definite'}), "
+              f"spectral abscissa {_g(data.get('spectral_abscissa'), '.5g', 'n/a')}, "
+              f"{1e3 * (data.get('time_s') or 0.0):.1f} ms", file=out)
         if data.get("global_check"):
             print(f"global check: {data['global_check']['message']}", file=out)
