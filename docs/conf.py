@@ -45,3 +45,8 @@ numpydoc_xref_param_type = False
 html_theme = "alabaster"
 html_title = f"mancal {release}"
 html_static_path: list[str] = []
+
+# The public names are documented twice, under ``mancal.X`` (the API page) and under the module
+# that defines them (the subpackage pages); a bare type name in a signature then matches both,
+# which Sphinx reports as an ambiguous cross-reference ("ref.python"). Either target is right.
+suppress_warnings = ["ref.python"]

@@ -1,7 +1,32 @@
 """mancal: magnetic motor-bearings from first principles to certified controllers.
 
-The public API. Names load on first use, so that ``import mancal`` is cheap and the command
-line can configure the process before NumPy loads.
+The public API. Names load on first use, so that ``import mancal`` is cheap (it imports neither
+NumPy nor SciPy) and the command line can configure the process before NumPy loads.
+
+=====================  ===============================================================
+area                   names
+=====================  ===============================================================
+systems                :func:`load_system`, :class:`System`, :func:`load_parameters`,
+                       :func:`shipped_systems`, :class:`MotorBearingParameters`,
+                       :class:`MatrixSystemParameters`
+the generated model    :func:`pack` (the packed parameter vector of
+                       :mod:`mancal.generated.numpy_model`), :func:`magnetics`,
+                       :func:`state_space`
+designs                ``design(system, law, ...)``, :class:`Design`, :class:`IterationRecord`,
+                       :func:`evaluate_gain`, :func:`lqr_gain`, :class:`GainStructure`,
+                       :func:`preset`
+analysis, simulation   :func:`stabilizing_region`, :class:`Region`, :func:`simulate`,
+                       :class:`SimulationResult`, :func:`physical_limits`,
+                       :func:`floquet_analysis`, :func:`floquet_sweep`,
+                       :func:`stability_margins`, :func:`region_of_attraction`
+report                 :func:`build_report`
+errors                 :class:`MancalError` and its branches (:mod:`mancal.errors`)
+=====================  ===============================================================
+
+The subpackages (``mancal.model``, ``mancal.errors``, ``mancal.generated``, ...) are reachable
+as attributes too, loaded on first use. One name is shared: ``mancal.design`` is the subpackage
+:mod:`mancal.design`, and calling it calls :func:`mancal.design.dispatch.design`, the one entry
+point of every design.
 
 Examples
 --------
@@ -28,7 +53,9 @@ _EXPORTS = {
     "MatrixSystemParameters": "mancal.model.params", "shipped_systems": "mancal.model.params",
     "pack": "mancal.model.evaluate", "magnetics": "mancal.model.evaluate", "state_space": "mancal.model.evaluate",
     # designs
-    "design": "mancal.design.dispatch", "Design": "mancal.design.results",
+    # mancal.design is the subpackage, callable as mancal.design.dispatch.design (see its
+    # docstring): one object whatever was imported first, and `import mancal.design.lqr` works.
+    "design": "mancal.design", "Design": "mancal.design.results",
     "IterationRecord": "mancal.design.results", "evaluate_gain": "mancal.design.cost",
     "lqr_gain": "mancal.design.lqr", "GainStructure": "mancal.design.structure",
     "preset": "mancal.design.structure",
@@ -42,20 +69,30 @@ _EXPORTS = {
     "build_report": "mancal.report.thesis",
 }
 
+#: Subpackages reachable as attributes (``mancal.errors.EXIT_STATUS``), loaded on first use
+#: (``design`` is an export: the callable subpackage).
+_SUBMODULES = ("analysis", "cli", "derive", "errors", "generated", "linalg", "model", "nlp", "plot", "report",
+               "simulation")
+
 __all__ = sorted(_EXPORTS)
 
 
 def __getattr__(name: str) -> Any:
     module = _EXPORTS.get(name)
-    if module is None:
+    if module == f"{__name__}.{name}":  # the export is the (callable) subpackage itself
+        value = importlib.import_module(module)
+    elif module is not None:
+        value = getattr(importlib.import_module(module), name)
+    elif name in _SUBMODULES:
+        value = importlib.import_module(f"{__name__}.{name}")
+    else:
         raise AttributeError(f"module 'mancal' has no attribute {name!r}")
-    value = getattr(importlib.import_module(module), name)
     globals()[name] = value
     return value
 
 
 def __dir__() -> list[str]:
-    return sorted(set(globals()) | set(__all__))
+    return sorted(set(globals()) | set(__all__) | set(_SUBMODULES))
 
 
 try:
