@@ -5,9 +5,38 @@ Each subcommand lives in its own module under :mod:`mancal.cli.commands`, which 
 ``configure(parser)`` and ``run(args) -> int``.
 
 Errors: a :class:`mancal.MancalError` or an ``OSError`` becomes one line on stderr,
-``mancal COMMAND: error: ...``, and the exit status of :data:`mancal.errors.EXIT_STATUS`
-(2 bad input, 3 numerical failure, 4 output error). Anything else is a bug and shows its
-traceback.
+``mancal COMMAND: error: ...``, and an exit status of :data:`mancal.errors.EXIT_STATUS`.
+Anything else is a bug and shows its traceback.
+
+====== =====================================================================================
+status meaning
+====== =====================================================================================
+0      success
+1      the command ran and its result is a failure: ``derive --check`` found stale files,
+       a design did not converge or converged to a non-stabilizing gain (``design`` prints
+       the result, then the reason on stderr), ``reproduce`` had a failed section
+2      bad input, refused *as read*, before any computation: a usage error (unknown flag,
+       malformed or out-of-range value; argparse's message names the flag), a parameter,
+       gain or structure file that is missing, unreadable or invalid (the message names the
+       file and the key), an argument the library refuses (:class:`mancal.ArgumentError`), a
+       request above a resource budget (:class:`mancal.ResourceError`, names the flag)
+3      numerical failure: the input is well formed, but a computation on it shows that it
+       cannot be used (:class:`mancal.NumericalError`): a user-supplied ``--init`` gain or
+       ``--center`` that does not stabilize, a system that is not stabilizable, a design
+       that a command needs (``simulate --law``) failing, a residual check that fails
+4      output error: an output location cannot be created or written
+       (:class:`mancal.OutputPathError`, any other ``OSError``); checked before computing
+130    interrupted (Ctrl-C)
+====== =====================================================================================
+
+The line between 2 and 3 is deliberate: 2 means "rejected on reading, fix the argument";
+3 means "the argument is legal, and the computation found it unusable" — a non-stabilizing
+``--center`` or ``--init`` is a 3 because deciding it takes an eigenvalue computation, and the
+same gain may stabilize another system. ``mancal simulate --gain`` with a non-stabilizing gain
+is not an error at all (a simulation may show why it fails); it warns.
+
+``--json`` writes only JSON on stdout; warnings and errors go to stderr. A closed stdout
+(``mancal ... --json | head``) ends the command quietly with status 0.
 """
 from __future__ import annotations
 
@@ -29,11 +58,29 @@ def _command_modules():
     return sorted((m for m in mods if hasattr(m, "NAME")), key=lambda m: (getattr(m, "ORDER", 100), m.NAME))
 
 
+class _Parser(argparse.ArgumentParser):
+    """argparse with a one-line error (the usage is one ``--help`` away) and no ``sys.exit``."""
+
+    def error(self, message: str):  # type: ignore[override]
+        print(f"{self.prog}: error: {message} (see {self.prog} --help)", file=sys.stderr)
+        raise SystemExit(2)
+
+
 def build_parser() -> argparse.ArgumentParser:
-    """The argument parser of the ``mancal`` command, with every subcommand."""
-    parser = argparse.ArgumentParser(
+    """The argument parser of the ``mancal`` command, with every subcommand.
+
+    Examples
+    --------
+    >>> args = build_parser().parse_args(["model", "--system", "academic"])
+    >>> args.command, args.system
+    ('model', 'academic')
+    """
+    parser = _Parser(
         prog="mancal",
         description="Magnetic motor-bearings: derived models, structured optimal control, analysis.",
+        epilog="Exit status: 0 ok, 1 a failed result (stale derive --check, a design that did not "
+               "converge or stabilize), 2 bad input, 3 numerical failure (e.g. a gain or center that "
+               "does not stabilize), 4 an output location that cannot be written.",
     )
     try:
         from importlib.metadata import version
@@ -55,8 +102,23 @@ def _show_warning(message, category, filename, lineno, file=None, line=None):
     print(f"warning: {message}", file=sys.stderr)
 
 
+def _silence_stdout() -> None:
+    # Point stdout at devnull so that the interpreter's final flush does not raise again.
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+    except (OSError, ValueError):  # stdout without a file descriptor (captured in tests)
+        pass
+
+
 def main(argv: list[str] | None = None) -> int:
-    """Run the ``mancal`` command with ``argv`` (default ``sys.argv[1:]``); return its exit status."""
+    """Run the ``mancal`` command with ``argv`` (default ``sys.argv[1:]``); return its exit status.
+
+    Examples
+    --------
+    >>> main(["model", "--system", "no-such-system"])
+    2
+    """
     if "numpy" not in sys.modules:
         # The designs solve many small (8x8 .. 28x28) Lyapunov and eigenvalue problems, for which
         # a multithreaded BLAS is slower (measured 10x on 2 shared cores). Only the command, which
@@ -64,25 +126,29 @@ def main(argv: list[str] | None = None) -> int:
         os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
     from mancal.errors import MancalError, exit_status
 
-    args = build_parser().parse_args(argv)
+    try:
+        args = build_parser().parse_args(argv)
+    except SystemExit as exc:  # usage error (2), --help or --version (0)
+        return exc.code if isinstance(exc.code, int) else (0 if exc.code is None else 2)
     saved = warnings.showwarning
     warnings.showwarning = _show_warning
     try:
-        return int(args._run(args) or 0)
+        code = int(args._run(args) or 0)
+        sys.stdout.flush()  # a closed pipe shows here, inside the handler, not at exit
+        return code
     except BrokenPipeError:
-        # stdout closed early (``mancal ... --json | head``): not an error of ours. Point stdout
-        # at devnull so that the interpreter's final flush does not raise again.
-        devnull = os.open(os.devnull, os.O_WRONLY)
-        os.dup2(devnull, sys.stdout.fileno())
+        # stdout closed early (``mancal ... --json | head``): not an error of ours.
+        _silence_stdout()
         return 0
     except (MancalError, OSError) as exc:
         where = f" {exc.filename}" if isinstance(exc, OSError) and getattr(exc, "filename", None) \
             and str(exc.filename) not in str(exc) else ""
-        print(f"mancal {args.command}: error: {exc}{where}", file=sys.stderr)
+        text = " ".join(f"{exc}{where}".split())  # one line, whatever the message holds
+        print(f"mancal {args.command}: error: {text}", file=sys.stderr)
         return exit_status(exc)
-    except ValueError as exc:  # TRANSITIONAL: until every raise site uses the mancal hierarchy
-        print(f"mancal {args.command}: error: {exc}", file=sys.stderr)
-        return 2
+    except KeyboardInterrupt:
+        print(f"mancal {args.command}: interrupted", file=sys.stderr)
+        return 130
     finally:
         warnings.showwarning = saved
 

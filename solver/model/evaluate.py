@@ -7,6 +7,7 @@ import numpy as np
 
 from mancal.generated import numpy_model as gen
 
+from mancal.errors import ArgumentError, ParameterError
 from mancal.model.params import MotorBearingParameters
 
 __all__ = ["PARAMETERS", "pack", "Magnetics", "magnetics", "state_space", "periodic_input_matrix"]
@@ -16,10 +17,45 @@ PARAMETERS: tuple[str, ...] = gen.PARAMETERS
 
 
 def pack(params: MotorBearingParameters) -> np.ndarray:
-    """Packed parameter vector, shape ``(len(PARAMETERS),)``, in the generated order."""
+    """Packed parameter vector, shape ``(len(PARAMETERS),)``, in the generated order.
+
+    Parameters
+    ----------
+    params : MotorBearingParameters
+
+    Returns
+    -------
+    ndarray, shape (len(PARAMETERS),)
+        SI values, in the order of :data:`PARAMETERS`.
+
+    Examples
+    --------
+    >>> import mancal
+    >>> p = mancal.pack(mancal.load_parameters("prototype"))
+    >>> p.shape == (len(PARAMETERS),), float(p[PARAMETERS.index("m")])
+    (True, 4.91)
+    """
     if not isinstance(params, MotorBearingParameters):
-        raise TypeError(f"pack needs MotorBearingParameters, got {type(params).__name__}")
+        raise ArgumentError(f"pack needs MotorBearingParameters, got {type(params).__name__}")
     return np.array([float(getattr(params, name)) for name in PARAMETERS])
+
+
+def _finite(name: str, value, params: MotorBearingParameters):
+    # Parameters built in memory (not through the loader's ranges) can still overflow the model.
+    if not np.all(np.isfinite(np.asarray(value, dtype=float))):
+        raise ParameterError(f"{params.name}: the model's {name} is not finite at these parameters (a value "
+                             "far outside the plausible ranges of mancal.model.plausibility?)")
+    return value
+
+
+def _evaluate(name: str, fn, params: MotorBearingParameters, *args):
+    with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+        try:
+            value = fn(pack(params), *args)
+        except (ArithmeticError, ValueError) as exc:
+            raise ParameterError(f"{params.name}: the model's {name} cannot be evaluated at these parameters "
+                                 f"({type(exc).__name__}: {exc})") from None
+    return _finite(name, value, params)
 
 
 @dataclass(frozen=True)
@@ -48,20 +84,64 @@ class Magnetics:
 
 
 def magnetics(params: MotorBearingParameters) -> Magnetics:
-    """Evaluate ``alpha``, ``beta``, ``k_p``, ``k_i`` and the rotor speed."""
-    p = pack(params)
-    return Magnetics(
-        alpha=float(gen.alpha(p)), beta=float(gen.beta(p)), k_p=float(gen.k_p(p)),
-        k_i=float(gen.k_i(p)), w_r=float(gen.w_r(p)),
-    )
+    """Evaluate ``alpha``, ``beta``, ``k_p``, ``k_i`` and the rotor speed.
+
+    Parameters
+    ----------
+    params : MotorBearingParameters
+
+    Returns
+    -------
+    Magnetics
+
+    Raises
+    ------
+    ParameterError
+        A value is not finite at these parameters.
+
+    Examples
+    --------
+    >>> import mancal
+    >>> mag = mancal.magnetics(mancal.load_parameters("prototype"))
+    >>> round(mag.k_p, -2), round(mag.w_r, 2)   # N/m, rad/s
+    (477600.0, 358.14)
+    """
+    return Magnetics(**{k: float(_evaluate(k, getattr(gen, k), params))
+                        for k in ("alpha", "beta", "k_p", "k_i", "w_r")})
 
 
 def state_space(params: MotorBearingParameters) -> tuple[np.ndarray, np.ndarray]:
-    """Averaged model [5.6]: ``A`` of shape (8, 8) and ``B`` of shape (8, 4)."""
-    p = pack(params)
-    return gen.A(p), gen.B(p)
+    """Averaged model [5.6]: ``A`` of shape (8, 8) and ``B`` of shape (8, 4).
+
+    States ``x = [x_c, x_d, y_c, y_d, x_c', x_d', y_c', y_d']`` (m, m/s: displacements at the
+    lower sensor ``c`` and the upper sensor ``d``, then their velocities), inputs
+    ``u = [u_ax, u_bx, u_ay, u_by]`` (A: control currents of the lower bearing ``a`` and the
+    upper bearing ``b``).
+
+    Parameters
+    ----------
+    params : MotorBearingParameters
+
+    Returns
+    -------
+    A : ndarray, shape (8, 8)
+    B : ndarray, shape (8, 4)
+
+    Raises
+    ------
+    ParameterError
+        The model is not finite at these parameters.
+
+    Examples
+    --------
+    >>> import mancal
+    >>> A, B = mancal.state_space(mancal.load_parameters("prototype"))
+    >>> A.shape, B.shape
+    ((8, 8), (8, 4))
+    """
+    return _evaluate("A", gen.A, params), _evaluate("B", gen.B, params)
 
 
 def periodic_input_matrix(params: MotorBearingParameters, t: np.ndarray | float) -> np.ndarray:
     """Time-periodic input matrix of [5.4] at times ``t``: shape ``t.shape + (8, 4)``."""
-    return gen.B_t(pack(params), np.asarray(t, dtype=float))
+    return _evaluate("B(t)", gen.B_t, params, np.asarray(t, dtype=float))

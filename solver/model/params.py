@@ -66,6 +66,7 @@ _MOTOR_BEARING_SCHEMA: dict[str, dict[str, tuple[bool, str]]] = {
     },
 }
 _TOP_KEYS = {"name", "kind", "description", "acknowledged"}
+_SIGNAL_KEYS = {"states": "n", "state_units": "n", "inputs": "m", "input_units": "m"}
 
 
 @dataclass(frozen=True)
@@ -187,6 +188,18 @@ class MatrixSystemParameters:
     B : ndarray, shape (n, m)
     Q : ndarray, shape (n, n)
     R : ndarray, shape (m, m)
+    kind : str
+        ``"second-order"`` (states ``[q; q']``) or ``"state-space"``, as the file's ``kind``.
+    signals : dict
+        The file's optional ``[signals]`` table: ``states``, ``state_units`` (n entries),
+        ``inputs``, ``input_units`` (m entries), as tuples of strings.
+
+    Examples
+    --------
+    >>> import mancal
+    >>> p = mancal.load_parameters("amb-axis")
+    >>> p.kind, p.A.shape, p.B.shape, p.signals["state_units"]
+    ('state-space', (3, 3), (3, 1), ('m', 'm/s', 'A'))
     """
 
     name: str
@@ -195,6 +208,8 @@ class MatrixSystemParameters:
     Q: np.ndarray = field(repr=False)
     R: np.ndarray = field(repr=False)
     description: str = ""
+    kind: str = "state-space"
+    signals: dict = field(default_factory=dict, repr=False)
 
 
 def shipped_systems() -> list[str]:
@@ -213,23 +228,74 @@ def shipped_path(name: str) -> Path:
     return path
 
 
+#: Largest parameter file read (bytes): a parameter file is a few kB; anything larger is not one.
+MAX_FILE_BYTES = 1 << 20
+
+
 def load_parameters(system: str | Path) -> MotorBearingParameters | MatrixSystemParameters:
     """Load and validate a parameter file.
 
     Parameters
     ----------
-    system
-        A shipped system's name (``"prototype"``, ``"academic"``) or a path to a TOML file.
+    system : str or Path
+        A shipped system's name (see :func:`shipped_systems`) or a path to a TOML file.
+
+    Returns
+    -------
+    MotorBearingParameters or MatrixSystemParameters
+
+    Raises
+    ------
+    ParameterError
+        The name is unknown, the path is missing, not a regular file (a directory,
+        ``/dev/null``), unreadable, not UTF-8 text, not TOML, or the content is invalid; the
+        message names the file (and the key).
+
+    Examples
+    --------
+    >>> import mancal
+    >>> p = mancal.load_parameters("prototype")
+    >>> p.m, p.h
+    (4.91, 0.0004)
+    >>> try:
+    ...     mancal.load_parameters("/dev/null")
+    ... except mancal.ParameterError as exc:
+    ...     print(exc)
+    parameter file '/dev/null' is not a regular file
     """
     text_path = Path(system)
-    if text_path.suffix == ".toml" or text_path.exists():
+    shown = system if isinstance(system, str) else str(text_path)  # as the user wrote it
+    if text_path.suffix == ".toml" or text_path.exists() or text_path.is_symlink() \
+            or "/" in str(system) or "\\" in str(system):
         path = text_path
+        if not path.exists():
+            hint = "" if path.suffix == ".toml" else f" (shipped systems: {', '.join(shipped_systems())})"
+            raise ParameterError(f"parameter file {shown!r} does not exist{hint}")
+        if path.is_dir():
+            raise ParameterError(f"parameter file {shown!r} is a directory, not a TOML file")
         if not path.is_file():
-            raise ParameterError(f"parameter file {str(path)!r} does not exist")
+            raise ParameterError(f"parameter file {shown!r} is not a regular file")
     else:
         path = shipped_path(str(system))
     try:
-        data = tomllib.loads(path.read_text())
+        size = path.stat().st_size
+        if size > MAX_FILE_BYTES:
+            raise ParameterError(f"parameter file {shown!r} has {size} bytes; a parameter file is a few kB "
+                                 f"(the limit is {MAX_FILE_BYTES} bytes)")
+        raw = path.read_bytes()
+    except OSError as exc:
+        raise ParameterError(f"parameter file {shown!r} cannot be read: {exc.strerror or exc}") from None
+    if b"\0" in raw:
+        raise ParameterError(f"parameter file {shown!r} is binary, not a TOML text file")
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise ParameterError(f"parameter file {shown!r} is not UTF-8 text (byte {exc.start}); "
+                             "a TOML file is UTF-8") from None
+    if not text.strip():
+        raise ParameterError(f"parameter file {shown!r} is empty")
+    try:
+        data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ParameterError(f"{path}: not valid TOML: {exc}") from None
     return parse_parameters(data, source=str(path))
@@ -458,7 +524,7 @@ def _parse_motor_bearing(data, source, name, description) -> MotorBearingParamet
 
 def _parse_matrix_system(data, source, name, description, kind) -> MatrixSystemParameters:
     table_name = kind.replace("-", "_")
-    _check_keys(data, _TOP_KEYS | {table_name, "weights"}, "", source)
+    _check_keys(data, (_TOP_KEYS - {"acknowledged"}) | {table_name, "weights", "signals"}, "", source)
     table = _table(data, table_name, source)
     if kind == "second-order":
         _check_keys(table, {"A21", "A22", "B2"}, f"{table_name}.", source)
@@ -488,7 +554,29 @@ def _parse_matrix_system(data, source, name, description, kind) -> MatrixSystemP
         if B.shape[0] != A.shape[0]:
             raise ParameterError(f"{source}: {table_name}.B must have {A.shape[0]} rows, got {B.shape[0]}")
     Q, R = _weights(data, A.shape[0], B.shape[1], source)
-    return MatrixSystemParameters(name=name, description=description, A=A, B=B, Q=Q, R=R)
+    signals = _signals(data, A.shape[0], B.shape[1], source)
+    return MatrixSystemParameters(name=name, description=description, A=A, B=B, Q=Q, R=R, kind=kind,
+                                  signals=signals)
+
+
+def _signals(data: Mapping[str, Any], n: int, m: int, source: str) -> dict[str, tuple[str, ...]]:
+    """The optional ``[signals]`` table: names and units of the states and inputs."""
+    if "signals" not in data:
+        return {}
+    table = _table(data, "signals", source)
+    _check_keys(table, set(_SIGNAL_KEYS), "signals.", source)
+    out = {}
+    for key, size in _SIGNAL_KEYS.items():
+        if key not in table:
+            continue
+        value, want = table[key], {"n": n, "m": m}[size]
+        if not isinstance(value, list) or not all(isinstance(v, str) for v in value):
+            raise ParameterError(f"{source}: signals.{key} must be a list of strings, got {value!r}")
+        if len(value) != want:
+            raise ParameterError(f"{source}: signals.{key} must have {want} entries "
+                                 f"(one per {'state' if size == 'n' else 'input'}), got {len(value)}")
+        out[key] = tuple(value)
+    return out
 
 
 def _to_document(p: MotorBearingParameters) -> dict[str, Any]:

@@ -52,6 +52,79 @@ class System:
         """True when the system was derived from motor-bearing parameters."""
         return isinstance(self.parameters, MotorBearingParameters)
 
+    @property
+    def state_names(self) -> tuple[str, ...]:
+        """Names of the states, in order.
+
+        A motor-bearing: the sensor displacements ``x_c, x_d, y_c, y_d`` (``c`` the lower
+        sensor at height ``geometry.c``, ``d`` the upper one at ``geometry.d``; ``x``, ``y`` the
+        horizontal axes), then their velocities ``x_c', ...``. A matrix system: the names of
+        its file's ``[signals]`` table, else ``q1..qp, q1'..qp'`` (second-order) or
+        ``x1..xn`` (state-space).
+
+        Examples
+        --------
+        >>> import mancal
+        >>> mancal.load_system("prototype").state_names[:4]
+        ('x_c', 'x_d', 'y_c', 'y_d')
+        >>> mancal.load_system("academic").state_names
+        ('q1', 'q2', "q1'", "q2'")
+        """
+        if self.is_physical:
+            pos = ("x_c", "x_d", "y_c", "y_d")
+            return pos + tuple(f"{q}'" for q in pos)
+        given = getattr(self.parameters, "signals", {}).get("states")
+        if given:
+            return tuple(given)
+        if getattr(self.parameters, "kind", "") == "second-order":
+            q = tuple(f"q{i + 1}" for i in range(self.n // 2))
+            return q + tuple(f"{v}'" for v in q)
+        return tuple(f"x{i + 1}" for i in range(self.n))
+
+    @property
+    def state_units(self) -> tuple[str, ...]:
+        """Units of the states (``"m"``, ``"m/s"`` for a motor-bearing; ``""`` for a matrix system).
+
+        Examples
+        --------
+        >>> import mancal
+        >>> mancal.load_system("prototype").state_units[3:5]
+        ('m', 'm/s')
+        """
+        if self.is_physical:
+            return ("m",) * 4 + ("m/s",) * 4
+        return tuple(getattr(self.parameters, "signals", {}).get("state_units", ("",) * self.n))
+
+    @property
+    def input_names(self) -> tuple[str, ...]:
+        """Names of the inputs: a motor-bearing's control currents ``u_ax, u_bx, u_ay, u_by``
+        (bearing ``a`` the lower, ``b`` the upper; ``x``, ``y`` the force axes), else ``u1..um``.
+
+        Examples
+        --------
+        >>> import mancal
+        >>> mancal.load_system("academic").input_names
+        ('u1', 'u2')
+        """
+        if self.is_physical:
+            return ("u_ax", "u_bx", "u_ay", "u_by")
+        given = getattr(self.parameters, "signals", {}).get("inputs")
+        return tuple(given) if given else tuple(f"u{k + 1}" for k in range(self.m))
+
+    @property
+    def input_units(self) -> tuple[str, ...]:
+        """Units of the inputs (``"A"`` for a motor-bearing; ``""`` for a matrix system).
+
+        Examples
+        --------
+        >>> import mancal
+        >>> mancal.load_system("prototype").input_units
+        ('A', 'A', 'A', 'A')
+        """
+        if self.is_physical:
+            return ("A",) * self.m
+        return tuple(getattr(self.parameters, "signals", {}).get("input_units", ("",) * self.m))
+
     def with_parameters(self, **changes) -> "System":
         """The same system re-derived with some physical parameters changed (e.g. ``w``)."""
         if not self.is_physical:

@@ -1,45 +1,43 @@
-"""Argument helpers shared by subcommands."""
+"""Argument helpers shared by subcommands.
+
+Flag values are checked by the ``type=`` functions here, so that argparse's one-line message
+names the flag (``argument --t-end: must be a positive number, got 'nan'``), and every output
+location is checked before the command computes anything (:mod:`mancal.guards`).
+"""
 from __future__ import annotations
 
 import argparse
 import json
 import math
 import sys
-from typing import Any
+from pathlib import Path
+from typing import Any, Callable
 
 import numpy as np
+
 from mancal.errors import ArgumentError
+from mancal.jsonable import to_jsonable
+
+__all__ = [
+    "add_system_argument", "to_jsonable", "eigen_pairs", "print_json", "parse_vector",
+    "positive_float", "finite_float", "positive_int", "nonnegative_int", "figure_output", "state_labels",
+    "FIGURE_SUFFIXES",
+]
+
+#: Suffixes accepted by ``--out FILE`` of the figure-writing commands (both files are written).
+FIGURE_SUFFIXES = (".png", ".svg")
 
 
 def add_system_argument(parser: argparse.ArgumentParser, default: str = "prototype") -> None:
+    from mancal.model.params import shipped_systems
+
     parser.add_argument(
         "--system",
         default=default,
         metavar="NAME|FILE",
-        help=f"shipped system name (prototype, academic) or a TOML parameter file (default: {default})",
+        help=f"shipped system name ({', '.join(shipped_systems())}) or a TOML parameter file "
+             f"(default: {default})",
     )
-
-
-def to_jsonable(obj: Any) -> Any:
-    """Convert NumPy arrays/scalars (complex as [re, im]) to plain JSON types."""
-    if isinstance(obj, dict):
-        return {str(k): to_jsonable(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [to_jsonable(v) for v in obj]
-    if isinstance(obj, np.ndarray):
-        if np.iscomplexobj(obj):
-            return [[float(z.real), float(z.imag)] for z in obj.ravel()]
-        return to_jsonable(obj.tolist())
-    if isinstance(obj, (np.bool_, bool)):
-        return bool(obj)
-    if isinstance(obj, (np.integer,)):
-        return int(obj)
-    if isinstance(obj, (np.floating, float)):
-        v = float(obj)
-        return v if math.isfinite(v) else None
-    if isinstance(obj, complex):
-        return [obj.real, obj.imag]
-    return obj
 
 
 def eigen_pairs(eigenvalues: np.ndarray) -> list[list[float]]:
@@ -50,11 +48,12 @@ def eigen_pairs(eigenvalues: np.ndarray) -> list[list[float]]:
 
 
 def print_json(obj: Any) -> None:
-    json.dump(to_jsonable(obj), sys.stdout, indent=2)
+    """Write ``obj`` as JSON on stdout (valid JSON: non-finite numbers become ``null``)."""
+    json.dump(to_jsonable(obj), sys.stdout, indent=2, allow_nan=False)
     sys.stdout.write("\n")
 
 
-def parse_vector(text: str, name: str, n: int | None = None) -> np.ndarray:
+def parse_vector(text: str, name: str, n: int | None = None, what: str = "one per state") -> np.ndarray:
     """Parse ``v1,v2,...`` into a float vector; errors name the argument."""
     try:
         values = np.array([float(v) for v in text.split(",") if v.strip() != ""])
@@ -65,5 +64,62 @@ def parse_vector(text: str, name: str, n: int | None = None) -> np.ndarray:
     if not np.all(np.isfinite(values)):
         raise ArgumentError(f"{name} must be finite, got {text!r}")
     if n is not None and values.size != n:
-        raise ArgumentError(f"{name} must have {n} entries (one per state), got {values.size}")
+        raise ArgumentError(f"{name} must have {n} entries ({what}), got {values.size}")
     return values
+
+
+def _number_type(check: Callable[[float], bool], need: str, convert=float):
+    def parse(text: str):
+        try:
+            value = convert(text)
+        except (TypeError, ValueError, OverflowError):
+            raise argparse.ArgumentTypeError(f"must be {need}, got {text!r}") from None
+        if not check(value):
+            raise argparse.ArgumentTypeError(f"must be {need}, got {text!r}")
+        return value
+
+    parse.__name__ = need  # argparse names the type in some messages
+    return parse
+
+
+def _int(text: str) -> int:
+    # "1e3" is a common way to write an integer; accept it when it is one.
+    try:
+        return int(text)
+    except ValueError:
+        v = float(text)
+        if not (math.isfinite(v) and v == int(v)):
+            raise ValueError(text) from None
+        return int(v)
+
+
+#: ``type=`` for flags that take a finite number.
+finite_float = _number_type(math.isfinite, "a finite number")
+#: ``type=`` for flags that take a positive finite number.
+positive_float = _number_type(lambda v: math.isfinite(v) and v > 0, "a positive number")
+#: ``type=`` for flags that take a positive integer.
+positive_int = _number_type(lambda v: v >= 1, "a positive integer", _int)
+#: ``type=`` for flags that take a non-negative integer.
+nonnegative_int = _number_type(lambda v: v >= 0, "a non-negative integer", _int)
+
+
+def figure_output(path: str | None, flag: str = "--out") -> Path | None:
+    """Check a figure's ``--out FILE`` before any work: ``FILE.png`` and ``FILE.svg`` are written.
+
+    Accepted: a name ending in ``.png`` or ``.svg`` or without a suffix; the folder is created.
+    Refused: another suffix (it would be silently replaced), a directory, a folder that cannot
+    be created or written (see :func:`mancal.guards.prepare_output_file`).
+    """
+    if path is None:
+        return None
+    from mancal.guards import prepare_output_file
+
+    return prepare_output_file(path, FIGURE_SUFFIXES, flag=flag, writes=FIGURE_SUFFIXES)
+
+
+def state_labels(system) -> tuple[list[str], list[str]]:
+    """``name (unit)`` of each state and input, for messages and help (no unit for matrix systems)."""
+    def lab(names, units):
+        return [f"{n} ({u})" if u else n for n, u in zip(names, units)]
+
+    return lab(system.state_names, system.state_units), lab(system.input_names, system.input_units)

@@ -6,8 +6,9 @@ import math
 
 import numpy as np
 
-from mancal.cli.commands._common import add_system_argument, print_json
-from mancal.cli.commands.simulate import add_gain_arguments, resolve_gain
+from mancal.cli.commands._common import (add_system_argument, figure_output, positive_float, positive_int,
+                                         print_json)
+from mancal.cli.commands.simulate import add_gain_arguments, resolve_gain, warn_if_not_stabilizing
 from mancal.errors import ArgumentError
 
 NAME = "analyze"
@@ -19,8 +20,22 @@ DESCRIPTION = (
     "amplification threshold. margins: input sensitivity per channel (loop broken at each plant "
     "input, the others closed), ISO 14839-3 zone, gain and phase margins, MIMO peak. attraction: "
     "largest initial displacement per direction from which the nonlinear loop recovers without "
-    "contact or current violation.")
+    "contact or current violation. Directions: x_c, x_d, y_c, y_d along one sensor axis (sensor c "
+    "the lower, d the upper); c@30deg (d@30deg) radial at 30 deg in the lower (upper) sensor plane, "
+    "the other sensor at zero; cyl@30deg a translation (both sensors displaced alike), con@30deg "
+    "a tilt (the sensors displaced oppositely).")
 ORDER = 45
+
+#: Flags of one analysis only; given with another, they are refused rather than ignored.
+_ONLY = {
+    "floquet": {"omega": "--omega", "no_sweep": "--no-sweep", "count": "--count", "w_min": "--w-min",
+                "w_max": "--w-max", "curves": "--curves"},
+    "attraction": {"model": "--model", "iterations": "--iterations", "t_end": "--t-end"},
+}
+#: Legend of the direction names of ``analyze attraction`` (printed with the text output).
+DIRECTION_LEGEND = ("x_c, x_d, y_c, y_d: along one sensor axis (c lower, d upper sensor); c@/d@<deg>: "
+                    "radial in the lower/upper sensor plane; cyl@<deg>: translation (sensors alike); "
+                    "con@<deg>: tilt (sensors opposite)")
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
@@ -28,48 +43,82 @@ def configure(parser: argparse.ArgumentParser) -> None:
     add_system_argument(parser)
     add_gain_arguments(parser)
     parser.add_argument("--json", action="store_true", help="print the result as JSON")
-    parser.add_argument("--out", metavar="FILE", help="plot to FILE (.png and .svg)")
+    parser.add_argument("--out", metavar="FILE",
+                        help="plot to FILE.png and FILE.svg (FILE may end in .png or .svg)")
     g = parser.add_argument_group("floquet")
-    g.add_argument("--omega", type=float,
+    g.add_argument("--omega", type=positive_float,
                    help="electrical frequency w (rad/s) of a matrix system (a motor-bearing uses its own; "
                         "change it in the parameter file)")
-    g.add_argument("--no-sweep", action="store_true", help="skip the frequency sweep")
-    g.add_argument("--count", type=int, default=200, help="sweep points (default 200)")
-    g.add_argument("--w-min", type=float, help="sweep start (rad/s; default w/20)")
-    g.add_argument("--w-max", type=float, help="sweep end (rad/s; default 4 w)")
-    g.add_argument("--curves", action="store_true", help="with --json: include the sweep curves")
+    g.add_argument("--no-sweep", action="store_true", default=None, help="skip the frequency sweep")
+    g.add_argument("--count", type=positive_int, help="sweep points (default 200)")
+    g.add_argument("--w-min", type=positive_float, help="sweep start (rad/s; default w/20)")
+    g.add_argument("--w-max", type=positive_float, help="sweep end (rad/s; default 4 w)")
+    g.add_argument("--curves", action="store_true", default=None, help="with --json: include the sweep curves")
     a = parser.add_argument_group("attraction")
-    a.add_argument("--model", choices=("nonlinear", "ltp", "lti"), default="nonlinear",
+    a.add_argument("--model", choices=("nonlinear", "ltp", "lti"),
                    help="model for the region of attraction (default nonlinear)")
-    a.add_argument("--iterations", type=int, default=12, help="bisection halvings (default 12)")
-    a.add_argument("--t-end", type=float, help="horizon in s (default from the decay rate)")
+    a.add_argument("--iterations", type=positive_int, help="bisection halvings (default 12)")
+    a.add_argument("--t-end", type=positive_float, help="horizon in s (default from the decay rate)")
+
+
+def _check_flags(args, system) -> None:
+    """Refuse, before any work, flags of another analysis and combinations that cannot be honoured."""
+    for analysis, flags in _ONLY.items():
+        if analysis != args.analysis:
+            given = [flag for key, flag in flags.items() if getattr(args, key) is not None]
+            if given:
+                raise ArgumentError(f"{', '.join(given)} applies to analyze {analysis} only, not {args.analysis}")
+    if args.analysis == "floquet":
+        if args.curves and not args.json:
+            raise ArgumentError("--curves applies with --json only (the text output has no curves)")
+        if args.omega is not None and system.is_physical:
+            raise ArgumentError("--omega applies to matrix systems; a motor-bearing's w is a parameter "
+                                "(motor.w in its TOML file), and the sweep covers other values")
+        if args.omega is None and not system.is_physical:
+            raise ArgumentError(f"system {system.name!r} is given by its matrices: give omega (--omega, the "
+                                "electrical frequency in rad/s) for its ripple")
+        sweeps = system.is_physical and not args.no_sweep
+        if not sweeps:
+            extra = [f for k, f in (("count", "--count"), ("w_min", "--w-min"), ("w_max", "--w-max"),
+                                    ("curves", "--curves")) if getattr(args, k) is not None]
+            if extra:
+                raise ArgumentError(f"{', '.join(extra)} configure the frequency sweep, which "
+                                    f"{'--no-sweep skips' if args.no_sweep else 'a matrix system has not'}")
+            if args.out:
+                raise ArgumentError("--out plots the frequency sweep: it needs a motor-bearing system and no "
+                                    "--no-sweep")
+        else:
+            from mancal.guards import check_sweep_budget
+
+            count = 200 if args.count is None else args.count
+            if count < 2:
+                raise ArgumentError(f"--count must be at least 2, got {count}")
+            check_sweep_budget(count, flag="--count")
+            w0 = float(system.parameters.w)
+            lo = args.w_min if args.w_min is not None else w0 / 20
+            hi = args.w_max if args.w_max is not None else 4 * w0
+            if not lo < hi:
+                raise ArgumentError(f"--w-min/--w-max must satisfy w-min < w-max, got {lo:g}, {hi:g} rad/s")
+    if args.analysis == "attraction" and not system.is_physical:
+        raise ArgumentError(f"analyze attraction needs a motor-bearing system; {system.name!r} is given by its "
+                            "matrices")
 
 
 def _floquet(args, system, F, source):
-    from mancal.analysis.floquet import floquet_analysis, floquet_sweep, plot_multipliers
+    from mancal.analysis.floquet import floquet_analysis, floquet_sweep
+    from mancal.plot.floquet import plot_multipliers
 
-    if args.omega is not None and not (math.isfinite(args.omega) and args.omega > 0):
-        raise ArgumentError(f"--omega must be a positive frequency in rad/s, got {args.omega}")
-    if args.omega is not None and system.is_physical:
-        raise ArgumentError("--omega applies to matrix systems; a motor-bearing's w is a parameter "
-                         "(motor.w in its TOML file), and the sweep covers other values")
     res = floquet_analysis(system, F, omega=args.omega)
     out = {"system": system.name, "gain_source": source, **res.to_dict()}
     sweep = None
     if system.is_physical and not args.no_sweep:
-        if args.count < 2:
-            raise ArgumentError(f"--count must be at least 2, got {args.count}")
         w0 = float(system.parameters.w)
         lo = args.w_min if args.w_min is not None else w0 / 20
         hi = args.w_max if args.w_max is not None else 4 * w0
-        if not (0 < lo < hi):
-            raise ArgumentError(f"--w-min/--w-max must satisfy 0 < w-min < w-max, got {lo}, {hi}")
-        sweep = floquet_sweep(system, F, w_range=(lo, hi), count=args.count)
-        out["sweep"] = sweep.to_dict(curves=args.curves)
+        sweep = floquet_sweep(system, F, w_range=(lo, hi), count=200 if args.count is None else args.count)
+        out["sweep"] = sweep.to_dict(curves=bool(args.curves))
     files = []
     if args.out:
-        if sweep is None:
-            raise ArgumentError("--out plots the frequency sweep: it needs a motor-bearing system and no --no-sweep")
         files = plot_multipliers({args.law or "gain": sweep}, args.out, title=f"{system.name}: {source}")
     out["files"] = [str(f) for f in files]
     if args.json:
@@ -99,13 +148,13 @@ def _floquet(args, system, F, source):
 
 
 def _margins(args, system, F, source):
-    from mancal.analysis.margins import plot_sensitivities, stability_margins
+    from mancal.analysis.margins import stability_margins
+    from mancal.plot.margins import plot_sensitivities
 
     res = stability_margins(system, F)
-    names = (["u_ax", "u_bx", "u_ay", "u_by"] if system.is_physical and system.m == 4
-             else [f"u{k + 1}" for k in range(system.m)])
+    names = list(system.input_names)
     files = (plot_sensitivities({args.law or "gain": res}, args.out, channel_names=names,
-                                title=f"{system.name}: {source}") if args.out else [])
+                                title=f"{system.name}: {source}", physical=system.is_physical) if args.out else [])
     if args.json:
         d = res.to_dict()
         for ch, name in zip(d["channels"], names):
@@ -124,17 +173,23 @@ def _margins(args, system, F, source):
 
 
 def _attraction(args, system, F, source):
-    from mancal.analysis.attraction import plot_attraction, region_of_attraction
+    from mancal.analysis.attraction import region_of_attraction
+    from mancal.plot.attraction import plot_attraction
 
-    if args.iterations < 1:
-        raise ArgumentError(f"--iterations must be at least 1, got {args.iterations}")
-    res = region_of_attraction(system, F, model=args.model, t_end=args.t_end, iterations=args.iterations)
+    from mancal.guards import check_attraction_budget
+
+    model = args.model or "nonlinear"
+    iterations = 12 if args.iterations is None else args.iterations
+    check_attraction_budget(system, F, t_end=args.t_end, iterations=iterations,
+                            flags={"t_end": "--t-end", "iterations": "--iterations"})
+    res = region_of_attraction(system, F, model=model, t_end=args.t_end, iterations=iterations)
     files = (plot_attraction({args.law or "gain": res}, args.out, gap=float(system.parameters.h),
                              title=f"{system.name}: {source}") if args.out else [])
     if args.json:
         print_json({"system": system.name, "gain_source": source, **res.to_dict(), "files": [str(f) for f in files]})
         return
     print(f"system {system.name}: {source}; model {res.model}, horizon {res.t_end:.4g} s, step {res.dt:.3g} s")
+    print(f"  directions: {DIRECTION_LEGEND}")
     print("  direction     radius (um)  fails at (um)  limited by        linear model (um)")
     for n, r, f, why, lin in zip(res.names, res.radius, res.failing_radius, res.limited_by, res.linear_radius):
         print(f"  {n:12s} {1e6 * r:11.2f} {1e6 * f:14.2f}  {why:16s} {1e6 * lin:10.2f}")
@@ -146,7 +201,11 @@ def _attraction(args, system, F, source):
 def run(args) -> int:
     from mancal.model.systems import load_system
 
+    out = figure_output(args.out)
     system = load_system(args.system)
+    _check_flags(args, system)
+    args.out = None if out is None else str(out)
     F, source = resolve_gain(args, system)
+    warn_if_not_stabilizing(system, F, source)
     {"floquet": _floquet, "margins": _margins, "attraction": _attraction}[args.analysis](args, system, F, source)
     return 0

@@ -31,6 +31,10 @@ def run(args: argparse.Namespace) -> int:
                                 "into a folder of your own")
     if importlib.util.find_spec("sympy") is None:
         raise ArgumentError("regeneration needs SymPy: pip install 'mancal[derive]'")
+    if args.out is not None and not args.check:
+        from mancal.guards import prepare_output_dir
+
+        prepare_output_dir(args.out, flag="--out")  # refused before the ~20 s derivation
     # A subprocess: derive re-executes itself with a fixed hash seed for byte-identical output.
     cmd = [sys.executable, "-m", "mancal.derive", *(["--check"] if args.check else []),
            *(["--out", args.out] if args.out else [])]

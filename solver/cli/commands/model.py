@@ -5,12 +5,25 @@ import argparse
 
 import numpy as np
 
+from mancal.cli.commands._common import add_system_argument, eigen_pairs, print_json, state_labels
 from mancal.model.systems import load_system
-from mancal.cli.commands._common import add_system_argument, eigen_pairs, print_json
 
 NAME = "model"
-HELP = "print the model (alpha, beta, k_p, k_i, A, B, open-loop eigenvalues) at a parameter set"
+HELP = "print the model (states and inputs, alpha, beta, k_p, k_i, A, B, open-loop eigenvalues)"
+DESCRIPTION = """Print the design model x' = A x + B u of a system, naming its states and inputs.
+A motor-bearing's states are x = [x_c, x_d, y_c, y_d, x_c', x_d', y_c', y_d']: horizontal
+displacements (m) along x and y at the lower sensor c (height geometry.c) and the upper sensor
+d (geometry.d), then their velocities (m/s); its inputs u = [u_ax, u_bx, u_ay, u_by]: control
+currents (A) along x and y of the lower bearing a and the upper bearing b. A matrix system's
+states are named by its file ([signals] table), else q1..qp, q1'..qp' (second-order) or
+x1..xn (state-space)."""
 ORDER = 20
+
+#: What each motor-bearing state and input is (printed by ``mancal model``).
+_PHYSICAL_LEGEND = (
+    "x_c, y_c: displacement at the lower sensor c (geometry.c); x_d, y_d: at the upper sensor d "
+    "(geometry.d); ' = time derivative; u_ax, u_ay: control currents of the lower bearing a "
+    "(geometry.a); u_bx, u_by: of the upper bearing b (geometry.b)")
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
@@ -19,13 +32,26 @@ def configure(parser: argparse.ArgumentParser) -> None:
 
 
 def model_dict(system) -> dict:
-    """The model as plain data: the keys of ``mancal model --json``."""
+    """The model as plain data: the keys of ``mancal model --json``.
+
+    ``states``/``inputs`` name the entries of ``x`` and ``u``; ``state_units``/``input_units``
+    give their units (empty strings for a matrix system without a ``[signals]`` table).
+
+    Examples
+    --------
+    >>> import mancal
+    >>> d = model_dict(mancal.load_system("academic"))
+    >>> d["states"], d["inputs"], len(d["eigenvalues"])
+    (['q1', 'q2', "q1'", "q2'"], ['u1', 'u2'], 4)
+    """
     out: dict = {}
     if system.is_physical:
         from mancal.model.evaluate import magnetics
 
         mag = magnetics(system.parameters)
         out.update(alpha=mag.alpha, beta=mag.beta, k_p=mag.k_p, k_i=mag.k_i)
+    out.update(states=list(system.state_names), state_units=list(system.state_units),
+               inputs=list(system.input_names), input_units=list(system.input_units))
     out.update(A=system.A.tolist(), B=system.B.tolist(), eigenvalues=eigen_pairs(np.linalg.eigvals(system.A)))
     return out
 
@@ -36,19 +62,26 @@ def run(args: argparse.Namespace) -> int:
     if args.json:
         print_json(data)
         return 0
-    np.set_printoptions(precision=5, linewidth=130, suppress=False)
+    states, inputs = state_labels(system)
     print(f"system: {system.name} ({system.n} states, {system.m} inputs)")
+    print(f"  states x = [{', '.join(states)}]")
+    print(f"  inputs u = [{', '.join(inputs)}]")
     if system.is_physical:
+        print(f"  ({_PHYSICAL_LEGEND})")
         p = system.parameters
         print(f"  alpha = {data['alpha']:.6g}   (|H(jw)| at w = {p.w:.6g} rad/s, sigma = {p.sigma:g})")
         print(f"  beta  = {data['beta']:.6g} rad ({np.degrees(data['beta']):.4g} deg)")
         print(f"  k_p   = {data['k_p']:.6g} N/m   (bearing stiffness 2 k_p = {2 * data['k_p']:.6g} N/m)")
         print(f"  k_i   = {data['k_i']:.6g} N/A")
-    print("A =")
-    print(system.A)
-    print("B =")
-    print(system.B)
-    print("open-loop eigenvalues:")
+        for key, value in getattr(p, "acknowledged", ()):
+            print(f"  note: {key} = {value:g} is outside its plausible range, acknowledged by the parameter "
+                  f"file ([acknowledged]; see mancal audit)")
+    with np.printoptions(precision=5, linewidth=130, suppress=False):
+        print("A =")
+        print(system.A)
+        print("B =")
+        print(system.B)
+    print("open-loop eigenvalues (1/s):" if system.is_physical else "open-loop eigenvalues:")
     for re, im in data["eigenvalues"]:
         print(f"  {re: .6g} {'+' if im >= 0 else '-'} {abs(im):.6g}j")
     return 0

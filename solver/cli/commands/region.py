@@ -4,40 +4,56 @@ from __future__ import annotations
 import argparse
 import sys
 
-from mancal.cli.commands._common import add_system_argument, parse_vector, print_json
+from mancal.cli.commands._common import (add_system_argument, figure_output, parse_vector, positive_float,
+                                         print_json)
 
 NAME = "region"
 HELP = "draw the stabilizing region of the two-parameter PD gain F = [pI, dI]"
 DESCRIPTION = """Trace the boundary of the (p, d) region where F = [pI, dI] stabilizes, along rays
-from a stabilizing center (thesis ch. 6.2), and write it as PNG and SVG."""
+from a stabilizing center (thesis ch. 6.2), and write it as PNG and SVG (region.png and
+region.svg in the working directory unless --out is given; with --json, a figure is written
+only when --out is given)."""
 ORDER = 30
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
     add_system_argument(parser)
-    parser.add_argument("--out", default="region.png", metavar="FILE",
-                        help="output figure; .png and .svg are written (default region.png)")
-    parser.add_argument("--step-deg", type=float, default=0.125, help="ray angle step in degrees (default 0.125)")
+    parser.add_argument("--out", default=None, metavar="FILE",
+                        help="output figure: FILE.png and FILE.svg are written (FILE may end in .png or .svg; "
+                             "default region.png without --json, no figure with --json)")
+    parser.add_argument("--step-deg", type=positive_float, default=0.125,
+                        help="ray angle step in degrees (default 0.125)")
     parser.add_argument("--angles", default="-45,180", metavar="FROM,TO",
                         help="first and last ray angle in degrees (default -45,180; write --angles=-45,180 for negative values)")
     parser.add_argument("--center", metavar="p,d",
                         help="stabilizing point the rays start from, e.g. --center=-4,-4.5 (default: the PD2p optimum)")
-    parser.add_argument("--tol", type=float, default=1e-6, help="bracket width on each ray (default 1e-6)")
+    parser.add_argument("--tol", type=positive_float, default=1e-6, help="bracket width on each ray (default 1e-6)")
     parser.add_argument("--method", choices=("crossing", "bisection"), default="crossing",
                         help="crossing (default; boundary located from the characteristic polynomial, verified by eigenvalues) or bisection (thesis rule)")
     parser.add_argument("--json", action="store_true", help="print the boundary points as JSON on stdout")
 
 
 def run(args: argparse.Namespace) -> int:
-    from mancal.analysis.region import plot_region, stabilizing_region
+    from mancal.analysis.region import stabilizing_region
+    from mancal.errors import ArgumentError
+    from mancal.guards import check_region_budget
     from mancal.model.systems import load_system
+    from mancal.plot.region import plot_region
 
+    # Refuse from the arguments alone, before any work: the figure's path, the angles, the budget.
+    out = figure_output(args.out if args.out is not None or args.json else "region.png")
+    angles = parse_vector(args.angles, "--angles", 2, what="first and last angle in degrees")
+    if not angles[0] < angles[1]:
+        raise ArgumentError(f"--angles must be FROM,TO with FROM < TO, got {args.angles!r}")
+    check_region_budget((angles[0], angles[1]), args.step_deg, flag="--step-deg")
+    center = None if args.center is None else parse_vector(args.center, "--center", 2, what="p and d")
     system = load_system(args.system)
-    angles = parse_vector(args.angles, "--angles", 2)
-    center = None if args.center is None else parse_vector(args.center, "--center", 2)
+    if system.n != 2 * system.m:
+        raise ArgumentError(f"F = [pI, dI] needs n = 2 m (positions then velocities, one input per position); "
+                            f"system {system.name!r} has n = {system.n}, m = {system.m}")
     region = stabilizing_region(system, center, angles=(angles[0], angles[1]), step_deg=args.step_deg,
                                 tol=args.tol, method=args.method)
-    files = plot_region(region, args.out)
+    files = plot_region(region, out) if out is not None else []
     if args.json:
         print_json(region.to_dict() | {"files": [str(f) for f in files]})
     else:

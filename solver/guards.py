@@ -1,0 +1,456 @@
+"""Checks made before the work: output locations and resource budgets.
+
+Output locations
+    :func:`prepare_output_file` and :func:`prepare_output_dir` create (or refuse) where a
+    command will write, *before* it computes, so that results are never lost to a bad path:
+    a folder under a regular file, a read-only folder, a directory given where a file is
+    expected, a file given where a folder is expected, a suffix the writer would silently
+    replace.
+
+Resource budgets
+    Each long computation estimates, from its arguments alone and in microseconds, how much it
+    would need (output samples, integration steps, rays, trajectory steps, sweep points) and
+    refuses with :class:`mancal.errors.ResourceError` above a stated budget, naming the
+    argument (or, from the command line, the flag) and the largest value that fits. The
+    budgets (module constants) are set where a call would take minutes or allocate GiB on a
+    laptop; the defaults of every command are two or more decades below them.
+
+    =====================================  ===========  ============================================
+    budget                                 value        what it bounds (measured cost)
+    =====================================  ===========  ============================================
+    :data:`SIMULATION_MAX_SAMPLES`          1,000,000    output samples of one simulation (t, x, u)
+    :data:`SIMULATION_MAX_STEPS`            200,000      integration steps (nonlinear: ~0.7 ms each)
+    :data:`REGION_MAX_RAYS`                 200,000      rays of a stabilizing region (~40 us each)
+    :data:`ATTRACTION_MAX_WORK`             5,000,000    direction x RK4 step x bisection trial
+    :data:`SWEEP_MAX_POINTS`                20,000       frequencies of a Floquet sweep (~1.3 ms each)
+    =====================================  ===========  ============================================
+
+Examples
+--------
+>>> import mancal
+>>> from mancal.guards import check_region_budget
+>>> check_region_budget((-45.0, 180.0), 0.125)   # the thesis's 1801 rays
+1801
+>>> try:
+...     check_region_budget((-45.0, 180.0), 1e-6, flag="--step-deg")
+... except mancal.ResourceError as exc:
+...     print(str(exc)[:60])
+--step-deg 1e-06 over -45..180 deg would trace 225000001 ray
+"""
+from __future__ import annotations
+
+import math
+import os
+import tempfile
+from pathlib import Path
+from typing import Sequence
+
+import numpy as np
+
+from mancal.errors import ArgumentError, OutputPathError, ResourceError
+
+__all__ = [
+    "SIMULATION_MAX_SAMPLES",
+    "SIMULATION_MAX_STEPS",
+    "REGION_MAX_RAYS",
+    "ATTRACTION_MAX_WORK",
+    "SWEEP_MAX_POINTS",
+    "EXPLICIT_STABILITY_BOUND",
+    "prepare_output_file",
+    "prepare_output_dir",
+    "simulation_work",
+    "check_simulation_budget",
+    "check_region_budget",
+    "check_attraction_budget",
+    "check_sweep_budget",
+]
+
+#: Output samples of one simulation (t, x and u are kept: 1e6 samples of 8 states are ~100 MB).
+SIMULATION_MAX_SAMPLES: int = 1_000_000
+#: Integration steps of one simulation (the nonlinear model costs ~0.7 ms a step: ~2.5 min).
+SIMULATION_MAX_STEPS: int = 200_000
+#: Rays of one stabilizing region (~40 us a ray for the prototype: ~8 s).
+REGION_MAX_RAYS: int = 200_000
+#: Directions x RK4 steps x bisection trials of one region of attraction (~20 us each: ~100 s).
+ATTRACTION_MAX_WORK: int = 5_000_000
+#: Frequencies of one Floquet sweep (~1.3 ms each: ~30 s).
+SWEEP_MAX_POINTS: int = 20_000
+#: ``h rho(A)`` beyond which no explicit Runge-Kutta method of SciPy stays stable (DOP853's
+#: real stability interval is about 6; RK45's 3.3): a lower bound on the steps a decayed
+#: trajectory still needs. Taken generously, so the estimate never exceeds the true count.
+EXPLICIT_STABILITY_BOUND: float = 7.0
+_EXPLICIT = ("RK23", "RK45", "DOP853")
+
+
+# ----------------------------------------------------------------------------- output locations
+
+
+def _first_existing(path: Path) -> Path:
+    p = path
+    while not p.exists() and p != p.parent:
+        p = p.parent
+    return p
+
+
+def _make_folder(folder: Path, flag: str, what: Path) -> None:
+    """Create ``folder`` (and parents) or raise OutputPathError naming ``flag`` and ``what``."""
+    anchor = _first_existing(folder)
+    if anchor.exists() and not anchor.is_dir():
+        raise OutputPathError(f"{flag} {what}: cannot create folder {folder}: {anchor} is a file, not a folder")
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise OutputPathError(f"{flag} {what}: cannot create folder {folder}: {exc.strerror or exc}") from None
+
+
+def _probe_writable(folder: Path, flag: str, what: Path) -> None:
+    # A real write is the only test that holds for every user (root ignores permission bits, a
+    # read-only mount refuses root too); the probe file is removed at once.
+    try:
+        fd, name = tempfile.mkstemp(prefix=".mancal-probe-", dir=folder)
+    except OSError as exc:
+        raise OutputPathError(f"{flag} {what}: cannot write in folder {folder}: {exc.strerror or exc}") from None
+    os.close(fd)
+    os.unlink(name)
+
+
+def prepare_output_file(path: str | os.PathLike, suffixes: Sequence[str] = (".png", ".svg"), *,
+                        flag: str = "path", writes: Sequence[str] | None = None,
+                        bare: bool = True) -> Path:
+    """Check, before any work, that an output file can be written; create its folder.
+
+    Parameters
+    ----------
+    path : str or path-like
+        The file the user named.
+    suffixes : sequence of str
+        Accepted suffixes (lower case, with the dot). Anything else is refused rather than
+        silently replaced by the writer.
+    flag : str
+        How the caller names the path in messages (``"--out"`` on the command line).
+    writes : sequence of str, optional
+        Suffixes of the files actually written from the one name (``(".png", ".svg")`` for a
+        figure pair); each must be writable. Default: the file itself.
+    bare : bool
+        Accept a name without a suffix (the writer adds each of ``writes``).
+
+    Returns
+    -------
+    Path
+        ``path`` as a :class:`~pathlib.Path`, its folder created.
+
+    Raises
+    ------
+    ArgumentError
+        Unknown suffix (the accepted ones are listed).
+    OutputPathError
+        ``path`` is a directory, its folder cannot be created (a regular file on the way) or
+        written, or a file to be written exists and cannot be overwritten.
+
+    Examples
+    --------
+    >>> import mancal, os, tempfile
+    >>> d = tempfile.mkdtemp()
+    >>> prepare_output_file(os.path.join(d, "sub", "fig.png"), flag="--out").name
+    'fig.png'
+    >>> try:
+    ...     prepare_output_file(os.path.join(d, "fig.xyz"), flag="--out")
+    ... except mancal.ArgumentError as exc:
+    ...     print(str(exc).split(": ", 1)[1])
+    unknown suffix '.xyz'; accepted: .png, .svg, or none
+    >>> try:
+    ...     prepare_output_file(d, flag="--out")
+    ... except mancal.OutputPathError as exc:
+    ...     print("directory" in str(exc))
+    True
+    """
+    p = Path(path)
+    if str(path) == "" or p.name in ("", ".", ".."):
+        raise ArgumentError(f"{flag} {str(path)!r}: give a file name")
+    if p.is_dir():
+        raise OutputPathError(f"{flag} {p}: is a directory; give a file name such as {p / ('out' + suffixes[0])}")
+    suffix = p.suffix.lower()
+    if suffix not in suffixes and not (bare and suffix == ""):
+        accepted = ", ".join(suffixes) + (", or none" if bare else "")
+        raise ArgumentError(f"{flag} {p}: unknown suffix {p.suffix!r}; accepted: {accepted}")
+    folder = p.parent
+    _make_folder(folder, flag, p)
+    _probe_writable(folder, flag, p)
+    stem = p.with_suffix("") if suffix in suffixes else p
+    targets = [p] if writes is None else [stem.parent / (stem.name + s) for s in writes]
+    for t in targets:
+        if t.is_dir():
+            raise OutputPathError(f"{flag} {p}: would write {t}, which is a directory")
+        if t.exists():
+            try:
+                with open(t, "ab"):  # opens for writing without changing the content
+                    pass
+            except OSError as exc:
+                raise OutputPathError(f"{flag} {p}: cannot overwrite {t}: {exc.strerror or exc}") from None
+    return p
+
+
+def prepare_output_dir(path: str | os.PathLike, *, flag: str = "path") -> Path:
+    """Create (or refuse), before any work, a folder for output files.
+
+    Parameters
+    ----------
+    path : str or path-like
+    flag : str
+        How the caller names the path in messages (``"--out"`` on the command line).
+
+    Returns
+    -------
+    Path
+        The folder, created if it did not exist, and writable.
+
+    Raises
+    ------
+    OutputPathError
+        ``path`` is a file, a file lies on the way, or the folder cannot be created or written.
+
+    Examples
+    --------
+    >>> import mancal, os, tempfile
+    >>> d = tempfile.mkdtemp()
+    >>> prepare_output_dir(os.path.join(d, "report")).is_dir()
+    True
+    >>> open(os.path.join(d, "file.md"), "w").close()
+    >>> try:
+    ...     prepare_output_dir(os.path.join(d, "file.md"), flag="--out")
+    ... except mancal.OutputPathError as exc:
+    ...     print("is a file" in str(exc))
+    True
+    """
+    p = Path(path)
+    if str(path) == "":
+        raise ArgumentError(f"{flag} '': give a folder")
+    if p.exists() and not p.is_dir():
+        raise OutputPathError(f"{flag} {p}: is a file, not a folder")
+    _make_folder(p, flag, p)
+    _probe_writable(p, flag, p)
+    return p
+
+
+# ----------------------------------------------------------------------------- budgets
+
+
+def _refuse(message: str) -> None:
+    raise ResourceError(message)
+
+
+def _fmt(x: float) -> str:
+    return f"{x:.3g}"
+
+
+def simulation_work(system, t_end: float, *, F=None, t_eval=None, max_step: float | None = None,
+                    method: str = "DOP853") -> tuple[int, float]:
+    """Output samples and a lower bound on the integration steps of :func:`mancal.simulation.simulate.simulate`.
+
+    Parameters
+    ----------
+    system : System
+    t_end : float
+        Final time (s), positive.
+    F : array_like, shape (m, n), optional
+        The gain; with it, an explicit method's stability limit ``h rho(A + B F) <=``
+        :data:`EXPLICIT_STABILITY_BOUND` bounds the step as well.
+    t_eval, max_step, method
+        As :func:`~mancal.simulation.simulate.simulate` takes them.
+
+    Returns
+    -------
+    samples : int
+    steps : float
+        At least this many steps (``inf`` never: 0 when nothing bounds the step).
+
+    Examples
+    --------
+    >>> import mancal, numpy as np
+    >>> acad = mancal.load_system("academic")
+    >>> samples, steps = simulation_work(acad, 1e9, F=-np.hstack([4 * np.eye(2), 4.5 * np.eye(2)]))
+    >>> samples, f"{steps:.2g}"
+    (2001, '3.7e+08')
+    """
+    physical = getattr(system, "is_physical", False)
+    period = None
+    if physical:
+        from mancal.simulation.simulate import ripple_period
+
+        period = ripple_period(system)
+    if t_eval is not None:
+        samples = int(np.size(t_eval))
+    elif period:
+        samples = max(2001, int(min(math.ceil(32 * t_end / period) + 1, 1e18)))
+    else:
+        samples = 2001
+    step = max_step if max_step is not None else (period / 16 if period else math.inf)
+    steps = t_end / step if step and math.isfinite(step) else 0.0
+    if F is not None and method in _EXPLICIT:
+        rho = float(np.max(np.abs(np.linalg.eigvals(system.A + system.B @ np.asarray(F, dtype=float)))))
+        steps = max(steps, t_end * rho / EXPLICIT_STABILITY_BOUND)
+    return samples, steps
+
+
+def check_simulation_budget(system, t_end, *, F=None, t_eval=None, max_step=None, method: str = "DOP853",
+                            flag: str = "t_end") -> None:
+    """Refuse a simulation above :data:`SIMULATION_MAX_SAMPLES` or :data:`SIMULATION_MAX_STEPS`.
+
+    Arguments the simulation would refuse anyway (non-positive ``t_end``, a gain of the wrong
+    shape) pass here silently, so that its own message names them.
+
+    Parameters
+    ----------
+    system, t_end, F, t_eval, max_step, method
+        As :func:`simulation_work` takes them.
+    flag : str
+        How the message names ``t_end`` (``"--t-end"`` on the command line).
+
+    Raises
+    ------
+    ResourceError
+
+    Examples
+    --------
+    >>> import mancal
+    >>> proto = mancal.load_system("prototype")
+    >>> check_simulation_budget(proto, 0.02)      # the default horizon: 2001 samples
+    >>> try:
+    ...     check_simulation_budget(proto, 1e9, flag="--t-end")
+    ... except mancal.ResourceError as exc:
+    ...     print(str(exc).split(";")[0])
+    --t-end 1e+09 s would need 7.68e+12 output samples (32 per ripple period)
+    """
+    try:
+        t_end = float(t_end)
+        if not (math.isfinite(t_end) and t_end > 0):
+            return
+        samples, steps = simulation_work(system, t_end, F=F, t_eval=t_eval, max_step=max_step, method=method)
+    except (TypeError, ValueError, AttributeError, np.linalg.LinAlgError):
+        return  # malformed arguments: the simulation's own checks name them
+    if t_eval is None and samples > SIMULATION_MAX_SAMPLES:
+        fit = t_end * SIMULATION_MAX_SAMPLES / samples
+        _refuse(f"{flag} {t_end:g} s would need {samples:.3g} output samples (32 per ripple period); the "
+                f"budget is {SIMULATION_MAX_SAMPLES:.0e}: at most {flag} {_fmt(fit)} s")
+    if t_eval is not None and samples > SIMULATION_MAX_SAMPLES:
+        _refuse(f"t_eval has {samples:.3g} samples; the budget is {SIMULATION_MAX_SAMPLES:.0e}")
+    if steps > SIMULATION_MAX_STEPS:
+        fit = t_end * SIMULATION_MAX_STEPS / steps
+        _refuse(f"{flag} {t_end:g} s would need at least {steps:.3g} integration steps; the budget is "
+                f"{SIMULATION_MAX_STEPS:.0e}: at most {flag} {_fmt(fit)} s")
+
+
+def check_region_budget(angles, step_deg, *, flag: str = "step_deg") -> int:
+    """Refuse a stabilizing region of more than :data:`REGION_MAX_RAYS` rays; return the ray count.
+
+    Parameters
+    ----------
+    angles : (float, float)
+        First and last ray angle (degrees).
+    step_deg : float
+        Angle step (degrees).
+    flag : str
+        How the message names ``step_deg`` (``"--step-deg"`` on the command line).
+
+    Returns
+    -------
+    int
+        The number of rays (0 when the arguments are malformed: the region's own checks name them).
+
+    Raises
+    ------
+    ResourceError
+
+    Examples
+    --------
+    >>> check_region_budget((0.0, 90.0), 1.0)
+    91
+    """
+    try:
+        lo, hi, step = float(angles[0]), float(angles[1]), float(step_deg)
+    except (TypeError, ValueError, IndexError):
+        return 0
+    if not (math.isfinite(lo) and math.isfinite(hi) and hi > lo and math.isfinite(step) and step > 0):
+        return 0
+    rays = math.floor((hi - lo) / step + 1e-9) + 1
+    if rays > REGION_MAX_RAYS:
+        _refuse(f"{flag} {step_deg:g} over {lo:g}..{hi:g} deg would trace {rays} rays; the budget is "
+                f"{REGION_MAX_RAYS:.0e}: use {flag} >= {(hi - lo) / (REGION_MAX_RAYS - 1):.3g}")
+    return int(rays)
+
+
+def check_attraction_budget(system, F, *, directions: int = 24, t_end=None, dt=None, iterations: int = 12,
+                            recovery: float = 0.01, flags: dict[str, str] | None = None) -> float:
+    """Refuse a region of attraction above :data:`ATTRACTION_MAX_WORK`; return the work.
+
+    The work is ``directions x ceil(t_end / dt) x (iterations + 3)`` RK4 steps of one trajectory
+    (the bisection halvings, the trial below the initial violation and the linear reference).
+
+    Parameters
+    ----------
+    system, F
+        As :func:`mancal.analysis.attraction.region_of_attraction` takes them.
+    directions : int
+        Number of directions.
+    t_end, dt, iterations, recovery
+        As :func:`~mancal.analysis.attraction.region_of_attraction` takes them (``None``: its
+        defaults).
+    flags : dict, optional
+        How the message names ``t_end``, ``dt`` and ``iterations`` (e.g. ``{"t_end": "--t-end"}``).
+
+    Returns
+    -------
+    float
+        The work (0 when the arguments are malformed: the analysis names them).
+
+    Raises
+    ------
+    ResourceError
+
+    Examples
+    --------
+    >>> import mancal, numpy as np
+    >>> proto = mancal.load_system("prototype")
+    >>> F = mancal.design(proto, "lqr").F
+    >>> check_attraction_budget(proto, F) < 1e6
+    True
+    """
+    names = {"t_end": "t_end", "dt": "dt", "iterations": "iterations", **(flags or {})}
+    try:
+        from mancal.analysis.attraction import _horizon
+
+        T, h = _horizon(system, np.asarray(F, dtype=float), t_end, dt, recovery)
+        work = float(directions) * math.ceil(T / h) * (int(iterations) + 3)
+    except (TypeError, ValueError, AttributeError, OverflowError, np.linalg.LinAlgError):
+        return 0.0
+    if work > ATTRACTION_MAX_WORK:
+        _refuse(f"the region of attraction would need {work:.3g} trajectory steps ({directions} directions x "
+                f"{math.ceil(T / h)} RK4 steps of {h:.3g} s over {names['t_end']} {T:.4g} s x "
+                f"({names['iterations']} {iterations} + 3) trials); the budget is {ATTRACTION_MAX_WORK:.0e}: "
+                f"lower {names['t_end']} or {names['iterations']}")
+    return work
+
+
+def check_sweep_budget(count, *, flag: str = "count") -> None:
+    """Refuse a Floquet sweep of more than :data:`SWEEP_MAX_POINTS` frequencies.
+
+    Parameters
+    ----------
+    count : int
+    flag : str
+        How the message names ``count`` (``"--count"`` on the command line).
+
+    Raises
+    ------
+    ResourceError
+
+    Examples
+    --------
+    >>> check_sweep_budget(200)
+    """
+    try:
+        count = int(count)
+    except (TypeError, ValueError, OverflowError):
+        return
+    if count > SWEEP_MAX_POINTS:
+        _refuse(f"{flag} {count} frequencies exceed the budget of {SWEEP_MAX_POINTS} sweep points")
