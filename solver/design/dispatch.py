@@ -2,19 +2,19 @@
 
 Laws and methods available here:
 
-==========  ===============  ==================================================================
-law         method           algorithm
-==========  ===============  ==================================================================
-``lqr``     ``riccati``      Riccati solution (closed form; ``fixed-point`` is accepted as a
-                             name for a uniform command line)
-``lqrd``    ``fixed-point``  Bleuler's fixed point for a given ``x0`` (:mod:`mancal.design.lqrd`)
-``pd2p``    ``fixed-point``  Case II fixed point [6.70-6.71] (:mod:`mancal.design.pd2p`)
-``lqrd``,   ``nlp-reduced``  structured LQR by Newton's method in the gain parameters with exact
-``pd2p``,                    adjoint gradients and Hessians (:mod:`mancal.nlp.structured`); the
-``structu-                   default for these laws
-red``
-same        ``nlp``          the full-space CasADi/IPOPT NLP (:mod:`mancal.nlp.full_space`)
-==========  ===============  ==================================================================
+==============  ===============  ==============================================================
+law             method           algorithm
+==============  ===============  ==============================================================
+``lqr``         ``riccati``      Riccati solution (closed form; ``fixed-point`` is accepted as
+                                 a name for a uniform command line)
+``lqrd``        ``fixed-point``  Bleuler's fixed point for a given ``x0``
+                                 (:mod:`mancal.design.lqrd`)
+``pd2p``        ``fixed-point``  Case II fixed point [6.70-6.71] (:mod:`mancal.design.pd2p`)
+``lqrd``,       ``nlp-reduced``  structured LQR by Newton's method in the gain parameters with
+``pd2p``,                        exact adjoint gradients and Hessians
+``structured``                   (:mod:`mancal.nlp.structured`); the default for these laws
+same            ``nlp``          the full-space CasADi/IPOPT NLP (:mod:`mancal.nlp.full_space`)
+==============  ===============  ==============================================================
 
 ``lqrd`` is the ``decentralized`` structure and ``pd2p`` the ``pd2p`` one; ``structured``
 takes any structure (``structure=`` preset name, file or :class:`~mancal.design.structure.GainStructure`).

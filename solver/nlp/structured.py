@@ -357,14 +357,13 @@ def _certificate_phase(prob: _Scaled, theta_s: np.ndarray, cost: float, grid: in
     return _Verdict(cert, gc, sub, not reasons, tuple(reasons), tuple(notes))
 
 
-def _verdict_text(converged: bool, verdict: _Verdict, tol: float | None) -> str:
-    """The head of an NLP's message: never "converged" alone when the certificate disagrees."""
+def _verdict_text(converged: bool, verdict: _Verdict, tol: float) -> tuple[str, str]:
+    """Start and end of an NLP's first sentence: never "converged" when the certificate disagrees."""
     if not converged:
-        return "NOT converged"
+        return "NOT converged", ""
     if verdict.optimal:
-        return "converged and certified optimal"
-    rule = "stopping rule met" + ("" if tol is None else f" (tol {tol:.3g})")
-    return f"{rule} but NOT certified optimal ({'; '.join(verdict.reasons)})"
+        return "converged and certified optimal", ""
+    return f"stopping rule met (tol {tol:.3g})", f", but NOT certified optimal: {' and '.join(verdict.reasons)}"
 
 
 def _attached_text(converged: bool, verdict: _Verdict) -> str:
@@ -373,7 +372,7 @@ def _attached_text(converged: bool, verdict: _Verdict) -> str:
         if converged:
             return "converged and certified optimal"
         return "certified optimal although the stopping rule was not met"
-    return f"NOT certified optimal ({'; '.join(verdict.reasons)})"
+    return f"NOT certified optimal ({' and '.join(verdict.reasons)})"
 
 
 # ----------------------------------------------------------------------------------------------
@@ -478,8 +477,9 @@ def design_structured(
                      "decreasing toward infinite gains along directions that x0 does not excite); consider "
                      "the trace criterion or a full-rank W")
     notes.extend(verdict.notes)
-    head = (f"{_verdict_text(converged, verdict, tol)} ({sol.method}, {criterion}) from the {start.text}"
-            f"{' after a stabilization phase' if stab_info['needed'] else ''}; relative stationarity "
+    first, last = _verdict_text(converged, verdict, tol)
+    head = (f"{first} ({sol.method}, {criterion}) from the {start.text}"
+            f"{' after a stabilization phase' if stab_info['needed'] else ''}{last}; relative stationarity "
             f"{cert.stationarity:.2e}, reduced Hessian "
             f"{'positive definite' if cert.positive_definite else 'NOT positive definite'}")
     sc = prob.scaling
