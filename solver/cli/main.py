@@ -130,8 +130,14 @@ def main(argv: list[str] | None = None) -> int:
         args = build_parser().parse_args(argv)
     except SystemExit as exc:  # usage error (2), --help or --version (0)
         return exc.code if isinstance(exc.code, int) else (0 if exc.code is None else 2)
-    saved = warnings.showwarning
-    warnings.showwarning = _show_warning
+    # The command's warnings are printed as one line each; the caller's warning state (filters,
+    # showwarning, the once-per-location registry) is restored afterwards.
+    with warnings.catch_warnings():
+        warnings.showwarning = _show_warning
+        return _run(args, MancalError, exit_status)
+
+
+def _run(args, MancalError, exit_status) -> int:
     try:
         code = int(args._run(args) or 0)
         sys.stdout.flush()  # a closed pipe shows here, inside the handler, not at exit
@@ -149,8 +155,6 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print(f"mancal {args.command}: interrupted", file=sys.stderr)
         return 130
-    finally:
-        warnings.showwarning = saved
 
 
 if __name__ == "__main__":  # pragma: no cover
