@@ -50,3 +50,39 @@ html_static_path: list[str] = []
 # that defines them (the subpackage pages); a bare type name in a signature then matches both,
 # which Sphinx reports as an ambiguous cross-reference ("ref.python"). Either target is right.
 suppress_warnings = ["ref.python"]
+
+
+# ``.. mancal-modules:: PACKAGE`` in an API page stands for one ``automodule`` per module of
+# PACKAGE (the package first, then its modules in name order), so that a module added to the
+# code is documented without editing the page. ``.. mancal-modules:: mancal --top-level``
+# lists the plain modules directly under ``mancal`` (not its subpackages), less those that
+# have a page of their own.
+import importlib  # noqa: E402
+import pkgutil  # noqa: E402
+import re  # noqa: E402
+
+_OWN_PAGE = {"mancal.errors"}
+
+
+def _modules(package: str, top_level: bool) -> list[str]:
+    pkg = importlib.import_module(package)
+    if top_level:
+        return sorted(f"{package}.{info.name}" for info in pkgutil.iter_modules(pkg.__path__)
+                      if not info.ispkg and not info.name.startswith("_")
+                      and f"{package}.{info.name}" not in _OWN_PAGE)
+    found = sorted(info.name for info in pkgutil.walk_packages(pkg.__path__, f"{package}.")
+                   if not info.name.rsplit(".", 1)[-1].startswith("_"))
+    return [package, *found]
+
+
+def _expand_module_lists(app, docname, source) -> None:
+    def expand(m: re.Match) -> str:
+        names = _modules(m.group(1), top_level=bool(m.group(2)))
+        return "\n\n".join(f".. automodule:: {name}" for name in names) + "\n"
+
+    source[0] = re.sub(r"^\.\. mancal-modules:: (\S+)( --top-level)?[ \t]*$", expand, source[0], flags=re.MULTILINE)
+
+
+def setup(app):
+    app.connect("source-read", _expand_module_lists)
+    return {"parallel_read_safe": True}
