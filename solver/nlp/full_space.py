@@ -43,19 +43,29 @@ Formulations (each chosen after the alternatives failed on the test problems):
 IPOPT options: ``theta_max_fact = 1`` (the start is feasible; the filter then never accepts
 an iterate violating the well-scaled equations by more than O(1) -- with the default 1e4 the
 iterates ran off to regions where the criterion is small only because the equations are
-violated); ``mu_init = 1e-5`` (a warm start) with a retry at IPOPT's default 0.1.
+violated); ``mu_init = 1e-5`` (a warm start) with a retry at IPOPT's default 0.1; if neither
+ends at a stabilizing solution, the same two with ``theta_max_fact = 1e-2`` (iterates kept
+closer still to the constraint manifold: a stiff PD2p plant took 1362 iterations, or failed
+after 500 from a start perturbed by 1e-12, with 1.0, and 9 with 0.1).
+
+The solver runs in phases: :func:`build_nlp` (unknowns, start, constraints, objective),
+:func:`run_ipopt` (the attempts, first stabilizing success wins; otherwise the best
+stabilizing iterate is kept and the result says it did not succeed) and :func:`extract` (the
+certificate's margin, ``t`` and the epigraph multiplier).
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from typing import Any
 
 import casadi as ca
 import numpy as np
 
-from mancal.nlp.lqcost import LQProblem, _solve, evaluate
+from mancal.nlp.lqcost import Evaluation, LQProblem, _solve, evaluate
 from mancal.errors import ArgumentError
 
-__all__ = ["FullSpaceResult", "solve_full_space", "MAX_FULL_SPACE_STATES"]
+__all__ = ["FullSpaceResult", "FullSpaceNLP", "solve_full_space", "build_nlp", "run_ipopt", "extract",
+           "MAX_FULL_SPACE_STATES", "THETA_MAX_FACT"]
 
 # The full space has n(n+1) + k unknowns (more for lambda_max) and dense Lyapunov rows; beyond
 # this size the reduced-space method is the right tool.
@@ -65,6 +75,9 @@ MAX_FULL_SPACE_STATES = 40
 # O(1) violation of the (well-scaled) Lyapunov equations (lambda_max, full structure, academic
 # system from [-4 I, -4.5 I]: 500 iterations without convergence with 1e4, 30 with 1.0).
 THETA_MAX_FACT = 1.0
+# The fallback value, tried after THETA_MAX_FACT failed with every mu_init (see the module
+# docstring: the stiff PD2p plant of the tests).
+THETA_MAX_FACT_RETRY = 1e-2
 
 
 @dataclass(frozen=True)
@@ -90,6 +103,9 @@ class FullSpaceResult:
         For ``lambda_max``: the symmetric multiplier ``Z`` of ``t I - D P D / lambda0 = C C'``
         (``Z >= 0``, ``tr Z = 1`` at a KKT point), the weight of the subgradient.
     n_variables, n_constraints : int
+    attempts : tuple of dict
+        Each IPOPT run: ``mu_init``, ``theta_max_fact``, ``status``, ``iterations``,
+        ``accepted`` (succeeded at a stabilizing gain).
     """
 
     theta: np.ndarray
@@ -101,9 +117,10 @@ class FullSpaceResult:
     multiplier: np.ndarray | None
     n_variables: int
     n_constraints: int
+    attempts: tuple = field(default=(), repr=False)
 
 
-def _sym(v, n: int, idx):
+def _sym(v: Any, n: int, idx: Any) -> Any:
     M = ca.SX(n, n)
     for q, (i, j) in enumerate(zip(*idx)):
         M[i, j] = v[q]
@@ -112,7 +129,7 @@ def _sym(v, n: int, idx):
     return M
 
 
-def _lower(v, n: int, idx):
+def _lower(v: Any, n: int, idx: Any) -> Any:
     M = ca.SX(n, n)
     for q, (i, j) in enumerate(zip(*idx)):
         M[i, j] = v[q]
@@ -126,51 +143,50 @@ def _psd_factor(X: np.ndarray) -> np.ndarray:
     return np.linalg.cholesky(X + jitter * np.eye(X.shape[0]))
 
 
-def _vech(M, idx):
+def _vech(M: Any, idx: Any) -> Any:
     return ca.vertcat(*[M[i, j] for i, j in zip(*idx)])
 
 
-def solve_full_space(
-    problem: LQProblem,
-    theta0: np.ndarray,
-    *,
-    criterion: str = "trace",
-    lambda_scale: np.ndarray | None = None,
-    tol: float = 1e-14,
-    max_iter: int = 500,
-    mu_init: tuple = (1e-5, 1e-1),
-    verbose: bool = False,
-) -> FullSpaceResult:
-    """Solve the full-space NLP from a stabilizing start.
+@dataclass
+class FullSpaceNLP:
+    """The full-space NLP of one problem and start (output of :func:`build_nlp`).
 
-    Parameters
+    Attributes
     ----------
-    problem : LQProblem
-        Scaled problem; ``W`` is used by ``trace`` (pass ``x0 x0'`` for the ``x0`` criterion).
-    theta0 : ndarray, shape (k,)
-        Stabilizing starting parameters; ``P``, ``M`` (and ``t``, ``C``) start at their exact
-        values for ``theta0``, so the start is feasible.
-    criterion : {"trace", "lambda_max"}
-    lambda_scale : ndarray, shape (n,), optional
-        Diagonal ``D`` for ``lambda_max`` (physical ``P`` is ``D P D`` up to a constant).
-    tol : float
-        IPOPT's ``tol``.
-    max_iter : int
-    mu_init : tuple of float
-        IPOPT's initial barrier parameter, one attempt per value until one succeeds with a
-        stabilizing gain. The start is feasible (exact ``P``, ``M`` for ``theta0``), so a
-        small value (a warm start) avoids first pushing the iterates into the interior of the
-        factor bounds and back: from the projected LQR gain on 450 random problems, 1e-5
-        solved 426 in 23 iterations on average, IPOPT's default 0.1 solved 411 in 39. The
-        failures differ, so the default retries with 0.1.
-    verbose : bool
-        Print IPOPT's iteration log.
-
-    Returns
-    -------
-    FullSpaceResult
+    x, f, g : casadi.SX
+        Unknowns, objective and equality constraints (``g = 0``).
+    x0 : ndarray
+        The (feasible) start.
+    lbx : ndarray
+        Lower bounds (0 on the factor diagonals and ``t``, else ``-inf``).
+    k, n, nt : int
+        Parameters, states, entries of a triangular factor.
+    eps : float
+        Floor ``eps I`` of the stability certificate.
+    criterion : str
+    lam0 : float
+        Normalization of ``t`` (``lambda_max`` only; else 1).
+    t_index, epi_start : int or None
+        Index of ``t`` in ``x`` and of the epigraph rows in ``g`` (``lambda_max`` only).
     """
-    n, m, k = problem.n, problem.m, problem.k
+
+    x: Any
+    f: Any
+    g: Any
+    x0: np.ndarray
+    lbx: np.ndarray
+    k: int
+    n: int
+    nt: int
+    eps: float
+    criterion: str
+    lam0: float = 1.0
+    t_index: int | None = None
+    epi_start: int | None = None
+
+
+def _check(problem: LQProblem, theta0: np.ndarray, criterion: str) -> Evaluation:
+    n, k = problem.n, problem.k
     if n > MAX_FULL_SPACE_STATES:
         raise ArgumentError(
             f"the full-space NLP has n(n+1) + k = {n * (n + 1) + k} unknowns for n = {n}; "
@@ -181,36 +197,68 @@ def solve_full_space(
     e0 = evaluate(problem, theta0, 0)
     if not e0.stable:
         raise ArgumentError("the full-space NLP needs a stabilizing starting gain")
+    return e0
+
+
+def build_nlp(problem: LQProblem, theta0: np.ndarray, *, criterion: str = "trace",
+              lambda_scale: np.ndarray | None = None) -> FullSpaceNLP:
+    """Unknowns, feasible start, constraints and objective of the full-space NLP.
+
+    Parameters
+    ----------
+    problem : LQProblem
+        Scaled problem.
+    theta0 : ndarray, shape (k,)
+        Stabilizing start; the Lyapunov factors start at their exact values for it.
+    criterion : {"trace", "lambda_max"}
+    lambda_scale : ndarray, shape (n,), optional
+        ``D`` of the ``lambda_max`` epigraph.
+
+    Returns
+    -------
+    FullSpaceNLP
+
+    Raises
+    ------
+    ArgumentError
+        Too many states, unknown criterion, or a non-stabilizing start.
+    """
+    e0 = _check(problem, np.asarray(theta0, float), criterion)
+    n, k = problem.n, problem.k
     idx = np.tril_indices(n)
     nt = len(idx[0])
-
     T, U = e0.T, e0.U
+    assert T is not None and U is not None  # a stable evaluation carries its Schur form
 
     th = ca.SX.sym("theta", k)
-    F = ca.DM(problem.offset)
+    F: Any = ca.DM(problem.offset)
     for q in range(k):
         F = F + th[q] * ca.DM(problem.basis[q])
     AF = ca.DM(problem.A) + ca.mtimes(ca.DM(problem.B), F)
     K = ca.DM(problem.Q) + ca.mtimes([F.T, ca.DM(problem.R), F])
     I = ca.DM.eye(n)
 
-    def lyap_g(X, Wc):  # vech(A_F X + X A_F' + W)
+    def lyap_g(X: Any, Wc: Any) -> Any:  # vech(A_F X + X A_F' + W)
         return _vech(ca.mtimes(AF, X) + ca.mtimes(X, AF.T) + Wc, idx)
 
-    xs, x0, gs, pos = [th], [np.asarray(theta0, float)], [], []
+    xs: list[Any] = [th]
+    x0: list[np.ndarray] = [np.asarray(theta0, float)]
+    gs: list[Any] = []
+    pos: list[int] = []
 
-    def add(var, start, positive_diagonal=False):
-        offset = sum(v.numel() for v in xs)
+    def add(var: Any, start: Any, positive_diagonal: bool = False) -> int:
+        offset = sum(int(v.numel()) for v in xs)
         xs.append(var)
         x0.append(np.atleast_1d(start))
         if positive_diagonal:
-            pos.extend(offset + np.flatnonzero(idx[0] == idx[1]))
+            pos.extend(int(i) for i in offset + np.flatnonzero(idx[0] == idx[1]))
+        return offset
 
     W = problem.W
     w_min = float(np.linalg.eigvalsh(W)[0])
     definite_W = criterion == "trace" and w_min > 1e-10 * float(np.trace(W))
     lam0 = 1.0
-    eps = 0.0
+    t_index = epi_start = None
     # The objective is divided by its starting value: IPOPT's tolerances are absolute, and a
     # lightly damped plant can have a scaled cost of 1e-6 (seen on random plants).
     J0 = float(e0.J)
@@ -231,95 +279,206 @@ def solve_full_space(
         add(gv, np.linalg.cholesky(M0 - eps * np.eye(n))[idx], positive_diagonal=True)
         Gm = _lower(gv, n, idx)
         gs.append(lyap_g(ca.mtimes(Gm, Gm.T) + eps * I, I))
+        # P = H H' (H lower triangular, diag >= 0): P >= 0 along the whole path. With a free
+        # symmetric P, infeasible iterates made tr(P W) negative (rank-deficient W = x0 x0',
+        # where the Gramian form would factor the nearly singular L = int e^At x0 x0' e^A't)
+        # and let t >= lambda_max(P) decrease by making P indefinite (lambda_max).
+        P0 = e0.P()
+        hv = ca.SX.sym("h", nt)
+        add(hv, _psd_factor(P0)[idx], positive_diagonal=True)
+        Hm = _lower(hv, n, idx)
+        P = ca.mtimes(Hm, Hm.T)
+        gs.append(_vech(ca.mtimes(AF.T, P) + ca.mtimes(P, AF) + K, idx))
         if criterion == "trace":
-            # Rank-deficient W (x0 x0'): cost form J = tr(P W) with P = H H' >= 0 along the
-            # path (a free symmetric P lets infeasible iterates make tr(P W) negative; the
-            # Gramian form would need a factor of the nearly singular L = int e^At x0 x0' e^A't).
-            P0 = e0.P()
-            hv = ca.SX.sym("h", nt)
-            add(hv, _psd_factor(P0)[idx], positive_diagonal=True)
-            Hm = _lower(hv, n, idx)
-            P = ca.mtimes(Hm, Hm.T)
-            gs.append(_vech(ca.mtimes(AF.T, P) + ca.mtimes(P, AF) + K, idx))
             f = ca.sum1(ca.sum2(P * ca.DM(W))) / J0
         else:
-            # P = H H' (H lower triangular, diag >= 0): P >= 0 holds along the whole path, so
-            # t >= lambda_max(P) >= 0 cannot be decreased by letting the (infeasible) iterate
-            # make P indefinite -- with a free symmetric P, IPOPT took exactly that shortcut.
-            P0 = e0.P()
-            pv = ca.SX.sym("h", nt)
-            add(pv, _psd_factor(P0)[idx], positive_diagonal=True)
-            Hp = _lower(pv, n, idx)
-            P = ca.mtimes(Hp, Hp.T)
-            gs.append(_vech(ca.mtimes(AF.T, P) + ca.mtimes(P, AF) + K, idx))
             Dv = np.ones(n) if lambda_scale is None else np.asarray(lambda_scale, float)
             Dm = ca.DM(np.diag(Dv))
             Pphys0 = Dv[:, None] * P0 * Dv[None, :]
             lam0 = float(np.linalg.eigvalsh(Pphys0)[-1])
             t = ca.SX.sym("t")
             t0 = 1.0 + 1e-2
-            add(t, t0)
-            t_index = sum(v.numel() for v in xs) - 1
+            t_index = add(t, t0)
             cv = ca.SX.sym("c", nt)
             add(cv, np.linalg.cholesky(t0 * np.eye(n) - Pphys0 / lam0)[idx], positive_diagonal=True)
             C = _lower(cv, n, idx)
-            epi_start = sum(int(g.numel()) for g in gs)
+            epi_start = sum(int(gg.numel()) for gg in gs)
             gs.append(_vech(t * I - ca.mtimes([Dm, P, Dm]) / lam0 - ca.mtimes(C, C.T), idx))
             f = t
     x = ca.vertcat(*xs)
-    g = ca.vertcat(*gs)
     # Diagonals of the triangular factors are bounded below by zero: IPOPT's barrier on them is
     # -mu sum log G_ii = -(mu/2) log det(G G'), a log-det barrier that keeps the certificate
     # (and the epigraph slack) positive definite along the whole path; the bound also removes
     # the sign ambiguity of the factor.
     lbx = np.full(int(x.numel()), -np.inf)
     lbx[np.asarray(pos, dtype=int)] = 0.0
-    if criterion == "lambda_max":
+    if t_index is not None:
         lbx[t_index] = 0.0  # lambda_max(P) >= 0 at every feasible point; keeps f bounded below
-    iterations = 0
-    for mu in mu_init:
-        opts = {
-            "ipopt.print_level": 5 if verbose else 0,
-            "print_time": False,
-            "ipopt.sb": "yes",
-            "ipopt.tol": tol,
-            "ipopt.max_iter": int(max_iter),
-            "ipopt.hessian_approximation": "exact",
-            "ipopt.theta_max_fact": THETA_MAX_FACT,
-            "ipopt.mu_init": float(mu),
-        }
-        solver = ca.nlpsol("structured_lq_full", "ipopt", {"x": x, "f": f, "g": g}, opts)
-        sol = solver(x0=np.concatenate(x0), lbg=0.0, ubg=0.0, lbx=lbx, ubx=np.inf)
-        stats = solver.stats()
-        iterations += int(stats.get("iter_count", 0))
-        ok = bool(stats.get("success", False)) or stats.get("return_status") == "Solved_To_Acceptable_Level"
-        if ok and evaluate(problem, np.asarray(sol["x"]).ravel()[:k], 0).stable:
-            break
-    xopt = np.asarray(sol["x"]).ravel()
-    theta = xopt[:k]
+    return FullSpaceNLP(x=x, f=f, g=ca.vertcat(*gs), x0=np.concatenate(x0), lbx=lbx, k=k, n=n, nt=nt,
+                        eps=eps, criterion=criterion, lam0=lam0, t_index=t_index, epi_start=epi_start)
+
+
+def run_ipopt(nlp: FullSpaceNLP, problem: LQProblem, *, tol: float = 1e-14, max_iter: int = 500,
+              mu_init: tuple = (1e-5, 1e-1), theta_max_fact: tuple = (THETA_MAX_FACT, THETA_MAX_FACT_RETRY),
+              verbose: bool = False) -> tuple[dict, dict, list[dict]]:
+    """IPOPT runs until one succeeds at a stabilizing gain.
+
+    Attempts go over ``theta_max_fact`` (outer) and ``mu_init`` (inner). When none is
+    accepted, the solution returned is the stabilizing end point of lowest cost among the
+    attempts, or the start (which is feasible and stabilizing) if every one ended unstable.
+
+    Parameters
+    ----------
+    nlp : FullSpaceNLP
+    problem : LQProblem
+        To evaluate the end points (stability and cost).
+    tol, max_iter, verbose
+        IPOPT's ``tol``, ``max_iter`` and log.
+    mu_init, theta_max_fact : tuple of float
+        IPOPT's initial barrier parameter and filter bound factor.
+
+    Returns
+    -------
+    solution : dict
+        ``x`` and ``lam_g`` (ndarrays).
+    stats : dict
+        IPOPT's statistics of the attempt kept (``success`` False when none was accepted).
+    attempts : list of dict
+    """
+    k = nlp.k
+    attempts: list[dict] = []
+    best: tuple[float, dict, dict] | None = None
+    for tmf in theta_max_fact:
+        for mu in mu_init:
+            opts = {
+                "ipopt.print_level": 5 if verbose else 0,
+                "print_time": False,
+                "ipopt.sb": "yes",
+                "ipopt.tol": tol,
+                "ipopt.max_iter": int(max_iter),
+                "ipopt.hessian_approximation": "exact",
+                "ipopt.theta_max_fact": float(tmf),
+                "ipopt.mu_init": float(mu),
+            }
+            solver = ca.nlpsol("structured_lq_full", "ipopt", {"x": nlp.x, "f": nlp.f, "g": nlp.g}, opts)
+            sol = solver(x0=nlp.x0, lbg=0.0, ubg=0.0, lbx=nlp.lbx, ubx=np.inf)
+            stats = dict(solver.stats())
+            out = {"x": np.asarray(sol["x"]).ravel(), "lam_g": np.asarray(sol["lam_g"]).ravel()}
+            e = evaluate(problem, out["x"][:k], 0)
+            ok = bool(stats.get("success", False)) or stats.get("return_status") == "Solved_To_Acceptable_Level"
+            accepted = bool(ok and e.stable)
+            attempts.append({"mu_init": float(mu), "theta_max_fact": float(tmf),
+                             "status": str(stats.get("return_status", "")),
+                             "iterations": int(stats.get("iter_count", 0)), "accepted": accepted})
+            if accepted:
+                return out, stats, attempts
+            if e.stable and (best is None or e.J < best[0]):
+                best = (e.J, out, stats)
+    if best is not None and best[0] <= evaluate(problem, nlp.x0[:k], 0).J:
+        _, out, stats = best
+    else:  # every end point was unstable or worse than the start: keep the (feasible) start
+        out = {"x": nlp.x0.copy(), "lam_g": np.zeros(int(nlp.g.numel()))}
+        stats = {"return_status": attempts[-1]["status"] if attempts else ""}
+    stats = dict(stats, success=False)
+    return out, stats, attempts
+
+
+def extract(nlp: FullSpaceNLP, solution: dict, stats: dict, attempts: list[dict]) -> FullSpaceResult:
+    """The result of a run: ``theta``, the certificate's margin, ``t`` and the multiplier ``Z``."""
+    n, k, nt = nlp.n, nlp.k, nlp.nt
+    idx = np.tril_indices(n)
+    xopt = solution["x"]
     # lambda_min(X)/eps of the certificate (always the first factor after theta).
-    gopt = xopt[k:k + nt]
     Gs = np.zeros((n, n))
-    Gs[idx] = gopt
-    margin_ratio = float(np.linalg.eigvalsh(Gs @ Gs.T + eps * np.eye(n))[0] / eps)
+    Gs[idx] = xopt[k:k + nt]
+    margin_ratio = float(np.linalg.eigvalsh(Gs @ Gs.T + nlp.eps * np.eye(n))[0] / nlp.eps)
     tval = None
     Z = None
-    if criterion == "lambda_max":
-        tval = float(xopt[t_index]) * lam0
-        lg = np.asarray(sol["lam_g"]).ravel()[epi_start:epi_start + nt]
+    if nlp.t_index is not None and nlp.epi_start is not None:
+        tval = float(xopt[nlp.t_index]) * nlp.lam0
+        lg = solution["lam_g"][nlp.epi_start:nlp.epi_start + nt]
         Z = np.zeros((n, n))
         Z[idx] = lg
         # vech holds each off-diagonal pair once: the symmetric multiplier splits it in two;
         # CasADi's Lagrangian is f + lam' g, so the multiplier of t I - ... = C C' is -lam.
         Z = -(Z + Z.T) / 2.0
     return FullSpaceResult(
-        theta=theta,
+        theta=xopt[:k].copy(),
         t=tval,
-        iterations=iterations,
+        iterations=int(sum(a["iterations"] for a in attempts)),
         success=bool(stats.get("success", False)),
         status=str(stats.get("return_status", "")),
         margin_ratio=margin_ratio,
         multiplier=Z,
-        n_variables=int(x.numel()),
-        n_constraints=int(g.numel()),
+        n_variables=int(nlp.x.numel()),
+        n_constraints=int(nlp.g.numel()),
+        attempts=tuple(attempts),
     )
+
+
+def solve_full_space(
+    problem: LQProblem,
+    theta0: np.ndarray,
+    *,
+    criterion: str = "trace",
+    lambda_scale: np.ndarray | None = None,
+    tol: float = 1e-14,
+    max_iter: int = 500,
+    mu_init: tuple = (1e-5, 1e-1),
+    theta_max_fact: tuple = (THETA_MAX_FACT, THETA_MAX_FACT_RETRY),
+    verbose: bool = False,
+) -> FullSpaceResult:
+    """Solve the full-space NLP from a stabilizing start.
+
+    Parameters
+    ----------
+    problem : LQProblem
+        Scaled problem; ``W`` is used by ``trace`` (pass ``x0 x0'`` for the ``x0`` criterion).
+    theta0 : ndarray, shape (k,)
+        Stabilizing starting parameters; ``P``, ``M`` (and ``t``, ``C``) start at their exact
+        values for ``theta0``, so the start is feasible.
+    criterion : {"trace", "lambda_max"}
+    lambda_scale : ndarray, shape (n,), optional
+        Diagonal ``D`` for ``lambda_max`` (physical ``P`` is ``D P D`` up to a constant).
+    tol : float
+        IPOPT's ``tol``.
+    max_iter : int
+        Per attempt.
+    mu_init : tuple of float
+        IPOPT's initial barrier parameter, one attempt per value until one succeeds with a
+        stabilizing gain. The start is feasible (exact ``P``, ``M`` for ``theta0``), so a
+        small value (a warm start) avoids first pushing the iterates into the interior of the
+        factor bounds and back: from the projected LQR gain on 450 random problems, 1e-5
+        solved 426 in 23 iterations on average, IPOPT's default 0.1 solved 411 in 39. The
+        failures differ, so the default retries with 0.1.
+    theta_max_fact : tuple of float
+        IPOPT's filter bound factor, outer loop of the attempts (see the module docstring).
+    verbose : bool
+        Print IPOPT's iteration log.
+
+    Returns
+    -------
+    FullSpaceResult
+        ``success`` is False when no attempt succeeded at a stabilizing gain; ``theta`` is
+        then the best stabilizing end point (or the start), never a non-stabilizing gain.
+
+    Raises
+    ------
+    ArgumentError
+        Too many states, unknown criterion, or a non-stabilizing start.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from mancal.nlp.lqcost import LQProblem
+    >>> from mancal.nlp.full_space import solve_full_space
+    >>> # x' = x + u, u = theta x, cost int x^2 + u^2: optimum theta = -1 - sqrt(2).
+    >>> prob = LQProblem(np.eye(1), np.eye(1), np.eye(1), np.eye(1), np.eye(1), np.ones((1, 1, 1)), np.zeros((1, 1)))
+    >>> r = solve_full_space(prob, np.array([-2.0]))
+    >>> r.success, round(float(r.theta[0]), 8)
+    (True, -2.41421356)
+    """
+    nlp = build_nlp(problem, theta0, criterion=criterion, lambda_scale=lambda_scale)
+    solution, stats, attempts = run_ipopt(nlp, problem, tol=tol, max_iter=max_iter, mu_init=tuple(mu_init),
+                                          theta_max_fact=tuple(theta_max_fact), verbose=verbose)
+    return extract(nlp, solution, stats, attempts)
