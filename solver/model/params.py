@@ -75,6 +75,16 @@ class MotorBearingParameters:
 
     ``tau_r`` and ``tau_mag`` are the time constants the model uses: the printed ones when
     the file gives them (as the thesis did), else ``L_r/R_r`` and ``L_mag/R_r``.
+    Each value was checked against :data:`mancal.model.plausibility.RANGES` when loaded (fail
+    outside the meaningful range, warn outside the plausible one unless the file's
+    ``[acknowledged]`` table accepts that exact value).
+
+    Examples
+    --------
+    >>> import mancal
+    >>> p = mancal.load_parameters("prototype")
+    >>> round(p.w_r, 2), p.n_eq, p.acknowledged
+    (358.14, 99.0, (('rotor.I_zz', 2.26e-06),))
     """
 
     name: str
@@ -213,12 +223,35 @@ class MatrixSystemParameters:
 
 
 def shipped_systems() -> list[str]:
-    """Names of the parameter files shipped with mancal."""
+    """Names of the parameter files shipped with mancal (``mancal/model/data/*.toml``).
+
+    Returns
+    -------
+    list of str
+        Sorted names, each usable as ``--system NAME`` and by :func:`load_parameters`.
+
+    Examples
+    --------
+    >>> import mancal
+    >>> mancal.shipped_systems()
+    ['academic', 'amb-axis', 'prototype']
+    """
     return sorted(p.stem for p in DATA_DIR.glob("*.toml"))
 
 
 def shipped_path(name: str) -> Path:
-    """Path of a shipped parameter file, by name."""
+    """Path of a shipped parameter file, by name.
+
+    Raises
+    ------
+    ParameterError
+        No shipped file has that name (the message lists the names).
+
+    Examples
+    --------
+    >>> shipped_path("academic").name
+    'academic.toml'
+    """
     path = DATA_DIR / f"{name}.toml"
     if not path.is_file():
         raise ParameterError(
@@ -304,7 +337,32 @@ def load_parameters(system: str | Path) -> MotorBearingParameters | MatrixSystem
 def parse_parameters(
     data: Mapping[str, Any], source: str = "<parameters>"
 ) -> MotorBearingParameters | MatrixSystemParameters:
-    """Validate a parsed parameter document (a TOML mapping) and build the parameters."""
+    """Validate a parsed parameter document (a TOML mapping) and build the parameters.
+
+    Parameters
+    ----------
+    data : mapping
+        The document, as :func:`tomllib.loads` returns it.
+    source : str
+        Where it came from; every error and warning message starts with it.
+
+    Returns
+    -------
+    MotorBearingParameters or MatrixSystemParameters
+
+    Raises
+    ------
+    ParameterError
+        A missing, unknown or invalid key (named as ``table.key``), or a value outside the
+        range where the model has a meaning (:mod:`mancal.model.plausibility`).
+
+    Examples
+    --------
+    >>> p = parse_parameters({"kind": "state-space", "state_space": {"A": [[0, 1], [0, 0]], "B": [[0], [1]]},
+    ...                       "weights": {"Q_diag": [1, 0], "R_diag": [1]}}, source="inline")
+    >>> p.name, p.A.shape
+    ('inline', (2, 2))
+    """
     kind = data.get("kind")
     if kind is None:
         raise ParameterError(f"{source}: missing key 'kind' (motor-bearing, second-order or state-space)")

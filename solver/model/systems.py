@@ -28,6 +28,13 @@ class System:
     parameters : MotorBearingParameters or MatrixSystemParameters
         Where the matrices came from. For a motor-bearing, the physical parameters, which
         the time-periodic and nonlinear models need.
+
+    Examples
+    --------
+    >>> import mancal
+    >>> s = mancal.load_system("academic")
+    >>> s.n, s.m, s.is_physical
+    (4, 2, False)
     """
 
     name: str
@@ -126,14 +133,29 @@ class System:
         return tuple(getattr(self.parameters, "signals", {}).get("input_units", ("",) * self.m))
 
     def with_parameters(self, **changes) -> "System":
-        """The same system re-derived with some physical parameters changed (e.g. ``w``)."""
+        """The same system re-derived with some physical parameters changed (e.g. ``w``).
+
+        Examples
+        --------
+        >>> import mancal, math
+        >>> s = mancal.load_system("prototype").with_parameters(w=2 * math.pi * 60)
+        >>> round(s.parameters.w, 3)
+        376.991
+        """
         if not self.is_physical:
             raise ArgumentError(f"system {self.name!r} is given by its matrices; it has no physical parameters")
         return system_from_parameters(self.parameters.replace(**changes))
 
 
 def system_from_parameters(params: MotorBearingParameters | MatrixSystemParameters) -> System:
-    """Build the design model of a parameter set (through the generated code if physical)."""
+    """Build the design model of a parameter set (through the generated code if physical).
+
+    Examples
+    --------
+    >>> import mancal
+    >>> system_from_parameters(mancal.load_parameters("prototype")).A.shape
+    (8, 8)
+    """
     if isinstance(params, MotorBearingParameters):
         from mancal.model.evaluate import state_space
 
@@ -144,7 +166,31 @@ def system_from_parameters(params: MotorBearingParameters | MatrixSystemParamete
 
 
 def load_system(system: "str | Path | System | MotorBearingParameters | MatrixSystemParameters") -> System:
-    """Load a system by shipped name (``"prototype"``, ``"academic"``), TOML path, or parameters."""
+    """Load a system by shipped name, TOML path, or parameters.
+
+    Parameters
+    ----------
+    system : str, Path, System, MotorBearingParameters or MatrixSystemParameters
+        A shipped name (:func:`mancal.shipped_systems`: ``"prototype"``, ``"academic"``,
+        ``"amb-axis"``), the path of a TOML parameter file, or parameters already loaded
+        (a :class:`System` is returned as it is).
+
+    Returns
+    -------
+    System
+
+    Raises
+    ------
+    ParameterError
+        Unknown name, unreadable or invalid file (the message names the file and the key).
+
+    Examples
+    --------
+    >>> import mancal
+    >>> proto = mancal.load_system("prototype")
+    >>> proto.A.shape, proto.B.shape, proto.input_names
+    ((8, 8), (8, 4), ('u_ax', 'u_bx', 'u_ay', 'u_by'))
+    """
     if isinstance(system, System):
         return system
     if isinstance(system, (MotorBearingParameters, MatrixSystemParameters)):
