@@ -6,7 +6,8 @@ import math
 import numpy as np
 import pytest
 
-from mancal.analysis.attraction import default_directions, integrate_batch, plot_attraction, region_of_attraction
+from mancal.analysis.attraction import default_directions, integrate_batch, region_of_attraction
+from mancal.plot.attraction import plot_attraction
 from mancal.simulation.simulate import Limits, closed_loop_rhs, simulate
 from mancal.model.systems import load_system
 

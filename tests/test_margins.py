@@ -10,7 +10,8 @@ control = pytest.importorskip("control")
 
 from mancal.design.lqr import lqr_gain
 from mancal.analysis.margins import (ZONE_LIMITS, input_sensitivity, iso_zone, loop_gain_interval, loop_transfer,
-                            plot_sensitivities, stability_margins)
+                            stability_margins)
+from mancal.plot.margins import plot_sensitivities
 from mancal.model.systems import load_system
 
 

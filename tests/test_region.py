@@ -12,12 +12,12 @@ from mancal.analysis.region import (
     _hurwitz_from_coefficients,
     _pencil_charpoly,
     _second_order_blocks,
-    plot_region,
     ray_angles,
     stabilizing_region,
     stabilizing_region_loop,
 )
 from mancal.model.systems import load_system
+from mancal.plot.region import plot_region
 
 # q'' = -k q + u with F = [p, d]: s^2 - d s + (k - p), stable iff d < 0 and p < k.
 K = 2.0

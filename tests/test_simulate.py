@@ -7,8 +7,9 @@ import numpy as np
 import pytest
 from scipy.linalg import expm
 
+from mancal.plot.simulation import plot_responses
 from mancal.simulation.simulate import (Limits, closed_loop_rhs, contact_margin, mean_input_matrix, physical_limits,
-                             plot_responses, simulate)
+                             simulate)
 from mancal.model.systems import System, load_system
 
 

@@ -39,12 +39,10 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from pathlib import Path
-from typing import Mapping, Sequence
+from typing import Sequence
 
 import numpy as np
 
-from mancal.plot.figures import save_png_svg
 from mancal.simulation.simulate import (Limits, closed_loop_rhs, contact_margin, current_margin, natural_frequency,
                        physical_limits, ripple_period)
 from mancal.errors import ArgumentError
@@ -54,7 +52,6 @@ __all__ = [
     "AttractionResult",
     "integrate_batch",
     "region_of_attraction",
-    "plot_attraction",
 ]
 
 #: Failure reasons, by code.
@@ -270,6 +267,10 @@ def region_of_attraction(system, F, directions=None, *, names: Sequence[str] | N
     -------
     AttractionResult
     """
+    from mancal.guards import check_attraction_budget  # refuse an oversized run before integrating
+
+    check_attraction_budget(system, F, directions=24 if directions is None else len(np.atleast_2d(directions)), t_end=t_end,
+                            dt=dt, iterations=iterations, recovery=recovery)
     if not getattr(system, "is_physical", False):
         raise ArgumentError(f"a region of attraction needs a motor-bearing system; {system.name!r} is given by its matrices")
     F = np.asarray(F, dtype=float)
@@ -351,75 +352,3 @@ def region_of_attraction(system, F, directions=None, *, names: Sequence[str] | N
     return AttractionResult(names=names, directions=V, radius=lo, failing_radius=hi,
                             limited_by=tuple(str(r) for r in reason), linear_radius=lin,
                             t_end=t_end, dt=dt, recovery=recovery, model=model)
-
-
-def plot_attraction(results: Mapping[str, AttractionResult], path, *, gap: float | None = None,
-                    title: str | None = None) -> list[Path]:
-    """Radii of attraction: bars per direction, and polar curves for the planar directions.
-
-    Parameters
-    ----------
-    results : mapping design name -> AttractionResult
-    path : str or Path
-        Written as ``.png`` and ``.svg``.
-    gap : float, optional
-        Draw the gap ``h`` for scale.
-    title : str, optional
-
-    Returns
-    -------
-    list of Path
-    """
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    if not results:
-        raise ArgumentError("results is empty: nothing to plot")
-    fig = plt.figure(figsize=(13, 4.6))
-    ax = fig.add_subplot(1, 2, 1)
-    designs = list(results)
-    first = results[designs[0]]
-    D = len(first.names)
-    width = 0.8 / len(designs)
-    for k, name in enumerate(designs):
-        r = results[name]
-        x = np.arange(D) + (k - (len(designs) - 1) / 2) * width
-        bars = ax.bar(x, 1e6 * r.radius, width, label=f"{name} (nonlinear)")
-        ax.plot(x, 1e6 * r.linear_radius, "_", ms=7, color=bars.patches[0].get_facecolor(), mew=1.5)
-    if gap is not None:
-        ax.axhline(1e6 * gap, color="k", lw=0.8, ls="--", label="gap h")
-    ax.set_xticks(np.arange(D))
-    ax.set_xticklabels(first.names, rotation=70, fontsize=7)
-    ax.set_ylabel("largest recovering displacement (µm)")
-    ax.set_title("radius per direction (bars: nonlinear; ticks: linear periodic model)", fontsize=9)
-    ax.legend(fontsize=7)
-    ax.grid(True, axis="y", lw=0.3)
-    pax = fig.add_subplot(1, 2, 2, projection="polar")
-    for k, name in enumerate(designs):
-        r = results[name]
-        for plane, ls in (("cyl", "-"), ("c", "--")):
-            sel = [(i, n) for i, n in enumerate(r.names) if n.startswith(f"{plane}@")
-                   or (plane == "c" and n in ("x_c", "y_c"))]
-            if plane == "c":
-                sel = [(i, n) for i, n in sel if n in ("x_c", "y_c") or n.startswith("c@")]
-            if len(sel) < 2:
-                continue
-            ang = []
-            for i, n in sel:
-                ang.append(0.0 if n == "x_c" else 90.0 if n == "y_c" else float(n.split("@")[1][:-3]))
-            order = np.argsort(ang)
-            th = np.radians(np.array(ang)[order])
-            rad = 1e6 * r.radius[[sel[i][0] for i in order]]
-            th = np.r_[th, th + math.pi, th[0] + 2 * math.pi]
-            rad = np.r_[rad, rad, rad[0]]
-            pax.plot(th, rad, ls=ls, color=f"C{k}", label=f"{name}: {'translation' if plane == 'cyl' else 'lower sensor'}")
-    pax.set_title("radial directions in the x-y plane (µm)", fontsize=9)
-    if pax.get_lines():
-        pax.legend(fontsize=7, loc="center left", bbox_to_anchor=(1.12, 0.5))
-    else:
-        pax.text(0.5, 0.5, "fewer than two planar directions", transform=pax.transAxes, ha="center", fontsize=8)
-    if title:
-        fig.suptitle(title)
-    fig.tight_layout()
-    return save_png_svg(fig, path)

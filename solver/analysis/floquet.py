@@ -49,12 +49,9 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from pathlib import Path
-from typing import Mapping
 
 import numpy as np
 
-from mancal.plot.figures import save_png_svg
 from mancal.simulation.simulate import natural_frequency
 from mancal.errors import ArgumentError
 
@@ -67,7 +64,6 @@ __all__ = [
     "floquet_analysis",
     "floquet_sweep",
     "amplification_threshold",
-    "plot_multipliers",
 ]
 
 
@@ -601,6 +597,9 @@ def floquet_sweep(system, F, w=None, *, w_range: tuple[float, float] | None = No
     -------
     FloquetSweep
     """
+    from mancal.guards import check_sweep_budget  # refuse an oversized sweep before computing it
+
+    check_sweep_budget(count if w is None else np.size(w))
     if not getattr(system, "is_physical", False):
         raise ArgumentError(f"a frequency sweep needs a motor-bearing system; {system.name!r} is given by its matrices")
     F = np.asarray(F, dtype=float)
@@ -664,49 +663,3 @@ def floquet_sweep(system, F, w=None, *, w_range: tuple[float, float] | None = No
                         max_amplification=amp, threshold=math.nan if threshold is None else float(threshold),
                         nominal_w=w_nom, critical_w_stability=crit_s, critical_w_amplification=crit_a,
                         below_sweep_stability=below_s, below_sweep_amplification=below_a)
-
-
-def plot_multipliers(sweeps: Mapping[str, FloquetSweep], path, *, title: str | None = None) -> list[Path]:
-    """Largest Floquet multiplier modulus and within-period amplification against ``w``.
-
-    Parameters
-    ----------
-    sweeps : mapping design name -> FloquetSweep
-    path : str or Path
-        Written as ``.png`` and ``.svg``.
-    title : str, optional
-
-    Returns
-    -------
-    list of Path
-    """
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    if not sweeps:
-        raise ArgumentError("sweeps is empty: nothing to plot")
-    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(11, 4))
-    for name, sw in sweeps.items():
-        f = sw.w / (2 * math.pi)
-        line, = ax1.loglog(f, sw.max_abs_multiplier, lw=1.3, label=name)
-        ax2.loglog(f, sw.max_amplification, lw=1.3, color=line.get_color(), label=name)
-        for ax in (ax1, ax2):
-            if math.isfinite(sw.critical_w):
-                ax.axvline(sw.critical_w / (2 * math.pi), color=line.get_color(), lw=0.8, ls=":")
-    any_sw = next(iter(sweeps.values()))
-    for ax in (ax1, ax2):
-        ax.axvline(any_sw.nominal_w / (2 * math.pi), color="0.3", lw=0.8, ls="--", label="nominal w")
-        ax.set_xlabel("electrical frequency w/2π (Hz)")
-        ax.grid(True, which="both", lw=0.3)
-    ax1.axhline(1.0, color="k", lw=0.8)
-    ax1.set_ylabel("max |Floquet multiplier|")
-    ax1.legend(fontsize=8)
-    if math.isfinite(any_sw.threshold):
-        ax2.axhline(any_sw.threshold, color="k", lw=0.8, label=f"threshold {any_sw.threshold:.2f}")
-    ax2.set_ylabel("max amplification within a period")
-    ax2.legend(fontsize=8)
-    if title:
-        fig.suptitle(title)
-    fig.tight_layout()
-    return save_png_svg(fig, path)

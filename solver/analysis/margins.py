@@ -30,14 +30,12 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from pathlib import Path
-from typing import Mapping, Sequence
 
 import numpy as np
 from scipy.optimize import brentq, minimize_scalar
 
-from mancal.plot.figures import save_png_svg
 from mancal.errors import ArgumentError
+from mancal.jsonable import to_jsonable
 
 __all__ = [
     "ZONE_LIMITS",
@@ -49,7 +47,6 @@ __all__ = [
     "loop_transfer",
     "loop_gain_interval",
     "stability_margins",
-    "plot_sensitivities",
 ]
 
 #: Upper limits of zones A, B, C for the peak sensitivity (linear magnitude).
@@ -114,22 +111,14 @@ class LoopMargins:
             "channel": self.channel,
             "sensitivity_peak": self.sensitivity_peak,
             "sensitivity_peak_db": 20 * math.log10(self.sensitivity_peak),
-            "peak_frequency_rad_s": _json_num(self.peak_frequency),
-            "peak_frequency_hz": _json_num(self.peak_frequency / (2 * math.pi)),
+            "peak_frequency_rad_s": to_jsonable(self.peak_frequency, infinity="string"),
+            "peak_frequency_hz": to_jsonable(self.peak_frequency / (2 * math.pi), infinity="string"),
             "zone": self.zone,
-            "gain_margin_db": _json_num(self.gain_margin_db),
-            "gain_reduction_margin_db": _json_num(self.gain_reduction_margin_db),
-            "phase_margin_deg": _json_num(self.phase_margin_deg),
-            "gain_crossover_rad_s": _json_num(self.gain_crossover),
+            "gain_margin_db": to_jsonable(self.gain_margin_db, infinity="string"),
+            "gain_reduction_margin_db": to_jsonable(self.gain_reduction_margin_db, infinity="string"),
+            "phase_margin_deg": to_jsonable(self.phase_margin_deg, infinity="string"),
+            "gain_crossover_rad_s": to_jsonable(self.gain_crossover, infinity="string"),
         }
-
-
-def _json_num(x: float) -> float | str | None:
-    if math.isnan(x):
-        return None
-    if math.isinf(x):
-        return "inf" if x > 0 else "-inf"
-    return float(x)
 
 
 @dataclass(frozen=True, eq=False)
@@ -169,7 +158,7 @@ class MarginsResult:
             "channels": [loop.to_dict() for loop in self.loops],
             "mimo_sensitivity_peak": self.mimo_sensitivity_peak,
             "mimo_sensitivity_peak_db": 20 * math.log10(self.mimo_sensitivity_peak),
-            "mimo_peak_frequency_rad_s": _json_num(self.mimo_peak_frequency),
+            "mimo_peak_frequency_rad_s": to_jsonable(self.mimo_peak_frequency, infinity="string"),
             "worst_zone": self.worst_zone,
             "zone_limits": list(ZONE_LIMITS),
             "loop_break": "plant input (current amplitude) k, other loops closed",
@@ -476,58 +465,3 @@ def stability_margins(system, F, *, omega=None, points_per_decade: int = 200) ->
         high_value=1.0)
     return MarginsResult(loops=tuple(loops), mimo_sensitivity_peak=mimo_peak, mimo_peak_frequency=w_m,
                          frequencies=omega, siso_magnitude=siso, mimo_magnitude=mimo)
-
-
-def plot_sensitivities(results: Mapping[str, MarginsResult], path, *,
-                       channel_names: Sequence[str] | None = None, title: str | None = None) -> list[Path]:
-    """Sensitivity magnitudes against frequency (Hz) with the ISO 14839-3 zone bands.
-
-    One panel per design: the SISO ``|S_kk|`` of each channel and the MIMO ``sigma_max(S)``.
-
-    Parameters
-    ----------
-    results : mapping design name -> MarginsResult
-    path : str or Path
-        Output file; written as ``.png`` and ``.svg`` beside each other.
-    channel_names : sequence of str, optional
-    title : str, optional
-
-    Returns
-    -------
-    list of Path
-        The files written.
-    """
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    if not results:
-        raise ArgumentError("results is empty: nothing to plot")
-    names = list(results)
-    fig, axes = plt.subplots(1, len(names), figsize=(4.6 * len(names), 3.8), sharey=True, squeeze=False)
-    for ax, name in zip(axes[0], names):
-        r = results[name]
-        f_hz = r.frequencies / (2 * math.pi)
-        bands = [(0, 3, "#d8f0d8", "A"), (3, 4, "#f4f0c8", "B"), (4, 5, "#f6dcc0", "C"), (5, 1e3, "#f2c4c4", "D")]
-        for lo, hi, color, label in bands:
-            ax.axhspan(20 * math.log10(max(lo, 1e-3)), 20 * math.log10(hi), color=color, zorder=0)
-            if label != "D":
-                ax.text(f_hz[0] * 1.1, 20 * math.log10(hi) - 1.2, f"zone {label}", fontsize=7, color="0.35")
-        labels = channel_names or [f"u{k + 1}" for k in range(r.siso_magnitude.shape[1])]
-        for k in range(r.siso_magnitude.shape[1]):
-            ax.semilogx(f_hz, 20 * np.log10(r.siso_magnitude[:, k]), lw=1.2,
-                        label=f"{labels[k]}: {r.loops[k].sensitivity_peak:.2f} ({r.loops[k].zone})")
-        ax.semilogx(f_hz, 20 * np.log10(r.mimo_magnitude), "k--", lw=1.0,
-                    label=f"MIMO $\\sigma_{{max}}$: {r.mimo_sensitivity_peak:.2f}")
-        ax.set_ylim(-30, 20)
-        ax.set_xlim(f_hz[0], f_hz[-1])
-        ax.set_title(name)
-        ax.set_xlabel("frequency (Hz)")
-        ax.grid(True, which="both", lw=0.3)
-        ax.legend(fontsize=7, loc="lower right")
-    axes[0][0].set_ylabel("input sensitivity |S| (dB)")
-    if title:
-        fig.suptitle(title)
-    fig.tight_layout()
-    return save_png_svg(fig, path)
-

@@ -56,17 +56,15 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from pathlib import Path
 
 import numpy as np
 
-from mancal.plot.figures import save_png_svg
 from mancal.design.cost import system_matrices
 from mancal.linalg.lyapunov import UnstableError, hurwitz_margin, is_hurwitz
 from mancal.design.pd2p import pd2p_selectors
 from mancal.errors import ArgumentError
 
-__all__ = ["Region", "default_center", "plot_region", "ray_angles", "stabilizing_region",
+__all__ = ["Region", "default_center", "gain_units", "margin_limited", "ray_angles", "stabilizing_region",
            "stabilizing_region_loop"]
 
 DEFAULT_RADIUS = 100.0
@@ -118,6 +116,8 @@ class Region:
     fallback_rays : int
         Rays whose located boundary did not verify and were bisected with eigenvalues
         (``"crossing"``; all rays for a plant without the second-order form).
+    units : (str, str)
+        Units of p and d (:func:`gain_units`); empty strings for a dimensionless system.
     """
 
     system: str
@@ -132,6 +132,7 @@ class Region:
     evaluations: int
     polynomial_tests: int = 0
     fallback_rays: int = 0
+    units: tuple[str, str] = ("", "")
 
     @property
     def n_unbounded(self) -> int:
@@ -144,7 +145,23 @@ class Region:
                 "bounded": self.bounded.tolist(), "tol": self.tol, "max_radius": self.max_radius,
                 "method": self.method, "evaluations": self.evaluations,
                 "polynomial_tests": self.polynomial_tests, "fallback_rays": self.fallback_rays,
-                "unbounded_rays": self.n_unbounded}
+                "unbounded_rays": self.n_unbounded, "units": list(self.units)}
+
+
+def gain_units(system) -> tuple[str, str]:
+    """Units of ``(p, d)`` in ``F = [pI, dI]``: input units per state unit.
+
+    A motor-bearing's inputs are differential coil currents (A) and its states displacements
+    (m) and velocities (m/s), so p is in A/m and d in A s/m; a system given by its matrices
+    (or as a tuple) is taken as dimensionless.
+
+    Examples
+    --------
+    >>> import mancal
+    >>> gain_units(mancal.load_system("academic")), gain_units(mancal.load_system("prototype"))
+    (('', ''), ('A/m', 'A s/m'))
+    """
+    return ("A/m", "A s/m") if getattr(system, "is_physical", False) else ("", "")
 
 
 def ray_angles(angles: tuple[float, float] = DEFAULT_ANGLES, step_deg: float = DEFAULT_STEP_DEG) -> np.ndarray:
@@ -599,6 +616,9 @@ def stabilizing_region(system, center=None, *, angles: tuple[float, float] = DEF
     -------
     Region
     """
+    from mancal.guards import check_region_budget  # refuse an oversized run before allocating it
+
+    check_region_budget(angles, step_deg)
     if method not in ("crossing", "bisection"):
         raise ArgumentError(f"method must be 'crossing' or 'bisection', got {method!r}")
     A0, BDp, BDd, c, ang, u = _setup(system, center, angles, step_deg, radius, scale, max_scale_ups, tol)
@@ -626,7 +646,8 @@ def stabilizing_region(system, center=None, *, angles: tuple[float, float] = DEF
     points = np.where(bounded[:, None], c + lo[:, None] * u, np.nan)
     return Region(system=str(getattr(system, "name", "")), center=c, angles_deg=ang, radii=radii,
                   points=points, bounded=bounded, tol=float(tol), max_radius=max_radius, method=method,
-                  evaluations=int(evals), polynomial_tests=int(poly_tests), fallback_rays=n_fallback)
+                  evaluations=int(evals), polynomial_tests=int(poly_tests), fallback_rays=n_fallback,
+                  units=gain_units(system))
 
 
 def stabilizing_region_loop(system, center=None, *, angles: tuple[float, float] = DEFAULT_ANGLES,
@@ -681,74 +702,55 @@ def stabilizing_region_loop(system, center=None, *, angles: tuple[float, float] 
     points = np.where(bounded[:, None], c + np.where(bounded, radii, 0.0)[:, None] * uu, np.nan)
     return Region(system=str(getattr(system, "name", "")), center=c, angles_deg=ang, radii=radii,
                   points=points, bounded=bounded, tol=float(tol),
-                  max_radius=float(radius * scale ** int(max_scale_ups)), method="loop", evaluations=evals)
+                  max_radius=float(radius * scale ** int(max_scale_ups)), method="loop", evaluations=evals,
+                  units=gain_units(system))
 
 
-def plot_region(region: Region, path, *, marks: dict[str, tuple[float, float]] | None = None,
-                title: str | None = None, view_radius: float | None = None) -> list[Path]:
-    """Draw the region and write it as PNG and SVG.
+def margin_limited(region: Region, system, factor: float = 2.0) -> np.ndarray:
+    """Which bounded rays end because of the stability margin rather than an eigenvalue crossing.
+
+    A ray's boundary is where ``max Re eig(A_F) >= -margin`` (:func:`is_hurwitz`'s rule,
+    ``margin = 100 n eps ||A_F||_F``). Far out along a ray ``||A_F||`` grows with the distance
+    and so does the margin; where the slowest eigenvalue tends to zero from below (e.g. a
+    derivative gain growing without bound) the rule ends the ray although the loop is still
+    stable in exact arithmetic. Such a ray is flagged here when the loop at ``factor`` times
+    the boundary distance still has all eigenvalues in the open left half-plane (a crossing
+    into instability would have them there no longer).
 
     Parameters
     ----------
     region : Region
-    path : str or Path
-        Output file; its suffix (if any) is replaced by ``.png`` and ``.svg``.
-    marks : dict of label -> (p, d), optional
-        Points to mark (e.g. the PD2p optimum); the center is always marked.
-    title : str, optional
-    view_radius : float, optional
-        Half-width of a square window around the center. Default: the 5-95 % range of each
-        coordinate of the boundary points (a few rays may reach far out, e.g. along
-        d = const; they are clipped, not dropped).
+    system : System or tuple (A, B, Q, R)
+        The system the region was computed for.
+    factor : float
+        How far past the boundary to look (> 1).
 
     Returns
     -------
-    list of Path
-        The two files written.
+    ndarray of bool, shape (k,)
+        False for unbounded rays.
+
+    Examples
+    --------
+    >>> import mancal
+    >>> acad = mancal.load_system("academic")
+    >>> reg = stabilizing_region(acad, (-4.0, -4.5), angles=(-90.0, 0.0), step_deg=45.0)
+    >>> margin_limited(reg, acad).tolist()   # straight down in d: the margin ends the ray
+    [True, False, False]
     """
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    path = Path(path)
-    stem = path.with_suffix("") if path.suffix.lower() in (".png", ".svg", ".pdf") else path
-    stem.parent.mkdir(parents=True, exist_ok=True)
-    fig, ax = plt.subplots(figsize=(6.0, 5.0))
-    b = region.bounded
-    pts = region.points[b]
-    if pts.shape[0] >= 2:
-        poly = np.vstack([region.center, pts, region.center])
-        ax.fill(poly[:, 0], poly[:, 1], color="tab:blue", alpha=0.18, lw=0, label="stabilizing (sampled rays)")
-        ax.plot(pts[:, 0], pts[:, 1], ".", ms=1.5, color="tab:blue", label="boundary points")
-    if (~b).any():
-        th = np.deg2rad(region.angles_deg[~b])
-        L = 10.0 * (np.nanmax(np.abs(pts - region.center)) if pts.size else 1.0)
-        for t in th[:: max(1, th.size // 24)]:
-            ax.plot([region.center[0], region.center[0] + L * math.cos(t)],
-                    [region.center[1], region.center[1] + L * math.sin(t)], color="tab:green", lw=0.5, alpha=0.6)
-        ax.plot([], [], color="tab:green", lw=0.8,
-                label=f"{int((~b).sum())} rays stable to {region.max_radius:.0e}")
-    ax.plot(*region.center, "k+", ms=10, label=f"center ({region.center[0]:.4g}, {region.center[1]:.4g})")
-    for label, (p, d) in (marks or {}).items():
-        ax.plot(p, d, "o", ms=5, label=f"{label} ({p:.4g}, {d:.4g})")
-    if view_radius is not None:
-        cx, cy = region.center
-        ax.set_xlim(cx - view_radius, cx + view_radius)
-        ax.set_ylim(cy - view_radius, cy + view_radius)
-    elif pts.shape[0] >= 2:
-        # p and d may differ by orders of magnitude (prototype: p ~ 1e4, d ~ 1e1), and a few
-        # rays reach far out: frame the 5-95 % range of each coordinate, with the center.
-        allp = np.vstack([pts, region.center])
-        lo_, hi_ = np.percentile(allp, 5, axis=0), np.percentile(allp, 95, axis=0)
-        lo_, hi_ = np.minimum(lo_, region.center), np.maximum(hi_, region.center)
-        pad = 0.15 * np.maximum(hi_ - lo_, 1e-12)
-        ax.set_xlim(lo_[0] - pad[0], hi_[0] + pad[0])
-        ax.set_ylim(lo_[1] - pad[1], hi_[1] + pad[1])
-    ax.set_xlabel("p (proportional gain)")
-    ax.set_ylabel("d (derivative gain)")
-    ax.grid(True, alpha=0.3)
-    ax.set_title(title or f"Stabilizing region of F = [pI, dI] ({region.system})")
-    ax.legend(fontsize=7, loc="best")
-    fig.tight_layout()
-    return save_png_svg(fig, stem, dpi=130)
+    if not (math.isfinite(factor) and factor > 1):
+        raise ArgumentError(f"factor must be a number > 1, got {factor}")
+    A, B, _, _ = system_matrices(system)
+    n, m = B.shape
+    Dp, Dd = pd2p_selectors(n, m)
+    out = np.zeros(region.angles_deg.size, dtype=bool)
+    idx = np.nonzero(region.bounded)[0]
+    if idx.size == 0:
+        return out
+    th = np.deg2rad(region.angles_deg[idx])
+    r = factor * region.radii[idx]
+    p = region.center[0] + r * np.cos(th)
+    d = region.center[1] + r * np.sin(th)
+    stack = A + p[:, None, None] * (B @ Dp) + d[:, None, None] * (B @ Dd)
+    out[idx] = np.linalg.eigvals(stack).real.max(axis=-1) < 0
+    return out

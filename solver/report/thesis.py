@@ -2,227 +2,79 @@
 
 :func:`build_report` writes ``report.md`` (Markdown with PNG figures), ``merit.json`` (every
 figure of merit, thesis value, ours, relative difference) and the figures (PNG and SVG) into
-one directory. Everything is computed by the design code from the parameter files; the only
-numbers written here are the *published* ones (SPEC section 7.2), which are what we compare
-against, kept as printed strings so that "agrees to the printed digits" can be decided.
+one directory. Everything is computed by the design code from the parameter files; the
+published numbers we compare against are read from ``data/published.toml``
+(:mod:`mancal.report.published`), compared by :mod:`mancal.report.compare`, and every sentence
+stating a result is built from the computed values by :mod:`mancal.report.conclusions`.
+
+Layout of the report: a header (mancal version, source commit, date, parameter files), a
+summary line, then the numbered sections (academic LQR, LQRd, PD2p, academic region and
+responses, prototype model and designs, prototype region and responses, then the extra
+sections). A section that fails is reported as failed in its place, the others are still
+written, and :attr:`ReportResult.failed_sections` names it (``mancal reproduce`` then exits
+with status 1).
 
 Extra sections (e.g. the beyond-the-thesis analysis) are callables
 ``section(out_dir: Path, progress: Callable[[str], None]) -> (markdown: str, merit: dict)``
-passed as ``extra_sections``; their Markdown is appended and their merit stored under their
-``__name__`` (or a ``name`` attribute).
+passed as ``extra_sections``; their Markdown (level-2 heading first, unnumbered) is appended
+and their merit stored under their ``__name__`` (or a ``name`` attribute).
 """
 from __future__ import annotations
 
 import json
-import math
 import sys
 import time
-from dataclasses import dataclass
+import traceback
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable, Iterable, Sequence
 
 import numpy as np
-import scipy.linalg
 
-from mancal.plot.figures import save_png_svg
-from mancal.errors import ArgumentError
+from mancal.jsonable import to_jsonable
+from mancal.report.compare import compare_eigenvalues, compare_matrix, compare_scalar, printed_value
+from mancal.report.conclusions import (lqrd_e1_sentence, lqrd_eigenvalue_sentence, lqrd_x0_sentence,
+                                       margin_rays_sentence, matlab_stream_sentence, outcome_phrase,
+                                       printed_start_sentence, rounding_sentence, second_start_sentence)
+from mancal.report.markdown import (TABLE_HEAD, comparison_row, fmt, fmt_eigs, fmt_matrix, number_headings,
+                                    report_header, yes_no)
+from mancal.report.published import MATLAB_RAND_STATE0, published
 
-__all__ = ["build_report", "ReportResult", "Published", "MATLAB_RAND_STATE0", "closed_loop_response", "compare_scalar",
-           "compare_matrix", "compare_eigenvalues"]
+__all__ = ["build_report", "ReportResult", "prepare_report_dir", "REGION_ANGLES"]
 
 Progress = Callable[[str], None]
 Section = Callable[[Path, Progress], "tuple[str, dict]"]
 
-# MATLAB's legacy default generator (rand('state', 0)): the first 16 values, to 15 digits. The
-# thesis's two "random" starts of Ex. 6.3 are exactly rand(2,4) and the next rand(2,4) of this
-# stream rounded to 4 digits (column-major), so the full-precision starts can be rebuilt.
-MATLAB_RAND_STATE0 = (0.950129285147175, 0.231138513574288, 0.606842583541787, 0.485982468709300,
-                       0.891298966148902, 0.762096833027395, 0.456467665168341, 0.018503643248224,
-                       0.821407164295253, 0.444703364353194, 0.615432348100095, 0.791937037427035,
-                       0.921812970744803, 0.738207245810665, 0.176266144494618, 0.405706213062095)
+#: Ray angles (degrees) of the report's stabilizing regions: the full circle. The thesis's rays
+#: cover [-45, 180] only; the sector it leaves out is stabilizing for both systems.
+REGION_ANGLES = (-180.0, 180.0)
+#: Initial states (SPEC 8.1 item 1): the thesis's LQRd gains come from these, not from e1.
+ACADEMIC_LQRD_X0 = 1e-4 * np.array([1.0, 1.0, 0.0, 0.0])
+PROTOTYPE_LQRD_X0 = 1e-4 * np.array([1, 1, 1, 1, 0, 0, 0, 0], dtype=float)
+# Perturbations of the second random start within the rounding of its printed entries.
+_PERTURBATIONS = 60
+_HALF_WIDTH = 5e-5
 
 
-# ----------------------------------------------------------------------------- comparisons
-@dataclass(frozen=True)
-class Published:
-    """A number as printed in the thesis: its value and half a unit of its last digit."""
-
-    text: str
-
-    @property
-    def value(self) -> float:
-        return float(self.text)
-
-    @property
-    def half_unit(self) -> float:
-        """Half a unit in the last printed digit (e.g. ``"3.1015e-8"`` -> 5e-13)."""
-        t = self.text.strip().lower().lstrip("+-")
-        mant, _, exp = t.partition("e")
-        decimals = len(mant.split(".")[1]) if "." in mant else 0
-        return 0.5 * 10.0 ** (-decimals + (int(exp) if exp else 0))
-
-
-def _rel(ours: float, theirs: float) -> float:
-    return abs(ours - theirs) / abs(theirs) if theirs != 0 else abs(ours - theirs)
-
-
-def compare_scalar(ours: float, published: str, slack: float = 1.0) -> dict[str, Any]:
-    """``{thesis, ours, rel_diff, within_printed}``; ``within_printed``: ``|ours - thesis|`` is
-    at most ``slack`` half-units of the last printed digit (plus rounding of our value)."""
-    pub = Published(published)
-    ok = abs(ours - pub.value) <= slack * pub.half_unit * (1 + 1e-9) + 1e-15 * abs(pub.value)
-    return {"thesis": pub.value, "ours": float(ours), "rel_diff": _rel(float(ours), pub.value),
-            "within_printed": bool(ok)}
-
-
-def compare_matrix(ours: np.ndarray, published: Sequence[Sequence[str]], slack: float = 1.0) -> dict[str, Any]:
-    """Entrywise comparison; ``rel_diff`` is the largest over the nonzero published entries."""
-    ours = np.asarray(ours, dtype=float)
-    pub = np.array([[Published(x).value for x in row] for row in published])
-    half = np.array([[Published(x).half_unit for x in row] for row in published])
-    if pub.shape != ours.shape:
-        raise ArgumentError(f"shape mismatch: ours {ours.shape}, published {pub.shape}")
-    nz = pub != 0
-    rel = float(np.max(np.abs(ours[nz] - pub[nz]) / np.abs(pub[nz]))) if nz.any() else 0.0
-    ok = bool(np.all(np.abs(ours - pub) <= slack * half * (1 + 1e-9)))
-    return {"thesis": pub.tolist(), "ours": ours.tolist(), "rel_diff": rel,
-            "max_abs_diff": float(np.max(np.abs(ours - pub))), "within_printed": ok}
-
-
-def compare_eigenvalues(ours: np.ndarray, published: Sequence[str], slack: float = 1.0) -> dict[str, Any]:
-    """Match published eigenvalues (strings like ``"-0.7852+0.6895j"``) to ours, one to one.
-
-    Real and imaginary parts are each compared to their printed precision.
-    """
-    from scipy.optimize import linear_sum_assignment
-
-    ours = np.asarray(ours, dtype=complex)
-    parts = [_split_complex(s) for s in published]
-    pub = np.array([complex(float(r), float(i) if i else 0.0) for r, i in parts])
-    cost = np.abs(pub[:, None] - ours[None, :])
-    rows, cols = linear_sum_assignment(cost)
-    matched = ours[cols[np.argsort(rows)]]
-    ok = True
-    rel = []
-    for (r, i), z, w in zip(parts, pub, matched):
-        ok &= abs(w.real - z.real) <= slack * Published(r).half_unit * (1 + 1e-9)
-        ok &= abs(w.imag - z.imag) <= slack * (Published(i).half_unit if i else 5e-5) * (1 + 1e-9)
-        rel.append(abs(w - z) / abs(z) if z != 0 else abs(w - z))
-    return {"thesis": [[z.real, z.imag] for z in pub], "ours": [[w.real, w.imag] for w in matched],
-            "rel_diff": float(max(rel)), "within_printed": bool(ok)}
-
-
-def _split_complex(s: str) -> tuple[str, str | None]:
-    s = s.strip().replace(" ", "")
-    if not s.endswith("j"):
-        return s, None
-    body = s[:-1]
-    k = max(body.rfind("+"), body.rfind("-"))
-    while k > 0 and body[k - 1] in "eE":
-        k = max(body.rfind("+", 0, k - 1), body.rfind("-", 0, k - 1))
-    return body[:k], body[k:]
-
-
-# ----------------------------------------------------------------------------- simulation
-def closed_loop_response(A: np.ndarray, B: np.ndarray, F: np.ndarray, x0: np.ndarray,
-                         t_end: float, samples: int = 2001) -> tuple[np.ndarray, np.ndarray]:
-    """``x(t) = expm((A + B F) t) x0`` on a uniform grid, by the exact one-step propagator.
-
-    Returns
-    -------
-    t : ndarray, shape (samples,)
-    x : ndarray, shape (samples, n)
-    """
-    AF = A + B @ F
-    t = np.linspace(0.0, t_end, samples)
-    Phi = scipy.linalg.expm(AF * (t[1] - t[0]))
-    x = np.empty((samples, A.shape[0]))
-    x[0] = x0
-    for k in range(1, samples):
-        x[k] = Phi @ x[k - 1]
-    return t, x
-
-
-def _settle_time(designs: Iterable, cap: float) -> float:
-    """A window showing the slowest closed-loop mode decay to ~e^-6."""
-    slow = min(-np.max(np.asarray(d.eigenvalues).real) for d in designs)
-    return float(min(6.0 / slow, cap)) if slow > 0 else cap
-
-
-# ----------------------------------------------------------------------------- figures
-def _plot_states(path: Path, t: np.ndarray, x: np.ndarray, title: str, labels=("x1", "x2")) -> list[Path]:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, axes = plt.subplots(2, 1, figsize=(6.4, 4.8), sharex=True)
-    for ax, i, lab in zip(axes, (0, 1), labels):
-        ax.plot(t, x[:, i], lw=1.2)
-        ax.set_ylabel(lab)
-        ax.grid(True, alpha=0.3)
-    axes[0].set_title(title)
-    axes[-1].set_xlabel("t (s)")
-    fig.tight_layout()
-    return save_png_svg(fig, path, dpi=110)
-
-
-def _plot_compare(path: Path, t: np.ndarray, curves: dict[str, np.ndarray], title: str,
-                  ylabel: str = "x1") -> list[Path]:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, ax = plt.subplots(figsize=(6.4, 3.6))
-    for label, y in curves.items():
-        ax.plot(t, y, lw=1.2, label=label)
-    ax.set_xlabel("t (s)")
-    ax.set_ylabel(ylabel)
-    ax.set_title(title)
-    ax.grid(True, alpha=0.3)
-    ax.legend()
-    fig.tight_layout()
-    return save_png_svg(fig, path, dpi=110)
-
-
-# ----------------------------------------------------------------------------- markdown
-def _fmt(x: float, digits: int = 5) -> str:
-    if x is None or (isinstance(x, float) and not math.isfinite(x)):
-        return "—" if x is None else str(x)
-    return f"{x:.{digits}g}"
-
-
-def _fmt_eigs(ev) -> str:
-    ev = np.asarray(ev, dtype=complex)
-    ev = ev[np.lexsort((ev.imag, ev.real))]
-    return ", ".join(f"{z.real:.4f}{z.imag:+.4f}i" if abs(z.imag) > 1e-12 else f"{z.real:.4f}" for z in ev)
-
-
-def _fmt_matrix(M) -> str:
-    M = np.asarray(M, dtype=float)
-    return "[" + "; ".join(" ".join(f"{v:.4f}" for v in row) for row in M) + "]"
-
-
-def _row(name: str, cmp: dict[str, Any], thesis_txt: str | None = None, ours_txt: str | None = None) -> str:
-    mark = "yes" if cmp["within_printed"] else "**no**"
-    th = thesis_txt if thesis_txt is not None else _fmt(cmp["thesis"])
-    ou = ours_txt if ours_txt is not None else _fmt(cmp["ours"], 6)
-    return f"| {name} | {th} | {ou} | {cmp['rel_diff']:.1e} | {mark} |"
-
-
-_TABLE_HEAD = "| quantity | thesis | ours | rel. diff. | to printed digits |\n|---|---|---|---|---|"
-
-
-# ----------------------------------------------------------------------------- sections
 @dataclass(frozen=True)
 class ReportResult:
-    """What :func:`build_report` wrote."""
+    """What :func:`build_report` wrote.
+
+    Attributes
+    ----------
+    markdown, merit : Path
+        ``report.md`` and ``merit.json``.
+    figures : tuple of Path
+    seconds : float
+    failed_sections : tuple of str
+        Titles of the sections that raised (reported as failed in ``report.md``).
+    """
 
     markdown: Path
     merit: Path
     figures: tuple[Path, ...]
     seconds: float
+    failed_sections: tuple[str, ...] = ()
 
 
 class _Steps:
@@ -233,245 +85,322 @@ class _Steps:
         self.k += 1
         self.progress(f"[{self.k}/{self.total}] {label}...")
 
+    def last(self, label: str) -> None:
+        """The final step, numbered as such even when a failed section skipped some."""
+        self.k = self.total - 1
+        self(label)
 
-def _academic_designs(system, steps: _Steps) -> tuple[str, dict, dict]:
-    """Sections 1-3: LQR, LQRd and PD2p on the academic system against SPEC 7.2."""
+
+@dataclass
+class _Report:
+    """What the sections have produced so far."""
+
+    out: Path
+    steps: _Steps
+    markdown: list[str] = field(default_factory=list)
+    merit: dict[str, Any] = field(default_factory=dict)
+    figures: list[Path] = field(default_factory=list)
+    failed: list[str] = field(default_factory=list)
+
+    def run(self, title: str, fn: Callable[[], Any]) -> Any:
+        """Run one section; a failure is written in its place and recorded, and returns None."""
+        try:
+            return fn()
+        except Exception as exc:  # a failed section must not lose the others
+            self.steps.progress(f"  {title} FAILED: {type(exc).__name__}: {exc}")
+            self.failed.append(title)
+            self.merit.setdefault("failed_sections", {})[title] = {
+                "error": f"{type(exc).__name__}: {exc}", "traceback": traceback.format_exc()}
+            self.markdown.append(f"## {title}\n\n**This section failed**: `{type(exc).__name__}: {exc}`\n")
+            return None
+
+
+# ----------------------------------------------------------------------------- academic designs
+def _academic_lqr(system, pub: dict, steps: _Steps) -> tuple[str, dict, Any]:
+    """Ex. 5.1: the centralized LQR gain against the published P, F_c, costs and eigenvalues."""
     from mancal.design.lqr import lqr
+
+    steps("LQR and open loop (academic)")
+    A = system.A
+    e1 = np.array([1e-4, 0, 0, 0])
+    d = lqr(system, x0=e1)
+    p = pub["lqr"]
+    ol = compare_eigenvalues(np.linalg.eigvals(A), pub["open_loop_eigenvalues"])
+    lq = {
+        "P": compare_matrix(d.P, p["P"]),
+        "F_c": compare_matrix(d.F, p["F_c"]),
+        "cost_x0_e1": compare_scalar(d.cost_x0, p["cost_x0_e1"]),
+        "cost_trace": compare_scalar(d.cost_trace, p["cost_trace"]),
+        "eigenvalues": compare_eigenvalues(d.eigenvalues, p["eigenvalues"]),
+    }
+    md = ["## Academic system (SPEC 7.2): centralized LQR (Ex. 5.1)", "", TABLE_HEAD,
+          comparison_row("open-loop eigenvalues", ol, ", ".join(pub["open_loop_eigenvalues"]),
+                         fmt_eigs(np.linalg.eigvals(A))),
+          comparison_row("P* (max over entries)", lq["P"], fmt_matrix(lq["P"]["thesis"]), fmt_matrix(d.P)),
+          comparison_row("F_c = -R^-1 B'P (max over entries)", lq["F_c"], fmt_matrix(lq["F_c"]["thesis"]),
+                         fmt_matrix(d.F)),
+          comparison_row("x0'P x0, x0 = 1e-4 e1", lq["cost_x0_e1"]),
+          comparison_row("tr(P)/4", lq["cost_trace"]),
+          comparison_row("closed-loop eigenvalues", lq["eigenvalues"], fmt_eigs(_printed_eigs(p["eigenvalues"])),
+                         fmt_eigs(d.eigenvalues)), ""]
+    return "\n".join(md), {"open_loop_eigenvalues": ol, "lqr": lq}, d
+
+
+def _printed_eigs(texts: Sequence[str]) -> np.ndarray:
+    from mancal.report.compare import printed_complex
+
+    return np.array([printed_complex(t) for t in texts])
+
+
+def _academic_lqrd(system, pub: dict, steps: _Steps) -> tuple[str, dict, Any]:
+    """Ex. 5.3: the LQRd fixed point from the x0 its gains come from, and from the x0 it states."""
     from mancal.design.lqrd import lqrd
+
+    steps("LQRd fixed point (academic)")
+    A, B = system.A, system.B
+    p = pub["lqrd"]
+    tol = printed_value(p["tol"])
+    d = lqrd(system, ACADEMIC_LQRD_X0, tol=tol)
+    ld: dict[str, Any] = {
+        "F_D": compare_matrix(d.F, p["F_D"]),
+        "cost_trace": compare_scalar(d.cost_trace, p["cost_trace"]),
+        "eigenvalues": compare_eigenvalues(d.eigenvalues, p["eigenvalues"]),
+        "iterations": {"thesis": int(p["iterations"]), "ours": d.iterations, "tol": tol,
+                       "rule": "spectral norm of F_new - F below tol"},
+        "converged": d.converged, "stabilizing": d.stabilizing,
+    }
+    # The eigenvalues of the *printed* (rounded) F_D, beside those of the unrounded iterate.
+    F_printed = np.array([[printed_value(x) for x in row] for row in p["F_D"]])
+    ev_printed = np.linalg.eigvals(A + B @ F_printed)
+    ld["eigenvalues_of_printed_F_D"] = compare_eigenvalues(ev_printed, p["eigenvalues"])
+    ev_diff = float(np.max(np.abs(np.array([complex(*z) for z in ld["eigenvalues"]["ours"]])
+                                  - np.array([complex(*z) for z in ld["eigenvalues_of_printed_F_D"]["ours"]]))))
+    ld["eigenvalue_difference_rounding"] = ev_diff
+    d_e1 = lqrd(system, np.array([1e-4, 0, 0, 0]), tol=tol)
+    e1_matches = bool(d_e1.ok and compare_matrix(d_e1.F, p["F_D"])["within_printed"])
+    ld["x0_e1"] = {"converged": d_e1.converged, "stabilizing": d_e1.stabilizing, "iterations": d_e1.iterations,
+                   "message": d_e1.message, "matches_printed_F_D": e1_matches}
+    d_def = lqrd(system, ACADEMIC_LQRD_X0)  # default tolerance: the same gain, more digits
+    iters_ok = abs(d.iterations - int(p["iterations"])) <= 3
+    md = ["## Academic system: decentralized LQRd (Ex. 5.3)", "",
+          lqrd_x0_sentence(ld["F_D"]["within_printed"]) + " Iteration from `F_c`, stopping when the "
+          f"spectral norm of the gain change is below {p['tol']}.", "", TABLE_HEAD,
+          comparison_row("F_D (max over nonzero entries)", ld["F_D"], fmt_matrix(ld["F_D"]["thesis"]), fmt_matrix(d.F)),
+          comparison_row("tr(P)/4", ld["cost_trace"]),
+          comparison_row("closed-loop eigenvalues", ld["eigenvalues"], fmt_eigs(_printed_eigs(p["eigenvalues"])),
+                         fmt_eigs(d.eigenvalues)),
+          comparison_row("eigenvalues of the printed (rounded) F_D", ld["eigenvalues_of_printed_F_D"],
+                         fmt_eigs(_printed_eigs(p["eigenvalues"])), fmt_eigs(ev_printed)),
+          f"| iterations (within 3) | {p['iterations']} | {d.iterations} | — | {yes_no(iters_ok)} |", "",
+          lqrd_eigenvalue_sentence(ld["eigenvalues"]["within_printed"],
+                                   ld["eigenvalues_of_printed_F_D"]["within_printed"], ev_diff), "",
+          f"With the default tolerance the same iteration gives `x0'Px0 = {d_def.cost_x0:.6g}` after "
+          f"{d_def.iterations} updates (F_D changes by {np.abs(d_def.F - d.F).max():.1e}).", "",
+          "**From `x0 = 1e-4 e1`** (what Ex. 5.3 states): " + lqrd_e1_sentence(d_e1.message, d_e1.ok, e1_matches),
+          ""]
+    return "\n".join(md), {"lqrd": ld}, d
+
+
+def _outcome(d, optimum: tuple[float, float] | None) -> str:
+    """A fixed-point run's outcome (:data:`mancal.report.conclusions.OUTCOMES`)."""
+    if not d.converged:
+        return "no convergence"
+    if not d.stabilizing:
+        return "non-stabilizing fixed point"
+    if optimum is not None and abs(d.p - optimum[0]) + abs(d.d - optimum[1]) <= 1e-6 * (1 + abs(optimum[0])):
+        return "stabilizing optimum"
+    return "stabilizing fixed point"
+
+
+def _academic_pd2p(system, pub: dict, starts_lq: dict, steps: _Steps) -> tuple[str, dict, Any]:
+    """Ex. 6.1 and 6.3: the PD2p fixed point from the thesis's starts, and how fragile one is."""
     from mancal.design.pd2p import pd2p, pd2p_gain
     from mancal.design.results import design_from_gain
 
-    A, B = system.A, system.B
-    md: list[str] = []
-    merit: dict[str, Any] = {}
-    designs: dict[str, Any] = {}
-
-    steps("LQR and open loop (academic)")
-    ol = compare_eigenvalues(np.linalg.eigvals(A), ["2.2470", "-0.8019", "0.0000", "0.5550"])
-    e1 = np.array([1e-4, 0, 0, 0])
-    d_lqr = lqr(system, x0=e1)
-    P_pub = [["3.1015", "1.4050", "2.3362", "2.1021"], ["1.4050", "2.7183", "1.0694", "2.7307"],
-             ["2.3362", "1.0694", "2.9891", "1.3099"], ["2.1021", "2.7307", "1.3099", "3.7139"]]
-    Fc_pub = [["-2.3362", "-1.0694", "-2.9891", "-1.3099"], ["-2.1021", "-2.7307", "-1.3099", "-3.7139"]]
-    lq = {
-        "P": compare_matrix(d_lqr.P, P_pub),
-        "F_c": compare_matrix(d_lqr.F, Fc_pub),
-        "cost_x0_e1": compare_scalar(d_lqr.cost_x0, "3.1015e-8"),
-        "cost_trace": compare_scalar(d_lqr.cost_trace, "3.1307"),
-        "eigenvalues": compare_eigenvalues(d_lqr.eigenvalues, ["-2.2031", "-0.7852+0.6895j", "-0.7852-0.6895j",
-                                                               "-0.9296"]),
-    }
-    merit["open_loop_eigenvalues"] = ol
-    merit["lqr"] = lq
-    designs["LQR"] = d_lqr
-    md += ["## 1. Academic system (SPEC 7.2): centralized LQR (Ex. 5.1)", "", _TABLE_HEAD,
-           _row("open-loop eigenvalues", ol, "2.2470, -0.8019, 0.0000, 0.5550", _fmt_eigs(np.linalg.eigvals(A))),
-           _row("P* (max over entries)", lq["P"], "see SPEC", _fmt_matrix(d_lqr.P)),
-           _row("F_c = -R^-1 B'P (max over entries)", lq["F_c"], _fmt_matrix(lq["F_c"]["thesis"]),
-                _fmt_matrix(d_lqr.F)),
-           _row("x0'P x0, x0 = 1e-4 e1", lq["cost_x0_e1"]),
-           _row("tr(P)/4", lq["cost_trace"]),
-           _row("closed-loop eigenvalues", lq["eigenvalues"], "-2.2031, -0.7852 ± 0.6895i, -0.9296",
-                _fmt_eigs(d_lqr.eigenvalues)), ""]
-
-    steps("LQRd fixed point (academic)")
-    x11 = 1e-4 * np.array([1.0, 1.0, 0.0, 0.0])
-    d_lqrd = lqrd(system, x11, tol=1.3457e-6)
-    FD_pub = [["-3.2271", "0", "-4.4479", "0"], ["0", "-4.7713", "0", "-4.2231"]]
-    ld = {
-        "F_D": compare_matrix(d_lqrd.F, FD_pub),
-        "cost_trace": compare_scalar(d_lqrd.cost_trace, "4.2071"),
-        "eigenvalues": compare_eigenvalues(d_lqrd.eigenvalues, ["-0.7998", "-1.9868+0.9633j", "-1.9868-0.9633j",
-                                                                "-1.8977"]),
-        "iterations": {"thesis": 40, "ours": d_lqrd.iterations, "tol": 1.3457e-6,
-                       "rule": "spectral norm of F_new - F below tol"},
-        "converged": d_lqrd.converged, "stabilizing": d_lqrd.stabilizing,
-    }
-    # The thesis's eigenvalues turn out to be those of its *printed* (rounded) F_D; ours are of the
-    # unrounded iterate. Both are shown so that the 1e-4 difference is explained, not hidden.
-    F_D_printed = np.array([[Published(x).value for x in row] for row in FD_pub])
-    ev_printed = np.linalg.eigvals(A + B @ F_D_printed)
-    ld["eigenvalues_of_printed_F_D"] = compare_eigenvalues(ev_printed, ["-0.7998", "-1.9868+0.9633j",
-                                                                        "-1.9868-0.9633j", "-1.8977"])
-    d_e1 = lqrd(system, e1, tol=1.3457e-6)
-    ld["x0_e1"] = {"converged": d_e1.converged, "stabilizing": d_e1.stabilizing, "iterations": d_e1.iterations,
-                   "message": d_e1.message}
-    d_def = lqrd(system, x11)  # default tolerance: the same gain, more digits
-    merit["lqrd"] = ld
-    designs["LQRd"] = d_lqrd
-    md += ["## 2. Academic system: decentralized LQRd (Ex. 5.3)", "",
-           "The thesis says Ex. 5.3 uses `x0 = 1e-4 e1`, but its gains come from "
-           "`x0 = 1e-4 [1, 1, 0, 0]'` (SPEC 8.1 item 1). Iteration from `F_c`, stopping when the "
-           "spectral norm of the gain change is below 1.3457e-6.", "", _TABLE_HEAD,
-           _row("F_D (max over nonzero entries)", ld["F_D"], _fmt_matrix(ld["F_D"]["thesis"]), _fmt_matrix(d_lqrd.F)),
-           _row("tr(P)/4", ld["cost_trace"]),
-           _row("closed-loop eigenvalues", ld["eigenvalues"], "-0.7998, -1.9868 ± 0.9633i, -1.8977",
-                _fmt_eigs(d_lqrd.eigenvalues)),
-           _row("eigenvalues of the printed (rounded) F_D", ld["eigenvalues_of_printed_F_D"],
-                "-0.7998, -1.9868 ± 0.9633i, -1.8977", _fmt_eigs(ev_printed)),
-           f"| iterations | 40 | {d_lqrd.iterations} | — | {'yes' if abs(d_lqrd.iterations - 40) <= 3 else '**no**'} |",
-           "",
-           "The closed-loop eigenvalues printed in the thesis are those of its rounded `F_D` (row above); "
-           "the eigenvalues of the unrounded gain differ from them by about 1e-4, more than the 4th "
-           "printed digit, because rounding the gain to 4 digits moves them that much.", "",
-           f"With the default tolerance the same iteration gives `x0'Px0 = {d_def.cost_x0:.6g}` after "
-           f"{d_def.iterations} updates (F_D changes by {np.abs(d_def.F - d_lqrd.F).max():.1e}).", "",
-           f"**From `x0 = 1e-4 e1`** (what Ex. 5.3 states): {d_e1.message}. So the printed `F_D` cannot "
-           "come from that `x0`; it does come from `1e-4 [1,1,0,0]'` (table above).", ""]
-
     steps("PD2p stabilization and Case II fixed points (academic)")
-    F45 = pd2p_gain(-4.0, -4.5, 4)
-    d45 = design_from_gain(system, F45, law="pd2p", p=-4.0, d=-4.5, message="Ex. 6.1 gain")
-    ex61 = compare_eigenvalues(d45.eigenvalues, ["-2.4571+0.88941j", "-2.4571-0.88941j", "-1.0429+0.28974j",
-                                                 "-1.0429-0.28974j"])
+    p = pub["pd2p"]
+    p61, d61 = printed_value(p["ex61"]["p"]), printed_value(p["ex61"]["d"])
+    F45 = pd2p_gain(p61, d61, 4)
+    d45 = design_from_gain(system, F45, law="pd2p", p=p61, d=d61, message="Ex. 6.1 gain")
+    ex61 = compare_eigenvalues(d45.eigenvalues, p["ex61"]["eigenvalues"])
     r = np.array(MATLAB_RAND_STATE0)
     F1_full, F2_full = r[:8].reshape(4, 2).T, r[8:].reshape(4, 2).T
-    F1, F2 = np.round(F1_full, 4), np.round(F2_full, 4)
-    starts = {"F_c": d_lqr.F, "F_D": d_lqrd.F, "[-4I, -4.5I]": F45, "random 1 (printed)": F1,
-              "random 2 (printed)": F2, "random 1 (full MATLAB rand)": F1_full,
-              "random 2 (full MATLAB rand)": F2_full}
-    thesis_iters = {"F_c": 37, "F_D": 10, "[-4I, -4.5I]": 10, "random 1 (printed)": 22, "random 2 (printed)": 21,
-                    "random 1 (full MATLAB rand)": 22, "random 2 (full MATLAB rand)": 21}
-    runs = {k: pd2p(system, init=F, tol=1e-11) for k, F in starts.items()}
-    opt = runs["F_c"]
-    pdc = {
-        "p": compare_scalar(opt.p, "-3.6959"), "d": compare_scalar(opt.d, "-4.3791"),
-        "cost_trace": compare_scalar(opt.cost_trace, "3.8324"),
-        "eigenvalues": compare_eigenvalues(opt.eigenvalues, ["-2.4212+0.8475j", "-2.4212-0.8475j", "-0.9579+0.1867j",
-                                                             "-0.9579-0.1867j"]),
-        "runs": {k: {"thesis_iterations": thesis_iters[k], "iterations": v.iterations, "p": v.p, "d": v.d,
+    F1 = np.array([[printed_value(x) for x in row] for row in p["starts"]["random_1"]])
+    F2 = np.array([[printed_value(x) for x in row] for row in p["starts"]["random_2"]])
+    stream_matches = bool(np.array_equal(np.round(F1_full, 4), F1) and np.array_equal(np.round(F2_full, 4), F2))
+    starts = dict(starts_lq)
+    starts.update({"[-4I, -4.5I]": F45, "random 1 (printed)": F1, "random 2 (printed)": F2,
+                   "random 1 (full MATLAB rand)": F1_full, "random 2 (full MATLAB rand)": F2_full})
+    key = {"F_c": "F_c", "F_D": "F_D", "[-4I, -4.5I]": "[-4I, -4.5I]", "random 1 (printed)": "random_1",
+           "random 2 (printed)": "random_2", "random 1 (full MATLAB rand)": "random_1",
+           "random 2 (full MATLAB rand)": "random_2"}
+    tol = printed_value(p["case2"]["tol"])
+    runs = {k: pd2p(system, init=F, tol=tol) for k, F in starts.items()}
+    # The optimum: the run from F_c (the thesis's), or any stabilizing run if F_c is missing.
+    ref = runs.get("F_c") or next((v for v in runs.values() if v.ok), None)
+    if ref is None or not ref.ok:
+        raise RuntimeError("no start reached a stabilizing PD2p fixed point")
+    optimum = (ref.p, ref.d)
+    outcomes = {k: _outcome(v, optimum) for k, v in runs.items()}
+    pdc: dict[str, Any] = {
+        "p": compare_scalar(ref.p, p["case2"]["p"]), "d": compare_scalar(ref.d, p["case2"]["d"]),
+        "cost_trace": compare_scalar(ref.cost_trace, p["case2"]["cost_trace"]),
+        "eigenvalues": compare_eigenvalues(ref.eigenvalues, p["case2"]["eigenvalues"]),
+        "runs": {k: {"thesis_iterations": int(p["iterations"][key[k]]), "thesis_outcome": p["outcomes"][key[k]],
+                     "iterations": v.iterations, "p": v.p, "d": v.d, "outcome": outcomes[k],
                      "converged": v.converged, "stabilizing": v.stabilizing,
                      "cost_trace": v.cost_trace if v.stabilizing else None,
                      "eigenvalues": [[z.real, z.imag] for z in v.eigenvalues], "message": v.message}
                  for k, v in runs.items()},
+        "printed_starts_are_matlab_stream": stream_matches,
     }
     bad = runs["random 1 (printed)"]
+    ns = p["nonstabilizing"]
     pdc["nonstabilizing_fixed_point"] = {
-        "p": compare_scalar(bad.p, "-3.8777"), "d": compare_scalar(bad.d, "2.3565"),
-        "eigenvalues": compare_eigenvalues(bad.eigenvalues, ["0.5840", "1.5257+1.3128j", "1.5257-1.3128j", "3.0776"]),
+        "p": compare_scalar(bad.p, ns["p"]), "d": compare_scalar(bad.d, ns["d"]),
+        "eigenvalues": compare_eigenvalues(bad.eigenvalues, ns["eigenvalues"]),
     }
     # How fragile is the second start? Perturb the printed entries within their rounding.
     rng = np.random.default_rng(20050101)
-    outcomes = {"stabilizing optimum": 0, "non-stabilizing fixed point": 0, "no convergence": 0}
-    n_pert = 60
-    for _ in range(n_pert):
-        dd = pd2p(system, init=F2 + rng.uniform(-5e-5, 5e-5, F2.shape), tol=1e-11, max_iter=300)
-        key = ("stabilizing optimum" if dd.ok else "non-stabilizing fixed point" if dd.converged
-               else "no convergence")
-        outcomes[key] += 1
-    pdc["random2_rounding_sensitivity"] = {"perturbations": n_pert, "half_width": 5e-5, "outcomes": outcomes}
-    merit["pd2p"] = {"ex61_eigenvalues": ex61, "case2": pdc}
-    designs["PD2p"] = opt
-    md += ["## 3. Academic system: PD2p (Ex. 6.1, 6.3)", "", _TABLE_HEAD,
-           _row("Ex. 6.1: eigenvalues of [-4I, -4.5I]", ex61, "-2.4571 ± 0.88941i, -1.0429 ± 0.28974i",
-                _fmt_eigs(d45.eigenvalues)),
-           _row("Ex. 6.3: p", pdc["p"]), _row("Ex. 6.3: d", pdc["d"]), _row("Ex. 6.3: tr(P)/4", pdc["cost_trace"]),
-           _row("Ex. 6.3: eigenvalues", pdc["eigenvalues"], "-2.4212 ± 0.8475i, -0.9579 ± 0.1867i",
-                _fmt_eigs(opt.eigenvalues)),
-           _row("non-stabilizing fixed point: p", pdc["nonstabilizing_fixed_point"]["p"]),
-           _row("non-stabilizing fixed point: d", pdc["nonstabilizing_fixed_point"]["d"]),
-           _row("non-stabilizing fixed point: eigenvalues", pdc["nonstabilizing_fixed_point"]["eigenvalues"],
-                "0.5840, 1.5257 ± 1.3128i, 3.0776", _fmt_eigs(bad.eigenvalues)),
-           "", "Fixed-point runs at tolerance 1e-11 on `||(p,d)_k - (p,d)_{k-1}||^2` (iteration k computes "
-           "(p,d)_k; the rule is tested from k = 2):", "",
-           "| start | thesis iterations | ours | p | d | outcome |", "|---|---|---|---|---|---|"]
+    counts = {"stabilizing optimum": 0, "stabilizing fixed point": 0, "non-stabilizing fixed point": 0,
+              "no convergence": 0}
+    for _ in range(_PERTURBATIONS):
+        dd = pd2p(system, init=F2 + rng.uniform(-_HALF_WIDTH, _HALF_WIDTH, F2.shape), tol=tol, max_iter=300)
+        counts[_outcome(dd, optimum)] += 1
+    pdc["random2_rounding_sensitivity"] = {"perturbations": _PERTURBATIONS, "half_width": _HALF_WIDTH,
+                                           "outcomes": counts}
+    merit = {"pd2p": {"ex61_eigenvalues": ex61, "case2": pdc}}
+    nsc = pdc["nonstabilizing_fixed_point"]
+    md = ["## Academic system: PD2p (Ex. 6.1, 6.3)", "", TABLE_HEAD,
+          comparison_row("Ex. 6.1: eigenvalues of [-4I, -4.5I]", ex61, fmt_eigs(_printed_eigs(p["ex61"]["eigenvalues"])),
+                         fmt_eigs(d45.eigenvalues)),
+          comparison_row("Ex. 6.3: p", pdc["p"]), comparison_row("Ex. 6.3: d", pdc["d"]),
+          comparison_row("Ex. 6.3: tr(P)/4", pdc["cost_trace"]),
+          comparison_row("Ex. 6.3: eigenvalues", pdc["eigenvalues"], fmt_eigs(_printed_eigs(p["case2"]["eigenvalues"])),
+                         fmt_eigs(ref.eigenvalues)),
+          comparison_row("non-stabilizing fixed point: p", nsc["p"]),
+          comparison_row("non-stabilizing fixed point: d", nsc["d"]),
+          comparison_row("non-stabilizing fixed point: eigenvalues", nsc["eigenvalues"],
+                         fmt_eigs(_printed_eigs(ns["eigenvalues"])), fmt_eigs(bad.eigenvalues)),
+          "", f"Fixed-point runs at tolerance {p['case2']['tol']} on `||(p,d)_k - (p,d)_{{k-1}}||^2` (iteration k "
+          "computes (p,d)_k; the rule is tested from k = 2):", "",
+          "| start | thesis iterations | ours | p | d | thesis reports | ours | same outcome |",
+          "|---|---|---|---|---|---|---|---|"]
     for k, v in runs.items():
-        outcome = ("stabilizing optimum" if v.ok else "**non-stabilizing** fixed point" if v.converged
-                   else "did not converge")
-        md.append(f"| {k} | {thesis_iters[k]} | {v.iterations} | {v.p:.4f} | {v.d:.4f} | {outcome} |")
+        th = p["outcomes"][key[k]]
+        ours = outcomes[k] if v.stabilizing or not v.converged else "**non-stabilizing** fixed point"
+        md.append(f"| {k} | {p['iterations'][key[k]]} | {v.iterations} | {v.p:.4f} | {v.d:.4f} | {th} | {ours} | "
+                  f"{yes_no(outcomes[k] == th)} |")
     r2p, r2f = runs["random 2 (printed)"], runs["random 2 (full MATLAB rand)"]
-    md += ["", "**The second random start (SPEC 8.1 item 7).** The thesis reports the stabilizing optimum after "
-           f"21 iterations. From the matrix as printed (4 digits) the iteration instead "
-           f"{'reaches the optimum' if r2p.ok else 'converges to the non-stabilizing fixed point'} "
-           f"({r2p.iterations} iterations). The printed starts are exactly MATLAB's legacy `rand(2,4)` "
-           "stream (state 0) rounded to 4 digits; from the full-precision values the second start "
-           f"{'reaches the stabilizing optimum' if r2f.ok else 'does not reach the optimum'} in "
-           f"{r2f.iterations} iterations, as the thesis says. The outcome depends on the 5th digit: over "
-           f"{n_pert} starts drawn within ±5e-5 of the printed entries, "
-           + ", ".join(f"{v} gave {k}" for k, v in outcomes.items())
-           + ". The iteration from a non-stabilizing start is not a contraction; which fixed point it "
-           "finds is not a property of the start as printed.", ""]
-    return "\n".join(md), merit, designs
+    th2 = p["outcomes"]["random_2"]
+    md += ["", "**The second random start (SPEC 8.1 item 7).** "
+           + printed_start_sentence(th2, int(p["iterations"]["random_2"]), outcomes["random 2 (printed)"],
+                                    r2p.iterations)
+           + " " + matlab_stream_sentence(stream_matches) + " "
+           + second_start_sentence(th2, outcomes["random 2 (full MATLAB rand)"], r2f.iterations) + ". "
+           + rounding_sentence(counts, _HALF_WIDTH), ""]
+    return "\n".join(md), merit, ref
 
 
-def _region_section(system, center, steps: _Steps, out: Path, label: str, fig_no: str,
-                    marks: dict | None = None) -> tuple[str, dict, list[Path]]:
-    from mancal.analysis.region import plot_region, stabilizing_region
+# ----------------------------------------------------------------------------- regions and responses
+def _region(system, center, steps: _Steps, out: Path, label: str, fig_no: str,
+            marks: dict | None = None) -> tuple[str, dict, list[Path]]:
+    """The stabilizing region over the full circle of rays, its figure and its description."""
+    from mancal.analysis.region import margin_limited, stabilizing_region
+    from mancal.plot.region import plot_region
 
     steps(f"PD2p stabilizing region ({label})")
     t0 = time.perf_counter()
-    reg = stabilizing_region(system, center)
+    reg = stabilizing_region(system, center, angles=REGION_ANGLES)
     secs = time.perf_counter() - t0
+    by_margin = margin_limited(reg, system)
     files = plot_region(reg, out / f"region_{label}", marks=marks,
                         title=f"Stabilizing region of F = [pI, dI], {label} (thesis Fig. {fig_no})")
-    finite = reg.points[reg.bounded]
-    merit = {"center": reg.center.tolist(), "rays": int(reg.angles_deg.size), "unbounded_rays": reg.n_unbounded,
-             "max_radius": reg.max_radius, "p_range": [float(finite[:, 0].min()), float(finite[:, 0].max())],
-             "d_range": [float(finite[:, 1].min()), float(finite[:, 1].max())], "seconds": secs,
+    plant = reg.bounded & ~by_margin
+    finite = reg.points[plant] if plant.any() else np.full((1, 2), np.nan)
+    up, ud = reg.units
+    merit = {"center": reg.center.tolist(), "rays": int(reg.angles_deg.size),
+             "angles_deg": [float(reg.angles_deg[0]), float(reg.angles_deg[-1])],
+             "unbounded_rays": reg.n_unbounded, "margin_limited_rays": int(by_margin.sum()),
+             "max_radius": reg.max_radius, "units": list(reg.units),
+             "p_range": [float(np.min(finite[:, 0])), float(np.max(finite[:, 0]))],
+             "d_range": [float(np.min(finite[:, 1])), float(np.max(finite[:, 1]))], "seconds": secs,
              "eigenvalue_tests": reg.evaluations}
+    unit = (lambda u: f" {u}" if u else "")
     md = (f"![stabilizing region, {label}]({files[0].name})\n\n"
           f"{reg.angles_deg.size} rays from ({reg.center[0]:.4g}, {reg.center[1]:.4g}) over "
-          f"[{reg.angles_deg[0]:g}°, {reg.angles_deg[-1]:g}°]; {reg.n_unbounded} ray(s) stable out to "
-          f"distance {reg.max_radius:.0e}; boundary points span p in [{merit['p_range'][0]:.4g}, "
-          f"{merit['p_range'][1]:.4g}], d in [{merit['d_range'][0]:.4g}, {merit['d_range'][1]:.4g}] "
-          f"({secs:.2f} s).\n")
+          f"[{reg.angles_deg[0]:g}°, {reg.angles_deg[-1]:g}°] (the thesis's rays cover [-45°, 180°]); "
+          f"{reg.n_unbounded} ray(s) stable out to distance {reg.max_radius:.0e}."
+          + margin_rays_sentence(int(by_margin.sum()), reg.angles_deg[by_margin].tolist(),
+                                 reg.radii[by_margin].tolist())
+          + f" The boundary points of the other {int(plant.sum())} rays span p in [{merit['p_range'][0]:.4g}, "
+          f"{merit['p_range'][1]:.4g}]{unit(up)}, d in [{merit['d_range'][0]:.4g}, {merit['d_range'][1]:.4g}]"
+          f"{unit(ud)} ({secs:.2f} s).\n")
     return md, merit, files
 
 
-def _response_section(system, designs: dict, steps: _Steps, out: Path, label: str, cap: float,
-                      first_fig: int) -> tuple[str, dict, list[Path]]:
+def _settle_time(designs: Iterable, cap: float) -> float:
+    """A window showing the slowest closed-loop mode decay to ~e^-6."""
+    slow = min(-np.max(np.asarray(d.eigenvalues).real) for d in designs)
+    return float(min(6.0 / slow, cap)) if slow > 0 else cap
+
+
+def _responses(system, designs: dict, steps: _Steps, out: Path, label: str, cap: float,
+               first_fig: int) -> tuple[str, dict, list[Path]]:
+    """Thesis Figs. 7.x: responses of the averaged model from 1e-4 e1, per law and compared."""
+    from mancal.plot.states import plot_compare, plot_states, state_axis_labels
+    from mancal.simulation.linear import linear_response
+
     steps(f"closed-loop responses ({label})")
+    if not designs:
+        return "No design to simulate (the design sections failed).\n", {}, []
     x0 = np.zeros(system.n)
     x0[0] = 1e-4
     T = _settle_time(designs.values(), cap)
+    physical = system.is_physical
+    names = ("x_c", "x_d") if physical else None
+    window = f"{1e3 * T:.3g} ms window" if physical else f"window 0 <= t <= {T:.3g}"
     files: list[Path] = []
-    md = [f"Responses of the averaged LTI model from `x0 = 1e-4 e1` (exact matrix exponential, "
-          f"{T:.3g} s window).", ""]
-    curves = {}
-    merit = {}
+    md = [f"Responses of the averaged LTI model from `x0 = 1e-4 e1` (exact matrix exponential, {window}).", ""]
+    curves, merit = {}, {}
     fig = first_fig
-    # The prototype's states are sensor displacements in metres; the academic system has none.
-    units = ("x1 = x_c (m)", "x2 = x_d (m)") if system.is_physical else ("x1", "x2")
+    t = np.zeros(1)
     for name, d in designs.items():
-        t, x = closed_loop_response(system.A, system.B, d.F, x0, T)
+        t, x = linear_response(system.A, system.B, d.F, x0, T)
         curves[name] = x[:, 0]
-        f = _plot_states(out / f"response_{label}_{name.lower()}", t, x,
-                         f"{name}, {label}: states 1 and 2 from x0 = 1e-4 e1 (cf. Fig. 7.{fig})",
-                         labels=units)
+        f = plot_states(out / f"response_{label}_{name.lower()}", t, x,
+                        f"{name}, {label}: states 1 and 2 from x0 = 1e-4 e1 (cf. Fig. 7.{fig})",
+                        physical=physical, names=names)
         fig += 1
         files += f
         md.append(f"![{name} response]({f[0].name})")
         u = x @ np.asarray(d.F).T
         merit[name] = {"peak_x2": float(np.abs(x[:, 1]).max()), "peak_u": float(np.abs(u).max()),
                        "x1_at_end": float(x[-1, 0])}
-    f = _plot_compare(out / f"response_{label}_state1", t, curves,
-                      f"All laws, {label}: state 1 from x0 = 1e-4 e1 (cf. Fig. 7.{fig})", ylabel=units[0])
+    f = plot_compare(out / f"response_{label}_state1", t, curves,
+                     f"All laws, {label}: state 1 from x0 = 1e-4 e1 (cf. Fig. 7.{fig})",
+                     ylabel=state_axis_labels(names, physical, 1)[0], physical=physical)
     files += f
     md += [f"![state 1, all laws]({f[0].name})", ""]
     return "\n".join(md), merit, files
 
 
-def _prototype_section(steps: _Steps, out: Path) -> tuple[str, dict, list[Path], Any]:
+# ----------------------------------------------------------------------------- prototype
+def _prototype(system, steps: _Steps) -> tuple[str, dict, dict]:
+    """The prototype's magnetic coefficients, designs and costs (thesis Ex. 5.2, 5.4, 6.4)."""
     from mancal.design.lqr import lqr
     from mancal.design.lqrd import lqrd
     from mancal.design.pd2p import pd2p
-    from mancal.model.systems import load_system
+    from mancal.model.evaluate import magnetics
 
     steps("prototype model")
-    try:
-        system = load_system("prototype")
-        from mancal.model.evaluate import magnetics
-
-        mag = magnetics(system.parameters)
-    except Exception as exc:  # the generated model may be missing in a partial install
-        md = f"## 5. Prototype (SPEC 7.1)\n\nThe prototype model could not be built: {exc}\n"
-        return md, {"error": str(exc)}, [], None
+    mag = magnetics(system.parameters)
     ol = np.linalg.eigvals(system.A)
     merit: dict[str, Any] = {"magnetics": {k: float(getattr(mag, k)) for k in ("alpha", "beta", "k_p", "k_i", "w_r")
                                            if hasattr(mag, k)},
                              "open_loop_eigenvalues": [[z.real, z.imag] for z in ol]}
     steps("prototype designs: LQR, LQRd, PD2p")
-    x0 = 1e-4 * np.array([1, 1, 1, 1, 0, 0, 0, 0], dtype=float)
+    x0 = PROTOTYPE_LQRD_X0
     d_lqr = lqr(system, x0=x0)
     d_lqrd = lqrd(system, x0)
     d_pd = pd2p(system, x0=x0)
@@ -481,22 +410,44 @@ def _prototype_section(steps: _Steps, out: Path) -> tuple[str, dict, list[Path],
     e1[0] = 1e-4
     d_e1 = lqrd(system, e1)
     merit["lqrd_x0_e1"] = {"converged": d_e1.converged, "stabilizing": d_e1.stabilizing, "message": d_e1.message}
+    units = {"alpha": "", "beta": " rad", "k_p": " N/m", "k_i": " N/A", "w_r": " rad/s"}
     with np.printoptions(precision=4, linewidth=150):
-        mag_lines = "\n".join(f"    {k} = {v:.6g}" for k, v in merit["magnetics"].items())
-        md = ["## 5. Prototype (SPEC 7.1): model, gains and costs", "",
+        mag_lines = "\n".join(f"    {k} = {v:.6g}{units.get(k, '')}" for k, v in merit["magnetics"].items())
+        md = ["## Prototype (SPEC 7.1): model, gains and costs", "",
               "Magnetic coefficients from the generated model:", "", mag_lines, "",
-              f"Open-loop eigenvalues: {_fmt_eigs(ol)}", "",
-              "LQRd uses `x0 = 1e-4 [1,1,1,1,0,0,0,0]'` (SPEC 8.1 item 1).", "",
-              "| law | converged | stabilizing | iterations | tr(P)/8 | x0'Px0 | slowest eigenvalue (real part) |",
+              f"Open-loop eigenvalues (1/s): {fmt_eigs(ol)}", "",
+              "LQRd uses `x0 = 1e-4 [1,1,1,1,0,0,0,0]'` (m; SPEC 8.1 item 1).", "",
+              "| law | converged | stabilizing | iterations | tr(P)/8 | x0'Px0 | slowest eigenvalue, real part (1/s) |",
               "|---|---|---|---|---|---|---|"]
         for k, v in designs.items():
-            md.append(f"| {k} | {v.converged} | {v.stabilizing} | {v.iterations} | {_fmt(v.cost_trace, 6)} | "
-                      f"{_fmt(v.cost_x0, 6)} | {np.max(np.asarray(v.eigenvalues).real):.4g} |")
-        md += ["", f"PD2p: p = {_fmt(d_pd.p, 6)}, d = {_fmt(d_pd.d, 6)} ({d_pd.message}).", "",
+            md.append(f"| {k} | {v.converged} | {v.stabilizing} | {v.iterations} | {fmt(v.cost_trace, 6)} | "
+                      f"{fmt(v.cost_x0, 6)} | {np.max(np.asarray(v.eigenvalues).real):.4g} |")
+        md += ["", f"PD2p: p = {fmt(d_pd.p, 6)} A/m, d = {fmt(d_pd.d, 6)} A s/m ({d_pd.message}).", "",
                f"LQRd from `x0 = 1e-4 e1` (what Ex. 5.4 states): {d_e1.message}.", "",
-               "LQRd gain:", "", "```", str(np.asarray(d_lqrd.F)), "```", "",
-               "LQR gain:", "", "```", str(np.asarray(d_lqr.F)), "```", ""]
-    return "\n".join(md), merit, [], (system, designs)
+               "LQRd gain (A/m, A s/m):", "", "```", str(np.asarray(d_lqrd.F)), "```", "",
+               "LQR gain (A/m, A s/m):", "", "```", str(np.asarray(d_lqr.F)), "```", ""]
+    return "\n".join(md), merit, designs
+
+
+# ----------------------------------------------------------------------------- the report
+def prepare_report_dir(out_dir: str | Path, flag: str = "out_dir") -> Path:
+    """Create (or accept) the report directory and check it can be written, before any work.
+
+    :func:`mancal.guards.prepare_output_dir` with the name the caller uses for it.
+
+    Raises
+    ------
+    OutputPathError
+        ``out_dir`` is a file, lies under a file, or cannot be created or written.
+
+    Examples
+    --------
+    >>> prepare_report_dir("rep").is_dir()
+    True
+    """
+    from mancal.guards import prepare_output_dir
+
+    return prepare_output_dir(out_dir, flag=flag)
 
 
 def build_report(out_dir: str | Path, progress: Progress | None = None,
@@ -506,7 +457,8 @@ def build_report(out_dir: str | Path, progress: Progress | None = None,
     Parameters
     ----------
     out_dir : str or Path
-        Created if missing; ``report.md``, ``merit.json`` and the figures go there.
+        Created if missing (checked to be writable before any work); ``report.md``,
+        ``merit.json`` and the figures go there.
     progress : callable(str), optional
         Receives one line per step (``"[3/12] PD2p region (academic)..."``); default: print to
         stderr.
@@ -516,75 +468,119 @@ def build_report(out_dir: str | Path, progress: Progress | None = None,
     Returns
     -------
     ReportResult
+        ``failed_sections`` names the sections that raised; the others are written.
+
+    Raises
+    ------
+    OutputPathError
+        ``out_dir`` cannot be created or written (raised before computing).
+
+    Examples
+    --------
+    A report of only the extra sections' kind is not possible; the full thesis part takes
+    several seconds, so this example only shows the refusal of a bad location:
+
+    >>> from pathlib import Path
+    >>> _ = Path("taken").write_text("a file")
+    >>> build_report("taken")
+    Traceback (most recent call last):
+    ...
+    mancal.errors.OutputPathError: ...
     """
+    from mancal.model.params import shipped_path
     from mancal.model.systems import load_system
 
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
+    out = prepare_report_dir(out_dir)
     if progress is None:
         def progress(msg: str) -> None:
             print(msg, file=sys.stderr, flush=True)
     t_start = time.perf_counter()
-    steps = _Steps(10 + len(extra_sections), progress)
-    figures: list[Path] = []
-    merit: dict[str, Any] = {}
+    rep = _Report(out=out, steps=_Steps(10 + len(extra_sections), progress))
+    steps = rep.steps
+    pub = published()["academic"]
+    files = {"academic": shipped_path("academic"), "prototype": shipped_path("prototype")}
+    header_md, header = report_header("mancal reproduce: the thesis's results recomputed", files)
+    rep.merit["header"] = header
 
+    # Academic system: the three designs, the region and the responses.
     acad = load_system("academic")
-    md_acad, merit_acad, designs_acad = _academic_designs(acad, steps)
-    md_reg_a, merit_reg_a, f = _region_section(acad, (-4.0, -4.5), steps, out, "academic", "6.1",
-                                               marks={"PD2p optimum": (designs_acad["PD2p"].p, designs_acad["PD2p"].d)})
-    figures += f
-    merit_acad["region"] = merit_reg_a
-    md_resp_a, merit_resp_a, f = _response_section(acad, designs_acad, steps, out, "academic", 30.0, 1)
-    figures += f
-    merit_acad["responses"] = merit_resp_a
-    merit["academic"] = merit_acad
+    merit_acad: dict[str, Any] = {}
+    designs_acad: dict[str, Any] = {}
+    res = rep.run("Academic system (SPEC 7.2): centralized LQR (Ex. 5.1)", lambda: _academic_lqr(acad, pub, steps))
+    if res:
+        rep.markdown.append(res[0]); merit_acad.update(res[1]); designs_acad["LQR"] = res[2]
+    res = rep.run("Academic system: decentralized LQRd (Ex. 5.3)", lambda: _academic_lqrd(acad, pub, steps))
+    if res:
+        rep.markdown.append(res[0]); merit_acad.update(res[1]); designs_acad["LQRd"] = res[2]
+    lq_starts = {"F_c" if k == "LQR" else "F_D": v.F for k, v in designs_acad.items()}
+    res = rep.run("Academic system: PD2p (Ex. 6.1, 6.3)", lambda: _academic_pd2p(acad, pub, lq_starts, steps))
+    if res:
+        rep.markdown.append(res[0]); merit_acad.update(res[1]); designs_acad["PD2p"] = res[2]
+    marks = {"PD2p optimum": (designs_acad["PD2p"].p, designs_acad["PD2p"].d)} if "PD2p" in designs_acad else None
 
-    md_proto, merit_proto, f, proto = _prototype_section(steps, out)
-    md_reg_p = md_resp_p = ""
-    if proto is not None:
-        system, designs = proto
-        pd = designs["PD2p"]
-        center = (pd.p, pd.d) if pd.ok else None
-        if center is not None:
-            md_reg_p, merit_proto["region"], f = _region_section(system, center, steps, out, "prototype", "6.2")
-            figures += f
+    def academic_figures() -> None:
+        md_r, merit_acad["region"], f = _region(acad, (-4.0, -4.5), steps, out, "academic", "6.1", marks=marks)
+        rep.figures.extend(f)
+        md_s, merit_acad["responses"], f = _responses(acad, designs_acad, steps, out, "academic", 30.0, 1)
+        rep.figures.extend(f)
+        rep.markdown.append("\n".join(["## Academic system: stabilizing region and responses (thesis Figs. 6.1, "
+                                       "7.1-7.4)", "", md_r, md_s]))
+    rep.run("Academic system: stabilizing region and responses (thesis Figs. 6.1, 7.1-7.4)", academic_figures)
+    rep.merit["academic"] = merit_acad
+
+    # Prototype: model and designs, then its region and responses.
+    merit_proto: dict[str, Any] = {}
+
+    def prototype() -> dict:
+        md, m, designs = _prototype(load_system("prototype"), steps)
+        rep.markdown.append(md)
+        merit_proto.update(m)
+        return designs
+    designs_proto = rep.run("Prototype (SPEC 7.1): model, gains and costs", prototype)
+
+    def prototype_figures() -> None:
+        system = load_system("prototype")
+        lines = ["## Prototype: stabilizing region and responses (thesis Figs. 6.2, 7.5-7.8)", ""]
+        pd = designs_proto["PD2p"]
+        if pd.ok:
+            md_r, merit_proto["region"], f = _region(system, (pd.p, pd.d), steps, out, "prototype", "6.2")
+            rep.figures.extend(f)
         else:
             steps("PD2p stabilizing region (prototype)")
-            md_reg_p = f"No stabilizing PD2p point to start the rays from: {pd.message}\n"
-        md_resp_p, merit_proto["responses"], f = _response_section(system, designs, steps, out, "prototype", 5.0, 5)
-        figures += f
-    else:
-        steps("PD2p stabilizing region (prototype) — skipped")
-        steps("closed-loop responses (prototype) — skipped")
-        steps("prototype designs — skipped")
-    merit["prototype"] = merit_proto
+            md_r = f"No stabilizing PD2p point to start the rays from: {pd.message}\n"
+        md_s, merit_proto["responses"], f = _responses(system, designs_proto, steps, out, "prototype", 5.0, 5)
+        rep.figures.extend(f)
+        rep.markdown.append("\n".join(lines + [md_r, md_s]))
+    if designs_proto is not None:
+        rep.run("Prototype: stabilizing region and responses (thesis Figs. 6.2, 7.5-7.8)", prototype_figures)
+    rep.merit["prototype"] = merit_proto
 
-    extra_md: list[str] = []
     for sec in extra_sections:
-        name = getattr(sec, "name", None) or getattr(sec, "__name__", "section")
+        name = str(getattr(sec, "name", None) or getattr(sec, "__name__", "section"))
         steps(f"extra section {name}")
-        smd, smerit = sec(out, progress)
-        extra_md.append(smd)
-        merit[str(name)] = smerit
 
-    steps("writing report")
-    summary = _summary(merit_acad)
-    doc = ["# mancal reproduce: the thesis's results recomputed", "",
-           "Every number below is computed by `solver/` from the parameter files; the thesis's values "
-           "(SPEC 7.2) are shown beside ours with the relative difference and whether ours rounds to the "
-           "printed digits.", "", summary, "", md_acad,
-           "## 4. Stabilizing regions and responses (thesis Figs. 6.1, 7.1-7.4)", "", md_reg_a, md_resp_a,
-           md_proto, "### Prototype stabilizing region and responses (thesis Figs. 6.2, 7.5-7.8)", "",
-           md_reg_p, md_resp_p, *extra_md]
+        def extra(sec=sec, name=name) -> None:
+            smd, smerit = sec(out, progress)
+            rep.markdown.append(smd)
+            rep.merit[name] = smerit
+        rep.run(name, extra)
+
+    steps.last("writing report")
     seconds = time.perf_counter() - t_start
-    merit["seconds"] = seconds
-    doc.append(f"\n_Generated in {seconds:.1f} s._\n")
+    rep.merit["seconds"] = seconds
+    failed = (["**Failed sections: " + ", ".join(f"`{t}`" for t in rep.failed) + ".**", ""]
+              if rep.failed else [])
+    body = number_headings("\n".join([header_md, "", "Every number below is computed by mancal from the parameter "
+                                      "files; the thesis's values (`mancal/report/data/published.toml`, SPEC 7.2) "
+                                      "are shown beside ours with the relative difference and whether ours rounds "
+                                      "to the printed digits.", "", _summary(merit_acad), "", *failed,
+                                      *rep.markdown]))
     md_path = out / "report.md"
-    md_path.write_text("\n".join(doc))
+    md_path.write_text(body + f"\n\n_Generated in {seconds:.1f} s._\n", encoding="utf-8")
     merit_path = out / "merit.json"
-    merit_path.write_text(json.dumps(_jsonable(merit), indent=1))
-    return ReportResult(markdown=md_path, merit=merit_path, figures=tuple(figures), seconds=seconds)
+    merit_path.write_text(json.dumps(to_jsonable(rep.merit), indent=1), encoding="utf-8")
+    return ReportResult(markdown=md_path, merit=merit_path, figures=tuple(rep.figures), seconds=seconds,
+                        failed_sections=tuple(rep.failed))
 
 
 def _summary(merit_acad: dict) -> str:
@@ -599,6 +595,8 @@ def _summary(merit_acad: dict) -> str:
                 walk(f"{prefix}.{k}" if prefix else k, v)
 
     walk("", merit_acad)
+    if not checks:
+        return "**Academic system: no published quantity was compared (its sections failed).**"
     good = sum(ok for _, ok in checks)
     bad = [name for name, ok in checks if not ok]
     line = f"**Academic system: {good} of {len(checks)} published quantities agree to the printed digits.**"
@@ -607,20 +605,3 @@ def _summary(merit_acad: dict) -> str:
     return line
 
 
-def _jsonable(obj: Any) -> Any:
-    if isinstance(obj, dict):
-        return {str(k): _jsonable(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_jsonable(v) for v in obj]
-    if isinstance(obj, np.ndarray):
-        return _jsonable(obj.tolist())
-    if isinstance(obj, (bool, np.bool_)):
-        return bool(obj)
-    if isinstance(obj, (int, np.integer)):
-        return int(obj)
-    if isinstance(obj, (float, np.floating)):
-        v = float(obj)
-        return v if math.isfinite(v) else None
-    if isinstance(obj, complex):
-        return [obj.real, obj.imag]
-    return obj

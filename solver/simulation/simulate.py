@@ -49,13 +49,11 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from pathlib import Path
-from typing import Callable, Mapping, Sequence
+from typing import Callable, Sequence
 
 import numpy as np
 from scipy.integrate import solve_ivp
 
-from mancal.plot.figures import save_png_svg
 from mancal.errors import ArgumentError
 
 __all__ = [
@@ -73,7 +71,6 @@ __all__ = [
     "closed_loop_rhs",
     "default_tolerances",
     "simulate",
-    "plot_responses",
 ]
 
 MODELS: tuple[str, ...] = ("lti", "ltp", "nonlinear")
@@ -407,6 +404,9 @@ def simulate(system, F, x0, t_end: float, *, model: str = "lti", t_eval=None, ri
         Unknown model, bad shapes or values, or a model that needs physical parameters on a
         matrix system.
     """
+    from mancal.guards import check_simulation_budget  # refuse an oversized run before allocating it
+
+    check_simulation_budget(system, t_end, F=F, t_eval=t_eval, max_step=max_step, method=method)
     _check_model(model)
     F = _check_gain(system, F)
     x0 = np.asarray(x0, dtype=float)
@@ -502,68 +502,3 @@ def _event_fn(fun, terminal: bool):
     fun.terminal = terminal
     fun.direction = -1.0
     return fun
-
-
-# --------------------------------------------------------------------------- plots
-
-
-def plot_responses(responses: Mapping[str, Mapping[str, SimulationResult]], path, *,
-                   states: Sequence[int] = (0, 1), title: str | None = None,
-                   gap: float | None = None) -> list[Path]:
-    """Responses of designs on several models, overlaid per design.
-
-    Parameters
-    ----------
-    responses : mapping design name -> (mapping model name -> SimulationResult)
-        One row of panels per design, one column per state; the models overlaid.
-    path : str or Path
-        Written as ``.png`` and ``.svg``.
-    states : sequence of int
-        0-based state indices (default: states 1 and 2 of the thesis, ``x_c`` and ``x_d``).
-    title : str, optional
-    gap : float, optional
-        Draw ``+-gap`` as dashed lines when a response comes within half of it (the contact
-        limit; for sensor displacements only indicative: contact is tested at the bearings).
-
-    Returns
-    -------
-    list of Path
-    """
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    if not responses:
-        raise ArgumentError("responses is empty: nothing to plot")
-    styles = {"lti": dict(color="k", lw=1.6), "ltp": dict(color="tab:blue", lw=1.0),
-              "nonlinear": dict(color="tab:red", lw=1.0, ls="--")}
-    rows = list(responses)
-    fig, axes = plt.subplots(len(rows), len(states), figsize=(5.2 * len(states), 2.7 * len(rows)),
-                             squeeze=False, sharex="row")
-    for r, design in enumerate(rows):
-        for c, s in enumerate(states):
-            ax = axes[r][c]
-            for model, res in responses[design].items():
-                lab = model
-                if res.events:
-                    e = res.events[0]
-                    lab += f" ({e.kind} at {1e3 * e.time:.2f} ms)"
-                ax.plot(1e3 * res.t, 1e6 * res.x[:, s], label=lab, **styles.get(model, {}))
-                for e in res.events:
-                    ax.axvline(1e3 * e.time, color=styles.get(model, {}).get("color", "0.5"), lw=0.6, ls=":")
-            peak = max(float(np.max(np.abs(res.x[:, s]))) for res in responses[design].values())
-            if gap is not None and s < responses[design][next(iter(responses[design]))].x.shape[1] // 2 \
-                    and peak > 0.5 * gap:
-                for sign in (-1, 1):
-                    ax.axhline(sign * 1e6 * gap, color="0.6", lw=0.6, ls="--")
-            ax.set_title(f"{design}: state {s + 1}", fontsize=9)
-            half = next(iter(responses[design].values())).x.shape[1] // 2
-            ax.set_ylabel("displacement (µm)" if s < half else "velocity (µm/s)")
-            ax.grid(True, lw=0.3)
-            ax.legend(fontsize=7)
-        for c in range(len(states)):
-            axes[r][c].set_xlabel("t (ms)")
-    if title:
-        fig.suptitle(title)
-    fig.tight_layout()
-    return save_png_svg(fig, path)

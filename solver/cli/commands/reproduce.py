@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import argparse
+import sys
 
 NAME = "reproduce"
 HELP = "recompute the thesis's numbers and figures and write a report (Markdown, PNG, JSON)"
@@ -10,22 +11,31 @@ academic system beside ours, the stabilizing regions and closed-loop responses o
 the prototype's model, gains and costs, and (unless --thesis-only) what goes beyond the thesis:
 its open problems solved by the structured NLPs (Case I, second-order and global certificates,
 lambda_max, the random starts), time-periodic and nonlinear responses, Floquet multipliers against the electrical
-frequency, ISO 14839-3 sensitivities and the region of attraction. Progress goes to stderr."""
+frequency, ISO 14839-3 sensitivities and the region of attraction. Progress goes to stderr.
+Exit status 1 when a section failed (it is named; the other sections are still written)."""
 ORDER = 90
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", default="report", metavar="DIR", help="output directory (default ./report)")
     parser.add_argument("--thesis-only", action="store_true",
-                        help="skip the beyond-the-thesis section (time-periodic/nonlinear models, margins)")
+                        help="skip the beyond-the-thesis sections (structured NLPs, time-periodic/nonlinear models, margins)")
 
 
 def run(args: argparse.Namespace) -> int:
+    from mancal.errors import EXIT_STATUS
+    from mancal.report.thesis import build_report, prepare_report_dir
+
+    # Refuse a bad output location before the ~20 s of work (build_report checks again).
+    prepare_report_dir(args.out, flag="--out")
     from mancal.report.beyond import beyond_section
-    from mancal.report.thesis import build_report
     from mancal.report.structured import structured_section
 
     extra = () if args.thesis_only else (structured_section, beyond_section)
     res = build_report(args.out, extra_sections=extra)
     print(f"wrote {res.markdown} and {res.merit} with {len(res.figures)} figure files in {res.seconds:.1f} s")
-    return 0
+    if res.failed_sections:
+        print(f"mancal reproduce: error: {len(res.failed_sections)} section(s) failed: "
+              + "; ".join(res.failed_sections) + f" (see {res.markdown} and {res.merit})", file=sys.stderr)
+        return EXIT_STATUS["check failed"]
+    return EXIT_STATUS["ok"]
