@@ -23,6 +23,7 @@ Resource budgets
     :data:`REGION_MAX_RAYS`                 200,000      rays of a stabilizing region (~40 us each)
     :data:`ATTRACTION_MAX_WORK`             5,000,000    direction x RK4 step x bisection trial
     :data:`SWEEP_MAX_POINTS`                20,000       frequencies of a Floquet sweep (~1.3 ms each)
+    :data:`FLOQUET_MAX_STEPS`               65,536       RK4 steps over one ripple period ``pi/w``
     =====================================  ===========  ============================================
 
 Examples
@@ -63,6 +64,8 @@ __all__ = [
     "check_region_budget",
     "check_attraction_budget",
     "check_sweep_budget",
+    "FLOQUET_MAX_STEPS",
+    "check_floquet_budget",
 ]
 
 #: Output samples of one simulation (t, x and u are kept: 1e6 samples of 8 states are ~100 MB).
@@ -75,6 +78,9 @@ REGION_MAX_RAYS: int = 200_000
 ATTRACTION_MAX_WORK: int = 5_000_000
 #: Frequencies of one Floquet sweep (~1.3 ms each: ~30 s).
 SWEEP_MAX_POINTS: int = 20_000
+#: RK4 steps over one ripple period for a monodromy matrix (``h T rho <= 0.8`` of
+#: :mod:`mancal.analysis.floquet`; its fine pass is capped at this count too).
+FLOQUET_MAX_STEPS: int = 1 << 16
 #: ``h rho(A)`` beyond which no explicit Runge-Kutta method of SciPy stays stable (DOP853's
 #: real stability interval is about 6; RK45's 3.3): a lower bound on the steps a decayed
 #: trajectory still needs. Taken generously, so the estimate never exceeds the true count.
@@ -454,3 +460,57 @@ def check_sweep_budget(count, *, flag: str = "count") -> None:
         return
     if count > SWEEP_MAX_POINTS:
         _refuse(f"{flag} {count} frequencies exceed the budget of {SWEEP_MAX_POINTS} sweep points")
+
+
+def check_floquet_budget(system, F, omega=None, *, flag: str = "omega") -> int:
+    """Refuse a Floquet analysis whose ripple period ``pi / w`` needs more than :data:`FLOQUET_MAX_STEPS`.
+
+    A monodromy is integrated by RK4 with ``h rho(A + B F) <= 0.8`` over the period ``pi / w``:
+    a tiny ``w`` (a long period) makes that count explode.
+
+    Parameters
+    ----------
+    system, F
+        As :func:`mancal.analysis.floquet.floquet_analysis` takes them.
+    omega : float, optional
+        Electrical frequency (rad/s); default the motor-bearing's ``w``.
+    flag : str
+        How the message names ``omega`` (``"--omega"``, ``"--w-min"`` on the command line).
+
+    Returns
+    -------
+    int
+        The estimated steps per period (0 when the arguments are malformed).
+
+    Raises
+    ------
+    ResourceError
+
+    Examples
+    --------
+    >>> import mancal, numpy as np
+    >>> acad = mancal.load_system("academic")
+    >>> F = -np.hstack([4 * np.eye(2), 4.5 * np.eye(2)])
+    >>> check_floquet_budget(acad, F, 100.0)
+    1
+    >>> try:
+    ...     check_floquet_budget(acad, F, 1e-9, flag="--omega")
+    ... except mancal.ResourceError as exc:
+    ...     print(str(exc).split(";")[0])
+    --omega 1e-09 rad/s: the ripple period pi/w = 3.14e+09 s needs about 1.03e+10 RK4 steps (h rho(A + B F) <= 0.8, rho = 2.61 1/s)
+    """
+    try:
+        w = float(system.parameters.w) if omega is None else float(omega)
+        rho = float(np.max(np.abs(np.linalg.eigvals(system.A + system.B @ np.asarray(F, dtype=float)))))
+        if not (math.isfinite(w) and w > 0 and math.isfinite(rho)):
+            return 0
+    except (TypeError, ValueError, AttributeError, np.linalg.LinAlgError):
+        return 0
+    period = math.pi / w
+    steps = period * rho / 0.8
+    if steps > FLOQUET_MAX_STEPS:
+        fit = math.pi * rho / (0.8 * FLOQUET_MAX_STEPS)
+        _refuse(f"{flag} {w:g} rad/s: the ripple period pi/w = {period:.3g} s needs about {steps:.3g} RK4 steps "
+                f"(h rho(A + B F) <= 0.8, rho = {rho:.3g} 1/s); the budget is {FLOQUET_MAX_STEPS}: use {flag} "
+                f">= {fit:.3g} rad/s")
+    return int(math.ceil(steps))

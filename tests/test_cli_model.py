@@ -71,3 +71,12 @@ def test_user_file_warns_on_implausible_izz(capsys, tmp_path):
         assert main(["model", "--system", str(user)]) == 0
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and err[0].startswith("warning:") and "rotor.I_zz" in err[0] and "mine.toml" in err[0]
+
+
+def test_shipped_state_space_example_simulates(capsys):
+    # a first-order system (n odd) simulates and analyses with its own units
+    assert main(["simulate", "--law", "lqr", "--system", "amb-axis", "--t-end", "0.05"]) == 0
+    out = capsys.readouterr().out
+    assert "max|z| = 1.0018e-04 m" in out and " V, " in out
+    assert main(["analyze", "margins", "--law", "lqr", "--system", "amb-axis", "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["channels"][0]["name"] == "v"

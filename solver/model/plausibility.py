@@ -11,9 +11,9 @@ Two kinds of bound, per parameter (SI units):
     Where the model stops meaning anything: a gap below 1 nm is of atomic size, where the
     reluctance ``h / (mu0 S_a)`` of a continuum magnetic circuit does not apply; a rotor of
     1e11 kg or a current of 1e7 A is not a bearing; and values so large (``1e300``) that the
-    model's products overflow double precision. The bounds sit at least three decades beyond
-    the plausible range, so a plain unit slip (a factor 1e3) warns but does not fail. Outside
-    it the loader raises :class:`mancal.errors.ParameterError` naming the key.
+    model's products overflow double precision. The bounds sit at least two decades beyond
+    the plausible range (mostly four to twelve), so a plain unit slip warns but does not
+    fail. Outside it the loader raises :class:`mancal.errors.ParameterError` naming the key.
 
 The spin inertia gets a computed criterion of its own (:func:`check_spin_inertia`), shared by
 the loader's warning and the derivation audit, because the thesis's printed ``I_zz`` is the
@@ -224,7 +224,8 @@ RANGES: dict[str, Range] = {
                             "above 1 m it is not a bearing"),
     "magnetic.S_a": Range("m^2", (1e-6, 1.0), (1e-14, 1e3), why="not a pole face"),
     "magnetic.I_0": Range("A", (1e-3, 1e3), (1e-9, 1e7), why="not a coil current"),
-    "magnetic.mu0": Range("H/m", (1.2566e-6, 1.2567e-6), (1e-7, 1e-5), why="mu0 is a constant, 4 pi 1e-7 H/m"),
+    # mu0 is a constant: the loader warns on any other value by itself (not through this range).
+    "magnetic.mu0": Range("H/m", (1e-7, 1e-5), (1e-9, 1e-3), why="mu0 is a constant, 4 pi 1e-7 H/m"),
     "motor.L_r": Range("H", (1e-6, 10.0), (1e-12, 1e4), why="not a winding's inductance"),
     "motor.L_mag": Range("H", (1e-6, 10.0), (1e-12, 1e4), why="not a winding's inductance"),
     "motor.R_r": Range("Ohm", (1e-3, 1e4), (1e-9, 1e8), why="not a winding's resistance"),

@@ -63,6 +63,11 @@ def parse_vector(text: str, name: str, n: int | None = None, what: str = "one pe
         raise ArgumentError(f"{name} is empty")
     if not np.all(np.isfinite(values)):
         raise ArgumentError(f"{name} must be finite, got {text!r}")
+    from mancal.model.plausibility import MATRIX_ENTRY_LIMIT
+
+    if np.max(np.abs(values)) > MATRIX_ENTRY_LIMIT:
+        raise ArgumentError(f"{name} entries must be at most {MATRIX_ENTRY_LIMIT:.0e} in magnitude (the "
+                            f"computations multiply them: products overflow), got {text!r}")
     if n is not None and values.size != n:
         raise ArgumentError(f"{name} must have {n} entries ({what}), got {values.size}")
     return values

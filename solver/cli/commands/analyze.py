@@ -108,6 +108,12 @@ def _floquet(args, system, F, source):
     from mancal.analysis.floquet import floquet_analysis, floquet_sweep
     from mancal.plot.floquet import plot_multipliers
 
+    from mancal.guards import check_floquet_budget
+
+    check_floquet_budget(system, F, args.omega, flag="--omega" if args.omega is not None else "motor.w")
+    if system.is_physical and not args.no_sweep:
+        lo = args.w_min if args.w_min is not None else float(system.parameters.w) / 20
+        check_floquet_budget(system, F, lo, flag="--w-min" if args.w_min is not None else "the sweep start w/20")
     res = floquet_analysis(system, F, omega=args.omega)
     out = {"system": system.name, "gain_source": source, **res.to_dict()}
     sweep = None

@@ -15,6 +15,9 @@ region.svg in the working directory unless --out is given; with --json, a figure
 only when --out is given)."""
 ORDER = 30
 
+#: Smallest --tol: below it a bracket is within the rounding error of a boundary distance.
+MIN_TOL = 1e-10
+
 
 def configure(parser: argparse.ArgumentParser) -> None:
     add_system_argument(parser)
@@ -46,6 +49,13 @@ def run(args: argparse.Namespace) -> int:
     if not angles[0] < angles[1]:
         raise ArgumentError(f"--angles must be FROM,TO with FROM < TO, got {args.angles!r}")
     check_region_budget((angles[0], angles[1]), args.step_deg, flag="--step-deg")
+    from mancal.analysis.region import DEFAULT_RADIUS
+
+    # The bracket must be narrower than the first bracket end, and wider than the rounding of
+    # a boundary distance (bisection cannot halve below it).
+    if not MIN_TOL <= args.tol < DEFAULT_RADIUS:
+        raise ArgumentError(f"--tol must be in [{MIN_TOL:g}, {DEFAULT_RADIUS:g}) (the bracket width in units of "
+                            f"(p, d)), got {args.tol:g}")
     center = None if args.center is None else parse_vector(args.center, "--center", 2, what="p and d")
     system = load_system(args.system)
     if system.n != 2 * system.m:
