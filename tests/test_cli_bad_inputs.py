@@ -484,10 +484,12 @@ def _mancal(*args: str) -> list[str]:
     return [sys.executable, "-c", "import sys; from mancal.cli.main import main; sys.exit(main())", *args]
 
 
-@pytest.mark.parametrize("argv", [["audit", "--json"], ["model", "--system", "prototype", "--json"],
-                                  ["audit"]])
+@pytest.mark.parametrize("argv", [
+    # ~0.5 MB, far above a pipe's buffer: the write really meets a closed pipe
+    ["simulate", "--law", "lqr", "--system", "academic", "--json", "--samples"],
+    ["audit", "--json"], ["audit"]])
 def test_pipe_into_head(argv):
-    # `mancal ... | head -1`: the reader goes away; the command ends quietly with status 0.
+    # `mancal ... | head -c 20`: the reader goes away; the command ends quietly with status 0.
     cmd = " ".join(_mancal(*argv)).replace("import sys; from mancal.cli.main import main; sys.exit(main())",
                                            "'import sys; from mancal.cli.main import main; sys.exit(main())'")
     res = subprocess.run(f"{cmd} | head -c 20", shell=True, capture_output=True, text=True, timeout=60,
@@ -530,3 +532,53 @@ def test_usage_error_in_a_subprocess_is_one_line():
     assert res.stderr.strip().splitlines() == [
         "mancal simulate: error: argument --t-end: must be a positive number, got 'soon' "
         "(see mancal simulate --help)"]
+
+
+def test_derive_out_naming_a_file_is_refused_before_deriving(files, capsys):
+    pytest.importorskip("sympy")
+    t0 = time.perf_counter()
+    assert main(["derive", "--out", str(files / "regular")]) == 4
+    assert time.perf_counter() - t0 < 5  # refused before the ~20 s derivation
+    _check_clean(capsys.readouterr().err, r"--out .*regular: is a file, not a folder")
+
+
+def test_guards_prepare_output(tmp_path):
+    import mancal
+    from mancal.guards import prepare_output_dir, prepare_output_file
+
+    # created before the work, and nothing else written there
+    p = prepare_output_file(tmp_path / "a" / "b" / "fig.svg", (".png", ".svg"), flag="--out",
+                            writes=(".png", ".svg"))
+    assert p.parent.is_dir() and list(p.parent.iterdir()) == []
+    assert prepare_output_dir(tmp_path / "report" / "sub", flag="--out").is_dir()
+    (tmp_path / "file").write_text("x")
+    with pytest.raises(mancal.OutputPathError, match="--out .*file: is a file, not a folder"):
+        prepare_output_dir(tmp_path / "file", flag="--out")
+    with pytest.raises(mancal.OutputPathError, match="is a file, not a folder"):
+        prepare_output_dir(tmp_path / "file" / "sub", flag="--out")
+    with pytest.raises(mancal.ArgumentError, match=r"unknown suffix '.md'; accepted: .json$"):
+        prepare_output_file(tmp_path / "x.md", (".json",), bare=False)
+    with pytest.raises(mancal.OutputPathError, match="is a directory"):
+        prepare_output_file(tmp_path / "report", (".md",), flag="--out")
+    # an OutputPathError is an OSError and maps to exit status 4
+    from mancal.errors import exit_status
+
+    try:
+        prepare_output_dir(tmp_path / "file")
+    except mancal.OutputPathError as exc:
+        assert isinstance(exc, OSError) and exit_status(exc) == 4
+
+
+def test_one_json_converter():
+    import math
+
+    from mancal.cli.commands import _common
+    from mancal.jsonable import to_jsonable
+
+    assert _common.to_jsonable is to_jsonable
+    doc = to_jsonable({"gm": math.inf, "pm": np.float32(45.0), "ev": np.array([1 - 1j]), "nan": np.nan},
+                      infinity="string")
+    assert doc == {"gm": "inf", "pm": 45.0, "ev": [[1.0, -1.0]], "nan": None}
+    assert json.loads(json.dumps(to_jsonable({"x": -np.inf}), allow_nan=False)) == {"x": None}
+    with pytest.raises(TypeError, match="cannot convert object"):
+        to_jsonable(object())
