@@ -299,6 +299,8 @@ CASES = {
                                 r"region of attraction would need .* trajectory steps.*lower --t-end or --iterations"),
     "budget/attraction iterations": (["analyze", "attraction", "--gain", "{gain}", "--iterations", "100000"], 2,
                                      r"--iterations 100000"),
+    "budget/attraction t-end short": (["analyze", "attraction", "--gain", "{gain}", "--t-end", "1e-9"], 2,
+                                      r"--t-end 1e-09 s is shorter than one RK4 step"),
     "budget/floquet count": (["analyze", "floquet", "--gain", "{gain}", "--count", "1000000"], 2,
                              r"--count 1000000 frequencies exceed the budget"),
     "budget/floquet omega": (["analyze", "floquet", "--law", "lqr", "--system", "academic", "--omega", "1e-9"], 2,
@@ -316,7 +318,7 @@ CASES = {
     "budget/region tol tiny": (["region", "--system", "academic", "--json", "--tol", "1e-300"], 2,
                                r"--tol must be in \[1e-10, 100\)"),
     "flags/design tol above 1": (["design", "pd2p", "--system", "academic", "--tol", "1e9"], 2,
-                                 r"tol must be a positive number below 1"),
+                                 r"--tol must be below 1, got 1e\+09"),
     "flags/pd2p odd n": (["design", "pd2p", "--system", "amb-axis"], 2, r"needs an even number of states"),
     # --- output locations (4; a suffix that would be replaced: 2) ---------------------------
     "out/under regular file": (["region", "--system", "academic", "--out", "{d}/regular/fig.png"], 4,

@@ -50,8 +50,12 @@ def configure(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from mancal.design.dispatch import design
+    from mancal.errors import ArgumentError
     from mancal.model.systems import load_system
 
+    if args.tol is not None and args.tol >= 1:
+        raise ArgumentError(f"--tol must be below 1, got {args.tol:g} (a relative stationarity or step size: "
+                            "1 or more would stop before any iteration)")
     system = load_system(args.system)
     x0 = None if args.x0 is None else parse_vector(args.x0, "--x0", system.n)
     kw = {}
