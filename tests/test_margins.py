@@ -8,11 +8,11 @@ import pytest
 
 control = pytest.importorskip("control")
 
-from mancal.design.lqr import lqr_gain
-from mancal.analysis.margins import (ZONE_LIMITS, input_sensitivity, iso_zone, loop_gain_interval, loop_transfer,
-                            stability_margins)
-from mancal.plot.margins import plot_sensitivities
-from mancal.model.systems import load_system
+from mancal.design.lqr import lqr_gain  # noqa: E402  (after the skip: python-control is optional)
+from mancal.analysis.margins import (ZONE_LIMITS, input_sensitivity, iso_zone, loop_gain_interval,  # noqa: E402
+                            loop_transfer, stability_margins)
+from mancal.plot.margins import channel_label, plot_sensitivities  # noqa: E402
+from mancal.model.systems import load_system  # noqa: E402
 
 
 @pytest.fixture(scope="module")
@@ -174,6 +174,9 @@ def test_plot(tmp_path, academic):
     assert [f.suffix for f in files] == [".png", ".svg"] and all(f.stat().st_size > 1000 for f in files)
     with pytest.raises(ValueError, match="empty"):
         plot_sensitivities({}, tmp_path / "e.png")
+    # The legend names the zone; "(A)" beside a current channel would read as amperes.
+    assert channel_label("u_ax", 1.0, "A") == "u_ax: peak 1.00, zone A"
+    assert "(A)" not in channel_label("u_ax", 1.0, "A")
 
 
 def test_cli_margins_json(capsys):

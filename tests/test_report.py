@@ -80,8 +80,9 @@ def test_report_modules_hold_no_published_number():
         tree = ast.parse(inspect.getsource(module))
         for node in ast.walk(tree):
             body = getattr(node, "body", None)
-            if isinstance(body, list) and body and isinstance(body[0], ast.Expr) \
-                    and isinstance(getattr(body[0], "value", None), ast.Constant) and isinstance(body[0].value.value, str):
+            first = body[0] if isinstance(body, list) and body else None
+            if isinstance(first, ast.Expr) and isinstance(first.value, ast.Constant) \
+                    and isinstance(first.value.value, str):
                 body[0] = ast.Pass()
         return ast.unparse(tree)
 
@@ -291,5 +292,5 @@ def test_reproduce_command(tmp_path, capsys):
     md = (tmp_path / "r" / "report.md").read_text()
     assert "beyond" in md.lower()
     assert re.search(r"^### 8\.4 Region of attraction", md, flags=re.M)
-    # The ISO zones are written as zones, never as a bare "(A)" that reads as amperes.
-    assert "(A)" not in md
+    # The ISO zones are a column of their own, never a bare "(A)" after a number (amperes?).
+    assert re.search(r"\d \([ABCD]\)", md) is None

@@ -266,6 +266,28 @@ def region_of_attraction(system, F, directions=None, *, names: Sequence[str] | N
     Returns
     -------
     AttractionResult
+
+    Raises
+    ------
+    ArgumentError
+        Not a motor-bearing system, or bad directions, names, horizon, step or recovery.
+    ResourceError
+        The bisection would need more trajectory steps than :mod:`mancal.guards` allows.
+
+    Examples
+    --------
+    Two directions of the 24 (the lower sensor's x axis and a translation at 90 degrees),
+    three halvings of the bracket:
+
+    >>> import mancal
+    >>> from mancal.analysis.attraction import default_directions
+    >>> proto = mancal.load_system("prototype")
+    >>> names, V = default_directions()
+    >>> pick = [names.index("x_c"), names.index("cyl@90deg")]
+    >>> roa = mancal.region_of_attraction(proto, mancal.design(proto, "lqr").F, V[pick],
+    ...                                   names=[names[i] for i in pick], iterations=3)
+    >>> roa.names, roa.limited_by, bool(0 < roa.radius.min() < proto.parameters.h)
+    (('x_c', 'cyl@90deg'), ('current', 'current'), True)
     """
     from mancal.guards import check_attraction_budget  # refuse an oversized run before integrating
 

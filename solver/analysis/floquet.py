@@ -419,7 +419,21 @@ def floquet_analysis(system, F, *, omega: float | None = None, phase: float | No
     Returns
     -------
     FloquetResult
+
+    Examples
+    --------
+    The prototype's LQR gain on the time-periodic model at its own 120 Hz: every multiplier
+    is inside the unit circle, and the decay rate equals the averaged model's.
+
+    >>> import mancal
+    >>> proto = mancal.load_system("prototype")
+    >>> res = mancal.floquet_analysis(proto, mancal.design(proto, "lqr").F)
+    >>> res.stable, round(res.max_abs_multiplier, 4), round(1e3 * res.period_s, 4)   # period in ms
+    (True, 0.1459, 4.1667)
     """
+    from mancal.guards import check_floquet_budget  # refuse a period too long to integrate
+
+    check_floquet_budget(system, F, omega)
     A, B, omega, phase = _ripple_data(system, omega, phase)
     F = np.asarray(F, dtype=float)
     loop = periodic_loop(A, B, F, omega, phase)
@@ -596,6 +610,14 @@ def floquet_sweep(system, F, w=None, *, w_range: tuple[float, float] | None = No
     Returns
     -------
     FloquetSweep
+
+    Examples
+    --------
+    >>> import mancal
+    >>> proto = mancal.load_system("prototype")
+    >>> sw = mancal.floquet_sweep(proto, mancal.design(proto, "lqr").F, count=8)
+    >>> sw.w.size, sw.below_sweep_stability, round(sw.critical_w_amplification / (2 * 3.141592653589793))  # Hz
+    (8, True, 50)
     """
     from mancal.guards import check_sweep_budget  # refuse an oversized sweep before computing it
 

@@ -433,8 +433,16 @@ def stability_margins(system, F, *, omega=None, points_per_decade: int = 200) ->
 
     Raises
     ------
-    ValueError
+    ArgumentError
         Bad shapes, non-finite entries, or a gain that does not stabilize the loop.
+
+    Examples
+    --------
+    >>> import mancal
+    >>> acad = mancal.load_system("academic")
+    >>> res = mancal.stability_margins(acad, mancal.design(acad, "lqr").F)
+    >>> res.worst_zone, [lp.zone for lp in res.loops], round(res.mimo_sensitivity_peak, 3)
+    ('A', ['A', 'A'], 1.0)
     """
     A, B = (system.A, system.B) if hasattr(system, "A") else system
     A, B, F = _check_loop(A, B, F)

@@ -118,6 +118,13 @@ class Region:
         (``"crossing"``; all rays for a plant without the second-order form).
     units : (str, str)
         Units of p and d (:func:`gain_units`); empty strings for a dimensionless system.
+
+    Examples
+    --------
+    >>> import mancal
+    >>> reg = mancal.stabilizing_region(mancal.load_system("prototype"), step_deg=15.0)
+    >>> reg.units, reg.method, reg.bounded.shape, len(reg.to_dict()["points"])
+    (('A/m', 'A s/m'), 'crossing', (16,), 16)
     """
 
     system: str
@@ -615,6 +622,30 @@ def stabilizing_region(system, center=None, *, angles: tuple[float, float] = DEF
     Returns
     -------
     Region
+
+    Raises
+    ------
+    ArgumentError
+        Bad angles, step, radius, scale or tolerance, or an unknown method.
+    ResourceError
+        More rays than :data:`mancal.guards.REGION_MAX_RAYS`.
+    UnstableError
+        ``center`` does not stabilize the system.
+
+    Examples
+    --------
+    The academic system from the thesis's center (-4, -4.5), over the full circle: the region
+    is open towards negative p and d (the rays stay stable out to ``max_radius``) and bounded
+    by ``p = -2`` on the right.
+
+    >>> import mancal
+    >>> acad = mancal.load_system("academic")
+    >>> reg = mancal.stabilizing_region(acad, (-4.0, -4.5), angles=(-180.0, 180.0), step_deg=1.0)
+    >>> reg.angles_deg.size, reg.n_unbounded, reg.units
+    (361, 91, ('', ''))
+    >>> k = int(np.argmin(np.abs(reg.angles_deg)))   # the ray along +p
+    >>> [round(float(v), 4) for v in reg.points[k]]
+    [-2.0, -4.5]
     """
     from mancal.guards import check_region_budget  # refuse an oversized run before allocating it
 

@@ -13,9 +13,9 @@ Examples
 >>> from mancal.plot.attraction import plot_attraction
 >>> proto = mancal.load_system("prototype")
 >>> names, V = default_directions()
->>> pick = [names.index(n) for n in ("x_c", "cyl@0deg", "cyl@60deg", "cyl@120deg")]
+>>> pick = [names.index(n) for n in ("cyl@0deg", "cyl@90deg")]
 >>> roa = mancal.region_of_attraction(proto, mancal.design(proto, "lqr").F, V[pick],
-...                                   names=[names[i] for i in pick], iterations=3)
+...                                   names=[names[i] for i in pick], iterations=2)
 >>> [p.suffix for p in plot_attraction({"lqr": roa}, "roa.png", gap=proto.parameters.h)]
 ['.png', '.svg']
 """

@@ -6,7 +6,7 @@ Examples
 >>> from mancal.plot.floquet import plot_multipliers
 >>> proto = mancal.load_system("prototype")
 >>> F = mancal.design(proto, "lqr").F
->>> sweep = mancal.floquet_sweep(proto, F, count=8)
+>>> sweep = mancal.floquet_sweep(proto, F, count=4)
 >>> [p.suffix for p in plot_multipliers({"lqr": sweep}, "mu.png")]
 ['.png', '.svg']
 """

@@ -15,7 +15,7 @@ Examples
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Mapping
+from typing import Any, Mapping
 
 import numpy as np
 
@@ -58,7 +58,8 @@ def plot_cost_landscape(path, p_grid: np.ndarray, d_grid: np.ndarray, J: np.ndar
     cs = ax.contourf(p_grid, d_grid, logJ, levels=30, cmap="viridis")
     fig.colorbar(cs, ax=ax, label=f"log10 {cost_label}")
     ax.plot(boundary[:, 0], boundary[:, 1], "k-", lw=1, label="stabilizing region boundary")
-    styles = {"*": dict(ms=14), "o": dict(ms=8, mec="k"), "s": dict(ms=8, mec="k"), "x": dict(ms=12, mew=2.5)}
+    styles: dict[str, dict[str, Any]] = {"*": {"ms": 14}, "o": {"ms": 8, "mec": "k"}, "s": {"ms": 8, "mec": "k"},
+                                         "x": {"ms": 12, "mew": 2.5}}
     for label, ((p, d), fmt) in marks.items():
         kw = next((v for k, v in styles.items() if k in fmt), {})
         ax.plot(p, d, fmt, label=f"{label} ({p:.3f}, {d:.3f})", **kw)

@@ -23,12 +23,25 @@ from mancal.plot.figures import new_figure, save_png_svg
 if TYPE_CHECKING:
     from mancal.analysis.margins import MarginsResult
 
-__all__ = ["plot_sensitivities"]
+__all__ = ["plot_sensitivities", "channel_label"]
 
 # ISO 14839-3 zones of the peak sensitivity (linear magnitude upper limits) and their colours.
 _BANDS = (("A", 0.0, 3.0, "#d8f0d8"), ("B", 3.0, 4.0, "#f4f0c8"), ("C", 4.0, 5.0, "#f6dcc0"),
           ("D", 5.0, 1e3, "#f2c4c4"))
 _Y_RANGE = (-30.0, 20.0)
+
+
+def channel_label(name: str, peak: float, zone: str) -> str:
+    """Legend entry of one channel: its peak and its ISO zone, spelled out.
+
+    "zone A", not "(A)", which next to a current channel would read as amperes.
+
+    Examples
+    --------
+    >>> channel_label("u_ax", 1.0049, "A")
+    'u_ax: peak 1.00, zone A'
+    """
+    return f"{name}: peak {peak:.2f}, zone {zone}"
 
 
 def plot_sensitivities(results: "Mapping[str, MarginsResult]", path, *,
@@ -86,7 +99,7 @@ def plot_sensitivities(results: "Mapping[str, MarginsResult]", path, *,
         labels = channel_names or [f"u{k + 1}" for k in range(r.siso_magnitude.shape[1])]
         for k in range(r.siso_magnitude.shape[1]):
             ax.semilogx(f, 20 * np.log10(r.siso_magnitude[:, k]), lw=1.2,
-                        label=f"{labels[k]}: peak {r.loops[k].sensitivity_peak:.2f}, zone {r.loops[k].zone}")
+                        label=channel_label(labels[k], r.loops[k].sensitivity_peak, r.loops[k].zone))
         ax.semilogx(f, 20 * np.log10(r.mimo_magnitude), "k--", lw=1.0,
                     label=f"MIMO $\\sigma_{{max}}$: peak {r.mimo_sensitivity_peak:.2f}")
         ax.set_ylim(*_Y_RANGE)

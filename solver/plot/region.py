@@ -79,7 +79,7 @@ def region_window(region: "Region") -> tuple[tuple[float, float], tuple[float, f
     True
     """
     c = np.asarray(region.center, dtype=float)
-    out = []
+    out: list[tuple[float, float] | None] = []
     for k, (plus_deg, minus_deg) in enumerate(((0.0, 180.0), (90.0, -90.0))):
         plus, minus = _axis_extent(region, plus_deg), _axis_extent(region, minus_deg)
         finite = [r for r in (plus, minus) if r is not None and math.isfinite(r) and r > 0]
@@ -103,7 +103,8 @@ def region_window(region: "Region") -> tuple[tuple[float, float], tuple[float, f
         for k in range(2):
             if out[k] is None:
                 out[k] = (float(lo[k] - pad[k]), float(hi[k] + pad[k]))
-    return (float(out[0][0]), float(out[0][1])), (float(out[1][0]), float(out[1][1]))
+    (p_lo, p_hi), (d_lo, d_hi) = (w for w in out if w is not None)
+    return (float(p_lo), float(p_hi)), (float(d_lo), float(d_hi))
 
 
 def _axis_label(name: str, unit: str) -> str:

@@ -211,8 +211,9 @@ def _md_floquet(res: BeyondResults) -> list[str]:
 
     for law in res.gains:
         f, s = res.floquet[law], res.sweeps[law]
-        L.append(f"| {law} | {f.max_abs_multiplier:.5f} | {f.equivalent_exponent:.2f} | {f.lti_spectral_abscissa:.2f} | "
-                 f"{f.max_amplification:.3f} | {f.worst_phase_amplification:.3f} | {_fmt(f.peak_amplification, '.3f')} | "
+        L.append(f"| {law} | {f.max_abs_multiplier:.5f} | {f.equivalent_exponent:.2f} | "
+                 f"{f.lti_spectral_abscissa:.2f} | {f.max_amplification:.3f} | {f.worst_phase_amplification:.3f} | "
+                 f"{_fmt(f.peak_amplification, '.3f')} | "
                  f"{wtxt(s.critical_w_stability, s.below_sweep_stability)} | "
                  f"{wtxt(s.critical_w_amplification, s.below_sweep_amplification)} |")
     L.append(f"\nNominal `w = {pr.w:.1f} rad/s` ({pr.w / (2 * math.pi):.0f} Hz); sweep "
@@ -252,7 +253,8 @@ def _md_attraction(res: BeyondResults) -> list[str]:
          "sensor axes `x_c, x_d, y_c, y_d` (c: lower sensor, d: upper), `c@`/`d@`: radial at that angle in "
          "one sensor plane, `cyl@`: a translation (both sensors alike), `con@`: a tilt (opposite).\n",
          "![attraction](beyond_attraction.png)\n",
-         "| law | smallest radius (um) | x_c | x_d | y_c | y_d | translation (min) | tilt (min) | limited by (smallest) |",
+         "| law | smallest radius (um) | x_c | x_d | y_c | y_d | translation (min) | tilt (min) | "
+         "limited by (smallest) |",
          "|---|---|---|---|---|---|---|---|---|"]
     for law, r in res.attraction.items():
         idx = {n: i for i, n in enumerate(r.names)}
@@ -286,7 +288,8 @@ def beyond_merit(res: BeyondResults) -> dict[str, Any]:
         merit[f"{law}_mimo_sensitivity_peak"] = r.mimo_sensitivity_peak
         merit[f"{law}_attraction_min_radius_m"] = float(np.min(a.radius))
         nl = res.responses[law]["nonlinear"]
-        merit[f"{law}_nonlinear_first_event"] = (f"{nl.events[0].kind}@{nl.events[0].time:.6g}s" if nl.events else "none")
+        merit[f"{law}_nonlinear_first_event"] = (f"{nl.events[0].kind}@{nl.events[0].time:.6g}s" if nl.events
+                                                 else "none")
     merit["beyond_seconds"] = res.seconds
     return merit
 

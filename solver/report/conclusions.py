@@ -8,10 +8,12 @@ input and see the sentence change.
 
 Examples
 --------
->>> second_start_sentence("stabilizing optimum", "stabilizing optimum", 22)
-'from the full-precision values the second start reaches the stabilizing optimum in 22 iterations, as the thesis says'
->>> second_start_sentence("stabilizing optimum", "non-stabilizing fixed point", 23)
-'from the full-precision values the second start converges to the non-stabilizing fixed point in 23 iterations, not the stabilizing optimum the thesis reports'
+>>> print(second_start_sentence("stabilizing optimum", "stabilizing optimum", 22))
+from the full-precision values the second start reaches the stabilizing optimum in 22 iterations,
+as the thesis says
+>>> print(second_start_sentence("stabilizing optimum", "non-stabilizing fixed point", 23))
+from the full-precision values the second start converges to the non-stabilizing fixed point in 23
+iterations, not the stabilizing optimum the thesis reports
 """
 from __future__ import annotations
 
@@ -126,15 +128,17 @@ def printed_start_sentence(thesis_outcome: str, thesis_iterations: int, outcome:
 
     Examples
     --------
-    >>> printed_start_sentence("stabilizing optimum", 21, "non-stabilizing fixed point", 34)
-    'The thesis reports the stabilizing optimum after 21 iterations. From the matrix as printed (4 digits) the iteration instead converges to the non-stabilizing fixed point (34 iterations).'
+    >>> print(printed_start_sentence("stabilizing optimum", 21, "non-stabilizing fixed point", 34))
+    The thesis reports the stabilizing optimum after 21 iterations. From the matrix as printed (4
+    digits) the iteration instead converges to the non-stabilizing fixed point (34 iterations).
     >>> printed_start_sentence("stabilizing optimum", 21, "stabilizing optimum", 21)[-60:]
     'eration reaches the stabilizing optimum too (21 iterations).'
     """
-    head = f"The thesis reports the {thesis_outcome} after {thesis_iterations} iterations."
+    head = (f"The thesis reports the {thesis_outcome} after {thesis_iterations} iterations. From the matrix "
+            "as printed (4 digits) the iteration")
     if outcome == thesis_outcome:
-        return f"{head} From the matrix as printed (4 digits) the iteration {outcome_phrase(outcome)} too ({iterations} iterations)."
-    return f"{head} From the matrix as printed (4 digits) the iteration instead {outcome_phrase(outcome)} ({iterations} iterations)."
+        return f"{head} {outcome_phrase(outcome)} too ({iterations} iterations)."
+    return f"{head} instead {outcome_phrase(outcome)} ({iterations} iterations)."
 
 
 def matlab_stream_sentence(matches: bool) -> str:
@@ -164,8 +168,9 @@ def rounding_sentence(counts: Mapping[str, int], half_width: float) -> str:
 
     Examples
     --------
-    >>> rounding_sentence({"stabilizing optimum": 60, "no convergence": 0}, 5e-5)
-    'All 60 starts drawn within ±5e-05 of the printed entries gave the stabilizing optimum: the digits the thesis did not print do not change the outcome.'
+    >>> print(rounding_sentence({"stabilizing optimum": 60, "no convergence": 0}, 5e-5))
+    All 60 starts drawn within ±5e-05 of the printed entries gave the stabilizing optimum: the digits
+    the thesis did not print do not change the outcome.
     >>> rounding_sentence({"stabilizing optimum": 33, "non-stabilizing fixed point": 27}, 5e-5)[:45]
     'The outcome depends on the digits the thesis '
     """

@@ -34,7 +34,7 @@ import numpy as np
 from mancal.jsonable import to_jsonable
 from mancal.report.compare import compare_eigenvalues, compare_matrix, compare_scalar, printed_value
 from mancal.report.conclusions import (lqrd_e1_sentence, lqrd_eigenvalue_sentence, lqrd_x0_sentence,
-                                       margin_rays_sentence, matlab_stream_sentence, outcome_phrase,
+                                       margin_rays_sentence, matlab_stream_sentence,
                                        printed_start_sentence, rounding_sentence, second_start_sentence)
 from mancal.report.markdown import (TABLE_HEAD, comparison_row, fmt, fmt_eigs, fmt_matrix, number_headings,
                                     report_header, yes_no)
@@ -272,8 +272,8 @@ def _academic_pd2p(system, pub: dict, starts_lq: dict, steps: _Steps) -> tuple[s
     merit = {"pd2p": {"ex61_eigenvalues": ex61, "case2": pdc}}
     nsc = pdc["nonstabilizing_fixed_point"]
     md = ["## Academic system: PD2p (Ex. 6.1, 6.3)", "", TABLE_HEAD,
-          comparison_row("Ex. 6.1: eigenvalues of [-4I, -4.5I]", ex61, fmt_eigs(_printed_eigs(p["ex61"]["eigenvalues"])),
-                         fmt_eigs(d45.eigenvalues)),
+          comparison_row("Ex. 6.1: eigenvalues of [-4I, -4.5I]", ex61,
+                         fmt_eigs(_printed_eigs(p["ex61"]["eigenvalues"])), fmt_eigs(d45.eigenvalues)),
           comparison_row("Ex. 6.3: p", pdc["p"]), comparison_row("Ex. 6.3: d", pdc["d"]),
           comparison_row("Ex. 6.3: tr(P)/4", pdc["cost_trace"]),
           comparison_row("Ex. 6.3: eigenvalues", pdc["eigenvalues"], fmt_eigs(_printed_eigs(p["case2"]["eigenvalues"])),
@@ -477,8 +477,8 @@ def build_report(out_dir: str | Path, progress: Progress | None = None,
 
     Examples
     --------
-    A report of only the extra sections' kind is not possible; the full thesis part takes
-    several seconds, so this example only shows the refusal of a bad location:
+    A full run takes several seconds (``mancal reproduce`` is the usual way to call it); a bad
+    location is refused at once, before any computation:
 
     >>> from pathlib import Path
     >>> _ = Path("taken").write_text("a file")
@@ -508,14 +508,20 @@ def build_report(out_dir: str | Path, progress: Progress | None = None,
     designs_acad: dict[str, Any] = {}
     res = rep.run("Academic system (SPEC 7.2): centralized LQR (Ex. 5.1)", lambda: _academic_lqr(acad, pub, steps))
     if res:
-        rep.markdown.append(res[0]); merit_acad.update(res[1]); designs_acad["LQR"] = res[2]
+        rep.markdown.append(res[0])
+        merit_acad.update(res[1])
+        designs_acad["LQR"] = res[2]
     res = rep.run("Academic system: decentralized LQRd (Ex. 5.3)", lambda: _academic_lqrd(acad, pub, steps))
     if res:
-        rep.markdown.append(res[0]); merit_acad.update(res[1]); designs_acad["LQRd"] = res[2]
+        rep.markdown.append(res[0])
+        merit_acad.update(res[1])
+        designs_acad["LQRd"] = res[2]
     lq_starts = {"F_c" if k == "LQR" else "F_D": v.F for k, v in designs_acad.items()}
     res = rep.run("Academic system: PD2p (Ex. 6.1, 6.3)", lambda: _academic_pd2p(acad, pub, lq_starts, steps))
     if res:
-        rep.markdown.append(res[0]); merit_acad.update(res[1]); designs_acad["PD2p"] = res[2]
+        rep.markdown.append(res[0])
+        merit_acad.update(res[1])
+        designs_acad["PD2p"] = res[2]
     marks = {"PD2p optimum": (designs_acad["PD2p"].p, designs_acad["PD2p"].d)} if "PD2p" in designs_acad else None
 
     def academic_figures() -> None:

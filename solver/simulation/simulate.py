@@ -157,6 +157,15 @@ class SimulationResult:
         The integration stopped at a terminal event before ``t_end``.
     message : str
         The integrator's message.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> import mancal
+    >>> acad = mancal.load_system("academic")
+    >>> res = mancal.simulate(acad, mancal.design(acad, "lqr").F, 1e-4 * np.eye(4)[0], 10.0)
+    >>> res.x.shape, res.model, res.events, bool(abs(res.x[-1, 0]) < 1e-6)
+    ((2001, 4), 'lti', (), True)
     """
 
     t: np.ndarray = field(repr=False)
@@ -208,7 +217,31 @@ def _require_physical(system, what: str) -> None:
 
 
 def physical_limits(system, contact: str = "radial") -> Limits:
-    """The gap ``h``, bias ``I_0`` and sensor-to-bearing map of a motor-bearing system."""
+    """The gap ``h``, bias ``I_0`` and sensor-to-bearing map of a motor-bearing system.
+
+    Parameters
+    ----------
+    system : System
+        A motor-bearing system.
+    contact : {"radial", "axis"}
+        Contact criterion (see the module docstring).
+
+    Returns
+    -------
+    Limits
+
+    Raises
+    ------
+    ArgumentError
+        ``system`` is given by its matrices (it has no gap or bias).
+
+    Examples
+    --------
+    >>> import mancal
+    >>> lim = mancal.physical_limits(mancal.load_system("prototype"))
+    >>> lim.gap, lim.bias_current, lim.contact, lim.sensor_to_bearing.shape
+    (0.0004, 1.17, 'radial', (4, 4))
+    """
     _require_physical(system, "physical limits")
     T = np.asarray(_generated().sensor_to_bearing(_packed(system)), dtype=float)
     pr = system.parameters
@@ -253,6 +286,8 @@ def natural_frequency(A) -> float:
     ``1`` when ``A21`` is zero (no natural scale).
     """
     A = np.asarray(A, dtype=float)
+    if A.shape[0] % 2:  # not [q; q']: the fastest open-loop mode is the natural scale
+        return float(np.max(np.abs(np.linalg.eigvals(A)))) or 1.0
     p = A.shape[0] // 2
     lam = float(np.max(np.abs(np.linalg.eigvals(A[p:, :p])))) if p else 0.0
     return math.sqrt(lam) if lam > 0 else 1.0
@@ -400,9 +435,27 @@ def simulate(system, F, x0, t_end: float, *, model: str = "lti", t_eval=None, ri
 
     Raises
     ------
-    ValueError
+    ArgumentError
         Unknown model, bad shapes or values, or a model that needs physical parameters on a
         matrix system.
+    ResourceError
+        The run would need more output samples or integration steps than
+        :mod:`mancal.guards` allows.
+
+    Examples
+    --------
+    The prototype's LQR gain from the thesis's ``x0 = 1e-4 e1`` (m) on the time-periodic
+    model: the ``2w`` ripple of the control gain drives the command past the bias current.
+
+    >>> import numpy as np
+    >>> import mancal
+    >>> proto = mancal.load_system("prototype")
+    >>> F = mancal.design(proto, "lqr").F
+    >>> res = mancal.simulate(proto, F, 1e-4 * np.eye(8)[0], 0.005, model="ltp", terminal=False)
+    >>> res.events[0].kind, round(1e3 * res.events[0].time, 2)   # kind, time in ms
+    ('current', 1.12)
+    >>> bool(np.max(np.abs(res.x[:, 0])) > 1e-4)                 # it first drifts outward
+    True
     """
     from mancal.guards import check_simulation_budget  # refuse an oversized run before allocating it
 
@@ -468,7 +521,7 @@ def simulate(system, F, x0, t_end: float, *, model: str = "lti", t_eval=None, ri
     if sol.status < 0:
         hint = (" (past a contact the network model is singular: let contact stop the run)"
                 if model == "nonlinear" and "contact" not in stops else "")
-        raise ArgumentError(f"integration failed at t = {sol.t[-1]:.6g} s: {sol.message}{hint}")
+        raise ArgumentError(f"integration failed at t = {sol.t[-1] if len(sol.t) else 0.0:.6g} s: {sol.message}{hint}")
     t, x = sol.t, sol.y.T
     found = list(initial) if limits is not None else []
     if events:

@@ -19,7 +19,8 @@ ORDER = 90
 def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", default="report", metavar="DIR", help="output directory (default ./report)")
     parser.add_argument("--thesis-only", action="store_true",
-                        help="skip the beyond-the-thesis sections (structured NLPs, time-periodic/nonlinear models, margins)")
+                        help="skip the beyond-the-thesis sections (structured NLPs, time-periodic and nonlinear "
+                             "models, margins)")
 
 
 def run(args: argparse.Namespace) -> int:
