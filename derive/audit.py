@@ -1,62 +1,113 @@
 """The derivation audit: every printed equation of the thesis against the derivation.
 
-Each :class:`Finding` has a status computed here, never typed in:
+Each :class:`Finding` has a status computed here, never typed in, and evidence built from what
+the check returned (the simplified difference, the residuals, the verdict's numbers), whatever
+it is:
 
 ``holds``
     the symbolic difference simplifies to zero (or, for the large network expressions, is
-    exactly zero in rational arithmetic at the stated sample points and symbolically to the
-    stated order);
+    exactly zero in rational arithmetic at the stated sample points; the evidence says which);
+    for a datum, it passes the stated plausibility criterion;
 ``holds to first order``
     the printed form differs from the derivation but agrees in value and first derivatives at
-    the centred rotor;
+    the centred rotor (the evidence gives the residuals away from the centre and the
+    differences of the gradients);
 ``differs``
     the printed form is wrong; the finding gives the corrected form and the evidence;
 ``implausible``
-    a printed datum that is valid but physically implausible (kept as printed).
+    a printed datum that is valid but fails the physical criterion of
+    :func:`mancal.model.plausibility.check_spin_inertia` (the loader's; kept as printed);
+``unsettled``
+    the finding rests on SPEC.md's word and the computation does not confirm SPEC's account.
+
+Each finding also has a ``basis``:
+
+``computed``
+    the status follows from the comparison made here, the printed side being SPEC.md's
+    transcription of the thesis (in :mod:`mancal.derive.printed`);
+``spec``
+    the status repeats a statement of SPEC.md about a printed equation that SPEC.md does not
+    transcribe, so it cannot be compared; the evidence gives what was computed in support.
 
 The results are emitted as data in ``generated/audit.py`` so that ``mancal audit`` needs no
-SymPy; the tests in ``tests/test_audit.py`` re-derive and check each of them.
+SymPy; ``tests/test_audit.py`` pins every verdict against independent numeric evaluations.
 """
 from __future__ import annotations
 
-import math
 import tomllib
-from importlib import resources
 from dataclasses import asdict, dataclass
-from pathlib import Path
+from importlib import resources
 
+import numpy as np
 import sympy as sp
+
+from mancal.model.plausibility import check_spin_inertia
 
 from . import network as nw
 from . import printed as pr
 from .electromagnet import differential_pair, u_magnet
 from .magnetizing import magnetizing_circuit, rotor_speed
 from .rotor import bearing_coordinates, rigid_rotor, sensor_coordinates
-from .statespace import alpha_sym, kp_sym, ki_sym, magnetics
-from .symbols import P, sympy_series
+from .statespace import alpha_sym, ki_sym, kp_sym, magnetics, state_space
+from .symbols import P, PARAMETERS, sympy_series
 
-__all__ = ["Finding", "run_audit", "audit_module_text", "SAMPLE_POINTS"]
+__all__ = ["Finding", "run_audit", "audit_module_text", "SAMPLE_POINTS", "STATUSES", "BASES"]
 
-HOLDS, FIRST_ORDER, DIFFERS, IMPLAUSIBLE = "holds", "holds to first order", "differs", "implausible"
+HOLDS, FIRST_ORDER, DIFFERS, IMPLAUSIBLE, UNSETTLED = (
+    "holds", "holds to first order", "differs", "implausible", "unsettled")
+STATUSES = (HOLDS, FIRST_ORDER, DIFFERS, IMPLAUSIBLE, UNSETTLED)
+COMPUTED, SPEC = "computed", "spec"
+BASES = (COMPUTED, SPEC)
 
 
 @dataclass(frozen=True)
 class Finding:
-    """One audited equation or datum."""
+    """One audited equation or datum.
+
+    Attributes
+    ----------
+    id : str
+        The thesis's equation number or SPEC's item.
+    title : str
+        What is audited.
+    status : str
+        One of :data:`STATUSES`, computed.
+    evidence : str
+        What the check computed (differences, residuals, numbers).
+    corrected : str
+        The corrected form where the printed one differs.
+    basis : str
+        One of :data:`BASES`: whether the status is computed or SPEC.md's word.
+    """
 
     id: str
     title: str
     status: str
     evidence: str
     corrected: str = ""
+    basis: str = COMPUTED
 
 
-def _zero(expr: sp.Expr) -> bool:
-    return sp.simplify(expr) == 0
+def _d(a, b) -> sp.Expr:
+    """``a - b`` simplified: what the evidence prints and the status tests against 0."""
+    return sp.simplify(a - b)
 
 
-def _mzero(M: sp.Matrix) -> bool:
-    return all(_zero(e) for e in M)
+def _dm(A: sp.Matrix, B: sp.Matrix) -> sp.Matrix:
+    return (A - B).applyfunc(sp.simplify)
+
+
+def _show(value) -> str:
+    """Text of a check's result: a matrix as its rows (``zeros(r, c)`` when all zero)."""
+    if isinstance(value, sp.MatrixBase):
+        return f"zeros({value.rows}, {value.cols})" if value.is_zero_matrix else str(value.tolist())
+    if isinstance(value, (tuple, list)):
+        return "(" + ", ".join(_show(v) for v in value) + ")"
+    return str(value)
+
+
+def _all_zero(values) -> bool:
+    return all(v == 0 for v in values)
 
 
 # Exact rational sample points: the gap and the bias at the prototype's values, the rotor
@@ -67,8 +118,10 @@ SAMPLE_POINTS = (
     {nw.x: -_h / 3, nw.y: _h / 11, nw.u_x: -_I0 / 6, nw.u_y: _I0 / 5},
     {nw.x: 0, nw.y: 0, nw.u_x: 0, nw.u_y: 0},
 )
+_CENTRE = 2  # index of the centred point in SAMPLE_POINTS
 _CONSTANTS = {P["h"]: _h, P["I_0"]: _I0, P["mu0"]: sp.Rational(1, 795775), P["S_a"]: sp.Rational(3734, 10**6),
               P["gamma"]: sp.Rational(3, 5), P["n"]: 165, alpha_sym: sp.Rational(7, 10), nw.theta: sp.pi / 2}
+_POINTS_TEXT = "; ".join(", ".join(f"{k} = {v}" for k, v in pt.items()) for pt in SAMPLE_POINTS)
 
 
 def _at(expr: sp.Expr, point: dict) -> sp.Expr:
@@ -78,10 +131,6 @@ def _at(expr: sp.Expr, point: dict) -> sp.Expr:
 def _fmt(values) -> str:
     """Exact residuals as short decimals (exact zero stays 0)."""
     return ", ".join("0" if v == 0 else f"{float(v):.4g}" for v in values)
-
-
-def _point_text(point: dict) -> str:
-    return ", ".join(f"{k} = {v}" for k, v in point.items())
 
 
 def _residuals(a: sp.Expr, b: sp.Expr) -> list[sp.Expr]:
@@ -99,75 +148,97 @@ _IDENTITY_POINTS = tuple(
           nw.u_y: sp.Rational(2, 9)}, sp.Rational(1, 1000), sp.Rational(3, 2), sp.Rational(1, 3), sp.pi / 3),
     )
 )
+_IDENTITY_TEXT = "in exact rational arithmetic at three points that also vary h, I_0, alpha and theta"
 
 
-def _identity(a: sp.Expr, b: sp.Expr) -> bool:
-    """``a == b`` as rational functions: exact zero at the identity points."""
-    for pt in _IDENTITY_POINTS:
-        value = sp.sympify(a - b).xreplace(pt).xreplace(_CONSTANTS)
-        if sp.nsimplify(sp.simplify(value)) != 0:
-            return False
-    return True
-
-
-_IDENTITY_NOTE = ("exactly zero in rational arithmetic at three points that also vary h, I_0, alpha "
-                  "and theta")
+def _identity_residuals(a: sp.Expr, b: sp.Expr) -> list[sp.Expr]:
+    """``a - b`` at the identity points, exactly (all zero: ``a == b`` there)."""
+    return [sp.nsimplify(sp.simplify(sp.sympify(a - b).xreplace(pt).xreplace(_CONSTANTS)))
+            for pt in _IDENTITY_POINTS]
 
 
 def _electromagnet() -> list[Finding]:
     u = u_magnet()
     dp = differential_pair()
     Phi = sp.Symbol("Phi")
-    out = [
-        Finding("[2.2-2.4]", "reluctance of the U-magnet, iron neglected", HOLDS if _zero(
-            u.R_eq - 2 * P["h"] / (P["mu0"] * P["S_a"])) else DIFFERS,
-            f"R_eq = lim_(mu_rf->oo) (R_f + 2 R_a) = {u.R_eq}"),
-        Finding("[2.5]", "force on one pole face, Phi^2/(2 mu0 S_a)",
-                HOLDS if _zero(u.force_per_face - pr.force_face(Phi)) else DIFFERS,
-                f"-dW'/dh_1 at constant current = {u.force_per_face}; difference to printed: 0"),
-        Finding("[2.6]", "force per gap", HOLDS if _zero(u.force_per_gap - pr.force_per_gap) else DIFFERS,
-                f"derived {u.force_per_gap}"),
-        Finding("[2.7]", "force of both gaps", HOLDS if _zero(u.force_total - pr.force_both_gaps) else DIFFERS,
-                f"-dW'/dh = {u.force_total}"),
-        Finding("[2.8-2.12]", "forces of the differential pair",
-                HOLDS if _zero(dp.f_left - pr.f_left) and _zero(dp.f_right - pr.f_right) else DIFFERS,
-                f"f_l = {dp.f_left}, f_r = {dp.f_right} (co-energy gradients)"),
-        Finding("[2.13]", "k_p, k_i of the differential pair",
-                HOLDS if _zero(dp.k_p - pr.k_p_pair) and _zero(dp.k_i - pr.k_i_pair) else DIFFERS,
-                f"k_p = {dp.k_p}, k_i = {dp.k_i}"),
+    d_R = _d(u.R_eq, 2 * P["h"] / (P["mu0"] * P["S_a"]))
+    d_face = _d(u.force_per_face, pr.force_face(Phi))
+    d_gap = _d(u.force_per_gap, pr.force_per_gap)
+    d_both = _d(u.force_total, pr.force_both_gaps)
+    d_l, d_r = _d(dp.f_left, pr.f_left), _d(dp.f_right, pr.f_right)
+    d_kp, d_ki = _d(dp.k_p, pr.k_p_pair), _d(dp.k_i, pr.k_i_pair)
+    d_kpy, d_kiy = _d(dp.k_p_y, pr.k_p_pair), _d(dp.k_i_y, pr.k_i_pair)
+    # Decoupling: the x pair's force has no y or i_y in it, and the y pair's none of x, i_x.
+    cross = sorted(str(s) for s in dp.f_x.free_symbols | dp.f_y.free_symbols
+                   if (s in dp.f_x.free_symbols and s.name in ("y", "i_y"))
+                   or (s in dp.f_y.free_symbols and s.name in ("x", "i_x")))
+    status = lambda *ds: HOLDS if _all_zero(ds) else DIFFERS  # noqa: E731
+    return [
+        Finding("[2.2-2.4]", "reluctance of the U-magnet, iron neglected", status(d_R),
+                f"R_eq = lim_(mu_rf->oo) (R_f + 2 R_a) = {u.R_eq}; minus the printed 2 h/(mu0 S_a): {d_R}"),
+        Finding("[2.5]", "force on one pole face, Phi^2/(2 mu0 S_a)", status(d_face),
+                f"-dW'/dh_1 at constant current = {u.force_per_face}; minus the printed: {d_face}"),
+        Finding("[2.6]", "force per gap", status(d_gap), f"derived {u.force_per_gap}; minus the printed: {d_gap}"),
+        Finding("[2.7]", "force of both gaps", status(d_both),
+                f"-dW'/dh = {u.force_total}; minus the printed: {d_both}"),
+        Finding("[2.8-2.12]", "forces of the differential pair", status(d_l, d_r),
+                f"f_l = {dp.f_left}, f_r = {dp.f_right} (co-energy gradients); minus the printed: "
+                f"{d_l}, {d_r}"),
+        Finding("[2.13]", "k_p, k_i of the differential pair", status(d_kp, d_ki),
+                f"k_p = {dp.k_p}, k_i = {dp.k_i}; minus the printed: {d_kp}, {d_ki}"),
         Finding("[2.15]", "y pair (upper coil i_b + i_y): same k_p, k_i, decoupled from x",
-                HOLDS if _zero(dp.k_p_y - pr.k_p_pair) and _zero(dp.k_i_y - pr.k_i_pair) else DIFFERS,
-                f"k_p,y = {dp.k_p_y}, k_i,y = {dp.k_i_y}"),
+                HOLDS if _all_zero((d_kpy, d_kiy)) and not cross else DIFFERS,
+                f"k_p,y = {dp.k_p_y}, k_i,y = {dp.k_i_y}; minus [2.13]'s: {d_kpy}, {d_kiy}; variables of "
+                f"the other axis in each pair's force: {', '.join(cross) if cross else 'none'}"),
     ]
-    return out
 
 
 def _magnetizing() -> list[Finding]:
     m = magnetizing_circuit()
     s = sp.Symbol("s")
+    sigma = P["sigma"]
     tau_sub = {pr.L_r: P["tau_r"] * pr.R_r, pr.L_mag: P["tau_mag"] * pr.R_r}
-    zp_ok = _zero(m.H_zero_pole - pr.H_zero_pole_spec)
-    zp_is_36 = _zero(m.H_zero_pole.subs(tau_sub) - pr.H)
+    d_spec = _d(m.H_zero_pole, pr.H_zero_pole_spec)
+    d_36 = _d(m.H_zero_pole.subs(tau_sub), pr.H)
+    num, den = sp.fraction(sp.together(m.H_zero_pole))
+    zeros, poles = sp.solve(num, s), sp.solve(den, s)
+    # "The slip divides R_r": each root times sigma is free of sigma, and proportional to R_r.
+    slip_divides = all(sp.simplify(r * sigma).free_symbols.isdisjoint({sigma})
+                       and sp.simplify(r * sigma / pr.R_r).free_symbols.isdisjoint({pr.R_r})
+                       for r in zeros + poles)
+    confirmed = d_spec == 0
+    zp_text = (
+        f"current division i_mag = i_e (R_r/sigma + s L_r)/(R_r/sigma + s (L_r + L_mag)) gives "
+        f"{m.H_zero_pole}, zero at s = {_show(zeros)}, pole at s = {_show(poles)}"
+        f"{' (sigma divides R_r in both)' if slip_divides else ''}; minus SPEC 8.1.4's corrected form: "
+        f"{d_spec}; with tau_r = L_r/R_r, tau_mag = L_mag/R_r, minus [3.6]: {d_36}. The printed [3.5] "
+        "is not transcribed in SPEC.md and is not compared here: the status is SPEC 8.1.4's word that "
+        "[3.5] misplaces the slip, ")
+    zp_text += ("which the computed zero-pole form supports (it is SPEC's corrected form)." if confirmed else
+                "which the computation does not confirm (the circuit does not give SPEC's corrected form).")
+
+    d_H = _d(m.H, pr.H)
+    d_a2 = _d(m.alpha**2, pr.alpha_printed**2)
+    # beta = arg H(jw) is atan(Im/Re) only where Re H(jw) > 0; the printed beta is such an atan.
+    d_tan = _d(sp.tan(pr.beta_printed), m.im_H / m.re_H)
+    re_pos = bool(m.re_H.is_positive)
     wr = rotor_speed()
+    d_wr = _d(wr, (1 - sigma) * P["w"] / P["pole_pairs"])
     return [
         Finding("[3.5] / SPEC 8.1.4", "H(s) in zero-pole form: the slip's place",
-                DIFFERS if zp_ok and zp_is_36 else HOLDS,
-                "current division i_mag = i_e (R_r/sigma + s L_r)/(R_r/sigma + s (L_r + L_mag)) gives "
-                f"{m.H_zero_pole}; it equals SPEC 8.1.4's corrected form (difference 0) and, with "
-                "tau_r = L_r/R_r, tau_mag = L_mag/R_r, equals [3.6] (difference 0): the slip divides R_r "
-                "in the zero and the pole. The printed [3.5] itself is not transcribed in SPEC.md; "
-                "SPEC 8.1.4 records that it misplaces the slip.",
-                corrected=str(m.H_zero_pole)),
+                DIFFERS if confirmed else UNSETTLED, zp_text,
+                corrected=str(m.H_zero_pole) if confirmed else "", basis=SPEC),
         Finding("[3.6]", "H(s) = (1 + sigma tau_r s)/(1 + sigma (tau_r + tau_mag) s)",
-                HOLDS if _zero(m.H - pr.H) else DIFFERS, f"derived {m.H}"),
-        Finding("alpha", "alpha = |H(jw)|", HOLDS if _zero(m.alpha**2 - pr.alpha_printed**2) else DIFFERS,
-                f"|H(jw)|^2 = {sp.simplify(m.alpha**2)}"),
+                HOLDS if d_H == 0 else DIFFERS, f"derived {m.H}; minus the printed: {d_H}"),
+        Finding("alpha", "alpha = |H(jw)|", HOLDS if d_a2 == 0 else DIFFERS,
+                f"|H(jw)|^2 = {sp.simplify(m.alpha**2)}; minus the printed alpha^2: {d_a2} (both "
+                "alphas are square roots, so equal squares mean equal values)"),
         Finding("beta", "beta = arg H(jw) = atan(-sigma w tau_mag/(1 + (sigma w)^2 tau_r (tau_r + tau_mag)))",
-                HOLDS if _zero(sp.tan(m.beta) - sp.tan(pr.beta_printed)) and _zero(m.re_H - sp.re(m.re_H)) else DIFFERS,
-                f"Re H(jw) = {m.re_H} > 0, so arg = atan(Im/Re); Im H(jw) = {m.im_H}"),
-        Finding("w_r", "rotor speed (1 - sigma) w / pp",
-                HOLDS if _zero(wr - (1 - P["sigma"]) * P["w"] / P["pole_pairs"]) else DIFFERS,
-                f"from sigma = (n_1 - n)/n_1, n_1 = w/pp: w_r = {wr}"),
+                HOLDS if d_tan == 0 and re_pos else DIFFERS,
+                f"Re H(jw) = {m.re_H}, positive: {re_pos}, so arg H(jw) = atan(Im/Re) with Im H(jw) = "
+                f"{m.im_H}; tan(printed beta) minus Im/Re: {d_tan}"),
+        Finding("w_r", "rotor speed (1 - sigma) w / pp", HOLDS if d_wr == 0 else DIFFERS,
+                f"from sigma = (n_1 - n)/n_1, n_1 = w/pp: w_r = {wr}; minus the printed: {d_wr}"),
     ]
 
 
@@ -189,109 +260,120 @@ def _superposition(currents) -> tuple[sp.Expr, ...]:
     return tuple(out)
 
 
+def _lin_diffs(a: tuple, b: tuple) -> tuple[sp.Expr, ...]:
+    return tuple(_d(p, q) for p, q in zip(a, b))
+
+
 def _network() -> list[Finding]:
     out = []
     A_th = nw.phase_a("thesis", alpha=alpha_sym)
     A_c2 = nw.phase_a("ch2", alpha=alpha_sym)
-    R_ok = all(_zero(a - b) for a, b in zip(A_c2.reluctances, pr.R_gaps))
-    out.append(Finding("[3.8-3.11]", "gap reluctances R_r, R_u, R_l, R_d",
-                       HOLDS if R_ok else DIFFERS,
-                       "from R_k = (h - x cos theta_k - y sin theta_k)/(mu0 S_a) at theta_k = 0, 90, 180, 270 deg"))
+    d_R = tuple(_d(a, b) for a, b in zip(A_c2.reluctances, pr.R_gaps))
+    out.append(Finding("[3.8-3.11]", "gap reluctances R_r, R_u, R_l, R_d", HOLDS if _all_zero(d_R) else DIFFERS,
+                       "from R_k = (h - x cos theta_k - y sin theta_k)/(mu0 S_a) at theta_k = 0, 90, 180, "
+                       f"270 deg; minus the printed R_r, R_u, R_l, R_d: {_show(d_R)}"))
     # Force formula: co-energy gradient vs (Phi_r^2 - Phi_l^2)/(2 mu0 S_a).
     Phi = A_c2.fluxes
     flux_fx = (Phi[0] ** 2 - Phi[2] ** 2) / (2 * P["mu0"] * P["S_a"])
     flux_fy = (Phi[1] ** 2 - Phi[3] ** 2) / (2 * P["mu0"] * P["S_a"])
-    ok = _identity(A_c2.f_x, flux_fx) and _identity(A_c2.f_y, flux_fy)
+    res_fx, res_fy = _identity_residuals(A_c2.f_x, flux_fx), _identity_residuals(A_c2.f_y, flux_fy)
     out.append(Finding("f_A = (Phi_r^2 - Phi_l^2)/(2 mu0 S_a)", "phase-A force through the pole fluxes",
-                       HOLDS if ok else DIFFERS,
-                       "dW'/dx, dW'/dy of the network's co-energy minus the flux form: " + _IDENTITY_NOTE))
-    # Superposition signs of SPEC 8.2 against nodal analysis.
-    for conv in ("thesis",):
-        currents = nw.CONVENTIONS[conv](P["I_0"])
-        sup = _superposition(currents)
-        net = nw.phase_a(conv, alpha=alpha_sym).fluxes
-        ok = all(sp.cancel(sp.together(a - b)) == 0 for a, b in zip(sup, net))  # small: symbolic
+                       HOLDS if _all_zero(res_fx + res_fy) else DIFFERS,
+                       "dW'/dx, dW'/dy of the network's co-energy minus the flux forms, "
+                       f"{_IDENTITY_TEXT}: x {_fmt(res_fx)}; y {_fmt(res_fy)} N"))
+    # Superposition signs of SPEC 8.2 against nodal analysis (small: symbolic).
+    sup = _superposition(nw.CONVENTIONS["thesis"](P["I_0"]))
+    d_sup = tuple(sp.cancel(sp.together(a - b)) for a, b in zip(sup, A_th.fluxes))
     out.append(Finding("SPEC 8.2 superposition signs", "Phi_r = Phi_rr + Phi_ru - Phi_rl + Phi_rd, etc.",
-                       HOLDS if ok else DIFFERS,
+                       HOLDS if _all_zero(d_sup) else DIFFERS,
                        "each pole alone as source with the other three as return paths (R_eqr = N/D_r), "
-                       "summed with the printed signs, equals the nodal-analysis fluxes with N, S, N, S "
-                       "polarities (differences cancel to 0, symbolic)"))
+                       "summed with the printed signs, minus the nodal-analysis fluxes with N, S, N, S "
+                       f"polarities ([3.1-3.4] currents; cancelled symbolically): {_show(d_sup)}"))
 
-    # [3.12] closed form of f_Ax.
+    # [3.12] closed form of f_Ax, against the thesis's own currents [3.1-3.4].
     res_th = _residuals(pr.f_Ax_closed, A_th.f_x)
     res_c2 = _residuals(pr.f_Ax_closed, A_c2.f_x)
-    lin_ok = all(_zero(a - b) for a, b in zip(nw.linearise(pr.f_Ax_closed), nw.linearise(A_th.f_x)))
-    exact_c2 = all(r == 0 for r in res_c2)
-    status = HOLDS if all(r == 0 for r in res_th) else (FIRST_ORDER if lin_ok else DIFFERS)
+    dlin = _lin_diffs(nw.linearise(pr.f_Ax_closed), nw.linearise(A_th.f_x))
+    exact_th, exact_c2 = _all_zero(res_th), _all_zero(res_c2)
+    first = res_th[_CENTRE] == 0 and _all_zero(dlin)
+    status = HOLDS if exact_th else (FIRST_ORDER if first else DIFFERS)
     out.append(Finding(
         "[3.12]", "printed closed form of f_Ax", status,
         f"against the network with the thesis's currents [3.1-3.4]: residuals {_fmt(res_th)} N "
-        "(exact rational arithmetic) at the sample points ({'; '.join(_point_text(p) for p in SAMPLE_POINTS)}; "
-        "h = 4e-4, I_0 = 1.17, sin(theta) = 1); value and first derivatives agree at the centre. "
-        f"With the chapter-2 currents (i_u = I_0 + u_y, i_d = I_0 - u_y) the residuals are "
-        f"{_fmt(res_c2)}: [3.12] is "
-        f"{'exact' if exact_c2 else 'not exact'} for that convention, i.e. its delta_0, delta_1 were "
-        "written with the chapter-2 current directions.",
-        corrected="" if status == HOLDS else "[3.12] as printed with i_u = I_0 + u_y, i_d = I_0 - u_y "
-        "(or, with [3.3-3.4], u_y replaced by -u_y in delta_0 and delta_1)"))
+        f"(exact rational arithmetic) at the sample points ({_POINTS_TEXT}; sin(theta) = 1); gradient "
+        f"(d/dx, d/dy, d/du_x, d/du_y) at the centre minus the network's: {_show(dlin)}. With the "
+        f"chapter-2 currents (i_u = I_0 + u_y, i_d = I_0 - u_y) the residuals are {_fmt(res_c2)}: "
+        f"[3.12] is {'exact' if exact_c2 else 'not exact'} for that convention"
+        + (", i.e. its delta_0, delta_1 were written with the chapter-2 current directions."
+           if exact_c2 and not exact_th else "."),
+        corrected="" if status == HOLDS or not exact_c2 else
+        "[3.12] as printed with i_u = I_0 + u_y, i_d = I_0 - u_y (or, with [3.3-3.4], u_y replaced by "
+        "-u_y in delta_0 and delta_1)"))
 
-    # [3.13] closed form of f_Ay.
+    # [3.13] closed form of f_Ay, by the same rule.
     centre = sp.simplify(pr.f_Ay_closed.subs({nw.x: 0, nw.y: 0, nw.u_x: 0, nw.u_y: 0}))
     res_th = _residuals(pr.f_Ay_closed, A_th.f_y)
     res_c2 = _residuals(pr.f_Ay_closed, A_c2.f_y)
     lin_pr = nw.linearise(pr.f_Ay_closed)
+    lin_317 = nw.linearise(pr.f_Ay_lin)
+    d_317 = _lin_diffs(lin_pr, lin_317)
+    dlin = _lin_diffs(lin_pr, nw.linearise(A_th.f_y))
+    first = centre == 0 and _all_zero(dlin)
+    status = HOLDS if _all_zero(res_th) else (FIRST_ORDER if first else DIFFERS)
     H1 = pr.H1
     scale = P["mu0"] * P["S_a"] * P["gamma"] * P["n"] * alpha_sym * sp.sin(nw.theta)
     d2 = sp.collect(sp.expand(sp.cancel(A_c2.fluxes[1] * H1 / scale)), [P["I_0"], nw.u_x, nw.u_y])
     d3 = sp.collect(sp.expand(sp.cancel(-A_c2.fluxes[3] * H1 / scale)), [P["I_0"], nw.u_x, nw.u_y])
-    corrected = (pr._pref * (d2**2 - d3**2) / H1**2)
-    corr_ok = _identity(corrected, A_c2.f_y)
+    res_corr = _identity_residuals(pr._pref * (d2**2 - d3**2) / H1**2, A_c2.f_y)
     out.append(Finding(
-        "[3.13]", "printed closed form of f_Ay",
-        HOLDS if all(r == 0 for r in res_c2) else (FIRST_ORDER if _zero(centre) and all(
-            _zero(a - b) for a, b in zip(lin_pr, nw.linearise(A_c2.f_y))) else DIFFERS),
-        f"at the centred rotor with zero control it gives f_Ay = {centre}, not 0; its linearisation "
-        f"(d/dx, d/dy, d/du_x, d/du_y) = {tuple(lin_pr)} does not give [3.17]. Residuals against the "
-        f"network: {_fmt(res_c2)} N (chapter-2 currents), "
-        f"{_fmt(res_th)} N ([3.1-3.4] currents) at the sample points. The "
-        "corrected delta_2, delta_3 (Phi_u = mu0 S_a n_eq alpha sin(theta) delta_2/H_1, "
-        "Phi_d = -mu0 S_a n_eq alpha sin(theta) delta_3/H_1, chapter-2 currents) reproduce the "
-        f"network {'exactly (difference ' + _IDENTITY_NOTE + ')' if corr_ok else 'NOT exactly'}.",
-        corrected=f"delta_2 = {d2}; delta_3 = {d3}"))
+        "[3.13]", "printed closed form of f_Ay", status,
+        f"at the centred rotor with zero control it gives f_Ay = {centre}; its linearisation "
+        f"(d/dx, d/dy, d/du_x, d/du_y) = {_show(lin_pr)}, minus [3.17]'s: {_show(d_317)}, minus the "
+        f"network's ([3.1-3.4] currents): {_show(dlin)}. Residuals against the network: "
+        f"{_fmt(res_th)} N ([3.1-3.4] currents), {_fmt(res_c2)} N (chapter-2 currents) at the sample "
+        "points. The corrected delta_2, delta_3 (Phi_u = mu0 S_a n_eq alpha sin(theta) delta_2/H_1, "
+        "Phi_d = -mu0 S_a n_eq alpha sin(theta) delta_3/H_1, chapter-2 currents) minus the network, "
+        f"{_IDENTITY_TEXT}: {_fmt(res_corr)} N.",
+        corrected="" if status == HOLDS or not _all_zero(res_corr) else f"delta_2 = {d2}; delta_3 = {d3}"))
 
     # [3.16]-[3.17]
     lin_x_th, lin_x_c2 = nw.linearise(A_th.f_x), nw.linearise(A_c2.f_x)
-    pr_x = nw.linearise(pr.f_Ax_lin.subs(alpha_sym, alpha_sym))
-    ok16 = all(_zero(a - b) for a, b in zip(lin_x_th, pr_x)) and all(_zero(a - b) for a, b in zip(lin_x_c2, pr_x))
-    out.append(Finding("[3.16]", "linearised f_Ax", HOLDS if ok16 else DIFFERS,
-                       f"network gradient at the centre (d/dx, d/dy, d/du_x, d/du_y) = {lin_x_th}, "
-                       "the same for both current conventions"))
+    pr_x = nw.linearise(pr.f_Ax_lin)
+    d16_th, d16_c2 = _lin_diffs(lin_x_th, pr_x), _lin_diffs(lin_x_c2, pr_x)
+    out.append(Finding("[3.16]", "linearised f_Ax", HOLDS if _all_zero(d16_th + d16_c2) else DIFFERS,
+                       f"network gradient at the centre (d/dx, d/dy, d/du_x, d/du_y) = {_show(lin_x_th)} "
+                       f"([3.1-3.4] currents), {_show(lin_x_c2)} (chapter-2 currents); minus [3.16]'s: "
+                       f"{_show(d16_th)}, {_show(d16_c2)}"))
     lin_y_th, lin_y_c2 = nw.linearise(A_th.f_y), nw.linearise(A_c2.f_y)
     pr_y = nw.linearise(pr.f_Ay_lin)
-    th_ok = all(_zero(a - b) for a, b in zip(lin_y_th, pr_y))
-    c2_ok = all(_zero(a - b) for a, b in zip(lin_y_c2, pr_y))
+    d17_th, d17_c2 = _lin_diffs(lin_y_th, pr_y), _lin_diffs(lin_y_c2, pr_y)
+    th_ok, c2_ok = _all_zero(d17_th), _all_zero(d17_c2)
+    ratio = sp.simplify(lin_y_th[3] / pr_y[3])
+    mag = magnetics()
     out.append(Finding(
         "[3.17] / SPEC 8.1.2", "linearised f_Ay and the current directions of [3.3-3.4]",
         HOLDS if th_ok else DIFFERS,
         f"with [3.3-3.4] (i_u = I_A - u_y, i_d = I_A + u_y) the network gives d f_Ay/d u_y = {lin_y_th[3]}, "
-        f"the opposite sign of [3.17]; with [2.14]'s directions (upper coil I_0 + u_y) it gives "
-        f"{lin_y_c2[3]}, and [3.17] {'holds' if c2_ok else 'still differs'}. The design model keeps "
-        "+k_i u_y (the thesis's [4.1-4.4]), i.e. the chapter-2 convention; the nonlinear model uses it too.",
-        corrected=f"f_Ay = {sp.factor(sum(c * v for c, v in zip(lin_y_th, (nw.x, nw.y, nw.u_x, nw.u_y))))} "
-                  "with [3.3-3.4]; or keep [3.17] and read [3.3-3.4] as i_u = I_A + u_y, i_d = I_A - u_y"))
+        f"{ratio} times [3.17]'s {pr_y[3]} (gradient minus [3.17]'s: {_show(d17_th)}); with [2.14]'s "
+        f"directions (upper coil I_0 + u_y) it gives {lin_y_c2[3]} (minus [3.17]'s: {_show(d17_c2)}), and "
+        f"[3.17] {'holds' if c2_ok else 'still differs'}. The design model's current stiffness on u_y, "
+        f"derived with the chapter-2 currents, is {mag.K_cur[1, 1]} (the thesis's [4.1-4.4] have +k_i u_y).",
+        corrected="" if th_ok else
+        f"f_Ay = {sp.factor(sum(c * v for c, v in zip(lin_y_th, (nw.x, nw.y, nw.u_x, nw.u_y))))} with [3.3-3.4]"
+        + ("; or keep [3.17] and read [3.3-3.4] as i_u = I_A + u_y, i_d = I_A - u_y" if c2_ok else "")))
 
     # [3.20]
-    mag = magnetics()
-    kp_d = mag.k_p.subs(magnetizing_circuit().alpha, alpha_sym)
-    ki_d = mag.k_i.subs(magnetizing_circuit().alpha, alpha_sym)
-    kp_ok = _zero(mag.k_p - pr.k_p.subs(alpha_sym, magnetizing_circuit().alpha))
-    ki_ok = _zero(mag.k_i - pr.k_i.subs(alpha_sym, magnetizing_circuit().alpha))
+    alpha_d = magnetizing_circuit().alpha
+    kp_d, ki_d = mag.k_p.subs(alpha_d, alpha_sym), mag.k_i.subs(alpha_d, alpha_sym)
+    d_kp = _d(mag.k_p, pr.k_p.subs(alpha_sym, alpha_d))
+    d_ki = _d(mag.k_i, pr.k_i.subs(alpha_sym, alpha_d))
     lin320 = sum(c * v for c, v in zip(lin_x_c2, (nw.x, nw.y, nw.u_x, nw.u_y)))
-    ok20 = kp_ok and ki_ok and _zero(sp.expand_trig(lin320 - pr.f_Ax_320))
+    d_320 = sp.simplify(sp.expand_trig(lin320 - pr.f_Ax_320))
     out.append(Finding("[3.20]", "k_p, k_i and f_Ax = k_p(1 - cos 2theta) x + k_i(1 - cos 2theta) u_x",
-                       HOLDS if ok20 else DIFFERS,
-                       f"time averages of the phase-A stiffnesses: k_p = {sp.factor(kp_d)}, k_i = {sp.factor(ki_d)}; "
-                       "the linearised network minus [3.20] simplifies to 0"))
+                       HOLDS if _all_zero((d_kp, d_ki, d_320)) else DIFFERS,
+                       f"time averages of the phase-A stiffnesses: k_p = {sp.factor(kp_d)}, k_i = "
+                       f"{sp.factor(ki_d)}; minus the printed k_p, k_i: {d_kp}, {d_ki}; the linearised "
+                       f"network minus [3.20]: {d_320}"))
 
     # Phase B
     Bd = nw.phase_b_direct(alpha=alpha_sym)
@@ -300,59 +382,76 @@ def _network() -> list[Finding]:
     mmfs = [pol * P["gamma"] * P["n"] * alpha_sym * P["I_0"] * sp.cos(nw.theta) for pol in nw.PHASE_A_POLARITY]
     own = nw.pole_network(nw.PHASE_A_ANGLES, mmfs, xB, yB)
     linB = nw.linearise(own.f_x, (xB, yB))
-    ok22 = _zero(sp.expand_trig(linB[0] * xB - pr.f_BxB.subs(alpha_sym, alpha_sym))) and _zero(linB[1])
-    out.append(Finding("[3.22-3.23]", "phase B in its own axes (bias only)", HOLDS if ok22 else DIFFERS,
-                       f"linearised network in (x_B, y_B): d f_BxB/d x_B = {linB[0]}, d/d y_B = {linB[1]}"))
+    d22 = sp.simplify(sp.expand_trig(linB[0] * xB - pr.f_BxB))
+    out.append(Finding("[3.22-3.23]", "phase B in its own axes (bias only)",
+                       HOLDS if d22 == 0 and linB[1] == 0 else DIFFERS,
+                       f"linearised network in (x_B, y_B): d f_BxB/d x_B = {linB[0]}, d/d y_B = {linB[1]}; "
+                       f"the x_B term minus [3.22]: {d22}"))
     res_rot = [sp.simplify(_at(a - b, pt)) for pt in SAMPLE_POINTS for a, b in zip(Br, (Bd.f_x, Bd.f_y))]
+    ok_rot = _all_zero(res_rot)
     out.append(Finding("[3.24-3.29]", "45-degree rotation of phase B's axes and forces",
-                       HOLDS if all(r == 0 for r in res_rot) else DIFFERS,
-                       "the thesis's route (phase A's network in rotated axes, forces rotated back) equals "
-                       "the network solved directly with poles at 45, 135, 225, 315 deg, exactly (nonlinear), "
-                       f"residuals {_fmt(res_rot)} at the sample points"))
+                       HOLDS if ok_rot else DIFFERS,
+                       "the thesis's route (phase A's network in rotated axes, forces rotated back) minus "
+                       "the network solved directly with poles at 45, 135, 225, 315 deg (nonlinear), "
+                       f"(f_x, f_y) at the sample points: {_fmt(res_rot)} N"))
     linBx = nw.linearise(Bd.f_x)
     linBy = nw.linearise(Bd.f_y)
-    ok30 = (_zero(sp.expand_trig(linBx[0] * nw.x - pr.f_Bx)) and _zero(linBx[1])
-            and _zero(sp.expand_trig(linBy[1] * nw.y - pr.f_By)) and _zero(linBy[0]))
+    d30 = (sp.simplify(sp.expand_trig(linBx[0] * nw.x - pr.f_Bx)), sp.simplify(linBx[1]),
+           sp.simplify(sp.expand_trig(linBy[1] * nw.y - pr.f_By)), sp.simplify(linBy[0]))
     out.append(Finding("[3.30-3.31]", "phase B's stiffness k_p[1 - cos(2theta + pi)] in x and y",
-                       HOLDS if ok30 else DIFFERS, f"d f_Bx/dx = {linBx[0]}, d f_By/dy = {linBy[1]}"))
+                       HOLDS if _all_zero(d30) else DIFFERS,
+                       f"d f_Bx/dx = {linBx[0]}, d f_By/dy = {linBy[1]}; minus [3.30]/[3.31] and the cross "
+                       f"terms d f_Bx/dy, d f_By/dx: {_show(d30)}"))
     F = nw.bearing_forces("ch2", alpha=alpha_sym)
     lx, ly = nw.linearise(F.f[0]), nw.linearise(F.f[1])
     tot_x = sum(c * v for c, v in zip(lx, (nw.x, nw.y, nw.u_x, nw.u_y)))
     tot_y = sum(c * v for c, v in zip(ly, (nw.x, nw.y, nw.u_x, nw.u_y)))
-    ok32 = _zero(sp.expand_trig(tot_x - pr.f_x_total)) and _zero(sp.expand_trig(tot_y - pr.f_y_total))
+    d32 = (sp.simplify(sp.expand_trig(tot_x - pr.f_x_total)), sp.simplify(sp.expand_trig(tot_y - pr.f_y_total)))
     # The thesis adds the forces of two separately solved four-pole networks; physically all
     # eight poles close through the same rotor.
     Cn = nw.combined_network("ch2", alpha=alpha_sym)
-    same_lin = all(_zero(a - b) for a, b in zip(nw.linearise(Cn.f_x), lx)) and all(
-        _zero(a - b) for a, b in zip(nw.linearise(Cn.f_y), ly))
+    d_comb = _lin_diffs(nw.linearise(Cn.f_x), lx) + _lin_diffs(nw.linearise(Cn.f_y), ly)
+    same_lin = _all_zero(d_comb)
+    centre_pt = SAMPLE_POINTS[_CENTRE]
+    centre_diff = [sp.simplify(_at(c - f, centre_pt)) for c, f in ((Cn.f_x, F.f[0]), (Cn.f_y, F.f[1]))]
     rel = []
     for pt in SAMPLE_POINTS[:2]:
-        sep = _at(F.f[0], pt)
-        comb = _at(Cn.f_x, pt)
-        rel.append(float((comb - sep) / sep))
+        # The 45-degree poles bring sqrt(2): a 30-digit evaluation of the exact value suffices
+        # for a percentage, and is far cheaper than rationalising the large expression.
+        sep = sp.sympify(F.f[0]).xreplace(pt).xreplace(_CONSTANTS)
+        comb = sp.sympify(Cn.f_x).xreplace(pt).xreplace(_CONSTANTS)
+        rel.append(float(((comb - sep) / sep).evalf(30)))
+    nonlinear_differs = any(r != 0 for r in rel)
+    first = same_lin and _all_zero(centre_diff)
     out.append(Finding(
         "[3.32-3.33] phases apart", "forces of the two phases' networks solved separately and added",
-        FIRST_ORDER if same_lin and any(abs(r) > 0 for r in rel) else (HOLDS if same_lin else DIFFERS),
+        (FIRST_ORDER if nonlinear_differs else HOLDS) if first else DIFFERS,
         "one network with all eight poles sharing the rotor node (each phase's flux also returns "
-        "through the other phase's poles) has the same linearisation at the centre (differences 0), "
-        f"but its nonlinear f_x differs from the sum of the separate networks by "
-        f"{', '.join(f'{100 * r:+.2f} %' for r in rel)} at the first two sample points. The thesis's "
-        "separate networks are kept in the nonlinear model; solver users who need the large-"
-        "displacement forces should know they are a modelling choice at second order.",
-        corrected="" if not any(abs(r) > 0 for r in rel) else
-        "derive.network.combined_network (eight poles on one rotor node)"))
+        "through the other phase's poles) minus the separate networks: at the centre "
+        f"{_show(centre_diff)}, gradients of (f_x, f_y) {_show(d_comb)}; its nonlinear f_x differs from "
+        f"the sum of the separate networks by {', '.join(f'{100 * r:+.2f} %' for r in rel)} at the first "
+        "two sample points. mancal's nonlinear model uses the separate networks, as the thesis does: a "
+        "modelling choice that matters only beyond first order, at large displacements.",
+        corrected="" if not nonlinear_differs else
+        "mancal.derive.network.combined_network (eight poles on one rotor node)"))
     out.append(Finding("[3.32-3.33]", "total force 2 k_p q + k_i (1 - cos 2theta) u; stiffness ripple cancels",
-                       HOLDS if ok32 else DIFFERS,
-                       f"phase A + phase B linearised: f_x = {sp.factor(sp.trigsimp(tot_x))}; "
-                       "minus [3.32]/[3.33] simplifies to 0 (chapter-2 currents for y, see [3.17])"))
+                       HOLDS if _all_zero(d32) else DIFFERS,
+                       f"phase A + phase B linearised: f_x = {sp.factor(sp.trigsimp(tot_x))}; minus "
+                       f"[3.32], [3.33]: {_show(d32)} (chapter-2 currents for y, see [3.17])"))
     return out
+
+
+def _prototype_data() -> dict:
+    return tomllib.loads((resources.files("mancal.model") / "data" / "prototype.toml").read_text())
 
 
 def _rotor() -> list[Finding]:
     r = rigid_rotor()
     wr = rotor_speed()
+    rot = _prototype_data()["rotor"]
     out = []
     G_pr = pr.G.subs(sp.Symbol("w_r", real=True), wr)
+    Ixx, Iyy = P["I_xx"], P["I_yy"]
     for name, derived, printed, how in (
         ("M", r.M, pr.M, "d/dt dT/dq' of the kinetic energy"),
         ("G", r.G, G_pr, "skew part of the velocity terms (spin about non-spinning transverse axes)"),
@@ -362,57 +461,62 @@ def _rotor() -> list[Finding]:
         ("T_B", r.T_B, pr.T_B, "inverse of the linearised bearing displacements x + l beta, y - l alpha"),
         ("T_D", r.T_D, pr.T_D, "linearised sensor displacements at heights c, d"),
     ):
-        same = _mzero(derived - printed)
+        diff = _dm(derived, printed)
+        same = diff.is_zero_matrix
         extra = ""
-        if not same and name == "M":
-            extra = ("; z = [x, beta, y, -alpha] and beta is the tilt about y, so its inertia is I_yy: "
-                     "the printed diag(m, I_xx, m, I_yy) swaps I_xx and I_yy (harmless when I_xx = I_yy, "
-                     "as in the prototype)")
+        if not same:
+            swapped = _dm(derived, printed.xreplace({Ixx: Iyy, Iyy: Ixx}))
+            equal_I = diff.xreplace({Iyy: Ixx}).applyfunc(sp.simplify)
+            if swapped.is_zero_matrix:
+                extra = ("; with I_xx and I_yy exchanged the printed matrix equals the derivation: it "
+                         "swaps them (z = [x, beta, y, -alpha], beta the tilt about y)")
+            extra += (f"; at I_yy = I_xx the difference is {_show(equal_I)}; the shipped prototype has "
+                      f"I_xx = {rot['I_xx']}, I_yy = {rot['I_yy']}")
         out.append(Finding(f"[4] {name}", f"rotor matrix {name}", HOLDS if same else DIFFERS,
-                           f"{how}: {derived.tolist()}{extra}",
+                           f"{how}: {derived.tolist()}; minus the printed: {_show(diff)}{extra}",
                            corrected="" if same else f"{name} = {derived.tolist()}"))
+    d_tt = _dm(r.T_B.T * r.T_c, sp.eye(4))
     out.append(Finding("T_B' T_c = I", "bearing force map is the transpose-inverse of the displacement map",
-                       HOLDS if _mzero(r.T_B.T * r.T_c - sp.eye(4)) else DIFFERS,
-                       "T_B' T_c - I simplifies to the zero matrix"))
+                       HOLDS if d_tt.is_zero_matrix else DIFFERS, f"T_B' T_c - I simplifies to {_show(d_tt)}"))
     mag = magnetics()
     # [4.1]-[4.6]: the bearing's linear force from the network.
-    K_ok = _mzero(mag.K_pos - 2 * mag.k_p * sp.eye(2)) and _mzero(
-        mag.K_cur - mag.k_i * (1 - sp.cos(2 * nw.theta)) * sp.eye(2))
+    d_pos = _dm(mag.K_pos, 2 * mag.k_p * sp.eye(2))
+    d_cur = (mag.K_cur - mag.k_i * (1 - sp.cos(2 * nw.theta)) * sp.eye(2)).applyfunc(
+        lambda e: sp.simplify(sp.expand_trig(e)))
     out.append(Finding("[4.1-4.6]", "K_Z = 2 diag(k_p), K_u^t = (1 - cos 2wt) K_u",
-                       HOLDS if K_ok else DIFFERS,
-                       "linearised network force of one bearing = 2 k_p I q + k_i (1 - cos 2 theta) I u with "
-                       "theta = w t + beta (the thesis drops beta)"))
+                       HOLDS if d_pos.is_zero_matrix and d_cur.is_zero_matrix else DIFFERS,
+                       "linearised network force of one bearing (both phases, chapter-2 currents) "
+                       f"minus 2 k_p I q: {_show(d_pos)}; minus k_i (1 - cos 2 theta) I u: {_show(d_cur)}; "
+                       "theta = w t + beta (SPEC 3: the thesis drops beta)"))
     # [4.13]-[4.15]: the transformed forms against eliminating directly in CG coordinates.
     K_Z = 2 * kp_sym * sp.eye(4)
     K_u = ki_sym * sp.eye(4)
     Mi = r.M.inv()
     SC = sensor_coordinates(r, K_Z)
     MSi = SC.M.inv()
-    A21_sens = (MSi * (SC.K - SC.S)).applyfunc(sp.cancel)
-    A22_sens = (-MSi * (SC.G + SC.C)).applyfunc(sp.cancel)
-    B2_sens = (MSi * SC.U * K_u).applyfunc(sp.cancel)
+    sens = ((MSi * (SC.K - SC.S)), (-MSi * (SC.G + SC.C)), (MSi * SC.U * K_u))
     # Direct: z = T_D^-1 z_S, M z'' + (G + C) z' + S z = T_c (K_Z T_B^-1 z + K_u u).
     TDi = r.T_D.inv()
-    A21_dir = (r.T_D * Mi * (r.T_c * K_Z * r.T_B.inv() - r.S) * TDi).applyfunc(sp.cancel)
-    A22_dir = (-r.T_D * Mi * (r.G + r.C) * TDi).applyfunc(sp.cancel)
-    B2_dir = (r.T_D * Mi * r.T_c * K_u).applyfunc(sp.cancel)
+    direct_S = (r.T_D * Mi * (r.T_c * K_Z * r.T_B.inv() - r.S) * TDi, -r.T_D * Mi * (r.G + r.C) * TDi,
+                r.T_D * Mi * r.T_c * K_u)
     BC = bearing_coordinates(r, K_Z)
     MBi = BC.M.inv()
     TBi = r.T_B.inv()
     blocks_B = (MBi * (BC.K - BC.S), -MBi * (BC.G + BC.C), MBi * BC.U * K_u)
     # Direct: z = T_B z_B in M z'' + (G + C) z' + S z = T_c (K_Z z_B + K_u u), solved for z_B''.
     direct_B = (TBi * Mi * (r.T_c * K_Z - r.S * r.T_B), -TBi * Mi * (r.G + r.C) * r.T_B, TBi * Mi * r.T_c * K_u)
-    ok13 = _mzero(BC.U - sp.eye(4)) and all(_mzero((a - b).applyfunc(sp.cancel)) for a, b in zip(blocks_B, direct_B))
+    d_U = (BC.U - sp.eye(4)).applyfunc(sp.cancel)
+    d13 = tuple((a - b).applyfunc(sp.cancel) for a, b in zip(blocks_B, direct_B))
     out.append(Finding("[4.13]", "bearing coordinates: M_B = T_B' M T_B, ..., right side K_u^t u",
-                       HOLDS if ok13 else DIFFERS,
-                       "premultiplying by T_B' = T_c^-1 leaves the bearing forces unmapped (T_B' T_c = I), and "
-                       "M_B^-1 (K_Z - S_B), -M_B^-1 (G_B + C_B), M_B^-1 K_u equal the blocks from solving the "
-                       "centre-of-gravity equations for z_B'' directly (differences 0)"))
-    ok15 = _mzero(A21_sens - A21_dir) and _mzero(A22_sens - A22_dir) and _mzero(B2_sens - B2_dir)
+                       HOLDS if d_U.is_zero_matrix and all(d.is_zero_matrix for d in d13) else DIFFERS,
+                       f"premultiplying by T_B' leaves the bearing forces mapped by T_B' T_c (minus I: "
+                       f"{_show(d_U)}); M_B^-1 (K_Z - S_B), -M_B^-1 (G_B + C_B), M_B^-1 K_u minus the blocks "
+                       f"from solving the centre-of-gravity equations for z_B'' directly: {_show(d13)}"))
+    d15 = tuple((a - b).applyfunc(sp.cancel) for a, b in zip(sens, direct_S))
     out.append(Finding("[4.14-4.15]", "sensor coordinates: X_S = T_S X_B T_S^-1, K_S = T_S K_Z T_S^-1",
-                       HOLDS if ok15 else DIFFERS,
-                       "M_S^-1 (K_S - S_S), -M_S^-1 (G_S + C_S), M_S^-1 T_S K_u equal the same blocks "
-                       "obtained by eliminating directly in centre-of-gravity coordinates (differences 0)"))
+                       HOLDS if all(d.is_zero_matrix for d in d15) else DIFFERS,
+                       "M_S^-1 (K_S - S_S), -M_S^-1 (G_S + C_S), M_S^-1 T_S K_u minus the same blocks "
+                       f"obtained by eliminating directly in centre-of-gravity coordinates: {_show(d15)}"))
     return out
 
 
@@ -422,47 +526,94 @@ def _lqr_text() -> Finding:
     Pm = sp.Matrix([[p11, p12], [p12, p22]])
     Bm = sp.Matrix([[1, 0], [1, 1]])
     Rm = sp.diag(r1, r2)
+    # Stationarity of the Hamiltonian x'Qx + u'Ru + 2 x'P(Ax + Bu) in u: solve for u = F x.
+    xs, us = sp.Matrix(sp.symbols("x1 x2", real=True)), sp.Matrix(sp.symbols("u1 u2", real=True))
+    ham_u = (us.T * Rm * us)[0] + 2 * (xs.T * Pm * Bm * us)[0]
+    sol = sp.solve([sp.diff(ham_u, v) for v in us], list(us), dict=True)[0]
+    F_stat = sp.Matrix([[sp.diff(sol[u], xv) for xv in xs] for u in us])
     right = -Rm.inv() * Bm.T * Pm
     printed = -Bm.T * Rm.inv() * Pm
-    diff = (right - printed).applyfunc(sp.simplify)
-    at_I = diff.subs({r1: 1, r2: 1}).applyfunc(sp.simplify)
+    d_stat = _dm(F_stat, right)
+    diff = _dm(right, printed)
+    at_equal = diff.subs(r2, r1).applyfunc(sp.simplify)
     return Finding(
         "[5.3 text] / SPEC 8.1.5", "LQR gain written F_c = -B' R^-1 P",
-        DIFFERS if diff != sp.zeros(2) and at_I == sp.zeros(2) else HOLDS,
-        "stationarity of the LQR Hamiltonian gives F_c = -R^-1 B' P. For B = [[1,0],[1,1]], "
-        f"R = diag(r1, r2): (-R^-1 B' P) - (-B' R^-1 P) = {diff.tolist()}, zero only for r1 = r2 (R = I "
-        "here); for an n-state, m-input plant B' R^-1 is not even defined unless m = n.",
-        corrected="F_c = -R^-1 B' P")
+        HOLDS if diff.is_zero_matrix else DIFFERS,
+        f"stationarity of the LQR Hamiltonian in u gives u = F x with F = {F_stat.tolist()}, minus "
+        f"-R^-1 B' P: {_show(d_stat)}. For B = [[1,0],[1,1]], R = diag(r1, r2): (-R^-1 B' P) - (-B' R^-1 P) "
+        f"= {_show(diff)}; at r2 = r1: {_show(at_equal)}. For an n-state, m-input plant B' (m x n) times "
+        "R^-1 (m x m) is defined only if n = m.",
+        corrected="" if diff.is_zero_matrix else "F_c = -R^-1 B' P")
 
 
 def _inertia() -> Finding:
-    data = tomllib.loads((resources.files("mancal.model") / "data" / "prototype.toml").read_text())
-    rot = data["rotor"]
-    m, Ixx, Izz = rot["m"], rot["I_xx"], rot["I_zz"]
-    radius = math.sqrt(2 * Izz / m)
-    mot = data["motor"]
+    data = _prototype_data()
+    rot, mot = data["rotor"], data["motor"]
+    m, Izz = rot["m"], rot["I_zz"]
+    I_t = min(rot["I_xx"], rot["I_yy"])
     w_r = (1 - mot["sigma"]) * mot["w"] / mot["pole_pairs"]
-    gyro = Izz * w_r / Ixx
-    # The slender-cylinder bound: I_xx >= m r^2 / 4 + ..., so I_zz = m r^2/2 <= 2 I_xx; a rotor
-    # with I_xx = 5.03e-2 and a 20 mm radius (a guess of the order of the stator bore) would
-    # have I_zz = m r^2 / 2.
+    verdict = check_spin_inertia(m, I_t, Izz, w_r)
+    # The open-loop rates of the averaged model at the prototype: the scale the gyroscopic
+    # rate is to be compared with.
+    flat = {k: v for table in data.values() if isinstance(table, dict) for k, v in table.items()}
+    values = {P[k]: flat[k] for k in PARAMETERS}
+    A = np.array(state_space().A.xreplace(values).evalf(), dtype=float)
+    rates = np.abs(np.linalg.eigvals(A))
+    kept = "keeps the printed value" if Izz == pr.I_zz_rotor else f"uses {Izz} instead of the printed {pr.I_zz_rotor}"
+    r20 = m * 0.02**2 / 2
     return Finding(
-        "SPEC 8.1.6", "I_zz = 2.26e-6 kg m^2 for a 4.91 kg rotor", IMPLAUSIBLE,
-        f"a solid cylinder of mass {m} kg with I_zz = {Izz} needs radius sqrt(2 I_zz/m) = {1e3 * radius:.3g} mm; "
-        f"I_zz/I_xx = {Izz / Ixx:.3g}; the gyroscopic coupling rate I_zz w_r / I_xx = {gyro:.3g} rad/s at "
-        f"w_r = {w_r:.4g} rad/s is negligible against the bearing frequencies (~460-630 rad/s). Kept as "
-        "printed (the default); a rotor with a 20 mm radius would have I_zz = "
-        f"{m * 0.02**2 / 2:.3g} kg m^2.",
+        "SPEC 8.1.6", f"I_zz = {pr.I_zz_rotor} kg m^2 for a {pr.m_rotor} kg rotor with I_xx = {pr.I_xx_rotor} kg m^2",
+        HOLDS if verdict.plausible else IMPLAUSIBLE,
+        f"criterion of mancal.model.plausibility.check_spin_inertia (the loader's): {verdict.criterion}. "
+        f"The gyroscopic rate {verdict.gyroscopic_rate:.3g} rad/s at w_r = {w_r:.4g} rad/s is "
+        f"{verdict.gyroscopic_rate / rates.min():.2g} of the smallest open-loop rate |lambda| = "
+        f"{rates.min():.4g} rad/s of the averaged model (largest {rates.max():.4g} rad/s). The shipped "
+        f"prototype.toml {kept}; a solid cylinder of this mass with a 20 mm radius would have "
+        f"I_zz = {r20:.3g} kg m^2 ({'plausible' if check_spin_inertia(m, I_t, r20, w_r).plausible else 'implausible'} "
+        "by the same criterion).",
     )
 
 
 def run_audit() -> list[Finding]:
-    """Compute every finding (a few seconds)."""
+    """Compute every finding.
+
+    Takes some 20 s alone; within ``mancal derive`` the networks and the state-space model
+    are shared with (cached from) the model's derivation.
+
+    Returns
+    -------
+    list of Finding
+        In the order of the thesis's chapters.
+
+    Examples
+    --------
+    >>> findings = run_audit()
+    >>> f = next(f for f in findings if f.id == "[3.17] / SPEC 8.1.2")
+    >>> f.status, f.basis
+    ('differs', 'computed')
+    >>> sorted({f.basis for f in findings})
+    ['computed', 'spec']
+    """
     return [*_electromagnet(), *_magnetizing(), *_network(), *_rotor(), _lqr_text(), _inertia()]
 
 
 def audit_module_text() -> str:
-    """Source of ``generated/audit.py``: the findings as plain data."""
+    """Source of ``generated/audit.py``: the findings as plain data (runs :func:`run_audit`).
+
+    Returns
+    -------
+    str
+        Python source defining ``STATUSES``, ``BASES`` and ``AUDIT`` (a tuple of dicts with
+        the keys of :class:`Finding`).
+
+    Examples
+    --------
+    >>> text = audit_module_text()
+    >>> namespace = {}
+    >>> exec(text, namespace)
+    >>> sorted(namespace["AUDIT"][0])
+    ['basis', 'corrected', 'evidence', 'id', 'status', 'title']
+    """
     findings = run_audit()
     lines = [
         '"""The derivation audit, as data for ``mancal audit``.',
@@ -470,9 +621,14 @@ def audit_module_text() -> str:
         "GENERATED by ``mancal derive`` from derive/audit.py and derive/printed.py "
         f"(SymPy {sympy_series()}).",
         "Do not edit: change the derivation and regenerate.",
+        "",
+        "Each finding has the keys id, title, status (one of STATUSES), evidence, corrected and",
+        "basis (one of BASES: 'computed', the status follows from the comparison; 'spec', the",
+        "status is SPEC.md's word about an equation SPEC.md does not transcribe).",
         '"""',
         "",
-        f"STATUSES = {(HOLDS, FIRST_ORDER, DIFFERS, IMPLAUSIBLE)!r}",
+        f"STATUSES = {STATUSES!r}",
+        f"BASES = {BASES!r}",
         "",
         "AUDIT = (",
     ]

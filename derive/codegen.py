@@ -3,6 +3,24 @@
 Text generation is pure: every function here returns strings; writing files is the job of
 :mod:`derive.generate`. Common subexpressions are eliminated per function (and per stage of
 intermediates) with :func:`sympy.cse`, and zero outputs are not emitted.
+
+Functions are printed only through :data:`FUNCTION_TABLE`, one counterpart per target (NumPy,
+``math`` for the scalar fast path, CasADi); anything else is refused with a
+:class:`CodegenError` that names it.
+
+Examples
+--------
+>>> import sympy as sp
+>>> x = sp.Symbol("x", real=True)
+>>> spec = FunctionSpec("f", "demo", (Input("x", (x,), (), "x"),), (Output("f", sp.asin(x), "f"),))
+>>> "casadi.asin(x)" in casadi_function(spec), "numpy.arcsin(x)" in numpy_function(spec)
+(True, True)
+>>> spec = FunctionSpec("g", "demo", (Input("x", (x,), (), "x"),), (Output("g", sp.Max(x, 0), "g"),))
+>>> try:
+...     casadi_function(spec)
+... except CodegenError as exc:
+...     print(exc)  # doctest: +ELLIPSIS
+the CasADi printer has no counterpart for the SymPy function Max (in Max(0, x)); add it to ...
 """
 from __future__ import annotations
 
@@ -317,7 +335,8 @@ def numpy_function(spec: FunctionSpec) -> str:
         body.append(f"{i.name} = _as_array({i.name}, {i.name!r}, {i.shape!r})")
     batch = ", ".join(f"{i.name}.shape[:{len(i.shape) and -len(i.shape) or None}]" if i.shape else f"{i.name}.shape"
                       for i in spec.inputs)
-    body.append(f"_batch = numpy.broadcast_shapes({batch},)" if len(spec.inputs) == 1 else f"_batch = numpy.broadcast_shapes({batch})")
+    comma = "," if len(spec.inputs) == 1 else ""  # a one-argument call still passes a tuple
+    body.append(f"_batch = numpy.broadcast_shapes({batch}{comma})")
     # One unbatched call: Python floats and the math module are an order of magnitude faster
     # than 0-d NumPy arithmetic. Where Python raises and NumPy returns inf/nan -- a division
     # by zero (a closed gap), an overflow (a parameter of 1e300: OverflowError, an

@@ -5,8 +5,6 @@ writes or checks them.
 """
 from __future__ import annotations
 
-import sympy as sp
-
 from . import codegen as cg
 from .statespace import (magnetics, nonlinear_model, state_space, t_sym, u_syms,
                          x_syms)
@@ -43,7 +41,7 @@ def function_specs() -> list[cg.FunctionSpec]:
     scalar = lambda name, expr, doc, summary: cg.FunctionSpec(  # noqa: E731
         name, summary, (p_in,), (cg.Output(name, expr, doc),))
     return [
-        scalar("alpha", mag.alpha, "magnetizing gain |H(jw)|", "Magnetizing gain alpha = |H(j w)| [3.6]."),
+        scalar("alpha", mag.alpha, "magnetizing gain ``|H(jw)|``", "Magnetizing gain ``alpha = |H(j w)|`` [3.6]."),
         scalar("beta", mag.beta, "magnetizing phase arg H(jw) (rad)", "Magnetizing phase beta = arg H(j w) [3.6]."),
         scalar("k_p", mag.k_p, "position stiffness of one phase (N/m)",
                "Time-averaged position stiffness k_p of one phase [3.20]."),

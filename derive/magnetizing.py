@@ -6,6 +6,7 @@ rotor branch ``R_r/sigma + s L_r``; the magnetizing current is the share through
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cache
 
 import sympy as sp
 
@@ -40,8 +41,12 @@ class MagnetizingCircuit:
     im_H: sp.Expr
 
 
+@cache
 def magnetizing_circuit() -> MagnetizingCircuit:
-    """Derive ``H(s)``, ``alpha`` and ``beta`` by current division in the equivalent circuit."""
+    """Derive ``H(s)``, ``alpha`` and ``beta`` by current division in the equivalent circuit.
+
+    Cached: a pure function, asked for by every network and by the audit.
+    """
     sigma, tau_r, tau_mag, w = P["sigma"], P["tau_r"], P["tau_mag"], P["w"]
     Z_mag = s * L_mag
     Z_rotor = R_r / sigma + s * L_r

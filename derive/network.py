@@ -10,6 +10,7 @@ analysis at the rotor gives ``V = sum P_k F_k / sum P_k`` (``P_k = 1/R_k``), the
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cache
 from typing import Sequence
 
 import sympy as sp
@@ -81,11 +82,16 @@ def pole_network(angles: Sequence[sp.Expr], mmfs: Sequence[sp.Expr], xx: sp.Expr
     return PoleNetwork(R, tuple(mmfs), V, fluxes, W, f_x, f_y)
 
 
+# The networks below are cached: pure functions of immutable arguments (strings and SymPy
+# expressions), asked for repeatedly by the stiffnesses, the nonlinear model and the audit.
+
+
 def _mmf_amplitude() -> sp.Expr:
     """MMF per ampere of excitation: ``n_eq alpha`` (magnetizing current ``alpha i_e``)."""
     return P["gamma"] * P["n"] * magnetizing_circuit().alpha
 
 
+@cache
 def phase_a(convention: str = "ch2", alpha: sp.Expr | None = None) -> PoleNetwork:
     """Phase A's network at rotor position ``(x, y)`` with its four independently driven poles.
 
@@ -98,6 +104,7 @@ def phase_a(convention: str = "ch2", alpha: sp.Expr | None = None) -> PoleNetwor
     return pole_network(PHASE_A_ANGLES, mmfs)
 
 
+@cache
 def phase_b_direct(alpha: sp.Expr | None = None) -> PoleNetwork:
     """Phase B's network solved directly at its pole angles 45, 135, 225, 315 degrees.
 
@@ -109,6 +116,7 @@ def phase_b_direct(alpha: sp.Expr | None = None) -> PoleNetwork:
     return pole_network(angles, mmfs)
 
 
+@cache
 def phase_b_rotated(alpha: sp.Expr | None = None) -> tuple[sp.Expr, sp.Expr]:
     """Phase B's force through the thesis's route [3.22]-[3.31]: phase A's network with bias
     only, in axes rotated by 45 degrees, forces rotated back. Returns ``(f_Bx, f_By)``."""
@@ -123,6 +131,7 @@ def phase_b_rotated(alpha: sp.Expr | None = None) -> tuple[sp.Expr, sp.Expr]:
     return (c * fxB - c * fyB, c * fxB + c * fyB)
 
 
+@cache
 def combined_network(convention: str = "ch2", alpha: sp.Expr | None = None) -> PoleNetwork:
     """Both phases' eight poles in one network sharing the rotor node.
 
@@ -154,6 +163,7 @@ class BearingForces:
     f: tuple[sp.Expr, sp.Expr]
 
 
+@cache
 def bearing_forces(convention: str = "ch2", alpha: sp.Expr | None = None) -> BearingForces:
     """Total nonlinear bearing force; phase B by the direct network (checked against the
     thesis's rotation in the audit)."""
@@ -162,8 +172,14 @@ def bearing_forces(convention: str = "ch2", alpha: sp.Expr | None = None) -> Bea
     return BearingForces((A.f_x, A.f_y), (B.f_x, B.f_y), (A.f_x + B.f_x, A.f_y + B.f_y))
 
 
+@cache
 def linearise(expr: sp.Expr, variables: Sequence[sp.Symbol] = (x, y, u_x, u_y)) -> tuple[sp.Expr, ...]:
-    """Coefficients of the first-order Taylor expansion at the centred rotor, zero control."""
+    """Coefficients of the first-order Taylor expansion at the centred rotor, zero control.
+
+    Cached, like the networks above: they are pure functions of immutable SymPy arguments,
+    and the model, the stiffnesses and the audit ask for the same ones (``variables`` must
+    then be a tuple).
+    """
     out = []
     for v in variables:
         # A partial derivative at the origin only needs the restriction to the v axis,

@@ -51,7 +51,8 @@ SUPERPOSITION_SIGNS = {
 }
 
 # [3.12]-[3.15], SPEC 8.2
-H1 = (h - x) * (h - y) * (h + x) + (h - x) * (h - y) * (h + y) + (h - x) * (h + x) * (h + y) + (h - y) * (h + x) * (h + y)
+H1 = ((h - x) * (h - y) * (h + x) + (h - x) * (h - y) * (h + y) + (h - x) * (h + x) * (h + y)
+      + (h - y) * (h + x) * (h + y))
 H2 = (h + x) * (h - y) + (h + x) * (h + y) + (h - y) * (h + y)
 H3 = (h + x) * (h + y)
 H4 = (h - y) * (h + y)
@@ -98,3 +99,6 @@ S = P["K_h"] * _Sg
 C = P["C_h"] * _Sg
 T_B = sp.Matrix([[b, -a, 0, 0], [-1, 1, 0, 0], [0, 0, b, -a], [0, 0, -1, 1]]) / (b - a)
 T_D = sp.Matrix([[1, c, 0, 0], [1, d, 0, 0], [0, 0, 1, c], [0, 0, 1, d]])
+
+# SPEC 7.1 (thesis Example 5.2): the printed rotor data that SPEC 8.1 item 6 questions.
+m_rotor, I_xx_rotor, I_zz_rotor = 4.91, 5.03e-2, 2.26e-6
