@@ -2,17 +2,19 @@
 
 Sign conventions (the only ones used in this package)
 -----------------------------------------------------
-``solve_lyapunov(A, Q)``            returns ``X`` with ``A X + X A' + Q = 0``
-``solve_lyapunov(A, Q, transpose=True)``
-                                    returns ``X`` with ``A' X + X A + Q = 0``
-``controllability_lyapunov(A, Q)``  same as ``solve_lyapunov(A, Q)`` -- Gramian form; e.g.
-                                    ``M A_F' + A_F M + I = 0`` or ``A_0 X + X A_0' + X0 = 0``
-``observability_lyapunov(A, Q)``    same as ``solve_lyapunov(A, Q, transpose=True)`` -- cost
-                                    form; e.g. ``A_F' P + P A_F + Q + F'RF = 0``
-``care(A, B, Q, R)``                returns the stabilizing ``P`` with
-                                    ``A'P + PA - P B R^-1 B' P + Q = 0``; the LQR gain for
-                                    ``u = F x`` is then ``F = -R^-1 B' P`` (python-control's
-                                    ``K`` is ``-F`` because it uses ``u = -K x``).
+::
+
+    ``solve_lyapunov(A, Q)``            returns ``X`` with ``A X + X A' + Q = 0``
+    ``solve_lyapunov(A, Q, transpose=True)``
+                                        returns ``X`` with ``A' X + X A + Q = 0``
+    ``controllability_lyapunov(A, Q)``  same as ``solve_lyapunov(A, Q)`` -- Gramian form; e.g.
+                                        ``M A_F' + A_F M + I = 0`` or ``A_0 X + X A_0' + X0 = 0``
+    ``observability_lyapunov(A, Q)``    same as ``solve_lyapunov(A, Q, transpose=True)`` -- cost
+                                        form; e.g. ``A_F' P + P A_F + Q + F'RF = 0``
+    ``care(A, B, Q, R)``                returns the stabilizing ``P`` with
+                                        ``A'P + PA - P B R^-1 B' P + Q = 0``; the LQR gain for
+                                        ``u = F x`` is then ``F = -R^-1 B' P`` (python-control's
+                                        ``K`` is ``-F`` because it uses ``u = -K x``).
 
 Why the checks
 --------------
