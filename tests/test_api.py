@@ -33,7 +33,8 @@ def test_import_is_lazy(tmp_path):
         import mancal
         heavy = sorted(m for m in ("numpy", "scipy", "matplotlib", "casadi", "sympy") if m in sys.modules)
         assert not heavy, heavy
-        assert not [m for m in sys.modules if m.startswith("mancal.")], [m for m in sys.modules if m.startswith("mancal.")]
+        loaded = [m for m in sys.modules if m.startswith("mancal.")]
+        assert not loaded, loaded
         print("ok")
     """, tmp_path)
     assert r.returncode == 0 and r.stdout.strip() == "ok", r.stderr

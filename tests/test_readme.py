@@ -13,8 +13,6 @@ import doctest
 import re
 from pathlib import Path
 
-import pytest
-
 from mancal.cli.main import main
 from mancal.errors import EXIT_STATUS
 
