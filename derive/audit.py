@@ -357,7 +357,8 @@ def _network() -> list[Finding]:
         f"{ratio} times [3.17]'s {pr_y[3]} (gradient minus [3.17]'s: {_show(d17_th)}); with [2.14]'s "
         f"directions (upper coil I_0 + u_y) it gives {lin_y_c2[3]} (minus [3.17]'s: {_show(d17_c2)}), and "
         f"[3.17] {'holds' if c2_ok else 'still differs'}. The design model's current stiffness on u_y, "
-        f"derived with the chapter-2 currents, is {mag.K_cur[1, 1]} (the thesis's [4.1-4.4] have +k_i u_y).",
+        f"derived with the chapter-2 currents, is {mag.K_cur[1, 1]} (SPEC 8.1.2: +k_i u_y, as the thesis's "
+        "[4.1-4.4]).",
         corrected="" if th_ok else
         f"f_Ay = {sp.factor(sum(c * v for c, v in zip(lin_y_th, (nw.x, nw.y, nw.u_x, nw.u_y))))} with [3.3-3.4]"
         + ("; or keep [3.17] and read [3.3-3.4] as i_u = I_A + u_y, i_d = I_A - u_y" if c2_ok else "")))
@@ -427,11 +428,13 @@ def _network() -> list[Finding]:
         "[3.32-3.33] phases apart", "forces of the two phases' networks solved separately and added",
         (FIRST_ORDER if nonlinear_differs else HOLDS) if first else DIFFERS,
         "one network with all eight poles sharing the rotor node (each phase's flux also returns "
-        "through the other phase's poles) minus the separate networks: at the centre "
+        "through the other phase's poles) minus the separate networks of derive.network.bearing_forces "
+        "(the nonlinear model's force): at the centre "
         f"{_show(centre_diff)}, gradients of (f_x, f_y) {_show(d_comb)}; its nonlinear f_x differs from "
         f"the sum of the separate networks by {', '.join(f'{100 * r:+.2f} %' for r in rel)} at the first "
-        "two sample points. mancal's nonlinear model uses the separate networks, as the thesis does: a "
-        "modelling choice that matters only beyond first order, at large displacements.",
+        "two sample points" + (": keeping the thesis's separate networks is a modelling choice that "
+                               "matters only beyond first order, at large displacements." if first else
+                               ": the separate networks differ from the shared one already at first order."),
         corrected="" if not nonlinear_differs else
         "mancal.derive.network.combined_network (eight poles on one rotor node)"))
     out.append(Finding("[3.32-3.33]", "total force 2 k_p q + k_i (1 - cos 2theta) u; stiffness ripple cancels",

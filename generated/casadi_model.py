@@ -38,7 +38,7 @@ N_PARAMETERS = 22
 
 @functools.cache
 def _build_alpha():
-    """``alpha(p) -> (alpha)``: Magnetizing gain alpha = |H(j w)| [3.6]."""
+    """``alpha(p) -> (alpha)``: Magnetizing gain ``alpha = |H(j w)|`` [3.6]."""
     _in_p = casadi.SX.sym('p', 22)
     tau_r = _in_p[17]
     tau_mag = _in_p[18]

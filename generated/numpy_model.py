@@ -44,7 +44,7 @@ def _as_array(value, name, shape):
 
 
 def alpha(p):
-    """Magnetizing gain alpha = |H(j w)| [3.6].
+    """Magnetizing gain ``alpha = |H(j w)|`` [3.6].
 
     Parameters
     ----------
@@ -54,7 +54,7 @@ def alpha(p):
     Returns
     -------
     alpha : ndarray, shape (...)
-        magnetizing gain |H(jw)|
+        magnetizing gain ``|H(jw)|``
     """
     p = _as_array(p, 'p', (22,))
     _batch = numpy.broadcast_shapes(p.shape[:-1],)
