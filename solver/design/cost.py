@@ -14,7 +14,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from mancal.linalg.lyapunov import check_matrix, is_hurwitz, lyapunov_residual, observability_lyapunov
+from mancal.linalg.lyapunov import check_matrix, lyapunov_residual, observability_lyapunov
+from mancal.linalg.stability import is_hurwitz
 from mancal.errors import ArgumentError
 
 __all__ = ["GainEvaluation", "evaluate_gain", "system_matrices", "check_x0", "check_tol", "check_max_iter"]

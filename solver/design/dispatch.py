@@ -44,7 +44,8 @@ import numpy as np
 from mancal.design.cost import check_max_iter, check_tol, check_x0, system_matrices
 from mancal.design.lqr import lqr, lqr_gain
 from mancal.design.lqrd import check_mask, lqrd, mask_structure, pd_mask
-from mancal.linalg.lyapunov import UnstableError, check_matrix, is_hurwitz
+from mancal.linalg.lyapunov import UnstableError, check_matrix
+from mancal.linalg.stability import is_hurwitz
 from mancal.design.pd2p import pd2p
 from mancal.design.results import Design
 from mancal.errors import ArgumentError

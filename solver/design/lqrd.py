@@ -30,11 +30,13 @@ import numpy as np
 
 from mancal.design.cost import check_max_iter, check_tol, check_x0, system_matrices
 from mancal.design.lqr import lqr_gain
-from mancal.linalg.lyapunov import (UnstableError, LyapunovResidualError, check_matrix, controllability_lyapunov,
-                       is_hurwitz, observability_lyapunov, format_eigenvalues)
 from mancal.design.results import Design, IterationRecord, design_from_gain
 from mancal.design.structure import GainStructure, from_mask, preset
 from mancal.errors import ArgumentError
+from mancal.linalg.lyapunov import (LyapunovResidualError, UnstableError, check_matrix, controllability_lyapunov,
+                                    observability_lyapunov)
+from mancal.linalg.second_order import positions_for_inputs
+from mancal.linalg.stability import format_eigenvalues, is_hurwitz
 
 __all__ = ["pd_mask", "check_mask", "mask_structure", "masked_stationary_gain", "lqrd"]
 
@@ -60,11 +62,7 @@ def pd_mask(n: int, m: int) -> np.ndarray:
     -------
     ndarray of bool, shape (m, n)
     """
-    if n % 2:
-        raise ArgumentError(f"the PD pattern needs an even number of states (positions then velocities), got n = {n}")
-    p = n // 2
-    if m != p:
-        raise ArgumentError(f"the PD pattern needs one input per position (m = n/2 = {p}), got m = {m}")
+    p = positions_for_inputs(n, m, what="the PD pattern")
     S = np.zeros((m, n), dtype=bool)
     idx = np.arange(p)
     S[idx, idx] = True

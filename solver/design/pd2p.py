@@ -34,10 +34,11 @@ import numpy as np
 
 from mancal.design.cost import check_max_iter, check_tol, check_x0, system_matrices
 from mancal.design.lqr import lqr_gain
-from mancal.linalg.lyapunov import (LyapunovResidualError, format_eigenvalues, check_matrix, controllability_lyapunov,
-                       is_hurwitz, observability_lyapunov)
 from mancal.design.results import Design, IterationRecord, design_from_gain
-from mancal.errors import ArgumentError
+from mancal.linalg.lyapunov import (LyapunovResidualError, check_matrix, controllability_lyapunov,
+                                    observability_lyapunov)
+from mancal.linalg.second_order import positions_for_inputs
+from mancal.linalg.stability import format_eigenvalues, is_hurwitz
 
 __all__ = ["pd2p_gain", "pd2p_selectors", "pd2p_update", "pd2p"]
 
@@ -52,11 +53,7 @@ DIVERGENCE_LIMIT = 1e12
 
 def pd2p_selectors(n: int, m: int) -> tuple[np.ndarray, np.ndarray]:
     """``Delta_p = [I, 0]`` and ``Delta_d = [0, I]``, shape (m, n); need ``m = n/2``."""
-    if n % 2:
-        raise ArgumentError(f"PD2p needs an even number of states (positions then velocities), got n = {n}")
-    p = n // 2
-    if m != p:
-        raise ArgumentError(f"PD2p F = [pI, dI] needs one input per position (m = n/2 = {p}), got m = {m}")
+    p = positions_for_inputs(n, m, what="PD2p F = [pI, dI]")
     I, Z = np.eye(p), np.zeros((p, p))
     return np.hstack([I, Z]), np.hstack([Z, I])
 

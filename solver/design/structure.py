@@ -23,7 +23,9 @@ from pathlib import Path
 from typing import Sequence
 
 import numpy as np
+
 from mancal.errors import ArgumentError
+from mancal.linalg.second_order import positions_for_inputs
 
 __all__ = [
     "GainStructure",
@@ -237,12 +239,8 @@ def from_basis(basis, offset=None, name: str = "basis", parameter_names: Sequenc
 
 
 def _second_order_split(m: int, n: int, name: str) -> int:
-    if n % 2:
-        raise ArgumentError(f"structure {name!r} needs a second-order state [q; q'] (even n), got n = {n}")
-    p = n // 2
-    if m != p:
-        raise ArgumentError(f"structure {name!r} needs one input per position (m = n/2 = {p}), got m = {m}")
-    return p
+    # The one second-order split of the package (positions then velocities, one input each).
+    return positions_for_inputs(n, m, what=f"structure {name!r}")
 
 
 def preset(name: str, m: int, n: int, block_size: int = 2) -> GainStructure:
@@ -352,10 +350,16 @@ def load_structure(path: str | Path) -> GainStructure:
             data = json.loads(path.read_text())
         else:
             raise ArgumentError(f"structure file {name!r}: unknown format {suffix!r} (use .json, .npy or .csv)")
-    except (OSError, json.JSONDecodeError) as exc:
+    except ArgumentError:
+        raise
+    except (OSError, ValueError) as exc:  # ValueError: np.loadtxt on non-numeric text, bad JSON
         raise ArgumentError(f"structure file {name!r} cannot be read: {exc}") from None
     if isinstance(data, list):
-        return _from_matrix(np.asarray(data, dtype=float), name)
+        try:
+            arr = np.asarray(data, dtype=float)
+        except (TypeError, ValueError):
+            raise ArgumentError(f"structure file {name!r}: a ragged or non-numeric matrix") from None
+        return _from_matrix(arr, name)
     if not isinstance(data, dict):
         raise ArgumentError(f"structure file {name!r}: expected a matrix or an object with mask/labels/basis")
     kinds = [k for k in ("mask", "labels", "basis") if k in data]

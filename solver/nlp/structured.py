@@ -47,7 +47,9 @@ from mancal.design.lqr import lqr_gain
 from mancal.design.results import Design, IterationRecord
 from mancal.design.structure import GainStructure, resolve_structure
 from mancal.errors import ArgumentError, NumericalError
-from mancal.linalg.lyapunov import check_matrix, is_hurwitz
+from mancal.linalg.lyapunov import check_matrix
+from mancal.linalg.stability import is_hurwitz
+from mancal.linalg.weights import check_weight
 from mancal.nlp.certificate import Certificate, GlobalCheck, certify, global_check, relative_stationarity
 from mancal.nlp.full_space import solve_full_space
 from mancal.nlp.lambda_max import LambdaMaxCost
@@ -122,13 +124,8 @@ def criterion_weight(criterion: str, n: int, x0=None, W=None) -> np.ndarray:
         return np.eye(n) / n
     if W is None:
         return np.eye(n) / n
-    W = check_matrix(W, "W", (n, n))
-    if not np.allclose(W, W.T, rtol=1e-12, atol=1e-14 * np.abs(W).max()):
-        raise ArgumentError("W must be symmetric")
-    lam = np.linalg.eigvalsh(0.5 * (W + W.T))
-    if lam[-1] <= 0 or lam[0] < -1e-12 * lam[-1]:
-        raise ArgumentError(f"W must be positive semidefinite and nonzero (eigenvalues {lam[0]:.3g} .. {lam[-1]:.3g})")
-    return 0.5 * (W + W.T)
+    # The one weight rule of the package (Q, R and W alike).
+    return check_weight(check_matrix(W, "W", (n, n)), "W", nonzero=True)
 
 
 def _check_options(criterion: str, method: str, tol, max_iter) -> tuple[float, int]:
