@@ -508,8 +508,8 @@ def check_floquet_budget(system, F, omega=None, *, flag: str = "omega") -> int:
     >>> try:
     ...     check_floquet_budget(acad, F, 1e-9, flag="--omega")
     ... except mancal.ResourceError as exc:
-    ...     print(str(exc).split(";")[0])
-    --omega 1e-09 rad/s: the ripple period pi/w = 3.14e+09 s needs about 1.03e+10 RK4 steps (h rho(A + B F) <= 0.8, rho = 2.61 1/s)
+    ...     print(str(exc).split(" (h rho")[0])
+    --omega 1e-09 rad/s: the ripple period pi/w = 3.14e+09 s needs about 1.03e+10 RK4 steps
     """
     try:
         w = float(system.parameters.w) if omega is None else float(omega)

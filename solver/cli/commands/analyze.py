@@ -133,7 +133,8 @@ def _floquet(args, system, F, source):
     print(f"system {system.name}: {source}")
     print(f"  ripple period T = pi/w = {res.period_s:.6g} s (w = {res.omega:.6g} rad/s)")
     print(f"  largest Floquet multiplier |mu| = {res.max_abs_multiplier:.6g} "
-          f"({'stable' if res.stable else 'UNSTABLE'}); equivalent exponent ln|mu|/T = {res.equivalent_exponent:.6g} 1/s")
+          f"({'stable' if res.stable else 'UNSTABLE'}); equivalent exponent ln|mu|/T = "
+          f"{res.equivalent_exponent:.6g} 1/s")
     print(f"  averaged (LTI) spectral abscissa = {res.lti_spectral_abscissa:.6g} 1/s")
     print(f"  amplification in one period (velocities / {res.scale_frequency:.4g} rad/s): "
           f"{res.max_amplification:.4g} from t = 0, {res.worst_phase_amplification:.4g} worst start phase, "
@@ -146,7 +147,8 @@ def _floquet(args, system, F, source):
             return (f"<= {w:.5g} rad/s (holds on the whole sweep)" if below
                     else f"{w:.5g} rad/s ({w / (2 * math.pi):.4g} Hz)")
         print(f"  sweep {d['w_range_rad_s'][0]:.4g}..{d['w_range_rad_s'][1]:.4g} rad/s, {d['points']} points:")
-        print(f"    lowest w with Floquet stability above it: {fmt(sweep.critical_w_stability, sweep.below_sweep_stability)}")
+        print("    lowest w with Floquet stability above it: "
+              f"{fmt(sweep.critical_w_stability, sweep.below_sweep_stability)}")
         print(f"    lowest w with amplification < {sweep.threshold:.3g} above it: "
               f"{fmt(sweep.critical_w_amplification, sweep.below_sweep_amplification)}")
     for f in files:

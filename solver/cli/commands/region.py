@@ -27,12 +27,14 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--step-deg", type=positive_float, default=0.125,
                         help="ray angle step in degrees (default 0.125)")
     parser.add_argument("--angles", default="-45,180", metavar="FROM,TO",
-                        help="first and last ray angle in degrees (default -45,180; write --angles=-45,180 for negative values)")
+                        help="first and last ray angle in degrees (default -45,180; write --angles=-45,180 "
+                             "for negative values)")
     parser.add_argument("--center", metavar="p,d",
                         help="stabilizing point the rays start from, e.g. --center=-4,-4.5 (default: the PD2p optimum)")
     parser.add_argument("--tol", type=positive_float, default=1e-6, help="bracket width on each ray (default 1e-6)")
     parser.add_argument("--method", choices=("crossing", "bisection"), default="crossing",
-                        help="crossing (default; boundary located from the characteristic polynomial, verified by eigenvalues) or bisection (thesis rule)")
+                        help="crossing (default; boundary located from the characteristic polynomial, verified "
+                             "by eigenvalues) or bisection (thesis rule)")
     parser.add_argument("--json", action="store_true", help="print the boundary points as JSON on stdout")
 
 
