@@ -4,39 +4,83 @@ Sign convention: ``u = F x`` throughout this package, so ``F_c = -K`` for python
 ``K`` (``u = -K x``). SPEC 8.1 item 5: the thesis prints ``-B' R^-1 P``, equal to
 ``-R^-1 B' P`` only when ``R = I`` (as in both of its examples); this module uses the correct
 ``-R^-1 B' P``.
+
+Accuracy. ``P`` comes from :func:`mancal.linalg.lyapunov.care` (Schur method, then
+Newton-Kleinman refinement with compensated residuals), and every cost is the Lyapunov cost
+of the returned gain, solved with refinement. :func:`lqr` states in its message the
+optimal cost ``tr(P)/n`` with its estimated accuracy
+(:func:`mancal.linalg.lyapunov.care_cost`) and, where it is visible, how much the rounded
+gain's cost exceeds it: on an ill-conditioned loop (``||A + B F|| ~ 1e7``) the rounding of
+``F`` alone costs ``1e-7`` relative.
 """
 from __future__ import annotations
+
+from typing import Any
 
 import numpy as np
 
 from mancal.design.cost import check_x0, system_matrices
-from mancal.linalg.lyapunov import care, care_residual
+from mancal.linalg.lyapunov import care, care_cost, care_residual, lyapunov_cost
 from mancal.design.results import Design, design_from_gain
 
 __all__ = ["lqr_gain", "lqr"]
 
 
-def lqr_gain(A, B, Q, R) -> tuple[np.ndarray, np.ndarray]:
-    """Optimal full state feedback.
+def lqr_gain(A: Any, B: Any, Q: Any, R: Any) -> tuple[np.ndarray, np.ndarray]:
+    """Optimal full state feedback ``u = F x`` for ``x' = A x + B u``, cost ``int x'Qx + u'Ru dt``.
 
     Parameters
     ----------
     A : array_like, shape (n, n)
+        State matrix (1/s).
     B : array_like, shape (n, m)
+        Input matrix.
     Q : array_like, shape (n, n)
+        State weight, symmetric positive semidefinite.
     R : array_like, shape (m, m)
+        Input weight, symmetric positive definite.
 
     Returns
     -------
     F : ndarray, shape (m, n)
-        ``u = F x``, ``F = -R^-1 B' P``.
+        ``u = F x``, ``F = -R^-1 B' P`` (python-control's ``K`` is ``-F``).
     P : ndarray, shape (n, n)
-        Stabilizing solution of ``A'P + PA - P B R^-1 B' P + Q = 0``.
+        Stabilizing solution of ``A'P + PA - P B R^-1 B' P + Q = 0``; the optimal cost from
+        ``x0`` is ``x0' P x0``.
 
     Raises
     ------
-    ValueError, NotStabilizableError, UnstableError
-        See :func:`mancal.linalg.lyapunov.care`.
+    ArgumentError
+        Bad shapes, non-finite entries, non-symmetric or indefinite weights.
+    NotStabilizableError
+        An unstable mode of ``A`` is uncontrollable.
+    UnstableError
+        No stabilizing Riccati solution (e.g. ``(Q, A)`` has an unobservable mode on the
+        imaginary axis).
+    RiccatiResidualError
+        The solution stays inaccurate after refinement (see
+        :func:`mancal.linalg.lyapunov.care`).
+
+    Examples
+    --------
+    The double integrator ``q'' = u`` with ``Q = I``, ``R = 1``: ``F = -[1, sqrt(3)]``.
+
+    >>> import numpy as np
+    >>> import mancal
+    >>> A = np.array([[0.0, 1.0], [0.0, 0.0]])
+    >>> B = np.array([[0.0], [1.0]])
+    >>> F, P = mancal.lqr_gain(A, B, np.eye(2), np.eye(1))
+    >>> np.round(F, 6)
+    array([[-1.      , -1.732051]])
+    >>> bool(np.all(np.linalg.eigvals(A + B @ F).real < 0))
+    True
+
+    The academic system of the thesis (Ex. 5.1):
+
+    >>> acad = mancal.load_system("academic")
+    >>> F, P = mancal.lqr_gain(acad.A, acad.B, acad.Q, acad.R)
+    >>> round(float(np.trace(P)) / 4, 4)
+    3.1307
     """
     A, B, Q, R = system_matrices((A, B, Q, R))
     P = care(A, B, Q, R)
@@ -44,7 +88,24 @@ def lqr_gain(A, B, Q, R) -> tuple[np.ndarray, np.ndarray]:
     return F, P
 
 
-def lqr(system, x0=None) -> Design:
+def _accuracy_note(A: np.ndarray, B: np.ndarray, Q: np.ndarray, R: np.ndarray, F: np.ndarray,
+                   P: np.ndarray) -> str:
+    """The optimal cost tr(P)/n with its accuracy, and the rounded gain's excess over it."""
+    n = A.shape[0]
+    W = np.eye(n) / n
+    star = care_cost(A, B, Q, R, P, W)
+    own = lyapunov_cost(A + B @ F, Q + F.T @ R @ F, W, name="closed loop A + B F")
+    accuracy = star.rel_error + own.rel_error
+    note = (f"optimal cost tr(P)/n = {star.value:.12g} (estimated relative accuracy {star.rel_error:.1e}); "
+            f"the gain's cost is accurate to {own.rel_error:.1e}")
+    excess = (own.value - star.value) / star.value
+    if abs(excess) > accuracy:
+        note += (f" and exceeds the optimum by {excess:.2e} relative (the rounding of F to double precision "
+                 "on this ill-conditioned loop)")
+    return note
+
+
+def lqr(system: Any, x0: Any = None) -> Design:
     """Centralized LQR design of a system.
 
     Parameters
@@ -57,7 +118,21 @@ def lqr(system, x0=None) -> Design:
     -------
     Design
         ``law="lqr"``, ``method="riccati"``, ``iterations=0``, ``converged=True``. Its ``P`` is
-        the Lyapunov cost matrix of ``F_c``, equal to the Riccati solution up to rounding.
+        the Lyapunov cost matrix of ``F_c``, equal to the Riccati solution up to rounding. The
+        message gives the Riccati residual, the optimal cost ``tr(P)/n`` with its estimated
+        accuracy and the accuracy of the gain's own cost.
+
+    Raises
+    ------
+    ArgumentError, NotStabilizableError, UnstableError, RiccatiResidualError
+        As :func:`lqr_gain`.
+
+    Examples
+    --------
+    >>> import mancal
+    >>> d = mancal.design(mancal.load_system("academic"), "lqr")
+    >>> d.law, d.stabilizing, round(d.cost_trace, 4)
+    ('lqr', True, 3.1307)
     """
     A, B, Q, R = system_matrices(system)
     if x0 is not None:
@@ -65,7 +140,7 @@ def lqr(system, x0=None) -> Design:
     F, P = lqr_gain(A, B, Q, R)
     res = care_residual(A, B, Q, R, P)
     d = design_from_gain(system, F, law="lqr", x0=x0, iterations=0, converged=True, method="riccati",
-                         message=f"Riccati solution, relative residual {res:.2e}")
+                         message=f"Riccati solution, relative residual {res:.2e}; " + _accuracy_note(A, B, Q, R, F, P))
     if not d.stabilizing:  # care() already checked this; keep the invariant explicit
         raise RuntimeError("LQR gain does not stabilize although the Riccati check passed")
     return d

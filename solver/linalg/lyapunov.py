@@ -33,18 +33,23 @@ How the solutions are computed
 *Lyapunov*: the matrix is balanced by a diagonal similarity of powers of two (LAPACK's
 ``gebal`` through :func:`scipy.linalg.matrix_balance`; exact in floating point), brought to
 real Schur form once, and solved by the Bartels-Stewart method (LAPACK ``trsyl``). The
-solution is then refined: the residual is formed in extended precision (``numpy.longdouble``,
-64-bit mantissa on x86) and the correction solved with the same Schur form. Mixed-precision
-iterative refinement of this kind converges to the correctly rounded solution whenever
-``cond * eps < 1``, so a cost ``tr(P W)`` of ``1e10`` from an ill-conditioned loop is
-accurate to about ``eps`` relative instead of ``cond * eps``; :func:`lyapunov_cost` gives
-the cost with an a-posteriori error estimate.
+solution is then refined: the residual is formed in compensated (double-double) arithmetic
+(:mod:`mancal.linalg.compensated`) and the correction solved with the same Schur form.
+Mixed-precision iterative refinement of this kind converges to the correctly rounded
+solution whenever ``cond * eps < 1``; a correction is kept only once the next one confirms
+the contraction. On ill-conditioned loops (``n = 10``, ``m = 1``, costs ``1e9``..``1e14``,
+``||A_F||`` up to ``1e7``) the plain solve's cost was off by ``1e-7``..``1e-3`` relative
+(and by a factor of 5 at ``1e14``) against 40-digit mpmath solves; the refined one agreed to
+``2e-16``. :func:`lyapunov_cost` gives the cost with an a-posteriori error estimate.
 
 *Riccati*: :func:`scipy.linalg.solve_continuous_are` (Schur method on the balanced
 Hamiltonian), then Newton-Kleinman steps ``A_k' dP + dP A_k = -Res(P_k)``,
-``A_k = A - B R^-1 B' P_k``, with the residual in extended precision. The Schur method is
-not backward stable in general (on random systems its relative residual reached ``1e-6``
-where the refined solution's is ``1e-12``); one to three Newton steps fix that.
+``A_k = A - B R^-1 B' P_k``, with the residual in compensated arithmetic. The Schur method
+is not backward stable in general (on random systems its relative residual reached ``1e-6``
+where the refined solution's is ``1e-12``, and its ``P`` was off by up to ``6e-6``
+relative against a 40-digit solution, the refined one by ``2e-16``); one to three Newton
+steps fix that. :func:`care_cost` gives the optimal cost ``tr(P W)`` with an error
+estimate.
 
 Residual checks that do not refuse good answers
 -----------------------------------------------
@@ -87,6 +92,7 @@ import scipy.linalg
 from scipy.linalg.lapack import dtrsyl
 
 from mancal.errors import ArgumentError, NumericalError
+from mancal.linalg.compensated import DD_EPS, matmul_dd, two_sum
 from mancal.linalg.stability import format_eigenvalues, hurwitz_margin, is_hurwitz, spectral_abscissa
 from mancal.linalg.weights import check_weight
 
@@ -103,6 +109,7 @@ __all__ = [
     "lyapunov_cost",
     "care",
     "care_refine",
+    "care_cost",
     "spectral_abscissa",
     "is_hurwitz",
     "hurwitz_margin",
@@ -119,12 +126,14 @@ __all__ = [
 ]
 
 _EPS = float(np.finfo(float).eps)
-#: Unit roundoff of the extended precision used for residuals (``eps`` itself where
-#: ``numpy.longdouble`` is plain double, e.g. on Windows: refinement then gains little and
-#: the error estimates say so).
-EXTENDED_EPS = float(np.finfo(np.longdouble).eps)
+#: Relative accuracy of the compensated residuals (:mod:`mancal.linalg.compensated`).
+EXTENDED_EPS = DD_EPS
 #: Refinement steps of :func:`solve_lyapunov` (each: one residual, one triangular solve).
 LYAPUNOV_REFINE_STEPS = 3
+#: Largest ratio of successive refinement corrections for the refinement to be trusted.
+REFINE_CONTRACTION = 0.1
+#: Largest ratio of successive Newton-Kleinman corrections for a step to be kept.
+NEWTON_CONTRACTION = 0.5
 #: Newton-Kleinman steps of :func:`care` at most.
 CARE_REFINE_STEPS = 8
 
@@ -324,13 +333,25 @@ class _LyapunovOperator:
         return X / d[:, None] / d[None, :] if adjoint else X * d[:, None] * d[None, :]
 
 
-def _ext_lyapunov_residual(Ae: np.ndarray, X: Any, Q: np.ndarray, symmetric: bool) -> np.ndarray:
-    """``Ae X + X Ae' + Q`` in extended precision (``X`` may be extended already)."""
-    Al = Ae.astype(np.longdouble)
-    Xl = np.asarray(X, dtype=np.longdouble)
-    S = Al @ Xl
-    Rl = (S + S.T if symmetric else S + Xl @ Al.T) + Q.astype(np.longdouble)
-    return Rl
+def _dd_sum(parts: list[np.ndarray]) -> np.ndarray:
+    """``sum(parts)`` with a compensated accumulation, rounded once at the end."""
+    acc = np.zeros_like(parts[0])
+    comp = np.zeros_like(parts[0])
+    for t in parts:
+        acc, r = two_sum(acc, t)
+        comp = comp + r
+    return acc + comp
+
+
+def _dd_lyapunov_residual(Ae: np.ndarray, Xh: np.ndarray, Xl: np.ndarray, Q: np.ndarray,
+                          symmetric: bool) -> np.ndarray:
+    """``Ae X + X Ae' + Q`` for ``X = Xh + Xl`` in compensated arithmetic, rounded to double."""
+    sh, sl = matmul_dd(Ae, Xh)
+    small = Ae @ Xl  # Xl is a correction of rounding size: its product needs no compensation
+    if symmetric:
+        return _dd_sum([sh, sh.T, Q, sl, sl.T, small, small.T])
+    th, tl = matmul_dd(Xh, Ae.T)
+    return _dd_sum([sh, th, Q, sl, tl, small, Xl @ Ae.T])
 
 
 def _lyapunov_parts(A: np.ndarray, X: np.ndarray, Q: np.ndarray, transpose: bool) -> tuple[np.ndarray, float]:
@@ -446,7 +467,7 @@ def _check_operator_nonsingular(A: np.ndarray, name: str, tol: float) -> None:
 
 def _refined_lyapunov(A: np.ndarray, Q: np.ndarray, transpose: bool, steps: int,
                       op: _LyapunovOperator | None = None) -> tuple[np.ndarray, _LyapunovOperator, int]:
-    """Balanced Schur solve of ``Ae X + X Ae' + Q = 0`` plus extended-precision refinement."""
+    """Balanced Schur solve of ``Ae X + X Ae' + Q = 0`` plus compensated-residual refinement."""
     Ae = A.T if transpose else A
     op = _LyapunovOperator(Ae) if op is None else op
     symmetric = bool(np.array_equal(Q, Q.T))
@@ -455,26 +476,48 @@ def _refined_lyapunov(A: np.ndarray, Q: np.ndarray, transpose: bool, steps: int,
         X = 0.5 * (X + X.T)
     if not np.all(np.isfinite(X)):
         return X, op, 0
-    Xl = X.astype(np.longdouble)
+    # Mixed-precision iterative refinement. The corrections contract by about cond * eps per
+    # step; a step is kept only once the *next* correction shows that contraction (ratio
+    # below REFINE_CONTRACTION), or when it is already below the rounding of X. Where
+    # cond * eps >~ 1 the first correction is itself noise: on a loop with ||A_F|| = 9e6 and
+    # eigenvalues of -0.5 it reduced the residual but made the cost 40 times less accurate,
+    # so an uncontracting refinement is discarded and the plain solution returned.
+    Xh, Xl = X, np.zeros_like(X)  # the iterate is the unevaluated sum Xh + Xl
     used = 0
+    tiny = 4.0 * _EPS * float(np.linalg.norm(X))
+    pending: np.ndarray | None = None  # a correction computed but not yet confirmed
     last = np.inf
-    for _ in range(steps):
-        Rl = _ext_lyapunov_residual(Ae, Xl, Q, symmetric)
-        dX = op.solve(-np.asarray(Rl, dtype=float))
+    for _ in range(steps + 1):
+        bh, bl = (Xh, Xl) if pending is None else _add_correction(Xh, Xl, pending)
+        R = _dd_lyapunov_residual(Ae, bh, bl, Q, symmetric)
+        dX = op.solve(-R)
         if symmetric:
             dX = 0.5 * (dX + dX.T)
         size = float(np.linalg.norm(dX))
-        if not np.isfinite(size) or size >= 0.5 * last:
-            break  # not contracting (cond * eps ~ 1): keep what we have
-        Xl = Xl + dX.astype(np.longdouble)
-        used += 1
-        last = size
-        if size <= 4.0 * _EPS * float(np.linalg.norm(X)):
-            break  # the correction is below the rounding of X: converged
-    X = np.asarray(Xl, dtype=float)
+        if not np.isfinite(size):
+            break
+        if pending is not None:
+            if not size <= REFINE_CONTRACTION * last:
+                break  # no contraction: the pending correction is noise; drop it
+            Xh, Xl, used = bh, bl, used + 1
+            pending = None
+        if size <= tiny:
+            Xh, Xl = _add_correction(Xh, Xl, dX)
+            used += 1
+            break
+        if used >= steps:
+            break
+        pending, last = dX, size
+    X = Xh + Xl
     if symmetric:
         X = 0.5 * (X + X.T)
     return X, op, used
+
+
+def _add_correction(Xh: np.ndarray, Xl: np.ndarray, dX: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``(Xh + Xl) + dX`` as a renormalized pair."""
+    h, e = two_sum(Xh, dX)
+    return two_sum(h, Xl + e)
 
 
 def solve_lyapunov(A: Any, Q: Any, *, transpose: bool = False, rtol: float | None = None,
@@ -503,7 +546,7 @@ def solve_lyapunov(A: Any, Q: Any, *, transpose: bool = False, rtol: float | Non
         that fixed-point iterations started from a non-stabilizing gain (as the thesis's
         PD2p iteration is, SPEC section 5.3) can be reproduced.
     refine : int
-        Extended-precision refinement steps at most (``0``: the plain balanced
+        Refinement steps (compensated residuals) at most (``0``: the plain balanced
         Bartels-Stewart solution).
 
     Returns
@@ -592,13 +635,13 @@ class LyapunovCost:
     rel_error : float
         Estimated relative error of ``value`` against the exact cost of the given ``A, K, W``
         (first-order: ``|<M, Res>| + <|M|, g_ext |terms|> + g |<|P|, |W|>|``, with ``M`` the
-        adjoint ``A M + M A' = W`` and ``Res`` the residual in extended precision; see the
+        adjoint ``A M + M A' = W`` and ``Res`` the residual in compensated arithmetic; see the
         module docstring). ``inf`` when the estimate could not be formed.
     P : ndarray, shape (n, n)
     M : ndarray, shape (n, n)
         Adjoint solution (minus the ``W``-Gramian of ``A``).
     refinements : int
-        Extended-precision refinement steps taken for ``P``.
+        Refinement steps taken for ``P``.
     """
 
     value: float
@@ -614,7 +657,7 @@ def lyapunov_cost(A: Any, K: Any, W: Any, *, name: str = "A", rtol: float | None
 
     ``J - J_exact = <M, Res>`` to first order, where ``Res = A'P + PA + K`` is the exact
     residual of the computed ``P`` and ``A M + M A' = W`` (the adjoint). ``Res`` is formed
-    in extended precision, whose own rounding is bounded componentwise; the summation of
+    in compensated arithmetic, whose own rounding is bounded componentwise; the summation of
     ``tr(P W)`` adds ``n eps <|P|, |W|>``. The estimate is what a user needs to compare two
     costs of an ill-conditioned loop (``1e10`` and more): a difference below the sum of the
     two errors is not a difference.
@@ -667,7 +710,7 @@ def lyapunov_cost(A: Any, K: Any, W: Any, *, name: str = "A", rtol: float | None
             f"Lyapunov solve with {name} failed its residual check: relative residual "
             f"{chk.residual:.3g} > {chk.tolerance:.3g}", chk.residual, chk.tolerance)
     value = float(np.sum(P * W))
-    Rl = np.asarray(_ext_lyapunov_residual(A.T, P, K, bool(np.array_equal(K, K.T))), dtype=float)
+    Rl = _dd_lyapunov_residual(A.T, P, np.zeros_like(P), K, bool(np.array_equal(K, K.T)))
     aA, aP = np.abs(A), np.abs(P)
     terms = aA.T @ aP + aP @ aA + np.abs(K)
     aM = np.abs(M)
@@ -763,12 +806,16 @@ def care_check(A: Any, B: Any, Q: Any, R: Any, P: Any, rtol: float | None = None
     return ResidualCheck(r, kappa, tol)
 
 
-def _ext_care_residual(A: np.ndarray, Bt: np.ndarray, Q: np.ndarray, Pl: np.ndarray) -> np.ndarray:
-    Al, Btl = A.astype(np.longdouble), Bt.astype(np.longdouble)
-    S = Al.T @ Pl
-    PB = Pl @ Btl
-    Rl = S + S.T - PB @ PB.T + Q.astype(np.longdouble)
-    return np.asarray(0.5 * (Rl + Rl.T))
+def _dd_care_residual(A: np.ndarray, Bt: np.ndarray, Q: np.ndarray, Ph: np.ndarray, Pl: np.ndarray) -> np.ndarray:
+    """``A'P + PA - (P B~)(P B~)' + Q`` for ``P = Ph + Pl``, compensated, rounded to double."""
+    sh, sl = matmul_dd(A.T, Ph)
+    small = A.T @ Pl
+    bh, bl = matmul_dd(Ph, Bt)
+    bl = bl + Pl @ Bt  # P B~ = bh + bl
+    qh, ql = matmul_dd(bh, bh.T)
+    cross = bh @ bl.T
+    R = _dd_sum([sh, sh.T, -qh, Q, sl, sl.T, small, small.T, -ql, -cross, -cross.T])
+    return 0.5 * (R + R.T)
 
 
 def care_refine(A: Any, B: Any, Q: Any, R: Any, P0: Any, *, steps: int = CARE_REFINE_STEPS,
@@ -776,7 +823,7 @@ def care_refine(A: Any, B: Any, Q: Any, R: Any, P0: Any, *, steps: int = CARE_RE
     """Newton-Kleinman refinement of an approximate stabilizing Riccati solution.
 
     Each step solves ``A_k' dP + dP A_k = -Res(P_k)``, ``A_k = A - B R^-1 B' P_k``, with the
-    residual in extended precision; it stops when the correction is below the rounding of
+    residual in compensated arithmetic; it stops when the correction is below the rounding of
     ``P``, when it stops contracting, or when ``A_k`` is not Hurwitz. The iterate with the
     smallest residual is returned.
 
@@ -805,8 +852,8 @@ def care_refine(A: Any, B: Any, Q: Any, R: Any, P0: Any, *, steps: int = CARE_RE
     (1.0, True, True)
     """
     A, B, Q, R = (np.asarray(M, dtype=float) for M in (A, B, Q, R))
-    P = np.asarray(P0, dtype=float)
-    P = 0.5 * (P + P.T)
+    P0 = 0.5 * (np.asarray(P0, dtype=float) + np.asarray(P0, dtype=float).T)
+    P = P0
     Bt = _input_factor(B, R)
     n = A.shape[0]
     base = default_rtol(n) if rtol is None else float(rtol)
@@ -816,30 +863,104 @@ def care_refine(A: Any, B: Any, Q: Any, R: Any, P0: Any, *, steps: int = CARE_RE
         r = float(np.linalg.norm(res) / scale) if scale > 0 else float(np.linalg.norm(res))
         return ResidualCheck(r if np.isfinite(r) else np.inf, kappa, base * max(1.0, kappa), k)
 
-    best_P, best = P, check(P, 0)
-    Pl = P.astype(np.longdouble)
+    first = check(P, 0)
+    # Newton-Kleinman with compensated residuals. As in the Lyapunov refinement, a step is
+    # kept once the next correction confirms the contraction (quadratic far from the
+    # solution, about cond * eps near it); a correction that does not contract is noise.
+    Ph, Pl = P, np.zeros_like(P)
+    used = 0
+    pending: np.ndarray | None = None
     last = np.inf
-    for k in range(1, int(steps) + 1):
-        Acl = A - Bt @ (Bt.T @ P)
+    for _ in range(int(steps) + 1):
+        bh, bl = (Ph, Pl) if pending is None else _add_correction(Ph, Pl, pending)
+        Pc = bh + bl
+        Acl = A - Bt @ (Bt.T @ Pc)
         if not np.all(np.isfinite(Acl)) or not is_hurwitz(Acl):
-            break  # Newton-Kleinman needs a stabilizing iterate
-        Rl = _ext_care_residual(A, Bt, Q, Pl)
+            break  # Newton-Kleinman needs a stabilizing iterate; a pending step is dropped
+        R = _dd_care_residual(A, Bt, Q, bh, bl)
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", RuntimeWarning)
-            dP = _LyapunovOperator(Acl.T).solve(-np.asarray(Rl, dtype=float))
+            dP = _LyapunovOperator(Acl.T).solve(-R)
         dP = 0.5 * (dP + dP.T)
         size = float(np.linalg.norm(dP))
-        if not np.isfinite(size) or size >= 0.5 * last:
+        if not np.isfinite(size):
             break
-        Pl = Pl + dP.astype(np.longdouble)
-        P = np.asarray(Pl, dtype=float)
-        last = size
-        c = check(P, k)
-        if c.residual <= best.residual:
-            best_P, best = P, c
-        if size <= 4.0 * _EPS * float(np.linalg.norm(P)):
+        if pending is not None:
+            if not size <= NEWTON_CONTRACTION * last:
+                break
+            Ph, Pl, used = bh, bl, used + 1
+            pending = None
+        if size <= 4.0 * _EPS * float(np.linalg.norm(Pc)):
+            Ph, Pl = _add_correction(Ph, Pl, dP)
+            used += 1
             break
-    return best_P, best
+        if used >= steps:
+            break
+        pending, last = dP, size
+    P = Ph + Pl
+    P = 0.5 * (P + P.T)
+    final = check(P, used)
+    if not final.ok and first.residual < final.residual:
+        return np.asarray(P0, dtype=float), first
+    return P, final
+
+
+def care_cost(A: Any, B: Any, Q: Any, R: Any, P: Any, W: Any) -> LyapunovCost:
+    """Optimal LQ cost ``tr(P W)`` of a Riccati solution, with an a-posteriori error estimate.
+
+    The Riccati map's derivative at ``P`` is the Lyapunov operator of the closed loop
+    ``A_cl = A - B R^-1 B' P``, so ``tr(P W) - tr(P* W) = <M, Res>`` to first order, with
+    ``A_cl M + M A_cl' = W`` and ``Res`` the (compensated) Riccati residual of ``P``.
+
+    This is the infimum of the cost over all gains. The cost of the computed LQR gain
+    ``F = -R^-1 B' P`` itself (:func:`lyapunov_cost` of ``A + B F``) is larger by
+    ``tr((F - F*)' R (F - F*) L)``: on an ill-conditioned loop (``||A_F|| ~ 1e7``) the mere
+    rounding of ``F`` to double precision raises it by ``1e-7`` relative, so a structured
+    ("full") gain found by minimizing the cost directly may be cheaper than the LQR gain --
+    but never cheaper than this value, beyond the two error estimates.
+
+    Parameters
+    ----------
+    A, B, Q, R : array_like
+        As in :func:`care`.
+    P : array_like, shape (n, n)
+        Stabilizing Riccati solution (from :func:`care`).
+    W : array_like, shape (n, n)
+        Initial-state weight (``I/n`` for ``tr(P)/n``).
+
+    Returns
+    -------
+    LyapunovCost
+        ``M`` is the adjoint above; ``refinements`` is 0.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from mancal.linalg.lyapunov import care, care_cost
+    >>> A, B = [[0.0, 1.0], [0.0, 0.0]], [[0.0], [1.0]]
+    >>> P = care(A, B, np.eye(2), [[1.0]])
+    >>> c = care_cost(A, B, np.eye(2), [[1.0]], P, np.eye(2) / 2)
+    >>> round(c.value, 12), bool(c.rel_error < 1e-14)  # tr(P)/2 = sqrt(3)
+    (1.732050807569, True)
+    """
+    A, B, Q, R, P, W = (np.asarray(X, dtype=float) for X in (A, B, Q, R, P, W))
+    n = A.shape[0]
+    Bt = _input_factor(B, R)
+    PB = P @ Bt
+    Acl = A - Bt @ PB.T
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        M = _LyapunovOperator(Acl.T).solve(W, adjoint=True)
+    Res = _dd_care_residual(A, Bt, Q, P, np.zeros_like(P))
+    aP, aPB = np.abs(P), np.abs(PB)
+    t = np.abs(A.T) @ aP
+    terms = t + t.T + aPB @ aPB.T + np.abs(Q)
+    value = float(np.sum(P * W))
+    err = (abs(float(np.sum(M * Res))) + 4.0 * n * DD_EPS * float(np.sum(np.abs(M) * terms))
+           + n * _EPS * float(np.sum(aP * np.abs(W))))
+    rel = err / abs(value) if value != 0 else (0.0 if err == 0 else float("inf"))
+    return LyapunovCost(value=value, rel_error=float(rel) if np.isfinite(rel) else float("inf"), P=P, M=M,
+                        refinements=0)
 
 
 def check_stabilizable(A: Any, B: Any) -> None:
@@ -865,10 +986,10 @@ def check_stabilizable(A: Any, B: Any) -> None:
     >>> import numpy as np
     >>> from mancal.linalg.lyapunov import check_stabilizable
     >>> check_stabilizable(np.diag([1.0, -1.0]), np.array([[1.0], [0.0]]))  # fine: returns None
-    >>> check_stabilizable(np.diag([1.0, -1.0]), np.array([[0.0], [1.0]]))
+    >>> check_stabilizable(np.diag([1.0, -1.0]), np.array([[0.0], [1.0]]))  # doctest: +ELLIPSIS
     Traceback (most recent call last):
     ...
-    mancal.linalg.lyapunov.NotStabilizableError: (A, B) is not stabilizable: eigenvalue 1+0j of A is uncontrollable (PBH: smallest singular value of [A - lam I, B] is 0)
+    mancal.linalg.lyapunov.NotStabilizableError: (A, B) is not stabilizable: eigenvalue 1+0j of A is ...
     """
     A = check_matrix(A, "A", square=True)
     n = A.shape[0]

@@ -24,6 +24,7 @@ import numpy as np
 from mancal.nlp.lqcost import Evaluation, LQProblem, Scaling, TraceCost
 from mancal.nlp.lambda_max import LambdaMaxCost
 from mancal.errors import ArgumentError
+from mancal.linalg.stability import abscissa_is_hurwitz
 
 __all__ = ["Certificate", "LocalMinimum", "GlobalCheck", "certify", "global_check", "relative_stationarity"]
 
@@ -179,7 +180,7 @@ def _grid_costs(problem: LQProblem, thetas: np.ndarray, D: np.ndarray | None, ch
         F = problem.offset[None] + np.tensordot(th, problem.basis, axes=1)
         AF = A[None] + B[None] @ F
         lam, V = np.linalg.eig(AF)
-        ok = np.all(lam.real < 0, axis=1)
+        ok = abscissa_is_hurwitz(lam.real.max(axis=1), AF)
         if not ok.any():
             continue
         lam, V, F = lam[ok], V[ok], F[ok]

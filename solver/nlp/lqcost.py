@@ -30,6 +30,8 @@ import numpy as np
 import scipy.linalg as sla
 from scipy.linalg.lapack import dtrsyl
 from mancal.errors import ArgumentError
+from mancal.linalg.second_order import second_order_blocks
+from mancal.linalg.stability import abscissa_is_hurwitz
 
 __all__ = [
     "LQProblem",
@@ -102,7 +104,8 @@ class Evaluation:
     abscissa : float
         Largest real part of the closed-loop eigenvalues.
     stable : bool
-        ``abscissa < 0`` and the Lyapunov solution is finite.
+        ``A + B F`` Hurwitz by the package's one definition
+        (:func:`mancal.linalg.stability.abscissa_is_hurwitz`) and the cost finite.
     J : float
         ``tr(P W)``; ``inf`` when not stable.
     gradient : ndarray, shape (k,) or None
@@ -195,8 +198,8 @@ def evaluate(problem: LQProblem, theta: np.ndarray, order: int = 0) -> Evaluatio
         return Evaluation(theta, F, ev, float("inf"), False, float("inf"))
     T, U = sla.schur(AF, output="real")
     ev = _schur_eigenvalues(T)
-    abscissa = float(np.max(np.diag(T)))
-    if not abscissa < 0.0:
+    abscissa = float(np.max(np.diag(T)))  # the real parts of a standardized real Schur form
+    if not abscissa_is_hurwitz(abscissa, AF):
         return Evaluation(theta, F, ev, abscissa, False, float("inf"), T=T, U=U)
     Bh = U.T @ problem.B
     Fh = F @ U
@@ -328,17 +331,6 @@ class Scaling:
         return self.c_q * (Si[:, None] * P_s * Si[None, :])
 
 
-def _second_order_p(A: np.ndarray) -> int | None:
-    """``p`` when ``A = [[0, I_p], [A21, A22]]``, else None."""
-    n = A.shape[0]
-    if n % 2:
-        return None
-    p = n // 2
-    if np.array_equal(A[:p, :p], np.zeros((p, p))) and np.array_equal(A[:p, p:], np.eye(p)):
-        return p
-    return None
-
-
 def scale_problem(A, B, Q, R, W, basis, offset) -> tuple[LQProblem, Scaling]:
     """Well-conditioned form of a structured LQ problem (see :class:`Scaling`).
 
@@ -353,10 +345,11 @@ def scale_problem(A, B, Q, R, W, basis, offset) -> tuple[LQProblem, Scaling]:
     A = np.asarray(A, float)
     B = np.asarray(B, float)
     n = A.shape[0]
-    p = _second_order_p(A)
-    if p is not None:
-        w2 = np.linalg.norm(A[p:, :p], 2)
-        omega0 = float(np.sqrt(w2)) if w2 > 0 else max(float(np.linalg.norm(A[p:, p:], 2)), 1.0)
+    blocks = second_order_blocks(A)
+    if blocks is not None:
+        p = blocks.p
+        w2 = np.linalg.norm(blocks.A21, 2)
+        omega0 = float(np.sqrt(w2)) if w2 > 0 else max(float(np.linalg.norm(blocks.A22, 2)), 1.0)
         S = np.concatenate([np.ones(p), omega0 * np.ones(n - p)])
     else:
         _, (scale, _perm) = sla.matrix_balance(A, permute=False, separate=True)
