@@ -36,6 +36,7 @@ from scipy.optimize import brentq, minimize_scalar
 
 from mancal.errors import ArgumentError
 from mancal.jsonable import to_jsonable
+from mancal.linalg.stability import is_hurwitz
 
 __all__ = [
     "ZONE_LIMITS",
@@ -186,7 +187,7 @@ def _check_loop(A, B, F) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 def _closed_loop(A, B, F) -> np.ndarray:
     AF = A + B @ F
     abscissa = float(np.max(np.linalg.eigvals(AF).real))
-    if abscissa >= 0:
+    if not is_hurwitz(AF):  # the package's one definition of stable
         raise ArgumentError(
             f"the gain does not stabilize the loop (spectral abscissa of A + B F = {abscissa:.4g}); "
             "sensitivity margins are defined only for a stable closed loop")

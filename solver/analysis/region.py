@@ -61,6 +61,7 @@ import numpy as np
 
 from mancal.design.cost import system_matrices
 from mancal.linalg.lyapunov import UnstableError, hurwitz_margin, is_hurwitz
+from mancal.linalg.second_order import second_order_blocks
 from mancal.design.pd2p import pd2p_selectors
 from mancal.errors import ArgumentError
 
@@ -269,11 +270,8 @@ def _bisect(g, u, lo, hi, tol, max_rounds):
 
 def _second_order_blocks(A0: np.ndarray, B: np.ndarray):
     """``(K0, D0, B2)`` when ``A0 = [[0, I], [K0, D0]]`` and ``B = [0; B2]`` exactly, else ``None``."""
-    n = A0.shape[0]
-    h = n // 2
-    if np.any(A0[:h, :h] != 0.0) or np.any(A0[:h, h:] != np.eye(h)) or np.any(B[:h] != 0.0):
-        return None
-    return A0[h:, :h], A0[h:, h:], B[h:]
+    b = second_order_blocks(A0, B)  # the package's one second-order split
+    return None if b is None else (b.A21, b.A22, b.B2)
 
 
 def _complex_form(blocks, rtol: float = 1e-12):

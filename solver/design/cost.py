@@ -16,6 +16,7 @@ import numpy as np
 
 from mancal.linalg.lyapunov import check_matrix, lyapunov_residual, observability_lyapunov
 from mancal.linalg.stability import is_hurwitz
+from mancal.linalg.weights import check_weight
 from mancal.errors import ArgumentError
 
 __all__ = ["GainEvaluation", "evaluate_gain", "system_matrices", "check_x0", "check_tol", "check_max_iter"]
@@ -63,7 +64,9 @@ def system_matrices(system) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndar
     Raises
     ------
     ValueError
-        Wrong shapes or non-finite entries, naming the matrix.
+        Wrong shapes or non-finite entries, naming the matrix; ``Q`` not symmetric positive
+        semidefinite or ``R`` not symmetric positive definite
+        (:func:`mancal.linalg.weights.check_weight`).
     """
     if hasattr(system, "A") and hasattr(system, "B") and hasattr(system, "Q") and hasattr(system, "R"):
         A, B, Q, R = system.A, system.B, system.Q, system.R
@@ -75,8 +78,8 @@ def system_matrices(system) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndar
     A = check_matrix(A, "A", square=True)
     n = A.shape[0]
     B = check_matrix(B, "B", (n, None))
-    Q = check_matrix(Q, "Q", (n, n))
-    R = check_matrix(R, "R", (B.shape[1], B.shape[1]))
+    Q = check_weight(check_matrix(Q, "Q", (n, n)), "Q")  # the package's one weight rule
+    R = check_weight(check_matrix(R, "R", (B.shape[1], B.shape[1])), "R", definite=True)
     return A, B, Q, R
 
 

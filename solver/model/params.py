@@ -27,6 +27,7 @@ from typing import Any, Mapping
 import numpy as np
 
 from mancal.errors import ParameterError, ParameterWarning
+from mancal.linalg.weights import check_weight
 from mancal.model.plausibility import MATRIX_ENTRY_LIMIT, check_range, check_spin_inertia
 
 __all__ = [
@@ -469,19 +470,8 @@ def _weights(data: Mapping[str, Any], n: int, m: int, source: str) -> tuple[np.n
             W = np.diag(_vector(table[f"{name}_diag"], f"weights.{name}_diag", source))
         if W.shape != (size, size):
             raise ParameterError(f"{source}: weights.{name} must be {size}x{size}, got {W.shape[0]}x{W.shape[1]}")
-        if not np.allclose(W, W.T, rtol=1e-12, atol=1e-14 * max(1.0, np.abs(W).max())):
-            raise ParameterError(f"{source}: weights.{name} must be symmetric")
-        W = 0.5 * (W + W.T)
-        ev = np.linalg.eigvalsh(W)
-        scale = max(1.0, float(np.abs(ev).max()))
-        if definite and ev.min() <= 1e-12 * scale:
-            raise ParameterError(
-                f"{source}: weights.{name} must be positive definite (smallest eigenvalue {ev.min():.3g})"
-            )
-        if not definite and ev.min() < -1e-12 * scale:
-            raise ParameterError(
-                f"{source}: weights.{name} must be positive semidefinite (smallest eigenvalue {ev.min():.3g})"
-            )
+        # The package's one weight rule (mancal.linalg.weights), with the file named.
+        W = check_weight(W, f"weights.{name}", definite=definite, error=ParameterError, prefix=f"{source}: ")
         out.append(W)
     return out[0], out[1]
 
