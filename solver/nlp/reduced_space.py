@@ -29,13 +29,15 @@ the abscissa stalls at a nonnegative value (a structure that cannot stabilize th
 """
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass, replace
-from typing import Callable
+from typing import Any, Callable
 
 import numpy as np
+import scipy.optimize
 
-from mancal.nlp.lqcost import Evaluation, LQProblem, TraceCost
 from mancal.errors import ArgumentError
+from mancal.nlp.lqcost import Evaluation, LQProblem, TraceCost, evaluate
 
 __all__ = ["NewtonResult", "StabilizationResult", "newton", "stabilize", "default_stationarity"]
 
@@ -112,8 +114,175 @@ def _cg_direction(cost, e: Evaluation, max_cg: int) -> np.ndarray:
     return d
 
 
+@dataclass
+class _Run:
+    """State shared by the phases of :func:`newton`."""
+
+    cost: Any
+    order: int
+    tol: float
+    stationarity: Callable[[Evaluation], float]
+    e: Evaluation
+    history: list
+    evaluations: int = 1
+    iterations: int = 0
+
+    def record(self) -> float:
+        stat = self.stationarity(self.e)
+        self.history.append({"J": self.e.J, "gradient_norm": float(np.linalg.norm(self.e.gradient)),
+                             "stationarity": stat})
+        return stat
+
+
+def _line_search_phase(run: _Run, max_iter: int, dense: bool, max_backtracks: int) -> tuple[bool, str]:
+    """Saddle-free Newton (or truncated CG) with a stability-checking Armijo backtracking."""
+    cost, message = run.cost, "maximum number of iterations reached"
+    for it in range(max_iter + 1):
+        stat = run.record()
+        if stat <= run.tol:
+            return True, "converged: relative stationarity below tolerance"
+        if it == max_iter:
+            break
+        e = run.e
+        gnorm = float(np.linalg.norm(e.gradient))
+        if dense:
+            d, _ = _newton_direction(e.hessian, e.gradient)
+        else:
+            d = _cg_direction(cost, e, max_cg=min(cost.k, 200))
+        slope = float(e.gradient @ d)
+        if not slope < 0.0:
+            d = -e.gradient
+            slope = -gnorm**2
+        alpha = 1.0
+        accepted = None
+        for _ in range(max_backtracks):
+            trial = cost.evaluate(e.theta + alpha * d, 0)
+            run.evaluations += 1
+            # Armijo with a roundoff allowance: near the optimum the predicted decrease is at
+            # the level of the rounding error of J and must not block quadratic convergence.
+            if trial.stable and trial.J <= e.J + 1e-4 * alpha * slope + 64 * _EPS * abs(e.J):
+                accepted = trial
+                break
+            alpha *= 0.5 if trial.stable else 0.25
+        if accepted is None:
+            return False, "line search failed: no stabilizing decrease along the Newton direction (roundoff level)"
+        run.history[-1]["step"] = alpha
+        run.iterations += 1
+        e_new = cost.derivatives(accepted, run.order)
+        if np.array_equal(e_new.theta, e.theta):
+            run.e = e_new
+            return False, "step below floating-point resolution"
+        run.e = e_new
+    return False, message
+
+
+def _trust_region_step(H: np.ndarray, g: np.ndarray, radius: float) -> tuple[np.ndarray, float]:
+    """Minimizer of ``g'd + d'Hd/2`` over ``||d|| <= radius`` (eigenbasis; Moré-Sorensen).
+
+    Returns the step and the predicted decrease ``-(g'd + d'Hd/2) >= 0``.
+    """
+    lam, V = np.linalg.eigh(H)
+    gt = V.T @ g
+    lo = max(0.0, -float(lam[0]))
+
+    def step(mu: float) -> np.ndarray:
+        return -gt / (lam + mu)
+
+    if lam[0] > 0:
+        dt = step(0.0)
+        if np.linalg.norm(dt) <= radius:
+            d = V @ dt
+            return d, float(-(g @ d + 0.5 * d @ (H @ d)))
+    # ||d(mu)|| decreases in mu on (lo, inf): bisection in log scale for ||d(mu)|| = radius.
+    top = max(float(np.abs(lam).max()), 1e-300)
+    hi = lo + max(float(np.linalg.norm(g)) / radius, top) + top
+    base = lo + 1e-14 * top
+    if np.linalg.norm(step(base)) < radius:
+        # Hard case: the gradient has (almost) no component along the lowest eigenvector;
+        # move along it to the boundary.
+        dt = step(base)
+        rest = radius**2 - float(dt @ dt)
+        dt = dt.copy()
+        dt[0] += np.sqrt(max(rest, 0.0)) * (-1.0 if gt[0] > 0 else 1.0)
+    else:
+        a, b = base, hi
+        for _ in range(100):
+            mid = 0.5 * (a + b) if b / max(a, 1e-300) < 4.0 else np.sqrt(max(a, 1e-300) * b)
+            if np.linalg.norm(step(mid)) > radius:
+                a = mid
+            else:
+                b = mid
+            if b - a <= 1e-12 * b:
+                break
+        dt = step(b)
+    d = V @ dt
+    return d, float(-(g @ d + 0.5 * d @ (H @ d)))
+
+
+def _trust_region_phase(run: _Run, max_iter: int) -> tuple[bool, str]:
+    """Trust-region Newton with the exact Hessian: exploits negative curvature, never leaves
+    the stable set (an unstable trial is a rejected step)."""
+    cost = run.cost
+    e = cost.derivatives(run.e, 2)
+    run.e = e
+    radius = max(1.0, float(np.linalg.norm(e.theta)))
+    message = "maximum number of iterations reached (trust region)"
+    for _ in range(max_iter):
+        e = run.e
+        d, pred = _trust_region_step(e.hessian, e.gradient, radius)
+        dn = float(np.linalg.norm(d))
+        if not dn > 4 * _EPS * max(1.0, float(np.linalg.norm(e.theta))):
+            return False, "trust region below floating-point resolution"
+        trial = cost.evaluate(e.theta + d, 0)
+        run.evaluations += 1
+        actual = e.J - trial.J if trial.stable else -np.inf
+        roundoff = 64 * _EPS * abs(e.J)
+        rho = actual / pred if pred > 0 else (1.0 if actual >= -roundoff else -np.inf)
+        if rho < 0.25:
+            radius = 0.25 * dn
+        elif rho > 0.75 and dn >= 0.99 * radius:
+            radius = 2.0 * radius
+        if trial.stable and (rho > 1e-4 or (pred <= roundoff and actual >= -roundoff)):
+            run.e = cost.derivatives(trial, 2)
+            run.iterations += 1
+            if run.record() <= run.tol:
+                return True, "converged: relative stationarity below tolerance"
+    return False, message
+
+
+def _bfgs_phase(run: _Run, max_iter: int) -> tuple[bool, str]:
+    """BFGS (SciPy) on ``J``, infinite outside the stable set; keeps the best point seen."""
+    cost = run.cost
+    J0 = float(run.e.J)
+    best = [run.e]
+
+    def fun(th: np.ndarray) -> tuple[float, np.ndarray]:
+        e = cost.evaluate(th, 1)
+        run.evaluations += 1
+        if not e.stable:
+            return 1e300, np.zeros_like(th)
+        if e.J < best[0].J:
+            best[0] = e
+        if run.stationarity(e) <= run.tol:
+            raise StopIteration
+        return e.J / J0, e.gradient / J0
+
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)
+            r = scipy.optimize.minimize(fun, np.asarray(run.e.theta, float), jac=True, method="BFGS",
+                                        options={"maxiter": int(max_iter), "gtol": 0.0})
+        run.iterations += int(r.nit)
+    except StopIteration:
+        pass
+    run.e = cost.derivatives(best[0], run.order)
+    converged = run.record() <= run.tol
+    return converged, ("converged: relative stationarity below tolerance" if converged
+                       else "BFGS stopped (line search at the roundoff level of J)")
+
+
 def newton(
-    cost,
+    cost: Any,
     theta0: np.ndarray,
     *,
     tol: float = 1e-10,
@@ -121,8 +290,22 @@ def newton(
     stationarity: Callable[[Evaluation], float] = default_stationarity,
     dense_limit: int = 60,
     max_backtracks: int = 60,
+    fallback: bool = True,
 ) -> NewtonResult:
     """Minimize ``J(theta)`` over stabilizing gains by a globalized Newton method.
+
+    Phases, each from where the previous one ended and only while not converged:
+
+    1. saddle-free Newton with a stability-checking Armijo line search (quadratic
+       convergence near a minimum; this is where almost every problem ends);
+    2. trust-region Newton with the exact Hessian (dense case): where the line search
+       creeps or stalls -- negative curvature, a nearly singular Hessian, the stability
+       boundary close -- it follows negative curvature and adapts its step;
+    3. BFGS on ``J`` (infinite outside the stable set), then phase 1 again from its point.
+
+    On random problems the line-search Newton alone stalled far above the cost that a plain
+    BFGS reached from the same gain (``x0`` criterion: 34x on one plant, 4x on several);
+    the fallback phases reach the lower cost (see ``tests/test_numerics_random.py``).
 
     Parameters
     ----------
@@ -136,15 +319,36 @@ def newton(
     tol : float
         Stop when ``stationarity(evaluation) <= tol``.
     max_iter : int
+        Iterations per phase.
     stationarity : callable
         Stationarity measure of an evaluation (with gradient).
     dense_limit : int
-        Above this many parameters, use truncated CG with Hessian-vector products.
+        Above this many parameters, use truncated CG with Hessian-vector products (and no
+        trust-region phase).
     max_backtracks : int
+    fallback : bool
+        Run phases 2 and 3 when phase 1 does not converge (default True).
 
     Returns
     -------
     NewtonResult
+        ``iterations`` over all phases; the message names the phases that ran.
+
+    Raises
+    ------
+    ArgumentError
+        The start is not stabilizing.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from mancal.nlp.lqcost import LQProblem
+    >>> from mancal.nlp.reduced_space import newton
+    >>> # x' = x + u, u = theta x, J = int x^2 + u^2 from x0 = 1: optimum theta = -1 - sqrt(2).
+    >>> prob = LQProblem(np.eye(1), np.eye(1), np.eye(1), np.eye(1), np.eye(1), np.ones((1, 1, 1)), np.zeros((1, 1)))
+    >>> r = newton(prob, np.array([-2.0]))
+    >>> r.converged, round(float(r.theta[0]), 10)
+    (True, -2.4142135624)
     """
     if isinstance(cost, LQProblem):
         cost = TraceCost(cost)
@@ -153,61 +357,39 @@ def newton(
     e = cost.evaluate(theta0, order)
     if not e.stable:
         raise ArgumentError("newton: the starting gain is not stabilizing")
-    n_eval = 1
-    history = []
-    message = "maximum number of iterations reached"
-    converged = False
-    it = 0
-    for it in range(max_iter + 1):
-        stat = stationarity(e)
-        gnorm = float(np.linalg.norm(e.gradient))
-        history.append({"J": e.J, "gradient_norm": gnorm, "stationarity": stat})
-        if stat <= tol:
-            converged = True
-            message = "converged: relative stationarity below tolerance"
-            break
-        if it == max_iter:
-            break
+    run = _Run(cost=cost, order=order, tol=float(tol), stationarity=stationarity, e=e, history=[])
+    converged, message = _line_search_phase(run, int(max_iter), dense, max_backtracks)
+    notes = []
+    if not converged and fallback:
+        J_before = run.e.J
         if dense:
-            d, _ = _newton_direction(e.hessian, e.gradient)
-        else:
-            d = _cg_direction(cost, e, max_cg=min(cost.k, 200))
-        slope = float(e.gradient @ d)
-        if not slope < 0.0:
-            d = -e.gradient
-            slope = -gnorm**2
-        alpha = 1.0
-        accepted = None
-        for _ in range(max_backtracks):
-            trial = cost.evaluate(e.theta + alpha * d, 0)
-            n_eval += 1
-            # Armijo with a roundoff allowance: near the optimum the predicted decrease is at
-            # the level of the rounding error of J and must not block quadratic convergence.
-            if trial.stable and trial.J <= e.J + 1e-4 * alpha * slope + 64 * _EPS * abs(e.J):
-                accepted = trial
-                break
-            alpha *= 0.5 if trial.stable else 0.25
-        if accepted is None:
-            message = "line search failed: no stabilizing decrease along the Newton direction (roundoff level)"
-            break
-        history[-1]["step"] = alpha
-        e_new = cost.derivatives(accepted, order)
-        if np.array_equal(e_new.theta, e.theta):
-            message = "step below floating-point resolution"
-            e = e_new
-            break
-        e = e_new
+            converged, tr_message = _trust_region_phase(run, int(max_iter))
+            notes.append(f"trust-region phase ({tr_message})")
+            if run.order == 1:
+                run.e = cost.derivatives(run.e, 1)
+        if not converged:
+            converged, bfgs_message = _bfgs_phase(run, max(50, 20 * cost.k))
+            notes.append(f"BFGS phase ({bfgs_message})")
+            if not converged:
+                converged, message2 = _line_search_phase(run, int(max_iter), dense, max_backtracks)
+                notes.append(f"Newton again ({message2})")
+        if converged:
+            message = "converged: relative stationarity below tolerance"
+        notes.append(f"cost {J_before:.10g} -> {run.e.J:.10g}")
+        message += " after a first Newton phase that did not converge; then " + ", ".join(notes) \
+            if converged else "; then " + ", ".join(notes)
+    e = run.e
     if dense and e.hessian is None:
         e = cost.derivatives(e, 2)
     return NewtonResult(
         theta=e.theta,
         evaluation=e,
-        iterations=it,
+        iterations=run.iterations,
         converged=converged,
         stationarity=stationarity(e),
-        history=tuple(history),
+        history=tuple(run.history),
         message=message,
-        evaluations=n_eval,
+        evaluations=run.evaluations,
     )
 
 
@@ -220,13 +402,19 @@ class StabilizationResult:
     theta : ndarray, shape (k,)
         Stabilizing when ``success``; otherwise the gain with the lowest abscissa reached.
     success : bool
+        ``A + B F(theta)`` is Hurwitz (:func:`mancal.linalg.stability.is_hurwitz`).
     abscissa : float
         Spectral abscissa of ``A + B F(theta)`` (problem's time unit).
     shifts : tuple of float
-        The shifts ``s`` used, decreasing.
+        The shifts ``s`` of every shifted-barrier run, in the order used (empty when the
+        start was already stabilizing).
     iterations : int
-        Newton iterations spent, all shifts together.
+        Newton (and abscissa-descent) iterations spent, all attempts together.
     message : str
+    attempts : tuple of dict
+        One per attempt: ``method`` (``"shifted barrier"`` or ``"abscissa descent"``),
+        ``start`` (where it started), ``abscissa`` (lowest reached), ``iterations``,
+        ``success``.
     """
 
     theta: np.ndarray
@@ -235,10 +423,129 @@ class StabilizationResult:
     shifts: tuple
     iterations: int
     message: str
+    attempts: tuple = ()
 
 
-def stabilize(problem: LQProblem, theta0: np.ndarray, *, margin: float = 0.05, max_outer: int = 80) -> StabilizationResult:
-    """Find a stabilizing gain in the structure by shifted barrier minimization.
+def _abscissa(problem: LQProblem, theta: np.ndarray) -> tuple[float, bool]:
+    """Spectral abscissa of ``A + B F(theta)`` and whether it is Hurwitz (the one definition)."""
+    e = evaluate(problem, theta, 0)
+    return float(e.abscissa), bool(e.stable)
+
+
+def _shifted_barrier(problem: LQProblem, theta: np.ndarray, margin: float, max_outer: int,
+                     shifts: list) -> tuple[np.ndarray, float, int]:
+    """The shifted-barrier homotopy from ``theta``: returns the end point, its abscissa, iterations.
+
+    Minimizes ``tr(P_s)`` of ``A_F - s I`` (``Q = R = I``, ``W = I/n``), finite exactly when
+    ``A_F - s I`` is Hurwitz; after each minimization the shift moves half-way to the
+    abscissa reached, so it decreases monotonically, until the gain stabilizes with
+    ``margin`` or the abscissa stalls.
+    """
+    n = problem.n
+    barrier = replace(problem, Q=np.eye(n), R=np.eye(problem.m), W=np.eye(n) / n)
+    alpha, _ = _abscissa(problem, theta)
+    iters = 0
+    gap = max(1.0, 0.1 * abs(alpha))
+    for _ in range(max_outer):
+        # The shifted loop must be Hurwitz at the start of the minimization *by the package's
+        # definition*, whose margin grows with ||A_F||: widen the gap until it is.
+        s = alpha + gap
+        for _ in range(60):
+            if evaluate(barrier.shifted(s), theta, 0).stable:
+                break
+            gap *= 2.0
+            s = alpha + gap
+        else:
+            break
+        shifts.append(s)
+        r = newton(barrier.shifted(s), theta, tol=1e-4, max_iter=25)
+        iters += r.iterations
+        theta = r.theta
+        alpha_new, stable = _abscissa(problem, theta)
+        alpha = alpha_new
+        if stable and alpha < -margin:
+            break
+        gap = 0.5 * (s - alpha)
+        if gap < 0.5e-7 * max(1.0, abs(s)):
+            break  # stalled: the abscissa no longer follows the shift
+    return theta, alpha, iters
+
+
+def _abscissa_gradient(problem: LQProblem, theta: np.ndarray) -> tuple[float, np.ndarray]:
+    """Spectral abscissa and its gradient (that of the rightmost eigenvalue's real part)."""
+    AF = problem.A + problem.B @ problem.gain(theta)
+    if not np.all(np.isfinite(AF)):
+        return float("inf"), np.zeros(problem.k)
+    lam, V = np.linalg.eig(AF)
+    j = int(np.argmax(lam.real))
+    v = V[:, j]
+    # Left eigenvector from the inverse of the (complex) eigenvector matrix; d lambda =
+    # w^H (dA) v / (w^H v), with dA_k = B E_k.
+    try:
+        w = np.linalg.solve(V.conj().T, np.eye(len(lam))[:, j])
+    except np.linalg.LinAlgError:
+        return float(lam[j].real), np.zeros(problem.k)
+    denom = np.vdot(w, v)
+    if denom == 0 or not np.isfinite(denom):
+        return float(lam[j].real), np.zeros(problem.k)
+    Bv = problem.B.T @ w.conj()  # (m,): w^H B
+    g = np.einsum("m,kmn,n->k", Bv, problem.basis, v) / denom
+    return float(lam[j].real), np.asarray(g.real, dtype=float)
+
+
+def _abscissa_descent(problem: LQProblem, theta: np.ndarray, margin: float,
+                      max_iter: int = 200) -> tuple[np.ndarray, float, int]:
+    """A second homotopy: BFGS on the spectral abscissa itself (nonsmooth where eigenvalues
+    of largest real part collide, where BFGS still makes progress in practice -- Lewis and
+    Overton, Math. Program. 2013). Stops as soon as the gain stabilizes with ``margin``."""
+    best = [float("inf"), np.asarray(theta, dtype=float)]
+
+    def fun(th: np.ndarray) -> tuple[float, np.ndarray]:
+        a, g = _abscissa_gradient(problem, th)
+        if a < best[0]:
+            best[0], best[1] = a, np.array(th, dtype=float)
+        if best[0] < -margin:
+            raise StopIteration
+        return a, g
+
+    iterations = 0
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)
+            r = scipy.optimize.minimize(fun, np.asarray(theta, dtype=float), jac=True, method="BFGS",
+                                        options={"maxiter": int(max_iter), "gtol": 1e-12})
+        iterations = int(r.nit)
+    except StopIteration:
+        iterations = -1  # stopped early: counted below as one pass
+    th = best[1]
+    alpha, _ = _abscissa(problem, th)
+    return th, alpha, max(iterations, 1)
+
+
+#: Random starts (after the given start and zero) of :func:`stabilize`, and their radii in
+#: the normalized parameters of the scaled problem.
+STABILIZE_RANDOM_STARTS = 6
+STABILIZE_RADII = (1.0, 3.0, 0.3, 10.0)
+
+
+def stabilize(problem: LQProblem, theta0: np.ndarray, *, margin: float = 0.05, max_outer: int = 80,
+              random_starts: int = STABILIZE_RANDOM_STARTS, seed: int = 0) -> StabilizationResult:
+    """Find a stabilizing gain in the structure: two homotopies, several starts.
+
+    Attempts, in order, until one gives a Hurwitz closed loop
+    (:func:`mancal.linalg.stability.is_hurwitz`):
+
+    1. the shifted-barrier homotopy from ``theta0`` (minimize ``tr(P_s)`` of the shifted
+       loop ``A_F - s I``, moving the shift towards the abscissa reached);
+    2. the abscissa-descent homotopy from ``theta0`` (BFGS on the spectral abscissa), then
+       the shifted barrier from where it ended;
+    3. the same pair from zero parameters and from ``random_starts`` random points
+       (``numpy.random.default_rng(seed)``, radii :data:`STABILIZE_RADII`, around zero and
+       around ``theta0`` alternately).
+
+    The first homotopy can stall at a local minimum of the abscissa that is not negative
+    (seen on random plants where another start stabilizes); the second follows a different
+    path from the same start. A failure names every attempt and the lowest abscissa reached.
 
     Parameters
     ----------
@@ -249,39 +556,83 @@ def stabilize(problem: LQProblem, theta0: np.ndarray, *, margin: float = 0.05, m
         Stop once the spectral abscissa is below ``-margin``; a stall at a negative abscissa
         is also a success.
     max_outer : int
-        Maximum number of shifts.
+        Maximum number of shifts per shifted-barrier run.
+    random_starts : int
+        Random starts after ``theta0`` and zero.
+    seed : int
+        Seed of the random starts (the result is reproducible).
 
     Returns
     -------
     StabilizationResult
+        Never ``success`` with a non-Hurwitz gain.
+
+    Raises
+    ------
+    ArgumentError
+        ``theta0`` gives a non-finite closed loop.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from mancal.nlp.lqcost import LQProblem
+    >>> from mancal.nlp.reduced_space import stabilize
+    >>> # x' = x + u with u = theta x: stabilizing for theta < -1.
+    >>> prob = LQProblem(np.eye(1), np.eye(1), np.eye(1), np.eye(1), np.eye(1), np.ones((1, 1, 1)), np.zeros((1, 1)))
+    >>> r = stabilize(prob, np.array([0.0]))
+    >>> r.success, bool(r.theta[0] < -1.0)
+    (True, True)
     """
-    n = problem.n
     theta = np.asarray(theta0, dtype=float)
-    alpha = TraceCost(problem).evaluate(theta, 0).abscissa
-    if not np.isfinite(alpha):
+    alpha0, stable0 = _abscissa(problem, theta)
+    if not np.isfinite(alpha0):
         raise ArgumentError("stabilize: the initial gain gives a non-finite closed loop")
-    if alpha < 0.0:
-        return StabilizationResult(theta, True, alpha, (), 0, "initial gain already stabilizing")
-    barrier = replace(problem, Q=np.eye(n), R=np.eye(problem.m), W=np.eye(n) / n)
-    s = alpha + max(1.0, 0.1 * abs(alpha))
-    shifts = []
-    iters = 0
-    for _ in range(max_outer):
-        shifts.append(s)
-        r = newton(barrier.shifted(s), theta, tol=1e-4, max_iter=25)
-        iters += r.iterations
-        theta = r.theta
-        alpha = r.evaluation.abscissa + s
-        if alpha < -margin:
-            return StabilizationResult(theta, True, alpha, tuple(shifts), iters, "stabilizing gain found")
-        gap = s - alpha
-        if gap < 1e-7 * max(1.0, abs(s)):
-            break
-        s = alpha + 0.5 * gap
-    if alpha < 0.0:
-        return StabilizationResult(theta, True, alpha, tuple(shifts), iters, "stabilizing gain found (small margin)")
+    if stable0:
+        return StabilizationResult(theta, True, alpha0, (), 0, "initial gain already stabilizing")
+    rng = np.random.default_rng(seed)
+    k = problem.k
+    starts: list[tuple[str, np.ndarray]] = [("the given start", theta), ("zero parameters", np.zeros(k))]
+    for i in range(int(random_starts)):
+        radius = STABILIZE_RADII[i % len(STABILIZE_RADII)]
+        center, where = (np.zeros(k), "zero") if i % 2 == 0 else (theta, "the given start")
+        starts.append((f"a random start (radius {radius:g} around {where})", center + radius * rng.standard_normal(k)))
+    shifts: list = []
+    attempts: list[dict] = []
+    iterations = 0
+    best_alpha, best_theta = alpha0, theta
+    for label, start in starts:
+        plan = ["shifted barrier", "abscissa descent"] if label == "the given start" else ["abscissa descent"]
+        for method in plan:
+            point = start
+            if not np.all(np.isfinite(problem.A + problem.B @ problem.gain(point))):
+                continue
+            if method == "shifted barrier":
+                point, alpha, used = _shifted_barrier(problem, point, margin, max_outer, shifts)
+            else:
+                point, alpha, used = _abscissa_descent(problem, point, margin)
+                # The barrier then finishes from where the descent ended (a margin, or past a
+                # stall of the descent at a nonsmooth point).
+                if not (_abscissa(problem, point)[1] and alpha < -margin):
+                    point, alpha, more = _shifted_barrier(problem, point, margin, max_outer, shifts)
+                    used += more
+            iterations += used
+            alpha, stable = _abscissa(problem, point)
+            attempts.append({"method": method, "start": label, "abscissa": float(alpha), "iterations": int(used),
+                             "success": bool(stable)})
+            if alpha < best_alpha:
+                best_alpha, best_theta = alpha, point
+            if stable:
+                how = f"{method} from {label}"
+                if len(attempts) > 1:
+                    how += f", after {len(attempts) - 1} unsuccessful attempt(s)"
+                text = "stabilizing gain found" if alpha < -margin else "stabilizing gain found (small margin)"
+                return StabilizationResult(point, True, float(alpha), tuple(shifts), iterations, f"{text} ({how})",
+                                           tuple(attempts))
+    tried = "; ".join(f"{a['method']} from {a['start']}: abscissa {a['abscissa']:.4g}" for a in attempts)
     return StabilizationResult(
-        theta, False, alpha, tuple(shifts), iters,
-        f"no stabilizing gain found in the structure: the spectral abscissa stalls at {alpha:.6g} "
-        "(scaled time units); the structure may have a fixed unstable mode",
+        best_theta, False, float(best_alpha), tuple(shifts), iterations,
+        f"no stabilizing gain found in the structure after {len(attempts)} attempts ({tried}); the lowest "
+        f"spectral abscissa reached is {best_alpha:.6g} (scaled time units); the structure may have a fixed "
+        "unstable mode",
+        tuple(attempts),
     )
