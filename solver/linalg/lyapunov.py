@@ -115,6 +115,7 @@ __all__ = [
     "hurwitz_margin",
     "lyapunov_residual",
     "lyapunov_check",
+    "compensated_lyapunov_residual",
     "care_residual",
     "care_check",
     "lyapunov_condition",
@@ -352,6 +353,41 @@ def _dd_lyapunov_residual(Ae: np.ndarray, Xh: np.ndarray, Xl: np.ndarray, Q: np.
         return _dd_sum([sh, sh.T, Q, sl, sl.T, small, small.T])
     th, tl = matmul_dd(Xh, Ae.T)
     return _dd_sum([sh, th, Q, sl, tl, small, Xl @ Ae.T])
+
+
+def compensated_lyapunov_residual(A: Any, X: Any, Q: Any, transpose: bool = False) -> np.ndarray:
+    """``A X + X A' + Q`` (``A' X + X A + Q`` if ``transpose``) formed in compensated arithmetic.
+
+    Accurate to about ``eps`` relative to the residual itself (plus ``eps^2`` times the
+    terms), where the plain double-precision residual of an ill-conditioned equation is
+    mostly rounding (see :mod:`mancal.linalg.compensated`).
+
+    Parameters
+    ----------
+    A, X, Q : array_like, shape (n, n)
+    transpose : bool
+
+    Returns
+    -------
+    ndarray, shape (n, n)
+        Rounded once to double precision.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from mancal.linalg.lyapunov import compensated_lyapunov_residual
+    >>> A = X = np.array([[1.0 + 2.0**-30]])
+    >>> Q = np.array([[-2.0 - 2.0**-28]])  # the exact residual is 2 (1 + 2^-30)^2 + Q = 2^-59
+    >>> plain = float((A.T @ X + X @ A + Q)[0, 0])
+    >>> plain, float(compensated_lyapunov_residual(A, X, Q, transpose=True)[0, 0]) == 2.0**-59
+    (0.0, True)
+    """
+    A = np.asarray(A, dtype=float)
+    X = np.asarray(X, dtype=float)
+    Q = np.asarray(Q, dtype=float)
+    Ae = A.T if transpose else A
+    symmetric = bool(np.array_equal(X, X.T) and np.array_equal(Q, Q.T))
+    return _dd_lyapunov_residual(Ae, X, np.zeros_like(X), Q, symmetric)
 
 
 def _lyapunov_parts(A: np.ndarray, X: np.ndarray, Q: np.ndarray, transpose: bool) -> tuple[np.ndarray, float]:

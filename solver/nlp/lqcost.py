@@ -30,8 +30,11 @@ import numpy as np
 import scipy.linalg as sla
 from scipy.linalg.lapack import dtrsyl
 from mancal.errors import ArgumentError
+from mancal.linalg.lyapunov import compensated_lyapunov_residual
 from mancal.linalg.second_order import second_order_blocks
 from mancal.linalg.stability import abscissa_is_hurwitz
+
+_EPS = float(np.finfo(float).eps)
 
 __all__ = [
     "LQProblem",
@@ -44,6 +47,7 @@ __all__ = [
     "TraceCost",
     "scale_problem",
     "closed_loop_eigenvalues",
+    "cost_error",
 ]
 
 
@@ -270,6 +274,37 @@ def hessian_vector(problem: LQProblem, e: Evaluation, v: np.ndarray) -> np.ndarr
     return _hessian_direction(problem, e, Dh)
 
 
+def cost_error(problem: LQProblem, e: Evaluation) -> float:
+    """Absolute first-order error estimate of ``e.J`` (``inf`` when not stable).
+
+    ``J - J_exact = <L, Res>`` exactly for the linear Lyapunov equation, with ``L`` the
+    adjoint (``A_F L + L A_F' + W = 0``) and ``Res = A_F' P + P A_F + Q + F'RF`` the residual
+    of the computed ``P``, formed here in compensated arithmetic
+    (:func:`mancal.linalg.lyapunov.compensated_lyapunov_residual`). On ill-conditioned loops
+    this is the noise level of ``J``: an optimizer cannot resolve cost differences below it.
+
+    Parameters
+    ----------
+    problem : LQProblem
+    e : Evaluation
+        A stable evaluation (the adjoint is computed if missing).
+
+    Returns
+    -------
+    float
+    """
+    if not e.stable:
+        return float("inf")
+    e = derivatives(problem, e, 1)
+    P, L = e.P(), e.L()
+    P = 0.5 * (P + P.T)
+    AF = problem.A + problem.B @ e.F
+    K = problem.Q + e.F.T @ problem.R @ e.F
+    Res = compensated_lyapunov_residual(AF, P, 0.5 * (K + K.T), transpose=True)
+    n = problem.n
+    return float(abs(np.sum(L * Res)) + n * _EPS * np.sum(np.abs(P) * np.abs(problem.W)))
+
+
 @dataclass(frozen=True)
 class Scaling:
     """Change of variables between a physical problem and its well-conditioned form.
@@ -400,3 +435,7 @@ class TraceCost:
 
     def hessian_vector(self, e: Evaluation, v: np.ndarray) -> np.ndarray:
         return hessian_vector(self.problem, e, v)
+
+    def cost_error(self, e: Evaluation) -> float:
+        """See :func:`cost_error`."""
+        return cost_error(self.problem, e)
