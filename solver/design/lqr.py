@@ -9,9 +9,10 @@ Accuracy. ``P`` comes from :func:`mancal.linalg.lyapunov.care` (Schur method, th
 Newton-Kleinman refinement with compensated residuals), and every cost is the Lyapunov cost
 of the returned gain, solved with refinement. :func:`lqr` states in its message the
 optimal cost ``tr(P)/n`` with its estimated accuracy
-(:func:`mancal.linalg.lyapunov.care_cost`) and, where it is visible, how much the rounded
-gain's cost exceeds it: on an ill-conditioned loop (``||A + B F|| ~ 1e7``) the rounding of
-``F`` alone costs ``1e-7`` relative.
+(:func:`mancal.linalg.lyapunov.care_cost`), the accuracy of the gain's own cost
+(:func:`mancal.linalg.lyapunov.gain_cost`, which forms ``A + B F`` and ``Q + F'RF`` without
+rounding) and, where it exceeds those accuracies, how much the rounded gain's cost exceeds the
+optimum.
 """
 from __future__ import annotations
 
@@ -20,7 +21,7 @@ from typing import Any
 import numpy as np
 
 from mancal.design.cost import check_x0, system_matrices
-from mancal.linalg.lyapunov import care, care_cost, care_residual, lyapunov_cost
+from mancal.linalg.lyapunov import care, care_cost, care_residual, gain_cost
 from mancal.design.results import Design, design_from_gain
 
 __all__ = ["lqr_gain", "lqr"]
@@ -94,14 +95,13 @@ def _accuracy_note(A: np.ndarray, B: np.ndarray, Q: np.ndarray, R: np.ndarray, F
     n = A.shape[0]
     W = np.eye(n) / n
     star = care_cost(A, B, Q, R, P, W)
-    own = lyapunov_cost(A + B @ F, Q + F.T @ R @ F, W, name="closed loop A + B F")
+    own = gain_cost(A, B, Q, R, F, W)
     accuracy = star.rel_error + own.rel_error
     note = (f"optimal cost tr(P)/n = {star.value:.12g} (estimated relative accuracy {star.rel_error:.1e}); "
             f"the gain's cost is accurate to {own.rel_error:.1e}")
     excess = (own.value - star.value) / star.value
     if abs(excess) > accuracy:
-        note += (f" and exceeds the optimum by {excess:.2e} relative (the rounding of F to double precision "
-                 "on this ill-conditioned loop)")
+        note += f" and exceeds the optimum by {excess:.2e} relative (the rounding of F to double precision)"
     return note
 
 

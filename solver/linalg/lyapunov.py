@@ -107,6 +107,8 @@ __all__ = [
     "controllability_lyapunov",
     "observability_lyapunov",
     "lyapunov_cost",
+    "gain_cost",
+    "closed_loop_lyapunov",
     "care",
     "care_refine",
     "care_cost",
@@ -135,6 +137,8 @@ LYAPUNOV_REFINE_STEPS = 3
 REFINE_CONTRACTION = 0.1
 #: Largest ratio of successive Newton-Kleinman corrections for a step to be kept.
 NEWTON_CONTRACTION = 0.5
+#: A Newton-Kleinman step is also kept when it reduces the compensated residual this much.
+RESIDUAL_DROP = 0.25
 #: Newton-Kleinman steps of :func:`care` at most.
 CARE_REFINE_STEPS = 8
 
@@ -345,14 +349,28 @@ def _dd_sum(parts: list[np.ndarray]) -> np.ndarray:
 
 
 def _dd_lyapunov_residual(Ae: np.ndarray, Xh: np.ndarray, Xl: np.ndarray, Q: np.ndarray,
-                          symmetric: bool) -> np.ndarray:
-    """``Ae X + X Ae' + Q`` for ``X = Xh + Xl`` in compensated arithmetic, rounded to double."""
+                          symmetric: bool, Ael: np.ndarray | None = None,
+                          Ql: np.ndarray | None = None) -> np.ndarray:
+    """``Ae X + X Ae' + Q`` for ``X = Xh + Xl`` in compensated arithmetic, rounded to double.
+
+    ``Ael`` and ``Ql`` are optional low-order parts of the data (``Ae + Ael``, ``Q + Ql``
+    unevaluated), e.g. a closed loop ``A + B F`` formed in compensated arithmetic.
+    """
     sh, sl = matmul_dd(Ae, Xh)
     small = Ae @ Xl  # Xl is a correction of rounding size: its product needs no compensation
+    if Ael is not None:
+        small = small + Ael @ Xh
+    parts = [sh, Q, sl, small]
+    if Ql is not None:
+        parts.append(Ql)
     if symmetric:
-        return _dd_sum([sh, sh.T, Q, sl, sl.T, small, small.T])
+        parts += [sh.T, sl.T, small.T]
+        return _dd_sum(parts)
     th, tl = matmul_dd(Xh, Ae.T)
-    return _dd_sum([sh, th, Q, sl, tl, small, Xl @ Ae.T])
+    right = Xl @ Ae.T
+    if Ael is not None:
+        right = right + Xh @ Ael.T
+    return _dd_sum(parts + [th, tl, right])
 
 
 def compensated_lyapunov_residual(A: Any, X: Any, Q: Any, transpose: bool = False) -> np.ndarray:
@@ -502,9 +520,16 @@ def _check_operator_nonsingular(A: np.ndarray, name: str, tol: float) -> None:
 
 
 def _refined_lyapunov(A: np.ndarray, Q: np.ndarray, transpose: bool, steps: int,
-                      op: _LyapunovOperator | None = None) -> tuple[np.ndarray, _LyapunovOperator, int]:
-    """Balanced Schur solve of ``Ae X + X Ae' + Q = 0`` plus compensated-residual refinement."""
+                      op: _LyapunovOperator | None = None, Al: np.ndarray | None = None,
+                      Ql: np.ndarray | None = None) -> tuple[np.ndarray, _LyapunovOperator, int]:
+    """Balanced Schur solve of ``Ae X + X Ae' + Q = 0`` plus compensated-residual refinement.
+
+    ``Al``, ``Ql``: low-order parts of the data (the equation solved is the one for
+    ``A + Al`` and ``Q + Ql``; the Schur form is that of ``A``, the refinement corrects for
+    the difference).
+    """
     Ae = A.T if transpose else A
+    Ael = None if Al is None else (Al.T if transpose else Al)
     op = _LyapunovOperator(Ae) if op is None else op
     symmetric = bool(np.array_equal(Q, Q.T))
     X = op.solve(-Q)
@@ -525,7 +550,7 @@ def _refined_lyapunov(A: np.ndarray, Q: np.ndarray, transpose: bool, steps: int,
     last = np.inf
     for _ in range(steps + 1):
         bh, bl = (Xh, Xl) if pending is None else _add_correction(Xh, Xl, pending)
-        R = _dd_lyapunov_residual(Ae, bh, bl, Q, symmetric)
+        R = _dd_lyapunov_residual(Ae, bh, bl, Q, symmetric, Ael, Ql)
         dX = op.solve(-R)
         if symmetric:
             dX = 0.5 * (dX + dX.T)
@@ -758,6 +783,149 @@ def lyapunov_cost(A: Any, K: Any, W: Any, *, name: str = "A", rtol: float | None
     return LyapunovCost(value=value, rel_error=float(rel), P=P, M=M, refinements=used)
 
 
+def _dd_closed_loop(A: np.ndarray, B: np.ndarray, Q: np.ndarray, R: np.ndarray,
+                    F: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """``A + B F = AFh + AFl`` and ``Q + F'RF = Kh + Kl`` in compensated arithmetic."""
+    bh, bl = matmul_dd(B, F)
+    AFh, e = two_sum(A, bh)
+    AFl = bl + e
+    rh, rl = matmul_dd(R, F)
+    kh, kl = matmul_dd(F.T, rh)
+    kl = kl + F.T @ rl
+    Kh, e2 = two_sum(Q, kh)
+    Kl = kl + e2
+    # Symmetric part (F'RF is symmetric in exact arithmetic; its computed halves may differ),
+    # formed without rounding: the error of a plain (Kh + Kh')/2 alone shifted the cost of an
+    # ill-conditioned loop by 3e-8 relative.
+    sh, se = two_sum(Kh, Kh.T)
+    return AFh, AFl, 0.5 * sh, 0.5 * (se + Kl + Kl.T)
+
+
+def gain_cost(A: Any, B: Any, Q: Any, R: Any, F: Any, W: Any, *, name: str = "closed loop A + B F",
+              rtol: float | None = None, refine: int = LYAPUNOV_REFINE_STEPS) -> LyapunovCost:
+    """Cost ``tr(P W)`` of the gain ``u = F x`` itself, accurate to the conditioning.
+
+    Like :func:`lyapunov_cost` for ``A_F = A + B F`` and ``K = Q + F'RF``, but these two are
+    formed in compensated arithmetic and the refinement solves the equation for the *exact*
+    ``A + B F`` and ``Q + F'RF`` of the given (double-precision) matrices. On an
+    ill-conditioned loop the rounding of ``A + B F`` alone (``eps ||B|| ||F||``, large against
+    ``||A||`` for a large gain) changes the cost by ``1e-7`` relative: enough to make a
+    structured gain look cheaper than the Riccati optimum.
+
+    Parameters
+    ----------
+    A : array_like, shape (n, n)
+    B : array_like, shape (n, m)
+    Q : array_like, shape (n, n)
+    R : array_like, shape (m, m)
+    F : array_like, shape (m, n)
+        ``A + B F`` must be Hurwitz.
+    W : array_like, shape (n, n)
+        Initial-state weight (``I/n`` for ``tr(P)/n``, ``x0 x0'`` for ``x0' P x0``).
+    name, rtol, refine
+        As in :func:`solve_lyapunov`.
+
+    Returns
+    -------
+    LyapunovCost
+
+    Raises
+    ------
+    UnstableError
+        ``A + B F`` is not Hurwitz.
+    LyapunovResidualError
+        The solve failed its residual check.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from mancal.linalg.lyapunov import gain_cost
+    >>> # x' = u, u = -x, cost int x^2 + u^2 from x0 = 1: P = 1.
+    >>> c = gain_cost([[0.0]], [[1.0]], [[1.0]], [[1.0]], [[-1.0]], [[1.0]])
+    >>> c.value, bool(c.rel_error < 1e-15)
+    (1.0, True)
+    """
+    A, B, Q, R, F = _gain_data(A, B, Q, R, F)
+    n = A.shape[0]
+    W = check_matrix(W, "W", (n, n))
+    P, op, used, (AFh, AFl, Kh, Kl) = _gain_lyapunov(A, B, Q, R, F, name, rtol, refine)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        M = op.solve(W, adjoint=True)
+    value = float(np.sum(P * W))
+    Res = _dd_lyapunov_residual(AFh.T, P, np.zeros_like(P), Kh, True, AFl.T, Kl)
+    aA, aP = np.abs(AFh), np.abs(P)
+    terms = aA.T @ aP + aP @ aA + np.abs(Kh)
+    err = (abs(float(np.sum(M * Res))) + 4.0 * n * DD_EPS * float(np.sum(np.abs(M) * terms))
+           + n * _EPS * float(np.sum(aP * np.abs(W))))
+    rel = err / abs(value) if value != 0 else (0.0 if err == 0 else float("inf"))
+    return LyapunovCost(value=value, rel_error=float(rel) if np.isfinite(rel) else float("inf"), P=P, M=M,
+                        refinements=used)
+
+
+def _gain_data(A: Any, B: Any, Q: Any, R: Any, F: Any) -> tuple[np.ndarray, ...]:
+    A = check_matrix(A, "A", square=True)
+    n = A.shape[0]
+    B = check_matrix(B, "B", (n, None))
+    m = B.shape[1]
+    return (A, B, check_matrix(Q, "Q", (n, n)), check_matrix(R, "R", (m, m)), check_matrix(F, "F", (m, n)))
+
+
+def _gain_lyapunov(A: np.ndarray, B: np.ndarray, Q: np.ndarray, R: np.ndarray, F: np.ndarray, name: str,
+                   rtol: float | None, refine: int) -> tuple[np.ndarray, _LyapunovOperator, int, tuple]:
+    """The refined cost matrix of a gain, with the operator and the compensated closed-loop data."""
+    n = A.shape[0]
+    tol = default_rtol(n) if rtol is None else float(rtol)
+    AF = A + B @ F  # the same expression as every stability test of a gain in the package
+    if not is_hurwitz(AF):
+        raise UnstableError(f"{name} is not Hurwitz, so the cost is infinite", np.linalg.eigvals(AF))
+    AFh, AFl, Kh, Kl = _dd_closed_loop(A, B, Q, R, F)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        P, op, used = _refined_lyapunov(AFh, Kh, True, int(refine), Al=AFl, Ql=Kl)
+    if not np.all(np.isfinite(P)):
+        raise LyapunovResidualError(f"Lyapunov solve with {name} produced non-finite entries", np.inf, tol)
+    chk = lyapunov_check(AFh, P, Kh, transpose=True, rtol=tol)
+    if not chk.ok:
+        raise LyapunovResidualError(
+            f"Lyapunov solve with {name} failed its residual check: relative residual "
+            f"{chk.residual:.3g} > {chk.tolerance:.3g}", chk.residual, chk.tolerance)
+    return P, op, used, (AFh, AFl, Kh, Kl)
+
+
+def closed_loop_lyapunov(A: Any, B: Any, Q: Any, R: Any, F: Any, *, name: str = "closed loop A + B F",
+                         rtol: float | None = None) -> np.ndarray:
+    """The cost matrix ``P`` of the gain ``u = F x``: ``(A + BF)' P + P (A + BF) + Q + F'RF = 0``.
+
+    Solved as in :func:`gain_cost` (closed-loop data in compensated arithmetic, refined), so
+    ``x0' P x0`` is the cost of the given gain to about ``eps`` where the conditioning allows.
+
+    Parameters
+    ----------
+    A, B, Q, R, F
+        As in :func:`gain_cost`.
+    name, rtol
+        As in :func:`solve_lyapunov`.
+
+    Returns
+    -------
+    ndarray, shape (n, n)
+
+    Raises
+    ------
+    UnstableError, LyapunovResidualError, ArgumentError
+        As :func:`gain_cost`.
+
+    Examples
+    --------
+    >>> from mancal.linalg.lyapunov import closed_loop_lyapunov
+    >>> closed_loop_lyapunov([[0.0]], [[1.0]], [[1.0]], [[1.0]], [[-1.0]])
+    array([[1.]])
+    """
+    A, B, Q, R, F = _gain_data(A, B, Q, R, F)
+    return _gain_lyapunov(A, B, Q, R, F, name, rtol, LYAPUNOV_REFINE_STEPS)[0]
+
+
 # --------------------------------------------------------------------------- Riccati
 def _input_factor(B: np.ndarray, R: np.ndarray) -> np.ndarray:
     """``B~ = B L^-T`` with ``R = L L'``, so that ``B R^-1 B' = B~ B~'``."""
@@ -903,10 +1071,14 @@ def care_refine(A: Any, B: Any, Q: Any, R: Any, P0: Any, *, steps: int = CARE_RE
     # Newton-Kleinman with compensated residuals. As in the Lyapunov refinement, a step is
     # kept once the next correction confirms the contraction (quadratic far from the
     # solution, about cond * eps near it); a correction that does not contract is noise.
+    # Far from the solution a Newton step is confirmed by a large drop of the (accurately
+    # formed) residual instead: the first step from a P wrong by 1e-8 moved it by 1e-4, and
+    # so did the second, before quadratic convergence set in.
     Ph, Pl = P, np.zeros_like(P)
     used = 0
     pending: np.ndarray | None = None
     last = np.inf
+    last_res = np.inf
     for _ in range(int(steps) + 1):
         bh, bl = (Ph, Pl) if pending is None else _add_correction(Ph, Pl, pending)
         Pc = bh + bl
@@ -914,6 +1086,7 @@ def care_refine(A: Any, B: Any, Q: Any, R: Any, P0: Any, *, steps: int = CARE_RE
         if not np.all(np.isfinite(Acl)) or not is_hurwitz(Acl):
             break  # Newton-Kleinman needs a stabilizing iterate; a pending step is dropped
         R = _dd_care_residual(A, Bt, Q, bh, bl)
+        res_norm = float(np.linalg.norm(R))
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", RuntimeWarning)
             dP = _LyapunovOperator(Acl.T).solve(-R)
@@ -922,10 +1095,11 @@ def care_refine(A: Any, B: Any, Q: Any, R: Any, P0: Any, *, steps: int = CARE_RE
         if not np.isfinite(size):
             break
         if pending is not None:
-            if not size <= NEWTON_CONTRACTION * last:
+            if not (size <= NEWTON_CONTRACTION * last or res_norm <= RESIDUAL_DROP * last_res):
                 break
             Ph, Pl, used = bh, bl, used + 1
             pending = None
+        last_res = res_norm
         if size <= 4.0 * _EPS * float(np.linalg.norm(Pc)):
             Ph, Pl = _add_correction(Ph, Pl, dP)
             used += 1
