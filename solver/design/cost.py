@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from mancal.linalg.lyapunov import check_matrix, lyapunov_residual, observability_lyapunov
+from mancal.linalg.lyapunov import check_matrix, closed_loop_lyapunov, lyapunov_residual
 from mancal.linalg.stability import is_hurwitz
 from mancal.linalg.weights import check_weight
 from mancal.errors import ArgumentError
@@ -204,7 +204,7 @@ def evaluate_gain(system, F, x0=None) -> GainEvaluation:
         return GainEvaluation(F=F, eigenvalues=eigs, stabilizing=False, P=None, cost_trace=math.inf,
                               cost_x0=None if x0v is None else math.inf, x0=x0v, residual=math.nan)
     K0 = Q + F.T @ R @ F
-    P = observability_lyapunov(AF, K0, name="closed loop A + B F")
+    P = closed_loop_lyapunov(A, B, Q, R, F)  # A + BF and Q + F'RF formed exactly: accurate costs
     return GainEvaluation(F=F, eigenvalues=eigs, stabilizing=True, P=P, cost_trace=float(np.trace(P)) / n,
                           cost_x0=None if x0v is None else float(x0v @ P @ x0v), x0=x0v,
                           residual=lyapunov_residual(AF, P, K0, transpose=True))
