@@ -467,6 +467,7 @@ def _shifted_barrier(problem: LQProblem, theta: np.ndarray, margin: float, max_o
     barrier = replace(problem, Q=np.eye(n), R=np.eye(problem.m), W=np.eye(n) / n)
     alpha, _ = _abscissa(problem, theta)
     iters = 0
+    history = [alpha]
     gap = max(1.0, 0.1 * abs(alpha))
     for _ in range(max_outer):
         # The shifted loop must be Hurwitz at the start of the minimization *by the package's
@@ -480,16 +481,25 @@ def _shifted_barrier(problem: LQProblem, theta: np.ndarray, margin: float, max_o
         else:
             break
         shifts.append(s)
-        r = newton(barrier.shifted(s), theta, tol=1e-4, max_iter=25)
+        r = newton(barrier.shifted(s), theta, tol=1e-4, max_iter=25, fallback=False)
         iters += r.iterations
         theta = r.theta
         alpha_new, stable = _abscissa(problem, theta)
         alpha = alpha_new
+        history.append(alpha)
         if stable and alpha < -margin:
             break
         gap = 0.5 * (s - alpha)
         if gap < 0.5e-7 * max(1.0, abs(s)):
             break  # stalled: the abscissa no longer follows the shift
+        if len(history) > 4 * STALL_WINDOW and alpha > 0.0:
+            # Creeping: at twice the rate of the last STALL_WINDOW shifts the abscissa would
+            # not reach zero within the shifts left (seen: 3.5e-5 per shift at 0.048). Only
+            # in the second half of the budget: a creep can speed up (one run crept for 70
+            # shifts before it stabilized).
+            rate = (history[-STALL_WINDOW - 1] - alpha) / STALL_WINDOW
+            if alpha - 2.0 * rate * (max_outer - len(history) + 1) > 0.0:
+                break
     return theta, alpha, iters
 
 
@@ -544,6 +554,11 @@ def _abscissa_descent(problem: LQProblem, theta: np.ndarray, margin: float,
     return th, alpha, max(iterations, 1)
 
 
+#: Window (in shifts) of the creep test of a shifted-barrier run: it stops when, at the rate
+#: of decrease over the window, its abscissa would not reach zero within the shifts left.
+STALL_WINDOW = 10
+#: Shifts allowed to the barrier runs that follow an abscissa descent.
+SECONDARY_MAX_OUTER = 80
 #: Random starts (after the given start and zero) of :func:`stabilize`, and their radii in
 #: the normalized parameters of the scaled problem.
 STABILIZE_RANDOM_STARTS = 6
@@ -635,7 +650,7 @@ def stabilize(problem: LQProblem, theta0: np.ndarray, *, margin: float = 0.05, m
                 # The barrier then finishes from where the descent ended (a margin, or past a
                 # stall of the descent at a nonsmooth point).
                 if not (_abscissa(problem, point)[1] and alpha < -margin):
-                    point, alpha, more = _shifted_barrier(problem, point, margin, max_outer, shifts)
+                    point, alpha, more = _shifted_barrier(problem, point, margin, SECONDARY_MAX_OUTER, shifts)
                     used += more
             iterations += used
             alpha, stable = _abscissa(problem, point)
