@@ -37,6 +37,7 @@ import numpy as np
 import scipy.optimize
 
 from mancal.errors import ArgumentError
+from mancal.linalg.stability import abscissa_is_hurwitz
 from mancal.nlp.lqcost import Evaluation, LQProblem, TraceCost, evaluate
 
 __all__ = ["NewtonResult", "StabilizationResult", "newton", "stabilize", "default_stationarity"]
@@ -554,11 +555,54 @@ def _abscissa_descent(problem: LQProblem, theta: np.ndarray, margin: float,
     return th, alpha, max(iterations, 1)
 
 
+def _sample(problem: LQProblem, theta: np.ndarray, rng: np.random.Generator,
+            per_cloud: int) -> tuple[np.ndarray, float, bool]:
+    """Random points around zero and ``theta`` (radii :data:`STABILIZE_SAMPLE_RADII`), batched.
+
+    Returns a stabilizing point of least abscissa if there is one, else the point of least
+    abscissa, with its abscissa and whether it is stabilizing. A small island of stabilizing
+    gains (seen: k = 2, where neither homotopy found it) is hit by sampling where paths miss it.
+    """
+    k = problem.k
+    best_alpha, best_theta = np.inf, np.asarray(theta, dtype=float)
+    for radius in STABILIZE_SAMPLE_RADII:
+        for center in (np.zeros(k), np.asarray(theta, dtype=float)):
+            pts = center + radius * rng.standard_normal((per_cloud, k))
+            AF = problem.A[None] + problem.B[None] @ (problem.offset[None] + np.tensordot(pts, problem.basis, axes=1))
+            finite = np.all(np.isfinite(AF), axis=(-2, -1))
+            if not finite.any():
+                continue
+            pts, AF = pts[finite], AF[finite]
+            alpha = np.linalg.eigvals(AF).real.max(axis=-1)
+            ok = abscissa_is_hurwitz(alpha, AF)
+            if np.any(ok):
+                j = int(np.flatnonzero(ok)[np.argmin(alpha[ok])])
+                return pts[j], float(alpha[j]), True
+            j = int(np.argmin(alpha))
+            if alpha[j] < best_alpha:
+                best_alpha, best_theta = float(alpha[j]), pts[j]
+    return best_theta, best_alpha, False
+
+
+def _descent_then_barrier(problem: LQProblem, theta: np.ndarray, margin: float,
+                          shifts: list) -> tuple[np.ndarray, float, int]:
+    """Abscissa descent, then the shifted barrier from where it ended (for a margin, or past
+    a stall of the descent at a nonsmooth point)."""
+    point, alpha, used = _abscissa_descent(problem, theta, margin)
+    if not (_abscissa(problem, point)[1] and alpha < -margin):
+        point, alpha, more = _shifted_barrier(problem, point, margin, SECONDARY_MAX_OUTER, shifts)
+        used += more
+    return point, alpha, used
+
+
 #: Window (in shifts) of the creep test of a shifted-barrier run: it stops when, at the rate
 #: of decrease over the window, its abscissa would not reach zero within the shifts left.
 STALL_WINDOW = 10
 #: Shifts allowed to the barrier runs that follow an abscissa descent.
 SECONDARY_MAX_OUTER = 80
+#: Radii (normalized parameters) and points per radius and centre of the sampling stage.
+STABILIZE_SAMPLE_RADII = (0.3, 1.0, 3.0, 10.0, 30.0)
+STABILIZE_SAMPLES = 256
 #: Random starts (after the given start and zero) of :func:`stabilize`, and their radii in
 #: the normalized parameters of the scaled problem.
 STABILIZE_RANDOM_STARTS = 6
@@ -576,7 +620,9 @@ def stabilize(problem: LQProblem, theta0: np.ndarray, *, margin: float = 0.05, m
        loop ``A_F - s I``, moving the shift towards the abscissa reached);
     2. the abscissa-descent homotopy from ``theta0`` (BFGS on the spectral abscissa), then
        the shifted barrier from where it ended;
-    3. the same pair from zero parameters and from ``random_starts`` random points
+    3. sampling: 2560 random points around zero and ``theta0`` (radii 0.3 to 30); a
+       stabilizing one ends the search, else the best is a start for step 2;
+    4. step 2 from zero parameters and from ``random_starts`` random points
        (``numpy.random.default_rng(seed)``, radii :data:`STABILIZE_RADII`, around zero and
        around ``theta0`` alternately).
 
@@ -638,6 +684,33 @@ def stabilize(problem: LQProblem, theta0: np.ndarray, *, margin: float = 0.05, m
     iterations = 0
     best_alpha, best_theta = alpha0, theta
     for label, start in starts:
+        if label == "zero parameters":
+            # Between the paths from the given start and the other starts: sampling.
+            point, alpha, stable = _sample(problem, theta, rng, STABILIZE_SAMPLES)
+            n_samples = 2 * len(STABILIZE_SAMPLE_RADII) * STABILIZE_SAMPLES
+            attempts.append({"method": "sampling", "start": f"{n_samples} random points", "abscissa": float(alpha),
+                             "iterations": 0, "success": bool(stable)})
+            if stable:
+                return StabilizationResult(point, True, float(alpha), tuple(shifts), iterations,
+                                           f"stabilizing gain found (sampling {n_samples} random points, after "
+                                           f"{len(attempts) - 1} unsuccessful attempt(s))", tuple(attempts))
+            if alpha < best_alpha:
+                best_alpha, best_theta = alpha, point
+            starts_after = [("the best sampled point", point)]
+        else:
+            starts_after = []
+        for label2, start2 in starts_after:
+            for_attempt = _descent_then_barrier(problem, start2, margin, shifts)
+            iterations += for_attempt[2]
+            a2, st2 = _abscissa(problem, for_attempt[0])
+            attempts.append({"method": "abscissa descent", "start": label2, "abscissa": float(a2),
+                             "iterations": int(for_attempt[2]), "success": bool(st2)})
+            if a2 < best_alpha:
+                best_alpha, best_theta = a2, for_attempt[0]
+            if st2:
+                return StabilizationResult(for_attempt[0], True, float(a2), tuple(shifts), iterations,
+                                           f"stabilizing gain found (abscissa descent from {label2}, after "
+                                           f"{len(attempts) - 1} unsuccessful attempt(s))", tuple(attempts))
         plan = ["shifted barrier", "abscissa descent"] if label == "the given start" else ["abscissa descent"]
         for method in plan:
             point = start
@@ -646,12 +719,7 @@ def stabilize(problem: LQProblem, theta0: np.ndarray, *, margin: float = 0.05, m
             if method == "shifted barrier":
                 point, alpha, used = _shifted_barrier(problem, point, margin, max_outer, shifts)
             else:
-                point, alpha, used = _abscissa_descent(problem, point, margin)
-                # The barrier then finishes from where the descent ended (a margin, or past a
-                # stall of the descent at a nonsmooth point).
-                if not (_abscissa(problem, point)[1] and alpha < -margin):
-                    point, alpha, more = _shifted_barrier(problem, point, margin, SECONDARY_MAX_OUTER, shifts)
-                    used += more
+                point, alpha, used = _descent_then_barrier(problem, point, margin, shifts)
             iterations += used
             alpha, stable = _abscissa(problem, point)
             attempts.append({"method": method, "start": label, "abscissa": float(alpha), "iterations": int(used),
