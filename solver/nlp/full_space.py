@@ -50,12 +50,13 @@ after 500 from a start perturbed by 1e-12, with 1.0, and 9 with 0.1).
 
 The solver runs in phases: :func:`build_nlp` (unknowns, start, constraints, objective),
 :func:`run_ipopt` (the attempts, first stabilizing success wins; otherwise the best
-stabilizing iterate is kept and the result says it did not succeed) and :func:`extract` (the
-certificate's margin, ``t`` and the epigraph multiplier).
+stabilizing iterate is kept and the result says it did not succeed), :func:`extract` (the
+certificate's margin, ``t`` and the epigraph multiplier) and, for ``trace`` when IPOPT did
+not succeed, the reduced-space Newton method from IPOPT's best point.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import casadi as ca
@@ -106,6 +107,8 @@ class FullSpaceResult:
     attempts : tuple of dict
         Each IPOPT run: ``mu_init``, ``theta_max_fact``, ``status``, ``iterations``,
         ``accepted`` (succeeded at a stabilizing gain).
+    fallback : bool
+        ``theta`` comes from the reduced-space Newton fallback (see :func:`solve_full_space`).
     """
 
     theta: np.ndarray
@@ -118,6 +121,7 @@ class FullSpaceResult:
     n_variables: int
     n_constraints: int
     attempts: tuple = field(default=(), repr=False)
+    fallback: bool = False
 
 
 def _sym(v: Any, n: int, idx: Any) -> Any:
@@ -427,6 +431,7 @@ def solve_full_space(
     mu_init: tuple = (1e-5, 1e-1),
     theta_max_fact: tuple = (THETA_MAX_FACT, THETA_MAX_FACT_RETRY),
     verbose: bool = False,
+    newton_fallback: bool = True,
 ) -> FullSpaceResult:
     """Solve the full-space NLP from a stabilizing start.
 
@@ -455,12 +460,16 @@ def solve_full_space(
         IPOPT's filter bound factor, outer loop of the attempts (see the module docstring).
     verbose : bool
         Print IPOPT's iteration log.
+    newton_fallback : bool
+        ``trace`` only: when no attempt succeeds, finish with the reduced-space Newton
+        method from the best end point (``fallback`` in the result says it ran).
 
     Returns
     -------
     FullSpaceResult
         ``success`` is False when no attempt succeeded at a stabilizing gain; ``theta`` is
-        then the best stabilizing end point (or the start), never a non-stabilizing gain.
+        then the best stabilizing end point (or the start, or the Newton fallback's point),
+        never a non-stabilizing gain.
 
     Raises
     ------
@@ -481,4 +490,24 @@ def solve_full_space(
     nlp = build_nlp(problem, theta0, criterion=criterion, lambda_scale=lambda_scale)
     solution, stats, attempts = run_ipopt(nlp, problem, tol=tol, max_iter=max_iter, mu_init=tuple(mu_init),
                                           theta_max_fact=tuple(theta_max_fact), verbose=verbose)
-    return extract(nlp, solution, stats, attempts)
+    result = extract(nlp, solution, stats, attempts)
+    if not result.success and criterion == "trace" and newton_fallback:
+        result = _newton_fallback(problem, result)
+    return result
+
+
+def _newton_fallback(problem: LQProblem, result: FullSpaceResult) -> FullSpaceResult:
+    """When no IPOPT run succeeded: the reduced-space Newton method from IPOPT's best point.
+
+    IPOPT stopping at its iteration limit left designs in the interior of the stable set at
+    costs above what BFGS reaches from the same start (0.3 % on random plants); the reduced
+    method (with its trust-region and BFGS phases) finishes from there. Said in ``status``;
+    ``success`` stays False (IPOPT did not succeed).
+    """
+    from mancal.nlp.reduced_space import newton  # reduced_space does not import this module
+
+    r = newton(problem, result.theta)
+    if not r.evaluation.J <= evaluate(problem, result.theta, 0).J:
+        return result
+    status = f"{result.status}; reduced Newton from IPOPT's best point: {r.message} ({r.iterations} iterations)"
+    return replace(result, theta=r.theta, status=status, fallback=True)

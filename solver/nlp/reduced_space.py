@@ -360,7 +360,7 @@ def newton(
         raise ArgumentError("newton: the starting gain is not stabilizing")
     run = _Run(cost=cost, order=order, tol=float(tol), stationarity=stationarity, e=e, history=[])
     converged, message = _line_search_phase(run, int(max_iter), dense, max_backtracks)
-    # The fallback phases need to know the noise level of J: on an ill-conditioned loop
+    # The fallback phases need the noise level of J: on an ill-conditioned loop
     # (||A_F|| ~ 1e7) a "decrease" below the rounding error of J is noise, and BFGS will
     # happily descend into it (seen: a full-structure design whose true cost went up by
     # 5e-7 while its computed cost went down). Only cost models that estimate their error
@@ -369,38 +369,34 @@ def newton(
     if not converged and fallback and noise_of is not None:
         first = run.e
         noise = float(noise_of(first))
-        d, _ = _newton_direction(first.hessian, first.gradient) if dense and first.hessian is not None \
-            else (-first.gradient, False)
-        predicted = 0.5 * abs(float(first.gradient @ d))
-        if predicted <= noise:
-            message += (f"; at the rounding level of the cost (predicted Newton decrease {predicted:.2e} <= "
-                        f"estimated error of J {noise:.2e})")
-        else:
-            notes = []
-            if dense:
-                converged, tr_message = _trust_region_phase(run, int(max_iter))
-                notes.append(f"trust-region phase ({tr_message})")
-                if run.order == 1:
-                    run.e = cost.derivatives(run.e, 1)
+        # The phases run even at a tiny predicted Newton decrease: a flat valley (x0 criterion)
+        # hid a decrease of 5e-5 relative behind a prediction of 1e-10. What they gain is
+        # kept only beyond the rounding error of J.
+        notes = []
+        if dense:
+            converged, tr_message = _trust_region_phase(run, int(max_iter))
+            notes.append(f"trust-region phase ({tr_message})")
+            if run.order == 1:
+                run.e = cost.derivatives(run.e, 1)
+        if not converged:
+            converged, bfgs_message = _bfgs_phase(run, max(50, 20 * cost.k))
+            notes.append(f"BFGS phase ({bfgs_message})")
             if not converged:
-                converged, bfgs_message = _bfgs_phase(run, max(50, 20 * cost.k))
-                notes.append(f"BFGS phase ({bfgs_message})")
-                if not converged:
-                    converged, message2 = _line_search_phase(run, int(max_iter), dense, max_backtracks)
-                    notes.append(f"Newton again ({message2})")
-            gain = first.J - run.e.J
-            if not converged and gain <= 2.0 * (noise + float(noise_of(run.e))):
-                # No decrease beyond the rounding error of J: keep the first phase's point.
-                notes.append(f"no decrease beyond the cost's rounding error ({noise:.2e}): the first phase's "
-                             "point is kept")
-                run.e = first
-            else:
-                notes.append(f"cost {first.J:.10g} -> {run.e.J:.10g}")
-            if converged:
-                message = ("converged: relative stationarity below tolerance after a first Newton phase that "
-                           "did not converge (" + message + "); then " + ", ".join(notes))
-            else:
-                message += "; then " + ", ".join(notes)
+                converged, message2 = _line_search_phase(run, int(max_iter), dense, max_backtracks)
+                notes.append(f"Newton again ({message2})")
+        gain = first.J - run.e.J
+        if not converged and gain <= 2.0 * (noise + float(noise_of(run.e))):
+            # No decrease beyond the rounding error of J: keep the first phase's point.
+            notes.append(f"no decrease beyond the cost's rounding error ({noise:.2e}): the first phase's "
+                         "point is kept")
+            run.e = first
+        else:
+            notes.append(f"cost {first.J:.10g} -> {run.e.J:.10g}")
+        if converged:
+            message = ("converged: relative stationarity below tolerance after a first Newton phase that "
+                       "did not converge (" + message + "); then " + ", ".join(notes))
+        else:
+            message += "; then " + ", ".join(notes)
     e = run.e
     if dense and e.hessian is None:
         e = cost.derivatives(e, 2)
