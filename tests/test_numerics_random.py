@@ -284,3 +284,160 @@ def test_ill_conditioned_cost_matches_mpmath():
     assert lqr((A, B, Q, R)).cost_trace == pytest.approx(exact, rel=4 * EPS)
     # The Lyapunov solve alone, for the rounded data, is as accurate (against its own exact value).
     assert lyapunov_cost(AF, K, W).value == pytest.approx(mp_cost(AF, K, W), rel=4 * EPS)
+
+
+# ------------------------------------------------------------------------------ stabilization
+def random_plant(seed, p):
+    """A second-order plant q'' = A21 q + A22 q' + B2 u (as in test_nlp_properties)."""
+    rng = np.random.default_rng(seed)
+    A21 = rng.standard_normal((p, p)) * rng.choice([1.0, 10.0, 100.0])
+    A22 = 0.5 * rng.standard_normal((p, p))
+    B2 = np.eye(p) + 0.3 * rng.standard_normal((p, p))
+    A = np.block([[np.zeros((p, p)), np.eye(p)], [A21, A22]])
+    B = np.vstack([np.zeros((p, p)), B2])
+    return A, B, np.diag(np.r_[np.ones(p), np.zeros(p)]), np.eye(p)
+
+
+def stabilization_case(seed):
+    """Second-order plants with decentralized/PD2p structures, or unstable plants with sparse masks."""
+    rng = np.random.default_rng(seed)
+    if seed % 4 == 0:
+        p = int(rng.integers(2, 6))
+        A, B, Q, R = random_plant(seed, p)
+        return A, B, Q, R, [preset("decentralized", p, 2 * p), preset("pd2p", p, 2 * p)]
+    n = int(rng.integers(3, 13))
+    m = int(rng.integers(1, min(n, 4) + 1))
+    A = rng.standard_normal((n, n))
+    A += rng.uniform(0, 1.5) * np.eye(n)  # several unstable modes
+    B = rng.standard_normal((n, m))
+    structures = []
+    for _ in range(3):
+        k = int(rng.integers(1, max(2, m * n // 3) + 1))
+        mask = np.zeros(m * n)
+        mask[rng.choice(m * n, size=k, replace=False)] = 1
+        structures.append(from_mask(mask.reshape(m, n)))
+    return A, B, np.eye(n), np.eye(m), structures
+
+
+def _scaled_start(A, B, Q, R, structure, W=None):
+    n = A.shape[0]
+    sp, sc = scale_problem(A, B, Q, R, np.eye(n) / n if W is None else W, structure.basis, structure.offset)
+    return sp, sc, sc.to_scaled(structure.project(lqr_gain(A, B, Q, R)[0]).theta)
+
+
+# (seed, structure): the former stabilization (the shifted barrier from the projected LQR gain,
+# alone) said "no stabilizing gain found" on these, while random search or a restart found one
+# -- 6 of 200 seeds (513 structures) of this generator; n = 3..8, k = 2..7. A sixth, (86, 1)
+# with n = 12, k = 11, also succeeds now but takes 4 s.
+STABILIZATION_CASES = [(24, 1), (43, 0), (118, 2), (123, 0), (195, 2)]
+
+
+@pytest.mark.parametrize("seed, which", STABILIZATION_CASES)
+def test_stabilization_finds_a_gain_where_the_single_homotopy_did_not(seed, which):
+    from mancal.nlp.reduced_space import _shifted_barrier
+
+    A, B, Q, R, structures = stabilization_case(seed)
+    st = structures[which]
+    sp, sc, theta0 = _scaled_start(A, B, Q, R, st)
+    th, alpha, _ = _shifted_barrier(sp, theta0, 0.05, 80, [])
+    assert alpha > 0 and not evaluate(sp, th).stable  # the former method stalls here
+    r = stabilize(sp, theta0)
+    assert r.success and "stabilizing gain found" in r.message and len(r.attempts) >= 2
+    assert is_hurwitz(A + B @ st.gain(sc.from_scaled(r.theta)))  # never an unstable gain
+    assert r.abscissa < 0 and evaluate(sp, r.theta).stable
+
+
+def test_stabilization_failure_names_what_was_tried(academic):
+    # Only the (1,1) entry: the academic plant stays unstable for every value of it.
+    mask = np.zeros((2, 4))
+    mask[0, 0] = 1
+    st = from_mask(mask)
+    sp, sc, theta0 = _scaled_start(academic.A, academic.B, academic.Q, academic.R, st)
+    r = stabilize(sp, theta0)
+    assert not r.success and r.abscissa > 0 and not evaluate(sp, r.theta).stable
+    for tried in ("no stabilizing gain found", "shifted barrier from the given start",
+                  "abscissa descent from the given start", "sampling", "abscissa descent from zero parameters",
+                  "random start", "lowest spectral abscissa"):
+        assert tried in r.message
+    assert len(r.attempts) == 2 + 1 + 1 + 1 + 6
+    assert all(not a["success"] for a in r.attempts)
+
+
+# ------------------------------------------------------------------------------ optimization
+def bfgs_cost(problem, theta0):
+    """Lowest cost a plain SciPy BFGS reaches from theta0 (J infinite outside the stable set)."""
+    def f(th):
+        e = evaluate(problem, th, 1)
+        return (e.J, e.gradient) if e.stable else (1e300, np.zeros_like(th))
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        r = scipy.optimize.minimize(f, theta0, jac=True, method="BFGS", options={"maxiter": 2000, "gtol": 1e-12})
+    e = evaluate(problem, r.x)
+    assert e.stable
+    return e.J
+
+
+def masked_system(seed):
+    """Random plants with three random masks (the generator the optimizer cases come from)."""
+    rng = np.random.default_rng(seed)
+    n = int(rng.integers(2, 9))
+    m = int(rng.integers(1, min(n, 4) + 1))
+    A = rng.standard_normal((n, n)) * rng.choice([1.0, 3.0])
+    B = rng.standard_normal((n, m))
+    structures = []
+    for _ in range(3):
+        mask = (rng.random((m, n)) < rng.uniform(0.2, 0.7)).astype(float)
+        if mask.sum() == 0:
+            mask[0, 0] = 1
+        structures.append(from_mask(mask))
+    return A, B, np.eye(n), np.eye(m), structures
+
+
+def test_newton_reaches_the_bfgs_cost_where_the_line_search_stalled():
+    # Trace criterion, n = 8, 3 inputs, 6 parameters: the line-search Newton creeps (200
+    # iterations, J = 19949.9); BFGS from the same gain reaches 19419.42; the trust-region and
+    # BFGS phases now reach it too.
+    A, B, Q, R, structures = masked_system(341)
+    sp, sc, theta0 = _scaled_start(A, B, Q, R, structures[2])
+    theta0 = stabilize(sp, theta0).theta  # the projected LQR gain does not stabilize
+    assert evaluate(sp, theta0).stable
+    measure = lambda e: relative_stationarity(sc, e)  # noqa: E731 - as the design measures it
+    J_bfgs = bfgs_cost(sp, theta0)
+    old = newton(sp, theta0, tol=1e-10, max_iter=200, stationarity=measure, fallback=False)
+    assert not old.converged and old.evaluation.J > J_bfgs * (1 + 1e-3)
+    new = newton(sp, theta0, tol=1e-10, max_iter=200, stationarity=measure)
+    assert new.evaluation.stable and new.evaluation.J <= J_bfgs * (1 + 1e-9)
+    assert "trust-region phase" in new.message and "BFGS phase" in new.message
+
+
+def plant_with_x0(seed, structure_name):
+    """The (plant, structure, x0) of the full-space cases below (x0 drawn per structure and criterion)."""
+    p = 1 + seed % 3
+    A, B, Q, R = random_plant(seed, p)
+    n = 2 * p
+    rng = np.random.default_rng(seed)
+    for name in ("pd2p", "decentralized", "full"):
+        for _criterion in ("trace", "x0"):
+            x0 = rng.standard_normal(n)
+            if name == structure_name and _criterion == "x0":
+                return A, B, Q, R, preset(name, p, n), x0
+    raise AssertionError("unreachable")
+
+
+@pytest.mark.parametrize("seed", [13, 26])
+def test_full_space_reaches_the_bfgs_cost_where_ipopt_stopped(seed):
+    # x0 criterion, decentralized: IPOPT stops at its iteration limit inside the stable set
+    # (abscissa -0.64, -0.28) above what BFGS reaches from the same gain; the reduced-space
+    # Newton fallback (with its phases) finishes from IPOPT's best point.
+    from mancal.nlp.full_space import solve_full_space
+
+    A, B, Q, R, st, x0 = plant_with_x0(seed, "decentralized")
+    sp, sc, theta0 = _scaled_start(A, B, Q, R, st, W=np.outer(x0, x0))
+    assert evaluate(sp, theta0).stable
+    J_bfgs = bfgs_cost(sp, theta0)
+    old = solve_full_space(sp, theta0, theta_max_fact=(1.0,), newton_fallback=False)
+    assert not old.success and evaluate(sp, old.theta).J > J_bfgs * (1 + 2e-6)
+    new = solve_full_space(sp, theta0)
+    assert new.fallback and evaluate(sp, new.theta).stable
+    assert evaluate(sp, new.theta).J <= J_bfgs * (1 + 2e-6)
