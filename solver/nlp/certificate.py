@@ -263,7 +263,7 @@ def global_check(
         if not r.evaluation.stable:
             continue
         th = r.theta
-        if any(np.linalg.norm(th - s) <= 1e-6 * max(1.0, np.linalg.norm(s)) for s in seen):
+        if any(np.linalg.norm(th - s) <= 1e-6 * max(1.0, float(np.linalg.norm(s))) for s in seen):
             continue
         seen.append(th)
         c = certify(model, scaling, th)

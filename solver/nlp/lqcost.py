@@ -25,6 +25,7 @@ per-parameter factor and the cost is invariant up to a known constant.
 from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
+from typing import Any
 
 import numpy as np
 import scipy.linalg as sla
@@ -124,15 +125,16 @@ class Evaluation:
     J: float
     gradient: np.ndarray | None = None
     hessian: np.ndarray | None = field(default=None, repr=False)
-    # Schur-basis quantities kept for further derivatives at the same point.
-    T: np.ndarray | None = field(default=None, repr=False)
-    U: np.ndarray | None = field(default=None, repr=False)
-    Bh: np.ndarray | None = field(default=None, repr=False)
-    Fh: np.ndarray | None = field(default=None, repr=False)
-    Eh: np.ndarray | None = field(default=None, repr=False)
-    Ph: np.ndarray | None = field(default=None, repr=False)
-    Lh: np.ndarray | None = field(default=None, repr=False)
-    Nh: np.ndarray | None = field(default=None, repr=False)
+    # Schur-basis quantities kept for further derivatives at the same point (ndarrays; None
+    # where not computed -- typed Any because every use is behind a stability or order check).
+    T: Any = field(default=None, repr=False)
+    U: Any = field(default=None, repr=False)
+    Bh: Any = field(default=None, repr=False)
+    Fh: Any = field(default=None, repr=False)
+    Eh: Any = field(default=None, repr=False)
+    Ph: Any = field(default=None, repr=False)
+    Lh: Any = field(default=None, repr=False)
+    Nh: Any = field(default=None, repr=False)
 
     def P(self) -> np.ndarray:
         """The Lyapunov solution ``P`` in the problem's coordinates, shape (n, n)."""

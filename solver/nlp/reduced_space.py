@@ -77,7 +77,7 @@ class NewtonResult:
 
 def default_stationarity(e: Evaluation) -> float:
     """``||g|| max(||theta||, 1) / J``."""
-    return float(np.linalg.norm(e.gradient) * max(np.linalg.norm(e.theta), 1.0) / abs(e.J))
+    return float(np.linalg.norm(e.gradient) * max(float(np.linalg.norm(e.theta)), 1.0) / abs(e.J))
 
 
 def _newton_direction(H: np.ndarray, g: np.ndarray) -> tuple[np.ndarray, bool]:
@@ -527,28 +527,29 @@ def _abscissa_descent(problem: LQProblem, theta: np.ndarray, margin: float,
     """A second homotopy: BFGS on the spectral abscissa itself (nonsmooth where eigenvalues
     of largest real part collide, where BFGS still makes progress in practice -- Lewis and
     Overton, Math. Program. 2013). Stops as soon as the gain stabilizes with ``margin``."""
-    best = [float("inf"), np.asarray(theta, dtype=float)]
+    best_alpha = float("inf")
+    best_theta = np.asarray(theta, dtype=float)
+    calls = 0
 
     def fun(th: np.ndarray) -> tuple[float, np.ndarray]:
+        nonlocal best_alpha, best_theta, calls
+        calls += 1
         a, g = _abscissa_gradient(problem, th)
-        if a < best[0]:
-            best[0], best[1] = a, np.array(th, dtype=float)
-        if best[0] < -margin:
+        if a < best_alpha:
+            best_alpha, best_theta = a, np.array(th, dtype=float)
+        if best_alpha < -margin:
             raise StopIteration
         return a, g
 
-    iterations = 0
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", RuntimeWarning)
-            r = scipy.optimize.minimize(fun, np.asarray(theta, dtype=float), jac=True, method="BFGS",
-                                        options={"maxiter": int(max_iter), "gtol": 1e-12})
-        iterations = int(r.nit)
+            scipy.optimize.minimize(fun, np.asarray(theta, dtype=float), jac=True, method="BFGS",
+                                    options={"maxiter": int(max_iter), "gtol": 1e-12})
     except StopIteration:
-        iterations = -1  # stopped early: counted below as one pass
-    th = best[1]
-    alpha, _ = _abscissa(problem, th)
-    return th, alpha, max(iterations, 1)
+        pass  # stabilizing with the margin: done
+    alpha, _ = _abscissa(problem, best_theta)
+    return best_theta, alpha, calls
 
 
 def _sample(problem: LQProblem, theta: np.ndarray, rng: np.random.Generator,
