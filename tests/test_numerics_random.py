@@ -147,7 +147,7 @@ def riccati_results():
 
 
 def test_no_good_riccati_answer_is_refused(riccati_results):
-    # Before issue 8, 41 of these 420 systems were refused by the residual test (137 of the
+    # Before issue 8, 33 of these 420 systems were refused by the residual test (137 of the
     # first 1400); now none is, and every residual is at the rounding level.
     worst = 0.0
     for seed, (A, B, Q, R), P, Ps, Pc, K in riccati_results:
@@ -245,9 +245,11 @@ ILL_CONDITIONED = [(728, "graded"), (1829, "smallR"), (727, "scaled")]
 
 @pytest.mark.parametrize("seed, kind", ILL_CONDITIONED)
 def test_ill_conditioned_costs_full_structure_never_below_the_riccati_optimum(seed, kind):
-    # Before issue 8 the full-structure design's reported cost was below the LQR cost by
-    # 1.3e-7 (727) and 3.8e-7 (1829) relative, from rounding in A + B F and Q + F'RF and in
-    # the Lyapunov solve. Now every reported cost is the gain's own cost to ~1e-15.
+    # Before issue 8: 1829 and 727 were refused by the Riccati residual test (SciPy's P is off
+    # by 1e-3 on 727), and on 728 the reported LQR cost was 3.8e-6 below the true one.
+    # Midway (refined P, plain cost of the rounded A + B F and Q + F'RF) the full-structure
+    # design looked cheaper than LQR by 1.3e-7 (727) and 3.8e-7 (1829). Now every reported
+    # cost is the gain's own cost to ~1e-15, and never below the Riccati optimum.
     A, B, Q, R = random_system(seed, n=10, m=1, kind=kind)
     n = 10
     W = np.eye(n) / n
@@ -327,9 +329,9 @@ def _scaled_start(A, B, Q, R, structure, W=None):
 
 # (seed, structure): the former stabilization (the shifted barrier from the projected LQR gain,
 # alone) said "no stabilizing gain found" on these, while random search or a restart found one
-# -- 6 of 200 seeds (513 structures) of this generator; n = 3..8, k = 2..7. A sixth, (86, 1)
-# with n = 12, k = 11, also succeeds now but takes 4 s.
-STABILIZATION_CASES = [(24, 1), (43, 0), (118, 2), (123, 0), (195, 2)]
+# -- every such case in the first 330 seeds of this generator (9 of ~850 structures); n = 3..8,
+# k = 1..7. The ninth, (86, 1) with n = 12, k = 11, also succeeds now but takes 4..8 s.
+STABILIZATION_CASES = [(24, 1), (43, 0), (118, 2), (123, 0), (195, 2), (283, 1), (291, 2), (327, 2)]
 
 
 @pytest.mark.parametrize("seed, which", STABILIZATION_CASES)

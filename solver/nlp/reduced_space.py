@@ -20,12 +20,18 @@ of its eigenvalues, floored at ``1e-8`` of the largest ("saddle-free" Newton), w
 still a descent direction; for many parameters (``k > dense_limit``) a truncated conjugate
 gradient with Hessian-vector products replaces the dense Hessian.
 
+When that line search stalls or creeps (negative curvature, a nearly singular Hessian, the
+stability boundary near), :func:`newton` continues with a trust-region Newton phase and a BFGS
+phase before it reports "not converged"; what they gain is kept only beyond the estimated
+rounding error of ``J`` (:func:`mancal.nlp.lqcost.cost_error`).
+
 Stabilization (:func:`stabilize`): from a non-stabilizing start, minimize the barrier cost
 ``tr(P_s)`` of the *shifted* closed loop ``A_F - s I`` (with ``Q = R = I``, ``W = I/n``) by
 the same Newton method, which is finite exactly when ``A_F - s I`` is Hurwitz; after each
-minimization the shift moves half-way to the achieved spectral abscissa. The shift therefore
-decreases monotonically; it stops when the gain is stabilizing with a margin, or reports that
-the abscissa stalls at a nonnegative value (a structure that cannot stabilize the plant).
+minimization the shift moves half-way to the achieved spectral abscissa. Where that
+homotopy stalls at a nonnegative abscissa, a second one (BFGS on the spectral abscissa
+itself), a sampling stage and further starts follow before the structure is declared unable
+to stabilize; the message then names every attempt.
 """
 from __future__ import annotations
 
