@@ -17,9 +17,9 @@ import warnings
 
 import numpy as np
 
-from mancal.design.lqr import lqr
-from mancal.design.lqrd import lqrd
-from mancal.design.pd2p import pd2p
+from mancal.laws.lqr import lqr
+from mancal.laws.lqrd import lqrd
+from mancal.laws.pd2p import pd2p
 from mancal.model.systems import load_system
 
 from _timing import best_of  # noqa: E402  (benchmarks/ is the script directory)

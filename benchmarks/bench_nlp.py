@@ -25,11 +25,11 @@ import scipy.linalg as sla
 
 from mancal.nlp.certificate import relative_stationarity
 from mancal.nlp.lqcost import evaluate, scale_problem
-from mancal.design.lqr import lqr_gain
-from mancal.design.lqrd import lqrd
+from mancal.laws.lqr import lqr_gain
+from mancal.laws.lqrd import lqrd
 from mancal.nlp.reduced_space import newton, stabilize
-from mancal.design.pd2p import pd2p
-from mancal.design.structure import preset
+from mancal.laws.pd2p import pd2p
+from mancal.laws.structure import preset
 from mancal.nlp.structured import design_structured
 
 from _timing import best_of  # noqa: E402  (benchmarks/ is the script directory)
@@ -72,7 +72,8 @@ def systems():
 
 def table_methods(repeat: int) -> None:
     print("\nTable 1: methods on the systems")
-    print(f"{'system':15s} {'problem':22s} {'method':12s} {'best ms':>9s} {'iters':>6s} {'stationarity':>13s} {'cost':>14s}")
+    print(f"{'system':15s} {'problem':22s} {'method':12s} {'best ms':>9s} {'iters':>6s} "
+          f"{'stationarity':>13s} {'cost':>14s}")
     for name, sysm in systems().items():
         A, B, Q, R = (sysm.A, sysm.B, sysm.Q, sysm.R) if hasattr(sysm, "A") else sysm
         tup = (A, B, Q, R)

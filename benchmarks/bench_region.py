@@ -26,7 +26,7 @@ import warnings
 
 import numpy as np
 
-from mancal.design.pd2p import pd2p
+from mancal.laws.pd2p import pd2p
 from mancal.analysis.region import stabilizing_region, stabilizing_region_loop
 from mancal.model.systems import load_system
 

@@ -49,13 +49,13 @@ def main() -> None:
 
     system = load_system("prototype")
     try:
-        from mancal.design.dispatch import design
+        from mancal.laws.dispatch import design
 
         F = design(system, args.law, x0=LQRD_X0 if args.law == "lqrd" else None).F
     except ImportError:
         if args.law != "lqr":
             raise
-        from mancal.design.lqr import lqr_gain
+        from mancal.laws.lqr import lqr_gain
 
         F = lqr_gain(system.A, system.B, system.Q, system.R)[0]
     x0 = 1e-4 * np.eye(8)[0]

@@ -23,10 +23,10 @@ report                 :func:`build_report`
 errors                 :class:`MancalError` and its branches (:mod:`mancal.errors`)
 =====================  ===============================================================
 
-The subpackages (``mancal.model``, ``mancal.errors``, ``mancal.generated``, ...) are reachable
-as attributes too, loaded on first use. One name is shared: ``mancal.design`` is the subpackage
-:mod:`mancal.design`, and calling it calls :func:`mancal.design.dispatch.design`, the one entry
-point of every design.
+The subpackages (``mancal.model``, ``mancal.laws``, ``mancal.errors``, ``mancal.generated``, ...)
+are reachable as attributes too, loaded on first use. :func:`mancal.design` is the one entry
+point of every design (:func:`mancal.laws.dispatch.design`); the design algorithms live in the
+subpackage :mod:`mancal.laws` (control laws), so the two names never collide.
 
 Examples
 --------
@@ -53,12 +53,10 @@ _EXPORTS = {
     "MatrixSystemParameters": "mancal.model.params", "shipped_systems": "mancal.model.params",
     "pack": "mancal.model.evaluate", "magnetics": "mancal.model.evaluate", "state_space": "mancal.model.evaluate",
     # designs
-    # mancal.design is the subpackage, callable as mancal.design.dispatch.design (see its
-    # docstring): one object whatever was imported first, and `import mancal.design.lqr` works.
-    "design": "mancal.design", "Design": "mancal.design.results",
-    "IterationRecord": "mancal.design.results", "evaluate_gain": "mancal.design.cost",
-    "lqr_gain": "mancal.design.lqr", "GainStructure": "mancal.design.structure",
-    "preset": "mancal.design.structure",
+    "design": "mancal.laws.dispatch", "Design": "mancal.laws.results",
+    "IterationRecord": "mancal.laws.results", "evaluate_gain": "mancal.laws.cost",
+    "lqr_gain": "mancal.laws.lqr", "GainStructure": "mancal.laws.structure",
+    "preset": "mancal.laws.structure",
     # analysis and simulation
     "stabilizing_region": "mancal.analysis.region", "Region": "mancal.analysis.region",
     "simulate": "mancal.simulation.simulate", "SimulationResult": "mancal.simulation.simulate",
@@ -69,10 +67,9 @@ _EXPORTS = {
     "build_report": "mancal.report.thesis",
 }
 
-#: Subpackages reachable as attributes (``mancal.errors.EXIT_STATUS``), loaded on first use
-#: (``design`` is an export: the callable subpackage).
-_SUBMODULES = ("analysis", "cli", "derive", "errors", "generated", "linalg", "model", "nlp", "plot", "report",
-               "simulation")
+#: Subpackages reachable as attributes (``mancal.errors.EXIT_STATUS``), loaded on first use.
+_SUBMODULES = ("analysis", "cli", "derive", "errors", "generated", "laws", "linalg", "model", "nlp", "plot",
+               "report", "simulation")
 
 __all__ = sorted(_EXPORTS)
 

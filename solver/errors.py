@@ -61,10 +61,12 @@ class ParameterWarning(MancalWarning):
 #: Exit status of the ``mancal`` command for each outcome (documented in the README).
 EXIT_STATUS = {
     "ok": 0,
-    "check failed": 1,        # derive --check found stale files; reproduce had a failed section
+    "failed result": 1,       # the command ran but its result failed: stale derive --check, a failed
+                              # reproduce section, a design that did not converge or stabilize
     "bad input": 2,           # ArgumentError, ParameterError, argparse usage errors
     "numerical failure": 3,   # NumericalError
     "output error": 4,        # OutputPathError and other OSError
+    "interrupted": 130,       # Ctrl-C (the shell's 128 + SIGINT)
 }
 
 

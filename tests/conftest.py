@@ -24,7 +24,7 @@ def prototype(prototype_params):
 @pytest.fixture(scope="session")
 def proto_lqr(prototype):
     """The prototype's LQR gain (u = F x)."""
-    from mancal.design.lqr import lqr_gain
+    from mancal.laws.lqr import lqr_gain
 
     F, _ = lqr_gain(prototype.A, prototype.B, prototype.Q, prototype.R)
     return F

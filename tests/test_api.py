@@ -78,16 +78,17 @@ def test_unknown_attribute_names_it():
         mancal.no_such_name  # noqa: B018
 
 
-@pytest.mark.parametrize("first", ["", "import mancal.design.structure", "from mancal.design.lqr import lqr_gain",
+@pytest.mark.parametrize("first", ["", "import mancal.laws.structure", "from mancal.laws.lqr import lqr_gain",
                                    "import mancal.cli.main"])
 def test_design_is_one_callable_whatever_was_imported_first(first, tmp_path):
     r = _run(f"""
         {first}
         import sys
         import mancal
-        assert mancal.design is sys.modules["mancal.design"], mancal.design
-        import mancal.design.lqr as lqr_module
-        assert lqr_module is sys.modules["mancal.design.lqr"]
+        from mancal.laws.dispatch import design
+        assert mancal.design is design, mancal.design
+        import mancal.laws.lqr as lqr_module
+        assert lqr_module is sys.modules["mancal.laws.lqr"]
         result = mancal.design(mancal.load_system("academic"), "pd2p", method="fixed-point")
         print(round(result.p, 4), round(result.d, 4))
     """, tmp_path)

@@ -392,7 +392,7 @@ def test_at_least_100_cases():
 
 def test_out_checked_before_the_work(files, capsys, monkeypatch):
     # A refused --out must not cost the computation: the design must never be reached.
-    import mancal.design.dispatch as dispatch
+    import mancal.laws.dispatch as dispatch
 
     def boom(*a, **k):
         raise AssertionError("the design ran before the output path was checked")

@@ -1,7 +1,7 @@
 """One result type for every design: same class, same JSON keys, same history records.
 
 Every (law, method) combination of :func:`mancal.design` returns a
-:class:`mancal.design.results.Design`; what does not apply is ``None`` (``null``), never a
+:class:`mancal.laws.results.Design`; what does not apply is ``None`` (``null``), never a
 missing key. ``converged`` (the stopping rule) and ``optimal`` (the certificate) are both
 reported, and an absurd tolerance is refused.
 """
@@ -10,16 +10,15 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
-import sys
 
 import numpy as np
 import pytest
 
 import mancal
-from mancal.design.cost import evaluate_gain
-from mancal.design.lqrd import lqrd
-from mancal.design.pd2p import pd2p
-from mancal.design.results import JSON_KEYS, Design, IterationRecord
+from mancal.laws.cost import evaluate_gain
+from mancal.laws.lqrd import lqrd
+from mancal.laws.pd2p import pd2p
+from mancal.laws.results import JSON_KEYS, Design, IterationRecord
 from mancal.errors import ArgumentError
 from mancal.nlp.structured import StructuredDesign, design_structured
 
@@ -57,7 +56,7 @@ def results(acad):
 
 
 def test_every_combination_is_registered():
-    from mancal.design.dispatch import METHODS
+    from mancal.laws.dispatch import METHODS
 
     assert set(METHODS) == {(law, method) for law, method, _ in CASES}
 
@@ -239,9 +238,11 @@ def test_bad_max_iter_is_refused(acad, max_iter):
         mancal.design(acad, "pd2p", max_iter=max_iter)
 
 
-def test_the_design_package_is_callable(acad):
-    # Importing a module of mancal.design binds ``mancal.design`` to the package; calling the
-    # package is calling the function.
-    package = sys.modules["mancal.design"]
-    r = package(acad, "pd2p", "fixed-point")
+def test_design_is_the_function_whatever_was_imported(acad):
+    # The design algorithms live in mancal.laws, so importing one never rebinds mancal.design.
+    import mancal.laws.structure  # noqa: F401
+    from mancal.laws.dispatch import design
+
+    assert mancal.design is design
+    r = mancal.design(acad, "pd2p", "fixed-point")
     assert type(r) is Design and r.p == pytest.approx(-3.6959, abs=5e-5)

@@ -11,7 +11,7 @@ from scipy.linalg import expm
 from mancal.analysis.floquet import (PeriodicLoop, amplification_threshold, floquet_analysis, floquet_sweep,
                             fundamental_matrix, periodic_loop)
 from mancal.plot.floquet import plot_multipliers
-from mancal.design.lqr import lqr_gain
+from mancal.laws.lqr import lqr_gain
 from mancal.model.systems import load_system
 
 

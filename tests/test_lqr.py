@@ -2,8 +2,8 @@
 import numpy as np
 import pytest
 
-from mancal.design.cost import evaluate_gain
-from mancal.design.lqr import lqr, lqr_gain
+from mancal.laws.cost import evaluate_gain
+from mancal.laws.lqr import lqr, lqr_gain
 from mancal.linalg.lyapunov import NotStabilizableError, care_residual, default_rtol
 from mancal.model.systems import load_system
 

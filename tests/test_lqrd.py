@@ -2,9 +2,9 @@
 import numpy as np
 import pytest
 
-from mancal.design.cost import evaluate_gain
-from mancal.design.lqr import lqr_gain
-from mancal.design.lqrd import check_mask, lqrd, masked_stationary_gain, pd_mask
+from mancal.laws.cost import evaluate_gain
+from mancal.laws.lqr import lqr_gain
+from mancal.laws.lqrd import check_mask, lqrd, masked_stationary_gain, pd_mask
 from mancal.linalg.lyapunov import UnstableError, controllability_lyapunov, observability_lyapunov
 from mancal.model.systems import load_system
 
@@ -177,7 +177,7 @@ def test_state_permutation_channel_swap(acad):
 
 
 def test_result_names_its_structure_and_channel_gains(acad):
-    from mancal.design.lqrd import mask_structure, pd_mask
+    from mancal.laws.lqrd import mask_structure, pd_mask
 
     d = lqrd(acad, X11)
     assert d.structure == "decentralized" and d.criterion == "x0" and d.cost == d.cost_x0

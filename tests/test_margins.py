@@ -8,7 +8,7 @@ import pytest
 
 control = pytest.importorskip("control")
 
-from mancal.design.lqr import lqr_gain  # noqa: E402  (after the skip: python-control is optional)
+from mancal.laws.lqr import lqr_gain  # noqa: E402  (after the skip: python-control is optional)
 from mancal.analysis.margins import (ZONE_LIMITS, input_sensitivity, iso_zone, loop_gain_interval,  # noqa: E402
                             loop_transfer, stability_margins)
 from mancal.plot.margins import channel_label, plot_sensitivities  # noqa: E402

@@ -6,12 +6,12 @@ import pytest
 from mancal.nlp.certificate import _grid_costs
 from mancal.nlp.lambda_max import LambdaMaxCost
 from mancal.nlp.lqcost import LQProblem, evaluate, scale_problem
-from mancal.design.lqr import lqr_gain
-from mancal.design.lqrd import lqrd
+from mancal.laws.lqr import lqr_gain
+from mancal.laws.lqrd import lqrd
 from mancal.nlp.full_space import solve_full_space
 from mancal.nlp.reduced_space import newton, stabilize
-from mancal.design.pd2p import pd2p
-from mancal.design.structure import preset
+from mancal.laws.pd2p import pd2p
+from mancal.laws.structure import preset
 from mancal.nlp.structured import StructuredDesignError, design_structured
 from mancal.model.systems import load_system
 
@@ -107,7 +107,8 @@ def test_lambda_max_derivatives_match_central_differences(academic):
     e = model.evaluate(theta, 2)
     assert model.gap(e) > 1e-2  # simple top eigenvalue: smooth here
     h = 1e-5
-    H_fd = np.column_stack([(model.evaluate(theta + h * u, 1).gradient - model.evaluate(theta - h * u, 1).gradient) / (2 * h)
+    H_fd = np.column_stack([(model.evaluate(theta + h * u, 1).gradient
+                             - model.evaluate(theta - h * u, 1).gradient) / (2 * h)
                             for u in np.eye(4)])
     g_fd = np.array([(model.evaluate(theta + h * u).J - model.evaluate(theta - h * u).J) / (2 * h) for u in np.eye(4)])
     np.testing.assert_allclose(e.gradient, g_fd, rtol=1e-7, atol=1e-8)
@@ -177,7 +178,8 @@ def test_first_random_start_reaches_the_stabilizing_optimum(academic):
     for method in ("nlp-reduced", "nlp"):
         d = design_structured(academic, "pd2p", init=F_RANDOM_1, method=method)
         assert d.stabilization["needed"] and d.stabilization["success"]
-        assert d.projection_residual == pytest.approx(np.linalg.norm(F_RANDOM_1 - preset("pd2p", 2, 4).project(F_RANDOM_1).F))
+        projected = preset("pd2p", 2, 4).project(F_RANDOM_1).F
+        assert d.projection_residual == pytest.approx(np.linalg.norm(F_RANDOM_1 - projected))
         np.testing.assert_allclose(d.theta, [-3.6959, -4.3791], atol=5e-5)
         assert d.stabilizing and np.all(d.eigenvalues.real < 0) and d.converged
         assert d.global_check.is_global and len(d.global_check.minima) == 1
@@ -259,7 +261,7 @@ def test_structure_that_cannot_stabilize_is_reported(academic):
     # Only the (1,1) entry: the academic plant stays unstable for every value of it.
     mask = np.zeros((2, 4))
     mask[0, 0] = 1
-    from mancal.design.structure import from_mask
+    from mancal.laws.structure import from_mask
     with pytest.raises(StructuredDesignError, match="spectral abscissa"):
         design_structured(academic, from_mask(mask))
 

@@ -8,8 +8,8 @@ relative; the stiff, prototype-like case is tested in test_nlp.py.
 import numpy as np
 from hypothesis import given, settings, strategies as st
 
-from mancal.design.cost import evaluate_gain
-from mancal.design.structure import preset
+from mancal.laws.cost import evaluate_gain
+from mancal.laws.structure import preset
 from mancal.nlp.structured import StructuredDesignError, design_structured
 
 

@@ -22,8 +22,8 @@ import pytest
 import scipy.linalg
 import scipy.optimize
 
-from mancal.design.lqr import lqr, lqr_gain
-from mancal.design.structure import from_mask, preset
+from mancal.laws.lqr import lqr, lqr_gain
+from mancal.laws.structure import from_mask, preset
 from mancal.linalg import lyapunov
 from mancal.linalg.lyapunov import (LyapunovResidualError, RiccatiResidualError, UnstableError, care, care_check,
                                     care_cost, care_residual, default_rtol, gain_cost, lyapunov_cost)

@@ -2,10 +2,10 @@
 import numpy as np
 import pytest
 
-from mancal.design.cost import evaluate_gain
-from mancal.design.lqr import lqr_gain
+from mancal.laws.cost import evaluate_gain
+from mancal.laws.lqr import lqr_gain
 from mancal.linalg.lyapunov import controllability_lyapunov, observability_lyapunov
-from mancal.design.pd2p import pd2p, pd2p_gain, pd2p_update
+from mancal.laws.pd2p import pd2p, pd2p_gain, pd2p_update
 from mancal.report.thesis import MATLAB_RAND_STATE0
 from mancal.model.systems import load_system
 

@@ -6,7 +6,7 @@ import pytest
 
 import mancal.analysis.region as region_module
 from mancal.linalg.lyapunov import UnstableError, is_hurwitz
-from mancal.design.pd2p import pd2p_gain
+from mancal.laws.pd2p import pd2p_gain
 from mancal.analysis.region import (
     _complex_form,
     _hurwitz_from_coefficients,
@@ -126,7 +126,7 @@ def test_prototype_region_crossing_vs_loop():
         proto = load_system("prototype")
     except (ImportError, OSError, ValueError) as exc:  # no generated model in a partial checkout
         pytest.skip(f"prototype model unavailable: {exc}")
-    from mancal.design.pd2p import pd2p
+    from mancal.laws.pd2p import pd2p
 
     d = pd2p(proto)
     assert d.ok, d.message

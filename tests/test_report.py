@@ -201,7 +201,7 @@ def test_reproduce_failed_section_exits_1_and_writes_the_rest(tmp_path, capsys, 
     monkeypatch.setattr(thesis, "_prototype", broken)
     rc = main(["reproduce", "--thesis-only", "--out", str(tmp_path / "r")])
     captured = capsys.readouterr()
-    assert rc == EXIT_STATUS["check failed"] == 1
+    assert rc == EXIT_STATUS["failed result"] == 1
     assert "Prototype (SPEC 7.1): model, gains and costs" in captured.err and "failed" in captured.err
     md = (tmp_path / "r" / "report.md").read_text()
     assert "**This section failed**: `NumericalError: simulated failure" in md

@@ -10,7 +10,8 @@ with contextlib.redirect_stdout(io.StringIO()):
     assert main(["model", "--system", "prototype", "--json"]) == 0
     assert main(["design", "pd2p", "--system", "prototype", "--json"]) == 0
     assert main(["audit", "--json"]) == 0
-import mancal.generated.casadi_model, mancal.simulation.simulate, mancal.analysis.floquet, mancal.analysis.margins, mancal.nlp.structured, mancal.report.thesis
+import mancal.generated.casadi_model, mancal.simulation.simulate, mancal.analysis.floquet  # noqa: E401
+import mancal.analysis.margins, mancal.nlp.structured, mancal.report.thesis  # noqa: E401
 print("sympy" in sys.modules)
 """
 

@@ -4,7 +4,7 @@ import json
 import numpy as np
 import pytest
 
-from mancal.design.structure import (GainStructure, from_basis, from_labels, from_mask, load_structure, preset,
+from mancal.laws.structure import (GainStructure, from_basis, from_labels, from_mask, load_structure, preset,
                               resolve_structure)
 
 

@@ -291,10 +291,12 @@ def region_of_attraction(system, F, directions=None, *, names: Sequence[str] | N
     """
     from mancal.guards import check_attraction_budget  # refuse an oversized run before integrating
 
-    check_attraction_budget(system, F, directions=24 if directions is None else len(np.atleast_2d(directions)), t_end=t_end,
-                            dt=dt, iterations=iterations, recovery=recovery)
+    n_directions = 24 if directions is None else len(np.atleast_2d(directions))
+    check_attraction_budget(system, F, directions=n_directions, t_end=t_end, dt=dt, iterations=iterations,
+                            recovery=recovery)
     if not getattr(system, "is_physical", False):
-        raise ArgumentError(f"a region of attraction needs a motor-bearing system; {system.name!r} is given by its matrices")
+        raise ArgumentError(f"a region of attraction needs a motor-bearing system; {system.name!r} is given "
+                            "by its matrices")
     F = np.asarray(F, dtype=float)
     if F.shape != (system.m, system.n):
         raise ArgumentError(f"gain F must have shape ({system.m}, {system.n}), got {F.shape}")

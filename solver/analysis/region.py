@@ -59,10 +59,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from mancal.design.cost import system_matrices
+from mancal.laws.cost import system_matrices
 from mancal.linalg.lyapunov import UnstableError, hurwitz_margin, is_hurwitz
 from mancal.linalg.second_order import second_order_blocks
-from mancal.design.pd2p import pd2p_selectors
+from mancal.laws.pd2p import pd2p_selectors
 from mancal.errors import ArgumentError
 
 __all__ = ["Region", "default_center", "gain_units", "margin_limited", "ray_angles", "stabilizing_region",
@@ -191,7 +191,7 @@ def default_center(system) -> np.ndarray:
     ValueError
         If that iteration does not reach a stabilizing fixed point (give a center then).
     """
-    from mancal.design.pd2p import pd2p
+    from mancal.laws.pd2p import pd2p
 
     d = pd2p(system)
     if not d.ok:

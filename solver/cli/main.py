@@ -48,6 +48,7 @@ import sys
 import warnings
 
 from mancal.cli import commands
+from mancal.errors import EXIT_STATUS, MancalError, exit_status
 
 __all__ = ["main", "build_parser"]
 
@@ -124,7 +125,6 @@ def main(argv: list[str] | None = None) -> int:
         # a multithreaded BLAS is slower (measured 10x on 2 shared cores). Only the command, which
         # owns its process, sets this, and only before NumPy loads; a user's setting wins.
         os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
-    from mancal.errors import MancalError, exit_status
 
     try:
         args = build_parser().parse_args(argv)
@@ -134,10 +134,10 @@ def main(argv: list[str] | None = None) -> int:
     # showwarning, the once-per-location registry) is restored afterwards.
     with warnings.catch_warnings():
         warnings.showwarning = _show_warning
-        return _run(args, MancalError, exit_status)
+        return _run(args)
 
 
-def _run(args, MancalError, exit_status) -> int:
+def _run(args: argparse.Namespace) -> int:
     try:
         code = int(args._run(args) or 0)
         sys.stdout.flush()  # a closed pipe shows here, inside the handler, not at exit
@@ -154,7 +154,7 @@ def _run(args, MancalError, exit_status) -> int:
         return exit_status(exc)
     except KeyboardInterrupt:
         print(f"mancal {args.command}: interrupted", file=sys.stderr)
-        return 130
+        return EXIT_STATUS["interrupted"]
 
 
 if __name__ == "__main__":  # pragma: no cover

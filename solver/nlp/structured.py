@@ -2,7 +2,7 @@
 
 :func:`design_structured` is the one entry point. It
 
-1. resolves the structure (:mod:`mancal.design.structure`) and the criterion's weight ``W``:
+1. resolves the structure (:mod:`mancal.laws.structure`) and the criterion's weight ``W``:
    ``trace`` minimizes ``tr(P W)`` (default ``W = I/n``, the thesis's Case II ``tr(P)/n``),
    ``x0`` minimizes ``x0' P x0`` (``W = x0 x0'``, Case I), ``lambda_max`` minimizes the
    largest eigenvalue of ``P`` (the worst ``x0`` on the unit sphere);
@@ -27,7 +27,7 @@
    reduced Hessian, a predicted relative cost excess of at most ``OPTIMALITY_RTOL``, not beaten
    in the global check), reported beside ``converged`` (the stopping rule) and never hidden
    behind it;
-8. assembles the one result type of every design, :class:`mancal.design.results.Design`
+8. assembles the one result type of every design, :class:`mancal.laws.results.Design`
    (``StructuredDesign`` is the same class, kept as a name).
 
 :func:`attach_certificate` gives the results of the other methods (the fixed points) the same
@@ -42,10 +42,10 @@ from typing import Any
 
 import numpy as np
 
-from mancal.design.cost import check_max_iter, check_tol, check_x0, evaluate_gain, system_matrices
-from mancal.design.lqr import lqr_gain
-from mancal.design.results import Design, IterationRecord
-from mancal.design.structure import GainStructure, resolve_structure
+from mancal.laws.cost import check_max_iter, check_tol, check_x0, evaluate_gain, system_matrices
+from mancal.laws.lqr import lqr_gain
+from mancal.laws.results import Design, IterationRecord
+from mancal.laws.structure import GainStructure, resolve_structure
 from mancal.errors import ArgumentError, NumericalError
 from mancal.linalg.lyapunov import check_matrix
 from mancal.linalg.stability import is_hurwitz
@@ -400,8 +400,8 @@ def design_structured(
     system : System or tuple (A, B, Q, R)
     structure : str or GainStructure
         Preset (``full``, ``decentralized``, ``pd2p``, ``diagonal-blocks[:b]``), a
-        ``.json``/``.npy``/``.csv`` file (see :func:`mancal.design.structure.load_structure`), or a
-        :class:`mancal.design.structure.GainStructure`.
+        ``.json``/``.npy``/``.csv`` file (see :func:`mancal.laws.structure.load_structure`), or a
+        :class:`mancal.laws.structure.GainStructure`.
     criterion : {"trace", "x0", "lambda_max"}
     method : {"nlp-reduced", "nlp"}
     x0 : array_like, shape (n,), optional
@@ -426,7 +426,7 @@ def design_structured(
         ``criterion``, ``cost``, the ``certificate`` (and its flat ``stationarity``,
         ``hessian_eigenvalues``, ``second_order``), ``optimal``, ``suboptimality``,
         ``global_check`` (``k = 2``), ``stabilization``, ``history`` (one
-        :class:`~mancal.design.results.IterationRecord` per Newton iteration) and ``time_s``
+        :class:`~mancal.laws.results.IterationRecord` per Newton iteration) and ``time_s``
         (start, scaling, stabilization and optimization; not the certificate). ``converged``
         is the optimizer's stopping rule confirmed by the certificate's stationarity.
 
@@ -523,7 +523,7 @@ def attach_certificate(design: Design, system, structure: "str | GainStructure",
     Examples
     --------
     >>> import mancal
-    >>> from mancal.design.pd2p import pd2p
+    >>> from mancal.laws.pd2p import pd2p
     >>> system = mancal.load_system("academic")
     >>> r = attach_certificate(pd2p(system), system, "pd2p", "trace")
     >>> r.optimal, r.stationarity < 1e-6, r.global_check.is_global

@@ -46,7 +46,7 @@ def prototype_designs(system) -> dict[str, np.ndarray]:
     NumericalError
         A design did not converge to a stabilizing gain.
     """
-    from mancal.design.dispatch import design
+    from mancal.laws.dispatch import design
 
     out = {}
     for law in _LAWS:

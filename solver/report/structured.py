@@ -87,7 +87,7 @@ def _certificate_row(label: str, d) -> str:
 
 def certificate_runs(acad, proto, progress: Progress) -> dict[str, Any]:
     """The seven structured designs of the table, by label (``mancal design --method nlp-reduced``)."""
-    from mancal.design.dispatch import design
+    from mancal.laws.dispatch import design
 
     x0_acad = np.r_[1e-4, 0.0, 0.0, 0.0]
     x0_proto = np.r_[1e-4, np.zeros(7)]
@@ -109,7 +109,7 @@ def certificate_runs(acad, proto, progress: Progress) -> dict[str, Any]:
 
 def random_start_runs(acad) -> dict[str, tuple[Any, Any]]:
     """``{start: (fixed-point design, NLP design)}`` from the thesis's random starts of Ex. 6.3, as printed."""
-    from mancal.design.dispatch import design
+    from mancal.laws.dispatch import design
 
     pub = published()["academic"]["pd2p"]
     tol = float(pub["case2"]["tol"])

@@ -118,7 +118,7 @@ class _Report:
 # ----------------------------------------------------------------------------- academic designs
 def _academic_lqr(system, pub: dict, steps: _Steps) -> tuple[str, dict, Any]:
     """Ex. 5.1: the centralized LQR gain against the published P, F_c, costs and eigenvalues."""
-    from mancal.design.lqr import lqr
+    from mancal.laws.lqr import lqr
 
     steps("LQR and open loop (academic)")
     A = system.A
@@ -154,7 +154,7 @@ def _printed_eigs(texts: Sequence[str]) -> np.ndarray:
 
 def _academic_lqrd(system, pub: dict, steps: _Steps) -> tuple[str, dict, Any]:
     """Ex. 5.3: the LQRd fixed point from the x0 its gains come from, and from the x0 it states."""
-    from mancal.design.lqrd import lqrd
+    from mancal.laws.lqrd import lqrd
 
     steps("LQRd fixed point (academic)")
     A, B = system.A, system.B
@@ -214,8 +214,8 @@ def _outcome(d, optimum: tuple[float, float] | None) -> str:
 
 def _academic_pd2p(system, pub: dict, starts_lq: dict, steps: _Steps) -> tuple[str, dict, Any]:
     """Ex. 6.1 and 6.3: the PD2p fixed point from the thesis's starts, and how fragile one is."""
-    from mancal.design.pd2p import pd2p, pd2p_gain
-    from mancal.design.results import design_from_gain
+    from mancal.laws.pd2p import pd2p, pd2p_gain
+    from mancal.laws.results import design_from_gain
 
     steps("PD2p stabilization and Case II fixed points (academic)")
     p = pub["pd2p"]
@@ -388,9 +388,9 @@ def _responses(system, designs: dict, steps: _Steps, out: Path, label: str, cap:
 # ----------------------------------------------------------------------------- prototype
 def _prototype(system, steps: _Steps) -> tuple[str, dict, dict]:
     """The prototype's magnetic coefficients, designs and costs (thesis Ex. 5.2, 5.4, 6.4)."""
-    from mancal.design.lqr import lqr
-    from mancal.design.lqrd import lqrd
-    from mancal.design.pd2p import pd2p
+    from mancal.laws.lqr import lqr
+    from mancal.laws.lqrd import lqrd
+    from mancal.laws.pd2p import pd2p
     from mancal.model.evaluate import magnetics
 
     steps("prototype model")

@@ -6,6 +6,7 @@ import sys
 
 import numpy as np
 
+from mancal.errors import EXIT_STATUS
 from mancal.cli.commands._common import (add_system_argument, eigen_pairs, parse_vector, positive_float,
                                          positive_int, print_json)
 
@@ -23,7 +24,7 @@ ORDER = 20
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
-    from mancal.design.dispatch import LAWS, available_methods
+    from mancal.laws.dispatch import LAWS, available_methods
 
     parser.add_argument("law", choices=LAWS, help="control law")
     add_system_argument(parser)
@@ -49,7 +50,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from mancal.design.dispatch import design
+    from mancal.laws.dispatch import design
     from mancal.errors import ArgumentError
     from mancal.model.systems import load_system
 
@@ -72,7 +73,7 @@ def run(args: argparse.Namespace) -> int:
     if not d.ok:
         reason = d.message or ("the gain does not stabilize" if not d.stabilizing else "did not converge")
         print(f"mancal design: failed: {reason}", file=sys.stderr)
-        return 1
+        return EXIT_STATUS["failed result"]
     return 0
 
 

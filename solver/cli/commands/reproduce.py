@@ -38,5 +38,5 @@ def run(args: argparse.Namespace) -> int:
     if res.failed_sections:
         print(f"mancal reproduce: error: {len(res.failed_sections)} section(s) failed: "
               + "; ".join(res.failed_sections) + f" (see {res.markdown} and {res.merit})", file=sys.stderr)
-        return EXIT_STATUS["check failed"]
+        return EXIT_STATUS["failed result"]
     return EXIT_STATUS["ok"]

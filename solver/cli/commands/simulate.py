@@ -54,7 +54,7 @@ def add_gain_arguments(parser: argparse.ArgumentParser) -> None:
 
 def load_gain_file(path: str, m: int, n: int) -> np.ndarray:
     """Read a gain matrix (m, n) from ``.npy``, ``.csv`` or ``.json``; errors name ``--gain``."""
-    from mancal.design.dispatch import load_gain
+    from mancal.laws.dispatch import load_gain
 
     return load_gain(path, (m, n), name="--gain")
 
@@ -63,7 +63,7 @@ def resolve_gain(args, system) -> tuple[np.ndarray, str]:
     """The gain from ``--law`` (designed now, as ``mancal design`` would) or ``--gain``.
 
     Returns the gain and a line saying where it came from. ``--law`` calls
-    :func:`mancal.design.dispatch.design` with the same defaults as ``mancal design LAW``
+    :func:`mancal.laws.dispatch.design` with the same defaults as ``mancal design LAW``
     (``--design-x0`` is passed as its ``x0``), so both commands design the same gain.
     """
     if args.gain:
@@ -74,7 +74,7 @@ def resolve_gain(args, system) -> tuple[np.ndarray, str]:
     if args.design_x0:
         x0 = parse_vector(args.design_x0, "--design-x0", system.n)
         note = f" (criterion x0' P x0 for --design-x0 {args.design_x0})"
-    from mancal.design.dispatch import design
+    from mancal.laws.dispatch import design
 
     d = design(system, args.law, x0=x0)
     if not d.ok:

@@ -14,7 +14,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from mancal.design.cost import GainEvaluation, evaluate_gain
+from mancal.laws.cost import GainEvaluation, evaluate_gain
 
 if TYPE_CHECKING:  # the certificate types live in the NLP layer, which imports this module
     from mancal.nlp.certificate import Certificate, GlobalCheck
@@ -367,8 +367,8 @@ def design_from_gain(system, F, *, law: str, x0=None, iterations: int = 0, conve
     Examples
     --------
     >>> import mancal
-    >>> from mancal.design.results import design_from_gain
-    >>> from mancal.design.pd2p import pd2p_gain
+    >>> from mancal.laws.results import design_from_gain
+    >>> from mancal.laws.pd2p import pd2p_gain
     >>> r = design_from_gain(mancal.load_system("academic"), pd2p_gain(-4.0, -4.5, 4), law="pd2p", p=-4.0, d=-4.5)
     >>> r.stabilizing, r.p, round(r.cost_trace, 4)
     (True, -4.0, 3.8618)

@@ -8,8 +8,8 @@ law             method           algorithm
 ``lqr``         ``riccati``      Riccati solution (closed form; ``fixed-point`` is accepted as
                                  a name for a uniform command line)
 ``lqrd``        ``fixed-point``  Bleuler's fixed point for a given ``x0``
-                                 (:mod:`mancal.design.lqrd`)
-``pd2p``        ``fixed-point``  Case II fixed point [6.70-6.71] (:mod:`mancal.design.pd2p`)
+                                 (:mod:`mancal.laws.lqrd`)
+``pd2p``        ``fixed-point``  Case II fixed point [6.70-6.71] (:mod:`mancal.laws.pd2p`)
 ``lqrd``,       ``nlp-reduced``  structured LQR by Newton's method in the gain parameters with
 ``pd2p``,                        exact adjoint gradients and Hessians
 ``structured``                   (:mod:`mancal.nlp.structured`); the default for these laws
@@ -17,12 +17,12 @@ same            ``nlp``          the full-space CasADi/IPOPT NLP (:mod:`mancal.n
 ==============  ===============  ==============================================================
 
 ``lqrd`` is the ``decentralized`` structure and ``pd2p`` the ``pd2p`` one; ``structured``
-takes any structure (``structure=`` preset name, file or :class:`~mancal.design.structure.GainStructure`).
+takes any structure (``structure=`` preset name, file or :class:`~mancal.laws.structure.GainStructure`).
 The NLP methods take ``criterion`` ``"trace"``, ``"x0"`` or ``"lambda_max"`` (default ``"x0"``
 when ``x0`` is given, else ``"trace"``); the fixed points solve one criterion each (lqrd:
 ``x0``; pd2p: ``trace``).
 
-Every combination returns the same :class:`~mancal.design.results.Design`. The fixed points'
+Every combination returns the same :class:`~mancal.laws.results.Design`. The fixed points'
 results get the structured NLPs' certificate (:func:`mancal.nlp.structured.attach_certificate`),
 so ``optimal`` -- the certificate's verdict -- means the same whatever the method; the LQR gain
 is optimal by the Riccati equation.
@@ -41,13 +41,13 @@ from typing import Any, Callable
 
 import numpy as np
 
-from mancal.design.cost import check_max_iter, check_tol, check_x0, system_matrices
-from mancal.design.lqr import lqr, lqr_gain
-from mancal.design.lqrd import check_mask, lqrd, mask_structure, pd_mask
+from mancal.laws.cost import check_max_iter, check_tol, check_x0, system_matrices
+from mancal.laws.lqr import lqr, lqr_gain
+from mancal.laws.lqrd import check_mask, lqrd, mask_structure, pd_mask
 from mancal.linalg.lyapunov import UnstableError, check_matrix
 from mancal.linalg.stability import is_hurwitz
-from mancal.design.pd2p import pd2p
-from mancal.design.results import Design
+from mancal.laws.pd2p import pd2p
+from mancal.laws.results import Design
 from mancal.errors import ArgumentError
 
 __all__ = ["LAWS", "METHODS", "DEFAULT_METHODS", "design", "resolve_init", "load_gain", "available_methods"]
@@ -262,7 +262,7 @@ def design(system, law: str, method: str | None = None, x0=None, init=None, tol:
     Returns
     -------
     Design
-        The same type and the same :meth:`~mancal.design.results.Design.to_dict` keys for
+        The same type and the same :meth:`~mancal.laws.results.Design.to_dict` keys for
         every law and method. Check ``result.ok`` (converged and stabilizing): a design that
         did not converge or does not stabilize is returned with ``converged``/``stabilizing``
         false and a ``message``, never as a solution; ``result.optimal`` is the certificate's

@@ -20,9 +20,9 @@ from typing import Any
 
 import numpy as np
 
-from mancal.design.cost import check_x0, system_matrices
+from mancal.laws.cost import check_x0, system_matrices
 from mancal.linalg.lyapunov import care, care_cost, care_residual, gain_cost
-from mancal.design.results import Design, design_from_gain
+from mancal.laws.results import Design, design_from_gain
 
 __all__ = ["lqr_gain", "lqr"]
 

@@ -28,10 +28,10 @@ from dataclasses import replace
 
 import numpy as np
 
-from mancal.design.cost import check_max_iter, check_tol, check_x0, system_matrices
-from mancal.design.lqr import lqr_gain
-from mancal.design.results import Design, IterationRecord, design_from_gain
-from mancal.design.structure import GainStructure, from_mask, preset
+from mancal.laws.cost import check_max_iter, check_tol, check_x0, system_matrices
+from mancal.laws.lqr import lqr_gain
+from mancal.laws.results import Design, IterationRecord, design_from_gain
+from mancal.laws.structure import GainStructure, from_mask, preset
 from mancal.errors import ArgumentError
 from mancal.linalg.lyapunov import (LyapunovResidualError, UnstableError, check_matrix, controllability_lyapunov,
                                     observability_lyapunov)
