@@ -362,7 +362,7 @@ def loop_gain_interval(A, B, F, channel: int, omega=None) -> tuple[float, float]
 
     def stable(kappa: float) -> bool:
         Ak = AF + (kappa - 1.0) * np.outer(b, f)
-        return bool(np.max(np.linalg.eigvals(Ak).real) < 0)
+        return bool(is_hurwitz(Ak))
 
     # Confirm the bracket with eigenvalues: stable just inside, unstable just outside. A
     # candidate where the eigenvalue only touches the axis would not bound the interval.

@@ -698,7 +698,7 @@ def stabilizing_region_loop(system, center=None, *, angles: tuple[float, float] 
     def stable(p: float, d: float) -> bool:
         F = np.hstack([p * I, d * I])
         AF = A + B @ F
-        return bool(np.linalg.eigvals(AF).real.max() < -hurwitz_margin(AF))
+        return bool(is_hurwitz(AF))
 
     radii = np.empty(ang.size)
     bounded = np.ones(ang.size, dtype=bool)
@@ -781,5 +781,6 @@ def margin_limited(region: Region, system, factor: float = 2.0) -> np.ndarray:
     p = region.center[0] + r * np.cos(th)
     d = region.center[1] + r * np.sin(th)
     stack = A + p[:, None, None] * (B @ Dp) + d[:, None, None] * (B @ Dd)
-    out[idx] = np.linalg.eigvals(stack).real.max(axis=-1) < 0
+    # The bare test (no margin): is the loop stable in exact arithmetic past the margin-ended ray?
+    out[idx] = is_hurwitz(stack, margin=0.0)
     return out

@@ -14,8 +14,9 @@ ORDER = 30
 
 def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--json", action="store_true", help="print the findings as a JSON list")
-    parser.add_argument("--status", choices=("holds", "differs", "holds to first order", "implausible"),
-                        help="only the findings with this status")
+    from mancal.generated.audit import STATUSES
+
+    parser.add_argument("--status", choices=STATUSES, help="only the findings with this status")
     parser.add_argument("--brief", action="store_true", help="one line per finding, no evidence")
 
 
@@ -32,7 +33,9 @@ def run(args: argparse.Namespace) -> int:
     print(f"{'equation':<{idw}}  {'status':<{stw}}  what")
     print("-" * width)
     for f in findings:
-        print(f"{f['id']:<{idw}}  {f['status']:<{stw}}  {f['title']}")
+        # A verdict that rests on SPEC's word rather than on a computation says so.
+        basis = "" if f.get("basis", "computed") == "computed" else f"  [basis: {f['basis']}]"
+        print(f"{f['id']:<{idw}}  {f['status']:<{stw}}  {f['title']}{basis}")
         if args.brief:
             continue
         pad = " " * (idw + stw + 4)
@@ -44,5 +47,6 @@ def run(args: argparse.Namespace) -> int:
     for f in AUDIT:
         counts[f["status"]] = counts.get(f["status"], 0) + 1
     print("-" * width)
-    print(", ".join(f"{v} {k}" for k, v in counts.items()))
+    print(", ".join(f"{v} {k}" for k, v in counts.items())
+          + f"; {sum(f.get('basis', 'computed') != 'computed' for f in AUDIT)} resting on SPEC's word")
     return 0

@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+import textwrap
 
 import numpy as np
 
@@ -82,10 +83,27 @@ def _g(value, fmt: str = ".8g", none: str = "inf (the gain does not stabilize)")
     return none if value is None else format(value, fmt)
 
 
+def _verdict(data: dict) -> str:
+    """A few words for the first line: what the design is, from its computed flags."""
+    if not data["stabilizing"]:
+        return "NOT stabilizing"
+    if not data["converged"]:
+        return "stabilizing, NOT converged"
+    if data.get("optimal") is False:
+        return "stabilizing, stopping rule met, NOT certified optimal"
+    if data.get("optimal") is True:
+        return "stabilizing, converged, certified optimal"
+    return "stabilizing, converged (optimality not checked)"
+
+
 def _print_text(d, system=None) -> None:
     out = sys.stdout
     data = d.to_dict()
-    print(f"law {data['law']} ({data.get('method')}) on {data.get('system')}: {data.get('message', '')}", file=out)
+    criterion = f", {data['criterion']} criterion" if data.get("criterion") else ""
+    print(f"{data['law']} on {data.get('system')} ({data.get('method')}{criterion}): {_verdict(data)}", file=out)
+    if data.get("message"):
+        print("\n".join(textwrap.wrap(data["message"], 100, initial_indent="  ", subsequent_indent="  ")),
+              file=out)
     with np.printoptions(precision=6, suppress=False, linewidth=120):
         print("F =", file=out)
         print(np.asarray(d.F), file=out)
@@ -100,8 +118,9 @@ def _print_text(d, system=None) -> None:
         print(f"lambda_max(P) = {data['cost_lambda_max']:.8g}", file=out)
     ev = ", ".join(f"{re:.5g}{im:+.5g}j" if im else f"{re:.5g}" for re, im in eigen_pairs(d.eigenvalues))
     print(f"closed-loop eigenvalues: {ev}", file=out)
-    print(f"iterations {data['iterations']}, converged {data['converged']}, stabilizing {data['stabilizing']}",
-          file=out)
+    optimal = {True: "yes", False: "NO", None: "not checked"}[data.get("optimal")]
+    print(f"iterations {data['iterations']}, stopping rule met: {'yes' if data['converged'] else 'NO'}, "
+          f"certified optimal: {optimal}, stabilizing: {'yes' if data['stabilizing'] else 'NO'}", file=out)
     if data.get("gradient_norm") is not None:
         hess = ", ".join(f"{h:.4g}" for h in data["hessian_eigenvalues"])
         print(f"certificate ({data['criterion']}): |grad| = {_g(data['gradient_norm'], '.3g', 'n/a')}, "
