@@ -4,7 +4,8 @@ import pytest
 
 from mancal.laws.cost import evaluate_gain
 from mancal.laws.lqr import lqr, lqr_gain
-from mancal.linalg.lyapunov import NotStabilizableError, care_residual, default_rtol
+from mancal.linalg.lyapunov import default_rtol
+from mancal.linalg.riccati import NotStabilizableError, care_residual
 from mancal.model.systems import load_system
 
 control = pytest.importorskip("control")

@@ -4,9 +4,10 @@ import pytest
 import scipy.integrate
 from hypothesis import given, settings, strategies as st
 
-from mancal.linalg.lyapunov import (LyapunovResidualError, NotStabilizableError, UnstableError, care, care_residual,
-                             controllability_lyapunov, default_rtol, is_hurwitz, lyapunov_condition,
-                             lyapunov_residual, observability_lyapunov, solve_lyapunov, spectral_abscissa)
+from mancal.linalg.lyapunov import (LyapunovResidualError, UnstableError, controllability_lyapunov, default_rtol,
+                                    is_hurwitz, lyapunov_condition, lyapunov_residual, observability_lyapunov,
+                                    solve_lyapunov, spectral_abscissa)
+from mancal.linalg.riccati import NotStabilizableError, care, care_residual
 from mancal.model.systems import load_system
 
 A_STABLE = np.array([[-1.0, 2.0, 0.0], [0.0, -3.0, 1.0], [0.5, 0.0, -2.0]])

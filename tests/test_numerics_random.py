@@ -25,8 +25,8 @@ import scipy.optimize
 from mancal.laws.lqr import lqr, lqr_gain
 from mancal.laws.structure import from_mask, preset
 from mancal.linalg import lyapunov
-from mancal.linalg.lyapunov import (LyapunovResidualError, RiccatiResidualError, UnstableError, care, care_check,
-                                    care_cost, care_residual, default_rtol, gain_cost, lyapunov_cost)
+from mancal.linalg.lyapunov import LyapunovResidualError, UnstableError, default_rtol, gain_cost, lyapunov_cost
+from mancal.linalg.riccati import RiccatiResidualError, care, care_check, care_cost, care_residual
 from mancal.linalg.stability import is_hurwitz
 from mancal.nlp.certificate import relative_stationarity
 from mancal.nlp.lqcost import evaluate, scale_problem

@@ -5,11 +5,11 @@ Sign convention: ``u = F x`` throughout this package, so ``F_c = -K`` for python
 ``-R^-1 B' P`` only when ``R = I`` (as in both of its examples); this module uses the correct
 ``-R^-1 B' P``.
 
-Accuracy. ``P`` comes from :func:`mancal.linalg.lyapunov.care` (Schur method, then
+Accuracy. ``P`` comes from :func:`mancal.linalg.riccati.care` (Schur method, then
 Newton-Kleinman refinement with compensated residuals), and every cost is the Lyapunov cost
 of the returned gain, solved with refinement. :func:`lqr` states in its message the
 optimal cost ``tr(P)/n`` with its estimated accuracy
-(:func:`mancal.linalg.lyapunov.care_cost`), the accuracy of the gain's own cost
+(:func:`mancal.linalg.riccati.care_cost`), the accuracy of the gain's own cost
 (:func:`mancal.linalg.lyapunov.gain_cost`, which forms ``A + B F`` and ``Q + F'RF`` without
 rounding) and, where it exceeds those accuracies, how much the rounded gain's cost exceeds the
 optimum.
@@ -21,7 +21,8 @@ from typing import Any
 import numpy as np
 
 from mancal.laws.cost import check_x0, system_matrices
-from mancal.linalg.lyapunov import care, care_cost, care_residual, gain_cost
+from mancal.linalg.lyapunov import gain_cost
+from mancal.linalg.riccati import care, care_cost, care_residual
 from mancal.laws.results import Design, design_from_gain
 
 __all__ = ["lqr_gain", "lqr"]
@@ -60,7 +61,7 @@ def lqr_gain(A: Any, B: Any, Q: Any, R: Any) -> tuple[np.ndarray, np.ndarray]:
         imaginary axis).
     RiccatiResidualError
         The solution stays inaccurate after refinement (see
-        :func:`mancal.linalg.lyapunov.care`).
+        :func:`mancal.linalg.riccati.care`).
 
     Examples
     --------

@@ -35,8 +35,7 @@ import numpy as np
 from mancal.laws.cost import check_max_iter, check_tol, check_x0, system_matrices
 from mancal.laws.lqr import lqr_gain
 from mancal.laws.results import Design, IterationRecord, design_from_gain
-from mancal.linalg.lyapunov import (LyapunovResidualError, check_matrix, controllability_lyapunov,
-                                    observability_lyapunov)
+from mancal.linalg.lyapunov import LyapunovResidualError, check_matrix, controllability_lyapunov, observability_lyapunov
 from mancal.linalg.second_order import positions_for_inputs
 from mancal.linalg.stability import format_eigenvalues, is_hurwitz
 

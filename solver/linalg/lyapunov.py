@@ -1,4 +1,4 @@
-"""Checked Lyapunov and Riccati solvers: balanced, refined, and refusing only inaccurate answers.
+"""Checked Lyapunov solvers and LQ costs: balanced, refined, and refusing only inaccurate answers.
 
 Sign conventions (the only ones used in this package)
 -----------------------------------------------------
@@ -11,10 +11,6 @@ Sign conventions (the only ones used in this package)
                                         ``M A_F' + A_F M + I = 0`` or ``A_0 X + X A_0' + X0 = 0``
     ``observability_lyapunov(A, Q)``    same as ``solve_lyapunov(A, Q, transpose=True)`` -- cost
                                         form; e.g. ``A_F' P + P A_F + Q + F'RF = 0``
-    ``care(A, B, Q, R)``                returns the stabilizing ``P`` with
-                                        ``A'P + PA - P B R^-1 B' P + Q = 0``; the LQR gain for
-                                        ``u = F x`` is then ``F = -R^-1 B' P`` (python-control's
-                                        ``K`` is ``-F`` because it uses ``u = -K x``).
 
 Why the checks
 --------------
@@ -22,11 +18,8 @@ For a Hurwitz ``A`` and ``Q >= 0`` the Lyapunov solution is the integral
 ``int_0^inf e^{At} Q e^{A't} dt >= 0``. For a non-Hurwitz ``A`` the linear equation may still
 have a (unique) solution, but it is indefinite and means nothing as a cost or Gramian: a
 design loop that used it would report a negative or finite "cost" for an unstable loop.
-Both solvers therefore refuse a non-Hurwitz matrix (:class:`UnstableError`; "Hurwitz" is the
-one definition of :mod:`mancal.linalg.stability`) and a CARE without a stabilizing solution
-(:class:`NotStabilizableError` from a PBH test, or :class:`UnstableError` if the computed
-closed loop is not Hurwitz, e.g. when ``(Q, A)`` has an unobservable mode on the imaginary
-axis).
+The solvers therefore refuse a non-Hurwitz matrix (:class:`UnstableError`; "Hurwitz" is the
+one definition of :mod:`mancal.linalg.stability`).
 
 How the solutions are computed
 ------------------------------
@@ -42,15 +35,6 @@ the contraction. On ill-conditioned loops (``n = 10``, ``m = 1``, costs ``1e9``.
 (and by a factor of 5 at ``1e14``) against 40-digit mpmath solves; the refined one agreed to
 ``2e-16``. :func:`lyapunov_cost` gives the cost with an a-posteriori error estimate.
 
-*Riccati*: :func:`scipy.linalg.solve_continuous_are` (Schur method on the balanced
-Hamiltonian), then Newton-Kleinman steps ``A_k' dP + dP A_k = -Res(P_k)``,
-``A_k = A - B R^-1 B' P_k``, with the residual in compensated arithmetic. The Schur method
-is not backward stable in general (on random systems its relative residual reached ``1e-6``
-where the refined solution's is ``1e-12``, and its ``P`` was off by up to ``6e-6``
-relative against a 40-digit solution, the refined one by ``2e-16``); one to three Newton
-steps fix that. :func:`care_cost` gives the optimal cost ``tr(P W)`` with an error
-estimate.
-
 Residual checks that do not refuse good answers
 -----------------------------------------------
 Every solution is checked in relative (normwise backward-error) form. For the Lyapunov
@@ -62,24 +46,7 @@ Bartels-Stewart makes this of order ``n eps`` whatever the conditioning, and the
 the correctly rounded solution is bounded by the denominator times ``eps`` as well. The
 default ``rtol = 1e3 n eps`` (:func:`default_rtol`) flags only a failed solve.
 
-For the Riccati equation the residual is formed without the rounding error of forming
-``P (B R^-1 B') P``: with ``R = L L'`` and ``B~ = B L^-T``,
-``Res = S + S' - (P B~)(P B~)' + Q``, ``S = A' P`` (exactly symmetric), and the relative
-residual is ``||Res||_F / (2 ||A||_F ||P||_F + ||P B~||_F^2 + ||Q||_F)``. Even the exactly
-rounded solution ``P* + E``, ``|E| <= eps |P*|``, has residual ``A_cl' E + E A_cl``, and
-``||A_cl||`` can exceed ``||A||`` by orders of magnitude (a large gain, ``P`` large in
-directions ``B`` does not reach). The tolerance is therefore scaled by the conditioning of
-the residual at ``P``::
-
-    kappa = || |A'||P| + |P||A| + |P B~||P B~|' + |Q| + |A_cl'||P| + |P||A_cl| ||_F / denominator
-    tolerance = rtol * max(1, kappa)
-
-(``kappa`` is the componentwise size of everything rounding can put into the residual,
-relative to its normwise scale). On 1400 random systems (n = 2..12, m = 1..n, seven
-structures) the refined residual was at most ``0.22 n eps kappa`` -- a factor of 4000 below
-the tolerance -- while a ``P`` wrong by ``1e-8`` relative is refused. A
-:class:`RiccatiResidualError` names the residual, the tolerance, ``kappa`` and the
-refinement steps tried.
+The Riccati solver, which uses these, is :mod:`mancal.linalg.riccati`.
 """
 from __future__ import annotations
 
@@ -94,13 +61,10 @@ from scipy.linalg.lapack import dtrsyl
 from mancal.errors import ArgumentError, NumericalError
 from mancal.linalg.compensated import DD_EPS, matmul_dd, two_sum
 from mancal.linalg.stability import format_eigenvalues, hurwitz_margin, is_hurwitz, spectral_abscissa
-from mancal.linalg.weights import check_weight
 
 __all__ = [
     "UnstableError",
-    "NotStabilizableError",
     "LyapunovResidualError",
-    "RiccatiResidualError",
     "ResidualCheck",
     "LyapunovCost",
     "solve_lyapunov",
@@ -109,21 +73,15 @@ __all__ = [
     "lyapunov_cost",
     "gain_cost",
     "closed_loop_lyapunov",
-    "care",
-    "care_refine",
-    "care_cost",
     "spectral_abscissa",
     "is_hurwitz",
     "hurwitz_margin",
     "lyapunov_residual",
     "lyapunov_check",
     "compensated_lyapunov_residual",
-    "care_residual",
-    "care_check",
     "lyapunov_condition",
     "default_rtol",
     "check_matrix",
-    "check_stabilizable",
     "format_eigenvalues",
     "EXTENDED_EPS",
 ]
@@ -135,12 +93,6 @@ EXTENDED_EPS = DD_EPS
 LYAPUNOV_REFINE_STEPS = 3
 #: Largest ratio of successive refinement corrections for the refinement to be trusted.
 REFINE_CONTRACTION = 0.1
-#: Largest ratio of successive Newton-Kleinman corrections for a step to be kept.
-NEWTON_CONTRACTION = 0.5
-#: A Newton-Kleinman step is also kept when it reduces the compensated residual this much.
-RESIDUAL_DROP = 0.25
-#: Newton-Kleinman steps of :func:`care` at most.
-CARE_REFINE_STEPS = 8
 
 
 class UnstableError(NumericalError):
@@ -160,20 +112,6 @@ class UnstableError(NumericalError):
         super().__init__(f"{message}; eigenvalues: {format_eigenvalues(self.eigenvalues)}")
 
 
-class NotStabilizableError(NumericalError):
-    """``(A, B)`` is not stabilizable: some eigenvalue with ``Re >= 0`` is uncontrollable.
-
-    Attributes
-    ----------
-    eigenvalue : complex
-        An uncontrollable eigenvalue in the closed right half-plane.
-    """
-
-    def __init__(self, message: str, eigenvalue: complex):
-        self.eigenvalue = complex(eigenvalue)
-        super().__init__(message)
-
-
 class LyapunovResidualError(NumericalError):
     """A Lyapunov/Riccati solution fails its residual check.
 
@@ -189,25 +127,6 @@ class LyapunovResidualError(NumericalError):
         self.residual = float(residual)
         self.rtol = float(rtol)
         super().__init__(message)
-
-
-class RiccatiResidualError(LyapunovResidualError):
-    """The Riccati solution stays inaccurate after Newton-Kleinman refinement.
-
-    Attributes
-    ----------
-    residual, rtol : float
-        Relative residual and the tolerance it exceeded (already scaled by ``kappa``).
-    kappa : float
-        Conditioning factor of the residual (see the module docstring).
-    refinements : int
-        Newton-Kleinman steps tried.
-    """
-
-    def __init__(self, message: str, residual: float, rtol: float, kappa: float, refinements: int):
-        self.kappa = float(kappa)
-        self.refinements = int(refinements)
-        super().__init__(message, residual, rtol)
 
 
 @dataclass(frozen=True)
@@ -927,365 +846,3 @@ def closed_loop_lyapunov(A: Any, B: Any, Q: Any, R: Any, F: Any, *, name: str = 
 
 
 # --------------------------------------------------------------------------- Riccati
-def _input_factor(B: np.ndarray, R: np.ndarray) -> np.ndarray:
-    """``B~ = B L^-T`` with ``R = L L'``, so that ``B R^-1 B' = B~ B~'``."""
-    L = np.linalg.cholesky(0.5 * (R + R.T))
-    return np.asarray(scipy.linalg.solve_triangular(L, B.T, lower=True).T)
-
-
-def _care_parts(A: np.ndarray, Bt: np.ndarray, Q: np.ndarray, P: np.ndarray) -> tuple[np.ndarray, float, float]:
-    """Residual (rounding-aware form), its scale, and the conditioning factor kappa."""
-    PB = P @ Bt
-    S = A.T @ P
-    res = S + S.T - PB @ PB.T + Q
-    res = 0.5 * (res + res.T)
-    scale = 2.0 * float(np.linalg.norm(A)) * float(np.linalg.norm(P)) + float(np.linalg.norm(PB)) ** 2 \
-        + float(np.linalg.norm(Q))
-    aP, aPB = np.abs(P), np.abs(PB)
-    Acl = A - Bt @ PB.T
-    t = np.abs(A.T) @ aP
-    c = np.abs(Acl.T) @ aP
-    terms = t + t.T + aPB @ aPB.T + np.abs(Q) + c + c.T
-    kappa = float(np.linalg.norm(terms)) / scale if scale > 0 else 1.0
-    return res, scale, kappa
-
-
-def care_residual(A: Any, B: Any, Q: Any, R: Any, P: Any) -> float:
-    """Relative residual of ``A'P + PA - P B R^-1 B' P + Q = 0`` (rounding-aware form).
-
-    Parameters
-    ----------
-    A : array_like, shape (n, n)
-    B : array_like, shape (n, m)
-    Q : array_like, shape (n, n)
-    R : array_like, shape (m, m)
-        Positive definite.
-    P : array_like, shape (n, n)
-
-    Returns
-    -------
-    float
-        ``||Res||_F / (2 ||A||_F ||P||_F + ||P B~||_F^2 + ||Q||_F)`` with
-        ``Res = A'P + PA - (P B~)(P B~)' + Q``, ``B~ = B L^-T``, ``R = L L'``.
-
-    Examples
-    --------
-    >>> import numpy as np
-    >>> from mancal.linalg.lyapunov import care_residual
-    >>> # x' = u, cost x^2 + u^2: P = 1.
-    >>> care_residual([[0.0]], [[1.0]], [[1.0]], [[1.0]], [[1.0]])
-    0.0
-    """
-    A, B, Q, R, P = (np.asarray(M, dtype=float) for M in (A, B, Q, R, P))
-    res, scale, _ = _care_parts(A, _input_factor(B, R), Q, P)
-    return float(np.linalg.norm(res) / scale) if scale > 0 else float(np.linalg.norm(res))
-
-
-def care_check(A: Any, B: Any, Q: Any, R: Any, P: Any, rtol: float | None = None) -> ResidualCheck:
-    """Residual check of a Riccati solution, tolerance scaled by the conditioning ``kappa``.
-
-    Parameters
-    ----------
-    A, B, Q, R, P : array_like
-        As in :func:`care_residual`.
-    rtol : float, optional
-        Default :func:`default_rtol`; the tolerance is ``rtol * max(1, kappa)``.
-
-    Returns
-    -------
-    ResidualCheck
-
-    Examples
-    --------
-    >>> from mancal.linalg.lyapunov import care_check
-    >>> care_check([[0.0]], [[1.0]], [[1.0]], [[1.0]], [[1.0]]).ok
-    True
-    >>> care_check([[0.0]], [[1.0]], [[1.0]], [[1.0]], [[1.001]]).ok
-    False
-    """
-    A, B, Q, R, P = (np.asarray(M, dtype=float) for M in (A, B, Q, R, P))
-    res, scale, kappa = _care_parts(A, _input_factor(B, R), Q, P)
-    r = float(np.linalg.norm(res) / scale) if scale > 0 else float(np.linalg.norm(res))
-    tol = (default_rtol(A.shape[0]) if rtol is None else float(rtol)) * max(1.0, kappa)
-    return ResidualCheck(r, kappa, tol)
-
-
-def _dd_care_residual(A: np.ndarray, Bt: np.ndarray, Q: np.ndarray, Ph: np.ndarray, Pl: np.ndarray) -> np.ndarray:
-    """``A'P + PA - (P B~)(P B~)' + Q`` for ``P = Ph + Pl``, compensated, rounded to double."""
-    sh, sl = matmul_dd(A.T, Ph)
-    small = A.T @ Pl
-    bh, bl = matmul_dd(Ph, Bt)
-    bl = bl + Pl @ Bt  # P B~ = bh + bl
-    qh, ql = matmul_dd(bh, bh.T)
-    cross = bh @ bl.T
-    R = _dd_sum([sh, sh.T, -qh, Q, sl, sl.T, small, small.T, -ql, -cross, -cross.T])
-    return 0.5 * (R + R.T)
-
-
-def care_refine(A: Any, B: Any, Q: Any, R: Any, P0: Any, *, steps: int = CARE_REFINE_STEPS,
-                rtol: float | None = None) -> tuple[np.ndarray, ResidualCheck]:
-    """Newton-Kleinman refinement of an approximate stabilizing Riccati solution.
-
-    Each step solves ``A_k' dP + dP A_k = -Res(P_k)``, ``A_k = A - B R^-1 B' P_k``, with the
-    residual in compensated arithmetic; it stops when the correction is below the rounding of
-    ``P``, when it stops contracting, or when ``A_k`` is not Hurwitz. The iterate with the
-    smallest residual is returned.
-
-    Parameters
-    ----------
-    A, B, Q, R : array_like
-        As in :func:`care`.
-    P0 : array_like, shape (n, n)
-        Starting approximation (e.g. from the Schur method).
-    steps : int
-        Newton steps at most.
-    rtol : float, optional
-        For the returned check.
-
-    Returns
-    -------
-    P : ndarray, shape (n, n)
-    check : ResidualCheck
-        Of ``P``, with ``refinements`` the number of steps that produced it.
-
-    Examples
-    --------
-    >>> from mancal.linalg.lyapunov import care_refine
-    >>> P, chk = care_refine([[0.0]], [[1.0]], [[1.0]], [[1.0]], [[1.2]])
-    >>> round(float(P[0, 0]), 15), chk.ok, chk.refinements > 0
-    (1.0, True, True)
-    """
-    A, B, Q, R = (np.asarray(M, dtype=float) for M in (A, B, Q, R))
-    P0 = 0.5 * (np.asarray(P0, dtype=float) + np.asarray(P0, dtype=float).T)
-    P = P0
-    Bt = _input_factor(B, R)
-    n = A.shape[0]
-    base = default_rtol(n) if rtol is None else float(rtol)
-
-    def check(Pc: np.ndarray, k: int) -> ResidualCheck:
-        res, scale, kappa = _care_parts(A, Bt, Q, Pc)
-        r = float(np.linalg.norm(res) / scale) if scale > 0 else float(np.linalg.norm(res))
-        return ResidualCheck(r if np.isfinite(r) else np.inf, kappa, base * max(1.0, kappa), k)
-
-    first = check(P, 0)
-    # Newton-Kleinman with compensated residuals. As in the Lyapunov refinement, a step is
-    # kept once the next correction confirms the contraction (quadratic far from the
-    # solution, about cond * eps near it); a correction that does not contract is noise.
-    # Far from the solution a Newton step is confirmed by a large drop of the (accurately
-    # formed) residual instead: the first step from a P wrong by 1e-8 moved it by 1e-4, and
-    # so did the second, before quadratic convergence set in.
-    Ph, Pl = P, np.zeros_like(P)
-    used = 0
-    pending: np.ndarray | None = None
-    last = np.inf
-    last_res = np.inf
-    for _ in range(int(steps) + 1):
-        bh, bl = (Ph, Pl) if pending is None else _add_correction(Ph, Pl, pending)
-        Pc = bh + bl
-        Acl = A - Bt @ (Bt.T @ Pc)
-        if not np.all(np.isfinite(Acl)) or not is_hurwitz(Acl):
-            break  # Newton-Kleinman needs a stabilizing iterate; a pending step is dropped
-        R = _dd_care_residual(A, Bt, Q, bh, bl)
-        res_norm = float(np.linalg.norm(R))
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", RuntimeWarning)
-            dP = _LyapunovOperator(Acl.T).solve(-R)
-        dP = 0.5 * (dP + dP.T)
-        size = float(np.linalg.norm(dP))
-        if not np.isfinite(size):
-            break
-        if pending is not None:
-            if not (size <= NEWTON_CONTRACTION * last or res_norm <= RESIDUAL_DROP * last_res):
-                break
-            Ph, Pl, used = bh, bl, used + 1
-            pending = None
-        last_res = res_norm
-        if size <= 4.0 * _EPS * float(np.linalg.norm(Pc)):
-            Ph, Pl = _add_correction(Ph, Pl, dP)
-            used += 1
-            break
-        if used >= steps:
-            break
-        pending, last = dP, size
-    P = Ph + Pl
-    P = 0.5 * (P + P.T)
-    final = check(P, used)
-    if not final.ok and first.residual < final.residual:
-        return np.asarray(P0, dtype=float), first
-    return P, final
-
-
-def care_cost(A: Any, B: Any, Q: Any, R: Any, P: Any, W: Any) -> LyapunovCost:
-    """Optimal LQ cost ``tr(P W)`` of a Riccati solution, with an a-posteriori error estimate.
-
-    The Riccati map's derivative at ``P`` is the Lyapunov operator of the closed loop
-    ``A_cl = A - B R^-1 B' P``, so ``tr(P W) - tr(P* W) = <M, Res>`` to first order, with
-    ``A_cl M + M A_cl' = W`` and ``Res`` the (compensated) Riccati residual of ``P``.
-
-    This is the infimum of the cost over all gains. The cost of the computed LQR gain
-    ``F = -R^-1 B' P`` itself (:func:`lyapunov_cost` of ``A + B F``) is larger by
-    ``tr((F - F*)' R (F - F*) L)``: on an ill-conditioned loop (``||A_F|| ~ 1e7``) the mere
-    rounding of ``F`` to double precision raises it by ``1e-7`` relative, so a structured
-    ("full") gain found by minimizing the cost directly may be cheaper than the LQR gain --
-    but never cheaper than this value, beyond the two error estimates.
-
-    Parameters
-    ----------
-    A, B, Q, R : array_like
-        As in :func:`care`.
-    P : array_like, shape (n, n)
-        Stabilizing Riccati solution (from :func:`care`).
-    W : array_like, shape (n, n)
-        Initial-state weight (``I/n`` for ``tr(P)/n``).
-
-    Returns
-    -------
-    LyapunovCost
-        ``M`` is the adjoint above; ``refinements`` is 0.
-
-    Examples
-    --------
-    >>> import numpy as np
-    >>> from mancal.linalg.lyapunov import care, care_cost
-    >>> A, B = [[0.0, 1.0], [0.0, 0.0]], [[0.0], [1.0]]
-    >>> P = care(A, B, np.eye(2), [[1.0]])
-    >>> c = care_cost(A, B, np.eye(2), [[1.0]], P, np.eye(2) / 2)
-    >>> round(c.value, 12), bool(c.rel_error < 1e-14)  # tr(P)/2 = sqrt(3)
-    (1.732050807569, True)
-    """
-    A, B, Q, R, P, W = (np.asarray(X, dtype=float) for X in (A, B, Q, R, P, W))
-    n = A.shape[0]
-    Bt = _input_factor(B, R)
-    PB = P @ Bt
-    Acl = A - Bt @ PB.T
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", RuntimeWarning)
-        M = _LyapunovOperator(Acl.T).solve(W, adjoint=True)
-    Res = _dd_care_residual(A, Bt, Q, P, np.zeros_like(P))
-    aP, aPB = np.abs(P), np.abs(PB)
-    t = np.abs(A.T) @ aP
-    terms = t + t.T + aPB @ aPB.T + np.abs(Q)
-    value = float(np.sum(P * W))
-    err = (abs(float(np.sum(M * Res))) + 4.0 * n * DD_EPS * float(np.sum(np.abs(M) * terms))
-           + n * _EPS * float(np.sum(aP * np.abs(W))))
-    rel = err / abs(value) if value != 0 else (0.0 if err == 0 else float("inf"))
-    return LyapunovCost(value=value, rel_error=float(rel) if np.isfinite(rel) else float("inf"), P=P, M=M,
-                        refinements=0)
-
-
-def check_stabilizable(A: Any, B: Any) -> None:
-    """PBH test: raise :class:`NotStabilizableError` if ``(A, B)`` is not stabilizable.
-
-    For every eigenvalue ``lam`` of ``A`` with ``Re(lam) >= -margin`` (see
-    :func:`mancal.linalg.stability.hurwitz_margin`), ``[A - lam I, B]`` must have full row
-    rank ``n``; rank is decided by the smallest singular value against ``n eps ||[A, B]||``
-    scaled by 1e3 (the accuracy of a computed eigenvalue limits how small that singular value
-    can be made).
-
-    Parameters
-    ----------
-    A : array_like, shape (n, n)
-    B : array_like, shape (n, m)
-
-    Raises
-    ------
-    NotStabilizableError
-
-    Examples
-    --------
-    >>> import numpy as np
-    >>> from mancal.linalg.lyapunov import check_stabilizable
-    >>> check_stabilizable(np.diag([1.0, -1.0]), np.array([[1.0], [0.0]]))  # fine: returns None
-    >>> check_stabilizable(np.diag([1.0, -1.0]), np.array([[0.0], [1.0]]))  # doctest: +ELLIPSIS
-    Traceback (most recent call last):
-    ...
-    mancal.linalg.lyapunov.NotStabilizableError: (A, B) is not stabilizable: eigenvalue 1+0j of A is ...
-    """
-    A = check_matrix(A, "A", square=True)
-    n = A.shape[0]
-    B = check_matrix(B, "B", (n, None))
-    eigs = np.linalg.eigvals(A)
-    margin = hurwitz_margin(A)
-    scale = max(float(np.linalg.norm(np.hstack([A, B]))), 1.0)
-    tol = 1e3 * n * _EPS * scale
-    for lam in eigs[eigs.real >= -margin]:
-        M = np.hstack([A - lam * np.eye(n), B.astype(complex)])
-        smin = np.linalg.svd(M, compute_uv=False)[-1]
-        if smin <= tol:
-            raise NotStabilizableError(
-                f"(A, B) is not stabilizable: eigenvalue {lam.real:.6g}{lam.imag:+.6g}j of A is "
-                f"uncontrollable (PBH: smallest singular value of [A - lam I, B] is {smin:.3g})", lam)
-
-
-def care(A: Any, B: Any, Q: Any, R: Any, *, rtol: float | None = None,
-         refine: int = CARE_REFINE_STEPS) -> np.ndarray:
-    """Stabilizing solution of the continuous algebraic Riccati equation.
-
-    Solves ``A'P + PA - P B R^-1 B' P + Q = 0`` with :func:`scipy.linalg.solve_continuous_are`,
-    refines it by Newton-Kleinman steps (:func:`care_refine`) and checks: ``(A, B)``
-    stabilizable (PBH), residual (:func:`care_check`), ``A - B R^-1 B' P`` Hurwitz.
-
-    Parameters
-    ----------
-    A : array_like, shape (n, n)
-    B : array_like, shape (n, m)
-    Q : array_like, shape (n, n)
-        Symmetric positive semidefinite.
-    R : array_like, shape (m, m)
-        Symmetric positive definite.
-    rtol : float, optional
-        Relative residual tolerance, default :func:`default_rtol`; scaled by ``kappa``.
-    refine : int
-        Newton-Kleinman steps at most (``0``: the Schur solution as it is).
-
-    Returns
-    -------
-    P : ndarray, shape (n, n)
-        Symmetric; the optimal gain for ``u = F x`` is ``F = -R^-1 B' P``.
-
-    Raises
-    ------
-    ArgumentError
-        Bad shapes, non-finite entries, non-symmetric or indefinite weights.
-    NotStabilizableError
-        An unstable (or marginal) eigenvalue of ``A`` is uncontrollable.
-    UnstableError
-        The computed closed loop is not Hurwitz (no stabilizing solution, e.g. ``(Q, A)``
-        has an unobservable mode on the imaginary axis).
-    RiccatiResidualError
-        The residual stays above the tolerance after the refinement (a
-        :class:`LyapunovResidualError`).
-
-    Examples
-    --------
-    >>> import numpy as np
-    >>> from mancal.linalg.lyapunov import care
-    >>> # Double integrator, Q = I, R = 1: P = [[sqrt(3), 1], [1, sqrt(3)]].
-    >>> P = care([[0.0, 1.0], [0.0, 0.0]], [[0.0], [1.0]], np.eye(2), [[1.0]])
-    >>> bool(np.allclose(P, [[np.sqrt(3), 1.0], [1.0, np.sqrt(3)]], rtol=1e-14))
-    True
-    """
-    A = check_matrix(A, "A", square=True)
-    n = A.shape[0]
-    B = check_matrix(B, "B", (n, None))
-    m = B.shape[1]
-    Q = check_weight(check_matrix(Q, "Q", (n, n)), "Q")
-    R = check_weight(check_matrix(R, "R", (m, m)), "R", definite=True)
-    check_stabilizable(A, B)
-    try:
-        P0 = scipy.linalg.solve_continuous_are(A, B, Q, R)
-    except (np.linalg.LinAlgError, ValueError) as exc:
-        raise UnstableError(f"the Riccati equation has no stabilizing solution ({exc})",
-                            np.linalg.eigvals(A)) from None
-    P, chk = care_refine(A, B, Q, R, P0, steps=int(refine), rtol=rtol)
-    if not chk.ok:
-        raise RiccatiResidualError(
-            f"Riccati solve failed its residual check after {chk.refinements} Newton-Kleinman "
-            f"refinement step(s): relative residual {chk.residual:.3g} > tolerance {chk.tolerance:.3g} "
-            f"(rtol {chk.tolerance / max(1.0, chk.kappa):.3g} times the residual's conditioning "
-            f"factor {max(1.0, chk.kappa):.3g})", chk.residual, chk.tolerance, chk.kappa, chk.refinements)
-    Acl = A - B @ np.linalg.solve(R, B.T @ P)
-    if not is_hurwitz(Acl):
-        raise UnstableError("the Riccati solution does not stabilize (is (Q, A) detectable?)",
-                            np.linalg.eigvals(Acl))
-    return P

@@ -2,7 +2,7 @@
 
 The parameter loader (:mod:`mancal.model.params`), the design layer
 (:func:`mancal.laws.cost.system_matrices`), the Riccati solver
-(:func:`mancal.linalg.lyapunov.care`) and the structured designs (the initial-state weight
+(:func:`mancal.linalg.riccati.care`) and the structured designs (the initial-state weight
 ``W``) all call :func:`check_weight`, so a weight is accepted or refused by the same rule
 everywhere, with the same words; only the exception class and a location prefix (the file
 name, for the loader) differ.

@@ -1,1 +1,1 @@
-"""Subcommands of ``mancal``; one module each (see :mod:`solver.cli`)."""
+"""Subcommands of ``mancal``; one module each (see :mod:`mancal.cli.main`)."""
