@@ -209,8 +209,10 @@ def lqrd(system, x0, *, mask=None, init=None, tol: float | None = None,
             k -= 1
             break
         try:
-            X = controllability_lyapunov(AF, X0, name="closed loop A + B F")
-            P = observability_lyapunov(AF, Q + F.T @ R @ F, name="closed loop A + B F")
+            # Plain (residual-checked) solves for the iterates; the final cost is refined in
+            # mancal.laws.cost.
+            X = controllability_lyapunov(AF, X0, name="closed loop A + B F", refine=0)
+            P = observability_lyapunov(AF, Q + F.T @ R @ F, name="closed loop A + B F", refine=0)
             F_new = masked_stationary_gain(B, R, P, X, S)
         except (LyapunovResidualError, np.linalg.LinAlgError) as exc:
             message = f"LQRd iteration broke down at update {k}: {exc}"

@@ -93,8 +93,12 @@ def _pd2p_step(A, B, Q, R, F, require_hurwitz: bool) -> tuple[float, float, np.n
     n, m = B.shape
     Dp, Dd = pd2p_selectors(n, m)
     AF = A + B @ F
-    M = controllability_lyapunov(AF, np.eye(n), name="closed loop A + B F", require_hurwitz=require_hurwitz)
-    P = observability_lyapunov(AF, Q + F.T @ R @ F, name="closed loop A + B F", require_hurwitz=require_hurwitz)
+    # The iterates need the backward-stable plain solve only (residual-checked); the reported
+    # cost of the final gain is evaluated with the refined solve (mancal.laws.cost).
+    M = controllability_lyapunov(AF, np.eye(n), name="closed loop A + B F", require_hurwitz=require_hurwitz,
+                                 refine=0)
+    P = observability_lyapunov(AF, Q + F.T @ R @ F, name="closed loop A + B F", require_hurwitz=require_hurwitz,
+                               refine=0)
     D = (Dp, Dd)
     G = np.array([[np.trace(Di.T @ R @ Dj @ M) for Dj in D] for Di in D])
     h = -np.array([np.trace(Di.T @ B.T @ P @ M) for Di in D])

@@ -454,8 +454,8 @@ def _refined_lyapunov(A: np.ndarray, Q: np.ndarray, transpose: bool, steps: int,
     X = op.solve(-Q)
     if symmetric:
         X = 0.5 * (X + X.T)
-    if not np.all(np.isfinite(X)):
-        return X, op, 0
+    if steps <= 0 or not np.all(np.isfinite(X)):
+        return X, op, 0  # steps = 0: the plain balanced Bartels-Stewart solution, as documented
     # Mixed-precision iterative refinement. The corrections contract by about cond * eps per
     # step; a step is kept only once the *next* correction shows that contraction (ratio
     # below REFINE_CONTRACTION), or when it is already below the rounding of X. Where
@@ -575,7 +575,8 @@ def solve_lyapunov(A: Any, Q: Any, *, transpose: bool = False, rtol: float | Non
 
 
 def controllability_lyapunov(A: Any, Q: Any, *, rtol: float | None = None, name: str = "A",
-                             require_hurwitz: bool = True) -> np.ndarray:
+                             require_hurwitz: bool = True,
+                             refine: int = LYAPUNOV_REFINE_STEPS) -> np.ndarray:
     """``X`` with ``A X + X A' + Q = 0`` (Gramian form). See :func:`solve_lyapunov`.
 
     Examples
@@ -585,11 +586,13 @@ def controllability_lyapunov(A: Any, Q: Any, *, rtol: float | None = None, name:
     >>> float(controllability_lyapunov(-np.eye(1), np.eye(1))[0, 0])
     0.5
     """
-    return solve_lyapunov(A, Q, transpose=False, rtol=rtol, name=name, require_hurwitz=require_hurwitz)
+    return solve_lyapunov(A, Q, transpose=False, rtol=rtol, name=name, require_hurwitz=require_hurwitz,
+                          refine=refine)
 
 
 def observability_lyapunov(A: Any, Q: Any, *, rtol: float | None = None, name: str = "A",
-                           require_hurwitz: bool = True) -> np.ndarray:
+                           require_hurwitz: bool = True,
+                           refine: int = LYAPUNOV_REFINE_STEPS) -> np.ndarray:
     """``X`` with ``A' X + X A + Q = 0`` (cost form). See :func:`solve_lyapunov`.
 
     Examples
@@ -601,7 +604,8 @@ def observability_lyapunov(A: Any, Q: Any, *, rtol: float | None = None, name: s
     >>> bool(np.allclose(A.T @ P + P @ A + np.eye(2), 0.0))
     True
     """
-    return solve_lyapunov(A, Q, transpose=True, rtol=rtol, name=name, require_hurwitz=require_hurwitz)
+    return solve_lyapunov(A, Q, transpose=True, rtol=rtol, name=name, require_hurwitz=require_hurwitz,
+                          refine=refine)
 
 
 @dataclass(frozen=True)
