@@ -1,0 +1,44 @@
+"""The realistic loop of issue 10: sensors, amplifiers, a digital fixed-order controller.
+
+Modules
+-------
+:mod:`mancal.loop.elements`
+    Frozen, validated specs of the sensor, amplifier and digital controller (SPEC section
+    9.2 defaults: ``T_s = 100 us``, one-sample delay, amplifier 1.5 kHz, sensor 10 kHz).
+:mod:`mancal.loop.plant`
+    The realistic plant of any :class:`mancal.System` (amplifiers on the inputs, low-pass
+    position sensors as the only outputs).
+:mod:`mancal.loop.augment`
+    Fixed-order controllers as static output feedback on the augmented plant, with affine
+    parametrizations (decentralized P, filtered PD, PID, PD2p).
+:mod:`mancal.loop.cost`
+    The continuous loop's LQ cost and its exact gradient (Levine-Athans).
+:mod:`mancal.loop.sampled`
+    ZOH discretization, delay states, Van Loan weights, the sampled loop's cost and gradient.
+
+Examples
+--------
+>>> import mancal, numpy as np
+>>> from mancal.loop import realistic_plant, pd2p, augment_plant, closed_loop
+>>> plant = realistic_plant(mancal.load_system("prototype"))
+>>> par = pd2p(plant.m, plant.q, tau=1e-4)
+>>> Acl = closed_loop(augment_plant(plant, par.nk), par.K([-11155.7, -21.733]))
+>>> bool(np.linalg.eigvals(Acl).real.max() < 0)
+True
+"""
+from mancal.loop.augment import (AugmentedPlant, ControllerParametrization, augment, augment_plant,
+                                 closed_loop, decentralized_p, filtered_pd, pd2p, pid)
+from mancal.loop.cost import LoopCost, loop_cost, parametrized_cost
+from mancal.loop.elements import AmplifierSpec, DigitalSpec, LoopSpec, SensorSpec
+from mancal.loop.plant import RealisticPlant, position_selector, realistic_plant
+from mancal.loop.sampled import (DiscreteAugmented, DiscreteLoopCost, SampledPlant, discrete_augment,
+                                 discrete_cost, discretize_parametrization, is_schur, sampled_plant,
+                                 spectral_radius, van_loan, zoh)
+
+__all__ = [
+    "AmplifierSpec", "AugmentedPlant", "ControllerParametrization", "DigitalSpec", "DiscreteAugmented",
+    "DiscreteLoopCost", "LoopCost", "LoopSpec", "RealisticPlant", "SampledPlant", "SensorSpec", "augment",
+    "augment_plant", "closed_loop", "decentralized_p", "discrete_augment", "discrete_cost",
+    "discretize_parametrization", "filtered_pd", "is_schur", "loop_cost", "parametrized_cost", "pd2p", "pid",
+    "position_selector", "realistic_plant", "sampled_plant", "spectral_radius", "van_loan", "zoh",
+]

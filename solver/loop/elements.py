@@ -1,0 +1,193 @@
+"""Specifications of the realistic loop's elements: sensors, amplifiers, digital controller.
+
+The thesis's loop is ideal (all states measured, instantaneous amplifier, continuous
+controller). A bearing's loop is not: SPEC section 9.2 gives the elements and the defaults
+used for the prototype where the thesis is silent (``T_s = 100 us``, a one-sample
+computation delay, amplifier bandwidth 1.5 kHz, sensor bandwidth 10 kHz). Every value is a
+field of a frozen dataclass, checked when it is built, so a loop is never assembled from a
+meaningless value.
+
+Bandwidths are in hertz (the -3 dB frequency of a first-order low-pass); the pole is at
+``-2 pi f`` rad/s.
+
+Examples
+--------
+>>> from mancal.loop.elements import LoopSpec
+>>> spec = LoopSpec()
+>>> spec.sensor.bandwidth_hz, spec.amplifier.bandwidth_hz, spec.digital.Ts, spec.digital.delay_samples
+(10000.0, 1500.0, 0.0001, 1)
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+from mancal.errors import ParameterError
+
+__all__ = ["SensorSpec", "AmplifierSpec", "DigitalSpec", "LoopSpec"]
+
+
+def _positive(value: float, name: str) -> float:
+    """``value`` as a finite positive float, else a :class:`ParameterError` naming ``name``."""
+    try:
+        x = float(value)
+    except (TypeError, ValueError):
+        raise ParameterError(f"{name} must be a number, got {value!r}") from None
+    if not math.isfinite(x) or x <= 0.0:
+        raise ParameterError(f"{name} must be finite and > 0, got {value!r}")
+    return x
+
+
+def _nonnegative(value: float, name: str) -> float:
+    """``value`` as a finite float ``>= 0``, else a :class:`ParameterError` naming ``name``."""
+    try:
+        x = float(value)
+    except (TypeError, ValueError):
+        raise ParameterError(f"{name} must be a number, got {value!r}") from None
+    if not math.isfinite(x) or x < 0.0:
+        raise ParameterError(f"{name} must be finite and >= 0, got {value!r}")
+    return x
+
+
+@dataclass(frozen=True)
+class SensorSpec:
+    """A position sensor: first-order low-pass ``s' = w_s (g y_true - s)``, ``w_s = 2 pi f_s``.
+
+    Parameters
+    ----------
+    bandwidth_hz : float
+        -3 dB bandwidth ``f_s`` in Hz (eddy-current probes: 5-20 kHz), default 10 kHz.
+    gain : float
+        Static gain ``g`` (sensor units per metre; 1.0: the output is in metres).
+    noise_rms : float
+        Additive white noise level (RMS, sensor units), ``>= 0``; kept for the noise-aware
+        criteria and simulation, not used by the LQ cost.
+
+    Raises
+    ------
+    ParameterError
+        A non-finite or non-positive bandwidth or gain, a negative noise level.
+
+    Examples
+    --------
+    >>> from mancal.loop.elements import SensorSpec
+    >>> round(SensorSpec().pole, 1)
+    -62831.9
+    """
+
+    bandwidth_hz: float = 10e3
+    gain: float = 1.0
+    noise_rms: float = 0.0
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "bandwidth_hz", _positive(self.bandwidth_hz, "sensor bandwidth_hz"))
+        object.__setattr__(self, "gain", _positive(self.gain, "sensor gain"))
+        object.__setattr__(self, "noise_rms", _nonnegative(self.noise_rms, "sensor noise_rms"))
+
+    @property
+    def pole(self) -> float:
+        """The sensor's pole ``-2 pi f_s`` in rad/s."""
+        return -2.0 * math.pi * self.bandwidth_hz
+
+
+@dataclass(frozen=True)
+class AmplifierSpec:
+    """A current amplifier: first-order current loop ``i' = w_a (g u - i)``, ``w_a = 2 pi f_a``.
+
+    Parameters
+    ----------
+    bandwidth_hz : float
+        Current-loop bandwidth ``f_a`` in Hz (1-3 kHz typical), default 1.5 kHz.
+    gain : float
+        Static gain ``g`` (A per unit command; 1.0: the command is the current in A).
+
+    Raises
+    ------
+    ParameterError
+        A non-finite or non-positive bandwidth or gain.
+
+    Examples
+    --------
+    >>> from mancal.loop.elements import AmplifierSpec
+    >>> round(AmplifierSpec(bandwidth_hz=2e3).pole, 2)
+    -12566.37
+    """
+
+    bandwidth_hz: float = 1.5e3
+    gain: float = 1.0
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "bandwidth_hz", _positive(self.bandwidth_hz, "amplifier bandwidth_hz"))
+        object.__setattr__(self, "gain", _positive(self.gain, "amplifier gain"))
+
+    @property
+    def pole(self) -> float:
+        """The amplifier's pole ``-2 pi f_a`` in rad/s."""
+        return -2.0 * math.pi * self.bandwidth_hz
+
+
+@dataclass(frozen=True)
+class DigitalSpec:
+    """A digital controller: sampling period, zero-order hold, computation delay.
+
+    Parameters
+    ----------
+    Ts : float
+        Sampling period in s (5-20 kHz sampling typical), default 100 us.
+    delay_samples : int
+        Computation delay in whole samples (the command computed from the sample at ``k``
+        is applied at ``k + delay_samples``), ``>= 0``, default 1.
+
+    Raises
+    ------
+    ParameterError
+        A non-positive ``Ts``; a negative or non-integer delay.
+
+    Examples
+    --------
+    >>> from mancal.loop.elements import DigitalSpec
+    >>> DigitalSpec(Ts=5e-5, delay_samples=2).delay_s
+    0.0001
+    """
+
+    Ts: float = 1e-4
+    delay_samples: int = 1
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "Ts", _positive(self.Ts, "digital Ts"))
+        d = self.delay_samples
+        if isinstance(d, bool) or not isinstance(d, int) and not (isinstance(d, float) and d.is_integer()):
+            raise ParameterError(f"digital delay_samples must be a whole number of samples, got {d!r}")
+        if int(d) < 0:
+            raise ParameterError(f"digital delay_samples must be >= 0, got {d!r}")
+        object.__setattr__(self, "delay_samples", int(d))
+
+    @property
+    def delay_s(self) -> float:
+        """The computation delay in seconds."""
+        return self.delay_samples * self.Ts
+
+
+@dataclass(frozen=True)
+class LoopSpec:
+    """The realistic loop: one sensor spec for every position channel, one amplifier spec for
+    every input, and the digital controller (``None``: a continuous controller).
+
+    Examples
+    --------
+    >>> from mancal.loop.elements import LoopSpec, DigitalSpec
+    >>> LoopSpec(digital=None).digital is None
+    True
+    """
+
+    sensor: SensorSpec = field(default_factory=SensorSpec)
+    amplifier: AmplifierSpec = field(default_factory=AmplifierSpec)
+    digital: DigitalSpec | None = field(default_factory=DigitalSpec)
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.sensor, SensorSpec):
+            raise ParameterError(f"loop sensor must be a SensorSpec, got {type(self.sensor).__name__}")
+        if not isinstance(self.amplifier, AmplifierSpec):
+            raise ParameterError(f"loop amplifier must be an AmplifierSpec, got {type(self.amplifier).__name__}")
+        if self.digital is not None and not isinstance(self.digital, DigitalSpec):
+            raise ParameterError(f"loop digital must be a DigitalSpec or None, got {type(self.digital).__name__}")
