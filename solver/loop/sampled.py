@@ -439,12 +439,34 @@ class DiscreteLoopCost:
     rho: float
 
 
+def _stein_doubling(Phi: np.ndarray, Q: np.ndarray) -> np.ndarray:
+    # X = sum_k Phi^k Q Phi'^k by squaring (Smith's doubling): X <- X + A X A', A <- A^2.
+    # For Q >= 0 every term is >= 0, so nothing cancels; stop when the added term is below
+    # rounding.
+    X = Q.copy()
+    A = Phi.copy()
+    for _ in range(200):
+        step = A @ X @ A.T
+        X = X + step
+        if np.linalg.norm(step) <= 1e-17 * np.linalg.norm(X):
+            break
+        A = A @ A
+        if not np.all(np.isfinite(A)):
+            break
+    return 0.5 * (X + X.T)
+
+
 def _dlyap(Phi: np.ndarray, Q: np.ndarray, what: str) -> np.ndarray:
-    # X = Phi X Phi' + Q (scipy's convention); checked residual so a failed solve is refused.
-    X = scipy.linalg.solve_discrete_lyapunov(Phi, Q)
-    X = 0.5 * (X + X.T)
-    res = np.linalg.norm(Phi @ X @ Phi.T + Q - X) / (2 * np.linalg.norm(Phi) ** 2 * np.linalg.norm(X) + np.linalg.norm(Q) + 1e-300)
-    if not np.isfinite(res) or res > 1e-8:
+    # X = Phi X Phi' + Q. scipy's solve_discrete_lyapunov goes through a bilinear map to a
+    # continuous equation, which on the sampled bearing loop (eigenvalues near 1, entries
+    # from 1 to 1e5) lost 3 digits of the cost -- enough to spoil finite-difference checks
+    # of the gradient; the doubling sum and one correction of its residual keep them.
+    X = _stein_doubling(Phi, Q)
+    R = Phi @ X @ Phi.T + Q - X
+    X = X + _stein_doubling(Phi, 0.5 * (R + R.T))
+    res = np.linalg.norm(Phi @ X @ Phi.T + Q - X) / (2 * np.linalg.norm(Phi) ** 2 * np.linalg.norm(X)
+                                                      + np.linalg.norm(Q) + 1e-300)
+    if not np.isfinite(res) or res > 1e-10:
         raise NumericalError(f"discrete Lyapunov solve for {what} failed (relative residual {res:.1e})")
     return X
 
