@@ -15,7 +15,7 @@ from mancal.errors import ArgumentError, NumericalError, ParameterError
 from mancal.linalg.lyapunov import UnstableError
 from mancal.loop import (AmplifierSpec, DigitalSpec, LoopSpec, SensorSpec, augment, augment_plant, closed_loop,
                          decentralized_p, discrete_augment, discrete_cost, discretize_parametrization,
-                         filtered_pd, parametrized_cost, pd2p, pid, position_selector, realistic_plant,
+                         discrete_hessian, filtered_pd, parametrized_cost, parametrized_hessian, pd2p, pid, position_selector, realistic_plant,
                          sampled_plant, spectral_radius, van_loan, zoh)
 
 control = pytest.importorskip("control")
@@ -293,13 +293,44 @@ def test_continuous_gradient_against_casadi_ad():
     M = ca.kron(I, Acl.T) + ca.kron(Acl.T, I)
     vecP = ca.solve(M, -ca.vec(Qcl))
     J = ca.dot(vecP, ca.vec(ca.DM(W)))
-    f = ca.Function("f", [th], [J, ca.gradient(J, th)])
+    f = ca.Function("f", [th], [J, ca.gradient(J, th), ca.hessian(J, th)[0]])
     theta = np.array([-8.0, -5.0, -9.0, -6.0])
-    J_ad, g_ad = (np.array(v).ravel() for v in f(theta))
+    J_ad, g_ad, H_ad = (np.array(v) for v in f(theta))
+    J_ad, g_ad = J_ad.ravel(), g_ad.ravel()
     res = parametrized_cost(aug, par, theta, W)
     # the dense Kronecker solve is less accurate than the refined Bartels-Stewart one
     assert np.isclose(res.J, J_ad[0], rtol=1e-7)
     assert np.allclose(res.grad_theta, g_ad, rtol=1e-7, atol=1e-10 * np.abs(g_ad).max())
+    H = parametrized_hessian(aug, par, theta, W)
+    assert np.allclose(H, H_ad, rtol=1e-6, atol=1e-9 * np.abs(H_ad).max())
+
+
+def _fd_hessian(grad, theta, rel=1e-5):
+    H = np.zeros((theta.size, theta.size))
+    for j in range(theta.size):
+        h = rel * max(abs(theta[j]), 1e-8)
+        e = np.zeros_like(theta)
+        e[j] = h
+        H[:, j] = (grad(theta + e) - grad(theta - e)) / (2 * h)
+    return 0.5 * (H + H.T)
+
+
+def test_hessians_against_finite_differences_of_the_gradient(plant):
+    xp0 = plant.embed(1e-4 * np.array([1.0, 0.5, -0.3, 0.2, 0, 0, 0, 0]))
+    theta = np.ravel(np.column_stack([P_THESIS * np.array([1.0, 1.2, 0.8, 1.1]),
+                                      D_THESIS * np.array([1.0, 0.9, 1.3, 0.7])]))
+    par = filtered_pd(plant.m, plant.q, tau=1e-4)
+    aug = augment_plant(plant, par.nk)
+    W = aug.initial_weight(np.outer(xp0, xp0))
+    H = parametrized_hessian(aug, par, theta, W)
+    fd = _fd_hessian(lambda t: parametrized_cost(aug, par, t, W).grad_theta, theta)
+    assert np.allclose(H, fd, rtol=1e-4, atol=1e-6 * np.abs(fd).max())
+    dpar = discretize_parametrization(par, TS)
+    da = discrete_augment(sampled_plant(plant), dpar.nk)
+    Wd = da.initial_weight(np.outer(xp0, xp0))
+    Hd = discrete_hessian(da, dpar, theta, Wd)
+    fdd = _fd_hessian(lambda t: dpar.gradient(discrete_cost(da, dpar.K(t), Wd).grad_K), theta)
+    assert np.allclose(Hd, fdd, rtol=1e-4, atol=1e-6 * np.abs(fdd).max())
 
 
 def test_unstable_loops_have_no_cost(plant):

@@ -28,17 +28,17 @@ True
 """
 from mancal.loop.augment import (AugmentedPlant, ControllerParametrization, augment, augment_plant,
                                  closed_loop, decentralized_p, filtered_pd, pd2p, pid)
-from mancal.loop.cost import LoopCost, loop_cost, parametrized_cost
+from mancal.loop.cost import LoopCost, loop_cost, parametrized_cost, parametrized_hessian
 from mancal.loop.elements import AmplifierSpec, DigitalSpec, LoopSpec, SensorSpec
 from mancal.loop.plant import RealisticPlant, position_selector, realistic_plant
 from mancal.loop.sampled import (DiscreteAugmented, DiscreteLoopCost, SampledPlant, discrete_augment,
-                                 discrete_cost, discretize_parametrization, is_schur, sampled_plant,
+                                 discrete_cost, discrete_hessian, discretize_parametrization, is_schur, sampled_plant,
                                  spectral_radius, van_loan, zoh)
 
 __all__ = [
     "AmplifierSpec", "AugmentedPlant", "ControllerParametrization", "DigitalSpec", "DiscreteAugmented",
     "DiscreteLoopCost", "LoopCost", "LoopSpec", "RealisticPlant", "SampledPlant", "SensorSpec", "augment",
-    "augment_plant", "closed_loop", "decentralized_p", "discrete_augment", "discrete_cost",
-    "discretize_parametrization", "filtered_pd", "is_schur", "loop_cost", "parametrized_cost", "pd2p", "pid",
+    "augment_plant", "closed_loop", "decentralized_p", "discrete_augment", "discrete_cost", "discrete_hessian",
+    "discretize_parametrization", "filtered_pd", "is_schur", "loop_cost", "parametrized_cost", "parametrized_hessian", "pd2p", "pid",
     "position_selector", "realistic_plant", "sampled_plant", "spectral_radius", "van_loan", "zoh",
 ]

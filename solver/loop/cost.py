@@ -13,6 +13,13 @@ the gradient is the output-feedback form of the state-feedback one::
 
 and for ``K(theta) = K0 + sum theta_j E_j``, ``dJ/dtheta_j = <dJ/dK, E_j>``.
 
+The Hessian in ``theta`` (:func:`parametrized_hessian`) differentiates the gradient along
+each ``E_i``: with ``dAcl_i = Bbar E_i Cbar`` and ``dQ_i = Cbar' (E_i' Rbar K + K' Rbar E_i) Cbar``,
+``Acl' dP_i + dP_i Acl + dAcl_i' P + P dAcl_i + dQ_i = 0``,
+``Acl dL_i + dL_i Acl' + dAcl_i L + L dAcl_i' = 0`` and
+``H_ij = <2 (Rbar E_i Cbar + Bbar' dP_i) L Cbar' + 2 (Rbar K Cbar + Bbar' P) dL_i Cbar', E_j>``
+(two Lyapunov solves per parameter, with the Schur form of ``Acl`` reusable).
+
 Both Lyapunov equations are solved by :func:`mancal.linalg.lyapunov.solve_lyapunov`, which
 refuses a non-Hurwitz loop (:class:`mancal.linalg.lyapunov.UnstableError`): an unstable loop
 has no cost, never a finite wrong one.
@@ -38,7 +45,7 @@ from mancal.errors import ArgumentError
 from mancal.linalg.lyapunov import solve_lyapunov
 from mancal.loop.augment import AugmentedPlant, ControllerParametrization, closed_loop
 
-__all__ = ["LoopCost", "loop_cost", "parametrized_cost"]
+__all__ = ["LoopCost", "loop_cost", "parametrized_cost", "parametrized_hessian"]
 
 
 @dataclass(frozen=True)
@@ -136,3 +143,40 @@ def parametrized_cost(aug: AugmentedPlant, par: ControllerParametrization, theta
                             f"plant's {(aug.m, aug.q, aug.nk)}")
     res = loop_cost(aug, par.K(theta), W)
     return LoopCost(J=res.J, P=res.P, L=res.L, grad_K=res.grad_K, Acl=res.Acl, grad_theta=par.gradient(res.grad_K))
+
+
+def parametrized_hessian(aug: AugmentedPlant, par: ControllerParametrization, theta: Any, W: Any) -> np.ndarray:
+    """The exact Hessian ``d^2 J / dtheta^2``, shape (p, p), of the continuous loop's cost.
+
+    Raises
+    ------
+    mancal.linalg.lyapunov.UnstableError
+        The closed loop is not Hurwitz.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from mancal.loop.augment import augment, decentralized_p
+    >>> from mancal.loop.cost import parametrized_hessian
+    >>> aug = augment([[-1.0]], [[1.0]], [[1.0]], nk=0, Q=[[1.0]], R=[[1.0]])
+    >>> np.round(parametrized_hessian(aug, decentralized_p(1, 1), [-1.0], [[1.0]]), 6).tolist()
+    [[0.25]]
+    """
+    res = parametrized_cost(aug, par, theta, W)
+    K = par.K(theta)
+    Acl, P, L = res.Acl, res.P, res.L
+    C, B, Rb = aug.Cbar, aug.Bbar, aug.Rbar
+    name = "closed loop Abar + Bbar K Cbar"
+    M = Rb @ K @ C + B.T @ P
+    H = np.zeros((par.size, par.size))
+    for i in range(par.size):
+        Ei = par.E[i]
+        dA = B @ Ei @ C
+        dQ = C.T @ (Ei.T @ Rb @ K + K.T @ Rb @ Ei) @ C
+        rhsP = dA.T @ P + P @ dA + dQ
+        dP = solve_lyapunov(Acl, 0.5 * (rhsP + rhsP.T), transpose=True, name=name)
+        rhsL = dA @ L + L @ dA.T
+        dL = solve_lyapunov(Acl, 0.5 * (rhsL + rhsL.T), name=name)
+        dG = 2.0 * (Rb @ Ei @ C + B.T @ dP) @ L @ C.T + 2.0 * M @ dL @ C.T
+        H[i] = par.gradient(dG)
+    return 0.5 * (H + H.T)

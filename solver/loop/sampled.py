@@ -41,7 +41,7 @@ from mancal.loop.elements import DigitalSpec
 
 __all__ = ["zoh", "van_loan", "SampledPlant", "sampled_plant", "DiscreteAugmented", "discrete_augment",
            "discretize_parametrization", "discrete_cost", "spectral_radius", "is_schur",
-           "DiscreteLoopCost"]
+           "DiscreteLoopCost", "discrete_hessian"]
 
 
 def _ts(Ts: float) -> float:
@@ -514,3 +514,47 @@ def discrete_cost(da: DiscreteAugmented, K: Any, W: Any) -> DiscreteLoopCost:
     L = _dlyap(Phi, 0.5 * (W + W.T), "the Gramian")
     G = 2.0 * (da.Rbar @ KC + da.Sbar.T + da.Bbar.T @ P @ Phi) @ L @ da.Cbar.T
     return DiscreteLoopCost(J=float(np.sum(P * W)), P=P, L=L, grad_K=G, Phi=Phi, rho=rho)
+
+
+def discrete_hessian(da: DiscreteAugmented, par: ControllerParametrization, theta: Any, W: Any) -> np.ndarray:
+    """The exact Hessian ``d^2 J / dtheta^2``, shape (p, p), of the sampled loop's cost.
+
+    With ``dPhi_i = Bbar E_i Cbar``, ``dQ_i`` the derivative of ``Qcl`` along ``E_i``::
+
+        dP_i = Phi' dP_i Phi + dPhi_i' P Phi + Phi' P dPhi_i + dQ_i
+        dL_i = Phi dL_i Phi' + dPhi_i L Phi' + Phi L dPhi_i'
+        H_ij = <2 (Rbar E_i Cbar + Bbar' dP_i Phi + Bbar' P dPhi_i) L Cbar'
+                + 2 (Rbar K Cbar + Sbar' + Bbar' P Phi) dL_i Cbar', E_j>
+
+    Examples
+    --------
+    >>> import mancal, numpy as np
+    >>> from mancal.loop.plant import realistic_plant
+    >>> from mancal.loop.augment import pd2p
+    >>> from mancal.loop.sampled import sampled_plant, discrete_augment, discretize_parametrization, discrete_hessian
+    >>> plant = realistic_plant(mancal.load_system("prototype"))
+    >>> par = discretize_parametrization(pd2p(4, 4, tau=1e-4), 1e-4)
+    >>> da = discrete_augment(sampled_plant(plant), nk=par.nk)
+    >>> H = discrete_hessian(da, par, [-11155.7, -21.733], da.initial_weight(np.eye(plant.N)))
+    >>> H.shape, bool(np.all(np.linalg.eigvalsh(H) > 0))
+    ((2, 2), True)
+    """
+    K = par.K(theta)
+    res = discrete_cost(da, K, W)
+    Phi, P, L = res.Phi, res.P, res.L
+    C, B, Rb, Sb = da.Cbar, da.Bbar, da.Rbar, da.Sbar
+    KC = K @ C
+    M = Rb @ KC + Sb.T + B.T @ P @ Phi
+    H = np.zeros((par.size, par.size))
+    for i in range(par.size):
+        Ei = par.E[i]
+        EC = Ei @ C
+        dPhi = B @ EC
+        dQ = Sb @ EC + EC.T @ Sb.T + EC.T @ Rb @ KC + KC.T @ Rb @ EC
+        rhsP = dPhi.T @ P @ Phi + Phi.T @ P @ dPhi + dQ
+        dP = _dlyap(Phi.T, 0.5 * (rhsP + rhsP.T), "the cost derivative")
+        rhsL = dPhi @ L @ Phi.T + Phi @ L @ dPhi.T
+        dL = _dlyap(Phi, 0.5 * (rhsL + rhsL.T), "the Gramian derivative")
+        dG = 2.0 * (Rb @ EC + B.T @ dP @ Phi + B.T @ P @ dPhi) @ L @ C.T + 2.0 * M @ dL @ C.T
+        H[i] = par.gradient(dG)
+    return 0.5 * (H + H.T)
