@@ -13,10 +13,10 @@ import scipy.optimize
 import mancal
 from mancal.errors import ArgumentError, NumericalError, ParameterError
 from mancal.linalg.lyapunov import UnstableError
-from mancal.loop import (AmplifierSpec, DigitalSpec, LoopSpec, SensorSpec, augment, augment_plant, closed_loop,
-                         decentralized_p, discrete_augment, discrete_cost, discretize_parametrization,
-                         discrete_hessian, filtered_pd, parametrized_cost, parametrized_hessian, pd2p, pid, position_selector, realistic_plant,
-                         sampled_plant, spectral_radius, van_loan, zoh)
+from mancal.loop import (AmplifierSpec, DigitalSpec, LoopSpec, SensorSpec, augment_plant, closed_loop,
+                         decentralized_p, discrete_augment, discrete_cost, discrete_hessian,
+                         discretize_parametrization, filtered_pd, parametrized_cost, parametrized_hessian, pd2p,
+                         pid, position_selector, realistic_plant, sampled_plant, spectral_radius, van_loan, zoh)
 
 control = pytest.importorskip("control")
 

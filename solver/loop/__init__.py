@@ -38,7 +38,8 @@ from mancal.loop.sampled import (DiscreteAugmented, DiscreteLoopCost, SampledPla
 __all__ = [
     "AmplifierSpec", "AugmentedPlant", "ControllerParametrization", "DigitalSpec", "DiscreteAugmented",
     "DiscreteLoopCost", "LoopCost", "LoopSpec", "RealisticPlant", "SampledPlant", "SensorSpec", "augment",
-    "augment_plant", "closed_loop", "decentralized_p", "discrete_augment", "discrete_cost", "discrete_hessian",
-    "discretize_parametrization", "filtered_pd", "is_schur", "loop_cost", "parametrized_cost", "parametrized_hessian", "pd2p", "pid",
-    "position_selector", "realistic_plant", "sampled_plant", "spectral_radius", "van_loan", "zoh",
+    "augment_plant", "closed_loop", "decentralized_p", "discrete_augment", "discrete_cost",
+    "discrete_hessian", "discretize_parametrization", "filtered_pd", "is_schur", "loop_cost",
+    "parametrized_cost", "parametrized_hessian", "pd2p", "pid", "position_selector", "realistic_plant",
+    "sampled_plant", "spectral_radius", "van_loan", "zoh",
 ]

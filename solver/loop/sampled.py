@@ -333,7 +333,8 @@ def discrete_augment(sp: SampledPlant, nk: int) -> DiscreteAugmented:
                              Rbar=0.5 * (Rbar + Rbar.T), Nd=Nd, m=m, q=q, nk=nk)
 
 
-def discretize_parametrization(par: ControllerParametrization, Ts: float, method: str = "zoh") -> ControllerParametrization:
+def discretize_parametrization(par: ControllerParametrization, Ts: float,
+                               method: str = "zoh") -> ControllerParametrization:
     """The discrete controller of a continuous structure whose ``A_K``, ``B_K`` are fixed.
 
     ``method="zoh"``: the controller's states discretized exactly under zero-order hold of
