@@ -376,3 +376,114 @@ def test_sampled_cost_tends_to_the_continuous_one(plant):
         rel.append(abs(Jd - Jc) / Jc)
     assert rel[1] < rel[0] < 5e-2
     assert rel[1] < 1e-2
+
+
+# ---------------------------------------------------------------- sensitivity at the sensor point
+
+def test_sensor_sensitivity_against_python_control(proto, plant):
+    from mancal.loop.sensitivity import sensor_sensitivity, sensor_sensitivity_peaks
+
+    tau = 1e-4
+    par = filtered_pd(plant.m, plant.q, tau=tau)
+    kp = P_THESIS * np.array([1.0, 1.1, 0.9, 1.05])
+    kd = D_THESIS * np.array([1.0, 0.95, 1.1, 0.9])
+    theta = np.ravel(np.column_stack([kp, kd]))
+    w = 2 * np.pi * np.array([10.0, 300.0, 520.0, 2e3, 8e3])
+    # continuous: S = (I - G K)^-1 with the loop's blocks built by python-control
+    G = control.ss(plant.A, plant.B, plant.C, 0)
+    AK, BK, CK, DK = par.blocks(theta)
+    Kc = control.ss(AK, BK, CK, DK)
+    S_ref = control.feedback(control.ss([], [], [], np.eye(4)), G * Kc, sign=+1)
+    S = sensor_sensitivity(augment_plant(plant, par.nk), par.K(theta), w)
+    assert np.allclose(S, np.array([S_ref(1j * wk) for wk in w]), rtol=1e-8, atol=1e-10)
+    # sampled: the discrete plant (with its delay) and the discrete controller
+    dpar = discretize_parametrization(par, TS)
+    sp = sampled_plant(plant)
+    da = discrete_augment(sp, dpar.nk)
+    Gd = control.ss(sp.A, sp.B, sp.C, 0, TS)
+    Kd = control.ss(*dpar.blocks(theta), TS)
+    Sd_ref = control.feedback(control.ss([], [], [], np.eye(4), TS), Gd * Kd, sign=+1)
+    Sd = sensor_sensitivity(da, dpar.K(theta), w, Ts=TS)
+    assert np.allclose(Sd, np.array([Sd_ref(np.exp(1j * wk * TS)) for wk in w]), rtol=1e-8, atol=1e-10)
+    # peaks: refined maxima are at least the grid values and match a dense scan
+    res = sensor_sensitivity_peaks(da, dpar.K(theta), Ts=TS)
+    dense = np.logspace(np.log10(2 * np.pi * 50), np.log10(np.pi / TS), 20000)
+    Sdense = sensor_sensitivity(da, dpar.K(theta), dense, Ts=TS)
+    for i in range(4):
+        assert res.peaks[i] >= np.abs(Sdense[:, i, i]).max() * (1 - 1e-9)
+        assert res.peaks[i] <= np.abs(Sdense[:, i, i]).max() * (1 + 1e-4)
+    assert res.mimo_peak >= max(res.peaks) * (1 - 1e-12)
+
+
+def test_thesis_pd2p_zones_on_the_realistic_loop(plant):
+    """The thesis's PD2p from the sensors: zone A everywhere on the continuous realistic loop,
+    but sampling and the delay raise the peaks (measured at tau = Ts: 2.39 and 2.88 per
+    channel, MIMO 3.01)."""
+    from mancal.loop.sensitivity import sensor_sensitivity_peaks
+
+    par = pd2p(plant.m, plant.q, tau=TS)
+    cont = sensor_sensitivity_peaks(augment_plant(plant, par.nk), par.K([P_THESIS, D_THESIS]))
+    dpar = discretize_parametrization(par, TS)
+    samp = sensor_sensitivity_peaks(discrete_augment(sampled_plant(plant), dpar.nk), dpar.K([P_THESIS, D_THESIS]),
+                                    Ts=TS)
+    assert max(cont.peaks) < 1.5 and set(cont.zones) == {"A"}
+    assert all(s > 1.5 * c for s, c in zip(samp.peaks, cont.peaks))
+    assert np.allclose(samp.peaks, [2.3896, 2.8832, 2.3896, 2.8832], atol=1e-3)
+
+
+# ---------------------------------------------------------------- invariant-ellipsoid bounds
+
+def _pd_loop(plant):
+    par = filtered_pd(plant.m, plant.q, tau=1e-4)
+    aug = augment_plant(plant, par.nk)
+    theta = np.ravel(np.column_stack([P_THESIS * np.array([1.0, 1.2, 0.8, 1.1]),
+                                      D_THESIS * np.array([1.0, 0.9, 1.3, 0.7])]))
+    return par, aug, theta
+
+
+@pytest.mark.parametrize("initial", ["point", "ellipsoid"])
+def test_output_bound_gradient_against_finite_differences(plant, initial):
+    from mancal.loop.ellipsoid import output_bound
+
+    par, aug, theta = _pd_loop(plant)
+    nbar = aug.Abar.shape[0]
+    c = np.eye(nbar)[plant.currents.start + 1]                 # coil current i_bx
+    if initial == "point":
+        kw = {"point": np.r_[plant.embed(1e-4 * np.array([1.0, 0.3, 0, 0, 0, 0, 0, 0])), np.zeros(par.nk)]}
+    else:
+        T = np.zeros((nbar, 2))
+        T[:plant.N] = plant.embedding()[:, :2]
+        kw = {"ellipsoid": T, "shape": np.diag([1e8, 4e8])}    # |x_c| <= 1e-4, |x_d| <= 5e-5
+    g = par.gradient(output_bound(aug, par.K(theta), c, **kw).grad_K)
+    fd = _central_fd(lambda t: output_bound(aug, par.K(t), c, **kw).g, theta)
+    assert np.allclose(g, fd, rtol=1e-5, atol=1e-7 * np.abs(fd).max())
+
+
+def test_output_bound_holds_along_trajectories_from_the_ellipsoid(plant):
+    from mancal.loop.ellipsoid import output_bound
+
+    par, aug, theta = _pd_loop(plant)
+    K = par.K(theta)
+    Acl = closed_loop(aug, K)
+    nbar = Acl.shape[0]
+    x0 = np.r_[plant.embed(1e-4 * np.eye(8)[0]), np.zeros(par.nk)]
+    t = np.linspace(0.0, 0.03, 3001)
+    Phi = scipy.linalg.expm(Acl * (t[1] - t[0]))
+    rng = np.random.default_rng(7)
+    for k in range(plant.m):
+        c = np.eye(nbar)[plant.currents.start + k]
+        res = output_bound(aug, K, c, point=x0)
+        P = parametrized_cost(aug, par, theta, np.zeros((nbar, nbar))).P
+        # starts: the point itself, the bound's worst state, random points on {x' P x = rho}
+        starts = [x0, res.worst_state]
+        for _ in range(5):
+            v = rng.normal(size=nbar)
+            starts.append(v * np.sqrt(res.rho / (v @ P @ v)))
+        for xs in starts:
+            x, zmax = xs.copy(), abs(c @ xs)
+            for _ in range(t.size - 1):
+                x = Phi @ x
+                zmax = max(zmax, abs(c @ x))
+            assert zmax <= res.bound * (1 + 1e-9)
+        # tight for the ellipsoid: attained at t = 0 by its worst state
+        assert abs(c @ res.worst_state) == pytest.approx(res.bound, rel=1e-9)

@@ -12,9 +12,14 @@ Modules
     Fixed-order controllers as static output feedback on the augmented plant, with affine
     parametrizations (decentralized P, filtered PD, PID, PD2p).
 :mod:`mancal.loop.cost`
-    The continuous loop's LQ cost and its exact gradient (Levine-Athans).
+    The continuous loop's LQ cost, its exact gradient (Levine-Athans) and Hessian.
 :mod:`mancal.loop.sampled`
-    ZOH discretization, delay states, Van Loan weights, the sampled loop's cost and gradient.
+    ZOH discretization, delay states, Van Loan weights, the sampled loop's cost, gradient
+    and Hessian.
+:mod:`mancal.loop.sensitivity`
+    ISO 14839-3 sensitivity at the sensor point (per channel with the others closed, MIMO).
+:mod:`mancal.loop.ellipsoid`
+    Invariant-ellipsoid bounds on linear outputs (currents, displacements) with gradients.
 
 Examples
 --------
@@ -29,13 +34,17 @@ True
 from mancal.loop.augment import (AugmentedPlant, ControllerParametrization, augment, augment_plant,
                                  closed_loop, decentralized_p, filtered_pd, pd2p, pid)
 from mancal.loop.cost import LoopCost, loop_cost, parametrized_cost, parametrized_hessian
+from mancal.loop.ellipsoid import OutputBound, output_bound, trace_gradient
 from mancal.loop.elements import AmplifierSpec, DigitalSpec, LoopSpec, SensorSpec
+from mancal.loop.sensitivity import SensorSensitivity, sensor_sensitivity, sensor_sensitivity_peaks
 from mancal.loop.plant import RealisticPlant, position_selector, realistic_plant
 from mancal.loop.sampled import (DiscreteAugmented, DiscreteLoopCost, SampledPlant, discrete_augment,
                                  discrete_cost, discrete_hessian, discretize_parametrization, is_schur, sampled_plant,
                                  spectral_radius, van_loan, zoh)
 
 __all__ = [
+    "SensorSensitivity", "sensor_sensitivity", "sensor_sensitivity_peaks", "OutputBound", "output_bound",
+    "trace_gradient",
     "AmplifierSpec", "AugmentedPlant", "ControllerParametrization", "DigitalSpec", "DiscreteAugmented",
     "DiscreteLoopCost", "LoopCost", "LoopSpec", "RealisticPlant", "SampledPlant", "SensorSpec", "augment",
     "augment_plant", "closed_loop", "decentralized_p", "discrete_augment", "discrete_cost",

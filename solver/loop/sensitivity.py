@@ -1,0 +1,212 @@
+"""ISO 14839-3 sensitivity of an output-feedback loop at the sensor point (SPEC section 9.5).
+
+The standard injects a disturbance ``d`` into each sensor signal between the sensor and the
+controller, with the other loops closed. With the controller input ``e = y + d`` and the
+thesis's sign (``u = K e``, no minus), ``e = (I - G K)^-1 d``: the sensitivity matrix is
+``S = (I - G K)^-1`` and its diagonal entry ``S_ii = 1 / (1 + L_i)`` is the sensitivity of
+channel ``i`` with the loop broken there and the others closed. The MIMO figure is the
+largest singular value of ``S``.
+
+In the augmented static-output-feedback form (:mod:`mancal.loop.augment`,
+:mod:`mancal.loop.sampled`) ``S`` has the realization::
+
+    xbar' = Acl xbar + Bbar K [I; 0] d,    e = Cbar_y xbar + d,    Acl = Abar + Bbar K Cbar
+
+evaluated at ``s = j w`` for a continuous loop and at ``z = exp(j w Ts)`` (``w`` up to the
+Nyquist frequency ``pi / Ts``) for a sampled one, where the injection happens in the digital
+signal and the discrete sensitivity is the exact one.
+
+Examples
+--------
+>>> import mancal
+>>> from mancal.loop import realistic_plant, pd2p, augment_plant
+>>> from mancal.loop.sensitivity import sensor_sensitivity_peaks
+>>> plant = realistic_plant(mancal.load_system("prototype"))
+>>> par = pd2p(4, 4, tau=1e-4)
+>>> res = sensor_sensitivity_peaks(augment_plant(plant, par.nk), par.K([-11155.7, -21.733]))
+>>> len(res.peaks), res.zones[0] in "ABCD"
+(4, True)
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from scipy.optimize import minimize_scalar
+
+from mancal.analysis.margins import iso_zone
+from mancal.errors import ArgumentError
+
+__all__ = ["sensor_sensitivity", "SensorSensitivity", "sensor_sensitivity_peaks"]
+
+
+def _realization(loop: Any, K: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    K = np.asarray(K, dtype=float)
+    if K.shape != loop.K_shape:
+        raise ArgumentError(f"K must have shape {loop.K_shape}, got {K.shape}")
+    q = loop.q
+    Acl = loop.Abar + loop.Bbar @ K @ loop.Cbar
+    Bd = loop.Bbar @ K[:, :q]
+    Ce = loop.Cbar[:q]
+    return Acl, Bd, Ce
+
+
+def _points(omega: np.ndarray, Ts: float | None) -> np.ndarray:
+    return np.exp(1j * omega * Ts) if Ts is not None else 1j * omega
+
+
+def sensor_sensitivity(loop: Any, K: Any, omega: Any, *, Ts: float | None = None) -> np.ndarray:
+    """``S = (I - G K)^-1`` at the sensor point, shape (len(omega), q, q).
+
+    Parameters
+    ----------
+    loop : AugmentedPlant or DiscreteAugmented
+    K : array_like, shape (m + nk, q + nk)
+    omega : array_like, shape (k,)
+        Angular frequencies in rad/s.
+    Ts : float, optional
+        Sampling period of a :class:`~mancal.loop.sampled.DiscreteAugmented` loop (evaluate
+        at ``z = exp(j w Ts)``); ``None`` for a continuous one.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from mancal.loop.augment import augment
+    >>> from mancal.loop.sensitivity import sensor_sensitivity
+    >>> aug = augment([[0.0]], [[1.0]], [[1.0]], nk=0)     # G = 1/s, u = -2 e
+    >>> S = sensor_sensitivity(aug, [[-2.0]], [2.0])
+    >>> complex(np.round(S[0, 0, 0], 6))                    # s / (s + 2) at s = 2j
+    (0.5+0.5j)
+    """
+    Acl, Bd, Ce = _realization(loop, K)
+    w = np.asarray(omega, dtype=float).reshape(-1)
+    lam = _points(w, Ts)
+    n, q = Acl.shape[0], Ce.shape[0]
+    out = np.empty((w.size, q, q), dtype=complex)
+    I = np.eye(n)
+    for k, l in enumerate(lam):
+        out[k] = np.eye(q) + Ce @ np.linalg.solve(l * I - Acl, Bd)
+    return out
+
+
+@dataclass(frozen=True)
+class SensorSensitivity:
+    """Peaks of the sensitivity at the sensor point.
+
+    Attributes
+    ----------
+    peaks : tuple of float
+        ``max_w |S_ii(j w)|`` per channel (linear).
+    peak_hz : tuple of float
+        Where each peak is, Hz.
+    zones : tuple of str
+        ISO 14839-3 zone of each channel (:func:`mancal.analysis.margins.iso_zone`).
+    mimo_peak : float
+        ``max_w sigma_max(S)``.
+    mimo_peak_hz : float
+    omega : ndarray
+        The grid used (rad/s), before the local refinement.
+    """
+
+    peaks: tuple[float, ...]
+    peak_hz: tuple[float, ...]
+    zones: tuple[str, ...]
+    mimo_peak: float
+    mimo_peak_hz: float
+    omega: np.ndarray = field(repr=False)
+
+    def to_dict(self) -> dict:
+        """JSON-ready form (the issue's ``sensitivity`` key).
+
+        Examples
+        --------
+        >>> import numpy as np
+        >>> from mancal.loop.augment import augment
+        >>> from mancal.loop.sensitivity import sensor_sensitivity_peaks
+        >>> res = sensor_sensitivity_peaks(augment([[0.0]], [[1.0]], [[1.0]], nk=0), [[-2.0]])
+        >>> sorted(res.to_dict())
+        ['channels', 'mimo_peak', 'mimo_peak_hz']
+        """
+        return {
+            "channels": [{"peak": p, "peak_hz": f, "zone": z} for p, f, z in zip(self.peaks, self.peak_hz, self.zones)],
+            "mimo_peak": self.mimo_peak,
+            "mimo_peak_hz": self.mimo_peak_hz,
+        }
+
+
+def _default_grid(Acl: np.ndarray, Ts: float | None, points: int) -> np.ndarray:
+    if Ts is not None:
+        hi = math.pi / Ts
+        lo = hi * 1e-5
+    else:
+        mags = np.abs(np.linalg.eigvals(Acl))
+        mags = mags[mags > 0]
+        lo = (mags.min() if mags.size else 1.0) / 100.0
+        hi = (mags.max() if mags.size else 1.0) * 100.0
+    return np.logspace(math.log10(lo), math.log10(hi), points)
+
+
+def _refine(fun, omega: np.ndarray, values: np.ndarray) -> tuple[float, float]:
+    i = int(np.argmax(values))
+    best_w, best_v = float(omega[i]), float(values[i])
+    if 0 < i < omega.size - 1:
+        res = minimize_scalar(lambda s: -fun(math.exp(s)), bounds=(math.log(omega[i - 1]), math.log(omega[i + 1])),
+                              method="bounded", options={"xatol": 1e-10})
+        if -res.fun > best_v:
+            best_w, best_v = math.exp(res.x), float(-res.fun)
+    return best_w, best_v
+
+
+def sensor_sensitivity_peaks(loop: Any, K: Any, *, Ts: float | None = None, omega: Any = None,
+                             points: int = 2000) -> SensorSensitivity:
+    """Per-channel and MIMO peaks of the sensitivity at the sensor point.
+
+    The peak is searched on a log grid (default: two decades beyond the closed loop's
+    eigenvalue moduli for a continuous loop; ``1e-5`` of Nyquist to Nyquist for a sampled
+    one) and refined between the grid neighbours of the maximum. A grid can miss a very
+    sharp peak; the verification by bisection on the Hamiltonian is left to the design layer.
+
+    Parameters
+    ----------
+    loop : AugmentedPlant or DiscreteAugmented
+    K : array_like
+    Ts : float, optional
+        Sampling period for a sampled loop.
+    omega : array_like, optional
+        Grid in rad/s.
+    points : int
+        Default grid size.
+
+    Returns
+    -------
+    SensorSensitivity
+
+    Examples
+    --------
+    >>> from mancal.loop.augment import augment
+    >>> from mancal.loop.sensitivity import sensor_sensitivity_peaks
+    >>> res = sensor_sensitivity_peaks(augment([[0.0]], [[1.0]], [[1.0]], nk=0), [[-2.0]])
+    >>> round(res.peaks[0], 3), res.zones               # s/(s+2) tends to 1 from below
+    (1.0, ('A',))
+    """
+    Acl, Bd, Ce = _realization(loop, K)
+    w = _default_grid(Acl, Ts, points) if omega is None else np.asarray(omega, dtype=float).reshape(-1)
+    S = sensor_sensitivity(loop, K, w, Ts=Ts)
+    q = Ce.shape[0]
+    peaks, freqs, zones = [], [], []
+    for i in range(q):
+        def fi(x: float, i: int = i) -> float:
+            return float(abs(sensor_sensitivity(loop, K, [x], Ts=Ts)[0, i, i]))
+        wi, vi = _refine(fi, w, np.abs(S[:, i, i]))
+        peaks.append(vi)
+        freqs.append(wi / (2 * math.pi))
+        zones.append(iso_zone(vi))
+
+    def fm(x: float) -> float:
+        return float(np.linalg.norm(sensor_sensitivity(loop, K, [x], Ts=Ts)[0], 2))
+
+    wm, vm = _refine(fm, w, np.linalg.norm(S, ord=2, axis=(1, 2)))
+    return SensorSensitivity(peaks=tuple(peaks), peak_hz=tuple(freqs), zones=tuple(zones), mimo_peak=vm,
+                             mimo_peak_hz=wm / (2 * math.pi), omega=w)
