@@ -487,3 +487,37 @@ def test_output_bound_holds_along_trajectories_from_the_ellipsoid(plant):
             assert zmax <= res.bound * (1 + 1e-9)
         # tight for the ellipsoid: attained at t = 0 by its worst state
         assert abs(c @ res.worst_state) == pytest.approx(res.bound, rel=1e-9)
+
+
+# ---------------------------------------------------------------- unconstrained stabilizing descent
+
+def test_sampled_design_is_a_certified_local_minimum_and_beats_the_continuous_one(plant):
+    from mancal.loop.design import design_continuous, design_sampled
+
+    T = plant.embedding()
+    par = pd2p(plant.m, plant.q, tau=TS)
+    aug = augment_plant(plant, par.nk)
+    cont = design_continuous(aug, par, [P_THESIS, D_THESIS], aug.initial_weight(T @ T.T / plant.n))
+    dpar = discretize_parametrization(par, TS)
+    da = discrete_augment(sampled_plant(plant), dpar.nk)
+    Wd = da.initial_weight(T @ T.T / plant.n)
+    samp = design_sampled(da, dpar, [P_THESIS, D_THESIS], Wd)
+    for res in (cont, samp):
+        assert res.converged and res.hessian_pd and res.J < res.J0
+        # first-order condition in the Hessian's metric (Newton decrement)
+        assert res.gradient @ np.linalg.solve(res.hessian, res.gradient) <= 1e-10 * res.J
+    assert spectral_radius(da.closed_loop(dpar.K(samp.theta))) < 1.0
+    # designing on the sampled loop pays: the continuous optimum costs more once sampled
+    J_cont_on_sampled = discrete_cost(da, dpar.K(cont.theta), Wd).J
+    assert samp.J < J_cont_on_sampled
+    # and the sampled loop is dearer than the continuous one at its own optimum
+    assert samp.J > cont.J
+
+
+def test_design_refuses_a_non_stabilizing_start(plant):
+    from mancal.loop.design import design_continuous
+
+    par = pd2p(plant.m, plant.q, tau=TS)
+    aug = augment_plant(plant, par.nk)
+    with pytest.raises(ArgumentError, match="do not stabilize"):
+        design_continuous(aug, par, [0.0, 0.0], aug.initial_weight(np.eye(plant.N)))

@@ -18,6 +18,8 @@ Modules
     and Hessian.
 :mod:`mancal.loop.sensitivity`
     ISO 14839-3 sensitivity at the sensor point (per channel with the others closed, MIMO).
+:mod:`mancal.loop.design`
+    Unconstrained stabilizing Newton descent on the continuous or sampled cost.
 :mod:`mancal.loop.ellipsoid`
     Invariant-ellipsoid bounds on linear outputs (currents, displacements) with gradients.
 
@@ -34,6 +36,7 @@ True
 from mancal.loop.augment import (AugmentedPlant, ControllerParametrization, augment, augment_plant,
                                  closed_loop, decentralized_p, filtered_pd, pd2p, pid)
 from mancal.loop.cost import LoopCost, loop_cost, parametrized_cost, parametrized_hessian
+from mancal.loop.design import LoopDesign, design_continuous, design_sampled
 from mancal.loop.ellipsoid import OutputBound, output_bound, trace_gradient
 from mancal.loop.elements import AmplifierSpec, DigitalSpec, LoopSpec, SensorSpec
 from mancal.loop.sensitivity import SensorSensitivity, sensor_sensitivity, sensor_sensitivity_peaks
@@ -44,7 +47,7 @@ from mancal.loop.sampled import (DiscreteAugmented, DiscreteLoopCost, SampledPla
 
 __all__ = [
     "SensorSensitivity", "sensor_sensitivity", "sensor_sensitivity_peaks", "OutputBound", "output_bound",
-    "trace_gradient",
+    "trace_gradient", "LoopDesign", "design_continuous", "design_sampled",
     "AmplifierSpec", "AugmentedPlant", "ControllerParametrization", "DigitalSpec", "DiscreteAugmented",
     "DiscreteLoopCost", "LoopCost", "LoopSpec", "RealisticPlant", "SampledPlant", "SensorSpec", "augment",
     "augment_plant", "closed_loop", "decentralized_p", "discrete_augment", "discrete_cost",
