@@ -521,3 +521,41 @@ def test_design_refuses_a_non_stabilizing_start(plant):
     aug = augment_plant(plant, par.nk)
     with pytest.raises(ArgumentError, match="do not stabilize"):
         design_continuous(aug, par, [0.0, 0.0], aug.initial_weight(np.eye(plant.N)))
+
+
+def test_sampled_cost_is_the_continuous_integral_of_the_hybrid_loop(plant):
+    """Van Loan's weights make the discrete cost the continuous integral of the sampled-data
+    loop: simulate the hybrid loop (continuous plant, held input, delayed discrete
+    controller) and integrate ``xp'Q xp + u'R u`` by Simpson's rule inside every sample."""
+    pl = realistic_plant(mancal.load_system("prototype"), command_weight=np.eye(4) * 0.2)
+    par = discretize_parametrization(pd2p(pl.m, pl.q, tau=TS), TS)
+    sp = sampled_plant(pl)
+    da = discrete_augment(sp, par.nk)
+    K = par.K([P_THESIS, D_THESIS])
+    xp = pl.embed(1e-4 * np.array([1.0, -0.4, 0.3, 0.0, 0.0, 0.0, 0.0, 0.0]))
+    xi0 = np.zeros(da.Abar.shape[0])
+    xi0[:pl.N] = xp
+    Jd = discrete_cost(da, K, np.outer(xi0, xi0)).J
+    AK, BK, CK, DK = par.blocks([P_THESIS, D_THESIS])
+    sub = 16
+    h = TS / sub
+    Ah, Bh = zoh(pl.A, pl.B, h)
+    wts = np.ones(sub + 1)
+    wts[1:-1:2], wts[2:-1:2] = 4.0, 2.0
+    z = np.zeros(par.nk)
+    w = np.zeros(pl.m)                      # the delay line: the input held in this sample
+    J = 0.0
+    for _ in range(2500):
+        y = pl.C @ xp
+        v = CK @ z + DK @ y
+        z = AK @ z + BK @ y
+        u = w
+        stage = []
+        x = xp
+        for j in range(sub + 1):
+            stage.append(x @ pl.Q @ x + u @ pl.R @ u)
+            if j < sub:
+                x = Ah @ x + Bh @ u
+        J += h / 3.0 * float(wts @ np.array(stage))
+        xp, w = x, v
+    assert J == pytest.approx(Jd, rel=1e-6)
