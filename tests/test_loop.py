@@ -537,7 +537,7 @@ def test_sampled_cost_is_the_continuous_integral_of_the_hybrid_loop(plant):
     xi0[:pl.N] = xp
     Jd = discrete_cost(da, K, np.outer(xi0, xi0)).J
     AK, BK, CK, DK = par.blocks([P_THESIS, D_THESIS])
-    sub = 16
+    sub = 32
     h = TS / sub
     Ah, Bh = zoh(pl.A, pl.B, h)
     wts = np.ones(sub + 1)
