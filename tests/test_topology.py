@@ -1,0 +1,370 @@
+"""Topology files (mancal.model.topology) and their first-principles models (mancal.derive.topology).
+
+The derived linearisations are checked against an independent NumPy solve of the same reluctance
+network written here (no SymPy): nodal analysis for the rotor potential, the co-energy, central
+finite differences of the co-energy for the force and of the force for the stiffness and the
+current gain.
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+from functools import cache
+
+import numpy as np
+import pytest
+import sympy as sp
+
+import mancal
+from mancal.derive.topology import derive_topology, parameter_values
+from mancal.errors import ArgumentError, ParameterError
+from mancal.model.topology import Topology, load_topology, parse_topology, shipped_topologies
+
+MU0 = 4e-7 * math.pi
+
+
+@cache
+def _model(name: str, uniform: bool = False, simplify: bool = False):
+    # Derived once per test session: the 8-pole network takes a few seconds.
+    return derive_topology(load_topology(name), uniform=uniform, simplify=simplify)
+
+
+# --------------------------------------------------------------------------------------------
+# The loader
+# --------------------------------------------------------------------------------------------
+
+GOOD = """\
+kind = "topology"
+inputs = ["u_x"]
+
+[magnetic]
+gap = 5.0e-4
+B_sat = 1.2
+
+[[coils]]
+name = "a"
+bias = 2.0
+control = { u_x = 1.0 }
+
+[[coils]]
+name = "b"
+bias = 2.0
+control = { u_x = -1.0 }
+
+[[poles]]
+angle = 0.0
+area = 8.0e-4
+turns = 100
+coil = "a"
+polarity = 1
+
+[[poles]]
+angle = 180.0
+area = 8.0e-4
+turns = 100
+coil = "b"
+polarity = -1
+"""
+
+# (what to replace in GOOD, by what, a fragment the message must contain)
+BAD = [
+    ('kind = "topology"', 'kind = "motor-bearing"', "'kind'"),
+    ("gap = 5.0e-4\n", "", "magnetic.gap"),
+    ("gap = 5.0e-4", "gap = -5.0e-4", "magnetic.gap must be positive"),
+    ("B_sat = 1.2", 'B_sat = "high"', "magnetic.B_sat must be a number"),
+    ("B_sat = 1.2", "B_sat = 1.2\nleakage_factor = 0.5", "magnetic.leakage_factor"),
+    ("B_sat = 1.2", "B_sat = 1.2\ncolour = 1", "magnetic.colour"),
+    ('inputs = ["u_x"]', 'inputs = ["u x"]', "inputs[0]"),
+    ('inputs = ["u_x"]', 'inputs = ["u_x", "u_x"]', "inputs has a repeated name"),
+    ('name = "b"', 'name = "a"', "coils[1].name"),
+    ("control = { u_x = 1.0 }", "control = { u_z = 1.0 }", "coils[0].control.u_z"),
+    ("control = { u_x = -1.0 }", 'control = { u_x = "one" }', "coils[1].control.u_x"),
+    ('coil = "b"', 'coil = "a"', "coils[1] ('b') drives no pole"),
+    ('coil = "b"', 'coil = "c"', "poles[1].coil 'c' is not a coil"),
+    ("angle = 180.0", "angle = 360.0", "poles[1].angle 360.0 coincides with poles[0].angle"),
+    ("polarity = -1", "polarity = 2", "poles[1].polarity must be 1 or -1"),
+    ("polarity = -1", "polarity = true", "poles[1].polarity must be 1 or -1"),
+    ("turns = 100\ncoil = \"a\"", "turns = 0\ncoil = \"a\"", "poles[0].turns must be positive"),
+    ("area = 8.0e-4\nturns = 100\ncoil = \"b\"", "turns = 100\ncoil = \"b\"", "missing key poles[1].area"),
+    ("polarity = 1\n", "polarity = 1\niron = { length = 0.03, area = 8e-4 }\n", "poles[0].iron.mu_r"),
+    ("polarity = 1\n", "polarity = 1\nshape = 'round'\n", "poles[0].shape"),
+    ("[[poles]]\nangle = 180.0", "[[pols]]\nangle = 180.0", "unknown key(s) pols"),
+    ("[magnetic]", "[magnetic\n", "not valid TOML"),
+]
+
+
+@pytest.mark.parametrize("old, new, fragment", BAD, ids=[b[2][:40] for b in BAD])
+def test_loader_rejects_bad_files(tmp_path, old, new, fragment):
+    assert old in GOOD
+    path = tmp_path / "bad.toml"
+    path.write_text(GOOD.replace(old, new, 1))
+    with pytest.raises(ParameterError) as info:
+        load_topology(path)
+    message = str(info.value)
+    assert str(path) in message, message      # names the file
+    assert fragment in message, message       # and the key
+
+
+def test_loader_rejects_a_single_pole_and_missing_files(tmp_path):
+    path = tmp_path / "one.toml"
+    path.write_text("[[poles]]".join(GOOD.split("[[poles]]")[:2]))     # the first pole only
+    with pytest.raises(ParameterError, match="at least two"):
+        load_topology(path)
+    with pytest.raises(ParameterError, match="does not exist"):
+        load_topology(tmp_path / "missing.toml")
+    with pytest.raises(ParameterError, match="unknown topology"):
+        load_topology("no_such_topology")
+
+
+def test_loader_reads_the_good_file_and_the_shipped_ones(tmp_path):
+    path = tmp_path / "good.toml"
+    path.write_text(GOOD)
+    t = load_topology(path)
+    assert isinstance(t, Topology) and t.name == "good" and t.inputs == ("u_x",)
+    assert [c.control for c in t.coils] == [(1.0,), (-1.0,)]
+    assert t.mu0 == MU0 and t.leakage_factor == 1.0 and t.yoke is None
+    assert shipped_topologies() == ["eight_pole", "thesis_phase_a", "three_pole"]
+    eight = load_topology("eight_pole")
+    assert sorted((p.angle % 360) for p in eight.poles) == [22.5 + 45 * k for k in range(8)]
+    # N S S N N S S N counter-clockwise from the pole at -22.5 degrees.
+    assert [p.polarity for p in eight.poles] == [1, -1, -1, 1, 1, -1, -1, 1]
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        eight.gap = 1.0  # type: ignore[misc]
+
+
+# --------------------------------------------------------------------------------------------
+# An independent solve of the network (NumPy only)
+# --------------------------------------------------------------------------------------------
+
+def _geometry(t: Topology):
+    theta = np.radians([p.angle for p in t.poles])
+    pol = np.array([p.polarity for p in t.poles], dtype=float)
+    coil = np.array([t.coil_index(p.coil) for p in t.poles])
+    C = np.array([c.control for c in t.coils], dtype=float).reshape(len(t.coils), len(t.inputs))
+    return theta, pol, coil, C
+
+
+def _network(t: Topology, v: dict[str, float], xx: float, yy: float, currents: np.ndarray):
+    """Pole fluxes (Wb) and co-energy (J) of the star network at rotor position (xx, yy)."""
+    theta, pol, coil, _ = _geometry(t)
+    n = len(t.poles)
+    A = np.array([v[f"A_{k}"] for k in range(n)])
+    N = np.array([v[f"N_{k}"] for k in range(n)])
+    gap = v["h"] - xx * np.cos(theta) - yy * np.sin(theta)
+    R = gap / (v["mu0"] * v["k_fringe"] * A)
+    R = R + np.array([v.get(f"R_fe_{k}", 0.0) for k in range(n)])
+    P = 1.0 / R
+    F = pol * N * currents[coil]
+    V = np.sum(P * F) / np.sum(P)        # Kirchhoff at the rotor node: sum of fluxes is zero
+    phi = P * (F - V)
+    return phi, 0.5 * np.sum(F * phi)
+
+
+def _numeric_figures(t: Topology, v: dict[str, float]):
+    """Stiffness, current gain, bias force, inductance and flux density by finite differences."""
+    _, pol, coil, C = _geometry(t)
+    bias = np.array([v[f"I_bias_{c}"] for c in range(len(t.coils))])
+    dq = 1e-4 * v["h"]
+
+    def force(xx, yy, u):
+        i = bias + C @ u
+        W = lambda a, b: _network(t, v, a, b, i)[1]      # noqa: E731
+        return np.array([(W(xx + dq, yy) - W(xx - dq, yy)) / (2 * dq),
+                         (W(xx, yy + dq) - W(xx, yy - dq)) / (2 * dq)])
+
+    m = len(t.inputs)
+    u0 = np.zeros(m)
+    K = np.column_stack([(force(dq, 0, u0) - force(-dq, 0, u0)) / (2 * dq),
+                         (force(0, dq, u0) - force(0, -dq, u0)) / (2 * dq)])
+    du = 1e-4 * max(1.0, float(np.max(np.abs(bias))))
+    G = np.column_stack([(force(0, 0, du * e) - force(0, 0, -du * e)) / (2 * du) for e in np.eye(m)]) \
+        if m else np.zeros((2, 0))
+    nc = len(t.coils)
+
+    def linkage(i):
+        phi = _network(t, v, 0.0, 0.0, i)[0]
+        N = np.array([v[f"N_{k}"] for k in range(len(t.poles))])
+        return v["k_leak"] * np.array([np.sum((pol * N * phi)[coil == c]) for c in range(nc)])
+
+    L = np.column_stack([(linkage(bias + e) - linkage(bias - e)) / 2 for e in np.eye(nc)])
+    phi = _network(t, v, 0.0, 0.0, bias)[0]
+    B = phi / np.array([v[f"A_{k}"] for k in range(len(t.poles))])
+    return K, G, force(0.0, 0.0, u0), L, B
+
+
+def _random_values(t: Topology, rng: np.random.Generator) -> dict[str, float]:
+    v = parameter_values(t)
+    v["h"] = rng.uniform(3e-4, 1e-3)
+    v["k_fringe"] = rng.uniform(1.0, 1.3)
+    v["k_leak"] = rng.uniform(1.0, 1.2)
+    for k in range(len(t.poles)):
+        v[f"A_{k}"] = rng.uniform(3e-4, 1.2e-3)
+        v[f"N_{k}"] = float(rng.integers(60, 200))
+        if f"R_fe_{k}" in v:
+            v[f"R_fe_{k}"] = rng.uniform(0.02, 0.3) * v["h"] / (MU0 * v[f"A_{k}"])
+    for c in range(len(t.coils)):
+        v[f"I_bias_{c}"] = rng.uniform(0.5, 3.0)
+    return v
+
+
+def _assert_figures_match(model, v):
+    fig = model.evaluate(v)
+    K, G, f0, L, B = _numeric_figures(model.topology, v)
+    scale_K = np.max(np.abs(K))
+    np.testing.assert_allclose(fig.stiffness, K, rtol=0, atol=1e-6 * scale_K)
+    np.testing.assert_allclose(fig.current_gain, G, rtol=0, atol=1e-6 * np.max(np.abs(G)))
+    np.testing.assert_allclose(fig.bias_force, f0, rtol=0, atol=1e-6 * max(1.0, np.max(np.abs(f0))))
+    np.testing.assert_allclose(fig.inductance, L, rtol=1e-10, atol=1e-12 * np.max(np.abs(L)))
+    np.testing.assert_allclose(fig.flux_density, B, rtol=1e-10, atol=1e-14)
+    # The nonlinear force (exact derivative of the co-energy) off centre, with inputs.
+    q = 0.1 * v["h"] * np.array([0.7, -0.4])
+    u = 0.3 * np.ones(len(model.inputs))
+    t = model.topology
+    _, _, _, C = _geometry(t)
+    i = np.array([v[f"I_bias_{c}"] for c in range(len(t.coils))]) + C @ u
+    dq = 1e-5 * v["h"]
+    W = lambda a, b: _network(t, v, a, b, i)[1]      # noqa: E731
+    f_num = [(W(q[0] + dq, q[1]) - W(q[0] - dq, q[1])) / (2 * dq),
+             (W(q[0], q[1] + dq) - W(q[0], q[1] - dq)) / (2 * dq)]
+    np.testing.assert_allclose(model.force_at(q[0], q[1], u, v), f_num, rtol=0,
+                               atol=1e-7 * np.max(np.abs(f_num)))
+
+
+@pytest.mark.parametrize("name", ["eight_pole", "three_pole", "thesis_phase_a"])
+def test_linearisation_matches_an_independent_network_solve(name):
+    model = _model(name)
+    rng = np.random.default_rng(20261215)
+    _assert_figures_match(model, parameter_values(model.topology))   # the shipped values
+    for _ in range(3):
+        # Random valid parameters: no symmetry left, the rotor potential is no longer zero.
+        _assert_figures_match(model, _random_values(model.topology, rng))
+
+
+def test_pole_iron_in_series_with_the_gap():
+    doc = {
+        "kind": "topology", "inputs": ["u"],
+        "magnetic": {"gap": 6e-4, "B_sat": 1.5},
+        "coils": [{"name": f"c{k}", "bias": 1.0 + 0.5 * k, "control": {"u": [1.0, -0.5, -0.5][k]}}
+                  for k in range(3)],
+        "poles": [{"angle": a, "area": 5e-4, "turns": 90, "coil": f"c{k}", "polarity": 1,
+                   "iron": {"length": 0.04, "area": 5e-4, "mu_r": 800}}
+                  for k, a in enumerate([90.0, 200.0, 345.0])],   # uneven angles
+    }
+    model = derive_topology(parse_topology(doc, source="inline"))
+    v = parameter_values(model.topology)
+    assert v["R_fe_0"] == pytest.approx(0.04 / (MU0 * 800 * 5e-4))
+    _assert_figures_match(model, v)
+    _assert_figures_match(model, _random_values(model.topology, np.random.default_rng(7)))
+    # A yoke is parsed, not derived yet: refused by the derivation, naming the key.
+    with pytest.raises(ParameterError, match="yoke"):
+        derive_topology(parse_topology({**doc, "yoke": {"length": 0.2, "area": 4e-4, "mu_r": 3000}},
+                                       source="inline"))
+
+
+def test_evaluate_rejects_unknown_parameters_and_uniform_needs_identical_poles():
+    with pytest.raises(ArgumentError, match="A_99"):
+        _model("three_pole").evaluate({"A_99": 1.0})
+    t = load_topology("three_pole")
+    t2 = parse_topology({"kind": "topology", "magnetic": {"gap": 1e-3, "B_sat": 1.2},
+                         "coils": [{"name": "c", "bias": 1.0}],
+                         "poles": [{"angle": 0, "area": 1e-3, "turns": 50, "coil": "c", "polarity": 1},
+                                   {"angle": 180, "area": 2e-3, "turns": 50, "coil": "c", "polarity": -1}]},
+                        source="inline")
+    with pytest.raises(ArgumentError, match="A"):
+        derive_topology(t2, uniform=True)
+    assert parameter_values(t, uniform=True)["A"] == 6e-4
+
+
+# --------------------------------------------------------------------------------------------
+# Closed forms of the 8-pole bearing and ROSS's coefficients
+# --------------------------------------------------------------------------------------------
+
+def test_eight_pole_closed_forms_and_ross_pole_angle_factor():
+    r"""The 8-pole linearisation against its closed forms (iron neglected, no leakage, no fringing).
+
+    Derivation by hand. Each horseshoe has two poles at ``+-alpha`` (22.5 deg) from its axis,
+    ``N`` turns per pole (a horseshoe coil of ``N_c = 2N`` turns), face area ``A``, current
+    ``i``. At the centre the rotor potential ``V`` is zero and its first variation in ``x, y, u``
+    vanishes too (the ``s_k cos(theta_k)`` and ``s_k sin(theta_k)`` sums cancel over the
+    bearing), so to first order every pole flux is ``mu0 A N i / g_k`` and every pole pulls
+    ``mu0 A N^2 i^2 / (2 g_k^2)`` along its axis. The x pair (currents ``i0 +- u``):
+
+    - current gain ``k_i = 4 mu0 A N^2 i0 cos(alpha) / h^2 = mu0 A N_c^2 i0 cos(alpha) / h^2``;
+    - its own x stiffness ``4 mu0 A N^2 i0^2 cos^2(alpha) / h^3`` (the gap of a pole at angle
+      ``alpha`` shortens by ``x cos(alpha)`` and its pull has the component ``cos(alpha)``);
+    - the y pair adds ``4 mu0 A N^2 i0^2 sin^2(alpha) / h^3`` to the x stiffness, so the
+      bearing's (all four horseshoes biased) is ``4 mu0 A N^2 i0^2 / h^3 = mu0 A N_c^2 i0^2 / h^3``,
+      with no pole-angle factor at all.
+
+    ROSS's ``MagneticBearingElement`` (after Schweitzer & Maslen p. 343) has
+    ``k_i = mu0 nw^2 ag i0 cos(alpha)/g0^2`` and ``k_s = -mu0 nw^2 ag i0^2 cos(alpha)/g0^3`` per
+    axis (``nw`` turns per coil, ``ag`` pole area). With ``nw = N_c`` (the horseshoe's coil)
+    ROSS's ``k_i`` is exact; its ``k_s`` carries ``cos(alpha)`` where the bearing's stiffness has
+    1 (ROSS low by 7.6 %), and the x pair alone has ``cos^2(alpha)`` (ROSS high by 8.2 %). With
+    ``nw`` read as turns per pole both of ROSS's coefficients would be 4 times too small.
+    """
+    model = _model("eight_pole", uniform=True, simplify=True)
+    A, N, I, h, mu0, kf = sp.symbols("A N I_bias h mu0 k_fringe", positive=True)
+    subs = {s: sp.Symbol(s.name, positive=True) for s in model.parameters}
+    K = model.stiffness.subs(subs)
+    G = model.current_gain.subs(subs)
+    alpha = sp.pi / 8
+    Aeff = kf * A
+    assert sp.simplify(K - sp.eye(2) * 4 * mu0 * Aeff * N**2 * I**2 / h**3) == sp.zeros(2, 2)
+    assert sp.simplify(G - sp.eye(2) * 4 * mu0 * Aeff * N**2 * I * sp.cos(alpha) / h**2) == sp.zeros(2, 2)
+
+    # The x pair alone (the y horseshoes removed): cos^2(alpha) in its own axis.
+    t = load_topology("eight_pole")
+    pair = parse_topology({
+        "kind": "topology", "inputs": ["u_x"], "magnetic": {"gap": t.gap, "B_sat": t.B_sat},
+        "coils": [{"name": "x+", "bias": 2.0, "control": {"u_x": 1.0}},
+                  {"name": "x-", "bias": 2.0, "control": {"u_x": -1.0}}],
+        "poles": [{"angle": p.angle, "area": p.area, "turns": p.turns, "coil": p.coil,
+                   "polarity": p.polarity} for p in t.poles if p.coil in ("x+", "x-")]},
+        source="x-pair")
+    pm = derive_topology(pair, uniform=True, simplify=True)
+    Kp = pm.stiffness.subs({s: sp.Symbol(s.name, positive=True) for s in pm.parameters})
+    assert sp.simplify(Kp[0, 0] - 4 * mu0 * Aeff * N**2 * I**2 * sp.cos(alpha)**2 / h**3) == 0
+    assert sp.simplify(Kp[1, 1] - 4 * mu0 * Aeff * N**2 * I**2 * sp.sin(alpha)**2 / h**3) == 0
+
+    # Numbers at the shipped 8-pole values, against ROSS's formulas with nw = 2 N.
+    fig = _model("eight_pole").evaluate()
+    pole = t.poles[0]
+    nw, ag, i0, g0, a = 2 * pole.turns, pole.area, t.coils[0].bias, t.gap, math.pi / 8
+    ross_ks = -MU0 * nw**2 * ag * i0**2 * math.cos(a) / g0**3
+    ross_ki = MU0 * nw**2 * ag * i0 * math.cos(a) / g0**2
+    assert fig.current_gain[0, 0] == pytest.approx(ross_ki, rel=1e-12)       # k_i agrees
+    assert fig.stiffness[0, 0] == pytest.approx(-ross_ks / math.cos(a), rel=1e-12)   # k_s: 1, not cos
+    assert -ross_ks / fig.stiffness[0, 0] == pytest.approx(0.9238795325, rel=1e-9)
+    pair_K = derive_topology(pair).evaluate().stiffness[0, 0]
+    assert -ross_ks / pair_K == pytest.approx(1 / math.cos(a), rel=1e-9)     # pair alone: cos^2
+    # Bias flux density: mu0 N i0 / h on every pole.
+    np.testing.assert_allclose(np.abs(fig.flux_density), MU0 * pole.turns * i0 / g0, rtol=1e-12)
+
+
+# --------------------------------------------------------------------------------------------
+# The thesis's phase A against the shipped prototype model
+# --------------------------------------------------------------------------------------------
+
+def test_thesis_phase_a_reproduces_the_prototype_coefficients():
+    """Phase A as a topology (DC bias: the currents are the magnetizing currents at the peak of
+    ``sin(wt + beta)``, ``alpha = 1``) linearises to ``f = 2 k_p(1) x + 2 k_i(1) u`` per axis,
+    [3.16] at ``sin^2 = 1``. The shipped model's ``k_p``, ``k_i`` carry the magnetizing factor
+    ``alpha^2`` (bias and control currents are both scaled by ``alpha``) and the mean 1/2 of
+    ``sin^2``; so ``k_p = alpha^2 K / 2`` and ``k_i = alpha^2 G / 2`` with ``alpha`` from
+    :func:`mancal.magnetics`. The y gain is ``+`` with the chapter-2 current directions; the
+    thesis's [3.3]-[3.4] directions flip it (SPEC 8.1 item 2)."""
+    mag = mancal.magnetics(mancal.load_parameters("prototype"))
+    model = _model("thesis_phase_a")
+    fig = model.evaluate()
+    np.testing.assert_allclose(np.diag(fig.stiffness) * mag.alpha**2 / 2, [mag.k_p, mag.k_p], rtol=1e-12)
+    np.testing.assert_allclose(np.diag(fig.current_gain) * mag.alpha**2 / 2, [mag.k_i, mag.k_i], rtol=1e-12)
+    assert abs(fig.stiffness[0, 1]) < 1e-9 * fig.stiffness[0, 0]
+    assert np.max(np.abs(fig.bias_force)) < 1e-9
+    # The thesis's [3.3]-[3.4]: i_u = I_A - u_y, i_d = I_A + u_y -> the y gain changes sign.
+    t = model.topology
+    flipped = tuple(c if c.name not in ("u", "d") else
+                    dataclasses.replace(c, control=tuple(-v for v in c.control)) for c in t.coils)
+    thesis = derive_topology(dataclasses.replace(t, coils=flipped)).evaluate()
+    assert thesis.current_gain[1, 1] == pytest.approx(-fig.current_gain[1, 1], rel=1e-12)
+    assert thesis.current_gain[0, 0] == pytest.approx(fig.current_gain[0, 0], rel=1e-12)
