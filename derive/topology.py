@@ -166,6 +166,39 @@ class TopologyModel:
         B = np.array(self._fn("flux_density")(*vec), dtype=float).reshape(-1)
         return BearingFigures(K, G, f0, L, B)
 
+    def check_saturation(self, values: dict[str, float] | None = None) -> BearingFigures:
+        """:meth:`evaluate`, refusing a bias that drives a pole above ``B_sat``.
+
+        Returns
+        -------
+        BearingFigures
+
+        Raises
+        ------
+        ParameterError
+            Some pole's ``|B_k|`` at bias exceeds ``magnetic.B_sat``; the message names each such
+            pole (``poles[k]``, its angle and flux density).
+
+        Examples
+        --------
+        >>> from mancal.model.topology import load_topology
+        >>> model = derive_topology(load_topology("three_pole"))
+        >>> [round(float(b), 2) for b in model.check_saturation().flux_density]
+        [0.8, -0.4, -0.4]
+        >>> try:
+        ...     model.check_saturation({"I_bias_0": 4.0})
+        ... except ParameterError as exc:
+        ...     print(str(exc).split(": ", 1)[1])
+        poles[0] (90.0 deg) has |B| = 1.21 T at bias, above magnetic.B_sat = 1.2 T
+        """
+        fig = self.evaluate(values)
+        t = self.topology
+        over = [f"poles[{k}] ({t.poles[k].angle} deg) has |B| = {abs(b):.3g} T at bias"
+                for k, b in enumerate(fig.flux_density) if abs(b) > t.B_sat]
+        if over:
+            raise ParameterError(f"{t.source}: {'; '.join(over)}, above magnetic.B_sat = {t.B_sat:g} T")
+        return fig
+
     def force_at(self, xx: float, yy: float, u: np.ndarray | None = None,
                  values: dict[str, float] | None = None) -> np.ndarray:
         """Nonlinear force ``(f_x, f_y)`` (N) at rotor position ``(xx, yy)`` (m), inputs ``u`` (A).

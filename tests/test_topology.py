@@ -368,3 +368,15 @@ def test_thesis_phase_a_reproduces_the_prototype_coefficients():
     thesis = derive_topology(dataclasses.replace(t, coils=flipped)).evaluate()
     assert thesis.current_gain[1, 1] == pytest.approx(-fig.current_gain[1, 1], rel=1e-12)
     assert thesis.current_gain[0, 0] == pytest.approx(fig.current_gain[0, 0], rel=1e-12)
+
+
+def test_a_bias_above_saturation_is_an_error_naming_the_pole():
+    model = _model("three_pole")
+    fig = model.check_saturation()                      # shipped bias: 0.80 T and 0.40 T
+    assert np.max(np.abs(fig.flux_density)) < model.topology.B_sat
+    # Raising the bottom-right coil's bias puts the top pole and that pole above 1.2 T.
+    with pytest.raises(ParameterError) as info:
+        model.check_saturation({"I_bias_2": 6.0})
+    message = str(info.value)
+    assert "three_pole.toml" in message and "magnetic.B_sat" in message
+    assert "poles[0]" in message and "poles[2]" in message and "poles[1]" not in message
