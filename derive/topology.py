@@ -96,6 +96,13 @@ class TopologyModel:
         Shape (n_coils, n_coils), at the centre.
     flux_density : tuple of sympy.Expr
         Per pole at the centre and bias.
+    force_hessian : (sympy.Matrix, sympy.Matrix)
+        At the centre the force is a quadratic form in the coil currents,
+        ``f_r = 1/2 i' H_r i``; ``H_x``, ``H_y`` of shape (n_coils, n_coils), N/A^2 (from the
+        virtual-work identity ``f = -1/2 sum_k Phi_k^2 dR_k/dq``, equal to ``grad W'``).
+    flux_jacobian : sympy.Matrix
+        At the centre the pole fluxes are linear in the currents, ``Phi = J i``; shape
+        (n_poles, n_coils), Wb/A.
     uniform : bool
         Whether the model was derived with shared pole symbols (see :func:`derive_topology`).
     """
@@ -118,6 +125,8 @@ class TopologyModel:
     flux_linkages: tuple[sp.Expr, ...]
     inductance: sp.Matrix
     flux_density: tuple[sp.Expr, ...]
+    force_hessian: tuple[sp.Matrix, sp.Matrix]
+    flux_jacobian: sp.Matrix
     uniform: bool = False
     _compiled: dict[str, Callable[..., Any]] = field(default_factory=dict, repr=False, compare=False)
 
@@ -198,6 +207,78 @@ class TopologyModel:
         if over:
             raise ParameterError(f"{t.source}: {'; '.join(over)}, above magnetic.B_sat = {t.B_sat:g} T")
         return fig
+
+    def load_capacity(self, values: dict[str, float] | None = None, directions: int = 72,
+                      starts: int = 4, seed: int = 0) -> tuple[float, np.ndarray]:
+        """Largest centred-rotor force in each direction with every pole at ``|B_k| <= B_sat`` (N).
+
+        At the centre the force is quadratic in the coil currents and the fluxes are linear, so
+        for each direction ``d`` this maximizes ``d . f(bias + C u)`` over the inputs ``u``
+        subject to ``|Phi_k| / A_k <= B_sat`` (SLSQP from ``u = 0`` and ``starts`` random
+        points; a pole's ``|B_k|`` may exceed ``B_sat`` by 1e-6 relative, the optimizer's
+        tolerance). The problem is not convex in general: the figures are the best found, a lower
+        bound of the true capacity. Current limits are not part of the topology format yet.
+
+        Parameters
+        ----------
+        values : dict, optional
+            Parameter values by name, as in :meth:`evaluate`.
+        directions : int
+            Number of evenly spaced directions.
+        starts, seed : int
+            Random starts per direction and their seed.
+
+        Returns
+        -------
+        capacity : float
+            The minimum over the directions (N): the bearing's load capacity.
+        per_direction : ndarray, shape (directions,)
+            The largest force found along ``(cos(2 pi j/directions), sin(2 pi j/directions))``.
+
+        Examples
+        --------
+        >>> from mancal.model.topology import load_topology
+        >>> model = derive_topology(load_topology("thesis_phase_a"))
+        >>> round(model.load_capacity(directions=8)[0])   # N, phase A alone, DC bias
+        1808
+        """
+        from scipy.optimize import minimize
+
+        t = self.topology
+        if not self.inputs:
+            raise ArgumentError("load_capacity: the topology has no control inputs")
+        vec = self._vector(values)
+        Hx = np.array(sp.lambdify(self.parameters, self.force_hessian[0], "numpy")(*vec), dtype=float)
+        Hy = np.array(sp.lambdify(self.parameters, self.force_hessian[1], "numpy")(*vec), dtype=float)
+        J = np.array(sp.lambdify(self.parameters, self.flux_jacobian, "numpy")(*vec), dtype=float)
+        vals = dict(zip((p.name for p in self.parameters), vec))
+        bias = np.array([vals[f"I_bias_{c}"] if not self.uniform else vals["I_bias"]
+                         for c in range(len(t.coils))])
+        area = np.array([vals[f"A_{k}"] if not self.uniform else vals["A"] for k in range(len(t.poles))])
+        C = np.array([c.control for c in t.coils], dtype=float)
+        D = J / area[:, None]                     # B = D i
+        rng = np.random.default_rng(seed)
+        i_scale = max(1.0, float(np.max(np.abs(bias))))
+        out = np.empty(directions)
+        for j in range(directions):
+            a = 2 * np.pi * j / directions
+            H = np.cos(a) * Hx + np.sin(a) * Hy    # d . f = 1/2 i' H i
+            best = -np.inf
+            cons = [{"type": "ineq", "fun": lambda u: t.B_sat - D @ (bias + C @ u),
+                     "jac": lambda u: -D @ C},
+                    {"type": "ineq", "fun": lambda u: t.B_sat + D @ (bias + C @ u),
+                     "jac": lambda u: D @ C}]
+            for s in range(starts + 1):
+                u0 = np.zeros(len(self.inputs)) if s == 0 else rng.normal(0, i_scale, len(self.inputs))
+                res = minimize(lambda u: -0.5 * (bias + C @ u) @ H @ (bias + C @ u), u0,
+                               jac=lambda u: -(C.T @ H @ (bias + C @ u)), constraints=cons,
+                               method="SLSQP", options={"maxiter": 200})
+                b = D @ (bias + C @ res.x)
+                # SLSQP meets its constraints to about 1e-8 relative; 1e-6 accepts that.
+                if np.all(np.abs(b) <= t.B_sat * (1 + 1e-6)):
+                    best = max(best, -float(res.fun))
+            out[j] = best
+        return float(np.min(out)), out
 
     def force_at(self, xx: float, yy: float, u: np.ndarray | None = None,
                  values: dict[str, float] | None = None) -> np.ndarray:
@@ -370,6 +451,18 @@ def derive_topology(topology: Topology, uniform: bool = False, simplify: bool = 
                            lambda a, b: tidy(sp.diff(linkages[a], currents[b]).subs(centre)))
     density = tuple(at_bias(fluxes[k] / syms[f"A_{k}"]) for k in range(len(t.poles)))
 
+    jac = sp.Matrix(len(t.poles), len(currents),
+                    lambda k, c: tidy(sp.diff(fluxes[k].subs(centre), currents[c])))
+    # The centre force as a quadratic form in the currents, by the virtual-work identity of a
+    # linear network, f = -1/2 sum_k Phi_k^2 dR_k/dq, with Phi = J i: H_r = -sum_k dR_k/dq_r J_k' J_k.
+    # Differentiating grad W' twice in the currents gives the same (the tests check 1/2 b'H b
+    # against the co-energy's bias force) but costs several times the whole derivation.
+    dR = [[sp.diff(R, q).subs(centre) for R in rels] for q in (x, y)]
+    hessian = tuple(sp.Matrix(len(currents), len(currents),
+                              lambda a, b, r=r: tidy(-sum((dR[r][k] * jac[k, a] * jac[k, b]
+                                                           for k in range(len(t.poles))), sp.Integer(0))))
+                    for r in range(2))
+
     with_law = dict(zip(currents, law))
     force = (grad[0].subs(with_law), grad[1].subs(with_law))
     return TopologyModel(
@@ -377,4 +470,4 @@ def derive_topology(topology: Topology, uniform: bool = False, simplify: bool = 
         current_law=law, gaps=tuple(gaps), reluctances=tuple(rels), mmfs=tuple(mmfs),
         rotor_potential=V, fluxes=tuple(fluxes), coenergy=W, force=force, stiffness=stiffness,
         current_gain=gain, bias_force=f0, flux_linkages=tuple(linkages), inductance=inductance,
-        flux_density=density, uniform=uniform)
+        flux_density=density, force_hessian=hessian, flux_jacobian=jac, uniform=uniform)

@@ -209,6 +209,12 @@ def _random_values(t: Topology, rng: np.random.Generator) -> dict[str, float]:
 
 def _assert_figures_match(model, v):
     fig = model.evaluate(v)
+    # The centre force's quadratic form (virtual work) gives the co-energy's bias force.
+    vec = [v[p.name] for p in model.parameters]
+    H = [np.array(sp.lambdify(model.parameters, Hr)(*vec), dtype=float) for Hr in model.force_hessian]
+    b = np.array([v[f"I_bias_{c}"] for c in range(len(model.topology.coils))])
+    np.testing.assert_allclose([0.5 * b @ Hr @ b for Hr in H], fig.bias_force, rtol=0,
+                               atol=1e-9 * max(1.0, float(np.max(np.abs(fig.stiffness))) * v["h"]))
     K, G, f0, L, B = _numeric_figures(model.topology, v)
     scale_K = np.max(np.abs(K))
     np.testing.assert_allclose(fig.stiffness, K, rtol=0, atol=1e-6 * scale_K)
@@ -380,3 +386,20 @@ def test_a_bias_above_saturation_is_an_error_naming_the_pole():
     message = str(info.value)
     assert "three_pole.toml" in message and "magnetic.B_sat" in message
     assert "poles[0]" in message and "poles[2]" in message and "poles[1]" not in message
+
+
+def test_eight_pole_load_capacity_against_its_closed_form():
+    """Along an axis the x pair's force is ``(A cos(alpha)/mu0)(B+^2 - B-^2)`` with
+    the flux densities of the two horseshoes ``B+- = mu0 N (i0 +- u)/h`` (the rotor potential
+    stays zero for a differential pair). ``B+`` reaches ``B_sat`` first, at ``B- = 2 B0 - B_sat``,
+    so the axis capacity is ``4 A cos(alpha) B0 (B_sat - B0)/mu0``; diagonal directions use both
+    pairs and reach more, so that is the bearing's load capacity."""
+    model = _model("eight_pole")
+    t = model.topology
+    pole = t.poles[0]
+    B0 = MU0 * pole.turns * t.coils[0].bias / t.gap
+    expected = 4 * pole.area * math.cos(math.pi / 8) * B0 * (t.B_sat - B0) / MU0
+    capacity, per = model.load_capacity(directions=8, starts=1)
+    assert capacity == pytest.approx(expected, rel=1e-6)
+    assert per[0] == pytest.approx(expected, rel=1e-6) and per[1] > 1.3 * expected
+    np.testing.assert_allclose(per[::2], expected, rtol=1e-6)      # the four axis directions
