@@ -33,8 +33,10 @@ Examples
 >>> bool(np.linalg.eigvals(Acl).real.max() < 0)
 True
 """
-from mancal.loop.augment import (AugmentedPlant, ControllerParametrization, augment, augment_plant,
-                                 closed_loop, decentralized_p, filtered_pd, pd2p, pid)
+# ``augment(A, B, C, ...)`` stays in its module: re-exported here it would shadow the module
+# ``mancal.loop.augment`` itself.
+from mancal.loop.augment import (AugmentedPlant, ControllerParametrization, augment_plant, closed_loop,
+                                 decentralized_p, filtered_pd, pd2p, pid)
 from mancal.loop.cost import LoopCost, loop_cost, parametrized_cost, parametrized_hessian
 from mancal.loop.design import LoopDesign, design_continuous, design_sampled
 from mancal.loop.ellipsoid import OutputBound, output_bound, trace_gradient
@@ -49,7 +51,7 @@ __all__ = [
     "SensorSensitivity", "sensor_sensitivity", "sensor_sensitivity_peaks", "OutputBound", "output_bound",
     "trace_gradient", "LoopDesign", "design_continuous", "design_sampled",
     "AmplifierSpec", "AugmentedPlant", "ControllerParametrization", "DigitalSpec", "DiscreteAugmented",
-    "DiscreteLoopCost", "LoopCost", "LoopSpec", "RealisticPlant", "SampledPlant", "SensorSpec", "augment",
+    "DiscreteLoopCost", "LoopCost", "LoopSpec", "RealisticPlant", "SampledPlant", "SensorSpec",
     "augment_plant", "closed_loop", "decentralized_p", "discrete_augment", "discrete_cost",
     "discrete_hessian", "discretize_parametrization", "filtered_pd", "is_schur", "loop_cost",
     "parametrized_cost", "parametrized_hessian", "pd2p", "pid", "position_selector", "realistic_plant",
