@@ -18,7 +18,6 @@ Errors name the offending key as ``table.key``; soft inconsistencies are reporte
 from __future__ import annotations
 
 import math
-import tomllib
 import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -27,6 +26,7 @@ from typing import Any, Mapping
 import numpy as np
 
 from mancal.errors import ParameterError, ParameterWarning
+from mancal.model.tomlfile import check_keys as _check_keys, number as _number, read_toml, resolve_file, table as _table
 from mancal.linalg.weights import check_weight
 from mancal.model.plausibility import MATRIX_ENTRY_LIMIT, check_range, check_spin_inertia
 
@@ -263,7 +263,6 @@ def shipped_path(name: str) -> Path:
 
 
 #: Largest parameter file read (bytes): a parameter file is a few kB; anything larger is not one.
-MAX_FILE_BYTES = 1 << 20
 
 
 def load_parameters(system: str | Path) -> MotorBearingParameters | MatrixSystemParameters:
@@ -297,41 +296,9 @@ def load_parameters(system: str | Path) -> MotorBearingParameters | MatrixSystem
     ...     print(exc)
     parameter file '/dev/null' is not a regular file
     """
-    text_path = Path(system)
-    shown = system if isinstance(system, str) else str(text_path)  # as the user wrote it
-    if text_path.suffix == ".toml" or text_path.exists() or text_path.is_symlink() \
-            or "/" in str(system) or "\\" in str(system):
-        path = text_path
-        if not path.exists():
-            hint = "" if path.suffix == ".toml" else f" (shipped systems: {', '.join(shipped_systems())})"
-            raise ParameterError(f"parameter file {shown!r} does not exist{hint}")
-        if path.is_dir():
-            raise ParameterError(f"parameter file {shown!r} is a directory, not a TOML file")
-        if not path.is_file():
-            raise ParameterError(f"parameter file {shown!r} is not a regular file")
-    else:
-        path = shipped_path(str(system))
-    try:
-        size = path.stat().st_size
-        if size > MAX_FILE_BYTES:
-            raise ParameterError(f"parameter file {shown!r} has {size} bytes; a parameter file is a few kB "
-                                 f"(the limit is {MAX_FILE_BYTES} bytes)")
-        raw = path.read_bytes()
-    except OSError as exc:
-        raise ParameterError(f"parameter file {shown!r} cannot be read: {exc.strerror or exc}") from None
-    if b"\0" in raw:
-        raise ParameterError(f"parameter file {shown!r} is binary, not a TOML text file")
-    try:
-        text = raw.decode("utf-8")
-    except UnicodeDecodeError as exc:
-        raise ParameterError(f"parameter file {shown!r} is not UTF-8 text (byte {exc.start}); "
-                             "a TOML file is UTF-8") from None
-    if not text.strip():
-        raise ParameterError(f"parameter file {shown!r} is empty")
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise ParameterError(f"{path}: not valid TOML: {exc}") from None
+    hint = f" (shipped systems: {', '.join(shipped_systems())})"
+    path, shown = resolve_file(system, "parameter file", shipped_path, hint)
+    data = read_toml(path, shown, "parameter file")
     return parse_parameters(data, source=str(path))
 
 
@@ -378,13 +345,6 @@ def parse_parameters(
     )
 
 
-def _number(value: Any, key: str, source: str) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise ParameterError(f"{source}: {key} must be a number, got {value!r}")
-    value = float(value)
-    if not math.isfinite(value):
-        raise ParameterError(f"{source}: {key} must be finite, got {value!r}")
-    return value
 
 
 def _check_rule(value: float, rule: str, key: str, source: str) -> None:
@@ -407,22 +367,8 @@ def _check_rule(value: float, rule: str, key: str, source: str) -> None:
         raise ParameterError(f"{source}: {key} must be {need}, got {value!r}")
 
 
-def _check_keys(table: Mapping[str, Any], allowed: set[str], where: str, source: str) -> None:
-    unknown = sorted(set(table) - allowed)
-    if unknown:
-        raise ParameterError(
-            f"{source}: unknown key(s) {', '.join(f'{where}{k}' for k in unknown)}; "
-            f"allowed: {', '.join(sorted(allowed))}"
-        )
 
 
-def _table(data: Mapping[str, Any], name: str, source: str) -> Mapping[str, Any]:
-    if name not in data:
-        raise ParameterError(f"{source}: missing table [{name}]")
-    table = data[name]
-    if not isinstance(table, Mapping):
-        raise ParameterError(f"{source}: {name} must be a table")
-    return table
 
 
 def _matrix(value: Any, key: str, source: str) -> np.ndarray:

@@ -65,12 +65,12 @@ Examples
 from __future__ import annotations
 
 import math
-import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Mapping
 
 from mancal.errors import ParameterError
+from mancal.model.tomlfile import check_keys as _check_keys, number as _number, read_toml, resolve_file, table as _table
 
 __all__ = [
     "IronPath", "Pole", "Coil", "Topology",
@@ -81,7 +81,6 @@ __all__ = [
 TOPOLOGY_DIR = Path(__file__).parent / "data" / "topologies"
 MU0 = 4e-7 * math.pi
 #: Largest topology file read (bytes); a topology is a few kB.
-MAX_FILE_BYTES = 1 << 20
 
 _TOP_KEYS = {"kind", "name", "description", "inputs", "magnetic", "coils", "poles", "yoke"}
 _MAGNETIC_KEYS = {"gap", "B_sat", "mu0", "leakage_factor", "fringing_factor"}
@@ -230,30 +229,8 @@ def load_topology(topology: str | Path) -> Topology:
     >>> [p.angle for p in t.poles], t.gap
     ([90.0, 210.0, 330.0], 0.0005)
     """
-    given = Path(topology)
-    shown = str(topology)
-    if given.suffix == ".toml" or given.exists() or "/" in shown or "\\" in shown:
-        path = given
-        if not path.exists():
-            raise ParameterError(f"topology file {shown!r} does not exist")
-        if not path.is_file():
-            raise ParameterError(f"topology file {shown!r} is not a regular file")
-    else:
-        path = topology_path(shown)
-    try:
-        if path.stat().st_size > MAX_FILE_BYTES:
-            raise ParameterError(f"topology file {shown!r} is larger than {MAX_FILE_BYTES} bytes")
-        raw = path.read_bytes()
-    except OSError as exc:
-        raise ParameterError(f"topology file {shown!r} cannot be read: {exc.strerror or exc}") from None
-    try:
-        text = raw.decode("utf-8")
-    except UnicodeDecodeError as exc:
-        raise ParameterError(f"topology file {shown!r} is not UTF-8 text (byte {exc.start})") from None
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise ParameterError(f"{path}: not valid TOML: {exc}") from None
+    path, shown = resolve_file(topology, "topology file", topology_path)
+    data = read_toml(path, shown, "topology file")
     return parse_topology(data, source=str(path))
 
 
@@ -398,19 +375,8 @@ def _iron(value: Any, where: str, source: str) -> IronPath:
     return IronPath(length=length, area=area, mu_r=mu_r)
 
 
-def _check_keys(table: Mapping[str, Any], allowed: set[str], where: str, source: str) -> None:
-    unknown = sorted(set(table) - allowed)
-    if unknown:
-        raise ParameterError(f"{source}: unknown key(s) {', '.join(where + k for k in unknown)}; "
-                             f"allowed: {', '.join(sorted(allowed))}")
 
 
-def _table(data: Mapping[str, Any], name: str, source: str) -> Mapping[str, Any]:
-    if name not in data:
-        raise ParameterError(f"{source}: missing table [{name}]")
-    if not isinstance(data[name], Mapping):
-        raise ParameterError(f"{source}: {name} must be a table")
-    return data[name]
 
 
 def _required(table: Mapping[str, Any], key: str, where: str, source: str) -> Any:
@@ -419,13 +385,6 @@ def _required(table: Mapping[str, Any], key: str, where: str, source: str) -> An
     return table[key]
 
 
-def _number(value: Any, key: str, source: str) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise ParameterError(f"{source}: {key} must be a number, got {value!r}")
-    value = float(value)
-    if not math.isfinite(value):
-        raise ParameterError(f"{source}: {key} must be finite, got {value!r}")
-    return value
 
 
 def _positive(value: Any, key: str, source: str) -> float:
