@@ -24,7 +24,7 @@ from dataclasses import dataclass, field
 
 from mancal.errors import ParameterError
 
-__all__ = ["SensorSpec", "AmplifierSpec", "DigitalSpec", "LoopSpec"]
+__all__ = ["SensorSpec", "AmplifierSpec", "DigitalSpec", "LoopSpec", "loop_spec_to_dict", "loop_spec_from_dict"]
 
 
 def _positive(value: float, name: str) -> float:
@@ -100,11 +100,16 @@ class AmplifierSpec:
         Current-loop bandwidth ``f_a`` in Hz (1-3 kHz typical), default 1.5 kHz.
     gain : float
         Static gain ``g`` (A per unit command; 1.0: the command is the current in A).
+    current_limit : float or None
+        ``I_max`` in A: the amplifier's current reference ``g u`` is clipped to
+        ``[-I_max, I_max]`` (so the current that flows never leaves that band), ``None``
+        (default): unlimited. Used by the realistic-loop simulation
+        (:mod:`mancal.simulation.realistic`); the linear design layer ignores it.
 
     Raises
     ------
     ParameterError
-        A non-finite or non-positive bandwidth or gain.
+        A non-finite or non-positive bandwidth, gain or current limit.
 
     Examples
     --------
@@ -115,10 +120,13 @@ class AmplifierSpec:
 
     bandwidth_hz: float = 1.5e3
     gain: float = 1.0
+    current_limit: float | None = None
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "bandwidth_hz", _positive(self.bandwidth_hz, "amplifier bandwidth_hz"))
         object.__setattr__(self, "gain", _positive(self.gain, "amplifier gain"))
+        if self.current_limit is not None:
+            object.__setattr__(self, "current_limit", _positive(self.current_limit, "amplifier current_limit"))
 
     @property
     def pole(self) -> float:
@@ -191,3 +199,85 @@ class LoopSpec:
             raise ParameterError(f"loop amplifier must be an AmplifierSpec, got {type(self.amplifier).__name__}")
         if self.digital is not None and not isinstance(self.digital, DigitalSpec):
             raise ParameterError(f"loop digital must be a DigitalSpec or None, got {type(self.digital).__name__}")
+
+
+def loop_spec_to_dict(spec: LoopSpec) -> dict:
+    """The JSON form of a :class:`LoopSpec` (SI units; ``digital`` is ``None`` when continuous).
+
+    Examples
+    --------
+    >>> from mancal.loop.elements import LoopSpec, loop_spec_to_dict
+    >>> sorted(loop_spec_to_dict(LoopSpec()))
+    ['amplifier', 'digital', 'sensor']
+    >>> loop_spec_to_dict(LoopSpec())["digital"]
+    {'Ts': 0.0001, 'delay_samples': 1}
+    """
+    return {
+        "sensor": {"bandwidth_hz": spec.sensor.bandwidth_hz, "gain": spec.sensor.gain,
+                   "noise_rms": spec.sensor.noise_rms},
+        "amplifier": {"bandwidth_hz": spec.amplifier.bandwidth_hz, "gain": spec.amplifier.gain,
+                      "current_limit": spec.amplifier.current_limit},
+        "digital": None if spec.digital is None else {"Ts": spec.digital.Ts,
+                                                      "delay_samples": spec.digital.delay_samples},
+    }
+
+
+_FIELDS = {"sensor": ("bandwidth_hz", "gain", "noise_rms"),
+           "amplifier": ("bandwidth_hz", "gain", "current_limit"),
+           "digital": ("Ts", "delay_samples")}
+
+
+def loop_spec_from_dict(data: object, source: str = "loop", key: str = "loop") -> LoopSpec:
+    """A :class:`LoopSpec` from its dict form; absent tables/fields take the defaults.
+
+    ``digital`` may be absent (default :class:`DigitalSpec`) or ``None``/``false`` (a
+    continuous controller).
+
+    Parameters
+    ----------
+    data : mapping
+        ``{"sensor": {...}, "amplifier": {...}, "digital": {...} | None}``.
+    source : str
+        What to name in error messages (a file name).
+    key : str
+        The key path of ``data`` in that source.
+
+    Raises
+    ------
+    ParameterError
+        Not a mapping, an unknown table or field, or an invalid value; the message names
+        ``source`` and the key (``loop.amplifier.bandwidth_hz``).
+
+    Examples
+    --------
+    >>> from mancal.loop.elements import loop_spec_from_dict
+    >>> spec = loop_spec_from_dict({"amplifier": {"bandwidth_hz": 2000.0}, "digital": None})
+    >>> spec.amplifier.bandwidth_hz, spec.digital is None, spec.sensor.bandwidth_hz
+    (2000.0, True, 10000.0)
+    """
+    if not isinstance(data, dict):
+        raise ParameterError(f"{source}: {key} must be a table/object, got {type(data).__name__}")
+    unknown = sorted(set(data) - set(_FIELDS))
+    if unknown:
+        raise ParameterError(f"{source}: unknown key {key}.{unknown[0]} (expected {', '.join(_FIELDS)})")
+    parts: dict[str, object] = {}
+    for name, cls in (("sensor", SensorSpec), ("amplifier", AmplifierSpec), ("digital", DigitalSpec)):
+        if name not in data:
+            continue
+        sub = data[name]
+        if name == "digital" and (sub is None or sub is False):
+            parts[name] = None
+            continue
+        if not isinstance(sub, dict):
+            raise ParameterError(f"{source}: {key}.{name} must be a table/object, got {type(sub).__name__}")
+        bad = sorted(set(sub) - set(_FIELDS[name]))
+        if bad:
+            raise ParameterError(f"{source}: unknown key {key}.{name}.{bad[0]} "
+                                 f"(expected {', '.join(_FIELDS[name])})")
+        try:
+            parts[name] = cls(**sub)
+        except ParameterError as exc:
+            raise ParameterError(f"{source}: {key}.{name}: {exc}") from None
+        except TypeError as exc:  # a value of the wrong kind for a field
+            raise ParameterError(f"{source}: {key}.{name}: {exc}") from None
+    return LoopSpec(**parts)  # type: ignore[arg-type]
