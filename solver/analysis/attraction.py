@@ -218,6 +218,9 @@ def _horizon(system, F, t_end, dt, recovery):
     ev = np.linalg.eigvals(AF)
     absc = float(np.max(ev.real))
     T = ripple_period(system)
+    if T is None:
+        # No ripple (a DC-biased model package): the open-loop natural period sets the scale.
+        T = 2 * math.pi / natural_frequency(system.A)
     if t_end is None:
         if absc >= 0:
             t_end = 20 * T

@@ -64,6 +64,7 @@ __all__ = [
     "floquet_analysis",
     "floquet_sweep",
     "amplification_threshold",
+    "package_ripple",
 ]
 
 
@@ -367,8 +368,57 @@ class FloquetResult:
         }
 
 
+def package_ripple(system, samples: int = 16) -> tuple[np.ndarray, np.ndarray, float]:
+    """``(B0, B1, phi)`` with ``B_t(t) = B0 - B1 cos(2 w t + phi)`` of a time-periodic model package.
+
+    The harmonics of the package's ``B_t`` over one period ``pi/w`` (``samples`` equally
+    spaced points: the trapezoidal rule is exact for the harmonics 0 and ``2w``); the mean is
+    ``B0`` and the ``2w`` harmonic must be one real matrix times a phase (as in [5.4], where
+    ``B0 = B1 = B`` and ``phi = 2 beta``), checked at the samples to 1e-9 relative.
+
+    Raises
+    ------
+    ArgumentError
+        Not a time-periodic package, or its ``B_t`` is not of that form (higher harmonics, or
+        entries rippling with different phases): the Floquet analysis here does not apply.
+
+    Examples
+    --------
+    >>> import tempfile, mancal
+    >>> from mancal.model.package import write_test_package
+    >>> s = mancal.load_system(write_test_package(tempfile.mkdtemp()))
+    >>> B0, B1, phi = package_ripple(s)
+    >>> bool(np.allclose(B0, s.B)), bool(np.allclose(B1, s.B)), round(phi, 4)
+    (True, True, -1.4237)
+    """
+    plant = system.plant
+    if not getattr(plant, "time_periodic", False) or not plant.period:
+        raise ArgumentError(f"system {system.name!r} is not time-periodic: its model package has no ripple "
+                            "to analyse (the averaged model is the model)")
+    w = float(plant.omega)
+    t = np.arange(samples) * (math.pi / w) / samples
+    Bs = np.asarray(plant.B_t(t), dtype=float)                    # (samples, n, m)
+    B0 = Bs.mean(axis=0)
+    z = np.exp(-2j * w * t)
+    C = 2 * np.tensordot(z, Bs - B0, axes=(0, 0)) / samples      # B_t - B0 = Re(C e^{2iwt})
+    k = np.unravel_index(np.argmax(np.abs(C)), C.shape)
+    if abs(C[k]) == 0:
+        return B0, np.zeros_like(B0), 0.0
+    phi = float(np.angle(-C[k]))
+    B1c = -C * np.exp(-1j * phi)                                  # = B1 (real) for the single-phase form
+    B1 = B1c.real
+    fit = B0[None] - B1[None] * np.cos(2 * w * t + phi)[:, None, None]
+    scale = float(np.max(np.abs(Bs)))
+    if np.max(np.abs(B1c.imag)) > 1e-9 * scale or np.max(np.abs(fit - Bs)) > 1e-9 * scale:
+        raise ArgumentError(f"system {system.name!r}: the package's B_t is not B0 - B1 cos(2wt + phi) (one "
+                            "harmonic, one phase); the Floquet analysis of [5.4] does not apply")
+    return B0, B1, phi
+
+
 def _ripple_data(system, omega, phase):
     """(A, B, w, 2 beta) of a system: physical parameters by default, else the given values."""
+    if getattr(system, "is_package", False):
+        raise ArgumentError("internal: model packages go through package_ripple")
     physical = getattr(system, "is_physical", False)
     if physical and omega is not None and not math.isclose(float(omega), float(system.parameters.w), rel_tol=1e-12):
         raise ArgumentError("omega differs from the motor-bearing's w, but alpha, beta, k_p and k_i depend on it: "
@@ -433,10 +483,27 @@ def floquet_analysis(system, F, *, omega: float | None = None, phase: float | No
     """
     from mancal.guards import check_floquet_budget  # refuse a period too long to integrate
 
-    check_floquet_budget(system, F, omega)
-    A, B, omega, phase = _ripple_data(system, omega, phase)
-    F = np.asarray(F, dtype=float)
-    loop = periodic_loop(A, B, F, omega, phase)
+    if getattr(system, "is_package", False):
+        # A model package: the ripple of its own B_t (B0, B1 and phi need not be [5.4]'s B, B, 2 beta).
+        w_pkg = system.plant.omega
+        if omega is not None and (w_pkg is None or not math.isclose(float(omega), w_pkg, rel_tol=1e-12)):
+            raise ArgumentError("omega differs from the package's electrical frequency: analyse "
+                                "system.with_parameters(<its frequency parameter>=omega) instead")
+        B0, B1, phi = package_ripple(system)
+        omega = float(w_pkg)
+        check_floquet_budget(system, F, omega)
+        A = system.A
+        F = np.asarray(F, dtype=float)
+        phase = phi if phase is None else float(phase)
+        base = periodic_loop(A, B0, F, omega, phase)
+        loop = PeriodicLoop(A0=base.A0, A1=np.ascontiguousarray((B1 @ F)[None]), phase=base.phase,
+                            period=base.period)
+        B = B0
+    else:
+        check_floquet_budget(system, F, omega)
+        A, B, omega, phase = _ripple_data(system, omega, phase)
+        F = np.asarray(F, dtype=float)
+        loop = periodic_loop(A, B, F, omega, phase)
     s, wn = _scale_vector(A, omega_n)
     M, amp, err, used, stored = fundamental_matrix(loop, scale=s, steps=steps, tol=tol, store=True)
     M, Phis = M[0], stored[0]  # Phis: (samples + 1, n, n) on [0, T]
@@ -624,6 +691,9 @@ def floquet_sweep(system, F, w=None, *, w_range: tuple[float, float] | None = No
     check_sweep_budget(count if w is None else np.size(w))
     if not getattr(system, "is_physical", False):
         raise ArgumentError(f"a frequency sweep needs a motor-bearing system; {system.name!r} is given by its matrices")
+    if getattr(system, "is_package", False):
+        raise ArgumentError(f"a frequency sweep of a model package ({system.name!r}) is not supported yet: analyse "
+                            "system.with_parameters(<frequency parameter>=w) at the frequencies of interest")
     F = np.asarray(F, dtype=float)
     w_nom = float(system.parameters.w)
     if w is None:

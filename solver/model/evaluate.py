@@ -1,6 +1,7 @@
 """The motor-bearing model at a parameter set, evaluated through the generated code."""
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -10,7 +11,7 @@ from mancal.generated import numpy_model as gen
 from mancal.errors import ArgumentError, ParameterError
 from mancal.model.params import MotorBearingParameters
 
-__all__ = ["PARAMETERS", "pack", "Magnetics", "magnetics", "state_space", "periodic_input_matrix"]
+__all__ = ["PARAMETERS", "pack", "Magnetics", "magnetics", "state_space", "periodic_input_matrix", "ThesisPlant"]
 
 #: Packed parameter order of the generated functions.
 PARAMETERS: tuple[str, ...] = gen.PARAMETERS
@@ -145,3 +146,80 @@ def state_space(params: MotorBearingParameters) -> tuple[np.ndarray, np.ndarray]
 def periodic_input_matrix(params: MotorBearingParameters, t: np.ndarray | float) -> np.ndarray:
     """Time-periodic input matrix of [5.4] at times ``t``: shape ``t.shape + (8, 4)``."""
     return _evaluate("B(t)", gen.B_t, params, np.asarray(t, dtype=float))
+
+
+class ThesisPlant:
+    """The shipped motor-bearing model (``mancal.generated``) at a parameter set.
+
+    One of the two implementations of a :class:`~mancal.model.systems.System`'s ``plant``
+    (the other is :class:`mancal.model.package.PackagePlant`, a generated model package): the
+    simulations, the Floquet analysis and the region of attraction take ``B_t``, ``rhs``, the
+    sensor-to-bearing map, the gap and the bias from it instead of importing
+    ``mancal.generated`` themselves.
+
+    Attributes
+    ----------
+    A : ndarray, shape (8, 8)
+    B : ndarray, shape (8, 4)
+    sensor_to_bearing : ndarray, shape (4, 4)
+        ``z_B = T z_S``, ``z_B = [x_a, x_b, y_a, y_b]``.
+    gap : float
+        ``h`` (m).
+    bias_current : float
+        ``I_0`` (A): coil amplitudes ``I_0 -+ u_k``.
+    omega : float
+        Electrical frequency ``w`` (rad/s).
+    period : float
+        ``pi / w`` (s), the period of ``B_t``.
+    time_periodic : bool
+        True.
+
+    Examples
+    --------
+    >>> import mancal
+    >>> plant = mancal.load_system("prototype").plant
+    >>> plant.B_t(0.0).shape, plant.gap, plant.bias_current, round(plant.period * 1e3, 4)   # period in ms
+    ((8, 4), 0.0004, 1.17, 4.1667)
+    """
+
+    time_periodic = True
+
+    def __init__(self, params: MotorBearingParameters):
+        self.parameters = params
+        self.p = pack(params)
+
+    @property
+    def A(self) -> np.ndarray:
+        return _evaluate("A", gen.A, self.parameters)
+
+    @property
+    def B(self) -> np.ndarray:
+        return _evaluate("B", gen.B, self.parameters)
+
+    def B_t(self, t) -> np.ndarray:
+        """``B(t)`` of [5.4] at times ``t``: shape ``t.shape + (8, 4)``."""
+        return np.asarray(gen.B_t(self.p, np.asarray(t, dtype=float)))
+
+    def rhs(self, x, u, t) -> np.ndarray:
+        """Nonlinear ``x'`` at states ``x`` (..., 8), inputs ``u`` (..., 4), time ``t`` (s)."""
+        return np.asarray(gen.rhs(x, u, t, self.p))
+
+    @property
+    def sensor_to_bearing(self) -> np.ndarray:
+        return np.asarray(gen.sensor_to_bearing(self.p), dtype=float)
+
+    @property
+    def gap(self) -> float:
+        return float(self.parameters.h)
+
+    @property
+    def bias_current(self) -> float:
+        return float(self.parameters.I_0)
+
+    @property
+    def omega(self) -> float:
+        return float(self.parameters.w)
+
+    @property
+    def period(self) -> float:
+        return math.pi / float(self.parameters.w)

@@ -3,11 +3,15 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from mancal.model.params import MatrixSystemParameters, MotorBearingParameters, load_parameters
 from mancal.errors import ArgumentError
+
+if TYPE_CHECKING:
+    from mancal.model.package import PackageParameters
 
 __all__ = ["System", "load_system", "system_from_parameters"]
 
@@ -25,9 +29,10 @@ class System:
         State weight, symmetric positive semidefinite.
     R : ndarray, shape (m, m)
         Input weight, symmetric positive definite.
-    parameters : MotorBearingParameters or MatrixSystemParameters
+    parameters : MotorBearingParameters, PackageParameters or MatrixSystemParameters
         Where the matrices came from. For a motor-bearing, the physical parameters, which
-        the time-periodic and nonlinear models need.
+        the time-periodic and nonlinear models need; for a generated model package
+        (:mod:`mancal.model.package`), the package and its packed parameter vector.
 
     Examples
     --------
@@ -42,7 +47,7 @@ class System:
     B: np.ndarray = field(repr=False)
     Q: np.ndarray = field(repr=False)
     R: np.ndarray = field(repr=False)
-    parameters: MotorBearingParameters | MatrixSystemParameters = field(repr=False)
+    parameters: "MotorBearingParameters | MatrixSystemParameters | PackageParameters" = field(repr=False)
 
     @property
     def n(self) -> int:
@@ -56,8 +61,39 @@ class System:
 
     @property
     def is_physical(self) -> bool:
-        """True when the system was derived from motor-bearing parameters."""
-        return isinstance(self.parameters, MotorBearingParameters)
+        """True when the system comes from a physical model: motor-bearing parameters (the shipped
+        generated model) or a generated model package. It then has a :attr:`plant` (time-periodic
+        and nonlinear models, gap, bias) and SI units."""
+        return isinstance(self.parameters, MotorBearingParameters) or self.is_package
+
+    @property
+    def is_package(self) -> bool:
+        """True when the system comes from a generated model package (``--system DIR``)."""
+        from mancal.model.package import PackageParameters
+
+        return isinstance(self.parameters, PackageParameters)
+
+    @property
+    def plant(self):
+        """The physical model behind ``A``, ``B``: ``B_t(t)``, ``rhs(x, u, t)``, ``sensor_to_bearing``,
+        ``gap``, ``bias_current``, ``omega``, ``period`` (see :class:`mancal.model.evaluate.ThesisPlant`,
+        :class:`mancal.model.package.PackagePlant`); ``None`` for a matrix system.
+
+        Examples
+        --------
+        >>> import mancal
+        >>> type(mancal.load_system("prototype").plant).__name__, mancal.load_system("academic").plant
+        ('ThesisPlant', None)
+        """
+        if isinstance(self.parameters, MotorBearingParameters):
+            from mancal.model.evaluate import ThesisPlant
+
+            return ThesisPlant(self.parameters)
+        if self.is_package:
+            from mancal.model.package import PackagePlant
+
+            return PackagePlant(self.parameters)
+        return None
 
     @property
     def state_names(self) -> tuple[str, ...]:
@@ -77,6 +113,8 @@ class System:
         >>> mancal.load_system("academic").state_names
         ('q1', 'q2', "q1'", "q2'")
         """
+        if self.is_package:
+            return self.parameters.package.state_names
         if self.is_physical:
             pos = ("x_c", "x_d", "y_c", "y_d")
             return pos + tuple(f"{q}'" for q in pos)
@@ -98,6 +136,8 @@ class System:
         >>> mancal.load_system("prototype").state_units[3:5]
         ('m', 'm/s')
         """
+        if self.is_package:
+            return self.parameters.package.state_units
         if self.is_physical:
             return ("m",) * 4 + ("m/s",) * 4
         return tuple(getattr(self.parameters, "signals", {}).get("state_units", ("",) * self.n))
@@ -113,6 +153,8 @@ class System:
         >>> mancal.load_system("academic").input_names
         ('u1', 'u2')
         """
+        if self.is_package:
+            return self.parameters.package.input_names
         if self.is_physical:
             return ("u_ax", "u_bx", "u_ay", "u_by")
         given = getattr(self.parameters, "signals", {}).get("inputs")
@@ -128,12 +170,16 @@ class System:
         >>> mancal.load_system("prototype").input_units
         ('A', 'A', 'A', 'A')
         """
+        if self.is_package:
+            return self.parameters.package.input_units
         if self.is_physical:
             return ("A",) * self.m
         return tuple(getattr(self.parameters, "signals", {}).get("input_units", ("",) * self.m))
 
     def with_parameters(self, **changes) -> "System":
         """The same system re-derived with some physical parameters changed (e.g. ``w``).
+
+        For a model package the names are the package's parameter names (SI values).
 
         Examples
         --------
@@ -147,8 +193,10 @@ class System:
         return system_from_parameters(self.parameters.replace(**changes))
 
 
-def system_from_parameters(params: MotorBearingParameters | MatrixSystemParameters) -> System:
+def system_from_parameters(params: "MotorBearingParameters | MatrixSystemParameters | PackageParameters") -> System:
     """Build the design model of a parameter set (through the generated code if physical).
+
+    A model package's ``A`` and ``B`` are its ``numpy_model.A(p)``, ``B(p)``.
 
     Examples
     --------
@@ -156,24 +204,36 @@ def system_from_parameters(params: MotorBearingParameters | MatrixSystemParamete
     >>> system_from_parameters(mancal.load_parameters("prototype")).A.shape
     (8, 8)
     """
+    from mancal.model.package import PackageParameters, PackagePlant
+
     if isinstance(params, MotorBearingParameters):
         from mancal.model.evaluate import state_space
 
         A, B = state_space(params)
+    elif isinstance(params, PackageParameters):
+        plant = PackagePlant(params)
+        A, B = plant.A, plant.B
+        n, m = params.package.n, params.package.m
+        if A.shape != (n, n) or B.shape != (n, m):
+            raise ArgumentError(f"model package {params.package.name!r}: A(p) has shape {A.shape} and B(p) "
+                                f"{B.shape}; its manifest has {n} states and {m} inputs")
     else:
         A, B = params.A, params.B
     return System(name=params.name, A=A, B=B, Q=params.Q, R=params.R, parameters=params)
 
 
-def load_system(system: "str | Path | System | MotorBearingParameters | MatrixSystemParameters") -> System:
-    """Load a system by shipped name, TOML path, or parameters.
+def load_system(system: "str | Path | System | MotorBearingParameters | MatrixSystemParameters | PackageParameters"
+                ) -> System:
+    """Load a system by shipped name, TOML path, model package folder, or parameters.
 
     Parameters
     ----------
-    system : str, Path, System, MotorBearingParameters or MatrixSystemParameters
+    system : str, Path, System, MotorBearingParameters, MatrixSystemParameters or PackageParameters
         A shipped name (:func:`mancal.shipped_systems`: ``"prototype"``, ``"academic"``,
-        ``"amb-axis"``), the path of a TOML parameter file, or parameters already loaded
-        (a :class:`System` is returned as it is).
+        ``"amb-axis"``), the path of a TOML parameter file (a ``kind = "model-package"`` file
+        names a package and overrides parameters by name, see :mod:`mancal.model.package`), the
+        folder of a generated model package (``mancal derive --topology FILE --out DIR``), or
+        parameters already loaded (a :class:`System` is returned as it is).
 
     Returns
     -------
@@ -182,7 +242,8 @@ def load_system(system: "str | Path | System | MotorBearingParameters | MatrixSy
     Raises
     ------
     ParameterError
-        Unknown name, unreadable or invalid file (the message names the file and the key).
+        Unknown name, unreadable or invalid file, a folder that is not a valid model package
+        (the message names the file and the key).
 
     Examples
     --------
@@ -193,6 +254,23 @@ def load_system(system: "str | Path | System | MotorBearingParameters | MatrixSy
     """
     if isinstance(system, System):
         return system
-    if isinstance(system, (MotorBearingParameters, MatrixSystemParameters)):
+    from mancal.model.package import PackageParameters, is_model_package, load_model_package, parse_package_file
+
+    if isinstance(system, (MotorBearingParameters, MatrixSystemParameters, PackageParameters)):
         return system_from_parameters(system)
+    if isinstance(system, (str, Path)) and is_model_package(system):
+        pkg = load_model_package(system)
+        return system_from_parameters(PackageParameters(package=pkg, values=pkg.pack(), name=pkg.name,
+                                                        description=pkg.description, source=str(system)))
+    if isinstance(system, (str, Path)):
+        from mancal.model.params import parse_parameters, shipped_path, shipped_systems
+        from mancal.model.tomlfile import read_toml, resolve_file
+
+        # load_parameters' three steps, with the kind a package file adds.
+        path, shown = resolve_file(system, "parameter file", shipped_path,
+                                   f" (shipped systems: {', '.join(shipped_systems())})")
+        data = read_toml(path, shown, "parameter file")
+        if data.get("kind") == "model-package":
+            return system_from_parameters(parse_package_file(data, path))
+        return system_from_parameters(parse_parameters(data, source=str(path)))
     return system_from_parameters(load_parameters(system))

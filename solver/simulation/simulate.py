@@ -197,32 +197,30 @@ class SimulationResult:
 # --------------------------------------------------------------------------- model pieces
 
 
-def _generated():
-    from mancal.generated import numpy_model
-
-    return numpy_model
-
-
-def _packed(system) -> np.ndarray:
-    from mancal.model.evaluate import pack
-
-    return pack(system.parameters)
+def _plant(system, what: str):
+    """The system's physical model (shipped generated model or model package), required."""
+    plant = getattr(system, "plant", None)
+    if plant is None:
+        raise ArgumentError(
+            f"{what} needs a physical system (motor-bearing parameters or a model package); system "
+            f"{getattr(system, 'name', '?')!r} is given by its matrices")
+    return plant
 
 
 def _require_physical(system, what: str) -> None:
-    if not getattr(system, "is_physical", False):
-        raise ArgumentError(
-            f"{what} needs a motor-bearing system (physical parameters); system "
-            f"{getattr(system, 'name', '?')!r} is given by its matrices")
+    _plant(system, what)
 
 
 def physical_limits(system, contact: str = "radial") -> Limits:
-    """The gap ``h``, bias ``I_0`` and sensor-to-bearing map of a motor-bearing system.
+    """The gap ``h``, bias ``I_0`` and sensor-to-bearing map of a physical system.
+
+    For a model package: the smallest bearing gap, the bias bound of its coil current laws
+    (:attr:`mancal.model.package.PackagePlant.bias_current`) and its ``sensor_to_bearing``.
 
     Parameters
     ----------
     system : System
-        A motor-bearing system.
+        A motor-bearing system or a model package.
     contact : {"radial", "axis"}
         Contact criterion (see the module docstring).
 
@@ -242,10 +240,9 @@ def physical_limits(system, contact: str = "radial") -> Limits:
     >>> lim.gap, lim.bias_current, lim.contact, lim.sensor_to_bearing.shape
     (0.0004, 1.17, 'radial', (4, 4))
     """
-    _require_physical(system, "physical limits")
-    T = np.asarray(_generated().sensor_to_bearing(_packed(system)), dtype=float)
-    pr = system.parameters
-    return Limits(gap=float(pr.h), bias_current=float(pr.I_0), sensor_to_bearing=T, contact=contact)
+    plant = _plant(system, "physical limits")
+    return Limits(gap=float(plant.gap), bias_current=float(plant.bias_current),
+                  sensor_to_bearing=plant.sensor_to_bearing, contact=contact)
 
 
 def bearing_displacements(limits: Limits, x) -> np.ndarray:
@@ -293,10 +290,12 @@ def natural_frequency(A) -> float:
     return math.sqrt(lam) if lam > 0 else 1.0
 
 
-def ripple_period(system) -> float:
-    """Period ``pi/w`` (s) of the ``2w`` ripple of a motor-bearing system."""
-    _require_physical(system, "the ripple period")
-    return math.pi / float(system.parameters.w)
+def ripple_period(system) -> float | None:
+    """Period ``pi/w`` (s) of the ``2w`` ripple of a motor-bearing system.
+
+    ``None`` for a model package that is not time-periodic (a DC-biased bearing: no ripple).
+    """
+    return _plant(system, "the ripple period").period
 
 
 def _check_gain(system, F) -> np.ndarray:
@@ -315,15 +314,18 @@ def _check_model(model: str) -> str:
 
 
 def mean_input_matrix(system, points: int = 8) -> np.ndarray:
-    """Period average of the generated ``B_t``.
+    """Period average of the plant's ``B_t``.
 
     ``B_t`` holds only the harmonics 0 and ``2w``, so the trapezoidal rule on ``points >= 3``
-    equally spaced samples of one ripple period is exact.
+    equally spaced samples of one ripple period is exact. A plant that is not time-periodic
+    returns its ``B_t(0)``.
     """
-    _require_physical(system, "the time-periodic input matrix")
-    p = _packed(system)
-    ts = np.arange(points) * ripple_period(system) / points
-    return np.mean([np.asarray(_generated().B_t(p, t), dtype=float) for t in ts], axis=0)
+    plant = _plant(system, "the time-periodic input matrix")
+    period = plant.period
+    if not period:
+        return np.asarray(plant.B_t(0.0), dtype=float)
+    ts = np.arange(points) * period / points
+    return np.mean([np.asarray(plant.B_t(t), dtype=float) for t in ts], axis=0)
 
 
 def closed_loop_rhs(system, F, model: str = "lti", ripple: float = 1.0) -> Callable[[float, np.ndarray], np.ndarray]:
@@ -355,15 +357,13 @@ def closed_loop_rhs(system, F, model: str = "lti", ripple: float = 1.0) -> Calla
             return np.asarray(x) @ AF.T
 
         return g
-    _require_physical(system, f"model {model!r}")
-    gen = _generated()
-    p = _packed(system)
+    plant = _plant(system, f"model {model!r}")
     if model == "ltp":
         A = system.A
         B_mean = mean_input_matrix(system)
 
         def g(t, x):
-            Bt = B_mean + ripple * (np.asarray(gen.B_t(p, t)) - B_mean)
+            Bt = B_mean + ripple * (np.asarray(plant.B_t(t)) - B_mean)
             x = np.asarray(x)
             return x @ A.T + x @ (Bt @ F).T
 
@@ -371,7 +371,7 @@ def closed_loop_rhs(system, F, model: str = "lti", ripple: float = 1.0) -> Calla
 
     def g(t, x):
         x = np.asarray(x)
-        return np.asarray(gen.rhs(x, x @ F.T, t, p))
+        return np.asarray(plant.rhs(x, x @ F.T, t))
 
     return g
 
@@ -379,10 +379,12 @@ def closed_loop_rhs(system, F, model: str = "lti", ripple: float = 1.0) -> Calla
 def default_tolerances(system, gap: float | None = None) -> tuple[float, np.ndarray]:
     """``(rtol, atol)`` used by :func:`simulate`; see the module docstring.
 
-    ``gap`` defaults to ``h`` for a motor-bearing and to 1 otherwise.
+    ``gap`` defaults to ``h`` for a motor-bearing (the smallest bearing gap of a model
+    package) and to 1 otherwise.
     """
     if gap is None:
-        gap = float(system.parameters.h) if getattr(system, "is_physical", False) else 1.0
+        plant = getattr(system, "plant", None)
+        gap = float(plant.gap) if plant is not None else 1.0
     p = system.n // 2
     wn = natural_frequency(system.A)
     atol = np.concatenate([np.full(p, 1e-9 * gap), np.full(system.n - p, 1e-9 * gap * wn)])

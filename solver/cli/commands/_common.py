@@ -34,9 +34,9 @@ def add_system_argument(parser: argparse.ArgumentParser, default: str = "prototy
     parser.add_argument(
         "--system",
         default=default,
-        metavar="NAME|FILE",
-        help=f"shipped system name ({', '.join(shipped_systems())}) or a TOML parameter file "
-             f"(default: {default})",
+        metavar="NAME|FILE|DIR",
+        help=f"shipped system name ({', '.join(shipped_systems())}), a TOML parameter file, or the folder "
+             f"of a model package written by mancal derive --topology FILE --out DIR (default: {default})",
     )
 
 

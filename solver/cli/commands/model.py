@@ -9,14 +9,20 @@ from mancal.cli.commands._common import add_system_argument, eigen_pairs, print_
 from mancal.model.systems import load_system
 
 NAME = "model"
-HELP = "print the model (states and inputs, alpha, beta, k_p, k_i, A, B, open-loop eigenvalues)"
+HELP = ("print the model (states and inputs, alpha, beta, k_p, k_i or a model package's bearing figures, A, B, "
+        "open-loop eigenvalues)")
 DESCRIPTION = """Print the design model x' = A x + B u of a system, naming its states and inputs.
 A motor-bearing's states are x = [x_c, x_d, y_c, y_d, x_c', x_d', y_c', y_d']: horizontal
 displacements (m) along x and y at the lower sensor c (height geometry.c) and the upper sensor
 d (geometry.d), then their velocities (m/s); its inputs u = [u_ax, u_bx, u_ay, u_by]: control
 currents (A) along x and y of the lower bearing a and the upper bearing b. A matrix system's
 states are named by its file ([signals] table), else q1..qp, q1'..qp' (second-order) or
-x1..xn (state-space)."""
+x1..xn (state-space). A generated model package (--system DIR, from mancal derive --topology
+FILE --out DIR) names its states and inputs in its manifest, and prints per bearing, at the
+centre and bias: stiffness df/dq (2x2, N/m), current_gain df/du (N/A), inductance (H),
+flux_density per pole (T), bias_force (N), load_capacity (N: the largest force in the weakest
+direction with every pole at |B| <= B_sat), and the package's parameters by name (SI). A bias
+whose flux density exceeds B_sat is refused, naming the bearing and the pole (exit 2)."""
 ORDER = 20
 
 #: What each motor-bearing state and input is (printed by ``mancal model``).
@@ -45,7 +51,14 @@ def model_dict(system) -> dict:
     (['q1', 'q2', "q1'", "q2'"], ['u1', 'u2'], 4)
     """
     out: dict = {}
-    if system.is_physical:
+    if getattr(system, "is_package", False):
+        from mancal.model.package import bearing_figures
+
+        pkg = system.parameters.package
+        out.update(package=str(pkg.path), parameters=system.parameters.as_dict(),
+                   parameter_units=dict(zip(pkg.parameter_names, pkg.parameter_units)),
+                   bearings=[b.to_dict() for b in bearing_figures(system)])
+    elif system.is_physical:
         from mancal.model.evaluate import magnetics
 
         mag = magnetics(system.parameters)
@@ -66,7 +79,9 @@ def run(args: argparse.Namespace) -> int:
     print(f"system: {system.name} ({system.n} states, {system.m} inputs)")
     print(f"  states x = [{', '.join(states)}]")
     print(f"  inputs u = [{', '.join(inputs)}]")
-    if system.is_physical:
+    if getattr(system, "is_package", False):
+        _print_package(system, data)
+    elif system.is_physical:
         print(f"  ({_PHYSICAL_LEGEND})")
         p = system.parameters
         print(f"  alpha = {data['alpha']:.6g}   (|H(jw)| at w = {p.w:.6g} rad/s, sigma = {p.sigma:g})")
@@ -85,3 +100,21 @@ def run(args: argparse.Namespace) -> int:
     for re, im in data["eigenvalues"]:
         print(f"  {re: .6g} {'+' if im >= 0 else '-'} {abs(im):.6g}j")
     return 0
+
+
+def _print_package(system, data: dict) -> None:
+    print(f"  model package {data['package']}")
+    units = data["parameter_units"]
+    print("  parameters: " + ", ".join(f"{k} = {v:.6g}{' ' + units[k] if units.get(k) else ''}"
+                                       for k, v in data["parameters"].items()))
+    with np.printoptions(precision=5, linewidth=130, suppress=False):
+        for b in data["bearings"]:
+            print(f"  bearing {b['name']}:")
+            print(f"    stiffness df/dq (N/m) = {np.array2string(np.asarray(b['stiffness']), prefix=' ' * 28)}")
+            print(f"    current gain df/du (N/A) = {np.array2string(np.asarray(b['current_gain']), prefix=' ' * 31)}")
+            print(f"    inductance (H) = {np.array2string(np.asarray(b['inductance']), prefix=' ' * 21)}")
+            print(f"    flux density at bias (T) = {np.array2string(np.asarray(b['flux_density']))}"
+                  f"  (B_sat = {b['B_sat']:g} T)")
+            print(f"    bias force (N) = {np.array2string(np.asarray(b['bias_force']))}")
+            print(f"    load capacity = {b['load_capacity']:.6g} N (weakest direction, |B| <= B_sat, over "
+                  f"{b['load_capacity_over']})")
