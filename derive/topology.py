@@ -2,27 +2,55 @@
 
 From a :class:`~mancal.model.topology.Topology` this module builds, in SymPy:
 
-1. the reluctance network: pole ``k`` is an MMF source ``F_k = s_k N_k i_c(k)`` in series with
+1. the reluctance network. Pole ``k`` is an MMF source ``F_k = s_k N_k i_c(k)`` in series with
    its gap reluctance ``g_k / (mu0 k_f A_k)``, ``g_k = h - x cos(theta_k) - y sin(theta_k)``
-   (``k_f`` the fringing factor), plus its pole body ``R_fe,k`` if the file gives one. With the
-   yoke's iron neglected all pole roots are one stator node (potential 0) and the rotor is the
-   other, so nodal analysis at the rotor gives ``V = sum P_k F_k / sum P_k`` (``P_k = 1/R_k``)
-   and the pole fluxes ``Phi_k = P_k (F_k - V)`` (positive from the stator into the rotor);
-2. the co-energy ``W' = 1/2 sum_k F_k Phi_k`` and the force ``f = grad_(x,y) W'`` at constant
-   coil currents;
+   (``k_f`` the fringing factor: the effective gap area over the face area), and with its pole
+   body ``R_fe,k`` if the file gives one. The optional parts:
+
+   - the **yoke**: one segment between each pair of neighbouring pole roots (neighbours in the
+     order of the pole angles), of reluctance ``R_yoke * spacing / 360 deg`` with
+     ``R_yoke = length / (mu0 mu_r area)`` the whole ring's;
+   - **leakage**: a permeance ``P_leak`` between the tips of each pair of neighbouring poles.
+     Leakage is modelled between neighbouring tips rather than in parallel with each gap
+     because that is where the slot flux of a heteropolar bearing goes: from a pole's tip
+     straight to its neighbour's, driven by the difference of their magnetic potentials. So it
+     is largest inside a horseshoe (an N next to an S pole), vanishes between equal
+     neighbours at bias (the S S and N N boundaries of an NSSN bearing), links the coils
+     (it passes through the pole bodies) but never crosses the gap. With ideal iron it changes
+     the inductances only; with pole bodies or a yoke it also takes MMF from the gaps.
+     (The older ``leakage_factor`` ``k_l`` still multiplies every coil's linkage.)
+
+   The nodes are the rotor, the pole roots (only with a yoke; without one the roots are all
+   the stator's reference node, so the network is the thesis's star with one unknown, and
+   ``V = sum P_k F_k / sum P_k``) and the pole tips (only where a pole body and leakage are
+   both present; elsewhere a tip is its root plus the pole's MMF). Nodal analysis: with a
+   branch ``j`` from node ``a`` to ``b`` carrying ``Phi_j = P_j (V_a - V_b + E_j)``, Kirchhoff's
+   law at every node is the symmetric positive definite system ``K V = -sum_j P_j E_j (e_a - e_b)``,
+   solved by Gaussian elimination in a fixed order (roots and tips around the stator, the
+   rotor last, so the fill stays in the rotor's row), without expanding: the expressions are
+   nested and shared, and :func:`sympy.cse` (the code generator, and :meth:`TopologyModel.evaluate`)
+   keeps them cheap;
+2. the co-energy ``W' = 1/2 sum_j E_j Phi_j`` and the force ``f = grad_(x,y) W'`` at constant
+   coil currents, computed by the virtual-work identity of a linear network,
+   ``f = -1/2 sum_k Phi_k^2 dR_k/dq`` (only the gaps move), which equals ``grad W'`` exactly
+   (the node potentials make ``W'`` stationary, so only the explicit dependence counts);
 3. the linearisation at the centre (``x = y = 0``, ``u = 0``, coil currents at their bias):
    ``stiffness = df/dq`` (2x2, N/m, positive = destabilizing), ``current_gain = df/du``
-   (2 x m, N/A), the bias force ``f0`` (N);
-4. the coil flux linkages ``lambda_c = k_l sum_{k in c} s_k N_k Phi_k`` (``k_l`` the leakage
-   factor; leakage flux does not cross the gap, so it changes inductances, not forces) and the
-   inductance matrix ``L = d lambda / d i`` (H) at the centre;
-5. the flux density ``B_k = Phi_k / A_k`` of every pole at bias (T).
+   (2 x m, N/A), the bias force ``f0`` (N). The derivatives of the fluxes come from the
+   linearised nodal equations at the centre, ``K0 dV = -sum_j dP_j d0_j (e_a - e_b)``
+   (``d0_j`` the MMF across branch ``j`` at bias), one more solve with the same elimination,
+   rather than by differentiating the nested solution;
+4. the coil flux linkages ``lambda_c = k_l dW'/di_c = k_l sum_j (dE_j/di_c) Phi_j`` (the flux
+   through each of the coil's MMF sources, leakage included, times ``k_l``) and the inductance
+   matrix ``L = d lambda / d i`` (H) at the centre;
+5. the flux density ``B_k = Phi_k / A_k`` of every pole face at bias (T), and of every iron
+   part (pole body: its flux over its cross-section; yoke segment: its flux over the yoke's).
 
 The control coefficients, polarities and pole angles are structure (exact numbers in the
-expressions); areas, turns, bias currents, gap, ``mu0``, the fringing and leakage factors and
-the pole-iron reluctances are symbols, evaluated at the topology's values by
-:meth:`TopologyModel.evaluate` (NumPy, through :func:`sympy.lambdify`). The yoke is parsed by the
-loader but not derived yet: a topology with ``[yoke]`` is refused here.
+expressions); areas, turns, bias currents, gap, ``mu0``, the fringing and leakage factors, the
+leakage permeance and the iron reluctances are symbols, evaluated at the topology's values by
+:meth:`TopologyModel.evaluate` (NumPy, through :func:`sympy.lambdify` with common
+subexpressions eliminated).
 """
 from __future__ import annotations
 
@@ -35,7 +63,8 @@ import sympy as sp
 from mancal.errors import ArgumentError, ParameterError
 from mancal.model.topology import Topology
 
-__all__ = ["TopologyModel", "BearingFigures", "derive_topology", "parameter_values", "x", "y"]
+__all__ = ["TopologyModel", "BearingFigures", "derive_topology", "parameter_values", "parameter_units",
+           "parameter_figure", "parameter_aliases", "x", "y"]
 
 x, y = sp.symbols("x y", real=True)
 
@@ -82,9 +111,12 @@ class TopologyModel:
     current_law : tuple of sympy.Expr
         Each coil's current as ``bias + sum_j c_cj u_j``.
     gaps, reluctances, mmfs, fluxes : tuple of sympy.Expr
-        Per pole, functions of ``x, y``, the currents and the parameters.
+        Per pole, functions of ``x, y``, the currents and the parameters: the gap (m), the
+        pole path's reluctance (gap plus pole body, 1/H), the MMF (A) and the flux crossing the
+        gap (Wb, positive from the stator into the rotor).
     rotor_potential : sympy.Expr
-        ``V`` of the nodal solution.
+        ``V`` of the nodal solution (rotor's magnetic potential, A, in ``x, y``, the currents
+        and the parameters), from :attr:`rotor_potential_reference`.
     coenergy : sympy.Expr
     force : tuple of sympy.Expr
         ``(f_x, f_y)`` in ``x, y`` and the inputs (currents replaced by the current law).
@@ -101,10 +133,18 @@ class TopologyModel:
         ``f_r = 1/2 i' H_r i``; ``H_x``, ``H_y`` of shape (n_coils, n_coils), N/A^2 (from the
         virtual-work identity ``f = -1/2 sum_k Phi_k^2 dR_k/dq``, equal to ``grad W'``).
     flux_jacobian : sympy.Matrix
-        At the centre the pole fluxes are linear in the currents, ``Phi = J i``; shape
+        At the centre the pole (gap) fluxes are linear in the currents, ``Phi = J i``; shape
         (n_poles, n_coils), Wb/A.
     uniform : bool
         Whether the model was derived with shared pole symbols (see :func:`derive_topology`).
+    iron_labels : tuple of str
+        The iron parts whose flux density is checked besides the pole faces: ``poles[k].iron``
+        (a pole body) and ``yoke(poles[k]-poles[l])`` (the yoke segment between two neighbours).
+    iron_flux_density : tuple of sympy.Expr
+        Their flux densities at the centre and bias (T), in the parameters; the cross-sections
+        are the file's numbers (exact), not symbols.
+    rotor_potential_reference : str
+        The node ``rotor_potential`` is measured from: ``"stator"`` (no yoke) or ``"poles[k] root"``.
     """
 
     topology: Topology
@@ -128,17 +168,26 @@ class TopologyModel:
     force_hessian: tuple[sp.Matrix, sp.Matrix]
     flux_jacobian: sp.Matrix
     uniform: bool = False
+    iron_labels: tuple[str, ...] = ()
+    iron_flux_density: tuple[sp.Expr, ...] = ()
+    rotor_potential_reference: str = "stator"
     _compiled: dict[str, Callable[..., Any]] = field(default_factory=dict, repr=False, compare=False)
 
     def _fn(self, key: str) -> Callable[..., Any]:
         # Compiled on first use and kept with the model (not module state): lambdify is the
-        # slow part of a numeric evaluation.
+        # slow part of a numeric evaluation. cse=True because the nodal solution is nested.
         if key not in self._compiled:
             if key == "force":
                 args = (x, y, *self.inputs, *self.parameters)
-                self._compiled[key] = sp.lambdify(args, list(self.force), "numpy")
+                self._compiled[key] = sp.lambdify(args, list(self.force), "numpy", cse=True)
+            elif key == "force_hessian":
+                self._compiled[key] = sp.lambdify(self.parameters, list(self.force_hessian), "numpy",
+                                                  cse=True)
+            elif key == "iron_flux_density":
+                self._compiled[key] = sp.lambdify(self.parameters, list(self.iron_flux_density) or [0],
+                                                  "numpy", cse=True)
             else:
-                self._compiled[key] = sp.lambdify(self.parameters, getattr(self, key), "numpy")
+                self._compiled[key] = sp.lambdify(self.parameters, getattr(self, key), "numpy", cse=True)
         return self._compiled[key]
 
     def evaluate(self, values: dict[str, float] | None = None) -> BearingFigures:
@@ -175,8 +224,16 @@ class TopologyModel:
         B = np.array(self._fn("flux_density")(*vec), dtype=float).reshape(-1)
         return BearingFigures(K, G, f0, L, B)
 
-    def check_saturation(self, values: dict[str, float] | None = None) -> BearingFigures:
-        """:meth:`evaluate`, refusing a bias that drives a pole above ``B_sat``.
+    def check_saturation(self, values: dict[str, float] | None = None,
+                         B_sat: float | None = None) -> BearingFigures:
+        """:meth:`evaluate`, refusing a bias that drives a pole (or an iron part) above ``B_sat``.
+
+        Parameters
+        ----------
+        values : dict, optional
+            Parameter values by name, as in :meth:`evaluate`.
+        B_sat : float, optional
+            Saturation flux density (T); default the topology's ``magnetic.B_sat``.
 
         Returns
         -------
@@ -185,8 +242,9 @@ class TopologyModel:
         Raises
         ------
         ParameterError
-            Some pole's ``|B_k|`` at bias exceeds ``magnetic.B_sat``; the message names each such
-            pole (``poles[k]``, its angle and flux density).
+            Some pole face's ``|B_k|`` (or a pole body's, or a yoke segment's) at bias exceeds
+            ``B_sat``; the message names each such part (``poles[k]`` with its angle,
+            ``poles[k].iron``, ``yoke(poles[k]-poles[l])``) and its flux density.
 
         Examples
         --------
@@ -198,14 +256,20 @@ class TopologyModel:
         ...     model.check_saturation({"I_bias_0": 4.0})
         ... except ParameterError as exc:
         ...     print(str(exc).split(": ", 1)[1])
-        poles[0] (90.0 deg) has |B| = 1.21 T at bias, above magnetic.B_sat = 1.2 T
+        poles[0] (90.0 deg): flux density 1.21 T at bias exceeds magnetic.B_sat = 1.2 T
         """
         fig = self.evaluate(values)
         t = self.topology
-        over = [f"poles[{k}] ({t.poles[k].angle} deg) has |B| = {abs(b):.3g} T at bias"
-                for k, b in enumerate(fig.flux_density) if abs(b) > t.B_sat]
-        if over:
-            raise ParameterError(f"{t.source}: {'; '.join(over)}, above magnetic.B_sat = {t.B_sat:g} T")
+        limit = t.B_sat if B_sat is None else float(B_sat)
+        what = "magnetic.B_sat" if B_sat is None else "B_sat"
+        over = [(f"poles[{k}] ({t.poles[k].angle} deg)", b) for k, b in enumerate(fig.flux_density)]
+        if self.iron_labels:
+            iron = np.array(self._fn("iron_flux_density")(*self._vector(values)), dtype=float).reshape(-1)
+            over += list(zip(self.iron_labels, iron))
+        bad = [f"{label}: flux density {abs(b):.3g} T at bias exceeds {what} = {limit:g} T"
+               for label, b in over if abs(b) > limit]
+        if bad:
+            raise ParameterError(f"{t.source}: {'; '.join(bad)}")
         return fig
 
     def load_capacity(self, values: dict[str, float] | None = None, directions: int = 72,
@@ -248,9 +312,8 @@ class TopologyModel:
         if not self.inputs:
             raise ArgumentError("load_capacity: the topology has no control inputs")
         vec = self._vector(values)
-        Hx = np.array(sp.lambdify(self.parameters, self.force_hessian[0], "numpy")(*vec), dtype=float)
-        Hy = np.array(sp.lambdify(self.parameters, self.force_hessian[1], "numpy")(*vec), dtype=float)
-        J = np.array(sp.lambdify(self.parameters, self.flux_jacobian, "numpy")(*vec), dtype=float)
+        Hx, Hy = (np.array(H, dtype=float) for H in self._fn("force_hessian")(*vec))
+        J = np.array(self._fn("flux_jacobian")(*vec), dtype=float)
         vals = dict(zip((p.name for p in self.parameters), vec))
         bias = np.array([vals[f"I_bias_{c}"] if not self.uniform else vals["I_bias"]
                          for c in range(len(t.coils))])
@@ -310,10 +373,14 @@ class TopologyModel:
 def parameter_values(topology: Topology, uniform: bool = False) -> dict[str, float]:
     """The topology's numeric parameters by symbol name (SI), in :attr:`TopologyModel.parameters` order.
 
-    Names: ``h`` (gap), ``mu0``, ``k_fringe``, ``k_leak``, per pole ``A_k``, ``N_k`` and (with
-    a pole body) ``R_fe_k``, per coil ``I_bias_c`` (``k``, ``c`` 0-based positions in the file).
-    With ``uniform=True`` (identical poles, one bias current) the per-pole and per-coil names
-    become the shared ``A``, ``N`` and ``I_bias``.
+    Names: ``h`` (gap, m), ``mu0`` (H/m), ``k_fringe``, ``k_leak`` (factors), ``P_leak`` (the
+    leakage permeance between neighbouring tips, H; only with ``magnetic.leakage_permeance``),
+    ``R_yoke`` (the whole yoke ring's reluctance ``length / (mu0 mu_r area)``, 1/H; only with a
+    ``[yoke]``), per pole ``A_k`` (m^2), ``N_k`` and (with a pole body) ``R_fe_k`` (1/H), per coil
+    ``I_bias_c`` (A) (``k``, ``c`` 0-based positions in the file). With ``uniform=True``
+    (identical poles, one bias current) the per-pole and per-coil names become the shared
+    ``A``, ``N`` and ``I_bias`` (see :func:`parameter_aliases` for their long names ``gap``,
+    ``pole_area``, ``turns_per_pole``, ``bias_current``).
 
     Raises
     ------
@@ -326,10 +393,16 @@ def parameter_values(topology: Topology, uniform: bool = False) -> dict[str, flo
     >>> vals = parameter_values(load_topology("three_pole"))
     >>> vals["h"], vals["N_0"], vals["I_bias_2"]
     (0.0005, 120.0, 2.0)
+    >>> list(parameter_values(load_topology("eight_pole"), uniform=True))
+    ['h', 'mu0', 'k_fringe', 'k_leak', 'A', 'N', 'I_bias']
     """
     t = topology
     out: dict[str, float] = {"h": t.gap, "mu0": t.mu0, "k_fringe": t.fringing_factor,
                              "k_leak": t.leakage_factor}
+    if t.leakage_permeance is not None:
+        out["P_leak"] = t.leakage_permeance
+    if t.yoke is not None:
+        out["R_yoke"] = t.yoke.length / (t.mu0 * t.yoke.mu_r * t.yoke.area)
     if uniform:
         for key, vals in (("A", {p.area for p in t.poles}), ("N", {p.turns for p in t.poles}),
                           ("I_bias", {c.bias for c in t.coils})):
@@ -349,10 +422,274 @@ def parameter_values(topology: Topology, uniform: bool = False) -> dict[str, flo
     return out
 
 
+_UNITS = {"h": "m", "mu0": "H/m", "k_fringe": "1", "k_leak": "1", "P_leak": "H", "R_yoke": "1/H",
+          "A": "m^2", "N": "1", "I_bias": "A", "R_fe": "1/H"}
+
+
+def parameter_units(topology: Topology, uniform: bool = False) -> dict[str, str]:
+    """SI unit of every parameter of :func:`parameter_values`, by symbol name, in the same order.
+
+    Turns and factors are ``"1"``; reluctances ``"1/H"``; the leakage permeance ``"H"``.
+
+    Examples
+    --------
+    >>> from mancal.model.topology import load_topology
+    >>> units = parameter_units(load_topology("three_pole"))
+    >>> units["h"], units["A_0"], units["N_0"], units["I_bias_1"]
+    ('m', 'm^2', '1', 'A')
+    """
+    out = {}
+    for name in parameter_values(topology, uniform):
+        base = name if name in _UNITS else name.rsplit("_", 1)[0]
+        out[name] = _UNITS[base]
+    return out
+
+
+def parameter_aliases(topology: Topology, uniform: bool = False) -> dict[str, str]:
+    """Long names of the model's parameter symbols: ``{long name: symbol name}``.
+
+    ``gap`` is ``h`` always; with ``uniform=True`` (identical poles and biases) ``pole_area``,
+    ``turns_per_pole`` and ``bias_current`` are ``A``, ``N`` and ``I_bias``. So an expression in
+    the long names (a claim) can be turned into one in the model's symbols.
+
+    Examples
+    --------
+    >>> from mancal.model.topology import load_topology
+    >>> parameter_aliases(load_topology("eight_pole"), uniform=True)
+    {'gap': 'h', 'pole_area': 'A', 'turns_per_pole': 'N', 'bias_current': 'I_bias'}
+    >>> parameter_aliases(load_topology("eight_pole"))
+    {'gap': 'h'}
+    """
+    out = {"gap": "h"}
+    if uniform:
+        parameter_values(topology, uniform=True)        # refuses differing poles, naming the key
+        out.update(pole_area="A", turns_per_pole="N", bias_current="I_bias")
+    return out
+
+
+def parameter_figure(topology: Topology) -> dict[str, float]:
+    """The ``parameters`` figure of a bearing: every numeric parameter of the topology by name (SI).
+
+    Keys, in this order:
+
+    - ``gap`` (m), ``B_sat`` (T), ``mu0`` (H/m), ``fringing_factor``, ``leakage_factor`` and,
+      when the file has them, ``leakage_permeance`` (H), ``yoke_length`` (m), ``yoke_area``
+      (m^2), ``yoke_mu_r``;
+    - when all poles are identical: ``pole_area`` (m^2), ``turns_per_pole``; when all coils
+      have one bias: ``bias_current`` (A); when all poles have identical bodies:
+      ``pole_iron_length``, ``pole_iron_area``, ``pole_iron_mu_r``;
+    - always, each pole's and coil's own: ``poles[k].area``, ``poles[k].turns``,
+      ``poles[k].iron.length`` / ``.area`` / ``.mu_r`` and ``coils[c].bias``, named like the
+      file's keys.
+
+    Pole angles, polarities and control coefficients are the topology's structure (exact
+    numbers in the derivation, not parameters); they are not listed.
+
+    Examples
+    --------
+    >>> from mancal.model.topology import load_topology
+    >>> fig = parameter_figure(load_topology("eight_pole"))
+    >>> fig["gap"], fig["pole_area"], fig["turns_per_pole"], fig["bias_current"], fig["B_sat"]
+    (0.0005, 0.0008, 120.0, 2.0, 1.2)
+    >>> fig["poles[3].turns"], fig["coils[1].bias"]
+    (120.0, 2.0)
+    """
+    t = topology
+    out: dict[str, float] = {"gap": t.gap, "B_sat": t.B_sat, "mu0": t.mu0,
+                             "fringing_factor": t.fringing_factor, "leakage_factor": t.leakage_factor}
+    if t.leakage_permeance is not None:
+        out["leakage_permeance"] = t.leakage_permeance
+    if t.yoke is not None:
+        out.update(yoke_length=t.yoke.length, yoke_area=t.yoke.area, yoke_mu_r=t.yoke.mu_r)
+    if len({p.area for p in t.poles}) == 1 and len({p.turns for p in t.poles}) == 1:
+        out.update(pole_area=t.poles[0].area, turns_per_pole=t.poles[0].turns)
+    if len({c.bias for c in t.coils}) == 1:
+        out["bias_current"] = t.coils[0].bias
+    irons = {p.iron for p in t.poles}
+    if len(irons) == 1 and t.poles[0].iron is not None:
+        iron = t.poles[0].iron
+        out.update(pole_iron_length=iron.length, pole_iron_area=iron.area, pole_iron_mu_r=iron.mu_r)
+    for k, pole in enumerate(t.poles):
+        out[f"poles[{k}].area"] = pole.area
+        out[f"poles[{k}].turns"] = pole.turns
+        if pole.iron is not None:
+            out[f"poles[{k}].iron.length"] = pole.iron.length
+            out[f"poles[{k}].iron.area"] = pole.iron.area
+            out[f"poles[{k}].iron.mu_r"] = pole.iron.mu_r
+    for c, coil in enumerate(t.coils):
+        out[f"coils[{c}].bias"] = coil.bias
+    return out
+
+
 def _exact(value: float) -> sp.Expr:
     """A file's number as an exact rational (its decimal value), so that angles like 22.5
     degrees give ``cos(pi/8)`` and integer coefficients stay integers."""
     return sp.Rational(repr(float(value)))
+
+
+class _Elimination:
+    """Gaussian elimination of a symmetric positive definite nodal matrix, kept for several
+    right-hand sides.
+
+    ``K`` is given as ``{(i, j): expr}`` (both triangles, structural zeros absent). No pivoting:
+    the pivots of a connected network's grounded Laplacian are positive. Nothing is expanded or
+    simplified; the results share their subexpressions.
+    """
+
+    def __init__(self, n: int, K: dict[tuple[int, int], sp.Expr]):
+        rows: list[dict[int, sp.Expr]] = [dict() for _ in range(n)]
+        for (i, j), v in K.items():
+            rows[i][j] = v
+        self.n = n
+        self.mult: list[dict[int, sp.Expr]] = [dict() for _ in range(n)]   # i -> {k: m_ik}
+        for k in range(n):
+            piv = rows[k][k]
+            for i in [i for i in rows[k] if i > k]:
+                m_ik = rows[i][k] / piv
+                self.mult[i][k] = m_ik
+                for j, v in rows[k].items():
+                    if j > k:
+                        rows[i][j] = rows[i].get(j, sp.Integer(0)) - m_ik * v
+                del rows[i][k]
+        self.upper = rows            # row k: the pivot at k and U_kj for j > k
+
+    def solve(self, rhs: list[sp.Expr]) -> list[sp.Expr]:
+        b = list(rhs)
+        for i in range(self.n):
+            for k, m_ik in self.mult[i].items():
+                if b[k] != 0:
+                    b[i] = b[i] - m_ik * b[k]
+        v: list[sp.Expr] = [sp.Integer(0)] * self.n
+        for k in reversed(range(self.n)):
+            acc = b[k]
+            for j, u in self.upper[k].items():
+                if j > k and v[j] != 0:
+                    acc = acc - u * v[j]
+            v[k] = acc / self.upper[k][k] if acc != 0 else sp.Integer(0)
+        return v
+
+
+@dataclass
+class _Branch:
+    a: int | None          # node the flux leaves (None: the reference node)
+    b: int | None          # node it enters
+    R: sp.Expr | None      # reluctance (1/H); None for the leakage branches (given as P)
+    P: sp.Expr             # permeance (H) = 1/R
+    E: tuple[sp.Expr, ...]  # MMF driving a -> b per unit coil current (A/A), one per coil
+    gap: int | None = None  # the pole whose gap this branch crosses
+    label: str = ""
+    area: sp.Expr | None = None   # cross-section for the iron flux density (m^2)
+
+
+def _network(t: Topology, syms: dict[str, sp.Expr], moving: bool) -> tuple[int, list[_Branch], int, str]:
+    """The nodes and branches of the topology's network (see the module docstring).
+
+    With ``moving`` the gaps depend on ``x, y``; otherwise they are at the centre. Returns the
+    number of unknown node potentials, the branches, the rotor's node and the reference's name.
+    """
+    n_coils = len(t.coils)
+    neigh = t.neighbours()
+    order = [k for k, _, _ in neigh]
+    leak = t.leakage_permeance is not None
+    nodes: dict[str, int] = {}
+
+    def node(name: str) -> int:
+        nodes[name] = len(nodes)
+        return nodes[name]
+
+    root: dict[int, int | None] = {}
+    tip: dict[int, int] = {}
+    for k in order:                 # around the stator, so the elimination's fill stays local
+        if t.poles[k].iron is not None and leak:
+            tip[k] = node(f"tip{k}")
+        root[k] = node(f"root{k}") if (t.yoke is not None and k != order[0]) else None
+    rotor = node("rotor")
+    reference = f"poles[{order[0]}] root" if t.yoke is not None else "stator"
+
+    def unit(k: int) -> tuple[sp.Expr, ...]:
+        # The pole's MMF per unit current of each coil: s_k N_k on its own coil.
+        c = t.coil_index(t.poles[k].coil)
+        return tuple(t.poles[k].polarity * syms[f"N_{k}"] if j == c else sp.Integer(0)
+                     for j in range(n_coils))
+
+    zero = tuple(sp.Integer(0) for _ in range(n_coils))
+    branches: list[_Branch] = []
+    tip_at: dict[int, tuple[int | None, tuple[sp.Expr, ...]]] = {}   # tip = node + offset MMF
+    for k, pole in enumerate(t.poles):
+        th = _exact(pole.angle) * sp.pi / 180
+        g = syms["h"] - (x * sp.cos(th) + y * sp.sin(th) if moving else 0)
+        R_gap = g / (syms["mu0"] * syms["k_fringe"] * syms[f"A_{k}"])
+        area_fe = _exact(pole.iron.area) if pole.iron is not None else None
+        if k in tip:
+            # Pole body (root -> tip, carrying the MMF) and gap (tip -> rotor) as two branches.
+            R_fe = syms[f"R_fe_{k}"]
+            branches.append(_Branch(root[k], tip[k], R_fe, 1 / R_fe, unit(k), label=f"poles[{k}].iron",
+                                    area=area_fe))
+            branches.append(_Branch(tip[k], rotor, R_gap, 1 / R_gap, zero, gap=k))
+            tip_at[k] = (tip[k], zero)
+        else:
+            R = R_gap + syms[f"R_fe_{k}"] if pole.iron is not None else R_gap
+            branches.append(_Branch(root[k], rotor, R, 1 / R, unit(k), gap=k,
+                                    label=f"poles[{k}].iron" if pole.iron is not None else "",
+                                    area=area_fe))
+            tip_at[k] = (root[k], unit(k))
+    if t.yoke is not None:
+        for k, l, spacing in neigh:
+            R = syms["R_yoke"] * _exact(spacing) / 360
+            branches.append(_Branch(root[k], root[l], R, 1 / R, zero, label=f"yoke(poles[{k}]-poles[{l}])",
+                                    area=_exact(t.yoke.area)))
+    if leak:
+        for k, l, _ in neigh:
+            (na, oa), (nb, ob) = tip_at[k], tip_at[l]
+            branches.append(_Branch(na, nb, None, syms["P_leak"], tuple(p - q for p, q in zip(oa, ob))))
+    return len(nodes), branches, rotor, reference
+
+
+def _laplacian(n: int, branches: list[_Branch]) -> dict[tuple[int, int], sp.Expr]:
+    """The grounded nodal matrix ``K = sum_j P_j (e_a - e_b)(e_a - e_b)'`` as ``{(i, j): expr}``."""
+    K: dict[tuple[int, int], sp.Expr] = {}
+    for br in branches:
+        if br.a == br.b:
+            continue            # both ends on the reference: no unknown potential involved
+        ends = [(i, s) for i, s in ((br.a, 1), (br.b, -1)) if i is not None]
+        for i, si in ends:
+            for j, sj in ends:
+                K[(i, j)] = K.get((i, j), sp.Integer(0)) + si * sj * br.P
+    return K
+
+
+def _injection(n: int, branches: list[_Branch], sources: list[sp.Expr]) -> list[sp.Expr]:
+    """Right-hand side ``-sum_j w_j (e_a - e_b)`` for branch flux sources ``w_j`` (Wb)."""
+    rhs: list[sp.Expr] = [sp.Integer(0)] * n
+    for br, w in zip(branches, sources):
+        if w == 0 or br.a == br.b:
+            continue
+        if br.a is not None:
+            rhs[br.a] = rhs[br.a] - w
+        if br.b is not None:
+            rhs[br.b] = rhs[br.b] + w
+    return rhs
+
+
+def _drop(br: _Branch, V: list[sp.Expr]) -> sp.Expr:
+    """``V_a - V_b`` across a branch."""
+    va = V[br.a] if br.a is not None else sp.Integer(0)
+    vb = V[br.b] if br.b is not None else sp.Integer(0)
+    return va - vb
+
+
+def _unit_solutions(n: int, branches: list[_Branch],
+                    n_coils: int) -> tuple[list[list[sp.Expr]], list[list[sp.Expr]], _Elimination]:
+    """Per coil ``c`` (unit current, others zero): the node potentials and the MMF across
+    every branch's reluctance, ``D[j][c] = V_a - V_b + E_jc`` (so ``Phi_j = P_j sum_c D[j][c] i_c``)."""
+    elim = _Elimination(n, _laplacian(n, branches))
+    Vs, D = [], [[sp.Integer(0)] * n_coils for _ in branches]
+    for c in range(n_coils):
+        V = elim.solve(_injection(n, branches, [br.P * br.E[c] for br in branches]))
+        Vs.append(V)
+        for j, br in enumerate(branches):
+            D[j][c] = _drop(br, V) + br.E[c]
+    return Vs, D, elim
 
 
 def derive_topology(topology: Topology, uniform: bool = False, simplify: bool = False) -> TopologyModel:
@@ -366,8 +703,8 @@ def derive_topology(topology: Topology, uniform: bool = False, simplify: bool = 
         poles identical, one bias): the closed forms are then short enough to read.
     simplify : bool
         Cancel and factor the centre/bias expressions (readable closed forms). Off by default:
-        with distinct symbols per pole the factorization of an 8-pole network takes minutes,
-        and the numeric evaluation does not need it.
+        the numeric evaluation and the generated code do not need it, and with distinct symbols
+        per pole (or a yoke) the factorization is slow.
 
     Returns
     -------
@@ -375,8 +712,6 @@ def derive_topology(topology: Topology, uniform: bool = False, simplify: bool = 
 
     Raises
     ------
-    ParameterError
-        The topology has a ``[yoke]`` (parsed, not derived yet).
     ArgumentError
         ``uniform=True`` for a topology whose poles or biases differ.
 
@@ -386,11 +721,10 @@ def derive_topology(topology: Topology, uniform: bool = False, simplify: bool = 
     >>> model = derive_topology(load_topology("eight_pole"))
     >>> model.stiffness.shape, model.current_gain.shape, model.inductance.shape
     ((2, 2), (2, 2), (4, 4))
+    >>> model.rotor_potential_reference
+    'stator'
     """
     t = topology
-    if t.yoke is not None:
-        raise ParameterError(f"{t.source}: yoke: the yoke's iron path is not derived yet; "
-                             "remove [yoke] (pole bodies, poles[k].iron, are derived)")
     names = list(parameter_values(t, uniform))
     syms = {n: sp.Symbol(n, positive=True) if not n.startswith("I_bias") else sp.Symbol(n, real=True)
             for n in names}
@@ -400,74 +734,93 @@ def derive_topology(topology: Topology, uniform: bool = False, simplify: bool = 
             syms[f"A_{k}"], syms[f"N_{k}"] = syms["A"], syms["N"]
         for c in range(len(t.coils)):
             syms[f"I_bias_{c}"] = syms["I_bias"]
-    h, mu0, k_f, k_l = syms["h"], syms["mu0"], syms["k_fringe"], syms["k_leak"]
+    mu0, k_f, k_l = syms["mu0"], syms["k_fringe"], syms["k_leak"]
     inputs = tuple(sp.Symbol(u, real=True) for u in t.inputs)
     currents = tuple(sp.Symbol(f"i_{c}", real=True) for c in range(len(t.coils)))
-    law = tuple(syms[f"I_bias_{c}"] + sum((_exact(cj) * u for cj, u in zip(coil.control, inputs)),
-                                         sp.Integer(0))
-                for c, coil in enumerate(t.coils))
-
-    gaps, rels, mmfs, perms = [], [], [], []
-    for k, pole in enumerate(t.poles):
-        th = _exact(pole.angle) * sp.pi / 180
-        g = h - x * sp.cos(th) - y * sp.sin(th)
-        R = g / (mu0 * k_f * syms[f"A_{k}"])
-        if pole.iron is not None:
-            R = R + syms[f"R_fe_{k}"]       # the pole body is in series with its gap
-        F = pole.polarity * syms[f"N_{k}"] * currents[t.coil_index(pole.coil)]
-        gaps.append(g)
-        rels.append(R)
-        mmfs.append(F)
-        perms.append(1 / R)
-    # Nodal analysis at the rotor node (the stator node is the reference): sum of fluxes = 0.
-    V = sum(p * f for p, f in zip(perms, mmfs)) / sum(perms)
-    fluxes = [p * (f - V) for p, f in zip(perms, mmfs)]
-    W = sum(f * phi for f, phi in zip(mmfs, fluxes)) / 2
-    grad = [sp.diff(W, q) for q in (x, y)]          # at constant currents
-
-    centre = {x: 0, y: 0}
-    bias = {i: syms[f"I_bias_{c}"] for c, i in enumerate(currents)}
+    nc, m, n_poles = len(currents), len(inputs), len(t.poles)
+    C = [[_exact(cj) for cj in coil.control] for coil in t.coils]
+    bias = [syms[f"I_bias_{c}"] for c in range(nc)]
+    law = tuple(bias[c] + sum((C[c][j] * inputs[j] for j in range(m)), sp.Integer(0)) for c in range(nc))
 
     def tidy(expr: sp.Expr) -> sp.Expr:
         return sp.factor(sp.cancel(expr)) if simplify else expr
 
-    def at_bias(expr: sp.Expr) -> sp.Expr:
-        return tidy(expr.subs(centre).subs(bias))
+    def lin(coeffs, values) -> sp.Expr:
+        return sum((a * b for a, b in zip(coeffs, values) if a != 0), sp.Integer(0))
 
-    stiffness = sp.Matrix(2, 2, lambda r, s: at_bias(sp.diff(grad[r], (x, y)[s])))
-    dfdi = [[sp.diff(grad[r], i) for i in currents] for r in range(2)]
-    C = [[_exact(cj) for cj in coil.control] for coil in t.coils]
-    m = len(inputs)
-    gain = sp.Matrix(2, m, lambda r, j: at_bias(sum((dfdi[r][c] * C[c][j] for c in range(len(currents))),
-                                                   sp.Integer(0))))
-    f0 = sp.Matrix(2, 1, lambda r, _: at_bias(grad[r]))
+    # -- the moving rotor: fluxes, co-energy, force, linkages as functions of x, y, currents
+    n_nodes, branches, rotor, reference = _network(t, syms, moving=True)
+    Vs, D, _ = _unit_solutions(n_nodes, branches, nc)
+    gap_branch = {br.gap: j for j, br in enumerate(branches) if br.gap is not None}
+    # g_rk = -dR_k/dq_r: the gap shortens by q . (cos, sin) of the pole axis.
+    grad_R = []
+    for k, pole in enumerate(t.poles):
+        th = _exact(pole.angle) * sp.pi / 180
+        grad_R.append((sp.cos(th) / (mu0 * k_f * syms[f"A_{k}"]), sp.sin(th) / (mu0 * k_f * syms[f"A_{k}"])))
+    J_q = [[branches[j].P * D[j][c] for c in range(nc)] for j in range(len(branches))]    # Phi_j = J_q i
+    phi_i = [lin(J_q[j], currents) for j in range(len(branches))]
+    phi_u = [lin(J_q[j], law) for j in range(len(branches))]
+    fluxes = tuple(phi_i[gap_branch[k]] for k in range(n_poles))
+    V = lin([Vs[c][rotor] for c in range(nc)], currents)
+    E_i = [lin(br.E, currents) for br in branches]
+    W = sum((e * f for e, f in zip(E_i, phi_i) if e != 0), sp.Integer(0)) / 2
+    force = tuple(sum((phi_u[gap_branch[k]] ** 2 * grad_R[k][r] for k in range(n_poles)), sp.Integer(0)) / 2
+                  for r in range(2))
+    linkages = tuple(k_l * sum((br.E[c] * phi_i[j] for j, br in enumerate(branches) if br.E[c] != 0),
+                               sp.Integer(0)) for c in range(nc))
 
-    linkages = []
-    for c, coil in enumerate(t.coils):
-        lam = sum((pole.polarity * syms[f"N_{k}"] * fluxes[k]
-                   for k, pole in enumerate(t.poles) if pole.coil == coil.name), sp.Integer(0))
-        linkages.append(k_l * lam)
-    inductance = sp.Matrix(len(currents), len(currents),
-                           lambda a, b: tidy(sp.diff(linkages[a], currents[b]).subs(centre)))
-    density = tuple(at_bias(fluxes[k] / syms[f"A_{k}"]) for k in range(len(t.poles)))
-
-    jac = sp.Matrix(len(t.poles), len(currents),
-                    lambda k, c: tidy(sp.diff(fluxes[k].subs(centre), currents[c])))
-    # The centre force as a quadratic form in the currents, by the virtual-work identity of a
-    # linear network, f = -1/2 sum_k Phi_k^2 dR_k/dq, with Phi = J i: H_r = -sum_k dR_k/dq_r J_k' J_k.
-    # Differentiating grad W' twice in the currents gives the same (the tests check 1/2 b'H b
-    # against the co-energy's bias force) but costs several times the whole derivation.
-    dR = [[sp.diff(R, q).subs(centre) for R in rels] for q in (x, y)]
-    hessian = tuple(sp.Matrix(len(currents), len(currents),
-                              lambda a, b, r=r: tidy(-sum((dR[r][k] * jac[k, a] * jac[k, b]
-                                                           for k in range(len(t.poles))), sp.Integer(0))))
+    # -- the centre: one elimination at x = y = 0 serves every coefficient
+    n0, br0, _, _ = _network(t, syms, moving=False)
+    _, D0, elim0 = _unit_solutions(n0, br0, nc)
+    J0 = [[br0[j].P * D0[j][c] for c in range(nc)] for j in range(len(br0))]
+    d0 = [lin(D0[j], bias) for j in range(len(br0))]          # MMF across each branch at bias
+    phi0 = [br0[j].P * d0[j] for j in range(len(br0))]
+    gap0 = [next(j for j, br in enumerate(br0) if br.gap == k) for k in range(n_poles)]
+    # dPhi/dq_s: the gap permeances move (dP = P^2 g_s), the potentials follow from
+    # K0 dV = -sum_j dP_j d0_j (e_a - e_b).
+    dphi = []
+    for s_ in range(2):
+        dP = [br.P ** 2 * grad_R[br.gap][s_] if br.gap is not None else sp.Integer(0) for br in br0]
+        dV = elim0.solve(_injection(n0, br0, [dp * d for dp, d in zip(dP, d0)]))
+        dphi.append([dP[j] * d0[j] + br.P * _drop(br, dV) for j, br in enumerate(br0)])
+    stiffness = sp.Matrix(2, 2, lambda r, s_: tidy(sum((phi0[gap0[k]] * dphi[s_][gap0[k]] * grad_R[k][r]
+                                                         for k in range(n_poles)), sp.Integer(0))))
+    JC = [[lin([J0[gap0[k]][c] for c in range(nc)], [C[c][j] for c in range(nc)]) for j in range(m)]
+          for k in range(n_poles)]
+    gain = sp.Matrix(2, m, lambda r, j: tidy(sum((phi0[gap0[k]] * JC[k][j] * grad_R[k][r]
+                                                  for k in range(n_poles)), sp.Integer(0))))
+    f0 = sp.Matrix(2, 1, lambda r, _: tidy(sum((phi0[gap0[k]] ** 2 * grad_R[k][r] for k in range(n_poles)),
+                                               sp.Integer(0)) / 2))
+    L = [[k_l * sum((br.E[a] * J0[j][b] for j, br in enumerate(br0) if br.E[a] != 0), sp.Integer(0))
+          for b in range(nc)] for a in range(nc)]
+    # L is symmetric (reciprocity); averaging makes the evaluated matrix exactly symmetric.
+    inductance = sp.Matrix(nc, nc, lambda a, b: tidy(L[a][b] if a == b else (L[a][b] + L[b][a]) / 2))
+    density = tuple(tidy(phi0[gap0[k]] / syms[f"A_{k}"]) for k in range(n_poles))
+    jac = sp.Matrix(n_poles, nc, lambda k, c: tidy(J0[gap0[k]][c]))
+    # The centre force as a quadratic form in the currents (virtual work, Phi = J i):
+    # H_r = sum_k g_rk J_k' J_k.
+    hessian = tuple(sp.Matrix(nc, nc, lambda a, b, r=r: tidy(sum((grad_R[k][r] * jac[k, a] * jac[k, b]
+                                                                  for k in range(n_poles)), sp.Integer(0))))
                     for r in range(2))
+    iron = [(br.label, tidy(phi0[j] / br.area)) for j, br in enumerate(br0) if br.area is not None]
 
-    with_law = dict(zip(currents, law))
-    force = (grad[0].subs(with_law), grad[1].subs(with_law))
     return TopologyModel(
         topology=t, parameters=tuple(syms[n] for n in names), inputs=inputs, currents=currents,
-        current_law=law, gaps=tuple(gaps), reluctances=tuple(rels), mmfs=tuple(mmfs),
-        rotor_potential=V, fluxes=tuple(fluxes), coenergy=W, force=force, stiffness=stiffness,
-        current_gain=gain, bias_force=f0, flux_linkages=tuple(linkages), inductance=inductance,
-        flux_density=density, force_hessian=hessian, flux_jacobian=jac, uniform=uniform)
+        current_law=law, gaps=tuple(syms["h"] - x * sp.cos(_exact(p.angle) * sp.pi / 180)
+                                    - y * sp.sin(_exact(p.angle) * sp.pi / 180) for p in t.poles),
+        reluctances=tuple(branches[gap_branch[k]].R if k not in _tips(t)
+                          else branches[gap_branch[k]].R + syms[f"R_fe_{k}"] for k in range(n_poles)),
+        mmfs=tuple(t.poles[k].polarity * syms[f"N_{k}"] * currents[t.coil_index(t.poles[k].coil)]
+                   for k in range(n_poles)),
+        rotor_potential=V, fluxes=fluxes, coenergy=W, force=force, stiffness=stiffness,
+        current_gain=gain, bias_force=f0, flux_linkages=linkages, inductance=inductance,
+        flux_density=density, force_hessian=hessian, flux_jacobian=jac, uniform=uniform,
+        iron_labels=tuple(lbl for lbl, _ in iron), iron_flux_density=tuple(e for _, e in iron),
+        rotor_potential_reference=reference)
+
+
+def _tips(t: Topology) -> set[int]:
+    """Poles whose tip is a node of its own (a pole body and leakage both present)."""
+    if t.leakage_permeance is None:
+        return set()
+    return {k for k, p in enumerate(t.poles) if p.iron is not None}

@@ -261,10 +261,6 @@ def test_pole_iron_in_series_with_the_gap():
     assert v["R_fe_0"] == pytest.approx(0.04 / (MU0 * 800 * 5e-4))
     _assert_figures_match(model, v)
     _assert_figures_match(model, _random_values(model.topology, np.random.default_rng(7)))
-    # A yoke is parsed, not derived yet: refused by the derivation, naming the key.
-    with pytest.raises(ParameterError, match="yoke"):
-        derive_topology(parse_topology({**doc, "yoke": {"length": 0.2, "area": 4e-4, "mu_r": 3000}},
-                                       source="inline"))
 
 
 def test_evaluate_rejects_unknown_parameters_and_uniform_needs_identical_poles():

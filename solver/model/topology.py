@@ -19,6 +19,7 @@ A TOML document with ``kind = "topology"``::
     B_sat = 1.2                          # T, saturation flux density bounding every pole
     mu0 = 1.2566370614359173e-06         # H/m, optional (default 4 pi 1e-7)
     leakage_factor = 1.0                 # optional, >= 1: flux linked by a coil / its gap flux
+    leakage_permeance = 1.0e-7           # H, optional: between neighbouring pole tips
     fringing_factor = 1.0                # optional, >= 1: effective gap area / pole face area
 
     [[coils]]
@@ -41,7 +42,7 @@ A TOML document with ``kind = "topology"``::
 
     # ... further [[poles]]; every coil drives at least one pole.
 
-    # [yoke]                             # optional; parsed, not yet derived
+    # [yoke]                             # optional: the back iron joining the pole roots
     # length = 0.2                       # m, mean yoke path length (whole circumference)
     # area = 6.0e-4                      # m^2, yoke cross-section
     # mu_r = 4000
@@ -49,7 +50,10 @@ A TOML document with ``kind = "topology"``::
 Conventions: the gap of pole ``k`` at rotor displacement ``(x, y)`` is
 ``h - x cos(theta_k) - y sin(theta_k)``; a pole's MMF is ``polarity * turns * i_coil``; the
 coil current is ``bias + sum_j control[j] * u_j`` (so differential pairs, the thesis's phases,
-3-pole and bias-free schemes are all expressible). Every error is a
+3-pole and bias-free schemes are all expressible). Neighbours are taken around the stator in
+the order of the pole angles (modulo 360 degrees): the yoke is split into one segment per pair of
+neighbouring poles, each of the whole ``yoke.length`` times its angular spacing over 360 degrees;
+``leakage_permeance`` (Wb/A = H) joins the tips of each pair of neighbouring poles. Every error is a
 :class:`~mancal.errors.ParameterError` whose message starts with the file and names the key
 (``poles[3].turns``, ``coils[0].control.u_q``, ``magnetic.gap``).
 
@@ -83,7 +87,7 @@ MU0 = 4e-7 * math.pi
 #: Largest topology file read (bytes); a topology is a few kB.
 
 _TOP_KEYS = {"kind", "name", "description", "inputs", "magnetic", "coils", "poles", "yoke"}
-_MAGNETIC_KEYS = {"gap", "B_sat", "mu0", "leakage_factor", "fringing_factor"}
+_MAGNETIC_KEYS = {"gap", "B_sat", "mu0", "leakage_factor", "leakage_permeance", "fringing_factor"}
 _COIL_KEYS = {"name", "bias", "control"}
 _POLE_KEYS = {"angle", "area", "turns", "coil", "polarity", "iron"}
 _IRON_KEYS = {"length", "area", "mu_r"}
@@ -151,6 +155,9 @@ class Topology:
     fringing_factor : float
         Effective gap area over pole face area (>= 1).
     yoke : IronPath or None
+        The back iron: ``length`` is the whole mean circumference.
+    leakage_permeance : float or None
+        Permeance (H) of the leakage path between the tips of two neighbouring poles.
     """
 
     name: str
@@ -165,6 +172,29 @@ class Topology:
     leakage_factor: float = 1.0
     fringing_factor: float = 1.0
     yoke: IronPath | None = None
+    leakage_permeance: float | None = None
+
+    def neighbours(self) -> tuple[tuple[int, int, float], ...]:
+        """Pairs of neighbouring poles around the stator and their angular spacing.
+
+        Returns
+        -------
+        tuple of (k, l, spacing)
+            Pole ``l`` follows pole ``k`` counter-clockwise (file positions, 0-based); the
+            spacing is in degrees, in (0, 360], and the spacings sum to 360.
+
+        Examples
+        --------
+        >>> load_topology("three_pole").neighbours()
+        ((0, 1, 120.0), (1, 2, 120.0), (2, 0, 120.0))
+        """
+        order = sorted(range(len(self.poles)), key=lambda k: self.poles[k].angle % 360.0)
+        out = []
+        for j, k in enumerate(order):
+            nxt = order[(j + 1) % len(order)]
+            spacing = (self.poles[nxt].angle - self.poles[k].angle) % 360.0
+            out.append((k, nxt, spacing if spacing > 0 else 360.0))
+        return tuple(out)
 
     def coil_index(self, name: str) -> int:
         """Position of the coil called ``name`` in :attr:`coils`."""
@@ -291,6 +321,9 @@ def parse_topology(data: Mapping[str, Any], source: str = "<topology>") -> Topol
     mu0 = _positive(mag.get("mu0", MU0), "magnetic.mu0", source)
     leakage = _at_least_one(mag.get("leakage_factor", 1.0), "magnetic.leakage_factor", source)
     fringing = _at_least_one(mag.get("fringing_factor", 1.0), "magnetic.fringing_factor", source)
+    leak_perm = None
+    if "leakage_permeance" in mag:
+        leak_perm = _positive(mag["leakage_permeance"], "magnetic.leakage_permeance", source)
 
     coils = _coils(data, inputs, source)
     poles = _poles(data, {c.name for c in coils}, source)
@@ -303,7 +336,8 @@ def parse_topology(data: Mapping[str, Any], source: str = "<topology>") -> Topol
         yoke = _iron(data["yoke"], "yoke", source)
     return Topology(name=name, description=description, source=source, inputs=inputs,
                     coils=coils, poles=poles, gap=gap, B_sat=b_sat, mu0=mu0,
-                    leakage_factor=leakage, fringing_factor=fringing, yoke=yoke)
+                    leakage_factor=leakage, fringing_factor=fringing, yoke=yoke,
+                    leakage_permeance=leak_perm)
 
 
 def _coils(data: Mapping[str, Any], inputs: tuple[str, ...], source: str) -> tuple[Coil, ...]:
