@@ -1,0 +1,220 @@
+"""The realistic loop simulated (mancal.simulation.realistic) and analysed at the sensor point.
+
+Checked against the sampled closed loop of mancal.loop.sampled (exact at the samples),
+python-control's c2d / feedback interconnections, the continuous controller as Ts -> 0, and
+the ODE path against the exact LTI path.
+"""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import scipy.optimize
+
+import mancal
+from mancal.errors import ArgumentError
+from mancal.loop.augment import augment_plant, filtered_pd, pd2p
+from mancal.loop.controller import controller_from_parametrization
+from mancal.loop.elements import AmplifierSpec, DigitalSpec, LoopSpec, SensorSpec
+from mancal.loop.plant import realistic_plant
+from mancal.loop.sampled import discrete_augment, sampled_plant
+from mancal.loop.sensitivity import sensor_sensitivity, sensor_sensitivity_peaks
+from mancal.simulation.realistic import simulate_realistic
+
+control = pytest.importorskip("control")
+
+P_THESIS, D_THESIS = -11155.7, -21.733
+TS = 1e-4
+X0 = 1e-4 * np.eye(8)[0]
+
+
+@pytest.fixture(scope="module")
+def proto():
+    return mancal.load_system("prototype")
+
+
+def _pd2p(loop=None, tau=TS):
+    return controller_from_parametrization(pd2p(4, 4, tau=tau), [P_THESIS, D_THESIS], loop=loop,
+                                           system="prototype")
+
+
+def _pd(loop=None):
+    par = filtered_pd(4, 4, tau=TS)
+    theta = np.ravel(np.column_stack([P_THESIS * np.array([1.0, 1.1, 0.9, 1.05]),
+                                      D_THESIS * np.array([1.0, 0.95, 1.1, 0.9])]))
+    return controller_from_parametrization(par, theta, loop=loop)
+
+
+def _match_eigs(a, b):
+    a, b = np.asarray(a), np.asarray(b)
+    assert a.shape == b.shape
+    D = np.abs(a[:, None] - b[None, :]) / np.maximum(1.0, np.abs(a)[:, None])
+    r, c = scipy.optimize.linear_sum_assignment(D)
+    return float(D[r, c].max())
+
+
+# ------------------------------------------------------------------ the sampled loop itself
+
+@pytest.mark.parametrize("delay", [0, 1, 2])
+def test_sampled_closed_loop_against_python_control(proto, delay):
+    """Phi of discrete_augment with the controller's discrete gain has the spectrum of the loop
+    python-control builds from c2d of the realistic plant and the delayed discrete controller."""
+    loop = LoopSpec(digital=DigitalSpec(Ts=TS, delay_samples=delay))
+    ctl = _pd(loop)
+    plant = realistic_plant(proto, loop)
+    da = discrete_augment(sampled_plant(plant, loop.digital), ctl.nk)
+    Phi = da.closed_loop(ctl.gain(discrete=True))
+    Gd = control.c2d(control.ss(plant.A, plant.B, plant.C, 0), TS, method="zoh")
+    Kd = ctl.to_statespace(discrete=True, with_delay=True)
+    cl = control.feedback(Gd, Kd, sign=+1)                  # u = K y, no minus (thesis sign)
+    assert cl.nstates == Phi.shape[0]
+    assert _match_eigs(np.linalg.eigvals(Phi), cl.poles()) < 1e-9
+
+
+# ------------------------------------------------------------------ simulation vs sampled model
+
+@pytest.mark.parametrize("init", ["zero", "settled"])
+def test_lti_simulation_is_the_sampled_closed_loop_at_the_samples(proto, init):
+    ctl = _pd()
+    plant = realistic_plant(proto, ctl.loop)
+    sp = sampled_plant(plant)
+    da = discrete_augment(sp, ctl.nk)
+    Phi = da.closed_loop(ctl.gain(discrete=True))
+    res = simulate_realistic(proto, ctl, X0, 0.01, controller_init=init, substeps=4)
+    xi = np.zeros(Phi.shape[0])
+    xi[:plant.N] = plant.embed(X0)
+    if init == "settled":
+        dc = ctl.discrete
+        xi[sp.Nd:] = np.linalg.solve(np.eye(ctl.nk) - dc.A, dc.B @ xi[plant.N - plant.q:plant.N])
+    ks = res.t_samples.size
+    ref = np.empty((ks + 1, plant.N))
+    for k in range(ks + 1):
+        ref[k] = xi[:plant.N]
+        xi = Phi @ xi
+    sim = np.column_stack([res.x, res.i, res.y])[::4]
+    assert sim.shape == ref.shape
+    scale = np.abs(ref).max(axis=0) + 1e-300
+    assert np.max(np.abs(sim - ref) / scale) < 1e-9
+    # the samples read and the commands computed are the discrete loop's
+    assert np.allclose(res.y_samples, ref[:-1, plant.N - plant.q:], rtol=0, atol=1e-12 * np.abs(ref).max())
+
+
+def test_ode_path_agrees_with_the_exact_lti_path(proto):
+    ctl = _pd()
+    exact = simulate_realistic(proto, ctl, X0, 0.003)
+    ode = simulate_realistic(proto, ctl, X0, 0.003, method="ode")
+    for a, b in ((ode.x, exact.x), (ode.i, exact.i), (ode.y, exact.y)):
+        assert np.max(np.abs(a - b) / (np.abs(b).max(axis=0) + 1e-300)) < 1e-5
+
+
+def test_continuous_controller_is_the_limit_of_fast_sampling(proto):
+    """Sampled with delay 0, the loop tends to the continuous one as Ts -> 0 (error ~ Ts)."""
+    cont = simulate_realistic(proto, _pd(LoopSpec(digital=None)), X0, 0.004, output_step=1e-5)
+    ode = simulate_realistic(proto, _pd(LoopSpec(digital=None)), X0, 0.004, output_step=1e-5, method="ode")
+    scale = np.abs(cont.x).max(axis=0) + 1e-300
+    assert np.max(np.abs(ode.x - cont.x) / scale) < 1e-5
+    errs = []
+    for Ts, every in ((1e-5, 1), (2.5e-6, 4)):
+        samp = simulate_realistic(proto, _pd(LoopSpec(digital=DigitalSpec(Ts=Ts, delay_samples=0))), X0, 0.004,
+                                  substeps=1)
+        assert np.allclose(samp.t[::every], cont.t)
+        errs.append(float(np.max(np.abs(samp.x[::every, :4] - cont.x[:, :4]) / scale[:4])))
+    assert errs[1] < 0.03                                    # 2.2 % at Ts = 2.5 us
+    assert 3.5 < errs[0] / errs[1] < 4.5                     # first order in Ts (measured 3.98)
+
+
+def test_time_periodic_and_nonlinear_models_agree_at_small_amplitude(proto):
+    """Far inside the gap the nonlinear loop is the time-periodic one (forces linear in x, i)."""
+    ctl = _pd2p()
+    x0 = 1e-7 * np.eye(8)[0]
+    ltp = simulate_realistic(proto, ctl, x0, 0.003, model="ltp", controller_init="settled")
+    nl = simulate_realistic(proto, ctl, x0, 0.003, model="nonlinear", controller_init="settled")
+    lti = simulate_realistic(proto, ctl, x0, 0.003, model="lti", controller_init="settled")
+    assert np.abs(nl.x - ltp.x).max() < 2e-3 * np.abs(ltp.x).max()
+    assert np.abs(ltp.x - lti.x).max() > 10 * np.abs(nl.x - ltp.x).max()     # the ripple matters
+
+
+def test_current_limit_clips_the_coil_current(proto):
+    ctl = _pd2p()
+    free = simulate_realistic(proto, ctl, X0, 0.003)
+    assert free.max_abs_input.max() > 10.0                # the filtered derivative's kick from rest
+    lim = _pd2p(LoopSpec(amplifier=AmplifierSpec(current_limit=1.17)))
+    res = simulate_realistic(proto, lim, X0, 0.003, model="nonlinear")
+    assert res.max_abs_input.max() <= 1.17 * (1 + 1e-9)
+    assert res.max_abs_command.max() > 1.17
+    big = _pd2p(LoopSpec(amplifier=AmplifierSpec(current_limit=1e3)))
+    assert np.array_equal(simulate_realistic(proto, big, X0, 0.003).x, free.x)
+
+
+def test_noise_is_seeded(proto):
+    loop = LoopSpec(sensor=SensorSpec(noise_rms=1e-6))
+    ctl = _pd2p(loop)
+    a = simulate_realistic(proto, ctl, X0, 0.002, noise=True, seed=3)
+    b = simulate_realistic(proto, ctl, X0, 0.002, noise=True, seed=3)
+    c = simulate_realistic(proto, ctl, X0, 0.002, noise=True, seed=4)
+    quiet = simulate_realistic(proto, ctl, X0, 0.002)
+    assert np.array_equal(a.x, b.x) and not np.array_equal(a.x, c.x)
+    dev = a.y_samples - quiet.y_samples
+    assert 0 < np.abs(dev[0]).max() < 1e-5
+    with pytest.raises(ArgumentError, match="noise"):
+        simulate_realistic(proto, _pd2p(LoopSpec(digital=None)), X0, 0.002, noise=True)
+
+
+def test_contact_stops_an_unstable_loop(proto):
+    ctl = controller_from_parametrization(pd2p(4, 4, tau=TS), [-100.0, 0.0])
+    res = simulate_realistic(proto, ctl, X0, 0.05, model="nonlinear")
+    assert res.terminated and res.events[-1].kind == "contact"
+    assert res.t[-1] < 0.05
+
+
+def test_refusals(proto):
+    ctl = _pd2p()
+    with pytest.raises(ArgumentError, match="model"):
+        simulate_realistic(proto, ctl, X0, 0.01, model="fem")
+    with pytest.raises(ArgumentError, match="x0"):
+        simulate_realistic(proto, ctl, X0[:4], 0.01)
+    with pytest.raises(ArgumentError, match="ltp"):
+        simulate_realistic("academic", controller_from_parametrization(pd2p(2, 2, tau=TS), [-6000.0, -10.0]),
+                           [1e-4, 0, 0, 0], 0.01, model="ltp")
+    with pytest.raises(ArgumentError, match="sensor"):
+        simulate_realistic("academic", ctl, [1e-4, 0, 0, 0], 0.01)
+
+
+# ------------------------------------------------------------------ ISO 14839-3 at the sensor point
+
+@pytest.mark.parametrize("sampled", [False, True])
+def test_channel_sensitivity_is_the_loop_broken_there_with_the_others_closed(proto, sampled):
+    """S_ii from sensor_sensitivity equals 1/(1 + L_i), L_i built by python-control: the loop
+    opened at sensor channel i only (the other channels closed through feedback)."""
+    ctl = _pd(None if sampled else LoopSpec(digital=None))
+    plant = realistic_plant(proto, ctl.loop)
+    w = 2 * np.pi * np.array([20.0, 350.0, 900.0, 2.5e3, 4.9e3])
+    if sampled:
+        sp = sampled_plant(plant)
+        loop = discrete_augment(sp, ctl.nk)
+        G = control.ss(sp.A, sp.B, sp.C, 0, TS)
+        K = ctl.to_statespace(discrete=True)
+        pts = np.exp(1j * w * TS)
+        S = sensor_sensitivity(loop, ctl.gain(discrete=True), w, Ts=TS)
+        res = sensor_sensitivity_peaks(loop, ctl.gain(discrete=True), Ts=TS)
+    else:
+        loop = augment_plant(plant, ctl.nk)
+        G = control.ss(plant.A, plant.B, plant.C, 0)
+        K = ctl.to_statespace()
+        pts = 1j * w
+        S = sensor_sensitivity(loop, ctl.gain(), w)
+        res = sensor_sensitivity_peaks(loop, ctl.gain())
+    M = G * K                                      # sensor signal -> controller -> plant -> sensor
+    for i in range(4):
+        E = np.eye(4)
+        E[i, i] = 0.0                              # every channel closed but i
+        Hi = control.feedback(M, E, sign=+1)       # e = M (E e + e_i w): thesis sign, no minus
+        Li = np.array([-Hi(p)[i, i] for p in pts])
+        assert np.allclose(S[:, i, i], 1.0 / (1.0 + Li), rtol=1e-8, atol=1e-12)
+    # MIMO: sigma_max of (I - G K)^-1 from python-control on a dense grid bounds the reported peak
+    Sfull = control.feedback(control.ss([], [], [], np.eye(4), TS if sampled else 0), M, sign=+1)
+    dense = np.linspace(2 * np.pi * 50, (np.pi / TS) if sampled else 2 * np.pi * 2e4, 1500)
+    dpts = np.exp(1j * dense * TS) if sampled else 1j * dense
+    smax = max(np.linalg.norm(Sfull(p), 2) for p in dpts)
+    assert smax <= res.mimo_peak * (1 + 1e-9)
+    assert res.mimo_peak <= smax * 1.01
+    assert res.mimo_peak >= max(res.peaks) * (1 - 1e-12)
