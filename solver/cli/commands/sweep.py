@@ -1,0 +1,66 @@
+"""``mancal sweep``: operating-envelope and tolerance sweeps of a fixed gain, on Dask."""
+from __future__ import annotations
+
+import argparse
+import sys
+
+from mancal.cli.commands._common import positive_int, print_json
+
+NAME = "sweep"
+HELP = "evaluate a gain over an operating envelope or tolerance sample (grid or Monte Carlo, on Dask)"
+DESCRIPTION = """Evaluate every scenario of a sweep spec (TOML; see mancal.sweep.spec for the
+format; shipped: prototype-envelope, prototype-map): the model through the batched generated
+code, the closed loop's spectral abscissa, H2 cost, current-limit figure and, where the spec
+asks, the Floquet multiplier of the ripple loop and the plant-input sensitivity peak. Chunks run
+on a local Dask cluster (one worker process per core) unless --scheduler names a running
+scheduler or 'synchronous'. Writes DIR/chunks/*.parquet as chunks finish, then
+DIR/scenarios.parquet (or .csv), DIR/summary.json and DIR/plots/*.png. Rerun with the same spec
+and --out to resume an interrupted sweep."""
+ORDER = 45
+
+
+def configure(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--spec", required=True, metavar="NAME|FILE",
+                        help="sweep spec: a shipped name (prototype-envelope, prototype-map) or a TOML file")
+    parser.add_argument("--out", default=None, metavar="DIR",
+                        help="output folder (default sweep-NAME in the working directory, NAME the spec's name)")
+    parser.add_argument("--scheduler", default="local", metavar="ADDRESS",
+                        help="'local' (default: a local cluster sized to the machine), 'synchronous' (no cluster, "
+                             "for debugging) or the address of a running Dask scheduler (tcp://host:port)")
+    parser.add_argument("--workers", type=positive_int, default=None,
+                        help="workers of the local cluster (default: one per core)")
+    parser.add_argument("--count", type=positive_int, default=None,
+                        help="override the spec's scenarios.count (Monte Carlo samples; a new sweep)")
+    parser.add_argument("--chunk-size", type=positive_int, default=None,
+                        help="override the spec's scenarios.chunk_size (does not change the results)")
+    parser.add_argument("--format", choices=("parquet", "csv"), default="parquet",
+                        help="format of DIR/scenarios.* (default parquet; chunks are always parquet)")
+    parser.add_argument("--no-plots", action="store_true", help="do not write DIR/plots/*.png")
+    parser.add_argument("--quiet", action="store_true", help="no progress on stderr")
+    parser.add_argument("--json", action="store_true", help="print the summary as JSON on stdout (no progress)")
+
+
+def run(args: argparse.Namespace) -> int:
+    from mancal.errors import ArgumentError
+    from mancal.sweep.run import run_sweep
+    from mancal.sweep.spec import load_spec
+    from mancal.sweep.summary import format_summary
+
+    spec = load_spec(args.spec)
+    changes = {k: v for k, v in (("count", args.count), ("chunk_size", args.chunk_size)) if v is not None}
+    if "count" in changes and not spec.random:
+        raise ArgumentError(f"--count: spec {spec.source} has no random parameter (a grid of "
+                            f"{spec.n_scenarios} scenarios)")
+    if changes:
+        spec = spec.with_options(**changes)
+    out = args.out if args.out is not None else f"sweep-{spec.name}"
+    progress = None if (args.quiet or args.json) else sys.stderr
+    res = run_sweep(spec, out, scheduler=args.scheduler, workers=args.workers, fmt=args.format,
+                    progress=progress, plots=not args.no_plots,
+                    flags={"out": "--out", "scheduler": "--scheduler", "workers": "--workers", "format": "--format"})
+    if args.json:
+        print_json(res.summary | {"out": str(res.out)})
+    else:
+        print(format_summary(res.summary))
+        print(f"wrote {res.out}/ ({', '.join(res.summary['files'])})")
+    return 0

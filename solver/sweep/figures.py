@@ -1,0 +1,316 @@
+"""Figures of a closed loop ``u = F x`` for a stack of plants, in batched NumPy.
+
+For each scenario ``k`` with ``A_k`` (n, n), ``B_k`` (n, m) and the fixed gain ``F`` (m, n),
+``A_F = A_k + B_k F``:
+
+``spectral_abscissa``
+    ``max Re eig(A_F)`` (1/s); ``stable`` is :func:`mancal.linalg.stability.abscissa_is_hurwitz`
+    of it, the package's one definition of stable.
+``cost``
+    ``x0' P x0`` (criterion ``"x0"``) or ``tr(P)/n`` (``"trace"``) with
+    ``A_F' P + P A_F + Q + F' R F = 0`` (:mod:`mancal.laws.cost`); ``inf`` when not stable.
+    ``P`` is solved through the eigendecomposition ``A_F = V diag(lam) V^-1``:
+    ``P = V^-T Pt V^-1``, ``Pt_ij = -(V' K V)_ij / (lam_i + lam_j)``, a handful of batched 8x8
+    products; every solution is checked by its relative residual
+    ``||A_F' P + P A_F + K|| / (2 ||A_F|| ||P|| + ||K||)`` and the few that miss
+    :data:`LYAPUNOV_RTOL` (nearly defective ``A_F``) are solved again one by one with
+    :func:`mancal.linalg.lyapunov.solve_lyapunov` (Bartels-Stewart with refinement).
+``current_limit``
+    The invariant-ellipsoid bound (SPEC 9.3) on the largest control current from ``x0``:
+    ``max_i sqrt(rho f_i' P^-1 f_i)`` with ``rho = x0' P x0`` and ``f_i`` the rows of ``F``,
+    divided by the bias ``I_0`` (a value above 1 means a coil current could reverse on the
+    linear loop); ``current_bound`` is the bound in amperes. ``P`` is the cost matrix above.
+``floquet_multiplier``
+    Largest modulus of the Floquet multipliers of the ripple loop
+    ``x' = (A + B (1 - cos(2 w t + 2 beta)) F) x`` (:mod:`mancal.analysis.floquet`, batched
+    RK4 monodromy with Richardson extrapolation); ``floquet_stable`` when below 1.
+``sensitivity_peak``
+    Peak over frequency of the largest singular value of the sensitivity **of the state
+    feedback broken at the plant input**, ``S(jw) = (I - F (jw I - A)^-1 B)^-1 =
+    I + F (jw I - A_F)^-1 B``. It is not the ISO 14839-3 sensor-point figure (SPEC 9.5): an LQR
+    gain has ``S <= 1`` here by Kalman's inequality. Evaluated on a log grid plus the moduli and
+    imaginary parts of the scenario's eigenvalues, then refined around the largest sample.
+
+Examples
+--------
+>>> import mancal, numpy as np
+>>> s = mancal.load_system("prototype")
+>>> F = mancal.design(s, "lqr").F
+>>> out = closed_loop_figures(s.A[None], s.B[None], F, s.Q, s.R, x0=1e-4 * np.eye(8)[0], I0=s.parameters.I_0)
+>>> ev = mancal.evaluate_gain(s, F, x0=1e-4 * np.eye(8)[0])
+>>> bool(out["stable"][0]), bool(np.isclose(out["cost"][0], ev.cost_x0, rtol=1e-9))
+(True, True)
+"""
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+from mancal.linalg.stability import abscissa_is_hurwitz
+
+__all__ = ["LYAPUNOV_RTOL", "closed_loop_figures", "lyapunov_stack", "sensitivity_grid", "sensitivity_peaks",
+           "floquet_multipliers"]
+
+#: Relative residual below which an eigendecomposition Lyapunov solution is accepted.
+LYAPUNOV_RTOL = 1e-10
+
+
+def lyapunov_stack(Acl: np.ndarray, K: np.ndarray, lam: np.ndarray | None = None,
+                   V: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Solve ``Acl' P + P Acl + K = 0`` for a stack of Hurwitz ``Acl`` (N, n, n).
+
+    Parameters
+    ----------
+    Acl : ndarray, shape (N, n, n)
+    K : ndarray, shape (n, n) or (N, n, n)
+        Symmetric.
+    lam, V : ndarray, optional
+        Eigenvalues (N, n) and eigenvectors (N, n, n) of ``Acl`` if already at hand.
+
+    Returns
+    -------
+    P : ndarray, shape (N, n, n)
+        Symmetric.
+    residual : ndarray, shape (N,)
+        Relative residual of each solution (after any fallback solve).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> A = np.array([[[-1.0, 1.0], [0.0, -2.0]], [[-3.0, 0.0], [1.0, -1.0]]])
+    >>> P, res = lyapunov_stack(A, np.eye(2))
+    >>> bool(np.allclose(np.swapaxes(A, 1, 2) @ P + P @ A, -np.eye(2))), bool(res.max() < 1e-14)
+    (True, True)
+    """
+    N, n = Acl.shape[0], Acl.shape[-1]
+    K = np.broadcast_to(K, (N, n, n))
+    if lam is None or V is None:
+        lam, V = np.linalg.eig(Acl)
+    with np.errstate(all="ignore"):
+        Vi = np.linalg.inv(V)
+        Kt = np.swapaxes(V, 1, 2) @ K @ V
+        Pt = -Kt / (lam[:, :, None] + lam[:, None, :])
+        P = (np.swapaxes(Vi, 1, 2) @ Pt @ Vi).real
+    P = 0.5 * (P + np.swapaxes(P, 1, 2))
+    res = _residual(Acl, P, K)
+    bad = np.nonzero(~(res <= LYAPUNOV_RTOL))[0]
+    if bad.size:
+        from mancal.errors import NumericalError
+        from mancal.linalg.lyapunov import solve_lyapunov
+
+        for k in bad:
+            try:
+                P[k] = solve_lyapunov(Acl[k], K[k], transpose=True, name="closed loop A + B F")
+            except (NumericalError, ValueError):
+                P[k] = np.nan
+        res[bad] = _residual(Acl[bad], P[bad], K[bad])
+    return P, res
+
+
+def _residual(Acl: np.ndarray, P: np.ndarray, K: np.ndarray) -> np.ndarray:
+    with np.errstate(all="ignore"):
+        R = np.swapaxes(Acl, 1, 2) @ P + P @ Acl + K
+        num = np.linalg.norm(R, axis=(1, 2))
+        den = 2 * np.linalg.norm(Acl, axis=(1, 2)) * np.linalg.norm(P, axis=(1, 2)) + np.linalg.norm(K, axis=(1, 2))
+        return num / den
+
+
+def sensitivity_grid(Acl_nominal: np.ndarray, points: int = 160) -> np.ndarray:
+    """Log-spaced frequencies (rad/s), shape ``(points,)``, two decades around the nominal loop's modes.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> w = sensitivity_grid(np.diag([-10.0, -1000.0]), 5)
+    >>> float(w[0]), float(w[-1])
+    (0.1, 100000.0)
+    """
+    mod = np.abs(np.linalg.eigvals(Acl_nominal))
+    mod = mod[mod > 0]
+    lo, hi = (float(mod.min()), float(mod.max())) if mod.size else (1.0, 1.0)
+    return np.logspace(math.log10(lo) - 2, math.log10(hi) + 2, int(points))
+
+
+def _sigma_max(G: np.ndarray, H: np.ndarray, lam: np.ndarray, w: np.ndarray) -> np.ndarray:
+    """``sigma_max(I + G diag(1/(jw - lam)) H)`` for G (N, m, n), H (N, n, m), lam (N, n), w (N, W)."""
+    m = G.shape[1]
+    d = 1.0 / (1j * w[:, :, None] - lam[:, None, :])  # (N, W, n)
+    S = np.einsum("bik,bwk,bkj->bwij", G, d, H) + np.eye(m)
+    gram = np.swapaxes(S.conj(), -1, -2) @ S
+    return np.sqrt(np.maximum(np.linalg.eigvalsh(gram)[..., -1], 0.0))
+
+
+def sensitivity_peaks(Acl: np.ndarray, B: np.ndarray, F: np.ndarray, grid: np.ndarray,
+                      lam: np.ndarray | None = None, V: np.ndarray | None = None,
+                      batch: int = 256) -> tuple[np.ndarray, np.ndarray]:
+    """Peak of ``sigma_max(I + F (jw I - Acl)^-1 B)`` for each loop and the frequency of the peak.
+
+    Parameters
+    ----------
+    Acl : ndarray, shape (N, n, n)
+        Hurwitz closed loops.
+    B : ndarray, shape (N, n, m)
+    F : ndarray, shape (m, n)
+    grid : ndarray, shape (W,)
+        Frequencies (rad/s), increasing.
+
+    Returns
+    -------
+    peak : ndarray, shape (N,)
+    frequency : ndarray, shape (N,)
+        rad/s.
+
+    Examples
+    --------
+    A scalar loop ``x' = -x + u``, ``u = -x``: ``S = (s + 2)/(s + 1)`` peaks at ``w = 0`` with 2.
+
+    >>> import numpy as np
+    >>> pk, w = sensitivity_peaks(np.array([[[-2.0]]]), np.array([[[1.0]]]), np.array([[-1.0]]),
+    ...                           np.logspace(-3, 3, 50))
+    >>> round(float(pk[0]), 4)
+    2.0
+    """
+    N = Acl.shape[0]
+    if lam is None or V is None:
+        lam, V = np.linalg.eig(Acl)
+    peak = np.empty(N)
+    freq = np.empty(N)
+    for s in range(0, N, batch):
+        sl = slice(s, min(s + batch, N))
+        Vs, ls = V[sl], lam[sl]
+        G = F @ Vs
+        H = np.linalg.solve(Vs, B[sl].astype(complex))
+        modes = np.concatenate([np.abs(ls), np.abs(ls.imag)], axis=1)
+        w = np.sort(np.concatenate([np.broadcast_to(grid, (ls.shape[0], grid.size)), modes], axis=1), axis=1)
+        val = _sigma_max(G, H, ls, w)
+        k = np.argmax(val, axis=1)
+        rows = np.arange(ls.shape[0])
+        # Refine between the neighbours of the best sample (log-spaced, 24 points).
+        lo = w[rows, np.maximum(k - 1, 0)]
+        hi = w[rows, np.minimum(k + 1, w.shape[1] - 1)]
+        lo = np.where(lo > 0, lo, hi * 1e-3)
+        t = np.linspace(0.0, 1.0, 24)
+        wr = np.exp(np.log(lo)[:, None] + (np.log(hi) - np.log(lo))[:, None] * t)
+        vr = _sigma_max(G, H, ls, wr)
+        kr = np.argmax(vr, axis=1)
+        best = vr[rows, kr] > val[rows, k]
+        peak[sl] = np.where(best, vr[rows, kr], val[rows, k])
+        freq[sl] = np.where(best, wr[rows, kr], w[rows, k])
+    return peak, freq
+
+
+def floquet_multipliers(A: np.ndarray, B: np.ndarray, F: np.ndarray, omega: np.ndarray, phase: np.ndarray,
+                        scale: np.ndarray, tol: float = 1e-6) -> np.ndarray:
+    """Largest Floquet multiplier modulus of the ripple loop of each scenario, shape ``(N,)``.
+
+    Examples
+    --------
+    >>> import mancal, numpy as np
+    >>> from mancal.model.evaluate import magnetics
+    >>> s = mancal.load_system("prototype")
+    >>> F = mancal.design(s, "lqr").F
+    >>> mu = floquet_multipliers(s.A[None], s.B[None], F, np.array([s.parameters.w]),
+    ...                          np.array([2 * magnetics(s.parameters).beta]), np.r_[np.ones(4), np.full(4, 1e-3)])
+    >>> round(float(mu[0]), 4)
+    0.1459
+    """
+    from mancal.analysis.floquet import fundamental_matrix, periodic_loop
+
+    loop = periodic_loop(A, B, F, omega, phase)
+    M, _, _, _, _ = fundamental_matrix(loop, scale=scale, tol=tol)
+    return np.abs(np.linalg.eigvals(M)).max(axis=-1)
+
+
+def closed_loop_figures(A: np.ndarray, B: np.ndarray, F: np.ndarray, Q: np.ndarray, R: np.ndarray, *,
+                        x0: np.ndarray, I0: Any = None, figures: tuple[str, ...] = ("abscissa", "cost",
+                                                                                      "current_limit"),
+                        criterion: str = "x0", grid: np.ndarray | None = None,
+                        ripple: tuple[np.ndarray, np.ndarray] | None = None, scale: np.ndarray | None = None,
+                        floquet_tol: float = 1e-6) -> dict[str, np.ndarray]:
+    """Evaluate the figures of ``u = F x`` on a stack of plants.
+
+    Parameters
+    ----------
+    A : ndarray, shape (N, n, n)
+    B : ndarray, shape (N, n, m)
+    F : ndarray, shape (m, n)
+    Q, R : ndarray, shapes (n, n), (m, m)
+    x0 : ndarray, shape (n,)
+        Initial state (state units) of the ``x0`` cost and of the current bound.
+    I0 : float or ndarray (N,), optional
+        Bias current (A); without it ``current_limit`` is the bound in amperes.
+    figures : tuple of str
+        Any of ``"abscissa"`` (always computed), ``"cost"``, ``"current_limit"``, ``"floquet"``,
+        ``"sensitivity"``.
+    criterion : {"x0", "trace"}
+    grid : ndarray, optional
+        Frequencies of the sensitivity figure (default :func:`sensitivity_grid` of the first loop).
+    ripple : (omega (N,), phase (N,)), optional
+        Electrical frequency and ``2 beta`` of each scenario: needed by ``"floquet"``.
+    scale : ndarray, shape (n,), optional
+        Norm scale of the monodromy (only its error control uses it).
+    floquet_tol : float
+
+    Returns
+    -------
+    dict of ndarray, each shape (N,)
+        ``valid`` (finite model), ``spectral_abscissa``, ``stable`` and, as asked, ``cost``,
+        ``current_limit`` and ``current_bound``, ``floquet_multiplier`` and ``floquet_stable``,
+        ``sensitivity_peak`` and ``sensitivity_frequency``. Entries of invalid scenarios are NaN
+        (``False`` for the booleans).
+    """
+    N, n = A.shape[0], A.shape[-1]
+    F = np.asarray(F, dtype=float)
+    valid = np.all(np.isfinite(A), axis=(1, 2)) & np.all(np.isfinite(B), axis=(1, 2))
+    Acl = np.where(valid[:, None, None], A + B @ F, 0.0)
+    lam, V = np.linalg.eig(Acl)
+    alpha = np.where(valid, lam.real.max(axis=1), np.nan)
+    stable = abscissa_is_hurwitz(alpha, Acl) & valid
+    out: dict[str, np.ndarray] = {"valid": valid, "spectral_abscissa": alpha, "stable": stable}
+    need_P = "cost" in figures or "current_limit" in figures
+    if need_P:
+        K = Q + F.T @ R @ F
+        idx = np.nonzero(stable)[0]
+        P = np.full((N, n, n), np.nan)
+        if idx.size:
+            P[idx], _ = lyapunov_stack(Acl[idx], K, lam[idx], V[idx])
+        x0 = np.asarray(x0, dtype=float)
+        rho = np.einsum("i,bij,j->b", x0, P, x0)
+        inf_or_nan = np.where(valid, np.inf, np.nan)
+        if "cost" in figures:
+            val = rho if criterion == "x0" else np.trace(P, axis1=1, axis2=2) / n
+            out["cost"] = np.where(stable, val, inf_or_nan)
+        if "current_limit" in figures:
+            bound = np.full(N, np.nan)
+            if idx.size:
+                with np.errstate(all="ignore"):
+                    Y = np.linalg.solve(P[idx], np.broadcast_to(F.T, (idx.size, n, F.shape[0])))
+                    q = np.einsum("ij,bji->bi", F, Y)  # f_i' P^-1 f_i, (N, m)
+                    bound[idx] = np.sqrt(np.maximum(rho[idx], 0.0) * np.maximum(q.max(axis=1), 0.0))
+            bound = np.where(stable, bound, inf_or_nan)
+            out["current_bound"] = bound
+            out["current_limit"] = bound / np.asarray(I0, dtype=float) if I0 is not None else bound
+    if "floquet" in figures:
+        if ripple is None:
+            from mancal.errors import ArgumentError
+
+            raise ArgumentError("the floquet figure needs the ripple data (omega, 2 beta) of each scenario")
+        mu = np.full(N, np.nan)
+        idx = np.nonzero(valid)[0]
+        if idx.size:
+            s = np.ones(n) if scale is None else scale
+            mu[idx] = floquet_multipliers(A[idx], B[idx], F, ripple[0][idx], ripple[1][idx], s, floquet_tol)
+        out["floquet_multiplier"] = mu
+        out["floquet_stable"] = valid & (mu < 1.0)
+    if "sensitivity" in figures:
+        peak = np.where(valid, np.inf, np.nan)
+        freq = np.full(N, np.nan)
+        idx = np.nonzero(stable)[0]
+        if idx.size:
+            g = sensitivity_grid(Acl[idx[0]]) if grid is None else grid
+            peak[idx], freq[idx] = sensitivity_peaks(Acl[idx], B[idx], F, g, lam[idx], V[idx])
+        out["sensitivity_peak"] = peak
+        out["sensitivity_frequency"] = freq
+    return out
