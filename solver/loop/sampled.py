@@ -36,6 +36,7 @@ import numpy as np
 import scipy.linalg
 
 from mancal.errors import ArgumentError, NumericalError
+from mancal.linalg.stein import solve_stein, stein_doubling
 from mancal.loop.augment import ControllerParametrization
 from mancal.loop.elements import DigitalSpec
 
@@ -441,35 +442,13 @@ class DiscreteLoopCost:
 
 
 def _stein_doubling(Phi: np.ndarray, Q: np.ndarray) -> np.ndarray:
-    # X = sum_k Phi^k Q Phi'^k by squaring (Smith's doubling): X <- X + A X A', A <- A^2.
-    # For Q >= 0 every term is >= 0, so nothing cancels; stop when the added term is below
-    # rounding.
-    X = Q.copy()
-    A = Phi.copy()
-    for _ in range(200):
-        step = A @ X @ A.T
-        X = X + step
-        if np.linalg.norm(step) <= 1e-17 * np.linalg.norm(X):
-            break
-        A = A @ A
-        if not np.all(np.isfinite(A)):
-            break
-    return 0.5 * (X + X.T)
+    # kept for callers of the old private name; the solver lives in mancal.linalg.stein
+    return stein_doubling(Phi, Q)
 
 
 def _dlyap(Phi: np.ndarray, Q: np.ndarray, what: str) -> np.ndarray:
-    # X = Phi X Phi' + Q. scipy's solve_discrete_lyapunov goes through a bilinear map to a
-    # continuous equation, which on the sampled bearing loop (eigenvalues near 1, entries
-    # from 1 to 1e5) lost 3 digits of the cost -- enough to spoil finite-difference checks
-    # of the gradient; the doubling sum and one correction of its residual keep them.
-    X = _stein_doubling(Phi, Q)
-    R = Phi @ X @ Phi.T + Q - X
-    X = X + _stein_doubling(Phi, 0.5 * (R + R.T))
-    res = np.linalg.norm(Phi @ X @ Phi.T + Q - X) / (2 * np.linalg.norm(Phi) ** 2 * np.linalg.norm(X)
-                                                      + np.linalg.norm(Q) + 1e-300)
-    if not np.isfinite(res) or res > 1e-10:
-        raise NumericalError(f"discrete Lyapunov solve for {what} failed (relative residual {res:.1e})")
-    return X
+    # X = Phi X Phi' + Q (see mancal.linalg.stein for why not scipy's bilinear-map solver)
+    return solve_stein(Phi, Q, what)
 
 
 def discrete_cost(da: DiscreteAugmented, K: Any, W: Any) -> DiscreteLoopCost:

@@ -374,7 +374,6 @@ def simulate_realistic(system: Any, controller: Any, x0: Any, t_end: float, *, m
                             np.full(m, i_scale), np.full(q, pos_scale * gs)])
     atol = atol_scale * scale
 
-    limits_watch = mech.gap is not None and mech.sensor_to_bearing is not None
     Tsb = mech.sensor_to_bearing
     events: list[RealisticEvent] = []
     flagged: set[int] = set()
@@ -388,14 +387,14 @@ def simulate_realistic(system: Any, controller: Any, x0: Any, t_end: float, *, m
                     j = int(np.argmax(over[:, k]))
                     flagged.add(k)
                     events.append(RealisticEvent("current", float(ts[j]), k, float(X[j, n + k])))
-        if limits_watch and stop_at_contact:
+        if Tsb is not None and mech.gap is not None and stop_at_contact:
             zB = X[:, : Tsb.shape[0]] @ Tsb.T
             half = zB.shape[1] // 2
             r = np.hypot(zB[:, :half], zB[:, half:])
             hit = r >= mech.gap
             if hit.any():
-                j, b = np.unravel_index(int(np.argmax(hit)), hit.shape)
-                events.append(RealisticEvent("contact", float(ts[j]), int(b), float(r[j, b])))
+                jc, bc = (int(v) for v in np.unravel_index(int(np.argmax(hit)), hit.shape))
+                events.append(RealisticEvent("contact", float(ts[jc]), bc, float(r[jc, bc])))
                 return True
         return False
 
