@@ -352,20 +352,32 @@ def _bearing(entry: Any, k: int, pars: tuple[str, ...], inputs: tuple[str, ...],
     gap = entry.get("gap")
     if gap is not None and gap not in pars:
         raise ParameterError(f"{src}: {where}.gap names {gap!r}, not a parameter of the package")
+    if gap is None:
+        # The generator's naming: "<bearing>.gap" or "<bearing>.<phase>.gap" (one bearing: "gap").
+        bname = str(entry["name"])
+        found = [n for n in pars if n.endswith(".gap") and n.startswith(bname + ".")]
+        gap = found[0] if found else None
+    coils = entry["coils"]
+    if not isinstance(coils, list) or not coils:
+        raise ParameterError(f"{src}: {where}.coils must be a non-empty list")
+    coil_names = tuple(str(c.get("name")) if isinstance(c, Mapping) else str(c) for c in coils)
     bias = control = None
     law = entry.get("current_law")
+    if law is None and all(isinstance(c, Mapping) and "bias_parameter" in c and "control" in c for c in coils):
+        # The generator's form: each coil {"name", "bias_parameter", "control": [per bearing input]}.
+        law = {"bias": [c["bias_parameter"] for c in coils], "control": [c["control"] for c in coils]}
     if law is not None:
         try:
             bias = tuple(str(b) for b in law["bias"])
-            control = np.array(law["control"], dtype=float).reshape(len(entry["coils"]), len(b_inputs))
+            control = np.array(law["control"], dtype=float).reshape(len(coil_names), len(b_inputs))
         except (KeyError, TypeError, ValueError):
             raise ParameterError(f"{src}: {where}.current_law must be {{bias: [parameter per coil], "
                                  "control: [[coefficient per input] per coil]}") from None
         missing = [b for b in bias if b not in pars]
-        if missing or len(bias) != len(entry["coils"]):
+        if missing or len(bias) != len(coil_names):
             raise ParameterError(f"{src}: {where}.current_law.bias must name one parameter per coil")
     return PackageBearing(
-        name=str(entry["name"]), inputs=b_inputs, coils=tuple(str(c) for c in entry["coils"]),
+        name=str(entry["name"]), inputs=b_inputs, coils=coil_names,
         poles=tuple(dict(p) for p in entry["poles"]),
         B_sat=_finite_value(entry["B_sat"], f"{where}.B_sat", src), functions=fns, gap=gap, bias=bias,
         control=control)
@@ -471,7 +483,8 @@ def load_model_package(path: str | Path) -> ModelPackage:
     omega = None
     if time_periodic:
         exc_ = manifest.get("excitation") or {}
-        omega = exc_.get("omega", "w" if "w" in pars else None)
+        fallback = next((k for k in ("w", "excitation.w") if k in pars), None)
+        omega = exc_.get("omega", fallback) if isinstance(exc_, Mapping) else fallback
         if omega not in pars:
             raise ParameterError(f"{src}: a time-periodic package needs excitation.omega naming its "
                                  "electrical-frequency parameter (rad/s)")
@@ -630,14 +643,34 @@ class PackagePlant:
 
     @property
     def sensor_to_bearing(self) -> np.ndarray:
-        """``z_B = T z_S`` (p, p); the identity when the sensors are at the bearings and none is generated."""
-        half = self.package.n // 2
-        if callable(getattr(self.package.numpy_model, "sensor_to_bearing", None)):
+        """``z_B = T z_S`` (p, p), ``z_B = [x_<b1>, x_<b2>, ..., y_<b1>, y_<b2>, ...]``.
+
+        The package's ``sensor_to_bearing(p)`` when it has one. Otherwise: the identity for a
+        point mass (2 positions, one bearing); for a rigid rotor (positions ``x_<plane>`` for two
+        sensor planes, then ``y_<plane>``) the linear interpolation of the rigid rotor's
+        displacement between the planes, at the parameters ``<plane>.position`` and
+        ``<bearing>.position`` (m) -- the generator's names.
+        """
+        pkg = self.package
+        half = pkg.n // 2
+        if callable(getattr(pkg.numpy_model, "sensor_to_bearing", None)):
             return self._call("sensor_to_bearing", self.p).reshape(half, half)
-        if half == 2 * max(len(self.package.bearings), 1):
-            return np.eye(half)
-        raise ArgumentError(f"model package {self.package.name!r} has no sensor_to_bearing(p): the bearing "
-                            "displacements (contact limits) are unknown")
+        nb = len(pkg.bearings)
+        if half == 2 and nb <= 1:
+            return np.eye(2)
+        names = pkg.state_names[:half]
+        planes = [n.split("_", 1)[1] if "_" in n else "" for n in names[:half // 2]]
+        try:
+            zs = [self.parameters[f"{pl}.position"] for pl in planes]
+            zb = [self.parameters[f"{b.name}.position"] for b in pkg.bearings]
+        except ArgumentError:
+            zs = zb = None
+        if half == 4 and nb == 2 and zs is not None and zs[0] != zs[1]:
+            # x(z) = x_1 + (z - z_1)/(z_2 - z_1) (x_2 - x_1) for the rigid rotor, per axis.
+            W = np.array([[(zs[1] - z) / (zs[1] - zs[0]), (z - zs[0]) / (zs[1] - zs[0])] for z in zb])
+            return np.kron(np.eye(2), W)
+        raise ArgumentError(f"model package {pkg.name!r} has no sensor_to_bearing(p): the bearing displacements "
+                            "(contact limits) are unknown")
 
     @property
     def gap(self) -> float:
@@ -645,6 +678,8 @@ class PackagePlant:
         names = [b.gap for b in self.package.bearings if b.gap]
         if not names:
             names = [k for k in ("gap", "h") if k in self.package.parameter_names][:1]
+        if not names:
+            names = [k for k in self.package.parameter_names if k.endswith(".gap")]
         if not names:
             raise ArgumentError(f"model package {self.package.name!r} names no gap parameter (bearings[*].gap)")
         return min(self.parameters[k] for k in names)

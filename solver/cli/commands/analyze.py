@@ -77,7 +77,7 @@ def _check_flags(args, system) -> None:
         if args.omega is None and not system.is_physical:
             raise ArgumentError(f"system {system.name!r} is given by its matrices: give omega (--omega, the "
                                 "electrical frequency in rad/s) for its ripple")
-        sweeps = system.is_physical and not args.no_sweep
+        sweeps = system.is_physical and not system.is_package and not args.no_sweep
         if not sweeps:
             extra = [f for k, f in (("count", "--count"), ("w_min", "--w-min"), ("w_max", "--w-max"),
                                     ("curves", "--curves")) if getattr(args, k) is not None]
@@ -111,13 +111,13 @@ def _floquet(args, system, F, source):
     from mancal.guards import check_floquet_budget
 
     check_floquet_budget(system, F, args.omega, flag="--omega" if args.omega is not None else "motor.w")
-    if system.is_physical and not args.no_sweep:
+    if system.is_physical and not system.is_package and not args.no_sweep:
         lo = args.w_min if args.w_min is not None else float(system.parameters.w) / 20
         check_floquet_budget(system, F, lo, flag="--w-min" if args.w_min is not None else "the sweep start w/20")
     res = floquet_analysis(system, F, omega=args.omega)
     out = {"system": system.name, "gain_source": source, **res.to_dict()}
     sweep = None
-    if system.is_physical and not args.no_sweep:
+    if system.is_physical and not system.is_package and not args.no_sweep:
         w0 = float(system.parameters.w)
         lo = args.w_min if args.w_min is not None else w0 / 20
         hi = args.w_max if args.w_max is not None else 4 * w0
@@ -191,7 +191,7 @@ def _attraction(args, system, F, source):
     check_attraction_budget(system, F, t_end=args.t_end, iterations=iterations,
                             flags={"t_end": "--t-end", "iterations": "--iterations"})
     res = region_of_attraction(system, F, model=model, t_end=args.t_end, iterations=iterations)
-    files = (plot_attraction({args.law or "gain": res}, args.out, gap=float(system.parameters.h),
+    files = (plot_attraction({args.law or "gain": res}, args.out, gap=float(system.plant.gap),
                              title=f"{system.name}: {source}") if args.out else [])
     if args.json:
         print_json({"system": system.name, "gain_source": source, **res.to_dict(), "files": [str(f) for f in files]})
@@ -201,7 +201,7 @@ def _attraction(args, system, F, source):
     print("  direction     radius (um)  fails at (um)  limited by        linear model (um)")
     for n, r, f, why, lin in zip(res.names, res.radius, res.failing_radius, res.limited_by, res.linear_radius):
         print(f"  {n:12s} {1e6 * r:11.2f} {1e6 * f:14.2f}  {why:16s} {1e6 * lin:10.2f}")
-    print(f"  smallest radius {1e6 * float(np.min(res.radius)):.2f} um (gap h = {1e6 * system.parameters.h:.0f} um)")
+    print(f"  smallest radius {1e6 * float(np.min(res.radius)):.2f} um (gap h = {1e6 * system.plant.gap:.0f} um)")
     for f in files:
         print(f"wrote {f}")
 
