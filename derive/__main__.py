@@ -1,5 +1,8 @@
 """``mancal derive [--check] [--out DIR]``: regenerate ``generated/`` or check that it is current.
 
+``mancal derive --topology FILE --out DIR [--check]`` derives a machine file (or a topology
+file with ``[rotor] mass``) into a model package in ``DIR`` (:mod:`mancal.derive.package`).
+
 Also ``python -m mancal.derive``. In a source checkout the default output is the checkout's
 ``generated/`` folder. An installed (non-editable) package has no such folder to write: the
 generated modules live inside site-packages, and rewriting them there would silently change an
@@ -35,7 +38,14 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--out", type=Path, default=None, metavar="DIR",
                         help="folder that receives the generated modules (default: the source "
                              "checkout's generated/)")
+    parser.add_argument("--topology", default=None, metavar="FILE",
+                        help="a machine file (kind = \"machine\"), a topology file with [rotor] mass, or "
+                             "a shipped machine's name: write its model package into --out DIR")
     args = parser.parse_args(argv)
+    if args.topology is not None and args.out is None:
+        print("mancal derive: error: --topology needs --out DIR, the folder that receives the model "
+              "package (plain `mancal derive` regenerates the shipped model in generated/)", file=sys.stderr)
+        return 2
     if args.out is None:
         root = source_checkout()
         if root is None:
@@ -55,10 +65,22 @@ def main(argv: list[str] | None = None) -> int:
         env = dict(os.environ, PYTHONHASHSEED="0")
         sys.stdout.flush()
         os.execve(sys.executable, [sys.executable, "-m", "mancal.derive", *argv], env)
-    from mancal.derive.generate import generate
-
     start = time.perf_counter()
-    files = generate()
+    if args.topology is not None:
+        from mancal.errors import MancalError
+        from mancal.derive.package import package_files
+
+        try:
+            files = package_files(args.topology)
+        except MancalError as exc:
+            print(f"mancal derive: error: {exc}", file=sys.stderr)
+            return 2
+        regen = f"mancal derive --topology {args.topology} --out {out}"
+    else:
+        from mancal.derive.generate import generate
+
+        files = generate()
+        regen = "mancal derive"
     elapsed = time.perf_counter() - start
     stale = []
     for name, text in sorted(files.items()):
@@ -71,7 +93,7 @@ def main(argv: list[str] | None = None) -> int:
                 path.write_text(text)
     if args.check:
         if stale:
-            print(f"{out} is stale; run `mancal derive` to regenerate:", file=sys.stderr)
+            print(f"{out} is stale; run `{regen}` to regenerate:", file=sys.stderr)
             for name in stale:
                 print(f"  {name}", file=sys.stderr)
             return 1

@@ -1,4 +1,5 @@
-"""``mancal derive [--check] [--out DIR]``: regenerate the generated model from the derivations."""
+"""``mancal derive [--check] [--out DIR] [--topology FILE]``: regenerate the generated model from the
+derivations, or derive a machine file into a model package of one's own."""
 from __future__ import annotations
 
 import argparse
@@ -17,11 +18,17 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", default=None, metavar="DIR",
                         help="folder for the generated modules (default: generated/ of the source "
                              "checkout; required when mancal is installed, not a checkout)")
+    parser.add_argument("--topology", default=None, metavar="FILE",
+                        help="a machine file, a topology file with [rotor] mass, or a shipped machine's "
+                             "name: derive it into a model package in --out DIR")
 
 
 def run(args: argparse.Namespace) -> int:
     from mancal.errors import ArgumentError
 
+    if args.topology is not None and args.out is None:
+        raise ArgumentError("--topology needs --out DIR, the folder that receives the model package "
+                            "(plain `mancal derive` regenerates the shipped model in generated/)")
     if args.out is None:
         from mancal.derive.__main__ import source_checkout
 
@@ -37,5 +44,6 @@ def run(args: argparse.Namespace) -> int:
         prepare_output_dir(args.out, flag="--out")  # refused before the ~20 s derivation
     # A subprocess: derive re-executes itself with a fixed hash seed for byte-identical output.
     cmd = [sys.executable, "-m", "mancal.derive", *(["--check"] if args.check else []),
-           *(["--out", args.out] if args.out else [])]
+           *(["--out", args.out] if args.out else []),
+           *(["--topology", args.topology] if args.topology is not None else [])]
     return subprocess.call(cmd)
