@@ -218,3 +218,58 @@ def test_channel_sensitivity_is_the_loop_broken_there_with_the_others_closed(pro
     assert smax <= res.mimo_peak * (1 + 1e-9)
     assert res.mimo_peak <= smax * 1.01
     assert res.mimo_peak >= max(res.peaks) * (1 - 1e-12)
+
+
+# ------------------------------------------------------------------ command line
+
+def test_cli_simulate_and_analyze_with_a_controller_file(proto, tmp_path, capsys):
+    import json
+
+    from mancal.cli.main import main
+
+    path = _pd2p().write(tmp_path / "pd2p.json")
+    assert main(["simulate", "--controller", str(path), "--model", "ltp", "--t-end", "0.003", "--json"]) == 0
+    d = json.loads(capsys.readouterr().out)
+    ref = simulate_realistic(proto, _pd2p(), X0, 0.003, model="ltp")
+    r = d["results"]["ltp"]
+    assert np.allclose(r["max_abs_input"], ref.max_abs_input, rtol=1e-12)
+    assert np.allclose(r["max_abs_displacement"], ref.max_abs_displacement, rtol=1e-12)
+    assert r["within_bias_current"] is False and d["stabilizing"] is True
+    assert d["limits"]["bias_current_A"] == 1.17
+    assert main(["analyze", "--controller", str(path), "--json"]) == 0
+    a = json.loads(capsys.readouterr().out)
+    assert a["stabilizing"] and a["spectral_radius"] == pytest.approx(0.98303, abs=1e-5)
+    assert len(a["closed_loop_eigenvalues"]) == 24 and a["eigenvalue_plane"] == "z"
+    peaks = [c["peak"] for c in a["sensitivity"]["channels"]]
+    assert np.allclose(peaks, [2.3896, 2.8832, 2.3896, 2.8832], atol=1e-3)
+    assert {c["zone"] for c in a["sensitivity"]["channels"]} == {"A"}
+    assert a["sensitivity"]["mimo_peak"] == pytest.approx(3.0109, abs=1e-3)
+    assert "sensor" in a["sensitivity"]["point"]
+    # the state-feedback analysis says what it is
+    assert main(["analyze", "margins", "--law", "pd2p", "--json"]) == 0
+    assert "plant input" in json.loads(capsys.readouterr().out)["point"]
+
+
+@pytest.mark.parametrize("argv, pattern", [
+    (["simulate", "--controller", "{bad}"], r"bad.json: missing key controller.B"),
+    (["analyze", "--controller", "{bad}"], r"bad.json: missing key controller.B"),
+    (["simulate", "--controller", "{good}", "--design-x0", "1,0,0,0,0,0,0,0"], r"--design-x0 applies to --law"),
+    (["analyze", "floquet", "--controller", "{good}"], r"needs a state feedback"),
+    (["analyze", "--law", "lqr"], r"give the analysis"),
+    (["simulate", "--law", "lqr", "--controller-init", "settled"], r"applies to --controller"),
+    (["simulate", "--controller", "{good}", "--t-end", "100", "--model", "nonlinear"], r"budget"),
+])
+def test_cli_refusals(tmp_path, capsys, argv, pattern):
+    import json
+    import re
+
+    from mancal.cli.main import main
+
+    good = _pd2p().write(tmp_path / "good.json")
+    d = json.loads(good.read_text())
+    del d["controller"]["B"]
+    (tmp_path / "bad.json").write_text(json.dumps(d))
+    argv = [a.format(bad=tmp_path / "bad.json", good=good) for a in argv]
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert re.search(pattern, err), err

@@ -49,7 +49,7 @@ from mancal.loop.elements import LoopSpec, loop_spec_from_dict, loop_spec_to_dic
 
 __all__ = ["DiscreteController", "Controller", "controller_from_gain", "controller_from_parametrization",
            "discretize_controller", "controller_from_dict", "load_controller", "KIND", "FORMAT",
-           "RESULT_KEYS"]
+           "RESULT_KEYS", "ControllerLoop", "controller_loop"]
 
 #: ``kind`` of a controller file.
 KIND = "mancal-controller"
@@ -701,3 +701,75 @@ def load_controller(path: str | Path) -> Controller:
     except json.JSONDecodeError as exc:
         raise ParameterError(f"controller file {p}: not valid JSON ({exc.msg} at line {exc.lineno})") from None
     return controller_from_dict(data, source=f"controller file {p}")
+
+
+@dataclass(frozen=True, eq=False)
+class ControllerLoop:
+    """The linear realistic loop of a controller on a system (SOF form), for analysis.
+
+    Attributes
+    ----------
+    plant : mancal.loop.plant.RealisticPlant
+    loop : AugmentedPlant or DiscreteAugmented
+        Continuous augmented plant, or the sampled one (delay states included) when the
+        controller is digital.
+    K : ndarray
+        The controller's (continuous or discrete) SOF gain.
+    Ts : float or None
+        Sampling period (``None``: continuous).
+    eigenvalues : ndarray (complex)
+        Of the closed loop (``s``-plane, or ``z``-plane when sampled).
+    stabilizing : bool
+        Hurwitz (continuous) or Schur (sampled).
+    spectral_abscissa, spectral_radius : float or None
+        The one that applies (the other ``None``).
+    """
+
+    plant: Any = field(repr=False)
+    loop: Any = field(repr=False)
+    K: np.ndarray = field(repr=False)
+    Ts: float | None
+    eigenvalues: np.ndarray = field(repr=False)
+    stabilizing: bool
+    spectral_abscissa: float | None
+    spectral_radius: float | None
+
+
+def controller_loop(system: Any, controller: Controller, *, positions: Any = None) -> ControllerLoop:
+    """Assemble the linear realistic loop of ``controller`` (its own loop spec) on ``system``.
+
+    Raises
+    ------
+    ArgumentError
+        The controller's sizes do not fit the system's inputs and sensors.
+
+    Examples
+    --------
+    >>> import mancal
+    >>> from mancal.loop.augment import pd2p
+    >>> from mancal.loop.controller import controller_from_parametrization, controller_loop
+    >>> ctl = controller_from_parametrization(pd2p(4, 4, tau=1e-4), [-11155.7, -21.733])
+    >>> cl = controller_loop(mancal.load_system("prototype"), ctl)
+    >>> cl.stabilizing, round(cl.spectral_radius, 3), cl.eigenvalues.size
+    (True, 0.983, 24)
+    """
+    from mancal.loop.augment import augment_plant
+    from mancal.loop.plant import realistic_plant
+    from mancal.loop.sampled import discrete_augment, sampled_plant
+
+    plant = realistic_plant(system, controller.loop, positions=positions)
+    if controller.m != plant.m or controller.q != plant.q:
+        raise ArgumentError(f"the controller maps {controller.q} sensor readings to {controller.m} inputs; the "
+                            f"system has {plant.q} sensors and {plant.m} inputs")
+    if controller.discrete is not None:
+        dig = controller.loop.digital
+        loop: Any = discrete_augment(sampled_plant(plant, dig), controller.nk)
+        K = controller.gain(discrete=True)
+        ev = np.linalg.eigvals(loop.closed_loop(K))
+        rho = float(np.max(np.abs(ev)))
+        return ControllerLoop(plant, loop, K, controller.discrete.Ts, ev, bool(rho < 1.0), None, rho)
+    loop = augment_plant(plant, controller.nk)
+    K = controller.gain()
+    ev = np.linalg.eigvals(loop.Abar + loop.Bbar @ K @ loop.Cbar)
+    absc = float(np.max(ev.real))
+    return ControllerLoop(plant, loop, K, None, ev, bool(absc < 0.0), absc, None)

@@ -117,8 +117,14 @@ class SensorSensitivity:
     mimo_peak_hz: float
     omega: np.ndarray = field(repr=False)
 
-    def to_dict(self) -> dict:
-        """JSON-ready form (the issue's ``sensitivity`` key).
+    def to_dict(self, output_names: Any = None) -> dict:
+        """JSON-ready form (the issue's ``sensitivity`` key): ``channels`` (each ``output``,
+        ``peak``, ``peak_db``, ``frequency_hz``, ``zone``), ``mimo_peak``, ``mimo_peak_hz``.
+
+        Parameters
+        ----------
+        output_names : sequence of str, optional
+            The sensor channels' names (default ``y1``, ``y2``, ...).
 
         Examples
         --------
@@ -129,8 +135,12 @@ class SensorSensitivity:
         >>> sorted(res.to_dict())
         ['channels', 'mimo_peak', 'mimo_peak_hz']
         """
+        names = list(output_names) if output_names is not None else [f"y{k + 1}" for k in range(len(self.peaks))]
+        if len(names) != len(self.peaks):
+            raise ArgumentError(f"output_names must have {len(self.peaks)} names, got {len(names)}")
         return {
-            "channels": [{"peak": p, "peak_hz": f, "zone": z} for p, f, z in zip(self.peaks, self.peak_hz, self.zones)],
+            "channels": [{"output": n, "peak": p, "peak_db": 20.0 * math.log10(p), "frequency_hz": f, "zone": z}
+                         for n, p, f, z in zip(names, self.peaks, self.peak_hz, self.zones)],
             "mimo_peak": self.mimo_peak,
             "mimo_peak_hz": self.mimo_peak_hz,
         }

@@ -8,17 +8,23 @@ import numpy as np
 
 from mancal.cli.commands._common import (add_system_argument, figure_output, positive_float, positive_int,
                                          print_json)
-from mancal.cli.commands.simulate import add_gain_arguments, resolve_gain, warn_if_not_stabilizing
+from mancal.cli.commands.simulate import (add_gain_arguments, require_gain_source, resolve_gain,
+                                          warn_if_not_stabilizing)
 from mancal.errors import ArgumentError
 
 NAME = "analyze"
-HELP = "Floquet stability of the 2w ripple, ISO 14839-3 margins, nonlinear region of attraction"
+HELP = ("Floquet stability of the 2w ripple, ISO 14839-3 margins, nonlinear region of attraction; "
+        "--controller FILE: the realistic loop at the sensor point")
 DESCRIPTION = (
     "floquet: monodromy of the time-periodic loop [5.4] over one ripple period pi/w, largest "
     "multiplier, equivalent exponent, within-period amplification, and (motor-bearing) a sweep of "
     "the electrical frequency giving the lowest w where the loop stays stable / below the "
-    "amplification threshold. margins: input sensitivity per channel (loop broken at each plant "
-    "input, the others closed), ISO 14839-3 zone, gain and phase margins, MIMO peak. attraction: "
+    "amplification threshold. margins: input sensitivity of the state feedback u = F x per channel "
+    "(loop broken at each plant input, the others closed), zone, gain and phase margins, MIMO peak -- "
+    "with state feedback this is not the standard's measurement point. --controller FILE (no analysis "
+    "name, or margins): an output feedback on the realistic loop, closed-loop eigenvalues (sampled: "
+    "spectral radius) and the ISO 14839-3 sensitivity at the sensor point (disturbance injected into "
+    "each sensor signal, the other loops closed), per channel and MIMO. attraction: "
     "largest initial displacement per direction from which the nonlinear loop recovers without "
     "contact or current violation. Directions: x_c, x_d, y_c, y_d along one sensor axis (sensor c "
     "the lower, d the upper); c@30deg (d@30deg) radial at 30 deg in the lower (upper) sensor plane, "
@@ -39,7 +45,8 @@ DIRECTION_LEGEND = ("x_c, x_d, y_c, y_d: along one sensor axis (c lower, d upper
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("analysis", choices=("floquet", "margins", "attraction"))
+    parser.add_argument("analysis", choices=("floquet", "margins", "attraction"), nargs="?",
+                        help="the analysis (required with --law/--gain; with --controller omit it or give margins)")
     add_system_argument(parser)
     add_gain_arguments(parser)
     parser.add_argument("--json", action="store_true", help="print the result as JSON")
@@ -167,9 +174,12 @@ def _margins(args, system, F, source):
         d = res.to_dict()
         for ch, name in zip(d["channels"], names):
             ch["name"] = name
-        print_json({"system": system.name, "gain_source": source, **d, "files": [str(f) for f in files]})
+        print_json({"system": system.name, "gain_source": source,
+                    "point": "plant input (state feedback u = F x, loop broken at each plant input)", **d,
+                    "files": [str(f) for f in files]})
         return
-    print(f"system {system.name}: {source}; loop broken at each plant input, the others closed")
+    print(f"system {system.name}: {source}; state feedback, loop broken at each plant input (the others "
+          "closed) -- not the ISO 14839-3 sensor point (see --controller)")
     print("  channel  peak |S|   dB     zone  GM up (dB)  GM down (dB)  PM (deg)")
     for lp, name in zip(res.loops, names):
         print(f"  {name:7s} {lp.sensitivity_peak:8.4f} {20 * math.log10(lp.sensitivity_peak):6.2f}   {lp.zone}"
@@ -206,9 +216,81 @@ def _attraction(args, system, F, source):
         print(f"wrote {f}")
 
 
+def _controller_analysis(args, system) -> None:
+    """``analyze --controller FILE``: closed-loop eigenvalues and the sensitivity at the sensor point."""
+    import warnings
+
+    from mancal.cli.commands._common import eigen_pairs
+    from mancal.errors import MancalWarning
+    from mancal.loop.controller import controller_loop, load_controller
+    from mancal.loop.sensitivity import sensor_sensitivity_peaks
+
+    ctl = load_controller(args.controller)
+    if ctl.system and ctl.system != system.name:
+        warnings.warn(f"{args.controller} was designed for system {ctl.system!r}, analysed on {system.name!r}",
+                      MancalWarning, stacklevel=2)
+    cl = controller_loop(system, ctl)
+    sens = None
+    if cl.stabilizing:   # the sensitivity of an unstable loop is no margin
+        sens = sensor_sensitivity_peaks(cl.loop, cl.K, Ts=cl.Ts)
+    names = list(ctl.input_names)
+    if names == [f"y{k + 1}" for k in range(ctl.q)] and ctl.q <= system.n:
+        # default names: say which position each sensor reads (positions come first in the state)
+        names = [f"y{k + 1}({system.state_names[k]})" for k in range(ctl.q)]
+    point = ("sensor (output feedback; disturbance injected into each sensor signal between sensor and "
+             "controller, the other loops closed; ISO 14839-3)")
+    out = {
+        "system": system.name, "controller_file": str(args.controller), "gain_source": f"controller {args.controller}",
+        "sampled": cl.Ts is not None, "Ts": cl.Ts, "loop": ctl.to_dict()["loop"], "states": int(cl.eigenvalues.size),
+        "stabilizing": cl.stabilizing, "spectral_radius": cl.spectral_radius,
+        "spectral_abscissa": cl.spectral_abscissa,
+        "closed_loop_eigenvalues": eigen_pairs(cl.eigenvalues),
+        "eigenvalue_plane": "z" if cl.Ts is not None else "s",
+        "sensitivity": None if sens is None else {"point": point, **sens.to_dict(names)},
+    }
+    if args.json:
+        print_json(out)
+        return
+    if cl.Ts is not None:
+        dig = ctl.loop.digital
+        head = (f"sampled loop (Ts = {1e6 * cl.Ts:g} us, delay {dig.delay_samples if dig else 0} sample(s)): "
+                f"spectral radius {cl.spectral_radius:.6g} ({'stable' if cl.stabilizing else 'UNSTABLE'})")
+    else:
+        head = (f"continuous loop: spectral abscissa {cl.spectral_abscissa:+.6g} 1/s "
+                f"({'stable' if cl.stabilizing else 'UNSTABLE'})")
+    print(f"system {system.name}: controller {args.controller} ({ctl.nk} states); {head}")
+    ev = cl.eigenvalues[np.argsort(-np.abs(cl.eigenvalues) if cl.Ts is not None else -cl.eigenvalues.real)]
+    shown = ", ".join(f"{z.real:.5g}{z.imag:+.5g}j" for z in ev[:6])
+    print(f"  {cl.eigenvalues.size} closed-loop eigenvalues ({'z' if cl.Ts is not None else 's'}-plane), "
+          f"least damped first: {shown}{', ...' if ev.size > 6 else ''}")
+    if sens is None:
+        print("  the loop is not stable: no sensitivity reported")
+        return
+    print("  ISO 14839-3 sensitivity at the sensor point (output feedback; each sensor signal, the others closed)")
+    print("  channel   peak |S|   dB     f (Hz)    zone")
+    for name, pk, f, z in zip(names, sens.peaks, sens.peak_hz, sens.zones):
+        print(f"  {name:9s}{pk:8.4f} {20 * math.log10(pk):6.2f} {f:10.1f}    {z}")
+    print(f"  MIMO sensitivity peak sigma_max = {sens.mimo_peak:.4f} ({20 * math.log10(sens.mimo_peak):.2f} dB) at "
+          f"{sens.mimo_peak_hz:.1f} Hz")
+
+
 def run(args) -> int:
     from mancal.model.systems import load_system
 
+    require_gain_source(args)
+    if args.controller:
+        if args.analysis not in (None, "margins"):
+            raise ArgumentError(f"analyze {args.analysis} needs a state feedback (--law/--gain); --controller "
+                                "analyses the realistic loop at the sensor point (omit the analysis or give margins)")
+        if args.out:
+            raise ArgumentError("--out applies to --law/--gain (no plot of the controller analysis yet)")
+        system = load_system(args.system)
+        args.analysis = "margins"
+        _check_flags(args, system)
+        _controller_analysis(args, system)
+        return 0
+    if args.analysis is None:
+        raise ArgumentError("give the analysis (floquet, margins or attraction) with --law/--gain")
     out = figure_output(args.out)
     system = load_system(args.system)
     _check_flags(args, system)

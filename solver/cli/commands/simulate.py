@@ -39,17 +39,34 @@ _X0_HELP = ("comma-separated, one value per state in the order of `mancal model`
 
 
 def add_gain_arguments(parser: argparse.ArgumentParser) -> None:
-    """``--law LAW | --gain FILE`` and ``--design-x0`` (the design's ``--x0``)."""
-    src = parser.add_mutually_exclusive_group(required=True)
+    """``--law LAW | --gain FILE | --controller FILE`` and ``--design-x0`` (the design's ``--x0``).
+
+    The group is not ``required`` for argparse: :func:`require_gain_source` refuses a call
+    without any of them (so that the message can say which ones exist).
+    """
+    src = parser.add_mutually_exclusive_group(required=False)
     src.add_argument("--law", choices=LAWS,
                      help="design the gain with this law, exactly as `mancal design LAW` does (same "
                           "method and criterion defaults; --design-x0 is design's --x0)")
     src.add_argument("--gain", metavar="FILE",
                      help="read the gain F (m x n, u = F x) from .npy, .csv or .json "
                           "(a matrix, or an object with key 'F' such as mancal design --json output)")
+    src.add_argument("--controller", metavar="FILE",
+                     help="a controller file (JSON, kind mancal-controller, e.g. from mancal design controller "
+                          "--spec F --json): an output feedback from the sensors on the realistic loop (sensor "
+                          "and amplifier dynamics, sampled controller with its delay) that the file specifies")
     parser.add_argument("--design-x0", metavar="X0",
                         help="initial state the design optimizes for (as `mancal design --x0`), " + _X0_HELP
                              + "; without it the design minimizes tr(P)/n, as `mancal design` does")
+
+
+def require_gain_source(args) -> None:
+    """Refuse a call without ``--law``, ``--gain`` or ``--controller``."""
+    if not (args.law or args.gain or getattr(args, "controller", None)):
+        raise ArgumentError("one of the arguments --law --gain is required (or --controller FILE for an output "
+                            "feedback on the realistic loop)")
+    if getattr(args, "controller", None) and args.design_x0:
+        raise ArgumentError("--design-x0 applies to --law (a controller read with --controller is not designed)")
 
 
 def load_gain_file(path: str, m: int, n: int) -> np.ndarray:
@@ -114,6 +131,13 @@ def configure(parser: argparse.ArgumentParser) -> None:
                         help="plot states 1 and 2 to FILE.png and FILE.svg (FILE may end in .png or .svg)")
     parser.add_argument("--json", action="store_true", help="print the result as JSON")
     parser.add_argument("--samples", action="store_true", help="with --json: include t, x, u samples")
+    c = parser.add_argument_group("realistic loop (--controller)")
+    c.add_argument("--controller-init", choices=("zero", "settled"),
+                   help="initial controller state: zero (default; the design cost's assumption) or settled on "
+                        "the first sensor reading")
+    c.add_argument("--noise", action="store_true", default=None,
+                   help="add the sensors' noise_rms (from the controller file's loop) to the samples")
+    c.add_argument("--seed", type=int, help="seed of the sensor noise (default 0)")
 
 
 def _default_t_end(system, F) -> float:
@@ -130,8 +154,15 @@ def run(args) -> int:
     from mancal.simulation.simulate import physical_limits, simulate
 
     # Everything that can be refused from the arguments alone is refused before any work.
+    require_gain_source(args)
     if args.samples and not args.json:
         raise ArgumentError("--samples applies with --json only (the text output has no samples)")
+    if args.controller:
+        return _run_controller(args)
+    extra = [f for k, f in (("controller_init", "--controller-init"), ("noise", "--noise"), ("seed", "--seed"))
+             if getattr(args, k) is not None]
+    if extra:
+        raise ArgumentError(f"{', '.join(extra)} applies to --controller (the realistic loop) only")
     out = figure_output(args.out)
     system = load_system(args.system)
     if args.contact != "radial" and not system.is_physical:
@@ -191,6 +222,116 @@ def run(args) -> int:
         print(f"  {m:9s}: max|{system.state_names[0]}| = {np.max(np.abs(r.x[:, 0])):.4e}{sx}, "
               f"max|u| = {np.max(np.abs(r.u)):.4e}{su}, "
               f"|positions(t_end)| = {np.linalg.norm(r.x[-1, : system.n // 2]):.3e}{sx}; {ev}")
+    for f in files:
+        print(f"wrote {f}")
+    return 0
+
+
+# ----------------------------------------------------------------------------- realistic loop
+
+#: Sample intervals an ODE model (ltp, nonlinear) may integrate in one call (about 3 ms each).
+ODE_MAX_SAMPLES = 20_000
+
+
+def _run_controller(args) -> int:
+    """``simulate --controller FILE``: the realistic loop of the file's controller."""
+    import warnings as _w
+
+    from mancal.errors import MancalWarning as _MW
+    from mancal.guards import SIMULATION_MAX_SAMPLES
+    from mancal.loop.controller import controller_loop, load_controller
+    from mancal.model.systems import load_system
+    from mancal.plot.simulation import plot_responses
+    from mancal.simulation.realistic import simulate_realistic
+
+    out = figure_output(args.out)
+    if args.contact != "radial":
+        raise ArgumentError("--contact axis applies to --law/--gain; the realistic loop watches radial contact")
+    if args.stop == "any":
+        raise ArgumentError("--stop any applies to --law/--gain; with --controller a current above I_0 is "
+                            "reported and the loop integrated on (--stop contact or none)")
+    if args.seed is not None and not args.noise:
+        raise ArgumentError("--seed applies with --noise only")
+    ctl = load_controller(args.controller)
+    system = load_system(args.system)
+    if ctl.system and ctl.system != system.name:
+        _w.warn(f"{args.controller} was designed for system {ctl.system!r}, simulated on {system.name!r}", _MW,
+                stacklevel=2)
+    if args.model in ("ltp", "nonlinear") and not system.is_physical:
+        raise ArgumentError(f"--model {args.model} needs a motor-bearing system; {system.name!r} is given by "
+                            "its matrices (use --model lti)")
+    x0 = parse_vector(args.x0, "--x0", system.n) if args.x0 else np.eye(system.n)[0] * 1e-4
+    cl = controller_loop(system, ctl)
+    if not cl.stabilizing:
+        what = (f"spectral radius {cl.spectral_radius:.6g}" if cl.Ts is not None
+                else f"spectral abscissa {cl.spectral_abscissa:+.4g} 1/s")
+        warnings.warn(f"the controller of {args.controller} does not stabilize the linear realistic loop ({what}); "
+                      "the response grows", MancalWarning, stacklevel=2)
+    if args.t_end is not None:
+        t_end = args.t_end
+    elif system.is_physical:
+        t_end = 0.02
+    else:  # five decay times of the linear loop
+        rate = (-math.log(cl.spectral_radius) / cl.Ts if cl.Ts is not None and cl.spectral_radius
+                else -(cl.spectral_abscissa or 0.0))
+        t_end = 5 * math.log(100) / rate if rate > 0 else 10.0
+    models = [args.model] if args.model else (["lti", "ltp", "nonlinear"] if system.is_physical else ["lti"])
+    Ts = ctl.loop.digital.Ts if ctl.loop.digital is not None else None
+    samples = t_end / Ts if Ts is not None else t_end / 1e-5
+    how = "" if args.t_end is not None else " (the default horizon; give --t-end)"
+    if samples * (4 if Ts is not None else 1) > SIMULATION_MAX_SAMPLES:
+        raise ResourceError(f"--t-end {t_end:g} s would need {samples:.3g} sample intervals{how}; the budget is "
+                            f"{SIMULATION_MAX_SAMPLES / 4:.0f}")
+    if any(m != "lti" for m in models) and samples > ODE_MAX_SAMPLES:
+        raise ResourceError(f"--t-end {t_end:g} s would integrate {samples:.3g} sample intervals of the "
+                            f"{'/'.join(m for m in models if m != 'lti')} model{how}; the budget is "
+                            f"{ODE_MAX_SAMPLES}: at most --t-end {ODE_MAX_SAMPLES * (Ts or 1e-5):g} s")
+    init = args.controller_init or "zero"
+    stop_at_contact = args.stop != "none"
+    results = {m: simulate_realistic(system, ctl, x0, t_end, model=m, controller_init=init, noise=bool(args.noise),
+                                     seed=0 if args.seed is None else args.seed, stop_at_contact=stop_at_contact)
+               for m in models}
+    source = f"controller {args.controller}"
+    files = []
+    if out is not None:
+        files = plot_responses({Path(args.controller).stem: results}, out, title=f"{system.name}: {source}",
+                               gap=float(system.parameters.h) if system.is_physical else None)
+    bias = next(iter(results.values())).bias_current
+    if args.json:
+        print_json({
+            "system": system.name, "gain_source": source, "controller_file": str(args.controller),
+            "controller": {"states": ctl.nk, "inputs": list(ctl.input_names), "outputs": list(ctl.output_names),
+                           "sampled": ctl.sampled, "Ts": Ts,
+                           "delay_samples": None if ctl.loop.digital is None else ctl.loop.digital.delay_samples,
+                           "parameters": ctl.parameters},
+            "loop": ctl.to_dict()["loop"], "x0": x0, "t_end": t_end, "controller_init": init,
+            "noise": bool(args.noise), "stabilizing": cl.stabilizing,
+            "spectral_radius": cl.spectral_radius, "spectral_abscissa": cl.spectral_abscissa,
+            "limits": None if bias is None else {"gap_m": float(system.parameters.h), "bias_current_A": bias,
+                                                 "contact": "radial"},
+            "results": {m: r.to_dict(samples=args.samples) for m, r in results.items()},
+            "files": [str(f) for f in files],
+        })
+        return 0
+    states, _ = state_labels(system)
+    x0_text = ", ".join(f"{v:.3g}" for v in x0)
+    loop_txt = (f"sampled Ts = {1e6 * Ts:g} us, delay {ctl.loop.digital.delay_samples} sample(s)"
+                if Ts is not None and ctl.loop.digital is not None else "continuous controller")
+    amp = ctl.loop.amplifier
+    print(f"system {system.name}: {source} ({ctl.nk} states; {loop_txt}; amplifier {amp.bandwidth_hz:g} Hz"
+          f"{'' if amp.current_limit is None else f', limit {amp.current_limit:g} A'}; sensor "
+          f"{ctl.loop.sensor.bandwidth_hz:g} Hz)")
+    print(f"  x0 = [{x0_text}] (states {', '.join(states)}); t_end = {t_end:g} s; controller state {init}"
+          f"{'; sensor noise on' if args.noise else ''}")
+    for m, r in results.items():
+        ev = "; ".join(f"{e.kind} (channel {e.channel}, value {e.value:.4g}) at t = {1e3 * e.time:.3f} ms"
+                       for e in r.events) or ("no limit reached" if bias is not None else "no limits watched")
+        cur = ", ".join(f"{v:.4g}" for v in r.max_abs_input)
+        dis = ", ".join(f"{1e6 * v:.4g}" if system.is_physical else f"{v:.4g}" for v in r.max_abs_displacement)
+        within = "" if bias is None else (" (within I_0)" if np.all(r.max_abs_input <= bias) else
+                                          f" (EXCEEDS I_0 = {bias:g} A)")
+        print(f"  {m:9s}: max|i| = [{cur}] A{within}; max|positions| = [{dis}]"
+              f"{' um' if system.is_physical else ''}; {ev}")
     for f in files:
         print(f"wrote {f}")
     return 0
