@@ -103,7 +103,7 @@ def test_hash_mismatch_names_the_file(fresh_pkg, fname):
 
 
 def test_not_a_package(tmp_path):
-    with pytest.raises(ParameterError, match=r"is a folder but not a model package \(no manifest.json"):
+    with pytest.raises(ParameterError, match=r"is a directory, not a TOML file, and not a model package: no manifest.json"):
         load_model_package(tmp_path)
     with pytest.raises(ParameterError, match=r"does not exist"):
         load_model_package(tmp_path / "nope")
@@ -279,7 +279,7 @@ def test_cli_model_design_on_a_package(capsys, proto_pkg, prototype):
 def test_cli_bad_folder_is_one_line_exit_2(capsys, tmp_path, command):
     assert main([*command, "--system", str(tmp_path)]) == 2
     err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and "is a folder but not a model package" in err[0]
+    assert len(err) == 1 and "not a model package: no manifest.json" in err[0]
 
 
 def test_cli_help_mentions_package_folder(capsys):

@@ -429,8 +429,9 @@ def load_model_package(path: str | Path) -> ModelPackage:
     src = f"model package {shown!r}"
     mpath = folder / MANIFEST
     if not mpath.is_file():
-        raise ParameterError(f"{shown!r} is a folder but not a model package (no {MANIFEST}; write one with "
-                             "mancal derive --topology FILE --out DIR)")
+        # Worded for --system, where a folder may also have been meant as a parameter file.
+        raise ParameterError(f"{shown!r} is a directory, not a TOML file, and not a model package: no {MANIFEST} "
+                             "(a package is written by mancal derive --topology FILE --out DIR)")
     try:
         raw = mpath.read_bytes()
         if len(raw) > _MAX_MANIFEST_BYTES:
