@@ -229,7 +229,12 @@ def _controller_analysis(args, system) -> None:
     if ctl.system and ctl.system != system.name:
         warnings.warn(f"{args.controller} was designed for system {ctl.system!r}, analysed on {system.name!r}",
                       MancalWarning, stacklevel=2)
-    cl = controller_loop(system, ctl)
+    try:
+        cl = controller_loop(system, ctl)
+    except ArgumentError as exc:
+        other = ctl.system and ctl.system != system.name
+        hint = f" (the file names system {ctl.system!r}: give --system)" if other else ""
+        raise ArgumentError(f"{args.controller}: {exc}{hint}") from None
     sens = None
     if cl.stabilizing:   # the sensitivity of an unstable loop is no margin
         sens = sensor_sensitivity_peaks(cl.loop, cl.K, Ts=cl.Ts)

@@ -261,7 +261,12 @@ def _run_controller(args) -> int:
         raise ArgumentError(f"--model {args.model} needs a motor-bearing system; {system.name!r} is given by "
                             "its matrices (use --model lti)")
     x0 = parse_vector(args.x0, "--x0", system.n) if args.x0 else np.eye(system.n)[0] * 1e-4
-    cl = controller_loop(system, ctl)
+    try:
+        cl = controller_loop(system, ctl)
+    except ArgumentError as exc:
+        other = ctl.system and ctl.system != system.name
+        hint = f" (the file names system {ctl.system!r}: give --system)" if other else ""
+        raise ArgumentError(f"{args.controller}: {exc}{hint}") from None
     if not cl.stabilizing:
         what = (f"spectral radius {cl.spectral_radius:.6g}" if cl.Ts is not None
                 else f"spectral abscissa {cl.spectral_abscissa:+.4g} 1/s")
