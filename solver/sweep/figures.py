@@ -29,7 +29,8 @@ For each scenario ``k`` with ``A_k`` (n, n), ``B_k`` (n, m) and the fixed gain `
     feedback broken at the plant input**, ``S(jw) = (I - F (jw I - A)^-1 B)^-1 =
     I + F (jw I - A_F)^-1 B``. It is not the ISO 14839-3 sensor-point figure (SPEC 9.5): an LQR
     gain has ``S <= 1`` here by Kalman's inequality. Evaluated on a log grid plus the moduli and
-    imaginary parts of the scenario's eigenvalues, then refined around the largest sample.
+    imaginary parts of the scenario's eigenvalues, then refined around the largest sample
+    (three bracketing passes).
 
 Examples
 --------
@@ -185,19 +186,27 @@ def sensitivity_peaks(Acl: np.ndarray, B: np.ndarray, F: np.ndarray, grid: np.nd
         modes = np.concatenate([np.abs(ls), np.abs(ls.imag)], axis=1)
         w = np.sort(np.concatenate([np.broadcast_to(grid, (ls.shape[0], grid.size)), modes], axis=1), axis=1)
         val = _sigma_max(G, H, ls, w)
-        k = np.argmax(val, axis=1)
         rows = np.arange(ls.shape[0])
-        # Refine between the neighbours of the best sample (log-spaced, 24 points).
+        k = np.argmax(val, axis=1)
+        best_v, best_w = val[rows, k], w[rows, k]
         lo = w[rows, np.maximum(k - 1, 0)]
         hi = w[rows, np.minimum(k + 1, w.shape[1] - 1)]
-        lo = np.where(lo > 0, lo, hi * 1e-3)
-        t = np.linspace(0.0, 1.0, 24)
-        wr = np.exp(np.log(lo)[:, None] + (np.log(hi) - np.log(lo))[:, None] * t)
-        vr = _sigma_max(G, H, ls, wr)
-        kr = np.argmax(vr, axis=1)
-        best = vr[rows, kr] > val[rows, k]
-        peak[sl] = np.where(best, vr[rows, kr], val[rows, k])
-        freq[sl] = np.where(best, wr[rows, kr], w[rows, k])
+        # Refine between the neighbours of the best sample: three passes of 16 log-spaced points,
+        # each narrowing the bracket to the neighbours of its best point (about 1e-4 of the
+        # first bracket; the peak is smooth, so the value is then accurate to ~1e-9).
+        t = np.linspace(0.0, 1.0, 16)
+        for _ in range(3):
+            lo = np.where(lo > 0, lo, hi * 1e-3)
+            wr = np.exp(np.log(lo)[:, None] + (np.log(hi) - np.log(lo))[:, None] * t)
+            vr = _sigma_max(G, H, ls, wr)
+            kr = np.argmax(vr, axis=1)
+            better = vr[rows, kr] > best_v
+            best_v = np.where(better, vr[rows, kr], best_v)
+            best_w = np.where(better, wr[rows, kr], best_w)
+            lo = wr[rows, np.maximum(kr - 1, 0)]
+            hi = wr[rows, np.minimum(kr + 1, t.size - 1)]
+        peak[sl] = best_v
+        freq[sl] = best_w
     return peak, freq
 
 
