@@ -273,3 +273,16 @@ def test_cli_refusals(tmp_path, capsys, argv, pattern):
     assert main(argv) == 2
     err = capsys.readouterr().err
     assert re.search(pattern, err), err
+
+
+def test_model_package_plant_gives_the_same_realistic_loop(tmp_path):
+    """A System from a generated model package brings its own B_t and rhs (system.plant)."""
+    from mancal.model.package import write_test_package
+
+    pkg = mancal.load_system(write_test_package(tmp_path))
+    ctl = _pd2p()
+    for model in ("ltp", "nonlinear"):
+        a = simulate_realistic(pkg, ctl, X0, 0.002, model=model)
+        b = simulate_realistic("prototype", ctl, X0, 0.002, model=model)
+        assert np.allclose(a.x, b.x, rtol=1e-10, atol=1e-16)
+        assert np.allclose(a.max_abs_bearing_displacement, b.max_abs_bearing_displacement, rtol=1e-10)
