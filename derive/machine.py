@@ -235,7 +235,7 @@ def _net_force(net: _PhaseNet, q: tuple[sp.Symbol, sp.Symbol], tag: str):
     variables = (*q, *net.currents)
     if not net.virtual_work:
         f = sp.Matrix(net.force_expr)
-        return (), f, f.jacobian(variables), net.fluxes
+        return (), (), f, f.jacobian(variables), net.fluxes
     nk = len(net.reluctances)
     sym = lambda name, k="": sp.Symbol(f"_{name}_{tag}{k}", real=True)  # noqa: E731
     Ps = [sym("P", k) for k in range(nk)]
@@ -249,20 +249,26 @@ def _net_force(net: _PhaseNet, q: tuple[sp.Symbol, sp.Symbol], tag: str):
     dR = [[sp.diff(R, v) for v in variables] for R in net.reluctances]   # (nk, n_var)
     dF = [[sp.diff(F, v) for v in variables] for F in net.mmfs]
     f = sp.Matrix([-sum((phis[k] ** 2 * dR[k][r] for k in range(nk)), sp.Integer(0)) / 2 for r in range(2)])
+    # Jacobian stages: dV/dv, then dPhi_k/dv (permeances are linear-fractional in q, MMFs
+    # linear in the currents), then dF/dv = -sum_k Phi_k dPhi_k/dv dR_k/dq (+ the d2R term).
+    dVs = [sym("dV", c) for c in range(len(variables))]
+    dphis = [[sym(f"dphi{k}_", c) for c in range(len(variables))] for k in range(nk)]
+    st5, st6 = [], []
     J = sp.zeros(2, len(variables))
     for c, v in enumerate(variables):
         dP = [-dR[k][c] * Ps[k] ** 2 for k in range(nk)]
-        dV = (sum((dP[k] * Fs[k] + Ps[k] * dF[k][c] for k in range(nk)), sp.Integer(0))
-              - V_ * sum(dP, sp.Integer(0))) / S_
+        st5.append((dVs[c], (sum((dP[k] * Fs[k] + Ps[k] * dF[k][c] for k in range(nk)), sp.Integer(0))
+                             - V_ * sum(dP, sp.Integer(0))) / S_))
         for k in range(nk):
-            dphi = dP[k] * (Fs[k] - V_) + Ps[k] * (dF[k][c] - dV)
+            st6.append((dphis[k][c], dP[k] * (Fs[k] - V_) + Ps[k] * (dF[k][c] - dVs[c])))
             for r in range(2):
-                J[r, c] += -phis[k] * dphi * dR[k][r]
+                J[r, c] += -phis[k] * dphis[k][c] * dR[k][r]
                 d2 = sp.diff(dR[k][r], v)
                 if d2 != 0:
                     J[r, c] -= phis[k] ** 2 * d2 / 2
+    jstages = (tuple(st5), tuple(st6))
     stages = (tuple(st1), tuple(st2), tuple(st3), tuple(st4))
-    return stages, f, J, phis
+    return stages, jstages, f, J, phis
 
 
 def derive_machine(machine: Machine) -> MachineModel:
@@ -435,15 +441,17 @@ def derive_machine(machine: Machine) -> MachineModel:
         fstages: list = []
         f, J = sp.zeros(2, 1), sp.zeros(2, 2 + len(bm.currents))
         col = 2
+        jst: list = []
         pfd_entries = []
         for k, nt in enumerate(bm.nets):
-            st, fk, Jk, phis = _net_force(nt, bm.q, f"{b}_{k}_")
+            st, js, fk, Jk, phis = _net_force(nt, bm.q, f"{b}_{k}_")
             pfd_entries += [phi / area for phi, area in zip(phis, nt.areas)]
-            for j, stg in enumerate(st):   # stage j of every phase runs together
-                if j < len(fstages):
-                    fstages[j] = fstages[j] + stg
-                else:
-                    fstages.append(stg)
+            for acc, new in ((fstages, st), (jst, js)):
+                for j, stg in enumerate(new):   # stage j of every phase runs together
+                    if j < len(acc):
+                        acc[j] = acc[j] + stg
+                    else:
+                        acc.append(stg)
             f += fk
             J[:, :2] += Jk[:, :2]
             J[:, col:col + len(nt.currents)] = Jk[:, 2:]
@@ -477,7 +485,8 @@ def derive_machine(machine: Machine) -> MachineModel:
                             notes="Each phase's reluctance network by nodal analysis; the force by virtual\n"
                                   "work, -1/2 sum_k Phi_k^2 dR_k/dq (the co-energy gradient at constant currents)."),
             cg.FunctionSpec(f"force_jacobian_{b}", f"Bearing {b}: Jacobian of ``force_{b}`` in (q, i).",
-                            (q_in, i_in, p_in), (cg.Output("J", J, "d f / d(q_x, q_y, i...)"),), stages=fst),
+                            (q_in, i_in, p_in), (cg.Output("J", J, "d f / d(q_x, q_y, i...)"),),
+                            stages=fst + tuple(jst)),
             cg.FunctionSpec(f"pole_flux_density_{b}", f"Bearing {b}: flux density of every pole at q and i.",
                             (q_in, i_in, p_in), (cg.Output("B", pfd, "pole flux densities (T)"),),
                             stages=fst if all(nt.virtual_work for nt in bm.nets) else ()),
