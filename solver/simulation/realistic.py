@@ -181,6 +181,8 @@ class RealisticResult:
             "within_bias_current": (None if self.bias_current is None
                                     else bool(np.all(self.max_abs_input <= self.bias_current))),
             "final_state": self.x[-1],
+            "message": ("stopped at a bearing contact" if self.terminated
+                        else "integrated to t_end"),
         }
         if samples:
             d.update(t=self.t, x=self.x, u=self.u, i=self.i, y=self.y)
