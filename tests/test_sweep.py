@@ -1,6 +1,7 @@
 """mancal.sweep and ``mancal sweep``: specs, seeding, figures against direct computations, Dask, resume."""
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import os
@@ -66,9 +67,19 @@ def small_spec():
 
 
 @pytest.fixture(scope="module")
-def reference(small_spec):
+def small_prep(small_spec):
+    return prepare_sweep(small_spec)
+
+
+def _variant(prep, **changes):
+    """The prepared sweep with scenario options changed (the gain and the system stay)."""
+    return dataclasses.replace(prep, spec=prep.spec.with_options(**changes))
+
+
+@pytest.fixture(scope="module")
+def reference(small_prep):
     """The synchronous in-memory run: the table every other execution must reproduce."""
-    return run_sweep(small_spec, scheduler="synchronous").table
+    return run_sweep(small_prep, scheduler="synchronous").table
 
 
 # ----------------------------------------------------------------------------- spec errors
@@ -141,15 +152,15 @@ def test_seed_blocks_are_spawned_children():
     assert np.array_equal(np.random.default_rng(child).random(4), np.random.default_rng(direct).random(4))
 
 
-def test_results_do_not_depend_on_chunking(small_spec, reference):
+def test_results_do_not_depend_on_chunking(small_prep, reference):
     for chunk in (1000, 333, SEED_BLOCK - 1):
-        table = run_sweep(small_spec.with_options(chunk_size=chunk), scheduler="synchronous").table
+        table = run_sweep(_variant(small_prep, chunk_size=chunk), scheduler="synchronous").table
         pd.testing.assert_frame_equal(table, reference)
     # A smaller count is a prefix of a larger one.
-    prefix = run_sweep(small_spec.with_options(count=1100), scheduler="synchronous").table
+    prefix = run_sweep(_variant(small_prep, count=1100), scheduler="synchronous").table
     pd.testing.assert_frame_equal(prefix.iloc[:1000], reference)
     # Another seed is another sample.
-    other = run_sweep(small_spec.with_options(seed=1, count=50), scheduler="synchronous").table
+    other = run_sweep(_variant(small_prep, seed=1, count=50), scheduler="synchronous").table
     assert not np.allclose(other["w"], reference["w"].iloc[:50])
 
 
@@ -240,7 +251,7 @@ def test_circuit_parameters_follow_replace():
 
 # ----------------------------------------------------------------------------- files, resume, CLI
 
-def test_resume_after_a_partial_run(small_spec, reference, tmp_path, monkeypatch):
+def test_resume_after_a_partial_run(small_prep, reference, tmp_path, monkeypatch):
     import mancal.sweep.run as run_mod
 
     out = tmp_path / "out"
@@ -255,24 +266,24 @@ def test_resume_after_a_partial_run(small_spec, reference, tmp_path, monkeypatch
 
     monkeypatch.setattr(run_mod, "evaluate_chunk", interrupted)
     with pytest.raises(KeyboardInterrupt):
-        run_sweep(small_spec, out, scheduler="synchronous", plots=False)
+        run_sweep(small_prep, out, scheduler="synchronous", plots=False)
     assert sorted(p.name for p in (out / "chunks").glob("*.parquet")) == ["chunk-000000.parquet",
                                                                           "chunk-000001.parquet"]
     assert not (out / "scenarios.parquet").exists()
     monkeypatch.setattr(run_mod, "evaluate_chunk", real)
-    res = run_sweep(small_spec, out, scheduler="synchronous", plots=False)
+    res = run_sweep(small_prep, out, scheduler="synchronous", plots=False)
     assert res.summary["chunks"] == {"total": 4, "computed": 2, "resumed": 2, "chunk_size": 300}
     pd.testing.assert_frame_equal(pd.read_parquet(out / "scenarios.parquet"), reference)
-    again = run_sweep(small_spec, out, scheduler="synchronous", plots=False)
+    again = run_sweep(small_prep, out, scheduler="synchronous", plots=False)
     assert again.summary["chunks"]["computed"] == 0
     # Another spec naming the same folder is refused, naming the folder and both hashes.
     with pytest.raises(mancal.ArgumentError, match="another spec"):
-        run_sweep(small_spec.with_options(seed=7), out, scheduler="synchronous")
+        run_sweep(_variant(small_prep, seed=7), out, scheduler="synchronous")
     # A folder that is not a sweep's is refused too.
     (tmp_path / "other").mkdir()
     (tmp_path / "other" / "notes.txt").write_text("x")
     with pytest.raises(mancal.OutputPathError):
-        run_sweep(small_spec, tmp_path / "other", scheduler="synchronous")
+        run_sweep(small_prep, tmp_path / "other", scheduler="synchronous")
 
 
 def test_cli_ctrl_c_keeps_chunks_and_exits_130(tmp_path, monkeypatch, capsys):
@@ -336,9 +347,9 @@ def test_shipped_specs_load():
 
 # ----------------------------------------------------------------------------- Dask
 
-def test_local_cluster_gives_the_synchronous_table(small_spec, reference, tmp_path):
+def test_local_cluster_gives_the_synchronous_table(small_prep, reference, tmp_path):
     # One worker keeps the test short (process start-up dominates); the benchmark runs two.
-    res = run_sweep(small_spec, tmp_path / "o", scheduler="local", workers=1, plots=False)
+    res = run_sweep(small_prep, tmp_path / "o", scheduler="local", workers=1, plots=False)
     assert res.summary["timing"]["workers"] == 1 and res.summary["timing"]["scheduler"] == "local"
     pd.testing.assert_frame_equal(res.table, reference)
 
@@ -376,7 +387,7 @@ def dask_cluster(tmp_path):
             p.terminate()
         for p in reversed(procs):
             try:
-                p.wait(timeout=5)
+                p.wait(timeout=2)
             except subprocess.TimeoutExpired:
                 p.kill()
                 p.wait()

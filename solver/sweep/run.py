@@ -38,7 +38,6 @@ from __future__ import annotations
 import json
 import math
 import os
-import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -378,14 +377,16 @@ def _execute(prep: PreparedSweep, todo: list[int], scheduler: str, workers: int 
             cluster.close()
 
 
-def run_sweep(spec: SweepSpec | str | Path, out: str | Path | None = None, *, scheduler: str = "local",
+def run_sweep(spec: "SweepSpec | PreparedSweep | str | Path", out: str | Path | None = None, *, scheduler: str = "local",
               workers: int | None = None, fmt: str = "parquet", progress: IO[str] | None = None,
               plots: bool = True, flags: dict[str, str] | None = None) -> SweepResult:
     """Evaluate every scenario of a sweep; write the chunks, the table, the summary and the plots.
 
     Parameters
     ----------
-    spec : SweepSpec, or a spec's name or path
+    spec : SweepSpec, PreparedSweep, or a spec's name or path
+        A :class:`PreparedSweep` (from :func:`prepare_sweep`) skips loading the system and
+        designing the gain again.
     out : str or Path, optional
         Output folder (see the module docstring). ``None`` keeps everything in memory (no
         resume, no plots).
@@ -439,14 +440,18 @@ def run_sweep(spec: SweepSpec | str | Path, out: str | Path | None = None, *, sc
     if not isinstance(scheduler, str) or not scheduler:
         raise ArgumentError(f"{flags['scheduler']} must be 'local', 'synchronous' or a scheduler address, "
                             f"got {scheduler!r}")
-    if not isinstance(spec, SweepSpec):
+    prep: PreparedSweep | None = spec if isinstance(spec, PreparedSweep) else None
+    if prep is not None:
+        spec = prep.spec
+    elif not isinstance(spec, SweepSpec):
         spec = load_spec(spec)
     digest = spec.spec_hash()
     out_path = None if out is None else Path(out)
     if out_path is not None:
         _check_out(out_path, spec, digest, flags["out"])  # before any work
     t_start = time.perf_counter()
-    prep = prepare_sweep(spec)
+    if prep is None:
+        prep = prepare_sweep(spec)
     t_prepared = time.perf_counter()
     n_chunks, cs, total = spec.n_chunks, spec.chunk_size, spec.n_scenarios
     rows = [min(cs, total - k * cs) for k in range(n_chunks)]
@@ -508,5 +513,3 @@ def run_sweep(spec: SweepSpec | str | Path, out: str | Path | None = None, *, sc
     return SweepResult(table=table, summary=summary, out=out_path, files=files)
 
 
-def _stderr() -> IO[str]:  # pragma: no cover - for interactive use
-    return sys.stderr
