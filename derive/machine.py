@@ -72,6 +72,7 @@ class _PhaseNet:
     inductance: sp.Matrix
     flux_density: tuple[sp.Expr, ...]
     coil_params: tuple[str, ...]       # package name of each coil's bias parameter
+    gap_param: str                     # package name of the gap parameter
     virtual_work: bool
     force_expr: tuple[sp.Expr, sp.Expr]  # derive_topology's co-energy gradient (fallback, tests)
 
@@ -208,7 +209,7 @@ def _bearing(spec: BearingSpec, machine: Machine, params: _Params, cache: dict[i
             phase=ph, currents=currents, law=tuple(xr(e) for e in model.current_law),
             fluxes=tuple(xr(e) for e in model.fluxes), mmfs=tuple(xr(e) for e in model.mmfs),
             reluctances=tuple(xr(e) for e in model.reluctances),
-            areas=areas, stiffness=model.stiffness.xreplace(sub), gain=gain,
+            areas=areas, gap_param=pre + _package_name("h"), stiffness=model.stiffness.xreplace(sub), gain=gain,
             bias_force=model.bias_force.xreplace(sub), inductance=model.inductance.xreplace(sub),
             flux_density=tuple(xr(e) for e in model.flux_density), coil_params=coil_params,
             virtual_work=plain, force_expr=(sp.Integer(0), sp.Integer(0))))
@@ -509,6 +510,7 @@ def derive_machine(machine: Machine) -> MachineModel:
             "inputs": [input_names[j][0] for j in bm.input_index], "input_index": list(bm.input_index),
             "coils": coils, "poles": poles,
             "B_sat": min(nt.phase.topology.B_sat for nt in bm.nets),
+            "gap": bm.nets[0].gap_param,
             "topologies": [nt.phase.topology.name for nt in bm.nets],
             "functions": {key: f"{key}_{b}" for key in ("stiffness", "current_gain", "inductance", "flux_density",
                                                          "bias_force", "force", "force_jacobian",

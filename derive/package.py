@@ -161,7 +161,9 @@ def package_files(source: str | Path) -> dict[str, str]:
         "weights": {"Q": Q, "R": R},
         "time_periodic": model.time_periodic,
         "dof": dof,
-        "excitation": machine.excitation.kind,
+        "excitation": ({"kind": "magnetizing", "omega": "excitation.w",
+                        "period": "pi / omega (the forces are quadratic in the currents)"}
+                       if model.time_periodic else {"kind": "dc"}),
         "bearings": model.bearings,
         "functions": functions,
         "files": {k: hashlib.sha256(files[k].encode()).hexdigest()
