@@ -1,0 +1,157 @@
+"""``mancal bound``: the constrained optimal bound, the lowest cost any controller can reach from x0."""
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+
+import numpy as np
+
+from mancal.cli.commands._common import add_system_argument, parse_vector, positive_float, print_json
+
+NAME = "bound"
+HELP = "lower bound on the cost of every controller from x0 under the current and gap limits"
+DESCRIPTION = """Solve the open-loop optimal control problem from x0 -- min int_0^T (x'Qx + u'Ru) dt +
+x(T)'P_T x(T) with |u_i| <= I_max (default the bias I_0) and the radial displacement at the bearings
+within a fraction of the gap (default 0.8 h) -- by direct multiple shooting (CasADi, IPOPT) on the
+averaged (lti), time-periodic (ltp) or nonlinear model. On lti and ltp, with P_T the (periodic)
+Riccati solution, the printed cost is a certified lower bound on the infinite-horizon cost of every
+controller that keeps the limits from x0 (a dual bound that also covers the input discretization);
+on the nonlinear model it is a local optimum, not a certified bound (see `certified` and `claim`)."""
+ORDER = 42
+
+_X0_HELP = ("comma-separated, one value per state in the order of `mancal model` (for a motor-bearing "
+            "x_c, x_d, y_c, y_d in m, then their velocities in m/s); default 1e-4 on state 1")
+
+
+def _limit(name: str, upper: float | None = None):
+    """``type=``: a positive number (at most ``upper``), or ``none`` for no limit."""
+    def parse(text: str):
+        if text.strip().lower() in ("none", "inf"):
+            return math.inf
+        try:
+            v = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"must be a positive number or 'none', got {text!r}") from None
+        if not (math.isfinite(v) and v > 0 and (upper is None or v <= upper)):
+            rng = f"in (0, {upper:g}]" if upper is not None else "a positive number"
+            raise argparse.ArgumentTypeError(f"must be {rng} or 'none', got {text!r}")
+        return v
+
+    parse.__name__ = name
+    return parse
+
+
+def _intervals(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be an integer >= 2, got {text!r}") from None
+    if v < 2:
+        raise argparse.ArgumentTypeError(f"must be an integer >= 2, got {text!r}")
+    return v
+
+
+def _refine(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be an integer in [0, 4], got {text!r}") from None
+    if not 0 <= v <= 4:
+        raise argparse.ArgumentTypeError(f"must be an integer in [0, 4], got {text!r}")
+    return v
+
+
+#: Most intervals one solve may use (an NLP of (n + m) * N variables; 4000 intervals take minutes).
+MAX_INTERVALS = 4000
+
+
+def configure(parser: argparse.ArgumentParser) -> None:
+    add_system_argument(parser)
+    parser.add_argument("--x0", metavar="X0", help="initial state, " + _X0_HELP)
+    parser.add_argument("--model", choices=("lti", "ltp", "nonlinear"), default="lti",
+                        help="model (default lti; ltp and nonlinear need a motor-bearing)")
+    parser.add_argument("--horizon", type=positive_float, metavar="S",
+                        help="horizon T in s (default 10 time constants of the LQR loop, 21.6 ms on the prototype)")
+    parser.add_argument("--i-max", type=_limit("current limit"), metavar="A",
+                        help="input limit |u_i| <= A (default the bias I_0; 'none' for no limit)")
+    parser.add_argument("--gap-fraction", type=_limit("gap fraction", 1.0), default=0.8, metavar="F",
+                        help="radial displacement limit as a fraction of the gap h, in (0, 1] (default 0.8; "
+                             "'none' for no limit)")
+    parser.add_argument("--gap-points", choices=("bearings", "sensors", "both"), default="bearings",
+                        help="where the gap limit applies (default bearings)")
+    parser.add_argument("--intervals", type=_intervals, default=120, metavar="N",
+                        help=f"input intervals (default 120, at most {MAX_INTERVALS} on the finest grid)")
+    parser.add_argument("--refine", type=_refine, default=0, metavar="K",
+                        help="also solve on 2N, ..., 2^K N intervals and report the convergence (default 0)")
+    parser.add_argument("--designs", action="store_true",
+                        help="also design LQR, LQRd and PD2p for x0 and report each cost as a ratio to the bound")
+    parser.add_argument("--json", action="store_true", help="print the result as JSON")
+    parser.add_argument("--trajectory", action="store_true", help="with --json: include t, x, u")
+
+
+def run(args: argparse.Namespace) -> int:
+    from mancal.analysis.bound import compare_designs, optimal_bound
+    from mancal.errors import ArgumentError
+    from mancal.model.systems import load_system
+
+    if args.trajectory and not args.json:
+        raise ArgumentError("--trajectory needs --json")
+    if args.intervals * 2 ** args.refine > MAX_INTERVALS:
+        raise ArgumentError(f"--intervals {args.intervals} with --refine {args.refine} means "
+                            f"{args.intervals * 2 ** args.refine} intervals on the finest grid; at most {MAX_INTERVALS}")
+    system = load_system(args.system)
+    x0 = parse_vector(args.x0, "--x0", system.n) if args.x0 else np.eye(system.n)[0] * 1e-4
+    if not np.any(x0):
+        raise ArgumentError("--x0 must not be the zero vector (the bound would be zero)")
+    if args.model != "lti" and not system.is_physical:
+        raise ArgumentError(f"--model {args.model} needs a motor-bearing system; {system.name!r} is given by its "
+                            "matrices (use --model lti)")
+    if not system.is_physical and args.i_max is None:
+        args.i_max = math.inf
+    gap_fraction = None if args.gap_fraction == math.inf else args.gap_fraction
+    try:
+        b = optimal_bound(system, x0, args.model, horizon=args.horizon, I_max=args.i_max, gap_fraction=gap_fraction,
+                          intervals=args.intervals, gap_points=args.gap_points, refinements=args.refine)
+    except ArgumentError as exc:
+        # The library names its arguments; name the flags here.
+        msg = str(exc)
+        for arg, flag in (("gap_fraction", "--gap-fraction"), ("I_max", "--i-max"), ("x0", "--x0"),
+                          ("horizon", "--horizon"), ("intervals", "--intervals")):
+            msg = msg.replace(arg, flag)
+        raise ArgumentError(msg) from None
+    rows = compare_designs(system, b) if args.designs else None
+    if args.json:
+        d = b.to_dict(trajectory=args.trajectory)
+        if rows is not None:
+            d["designs"] = rows
+        print_json(d)
+        return 0
+    unit = " A" if system.is_physical else ""
+    print(f"system {system.name}, model {b.model}: bound on the cost from x0 = "
+          f"[{', '.join(f'{v:.3g}' for v in x0)}]")
+    print(f"cost               {b.cost:.8g}")
+    print(f"certified          {'yes' if b.certified else 'no'}")
+    print(f"horizon_s          {b.horizon_s:.6g}")
+    print(f"intervals          {b.intervals}")
+    print(f"max_abs_input      {', '.join(f'{v:.4g}' for v in b.max_abs_input)}{unit}  (I_max {b.I_max:g}{unit})")
+    if b.gap_limit is not None:
+        print(f"max_gap_ratio      {b.max_gap_ratio:.4g}  (limit {b.gap_limit:.4g} m at the {b.gap_points})")
+    print(f"discrete_cost      {b.discrete_cost:.8g}  (piecewise-constant optimum)")
+    print(f"unconstrained_cost {b.unconstrained_cost:.8g}  ({'LQR' if b.model == 'lti' else 'periodic LQR'})")
+    print(f"active             current {b.active['current']} intervals, gap {b.active['gap']} nodes")
+    if len(b.convergence) > 1:
+        for c in b.convergence:
+            lb = "-" if c["lower_bound"] is None else f"{c['lower_bound']:.8g}"
+            print(f"  N = {c['intervals']:5d}: discrete {c['discrete_cost']:.8g}, lower bound {lb}")
+    print(f"solver             {b.solver['return_status']}, {b.solver['iterations']} iterations, "
+          f"{b.solver['time_s']:.3g} s")
+    print(f"claim: {b.claim}")
+    if rows is not None:
+        for r in rows:
+            print(f"  {r['law']:5s} cost {r['cost']:.6g}  ratio {r['ratio']:.4g}  "
+                  f"{'admissible' if r['admissible'] else 'violates the limits'}"
+                  + (f"  ({r['note']})" if r["note"] else ""))
+    if not b.certified:
+        print("note: this bound is not certified (see claim)", file=sys.stderr)
+    return 0
