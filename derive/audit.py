@@ -40,6 +40,8 @@ from importlib import resources
 
 import numpy as np
 import sympy as sp
+from sympy.polys.fields import sfield
+from sympy.polys.matrices import DomainMatrix
 
 from mancal.model.plausibility import check_spin_inertia
 
@@ -47,7 +49,7 @@ from . import network as nw
 from . import printed as pr
 from .electromagnet import differential_pair, u_magnet
 from .magnetizing import magnetizing_circuit, rotor_speed
-from .rotor import bearing_coordinates, rigid_rotor, sensor_coordinates
+from .rotor import bearing_coordinates
 from .statespace import alpha_sym, ki_sym, kp_sym, magnetics, state_space
 from .symbols import P, PARAMETERS, sympy_series
 
@@ -88,13 +90,38 @@ class Finding:
     basis: str = COMPUTED
 
 
+def _exactly_zero(expr) -> bool:
+    """Whether ``expr`` is identically zero as a rational function of its generators.
+
+    The generators are its symbols and its non-rational parts (``sin(theta)``, ``sqrt(2)``, ...)
+    taken as independent indeterminates; in that field every element has one reduced form, so
+    ``True`` is exact. ``False`` only means "not shown zero this way" (it ignores identities
+    such as ``sin^2 + cos^2 = 1``): callers then simplify, as before.
+    """
+    expr = sp.sympify(expr)
+    if expr == 0:
+        return True
+    # Over one denominator first: sfield converts a sum of nested fractions far more slowly.
+    _, element = sfield(sp.together(expr))
+    return element == 0
+
+
+def _simplified(expr) -> sp.Expr:
+    """``0`` when :func:`_exactly_zero`, else ``sp.simplify(expr)`` (the evidence's form).
+
+    The exact field test is far cheaper than ``simplify`` (whose ``factor`` dominated the
+    regeneration's profile) and most differences the audit forms are zero.
+    """
+    return sp.Integer(0) if _exactly_zero(expr) else sp.simplify(expr)
+
+
 def _d(a, b) -> sp.Expr:
     """``a - b`` simplified: what the evidence prints and the status tests against 0."""
-    return sp.simplify(a - b)
+    return _simplified(a - b)
 
 
 def _dm(A: sp.Matrix, B: sp.Matrix) -> sp.Matrix:
-    return (A - B).applyfunc(sp.simplify)
+    return (A - B).applyfunc(_simplified)
 
 
 def _show(value) -> str:
@@ -134,7 +161,7 @@ def _fmt(values) -> str:
 
 
 def _residuals(a: sp.Expr, b: sp.Expr) -> list[sp.Expr]:
-    return [sp.nsimplify(sp.simplify(_at(a, pt) - _at(b, pt))) for pt in SAMPLE_POINTS]
+    return [sp.nsimplify(_simplified(_at(a, pt) - _at(b, pt))) for pt in SAMPLE_POINTS]
 
 
 # Further exact points that also move the parameters, for identities between rational
@@ -153,7 +180,7 @@ _IDENTITY_TEXT = "in exact rational arithmetic at three points that also vary h,
 
 def _identity_residuals(a: sp.Expr, b: sp.Expr) -> list[sp.Expr]:
     """``a - b`` at the identity points, exactly (all zero: ``a == b`` there)."""
-    return [sp.nsimplify(sp.simplify(sp.sympify(a - b).xreplace(pt).xreplace(_CONSTANTS)))
+    return [sp.nsimplify(_simplified(sp.sympify(a - b).xreplace(pt).xreplace(_CONSTANTS)))
             for pt in _IDENTITY_POINTS]
 
 
@@ -260,6 +287,51 @@ def _superposition(currents) -> tuple[sp.Expr, ...]:
     return tuple(out)
 
 
+def _combined_network(convention: str) -> tuple[list[sp.Expr], list[sp.Expr]]:
+    """Permeances and MMFs of :func:`mancal.derive.network.combined_network`'s eight poles.
+
+    The same poles and sources (phase A at 0, 90, 180, 270 deg, phase B at 45, 135, 225, 315
+    deg, one rotor node), kept as pieces: the audit needs its force only at the centre and at
+    the sample points, where the pieces are small (``tests/test_audit.py`` checks these
+    against an independent evaluation of the combined network).
+    """
+    amp = P["gamma"] * P["n"] * alpha_sym
+    currents = nw.CONVENTIONS[convention](P["I_0"])
+    mmf = [pol * amp * i * sp.sin(nw.theta) for pol, i in zip(nw.PHASE_A_POLARITY, currents)]
+    mmf += [pol * amp * P["I_0"] * sp.cos(nw.theta) for pol in nw.PHASE_A_POLARITY]
+    angles = list(nw.PHASE_A_ANGLES) + [sp.pi / 4 + k * sp.pi / 2 for k in range(4)]
+    perm = [P["mu0"] * P["S_a"] / (P["h"] - nw.x * sp.cos(a) - nw.y * sp.sin(a)) for a in angles]
+    return perm, mmf
+
+
+def _network_force(perm, mmf, vars_at: dict) -> tuple[sp.Expr, sp.Expr]:
+    """``(f_x, f_y)`` of a one-rotor-node network with the variables in ``vars_at`` replaced.
+
+    By virtual work, ``f_q = 1/2 sum_k dP_k/dq (F_k - V)^2``: the co-energy
+    ``1/2 sum P_k (F_k - V)^2`` is stationary in the rotor potential ``V`` (its derivative in
+    ``V`` is the nodal equation), so only the explicit dependence on ``q`` remains. Exact, and
+    it never forms the full rational function of the network.
+    """
+    Pv = [p.xreplace(vars_at) for p in perm]
+    Fv = [f.xreplace(vars_at) for f in mmf]
+    V = sum(p * f for p, f in zip(Pv, Fv)) / sum(Pv)
+    return tuple(sum(sp.diff(p, q).xreplace(vars_at) * (f - V) ** 2 for p, f in zip(perm, Fv)) / 2
+                 for q in (nw.x, nw.y))
+
+
+def _network_gradient(perm, mmf) -> tuple[tuple[sp.Expr, ...], tuple[sp.Expr, ...]]:
+    """Gradients of ``f_x`` and ``f_y`` in ``(x, y, u_x, u_y)`` at the centre, in the form of
+    :func:`mancal.derive.network.linearise` (each partial derivative from the force restricted
+    to its variable's axis, cancelled and factored)."""
+    variables = (nw.x, nw.y, nw.u_x, nw.u_y)
+    grads: tuple[list[sp.Expr], list[sp.Expr]] = ([], [])
+    for v in variables:
+        on_axis = _network_force(perm, mmf, {w: 0 for w in variables if w is not v})
+        for g, f in zip(grads, on_axis):
+            g.append(sp.factor(sp.cancel(sp.diff(f, v).subs(v, 0))))
+    return tuple(grads[0]), tuple(grads[1])
+
+
 def _lin_diffs(a: tuple, b: tuple) -> tuple[sp.Expr, ...]:
     return tuple(_d(p, q) for p, q in zip(a, b))
 
@@ -283,7 +355,8 @@ def _network() -> list[Finding]:
                        f"{_IDENTITY_TEXT}: x {_fmt(res_fx)}; y {_fmt(res_fy)} N"))
     # Superposition signs of SPEC 8.2 against nodal analysis (small: symbolic).
     sup = _superposition(nw.CONVENTIONS["thesis"](P["I_0"]))
-    d_sup = tuple(sp.cancel(sp.together(a - b)) for a, b in zip(sup, A_th.fluxes))
+    d_sup = tuple(sp.Integer(0) if _exactly_zero(a - b) else sp.cancel(sp.together(a - b))
+                  for a, b in zip(sup, A_th.fluxes))
     out.append(Finding("SPEC 8.2 superposition signs", "Phi_r = Phi_rr + Phi_ru - Phi_rl + Phi_rd, etc.",
                        HOLDS if _all_zero(d_sup) else DIFFERS,
                        "each pole alone as source with the other three as return paths (R_eqr = N/D_r), "
@@ -369,7 +442,7 @@ def _network() -> list[Finding]:
     d_kp = _d(mag.k_p, pr.k_p.subs(alpha_sym, alpha_d))
     d_ki = _d(mag.k_i, pr.k_i.subs(alpha_sym, alpha_d))
     lin320 = sum(c * v for c, v in zip(lin_x_c2, (nw.x, nw.y, nw.u_x, nw.u_y)))
-    d_320 = sp.simplify(sp.expand_trig(lin320 - pr.f_Ax_320))
+    d_320 = _simplified(sp.expand_trig(lin320 - pr.f_Ax_320))
     out.append(Finding("[3.20]", "k_p, k_i and f_Ax = k_p(1 - cos 2theta) x + k_i(1 - cos 2theta) u_x",
                        HOLDS if _all_zero((d_kp, d_ki, d_320)) else DIFFERS,
                        f"time averages of the phase-A stiffnesses: k_p = {sp.factor(kp_d)}, k_i = "
@@ -383,12 +456,12 @@ def _network() -> list[Finding]:
     mmfs = [pol * P["gamma"] * P["n"] * alpha_sym * P["I_0"] * sp.cos(nw.theta) for pol in nw.PHASE_A_POLARITY]
     own = nw.pole_network(nw.PHASE_A_ANGLES, mmfs, xB, yB)
     linB = nw.linearise(own.f_x, (xB, yB))
-    d22 = sp.simplify(sp.expand_trig(linB[0] * xB - pr.f_BxB))
+    d22 = _simplified(sp.expand_trig(linB[0] * xB - pr.f_BxB))
     out.append(Finding("[3.22-3.23]", "phase B in its own axes (bias only)",
                        HOLDS if d22 == 0 and linB[1] == 0 else DIFFERS,
                        f"linearised network in (x_B, y_B): d f_BxB/d x_B = {linB[0]}, d/d y_B = {linB[1]}; "
                        f"the x_B term minus [3.22]: {d22}"))
-    res_rot = [sp.simplify(_at(a - b, pt)) for pt in SAMPLE_POINTS for a, b in zip(Br, (Bd.f_x, Bd.f_y))]
+    res_rot = [_simplified(_at(a - b, pt)) for pt in SAMPLE_POINTS for a, b in zip(Br, (Bd.f_x, Bd.f_y))]
     ok_rot = _all_zero(res_rot)
     out.append(Finding("[3.24-3.29]", "45-degree rotation of phase B's axes and forces",
                        HOLDS if ok_rot else DIFFERS,
@@ -397,8 +470,8 @@ def _network() -> list[Finding]:
                        f"(f_x, f_y) at the sample points: {_fmt(res_rot)} N"))
     linBx = nw.linearise(Bd.f_x)
     linBy = nw.linearise(Bd.f_y)
-    d30 = (sp.simplify(sp.expand_trig(linBx[0] * nw.x - pr.f_Bx)), sp.simplify(linBx[1]),
-           sp.simplify(sp.expand_trig(linBy[1] * nw.y - pr.f_By)), sp.simplify(linBy[0]))
+    d30 = (_simplified(sp.expand_trig(linBx[0] * nw.x - pr.f_Bx)), _simplified(linBx[1]),
+           _simplified(sp.expand_trig(linBy[1] * nw.y - pr.f_By)), _simplified(linBy[0]))
     out.append(Finding("[3.30-3.31]", "phase B's stiffness k_p[1 - cos(2theta + pi)] in x and y",
                        HOLDS if _all_zero(d30) else DIFFERS,
                        f"d f_Bx/dx = {linBx[0]}, d f_By/dy = {linBy[1]}; minus [3.30]/[3.31] and the cross "
@@ -407,20 +480,22 @@ def _network() -> list[Finding]:
     lx, ly = nw.linearise(F.f[0]), nw.linearise(F.f[1])
     tot_x = sum(c * v for c, v in zip(lx, (nw.x, nw.y, nw.u_x, nw.u_y)))
     tot_y = sum(c * v for c, v in zip(ly, (nw.x, nw.y, nw.u_x, nw.u_y)))
-    d32 = (sp.simplify(sp.expand_trig(tot_x - pr.f_x_total)), sp.simplify(sp.expand_trig(tot_y - pr.f_y_total)))
+    d32 = (_simplified(sp.expand_trig(tot_x - pr.f_x_total)), _simplified(sp.expand_trig(tot_y - pr.f_y_total)))
     # The thesis adds the forces of two separately solved four-pole networks; physically all
     # eight poles close through the same rotor.
-    Cn = nw.combined_network("ch2", alpha=alpha_sym)
-    d_comb = _lin_diffs(nw.linearise(Cn.f_x), lx) + _lin_diffs(nw.linearise(Cn.f_y), ly)
+    perm, mmf = _combined_network("ch2")
+    gx, gy = _network_gradient(perm, mmf)
+    d_comb = _lin_diffs(gx, lx) + _lin_diffs(gy, ly)
     same_lin = _all_zero(d_comb)
     centre_pt = SAMPLE_POINTS[_CENTRE]
-    centre_diff = [sp.simplify(_at(c - f, centre_pt)) for c, f in ((Cn.f_x, F.f[0]), (Cn.f_y, F.f[1]))]
+    centre_diff = [_simplified(_at(c - f, centre_pt))
+                   for c, f in zip(_network_force(perm, mmf, centre_pt), (F.f[0], F.f[1]))]
     rel = []
     for pt in SAMPLE_POINTS[:2]:
         # The 45-degree poles bring sqrt(2): a 30-digit evaluation of the exact value suffices
         # for a percentage, and is far cheaper than rationalising the large expression.
         sep = sp.sympify(F.f[0]).xreplace(pt).xreplace(_CONSTANTS)
-        comb = sp.sympify(Cn.f_x).xreplace(pt).xreplace(_CONSTANTS)
+        comb = _network_force(perm, mmf, {**pt, **_CONSTANTS})[0]
         rel.append(float(((comb - sep) / sep).evalf(30)))
     nonlinear_differs = any(r != 0 for r in rel)
     first = same_lin and _all_zero(centre_diff)
@@ -444,12 +519,21 @@ def _network() -> list[Finding]:
     return out
 
 
+def _field_matrices(**mats: sp.Matrix) -> dict:
+    """The matrices as :class:`~sympy.polys.matrices.DomainMatrix` over one field of rational
+    functions in all their symbols (exact, canonical: zero iff identically zero)."""
+    gens = sorted(set().union(*(m.free_symbols for m in mats.values())), key=str)
+    field = sp.QQ.frac_field(*gens)
+    return {k: DomainMatrix.from_Matrix(m).convert_to(field) for k, m in mats.items()}
+
+
 def _prototype_data() -> dict:
     return tomllib.loads((resources.files("mancal.model") / "data" / "prototype.toml").read_text())
 
 
 def _rotor() -> list[Finding]:
-    r = rigid_rotor()
+    ss = state_space()
+    r = ss.rotor  # the model's rigid_rotor(), derived once
     wr = rotor_speed()
     rot = _prototype_data()["rotor"]
     out = []
@@ -485,37 +569,42 @@ def _rotor() -> list[Finding]:
     # [4.1]-[4.6]: the bearing's linear force from the network.
     d_pos = _dm(mag.K_pos, 2 * mag.k_p * sp.eye(2))
     d_cur = (mag.K_cur - mag.k_i * (1 - sp.cos(2 * nw.theta)) * sp.eye(2)).applyfunc(
-        lambda e: sp.simplify(sp.expand_trig(e)))
+        lambda e: _simplified(sp.expand_trig(e)))
     out.append(Finding("[4.1-4.6]", "K_Z = 2 diag(k_p), K_u^t = (1 - cos 2wt) K_u",
                        HOLDS if d_pos.is_zero_matrix and d_cur.is_zero_matrix else DIFFERS,
                        "linearised network force of one bearing (both phases, chapter-2 currents) "
                        f"minus 2 k_p I q: {_show(d_pos)}; minus k_i (1 - cos 2 theta) I u: {_show(d_cur)}; "
                        "theta = w t + beta (SPEC 3: the thesis drops beta)"))
     # [4.13]-[4.15]: the transformed forms against eliminating directly in CG coordinates.
+    # The matrices are rational in the rotor's parameters: their inverses, products and
+    # differences are formed in the field of rational functions (DomainMatrix), where every
+    # element has one canonical reduced form, so a difference is zero exactly when it is.
     K_Z = 2 * kp_sym * sp.eye(4)
     K_u = ki_sym * sp.eye(4)
-    Mi = r.M.inv()
-    SC = sensor_coordinates(r, K_Z)
-    MSi = SC.M.inv()
-    sens = ((MSi * (SC.K - SC.S)), (-MSi * (SC.G + SC.C)), (MSi * SC.U * K_u))
-    # Direct: z = T_D^-1 z_S, M z'' + (G + C) z' + S z = T_c (K_Z T_B^-1 z + K_u u).
-    TDi = r.T_D.inv()
-    direct_S = (r.T_D * Mi * (r.T_c * K_Z * r.T_B.inv() - r.S) * TDi, -r.T_D * Mi * (r.G + r.C) * TDi,
-                r.T_D * Mi * r.T_c * K_u)
     BC = bearing_coordinates(r, K_Z)
-    MBi = BC.M.inv()
-    TBi = r.T_B.inv()
-    blocks_B = (MBi * (BC.K - BC.S), -MBi * (BC.G + BC.C), MBi * BC.U * K_u)
+    # The sensor-coordinate blocks M_S^-1 (K_S - S_S), -M_S^-1 (G_S + C_S), M_S^-1 T_S K_u are
+    # those of the model itself: state_space() forms them from sensor_coordinates(rotor, K_Z)
+    # with this K_Z and K_u, as A_k = [[0, I], [A21, A22]], B_k = [[0], [B2]].
+    D = _field_matrices(M=r.M, T_D=r.T_D, T_B=r.T_B, T_c=r.T_c, S=r.S, G=r.G, C=r.C, K_Z=K_Z, K_u=K_u,
+                        A21=ss.A_k[4:, :4], A22=ss.A_k[4:, 4:], B2=ss.B_k[4:, :],
+                        BM=BC.M, BK=BC.K, BS=BC.S, BG=BC.G, BC=BC.C, BU=BC.U, I=sp.eye(4))
+    Mi, TDi, TBi, MBi = (D[k].inv() for k in ("M", "T_D", "T_B", "BM"))
+    sens = (D["A21"], D["A22"], D["B2"])
+    # Direct: z = T_D^-1 z_S, M z'' + (G + C) z' + S z = T_c (K_Z T_B^-1 z + K_u u).
+    direct_S = (D["T_D"] * Mi * (D["T_c"] * D["K_Z"] * TBi - D["S"]) * TDi,
+                -D["T_D"] * Mi * (D["G"] + D["C"]) * TDi, D["T_D"] * Mi * D["T_c"] * D["K_u"])
+    blocks_B = (MBi * (D["BK"] - D["BS"]), -MBi * (D["BG"] + D["BC"]), MBi * D["BU"] * D["K_u"])
     # Direct: z = T_B z_B in M z'' + (G + C) z' + S z = T_c (K_Z z_B + K_u u), solved for z_B''.
-    direct_B = (TBi * Mi * (r.T_c * K_Z - r.S * r.T_B), -TBi * Mi * (r.G + r.C) * r.T_B, TBi * Mi * r.T_c * K_u)
-    d_U = (BC.U - sp.eye(4)).applyfunc(sp.cancel)
-    d13 = tuple((a - b).applyfunc(sp.cancel) for a, b in zip(blocks_B, direct_B))
+    direct_B = (TBi * Mi * (D["T_c"] * D["K_Z"] - D["S"] * D["T_B"]), -TBi * Mi * (D["G"] + D["C"]) * D["T_B"],
+                TBi * Mi * D["T_c"] * D["K_u"])
+    d_U = (D["BU"] - D["I"]).to_Matrix()
+    d13 = tuple((a - b).to_Matrix() for a, b in zip(blocks_B, direct_B))
     out.append(Finding("[4.13]", "bearing coordinates: M_B = T_B' M T_B, ..., right side K_u^t u",
                        HOLDS if d_U.is_zero_matrix and all(d.is_zero_matrix for d in d13) else DIFFERS,
                        f"premultiplying by T_B' leaves the bearing forces mapped by T_B' T_c (minus I: "
                        f"{_show(d_U)}); M_B^-1 (K_Z - S_B), -M_B^-1 (G_B + C_B), M_B^-1 K_u minus the blocks "
                        f"from solving the centre-of-gravity equations for z_B'' directly: {_show(d13)}"))
-    d15 = tuple((a - b).applyfunc(sp.cancel) for a, b in zip(sens, direct_S))
+    d15 = tuple((a - b).to_Matrix() for a, b in zip(sens, direct_S))
     out.append(Finding("[4.14-4.15]", "sensor coordinates: X_S = T_S X_B T_S^-1, K_S = T_S K_Z T_S^-1",
                        HOLDS if all(d.is_zero_matrix for d in d15) else DIFFERS,
                        "M_S^-1 (K_S - S_S), -M_S^-1 (G_S + C_S), M_S^-1 T_S K_u minus the same blocks "
