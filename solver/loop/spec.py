@@ -1,0 +1,633 @@
+"""Controller specification files (TOML) and the design they describe.
+
+A spec names the controller form, its parametrization, the loop elements, the criterion, the
+constraints and the start; :func:`design_from_spec` runs the unconstrained design, the
+constrained one (when there are constraints), the continuous reference (for a sampled loop:
+what sampling and delay cost) and returns the controller with the results of CONTROLLER.md.
+
+File format (every table optional except ``[controller]``; unknown keys are refused, errors
+name the file and the key)::
+
+    system = "prototype"                  # default; --system overrides
+    [controller]
+    form = "filtered-pd"                  # "p", "filtered-pd", "pid", "pd2p"
+    tied = "axes"                         # false (per channel), true (one set), "axes" (x, y alike)
+    tau = 1e-4                            # derivative filter time constant, s (fixed)
+    initial = [-11155.7, -21.733]         # start: one value per parameter, or one per kind (kp, kd)
+    initial_state = "settled"             # controller state at t = 0: "settled" on y0, or "zero"
+    [loop.sensor]     bandwidth_hz = 10e3, gain = 1.0, noise_rms = 0.0
+    [loop.amplifier]  bandwidth_hz = 1.5e3, gain = 1.0
+    [loop.digital]    Ts = 1e-4, delay_samples = 1        (loop.digital = false: continuous)
+    [design]
+    criterion = "trace"                   # "trace", "x0", "lambda_max"
+    x0 = [1e-4, 0, 0, 0, 0, 0, 0, 0]      # initial mechanical state (x0 criterion, limits)
+    continuous_reference = true           # also design on the continuous loop
+    [constraints.current]                 # |i_j(t)| <= limit for every coil
+    limit = 1.17                          # A; default the system's bias I_0
+    set = "x0"                            # "x0", or box = [...] / ellipsoid = [...] (m, positions)
+    method = "trajectory"                 # or "ellipsoid" (SPEC 9.3; any set)
+    horizon_s = 0.02
+    [constraints.gap]                     # |z_B,k(t)| <= fraction * h at every bearing axis
+    fraction = 0.5
+    [constraints.zone]                    # every channel's sensitivity peak at the sensor point
+    peak = 3.0                            # or zone = "A" / "B" / "C"
+    points = 150
+    [constraints.bounds]
+    kd = [-100.0, 0.0]                    # per parameter name: [lo, hi]
+
+Examples
+--------
+>>> from mancal.loop.spec import load_spec, shipped_specs
+>>> "proto-pd" in shipped_specs()
+True
+>>> load_spec("proto-pd").form
+'filtered-pd'
+"""
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Any, Mapping
+
+import numpy as np
+
+from mancal.errors import ArgumentError, NumericalError, ParameterError
+from mancal.loop.augment import ControllerParametrization, augment_plant, decentralized_p, filtered_pd, pid
+from mancal.loop.elements import LoopSpec, loop_spec_from_dict
+
+__all__ = ["ControllerSpec", "load_spec", "spec_from_dict", "shipped_specs", "design_from_spec", "SpecDesign",
+           "tie_channels"]
+
+DATA_DIR = Path(__file__).parent / "data" / "specs"
+FORMS = ("p", "filtered-pd", "pid", "pd2p")
+CRITERIA = ("trace", "x0", "lambda_max")
+ZONES = {"A": 3.0, "B": 4.0, "C": 5.0}
+
+
+@dataclass(frozen=True)
+class ControllerSpec:
+    """A parsed controller spec (see the module docstring for the file format).
+
+    Examples
+    --------
+    >>> from mancal.loop.spec import spec_from_dict
+    >>> spec_from_dict({"controller": {"form": "pd2p"}}).tied
+    True
+    """
+
+    source: str
+    system: str
+    form: str
+    tied: bool | str
+    tau: float
+    initial: tuple[float, ...] | None
+    initial_state: str
+    loop: LoopSpec
+    criterion: str
+    x0: tuple[float, ...] | None
+    continuous_reference: bool
+    current: Mapping[str, Any] | None = field(default=None, repr=False)
+    gap: Mapping[str, Any] | None = field(default=None, repr=False)
+    zone: Mapping[str, Any] | None = field(default=None, repr=False)
+    bounds: Mapping[str, tuple[float | None, float | None]] = field(default_factory=dict, repr=False)
+
+    @property
+    def constrained(self) -> bool:
+        """Whether the spec has any constraint."""
+        return bool(self.current or self.gap or self.zone or self.bounds)
+
+
+def shipped_specs() -> tuple[str, ...]:
+    """Names of the shipped specs.
+
+    Examples
+    --------
+    >>> from mancal.loop.spec import shipped_specs
+    >>> "proto-pd2p-current" in shipped_specs()
+    True
+    """
+    return tuple(sorted(p.stem for p in DATA_DIR.glob("*.toml")))
+
+
+def _shipped(name: str) -> Path:
+    path = DATA_DIR / f"{name}.toml"
+    if not path.is_file():
+        raise ParameterError(f"no shipped controller spec {name!r}; shipped: {', '.join(shipped_specs())}")
+    return path
+
+
+def load_spec(spec: str | Path) -> ControllerSpec:
+    """Read a controller spec by path or shipped name.
+
+    Raises
+    ------
+    ParameterError
+        Unreadable file, unknown key, bad value (the message names the file and key).
+
+    Examples
+    --------
+    >>> from mancal.loop.spec import load_spec
+    >>> s = load_spec("proto-pd-current")
+    >>> s.current["set"], s.loop.digital.Ts
+    ('x0', 0.0001)
+    """
+    from mancal.model.tomlfile import read_toml, resolve_file
+
+    path, shown = resolve_file(spec, "controller spec", _shipped)
+    return spec_from_dict(read_toml(path, shown, "controller spec"), shown)
+
+
+def _str(v: Any, key: str, src: str, choices: tuple[str, ...]) -> str:
+    if not isinstance(v, str) or v not in choices:
+        raise ParameterError(f"{src}: {key} must be one of {', '.join(choices)}, got {v!r}")
+    return v
+
+
+def _numbers(v: Any, key: str, src: str, n: int | None = None) -> tuple[float, ...]:
+    from mancal.model.tomlfile import number
+
+    if not isinstance(v, list) or not v:
+        raise ParameterError(f"{src}: {key} must be a list of numbers, got {v!r}")
+    out = tuple(number(x, f"{key}[{i}]", src) for i, x in enumerate(v))
+    if n is not None and len(out) != n:
+        raise ParameterError(f"{src}: {key} must have {n} entries, got {len(out)}")
+    return out
+
+
+def _table(data: Mapping[str, Any], key: str, src: str) -> Mapping[str, Any]:
+    v = data.get(key, {})
+    if not isinstance(v, Mapping):
+        raise ParameterError(f"{src}: {key} must be a table")
+    return v
+
+
+def spec_from_dict(data: Mapping[str, Any], source: str = "controller spec") -> ControllerSpec:
+    """A :class:`ControllerSpec` from the parsed TOML document.
+
+    Examples
+    --------
+    >>> from mancal.loop.spec import spec_from_dict
+    >>> spec_from_dict({"controller": {"form": "filtered-pd"}, "constraints": {"zone": {"zone": "A"}}}).zone["peak"]
+    3.0
+    >>> spec_from_dict({"controller": {"form": "lead"}})
+    Traceback (most recent call last):
+    ...
+    mancal.errors.ParameterError: controller spec: controller.form must be one of p, filtered-pd, pid, pd2p, got 'lead'
+    """
+    from mancal.model.tomlfile import check_keys, number, table
+
+    src = source
+    if not isinstance(data, Mapping):
+        raise ParameterError(f"{src}: a controller spec is a TOML table")
+    check_keys(data, {"system", "controller", "loop", "design", "constraints"}, "", src)
+    system = data.get("system", "prototype")
+    if not isinstance(system, str) or not system:
+        raise ParameterError(f"{src}: system must be a system name or file, got {system!r}")
+    ctl = table(data, "controller", src)
+    check_keys(ctl, {"form", "tied", "tau", "initial", "initial_state"}, "controller.", src)
+    form = _str(ctl.get("form", "filtered-pd"), "controller.form", src, FORMS)
+    tied = ctl.get("tied", form == "pd2p")
+    if not (isinstance(tied, bool) or tied == "axes"):
+        raise ParameterError(f"{src}: controller.tied must be true, false or \"axes\", got {tied!r}")
+    if form == "pd2p" and tied is not True:
+        raise ParameterError(f"{src}: controller.tied of the pd2p form is true (one kp and one kd for every channel)")
+    tau = number(ctl.get("tau", 1e-4), "controller.tau", src)
+    if tau <= 0:
+        raise ParameterError(f"{src}: controller.tau must be > 0 (s), got {tau!r}")
+    initial = None if "initial" not in ctl else _numbers(ctl["initial"], "controller.initial", src)
+    istate = _str(ctl.get("initial_state", "settled"), "controller.initial_state", src, ("settled", "zero"))
+    loop_d = dict(_table(data, "loop", src))
+    try:
+        loop = loop_spec_from_dict(loop_d, src, "loop")
+    except ParameterError:
+        raise
+    des = _table(data, "design", src)
+    check_keys(des, {"criterion", "x0", "continuous_reference"}, "design.", src)
+    x0 = None if "x0" not in des else _numbers(des["x0"], "design.x0", src)
+    criterion = _str(des.get("criterion", "x0" if x0 is not None else "trace"), "design.criterion", src, CRITERIA)
+    if criterion == "x0" and x0 is None:
+        raise ParameterError(f"{src}: design.criterion x0 needs design.x0")
+    cref = des.get("continuous_reference", True)
+    if not isinstance(cref, bool):
+        raise ParameterError(f"{src}: design.continuous_reference must be true or false, got {cref!r}")
+    cons = _table(data, "constraints", src)
+    check_keys(cons, {"current", "gap", "zone", "bounds"}, "constraints.", src)
+
+    def output_table(name: str, extra: set[str]) -> dict | None:
+        if name not in cons:
+            return None
+        t = _table(cons, name, src)
+        key = f"constraints.{name}."
+        check_keys(t, {"set", "box", "ellipsoid", "method", "horizon_s", "step_s"} | extra, key, src)
+        out: dict[str, Any] = {}
+        given = [k for k in ("box", "ellipsoid") if k in t]
+        if len(given) > 1 or (given and "set" in t and t["set"] != given[0]):
+            raise ParameterError(f"{src}: {key}set: give one initial set (set = \"x0\", box or ellipsoid)")
+        out["set"] = given[0] if given else _str(t.get("set", "x0"), key + "set", src, ("x0",))
+        if given:
+            out["widths"] = _numbers(t[given[0]], key + given[0], src)
+            if any(w < 0 for w in out["widths"]):
+                raise ParameterError(f"{src}: {key}{given[0]} must be >= 0 (m)")
+        elif x0 is None:
+            raise ParameterError(f"{src}: {key}set x0 needs design.x0")
+        default_method = "ellipsoid" if given and given[0] == "ellipsoid" else "trajectory"
+        out["method"] = _str(t.get("method", default_method), key + "method", src, ("trajectory", "ellipsoid"))
+        if out["method"] == "trajectory" and out["set"] == "ellipsoid":
+            raise ParameterError(f"{src}: {key}method trajectory needs points (x0 or a box); an ellipsoid set "
+                                 "uses method = \"ellipsoid\"")
+        out["horizon_s"] = number(t.get("horizon_s", 0.02), key + "horizon_s", src)
+        out["step_s"] = number(t.get("step_s", 5e-5), key + "step_s", src)
+        if out["horizon_s"] <= 0 or out["step_s"] <= 0:
+            raise ParameterError(f"{src}: {key}horizon_s and step_s must be > 0 (s)")
+        for k in extra:
+            if k in t:
+                out[k] = number(t[k], key + k, src)
+                if out[k] <= 0:
+                    raise ParameterError(f"{src}: {key}{k} must be > 0, got {out[k]!r}")
+        return out
+
+    current = output_table("current", {"limit"})
+    gap = output_table("gap", {"fraction"})
+    if gap is not None:
+        gap.setdefault("fraction", 0.5)
+    zone = None
+    if "zone" in cons:
+        t = _table(cons, "zone", src)
+        check_keys(t, {"peak", "zone", "points"}, "constraints.zone.", src)
+        if "peak" in t and "zone" in t:
+            raise ParameterError(f"{src}: constraints.zone: give peak or zone, not both")
+        peak = ZONES[_str(t["zone"], "constraints.zone.zone", src, tuple(ZONES))] if "zone" in t else \
+            number(t.get("peak", 3.0), "constraints.zone.peak", src)
+        if peak <= 1.0:
+            raise ParameterError(f"{src}: constraints.zone.peak must be > 1 (a sensitivity peak), got {peak!r}")
+        pts = t.get("points", 150)
+        if isinstance(pts, bool) or not isinstance(pts, int) or pts < 10:
+            raise ParameterError(f"{src}: constraints.zone.points must be a whole number >= 10, got {pts!r}")
+        zone = {"peak": peak, "points": pts}
+    bounds: dict[str, tuple[float | None, float | None]] = {}
+    for name, v in _table(cons, "bounds", src).items():
+        b = _numbers(v, f"constraints.bounds.{name}", src, 2)
+        if b[0] > b[1]:
+            raise ParameterError(f"{src}: constraints.bounds.{name} is empty: [{b[0]:g}, {b[1]:g}]")
+        bounds[name] = (b[0], b[1])
+    return ControllerSpec(source=src, system=system, form=form, tied=tied, tau=tau, initial=initial,
+                          initial_state=istate, loop=loop, criterion=criterion, x0=x0, continuous_reference=cref,
+                          current=current, gap=gap, zone=zone, bounds=bounds)
+
+
+# ------------------------------------------------------------------ parametrizations
+
+def tie_channels(par: ControllerParametrization, groups: list[list[int]]) -> ControllerParametrization:
+    """Tie the parameters of channels that share a group (``E`` summed over the group).
+
+    ``par`` must be per channel with names ``<kind><channel>`` (``kp1``, ``kd1``, ...).
+
+    Examples
+    --------
+    >>> from mancal.loop.augment import filtered_pd
+    >>> from mancal.loop.spec import tie_channels
+    >>> tie_channels(filtered_pd(4, 4, tau=1e-4), [[1, 3], [2, 4]]).names
+    ('kp1', 'kd1', 'kp2', 'kd2')
+    """
+    import re
+
+    kinds: list[str] = []
+    by: dict[tuple[str, int], int] = {}
+    for j, nm in enumerate(par.names):
+        mt = re.fullmatch(r"([a-z]+)(\d+)", nm)
+        if mt is None:
+            raise ArgumentError(f"tie_channels needs per-channel parameter names, got {nm!r}")
+        if mt.group(1) not in kinds:
+            kinds.append(mt.group(1))
+        by[(mt.group(1), int(mt.group(2)))] = j
+    E, names = [], []
+    for g, members in enumerate(groups):
+        for k in kinds:
+            E.append(sum(par.E[by[(k, c)]] for c in members))
+            names.append(f"{k}{g + 1}")
+    return ControllerParametrization(K0=par.K0, E=np.array(E), names=tuple(names), m=par.m, q=par.q, nk=par.nk,
+                                     form=par.form)
+
+
+def _parametrization(spec: ControllerSpec, m: int, q: int, system: Any) -> ControllerParametrization:
+    tied = spec.tied is True
+    if spec.form == "p":
+        par = decentralized_p(m, q, tied=tied)
+    elif spec.form == "pid":
+        par = pid(m, q, spec.tau, tied=tied)
+    else:
+        par = filtered_pd(m, q, spec.tau, tied=tied or spec.form == "pd2p")
+        if spec.form == "pd2p":
+            return par
+    if spec.tied == "axes":
+        if m != 4 or not getattr(system, "is_physical", False):
+            raise ParameterError(f"{spec.source}: controller.tied = \"axes\" ties x and y of each bearing of a "
+                                 "motor-bearing (4 channels)")
+        par = tie_channels(par, [[1, 3], [2, 4]])       # u_ax with u_ay, u_bx with u_by
+    return par
+
+
+def _theta0(spec: ControllerSpec, par: ControllerParametrization) -> np.ndarray:
+    kinds = []
+    for nm in par.names:
+        k = nm.rstrip("0123456789")
+        if k not in kinds:
+            kinds.append(k)
+    if spec.initial is None:
+        defaults = {"kp": -11155.7, "kd": -21.733, "ki": 0.0}     # the thesis's PD2p (A/m, A s/m)
+        return np.array([defaults.get(nm.rstrip("0123456789"), 0.0) for nm in par.names])
+    init = np.asarray(spec.initial, dtype=float)
+    if init.size == par.size:
+        return init
+    if init.size == len(kinds):
+        return np.array([init[kinds.index(nm.rstrip("0123456789"))] for nm in par.names])
+    raise ParameterError(f"{spec.source}: controller.initial must have {par.size} entries ({', '.join(par.names)}) "
+                         f"or one per kind ({', '.join(kinds)}), got {init.size}")
+
+
+# ------------------------------------------------------------------ the design
+
+@dataclass(frozen=True)
+class SpecDesign:
+    """What :func:`design_from_spec` found.
+
+    Attributes
+    ----------
+    controller : mancal.loop.controller.Controller
+        With the results of CONTROLLER.md (``cost``, ``constraints``, ``sensitivity``, ...).
+    unconstrained, constrained : ConstrainedDesign or None
+    continuous : ConstrainedDesign or None
+        The unconstrained design on the continuous loop (reference for sampling + delay).
+    ok : bool
+        Stabilizing, converged, every constraint satisfied.
+    """
+
+    controller: Any
+    unconstrained: Any
+    constrained: Any
+    continuous: Any
+    ok: bool
+    message: str = ""
+
+    def to_dict(self) -> dict:
+        """The controller JSON (CONTROLLER.md).
+
+        Examples
+        --------
+        >>> from mancal.loop.spec import SpecDesign
+        >>> SpecDesign.to_dict.__doc__.split()[1]
+        'controller'
+        """
+        return self.controller.to_dict()
+
+
+class _Setup:
+    """The loop, parametrization, weights and limits of a spec on a system."""
+
+    def __init__(self, spec: ControllerSpec, system: Any, sampled: bool):
+        from mancal.loop.plant import realistic_plant
+        from mancal.loop.sampled import discrete_augment, discretize_parametrization, sampled_plant
+
+        self.spec, self.system = spec, system
+        plant = realistic_plant(system, spec.loop)
+        self.plant = plant
+        self.cpar = _parametrization(spec, plant.m, plant.q, system)
+        self.sampled = sampled
+        if sampled:
+            dig = spec.loop.digital
+            self.par = discretize_parametrization(self.cpar, dig.Ts)
+            self.sp = sampled_plant(plant, dig)
+            self.loop = discrete_augment(self.sp, self.par.nk)
+            extra = self.sp.Nd - plant.N
+        else:
+            self.par = self.cpar
+            self.loop = augment_plant(plant, self.par.nk)
+            extra = 0
+        nk = self.par.nk
+        n = plant.n
+        self.nbar = self.loop.Abar.shape[0]
+        # T maps a mechanical state to the loop state: sensors settled, delay line at rest,
+        # controller settled on the first reading (or zero)
+        T = np.zeros((self.nbar, n))
+        T[: plant.N] = plant.embedding()
+        if spec.initial_state == "settled" and nk:
+            AK, BK = self.par.K0[plant.m:, plant.q:], self.par.K0[plant.m:, :plant.q]
+            y0 = plant.C @ plant.embedding()                   # (q, n)
+            M = (np.eye(nk) - AK) if sampled else -AK
+            rows = np.flatnonzero(np.any(np.abs(AK - (np.eye(nk) if sampled else 0)) > 0, axis=1))
+            Z = np.zeros((nk, n))
+            if rows.size:
+                Z[rows] = np.linalg.lstsq(M[np.ix_(rows, rows)], (BK @ y0)[rows], rcond=None)[0]
+            T[plant.N + extra:] = Z
+        self.T = T
+        self.theta0 = _theta0(spec, self.par)
+        x0 = None if spec.x0 is None else np.asarray(spec.x0, dtype=float)
+        if x0 is not None and x0.size != n:
+            raise ParameterError(f"{spec.source}: design.x0 must have {n} entries (one per state of "
+                                 f"{system.name!r}), got {x0.size}")
+        self.x0 = None if x0 is None else T @ x0
+        self.W = np.outer(self.x0, self.x0) if spec.criterion == "x0" else T @ T.T / n
+        self.G = T if spec.criterion == "lambda_max" else None
+
+    def limits(self, which: tuple[str, ...] = ("current", "gap", "zone")) -> dict:
+        from mancal.loop.constrained import InitialSet, OutputLimit, SensitivityLimit, TrajectoryLimit
+
+        spec, plant, system = self.spec, self.plant, self.system
+        out: dict[str, list] = {"outputs": [], "trajectories": [], "sensitivity": None}
+        names = tuple(getattr(system, "input_names", ()))
+        eye = np.eye(self.nbar)
+
+        def rows(kind: str) -> list[tuple[str, np.ndarray, float, str]]:
+            if kind == "current":
+                t = spec.current
+                lim = t.get("limit")
+                if lim is None:
+                    if not getattr(system, "is_physical", False):
+                        raise ParameterError(f"{spec.source}: constraints.current.limit is needed for a system given "
+                                             "by its matrices (it has no bias current)")
+                    lim = float(system.parameters.I_0)
+                r = [(f"current i({names[j] if j < len(names) else j + 1})", eye[plant.currents.start + j], lim, "A")
+                     for j in range(plant.m)]
+                if self.sampled:
+                    # the held command: the amplifier's input between samples (convexity argument)
+                    g = spec.loop.amplifier.gain
+                    if self.sp.delay:
+                        base = plant.N + (self.sp.delay - 1) * plant.m
+                        r += [(f"held command u({names[j] if j < len(names) else j + 1})", g * eye[base + j], lim, "A")
+                              for j in range(plant.m)]
+                return r
+            from mancal.simulation.simulate import physical_limits
+
+            if not getattr(system, "is_physical", False):
+                raise ParameterError(f"{spec.source}: constraints.gap needs a motor-bearing system (a gap)")
+            lims = physical_limits(system, contact="axis")
+            Tsb = lims.sensor_to_bearing @ plant.positions[: lims.sensor_to_bearing.shape[1]]
+            labels = ("x_a", "x_b", "y_a", "y_b")
+            zmax = spec.gap["fraction"] * lims.gap
+            return [(f"gap at {labels[k] if k < 4 else k}", np.r_[Tsb[k], np.zeros(self.nbar - plant.n)], zmax, "m")
+                    for k in range(Tsb.shape[0])]
+
+        def initial(t: Mapping[str, Any]) -> InitialSet:
+            if t["set"] == "x0":
+                return InitialSet.point(self.x0)
+            w = np.asarray(t["widths"], dtype=float)
+            npos = plant.q
+            if w.size != npos:
+                raise ParameterError(f"{spec.source}: a {t['set']} of initial displacements needs {npos} widths (m)")
+            Tp = self.T[:, :npos]
+            return InitialSet.box(Tp, w) if t["set"] == "box" else InitialSet.ellipsoid(Tp, w)
+
+        for kind in ("current", "gap"):
+            t = getattr(spec, kind)
+            if t is None or kind not in which:
+                continue
+            X = initial(t)
+            for name, c, lim, unit in rows(kind):
+                if t["method"] == "ellipsoid":
+                    out["outputs"].append(OutputLimit(name, c, lim, X, kind=kind, unit=unit))
+                else:
+                    step = None if self.sampled else t["step_s"]
+                    h = spec.loop.digital.Ts if self.sampled else t["step_s"]
+                    steps = max(1, int(math.ceil(t["horizon_s"] / h)))
+                    out["trajectories"].append(TrajectoryLimit(name, c, lim, X.states, steps, step, kind=kind,
+                                                               unit=unit))
+        if spec.zone is not None and "zone" in which:
+            Ts = spec.loop.digital.Ts if self.sampled else None
+            hi = (math.pi / Ts) * 0.999 if Ts else 2 * math.pi * 2e4
+            w = np.logspace(math.log10(2 * math.pi * 10.0), math.log10(hi), spec.zone["points"])
+            out["sensitivity"] = SensitivityLimit(spec.zone["peak"], w, Ts)
+        return out
+
+    def design(self, theta0: np.ndarray, which: tuple[str, ...] | None, bounds: bool = True):
+        from mancal.loop.constrained import design_constrained
+
+        lim = self.limits(which) if which else {"outputs": [], "trajectories": [], "sensitivity": None}
+        return design_constrained(self.loop, self.par, theta0, criterion=self.spec.criterion, W=self.W, G=self.G,
+                                  outputs=lim["outputs"], trajectories=lim["trajectories"],
+                                  sensitivity=lim["sensitivity"], bounds=dict(self.spec.bounds) if bounds else None)
+
+
+def design_from_spec(spec: ControllerSpec | str | Path, system: Any = None, *,
+                     penalties: bool = True) -> SpecDesign:
+    """Design the controller a spec describes.
+
+    Steps: the unconstrained design from the spec's start (IPOPT, certified); the constrained
+    one from the unconstrained optimum (when there are constraints), and, with more than one
+    kind of constraint, each kind alone (its own cost penalty); for a sampled loop the
+    continuous loop's unconstrained design (what sampling and delay cost). The sensitivity at
+    the sensor point is reported for the final controller (fine grid with refinement).
+
+    Parameters
+    ----------
+    spec : ControllerSpec, or a spec file path / shipped name
+    system : optional
+        Overrides the spec's ``system``.
+    penalties : bool
+        Compute the per-constraint penalties (one more solve per constraint kind).
+
+    Returns
+    -------
+    SpecDesign
+
+    Raises
+    ------
+    ParameterError
+        A bad spec.
+    NumericalError
+        A constraint cannot be met (named), or a design failed numerically.
+
+    Examples
+    --------
+    >>> from mancal.loop.spec import design_from_spec, spec_from_dict
+    >>> s = spec_from_dict({"controller": {"form": "pd2p"}, "loop": {"digital": False},
+    ...                     "design": {"continuous_reference": False}})
+    >>> res = design_from_spec(s)
+    >>> res.ok, res.to_dict()["stabilizing"]
+    (True, True)
+    """
+    from mancal.loop.controller import controller_from_parametrization
+    from mancal.loop.sensitivity import sensor_sensitivity_peaks
+    from mancal.model.systems import load_system
+
+    t0 = time.perf_counter()
+    if not isinstance(spec, ControllerSpec):
+        spec = load_spec(spec)
+    system = load_system(spec.system if system is None else system)
+    sampled = spec.loop.digital is not None
+    setup = _Setup(spec, system, sampled)
+    free = setup.design(setup.theta0, None, bounds=False)
+    kinds = tuple(k for k in ("current", "gap", "zone") if getattr(spec, k) is not None)
+    cons = None
+    per: dict[str, float] = {}
+    if spec.constrained:
+        start = free.theta
+        lo_hi = spec.bounds
+        if lo_hi:
+            # the unconstrained optimum may lie outside the bounds: start from the clipped
+            # thesis start instead when it does
+            names = setup.par.names
+            outside = any(nm in lo_hi and not (lo_hi[nm][0] <= start[names.index(nm)] <= lo_hi[nm][1]) for nm in names)
+            if outside:
+                start = setup.theta0
+        cons = setup.design(start, kinds)
+        if penalties and len(kinds) + bool(spec.bounds) > 1:
+            for k in kinds:
+                per[k] = setup.design(free.theta, (k,), bounds=False).J - free.J
+    final = cons if cons is not None else free
+    cont = None
+    if sampled and spec.continuous_reference:
+        cset = _Setup(replace(spec, loop=replace(spec.loop, digital=None)), system, False)
+        cont = cset.design(cset.theta0, None, bounds=False)
+    Ts = spec.loop.digital.Ts if sampled else None
+    pk = sensor_sensitivity_peaks(setup.loop, setup.par.K(final.theta), Ts=Ts, points=4000)
+    from mancal.analysis.margins import iso_zone
+
+    qnames = [f"s{k + 1}" for k in range(setup.plant.q)]
+    pos_names = list(getattr(system, "state_names", ()))[: setup.plant.q]
+    if len(pos_names) == setup.plant.q:
+        qnames = [f"sensor {nm}" for nm in pos_names]
+    sens = {"channels": [{"output": qnames[i], "peak": float(v), "frequency_hz": float(f), "zone": iso_zone(v)}
+                         for i, (v, f) in enumerate(zip(pk.peaks, pk.peak_hz))],
+            "mimo_peak": float(pk.mimo_peak), "mimo_peak_hz": float(pk.mimo_peak_hz),
+            "point": "sensor signal (ISO 14839-3), per channel with the others closed"}
+    ev = np.linalg.eigvals(setup.loop.Abar + setup.loop.Bbar @ setup.par.K(final.theta) @ setup.loop.Cbar)
+    if sampled:
+        ev_show = np.log(ev.astype(complex)) / Ts          # equivalent continuous eigenvalues
+    else:
+        ev_show = ev
+    cert = dict(final.certificate)
+    cert["kind"] = "KKT (IPOPT) with the reduced Hessian of the Lagrangian"
+    penalty = None
+    if cons is not None:
+        penalty = {"unconstrained_cost": free.J, "constrained_cost": cons.J, "total": cons.J - free.J,
+                   "relative": (cons.J - free.J) / free.J, "per_constraint": per or None}
+    results = {
+        "cost": final.J, "stabilizing": final.stabilizing, "criterion": spec.criterion,
+        "constraints": [c.to_dict() for c in final.constraints],
+        "sensitivity": sens,
+        "closed_loop_eigenvalues": [[float(z.real), float(z.imag)] for z in ev_show],
+        "certificate": cert,
+        "initial_controller_state": spec.initial_state,
+        "spec": spec.source, "form": spec.form,
+        "unconstrained": {"cost": free.J, "parameters": dict(zip(free.names, free.theta.tolist())),
+                          "time_s": free.time_s, "certificate": free.certificate},
+        "penalty": penalty,
+        "sampling": None if cont is None else {
+            "continuous_cost": cont.J, "sampled_cost": free.J, "ratio": free.J / cont.J,
+            "continuous_parameters": dict(zip(cont.names, cont.theta.tolist())),
+            "note": "the sampled cost is the continuous integral of the hybrid loop (Van Loan); the ratio is what "
+                    "sampling, hold and delay cost (unconstrained designs)"},
+        "x0": None if spec.x0 is None else list(spec.x0),
+        "time_s": time.perf_counter() - t0,
+        "design_time_s": final.time_s,
+    }
+    ctl = controller_from_parametrization(setup.cpar, final.theta, loop=spec.loop, system=system.name,
+                                          discrete_par=setup.par if sampled else None,
+                                          input_names=[f"sensor {nm}" for nm in pos_names] if pos_names else (),
+                                          output_names=tuple(getattr(system, "input_names", ())),
+                                          results=results)
+    ok = final.converged and final.stabilizing and all(c.satisfied for c in final.constraints)
+    msg = "" if ok else ("not converged: " + str(final.certificate.get("status")))
+    return SpecDesign(controller=ctl, unconstrained=free, constrained=cons, continuous=cont, ok=ok, message=msg)
