@@ -316,8 +316,7 @@ def eight_pole_pkg(tmp_path_factory) -> Path:
     except ImportError:
         pytest.skip("the model-package generator (mancal.derive.package) is not available")
     code = main(["derive", "--topology", "eight_pole_rotor", "--out", str(out)])
-    if code != 0 or not (out / "manifest.json").is_file():
-        pytest.skip(f"mancal derive --topology eight_pole_rotor failed (exit {code})")
+    assert code == 0 and (out / "manifest.json").is_file(), f"mancal derive --topology failed (exit {code})"
     return out
 
 
@@ -385,3 +384,54 @@ def test_eight_pole_done_when(capsys, tmp_path, eight_pole_pkg):
         warnings.simplefilter("ignore", ParameterWarning)
         assert main(["region", "--system", d, "--json"]) == 0
     assert "center" in json.loads(capsys.readouterr().out)
+
+
+def test_floquet_sweep_of_a_package(proto_pkg, prototype, proto_lqr):
+    s = mancal.load_system(proto_pkg)
+    a = mancal.floquet_sweep(prototype, proto_lqr, count=6)
+    b = mancal.floquet_sweep(s, proto_lqr, count=6)
+    np.testing.assert_allclose(b.max_abs_multiplier, a.max_abs_multiplier, rtol=1e-9)
+    assert b.critical_w_amplification == pytest.approx(a.critical_w_amplification, rel=1e-9)
+
+
+# --------------------------------------------------------------------------- generated thesis machine
+
+
+@pytest.fixture(scope="session")
+def thesis_pkg(tmp_path_factory) -> Path:
+    """The thesis machine (two-phase motor-bearing through the magnetizing circuit) generated."""
+    out = tmp_path_factory.mktemp("thesis") / "thesis"
+    try:
+        import mancal.derive.package  # noqa: F401  (H1's generator)
+    except ImportError:
+        pytest.skip("the model-package generator (mancal.derive.package) is not available")
+    code = main(["derive", "--topology", "thesis", "--out", str(out)])
+    assert code == 0 and (out / "manifest.json").is_file(), f"mancal derive --topology failed (exit {code})"
+    return out
+
+
+def test_thesis_package_runs_like_the_prototype(capsys, thesis_pkg, prototype, proto_lqr):
+    """Time-periodic and nonlinear models, limits and Floquet through the generated package's own
+    B_t and rhs, against the shipped mancal.generated (the generator reproduces it to 1e-12)."""
+    s = mancal.load_system(thesis_pkg)
+    assert s.plant.time_periodic and s.plant.omega == prototype.parameters.w
+    lim, lim0 = mancal.physical_limits(s), mancal.physical_limits(prototype)
+    assert lim.gap == lim0.gap and lim.bias_current == lim0.bias_current
+    np.testing.assert_allclose(lim.sensor_to_bearing, lim0.sensor_to_bearing, rtol=1e-12, atol=1e-15)
+    x0 = 1e-4 * np.eye(8)[0]
+    for model in ("ltp", "nonlinear"):
+        a = mancal.simulate(prototype, proto_lqr, x0, 0.003, model=model, terminal=False)
+        b = mancal.simulate(s, proto_lqr, x0, 0.003, model=model, terminal=False)
+        np.testing.assert_allclose(b.x, a.x, rtol=0, atol=1e-12 * np.max(np.abs(a.x)))
+        assert b.events[0].time == pytest.approx(a.events[0].time, rel=1e-9)
+    fa, fb = mancal.floquet_analysis(prototype, proto_lqr), mancal.floquet_analysis(s, proto_lqr)
+    assert fb.max_abs_multiplier == pytest.approx(fa.max_abs_multiplier, rel=1e-9)
+    sa, sb = mancal.floquet_sweep(prototype, proto_lqr, count=6), mancal.floquet_sweep(s, proto_lqr, count=6)
+    assert sb.critical_w_amplification == pytest.approx(sa.critical_w_amplification, rel=1e-9)
+    assert main(["model", "--system", str(thesis_pkg), "--json"]) == 0
+    data = json.loads(capsys.readouterr().out)
+    k_p = mancal.magnetics(prototype.parameters).k_p
+    for b in data["bearings"]:
+        # A bearing's two phases: stiffness 2 k_p (the prototype's bearing stiffness).
+        assert b["stiffness"][0][0] == pytest.approx(2 * k_p, rel=1e-12)
+        assert b["load_capacity"] > 0 and b["load_capacity_over"] == "coil currents"

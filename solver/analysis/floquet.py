@@ -395,24 +395,49 @@ def package_ripple(system, samples: int = 16) -> tuple[np.ndarray, np.ndarray, f
     if not getattr(plant, "time_periodic", False) or not plant.period:
         raise ArgumentError(f"system {system.name!r} is not time-periodic: its model package has no ripple "
                             "to analyse (the averaged model is the model)")
-    w = float(plant.omega)
-    t = np.arange(samples) * (math.pi / w) / samples
-    Bs = np.asarray(plant.B_t(t), dtype=float)                    # (samples, n, m)
-    B0 = Bs.mean(axis=0)
-    z = np.exp(-2j * w * t)
-    C = 2 * np.tensordot(z, Bs - B0, axes=(0, 0)) / samples      # B_t - B0 = Re(C e^{2iwt})
-    k = np.unravel_index(np.argmax(np.abs(C)), C.shape)
-    if abs(C[k]) == 0:
-        return B0, np.zeros_like(B0), 0.0
-    phi = float(np.angle(-C[k]))
-    B1c = -C * np.exp(-1j * phi)                                  # = B1 (real) for the single-phase form
+    w = np.array([float(plant.omega)])
+    t = np.arange(samples)[None, :] * (math.pi / w[:, None]) / samples
+    Bs = np.asarray(plant.B_t(t), dtype=float)                    # (1, samples, n, m)
+    B0, B1, phi = _harmonics(Bs, w, t, system.name)
+    return B0[0], B1[0], float(phi[0])
+
+
+def _harmonics(Bs: np.ndarray, w: np.ndarray, t: np.ndarray, name: str):
+    """Stacks ``(B0, B1, phi)`` of ``B_t = B0 - B1 cos(2 w t + phi)`` from samples ``Bs`` (N, S, n, m)
+    at times ``t`` (N, S) over one period of each ``w`` (N,); see :func:`package_ripple`."""
+    S = Bs.shape[1]
+    B0 = Bs.mean(axis=1)
+    z = np.exp(-2j * w[:, None] * t)                               # (N, S)
+    C = 2 * np.einsum("ks,ksij->kij", z, Bs - B0[:, None]) / S     # B_t - B0 = Re(C e^{2iwt})
+    flat = np.abs(C).reshape(C.shape[0], -1)
+    k = np.argmax(flat, axis=1)
+    Ck = C.reshape(C.shape[0], -1)[np.arange(C.shape[0]), k]
+    phi = np.where(np.abs(Ck) > 0, np.angle(-Ck), 0.0)
+    B1c = -C * np.exp(-1j * phi)[:, None, None]                   # = B1 (real) for the one-phase form
     B1 = B1c.real
-    fit = B0[None] - B1[None] * np.cos(2 * w * t + phi)[:, None, None]
-    scale = float(np.max(np.abs(Bs)))
-    if np.max(np.abs(B1c.imag)) > 1e-9 * scale or np.max(np.abs(fit - Bs)) > 1e-9 * scale:
-        raise ArgumentError(f"system {system.name!r}: the package's B_t is not B0 - B1 cos(2wt + phi) (one "
+    fit = B0[:, None] - B1[:, None] * np.cos(2 * w[:, None] * t + phi[:, None])[..., None, None]
+    scale = np.max(np.abs(Bs), axis=(1, 2, 3))
+    bad = (np.max(np.abs(B1c.imag), axis=(1, 2)) > 1e-9 * scale) | (np.max(np.abs(fit - Bs), axis=(1, 2, 3))
+                                                                    > 1e-9 * scale)
+    if np.any(bad):
+        raise ArgumentError(f"system {name!r}: the package's B_t is not B0 - B1 cos(2wt + phi) (one "
                             "harmonic, one phase); the Floquet analysis of [5.4] does not apply")
     return B0, B1, phi
+
+
+def _package_models_at(system, w: np.ndarray, samples: int = 16):
+    """(A, B0, B1, phi) stacks of a time-periodic model package at each electrical frequency ``w``:
+    the package's functions on packed parameters that differ only in the frequency parameter
+    (what ``system.with_parameters`` would give point by point)."""
+    params = system.parameters
+    pkg = params.package
+    P = np.tile(np.asarray(params.values, dtype=float), (w.size, 1))
+    P[:, pkg.index(pkg.omega_parameter)] = w
+    t = np.arange(samples)[None, :] * (math.pi / w[:, None]) / samples
+    A = np.asarray(pkg.numpy_model.A(P), dtype=float)
+    Bs = np.asarray(pkg.numpy_model.B_t(P[:, None, :], t), dtype=float)
+    B0, B1, phi = _harmonics(Bs, w, t, system.name)
+    return A, B0, B1, phi
 
 
 def _ripple_data(system, omega, phase):
@@ -691,11 +716,12 @@ def floquet_sweep(system, F, w=None, *, w_range: tuple[float, float] | None = No
     check_sweep_budget(count if w is None else np.size(w))
     if not getattr(system, "is_physical", False):
         raise ArgumentError(f"a frequency sweep needs a motor-bearing system; {system.name!r} is given by its matrices")
-    if getattr(system, "is_package", False):
-        raise ArgumentError(f"a frequency sweep of a model package ({system.name!r}) is not supported yet: analyse "
-                            "system.with_parameters(<frequency parameter>=w) at the frequencies of interest")
+    package = getattr(system, "is_package", False)
+    if package and not system.plant.period:
+        raise ArgumentError(f"system {system.name!r} is not time-periodic: its model package has no ripple "
+                            "to sweep")
     F = np.asarray(F, dtype=float)
-    w_nom = float(system.parameters.w)
+    w_nom = float(system.plant.omega)
     if w is None:
         lo, hi = w_range if w_range is not None else (w_nom / 20, 4 * w_nom)
         if not (0 < lo < hi and math.isfinite(hi)):
@@ -713,8 +739,13 @@ def floquet_sweep(system, F, w=None, *, w_range: tuple[float, float] | None = No
     s, _ = _scale_vector(system.A, omega_n)
 
     def evaluate(ws: np.ndarray):
-        A, B, ph = _models_at(system, ws)
-        loop = periodic_loop(A, B, F, ws, ph)
+        if package:
+            A, B, B1, ph = _package_models_at(system, ws)
+            base = periodic_loop(A, B, F, ws, ph)
+            loop = PeriodicLoop(A0=base.A0, A1=np.ascontiguousarray(B1 @ F), phase=base.phase, period=base.period)
+        else:
+            A, B, ph = _models_at(system, ws)
+            loop = periodic_loop(A, B, F, ws, ph)
         M, amp, _, used, _ = fundamental_matrix(loop, scale=s, steps=steps, tol=tol)
         mu = np.max(np.abs(np.linalg.eigvals(M)), axis=-1)
         absc = np.max(np.linalg.eigvals(A + B @ F).real, axis=-1)

@@ -736,7 +736,8 @@ class BearingReport:
         ``force``/``pole_flux_density`` functions.
     load_capacity_over : str
         ``"inputs"`` (coil currents by the bearing's current law) or ``"coil currents"``
-        (free coil currents: no current law in the manifest).
+        (free coil currents: no current law in the manifest, or a time-periodic package, whose
+        ``force_<b>`` takes the instantaneous magnetizing currents).
     B_sat : float
         Saturation flux density (T).
     """
@@ -834,6 +835,16 @@ def load_capacity(force, flux, bias: np.ndarray, control: np.ndarray, B_sat: flo
     C = np.asarray(control, dtype=float)
     scale = max(1.0, float(np.max(np.abs(bias))) if bias.size else 1.0)
     structure = _quadratic_structure(force, flux, bias.size, scale, "")
+    free = not np.any(bias)
+    if free:
+        # No bias: u = 0 is a stationary point of the quadratic force (zero gradient), where
+        # SLSQP stops at once. Start instead from random currents of the size that brings a
+        # pole to about B_sat, and try more of them.
+        D0 = structure[1] if structure is not None else np.array(
+            [flux(scale * e) for e in np.eye(bias.size)]).T / scale
+        gain = float(np.max(np.linalg.norm(D0 @ C, axis=1))) if D0.size else 0.0
+        scale = B_sat / gain if gain > 0 else scale
+        starts = max(starts, 8)
     rng = np.random.default_rng(seed)
     out = np.empty(directions)
     for j in range(directions):
@@ -855,7 +866,7 @@ def load_capacity(force, flux, bias: np.ndarray, control: np.ndarray, B_sat: flo
                     {"type": "ineq", "fun": lambda u: B_sat + Bf(u)}]
         best = -np.inf
         for s in range(starts + 1):
-            u0 = np.zeros(C.shape[1]) if s == 0 else rng.normal(0, scale, C.shape[1])
+            u0 = np.zeros(C.shape[1]) if s == 0 and not free else rng.normal(0, scale, C.shape[1])
             res = minimize(obj, u0, jac=jac, constraints=cons, method="SLSQP", options={"maxiter": 200})
             # SLSQP meets its constraints to about 1e-8 relative; 1e-6 accepts that.
             if np.all(np.abs(Bf(res.x)) <= B_sat * (1 + 1e-6)):
@@ -918,7 +929,9 @@ def bearing_figures(system, directions: int = 72) -> list[BearingReport]:
             q0 = np.zeros(2)
             fforce = (lambda i, b=b: fig("force", q0, np.asarray(i, dtype=float), p).reshape(2))
             fflux = (lambda i, b=b: fig("pole_flux_density", q0, np.asarray(i, dtype=float), p).reshape(-1))
-            if b.bias is not None and b.control is not None:
+            # Through the magnetizing circuit the currents that enter force_<b> are the
+            # instantaneous magnetizing currents, not bias + C u: search over them freely.
+            if b.bias is not None and b.control is not None and not pkg.time_periodic:
                 bias = np.array([params[name] for name in b.bias])
                 control = b.control
             else:

@@ -179,7 +179,8 @@ class System:
     def with_parameters(self, **changes) -> "System":
         """The same system re-derived with some physical parameters changed (e.g. ``w``).
 
-        For a model package the names are the package's parameter names (SI values).
+        For a model package the names are the package's parameter names (SI values); names
+        with dots go through a dict: ``s.with_parameters(**{"a.gap": 6e-4})``.
 
         Examples
         --------

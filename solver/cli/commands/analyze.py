@@ -84,7 +84,7 @@ def _check_flags(args, system) -> None:
         if args.omega is None and not system.is_physical:
             raise ArgumentError(f"system {system.name!r} is given by its matrices: give omega (--omega, the "
                                 "electrical frequency in rad/s) for its ripple")
-        sweeps = system.is_physical and not system.is_package and not args.no_sweep
+        sweeps = system.is_physical and bool(system.plant.period) and not args.no_sweep
         if not sweeps:
             extra = [f for k, f in (("count", "--count"), ("w_min", "--w-min"), ("w_max", "--w-max"),
                                     ("curves", "--curves")) if getattr(args, k) is not None]
@@ -101,7 +101,7 @@ def _check_flags(args, system) -> None:
             if count < 2:
                 raise ArgumentError(f"--count must be at least 2, got {count}")
             check_sweep_budget(count, flag="--count")
-            w0 = float(system.parameters.w)
+            w0 = float(system.plant.omega)
             lo = args.w_min if args.w_min is not None else w0 / 20
             hi = args.w_max if args.w_max is not None else 4 * w0
             if not lo < hi:
@@ -118,14 +118,14 @@ def _floquet(args, system, F, source):
     from mancal.guards import check_floquet_budget
 
     check_floquet_budget(system, F, args.omega, flag="--omega" if args.omega is not None else "motor.w")
-    if system.is_physical and not system.is_package and not args.no_sweep:
-        lo = args.w_min if args.w_min is not None else float(system.parameters.w) / 20
+    if system.is_physical and bool(system.plant.period) and not args.no_sweep:
+        lo = args.w_min if args.w_min is not None else float(system.plant.omega) / 20
         check_floquet_budget(system, F, lo, flag="--w-min" if args.w_min is not None else "the sweep start w/20")
     res = floquet_analysis(system, F, omega=args.omega)
     out = {"system": system.name, "gain_source": source, **res.to_dict()}
     sweep = None
-    if system.is_physical and not system.is_package and not args.no_sweep:
-        w0 = float(system.parameters.w)
+    if system.is_physical and bool(system.plant.period) and not args.no_sweep:
+        w0 = float(system.plant.omega)
         lo = args.w_min if args.w_min is not None else w0 / 20
         hi = args.w_max if args.w_max is not None else 4 * w0
         sweep = floquet_sweep(system, F, w_range=(lo, hi), count=200 if args.count is None else args.count)
