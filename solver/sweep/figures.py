@@ -165,13 +165,14 @@ def sensitivity_peaks(Acl: np.ndarray, B: np.ndarray, F: np.ndarray, grid: np.nd
 
     Examples
     --------
-    A scalar loop ``x' = -x + u``, ``u = -x``: ``S = (s + 2)/(s + 1)`` peaks at ``w = 0`` with 2.
+    An unstable mass ``q'' = q + u`` under ``u = -2 q - 0.5 q'``:
+    ``S = (s^2 - 1)/(s^2 + 0.5 s + 1)``, whose peak is 4 at ``w = 1`` rad/s.
 
     >>> import numpy as np
-    >>> pk, w = sensitivity_peaks(np.array([[[-2.0]]]), np.array([[[1.0]]]), np.array([[-1.0]]),
-    ...                           np.logspace(-3, 3, 50))
-    >>> round(float(pk[0]), 4)
-    2.0
+    >>> A, B, F = np.array([[0.0, 1.0], [1.0, 0.0]]), np.array([[0.0], [1.0]]), np.array([[-2.0, -0.5]])
+    >>> pk, w = sensitivity_peaks((A + B @ F)[None], B[None], F, np.logspace(-2, 2, 40))
+    >>> round(float(pk[0]), 6), round(float(w[0]), 6)
+    (4.0, 1.0)
     """
     N = Acl.shape[0]
     if lam is None or V is None:

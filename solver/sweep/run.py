@@ -339,11 +339,14 @@ def _check_out(out: Path, spec: SweepSpec, digest: str, flag: str) -> None:
 
 
 def _execute(prep: PreparedSweep, todo: list[int], scheduler: str, workers: int | None,
-             on_result: Callable[[int, Any], None], flag: str) -> dict[str, Any]:
+             on_result: Callable[[int, Any], None], flag: str,
+             started: Callable[[], None] = lambda: None) -> dict[str, Any]:
+    t0 = time.perf_counter()
     if scheduler == "synchronous":
+        started()
         for k in todo:
             on_result(k, evaluate_chunk(prep, k))
-        return {"scheduler": "synchronous", "workers": 1}
+        return {"scheduler": "synchronous", "workers": 1, "compute_s": time.perf_counter() - t0}
     from distributed import Client, LocalCluster, as_completed
 
     cluster = None
@@ -362,19 +365,25 @@ def _execute(prep: PreparedSweep, todo: list[int], scheduler: str, workers: int 
                 raise ArgumentError(f"{flag} {scheduler}: cannot connect to a Dask scheduler there "
                                     f"({type(exc).__name__}: {exc})") from None
             info = {"scheduler": scheduler, "workers": len(client.scheduler_info().get("workers", {}))}
+        info["cluster_start_s"] = time.perf_counter() - t0
         if not todo:
             return info
         shared = client.scatter(prep, broadcast=True)
+        started()
         futures = {client.submit(evaluate_chunk, shared, k, pure=False): k for k in todo}
         for fut, df in as_completed(futures, with_results=True):
             on_result(futures[fut], df)
             fut.release()
+        info["compute_s"] = time.perf_counter() - t0 - info["cluster_start_s"]
         return info
     finally:
+        t1 = time.perf_counter()
         if client is not None:
             client.close()
         if cluster is not None:
             cluster.close()
+        if client is not None and "info" in locals():
+            info["cluster_stop_s"] = time.perf_counter() - t1
 
 
 def run_sweep(spec: "SweepSpec | PreparedSweep | str | Path", out: str | Path | None = None, *, scheduler: str = "local",
@@ -477,7 +486,10 @@ def run_sweep(spec: "SweepSpec | PreparedSweep | str | Path", out: str | Path | 
             done[k] = df
         bar.update(len(df))
 
-    info = _execute(prep, todo, scheduler, workers, on_result, flags["scheduler"])
+    def started() -> None:  # the rate and ETA count from the first submission, not the cluster start
+        bar.t0 = time.perf_counter()
+
+    info = _execute(prep, todo, scheduler, workers, on_result, flags["scheduler"], started)
     t_computed = time.perf_counter()
     if out_path is not None:
         table = pd.concat([pd.read_parquet(_chunk_path(out_path, k)) for k in range(n_chunks)], ignore_index=True)
@@ -485,9 +497,9 @@ def run_sweep(spec: "SweepSpec | PreparedSweep | str | Path", out: str | Path | 
         table = pd.concat([done[k] for k in range(n_chunks)], ignore_index=True)
     summary = summarize(table, prep)
     summary["chunks"] = {"total": n_chunks, "computed": len(todo), "resumed": resumed, "chunk_size": cs}
+    n_todo = sum(rows[k] for k in todo)
     summary["timing"] = {"prepare_s": t_prepared - t_start, "evaluate_s": t_computed - t_prepared,
-                         "scenarios_per_s": (sum(rows[k] for k in todo) / (t_computed - t_prepared)
-                                             if todo and t_computed > t_prepared else None),
+                         "scenarios_per_s": (n_todo / info["compute_s"] if todo and info.get("compute_s") else None),
                          **info}
     files: list[Path] = []
     if out_path is not None:

@@ -199,7 +199,7 @@ def check_parameters(spec: Any, model: BatchedModel) -> None:
     ...     check_parameters(spec, model_of(mancal.load_system("prototype")))
     ... except mancal.ParameterError as exc:
     ...     print(str(exc)[:60])
-    s.toml: parameters.speed: system 'prototype' has no paramet
+    s.toml: parameters.speed: system 'prototype' has no paramete
     """
     for p in spec.parameters:
         if p.name not in model.variable:
