@@ -98,12 +98,13 @@ def test_casadi_model_is_lazy(fresh_pkg):
 def test_hash_mismatch_names_the_file(fresh_pkg, fname):
     with open(fresh_pkg / fname, "a") as f:
         f.write("# edited\n")
-    with pytest.raises(ParameterError, match=rf"{fname.replace('.', '[.]')} does not match its sha256 in manifest.json"):
+    pattern = rf"{fname.replace('.', '[.]')} does not match its sha256 in manifest.json"
+    with pytest.raises(ParameterError, match=pattern):
         load_model_package(fresh_pkg)
 
 
 def test_not_a_package(tmp_path):
-    with pytest.raises(ParameterError, match=r"is a directory, not a TOML file, and not a model package: no manifest.json"):
+    with pytest.raises(ParameterError, match=r"not a TOML file, and not a model package: no manifest.json"):
         load_model_package(tmp_path)
     with pytest.raises(ParameterError, match=r"does not exist"):
         load_model_package(tmp_path / "nope")

@@ -105,7 +105,7 @@ def run(args: argparse.Namespace) -> int:
 def _print_package(system, data: dict) -> None:
     print(f"  model package {data['package']}")
     units = data["parameter_units"]
-    print("  parameters: " + ", ".join(f"{k} = {v:.6g}{' ' + units[k] if units.get(k) else ''}"
+    print("  parameters: " + ", ".join(f"{k} = {v:.6g}{' ' + units[k] if units.get(k) not in (None, '', '1') else ''}"
                                        for k, v in data["parameters"].items()))
     with np.printoptions(precision=5, linewidth=130, suppress=False):
         for b in data["bearings"]:
