@@ -568,20 +568,44 @@ def _solve_nlp(plant: _Plant, system, model: str, x0: np.ndarray, T: float, N: i
 # --------------------------------------------------------------------------- dual bound
 
 
-def _dual_bound(plant: _Plant, x0: np.ndarray, T: float, N: int, U: np.ndarray, I_max: float,
-                gap: tuple[np.ndarray, float] | None, mu: np.ndarray, P_T: np.ndarray):
-    """``LB`` of the module docstring for the piecewise-constant input ``U``; also ``X`` exact."""
+def _dual_bound(plant: _Plant, x0: np.ndarray, T: float, N: int, Xbar: np.ndarray, Ubar: np.ndarray,
+                I_max: float, gap: tuple[np.ndarray, float] | None, mu: np.ndarray, P_T: np.ndarray):
+    """``LB`` of the module docstring at a piecewise-constant input near the NLP's ``Ubar``.
+
+    The NLP meets its dynamics only to its tolerance, and re-simulating ``Ubar`` alone from
+    ``x0`` would amplify that error by the open-loop instability (``e^(lambda T)``): the input
+    used is ``u_k = Ubar_k + K_k (x_k - Xbar_k)``, still constant on each interval, with ``K_k``
+    the time-varying discrete LQR gain of the exact interval maps, so that the exact trajectory
+    stays on the NLP's. Returns ``LB``, the exact states (N + 1, n), that input (N, m) and the
+    quadrature margin.
+    """
     n, m = plant.B0.shape
     dt = T / N
     M, E, C = _interval_maps(plant, dt)
     nz = M.shape[0]
-    # Exact forward pass and the exact cost L(u_bar) = J_T + sum mu g.
+    lifts = [_lift(plant, k * dt) for k in range(N)]
+    Phis = [(E @ S)[:n] for S in lifts]
+    Hs = [S.T @ C @ S for S in lifts]
+    # Backward discrete Riccati recursion of the exact interval problem (terminal P_T).
+    K = np.zeros((N, m, n))
+    Pn = P_T
+    for k in range(N - 1, -1, -1):
+        Ax, Bu = Phis[k][:, :n], Phis[k][:, n:]
+        H = Hs[k]
+        Guu = H[n:, n:] + Bu.T @ Pn @ Bu
+        Gux = H[n:, :n] + Bu.T @ Pn @ Ax
+        K[k] = -np.linalg.solve(Guu, Gux)
+        Pn = H[:n, :n] + Ax.T @ Pn @ Ax + Gux.T @ K[k]
+        Pn = (Pn + Pn.T) / 2
+    # Exact forward pass and the exact cost L(u) = J_T + sum mu g.
     X = np.zeros((N + 1, n))
+    U = np.zeros((N, m))
     X[0] = x0
     J = 0.0
     Z0 = np.zeros((N, nz))
     for k in range(N):
-        zk = _lift(plant, k * dt) @ np.concatenate([X[k], U[k]])
+        U[k] = Ubar[k] + K[k] @ (X[k] - Xbar[k])
+        zk = lifts[k] @ np.concatenate([X[k], U[k]])
         Z0[k] = zk
         J += float(zk @ C @ zk)
         X[k + 1] = (E @ zk)[:n]
@@ -615,8 +639,8 @@ def _dual_bound(plant: _Plant, x0: np.ndarray, T: float, N: int, U: np.ndarray, 
     r = float(np.linalg.eigvalsh(plant.R)[0])
     lim = I_max if math.isfinite(I_max) else np.inf
 
-    def integral(K: int) -> float:
-        s, wts = np.polynomial.legendre.leggauss(K)
+    def integral(points: int) -> float:
+        s, wts = np.polynomial.legendre.leggauss(points)
         s = (s + 1) * dt / 2
         wts = wts * dt / 2
         total = 0.0
@@ -637,7 +661,7 @@ def _dual_bound(plant: _Plant, x0: np.ndarray, T: float, N: int, U: np.ndarray, 
 
     coarse, fine = integral(_QUAD_POINTS), integral(2 * _QUAD_POINTS)
     margin = abs(fine - coarse)
-    return J + fine - margin, X, margin
+    return J + fine - margin, X, U, margin
 
 
 # --------------------------------------------------------------------------- driver
@@ -824,7 +848,7 @@ def optimal_bound(system, x0, model: str = "lti", horizon: float | None = None, 
         lb = None
         margin = None
         if model != "nonlinear":
-            lb, X, margin = _dual_bound(plant, x0, T, N, U, I_max, gap, mu, P_T)
+            lb, X, U, margin = _dual_bound(plant, x0, T, N, X, U, I_max, gap, mu, P_T)
             best_lb = max(best_lb, lb)
             # The exact cost of U: the NLP's objective up to its tolerance.
             info["quadrature_margin"] = margin
@@ -856,13 +880,14 @@ def optimal_bound(system, x0, model: str = "lti", horizon: float | None = None, 
 
 
 def compare_designs(system, bound: Bound, laws: tuple[str, ...] = ("lqr", "lqrd", "pd2p"),
-                    t_end: float = 0.02) -> list[dict[str, Any]]:
+                    t_end: float | None = None) -> list[dict[str, Any]]:
     """Each state-feedback design's cost from the bound's ``x0`` on its model, as a ratio to it.
 
     The designs are :func:`mancal.design` with ``x0`` (criterion ``x0'Px0``). On the LTI model
     the cost is exact (``x0' P_F x0``); on the others it is ``int_0^t_end (x'Qx + u'Ru) dt`` of
-    :func:`mancal.simulate` (trapezoidal on 20 samples per ripple period; the tail beyond
-    ``t_end`` is left out, so the ratio is if anything too low). ``admissible`` says whether the
+    :func:`mancal.simulate` (trapezoidal, at least 4001 samples; the tail beyond
+    ``t_end`` is left out, so the ratio is if anything too low); the LTI trajectory is sampled
+    exactly (transition matrix). ``admissible`` says whether the
     simulated trajectory keeps the bound's limits (``|u_i| <= I_max``, radial displacement within
     ``gap_limit``); the bound holds for admissible controllers only, so only their ratios are
     certainly ``>= 1``.
@@ -872,8 +897,8 @@ def compare_designs(system, bound: Bound, laws: tuple[str, ...] = ("lqr", "lqrd"
     system : System
     bound : Bound
     laws : tuple of str
-    t_end : float
-        Simulated time (s).
+    t_end : float, optional
+        Simulated time (s); default the bound's horizon.
 
     Returns
     -------
@@ -898,32 +923,43 @@ def compare_designs(system, bound: Bound, laws: tuple[str, ...] = ("lqr", "lqrd"
     from mancal.simulation.simulate import simulate
 
     system = load_system(system)
+    t_end = bound.horizon_s if t_end is None else _positive(t_end, "t_end")
     rows = []
     for law in laws:
         d = design(system, law, x0=bound.x0)
         row: dict[str, Any] = {"law": law, "stabilizing": bool(d.stabilizing), "note": ""}
-        samples = max(2001, int(20 * t_end / (math.pi / system.parameters.w)) if system.is_physical else 2001)
-        try:
-            r = simulate(system, d.F, bound.x0, t_end, model=bound.model, t_eval=np.linspace(0, t_end, samples),
-                         terminal=False)
-        except Exception as exc:  # noqa: BLE001 - a design that cannot be simulated is reported, not fatal
-            if not isinstance(exc, (ArgumentError, NumericalError)):
-                raise
-            row.update(cost=math.inf, ratio=math.inf, max_abs_input=None, admissible=False,
-                       note=f"simulation failed: {exc}")
-            rows.append(row)
-            continue
+        samples = max(4001, int(20 * t_end / (math.pi / system.parameters.w)) if system.is_physical else 4001)
+        t_eval = np.linspace(0, t_end, samples)
+        if bound.model == "lti":
+            # The LTI loop exactly, by its transition matrix over the sample step (no integrator).
+            AF = system.A + system.B @ d.F
+            step = sla.expm(AF * (t_eval[1] - t_eval[0]))
+            xs = np.empty((samples, system.n))
+            xs[0] = bound.x0
+            for k in range(1, samples):
+                xs[k] = step @ xs[k - 1]
+
+            rx, rt, ru = xs, t_eval, xs @ d.F.T
+        else:
+            try:
+                r = simulate(system, d.F, bound.x0, t_end, model=bound.model, t_eval=t_eval, terminal=False)
+                rx, rt, ru = r.x, r.t, r.u
+            except (ArgumentError, NumericalError) as exc:  # e.g. the nonlinear loop reaches contact
+                row.update(cost=math.inf, ratio=math.inf, max_abs_input=None, admissible=False,
+                           note=f"simulation failed: {exc}")
+                rows.append(row)
+                continue
         if bound.model == "lti" and d.stabilizing:
             cost = float(d.cost_x0)
         else:
-            ell = (np.einsum("ti,ij,tj->t", r.x, system.Q, r.x) + np.einsum("ti,ij,tj->t", r.u, system.R, r.u))
-            cost = float(trapezoid(ell, r.t))
+            ell = np.einsum("ti,ij,tj->t", rx, system.Q, rx) + np.einsum("ti,ij,tj->t", ru, system.R, ru)
+            cost = float(trapezoid(ell, rt))
             row["note"] = f"cost integrated over {t_end:g} s of simulation"
-        ok = bool(np.all(np.abs(r.u) <= bound.I_max * (1 + 1e-9)))
+        ok = bool(np.all(np.abs(ru) <= bound.I_max * (1 + 1e-9)))
         if bound.gap_limit is not None:
             rows_gap = _gap_rows(system, bound.gap_points)
-            ok = ok and bool(np.max(_radial(rows_gap[0], r.x)) <= bound.gap_limit)
-        row.update(cost=cost, ratio=bound.ratio(cost), max_abs_input=np.max(np.abs(r.u), axis=0).tolist(),
-                   admissible=ok and bool(np.all(np.isfinite(r.x))))
+            ok = ok and bool(np.max(_radial(rows_gap[0], rx)) <= bound.gap_limit)
+        row.update(cost=cost, ratio=bound.ratio(cost), max_abs_input=np.max(np.abs(ru), axis=0).tolist(),
+                   admissible=ok and bool(np.all(np.isfinite(rx))))
         rows.append(row)
     return rows
