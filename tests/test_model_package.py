@@ -436,3 +436,48 @@ def test_thesis_package_runs_like_the_prototype(capsys, thesis_pkg, prototype, p
         # A bearing's two phases: stiffness 2 k_p (the prototype's bearing stiffness).
         assert b["stiffness"][0][0] == pytest.approx(2 * k_p, rel=1e-12)
         assert b["load_capacity"] > 0 and b["load_capacity_over"] == "coil currents"
+
+
+# --------------------------------------------------------------------------- a topology alone (point mass)
+
+
+@pytest.fixture(scope="session")
+def three_pole_pkg(tmp_path_factory) -> Path:
+    """The shipped 3-pole topology on a 2 kg point mass, generated."""
+    from mancal.model.topology import topology_path
+
+    folder = tmp_path_factory.mktemp("three")
+    top = folder / "three_pole.toml"
+    top.write_text(topology_path("three_pole").read_text() + "\n[rotor]\nmass = 2.0\n")
+    out = folder / "pkg"
+    code = main(["derive", "--topology", str(top), "--out", str(out)])
+    assert code == 0 and (out / "manifest.json").is_file()
+    return out
+
+
+def test_three_pole_point_mass_package(capsys, three_pole_pkg):
+    from mancal.derive.topology import derive_topology
+    from mancal.model.topology import load_topology
+
+    s = mancal.load_system(three_pole_pkg)
+    assert s.n == 4 and s.m == 2 and s.state_names[:2] == ("x", "y")
+    np.testing.assert_array_equal(s.plant.sensor_to_bearing, np.eye(2))
+    model = derive_topology(load_topology("three_pole"))
+    fig = model.evaluate()
+    assert main(["model", "--system", str(three_pole_pkg), "--json"]) == 0
+    (b,) = json.loads(capsys.readouterr().out)["bearings"]
+    np.testing.assert_allclose(b["stiffness"], fig.stiffness, rtol=1e-10, atol=1e-6)
+    np.testing.assert_allclose(b["current_gain"], fig.current_gain, rtol=1e-10, atol=1e-9)
+    np.testing.assert_allclose(b["bias_force"], fig.bias_force, rtol=1e-10, atol=1e-9)
+    assert b["load_capacity"] == pytest.approx(model.load_capacity()[0], rel=1e-6)
+    # The current limit from the coil laws i_c = b_c + C u: min_c b_c / sum_j |C_cj|.
+    pkg = s.parameters.package
+    (bear,) = pkg.bearings
+    expect = min(s.parameters[n] / np.abs(row).sum() for n, row in zip(bear.bias, bear.control) if np.any(row))
+    assert s.plant.bias_current == pytest.approx(expect, rel=1e-12)
+    F = mancal.design(s, "lqr").F
+    from mancal.analysis.attraction import default_directions
+
+    names, V = default_directions(2)
+    roa = mancal.region_of_attraction(s, F, V[:2], names=names[:2], iterations=2)
+    assert roa.radius.shape == (2,)

@@ -58,15 +58,35 @@ __all__ = [
 _REASONS = {0: "recovers", 1: "contact", 2: "current", 3: "no recovery"}
 
 
-def default_directions() -> tuple[tuple[str, ...], np.ndarray]:
-    """The 24 default directions, normalised to unit radius (largest sensor radial displacement).
+def default_directions(positions: int = 4) -> tuple[tuple[str, ...], np.ndarray]:
+    """The default directions, normalised to unit radius (largest sensor radial displacement).
+
+    Parameters
+    ----------
+    positions : int
+        Number of sensor displacements: 4 (two sensor planes, ``[x_c, x_d, y_c, y_d]``: 24
+        directions) or 2 (a point mass, e.g. a model package of one bearing, ``[x, y]``: 12
+        directions every 30 degrees, both senses, since a bias force may break the symmetry).
+        Other counts: the unit vectors.
 
     Returns
     -------
     names : tuple of str
-    vectors : ndarray, shape (24, 4)
-        Sensor displacements ``[x_c, x_d, y_c, y_d]``.
+    vectors : ndarray, shape (D, positions)
+        Sensor displacements.
+
+    Examples
+    --------
+    >>> names, V = default_directions(2)
+    >>> names[:3], V.shape
+    (('0deg', '30deg', '60deg'), (12, 2))
     """
+    if positions == 2:
+        degs = range(0, 360, 30)
+        V = np.array([[math.cos(math.radians(d)), math.sin(math.radians(d))] for d in degs])
+        return tuple(f"{d}deg" for d in degs), V
+    if positions != 4:
+        return tuple(f"q{k + 1}" for k in range(positions)), np.eye(positions)
     names, vecs = ["x_c", "x_d", "y_c", "y_d"], list(np.eye(4))
     for plane in ("c", "d"):
         for deg in (30, 60, 120, 150):
@@ -86,8 +106,11 @@ def default_directions() -> tuple[tuple[str, ...], np.ndarray]:
 
 
 def _radius(Z: np.ndarray) -> np.ndarray:
-    """Largest sensor radial displacement of (..., 4) sensor displacements."""
-    return np.maximum(np.hypot(Z[..., 0], Z[..., 2]), np.hypot(Z[..., 1], Z[..., 3]))
+    """Largest sensor radial displacement of (..., p) sensor displacements ``[x_1..x_k, y_1..y_k]``."""
+    k = Z.shape[-1] // 2
+    if k == 0 or Z.shape[-1] % 2:
+        return np.max(np.abs(Z), axis=-1)
+    return np.max(np.hypot(Z[..., :k], Z[..., k:]), axis=-1)
 
 
 @dataclass(frozen=True, eq=False)
@@ -309,7 +332,7 @@ def region_of_attraction(system, F, directions=None, *, names: Sequence[str] | N
         raise ArgumentError(f"iterations must be a positive integer, got {iterations!r}")
     p = system.n // 2
     if directions is None:
-        default_names, V = default_directions()
+        default_names, V = default_directions(p)
         names = default_names if names is None else names
     else:
         V = np.atleast_2d(np.asarray(directions, dtype=float))
