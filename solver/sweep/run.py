@@ -351,20 +351,21 @@ def _execute(prep: PreparedSweep, todo: list[int], scheduler: str, workers: int 
 
     cluster = None
     client = None
+    info: dict[str, Any] = {}
     try:
         if scheduler == "local":
             n = default_workers() if workers is None else int(workers)
             cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, host="127.0.0.1",
                                    dashboard_address=None, scheduler_port=0, env=dict(WORKER_ENV))
             client = Client(cluster)
-            info = {"scheduler": "local", "workers": n}
+            info.update(scheduler="local", workers=n)
         else:
             try:
                 client = Client(scheduler, timeout=10)
             except (OSError, TimeoutError, ValueError) as exc:
                 raise ArgumentError(f"{flag} {scheduler}: cannot connect to a Dask scheduler there "
                                     f"({type(exc).__name__}: {exc})") from None
-            info = {"scheduler": scheduler, "workers": len(client.scheduler_info().get("workers", {}))}
+            info.update(scheduler=scheduler, workers=len(client.scheduler_info().get("workers", {})))
         info["cluster_start_s"] = time.perf_counter() - t0
         if not todo:
             return info
@@ -374,7 +375,7 @@ def _execute(prep: PreparedSweep, todo: list[int], scheduler: str, workers: int 
         for fut, df in as_completed(futures, with_results=True):
             on_result(futures[fut], df)
             fut.release()
-        info["compute_s"] = time.perf_counter() - t0 - info["cluster_start_s"]
+        info["compute_s"] = time.perf_counter() - t0 - float(info["cluster_start_s"])
         return info
     finally:
         t1 = time.perf_counter()
@@ -382,13 +383,13 @@ def _execute(prep: PreparedSweep, todo: list[int], scheduler: str, workers: int 
             client.close()
         if cluster is not None:
             cluster.close()
-        if client is not None and "info" in locals():
+        if client is not None and info:
             info["cluster_stop_s"] = time.perf_counter() - t1
 
 
-def run_sweep(spec: "SweepSpec | PreparedSweep | str | Path", out: str | Path | None = None, *, scheduler: str = "local",
-              workers: int | None = None, fmt: str = "parquet", progress: IO[str] | None = None,
-              plots: bool = True, flags: dict[str, str] | None = None) -> SweepResult:
+def run_sweep(spec: "SweepSpec | PreparedSweep | str | Path", out: str | Path | None = None, *,
+              scheduler: str = "local", workers: int | None = None, fmt: str = "parquet",
+              progress: IO[str] | None = None, plots: bool = True, flags: dict[str, str] | None = None) -> SweepResult:
     """Evaluate every scenario of a sweep; write the chunks, the table, the summary and the plots.
 
     Parameters

@@ -310,7 +310,7 @@ def shipped_specs() -> list[str]:
     Examples
     --------
     >>> shipped_specs()
-    ['prototype-envelope', 'prototype-map']
+    ['prototype-envelope', 'prototype-envelope-floquet', 'prototype-map']
     """
     return sorted(p.stem for p in SPEC_DIR.glob("*.toml"))
 
@@ -601,7 +601,7 @@ def parse_spec(data: Mapping[str, Any], *, source: str = "<memory>", base: Path 
         missing = [v for v in pmap if v not in names]
         if missing:
             raise ParameterError(f"{source}: plots.map names {', '.join(missing)}, which [parameters] does not vary")
-        map_ = (pmap[0], pmap[1])
+        map_: tuple[str, str] | None = (pmap[0], pmap[1])
     else:
         map_ = (names[0], names[1]) if len(names) == 2 else None
     bins = _int(pl.get("bins", 40), "plots.bins", source, 2, 1000)

@@ -174,8 +174,9 @@ def format_summary(summary: dict[str, Any]) -> str:
 def write_plots(table, prep: Any, folder: Path, dpi: int = 110) -> list[Path]:
     """Histograms of the figures and, where the spec names two parameters, a map; PNG files.
 
-    The map shows, per cell of the two parameters, the worst (largest) spectral abscissa and the
-    stable fraction. Figures are :class:`matplotlib.figure.Figure` objects (no pyplot).
+    The map shows, per cell of the two parameters (the grid points themselves for grid axes), the
+    worst (largest) spectral abscissa and the stable fraction, and with the Floquet figure the
+    ripple loop's stable fraction. Figures are :class:`matplotlib.figure.Figure` objects (no pyplot).
 
     Returns
     -------
@@ -234,47 +235,61 @@ def _label(prep: Any, name: str) -> str:
     return f"{name} ({unit})" if unit else name
 
 
+def _edges(values: np.ndarray, axis: np.ndarray | None, nb: int) -> np.ndarray:
+    """Cell edges: midway between the points of a grid axis, else ``nb`` equal cells over the data."""
+    if axis is not None and axis.size > 1:
+        a = np.unique(axis)
+        mid = 0.5 * (a[1:] + a[:-1])
+        return np.r_[a[0] - (mid[0] - a[0]), mid, a[-1] + (a[-1] - mid[-1])]
+    lo, hi = float(values.min()), float(values.max())
+    if hi > lo:
+        return np.linspace(lo, hi, nb + 1)
+    half = 0.5 * abs(lo) if lo else 0.5
+    return np.array([lo - half, lo + half])
+
+
 def _map(table, prep: Any, folder: Path, valid: np.ndarray, stable: np.ndarray, dpi: int) -> Path:
     from mancal.plot.figures import new_figure
 
-    a, b = prep.spec.map
+    spec = prep.spec
+    a, b = spec.map
     x = table[a].to_numpy(dtype=float)[valid]
     y = table[b].to_numpy(dtype=float)[valid]
-    alpha = table["spectral_abscissa"].to_numpy(dtype=float)[valid]
-    st = stable[valid].astype(float)
-    nb = max(2, min(prep.spec.bins, int(math.sqrt(max(x.size, 4)))))
+    nb = max(2, min(spec.bins, int(math.sqrt(max(x.size, 4)))))
+    axes = {p.name: p.grid_values(prep.model.nominal_value(p.name)) for p in spec.grid}
+    xe, ye = _edges(x, axes.get(a), nb), _edges(y, axes.get(b), nb)
+    ix = np.clip(np.searchsorted(xe, x, side="right") - 1, 0, xe.size - 2)
+    iy = np.clip(np.searchsorted(ye, y, side="right") - 1, 0, ye.size - 2)
+    shape = (ye.size - 1, xe.size - 1)
+    flat = iy * shape[1] + ix
 
-    def cells(values: np.ndarray, reduce: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        xe = np.linspace(x.min(), x.max(), nb + 1) if x.max() > x.min() else np.array([x.min() - 0.5, x.min() + 0.5])
-        ye = np.linspace(y.min(), y.max(), nb + 1) if y.max() > y.min() else np.array([y.min() - 0.5, y.min() + 0.5])
-        ix = np.clip(np.searchsorted(xe, x, side="right") - 1, 0, xe.size - 2)
-        iy = np.clip(np.searchsorted(ye, y, side="right") - 1, 0, ye.size - 2)
-        grid = np.full((ye.size - 1, xe.size - 1), np.nan)
-        flat = iy * (xe.size - 1) + ix
+    def cells(values: np.ndarray, reduce: str) -> np.ndarray:
         if reduce == "max":
-            acc = np.full(grid.size, -np.inf)
+            acc = np.full(shape[0] * shape[1], -np.inf)
             np.maximum.at(acc, flat, values)
             acc[np.isneginf(acc)] = np.nan
         else:
-            s = np.bincount(flat, weights=values, minlength=grid.size)
-            c = np.bincount(flat, minlength=grid.size)
+            s = np.bincount(flat, weights=values, minlength=shape[0] * shape[1])
+            c = np.bincount(flat, minlength=shape[0] * shape[1])
             with np.errstate(invalid="ignore", divide="ignore"):
                 acc = np.where(c > 0, s / c, np.nan)
-        return xe, ye, acc.reshape(grid.shape)
+        return acc.reshape(shape)
 
-    fig = new_figure((10.0, 4.0))
-    for k, (vals, reduce, title, cmap) in enumerate(
-            ((alpha, "max", "worst spectral abscissa (1/s)", "viridis"),
-             (st, "mean", "stable fraction", "RdYlGn"))):
-        ax = fig.add_subplot(1, 2, k + 1)
-        xe, ye, g = cells(vals, reduce)
-        mesh = ax.pcolormesh(xe, ye, g, cmap=cmap, shading="flat",
+    panels = [(table["spectral_abscissa"].to_numpy(dtype=float)[valid], "max", "worst spectral abscissa (1/s)",
+               "viridis"), (stable[valid].astype(float), "mean", "stable fraction (averaged model)", "RdYlGn")]
+    if "floquet_stable" in table.columns:
+        panels.append((table["floquet_stable"].to_numpy(dtype=bool)[valid].astype(float), "mean",
+                       "stable fraction (ripple loop, Floquet)", "RdYlGn"))
+    fig = new_figure((5.0 * len(panels), 4.0))
+    for k, (vals, reduce, title, cmap) in enumerate(panels):
+        ax = fig.add_subplot(1, len(panels), k + 1)
+        mesh = ax.pcolormesh(xe, ye, cells(vals, reduce), cmap=cmap, shading="flat",
                              **({"vmin": 0.0, "vmax": 1.0} if reduce == "mean" else {}))
         fig.colorbar(mesh, ax=ax)
         ax.set_xlabel(_label(prep, a))
         ax.set_ylabel(_label(prep, b))
         ax.set_title(title, fontsize=9)
-    fig.suptitle(f"{prep.spec.name}: {a} x {b}", fontsize=10)
+    fig.suptitle(f"{spec.name}: {a} x {b}", fontsize=10)
     fig.tight_layout()
     path = folder / f"map_{a}_{b}.png"
     fig.savefig(path, dpi=dpi)
