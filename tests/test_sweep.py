@@ -401,3 +401,14 @@ def test_real_dask_scheduler_gives_the_synchronous_table(dask_cluster, reference
     summary = json.loads(capsys.readouterr().out)
     assert summary["timing"]["scheduler"] == dask_cluster and summary["timing"]["workers"] == 2
     pd.testing.assert_frame_equal(pd.read_parquet(out / "scenarios.parquet"), reference)
+
+
+def test_model_package_gives_the_prototype_table(small_prep, reference, tmp_path):
+    """A model package of the prototype's generated code sweeps to the same table (issue 9 systems)."""
+    package = pytest.importorskip("mancal.model.package")
+    if not hasattr(package, "write_test_package"):
+        pytest.skip("mancal.model.package has no write_test_package")
+    folder = package.write_test_package(tmp_path / "pkg")
+    spec = parse_spec({**ENVELOPE, "system": str(folder)}, source="pkg.toml")
+    table = run_sweep(spec, scheduler="synchronous").table
+    pd.testing.assert_frame_equal(table, reference)

@@ -26,7 +26,7 @@ name                      what it does
 Examples
 --------
 >>> import mancal.sweep as sweep
->>> spec = sweep.load_spec("prototype-envelope").with_options(count=300)
+>>> spec = sweep.load_spec("prototype-envelope").with_options(count=300, gain={"design": "lqr"})
 >>> res = sweep.run_sweep(spec, scheduler="synchronous")
 >>> len(res.table), res.summary["stable_fraction"] <= 1.0
 (300, True)

@@ -23,7 +23,8 @@ For each scenario ``k`` with ``A_k`` (n, n), ``B_k`` (n, m) and the fixed gain `
 ``floquet_multiplier``
     Largest modulus of the Floquet multipliers of the ripple loop
     ``x' = (A + B (1 - cos(2 w t + 2 beta)) F) x`` (:mod:`mancal.analysis.floquet`, batched
-    RK4 monodromy with Richardson extrapolation); ``floquet_stable`` when below 1.
+    RK4 monodromy with Richardson extrapolation); ``floquet_stable`` when below 1. NaN where the
+    ripple period would need more than :data:`mancal.guards.FLOQUET_MAX_STEPS` RK4 steps.
 ``sensitivity_peak``
     Peak over frequency of the largest singular value of the sensitivity **of the state
     feedback broken at the plant input**, ``S(jw) = (I - F (jw I - A)^-1 B)^-1 =
@@ -212,8 +213,13 @@ def sensitivity_peaks(Acl: np.ndarray, B: np.ndarray, F: np.ndarray, grid: np.nd
 
 
 def floquet_multipliers(A: np.ndarray, B: np.ndarray, F: np.ndarray, omega: np.ndarray, phase: np.ndarray,
-                        scale: np.ndarray, tol: float = 1e-6) -> np.ndarray:
+                        scale: np.ndarray, tol: float = 1e-6, batch: int = 128) -> np.ndarray:
     """Largest Floquet multiplier modulus of the ripple loop of each scenario, shape ``(N,)``.
+
+    Scenarios whose ripple period needs more than :data:`mancal.guards.FLOQUET_MAX_STEPS` RK4
+    steps (``T rho / 0.8``, a very low ``w``) are not integrated: their entry is NaN. The
+    monodromies are integrated ``batch`` scenarios at a time, which bounds the memory of the
+    vectorised RK4 passes.
 
     Examples
     --------
@@ -227,10 +233,19 @@ def floquet_multipliers(A: np.ndarray, B: np.ndarray, F: np.ndarray, omega: np.n
     0.1459
     """
     from mancal.analysis.floquet import fundamental_matrix, periodic_loop
+    from mancal.guards import FLOQUET_MAX_STEPS
 
     loop = periodic_loop(A, B, F, omega, phase)
-    M, _, _, _, _ = fundamental_matrix(loop, scale=scale, tol=tol)
-    return np.abs(np.linalg.eigvals(M)).max(axis=-1)
+    rho = np.max(np.stack([np.abs(np.linalg.eigvals(M)).max(axis=-1)
+                           for M in (loop.A0, loop.A0 - loop.A1, loop.A0 + loop.A1)]), axis=0)
+    ok = np.nonzero(loop.period * rho / 0.8 <= FLOQUET_MAX_STEPS)[0]
+    mu = np.full(A.shape[0], np.nan)
+    for s in range(0, ok.size, batch):
+        idx = ok[s:s + batch]
+        M, _, _, _, _ = fundamental_matrix(periodic_loop(A[idx], B[idx], F, omega[idx], phase[idx]),
+                                           scale=scale, tol=tol)
+        mu[idx] = np.abs(np.linalg.eigvals(M)).max(axis=-1)
+    return mu
 
 
 def closed_loop_figures(A: np.ndarray, B: np.ndarray, F: np.ndarray, Q: np.ndarray, R: np.ndarray, *,

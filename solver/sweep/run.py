@@ -28,7 +28,7 @@ Examples
 --------
 >>> import mancal, tempfile
 >>> from mancal.sweep import load_spec, run_sweep
->>> spec = load_spec("prototype-envelope").with_options(count=600, chunk_size=250)
+>>> spec = load_spec("prototype-envelope").with_options(count=600, chunk_size=250, gain={"design": "lqr"})
 >>> res = run_sweep(spec, tempfile.mkdtemp(), scheduler="synchronous", plots=False)
 >>> len(res.table), res.summary["chunks"]["computed"], 0.0 <= res.summary["stable_fraction"] <= 1.0
 (600, 3, True)
@@ -219,7 +219,7 @@ def evaluate_range(prep: PreparedSweep, start: int, stop: int):
 
     Examples
     --------
-    >>> prep = prepare_sweep("prototype-envelope")
+    >>> prep = prepare_sweep(load_spec("prototype-envelope").with_options(gain={"design": "lqr"}))
     >>> df = evaluate_range(prep, 0, 4)
     >>> list(df.columns)[:5], len(df)
     (['scenario', 'w', 'h', 'I_0', 'valid'], 4)
@@ -252,7 +252,7 @@ def evaluate_chunk(prep: PreparedSweep, k: int):
 
     Examples
     --------
-    >>> prep = prepare_sweep("prototype-envelope")
+    >>> prep = prepare_sweep(load_spec("prototype-envelope").with_options(gain={"design": "lqr"}))
     >>> len(evaluate_chunk(prep, prep.spec.n_chunks - 1)) == prep.spec.n_scenarios - 5000 * (prep.spec.n_chunks - 1)
     True
     """
@@ -433,7 +433,8 @@ def run_sweep(spec: "SweepSpec | PreparedSweep | str | Path", out: str | Path | 
     --------
     In memory, in this process:
 
-    >>> res = run_sweep(load_spec("prototype-envelope").with_options(count=100), scheduler="synchronous")
+    >>> res = run_sweep(load_spec("prototype-envelope").with_options(count=100, gain={"design": "lqr"}),
+    ...                 scheduler="synchronous")
     >>> res.out is None, len(res.table), res.summary["n_scenarios"]
     (True, 100, 100)
     """

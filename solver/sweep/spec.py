@@ -234,15 +234,17 @@ class SweepSpec:
         return -(-self.n_scenarios // self.chunk_size)
 
     def with_options(self, **changes: Any) -> "SweepSpec":
-        """A copy with ``count``, ``chunk_size``, ``seed`` or ``figures`` changed (validated).
+        """A copy with ``count``, ``chunk_size``, ``seed``, ``figures`` or ``gain`` changed (validated).
+
+        ``gain`` is a ``[gain]`` table as a dict (``{"design": "lqr"}``, ``{"file": path}``).
 
         Examples
         --------
-        >>> s = load_spec("prototype-envelope").with_options(count=1000, chunk_size=300)
-        >>> s.n_scenarios, s.n_chunks
-        (1000, 4)
+        >>> s = load_spec("prototype-envelope").with_options(count=1000, chunk_size=300, gain={"design": "lqr"})
+        >>> s.n_scenarios, s.n_chunks, s.gain["design"]
+        (1000, 4, 'lqr')
         """
-        allowed = {"count", "chunk_size", "seed", "figures"}
+        allowed = {"count", "chunk_size", "seed", "figures", "gain"}
         unknown = sorted(set(changes) - allowed)
         if unknown:
             raise ParameterError(f"{self.source}: cannot change {', '.join(unknown)}; allowed: "
@@ -253,8 +255,10 @@ class SweepSpec:
                 data["scenarios"][key] = changes[key]
         if "figures" in changes:
             data["figures"]["compute"] = list(changes["figures"])
-        spec = parse_spec(data, source=self.source, base=None)
-        return replace(spec, system_path=self.system_path, gain=self.gain, inputs=self.inputs)
+        if "gain" in changes:
+            data["gain"] = dict(changes["gain"])
+        data["gain"] = {k: v for k, v in data["gain"].items() if v is not None}
+        return replace(parse_spec(data, source=self.source, base=None), system=self.system)
 
     def to_dict(self) -> dict[str, Any]:
         """The spec as plain data, in the file's layout (resolved paths).
@@ -299,6 +303,10 @@ class SweepSpec:
         data.pop("plots")
         data.pop("name")
         data.pop("description")
+        # Files count by content, not by where they are or how the path was written.
+        data["system"] = self.system
+        if "file" in data["gain"]:
+            data["gain"]["file"] = Path(data["gain"]["file"]).name
         data["inputs"] = [list(x) for x in self.inputs]
         text = json.dumps(data, sort_keys=True, separators=(",", ":"))
         return hashlib.sha256(text.encode()).hexdigest()

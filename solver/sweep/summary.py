@@ -10,7 +10,8 @@ unstable scenario's cost is infinite and is counted by ``n_unstable`` instead.
 Examples
 --------
 >>> from mancal.sweep import load_spec, run_sweep
->>> res = run_sweep(load_spec("prototype-envelope").with_options(count=200), scheduler="synchronous")
+>>> spec = load_spec("prototype-envelope").with_options(count=200, gain={"design": "lqr"})
+>>> res = run_sweep(spec, scheduler="synchronous")
 >>> s = res.summary
 >>> sorted(s["worst"]), s["worst"]["spectral_abscissa"]["scenario"] in range(200)
 (['cost', 'current_limit', 'spectral_abscissa'], True)
@@ -70,8 +71,8 @@ def summarize(table, prep: Any) -> dict[str, Any]:
 
     Examples
     --------
-    >>> from mancal.sweep.run import prepare_sweep, evaluate_range
-    >>> prep = prepare_sweep("prototype-envelope")
+    >>> from mancal.sweep import evaluate_range, load_spec, prepare_sweep
+    >>> prep = prepare_sweep(load_spec("prototype-envelope").with_options(gain={"design": "lqr"}))
     >>> s = summarize(evaluate_range(prep, 0, 50), prep)
     >>> s["n_scenarios"], s["n_valid"]
     (50, 50)
@@ -146,7 +147,8 @@ def format_summary(summary: dict[str, Any]) -> str:
     Examples
     --------
     >>> from mancal.sweep import load_spec, run_sweep
-    >>> res = run_sweep(load_spec("prototype-envelope").with_options(count=50), scheduler="synchronous")
+    >>> spec = load_spec("prototype-envelope").with_options(count=50, gain={"design": "lqr"})
+    >>> res = run_sweep(spec, scheduler="synchronous")
     >>> format_summary(res.summary).splitlines()[0].startswith("sweep prototype-envelope: 50 scenarios")
     True
     """
@@ -186,8 +188,8 @@ def write_plots(table, prep: Any, folder: Path, dpi: int = 110) -> list[Path]:
     --------
     >>> import tempfile
     >>> from pathlib import Path
-    >>> from mancal.sweep.run import prepare_sweep, evaluate_range
-    >>> prep = prepare_sweep("prototype-envelope")
+    >>> from mancal.sweep import evaluate_range, load_spec, prepare_sweep
+    >>> prep = prepare_sweep(load_spec("prototype-envelope").with_options(gain={"design": "lqr"}))
     >>> [p.name for p in write_plots(evaluate_range(prep, 0, 300), prep, Path(tempfile.mkdtemp()))]
     ['hist_spectral_abscissa.png', 'hist_cost.png', 'hist_current_limit.png', 'map_w_h.png']
     """
