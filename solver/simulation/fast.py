@@ -54,8 +54,8 @@ from scipy.integrate import solve_ivp
 from scipy.linalg import expm
 
 from mancal.errors import ArgumentError, NumericalError
-from mancal.simulation.simulate import (_check_gain, _check_model, _packed, _require_physical,
-                                        closed_loop_rhs, contact_margin, physical_limits, ripple_period)
+from mancal.simulation.simulate import (_check_gain, _check_model, _plant, closed_loop_rhs, contact_margin,
+                                        physical_limits)
 
 __all__ = ["BatchResult", "simulate_batch", "output_grid"]
 
@@ -123,8 +123,10 @@ def output_grid(system, t_end: float) -> np.ndarray:
     (2001,)
     """
     t_end = _t_end(t_end)
-    if getattr(system, "is_physical", False):
-        count = max(2001, int(math.ceil(SAMPLES_PER_PERIOD * t_end / ripple_period(system))) + 1)
+    plant = getattr(system, "plant", None)
+    period = getattr(plant, "period", None) if plant is not None else None
+    if period:
+        count = max(2001, int(math.ceil(SAMPLES_PER_PERIOD * t_end / period)) + 1)
     else:
         count = 2001
     return np.linspace(0.0, t_end, count)
@@ -179,7 +181,10 @@ def _lti(A_F: np.ndarray, X0: np.ndarray, t: np.ndarray) -> np.ndarray:
 def _ltp(system, F: np.ndarray, X0: np.ndarray, t: np.ndarray, ripple: float) -> np.ndarray:
     n = system.n
     g = closed_loop_rhs(system, F, "ltp", ripple)
-    T = ripple_period(system)
+    T = _plant(system, "the time-periodic model").period
+    if not T:
+        # Not time-periodic (a DC bearing package): the LTP model is the LTI one.
+        return _lti(system.A + np.asarray(system.plant.B_t(0.0)) @ F, X0, t)
 
     def matrix_ode(s, y):
         # Columns of Phi are states: g works on rows, so transpose in and out.
@@ -204,11 +209,12 @@ def _ltp(system, F: np.ndarray, X0: np.ndarray, t: np.ndarray, ripple: float) ->
     return x
 
 
-def _casadi_rhs(system):
-    """The generated CasADi right-hand side ``rhs(x, u, t, p)`` of a system's model."""
-    model = getattr(system, "model", None)
-    module = getattr(model, "casadi", None) if model is not None else None
-    if module is None:
+def _casadi_rhs(plant):
+    """The generated CasADi right-hand side ``rhs(x, u, t, p)`` of a plant's model."""
+    package = getattr(plant, "package", None)
+    if package is not None:
+        module = package.casadi_model
+    else:
         from mancal.generated import casadi_model as module
     return module.function("rhs")
 
@@ -216,8 +222,9 @@ def _casadi_rhs(system):
 def _nonlinear(system, F: np.ndarray, X0: np.ndarray, t: np.ndarray, rtol: float) -> np.ndarray:
     import casadi as ca
 
-    rhs = _casadi_rhs(system)
-    p = _packed(system)
+    plant = _plant(system, "the nonlinear model")
+    rhs = _casadi_rhs(plant)
+    p = np.asarray(plant.p, dtype=float)
     xs = ca.SX.sym("x", system.n)
     ts = ca.SX.sym("t")
     ode = rhs(xs, ca.DM(F) @ xs, ts, ca.DM(p))
@@ -269,7 +276,8 @@ def simulate_batch(system, F, X0, t_end: float, *, model: str = "lti", t_eval=No
     t_end : float
         Final time (s).
     model : {"lti", "ltp", "nonlinear"}
-        ``"ltp"`` and ``"nonlinear"`` need a motor-bearing system.
+        ``"ltp"`` and ``"nonlinear"`` need a physical system (the shipped motor-bearing or
+        a model package).
     t_eval : array_like, shape (N,), optional
         Output times, increasing, from 0 to at most ``t_end``; default :func:`output_grid`.
     ripple : float
@@ -312,7 +320,7 @@ def simulate_batch(system, F, X0, t_end: float, *, model: str = "lti", t_eval=No
     if model == "lti":
         x, method = _lti(system.A + system.B @ F, X0, t), "expm"
     else:
-        _require_physical(system, f"model {model!r}")
+        _plant(system, f"model {model!r}")
         if model == "ltp":
             x, method = _ltp(system, F, X0, t, ripple), "floquet"
         else:
@@ -320,7 +328,7 @@ def simulate_batch(system, F, X0, t_end: float, *, model: str = "lti", t_eval=No
     u = x @ F.T
     current_at = np.full(X0.shape[0], np.nan)
     contact_at = np.full(X0.shape[0], np.nan)
-    if getattr(system, "is_physical", False):
+    if getattr(system, "plant", None) is not None:
         limits = physical_limits(system)
         over = np.any(np.abs(u) >= limits.bias_current, axis=-1)
         hit = np.any(contact_margin(limits, np.nan_to_num(x, nan=np.inf)) <= 0, axis=-1)
