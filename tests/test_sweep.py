@@ -412,3 +412,12 @@ def test_model_package_gives_the_prototype_table(small_prep, reference, tmp_path
     spec = parse_spec({**ENVELOPE, "system": str(folder)}, source="pkg.toml")
     table = run_sweep(spec, scheduler="synchronous").table
     pd.testing.assert_frame_equal(table, reference)
+
+
+def test_failed_start_leaves_a_reusable_folder(small_prep, tmp_path):
+    out = tmp_path / "o"
+    with pytest.raises(mancal.ArgumentError, match="no physical parameters"):
+        run_sweep(parse_spec({**ENVELOPE, "system": "academic"}, source="a.toml"), out, scheduler="synchronous")
+    (out / "chunks" / "chunk-000000.parquet.part").write_bytes(b"partial")
+    res = run_sweep(_variant(small_prep, count=10), out, scheduler="synchronous", plots=False)
+    assert len(res.table) == 10 and not list((out / "chunks").glob("*.part"))

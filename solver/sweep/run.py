@@ -331,11 +331,17 @@ def _check_out(out: Path, spec: SweepSpec, digest: str, flag: str) -> None:
             raise ArgumentError(f"{flag} {out} holds a sweep of another spec ({meta.get('source', '?')}, hash "
                                 f"{str(old)[:12]}); this spec ({spec.source}) has hash {digest[:12]}: give another "
                                 f"{flag} or remove the folder")
-    elif any(out.iterdir()):
-        stray = [p.name for p in out.iterdir()][:3]
-        raise OutputPathError(f"{flag} {out} is not empty and holds no sweep ({', '.join(stray)}...): give an empty "
-                              "or new folder")
-    (out / "chunks").mkdir(exist_ok=True)
+    else:
+        # Empty, or left by a run that stopped before writing spec.json (chunks/ with at most partial files).
+        stray = [p.name for p in out.iterdir()
+                 if not (p.name == "chunks" and p.is_dir() and all(f.suffix == ".part" for f in p.iterdir()))]
+        if stray:
+            raise OutputPathError(f"{flag} {out} is not empty and holds no sweep ({', '.join(stray[:3])}"
+                                  f"{', ...' if len(stray) > 3 else ''}): give an empty or new folder")
+    chunks = out / "chunks"
+    chunks.mkdir(exist_ok=True)
+    for part in chunks.glob("*.part"):  # a chunk being written when the last run stopped
+        part.unlink()
 
 
 def _execute(prep: PreparedSweep, todo: list[int], scheduler: str, workers: int | None,
