@@ -1,13 +1,27 @@
 """Generated model packages: a user's bearing or machine as a folder of generated code.
 
-``mancal derive --topology FILE --out DIR`` writes a *model package* (the contract is in the
-project notes, ``MODEL_PACKAGE.md``)::
+``mancal derive --topology FILE --out DIR`` writes a *model package*::
 
     DIR/__init__.py        docstring naming the source file
     DIR/manifest.json      format, parameters (packed order), states, inputs, weights, bearings,
                            functions, sha256 of every file
     DIR/numpy_model.py     A(p), B(p), B_t(p, t), rhs(x, u, t, p), per-bearing figures
     DIR/casadi_model.py    the same in CasADi (imported only when asked for)
+
+What the runtime reads of ``manifest.json``: ``format`` (``"mancal-model-package/1"``),
+``name``, ``description``, ``parameters`` (``[{name, value, unit}]`` in the packed order of
+``p``, equal to ``numpy_model.PARAMETERS``), ``states`` and ``inputs`` (``[{name, unit}]``),
+``weights`` (``Q``, ``R``), ``time_periodic`` and, for a time-periodic package,
+``excitation.omega`` (the name of the electrical-frequency parameter; ``B_t`` has period
+``pi / w``), ``functions`` (every one must exist in ``numpy_model.py``), ``files`` (sha256 of
+each file, all checked before anything is imported) and ``bearings``: per bearing its
+``name``, ``inputs``, ``coils`` (each ``{name, bias_parameter, control}``: the coil current
+``bias + control . u_b``), ``poles`` (``{angle, ...}``), ``B_sat`` and ``functions`` (the
+names of its ``stiffness``, ``current_gain``, ``inductance``, ``flux_density``, ``bias_force``,
+``force`` and ``pole_flux_density`` functions). A bearing's gap is the parameter
+``<bearing>.gap`` (or ``gap`` for a single bearing); the sensor-to-bearing map is
+``numpy_model.sensor_to_bearing(p)`` when generated, else the rigid rotor's interpolation between
+the parameters ``<plane>.position`` and ``<bearing>.position`` (identity for a point mass).
 
 :func:`load_model_package` reads and verifies such a folder and :func:`mancal.load_system`
 turns it into a :class:`~mancal.model.systems.System` (``mancal --system DIR``), whose design
