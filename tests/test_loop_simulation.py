@@ -286,3 +286,14 @@ def test_model_package_plant_gives_the_same_realistic_loop(tmp_path):
         b = simulate_realistic("prototype", ctl, X0, 0.002, model=model)
         assert np.allclose(a.x, b.x, rtol=1e-10, atol=1e-16)
         assert np.allclose(a.max_abs_bearing_displacement, b.max_abs_bearing_displacement, rtol=1e-10)
+
+
+def test_initial_controller_state_follows_the_design(proto):
+    """Without controller_init the file's initial_controller_state (what its design assumed) is used."""
+    settled = _pd2p().with_results(initial_controller_state="settled")
+    a = simulate_realistic(proto, settled, X0, 0.002)
+    b = simulate_realistic(proto, _pd2p(), X0, 0.002, controller_init="settled")
+    c = simulate_realistic(proto, _pd2p(), X0, 0.002)
+    assert np.array_equal(a.x, b.x) and not np.array_equal(a.x, c.x)
+    assert c.max_abs_input[0] > 10 * a.max_abs_input[0] / 2      # 13.9 A from rest, 1.16 A settled
+    assert simulate_realistic(proto, settled, X0, 0.002, controller_init="zero").max_abs_input[0] > 10.0

@@ -28,10 +28,11 @@ closed loop of :mod:`mancal.loop.sampled` at the sample instants.
 
 Initial state: the mechanical ``x0``, amplifier currents zero, sensors settled on ``x0``
 (``s0 = g_s C_p x0``, as :meth:`mancal.loop.plant.RealisticPlant.embed`) unless
-``sensors_settled=False``; controller states zero (``controller_init="zero"``, the design
-cost's assumption) or settled on the first reading (``"settled"``: ``z0`` the fixed point
-``(I - A_d) z0 = B_d y0``, or ``A z0 + B y0 = 0`` for a continuous controller, solved in the
-least-squares sense when singular, e.g. integrators); the delay line holds zero.
+``sensors_settled=False``; controller states zero (``controller_init="zero"``) or settled
+on the first reading (``"settled"``: ``z0`` the fixed point
+``(I - A_d) z0 = B_d y0``, or ``A z0 + B y0 = 0`` for a continuous controller, over the
+states that have a fixed point; pure integrators start at zero); the delay line holds zero.
+The default is what the controller's design assumed (its ``initial_controller_state``).
 
 Examples
 --------
@@ -252,16 +253,22 @@ def _mechanical_rhs(mech: _Mechanics, model: str, name: str) -> Callable[[float,
 
 
 def _settled_state(A: np.ndarray, B: np.ndarray, y0: np.ndarray, discrete: bool) -> np.ndarray:
+    # the fixed point (I - A) z = B y0 (discrete) or A z + B y0 = 0 (continuous) over the states
+    # that have one; states that only integrate (their row of I - A, or of A, is zero) start at
+    # zero -- the same rule as the design layer (mancal.loop.spec) uses for its initial weight
     nk = A.shape[0]
+    z = np.zeros(nk)
     if nk == 0:
-        return np.zeros(0)
+        return z
     M = (np.eye(nk) - A) if discrete else -A
-    sol, *_ = np.linalg.lstsq(M, B @ y0, rcond=None)
-    return sol
+    rows = np.flatnonzero(np.any(np.abs(M) > 0, axis=1))
+    if rows.size:
+        z[rows] = np.linalg.lstsq(M[np.ix_(rows, rows)], (B @ y0)[rows], rcond=None)[0]
+    return z
 
 
 def simulate_realistic(system: Any, controller: Any, x0: Any, t_end: float, *, model: str = "lti",
-                       controller_init: str = "zero", sensors_settled: bool = True, noise: bool = False,
+                       controller_init: str | None = None, sensors_settled: bool = True, noise: bool = False,
                        seed: int | None = 0, substeps: int = 4, output_step: float | None = None,
                        positions: Any = None, rtol: float = 1e-9, atol_scale: float = 1e-9,
                        method: str = "auto", stop_at_contact: bool = True) -> RealisticResult:
@@ -276,8 +283,10 @@ def simulate_realistic(system: Any, controller: Any, x0: Any, t_end: float, *, m
     t_end : float
         Horizon in s.
     model : {"lti", "ltp", "nonlinear"}
-    controller_init : {"zero", "settled"}
-        Initial controller state (module docstring).
+    controller_init : {"zero", "settled"}, optional
+        Initial controller state (module docstring). Default: the controller's
+        ``results["initial_controller_state"]`` (what its design assumed, written by
+        ``mancal design controller``), else ``"zero"``.
     sensors_settled : bool
         Sensors start reading ``x0`` (default) or zero.
     noise : bool
@@ -326,12 +335,14 @@ def simulate_realistic(system: Any, controller: Any, x0: Any, t_end: float, *, m
 
     if model not in MODELS:
         raise ArgumentError(f"model must be one of {', '.join(MODELS)}; got {model!r}")
-    if controller_init not in ("zero", "settled"):
-        raise ArgumentError(f"controller_init must be 'zero' or 'settled', got {controller_init!r}")
     if method not in ("auto", "ode"):
         raise ArgumentError(f"method must be 'auto' or 'ode', got {method!r}")
     if not isinstance(controller, Controller):
         raise ArgumentError(f"controller must be a mancal.loop.controller.Controller, got {type(controller).__name__}")
+    if controller_init is None:
+        controller_init = controller.results.get("initial_controller_state") or "zero"
+    if controller_init not in ("zero", "settled"):
+        raise ArgumentError(f"controller_init must be 'zero' or 'settled', got {controller_init!r}")
     T = float(t_end)
     if not math.isfinite(T) or T <= 0:
         raise ArgumentError(f"t_end must be finite and > 0 (s), got {t_end!r}")

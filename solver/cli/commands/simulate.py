@@ -133,8 +133,8 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--samples", action="store_true", help="with --json: include t, x, u samples")
     c = parser.add_argument_group("realistic loop (--controller)")
     c.add_argument("--controller-init", choices=("zero", "settled"),
-                   help="initial controller state: zero (default; the design cost's assumption) or settled on "
-                        "the first sensor reading")
+                   help="initial controller state: zero, or settled on the first sensor reading (default: the "
+                        "file's initial_controller_state, what its design assumed; else zero)")
     c.add_argument("--noise", action="store_true", default=None,
                    help="add the sensors' noise_rms (from the controller file's loop) to the samples")
     c.add_argument("--seed", type=int, help="seed of the sensor noise (default 0)")
@@ -291,7 +291,9 @@ def _run_controller(args) -> int:
         raise ResourceError(f"--t-end {t_end:g} s would integrate {samples:.3g} sample intervals of the "
                             f"{'/'.join(m for m in models if m != 'lti')} model{how}; the budget is "
                             f"{ODE_MAX_SAMPLES}: at most --t-end {ODE_MAX_SAMPLES * (Ts or 1e-5):g} s")
-    init = args.controller_init or "zero"
+    init = args.controller_init or ctl.results.get("initial_controller_state") or "zero"
+    if init not in ("zero", "settled"):
+        raise ArgumentError(f"{args.controller}: initial_controller_state must be 'zero' or 'settled', got {init!r}")
     stop_at_contact = args.stop != "none"
     results = {m: simulate_realistic(system, ctl, x0, t_end, model=m, controller_init=init, noise=bool(args.noise),
                                      seed=0 if args.seed is None else args.seed, stop_at_contact=stop_at_contact)
