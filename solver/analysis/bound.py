@@ -4,7 +4,7 @@ Problem
 -------
 For the plant ``x' = A x + B(t) u`` (``B(t) = B`` on the averaged model [5.6], the generated
 ``B_t`` on the time-periodic model [5.4], the generated right-hand side ``x' = f(x, u, t)`` on
-the nonlinear model) and an initial state ``x0``, the open-loop optimal control problem
+the nonlinear model) and an initial state ``x0``, the open-loop optimal control problem::
 
     min  J_T(u) = int_0^T (x'Qx + u'Ru) dt + x(T)' P_T x(T)
     s.t. |u_i(t)| <= I_max                          (every input, every t)
