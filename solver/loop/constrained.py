@@ -1089,7 +1089,7 @@ def design_constrained(loop: AugmentedPlant | DiscreteAugmented, par: Controller
                        criterion: str = "x0", W: Any = None, G: Any = None,
                        outputs: Sequence[OutputLimit] = (), trajectories: Sequence[TrajectoryLimit] = (),
                        sensitivity: SensitivityLimit | None = None, bounds: Any = None,
-                       tol: float = 1e-9, max_iter: int = 300, refine_rounds: int = 4,
+                       tol: float = 1e-9, max_iter: int = 300, refine_rounds: int = 8,
                        verify_points: int = 4000) -> ConstrainedDesign:
     """Minimize the loop's criterion over ``theta`` subject to the given limits (IPOPT via CasADi).
 
@@ -1221,7 +1221,8 @@ def design_constrained(loop: AugmentedPlant | DiscreteAugmented, par: Controller
             pk = sensor_sensitivity_peaks(loop, par.K(d * xi), Ts=sens.Ts, points=verify_points)
         except (NumericalError, np.linalg.LinAlgError):
             break
-        bad = [2 * math.pi * f for v, f in zip(pk.peaks, pk.peak_hz) if v > sens.peak * (1 + 1e-6)]
+        bad = [2 * math.pi * f * r for v, f in zip(pk.peaks, pk.peak_hz) if v > sens.peak * (1 + 1e-6)
+               for r in (0.99, 0.998, 1.0, 1.002, 1.01)]
         if not bad:
             break
         sens = SensitivityLimit(sens.peak, np.unique(np.r_[sens.omega, bad]), sens.Ts)

@@ -1,4 +1,5 @@
-"""``mancal design {lqr,lqrd,pd2p,structured}``: design a static state feedback and print it."""
+"""``mancal design {lqr,lqrd,pd2p,structured}``: design a static state feedback and print it;
+``mancal design controller --spec FILE``: a fixed-order output-feedback controller on the realistic loop."""
 from __future__ import annotations
 
 import argparse
@@ -20,15 +21,29 @@ CasADi/IPOPT), fixed-point (the thesis's iterations: lqrd for an x0, pd2p Case I
 Criteria (NLP methods): trace = tr(P)/n, x0 = x0'P x0 (Case I), lambda_max = largest eigenvalue of P;
 default x0 when --x0 is given, else trace.
 A design that does not converge, or converges to a non-stabilizing gain, exits with status 1
-and a one-line reason on stderr (with --json the result, stabilizing false, is still printed)."""
+and a one-line reason on stderr (with --json the result, stabilizing false, is still printed).
+controller: a fixed-order controller from the sensors on the realistic loop (sensor, amplifier,
+sampled controller with delay), from a spec file (TOML: form, loop, criterion, constraints;
+shipped: proto-pd, proto-pd-current, proto-pd2p, proto-pd2p-current, proto-pd-zone-a,
+proto-pd-current-tight); --json prints the controller file, --out writes it. A constraint that
+cannot be met exits with status 3 naming it."""
 ORDER = 20
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
     from mancal.laws.dispatch import LAWS, available_methods
 
-    parser.add_argument("law", choices=LAWS, help="control law")
+    parser.add_argument("law", choices=(*LAWS, "controller"),
+                        help="control law (controller: a fixed-order controller from a --spec file)")
     add_system_argument(parser)
+    # --system given or not: a controller spec names its own system, which only an explicit
+    # --system overrides
+    for action in parser._actions:
+        if "--system" in action.option_strings:
+            action.default = None
+    parser.add_argument("--spec", metavar="NAME|FILE",
+                        help="controller spec (TOML, or a shipped name) of law controller")
+    parser.add_argument("--out", metavar="FILE.json", help="law controller: write the controller file here")
     parser.add_argument("--method", default=None,
                         help=f"algorithm (available: {', '.join(available_methods())}; default nlp-reduced, "
                              "riccati for lqr)")
@@ -55,6 +70,12 @@ def run(args: argparse.Namespace) -> int:
     from mancal.errors import ArgumentError
     from mancal.model.systems import load_system
 
+    if args.law == "controller":
+        return _run_controller(args)
+    if args.spec is not None or args.out is not None:
+        raise ArgumentError("--spec and --out are for law controller")
+    if args.system is None:
+        args.system = "prototype"
     if args.tol is not None and args.tol >= 1:
         raise ArgumentError(f"--tol must be below 1, got {args.tol:g} (a relative stationarity or step size: "
                             "1 or more would stop before any iteration)")
@@ -130,3 +151,65 @@ def _print_text(d, system=None) -> None:
               f"{1e3 * (data.get('time_s') or 0.0):.1f} ms", file=out)
         if data.get("global_check"):
             print(f"global check: {data['global_check']['message']}", file=out)
+
+
+def _run_controller(args: argparse.Namespace) -> int:
+    from mancal.errors import ArgumentError
+    from mancal.guards import prepare_output_file
+    from mancal.loop.spec import design_from_spec, load_spec
+
+    if args.spec is None:
+        raise ArgumentError("law controller needs --spec FILE (or a shipped spec name)")
+    for flag in ("structure", "criterion", "x0", "init", "tol", "max_iter", "method"):
+        if getattr(args, flag) is not None:
+            raise ArgumentError(f"--{flag.replace('_', '-')} does not apply to law controller (the spec says it)")
+    out = None if args.out is None else prepare_output_file(args.out, (".json",), flag="--out", bare=False)
+    spec = load_spec(args.spec)
+    res = design_from_spec(spec, system=args.system)
+    if out is not None:
+        res.controller.write(out)
+    data = res.to_dict()
+    if args.json:
+        print_json(data)
+    else:
+        _print_controller(data)
+    if not res.ok:
+        print(f"mancal design: failed: {res.message or 'a constraint is not satisfied'}", file=sys.stderr)
+        return EXIT_STATUS["failed result"]
+    return 0
+
+
+def _print_controller(d: dict) -> None:
+    out = sys.stdout
+    sampled = d.get("discrete") is not None
+    loop = d["loop"]
+    where = (f"sampled Ts = {loop['digital']['Ts'] * 1e6:g} us, delay {loop['digital']['delay_samples']}"
+             if sampled else "continuous controller")
+    print(f"{d['form']} controller from spec {d['spec']} on {d['system']} ({where}; sensor "
+          f"{loop['sensor']['bandwidth_hz']:g} Hz, amplifier {loop['amplifier']['bandwidth_hz']:g} Hz), "
+          f"{d['criterion']} criterion: {'stabilizing' if d['stabilizing'] else 'NOT stabilizing'}", file=out)
+    print("parameters: " + ", ".join(f"{k} = {v:.6g}" for k, v in d["parameters"].items()), file=out)
+    print(f"cost {d['cost']:.8g} (unconstrained {d['unconstrained']['cost']:.8g})", file=out)
+    if d.get("penalty"):
+        p = d["penalty"]
+        print(f"cost penalty of the constraints: {p['total']:.4g} ({100 * p['relative']:.3g} %)", file=out)
+        for k, v in (p.get("per_constraint") or {}).items():
+            print(f"  {k} alone: {v:.4g}", file=out)
+    if d.get("sampling"):
+        s = d["sampling"]
+        print(f"sampling + delay: cost {s['sampled_cost']:.6g} against {s['continuous_cost']:.6g} on the continuous "
+              f"loop (x{s['ratio']:.4f})", file=out)
+    for c in d["constraints"]:
+        ver = "" if c.get("verified") is None else f", verified {c['verified']:.6g}"
+        print(f"  {c['name']}: {c['value']:.6g} <= {c['limit']:.6g} [{c['method']}]{ver}: "
+              f"{'ok' if c['satisfied'] else 'VIOLATED'}{', active' if c['active'] else ''}, "
+              f"multiplier {c['multiplier']:.3g}", file=out)
+    sens = d["sensitivity"]
+    print("sensitivity at the sensor point: " + ", ".join(
+        f"{c['output']} {c['peak']:.4g} at {c['frequency_hz']:.4g} Hz (zone {c['zone']})" for c in sens["channels"])
+          + f"; MIMO {sens['mimo_peak']:.4g}", file=out)
+    cert = d["certificate"]
+    print(f"certificate: {cert['status']}, {cert['iterations']} iterations, relative stationarity "
+          f"{cert['stationarity']:.3g}, reduced Hessian of the Lagrangian "
+          f"{'positive definite' if cert['second_order'] else 'NOT positive definite'}, active: "
+          f"{', '.join(cert['active']) or 'none'}; {d['time_s']:.2f} s", file=out)
