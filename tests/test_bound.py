@@ -176,3 +176,16 @@ def test_cli_text_and_errors(capsys):
         assert rc == 2 and flag in err, (argv, err)
     rc, _, err = run(capsys, "bound", "--i-max", "0.3", "--intervals", "20")   # cannot hold the rotor
     assert rc == 3 and "cannot be met" in err
+
+
+def test_model_package_gives_the_same_bound(prototype, tmp_path):
+    # Any physical system through its plant: the prototype written as a model package.
+    import mancal
+    from mancal.model.package import write_test_package
+
+    pkg = mancal.load_system(write_test_package(tmp_path / "pkg"))
+    for model in ("lti", "ltp"):
+        a = optimal_bound(pkg, X0, model=model, intervals=20)
+        b = optimal_bound(prototype, X0, model=model, intervals=20)
+        assert a.cost == pytest.approx(b.cost, rel=1e-9), model
+        assert a.gap_limit == pytest.approx(b.gap_limit) and a.I_max == pytest.approx(b.I_max)

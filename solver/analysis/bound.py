@@ -277,23 +277,25 @@ def _plant(system, model: str) -> _Plant:
     zero = np.zeros_like(B)
     if model == "lti":
         return _Plant(A, B, zero, zero, 0.0, Q, R)
-    from mancal.model.evaluate import periodic_input_matrix
-
+    phys = system.plant
+    if not getattr(phys, "time_periodic", False) or not phys.period:
+        # A model without a ripple (e.g. a DC-biased package): its time-periodic model is the LTI one.
+        return _Plant(A, B, zero, zero, 0.0, Q, R)
     # The generated B_t holds the harmonics 0 and 2w only (SPEC [5.4]); find them from samples
     # and check that they reproduce B_t, so that the exact interval maps below describe it.
-    W = 2.0 * float(system.parameters.w)
-    period = 2 * math.pi / W
+    period = float(phys.period)
+    W = 2 * math.pi / period
     ts = np.arange(8) * period / 8
-    Bt = np.asarray(periodic_input_matrix(system.parameters, ts), dtype=float)
+    Bt = np.asarray(phys.B_t(ts), dtype=float)
     B0 = Bt.mean(axis=0)
     Bc = 2 * np.mean(Bt * np.cos(W * ts)[:, None, None], axis=0)
     Bs = 2 * np.mean(Bt * np.sin(W * ts)[:, None, None], axis=0)
     plant = _Plant(A, B0, Bc, Bs, W, Q, R)
     check = 0.37 * period
-    err = np.max(np.abs(plant.B(check) - np.asarray(periodic_input_matrix(system.parameters, check))))
+    err = np.max(np.abs(plant.B(check) - np.asarray(phys.B_t(check), dtype=float)))
     if err > 1e-9 * max(np.max(np.abs(Bt)), 1e-300):
-        raise NumericalError(f"the generated B_t of system {system.name!r} is not of the form B0 + harmonic "
-                             f"at 2w (residual {err:.3g}); the time-periodic bound needs it")
+        raise NumericalError(f"the B_t of system {system.name!r} is not of the form B0 + a harmonic at 2w "
+                             f"(residual {err:.3g}); the time-periodic bound needs it")
     return plant
 
 
@@ -345,6 +347,10 @@ def periodic_riccati(system, t: float = 0.0, *, tol: float = 1e-10, max_periods:
     _require_physical(system, "the periodic Riccati solution")
     plant = _plant(system, "ltp")
     A, Q = plant.A, plant.Q
+    if not plant.ripple:  # no ripple: the periodic solution is the algebraic one
+        from mancal.laws.lqr import lqr_gain
+
+        return lqr_gain(A, plant.B0, Q, plant.R)[1], {"periods": 0, "converged": True, "change": 0.0}
     Rinv = np.linalg.inv(plant.R)
     n = A.shape[0]
     period = 2 * math.pi / plant.W
@@ -425,38 +431,55 @@ def _lift(plant: _Plant, t: float) -> np.ndarray:
 # --------------------------------------------------------------------------- constraints
 
 
-def _gap_rows(system, points: str) -> tuple[np.ndarray, float] | None:
-    """Rows ``T`` (k, n) whose consecutive x/y halves give the radial displacements, and ``h``."""
-    if not getattr(system, "is_physical", False):
+def _gap_rows(system, points: str) -> tuple[np.ndarray, np.ndarray, float] | None:
+    """Rows ``Tx``, ``Ty`` (k, n) of the x and y displacements at the constrained points, and ``h``.
+
+    ``sensor_to_bearing`` maps the sensor displacements ``[x_1..x_q, y_1..y_q]`` (the first
+    ``2q`` states) to the bearing ones ``[x_a, x_b, ..., y_a, y_b, ...]``; the radial
+    displacement at point ``j`` is ``hypot(Tx[j] x, Ty[j] x)``.
+    """
+    if getattr(system, "plant", None) is None:
         return None
     from mancal.simulation.simulate import physical_limits
 
     lim = physical_limits(system)
     p = lim.sensor_to_bearing.shape[0]
+    half = p // 2
     blocks = []
     if points in ("bearings", "both"):
         blocks.append(lim.sensor_to_bearing)
     if points in ("sensors", "both"):
         blocks.append(np.eye(p))
-    rows = []
+    full = []
     for Tm in blocks:
-        full = np.zeros((p, system.n))
-        full[:, :p] = Tm
-        rows.append(full)
-    return np.vstack(rows), lim.gap
+        F = np.zeros((p, system.n))
+        F[:, :Tm.shape[1]] = Tm
+        full.append(F)
+    Tx = np.vstack([F[:half] for F in full])
+    Ty = np.vstack([F[half:] for F in full])
+    return Tx, Ty, lim.gap
 
 
-def _radial(Trows: np.ndarray, x: np.ndarray) -> np.ndarray:
-    """Radial displacements (..., k/2) of states (..., n) for the stacked rows of :func:`_gap_rows`."""
-    z = x @ Trows.T
-    p = Trows.shape[0]
-    out = []
-    for s in range(0, p, 4):  # each block of 4 rows is [x_a, x_b, y_a, y_b]
-        out.append(np.hypot(z[..., s:s + 2], z[..., s + 2:s + 4]))
-    return np.concatenate(out, axis=-1)
+def _radial(rows: tuple[np.ndarray, np.ndarray, float], x: np.ndarray) -> np.ndarray:
+    """Radial displacements (..., k) of states (..., n) at the points of :func:`_gap_rows`."""
+    Tx, Ty, _ = rows
+    return np.hypot(x @ Tx.T, x @ Ty.T)
 
 
 # --------------------------------------------------------------------------- NLP
+
+
+def _casadi_rhs(system):
+    """The CasADi ``rhs(x, u, t, p)`` of the system's physical model and its parameter vector."""
+    import casadi as ca
+
+    plant = system.plant
+    package = getattr(plant, "package", None)
+    if package is not None:  # a generated model package
+        module = package.casadi_model
+    else:                    # the shipped generated model
+        from mancal.generated import casadi_model as module
+    return module.function("rhs"), ca.DM(np.asarray(plant.p, dtype=float))
 
 
 def _solve_nlp(plant: _Plant, system, model: str, x0: np.ndarray, T: float, N: int, I_max: float,
@@ -486,12 +509,12 @@ def _solve_nlp(plant: _Plant, system, model: str, x0: np.ndarray, T: float, N: i
             f = f + ca.bilin(ca.DM(Hs), w, w)
             g.append(Xs[:, k + 1] - ca.mtimes(ca.DM(Phis), w))
     else:
-        from mancal.generated import casadi_model
-        from mancal.model.evaluate import pack
-
-        rhs = casadi_model.function("rhs")
-        par = ca.DM(pack(system.parameters))
-        steps = max(1, math.ceil(dt / (2 * math.pi / plant.W / _RK4_STEPS_PER_RIPPLE)))
+        rhs, par = _casadi_rhs(system)
+        # RK4 step: 1/32 of the ripple period, and at most 0.25 over the fastest open-loop rate.
+        rate = float(np.max(np.abs(np.linalg.eigvals(plant.A))))
+        h_max = min(2 * math.pi / plant.W / _RK4_STEPS_PER_RIPPLE if plant.ripple else math.inf,
+                    0.25 / rate if rate > 0 else math.inf)
+        steps = max(1, math.ceil(dt / h_max)) if math.isfinite(h_max) else 1
         h = dt / steps
         xv = ca.SX.sym("x", n)   # scaled
         uv = ca.SX.sym("u", m)   # scaled
@@ -524,14 +547,15 @@ def _solve_nlp(plant: _Plant, system, model: str, x0: np.ndarray, T: float, N: i
     f = f + ca.bilin(ca.DM((xs[:, None] * P_T * xs[None, :]) / Jref), Xs[:, N], Xs[:, N])
     n_gap = 0
     if gap is not None:
-        Trows, glim = gap
-        Ts = Trows * xs[None, :] / glim          # scaled: radial^2 / glim^2 <= 1
+        Tx, Ty, glim = gap
+        Txs = ca.DM(Tx * xs[None, :] / glim)      # scaled: radial^2 / glim^2 <= 1
+        Tys = ca.DM(Ty * xs[None, :] / glim)
         for k in range(1, N + 1):
-            z = ca.mtimes(ca.DM(Ts), Xs[:, k])
-            for s in range(0, Trows.shape[0], 4):
-                for j in range(2):
-                    g.append(z[s + j] ** 2 + z[s + 2 + j] ** 2)
-                    n_gap += 1
+            zx = ca.mtimes(Txs, Xs[:, k])
+            zy = ca.mtimes(Tys, Xs[:, k])
+            for j in range(Tx.shape[0]):
+                g.append(zx[j] ** 2 + zy[j] ** 2)
+                n_gap += 1
     w = ca.vertcat(ca.vec(Xs), ca.vec(Us))
     gv = ca.vertcat(*g)
     lbg = np.concatenate([np.zeros(ng_eq), np.full(n_gap, -np.inf)])
@@ -612,17 +636,15 @@ def _dual_bound(plant: _Plant, x0: np.ndarray, T: float, N: int, Xbar: np.ndarra
     J += float(X[N] @ P_T @ X[N])
     nu = np.zeros((N + 1, n))
     if gap is not None and mu.size:
-        Trows, glim = gap
-        z = X @ Trows.T
+        Tx, Ty, glim = gap
+        zx, zy = X @ Tx.T, X @ Ty.T
         idx = 0
-        for k in range(1, N + 1):
-            for s in range(0, Trows.shape[0], 4):
-                for j in range(2):
-                    a, b = s + j, s + 2 + j
-                    gk = (z[k, a] ** 2 + z[k, b] ** 2) / glim ** 2 - 1.0
-                    J += mu[idx] * gk
-                    nu[k] += mu[idx] * 2 * (z[k, a] * Trows[a] + z[k, b] * Trows[b]) / glim ** 2
-                    idx += 1
+        for k in range(1, N + 1):   # the NLP's order: node, then point
+            for j in range(Tx.shape[0]):
+                gk = (zx[k, j] ** 2 + zy[k, j] ** 2) / glim ** 2 - 1.0
+                J += mu[idx] * gk
+                nu[k] += mu[idx] * 2 * (zx[k, j] * Tx[j] + zy[k, j] * Ty[j]) / glim ** 2
+                idx += 1
     # Hamiltonian interval system on [z, p]: p' = -A'p - 2 Q x.
     MH = np.zeros((nz + n, nz + n))
     MH[:nz, :nz] = M
@@ -784,19 +806,25 @@ def optimal_bound(system, x0, model: str = "lti", horizon: float | None = None, 
     if gap_points not in ("bearings", "sensors", "both"):
         raise ArgumentError(f"gap_points must be 'bearings', 'sensors' or 'both', got {gap_points!r}")
     if I_max is None:
-        I_max = float(system.parameters.I_0) if system.is_physical else math.inf
+        I_max = float(system.plant.bias_current) if system.plant is not None else math.inf
     I_max = _positive(I_max, "I_max", allow_inf=True)
     gap = None
     gap_limit = None
+    try:
+        gap_rows = _gap_rows(system, gap_points) if system.plant is not None else None
+    except ArgumentError:
+        if gap_fraction is not None:  # e.g. a package with no sensor_to_bearing: say why
+            raise
+        gap_rows = None
     if gap_fraction is not None:
         gap_fraction = _positive(gap_fraction, "gap_fraction")
         if gap_fraction > 1:
             raise ArgumentError(f"gap_fraction must be in (0, 1] (a fraction of the gap h), got {gap_fraction!r}")
-        rows = _gap_rows(system, gap_points)
+        rows = gap_rows
         if rows is not None:
-            gap_limit = gap_fraction * rows[1]
-            gap = (rows[0], gap_limit)
-            r0 = float(np.max(_radial(rows[0], x0)))
+            gap_limit = gap_fraction * rows[2]
+            gap = (rows[0], rows[1], gap_limit)
+            r0 = float(np.max(_radial(rows, x0)))
             if r0 > gap_limit:
                 raise ArgumentError(f"x0 is outside the gap limit: radial displacement {r0:.4g} m > gap_fraction * h "
                                     f"= {gap_limit:.4g} m")
@@ -807,8 +835,10 @@ def optimal_bound(system, x0, model: str = "lti", horizon: float | None = None, 
         horizon = DEFAULT_HORIZON_TIME_CONSTANTS / abs(alpha)
     T = _positive(horizon, "horizon")
     converged = True
-    if model == "lti":
+    if model == "lti" or not plant.ripple:
+        # (a physical model without a ripple: its time-periodic model is the LTI one)
         P_T, P_0, terminal = P_lqr, P_lqr, "riccati"
+        info_T = {"periods": 0, "change": 0.0, "converged": True}
     else:
         # (the nonlinear model passes its own to the time-periodic start: computed once)
         P_T, info_T, P_0 = _riccati if _riccati is not None else (*periodic_riccati(system, T),
@@ -820,7 +850,7 @@ def optimal_bound(system, x0, model: str = "lti", horizon: float | None = None, 
     # Scales: displacements by h (or |x0|), velocities by h w_n, inputs by I_max (or 1).
     from mancal.simulation.simulate import natural_frequency
 
-    d = float(system.parameters.h) if system.is_physical else float(np.max(np.abs(x0)))
+    d = gap_rows[2] if gap_rows is not None else float(np.max(np.abs(x0)))
     p = system.n // 2 if system.n % 2 == 0 else system.n
     xs = np.concatenate([np.full(p, d), np.full(system.n - p, d * natural_frequency(plant.A))])
     us = I_max if math.isfinite(I_max) else 1.0
@@ -865,7 +895,7 @@ def optimal_bound(system, x0, model: str = "lti", horizon: float | None = None, 
     active = {"current": int(np.sum(np.abs(U) >= I_max - tol_u)) if math.isfinite(I_max) else 0, "gap": 0}
     ratio = None
     if gap is not None:
-        radial = _radial(gap[0], X[1:]) / gap[1]
+        radial = _radial(gap, X[1:]) / gap_limit
         ratio = float(np.max(radial))
         active["gap"] = int(np.sum(radial >= 1 - 1e-6))
     return Bound(
@@ -928,7 +958,8 @@ def compare_designs(system, bound: Bound, laws: tuple[str, ...] = ("lqr", "lqrd"
     for law in laws:
         d = design(system, law, x0=bound.x0)
         row: dict[str, Any] = {"law": law, "stabilizing": bool(d.stabilizing), "note": ""}
-        samples = max(4001, int(20 * t_end / (math.pi / system.parameters.w)) if system.is_physical else 4001)
+        period = system.plant.period if system.plant is not None else None
+        samples = max(4001, int(20 * t_end / period) if period else 4001)
         t_eval = np.linspace(0, t_end, samples)
         if bound.model == "lti":
             # The LTI loop exactly, by its transition matrix over the sample step (no integrator).
@@ -958,7 +989,7 @@ def compare_designs(system, bound: Bound, laws: tuple[str, ...] = ("lqr", "lqrd"
         ok = bool(np.all(np.abs(ru) <= bound.I_max * (1 + 1e-9)))
         if bound.gap_limit is not None:
             rows_gap = _gap_rows(system, bound.gap_points)
-            ok = ok and bool(np.max(_radial(rows_gap[0], rx)) <= bound.gap_limit)
+            ok = ok and bool(np.max(_radial(rows_gap, rx)) <= bound.gap_limit)
         row.update(cost=cost, ratio=bound.ratio(cost), max_abs_input=np.max(np.abs(ru), axis=0).tolist(),
                    admissible=ok and bool(np.all(np.isfinite(rx))))
         rows.append(row)
