@@ -297,3 +297,52 @@ def test_initial_controller_state_follows_the_design(proto):
     assert np.array_equal(a.x, b.x) and not np.array_equal(a.x, c.x)
     assert c.max_abs_input[0] > 10 * a.max_abs_input[0] / 2      # 13.9 A from rest, 1.16 A settled
     assert simulate_realistic(proto, settled, X0, 0.002, controller_init="zero").max_abs_input[0] > 10.0
+
+
+@pytest.mark.parametrize("sampled", [False, True])
+def test_hamiltonian_certifies_the_sensitivity_peaks(proto, sampled):
+    from mancal.loop.controller import controller_loop
+    from mancal.loop.sensitivity import _realization, hinf_peak
+
+    ctl = _pd(None if sampled else LoopSpec(digital=None))
+    cl = controller_loop(proto, ctl)
+    grid = sensor_sensitivity_peaks(cl.loop, cl.K, Ts=cl.Ts)
+    ham = sensor_sensitivity_peaks(cl.loop, cl.K, Ts=cl.Ts, method="hamiltonian")
+    assert np.allclose(ham.peaks, grid.peaks, rtol=1e-6) and all(h >= g for h, g in zip(ham.peaks, grid.peaks))
+    assert ham.mimo_peak == pytest.approx(grid.mimo_peak, rel=1e-6)
+    # from no grid at all (the poles' frequencies only) the same certified value
+    Acl, Bd, Ce = _realization(cl.loop, cl.K)
+    v, w = hinf_peak(Acl, Bd[:, :1], Ce[:1], np.eye(1), Ts=cl.Ts)
+    assert v == pytest.approx(ham.peaks[0], rel=1e-8)
+    assert abs(sensor_sensitivity(cl.loop, cl.K, [w], Ts=cl.Ts)[0, 0, 0]) == pytest.approx(v, rel=1e-8)
+
+
+@pytest.mark.parametrize("Ts, zeta, least", [(None, 1e-4, 1000.0), (1e-4, 1e-2, 30.0)])
+def test_hamiltonian_finds_a_sharp_peak(Ts, zeta, least):
+    """A lightly damped closed loop: |S| peaks at about 1/(2 zeta) in a band of width
+    ~ zeta w0, between the points of a 50-point grid: the Hamiltonian value matches a dense
+    scan around it to 1e-7 and bounds it from above (sampled: the hold's lag takes some of the
+    damping, so a larger zeta keeps the loop stable)."""
+    from mancal.loop.augment import augment
+    from mancal.loop.sampled import zoh
+
+    w0 = 100.0
+    A = np.array([[0.0, 1.0], [0.0, -2 * zeta * w0]])      # G = w0^2 / (s (s + 2 zeta w0))
+    B = np.array([[0.0], [w0 ** 2]])
+    C = np.array([[1.0, 0.0]])
+    if Ts is not None:
+        A, B = zoh(A, B, Ts)
+    loop = augment(A, B, C, nk=0)
+    K = np.array([[-1.0]])
+    assert max(abs(np.linalg.eigvals(loop.Abar + loop.Bbar @ K @ loop.Cbar))) < 1 if Ts else True
+    grid = np.logspace(0, 3, 50)
+    coarse = sensor_sensitivity_peaks(loop, K, Ts=Ts, omega=grid)
+    exact = sensor_sensitivity_peaks(loop, K, Ts=Ts, omega=grid, method="hamiltonian")
+    w_pk = 2 * np.pi * exact.peak_hz[0]
+    dense = w_pk + np.linspace(-1e-3, 1e-3, 2001) * zeta * w0
+    mag = np.abs(sensor_sensitivity(loop, K, dense, Ts=Ts)[:, 0, 0])
+    assert exact.peaks[0] == pytest.approx(mag.max(), rel=1e-7)
+    assert exact.peaks[0] >= mag.max() * (1 - 1e-12)
+    assert 0 < np.argmax(mag) < dense.size - 1                 # the maximum is inside the window
+    assert exact.peaks[0] > least and exact.peaks[0] >= coarse.peaks[0]
+    assert exact.zones == ("D",)

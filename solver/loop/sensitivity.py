@@ -39,7 +39,7 @@ from scipy.optimize import minimize_scalar
 from mancal.analysis.margins import iso_zone
 from mancal.errors import ArgumentError
 
-__all__ = ["sensor_sensitivity", "SensorSensitivity", "sensor_sensitivity_peaks"]
+__all__ = ["sensor_sensitivity", "SensorSensitivity", "sensor_sensitivity_peaks", "hinf_peak"]
 
 
 def _realization(loop: Any, K: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -169,8 +169,116 @@ def _refine(fun, omega: np.ndarray, values: np.ndarray) -> tuple[float, float]:
     return best_w, best_v
 
 
+def _sigma_max(A: np.ndarray, B: np.ndarray, C: np.ndarray, D: np.ndarray, lam: complex) -> float:
+    G = D + C @ np.linalg.solve(lam * np.eye(A.shape[0]) - A, B)
+    return float(np.linalg.norm(G, 2))
+
+
+def hinf_peak(A: Any, B: Any, C: Any, D: Any, *, Ts: float | None = None, lower: tuple[float, float] | None = None,
+              rtol: float = 1e-10, max_iter: int = 50) -> tuple[float, float]:
+    """The H-infinity norm ``max_w sigma_max(G(j w))`` of a stable system and where it is.
+
+    Continuous ``G(s) = C (sI - A)^-1 B + D``: the Bruinsma-Steinbuch iteration on the
+    Hamiltonian (Boyd, Balakrishnan and Kabamba 1989): ``gamma`` exceeds the norm exactly when
+
+        H = [[A + B R^-1 D' C,             B R^-1 B'           ],
+             [-C' (I + D R^-1 D') C,       -A' - C' D R^-1 B'  ]],   R = gamma^2 I - D'D
+
+    has no eigenvalue on the imaginary axis; its imaginary eigenvalues ``j w_k`` bound the
+    intervals where ``sigma_max > gamma``, and the next lower bound is the largest
+    ``sigma_max`` at their midpoints -- a quadratically convergent lower bound, stopped when
+    ``(1 + 2 rtol)`` times it leaves no imaginary eigenvalue: the result is certified to
+    ``rtol``, independently of any frequency grid.
+
+    Discrete (``Ts`` given, ``G(z)`` on ``|z| = 1``): the bilinear map ``z = (1 + s)/(1 - s)``,
+    which maps the unit circle onto the imaginary axis and leaves the norm unchanged; the
+    frequency comes back through ``w Ts = 2 atan(nu)``.
+
+    Parameters
+    ----------
+    A, B, C, D : array_like
+        A stable realization (Hurwitz, or Schur when ``Ts`` is given).
+    Ts : float, optional
+        Sampling period (s) of a discrete system.
+    lower : (float, float), optional
+        A known lower bound ``(value, w)`` (e.g. from a grid), to start from.
+    rtol : float
+        Relative accuracy of the certificate.
+    max_iter : int
+
+    Returns
+    -------
+    peak : float
+    omega : float
+        A frequency (rad/s) where ``sigma_max`` reaches ``peak`` (``0`` or ``inf``/Nyquist
+        when the maximum is at an end).
+
+    Raises
+    ------
+    NumericalError
+        No convergence within ``max_iter`` iterations.
+
+    Examples
+    --------
+    >>> from mancal.loop.sensitivity import hinf_peak
+    >>> # 1 / (s^2 + 0.2 s + 1): peak 1 / (2 zeta sqrt(1 - zeta^2)) at sqrt(1 - 2 zeta^2)
+    >>> peak, w = hinf_peak([[0.0, 1.0], [-1.0, -0.2]], [[0.0], [1.0]], [[1.0, 0.0]], [[0.0]])
+    >>> round(peak, 8), round(w, 6), round(1 / (0.2 * 0.99 ** 0.5), 8), round(0.98 ** 0.5, 6)
+    (5.02518908, 0.989949, 5.02518908, 0.989949)
+    """
+    from mancal.errors import NumericalError
+
+    A = np.asarray(A, dtype=float)
+    B = np.asarray(B, dtype=float)
+    C = np.asarray(C, dtype=float)
+    D = np.asarray(D, dtype=float)
+    n = A.shape[0]
+    if Ts is not None:
+        # bilinear map to a continuous system with the same norm on the boundary
+        M = np.linalg.inv(A + np.eye(n))
+        Ac = M @ (A - np.eye(n))
+        Bc = math.sqrt(2.0) * M @ B
+        Cc = math.sqrt(2.0) * C @ M
+        Dc = D - C @ M @ B
+        peak, nu = hinf_peak(Ac, Bc, Cc, Dc, lower=None if lower is None else
+                             (lower[0], math.tan(lower[1] * Ts / 2.0)), rtol=rtol, max_iter=max_iter)
+        return peak, (2.0 * math.atan(nu) / Ts if math.isfinite(nu) else math.pi / Ts)
+    m = B.shape[1]
+    p = C.shape[0]
+    # start: the larger of the given bound, the ends (w = 0 and infinity) and the poles' frequencies
+    cands = [(float(np.linalg.norm(D, 2)), math.inf)]
+    if np.linalg.matrix_rank(A) == n:
+        cands.append((_sigma_max(A, B, C, D, 0.0), 0.0))
+    for lam in np.linalg.eigvals(A):
+        w = abs(lam.imag) if abs(lam.imag) > 0 else abs(lam)
+        cands.append((_sigma_max(A, B, C, D, 1j * w), w))
+    if lower is not None:
+        cands.append((float(lower[0]), float(lower[1])))
+    g_lo, w_lo = max(cands, key=lambda c: c[0])
+    for _ in range(max_iter):
+        g = (1.0 + 2.0 * rtol) * g_lo
+        R = g * g * np.eye(m) - D.T @ D
+        Ri = np.linalg.inv(R)
+        H = np.block([[A + B @ Ri @ D.T @ C, B @ Ri @ B.T],
+                      [-C.T @ (np.eye(p) + D @ Ri @ D.T) @ C, -A.T - C.T @ D @ Ri @ B.T]])
+        ev = np.linalg.eigvals(H)
+        scale = max(1.0, float(np.max(np.abs(ev))))
+        ws = np.sort(np.abs(ev[np.abs(ev.real) < 1e-8 * scale].imag))
+        ws = np.unique(np.round(ws, 12)) if ws.size else ws
+        if ws.size == 0:
+            return float(g_lo), float(w_lo)
+        # midpoints of consecutive crossings (and a lone crossing itself)
+        mids = [ws[0]] if ws.size == 1 else [0.5 * (ws[k] + ws[k + 1]) for k in range(ws.size - 1)]
+        best = max(((_sigma_max(A, B, C, D, 1j * w), w) for w in mids), key=lambda c: c[0])
+        if best[0] <= g_lo * (1.0 + rtol):
+            # the crossings are at the lower bound itself (a flat top): certified
+            return float(g_lo), float(w_lo)
+        g_lo, w_lo = float(best[0]), float(best[1])
+    raise NumericalError(f"the H-infinity norm iteration did not converge in {max_iter} iterations")
+
+
 def sensor_sensitivity_peaks(loop: Any, K: Any, *, Ts: float | None = None, omega: Any = None,
-                             points: int = 2000) -> SensorSensitivity:
+                             points: int = 2000, method: str = "grid") -> SensorSensitivity:
     """Per-channel and MIMO peaks of the sensitivity at the sensor point.
 
     The peak is searched on a log grid (default: two decades beyond the closed loop's
@@ -188,6 +296,10 @@ def sensor_sensitivity_peaks(loop: Any, K: Any, *, Ts: float | None = None, omeg
         Grid in rad/s.
     points : int
         Default grid size.
+    method : {"grid", "hamiltonian"}
+        ``"grid"``: the refined grid maximum (a lower bound of the peak). ``"hamiltonian"``:
+        then certified to ``1e-10`` relative by :func:`hinf_peak` (a sharp peak the grid
+        missed is found too).
 
     Returns
     -------
@@ -201,6 +313,8 @@ def sensor_sensitivity_peaks(loop: Any, K: Any, *, Ts: float | None = None, omeg
     >>> round(res.peaks[0], 3), res.zones               # s/(s+2) tends to 1 from below
     (1.0, ('A',))
     """
+    if method not in ("grid", "hamiltonian"):
+        raise ArgumentError(f"method must be 'grid' or 'hamiltonian', got {method!r}")
     Acl, Bd, Ce = _realization(loop, K)
     w = _default_grid(Acl, Ts, points) if omega is None else np.asarray(omega, dtype=float).reshape(-1)
     S = sensor_sensitivity(loop, K, w, Ts=Ts)
@@ -218,5 +332,12 @@ def sensor_sensitivity_peaks(loop: Any, K: Any, *, Ts: float | None = None, omeg
         return float(np.linalg.norm(sensor_sensitivity(loop, K, [x], Ts=Ts)[0], 2))
 
     wm, vm = _refine(fm, w, np.linalg.norm(S, ord=2, axis=(1, 2)))
+    if method == "hamiltonian":
+        I = np.eye(q)
+        for i in range(q):
+            vi, wi = hinf_peak(Acl, Bd[:, i:i + 1], Ce[i:i + 1], I[i:i + 1, i:i + 1], Ts=Ts,
+                               lower=(peaks[i], 2 * math.pi * freqs[i]))
+            peaks[i], freqs[i], zones[i] = vi, wi / (2 * math.pi), iso_zone(vi)
+        vm, wm = hinf_peak(Acl, Bd, Ce, I, Ts=Ts, lower=(vm, wm))
     return SensorSensitivity(peaks=tuple(peaks), peak_hz=tuple(freqs), zones=tuple(zones), mimo_peak=vm,
                              mimo_peak_hz=wm / (2 * math.pi), omega=w)

@@ -237,13 +237,14 @@ def _controller_analysis(args, system) -> None:
         raise ArgumentError(f"{args.controller}: {exc}{hint}") from None
     sens = None
     if cl.stabilizing:   # the sensitivity of an unstable loop is no margin
-        sens = sensor_sensitivity_peaks(cl.loop, cl.K, Ts=cl.Ts)
+        sens = sensor_sensitivity_peaks(cl.loop, cl.K, Ts=cl.Ts, method="hamiltonian")
     names = list(ctl.input_names)
     if names == [f"y{k + 1}" for k in range(ctl.q)] and ctl.q <= system.n:
         # default names: say which position each sensor reads (positions come first in the state)
         names = [f"y{k + 1}({system.state_names[k]})" for k in range(ctl.q)]
     point = ("sensor (output feedback; disturbance injected into each sensor signal between sensor and "
-             "controller, the other loops closed; ISO 14839-3)")
+             "controller, the other loops closed; ISO 14839-3); peaks certified by the Hamiltonian (H-infinity "
+             "norm to 1e-10)")
     out = {
         "system": system.name, "controller_file": str(args.controller), "gain_source": f"controller {args.controller}",
         "sampled": cl.Ts is not None, "Ts": cl.Ts, "loop": ctl.to_dict()["loop"], "states": int(cl.eigenvalues.size),
