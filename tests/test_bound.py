@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from scipy.integrate import trapezoid
 
-from mancal.analysis.bound import compare_designs, optimal_bound, periodic_riccati
+from mancal.analysis.bound import compare_controller, compare_designs, optimal_bound, periodic_riccati
 from mancal.cli.main import main
 from mancal.errors import ArgumentError
 from mancal.laws.lqr import lqr_gain
@@ -189,3 +189,27 @@ def test_model_package_gives_the_same_bound(prototype, tmp_path):
         b = optimal_bound(prototype, X0, model=model, intervals=20)
         assert a.cost == pytest.approx(b.cost, rel=1e-9), model
         assert a.gap_limit == pytest.approx(b.gap_limit) and a.I_max == pytest.approx(b.I_max)
+
+
+def test_output_feedback_controller_against_the_bound(prototype, lti_bound, tmp_path, capsys):
+    # The thesis's PD2p realized from the sensors on the default realistic loop (sampled, with
+    # amplifier and sensor dynamics): started settled it keeps I_0 and costs more than the bound;
+    # started at rest its derivative kick takes 14 A -- not admissible, and flagged so.
+    from mancal.loop.augment import pd2p
+    from mancal.loop.controller import controller_from_parametrization
+
+    ctl = controller_from_parametrization(pd2p(4, 4, tau=1e-4), [-11155.7, -21.733])
+    settled = compare_controller(prototype, lti_bound, ctl, controller_init="settled")
+    assert settled["admissible"] and settled["ratio"] > 1.2
+    at_rest = compare_controller(prototype, lti_bound, ctl, controller_init="zero")
+    assert not at_rest["admissible"] and max(at_rest["max_abs_input"]) > 10
+    # Admissible or not, no controller beats the unconstrained LQR cost (up to the tail left out).
+    assert at_rest["cost"] >= 0.999 * lti_bound.unconstrained_cost
+    path = tmp_path / "ctl.json"
+    path.write_text(json.dumps(ctl.to_dict()))
+    rc, out, err = run(capsys, "bound", "--intervals", "20", "--controller", str(path), "--json")
+    assert rc == 0, err
+    (row,) = json.loads(out)["controllers"]
+    assert row["file"] == str(path) and row["ratio"] > 1
+    rc, _, err = run(capsys, "bound", "--controller", str(tmp_path / "missing.json"))
+    assert rc == 2 and "missing.json" in err

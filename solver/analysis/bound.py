@@ -103,6 +103,7 @@ __all__ = [
     "periodic_riccati",
     "optimal_bound",
     "compare_designs",
+    "compare_controller",
 ]
 
 BOUND_MODELS: tuple[str, ...] = ("lti", "ltp", "nonlinear")
@@ -994,3 +995,66 @@ def compare_designs(system, bound: Bound, laws: tuple[str, ...] = ("lqr", "lqrd"
                    admissible=ok and bool(np.all(np.isfinite(rx))))
         rows.append(row)
     return rows
+
+
+def compare_controller(system, bound: Bound, controller, t_end: float | None = None,
+                       **simulate_kw) -> dict[str, Any]:
+    """An output-feedback controller's cost on its realistic loop from the bound's ``x0``, as a ratio.
+
+    The loop (sensors, amplifiers, sampled controller: :func:`mancal.simulation.realistic.simulate_realistic`
+    on the bound's model) is simulated from ``x0``; the cost is
+    ``int_0^t_end (x'Qx + i'Ri) dt`` with ``i`` the coil control currents that flow (the amplifier
+    outputs: the plant input of the bound), trapezoidal on the output grid, the tail beyond
+    ``t_end`` left out (so the ratio is if anything too low). ``admissible``: ``|i_k| <= I_max``
+    and the radial displacement within ``gap_limit`` on the whole run. The bound covers this
+    controller exactly when it is admissible (its plant trajectory is one of those of the
+    module docstring's argument, whatever the loop's own states).
+
+    Parameters
+    ----------
+    system : System
+    bound : Bound
+    controller : mancal.loop.controller.Controller
+    t_end : float, optional
+        Simulated time (s); default the bound's horizon.
+    **simulate_kw
+        Passed to ``simulate_realistic`` (e.g. ``controller_init="settled"``).
+
+    Returns
+    -------
+    dict
+        ``cost``, ``ratio``, ``max_abs_input`` (A), ``admissible``, ``terminated`` (contact),
+        ``note``.
+
+    Examples
+    --------
+    >>> import numpy as np, mancal
+    >>> from mancal.loop.augment import pd2p
+    >>> from mancal.loop.controller import controller_from_parametrization
+    >>> from mancal.analysis.bound import optimal_bound, compare_controller
+    >>> s = mancal.load_system("prototype")
+    >>> b = optimal_bound(s, 1e-4 * np.eye(8)[0], intervals=40)
+    >>> ctl = controller_from_parametrization(pd2p(4, 4, tau=1e-4), [-11155.7, -21.733])
+    >>> r = compare_controller(s, b, ctl)
+    >>> r["admissible"], bool(r["ratio"] > 1)     # its derivative kick takes 14 A
+    (False, True)
+    """
+    from scipy.integrate import trapezoid
+
+    from mancal.model.systems import load_system
+    from mancal.simulation.realistic import simulate_realistic
+
+    system = load_system(system)
+    t_end = bound.horizon_s if t_end is None else _positive(t_end, "t_end")
+    res = simulate_realistic(system, controller, bound.x0, t_end, model=bound.model, **simulate_kw)
+    x, i = res.x, res.i
+    ell = np.einsum("ti,ij,tj->t", x, system.Q, x) + np.einsum("ti,ij,tj->t", i, system.R, i)
+    cost = float(trapezoid(ell, res.t))
+    ok = bool(np.all(np.abs(i) <= bound.I_max * (1 + 1e-9))) and not res.terminated
+    if bound.gap_limit is not None:
+        ok = ok and bool(np.max(_radial(_gap_rows(system, bound.gap_points), x)) <= bound.gap_limit)
+    note = f"cost integrated over {float(res.t[-1]):g} s of simulation"
+    if res.terminated:
+        note += " (stopped at a contact)"
+    return {"cost": cost, "ratio": bound.ratio(cost), "max_abs_input": np.max(np.abs(i), axis=0).tolist(),
+            "admissible": ok and bool(np.all(np.isfinite(x))), "terminated": bool(res.terminated), "note": note}

@@ -86,12 +86,15 @@ def configure(parser: argparse.ArgumentParser) -> None:
                         help="also solve on 2N, ..., 2^K N intervals and report the convergence (default 0)")
     parser.add_argument("--designs", action="store_true",
                         help="also design LQR, LQRd and PD2p for x0 and report each cost as a ratio to the bound")
+    parser.add_argument("--controller", action="append", metavar="FILE", default=[],
+                        help="also simulate this controller file (`mancal design controller --json`) on its "
+                             "realistic loop from x0 and report its cost as a ratio to the bound (repeatable)")
     parser.add_argument("--json", action="store_true", help="print the result as JSON")
     parser.add_argument("--trajectory", action="store_true", help="with --json: include t, x, u")
 
 
 def run(args: argparse.Namespace) -> int:
-    from mancal.analysis.bound import compare_designs, optimal_bound
+    from mancal.analysis.bound import compare_controller, compare_designs, optimal_bound
     from mancal.errors import ArgumentError
     from mancal.model.systems import load_system
 
@@ -101,6 +104,9 @@ def run(args: argparse.Namespace) -> int:
         raise ArgumentError(f"--intervals {args.intervals} with --refine {args.refine} means "
                             f"{args.intervals * 2 ** args.refine} intervals on the finest grid; at most {MAX_INTERVALS}")
     system = load_system(args.system)
+    from mancal.loop.controller import load_controller
+
+    controllers = [(path, load_controller(path)) for path in args.controller]   # refused before any work
     x0 = parse_vector(args.x0, "--x0", system.n) if args.x0 else np.eye(system.n)[0] * 1e-4
     if not np.any(x0):
         raise ArgumentError("--x0 must not be the zero vector (the bound would be zero)")
@@ -121,10 +127,13 @@ def run(args: argparse.Namespace) -> int:
             msg = msg.replace(arg, flag)
         raise ArgumentError(msg) from None
     rows = compare_designs(system, b) if args.designs else None
+    ctl_rows = [dict(compare_controller(system, b, c), file=str(path)) for path, c in controllers]
     if args.json:
         d = b.to_dict(trajectory=args.trajectory)
         if rows is not None:
             d["designs"] = rows
+        if ctl_rows:
+            d["controllers"] = ctl_rows
         print_json(d)
         return 0
     unit = " A" if system.is_physical else ""
@@ -152,6 +161,9 @@ def run(args: argparse.Namespace) -> int:
             print(f"  {r['law']:5s} cost {r['cost']:.6g}  ratio {r['ratio']:.4g}  "
                   f"{'admissible' if r['admissible'] else 'violates the limits'}"
                   + (f"  ({r['note']})" if r["note"] else ""))
+    for r in ctl_rows:
+        print(f"  {r['file']}: cost {r['cost']:.6g}  ratio {r['ratio']:.4g}  max|i| {max(r['max_abs_input']):.3g}  "
+              f"{'admissible' if r['admissible'] else 'violates the limits'}  ({r['note']})")
     if not b.certified:
         print("note: this bound is not certified (see claim)", file=sys.stderr)
     return 0
