@@ -463,6 +463,19 @@ def simulate_realistic(system: Any, controller: Any, x0: Any, t_end: float, *, m
             sol = solve_ivp(lambda t, s: f_cont(t, s, rk), (tk, tk + Ts), xc, method="DOP853", t_eval=tt,
                             rtol=rtol, atol=atol)
             if sol.status != 0 or sol.y.shape[1] != substeps or not np.all(np.isfinite(sol.y)):
+                # the nonlinear forces blow up as a gap closes: a failure at a contact is the contact
+                dense = solve_ivp(lambda t, s: f_cont(t, s, rk), (tk, tk + Ts), xc, method="DOP853",
+                                  dense_output=True, rtol=rtol, atol=atol)
+                if dense.sol is not None and dense.t.size > 1:
+                    t_ok = dense.t[np.all(np.isfinite(dense.y), axis=0)]
+                    tt_ok = np.concatenate([tt[tt < t_ok[-1]], t_ok[-1:]])
+                    pts_ok = dense.sol(tt_ok).T
+                    if np.all(np.isfinite(pts_ok)) and watch(tt_ok, pts_ok):
+                        T_out.append(tt_ok)
+                        X_out.append(pts_ok)
+                        U_out.append(np.repeat(uk[None, :], tt_ok.size, axis=0))
+                        terminated = True
+                        break
                 raise NumericalError(f"the {model} model could not be integrated over the sample at "
                                      f"t = {tk:.6g} s ({sol.message})")
             pts = sol.y.T
