@@ -64,7 +64,7 @@ from mancal.errors import ArgumentError, ParameterError
 from mancal.model.topology import Topology
 
 __all__ = ["TopologyModel", "BearingFigures", "derive_topology", "parameter_values", "parameter_units",
-           "parameter_figure", "parameter_aliases", "x", "y"]
+           "parameter_figure", "parameter_aliases", "staged", "x", "y"]
 
 x, y = sp.symbols("x y", real=True)
 
@@ -174,20 +174,23 @@ class TopologyModel:
     _compiled: dict[str, Callable[..., Any]] = field(default_factory=dict, repr=False, compare=False)
 
     def _fn(self, key: str) -> Callable[..., Any]:
-        # Compiled on first use and kept with the model (not module state): lambdify is the
-        # slow part of a numeric evaluation. cse=True because the nodal solution is nested.
+        # Compiled on first use and kept with the model (not module state). Through staged():
+        # the nodal solution is nested, and sympy.cse / lambdify would walk its unshared trees.
         if key not in self._compiled:
             if key == "force":
-                args = (x, y, *self.inputs, *self.parameters)
-                self._compiled[key] = sp.lambdify(args, list(self.force), "numpy", cse=True)
+                self._compiled[key] = _compile((x, y, *self.inputs, *self.parameters), list(self.force))
             elif key == "force_hessian":
-                self._compiled[key] = sp.lambdify(self.parameters, list(self.force_hessian), "numpy",
-                                                  cse=True)
-            elif key == "iron_flux_density":
-                self._compiled[key] = sp.lambdify(self.parameters, list(self.iron_flux_density) or [0],
-                                                  "numpy", cse=True)
+                H = self.force_hessian
+                fn = _compile(self.parameters, list(H[0]) + list(H[1]))
+                n = H[0].shape[0]
+                self._compiled[key] = (lambda *p, fn=fn, n=n:
+                                       tuple(np.array(fn(*p), dtype=float).reshape(2, n, n)))
             else:
-                self._compiled[key] = sp.lambdify(self.parameters, getattr(self, key), "numpy", cse=True)
+                value = getattr(self, key)
+                shape = value.shape if isinstance(value, sp.MatrixBase) else None
+                fn = _compile(self.parameters, list(value))
+                self._compiled[key] = (lambda *p, fn=fn, shape=shape:
+                                       np.array(fn(*p), dtype=float).reshape(shape if shape else -1))
         return self._compiled[key]
 
     def evaluate(self, values: dict[str, float] | None = None) -> BearingFigures:
@@ -264,7 +267,7 @@ class TopologyModel:
         what = "magnetic.B_sat" if B_sat is None else "B_sat"
         over = [(f"poles[{k}] ({t.poles[k].angle} deg)", b) for k, b in enumerate(fig.flux_density)]
         if self.iron_labels:
-            iron = np.array(self._fn("iron_flux_density")(*self._vector(values)), dtype=float).reshape(-1)
+            iron = self._fn("iron_flux_density")(*self._vector(values))
             over += list(zip(self.iron_labels, iron))
         bad = [f"{label}: flux density {abs(b):.3g} T at bias exceeds {what} = {limit:g} T"
                for label, b in over if abs(b) > limit]
@@ -312,7 +315,7 @@ class TopologyModel:
         if not self.inputs:
             raise ArgumentError("load_capacity: the topology has no control inputs")
         vec = self._vector(values)
-        Hx, Hy = (np.array(H, dtype=float) for H in self._fn("force_hessian")(*vec))
+        Hx, Hy = self._fn("force_hessian")(*vec)
         J = np.array(self._fn("flux_jacobian")(*vec), dtype=float)
         vals = dict(zip((p.name for p in self.parameters), vec))
         bias = np.array([vals[f"I_bias_{c}"] if not self.uniform else vals["I_bias"]
@@ -527,6 +530,150 @@ def _exact(value: float) -> sp.Expr:
     return sp.Rational(repr(float(value)))
 
 
+class _Ops:
+    """Arithmetic for the nodal solution, evaluated (``lazy=False``) or not (``lazy=True``).
+
+    SymPy's evaluation of a product or sum queries the assumptions of its arguments, and for
+    the nested expressions of a network with more than one unknown node (a yoke, pole tips)
+    those queries cost most of the derivation (seconds for an 8-pole yoke). Unevaluated
+    ``Add``/``Mul``/``Pow`` nodes are built in constant time; they are exact, share their
+    subexpressions, and :func:`sympy.cse` (with ``order="none"``), :func:`sympy.lambdify` and
+    :func:`sympy.simplify` take them as they are. The star (one unknown) stays evaluated: its
+    expressions are short and read as closed forms.
+    """
+
+    def __init__(self, lazy: bool):
+        self.lazy = lazy
+
+    def add(self, terms) -> sp.Expr:
+        terms = [t for t in terms if t != 0]
+        if not terms:
+            return sp.Integer(0)
+        if len(terms) == 1:
+            return terms[0]
+        return sp.Add(*terms, evaluate=False) if self.lazy else sp.Add(*terms)
+
+    def mul(self, *factors) -> sp.Expr:
+        kept = []
+        for f in factors:
+            if f == 0:
+                return sp.Integer(0)
+            if f != 1:
+                kept.append(sp.sympify(f))
+        if not kept:
+            return sp.Integer(1)
+        if len(kept) == 1:
+            return kept[0]
+        return sp.Mul(*kept, evaluate=False) if self.lazy else sp.Mul(*kept)
+
+    def neg(self, a) -> sp.Expr:
+        a = sp.sympify(a)
+        return -a if (a.is_Number or not self.lazy) else self.mul(sp.Integer(-1), a)
+
+    def sub(self, a, b) -> sp.Expr:
+        return self.add([a, self.neg(b)]) if b != 0 else a
+
+    def inv(self, b) -> sp.Expr:
+        b = sp.sympify(b)
+        return 1 / b if (b.is_Number or not self.lazy) else sp.Pow(b, -1, evaluate=False)
+
+    def div(self, a, b) -> sp.Expr:
+        return self.mul(a, self.inv(b))
+
+    def sq(self, a) -> sp.Expr:
+        return a ** 2 if not self.lazy else sp.Pow(a, 2, evaluate=False)
+
+    def dot(self, coeffs, values) -> sp.Expr:
+        return self.add([self.mul(c, v) for c, v in zip(coeffs, values) if c != 0 and v != 0])
+
+
+def staged(exprs, prefix: str = "_t", rename: dict | None = None
+           ) -> tuple[tuple[tuple[sp.Symbol, sp.Expr], ...], list[sp.Expr]]:
+    """Common subexpressions of nested expressions, in time linear in their shared size.
+
+    Every compound subexpression used more than once (counted over the distinct nodes of the
+    expressions' graph) becomes an intermediate symbol, in dependency order. Unlike
+    :func:`sympy.cse`, this never walks the unshared trees, which for a nodal solution with a
+    yoke are exponentially larger than the graph (``sympy.cse`` orders and sign-normalizes
+    sums by walking them). Deterministic: the order of first use.
+
+    Parameters
+    ----------
+    exprs : sequence of sympy.Expr
+    prefix : str
+        Names of the intermediates: ``prefix0``, ``prefix1``, ... (choose one that no parameter
+        or input uses).
+    rename : dict, optional
+        Atoms (symbols) to replace on the way (``xreplace`` would walk the unshared trees).
+
+    Returns
+    -------
+    assignments : tuple of (Symbol, Expr)
+        Each expression in the original free symbols and earlier intermediates.
+    outputs : list of sympy.Expr
+        ``exprs`` in the intermediates.
+
+    Examples
+    --------
+    >>> a, b = sp.symbols("a b")
+    >>> s = sp.cos(a + b)
+    >>> staged([s**2 + 1, 2 * s])
+    (((_t0, cos(a + b)),), [_t0**2 + 1, 2*_t0])
+    """
+    exprs = [sp.sympify(e) for e in exprs]
+    parents: dict[sp.Basic, int] = {}
+    order: list[sp.Basic] = []          # post-order of the distinct nodes
+    seen: set[sp.Basic] = set()
+    for root in exprs:
+        parents[root] = parents.get(root, 0) + 1
+        stack = [(root, False)]
+        while stack:
+            node, done = stack.pop()
+            if done:
+                order.append(node)
+                continue
+            if node in seen:
+                continue
+            seen.add(node)
+            stack.append((node, True))
+            for arg in reversed(node.args):
+                parents[arg] = parents.get(arg, 0) + 1
+                if arg not in seen:
+                    stack.append((arg, False))
+    new: dict[sp.Basic, sp.Basic] = {}
+    assignments: list[tuple[sp.Symbol, sp.Expr]] = []
+    for node in order:
+        if not node.args:
+            new[node] = rename.get(node, node) if rename else node
+            continue
+        args = [new[a] for a in node.args]
+        rebuilt = node if all(n is o for n, o in zip(args, node.args)) else node.func(*args, evaluate=False)
+        if parents.get(node, 0) > 1 and not isinstance(node, (sp.Symbol, sp.Number)) and \
+                not (isinstance(node, sp.Mul) and len(node.args) == 2 and node.args[0] == -1
+                     and not node.args[1].args):
+            sym = sp.Symbol(f"{prefix}{len(assignments)}", real=True)
+            assignments.append((sym, rebuilt))
+            new[node] = sym
+        else:
+            new[node] = rebuilt
+    return tuple(assignments), [new[e] for e in exprs]
+
+
+def _compile(args, exprs) -> Callable[..., Any]:
+    """A NumPy function of ``args`` returning the list ``exprs`` (through :func:`staged`)."""
+    from sympy.printing.numpy import NumPyPrinter
+
+    names = {a: sp.Symbol(f"_a{i}") for i, a in enumerate(args)}
+    steps, outs = staged(exprs, rename=names)
+    printer = NumPyPrinter({"fully_qualified_modules": True})
+    lines = [f"def _f({', '.join(str(v) for v in names.values())}):"]
+    lines += [f"    {sym} = {printer.doprint(e)}" for sym, e in steps]
+    lines.append(f"    return [{', '.join(printer.doprint(e) for e in outs)}]")
+    scope: dict[str, Any] = {"numpy": np}
+    exec(compile("\n".join(lines), "<mancal.derive.topology>", "exec"), scope)   # noqa: S102
+    return scope["_f"]
+
+
 class _Elimination:
     """Gaussian elimination of a symmetric positive definite nodal matrix, kept for several
     right-hand sides.
@@ -536,36 +683,35 @@ class _Elimination:
     simplified; the results share their subexpressions.
     """
 
-    def __init__(self, n: int, K: dict[tuple[int, int], sp.Expr]):
+    def __init__(self, n: int, K: dict[tuple[int, int], sp.Expr], ops: _Ops):
         rows: list[dict[int, sp.Expr]] = [dict() for _ in range(n)]
         for (i, j), v in K.items():
             rows[i][j] = v
-        self.n = n
+        self.n, self.ops = n, ops
         self.mult: list[dict[int, sp.Expr]] = [dict() for _ in range(n)]   # i -> {k: m_ik}
         for k in range(n):
             piv = rows[k][k]
             for i in [i for i in rows[k] if i > k]:
-                m_ik = rows[i][k] / piv
+                m_ik = ops.div(rows[i][k], piv)
                 self.mult[i][k] = m_ik
                 for j, v in rows[k].items():
                     if j > k:
-                        rows[i][j] = rows[i].get(j, sp.Integer(0)) - m_ik * v
+                        rows[i][j] = ops.sub(rows[i].get(j, sp.Integer(0)), ops.mul(m_ik, v))
                 del rows[i][k]
         self.upper = rows            # row k: the pivot at k and U_kj for j > k
 
     def solve(self, rhs: list[sp.Expr]) -> list[sp.Expr]:
+        ops = self.ops
         b = list(rhs)
         for i in range(self.n):
             for k, m_ik in self.mult[i].items():
                 if b[k] != 0:
-                    b[i] = b[i] - m_ik * b[k]
+                    b[i] = ops.sub(b[i], ops.mul(m_ik, b[k]))
         v: list[sp.Expr] = [sp.Integer(0)] * self.n
         for k in reversed(range(self.n)):
-            acc = b[k]
-            for j, u in self.upper[k].items():
-                if j > k and v[j] != 0:
-                    acc = acc - u * v[j]
-            v[k] = acc / self.upper[k][k] if acc != 0 else sp.Integer(0)
+            acc = ops.add([b[k]] + [ops.neg(ops.mul(u, v[j])) for j, u in self.upper[k].items()
+                                    if j > k and v[j] != 0])
+            v[k] = ops.div(acc, self.upper[k][k]) if acc != 0 else sp.Integer(0)
         return v
 
 
@@ -590,7 +736,7 @@ def _network(t: Topology, syms: dict[str, sp.Expr], moving: bool) -> tuple[int, 
     n_coils = len(t.coils)
     neigh = t.neighbours()
     order = [k for k, _, _ in neigh]
-    leak = t.leakage_permeance is not None
+    tips = _tips(t)
     nodes: dict[str, int] = {}
 
     def node(name: str) -> int:
@@ -600,7 +746,7 @@ def _network(t: Topology, syms: dict[str, sp.Expr], moving: bool) -> tuple[int, 
     root: dict[int, int | None] = {}
     tip: dict[int, int] = {}
     for k in order:                 # around the stator, so the elimination's fill stays local
-        if t.poles[k].iron is not None and leak:
+        if k in tips:
             tip[k] = node(f"tip{k}")
         root[k] = node(f"root{k}") if (t.yoke is not None and k != order[0]) else None
     rotor = node("rotor")
@@ -616,9 +762,7 @@ def _network(t: Topology, syms: dict[str, sp.Expr], moving: bool) -> tuple[int, 
     branches: list[_Branch] = []
     tip_at: dict[int, tuple[int | None, tuple[sp.Expr, ...]]] = {}   # tip = node + offset MMF
     for k, pole in enumerate(t.poles):
-        th = _exact(pole.angle) * sp.pi / 180
-        g = syms["h"] - (x * sp.cos(th) + y * sp.sin(th) if moving else 0)
-        R_gap = g / (syms["mu0"] * syms["k_fringe"] * syms[f"A_{k}"])
+        R_gap = _gap(pole, syms, moving) / (syms["mu0"] * syms["k_fringe"] * syms[f"A_{k}"])
         area_fe = _exact(pole.iron.area) if pole.iron is not None else None
         if k in tip:
             # Pole body (root -> tip, carrying the MMF) and gap (tip -> rotor) as two branches.
@@ -638,58 +782,70 @@ def _network(t: Topology, syms: dict[str, sp.Expr], moving: bool) -> tuple[int, 
             R = syms["R_yoke"] * _exact(spacing) / 360
             branches.append(_Branch(root[k], root[l], R, 1 / R, zero, label=f"yoke(poles[{k}]-poles[{l}])",
                                     area=_exact(t.yoke.area)))
-    if leak:
+    if t.leakage_permeance is not None:
         for k, l, _ in neigh:
             (na, oa), (nb, ob) = tip_at[k], tip_at[l]
             branches.append(_Branch(na, nb, None, syms["P_leak"], tuple(p - q for p, q in zip(oa, ob))))
     return len(nodes), branches, rotor, reference
 
 
-def _laplacian(n: int, branches: list[_Branch]) -> dict[tuple[int, int], sp.Expr]:
+def _gap(pole, syms: dict[str, sp.Expr], moving: bool) -> sp.Expr:
+    th = _exact(pole.angle) * sp.pi / 180
+    return syms["h"] - (x * sp.cos(th) + y * sp.sin(th)) if moving else syms["h"]
+
+
+def _laplacian(n: int, branches: list[_Branch], ops: _Ops) -> dict[tuple[int, int], sp.Expr]:
     """The grounded nodal matrix ``K = sum_j P_j (e_a - e_b)(e_a - e_b)'`` as ``{(i, j): expr}``."""
-    K: dict[tuple[int, int], sp.Expr] = {}
+    terms: dict[tuple[int, int], list[sp.Expr]] = {}
     for br in branches:
         if br.a == br.b:
             continue            # both ends on the reference: no unknown potential involved
         ends = [(i, s) for i, s in ((br.a, 1), (br.b, -1)) if i is not None]
         for i, si in ends:
             for j, sj in ends:
-                K[(i, j)] = K.get((i, j), sp.Integer(0)) + si * sj * br.P
-    return K
+                terms.setdefault((i, j), []).append(br.P if si * sj > 0 else ops.neg(br.P))
+    return {key: ops.add(v) for key, v in terms.items()}
 
 
-def _injection(n: int, branches: list[_Branch], sources: list[sp.Expr]) -> list[sp.Expr]:
+def _injection(n: int, branches: list[_Branch], sources: list[sp.Expr], ops: _Ops) -> list[sp.Expr]:
     """Right-hand side ``-sum_j w_j (e_a - e_b)`` for branch flux sources ``w_j`` (Wb)."""
-    rhs: list[sp.Expr] = [sp.Integer(0)] * n
+    terms: list[list[sp.Expr]] = [[] for _ in range(n)]
     for br, w in zip(branches, sources):
         if w == 0 or br.a == br.b:
             continue
         if br.a is not None:
-            rhs[br.a] = rhs[br.a] - w
+            terms[br.a].append(ops.neg(w))
         if br.b is not None:
-            rhs[br.b] = rhs[br.b] + w
-    return rhs
+            terms[br.b].append(w)
+    return [ops.add(v) for v in terms]
 
 
-def _drop(br: _Branch, V: list[sp.Expr]) -> sp.Expr:
+def _drop(br: _Branch, V: list[sp.Expr], ops: _Ops) -> sp.Expr:
     """``V_a - V_b`` across a branch."""
     va = V[br.a] if br.a is not None else sp.Integer(0)
     vb = V[br.b] if br.b is not None else sp.Integer(0)
-    return va - vb
+    return ops.sub(va, vb)
 
 
-def _unit_solutions(n: int, branches: list[_Branch],
-                    n_coils: int) -> tuple[list[list[sp.Expr]], list[list[sp.Expr]], _Elimination]:
+def _unit_solutions(n: int, branches: list[_Branch], n_coils: int,
+                    ops: _Ops) -> tuple[list[list[sp.Expr]], list[list[sp.Expr]], _Elimination]:
     """Per coil ``c`` (unit current, others zero): the node potentials and the MMF across
     every branch's reluctance, ``D[j][c] = V_a - V_b + E_jc`` (so ``Phi_j = P_j sum_c D[j][c] i_c``)."""
-    elim = _Elimination(n, _laplacian(n, branches))
+    elim = _Elimination(n, _laplacian(n, branches, ops), ops)
     Vs, D = [], [[sp.Integer(0)] * n_coils for _ in branches]
     for c in range(n_coils):
-        V = elim.solve(_injection(n, branches, [br.P * br.E[c] for br in branches]))
+        V = elim.solve(_injection(n, branches, [ops.mul(br.P, br.E[c]) for br in branches], ops))
         Vs.append(V)
         for j, br in enumerate(branches):
-            D[j][c] = _drop(br, V) + br.E[c]
+            D[j][c] = ops.add([_drop(br, V, ops), br.E[c]])
     return Vs, D, elim
+
+
+def _tips(t: Topology) -> set[int]:
+    """Poles whose tip is a node of its own (a pole body and leakage both present)."""
+    if t.leakage_permeance is None:
+        return set()
+    return {k for k, p in enumerate(t.poles) if p.iron is not None}
 
 
 def derive_topology(topology: Topology, uniform: bool = False, simplify: bool = False) -> TopologyModel:
@@ -745,69 +901,70 @@ def derive_topology(topology: Topology, uniform: bool = False, simplify: bool = 
     def tidy(expr: sp.Expr) -> sp.Expr:
         return sp.factor(sp.cancel(expr)) if simplify else expr
 
-    def lin(coeffs, values) -> sp.Expr:
-        return sum((a * b for a, b in zip(coeffs, values) if a != 0), sp.Integer(0))
-
     # -- the moving rotor: fluxes, co-energy, force, linkages as functions of x, y, currents
     n_nodes, branches, rotor, reference = _network(t, syms, moving=True)
-    Vs, D, _ = _unit_solutions(n_nodes, branches, nc)
+    ops = _Ops(lazy=n_nodes > 1)
+    lin = ops.dot
+    Vs, D, _ = _unit_solutions(n_nodes, branches, nc, ops)
     gap_branch = {br.gap: j for j, br in enumerate(branches) if br.gap is not None}
     # g_rk = -dR_k/dq_r: the gap shortens by q . (cos, sin) of the pole axis.
     grad_R = []
     for k, pole in enumerate(t.poles):
         th = _exact(pole.angle) * sp.pi / 180
         grad_R.append((sp.cos(th) / (mu0 * k_f * syms[f"A_{k}"]), sp.sin(th) / (mu0 * k_f * syms[f"A_{k}"])))
-    J_q = [[branches[j].P * D[j][c] for c in range(nc)] for j in range(len(branches))]    # Phi_j = J_q i
+    J_q = [[ops.mul(branches[j].P, D[j][c]) for c in range(nc)] for j in range(len(branches))]  # Phi = J_q i
     phi_i = [lin(J_q[j], currents) for j in range(len(branches))]
     phi_u = [lin(J_q[j], law) for j in range(len(branches))]
     fluxes = tuple(phi_i[gap_branch[k]] for k in range(n_poles))
     V = lin([Vs[c][rotor] for c in range(nc)], currents)
-    E_i = [lin(br.E, currents) for br in branches]
-    W = sum((e * f for e, f in zip(E_i, phi_i) if e != 0), sp.Integer(0)) / 2
-    force = tuple(sum((phi_u[gap_branch[k]] ** 2 * grad_R[k][r] for k in range(n_poles)), sp.Integer(0)) / 2
+    W = ops.mul(sp.Rational(1, 2), ops.add([ops.mul(lin(br.E, currents), phi_i[j])
+                                             for j, br in enumerate(branches)]))
+    force = tuple(ops.mul(sp.Rational(1, 2), ops.add([ops.mul(ops.sq(phi_u[gap_branch[k]]), grad_R[k][r])
+                                                       for k in range(n_poles)]))
                   for r in range(2))
-    linkages = tuple(k_l * sum((br.E[c] * phi_i[j] for j, br in enumerate(branches) if br.E[c] != 0),
-                               sp.Integer(0)) for c in range(nc))
+    linkages = tuple(ops.mul(k_l, ops.add([ops.mul(br.E[c], phi_i[j]) for j, br in enumerate(branches)
+                                           if br.E[c] != 0])) for c in range(nc))
 
     # -- the centre: one elimination at x = y = 0 serves every coefficient
     n0, br0, _, _ = _network(t, syms, moving=False)
-    _, D0, elim0 = _unit_solutions(n0, br0, nc)
-    J0 = [[br0[j].P * D0[j][c] for c in range(nc)] for j in range(len(br0))]
+    _, D0, elim0 = _unit_solutions(n0, br0, nc, ops)
+    J0 = [[ops.mul(br0[j].P, D0[j][c]) for c in range(nc)] for j in range(len(br0))]
     d0 = [lin(D0[j], bias) for j in range(len(br0))]          # MMF across each branch at bias
-    phi0 = [br0[j].P * d0[j] for j in range(len(br0))]
+    phi0 = [ops.mul(br0[j].P, d0[j]) for j in range(len(br0))]
     gap0 = [next(j for j, br in enumerate(br0) if br.gap == k) for k in range(n_poles)]
     # dPhi/dq_s: the gap permeances move (dP = P^2 g_s), the potentials follow from
     # K0 dV = -sum_j dP_j d0_j (e_a - e_b).
     dphi = []
     for s_ in range(2):
-        dP = [br.P ** 2 * grad_R[br.gap][s_] if br.gap is not None else sp.Integer(0) for br in br0]
-        dV = elim0.solve(_injection(n0, br0, [dp * d for dp, d in zip(dP, d0)]))
-        dphi.append([dP[j] * d0[j] + br.P * _drop(br, dV) for j, br in enumerate(br0)])
-    stiffness = sp.Matrix(2, 2, lambda r, s_: tidy(sum((phi0[gap0[k]] * dphi[s_][gap0[k]] * grad_R[k][r]
-                                                         for k in range(n_poles)), sp.Integer(0))))
+        dP = [ops.mul(ops.sq(br.P), grad_R[br.gap][s_]) if br.gap is not None else sp.Integer(0) for br in br0]
+        dV = elim0.solve(_injection(n0, br0, [ops.mul(dp, d) for dp, d in zip(dP, d0)], ops))
+        dphi.append([ops.add([ops.mul(dP[j], d0[j]), ops.mul(br.P, _drop(br, dV, ops))])
+                     for j, br in enumerate(br0)])
+    stiffness = sp.Matrix(2, 2, lambda r, s_: tidy(ops.add([ops.mul(phi0[gap0[k]], dphi[s_][gap0[k]], grad_R[k][r])
+                                                           for k in range(n_poles)])))
     JC = [[lin([J0[gap0[k]][c] for c in range(nc)], [C[c][j] for c in range(nc)]) for j in range(m)]
           for k in range(n_poles)]
-    gain = sp.Matrix(2, m, lambda r, j: tidy(sum((phi0[gap0[k]] * JC[k][j] * grad_R[k][r]
-                                                  for k in range(n_poles)), sp.Integer(0))))
-    f0 = sp.Matrix(2, 1, lambda r, _: tidy(sum((phi0[gap0[k]] ** 2 * grad_R[k][r] for k in range(n_poles)),
-                                               sp.Integer(0)) / 2))
-    L = [[k_l * sum((br.E[a] * J0[j][b] for j, br in enumerate(br0) if br.E[a] != 0), sp.Integer(0))
+    gain = sp.Matrix(2, m, lambda r, j: tidy(ops.add([ops.mul(phi0[gap0[k]], JC[k][j], grad_R[k][r])
+                                                     for k in range(n_poles)])))
+    f0 = sp.Matrix(2, 1, lambda r, _: tidy(ops.mul(sp.Rational(1, 2), ops.add(
+        [ops.mul(ops.sq(phi0[gap0[k]]), grad_R[k][r]) for k in range(n_poles)]))))
+    L = [[ops.mul(k_l, ops.add([ops.mul(br.E[a], J0[j][b]) for j, br in enumerate(br0) if br.E[a] != 0]))
           for b in range(nc)] for a in range(nc)]
     # L is symmetric (reciprocity); averaging makes the evaluated matrix exactly symmetric.
-    inductance = sp.Matrix(nc, nc, lambda a, b: tidy(L[a][b] if a == b else (L[a][b] + L[b][a]) / 2))
-    density = tuple(tidy(phi0[gap0[k]] / syms[f"A_{k}"]) for k in range(n_poles))
+    inductance = sp.Matrix(nc, nc, lambda a, b: tidy(L[a][b] if a == b else
+                                                     ops.mul(sp.Rational(1, 2), ops.add([L[a][b], L[b][a]]))))
+    density = tuple(tidy(ops.div(phi0[gap0[k]], syms[f"A_{k}"])) for k in range(n_poles))
     jac = sp.Matrix(n_poles, nc, lambda k, c: tidy(J0[gap0[k]][c]))
     # The centre force as a quadratic form in the currents (virtual work, Phi = J i):
     # H_r = sum_k g_rk J_k' J_k.
-    hessian = tuple(sp.Matrix(nc, nc, lambda a, b, r=r: tidy(sum((grad_R[k][r] * jac[k, a] * jac[k, b]
-                                                                  for k in range(n_poles)), sp.Integer(0))))
+    hessian = tuple(sp.Matrix(nc, nc, lambda a, b, r=r: tidy(ops.add([ops.mul(grad_R[k][r], jac[k, a], jac[k, b])
+                                                                      for k in range(n_poles)])))
                     for r in range(2))
-    iron = [(br.label, tidy(phi0[j] / br.area)) for j, br in enumerate(br0) if br.area is not None]
+    iron = [(br.label, tidy(ops.div(phi0[j], br.area))) for j, br in enumerate(br0) if br.area is not None]
 
     return TopologyModel(
         topology=t, parameters=tuple(syms[n] for n in names), inputs=inputs, currents=currents,
-        current_law=law, gaps=tuple(syms["h"] - x * sp.cos(_exact(p.angle) * sp.pi / 180)
-                                    - y * sp.sin(_exact(p.angle) * sp.pi / 180) for p in t.poles),
+        current_law=law, gaps=tuple(_gap(p, syms, True) for p in t.poles),
         reluctances=tuple(branches[gap_branch[k]].R if k not in _tips(t)
                           else branches[gap_branch[k]].R + syms[f"R_fe_{k}"] for k in range(n_poles)),
         mmfs=tuple(t.poles[k].polarity * syms[f"N_{k}"] * currents[t.coil_index(t.poles[k].coil)]
@@ -818,9 +975,3 @@ def derive_topology(topology: Topology, uniform: bool = False, simplify: bool = 
         iron_labels=tuple(lbl for lbl, _ in iron), iron_flux_density=tuple(e for _, e in iron),
         rotor_potential_reference=reference)
 
-
-def _tips(t: Topology) -> set[int]:
-    """Poles whose tip is a node of its own (a pole body and leakage both present)."""
-    if t.leakage_permeance is None:
-        return set()
-    return {k for k, p in enumerate(t.poles) if p.iron is not None}
