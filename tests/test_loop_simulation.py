@@ -164,6 +164,10 @@ def test_contact_stops_an_unstable_loop(proto):
     res = simulate_realistic(proto, ctl, X0, 0.05, model="nonlinear")
     assert res.terminated and res.events[-1].kind == "contact"
     assert res.t[-1] < 0.05
+    # thrown into the iron inside one sample: the integrator fails there, and that is the contact
+    kick = controller_from_parametrization(pd2p(4, 4, tau=TS), [-5000.0, -40.0])
+    res = simulate_realistic(proto, kick, 3 * X0, 0.05, model="nonlinear")
+    assert res.terminated and res.events[-1].kind == "contact" and res.t[-1] < 1e-3
 
 
 def test_refusals(proto):
