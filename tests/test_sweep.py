@@ -279,6 +279,12 @@ def test_resume_after_a_partial_run(small_prep, reference, tmp_path, monkeypatch
     # Another spec naming the same folder is refused, naming the folder and both hashes.
     with pytest.raises(mancal.ArgumentError, match="another spec"):
         run_sweep(_variant(small_prep, seed=7), out, scheduler="synchronous")
+    # Chunks computed with another gain are not mixed with this one's.
+    meta = json.loads((out / "spec.json").read_text())
+    meta["F"] = (1.01 * np.asarray(meta["F"])).tolist()
+    (out / "spec.json").write_text(json.dumps(meta))
+    with pytest.raises(mancal.NumericalError, match="another gain"):
+        run_sweep(small_prep, out, scheduler="synchronous")
     # A folder that is not a sweep's is refused too.
     (tmp_path / "other").mkdir()
     (tmp_path / "other" / "notes.txt").write_text("x")

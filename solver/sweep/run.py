@@ -344,53 +344,101 @@ def _check_out(out: Path, spec: SweepSpec, digest: str, flag: str) -> None:
         part.unlink()
 
 
-def _execute(prep: PreparedSweep, todo: list[int], scheduler: str, workers: int | None,
-             on_result: Callable[[int, Any], None], flag: str,
-             started: Callable[[], None] = lambda: None) -> dict[str, Any]:
-    t0 = time.perf_counter()
-    if scheduler == "synchronous":
-        started()
-        for k in todo:
-            on_result(k, evaluate_chunk(prep, k))
-        return {"scheduler": "synchronous", "workers": 1, "compute_s": time.perf_counter() - t0}
-    from distributed import Client, LocalCluster, as_completed
-
-    cluster = None
-    client = None
-    info: dict[str, Any] = {}
+def _check_gain(out: Path, prep: PreparedSweep, flag: str) -> None:
+    """Refuse to resume chunks computed with another gain (a design that changed between versions)."""
+    meta_path = out / "spec.json"
+    if not meta_path.exists():
+        return
     try:
-        if scheduler == "local":
-            n = default_workers() if workers is None else int(workers)
-            cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, host="127.0.0.1",
-                                   dashboard_address=None, scheduler_port=0, env=dict(WORKER_ENV))
-            client = Client(cluster)
-            info.update(scheduler="local", workers=n)
-        else:
-            try:
-                client = Client(scheduler, timeout=10)
-            except (OSError, TimeoutError, ValueError) as exc:
-                raise ArgumentError(f"{flag} {scheduler}: cannot connect to a Dask scheduler there "
-                                    f"({type(exc).__name__}: {exc})") from None
-            info.update(scheduler=scheduler, workers=len(client.scheduler_info().get("workers", {})))
-        info["cluster_start_s"] = time.perf_counter() - t0
-        if not todo:
-            return info
-        shared = client.scatter(prep, broadcast=True)
-        started()
-        futures = {client.submit(evaluate_chunk, shared, k, pure=False): k for k in todo}
-        for fut, df in as_completed(futures, with_results=True):
-            on_result(futures[fut], df)
-            fut.release()
-        info["compute_s"] = time.perf_counter() - t0 - float(info["cluster_start_s"])
-        return info
-    finally:
+        old = np.asarray(json.loads(meta_path.read_text())["F"], dtype=float)
+    except (OSError, ValueError, KeyError, TypeError):
+        return
+    if old.shape != prep.F.shape or not np.allclose(old, prep.F, rtol=1e-10, atol=0.0):
+        raise NumericalError(f"{flag} {out}: its chunks were computed with another gain than this run's "
+                             f"({prep.gain_source}); give another {flag} or remove the folder")
+
+
+def _warm_up() -> None:
+    """Import what a chunk needs, on a worker, while the client still designs the gain."""
+    import pandas  # noqa: F401
+
+    import mancal.generated.numpy_model  # noqa: F401
+    import mancal.sweep.figures  # noqa: F401
+    import mancal.linalg.lyapunov  # noqa: F401
+
+
+class _Executor:
+    """Where chunks run: this process, a local cluster (started on entry, always stopped on exit) or a
+    running scheduler. Use as a context manager; :meth:`run` evaluates chunks and hands each result
+    to a callback as it arrives."""
+
+    def __init__(self, scheduler: str, workers: int | None, flag: str):
+        self.scheduler, self.workers, self.flag = scheduler, workers, flag
+        self.cluster: Any = None
+        self.client: Any = None
+        self.info: dict[str, Any] = {"scheduler": scheduler, "workers": 1}
+        self._warm: list[Any] = []
+
+    def __enter__(self) -> "_Executor":
+        if self.scheduler == "synchronous":
+            return self
+        t0 = time.perf_counter()
+        from distributed import Client, LocalCluster
+
+        try:
+            if self.scheduler == "local":
+                n = default_workers() if self.workers is None else int(self.workers)
+                self.cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, host="127.0.0.1",
+                                            dashboard_address=None, scheduler_port=0, env=dict(WORKER_ENV))
+                self.client = Client(self.cluster)
+                self.info.update(workers=n)
+            else:
+                try:
+                    self.client = Client(self.scheduler, timeout=10)
+                except (OSError, TimeoutError, ValueError) as exc:
+                    raise ArgumentError(f"{self.flag} {self.scheduler}: cannot connect to a Dask scheduler there "
+                                        f"({type(exc).__name__}: {exc})") from None
+                self.info.update(workers=len(self.client.scheduler_info().get("workers", {})))
+            # One warm-up task per worker (kept referenced so that it is not cancelled).
+            self._warm = [self.client.submit(_warm_up, pure=False, workers=[w], allow_other_workers=False)
+                          for w in self.client.scheduler_info().get("workers", {})]
+        except BaseException:
+            self._close()
+            raise
+        self.info["cluster_start_s"] = time.perf_counter() - t0
+        return self
+
+    def _close(self) -> None:
         t1 = time.perf_counter()
-        if client is not None:
-            client.close()
-        if cluster is not None:
-            cluster.close()
-        if client is not None and info:
-            info["cluster_stop_s"] = time.perf_counter() - t1
+        if self.client is not None:
+            self.client.close()
+        if self.cluster is not None:
+            self.cluster.close()
+        if self.client is not None:
+            self.info["cluster_stop_s"] = time.perf_counter() - t1
+        self.client = self.cluster = None
+        self._warm = []
+
+    def __exit__(self, *exc: Any) -> None:
+        self._close()
+
+    def run(self, prep: PreparedSweep, todo: list[int], on_result: Callable[[int, Any], None],
+            started: Callable[[], None] = lambda: None) -> None:
+        t0 = time.perf_counter()
+        if self.client is None:
+            started()
+            for k in todo:
+                on_result(k, evaluate_chunk(prep, k))
+        elif todo:
+            from distributed import as_completed
+
+            shared = self.client.scatter(prep, broadcast=True)
+            started()
+            futures = {self.client.submit(evaluate_chunk, shared, k, pure=False): k for k in todo}
+            for fut, df in as_completed(futures, with_results=True):
+                on_result(futures[fut], df)
+                fut.release()
+        self.info["compute_s"] = time.perf_counter() - t0
 
 
 def run_sweep(spec: "SweepSpec | PreparedSweep | str | Path", out: str | Path | None = None, *,
@@ -467,37 +515,43 @@ def run_sweep(spec: "SweepSpec | PreparedSweep | str | Path", out: str | Path | 
     if out_path is not None:
         _check_out(out_path, spec, digest, flags["out"])  # before any work
     t_start = time.perf_counter()
-    if prep is None:
-        prep = prepare_sweep(spec)
-    t_prepared = time.perf_counter()
     n_chunks, cs, total = spec.n_chunks, spec.chunk_size, spec.n_scenarios
     rows = [min(cs, total - k * cs) for k in range(n_chunks)]
     done: dict[int, Any] = {}
-    resumed = 0
-    if out_path is not None:
-        meta = {"format": FORMAT, "spec_hash": digest, "source": spec.source, "n_scenarios": total,
-                "chunk_size": cs, "n_chunks": n_chunks, "gain": prep.gain_source, "F": prep.F.tolist(),
-                "spec": spec.to_dict()}
-        (out_path / "spec.json").write_text(json.dumps(meta, indent=1, sort_keys=True) + "\n")
-        for k in range(n_chunks):
-            if _chunk_done(_chunk_path(out_path, k), rows[k]):
-                done[k] = None
-        resumed = len(done)
-    todo = [k for k in range(n_chunks) if k not in done]
-    bar = _Progress(progress, n_chunks, total, resumed, sum(rows[k] for k in done))
-
-    def on_result(k: int, df) -> None:
+    # The cluster starts first, so that its workers import while the gain is designed here; it
+    # is stopped when the block ends, whatever happens in it (errors, Ctrl-C).
+    with _Executor(scheduler, workers, flags["scheduler"]) as ex:
+        t_cluster = time.perf_counter()
+        if prep is None:
+            prep = prepare_sweep(spec)
+        t_prepared = time.perf_counter()
+        resumed = 0
         if out_path is not None:
-            _write_parquet(df, _chunk_path(out_path, k))
-            done[k] = None
-        else:
-            done[k] = df
-        bar.update(len(df))
+            _check_gain(out_path, prep, flags["out"])
+            meta = {"format": FORMAT, "spec_hash": digest, "source": spec.source, "n_scenarios": total,
+                    "chunk_size": cs, "n_chunks": n_chunks, "gain": prep.gain_source, "F": prep.F.tolist(),
+                    "spec": spec.to_dict()}
+            (out_path / "spec.json").write_text(json.dumps(meta, indent=1, sort_keys=True) + "\n")
+            for k in range(n_chunks):
+                if _chunk_done(_chunk_path(out_path, k), rows[k]):
+                    done[k] = None
+            resumed = len(done)
+        todo = [k for k in range(n_chunks) if k not in done]
+        bar = _Progress(progress, n_chunks, total, resumed, sum(rows[k] for k in done))
 
-    def started() -> None:  # the rate and ETA count from the first submission, not the cluster start
-        bar.t0 = time.perf_counter()
+        def on_result(k: int, df) -> None:
+            if out_path is not None:
+                _write_parquet(df, _chunk_path(out_path, k))
+                done[k] = None
+            else:
+                done[k] = df
+            bar.update(len(df))
 
-    info = _execute(prep, todo, scheduler, workers, on_result, flags["scheduler"], started)
+        def started() -> None:  # the rate and ETA count from the first submission
+            bar.t0 = time.perf_counter()
+
+        ex.run(prep, todo, on_result, started)
+    info = ex.info
     t_computed = time.perf_counter()
     if out_path is not None:
         table = pd.concat([pd.read_parquet(_chunk_path(out_path, k)) for k in range(n_chunks)], ignore_index=True)
@@ -506,7 +560,7 @@ def run_sweep(spec: "SweepSpec | PreparedSweep | str | Path", out: str | Path | 
     summary = summarize(table, prep)
     summary["chunks"] = {"total": n_chunks, "computed": len(todo), "resumed": resumed, "chunk_size": cs}
     n_todo = sum(rows[k] for k in todo)
-    summary["timing"] = {"prepare_s": t_prepared - t_start, "evaluate_s": t_computed - t_prepared,
+    summary["timing"] = {"prepare_s": t_prepared - t_cluster, "evaluate_s": t_computed - t_prepared,
                          "scenarios_per_s": (n_todo / info["compute_s"] if todo and info.get("compute_s") else None),
                          **info}
     files: list[Path] = []
@@ -528,8 +582,6 @@ def run_sweep(spec: "SweepSpec | PreparedSweep | str | Path", out: str | Path | 
         files.append(out_path / "summary.json")
     else:
         summary["timing"]["total_s"] = time.perf_counter() - t_start
-    if progress is not None and bar.tty:
-        bar.update(0, final=True)
     return SweepResult(table=table, summary=summary, out=out_path, files=files)
 
 
