@@ -48,20 +48,19 @@ def main() -> None:
           f"{'discrete':>12s} {'gap':>9s} {'max|u|':>7s} {'certified':>9s}")
     for model, i_max in cases:
         repeat = 1 if model == "nonlinear" else args.repeat
-        cpu = [0.0]
+        cpu = [math.inf]
 
         def solve():
             t0 = time.process_time()
             out = optimal_bound(system, x0, model, I_max=i_max, intervals=args.intervals)
-            cpu[0] = cpu[0] or math.inf
             cpu[0] = min(cpu[0], time.process_time() - t0)
             return out
 
         wall, b = best_of(solve, repeat=repeat)
         gap = (b.discrete_cost - b.cost) / b.cost
-        print(f"{model:10s} {b.I_max:6.3g} {wall:8.3f} {cpu[0]:7.3f} {b.solver['time_s']:8.3f} {b.solver['iterations']:5d} "
-              f"{b.cost:12.6e} {b.discrete_cost:12.6e} {gap:9.2e} {np.max(b.max_abs_input):7.4f} "
-              f"{str(b.certified):>9s}")
+        print(f"{model:10s} {b.I_max:6.3g} {wall:8.3f} {cpu[0]:7.3f} {b.solver['time_s']:8.3f} "
+              f"{b.solver['iterations']:5d} {b.cost:12.6e} {b.discrete_cost:12.6e} {gap:9.2e} "
+              f"{np.max(b.max_abs_input):7.4f} {str(b.certified):>9s}")
         if args.designs:
             for r in compare_designs(system, b):
                 adm = "admissible" if r["admissible"] else "violates the limits"

@@ -375,7 +375,7 @@ def periodic_riccati(system, t: float = 0.0, *, tol: float = 1e-10, max_periods:
         if not sol.success:
             raise NumericalError(f"periodic Riccati integration failed: {sol.message}")
         Pn = sol.y[:, -1].reshape(n, n)
-        change = float(np.linalg.norm(Pn - P) / max(np.linalg.norm(Pn), 1e-300))
+        change = float(np.linalg.norm(Pn - P)) / max(float(np.linalg.norm(Pn)), 1e-300)
         P = (Pn + Pn.T) / 2
         if change < tol:
             break
@@ -432,7 +432,11 @@ def _lift(plant: _Plant, t: float) -> np.ndarray:
 # --------------------------------------------------------------------------- constraints
 
 
-def _gap_rows(system, points: str) -> tuple[np.ndarray, np.ndarray, float] | None:
+#: ``(Tx, Ty, limit)``: rows of the x and y displacements at the constrained points, and the limit (m).
+_GapRows = tuple[np.ndarray, np.ndarray, float]
+
+
+def _gap_rows(system, points: str) -> _GapRows | None:
     """Rows ``Tx``, ``Ty`` (k, n) of the x and y displacements at the constrained points, and ``h``.
 
     ``sensor_to_bearing`` maps the sensor displacements ``[x_1..x_q, y_1..y_q]`` (the first
@@ -461,7 +465,7 @@ def _gap_rows(system, points: str) -> tuple[np.ndarray, np.ndarray, float] | Non
     return Tx, Ty, lim.gap
 
 
-def _radial(rows: tuple[np.ndarray, np.ndarray, float], x: np.ndarray) -> np.ndarray:
+def _radial(rows: _GapRows, x: np.ndarray) -> np.ndarray:
     """Radial displacements (..., k) of states (..., n) at the points of :func:`_gap_rows`."""
     Tx, Ty, _ = rows
     return np.hypot(x @ Tx.T, x @ Ty.T)
@@ -476,15 +480,18 @@ def _casadi_rhs(system):
 
     plant = system.plant
     package = getattr(plant, "package", None)
+    module: Any
     if package is not None:  # a generated model package
         module = package.casadi_model
     else:                    # the shipped generated model
-        from mancal.generated import casadi_model as module
+        from mancal.generated import casadi_model
+
+        module = casadi_model
     return module.function("rhs"), ca.DM(np.asarray(plant.p, dtype=float))
 
 
 def _solve_nlp(plant: _Plant, system, model: str, x0: np.ndarray, T: float, N: int, I_max: float,
-               gap: tuple[np.ndarray, float] | None, P_T: np.ndarray, xs: np.ndarray, us: float, Jref: float,
+               gap: _GapRows | None, P_T: np.ndarray, xs: np.ndarray, us: float, Jref: float,
                init: tuple[np.ndarray, np.ndarray] | None, max_iter: int):
     import casadi as ca
 
@@ -492,11 +499,11 @@ def _solve_nlp(plant: _Plant, system, model: str, x0: np.ndarray, T: float, N: i
     dt = T / N
     # SX for the linear models (small dense expressions); MX for the nonlinear one, whose
     # interval map is one mapped function node (building the expanded graph would take minutes).
-    sym = ca.MX if model == "nonlinear" else ca.SX
-    Xs = sym.sym("X", n, N + 1)  # scaled states
-    Us = sym.sym("U", m, N)       # scaled inputs
-    f = 0
-    g = []
+    sym: Any = ca.MX if model == "nonlinear" else ca.SX
+    Xs: Any = sym.sym("X", n, N + 1)  # scaled states
+    Us: Any = sym.sym("U", m, N)       # scaled inputs
+    f: Any = 0
+    g: list[Any] = []
     if model in ("lti", "ltp"):
         _, E, C = _interval_maps(plant, dt)
         Dk = np.concatenate([xs, np.full(m, us)])
@@ -569,7 +576,7 @@ def _solve_nlp(plant: _Plant, system, model: str, x0: np.ndarray, T: float, N: i
         w0 = np.concatenate([(xi / xs).ravel(), np.clip(ui / us, -ub_u, ub_u).ravel()])
     else:
         w0 = np.concatenate([np.tile(x0 / xs, N + 1), np.zeros(m * N)])
-    opts = {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes", "ipopt.tol": 1e-10,
+    opts: dict[str, Any] = {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes", "ipopt.tol": 1e-10,
             "ipopt.max_iter": int(max_iter), "ipopt.mu_strategy": "adaptive"}
     solver = ca.nlpsol("mancal_bound", "ipopt", {"x": w, "f": f, "g": gv}, opts)
     t0 = time.perf_counter()
@@ -594,7 +601,7 @@ def _solve_nlp(plant: _Plant, system, model: str, x0: np.ndarray, T: float, N: i
 
 
 def _dual_bound(plant: _Plant, x0: np.ndarray, T: float, N: int, Xbar: np.ndarray, Ubar: np.ndarray,
-                I_max: float, gap: tuple[np.ndarray, float] | None, mu: np.ndarray, P_T: np.ndarray):
+                I_max: float, gap: _GapRows | None, mu: np.ndarray, P_T: np.ndarray):
     """``LB`` of the module docstring at a piecewise-constant input near the NLP's ``Ubar``.
 
     The NLP meets its dynamics only to its tolerance, and re-simulating ``Ubar`` alone from
@@ -809,7 +816,7 @@ def optimal_bound(system, x0, model: str = "lti", horizon: float | None = None, 
     if I_max is None:
         I_max = float(system.plant.bias_current) if system.plant is not None else math.inf
     I_max = _positive(I_max, "I_max", allow_inf=True)
-    gap = None
+    gap: _GapRows | None = None
     gap_limit = None
     try:
         gap_rows = _gap_rows(system, gap_points) if system.plant is not None else None
@@ -861,7 +868,7 @@ def optimal_bound(system, x0, model: str = "lti", horizon: float | None = None, 
         lin = optimal_bound(system, x0, "ltp", T, I_max, gap_fraction, int(intervals), gap_points=gap_points,
                             max_iter=max_iter, _riccati=(P_T, info_T, P_0))
         init = (lin.trajectory.x, lin.trajectory.u)
-    runs = []
+    runs: list[dict[str, Any]] = []
     best_lb = -math.inf
     N = int(intervals)
     for level in range(int(refinements) + 1):
@@ -990,7 +997,7 @@ def compare_designs(system, bound: Bound, laws: tuple[str, ...] = ("lqr", "lqrd"
         ok = bool(np.all(np.abs(ru) <= bound.I_max * (1 + 1e-9)))
         if bound.gap_limit is not None:
             rows_gap = _gap_rows(system, bound.gap_points)
-            ok = ok and bool(np.max(_radial(rows_gap, rx)) <= bound.gap_limit)
+            ok = ok and rows_gap is not None and bool(np.max(_radial(rows_gap, rx)) <= bound.gap_limit)
         row.update(cost=cost, ratio=bound.ratio(cost), max_abs_input=np.max(np.abs(ru), axis=0).tolist(),
                    admissible=ok and bool(np.all(np.isfinite(rx))))
         rows.append(row)
@@ -1052,7 +1059,8 @@ def compare_controller(system, bound: Bound, controller, t_end: float | None = N
     cost = float(trapezoid(ell, res.t))
     ok = bool(np.all(np.abs(i) <= bound.I_max * (1 + 1e-9))) and not res.terminated
     if bound.gap_limit is not None:
-        ok = ok and bool(np.max(_radial(_gap_rows(system, bound.gap_points), x)) <= bound.gap_limit)
+        rows_gap = _gap_rows(system, bound.gap_points)
+        ok = ok and rows_gap is not None and bool(np.max(_radial(rows_gap, x)) <= bound.gap_limit)
     note = f"cost integrated over {float(res.t[-1]):g} s of simulation"
     if res.terminated:
         note += " (stopped at a contact)"

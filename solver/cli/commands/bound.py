@@ -102,7 +102,8 @@ def run(args: argparse.Namespace) -> int:
         raise ArgumentError("--trajectory needs --json")
     if args.intervals * 2 ** args.refine > MAX_INTERVALS:
         raise ArgumentError(f"--intervals {args.intervals} with --refine {args.refine} means "
-                            f"{args.intervals * 2 ** args.refine} intervals on the finest grid; at most {MAX_INTERVALS}")
+                            f"{args.intervals * 2 ** args.refine} intervals on the finest grid; "
+                            f"at most {MAX_INTERVALS}")
     system = load_system(args.system)
     from mancal.loop.controller import load_controller
 
