@@ -93,7 +93,7 @@ from typing import Any
 import numpy as np
 import scipy.linalg as sla
 
-from mancal.errors import ArgumentError, NumericalError
+from mancal.errors import ArgumentError, NumericalError, ResourceError
 
 __all__ = [
     "BOUND_MODELS",
@@ -983,7 +983,7 @@ def compare_designs(system, bound: Bound, laws: tuple[str, ...] = ("lqr", "lqrd"
             try:
                 r = simulate(system, d.F, bound.x0, t_end, model=bound.model, t_eval=t_eval, terminal=False)
                 rx, rt, ru = r.x, r.t, r.u
-            except (ArgumentError, NumericalError) as exc:  # e.g. the nonlinear loop reaches contact
+            except (ArgumentError, NumericalError, ResourceError) as exc:  # e.g. a contact; a budget
                 row.update(cost=math.inf, ratio=math.inf, max_abs_input=None, admissible=False,
                            note=f"simulation failed: {exc}")
                 rows.append(row)
