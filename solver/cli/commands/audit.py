@@ -1,14 +1,31 @@
-"""``mancal audit``: the derivation audit (computed by ``mancal derive``)."""
+"""``mancal audit``: the derivation audit (computed by ``mancal derive``), or a user's claims.
+
+Without ``--claims`` it prints the thesis audit: each printed equation of the thesis against
+the derivation, read from ``generated/audit.py`` (no SymPy). Its findings are a report on the
+thesis, so the command exits 0 whatever they are.
+
+With ``--claims FILE`` it checks a claims file (:mod:`mancal.derive.claims`; needs SymPy)
+against ``--system`` (a bearing topology file or shipped name, or a machine file for entries
+of ``A`` and ``B``; default: the file's ``system``). A claims file states that its formulas
+hold, so a claim that does not is a failed result: the exit status is 0 when every claim holds
+as claimed (``holds``, or ``holds to first order`` for a claim with ``order = 1``), and 1 when
+any does not -- as ``mancal derive --check`` exits 1 on stale files. The shipped
+``eight_pole`` claims exit 1: ROSS's ``k_s`` is among them, and it differs.
+"""
 from __future__ import annotations
 
 import argparse
+import importlib.util
 import shutil
 import textwrap
+from pathlib import Path
 
 from mancal.cli.commands._common import print_json
+from mancal.errors import ArgumentError, ParameterError
 
 NAME = "audit"
-HELP = "print the derivation audit: each printed equation of the thesis against the derivation"
+HELP = ("print the derivation audit (each printed equation of the thesis against the derivation), "
+        "or check a claims file against a topology (--claims)")
 ORDER = 30
 
 
@@ -18,9 +35,23 @@ def configure(parser: argparse.ArgumentParser) -> None:
 
     parser.add_argument("--status", choices=STATUSES, help="only the findings with this status")
     parser.add_argument("--brief", action="store_true", help="one line per finding, no evidence")
+    parser.add_argument("--claims", metavar="FILE|NAME", default=None,
+                        help="check this claims file (or shipped name, e.g. eight_pole) instead; exit 1 "
+                             "when a claim does not hold as claimed")
+    parser.add_argument("--system", metavar="TOPOLOGY|MACHINE", default=None,
+                        help="with --claims: the topology (shipped name or file) or machine file the "
+                             "claims are about (default: the claims file's system)")
 
 
 def run(args: argparse.Namespace) -> int:
+    if args.claims is None:
+        if args.system is not None:
+            raise ArgumentError("--system is for --claims (the thesis audit is about the shipped model)")
+        return _thesis(args)
+    return _claims(args)
+
+
+def _thesis(args: argparse.Namespace) -> int:
     from mancal.generated.audit import AUDIT
 
     findings = [f for f in AUDIT if args.status is None or f["status"] == args.status]
@@ -50,3 +81,74 @@ def run(args: argparse.Namespace) -> int:
     print(", ".join(f"{v} {k}" for k, v in counts.items())
           + f"; {sum(f.get('basis', 'computed') != 'computed' for f in AUDIT)} resting on SPEC's word")
     return 0
+
+
+def _load_system(given: str):
+    """A topology or a machine, by file (its ``kind``) or shipped name (topologies first)."""
+    from mancal.model import topology as mt
+
+    path = Path(given)
+    if path.suffix == ".toml" or "/" in given or "\\" in given or path.exists():
+        from mancal.model.tomlfile import read_toml, resolve_file
+
+        found, shown = resolve_file(given, "system file", mt.topology_path)
+        kind = read_toml(found, shown, "system file").get("kind")
+        if kind == "machine":
+            from mancal.model.machine import load_machine
+
+            return load_machine(given)
+        if kind == "topology":
+            return mt.load_topology(given)
+        raise ParameterError(f"system file {shown!r}: kind must be \"topology\" or \"machine\" for "
+                             f"--claims, got {kind!r}")
+    if given in mt.shipped_topologies():
+        return mt.load_topology(given)
+    try:
+        from mancal.model.machine import load_machine, shipped_machines
+    except ImportError:  # pragma: no cover - machine files not in this installation
+        shipped_machines = lambda: []  # noqa: E731
+    if given in shipped_machines():
+        return load_machine(given)
+    raise ParameterError(f"--system {given!r}: no shipped topology or machine of that name; topologies: "
+                         f"{', '.join(mt.shipped_topologies())}; machines: {', '.join(shipped_machines())}")
+
+
+def _claims(args: argparse.Namespace) -> int:
+    if args.status is not None:
+        raise ArgumentError("--status filters the thesis audit; with --claims every claim is reported")
+    if importlib.util.find_spec("sympy") is None:
+        raise ArgumentError("--claims derives the topology's model and needs SymPy: pip install 'mancal[derive]'")
+    from mancal.derive.claims import check_claims, load_claims
+
+    claims = load_claims(args.claims)
+    given = args.system if args.system is not None else claims.system
+    if given is None:
+        raise ArgumentError(f"--system: {claims.source} names no system; pass --system TOPOLOGY")
+    results = check_claims(claims, _load_system(given))
+    failed = [r for r in results if not r.as_claimed]
+    if args.json:
+        print_json({"claims": claims.source, "system": given, "results": [r.to_dict() for r in results],
+                    "all_as_claimed": not failed})
+        return 1 if failed else 0
+    width = max(80, min(shutil.get_terminal_size((110, 20)).columns, 140))
+    nw = max(len(r.name) for r in results)
+    stw = max(len(r.status) for r in results)
+    print(f"claims {claims.source} against {given}")
+    print(f"{'claim':<{nw}}  {'status':<{stw}}  quantity")
+    print("-" * width)
+    pad = " " * (nw + stw + 4)
+    for r in results:
+        mark = "" if r.as_claimed else "  [not as claimed]"
+        print(f"{r.name:<{nw}}  {r.status:<{stw}}  {r.quantity}{mark}")
+        if args.brief:
+            continue
+        for label, text in (("printed", r.formula), ("derived", r.derived), ("evidence", r.evidence)):
+            body = textwrap.wrap(f"{label}: {text}", width - len(pad))
+            print("\n".join(pad + line for line in body))
+    counts: dict[str, int] = {}
+    for r in results:
+        counts[r.status] = counts.get(r.status, 0) + 1
+    print("-" * width)
+    print(", ".join(f"{v} {k}" for k, v in counts.items())
+          + f"; {len(failed)} of {len(results)} not as claimed")
+    return 1 if failed else 0
