@@ -9,7 +9,7 @@ from mancal.cli.commands._common import positive_int, print_json
 NAME = "sweep"
 HELP = "evaluate a gain over an operating envelope or tolerance sample (grid or Monte Carlo, on Dask)"
 DESCRIPTION = """Evaluate every scenario of a sweep spec (TOML; see mancal.sweep.spec for the
-format; shipped: prototype-envelope, prototype-map): the model through the batched generated
+format; shipped: prototype-envelope, prototype-envelope-floquet, prototype-map): the model through the batched generated
 code, the closed loop's spectral abscissa, H2 cost, current-limit figure and, where the spec
 asks, the Floquet multiplier of the ripple loop and the plant-input sensitivity peak. Chunks run
 on a local Dask cluster (one worker process per core) unless --scheduler names a running
@@ -21,17 +21,18 @@ ORDER = 45
 
 def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--spec", required=True, metavar="NAME|FILE",
-                        help="sweep spec: a shipped name (prototype-envelope, prototype-map) or a TOML file")
+                        help="sweep spec: a shipped name (prototype-envelope, prototype-envelope-floquet, "
+                             "prototype-map) or a TOML file")
     parser.add_argument("--out", default=None, metavar="DIR",
                         help="output folder (default sweep-NAME in the working directory, NAME the spec's name)")
     parser.add_argument("--scheduler", default="local", metavar="ADDRESS",
                         help="'local' (default: a local cluster sized to the machine), 'synchronous' (no cluster, "
                              "for debugging) or the address of a running Dask scheduler (tcp://host:port)")
-    parser.add_argument("--workers", type=positive_int, default=None,
+    parser.add_argument("--workers", type=positive_int, default=None, metavar="N",
                         help="workers of the local cluster (default: one per core)")
-    parser.add_argument("--count", type=positive_int, default=None,
+    parser.add_argument("--count", type=positive_int, default=None, metavar="N",
                         help="override the spec's scenarios.count (Monte Carlo samples; a new sweep)")
-    parser.add_argument("--chunk-size", type=positive_int, default=None,
+    parser.add_argument("--chunk-size", type=positive_int, default=None, metavar="N",
                         help="override the spec's scenarios.chunk_size (does not change the results)")
     parser.add_argument("--format", choices=("parquet", "csv"), default="parquet",
                         help="format of DIR/scenarios.* (default parquet; chunks are always parquet)")
