@@ -719,25 +719,26 @@ def _claims(model: str, I_max: float, gap_limit: float | None, converged: bool) 
         limits.append(f"|u_i| <= {I_max:g} A")
     if gap_limit is not None:
         limits.append(f"radial displacement <= {gap_limit:g} m")
-    lim = " and ".join(limits) if limits else "no limits"
+    lim = ("keeps " + " and ".join(limits) + " for all t >= 0") if limits else "(no limits imposed)"
     if model == "lti":
-        return True, ("certified lower bound: every controller whose trajectory on the LTI model from x0 keeps "
-                      f"{lim} for all t >= 0 has an infinite-horizon cost >= cost (dual bound of the continuous-time "
+        return True, ("certified lower bound: every controller whose trajectory on the LTI model from x0 "
+                      f"{lim} has an infinite-horizon cost >= cost (dual bound of the continuous-time "
                       "problem over all measurable inputs; tail beyond T bounded by the unconstrained LQR value "
                       "x(T)'P x(T))")
     if model == "ltp":
         if converged:
             return True, ("certified lower bound: every controller whose trajectory on the time-periodic model from "
-                          f"x0 keeps {lim} for all t >= 0 has an infinite-horizon cost >= cost (dual bound of the "
+                          f"x0 {lim} has an infinite-horizon cost >= cost (dual bound of the "
                           "continuous-time problem over all measurable inputs; tail bounded by the periodic Riccati "
                           "value x(T)'P(T)x(T), P(T) from below)")
         return True, ("certified lower bound with a weaker tail: the periodic Riccati iteration did not converge; "
                       "its last iterate (a finite-horizon cost, below the periodic solution) bounds the tail, so "
-                      f"cost is still below the cost of every controller keeping {lim}, but not tight")
+                      f"cost is still below the cost of every controller that {lim}, but not tight")
+    at_nodes = " and ".join(limits) or "no limits"
     return False, ("not certified: a local optimum of the nonconvex nonlinear problem with piecewise-constant "
-                   f"inputs ({lim} at the nodes), RK4-integrated, with the time-periodic Riccati value as terminal "
-                   "weight (not a bound on the nonlinear tail); an estimate of the best achievable cost, not a "
-                   "lower bound")
+                   f"inputs ({at_nodes} at the nodes), RK4-integrated, with the time-periodic Riccati value as "
+                   "terminal weight (not a bound on the nonlinear tail); an estimate of the best achievable "
+                   "cost, not a lower bound")
 
 
 def optimal_bound(system, x0, model: str = "lti", horizon: float | None = None, I_max: float | None = None,

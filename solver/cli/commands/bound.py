@@ -70,7 +70,8 @@ def configure(parser: argparse.ArgumentParser) -> None:
     add_system_argument(parser)
     parser.add_argument("--x0", metavar="X0", help="initial state, " + _X0_HELP)
     parser.add_argument("--model", choices=("lti", "ltp", "nonlinear"), default="lti",
-                        help="model (default lti; ltp and nonlinear need a motor-bearing)")
+                        help="model (default lti; ltp and nonlinear need a physical system: a motor-bearing or a "
+                             "model package)")
     parser.add_argument("--horizon", type=positive_float, metavar="S",
                         help="horizon T in s (default 10 time constants of the LQR loop, 21.6 ms on the prototype)")
     parser.add_argument("--i-max", type=_limit("current limit"), metavar="A",
@@ -112,7 +113,7 @@ def run(args: argparse.Namespace) -> int:
     if not np.any(x0):
         raise ArgumentError("--x0 must not be the zero vector (the bound would be zero)")
     if args.model != "lti" and not system.is_physical:
-        raise ArgumentError(f"--model {args.model} needs a motor-bearing system; {system.name!r} is given by its "
+        raise ArgumentError(f"--model {args.model} needs a physical system; {system.name!r} is given by its "
                             "matrices (use --model lti)")
     if not system.is_physical and args.i_max is None:
         args.i_max = math.inf
