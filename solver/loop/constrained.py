@@ -86,7 +86,8 @@ from mancal.loop.sampled import DiscreteAugmented, _dlyap, spectral_radius
 
 __all__ = ["LoopDerivatives", "InitialSet", "OutputLimit", "SensitivityLimit", "ConstraintReport",
            "ConstrainedDesign", "design_constrained", "output_constraint", "sensitivity_constraint",
-           "criterion_value"]
+           "criterion_value", "PeriodicTrajectoryLimit",
+           "periodic_trajectory_constraint"]
 
 _NAME = "closed loop Abar + Bbar K Cbar"
 
@@ -781,6 +782,137 @@ def trajectory_constraint(ev: LoopDerivatives, lim: TrajectoryLimit, hessian: bo
     return values, jac, None if H is None else _sym(H), npts
 
 
+# ------------------------------------------------------------------ limits on the time-periodic loop
+
+@dataclass(frozen=True)
+class PeriodicTrajectoryLimit:
+    """``|c(theta)' x_k| <= limit`` at the samples ``k = 0..steps`` of the sampled loop's
+    response on the time-periodic (LTP) model from each initial point.
+
+    ``x_k`` follows the linear time-varying recursion ``x_{k+1} = F_k(theta) x_k`` of
+    :mod:`mancal.loop.periodic` (exact transition matrices of the plant with ``B(t)``, the
+    amplifier, sensors, hold, delay and the discrete controller). For the coil currents the
+    between-sample bound follows from the samples of ``i`` and of the held command by the
+    amplifier's convexity (module docstring; the amplifier is LTI on the LTP model too). The
+    rows hold over the horizon only: there is no invariance argument on the LTP model (SPEC
+    9.3), so the horizon must cover the response's decay and the result is checked by
+    simulation.
+
+    Attributes
+    ----------
+    name, kind, unit : str
+    c : ndarray, shape (nbar,)
+    limit : float
+    points : ndarray, shape (k, nbar)
+        Initial loop states.
+    model : PeriodicAugmented
+        The LTV sampled loop over the horizon (``model.steps`` samples).
+    dc : ndarray, shape (p, nbar), optional
+        ``c`` linear in ``theta`` (the held command of a loop without computation delay).
+
+    Examples
+    --------
+    >>> import mancal, numpy as np
+    >>> from mancal.loop.plant import realistic_plant
+    >>> from mancal.loop.periodic import periodic_sampled_plant, periodic_augment
+    >>> from mancal.loop.constrained import PeriodicTrajectoryLimit
+    >>> s = mancal.load_system("prototype")
+    >>> pa = periodic_augment(periodic_sampled_plant(realistic_plant(s), s, steps=4), nk=4)
+    >>> PeriodicTrajectoryLimit("i", np.eye(24)[8], 1.17, np.eye(24)[:1] * 1e-4, pa).steps
+    4
+    """
+
+    name: str
+    c: np.ndarray = field(repr=False)
+    limit: float
+    points: np.ndarray = field(repr=False)
+    model: Any = field(repr=False)
+    dc: np.ndarray | None = field(default=None, repr=False)
+    kind: str = "output"
+    unit: str = ""
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.limit) and self.limit > 0):
+            raise ArgumentError(f"limit of {self.name} must be finite and > 0, got {self.limit!r}")
+        if np.asarray(self.points).ndim != 2 or np.asarray(self.points).shape[1] != np.asarray(self.c).size:
+            raise ArgumentError(f"points of {self.name} must have shape (k, {np.asarray(self.c).size})")
+
+    @property
+    def steps(self) -> int:
+        """Samples after the initial one (the horizon is ``steps Ts``)."""
+        return int(self.model.steps)
+
+    @property
+    def rows(self) -> int:
+        """Number of constraint rows ``points x (steps + 1)``."""
+        return int(self.points.shape[0] * (self.steps + 1))
+
+
+def periodic_trajectory_constraint(ev: LoopDerivatives, lim: PeriodicTrajectoryLimit, hessian: bool = True,
+                                   weights: np.ndarray | None = None, cache: dict | None = None) -> tuple:
+    """Rows ``c(theta)' x_k / limit`` on the LTP loop (every point, ``k = 0..steps``).
+
+    Exact derivatives by forward sensitivities of the LTV recursion
+    (:func:`mancal.loop.periodic.periodic_response`); the responses are cached per point in
+    ``cache`` (shared by the limits of one evaluation point).
+
+    Returns
+    -------
+    values : ndarray, shape (points * (steps + 1),)
+        Bounds ``[-1, 1]``.
+    jac : ndarray, shape (rows, p)
+    hess : ndarray, shape (p, p) or None
+        ``sum_r weights[r] d2 values_r``.
+
+    Examples
+    --------
+    >>> import mancal, numpy as np
+    >>> from mancal.loop.plant import realistic_plant
+    >>> from mancal.loop.augment import filtered_pd
+    >>> from mancal.loop.sampled import discretize_parametrization, sampled_plant, discrete_augment
+    >>> from mancal.loop.periodic import periodic_sampled_plant, periodic_augment
+    >>> from mancal.loop.constrained import LoopDerivatives, PeriodicTrajectoryLimit, periodic_trajectory_constraint
+    >>> s = mancal.load_system("prototype")
+    >>> plant = realistic_plant(s)
+    >>> par = discretize_parametrization(filtered_pd(4, 4, tau=1e-4, tied=True), 1e-4)
+    >>> ev = LoopDerivatives(discrete_augment(sampled_plant(plant), par.nk), par, [-11155.7, -21.733])
+    >>> pa = periodic_augment(periodic_sampled_plant(plant, s, steps=3), par.nk)
+    >>> lim = PeriodicTrajectoryLimit("i", np.eye(24)[8], 1.17, np.eye(24)[:1] * 1e-4, pa)
+    >>> v, J, H = periodic_trajectory_constraint(ev, lim)
+    >>> v.shape, J.shape, H.shape
+    ((4,), (4, 2), (2, 2))
+    """
+    from mancal.loop.periodic import periodic_response
+
+    cache = {} if cache is None else cache
+    p = len(ev.dP)
+    c0 = lim.c if lim.dc is None else lim.c + ev.theta @ lim.dc
+    per = lim.steps + 1
+    wts = None if weights is None else np.asarray(weights, dtype=float).reshape(-1)
+    vals, jacs = [], []
+    H = np.zeros((p, p)) if hessian else None
+    for a, x0 in enumerate(lim.points):
+        key = ("ltp", id(lim.model), np.asarray(x0, dtype=float).tobytes())
+        tr = cache.get(key + (True,)) or (None if hessian else cache.get(key + (False,)))
+        if tr is None:
+            tr = periodic_response(lim.model, ev.par, ev.theta, x0, second=hessian)
+            cache[key + (hessian,)] = tr
+        y = tr.X @ c0
+        dy = tr.dX @ c0
+        if lim.dc is not None:
+            dy = dy + tr.X @ lim.dc.T
+        vals.append(y / lim.limit)
+        jacs.append(dy / lim.limit)
+        if hessian:
+            w = np.ones(per) if wts is None else wts[a * per:(a + 1) * per]
+            d2y = np.einsum("kpqn,n,k->pq", tr.d2X, c0, w)
+            if lim.dc is not None:
+                t1 = np.einsum("kpn,qn,k->pq", tr.dX, lim.dc, w)
+                d2y = d2y + t1 + t1.T
+            H += d2y / lim.limit
+    return np.concatenate(vals), np.vstack(jacs), None if H is None else _sym(H)
+
+
 # ------------------------------------------------------------------ the NLP
 
 @dataclass(frozen=True)
@@ -919,9 +1051,10 @@ def _casadi_callback_classes():
 class _Problem:
     """Values and derivatives of the scaled NLP at ``xi`` (``theta = d * xi``), cached."""
 
-    def __init__(self, loop, par, criterion, W, G, outputs, trajectories, sensitivity, d, Js):
+    def __init__(self, loop, par, criterion, W, G, outputs, trajectories, sensitivity, d, Js, periodic=()):
         self.loop, self.par, self.criterion, self.W, self.G = loop, par, criterion, W, G
         self.outputs, self.trajectories, self.sensitivity = list(outputs), list(trajectories), sensitivity
+        self.periodic = list(periodic)
         self.d, self.Js = d, Js
         self._cache: dict = {}
         self.evaluations = 0
@@ -963,6 +1096,10 @@ class _Problem:
                 v, Jt, _, _ = trajectory_constraint(ev, lim, hessian=False, cache=h["traj"])
                 g.append(v)
                 jac.append(Jt)
+            for lim in self.periodic:
+                v, Jt, _ = periodic_trajectory_constraint(ev, lim, hessian=False, cache=h["traj"])
+                g.append(v)
+                jac.append(Jt)
             if self.sensitivity is not None:
                 hv, hj, _ = sensitivity_constraint(ev, self.sensitivity, hessian=False)
                 g.append(hv / self.sensitivity.peak ** 2)
@@ -998,6 +1135,12 @@ class _Problem:
                 if np.any(w != 0.0):
                     H += trajectory_constraint(ev, lim, hessian=True, weights=w, cache=h["traj"])[2]
                 r += nr
+            for lim in self.periodic:
+                nr = lim.rows
+                w = lam_g[r:r + nr]
+                if np.any(w != 0.0):
+                    H += periodic_trajectory_constraint(ev, lim, hessian=True, weights=w, cache=h["traj"])[2]
+                r += nr
             if self.sensitivity is not None:
                 w = lam_g[r:]
                 if np.any(w != 0.0):
@@ -1011,6 +1154,7 @@ class _Problem:
     def ng(self) -> int:
         n = sum(lim.initial.states.shape[0] if lim.initial.kind == "points" else 1 for lim in self.outputs)
         n += sum(lim.points.shape[0] * (lim.steps + 2) for lim in self.trajectories)
+        n += sum(lim.rows for lim in self.periodic)
         if self.sensitivity is not None:
             n += self.sensitivity.omega.size * self.loop.q
         return n
@@ -1025,6 +1169,9 @@ class _Problem:
             k = lim.points.shape[0]
             lo += [-1.0] * (k * (lim.steps + 1)) + [-np.inf] * k
             hi += [1.0] * (k * (lim.steps + 1)) + [1.0] * k
+        for lim in self.periodic:
+            lo += [-1.0] * lim.rows
+            hi += [1.0] * lim.rows
         if self.sensitivity is not None:
             k = self.sensitivity.omega.size * self.loop.q
             lo += [-np.inf] * k
@@ -1043,6 +1190,9 @@ class _Problem:
             k = lim.points.shape[0] * (lim.steps + 2)
             out.append((lim.name, slice(r, r + k), lim.kind, "trajectory", lim))
             r += k
+        for lim in self.periodic:
+            out.append((lim.name, slice(r, r + lim.rows), lim.kind, "ltp-trajectory", lim))
+            r += lim.rows
         if self.sensitivity is not None:
             q = self.loop.q
             nw = self.sensitivity.omega.size
@@ -1056,6 +1206,8 @@ def _physical(group_kind: str, method: str, lim: Any, g: np.ndarray) -> float:
     """The physical value of a constraint group from its normalized rows."""
     if method == "ellipsoid":
         return float(math.sqrt(max(float(np.max(g)), 0.0)) * lim.limit)
+    if method == "ltp-trajectory":
+        return float(np.max(np.abs(g)) * lim.limit)
     if method == "trajectory":
         npts = lim.points.shape[0]
         samples = g[: npts * (lim.steps + 1)]
@@ -1088,6 +1240,7 @@ def _bounds(par: ControllerParametrization, bounds: Any) -> tuple[np.ndarray, np
 def design_constrained(loop: AugmentedPlant | DiscreteAugmented, par: ControllerParametrization, theta0: Any, *,
                        criterion: str = "x0", W: Any = None, G: Any = None,
                        outputs: Sequence[OutputLimit] = (), trajectories: Sequence[TrajectoryLimit] = (),
+                       periodic: Sequence[PeriodicTrajectoryLimit] = (),
                        sensitivity: SensitivityLimit | None = None, bounds: Any = None,
                        tol: float = 1e-9, max_iter: int = 300, refine_rounds: int = 8,
                        verify_points: int = 4000) -> ConstrainedDesign:
@@ -1108,6 +1261,9 @@ def design_constrained(loop: AugmentedPlant | DiscreteAugmented, par: Controller
         Invariant-ellipsoid limits (SPEC 9.3).
     trajectories : sequence of TrajectoryLimit
         Sampled-response limits with the ellipsoid tail.
+    periodic : sequence of PeriodicTrajectoryLimit
+        Sampled-response limits on the time-periodic model over a horizon (a sampled loop;
+        no tail: verify by simulation).
     sensitivity : SensitivityLimit, optional
         Per-channel peak on a frequency grid; after each solve the peaks are re-checked on a
         fine grid with refinement, and a channel's peak frequency above the limit joins the grid
@@ -1148,6 +1304,14 @@ def design_constrained(loop: AugmentedPlant | DiscreteAugmented, par: Controller
         raise ArgumentError(f"theta0 must have {par.size} entries ({', '.join(par.names)}), got {theta0.size}")
     W = None if W is None else np.asarray(W, dtype=float)
     G = None if G is None else np.asarray(G, dtype=float)
+    periodic = list(periodic)
+    for lim in periodic:
+        if not isinstance(loop, DiscreteAugmented):
+            raise ArgumentError(f"{lim.name}: a limit on the time-periodic sampled loop needs a sampled loop "
+                                "(DiscreteAugmented)")
+        if lim.model.Abar.shape[1] != loop.Abar.shape[0] or lim.model.nk != par.nk:
+            raise ArgumentError(f"{lim.name}: its periodic loop has {lim.model.Abar.shape[1]} states, the loop "
+                                f"{loop.Abar.shape[0]}")
     try:
         ev0 = LoopDerivatives(loop, par, theta0)
     except NumericalError as exc:
@@ -1167,7 +1331,7 @@ def design_constrained(loop: AugmentedPlant | DiscreteAugmented, par: Controller
     rounds = 0
     total_iter = 0
     while True:
-        prob = _Problem(loop, par, criterion, W, G, outputs, trajectories, sens, d, J0)
+        prob = _Problem(loop, par, criterion, W, G, outputs, trajectories, sens, d, J0, periodic)
         p, ng = par.size, prob.ng
 
         def fg(x, prob=prob):

@@ -27,6 +27,12 @@ name the file and the key)::
     set = "x0"                            # "x0", or box = [...] / ellipsoid = [...] (m, positions)
     method = "trajectory"                 # or "ellipsoid" (SPEC 9.3; any set)
     horizon_s = 0.02
+    model = "lti"                         # "lti"; "ltp": the time-periodic sampled loop over
+                                          # the horizon; "both" (method trajectory, sampled loop)
+    ltp_horizon_s = 0.03                  # horizon of the LTP rows (default horizon_s)
+    verify_model = "none"                 # "ltp" / "nonlinear": simulate from the initial set and
+                                          # tighten the LTP rows' limit until the peak keeps the limit
+    verify_rounds = 6                     # at most this many redesigns
     [constraints.gap]                     # |z_B,k(t)| <= fraction * h at every bearing axis
     fraction = 0.5
     [constraints.zone]                    # every channel's sensitivity peak at the sensor point
@@ -220,7 +226,8 @@ def spec_from_dict(data: Mapping[str, Any], source: str = "controller spec") -> 
             return None
         t = _table(cons, name, src)
         key = f"constraints.{name}."
-        check_keys(t, {"set", "box", "ellipsoid", "method", "horizon_s", "step_s"} | extra, key, src)
+        check_keys(t, {"set", "box", "ellipsoid", "method", "horizon_s", "step_s", "model", "ltp_horizon_s",
+                       "verify_model", "verify_rounds"} | extra, key, src)
         out: dict[str, Any] = {}
         given = [k for k in ("box", "ellipsoid") if k in t]
         if len(given) > 1 or (given and "set" in t and t["set"] != given[0]):
@@ -241,6 +248,26 @@ def spec_from_dict(data: Mapping[str, Any], source: str = "controller spec") -> 
         out["step_s"] = number(t.get("step_s", 5e-5), key + "step_s", src)
         if out["horizon_s"] <= 0 or out["step_s"] <= 0:
             raise ParameterError(f"{src}: {key}horizon_s and step_s must be > 0 (s)")
+        out["model"] = _str(t.get("model", "lti"), key + "model", src, ("lti", "ltp", "both"))
+        out["ltp_horizon_s"] = number(t.get("ltp_horizon_s", out["horizon_s"]), key + "ltp_horizon_s", src)
+        if out["ltp_horizon_s"] <= 0:
+            raise ParameterError(f"{src}: {key}ltp_horizon_s must be > 0 (s)")
+        if out["model"] != "lti":
+            if out["method"] != "trajectory":
+                raise ParameterError(f"{src}: {key}model {out['model']} bounds the sampled response on the "
+                                     "time-periodic model: it needs method = \"trajectory\" (no invariant "
+                                     "ellipsoid on the LTP model)")
+            if loop.digital is None:
+                raise ParameterError(f"{src}: {key}model {out['model']} is for a sampled loop (loop.digital)")
+        out["verify_model"] = _str(t.get("verify_model", "none"), key + "verify_model", src,
+                                   ("none", "ltp", "nonlinear"))
+        if out["verify_model"] != "none" and out["model"] == "lti":
+            raise ParameterError(f"{src}: {key}verify_model tightens the LTP rows: it needs model = \"ltp\" or "
+                                 "\"both\"")
+        vr = t.get("verify_rounds", 6)
+        if isinstance(vr, bool) or not isinstance(vr, int) or vr < 0:
+            raise ParameterError(f"{src}: {key}verify_rounds must be a whole number >= 0, got {vr!r}")
+        out["verify_rounds"] = vr
         for k in extra:
             if k in t:
                 out[k] = number(t[k], key + k, src)
@@ -391,6 +418,9 @@ class _Setup:
         from mancal.loop.sampled import discrete_augment, discretize_parametrization, sampled_plant
 
         self.spec, self.system = spec, system
+        self._periodic: dict[float, Any] = {}
+        # the LTP rows' limit as a fraction of the spec's (tightened by a verify_model check)
+        self.ltp_scale = {"current": 1.0, "gap": 1.0}
         plant = realistic_plant(system, spec.loop)
         self.plant = plant
         self.cpar = _parametrization(spec, plant.m, plant.q, system)
@@ -432,10 +462,11 @@ class _Setup:
         self.G = T if spec.criterion == "lambda_max" else None
 
     def limits(self, which: tuple[str, ...] = ("current", "gap", "zone")) -> dict:
-        from mancal.loop.constrained import InitialSet, OutputLimit, SensitivityLimit, TrajectoryLimit
+        from mancal.loop.constrained import (InitialSet, OutputLimit, PeriodicTrajectoryLimit, SensitivityLimit,
+                                             TrajectoryLimit)
 
         spec, plant, system = self.spec, self.plant, self.system
-        out: dict[str, list] = {"outputs": [], "trajectories": [], "sensitivity": None}
+        out: dict[str, Any] = {"outputs": [], "trajectories": [], "periodic": [], "sensitivity": None}
         names = tuple(getattr(system, "input_names", ()))
         eye = np.eye(self.nbar)
 
@@ -487,12 +518,18 @@ class _Setup:
             for name, c, lim, unit in rows(kind):
                 if t["method"] == "ellipsoid":
                     out["outputs"].append(OutputLimit(name, c, lim, X, kind=kind, unit=unit))
-                else:
+                elif t["model"] in ("lti", "both"):
                     step = None if self.sampled else t["step_s"]
                     h = spec.loop.digital.Ts if self.sampled else t["step_s"]
                     steps = max(1, int(math.ceil(t["horizon_s"] / h)))
                     out["trajectories"].append(TrajectoryLimit(name, c, lim, X.states, steps, step, kind=kind,
                                                                unit=unit))
+            if t["method"] == "trajectory" and t["model"] in ("ltp", "both"):
+                pl = self.periodic_loop(t["ltp_horizon_s"])
+                for name, c, lim, unit, dc in self._ltp_rows(kind, rows(kind)):
+                    out["periodic"].append(PeriodicTrajectoryLimit(f"{name} on the LTP model", c,
+                                                                   lim * self.ltp_scale[kind], X.states, pl,
+                                                                   dc=dc, kind=kind, unit=unit))
         if spec.zone is not None and "zone" in which:
             Ts = spec.loop.digital.Ts if self.sampled else None
             hi = (math.pi / Ts) * 0.999 if Ts else 2 * math.pi * 2e4
@@ -500,17 +537,156 @@ class _Setup:
             out["sensitivity"] = SensitivityLimit(spec.zone["peak"], w, Ts)
         return out
 
+    def periodic_loop(self, horizon_s: float):
+        """The sampled loop on the time-periodic model over ``horizon_s`` (cached: it does not
+        depend on the controller's parameters)."""
+        from mancal.loop.periodic import periodic_augment, periodic_sampled_plant
+
+        cache = self._periodic
+        if horizon_s not in cache:
+            psp = periodic_sampled_plant(self.plant, self.system, self.spec.loop.digital, horizon_s=horizon_s)
+            cache[horizon_s] = periodic_augment(psp, self.par.nk)
+        return cache[horizon_s]
+
+    def _ltp_rows(self, kind: str, rows: list) -> list:
+        """``(name, c, limit, unit, dc)``: the LTI rows, and for the current of a loop without
+        computation delay the held command ``g (K(theta) Cbar x)_j`` (linear in theta)."""
+        out = [(name, c, lim, unit, None) for name, c, lim, unit in rows]
+        if kind != "current" or self.sp.delay:
+            return out
+        plant, g = self.plant, self.spec.loop.amplifier.gain
+        names = tuple(getattr(self.system, "input_names", ()))
+        C = self.loop.Cbar
+        lim = out[0][2]
+        for j in range(plant.m):
+            c = g * (self.par.K0[j] @ C)
+            dc = g * np.array([Ei[j] @ C for Ei in self.par.E])
+            out.append((f"held command u({names[j] if j < len(names) else j + 1})", c, lim, "A", dc))
+        return out
+
     def design(self, theta0: np.ndarray, which: tuple[str, ...] | None, bounds: bool = True):
         from mancal.loop.constrained import design_constrained
 
-        lim = self.limits(which) if which else {"outputs": [], "trajectories": [], "sensitivity": None}
+        lim = self.limits(which) if which else {"outputs": [], "trajectories": [], "periodic": [],
+                                                "sensitivity": None}
         return design_constrained(self.loop, self.par, theta0, criterion=self.spec.criterion, W=self.W, G=self.G,
-                                  outputs=lim["outputs"], trajectories=lim["trajectories"],
+                                  outputs=lim["outputs"], trajectories=lim["trajectories"], periodic=lim["periodic"],
                                   sensitivity=lim["sensitivity"], bounds=dict(self.spec.bounds) if bounds else None)
 
 
+def _ltp_tables(spec: ControllerSpec) -> list[tuple[str, Mapping[str, Any]]]:
+    return [(k, t) for k, t in (("current", spec.current), ("gap", spec.gap))
+            if t is not None and t.get("model", "lti") != "lti"]
+
+
+def _limit_values(setup: _Setup) -> dict[str, float]:
+    """The spec's physical limit of each kind (A for the currents, m for the gap)."""
+    out = {}
+    for kind, t in _ltp_tables(setup.spec):
+        if kind == "current":
+            lim = t.get("limit")
+            out[kind] = float(setup.system.parameters.I_0) if lim is None else float(lim)
+        else:
+            from mancal.simulation.simulate import physical_limits
+
+            out[kind] = float(t["fraction"] * physical_limits(setup.system, contact="axis").gap)
+    return out
+
+
+def _simulated_peaks(setup: _Setup, ctl: Any, models: tuple[str, ...], t_end: float) -> dict[str, Any]:
+    """``max |i|`` and ``max |z_B|`` of the realistic-loop simulations from every initial point
+    of the LTP limits (the spec's initial set), per model."""
+    from mancal.simulation.realistic import simulate_realistic
+
+    lim = setup.limits(tuple(k for k, _ in _ltp_tables(setup.spec)))
+    points = {pt.tobytes(): pt for pl in lim["periodic"] for pt in pl.points}
+    out: dict[str, Any] = {}
+    for model in models:
+        peaks, bearing = [], []
+        try:
+            for pt in points.values():
+                r = simulate_realistic(setup.system, ctl, pt[: setup.plant.n], t_end, model=model,
+                                       controller_init=setup.spec.initial_state)
+                peaks.append(r.max_abs_input)
+                if r.max_abs_bearing_displacement is not None:
+                    bearing.append(r.max_abs_bearing_displacement)
+        except (ArgumentError, NumericalError) as exc:
+            out[model] = {"error": str(exc)}
+            continue
+        out[model] = {"max_abs_input": np.max(np.array(peaks), axis=0).tolist(),
+                      "max_abs_bearing_displacement": (np.max(np.array(bearing), axis=0).tolist()
+                                                       if bearing else None)}
+    out["points"] = len(points)
+    return out
+
+
+def _ratios(entry: Mapping[str, Any], limits: Mapping[str, float]) -> dict[str, float]:
+    """Simulated peak / limit of each kind (``inf`` when the simulation failed)."""
+    if "error" in entry:
+        return {k: math.inf for k in limits}
+    out = {}
+    for kind, lim in limits.items():
+        v = entry["max_abs_input"] if kind == "current" else entry["max_abs_bearing_displacement"]
+        out[kind] = math.inf if v is None else float(np.max(v)) / lim
+    return out
+
+
+def _simulation_check(setup: _Setup, ctl: Any, rounds: list[dict]) -> dict:
+    """The LTI, LTP and nonlinear realistic-loop simulations from the initial points of the
+    limits on the time-periodic model, over twice the LTP horizon: the check SPEC 9.3 asks for
+    (there is no proof after the horizon, nor on the nonlinear model)."""
+    t_end = 2.0 * max(t["ltp_horizon_s"] for _, t in _ltp_tables(setup.spec))
+    limits = _limit_values(setup)
+    t0 = time.perf_counter()
+    sims = _simulated_peaks(setup, ctl, ("lti", "ltp", "nonlinear"), t_end)
+    models: dict[str, Any] = {}
+    for model in ("lti", "ltp", "nonlinear"):
+        entry = dict(sims[model])
+        if "error" not in entry:
+            r = _ratios(entry, limits)
+            entry["limits"] = dict(limits)
+            entry["within_limits"] = bool(all(v <= 1.0 for v in r.values()))
+        models[model] = entry
+    return {"t_end_s": t_end, "points": sims["points"], "models": models, "time_s": time.perf_counter() - t0,
+            "ltp_limit_scale": dict(setup.ltp_scale), "tightening_rounds": rounds,
+            "note": "the LTP rows hold at the samples over the LTP horizon (between samples too for the "
+                    "currents); after it, and on the nonlinear model, there is no proof: these simulations "
+                    "are the check (SPEC 9.3)"}
+
+
+def _tighten(setup: _Setup, cons: Any, kinds: tuple[str, ...], make_controller: Any) -> tuple[Any, list[dict]]:
+    """Tighten the LTP rows until the simulation on each limit's ``verify_model`` keeps the
+    spec's limit: ``scale <- scale / ratio * (1 - 2e-3)`` and redesign from the last point."""
+    spec = setup.spec
+    tabs = [(k, t) for k, t in _ltp_tables(spec) if t.get("verify_model", "none") != "none"]
+    rounds: list[dict] = []
+    if not tabs:
+        return cons, rounds
+    limits = {k: v for k, v in _limit_values(setup).items() if k in dict(tabs)}
+    t_end = 2.0 * max(t["ltp_horizon_s"] for _, t in tabs)
+    max_rounds = max(int(t.get("verify_rounds", 6)) for _, t in tabs)
+    while True:
+        ratios: dict[str, float] = {}
+        for kind, t in tabs:
+            model = t["verify_model"]
+            sim = _simulated_peaks(setup, make_controller(cons.theta), (model,), t_end)[model]
+            ratios[kind] = _ratios(sim, {kind: limits[kind]})[kind]
+        rounds.append({"ltp_limit_scale": dict(setup.ltp_scale), "cost": cons.J,
+                       "simulated_peak_over_limit": dict(ratios)})
+        bad = {k: r for k, r in ratios.items() if r > 1.0}
+        if not bad:
+            return cons, rounds
+        if len(rounds) > max_rounds or any(not math.isfinite(r) for r in bad.values()):
+            names = ", ".join(f"{k} ({r:.4g} x its limit on {dict(tabs)[k]['verify_model']})" for k, r in bad.items())
+            raise NumericalError(f"{spec.source}: the {names} is still over its limit after "
+                                 f"{len(rounds) - 1} tightening rounds of the LTP rows")
+        for k, r in bad.items():
+            setup.ltp_scale[k] *= (1.0 - 2e-3) / r
+        cons = setup.design(cons.theta, kinds)
+
+
 def design_from_spec(spec: ControllerSpec | str | Path, system: Any = None, *,
-                     penalties: bool = True) -> SpecDesign:
+                     penalties: bool = True, simulate_check: bool = True) -> SpecDesign:
     """Design the controller a spec describes.
 
     Steps: the unconstrained design from the spec's start (IPOPT, certified); the constrained
@@ -526,6 +702,10 @@ def design_from_spec(spec: ControllerSpec | str | Path, system: Any = None, *,
         Overrides the spec's ``system``.
     penalties : bool
         Compute the per-constraint penalties (one more solve per constraint kind).
+    simulate_check : bool
+        With limits on the time-periodic model, simulate the realistic loop (LTI, LTP,
+        nonlinear) from their initial points and record the peaks in
+        ``results["simulation_check"]``.
 
     Returns
     -------
@@ -560,6 +740,7 @@ def design_from_spec(spec: ControllerSpec | str | Path, system: Any = None, *,
     free = setup.design(setup.theta0, None, bounds=False)
     kinds = tuple(k for k in ("current", "gap", "zone") if getattr(spec, k) is not None)
     cons = None
+    rounds: list[dict] = []
     per: dict[str, float] = {}
     if spec.constrained:
         start = free.theta
@@ -572,6 +753,12 @@ def design_from_spec(spec: ControllerSpec | str | Path, system: Any = None, *,
             if outside:
                 start = setup.theta0
         cons = setup.design(start, kinds)
+        if _ltp_tables(spec):
+            def make_controller(theta: np.ndarray) -> Any:
+                return controller_from_parametrization(setup.cpar, theta, loop=spec.loop, system=system.name,
+                                                       discrete_par=setup.par if sampled else None)
+
+            cons, rounds = _tighten(setup, cons, kinds, make_controller)
         if penalties and len(kinds) + bool(spec.bounds) > 1:
             for k in kinds:
                 per[k] = setup.design(free.theta, (k,), bounds=False).J - free.J
@@ -628,6 +815,8 @@ def design_from_spec(spec: ControllerSpec | str | Path, system: Any = None, *,
                                           input_names=[f"sensor {nm}" for nm in pos_names] if pos_names else (),
                                           output_names=tuple(getattr(system, "input_names", ())),
                                           results=results)
+    if simulate_check and _ltp_tables(spec):
+        ctl = ctl.with_results(simulation_check=_simulation_check(setup, ctl, rounds))
     ok = final.converged and final.stabilizing and all(c.satisfied for c in final.constraints)
     msg = "" if ok else ("not converged: " + str(final.certificate.get("status")))
     return SpecDesign(controller=ctl, unconstrained=free, constrained=cons, continuous=cont, ok=ok, message=msg)

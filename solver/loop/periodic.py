@@ -1,0 +1,448 @@
+"""The sampled realistic loop on the time-periodic (LTP) model: a linear time-varying recursion.
+
+On the time-periodic model [5.4] the coil currents act on the rotor through ``B(t)``
+(the ``2 w`` ripple of the control gain), so the realistic plant of
+:mod:`mancal.loop.plant` becomes ``xp' = A(t) xp + B u`` with
+
+    A(t) = [[A,          B(t),       0    ],        xp = [x; i; s]
+            [0,          -w_a I,     0    ],
+            [w_s g_s C_p, 0,        -w_s I]]
+
+(amplifier and sensor unchanged, LTI). With the command ``u`` held over each sample
+``[t_k, t_k + T_s]`` the exact sampled plant is the recursion
+
+    xp(t_{k+1}) = Phi_k xp(t_k) + Gamma_k u_k,     [Phi_k, Gamma_k] = first N rows of
+                                                   U(t_k + T_s, t_k) of [[A(t), B], [0, 0]]
+
+(``U`` the transition matrix). ``Phi_k`` and ``Gamma_k`` do not depend on the controller:
+they are computed once for the horizon by a product of fourth-order Magnus steps (two
+Gauss points per substep,
+``Omega = h/2 (M_1 + M_2) + sqrt(3)/12 h^2 [M_2, M_1]``, ``U ~ prod expm(Omega)``); only the
+ripple varies in time, slowly against a substep (``2 w h`` about 0.02 rad at the defaults),
+so the local error is tiny (the tests compare with ``solve_ivp`` at ``rtol = 1e-12``). The
+computation delay, the discrete controller and the augmented static-output-feedback form are
+those of :mod:`mancal.loop.sampled`, with the sampled plant's blocks now indexed by ``k``:
+
+    xbar_{k+1} = F_k(theta) xbar_k,    F_k = Abar_k + Bbar_k K(theta) Cbar.
+
+``F_k`` is affine in ``theta``, so the response from ``xbar_0`` and its derivatives follow
+exactly by forward sensitivities (``D_ki = Bbar_k E_i Cbar``)::
+
+    dx_{k+1,i}    = F_k dx_{k,i} + D_ki x_k
+    d2x_{k+1,ij}  = F_k d2x_{k,ij} + D_ki dx_{k,j} + D_kj dx_{k,i}
+
+(:func:`periodic_response`). The loop starts at ``t = t0`` (default 0, the phase of the
+ripple the simulations start from).
+
+What this proves: the sampled response on the LTP model over the horizon, hence with the
+convexity argument of :mod:`mancal.loop.constrained` the coil currents over the horizon.
+After the horizon there is no proof on the LTP model (SPEC 9.3): the horizon is chosen for
+the response to have decayed, and the result is verified by simulation.
+
+Examples
+--------
+>>> import mancal
+>>> from mancal.loop.plant import realistic_plant
+>>> from mancal.loop.periodic import periodic_sampled_plant
+>>> system = mancal.load_system("prototype")
+>>> psp = periodic_sampled_plant(realistic_plant(system), system, steps=3)
+>>> psp.A.shape, psp.B.shape, psp.delay
+((3, 20, 20), (3, 20, 4), 1)
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any, Callable
+
+import numpy as np
+import scipy.linalg
+
+from mancal.errors import ArgumentError
+from mancal.loop.augment import ControllerParametrization
+from mancal.loop.elements import DigitalSpec
+
+__all__ = ["time_varying_input", "periodic_transitions", "PeriodicSampledPlant", "periodic_sampled_plant",
+           "PeriodicAugmented", "periodic_augment", "PeriodicResponse", "periodic_response"]
+
+_G = math.sqrt(3.0) / 6.0
+
+
+def time_varying_input(system: Any) -> Callable[[Any], np.ndarray]:
+    """``B(t)`` of a system's time-periodic model: a function of ``t`` (s, array) returning
+    shape ``t.shape + (n, m)``.
+
+    From the system's own model (``system.plant.B_t``: the shipped motor-bearing or a model
+    package), else the generated thesis model for a motor-bearing.
+
+    Raises
+    ------
+    ArgumentError
+        The system has no time-periodic model (a system given by its matrices).
+
+    Examples
+    --------
+    >>> import mancal, numpy as np
+    >>> from mancal.loop.periodic import time_varying_input
+    >>> system = mancal.load_system("prototype")
+    >>> Bt = time_varying_input(system)
+    >>> Bt(np.zeros(2)).shape
+    (2, 8, 4)
+    """
+    plant = getattr(system, "plant", None)
+    fn = None
+    if plant is not None:
+        try:
+            fn = getattr(plant, "B_t")
+        except Exception:  # a model package without a time-periodic model
+            fn = None
+    if fn is None and getattr(system, "is_physical", False):
+        from mancal.generated import numpy_model as gen
+        from mancal.model.evaluate import pack
+
+        p = pack(system.parameters)
+        fn = lambda t: gen.B_t(p, np.asarray(t, dtype=float))   # noqa: E731
+    if fn is None:
+        raise ArgumentError(f"system {getattr(system, 'name', '?')!r} has no time-periodic model (B(t)); "
+                            "the LTP constraint needs one")
+    return lambda t: np.asarray(fn(np.asarray(t, dtype=float)), dtype=float)
+
+
+def _generator(plant: Any, Bt: np.ndarray) -> np.ndarray:
+    """``[[A(t), B], [0, 0]]`` at the times of ``Bt`` (shape (k, n, m)) -> (k, N+m, N+m)."""
+    N, m = plant.B.shape
+    n = plant.n
+    M = np.zeros((Bt.shape[0], N + m, N + m))
+    M[:, :N, :N] = plant.A
+    M[:, :n, n:n + m] = Bt                      # the current that flows drives the rotor through B(t)
+    M[:, :N, N:] = plant.B
+    return M
+
+
+def periodic_transitions(plant: Any, B_t: Callable[[Any], np.ndarray], Ts: float, steps: int, *,
+                         t0: float = 0.0, substeps: int = 8) -> tuple[np.ndarray, np.ndarray]:
+    """``Phi_k``, ``Gamma_k`` of the realistic plant on the LTP model over ``steps`` samples.
+
+    Parameters
+    ----------
+    plant : RealisticPlant
+        Its ``A`` block ``[:n, n:n+m]`` (the averaged ``B``) is replaced by ``B(t)``.
+    B_t : callable
+        ``t`` (array, s) -> ``B(t)``, shape ``t.shape + (n, m)`` (:func:`time_varying_input`).
+    Ts : float
+        Sampling period (s).
+    steps : int
+        Number of sample intervals ``[t0 + k Ts, t0 + (k+1) Ts]``, ``k = 0..steps-1``.
+    t0 : float
+        Time of the first sample (s): the ripple's phase.
+    substeps : int
+        Magnus steps per sample (fourth order, two Gauss points each).
+
+    Returns
+    -------
+    Phi : ndarray, shape (steps, N, N)
+    Gamma : ndarray, shape (steps, N, m)
+
+    Examples
+    --------
+    >>> import mancal, numpy as np
+    >>> from mancal.loop.plant import realistic_plant
+    >>> from mancal.loop.sampled import zoh
+    >>> from mancal.loop.periodic import periodic_transitions
+    >>> plant = realistic_plant(mancal.load_system("academic"))
+    >>> const = lambda t: np.broadcast_to(plant.A[:4, 4:6], np.shape(t) + (4, 2))
+    >>> Phi, Gam = periodic_transitions(plant, const, 1e-4, 2)      # constant B(t): plain ZOH
+    >>> Ad, Bd = zoh(plant.A, plant.B, 1e-4)
+    >>> bool(np.allclose(Phi[1], Ad, atol=1e-12)), bool(np.allclose(Gam[0], Bd, atol=1e-12))
+    (True, True)
+    """
+    Ts = float(Ts)
+    if not math.isfinite(Ts) or Ts <= 0:
+        raise ArgumentError(f"Ts must be finite and > 0 (s), got {Ts!r}")
+    if isinstance(steps, bool) or int(steps) != steps or steps < 1:
+        raise ArgumentError(f"steps must be a whole number >= 1, got {steps!r}")
+    if isinstance(substeps, bool) or int(substeps) != substeps or substeps < 1:
+        raise ArgumentError(f"substeps must be a whole number >= 1, got {substeps!r}")
+    steps, substeps = int(steps), int(substeps)
+    N, m = plant.B.shape
+    n = plant.n
+    h = Ts / substeps
+    starts = float(t0) + h * np.arange(steps * substeps)
+    tg = np.concatenate([starts + h * (0.5 - _G), starts + h * (0.5 + _G)])
+    Bt = np.asarray(B_t(tg), dtype=float)
+    if Bt.shape != (tg.size, n, m):
+        raise ArgumentError(f"B_t must return shape (k, {n}, {m}) for k times, got {Bt.shape}")
+    M = _generator(plant, Bt)
+    M1, M2 = M[: starts.size], M[starts.size:]
+    Om = 0.5 * h * (M1 + M2) + (math.sqrt(3.0) / 12.0) * h * h * (M2 @ M1 - M1 @ M2)
+    Phi = np.empty((steps, N, N))
+    Gam = np.empty((steps, N, m))
+    for k in range(steps):
+        U = np.eye(N + m)
+        for j in range(substeps):
+            U = scipy.linalg.expm(Om[k * substeps + j]) @ U
+        Phi[k], Gam[k] = U[:N, :N], U[:N, N:]
+    return Phi, Gam
+
+
+@dataclass(frozen=True)
+class PeriodicSampledPlant:
+    """``xi_{k+1} = A_k xi_k + B_k v_k``, ``y_k = C xi_k`` over ``steps`` samples (LTP model).
+
+    The state ``xi = [xp; w_1; ...; w_d]`` and the delay line are those of
+    :class:`mancal.loop.sampled.SampledPlant`.
+
+    Attributes
+    ----------
+    A : ndarray, shape (steps, Nd, Nd)
+    B : ndarray, shape (steps, Nd, m)
+    C : ndarray, shape (q, Nd)
+    Ts, t0 : float
+    delay, N, m, q : int
+    """
+
+    A: np.ndarray = field(repr=False)
+    B: np.ndarray = field(repr=False)
+    C: np.ndarray = field(repr=False)
+    Ts: float
+    t0: float
+    delay: int
+    N: int
+    m: int
+    q: int
+
+    @property
+    def steps(self) -> int:
+        """Number of sample intervals."""
+        return self.A.shape[0]
+
+    @property
+    def Nd(self) -> int:
+        """States ``N + delay m``."""
+        return self.A.shape[1]
+
+
+def periodic_sampled_plant(plant: Any, system: Any = None, digital: DigitalSpec | None = None, *,
+                           steps: int | None = None, horizon_s: float = 0.02, t0: float = 0.0,
+                           substeps: int = 8, B_t: Callable[[Any], np.ndarray] | None = None
+                           ) -> PeriodicSampledPlant:
+    """Sample the realistic plant on the LTP model: ZOH, delay line, ``steps`` intervals.
+
+    Parameters
+    ----------
+    plant : RealisticPlant
+    system : mancal.System, optional
+        Where ``B(t)`` comes from (:func:`time_varying_input`) unless ``B_t`` is given.
+    digital : DigitalSpec, optional
+        Default the plant's ``spec.digital``, else :class:`DigitalSpec`.
+    steps : int, optional
+        Sample intervals; default ``ceil(horizon_s / Ts)``.
+    horizon_s, t0 : float
+        Horizon and start time (s).
+    substeps : int
+        Magnus steps per sample (:func:`periodic_transitions`).
+    B_t : callable, optional
+
+    Returns
+    -------
+    PeriodicSampledPlant
+
+    Examples
+    --------
+    >>> import mancal
+    >>> from mancal.loop.plant import realistic_plant
+    >>> from mancal.loop.periodic import periodic_sampled_plant
+    >>> system = mancal.load_system("prototype")
+    >>> periodic_sampled_plant(realistic_plant(system), system, horizon_s=1e-3).steps
+    10
+    """
+    if digital is None:
+        spec = getattr(plant, "spec", None)
+        digital = getattr(spec, "digital", None) or DigitalSpec()
+    if not isinstance(digital, DigitalSpec):
+        raise ArgumentError(f"digital must be a DigitalSpec, got {type(digital).__name__}")
+    if B_t is None:
+        if system is None:
+            raise ArgumentError("periodic_sampled_plant needs the system (for B(t)) or B_t")
+        B_t = time_varying_input(system)
+    Ts = digital.Ts
+    if steps is None:
+        hz = float(horizon_s)
+        if not math.isfinite(hz) or hz <= 0:
+            raise ArgumentError(f"horizon_s must be finite and > 0 (s), got {horizon_s!r}")
+        steps = max(1, int(math.ceil(hz / Ts - 1e-9)))
+    Phi_c, Gam_c = periodic_transitions(plant, B_t, Ts, steps, t0=t0, substeps=substeps)
+    N, m = plant.B.shape
+    q = plant.C.shape[0]
+    d = digital.delay_samples
+    Nd = N + d * m
+    A = np.zeros((steps, Nd, Nd))
+    A[:, :N, :N] = Phi_c
+    B = np.zeros((steps, Nd, m))
+    if d == 0:
+        B[:, :N] = Gam_c
+    else:
+        A[:, :N, N + (d - 1) * m:] = Gam_c          # the held input is the oldest command
+        for lag in range(1, d):
+            A[:, N + lag * m:N + (lag + 1) * m, N + (lag - 1) * m:N + lag * m] = np.eye(m)
+        B[:, N:N + m] = np.eye(m)
+    C = np.zeros((q, Nd))
+    C[:, :N] = plant.C
+    return PeriodicSampledPlant(A=A, B=B, C=C, Ts=Ts, t0=float(t0), delay=d, N=N, m=m, q=q)
+
+
+@dataclass(frozen=True)
+class PeriodicAugmented:
+    """The LTP sampled plant augmented with a discrete controller of order ``nk``.
+
+    ``xbar_{k+1} = (Abar_k + Bbar_k K Cbar) xbar_k`` with the blocks of
+    :func:`mancal.loop.sampled.discrete_augment` at each sample.
+
+    Attributes
+    ----------
+    Abar : ndarray, shape (steps, nbar, nbar)
+    Bbar : ndarray, shape (steps, nbar, m + nk)
+    Cbar : ndarray, shape (q + nk, nbar)
+    Nd, m, q, nk : int
+    Ts, t0 : float
+    """
+
+    Abar: np.ndarray = field(repr=False)
+    Bbar: np.ndarray = field(repr=False)
+    Cbar: np.ndarray = field(repr=False)
+    Nd: int
+    m: int
+    q: int
+    nk: int
+    Ts: float
+    t0: float
+
+    @property
+    def steps(self) -> int:
+        """Number of sample intervals."""
+        return self.Abar.shape[0]
+
+    def closed_loop(self, K: Any) -> np.ndarray:
+        """``F_k = Abar_k + Bbar_k K Cbar`` for every ``k``, shape (steps, nbar, nbar).
+
+        Examples
+        --------
+        >>> import mancal, numpy as np
+        >>> from mancal.loop.plant import realistic_plant
+        >>> from mancal.loop.periodic import periodic_sampled_plant, periodic_augment
+        >>> s = mancal.load_system("prototype")
+        >>> pa = periodic_augment(periodic_sampled_plant(realistic_plant(s), s, steps=2), nk=4)
+        >>> pa.closed_loop(np.zeros((8, 8))).shape
+        (2, 24, 24)
+        """
+        K = np.asarray(K, dtype=float)
+        if K.shape != (self.m + self.nk, self.q + self.nk):
+            raise ArgumentError(f"K must have shape {(self.m + self.nk, self.q + self.nk)}, got {K.shape}")
+        return self.Abar + self.Bbar @ (K @ self.Cbar)
+
+
+def periodic_augment(psp: PeriodicSampledPlant, nk: int) -> PeriodicAugmented:
+    """Augment a :class:`PeriodicSampledPlant` for a discrete controller of order ``nk``.
+
+    Examples
+    --------
+    >>> import mancal
+    >>> from mancal.loop.plant import realistic_plant
+    >>> from mancal.loop.periodic import periodic_sampled_plant, periodic_augment
+    >>> s = mancal.load_system("prototype")
+    >>> periodic_augment(periodic_sampled_plant(realistic_plant(s), s, steps=2), nk=4).Abar.shape
+    (2, 24, 24)
+    """
+    if isinstance(nk, bool) or int(nk) != nk or nk < 0:
+        raise ArgumentError(f"nk must be a whole number >= 0, got {nk!r}")
+    nk = int(nk)
+    K, Nd, m, q = psp.steps, psp.Nd, psp.m, psp.q
+    Abar = np.zeros((K, Nd + nk, Nd + nk))
+    Abar[:, :Nd, :Nd] = psp.A
+    Bbar = np.zeros((K, Nd + nk, m + nk))
+    Bbar[:, :Nd, :m] = psp.B
+    Bbar[:, Nd:, m:] = np.eye(nk)
+    Cbar = np.zeros((q + nk, Nd + nk))
+    Cbar[:q, :Nd] = psp.C
+    Cbar[q:, Nd:] = np.eye(nk)
+    return PeriodicAugmented(Abar=Abar, Bbar=Bbar, Cbar=Cbar, Nd=Nd, m=m, q=q, nk=nk, Ts=psp.Ts, t0=psp.t0)
+
+
+@dataclass(frozen=True)
+class PeriodicResponse:
+    """The sampled response ``x_k`` (``k = 0..steps``) with its derivatives in ``theta``.
+
+    Attributes
+    ----------
+    X : ndarray, shape (steps + 1, nbar)
+    dX : ndarray, shape (steps + 1, p, nbar)
+    d2X : ndarray or None, shape (steps + 1, p, p, nbar)
+    """
+
+    X: np.ndarray = field(repr=False)
+    dX: np.ndarray = field(repr=False)
+    d2X: np.ndarray | None = field(repr=False)
+
+
+def periodic_response(loop: PeriodicAugmented, par: ControllerParametrization, theta: Any, x0: Any,
+                      second: bool = True) -> PeriodicResponse:
+    """The LTV loop's response from ``x0`` and its exact first (and second) derivatives.
+
+    Parameters
+    ----------
+    loop : PeriodicAugmented
+    par : ControllerParametrization
+        The discrete structure (:func:`mancal.loop.sampled.discretize_parametrization`).
+    theta : array_like, shape (p,)
+    x0 : array_like, shape (nbar,)
+    second : bool
+        Also the second derivatives.
+
+    Returns
+    -------
+    PeriodicResponse
+
+    Examples
+    --------
+    >>> import mancal, numpy as np
+    >>> from mancal.loop.plant import realistic_plant
+    >>> from mancal.loop.augment import filtered_pd
+    >>> from mancal.loop.sampled import discretize_parametrization
+    >>> from mancal.loop.periodic import periodic_sampled_plant, periodic_augment, periodic_response
+    >>> s = mancal.load_system("prototype")
+    >>> par = discretize_parametrization(filtered_pd(4, 4, tau=1e-4, tied=True), 1e-4)
+    >>> pa = periodic_augment(periodic_sampled_plant(realistic_plant(s), s, steps=5), par.nk)
+    >>> r = periodic_response(pa, par, [-11155.7, -21.733], np.eye(24)[0] * 1e-4)
+    >>> r.X.shape, r.dX.shape, r.d2X.shape
+    ((6, 24), (6, 2, 24), (6, 2, 2, 24))
+    """
+    theta = np.asarray(theta, dtype=float).reshape(-1)
+    if (par.m, par.q, par.nk) != (loop.m, loop.q, loop.nk):
+        raise ArgumentError(f"parametrization (m, q, nk) = {(par.m, par.q, par.nk)} does not fit the loop's "
+                            f"{(loop.m, loop.q, loop.nk)}")
+    F = loop.closed_loop(par.K(theta))                           # (K, n, n)
+    EC = np.einsum("pab,bc->pac", par.E, loop.Cbar)              # (p, m+nk, n)
+    D = np.einsum("kna,pac->kpnc", loop.Bbar, EC)                # (K, p, n, n): dF_k / dtheta_p
+    steps, n = F.shape[0], F.shape[1]
+    p = par.size
+    x = np.asarray(x0, dtype=float).reshape(-1)
+    if x.shape != (n,):
+        raise ArgumentError(f"x0 must have {n} entries (loop states), got {x.size}")
+    X = np.empty((steps + 1, n))
+    dX = np.empty((steps + 1, p, n))
+    d2X = np.empty((steps + 1, p, p, n)) if second else None
+    dx = np.zeros((p, n))
+    d2x = np.zeros((p, p, n)) if second else None
+    for k in range(steps + 1):
+        X[k], dX[k] = x, dx
+        if second:
+            d2X[k] = d2x
+        if k == steps:
+            break
+        Fk, Dk = F[k], D[k]
+        if second:
+            cross = np.einsum("pab,qb->pqa", Dk, dx)             # D_kp dx_q
+            d2x = d2x @ Fk.T + cross + np.transpose(cross, (1, 0, 2))
+        dx = dx @ Fk.T + Dk @ x
+        x = Fk @ x
+    return PeriodicResponse(X=X, dX=dX, d2X=d2X)
