@@ -435,9 +435,13 @@ class _Executor:
             shared = self.client.scatter(prep, broadcast=True)
             started()
             futures = {self.client.submit(evaluate_chunk, shared, k, pure=False): k for k in todo}
-            for fut, df in as_completed(futures, with_results=True):
-                on_result(futures[fut], df)
-                fut.release()
+            try:
+                for fut, df in as_completed(futures, with_results=True):
+                    on_result(futures[fut], df)
+                    fut.release()
+            except ImportError as exc:  # a worker of an existing cluster without mancal (or its version)
+                raise ArgumentError(f"{self.flag} {self.scheduler}: a worker cannot import what a chunk needs "
+                                    f"({exc}); every worker needs the same mancal installed") from None
         self.info["compute_s"] = time.perf_counter() - t0
 
 
