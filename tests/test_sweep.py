@@ -240,10 +240,13 @@ def test_trace_criterion_and_gain_file(tmp_path):
 
 
 def test_circuit_parameters_follow_replace():
-    spec = parse_spec(_with({"parameters": {"R_r": {"relative": 0.3}}, "scenarios": {"count": 3, "seed": 2}}))
-    t = evaluate_range(prepare_sweep(spec), 0, 3)
+    spec = parse_spec(_with({"parameters": {"R_r": {"relative": 0.3}}, "scenarios": {"count": 3, "seed": 2},
+                             "gain": {"design": "lqr"}}))
+    prep = prepare_sweep(spec)
+    t = evaluate_range(prep, 0, 3)
     proto = mancal.load_system("prototype")
-    F = mancal.design(proto, "pd2p").F
+    F = prep.F
+    assert np.allclose(F, mancal.design(proto, "lqr").F)
     for i in range(3):
         s = proto.with_parameters(R_r=t["R_r"][i])
         assert t["spectral_abscissa"][i] == pytest.approx(np.linalg.eigvals(s.A + s.B @ F).real.max(), rel=1e-10)

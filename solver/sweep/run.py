@@ -163,6 +163,13 @@ def prepare_sweep(spec: SweepSpec | str | Path) -> PreparedSweep:
     model = model_of(system)
     check_parameters(spec, model)
     n, m = system.n, system.m
+    if spec.x0 is None:
+        x0 = np.zeros(n)
+        x0[0] = 1e-4
+    else:
+        x0 = np.asarray(spec.x0, dtype=float)
+        if x0.size != n:
+            raise ParameterError(f"{spec.source}: figures.x0 must have {n} entries (one per state), got {x0.size}")
     if "design" in spec.gain:
         from mancal.laws.dispatch import design
 
@@ -182,13 +189,6 @@ def prepare_sweep(spec: SweepSpec | str | Path) -> PreparedSweep:
     if not is_hurwitz(system.A + system.B @ F):
         raise NumericalError(f"{spec.source}: the gain ({source}) does not stabilize the nominal system "
                              f"{system.name!r}")
-    if spec.x0 is None:
-        x0 = np.zeros(n)
-        x0[0] = 1e-4
-    else:
-        x0 = np.asarray(spec.x0, dtype=float)
-        if x0.size != n:
-            raise ParameterError(f"{spec.source}: figures.x0 must have {n} entries (one per state), got {x0.size}")
     I0: float | None = None
     if "I_0" in model.names:
         I0 = model.nominal_value("I_0")
