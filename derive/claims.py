@@ -496,7 +496,14 @@ def _machine_system(machine: Any) -> _System:
 
     model = dmach.derive_machine(machine)
     specs = {s.name: s for s in model.specs}
-    mats = {k: sp.Matrix(specs[k].outputs[0].expr) for k in _MACHINE_QUANTITIES}
+    mats = {}
+    for k in _MACHINE_QUANTITIES:
+        expr = sp.Matrix(specs[k].outputs[0].expr)
+        # The generated code stages intermediates (symbols defined by earlier expressions):
+        # put them back, latest first, so the entry is in the machine's parameters only.
+        for stage in reversed(specs[k].stages):
+            expr = expr.xreplace(dict(stage))
+        mats[k] = expr
     names = {p.symbol.name: p.symbol for p in model.parameters}
     values = {p.symbol: _exact(p.value) for p in model.parameters}
     n, m = mats["B"].shape
@@ -637,20 +644,26 @@ def _algebraic_value(value: sp.Expr) -> Any:
     return field, ev(value)
 
 
-def _number_is_zero(value: sp.Expr) -> tuple[bool, bool]:
-    """Whether a constant expression is zero, and whether that answer is exact.
+def _reduced(value: sp.Expr) -> tuple[sp.Expr, bool]:
+    """A constant expression in a small form, and whether that form is exact.
 
-    Rationals and radicals: exact, in their number field (:func:`_algebraic_value`). Anything
-    else: a 50-digit evaluation, reported as such by the caller.
+    Rationals and radicals: exact, reduced in their number field (:func:`_algebraic_value`),
+    so zero is ``0``. Anything else: a 50-digit evaluation (the caller says so).
     """
-    if value == 0:
-        return True, True
+    if value.is_Rational:
+        return value, True
     try:
         field, v = _algebraic_value(value)
-        return v == field.zero, True
+        return field.to_sympy(v), True
     except _NotAlgebraic:
         approx = sp.N(value, 50)
-        return bool(abs(approx) < sp.Float(10) ** -45), False
+        return (sp.Integer(0) if abs(approx) < sp.Float(10) ** -45 else approx), False
+
+
+def _number_is_zero(value: sp.Expr) -> tuple[bool, bool]:
+    """Whether a constant expression is zero, and whether that answer is exact."""
+    small, exact = _reduced(value)
+    return small == 0, exact
 
 
 def _zero(expr: sp.Expr) -> tuple[bool, str]:
@@ -760,10 +773,13 @@ def _check_one(claim: Claim, system: _System, names: dict[str, sp.Expr], assume:
     residuals, rel = [], []
     all_exact = True
     for pt in points:
-        d_val = derived.xreplace(pt)
-        r = d_val - printed.xreplace(pt)
-        zero, exact = _number_is_zero(r)
-        all_exact = all_exact and exact
+        # Each side reduced to a small exact number first: evaluating the network's large
+        # expression numerically (evalf) would cost far more than the exact arithmetic.
+        d_val, d_exact = _reduced(derived.xreplace(pt))
+        p_val, p_exact = _reduced(printed.xreplace(pt))
+        r, r_exact = _reduced(d_val - p_val)
+        zero = r == 0
+        all_exact = all_exact and d_exact and p_exact and r_exact
         residuals.append(0.0 if zero else float(sp.N(r, 30)))
         dv = float(sp.N(d_val, 30))
         rel.append(0.0 if zero else (float(sp.N(r, 30)) / dv if dv != 0 else math.inf))
