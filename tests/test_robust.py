@@ -105,3 +105,40 @@ def test_bad_arguments(scenarios, kwargs, match):
 def test_scenarios_of_other_sizes_refused(scenarios):
     with pytest.raises(ArgumentError, match="scenario 1"):
         robust_design([scenarios[0], mancal.load_system("academic")], "pd2p")
+
+
+def test_scenario_set_and_validation():
+    from mancal.laws.robust import scenario_set, validate_gain
+
+    a = scenario_set("prototype-envelope", count=30, seed=5)
+    b = scenario_set("prototype-envelope", count=30, seed=5)
+    np.testing.assert_array_equal(a.A, b.A)                      # seeded: reproducible
+    c = scenario_set("prototype-envelope", count=30, seed=6)
+    assert not np.array_equal(a.values["w"], c.values["w"])      # another seed: other draws
+    proto = mancal.load_system("prototype")
+    # each scenario's A is the prototype's A at its parameters (the batched code is the model)
+    i = 3
+    s = proto.with_parameters(**{k: float(v[i]) for k, v in a.values.items()})
+    np.testing.assert_allclose(a.A[i], s.A, rtol=1e-12, atol=1e-9)
+    F = mancal.design(proto, "pd2p").F
+    v = validate_gain(F, a)
+    absc = [np.linalg.eigvals(a.A[j] + a.B[j] @ F).real.max() for j in range(a.size)]
+    assert v.worst_abscissa == pytest.approx(max(absc), rel=1e-12)
+    assert v.stable_fraction == np.mean(np.array(absc) < 0)
+
+
+def test_cli_scenarios(capsys):
+    import json
+
+    from mancal.cli.main import main
+
+    rc = main(["design", "pd2p", "--scenarios", "prototype-envelope", "--count", "20", "--validate", "500", "--json"])
+    assert rc == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["robust"]["stabilizing"] and out["scenarios"]["design_count"] == 20
+    assert out["validation"]["robust"]["size"] == 500
+    assert out["price_of_robustness"] >= 1.0 - 1e-12              # the nominal optimum is optimal at nominal
+    assert out["risk_ratio"] <= 1.0 + 1e-12                        # the robust mean is optimal on the set
+    rc = main(["design", "lqr", "--scenarios", "prototype-envelope"])
+    assert rc == 2
+    assert "pd2p and structured" in capsys.readouterr().err

@@ -14,17 +14,17 @@ weights. For a structured gain ``F(theta) = F0 + sum_k theta_k E_k``
     scenario: the line search rejects a step that destabilizes any one of them (its cost is
     infinite), so the result is stabilizing on the whole set by construction.
 ``"worst"``
-    ``max_s J_s``, as the epigraph problem ``min t`` subject to ``J_s(theta) <= t``.
+    ``max_s J_s``.
 ``"cvar"``
     The conditional value at risk at level ``alpha``, the mean of the worst ``(1 - alpha)``
-    fraction of the costs, in Rockafellar and Uryasev's form
-    ``min eta + sum_s w_s z_s / (1 - alpha)`` subject to ``z_s >= J_s(theta) - eta``,
-    ``z_s >= 0``. ``alpha = 0`` is the mean, ``alpha -> 1`` the worst case.
+    fraction of the costs (Rockafellar and Uryasev: ``min_eta eta + sum_s w_s (J_s - eta)_+ /
+    (1 - alpha)``). ``alpha = 0`` is the mean, ``alpha -> 1`` the worst case.
 
-The last two are smooth constrained problems solved by SciPy's ``trust-constr`` with the
-exact constraint Jacobians and Hessians (``sum_s lambda_s nabla^2 J_s``), started from the
-mean-optimal gain; a trial point that destabilizes a scenario has infinite cost and is
-rejected by the trust region. All problems are solved in the well-conditioned variables of
+The last two are minimax problems ``min_theta max_{lambda in Lambda} sum_s lambda_s J_s``
+(``Lambda`` the simplex, or CVaR's dual set ``0 <= lambda_s <= w_s / (1 - alpha)``,
+``sum lambda_s = 1``), solved from the mean-optimal gain by sequential quadratic programming
+with the exact gradients and the exact Hessian ``sum_s lambda_s nabla^2 J_s``; every accepted
+step decreases the risk and keeps every scenario stable. All problems are solved in the well-conditioned variables of
 :func:`mancal.nlp.lqcost.scale_problem`, computed once from the first scenario (the nominal)
 and applied to every scenario, so the parameters and costs of all scenarios share one scale.
 
@@ -56,7 +56,8 @@ from mancal.laws.structure import GainStructure, resolve_structure
 from mancal.nlp.lqcost import (Evaluation, LQProblem, Scaling, cost_error, derivatives, evaluate, hessian_vector,
                                scale_problem)
 
-__all__ = ["RISKS", "RobustDesign", "robust_design", "scenario_costs"]
+__all__ = ["RISKS", "RobustDesign", "robust_design", "scenario_costs", "ScenarioSet", "scenario_set", "Validation",
+           "validate_gain"]
 
 RISKS: tuple[str, ...] = ("mean", "worst", "cvar")
 
@@ -195,89 +196,108 @@ def _per_scenario(problems: list[LQProblem], theta: np.ndarray, order: int) -> l
     return out
 
 
-def _epigraph(problems: list[LQProblem], weights: np.ndarray, theta0: np.ndarray, risk: str, alpha: float,
-              tol: float, max_iter: int) -> tuple[np.ndarray, bool, int, str]:
-    """``worst`` and ``cvar`` by SciPy's trust-constr with exact derivatives (scaled variables)."""
-    from scipy.optimize import LinearConstraint, NonlinearConstraint, minimize
+def _risk_value(J: np.ndarray, w: np.ndarray, risk: str, alpha: float) -> float:
+    if not np.all(np.isfinite(J)):
+        return math.inf
+    return float(np.max(J)) if risk == "worst" else _cvar(J, w, alpha)
 
+
+def _qp_step(J: np.ndarray, G: np.ndarray, H: np.ndarray, weights: np.ndarray, risk: str,
+             alpha: float) -> tuple[np.ndarray, float, np.ndarray]:
+    """The SQP subproblem: ``min_d risk(J + G d) + 1/2 d'H d``, with its multipliers.
+
+    Worst case: ``min tau + 1/2 d'H d`` s.t. ``J_s + g_s'd <= tau`` (``k + 1`` variables).
+    CVaR: Rockafellar-Uryasev, ``min eta + sum_s w_s z_s / (1 - alpha) + 1/2 d'H d`` s.t.
+    ``z_s >= J_s + g_s'd - eta``, ``z_s >= 0``. SLSQP; the costs are scaled to order one.
+
+    Returns ``d``, the model's value, and the scenario weights ``lambda`` (the multipliers of the
+    linearized cost constraints, summing to one).
+    """
+    from scipy.optimize import minimize
+
+    N, k = G.shape
+    c = max(float(np.max(np.abs(J))), 1e-300)
+    Js, Gs, Hs = J / c, G / c, H / c
+    if risk == "worst":
+        def f(v):
+            return v[k] + 0.5 * v[:k] @ Hs @ v[:k]
+
+        def df(v):
+            return np.concatenate([Hs @ v[:k], [1.0]])
+
+        cons = [{"type": "ineq", "fun": lambda v: v[k] - Js - Gs @ v[:k],
+                 "jac": lambda v: np.hstack([-Gs, np.ones((N, 1))])}]
+        v0 = np.concatenate([np.zeros(k), [float(np.max(Js))]])
+        bounds = None
+    else:
+        u = weights / (1.0 - alpha)
+
+        def f(v):
+            return v[k] + u @ v[k + 1:] + 0.5 * v[:k] @ Hs @ v[:k]
+
+        def df(v):
+            return np.concatenate([Hs @ v[:k], [1.0], u])
+
+        cons = [{"type": "ineq", "fun": lambda v: v[k + 1:] - Js - Gs @ v[:k] + v[k],
+                 "jac": lambda v: np.hstack([-Gs, np.ones((N, 1)), np.eye(N)])}]
+        eta0 = float(np.quantile(Js, alpha))
+        v0 = np.concatenate([np.zeros(k), [eta0], np.maximum(Js - eta0, 0.0)])
+        bounds = [(None, None)] * (k + 1) + [(0.0, None)] * N
+    res = minimize(f, v0, jac=df, method="SLSQP", constraints=cons, bounds=bounds,
+                   options={"ftol": 1e-16, "maxiter": 500})
+    d = res.x[:k]
+    lam = np.clip(np.asarray(res.multipliers[0] if isinstance(res.multipliers, (list, tuple)) else
+                             res.multipliers, dtype=float)[:N], 0.0, None)
+    lam = lam / lam.sum() if lam.sum() > 0 else np.eye(N)[int(np.argmax(Js + Gs @ d))]
+    return d, c * float(res.fun), lam
+
+
+def _minimax(problems: list[LQProblem], weights: np.ndarray, theta0: np.ndarray, risk: str, alpha: float,
+             tol: float, max_iter: int) -> tuple[np.ndarray, bool, int, str]:
+    """``worst`` and ``cvar`` as ``min_theta max_{lambda in Lambda} sum lambda_s J_s(theta)``, by SQP.
+
+    ``Lambda`` is the simplex (worst case) or ``{0 <= lambda_s <= w_s/(1 - alpha), sum = 1}``
+    (CVaR's dual representation). Each iteration solves the quadratic model
+    (:func:`_qp_step`) with the exact Hessian ``sum lambda_s nabla^2 J_s`` of the previous
+    multipliers (floored to positive definite) and backtracks on the risk value itself,
+    rejecting steps that destabilize any scenario. Stops when the predicted decrease is below
+    ``tol`` times the risk.
+    """
     N, k = len(problems), problems[0].k
-    cache: dict[bytes, list[Evaluation]] = {}
-
-    def parts(theta: np.ndarray, order: int) -> list[Evaluation]:
-        key = theta.tobytes() + bytes([order])
-        if key not in cache:
-            cache.clear()
-            cache[key] = _per_scenario(problems, theta, order)
-        return cache[key]
-
-    e0 = _per_scenario(problems, theta0, 0)
-    J0 = np.array([e.J for e in e0])
-    if risk == "worst":
-        # variables [theta, t]: min t, J_s(theta) - t <= 0
-        v0 = np.concatenate([theta0, [1.01 * J0.max()]])
-
-        def obj(v):
-            return v[-1]
-
-        def obj_grad(v):
-            g = np.zeros(k + 1)
-            g[-1] = 1.0
-            return g
-
-        def con(v):
-            return np.array([e.J for e in parts(v[:k], 0)]) - v[-1]
-
-        def con_jac(v):
-            ps = parts(v[:k], 2)
-            if not all(e.stable for e in ps):
-                return np.full((N, k + 1), np.nan)
-            return np.hstack([np.array([e.gradient for e in ps]), -np.ones((N, 1))])
-
-        def con_hess(v, lam):
-            H = np.zeros((k + 1, k + 1))
-            ps = parts(v[:k], 2)
-            H[:k, :k] = sum(l * e.hessian for l, e in zip(lam, ps))
-            return H
-
-        linear = []
-    else:
-        # variables [theta, eta, z]: min eta + sum w z / (1 - alpha), z_s - J_s + eta >= 0, z >= 0
-        eta0 = float(np.quantile(J0, alpha))
-        v0 = np.concatenate([theta0, [eta0], np.maximum(J0 - eta0, 0.0) + 1e-3 * abs(eta0)])
-        c = np.concatenate([np.zeros(k), [1.0], weights / (1.0 - alpha)])
-
-        def obj(v):
-            return float(c @ v)
-
-        def obj_grad(v):
-            return c
-
-        def con(v):
-            return v[k + 1:] - np.array([e.J for e in parts(v[:k], 0)]) + v[k]
-
-        def con_jac(v):
-            ps = parts(v[:k], 2)
-            if not all(e.stable for e in ps):
-                return np.full((N, k + 1 + N), np.nan)
-            return np.hstack([-np.array([e.gradient for e in ps]), np.ones((N, 1)), np.eye(N)])
-
-        def con_hess(v, lam):
-            H = np.zeros((k + 1 + N, k + 1 + N))
-            ps = parts(v[:k], 2)
-            H[:k, :k] = -sum(l * e.hessian for l, e in zip(lam, ps))
-            return H
-
-        lo = np.concatenate([np.full(k + 1, -np.inf), np.zeros(N)])
-        linear = [LinearConstraint(np.eye(k + 1 + N), lo, np.full(k + 1 + N, np.inf))]
-
-    if risk == "worst":
-        nl = NonlinearConstraint(con, -np.inf, 0.0, jac=con_jac, hess=con_hess)
-    else:
-        nl = NonlinearConstraint(con, 0.0, np.inf, jac=con_jac, hess=con_hess)
-    res = minimize(obj, v0, jac=obj_grad, hess=lambda v: np.zeros((v.size, v.size)), method="trust-constr",
-                   constraints=[nl, *linear], options={"gtol": tol, "xtol": 1e-14, "maxiter": max_iter * 20,
-                                                       "verbose": 0})
-    return np.asarray(res.x[:k]), bool(res.status in (1, 2)), int(res.nit), str(res.message)
+    theta = np.asarray(theta0, dtype=float)
+    parts = _per_scenario(problems, theta, 2)
+    J = np.array([e.J for e in parts])
+    phi = _risk_value(J, weights, risk, alpha)
+    lam = np.zeros(N)
+    lam[int(np.argmax(J))] = 1.0
+    for it in range(1, max_iter + 1):
+        G = np.array([e.gradient for e in parts])
+        H = sum(l * e.hessian for l, e in zip(lam, parts) if l > 0)
+        ev, V = np.linalg.eigh(0.5 * (H + H.T))
+        floor = 1e-8 * max(float(np.max(np.abs(ev))), 1e-300)
+        Hpd = (V * np.maximum(ev, floor)) @ V.T
+        d, model, lam = _qp_step(J, G, Hpd, weights, risk, alpha)
+        predicted = phi - model
+        if predicted <= tol * abs(phi):
+            return theta, True, it - 1, f"converged: predicted decrease {predicted / abs(phi):.2e} of the risk"
+        step, accepted = 1.0, False
+        for _ in range(40):
+            trial = theta + step * d
+            tparts = _per_scenario(problems, trial, 0)
+            if all(e.stable for e in tparts):
+                Jt = np.array([e.J for e in tparts])
+                phit = _risk_value(Jt, weights, risk, alpha)
+                if phit <= phi - 1e-4 * step * predicted:
+                    accepted = True
+                    break
+            step *= 0.5
+        if not accepted:
+            return theta, False, it - 1, "line search failed (no stabilizing decrease of the risk)"
+        theta = trial
+        parts = _per_scenario(problems, theta, 2)
+        J = np.array([e.J for e in parts])
+        phi = _risk_value(J, weights, risk, alpha)
+    return theta, False, max_iter, "maximum number of iterations reached"
 
 
 def scenario_costs(systems: Sequence[Any], F, *, criterion: str = "trace", x0=None, W=None) -> tuple[np.ndarray, np.ndarray]:
@@ -423,13 +443,9 @@ def robust_design(systems: Sequence[Any], structure: "str | GainStructure" = "pd
     r = newton(mean, theta_s, tol=tol, max_iter=max_iter)
     theta_s, converged, iterations, message = r.theta, r.converged, r.iterations, f"mean: Newton {r.message}"
     if risk != "mean":
-        th, ok, it, msg = _epigraph(problems, w, theta_s, risk, float(alpha), tol, max_iter)
-        if all(e.stable for e in _per_scenario(problems, th, 0)):
-            theta_s, converged, iterations = th, ok, iterations + it
-            message += f"; {risk}: trust-constr {msg} ({it} iterations)"
-        else:
-            converged = False
-            message += f"; {risk}: trust-constr ended at a destabilizing point ({msg}); the mean-optimal gain is kept"
+        th, ok, it, msg = _minimax(problems, w, theta_s, risk, float(alpha), tol, max_iter)
+        theta_s, converged, iterations = th, ok, iterations + it
+        message += f"; {risk}: SQP {msg} after {it} iterations"
     theta = scaling.from_scaled(theta_s)
     F = struct.gain(theta)
     costs, absc = scenario_costs(systems, F, criterion=criterion, x0=x0a, W=W)
@@ -454,3 +470,163 @@ def _cvar(costs: np.ndarray, w: np.ndarray, alpha: float) -> float:
     cum = np.cumsum(p)
     eta = float(c[np.searchsorted(cum, alpha, side="left").clip(max=c.size - 1)])
     return eta + float(p @ np.maximum(c - eta, 0.0)) / (1.0 - alpha)
+
+
+# ----------------------------------------------------------------------------------------------
+# Scenarios from a sweep spec, and validation on an independent sample.
+
+@dataclass(frozen=True)
+class ScenarioSet:
+    """The linear models of a sweep spec's scenarios (the valid ones).
+
+    Attributes
+    ----------
+    A : ndarray, shape (N, n, n)
+    B : ndarray, shape (N, n, m)
+    Q, R : ndarray
+        The system's weights, shared.
+    values : dict name -> ndarray, shape (N,)
+        The varied parameters (SI) of each kept scenario.
+    dropped : int
+        Scenarios outside the model's meaning (``valid`` false in a sweep), not kept.
+    spec : str
+        The spec's name; ``seed`` and ``count`` as drawn.
+    seed, count : int
+    system : System
+        The nominal system.
+    """
+
+    A: np.ndarray = field(repr=False)
+    B: np.ndarray = field(repr=False)
+    Q: np.ndarray = field(repr=False)
+    R: np.ndarray = field(repr=False)
+    values: dict = field(repr=False)
+    dropped: int
+    spec: str
+    seed: int
+    count: int
+    system: Any = field(repr=False)
+
+    @property
+    def size(self) -> int:
+        """Number of kept scenarios."""
+        return self.A.shape[0]
+
+    def systems(self) -> list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]]:
+        """The scenarios as ``(A, B, Q, R)`` tuples (what :func:`robust_design` takes)."""
+        return [(self.A[i], self.B[i], self.Q, self.R) for i in range(self.size)]
+
+
+def scenario_set(spec, *, count: int | None = None, seed: int | None = None) -> ScenarioSet:
+    """Draw a sweep spec's scenarios as linear models (batched through the generated code).
+
+    Parameters
+    ----------
+    spec : mancal.sweep.SweepSpec, str or Path
+        A sweep spec (:mod:`mancal.sweep.spec`): the system and the parameter distributions.
+        Its gain and figures are not used.
+    count : int, optional
+        Monte Carlo draws (per grid point); default the spec's.
+    seed : int, optional
+        Default the spec's. A validation sample uses another seed: independent draws from the
+        same distributions.
+
+    Returns
+    -------
+    ScenarioSet
+
+    Examples
+    --------
+    >>> from mancal.laws.robust import scenario_set
+    >>> s = scenario_set("prototype-envelope", count=20, seed=1)
+    >>> s.size + s.dropped, s.A.shape[1:], sorted(s.values)
+    (20, (8, 8), ['I_0', 'h', 'w'])
+    """
+    from mancal.model.systems import load_system
+    from mancal.sweep.scenarios import check_parameters, model_of, packed_parameters, scenario_values, valid_mask
+    from mancal.sweep.spec import SweepSpec, load_spec
+
+    sp = spec if isinstance(spec, SweepSpec) else load_spec(spec)
+    changes = {k: v for k, v in (("count", count), ("seed", seed)) if v is not None}
+    if changes:
+        sp = sp.with_options(**changes)
+    system = load_system(sp.system_path)
+    model = model_of(system)
+    check_parameters(sp, model)
+    N = sp.n_scenarios
+    values = scenario_values(sp, model, 0, N)
+    ok = valid_mask(model, values, N)
+    P = packed_parameters(model, values, N)[ok]
+    A, B = model.matrices(P)
+    finite = np.all(np.isfinite(A), axis=(1, 2)) & np.all(np.isfinite(B), axis=(1, 2))
+    A, B = A[finite], B[finite]
+    kept = {k: np.asarray(v)[ok][finite] for k, v in values.items()}
+    return ScenarioSet(A=A, B=B, Q=np.asarray(system.Q, float), R=np.asarray(system.R, float), values=kept,
+                       dropped=int(N - A.shape[0]), spec=sp.name, seed=int(sp.seed), count=int(N), system=system)
+
+
+@dataclass(frozen=True)
+class Validation:
+    """A gain checked on a scenario sample.
+
+    Attributes
+    ----------
+    stable_fraction : float
+        The yield: the fraction of scenarios whose closed loop is Hurwitz.
+    worst_abscissa : float
+        The largest closed-loop spectral abscissa over the sample (1/s).
+    abscissa_quantiles : dict
+        ``{"q01", "q50", "q99"}`` of the spectral abscissa (1/s).
+    worst_values : dict
+        The varied parameters of the worst scenario.
+    size : int
+    seed : int
+    """
+
+    stable_fraction: float
+    worst_abscissa: float
+    abscissa_quantiles: dict
+    worst_values: dict
+    size: int
+    seed: int
+
+    def to_dict(self) -> dict:
+        return {"stable_fraction": self.stable_fraction, "worst_abscissa": self.worst_abscissa,
+                "abscissa_quantiles": self.abscissa_quantiles, "worst_values": self.worst_values,
+                "size": self.size, "seed": self.seed}
+
+
+def validate_gain(F, scenarios: ScenarioSet) -> Validation:
+    """Closed-loop stability of one gain on every scenario of a sample (batched eigenvalues).
+
+    Parameters
+    ----------
+    F : array_like, shape (m, n)
+    scenarios : ScenarioSet
+
+    Returns
+    -------
+    Validation
+
+    Examples
+    --------
+    >>> import mancal
+    >>> from mancal.laws.robust import scenario_set, validate_gain
+    >>> F = mancal.design(mancal.load_system("prototype"), "pd2p").F
+    >>> v = validate_gain(F, scenario_set("prototype-envelope", count=50, seed=2))
+    >>> v.stable_fraction, bool(v.worst_abscissa < 0)
+    (1.0, True)
+    """
+    from mancal.linalg.stability import abscissa_is_hurwitz
+
+    F = np.asarray(F, dtype=float)
+    Acl = scenarios.A + scenarios.B @ F
+    lam = np.linalg.eigvals(Acl)
+    absc = lam.real.max(axis=1)
+    stable = np.asarray(abscissa_is_hurwitz(absc, Acl), dtype=bool)
+    worst = int(np.argmax(absc)) if absc.size else 0
+    return Validation(stable_fraction=float(np.mean(stable)) if absc.size else math.nan,
+                      worst_abscissa=float(absc[worst]) if absc.size else math.nan,
+                      abscissa_quantiles={f"q{int(100 * q):02d}": float(np.quantile(absc, q)) for q in (0.01, 0.5, 0.99)},
+                      worst_values={k: float(v[worst]) for k, v in scenarios.values.items()},
+                      size=int(absc.size), seed=scenarios.seed)

@@ -62,6 +62,18 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--tol", type=positive_float,
                         help="stopping tolerance in (0, 1) (law's rule; default: the law's)")
     parser.add_argument("--max-iter", type=positive_int, help="iteration limit")
+    parser.add_argument("--scenarios", metavar="SPEC",
+                        help="laws pd2p and structured: one gain for the scenarios of a sweep spec (TOML or a "
+                             "shipped name, e.g. prototype-envelope): robust design, validated on an independent "
+                             "sample")
+    parser.add_argument("--risk", choices=("mean", "worst", "cvar"), default=None,
+                        help="with --scenarios: what to minimize over the scenarios' costs (default mean)")
+    parser.add_argument("--alpha", type=float, default=None,
+                        help="with --risk cvar: the level in [0, 1) (default 0.9: the mean of the worst 10 %%)")
+    parser.add_argument("--count", type=positive_int, default=None,
+                        help="with --scenarios: design scenarios drawn (default 200 per grid point)")
+    parser.add_argument("--validate", type=positive_int, default=10_000, metavar="N",
+                        help="with --scenarios: size of the independent validation sample (default 10000)")
     parser.add_argument("--json", action="store_true", help="print one JSON object on stdout")
 
 
@@ -72,6 +84,11 @@ def run(args: argparse.Namespace) -> int:
 
     if args.law == "controller":
         return _run_controller(args)
+    if args.scenarios is not None:
+        return _run_robust(args)
+    for flag in ("risk", "alpha", "count"):
+        if getattr(args, flag) is not None:
+            raise ArgumentError(f"--{flag} applies only with --scenarios")
     if args.spec is not None or args.out is not None:
         raise ArgumentError("--spec and --out are for law controller")
     if args.system is None:
@@ -213,3 +230,91 @@ def _print_controller(d: dict) -> None:
           f"{cert['stationarity']:.3g}, reduced Hessian of the Lagrangian "
           f"{'positive definite' if cert['second_order'] else 'NOT positive definite'}, active: "
           f"{', '.join(cert['active']) or 'none'}; {d['time_s']:.2f} s", file=out)
+
+
+def _run_robust(args: argparse.Namespace) -> int:
+    """``--scenarios``: one gain for a set of scenarios, its price and its validated yield."""
+    from mancal.errors import ArgumentError
+    from mancal.laws.dispatch import design
+    from mancal.laws.robust import robust_design, scenario_costs, scenario_set, validate_gain
+    from mancal.sweep.spec import load_spec
+
+    if args.law not in ("pd2p", "structured"):
+        raise ArgumentError(f"--scenarios works with laws pd2p and structured, not {args.law}")
+    for flag in ("method", "init", "tol", "spec", "out"):
+        if getattr(args, flag) is not None:
+            raise ArgumentError(f"--{flag} does not apply with --scenarios")
+    if args.alpha is not None and args.risk != "cvar":
+        raise ArgumentError("--alpha applies only with --risk cvar")
+    alpha = 0.9 if args.alpha is None else args.alpha
+    if not 0.0 <= alpha < 1.0:
+        raise ArgumentError(f"--alpha must be in [0, 1), got {alpha:g}")
+    risk = args.risk or "mean"
+    structure = "pd2p" if args.law == "pd2p" else (args.structure or None)
+    if structure is None:
+        raise ArgumentError("law structured needs --structure")
+    spec = load_spec(args.scenarios)
+    if args.system is not None:
+        raise ArgumentError("--system does not apply with --scenarios: the sweep spec names the system")
+    criterion = args.criterion or ("x0" if args.x0 is not None else "trace")
+    if criterion == "lambda_max":
+        raise ArgumentError("--criterion lambda_max is not available with --scenarios (trace or x0)")
+    train = scenario_set(spec, count=args.count or 200)
+    if train.size == 0:
+        raise ArgumentError(f"{args.scenarios}: no valid scenario drawn")
+    x0 = None if args.x0 is None else parse_vector(args.x0, "--x0", train.A.shape[1])
+    systems = train.systems()
+    rd = robust_design(systems, structure, criterion=criterion, x0=x0, risk=risk, alpha=alpha,
+                       max_iter=args.max_iter or 100)
+    nominal = design(train.system, "structured", structure=structure, criterion=criterion, x0=x0)
+    J_nom, _ = scenario_costs(systems, nominal.F, criterion=criterion, x0=x0)
+    w = np.full(train.size, 1.0 / train.size)
+    from mancal.laws.robust import _cvar
+
+    def risk_of(J):
+        if not np.all(np.isfinite(J)):
+            return None
+        return float(np.mean(J)) if risk == "mean" else float(np.max(J)) if risk == "worst" else _cvar(J, w, alpha)
+
+    nominal_risk = risk_of(J_nom)
+    # The price of robustness: what the robust gain costs on the nominal machine, against the
+    # nominal optimum (>= 1); the gain on the set is the ratio of the risks (<= 1).
+    J_rob_nom, _ = scenario_costs([train.system], rd.F, criterion=criterion, x0=x0)
+    J_nom_nom, _ = scenario_costs([train.system], nominal.F, criterion=criterion, x0=x0)
+    price = float(J_rob_nom[0] / J_nom_nom[0])
+    val = scenario_set(spec, count=args.validate, seed=train.seed + 1)
+    v_rob, v_nom = validate_gain(rd.F, val), validate_gain(nominal.F, val)
+    data = {"robust": rd.to_dict(), "nominal": {"F": nominal.F.tolist(), "theta": nominal.to_dict().get("theta"),
+                                                "risk_on_design_set": nominal_risk,
+                                                "stabilizes_design_set": bool(np.all(np.isfinite(J_nom)))},
+            "scenarios": {"spec": spec.name, "design_count": train.size, "design_seed": train.seed,
+                          "dropped": train.dropped, "validation_count": val.size, "validation_seed": val.seed},
+            "price_of_robustness": price, "nominal_cost": {"robust": float(J_rob_nom[0]), "nominal": float(J_nom_nom[0])},
+            "risk_ratio": None if nominal_risk is None else rd.cost / nominal_risk,
+            "validation": {"robust": v_rob.to_dict(), "nominal": v_nom.to_dict()}}
+    data["robust"].pop("costs", None)
+    data["robust"].pop("abscissas", None)
+    if args.json:
+        print_json(data)
+    else:
+        out = sys.stdout
+        print(f"robust {structure} over {train.size} scenarios of {spec.name} (seed {train.seed}), risk {risk}"
+              + (f" (alpha {alpha:g})" if risk == "cvar" else "") + f", {criterion} criterion: "
+              f"{'stabilizes every design scenario' if rd.stabilizing else 'NOT stabilizing'}, "
+              f"{'converged' if rd.converged else 'NOT converged'}", file=out)
+        print("theta = " + ", ".join(f"{t:.8g}" for t in rd.theta), file=out)
+        if nominal_risk is None:
+            print(f"risk {rd.cost:.8g}; the nominal design does not stabilize every design scenario", file=out)
+        else:
+            print(f"risk {rd.cost:.8g} against {nominal_risk:.8g} for the nominal design on the same scenarios "
+                  f"(ratio {rd.cost / nominal_risk:.4f})", file=out)
+        print(f"price of robustness: on the nominal machine the robust gain costs {J_rob_nom[0]:.8g} against the "
+              f"nominal optimum {J_nom_nom[0]:.8g} (ratio {price:.4f})", file=out)
+        for name, v in (("robust", v_rob), ("nominal", v_nom)):
+            print(f"validation on {v.size} independent scenarios (seed {v.seed}), {name}: stable fraction "
+                  f"{v.stable_fraction:.4%}, worst spectral abscissa {v.worst_abscissa:.5g} 1/s", file=out)
+        print(rd.message, file=out)
+    if not (rd.stabilizing and rd.converged):
+        print("mancal design: failed: the robust design did not converge", file=sys.stderr)
+        return EXIT_STATUS["failed result"]
+    return 0
