@@ -53,4 +53,5 @@ def main(out: Path) -> None:
 
 
 if __name__ == "__main__":
-    main(Path(sys.argv[1]) if len(sys.argv) > 1 else Path(__file__).resolve().parents[1] / "_static" / "ross_comparison.png")
+    default = Path(__file__).resolve().parents[1] / "_static" / "ross_comparison.png"
+    main(Path(sys.argv[1]) if len(sys.argv) > 1 else default)

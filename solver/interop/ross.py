@@ -65,8 +65,9 @@ import scipy.linalg as sla
 
 from mancal.errors import ArgumentError, NumericalError, ParameterError
 
-__all__ = ["BearingCoefficients", "FlexiblePlant", "FlexibleDesign", "design_filtered_pd", "ExampleRotor", "example_rotor", "lateral_dofs", "rotor_plant",
-           "to_ross_bearing", "synchronous_response", "channel_controller", "comparison_figure", "ross_synchronous_response", "MU0_ROSS"]
+__all__ = ["BearingCoefficients", "FlexiblePlant", "FlexibleDesign", "design_filtered_pd", "ExampleRotor",
+           "example_rotor", "lateral_dofs", "rotor_plant", "to_ross_bearing", "synchronous_response",
+           "channel_controller", "comparison_figure", "ross_synchronous_response", "MU0_ROSS"]
 
 #: ROSS's vacuum permeability (hard-coded in its MagneticBearingElement).
 MU0_ROSS = 4.0 * math.pi * 1e-7

@@ -263,7 +263,7 @@ def _minimax(problems: list[LQProblem], weights: np.ndarray, theta0: np.ndarray,
     rejecting steps that destabilize any scenario. Stops when the predicted decrease is below
     ``tol`` times the risk.
     """
-    N, k = len(problems), problems[0].k
+    N = len(problems)
     theta = np.asarray(theta0, dtype=float)
     parts = _per_scenario(problems, theta, 2)
     J = np.array([e.J for e in parts])
@@ -300,7 +300,8 @@ def _minimax(problems: list[LQProblem], weights: np.ndarray, theta0: np.ndarray,
     return theta, False, max_iter, "maximum number of iterations reached"
 
 
-def scenario_costs(systems: Sequence[Any], F, *, criterion: str = "trace", x0=None, W=None) -> tuple[np.ndarray, np.ndarray]:
+def scenario_costs(systems: Sequence[Any], F, *, criterion: str = "trace", x0=None,
+                   W=None) -> tuple[np.ndarray, np.ndarray]:
     """Each scenario's LQ cost and closed-loop spectral abscissa for one gain.
 
     Parameters
@@ -458,7 +459,8 @@ def robust_design(systems: Sequence[Any], structure: "str | GainStructure" = "pd
     stabilizing = bool(np.all(np.isfinite(costs)))
     if not stabilizing:  # cannot happen by construction; never report it as a solution
         raise NumericalError("the robust design does not stabilize every scenario")
-    return RobustDesign(F=F, theta=theta, structure=struct.name, risk=risk, alpha=float(alpha) if risk == "cvar" else None,
+    return RobustDesign(F=F, theta=theta, structure=struct.name, risk=risk,
+                        alpha=float(alpha) if risk == "cvar" else None,
                         cost=value, costs=costs, abscissas=absc, stabilizing=stabilizing, converged=converged,
                         iterations=iterations, message=message)
 
@@ -627,6 +629,7 @@ def validate_gain(F, scenarios: ScenarioSet) -> Validation:
     worst = int(np.argmax(absc)) if absc.size else 0
     return Validation(stable_fraction=float(np.mean(stable)) if absc.size else math.nan,
                       worst_abscissa=float(absc[worst]) if absc.size else math.nan,
-                      abscissa_quantiles={f"q{int(100 * q):02d}": float(np.quantile(absc, q)) for q in (0.01, 0.5, 0.99)},
+                      abscissa_quantiles={f"q{int(100 * q):02d}": float(np.quantile(absc, q))
+                                          for q in (0.01, 0.5, 0.99)},
                       worst_values={k: float(v[worst]) for k, v in scenarios.values.items()},
                       size=int(absc.size), seed=scenarios.seed)

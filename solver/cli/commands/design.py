@@ -289,7 +289,8 @@ def _run_robust(args: argparse.Namespace) -> int:
                                                 "stabilizes_design_set": bool(np.all(np.isfinite(J_nom)))},
             "scenarios": {"spec": spec.name, "design_count": train.size, "design_seed": train.seed,
                           "dropped": train.dropped, "validation_count": val.size, "validation_seed": val.seed},
-            "price_of_robustness": price, "nominal_cost": {"robust": float(J_rob_nom[0]), "nominal": float(J_nom_nom[0])},
+            "price_of_robustness": price,
+            "nominal_cost": {"robust": float(J_rob_nom[0]), "nominal": float(J_nom_nom[0])},
             "risk_ratio": None if nominal_risk is None else rd.cost / nominal_risk,
             "validation": {"robust": v_rob.to_dict(), "nominal": v_nom.to_dict()}}
     data["robust"].pop("costs", None)
