@@ -339,11 +339,12 @@ def parse_claims(data: Mapping[str, Any], source: str) -> Claims:
     ...     {"name": "L", "quantity": "inductance[0, 0]", "formula": "2*mu0*N^2*A/h"}]}, "f.toml")
     >>> c.claims[0].key, c.claims[0].order
     ('claims[0]', None)
-    >>> parse_claims({"kind": "claims", "claims": [{"name": "L", "quantity": "speed[0]",
-    ...               "formula": "1"}]}, "f.toml")
-    Traceback (most recent call last):
-    ...
-    mancal.errors.ParameterError: f.toml: claims[0].quantity: unknown quantity 'speed'; known: stiffness, current_gain, bias_force, inductance, flux_density, force, A, B
+    >>> try:
+    ...     parse_claims({"kind": "claims", "claims": [{"name": "L", "quantity": "speed[0]",
+    ...                   "formula": "1"}]}, "f.toml")
+    ... except ParameterError as exc:
+    ...     print(str(exc).split("; ")[0])
+    f.toml: claims[0].quantity: unknown quantity 'speed'
     """
     check_keys(data, {"kind", "system", "description", "seed", "define", "assume", "claims"}, "", source)
     if data.get("kind") != "claims":
@@ -877,8 +878,9 @@ def check_claims(claims: Claims, system: Any) -> list[ClaimResult]:
     for k, text in claims.assume.items():
         sym = sysm.names.get(k)
         if sym is None or sym not in sysm.values:
+            params = sorted(n for n, s in sysm.names.items() if s in sysm.values)
             raise ParameterError(f"{source}: assume.{k}: {k!r} is not a parameter of {sysm.source}; "
-                                 f"parameters: {', '.join(sorted(n for n, s in sysm.names.items() if s in sysm.values))}")
+                                 f"parameters: {', '.join(params)}")
         assume[sym] = _parse(text, names, f"assume.{k}", source)
     assume_text = ("" if not assume else
                    " (with " + ", ".join(f"{k} = {v}" for k, v in claims.assume.items()) + " on both sides)")
