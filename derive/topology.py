@@ -177,7 +177,13 @@ class TopologyModel:
         # Compiled on first use and kept with the model (not module state). Through staged():
         # the nodal solution is nested, and sympy.cse / lambdify would walk its unshared trees.
         if key not in self._compiled:
-            if key == "force":
+            if key == "figures":
+                # One function for evaluate(): the five figures share the centre's solution.
+                exprs = [*self.stiffness, *self.current_gain, *self.bias_force, *self.inductance,
+                         *self.flux_density]
+                fn = _compile(self.parameters, exprs)
+                self._compiled[key] = lambda *p, fn=fn: np.array(fn(*p), dtype=float).reshape(-1)
+            elif key == "force":
                 self._compiled[key] = _compile((x, y, *self.inputs, *self.parameters), list(self.force))
             elif key == "force_hessian":
                 H = self.force_hessian
@@ -219,13 +225,11 @@ class TopologyModel:
         >>> float(round(fig.stiffness[0, 0] / 1e6, 4)), float(round(fig.current_gain[1, 1], 2))   # MN/m, N/A
         (1.9673, 672.59)
         """
-        vec = self._vector(values)
-        K = np.array(self._fn("stiffness")(*vec), dtype=float).reshape(2, 2)
-        G = np.array(self._fn("current_gain")(*vec), dtype=float).reshape(2, len(self.inputs))
-        f0 = np.array(self._fn("bias_force")(*vec), dtype=float).reshape(2)
-        L = np.array(self._fn("inductance")(*vec), dtype=float).reshape(len(self.currents), -1)
-        B = np.array(self._fn("flux_density")(*vec), dtype=float).reshape(-1)
-        return BearingFigures(K, G, f0, L, B)
+        out = np.asarray(self._fn("figures")(*self._vector(values)), dtype=float)
+        m, nc, n = len(self.inputs), len(self.currents), len(self.topology.poles)
+        sizes = np.cumsum([4, 2 * m, 2, nc * nc])
+        K, G, f0, L, B = np.split(out, sizes)
+        return BearingFigures(K.reshape(2, 2), G.reshape(2, m), f0, L.reshape(nc, nc), B.reshape(n))
 
     def check_saturation(self, values: dict[str, float] | None = None,
                          B_sat: float | None = None) -> BearingFigures:
@@ -665,7 +669,7 @@ def _compile(args, exprs) -> Callable[..., Any]:
 
     names = {a: sp.Symbol(f"_a{i}") for i, a in enumerate(args)}
     steps, outs = staged(exprs, rename=names)
-    printer = NumPyPrinter({"fully_qualified_modules": True})
+    printer = NumPyPrinter({"fully_qualified_modules": True, "order": "none"})
     lines = [f"def _f({', '.join(str(v) for v in names.values())}):"]
     lines += [f"    {sym} = {printer.doprint(e)}" for sym, e in steps]
     lines.append(f"    return [{', '.join(printer.doprint(e) for e in outs)}]")
