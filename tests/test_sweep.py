@@ -430,3 +430,33 @@ def test_failed_start_leaves_a_reusable_folder(small_prep, tmp_path):
     (out / "chunks" / "chunk-000000.parquet.part").write_bytes(b"partial")
     res = run_sweep(_variant(small_prep, count=10), out, scheduler="synchronous", plots=False)
     assert len(res.table) == 10 and not list((out / "chunks").glob("*.part"))
+
+
+@pytest.mark.parametrize("sampled", [True, False])
+def test_controller_file_loop_matches_controller_loop(tmp_path, sampled):
+    from mancal.loop.augment import pd2p
+    from mancal.loop.controller import controller_from_parametrization, controller_loop
+    from mancal.loop.elements import LoopSpec
+
+    loop = LoopSpec() if sampled else LoopSpec(digital=None)
+    ctl = controller_from_parametrization(pd2p(4, 4, tau=1e-4), [-11155.7, -21.733], loop=loop, system="prototype")
+    assert (ctl.discrete is not None) == sampled
+    ctl.write(tmp_path / "ctl.json")
+    d = _with({"gain": {"controller": "ctl.json"}, "scenarios": {"count": 40, "seed": 9, "chunk_size": 16}})
+    d.pop("figures", None)
+    spec = load_spec(_write_spec(tmp_path, d))
+    assert spec.figures == ("abscissa",)
+    prep = prepare_sweep(spec)
+    t = run_sweep(prep, scheduler="synchronous").table
+    proto = mancal.load_system("prototype")
+    for i in (0, 17, 39):
+        cl = controller_loop(proto.with_parameters(w=t["w"][i], h=t["h"][i], I_0=t["I_0"][i]), ctl)
+        assert bool(t["stable"][i]) == cl.stabilizing
+        if sampled:
+            assert t["spectral_radius"][i] == pytest.approx(cl.spectral_radius, rel=1e-9)
+            assert t["spectral_abscissa"][i] == pytest.approx(math.log(cl.spectral_radius) / ctl.discrete.Ts, rel=1e-7)
+        else:
+            assert t["spectral_abscissa"][i] == pytest.approx(cl.spectral_abscissa, rel=1e-9)
+    # The state-feedback figures are refused for a controller, naming the key.
+    with pytest.raises(mancal.ParameterError, match="figures.compute"):
+        load_spec(_write_spec(tmp_path, {**d, "figures": {"compute": ["abscissa", "cost"]}}, "bad.toml"))

@@ -67,6 +67,7 @@ class PreparedSweep:
     spec : SweepSpec
     model : mancal.sweep.scenarios.BatchedModel
     F : ndarray, shape (m, n)
+        The state-feedback gain; for a controller file, its SOF gain ``K`` (see ``loop``).
     Q, R : ndarray
     x0 : ndarray, shape (n,)
     I0 : float or None
@@ -76,6 +77,8 @@ class PreparedSweep:
         Frequencies of the sensitivity figure.
     scale : ndarray, shape (n,)
         Norm scale of the Floquet monodromy.
+    loop : mancal.sweep.loops.LoopTemplate or None
+        A controller file's realistic loop (then only the stability figure is computed).
     """
 
     spec: SweepSpec
@@ -88,6 +91,7 @@ class PreparedSweep:
     gain_source: str
     grid: np.ndarray | None = field(default=None, repr=False)
     scale: np.ndarray | None = field(default=None, repr=False)
+    loop: Any = field(default=None, repr=False)
 
 
 @dataclass(frozen=True, eq=False)
@@ -163,6 +167,7 @@ def prepare_sweep(spec: SweepSpec | str | Path) -> PreparedSweep:
     model = model_of(system)
     check_parameters(spec, model)
     n, m = system.n, system.m
+    loop = None
     if spec.x0 is None:
         x0 = np.zeros(n)
         x0[0] = 1e-4
@@ -176,6 +181,18 @@ def prepare_sweep(spec: SweepSpec | str | Path) -> PreparedSweep:
         d = design(system, spec.gain["design"], spec.gain.get("method"))
         F = np.asarray(d.F, dtype=float)
         source = f"{spec.gain['design']} design on the nominal system"
+    elif "controller" in spec.gain:
+        from mancal.loop.controller import load_controller
+        from mancal.sweep.loops import loop_template
+
+        try:
+            ctl = load_controller(spec.gain["controller"])
+            loop = loop_template(system, ctl)
+        except ArgumentError as exc:
+            raise ParameterError(f"{spec.source}: gain.controller: {exc}") from None
+        F = loop.K
+        source = (f"{'sampled' if loop.sampled else 'continuous'} controller file "
+                  f"{Path(spec.gain['controller']).name} (order {ctl.nk}, realistic loop)")
     else:
         from mancal.laws.dispatch import load_gain
 
@@ -186,7 +203,11 @@ def prepare_sweep(spec: SweepSpec | str | Path) -> PreparedSweep:
         source = f"gain file {Path(spec.gain['file']).name}"
     from mancal.linalg.stability import is_hurwitz
 
-    if not is_hurwitz(system.A + system.B @ F):
+    if loop is not None:
+        if not bool(loop_figures_nominal(system, loop)):
+            raise NumericalError(f"{spec.source}: the controller ({source}) does not stabilize the nominal "
+                                 f"system {system.name!r}")
+    elif not is_hurwitz(system.A + system.B @ F):
         raise NumericalError(f"{spec.source}: the gain ({source}) does not stabilize the nominal system "
                              f"{system.name!r}")
     I0: float | None = None
@@ -211,7 +232,28 @@ def prepare_sweep(spec: SweepSpec | str | Path) -> PreparedSweep:
         scale = np.r_[np.ones(p), np.full(n - p, 1.0 / natural_frequency(system.A))]
     return PreparedSweep(spec=spec, model=model, F=F, Q=np.asarray(system.Q, dtype=float),
                          R=np.asarray(system.R, dtype=float), x0=x0, I0=I0, gain_source=source, grid=grid,
-                         scale=scale)
+                         scale=scale, loop=loop)
+
+
+def loop_figures_nominal(system: Any, loop: Any) -> bool:
+    """Whether a controller's loop template is stable on the nominal system."""
+    from mancal.sweep.loops import loop_figures
+
+    return bool(loop_figures(np.asarray(system.A)[None], np.asarray(system.B)[None], loop)["stable"][0])
+
+
+def _figures(prep: "PreparedSweep", A: np.ndarray, B: np.ndarray, I0: Any, ripple: Any) -> dict[str, np.ndarray]:
+    """The figures of a stack of plants: the controller's loop, or the state feedback's figures."""
+    if prep.loop is not None:
+        from mancal.sweep.loops import loop_figures
+
+        return loop_figures(A, B, prep.loop)
+    from mancal.sweep.figures import closed_loop_figures
+
+    spec = prep.spec
+    return closed_loop_figures(A, B, prep.F, prep.Q, prep.R, x0=prep.x0, I0=I0, figures=spec.figures,
+                               criterion=spec.criterion, grid=prep.grid, ripple=ripple, scale=prep.scale,
+                               floquet_tol=spec.floquet_tol)
 
 
 def evaluate_range(prep: PreparedSweep, start: int, stop: int):
@@ -226,7 +268,6 @@ def evaluate_range(prep: PreparedSweep, start: int, stop: int):
     """
     import pandas as pd
 
-    from mancal.sweep.figures import closed_loop_figures
     from mancal.sweep.scenarios import packed_parameters, scenario_values, valid_mask
 
     spec, model = prep.spec, prep.model
@@ -238,9 +279,7 @@ def evaluate_range(prep: PreparedSweep, start: int, stop: int):
     A[~ok] = np.nan
     ripple = model.ripple(P) if "floquet" in spec.figures else None
     I0 = values.get("I_0", prep.I0) if prep.I0 is not None else None
-    figs = closed_loop_figures(A, B, prep.F, prep.Q, prep.R, x0=prep.x0, I0=I0, figures=spec.figures,
-                               criterion=spec.criterion, grid=prep.grid, ripple=ripple, scale=prep.scale,
-                               floquet_tol=spec.floquet_tol)
+    figs = _figures(prep, A, B, I0, ripple)
     cols: dict[str, Any] = {"scenario": np.arange(start, stop, dtype=np.int64)}
     cols.update(values)
     cols.update(figs)

@@ -14,6 +14,8 @@ Format
     design = "pd2p"                      # a law of mancal.design, designed on the nominal system
     # method = "fixed-point"             #   optional method of that law
     # file = "gain.json"                 # a gain file (.npy, .csv, .json as `mancal design --json`)
+    # controller = "ctrl.json"           # a controller file (mancal.loop.controller): its realistic
+                                         #   loop, stability figure only
 
     [scenarios]
     count = 100000                       # Monte Carlo samples (per grid point when a grid is given)
@@ -167,7 +169,8 @@ class SweepSpec:
         The name to give :func:`mancal.load_system`: a shipped name as it is, a path resolved
         against the spec's folder.
     gain : dict
-        ``{"design": law, "method": str | None}`` or ``{"file": resolved path}``.
+        ``{"design": law, "method": str | None}``, ``{"file": resolved path}`` or
+        ``{"controller": resolved path}``.
     parameters : tuple of ParameterSpec
         In the file's order (grid axes first vary slowest, in their order).
     count : int
@@ -305,8 +308,9 @@ class SweepSpec:
         data.pop("description")
         # Files count by content, not by where they are or how the path was written.
         data["system"] = self.system
-        if "file" in data["gain"]:
-            data["gain"]["file"] = Path(data["gain"]["file"]).name
+        for key in ("file", "controller"):
+            if key in data["gain"]:
+                data["gain"][key] = Path(data["gain"][key]).name
         data["inputs"] = [list(x) for x in self.inputs]
         text = json.dumps(data, sort_keys=True, separators=(",", ":"))
         return hashlib.sha256(text.encode()).hexdigest()
@@ -549,10 +553,7 @@ def parse_spec(data: Mapping[str, Any], *, source: str = "<memory>", base: Path 
             p = base / p
         if not p.is_file():
             raise ParameterError(f"{source}: gain.{key}: no such file {str(p)!r}")
-        if key == "controller":
-            raise ParameterError(f"{source}: gain.controller: dynamic (output-feedback) controllers are not yet "
-                                 "supported by the sweep; give a static state-feedback gain with gain.file")
-        gain = {"file": str(p)}
+        gain = {key: str(p)}
         inputs.append(("gain", _file_hash(p)))
 
     params_t = _table(data, "parameters", source, required=True)
@@ -578,7 +579,8 @@ def parse_spec(data: Mapping[str, Any], *, source: str = "<memory>", base: Path 
 
     fig = _table(data, "figures", source)
     check_keys(fig, {"compute", "cost", "x0", "sensitivity_points", "floquet_tol"}, "figures.", source)
-    compute = fig.get("compute", ["abscissa", "cost", "current_limit"])
+    controller = "controller" in gain
+    compute = fig.get("compute", ["abscissa"] if controller else ["abscissa", "cost", "current_limit"])
     if not isinstance(compute, list) or not all(isinstance(c, str) for c in compute) or not compute:
         raise ParameterError(f"{source}: figures.compute must be a non-empty list of names "
                              f"({', '.join(FIGURES)}), got {compute!r}")
@@ -587,6 +589,10 @@ def parse_spec(data: Mapping[str, Any], *, source: str = "<memory>", base: Path 
         raise ParameterError(f"{source}: figures.compute: unknown figure(s) {', '.join(unknown)}; "
                              f"known: {', '.join(FIGURES)}")
     figures = tuple(f for f in FIGURES if f in compute or f == "abscissa")
+    if controller and figures != ("abscissa",):
+        raise ParameterError(f"{source}: figures.compute: a controller file's realistic loop gives the stability "
+                             f"figure (abscissa) only; {', '.join(f for f in figures if f != 'abscissa')} are "
+                             "figures of a state-feedback gain")
     criterion = fig.get("cost", "x0")
     if criterion not in ("x0", "trace"):
         raise ParameterError(f"{source}: figures.cost must be \"x0\" or \"trace\", got {criterion!r}")

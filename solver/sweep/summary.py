@@ -36,6 +36,7 @@ FIGURE_COLUMNS = (
     ("current_limit", "current bound / I_0 (invariant ellipsoid from x0)", True),
     ("floquet_multiplier", "largest Floquet multiplier |mu| of the ripple loop", True),
     ("sensitivity_peak", "plant-input sensitivity peak of the state feedback", True),
+    ("spectral_radius", "spectral radius of the sampled loop (controller file)", True),
 )
 
 
@@ -125,15 +126,13 @@ def summarize(table, prep: Any) -> dict[str, Any]:
 
 
 def _nominal_figures(prep: Any) -> dict[str, Any]:
-    from mancal.sweep.figures import closed_loop_figures
+    from mancal.sweep.run import _figures
 
     model = prep.model
     P = model.nominal[None]
     A, B = model.matrices(P)
     ripple = model.ripple(P) if "floquet" in prep.spec.figures else None
-    f = closed_loop_figures(A, B, prep.F, prep.Q, prep.R, x0=prep.x0, I0=prep.I0, figures=prep.spec.figures,
-                            criterion=prep.spec.criterion, grid=prep.grid, ripple=ripple, scale=prep.scale,
-                            floquet_tol=prep.spec.floquet_tol)
+    f = _figures(prep, A, B, prep.I0, ripple)
     return {k: (bool(v[0]) if v.dtype == bool else float(v[0])) for k, v in f.items()}
 
 
@@ -216,7 +215,7 @@ def write_plots(table, prep: Any, folder: Path, dpi: int = 110) -> list[Path]:
                 ax.set_xscale("log")
         if col == "spectral_abscissa":
             ax.axvline(0.0, color="#c44e52", lw=1.0, ls="--")
-        elif col in ("floquet_multiplier", "current_limit"):
+        elif col in ("floquet_multiplier", "current_limit", "spectral_radius"):
             ax.axvline(1.0, color="#c44e52", lw=1.0, ls="--")
         n_off = int((valid & ~np.isfinite(v)).sum())
         ax.set_xlabel(label)

@@ -1,0 +1,187 @@
+"""Sweeping a controller file: the realistic loop of a fixed (dynamic, output-feedback) controller, batched.
+
+A controller file (:mod:`mancal.loop.controller`) carries its loop -- sensor and amplifier
+dynamics and, for a digital controller, the sampling period and computation delay. Its linear
+closed loop on the nominal system is :func:`mancal.loop.controller.controller_loop`. Across
+scenarios only the mechanical model ``A``, ``B`` changes, and it enters that loop in two places:
+
+continuous controller
+    the closed-loop matrix ``Abar + Bbar K Cbar`` has the rows of the mechanical states equal to
+    ``[A, B, 0, ...]`` (the force comes from the amplifier's current state; no feedback acts on
+    those rows directly), so each scenario's closed loop is the nominal one with that block
+    replaced;
+sampled (digital) controller
+    the zero-order-hold discretization ``Ad = expm(Ap Ts)``, ``Bd = int expm(Ap s) ds Bp`` of the
+    realistic plant ``Ap`` (whose mechanical block holds ``A``, ``B``) enters the sampled plant;
+    each scenario's ``Ad``, ``Bd`` come from one batched matrix exponential of
+    ``[[Ap, Bp], [0, 0]] Ts`` and replace the nominal ones.
+
+Both layouts are checked on the nominal loop when the template is built (so a change in
+:mod:`mancal.loop` cannot silently give wrong figures), and the tests compare scenarios with
+:func:`~mancal.loop.controller.controller_loop` on ``system.with_parameters(...)``.
+
+Figures: ``spectral_abscissa`` (for a sampled loop the equivalent ``log(rho) / Ts`` of its
+spectral radius ``rho``, also reported as ``spectral_radius``) and ``stable``; the cost and the
+other figures of a state feedback are not defined here.
+
+Examples
+--------
+>>> import mancal, numpy as np
+>>> from mancal.loop.augment import pd2p
+>>> from mancal.loop.controller import controller_from_parametrization
+>>> ctl = controller_from_parametrization(pd2p(4, 4, tau=1e-4), [-11155.7, -21.733])
+>>> s = mancal.load_system("prototype")
+>>> tpl = loop_template(s, ctl)
+>>> out = loop_figures(s.A[None], s.B[None], tpl)
+>>> tpl.sampled, bool(out["stable"][0]), round(float(out["spectral_radius"][0]), 3)
+(True, True, 0.983)
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from mancal.errors import NumericalError
+
+__all__ = ["LoopTemplate", "loop_template", "loop_figures"]
+
+
+@dataclass(frozen=True, eq=False)
+class LoopTemplate:
+    """The nominal closed loop of a controller and where the mechanical model enters it.
+
+    Attributes
+    ----------
+    sampled : bool
+    n, m : int
+        Mechanical states and inputs.
+    Acl : ndarray
+        Continuous: the nominal closed loop ``Abar + Bbar K Cbar``. Sampled: ``Abar``.
+    Bbar_KC : ndarray or None
+        Sampled: ``K Cbar`` (the closed loop is ``Abar + Bbar K Cbar``).
+    Bbar : ndarray or None
+    Ap : ndarray or None
+        Sampled: the nominal realistic plant (mechanical block replaced per scenario).
+    Bp : ndarray or None
+    Ts : float or None
+    N : int
+        Realistic plant states.
+    delay_cols : slice or None
+        Sampled with delay: the columns of ``Abar`` that hold ``Bd``; ``None``: ``Bd`` is in
+        ``Bbar[:N, :m]``.
+    K : ndarray
+        The controller's SOF gain (continuous or discrete).
+    """
+
+    sampled: bool
+    n: int
+    m: int
+    Acl: np.ndarray = field(repr=False)
+    K: np.ndarray = field(repr=False)
+    N: int = 0
+    Bbar_KC: np.ndarray | None = field(default=None, repr=False)
+    Bbar: np.ndarray | None = field(default=None, repr=False)
+    Ap: np.ndarray | None = field(default=None, repr=False)
+    Bp: np.ndarray | None = field(default=None, repr=False)
+    Ts: float | None = None
+    delay_cols: slice | None = None
+
+
+def _zoh(Ap: np.ndarray, Bp: np.ndarray, Ts: float) -> tuple[np.ndarray, np.ndarray]:
+    """Batched ZOH: ``Ad`` (K, N, N), ``Bd`` (K, N, m) of a stack ``Ap`` (K, N, N) and one ``Bp``."""
+    from scipy.linalg import expm
+
+    K, N = Ap.shape[0], Ap.shape[-1]
+    m = Bp.shape[1]
+    M = np.zeros((K, N + m, N + m))
+    M[:, :N, :N] = Ap * Ts
+    M[:, :N, N:] = Bp * Ts
+    E = expm(M)
+    return E[:, :N, :N], E[:, :N, N:]
+
+
+def loop_template(system: Any, controller: Any) -> LoopTemplate:
+    """Build the :class:`LoopTemplate` of ``controller`` on the nominal ``system``.
+
+    Raises
+    ------
+    ArgumentError
+        The controller does not fit the system (from :func:`~mancal.loop.controller.controller_loop`).
+    NumericalError
+        The loop's layout is not the one this module relies on (checked on the nominal loop).
+    """
+    from mancal.loop.controller import controller_loop
+
+    cl = controller_loop(system, controller)
+    plant, loop, K = cl.plant, cl.loop, np.asarray(cl.K, dtype=float)
+    n, m = plant.n, plant.m
+    A, B = np.asarray(system.A, dtype=float), np.asarray(system.B, dtype=float)
+    if cl.Ts is None:
+        Acl = loop.Abar + loop.Bbar @ K @ loop.Cbar
+        if not (np.array_equal(Acl[:n, :n], A) and np.array_equal(Acl[:n, n:n + m], B)
+                and not np.any(loop.Bbar[:n])):
+            raise NumericalError("the realistic loop's mechanical rows are not [A, B, 0]: mancal.sweep cannot "
+                                 "re-use it across scenarios (a change in mancal.loop?)")
+        return LoopTemplate(sampled=False, n=n, m=m, Acl=Acl, K=K, N=plant.N)
+    Ts = float(cl.Ts)
+    Ap, Bp, N = np.asarray(plant.A, dtype=float), np.asarray(plant.B, dtype=float), plant.N
+    Ad, Bd = _zoh(Ap[None], Bp, Ts)
+    Abar, Bbar = np.asarray(loop.Abar, dtype=float), np.asarray(loop.Bbar, dtype=float)
+    d = int(controller.discrete.delay_samples) if getattr(controller, "discrete", None) is not None else 0
+    Nd = loop.Nd
+    cols = slice(N + (d - 1) * m, Nd) if d > 0 else None
+    held = Abar[:N, cols] if cols is not None else Bbar[:N, :m]
+    scale = max(1.0, float(np.max(np.abs(Ad))))
+    if not (np.allclose(Abar[:N, :N], Ad[0], rtol=1e-9, atol=1e-12 * scale)
+            and np.allclose(held, Bd[0], rtol=1e-9, atol=1e-12 * max(1.0, float(np.max(np.abs(Bd)))))):
+        raise NumericalError("the sampled loop's ZOH blocks are not where mancal.sweep expects them "
+                             "(a change in mancal.loop.sampled?)")
+    return LoopTemplate(sampled=True, n=n, m=m, Acl=Abar, K=K, N=N, Bbar_KC=K @ loop.Cbar, Bbar=Bbar, Ap=Ap,
+                        Bp=Bp, Ts=Ts, delay_cols=cols)
+
+
+def loop_figures(A: np.ndarray, B: np.ndarray, tpl: LoopTemplate) -> dict[str, np.ndarray]:
+    """Stability figures of the controller's loop on a stack of plants ``A`` (K, n, n), ``B`` (K, n, m).
+
+    Returns
+    -------
+    dict of ndarray, each shape (K,)
+        ``valid``, ``spectral_abscissa`` (1/s; sampled: ``log(rho)/Ts``), ``stable`` and, for a
+        sampled loop, ``spectral_radius``.
+    """
+    from mancal.linalg.stability import abscissa_is_hurwitz
+
+    Kn, n, m = A.shape[0], tpl.n, tpl.m
+    valid = np.all(np.isfinite(A), axis=(1, 2)) & np.all(np.isfinite(B), axis=(1, 2))
+    A = np.where(valid[:, None, None], A, 0.0)
+    B = np.where(valid[:, None, None], B, 0.0)
+    if not tpl.sampled:
+        Acl = np.broadcast_to(tpl.Acl, (Kn,) + tpl.Acl.shape).copy()
+        Acl[:, :n, :n] = A
+        Acl[:, :n, n:n + m] = B
+        alpha = np.linalg.eigvals(Acl).real.max(axis=1)
+        stable = abscissa_is_hurwitz(alpha, Acl) & valid
+        return {"valid": valid, "spectral_abscissa": np.where(valid, alpha, np.nan), "stable": stable}
+    assert tpl.Ap is not None and tpl.Bp is not None and tpl.Bbar is not None and tpl.Bbar_KC is not None
+    N, Ts = tpl.N, float(tpl.Ts or math.nan)
+    Ap = np.broadcast_to(tpl.Ap, (Kn,) + tpl.Ap.shape).copy()
+    Ap[:, :n, :n] = A
+    Ap[:, :n, n:n + m] = B
+    Ad, Bd = _zoh(Ap, tpl.Bp, Ts)
+    Abar = np.broadcast_to(tpl.Acl, (Kn,) + tpl.Acl.shape).copy()
+    Bbar = np.broadcast_to(tpl.Bbar, (Kn,) + tpl.Bbar.shape).copy()
+    Abar[:, :N, :N] = Ad
+    if tpl.delay_cols is not None:
+        Abar[:, :N, tpl.delay_cols] = Bd
+    else:
+        Bbar[:, :N, :m] = Bd
+    Phi = Abar + Bbar @ tpl.Bbar_KC
+    rho = np.abs(np.linalg.eigvals(Phi)).max(axis=1)
+    with np.errstate(divide="ignore"):
+        alpha = np.log(rho) / Ts
+    stable = valid & (rho < 1.0)
+    return {"valid": valid, "spectral_abscissa": np.where(valid, alpha, np.nan), "stable": stable,
+            "spectral_radius": np.where(valid, rho, np.nan)}
