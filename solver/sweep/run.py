@@ -41,12 +41,12 @@ import os
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import IO, Any, Callable
+from typing import IO, Any, Callable, Mapping
 
 import numpy as np
 
 from mancal.errors import ArgumentError, NumericalError, OutputPathError
-from mancal.sweep.spec import SweepSpec, load_spec
+from mancal.sweep.spec import SweepSpec, load_spec, parse_spec
 
 __all__ = ["FORMAT", "PreparedSweep", "SweepResult", "prepare_sweep", "evaluate_range", "evaluate_chunk",
            "run_sweep", "default_workers"]
@@ -129,12 +129,12 @@ def default_workers() -> int:
         return max(1, os.cpu_count() or 1)
 
 
-def prepare_sweep(spec: SweepSpec | str | Path) -> PreparedSweep:
+def prepare_sweep(spec: "SweepSpec | Mapping[str, Any] | str | Path") -> PreparedSweep:
     """Load the system, check the parameters, and fix the gain of a sweep.
 
     Parameters
     ----------
-    spec : SweepSpec, or a spec's name or path
+    spec : SweepSpec, a spec's name or path, or a spec as a dict (:func:`parse_spec`)
 
     Returns
     -------
@@ -158,7 +158,11 @@ def prepare_sweep(spec: SweepSpec | str | Path) -> PreparedSweep:
     from mancal.model.systems import load_system
     from mancal.sweep.scenarios import check_parameters, model_of
 
-    if not isinstance(spec, SweepSpec):
+    if isinstance(spec, Mapping):
+        spec = parse_spec(spec)
+    elif isinstance(spec, Mapping):
+        spec = parse_spec(spec)
+    elif not isinstance(spec, SweepSpec):
         spec = load_spec(spec)
     try:
         system = load_system(spec.system_path)
@@ -484,14 +488,14 @@ class _Executor:
         self.info["compute_s"] = time.perf_counter() - t0
 
 
-def run_sweep(spec: "SweepSpec | PreparedSweep | str | Path", out: str | Path | None = None, *,
+def run_sweep(spec: "SweepSpec | PreparedSweep | Mapping[str, Any] | str | Path", out: str | Path | None = None, *,
               scheduler: str = "local", workers: int | None = None, fmt: str = "parquet",
               progress: IO[str] | None = None, plots: bool = True, flags: dict[str, str] | None = None) -> SweepResult:
     """Evaluate every scenario of a sweep; write the chunks, the table, the summary and the plots.
 
     Parameters
     ----------
-    spec : SweepSpec, PreparedSweep, or a spec's name or path
+    spec : SweepSpec, PreparedSweep, a spec's name or path, or a spec as a dict
         A :class:`PreparedSweep` (from :func:`prepare_sweep`) skips loading the system and
         designing the gain again.
     out : str or Path, optional
@@ -551,6 +555,8 @@ def run_sweep(spec: "SweepSpec | PreparedSweep | str | Path", out: str | Path | 
     prep: PreparedSweep | None = spec if isinstance(spec, PreparedSweep) else None
     if prep is not None:
         spec = prep.spec
+    elif isinstance(spec, Mapping):
+        spec = parse_spec(spec)
     elif not isinstance(spec, SweepSpec):
         spec = load_spec(spec)
     digest = spec.spec_hash()
