@@ -41,6 +41,21 @@ the LTI loop: on the time-periodic and nonlinear models it is not a proof (simul
 The bound is conservative: the ellipsoid ``E_rho`` contains every trajectory from ``X0`` and
 ``sqrt(rho c' P^-1 c)`` is the largest ``|c' x|`` on all of it.
 
+On the time-periodic model
+--------------------------
+The LTI guarantee does not carry over to the ``2 w`` ripple of the control gain (``B(t)`` of
+[5.4]): the prototype's filtered PD whose currents stay below 0.97 A on the LTI loop from the
+thesis's ``x0`` reaches 1.70 A on the LTP model. :class:`PeriodicTrajectoryLimit` bounds the
+sampled response of the LTP loop itself, ``x_{k+1} = F_k(theta) x_k`` with the exact
+transition matrices of the plant with ``B(t)`` (:mod:`mancal.loop.periodic`), at every sample
+of a horizon; since the amplifier is LTI on that model too, the convexity argument above
+extends the current bound between samples. The rows are exact in ``theta`` (forward
+sensitivities of the LTV recursion; ``F_k`` is affine in ``theta``, so
+``d2x_{k+1} = F_k d2x_k + D_ki dx_kj + D_kj dx_ki``). After the horizon there is no proof on
+the LTP model (no invariant set of a periodic Lyapunov matrix is used), nor on the nonlinear
+model at all: SPEC 9.3's "verify by simulation" applies, and :mod:`mancal.loop.spec` can tighten
+the LTP rows until the simulation on the nonlinear model keeps the limit (``verify_model``).
+
 Derivatives
 -----------
 Exact first and second derivatives in ``theta``, from forward sensitivities of ``P``: with
@@ -748,7 +763,12 @@ def trajectory_constraint(ev: LoopDerivatives, lim: TrajectoryLimit, hessian: bo
     per = lim.steps + 1
     wts = None if weights is None else np.asarray(weights, dtype=float).reshape(-1)
     for a, x0 in enumerate(lim.points):
-        tr = _Trajectory(ev, x0, lim.steps, lim.step, hessian, cache)
+        # the response depends on the point and the grid only: share it between the limits
+        key = ("x", np.asarray(x0, dtype=float).tobytes(), lim.steps, lim.step)
+        tr = cache.get(key + (True,)) or (None if hessian else cache.get(key + (False,)))
+        if tr is None:
+            tr = _Trajectory(ev, x0, lim.steps, lim.step, hessian, cache)
+            cache[key + (hessian,)] = tr
         y = tr.X @ c0
         dy = tr.dX @ c0                                          # (steps+1, p)
         if lim.dc is not None:

@@ -2,14 +2,14 @@
 
 On the time-periodic model [5.4] the coil currents act on the rotor through ``B(t)``
 (the ``2 w`` ripple of the control gain), so the realistic plant of
-:mod:`mancal.loop.plant` becomes ``xp' = A(t) xp + B u`` with
+:mod:`mancal.loop.plant` becomes ``xp' = A(t) xp + B u`` with::
 
     A(t) = [[A,          B(t),       0    ],        xp = [x; i; s]
             [0,          -w_a I,     0    ],
             [w_s g_s C_p, 0,        -w_s I]]
 
 (amplifier and sensor unchanged, LTI). With the command ``u`` held over each sample
-``[t_k, t_k + T_s]`` the exact sampled plant is the recursion
+``[t_k, t_k + T_s]`` the exact sampled plant is the recursion::
 
     xp(t_{k+1}) = Phi_k xp(t_k) + Gamma_k u_k,     [Phi_k, Gamma_k] = first N rows of
                                                    U(t_k + T_s, t_k) of [[A(t), B], [0, 0]]
@@ -21,7 +21,7 @@ Gauss points per substep,
 ripple varies in time, slowly against a substep (``2 w h`` about 0.02 rad at the defaults),
 so the local error is tiny (the tests compare with ``solve_ivp`` at ``rtol = 1e-12``). The
 computation delay, the discrete controller and the augmented static-output-feedback form are
-those of :mod:`mancal.loop.sampled`, with the sampled plant's blocks now indexed by ``k``:
+those of :mod:`mancal.loop.sampled`, with the sampled plant's blocks now indexed by ``k``::
 
     xbar_{k+1} = F_k(theta) xbar_k,    F_k = Abar_k + Bbar_k K(theta) Cbar.
 
@@ -421,8 +421,8 @@ def periodic_response(loop: PeriodicAugmented, par: ControllerParametrization, t
         raise ArgumentError(f"parametrization (m, q, nk) = {(par.m, par.q, par.nk)} does not fit the loop's "
                             f"{(loop.m, loop.q, loop.nk)}")
     F = loop.closed_loop(par.K(theta))                           # (K, n, n)
-    EC = np.einsum("pab,bc->pac", par.E, loop.Cbar)              # (p, m+nk, n)
-    D = np.einsum("kna,pac->kpnc", loop.Bbar, EC)                # (K, p, n, n): dF_k / dtheta_p
+    EC = par.E @ loop.Cbar                                       # (p, m+nk, n)
+    D = loop.Bbar[:, None] @ EC[None]                            # (K, p, n, n): dF_k / dtheta_p
     steps, n = F.shape[0], F.shape[1]
     p = par.size
     x = np.asarray(x0, dtype=float).reshape(-1)
@@ -441,7 +441,7 @@ def periodic_response(loop: PeriodicAugmented, par: ControllerParametrization, t
             break
         Fk, Dk = F[k], D[k]
         if second:
-            cross = np.einsum("pab,qb->pqa", Dk, dx)             # D_kp dx_q
+            cross = np.transpose(Dk @ dx.T, (0, 2, 1))          # [p, q] = D_kp dx_q
             d2x = d2x @ Fk.T + cross + np.transpose(cross, (1, 0, 2))
         dx = dx @ Fk.T + Dk @ x
         x = Fk @ x

@@ -515,18 +515,19 @@ class _Setup:
             if t is None or kind not in which:
                 continue
             X = initial(t)
-            for name, c, lim, unit in rows(kind):
+            all_rows = self._with_command(kind, rows(kind))
+            for name, c, lim, unit, dc in all_rows:
                 if t["method"] == "ellipsoid":
-                    out["outputs"].append(OutputLimit(name, c, lim, X, kind=kind, unit=unit))
+                    out["outputs"].append(OutputLimit(name, c, lim, X, dc=dc, kind=kind, unit=unit))
                 elif t["model"] in ("lti", "both"):
                     step = None if self.sampled else t["step_s"]
                     h = spec.loop.digital.Ts if self.sampled else t["step_s"]
                     steps = max(1, int(math.ceil(t["horizon_s"] / h)))
-                    out["trajectories"].append(TrajectoryLimit(name, c, lim, X.states, steps, step, kind=kind,
-                                                               unit=unit))
+                    out["trajectories"].append(TrajectoryLimit(name, c, lim, X.states, steps, step, dc=dc,
+                                                               kind=kind, unit=unit))
             if t["method"] == "trajectory" and t["model"] in ("ltp", "both"):
                 pl = self.periodic_loop(t["ltp_horizon_s"])
-                for name, c, lim, unit, dc in self._ltp_rows(kind, rows(kind)):
+                for name, c, lim, unit, dc in all_rows:
                     out["periodic"].append(PeriodicTrajectoryLimit(f"{name} on the LTP model", c,
                                                                    lim * self.ltp_scale[kind], X.states, pl,
                                                                    dc=dc, kind=kind, unit=unit))
@@ -548,11 +549,12 @@ class _Setup:
             cache[horizon_s] = periodic_augment(psp, self.par.nk)
         return cache[horizon_s]
 
-    def _ltp_rows(self, kind: str, rows: list) -> list:
-        """``(name, c, limit, unit, dc)``: the LTI rows, and for the current of a loop without
-        computation delay the held command ``g (K(theta) Cbar x)_j`` (linear in theta)."""
+    def _with_command(self, kind: str, rows: list) -> list:
+        """``(name, c, limit, unit, dc)``: the rows, and for the current of a sampled loop without
+        computation delay the held command ``g (K(theta) Cbar x_k)_j`` (linear in theta: the
+        amplifier's input between samples, the convexity argument of mancal.loop.constrained)."""
         out = [(name, c, lim, unit, None) for name, c, lim, unit in rows]
-        if kind != "current" or self.sp.delay:
+        if kind != "current" or not self.sampled or self.sp.delay:
             return out
         plant, g = self.plant, self.spec.loop.amplifier.gain
         names = tuple(getattr(self.system, "input_names", ()))
@@ -631,7 +633,7 @@ def _ratios(entry: Mapping[str, Any], limits: Mapping[str, float]) -> dict[str, 
     return out
 
 
-def _simulation_check(setup: _Setup, ctl: Any, rounds: list[dict]) -> dict:
+def _simulation_check(setup: _Setup, ctl: Any) -> dict:
     """The LTI, LTP and nonlinear realistic-loop simulations from the initial points of the
     limits on the time-periodic model, over twice the LTP horizon: the check SPEC 9.3 asks for
     (there is no proof after the horizon, nor on the nonlinear model)."""
@@ -648,7 +650,7 @@ def _simulation_check(setup: _Setup, ctl: Any, rounds: list[dict]) -> dict:
             entry["within_limits"] = bool(all(v <= 1.0 for v in r.values()))
         models[model] = entry
     return {"t_end_s": t_end, "points": sims["points"], "models": models, "time_s": time.perf_counter() - t0,
-            "ltp_limit_scale": dict(setup.ltp_scale), "tightening_rounds": rounds,
+            "ltp_limit_scale": dict(setup.ltp_scale),
             "note": "the LTP rows hold at the samples over the LTP horizon (between samples too for the "
                     "currents); after it, and on the nonlinear model, there is no proof: these simulations "
                     "are the check (SPEC 9.3)"}
@@ -694,6 +696,14 @@ def design_from_spec(spec: ControllerSpec | str | Path, system: Any = None, *,
     kind of constraint, each kind alone (its own cost penalty); for a sampled loop the
     continuous loop's unconstrained design (what sampling and delay cost). The sensitivity at
     the sensor point is reported for the final controller (fine grid with refinement).
+
+    Limits on the time-periodic model (``model = "ltp"`` or ``"both"``) bound the sampled LTV
+    loop's response over ``ltp_horizon_s``; with ``verify_model`` the realistic loop is then
+    simulated on that model from the initial set and, while a peak exceeds the limit, the LTP
+    rows' limit is scaled by ``(1 - 2e-3) / (peak / limit)`` and the design repeated from the
+    last point (``verify_rounds`` at most; the rounds are in ``results["ltp_tightening"]``). Neither
+    step is a proof after the horizon or on the nonlinear model; the final simulations on the
+    three models (twice the horizon) are recorded as ``results["simulation_check"]``.
 
     Parameters
     ----------
@@ -810,13 +820,17 @@ def design_from_spec(spec: ControllerSpec | str | Path, system: Any = None, *,
         "time_s": time.perf_counter() - t0,
         "design_time_s": final.time_s,
     }
+    if _ltp_tables(spec):
+        results["ltp_tightening"] = {"ltp_limit_scale": dict(setup.ltp_scale), "rounds": rounds,
+                                     "note": "the LTP rows' limit is the spec's times this scale; each round "
+                                             "simulated the verify_model from the initial set"}
     ctl = controller_from_parametrization(setup.cpar, final.theta, loop=spec.loop, system=system.name,
                                           discrete_par=setup.par if sampled else None,
                                           input_names=[f"sensor {nm}" for nm in pos_names] if pos_names else (),
                                           output_names=tuple(getattr(system, "input_names", ())),
                                           results=results)
     if simulate_check and _ltp_tables(spec):
-        ctl = ctl.with_results(simulation_check=_simulation_check(setup, ctl, rounds))
+        ctl = ctl.with_results(simulation_check=_simulation_check(setup, ctl))
     ok = final.converged and final.stabilizing and all(c.satisfied for c in final.constraints)
     msg = "" if ok else ("not converged: " + str(final.certificate.get("status")))
     return SpecDesign(controller=ctl, unconstrained=free, constrained=cons, continuous=cont, ok=ok, message=msg)
