@@ -64,7 +64,7 @@ from mancal.errors import ArgumentError, ParameterError
 from mancal.model.topology import Topology
 
 __all__ = ["TopologyModel", "BearingFigures", "derive_topology", "parameter_values", "parameter_units",
-           "parameter_figure", "parameter_aliases", "staged", "x", "y"]
+           "parameter_figure", "parameter_aliases", "staged", "substitute", "x", "y"]
 
 x, y = sp.symbols("x y", real=True)
 
@@ -145,6 +145,20 @@ class TopologyModel:
         are the file's numbers (exact), not symbols.
     rotor_potential_reference : str
         The node ``rotor_potential`` is measured from: ``"stator"`` (no yoke) or ``"poles[k] root"``.
+    flux_current_gradient : sympy.Matrix
+        ``dPhi_k/di_c`` at ``(x, y)``, shape (n_poles, n_coils), Wb/A, in ``x, y`` and the
+        parameters (the fluxes are linear in the currents: ``fluxes = flux_current_gradient i``).
+    flux_position_gradient : sympy.Matrix
+        ``dPhi_k/d(x, y)`` at ``(x, y)`` and the currents, shape (n_poles, 2), Wb/m, from the
+        linearised nodal equations (equal to differentiating :attr:`fluxes`, without walking
+        the nested solution: with a yoke ``sympy.diff`` of a flux takes a minute).
+
+    Notes
+    -----
+    With a yoke or pole tips (more than one unknown node) the expressions are nested and built
+    unevaluated; walk them only through their shared graph (:func:`staged`, which also renames
+    symbols): ``xreplace``, ``diff``, ``sympy.cse`` and printing walk the unshared trees, which
+    are exponentially larger.
     """
 
     topology: Topology
@@ -171,6 +185,8 @@ class TopologyModel:
     iron_labels: tuple[str, ...] = ()
     iron_flux_density: tuple[sp.Expr, ...] = ()
     rotor_potential_reference: str = "stator"
+    flux_current_gradient: sp.Matrix = field(default_factory=lambda: sp.zeros(0, 0))
+    flux_position_gradient: sp.Matrix = field(default_factory=lambda: sp.zeros(0, 0))
     _compiled: dict[str, Callable[..., Any]] = field(default_factory=dict, repr=False, compare=False)
 
     def _fn(self, key: str) -> Callable[..., Any]:
@@ -663,6 +679,40 @@ def staged(exprs, prefix: str = "_t", rename: dict | None = None
     return tuple(assignments), [new[e] for e in exprs]
 
 
+def substitute(exprs, mapping: dict) -> list[sp.Expr]:
+    """``xreplace`` of atoms over the shared graph of the expressions (each node rebuilt once).
+
+    ``expr.xreplace`` rebuilds every occurrence of a shared subexpression again: exponential
+    for the nested nodal solution of a network with a yoke. The rebuilt nodes stay unevaluated.
+
+    Examples
+    --------
+    >>> a, b, c = sp.symbols("a b c")
+    >>> substitute([sp.cos(a + b) ** 2, a * b], {a: c})
+    [cos(b + c)**2, b*c]
+    """
+    new: dict[sp.Basic, sp.Basic] = {}
+
+    def rebuild(root: sp.Basic) -> sp.Basic:
+        stack = [(root, False)]
+        while stack:
+            node, done = stack.pop()
+            if node in new:
+                continue
+            if not node.args:
+                new[node] = mapping.get(node, node)
+            elif done:
+                args = [new[a] for a in node.args]
+                new[node] = node if all(n is o for n, o in zip(args, node.args)) else \
+                    node.func(*args, evaluate=False)
+            else:
+                stack.append((node, True))
+                stack.extend((a, False) for a in node.args if a not in new)
+        return new[root]
+
+    return [rebuild(sp.sympify(e)) for e in exprs]
+
+
 def _compile(args, exprs) -> Callable[..., Any]:
     """A NumPy function of ``args`` returning the list ``exprs`` (through :func:`staged`)."""
     from sympy.printing.numpy import NumPyPrinter
@@ -909,7 +959,7 @@ def derive_topology(topology: Topology, uniform: bool = False, simplify: bool = 
     n_nodes, branches, rotor, reference = _network(t, syms, moving=True)
     ops = _Ops(lazy=n_nodes > 1)
     lin = ops.dot
-    Vs, D, _ = _unit_solutions(n_nodes, branches, nc, ops)
+    Vs, D, elim = _unit_solutions(n_nodes, branches, nc, ops)
     gap_branch = {br.gap: j for j, br in enumerate(branches) if br.gap is not None}
     # g_rk = -dR_k/dq_r: the gap shortens by q . (cos, sin) of the pole axis.
     grad_R = []
@@ -926,6 +976,18 @@ def derive_topology(topology: Topology, uniform: bool = False, simplify: bool = 
     force = tuple(ops.mul(sp.Rational(1, 2), ops.add([ops.mul(ops.sq(phi_u[gap_branch[k]]), grad_R[k][r])
                                                        for k in range(n_poles)]))
                   for r in range(2))
+    # Gradients of the gap fluxes at (x, y), without differentiating the nested solution:
+    # dPhi/di is J_q; dPhi/dq follows from the linearised nodal equations, as at the centre.
+    d_i = [lin(D[j], currents) for j in range(len(branches))]        # MMF across each branch
+    dq_cols = []
+    for s_ in range(2):
+        dP = [ops.mul(ops.sq(br.P), grad_R[br.gap][s_]) if br.gap is not None else sp.Integer(0)
+              for br in branches]
+        dV = elim.solve(_injection(n_nodes, branches, [ops.mul(dp, d) for dp, d in zip(dP, d_i)], ops))
+        dq_cols.append([ops.add([ops.mul(dP[j], d_i[j]), ops.mul(branches[j].P, _drop(branches[j], dV, ops))])
+                        for j in (gap_branch[k] for k in range(n_poles))])
+    flux_di = sp.Matrix(n_poles, nc, lambda k, c: J_q[gap_branch[k]][c])
+    flux_dq = sp.Matrix(n_poles, 2, lambda k, s_: dq_cols[s_][k])
     linkages = tuple(ops.mul(k_l, ops.add([ops.mul(br.E[c], phi_i[j]) for j, br in enumerate(branches)
                                            if br.E[c] != 0])) for c in range(nc))
 
@@ -977,5 +1039,6 @@ def derive_topology(topology: Topology, uniform: bool = False, simplify: bool = 
         current_gain=gain, bias_force=f0, flux_linkages=linkages, inductance=inductance,
         flux_density=density, force_hessian=hessian, flux_jacobian=jac, uniform=uniform,
         iron_labels=tuple(lbl for lbl, _ in iron), iron_flux_density=tuple(e for _, e in iron),
-        rotor_potential_reference=reference)
+        rotor_potential_reference=reference, flux_current_gradient=flux_di,
+        flux_position_gradient=flux_dq)
 
