@@ -1,8 +1,12 @@
 """Regeneration time and evaluation speed of the generated model.
 
-Compares, in the same run, the generated NumPy ``A(p), B(p)`` against ``sympy.lambdify`` of
-the raw (uncompressed, no CSE) derived expressions and against the generated CasADi
-functions, for one parameter set and for a batch of 10 000.
+Times ``mancal derive --check`` (the whole derivation of the thesis model with its audit; wall
+clock and the CPU time of the child processes, which load from other users does not inflate
+as much), the audit alone after the model's derivation (in this process, as ``mancal derive``
+runs it), and ``mancal audit --claims eight_pole`` (the shipped 8-pole claims). Then compares,
+in the same run, the generated NumPy ``A(p), B(p)`` against ``sympy.lambdify`` of the raw
+(uncompressed, no CSE) derived expressions and against the generated CasADi functions, for
+one parameter set and for a batch of 10 000.
 
     python benchmarks/bench_derive.py
 """
@@ -12,6 +16,7 @@ import os
 
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
+import resource  # noqa: E402
 import subprocess  # noqa: E402
 import sys  # noqa: E402
 import time  # noqa: E402
@@ -36,9 +41,29 @@ def main() -> None:
     from mancal.model.evaluate import pack
     from mancal.model.params import load_parameters
 
-    t0 = time.perf_counter()
-    subprocess.run([sys.executable, "-m", "mancal.derive", "--check"], cwd=ROOT, check=True, capture_output=True)
-    regen = time.perf_counter() - t0
+    def child(cmd: list[str], ok: tuple[int, ...] = (0,)) -> tuple[float, float]:
+        """Wall and CPU (user + system of the children) seconds of one command."""
+        before = resource.getrusage(resource.RUSAGE_CHILDREN)
+        t0 = time.perf_counter()
+        rc = subprocess.run(cmd, cwd=ROOT, capture_output=True).returncode
+        wall = time.perf_counter() - t0
+        after = resource.getrusage(resource.RUSAGE_CHILDREN)
+        assert rc in ok, (cmd, rc)
+        return wall, (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
+
+    regen, regen_cpu = child([sys.executable, "-m", "mancal.derive", "--check"])
+    # The claims differ in part (ROSS's k_s): exit status 1 is the expected result.
+    claims, claims_cpu = child([sys.executable, "-m", "mancal.cli.main", "audit", "--claims", "eight_pole",
+                                "--json"], ok=(1,))
+    from mancal.derive import audit as audit_mod
+    from mancal.derive.generate import function_specs
+
+    t0 = time.process_time()
+    function_specs()
+    model_cpu = time.process_time() - t0
+    t0 = time.process_time()
+    audit_mod.run_audit()
+    audit_cpu = time.process_time() - t0
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
@@ -77,7 +102,11 @@ def main() -> None:
     assert np.allclose(np.array(fA_map(bT)).reshape(8, 8, -1, order="F").transpose(2, 0, 1)[:3], gn.A(batch[:3]),
                        rtol=1e-12)
 
-    print(f"regeneration (mancal derive --check, full derivation + audit): {regen:.1f} s")
+    print(f"regeneration (mancal derive --check, full derivation + audit): {regen:.1f} s wall, "
+          f"{regen_cpu:.1f} s CPU")
+    print(f"  in this process: the model's derivation {model_cpu:.1f} s CPU, then the audit {audit_cpu:.1f} s CPU")
+    print(f"mancal audit --claims eight_pole (14 claims): {claims:.1f} s wall, {claims_cpu:.1f} s CPU")
+    print(f"load average (1 min) at the end: {os.getloadavg()[0]:.2f} on {os.cpu_count()} cores")
     print(f"raw A, B expressions: {n_ops} operations before CSE")
     print()
     print(f"{'evaluation of A, B':44s} {'time':>12s} {'per set':>12s} {'vs NumPy':>9s}")
