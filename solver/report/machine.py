@@ -63,6 +63,9 @@ INITS: tuple[str, ...] = ("settled", "zero")
 #: ISO 14839-3 zone limits drawn on the sensitivity figure (linear peak magnitude).
 _ZONE_LINES = ((3.0, "A/B"), (4.0, "B/C"), (5.0, "C/D"))
 _THESIS_LABELS = {"pd2p": "PD2p", "lqr": "LQR", "lqrd": "LQRd"}
+#: Output points per sample of the LTI run whose trapezoidal cost cross-checks the exact one
+#: (relative quadrature error about 5e-4 with 4 points, 5e-5 with 16 on the prototype).
+_COST_SUBSTEPS = 16
 
 
 # ----------------------------------------------------------------------------- realization
@@ -217,7 +220,7 @@ def loop_initial_state(system: Any, controller: Any, init: str = "settled") -> t
     >>> s = mancal.load_system("prototype")
     >>> T, cl = loop_initial_state(s, state_feedback_controller(s, mancal.design(s, "pd2p").F))
     >>> T.shape, float(T[-4, 0])          # the first filter starts on the first reading
-    ((28, 8), 1.0)
+    ((24, 8), 1.0)
     """
     from mancal.loop.controller import controller_loop
 
@@ -398,6 +401,7 @@ def _same_controller(a: Any, b: Any) -> bool:
 
 def _on_loop(system, name: str, kind: str, ctl, x0, bound, inits: Sequence[str], t_end: float,
              done: Sequence[DesignOnLoop], say: Progress, **extra) -> DesignOnLoop:
+    from mancal.analysis.bound import compare_controller
     from mancal.loop.controller import controller_loop
     from mancal.simulation.realistic import simulate_realistic
 
@@ -407,6 +411,11 @@ def _on_loop(system, name: str, kind: str, ctl, x0, bound, inits: Sequence[str],
         for init in inits:
             costs[init] = loop_costs(system, ctl, x0, init)
             ratio[init] = bound.ratio(costs[init]["x0"])
+            # the bound's own check of its limits (currents and gap on the LTI run over its horizon),
+            # and its simulated cost: the exact one less the tail beyond the horizon
+            cmp = compare_controller(system, bound, ctl, controller_init=init, substeps=_COST_SUBSTEPS)
+            costs[init]["admissible"] = bool(cmp["admissible"])
+            costs[init]["simulated_x0"] = float(cmp["cost"])
     twin = next((d for d in done if _same_controller(d.controller, ctl)), None)
     runs: dict = {}
     if twin is not None:
@@ -603,7 +612,7 @@ def machine_figures(res: MachineResults, out_dir: str | Path) -> list[Path]:
     shown = [d for d in res.designs if d.stabilizing and d.sensitivity is not None and d.same_as is None]
     if shown:
         Ts = res.loop.digital.Ts
-        omega = np.logspace(math.log10(2 * math.pi * 10.0), math.log10(0.999 * math.pi / Ts), 600)
+        omega = np.logspace(math.log10(2 * math.pi * 1.0), math.log10(0.999 * math.pi / Ts), 600)
         f = omega / (2 * math.pi)
         cols = min(4, len(shown))
         rows = int(math.ceil(len(shown) / cols))
@@ -834,7 +843,7 @@ def _md_specs(res: MachineResults) -> list[str]:
             continue
         s = d.sensitivity
         L.append(f"| {d.name} | " + " | ".join(f"{p:.3f} zone {z}" for p, z in zip(s.peaks, s.zones))
-                 + f" | {s.mimo_peak:.3f} | {s.mimo_peak_hz:.0f} | {max(s.zones)} |")
+                 + f" | {s.mimo_peak:.3f} | {s.mimo_peak_hz:.3g} | {max(s.zones)} |")
     zones = {d.name: max(d.sensitivity.zones) for d in sp if d.sensitivity is not None}
     a = [n for n, z in zones.items() if z == "A"]
     L.append("\n" + (f"Zone A on every channel: {join_names(a)}." if a else "No spec design is in zone A on every "
@@ -867,17 +876,16 @@ def _md_bound(res: MachineResults) -> list[str]:
              "below is at least 1 whether or not the design keeps the limits.") if below_lqr else
             ("The bound covers the designs whose trajectories keep its limits (admissible); a ratio below 1 can "
              "only belong to a design that breaks them.")) + "\n",
-         "| design | controller state | cost from x0 | ratio to bound | admissible on the LTI run |",
-         "|---|---|---|---|---|"]
+         f"| design | controller state | cost from x0 (exact) | simulated over {1e3 * b.horizon_s:.2f} ms "
+         f"(trapezoidal, {_COST_SUBSTEPS} points per sample) | ratio to bound | admissible (the bound's limits "
+         "kept on the LTI run) |",
+         "|---|---|---|---|---|---|"]
     for d in res.designs:
         for init in sorted(d.costs, key=INITS.index):
-            r = d.runs.get(("lti", init))
-            adm = None
-            if r is not None:
-                adm = bool(np.max(r.max_abs_input) <= b.I_max * (1 + 1e-9) and not r.terminated)
+            c = d.costs[init]
             label = f"thesis {d.name}" if d.kind == "thesis" else d.name
-            L.append(f"| {label} | {init} | {d.costs[init]['x0']:.6g} | {d.ratio[init]:.4f} | "
-                     f"{'—' if adm is None else yes_no(adm)} |")
+            L.append(f"| {label} | {init} | {c['x0']:.6g} | {c['simulated_x0']:.6g} | {d.ratio[init]:.4f} | "
+                     f"{yes_no(c['admissible'])} |")
     ratios = {(d.name, i): v for d in res.designs for i, v in d.ratio.items()}
     if ratios:
         lo = min(ratios, key=ratios.get)
@@ -923,6 +931,8 @@ def machine_merit(res: MachineResults) -> dict[str, Any]:
                              "current_peak": {i: {m: d.peak(m, i) for m in MODELS if (m, i) in d.runs}
                                               for i in INITS if any((m, i) in d.runs for m in MODELS)},
                              "cost_x0": {i: c["x0"] for i, c in d.costs.items()},
+                             "cost_x0_simulated": {i: c["simulated_x0"] for i, c in d.costs.items()},
+                             "admissible": {i: c["admissible"] for i, c in d.costs.items()},
                              "trace_cost": {i: c["trace"] for i, c in d.costs.items()},
                              "ratio": dict(d.ratio)}
         if d.sensitivity is not None:

@@ -11,7 +11,8 @@ academic system beside ours, the stabilizing regions and closed-loop responses o
 the prototype's model, gains and costs, and (unless --thesis-only) what goes beyond the thesis:
 its open problems solved by the structured NLPs (Case I, second-order and global certificates,
 lambda_max, the random starts), time-periodic and nonlinear responses, Floquet multipliers against the electrical
-frequency, ISO 14839-3 sensitivities and the region of attraction. Progress goes to stderr.
+frequency, ISO 14839-3 sensitivities, the region of attraction, and the thesis's and the shipped
+output-feedback designs on the realistic loop against the optimal bound. Progress goes to stderr.
 Exit status 1 when a section failed (it is named; the other sections are still written)."""
 ORDER = 90
 
@@ -30,9 +31,10 @@ def run(args: argparse.Namespace) -> int:
     # Refuse a bad output location before the ~20 s of work (build_report checks again).
     prepare_report_dir(args.out, flag="--out")
     from mancal.report.beyond import beyond_section
+    from mancal.report.machine import machine_section
     from mancal.report.structured import structured_section
 
-    extra = () if args.thesis_only else (structured_section, beyond_section)
+    extra = () if args.thesis_only else (structured_section, beyond_section, machine_section)
     res = build_report(args.out, extra_sections=extra)
     print(f"wrote {res.markdown} and {res.merit} with {len(res.figures)} figure files in {res.seconds:.1f} s")
     if res.failed_sections:
