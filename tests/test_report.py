@@ -277,7 +277,7 @@ def test_reproduce_command(tmp_path, capsys):
     """The command as a user runs it, with the beyond-the-thesis section."""
     rc = main(["reproduce", "--out", str(tmp_path / "r")])
     out, err = capsys.readouterr()
-    assert rc == 0 and "report.md" in out and "[1/12]" in err
+    assert rc == 0 and "report.md" in out and "[1/13]" in err
     merit = json.loads((tmp_path / "r" / "merit.json").read_text())
     assert "beyond_section" in merit and "failed_sections" not in merit
     st = merit["structured_section"]

@@ -695,18 +695,25 @@ def _md_thesis(res: MachineResults) -> list[str]:
     s1 += (f"; {join_names(unstable)} {'is' if len(unstable) == 1 else 'are'} not." if unstable else ".")
     sent = [s1]
     for init in INITS:
-        keep = [d.name for d in th if d.stabilizing and len(d.within(I0, init)) == 3 and all(d.within(I0, init).values())]
+        keep = [d.name for d in th
+                if d.stabilizing and len(d.within(I0, init)) == 3 and all(d.within(I0, init).values())]
         over = {d.name: [m for m, ok in d.within(I0, init).items() if not ok] for d in th if d.stabilizing}
         over = {k: v for k, v in over.items() if v}
+        if not (keep or over):
+            continue
         txt = f"With the controller state {init}, "
         if keep:
-            txt += f"{join_names(keep)} keep{'s' if len(keep) == 1 else ''} every coil current within `I_0` on all three models"
+            txt += f"{_keeps(keep)} every coil current within `I_0` on all three models"
             txt += "; " if over else "."
         if over:
             txt += "; ".join(f"{k} exceeds `I_0` on the {join_names(v)} model{'s' if len(v) > 1 else ''}"
                              for k, v in over.items()) + "."
         sent.append(txt)
-    zero_lti = {d.name: d.peak("lti", "zero") for d in th if d.peak("lti", "zero") is not None}
+    zero_lti: dict[str, float] = {}
+    for d in th:
+        pk = d.peak("lti", "zero")
+        if pk is not None:
+            zero_lti[d.name] = pk
     if zero_lti:
         k = max(zero_lti, key=lambda n: zero_lti[n])
         sent.append(f"The derivative kick with a zero controller state reaches {zero_lti[k]:.2f} A ({k}, LTI model), "
@@ -730,7 +737,8 @@ def _md_thesis(res: MachineResults) -> list[str]:
           + (f", computed here: MIMO peak {res.get('LQR').state_feedback.mimo_sensitivity_peak:.4f}"
              if any(d.name == "LQR" and d.state_feedback is not None for d in th) else "") + ").\n"]
     names = list(res.system.state_names)[:4]
-    L += [f"| design | point | {' | '.join(names)} | MIMO | worst zone |", "|---|---|" + "---|" * len(names) + "---|---|"]
+    L += [f"| design | point | {' | '.join(names)} | MIMO | worst zone |",
+          "|---|---|" + "---|" * len(names) + "---|---|"]
     for d in th:
         if d.sensitivity is not None:
             s = d.sensitivity
@@ -739,7 +747,8 @@ def _md_thesis(res: MachineResults) -> list[str]:
         if d.state_feedback is not None:
             r = d.state_feedback
             cells = [f"{lp.sensitivity_peak:.3f} zone {lp.zone}" for lp in r.loops]
-            L.append(f"| {d.name} | plant input (state feedback, ideal loop; channels {', '.join(res.system.input_names)}) | "
+            chans = ", ".join(res.system.input_names)
+            L.append(f"| {d.name} | plant input (state feedback, ideal loop; channels {chans}) | "
                      + " | ".join(cells) + f" | {r.mimo_sensitivity_peak:.3f} | {r.worst_zone} |")
     sens = {d.name: max(d.sensitivity.zones) for d in th if d.sensitivity is not None}
     sf = {d.name: d.state_feedback.worst_zone for d in th if d.state_feedback is not None}
@@ -754,13 +763,21 @@ def _md_thesis(res: MachineResults) -> list[str]:
 
 
 def _constraint_txt(c: Mapping[str, Any]) -> tuple[str, str]:
-    v, lim = c.get("value"), c.get("limit")
+    v, lim = float(c["value"]), float(c["limit"])
     kind = c.get("kind", "")
     if kind in ("current",) or str(c.get("name", "")).startswith(("current", "held")):
         return f"{v:.4f} A", f"{lim:.4g} A"
     if kind == "gap":
         return f"{1e6 * v:.2f} um", f"{1e6 * lim:.2f} um"
     return f"{v:.4g}", f"{lim:.4g}"
+
+
+def _info(d: DesignOnLoop) -> dict:
+    return d.spec or {}
+
+
+def _keeps(names: list[str]) -> str:
+    return f"{join_names(names)} keep{'s' if len(names) == 1 else ''}"
 
 
 def _md_specs(res: MachineResults) -> list[str]:
@@ -777,7 +794,7 @@ def _md_specs(res: MachineResults) -> list[str]:
          "peak abs i: lti / ltp / nonlinear (A) | within I_0 on | design time (s) |",
          "|---|---|---|---|---|---|---|---|---|"]
     for d in sp:
-        s = d.spec or {}
+        s = _info(d)
         kinds = sorted({str(c.get("kind", "")) for c in s.get("constraints", [])})
         pen = s.get("penalty")
         pen_txt = "—"
@@ -789,12 +806,13 @@ def _md_specs(res: MachineResults) -> list[str]:
         within = [m for m, ok in d.within(I0).items() if ok]
         same = f" (= {d.same_as})" if d.same_as else ""
         L.append(f"| {d.name}{same} | {s.get('form', '')} | {', '.join(kinds) if kinds else 'none'} | "
-                 f"{yes_no(d.stabilizing)} ({d.spectral_radius:.5f}) | {_f(s.get('cost'), '.6g')} ({s.get('criterion')}) | "
-                 f"{pen_txt} | {_peaks_txt(d, d.init)} | {join_names(within)} | {_f(s.get('design_time_s'), '.1f')} |")
+                 f"{yes_no(d.stabilizing)} ({d.spectral_radius:.5f}) | "
+                 f"{_f(s.get('cost'), '.6g')} ({s.get('criterion')}) | {pen_txt} | {_peaks_txt(d, d.init)} | "
+                 f"{join_names(within)} | {_f(s.get('design_time_s'), '.1f')} |")
     L.append("")
     # sentences: which keep I_0 where
-    cons = [d for d in sp if d.spec and d.spec["constrained"]]
-    unc = [d for d in sp if d.spec and not d.spec["constrained"]]
+    cons = [d for d in sp if _info(d).get("constrained")]
+    unc = [d for d in sp if not _info(d).get("constrained")]
     sent = []
     for group, label in ((unc, "Without constraints"), (cons, "With constraints")):
         if not group:
@@ -802,15 +820,20 @@ def _md_specs(res: MachineResults) -> list[str]:
         full = [d.name for d in group if len(d.within(I0)) == 3 and all(d.within(I0).values())]
         lti_only = [d.name for d in group if d.within(I0).get("lti") and not all(d.within(I0).values())]
         txt = f"{label}, "
-        txt += (f"{join_names(full)} keep{'s' if len(full) == 1 else ''} every current within `I_0` on all three "
-                "models" if full else "no design keeps every current within `I_0` on all three models")
+        txt += (f"{_keeps(full)} every current within `I_0` on all three models" if full
+                else "no design keeps every current within `I_0` on all three models")
         if lti_only:
-            txt += f"; {join_names(lti_only)} keep{'s' if len(lti_only) == 1 else ''} it on the LTI model only"
+            txt += f"; {_keeps(lti_only)} it on the LTI model only"
         sent.append(txt + ".")
-    inactive = [d.name for d in cons if d.spec["constraints"] and not any(c.get("active") for c in d.spec["constraints"])]
+    inactive = [d.name for d in cons
+                if _info(d)["constraints"] and not any(c.get("active") for c in _info(d)["constraints"])]
     if inactive:
         sent.append(f"No constraint is active at the optimum of {join_names(inactive)}: the unconstrained optimum "
                     "already meets its limits there.")
+    active = [f"{c.get('name')} of {d.name} (multiplier {float(c.get('multiplier') or 0.0):.3g})"
+              for d in cons for c in _info(d)["constraints"] if c.get("active")]
+    if active:
+        sent.append(f"Active at the optimum: {join_names(active)}.")
     twins = [f"{d.name} is {d.same_as}" for d in sp if d.same_as]
     if twins:
         sent.append(f"The same controller (discrete gains equal to {SAME_CONTROLLER_RTOL:g} relative; its "
@@ -821,7 +844,7 @@ def _md_specs(res: MachineResults) -> list[str]:
         L.append(f"Best constrained design (rule: {res.best_rule}): **{b.name}**, current peaks "
                  f"{_peaks_txt(b, b.init)} A (lti / ltp / nonlinear).\n")
     # constraints table
-    rows = [(d, c) for d in cons for c in d.spec["constraints"]]
+    rows = [(d, c) for d in cons for c in _info(d)["constraints"]]
     if rows:
         L += ["Constraints at each constrained optimum (value, limit, active: at the limit with a positive "
               "multiplier; multiplier in units of the cost for the normalized row `value/limit <= 1`).\n",
@@ -836,24 +859,26 @@ def _md_specs(res: MachineResults) -> list[str]:
     # sensitivity table
     names = list(res.system.state_names)[:4]
     L += ["Sensitivity at the sensor point (per channel with the others closed, and MIMO; Hamiltonian-certified):\n",
-          f"| spec | {' | '.join(names)} | MIMO | at (Hz) | worst zone |", "|---|" + "---|" * len(names) + "---|---|---|"]
+          f"| spec | {' | '.join(names)} | MIMO | at (Hz) | worst zone |",
+          "|---|" + "---|" * len(names) + "---|---|---|"]
     for d in sp:
         if d.sensitivity is None:
             L.append(f"| {d.name} | " + " | ".join("—" for _ in names) + " | — | — | — |")
             continue
-        s = d.sensitivity
-        L.append(f"| {d.name} | " + " | ".join(f"{p:.3f} zone {z}" for p, z in zip(s.peaks, s.zones))
-                 + f" | {s.mimo_peak:.3f} | {s.mimo_peak_hz:.3g} | {max(s.zones)} |")
+        ss = d.sensitivity
+        L.append(f"| {d.name} | " + " | ".join(f"{p:.3f} zone {z}" for p, z in zip(ss.peaks, ss.zones))
+                 + f" | {ss.mimo_peak:.3f} | {ss.mimo_peak_hz:.3g} | {max(ss.zones)} |")
     zones = {d.name: max(d.sensitivity.zones) for d in sp if d.sensitivity is not None}
     a = [n for n, z in zones.items() if z == "A"]
-    L.append("\n" + (f"Zone A on every channel: {join_names(a)}." if a else "No spec design is in zone A on every "
-                     "channel.") + (f" Not in zone A: {join_names([n for n in zones if n not in a])}." if len(a) < len(zones) else "")
-             + "\n")
-    sampling = [(d.name, d.spec["sampling"]) for d in sp if d.spec and d.spec.get("sampling")]
+    txt = f"Zone A on every channel: {join_names(a)}." if a else "No spec design is in zone A on every channel."
+    if len(a) < len(zones):
+        txt += " Not in zone A: " + ", ".join(f"{n} (zone {z})" for n, z in zones.items() if z != "A") + "."
+    L.append("\n" + txt + "\n")
+    sampling = [(d.name, _info(d)["sampling"]) for d in sp if _info(d).get("sampling")]
     if sampling:
         L.append("What sampling, hold and delay cost (unconstrained designs, design criterion): " + "; ".join(
-            f"{n}: sampled {s['sampled_cost']:.6g} against continuous {s['continuous_cost']:.6g}, ratio "
-            f"{s['ratio']:.4f}" for n, s in sampling) + ".\n")
+            f"{n}: sampled {x['sampled_cost']:.6g} against continuous {x['continuous_cost']:.6g}, ratio "
+            f"{x['ratio']:.4f}" for n, x in sampling) + ".\n")
     return L
 
 
@@ -886,10 +911,10 @@ def _md_bound(res: MachineResults) -> list[str]:
             label = f"thesis {d.name}" if d.kind == "thesis" else d.name
             L.append(f"| {label} | {init} | {c['x0']:.6g} | {c['simulated_x0']:.6g} | {d.ratio[init]:.4f} | "
                      f"{yes_no(c['admissible'])} |")
-    ratios = {(d.name, i): v for d in res.designs for i, v in d.ratio.items()}
+    ratios: dict[tuple[str, str], float] = {(d.name, i): v for d in res.designs for i, v in d.ratio.items()}
     if ratios:
-        lo = min(ratios, key=ratios.get)
-        hi = max(ratios, key=ratios.get)
+        lo = min(ratios, key=lambda k: ratios[k])
+        hi = max(ratios, key=lambda k: ratios[k])
         L.append(f"\nRatios from {ratios[lo]:.4f} ({lo[0]}, controller {lo[1]}) to {ratios[hi]:.4f} "
                  f"({hi[0]}, controller {hi[1]}); "
                  + ("all are at least 1." if min(ratios.values()) >= 1 - 1e-9 else
