@@ -11,8 +11,10 @@ computed, never typed in, and the evidence is what the computation returned.
 ``holds``
     derived minus printed is identically zero: shown exactly in the field of rational
     functions of its symbols (radicals such as ``sqrt(2)`` as extra indeterminates), or by
-    ``sympy.simplify``; for expressions too large to simplify, exactly zero in exact
-    arithmetic at every sample point (the evidence says which);
+    ``sympy.simplify``; otherwise (expressions too large to simplify) exactly zero at every
+    sample point, which moves all parameters and variables, in exact arithmetic (rationals
+    and the radicals of the pole angles; other constants: to 45 digits). The evidence says
+    which;
 ``holds to first order``
     the two differ, but their values and first derivatives in ``x``, ``y`` and the inputs
     agree exactly at the centred rotor with zero control (only for quantities that depend on
@@ -795,9 +797,13 @@ def _check_one(claim: Claim, system: _System, names: dict[str, sp.Expr], assume:
     if zero:
         status = HOLDS
         evidence = f"derived minus printed is identically zero, shown {how}{assume_text}"
-    elif big and at_points_zero:
+    elif at_points_zero:
+        # Not shown zero symbolically (too large, or simplify does not reduce it), yet zero at
+        # every point with all parameters and variables moved: the thesis audit's rule for
+        # its large network identities. The evidence says so.
+        why = "too large to simplify" if big else "not reduced to 0 by sympy.simplify"
         status = HOLDS
-        evidence = (f"derived minus printed ({sp.count_ops(diff)} operations, too large to simplify) is "
+        evidence = (f"derived minus printed ({sp.count_ops(diff)} operations, {why}) is "
                     + ("exactly zero (exact arithmetic in the rationals and the radicals of the pole "
                        "angles)" if all_exact else "zero to 45 digits (a 50-digit evaluation)")
                     + f" at the {len(points)} sample points ({pts_text}){assume_text}")
