@@ -106,6 +106,13 @@ def _exactly_zero(expr) -> bool:
     return element == 0
 
 
+def _equal(a, b) -> bool:
+    """``a == b`` as rational functions (as :func:`_exactly_zero` of ``a - b``; each side is
+    brought over one denominator separately, which is cheaper for two large fractions)."""
+    _, (ea, eb) = sfield([sp.together(a), sp.together(b)])
+    return ea == eb
+
+
 def _simplified(expr) -> sp.Expr:
     """``0`` when :func:`_exactly_zero`, else ``sp.simplify(expr)`` (the evidence's form).
 
@@ -355,7 +362,7 @@ def _network() -> list[Finding]:
                        f"{_IDENTITY_TEXT}: x {_fmt(res_fx)}; y {_fmt(res_fy)} N"))
     # Superposition signs of SPEC 8.2 against nodal analysis (small: symbolic).
     sup = _superposition(nw.CONVENTIONS["thesis"](P["I_0"]))
-    d_sup = tuple(sp.Integer(0) if _exactly_zero(a - b) else sp.cancel(sp.together(a - b))
+    d_sup = tuple(sp.Integer(0) if _equal(a, b) else sp.cancel(sp.together(a - b))
                   for a, b in zip(sup, A_th.fluxes))
     out.append(Finding("SPEC 8.2 superposition signs", "Phi_r = Phi_rr + Phi_ru - Phi_rl + Phi_rd, etc.",
                        HOLDS if _all_zero(d_sup) else DIFFERS,
