@@ -66,6 +66,9 @@ _THESIS_LABELS = {"pd2p": "PD2p", "lqr": "LQR", "lqrd": "LQRd"}
 #: Output points per sample of the LTI run whose trapezoidal cost cross-checks the exact one
 #: (relative quadrature error about 5e-4 with 4 points, 5e-5 with 16 on the prototype).
 _COST_SUBSTEPS = 16
+#: DOP853 relative tolerance of the time-periodic and nonlinear runs: the current peaks agree with
+#: those at the default 1e-9 to about 1e-6 relative on the prototype, in about 60 % of the time.
+_RTOL = 1e-7
 
 
 # ----------------------------------------------------------------------------- realization
@@ -425,7 +428,7 @@ def _on_loop(system, name: str, kind: str, ctl, x0, bound, inits: Sequence[str],
         say(f"machine: {name} on the {', '.join(sorted({m for m, _ in missing}))} models")
     for m, i in missing:
         try:
-            runs[(m, i)] = simulate_realistic(system, ctl, x0, t_end, model=m, controller_init=i)
+            runs[(m, i)] = simulate_realistic(system, ctl, x0, t_end, model=m, controller_init=i, rtol=_RTOL)
         except NumericalError:          # an unstable loop may blow up: no peak to report
             if cl.stabilizing:
                 raise
@@ -756,8 +759,12 @@ def _md_thesis(res: MachineResults) -> list[str]:
         differ = [n for n in sens if n in sf and sens[n] != sf[n]]
         txt = ("\nWorst zones at the sensor point: " + ", ".join(f"{k} zone {v}" for k, v in sens.items())
                + "; at the plant input of the ideal loop: " + ", ".join(f"{k} zone {v}" for k, v in sf.items()) + ". ")
-        txt += (f"The ideal-loop analysis gives a different zone for {join_names(differ)}.\n" if differ
-                else "The two points give the same zones here.\n")
+        txt += (f"The ideal-loop analysis gives a different zone for {join_names(differ)}. " if differ
+                else "The two points give the same zones here. ")
+        worst = [(d.name, max(d.state_feedback.loops, key=lambda lp: lp.sensitivity_peak).sensitivity_peak,
+                  max(d.sensitivity.peaks)) for d in th if d.sensitivity is not None and d.state_feedback is not None]
+        txt += "Largest per-channel peak, plant input of the ideal loop against the sensor point: " + "; ".join(
+            f"{n} {a:.3f} against {b:.3f}" for n, a, b in worst) + ".\n"
         L.append(txt)
     return L
 
