@@ -40,9 +40,10 @@ t_sym = sp.Symbol("t", real=True)
 
 #: Topology parameter names of :func:`mancal.derive.topology.parameter_values` -> package names.
 _RENAME = {"h": "gap", "A": "pole_area", "N": "turns_per_pole", "I_bias": "bias_current",
-           "k_fringe": "fringing_factor", "k_leak": "leakage_factor"}
+           "k_fringe": "fringing_factor", "k_leak": "leakage_factor", "P_leak": "leakage_permeance",
+           "R_yoke": "yoke_reluctance"}
 _UNITS = {"h": "m", "mu0": "H/m", "A": "m^2", "N": "1", "I_bias": "A", "k_fringe": "1",
-          "k_leak": "1", "R_fe": "1/H"}
+          "k_leak": "1", "R_fe": "1/H", "P_leak": "H", "R_yoke": "1/H"}
 
 
 @dataclass(frozen=True)
@@ -73,8 +74,7 @@ class _PhaseNet:
     flux_density: tuple[sp.Expr, ...]
     coil_params: tuple[str, ...]       # package name of each coil's bias parameter
     gap_param: str                     # package name of the gap parameter
-    virtual_work: bool
-    force_expr: tuple[sp.Expr, sp.Expr]  # derive_topology's co-energy gradient (fallback, tests)
+    virtual_work: bool                 # star network: re-solved in stages here
 
 
 @dataclass
@@ -177,13 +177,22 @@ def _bearing(spec: BearingSpec, machine: Machine, params: _Params, cache: dict[i
     by_name = dict(zip(spec.inputs, inputs))
     nets = []
     for ph in spec.phases:
+        if getattr(ph.topology, "yoke", None) is not None:
+            # derive_topology solves a yoke's ring of nodes by nested elimination; its fluxes
+            # (about 3e5 operations per pole for 8 poles) take sympy.cse ~16 s alone, and their
+            # Jacobian far longer: too slow to generate. Staging the elimination is the way on.
+            raise ParameterError(f"{params.source}: bearing {spec.name!r}: topology {ph.topology.name!r} has "
+                                 "a [yoke]; model packages do not derive the yoke's iron yet (pole bodies, "
+                                 "poles[k].iron, and magnetic.leakage_permeance are derived): remove [yoke]")
         model = _derive(ph.topology, cache)
         top = ph.topology
         pre = prefix + (f"{ph.name}." if ph.name else "")
         values = dtop.parameter_values(top, model.uniform)
+        units = (dtop.parameter_units(top, model.uniform) if hasattr(dtop, "parameter_units")
+                 else {n: _topology_unit(n) for n in values})
         sub: dict[sp.Symbol, sp.Expr] = {dtop.x: q[0], dtop.y: q[1]}
         for s in model.parameters:
-            sub[s] = params.add(pre + _package_name(s.name), values[s.name], _topology_unit(s.name),
+            sub[s] = params.add(pre + _package_name(s.name), values[s.name], units.get(s.name, ""),
                                 **({"real": True} if s.name.startswith("I_bias") else {"positive": True}))
         tag = f"{ident}_{ph.name}_" if ph.name else f"{ident}_"
         currents = tuple(sp.Symbol(f"i_{tag}{c}", real=True) for c in range(len(model.currents)))
@@ -201,9 +210,8 @@ def _bearing(spec: BearingSpec, machine: Machine, params: _Params, cache: dict[i
                       for k in range(n_poles))
         coil_params = tuple(pre + _package_name("I_bias" if model.uniform else f"I_bias_{c}")
                             for c in range(len(top.coils)))
-        # The virtual-work form needs every q-dependent reluctance to carry its pole's flux in
-        # series: true of the star network (gaps, fringing, pole bodies). Topologies with a
-        # yoke or a leakage path use the co-energy gradient itself.
+        # The star network (gaps, fringing, pole bodies) is re-solved in stages; with a yoke or
+        # leakage paths the gap fluxes are derive_topology's nodal solution.
         plain = getattr(top, "yoke", None) is None and getattr(top, "leakage_permeance", None) is None
         nets.append(_PhaseNet(
             phase=ph, currents=currents, law=tuple(xr(e) for e in model.current_law),
@@ -212,12 +220,7 @@ def _bearing(spec: BearingSpec, machine: Machine, params: _Params, cache: dict[i
             areas=areas, gap_param=pre + _package_name("h"), stiffness=model.stiffness.xreplace(sub), gain=gain,
             bias_force=model.bias_force.xreplace(sub), inductance=model.inductance.xreplace(sub),
             flux_density=tuple(xr(e) for e in model.flux_density), coil_params=coil_params,
-            virtual_work=plain, force_expr=(sp.Integer(0), sp.Integer(0))))
-        if not plain:
-            # derive_topology's force is in the inputs (currents replaced by the law); the force
-            # function takes currents, so rebuild the co-energy gradient in the currents.
-            W = xr(model.coenergy)
-            nets[-1].force_expr = (sp.diff(W, q[0]), sp.diff(W, q[1]))
+            virtual_work=plain))
     return BearingModel(spec=spec, ident=ident, prefix=prefix, position=position, q=q, inputs=inputs,
                         input_index=input_index, nets=nets)
 
@@ -231,12 +234,29 @@ def _net_force(net: _PhaseNet, q: tuple[sp.Symbol, sp.Symbol], tag: str):
     permeances ``P_k = 1/R_k``, rotor potential ``V = sum P_k F_k / sum P_k``, fluxes
     ``Phi_k = P_k (F_k - V)`` -- so that the generated code evaluates each once, and the
     Jacobian follows by the chain rule through the same stages. Other networks (a yoke, leakage
-    paths) use the co-energy gradient and its symbolic Jacobian.
+    paths) stage ``derive_topology``'s gap fluxes (its nodal solution) and differentiate them
+    symbolically; the force is the same virtual-work sum over the gaps in both cases.
     """
     variables = (*q, *net.currents)
+    nk = len(net.reluctances)
+    dR = [[sp.diff(R, v) for v in variables] for R in net.reluctances]   # only the gaps move
     if not net.virtual_work:
-        f = sp.Matrix(net.force_expr)
-        return (), (), f, f.jacobian(variables), net.fluxes
+        # A yoke or leakage paths: derive_topology's gap fluxes (its nested nodal solution) as
+        # the stage, their derivatives symbolically.
+        phis = [sp.Symbol(f"_phi_{tag}{k}", real=True) for k in range(nk)]
+        dphis = [[sp.Symbol(f"_dphi{k}_{tag}{c}", real=True) for c in range(len(variables))] for k in range(nk)]
+        f = sp.Matrix([-sum((phis[k] ** 2 * dR[k][r] for k in range(nk)), sp.Integer(0)) / 2 for r in range(2)])
+        J = sp.zeros(2, len(variables))
+        st = []
+        for k in range(nk):
+            for c, v in enumerate(variables):
+                st.append((dphis[k][c], sp.diff(net.fluxes[k], v)))
+                for r in range(2):
+                    J[r, c] += -phis[k] * dphis[k][c] * dR[k][r]
+                    d2 = sp.diff(dR[k][r], v)
+                    if d2 != 0:
+                        J[r, c] -= phis[k] ** 2 * d2 / 2
+        return (tuple(zip(phis, net.fluxes)),), (tuple(st),), f, J, phis
     nk = len(net.reluctances)
     sym = lambda name, k="": sp.Symbol(f"_{name}_{tag}{k}", real=True)  # noqa: E731
     Ps = [sym("P", k) for k in range(nk)]
@@ -247,7 +267,6 @@ def _net_force(net: _PhaseNet, q: tuple[sp.Symbol, sp.Symbol], tag: str):
     st2 = [(S_, sum(Ps, sp.Integer(0)))]
     st3 = [(V_, sum((P * F for P, F in zip(Ps, Fs)), sp.Integer(0)) / S_)]
     st4 = [(phis[k], Ps[k] * (Fs[k] - V_)) for k in range(nk)]
-    dR = [[sp.diff(R, v) for v in variables] for R in net.reluctances]   # (nk, n_var)
     dF = [[sp.diff(F, v) for v in variables] for F in net.mmfs]
     f = sp.Matrix([-sum((phis[k] ** 2 * dR[k][r] for k in range(nk)), sp.Integer(0)) / 2 for r in range(2)])
     # Jacobian stages: dV/dv, then dPhi_k/dv (permeances are linear-fractional in q, MMFs
@@ -526,9 +545,10 @@ def derive_machine(machine: Machine) -> MachineModel:
     zs = sp.Matrix([sp.Symbol(f"_z{k}", real=True) for k in range(dof)])
     vs = sp.Matrix([sp.Symbol(f"_v{k}", real=True) for k in range(dof)])
     zS, vS = sp.Matrix(x_syms[:dof]), sp.Matrix(x_syms[dof:])
-    stage0 = [*(t_stage if magnetizing else ())]
+    stage0: list[Any] = [*(t_stage if magnetizing else ())]
     stage0 += [(zs[k], (TDi * zS)[k]) for k in range(dof)] + [(vs[k], (TDi * vS)[k]) for k in range(dof)]
-    calls, jcalls = [], []
+    calls: list[cg.Call] = []
+    jcalls: list[cg.Call] = []
     Q = -body.S * zs - (body.G + body.C) * vs
     Jq = -body.S
     Ju = sp.zeros(dof, nu)
@@ -559,12 +579,15 @@ def derive_machine(machine: Machine) -> MachineModel:
     JU = sp.Matrix(sp.BlockMatrix([[sp.zeros(dof, nu)], [gainS * Ju]]))
     specs.append(cg.FunctionSpec("rhs", "Nonlinear right-hand side x' = f(x, u, t) with every bearing's network force.",
                                  (x_in, u_in, t_in, p_in), (cg.Output("dx", rhs, "state derivative"),),
-                                 stages=(tuple(stage0), tuple(calls))))
+                                 stages=(tuple(stage0), tuple(calls))))  # type: ignore[arg-type]  # Call items
     specs.append(cg.FunctionSpec("rhs_jacobian", "Jacobians of ``rhs`` in the state and the input.",
                                  (x_in, u_in, t_in, p_in),
                                  (cg.Output("J_x", Jx, "d rhs / d x"), cg.Output("J_u", JU, "d rhs / d u")),
-                                 stages=(tuple(stage0), tuple(jcalls))))
-    # Functions that others call come first in the modules (Python resolves at call time, but a
-    # reader expects definitions before use only loosely; keep the contract's order: model first).
+                                 stages=(tuple(stage0), tuple(jcalls))))  # type: ignore[arg-type]
+    names = [sp_.name for sp_ in specs]
+    clash = sorted({n for n in names if names.count(n) > 1})
+    if clash:
+        raise ParameterError(f"{src}: bearing names give the generated function name(s) {', '.join(clash)} "
+                             "twice; rename a bearing")
     return MachineModel(machine=mc, parameters=params.items, states=states, inputs=input_names,
                         time_periodic=magnetizing, specs=specs, bearings=bearing_info)

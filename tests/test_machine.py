@@ -369,3 +369,45 @@ def test_topology_alone_needs_rotor_mass(tmp_path):
            "bearings": [{"name": "a", "topology": "three_pole"}, {"name": "b", "topology": "three_pole"}]}
     with pytest.raises(ParameterError, match="point-mass rotor"):
         parse_machine(doc, source="inline")
+
+
+def test_leakage_network(tmp_path):
+    """Networks that are not a star (leakage between tips, pole bodies) use derive_topology's nodal
+    fluxes: force, figures and Jacobians agree; a yoke is refused, naming it."""
+    from mancal.derive.topology import derive_topology
+    from mancal.model.topology import TOPOLOGY_DIR, load_topology
+
+    text = (TOPOLOGY_DIR / "eight_pole.toml").read_text()
+    text = text.replace("B_sat = 1.2       # T", "B_sat = 1.2\nleakage_permeance = 2.0e-8")
+    text = text.replace("polarity = 1\n", "polarity = 1\niron = { length = 0.03, area = 8.0e-4, mu_r = 2500 }\n", 1)
+    (tmp_path / "t.toml").write_text(text + "\n[rotor]\nmass = 4.0\n")
+    (tmp_path / "top.toml").write_text(text)
+    nm, _, man = _write_package(tmp_path / "t.toml", tmp_path / "pkg")
+    model = derive_topology(load_topology(tmp_path / "top.toml"))
+    fig = model.evaluate()
+    p = np.array(nm.DEFAULTS)
+    assert _rel(nm.stiffness_eight_pole(p), fig.stiffness) < 1e-12
+    assert _rel(nm.current_gain_eight_pole(p), fig.current_gain) < 1e-12
+    assert _rel(nm.inductance_eight_pole(p), fig.inductance) < 1e-12
+    names = [q["name"] for q in man["parameters"]]
+    assert "leakage_permeance" in names and "iron_reluctance_0" in names
+    assert "yoke_reluctance" not in names
+    info = man["bearings"][0]
+    C = np.array([c["control"] for c in info["coils"]])
+    bias = np.array([c["bias"] for c in info["coils"]])
+    rng = np.random.default_rng(7)
+    for _ in range(3):
+        q, u = rng.uniform(-2e-4, 2e-4, 2), rng.uniform(-1, 1, 2)
+        assert _rel(nm.force_eight_pole(q, bias + C @ u, p), model.force_at(q[0], q[1], u)) < 1e-10
+    Jx, Ju = nm.rhs_jacobian(np.zeros(4), np.zeros(2), 0.0, p)
+    assert _rel(Jx, nm.A(p)) < 1e-12 and _rel(Ju, nm.B(p)) < 1e-12
+    x, u = rng.normal(0, 2e-5, 4), rng.normal(0, 0.3, 2)
+    Jx, _ = nm.rhs_jacobian(x, u, 0.0, p)
+    Jfd = np.column_stack([(nm.rhs(x + 1e-9 * e, u, 0, p) - nm.rhs(x - 1e-9 * e, u, 0, p)) / 2e-9 for e in np.eye(4)])
+    assert _rel(Jx, Jfd) < 1e-6
+    (tmp_path / "y.toml").write_text(text + "[yoke]\nlength = 0.25\narea = 4.0e-4\nmu_r = 3000\n"
+                                     + "\n[rotor]\nmass = 4.0\n")
+    from mancal.derive.package import package_files
+
+    with pytest.raises(ParameterError, match=r"has a \[yoke\]"):
+        package_files(tmp_path / "y.toml")

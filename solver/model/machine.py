@@ -376,6 +376,7 @@ def parse_machine(data: Mapping[str, Any], source: str = "<machine>", base: Path
         if ("topology" in entry) == ("phases" in entry):
             raise ParameterError(f"{source}: {where} needs exactly one of topology (one network) "
                                  "or phases (several networks)")
+        phases: tuple[Phase, ...]
         if "topology" in entry:
             phases = (Phase("", topology(entry["topology"], f"{where}.topology"), "sin"),)
         else:
@@ -411,9 +412,9 @@ def parse_machine(data: Mapping[str, Any], source: str = "<machine>", base: Path
             raise ParameterError(f"{source}: sensors[{k}].name {s.name!r} is used by an earlier sensor")
     supports = tuple(_support(e, f"supports[{k}]", source)
                      for k, e in enumerate(_array(data, "supports", source)))
-    for k, s in enumerate(supports):
-        if any(o.name == s.name for o in supports[:k]):
-            raise ParameterError(f"{source}: supports[{k}].name {s.name!r} is used by an earlier support")
+    for k, sup in enumerate(supports):
+        if any(o.name == sup.name for o in supports[:k]):
+            raise ParameterError(f"{source}: supports[{k}].name {sup.name!r} is used by an earlier support")
     if rotor.I_xx is not None:
         if len(sensors) != 2:
             raise ParameterError(f"{source}: sensors: a rigid rotor (4 DOF) needs exactly two sensor "
