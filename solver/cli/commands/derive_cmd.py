@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import importlib.util
+import os
 import subprocess
 import sys
 
@@ -46,4 +47,5 @@ def run(args: argparse.Namespace) -> int:
     cmd = [sys.executable, "-m", "mancal.derive", *(["--check"] if args.check else []),
            *(["--out", args.out] if args.out else []),
            *(["--topology", args.topology] if args.topology is not None else [])]
-    return subprocess.call(cmd)
+    # The fixed hash seed is set here, so that the child need not re-execute itself for it.
+    return subprocess.call(cmd, env=dict(os.environ, PYTHONHASHSEED="0"))
