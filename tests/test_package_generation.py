@@ -147,3 +147,14 @@ def test_mancal_cli_passes_topology_through(tmp_path, capsys):
 
     assert main(["derive", "--topology", "eight_pole_rotor"]) == 2
     assert "--topology needs --out DIR" in capsys.readouterr().err
+
+
+def test_mancal_cli_refuses_bad_file_before_making_the_folder(tmp_path, capsys):
+    from mancal.cli.main import main
+
+    bad = tmp_path / "bad.toml"
+    bad.write_text('kind = "machine"\n[rotor]\nmass = 1.0\nI_xx = 1.0\n')
+    assert main(["derive", "--topology", str(bad), "--out", str(tmp_path / "pkg")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and str(bad) in err[0] and "I_xx and I_yy" in err[0]
+    assert not (tmp_path / "pkg").exists()

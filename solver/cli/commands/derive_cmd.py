@@ -39,6 +39,10 @@ def run(args: argparse.Namespace) -> int:
                                 "into a folder of your own")
     if importlib.util.find_spec("sympy") is None:
         raise ArgumentError("regeneration needs SymPy: pip install 'mancal[derive]'")
+    if args.topology is not None:
+        from mancal.model.machine import load_machine
+
+        load_machine(args.topology)   # a bad file is refused (exit 2, named) before DIR is made
     if args.out is not None and not args.check:
         from mancal.guards import prepare_output_dir
 
