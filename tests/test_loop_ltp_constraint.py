@@ -240,3 +240,48 @@ def test_ltp_current_design_keeps_i0_on_ltp_and_nonlinear(system):
         assert lim.max_abs_input.max() <= I0, (model, lim.max_abs_input)
         un = simulate_realistic(system, free, x0, 0.02, model=model, controller_init="settled")
         assert un.max_abs_input.max() > 1.3 * I0, (model, un.max_abs_input)
+
+
+# ---------------------------------------------------------------- the nonlinear sampled loop
+
+def test_nonlinear_loop_matches_the_simulation_and_its_derivatives(system):
+    from mancal.loop.controller import controller_from_parametrization
+    from mancal.loop.nonlinear_loop import NonlinearSampledLoop
+    from mancal.loop.spec import _Setup, load_spec
+    from mancal.simulation.realistic import simulate_realistic
+
+    st = _Setup(load_spec("proto-pd"), system, True)
+    steps = 30
+    nl = NonlinearSampledLoop(system, st.plant, st.loop, st.par, st.spec.loop.digital, steps=steps)
+    th = np.array([-9438.09, -11.43, -9411.53, -10.97])
+    r = nl.response(st.par, th, st.x0)
+    ctl = controller_from_parametrization(st.cpar, th, loop=st.spec.loop, discrete_par=st.par)
+    sim = simulate_realistic(system, ctl, 1e-4 * np.eye(8)[0], steps * TS, model="nonlinear",
+                             controller_init="settled", substeps=1)
+    n, m = st.plant.n, st.plant.m
+    _close(r.X[:, n:n + m], sim.i, 1e-4)                       # Lawson RK4 (2 substeps) vs DOP853
+    lti = simulate_realistic(system, ctl, 1e-4 * np.eye(8)[0], steps * TS, model="ltp", controller_init="settled",
+                             substeps=1)
+    assert np.max(np.abs(r.X[:, n] - lti.i[:, 0])) > 1e-3     # the nonlinearity is seen
+    c = np.eye(nl.nbar)[n]
+    J = r.dX @ c
+    _close(J, _fd(lambda t: nl.response(st.par, t, st.x0, second=False).X @ c, th), 1e-6)
+    w = np.linspace(1.0, -1.0, steps + 1)
+    H = np.einsum("kpqn,n,k->pq", r.d2X, c, w)
+    _close(H, _fd(lambda t: w @ (nl.response(st.par, t, st.x0, second=False).dX @ c), th, rel=1e-5), 1e-5)
+    # as constraint rows of the design
+    pl = PeriodicTrajectoryLimit("i on the nonlinear model", c, 1.17, st.x0[None], nl)
+    ev = LoopDerivatives(st.loop, st.par, th)
+    v, Jr, Hr = periodic_trajectory_constraint(ev, pl, weights=w)
+    _close(v, r.X @ c / 1.17, 1e-12)
+    _close(Hr, H / 1.17, 1e-10)
+
+
+def test_spec_model_lists():
+    from mancal.loop.spec import spec_from_dict
+
+    base = {"controller": {"form": "filtered-pd"}, "design": {"x0": [1e-4] + [0.0] * 7}}
+    t = spec_from_dict({**base, "constraints": {"current": {"model": ["both", "nonlinear"]}}}).current
+    assert t["models"] == ("lti", "ltp", "nonlinear") and t["nonlinear_horizon_s"] == t["ltp_horizon_s"]
+    with pytest.raises(ParameterError, match="constraints.current.model"):
+        spec_from_dict({**base, "constraints": {"current": {"model": ["ltp", "floquet"]}}})

@@ -825,8 +825,10 @@ class PeriodicTrajectoryLimit:
     limit : float
     points : ndarray, shape (k, nbar)
         Initial loop states.
-    model : PeriodicAugmented
-        The LTV sampled loop over the horizon (``model.steps`` samples).
+    model : PeriodicAugmented or NonlinearSampledLoop
+        The LTV sampled loop over the horizon (``model.steps`` samples), or the nonlinear one
+        (:mod:`mancal.loop.nonlinear_loop`): anything with ``steps``, ``nbar``, ``nk`` and
+        ``response(par, theta, x0, second)``.
     dc : ndarray, shape (p, nbar), optional
         ``c`` linear in ``theta`` (the held command of a loop without computation delay).
 
@@ -902,8 +904,6 @@ def periodic_trajectory_constraint(ev: LoopDerivatives, lim: PeriodicTrajectoryL
     >>> v.shape, J.shape, H.shape
     ((4,), (4, 2), (2, 2))
     """
-    from mancal.loop.periodic import periodic_response
-
     cache = {} if cache is None else cache
     p = len(ev.dP)
     c0 = lim.c if lim.dc is None else lim.c + ev.theta @ lim.dc
@@ -915,7 +915,7 @@ def periodic_trajectory_constraint(ev: LoopDerivatives, lim: PeriodicTrajectoryL
         key = ("ltp", id(lim.model), np.asarray(x0, dtype=float).tobytes())
         tr = cache.get(key + (True,)) or (None if hessian else cache.get(key + (False,)))
         if tr is None:
-            tr = periodic_response(lim.model, ev.par, ev.theta, x0, second=hessian)
+            tr = lim.model.response(ev.par, ev.theta, x0, second=hessian)
             cache[key + (hessian,)] = tr
         y = tr.X @ c0
         dy = tr.dX @ c0
@@ -1211,7 +1211,8 @@ class _Problem:
             out.append((lim.name, slice(r, r + k), lim.kind, "trajectory", lim))
             r += k
         for lim in self.periodic:
-            out.append((lim.name, slice(r, r + lim.rows), lim.kind, "ltp-trajectory", lim))
+            method = "nonlinear-trajectory" if "nonlinear" in type(lim.model).__name__.lower() else "ltp-trajectory"
+            out.append((lim.name, slice(r, r + lim.rows), lim.kind, method, lim))
             r += lim.rows
         if self.sensitivity is not None:
             q = self.loop.q
@@ -1226,7 +1227,7 @@ def _physical(group_kind: str, method: str, lim: Any, g: np.ndarray) -> float:
     """The physical value of a constraint group from its normalized rows."""
     if method == "ellipsoid":
         return float(math.sqrt(max(float(np.max(g)), 0.0)) * lim.limit)
-    if method == "ltp-trajectory":
+    if method in ("ltp-trajectory", "nonlinear-trajectory"):
         return float(np.max(np.abs(g)) * lim.limit)
     if method == "trajectory":
         npts = lim.points.shape[0]
@@ -1329,8 +1330,8 @@ def design_constrained(loop: AugmentedPlant | DiscreteAugmented, par: Controller
         if not isinstance(loop, DiscreteAugmented):
             raise ArgumentError(f"{lim.name}: a limit on the time-periodic sampled loop needs a sampled loop "
                                 "(DiscreteAugmented)")
-        if lim.model.Abar.shape[1] != loop.Abar.shape[0] or lim.model.nk != par.nk:
-            raise ArgumentError(f"{lim.name}: its periodic loop has {lim.model.Abar.shape[1]} states, the loop "
+        if lim.model.nbar != loop.Abar.shape[0] or lim.model.nk != par.nk:
+            raise ArgumentError(f"{lim.name}: its periodic loop has {lim.model.nbar} states, the loop "
                                 f"{loop.Abar.shape[0]}")
     try:
         ev0 = LoopDerivatives(loop, par, theta0)

@@ -322,6 +322,28 @@ class PeriodicAugmented:
         """Number of sample intervals."""
         return self.Abar.shape[0]
 
+    @property
+    def nbar(self) -> int:
+        """Loop states ``Nd + nk``."""
+        return self.Abar.shape[1]
+
+    def response(self, par: ControllerParametrization, theta: Any, x0: Any, second: bool = True) -> "PeriodicResponse":
+        """:func:`periodic_response` of this loop (the interface the constraint rows use).
+
+        Examples
+        --------
+        >>> import mancal, numpy as np
+        >>> from mancal.loop.plant import realistic_plant
+        >>> from mancal.loop.augment import decentralized_p
+        >>> from mancal.loop.sampled import discretize_parametrization
+        >>> from mancal.loop.periodic import periodic_sampled_plant, periodic_augment
+        >>> s = mancal.load_system("prototype")
+        >>> pa = periodic_augment(periodic_sampled_plant(realistic_plant(s), s, steps=2), nk=0)
+        >>> pa.response(decentralized_p(4, 4, tied=True), [-1e4], np.eye(pa.nbar)[0]).X.shape
+        (3, 20)
+        """
+        return periodic_response(self, par, theta, x0, second)
+
     def closed_loop(self, K: Any) -> np.ndarray:
         """``F_k = Abar_k + Bbar_k K Cbar`` for every ``k``, shape (steps, nbar, nbar).
 

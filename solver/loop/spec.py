@@ -28,8 +28,10 @@ name the file and the key)::
     method = "trajectory"                 # or "ellipsoid" (SPEC 9.3; any set)
     horizon_s = 0.02
     model = "lti"                         # "lti"; "ltp": the time-periodic sampled loop over
-                                          # the horizon; "both" (method trajectory, sampled loop)
+                                          # the horizon; "nonlinear": the nonlinear one; "both"
+                                          # (lti + ltp) or a list (method trajectory, sampled loop)
     ltp_horizon_s = 0.03                  # horizon of the LTP rows (default horizon_s)
+    nonlinear_horizon_s = 0.01            # horizon of the nonlinear rows (default ltp_horizon_s)
     verify_model = "none"                 # "ltp" / "nonlinear": simulate from the initial set and
                                           # tighten the LTP rows' limit until the peak keeps the limit
     verify_rounds = 6                     # at most this many redesigns
@@ -227,7 +229,7 @@ def spec_from_dict(data: Mapping[str, Any], source: str = "controller spec") -> 
         t = _table(cons, name, src)
         key = f"constraints.{name}."
         check_keys(t, {"set", "box", "ellipsoid", "method", "horizon_s", "step_s", "model", "ltp_horizon_s",
-                       "verify_model", "verify_rounds"} | extra, key, src)
+                       "nonlinear_horizon_s", "verify_model", "verify_rounds"} | extra, key, src)
         out: dict[str, Any] = {}
         given = [k for k in ("box", "ellipsoid") if k in t]
         if len(given) > 1 or (given and "set" in t and t["set"] != given[0]):
@@ -248,22 +250,35 @@ def spec_from_dict(data: Mapping[str, Any], source: str = "controller spec") -> 
         out["step_s"] = number(t.get("step_s", 5e-5), key + "step_s", src)
         if out["horizon_s"] <= 0 or out["step_s"] <= 0:
             raise ParameterError(f"{src}: {key}horizon_s and step_s must be > 0 (s)")
-        out["model"] = _str(t.get("model", "lti"), key + "model", src, ("lti", "ltp", "both"))
+        raw = t.get("model", "lti")
+        names = raw if isinstance(raw, list) else [raw]
+        models: list[str] = []
+        for nm in names:
+            for v in (("lti", "ltp") if nm == "both" else
+                      (_str(nm, key + "model", src, ("lti", "ltp", "nonlinear", "both")),)):
+                if v not in models:
+                    models.append(v)
+        if not models:
+            raise ParameterError(f"{src}: {key}model must name at least one model (lti, ltp, nonlinear)")
+        out["models"] = tuple(models)
+        out["model"] = "+".join(models)
         out["ltp_horizon_s"] = number(t.get("ltp_horizon_s", out["horizon_s"]), key + "ltp_horizon_s", src)
-        if out["ltp_horizon_s"] <= 0:
-            raise ParameterError(f"{src}: {key}ltp_horizon_s must be > 0 (s)")
-        if out["model"] != "lti":
+        out["nonlinear_horizon_s"] = number(t.get("nonlinear_horizon_s", out["ltp_horizon_s"]),
+                                            key + "nonlinear_horizon_s", src)
+        if out["ltp_horizon_s"] <= 0 or out["nonlinear_horizon_s"] <= 0:
+            raise ParameterError(f"{src}: {key}ltp_horizon_s and nonlinear_horizon_s must be > 0 (s)")
+        if models != ["lti"]:
             if out["method"] != "trajectory":
                 raise ParameterError(f"{src}: {key}model {out['model']} bounds the sampled response on the "
-                                     "time-periodic model: it needs method = \"trajectory\" (no invariant "
-                                     "ellipsoid on the LTP model)")
+                                     "time-periodic or nonlinear model: it needs method = \"trajectory\" (no "
+                                     "invariant ellipsoid there)")
             if loop.digital is None:
                 raise ParameterError(f"{src}: {key}model {out['model']} is for a sampled loop (loop.digital)")
         out["verify_model"] = _str(t.get("verify_model", "none"), key + "verify_model", src,
                                    ("none", "ltp", "nonlinear"))
-        if out["verify_model"] != "none" and out["model"] == "lti":
-            raise ParameterError(f"{src}: {key}verify_model tightens the LTP rows: it needs model = \"ltp\" or "
-                                 "\"both\"")
+        if out["verify_model"] != "none" and models == ["lti"]:
+            raise ParameterError(f"{src}: {key}verify_model tightens the rows on the time-varying models: it "
+                                 "needs model = \"ltp\", \"nonlinear\" or \"both\"")
         vr = t.get("verify_rounds", 6)
         if isinstance(vr, bool) or not isinstance(vr, int) or vr < 0:
             raise ParameterError(f"{src}: {key}verify_rounds must be a whole number >= 0, got {vr!r}")
@@ -418,7 +433,7 @@ class _Setup:
         from mancal.loop.sampled import discrete_augment, discretize_parametrization, sampled_plant
 
         self.spec, self.system = spec, system
-        self._periodic: dict[float, Any] = {}
+        self._periodic: dict[Any, Any] = {}
         # the LTP rows' limit as a fraction of the spec's (tightened by a verify_model check)
         self.ltp_scale = {"current": 1.0, "gap": 1.0}
         plant = realistic_plant(system, spec.loop)
@@ -519,16 +534,20 @@ class _Setup:
             for name, c, lim, unit, dc in all_rows:
                 if t["method"] == "ellipsoid":
                     out["outputs"].append(OutputLimit(name, c, lim, X, dc=dc, kind=kind, unit=unit))
-                elif t["model"] in ("lti", "both"):
+                elif "lti" in t["models"]:
                     step = None if self.sampled else t["step_s"]
                     h = spec.loop.digital.Ts if self.sampled else t["step_s"]
                     steps = max(1, int(math.ceil(t["horizon_s"] / h)))
                     out["trajectories"].append(TrajectoryLimit(name, c, lim, X.states, steps, step, dc=dc,
                                                                kind=kind, unit=unit))
-            if t["method"] == "trajectory" and t["model"] in ("ltp", "both"):
-                pl = self.periodic_loop(t["ltp_horizon_s"])
+            for model in ("ltp", "nonlinear"):
+                if t["method"] != "trajectory" or model not in t["models"]:
+                    continue
+                pl = (self.periodic_loop(t["ltp_horizon_s"]) if model == "ltp"
+                      else self.nonlinear_loop(t["nonlinear_horizon_s"]))
+                label = "LTP" if model == "ltp" else "nonlinear"
                 for name, c, lim, unit, dc in all_rows:
-                    out["periodic"].append(PeriodicTrajectoryLimit(f"{name} on the LTP model", c,
+                    out["periodic"].append(PeriodicTrajectoryLimit(f"{name} on the {label} model", c,
                                                                    lim * self.ltp_scale[kind], X.states, pl,
                                                                    dc=dc, kind=kind, unit=unit))
         if spec.zone is not None and "zone" in which:
@@ -548,6 +567,19 @@ class _Setup:
             psp = periodic_sampled_plant(self.plant, self.system, self.spec.loop.digital, horizon_s=horizon_s)
             cache[horizon_s] = periodic_augment(psp, self.par.nk)
         return cache[horizon_s]
+
+    def nonlinear_loop(self, horizon_s: float):
+        """The sampled loop on the nonlinear model over ``horizon_s`` (its CasADi functions are
+        built once)."""
+        from mancal.loop.nonlinear_loop import NonlinearSampledLoop
+
+        key = ("nonlinear", horizon_s)
+        if key not in self._periodic:
+            Ts = self.spec.loop.digital.Ts
+            steps = max(1, int(math.ceil(horizon_s / Ts - 1e-9)))
+            self._periodic[key] = NonlinearSampledLoop(self.system, self.plant, self.loop, self.par,
+                                                       self.spec.loop.digital, steps=steps)
+        return self._periodic[key]
 
     def _with_command(self, kind: str, rows: list) -> list:
         """``(name, c, limit, unit, dc)``: the rows, and for the current of a sampled loop without
@@ -578,7 +610,7 @@ class _Setup:
 
 def _ltp_tables(spec: ControllerSpec) -> list[tuple[str, Mapping[str, Any]]]:
     return [(k, t) for k, t in (("current", spec.current), ("gap", spec.gap))
-            if t is not None and t.get("model", "lti") != "lti"]
+            if t is not None and tuple(t.get("models", ("lti",))) != ("lti",)]
 
 
 def _limit_values(setup: _Setup) -> dict[str, float]:
@@ -637,7 +669,7 @@ def _simulation_check(setup: _Setup, ctl: Any) -> dict:
     """The LTI, LTP and nonlinear realistic-loop simulations from the initial points of the
     limits on the time-periodic model, over twice the LTP horizon: the check SPEC 9.3 asks for
     (there is no proof after the horizon, nor on the nonlinear model)."""
-    t_end = 2.0 * max(t["ltp_horizon_s"] for _, t in _ltp_tables(setup.spec))
+    t_end = 2.0 * max(max(t["ltp_horizon_s"], t["nonlinear_horizon_s"]) for _, t in _ltp_tables(setup.spec))
     limits = _limit_values(setup)
     t0 = time.perf_counter()
     sims = _simulated_peaks(setup, ctl, ("lti", "ltp", "nonlinear"), t_end)
@@ -665,7 +697,7 @@ def _tighten(setup: _Setup, cons: Any, kinds: tuple[str, ...], make_controller: 
     if not tabs:
         return cons, rounds
     limits = {k: v for k, v in _limit_values(setup).items() if k in dict(tabs)}
-    t_end = 2.0 * max(t["ltp_horizon_s"] for _, t in tabs)
+    t_end = 2.0 * max(max(t["ltp_horizon_s"], t["nonlinear_horizon_s"]) for _, t in tabs)
     max_rounds = max(int(t.get("verify_rounds", 6)) for _, t in tabs)
     while True:
         ratios: dict[str, float] = {}
