@@ -1,0 +1,815 @@
+"""Fast simulation of the realistic loop, batched over initial states.
+
+:func:`mancal.simulation.realistic.simulate_realistic` is the reference: the loop of SPEC
+section 9.2 (plant, amplifiers ``i' = w_a (r - i)`` with ``r = clip(g_a u, +-I_max)``, sensors
+``s' = w_s (g_s C_p x - s)``, the sampled controller with zero-order hold and the computation
+delay) with SciPy's ``DOP853`` over every sample interval on the LTP and nonlinear models, one
+trajectory at a time from Python. This module gives the same trajectories (same initial state,
+same output grid, same result fields) for many initial states at once, by using what each
+model is between two sample instants, where the held reference ``r_k`` is constant:
+
+``"lti"``
+    ``xp(t + h) = Phi xp(t) + Gamma r_k`` with the exact zero-order-hold pair of the plant
+    (the same matrices as the reference, which is exact here too); every initial state of the
+    batch is one row of a matrix product.
+``"ltp"``
+    The continuous part is linear time-varying (``B(t)``), so ``xp(t_{k,j+1}) = Phi_{k,j}
+    xp(t_{k,j}) + Gamma_{k,j} r_k`` on the ``substeps`` output intervals of every sample.
+    ``Phi_{k,j}``, ``Gamma_{k,j}`` do not depend on the state nor on the controller: they are
+    computed once (:func:`mancal.loop.periodic.periodic_transitions`, fourth-order Magnus
+    steps) over one common period of the sampling and the ripple (125 samples for the
+    prototype) and reused cyclically. The current limit clips the *held reference*, which
+    keeps the map affine in the state over each interval: clipping is applied per sample,
+    exactly as the reference does, without any fall-back.
+``"nonlinear"``
+    One sample interval is a compiled CasADi function: the controller update, the clipped
+    reference, then ``substeps`` fixed steps of the ``DOP853`` tableau (eighth order) on the
+    mechanical states ``x' = f(x, i(t), t)`` (the generated CasADi right-hand side), with
+    the amplifier current taken exactly, ``i(t) = r + (i_k - r) exp(-w_a (t - t_k))``, and
+    the sensor advanced exactly over the quintic Hermite interpolant of ``C_p x`` (values,
+    first and second derivatives at the step ends, the second by forward AD):
+    ``s(t + h) = exp(-w_s h) s(t) + g_s C_p sum_j a_j x^(j)``. The stiff parts (sensor pole
+    ``w_s h ~ 1.6``, amplifier ``w_a h ~ 0.24``) are thus integrated exactly and the
+    explicit scheme only sees the mechanical time scales (``|lambda| h ~ 0.016``). The
+    sample function is written out as C (``casadi.CodeGenerator``), compiled with the
+    system's C compiler and loaded back (``casadi.external``); ``mapaccum`` chains the
+    samples and ``map`` runs the batch, all inside CasADi's C code. Without a compiler
+    (or ``compiled=False``) the same function runs in CasADi's virtual machine (slower,
+    identical numbers up to rounding).
+
+Accuracy (measured, tests/test_fast_realistic.py and benchmarks/bench_fast_realistic.py): the
+LTP and nonlinear results agree with ``DOP853`` at ``rtol = 1e-13`` to about ``1e-10`` of each
+state's range, i.e. they are more accurate than the reference at its default
+``rtol = 1e-9`` (whose own error is ``1e-7`` to ``1e-6`` of the range, mostly on the sensor
+states through its absolute tolerance).
+
+Events are those of the reference, on the same output grid: a ``"current"`` event at the
+first output point where ``|i_k| > I_0``; a ``"contact"`` at the first point where a
+bearing's radial displacement reaches the gap (with ``stop_at_contact``, that trajectory ends
+after the sample in which it happened; its later grid values are NaN). A nonlinear trajectory
+whose fixed-step integration leaves the finite numbers (the network is singular at the gap)
+ends there with an event ``"diverged"``.
+
+Examples
+--------
+>>> import numpy as np
+>>> from mancal.loop.augment import pd2p
+>>> from mancal.loop.controller import controller_from_parametrization
+>>> from mancal.simulation.fast_realistic import simulate_realistic_batch
+>>> ctl = controller_from_parametrization(pd2p(4, 4, tau=1e-4), [-11155.7, -21.733])
+>>> X0 = 1e-4 * np.eye(8)[:2]
+>>> res = simulate_realistic_batch("prototype", ctl, X0, 0.02, model="ltp", controller_init="settled")
+>>> res.x.shape, res.max_abs_input.shape
+((801, 2, 8), (2, 4))
+>>> round(float(res.max_abs_input[0, 0]), 3)
+2.179
+"""
+from __future__ import annotations
+
+import hashlib
+import math
+import os
+import shutil
+import subprocess
+import tempfile
+from dataclasses import dataclass, field, replace
+from fractions import Fraction
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from mancal.errors import ArgumentError, NumericalError, ResourceError
+from mancal.simulation.realistic import (MODELS, RealisticEvent, RealisticResult, _mechanics, _settled_state,
+                                         _zoh)
+
+#: Optimization of the compiled sample function (-O1: a third of -O2's compile time, same speed here).
+_CFLAGS = "-O1"
+
+# The driver: samples after samples, trajectories after trajectories, in C. Appended to CasADi's
+# generated source of ``mancal_realistic_sample`` (arguments w, t, nu; results w+, points, u, v).
+_DRIVER = r"""
+#include <stdlib.h>
+#include <string.h>
+int mancal_realistic_run(const casadi_real* w0, const casadi_real* t, const casadi_real* nu,
+                         long long K, long long B, long long nw, long long npts, long long m, long long q,
+                         casadi_real* pts, casadi_real* U, casadi_real* V) {
+  casadi_int sz_arg, sz_res, sz_iw, sz_w;
+  long long b, k;
+  int flag = 0;
+  const casadi_real** arg; casadi_real** res; casadi_int* iw; casadi_real* w; casadi_real *wa, *wb, *sw;
+  mancal_realistic_sample_work(&sz_arg, &sz_res, &sz_iw, &sz_w);
+  if (sz_arg < 3) sz_arg = 3;
+  if (sz_res < 4) sz_res = 4;
+  arg = (const casadi_real**) malloc(sizeof(casadi_real*) * sz_arg);
+  res = (casadi_real**) malloc(sizeof(casadi_real*) * sz_res);
+  iw = (casadi_int*) malloc(sizeof(casadi_int) * (sz_iw > 0 ? sz_iw : 1));
+  w = (casadi_real*) malloc(sizeof(casadi_real) * (sz_w > 0 ? sz_w : 1));
+  wa = (casadi_real*) malloc(sizeof(casadi_real) * nw);
+  wb = (casadi_real*) malloc(sizeof(casadi_real) * nw);
+  if (!arg || !res || !iw || !w || !wa || !wb) { flag = -1; goto done; }
+  for (b = 0; b < B; ++b) {
+    memcpy(wa, w0 + b * nw, sizeof(casadi_real) * nw);
+    for (k = 0; k < K; ++k) {
+      arg[0] = wa; arg[1] = t + k; arg[2] = nu + k * q;
+      res[0] = wb; res[1] = pts + (b * K + k) * npts; res[2] = U + (b * K + k) * m; res[3] = V + (b * K + k) * m;
+      if (mancal_realistic_sample(arg, res, iw, w, 0)) { flag = 1; goto done; }
+      sw = wa; wa = wb; wb = sw;
+    }
+  }
+done:
+  free(arg); free(res); free(iw); free(w); free(wa); free(wb);
+  return flag;
+}
+"""
+
+__all__ = ["RealisticBatch", "FastRealisticLoop", "simulate_realistic_batch", "STORE"]
+
+#: What a batch run keeps: every output point, or only the figures (maxima, events, final state).
+STORE: tuple[str, ...] = ("grid", "summary")
+
+
+@dataclass(frozen=True, eq=False)
+class RealisticBatch:
+    """Realistic-loop trajectories of a batch of initial states.
+
+    Attributes
+    ----------
+    t : ndarray, shape (K,)
+        Output times (s): ``0`` and ``substeps`` points per sample, as the reference.
+    x, u, i, y : ndarray or None, shapes (K, batch, n), (K, batch, m), (K, batch, m), (K, batch, q)
+        Mechanical states (m, m/s), held commands (A), coil currents (A), sensor outputs;
+        NaN after a trajectory ended; ``None`` with ``store="summary"``.
+    t_samples : ndarray, shape (k,)
+        Sample instants.
+    y_samples, v_samples : ndarray or None, shapes (k, batch, q), (k, batch, m)
+        What the controller read and computed (``None`` with ``store="summary"``).
+    model, method : str
+        The plant model and how it was advanced (``"zoh"``, ``"magnus"``, ``"dop853-c"`` or
+        ``"dop853-vm"``).
+    events : tuple of tuple of RealisticEvent
+        Per trajectory, in time order.
+    terminated : ndarray of bool, shape (batch,)
+        Ended at a contact (or a diverged integration) before ``t_end``.
+    final_state : ndarray, shape (batch, n + m + q)
+        ``[x; i; s]`` at the last point of each trajectory.
+    max_abs_input, max_abs_command : ndarray, shape (batch, m)
+        ``max |i_k|`` and ``max |u_k|`` over each trajectory (A).
+    max_abs_displacement : ndarray, shape (batch, n/2)
+        ``max |x_j|`` per position state (m).
+    max_abs_bearing_displacement : ndarray or None, shape (batch, p)
+    bias_current : float or None
+    """
+
+    t: np.ndarray = field(repr=False)
+    x: np.ndarray | None = field(repr=False)
+    u: np.ndarray | None = field(repr=False)
+    i: np.ndarray | None = field(repr=False)
+    y: np.ndarray | None = field(repr=False)
+    t_samples: np.ndarray = field(repr=False)
+    y_samples: np.ndarray | None = field(repr=False)
+    v_samples: np.ndarray | None = field(repr=False)
+    model: str
+    method: str
+    events: tuple[tuple[RealisticEvent, ...], ...] = field(repr=False)
+    terminated: np.ndarray = field(repr=False)
+    final_state: np.ndarray = field(repr=False)
+    max_abs_input: np.ndarray = field(repr=False)
+    max_abs_command: np.ndarray = field(repr=False)
+    max_abs_displacement: np.ndarray = field(repr=False)
+    max_abs_bearing_displacement: np.ndarray | None = field(repr=False)
+    bias_current: float | None
+    points: np.ndarray = field(repr=False, default=None)  # type: ignore[assignment]
+
+    @property
+    def batch(self) -> int:
+        """Number of initial states."""
+        return int(self.terminated.size)
+
+    def trajectory(self, b: int) -> RealisticResult:
+        """Trajectory ``b`` as the reference's :class:`~mancal.simulation.realistic.RealisticResult`.
+
+        Needs ``store="grid"``; the arrays are cut where the trajectory ended.
+
+        Examples
+        --------
+        >>> import numpy as np
+        >>> from mancal.loop.controller import controller_from_gain
+        >>> from mancal.simulation.fast_realistic import simulate_realistic_batch
+        >>> ctl = controller_from_gain(np.diag([-6000.0, -6000.0]), 2, 2)
+        >>> res = simulate_realistic_batch("academic", ctl, [[1e-4, 0, 0, 0], [0, 1e-4, 0, 0]], 0.002)
+        >>> res.trajectory(1).max_abs_input.shape
+        (2,)
+        """
+        if self.x is None or self.u is None or self.i is None or self.y is None:
+            raise ArgumentError("trajectory() needs the grid: run with store='grid'")
+        if isinstance(b, bool) or int(b) != b or not 0 <= b < self.batch:
+            raise ArgumentError(f"b must be a whole number in [0, {self.batch}), got {b!r}")
+        b = int(b)
+        K = int(self.points[b])
+        k = int(np.sum(self.t_samples < self.t[K - 1] - 1e-15)) if K > 1 else 0
+        assert self.y_samples is not None and self.v_samples is not None
+        return RealisticResult(t=self.t[:K], x=self.x[:K, b], u=self.u[:K, b], i=self.i[:K, b],
+                               y=self.y[:K, b], t_samples=self.t_samples[:k], y_samples=self.y_samples[:k, b],
+                               v_samples=self.v_samples[:k, b], model=self.model, events=self.events[b],
+                               terminated=bool(self.terminated[b]), bias_current=self.bias_current,
+                               max_abs_bearing_displacement=(None if self.max_abs_bearing_displacement is None
+                                                             else self.max_abs_bearing_displacement[b]))
+
+
+# ------------------------------------------------------------------------------- figures and events
+
+
+class _Watch:
+    """Maxima and events of a batch on the output grid, sample after sample (the reference's rules)."""
+
+    def __init__(self, X0: np.ndarray, U0: np.ndarray, n: int, m: int, mech: Any, stop_at_contact: bool) -> None:
+        B = X0.shape[0]
+        self.n, self.m, self.mech, self.stop = n, m, mech, stop_at_contact
+        self.alive = np.ones(B, dtype=bool)
+        self.terminated = np.zeros(B, dtype=bool)
+        self.events: list[list[RealisticEvent]] = [[] for _ in range(B)]
+        self.flagged = np.zeros((B, m), dtype=bool)
+        self.max_i = np.abs(X0[:, n:n + m])
+        self.max_u = np.abs(U0)
+        self.max_x = np.abs(X0[:, : n // 2])
+        self.Tsb = mech.sensor_to_bearing
+        self.max_zb = None if self.Tsb is None else np.abs(X0[:, : self.Tsb.shape[0]] @ self.Tsb.T)
+        self.final = X0.copy()
+        self.points = np.ones(B, dtype=int)
+
+    def update(self, ts: np.ndarray, X: np.ndarray, U: np.ndarray, count: int) -> np.ndarray:
+        """Points ``X`` (P, B, N) at ``ts`` (P,) of ``count`` samples (P = count * substeps) with
+        commands ``U`` (count, B, m). Returns the mask (P, B) of the points that belong to the
+        trajectories (False after an end)."""
+        n, m, mech = self.n, self.m, self.mech
+        P, B = X.shape[0], X.shape[1]
+        sub = P // count
+        sample = np.repeat(np.arange(count), sub)
+        last = np.full(B, count - 1)
+        last[~self.alive] = -1
+        finite = np.all(np.isfinite(X), axis=2)                      # (P, B)
+        bad = ~finite
+        hit = np.zeros((P, B), dtype=bool)
+        radius = None
+        if self.Tsb is not None and mech.gap is not None and self.stop:
+            zB = np.einsum("pbj,kj->pbk", np.where(finite[..., None], X[..., : self.Tsb.shape[0]], 0.0), self.Tsb)
+            half = zB.shape[2] // 2
+            radius = np.hypot(zB[..., :half], zB[..., half:])       # (P, B, bearings)
+            hit = np.any(radius >= mech.gap, axis=2) & finite
+        ended = (hit | bad) & self.alive[None, :]
+        stop_kind = [""] * B
+        for b in np.flatnonzero(ended.any(axis=0)):
+            j = int(np.argmax(ended[:, b]))
+            if hit[j, b]:
+                bc = int(np.argmax(radius[j, b] >= mech.gap))    # type: ignore[index]
+                self.events[b].append(RealisticEvent("contact", float(ts[j]), bc, float(radius[j, b, bc])))  # type: ignore[index]
+                last[b] = sample[j]
+                stop_kind[b] = "contact"
+            else:
+                self.events[b].append(RealisticEvent("diverged", float(ts[j]), -1, float("nan")))
+                last[b] = sample[j] - 1                            # the sample that failed is dropped
+                stop_kind[b] = "diverged"
+        valid = sample[:, None] <= last[None, :]                    # (P, B)
+        if mech.bias_current is not None:
+            over = (np.abs(np.nan_to_num(X[:, :, n:n + m])) > mech.bias_current) & valid[..., None]
+            for b, k in zip(*np.nonzero(over.any(axis=0) & ~self.flagged)):
+                j = int(np.argmax(over[:, b, k]))
+                self.flagged[b, k] = True
+                self.events[b].append(RealisticEvent("current", float(ts[j]), int(k), float(X[j, b, n + k])))
+        Xv = np.where(valid[..., None], X, 0.0)
+        np.maximum(self.max_i, np.max(np.abs(Xv[:, :, n:n + m]), axis=0), out=self.max_i)
+        np.maximum(self.max_x, np.max(np.abs(Xv[:, :, : n // 2]), axis=0), out=self.max_x)
+        if self.max_zb is not None:
+            zb = np.abs(Xv[..., : self.Tsb.shape[0]] @ self.Tsb.T)       # type: ignore[union-attr]
+            np.maximum(self.max_zb, np.max(zb, axis=0), out=self.max_zb)
+        svalid = np.arange(count)[:, None] <= last[None, :]
+        np.maximum(self.max_u, np.max(np.abs(np.where(svalid[..., None], U, 0.0)), axis=0), out=self.max_u)
+        nvalid = valid.sum(axis=0)
+        rows = np.flatnonzero(nvalid > 0)
+        self.final[rows] = X[nvalid[rows] - 1, rows]
+        self.points += nvalid
+        for b in range(B):
+            if stop_kind[b]:
+                self.alive[b] = False
+                self.terminated[b] = True
+                self.events[b].sort(key=lambda e: e.time)
+        return valid
+
+
+# ------------------------------------------------------------------------------- the prepared loop
+
+
+def _cycle(Ts: float, period: float | None, cap: int) -> int:
+    """Smallest ``L <= cap`` with ``L Ts`` a whole number of ripple periods (else ``cap``)."""
+    if not period:
+        return 1
+    ratio = Fraction(Ts / period).limit_denominator(10 ** 6)
+    if abs(float(ratio) - Ts / period) > 1e-12 * (Ts / period):
+        return cap
+    return min(cap, ratio.denominator)
+
+
+def _compiler() -> str | None:
+    for name in ("gcc", "cc", "clang"):
+        path = shutil.which(name)
+        if path:
+            return path
+    return None
+
+
+class FastRealisticLoop:
+    """The realistic loop of ``controller`` on ``system``, prepared for fast batched runs.
+
+    Preparing builds what does not depend on the initial states: the transition matrices
+    (LTI, LTP: on first use for a horizon, then cached) or the compiled sample function
+    (nonlinear). :meth:`simulate` then runs any batch. Parameters as
+    :func:`simulate_realistic_batch`.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from mancal.loop.augment import pd2p
+    >>> from mancal.loop.controller import controller_from_parametrization
+    >>> from mancal.simulation.fast_realistic import FastRealisticLoop
+    >>> ctl = controller_from_parametrization(pd2p(4, 4, tau=1e-4), [-11155.7, -21.733])
+    >>> loop = FastRealisticLoop("prototype", ctl, model="lti")
+    >>> res = loop.simulate(1e-4 * np.eye(8)[0], 0.01, controller_init="settled")
+    >>> res.method, bool(abs(res.final_state[0, 0]) < 1e-5)
+    ('zoh', True)
+    """
+
+    def __init__(self, system: Any, controller: Any, *, model: str = "lti", substeps: int = 4,
+                 positions: Any = None, compiled: bool | None = None, cache_dir: str | os.PathLike | None = None,
+                 magnus_steps: int = 8) -> None:
+        from mancal.loop.controller import Controller
+        from mancal.loop.plant import realistic_plant
+        from mancal.model.systems import load_system
+
+        if model not in MODELS:
+            raise ArgumentError(f"model must be one of {', '.join(MODELS)}; got {model!r}")
+        if not isinstance(controller, Controller):
+            raise ArgumentError(f"controller must be a mancal.loop.controller.Controller, got "
+                                f"{type(controller).__name__}")
+        if controller.loop.digital is None or controller.discrete is None:
+            raise ArgumentError("controller: the fast realistic simulation needs a sampled controller "
+                                "(loop.digital set); use mancal.simulation.realistic.simulate_realistic")
+        if isinstance(substeps, bool) or int(substeps) != substeps or substeps < 1:
+            raise ArgumentError(f"substeps must be a whole number >= 1, got {substeps!r}")
+        if isinstance(magnus_steps, bool) or int(magnus_steps) != magnus_steps or magnus_steps < 1:
+            raise ArgumentError(f"magnus_steps must be a whole number >= 1, got {magnus_steps!r}")
+        if compiled not in (None, True, False):
+            raise ArgumentError(f"compiled must be None, True or False, got {compiled!r}")
+        self.system = load_system(system)
+        self.controller = controller
+        self.model = model
+        self.substeps = int(substeps)
+        self.magnus_steps = int(magnus_steps)
+        loop = controller.loop
+        self.plant = plant = realistic_plant(self.system, loop, positions=positions)
+        self.n, self.m, self.q, self.N = plant.n, plant.m, plant.q, plant.N
+        if controller.m != self.m or controller.q != self.q:
+            raise ArgumentError(f"the controller maps {controller.q} sensor readings to {controller.m} inputs; "
+                                f"system {self.system.name!r} has {self.q} sensors and {self.m} inputs")
+        self.mech = _mechanics(self.system)
+        self.dc = controller.discrete
+        self.Ts = float(loop.digital.Ts)
+        self.delay = int(loop.digital.delay_samples)
+        self.ga = float(loop.amplifier.gain)
+        self.Imax = loop.amplifier.current_limit
+        n, m, N = self.n, self.m, self.N
+        self.Br = np.zeros((N, m))
+        self.Br[n:n + m] = -loop.amplifier.pole * np.eye(m)           # the reference r drives the amplifiers
+        self._transitions: tuple[int, np.ndarray, np.ndarray] | None = None
+        self._step: Any = None
+        self.method = {"lti": "zoh", "ltp": "magnus"}.get(model, "")
+        if model == "ltp" and self.mech.B_t is None:
+            raise ArgumentError(f"--model ltp needs a time-periodic model; system {self.system.name!r} has none "
+                                "(use lti)")
+        if model == "nonlinear":
+            if self.mech.rhs is None:
+                raise ArgumentError(f"--model nonlinear needs a nonlinear model; system {self.system.name!r} "
+                                    "has none (use lti)")
+            cc = _compiler()
+            if compiled is True and cc is None:
+                raise ResourceError("compiled=True needs a C compiler (gcc, cc or clang) on PATH")
+            step = self._build_step()
+            if compiled is not False and cc is not None:
+                self._step = self._compile(step, cc, cache_dir)
+                self.method = "dop853-c"
+            else:
+                self._step = step
+                self.method = "dop853-vm"
+
+    # ---------------------------------------------------------------- linear models
+
+    def _linear_transitions(self, k_total: int) -> tuple[int, np.ndarray, np.ndarray]:
+        """``(L, Phi, Gamma)``: per output interval of ``L`` samples, reused cyclically."""
+        sub, h = self.substeps, self.Ts / self.substeps
+        if self.model == "lti":
+            Ah, Bh = _zoh(self.plant.A, self.Br, h)
+            return 1, np.broadcast_to(Ah, (sub, self.N, self.N)), np.broadcast_to(Bh, (sub, self.N, self.m))
+        L = _cycle(self.Ts, self.mech.period, k_total)
+        cached = self._transitions
+        if cached is not None and (cached[0] == L or cached[0] >= k_total):
+            return cached
+        from mancal.loop.periodic import periodic_transitions, time_varying_input
+
+        plant_r = replace(self.plant, B=self.Br)
+        Phi, Gam = periodic_transitions(plant_r, time_varying_input(self.system), h, L * sub,
+                                        substeps=self.magnus_steps)
+        self._transitions = (L, Phi, Gam)
+        return self._transitions
+
+    # ---------------------------------------------------------------- nonlinear model
+
+    def _casadi_rhs(self) -> Any:
+        from mancal.simulation.fast import _casadi_rhs
+
+        plant = getattr(self.system, "plant", None)
+        if plant is None:
+            from mancal.generated import casadi_model
+
+            return casadi_model.function("rhs"), None
+        return _casadi_rhs(plant), np.asarray(plant.p, dtype=float)
+
+    def _build_step(self) -> Any:
+        """One sample as a CasADi function ``(w, t, nu) -> (w+, points, u, v)``.
+
+        ``w = [x; i; s; z; delay line]``; ``points`` the ``substeps`` output points
+        ``[x; i; s]`` (columns); ``nu`` the sensor noise of the sample.
+        """
+        import casadi as ca
+        from scipy.integrate import DOP853
+
+        rhs, p = self._casadi_rhs()
+        if p is None:
+            from mancal.model.evaluate import pack
+
+            p = np.asarray(pack(self.system.parameters), dtype=float)
+        n, m, q, N = self.n, self.m, self.q, self.N
+        dc, d = self.dc, self.delay
+        nk = dc.nk
+        loop = self.controller.loop
+        wa, ws, gs = -loop.amplifier.pole, -loop.sensor.pole, loop.sensor.gain
+        sub = self.substeps
+        h = self.Ts / sub
+        P = ca.DM(p)
+        Cp = ca.DM(self.plant.positions)
+        A_rk, B_rk, C_rk = DOP853.A, DOP853.B, DOP853.C
+
+        # x'' along the solution, by forward AD: f_x f + f_i i' + f_t with i' = w_a (r - i)
+        xa, ia, ra, ta = ca.SX.sym("x", n), ca.SX.sym("i", m), ca.SX.sym("r", m), ca.SX.sym("t")
+        fa = rhs(xa, ia, ta, P)
+        second = ca.Function("second", [xa, ia, ta, ra],
+                             [ca.jtimes(fa, ca.vertcat(xa, ia, ta), ca.vertcat(fa, wa * (ra - ia), 1))])
+        # weights of the exact sensor step over the quintic Hermite interpolant of C_p x on [0, h]:
+        # int_0^h w_s exp(-w_s (h - tau)) H_j(tau / h) dtau, by 40-point Gauss-Legendre (exact to rounding)
+        gx, gw = np.polynomial.legendre.leggauss(40)
+        sig, wq = (gx + 1.0) / 2.0, gw / 2.0
+        kernel = ws * h * np.exp(-ws * h * (1.0 - sig))
+        e = np.arange(6.0)
+        cond = np.zeros((6, 6))                        # rows: p(0), p'(0), p''(0), p(1), p'(1), p''(1)
+        cond[0, 0], cond[1, 1], cond[2, 2] = 1.0, 1.0, 2.0
+        cond[3], cond[4], cond[5] = 1.0, e, e * (e - 1.0)
+        moments = np.array([np.sum(wq * kernel * sig ** k) for k in range(6)])
+        a = moments @ np.linalg.inv(cond)
+        es, ea = math.exp(-ws * h), math.exp(-wa * h)
+
+        # one output interval: (x, i, s, f, g; r, t) -> same at t + h (f = x', g = x'')
+        x, i, s = ca.SX.sym("x", n), ca.SX.sym("i", m), ca.SX.sym("s", q)
+        f, g = ca.SX.sym("f", n), ca.SX.sym("g", n)
+        r, t = ca.SX.sym("r", m), ca.SX.sym("t")
+        K = [f]
+        for st in range(1, len(B_rk)):
+            xs = x + h * sum(A_rk[st, j] * K[j] for j in range(st) if A_rk[st, j] != 0.0)
+            cur = r + (i - r) * math.exp(-wa * C_rk[st] * h)
+            K.append(rhs(xs, cur, t + C_rk[st] * h, P))
+        xn = x + h * sum(B_rk[j] * K[j] for j in range(len(B_rk)) if B_rk[j] != 0.0)
+        i_n = r + (i - r) * ea
+        fn = rhs(xn, i_n, t + h, P)
+        gn = second(xn, i_n, t + h, r)
+        s_n = es * s + gs * (Cp @ (a[0] * x + a[1] * h * f + a[2] * h * h * g + a[3] * xn + a[4] * h * fn
+                                   + a[5] * h * h * gn))
+        interval = ca.Function("interval", [x, i, s, f, g, r, t], [xn, i_n, s_n, fn, gn])
+        chain = interval.mapaccum("chain", sub, 5)
+
+        # the sample: read, compute, shift the delay line, clip, integrate (MX: the interval is called)
+        w = ca.MX.sym("w", N + nk + d * m)
+        tk, nu = ca.MX.sym("t"), ca.MX.sym("nu", q)
+        xk, ik, sk = w[:n], w[n:n + m], w[n + m:N]
+        z, line = w[N:N + nk], w[N + nk:]
+        yk = sk + nu
+        v = ca.mtimes(ca.DM(dc.C), z) + ca.mtimes(ca.DM(dc.D), yk)
+        zn = ca.mtimes(ca.DM(dc.A), z) + ca.mtimes(ca.DM(dc.B), yk)
+        if d:
+            u, line_n = line[:m], ca.vertcat(line[m:], v)
+        else:
+            u, line_n = v, line
+        rk = self.ga * u
+        if self.Imax is not None:
+            rk = ca.fmin(ca.fmax(rk, -self.Imax), self.Imax)
+        f0 = rhs(xk, ik, tk, P)
+        g0 = second(xk, ik, tk, rk)
+        times = tk + h * ca.DM(np.arange(sub)).T
+        X, I, S, _, _ = chain(xk, ik, sk, f0, g0, ca.repmat(rk, 1, sub), times)
+        pts = ca.vertcat(X, I, S)
+        w_next = ca.vertcat(pts[:, -1], zn, line_n)
+        return ca.Function("mancal_realistic_sample", [w, tk, nu], [w_next, pts, u, v])
+
+    def _compile(self, step: Any, cc: str, cache_dir: str | os.PathLike | None) -> Any:
+        """C source of the sample function plus a driver loop over samples and batch, compiled and
+        loaded with ctypes (the driver reads and writes NumPy buffers: no copies, no per-call overhead)."""
+        import ctypes
+
+        import casadi as ca
+
+        cg = ca.CodeGenerator("mancal_realistic_sample.c", {"with_header": False})
+        cg.add(step)
+        source = cg.dump() + _DRIVER
+        digest = hashlib.sha256((source + _CFLAGS).encode()).hexdigest()[:20]
+        if cache_dir is None:
+            # no persistent state: a private directory that lives as long as this object
+            self._tmp = tempfile.TemporaryDirectory(prefix="mancal-fast-realistic-")
+            folder = Path(self._tmp.name)
+        else:
+            folder = Path(cache_dir)
+            try:
+                folder.mkdir(parents=True, exist_ok=True)
+            except OSError as exc:
+                raise ArgumentError(f"cache_dir {str(folder)!r} cannot be created ({exc})") from None
+        lib_path = folder / f"mancal_realistic_{digest}.so"
+        if not lib_path.exists():
+            src = folder / f"mancal_realistic_{digest}.{os.getpid()}.c"
+            src.write_text(source)
+            part = folder / f"mancal_realistic_{digest}.{os.getpid()}.so"
+            cmd = [cc, "-shared", "-fPIC", _CFLAGS, str(src), "-o", str(part), "-lm"]
+            proc = subprocess.run(cmd, capture_output=True, text=True)
+            if proc.returncode != 0:
+                raise ResourceError(f"compiling the realistic-loop sample function failed ({cc}): "
+                                    f"{proc.stderr.strip()[:400]}")
+            os.replace(part, lib_path)              # atomic: a concurrent run never loads half a file
+            src.unlink(missing_ok=True)
+        lib = ctypes.CDLL(str(lib_path))
+        fn = lib.mancal_realistic_run
+        fn.restype = ctypes.c_int
+        fn.argtypes = [ctypes.c_void_p] * 3 + [ctypes.c_longlong] * 6 + [ctypes.c_void_p] * 3
+        self._lib = lib                              # keep the library loaded as long as the function
+        return fn
+
+    # ---------------------------------------------------------------- runs
+
+    def simulate(self, X0: Any, t_end: float, *, controller_init: str | None = None, sensors_settled: bool = True,
+                 noise: bool = False, seed: int | None = 0, stop_at_contact: bool = True,
+                 store: str = "grid") -> RealisticBatch:
+        """Run the batch ``X0`` (rows: mechanical initial states) over ``t_end`` seconds.
+
+        See :func:`simulate_realistic_batch` for the parameters.
+
+        Examples
+        --------
+        >>> import numpy as np
+        >>> from mancal.loop.controller import controller_from_gain
+        >>> from mancal.simulation.fast_realistic import FastRealisticLoop
+        >>> ctl = controller_from_gain(np.diag([-6000.0, -6000.0]), 2, 2)
+        >>> FastRealisticLoop("academic", ctl).simulate([1e-4, 0, 0, 0], 0.001).x.shape
+        (41, 1, 4)
+        """
+        n, m, q, N = self.n, self.m, self.q, self.N
+        if controller_init is None:
+            controller_init = self.controller.results.get("initial_controller_state") or "zero"
+        if controller_init not in ("zero", "settled"):
+            raise ArgumentError(f"controller_init must be 'zero' or 'settled', got {controller_init!r}")
+        if store not in STORE:
+            raise ArgumentError(f"store must be one of {', '.join(STORE)}; got {store!r}")
+        try:
+            T = float(t_end)
+        except (TypeError, ValueError):
+            raise ArgumentError(f"t_end must be a number of seconds, got {t_end!r}") from None
+        if not math.isfinite(T) or T <= 0:
+            raise ArgumentError(f"t_end must be finite and > 0 (s), got {t_end!r}")
+        k_total = int(math.floor(T / self.Ts + 1e-9))
+        if k_total < 1:
+            raise ArgumentError(f"t_end = {T:g} s is shorter than one sample ({self.Ts:g} s)")
+        X0 = np.asarray(X0, dtype=float)
+        if X0.ndim == 1:
+            X0 = X0[None, :]
+        if X0.ndim != 2 or X0.shape[1] != n or X0.shape[0] == 0:
+            raise ArgumentError(f"X0 must have shape (batch, {n}) or ({n},), got {np.shape(X0)}")
+        if not np.all(np.isfinite(X0)):
+            raise ArgumentError("X0 has non-finite entries")
+        B = X0.shape[0]
+        T_embed = self.plant.embedding(sensors_settled=sensors_settled)
+        XC0 = X0 @ T_embed.T                                         # (B, N)
+        dc = self.dc
+        if controller_init == "zero":
+            Z0 = np.zeros((B, dc.nk))
+        else:
+            Z0 = np.array([_settled_state(dc.A, dc.B, XC0[b, n + m:], True) for b in range(B)]).reshape(B, dc.nk)
+        if noise:
+            rms = self.controller.loop.sensor.noise_rms
+            # the reference draws standard_normal(q) sample after sample from default_rng(seed): the same numbers
+            Nu = rms * np.random.default_rng(seed).standard_normal((k_total, q)) if rms else np.zeros((k_total, q))
+        else:
+            Nu = np.zeros((k_total, q))
+        sub = self.substeps
+        h = self.Ts / sub
+        t_samples = self.Ts * np.arange(k_total)
+        t = np.concatenate([[0.0], (t_samples[:, None] + h * np.arange(1, sub + 1)[None, :]).ravel()])
+        grid = store == "grid"
+        if self.model == "nonlinear":
+            chunks: Any = [(0, k_total, *self._run_nonlinear(XC0, Z0, Nu, k_total))]
+        else:
+            # the maxima need every point; without the grid only a chunk of samples is held at a time
+            chunk = max(1, min(k_total, 2_000_000 // max(1, B * sub * N)))
+            chunks = self._run_linear(XC0, Z0, Nu, k_total, chunk)
+        watch = None
+        kept: list[tuple[np.ndarray, ...]] = []
+        for k0, k1, pts, U, V, Y in chunks:
+            if watch is None:     # the command at t = 0 is the first held one (as the reference)
+                watch = _Watch(XC0, U[0], n, m, self.mech, stop_at_contact)
+            valid = watch.update(t[1 + k0 * sub:1 + k1 * sub], pts, U, k1 - k0)
+            if grid:
+                pts[~valid] = np.nan
+                U = U.copy()
+                U[~valid[sub - 1::sub]] = np.nan
+                kept.append((pts, U, V, Y))
+        assert watch is not None
+        x = u = i = y = ys = vs = None
+        if grid:
+            full = np.concatenate([XC0[None]] + [c[0] for c in kept], axis=0)
+            x, i, y = full[..., :n], full[..., n:n + m], full[..., n + m:]
+            U = np.concatenate([c[1] for c in kept], axis=0)
+            u = np.concatenate([U[:1], np.repeat(U, sub, axis=0)], axis=0)
+            ys = np.concatenate([c[3] for c in kept], axis=0)
+            vs = np.concatenate([c[2] for c in kept], axis=0)
+        events = tuple(tuple(sorted(e, key=lambda ev: ev.time)) for e in watch.events)
+        return RealisticBatch(t=t, x=x, u=u, i=i, y=y, t_samples=t_samples, y_samples=ys, v_samples=vs,
+                              model=self.model, method=self.method,
+                              events=events, terminated=watch.terminated,
+                              final_state=watch.final, max_abs_input=watch.max_i, max_abs_command=watch.max_u,
+                              max_abs_displacement=watch.max_x, max_abs_bearing_displacement=watch.max_zb,
+                              bias_current=self.mech.bias_current, points=watch.points)
+
+    def _run_linear(self, XC0: np.ndarray, Z0: np.ndarray, Nu: np.ndarray, k_total: int, chunk: int):
+        """Yield ``(k0, k1, points, U, V, Y)`` for chunks of ``chunk`` samples."""
+        n, m, N = self.n, self.m, self.N
+        sub = self.substeps
+        L, Phi, Gam = self._linear_transitions(k_total)
+        PhiT = np.ascontiguousarray(np.swapaxes(Phi, 1, 2))
+        GamT = np.ascontiguousarray(np.swapaxes(Gam, 1, 2))
+        dc, d = self.dc, self.delay
+        AdT, BdT, CdT, DdT = dc.A.T, dc.B.T, dc.C.T, dc.D.T
+        B = XC0.shape[0]
+        xc, z = XC0.copy(), Z0.copy()
+        line = [np.zeros((B, m)) for _ in range(d)]           # commands on their way (oldest first)
+        Imax = self.Imax
+        for k0 in range(0, k_total, chunk):
+            k1 = min(k_total, k0 + chunk)
+            pts = np.empty(((k1 - k0) * sub, B, N))
+            U = np.empty((k1 - k0, B, m))
+            V = np.empty((k1 - k0, B, m))
+            Y = np.empty((k1 - k0, B, self.q))
+            for k in range(k0, k1):
+                yk = xc[:, n + m:] + Nu[k]
+                vk = z @ CdT + yk @ DdT
+                z = z @ AdT + yk @ BdT
+                if d:
+                    line.append(vk)
+                    uk = line.pop(0)
+                else:
+                    uk = vk
+                rk = self.ga * uk
+                if Imax is not None:
+                    rk = np.clip(rk, -Imax, Imax)
+                base = (k % L) * sub
+                row = (k - k0) * sub
+                for j in range(sub):
+                    xc = xc @ PhiT[base + j] + rk @ GamT[base + j]
+                    pts[row + j] = xc
+                U[k - k0], V[k - k0], Y[k - k0] = uk, vk, yk
+            yield k0, k1, pts, U, V, Y
+
+    def _run_nonlinear(self, XC0: np.ndarray, Z0: np.ndarray, Nu: np.ndarray, k_total: int):
+        n, m, q, N = self.n, self.m, self.q, self.N
+        B = XC0.shape[0]
+        sub = self.substeps
+        W0 = np.ascontiguousarray(np.hstack([XC0, Z0, np.zeros((B, self.delay * m))]))
+        times = self.Ts * np.arange(k_total)
+        nu = np.ascontiguousarray(Nu, dtype=float)
+        if self.method == "dop853-c":
+            P = np.empty((B, k_total, sub, N))
+            Ub = np.empty((B, k_total, m))
+            Vb = np.empty((B, k_total, m))
+            flag = self._step(W0.ctypes.data, times.ctypes.data, nu.ctypes.data, k_total, B, W0.shape[1], sub * N,
+                              m, q, P.ctypes.data, Ub.ctypes.data, Vb.ctypes.data)
+            if flag:
+                raise NumericalError(f"the compiled realistic-loop sample function failed (code {flag})")
+            pts = P.reshape(B, k_total * sub, N).transpose(1, 0, 2)
+            U, V = Ub.transpose(1, 0, 2), Vb.transpose(1, 0, 2)
+        else:
+            pts, U, V = self._run_vm(W0, times, nu, k_total)
+        # what the controller read: the sensor state at the sample instants, plus the noise
+        S = np.concatenate([XC0[None, :, n + m:], pts[sub - 1::sub][:-1, :, n + m:]], axis=0)
+        Y = S + Nu[:, None, :]
+        return np.ascontiguousarray(pts), np.ascontiguousarray(U), np.ascontiguousarray(V), Y
+
+    def _run_vm(self, W0: np.ndarray, times: np.ndarray, nu: np.ndarray, k_total: int):
+        """CasADi's virtual machine, in chunks of samples (``mapaccum`` costs time in its length)."""
+        import casadi as ca
+
+        N, m = self.N, self.m
+        sub = self.substeps
+        B = W0.shape[0]
+        size = min(k_total, 256)
+        fns: dict[int, Any] = {}
+        pts = np.empty((k_total * sub, B, N))
+        U = np.empty((k_total, B, m))
+        V = np.empty((k_total, B, m))
+        for b in range(B):
+            w = ca.DM(W0[b])
+            for k0 in range(0, k_total, size):
+                k1 = min(k_total, k0 + size)
+                if k1 - k0 not in fns:
+                    fns[k1 - k0] = self._step.mapaccum("chunk", k1 - k0)
+                out = fns[k1 - k0](w, ca.DM(times[k0:k1]).T, ca.DM(nu[k0:k1].T))
+                w = out[0][:, -1]
+                pts[k0 * sub:k1 * sub, b] = np.asarray(out[1]).T
+                U[k0:k1, b] = np.asarray(out[2]).T
+                V[k0:k1, b] = np.asarray(out[3]).T
+        return pts, U, V
+
+
+def simulate_realistic_batch(system: Any, controller: Any, X0: Any, t_end: float, *, model: str = "lti",
+                             controller_init: str | None = None, sensors_settled: bool = True,
+                             noise: bool = False, seed: int | None = 0, substeps: int = 4, positions: Any = None,
+                             stop_at_contact: bool = True, store: str = "grid", compiled: bool | None = None,
+                             cache_dir: str | os.PathLike | None = None, magnus_steps: int = 8) -> RealisticBatch:
+    """Simulate the realistic loop from many initial states, fast (see the module docstring).
+
+    Parameters
+    ----------
+    system : mancal.System or a name/path :func:`mancal.load_system` takes
+    controller : mancal.loop.controller.Controller
+        With a sampled loop (``loop.digital``); a continuous controller is refused.
+    X0 : array_like, shape (batch, n) or (n,)
+        Mechanical initial states (the plant state is built from each as the reference does).
+    t_end : float
+        Horizon (s), at least one sample.
+    model : {"lti", "ltp", "nonlinear"}
+    controller_init : {"zero", "settled"}, optional
+        As :func:`~mancal.simulation.realistic.simulate_realistic` (default: the controller's
+        ``initial_controller_state``, else ``"zero"``).
+    sensors_settled : bool
+        Sensors start reading ``x0`` (default) or zero.
+    noise : bool
+        The sensors' white noise, seeded by ``seed``: the same realization for every initial
+        state, and the same numbers as the reference with that seed.
+    seed : int or None
+    substeps : int
+        Output points per sample (as the reference), ``>= 1``; on the nonlinear model also the
+        number of integration steps per sample.
+    positions : optional
+        What the sensors read (:func:`mancal.loop.plant.position_selector`).
+    stop_at_contact : bool
+        End a trajectory after the sample in which a bearing reaches the gap.
+    store : {"grid", "summary"}
+        Keep every output point (``(K, batch, .)`` arrays), or only the maxima, events and
+        final states (for large batches: 1000 states over 0.1 s are 0.9 GB on the grid).
+    compiled : bool, optional
+        Nonlinear model: compile the sample function to C (default when a C compiler is found;
+        ``True`` requires one, ``False`` uses CasADi's virtual machine).
+    cache_dir : path, optional
+        Keep the compiled library there (reused across runs and processes, keyed by a hash of
+        its C source); default a temporary directory per call (compilation takes seconds).
+    magnus_steps : int
+        LTP model: Magnus steps per output interval (:func:`mancal.loop.periodic.periodic_transitions`).
+
+    Returns
+    -------
+    RealisticBatch
+
+    Raises
+    ------
+    ArgumentError
+        An unknown model or store; a model the system lacks; ``X0`` of the wrong shape or not
+        finite; a non-positive or too short ``t_end``; a controller that is not sampled or does
+        not fit the plant; bad ``substeps``, ``controller_init``, ``compiled``.
+    ResourceError
+        ``compiled=True`` without a C compiler, or the compilation failed.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from mancal.loop.augment import pd2p
+    >>> from mancal.loop.controller import controller_from_parametrization
+    >>> from mancal.simulation.fast_realistic import simulate_realistic_batch
+    >>> ctl = controller_from_parametrization(pd2p(4, 4, tau=1e-4), [-11155.7, -21.733])
+    >>> res = simulate_realistic_batch("prototype", ctl, 1e-4 * np.eye(8)[0], 0.004, model="ltp")
+    >>> res.model, res.events[0][0].kind     # zero controller state: the derivative kicks
+    ('ltp', 'current')
+    """
+    loop = FastRealisticLoop(system, controller, model=model, substeps=substeps, positions=positions,
+                             compiled=compiled, cache_dir=cache_dir, magnus_steps=magnus_steps)
+    return loop.simulate(X0, t_end, controller_init=controller_init, sensors_settled=sensors_settled, noise=noise,
+                         seed=seed, stop_at_contact=stop_at_contact, store=store)
