@@ -222,7 +222,7 @@ def test_ltp_current_design_keeps_i0_on_ltp_and_nonlinear(system):
     from mancal.simulation.realistic import simulate_realistic
 
     spec = load_spec("proto-pd-current-ltp")
-    assert spec.current["model"] == "both" and spec.current["verify_model"] == "nonlinear"
+    assert spec.current["models"] == ("lti", "ltp") and spec.current["verify_model"] == "nonlinear"
     spec = replace(spec, continuous_reference=False)
     res = design_from_spec(spec, penalties=False, simulate_check=False)
     assert res.ok

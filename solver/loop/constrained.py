@@ -52,9 +52,13 @@ of a horizon; since the amplifier is LTI on that model too, the convexity argume
 extends the current bound between samples. The rows are exact in ``theta`` (forward
 sensitivities of the LTV recursion; ``F_k`` is affine in ``theta``, so
 ``d2x_{k+1} = F_k d2x_k + D_ki dx_kj + D_kj dx_ki``). After the horizon there is no proof on
-the LTP model (no invariant set of a periodic Lyapunov matrix is used), nor on the nonlinear
-model at all: SPEC 9.3's "verify by simulation" applies, and :mod:`mancal.loop.spec` can tighten
-the LTP rows until the simulation on the nonlinear model keeps the limit (``verify_model``).
+the LTP model (no invariant set of a periodic Lyapunov matrix is used): SPEC 9.3's "verify by
+simulation" applies. The same rows on the nonlinear model (the model's network forces, the
+sampled loop integrated by Lawson's RK4 around the LTI plant, :mod:`mancal.loop.nonlinear_loop`)
+bound the discretized nonlinear response over their horizon, with exact derivatives of that
+recursion; they are about ten times dearer per evaluation. :mod:`mancal.loop.spec` can also
+tighten the LTP rows until the simulation on the nonlinear model keeps the limit
+(``verify_model``).
 
 Derivatives
 -----------
