@@ -246,54 +246,61 @@ class _Watch:
         P, B = X.shape[0], X.shape[1]
         sub = P // count
         sample = np.repeat(np.arange(count), sub)
-        last = np.full(B, count - 1)
-        last[~self.alive] = -1
-        finite = np.all(np.isfinite(X), axis=2)                      # (P, B)
-        bad = ~finite
-        hit = np.zeros((P, B), dtype=bool)
-        radius = None
-        if self.Tsb is not None and mech.gap is not None and self.stop:
-            zB = np.einsum("pbj,kj->pbk", np.where(finite[..., None], X[..., : self.Tsb.shape[0]], 0.0), self.Tsb)
-            half = zB.shape[2] // 2
-            radius = np.hypot(zB[..., :half], zB[..., half:])       # (P, B, bearings)
-            hit = np.any(radius >= mech.gap, axis=2) & finite
-        ended = (hit | bad) & self.alive[None, :]
-        stop_kind = [""] * B
+        last = np.where(self.alive, count - 1, -1)
+        with np.errstate(invalid="ignore"):
+            finite = np.isfinite(X.sum(axis=2))                       # (P, B); a NaN or inf anywhere
+            hit = np.zeros((P, B), dtype=bool)
+            zB = None
+            if self.Tsb is not None:
+                zB = X[..., : self.Tsb.shape[0]] @ self.Tsb.T               # (P, B, p) bearing coordinates
+                if mech.gap is not None and self.stop:
+                    half = zB.shape[2] // 2
+                    r2 = zB[..., :half] ** 2 + zB[..., half:] ** 2
+                    hit = np.any(r2 >= mech.gap ** 2, axis=2) & finite
+        ended = (hit | ~finite) & self.alive[None, :]
+        stop_kind: dict[int, str] = {}
         for b in np.flatnonzero(ended.any(axis=0)):
             j = int(np.argmax(ended[:, b]))
             if hit[j, b]:
-                bc = int(np.argmax(radius[j, b] >= mech.gap))    # type: ignore[index]
-                self.events[b].append(RealisticEvent("contact", float(ts[j]), bc, float(radius[j, b, bc])))  # type: ignore[index]
+                assert zB is not None
+                half = zB.shape[2] // 2
+                radius = np.hypot(zB[j, b, :half], zB[j, b, half:])
+                bc = int(np.argmax(radius >= mech.gap * (1 - 1e-15)))
+                self.events[b].append(RealisticEvent("contact", float(ts[j]), bc, float(radius[bc])))
                 last[b] = sample[j]
-                stop_kind[b] = "contact"
+                stop_kind[int(b)] = "contact"
             else:
                 self.events[b].append(RealisticEvent("diverged", float(ts[j]), -1, float("nan")))
                 last[b] = sample[j] - 1                            # the sample that failed is dropped
-                stop_kind[b] = "diverged"
-        valid = sample[:, None] <= last[None, :]                    # (P, B)
+                stop_kind[int(b)] = "diverged"
+        everything = bool(np.all(last == count - 1))
+        if everything:
+            valid = np.ones((P, B), dtype=bool)
+            Xv, Uv, zBv = X, U, zB
+        else:
+            valid = sample[:, None] <= last[None, :]                    # (P, B)
+            Xv = np.where(valid[..., None], X, 0.0)
+            Uv = np.where((np.arange(count)[:, None] <= last[None, :])[..., None], U, 0.0)
+            zBv = None if zB is None else np.where(valid[..., None], zB, 0.0)
+        Iabs = np.abs(Xv[:, :, n:n + m])
+        peak_i = np.max(Iabs, axis=0)
         if mech.bias_current is not None:
-            over = (np.abs(np.nan_to_num(X[:, :, n:n + m])) > mech.bias_current) & valid[..., None]
-            for b, k in zip(*np.nonzero(over.any(axis=0) & ~self.flagged)):
-                j = int(np.argmax(over[:, b, k]))
+            for b, k in zip(*np.nonzero((peak_i > mech.bias_current) & ~self.flagged)):
+                j = int(np.argmax(Iabs[:, b, k] > mech.bias_current))
                 self.flagged[b, k] = True
                 self.events[b].append(RealisticEvent("current", float(ts[j]), int(k), float(X[j, b, n + k])))
-        Xv = np.where(valid[..., None], X, 0.0)
-        np.maximum(self.max_i, np.max(np.abs(Xv[:, :, n:n + m]), axis=0), out=self.max_i)
+        np.maximum(self.max_i, peak_i, out=self.max_i)
         np.maximum(self.max_x, np.max(np.abs(Xv[:, :, : n // 2]), axis=0), out=self.max_x)
-        if self.max_zb is not None:
-            zb = np.abs(Xv[..., : self.Tsb.shape[0]] @ self.Tsb.T)       # type: ignore[union-attr]
-            np.maximum(self.max_zb, np.max(zb, axis=0), out=self.max_zb)
-        svalid = np.arange(count)[:, None] <= last[None, :]
-        np.maximum(self.max_u, np.max(np.abs(np.where(svalid[..., None], U, 0.0)), axis=0), out=self.max_u)
-        nvalid = valid.sum(axis=0)
+        if self.max_zb is not None and zBv is not None:
+            np.maximum(self.max_zb, np.max(np.abs(zBv), axis=0), out=self.max_zb)
+        np.maximum(self.max_u, np.max(np.abs(Uv), axis=0), out=self.max_u)
+        nvalid = (last + 1) * sub
         rows = np.flatnonzero(nvalid > 0)
         self.final[rows] = X[nvalid[rows] - 1, rows]
-        self.points += nvalid
-        for b in range(B):
-            if stop_kind[b]:
-                self.alive[b] = False
-                self.terminated[b] = True
-                self.events[b].sort(key=lambda e: e.time)
+        self.points += np.maximum(nvalid, 0)
+        for b, kind in stop_kind.items():
+            self.alive[b] = False
+            self.terminated[b] = True
         return valid
 
 
@@ -308,6 +315,44 @@ def _cycle(Ts: float, period: float | None, cap: int) -> int:
     if abs(float(ratio) - Ts / period) > 1e-12 * (Ts / period):
         return cap
     return min(cap, ratio.denominator)
+
+
+def _expm_small(Om: np.ndarray) -> np.ndarray:
+    """``expm`` of a stack of matrices (k, n, n) by a degree-14 Taylor polynomial after scaling
+    to a 1-norm of at most 1/2 (then squaring): truncation below ``0.5**15 / 15! = 2e-17``, so
+    the rounding of the products is the error. The Magnus steps have norms near ``w_s dt``
+    (0.2 at the defaults), where this needs no squaring at all."""
+    norm = float(np.max(np.sum(np.abs(Om), axis=-2))) if Om.size else 0.0
+    squarings = max(0, int(math.ceil(math.log2(norm / 0.5)))) if norm > 0.5 else 0
+    X = Om / (2.0 ** squarings)
+    eye = np.eye(Om.shape[-1])
+    E = eye + X / 14.0
+    for k in range(13, 0, -1):
+        E = eye + (X @ E) / k
+    for _ in range(squarings):
+        E = E @ E
+    return E
+
+
+def _magnus_transitions(plant: Any, B_t: Any, h: float, steps: int, substeps: int) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`mancal.loop.periodic.periodic_transitions` (same fourth-order Magnus formula, same
+    Gauss points), with the matrix exponentials of all the steps evaluated at once
+    (:func:`_expm_small`) and the products over the Magnus steps vectorized across the intervals:
+    the same numbers to rounding, many times faster for the thousands of steps of a cycle."""
+    from mancal.loop.periodic import _G, _generator
+
+    N, m = plant.B.shape
+    dt = h / substeps
+    starts = dt * np.arange(steps * substeps)
+    M = _generator(plant, np.asarray(B_t(np.concatenate([starts + dt * (0.5 - _G), starts + dt * (0.5 + _G)])),
+                                     dtype=float))
+    M1, M2 = M[: starts.size], M[starts.size:]
+    Om = 0.5 * dt * (M1 + M2) + (math.sqrt(3.0) / 12.0) * dt * dt * (M2 @ M1 - M1 @ M2)
+    E = _expm_small(Om).reshape(steps, substeps, N + m, N + m)
+    U = E[:, 0]
+    for j in range(1, substeps):
+        U = E[:, j] @ U
+    return np.ascontiguousarray(U[:, :N, :N]), np.ascontiguousarray(U[:, :N, N:])
 
 
 def _compiler() -> str | None:
@@ -413,11 +458,10 @@ class FastRealisticLoop:
         cached = self._transitions
         if cached is not None and (cached[0] == L or cached[0] >= k_total):
             return cached
-        from mancal.loop.periodic import periodic_transitions, time_varying_input
+        from mancal.loop.periodic import time_varying_input
 
-        plant_r = replace(self.plant, B=self.Br)
-        Phi, Gam = periodic_transitions(plant_r, time_varying_input(self.system), h, L * sub,
-                                        substeps=self.magnus_steps)
+        Phi, Gam = _magnus_transitions(replace(self.plant, B=self.Br), time_varying_input(self.system), h, L * sub,
+                                       self.magnus_steps)
         self._transitions = (L, Phi, Gam)
         return self._transitions
 
@@ -656,8 +700,16 @@ class FastRealisticLoop:
         n, m, N = self.n, self.m, self.N
         sub = self.substeps
         L, Phi, Gam = self._linear_transitions(k_total)
-        PhiT = np.ascontiguousarray(np.swapaxes(Phi, 1, 2))
-        GamT = np.ascontiguousarray(np.swapaxes(Gam, 1, 2))
+        # from the sample instant to each of its output points at once: [xp_k, r_k] @ G[c] gives the
+        # substeps points of sample k (c = k mod L) side by side, one product per sample
+        G = np.empty((L, N + m, sub * N))
+        for c in range(L):
+            P_acc, G_acc = np.eye(N), np.zeros((N, m))
+            for j in range(sub):
+                P_acc = Phi[c * sub + j] @ P_acc
+                G_acc = Phi[c * sub + j] @ G_acc + Gam[c * sub + j]
+                G[c, :N, j * N:(j + 1) * N] = P_acc.T
+                G[c, N:, j * N:(j + 1) * N] = G_acc.T
         dc, d = self.dc, self.delay
         AdT, BdT, CdT, DdT = dc.A.T, dc.B.T, dc.C.T, dc.D.T
         B = XC0.shape[0]
@@ -682,11 +734,10 @@ class FastRealisticLoop:
                 rk = self.ga * uk
                 if Imax is not None:
                     rk = np.clip(rk, -Imax, Imax)
-                base = (k % L) * sub
                 row = (k - k0) * sub
-                for j in range(sub):
-                    xc = xc @ PhiT[base + j] + rk @ GamT[base + j]
-                    pts[row + j] = xc
+                block = np.hstack([xc, rk]) @ G[k % L]                  # (B, sub * N)
+                pts[row:row + sub] = block.reshape(B, sub, N).transpose(1, 0, 2)
+                xc = block[:, (sub - 1) * N:]
                 U[k - k0], V[k - k0], Y[k - k0] = uk, vk, yk
             yield k0, k1, pts, U, V, Y
 
