@@ -151,7 +151,7 @@ class NonlinearSampledLoop:
 
         p = par.size
         X, th, tk = ca.SX.sym("X", self.nbar), ca.SX.sym("th", p), ca.SX.sym("tk")
-        K = ca.DM(par.K0)
+        K: Any = ca.DM(par.K0)
         for j in range(p):
             K = K + th[j] * ca.DM(par.E[j])
         ub = ca.mtimes(K, ca.mtimes(ca.DM(loop.Cbar), X))

@@ -452,9 +452,9 @@ def periodic_response(loop: PeriodicAugmented, par: ControllerParametrization, t
         raise ArgumentError(f"x0 must have {n} entries (loop states), got {x.size}")
     X = np.empty((steps + 1, n))
     dX = np.empty((steps + 1, p, n))
-    d2X = np.empty((steps + 1, p, p, n)) if second else None
+    d2X = np.empty((steps + 1, p, p, n))              # filled only with second=True
     dx = np.zeros((p, n))
-    d2x = np.zeros((p, p, n)) if second else None
+    d2x = np.zeros((p, p, n))
     for k in range(steps + 1):
         X[k], dX[k] = x, dx
         if second:
@@ -467,4 +467,4 @@ def periodic_response(loop: PeriodicAugmented, par: ControllerParametrization, t
             d2x = d2x @ Fk.T + cross + np.transpose(cross, (1, 0, 2))
         dx = dx @ Fk.T + Dk @ x
         x = Fk @ x
-    return PeriodicResponse(X=X, dX=dX, d2X=d2X)
+    return PeriodicResponse(X=X, dX=dX, d2X=d2X if second else None)
