@@ -285,3 +285,18 @@ def test_spec_model_lists():
     assert t["models"] == ("lti", "ltp", "nonlinear") and t["nonlinear_horizon_s"] == t["ltp_horizon_s"]
     with pytest.raises(ParameterError, match="constraints.current.model"):
         spec_from_dict({**base, "constraints": {"current": {"model": ["ltp", "floquet"]}}})
+
+
+def test_gap_rows_on_the_ltp_model(system):
+    from mancal.loop.spec import _Setup, spec_from_dict
+
+    spec = spec_from_dict({"controller": {"form": "filtered-pd", "tied": "axes"},
+                           "design": {"x0": [1e-4] + [0.0] * 7, "continuous_reference": False},
+                           "constraints": {"gap": {"fraction": 0.5, "model": "ltp", "ltp_horizon_s": 2e-3}}})
+    st = _Setup(spec, system, True)
+    lim = st.limits(("gap",))
+    assert not lim["trajectories"] and len(lim["periodic"]) == 4
+    ev = LoopDerivatives(st.loop, st.par, st.theta0)
+    v = np.concatenate([periodic_trajectory_constraint(ev, pl, hessian=False)[0] for pl in lim["periodic"]])
+    # x0 = 1e-4 at the lower sensor: the lower bearing starts near 1e-4 m, a quarter of the gap
+    assert v.shape == (4 * 21,) and 0.3 < np.max(np.abs(v)) < 1.0
