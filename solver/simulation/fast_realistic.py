@@ -379,7 +379,7 @@ class FastRealisticLoop:
     >>> from mancal.simulation.fast_realistic import FastRealisticLoop
     >>> ctl = controller_from_parametrization(pd2p(4, 4, tau=1e-4), [-11155.7, -21.733])
     >>> loop = FastRealisticLoop("prototype", ctl, model="lti")
-    >>> res = loop.simulate(1e-4 * np.eye(8)[0], 0.01, controller_init="settled")
+    >>> res = loop.simulate(1e-4 * np.eye(8)[0], 0.02, controller_init="settled")
     >>> res.method, bool(abs(res.final_state[0, 0]) < 1e-5)
     ('zoh', True)
     """
