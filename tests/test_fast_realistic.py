@@ -244,3 +244,15 @@ def test_other_sampling_and_delay(proto):
                              rtol=1e-12, atol_scale=1e-12)
     np.testing.assert_array_equal(fast.t, ref.t)
     assert _deviation(_batch_states(fast, 0), _states(ref)) < 2e-8
+
+
+def test_nonlinear_current_limit_in_the_sample_function(proto):
+    """The clipping inside the CasADi sample function (virtual machine: no second compilation)."""
+    loop_spec = LoopSpec(amplifier=AmplifierSpec(current_limit=2.0))
+    ctl = controller_from_parametrization(pd2p(4, 4, tau=1e-4), THETA, loop=loop_spec)
+    fast = simulate_realistic_batch(proto, ctl, _x0(), 0.002, model="nonlinear", controller_init="zero",
+                                    compiled=False)
+    ref = simulate_realistic(proto, ctl, _x0(), 0.002, model="nonlinear", controller_init="zero", rtol=1e-12,
+                             atol_scale=1e-12)
+    assert fast.max_abs_command[0, 0] > 2.0 >= fast.max_abs_input[0, 0] - 1e-12
+    assert _deviation(_batch_states(fast, 0), _states(ref)) < 5e-8

@@ -439,12 +439,14 @@ class FastRealisticLoop:
             if compiled is True and cc is None:
                 raise ResourceError("compiled=True needs a C compiler (gcc, cc or clang) on PATH")
             step = self._build_step()
+            self._step, self.method = step, "dop853-vm"
             if compiled is not False and cc is not None:
-                self._step = self._compile(step, cc, cache_dir)
-                self.method = "dop853-c"
-            else:
-                self._step = step
-                self.method = "dop853-vm"
+                try:
+                    self._step, self.method = self._compile(step, cc, cache_dir), "dop853-c"
+                except (ResourceError, OSError):
+                    if compiled is True:
+                        raise
+                    # compiled=None: a compiler that fails leaves the (slower, same) virtual machine
 
     # ---------------------------------------------------------------- linear models
 
@@ -828,8 +830,9 @@ def simulate_realistic_batch(system: Any, controller: Any, X0: Any, t_end: float
         Keep every output point (``(K, batch, .)`` arrays), or only the maxima, events and
         final states (for large batches: 1000 states over 0.1 s are 0.9 GB on the grid).
     compiled : bool, optional
-        Nonlinear model: compile the sample function to C (default when a C compiler is found;
-        ``True`` requires one, ``False`` uses CasADi's virtual machine).
+        Nonlinear model: compile the sample function to C (default: when a C compiler is found,
+        falling back to CasADi's virtual machine if there is none or it fails; ``True`` requires
+        the compilation to succeed, ``False`` uses the virtual machine).
     cache_dir : path, optional
         Keep the compiled library there (reused across runs and processes, keyed by a hash of
         its C source); default a temporary directory per call (compilation takes seconds).

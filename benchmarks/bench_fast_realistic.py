@@ -1,0 +1,124 @@
+"""Fast realistic-loop simulation (mancal.simulation.fast_realistic) against simulate_realistic, same run.
+
+The thesis's PD2p realized from the positions (pd2p(4, 4, tau=1e-4), theta = [-11155.7, -21.733]) in
+the default loop (sensor 10 kHz, amplifier 1.5 kHz, Ts = 0.1 ms, one sample of delay), settled
+controller state, x0 = 1e-4 e1 on the prototype:
+
+1. One second of the nonlinear loop (10^4 samples): simulate_realistic (DOP853 per sample, rtol 1e-9)
+   against the compiled sample function; the compilation (prepare) is timed apart, and again with
+   the cache directory filled (what a second process pays).
+2. 1000 initial states of the LTP loop over 0.1 s: the batch (Magnus transitions over one
+   125-sample cycle, then matrix products) against simulate_realistic, whose per-state time is
+   measured on a sample and multiplied out.
+3. One second of the LTI loop, one state, both methods (both exact).
+Each line gives wall and CPU time (the machine is shared: the CPU time is what the work costs) and
+the largest deviation relative to each state's range, against the reference at its defaults and,
+on a short horizon, against DOP853 at rtol 1e-12 (the truth to ~1e-11).
+
+Run: python benchmarks/bench_fast_realistic.py [--states 1000] [--sample 3] [--t-nonlinear 1.0]
+"""
+from __future__ import annotations
+
+import argparse
+import tempfile
+import time
+
+import numpy as np
+
+
+def _deviation(fast: np.ndarray, ref: np.ndarray) -> float:
+    span = np.maximum(np.max(np.abs(ref), axis=0), 1e-30)
+    return float(np.max(np.abs(fast - ref) / span))
+
+
+def _timed(fn):
+    w, c = time.perf_counter(), time.process_time()
+    out = fn()
+    return time.perf_counter() - w, time.process_time() - c, out
+
+
+def _states_ref(r) -> np.ndarray:
+    return np.hstack([r.x, r.i, r.y])
+
+
+def _states_fast(r, b: int = 0) -> np.ndarray:
+    return np.hstack([r.x[:, b], r.i[:, b], r.y[:, b]])
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--states", type=int, default=1000)
+    ap.add_argument("--sample", type=int, default=3, help="reference LTP runs timed for the batch baseline")
+    ap.add_argument("--t-nonlinear", type=float, default=1.0, help="nonlinear horizon (s)")
+    args = ap.parse_args()
+
+    import mancal
+    from mancal.loop.augment import pd2p
+    from mancal.loop.controller import controller_from_parametrization
+    from mancal.simulation.fast_realistic import FastRealisticLoop
+    from mancal.simulation.realistic import simulate_realistic
+
+    proto = mancal.load_system("prototype")
+    ctl = controller_from_parametrization(pd2p(4, 4, tau=1e-4), [-11155.7, -21.733])
+    x0 = 1e-4 * np.eye(proto.n)[0]
+    init = "settled"
+
+    # 1. nonlinear
+    T = args.t_nonlinear
+    with tempfile.TemporaryDirectory() as cache:
+        w_prep, _, loop = _timed(lambda: FastRealisticLoop(proto, ctl, model="nonlinear", cache_dir=cache))
+        w_load, _, loop = _timed(lambda: FastRealisticLoop(proto, ctl, model="nonlinear", cache_dir=cache))
+    best = (float("inf"), float("inf"), None)
+    for _ in range(3):
+        run = _timed(lambda: loop.simulate(x0, T, controller_init=init))
+        best = min(best, run, key=lambda r: r[0])
+    w_fast, c_fast, fast = best
+    w_ref, c_ref, ref = _timed(lambda: simulate_realistic(proto, ctl, x0, T, model="nonlinear", controller_init=init))
+    dev = _deviation(_states_fast(fast), _states_ref(ref))
+    short = 0.005
+    tight = simulate_realistic(proto, ctl, x0, short, model="nonlinear", controller_init=init, rtol=1e-12,
+                               atol_scale=1e-12)
+    dflt = simulate_realistic(proto, ctl, x0, short, model="nonlinear", controller_init=init)
+    f_short = loop.simulate(x0, short, controller_init=init)
+    print(f"nonlinear, {T:g} s ({int(round(T / 1e-4))} samples): reference {w_ref:.2f} s wall ({c_ref:.2f} CPU), "
+          f"fast {w_fast:.3f} s wall ({c_fast:.3f} CPU) [{fast.method}], ratio {w_ref / w_fast:.0f}x wall, "
+          f"{c_ref / max(c_fast, 1e-9):.0f}x CPU; prepare (C generation + gcc) {w_prep:.1f} s wall, "
+          f"from the cache {w_load:.2f} s")
+    print(f"  deviation vs reference (rtol 1e-9) over {T:g} s: {dev:.1e}; over {short * 1e3:g} ms vs DOP853 rtol "
+          f"1e-12: fast {_deviation(_states_fast(f_short), _states_ref(tight)):.1e}, reference at its defaults "
+          f"{_deviation(_states_ref(dflt), _states_ref(tight)):.1e}; max|i_ax| fast {fast.max_abs_input[0, 0]:.6f} A, "
+          f"reference {ref.max_abs_input[0]:.6f} A")
+
+    # 2. LTP batch
+    rng = np.random.default_rng(1)
+    X0 = np.zeros((args.states, proto.n))
+    X0[:, : proto.n // 2] = 1e-4 * rng.uniform(-1, 1, (args.states, proto.n // 2))
+    w_b, c_b, batch = _timed(lambda: FastRealisticLoop(proto, ctl, model="ltp").simulate(
+        X0, 0.1, controller_init=init, store="summary"))
+    grid = FastRealisticLoop(proto, ctl, model="ltp").simulate(X0[: args.sample], 0.1, controller_init=init)
+    devs, w_s, c_s = [], 0.0, 0.0
+    for b in range(args.sample):
+        w, c, r = _timed(lambda: simulate_realistic(proto, ctl, X0[b], 0.1, model="ltp", controller_init=init))
+        w_s, c_s = w_s + w, c_s + c
+        devs.append(_deviation(_states_fast(grid, b), _states_ref(r)))
+        np.testing.assert_allclose(batch.max_abs_input[b], r.max_abs_input, rtol=1e-5)
+    per_w, per_c = w_s / args.sample, c_s / args.sample
+    tight = simulate_realistic(proto, ctl, X0[0], short, model="ltp", controller_init=init, rtol=1e-12,
+                               atol_scale=1e-12)
+    f_short = FastRealisticLoop(proto, ctl, model="ltp").simulate(X0[0], short, controller_init=init)
+    print(f"ltp, {args.states} initial states over 0.1 s: fast {w_b:.2f} s wall ({c_b:.2f} CPU, transitions "
+          f"included); reference {per_w:.2f} s wall ({per_c:.2f} CPU) per state on {args.sample}, i.e. "
+          f"{per_w * args.states:.0f} s for all, ratio {per_w * args.states / w_b:.0f}x wall, "
+          f"{per_c * args.states / max(c_b, 1e-9):.0f}x CPU")
+    print(f"  deviation vs reference (rtol 1e-9): {max(devs):.1e}; over {short * 1e3:g} ms vs DOP853 rtol 1e-12: "
+          f"{_deviation(_states_fast(f_short), _states_ref(tight)):.1e}")
+
+    # 3. LTI
+    w_l, c_l, fl = _timed(lambda: FastRealisticLoop(proto, ctl, model="lti").simulate(x0, 1.0, controller_init=init))
+    w_r, c_r, rl = _timed(lambda: simulate_realistic(proto, ctl, x0, 1.0, model="lti", controller_init=init))
+    print(f"lti, 1 s: reference {w_r:.3f} s wall ({c_r:.3f} CPU), fast {w_l:.3f} s wall ({c_l:.3f} CPU), "
+          f"deviation {_deviation(_states_fast(fl), _states_ref(rl)):.1e}")
+
+
+if __name__ == "__main__":
+    main()
