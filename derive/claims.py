@@ -119,7 +119,9 @@ _MACHINE_QUANTITIES = ("A", "B")
 _ALLOWED_OPS = {"+", "-", "*", "/", "**", "^", "(", ")", ","}
 #: Above this many operations a difference is not handed to sympy.simplify (minutes); the
 #: exact sample-point evaluation decides instead.
-_SIMPLIFY_OPS = 400
+_SIMPLIFY_OPS = 200
+#: Only shorter expressions are cancelled and factored for display, or divided for a ratio.
+_FACTOR_OPS = 60
 #: Above this many, not even the field test (its expansion grows too): sample points only.
 _FIELD_OPS = 1500
 _SHOW_CHARS = 300
@@ -692,9 +694,12 @@ def _zero_at(expr: sp.Expr, points: list[dict[sp.Symbol, sp.Expr]]) -> tuple[boo
 
 
 def _show(expr: sp.Expr) -> str:
-    if sp.count_ops(expr) > _SIMPLIFY_OPS:
-        return f"(an expression of {sp.count_ops(expr)} operations)"
-    tidy = sp.factor(sp.cancel(expr))
+    ops = sp.count_ops(expr)
+    if ops > _SIMPLIFY_OPS:
+        return f"(an expression of {ops} operations)"
+    # Factoring is for reading: only short expressions (a nonlinear force of a few hundred
+    # operations in ten symbols can take minutes to factor).
+    tidy = sp.factor(sp.cancel(expr)) if ops <= _FACTOR_OPS else expr
     text = str(tidy)
     return text if len(text) <= _SHOW_CHARS else f"(an expression of {sp.count_ops(expr)} operations)"
 
@@ -808,7 +813,8 @@ def _check_one(claim: Claim, system: _System, names: dict[str, sp.Expr], assume:
                        "angles)" if all_exact else "zero to 45 digits (a 50-digit evaluation)")
                     + f" at the {len(points)} sample points ({pts_text}){assume_text}")
     else:
-        ratio = sp.cancel(sp.together(printed / derived)) if not big and derived != 0 else None
+        ratio = (sp.cancel(sp.together(printed / derived))
+                 if derived != 0 and printed != 0 and sp.count_ops(diff) <= _FACTOR_OPS else None)
         ratio_text = ""
         if ratio is not None and not ratio.free_symbols:
             ratio_text = f"; printed / derived = {sp.nsimplify(ratio)} = {float(ratio):.6g}"

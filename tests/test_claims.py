@@ -274,3 +274,13 @@ def test_cli_system_file_relative_to_claims_file(tmp_path, capsys):
     path = _write(tmp_path, [K_I], system="top.toml")
     assert main(["audit", "--claims", str(path), "--brief"]) == 0
     assert "1 holds" in capsys.readouterr().out
+
+
+def test_other_topologies_and_a_nonlinear_force_claim():
+    """The 3-pole and the thesis's phase A: a wrong linear claim of the coupled nonlinear force
+    is refused at first order, quickly (no factoring of the network's force)."""
+    claim = {"name": "f_y linear", "quantity": "force[y]", "formula": "0", "order": 1}
+    for top in ("three_pole", "thesis_phase_a"):
+        (r,) = check_claims(_claims(claim), load_topology(top))
+        assert r.status == "differs" and "d/dy" in r.evidence and "operations" in r.derived
+        assert all(res != 0 for res in r.residuals)
