@@ -160,8 +160,6 @@ def prepare_sweep(spec: "SweepSpec | Mapping[str, Any] | str | Path") -> Prepare
 
     if isinstance(spec, Mapping):
         spec = parse_spec(spec)
-    elif isinstance(spec, Mapping):
-        spec = parse_spec(spec)
     elif not isinstance(spec, SweepSpec):
         spec = load_spec(spec)
     try:

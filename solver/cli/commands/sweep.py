@@ -9,14 +9,14 @@ from mancal.cli.commands._common import positive_int, print_json
 NAME = "sweep"
 HELP = "evaluate a gain over an operating envelope or tolerance sample (grid or Monte Carlo, on Dask)"
 DESCRIPTION = """Evaluate every scenario of a sweep spec (TOML; see mancal.sweep.spec for the
-format; shipped: prototype-envelope, prototype-envelope-floquet, prototype-map): the model through the batched generated
-code, the closed loop's spectral abscissa, H2 cost, current-limit figure and, where the spec
-asks, the Floquet multiplier of the ripple loop and the plant-input sensitivity peak (a controller file: the stability of its realistic
-loop). Chunks run
-on a local Dask cluster (one worker process per core) unless --scheduler names a running
-scheduler or 'synchronous'. Writes DIR/chunks/*.parquet as chunks finish, then
-DIR/scenarios.parquet (or .csv), DIR/summary.json and DIR/plots/*.png. Rerun with the same spec
-and --out to resume an interrupted sweep."""
+format; shipped: prototype-envelope, prototype-envelope-floquet, prototype-map): the model through
+the batched generated code, the closed loop's spectral abscissa, H2 cost, current-limit figure
+and, where the spec asks, the Floquet multiplier of the ripple loop and the plant-input
+sensitivity peak (for a controller file: the stability of its realistic loop). Chunks run on a
+local Dask cluster (one worker process per core) unless --scheduler names a running scheduler or
+'synchronous'. Writes DIR/chunks/*.parquet as chunks finish, then DIR/scenarios.parquet (or
+.csv), DIR/summary.json and DIR/plots/*.png. Rerun with the same spec and --out to resume an
+interrupted sweep."""
 ORDER = 45
 
 
