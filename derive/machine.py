@@ -75,6 +75,7 @@ class _PhaseNet:
     coil_params: tuple[str, ...]       # package name of each coil's bias parameter
     gap_param: str                     # package name of the gap parameter
     virtual_work: bool                 # star network: re-solved in stages here
+    fig_stages: dict[str, list] = field(default_factory=dict)   # stages of staged figures
 
 
 @dataclass
@@ -177,13 +178,6 @@ def _bearing(spec: BearingSpec, machine: Machine, params: _Params, cache: dict[i
     by_name = dict(zip(spec.inputs, inputs))
     nets = []
     for ph in spec.phases:
-        if getattr(ph.topology, "yoke", None) is not None:
-            # derive_topology solves a yoke's ring of nodes by nested elimination; its fluxes
-            # (about 3e5 operations per pole for 8 poles) take sympy.cse ~16 s alone, and their
-            # Jacobian far longer: too slow to generate. Staging the elimination is the way on.
-            raise ParameterError(f"{params.source}: bearing {spec.name!r}: topology {ph.topology.name!r} has "
-                                 "a [yoke]; model packages do not derive the yoke's iron yet (pole bodies, "
-                                 "poles[k].iron, and magnetic.leakage_permeance are derived): remove [yoke]")
         model = _derive(ph.topology, cache)
         top = ph.topology
         pre = prefix + (f"{ph.name}." if ph.name else "")
@@ -198,7 +192,9 @@ def _bearing(spec: BearingSpec, machine: Machine, params: _Params, cache: dict[i
         currents = tuple(sp.Symbol(f"i_{tag}{c}", real=True) for c in range(len(model.currents)))
         sub.update(dict(zip(model.currents, currents)))
         sub.update({u: by_name[u.name] for u in model.inputs})
-        xr = lambda e: sp.sympify(e).xreplace(sub)  # noqa: E731
+        memo: dict[sp.Expr, sp.Expr] = {}
+        xr = lambda e: _xreplace_dag(sp.sympify(e), sub, memo)  # noqa: E731
+        xm = lambda M: M.applyfunc(xr)  # noqa: E731
         m_b = len(inputs)
         gain = sp.zeros(2, m_b)
         for j, u in enumerate(model.inputs):
@@ -217,12 +213,157 @@ def _bearing(spec: BearingSpec, machine: Machine, params: _Params, cache: dict[i
             phase=ph, currents=currents, law=tuple(xr(e) for e in model.current_law),
             fluxes=tuple(xr(e) for e in model.fluxes), mmfs=tuple(xr(e) for e in model.mmfs),
             reluctances=tuple(xr(e) for e in model.reluctances),
-            areas=areas, gap_param=pre + _package_name("h"), stiffness=model.stiffness.xreplace(sub), gain=gain,
-            bias_force=model.bias_force.xreplace(sub), inductance=model.inductance.xreplace(sub),
+            areas=areas, gap_param=pre + _package_name("h"), stiffness=xm(model.stiffness), gain=gain,
+            bias_force=xm(model.bias_force), inductance=xm(model.inductance),
             flux_density=tuple(xr(e) for e in model.flux_density), coil_params=coil_params,
             virtual_work=plain))
+        if not plain:
+            # derive_topology's centre figures of a general network are nested DAGs too: stage
+            # them (the star's are a few dozen operations and are printed as they are).
+            net = nets[-1]
+            for key in ("stiffness", "gain", "bias_force", "inductance"):
+                M = getattr(net, key)
+                st, outs = _stage_dag(list(M), f"_{key[:3]}_{tag}")
+                setattr(net, key, sp.Matrix(M.rows, M.cols, outs))
+                net.fig_stages[key] = st
+            st, outs = _stage_dag(list(net.flux_density), f"_fd_{tag}")
+            net.flux_density, net.fig_stages["flux_density"] = tuple(outs), st
     return BearingModel(spec=spec, ident=ident, prefix=prefix, position=position, q=q, inputs=inputs,
                         input_index=input_index, nets=nets)
+
+
+def _xreplace_dag(expr: sp.Expr, sub: dict, memo: dict) -> sp.Expr:
+    """``expr.xreplace(sub)`` visiting each distinct subexpression once (``memo`` is shared
+    across calls), so that nested, shared expressions cost their DAG's size, not their tree's."""
+    if expr in memo:
+        return memo[expr]
+    stack = [(expr, False)]
+    while stack:
+        node, done = stack.pop()
+        if node in memo:
+            continue
+        if node.is_Atom:
+            memo[node] = sub.get(node, node)
+            continue
+        if not done:
+            stack.append((node, True))
+            stack.extend((a, False) for a in node.args if a not in memo)
+            continue
+        args = [memo[a] for a in node.args]
+        memo[node] = node if all(a is b for a, b in zip(args, node.args)) else node.func(*args)
+    return memo[expr]
+
+
+def _merge(*stage_lists) -> tuple:
+    """Stage lists run side by side: stage ``j`` of each joins stage ``j`` of the result."""
+    out: list[list] = []
+    for stages in stage_lists:
+        for j, st in enumerate(stages):
+            while len(out) <= j:
+                out.append([])
+            out[j] += list(st)
+    return tuple(tuple(st) for st in out if st)
+
+
+def _stage_dag(exprs: list[sp.Expr], prefix: str) -> tuple[list[list[tuple[sp.Symbol, sp.Expr]]], list[sp.Expr]]:
+    """Stage the shared subexpressions of ``exprs`` (a DAG of nested, shared SymPy objects).
+
+    ``derive_topology`` solves a network with a yoke by elimination without expanding, so its
+    fluxes are small DAGs whose trees are huge (3e5 operations per pole for an 8-pole yoke, and
+    :func:`sympy.cse` takes seconds to rediscover the sharing). Walking the DAG once, every node
+    used more than once becomes a stage symbol; stages are the DAG's levels, so each stage only
+    uses earlier ones. Returns the stages and the expressions rewritten in the stage symbols.
+    """
+    uses: dict[sp.Expr, int] = {}
+    order: list[sp.Expr] = []
+
+    def count(e: sp.Expr) -> None:
+        # iterative post-order: the nesting can be deeper than Python's recursion limit
+        stack = [(e, False)]
+        while stack:
+            node, done = stack.pop()
+            if done:
+                order.append(node)
+                continue
+            if node.is_Atom:
+                continue
+            uses[node] = uses.get(node, 0) + 1
+            if uses[node] == 1:
+                stack.append((node, True))
+                stack.extend((a, False) for a in node.args)
+
+    for e in exprs:
+        count(e)
+    memo: dict[sp.Expr, sp.Expr] = {}
+    level: dict[sp.Symbol, int] = {}
+    stages: list[list[tuple[sp.Symbol, sp.Expr]]] = []
+    for node in order:                    # children before parents
+        new = node.func(*[a if a.is_Atom else memo[a] for a in node.args])
+        if uses[node] > 1:
+            lv = 1 + max((level[f] for f in new.free_symbols if f in level), default=0)
+            s_ = sp.Symbol(f"{prefix}{len(level)}", real=True)
+            level[s_] = lv
+            while len(stages) < lv:
+                stages.append([])
+            stages[lv - 1].append((s_, new))
+            memo[node] = s_
+        else:
+            memo[node] = new
+    return stages, [e if e.is_Atom else memo[e] for e in exprs]
+
+
+def _forward(stages: list[list[tuple[sp.Symbol, sp.Expr]]], outs: list[sp.Expr], variables: tuple,
+             prefix: str) -> tuple[list[list[tuple[sp.Symbol, sp.Expr]]], list[list[sp.Expr]]]:
+    """Forward-mode derivatives of staged expressions: stages of ``d s / d v`` and ``d out / d v``."""
+    D: dict[sp.Symbol, list[sp.Expr]] = {}
+    dstages: list[list[tuple[sp.Symbol, sp.Expr]]] = []
+
+    def deriv(e: sp.Expr) -> list[sp.Expr]:
+        inner = [f for f in e.free_symbols if f in D]
+        out = []
+        for v in variables:
+            d = sp.diff(e, v) + sum((sp.diff(e, f) * D[f][variables.index(v)] for f in inner
+                                     if D[f][variables.index(v)] != 0), sp.Integer(0))
+            out.append(d)
+        return out
+
+    for k, stage in enumerate(stages):
+        items = []
+        for s_, e in stage:
+            ds = deriv(e)
+            D[s_] = []
+            for c, d in enumerate(ds):
+                if d == 0:
+                    D[s_].append(sp.Integer(0))
+                else:
+                    ds_sym = sp.Symbol(f"{prefix}{s_.name.lstrip('_')}_{c}", real=True)
+                    items.append((ds_sym, d))
+                    D[s_].append(ds_sym)
+        dstages.append(items)
+    return dstages, [deriv(e) for e in outs]
+
+
+def _nodal_force(net: _PhaseNet, variables: tuple, dR: list, tag: str):
+    """Force and Jacobian of a general network (yoke, leakage) from ``derive_topology``'s gap
+    fluxes, staged along their DAG and differentiated in forward mode through the stages."""
+    nk = len(net.fluxes)
+    vstages, outs = _stage_dag(list(net.fluxes), f"_n_{tag}")
+    dstages, douts = _forward(vstages, outs, variables, f"_d_{tag}")
+    phis = [sp.Symbol(f"_phi_{tag}{k}", real=True) for k in range(nk)]
+    dphis = [[sp.Symbol(f"_dphi{k}_{tag}{c}", real=True) for c in range(len(variables))] for k in range(nk)]
+    f = sp.Matrix([-sum((phis[k] ** 2 * dR[k][r] for k in range(nk)), sp.Integer(0)) / 2 for r in range(2)])
+    J = sp.zeros(2, len(variables))
+    for k in range(nk):
+        for c, v in enumerate(variables):
+            for r in range(2):
+                J[r, c] += -phis[k] * dphis[k][c] * dR[k][r]
+                d2 = sp.diff(dR[k][r], v)
+                if d2 != 0:
+                    J[r, c] -= phis[k] ** 2 * d2 / 2
+    fstages = tuple(tuple(st) for st in vstages) + (tuple(zip(phis, outs)),)
+    jst = tuple(tuple(st) for st in dstages if st) + (
+        tuple((dphis[k][c], douts[k][c]) for k in range(nk) for c in range(len(variables))),)
+    return fstages, jst, f, J, phis
 
 
 def _net_force(net: _PhaseNet, q: tuple[sp.Symbol, sp.Symbol], tag: str):
@@ -234,30 +375,15 @@ def _net_force(net: _PhaseNet, q: tuple[sp.Symbol, sp.Symbol], tag: str):
     permeances ``P_k = 1/R_k``, rotor potential ``V = sum P_k F_k / sum P_k``, fluxes
     ``Phi_k = P_k (F_k - V)`` -- so that the generated code evaluates each once, and the
     Jacobian follows by the chain rule through the same stages. Other networks (a yoke, leakage
-    paths) stage ``derive_topology``'s gap fluxes (its nodal solution) and differentiate them
-    symbolically; the force is the same virtual-work sum over the gaps in both cases.
+    paths) stage ``derive_topology``'s gap fluxes along their DAG (:func:`_stage_dag`) and
+    differentiate them in forward mode (:func:`_forward`); the force is the same virtual-work sum
+    over the gaps in both cases.
     """
     variables = (*q, *net.currents)
     nk = len(net.reluctances)
     dR = [[sp.diff(R, v) for v in variables] for R in net.reluctances]   # only the gaps move
     if not net.virtual_work:
-        # A yoke or leakage paths: derive_topology's gap fluxes (its nested nodal solution) as
-        # the stage, their derivatives symbolically.
-        phis = [sp.Symbol(f"_phi_{tag}{k}", real=True) for k in range(nk)]
-        dphis = [[sp.Symbol(f"_dphi{k}_{tag}{c}", real=True) for c in range(len(variables))] for k in range(nk)]
-        f = sp.Matrix([-sum((phis[k] ** 2 * dR[k][r] for k in range(nk)), sp.Integer(0)) / 2 for r in range(2)])
-        J = sp.zeros(2, len(variables))
-        st = []
-        for k in range(nk):
-            for c, v in enumerate(variables):
-                st.append((dphis[k][c], sp.diff(net.fluxes[k], v)))
-                for r in range(2):
-                    J[r, c] += -phis[k] * dphis[k][c] * dR[k][r]
-                    d2 = sp.diff(dR[k][r], v)
-                    if d2 != 0:
-                        J[r, c] -= phis[k] ** 2 * d2 / 2
-        return (tuple(zip(phis, net.fluxes)),), (tuple(st),), f, J, phis
-    nk = len(net.reluctances)
+        return _nodal_force(net, variables, dR, tag)
     sym = lambda name, k="": sp.Symbol(f"_{name}_{tag}{k}", real=True)  # noqa: E731
     Ps = [sym("P", k) for k in range(nk)]
     Fs = [sym("F", k) for k in range(nk)]
@@ -426,7 +552,12 @@ def derive_machine(machine: Machine) -> MachineModel:
     A = sp.Matrix(sp.BlockMatrix([[Z, I], [gainS * (Ktot - body.S) * TDi, -gainS * (body.G + body.C) * TDi]]))
     B = sp.Matrix(sp.BlockMatrix([[sp.zeros(dof, nu)], [gainS * Bgen]]))
     first = ((*pre_stage,),) if magnetizing else ()
-    stages_A, stages_B = (*first, tuple(K_stage)), (*first, tuple(G_stage))
+
+    def figs(key: str, bms=None) -> tuple:
+        return _merge(*[nt.fig_stages.get(key, []) for bm in (bms or bearings) for nt in bm.nets])
+
+    stages_A = (*first, *figs("stiffness"), tuple(K_stage))
+    stages_B = (*first, *figs("gain"), tuple(G_stage))
     specs.append(cg.FunctionSpec("A", "State matrix of the averaged model x' = A x + B u.", (p_in,),
                                  (cg.Output("A", A, "state matrix (n, n)"),), stages=stages_A))
     specs.append(cg.FunctionSpec("B", "Input matrix of the averaged model.", (p_in,),
@@ -446,7 +577,7 @@ def derive_machine(machine: Machine) -> MachineModel:
         B_t = sp.Matrix(sp.BlockMatrix([[sp.zeros(dof, nu)], [gainS * Bgen_t]]))
         specs.append(cg.FunctionSpec("B_t", "Input matrix of the time-periodic model x' = A x + B_t(t) u.",
                                      (p_in, t_in), (cg.Output("B_t", B_t, "input matrix at time t (n, m)"),),
-                                     stages=(t_stage, tuple(Bt_stage))))
+                                     stages=(t_stage, *figs("gain"), tuple(Bt_stage))))
     else:
         specs.append(cg.FunctionSpec("B_t", "Input matrix at time t; DC coils: equal to ``B(p)``.",
                                      (p_in, t_in), (cg.Output("B_t", B, "input matrix (n, m)"),),
@@ -485,21 +616,23 @@ def derive_machine(machine: Machine) -> MachineModel:
         Bd = sp.Matrix([a * e for a, nt in zip(amp, bm.nets) for e in nt.flux_density])
         pfd = sp.Matrix(pfd_entries)
         ps = ((*pre_stage,),) if magnetizing else ()
+        fig = lambda key: (*ps, *figs(key, [bm]))  # noqa: E731
         what = "period mean" if magnetizing else "at the centre and bias"
         specs += [
             cg.FunctionSpec(f"stiffness_{b}", f"Bearing {b}: position stiffness df/dq ({what}).", (p_in,),
-                            (cg.Output("K", K, "stiffness (N/m), positive = destabilizing"),), stages=ps),
+                            (cg.Output("K", K, "stiffness (N/m), positive = destabilizing"),),
+                            stages=fig("stiffness")),
             cg.FunctionSpec(f"current_gain_{b}", f"Bearing {b}: current gain df/du ({what}).", (p_in,),
-                            (cg.Output("K_i", G, "current gain (N/A)"),), stages=ps),
+                            (cg.Output("K_i", G, "current gain (N/A)"),), stages=fig("gain")),
             cg.FunctionSpec(f"inductance_{b}", f"Bearing {b}: coil inductance matrix at the centre.", (p_in,),
-                            (cg.Output("L", L, "inductance matrix (H)"),)),
+                            (cg.Output("L", L, "inductance matrix (H)"),), stages=figs("inductance", [bm])),
             cg.FunctionSpec(f"flux_density_{b}",
                             f"Bearing {b}: flux density of every pole at bias"
                             + (" (amplitude over the period)." if magnetizing else "."),
                             (p_in,), (cg.Output("B", Bd, "pole flux densities (T), positive into the rotor"),),
-                            stages=ps),
+                            stages=fig("flux_density")),
             cg.FunctionSpec(f"bias_force_{b}", f"Bearing {b}: force at the centre with bias currents ({what}).",
-                            (p_in,), (cg.Output("f0", f0, "bias force (N)"),), stages=ps),
+                            (p_in,), (cg.Output("f0", f0, "bias force (N)"),), stages=fig("bias_force")),
             cg.FunctionSpec(f"force_{b}", f"Bearing {b}: nonlinear force at displacement q and coil currents i.",
                             (q_in, i_in, p_in), (cg.Output("f", f, "force (f_x, f_y) (N)"),), stages=fst,
                             notes="Each phase's reluctance network by nodal analysis; the force by virtual\n"

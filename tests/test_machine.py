@@ -371,15 +371,17 @@ def test_topology_alone_needs_rotor_mass(tmp_path):
         parse_machine(doc, source="inline")
 
 
-def test_leakage_network(tmp_path):
-    """Networks that are not a star (leakage between tips, pole bodies) use derive_topology's nodal
-    fluxes: force, figures and Jacobians agree; a yoke is refused, naming it."""
+@pytest.mark.parametrize("extra", ["", "[yoke]\nlength = 0.25\narea = 4.0e-4\nmu_r = 3000\n"])
+def test_general_networks(tmp_path, extra):
+    """Networks that are not a star (leakage between tips, pole bodies, a yoke) use derive_topology's
+    nodal fluxes, staged and differentiated in forward mode: force, figures and Jacobians agree."""
     from mancal.derive.topology import derive_topology
     from mancal.model.topology import TOPOLOGY_DIR, load_topology
 
     text = (TOPOLOGY_DIR / "eight_pole.toml").read_text()
     text = text.replace("B_sat = 1.2       # T", "B_sat = 1.2\nleakage_permeance = 2.0e-8")
     text = text.replace("polarity = 1\n", "polarity = 1\niron = { length = 0.03, area = 8.0e-4, mu_r = 2500 }\n", 1)
+    text += extra
     (tmp_path / "t.toml").write_text(text + "\n[rotor]\nmass = 4.0\n")
     (tmp_path / "top.toml").write_text(text)
     nm, _, man = _write_package(tmp_path / "t.toml", tmp_path / "pkg")
@@ -391,7 +393,9 @@ def test_leakage_network(tmp_path):
     assert _rel(nm.inductance_eight_pole(p), fig.inductance) < 1e-12
     names = [q["name"] for q in man["parameters"]]
     assert "leakage_permeance" in names and "iron_reluctance_0" in names
-    assert "yoke_reluctance" not in names
+    assert ("yoke_reluctance" in names) == bool(extra)
+    assert _rel(nm.flux_density_eight_pole(p), fig.flux_density) < 1e-12
+    assert np.allclose(nm.bias_force_eight_pole(p), fig.bias_force, rtol=1e-12, atol=1e-9)   # N
     info = man["bearings"][0]
     C = np.array([c["control"] for c in info["coils"]])
     bias = np.array([c["bias"] for c in info["coils"]])
@@ -405,9 +409,3 @@ def test_leakage_network(tmp_path):
     Jx, _ = nm.rhs_jacobian(x, u, 0.0, p)
     Jfd = np.column_stack([(nm.rhs(x + 1e-9 * e, u, 0, p) - nm.rhs(x - 1e-9 * e, u, 0, p)) / 2e-9 for e in np.eye(4)])
     assert _rel(Jx, Jfd) < 1e-6
-    (tmp_path / "y.toml").write_text(text + "[yoke]\nlength = 0.25\narea = 4.0e-4\nmu_r = 3000\n"
-                                     + "\n[rotor]\nmass = 4.0\n")
-    from mancal.derive.package import package_files
-
-    with pytest.raises(ParameterError, match=r"has a \[yoke\]"):
-        package_files(tmp_path / "y.toml")
