@@ -408,6 +408,16 @@ def _warm_up() -> None:
     import mancal.linalg.lyapunov  # noqa: F401
 
 
+def _ignore_interrupt() -> None:
+    """On a local cluster's worker: leave Ctrl-C to the command (the terminal signals the whole
+    process group); the command stops the workers itself, without their tracebacks."""
+    import signal
+    import threading
+
+    if threading.current_thread() is threading.main_thread():
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
 class _Executor:
     """Where chunks run: this process, a local cluster (started on entry, always stopped on exit) or a
     running scheduler. Use as a context manager; :meth:`run` evaluates chunks and hands each result
@@ -432,6 +442,7 @@ class _Executor:
                 self.cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, host="127.0.0.1",
                                             dashboard_address=None, scheduler_port=0, env=dict(WORKER_ENV))
                 self.client = Client(self.cluster)
+                self.client.run(_ignore_interrupt)  # on each worker's event loop (its main thread)
                 self.info.update(workers=n)
             else:
                 try:
