@@ -223,8 +223,10 @@ class RealisticBatch:
 class _Watch:
     """Maxima and events of a batch on the output grid, sample after sample (the reference's rules)."""
 
-    def __init__(self, X0: np.ndarray, U0: np.ndarray, n: int, m: int, mech: Any, stop_at_contact: bool) -> None:
+    def __init__(self, X0: np.ndarray, U0: np.ndarray, n: int, m: int, mech: Any, stop_at_contact: bool,
+                 check_finite: bool = True) -> None:
         B = X0.shape[0]
+        self.check_finite = check_finite
         self.n, self.m, self.mech, self.stop = n, m, mech, stop_at_contact
         self.alive = np.ones(B, dtype=bool)
         self.terminated = np.zeros(B, dtype=bool)
@@ -248,7 +250,8 @@ class _Watch:
         sample = np.repeat(np.arange(count), sub)
         last = np.where(self.alive, count - 1, -1)
         with np.errstate(invalid="ignore"):
-            finite = np.isfinite(X.sum(axis=2))                       # (P, B); a NaN or inf anywhere
+            # (P, B): a NaN or inf anywhere (only the nonlinear model can fail: the linear ones are matrix products)
+            finite = np.isfinite(X.sum(axis=2)) if self.check_finite else np.ones((P, B), dtype=bool)
             hit = np.zeros((P, B), dtype=bool)
             zB = None
             if self.Tsb is not None:
@@ -673,7 +676,7 @@ class FastRealisticLoop:
         kept: list[tuple[np.ndarray, ...]] = []
         for k0, k1, pts, U, V, Y in chunks:
             if watch is None:     # the command at t = 0 is the first held one (as the reference)
-                watch = _Watch(XC0, U[0], n, m, self.mech, stop_at_contact)
+                watch = _Watch(XC0, U[0], n, m, self.mech, stop_at_contact, check_finite=self.model == "nonlinear")
             valid = watch.update(t[1 + k0 * sub:1 + k1 * sub], pts, U, k1 - k0)
             if grid:
                 pts[~valid] = np.nan
