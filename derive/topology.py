@@ -94,7 +94,7 @@ class BearingFigures:
     flux_density: np.ndarray
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, repr=False)
 class TopologyModel:
     """The symbolic model of a topology (see the module docstring for the physics).
 
@@ -188,6 +188,12 @@ class TopologyModel:
     flux_current_gradient: sp.Matrix = field(default_factory=lambda: sp.zeros(0, 0))
     flux_position_gradient: sp.Matrix = field(default_factory=lambda: sp.zeros(0, 0))
     _compiled: dict[str, Callable[..., Any]] = field(default_factory=dict, repr=False, compare=False)
+
+    def __repr__(self) -> str:
+        # Not the expressions: with a yoke their printed (unshared) form is exponentially long.
+        return (f"TopologyModel(topology={self.topology.name!r}, poles={len(self.topology.poles)}, "
+                f"coils={len(self.currents)}, inputs={[u.name for u in self.inputs]}, "
+                f"parameters={[p.name for p in self.parameters]}, uniform={self.uniform})")
 
     def _fn(self, key: str) -> Callable[..., Any]:
         # Compiled on first use and kept with the model (not module state). Through staged():

@@ -16,9 +16,10 @@ import pytest
 import sympy as sp
 
 import mancal
-from mancal.derive.topology import derive_topology, parameter_values
+import mancal.derive.topology as mdt
+from mancal.derive.topology import derive_topology, parameter_figure, parameter_values
 from mancal.errors import ArgumentError, ParameterError
-from mancal.model.topology import Topology, load_topology, parse_topology, shipped_topologies
+from mancal.model.topology import IronPath, Topology, load_topology, parse_topology, shipped_topologies
 
 MU0 = 4e-7 * math.pi
 
@@ -123,7 +124,7 @@ def test_loader_reads_the_good_file_and_the_shipped_ones(tmp_path):
     assert isinstance(t, Topology) and t.name == "good" and t.inputs == ("u_x",)
     assert [c.control for c in t.coils] == [(1.0,), (-1.0,)]
     assert t.mu0 == MU0 and t.leakage_factor == 1.0 and t.yoke is None
-    assert shipped_topologies() == ["eight_pole", "thesis_phase_a", "three_pole"]
+    assert shipped_topologies() == ["eight_pole", "eight_pole_iron", "thesis_phase_a", "three_pole"]
     eight = load_topology("eight_pole")
     assert sorted((p.angle % 360) for p in eight.poles) == [22.5 + 45 * k for k in range(8)]
     # N S S N N S S N counter-clockwise from the pole at -22.5 degrees.
@@ -135,6 +136,12 @@ def test_loader_reads_the_good_file_and_the_shipped_ones(tmp_path):
 # --------------------------------------------------------------------------------------------
 # An independent solve of the network (NumPy only)
 # --------------------------------------------------------------------------------------------
+# Modified nodal analysis (MNA), written from the physics and not from mancal.derive.topology:
+# every pole has an explicit tip node and (with a pole body) a node between its coil and its
+# body; its coil is an ideal MMF source whose flux is an unknown of the linear system (so a pole
+# without a body, whose tip sits at its root's potential plus the MMF, needs no special case);
+# the reference is the root of pole 0 with a yoke (the derivation uses the first pole in angle
+# order) and the whole stator without one.
 
 def _geometry(t: Topology):
     theta = np.radians([p.angle for p in t.poles])
@@ -144,47 +151,114 @@ def _geometry(t: Topology):
     return theta, pol, coil, C
 
 
+def _neighbour_pairs(t: Topology):
+    """(k, l, spacing in degrees) for each pair of angular neighbours, l following k."""
+    ang = np.array([p.angle for p in t.poles]) % 360.0
+    order = np.argsort(ang, kind="stable")
+    out = []
+    for j, k in enumerate(order):
+        l = order[(j + 1) % len(order)]
+        d = (ang[l] - ang[k]) % 360.0
+        out.append((int(k), int(l), d if d > 0 else 360.0))
+    return out
+
+
 def _network(t: Topology, v: dict[str, float], xx: float, yy: float, currents: np.ndarray):
-    """Pole fluxes (Wb) and co-energy (J) of the star network at rotor position (xx, yy)."""
+    """Gap fluxes (Wb), co-energy (J), coil-source fluxes (Wb) and iron fluxes {label: Wb}."""
     theta, pol, coil, _ = _geometry(t)
     n = len(t.poles)
     A = np.array([v[f"A_{k}"] for k in range(n)])
     N = np.array([v[f"N_{k}"] for k in range(n)])
-    gap = v["h"] - xx * np.cos(theta) - yy * np.sin(theta)
-    R = gap / (v["mu0"] * v["k_fringe"] * A)
-    R = R + np.array([v.get(f"R_fe_{k}", 0.0) for k in range(n)])
-    P = 1.0 / R
     F = pol * N * currents[coil]
-    V = np.sum(P * F) / np.sum(P)        # Kirchhoff at the rotor node: sum of fluxes is zero
-    phi = P * (F - V)
-    return phi, 0.5 * np.sum(F * phi)
+    names = ["rotor"] + [f"tip{k}" for k in range(n)]
+    names += [f"mid{k}" for k in range(n) if t.poles[k].iron is not None]
+    if t.yoke is not None:
+        names += [f"root{k}" for k in range(1, n)]
+    idx = {nm: i for i, nm in enumerate(names)}
+    root = lambda k: idx.get(f"root{k}")                      # noqa: E731  (None: the reference)
+    elements = []                                            # (a, b, permeance, label)
+    gap = v["h"] - xx * np.cos(theta) - yy * np.sin(theta)
+    for k in range(n):
+        elements.append((idx[f"tip{k}"], idx["rotor"], v["mu0"] * v["k_fringe"] * A[k] / gap[k], f"gap{k}"))
+        if t.poles[k].iron is not None:
+            elements.append((idx[f"mid{k}"], idx[f"tip{k}"], 1.0 / v[f"R_fe_{k}"], f"poles[{k}].iron"))
+    for k, l, d in _neighbour_pairs(t):
+        if t.yoke is not None:
+            elements.append((root(k), root(l), 360.0 / (v["R_yoke"] * d), f"yoke(poles[{k}]-poles[{l}])"))
+        if t.leakage_permeance is not None:
+            elements.append((idx[f"tip{k}"], idx[f"tip{l}"], v["P_leak"], "leak"))
+    nv = len(names)
+    # Unknowns: the node potentials (A) and the source fluxes over P0 = mu0 A/h (A), so that
+    # every entry is of order one (raw permeances of 1e-6 H next to the unit entries of the
+    # sources would cost digits that the second finite differences need).
+    P0 = v["mu0"] * np.mean(A) / v["h"]
+    M = np.zeros((nv + n, nv + n))
+    rhs = np.zeros(nv + n)
+    for a, b, P, _ in elements:
+        for i, si in ((a, 1), (b, -1)):
+            for j, sj in ((a, 1), (b, -1)):
+                if i is not None and j is not None:
+                    M[i, j] += si * sj * P / P0
+    for k in range(n):
+        # Source k drives flux s out of its high end (the mid or tip node) and into its root:
+        # V_high - V_root = F_k.
+        high = idx[f"mid{k}"] if t.poles[k].iron is not None else idx[f"tip{k}"]
+        r = nv + k
+        M[high, r] -= 1.0
+        M[r, high] = 1.0
+        if root(k) is not None:
+            M[root(k), r] += 1.0
+            M[r, root(k)] = -1.0
+        rhs[r] = F[k]
+    sol = np.linalg.solve(M, rhs)
+    Vn, src = sol[:nv], sol[nv:] * P0
+    pot = lambda i: 0.0 if i is None else Vn[i]             # noqa: E731
+    flows = {lbl: P * (pot(a) - pot(b)) for a, b, P, lbl in elements}
+    phi = np.array([flows[f"gap{k}"] for k in range(n)])
+    iron = {lbl: f for lbl, f in flows.items() if lbl.startswith(("poles", "yoke"))}
+    for k in range(n):
+        if t.poles[k].iron is not None:
+            iron[f"poles[{k}].iron"] = src[k]     # the body carries the source's whole flux
+    return phi, 0.5 * np.sum(F * src), src, iron
+
+
+def _derivative(fun, d):
+    """Five-point central difference ``(-f(2d) + 8 f(d) - 8 f(-d) + f(-2d)) / (12 d)`` at 0:
+    error O(d^4), so a step of 3e-3 of the gap keeps both truncation and the roundoff of the
+    linear solves (amplified twice by the nested differences) near 1e-9."""
+    return (-fun(2 * d) + 8 * fun(d) - 8 * fun(-d) + fun(-2 * d)) / (12 * d)
+
+
+def _fd_force(t: Topology, v: dict[str, float], xx: float, yy: float, i: np.ndarray) -> np.ndarray:
+    """The force as finite differences of the co-energy at constant currents."""
+    d = 3e-3 * v["h"]
+    W = lambda a, b: _network(t, v, a, b, i)[1]      # noqa: E731
+    return np.array([_derivative(lambda e: W(xx + e, yy), d), _derivative(lambda e: W(xx, yy + e), d)])
 
 
 def _numeric_figures(t: Topology, v: dict[str, float]):
     """Stiffness, current gain, bias force, inductance and flux density by finite differences."""
     _, pol, coil, C = _geometry(t)
     bias = np.array([v[f"I_bias_{c}"] for c in range(len(t.coils))])
-    dq = 1e-4 * v["h"]
+    d = 3e-3 * v["h"]
 
     def force(xx, yy, u):
-        i = bias + C @ u
-        W = lambda a, b: _network(t, v, a, b, i)[1]      # noqa: E731
-        return np.array([(W(xx + dq, yy) - W(xx - dq, yy)) / (2 * dq),
-                         (W(xx, yy + dq) - W(xx, yy - dq)) / (2 * dq)])
+        return _fd_force(t, v, xx, yy, bias + C @ u)
 
     m = len(t.inputs)
     u0 = np.zeros(m)
-    K = np.column_stack([(force(dq, 0, u0) - force(-dq, 0, u0)) / (2 * dq),
-                         (force(0, dq, u0) - force(0, -dq, u0)) / (2 * dq)])
-    du = 1e-4 * max(1.0, float(np.max(np.abs(bias))))
+    K = np.column_stack([_derivative(lambda e: force(e, 0.0, u0), d),
+                         _derivative(lambda e: force(0.0, e, u0), d)])
+    # The force is quadratic in the currents: a central difference is exact (any step).
+    du = 0.1 * max(1.0, float(np.max(np.abs(bias))))
     G = np.column_stack([(force(0, 0, du * e) - force(0, 0, -du * e)) / (2 * du) for e in np.eye(m)]) \
         if m else np.zeros((2, 0))
     nc = len(t.coils)
 
     def linkage(i):
-        phi = _network(t, v, 0.0, 0.0, i)[0]
+        src = _network(t, v, 0.0, 0.0, i)[2]
         N = np.array([v[f"N_{k}"] for k in range(len(t.poles))])
-        return v["k_leak"] * np.array([np.sum((pol * N * phi)[coil == c]) for c in range(nc)])
+        return v["k_leak"] * np.array([np.sum((pol * N * src)[coil == c]) for c in range(nc)])
 
     L = np.column_stack([(linkage(bias + e) - linkage(bias - e)) / 2 for e in np.eye(nc)])
     phi = _network(t, v, 0.0, 0.0, bias)[0]
@@ -202,6 +276,11 @@ def _random_values(t: Topology, rng: np.random.Generator) -> dict[str, float]:
         v[f"N_{k}"] = float(rng.integers(60, 200))
         if f"R_fe_{k}" in v:
             v[f"R_fe_{k}"] = rng.uniform(0.02, 0.3) * v["h"] / (MU0 * v[f"A_{k}"])
+    gap_R = v["h"] / (MU0 * np.mean([v[f"A_{k}"] for k in range(len(t.poles))]))
+    if "R_yoke" in v:
+        v["R_yoke"] = rng.uniform(0.1, 3.0) * gap_R          # the whole ring: 0.1 to 3 gaps
+    if "P_leak" in v:
+        v["P_leak"] = rng.uniform(0.02, 0.3) / gap_R
     for c in range(len(t.coils)):
         v[f"I_bias_{c}"] = rng.uniform(0.5, 3.0)
     return v
@@ -210,10 +289,9 @@ def _random_values(t: Topology, rng: np.random.Generator) -> dict[str, float]:
 def _assert_figures_match(model, v):
     fig = model.evaluate(v)
     # The centre force's quadratic form (virtual work) gives the co-energy's bias force.
-    vec = [v[p.name] for p in model.parameters]
-    H = [np.array(sp.lambdify(model.parameters, Hr)(*vec), dtype=float) for Hr in model.force_hessian]
+    Hx, Hy = model._fn("force_hessian")(*[v[p.name] for p in model.parameters])
     b = np.array([v[f"I_bias_{c}"] for c in range(len(model.topology.coils))])
-    np.testing.assert_allclose([0.5 * b @ Hr @ b for Hr in H], fig.bias_force, rtol=0,
+    np.testing.assert_allclose([0.5 * b @ Hr @ b for Hr in (Hx, Hy)], fig.bias_force, rtol=0,
                                atol=1e-9 * max(1.0, float(np.max(np.abs(fig.stiffness))) * v["h"]))
     K, G, f0, L, B = _numeric_figures(model.topology, v)
     scale_K = np.max(np.abs(K))
@@ -222,27 +300,64 @@ def _assert_figures_match(model, v):
     np.testing.assert_allclose(fig.bias_force, f0, rtol=0, atol=1e-6 * max(1.0, np.max(np.abs(f0))))
     np.testing.assert_allclose(fig.inductance, L, rtol=1e-10, atol=1e-12 * np.max(np.abs(L)))
     np.testing.assert_allclose(fig.flux_density, B, rtol=1e-10, atol=1e-14)
+    t = model.topology
+    # Iron flux densities at bias (pole bodies, yoke segments).
+    if model.iron_labels:
+        iron = _network(t, v, 0.0, 0.0, b)[3]
+        area = {lbl: (t.yoke.area if lbl.startswith("yoke") else t.poles[int(lbl[6:lbl.index("]")])].iron.area)
+                for lbl in iron}
+        got = dict(zip(model.iron_labels, model._fn("iron_flux_density")(*[v[p.name] for p in model.parameters])))
+        assert set(got) == set(iron)
+        np.testing.assert_allclose([got[k] for k in iron], [iron[k] / area[k] for k in iron],
+                                   rtol=1e-9, atol=1e-12)
     # The nonlinear force (exact derivative of the co-energy) off centre, with inputs.
     q = 0.1 * v["h"] * np.array([0.7, -0.4])
     u = 0.3 * np.ones(len(model.inputs))
-    t = model.topology
     _, _, _, C = _geometry(t)
-    i = np.array([v[f"I_bias_{c}"] for c in range(len(t.coils))]) + C @ u
-    dq = 1e-5 * v["h"]
-    W = lambda a, b: _network(t, v, a, b, i)[1]      # noqa: E731
-    f_num = [(W(q[0] + dq, q[1]) - W(q[0] - dq, q[1])) / (2 * dq),
-             (W(q[0], q[1] + dq) - W(q[0], q[1] - dq)) / (2 * dq)]
+    f_num = _fd_force(t, v, q[0], q[1], b + C @ u)
     np.testing.assert_allclose(model.force_at(q[0], q[1], u, v), f_num, rtol=0,
                                atol=1e-7 * np.max(np.abs(f_num)))
 
 
-@pytest.mark.parametrize("name", ["eight_pole", "three_pole", "thesis_phase_a"])
+def _variant(name: str, yoke=None, leakage=None, iron=None, angles=None) -> Topology:
+    """A shipped topology with a yoke, leakage permeance, pole bodies or pole angles changed."""
+    t = load_topology(name)
+    poles = t.poles
+    if iron is not None:
+        poles = tuple(dataclasses.replace(p, iron=iron) for p in poles)
+    if angles is not None:
+        poles = tuple(dataclasses.replace(p, angle=a) for p, a in zip(poles, angles))
+    return dataclasses.replace(t, poles=poles, yoke=yoke, leakage_permeance=leakage,
+                               source=f"{name}-variant")
+
+
+YOKE = IronPath(length=0.5, area=8e-4, mu_r=4000.0)
+BODY = IronPath(length=0.03, area=8e-4, mu_r=4000.0)
+VARIANTS = {
+    "eight_pole+yoke": lambda: _variant("eight_pole", yoke=YOKE),
+    "eight_pole+leakage": lambda: _variant("eight_pole", leakage=4e-8),
+    "eight_pole+bodies+leakage": lambda: _variant("eight_pole", leakage=4e-8, iron=BODY),
+    "three_pole+yoke+bodies+leakage, uneven": lambda: _variant(
+        "three_pole", yoke=YOKE, leakage=4e-8, iron=BODY, angles=(80.0, 215.0, 330.0)),
+}
+
+
+@pytest.mark.parametrize("name", ["eight_pole", "three_pole", "thesis_phase_a", "eight_pole_iron"])
 def test_linearisation_matches_an_independent_network_solve(name):
     model = _model(name)
     rng = np.random.default_rng(20261215)
     _assert_figures_match(model, parameter_values(model.topology))   # the shipped values
     for _ in range(3):
         # Random valid parameters: no symmetry left, the rotor potential is no longer zero.
+        _assert_figures_match(model, _random_values(model.topology, rng))
+
+
+@pytest.mark.parametrize("name", list(VARIANTS))
+def test_yoke_and_leakage_networks_match_an_independent_network_solve(name):
+    model = derive_topology(VARIANTS[name]())
+    rng = np.random.default_rng(len(name))
+    _assert_figures_match(model, parameter_values(model.topology))
+    for _ in range(2):
         _assert_figures_match(model, _random_values(model.topology, rng))
 
 
@@ -261,6 +376,28 @@ def test_pole_iron_in_series_with_the_gap():
     assert v["R_fe_0"] == pytest.approx(0.04 / (MU0 * 800 * 5e-4))
     _assert_figures_match(model, v)
     _assert_figures_match(model, _random_values(model.topology, np.random.default_rng(7)))
+
+
+def test_flux_gradients_are_the_derivatives_of_the_fluxes():
+    """The position and current gradients (from the linearised nodal equations) against finite
+    differences of the independent solve, off centre, with a yoke, bodies and leakage."""
+    model = derive_topology(VARIANTS["three_pole+yoke+bodies+leakage, uneven"]())
+    t = model.topology
+    v = _random_values(t, np.random.default_rng(3))
+    vec = [v[p.name] for p in model.parameters]
+    q, i = 0.08 * v["h"] * np.array([-0.5, 0.9]), np.array([1.7, 0.4, 2.2])
+    args = (mdt.x, mdt.y, *model.currents, *model.parameters)
+    dq_fn = mdt._compile(args, list(model.flux_position_gradient))
+    di_fn = mdt._compile(args, list(model.flux_current_gradient))
+    flux_fn = mdt._compile(args, list(model.fluxes))
+    e = 1e-6 * v["h"]
+    num_dq = np.column_stack([(_network(t, v, *(q + e * d), i)[0] - _network(t, v, *(q - e * d), i)[0]) / (2 * e)
+                              for d in np.eye(2)])
+    np.testing.assert_allclose(np.array(dq_fn(*q, *i, *vec)).reshape(3, 2), num_dq, rtol=1e-6,
+                               atol=1e-8 * np.max(np.abs(num_dq)))
+    Jn = np.column_stack([_network(t, v, *q, ei)[0] for ei in np.eye(3)])   # linear in i
+    np.testing.assert_allclose(np.array(di_fn(*q, *i, *vec), dtype=float).reshape(3, 3), Jn, rtol=1e-10)
+    np.testing.assert_allclose(flux_fn(*q, *i, *vec), _network(t, v, *q, i)[0], rtol=1e-10)
 
 
 def test_evaluate_rejects_unknown_parameters_and_uniform_needs_identical_poles():

@@ -210,7 +210,7 @@ def shipped_topologies() -> list[str]:
     Examples
     --------
     >>> shipped_topologies()
-    ['eight_pole', 'thesis_phase_a', 'three_pole']
+    ['eight_pole', 'eight_pole_iron', 'thesis_phase_a', 'three_pole']
     """
     return sorted(p.stem for p in TOPOLOGY_DIR.glob("*.toml"))
 
