@@ -256,3 +256,16 @@ def test_nonlinear_current_limit_in_the_sample_function(proto):
                              atol_scale=1e-12)
     assert fast.max_abs_command[0, 0] > 2.0 >= fast.max_abs_input[0, 0] - 1e-12
     assert _deviation(_batch_states(fast, 0), _states(ref)) < 5e-8
+
+
+def test_nonlinear_summary_in_groups(nonlinear_loop, monkeypatch):
+    """A large nonlinear summary batch runs in groups (bounded memory): the same figures."""
+    import mancal.simulation.fast_realistic as fr
+
+    X0 = _three()
+    whole = nonlinear_loop.simulate(X0, 0.002, store="summary")
+    monkeypatch.setattr(fr, "_NONLINEAR_POINTS", 2 * 20 * 4 * 28)       # two trajectories per group
+    grouped = nonlinear_loop.simulate(X0, 0.002, store="summary")
+    np.testing.assert_array_equal(grouped.max_abs_input, whole.max_abs_input)
+    np.testing.assert_array_equal(grouped.final_state, whole.final_state)
+    assert grouped.events == whole.events and grouped.batch == 3

@@ -310,6 +310,24 @@ class _Watch:
 # ------------------------------------------------------------------------------- the prepared loop
 
 
+#: Points x states a nonlinear summary run holds at once (25 M doubles = 200 MB).
+_NONLINEAR_POINTS = 25_000_000
+
+
+def _concatenate(parts: list[RealisticBatch]) -> RealisticBatch:
+    """Summary results of consecutive groups of a batch as one."""
+    first = parts[0]
+    cat = lambda name: np.concatenate([getattr(p, name) for p in parts], axis=0)   # noqa: E731
+    return RealisticBatch(t=first.t, x=None, u=None, i=None, y=None, t_samples=first.t_samples, y_samples=None,
+                          v_samples=None, model=first.model, method=first.method,
+                          events=tuple(e for p in parts for e in p.events), terminated=cat("terminated"),
+                          final_state=cat("final_state"), max_abs_input=cat("max_abs_input"),
+                          max_abs_command=cat("max_abs_command"), max_abs_displacement=cat("max_abs_displacement"),
+                          max_abs_bearing_displacement=(None if first.max_abs_bearing_displacement is None
+                                                        else cat("max_abs_bearing_displacement")),
+                          bias_current=first.bias_current, points=cat("points"))
+
+
 def _cycle(Ts: float, period: float | None, cap: int) -> int:
     """Smallest ``L <= cap`` with ``L Ts`` a whole number of ripple periods (else ``cap``)."""
     if not period:
@@ -666,6 +684,13 @@ class FastRealisticLoop:
         t_samples = self.Ts * np.arange(k_total)
         t = np.concatenate([[0.0], (t_samples[:, None] + h * np.arange(1, sub + 1)[None, :]).ravel()])
         grid = store == "grid"
+        group = max(1, _NONLINEAR_POINTS // (k_total * sub * N))
+        if self.model == "nonlinear" and not grid and B > group:
+            # the C driver writes every point of its trajectories: bound the memory by running groups
+            parts = [self.simulate(X0[g:g + group], T, controller_init=controller_init,
+                                   sensors_settled=sensors_settled, noise=noise, seed=seed,
+                                   stop_at_contact=stop_at_contact, store="summary") for g in range(0, B, group)]
+            return _concatenate(parts)
         if self.model == "nonlinear":
             chunks: Any = [(0, k_total, *self._run_nonlinear(XC0, Z0, Nu, k_total))]
         else:
