@@ -15,6 +15,8 @@ Each line gives wall and CPU time (the machine is shared: the CPU time is what t
 the largest deviation relative to each state's range, against the reference at its defaults and,
 on a short horizon, against DOP853 at rtol 1e-12 (the truth to ~1e-11).
 
+The nonlinear line also gives steps=2 (two integration steps per sample, faster, less accurate).
+
 Run: python benchmarks/bench_fast_realistic.py [--states 1000] [--sample 3] [--t-nonlinear 1.0]
 """
 from __future__ import annotations
@@ -68,6 +70,7 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as cache:
         w_prep, _, loop = _timed(lambda: FastRealisticLoop(proto, ctl, model="nonlinear", cache_dir=cache))
         w_load, _, loop = _timed(lambda: FastRealisticLoop(proto, ctl, model="nonlinear", cache_dir=cache))
+        half = FastRealisticLoop(proto, ctl, model="nonlinear", cache_dir=cache, steps=2)
     best = (float("inf"), float("inf"), None)
     for _ in range(3):
         run = _timed(lambda: loop.simulate(x0, T, controller_init=init))
@@ -88,6 +91,11 @@ def main() -> None:
           f"1e-12: fast {_deviation(_states_fast(f_short), _states_ref(tight)):.1e}, reference at its defaults "
           f"{_deviation(_states_ref(dflt), _states_ref(tight)):.1e}; max|i_ax| fast {fast.max_abs_input[0, 0]:.6f} A, "
           f"reference {ref.max_abs_input[0]:.6f} A")
+
+    w_h, c_h, fh = min((_timed(lambda: half.simulate(x0, T, controller_init=init)) for _ in range(3)),
+                       key=lambda r: r[0])
+    print(f"  steps=2 (Hermite midpoints): {w_h:.3f} s wall ({c_h:.3f} CPU), over {short * 1e3:g} ms vs DOP853 "
+          f"rtol 1e-12: {_deviation(_states_fast(half.simulate(x0, short, controller_init=init)), _states_ref(tight)):.1e}")
 
     # 2. LTP batch
     rng = np.random.default_rng(1)

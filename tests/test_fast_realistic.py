@@ -206,6 +206,7 @@ def test_batched_magnus_is_periodic_transitions(proto):
     ({"X0": np.full(8, np.nan)}, "X0"),
     ({"X0": np.zeros((0, 8))}, "X0"),
     ({"magnus_steps": 0}, "magnus_steps"),
+    ({"steps": 3}, "steps"),
 ])
 def test_bad_inputs_named(proto, ctl, kwargs, name):
     args = {"X0": _x0(), "t_end": 0.001}
@@ -269,3 +270,12 @@ def test_nonlinear_summary_in_groups(nonlinear_loop, monkeypatch):
     np.testing.assert_array_equal(grouped.max_abs_input, whole.max_abs_input)
     np.testing.assert_array_equal(grouped.final_state, whole.final_state)
     assert grouped.events == whole.events and grouped.batch == 3
+
+
+def test_nonlinear_fewer_steps_than_output_points(proto, ctl):
+    """Two integration steps per sample, the middle output points from the Hermite interpolant."""
+    fast = simulate_realistic_batch(proto, ctl, _x0(), 0.003, model="nonlinear", controller_init="settled",
+                                    compiled=False, steps=2)
+    tight = simulate_realistic(proto, ctl, _x0(), 0.003, model="nonlinear", controller_init="settled", rtol=1e-12,
+                               atol_scale=1e-12)
+    assert _deviation(_batch_states(fast, 0), _states(tight)) < 1e-6          # measured 1.1e-7

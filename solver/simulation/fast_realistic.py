@@ -407,7 +407,7 @@ class FastRealisticLoop:
 
     def __init__(self, system: Any, controller: Any, *, model: str = "lti", substeps: int = 4,
                  positions: Any = None, compiled: bool | None = None, cache_dir: str | os.PathLike | None = None,
-                 magnus_steps: int = 8) -> None:
+                 magnus_steps: int = 8, steps: int | None = None) -> None:
         from mancal.loop.controller import Controller
         from mancal.loop.plant import realistic_plant
         from mancal.model.systems import load_system
@@ -430,6 +430,12 @@ class FastRealisticLoop:
         self.controller = controller
         self.model = model
         self.substeps = int(substeps)
+        if steps is None:
+            steps = self.substeps
+        if isinstance(steps, bool) or int(steps) != steps or steps < 1 or self.substeps % int(steps):
+            raise ArgumentError(f"steps must be a whole number >= 1 that divides substeps = {self.substeps}, "
+                                f"got {steps!r}")
+        self.steps = int(steps)
         self.magnus_steps = int(magnus_steps)
         loop = controller.loop
         self.plant = plant = realistic_plant(self.system, loop, positions=positions)
@@ -519,8 +525,9 @@ class FastRealisticLoop:
         nk = dc.nk
         loop = self.controller.loop
         wa, ws, gs = -loop.amplifier.pole, -loop.sensor.pole, loop.sensor.gain
-        sub = self.substeps
-        h = self.Ts / sub
+        sub, steps = self.substeps, self.steps
+        per = sub // steps                         # output points per integration step
+        h = self.Ts / steps
         P = ca.DM(p)
         Cp = ca.DM(self.plant.positions)
         A_rk, B_rk, C_rk = DOP853.A, DOP853.B, DOP853.C
@@ -530,20 +537,26 @@ class FastRealisticLoop:
         fa = rhs(xa, ia, ta, P)
         second = ca.Function("second", [xa, ia, ta, ra],
                              [ca.jtimes(fa, ca.vertcat(xa, ia, ta), ca.vertcat(fa, wa * (ra - ia), 1))])
-        # weights of the exact sensor step over the quintic Hermite interpolant of C_p x on [0, h]:
-        # int_0^h w_s exp(-w_s (h - tau)) H_j(tau / h) dtau, by 40-point Gauss-Legendre (exact to rounding)
-        gx, gw = np.polynomial.legendre.leggauss(40)
-        sig, wq = (gx + 1.0) / 2.0, gw / 2.0
-        kernel = ws * h * np.exp(-ws * h * (1.0 - sig))
+        # the quintic Hermite basis on [0, 1] from p(0), p'(0), p''(0), p(1), p'(1), p''(1) (monomial
+        # coefficients), and for each output fraction theta of a step: the basis values (x between the step
+        # ends) and the weights of the exact sensor step over the interpolant of C_p x,
+        # int_0^{theta h} w_s exp(-w_s (theta h - tau)) H_j(tau / h) dtau, by 40-point Gauss-Legendre
         e = np.arange(6.0)
-        cond = np.zeros((6, 6))                        # rows: p(0), p'(0), p''(0), p(1), p'(1), p''(1)
+        cond = np.zeros((6, 6))
         cond[0, 0], cond[1, 1], cond[2, 2] = 1.0, 1.0, 2.0
         cond[3], cond[4], cond[5] = 1.0, e, e * (e - 1.0)
-        moments = np.array([np.sum(wq * kernel * sig ** k) for k in range(6)])
-        a = moments @ np.linalg.inv(cond)
-        es, ea = math.exp(-ws * h), math.exp(-wa * h)
+        basis = np.linalg.inv(cond)
+        gx, gw = np.polynomial.legendre.leggauss(40)
+        thetas = [(k + 1) / per for k in range(per)]
+        hermite, sensor = [], []
+        for th in thetas:
+            sig, wq = th * (gx + 1.0) / 2.0, th * gw / 2.0
+            kernel = ws * h * np.exp(-ws * h * (th - sig))
+            sensor.append(np.array([np.sum(wq * kernel * sig ** k) for k in range(6)]) @ basis)
+            hermite.append(th ** e @ basis)
 
-        # one output interval: (x, i, s, f, g; r, t) -> same at t + h (f = x', g = x'')
+        # one integration step: (x, i, s, f, g; r, t) -> same at t + h (f = x', g = x''), and the
+        # per output points [x; i; s] of the step (the last one at its end)
         x, i, s = ca.SX.sym("x", n), ca.SX.sym("i", m), ca.SX.sym("s", q)
         f, g = ca.SX.sym("f", n), ca.SX.sym("g", n)
         r, t = ca.SX.sym("r", m), ca.SX.sym("t")
@@ -553,13 +566,19 @@ class FastRealisticLoop:
             cur = r + (i - r) * math.exp(-wa * C_rk[st] * h)
             K.append(rhs(xs, cur, t + C_rk[st] * h, P))
         xn = x + h * sum(B_rk[j] * K[j] for j in range(len(B_rk)) if B_rk[j] != 0.0)
-        i_n = r + (i - r) * ea
+        i_n = r + (i - r) * math.exp(-wa * h)
         fn = rhs(xn, i_n, t + h, P)
         gn = second(xn, i_n, t + h, r)
-        s_n = es * s + gs * (Cp @ (a[0] * x + a[1] * h * f + a[2] * h * h * g + a[3] * xn + a[4] * h * fn
-                                   + a[5] * h * h * gn))
-        interval = ca.Function("interval", [x, i, s, f, g, r, t], [xn, i_n, s_n, fn, gn])
-        chain = interval.mapaccum("chain", sub, 5)
+        ends = [x, h * f, h * h * g, xn, h * fn, h * h * gn]
+        out = []
+        for th, hw, sw in zip(thetas, hermite, sensor):
+            x_th = xn if th == 1.0 else sum(hw[j] * ends[j] for j in range(6))
+            i_th = r + (i - r) * math.exp(-wa * th * h)
+            s_th = math.exp(-ws * th * h) * s + gs * (Cp @ sum(sw[j] * ends[j] for j in range(6)))
+            out.append(ca.vertcat(x_th, i_th, s_th))
+        s_n = out[-1][n + m:]
+        interval = ca.Function("interval", [x, i, s, f, g, r, t], [xn, i_n, s_n, fn, gn, ca.horzcat(*out)])
+        chain = interval.mapaccum("chain", steps, 5)
 
         # the sample: read, compute, shift the delay line, clip, integrate (MX: the interval is called)
         w = ca.MX.sym("w", N + nk + d * m)
@@ -578,9 +597,8 @@ class FastRealisticLoop:
             rk = ca.fmin(ca.fmax(rk, -self.Imax), self.Imax)
         f0 = rhs(xk, ik, tk, P)
         g0 = second(xk, ik, tk, rk)
-        times = tk + h * ca.DM(np.arange(sub)).T
-        X, I, S, _, _ = chain(xk, ik, sk, f0, g0, ca.repmat(rk, 1, sub), times)
-        pts = ca.vertcat(X, I, S)
+        times = tk + h * ca.DM(np.arange(steps)).T
+        pts = chain(xk, ik, sk, f0, g0, ca.repmat(rk, 1, steps), times)[5]
         w_next = ca.vertcat(pts[:, -1], zn, line_n)
         return ca.Function("mancal_realistic_sample", [w, tk, nu], [w_next, pts, u, v])
 
@@ -825,7 +843,8 @@ def simulate_realistic_batch(system: Any, controller: Any, X0: Any, t_end: float
                              controller_init: str | None = None, sensors_settled: bool = True,
                              noise: bool = False, seed: int | None = 0, substeps: int = 4, positions: Any = None,
                              stop_at_contact: bool = True, store: str = "grid", compiled: bool | None = None,
-                             cache_dir: str | os.PathLike | None = None, magnus_steps: int = 8) -> RealisticBatch:
+                             cache_dir: str | os.PathLike | None = None, magnus_steps: int = 8,
+                             steps: int | None = None) -> RealisticBatch:
     """Simulate the realistic loop from many initial states, fast (see the module docstring).
 
     Parameters
@@ -866,6 +885,12 @@ def simulate_realistic_batch(system: Any, controller: Any, X0: Any, t_end: float
         its C source); default a temporary directory per call (compilation takes seconds).
     magnus_steps : int
         LTP model: Magnus steps per output interval (:func:`mancal.loop.periodic.periodic_transitions`).
+    steps : int, optional
+        Nonlinear model: integration steps per sample, a divisor of ``substeps`` (default
+        ``substeps``); the output points inside a step come from the quintic Hermite interpolant.
+        Measured on the prototype's PD2p (4 output points): ``steps=2`` is 1.7x faster with a
+        deviation of ``1e-7`` (settled controller) but ``3e-5`` after the zero-state derivative
+        kick; the default stays at ``1e-9``.
 
     Returns
     -------
@@ -892,6 +917,6 @@ def simulate_realistic_batch(system: Any, controller: Any, X0: Any, t_end: float
     ('ltp', 'current')
     """
     loop = FastRealisticLoop(system, controller, model=model, substeps=substeps, positions=positions,
-                             compiled=compiled, cache_dir=cache_dir, magnus_steps=magnus_steps)
+                             compiled=compiled, cache_dir=cache_dir, magnus_steps=magnus_steps, steps=steps)
     return loop.simulate(X0, t_end, controller_init=controller_init, sensors_settled=sensors_settled, noise=noise,
                          seed=seed, stop_at_contact=stop_at_contact, store=store)
