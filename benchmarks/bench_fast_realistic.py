@@ -94,8 +94,9 @@ def main() -> None:
 
     w_h, c_h, fh = min((_timed(lambda: half.simulate(x0, T, controller_init=init)) for _ in range(3)),
                        key=lambda r: r[0])
+    dev_h = _deviation(_states_fast(half.simulate(x0, short, controller_init=init)), _states_ref(tight))
     print(f"  steps=2 (Hermite midpoints): {w_h:.3f} s wall ({c_h:.3f} CPU), over {short * 1e3:g} ms vs DOP853 "
-          f"rtol 1e-12: {_deviation(_states_fast(half.simulate(x0, short, controller_init=init)), _states_ref(tight)):.1e}")
+          f"rtol 1e-12: {dev_h:.1e}")
 
     # 2. LTP batch
     rng = np.random.default_rng(1)
