@@ -16,32 +16,39 @@ model is between two sample instants, where the held reference ``r_k`` is consta
     The continuous part is linear time-varying (``B(t)``), so ``xp(t_{k,j+1}) = Phi_{k,j}
     xp(t_{k,j}) + Gamma_{k,j} r_k`` on the ``substeps`` output intervals of every sample.
     ``Phi_{k,j}``, ``Gamma_{k,j}`` do not depend on the state nor on the controller: they are
-    computed once (:func:`mancal.loop.periodic.periodic_transitions`, fourth-order Magnus
-    steps) over one common period of the sampling and the ripple (125 samples for the
-    prototype) and reused cyclically. The current limit clips the *held reference*, which
+    computed once, by the fourth-order Magnus product of
+    :func:`mancal.loop.periodic.periodic_transitions` (same formula, here with all the
+    exponentials of the cycle evaluated at once, ``magnus_steps`` per output interval), over
+    one common period of the sampling and the ripple (125 samples for the prototype) and
+    reused cyclically; then each sample is one product ``[xp_k, r_k] G_{k mod L}`` giving its
+    output points for the whole batch. The current limit clips the *held reference*, which
     keeps the map affine in the state over each interval: clipping is applied per sample,
-    exactly as the reference does, without any fall-back.
+    exactly as the reference does, so no fall-back to an integrator is needed.
 ``"nonlinear"``
-    One sample interval is a compiled CasADi function: the controller update, the clipped
-    reference, then ``substeps`` fixed steps of the ``DOP853`` tableau (eighth order) on the
-    mechanical states ``x' = f(x, i(t), t)`` (the generated CasADi right-hand side), with
-    the amplifier current taken exactly, ``i(t) = r + (i_k - r) exp(-w_a (t - t_k))``, and
-    the sensor advanced exactly over the quintic Hermite interpolant of ``C_p x`` (values,
-    first and second derivatives at the step ends, the second by forward AD):
-    ``s(t + h) = exp(-w_s h) s(t) + g_s C_p sum_j a_j x^(j)``. The stiff parts (sensor pole
-    ``w_s h ~ 1.6``, amplifier ``w_a h ~ 0.24``) are thus integrated exactly and the
+    One sample interval is a CasADi function: the controller update, the clipped reference,
+    then ``steps`` (default ``substeps``) fixed steps of the ``DOP853`` tableau (eighth
+    order) on the mechanical states ``x' = f(x, i(t), t)`` (the generated CasADi right-hand
+    side), with the amplifier current taken exactly, ``i(t) = r + (i_k - r) exp(-w_a (t -
+    t_k))``, and the sensor advanced exactly over the quintic Hermite interpolant of
+    ``C_p x`` (values, first and second derivatives at the step ends, the second by forward
+    AD): ``s(t + h) = exp(-w_s h) s(t) + g_s C_p sum_j a_j x^(j)``. The stiff parts (sensor
+    pole ``w_s h ~ 1.6``, amplifier ``w_a h ~ 0.24``) are thus integrated exactly and the
     explicit scheme only sees the mechanical time scales (``|lambda| h ~ 0.016``). The
-    sample function is written out as C (``casadi.CodeGenerator``), compiled with the
-    system's C compiler and loaded back (``casadi.external``); ``mapaccum`` chains the
-    samples and ``map`` runs the batch, all inside CasADi's C code. Without a compiler
-    (or ``compiled=False``) the same function runs in CasADi's virtual machine (slower,
-    identical numbers up to rounding).
+    function is written out as C (``casadi.CodeGenerator``) with a small driver that loops
+    over the samples and the batch, compiled with the system's C compiler (``-O1``, a few
+    seconds; ``cache_dir`` keeps the library) and called through ``ctypes`` on NumPy
+    buffers. Without a compiler (or ``compiled=False``) the same function runs in CasADi's
+    virtual machine (``mapaccum`` over chunks of samples; slower, the same numbers to
+    rounding).
 
-Accuracy (measured, tests/test_fast_realistic.py and benchmarks/bench_fast_realistic.py): the
-LTP and nonlinear results agree with ``DOP853`` at ``rtol = 1e-13`` to about ``1e-10`` of each
-state's range, i.e. they are more accurate than the reference at its default
-``rtol = 1e-9`` (whose own error is ``1e-7`` to ``1e-6`` of the range, mostly on the sensor
-states through its absolute tolerance).
+Accuracy and speed (measured on this 2-core machine, shared, thesis PD2p, x0 = 1e-4 e1,
+benchmarks/bench_fast_realistic.py): against ``DOP853`` at ``rtol = 1e-12`` over 5 ms the
+nonlinear result deviates by ``1.7e-9`` of each state's range and the LTP one by ``3e-10``,
+while the reference at its default ``rtol = 1e-9`` deviates by ``2.3e-6`` (mostly the sensor
+states, through its absolute tolerance): the fast results are the more accurate ones. One
+second of the nonlinear loop: 0.12 s CPU (0.4-0.5 s wall under load) against 10 s CPU
+(45-55 s wall) for the reference. 1000 LTP initial states over 0.1 s: 1.1 s CPU (3.8 s wall),
+transitions included. The LTI results equal the reference's to ``1e-14``.
 
 Events are those of the reference, on the same output grid: a ``"current"`` event at the
 first output point where ``|i_k| > I_0``; a ``"contact"`` at the first point where a
