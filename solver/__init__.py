@@ -65,11 +65,18 @@ _EXPORTS = {
     "stability_margins": "mancal.analysis.margins", "region_of_attraction": "mancal.analysis.attraction",
     # report
     "build_report": "mancal.report.thesis",
+    # beyond one design on the ideal loop (issues 9-11)
+    "load_model_package": "mancal.model.package",
+    "load_controller": "mancal.loop.controller", "Controller": "mancal.loop.controller",
+    "design_from_spec": "mancal.loop.spec", "simulate_realistic": "mancal.simulation.realistic",
+    "optimal_bound": "mancal.analysis.bound", "simulate_batch": "mancal.simulation.fast",
+    "robust_design": "mancal.laws.robust", "scenario_set": "mancal.laws.robust", "validate_gain": "mancal.laws.robust",
+    "run_sweep": "mancal.sweep.run",
 }
 
 #: Subpackages reachable as attributes (``mancal.errors.EXIT_STATUS``), loaded on first use.
-_SUBMODULES = ("analysis", "cli", "derive", "errors", "generated", "laws", "linalg", "model", "nlp", "plot",
-               "report", "simulation")
+_SUBMODULES = ("analysis", "cli", "derive", "errors", "generated", "interop", "laws", "linalg", "loop", "model",
+               "nlp", "plot", "report", "simulation", "sweep")
 
 __all__ = sorted(_EXPORTS)
 
