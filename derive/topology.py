@@ -504,8 +504,9 @@ def parameter_figure(topology: Topology) -> dict[str, float]:
     - ``gap`` (m), ``B_sat`` (T), ``mu0`` (H/m), ``fringing_factor``, ``leakage_factor`` and,
       when the file has them, ``leakage_permeance`` (H), ``yoke_length`` (m), ``yoke_area``
       (m^2), ``yoke_mu_r``;
-    - when all poles are identical: ``pole_area`` (m^2), ``turns_per_pole``; when all coils
-      have one bias: ``bias_current`` (A); when all poles have identical bodies:
+    - when all poles have one face area: ``pole_area`` (m^2); one number of turns:
+      ``turns_per_pole``; when all coils have one bias: ``bias_current`` (A); when all poles
+      have identical bodies:
       ``pole_iron_length``, ``pole_iron_area``, ``pole_iron_mu_r``;
     - always, each pole's and coil's own: ``poles[k].area``, ``poles[k].turns``,
       ``poles[k].iron.length`` / ``.area`` / ``.mu_r`` and ``coils[c].bias``, named like the
@@ -530,8 +531,10 @@ def parameter_figure(topology: Topology) -> dict[str, float]:
         out["leakage_permeance"] = t.leakage_permeance
     if t.yoke is not None:
         out.update(yoke_length=t.yoke.length, yoke_area=t.yoke.area, yoke_mu_r=t.yoke.mu_r)
-    if len({p.area for p in t.poles}) == 1 and len({p.turns for p in t.poles}) == 1:
-        out.update(pole_area=t.poles[0].area, turns_per_pole=t.poles[0].turns)
+    if len({p.area for p in t.poles}) == 1:
+        out["pole_area"] = t.poles[0].area
+    if len({p.turns for p in t.poles}) == 1:
+        out["turns_per_pole"] = t.poles[0].turns
     if len({c.bias for c in t.coils}) == 1:
         out["bias_current"] = t.coils[0].bias
     irons = {p.iron for p in t.poles}
@@ -556,6 +559,24 @@ def _exact(value: float) -> sp.Expr:
     return sp.Rational(repr(float(value)))
 
 
+def _raw(func, args) -> sp.Expr:
+    """An unevaluated node built without SymPy's cache.
+
+    ``Add(..., evaluate=False)`` and ``Pow`` go through SymPy's global cache, whose lookup
+    compares the new node with earlier ones of equal hash: a second derivation of the same
+    network builds equal but distinct nested trees, and comparing those walks them unshared
+    (exponential). Plain arithmetic nodes are made directly; other functions (``cos`` of an
+    angle) have small arguments and take the normal route.
+    """
+    if func is sp.Add or func is sp.Mul:
+        return func._from_args(tuple(args), is_commutative=True)
+    if func is sp.Pow:
+        obj = sp.Expr.__new__(sp.Pow, *args)
+        obj.is_commutative = True
+        return obj
+    return func(*args, evaluate=False)
+
+
 class _Ops:
     """Arithmetic for the nodal solution, evaluated (``lazy=False``) or not (``lazy=True``).
 
@@ -577,7 +598,7 @@ class _Ops:
             return sp.Integer(0)
         if len(terms) == 1:
             return terms[0]
-        return sp.Add(*terms, evaluate=False) if self.lazy else sp.Add(*terms)
+        return _raw(sp.Add, terms) if self.lazy else sp.Add(*terms)
 
     def mul(self, *factors) -> sp.Expr:
         kept = []
@@ -590,7 +611,7 @@ class _Ops:
             return sp.Integer(1)
         if len(kept) == 1:
             return kept[0]
-        return sp.Mul(*kept, evaluate=False) if self.lazy else sp.Mul(*kept)
+        return _raw(sp.Mul, kept) if self.lazy else sp.Mul(*kept)
 
     def neg(self, a) -> sp.Expr:
         a = sp.sympify(a)
@@ -601,13 +622,13 @@ class _Ops:
 
     def inv(self, b) -> sp.Expr:
         b = sp.sympify(b)
-        return 1 / b if (b.is_Number or not self.lazy) else sp.Pow(b, -1, evaluate=False)
+        return 1 / b if (b.is_Number or not self.lazy) else _raw(sp.Pow, (b, sp.Integer(-1)))
 
     def div(self, a, b) -> sp.Expr:
         return self.mul(a, self.inv(b))
 
     def sq(self, a) -> sp.Expr:
-        return a ** 2 if not self.lazy else sp.Pow(a, 2, evaluate=False)
+        return a ** 2 if not self.lazy else _raw(sp.Pow, (a, sp.Integer(2)))
 
     def dot(self, coeffs, values) -> sp.Expr:
         return self.add([self.mul(c, v) for c, v in zip(coeffs, values) if c != 0 and v != 0])
@@ -673,7 +694,7 @@ def staged(exprs, prefix: str = "_t", rename: dict | None = None
             new[node] = rename.get(node, node) if rename else node
             continue
         args = [new[a] for a in node.args]
-        rebuilt = node if all(n is o for n, o in zip(args, node.args)) else node.func(*args, evaluate=False)
+        rebuilt = node if all(n is o for n, o in zip(args, node.args)) else _raw(node.func, args)
         if parents.get(node, 0) > 1 and not isinstance(node, (sp.Symbol, sp.Number)) and \
                 not (isinstance(node, sp.Mul) and len(node.args) == 2 and node.args[0] == -1
                      and not node.args[1].args):
@@ -709,8 +730,7 @@ def substitute(exprs, mapping: dict) -> list[sp.Expr]:
                 new[node] = mapping.get(node, node)
             elif done:
                 args = [new[a] for a in node.args]
-                new[node] = node if all(n is o for n, o in zip(args, node.args)) else \
-                    node.func(*args, evaluate=False)
+                new[node] = node if all(n is o for n, o in zip(args, node.args)) else _raw(node.func, args)
             else:
                 stack.append((node, True))
                 stack.extend((a, False) for a in node.args if a not in new)

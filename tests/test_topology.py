@@ -91,6 +91,14 @@ BAD = [
     ("polarity = 1\n", "polarity = 1\nshape = 'round'\n", "poles[0].shape"),
     ("[[poles]]\nangle = 180.0", "[[pols]]\nangle = 180.0", "unknown key(s) pols"),
     ("[magnetic]", "[magnetic\n", "not valid TOML"),
+    ("B_sat = 1.2", "B_sat = 1.2\nleakage_permeance = -1e-8", "magnetic.leakage_permeance must be positive"),
+    ("B_sat = 1.2", "B_sat = 1.2\nleakage_permeance = 'some'", "magnetic.leakage_permeance must be a number"),
+    ('inputs = ["u_x"]', 'inputs = ["u_x"]\nyoke = { length = 0.3, area = 6e-4 }', "missing key yoke.mu_r"),
+    ('inputs = ["u_x"]', 'inputs = ["u_x"]\nyoke = { length = 0.3, area = 6e-4, mu_r = 0.5 }',
+     "yoke.mu_r must be at least 1"),
+    ('inputs = ["u_x"]', 'inputs = ["u_x"]\nyoke = { length = 0.3, area = 6e-4, mu_r = 900, depth = 1 }',
+     "yoke.depth"),
+    ('inputs = ["u_x"]', 'inputs = ["u_x"]\nyoke = 3', "yoke must be a table"),
 ]
 
 
@@ -536,3 +544,130 @@ def test_eight_pole_load_capacity_against_its_closed_form():
     assert capacity == pytest.approx(expected, rel=1e-6)
     assert per[0] == pytest.approx(expected, rel=1e-6) and per[1] > 1.3 * expected
     np.testing.assert_allclose(per[::2], expected, rtol=1e-6)      # the four axis directions
+
+
+# --------------------------------------------------------------------------------------------
+# Iron and leakage: closed forms where they are exact, limits, saturation of the iron
+# --------------------------------------------------------------------------------------------
+
+def test_eight_pole_with_pole_bodies_is_the_star_with_an_equivalent_gap():
+    """Identical pole bodies in series with the gaps: ``R_k = (h_e - x cos theta_k)/(mu0 A)``
+    with ``h_e = h + mu0 A R_fe``, so the 8-pole closed forms hold with ``h_e`` for ``h``:
+    ``k = 4 mu0 A N^2 i0^2 / h_e^3``, ``k_i = 4 mu0 A N^2 i0 cos(alpha) / h_e^2`` and
+    ``|B| = mu0 N i0 / h_e``."""
+    t = _variant("eight_pole", iron=BODY)
+    fig = derive_topology(t).evaluate()
+    pole, i0 = t.poles[0], t.coils[0].bias
+    R_fe = BODY.length / (MU0 * BODY.mu_r * BODY.area)
+    h_e = t.gap + MU0 * pole.area * R_fe
+    np.testing.assert_allclose(fig.stiffness, np.eye(2) * 4 * MU0 * pole.area * pole.turns**2 * i0**2 / h_e**3,
+                               rtol=1e-12, atol=1e-6)
+    np.testing.assert_allclose(fig.current_gain, np.eye(2) * 4 * MU0 * pole.area * pole.turns**2 * i0
+                               * math.cos(math.pi / 8) / h_e**2, rtol=1e-12, atol=1e-9)
+    np.testing.assert_allclose(np.abs(fig.flux_density), MU0 * pole.turns * i0 / h_e, rtol=1e-12)
+
+
+def test_eight_pole_yoke_bias_flux_and_its_limit():
+    """With a yoke the bias flux of each horseshoe closes through the 45 degree segment between
+    its two poles (between horseshoes, S S and N N neighbours, the segment is at equal
+    potentials and carries nothing): ``|B| = 2 N i0 / (2 h/(mu0 A) + R_yoke/8) / A``. With
+    ``mu_r`` of the yoke taken to 1e12 the model is the star's."""
+    t = _variant("eight_pole", yoke=YOKE)
+    model = derive_topology(t)
+    fig = model.check_saturation()
+    pole, i0 = t.poles[0], t.coils[0].bias
+    R_y = YOKE.length / (MU0 * YOKE.mu_r * YOKE.area)
+    phi = 2 * pole.turns * i0 / (2 * t.gap / (MU0 * pole.area) + R_y / 8)
+    np.testing.assert_allclose(np.abs(fig.flux_density), phi / pole.area, rtol=1e-12)
+    iron = dict(zip(model.iron_labels, model._fn("iron_flux_density")(*model._vector(None))))
+    for k, l, _ in t.neighbours():
+        inside = t.poles[k].coil == t.poles[l].coil          # a horseshoe's own segment
+        assert abs(iron[f"yoke(poles[{k}]-poles[{l}])"]) == pytest.approx(phi / YOKE.area if inside else 0.0,
+                                                                            rel=1e-12, abs=1e-12)
+    star = _model("eight_pole").evaluate()
+    stiff = model.evaluate({"R_yoke": R_y * 4000 / 1e12})
+    np.testing.assert_allclose(stiff.stiffness, star.stiffness, rtol=1e-7, atol=1e-3)
+    np.testing.assert_allclose(stiff.current_gain, star.current_gain, rtol=1e-7, atol=1e-9)
+    np.testing.assert_allclose(stiff.inductance, star.inductance, rtol=1e-7, atol=1e-12)
+    assert fig.stiffness[0, 0] < star.stiffness[0, 0]      # the yoke's reluctance costs stiffness
+
+
+def test_leakage_between_tips_changes_inductances_not_forces():
+    """With ideal iron the tip-to-tip leakage carries ``P_leak`` times the MMF difference of
+    neighbouring tips and never crosses the gap: forces and flux densities are the star's, and
+    the coil inductances grow by ``P_leak N^2`` times 6 on the diagonal (4 from the slot inside
+    the horseshoe, N next to S; 1 from each boundary slot, S next to S or N next to N) and -1
+    between neighbouring horseshoes (0 between opposite ones)."""
+    P = 4e-8
+    leak = derive_topology(_variant("eight_pole", leakage=P)).evaluate()
+    star = _model("eight_pole").evaluate()
+    np.testing.assert_allclose(leak.stiffness, star.stiffness, rtol=1e-12, atol=1e-6)
+    np.testing.assert_allclose(leak.current_gain, star.current_gain, rtol=1e-12, atol=1e-9)
+    np.testing.assert_allclose(leak.flux_density, star.flux_density, rtol=1e-12)
+    N = load_topology("eight_pole").poles[0].turns
+    # Coils in file order x+, y+, x-, y-: neighbours of x+ are y+ and y-.
+    expected = P * N**2 * np.array([[6, -1, 0, -1], [-1, 6, -1, 0], [0, -1, 6, -1], [-1, 0, -1, 6]])
+    np.testing.assert_allclose(leak.inductance - star.inductance, expected, rtol=1e-9, atol=1e-15)
+
+
+def test_saturation_of_the_iron_is_an_error_naming_the_part():
+    model = _model("eight_pole_iron")
+    fig = model.check_saturation()                     # shipped: 0.58 T faces, 0.61 T iron
+    assert np.max(np.abs(fig.flux_density)) < 0.6
+    with pytest.raises(ParameterError) as info:
+        model.check_saturation({"I_bias_0": 4.2})      # the x+ horseshoe only
+    message = str(info.value)
+    assert "eight_pole_iron.toml" in message
+    assert "poles[0] (-22.5 deg): flux density" in message and "exceeds magnetic.B_sat = 1.2 T" in message
+    assert "poles[0].iron" in message and "poles[1].iron" in message and "poles[2]" not in message
+    assert "yoke(poles[2]" not in message
+    # A thin yoke saturates first, at the shipped bias; B_sat can also be given.
+    thin = derive_topology(dataclasses.replace(model.topology,
+                                               yoke=dataclasses.replace(model.topology.yoke, area=3e-4)))
+    with pytest.raises(ParameterError, match=r"yoke\(poles\[0\]-poles\[1\]\): flux density 1\.58 T"):
+        thin.check_saturation()
+    with pytest.raises(ParameterError, match="exceeds B_sat = 0.5 T"):
+        model.check_saturation(B_sat=0.5)
+
+
+def test_parameter_figure_units_and_aliases():
+    eight = load_topology("eight_pole")
+    fig = parameter_figure(eight)
+    assert fig["gap"] == 5e-4 and fig["pole_area"] == 8e-4 and fig["turns_per_pole"] == 120
+    assert fig["bias_current"] == 2.0 and fig["B_sat"] == 1.2 and fig["mu0"] == MU0
+    assert [k for k in fig if k.startswith("poles[")][:2] == ["poles[0].area", "poles[0].turns"]
+    assert fig["coils[3].bias"] == 2.0 and "yoke_length" not in fig
+    iron = parameter_figure(load_topology("eight_pole_iron"))
+    assert iron["yoke_length"] == 0.5 and iron["pole_iron_mu_r"] == 4000 and iron["leakage_permeance"] == 4e-8
+    # Differing poles: no shared names, each pole's own.
+    t2 = _variant("three_pole")
+    t2 = dataclasses.replace(t2, poles=(dataclasses.replace(t2.poles[0], area=7e-4),) + t2.poles[1:])
+    fig2 = parameter_figure(t2)
+    assert "pole_area" not in fig2 and fig2["poles[0].area"] == 7e-4 and fig2["turns_per_pole"] == 120
+    units = mdt.parameter_units(load_topology("eight_pole_iron"))
+    assert list(units) == list(parameter_values(load_topology("eight_pole_iron")))
+    assert units["R_yoke"] == "1/H" and units["P_leak"] == "H" and units["R_fe_3"] == "1/H"
+    assert mdt.parameter_units(eight, uniform=True) == {"h": "m", "mu0": "H/m", "k_fringe": "1", "k_leak": "1",
+                                                        "A": "m^2", "N": "1", "I_bias": "A"}
+    aliases = mdt.parameter_aliases(eight, uniform=True)
+    uniform = parameter_values(eight, uniform=True)
+    assert {k: uniform[v] for k, v in aliases.items()} == {k: fig[k] for k in aliases}
+    v = parameter_values(load_topology("eight_pole_iron"))
+    assert v["R_yoke"] == pytest.approx(0.5 / (MU0 * 4000 * 8e-4)) and v["P_leak"] == 4e-8
+
+
+def test_derivation_is_fast_and_deterministic():
+    """The 8-pole bearing with and without its iron derives in well under the 3 s the package
+    generation budgets for it (measured about 0.3-0.8 s on the 2-core machine under load; the
+    bound here is loose so that a busy machine does not fail it), and twice gives the same
+    expressions."""
+    import time
+
+    for name in ("eight_pole", "eight_pole_iron"):
+        start = time.perf_counter()
+        a = derive_topology(load_topology(name))
+        elapsed = time.perf_counter() - start
+        assert elapsed < 6.0, (name, elapsed)
+        b = derive_topology(load_topology(name))
+        assert mdt.staged(list(a.stiffness))[1] == mdt.staged(list(b.stiffness))[1]
+        assert repr(a).startswith(f"TopologyModel(topology='{name}'")
