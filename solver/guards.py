@@ -485,7 +485,8 @@ def check_floquet_budget(system, F, omega=None, *, flag: str = "omega") -> int:
     system, F
         As :func:`mancal.analysis.floquet.floquet_analysis` takes them.
     omega : float, optional
-        Electrical frequency (rad/s); default the motor-bearing's ``w``.
+        Electrical frequency (rad/s); default the system's (``system.plant.omega``: the
+        motor-bearing's ``w`` or a time-periodic package's).
     flag : str
         How the message names ``omega`` (``"--omega"``, ``"--w-min"`` on the command line).
 
@@ -512,7 +513,10 @@ def check_floquet_budget(system, F, omega=None, *, flag: str = "omega") -> int:
     --omega 1e-09 rad/s: the ripple period pi/w = 3.14e+09 s needs about 1.03e+10 RK4 steps
     """
     try:
-        w = float(system.parameters.w) if omega is None else float(omega)
+        if omega is None:
+            plant = getattr(system, "plant", None)   # the motor-bearing or a model package
+            omega = getattr(plant, "omega", None) if plant is not None else None
+        w = float(omega)
         rho = float(np.max(np.abs(np.linalg.eigvals(system.A + system.B @ np.asarray(F, dtype=float)))))
         if not (math.isfinite(w) and w > 0 and math.isfinite(rho)):
             return 0
