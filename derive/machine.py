@@ -528,15 +528,13 @@ def derive_machine(machine: Machine) -> MachineModel:
 
     specs: list[cg.FunctionSpec] = []
     bearing_info = []
-    # Per-bearing figure stages: K_b, G_b as stage symbols.
-    K_syms, G_syms, K_stage, G_stage = {}, {}, [], []
+    # Per-bearing figures K_b, G_b (expressions) and the symbols A, B bind them to.
+    K_syms, G_syms = {}, {}
     for bm in bearings:
         K = sum((mean_sq(nt) * nt.stiffness for nt in bm.nets), sp.zeros(2))
         G = sum((mean_sq(nt) * nt.gain for nt in bm.nets), sp.zeros(2, len(bm.inputs)))
         Ks = sp.Matrix(2, 2, lambda r, c: sp.Symbol(f"_K_{bm.ident}_{r}{c}", real=True))
         Gs = sp.Matrix(2, len(bm.inputs), lambda r, c: sp.Symbol(f"_G_{bm.ident}_{r}{c}", real=True))
-        K_stage += [(Ks[r, c], K[r, c]) for r in range(2) for c in range(2)]
-        G_stage += [(Gs[r, c], G[r, c]) for r in range(2) for c in range(len(bm.inputs))]
         K_syms[bm.ident], G_syms[bm.ident] = (K, Ks), (G, Gs)
 
     Ktot = sp.zeros(dof)
@@ -551,13 +549,19 @@ def derive_machine(machine: Machine) -> MachineModel:
     Z, I = sp.zeros(dof), sp.eye(dof)
     A = sp.Matrix(sp.BlockMatrix([[Z, I], [gainS * (Ktot - body.S) * TDi, -gainS * (body.G + body.C) * TDi]]))
     B = sp.Matrix(sp.BlockMatrix([[sp.zeros(dof, nu)], [gainS * Bgen]]))
-    first = ((*pre_stage,),) if magnetizing else ()
 
     def figs(key: str, bms=None) -> tuple:
         return _merge(*[nt.fig_stages.get(key, []) for bm in (bms or bearings) for nt in bm.nets])
 
-    stages_A = (*first, *figs("stiffness"), tuple(K_stage))
-    stages_B = (*first, *figs("gain"), tuple(G_stage))
+    # A and B call the bearings' figure functions (generated once, below) rather than repeating
+    # their expressions: a general network's figures are hundreds of staged operations.
+    stages_A = (tuple(cg.Call(f"stiffness_{bm.ident}", ("p",),
+                              tuple((K_syms[bm.ident][1][r, c], (r, c)) for r in range(2) for c in range(2)))
+                      for bm in bearings),)
+    stages_B = (tuple(cg.Call(f"current_gain_{bm.ident}", ("p",),
+                              tuple((G_syms[bm.ident][1][r, c], (r, c)) for r in range(2)
+                                    for c in range(len(bm.inputs))))
+                      for bm in bearings),)
     specs.append(cg.FunctionSpec("A", "State matrix of the averaged model x' = A x + B u.", (p_in,),
                                  (cg.Output("A", A, "state matrix (n, n)"),), stages=stages_A))
     specs.append(cg.FunctionSpec("B", "Input matrix of the averaged model.", (p_in,),
