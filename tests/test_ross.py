@@ -14,7 +14,8 @@ from mancal.interop.ross import (BearingCoefficients, channel_controller, compar
                                  design_filtered_pd, example_rotor, ross_synchronous_response, rotor_plant,
                                  synchronous_response, to_ross_bearing)
 
-# An 8-pole bearing of the size of the shipped topology: k_s = 1e6 N/m, k_i = 200 N/A per axis.
+# Round numbers for the plant tests; the shipped 8-pole bearing (k_s = 1.853e6 N/m, k_i = 428 N/A
+# per axis, derived) is used through its model package in test_shipped_bearing_on_the_example_rotor.
 K_S, K_I = 1.0e6, 200.0
 
 
@@ -138,3 +139,28 @@ def test_bad_inputs():
         rotor_plant(ex.rotor, 0.0, _bearings(ex.bearing_nodes), ex.sensor_nodes)
     with pytest.raises(ParameterError, match="stiffness"):
         BearingCoefficients(2, np.eye(3), np.eye(2))
+
+
+def test_shipped_bearing_on_the_example_rotor(tmp_path):
+    """The 8-pole bearings of a generated model package on the ROSS rotor: coefficients and design."""
+    import mancal
+    from mancal.cli.main import main
+    from mancal.derive.topology import derive_topology
+    from mancal.interop.ross import bearing_coefficients
+    from mancal.model.topology import load_topology
+
+    out = tmp_path / "eight"
+    assert main(["derive", "--topology", "eight_pole_rotor", "--out", str(out)]) == 0
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        ex = example_rotor()
+    bearings = bearing_coefficients(mancal.load_system(out), ex.bearing_nodes)
+    figs = derive_topology(load_topology("eight_pole")).evaluate()
+    for b in bearings:                               # the package's figures are the derivation's
+        np.testing.assert_allclose(b.stiffness, figs.stiffness, rtol=1e-12, atol=1e-6)
+        np.testing.assert_allclose(b.current_gain, figs.current_gain, rtol=1e-12, atol=1e-9)
+    plant = rotor_plant(ex.rotor, 0.0, bearings, ex.sensor_nodes, max_frequency=1500.0)
+    d = design_filtered_pd(plant)
+    assert d.converged and d.abscissa < 0 and d.full_order_abscissa < 0
+    with pytest.raises(ArgumentError, match="one ROSS node per bearing"):
+        bearing_coefficients(mancal.load_system(out), [2])

@@ -16,19 +16,28 @@ from pathlib import Path
 import control
 import numpy as np
 
-from mancal.interop.ross import (BearingCoefficients, channel_controller, comparison_figure, design_filtered_pd,
+import mancal
+from mancal.cli.main import main as mancal_main
+from mancal.interop.ross import (bearing_coefficients, channel_controller, comparison_figure, design_filtered_pd,
                                  example_rotor, ross_synchronous_response, rotor_plant, synchronous_response,
                                  to_ross_bearing)
 
-K_S, K_I = 1.0e6, 200.0   # per axis, N/m and N/A: an 8-pole bearing of the shipped topology's size
-
 
 def main(out: Path) -> None:
+    import tempfile
+
+    # The bearings: the shipped 8-pole machine's, derived and generated into a model package.
+    package = Path(tempfile.mkdtemp()) / "eight_pole_rotor"
+    if mancal_main(["derive", "--topology", "eight_pole_rotor", "--out", str(package)]) != 0:
+        raise SystemExit("derive failed")
+    system = mancal.load_system(package)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")   # ROSS's own numpy.matrix deprecation warnings
         for collocated in (False, True):
             ex = example_rotor(collocated=collocated)
-            bearings = [BearingCoefficients(n, np.diag([K_S, K_S]), np.diag([K_I, K_I])) for n in ex.bearing_nodes]
+            bearings = bearing_coefficients(system, ex.bearing_nodes)
+            print(f"bearing coefficients per axis: k_s = {bearings[0].stiffness[0, 0]:.6g} N/m, "
+                  f"k_i = {bearings[0].current_gain[0, 0]:.6g} N/A")
             plant = rotor_plant(ex.rotor, 0.0, bearings, ex.sensor_nodes, max_frequency=1500.0)
             d = design_filtered_pd(plant)
             print(f"{ex.description}\n  {plant.truncation}\n  filtered PD: kp = {d.theta[0]:.6g} A/m, "

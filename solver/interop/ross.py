@@ -65,7 +65,7 @@ import scipy.linalg as sla
 
 from mancal.errors import ArgumentError, NumericalError, ParameterError
 
-__all__ = ["BearingCoefficients", "FlexiblePlant", "FlexibleDesign", "design_filtered_pd", "ExampleRotor",
+__all__ = ["BearingCoefficients", "bearing_coefficients", "FlexiblePlant", "FlexibleDesign", "design_filtered_pd", "ExampleRotor",
            "example_rotor", "lateral_dofs", "rotor_plant", "to_ross_bearing", "synchronous_response",
            "channel_controller", "comparison_figure", "ross_synchronous_response", "MU0_ROSS"]
 
@@ -115,6 +115,41 @@ class BearingCoefficients:
             raise ParameterError(f"bearing node must be a nonnegative integer, got {self.node!r}")
         object.__setattr__(self, "stiffness", Ks)
         object.__setattr__(self, "current_gain", Ki)
+
+
+def bearing_coefficients(system, nodes: Sequence[int]) -> list[BearingCoefficients]:
+    """The bearings of a model package (``mancal derive --topology``) as ROSS-node coefficients.
+
+    Parameters
+    ----------
+    system : mancal.System
+        A model-package system (``mancal.load_system(DIR)``); its bearings' ``stiffness`` and
+        ``current_gain`` at the centre and bias (:func:`mancal.model.package.bearing_figures`)
+        become the coefficients, in the package's bearing order.
+    nodes : sequence of int
+        The ROSS node of each bearing, in the same order.
+
+    Returns
+    -------
+    list of BearingCoefficients
+
+    Raises
+    ------
+    ArgumentError
+        Not a model package, or not one node per bearing.
+
+    Examples
+    --------
+    See ``tests/test_ross.py`` (it generates the shipped 8-pole rotor machine).
+    """
+    from mancal.model.package import bearing_figures
+
+    reports = bearing_figures(system)
+    nodes = list(nodes)
+    if len(nodes) != len(reports):
+        raise ArgumentError(f"give one ROSS node per bearing ({len(reports)}: "
+                            f"{', '.join(r.name for r in reports)}), got {len(nodes)}")
+    return [BearingCoefficients(int(n), r.stiffness, r.current_gain, name=r.name) for n, r in zip(nodes, reports)]
 
 
 @dataclass(frozen=True)
