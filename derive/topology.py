@@ -224,6 +224,9 @@ class TopologyModel:
     def evaluate(self, values: dict[str, float] | None = None) -> BearingFigures:
         """The linearisation as NumPy arrays.
 
+        No saturation check (random or exploratory values may exceed ``B_sat``):
+        :meth:`check_saturation` is this with the check.
+
         Parameters
         ----------
         values : dict, optional
