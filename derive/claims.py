@@ -496,19 +496,48 @@ def _topology_system(topology: Any) -> _System:
     return _System(topology.source, names, values, (dtop.x, dtop.y, *model.inputs), scales, quantity)
 
 
+def _inlined(specs: Mapping[str, Any], name: str) -> sp.Matrix:
+    """A generated function's first output with its stages put back, in its inputs' symbols only.
+
+    The generated code stages intermediates: symbols defined by earlier expressions, or bound
+    to entries of another generated function's output (a :class:`~mancal.derive.codegen.Call`,
+    e.g. ``A`` calling each bearing's ``stiffness_<b>``). Latest stage first, each symbol is
+    replaced by its definition; a call is replaced by the callee's own inlined output with the
+    callee's inputs set to the call's arguments.
+    """
+    from .codegen import Call
+
+    spec = specs[name]
+    expr = sp.Matrix(spec.outputs[0].expr)
+    for stage in reversed(spec.stages):
+        subs: dict[sp.Symbol, sp.Expr] = {}
+        for item in stage:
+            if isinstance(item, Call):
+                callee = specs[item.function]
+                value = _inlined(specs, item.function)
+                args: dict[sp.Symbol, sp.Expr] = {}
+                for inp, arg in zip(callee.inputs, item.args):
+                    if isinstance(arg, str):      # an input of the caller passed through by name
+                        mine = next(i for i in spec.inputs if i.name == arg)
+                        args.update(zip(inp.symbols, mine.symbols))
+                    else:
+                        args.update(zip(inp.symbols, (sp.sympify(e) for e in arg)))
+                value = value.xreplace(args)
+                for sym, index in item.targets:
+                    subs[sym] = value[index] if len(index) > 1 else value[index[0]]
+            else:
+                sym, e = item
+                subs[sym] = e
+        expr = expr.xreplace(subs)
+    return expr
+
+
 def _machine_system(machine: Any) -> _System:
     from . import machine as dmach
 
     model = dmach.derive_machine(machine)
     specs = {s.name: s for s in model.specs}
-    mats = {}
-    for k in _MACHINE_QUANTITIES:
-        expr = sp.Matrix(specs[k].outputs[0].expr)
-        # The generated code stages intermediates (symbols defined by earlier expressions):
-        # put them back, latest first, so the entry is in the machine's parameters only.
-        for stage in reversed(specs[k].stages):
-            expr = expr.xreplace(dict(stage))
-        mats[k] = expr
+    mats = {k: _inlined(specs, k) for k in _MACHINE_QUANTITIES}
     names = {p.symbol.name: p.symbol for p in model.parameters}
     values = {p.symbol: _exact(p.value) for p in model.parameters}
     n, m = mats["B"].shape
