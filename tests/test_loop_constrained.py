@@ -8,7 +8,7 @@ import pytest
 import scipy.linalg
 
 import mancal
-from mancal.errors import ArgumentError, NumericalError, ParameterError
+from mancal.errors import ArgumentError, NumericalError
 from mancal.loop import (augment_plant, decentralized_p, discrete_augment, discretize_parametrization, filtered_pd,
                          pd2p, realistic_plant, sampled_plant, sensor_sensitivity)
 from mancal.loop.augment import augment
@@ -82,7 +82,8 @@ def test_ellipsoid_constraint_derivatives_against_finite_differences(plant, samp
          "ellipsoid": InitialSet.ellipsoid(Tp, [1e-4, 5e-5])}[initial]
     lim = OutputLimit("i", np.eye(nbar)[plant.currents.start], 1.17, X)
     f = lambda t: [g for g, _, _ in output_constraint(LoopDerivatives(da, par, t), lim, hessian=False)]
-    j = lambda t: np.concatenate([gr for _, gr, _ in output_constraint(LoopDerivatives(da, par, t), lim, hessian=False)])
+    j = lambda t: np.concatenate([gr for _, gr, _ in
+                                  output_constraint(LoopDerivatives(da, par, t), lim, hessian=False)])
     rows = output_constraint(LoopDerivatives(da, par, TH), lim)
     _close(np.array([gr for _, gr, _ in rows]), _fd(f, TH), 1e-6)
     _close(np.vstack([H for _, _, H in rows]), _fd(j, TH).reshape(len(rows), 2, 2).reshape(-1, 2), 1e-5)

@@ -65,8 +65,8 @@ import scipy.linalg as sla
 
 from mancal.errors import ArgumentError, NumericalError, ParameterError
 
-__all__ = ["BearingCoefficients", "bearing_coefficients", "FlexiblePlant", "FlexibleDesign", "design_filtered_pd", "ExampleRotor",
-           "example_rotor", "lateral_dofs", "rotor_plant", "to_ross_bearing", "synchronous_response",
+__all__ = ["BearingCoefficients", "bearing_coefficients", "FlexiblePlant", "FlexibleDesign", "design_filtered_pd",
+           "ExampleRotor", "example_rotor", "lateral_dofs", "rotor_plant", "to_ross_bearing", "synchronous_response",
            "channel_controller", "comparison_figure", "ross_synchronous_response", "MU0_ROSS"]
 
 #: ROSS's vacuum permeability (hard-coded in its MagneticBearingElement).

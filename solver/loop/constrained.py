@@ -16,7 +16,7 @@ with ``P`` the cost's Lyapunov matrix (``Acl' P + P Acl + Qcl = 0``, or
 ``P = Phi' P Phi + Qcl``).
 
 Why the output constraint is a guarantee (the invariant-ellipsoid argument)
---------------------------------------------------------------------------
+---------------------------------------------------------------------------
 Let the loop be stabilizing and ``P`` positive definite. On the continuous loop
 ``d/dt (x' P x) = x' (Acl' P + P Acl) x = -x' Qcl x <= 0`` because ``Qcl = Qbar + C'K'RKC`` is
 positive semidefinite; on the sampled loop ``V(k+1) - V(k) = -(stage cost) <= 0``. So
@@ -94,7 +94,7 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass, field
-from typing import Any, Sequence
+from typing import Any, cast, Sequence
 
 import numpy as np
 
@@ -499,7 +499,8 @@ def output_constraint(ev: LoopDerivatives, lim: OutputLimit, c0: np.ndarray | No
     for rho, drho, Hrho in _rho(ev, lim.initial, hessian):
         g = rho * s
         grad = drho * s + rho * ds
-        H = None if not hessian else _sym(Hrho * s + np.outer(drho, ds) + np.outer(ds, drho) + rho * Hs)
+        H = None if not hessian else _sym(cast(Any, Hrho) * s + np.outer(drho, ds) + np.outer(ds, drho)
+                                          + rho * cast(Any, Hs))
         out.append((g, grad, H))
     return out
 
@@ -689,7 +690,7 @@ class _Trajectory:
         D1 = np.array(d1)                                   # (p, n, n)
         X = np.empty((steps + 1, n))
         dX = np.empty((steps + 1, p, n))
-        d2X = np.empty((steps + 1, p, p, n)) if second else None
+        d2X: Any = np.empty((steps + 1, p, p, n)) if second else None
         x = np.asarray(x0, dtype=float).copy()
         dx = np.zeros((p, n))
         d2x = np.zeros((p, p, n)) if second else None
@@ -788,18 +789,19 @@ def trajectory_constraint(ev: LoopDerivatives, lim: TrajectoryLimit, hessian: bo
         tjacs.append((drho * s + rho * ds) / L2)
         if hessian:
             w_s = np.ones(per) if wts is None else wts[a * per:(a + 1) * per]
-            d2y = np.einsum("kpqn,n,k->pq", tr.d2X, c0, w_s)
+            d2X: Any = tr.d2X
+            d2y = np.einsum("kpqn,n,k->pq", d2X, c0, w_s)
             if lim.dc is not None:
                 t1 = np.einsum("kpn,qn,k->pq", tr.dX, lim.dc, w_s)
                 d2y = d2y + t1 + t1.T
             H += d2y / lim.limit
             w_t = 1.0 if wts is None else wts[npts * per + a]
             if w_t != 0.0:
-                d2xN = tr.d2X[-1]
+                d2xN = d2X[-1]
                 dPx = np.array([dP @ xN for dP in ev.dP])           # (p, n)
                 Hrho = (2.0 * dxN @ ev.P @ dxN.T + 2.0 * np.einsum("pqn,n->pq", d2xN, PxN)
                         + 2.0 * dPx @ dxN.T + 2.0 * dxN @ dPx.T + ev.trace_hessian(np.outer(xN, xN)))
-                Hg = Hrho * s + np.outer(drho, ds) + np.outer(ds, drho) + rho * Hs
+                Hg = Hrho * s + np.outer(drho, ds) + np.outer(ds, drho) + rho * cast(Any, Hs)
                 H += w_t * _sym(Hg) / L2
     values = np.concatenate(vals + [np.array(tails)])
     jac = np.vstack(jacs + [np.array(tjacs)])
@@ -1146,7 +1148,7 @@ class _Problem:
         try:
             H = np.zeros((p, p))
             if lam_f != 0.0:
-                H += lam_f * criterion_value(ev, self.criterion, self.W, self.G)[2] / self.Js
+                H += lam_f * cast(Any, criterion_value(ev, self.criterion, self.W, self.G)[2]) / self.Js
             r = 0
             for lim in self.outputs:
                 for _, _, Hg in output_constraint(ev, lim, hessian=True):
@@ -1434,14 +1436,12 @@ def _finish(loop, par, theta, theta0, J0, criterion, W, G, prob, lam_g, lam_x, l
     f, g, gf, jg = prob.rows(xi)
     J = f * J0
     glo, ghi = prob.bounds()
-    viol_rows = np.maximum(g - ghi, glo - g)
     reports = []
     worst_name, worst = None, 0.0
     for name, rows, kind, method, lim in prob.groups():
         gv = g[rows]
         value = _physical(kind, method, lim, gv)
         limit = float(lim.peak if method == "frequency-grid" else lim.limit)
-        viol = float(np.max(viol_rows[rows])) if gv.size else 0.0
         mult = float(np.sum(np.abs(lam_g[rows]))) * J0
         at = float(np.max(np.maximum(gv - ghi[rows], glo[rows] - gv))) > -1e-5 if gv.size else False
         verified = None
@@ -1464,9 +1464,9 @@ def _finish(loop, par, theta, theta0, J0, criterion, W, G, prob, lam_g, lam_x, l
             if math.isfinite(b):
                 mult = abs(float(lam_x[j])) * J0 / d[j] if (lam_x[j] < 0) == (side == "lower") else 0.0
                 ok = theta[j] >= b - 1e-9 * abs(b) if side == "lower" else theta[j] <= b + 1e-9 * abs(b)
+                at_bound = abs(theta[j] - b) <= 1e-6 * max(1, abs(b))
                 reports.append(ConstraintReport(name=f"{side} bound on {nm}", value=float(theta[j]), limit=float(b),
-                                                satisfied=bool(ok), active=bool(abs(theta[j] - b) <= 1e-6 * max(1, abs(b))
-                                                                                  and mult > 0),
+                                                satisfied=bool(ok), active=bool(at_bound and mult > 0),
                                                 multiplier=mult, kind="bound", method="bound"))
     if worst_name is not None and worst > 1e-4:
         raise NumericalError(f"the constraint {worst_name!r} cannot be met from this start: at the best point "
@@ -1483,7 +1483,7 @@ def _verify_continuous(ev: LoopDerivatives, lim: TrajectoryLimit, theta: np.ndar
     """The continuous response's peak of ``|c' x|`` on a grid ``refine`` times finer, and the tail."""
     import scipy.linalg
 
-    h = float(lim.step) / refine
+    h = float(cast(Any, lim.step)) / refine
     Phi = scipy.linalg.expm(ev.Acl * h)
     c = lim.c if lim.dc is None else lim.c + theta @ lim.dc
     peak = 0.0

@@ -57,7 +57,7 @@ import math
 import time
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any, cast, Mapping
 
 import numpy as np
 
@@ -473,7 +473,7 @@ class _Setup:
             raise ParameterError(f"{spec.source}: design.x0 must have {n} entries (one per state of "
                                  f"{system.name!r}), got {x0.size}")
         self.x0 = None if x0 is None else T @ x0
-        self.W = np.outer(self.x0, self.x0) if spec.criterion == "x0" else T @ T.T / n
+        self.W = np.outer(cast(Any, self.x0), cast(Any, self.x0)) if spec.criterion == "x0" else T @ T.T / n
         self.G = T if spec.criterion == "lambda_max" else None
 
     def limits(self, which: tuple[str, ...] = ("current", "gap", "zone")) -> dict:
@@ -487,7 +487,7 @@ class _Setup:
 
         def rows(kind: str) -> list[tuple[str, np.ndarray, float, str]]:
             if kind == "current":
-                t = spec.current
+                t = cast(Mapping[str, Any], spec.current)
                 lim = t.get("limit")
                 if lim is None:
                     if not getattr(system, "is_physical", False):
@@ -511,7 +511,7 @@ class _Setup:
             lims = physical_limits(system, contact="axis")
             Tsb = lims.sensor_to_bearing @ plant.positions[: lims.sensor_to_bearing.shape[1]]
             labels = ("x_a", "x_b", "y_a", "y_b")
-            zmax = spec.gap["fraction"] * lims.gap
+            zmax = cast(Mapping[str, Any], spec.gap)["fraction"] * lims.gap
             return [(f"gap at {labels[k] if k < 4 else k}", np.r_[Tsb[k], np.zeros(self.nbar - plant.n)], zmax, "m")
                     for k in range(Tsb.shape[0])]
 
