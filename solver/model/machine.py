@@ -70,13 +70,13 @@ Examples
 from __future__ import annotations
 
 import hashlib
-import math
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Mapping
 
 from mancal.errors import ParameterError
 from mancal.model.tomlfile import check_keys, number, read_toml, resolve_file, table
+from mancal.model.tomlfile import identifier as _identifier, positive as _positive, string as _string
 from mancal.model.topology import Topology, parse_topology, topology_path
 
 __all__ = [
@@ -541,21 +541,7 @@ def _required(tbl: Mapping[str, Any], key: str, where: str, source: str) -> Any:
     return tbl[key]
 
 
-def _positive(value: Any, key: str, source: str) -> float:
-    v = number(value, key, source)
-    if v <= 0 or not math.isfinite(v):
-        raise ParameterError(f"{source}: {key} must be positive, got {v!r}")
-    return v
 
 
-def _string(value: Any, key: str, source: str) -> str:
-    if not isinstance(value, str):
-        raise ParameterError(f"{source}: {key} must be a string, got {value!r}")
-    return value
 
 
-def _identifier(value: Any, key: str, source: str) -> str:
-    # Names become parts of parameter names and of generated function names.
-    if not isinstance(value, str) or not value.isidentifier():
-        raise ParameterError(f"{source}: {key} must be a name (letters, digits, _), got {value!r}")
-    return value

@@ -119,3 +119,43 @@ def number(value: Any, key: str, source: str) -> float:
     if not math.isfinite(value):
         raise ParameterError(f"{source}: {key} must be finite, got {value!r}")
     return value
+
+
+def positive(value: Any, key: str, source: str) -> float:
+    """``value`` as a finite positive float, naming ``key``.
+
+    Examples
+    --------
+    >>> positive(0.5, "magnetic.gap", "f.toml")
+    0.5
+    """
+    value = number(value, key, source)
+    if value <= 0:
+        raise ParameterError(f"{source}: {key} must be positive, got {value!r}")
+    return value
+
+
+def string(value: Any, key: str, source: str) -> str:
+    """``value`` if it is a string, naming ``key`` otherwise.
+
+    Examples
+    --------
+    >>> string("eight_pole", "bearings[0].topology", "f.toml")
+    'eight_pole'
+    """
+    if not isinstance(value, str):
+        raise ParameterError(f"{source}: {key} must be a string, got {value!r}")
+    return value
+
+
+def identifier(value: Any, key: str, source: str) -> str:
+    """``value`` if it is a Python identifier: names become symbols, parameter and function names.
+
+    Examples
+    --------
+    >>> identifier("u_x", "inputs[0]", "f.toml")
+    'u_x'
+    """
+    if not isinstance(value, str) or not value.isidentifier():
+        raise ParameterError(f"{source}: {key} must be a name (letters, digits, _), got {value!r}")
+    return value

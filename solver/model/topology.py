@@ -75,6 +75,7 @@ from typing import Any, Mapping
 
 from mancal.errors import ParameterError
 from mancal.model.tomlfile import check_keys as _check_keys, number as _number, read_toml, resolve_file, table as _table
+from mancal.model.tomlfile import identifier as _identifier, positive as _positive, string as _string
 
 __all__ = [
     "IronPath", "Pole", "Coil", "Topology",
@@ -421,11 +422,6 @@ def _required(table: Mapping[str, Any], key: str, where: str, source: str) -> An
 
 
 
-def _positive(value: Any, key: str, source: str) -> float:
-    value = _number(value, key, source)
-    if value <= 0:
-        raise ParameterError(f"{source}: {key} must be positive, got {value!r}")
-    return value
 
 
 def _at_least_one(value: Any, key: str, source: str) -> float:
@@ -435,14 +431,5 @@ def _at_least_one(value: Any, key: str, source: str) -> float:
     return value
 
 
-def _string(value: Any, key: str, source: str) -> str:
-    if not isinstance(value, str):
-        raise ParameterError(f"{source}: {key} must be a string, got {value!r}")
-    return value
 
 
-def _identifier(value: Any, key: str, source: str) -> str:
-    # Input names become symbol and argument names in the derivation and generated code.
-    if not isinstance(value, str) or not value.isidentifier():
-        raise ParameterError(f"{source}: {key} must be a name (letters, digits, _), got {value!r}")
-    return value
