@@ -58,32 +58,16 @@ import scipy.linalg
 from scipy.integrate import solve_ivp
 
 from mancal.errors import ArgumentError, NumericalError
+from mancal.simulation.simulate import Event
 
 __all__ = ["RealisticEvent", "RealisticResult", "simulate_realistic", "MODELS"]
 
 MODELS: tuple[str, ...] = ("lti", "ltp", "nonlinear")
 
 
-@dataclass(frozen=True)
-class RealisticEvent:
-    """A limit reached: ``kind`` ``"contact"`` (a bearing's radial displacement reached the gap,
-    terminal) or ``"current"`` (a coil current ``|i_k|`` first exceeded the bias ``I_0``).
-
-    Examples
-    --------
-    >>> from mancal.simulation.realistic import RealisticEvent
-    >>> RealisticEvent("current", 1e-3, 0, 1.2).to_dict()["kind"]
-    'current'
-    """
-
-    kind: str
-    time: float
-    channel: int
-    value: float
-
-    def to_dict(self) -> dict:
-        """JSON-ready form."""
-        return {"kind": self.kind, "time": self.time, "channel": self.channel, "value": self.value}
+#: One event record for every simulation: :class:`mancal.simulation.simulate.Event` (``kind``
+#: ``"contact"``, ``"current"``, or ``"diverged"`` from the fast batched simulation).
+RealisticEvent = Event
 
 
 @dataclass(frozen=True, eq=False)
