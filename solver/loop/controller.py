@@ -49,7 +49,7 @@ from mancal.loop.elements import LoopSpec, loop_spec_from_dict, loop_spec_to_dic
 
 __all__ = ["DiscreteController", "Controller", "controller_from_gain", "controller_from_parametrization",
            "discretize_controller", "controller_from_dict", "load_controller", "KIND", "FORMAT",
-           "RESULT_KEYS", "ControllerLoop", "controller_loop"]
+           "RESULT_KEYS", "ControllerLoop", "controller_loop", "settled_state"]
 
 #: ``kind`` of a controller file.
 KIND = "mancal-controller"
@@ -773,3 +773,47 @@ def controller_loop(system: Any, controller: Controller, *, positions: Any = Non
     ev = np.linalg.eigvals(loop.Abar + loop.Bbar @ K @ loop.Cbar)
     absc = float(np.max(ev.real))
     return ControllerLoop(plant, loop, K, None, ev, bool(absc < 0.0), absc, None)
+
+
+def settled_state(A: Any, B: Any, y0: Any, discrete: bool = True) -> np.ndarray:
+    """A controller's state settled on a constant reading ``y0``: the one rule of "settled".
+
+    The fixed point ``(I - A) z = B y0`` (discrete) or ``A z + B y0 = 0`` (continuous) over the
+    states that have one; states that only integrate (their row of ``I - A``, or of ``A``, is
+    zero) start at zero. Used by the design layer (:mod:`mancal.loop.spec`, its initial weight),
+    the realistic simulation and the report.
+
+    Parameters
+    ----------
+    A : array_like, shape (nk, nk)
+    B : array_like, shape (nk, q)
+    y0 : array_like, shape (q,) or (q, k)
+        One reading, or ``k`` readings as columns.
+    discrete : bool
+
+    Returns
+    -------
+    ndarray, shape (nk,) or (nk, k)
+
+    Examples
+    --------
+    A filtered derivative ``z' = -(z - y)/tau`` settles on the reading itself:
+
+    >>> import numpy as np
+    >>> settled_state([[-1e4]], [[1e4]], [2.0], discrete=False).tolist()
+    [2.0]
+    >>> settled_state([[1.0]], [[1.0]], [2.0]).tolist()    # a pure integrator starts at zero
+    [0.0]
+    """
+    A = np.atleast_2d(np.asarray(A, dtype=float))
+    B = np.asarray(B, dtype=float)
+    y0 = np.asarray(y0, dtype=float)
+    nk = A.shape[0] if A.size else 0
+    z = np.zeros((nk,) + y0.shape[1:])
+    if nk == 0:
+        return z
+    M = (np.eye(nk) - A) if discrete else -A
+    rows = np.flatnonzero(np.any(np.abs(M) > 0, axis=1))
+    if rows.size:
+        z[rows] = np.linalg.lstsq(M[np.ix_(rows, rows)], (B.reshape(nk, -1) @ y0)[rows], rcond=None)[0]
+    return z

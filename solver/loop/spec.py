@@ -458,14 +458,11 @@ class _Setup:
         T = np.zeros((self.nbar, n))
         T[: plant.N] = plant.embedding()
         if spec.initial_state == "settled" and nk:
+            from mancal.loop.controller import settled_state
+
             AK, BK = self.par.K0[plant.m:, plant.q:], self.par.K0[plant.m:, :plant.q]
             y0 = plant.C @ plant.embedding()                   # (q, n)
-            M = (np.eye(nk) - AK) if sampled else -AK
-            rows = np.flatnonzero(np.any(np.abs(AK - (np.eye(nk) if sampled else 0)) > 0, axis=1))
-            Z = np.zeros((nk, n))
-            if rows.size:
-                Z[rows] = np.linalg.lstsq(M[np.ix_(rows, rows)], (BK @ y0)[rows], rcond=None)[0]
-            T[plant.N + extra:] = Z
+            T[plant.N + extra:] = settled_state(AK, BK, y0, sampled)
         self.T = T
         self.theta0 = _theta0(spec, self.par)
         x0 = None if spec.x0 is None else np.asarray(spec.x0, dtype=float)

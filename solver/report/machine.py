@@ -180,18 +180,6 @@ def state_feedback_controller(system: Any, F: Any, loop: Any = None, tau: float 
                                            output_names=tuple(system.input_names))
 
 
-def _settled(A: np.ndarray, B: np.ndarray, y0: np.ndarray) -> np.ndarray:
-    # the rule of mancal.simulation.realistic / mancal.loop.spec: the fixed point (I - A) z = B y0
-    # over the states that have one, pure integrators at zero
-    nk = A.shape[0]
-    z = np.zeros(nk)
-    M = np.eye(nk) - A
-    rows = np.flatnonzero(np.any(np.abs(M) > 0, axis=1))
-    if rows.size:
-        z[rows] = np.linalg.lstsq(M[np.ix_(rows, rows)], (B @ y0)[rows], rcond=None)[0]
-    return z
-
-
 def loop_initial_state(system: Any, controller: Any, init: str = "settled") -> tuple[np.ndarray, Any]:
     """The map ``T`` from a mechanical state to the sampled loop's initial state, and the loop.
 
@@ -231,6 +219,8 @@ def loop_initial_state(system: Any, controller: Any, init: str = "settled") -> t
         raise ArgumentError(f"init must be one of {', '.join(INITS)}, got {init!r}")
     if controller.discrete is None:
         raise ArgumentError("loop_initial_state needs a sampled controller (a discrete realization)")
+    from mancal.loop.controller import settled_state
+
     cl = controller_loop(system, controller)
     plant, da = cl.plant, cl.loop
     nbar = da.Abar.shape[0]
@@ -240,7 +230,7 @@ def loop_initial_state(system: Any, controller: Any, init: str = "settled") -> t
     if init == "settled" and controller.nk:
         Y0 = plant.C @ E                      # (q, n): the first reading per unit state
         d = controller.discrete
-        T[nbar - controller.nk:] = np.column_stack([_settled(d.A, d.B, Y0[:, j]) for j in range(plant.n)])
+        T[nbar - controller.nk:] = settled_state(d.A, d.B, Y0)
     return T, cl
 
 

@@ -237,18 +237,10 @@ def _mechanical_rhs(mech: _Mechanics, model: str, name: str) -> Callable[[float,
 
 
 def _settled_state(A: np.ndarray, B: np.ndarray, y0: np.ndarray, discrete: bool) -> np.ndarray:
-    # the fixed point (I - A) z = B y0 (discrete) or A z + B y0 = 0 (continuous) over the states
-    # that have one; states that only integrate (their row of I - A, or of A, is zero) start at
-    # zero -- the same rule as the design layer (mancal.loop.spec) uses for its initial weight
-    nk = A.shape[0]
-    z = np.zeros(nk)
-    if nk == 0:
-        return z
-    M = (np.eye(nk) - A) if discrete else -A
-    rows = np.flatnonzero(np.any(np.abs(M) > 0, axis=1))
-    if rows.size:
-        z[rows] = np.linalg.lstsq(M[np.ix_(rows, rows)], (B @ y0)[rows], rcond=None)[0]
-    return z
+    # the design layer's rule (mancal.loop.controller.settled_state)
+    from mancal.loop.controller import settled_state
+
+    return settled_state(A, B, y0, discrete)
 
 
 def simulate_realistic(system: Any, controller: Any, x0: Any, t_end: float, *, model: str = "lti",
