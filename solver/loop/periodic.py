@@ -56,7 +56,6 @@ from dataclasses import dataclass, field
 from typing import Any, Callable
 
 import numpy as np
-import scipy.linalg
 
 from mancal.errors import ArgumentError
 from mancal.loop.augment import ControllerParametrization
@@ -119,6 +118,23 @@ def _generator(plant: Any, Bt: np.ndarray) -> np.ndarray:
     return M
 
 
+def _expm_small(Om: np.ndarray) -> np.ndarray:
+    """``expm`` of a stack of matrices (k, n, n) by a degree-14 Taylor polynomial after scaling
+    to a 1-norm of at most 1/2 (then squaring): truncation below ``0.5**15 / 15! = 2e-17``, so
+    the rounding of the products is the error. The Magnus steps have norms near ``w_s dt``
+    (0.2 at the defaults), where this needs no squaring at all."""
+    norm = float(np.max(np.sum(np.abs(Om), axis=-2))) if Om.size else 0.0
+    squarings = max(0, int(math.ceil(math.log2(norm / 0.5)))) if norm > 0.5 else 0
+    X = Om / (2.0 ** squarings)
+    eye = np.eye(Om.shape[-1])
+    E = eye + X / 14.0
+    for k in range(13, 0, -1):
+        E = eye + (X @ E) / k
+    for _ in range(squarings):
+        E = E @ E
+    return E
+
+
 def periodic_transitions(plant: Any, B_t: Callable[[Any], np.ndarray], Ts: float, steps: int, *,
                          t0: float = 0.0, substeps: int = 8) -> tuple[np.ndarray, np.ndarray]:
     """``Phi_k``, ``Gamma_k`` of the realistic plant on the LTP model over ``steps`` samples.
@@ -175,14 +191,13 @@ def periodic_transitions(plant: Any, B_t: Callable[[Any], np.ndarray], Ts: float
     M = _generator(plant, Bt)
     M1, M2 = M[: starts.size], M[starts.size:]
     Om = 0.5 * h * (M1 + M2) + (math.sqrt(3.0) / 12.0) * h * h * (M2 @ M1 - M1 @ M2)
-    Phi = np.empty((steps, N, N))
-    Gam = np.empty((steps, N, m))
-    for k in range(steps):
-        U = np.eye(N + m)
-        for j in range(substeps):
-            U = scipy.linalg.expm(Om[k * substeps + j]) @ U
-        Phi[k], Gam[k] = U[:N, :N], U[:N, N:]
-    return Phi, Gam
+    # All the steps' exponentials at once, then the products over the substeps vectorized
+    # across the intervals (the thousands of steps of a ripple cycle).
+    E = _expm_small(Om).reshape(steps, substeps, N + m, N + m)
+    U = E[:, 0]
+    for j in range(1, substeps):
+        U = E[:, j] @ U
+    return np.ascontiguousarray(U[:, :N, :N]), np.ascontiguousarray(U[:, :N, N:])
 
 
 @dataclass(frozen=True)

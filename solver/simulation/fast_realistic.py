@@ -345,42 +345,11 @@ def _cycle(Ts: float, period: float | None, cap: int) -> int:
     return min(cap, ratio.denominator)
 
 
-def _expm_small(Om: np.ndarray) -> np.ndarray:
-    """``expm`` of a stack of matrices (k, n, n) by a degree-14 Taylor polynomial after scaling
-    to a 1-norm of at most 1/2 (then squaring): truncation below ``0.5**15 / 15! = 2e-17``, so
-    the rounding of the products is the error. The Magnus steps have norms near ``w_s dt``
-    (0.2 at the defaults), where this needs no squaring at all."""
-    norm = float(np.max(np.sum(np.abs(Om), axis=-2))) if Om.size else 0.0
-    squarings = max(0, int(math.ceil(math.log2(norm / 0.5)))) if norm > 0.5 else 0
-    X = Om / (2.0 ** squarings)
-    eye = np.eye(Om.shape[-1])
-    E = eye + X / 14.0
-    for k in range(13, 0, -1):
-        E = eye + (X @ E) / k
-    for _ in range(squarings):
-        E = E @ E
-    return E
-
-
 def _magnus_transitions(plant: Any, B_t: Any, h: float, steps: int, substeps: int) -> tuple[np.ndarray, np.ndarray]:
-    """:func:`mancal.loop.periodic.periodic_transitions` (same fourth-order Magnus formula, same
-    Gauss points), with the matrix exponentials of all the steps evaluated at once
-    (:func:`_expm_small`) and the products over the Magnus steps vectorized across the intervals:
-    the same numbers to rounding, many times faster for the thousands of steps of a cycle."""
-    from mancal.loop.periodic import _G, _generator
+    """:func:`mancal.loop.periodic.periodic_transitions` over ``steps`` intervals of ``h`` from 0."""
+    from mancal.loop.periodic import periodic_transitions
 
-    N, m = plant.B.shape
-    dt = h / substeps
-    starts = dt * np.arange(steps * substeps)
-    M = _generator(plant, np.asarray(B_t(np.concatenate([starts + dt * (0.5 - _G), starts + dt * (0.5 + _G)])),
-                                     dtype=float))
-    M1, M2 = M[: starts.size], M[starts.size:]
-    Om = 0.5 * dt * (M1 + M2) + (math.sqrt(3.0) / 12.0) * dt * dt * (M2 @ M1 - M1 @ M2)
-    E = _expm_small(Om).reshape(steps, substeps, N + m, N + m)
-    U = E[:, 0]
-    for j in range(1, substeps):
-        U = E[:, j] @ U
-    return np.ascontiguousarray(U[:, :N, :N]), np.ascontiguousarray(U[:, :N, N:])
+    return periodic_transitions(plant, B_t, h, steps, substeps=substeps)
 
 
 def _compiler() -> str | None:
