@@ -56,8 +56,8 @@ from mancal.laws.structure import GainStructure, resolve_structure
 from mancal.nlp.lqcost import (Evaluation, LQProblem, Scaling, cost_error, derivatives, evaluate, hessian_vector,
                                scale_problem)
 
-__all__ = ["RISKS", "RobustDesign", "robust_design", "scenario_costs", "ScenarioSet", "scenario_set", "Validation",
-           "validate_gain"]
+__all__ = ["RISKS", "RobustDesign", "robust_design", "risk_value", "scenario_costs", "ScenarioSet", "scenario_set",
+           "Validation", "validate_gain"]
 
 RISKS: tuple[str, ...] = ("mean", "worst", "cvar")
 
@@ -196,10 +196,36 @@ def _per_scenario(problems: list[LQProblem], theta: np.ndarray, order: int) -> l
     return out
 
 
-def _risk_value(J: np.ndarray, w: np.ndarray, risk: str, alpha: float) -> float:
+def risk_value(J, w, risk: str, alpha: float = 0.9) -> float:
+    """A risk measure of scenario costs: ``inf`` when any is infinite (a scenario not stabilized).
+
+    Parameters
+    ----------
+    J : array_like, shape (N,)
+        The scenarios' costs.
+    w : array_like, shape (N,)
+        Their probabilities (summing to one).
+    risk : {"mean", "worst", "cvar"}
+    alpha : float
+        CVaR level.
+
+    Returns
+    -------
+    float
+
+    Examples
+    --------
+    >>> from mancal.laws.robust import risk_value
+    >>> [risk_value([1.0, 2.0, 3.0, 4.0], [0.25] * 4, r, 0.5) for r in ("mean", "worst", "cvar")]
+    [2.5, 4.0, 3.5]
+    """
+    J, w = np.asarray(J, dtype=float), np.asarray(w, dtype=float)
     if not np.all(np.isfinite(J)):
         return math.inf
+    if risk == "mean":
+        return float(w @ J)
     return float(np.max(J)) if risk == "worst" else _cvar(J, w, alpha)
+
 
 
 def _qp_step(J: np.ndarray, G: np.ndarray, H: np.ndarray, weights: np.ndarray, risk: str,
@@ -267,7 +293,7 @@ def _minimax(problems: list[LQProblem], weights: np.ndarray, theta0: np.ndarray,
     theta = np.asarray(theta0, dtype=float)
     parts = _per_scenario(problems, theta, 2)
     J = np.array([e.J for e in parts])
-    phi = _risk_value(J, weights, risk, alpha)
+    phi = risk_value(J, weights, risk, alpha)
     lam = np.zeros(N)
     lam[int(np.argmax(J))] = 1.0
     for it in range(1, max_iter + 1):
@@ -286,7 +312,7 @@ def _minimax(problems: list[LQProblem], weights: np.ndarray, theta0: np.ndarray,
             tparts = _per_scenario(problems, trial, 0)
             if all(e.stable for e in tparts):
                 Jt = np.array([e.J for e in tparts])
-                phit = _risk_value(Jt, weights, risk, alpha)
+                phit = risk_value(Jt, weights, risk, alpha)
                 if phit <= phi - 1e-4 * step * predicted:
                     accepted = True
                     break
@@ -296,7 +322,7 @@ def _minimax(problems: list[LQProblem], weights: np.ndarray, theta0: np.ndarray,
         theta = trial
         parts = _per_scenario(problems, theta, 2)
         J = np.array([e.J for e in parts])
-        phi = _risk_value(J, weights, risk, alpha)
+        phi = risk_value(J, weights, risk, alpha)
     return theta, False, max_iter, "maximum number of iterations reached"
 
 
@@ -450,12 +476,7 @@ def robust_design(systems: Sequence[Any], structure: "str | GainStructure" = "pd
     theta = scaling.from_scaled(theta_s)
     F = struct.gain(theta)
     costs, absc = scenario_costs(systems, F, criterion=criterion, x0=x0a, W=W)
-    if risk == "mean":
-        value = float(w @ costs)
-    elif risk == "worst":
-        value = float(np.max(costs))
-    else:
-        value = _cvar(costs, w, float(alpha))
+    value = risk_value(costs, w, risk, float(alpha))
     stabilizing = bool(np.all(np.isfinite(costs)))
     if not stabilizing:  # cannot happen by construction; never report it as a solution
         raise NumericalError("the robust design does not stabilize every scenario")

@@ -269,14 +269,11 @@ def _run_robust(args: argparse.Namespace) -> int:
     nominal = design(train.system, "structured", structure=structure, criterion=criterion, x0=x0)
     J_nom, _ = scenario_costs(systems, nominal.F, criterion=criterion, x0=x0)
     w = np.full(train.size, 1.0 / train.size)
-    from mancal.laws.robust import _cvar
+    from mancal.laws.robust import risk_value
 
-    def risk_of(J):
-        if not np.all(np.isfinite(J)):
-            return None
-        return float(np.mean(J)) if risk == "mean" else float(np.max(J)) if risk == "worst" else _cvar(J, w, alpha)
-
-    nominal_risk = risk_of(J_nom)
+    nominal_risk = risk_value(J_nom, w, risk, alpha)
+    if not np.isfinite(nominal_risk):
+        nominal_risk = None  # the nominal gain does not stabilize every design scenario
     # The price of robustness: what the robust gain costs on the nominal machine, against the
     # nominal optimum (>= 1); the gain on the set is the ratio of the risks (<= 1).
     J_rob_nom, _ = scenario_costs([train.system], rd.F, criterion=criterion, x0=x0)
