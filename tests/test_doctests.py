@@ -14,6 +14,8 @@ import pytest
 import mancal
 
 _SKIP = ("mancal.generated.", "mancal.derive.")
+#: Modules of an optional extra: their examples run where the extra is installed (CI installs it).
+_EXTRAS = {"mancal.interop.ross": "ross"}
 
 
 def _modules() -> list[str]:
@@ -28,6 +30,8 @@ def _modules() -> list[str]:
 def test_docstring_examples(name, tmp_path, monkeypatch):
     # Examples that write files write them into a temporary working directory.
     monkeypatch.chdir(tmp_path)
+    if name in _EXTRAS:
+        pytest.importorskip(_EXTRAS[name])
     module = importlib.import_module(name)
     flags = doctest.ELLIPSIS | doctest.NORMALIZE_WHITESPACE
     finder = doctest.DocTestFinder()
