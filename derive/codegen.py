@@ -25,16 +25,16 @@ the CasADi printer has no counterpart for the SymPy function Max (in Max(0, x));
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Mapping
 
 import sympy as sp
-from sympy.printing.numpy import NumPyPrinter
 from sympy.core.function import Application
 from sympy.printing.pycode import PythonCodePrinter
 
 from mancal.errors import ArgumentError
 
-__all__ = ["Input", "Output", "Call", "FunctionSpec", "CodegenError", "FUNCTION_TABLE", "numpy_function",
-           "casadi_function"]
+__all__ = ["Input", "Output", "Call", "FunctionSpec", "CodegenError", "FUNCTION_TABLE", "NUMPY_RUNTIME",
+           "numpy_function", "casadi_function", "numpy_module", "casadi_module"]
 
 
 @dataclass(frozen=True)
@@ -89,6 +89,11 @@ class FunctionSpec:
     outputs: tuple[Output, ...]
     stages: tuple[tuple[tuple[sp.Symbol, sp.Expr], ...], ...] = field(default=())
     notes: str = ""
+    #: ``(function, wrt)``: the outputs are the Jacobians of ``function``'s (first) output with
+    #: respect to the inputs named in each ``wrt[k]`` (stacked). The NumPy function prints the
+    #: derivation's expressions; the CasADi function differentiates ``function`` by CasADi's
+    #: algorithmic differentiation instead, so the two are independent computations.
+    derivative: tuple[str, tuple[tuple[str, ...], ...]] | None = None
 
 
 class CodegenError(ArgumentError):
@@ -98,28 +103,31 @@ class CodegenError(ArgumentError):
     """
 
 
-#: SymPy function -> its counterpart in each target, (NumPy, math, CasADi). The three agree
-#: on real arguments, so the NumPy array path, the scalar fast path and the CasADi functions
-#: compute the same thing. A function absent here is refused by every printer, by name:
-#: ``Max``/``Min`` (NaN handling differs between ``numpy.maximum``, ``max`` and
-#: ``casadi.fmax``), ``sign`` (``math`` has none), ``Piecewise`` (``casadi.if_else``
-#: evaluates both branches) and anything else are not silently printed as Python calls.
-FUNCTION_TABLE: dict[type, tuple[str, str, str]] = {
-    sp.sin: ("numpy.sin", "math.sin", "casadi.sin"),
-    sp.cos: ("numpy.cos", "math.cos", "casadi.cos"),
-    sp.tan: ("numpy.tan", "math.tan", "casadi.tan"),
-    sp.asin: ("numpy.arcsin", "math.asin", "casadi.asin"),
-    sp.acos: ("numpy.arccos", "math.acos", "casadi.acos"),
-    sp.atan: ("numpy.arctan", "math.atan", "casadi.atan"),
-    sp.atan2: ("numpy.arctan2", "math.atan2", "casadi.atan2"),
-    sp.sinh: ("numpy.sinh", "math.sinh", "casadi.sinh"),
-    sp.cosh: ("numpy.cosh", "math.cosh", "casadi.cosh"),
-    sp.tanh: ("numpy.tanh", "math.tanh", "casadi.tanh"),
-    sp.exp: ("numpy.exp", "math.exp", "casadi.exp"),
-    sp.log: ("numpy.log", "math.log", "casadi.log"),
-    sp.Abs: ("numpy.abs", "abs", "casadi.fabs"),
+#: SymPy function -> its counterpart in each target, (kernel, CasADi). A kernel is written once
+#: for both array and scalar evaluation: it takes the module ``xp`` (``numpy`` for arrays,
+#: ``math`` for one unbatched call, an order of magnitude faster than 0-d NumPy arithmetic),
+#: so each name here is one that NumPy (2.0 and later) and ``math`` both define with the same
+#: meaning on real arguments (``abs`` is the built-in, which dispatches to both). A function
+#: absent here is refused by every printer, by name: ``Max``/``Min`` (NaN handling differs
+#: between ``numpy.maximum``, ``max`` and ``casadi.fmax``), ``sign`` (``math`` has none),
+#: ``Piecewise`` (``casadi.if_else`` evaluates both branches) and anything else are not
+#: silently printed as Python calls.
+FUNCTION_TABLE: dict[type, tuple[str, str]] = {
+    sp.sin: ("xp.sin", "casadi.sin"),
+    sp.cos: ("xp.cos", "casadi.cos"),
+    sp.tan: ("xp.tan", "casadi.tan"),
+    sp.asin: ("xp.asin", "casadi.asin"),
+    sp.acos: ("xp.acos", "casadi.acos"),
+    sp.atan: ("xp.atan", "casadi.atan"),
+    sp.atan2: ("xp.atan2", "casadi.atan2"),
+    sp.sinh: ("xp.sinh", "casadi.sinh"),
+    sp.cosh: ("xp.cosh", "casadi.cosh"),
+    sp.tanh: ("xp.tanh", "casadi.tanh"),
+    sp.exp: ("xp.exp", "casadi.exp"),
+    sp.log: ("xp.log", "casadi.log"),
+    sp.Abs: ("abs", "casadi.fabs"),
 }
-_TARGETS = ("NumPy", "math", "CasADi")
+_TARGETS = ("kernel", "CasADi")
 
 
 class _TablePrinter:
@@ -128,12 +136,18 @@ class _TablePrinter:
 
     The check sits in ``_print`` itself, before SymPy's own dispatch, because the base
     printers know ``asin``, ``Max``, ``Piecewise``, ``sign`` ... and would print them as
-    Python or ``math`` calls that are wrong (or fail late) in the target.
+    Python or ``math`` calls that are wrong (or fail late) in the target. A subexpression
+    without symbols (``sqrt(2)``, ``cos(pi/8)``, ``pi``) is a number: it is evaluated here,
+    once, to the nearest double, instead of at every call of the generated function.
     """
 
     _target: int  # index into the FUNCTION_TABLE tuples
 
     def _print(self, expr, **kwargs):
+        if isinstance(expr, sp.Expr) and not isinstance(expr, sp.Rational) and not expr.free_symbols \
+                and expr.is_real and expr.is_finite:
+            value = float(expr.evalf(30))
+            return repr(value) if value >= 0 else f"({value!r})"
         if isinstance(expr, Application):  # every function, Max/Min, Piecewise, booleans
             entry = FUNCTION_TABLE.get(type(expr))
             if entry is None:
@@ -154,24 +168,24 @@ class _TablePrinter:
 _PLAIN = (sp.Symbol, sp.Number, sp.NumberSymbol, sp.Add, sp.Mul, sp.Pow)
 
 
-class _NumPyPrinter(_TablePrinter, NumPyPrinter):
+class _KernelPrinter(_TablePrinter, PythonCodePrinter):
+    """Arithmetic on ``xp``: the one kernel behind a function's array and scalar paths."""
+
     _target = 0
 
     def __init__(self):
         super().__init__({"fully_qualified_modules": True, "inline": True})
 
-
-class _MathPrinter(_TablePrinter, PythonCodePrinter):
-    """Plain Python floats and the math module: the fast path for one unbatched call."""
-
-    _target = 1
-
-    def __init__(self):
-        super().__init__({"fully_qualified_modules": True, "inline": True})
+    def _print_Pow(self, expr, rational=False):
+        if expr.exp == sp.Rational(1, 2):
+            return f"xp.sqrt({self._print(expr.base)})"
+        if expr.exp == -sp.Rational(1, 2):
+            return f"(1/xp.sqrt({self._print(expr.base)}))"
+        return super()._print_Pow(expr, rational)
 
 
 class _CasadiPrinter(_TablePrinter, PythonCodePrinter):
-    _target = 2
+    _target = 1
 
     def _print_Pow(self, expr, rational=False):
         if expr.exp == sp.Rational(1, 2):
@@ -179,9 +193,6 @@ class _CasadiPrinter(_TablePrinter, PythonCodePrinter):
         if expr.exp == -sp.Rational(1, 2):
             return f"(1/casadi.sqrt({self._print(expr.base)}))"
         return super()._print_Pow(expr, rational)
-
-    def _print_Pi(self, expr):
-        return "math.pi"
 
 
 def _symbol_name(sym: sp.Symbol) -> str:
@@ -241,27 +252,6 @@ def _plan_lines(plan: _Plan, printer, call_text) -> list[str]:
     return lines
 
 
-class _NumpyCalls:
-    def __call__(self, function, args):
-        parts = [a if isinstance(a, str) else
-                 f"numpy.stack(numpy.broadcast_arrays({', '.join(a)}), axis=-1)" for a in args]
-        return f"{function}({', '.join(parts)})"
-
-    @staticmethod
-    def index(var, idx):
-        return f"{var}[..., {', '.join(map(str, idx))}]"
-
-
-class _ScalarCalls:
-    def __call__(self, function, args):
-        parts = [a if isinstance(a, str) else f"[{', '.join(a)}]" for a in args]
-        return f"{function}({', '.join(parts)})"
-
-    @staticmethod
-    def index(var, idx):
-        return f"float({var}[{', '.join(map(str, idx))}])"
-
-
 class _CasadiCalls:
     def __call__(self, function, args):
         parts = [f"_in_{a}" if isinstance(a, str) else f"casadi.vertcat({', '.join(a)})" for a in args]
@@ -314,9 +304,131 @@ def _shape_text(expr) -> tuple[int, ...]:
     return (expr.rows,) if expr.cols == 1 else (expr.rows, expr.cols)
 
 
-def numpy_function(spec: FunctionSpec) -> str:
-    """Source of a NumPy function broadcasting over leading batch axes of every input."""
-    printer = _NumPyPrinter()
+#: Module-level helpers every generated NumPy module defines once.
+NUMPY_RUNTIME = '''
+
+def _as_array(value, name, shape):
+    """Float array whose trailing axes are ``shape``; errors name the argument."""
+    arr = numpy.asarray(value, dtype=float)
+    if shape and arr.shape[arr.ndim - len(shape):] != shape or arr.ndim < len(shape):
+        raise ValueError(f"{name} must have trailing shape {shape}, got {arr.shape}")
+    return arr
+
+
+def _evaluate(kernel, batch, inputs):
+    """An iterator over the kernel's output entries at ``inputs`` (pairs of an array and the
+    indices of its last axis the kernel takes, ``None`` for a scalar). Unbatched, the kernel
+    runs once on Python floats with ``math`` (an order of magnitude faster than 0-d NumPy
+    arithmetic); where Python raises and NumPy returns inf/nan -- a division by zero (a closed
+    gap), an overflow (a parameter of 1e300), a domain error -- it runs on the arrays with
+    ``numpy``, so the result is NumPy's and the caller's validation can report it. Batched, the
+    entries come one at a time, each stored before the next is computed (a batch's temporaries
+    are then reused instead of all held at once); unbatched, they come as a tuple."""
+    if batch == ():
+        try:
+            args = []
+            for arr, index in inputs:
+                values = arr.tolist()
+                args += [values] if index is None else [values[k] for k in index]
+            return tuple(kernel(math, *args))
+        except (ArithmeticError, ValueError):
+            pass
+    args = []
+    for arr, index in inputs:
+        args += [arr] if index is None else [arr[..., k] for k in index]
+    return kernel(numpy, *args)
+'''
+
+
+def _used_names(spec: FunctionSpec) -> set[str]:
+    used: set[str] = set()
+    for st in spec.stages:
+        for item in st:
+            used |= {str(s) for s in (item.free_symbols() if isinstance(item, Call)
+                                      else sp.sympify(item[1]).free_symbols)}
+    for o in spec.outputs:
+        used |= {str(s) for s in sp.sympify(o.expr).free_symbols}
+    return used
+
+
+def _kernel_arguments(spec: FunctionSpec, callees: Mapping[str, FunctionSpec],
+                      memo: dict | None = None) -> tuple[tuple[int, int | None], ...]:
+    """What a function's kernel takes, in order: ``(input index, entry)`` (``None``: a scalar
+    input), the entries its own expressions use and those its callees take from an input
+    passed through to them by name."""
+    memo = {} if memo is None else memo
+    if spec.name in memo:
+        return memo[spec.name]
+    used = _used_names(spec)
+    need: set[tuple[int, int | None]] = set()
+    for i, inp in enumerate(spec.inputs):
+        if inp.shape == ():
+            need.add((i, None))
+        elif len(inp.shape) != 1:
+            raise CodegenError(f"{spec.name}: input {inp.name} has shape {inp.shape}; generated inputs are "
+                               "scalars or vectors")
+        else:
+            need |= {(i, k) for k, sym in enumerate(inp.symbols) if str(sym) in used}
+    names = [inp.name for inp in spec.inputs]
+    for stage in spec.stages:
+        for item in stage:
+            if not isinstance(item, Call):
+                continue
+            if item.function not in callees:
+                raise CodegenError(f"{spec.name} calls {item.function}, which is not among the generated functions")
+            callee = callees[item.function]
+            for ci, k in _kernel_arguments(callee, callees, memo):
+                arg = item.args[ci]
+                if isinstance(arg, str):
+                    need.add((names.index(arg), k))
+    memo[spec.name] = tuple(sorted(need, key=lambda ik: (ik[0], -1 if ik[1] is None else ik[1])))
+    return memo[spec.name]
+
+
+def _kernel_text(spec: FunctionSpec, callees: Mapping[str, FunctionSpec], plan: _Plan) -> str:
+    """``_k_<name>(xp, ...)``: the function's arithmetic once, on ``numpy`` or ``math``."""
+    printer = _KernelPrinter()
+    params = ["xp"]
+    for i, k in _kernel_arguments(spec, callees):
+        params.append(_symbol_name(spec.inputs[i].symbols[0 if k is None else k]))
+    lines = []
+    for step in plan.steps:
+        if step[0] == "assign":
+            lines.append(f"{step[1]} = {printer.doprint(step[2])}")
+            continue
+        _, var, call, args = step
+        callee = callees[call.function]
+        passed = []
+        for ci, k in _kernel_arguments(callee, callees):
+            arg = args[ci]
+            if isinstance(arg, str):  # the caller's own input, passed through by name
+                own = spec.inputs[[inp.name for inp in spec.inputs].index(arg)]
+                passed.append(_symbol_name(own.symbols[0 if k is None else k]))
+            else:
+                passed.append(printer.doprint(arg[0 if k is None else k]))
+        lines.append(f"{var} = tuple(_k_{call.function}({', '.join(['xp', *passed])}))")
+        first = callee.outputs[0].name
+        positions = {(i, j): n for n, (name, i, j, _) in enumerate(_entries(callee)) if name == first}
+        for sym, idx in call.targets:
+            key = (idx[0], 0) if len(idx) == 1 else tuple(idx)
+            lines.append(f"{_symbol_name(sym)} = {var}[{positions[key]}]" if key in positions
+                         else f"{_symbol_name(sym)} = 0.0")
+    lines += [f"yield {printer.doprint(e)}" for e in plan.outputs] or ["yield from ()"]
+    doc = (f'    """The non-zero output entries of ``{spec.name}``, row-major, one at a time, on '
+           '``xp``: numpy or math."""')
+    return "\n".join([f"def _k_{spec.name}({', '.join(params)}):", doc, *["    " + ln for ln in lines]]) + "\n"
+
+
+def numpy_function(spec: FunctionSpec, callees: Mapping[str, FunctionSpec] | None = None) -> str:
+    """Source of a NumPy function broadcasting over leading batch axes of every input.
+
+    The function's arithmetic is one kernel, ``_k_<name>(xp, ...)``, run on ``math`` for one
+    unbatched call and on ``numpy`` otherwise (see :data:`NUMPY_RUNTIME`). ``callees`` maps the
+    names of the functions that ``spec``'s stages call to their specs (their kernels are called
+    directly, with no intermediate arrays).
+    """
+    callees = dict(callees or {})
+    callees.setdefault(spec.name, spec)
     args = ", ".join(i.name for i in spec.inputs)
     doc = [f'    """{spec.summary}', "", "    Parameters", "    ----------"]
     for i in spec.inputs:
@@ -337,45 +449,74 @@ def numpy_function(spec: FunctionSpec) -> str:
                       for i in spec.inputs)
     comma = "," if len(spec.inputs) == 1 else ""  # a one-argument call still passes a tuple
     body.append(f"_batch = numpy.broadcast_shapes({batch}{comma})")
-    # One unbatched call: Python floats and the math module are an order of magnitude faster
-    # than 0-d NumPy arithmetic. Where Python raises and NumPy returns inf/nan -- a division
-    # by zero (a closed gap), an overflow (a parameter of 1e300: OverflowError, an
-    # ArithmeticError), a math domain error (ValueError) -- the call falls through to the
-    # array path, so the result is NumPy's and the caller's validation can report it.
-    scalar = ["if _batch == ():", "    try:"]
-    for i in spec.inputs:
-        if i.shape == ():
-            scalar.append(f"        {_symbol_name(i.symbols[0])} = float({i.name})")
+    groups: dict[int, list] = {}
+    for i, k in _kernel_arguments(spec, callees):
+        groups.setdefault(i, []).append(k)
+    pairs = []
+    for i, ks in groups.items():
+        index = "None" if ks == [None] else "(" + ", ".join(map(str, ks)) + ("," if len(ks) == 1 else "") + ")"
+        pairs.append(f"({spec.inputs[i].name}, {index})")
+    body.append(f"_e = _evaluate(_k_{spec.name}, _batch, ({', '.join(pairs)}{',' if len(pairs) == 1 else ''}))")
+    # Unbatched: each output filled by one fancy assignment from the tuple of entries (an
+    # element-wise store costs more than the arithmetic). Batched: entry by entry, as computed.
+    body.append("if type(_e) is tuple:")
+    start = 0
+    for o in spec.outputs:
+        dims = _shape_text(o.expr)
+        size = 1
+        for d in dims:
+            size *= d
+        flat = [i * (dims[1] if len(dims) == 2 else 1) + j for name, i, j, _ in plan.entries if name == o.name]
+        stop = start + len(flat)
+        if flat:
+            body += [f"    _out_{o.name} = numpy.zeros({size})",
+                     f"    _out_{o.name}[[{', '.join(map(str, flat))}]] = _e[{start}:{stop}]",
+                     f"    _out_{o.name} = _out_{o.name}.reshape({dims!r})"]
         else:
-            scalar.append(f"        _{i.name} = {i.name}.tolist()")
-    scalar += ["        " + ln for ln in _unpack_lines(spec, "_{name}[{k}]")]
-    scalar += ["        " + ln for ln in _plan_lines(plan, _MathPrinter(), _ScalarCalls())]
+            body.append(f"    _out_{o.name} = numpy.zeros({dims!r})")
+        start = stop
+    body.append("else:")
     for o in spec.outputs:
         dims = _shape_text(o.expr)
-        scalar.append(f"        _out_{o.name} = numpy.zeros({dims!r})")
-    for (name, i, j, _), e in zip(plan.entries, plan.outputs):
-        dims = _shape_text(next(o.expr for o in spec.outputs if o.name == name))
-        idx = {0: "()", 1: f"{i}", 2: f"{i}, {j}"}[len(dims)]
-        scalar.append(f"        _out_{name}[{idx}] = {_MathPrinter().doprint(e)}")
-    scalar.append(f"        return {', '.join(f'_out_{o.name}' for o in spec.outputs)}")
-    scalar += ["    except (ArithmeticError, ValueError):", "        pass"]
-    body += scalar
-    body += _unpack_lines(spec, "{name}[..., {k}]")
-    body += _plan_lines(plan, printer, _NumpyCalls())
-    for o in spec.outputs:
-        dims = _shape_text(o.expr)
-        body.append(f"_out_{o.name} = numpy.zeros(_batch + {dims!r})")
-    for (name, i, j, _), e in zip(plan.entries, plan.outputs):
+        body.append(f"    _out_{o.name} = numpy.zeros(_batch + {dims!r})")
+    for name, i, j, _ in plan.entries:
         dims = _shape_text(next(o.expr for o in spec.outputs if o.name == name))
         idx = {0: "...", 1: f"..., {i}", 2: f"..., {i}, {j}"}[len(dims)]
-        body.append(f"_out_{name}[{idx}] = {printer.doprint(e)}")
+        body.append(f"    _out_{name}[{idx}] = next(_e)")
     rets = ", ".join(f"_out_{o.name}" for o in spec.outputs)
     body.append(f"return {rets}")
-    return "\n".join([f"def {spec.name}({args}):", *doc, *["    " + ln for ln in body]]) + "\n"
+    wrapper = "\n".join([f"def {spec.name}({args}):", *doc, *["    " + ln for ln in body]]) + "\n"
+    return _kernel_text(spec, callees, plan) + "\n\n" + wrapper
+
+
+def _casadi_derivative(spec: FunctionSpec) -> str:
+    """A builder whose outputs are CasADi's Jacobians of another generated function."""
+    function, wrt = spec.derivative  # type: ignore[misc]
+    if len(wrt) != len(spec.outputs):
+        raise CodegenError(f"{spec.name}: {len(spec.outputs)} outputs but {len(wrt)} derivative targets")
+    body = []
+    for i in spec.inputs:
+        n = 1 if i.shape == () else i.shape[0]
+        body.append(f"_in_{i.name} = casadi.SX.sym({i.name!r}, {n})")
+    ins = ", ".join(f"_in_{i.name}" for i in spec.inputs)
+    body.append(f"_f = _build_{function}()({ins})")
+    body.append("_f = _f[0] if isinstance(_f, (list, tuple)) else _f")
+    for o, names in zip(spec.outputs, wrt):
+        body.append(f"_out_{o.name} = casadi.jacobian(_f, casadi.vertcat({', '.join(f'_in_{n}' for n in names)}))")
+    outs = ", ".join(f"_out_{o.name}" for o in spec.outputs)
+    in_names = ", ".join(repr(i.name) for i in spec.inputs)
+    out_names = ", ".join(repr(o.name) for o in spec.outputs)
+    body.append(f"return casadi.Function({spec.name!r}, [{ins}], [{outs}], [{in_names}], [{out_names}])")
+    sig = ", ".join(i.name for i in spec.inputs)
+    doc = (f'    """``{spec.name}({sig}) -> ({", ".join(o.name for o in spec.outputs)})``: {spec.summary} '
+           f'By CasADi\'s algorithmic differentiation of ``{function}``."""')
+    return "\n".join(["@functools.cache", f"def _build_{spec.name}():", doc, *["    " + ln for ln in body]]) + "\n"
 
 
 def casadi_function(spec: FunctionSpec) -> str:
     """Source of a builder returning a ``casadi.Function`` with named inputs and outputs."""
+    if spec.derivative is not None:
+        return _casadi_derivative(spec)
     printer = _CasadiPrinter()
     body = []
     for i in spec.inputs:
@@ -400,3 +541,34 @@ def casadi_function(spec: FunctionSpec) -> str:
     sig = ", ".join(i.name for i in spec.inputs)
     doc = f'    """``{spec.name}({sig}) -> ({", ".join(o.name for o in spec.outputs)})``: {spec.summary}"""'
     return "\n".join(["@functools.cache", f"def _build_{spec.name}():", doc, *["    " + ln for ln in body]]) + "\n"
+
+
+def numpy_module(header: str, parameters: str, specs: list[FunctionSpec], exports: tuple[str, ...]) -> str:
+    """Text of a generated NumPy module: ``header`` (its docstring), the ``parameters`` block,
+    the runtime helpers and one function per spec; ``__all__`` is ``exports`` and the functions."""
+    by_name = {spec.name: spec for spec in specs}
+    parts = [header, "import math\n\nimport numpy\n\n", parameters, NUMPY_RUNTIME]
+    parts += ["\n\n" + numpy_function(spec, by_name) for spec in specs]
+    names = [*exports, *(spec.name for spec in specs)]
+    parts.append("\n\n__all__ = [" + ", ".join(f'"{n}"' if n in exports else repr(n) for n in names) + "]\n")
+    return "".join(parts)
+
+
+def casadi_module(header: str, parameters: str, specs: list[FunctionSpec], exports: tuple[str, ...]) -> str:
+    """Text of a generated CasADi module: a cached builder per spec, ``functions()`` (all of
+    them by name) and ``function(name)``; ``__all__`` is ``exports`` and those two."""
+    parts = [header, "import functools\nimport math\n\nimport casadi\n\n", parameters]
+    parts += ["\n\n" + casadi_function(spec) for spec in specs]
+    parts.append(
+        "\n\n@functools.cache\ndef functions():\n"
+        '    """All CasADi functions by name (built once per process: they are immutable)."""\n'
+        "    return {\n" + "".join(f"        {spec.name!r}: _build_{spec.name}(),\n" for spec in specs) + "    }\n")
+    parts.append(
+        "\n\ndef function(name):\n"
+        '    """One CasADi function by name; see ``functions()`` for the list."""\n'
+        "    table = functions()\n"
+        "    if name not in table:\n"
+        "        raise KeyError(f\"no generated CasADi function {name!r}; available: {', '.join(table)}\")\n"
+        "    return table[name]\n")
+    parts.append("\n\n__all__ = [" + ", ".join(f'"{n}"' for n in (*exports, "functions", "function")) + "]\n")
+    return "".join(parts)

@@ -65,14 +65,14 @@ def function_specs() -> list[cg.FunctionSpec]:
         cg.FunctionSpec("bearing_force_jacobian", "Jacobian of ``bearing_force`` in (x, y, u_x, u_y).",
                         (q_in, uq_in, t_in, p_in),
                         (cg.Output("J", nl.force_jacobian, "d(f_x, f_y)/d(x, y, u_x, u_y)"),),
-                        stages=nl.force_stages),
+                        stages=nl.force_stages, derivative=("bearing_force", (("q", "u"),))),
         cg.FunctionSpec("rhs", "Nonlinear right-hand side x' = f(x, u, t) with both bearings' network forces.",
                         (x_in, u_in, t_in, p_in), (cg.Output("dx", nl.rhs, "state derivative"),),
                         stages=nl.rhs_stages),
         cg.FunctionSpec("rhs_jacobian", "Jacobians of ``rhs`` in the state and the input.",
                         (x_in, u_in, t_in, p_in),
                         (cg.Output("J_x", nl.rhs_jac_x, "d rhs / d x"), cg.Output("J_u", nl.rhs_jac_u, "d rhs / d u")),
-                        stages=nl.jacobian_stages),
+                        stages=nl.jacobian_stages, derivative=("rhs", (("x",), ("u",)))),
     ]
 
 
@@ -85,54 +85,17 @@ def _parameter_block() -> str:
     return "\n".join(lines) + "\n"
 
 
-_AS_ARRAY = '''
-
-def _as_array(value, name, shape):
-    """Float array whose trailing axes are ``shape``; errors name the argument."""
-    arr = numpy.asarray(value, dtype=float)
-    if shape and arr.shape[arr.ndim - len(shape):] != shape or arr.ndim < len(shape):
-        raise ValueError(f"{name} must have trailing shape {shape}, got {arr.shape}")
-    return arr
-'''
-
-
 def generate() -> dict[str, str]:
     """Text of every generated file, by path relative to the repository root."""
     specs = function_specs()
-    np_parts = [
-        _header("NumPy functions of the motor-bearing model; every function broadcasts over leading batch axes."),
-        "import math\n\nimport numpy\n\n",
-        _parameter_block(),
-        _AS_ARRAY,
-    ]
-    ca_parts = [
-        _header("CasADi functions of the motor-bearing model, with named inputs and outputs."),
-        "import functools\nimport math\n\nimport casadi\n\n",
-        _parameter_block(),
-    ]
-    names = []
-    for spec in specs:
-        np_parts.append("\n\n" + cg.numpy_function(spec))
-        ca_parts.append("\n\n" + cg.casadi_function(spec))
-        names.append(spec.name)
-    ca_parts.append(
-        "\n\n@functools.cache\ndef functions():\n"
-        '    """All CasADi functions by name (built once per process: they are immutable)."""\n'
-        "    return {\n" + "".join(f"        {n!r}: _build_{n}(),\n" for n in names) + "    }\n"
-    )
-    ca_parts.append(
-        "\n\ndef function(name):\n"
-        '    """One CasADi function by name; see ``functions()`` for the list."""\n'
-        "    table = functions()\n"
-        "    if name not in table:\n"
-        "        raise KeyError(f\"no generated CasADi function {name!r}; available: {', '.join(table)}\")\n"
-        "    return table[name]\n"
-    )
-    np_parts.append("\n\n__all__ = [\"PARAMETERS\", \"N_PARAMETERS\", " + ", ".join(repr(n) for n in names) + "]\n")
-    ca_parts.append("\n\n__all__ = [\"PARAMETERS\", \"N_PARAMETERS\", \"functions\", \"function\"]\n")
+    exports = ("PARAMETERS", "N_PARAMETERS")
     files = {
-        "numpy_model.py": "".join(np_parts),
-        "casadi_model.py": "".join(ca_parts),
+        "numpy_model.py": cg.numpy_module(
+            _header("NumPy functions of the motor-bearing model; every function broadcasts over leading batch axes."),
+            _parameter_block(), specs, exports),
+        "casadi_model.py": cg.casadi_module(
+            _header("CasADi functions of the motor-bearing model, with named inputs and outputs."),
+            _parameter_block(), specs, exports),
     }
     from .audit import audit_module_text
 

@@ -643,7 +643,7 @@ def derive_machine(machine: Machine) -> MachineModel:
                                   "work, -1/2 sum_k Phi_k^2 dR_k/dq (the co-energy gradient at constant currents)."),
             cg.FunctionSpec(f"force_jacobian_{b}", f"Bearing {b}: Jacobian of ``force_{b}`` in (q, i).",
                             (q_in, i_in, p_in), (cg.Output("J", J, "d f / d(q_x, q_y, i...)"),),
-                            stages=fst + tuple(jst)),
+                            stages=fst + tuple(jst), derivative=(f"force_{b}", (("q", "i"),))),
             cg.FunctionSpec(f"pole_flux_density_{b}", f"Bearing {b}: flux density of every pole at q and i.",
                             (q_in, i_in, p_in), (cg.Output("B", pfd, "pole flux densities (T)"),),
                             stages=fst if all(nt.virtual_work for nt in bm.nets) else ()),
@@ -720,7 +720,8 @@ def derive_machine(machine: Machine) -> MachineModel:
     specs.append(cg.FunctionSpec("rhs_jacobian", "Jacobians of ``rhs`` in the state and the input.",
                                  (x_in, u_in, t_in, p_in),
                                  (cg.Output("J_x", Jx, "d rhs / d x"), cg.Output("J_u", JU, "d rhs / d u")),
-                                 stages=(tuple(stage0), tuple(jcalls))))  # type: ignore[arg-type]
+                                 stages=(tuple(stage0), tuple(jcalls)),  # type: ignore[arg-type]
+                                 derivative=("rhs", (("x",), ("u",)))))
     names = [sp_.name for sp_ in specs]
     clash = sorted({n for n in names if names.count(n) > 1})
     if clash:

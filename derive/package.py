@@ -53,45 +53,19 @@ def _parameter_block(model: MachineModel) -> str:
     return "\n".join(lines) + "\n"
 
 
-_AS_ARRAY = '''
-
-def _as_array(value, name, shape):
-    """Float array whose trailing axes are ``shape``; errors name the argument."""
-    arr = numpy.asarray(value, dtype=float)
-    if shape and arr.shape[arr.ndim - len(shape):] != shape or arr.ndim < len(shape):
-        raise ValueError(f"{name} must have trailing shape {shape}, got {arr.shape}")
-    return arr
-'''
-
-
 def model_files(model: MachineModel, source_name: str) -> dict[str, str]:
     """``numpy_model.py`` and ``casadi_model.py`` of a derived machine."""
-    np_parts = [_header(f"NumPy functions of the machine {model.machine.name!r}; every function "
-                        "broadcasts over leading batch axes.", source_name),
-                "import math\n\nimport numpy\n\n", _parameter_block(model), _AS_ARRAY]
-    ca_parts = [_header(f"CasADi functions of the machine {model.machine.name!r}, with named inputs "
-                        "and outputs.", source_name),
-                "import functools\nimport math\n\nimport casadi\n\n", _parameter_block(model)]
-    names = []
-    for spec in model.specs:
-        np_parts.append("\n\n" + cg.numpy_function(spec))
-        ca_parts.append("\n\n" + cg.casadi_function(spec))
-        names.append(spec.name)
-    ca_parts.append(
-        "\n\n@functools.cache\ndef functions():\n"
-        '    """All CasADi functions by name (built once per process: they are immutable)."""\n'
-        "    return {\n" + "".join(f"        {n!r}: _build_{n}(),\n" for n in names) + "    }\n")
-    ca_parts.append(
-        "\n\ndef function(name):\n"
-        '    """One CasADi function by name; see ``functions()`` for the list."""\n'
-        "    table = functions()\n"
-        "    if name not in table:\n"
-        "        raise KeyError(f\"no generated CasADi function {name!r}; available: {', '.join(table)}\")\n"
-        "    return table[name]\n")
-    np_parts.append("\n\n__all__ = [\"PARAMETERS\", \"N_PARAMETERS\", \"DEFAULTS\", "
-                    + ", ".join(repr(n) for n in names) + "]\n")
-    ca_parts.append("\n\n__all__ = [\"PARAMETERS\", \"N_PARAMETERS\", \"DEFAULTS\", \"functions\", \"function\"]\n")
-    return {"numpy_model.py": "".join(np_parts), "casadi_model.py": "".join(ca_parts)}
+    exports = ("PARAMETERS", "N_PARAMETERS", "DEFAULTS")
+    return {
+        "numpy_model.py": cg.numpy_module(
+            _header(f"NumPy functions of the machine {model.machine.name!r}; every function "
+                    "broadcasts over leading batch axes.", source_name),
+            _parameter_block(model), list(model.specs), exports),
+        "casadi_model.py": cg.casadi_module(
+            _header(f"CasADi functions of the machine {model.machine.name!r}, with named inputs "
+                    "and outputs.", source_name),
+            _parameter_block(model), list(model.specs), exports),
+    }
 
 
 def _shape(expr: Any) -> list[int]:

@@ -43,6 +43,37 @@ def _as_array(value, name, shape):
     return arr
 
 
+def _evaluate(kernel, batch, inputs):
+    """An iterator over the kernel's output entries at ``inputs`` (pairs of an array and the
+    indices of its last axis the kernel takes, ``None`` for a scalar). Unbatched, the kernel
+    runs once on Python floats with ``math`` (an order of magnitude faster than 0-d NumPy
+    arithmetic); where Python raises and NumPy returns inf/nan -- a division by zero (a closed
+    gap), an overflow (a parameter of 1e300), a domain error -- it runs on the arrays with
+    ``numpy``, so the result is NumPy's and the caller's validation can report it. Batched, the
+    entries come one at a time, each stored before the next is computed (a batch's temporaries
+    are then reused instead of all held at once); unbatched, they come as a tuple."""
+    if batch == ():
+        try:
+            args = []
+            for arr, index in inputs:
+                values = arr.tolist()
+                args += [values] if index is None else [values[k] for k in index]
+            return tuple(kernel(math, *args))
+        except (ArithmeticError, ValueError):
+            pass
+    args = []
+    for arr, index in inputs:
+        args += [arr] if index is None else [arr[..., k] for k in index]
+    return kernel(numpy, *args)
+
+
+def _k_alpha(xp, tau_r, tau_mag, w, sigma):
+    """The non-zero output entries of ``alpha``, row-major, one at a time, on ``xp``: numpy or math."""
+    _o0 = sigma**2*w**2
+    _o1 = _o0*tau_r**2 + 1
+    yield xp.sqrt(_o1)/xp.sqrt(_o0*tau_mag**2 + 2*_o0*tau_mag*tau_r + _o1)
+
+
 def alpha(p):
     """Magnetizing gain ``alpha = |H(j w)|`` [3.6].
 
@@ -58,29 +89,21 @@ def alpha(p):
     """
     p = _as_array(p, 'p', (22,))
     _batch = numpy.broadcast_shapes(p.shape[:-1],)
-    if _batch == ():
-        try:
-            _p = p.tolist()
-            tau_r = _p[17]
-            tau_mag = _p[18]
-            w = _p[19]
-            sigma = _p[20]
-            _o0 = sigma**2*w**2
-            _o1 = _o0*tau_r**2 + 1
-            _out_alpha = numpy.zeros(())
-            _out_alpha[()] = math.sqrt(_o1)/math.sqrt(_o0*tau_mag**2 + 2*_o0*tau_mag*tau_r + _o1)
-            return _out_alpha
-        except (ArithmeticError, ValueError):
-            pass
-    tau_r = p[..., 17]
-    tau_mag = p[..., 18]
-    w = p[..., 19]
-    sigma = p[..., 20]
-    _o0 = sigma**2*w**2
-    _o1 = _o0*tau_r**2 + 1
-    _out_alpha = numpy.zeros(_batch + ())
-    _out_alpha[...] = numpy.sqrt(_o1)/numpy.sqrt(_o0*tau_mag**2 + 2*_o0*tau_mag*tau_r + _o1)
+    _e = _evaluate(_k_alpha, _batch, ((p, (17, 18, 19, 20)),))
+    if type(_e) is tuple:
+        _out_alpha = numpy.zeros(1)
+        _out_alpha[[0]] = _e[0:1]
+        _out_alpha = _out_alpha.reshape(())
+    else:
+        _out_alpha = numpy.zeros(_batch + ())
+        _out_alpha[...] = next(_e)
     return _out_alpha
+
+
+def _k_beta(xp, tau_r, tau_mag, w, sigma):
+    """The non-zero output entries of ``beta``, row-major, one at a time, on ``xp``: numpy or math."""
+    _o0 = sigma**2*w**2
+    yield -xp.atan(sigma*tau_mag*w/(_o0*tau_mag*tau_r + _o0*tau_r**2 + 1))
 
 
 def beta(p):
@@ -98,27 +121,22 @@ def beta(p):
     """
     p = _as_array(p, 'p', (22,))
     _batch = numpy.broadcast_shapes(p.shape[:-1],)
-    if _batch == ():
-        try:
-            _p = p.tolist()
-            tau_r = _p[17]
-            tau_mag = _p[18]
-            w = _p[19]
-            sigma = _p[20]
-            _o0 = sigma**2*w**2
-            _out_beta = numpy.zeros(())
-            _out_beta[()] = -math.atan(sigma*tau_mag*w/(_o0*tau_mag*tau_r + _o0*tau_r**2 + 1))
-            return _out_beta
-        except (ArithmeticError, ValueError):
-            pass
-    tau_r = p[..., 17]
-    tau_mag = p[..., 18]
-    w = p[..., 19]
-    sigma = p[..., 20]
-    _o0 = sigma**2*w**2
-    _out_beta = numpy.zeros(_batch + ())
-    _out_beta[...] = -numpy.arctan(sigma*tau_mag*w/(_o0*tau_mag*tau_r + _o0*tau_r**2 + 1))
+    _e = _evaluate(_k_beta, _batch, ((p, (17, 18, 19, 20)),))
+    if type(_e) is tuple:
+        _out_beta = numpy.zeros(1)
+        _out_beta[[0]] = _e[0:1]
+        _out_beta = _out_beta.reshape(())
+    else:
+        _out_beta = numpy.zeros(_batch + ())
+        _out_beta[...] = next(_e)
     return _out_beta
+
+
+def _k_k_p(xp, gamma, n, h, S_a, I_0, mu0, tau_r, tau_mag, w, sigma):
+    """The non-zero output entries of ``k_p``, row-major, one at a time, on ``xp``: numpy or math."""
+    _o0 = sigma**2*w**2
+    _o1 = _o0*tau_r**2 + 1
+    yield I_0**2*S_a*_o1*gamma**2*mu0*n**2/(h**3*(_o0*tau_mag**2 + 2*_o0*tau_mag*tau_r + _o1))
 
 
 def k_p(p):
@@ -136,41 +154,22 @@ def k_p(p):
     """
     p = _as_array(p, 'p', (22,))
     _batch = numpy.broadcast_shapes(p.shape[:-1],)
-    if _batch == ():
-        try:
-            _p = p.tolist()
-            gamma = _p[11]
-            n = _p[12]
-            h = _p[13]
-            S_a = _p[14]
-            I_0 = _p[15]
-            mu0 = _p[16]
-            tau_r = _p[17]
-            tau_mag = _p[18]
-            w = _p[19]
-            sigma = _p[20]
-            _o0 = sigma**2*w**2
-            _o1 = _o0*tau_r**2 + 1
-            _out_k_p = numpy.zeros(())
-            _out_k_p[()] = I_0**2*S_a*_o1*gamma**2*mu0*n**2/(h**3*(_o0*tau_mag**2 + 2*_o0*tau_mag*tau_r + _o1))
-            return _out_k_p
-        except (ArithmeticError, ValueError):
-            pass
-    gamma = p[..., 11]
-    n = p[..., 12]
-    h = p[..., 13]
-    S_a = p[..., 14]
-    I_0 = p[..., 15]
-    mu0 = p[..., 16]
-    tau_r = p[..., 17]
-    tau_mag = p[..., 18]
-    w = p[..., 19]
-    sigma = p[..., 20]
+    _e = _evaluate(_k_k_p, _batch, ((p, (11, 12, 13, 14, 15, 16, 17, 18, 19, 20)),))
+    if type(_e) is tuple:
+        _out_k_p = numpy.zeros(1)
+        _out_k_p[[0]] = _e[0:1]
+        _out_k_p = _out_k_p.reshape(())
+    else:
+        _out_k_p = numpy.zeros(_batch + ())
+        _out_k_p[...] = next(_e)
+    return _out_k_p
+
+
+def _k_k_i(xp, gamma, n, h, S_a, I_0, mu0, tau_r, tau_mag, w, sigma):
+    """The non-zero output entries of ``k_i``, row-major, one at a time, on ``xp``: numpy or math."""
     _o0 = sigma**2*w**2
     _o1 = _o0*tau_r**2 + 1
-    _out_k_p = numpy.zeros(_batch + ())
-    _out_k_p[...] = I_0**2*S_a*_o1*gamma**2*mu0*n**2/(h**3*(_o0*tau_mag**2 + 2*_o0*tau_mag*tau_r + _o1))
-    return _out_k_p
+    yield I_0*S_a*_o1*gamma**2*mu0*n**2/(h**2*(_o0*tau_mag**2 + 2*_o0*tau_mag*tau_r + _o1))
 
 
 def k_i(p):
@@ -188,41 +187,20 @@ def k_i(p):
     """
     p = _as_array(p, 'p', (22,))
     _batch = numpy.broadcast_shapes(p.shape[:-1],)
-    if _batch == ():
-        try:
-            _p = p.tolist()
-            gamma = _p[11]
-            n = _p[12]
-            h = _p[13]
-            S_a = _p[14]
-            I_0 = _p[15]
-            mu0 = _p[16]
-            tau_r = _p[17]
-            tau_mag = _p[18]
-            w = _p[19]
-            sigma = _p[20]
-            _o0 = sigma**2*w**2
-            _o1 = _o0*tau_r**2 + 1
-            _out_k_i = numpy.zeros(())
-            _out_k_i[()] = I_0*S_a*_o1*gamma**2*mu0*n**2/(h**2*(_o0*tau_mag**2 + 2*_o0*tau_mag*tau_r + _o1))
-            return _out_k_i
-        except (ArithmeticError, ValueError):
-            pass
-    gamma = p[..., 11]
-    n = p[..., 12]
-    h = p[..., 13]
-    S_a = p[..., 14]
-    I_0 = p[..., 15]
-    mu0 = p[..., 16]
-    tau_r = p[..., 17]
-    tau_mag = p[..., 18]
-    w = p[..., 19]
-    sigma = p[..., 20]
-    _o0 = sigma**2*w**2
-    _o1 = _o0*tau_r**2 + 1
-    _out_k_i = numpy.zeros(_batch + ())
-    _out_k_i[...] = I_0*S_a*_o1*gamma**2*mu0*n**2/(h**2*(_o0*tau_mag**2 + 2*_o0*tau_mag*tau_r + _o1))
+    _e = _evaluate(_k_k_i, _batch, ((p, (11, 12, 13, 14, 15, 16, 17, 18, 19, 20)),))
+    if type(_e) is tuple:
+        _out_k_i = numpy.zeros(1)
+        _out_k_i[[0]] = _e[0:1]
+        _out_k_i = _out_k_i.reshape(())
+    else:
+        _out_k_i = numpy.zeros(_batch + ())
+        _out_k_i[...] = next(_e)
     return _out_k_i
+
+
+def _k_w_r(xp, w, sigma, pole_pairs):
+    """The non-zero output entries of ``w_r``, row-major, one at a time, on ``xp``: numpy or math."""
+    yield w*(1 - sigma)/pole_pairs
 
 
 def w_r(p):
@@ -240,185 +218,19 @@ def w_r(p):
     """
     p = _as_array(p, 'p', (22,))
     _batch = numpy.broadcast_shapes(p.shape[:-1],)
-    if _batch == ():
-        try:
-            _p = p.tolist()
-            w = _p[19]
-            sigma = _p[20]
-            pole_pairs = _p[21]
-            _out_w_r = numpy.zeros(())
-            _out_w_r[()] = w*(1 - sigma)/pole_pairs
-            return _out_w_r
-        except (ArithmeticError, ValueError):
-            pass
-    w = p[..., 19]
-    sigma = p[..., 20]
-    pole_pairs = p[..., 21]
-    _out_w_r = numpy.zeros(_batch + ())
-    _out_w_r[...] = w*(1 - sigma)/pole_pairs
+    _e = _evaluate(_k_w_r, _batch, ((p, (19, 20, 21)),))
+    if type(_e) is tuple:
+        _out_w_r = numpy.zeros(1)
+        _out_w_r[[0]] = _e[0:1]
+        _out_w_r = _out_w_r.reshape(())
+    else:
+        _out_w_r = numpy.zeros(_batch + ())
+        _out_w_r[...] = next(_e)
     return _out_w_r
 
 
-def A(p):
-    """State matrix of the averaged model [5.6].
-
-    Parameters
-    ----------
-    p : array_like, shape (..., 22)
-        packed parameters in the order of ``PARAMETERS``
-
-    Returns
-    -------
-    A : ndarray, shape (..., 8, 8)
-        state matrix
-    """
-    p = _as_array(p, 'p', (22,))
-    _batch = numpy.broadcast_shapes(p.shape[:-1],)
-    if _batch == ():
-        try:
-            _p = p.tolist()
-            a = _p[0]
-            b = _p[1]
-            c = _p[2]
-            d = _p[3]
-            g = _p[4]
-            m = _p[5]
-            I_xx = _p[6]
-            I_yy = _p[7]
-            I_zz = _p[8]
-            K_h = _p[9]
-            C_h = _p[10]
-            gamma = _p[11]
-            n = _p[12]
-            h = _p[13]
-            S_a = _p[14]
-            I_0 = _p[15]
-            mu0 = _p[16]
-            tau_r = _p[17]
-            tau_mag = _p[18]
-            w = _p[19]
-            sigma = _p[20]
-            pole_pairs = _p[21]
-            _o0 = I_yy*K_h
-            _o1 = -_o0*g
-            _o2 = sigma**2*w**2
-            _o3 = _o2*tau_r**2 + 1
-            _o4 = I_0**2*S_a*_o3*gamma**2*mu0*n**2/(h**3*(_o2*tau_mag**2 + 2*_o2*tau_mag*tau_r + _o3))
-            _o5 = I_yy*_o4
-            _o6 = 4*_o5
-            _o7 = 2*_o5
-            _o8 = _o7*a
-            _o9 = _o7*b
-            _o10 = _o0*d + _o1 - _o6*d + _o8 + _o9
-            _o11 = c*m
-            _o12 = K_h*g**2
-            _o13 = a**2
-            _o14 = 2*_o4
-            _o15 = _o11*_o14
-            _o16 = b**2
-            _o17 = -_o11*_o12 + _o13*_o15 + _o15*_o16
-            _o18 = g*m
-            _o19 = _o18*c
-            _o20 = _o15*d
-            _o21 = K_h*_o19*d - _o20*a - _o20*b
-            _o22 = _o17 + _o21
-            _o23 = 1/I_yy
-            _o24 = 1/(c - d)
-            _o25 = _o24/m
-            _o26 = _o23*_o25
-            _o27 = c**2
-            _o28 = K_h*_o18
-            _o29 = _o14*m
-            _o30 = _o27*_o29
-            _o31 = _o17 + _o27*_o28 - _o30*a - _o30*b
-            _o32 = _o0*c + _o1 - _o6*c + _o8 + _o9
-            _o33 = -g
-            _o34 = _o33 + d
-            _o35 = C_h*_o26
-            _o36 = _o35*(I_yy + _o19)
-            _o37 = _o33 + c
-            _o38 = I_zz*_o24*w*(sigma - 1)/pole_pairs
-            _o39 = _o23*_o38
-            _o40 = _o39*c
-            _o41 = d**2
-            _o42 = _o29*_o41
-            _o43 = d*m
-            _o44 = _o14*_o43
-            _o45 = -_o12*_o43 + _o13*_o44 + _o16*_o44
-            _o46 = _o28*_o41 - _o42*a - _o42*b + _o45
-            _o47 = _o21 + _o45
-            _o48 = _o18*d
-            _o49 = _o35*(I_yy + _o48)
-            _o50 = _o39*d
-            _o51 = I_xx*K_h
-            _o52 = I_xx*_o4
-            _o53 = 4*_o52
-            _o54 = 2*_o52
-            _o55 = -_o51*g + _o54*a + _o54*b
-            _o56 = _o51*d - _o53*d + _o55
-            _o57 = 1/I_xx
-            _o58 = _o25*_o57
-            _o59 = _o51*c - _o53*c + _o55
-            _o60 = _o38*_o57
-            _o61 = _o60*c
-            _o62 = C_h*_o58
-            _o63 = _o62*(I_xx + _o19)
-            _o64 = _o60*d
-            _o65 = _o62*(I_xx + _o48)
-            _out_A = numpy.zeros((8, 8))
-            _out_A[0, 4] = 1
-            _out_A[1, 5] = 1
-            _out_A[2, 6] = 1
-            _out_A[3, 7] = 1
-            _out_A[4, 0] = _o26*(_o10 + _o22)
-            _out_A[4, 1] = -_o26*(_o31 + _o32)
-            _out_A[4, 4] = _o34*_o36
-            _out_A[4, 5] = -_o36*_o37
-            _out_A[4, 6] = _o40
-            _out_A[4, 7] = -_o40
-            _out_A[5, 0] = _o26*(_o10 + _o46)
-            _out_A[5, 1] = -_o26*(_o32 + _o47)
-            _out_A[5, 4] = _o34*_o49
-            _out_A[5, 5] = -_o37*_o49
-            _out_A[5, 6] = _o50
-            _out_A[5, 7] = -_o50
-            _out_A[6, 2] = _o58*(_o22 + _o56)
-            _out_A[6, 3] = -_o58*(_o31 + _o59)
-            _out_A[6, 4] = -_o61
-            _out_A[6, 5] = _o61
-            _out_A[6, 6] = _o34*_o63
-            _out_A[6, 7] = -_o37*_o63
-            _out_A[7, 2] = _o58*(_o46 + _o56)
-            _out_A[7, 3] = -_o58*(_o47 + _o59)
-            _out_A[7, 4] = -_o64
-            _out_A[7, 5] = _o64
-            _out_A[7, 6] = _o34*_o65
-            _out_A[7, 7] = -_o37*_o65
-            return _out_A
-        except (ArithmeticError, ValueError):
-            pass
-    a = p[..., 0]
-    b = p[..., 1]
-    c = p[..., 2]
-    d = p[..., 3]
-    g = p[..., 4]
-    m = p[..., 5]
-    I_xx = p[..., 6]
-    I_yy = p[..., 7]
-    I_zz = p[..., 8]
-    K_h = p[..., 9]
-    C_h = p[..., 10]
-    gamma = p[..., 11]
-    n = p[..., 12]
-    h = p[..., 13]
-    S_a = p[..., 14]
-    I_0 = p[..., 15]
-    mu0 = p[..., 16]
-    tau_r = p[..., 17]
-    tau_mag = p[..., 18]
-    w = p[..., 19]
-    sigma = p[..., 20]
-    pole_pairs = p[..., 21]
+def _k_A(xp, a, b, c, d, g, m, I_xx, I_yy, I_zz, K_h, C_h, gamma, n, h, S_a, I_0, mu0, tau_r, tau_mag, w, sigma, pole_pairs):
+    """The non-zero output entries of ``A``, row-major, one at a time, on ``xp``: numpy or math."""
     _o0 = I_yy*K_h
     _o1 = -_o0*g
     _o2 = sigma**2*w**2
@@ -442,8 +254,8 @@ def A(p):
     _o20 = _o15*d
     _o21 = K_h*_o19*d - _o20*a - _o20*b
     _o22 = _o17 + _o21
-    _o23 = I_yy**(-1.0)
-    _o24 = (c - d)**(-1.0)
+    _o23 = 1/I_yy
+    _o24 = 1/(c - d)
     _o25 = _o24/m
     _o26 = _o23*_o25
     _o27 = c**2
@@ -476,7 +288,7 @@ def A(p):
     _o54 = 2*_o52
     _o55 = -_o51*g + _o54*a + _o54*b
     _o56 = _o51*d - _o53*d + _o55
-    _o57 = I_xx**(-1.0)
+    _o57 = 1/I_xx
     _o58 = _o25*_o57
     _o59 = _o51*c - _o53*c + _o55
     _o60 = _o38*_o57
@@ -485,36 +297,110 @@ def A(p):
     _o63 = _o62*(I_xx + _o19)
     _o64 = _o60*d
     _o65 = _o62*(I_xx + _o48)
-    _out_A = numpy.zeros(_batch + (8, 8))
-    _out_A[..., 0, 4] = 1
-    _out_A[..., 1, 5] = 1
-    _out_A[..., 2, 6] = 1
-    _out_A[..., 3, 7] = 1
-    _out_A[..., 4, 0] = _o26*(_o10 + _o22)
-    _out_A[..., 4, 1] = -_o26*(_o31 + _o32)
-    _out_A[..., 4, 4] = _o34*_o36
-    _out_A[..., 4, 5] = -_o36*_o37
-    _out_A[..., 4, 6] = _o40
-    _out_A[..., 4, 7] = -_o40
-    _out_A[..., 5, 0] = _o26*(_o10 + _o46)
-    _out_A[..., 5, 1] = -_o26*(_o32 + _o47)
-    _out_A[..., 5, 4] = _o34*_o49
-    _out_A[..., 5, 5] = -_o37*_o49
-    _out_A[..., 5, 6] = _o50
-    _out_A[..., 5, 7] = -_o50
-    _out_A[..., 6, 2] = _o58*(_o22 + _o56)
-    _out_A[..., 6, 3] = -_o58*(_o31 + _o59)
-    _out_A[..., 6, 4] = -_o61
-    _out_A[..., 6, 5] = _o61
-    _out_A[..., 6, 6] = _o34*_o63
-    _out_A[..., 6, 7] = -_o37*_o63
-    _out_A[..., 7, 2] = _o58*(_o46 + _o56)
-    _out_A[..., 7, 3] = -_o58*(_o47 + _o59)
-    _out_A[..., 7, 4] = -_o64
-    _out_A[..., 7, 5] = _o64
-    _out_A[..., 7, 6] = _o34*_o65
-    _out_A[..., 7, 7] = -_o37*_o65
+    yield 1
+    yield 1
+    yield 1
+    yield 1
+    yield _o26*(_o10 + _o22)
+    yield -_o26*(_o31 + _o32)
+    yield _o34*_o36
+    yield -_o36*_o37
+    yield _o40
+    yield -_o40
+    yield _o26*(_o10 + _o46)
+    yield -_o26*(_o32 + _o47)
+    yield _o34*_o49
+    yield -_o37*_o49
+    yield _o50
+    yield -_o50
+    yield _o58*(_o22 + _o56)
+    yield -_o58*(_o31 + _o59)
+    yield -_o61
+    yield _o61
+    yield _o34*_o63
+    yield -_o37*_o63
+    yield _o58*(_o46 + _o56)
+    yield -_o58*(_o47 + _o59)
+    yield -_o64
+    yield _o64
+    yield _o34*_o65
+    yield -_o37*_o65
+
+
+def A(p):
+    """State matrix of the averaged model [5.6].
+
+    Parameters
+    ----------
+    p : array_like, shape (..., 22)
+        packed parameters in the order of ``PARAMETERS``
+
+    Returns
+    -------
+    A : ndarray, shape (..., 8, 8)
+        state matrix
+    """
+    p = _as_array(p, 'p', (22,))
+    _batch = numpy.broadcast_shapes(p.shape[:-1],)
+    _e = _evaluate(_k_A, _batch, ((p, (0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15, 16, 17, 18, 19, 20, 21)),))
+    if type(_e) is tuple:
+        _out_A = numpy.zeros(64)
+        _out_A[[4, 13, 22, 31, 32, 33, 36, 37, 38, 39, 40, 41, 44, 45, 46, 47, 50, 51, 52, 53, 54, 55, 58, 59, 60, 61, 62, 63]] = _e[0:28]
+        _out_A = _out_A.reshape((8, 8))
+    else:
+        _out_A = numpy.zeros(_batch + (8, 8))
+        _out_A[..., 0, 4] = next(_e)
+        _out_A[..., 1, 5] = next(_e)
+        _out_A[..., 2, 6] = next(_e)
+        _out_A[..., 3, 7] = next(_e)
+        _out_A[..., 4, 0] = next(_e)
+        _out_A[..., 4, 1] = next(_e)
+        _out_A[..., 4, 4] = next(_e)
+        _out_A[..., 4, 5] = next(_e)
+        _out_A[..., 4, 6] = next(_e)
+        _out_A[..., 4, 7] = next(_e)
+        _out_A[..., 5, 0] = next(_e)
+        _out_A[..., 5, 1] = next(_e)
+        _out_A[..., 5, 4] = next(_e)
+        _out_A[..., 5, 5] = next(_e)
+        _out_A[..., 5, 6] = next(_e)
+        _out_A[..., 5, 7] = next(_e)
+        _out_A[..., 6, 2] = next(_e)
+        _out_A[..., 6, 3] = next(_e)
+        _out_A[..., 6, 4] = next(_e)
+        _out_A[..., 6, 5] = next(_e)
+        _out_A[..., 6, 6] = next(_e)
+        _out_A[..., 6, 7] = next(_e)
+        _out_A[..., 7, 2] = next(_e)
+        _out_A[..., 7, 3] = next(_e)
+        _out_A[..., 7, 4] = next(_e)
+        _out_A[..., 7, 5] = next(_e)
+        _out_A[..., 7, 6] = next(_e)
+        _out_A[..., 7, 7] = next(_e)
     return _out_A
+
+
+def _k_B(xp, a, b, c, d, m, I_xx, I_yy, gamma, n, h, S_a, I_0, mu0, tau_r, tau_mag, w, sigma):
+    """The non-zero output entries of ``B``, row-major, one at a time, on ``xp``: numpy or math."""
+    _o0 = c*m
+    _o1 = _o0*a
+    _o2 = sigma**2*w**2
+    _o3 = _o2*tau_r**2 + 1
+    _o4 = I_0*S_a*_o3*gamma**2*mu0*n**2/(h**2*m*(_o2*tau_mag**2 + 2*_o2*tau_mag*tau_r + _o3))
+    _o5 = _o4/I_yy
+    _o6 = _o0*b
+    _o7 = d*m
+    _o8 = _o7*a
+    _o9 = _o7*b
+    _o10 = _o4/I_xx
+    yield _o5*(I_yy + _o1)
+    yield _o5*(I_yy + _o6)
+    yield _o5*(I_yy + _o8)
+    yield _o5*(I_yy + _o9)
+    yield _o10*(I_xx + _o1)
+    yield _o10*(I_xx + _o6)
+    yield _o10*(I_xx + _o8)
+    yield _o10*(I_xx + _o9)
 
 
 def B(p):
@@ -532,87 +418,46 @@ def B(p):
     """
     p = _as_array(p, 'p', (22,))
     _batch = numpy.broadcast_shapes(p.shape[:-1],)
-    if _batch == ():
-        try:
-            _p = p.tolist()
-            a = _p[0]
-            b = _p[1]
-            c = _p[2]
-            d = _p[3]
-            m = _p[5]
-            I_xx = _p[6]
-            I_yy = _p[7]
-            gamma = _p[11]
-            n = _p[12]
-            h = _p[13]
-            S_a = _p[14]
-            I_0 = _p[15]
-            mu0 = _p[16]
-            tau_r = _p[17]
-            tau_mag = _p[18]
-            w = _p[19]
-            sigma = _p[20]
-            _o0 = c*m
-            _o1 = _o0*a
-            _o2 = sigma**2*w**2
-            _o3 = _o2*tau_r**2 + 1
-            _o4 = I_0*S_a*_o3*gamma**2*mu0*n**2/(h**2*m*(_o2*tau_mag**2 + 2*_o2*tau_mag*tau_r + _o3))
-            _o5 = _o4/I_yy
-            _o6 = _o0*b
-            _o7 = d*m
-            _o8 = _o7*a
-            _o9 = _o7*b
-            _o10 = _o4/I_xx
-            _out_B = numpy.zeros((8, 4))
-            _out_B[4, 0] = _o5*(I_yy + _o1)
-            _out_B[4, 1] = _o5*(I_yy + _o6)
-            _out_B[5, 0] = _o5*(I_yy + _o8)
-            _out_B[5, 1] = _o5*(I_yy + _o9)
-            _out_B[6, 2] = _o10*(I_xx + _o1)
-            _out_B[6, 3] = _o10*(I_xx + _o6)
-            _out_B[7, 2] = _o10*(I_xx + _o8)
-            _out_B[7, 3] = _o10*(I_xx + _o9)
-            return _out_B
-        except (ArithmeticError, ValueError):
-            pass
-    a = p[..., 0]
-    b = p[..., 1]
-    c = p[..., 2]
-    d = p[..., 3]
-    m = p[..., 5]
-    I_xx = p[..., 6]
-    I_yy = p[..., 7]
-    gamma = p[..., 11]
-    n = p[..., 12]
-    h = p[..., 13]
-    S_a = p[..., 14]
-    I_0 = p[..., 15]
-    mu0 = p[..., 16]
-    tau_r = p[..., 17]
-    tau_mag = p[..., 18]
-    w = p[..., 19]
-    sigma = p[..., 20]
+    _e = _evaluate(_k_B, _batch, ((p, (0, 1, 2, 3, 5, 6, 7, 11, 12, 13, 14, 15, 16, 17, 18, 19, 20)),))
+    if type(_e) is tuple:
+        _out_B = numpy.zeros(32)
+        _out_B[[16, 17, 20, 21, 26, 27, 30, 31]] = _e[0:8]
+        _out_B = _out_B.reshape((8, 4))
+    else:
+        _out_B = numpy.zeros(_batch + (8, 4))
+        _out_B[..., 4, 0] = next(_e)
+        _out_B[..., 4, 1] = next(_e)
+        _out_B[..., 5, 0] = next(_e)
+        _out_B[..., 5, 1] = next(_e)
+        _out_B[..., 6, 2] = next(_e)
+        _out_B[..., 6, 3] = next(_e)
+        _out_B[..., 7, 2] = next(_e)
+        _out_B[..., 7, 3] = next(_e)
+    return _out_B
+
+
+def _k_B_t(xp, a, b, c, d, m, I_xx, I_yy, gamma, n, h, S_a, I_0, mu0, tau_r, tau_mag, w, sigma, t):
+    """The non-zero output entries of ``B_t``, row-major, one at a time, on ``xp``: numpy or math."""
     _o0 = c*m
     _o1 = _o0*a
     _o2 = sigma**2*w**2
-    _o3 = _o2*tau_r**2 + 1
-    _o4 = I_0*S_a*_o3*gamma**2*mu0*n**2/(h**2*m*(_o2*tau_mag**2 + 2*_o2*tau_mag*tau_r + _o3))
-    _o5 = _o4/I_yy
-    _o6 = _o0*b
-    _o7 = d*m
-    _o8 = _o7*a
-    _o9 = _o7*b
-    _o10 = _o4/I_xx
-    _out_B = numpy.zeros(_batch + (8, 4))
-    _out_B[..., 4, 0] = _o5*(I_yy + _o1)
-    _out_B[..., 4, 1] = _o5*(I_yy + _o6)
-    _out_B[..., 5, 0] = _o5*(I_yy + _o8)
-    _out_B[..., 5, 1] = _o5*(I_yy + _o9)
-    _out_B[..., 6, 2] = _o10*(I_xx + _o1)
-    _out_B[..., 6, 3] = _o10*(I_xx + _o6)
-    _out_B[..., 7, 2] = _o10*(I_xx + _o8)
-    _out_B[..., 7, 3] = _o10*(I_xx + _o9)
-    return _out_B
+    _o3 = _o2*tau_mag*tau_r
+    _o4 = _o2*tau_r**2 + 1
+    _o5 = I_0*S_a*_o4*gamma**2*mu0*n**2*(1 - xp.cos(2*t*w - 2*xp.atan(sigma*tau_mag*w/(_o3 + _o4))))/(h**2*m*(_o2*tau_mag**2 + 2*_o3 + _o4))
+    _o6 = _o5/I_yy
+    _o7 = _o0*b
+    _o8 = d*m
+    _o9 = _o8*a
+    _o10 = _o8*b
+    _o11 = _o5/I_xx
+    yield _o6*(I_yy + _o1)
+    yield _o6*(I_yy + _o7)
+    yield _o6*(I_yy + _o9)
+    yield _o6*(I_yy + _o10)
+    yield _o11*(I_xx + _o1)
+    yield _o11*(I_xx + _o7)
+    yield _o11*(I_xx + _o9)
+    yield _o11*(I_xx + _o10)
 
 
 def B_t(p, t):
@@ -633,90 +478,41 @@ def B_t(p, t):
     p = _as_array(p, 'p', (22,))
     t = _as_array(t, 't', ())
     _batch = numpy.broadcast_shapes(p.shape[:-1], t.shape)
-    if _batch == ():
-        try:
-            _p = p.tolist()
-            t = float(t)
-            a = _p[0]
-            b = _p[1]
-            c = _p[2]
-            d = _p[3]
-            m = _p[5]
-            I_xx = _p[6]
-            I_yy = _p[7]
-            gamma = _p[11]
-            n = _p[12]
-            h = _p[13]
-            S_a = _p[14]
-            I_0 = _p[15]
-            mu0 = _p[16]
-            tau_r = _p[17]
-            tau_mag = _p[18]
-            w = _p[19]
-            sigma = _p[20]
-            _o0 = c*m
-            _o1 = _o0*a
-            _o2 = sigma**2*w**2
-            _o3 = _o2*tau_mag*tau_r
-            _o4 = _o2*tau_r**2 + 1
-            _o5 = I_0*S_a*_o4*gamma**2*mu0*n**2*(1 - math.cos(2*t*w - 2*math.atan(sigma*tau_mag*w/(_o3 + _o4))))/(h**2*m*(_o2*tau_mag**2 + 2*_o3 + _o4))
-            _o6 = _o5/I_yy
-            _o7 = _o0*b
-            _o8 = d*m
-            _o9 = _o8*a
-            _o10 = _o8*b
-            _o11 = _o5/I_xx
-            _out_B_t = numpy.zeros((8, 4))
-            _out_B_t[4, 0] = _o6*(I_yy + _o1)
-            _out_B_t[4, 1] = _o6*(I_yy + _o7)
-            _out_B_t[5, 0] = _o6*(I_yy + _o9)
-            _out_B_t[5, 1] = _o6*(I_yy + _o10)
-            _out_B_t[6, 2] = _o11*(I_xx + _o1)
-            _out_B_t[6, 3] = _o11*(I_xx + _o7)
-            _out_B_t[7, 2] = _o11*(I_xx + _o9)
-            _out_B_t[7, 3] = _o11*(I_xx + _o10)
-            return _out_B_t
-        except (ArithmeticError, ValueError):
-            pass
-    a = p[..., 0]
-    b = p[..., 1]
-    c = p[..., 2]
-    d = p[..., 3]
-    m = p[..., 5]
-    I_xx = p[..., 6]
-    I_yy = p[..., 7]
-    gamma = p[..., 11]
-    n = p[..., 12]
-    h = p[..., 13]
-    S_a = p[..., 14]
-    I_0 = p[..., 15]
-    mu0 = p[..., 16]
-    tau_r = p[..., 17]
-    tau_mag = p[..., 18]
-    w = p[..., 19]
-    sigma = p[..., 20]
-    _o0 = c*m
-    _o1 = _o0*a
-    _o2 = sigma**2*w**2
-    _o3 = _o2*tau_mag*tau_r
-    _o4 = _o2*tau_r**2 + 1
-    _o5 = I_0*S_a*_o4*gamma**2*mu0*n**2*(1 - numpy.cos(2*t*w - 2*numpy.arctan(sigma*tau_mag*w/(_o3 + _o4))))/(h**2*m*(_o2*tau_mag**2 + 2*_o3 + _o4))
-    _o6 = _o5/I_yy
-    _o7 = _o0*b
-    _o8 = d*m
-    _o9 = _o8*a
-    _o10 = _o8*b
-    _o11 = _o5/I_xx
-    _out_B_t = numpy.zeros(_batch + (8, 4))
-    _out_B_t[..., 4, 0] = _o6*(I_yy + _o1)
-    _out_B_t[..., 4, 1] = _o6*(I_yy + _o7)
-    _out_B_t[..., 5, 0] = _o6*(I_yy + _o9)
-    _out_B_t[..., 5, 1] = _o6*(I_yy + _o10)
-    _out_B_t[..., 6, 2] = _o11*(I_xx + _o1)
-    _out_B_t[..., 6, 3] = _o11*(I_xx + _o7)
-    _out_B_t[..., 7, 2] = _o11*(I_xx + _o9)
-    _out_B_t[..., 7, 3] = _o11*(I_xx + _o10)
+    _e = _evaluate(_k_B_t, _batch, ((p, (0, 1, 2, 3, 5, 6, 7, 11, 12, 13, 14, 15, 16, 17, 18, 19, 20)), (t, None)))
+    if type(_e) is tuple:
+        _out_B_t = numpy.zeros(32)
+        _out_B_t[[16, 17, 20, 21, 26, 27, 30, 31]] = _e[0:8]
+        _out_B_t = _out_B_t.reshape((8, 4))
+    else:
+        _out_B_t = numpy.zeros(_batch + (8, 4))
+        _out_B_t[..., 4, 0] = next(_e)
+        _out_B_t[..., 4, 1] = next(_e)
+        _out_B_t[..., 5, 0] = next(_e)
+        _out_B_t[..., 5, 1] = next(_e)
+        _out_B_t[..., 6, 2] = next(_e)
+        _out_B_t[..., 6, 3] = next(_e)
+        _out_B_t[..., 7, 2] = next(_e)
+        _out_B_t[..., 7, 3] = next(_e)
     return _out_B_t
+
+
+def _k_sensor_map(xp, a, b, c, d):
+    """The non-zero output entries of ``sensor_map``, row-major, one at a time, on ``xp``: numpy or math."""
+    _o0 = -c
+    _o1 = 1/(a - b)
+    _o2 = -_o1*(_o0 + b)
+    _o3 = _o1*(_o0 + a)
+    _o4 = -d
+    _o5 = -_o1*(_o4 + b)
+    _o6 = _o1*(_o4 + a)
+    yield _o2
+    yield _o3
+    yield _o5
+    yield _o6
+    yield _o2
+    yield _o3
+    yield _o5
+    yield _o6
 
 
 def sensor_map(p):
@@ -734,53 +530,41 @@ def sensor_map(p):
     """
     p = _as_array(p, 'p', (22,))
     _batch = numpy.broadcast_shapes(p.shape[:-1],)
-    if _batch == ():
-        try:
-            _p = p.tolist()
-            a = _p[0]
-            b = _p[1]
-            c = _p[2]
-            d = _p[3]
-            _o0 = -c
-            _o1 = 1/(a - b)
-            _o2 = -_o1*(_o0 + b)
-            _o3 = _o1*(_o0 + a)
-            _o4 = -d
-            _o5 = -_o1*(_o4 + b)
-            _o6 = _o1*(_o4 + a)
-            _out_T_S = numpy.zeros((4, 4))
-            _out_T_S[0, 0] = _o2
-            _out_T_S[0, 1] = _o3
-            _out_T_S[1, 0] = _o5
-            _out_T_S[1, 1] = _o6
-            _out_T_S[2, 2] = _o2
-            _out_T_S[2, 3] = _o3
-            _out_T_S[3, 2] = _o5
-            _out_T_S[3, 3] = _o6
-            return _out_T_S
-        except (ArithmeticError, ValueError):
-            pass
-    a = p[..., 0]
-    b = p[..., 1]
-    c = p[..., 2]
-    d = p[..., 3]
-    _o0 = -c
-    _o1 = (a - b)**(-1.0)
-    _o2 = -_o1*(_o0 + b)
-    _o3 = _o1*(_o0 + a)
-    _o4 = -d
-    _o5 = -_o1*(_o4 + b)
-    _o6 = _o1*(_o4 + a)
-    _out_T_S = numpy.zeros(_batch + (4, 4))
-    _out_T_S[..., 0, 0] = _o2
-    _out_T_S[..., 0, 1] = _o3
-    _out_T_S[..., 1, 0] = _o5
-    _out_T_S[..., 1, 1] = _o6
-    _out_T_S[..., 2, 2] = _o2
-    _out_T_S[..., 2, 3] = _o3
-    _out_T_S[..., 3, 2] = _o5
-    _out_T_S[..., 3, 3] = _o6
+    _e = _evaluate(_k_sensor_map, _batch, ((p, (0, 1, 2, 3)),))
+    if type(_e) is tuple:
+        _out_T_S = numpy.zeros(16)
+        _out_T_S[[0, 1, 4, 5, 10, 11, 14, 15]] = _e[0:8]
+        _out_T_S = _out_T_S.reshape((4, 4))
+    else:
+        _out_T_S = numpy.zeros(_batch + (4, 4))
+        _out_T_S[..., 0, 0] = next(_e)
+        _out_T_S[..., 0, 1] = next(_e)
+        _out_T_S[..., 1, 0] = next(_e)
+        _out_T_S[..., 1, 1] = next(_e)
+        _out_T_S[..., 2, 2] = next(_e)
+        _out_T_S[..., 2, 3] = next(_e)
+        _out_T_S[..., 3, 2] = next(_e)
+        _out_T_S[..., 3, 3] = next(_e)
     return _out_T_S
+
+
+def _k_sensor_to_bearing(xp, a, b, c, d):
+    """The non-zero output entries of ``sensor_to_bearing``, row-major, one at a time, on ``xp``: numpy or math."""
+    _o0 = -d
+    _o1 = 1/(_o0 + c)
+    _o2 = _o1*(_o0 + a)
+    _o3 = -c
+    _o4 = -_o1*(_o3 + a)
+    _o5 = _o1*(_o0 + b)
+    _o6 = -_o1*(_o3 + b)
+    yield _o2
+    yield _o4
+    yield _o5
+    yield _o6
+    yield _o2
+    yield _o4
+    yield _o5
+    yield _o6
 
 
 def sensor_to_bearing(p):
@@ -798,226 +582,35 @@ def sensor_to_bearing(p):
     """
     p = _as_array(p, 'p', (22,))
     _batch = numpy.broadcast_shapes(p.shape[:-1],)
-    if _batch == ():
-        try:
-            _p = p.tolist()
-            a = _p[0]
-            b = _p[1]
-            c = _p[2]
-            d = _p[3]
-            _o0 = -d
-            _o1 = 1/(_o0 + c)
-            _o2 = _o1*(_o0 + a)
-            _o3 = -c
-            _o4 = -_o1*(_o3 + a)
-            _o5 = _o1*(_o0 + b)
-            _o6 = -_o1*(_o3 + b)
-            _out_T_S_inv = numpy.zeros((4, 4))
-            _out_T_S_inv[0, 0] = _o2
-            _out_T_S_inv[0, 1] = _o4
-            _out_T_S_inv[1, 0] = _o5
-            _out_T_S_inv[1, 1] = _o6
-            _out_T_S_inv[2, 2] = _o2
-            _out_T_S_inv[2, 3] = _o4
-            _out_T_S_inv[3, 2] = _o5
-            _out_T_S_inv[3, 3] = _o6
-            return _out_T_S_inv
-        except (ArithmeticError, ValueError):
-            pass
-    a = p[..., 0]
-    b = p[..., 1]
-    c = p[..., 2]
-    d = p[..., 3]
-    _o0 = -d
-    _o1 = (_o0 + c)**(-1.0)
-    _o2 = _o1*(_o0 + a)
-    _o3 = -c
-    _o4 = -_o1*(_o3 + a)
-    _o5 = _o1*(_o0 + b)
-    _o6 = -_o1*(_o3 + b)
-    _out_T_S_inv = numpy.zeros(_batch + (4, 4))
-    _out_T_S_inv[..., 0, 0] = _o2
-    _out_T_S_inv[..., 0, 1] = _o4
-    _out_T_S_inv[..., 1, 0] = _o5
-    _out_T_S_inv[..., 1, 1] = _o6
-    _out_T_S_inv[..., 2, 2] = _o2
-    _out_T_S_inv[..., 2, 3] = _o4
-    _out_T_S_inv[..., 3, 2] = _o5
-    _out_T_S_inv[..., 3, 3] = _o6
+    _e = _evaluate(_k_sensor_to_bearing, _batch, ((p, (0, 1, 2, 3)),))
+    if type(_e) is tuple:
+        _out_T_S_inv = numpy.zeros(16)
+        _out_T_S_inv[[0, 1, 4, 5, 10, 11, 14, 15]] = _e[0:8]
+        _out_T_S_inv = _out_T_S_inv.reshape((4, 4))
+    else:
+        _out_T_S_inv = numpy.zeros(_batch + (4, 4))
+        _out_T_S_inv[..., 0, 0] = next(_e)
+        _out_T_S_inv[..., 0, 1] = next(_e)
+        _out_T_S_inv[..., 1, 0] = next(_e)
+        _out_T_S_inv[..., 1, 1] = next(_e)
+        _out_T_S_inv[..., 2, 2] = next(_e)
+        _out_T_S_inv[..., 2, 3] = next(_e)
+        _out_T_S_inv[..., 3, 2] = next(_e)
+        _out_T_S_inv[..., 3, 3] = next(_e)
     return _out_T_S_inv
 
 
-def bearing_force(q, u, t, p):
-    """Nonlinear force of one motor-bearing (both phases) on the rotor.
-
-    Parameters
-    ----------
-    q : array_like, shape (..., 2)
-        rotor displacement at the bearing (x, y) (m)
-    u : array_like, shape (..., 2)
-        differential current amplitudes (u_x, u_y) (A)
-    t : array_like, shape (...)
-        time (s)
-    p : array_like, shape (..., 22)
-        packed parameters in the order of ``PARAMETERS``
-
-    Returns
-    -------
-    f : ndarray, shape (..., 2)
-        force (f_x, f_y) (N)
-
-    Notes
-    -----
-    Four-pole network of each phase by nodal analysis, force from the co-energy;
-    currents in the chapter-2 convention (upper coil I_0 + u_y).
-    """
-    q = _as_array(q, 'q', (2,))
-    u = _as_array(u, 'u', (2,))
-    t = _as_array(t, 't', ())
-    p = _as_array(p, 'p', (22,))
-    _batch = numpy.broadcast_shapes(q.shape[:-1], u.shape[:-1], t.shape, p.shape[:-1])
-    if _batch == ():
-        try:
-            _q = q.tolist()
-            _u = u.tolist()
-            t = float(t)
-            _p = p.tolist()
-            x = _q[0]
-            y = _q[1]
-            u_x = _u[0]
-            u_y = _u[1]
-            gamma = _p[11]
-            n = _p[12]
-            h = _p[13]
-            S_a = _p[14]
-            I_0 = _p[15]
-            mu0 = _p[16]
-            tau_r = _p[17]
-            tau_mag = _p[18]
-            w = _p[19]
-            sigma = _p[20]
-            _s0_0 = sigma**2*w**2
-            _s0_1 = _s0_0*tau_r**2 + 1
-            _s0_2 = _s0_0*tau_mag*tau_r
-            alpha = math.sqrt(_s0_1)/math.sqrt(_s0_0*tau_mag**2 + _s0_1 + 2*_s0_2)
-            theta = t*w - math.atan(sigma*tau_mag*w/(_s0_1 + _s0_2))
-            _o0 = h - x
-            _o1 = I_0 + u_x
-            _o2 = alpha*gamma*n
-            _o3 = _o2*math.sin(theta)
-            _o4 = h - y
-            _o5 = h + x
-            _o6 = h + y
-            _o7 = _o5*_o6
-            _o8 = _o4*_o7
-            _o9 = I_0 + u_y
-            _o10 = _o0*_o7
-            _o11 = I_0 - u_x
-            _o12 = _o0*_o6
-            _o13 = _o12*_o4
-            _o14 = I_0 - u_y
-            _o15 = _o4*_o5
-            _o16 = _o0*_o15
-            _o17 = _o1*_o8 - _o10*_o9 + _o11*_o13 - _o14*_o16
-            _o18 = _o10 + _o13 + _o16 + _o8
-            _o19 = _o3/_o18
-            _o20 = _o17*_o19
-            _o21 = -_o20
-            _o22 = _o1*_o3 + _o21
-            _o23 = S_a*mu0
-            _o24 = (1/2)*_o23
-            _o25 = _o11*_o3 + _o21
-            _o26 = _o0*_o4
-            _o27 = 2*_o19
-            _o28 = _o26 - _o5*_o6
-            _o29 = 2*_o17*_o3/_o18**2
-            _o30 = _o24*(-_o27*(_o1*_o4*_o6 - _o11*_o4*_o6 - _o12*_o9 - _o14*_o26 + _o14*_o4*_o5 + _o5*_o6*_o9) - _o29*(-_o12 + _o15 - _o28))
-            _o31 = _o25/_o5
-            _o32 = -_o14*_o3 - _o20
-            _o33 = _o32/_o6
-            _o34 = _o22/_o0
-            _o35 = -_o20 - _o3*_o9
-            _o36 = _o35/_o4
-            _o37 = math.sqrt(2)
-            _o38 = _o37*y
-            _o39 = (1/2)*_o38
-            _o40 = _o37*x
-            _o41 = (1/2)*_o40
-            _o42 = _o41 + h
-            _o43 = _o39 + _o42
-            _o44 = 1/_o43
-            _o45 = I_0*_o2*math.cos(theta)
-            _o46 = -_o38 - _o40 + 2*h
-            _o47 = 2*h
-            _o48 = _o40 + _o47
-            _o49 = _o38 + _o48
-            _o50 = -_o38 + _o48
-            _o51 = _o49*_o50
-            _o52 = _o46*_o51
-            _o53 = _o38 - _o40 + _o47
-            _o54 = _o46*_o53
-            _o55 = _o49*_o54
-            _o56 = _o50*_o54 + _o51*_o53
-            _o57 = -_o52 - _o55 + _o56
-            _o58 = _o52 + _o55 + _o56
-            _o59 = _o45/_o58
-            _o60 = _o57*_o59
-            _o61 = _o45 - _o60
-            _o62 = 2*_o37
-            _o63 = 2*_o37*_o49*_o53 - _o46*_o50*_o62
-            _o64 = 2*_o59
-            _o65 = 2*_o37*_o49*_o50 - _o54*_o62
-            _o66 = 2*_o45*_o57/_o58**2
-            _o67 = _o24*(-_o63*_o64 - _o65*_o66)
-            _o68 = _o61*_o67
-            _o69 = -_o39 + _o42
-            _o70 = 1/_o69
-            _o71 = -_o45 - _o60
-            _o72 = _o67*_o71
-            _o73 = _o39 - _o41 + h
-            _o74 = 1/_o73
-            _o75 = -_o39 - _o41 + h
-            _o76 = 1/_o75
-            _o77 = (1/4)*_o23*_o37
-            _o78 = _o71**2*_o77
-            _o79 = _o78/_o69**2
-            _o80 = _o78/_o73**2
-            _o81 = _o61**2*_o77
-            _o82 = _o81/_o75**2 - _o81/_o43**2
-            _o83 = _o0*_o5
-            _o84 = _o24*(-_o27*(_o1*_o15 - _o1*_o7 - _o11*_o12 + _o11*_o26 + _o14*_o83 - _o83*_o9) - _o29*(_o12 - _o15 - _o28))
-            _o85 = _o24*(-_o63*_o66 - _o64*_o65)
-            _o86 = _o61*_o85
-            _o87 = _o71*_o85
-            _out_f = numpy.zeros((2,))
-            _out_f[0] = -_o24*_o25**2/_o5**2 + _o30*_o31 + _o30*_o33 + _o30*_o34 + _o30*_o36 + _o44*_o68 + _o68*_o76 + _o70*_o72 + _o72*_o74 - _o79 + _o80 + _o82 + _o22**2*_o24/_o0**2
-            _out_f[1] = -_o24*_o32**2/_o6**2 + _o24*_o35**2/_o4**2 + _o31*_o84 + _o33*_o84 + _o34*_o84 + _o36*_o84 + _o44*_o86 + _o70*_o87 + _o74*_o87 + _o76*_o86 + _o79 - _o80 + _o82
-            return _out_f
-        except (ArithmeticError, ValueError):
-            pass
-    x = q[..., 0]
-    y = q[..., 1]
-    u_x = u[..., 0]
-    u_y = u[..., 1]
-    gamma = p[..., 11]
-    n = p[..., 12]
-    h = p[..., 13]
-    S_a = p[..., 14]
-    I_0 = p[..., 15]
-    mu0 = p[..., 16]
-    tau_r = p[..., 17]
-    tau_mag = p[..., 18]
-    w = p[..., 19]
-    sigma = p[..., 20]
+def _k_bearing_force(xp, x, y, u_x, u_y, t, gamma, n, h, S_a, I_0, mu0, tau_r, tau_mag, w, sigma):
+    """The non-zero output entries of ``bearing_force``, row-major, one at a time, on ``xp``: numpy or math."""
     _s0_0 = sigma**2*w**2
     _s0_1 = _s0_0*tau_r**2 + 1
     _s0_2 = _s0_0*tau_mag*tau_r
-    alpha = numpy.sqrt(_s0_1)/numpy.sqrt(_s0_0*tau_mag**2 + _s0_1 + 2*_s0_2)
-    theta = t*w - numpy.arctan(sigma*tau_mag*w/(_s0_1 + _s0_2))
+    alpha = xp.sqrt(_s0_1)/xp.sqrt(_s0_0*tau_mag**2 + _s0_1 + 2*_s0_2)
+    theta = t*w - xp.atan(sigma*tau_mag*w/(_s0_1 + _s0_2))
     _o0 = h - x
     _o1 = I_0 + u_x
     _o2 = alpha*gamma*n
-    _o3 = _o2*numpy.sin(theta)
+    _o3 = _o2*xp.sin(theta)
     _o4 = h - y
     _o5 = h + x
     _o6 = h + y
@@ -1051,15 +644,15 @@ def bearing_force(q, u, t, p):
     _o34 = _o22/_o0
     _o35 = -_o20 - _o3*_o9
     _o36 = _o35/_o4
-    _o37 = numpy.sqrt(2)
+    _o37 = 1.4142135623730951
     _o38 = _o37*y
     _o39 = (1/2)*_o38
     _o40 = _o37*x
     _o41 = (1/2)*_o40
     _o42 = _o41 + h
     _o43 = _o39 + _o42
-    _o44 = _o43**(-1.0)
-    _o45 = I_0*_o2*numpy.cos(theta)
+    _o44 = 1/_o43
+    _o45 = I_0*_o2*xp.cos(theta)
     _o46 = -_o38 - _o40 + 2*h
     _o47 = 2*h
     _o48 = _o40 + _o47
@@ -1084,13 +677,13 @@ def bearing_force(q, u, t, p):
     _o67 = _o24*(-_o63*_o64 - _o65*_o66)
     _o68 = _o61*_o67
     _o69 = -_o39 + _o42
-    _o70 = _o69**(-1.0)
+    _o70 = 1/_o69
     _o71 = -_o45 - _o60
     _o72 = _o67*_o71
     _o73 = _o39 - _o41 + h
-    _o74 = _o73**(-1.0)
+    _o74 = 1/_o73
     _o75 = -_o39 - _o41 + h
-    _o76 = _o75**(-1.0)
+    _o76 = 1/_o75
     _o77 = (1/4)*_o23*_o37
     _o78 = _o71**2*_o77
     _o79 = _o78/_o69**2
@@ -1102,14 +695,12 @@ def bearing_force(q, u, t, p):
     _o85 = _o24*(-_o63*_o66 - _o64*_o65)
     _o86 = _o61*_o85
     _o87 = _o71*_o85
-    _out_f = numpy.zeros(_batch + (2,))
-    _out_f[..., 0] = -_o24*_o25**2/_o5**2 + _o30*_o31 + _o30*_o33 + _o30*_o34 + _o30*_o36 + _o44*_o68 + _o68*_o76 + _o70*_o72 + _o72*_o74 - _o79 + _o80 + _o82 + _o22**2*_o24/_o0**2
-    _out_f[..., 1] = -_o24*_o32**2/_o6**2 + _o24*_o35**2/_o4**2 + _o31*_o84 + _o33*_o84 + _o34*_o84 + _o36*_o84 + _o44*_o86 + _o70*_o87 + _o74*_o87 + _o76*_o86 + _o79 - _o80 + _o82
-    return _out_f
+    yield -_o24*_o25**2/_o5**2 + _o30*_o31 + _o30*_o33 + _o30*_o34 + _o30*_o36 + _o44*_o68 + _o68*_o76 + _o70*_o72 + _o72*_o74 - _o79 + _o80 + _o82 + _o22**2*_o24/_o0**2
+    yield -_o24*_o32**2/_o6**2 + _o24*_o35**2/_o4**2 + _o31*_o84 + _o33*_o84 + _o34*_o84 + _o36*_o84 + _o44*_o86 + _o70*_o87 + _o74*_o87 + _o76*_o86 + _o79 - _o80 + _o82
 
 
-def bearing_force_jacobian(q, u, t, p):
-    """Jacobian of ``bearing_force`` in (x, y, u_x, u_y).
+def bearing_force(q, u, t, p):
+    """Nonlinear force of one motor-bearing (both phases) on the rotor.
 
     Parameters
     ----------
@@ -1124,278 +715,42 @@ def bearing_force_jacobian(q, u, t, p):
 
     Returns
     -------
-    J : ndarray, shape (..., 2, 4)
-        d(f_x, f_y)/d(x, y, u_x, u_y)
+    f : ndarray, shape (..., 2)
+        force (f_x, f_y) (N)
+
+    Notes
+    -----
+    Four-pole network of each phase by nodal analysis, force from the co-energy;
+    currents in the chapter-2 convention (upper coil I_0 + u_y).
     """
     q = _as_array(q, 'q', (2,))
     u = _as_array(u, 'u', (2,))
     t = _as_array(t, 't', ())
     p = _as_array(p, 'p', (22,))
     _batch = numpy.broadcast_shapes(q.shape[:-1], u.shape[:-1], t.shape, p.shape[:-1])
-    if _batch == ():
-        try:
-            _q = q.tolist()
-            _u = u.tolist()
-            t = float(t)
-            _p = p.tolist()
-            x = _q[0]
-            y = _q[1]
-            u_x = _u[0]
-            u_y = _u[1]
-            gamma = _p[11]
-            n = _p[12]
-            h = _p[13]
-            S_a = _p[14]
-            I_0 = _p[15]
-            mu0 = _p[16]
-            tau_r = _p[17]
-            tau_mag = _p[18]
-            w = _p[19]
-            sigma = _p[20]
-            _s0_0 = sigma**2*w**2
-            _s0_1 = _s0_0*tau_r**2 + 1
-            _s0_2 = _s0_0*tau_mag*tau_r
-            alpha = math.sqrt(_s0_1)/math.sqrt(_s0_0*tau_mag**2 + _s0_1 + 2*_s0_2)
-            theta = t*w - math.atan(sigma*tau_mag*w/(_s0_1 + _s0_2))
-            _o0 = h + x
-            _o1 = I_0 - u_x
-            _o2 = alpha*gamma*n
-            _o3 = _o2*math.sin(theta)
-            _o4 = h + y
-            _o5 = _o0*_o4
-            _o6 = I_0 + u_x
-            _o7 = h - y
-            _o8 = I_0 + u_y
-            _o9 = h - x
-            _o10 = _o8*_o9
-            _o11 = _o4*_o9
-            _o12 = _o1*_o7
-            _o13 = _o0*_o7
-            _o14 = I_0 - u_y
-            _o15 = _o14*_o9
-            _o16 = -_o10*_o5 + _o11*_o12 - _o13*_o15 + _o5*_o6*_o7
-            _o17 = _o5*_o9
-            _o18 = _o13*_o9
-            _o19 = _o11*_o7
-            _o20 = _o17 + _o18 + _o19 + _o5*_o7
-            _o21 = 1/_o20
-            _o22 = _o21*_o3
-            _o23 = _o16*_o22
-            _o24 = -_o23
-            _o25 = _o1*_o3 + _o24
-            _o26 = S_a*mu0
-            _o27 = _o24 + _o3*_o6
-            _o28 = _o7*_o9
-            _o29 = _o0*_o14*_o7 + _o0*_o4*_o8 - _o1*_o4*_o7 - _o11*_o8 - _o14*_o28 + _o4*_o6*_o7
-            _o30 = 2*_o3
-            _o31 = _o21*_o30
-            _o32 = _o20**(-2)
-            _o33 = -_o13
-            _o34 = _o28 - _o5
-            _o35 = -_o11 - _o33 - _o34
-            _o36 = _o32*_o35
-            _o37 = _o30*_o36
-            _o38 = -_o16*_o37 - _o29*_o31
-            _o39 = _o26*_o38
-            _o40 = _o27/_o9**2
-            _o41 = _o16*_o3
-            _o42 = _o32*_o41
-            _o43 = 8*_o42*h
-            _o44 = 4*_o3
-            _o45 = 2*_o13
-            _o46 = 2*_o11
-            _o47 = -2*_o0*_o4 + 2*_o28
-            _o48 = _o45 - _o46 - _o47
-            _o49 = _o16*_o30/_o20**3
-            _o50 = _o35*_o49
-            _o51 = -_o29*_o36*_o44 - _o31*(2*_o14*_o7 + 2*_o4*_o8) - _o43 - _o48*_o50
-            _o52 = (1/2)*_o26
-            _o53 = _o52/_o0
-            _o54 = _o25*_o53
-            _o55 = -_o22*_o29 - _o36*_o41
-            _o56 = _o38*_o55
-            _o57 = -_o14*_o3 - _o23
-            _o58 = _o52/_o4
-            _o59 = _o57*_o58
-            _o60 = _o52/_o9
-            _o61 = _o27*_o60
-            _o62 = -_o23 - _o3*_o8
-            _o63 = _o52/_o7
-            _o64 = _o62*_o63
-            _o65 = math.sqrt(2)
-            _o66 = _o65*x
-            _o67 = (1/2)*_o66
-            _o68 = _o65*y
-            _o69 = (1/2)*_o68
-            _o70 = _o67 + _o69
-            _o71 = _o70 + h
-            _o72 = _o52/_o71
-            _o73 = I_0*_o2*math.cos(theta)
-            _o74 = -_o66 - _o68 + 2*h
-            _o75 = 2*h
-            _o76 = _o66 + _o75
-            _o77 = _o68 + _o76
-            _o78 = -_o68 + _o76
-            _o79 = _o77*_o78
-            _o80 = _o74*_o79
-            _o81 = -_o66 + _o68 + _o75
-            _o82 = _o74*_o81
-            _o83 = _o77*_o82
-            _o84 = _o78*_o82 + _o79*_o81
-            _o85 = -_o80 - _o83 + _o84
-            _o86 = _o80 + _o83 + _o84
-            _o87 = _o73/_o86
-            _o88 = _o85*_o87
-            _o89 = _o73 - _o88
-            _o90 = 4*_o65
-            _o91 = 4*_o65*_o77*_o78 - _o82*_o90
-            _o92 = 2*_o65
-            _o93 = 2*_o65*_o77*_o78 - _o82*_o92
-            _o94 = 2*_o73*_o85/_o86**3
-            _o95 = _o93*_o94
-            _o96 = _o74*_o78
-            _o97 = 2*_o65*_o77*_o81 - _o92*_o96
-            _o98 = _o73/_o86**2
-            _o99 = _o85*_o98
-            _o100 = 64*h
-            _o101 = _o100*_o99 + 4*_o93*_o97*_o98
-            _o102 = -_o101 - _o91*_o95
-            _o103 = _o102*_o89
-            _o104 = _o87*_o97
-            _o105 = _o93*_o99
-            _o106 = -_o104 - _o105
-            _o107 = -2*_o104 - 2*_o105
-            _o108 = _o106*_o107
-            _o109 = _o67 - _o69 + h
-            _o110 = _o52/_o109
-            _o111 = -_o73 - _o88
-            _o112 = _o102*_o111
-            _o113 = -_o67 + _o69 + h
-            _o114 = _o52/_o113
-            _o115 = -_o70 + h
-            _o116 = _o52/_o115
-            _o117 = _o25/_o0**2
-            _o118 = _o107*_o65
-            _o119 = _o118*_o52
-            _o120 = _o111/_o113**2
-            _o121 = _o115**(-2)
-            _o122 = _o119*_o89
-            _o123 = _o71**(-2)
-            _o124 = _o111/_o109**2
-            _o125 = _o111**2*_o52
-            _o126 = _o125/_o109**3
-            _o127 = _o125/_o113**3
-            _o128 = _o52*_o89**2
-            _o129 = _o128/_o71**3 + _o128/_o115**3
-            _o130 = _o126 + _o127 + _o129
-            _o131 = -_o45 + _o46 - _o47
-            _o132 = _o0*_o15 - _o0*_o8*_o9 - _o1*_o11 + _o1*_o28 + _o13*_o6 - _o5*_o6
-            _o133 = -_o11
-            _o134 = -_o13 - _o133 - _o34
-            _o135 = _o134*_o32
-            _o136 = _o135*_o30
-            _o137 = _o132*_o37 + _o136*_o29 + _o31*(-_o0*_o14 + _o0*_o8 + _o1*_o4 - _o10 - _o12 + _o14*_o9 - _o4*_o6 + _o6*_o7)
-            _o138 = -_o131*_o50 - _o137
-            _o139 = -_o132*_o22 - _o134*_o42
-            _o140 = _o139*_o38
-            _o141 = 4*_o65*_o77*_o81 - _o90*_o96
-            _o142 = 2*_o98
-            _o143 = _o100*_o87 + _o142*_o93**2 + _o142*_o97**2
-            _o144 = -_o141*_o95 - _o143
-            _o145 = _o144*_o89
-            _o146 = _o87*_o93
-            _o147 = _o97*_o99
-            _o148 = -_o146 - _o147
-            _o149 = _o107*_o148
-            _o150 = _o111*_o144
-            _o151 = -_o132*_o31 - _o136*_o16
-            _o152 = _o151*_o52
-            _o153 = _o62/_o7**2
-            _o154 = _o38*_o52
-            _o155 = _o57/_o4**2
-            _o156 = _o123*_o89
-            _o157 = (1/4)*_o26
-            _o158 = _o118*_o157
-            _o159 = -2*_o146 - 2*_o147
-            _o160 = _o159*_o65
-            _o161 = _o157*_o160
-            _o162 = _o121*_o89
-            _o163 = -_o117*_o152 - _o120*_o158 + _o120*_o161 + _o124*_o158 - _o124*_o161 - _o126 - _o127 + _o129 + _o152*_o40 + _o153*_o154 - _o154*_o155 - _o156*_o158 - _o156*_o161 + _o158*_o162 + _o161*_o162
-            _o164 = -_o30
-            _o165 = _o0*_o4*_o7 - _o19
-            _o166 = _o165*_o31
-            _o167 = 4*_o22
-            _o168 = -_o165*_o37 - _o167*_o4*_o7
-            _o169 = _o165*_o22
-            _o170 = _o169*_o38
-            _o171 = _o53*(-_o169 - _o3)
-            _o172 = -_o3
-            _o173 = _o60*(-_o169 - _o172)
-            _o174 = -_o17 + _o18
-            _o175 = _o174*_o22
-            _o176 = _o175*_o26
-            _o177 = _o133 + _o28 + _o33 + _o5
-            _o178 = -_o174*_o37 - _o177*_o31
-            _o179 = _o175*_o38
-            _o180 = _o58*(-_o172 - _o175)
-            _o181 = _o63*(-_o175 - _o3)
-            _o182 = _o134*_o49
-            _o183 = -_o137 - _o182*_o48
-            _o184 = _o151*_o55
-            _o185 = _o94*_o97
-            _o186 = -_o143 - _o185*_o91
-            _o187 = _o186*_o89
-            _o188 = _o106*_o159
-            _o189 = _o111*_o186
-            _o190 = _o151*_o26
-            _o191 = -_o131*_o182 - _o132*_o135*_o44 - _o31*(-2*_o0*_o6 - 2*_o1*_o9) - _o43
-            _o192 = _o139*_o151
-            _o193 = -_o101 - _o141*_o185
-            _o194 = _o193*_o89
-            _o195 = _o148*_o159
-            _o196 = _o111*_o193
-            _o197 = _o160*_o52
-            _o198 = _o169*_o26
-            _o199 = -_o136*_o165 + _o177*_o31
-            _o200 = _o151*_o169
-            _o201 = _o174*_o31
-            _o202 = _o0*_o167*_o9 - _o136*_o174
-            _o203 = _o151*_o175
-            _out_J = numpy.zeros((2, 4))
-            _out_J[0, 0] = _o103*_o116 + _o103*_o72 + _o108*_o110 + _o108*_o114 + _o108*_o116 + _o108*_o72 + _o110*_o112 + _o112*_o114 - _o117*_o39 + _o119*_o120 - _o119*_o124 + _o121*_o122 - _o122*_o123 + _o130 + _o26*_o27**2/_o9**3 + _o39*_o40 + _o51*_o54 + _o51*_o59 + _o51*_o61 + _o51*_o64 + _o53*_o56 + _o56*_o58 + _o56*_o60 + _o56*_o63 + _o25**2*_o26/_o0**3
-            _out_J[0, 1] = _o110*_o149 + _o110*_o150 + _o114*_o149 + _o114*_o150 + _o116*_o145 + _o116*_o149 + _o138*_o54 + _o138*_o59 + _o138*_o61 + _o138*_o64 + _o140*_o53 + _o140*_o58 + _o140*_o60 + _o140*_o63 + _o145*_o72 + _o149*_o72 + _o163
-            _out_J[0, 2] = -_o117*_o52*(-_o166 - _o30) + _o168*_o54 + _o168*_o59 + _o168*_o61 + _o168*_o64 - _o170*_o58 - _o170*_o63 + _o171*_o38 + _o173*_o38 + _o40*_o52*(-_o164 - _o166)
-            _out_J[0, 3] = _o117*_o176 - _o176*_o40 + _o178*_o54 + _o178*_o59 + _o178*_o61 + _o178*_o64 - _o179*_o53 - _o179*_o60 + _o180*_o38 + _o181*_o38
-            _out_J[1, 0] = _o110*_o188 + _o110*_o189 + _o114*_o188 + _o114*_o189 + _o116*_o187 + _o116*_o188 + _o163 + _o183*_o54 + _o183*_o59 + _o183*_o61 + _o183*_o64 + _o184*_o53 + _o184*_o58 + _o184*_o60 + _o184*_o63 + _o187*_o72 + _o188*_o72
-            _out_J[1, 1] = _o110*_o195 + _o110*_o196 + _o114*_o195 + _o114*_o196 + _o116*_o194 + _o116*_o195 - _o120*_o197 + _o124*_o197 + _o130 + _o153*_o190 - _o155*_o190 - _o156*_o197 + _o162*_o197 + _o191*_o54 + _o191*_o59 + _o191*_o61 + _o191*_o64 + _o192*_o53 + _o192*_o58 + _o192*_o60 + _o192*_o63 + _o194*_o72 + _o195*_o72 + _o26*_o62**2/_o7**3 + _o26*_o57**2/_o4**3
-            _out_J[1, 2] = _o151*_o171 + _o151*_o173 - _o153*_o198 + _o155*_o198 + _o199*_o54 + _o199*_o59 + _o199*_o61 + _o199*_o64 - _o200*_o58 - _o200*_o63
-            _out_J[1, 3] = _o151*_o180 + _o151*_o181 + _o153*_o52*(-_o201 - _o30) - _o155*_o52*(-_o164 - _o201) + _o202*_o54 + _o202*_o59 + _o202*_o61 + _o202*_o64 - _o203*_o53 - _o203*_o60
-            return _out_J
-        except (ArithmeticError, ValueError):
-            pass
-    x = q[..., 0]
-    y = q[..., 1]
-    u_x = u[..., 0]
-    u_y = u[..., 1]
-    gamma = p[..., 11]
-    n = p[..., 12]
-    h = p[..., 13]
-    S_a = p[..., 14]
-    I_0 = p[..., 15]
-    mu0 = p[..., 16]
-    tau_r = p[..., 17]
-    tau_mag = p[..., 18]
-    w = p[..., 19]
-    sigma = p[..., 20]
+    _e = _evaluate(_k_bearing_force, _batch, ((q, (0, 1)), (u, (0, 1)), (t, None), (p, (11, 12, 13, 14, 15, 16, 17, 18, 19, 20))))
+    if type(_e) is tuple:
+        _out_f = numpy.zeros(2)
+        _out_f[[0, 1]] = _e[0:2]
+        _out_f = _out_f.reshape((2,))
+    else:
+        _out_f = numpy.zeros(_batch + (2,))
+        _out_f[..., 0] = next(_e)
+        _out_f[..., 1] = next(_e)
+    return _out_f
+
+
+def _k_bearing_force_jacobian(xp, x, y, u_x, u_y, t, gamma, n, h, S_a, I_0, mu0, tau_r, tau_mag, w, sigma):
+    """The non-zero output entries of ``bearing_force_jacobian``, row-major, one at a time, on ``xp``: numpy or math."""
     _s0_0 = sigma**2*w**2
     _s0_1 = _s0_0*tau_r**2 + 1
     _s0_2 = _s0_0*tau_mag*tau_r
-    alpha = numpy.sqrt(_s0_1)/numpy.sqrt(_s0_0*tau_mag**2 + _s0_1 + 2*_s0_2)
-    theta = t*w - numpy.arctan(sigma*tau_mag*w/(_s0_1 + _s0_2))
+    alpha = xp.sqrt(_s0_1)/xp.sqrt(_s0_0*tau_mag**2 + _s0_1 + 2*_s0_2)
+    theta = t*w - xp.atan(sigma*tau_mag*w/(_s0_1 + _s0_2))
     _o0 = h + x
     _o1 = I_0 - u_x
     _o2 = alpha*gamma*n
-    _o3 = _o2*numpy.sin(theta)
+    _o3 = _o2*xp.sin(theta)
     _o4 = h + y
     _o5 = _o0*_o4
     _o6 = I_0 + u_x
@@ -1413,7 +768,7 @@ def bearing_force_jacobian(q, u, t, p):
     _o18 = _o13*_o9
     _o19 = _o11*_o7
     _o20 = _o17 + _o18 + _o19 + _o5*_o7
-    _o21 = _o20**(-1.0)
+    _o21 = 1/_o20
     _o22 = _o21*_o3
     _o23 = _o16*_o22
     _o24 = -_o23
@@ -1424,7 +779,7 @@ def bearing_force_jacobian(q, u, t, p):
     _o29 = _o0*_o14*_o7 + _o0*_o4*_o8 - _o1*_o4*_o7 - _o11*_o8 - _o14*_o28 + _o4*_o6*_o7
     _o30 = 2*_o3
     _o31 = _o21*_o30
-    _o32 = _o20**(-2.0)
+    _o32 = _o20**(-2)
     _o33 = -_o13
     _o34 = _o28 - _o5
     _o35 = -_o11 - _o33 - _o34
@@ -1457,7 +812,7 @@ def bearing_force_jacobian(q, u, t, p):
     _o62 = -_o23 - _o3*_o8
     _o63 = _o52/_o7
     _o64 = _o62*_o63
-    _o65 = numpy.sqrt(2)
+    _o65 = 1.4142135623730951
     _o66 = _o65*x
     _o67 = (1/2)*_o66
     _o68 = _o65*y
@@ -1465,7 +820,7 @@ def bearing_force_jacobian(q, u, t, p):
     _o70 = _o67 + _o69
     _o71 = _o70 + h
     _o72 = _o52/_o71
-    _o73 = I_0*_o2*numpy.cos(theta)
+    _o73 = I_0*_o2*xp.cos(theta)
     _o74 = -_o66 - _o68 + 2*h
     _o75 = 2*h
     _o76 = _o66 + _o75
@@ -1513,9 +868,9 @@ def bearing_force_jacobian(q, u, t, p):
     _o118 = _o107*_o65
     _o119 = _o118*_o52
     _o120 = _o111/_o113**2
-    _o121 = _o115**(-2.0)
+    _o121 = _o115**(-2)
     _o122 = _o119*_o89
-    _o123 = _o71**(-2.0)
+    _o123 = _o71**(-2)
     _o124 = _o111/_o109**2
     _o125 = _o111**2*_o52
     _o126 = _o125/_o109**3
@@ -1596,27 +951,25 @@ def bearing_force_jacobian(q, u, t, p):
     _o201 = _o174*_o31
     _o202 = _o0*_o167*_o9 - _o136*_o174
     _o203 = _o151*_o175
-    _out_J = numpy.zeros(_batch + (2, 4))
-    _out_J[..., 0, 0] = _o103*_o116 + _o103*_o72 + _o108*_o110 + _o108*_o114 + _o108*_o116 + _o108*_o72 + _o110*_o112 + _o112*_o114 - _o117*_o39 + _o119*_o120 - _o119*_o124 + _o121*_o122 - _o122*_o123 + _o130 + _o26*_o27**2/_o9**3 + _o39*_o40 + _o51*_o54 + _o51*_o59 + _o51*_o61 + _o51*_o64 + _o53*_o56 + _o56*_o58 + _o56*_o60 + _o56*_o63 + _o25**2*_o26/_o0**3
-    _out_J[..., 0, 1] = _o110*_o149 + _o110*_o150 + _o114*_o149 + _o114*_o150 + _o116*_o145 + _o116*_o149 + _o138*_o54 + _o138*_o59 + _o138*_o61 + _o138*_o64 + _o140*_o53 + _o140*_o58 + _o140*_o60 + _o140*_o63 + _o145*_o72 + _o149*_o72 + _o163
-    _out_J[..., 0, 2] = -_o117*_o52*(-_o166 - _o30) + _o168*_o54 + _o168*_o59 + _o168*_o61 + _o168*_o64 - _o170*_o58 - _o170*_o63 + _o171*_o38 + _o173*_o38 + _o40*_o52*(-_o164 - _o166)
-    _out_J[..., 0, 3] = _o117*_o176 - _o176*_o40 + _o178*_o54 + _o178*_o59 + _o178*_o61 + _o178*_o64 - _o179*_o53 - _o179*_o60 + _o180*_o38 + _o181*_o38
-    _out_J[..., 1, 0] = _o110*_o188 + _o110*_o189 + _o114*_o188 + _o114*_o189 + _o116*_o187 + _o116*_o188 + _o163 + _o183*_o54 + _o183*_o59 + _o183*_o61 + _o183*_o64 + _o184*_o53 + _o184*_o58 + _o184*_o60 + _o184*_o63 + _o187*_o72 + _o188*_o72
-    _out_J[..., 1, 1] = _o110*_o195 + _o110*_o196 + _o114*_o195 + _o114*_o196 + _o116*_o194 + _o116*_o195 - _o120*_o197 + _o124*_o197 + _o130 + _o153*_o190 - _o155*_o190 - _o156*_o197 + _o162*_o197 + _o191*_o54 + _o191*_o59 + _o191*_o61 + _o191*_o64 + _o192*_o53 + _o192*_o58 + _o192*_o60 + _o192*_o63 + _o194*_o72 + _o195*_o72 + _o26*_o62**2/_o7**3 + _o26*_o57**2/_o4**3
-    _out_J[..., 1, 2] = _o151*_o171 + _o151*_o173 - _o153*_o198 + _o155*_o198 + _o199*_o54 + _o199*_o59 + _o199*_o61 + _o199*_o64 - _o200*_o58 - _o200*_o63
-    _out_J[..., 1, 3] = _o151*_o180 + _o151*_o181 + _o153*_o52*(-_o201 - _o30) - _o155*_o52*(-_o164 - _o201) + _o202*_o54 + _o202*_o59 + _o202*_o61 + _o202*_o64 - _o203*_o53 - _o203*_o60
-    return _out_J
+    yield _o103*_o116 + _o103*_o72 + _o108*_o110 + _o108*_o114 + _o108*_o116 + _o108*_o72 + _o110*_o112 + _o112*_o114 - _o117*_o39 + _o119*_o120 - _o119*_o124 + _o121*_o122 - _o122*_o123 + _o130 + _o26*_o27**2/_o9**3 + _o39*_o40 + _o51*_o54 + _o51*_o59 + _o51*_o61 + _o51*_o64 + _o53*_o56 + _o56*_o58 + _o56*_o60 + _o56*_o63 + _o25**2*_o26/_o0**3
+    yield _o110*_o149 + _o110*_o150 + _o114*_o149 + _o114*_o150 + _o116*_o145 + _o116*_o149 + _o138*_o54 + _o138*_o59 + _o138*_o61 + _o138*_o64 + _o140*_o53 + _o140*_o58 + _o140*_o60 + _o140*_o63 + _o145*_o72 + _o149*_o72 + _o163
+    yield -_o117*_o52*(-_o166 - _o30) + _o168*_o54 + _o168*_o59 + _o168*_o61 + _o168*_o64 - _o170*_o58 - _o170*_o63 + _o171*_o38 + _o173*_o38 + _o40*_o52*(-_o164 - _o166)
+    yield _o117*_o176 - _o176*_o40 + _o178*_o54 + _o178*_o59 + _o178*_o61 + _o178*_o64 - _o179*_o53 - _o179*_o60 + _o180*_o38 + _o181*_o38
+    yield _o110*_o188 + _o110*_o189 + _o114*_o188 + _o114*_o189 + _o116*_o187 + _o116*_o188 + _o163 + _o183*_o54 + _o183*_o59 + _o183*_o61 + _o183*_o64 + _o184*_o53 + _o184*_o58 + _o184*_o60 + _o184*_o63 + _o187*_o72 + _o188*_o72
+    yield _o110*_o195 + _o110*_o196 + _o114*_o195 + _o114*_o196 + _o116*_o194 + _o116*_o195 - _o120*_o197 + _o124*_o197 + _o130 + _o153*_o190 - _o155*_o190 - _o156*_o197 + _o162*_o197 + _o191*_o54 + _o191*_o59 + _o191*_o61 + _o191*_o64 + _o192*_o53 + _o192*_o58 + _o192*_o60 + _o192*_o63 + _o194*_o72 + _o195*_o72 + _o26*_o62**2/_o7**3 + _o26*_o57**2/_o4**3
+    yield _o151*_o171 + _o151*_o173 - _o153*_o198 + _o155*_o198 + _o199*_o54 + _o199*_o59 + _o199*_o61 + _o199*_o64 - _o200*_o58 - _o200*_o63
+    yield _o151*_o180 + _o151*_o181 + _o153*_o52*(-_o201 - _o30) - _o155*_o52*(-_o164 - _o201) + _o202*_o54 + _o202*_o59 + _o202*_o61 + _o202*_o64 - _o203*_o53 - _o203*_o60
 
 
-def rhs(x, u, t, p):
-    """Nonlinear right-hand side x' = f(x, u, t) with both bearings' network forces.
+def bearing_force_jacobian(q, u, t, p):
+    """Jacobian of ``bearing_force`` in (x, y, u_x, u_y).
 
     Parameters
     ----------
-    x : array_like, shape (..., 8)
-        state [z_S; z_S'] (m, m/s)
-    u : array_like, shape (..., 4)
-        inputs [u_ax, u_bx, u_ay, u_by] (A)
+    q : array_like, shape (..., 2)
+        rotor displacement at the bearing (x, y) (m)
+    u : array_like, shape (..., 2)
+        differential current amplitudes (u_x, u_y) (A)
     t : array_like, shape (...)
         time (s)
     p : array_like, shape (..., 22)
@@ -1624,168 +977,37 @@ def rhs(x, u, t, p):
 
     Returns
     -------
-    dx : ndarray, shape (..., 8)
-        state derivative
+    J : ndarray, shape (..., 2, 4)
+        d(f_x, f_y)/d(x, y, u_x, u_y)
     """
-    x = _as_array(x, 'x', (8,))
-    u = _as_array(u, 'u', (4,))
+    q = _as_array(q, 'q', (2,))
+    u = _as_array(u, 'u', (2,))
     t = _as_array(t, 't', ())
     p = _as_array(p, 'p', (22,))
-    _batch = numpy.broadcast_shapes(x.shape[:-1], u.shape[:-1], t.shape, p.shape[:-1])
-    if _batch == ():
-        try:
-            _x = x.tolist()
-            _u = u.tolist()
-            t = float(t)
-            _p = p.tolist()
-            x0 = _x[0]
-            x1 = _x[1]
-            x2 = _x[2]
-            x3 = _x[3]
-            x4 = _x[4]
-            x5 = _x[5]
-            x6 = _x[6]
-            x7 = _x[7]
-            u0 = _u[0]
-            u1 = _u[1]
-            u2 = _u[2]
-            u3 = _u[3]
-            a = _p[0]
-            b = _p[1]
-            c = _p[2]
-            d = _p[3]
-            g = _p[4]
-            m = _p[5]
-            I_xx = _p[6]
-            I_yy = _p[7]
-            I_zz = _p[8]
-            K_h = _p[9]
-            C_h = _p[10]
-            w = _p[19]
-            sigma = _p[20]
-            pole_pairs = _p[21]
-            _s0_0 = -d
-            _s0_1 = _s0_0 + a
-            _s0_2 = 1/(_s0_0 + c)
-            _s0_3 = _s0_2*x0
-            _s0_4 = -c
-            _s0_5 = _s0_4 + a
-            _s0_6 = _s0_2*x1
-            _s0_7 = _s0_0 + b
-            _s0_8 = _s0_4 + b
-            _s0_9 = _s0_2*x2
-            _s0_10 = _s0_2*x3
-            _s0_11 = _s0_2*x4
-            _s0_12 = _s0_2*x5
-            _s0_13 = _s0_2*x6
-            _s0_14 = _s0_2*x7
-            zB0 = _s0_1*_s0_3 - _s0_5*_s0_6
-            zB1 = _s0_3*_s0_7 - _s0_6*_s0_8
-            zB2 = _s0_1*_s0_9 - _s0_10*_s0_5
-            zB3 = -_s0_10*_s0_8 + _s0_7*_s0_9
-            vB0 = _s0_1*_s0_11 - _s0_12*_s0_5
-            vB1 = _s0_11*_s0_7 - _s0_12*_s0_8
-            vB2 = _s0_1*_s0_13 - _s0_14*_s0_5
-            vB3 = _s0_13*_s0_7 - _s0_14*_s0_8
-            _c1_0 = bearing_force([zB0, zB2], [u0, u2], t, p)
-            fB0 = float(_c1_0[0])
-            fB2 = float(_c1_0[1])
-            _c1_1 = bearing_force([zB1, zB3], [u1, u3], t, p)
-            fB1 = float(_c1_1[0])
-            fB3 = float(_c1_1[1])
-            _o0 = a**2*m
-            _o1 = I_yy + _o0
-            _o2 = -c
-            _o3 = _o2 + b
-            _o4 = 1/I_yy
-            _o5 = 1/m
-            _o6 = a - b
-            _o7 = 1/_o6
-            _o8 = _o5*_o7
-            _o9 = _o4*_o8
-            _o10 = _o3*_o9
-            _o11 = _o2 + a
-            _o12 = a*b*m
-            _o13 = I_yy + _o12
-            _o14 = _o6**(-2)
-            _o15 = I_zz*w*(sigma - 1)/pole_pairs
-            _o16 = _o14*_o15
-            _o17 = _o16*vB2
-            _o18 = -g
-            _o19 = _o18 + b
-            _o20 = _o14*_o19**2
-            _o21 = C_h*_o20
-            _o22 = K_h*_o20
-            _o23 = _o16*vB3
-            _o24 = _o18 + a
-            _o25 = _o19*_o24
-            _o26 = C_h*_o25
-            _o27 = _o14*_o26
-            _o28 = K_h*_o14*_o25
-            _o29 = _o17 - _o21*vB0 - _o22*zB0 - _o23 + _o27*vB1 + _o28*zB1 + fB0
-            _o30 = b**2*m
-            _o31 = I_yy + _o30
-            _o32 = _o14*_o24**2
-            _o33 = C_h*_o32
-            _o34 = K_h*_o32
-            _o35 = _o14*vB0
-            _o36 = -_o17 + _o23 + _o26*_o35 + _o28*zB0 - _o33*vB1 - _o34*zB1 + fB1
-            _o37 = -d
-            _o38 = _o37 + b
-            _o39 = _o38*_o9
-            _o40 = _o37 + a
-            _o41 = I_xx + _o0
-            _o42 = 1/I_xx
-            _o43 = _o42*_o8
-            _o44 = _o3*_o43
-            _o45 = I_xx + _o12
-            _o46 = _o16*vB1
-            _o47 = _o15*_o35
-            _o48 = -_o21*vB2 - _o22*zB2 + _o27*vB3 + _o28*zB3 + _o46 - _o47 + fB2
-            _o49 = I_xx + _o30
-            _o50 = _o27*vB2 + _o28*zB2 - _o33*vB3 - _o34*zB3 - _o46 + _o47 + fB3
-            _o51 = _o38*_o43
-            _out_dx = numpy.zeros((8,))
-            _out_dx[0] = x4
-            _out_dx[1] = x5
-            _out_dx[2] = x6
-            _out_dx[3] = x7
-            _out_dx[4] = _o29*(-_o1*_o10 + _o11*_o13*_o4*_o5*_o7) + _o36*(-_o10*_o13 + _o11*_o31*_o9)
-            _out_dx[5] = _o29*(-_o1*_o39 + _o13*_o4*_o40*_o5*_o7) + _o36*(-_o13*_o39 + _o31*_o40*_o9)
-            _out_dx[6] = _o48*(_o11*_o42*_o45*_o5*_o7 - _o41*_o44) + _o50*(_o11*_o43*_o49 - _o44*_o45)
-            _out_dx[7] = _o48*(_o40*_o42*_o45*_o5*_o7 - _o41*_o51) + _o50*(_o40*_o43*_o49 - _o45*_o51)
-            return _out_dx
-        except (ArithmeticError, ValueError):
-            pass
-    x0 = x[..., 0]
-    x1 = x[..., 1]
-    x2 = x[..., 2]
-    x3 = x[..., 3]
-    x4 = x[..., 4]
-    x5 = x[..., 5]
-    x6 = x[..., 6]
-    x7 = x[..., 7]
-    u0 = u[..., 0]
-    u1 = u[..., 1]
-    u2 = u[..., 2]
-    u3 = u[..., 3]
-    a = p[..., 0]
-    b = p[..., 1]
-    c = p[..., 2]
-    d = p[..., 3]
-    g = p[..., 4]
-    m = p[..., 5]
-    I_xx = p[..., 6]
-    I_yy = p[..., 7]
-    I_zz = p[..., 8]
-    K_h = p[..., 9]
-    C_h = p[..., 10]
-    w = p[..., 19]
-    sigma = p[..., 20]
-    pole_pairs = p[..., 21]
+    _batch = numpy.broadcast_shapes(q.shape[:-1], u.shape[:-1], t.shape, p.shape[:-1])
+    _e = _evaluate(_k_bearing_force_jacobian, _batch, ((q, (0, 1)), (u, (0, 1)), (t, None), (p, (11, 12, 13, 14, 15, 16, 17, 18, 19, 20))))
+    if type(_e) is tuple:
+        _out_J = numpy.zeros(8)
+        _out_J[[0, 1, 2, 3, 4, 5, 6, 7]] = _e[0:8]
+        _out_J = _out_J.reshape((2, 4))
+    else:
+        _out_J = numpy.zeros(_batch + (2, 4))
+        _out_J[..., 0, 0] = next(_e)
+        _out_J[..., 0, 1] = next(_e)
+        _out_J[..., 0, 2] = next(_e)
+        _out_J[..., 0, 3] = next(_e)
+        _out_J[..., 1, 0] = next(_e)
+        _out_J[..., 1, 1] = next(_e)
+        _out_J[..., 1, 2] = next(_e)
+        _out_J[..., 1, 3] = next(_e)
+    return _out_J
+
+
+def _k_rhs(xp, x0, x1, x2, x3, x4, x5, x6, x7, u0, u1, u2, u3, t, a, b, c, d, g, m, I_xx, I_yy, I_zz, K_h, C_h, gamma, n, h, S_a, I_0, mu0, tau_r, tau_mag, w, sigma, pole_pairs):
+    """The non-zero output entries of ``rhs``, row-major, one at a time, on ``xp``: numpy or math."""
     _s0_0 = -d
     _s0_1 = _s0_0 + a
-    _s0_2 = (_s0_0 + c)**(-1.0)
+    _s0_2 = 1/(_s0_0 + c)
     _s0_3 = _s0_2*x0
     _s0_4 = -c
     _s0_5 = _s0_4 + a
@@ -1806,27 +1028,27 @@ def rhs(x, u, t, p):
     vB1 = _s0_11*_s0_7 - _s0_12*_s0_8
     vB2 = _s0_1*_s0_13 - _s0_14*_s0_5
     vB3 = _s0_13*_s0_7 - _s0_14*_s0_8
-    _c1_0 = bearing_force(numpy.stack(numpy.broadcast_arrays(zB0, zB2), axis=-1), numpy.stack(numpy.broadcast_arrays(u0, u2), axis=-1), t, p)
-    fB0 = _c1_0[..., 0]
-    fB2 = _c1_0[..., 1]
-    _c1_1 = bearing_force(numpy.stack(numpy.broadcast_arrays(zB1, zB3), axis=-1), numpy.stack(numpy.broadcast_arrays(u1, u3), axis=-1), t, p)
-    fB1 = _c1_1[..., 0]
-    fB3 = _c1_1[..., 1]
+    _c1_0 = tuple(_k_bearing_force(xp, zB0, zB2, u0, u2, t, gamma, n, h, S_a, I_0, mu0, tau_r, tau_mag, w, sigma))
+    fB0 = _c1_0[0]
+    fB2 = _c1_0[1]
+    _c1_1 = tuple(_k_bearing_force(xp, zB1, zB3, u1, u3, t, gamma, n, h, S_a, I_0, mu0, tau_r, tau_mag, w, sigma))
+    fB1 = _c1_1[0]
+    fB3 = _c1_1[1]
     _o0 = a**2*m
     _o1 = I_yy + _o0
     _o2 = -c
     _o3 = _o2 + b
-    _o4 = I_yy**(-1.0)
-    _o5 = m**(-1.0)
+    _o4 = 1/I_yy
+    _o5 = 1/m
     _o6 = a - b
-    _o7 = _o6**(-1.0)
+    _o7 = 1/_o6
     _o8 = _o5*_o7
     _o9 = _o4*_o8
     _o10 = _o3*_o9
     _o11 = _o2 + a
     _o12 = a*b*m
     _o13 = I_yy + _o12
-    _o14 = _o6**(-2.0)
+    _o14 = _o6**(-2)
     _o15 = I_zz*w*(sigma - 1)/pole_pairs
     _o16 = _o14*_o15
     _o17 = _o16*vB2
@@ -1854,7 +1076,7 @@ def rhs(x, u, t, p):
     _o39 = _o38*_o9
     _o40 = _o37 + a
     _o41 = I_xx + _o0
-    _o42 = I_xx**(-1.0)
+    _o42 = 1/I_xx
     _o43 = _o42*_o8
     _o44 = _o3*_o43
     _o45 = I_xx + _o12
@@ -1864,20 +1086,18 @@ def rhs(x, u, t, p):
     _o49 = I_xx + _o30
     _o50 = _o27*vB2 + _o28*zB2 - _o33*vB3 - _o34*zB3 - _o46 + _o47 + fB3
     _o51 = _o38*_o43
-    _out_dx = numpy.zeros(_batch + (8,))
-    _out_dx[..., 0] = x4
-    _out_dx[..., 1] = x5
-    _out_dx[..., 2] = x6
-    _out_dx[..., 3] = x7
-    _out_dx[..., 4] = _o29*(-_o1*_o10 + _o11*_o13*_o4*_o5*_o7) + _o36*(-_o10*_o13 + _o11*_o31*_o9)
-    _out_dx[..., 5] = _o29*(-_o1*_o39 + _o13*_o4*_o40*_o5*_o7) + _o36*(-_o13*_o39 + _o31*_o40*_o9)
-    _out_dx[..., 6] = _o48*(_o11*_o42*_o45*_o5*_o7 - _o41*_o44) + _o50*(_o11*_o43*_o49 - _o44*_o45)
-    _out_dx[..., 7] = _o48*(_o40*_o42*_o45*_o5*_o7 - _o41*_o51) + _o50*(_o40*_o43*_o49 - _o45*_o51)
-    return _out_dx
+    yield x4
+    yield x5
+    yield x6
+    yield x7
+    yield _o29*(-_o1*_o10 + _o11*_o13*_o4*_o5*_o7) + _o36*(-_o10*_o13 + _o11*_o31*_o9)
+    yield _o29*(-_o1*_o39 + _o13*_o4*_o40*_o5*_o7) + _o36*(-_o13*_o39 + _o31*_o40*_o9)
+    yield _o48*(_o11*_o42*_o45*_o5*_o7 - _o41*_o44) + _o50*(_o11*_o43*_o49 - _o44*_o45)
+    yield _o48*(_o40*_o42*_o45*_o5*_o7 - _o41*_o51) + _o50*(_o40*_o43*_o49 - _o45*_o51)
 
 
-def rhs_jacobian(x, u, t, p):
-    """Jacobians of ``rhs`` in the state and the input.
+def rhs(x, u, t, p):
+    """Nonlinear right-hand side x' = f(x, u, t) with both bearings' network forces.
 
     Parameters
     ----------
@@ -1892,280 +1112,37 @@ def rhs_jacobian(x, u, t, p):
 
     Returns
     -------
-    J_x : ndarray, shape (..., 8, 8)
-        d rhs / d x
-    J_u : ndarray, shape (..., 8, 4)
-        d rhs / d u
+    dx : ndarray, shape (..., 8)
+        state derivative
     """
     x = _as_array(x, 'x', (8,))
     u = _as_array(u, 'u', (4,))
     t = _as_array(t, 't', ())
     p = _as_array(p, 'p', (22,))
     _batch = numpy.broadcast_shapes(x.shape[:-1], u.shape[:-1], t.shape, p.shape[:-1])
-    if _batch == ():
-        try:
-            _x = x.tolist()
-            _u = u.tolist()
-            t = float(t)
-            _p = p.tolist()
-            x0 = _x[0]
-            x1 = _x[1]
-            x2 = _x[2]
-            x3 = _x[3]
-            x4 = _x[4]
-            x5 = _x[5]
-            x6 = _x[6]
-            x7 = _x[7]
-            u0 = _u[0]
-            u1 = _u[1]
-            u2 = _u[2]
-            u3 = _u[3]
-            a = _p[0]
-            b = _p[1]
-            c = _p[2]
-            d = _p[3]
-            g = _p[4]
-            m = _p[5]
-            I_xx = _p[6]
-            I_yy = _p[7]
-            I_zz = _p[8]
-            K_h = _p[9]
-            C_h = _p[10]
-            w = _p[19]
-            sigma = _p[20]
-            pole_pairs = _p[21]
-            _s0_0 = -d
-            _s0_1 = _s0_0 + a
-            _s0_2 = 1/(_s0_0 + c)
-            _s0_3 = _s0_2*x0
-            _s0_4 = -c
-            _s0_5 = _s0_4 + a
-            _s0_6 = _s0_2*x1
-            _s0_7 = _s0_0 + b
-            _s0_8 = _s0_4 + b
-            _s0_9 = _s0_2*x2
-            _s0_10 = _s0_2*x3
-            _s0_11 = _s0_2*x4
-            _s0_12 = _s0_2*x5
-            _s0_13 = _s0_2*x6
-            _s0_14 = _s0_2*x7
-            zB0 = _s0_1*_s0_3 - _s0_5*_s0_6
-            zB1 = _s0_3*_s0_7 - _s0_6*_s0_8
-            zB2 = _s0_1*_s0_9 - _s0_10*_s0_5
-            zB3 = -_s0_10*_s0_8 + _s0_7*_s0_9
-            vB0 = _s0_1*_s0_11 - _s0_12*_s0_5
-            vB1 = _s0_11*_s0_7 - _s0_12*_s0_8
-            vB2 = _s0_1*_s0_13 - _s0_14*_s0_5
-            vB3 = _s0_13*_s0_7 - _s0_14*_s0_8
-            _c1_0 = bearing_force_jacobian([zB0, zB2], [u0, u2], t, p)
-            KB00 = float(_c1_0[0, 0])
-            UB00 = float(_c1_0[0, 2])
-            KB02 = float(_c1_0[0, 1])
-            UB02 = float(_c1_0[0, 3])
-            KB20 = float(_c1_0[1, 0])
-            UB20 = float(_c1_0[1, 2])
-            KB22 = float(_c1_0[1, 1])
-            UB22 = float(_c1_0[1, 3])
-            _c1_1 = bearing_force_jacobian([zB1, zB3], [u1, u3], t, p)
-            KB11 = float(_c1_1[0, 0])
-            UB11 = float(_c1_1[0, 2])
-            KB13 = float(_c1_1[0, 1])
-            UB13 = float(_c1_1[0, 3])
-            KB31 = float(_c1_1[1, 0])
-            UB31 = float(_c1_1[1, 2])
-            KB33 = float(_c1_1[1, 1])
-            UB33 = float(_c1_1[1, 3])
-            _o0 = -d
-            _o1 = _o0 + a
-            _o2 = 1/(_o0 + c)
-            _o3 = b**2*m
-            _o4 = I_yy + _o3
-            _o5 = -c
-            _o6 = _o5 + a
-            _o7 = 1/I_yy
-            _o8 = 1/m
-            _o9 = a - b
-            _o10 = 1/_o9
-            _o11 = _o10*_o8
-            _o12 = _o11*_o7
-            _o13 = a*b*m
-            _o14 = I_yy + _o13
-            _o15 = _o5 + b
-            _o16 = _o12*_o15
-            _o17 = _o12*_o4*_o6 - _o14*_o16
-            _o18 = _o9**(-2)
-            _o19 = K_h*_o18
-            _o20 = -g
-            _o21 = _o20 + a
-            _o22 = _o20 + b
-            _o23 = _o21*_o22
-            _o24 = _o19*_o23
-            _o25 = _o22**2
-            _o26 = -_o19*_o25
-            _o27 = KB00 + _o26
-            _o28 = a**2*m
-            _o29 = I_yy + _o28
-            _o30 = -_o10*_o14*_o6*_o7*_o8 + _o16*_o29
-            _o31 = -_o30
-            _o32 = _o2*(_o17*_o24 + _o27*_o31)
-            _o33 = _o0 + b
-            _o34 = _o21**2
-            _o35 = -_o19*_o34
-            _o36 = KB11 + _o35
-            _o37 = _o2*(_o17*_o36 + _o24*_o31)
-            _o38 = KB02*_o2
-            _o39 = _o31*_o38
-            _o40 = KB13*_o2
-            _o41 = _o17*_o40
-            _o42 = -_o17
-            _o43 = C_h*_o18
-            _o44 = _o23*_o43
-            _o45 = _o2*(C_h*_o18*_o25*_o30 - _o42*_o44)
-            _o46 = _o34*_o43
-            _o47 = _o2*(-_o30*_o44 + _o42*_o46)
-            _o48 = 1/pole_pairs
-            _o49 = sigma - 1
-            _o50 = I_zz*_o18*_o48*_o49*w
-            _o51 = -I_zz*_o18*_o42*_o48*_o49*w + _o30*_o50
-            _o52 = -_o2*_o51
-            _o53 = _o2*_o51
-            _o54 = _o12*_o33
-            _o55 = _o1*_o12*_o4 - _o14*_o54
-            _o56 = -_o1*_o10*_o14*_o7*_o8 + _o29*_o54
-            _o57 = -_o56
-            _o58 = _o2*(_o24*_o55 + _o27*_o57)
-            _o59 = _o2*(_o24*_o57 + _o36*_o55)
-            _o60 = _o38*_o57
-            _o61 = _o40*_o55
-            _o62 = -_o55
-            _o63 = _o2*(C_h*_o18*_o25*_o56 - _o44*_o62)
-            _o64 = _o2*(-_o44*_o56 + _o46*_o62)
-            _o65 = -I_zz*_o18*_o48*_o49*_o62*w + _o50*_o56
-            _o66 = -_o2*_o65
-            _o67 = _o2*_o65
-            _o68 = I_xx + _o28
-            _o69 = 1/I_xx
-            _o70 = _o11*_o69
-            _o71 = _o15*_o70
-            _o72 = I_xx + _o13
-            _o73 = -_o10*_o6*_o69*_o72*_o8 + _o68*_o71
-            _o74 = -_o73
-            _o75 = KB20*_o2
-            _o76 = _o74*_o75
-            _o77 = I_xx + _o3
-            _o78 = _o6*_o70*_o77 - _o71*_o72
-            _o79 = KB31*_o2
-            _o80 = _o78*_o79
-            _o81 = KB22 + _o26
-            _o82 = _o2*(_o24*_o78 + _o74*_o81)
-            _o83 = KB33 + _o35
-            _o84 = _o2*(_o24*_o74 + _o78*_o83)
-            _o85 = -_o78
-            _o86 = _o50*_o73 - _o50*_o85
-            _o87 = _o2*_o86
-            _o88 = -_o2*_o86
-            _o89 = _o2*(C_h*_o18*_o25*_o73 - _o44*_o85)
-            _o90 = _o2*(-_o44*_o73 + _o46*_o85)
-            _o91 = _o33*_o70
-            _o92 = -_o1*_o10*_o69*_o72*_o8 + _o68*_o91
-            _o93 = -_o92
-            _o94 = _o75*_o93
-            _o95 = _o1*_o70*_o77 - _o72*_o91
-            _o96 = _o79*_o95
-            _o97 = _o2*(_o24*_o95 + _o81*_o93)
-            _o98 = _o2*(_o24*_o93 + _o83*_o95)
-            _o99 = -_o95
-            _o100 = _o50*_o92 - _o50*_o99
-            _o101 = _o100*_o2
-            _o102 = -_o100*_o2
-            _o103 = _o2*(C_h*_o18*_o25*_o92 - _o44*_o99)
-            _o104 = _o2*(-_o44*_o92 + _o46*_o99)
-            _out_J_x = numpy.zeros((8, 8))
-            _out_J_u = numpy.zeros((8, 4))
-            _out_J_x[0, 4] = 1
-            _out_J_x[1, 5] = 1
-            _out_J_x[2, 6] = 1
-            _out_J_x[3, 7] = 1
-            _out_J_x[4, 0] = _o1*_o32 + _o33*_o37
-            _out_J_x[4, 1] = -_o15*_o37 - _o32*_o6
-            _out_J_x[4, 2] = _o1*_o39 + _o33*_o41
-            _out_J_x[4, 3] = -_o15*_o41 - _o39*_o6
-            _out_J_x[4, 4] = _o1*_o45 + _o33*_o47
-            _out_J_x[4, 5] = -_o15*_o47 - _o45*_o6
-            _out_J_x[4, 6] = _o1*_o52 + _o33*_o53
-            _out_J_x[4, 7] = -_o15*_o53 - _o52*_o6
-            _out_J_x[5, 0] = _o1*_o58 + _o33*_o59
-            _out_J_x[5, 1] = -_o15*_o59 - _o58*_o6
-            _out_J_x[5, 2] = _o1*_o60 + _o33*_o61
-            _out_J_x[5, 3] = -_o15*_o61 - _o6*_o60
-            _out_J_x[5, 4] = _o1*_o63 + _o33*_o64
-            _out_J_x[5, 5] = -_o15*_o64 - _o6*_o63
-            _out_J_x[5, 6] = _o1*_o66 + _o33*_o67
-            _out_J_x[5, 7] = -_o15*_o67 - _o6*_o66
-            _out_J_x[6, 0] = _o1*_o76 + _o33*_o80
-            _out_J_x[6, 1] = -_o15*_o80 - _o6*_o76
-            _out_J_x[6, 2] = _o1*_o82 + _o33*_o84
-            _out_J_x[6, 3] = -_o15*_o84 - _o6*_o82
-            _out_J_x[6, 4] = _o1*_o87 + _o33*_o88
-            _out_J_x[6, 5] = -_o15*_o88 - _o6*_o87
-            _out_J_x[6, 6] = _o1*_o89 + _o33*_o90
-            _out_J_x[6, 7] = -_o15*_o90 - _o6*_o89
-            _out_J_x[7, 0] = _o1*_o94 + _o33*_o96
-            _out_J_x[7, 1] = -_o15*_o96 - _o6*_o94
-            _out_J_x[7, 2] = _o1*_o97 + _o33*_o98
-            _out_J_x[7, 3] = -_o15*_o98 - _o6*_o97
-            _out_J_x[7, 4] = _o1*_o101 + _o102*_o33
-            _out_J_x[7, 5] = -_o101*_o6 - _o102*_o15
-            _out_J_x[7, 6] = _o1*_o103 + _o104*_o33
-            _out_J_x[7, 7] = -_o103*_o6 - _o104*_o15
-            _out_J_u[4, 0] = UB00*_o31
-            _out_J_u[4, 1] = UB11*_o17
-            _out_J_u[4, 2] = UB02*_o31
-            _out_J_u[4, 3] = UB13*_o17
-            _out_J_u[5, 0] = UB00*_o57
-            _out_J_u[5, 1] = UB11*_o55
-            _out_J_u[5, 2] = UB02*_o57
-            _out_J_u[5, 3] = UB13*_o55
-            _out_J_u[6, 0] = UB20*_o74
-            _out_J_u[6, 1] = UB31*_o78
-            _out_J_u[6, 2] = UB22*_o74
-            _out_J_u[6, 3] = UB33*_o78
-            _out_J_u[7, 0] = UB20*_o93
-            _out_J_u[7, 1] = UB31*_o95
-            _out_J_u[7, 2] = UB22*_o93
-            _out_J_u[7, 3] = UB33*_o95
-            return _out_J_x, _out_J_u
-        except (ArithmeticError, ValueError):
-            pass
-    x0 = x[..., 0]
-    x1 = x[..., 1]
-    x2 = x[..., 2]
-    x3 = x[..., 3]
-    x4 = x[..., 4]
-    x5 = x[..., 5]
-    x6 = x[..., 6]
-    x7 = x[..., 7]
-    u0 = u[..., 0]
-    u1 = u[..., 1]
-    u2 = u[..., 2]
-    u3 = u[..., 3]
-    a = p[..., 0]
-    b = p[..., 1]
-    c = p[..., 2]
-    d = p[..., 3]
-    g = p[..., 4]
-    m = p[..., 5]
-    I_xx = p[..., 6]
-    I_yy = p[..., 7]
-    I_zz = p[..., 8]
-    K_h = p[..., 9]
-    C_h = p[..., 10]
-    w = p[..., 19]
-    sigma = p[..., 20]
-    pole_pairs = p[..., 21]
+    _e = _evaluate(_k_rhs, _batch, ((x, (0, 1, 2, 3, 4, 5, 6, 7)), (u, (0, 1, 2, 3)), (t, None), (p, (0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15, 16, 17, 18, 19, 20, 21))))
+    if type(_e) is tuple:
+        _out_dx = numpy.zeros(8)
+        _out_dx[[0, 1, 2, 3, 4, 5, 6, 7]] = _e[0:8]
+        _out_dx = _out_dx.reshape((8,))
+    else:
+        _out_dx = numpy.zeros(_batch + (8,))
+        _out_dx[..., 0] = next(_e)
+        _out_dx[..., 1] = next(_e)
+        _out_dx[..., 2] = next(_e)
+        _out_dx[..., 3] = next(_e)
+        _out_dx[..., 4] = next(_e)
+        _out_dx[..., 5] = next(_e)
+        _out_dx[..., 6] = next(_e)
+        _out_dx[..., 7] = next(_e)
+    return _out_dx
+
+
+def _k_rhs_jacobian(xp, x0, x1, x2, x3, x4, x5, x6, x7, u0, u1, u2, u3, t, a, b, c, d, g, m, I_xx, I_yy, I_zz, K_h, C_h, gamma, n, h, S_a, I_0, mu0, tau_r, tau_mag, w, sigma, pole_pairs):
+    """The non-zero output entries of ``rhs_jacobian``, row-major, one at a time, on ``xp``: numpy or math."""
     _s0_0 = -d
     _s0_1 = _s0_0 + a
-    _s0_2 = (_s0_0 + c)**(-1.0)
+    _s0_2 = 1/(_s0_0 + c)
     _s0_3 = _s0_2*x0
     _s0_4 = -c
     _s0_5 = _s0_4 + a
@@ -2186,35 +1163,35 @@ def rhs_jacobian(x, u, t, p):
     vB1 = _s0_11*_s0_7 - _s0_12*_s0_8
     vB2 = _s0_1*_s0_13 - _s0_14*_s0_5
     vB3 = _s0_13*_s0_7 - _s0_14*_s0_8
-    _c1_0 = bearing_force_jacobian(numpy.stack(numpy.broadcast_arrays(zB0, zB2), axis=-1), numpy.stack(numpy.broadcast_arrays(u0, u2), axis=-1), t, p)
-    KB00 = _c1_0[..., 0, 0]
-    UB00 = _c1_0[..., 0, 2]
-    KB02 = _c1_0[..., 0, 1]
-    UB02 = _c1_0[..., 0, 3]
-    KB20 = _c1_0[..., 1, 0]
-    UB20 = _c1_0[..., 1, 2]
-    KB22 = _c1_0[..., 1, 1]
-    UB22 = _c1_0[..., 1, 3]
-    _c1_1 = bearing_force_jacobian(numpy.stack(numpy.broadcast_arrays(zB1, zB3), axis=-1), numpy.stack(numpy.broadcast_arrays(u1, u3), axis=-1), t, p)
-    KB11 = _c1_1[..., 0, 0]
-    UB11 = _c1_1[..., 0, 2]
-    KB13 = _c1_1[..., 0, 1]
-    UB13 = _c1_1[..., 0, 3]
-    KB31 = _c1_1[..., 1, 0]
-    UB31 = _c1_1[..., 1, 2]
-    KB33 = _c1_1[..., 1, 1]
-    UB33 = _c1_1[..., 1, 3]
+    _c1_0 = tuple(_k_bearing_force_jacobian(xp, zB0, zB2, u0, u2, t, gamma, n, h, S_a, I_0, mu0, tau_r, tau_mag, w, sigma))
+    KB00 = _c1_0[0]
+    UB00 = _c1_0[2]
+    KB02 = _c1_0[1]
+    UB02 = _c1_0[3]
+    KB20 = _c1_0[4]
+    UB20 = _c1_0[6]
+    KB22 = _c1_0[5]
+    UB22 = _c1_0[7]
+    _c1_1 = tuple(_k_bearing_force_jacobian(xp, zB1, zB3, u1, u3, t, gamma, n, h, S_a, I_0, mu0, tau_r, tau_mag, w, sigma))
+    KB11 = _c1_1[0]
+    UB11 = _c1_1[2]
+    KB13 = _c1_1[1]
+    UB13 = _c1_1[3]
+    KB31 = _c1_1[4]
+    UB31 = _c1_1[6]
+    KB33 = _c1_1[5]
+    UB33 = _c1_1[7]
     _o0 = -d
     _o1 = _o0 + a
-    _o2 = (_o0 + c)**(-1.0)
+    _o2 = 1/(_o0 + c)
     _o3 = b**2*m
     _o4 = I_yy + _o3
     _o5 = -c
     _o6 = _o5 + a
-    _o7 = I_yy**(-1.0)
-    _o8 = m**(-1.0)
+    _o7 = 1/I_yy
+    _o8 = 1/m
     _o9 = a - b
-    _o10 = _o9**(-1.0)
+    _o10 = 1/_o9
     _o11 = _o10*_o8
     _o12 = _o11*_o7
     _o13 = a*b*m
@@ -2222,7 +1199,7 @@ def rhs_jacobian(x, u, t, p):
     _o15 = _o5 + b
     _o16 = _o12*_o15
     _o17 = _o12*_o4*_o6 - _o14*_o16
-    _o18 = _o9**(-2.0)
+    _o18 = _o9**(-2)
     _o19 = K_h*_o18
     _o20 = -g
     _o21 = _o20 + a
@@ -2252,7 +1229,7 @@ def rhs_jacobian(x, u, t, p):
     _o45 = _o2*(C_h*_o18*_o25*_o30 - _o42*_o44)
     _o46 = _o34*_o43
     _o47 = _o2*(-_o30*_o44 + _o42*_o46)
-    _o48 = pole_pairs**(-1.0)
+    _o48 = 1/pole_pairs
     _o49 = sigma - 1
     _o50 = I_zz*_o18*_o48*_o49*w
     _o51 = -I_zz*_o18*_o42*_o48*_o49*w + _o30*_o50
@@ -2273,7 +1250,7 @@ def rhs_jacobian(x, u, t, p):
     _o66 = -_o2*_o65
     _o67 = _o2*_o65
     _o68 = I_xx + _o28
-    _o69 = I_xx**(-1.0)
+    _o69 = 1/I_xx
     _o70 = _o11*_o69
     _o71 = _o15*_o70
     _o72 = I_xx + _o13
@@ -2309,60 +1286,149 @@ def rhs_jacobian(x, u, t, p):
     _o102 = -_o100*_o2
     _o103 = _o2*(C_h*_o18*_o25*_o92 - _o44*_o99)
     _o104 = _o2*(-_o44*_o92 + _o46*_o99)
-    _out_J_x = numpy.zeros(_batch + (8, 8))
-    _out_J_u = numpy.zeros(_batch + (8, 4))
-    _out_J_x[..., 0, 4] = 1
-    _out_J_x[..., 1, 5] = 1
-    _out_J_x[..., 2, 6] = 1
-    _out_J_x[..., 3, 7] = 1
-    _out_J_x[..., 4, 0] = _o1*_o32 + _o33*_o37
-    _out_J_x[..., 4, 1] = -_o15*_o37 - _o32*_o6
-    _out_J_x[..., 4, 2] = _o1*_o39 + _o33*_o41
-    _out_J_x[..., 4, 3] = -_o15*_o41 - _o39*_o6
-    _out_J_x[..., 4, 4] = _o1*_o45 + _o33*_o47
-    _out_J_x[..., 4, 5] = -_o15*_o47 - _o45*_o6
-    _out_J_x[..., 4, 6] = _o1*_o52 + _o33*_o53
-    _out_J_x[..., 4, 7] = -_o15*_o53 - _o52*_o6
-    _out_J_x[..., 5, 0] = _o1*_o58 + _o33*_o59
-    _out_J_x[..., 5, 1] = -_o15*_o59 - _o58*_o6
-    _out_J_x[..., 5, 2] = _o1*_o60 + _o33*_o61
-    _out_J_x[..., 5, 3] = -_o15*_o61 - _o6*_o60
-    _out_J_x[..., 5, 4] = _o1*_o63 + _o33*_o64
-    _out_J_x[..., 5, 5] = -_o15*_o64 - _o6*_o63
-    _out_J_x[..., 5, 6] = _o1*_o66 + _o33*_o67
-    _out_J_x[..., 5, 7] = -_o15*_o67 - _o6*_o66
-    _out_J_x[..., 6, 0] = _o1*_o76 + _o33*_o80
-    _out_J_x[..., 6, 1] = -_o15*_o80 - _o6*_o76
-    _out_J_x[..., 6, 2] = _o1*_o82 + _o33*_o84
-    _out_J_x[..., 6, 3] = -_o15*_o84 - _o6*_o82
-    _out_J_x[..., 6, 4] = _o1*_o87 + _o33*_o88
-    _out_J_x[..., 6, 5] = -_o15*_o88 - _o6*_o87
-    _out_J_x[..., 6, 6] = _o1*_o89 + _o33*_o90
-    _out_J_x[..., 6, 7] = -_o15*_o90 - _o6*_o89
-    _out_J_x[..., 7, 0] = _o1*_o94 + _o33*_o96
-    _out_J_x[..., 7, 1] = -_o15*_o96 - _o6*_o94
-    _out_J_x[..., 7, 2] = _o1*_o97 + _o33*_o98
-    _out_J_x[..., 7, 3] = -_o15*_o98 - _o6*_o97
-    _out_J_x[..., 7, 4] = _o1*_o101 + _o102*_o33
-    _out_J_x[..., 7, 5] = -_o101*_o6 - _o102*_o15
-    _out_J_x[..., 7, 6] = _o1*_o103 + _o104*_o33
-    _out_J_x[..., 7, 7] = -_o103*_o6 - _o104*_o15
-    _out_J_u[..., 4, 0] = UB00*_o31
-    _out_J_u[..., 4, 1] = UB11*_o17
-    _out_J_u[..., 4, 2] = UB02*_o31
-    _out_J_u[..., 4, 3] = UB13*_o17
-    _out_J_u[..., 5, 0] = UB00*_o57
-    _out_J_u[..., 5, 1] = UB11*_o55
-    _out_J_u[..., 5, 2] = UB02*_o57
-    _out_J_u[..., 5, 3] = UB13*_o55
-    _out_J_u[..., 6, 0] = UB20*_o74
-    _out_J_u[..., 6, 1] = UB31*_o78
-    _out_J_u[..., 6, 2] = UB22*_o74
-    _out_J_u[..., 6, 3] = UB33*_o78
-    _out_J_u[..., 7, 0] = UB20*_o93
-    _out_J_u[..., 7, 1] = UB31*_o95
-    _out_J_u[..., 7, 2] = UB22*_o93
-    _out_J_u[..., 7, 3] = UB33*_o95
+    yield 1
+    yield 1
+    yield 1
+    yield 1
+    yield _o1*_o32 + _o33*_o37
+    yield -_o15*_o37 - _o32*_o6
+    yield _o1*_o39 + _o33*_o41
+    yield -_o15*_o41 - _o39*_o6
+    yield _o1*_o45 + _o33*_o47
+    yield -_o15*_o47 - _o45*_o6
+    yield _o1*_o52 + _o33*_o53
+    yield -_o15*_o53 - _o52*_o6
+    yield _o1*_o58 + _o33*_o59
+    yield -_o15*_o59 - _o58*_o6
+    yield _o1*_o60 + _o33*_o61
+    yield -_o15*_o61 - _o6*_o60
+    yield _o1*_o63 + _o33*_o64
+    yield -_o15*_o64 - _o6*_o63
+    yield _o1*_o66 + _o33*_o67
+    yield -_o15*_o67 - _o6*_o66
+    yield _o1*_o76 + _o33*_o80
+    yield -_o15*_o80 - _o6*_o76
+    yield _o1*_o82 + _o33*_o84
+    yield -_o15*_o84 - _o6*_o82
+    yield _o1*_o87 + _o33*_o88
+    yield -_o15*_o88 - _o6*_o87
+    yield _o1*_o89 + _o33*_o90
+    yield -_o15*_o90 - _o6*_o89
+    yield _o1*_o94 + _o33*_o96
+    yield -_o15*_o96 - _o6*_o94
+    yield _o1*_o97 + _o33*_o98
+    yield -_o15*_o98 - _o6*_o97
+    yield _o1*_o101 + _o102*_o33
+    yield -_o101*_o6 - _o102*_o15
+    yield _o1*_o103 + _o104*_o33
+    yield -_o103*_o6 - _o104*_o15
+    yield UB00*_o31
+    yield UB11*_o17
+    yield UB02*_o31
+    yield UB13*_o17
+    yield UB00*_o57
+    yield UB11*_o55
+    yield UB02*_o57
+    yield UB13*_o55
+    yield UB20*_o74
+    yield UB31*_o78
+    yield UB22*_o74
+    yield UB33*_o78
+    yield UB20*_o93
+    yield UB31*_o95
+    yield UB22*_o93
+    yield UB33*_o95
+
+
+def rhs_jacobian(x, u, t, p):
+    """Jacobians of ``rhs`` in the state and the input.
+
+    Parameters
+    ----------
+    x : array_like, shape (..., 8)
+        state [z_S; z_S'] (m, m/s)
+    u : array_like, shape (..., 4)
+        inputs [u_ax, u_bx, u_ay, u_by] (A)
+    t : array_like, shape (...)
+        time (s)
+    p : array_like, shape (..., 22)
+        packed parameters in the order of ``PARAMETERS``
+
+    Returns
+    -------
+    J_x : ndarray, shape (..., 8, 8)
+        d rhs / d x
+    J_u : ndarray, shape (..., 8, 4)
+        d rhs / d u
+    """
+    x = _as_array(x, 'x', (8,))
+    u = _as_array(u, 'u', (4,))
+    t = _as_array(t, 't', ())
+    p = _as_array(p, 'p', (22,))
+    _batch = numpy.broadcast_shapes(x.shape[:-1], u.shape[:-1], t.shape, p.shape[:-1])
+    _e = _evaluate(_k_rhs_jacobian, _batch, ((x, (0, 1, 2, 3, 4, 5, 6, 7)), (u, (0, 1, 2, 3)), (t, None), (p, (0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15, 16, 17, 18, 19, 20, 21))))
+    if type(_e) is tuple:
+        _out_J_x = numpy.zeros(64)
+        _out_J_x[[4, 13, 22, 31, 32, 33, 34, 35, 36, 37, 38, 39, 40, 41, 42, 43, 44, 45, 46, 47, 48, 49, 50, 51, 52, 53, 54, 55, 56, 57, 58, 59, 60, 61, 62, 63]] = _e[0:36]
+        _out_J_x = _out_J_x.reshape((8, 8))
+        _out_J_u = numpy.zeros(32)
+        _out_J_u[[16, 17, 18, 19, 20, 21, 22, 23, 24, 25, 26, 27, 28, 29, 30, 31]] = _e[36:52]
+        _out_J_u = _out_J_u.reshape((8, 4))
+    else:
+        _out_J_x = numpy.zeros(_batch + (8, 8))
+        _out_J_u = numpy.zeros(_batch + (8, 4))
+        _out_J_x[..., 0, 4] = next(_e)
+        _out_J_x[..., 1, 5] = next(_e)
+        _out_J_x[..., 2, 6] = next(_e)
+        _out_J_x[..., 3, 7] = next(_e)
+        _out_J_x[..., 4, 0] = next(_e)
+        _out_J_x[..., 4, 1] = next(_e)
+        _out_J_x[..., 4, 2] = next(_e)
+        _out_J_x[..., 4, 3] = next(_e)
+        _out_J_x[..., 4, 4] = next(_e)
+        _out_J_x[..., 4, 5] = next(_e)
+        _out_J_x[..., 4, 6] = next(_e)
+        _out_J_x[..., 4, 7] = next(_e)
+        _out_J_x[..., 5, 0] = next(_e)
+        _out_J_x[..., 5, 1] = next(_e)
+        _out_J_x[..., 5, 2] = next(_e)
+        _out_J_x[..., 5, 3] = next(_e)
+        _out_J_x[..., 5, 4] = next(_e)
+        _out_J_x[..., 5, 5] = next(_e)
+        _out_J_x[..., 5, 6] = next(_e)
+        _out_J_x[..., 5, 7] = next(_e)
+        _out_J_x[..., 6, 0] = next(_e)
+        _out_J_x[..., 6, 1] = next(_e)
+        _out_J_x[..., 6, 2] = next(_e)
+        _out_J_x[..., 6, 3] = next(_e)
+        _out_J_x[..., 6, 4] = next(_e)
+        _out_J_x[..., 6, 5] = next(_e)
+        _out_J_x[..., 6, 6] = next(_e)
+        _out_J_x[..., 6, 7] = next(_e)
+        _out_J_x[..., 7, 0] = next(_e)
+        _out_J_x[..., 7, 1] = next(_e)
+        _out_J_x[..., 7, 2] = next(_e)
+        _out_J_x[..., 7, 3] = next(_e)
+        _out_J_x[..., 7, 4] = next(_e)
+        _out_J_x[..., 7, 5] = next(_e)
+        _out_J_x[..., 7, 6] = next(_e)
+        _out_J_x[..., 7, 7] = next(_e)
+        _out_J_u[..., 4, 0] = next(_e)
+        _out_J_u[..., 4, 1] = next(_e)
+        _out_J_u[..., 4, 2] = next(_e)
+        _out_J_u[..., 4, 3] = next(_e)
+        _out_J_u[..., 5, 0] = next(_e)
+        _out_J_u[..., 5, 1] = next(_e)
+        _out_J_u[..., 5, 2] = next(_e)
+        _out_J_u[..., 5, 3] = next(_e)
+        _out_J_u[..., 6, 0] = next(_e)
+        _out_J_u[..., 6, 1] = next(_e)
+        _out_J_u[..., 6, 2] = next(_e)
+        _out_J_u[..., 6, 3] = next(_e)
+        _out_J_u[..., 7, 0] = next(_e)
+        _out_J_u[..., 7, 1] = next(_e)
+        _out_J_u[..., 7, 2] = next(_e)
+        _out_J_u[..., 7, 3] = next(_e)
     return _out_J_x, _out_J_u
 
 

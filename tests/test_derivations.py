@@ -133,13 +133,13 @@ def test_combined_eight_pole_network_same_linearisation():
         assert all(zero(a - b) for a, b in zip(nw.linearise(fc), nw.linearise(fs)))
 
 
-# --- the code printers (issue 8, section 5): table-driven, refusing what they cannot print ---
+# --- the code printers: table-driven, refusing what they cannot print ---
 
 @pytest.fixture(scope="module")
 def printers():
-    from mancal.derive.codegen import _CasadiPrinter, _MathPrinter, _NumPyPrinter
+    from mancal.derive.codegen import _CasadiPrinter, _KernelPrinter
 
-    return {"NumPy": _NumPyPrinter(), "math": _MathPrinter(), "CasADi": _CasadiPrinter()}
+    return {"kernel": _KernelPrinter(), "CasADi": _CasadiPrinter()}
 
 
 _x, _y = sp.symbols("x y", real=True)
@@ -173,8 +173,9 @@ def test_printers_refuse_non_real_arithmetic(printers, expr):
 
 
 def test_printers_map_each_table_function_to_its_target(printers):
-    """asin printed as math.asin inside CasADi code before; now every table entry prints
-    as its own target's call, and the printed code evaluates to SymPy's value."""
+    """Every table entry prints as its own target's call (asin once printed as math.asin
+    inside CasADi code), and the printed code evaluates to SymPy's value: the kernel's on
+    both of its modules, math and numpy."""
     import math
 
     import casadi
@@ -190,8 +191,9 @@ def test_printers_map_each_table_function_to_its_target(printers):
         for (target, printer), target_name in zip(printers.items(), names):
             text = printer.doprint(expr)
             assert text.startswith(target_name + "("), (func, target, text)
-            got = eval(text, {"math": math, "numpy": numpy, "casadi": casadi}, dict(values))
-            assert float(got) == pytest.approx(want, rel=1e-14), (func, target)
+            for xp in ((math, numpy) if target == "kernel" else (None,)):
+                got = eval(text, {"xp": xp, "casadi": casadi}, dict(values))
+                assert float(got) == pytest.approx(want, rel=1e-14), (func, target, xp)
 
 
 def test_casadi_printer_prints_no_python_or_math_calls(printers):
