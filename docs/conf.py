@@ -5,7 +5,8 @@ Build (warnings are errors, as in CI)::
     python -m sphinx -W --keep-going -b html docs /tmp/docs-html
 
 The API pages are read from the docstrings of the installed package ``mancal`` (an editable
-install of this checkout, ``pip install -e '.[docs]'``); nothing is generated into ``docs/``.
+install of this checkout, ``pip install -e '.[docs]'``); the only files the build writes into
+``docs/`` are the one-line pages of the modules, ``docs/api/modules/*.rst`` (not committed).
 """
 from __future__ import annotations
 
@@ -60,6 +61,7 @@ suppress_warnings = ["ref.python"]
 import importlib  # noqa: E402
 import pkgutil  # noqa: E402
 import re  # noqa: E402
+from pathlib import Path  # noqa: E402
 
 _OWN_PAGE = {"mancal.errors"}
 
@@ -75,14 +77,39 @@ def _modules(package: str, top_level: bool) -> list[str]:
     return [package, *found]
 
 
+def _page(name: str) -> str:
+    # A package's page is its docstring; the names it re-exports are documented on the pages
+    # of the modules that define them.
+    package = hasattr(importlib.import_module(name), "__path__")
+    return f"{name}\n{'=' * len(name)}\n\n.. automodule:: {name}\n" + ("   :no-members:\n" if package else "")
+
+
+def _write_module_pages(app) -> None:
+    """One page per module, ``api/modules/<module>.rst`` (a build product, not committed): a
+    page per subpackage with every object of every module on it grew past what a browser shows
+    comfortably. Rewritten only where the text changed, so incremental builds stay incremental."""
+    folder = Path(app.srcdir) / "api" / "modules"
+    folder.mkdir(exist_ok=True)
+    for page in Path(app.srcdir, "api").glob("*.rst"):
+        for m in _DIRECTIVE.finditer(page.read_text(encoding="utf-8")):
+            for name in _modules(m.group(1), top_level=bool(m.group(2))):
+                path = folder / f"{name}.rst"
+                if not path.exists() or path.read_text(encoding="utf-8") != _page(name):
+                    path.write_text(_page(name), encoding="utf-8")
+
+
+_DIRECTIVE = re.compile(r"^\.\. mancal-modules:: (\S+)( --top-level)?[ \t]*$", re.MULTILINE)
+
+
 def _expand_module_lists(app, docname, source) -> None:
     def expand(m: re.Match) -> str:
         names = _modules(m.group(1), top_level=bool(m.group(2)))
-        return "\n\n".join(f".. automodule:: {name}" for name in names) + "\n"
+        return ".. toctree::\n   :maxdepth: 1\n\n" + "".join(f"   modules/{name}\n" for name in names)
 
-    source[0] = re.sub(r"^\.\. mancal-modules:: (\S+)( --top-level)?[ \t]*$", expand, source[0], flags=re.MULTILINE)
+    source[0] = _DIRECTIVE.sub(expand, source[0])
 
 
 def setup(app):
+    app.connect("builder-inited", _write_module_pages)
     app.connect("source-read", _expand_module_lists)
     return {"parallel_read_safe": True}
