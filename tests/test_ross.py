@@ -48,15 +48,38 @@ def test_modal_truncation_keeps_the_low_modes(noncollocated):
     assert "dropped" in plant.truncation and plant.dropped > 1500.0
 
 
-def test_first_bending_mode_has_a_node_between_bearing_and_sensor(noncollocated):
-    """The interesting case: the sensor sees the first bending mode with the opposite sign."""
+def _x_modes(plant, pairs: int):
+    """``(frequency in Hz, x of every node)`` of the first ``pairs`` mode pairs of ``K_t``.
+
+    The rotor is axially symmetric: every frequency is a double eigenvalue (an x and a y mode)
+    and the solver may return any basis of that plane; the x mode is the combination with no y
+    motion, the null vector of the pair's y rows (lateral DOFs are x, y, alpha, beta per node).
+    """
     import scipy.linalg as sla
 
-    ex, plant = noncollocated
     lam, Phi = sla.eigh(plant.matrices["K_t"], plant.matrices["M"])
-    first_flexible = Phi[0::4, 4]                   # x of every node
-    b, s = ex.bearing_nodes[0], ex.sensor_nodes[0]
-    assert np.sign(first_flexible[b]) != np.sign(first_flexible[s])
+    out = []
+    for k in range(0, 2 * pairs, 2):
+        assert lam[k + 1] - lam[k] <= 1e-6 * abs(lam[k])
+        pair = Phi[:, k:k + 2]
+        c = np.linalg.svd(pair[1::4])[2][-1]
+        out.append((math.copysign(math.sqrt(abs(lam[k])), lam[k]) / (2 * math.pi), (pair @ c)[0::4]))
+    return out
+
+
+def test_which_bending_modes_have_a_node_between_bearing_and_sensor(noncollocated):
+    """The sensors are outboard of the bearings: the first two bending modes (72 and 146 Hz here)
+    move bearing and sensor the same way; the third and fourth (318 and 411 Hz) have a node
+    between them, so the sensor sees them with the opposite sign (the non-collocated case).
+    Both ends alike (the rotor is symmetric)."""
+    ex, plant = noncollocated
+    modes = _x_modes(plant, 6)
+    assert [f < 0 for f, _ in modes] == [True, True, False, False, False, False]  # 2 unstable pairs
+    for (b, s) in zip(ex.bearing_nodes, ex.sensor_nodes):
+        split = [bool(np.sign(v[b]) != np.sign(v[s])) for _, v in modes[2:]]
+        assert split == [False, False, True, True], [(round(f), sp) for (f, _), sp in zip(modes[2:], split)]
+        for _, v in modes[2:]:
+            assert abs(v[b]) > 1e-2 * np.abs(v).max() and abs(v[s]) > 1e-2 * np.abs(v).max()
 
 
 def test_noncollocated_design_stabilizes_full_order(design):
