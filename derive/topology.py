@@ -54,19 +54,25 @@ subexpressions eliminated).
 """
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass, field
 from typing import Any, Callable
 
 import numpy as np
 import sympy as sp
 
-from mancal.errors import ArgumentError, ParameterError
+from mancal.errors import ArgumentError, ParameterError, ParameterWarning
 from mancal.model.topology import Topology
 
-__all__ = ["TopologyModel", "BearingFigures", "derive_topology", "parameter_values", "parameter_units",
+__all__ = ["TopologyModel", "BearingFigures", "derive_topology", "check_operating_point", "EQUILIBRIUM_TOLERANCE", "parameter_values", "parameter_units",
            "parameter_figure", "parameter_aliases", "staged", "substitute", "x", "y"]
 
 x, y = sp.symbols("x y", real=True)
+
+#: The centred rotor is an equilibrium when the bias force is below this fraction of the sum of
+#: the pole pulls ``sum_k B_k^2 A_k / (2 mu0)``: a symmetric bearing's force cancels to rounding,
+#: about ``n_poles * 1e-16`` of that sum, six decades below.
+EQUILIBRIUM_TOLERANCE = 1e-9
 
 
 @dataclass(frozen=True)
@@ -1057,7 +1063,7 @@ def derive_topology(topology: Topology, uniform: bool = False, simplify: bool = 
                     for r in range(2))
     iron = [(br.label, tidy(ops.div(phi0[j], br.area))) for j, br in enumerate(br0) if br.area is not None]
 
-    return TopologyModel(
+    model = TopologyModel(
         topology=t, parameters=tuple(syms[n] for n in names), inputs=inputs, currents=currents,
         current_law=law, gaps=tuple(_gap(p, syms, True) for p in t.poles),
         reluctances=tuple(branches[gap_branch[k]].R if k not in _tips(t)
@@ -1070,4 +1076,61 @@ def derive_topology(topology: Topology, uniform: bool = False, simplify: bool = 
         iron_labels=tuple(lbl for lbl, _ in iron), iron_flux_density=tuple(e for _, e in iron),
         rotor_potential_reference=reference, flux_current_gradient=flux_di,
         flux_position_gradient=flux_dq)
+    check_operating_point(model)
+    return model
+
+
+def check_operating_point(model: TopologyModel) -> BearingFigures:
+    """Check the bias point a topology file describes: below saturation, and an equilibrium or not.
+
+    Every derivation runs it (:func:`derive_topology`), so that ``mancal derive --topology``
+    refuses what ``mancal model`` would refuse later.
+
+    Parameters
+    ----------
+    model : TopologyModel
+
+    Returns
+    -------
+    BearingFigures
+        The figures at the file's values.
+
+    Raises
+    ------
+    ParameterError
+        A pole face or iron part above ``magnetic.B_sat`` at bias (:meth:`TopologyModel.check_saturation`);
+        the message names the file, the parts and the ``coils[k].bias`` keys that drive them.
+
+    Warns
+    -----
+    ParameterWarning
+        The bias currents pull the centred rotor (more than :data:`EQUILIBRIUM_TOLERANCE` of
+        the pole pulls): the linear model is about a point that is not an equilibrium.
+
+    Examples
+    --------
+    >>> import warnings
+    >>> from mancal.model.topology import load_topology
+    >>> with warnings.catch_warnings(record=True) as caught:
+    ...     warnings.simplefilter("always")
+    ...     fig = derive_topology(load_topology("three_pole"))
+    >>> print(str(caught[0].message).split(": ", 1)[1][:62])
+    the bias currents pull the centred rotor with 115.8 N (f_x = 0
+    """
+    t = model.topology
+    try:
+        fig = model.check_saturation()
+    except ParameterError as exc:
+        biases = ", ".join(f"coils[{c}].bias = {coil.bias:g} A" for c, coil in enumerate(t.coils))
+        raise ParameterError(f"{exc} (the bias currents {biases}; lower them, or raise magnetic.B_sat if "
+                             "the iron allows)") from None
+    pulls = sum(float(b) ** 2 * p.area / (2.0 * t.mu0) for b, p in zip(fig.flux_density, t.poles))
+    force = float(np.hypot(*fig.bias_force))
+    if force > EQUILIBRIUM_TOLERANCE * pulls:
+        fx, fy = (float(v) for v in fig.bias_force)
+        warnings.warn(f"{t.source}: the bias currents pull the centred rotor with {force:.4g} N (f_x = {fx:.4g} N, "
+                      f"f_y = {fy:.4g} N): the centre is not an equilibrium, and the linear model (stiffness, "
+                      "current gain) is about a non-equilibrium point; something else (the rotor's weight, a "
+                      "constant control current) must carry that force", ParameterWarning, stacklevel=3)
+    return fig
 

@@ -76,8 +76,8 @@ from typing import Any, Mapping
 
 from mancal.errors import ParameterError
 from mancal.model.tomlfile import check_keys, number, read_toml, resolve_file, table
-from mancal.model.tomlfile import identifier as _identifier, positive as _positive, string as _string
-from mancal.model.topology import Topology, parse_topology, topology_path
+from mancal.model.tomlfile import identifier as _identifier, in_range, positive as _positive, string as _string
+from mancal.model.topology import TOPOLOGY_DIR, Topology, parse_topology, topology_path
 
 __all__ = [
     "Phase", "BearingSpec", "SensorPlane", "Support", "Excitation", "Rotor", "Machine",
@@ -371,8 +371,9 @@ def parse_machine(data: Mapping[str, Any], source: str = "<machine>", base: Path
         bname = _identifier(_required(entry, "name", where, source), f"{where}.name", source)
         if any(b.name == bname for b in bearings):
             raise ParameterError(f"{source}: {where}.name {bname!r} is used by an earlier bearing")
-        position = number(entry.get("position", 0.0) if rotor.I_xx is None
-                          else _required(entry, "position", where, source), f"{where}.position", source)
+        position = in_range(number(entry.get("position", 0.0) if rotor.I_xx is None
+                                   else _required(entry, "position", where, source), f"{where}.position", source),
+                            f"{where}.position", source, "position")
         if ("topology" in entry) == ("phases" in entry):
             raise ParameterError(f"{source}: {where} needs exactly one of topology (one network) "
                                  "or phases (several networks)")
@@ -442,6 +443,12 @@ def parse_machine(data: Mapping[str, Any], source: str = "<machine>", base: Path
 def _from_topology(data: Mapping[str, Any], source: str, sha256: str) -> Machine:
     """A topology file alone: its bearing on a point mass, ``[rotor] mass`` required."""
     rest = {k: v for k, v in data.items() if k != "rotor"}
+    if "rotor" not in data and Path(source).parent == TOPOLOGY_DIR:
+        name = Path(source).stem
+        raise ParameterError(f"{name!r} is a shipped bearing topology, which has no rotor: derive a machine that "
+                             f"carries it, a machine file (kind = \"machine\", [rotor] mass = ..., [[bearings]] "
+                             f"name = \"a\", topology = \"{name}\") or a copy of {source} with [rotor] mass = ... "
+                             "(kg), or a shipped machine (" + ", ".join(shipped_machines()) + ")")
     if "rotor" not in data:
         raise ParameterError(f"{source}: missing table [rotor] (with key mass): a topology alone is "
                              "derived as one bearing on a point mass; add [rotor] mass = ... (kg) or "
@@ -450,7 +457,7 @@ def _from_topology(data: Mapping[str, Any], source: str, sha256: str) -> Machine
     if not isinstance(rot, Mapping):
         raise ParameterError(f"{source}: rotor must be a table")
     check_keys(rot, {"mass"}, "rotor.", source)
-    mass = _positive(_required(rot, "mass", "rotor", source), "rotor.mass", source)
+    mass = in_range(_positive(_required(rot, "mass", "rotor", source), "rotor.mass", source), "rotor.mass", source)
     top = parse_topology(rest, source=source)
     bearing = BearingSpec(top.name if top.name.isidentifier() else "bearing", 0.0,
                           (Phase("", top, "sin"),))
@@ -468,7 +475,7 @@ def _inline(value: Mapping[str, Any], source: str, default_name: str) -> Topolog
 
 def _rotor(rot: Mapping[str, Any], source: str) -> Rotor:
     check_keys(rot, _ROTOR_KEYS, "rotor.", source)
-    mass = _positive(_required(rot, "mass", "rotor", source), "rotor.mass", source)
+    mass = in_range(_positive(_required(rot, "mass", "rotor", source), "rotor.mass", source), "rotor.mass", source)
     if ("I_xx" in rot) != ("I_yy" in rot):
         raise ParameterError(f"{source}: rotor: give both I_xx and I_yy (a rigid rotor) or neither "
                              "(a point mass)")
@@ -477,12 +484,13 @@ def _rotor(rot: Mapping[str, Any], source: str) -> Rotor:
             if key in rot:
                 raise ParameterError(f"{source}: rotor.{key} needs a rigid rotor (rotor.I_xx, I_yy)")
         return Rotor(mass=mass)
-    ixx = _positive(rot["I_xx"], "rotor.I_xx", source)
-    iyy = _positive(rot["I_yy"], "rotor.I_yy", source)
+    ixx = in_range(_positive(rot["I_xx"], "rotor.I_xx", source), "rotor.I_xx", source)
+    iyy = in_range(_positive(rot["I_yy"], "rotor.I_yy", source), "rotor.I_yy", source)
     izz = number(rot.get("I_zz", 0.0), "rotor.I_zz", source)
     if izz < 0:
         raise ParameterError(f"{source}: rotor.I_zz must not be negative, got {izz!r}")
-    spin = number(rot.get("spin", 0.0), "rotor.spin", source)
+    izz = in_range(izz, "rotor.I_zz", source)
+    spin = in_range(number(rot.get("spin", 0.0), "rotor.spin", source), "rotor.spin", source)
     return Rotor(mass=mass, I_xx=ixx, I_yy=iyy, I_zz=izz, spin=spin)
 
 
@@ -500,7 +508,8 @@ def _excitation(value: Any, source: str) -> Excitation:
         raise ParameterError(f"{source}: excitation.kind must be \"dc\" or \"magnetizing\", got {kind!r}")
     vals = {}
     for key in ("w", "slip", "tau_r", "tau_mag", "pole_pairs"):
-        vals[key] = _positive(_required(value, key, "excitation", source), f"excitation.{key}", source)
+        vals[key] = in_range(_positive(_required(value, key, "excitation", source), f"excitation.{key}", source),
+                             f"excitation.{key}", source)
     if vals["slip"] >= 1:
         raise ParameterError(f"{source}: excitation.slip must be below 1, got {vals['slip']!r}")
     return Excitation(kind="magnetizing", **vals)
@@ -511,7 +520,8 @@ def _sensor(entry: Any, where: str, source: str) -> SensorPlane:
         raise ParameterError(f"{source}: {where} must be a table")
     check_keys(entry, _SENSOR_KEYS, f"{where}.", source)
     name = _identifier(_required(entry, "name", where, source), f"{where}.name", source)
-    return SensorPlane(name, number(_required(entry, "position", where, source), f"{where}.position", source))
+    return SensorPlane(name, in_range(number(_required(entry, "position", where, source), f"{where}.position", source),
+                                      f"{where}.position", source, "position"))
 
 
 def _support(entry: Any, where: str, source: str) -> Support:
@@ -519,12 +529,14 @@ def _support(entry: Any, where: str, source: str) -> Support:
         raise ParameterError(f"{source}: {where} must be a table")
     check_keys(entry, _SUPPORT_KEYS, f"{where}.", source)
     name = _identifier(entry.get("name", f"support{where[9:-1]}"), f"{where}.name", source)
-    pos = number(_required(entry, "position", where, source), f"{where}.position", source)
+    pos = in_range(number(_required(entry, "position", where, source), f"{where}.position", source),
+                   f"{where}.position", source, "position")
     k = number(entry.get("stiffness", 0.0), f"{where}.stiffness", source)
     c = number(entry.get("damping", 0.0), f"{where}.damping", source)
     for key, v in (("stiffness", k), ("damping", c)):
         if v < 0:
             raise ParameterError(f"{source}: {where}.{key} must not be negative, got {v!r}")
+        in_range(v, f"{where}.{key}", source, f"supports.{key}")
     return Support(name, pos, k, c)
 
 

@@ -255,9 +255,24 @@ def shipped_path(name: str) -> Path:
     """
     path = DATA_DIR / f"{name}.toml"
     if not path.is_file():
+        from mancal.model.machine import MACHINE_DIR
+        from mancal.model.topology import TOPOLOGY_DIR
+
+        # A shipped machine is a system once derived: its model package is generated code, which
+        # the runtime (no SymPy) does not write behind the user's back; say the command instead.
+        if (MACHINE_DIR / f"{name}.toml").is_file():
+            raise ParameterError(
+                f"{name!r} is a shipped machine, not a system: derive its model package first, "
+                f"`mancal derive --topology {name} --out {name}`, then use the folder "
+                f"(--system {name}, mancal.load_system({name!r}))")
+        if (TOPOLOGY_DIR / f"{name}.toml").is_file():
+            raise ParameterError(
+                f"{name!r} is a shipped bearing topology, not a system: a system needs a rotor; derive a "
+                f"machine that carries it (a machine file with [[bearings]] topology = {name!r}, or the "
+                "shipped eight_pole_rotor: `mancal derive --topology eight_pole_rotor --out eight_pole_rotor`)")
         raise ParameterError(
             f"unknown system {name!r}: shipped systems are {', '.join(shipped_systems())}, "
-            "or give the path of a TOML file"
+            "or give the path of a TOML file, or the folder of a model package"
         )
     return path
 

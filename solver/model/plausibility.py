@@ -42,6 +42,7 @@ __all__ = [
     "check_spin_inertia",
     "Range",
     "RANGES",
+    "BEARING_RANGES",
     "MATRIX_ENTRY_LIMIT",
     "RangeVerdict",
     "check_range",
@@ -235,6 +236,44 @@ RANGES: dict[str, Range] = {
     "motor.pole_pairs": Range("", (1.0, 64.0), (1.0, 1e4), why="not a machine winding"),
 }
 
+_TURN = "a pole position (angle modulo 360 deg): beyond 1e6 deg a double resolves it only to 1e-10 deg"
+#: The bounds of the keys of topology and machine files (:mod:`mancal.model.topology`,
+#: :mod:`mancal.model.machine`) and of the model-package parameters derived from them, by
+#: ``table.key`` (``poles.area`` for every ``poles[k].area``). Gaps, areas, turns and currents
+#: share the motor-bearing bounds of the same quantity above.
+BEARING_RANGES: dict[str, Range] = {
+    "magnetic.gap": RANGES["magnetic.h"],
+    "magnetic.mu0": RANGES["magnetic.mu0"],
+    # No soft magnetic material saturates above 2.45 T (cobalt-iron); 100 T is beyond any magnet.
+    "magnetic.B_sat": Range("T", (0.1, 2.5), (1e-3, 100.0), why="not a saturation flux density"),
+    "magnetic.leakage_factor": Range("", (1.0, 3.0), (1.0, 100.0), why="a coil linking 100 times its gap flux"),
+    "magnetic.fringing_factor": Range("", (1.0, 3.0), (1.0, 100.0), why="a gap area 100 times the pole face"),
+    "magnetic.leakage_permeance": Range("H", (1e-12, 1e-3), (1e-20, 1.0), why="not a leakage path's permeance"),
+    "coils.bias": Range("A", (0.0, 1e3), (0.0, 1e7), signed=True, why="not a coil current"),
+    "coils.control": Range("A", (0.0, 1e3), (0.0, 1e7), signed=True, why="not a coil current per unit input"),
+    "poles.angle": Range("deg", (0.0, 360.0), (0.0, 1e6), signed=True, why=_TURN),
+    "poles.area": RANGES["magnetic.S_a"],
+    "poles.turns": RANGES["winding.n"],
+    "iron.length": Range("m", (1e-4, 10.0), (1e-9, 1e3), why="not an iron path of a bearing"),
+    "iron.area": RANGES["magnetic.S_a"],
+    "iron.mu_r": Range("", (1.0, 1e6), (1.0, 1e9), why="no material is that permeable"),
+    # A reluctance l / (mu0 mu_r A) of the iron bounds above: 1e-4 m / (mu0 1e6 1 m^2) .. 10 m / (mu0 1e-6 m^2).
+    "iron.reluctance": Range("1/H", (0.0, 1e13), (0.0, 1e27), why="not an iron path's reluctance"),
+    "rotor.mass": RANGES["rotor.m"],
+    "rotor.I_xx": RANGES["rotor.I_xx"],
+    "rotor.I_yy": RANGES["rotor.I_yy"],
+    "rotor.I_zz": Range("kg m^2", (0.0, 1e5), (0.0, 1e12), why="not a rotor's inertia"),
+    "rotor.spin": Range("rad/s", (0.0, 1e5), (0.0, 1e9), signed=True, why="not a rotor speed"),
+    "position": Range("m", (0.0, 10.0), (0.0, 1e3), signed=True, why=_POS),
+    "supports.stiffness": RANGES["axial_bearing.K_h"],
+    "supports.damping": RANGES["axial_bearing.C_h"],
+    "excitation.w": RANGES["motor.w"],
+    "excitation.slip": Range("", (0.0, 0.5), (0.0, 1.0), why="a slip of 1 or more is no motor"),
+    "excitation.tau_r": RANGES["motor.tau_r"],
+    "excitation.tau_mag": RANGES["motor.tau_mag"],
+    "excitation.pole_pairs": RANGES["motor.pole_pairs"],
+}
+
 #: Largest magnitude of a matrix entry (A, B, Q, R): the designs multiply entries (Riccati, Lyapunov,
 #: eigenvalues), and products of entries beyond 1e100 approach the double-precision limit 1.8e308.
 MATRIX_ENTRY_LIMIT: float = 1e100
@@ -256,15 +295,19 @@ class RangeVerdict:
     message: str
 
 
-def check_range(key: str, value: float) -> RangeVerdict:
-    """Check one parameter against its :data:`RANGES` entry (keys without one are plausible).
+def check_range(key: str, value: float, rule: str | None = None) -> RangeVerdict:
+    """Check one parameter against its :data:`RANGES` (or :data:`BEARING_RANGES`) entry.
+
+    Keys without an entry are plausible.
 
     Parameters
     ----------
     key : str
-        ``table.key``, e.g. ``"magnetic.h"``.
+        ``table.key``, e.g. ``"magnetic.h"``; named in the message.
     value : float
         The value in SI units.
+    rule : str, optional
+        The entry to apply when it is not ``key`` (``"poles.turns"`` for ``poles[3].turns``).
 
     Returns
     -------
@@ -279,8 +322,11 @@ def check_range(key: str, value: float) -> RangeVerdict:
     ('implausible', 'rotor.m = 4.91e+06 kg is outside the plausible range 0.001..1e+05 kg')
     >>> check_range("rotor.m", 1e300).verdict
     'meaningless'
+    >>> check_range("poles[0].angle", 1e20, "poles.angle").verdict
+    'meaningless'
     """
-    rng = RANGES.get(key)
+    rule = key if rule is None else rule
+    rng = RANGES.get(rule, BEARING_RANGES.get(rule))
     if rng is None:
         return RangeVerdict("plausible", f"{key} = {value:.6g}")
     mag = abs(value) if rng.signed else value

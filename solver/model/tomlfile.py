@@ -7,12 +7,15 @@ from __future__ import annotations
 
 import math
 import tomllib
+import warnings
 from pathlib import Path
 from typing import Any, Callable, Mapping
 
-from mancal.errors import ParameterError
+from mancal.errors import ParameterError, ParameterWarning
+from mancal.model.plausibility import check_range
 
-__all__ = ["MAX_FILE_BYTES", "resolve_file", "read_toml", "check_keys", "table", "number"]
+__all__ = ["MAX_FILE_BYTES", "resolve_file", "read_toml", "check_keys", "table", "number", "positive", "string",
+           "identifier", "in_range"]
 
 #: Largest input file read (1 MiB): parameter and topology files are a few kB.
 MAX_FILE_BYTES = 1 << 20
@@ -118,6 +121,40 @@ def number(value: Any, key: str, source: str) -> float:
     value = float(value)
     if not math.isfinite(value):
         raise ParameterError(f"{source}: {key} must be finite, got {value!r}")
+    return value
+
+
+def in_range(value: float, key: str, source: str, rule: str | None = None) -> float:
+    """``value`` checked against its plausibility range (:func:`mancal.model.plausibility.check_range`).
+
+    Outside the meaningful range a :class:`~mancal.errors.ParameterError` naming the file and
+    the key; outside the plausible one a :class:`~mancal.errors.ParameterWarning` (a unit slip?).
+
+    Parameters
+    ----------
+    value : float
+    key : str
+        The key as the file spells it (``poles[3].turns``).
+    source : str
+        The file.
+    rule : str, optional
+        The range entry (``poles.turns``), default ``key``.
+
+    Examples
+    --------
+    >>> in_range(5e-4, "magnetic.gap", "f.toml")
+    0.0005
+    >>> try:
+    ...     in_range(1e200, "poles[0].turns", "f.toml", "poles.turns")
+    ... except ParameterError as exc:
+    ...     print(str(exc)[:52])
+    f.toml: poles[0].turns = 1e+200 turns is outside 0.001
+    """
+    verdict = check_range(key, value, rule)
+    if verdict.verdict == "meaningless":
+        raise ParameterError(f"{source}: {verdict.message}")
+    if verdict.verdict == "implausible":
+        warnings.warn(f"{source}: {verdict.message} (a unit slip?); kept as given", ParameterWarning, stacklevel=3)
     return value
 
 

@@ -75,7 +75,7 @@ from typing import Any, Mapping
 
 from mancal.errors import ParameterError
 from mancal.model.tomlfile import check_keys as _check_keys, number as _number, read_toml, resolve_file, table as _table
-from mancal.model.tomlfile import identifier as _identifier, positive as _positive, string as _string
+from mancal.model.tomlfile import identifier as _identifier, in_range, positive as _positive, string as _string
 
 __all__ = [
     "IronPath", "Pole", "Coil", "Topology",
@@ -317,14 +317,21 @@ def parse_topology(data: Mapping[str, Any], source: str = "<topology>") -> Topol
 
     mag = _table(data, "magnetic", source)
     _check_keys(mag, _MAGNETIC_KEYS, "magnetic.", source)
-    gap = _positive(_required(mag, "gap", "magnetic.", source), "magnetic.gap", source)
-    b_sat = _positive(_required(mag, "B_sat", "magnetic.", source), "magnetic.B_sat", source)
-    mu0 = _positive(mag.get("mu0", MU0), "magnetic.mu0", source)
-    leakage = _at_least_one(mag.get("leakage_factor", 1.0), "magnetic.leakage_factor", source)
-    fringing = _at_least_one(mag.get("fringing_factor", 1.0), "magnetic.fringing_factor", source)
+    # Every value within the range where the model means something (plausibility.BEARING_RANGES):
+    # a gap of 1e300 m or 1e200 turns derives a model of zeros or overflows.
+    gap = in_range(_positive(_required(mag, "gap", "magnetic.", source), "magnetic.gap", source),
+                   "magnetic.gap", source)
+    b_sat = in_range(_positive(_required(mag, "B_sat", "magnetic.", source), "magnetic.B_sat", source),
+                     "magnetic.B_sat", source)
+    mu0 = in_range(_positive(mag.get("mu0", MU0), "magnetic.mu0", source), "magnetic.mu0", source)
+    leakage = in_range(_at_least_one(mag.get("leakage_factor", 1.0), "magnetic.leakage_factor", source),
+                       "magnetic.leakage_factor", source)
+    fringing = in_range(_at_least_one(mag.get("fringing_factor", 1.0), "magnetic.fringing_factor", source),
+                        "magnetic.fringing_factor", source)
     leak_perm = None
     if "leakage_permeance" in mag:
-        leak_perm = _positive(mag["leakage_permeance"], "magnetic.leakage_permeance", source)
+        leak_perm = in_range(_positive(mag["leakage_permeance"], "magnetic.leakage_permeance", source),
+                             "magnetic.leakage_permeance", source)
 
     coils = _coils(data, inputs, source)
     poles = _poles(data, {c.name for c in coils}, source)
@@ -356,7 +363,8 @@ def _coils(data: Mapping[str, Any], inputs: tuple[str, ...], source: str) -> tup
             raise ParameterError(f"{source}: {where}.name must not be empty")
         if any(c.name == name for c in coils):
             raise ParameterError(f"{source}: {where}.name {name!r} is used by an earlier coil")
-        bias = _number(entry.get("bias", 0.0), f"{where}.bias", source)
+        bias = in_range(_number(entry.get("bias", 0.0), f"{where}.bias", source), f"{where}.bias", source,
+                        "coils.bias")
         control = entry.get("control", {})
         if not isinstance(control, Mapping):
             raise ParameterError(f"{source}: {where}.control must be a table of input = coefficient")
@@ -364,7 +372,8 @@ def _coils(data: Mapping[str, Any], inputs: tuple[str, ...], source: str) -> tup
             if key not in inputs:
                 raise ParameterError(f"{source}: {where}.control.{key} names no input "
                                      f"(inputs: {', '.join(inputs) or 'none'})")
-        coeffs = tuple(_number(control.get(u, 0.0), f"{where}.control.{u}", source) for u in inputs)
+        coeffs = tuple(in_range(_number(control.get(u, 0.0), f"{where}.control.{u}", source),
+                                f"{where}.control.{u}", source, "coils.control") for u in inputs)
         coils.append(Coil(name=name, bias=bias, control=coeffs))
     return tuple(coils)
 
@@ -380,13 +389,16 @@ def _poles(data: Mapping[str, Any], coil_names: set[str], source: str) -> tuple[
         if not isinstance(entry, Mapping):
             raise ParameterError(f"{source}: {where} must be a table")
         _check_keys(entry, _POLE_KEYS, f"{where}.", source)
-        angle = _number(_required(entry, "angle", f"{where}.", source), f"{where}.angle", source)
+        angle = in_range(_number(_required(entry, "angle", f"{where}.", source), f"{where}.angle", source),
+                         f"{where}.angle", source, "poles.angle")
         for j, other in enumerate(poles):
             # Two poles on one axis would occupy the same stator slot: a typing error, not a design.
             if abs((angle - other.angle + 180.0) % 360.0 - 180.0) < 1e-9:
                 raise ParameterError(f"{source}: {where}.angle {angle} coincides with poles[{j}].angle")
-        area = _positive(_required(entry, "area", f"{where}.", source), f"{where}.area", source)
-        turns = _positive(_required(entry, "turns", f"{where}.", source), f"{where}.turns", source)
+        area = in_range(_positive(_required(entry, "area", f"{where}.", source), f"{where}.area", source),
+                        f"{where}.area", source, "poles.area")
+        turns = in_range(_positive(_required(entry, "turns", f"{where}.", source), f"{where}.turns", source),
+                         f"{where}.turns", source, "poles.turns")
         coil = _string(_required(entry, "coil", f"{where}.", source), f"{where}.coil", source)
         if coil not in coil_names:
             raise ParameterError(f"{source}: {where}.coil {coil!r} is not a coil "
@@ -404,14 +416,13 @@ def _iron(value: Any, where: str, source: str) -> IronPath:
     if not isinstance(value, Mapping):
         raise ParameterError(f"{source}: {where} must be a table with length, area, mu_r")
     _check_keys(value, _IRON_KEYS, f"{where}.", source)
-    length = _positive(_required(value, "length", f"{where}.", source), f"{where}.length", source)
-    area = _positive(_required(value, "area", f"{where}.", source), f"{where}.area", source)
-    mu_r = _at_least_one(_required(value, "mu_r", f"{where}.", source), f"{where}.mu_r", source)
+    length = in_range(_positive(_required(value, "length", f"{where}.", source), f"{where}.length", source),
+                      f"{where}.length", source, "iron.length")
+    area = in_range(_positive(_required(value, "area", f"{where}.", source), f"{where}.area", source),
+                    f"{where}.area", source, "iron.area")
+    mu_r = in_range(_at_least_one(_required(value, "mu_r", f"{where}.", source), f"{where}.mu_r", source),
+                    f"{where}.mu_r", source, "iron.mu_r")
     return IronPath(length=length, area=area, mu_r=mu_r)
-
-
-
-
 
 
 def _required(table: Mapping[str, Any], key: str, where: str, source: str) -> Any:
@@ -420,16 +431,8 @@ def _required(table: Mapping[str, Any], key: str, where: str, source: str) -> An
     return table[key]
 
 
-
-
-
-
 def _at_least_one(value: Any, key: str, source: str) -> float:
     value = _number(value, key, source)
     if value < 1.0:
         raise ParameterError(f"{source}: {key} must be at least 1, got {value!r}")
     return value
-
-
-
-

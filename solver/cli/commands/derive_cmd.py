@@ -21,7 +21,8 @@ def configure(parser: argparse.ArgumentParser) -> None:
                              "checkout; required when mancal is installed, not a checkout)")
     parser.add_argument("--topology", default=None, metavar="FILE",
                         help="a machine file, a topology file with [rotor] mass, or a shipped machine's "
-                             "name: derive it into a model package in --out DIR")
+                             "name (eight_pole_rotor, thesis): derive it into a model package in --out DIR "
+                             "(a package folder is code: load only packages you trust, as any Python package)")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -39,10 +40,19 @@ def run(args: argparse.Namespace) -> int:
                                 "into a folder of your own")
     if importlib.util.find_spec("sympy") is None:
         raise ArgumentError("regeneration needs SymPy: pip install 'mancal[derive]'")
+    child_env = dict(os.environ, PYTHONHASHSEED="0")
     if args.topology is not None:
+        from mancal.derive.topology import derive_topology
         from mancal.model.machine import load_machine
 
-        load_machine(args.topology)   # a bad file is refused (exit 2, named) before DIR is made
+        # A bad file is refused (exit 2, named) before DIR is made: its values at parse time, its
+        # bias point (saturation; a warning off equilibrium) by deriving each bearing network,
+        # a fraction of the package's derivation. The warnings are shown here, one line each.
+        machine = load_machine(args.topology)
+        for top in {id(ph.topology): ph.topology for b in machine.bearings for ph in b.phases}.values():
+            derive_topology(top)
+        # The child derives the same networks again: not the same warnings twice.
+        child_env["PYTHONWARNINGS"] = "ignore::UserWarning"
     if args.out is not None and not args.check:
         from mancal.guards import prepare_output_dir
 
@@ -52,4 +62,4 @@ def run(args: argparse.Namespace) -> int:
            *(["--out", args.out] if args.out else []),
            *(["--topology", args.topology] if args.topology is not None else [])]
     # The fixed hash seed is set here, so that the child need not re-execute itself for it.
-    return subprocess.call(cmd, env=dict(os.environ, PYTHONHASHSEED="0"))
+    return subprocess.call(cmd, env=child_env)
