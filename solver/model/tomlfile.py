@@ -147,8 +147,8 @@ def in_range(value: float, key: str, source: str, rule: str | None = None) -> fl
     >>> try:
     ...     in_range(1e200, "poles[0].turns", "f.toml", "poles.turns")
     ... except ParameterError as exc:
-    ...     print(str(exc)[:52])
-    f.toml: poles[0].turns = 1e+200 turns is outside 0.001
+    ...     print(str(exc)[:56])
+    f.toml: poles[0].turns = 1e+200 turns is outside 0.001..
     """
     verdict = check_range(key, value, rule)
     if verdict.verdict == "meaningless":
