@@ -45,11 +45,14 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 
 from mancal.errors import ArgumentError, ParameterError
+from mancal.loop.controller_loop import ControllerLoop, controller_loop, settled_state
 from mancal.loop.elements import LoopSpec, loop_spec_from_dict, loop_spec_to_dict
+from mancal.model.plausibility import MATRIX_ENTRY_LIMIT
 
 __all__ = ["DiscreteController", "Controller", "controller_from_gain", "controller_from_parametrization",
            "discretize_controller", "controller_from_dict", "load_controller", "KIND", "FORMAT",
-           "RESULT_KEYS", "ControllerLoop", "controller_loop", "settled_state"]
+           "RESULT_KEYS", "ControllerLoop", "controller_loop", "settled_state", "check_realizations",
+           "REALIZATION_TOLERANCE"]
 
 #: ``kind`` of a controller file.
 KIND = "mancal-controller"
@@ -653,6 +656,7 @@ def controller_from_dict(data: Any, source: str = "controller") -> Controller:
     elif loop.digital is not None:
         raise ParameterError(f"{source}: loop.digital is set but discrete is null (give the discrete realization "
                              "or set loop.digital to null for a continuous controller)")
+    check_realizations(mats["A"], mats["B"], mats["C"], mats["D"], discrete, source)
     params = data.get("parameters") or {}
     if not isinstance(params, dict):
         raise ParameterError(f"{source}: parameters must be an object {{name: value}}")
@@ -670,6 +674,79 @@ def controller_from_dict(data: Any, source: str = "controller") -> Controller:
                           results=results)
     except ParameterError as exc:
         raise ParameterError(f"{source}: {exc}") from None
+
+
+#: Relative agreement a file's discrete realization must have with the discretization of its
+#: continuous one, per unit of ``1 + ||[A B] Ts||_1``: the matrix exponential (scaling and
+#: squaring) is accurate to a few units of rounding (1e-16) times that norm, and the file keeps
+#: every digit (JSON of ``repr``), so 1e-8 is eight decades above what a rerun on another
+#: machine can differ by, and far below any edit that changes the controller.
+REALIZATION_TOLERANCE = 1e-8
+
+
+def check_realizations(A: np.ndarray, B: np.ndarray, C: np.ndarray, D: np.ndarray,
+                       discrete: DiscreteController | None, source: str = "controller") -> None:
+    """Refuse a controller file whose two realizations are not one controller.
+
+    ``simulate --controller`` runs the discrete realization and the analyses may use the
+    continuous one, so a file must not hold two different controllers: the discrete one must be
+    the zero-order hold (or the Tustin transform, the other discretization
+    :func:`discretize_controller` writes) of the continuous one at ``discrete.Ts``, each matrix
+    to :data:`REALIZATION_TOLERANCE` of its scale. Every entry must also be at most
+    :data:`~mancal.model.plausibility.MATRIX_ENTRY_LIMIT` in magnitude (finite is not enough:
+    ``-1e300`` overflows the first product).
+
+    Raises
+    ------
+    ParameterError
+        Naming ``source`` and the key (``controller.A``, ``discrete.B``, ...).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from mancal.loop.controller import check_realizations, discretize_controller
+    >>> A, B, C, D = np.array([[-1e4]]), np.array([[1e4]]), np.array([[2.0]]), np.array([[3.0]])
+    >>> check_realizations(A, B, C, D, discretize_controller(A, B, C, D, 1e-4))
+    >>> try:
+    ...     check_realizations(-A, B, C, D, discretize_controller(A, B, C, D, 1e-4), "c.json")
+    ... except ParameterError as exc:
+    ...     print(str(exc)[:76])
+    c.json: discrete.A is not the zero-order hold of controller.A, controller.B
+    """
+    blocks = {"controller": (A, B, C, D)}
+    if discrete is not None:
+        blocks["discrete"] = (discrete.A, discrete.B, discrete.C, discrete.D)
+    for where, mats in blocks.items():
+        for key, M in zip("ABCD", mats):
+            if M.size and float(np.max(np.abs(M))) > MATRIX_ENTRY_LIMIT:
+                raise ParameterError(f"{source}: {where}.{key} has entries of {float(np.max(np.abs(M))):.3g}, above "
+                                     f"{MATRIX_ENTRY_LIMIT:.0e} in magnitude: the loop's products overflow")
+    if discrete is None:
+        return
+    given = blocks["discrete"]
+    scale = 1.0 + float(np.linalg.norm(np.hstack([A, B]) * discrete.Ts, 1)) if A.size else 1.0
+    mismatch = {}
+    for method in ("zoh", "tustin"):
+        try:
+            with np.errstate(all="ignore"):
+                ref = discretize_controller(A, B, C, D, discrete.Ts, method, discrete.delay_samples)
+        except (ParameterError, ArgumentError, np.linalg.LinAlgError):
+            mismatch[method] = ("A", math.inf)          # not representable: no such discretization
+            continue
+        worst = ("", 0.0)
+        for key, G, R in zip("ABCD", given, (ref.A, ref.B, ref.C, ref.D)):
+            if G.size:
+                err = float(np.max(np.abs(G - R))) / (1.0 + float(np.max(np.abs(R))))
+                if not err <= REALIZATION_TOLERANCE * scale and not err < worst[1]:
+                    worst = (key, err)
+        if not worst[0]:
+            return
+        mismatch[method] = worst
+    key, err = mismatch["zoh"]
+    raise ParameterError(f"{source}: discrete.{key} is not the zero-order hold of controller.A, controller.B "
+                         f"(nor their Tustin transform) at discrete.Ts = {discrete.Ts:g} s: relative difference "
+                         f"{err:.3g}, tolerance {REALIZATION_TOLERANCE * scale:.1g}; the file holds two different "
+                         "controllers (write it again with mancal design controller --out)")
 
 
 def load_controller(path: str | Path) -> Controller:
@@ -701,119 +778,3 @@ def load_controller(path: str | Path) -> Controller:
     except json.JSONDecodeError as exc:
         raise ParameterError(f"controller file {p}: not valid JSON ({exc.msg} at line {exc.lineno})") from None
     return controller_from_dict(data, source=f"controller file {p}")
-
-
-@dataclass(frozen=True, eq=False)
-class ControllerLoop:
-    """The linear realistic loop of a controller on a system (SOF form), for analysis.
-
-    Attributes
-    ----------
-    plant : mancal.loop.plant.RealisticPlant
-    loop : AugmentedPlant or DiscreteAugmented
-        Continuous augmented plant, or the sampled one (delay states included) when the
-        controller is digital.
-    K : ndarray
-        The controller's (continuous or discrete) SOF gain.
-    Ts : float or None
-        Sampling period (``None``: continuous).
-    eigenvalues : ndarray (complex)
-        Of the closed loop (``s``-plane, or ``z``-plane when sampled).
-    stabilizing : bool
-        Hurwitz (continuous) or Schur (sampled).
-    spectral_abscissa, spectral_radius : float or None
-        The one that applies (the other ``None``).
-    """
-
-    plant: Any = field(repr=False)
-    loop: Any = field(repr=False)
-    K: np.ndarray = field(repr=False)
-    Ts: float | None
-    eigenvalues: np.ndarray = field(repr=False)
-    stabilizing: bool
-    spectral_abscissa: float | None
-    spectral_radius: float | None
-
-
-def controller_loop(system: Any, controller: Controller, *, positions: Any = None) -> ControllerLoop:
-    """Assemble the linear realistic loop of ``controller`` (its own loop spec) on ``system``.
-
-    Raises
-    ------
-    ArgumentError
-        The controller's sizes do not fit the system's inputs and sensors.
-
-    Examples
-    --------
-    >>> import mancal
-    >>> from mancal.loop.augment import pd2p
-    >>> from mancal.loop.controller import controller_from_parametrization, controller_loop
-    >>> ctl = controller_from_parametrization(pd2p(4, 4, tau=1e-4), [-11155.7, -21.733])
-    >>> cl = controller_loop(mancal.load_system("prototype"), ctl)
-    >>> cl.stabilizing, round(cl.spectral_radius, 3), cl.eigenvalues.size
-    (True, 0.983, 24)
-    """
-    from mancal.loop.augment import augment_plant
-    from mancal.loop.plant import realistic_plant
-    from mancal.loop.sampled import discrete_augment, sampled_plant
-
-    plant = realistic_plant(system, controller.loop, positions=positions)
-    if controller.m != plant.m or controller.q != plant.q:
-        raise ArgumentError(f"the controller maps {controller.q} sensor readings to {controller.m} inputs; the "
-                            f"system has {plant.q} sensors and {plant.m} inputs")
-    if controller.discrete is not None:
-        dig = controller.loop.digital
-        loop: Any = discrete_augment(sampled_plant(plant, dig), controller.nk)
-        K = controller.gain(discrete=True)
-        ev = np.linalg.eigvals(loop.closed_loop(K))
-        rho = float(np.max(np.abs(ev)))
-        return ControllerLoop(plant, loop, K, controller.discrete.Ts, ev, bool(rho < 1.0), None, rho)
-    loop = augment_plant(plant, controller.nk)
-    K = controller.gain()
-    ev = np.linalg.eigvals(loop.Abar + loop.Bbar @ K @ loop.Cbar)
-    absc = float(np.max(ev.real))
-    return ControllerLoop(plant, loop, K, None, ev, bool(absc < 0.0), absc, None)
-
-
-def settled_state(A: Any, B: Any, y0: Any, discrete: bool = True) -> np.ndarray:
-    """A controller's state settled on a constant reading ``y0``: the one rule of "settled".
-
-    The fixed point ``(I - A) z = B y0`` (discrete) or ``A z + B y0 = 0`` (continuous) over the
-    states that have one; states that only integrate (their row of ``I - A``, or of ``A``, is
-    zero) start at zero. Used by the design layer (:mod:`mancal.loop.spec`, its initial weight),
-    the realistic simulation and the report.
-
-    Parameters
-    ----------
-    A : array_like, shape (nk, nk)
-    B : array_like, shape (nk, q)
-    y0 : array_like, shape (q,) or (q, k)
-        One reading, or ``k`` readings as columns.
-    discrete : bool
-
-    Returns
-    -------
-    ndarray, shape (nk,) or (nk, k)
-
-    Examples
-    --------
-    A filtered derivative ``z' = -(z - y)/tau`` settles on the reading itself:
-
-    >>> import numpy as np
-    >>> settled_state([[-1e4]], [[1e4]], [2.0], discrete=False).tolist()
-    [2.0]
-    >>> settled_state([[1.0]], [[1.0]], [2.0]).tolist()    # a pure integrator starts at zero
-    [0.0]
-    """
-    A = np.atleast_2d(np.asarray(A, dtype=float))
-    B = np.asarray(B, dtype=float)
-    y0 = np.asarray(y0, dtype=float)
-    nk = A.shape[0] if A.size else 0
-    z = np.zeros((nk,) + y0.shape[1:])
-    if nk == 0:
-        return z
-    M = (np.eye(nk) - A) if discrete else -A
-    rows = np.flatnonzero(np.any(np.abs(M) > 0, axis=1))
-    if rows.size:
-        z[rows] = np.linalg.lstsq(M[np.ix_(rows, rows)], (B.reshape(nk, -1) @ y0)[rows], rcond=None)[0]
-    return z
