@@ -57,12 +57,14 @@ Quantities: ``stiffness[r, c]`` (``df_r/dq_c`` at the centre and bias, N/m; ``r`
 (T, pole ``k`` at bias, signed), ``force[r]`` (the nonlinear force in ``x``, ``y`` and the
 inputs, N); and for a machine file ``A[i, j]``, ``B[i, j]`` (the averaged model).
 
-Names in formulas: the parameters of :func:`mancal.derive.topology.parameter_values` of the
-topology with identical poles (``uniform=True``: ``h``, ``mu0``, ``A``, ``N``, ``I_bias``,
-``k_fringe``, ``k_leak``, ``R_fe_k``; per pole ``A_k``, ``N_k``, ``I_bias_c`` when the poles or
-biases differ) or their readable names (``gap``, ``pole_area``, ``turns_per_pole``,
-``bias_current``, ``fringing_factor``, ``leakage_factor``: those of ``mancal model --json``),
-``x``, ``y``, the topology's input names, the ``[define]`` names, the constants ``pi`` and
+Names in formulas: the topology's parameter names, those of ``mancal model --json`` and of its
+model package (:func:`mancal.derive.topology.parameter_aliases`): ``gap``, ``mu0``,
+``fringing_factor``, ``leakage_factor``, with a yoke or leakage paths ``yoke_reluctance`` and
+``leakage_permeance``, and for identical poles with one bias ``pole_area``, ``turns_per_pole``,
+``bias_current`` (else per pole ``pole_area_k``, ``turns_k``, ``iron_reluctance_k`` and per
+coil ``bias_current_c``, ``k`` and ``c`` 0-based positions in the file); for a machine its
+parameters with ``_`` for ``.`` (``rotor_mass``, ``a_position``); ``x``, ``y``, the topology's
+input names, the ``[define]`` names, the constants ``pi`` and
 ``E`` and the functions ``sqrt``, ``sin``, ``cos``, ``tan``, ``exp``, ``log``, ``Abs``. ``^``
 is a power, like ``**``; decimal numbers are read as exact decimals. Anything else is refused
 with the unknown names listed: formulas are parsed, never evaluated as Python.
@@ -72,7 +74,8 @@ Examples
 >>> from mancal.model.topology import load_topology
 >>> claims = parse_claims({"kind": "claims", "define": {"alpha": "pi/8"}, "claims": [
 ...     {"name": "k_i", "quantity": "current_gain[x, u_x]",
-...      "formula": "4*k_fringe*mu0*N^2*A*I_bias*cos(alpha)/h^2"}]}, "mine.toml")
+...      "formula": "4*fringing_factor*mu0*turns_per_pole^2*pole_area*bias_current*cos(alpha)/gap^2"}]},
+...     "mine.toml")
 >>> [r.status for r in check_claims(claims, load_topology("eight_pole"))]
 ['holds']
 """
@@ -84,7 +87,7 @@ import tokenize
 from dataclasses import dataclass, field
 from io import StringIO
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any, Callable, Mapping
 
 import numpy as np
 import sympy as sp
@@ -99,17 +102,13 @@ from mancal.model.tomlfile import check_keys, number, read_toml, resolve_file
 from . import topology as dtop
 
 __all__ = ["Claim", "Claims", "ClaimResult", "load_claims", "parse_claims", "check_claims",
-           "shipped_claims", "claims_path", "CLAIMS_DIR", "STATUSES", "READABLE_NAMES"]
+           "shipped_claims", "claims_path", "CLAIMS_DIR", "STATUSES"]
 
 HOLDS, FIRST_ORDER, DIFFERS = "holds", "holds to first order", "differs"
 STATUSES = (HOLDS, FIRST_ORDER, DIFFERS)
 
 #: Folder of the shipped claims files (``mancal/model/data/claims/*.toml``).
 CLAIMS_DIR = Path(_model_topology.__file__).parent / "data" / "claims"
-
-#: Readable names of the uniform topology parameters (those of ``mancal model --json``).
-READABLE_NAMES = {"h": "gap", "A": "pole_area", "N": "turns_per_pole", "I_bias": "bias_current",
-                  "k_fringe": "fringing_factor", "k_leak": "leakage_factor"}
 
 _FUNCTIONS = {"sqrt": sp.sqrt, "sin": sp.sin, "cos": sp.cos, "tan": sp.tan, "exp": sp.exp,
               "log": sp.log, "Abs": sp.Abs, "pi": sp.pi, "E": sp.E}
@@ -435,6 +434,8 @@ class _System:
     variables: tuple[sp.Symbol, ...]             # x, y, inputs (first-order claims)
     scales: dict[sp.Symbol, sp.Expr]             # sample-point scale of each variable
     quantity: Any                                # callable(name, idx, key, source) -> Expr
+    display: dict[sp.Symbol, sp.Symbol] = field(default_factory=dict)   # symbol -> one named as in formulas
+    lower: set[sp.Symbol] = field(default_factory=set)    # parameters >= 1 (and their values >= 1)
 
 
 def _exact(value: float) -> sp.Expr:
@@ -449,10 +450,12 @@ def _topology_system(topology: Any) -> _System:
         model = dtop.derive_topology(topology, uniform=False)
     raw = dtop.parameter_values(topology, model.uniform)
     by_name = {s.name: s for s in model.parameters}
-    names: dict[str, sp.Symbol] = dict(by_name)
-    for raw_name, readable in READABLE_NAMES.items():
-        if raw_name in by_name:
-            names[readable] = by_name[raw_name]
+    # Only the topology's parameter names (the long names of a package): the model's own
+    # symbols (h, A, N, I_bias) are internal, and a formula that uses them by chance must not
+    # be read as meaning them.
+    names: dict[str, sp.Symbol] = {long: by_name[short]
+                                   for long, short in dtop.parameter_aliases(topology, model.uniform).items()}
+    display = {sym: sp.Symbol(long, **sym.assumptions0) for long, sym in names.items()}
     names.update({"x": dtop.x, "y": dtop.y})
     names.update({u.name: u for u in model.inputs})
     values = {by_name[k]: _exact(v) for k, v in raw.items()}
@@ -493,7 +496,9 @@ def _topology_system(topology: Any) -> _System:
             return model.flux_density[index(idx[0], [], n, key, source)]
         return model.force[index(idx[0], axes, 2, key, source)]
 
-    return _System(topology.source, names, values, (dtop.x, dtop.y, *model.inputs), scales, quantity)
+    lower = {by_name[k] for k in ("k_fringe", "k_leak") if k in by_name}
+    return _System(topology.source, names, values, (dtop.x, dtop.y, *model.inputs), scales, quantity, display,
+                   lower)
 
 
 def _inlined(specs: Mapping[str, Any], name: str) -> sp.Matrix:
@@ -555,7 +560,9 @@ def _machine_system(machine: Any) -> _System:
             out.append(int(tok))
         return M[out[0], out[1]]
 
-    return _System(machine.source, names, values, (), {}, quantity)
+    # Factors documented as >= 1 (fringing, leakage) stay >= 1 at the sample points.
+    lower = {p.symbol for p in model.parameters if p.name.endswith(("fringing_factor", "leakage_factor"))}
+    return _System(machine.source, names, values, (), {}, quantity, {}, lower)
 
 
 def _system(system: Any) -> _System:
@@ -733,8 +740,8 @@ def _show(expr: sp.Expr) -> str:
     return text if len(text) <= _SHOW_CHARS else f"(an expression of {sp.count_ops(expr)} operations)"
 
 
-def _fmt_point(pt: Mapping[sp.Symbol, sp.Expr]) -> dict[str, str]:
-    return {s.name: str(v) for s, v in pt.items()}
+def _fmt_point(pt: Mapping[sp.Symbol, sp.Expr], display: Mapping[sp.Symbol, sp.Symbol]) -> dict[str, str]:
+    return {display.get(s, s).name: str(v) for s, v in pt.items()}
 
 
 def _sample_points(claim: Claim, system: _System, names: Mapping[str, sp.Expr], subs: Mapping,
@@ -759,15 +766,17 @@ def _sample_points(claim: Claim, system: _System, names: Mapping[str, sp.Expr], 
         points.append(pt)
     for _ in range(2):
         # Parameters at their values times 0.6 ... 1.4, displacements within 30 % of the gap,
-        # inputs within 30 % of the bias: exact decimals, so the evaluation stays exact.
-        pt = {s: system.values[s] * sp.Rational(int(rng.integers(6, 15)), 10) for s in params}
+        # inputs within 30 % of the bias: exact decimals, so the evaluation stays exact. A
+        # parameter with a lower bound (k_f >= 1) moves up only from it, never below.
+        pt = {s: system.values[s] * sp.Rational(int(rng.integers(10 if s in system.lower else 6, 15)), 10)
+              for s in params}
         pt.update({v: system.scales[v] * sp.Rational(int(rng.integers(-30, 31)), 100) for v in variables})
         points.append(pt)
     return points
 
 
-def _first_order(diff: sp.Expr, variables: tuple[sp.Symbol, ...],
-                 points: list[dict[sp.Symbol, sp.Expr]]) -> tuple[bool, list[str]]:
+def _first_order(diff: sp.Expr, variables: tuple[sp.Symbol, ...], points: list[dict[sp.Symbol, sp.Expr]],
+                 display: Mapping[sp.Symbol, sp.Symbol]) -> tuple[bool, list[str]]:
     """Value and gradient of ``diff`` at the centre (all variables 0): all zero?
 
     Each part is a function of the parameters only: shown zero symbolically, or, when too
@@ -791,7 +800,7 @@ def _first_order(diff: sp.Expr, variables: tuple[sp.Symbol, ...],
                 shown.append(f"{label} 0 at the sample points ({'exact' if exact else '50 digits'})")
                 continue
         ok = False
-        shown.append(f"{label} {_show(e)}")
+        shown.append(f"{label} {_show(e.xreplace(display))}")
     return ok, shown
 
 
@@ -821,13 +830,15 @@ def _check_one(claim: Claim, system: _System, names: dict[str, sp.Expr], assume:
         dv = float(sp.N(d_val, 30))
         rel.append(0.0 if zero else (float(sp.N(r, 30)) / dv if dv != 0 else math.inf))
     # Shown to 6 digits; the exact values are in the result's ``points``.
-    pts_text = "; ".join(", ".join(f"{s.name} = {float(v):.6g}" for s, v in pt.items()) or "(no symbols)"
-                         for pt in points)
+    display = system.display
+    pts_text = "; ".join(", ".join(f"{display.get(s, s).name} = {float(v):.6g}" for s, v in pt.items())
+                         or "(no symbols)" for pt in points)
     res_text = ", ".join("0" if r == 0 else f"{r:.4g}" for r in residuals)
     zero, how = _zero(diff)
     at_points_zero = all(r == 0 for r in residuals)
     big = sp.count_ops(diff) > _SIMPLIFY_OPS
-    derived_text = _show(derived)
+    # In the claim's names (gap, turns_per_pole, ...), not the model's internal symbols.
+    derived_text = _show(derived.xreplace(display))
     if zero:
         status = HOLDS
         evidence = f"derived minus printed is identically zero, shown {how}{assume_text}"
@@ -848,10 +859,10 @@ def _check_one(claim: Claim, system: _System, names: dict[str, sp.Expr], assume:
         if ratio is not None and not ratio.free_symbols:
             ratio_text = f"; printed / derived = {sp.nsimplify(ratio)} = {float(ratio):.6g}"
         elif ratio is not None and sp.count_ops(ratio) <= 40:
-            ratio_text = f"; printed / derived = {sp.factor(ratio)}"
-        first, shown = _first_order(diff, variables, points) if variables else (False, [])
+            ratio_text = f"; printed / derived = {sp.factor(ratio).xreplace(display)}"
+        first, shown = _first_order(diff, variables, points, display) if variables else (False, [])
         status = FIRST_ORDER if first else DIFFERS
-        diff_text = "" if big else f"derived minus printed = {_show(diff)}; "
+        diff_text = "" if big else f"derived minus printed = {_show(diff.xreplace(display))}; "
         evidence = (f"{diff_text}residuals (derived minus printed) {res_text} at the sample points "
                     f"({pts_text}), relative {', '.join(f'{v:+.4g}' for v in rel)}{ratio_text}")
         if variables:
@@ -861,10 +872,11 @@ def _check_one(claim: Claim, system: _System, names: dict[str, sp.Expr], assume:
         evidence += assume_text
     as_claimed = status == HOLDS or (status == FIRST_ORDER and claim.order == 1)
     return ClaimResult(claim.name, claim.quantity, claim.formula, status, derived_text, evidence,
-                       tuple(_fmt_point(pt) for pt in points), tuple(residuals), as_claimed, claim.note)
+                       tuple(_fmt_point(pt, display) for pt in points), tuple(residuals), as_claimed, claim.note)
 
 
-def check_claims(claims: Claims, system: Any) -> list[ClaimResult]:
+def check_claims(claims: Claims, system: Any,
+                 progress: Callable[[int, int, ClaimResult], None] | None = None) -> list[ClaimResult]:
     """Check every claim against the system's derived model.
 
     Parameters
@@ -874,6 +886,9 @@ def check_claims(claims: Claims, system: Any) -> list[ClaimResult]:
     system : Topology or Machine
         A bearing topology (:func:`mancal.model.topology.load_topology`) or a machine
         (:func:`mancal.model.machine.load_machine`, for ``A[i, j]``, ``B[i, j]``).
+    progress : callable, optional
+        Called after each claim as ``progress(k, n, result)`` (``k`` from 1): a large network's
+        claims take seconds each.
 
     Returns
     -------
@@ -899,12 +914,13 @@ def check_claims(claims: Claims, system: Any) -> list[ClaimResult]:
     ...         {"name": "k_i", "quantity": "current_gain[x, u_x]",
     ...          "formula": "4*mu0*turns_per_pole^2*pole_area*bias_current*cos(alpha)/gap^2"},
     ...         {"name": "k_s", "quantity": "stiffness[x, x]",
-    ...          "formula": "4*mu0*N^2*A*I_bias^2*cos(alpha)^2/h^3"}]}, "test_mine.py")
+    ...          "formula": "4*mu0*turns_per_pole^2*pole_area*bias_current^2*cos(alpha)^2/gap^3"}]},
+    ...     "test_mine.py")
     >>> results = check_claims(claims, load_topology("eight_pole"))
     >>> [(r.name, r.status) for r in results]
     [('k_i', 'holds'), ('k_s', 'differs')]
     >>> results[1].derived
-    '4*A*I_bias**2*N**2*mu0/h**3'
+    '4*bias_current**2*mu0*pole_area*turns_per_pole**2/gap**3'
     >>> assert all(r.as_claimed for r in results[:1])
     """
     sysm = _system(system)
@@ -927,5 +943,10 @@ def check_claims(claims: Claims, system: Any) -> list[ClaimResult]:
                    " (with " + ", ".join(f"{k} = {v}" for k, v in claims.assume.items()) + " on both sides)")
     # One random stream per claim, seeded by the file's seed and the claim's position: a
     # claim's points do not depend on how many points the claims before it drew.
-    return [_check_one(c, sysm, names, assume, source, np.random.default_rng([claims.seed, n]), assume_text)
-            for n, c in enumerate(claims.claims)]
+    results = []
+    for n, c in enumerate(claims.claims):
+        results.append(_check_one(c, sysm, names, assume, source, np.random.default_rng([claims.seed, n]),
+                                  assume_text))
+        if progress is not None:
+            progress(n + 1, len(claims.claims), results[-1])
+    return results

@@ -65,7 +65,7 @@ from mancal.errors import ArgumentError, ParameterError, ParameterWarning
 from mancal.model.topology import Topology
 
 __all__ = ["TopologyModel", "BearingFigures", "derive_topology", "check_operating_point", "EQUILIBRIUM_TOLERANCE", "parameter_values", "parameter_units",
-           "parameter_figure", "parameter_aliases", "staged", "substitute", "x", "y"]
+           "parameter_figure", "parameter_aliases", "LONG_NAMES", "staged", "substitute", "x", "y"]
 
 x, y = sp.symbols("x y", real=True)
 
@@ -483,25 +483,38 @@ def parameter_units(topology: Topology, uniform: bool = False) -> dict[str, str]
     return out
 
 
-def parameter_aliases(topology: Topology, uniform: bool = False) -> dict[str, str]:
-    """Long names of the model's parameter symbols: ``{long name: symbol name}``.
+#: Long names of the shared parameter symbols (those of ``mancal model --json`` and of model
+#: packages, without the bearing prefix), and of the per-pole and per-coil ones by their stem.
+LONG_NAMES = {"h": "gap", "mu0": "mu0", "k_fringe": "fringing_factor", "k_leak": "leakage_factor",
+              "P_leak": "leakage_permeance", "R_yoke": "yoke_reluctance", "A": "pole_area",
+              "N": "turns_per_pole", "I_bias": "bias_current"}
+_LONG_STEMS = {"A": "pole_area", "N": "turns", "I_bias": "bias_current", "R_fe": "iron_reluctance"}
 
-    ``gap`` is ``h`` always; with ``uniform=True`` (identical poles and biases) ``pole_area``,
-    ``turns_per_pole`` and ``bias_current`` are ``A``, ``N`` and ``I_bias``. So an expression in
-    the long names (a claim) can be turned into one in the model's symbols.
+
+def parameter_aliases(topology: Topology, uniform: bool = False) -> dict[str, str]:
+    """Long names of the model's parameter symbols: ``{long name: symbol name}``, every parameter.
+
+    The long names are the topology's parameter names as a model package and ``mancal model
+    --json`` write them (:data:`LONG_NAMES`; per pole ``pole_area_k``, ``turns_k``,
+    ``iron_reluctance_k``, per coil ``bias_current_c``), so an expression in them (a claim) can be
+    turned into one in the model's symbols and back.
 
     Examples
     --------
     >>> from mancal.model.topology import load_topology
     >>> parameter_aliases(load_topology("eight_pole"), uniform=True)
-    {'gap': 'h', 'pole_area': 'A', 'turns_per_pole': 'N', 'bias_current': 'I_bias'}
-    >>> parameter_aliases(load_topology("eight_pole"))
-    {'gap': 'h'}
+    {'gap': 'h', 'mu0': 'mu0', 'fringing_factor': 'k_fringe', 'leakage_factor': 'k_leak',
+     'pole_area': 'A', 'turns_per_pole': 'N', 'bias_current': 'I_bias'}
+    >>> list(parameter_aliases(load_topology("three_pole")))[4:7]
+    ['pole_area_0', 'turns_0', 'pole_area_1']
     """
-    out = {"gap": "h"}
-    if uniform:
-        parameter_values(topology, uniform=True)        # refuses differing poles, naming the key
-        out.update(pole_area="A", turns_per_pole="N", bias_current="I_bias")
+    out = {}
+    for name in parameter_values(topology, uniform):    # refuses differing poles with uniform
+        if name in LONG_NAMES:
+            out[LONG_NAMES[name]] = name
+        else:
+            stem, k = name.rsplit("_", 1)
+            out[f"{_LONG_STEMS[stem]}_{k}"] = name
     return out
 
 

@@ -41,13 +41,12 @@ def _claims(*claims, define=None, assume=None, source="mine.toml", **extra):
 K_I = {"name": "k_i", "quantity": "current_gain[x, u_x]",
        "formula": "4*mu0*turns_per_pole^2*pole_area*bias_current*cos(pi/8)/gap^2"}
 K_S_ROSS = {"name": "k_s ROSS", "quantity": "stiffness[x, x]",
-            "formula": "mu0*(2*N)**2*A*I_bias**2*cos(pi/8)/h**3"}
+            "formula": "mu0*(2*turns_per_pole)**2*pole_area*bias_current**2*cos(pi/8)/gap**3"}
 
 
 def _point_values(point):
-    """A result's exact point as floats by readable name."""
-    names = {"h": "gap", "A": "pole_area", "N": "turns_per_pole", "I_bias": "bias_current"}
-    return {names.get(k, k): float(eval(v, {"sqrt": math.sqrt})) for k, v in point.items()}  # noqa: S307
+    """A result's exact point as floats by name (the results name points as the formulas do)."""
+    return {k: float(eval(v, {"sqrt": math.sqrt})) for k, v in point.items()}  # noqa: S307
 
 
 def test_a_true_claim_holds_exactly(eight):
@@ -61,7 +60,7 @@ def test_the_same_claim_without_the_assumed_limit_differs(eight):
     # Without fringing_factor = 1 the derived gain keeps k_fringe: the claim is then not exact.
     (r,) = check_claims(_claims(K_I), eight)
     assert r.status == "differs" and not r.as_claimed
-    assert "k_fringe" in r.derived
+    assert "fringing_factor" in r.derived and "k_fringe" not in r.derived
 
 
 def test_a_false_claim_differs_with_its_residuals(eight):
@@ -87,15 +86,16 @@ def test_a_false_claim_differs_with_its_residuals(eight):
 def test_stated_points_are_used_and_reported(eight):
     claim = {**K_S_ROSS, "points": [{"gap": 4e-4, "bias_current": 1.5}]}
     (r,) = check_claims(_claims(claim, assume={"fringing_factor": 1}), eight)
-    assert r.points[0]["h"] == "1/2500" and r.points[0]["I_bias"] == "3/2"
-    assert r.points[0]["N"] == "120"       # not stated: the topology's value
+    assert r.points[0]["gap"] == "1/2500" and r.points[0]["bias_current"] == "3/2"
+    assert r.points[0]["turns_per_pole"] == "120"       # not stated: the topology's value
     derived = 4 * MU0 * 120**2 * 8e-4 * 1.5**2 / 4e-4**3
     printed = MU0 * 240**2 * 8e-4 * 1.5**2 * math.cos(ALPHA) / 4e-4**3
     assert r.residuals[0] == pytest.approx(derived - printed, rel=1e-9)
 
 
 def test_first_order_claim(eight):
-    lin = ("4*mu0*N^2*A*I_bias^2*x/h^3 + 4*mu0*N^2*A*I_bias*cos(pi/8)*u_x/h^2")
+    lin = ("4*mu0*turns_per_pole^2*pole_area*bias_current^2*x/gap^3"
+           " + 4*mu0*turns_per_pole^2*pole_area*bias_current*cos(pi/8)*u_x/gap^2")
     claim = {"name": "linear f_x", "quantity": "force[x]", "formula": lin, "order": 1}
     exact_claim = {**claim, "name": "linear f_x, as exact"}
     del exact_claim["order"]
@@ -119,7 +119,8 @@ def test_first_order_claim(eight):
 
 def test_a_wrong_first_order_claim_differs_and_names_the_gradient(eight):
     claim = {"name": "f_x cos^2", "quantity": "force[x]", "order": 1,
-             "formula": "4*mu0*N^2*A*I_bias^2*cos(pi/8)^2*x/h^3 + 4*mu0*N^2*A*I_bias*cos(pi/8)*u_x/h^2"}
+             "formula": "4*mu0*turns_per_pole^2*pole_area*bias_current^2*cos(pi/8)^2*x/gap^3"
+                        " + 4*mu0*turns_per_pole^2*pole_area*bias_current*cos(pi/8)*u_x/gap^2"}
     (r,) = check_claims(_claims(claim, assume={"fringing_factor": 1}), eight)
     assert r.status == "differs" and not r.as_claimed
     assert "d/du_x 0" in r.evidence and "d/dx 0," not in r.evidence
@@ -166,10 +167,10 @@ def test_machine_entries_of_B(tmp_path):
      r"mine\.toml: claims\[0\]\.formula: unknown name\(s\) turns in"),
     ({"name": "a", "quantity": "stiffness[x, x]", "formula": "__import__('os').system('true')"},
      r"mine\.toml: claims\[0\]\.formula: unknown name\(s\) __import__"),
-    ({"name": "a", "quantity": "stiffness[x, x]", "formula": "h.__class__"},
+    ({"name": "a", "quantity": "stiffness[x, x]", "formula": "gap.__class__"},
      r"claims\[0\]\.formula: unknown name\(s\) __class__"),
-    ({"name": "a", "quantity": "stiffness[x, x]", "formula": "h; h"},
-     r"claims\[0\]\.formula: 'h; h' uses ';'"),
+    ({"name": "a", "quantity": "stiffness[x, x]", "formula": "gap; gap"},
+     r"claims\[0\]\.formula: 'gap; gap' uses ';'"),
     ({"name": "a", "quantity": "stiffness[x, z]", "formula": "1"},
      r"claims\[0\]\.quantity: index 'z' is not one of x, y"),
     ({"name": "a", "quantity": "flux_density[8]", "formula": "1"},

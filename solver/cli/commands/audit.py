@@ -17,7 +17,9 @@ from __future__ import annotations
 import argparse
 import importlib.util
 import shutil
+import sys
 import textwrap
+import time
 from pathlib import Path
 
 from mancal.cli.commands._common import print_json
@@ -113,6 +115,22 @@ def _load_system(given: str):
                          f"{', '.join(mt.shipped_topologies())}; machines: {', '.join(shipped_machines())}")
 
 
+class _Progress:
+    """One stderr line per claim once the check has run for :attr:`AFTER_S` (a large network's
+    claims take seconds each; short checks stay quiet)."""
+
+    AFTER_S = 2.0
+
+    def __init__(self) -> None:
+        self.start = time.perf_counter()
+
+    def __call__(self, k: int, n: int, result) -> None:
+        elapsed = time.perf_counter() - self.start
+        if elapsed >= self.AFTER_S:
+            print(f"claim {k} of {n} ({result.name}): {result.status}, {elapsed:.1f} s", file=sys.stderr,
+                  flush=True)
+
+
 def _claims(args: argparse.Namespace) -> int:
     if args.status is not None:
         raise ArgumentError("--status filters the thesis audit; with --claims every claim is reported")
@@ -124,7 +142,7 @@ def _claims(args: argparse.Namespace) -> int:
     given = args.system if args.system is not None else claims.system
     if given is None:
         raise ArgumentError(f"--system: {claims.source} names no system; pass --system TOPOLOGY")
-    results = check_claims(claims, _load_system(given))
+    results = check_claims(claims, _load_system(given), progress=_Progress())
     failed = [r for r in results if not r.as_claimed]
     if args.json:
         print_json({"claims": claims.source, "system": given, "results": [r.to_dict() for r in results],
