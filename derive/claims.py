@@ -1,4 +1,4 @@
-"""Checking one's own hand derivations against a topology's derived model (issue 9, item 5).
+"""Checking one's own hand derivations against a topology's derived model.
 
 A *claims file* states printed formulas for named derived quantities of a bearing topology (a
 force, a stiffness, a current gain, an inductance, a flux density) -- or of a machine, an entry

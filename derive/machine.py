@@ -1,7 +1,8 @@
 """A machine's model from first principles: its bearings' networks on the generalized rigid rotor.
 
 From a :class:`~mancal.model.machine.Machine` this module builds every function of a model
-package (``notes/MODEL_PACKAGE.md``) as :class:`~mancal.derive.codegen.FunctionSpec` objects:
+package (the contract of :mod:`mancal.model.package`, described in ``docs/reference/bearings.rst``,
+"Model packages") as :class:`~mancal.derive.codegen.FunctionSpec` objects:
 
 - per bearing, each phase's network from :func:`mancal.derive.topology.derive_topology` (pole
   fluxes, reluctances, the linearisation at the centre and bias, inductances, flux densities),

@@ -1,4 +1,4 @@
-"""Controller objects and controller files (issue 10; contract in the project notes).
+"""Controller objects and controller files (their keys: :meth:`Controller.to_dict`).
 
 A :class:`Controller` is a linear dynamic output feedback from the sensor readings ``y``
 (``q`` of them) to the commanded currents ``u`` (``m``), in the thesis's sign convention

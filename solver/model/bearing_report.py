@@ -17,7 +17,7 @@ __all__ = ["BearingReport", "bearing_figures", "load_capacity"]
 
 @dataclass(frozen=True, eq=False)
 class BearingReport:
-    """A package bearing's figures at the centre and bias (issue 9 item 4), SI units.
+    """A package bearing's figures at the centre and bias, SI units.
 
     Attributes
     ----------
