@@ -950,7 +950,8 @@ def _tips(t: Topology) -> set[int]:
     return {k for k, p in enumerate(t.poles) if p.iron is not None}
 
 
-def derive_topology(topology: Topology, uniform: bool = False, simplify: bool = False) -> TopologyModel:
+def derive_topology(topology: Topology, uniform: bool = False, simplify: bool = False,
+                    check: bool = True) -> TopologyModel:
     """Derive a topology's model from its reluctance network (see the module docstring).
 
     Parameters
@@ -963,6 +964,10 @@ def derive_topology(topology: Topology, uniform: bool = False, simplify: bool = 
         Cancel and factor the centre/bias expressions (readable closed forms). Off by default:
         the numeric evaluation and the generated code do not need it, and with distinct symbols
         per pole (or a yoke) the factorization is slow.
+    check : bool
+        Check the file's bias point (:func:`check_operating_point`: saturation refused, a
+        non-equilibrium centre warned). ``False`` derives a network only to explore it at other
+        values (:meth:`TopologyModel.evaluate`).
 
     Returns
     -------
@@ -972,6 +977,8 @@ def derive_topology(topology: Topology, uniform: bool = False, simplify: bool = 
     ------
     ArgumentError
         ``uniform=True`` for a topology whose poles or biases differ.
+    ParameterError
+        With ``check``: the bias drives a pole or an iron part above ``magnetic.B_sat``.
 
     Examples
     --------
@@ -1089,7 +1096,8 @@ def derive_topology(topology: Topology, uniform: bool = False, simplify: bool = 
         iron_labels=tuple(lbl for lbl, _ in iron), iron_flux_density=tuple(e for _, e in iron),
         rotor_potential_reference=reference, flux_current_gradient=flux_di,
         flux_position_gradient=flux_dq)
-    check_operating_point(model)
+    if check:
+        check_operating_point(model)
     return model
 
 

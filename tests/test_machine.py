@@ -371,7 +371,7 @@ def test_topology_alone_needs_rotor_mass(tmp_path):
         parse_machine(doc, source="inline")
 
 
-@pytest.mark.parametrize("extra", ["", "[yoke]\nlength = 0.25\narea = 4.0e-4\nmu_r = 3000\n"])
+@pytest.mark.parametrize("extra", ["", "[yoke]\nlength = 0.25\narea = 5.0e-4\nmu_r = 3000\n"])  # 0.97 T yoke
 def test_general_networks(tmp_path, extra):
     """Networks that are not a star (leakage between tips, pole bodies, a yoke) use derive_topology's
     nodal fluxes, staged and differentiated in forward mode: force, figures and Jacobians agree."""

@@ -622,8 +622,10 @@ def test_saturation_of_the_iron_is_an_error_naming_the_part():
     assert "poles[0].iron" in message and "poles[1].iron" in message and "poles[2]" not in message
     assert "yoke(poles[2]" not in message
     # A thin yoke saturates first, at the shipped bias; B_sat can also be given.
-    thin = derive_topology(dataclasses.replace(model.topology,
-                                               yoke=dataclasses.replace(model.topology.yoke, area=3e-4)))
+    thin_top = dataclasses.replace(model.topology, yoke=dataclasses.replace(model.topology.yoke, area=3e-4))
+    with pytest.raises(ParameterError, match=r"yoke\(poles\[0\]-poles\[1\]\): flux density 1\.58 T"):
+        derive_topology(thin_top)                        # derivation checks the file's bias point
+    thin = derive_topology(thin_top, check=False)
     with pytest.raises(ParameterError, match=r"yoke\(poles\[0\]-poles\[1\]\): flux density 1\.58 T"):
         thin.check_saturation()
     with pytest.raises(ParameterError, match="exceeds B_sat = 0.5 T"):

@@ -489,7 +489,7 @@ def _rotor(rot: Mapping[str, Any], source: str) -> Rotor:
     izz = number(rot.get("I_zz", 0.0), "rotor.I_zz", source)
     if izz < 0:
         raise ParameterError(f"{source}: rotor.I_zz must not be negative, got {izz!r}")
-    izz = in_range(izz, "rotor.I_zz", source)
+    izz = in_range(izz, "rotor.I_zz", source, "machine.rotor.I_zz")
     spin = in_range(number(rot.get("spin", 0.0), "rotor.spin", source), "rotor.spin", source)
     return Rotor(mass=mass, I_xx=ixx, I_yy=iyy, I_zz=izz, spin=spin)
 

@@ -318,7 +318,7 @@ def exec_module(code: bytes, path: Path, folder: Path) -> ModuleType:
 #: Range rules (:mod:`mancal.model.plausibility`) of the generator's parameter names, by the
 #: name's last part (``a.B.turns_per_pole`` -> ``turns_per_pole``, per-pole suffixes dropped).
 _PARAMETER_RULES = {
-    "mass": "rotor.mass", "I_xx": "rotor.I_xx", "I_yy": "rotor.I_yy", "I_zz": "rotor.I_zz", "spin": "rotor.spin",
+    "mass": "rotor.mass", "I_xx": "rotor.I_xx", "I_yy": "rotor.I_yy", "I_zz": "machine.rotor.I_zz", "spin": "rotor.spin",
     "position": "position", "gap": "magnetic.gap", "mu0": "magnetic.mu0",
     "fringing_factor": "magnetic.fringing_factor", "leakage_factor": "magnetic.leakage_factor",
     "leakage_permeance": "magnetic.leakage_permeance", "yoke_reluctance": "iron.reluctance",
@@ -341,10 +341,10 @@ def parameter_rule(name: str) -> str | None:
     --------
     >>> parameter_rule("a.B.turns_per_pole"), parameter_rule("b.pole_area_3"), parameter_rule("h")
     ('poles.turns', 'poles.area', 'magnetic.h')
-    >>> parameter_rule("excitation.w"), parameter_rule("something_else") is None
-    ('excitation.w', True)
+    >>> parameter_rule("excitation.w"), parameter_rule("rotor.I_zz"), parameter_rule("something_else") is None
+    ('excitation.w', 'machine.rotor.I_zz', True)
     """
-    if name in BEARING_RANGES or name in RANGES:
+    if name in BEARING_RANGES:
         return name
     last = name.rsplit(".", 1)[-1]
     base = last.rsplit("_", 1)[0] if "_" in last and last.rsplit("_", 1)[1].isdigit() else last

@@ -262,7 +262,8 @@ BEARING_RANGES: dict[str, Range] = {
     "rotor.mass": RANGES["rotor.m"],
     "rotor.I_xx": RANGES["rotor.I_xx"],
     "rotor.I_yy": RANGES["rotor.I_yy"],
-    "rotor.I_zz": Range("kg m^2", (0.0, 1e5), (0.0, 1e12), why="not a rotor's inertia"),
+    # A machine file's I_zz may be 0 (no spin inertia given); the thesis's parameter file's may not.
+    "machine.rotor.I_zz": Range("kg m^2", (0.0, 1e5), (0.0, 1e12), why="not a rotor's inertia"),
     "rotor.spin": Range("rad/s", (0.0, 1e5), (0.0, 1e9), signed=True, why="not a rotor speed"),
     "position": Range("m", (0.0, 10.0), (0.0, 1e3), signed=True, why=_POS),
     "supports.stiffness": RANGES["axial_bearing.K_h"],
