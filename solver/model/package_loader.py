@@ -267,9 +267,9 @@ def read_verified(folder: Path, fname: str, digest: Any, src: str) -> bytes:
     --------
     >>> import tempfile, pathlib, hashlib
     >>> d = pathlib.Path(tempfile.mkdtemp())
-    >>> _ = (d / "m.py").write_bytes(b"X = 1\n")
-    >>> read_verified(d, "m.py", hashlib.sha256(b"X = 1\n").hexdigest(), "pkg")
-    b'X = 1\n'
+    >>> _ = (d / "m.py").write_bytes(b"X = 1\\n")
+    >>> read_verified(d, "m.py", hashlib.sha256(b"X = 1\\n").hexdigest(), "pkg")
+    b'X = 1\\n'
     """
     if not isinstance(fname, str) or Path(fname).name != fname or fname in ("", ".", ".."):
         raise ParameterError(f"{src}: {MANIFEST} files names {fname!r}, not a file of the folder")
@@ -301,7 +301,7 @@ def exec_module(code: bytes, path: Path, folder: Path) -> ModuleType:
     Examples
     --------
     >>> import pathlib
-    >>> exec_module(b"X = 2 + 3\n", pathlib.Path("/pkg/m.py"), pathlib.Path("/pkg")).X
+    >>> exec_module(b"X = 2 + 3\\n", pathlib.Path("/pkg/m.py"), pathlib.Path("/pkg")).X
     5
     """
     digest = hashlib.sha256(str(folder).encode() + b"\0" + code).hexdigest()[:16]
@@ -370,7 +370,7 @@ def checked_value(value: float, name: str, source: str, error: type[Exception] =
     >>> try:
     ...     checked_value(-8.0, "rotor.mass", "pkg")
     ... except ParameterError as exc:
-    ...     print(str(exc)[:40])
+    ...     print(str(exc)[:41])
     pkg: rotor.mass = -8 kg is outside 1e-09.
     """
     rule = parameter_rule(name)
