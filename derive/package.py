@@ -3,7 +3,8 @@
 :func:`package_files` returns ``{file name: text}`` and touches no file;
 :mod:`mancal.derive.__main__` writes or checks them. The layout and the manifest's keys are the
 contract of :mod:`mancal.model.package` (``docs/reference/bearings.rst``, "Model packages"):
-``__init__.py`` (a docstring naming the source, importing nothing), ``manifest.json``, ``numpy_model.py`` and ``casadi_model.py`` (the conventions of
+``__init__.py`` (a docstring naming the source, importing nothing), ``manifest.json``,
+``numpy_model.py`` and ``casadi_model.py`` (the conventions of
 ``mancal.generated``: batched NumPy functions with ``p`` last, CasADi builders with
 ``functions()`` and ``function(name)``). Generated code never imports SymPy.
 

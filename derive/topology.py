@@ -64,8 +64,9 @@ import sympy as sp
 from mancal.errors import ArgumentError, ParameterError, ParameterWarning
 from mancal.model.topology import Topology
 
-__all__ = ["TopologyModel", "BearingFigures", "derive_topology", "check_operating_point", "EQUILIBRIUM_TOLERANCE", "parameter_values", "parameter_units",
-           "parameter_figure", "parameter_aliases", "LONG_NAMES", "staged", "substitute", "x", "y"]
+__all__ = ["TopologyModel", "BearingFigures", "derive_topology", "check_operating_point",
+           "EQUILIBRIUM_TOLERANCE", "parameter_values", "parameter_units", "parameter_figure",
+           "parameter_aliases", "LONG_NAMES", "staged", "substitute", "x", "y"]
 
 x, y = sp.symbols("x y", real=True)
 

@@ -318,7 +318,8 @@ def exec_module(code: bytes, path: Path, folder: Path) -> ModuleType:
 #: Range rules (:mod:`mancal.model.plausibility`) of the generator's parameter names, by the
 #: name's last part (``a.B.turns_per_pole`` -> ``turns_per_pole``, per-pole suffixes dropped).
 _PARAMETER_RULES = {
-    "mass": "rotor.mass", "I_xx": "rotor.I_xx", "I_yy": "rotor.I_yy", "I_zz": "machine.rotor.I_zz", "spin": "rotor.spin",
+    "mass": "rotor.mass", "I_xx": "rotor.I_xx", "I_yy": "rotor.I_yy", "I_zz": "machine.rotor.I_zz",
+    "spin": "rotor.spin",
     "position": "position", "gap": "magnetic.gap", "mu0": "magnetic.mu0",
     "fringing_factor": "magnetic.fringing_factor", "leakage_factor": "magnetic.leakage_factor",
     "leakage_permeance": "magnetic.leakage_permeance", "yoke_reluctance": "iron.reluctance",
