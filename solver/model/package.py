@@ -50,15 +50,22 @@ values replace the manifest's in the packed vector ``p``.
 
 Trust
 -----
-Loading a package *runs its Python code* (the generated modules are imported). The hashes in
-the manifest detect a file changed after generation, not a malicious package: load only
-packages you generated or trust, as you would any Python module.
+A package folder is code: loading it *runs its Python* (the generated modules). Trust a package
+as you would any Python package, and load only packages you generated or trust. The hashes in
+the manifest detect a file changed after generation, not a malicious package; what they do
+guarantee is that the code run is the code hashed: each file is read once, its sha256 checked,
+and those bytes compiled with :func:`compile` and executed in a fresh module (no cached
+bytecode from ``__pycache__`` is read). Every value of the manifest is checked against the
+plausibility ranges of the topology and machine files (:mod:`mancal.model.plausibility`): a
+negative mass or a gap of ``1e300`` m is refused, naming ``manifest.json`` and the parameter.
 
-Modules are imported by file path with :mod:`importlib` under a name unique to the folder and
-its content (``mancal_model_package_<digest>_numpy_model``), without touching ``sys.path`` or
+The modules are named after the folder and their content
+(``mancal_model_package_<digest>_numpy_model``) and never enter ``sys.path`` or
 ``sys.modules``, so two packages (or two versions of one) can be loaded in the same process.
+The loader is :mod:`mancal.model.package_loader`, the plant :mod:`mancal.model.package_plant`,
+the bearing figures :mod:`mancal.model.bearing_report`; their public names are importable from
+here.
 """
-from __future__ import annotations
 from __future__ import annotations
 
 from mancal.model.bearing_report import BearingReport, bearing_figures, load_capacity
