@@ -54,19 +54,26 @@ subexpressions eliminated).
 """
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass, field
 from typing import Any, Callable
 
 import numpy as np
 import sympy as sp
 
-from mancal.errors import ArgumentError, ParameterError
+from mancal.errors import ArgumentError, ParameterError, ParameterWarning
 from mancal.model.topology import Topology
 
-__all__ = ["TopologyModel", "BearingFigures", "derive_topology", "parameter_values", "parameter_units",
-           "parameter_figure", "parameter_aliases", "staged", "substitute", "x", "y"]
+__all__ = ["TopologyModel", "BearingFigures", "derive_topology", "check_operating_point",
+           "EQUILIBRIUM_TOLERANCE", "parameter_values", "parameter_units", "parameter_figure",
+           "parameter_aliases", "LONG_NAMES", "staged", "substitute", "x", "y"]
 
 x, y = sp.symbols("x y", real=True)
+
+#: The centred rotor is an equilibrium when the bias force is below this fraction of the sum of
+#: the pole pulls ``sum_k B_k^2 A_k / (2 mu0)``: a symmetric bearing's force cancels to rounding,
+#: about ``n_poles * 1e-16`` of that sum, six decades below.
+EQUILIBRIUM_TOLERANCE = 1e-9
 
 
 @dataclass(frozen=True)
@@ -477,25 +484,38 @@ def parameter_units(topology: Topology, uniform: bool = False) -> dict[str, str]
     return out
 
 
-def parameter_aliases(topology: Topology, uniform: bool = False) -> dict[str, str]:
-    """Long names of the model's parameter symbols: ``{long name: symbol name}``.
+#: Long names of the shared parameter symbols (those of ``mancal model --json`` and of model
+#: packages, without the bearing prefix), and of the per-pole and per-coil ones by their stem.
+LONG_NAMES = {"h": "gap", "mu0": "mu0", "k_fringe": "fringing_factor", "k_leak": "leakage_factor",
+              "P_leak": "leakage_permeance", "R_yoke": "yoke_reluctance", "A": "pole_area",
+              "N": "turns_per_pole", "I_bias": "bias_current"}
+_LONG_STEMS = {"A": "pole_area", "N": "turns", "I_bias": "bias_current", "R_fe": "iron_reluctance"}
 
-    ``gap`` is ``h`` always; with ``uniform=True`` (identical poles and biases) ``pole_area``,
-    ``turns_per_pole`` and ``bias_current`` are ``A``, ``N`` and ``I_bias``. So an expression in
-    the long names (a claim) can be turned into one in the model's symbols.
+
+def parameter_aliases(topology: Topology, uniform: bool = False) -> dict[str, str]:
+    """Long names of the model's parameter symbols: ``{long name: symbol name}``, every parameter.
+
+    The long names are the topology's parameter names as a model package and ``mancal model
+    --json`` write them (:data:`LONG_NAMES`; per pole ``pole_area_k``, ``turns_k``,
+    ``iron_reluctance_k``, per coil ``bias_current_c``), so an expression in them (a claim) can be
+    turned into one in the model's symbols and back.
 
     Examples
     --------
     >>> from mancal.model.topology import load_topology
     >>> parameter_aliases(load_topology("eight_pole"), uniform=True)
-    {'gap': 'h', 'pole_area': 'A', 'turns_per_pole': 'N', 'bias_current': 'I_bias'}
-    >>> parameter_aliases(load_topology("eight_pole"))
-    {'gap': 'h'}
+    {'gap': 'h', 'mu0': 'mu0', 'fringing_factor': 'k_fringe', 'leakage_factor': 'k_leak',
+     'pole_area': 'A', 'turns_per_pole': 'N', 'bias_current': 'I_bias'}
+    >>> list(parameter_aliases(load_topology("three_pole")))[4:7]
+    ['pole_area_0', 'turns_0', 'pole_area_1']
     """
-    out = {"gap": "h"}
-    if uniform:
-        parameter_values(topology, uniform=True)        # refuses differing poles, naming the key
-        out.update(pole_area="A", turns_per_pole="N", bias_current="I_bias")
+    out = {}
+    for name in parameter_values(topology, uniform):    # refuses differing poles with uniform
+        if name in LONG_NAMES:
+            out[LONG_NAMES[name]] = name
+        else:
+            stem, k = name.rsplit("_", 1)
+            out[f"{_LONG_STEMS[stem]}_{k}"] = name
     return out
 
 
@@ -931,7 +951,8 @@ def _tips(t: Topology) -> set[int]:
     return {k for k, p in enumerate(t.poles) if p.iron is not None}
 
 
-def derive_topology(topology: Topology, uniform: bool = False, simplify: bool = False) -> TopologyModel:
+def derive_topology(topology: Topology, uniform: bool = False, simplify: bool = False,
+                    check: bool = True) -> TopologyModel:
     """Derive a topology's model from its reluctance network (see the module docstring).
 
     Parameters
@@ -944,6 +965,10 @@ def derive_topology(topology: Topology, uniform: bool = False, simplify: bool = 
         Cancel and factor the centre/bias expressions (readable closed forms). Off by default:
         the numeric evaluation and the generated code do not need it, and with distinct symbols
         per pole (or a yoke) the factorization is slow.
+    check : bool
+        Check the file's bias point (:func:`check_operating_point`: saturation refused, a
+        non-equilibrium centre warned). ``False`` derives a network only to explore it at other
+        values (:meth:`TopologyModel.evaluate`).
 
     Returns
     -------
@@ -953,6 +978,8 @@ def derive_topology(topology: Topology, uniform: bool = False, simplify: bool = 
     ------
     ArgumentError
         ``uniform=True`` for a topology whose poles or biases differ.
+    ParameterError
+        With ``check``: the bias drives a pole or an iron part above ``magnetic.B_sat``.
 
     Examples
     --------
@@ -1057,7 +1084,7 @@ def derive_topology(topology: Topology, uniform: bool = False, simplify: bool = 
                     for r in range(2))
     iron = [(br.label, tidy(ops.div(phi0[j], br.area))) for j, br in enumerate(br0) if br.area is not None]
 
-    return TopologyModel(
+    model = TopologyModel(
         topology=t, parameters=tuple(syms[n] for n in names), inputs=inputs, currents=currents,
         current_law=law, gaps=tuple(_gap(p, syms, True) for p in t.poles),
         reluctances=tuple(branches[gap_branch[k]].R if k not in _tips(t)
@@ -1070,4 +1097,62 @@ def derive_topology(topology: Topology, uniform: bool = False, simplify: bool = 
         iron_labels=tuple(lbl for lbl, _ in iron), iron_flux_density=tuple(e for _, e in iron),
         rotor_potential_reference=reference, flux_current_gradient=flux_di,
         flux_position_gradient=flux_dq)
+    if check:
+        check_operating_point(model)
+    return model
+
+
+def check_operating_point(model: TopologyModel) -> BearingFigures:
+    """Check the bias point a topology file describes: below saturation, and an equilibrium or not.
+
+    Every derivation runs it (:func:`derive_topology`), so that ``mancal derive --topology``
+    refuses what ``mancal model`` would refuse later.
+
+    Parameters
+    ----------
+    model : TopologyModel
+
+    Returns
+    -------
+    BearingFigures
+        The figures at the file's values.
+
+    Raises
+    ------
+    ParameterError
+        A pole face or iron part above ``magnetic.B_sat`` at bias (:meth:`TopologyModel.check_saturation`);
+        the message names the file, the parts and the ``coils[k].bias`` keys that drive them.
+
+    Warns
+    -----
+    ParameterWarning
+        The bias currents pull the centred rotor (more than :data:`EQUILIBRIUM_TOLERANCE` of
+        the pole pulls): the linear model is about a point that is not an equilibrium.
+
+    Examples
+    --------
+    >>> import warnings
+    >>> from mancal.model.topology import load_topology
+    >>> with warnings.catch_warnings(record=True) as caught:
+    ...     warnings.simplefilter("always")
+    ...     fig = derive_topology(load_topology("three_pole"))
+    >>> print(str(caught[0].message).split(": ", 1)[1][:62])
+    the bias currents pull the centred rotor with 115.8 N (f_x = 0
+    """
+    t = model.topology
+    try:
+        fig = model.check_saturation()
+    except ParameterError as exc:
+        biases = ", ".join(f"coils[{c}].bias = {coil.bias:g} A" for c, coil in enumerate(t.coils))
+        raise ParameterError(f"{exc} (the bias currents {biases}; lower them, or raise magnetic.B_sat if "
+                             "the iron allows)") from None
+    pulls = sum(float(b) ** 2 * p.area / (2.0 * t.mu0) for b, p in zip(fig.flux_density, t.poles))
+    force = float(np.hypot(*fig.bias_force))
+    if force > EQUILIBRIUM_TOLERANCE * pulls:
+        fx, fy = (float(v) for v in fig.bias_force)
+        warnings.warn(f"{t.source}: the bias currents pull the centred rotor with {force:.4g} N (f_x = {fx:.4g} N, "
+                      f"f_y = {fy:.4g} N): the centre is not an equilibrium, and the linear model (stiffness, "
+                      "current gain) is about a non-equilibrium point; something else (the rotor's weight, a "
+                      "constant control current) must carry that force", ParameterWarning, stacklevel=3)
+    return fig
 
