@@ -53,7 +53,13 @@ def test_batch_equals_single(proto, gain):
     X0 = _x0s(proto.n, 5e-5)
     many = simulate_batch(proto, gain, X0, 0.01, model="ltp")
     one = simulate_batch(proto, gain, X0[1], 0.01, model="ltp")
-    np.testing.assert_allclose(many.x[:, 1], one.x[:, 0], rtol=1e-12, atol=1e-20)  # BLAS order only
+    # The two differ in the order of BLAS summation only. Each output is Phi(tau) M^k x0 with
+    # k <= 2 periods; every product adds n eps (|Phi| |M|^k |x0|), and that is at most 1.9
+    # times each state's own range on this trajectory (measured), so the difference is below
+    # (k + 1) n eps 1.9 ~ 1e-14 of the state's range: 1e-12 leaves a factor of 100. (An
+    # entrywise rtol fails where a state crosses zero: 1.06e-12 at a value 3e-5 of its range.)
+    span = np.max(np.abs(one.x[:, 0]), axis=0)
+    assert np.all(np.abs(many.x[:, 1] - one.x[:, 0]) <= 1e-12 * span)
 
 
 def test_floquet_horizon_independent_of_grid(proto, gain):

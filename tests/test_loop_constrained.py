@@ -85,8 +85,12 @@ def test_ellipsoid_constraint_derivatives_against_finite_differences(plant, samp
     j = lambda t: np.concatenate([gr for _, gr, _ in
                                   output_constraint(LoopDerivatives(da, par, t), lim, hessian=False)])
     rows = output_constraint(LoopDerivatives(da, par, TH), lim)
-    _close(np.array([gr for _, gr, _ in rows]), _fd(f, TH), 1e-6)
-    _close(np.vstack([H for _, _, H in rows]), _fd(j, TH).reshape(len(rows), 2, 2).reshape(-1, 2), 1e-5)
+    # Step 1e-4 relative, off the rounding floor: the point constraint's values carry rounding
+    # noise of ~2.6e-13 relative (the error of a 1e-7 step is 2.6e-6 ~ noise / h), so a 1e-6
+    # step had 1.2e-6 of noise; at 1e-4 the noise is ~3e-9 and the truncation error (h^2,
+    # 1e-6 at h = 1e-3) 1e-8, against the tolerance 1e-6 (1e-5 for the Hessian).
+    _close(np.array([gr for _, gr, _ in rows]), _fd(f, TH, rel=1e-4), 1e-6)
+    _close(np.vstack([H for _, _, H in rows]), _fd(j, TH, rel=1e-4).reshape(len(rows), 2, 2).reshape(-1, 2), 1e-5)
 
 
 def test_trajectory_constraint_derivatives_against_finite_differences(plant):

@@ -203,8 +203,22 @@ def test_benign_n3_m1_systems_refused_before_are_accepted(seed):
     P = care(A, B, Q, R)
     F, _ = lqr_gain(A, B, Q, R)
     K, S, _ = control.lqr(A, B, Q, R)
-    np.testing.assert_allclose(P, S, rtol=1e-10, atol=1e-12 * np.abs(S).max())
-    np.testing.assert_allclose(F, -K, rtol=1e-10, atol=1e-12 * np.abs(K).max())
+    # Ours against a 50-digit solve: correctly rounded up to a few eps (P is symmetric positive
+    # definite with entries of one magnitude, |P| ~ 3e4).
+    exact = mp_care(A, B, Q, R, P, dps=50)
+    assert np.linalg.norm(P - exact) <= 8 * EPS * np.linalg.norm(exact)
+    # python-control's P (SciPy's Schur method) is a good answer too, but only to the CARE's
+    # condition number: kappa = (||Q|| + 2 ||A|| ||P|| + ||P||^2 ||B R^-1 B'||) / (sep ||P||),
+    # sep the smallest singular value of the closed-loop Lyapunov operator, about 2e9 here,
+    # so a backward-stable answer may differ by kappa eps ~ 4e-7 relative (it does by 1e-10).
+    Acl = A - B @ np.linalg.solve(R, B.T @ exact)
+    sep = np.linalg.svd(np.kron(np.eye(3), Acl.T) + np.kron(Acl.T, np.eye(3)), compute_uv=False)[-1]
+    nP = np.linalg.norm(exact)
+    kappa = (np.linalg.norm(Q) + 2 * np.linalg.norm(A) * nP
+             + nP ** 2 * np.linalg.norm(B @ np.linalg.solve(R, B.T))) / (sep * nP)
+    assert np.linalg.norm(S - exact) <= kappa * EPS * nP
+    # F = -R^-1 B' P inherits P's relative error (times ||R^-1 B'|| ||P|| / ||F|| <= 2 here).
+    assert np.linalg.norm(F + K) <= 2 * kappa * EPS * np.linalg.norm(K)
     assert care_residual(A, B, Q, R, P) <= default_rtol(3)
 
 
@@ -220,7 +234,7 @@ def test_wrong_riccati_solution_is_still_refused(seed, monkeypatch):
         chk = care_check(A, B, Q, R, wrong)
         assert not chk.ok and chk.residual > 10 * chk.tolerance, (seed, rel)
     # A solver returning that wrong P, without refinement: refused, naming residual and tolerance.
-    monkeypatch.setattr(lyapunov.scipy.linalg, "solve_continuous_are", lambda *args: wrong)
+    monkeypatch.setattr(scipy.linalg, "solve_continuous_are", lambda *args: wrong)
     with pytest.raises(RiccatiResidualError, match=r"relative residual .* > tolerance") as info:
         care(A, B, Q, R, refine=0)
     assert isinstance(info.value, LyapunovResidualError)
@@ -234,7 +248,7 @@ def test_anti_stabilizing_riccati_solution_is_refused(monkeypatch):
     # closed loop is not Hurwitz) and the stability check refuses it.
     A, B, Q, R = np.array([[1.0]]), np.array([[1.0]]), np.array([[1.0]]), np.array([[1.0]])
     anti = np.array([[1.0 - np.sqrt(2.0)]])  # roots of 2P - P^2 + 1 = 0: 1 +- sqrt(2)
-    monkeypatch.setattr(lyapunov.scipy.linalg, "solve_continuous_are", lambda *args: anti)
+    monkeypatch.setattr(scipy.linalg, "solve_continuous_are", lambda *args: anti)
     with pytest.raises(UnstableError, match="does not stabilize"):
         care(A, B, Q, R)
 
@@ -266,8 +280,30 @@ def test_ill_conditioned_costs_full_structure_never_below_the_riccati_optimum(se
     assert max(star.rel_error, c_lqr.rel_error, c_full.rel_error) <= 1e-10
     assert d.cost_trace >= star.value * (1 - (c_full.rel_error + star.rel_error))
     assert dl.cost_trace >= star.value * (1 - (c_lqr.rel_error + star.rel_error))
-    assert dl.cost_trace <= d.cost_trace * (1 + c_lqr.rel_error + c_full.rel_error)
+    # The rounded LQR gain is not the optimum: its cost exceeds tr(P*)/n by tr(dF' R dF X_F)
+    # (dF its error, X_F the closed-loop Gramian), so a structured gain found by minimizing the
+    # cost may be cheaper than it (on 727, against 60-digit mpmath, the LQR gain lies 2.1e-11
+    # above the optimum, the structured one 1.4e-11: see the mpmath test below). Where that is
+    # so beyond the two accuracies, the LQR design says that its gain exceeds the optimum.
     assert "optimal cost tr(P)/n" in dl.message
+    if dl.cost_trace > d.cost_trace * (1 + c_lqr.rel_error + c_full.rel_error):
+        assert "exceeds the optimum by" in dl.message
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("seed, kind", [(1829, "smallR"), (727, "scaled")])
+def test_ill_conditioned_optimum_error_estimate_covers_the_mpmath_error(seed, kind):
+    # The stated error of the optimal cost covers its true error against a 50-digit
+    # Newton-Kleinman solve (the CARE residual used to be formed with the rounded B R^-1/2,
+    # which put 2.5e-12 into the optimum of 1829 where 4.9e-13 was stated).
+    A, B, Q, R = random_system(seed, n=10, m=1, kind=kind)
+    n = 10
+    _, P = lqr_gain(A, B, Q, R)
+    star = care_cost(A, B, Q, R, P, np.eye(n) / n)
+    # Three Newton steps from P (2e-12 off) reach 1e-23 at 40 digits.
+    exact = float(np.trace(mp_care(A, B, Q, R, P, dps=40))) / n
+    assert abs(star.value - exact) <= star.rel_error * exact
+    assert star.rel_error <= 1e-10  # and the estimate is not vacuous
 
 
 def test_ill_conditioned_cost_matches_mpmath():

@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["two_sum", "two_prod", "matmul_dd", "DD_EPS"]
+__all__ = ["two_sum", "two_prod", "matmul_dd", "dd_sum", "add_correction", "DD_EPS"]
 
 _SPLIT = 134217729.0  # 2^27 + 1 (Dekker's splitting constant for binary64)
 #: Relative accuracy of a compensated product (about ``eps^2``; a product of ``n`` terms is
@@ -99,3 +99,56 @@ def matmul_dd(A: np.ndarray, B: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         c = c[:, 0::2] + c[:, 1::2] + r
     hi, lo = two_sum(s[:, 0], c[:, 0])
     return hi, lo
+
+
+def dd_sum(parts: list[np.ndarray]) -> np.ndarray:
+    """``sum(parts)`` with a compensated accumulation, rounded once at the end.
+
+    Parameters
+    ----------
+    parts : list of ndarray, all of one shape
+
+    Returns
+    -------
+    ndarray
+        Accurate to about ``eps |sum| + len(parts) eps^2 sum |parts|`` entrywise.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from mancal.linalg.compensated import dd_sum
+    >>> float(dd_sum([np.array(1e16), np.array(1.0), np.array(-1e16)]))
+    1.0
+    """
+    acc = np.zeros_like(parts[0])
+    comp = np.zeros_like(parts[0])
+    for t in parts:
+        acc, r = two_sum(acc, t)
+        comp = comp + r
+    return acc + comp
+
+
+def add_correction(Xh: np.ndarray, Xl: np.ndarray, dX: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``(Xh + Xl) + dX`` as a renormalized pair ``(hi, lo)``, ``hi = fl(hi + lo)``.
+
+    Parameters
+    ----------
+    Xh, Xl : ndarray
+        An unevaluated sum (e.g. an iterate of a refinement, ``Xl`` of rounding size).
+    dX : ndarray
+        A correction of the same shape.
+
+    Returns
+    -------
+    hi, lo : ndarray
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from mancal.linalg.compensated import add_correction
+    >>> hi, lo = add_correction(np.array(1.0), np.array(0.0), np.array(2.0**-60))
+    >>> float(hi), float(lo) == 2.0**-60
+    (1.0, True)
+    """
+    h, e = two_sum(Xh, dX)
+    return two_sum(h, Xl + e)

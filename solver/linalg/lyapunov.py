@@ -23,11 +23,8 @@ one definition of :mod:`mancal.linalg.stability`).
 
 How the solutions are computed
 ------------------------------
-*Lyapunov*: the matrix is balanced by a diagonal similarity of powers of two (LAPACK's
-``gebal`` through :func:`scipy.linalg.matrix_balance`; exact in floating point), brought to
-real Schur form once, and solved by the Bartels-Stewart method (LAPACK ``trsyl``). The
-solution is then refined: the residual is formed in compensated (double-double) arithmetic
-(:mod:`mancal.linalg.compensated`) and the correction solved with the same Schur form.
+*Lyapunov*: balanced real-Schur Bartels-Stewart solves refined with compensated residuals
+(:mod:`mancal.linalg.schur_lyapunov`).
 Mixed-precision iterative refinement of this kind converges to the correctly rounded
 solution whenever ``cond * eps < 1``; a correction is kept only once the next one confirms
 the contraction. On ill-conditioned loops (``n = 10``, ``m = 1``, costs ``1e9``..``1e14``,
@@ -55,11 +52,10 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-import scipy.linalg
-from scipy.linalg.lapack import dtrsyl
 
 from mancal.errors import ArgumentError, NumericalError
 from mancal.linalg.compensated import DD_EPS, matmul_dd, two_sum
+from mancal.linalg.schur_lyapunov import LyapunovOperator, dd_lyapunov_residual, refined_lyapunov
 from mancal.linalg.stability import format_eigenvalues, hurwitz_margin, is_hurwitz, spectral_abscissa
 
 __all__ = [
@@ -91,8 +87,6 @@ _EPS = float(np.finfo(float).eps)
 EXTENDED_EPS = DD_EPS
 #: Refinement steps of :func:`solve_lyapunov` (each: one residual, one triangular solve).
 LYAPUNOV_REFINE_STEPS = 3
-#: Largest ratio of successive refinement corrections for the refinement to be trusted.
-REFINE_CONTRACTION = 0.1
 
 
 class UnstableError(NumericalError):
@@ -227,71 +221,6 @@ def default_rtol(n: int) -> float:
     return 1e3 * max(int(n), 1) * _EPS
 
 
-# --------------------------------------------------------------------------- Lyapunov core
-class _LyapunovOperator:
-    """``X -> Ae X + X Ae'`` for a fixed ``Ae``, balanced and in real Schur form, for repeated solves.
-
-    ``Ae = D Ab D^-1`` with ``D`` diagonal (powers of two) and ``Ab = U T U'``; then
-    ``Ae X + X Ae' = C`` is ``T Y + Y T' = U' D^-1 C D^-1 U`` with ``X = D U Y U' D``, and
-    the adjoint ``Ae' Z + Z Ae = C`` is ``T' Y + Y T = U' D C D U`` with ``Z = D^-1 U Y U' D^-1``.
-    """
-
-    def __init__(self, Ae: np.ndarray):
-        self.Ae = Ae
-        _, (scale, _perm) = scipy.linalg.matrix_balance(Ae, permute=False, separate=True)
-        self.d = np.asarray(scale, dtype=float)
-        Ab = (Ae / self.d[:, None]) * self.d[None, :]
-        self.T, self.U = scipy.linalg.schur(Ab, output="real")
-
-    def solve(self, C: np.ndarray, adjoint: bool = False) -> np.ndarray:
-        d, U = self.d, self.U
-        Cb = C * d[:, None] * d[None, :] if adjoint else C / d[:, None] / d[None, :]
-        Ch = U.T @ Cb @ U
-        trana, tranb = ("T", "N") if adjoint else ("N", "T")
-        Y, scale, info = dtrsyl(self.T, self.T, Ch, trana=trana, tranb=tranb)
-        if info < 0:  # pragma: no cover - argument error inside this module
-            raise RuntimeError(f"dtrsyl: illegal argument {-info}")
-        if scale != 1.0:
-            Y = Y / scale
-        X = U @ Y @ U.T
-        return X / d[:, None] / d[None, :] if adjoint else X * d[:, None] * d[None, :]
-
-
-def _dd_sum(parts: list[np.ndarray]) -> np.ndarray:
-    """``sum(parts)`` with a compensated accumulation, rounded once at the end."""
-    acc = np.zeros_like(parts[0])
-    comp = np.zeros_like(parts[0])
-    for t in parts:
-        acc, r = two_sum(acc, t)
-        comp = comp + r
-    return acc + comp
-
-
-def _dd_lyapunov_residual(Ae: np.ndarray, Xh: np.ndarray, Xl: np.ndarray, Q: np.ndarray,
-                          symmetric: bool, Ael: np.ndarray | None = None,
-                          Ql: np.ndarray | None = None) -> np.ndarray:
-    """``Ae X + X Ae' + Q`` for ``X = Xh + Xl`` in compensated arithmetic, rounded to double.
-
-    ``Ael`` and ``Ql`` are optional low-order parts of the data (``Ae + Ael``, ``Q + Ql``
-    unevaluated), e.g. a closed loop ``A + B F`` formed in compensated arithmetic.
-    """
-    sh, sl = matmul_dd(Ae, Xh)
-    small = Ae @ Xl  # Xl is a correction of rounding size: its product needs no compensation
-    if Ael is not None:
-        small = small + Ael @ Xh
-    parts = [sh, Q, sl, small]
-    if Ql is not None:
-        parts.append(Ql)
-    if symmetric:
-        parts += [sh.T, sl.T, small.T]
-        return _dd_sum(parts)
-    th, tl = matmul_dd(Xh, Ae.T)
-    right = Xl @ Ae.T
-    if Ael is not None:
-        right = right + Xh @ Ael.T
-    return _dd_sum(parts + [th, tl, right])
-
-
 def compensated_lyapunov_residual(A: Any, X: Any, Q: Any, transpose: bool = False) -> np.ndarray:
     """``A X + X A' + Q`` (``A' X + X A + Q`` if ``transpose``) formed in compensated arithmetic.
 
@@ -324,7 +253,7 @@ def compensated_lyapunov_residual(A: Any, X: Any, Q: Any, transpose: bool = Fals
     Q = np.asarray(Q, dtype=float)
     Ae = A.T if transpose else A
     symmetric = bool(np.array_equal(X, X.T) and np.array_equal(Q, Q.T))
-    return _dd_lyapunov_residual(Ae, X, np.zeros_like(X), Q, symmetric)
+    return dd_lyapunov_residual(Ae, X, np.zeros_like(X), Q, symmetric)
 
 
 def _lyapunov_parts(A: np.ndarray, X: np.ndarray, Q: np.ndarray, transpose: bool) -> tuple[np.ndarray, float]:
@@ -438,68 +367,6 @@ def _check_operator_nonsingular(A: np.ndarray, name: str, tol: float) -> None:
             f"{format_eigenvalues(ev[[j]])} sum to {sums[i, j]:.3g}", np.inf, tol)
 
 
-def _refined_lyapunov(A: np.ndarray, Q: np.ndarray, transpose: bool, steps: int,
-                      op: _LyapunovOperator | None = None, Al: np.ndarray | None = None,
-                      Ql: np.ndarray | None = None) -> tuple[np.ndarray, _LyapunovOperator, int]:
-    """Balanced Schur solve of ``Ae X + X Ae' + Q = 0`` plus compensated-residual refinement.
-
-    ``Al``, ``Ql``: low-order parts of the data (the equation solved is the one for
-    ``A + Al`` and ``Q + Ql``; the Schur form is that of ``A``, the refinement corrects for
-    the difference).
-    """
-    Ae = A.T if transpose else A
-    Ael = None if Al is None else (Al.T if transpose else Al)
-    op = _LyapunovOperator(Ae) if op is None else op
-    symmetric = bool(np.array_equal(Q, Q.T))
-    X = op.solve(-Q)
-    if symmetric:
-        X = 0.5 * (X + X.T)
-    if steps <= 0 or not np.all(np.isfinite(X)):
-        return X, op, 0  # steps = 0: the plain balanced Bartels-Stewart solution, as documented
-    # Mixed-precision iterative refinement. The corrections contract by about cond * eps per
-    # step; a step is kept only once the *next* correction shows that contraction (ratio
-    # below REFINE_CONTRACTION), or when it is already below the rounding of X. Where
-    # cond * eps >~ 1 the first correction is itself noise: on a loop with ||A_F|| = 9e6 and
-    # eigenvalues of -0.5 it reduced the residual but made the cost 40 times less accurate,
-    # so an uncontracting refinement is discarded and the plain solution returned.
-    Xh, Xl = X, np.zeros_like(X)  # the iterate is the unevaluated sum Xh + Xl
-    used = 0
-    tiny = 4.0 * _EPS * float(np.linalg.norm(X))
-    pending: np.ndarray | None = None  # a correction computed but not yet confirmed
-    last = np.inf
-    for _ in range(steps + 1):
-        bh, bl = (Xh, Xl) if pending is None else _add_correction(Xh, Xl, pending)
-        R = _dd_lyapunov_residual(Ae, bh, bl, Q, symmetric, Ael, Ql)
-        dX = op.solve(-R)
-        if symmetric:
-            dX = 0.5 * (dX + dX.T)
-        size = float(np.linalg.norm(dX))
-        if not np.isfinite(size):
-            break
-        if pending is not None:
-            if not size <= REFINE_CONTRACTION * last:
-                break  # no contraction: the pending correction is noise; drop it
-            Xh, Xl, used = bh, bl, used + 1
-            pending = None
-        if size <= tiny:
-            Xh, Xl = _add_correction(Xh, Xl, dX)
-            used += 1
-            break
-        if used >= steps:
-            break
-        pending, last = dX, size
-    X = Xh + Xl
-    if symmetric:
-        X = 0.5 * (X + X.T)
-    return X, op, used
-
-
-def _add_correction(Xh: np.ndarray, Xl: np.ndarray, dX: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """``(Xh + Xl) + dX`` as a renormalized pair."""
-    h, e = two_sum(Xh, dX)
-    return two_sum(h, Xl + e)
-
-
 def solve_lyapunov(A: Any, Q: Any, *, transpose: bool = False, rtol: float | None = None,
                    name: str = "A", require_hurwitz: bool = True,
                    refine: int = LYAPUNOV_REFINE_STEPS) -> np.ndarray:
@@ -563,7 +430,7 @@ def solve_lyapunov(A: Any, Q: Any, *, transpose: bool = False, rtol: float | Non
     with warnings.catch_warnings():
         # LAPACK may warn about perturbed (nearly common) eigenvalues; the checks decide.
         warnings.simplefilter("ignore", RuntimeWarning)
-        X, _, _ = _refined_lyapunov(A, Q, transpose, int(refine))
+        X, _, _ = refined_lyapunov(A, Q, transpose, int(refine))
     if not np.all(np.isfinite(X)):
         raise LyapunovResidualError(f"Lyapunov solve with {name} produced non-finite entries", np.inf, tol)
     chk = lyapunov_check(A, X, Q, transpose=transpose, rtol=tol)
@@ -683,7 +550,7 @@ def lyapunov_cost(A: Any, K: Any, W: Any, *, name: str = "A", rtol: float | None
         raise UnstableError(f"{name} is not Hurwitz, so the cost is infinite", np.linalg.eigvals(A))
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)
-        P, op, used = _refined_lyapunov(A, K, True, int(refine))
+        P, op, used = refined_lyapunov(A, K, True, int(refine))
         # op solves A' X + X A = C; its adjoint form solves A M + M A' = C.
         M = op.solve(W, adjoint=True)
     if not np.all(np.isfinite(P)):
@@ -694,7 +561,7 @@ def lyapunov_cost(A: Any, K: Any, W: Any, *, name: str = "A", rtol: float | None
             f"Lyapunov solve with {name} failed its residual check: relative residual "
             f"{chk.residual:.3g} > {chk.tolerance:.3g}", chk.residual, chk.tolerance)
     value = float(np.sum(P * W))
-    Rl = _dd_lyapunov_residual(A.T, P, np.zeros_like(P), K, bool(np.array_equal(K, K.T)))
+    Rl = dd_lyapunov_residual(A.T, P, np.zeros_like(P), K, bool(np.array_equal(K, K.T)))
     aA, aP = np.abs(A), np.abs(P)
     terms = aA.T @ aP + aP @ aA + np.abs(K)
     aM = np.abs(M)
@@ -776,7 +643,7 @@ def gain_cost(A: Any, B: Any, Q: Any, R: Any, F: Any, W: Any, *, name: str = "cl
         warnings.simplefilter("ignore", RuntimeWarning)
         M = op.solve(W, adjoint=True)
     value = float(np.sum(P * W))
-    Res = _dd_lyapunov_residual(AFh.T, P, np.zeros_like(P), Kh, True, AFl.T, Kl)
+    Res = dd_lyapunov_residual(AFh.T, P, np.zeros_like(P), Kh, True, AFl.T, Kl)
     aA, aP = np.abs(AFh), np.abs(P)
     terms = aA.T @ aP + aP @ aA + np.abs(Kh)
     err = (abs(float(np.sum(M * Res))) + 4.0 * n * DD_EPS * float(np.sum(np.abs(M) * terms))
@@ -795,7 +662,7 @@ def _gain_data(A: Any, B: Any, Q: Any, R: Any, F: Any) -> tuple[np.ndarray, ...]
 
 
 def _gain_lyapunov(A: np.ndarray, B: np.ndarray, Q: np.ndarray, R: np.ndarray, F: np.ndarray, name: str,
-                   rtol: float | None, refine: int) -> tuple[np.ndarray, _LyapunovOperator, int, tuple]:
+                   rtol: float | None, refine: int) -> tuple[np.ndarray, LyapunovOperator, int, tuple]:
     """The refined cost matrix of a gain, with the operator and the compensated closed-loop data."""
     n = A.shape[0]
     tol = default_rtol(n) if rtol is None else float(rtol)
@@ -805,7 +672,7 @@ def _gain_lyapunov(A: np.ndarray, B: np.ndarray, Q: np.ndarray, R: np.ndarray, F
     AFh, AFl, Kh, Kl = _dd_closed_loop(A, B, Q, R, F)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)
-        P, op, used = _refined_lyapunov(AFh, Kh, True, int(refine), Al=AFl, Ql=Kl)
+        P, op, used = refined_lyapunov(AFh, Kh, True, int(refine), Al=AFl, Ql=Kl)
     if not np.all(np.isfinite(P)):
         raise LyapunovResidualError(f"Lyapunov solve with {name} produced non-finite entries", np.inf, tol)
     chk = lyapunov_check(AFh, P, Kh, transpose=True, rtol=tol)
@@ -847,6 +714,3 @@ def closed_loop_lyapunov(A: Any, B: Any, Q: Any, R: Any, F: Any, *, name: str = 
     """
     A, B, Q, R, F = _gain_data(A, B, Q, R, F)
     return _gain_lyapunov(A, B, Q, R, F, name, rtol, LYAPUNOV_REFINE_STEPS)[0]
-
-
-# --------------------------------------------------------------------------- Riccati

@@ -48,10 +48,11 @@ import numpy as np
 import scipy.linalg
 
 from mancal.errors import NumericalError
-from mancal.linalg.compensated import DD_EPS, matmul_dd
-# The Riccati refinement reuses the Lyapunov solver's Schur-form operator and compensated sums.
-from mancal.linalg.lyapunov import (LyapunovCost, LyapunovResidualError, ResidualCheck, UnstableError,
-                                    _add_correction, _dd_sum, _LyapunovOperator, check_matrix, default_rtol)
+from mancal.linalg.compensated import DD_EPS, add_correction, dd_sum, matmul_dd
+from mancal.linalg.lyapunov import (LyapunovCost, LyapunovResidualError, ResidualCheck, UnstableError, check_matrix,
+                                    default_rtol)
+# The Newton-Kleinman refinement reuses the Lyapunov solver's Schur-form operator.
+from mancal.linalg.schur_lyapunov import LyapunovOperator
 from mancal.linalg.stability import hurwitz_margin, is_hurwitz
 from mancal.linalg.weights import check_weight
 
@@ -191,15 +192,43 @@ def care_check(A: Any, B: Any, Q: Any, R: Any, P: Any, rtol: float | None = None
     return ResidualCheck(r, kappa, tol)
 
 
-def _dd_care_residual(A: np.ndarray, Bt: np.ndarray, Q: np.ndarray, Ph: np.ndarray, Pl: np.ndarray) -> np.ndarray:
-    """``A'P + PA - (P B~)(P B~)' + Q`` for ``P = Ph + Pl``, compensated, rounded to double."""
+class _QuadraticTerm:
+    """``P B R^-1 B' P`` of the exact ``B`` and ``R``, for compensated Riccati residuals.
+
+    ``B~ = B L^-T`` (:func:`_input_factor`) is rounded: a residual formed with it is the
+    residual of a Riccati equation with a perturbed ``B R^-1 B'``, whose solution differs
+    from the true one by ``cond * eps``. On a smallR system (``R ~ 1e-6``, cost ``2.4e9``)
+    that moved the refined ``P`` and the optimal cost by ``2.5e-12`` relative, five times the
+    stated error estimate. Here ``Z = R^-1 (P B)'`` is solved and corrected once with a
+    compensated residual, so the term is accurate to about ``eps^2 + (m cond(R) eps)^2``.
+    """
+
+    def __init__(self, B: np.ndarray, R: np.ndarray):
+        self.B = B
+        self.R = 0.5 * (R + R.T)
+        self.factor = scipy.linalg.cho_factor(self.R, lower=True)
+        m = R.shape[0]
+        #: Relative accuracy of ``Z`` after the one correction.
+        self.z_eps = (4.0 * m * float(np.linalg.cond(self.R)) * _EPS) ** 2
+
+    def parts(self, Ph: np.ndarray, Pl: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(qh, ql, extra)`` with ``qh + ql + extra = P B R^-1 B' P`` for ``P = Ph + Pl``."""
+        kh, kl = matmul_dd(Ph, self.B)
+        kl = kl + Pl @ self.B  # P B = kh + kl
+        z0 = scipy.linalg.cho_solve(self.factor, kh.T)
+        rh, rl = matmul_dd(self.R, z0)
+        z1 = scipy.linalg.cho_solve(self.factor, dd_sum([kh.T, kl.T, -rh, -rl]))  # Z = z0 + z1
+        qh, ql = matmul_dd(kh, z0)
+        return qh, ql, kh @ z1 + kl @ z0
+
+
+def _dd_care_residual(A: np.ndarray, quad: _QuadraticTerm, Q: np.ndarray, Ph: np.ndarray,
+                      Pl: np.ndarray) -> np.ndarray:
+    """``A'P + PA - P B R^-1 B' P + Q`` for ``P = Ph + Pl``, compensated, rounded to double."""
     sh, sl = matmul_dd(A.T, Ph)
     small = A.T @ Pl
-    bh, bl = matmul_dd(Ph, Bt)
-    bl = bl + Pl @ Bt  # P B~ = bh + bl
-    qh, ql = matmul_dd(bh, bh.T)
-    cross = bh @ bl.T
-    R = _dd_sum([sh, sh.T, -qh, Q, sl, sl.T, small, small.T, -ql, -cross, -cross.T])
+    qh, ql, extra = quad.parts(Ph, Pl)
+    R = dd_sum([sh, sh.T, -qh, Q, sl, sl.T, small, small.T, -ql, -extra])
     return 0.5 * (R + R.T)
 
 
@@ -240,6 +269,7 @@ def care_refine(A: Any, B: Any, Q: Any, R: Any, P0: Any, *, steps: int = CARE_RE
     P0 = 0.5 * (np.asarray(P0, dtype=float) + np.asarray(P0, dtype=float).T)
     P = P0
     Bt = _input_factor(B, R)
+    quad = _QuadraticTerm(B, R)
     n = A.shape[0]
     base = default_rtol(n) if rtol is None else float(rtol)
 
@@ -261,16 +291,16 @@ def care_refine(A: Any, B: Any, Q: Any, R: Any, P0: Any, *, steps: int = CARE_RE
     last = np.inf
     last_res = np.inf
     for _ in range(int(steps) + 1):
-        bh, bl = (Ph, Pl) if pending is None else _add_correction(Ph, Pl, pending)
+        bh, bl = (Ph, Pl) if pending is None else add_correction(Ph, Pl, pending)
         Pc = bh + bl
         Acl = A - Bt @ (Bt.T @ Pc)
         if not np.all(np.isfinite(Acl)) or not is_hurwitz(Acl):
             break  # Newton-Kleinman needs a stabilizing iterate; a pending step is dropped
-        R = _dd_care_residual(A, Bt, Q, bh, bl)
-        res_norm = float(np.linalg.norm(R))
+        Res = _dd_care_residual(A, quad, Q, bh, bl)
+        res_norm = float(np.linalg.norm(Res))
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", RuntimeWarning)
-            dP = _LyapunovOperator(Acl.T).solve(-R)
+            dP = LyapunovOperator(Acl.T).solve(-Res)
         dP = 0.5 * (dP + dP.T)
         size = float(np.linalg.norm(dP))
         if not np.isfinite(size):
@@ -282,7 +312,7 @@ def care_refine(A: Any, B: Any, Q: Any, R: Any, P0: Any, *, steps: int = CARE_RE
             pending = None
         last_res = res_norm
         if size <= 4.0 * _EPS * float(np.linalg.norm(Pc)):
-            Ph, Pl = _add_correction(Ph, Pl, dP)
+            Ph, Pl = add_correction(Ph, Pl, dP)
             used += 1
             break
         if used >= steps:
@@ -341,14 +371,17 @@ def care_cost(A: Any, B: Any, Q: Any, R: Any, P: Any, W: Any) -> LyapunovCost:
     Acl = A - Bt @ PB.T
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)
-        M = _LyapunovOperator(Acl.T).solve(W, adjoint=True)
-    Res = _dd_care_residual(A, Bt, Q, P, np.zeros_like(P))
-    aP, aPB = np.abs(P), np.abs(PB)
+        M = LyapunovOperator(Acl.T).solve(W, adjoint=True)
+    quad = _QuadraticTerm(B, R)
+    Res = _dd_care_residual(A, quad, Q, P, np.zeros_like(P))
+    aP, aPB, aM = np.abs(P), np.abs(PB), np.abs(M)
     t = np.abs(A.T) @ aP
     terms = t + t.T + aPB @ aPB.T + np.abs(Q)
     value = float(np.sum(P * W))
-    err = (abs(float(np.sum(M * Res))) + 4.0 * n * DD_EPS * float(np.sum(np.abs(M) * terms))
-           + n * _EPS * float(np.sum(aP * np.abs(W))))
+    # First order <M, Res> plus the rounding of Res itself: the compensated products
+    # (4 n eps^2 of the terms) and the solve of R^-1 (P B)' (z_eps of the quadratic term).
+    err = (abs(float(np.sum(M * Res))) + 4.0 * n * DD_EPS * float(np.sum(aM * terms))
+           + quad.z_eps * float(np.sum(aM * (aPB @ aPB.T))) + n * _EPS * float(np.sum(aP * np.abs(W))))
     rel = err / abs(value) if value != 0 else (0.0 if err == 0 else float("inf"))
     return LyapunovCost(value=value, rel_error=float(rel) if np.isfinite(rel) else float("inf"), P=P, M=M,
                         refinements=0)
