@@ -65,6 +65,7 @@ __all__ = [
     "care_residual",
     "care_check",
     "check_stabilizable",
+    "hamiltonian_diagnosis",
 ]
 
 _EPS = float(np.finfo(float).eps)
@@ -489,17 +490,74 @@ def care(A: Any, B: Any, Q: Any, R: Any, *, rtol: float | None = None,
     try:
         P0 = scipy.linalg.solve_continuous_are(A, B, Q, R)
     except (np.linalg.LinAlgError, ValueError) as exc:
-        raise UnstableError(f"the Riccati equation has no stabilizing solution ({exc})",
-                            np.linalg.eigvals(A)) from None
+        raise UnstableError(f"the Riccati equation has no stabilizing solution ({exc}; "
+                            f"{hamiltonian_diagnosis(A, B, Q, R)})", np.linalg.eigvals(A)) from None
     P, chk = care_refine(A, B, Q, R, P0, steps=int(refine), rtol=rtol)
     if not chk.ok:
         raise RiccatiResidualError(
             f"Riccati solve failed its residual check after {chk.refinements} Newton-Kleinman "
             f"refinement step(s): relative residual {chk.residual:.3g} > tolerance {chk.tolerance:.3g} "
             f"(rtol {chk.tolerance / max(1.0, chk.kappa):.3g} times the residual's conditioning "
-            f"factor {max(1.0, chk.kappa):.3g})", chk.residual, chk.tolerance, chk.kappa, chk.refinements)
+            f"factor {max(1.0, chk.kappa):.3g}); {hamiltonian_diagnosis(A, B, Q, R)}",
+            chk.residual, chk.tolerance, chk.kappa, chk.refinements)
     Acl = A - B @ np.linalg.solve(R, B.T @ P)
     if not is_hurwitz(Acl):
-        raise UnstableError("the Riccati solution does not stabilize (is (Q, A) detectable?)",
-                            np.linalg.eigvals(Acl))
+        raise UnstableError("the Riccati solution does not stabilize (is (Q, A) detectable?); "
+                            f"{hamiltonian_diagnosis(A, B, Q, R)}", np.linalg.eigvals(Acl))
     return P
+
+
+def hamiltonian_diagnosis(A: Any, B: Any, Q: Any, R: Any) -> str:
+    """Why a Riccati solve failed, read off the Hamiltonian ``[[A, -B R^-1 B'], [-Q, -A']]``.
+
+    The stabilizing solution exists when no eigenvalue of the Hamiltonian lies on the imaginary
+    axis (for stabilizable ``(A, B)``); it is ``P = U21 U11^-1`` with ``[U11; U21]`` an
+    orthonormal basis of the stable invariant subspace (from the ordered Schur form of the
+    symplectically balanced Hamiltonian). ``cond(U11)`` near ``1/eps`` means that ``P`` is not
+    resolved in double precision whatever the method: for ``lqr_hard_n12m1`` (``n = 12``,
+    ``m = 1``, six unstable modes) the exact ``P`` has ``||P|| = 2e19`` and condition number
+    ``4e21`` (``5e18`` diagonally scaled), rounded to double it is indefinite, and the closed
+    loop's eigenvector matrix has condition number ``3e18``: its double-precision eigenvalues
+    (of the correctly rounded optimal gain's closed loop, exactly Hurwitz) reach ``+20``.
+
+    Parameters
+    ----------
+    A, B, Q, R : array_like
+        As in :func:`care` (checked there).
+
+    Returns
+    -------
+    str
+        One sentence: the Hamiltonian's distance from the imaginary axis and, where the
+        solution exists, ``cond(U11)`` and what it means.
+
+    Examples
+    --------
+    >>> from mancal.linalg.riccati import hamiltonian_diagnosis
+    >>> hamiltonian_diagnosis([[0.0]], [[1.0]], [[1.0]], [[1.0]])  # doctest: +ELLIPSIS
+    'the Hamiltonian eigenvalues are at least 1 from the imaginary axis, so the stabilizing solution exists; ...'
+    """
+    A, B, Q, R = (np.asarray(X, dtype=float) for X in (A, B, Q, R))
+    n = A.shape[0]
+    Bt = _input_factor(B, R)
+    H = np.block([[A, -Bt @ Bt.T], [-Q, -A.T]])
+    ev = np.linalg.eigvals(H)
+    gap = float(np.min(np.abs(ev.real)))
+    # Imaginary-axis eigenvalues of a Hamiltonian come in coalescing pairs (a Jordan block),
+    # which rounding splits by about sqrt(eps ||H||): closer than that is "on the axis".
+    if gap <= np.sqrt(_EPS) * max(float(np.linalg.norm(H)), 1.0):
+        return (f"the Hamiltonian has an eigenvalue {gap:.3g} from the imaginary axis (within sqrt(eps) ||H|| of "
+                f"it): there is no stabilizing solution, or none that double precision can tell from a marginal one")
+    # Symplectic balancing diag(D, D^-1) keeps the Hamiltonian structure (and U11's meaning).
+    _, (s, _) = scipy.linalg.matrix_balance(H, permute=False, separate=True)
+    e = np.round((np.log2(s[n:]) - np.log2(s[:n])) / 2)
+    d = 2.0 ** np.r_[-e, e]
+    _, U, _ = scipy.linalg.schur((H / d[:, None]) * d[None, :], sort="lhp")
+    cond = float(np.linalg.cond(U[:n, :n]))
+    head = (f"the Hamiltonian eigenvalues are at least {gap:.3g} from the imaginary axis, so the stabilizing "
+            f"solution exists; ")
+    if not np.isfinite(cond) or cond >= 1e-2 / _EPS:
+        return head + (f"its invariant-subspace basis has cond(U11) = {cond:.2g}, at the limit of double precision "
+                       f"(1/eps = {1 / _EPS:.2g}): P and the closed loop A - B R^-1 B'P are not resolved in double "
+                       f"precision")
+    return head + f"its invariant-subspace basis has cond(U11) = {cond:.2g}"
