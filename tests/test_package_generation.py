@@ -107,6 +107,7 @@ def test_thesis_manifest(thesis_pkg, prototype_p):
     assert "sympy" not in (thesis_pkg / "casadi_model.py").read_text()
 
 
+@pytest.mark.slow
 def test_rerun_is_byte_identical_and_check_detects_edits(tmp_path):
     out = tmp_path / "pkg"
     first = _derive("--topology", "eight_pole_rotor", "--out", str(out))

@@ -273,6 +273,7 @@ def test_reproduce_writes_report(tmp_path):
         assert unit not in academic_part, unit
 
 
+@pytest.mark.slow
 def test_reproduce_command(tmp_path, capsys):
     """The command as a user runs it, with the beyond-the-thesis section."""
     rc = main(["reproduce", "--out", str(tmp_path / "r")])

@@ -2,6 +2,8 @@
 import subprocess
 import sys
 
+import pytest
+
 SCRIPT = """
 import sys, io, contextlib, warnings
 warnings.simplefilter("ignore")
@@ -21,6 +23,7 @@ def test_runtime_does_not_import_sympy():
     assert out.stdout.strip() == "False", out.stderr
 
 
+@pytest.mark.slow
 def test_derive_check_command_reports_current(tmp_path):
     from mancal.cli.main import main
 
