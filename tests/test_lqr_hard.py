@@ -71,9 +71,10 @@ def test_exact_solution_exists_and_is_not_resolved_in_double(case):
         Acl = mpmath.matrix(A.tolist()) - G * P
         cl = mpmath.eig(Acl, left=False, right=False)
         abscissa = max(float(mpmath.re(e)) for e in cl)
-        F = -(mpmath.matrix(B.tolist()).T * P)
+        Bm = mpmath.matrix(B.tolist())
+        F = -(Bm.T * P)
         F_rounded = np.array([[float(F[0, j]) for j in range(N)]])
-        cl_rounded = mpmath.eig(mpmath.matrix(A.tolist()) + mpmath.matrix(B.tolist()) * mpmath.matrix(F_rounded.tolist()),
+        cl_rounded = mpmath.eig(mpmath.matrix(A.tolist()) + Bm * mpmath.matrix(F_rounded.tolist()),
                                 left=False, right=False)
         abscissa_rounded = max(float(mpmath.re(e)) for e in cl_rounded)
     # The stabilizing solution: positive definite, its closed loop Hurwitz with the margin

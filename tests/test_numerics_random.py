@@ -24,7 +24,6 @@ import scipy.optimize
 
 from mancal.laws.lqr import lqr, lqr_gain
 from mancal.laws.structure import from_mask, preset
-from mancal.linalg import lyapunov
 from mancal.linalg.lyapunov import LyapunovResidualError, UnstableError, default_rtol, gain_cost, lyapunov_cost
 from mancal.linalg.riccati import RiccatiResidualError, care, care_check, care_cost, care_residual
 from mancal.linalg.stability import is_hurwitz

@@ -15,8 +15,12 @@ Hamiltonian), then Newton-Kleinman steps ``A_k' dP + dP A_k = -Res(P_k)``,
 is not backward stable in general (on random systems its relative residual reached ``1e-6``
 where the refined solution's is ``1e-12``, and its ``P`` was off by up to ``6e-6``
 relative against a 40-digit solution, the refined one by ``2e-16``); one to three Newton
-steps fix that. :func:`care_cost` gives the optimal cost ``tr(P W)`` with an error
-estimate.
+steps fix that. The residual that drives them is that of the given data: the quadratic
+term is ``(P B) R^-1 (P B)'`` with ``R^-1 (P B)'`` solved and corrected in compensated
+arithmetic (a residual with the rounded ``B R^-1/2`` is the residual of a perturbed
+equation, whose solution is ``cond * eps`` away). :func:`care_cost` gives the optimal cost
+``tr(P W)`` with an error estimate. Where a solve fails, :func:`hamiltonian_diagnosis` says
+whether a stabilizing solution exists and whether double precision can resolve it.
 
 Residual checks that do not refuse good answers
 -----------------------------------------------
