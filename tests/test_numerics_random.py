@@ -216,8 +216,9 @@ def test_benign_n3_m1_systems_refused_before_are_accepted(seed):
     kappa = (np.linalg.norm(Q) + 2 * np.linalg.norm(A) * nP
              + nP ** 2 * np.linalg.norm(B @ np.linalg.solve(R, B.T))) / (sep * nP)
     assert np.linalg.norm(S - exact) <= kappa * EPS * nP
-    # F = -R^-1 B' P inherits P's relative error (times ||R^-1 B'|| ||P|| / ||F|| <= 2 here).
-    assert np.linalg.norm(F + K) <= 2 * kappa * EPS * np.linalg.norm(K)
+    # F = -R^-1 B' P inherits P's relative error, times ||R^-1 B'|| ||P|| / ||F||.
+    gain_factor = np.linalg.norm(np.linalg.solve(R, B.T)) * nP / np.linalg.norm(F)
+    assert np.linalg.norm(F + K) <= gain_factor * kappa * EPS * np.linalg.norm(K)
     assert care_residual(A, B, Q, R, P) <= default_rtol(3)
 
 
