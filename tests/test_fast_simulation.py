@@ -1,4 +1,4 @@
-"""The fast batched simulation against the reference DOP853 simulation, model by model."""
+"""The batched exact simulation against the reference DOP853 simulation, model by model."""
 from __future__ import annotations
 
 import numpy as np
@@ -43,7 +43,7 @@ def test_matches_dop853(proto, gain, model):
     fast = simulate_batch(proto, gain, X0, t_end, model=model, t_eval=t)
     assert fast.x.shape == (t.size, 3, proto.n)
     for b in range(3):
-        ref = simulate(proto, gain, X0[b], t_end, model=model, t_eval=t, terminal=False)
+        ref = simulate(proto, gain, X0[b], t_end, model=model, t_eval=t, terminal=False, method="DOP853")
         assert ref.t.size == t.size
         assert _max_error(fast.x[:, b], ref.x) < 1e-6, model
         np.testing.assert_allclose(fast.max_abs_input[b], np.max(np.abs(ref.u), axis=0), rtol=1e-5)
@@ -53,7 +53,9 @@ def test_batch_equals_single(proto, gain):
     X0 = _x0s(proto.n, 5e-5)
     many = simulate_batch(proto, gain, X0, 0.01, model="ltp")
     one = simulate_batch(proto, gain, X0[1], 0.01, model="ltp")
-    np.testing.assert_allclose(many.x[:, 1], one.x[:, 0], rtol=1e-12, atol=1e-20)  # BLAS order only
+    # Only the order of the BLAS sums differs: rounding of an 8-term product, ~1e-15 of the
+    # trajectory's size; 1e-12 of it leaves a margin of 1000.
+    np.testing.assert_allclose(many.x[:, 1], one.x[:, 0], rtol=0, atol=1e-12 * np.abs(one.x).max())
 
 
 def test_floquet_horizon_independent_of_grid(proto, gain):
@@ -70,7 +72,7 @@ def test_current_limit_reported(proto):
     F = mancal.design(proto, "lqr").F
     x0 = 1e-4 * np.eye(proto.n)[0]
     fast = simulate_batch(proto, F, x0, 0.005, model="ltp")
-    ref = simulate(proto, F, x0, 0.005, model="ltp", terminal=False)
+    ref = simulate(proto, F, x0, 0.005, model="ltp", terminal=False, method="DOP853")
     first = [e.time for e in ref.events if e.kind == "current"][0]
     period = np.pi / proto.parameters.w
     assert abs(fast.current_exceeded_at[0] - first) <= period / 32 + 1e-12
@@ -81,7 +83,8 @@ def test_matrix_system_lti_only():
     acad = mancal.load_system("academic")
     F = mancal.design(acad, "lqr").F
     res = simulate_batch(acad, F, 1e-4 * np.eye(acad.n)[0], 1.0)
-    ref = simulate(acad, F, 1e-4 * np.eye(acad.n)[0], 1.0, t_eval=res.t, rtol=1e-12, atol=1e-18)
+    ref = simulate(acad, F, 1e-4 * np.eye(acad.n)[0], 1.0, t_eval=res.t, rtol=1e-12, atol=1e-18,
+                   method="DOP853")
     assert _max_error(res.x[:, 0], ref.x) < 1e-6
     with pytest.raises(ArgumentError, match="motor-bearing"):
         simulate_batch(acad, F, np.zeros(acad.n), 1.0, model="ltp")

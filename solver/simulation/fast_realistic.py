@@ -473,14 +473,14 @@ class FastRealisticLoop:
     # ---------------------------------------------------------------- nonlinear model
 
     def _casadi_rhs(self) -> Any:
-        from mancal.simulation.fast import _casadi_rhs
+        from mancal.simulation.exact import casadi_rhs
 
         plant = getattr(self.system, "plant", None)
         if plant is None:
             from mancal.generated import casadi_model
 
             return casadi_model.function("rhs"), None
-        return _casadi_rhs(plant), np.asarray(plant.p, dtype=float)
+        return casadi_rhs(plant), np.asarray(plant.p, dtype=float)
 
     def _build_step(self) -> Any:
         """One sample as a CasADi function ``(w, t, nu) -> (w+, points, u, v)``.

@@ -1,0 +1,467 @@
+"""Exact trajectories of the closed loop ``u = F x`` and the limit events located on them.
+
+One propagation per model, each the fastest path that is exact (to rounding or to a tight
+integration tolerance), for any number of initial states at once:
+
+``"lti"``
+    The exact discretization ``x_{k+1} = expm(A_F dt) x_k`` on the grid (one matrix
+    exponential per distinct step); between samples ``x(t_k + s) = expm(A_F s) x_k``.
+``"ltp"``
+    Floquet: ``x(jT + tau) = Phi(tau) M^j x0`` with ``Phi`` the fundamental matrix over one
+    ripple period ``T = pi/w`` (an ``n x n`` matrix ODE integrated once, DOP853 at
+    ``rtol = 1e-12`` with dense output) and ``M = Phi(T)`` the monodromy; any time, on the grid
+    or between, costs a matrix product.
+``"nonlinear"``
+    CasADi's CVODES (SUNDIALS, variable-order BDF) on the generated CasADi right-hand side with
+    the feedback substituted symbolically, in states scaled to the gap (displacements by ``h``,
+    velocities by ``h w_n``) so that one absolute tolerance fits all of them. The grid is one
+    integrator call; a time between samples is a second, time-scaled integrator started from
+    the sample before it (``x' = dt f(x, F x, t_k + s dt)`` on ``s`` in ``[0, 1]``).
+
+Events (:func:`locate_events`): a margin of :func:`mancal.simulation.closed_loop.limit_margins`
+falling through zero. Candidates come from the samples: a sign change between two samples, or a
+sample that is a local minimum whose parabola through its neighbours comes within a twentieth of
+its second difference of zero (a dip between samples: the parabola's error at 32 samples per
+ripple period is ~1e-3 of the second difference). Each candidate is then solved on the exact
+solution between its samples: Brent's root (and a bounded minimization first for a dip), so an
+event time is as exact as the trajectory. The nonlinear network model is singular at contact:
+CVODES stops there, and the failure counts as a crossing found by bisection.
+
+Examples
+--------
+>>> import numpy as np
+>>> import mancal
+>>> from mancal.simulation.exact import output_grid, propagate
+>>> proto = mancal.load_system("prototype")
+>>> F = mancal.design(proto, "lqr").F
+>>> run = propagate(proto, F, 1e-4 * np.eye(8)[:2], output_grid(proto, 0.01), model="ltp")
+>>> run.x.shape, run.method
+((2401, 2, 8), 'floquet')
+>>> bool(np.allclose(run.state(0, 100, run.t[100]), run.x[100, 0], rtol=1e-12, atol=0))
+True
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Callable
+
+import casadi as ca
+import numpy as np
+from scipy.integrate import solve_ivp
+from scipy.linalg import expm
+from scipy.optimize import brentq, minimize_scalar
+
+from mancal.errors import ArgumentError, NumericalError
+from mancal.generated import casadi_model
+from mancal.simulation.closed_loop import (Event, Limits, closed_loop_rhs, event_at, limit_margins,
+                                           natural_frequency, require_plant)
+
+__all__ = ["SAMPLES_PER_PERIOD", "CVODES_MAX_STEPS", "Propagation", "output_grid", "check_t_end", "state_scale",
+           "casadi_rhs", "propagate", "locate_events"]
+
+#: Output samples per ripple period by default.
+SAMPLES_PER_PERIOD = 32
+
+#: CVODES steps allowed between two samples (a sample interval needs tens; the rest is a
+#: singular network at contact, where CVODES should give up quickly).
+CVODES_MAX_STEPS = 20_000
+
+#: A dip between samples is examined when the parabola's minimum is below this fraction of the
+#: second difference (see the module docstring).
+_DIP_BUFFER = 0.05
+
+
+@dataclass(frozen=True, eq=False)
+class Propagation:
+    """Trajectories of a batch of initial states on a grid, with their exact dense solution.
+
+    Attributes
+    ----------
+    t : ndarray, shape (N,)
+        Grid (s).
+    x : ndarray, shape (N, batch, n)
+        States; NaN after a nonlinear trajectory failed (contact).
+    method : str
+        ``"expm"``, ``"floquet"`` or ``"cvodes"``.
+    failed : ndarray of int, shape (batch,)
+        Index of the first grid sample a trajectory did not reach (-1: reached the end).
+    state : callable ``(b, k, time) -> ndarray (n,)``
+        State of trajectory ``b`` at ``time`` in ``[t[k], t[-1]]``, from sample ``k``; NaN where
+        the nonlinear model could not be integrated.
+    """
+
+    t: np.ndarray = field(repr=False)
+    x: np.ndarray = field(repr=False)
+    method: str
+    failed: np.ndarray = field(repr=False)
+    state: Callable[[int, int, float], np.ndarray] = field(repr=False)
+
+
+def check_t_end(t_end) -> float:
+    """``t_end`` as a positive finite float (s), or ArgumentError.
+
+    Examples
+    --------
+    >>> check_t_end("0.5")
+    0.5
+    """
+    try:
+        t_end = float(t_end)
+    except (TypeError, ValueError):
+        raise ArgumentError(f"t_end must be a number of seconds, got {t_end!r}") from None
+    if not (math.isfinite(t_end) and t_end > 0):
+        raise ArgumentError(f"t_end must be a positive number of seconds, got {t_end!r}")
+    return t_end
+
+
+def output_grid(system, t_end: float) -> np.ndarray:
+    """The default output times: :data:`SAMPLES_PER_PERIOD` per ripple period (at least 2001).
+
+    Parameters
+    ----------
+    system : System
+    t_end : float
+        Seconds, positive.
+
+    Returns
+    -------
+    ndarray, shape (N,)
+
+    Examples
+    --------
+    >>> import mancal
+    >>> output_grid(mancal.load_system("academic"), 1.0).shape
+    (2001,)
+    """
+    t_end = check_t_end(t_end)
+    plant = getattr(system, "plant", None)
+    period = getattr(plant, "period", None) if plant is not None else None
+    count = max(2001, int(math.ceil(SAMPLES_PER_PERIOD * t_end / period)) + 1) if period else 2001
+    return np.linspace(0.0, t_end, count)
+
+
+def state_scale(system, gap: float | None = None) -> np.ndarray:
+    """Natural size of each state: ``h`` for displacements, ``h w_n`` for velocities.
+
+    ``gap`` defaults to the plant's ``h`` (1 for a system given by its matrices); ``w_n`` is
+    :func:`mancal.simulation.closed_loop.natural_frequency`. The reference tolerances of
+    :func:`mancal.simulation.closed_loop.default_tolerances` are ``1e-9`` of this.
+
+    Returns
+    -------
+    ndarray, shape (n,)
+
+    Examples
+    --------
+    >>> import mancal
+    >>> state_scale(mancal.load_system("prototype"))[[0, 4]].round(3).tolist()
+    [0.0, 0.239]
+    """
+    if gap is None:
+        plant = getattr(system, "plant", None)
+        gap = float(plant.gap) if plant is not None else 1.0
+    p = system.n // 2
+    return np.concatenate([np.full(p, gap), np.full(system.n - p, gap * natural_frequency(system.A))])
+
+
+def casadi_rhs(plant):
+    """The generated CasADi right-hand side ``rhs(x, u, t, p)`` of a plant's model.
+
+    Examples
+    --------
+    >>> import mancal
+    >>> casadi_rhs(mancal.load_system("prototype").plant).name()
+    'rhs'
+    """
+    package = getattr(plant, "package", None)
+    if package is not None:
+        return package.casadi_model.function("rhs")
+    return casadi_model.function("rhs")
+
+# --------------------------------------------------------------------------- propagation
+
+
+def _lti(A_F: np.ndarray, X0: np.ndarray, t: np.ndarray) -> Propagation:
+    x = np.empty((t.size, *X0.shape))
+    x[0] = X0
+    # A uniform grid needs one exponential; otherwise one per distinct step.
+    cache: dict[float, np.ndarray] = {}
+    for k, h in enumerate(np.diff(t)):
+        key = float(h)
+        if key not in cache:
+            cache[key] = expm(A_F * h).T
+        x[k + 1] = x[k] @ cache[key]
+
+    def state(b: int, k: int, time: float) -> np.ndarray:
+        return expm(A_F * (time - t[k])) @ x[k, b]
+
+    return Propagation(t=t, x=x, method="expm", failed=np.full(X0.shape[0], -1), state=state)
+
+
+def _ltp(system, F: np.ndarray, X0: np.ndarray, t: np.ndarray, ripple: float) -> Propagation:
+    n = system.n
+    T = require_plant(system, "the time-periodic model").period
+    if not T:
+        # Not time-periodic (a DC bearing package): the LTP model is the LTI one.
+        return _lti(system.A + np.asarray(system.plant.B_t(0.0)) @ F, X0, t)
+    g = closed_loop_rhs(system, F, "ltp", ripple)
+
+    def matrix_ode(s, y):
+        # Columns of Phi are states: g works on rows, so transpose in and out.
+        return g(s, y.reshape(n, n).T).T.ravel()
+
+    sol = solve_ivp(matrix_ode, (0.0, T), np.eye(n).ravel(), method="DOP853", rtol=1e-12, atol=1e-14,
+                    dense_output=True)
+    if sol.status != 0:
+        raise NumericalError(f"the fundamental matrix over one ripple period failed: {sol.message}")
+    M = sol.y[:, -1].reshape(n, n)
+    periods = [X0.T]  # M^j x0, (n, batch), one period at a time
+
+    def level(time) -> tuple[np.ndarray, np.ndarray]:
+        j = np.floor(np.asarray(time) / T + 1e-9).astype(int)
+        while len(periods) <= int(np.max(j)):
+            periods.append(M @ periods[-1])
+        return j, np.clip(time - j * T, 0.0, T)
+
+    j, tau = level(t)
+    Phi = sol.sol(tau).T.reshape(t.size, n, n)
+    x = np.empty((t.size, *X0.shape))
+    for jj in np.unique(j):
+        rows = np.nonzero(j == jj)[0]
+        x[rows] = np.swapaxes(Phi[rows] @ periods[jj], 1, 2)
+
+    def state(b: int, k: int, time: float) -> np.ndarray:
+        jj, tt = level(float(time))
+        return sol.sol(float(tt)).reshape(n, n) @ periods[int(jj)][:, b]
+
+    return Propagation(t=t, x=x, method="floquet", failed=np.full(X0.shape[0], -1), state=state)
+
+
+def _nonlinear(system, F: np.ndarray, X0: np.ndarray, t: np.ndarray, rtol: float, atol: float) -> Propagation:
+    plant = require_plant(system, "the nonlinear model")
+    rhs, p = casadi_rhs(plant), ca.DM(np.asarray(plant.p, dtype=float))
+    D = state_scale(system)
+    zs, ts, ss, q = ca.SX.sym("z", system.n), ca.SX.sym("t"), ca.SX.sym("s"), ca.SX.sym("q", 2)
+    xs = ca.DM(D) * zs
+    ode = rhs(xs, ca.DM(F) @ xs, ts, p) / ca.DM(D)
+    opts = {"reltol": rtol, "abstol": atol, "max_num_steps": CVODES_MAX_STEPS, "disable_internal_warnings": True}
+    grid = ca.integrator("closed_loop", "cvodes", {"x": zs, "t": ts, "ode": ode}, float(t[0]), list(t[1:]), opts)
+    # From t0 over dt: s in [0, 1], so that one integrator serves every interval.
+    scaled = q[1] * ca.substitute(ode, ts, q[0] + q[1] * ss)
+    step = ca.integrator("closed_loop_step", "cvodes", {"x": zs, "p": q, "t": ss, "ode": scaled}, 0.0, 1.0, opts)
+
+    def advance(z: np.ndarray, t0: float, dt: float) -> np.ndarray:
+        if dt == 0.0:
+            return z
+        try:
+            return np.asarray(step(x0=z, p=[t0, dt])["xf"]).ravel()
+        except RuntimeError:
+            return np.full(z.size, np.nan)
+
+    x = np.full((t.size, *X0.shape), np.nan)
+    x[0] = X0
+    failed = np.full(X0.shape[0], -1)
+    for b in range(X0.shape[0]):
+        try:
+            x[1:, b] = np.asarray(grid(x0=X0[b] / D)["xf"]).T * D
+            continue
+        except RuntimeError:
+            pass
+        # CVODES gives up where the network is singular (contact): step to the failure.
+        z = X0[b] / D
+        for k in range(t.size - 1):
+            z = advance(z, float(t[k]), float(t[k + 1] - t[k]))
+            if not np.all(np.isfinite(z)):
+                failed[b] = k + 1
+                break
+            x[k + 1, b] = z * D
+
+    def state(b: int, k: int, time: float) -> np.ndarray:
+        return advance(x[k, b] / D, float(t[k]), float(time - t[k])) * D
+
+    return Propagation(t=t, x=x, method="cvodes", failed=failed, state=state)
+
+
+def propagate(system, F: np.ndarray, X0: np.ndarray, t: np.ndarray, *, model: str = "lti", ripple: float = 1.0,
+              rtol: float = 1e-10, atol: float | None = None) -> Propagation:
+    """Trajectories of ``u = F x`` from each row of ``X0`` on the grid ``t``, on the exact path.
+
+    Arguments are not checked here (the simulators check them).
+
+    Parameters
+    ----------
+    system : System
+    F : ndarray, shape (m, n)
+    X0 : ndarray, shape (batch, n)
+        Initial states at ``t[0]`` (m, m/s).
+    t : ndarray, shape (N,)
+        Increasing grid (s).
+    model : {"lti", "ltp", "nonlinear"}
+    ripple : float
+        ``"ltp"`` only: the ripple scale of :func:`mancal.simulation.closed_loop.closed_loop_rhs`.
+    rtol : float
+        ``"nonlinear"`` only: CVODES's relative tolerance.
+    atol : float, optional
+        ``"nonlinear"`` only: CVODES's absolute tolerance on the states scaled by
+        :func:`state_scale`; default ``1e-12`` (a thousandth of the reference DOP853's: BDF's
+        error estimate is looser than an explicit order-8 pair's, and at ``1e-9`` CVODES is
+        ~1e-6 of the response off a tight solution, at ``1e-12`` ~1e-9, for the same cost),
+        tightened to ``1e-9`` of the largest scaled initial state when that is smaller.
+
+    Returns
+    -------
+    Propagation
+
+    Raises
+    ------
+    NumericalError
+        The one-period fundamental matrix could not be integrated.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> import mancal
+    >>> acad = mancal.load_system("academic")
+    >>> run = propagate(acad, mancal.design(acad, "lqr").F, np.eye(4)[:1], np.linspace(0, 1, 5))
+    >>> run.x.shape, run.method, run.failed.tolist()
+    ((5, 1, 4), 'expm', [-1])
+    """
+    if model == "lti":
+        return _lti(system.A + system.B @ F, X0, t)
+    if model == "ltp":
+        return _ltp(system, F, X0, t, ripple)
+    if atol is None:
+        size = float(np.max(np.abs(X0) / state_scale(system)))
+        atol = max(min(1e-12, 1e-9 * size), 1e-20)
+    return _nonlinear(system, F, X0, t, rtol, atol)
+
+
+# --------------------------------------------------------------------------- events
+
+
+def _candidates(g: np.ndarray, t: np.ndarray) -> list[tuple[int, int, bool]]:
+    """``(column, sample, is_dip)``: a sign change after ``sample``, or a dip around ``sample + 1``."""
+    out = []
+    down = (g[:-1] > 0) & (g[1:] <= 0)
+    for k, j in zip(*np.nonzero(down)):
+        out.append((int(j), int(k), False))
+    if g.shape[0] >= 3:
+        a, m, c = g[:-2], g[1:-1], g[2:]
+        h1, h2 = (t[1:-1] - t[:-2])[:, None], (t[2:] - t[1:-1])[:, None]
+        # Parabola through the three samples: its curvature and its minimum.
+        d1, d2 = (m - a) / h1, (c - m) / h2
+        curv = (d2 - d1) / (h1 + h2)
+        slope_mid = (d1 * h2 + d2 * h1) / (h1 + h2)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            low = m - slope_mid ** 2 / (4 * curv)
+        second = (a - m) + (c - m)
+        dip = (m < a) & (m <= c) & (a > 0) & (m > 0) & (c > 0) & (low < _DIP_BUFFER * second)
+        for k, j in zip(*np.nonzero(dip)):
+            out.append((int(j), int(k), True))
+    return out
+
+
+def _first_crossing(f: Callable[[float], float], lo: float, hi: float, f_hi: float) -> float:
+    """Time where ``f`` first falls to 0 in ``(lo, hi]`` with ``f(lo) > 0``; ``f = -inf`` past a failure."""
+    tol = 1e-12 * (hi - lo)
+    f_hi = f(hi) if math.isfinite(f_hi) else f_hi  # on the dense solution, which may differ from the sample
+    if f_hi > 0:
+        return math.nan  # the sample's violation is not on the dense solution (rounding at a touch)
+    while not math.isfinite(f_hi) and hi - lo > tol:
+        mid = 0.5 * (lo + hi)
+        fm = f(mid)
+        if fm > 0:
+            lo = mid
+        else:
+            hi, f_hi = mid, fm
+    if not math.isfinite(f_hi):
+        return lo  # the model fails at the limit itself: the last time it still holds
+    if f_hi == 0.0:
+        return hi
+    return float(brentq(f, lo, hi, xtol=max(tol, 1e-300), rtol=4 * np.finfo(float).eps))
+
+
+def locate_events(run: Propagation, b: int, limits: Limits, F: np.ndarray,
+                  stops: frozenset) -> tuple[list[Event], int | None, np.ndarray | None]:
+    """Events of trajectory ``b`` of ``run``, up to and including the first terminal one.
+
+    Parameters
+    ----------
+    run : Propagation
+    b : int
+        Trajectory index.
+    limits : Limits
+    F : ndarray, shape (m, n)
+    stops : frozenset of str
+        Terminal event kinds (:func:`mancal.simulation.closed_loop.terminal_kinds`).
+
+    Returns
+    -------
+    events : list of Event
+        In time order; a margin falling through zero (one that starts violated has no event here).
+    sample : int or None
+        With a terminal event: the last grid sample before it, else None.
+    state : ndarray, shape (n,), or None
+        With a terminal event: the state at it.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from mancal.model.systems import System
+    >>> from mancal.simulation.closed_loop import Limits
+    >>> A = np.block([[np.zeros((4, 4)), np.eye(4)], [2500 * np.eye(4), np.zeros((4, 4))]])
+    >>> toy = System(name="toy", A=A, B=np.zeros((8, 4)), Q=np.eye(8), R=np.eye(4), parameters=None)
+    >>> run = propagate(toy, np.zeros((4, 8)), 1e-4 * np.eye(8)[:1], np.linspace(0, 0.1, 11))
+    >>> events, k, x = locate_events(run, 0, Limits(4e-4, 1.0, np.eye(4)), np.zeros((4, 8)), frozenset({"contact"}))
+    >>> events[0].kind, round(events[0].time * 50, 9) == round(np.arccosh(4.0), 9), k
+    ('contact', True, 4)
+    """
+    t = run.t
+    x = run.x[:, b]
+    valid = t.size if run.failed[b] < 0 else int(run.failed[b])
+    g, labels = limit_margins(limits, x[:valid], F)
+    found: list[tuple[float, int, int]] = []  # (time, column, start sample)
+
+    def margin(j: int, k: int) -> Callable[[float], float]:
+        def f(time: float) -> float:
+            xs = run.state(b, k, time)
+            return float(limit_margins(limits, xs, F)[0][j]) if np.all(np.isfinite(xs)) else -math.inf
+        return f
+
+    for j, k, dip in _candidates(g, t[:valid]):
+        if not dip:
+            found.append((_first_crossing(margin(j, k), t[k], t[k + 1], g[k + 1, j]), j, k))
+            continue
+        f = margin(j, k)
+        lo, hi = float(t[k]), float(t[k + 2])
+        best = minimize_scalar(f, bounds=(lo, hi), method="bounded", options={"xatol": 1e-10 * (hi - lo)})
+        if best.fun <= 0:
+            found.append((_first_crossing(f, lo, float(best.x), float(best.fun)), j, k))
+    if valid < t.size:
+        # The nonlinear model failed in the interval after the last sample reached: at contact
+        # (the network is singular there) the failure is the event, found by bisection.
+        k = valid - 1
+        contact = [j for j, (kind, _) in enumerate(labels) if kind == "contact"]
+
+        def nearest(time: float) -> float:
+            xs = run.state(b, k, time)
+            return float(np.min(limit_margins(limits, xs, F)[0][contact])) if np.all(np.isfinite(xs)) else -math.inf
+
+        if contact and np.all(g[k, contact] > 0):
+            time = _first_crossing(nearest, float(t[k]), float(t[valid]), -math.inf)
+            gs = limit_margins(limits, run.state(b, k, time), F)[0]
+            j = min(contact, key=lambda c: gs[c])
+            if gs[j] <= 1e-6 * limits.gap:
+                found.append((time, j, k))
+    found = sorted(e for e in found if math.isfinite(e[0]))
+    events, stop_k, stop_x = [], None, None
+    for time, j, k in found:
+        kind, ch = labels[j]
+        xe = run.state(b, k, time)
+        events.append(event_at(limits, F, kind, ch, time, xe))
+        if kind in stops:
+            stop_k = int(np.searchsorted(t, time, side="left")) - 1
+            stop_x = xe
+            break
+    return events, stop_k, stop_x
