@@ -423,17 +423,17 @@ def check_attraction_budget(system, F, *, directions: int = 24, t_end=None, dt=N
     """
     names = {"t_end": "t_end", "dt": "dt", "iterations": "iterations", **(flags or {})}
     try:
-        from mancal.analysis.attraction import _horizon
+        from mancal.analysis.attraction import attraction_horizon
 
         F = np.asarray(F, dtype=float)
         if t_end is not None and dt is None:
             # A horizon shorter than the default step would be refused by the analysis in terms
             # of its own arguments: say it in terms of the caller's.
-            _, h0 = _horizon(system, F, None, None, recovery)
+            _, h0 = attraction_horizon(system, F, None, None, recovery)
             if 0 < float(t_end) < h0:
                 raise ArgumentError(f"{names['t_end']} {float(t_end):g} s is shorter than one RK4 step of the "
                                     f"analysis ({h0:.3g} s)")
-        T, h = _horizon(system, F, t_end, dt, recovery)
+        T, h = attraction_horizon(system, F, t_end, dt, recovery)
         work = float(directions) * math.ceil(T / h) * (int(iterations) + 3)
     except ArgumentError as exc:
         if str(exc).startswith(names["t_end"]):

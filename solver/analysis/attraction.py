@@ -44,10 +44,11 @@ from typing import Sequence
 import numpy as np
 
 from mancal.simulation.simulate import (Limits, closed_loop_rhs, contact_margin, current_margin, natural_frequency,
-                       physical_limits, ripple_period)
+                                        physical_limits, ripple_period)
 from mancal.errors import ArgumentError
 
 __all__ = [
+    "attraction_horizon",
     "default_directions",
     "AttractionResult",
     "integrate_batch",
@@ -236,7 +237,39 @@ def integrate_batch(rhs, X0: np.ndarray, t_end: float, dt: float, limits: Limits
     return X, code, ((pk_c, pk_u) if record_peaks else None), settled
 
 
-def _horizon(system, F, t_end, dt, recovery):
+def attraction_horizon(system, F, t_end: float | None, dt: float | None, recovery: float) -> tuple[float, float]:
+    """Horizon and RK4 step of :func:`region_of_attraction`, defaults filled in (see the module docstring).
+
+    Parameters
+    ----------
+    system : System
+        A motor-bearing system.
+    F : ndarray, shape (m, n)
+    t_end, dt : float or None
+        Horizon and step (s); None: the defaults (three decay times of the averaged loop to
+        ``recovery``, at least ten ripple periods and at most 2 s; ``min(T/32, 0.2/rho(A + B F))``).
+    recovery : float
+        Required ratio of final scaled state norm to initial displacement.
+
+    Returns
+    -------
+    t_end, dt : float
+        Seconds.
+
+    Raises
+    ------
+    ArgumentError
+        A non-positive horizon, or a step that is not in ``(0, t_end]``.
+
+    Examples
+    --------
+    >>> import math, mancal
+    >>> proto = mancal.load_system("prototype")
+    >>> T, h = attraction_horizon(proto, mancal.design(proto, "lqr").F, None, None, 0.01)
+    >>> ripple = math.pi / proto.parameters.w
+    >>> bool(T >= 10 * ripple), bool(h <= ripple / 32)
+    (True, True)
+    """
     AF = system.A + system.B @ F
     ev = np.linalg.eigvals(AF)
     absc = float(np.max(ev.real))
@@ -347,7 +380,7 @@ def region_of_attraction(system, F, directions=None, *, names: Sequence[str] | N
     if len(names) != V.shape[0]:
         raise ArgumentError(f"names must have one entry per direction ({V.shape[0]}), got {len(names)}")
     limits = physical_limits(system) if limits is None else limits
-    t_end, dt = _horizon(system, F, t_end, dt, recovery)
+    t_end, dt = attraction_horizon(system, F, t_end, dt, recovery)
     wn = natural_frequency(system.A)
     scale = np.r_[np.ones(p), np.full(system.n - p, 1.0 / wn)]
     rhs = closed_loop_rhs(system, F, model)

@@ -343,9 +343,9 @@ def periodic_riccati(system, t: float = 0.0, *, tol: float = 1e-10, max_periods:
     """
     from scipy.integrate import solve_ivp
 
-    from mancal.simulation.simulate import _require_physical
+    from mancal.simulation.simulate import require_physical
 
-    _require_physical(system, "the periodic Riccati solution")
+    require_physical(system, "the periodic Riccati solution")
     plant = _plant(system, "ltp")
     A, Q = plant.A, plant.Q
     if not plant.ripple:  # no ripple: the periodic solution is the algebraic one
@@ -801,13 +801,13 @@ def optimal_bound(system, x0, model: str = "lti", horizon: float | None = None, 
     from mancal.laws.cost import check_x0
     from mancal.laws.lqr import lqr_gain
     from mancal.model.systems import load_system
-    from mancal.simulation.simulate import _require_physical
+    from mancal.simulation.simulate import require_physical
 
     system = load_system(system)
     model = _check_model(model)
     x0 = check_x0(x0, system.n)
     if model != "lti":
-        _require_physical(system, f"the {model} bound")
+        require_physical(system, f"the {model} bound")
     if isinstance(intervals, bool) or not isinstance(intervals, (int, np.integer)) or intervals < 2:
         raise ArgumentError(f"intervals must be an integer >= 2, got {intervals!r}")
     if isinstance(refinements, bool) or not isinstance(refinements, (int, np.integer)) or not 0 <= refinements <= 4:

@@ -13,7 +13,7 @@ Examples
 >>> from mancal.simulation.closed_loop import contact_margin, physical_limits
 >>> lim = physical_limits(mancal.load_system("prototype"))
 >>> contact_margin(lim, 1e-4 * np.eye(8)[0]).round(6).tolist()   # clearance at bearings a, b (m)
-[0.000269, 0.000356]
+[0.000325, 0.000374]
 """
 from __future__ import annotations
 

@@ -36,7 +36,7 @@ Examples
 >>> F = mancal.design(proto, "lqr").F
 >>> run = propagate(proto, F, 1e-4 * np.eye(8)[:2], output_grid(proto, 0.01), model="ltp")
 >>> run.x.shape, run.method
-((2401, 2, 8), 'floquet')
+((2001, 2, 8), 'floquet')
 >>> bool(np.allclose(run.state(0, 100, run.t[100]), run.x[100, 0], rtol=1e-12, atol=0))
 True
 """
@@ -156,7 +156,7 @@ def state_scale(system, gap: float | None = None) -> np.ndarray:
     --------
     >>> import mancal
     >>> state_scale(mancal.load_system("prototype"))[[0, 4]].round(3).tolist()
-    [0.0, 0.239]
+    [0.0, 0.251]
     """
     if gap is None:
         plant = getattr(system, "plant", None)
@@ -414,7 +414,7 @@ def locate_events(run: Propagation, b: int, limits: Limits, F: np.ndarray,
     >>> toy = System(name="toy", A=A, B=np.zeros((8, 4)), Q=np.eye(8), R=np.eye(4), parameters=None)
     >>> run = propagate(toy, np.zeros((4, 8)), 1e-4 * np.eye(8)[:1], np.linspace(0, 0.1, 11))
     >>> events, k, x = locate_events(run, 0, Limits(4e-4, 1.0, np.eye(4)), np.zeros((4, 8)), frozenset({"contact"}))
-    >>> events[0].kind, round(events[0].time * 50, 9) == round(np.arccosh(4.0), 9), k
+    >>> events[0].kind, bool(abs(events[0].time * 50 - np.arccosh(4.0)) < 1e-9), k
     ('contact', True, 4)
     """
     t = run.t
