@@ -23,7 +23,24 @@ import numpy as np
 
 from mancal.plot.figures import new_figure, save_png_svg
 
-__all__ = ["plot_states", "plot_compare", "state_axis_labels"]
+__all__ = ["plot_states", "plot_compare", "state_axis_labels", "state_label"]
+
+
+def state_label(names: Sequence[str] | None, index: int, physical: bool, velocity: bool = False) -> str:
+    """Name of state ``index`` (default ``x1, x2, ...``) with the unit the figures draw it in.
+
+    A motor-bearing's displacements are drawn in µm and its velocities in µm/s; a
+    dimensionless system's states have no unit.
+
+    Examples
+    --------
+    >>> state_label(["x_c", "x_d"], 1, True), state_label(None, 4, True, velocity=True), state_label(None, 0, False)
+    ('x_d (µm)', 'x5 (µm/s)', 'x1')
+    """
+    name = names[index] if names is not None and index < len(names) else f"x{index + 1}"
+    if not physical:
+        return name
+    return f"{name} (µm/s)" if velocity else f"{name} (µm)"
 
 
 def state_axis_labels(names: Sequence[str] | None, physical: bool, count: int = 2) -> list[str]:

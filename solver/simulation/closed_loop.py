@@ -37,6 +37,7 @@ __all__ = [
     "bearing_displacements",
     "contact_margin",
     "contact_value",
+    "contact_channel_name",
     "current_margin",
     "limit_margins",
     "event_at",
@@ -445,6 +446,25 @@ def contact_value(limits: Limits, x, j: int) -> float:
         return float(zB[j])
     half = zB.shape[-1] // 2
     return float(math.hypot(zB[j], zB[half + j]))
+
+
+def contact_channel_name(limits: Limits, channel: int) -> str:
+    """What contact channel ``channel`` tests: ``"bearing a"`` (radial) or ``"x_a"`` (axis).
+
+    Bearings are lettered from ``a`` (the lower) as in ``z_B = [x_a, x_b, y_a, y_b]``.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> radial, axis = Limits(4e-4, 1.0, np.eye(4)), Limits(4e-4, 1.0, np.eye(4), "axis")
+    >>> contact_channel_name(radial, 1), contact_channel_name(axis, 2)
+    ('bearing b', 'y_a')
+    """
+    half = limits.sensor_to_bearing.shape[0] // 2
+    letters = "abcdefghijklmnopqrstuvwxyz"
+    if limits.contact == "axis":
+        return f"{'xy'[channel // half]}_{letters[channel % half]}"
+    return f"bearing {letters[channel]}"
 
 
 def limit_margins(limits: Limits, x, F) -> tuple[np.ndarray, tuple[tuple[str, int], ...]]:

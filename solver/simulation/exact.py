@@ -58,7 +58,7 @@ from mancal.simulation.closed_loop import (Event, Limits, closed_loop_rhs, event
                                            natural_frequency, require_plant)
 
 __all__ = ["SAMPLES_PER_PERIOD", "CVODES_MAX_STEPS", "Propagation", "output_grid", "check_t_end", "state_scale",
-           "casadi_rhs", "propagate", "locate_events"]
+           "casadi_rhs", "lti_propagation", "propagate", "locate_events"]
 
 #: Output samples per ripple period by default.
 SAMPLES_PER_PERIOD = 32
@@ -182,7 +182,29 @@ def casadi_rhs(plant):
 # --------------------------------------------------------------------------- propagation
 
 
-def _lti(A_F: np.ndarray, X0: np.ndarray, t: np.ndarray) -> Propagation:
+def lti_propagation(A_F: np.ndarray, X0: np.ndarray, t: np.ndarray) -> Propagation:
+    """``x(t) = expm(A_F t) x0`` on the grid ``t`` for each row of ``X0``: the exact LTI path.
+
+    Parameters
+    ----------
+    A_F : ndarray, shape (n, n)
+        Closed-loop state matrix ``A + B F``.
+    X0 : ndarray, shape (batch, n)
+    t : ndarray, shape (N,)
+        Increasing times, the first that of ``X0``.
+
+    Returns
+    -------
+    Propagation
+        ``method = "expm"``; its ``state`` is ``expm(A_F (time - t_k)) x_k``.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> run = lti_propagation(np.array([[-1.0]]), np.ones((1, 1)), np.linspace(0.0, 1.0, 3))
+    >>> np.round(run.x[:, 0, 0], 6).tolist(), round(float(run.state(0, 1, 0.75)[0]), 6)
+    ([1.0, 0.606531, 0.367879], 0.472367)
+    """
     x = np.empty((t.size, *X0.shape))
     x[0] = X0
     # A uniform grid needs one exponential; otherwise one per distinct step.
@@ -204,7 +226,7 @@ def _ltp(system, F: np.ndarray, X0: np.ndarray, t: np.ndarray, ripple: float) ->
     T = require_plant(system, "the time-periodic model").period
     if not T:
         # Not time-periodic (a DC bearing package): the LTP model is the LTI one.
-        return _lti(system.A + np.asarray(system.plant.B_t(0.0)) @ F, X0, t)
+        return lti_propagation(system.A + np.asarray(system.plant.B_t(0.0)) @ F, X0, t)
     g = closed_loop_rhs(system, F, "ltp", ripple)
 
     def matrix_ode(s, y):
@@ -328,7 +350,7 @@ def propagate(system, F: np.ndarray, X0: np.ndarray, t: np.ndarray, *, model: st
     ((5, 1, 4), 'expm', [-1])
     """
     if model == "lti":
-        return _lti(system.A + system.B @ F, X0, t)
+        return lti_propagation(system.A + system.B @ F, X0, t)
     if model == "ltp":
         return _ltp(system, F, X0, t, ripple)
     if atol is None:

@@ -1,9 +1,9 @@
-"""Exact responses of a linear time-invariant closed loop (no ODE solver).
+"""Exact responses of a linear time-invariant closed loop given by its matrices (no ODE solver).
 
-``x(t) = expm(A_F t) x0`` with ``A_F = A + B F`` is sampled on a uniform grid by powers of the
-one-step propagator ``expm(A_F dt)``: exact up to rounding (one matrix exponential and one
-matrix-vector product per sample), which is what the thesis's figures of the averaged model
-show. For the time-periodic and nonlinear models, and for limits watched as events, use
+``x(t) = expm(A_F t) x0`` with ``A_F = A + B F`` on a uniform grid, by the exact LTI path of
+:func:`mancal.simulation.exact.lti_propagation` (powers of the one-step propagator
+``expm(A_F dt)``: exact up to rounding), which is what the thesis's figures of the averaged model
+show. For a system, the time-periodic and nonlinear models, and limits watched as events, use
 :func:`mancal.simulation.simulate.simulate`.
 
 Examples
@@ -19,9 +19,9 @@ from __future__ import annotations
 import math
 
 import numpy as np
-import scipy.linalg
 
 from mancal.errors import ArgumentError
+from mancal.simulation.exact import lti_propagation
 
 __all__ = ["linear_response"]
 
@@ -71,9 +71,4 @@ def linear_response(A: np.ndarray, B: np.ndarray, F: np.ndarray, x0: np.ndarray,
     if int(samples) < 2:
         raise ArgumentError(f"samples must be at least 2, got {samples!r}")
     t = np.linspace(0.0, float(t_end), int(samples))
-    Phi = scipy.linalg.expm((A + B @ F) * (t[1] - t[0]))
-    x = np.empty((t.size, n))
-    x[0] = x0
-    for k in range(1, t.size):
-        x[k] = Phi @ x[k - 1]
-    return t, x
+    return t, lti_propagation(A + B @ F, x0[None, :], t).x[:, 0]

@@ -11,9 +11,9 @@ from pathlib import Path
 
 import numpy as np
 
-from mancal.cli.commands._common import (add_system_argument, figure_output, parse_vector, positive_float,
-                                         print_json, state_labels)
+from mancal.cli.commands._common import add_system_argument, figure_output, parse_vector, positive_float, print_json
 from mancal.errors import ArgumentError, MancalWarning, NumericalError, ResourceError
+from mancal.simulation.closed_loop import Limits, contact_channel_name
 
 NAME = "simulate"
 HELP = "simulate u = F x on the averaged (LTI), time-periodic (LTP) or nonlinear model"
@@ -192,8 +192,9 @@ def run(args) -> int:
     files = []
     if out is not None:
         label = args.law or Path(args.gain).stem
-        files = plot_responses({label: results}, out,
-                               title=f"{system.name}: {source}", gap=limits.gap if limits else None)
+        files = plot_responses({label: results}, out, title=f"{system.name}: {source}",
+                               gap=limits.gap if limits else None, state_names=system.state_names,
+                               bias_current=limits.bias_current if limits else None, input_names=system.input_names)
     if args.json:
         print_json({
             "system": system.name, "gain_source": source, "F": F, "x0": x0, "t_end": t_end,
@@ -204,27 +205,69 @@ def run(args) -> int:
             "files": [str(f) for f in files],
         })
         return 0
-    states, _ = state_labels(system)
-    unit_x, unit_u = system.state_units[0], system.input_units[0]
-    sx, su = (f" {unit_x}" if unit_x else ""), (f" {unit_u}" if unit_u else "")
-    x0_text = ", ".join(f"{v:.3g}" for v in x0)
-    print(f"system {system.name}: {source}; x0 = [{x0_text}] (states {', '.join(states)}); t_end = {t_end:g} s")
+    print(f"system {system.name}: {source}; t_end = {_quantity(t_end, 's')}")
+    print(f"  x0: {_state_text(system, x0)}")
     for m, r in results.items():
-        if r.events:
-            ev = "; ".join(f"{e.kind} (channel {e.channel}, value {e.value:.4g}) at t = {1e3 * e.time:.3f} ms"
-                           for e in r.events)
-        elif limits is None:
-            ev = "no limits watched (a matrix system has none)"
-        else:
-            ev = "no limit reached"
+        ev = _events_text(r.events, system, limits)
         if absc >= 0:
             ev += f"; the loop is UNSTABLE (spectral abscissa {absc:+.3g} 1/s)"
-        print(f"  {m:9s}: max|{system.state_names[0]}| = {np.max(np.abs(r.x[:, 0])):.4e}{sx}, "
-              f"max|u| = {np.max(np.abs(r.u)):.4e}{su}, "
-              f"|positions(t_end)| = {np.linalg.norm(r.x[-1, : system.n // 2]):.3e}{sx}; {ev}")
+        print(f"  {m} ({r.method}): {_peaks_text(system, r.x, r.u, limits.bias_current if limits else None)}, "
+              f"|positions(t_end)| = {_quantity(np.linalg.norm(r.x[-1, : system.n // 2]), system.state_units[0])}; "
+              f"{ev}")
     for f in files:
         print(f"wrote {f}")
     return 0
+
+
+# ----------------------------------------------------------------------------- text output
+# One unit system for every number printed: the system's own units (SI for a motor-bearing:
+# s, m, m/s, A), named after the system's states and inputs.
+
+
+def _quantity(value: float, unit: str) -> str:
+    return f"{value:.4g} {unit}" if unit else f"{value:.4g}"
+
+
+def _state_text(system, x) -> str:
+    """``x_c = 0.0001 m, ...`` for the nonzero entries of a state (all zero: ``0``)."""
+    parts = [f"{name} = {_quantity(v, unit)}" for name, unit, v in zip(system.state_names, system.state_units, x)
+             if v != 0]
+    if not parts:
+        return "all states 0"
+    return ", ".join(parts) + ("" if len(parts) == system.n else " (the other states 0)")
+
+
+def _peaks_text(system, x, u, bias_current: float | None) -> str:
+    """Peak displacement (of the largest state) and peak command, by name, with units."""
+    p = system.n // 2 or system.n
+    j = int(np.argmax(np.max(np.abs(x[:, :p]), axis=0)))
+    k = int(np.argmax(np.max(np.abs(u), axis=0)))
+    peak_u = float(np.max(np.abs(u[:, k])))
+    within = ""
+    if bias_current is not None:
+        within = (f" (within I_0 = {_quantity(bias_current, 'A')})" if peak_u < bias_current
+                  else f" (EXCEEDS I_0 = {_quantity(bias_current, 'A')})")
+    return (f"max|{system.state_names[j]}| = {_quantity(float(np.max(np.abs(x[:, j]))), system.state_units[j])}, "
+            f"max|{system.input_names[k]}| = {_quantity(peak_u, system.input_units[k])}{within}")
+
+
+def _events_text(events, system, limits) -> str:
+    """The events by channel name (an input, or a bearing for contact) with values and times in units."""
+    if limits is None:
+        return "no limits watched (a matrix system has none)"
+    if not events:
+        return "no limit reached"
+    contact = limits if isinstance(limits, Limits) else None
+    out = []
+    for e in events:
+        when = f"t = {_quantity(e.time, 's')}"
+        if e.kind == "current":
+            name, unit = system.input_names[e.channel], system.input_units[e.channel]
+            out.append(f"current: |{name}| reached I_0 ({name} = {_quantity(e.value, unit)}) at {when}")
+        else:
+            where = contact_channel_name(contact, e.channel) if contact is not None else f"bearing {'ab'[e.channel]}"
+            out.append(f"contact at {where} ({_quantity(e.value, system.state_units[0])} from the centre) at {when}")
+    return "; ".join(out)
 
 
 # ----------------------------------------------------------------------------- realistic loop
@@ -302,7 +345,9 @@ def _run_controller(args) -> int:
     files = []
     if out is not None:
         files = plot_responses({Path(args.controller).stem: results}, out, title=f"{system.name}: {source}",
-                               gap=float(system.parameters.h) if system.is_physical else None)
+                               gap=float(system.parameters.h) if system.is_physical else None,
+                               state_names=system.state_names, input_names=system.input_names,
+                               bias_current=next(iter(results.values())).bias_current)
     bias = next(iter(results.values())).bias_current
     if args.json:
         print_json({
@@ -320,25 +365,17 @@ def _run_controller(args) -> int:
             "files": [str(f) for f in files],
         })
         return 0
-    states, _ = state_labels(system)
-    x0_text = ", ".join(f"{v:.3g}" for v in x0)
-    loop_txt = (f"sampled Ts = {1e6 * Ts:g} us, delay {ctl.loop.digital.delay_samples} sample(s)"
+    loop_txt = (f"sampled Ts = {_quantity(Ts, 's')}, delay {ctl.loop.digital.delay_samples} sample(s)"
                 if Ts is not None and ctl.loop.digital is not None else "continuous controller")
     amp = ctl.loop.amplifier
     print(f"system {system.name}: {source} ({ctl.nk} states; {loop_txt}; amplifier {amp.bandwidth_hz:g} Hz"
           f"{'' if amp.current_limit is None else f', limit {amp.current_limit:g} A'}; sensor "
           f"{ctl.loop.sensor.bandwidth_hz:g} Hz)")
-    print(f"  x0 = [{x0_text}] (states {', '.join(states)}); t_end = {t_end:g} s; controller state {init}"
+    print(f"  x0: {_state_text(system, x0)}; t_end = {_quantity(t_end, 's')}; controller state {init}"
           f"{'; sensor noise on' if args.noise else ''}")
     for m, r in results.items():
-        ev = "; ".join(f"{e.kind} (channel {e.channel}, value {e.value:.4g}) at t = {1e3 * e.time:.3f} ms"
-                       for e in r.events) or ("no limit reached" if bias is not None else "no limits watched")
-        cur = ", ".join(f"{v:.4g}" for v in r.max_abs_input)
-        dis = ", ".join(f"{1e6 * v:.4g}" if system.is_physical else f"{v:.4g}" for v in r.max_abs_displacement)
-        within = "" if bias is None else (" (within I_0)" if np.all(r.max_abs_input <= bias) else
-                                          f" (EXCEEDS I_0 = {bias:g} A)")
-        print(f"  {m:9s}: max|i| = [{cur}] A{within}; max|positions| = [{dis}]"
-              f"{' um' if system.is_physical else ''}; {ev}")
+        ev = _events_text(r.events, system, None if bias is None else "radial")
+        print(f"  {m}: {_peaks_text(system, r.x, r.u, bias)}; {ev}")
     for f in files:
         print(f"wrote {f}")
     return 0
