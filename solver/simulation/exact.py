@@ -269,15 +269,18 @@ def _nonlinear(system, F: np.ndarray, X0: np.ndarray, t: np.ndarray, rtol: float
     ode = rhs(xs, ca.DM(F) @ xs, ts, p) / ca.DM(D)
     opts = {"reltol": rtol, "abstol": atol, "max_num_steps": CVODES_MAX_STEPS, "disable_internal_warnings": True}
     grid = ca.integrator("closed_loop", "cvodes", {"x": zs, "t": ts, "ode": ode}, float(t[0]), list(t[1:]), opts)
-    # From t0 over dt: s in [0, 1], so that one integrator serves every interval.
-    scaled = q[1] * ca.substitute(ode, ts, q[0] + q[1] * ss)
-    step = ca.integrator("closed_loop_step", "cvodes", {"x": zs, "p": q, "t": ss, "ode": scaled}, 0.0, 1.0, opts)
+    steps: list = []  # the interval integrator, built when a time between samples is asked for
 
     def advance(z: np.ndarray, t0: float, dt: float) -> np.ndarray:
         if dt == 0.0:
             return z
+        if not steps:
+            # From t0 over dt: s in [0, 1], so that one integrator serves every interval.
+            scaled = q[1] * ca.substitute(ode, ts, q[0] + q[1] * ss)
+            steps.append(ca.integrator("closed_loop_step", "cvodes", {"x": zs, "p": q, "t": ss, "ode": scaled},
+                                       0.0, 1.0, opts))
         try:
-            return np.asarray(step(x0=z, p=[t0, dt])["xf"]).ravel()
+            return steps[0](x0=z, p=[t0, dt])["xf"].full().ravel()
         except RuntimeError:
             return np.full(z.size, np.nan)
 
@@ -286,7 +289,7 @@ def _nonlinear(system, F: np.ndarray, X0: np.ndarray, t: np.ndarray, rtol: float
     failed = np.full(X0.shape[0], -1)
     for b in range(X0.shape[0]):
         try:
-            x[1:, b] = np.asarray(grid(x0=X0[b] / D)["xf"]).T * D
+            x[1:, b] = grid(x0=X0[b] / D)["xf"].full().T * D
             continue
         except RuntimeError:
             pass
