@@ -9,8 +9,10 @@ integration tolerance), for any number of initial states at once:
 ``"ltp"``
     Floquet: ``x(jT + tau) = Phi(tau) M^j x0`` with ``Phi`` the fundamental matrix over one
     ripple period ``T = pi/w`` (an ``n x n`` matrix ODE integrated once, DOP853 at
-    ``rtol = 1e-12`` with dense output) and ``M = Phi(T)`` the monodromy; any time, on the grid
-    or between, costs a matrix product.
+    ``rtol = 1e-13``, near its rounding floor, with dense output: two right-hand sides that agree
+    to 1e-12, a model package's and the shipped model's, then give trajectories that agree to
+    about as much) and ``M = Phi(T)`` the monodromy; any time, on the grid or between, costs a
+    matrix product.
 ``"nonlinear"``
     CasADi's CVODES (SUNDIALS, variable-order BDF) on the generated CasADi right-hand side with
     the feedback substituted symbolically, in states scaled to the gap (displacements by ``h``,
@@ -233,7 +235,7 @@ def _ltp(system, F: np.ndarray, X0: np.ndarray, t: np.ndarray, ripple: float) ->
         # Columns of Phi are states: g works on rows, so transpose in and out.
         return g(s, y.reshape(n, n).T).T.ravel()
 
-    sol = solve_ivp(matrix_ode, (0.0, T), np.eye(n).ravel(), method="DOP853", rtol=1e-12, atol=1e-14,
+    sol = solve_ivp(matrix_ode, (0.0, T), np.eye(n).ravel(), method="DOP853", rtol=1e-13, atol=1e-16,
                     dense_output=True)
     if sol.status != 0:
         raise NumericalError(f"the fundamental matrix over one ripple period failed: {sol.message}")
