@@ -1,4 +1,4 @@
-"""Fast simulation (mancal.simulation.fast) against today's DOP853 simulation, in the same run.
+"""Batched simulation (mancal.simulation.fast) against the DOP853 reference (method="DOP853"), in the same run.
 
 1. One second of the prototype's nonlinear closed loop (PD2p gain, x0 = 1e-4 e1 scaled to 5e-5):
    mancal.simulate (DOP853, Python right-hand side) against simulate_batch (CVODES on the generated
@@ -40,7 +40,8 @@ def main() -> None:
     x0 = 5e-5 * np.eye(proto.n)[0]
 
     t = output_grid(proto, 1.0)
-    t_ref, ref = best_of(lambda: simulate(proto, F, x0, 1.0, model="nonlinear", t_eval=t, terminal=False), repeat=1)
+    t_ref, ref = best_of(lambda: simulate(proto, F, x0, 1.0, model="nonlinear", t_eval=t, terminal=False,
+                                                   method="DOP853"), repeat=1)
     simulate_batch(proto, F, x0, 1.0, model="nonlinear", t_eval=t)  # CasADi builds its integrator once
     t_fast, fast = best_of(lambda: simulate_batch(proto, F, x0, 1.0, model="nonlinear", t_eval=t), repeat=3)
     print(f"nonlinear, 1 s, {t.size} samples: DOP853 {t_ref:.3f} s, CVODES {t_fast:.4f} s, "
@@ -54,7 +55,7 @@ def main() -> None:
     start = time.perf_counter()
     devs = []
     for b in range(args.sample):
-        r = simulate(proto, F, X0[b], 0.1, model="ltp", t_eval=t, terminal=False)
+        r = simulate(proto, F, X0[b], 0.1, model="ltp", t_eval=t, terminal=False, method="DOP853")
         devs.append(_deviation(batch.x[:, b], r.x))
     per_state = (time.perf_counter() - start) / args.sample
     print(f"ltp, {args.states} initial states over 0.1 s ({t.size} samples): Floquet {t_batch:.3f} s; "

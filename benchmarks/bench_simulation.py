@@ -66,7 +66,8 @@ def main() -> None:
     base = None
     for model in ("lti", "ltp", "nonlinear"):
         # Limits watched, a current violation recorded but not stopping the run (contact would).
-        t, res = best_of(lambda: simulate(system, F, x0, 0.1, model=model, terminal=("contact",)), args.repeat)
+        t, res = best_of(lambda: simulate(system, F, x0, 0.1, model=model, terminal=("contact",),
+                                                    method="DOP853"), args.repeat)
         base = base or t
         print(f"  {model:10s} {t:9.3f} {res.t.size:10d} {t / base:13.1f}   events: {len(res.events)}")
     print()
