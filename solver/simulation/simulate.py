@@ -235,13 +235,13 @@ def _exact(system, F, x0, t_end, model, t_eval, ripple, limits, stops, rtol, ato
     x = run.x[np.searchsorted(grid, t_eval), 0]
     t = t_eval
     message = f"{run.method}: reached t_end"
-    if stop_k is not None:
+    if stop_k is not None and stop_x is not None:
         last = events[-1]
         keep = t_eval < last.time
         t, x = np.append(t_eval[keep], last.time), np.vstack([x[keep], stop_x[None, :]])
         message = f"{run.method}: stopped at the {last.kind} event"
-    events = tuple(sorted(found + events, key=lambda e: e.time))
-    return SimulationResult(t=t, x=x, u=x @ F.T, model=model, events=events, terminated=stop_k is not None,
+    record = tuple(sorted(found + events, key=lambda e: e.time))
+    return SimulationResult(t=t, x=x, u=x @ F.T, model=model, events=record, terminated=stop_k is not None,
                             message=message, method=run.method)
 
 
