@@ -103,11 +103,16 @@ def test_nonlinear_small_amplitude_follows_ltp(prototype, proto_lqr):
 # ------------------------------------------------------------------------------ events
 
 
-def test_contact_event_time_is_analytic():
+# Both paths: the exact one (default) and the DOP853 reference the other tests compare it with.
+METHODS = ["exact", "DOP853"]
+
+
+@pytest.mark.parametrize("method", METHODS)
+def test_contact_event_time_is_analytic(method):
     lam, h, q0 = 50.0, 4e-4, 1e-4
     sys = _toy(lam, with_input=False)
     lim = Limits(gap=h, bias_current=1.0, sensor_to_bearing=np.eye(4))
-    r = simulate(sys, np.zeros((4, 8)), q0 * np.eye(8)[0], 1.0, limits=lim)
+    r = simulate(sys, np.zeros((4, 8)), q0 * np.eye(8)[0], 1.0, limits=lim, method=method)
     assert r.terminated and len(r.events) == 1
     e = r.events[0]
     assert (e.kind, e.channel) == ("contact", 0)
@@ -116,22 +121,24 @@ def test_contact_event_time_is_analytic():
     assert r.t[-1] == pytest.approx(e.time) and np.all(contact_margin(lim, r.x[:-1]) > 0)
 
 
-def test_radial_contact_fires_before_axis_contact():
+@pytest.mark.parametrize("method", METHODS)
+def test_radial_contact_fires_before_axis_contact(method):
     lam, h = 50.0, 4e-4
     sys = _toy(lam, with_input=False)
     x0 = np.r_[1e-4 / math.sqrt(2), 0, 1e-4 / math.sqrt(2), 0, 0, 0, 0, 0]  # 45 degrees at bearing 0
-    rad = simulate(sys, np.zeros((4, 8)), x0, 1.0, limits=Limits(h, 1.0, np.eye(4), "radial"))
-    axis = simulate(sys, np.zeros((4, 8)), x0, 1.0, limits=Limits(h, 1.0, np.eye(4), "axis"))
+    rad = simulate(sys, np.zeros((4, 8)), x0, 1.0, limits=Limits(h, 1.0, np.eye(4), "radial"), method=method)
+    axis = simulate(sys, np.zeros((4, 8)), x0, 1.0, limits=Limits(h, 1.0, np.eye(4), "axis"), method=method)
     assert rad.events[0].time == pytest.approx(math.acosh(h / 1e-4) / lam, rel=1e-7)
     assert axis.events[0].time == pytest.approx(math.acosh(h * math.sqrt(2) / 1e-4) / lam, rel=1e-7)
 
 
-def test_current_event_time_is_analytic():
+@pytest.mark.parametrize("method", METHODS)
+def test_current_event_time_is_analytic(method):
     lam, q0, f, I0 = 50.0, 1e-4, -5000.0, 1.17  # current limit at cosh = 2.34, before contact (4)
     sys = _toy(lam, with_input=False)  # B = 0: the gain only defines the commanded current
     F = np.zeros((4, 8))
     F[2, 0] = f
-    r = simulate(sys, F, q0 * np.eye(8)[0], 1.0, limits=Limits(4e-4, I0, np.eye(4)))
+    r = simulate(sys, F, q0 * np.eye(8)[0], 1.0, limits=Limits(4e-4, I0, np.eye(4)), method=method)
     e = r.events[0]
     assert (e.kind, e.channel) == ("current", 2)
     assert e.time == pytest.approx(math.acosh(I0 / (abs(f) * q0)) / lam, rel=1e-7)
