@@ -157,8 +157,8 @@ def state_scale(system, gap: float | None = None) -> np.ndarray:
     Examples
     --------
     >>> import mancal
-    >>> state_scale(mancal.load_system("prototype"))[[0, 4]].round(3).tolist()
-    [0.0, 0.251]
+    >>> [f"{v:.3g}" for v in state_scale(mancal.load_system("prototype"))[[0, 4]]]   # m, m/s
+    ['0.0004', '0.251']
     """
     if gap is None:
         plant = getattr(system, "plant", None)
