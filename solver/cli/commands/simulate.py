@@ -13,7 +13,7 @@ import numpy as np
 
 from mancal.cli.commands._common import add_system_argument, figure_output, parse_vector, positive_float, print_json
 from mancal.errors import ArgumentError, MancalWarning, NumericalError, ResourceError
-from mancal.simulation.closed_loop import Limits, contact_channel_name
+from mancal.simulation.closed_loop import Limits, contact_channel_name, physical_limits
 
 NAME = "simulate"
 HELP = "simulate u = F x on the averaged (LTI), time-periodic (LTP) or nonlinear model"
@@ -152,7 +152,7 @@ def run(args) -> int:
     from mancal.guards import check_simulation_budget
     from mancal.model.systems import load_system
     from mancal.plot.simulation import plot_responses
-    from mancal.simulation.simulate import physical_limits, simulate
+    from mancal.simulation.simulate import simulate
 
     # Everything that can be refused from the arguments alone is refused before any work.
     require_gain_source(args)
@@ -252,13 +252,12 @@ def _peaks_text(system, x, u, bias_current: float | None) -> str:
             f"max|{system.input_names[k]}| = {_quantity(peak_u, system.input_units[k])}{within}")
 
 
-def _events_text(events, system, limits) -> str:
+def _events_text(events, system, limits: Limits | None) -> str:
     """The events by channel name (an input, or a bearing for contact) with values and times in units."""
     if limits is None:
         return "no limits watched (a matrix system has none)"
     if not events:
         return "no limit reached"
-    contact = limits if isinstance(limits, Limits) else None
     out = []
     for e in events:
         when = f"t = {_quantity(e.time, 's')}"
@@ -266,8 +265,9 @@ def _events_text(events, system, limits) -> str:
             name, unit = system.input_names[e.channel], system.input_units[e.channel]
             out.append(f"current: |{name}| reached I_0 ({name} = {_quantity(e.value, unit)}) at {when}")
         else:
-            where = contact_channel_name(contact, e.channel) if contact is not None else f"bearing {'ab'[e.channel]}"
-            out.append(f"contact at {where} ({_quantity(e.value, system.state_units[0])} from the centre) at {when}")
+            where, value = contact_channel_name(limits, e.channel), _quantity(e.value, system.state_units[0])
+            out.append(f"contact: {where} = {value} at {when}" if limits.contact == "axis"
+                       else f"contact at {where}: radial displacement {value} at {when}")
     return "; ".join(out)
 
 
@@ -374,8 +374,9 @@ def _run_controller(args) -> int:
           f"{ctl.loop.sensor.bandwidth_hz:g} Hz)")
     print(f"  x0: {_state_text(system, x0)}; t_end = {_quantity(t_end, 's')}; controller state {init}"
           f"{'; sensor noise on' if args.noise else ''}")
+    watched = physical_limits(system) if bias is not None else None  # the realistic loop tests radial contact
     for m, r in results.items():
-        ev = _events_text(r.events, system, None if bias is None else "radial")
+        ev = _events_text(r.events, system, watched)
         print(f"  {m}: {_peaks_text(system, r.x, r.u, bias)}; {ev}")
     for f in files:
         print(f"wrote {f}")
