@@ -164,3 +164,29 @@ def test_plot_with_currents(tmp_path, prototype, pd2p):
     assert [f.suffix for f in files] == [".png", ".svg"]
     svg = files[1].read_text()
     assert "u_ax" in svg and "I_0" in svg
+
+
+def test_a_model_that_fails_at_contact_ends_at_contact():
+    """Where the nonlinear model gives out (the network is singular at the gap), the event is the
+    last time it still holds: shown on an exact cosh fall whose dense solution fails past contact."""
+    from mancal.simulation.exact import Propagation, lti_propagation, locate_events
+
+    lam, h, q0 = 50.0, 4e-4, 1e-4
+    A = np.block([[np.zeros((4, 4)), np.eye(4)], [lam ** 2 * np.eye(4), np.zeros((4, 4))]])
+    t = np.linspace(0.0, 0.1, 201)
+    exact = lti_propagation(A, q0 * np.eye(8)[:1], t)
+    t_contact = math.acosh(h / q0) / lam
+    after = int(np.searchsorted(t, t_contact))  # the first sample the failing model does not reach
+    x = exact.x.copy()
+    x[after:] = np.nan
+
+    def state(b, k, time):
+        return exact.state(b, k, time) if time <= t_contact else np.full(8, np.nan)
+
+    run = Propagation(t=t, x=x, method="test", failed=np.array([after]), state=state)
+    lim = Limits(gap=h, bias_current=1.0, sensor_to_bearing=np.eye(4))
+    events, k, xe = locate_events(run, 0, lim, np.zeros((4, 8)), frozenset({"contact"}))
+    assert [(e.kind, e.channel) for e in events] == [("contact", 0)] and k == after - 1
+    # Bisection to 1e-12 of the sample interval (5e-4 s): 5e-16 s, far below the bound.
+    assert events[0].time == pytest.approx(t_contact, abs=1e-12)
+    assert events[0].value == pytest.approx(h, rel=1e-9) and xe[0] == pytest.approx(h, rel=1e-9)
