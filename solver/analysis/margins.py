@@ -35,6 +35,7 @@ import numpy as np
 from scipy.optimize import brentq, minimize_scalar
 
 from mancal.errors import ArgumentError
+from mancal.iso import ZONE_LIMITS, iso_zone
 from mancal.jsonable import to_jsonable
 from mancal.linalg.stability import is_hurwitz
 
@@ -49,24 +50,6 @@ __all__ = [
     "loop_gain_interval",
     "stability_margins",
 ]
-
-#: Upper limits of zones A, B, C for the peak sensitivity (linear magnitude).
-ZONE_LIMITS: tuple[float, float, float] = (3.0, 4.0, 5.0)
-
-
-def iso_zone(peak: float) -> str:
-    """ISO 14839-3 zone of a peak sensitivity (linear magnitude): ``"A"``, ``"B"``, ``"C"`` or ``"D"``.
-
-    A boundary value belongs to the worse zone (a peak of exactly 3 is zone B).
-    """
-    peak = float(peak)
-    if not math.isfinite(peak) or peak < 0:
-        raise ArgumentError(f"peak sensitivity must be a finite non-negative number, got {peak!r}")
-    for zone, limit in zip("ABC", ZONE_LIMITS):
-        if peak < limit:
-            return zone
-    return "D"
-
 
 @dataclass(frozen=True)
 class LoopMargins:

@@ -36,7 +36,7 @@ from typing import Any
 import numpy as np
 from scipy.optimize import minimize_scalar
 
-from mancal.analysis.margins import iso_zone
+from mancal.iso import iso_zone
 from mancal.errors import ArgumentError
 
 __all__ = ["sensor_sensitivity", "SensorSensitivity", "sensor_sensitivity_peaks", "hinf_peak"]
@@ -102,7 +102,7 @@ class SensorSensitivity:
     peak_hz : tuple of float
         Where each peak is, Hz.
     zones : tuple of str
-        ISO 14839-3 zone of each channel (:func:`mancal.analysis.margins.iso_zone`).
+        ISO 14839-3 zone of each channel (:func:`mancal.iso.iso_zone`).
     mimo_peak : float
         ``max_w sigma_max(S)``.
     mimo_peak_hz : float
