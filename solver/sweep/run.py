@@ -2,27 +2,28 @@
 
 Execution
 ---------
-``scheduler="local"`` (the default) starts a :class:`distributed.LocalCluster` sized to the
-machine: one single-threaded worker *process* per core (the figures are batched small-matrix
-LAPACK calls that hold the GIL), on ``127.0.0.1``, no dashboard, BLAS limited to one thread in
-the workers. An address (``"tcp://host:8786"``) uses an existing cluster; ``"synchronous"``
-runs every chunk in the calling process, in order (for debugging and for small sweeps). The
-local cluster is always stopped, also on errors and Ctrl-C.
+:mod:`mancal.sweep.execute` decides where the chunks run: ``scheduler="auto"`` (the default)
+runs them in this process unless a local Dask cluster pays off (at least three cores and enough
+work), ``"local"`` starts one, ``"synchronous"`` is this process, an address uses a running
+scheduler. The summary's ``timing`` says which ran and why.
 
 Output folder
 -------------
 ::
 
-    DIR/spec.json          the spec as run, its hash, the scenario and chunk counts
+    DIR/spec.json          the spec as run, its hashes, the gain, the scenario and chunk counts
+    DIR/manifest.json      sha256, scenario range and columns of every chunk file
     DIR/chunks/*.parquet   one file per chunk, written (atomically) as the chunk finishes
     DIR/scenarios.parquet  the whole table (or scenarios.csv), rows in scenario order
     DIR/summary.json       yield, worst scenarios, quantiles, timings (mancal.sweep.summary)
     DIR/plots/*.png        histograms of the figures, a map over two parameters
 
-Rerunning with the same spec and folder skips the chunks already written (an interrupted
-sweep resumes); a folder holding a sweep of another spec (another hash) is refused. The chunk
-files are the same whatever the scheduler or the number of workers (see
-:mod:`mancal.sweep.scenarios` for the seeding).
+Rerunning with the same spec and folder keeps the chunks that pass their check against the
+manifest and recomputes (and reports) the others (:mod:`mancal.sweep.store`): an interrupted
+sweep resumes, and a larger ``count`` of the same spec extends it (the smaller sweep is a
+prefix of the larger). A folder holding a sweep of another spec, or another gain, is refused,
+and so is a folder another sweep is writing. The chunk files are the same whatever the
+scheduler or the number of workers (see :mod:`mancal.sweep.scenarios` for the seeding).
 
 Examples
 --------
@@ -37,7 +38,6 @@ from __future__ import annotations
 
 import json
 import math
-import os
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -45,18 +45,13 @@ from typing import IO, Any, Callable, Mapping
 
 import numpy as np
 
-from mancal.errors import ArgumentError, NumericalError, OutputPathError
+from mancal.errors import ArgumentError, NumericalError
+from mancal.sweep.execute import WORKER_ENV, Executor, choose_execution, default_workers
 from mancal.sweep.spec import SweepSpec, load_spec, parse_spec
+from mancal.sweep.store import FORMAT, SweepFolder, write_atomic
 
-__all__ = ["FORMAT", "PreparedSweep", "SweepResult", "prepare_sweep", "evaluate_range", "evaluate_chunk",
-           "run_sweep", "default_workers"]
-
-#: ``format`` of DIR/spec.json.
-FORMAT = "mancal-sweep/1"
-#: Environment of the local cluster's workers: one BLAS thread each (the work is many small
-#: matrices; threads only contend for the two cores).
-WORKER_ENV = {"OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
-
+__all__ = ["FORMAT", "WORKER_ENV", "PreparedSweep", "SweepResult", "prepare_sweep", "evaluate_range",
+           "evaluate_chunk", "scenario_figures", "run_sweep", "default_workers"]
 
 @dataclass(frozen=True, eq=False)
 class PreparedSweep:
@@ -113,20 +108,6 @@ class SweepResult:
     summary: dict = field(repr=False)
     out: Path | None
     files: list = field(default_factory=list)
-
-
-def default_workers() -> int:
-    """Cores this process may use (the local cluster's worker count).
-
-    Examples
-    --------
-    >>> default_workers() >= 1
-    True
-    """
-    try:
-        return max(1, len(os.sched_getaffinity(0)))
-    except AttributeError:  # not Linux
-        return max(1, os.cpu_count() or 1)
 
 
 def prepare_sweep(spec: "SweepSpec | Mapping[str, Any] | str | Path") -> PreparedSweep:
@@ -244,8 +225,32 @@ def loop_figures_nominal(system: Any, loop: Any) -> bool:
     return bool(loop_figures(np.asarray(system.A)[None], np.asarray(system.B)[None], loop)["stable"][0])
 
 
-def _figures(prep: "PreparedSweep", A: np.ndarray, B: np.ndarray, I0: Any, ripple: Any) -> dict[str, np.ndarray]:
-    """The figures of a stack of plants: the controller's loop, or the state feedback's figures."""
+def scenario_figures(prep: "PreparedSweep", A: np.ndarray, B: np.ndarray, I0: Any, ripple: Any) -> dict[str, np.ndarray]:
+    """The figures of a stack of plants: the controller's loop, or the state feedback's figures.
+
+    Parameters
+    ----------
+    prep : PreparedSweep
+    A : ndarray, shape (N, n, n)
+    B : ndarray, shape (N, n, m)
+    I0 : float, ndarray (N,) or None
+        Bias current (A) of each plant.
+    ripple : (omega (N,), phase (N,)) or None
+        The ripple data of the Floquet figure (:meth:`BatchedModel.ripple`).
+
+    Returns
+    -------
+    dict of ndarray, each shape (N,)
+        :func:`mancal.sweep.figures.closed_loop_figures` or :func:`mancal.sweep.loops.loop_figures`.
+
+    Examples
+    --------
+    >>> prep = prepare_sweep(load_spec("prototype-envelope").with_options(gain={"design": "lqr"}))
+    >>> P = prep.model.nominal[None]
+    >>> f = scenario_figures(prep, *prep.model.matrices(P), prep.I0, None)
+    >>> bool(f["stable"][0]), sorted(f)[:3]
+    (True, ['cost', 'current_bound', 'current_limit'])
+    """
     if prep.loop is not None:
         from mancal.sweep.loops import loop_figures
 
@@ -281,7 +286,7 @@ def evaluate_range(prep: PreparedSweep, start: int, stop: int):
     A[~ok] = np.nan
     ripple = model.ripple(P) if "floquet" in spec.figures else None
     I0 = values.get("I_0", prep.I0) if prep.I0 is not None else None
-    figs = _figures(prep, A, B, I0, ripple)
+    figs = scenario_figures(prep, A, B, I0, ripple)
     cols: dict[str, Any] = {"scenario": np.arange(start, stop, dtype=np.int64)}
     cols.update(values)
     cols.update(figs)
@@ -333,172 +338,8 @@ class _Progress:
         self.stream.flush()
 
 
-def _chunk_path(out: Path, k: int) -> Path:
-    return out / "chunks" / f"chunk-{k:06d}.parquet"
-
-
-def _write_parquet(df, path: Path) -> None:
-    # Written under a temporary name and renamed: a chunk file is either complete or absent,
-    # also when the sweep is interrupted while writing it.
-    tmp = path.with_name(path.name + ".part")
-    df.to_parquet(tmp, index=False)
-    os.replace(tmp, path)
-
-
-def _chunk_done(path: Path, rows: int) -> bool:
-    if not path.is_file():
-        return False
-    try:
-        import pyarrow.parquet as pq
-
-        return pq.read_metadata(path).num_rows == rows
-    except Exception:  # an unreadable leftover is recomputed
-        return False
-
-
-def _check_out(out: Path, spec: SweepSpec, digest: str, flag: str) -> None:
-    from mancal.guards import prepare_output_dir
-
-    prepare_output_dir(out, flag=flag)
-    meta_path = out / "spec.json"
-    if meta_path.exists():
-        try:
-            meta = json.loads(meta_path.read_text())
-            old = meta["spec_hash"]
-        except (OSError, ValueError, KeyError, TypeError):
-            raise ArgumentError(f"{flag} {out}: spec.json is unreadable; it is not a sweep folder written by mancal "
-                                "(give another folder)") from None
-        if old != digest:
-            raise ArgumentError(f"{flag} {out} holds a sweep of another spec ({meta.get('source', '?')}, hash "
-                                f"{str(old)[:12]}); this spec ({spec.source}) has hash {digest[:12]}: give another "
-                                f"{flag} or remove the folder")
-    else:
-        # Empty, or left by a run that stopped before writing spec.json (chunks/ with at most partial files).
-        stray = [p.name for p in out.iterdir()
-                 if not (p.name == "chunks" and p.is_dir() and all(f.suffix == ".part" for f in p.iterdir()))]
-        if stray:
-            raise OutputPathError(f"{flag} {out} is not empty and holds no sweep ({', '.join(stray[:3])}"
-                                  f"{', ...' if len(stray) > 3 else ''}): give an empty or new folder")
-    chunks = out / "chunks"
-    chunks.mkdir(exist_ok=True)
-    for part in chunks.glob("*.part"):  # a chunk being written when the last run stopped
-        part.unlink()
-
-
-def _check_gain(out: Path, prep: PreparedSweep, flag: str) -> None:
-    """Refuse to resume chunks computed with another gain (a design that changed between versions)."""
-    meta_path = out / "spec.json"
-    if not meta_path.exists():
-        return
-    try:
-        old = np.asarray(json.loads(meta_path.read_text())["F"], dtype=float)
-    except (OSError, ValueError, KeyError, TypeError):
-        return
-    if old.shape != prep.F.shape or not np.allclose(old, prep.F, rtol=1e-10, atol=0.0):
-        raise NumericalError(f"{flag} {out}: its chunks were computed with another gain than this run's "
-                             f"({prep.gain_source}); give another {flag} or remove the folder")
-
-
-def _warm_up() -> None:
-    """Import what a chunk needs, on a worker, while the client still designs the gain."""
-    import pandas  # noqa: F401
-
-    import mancal.generated.numpy_model  # noqa: F401
-    import mancal.sweep.figures  # noqa: F401
-    import mancal.linalg.lyapunov  # noqa: F401
-
-
-def _ignore_interrupt() -> None:
-    """On a local cluster's worker: leave Ctrl-C to the command (the terminal signals the whole
-    process group); the command stops the workers itself, without their tracebacks."""
-    import signal
-    import threading
-
-    if threading.current_thread() is threading.main_thread():
-        signal.signal(signal.SIGINT, signal.SIG_IGN)
-
-
-class _Executor:
-    """Where chunks run: this process, a local cluster (started on entry, always stopped on exit) or a
-    running scheduler. Use as a context manager; :meth:`run` evaluates chunks and hands each result
-    to a callback as it arrives."""
-
-    def __init__(self, scheduler: str, workers: int | None, flag: str):
-        self.scheduler, self.workers, self.flag = scheduler, workers, flag
-        self.cluster: Any = None
-        self.client: Any = None
-        self.info: dict[str, Any] = {"scheduler": scheduler, "workers": 1}
-        self._warm: list[Any] = []
-
-    def __enter__(self) -> "_Executor":
-        if self.scheduler == "synchronous":
-            return self
-        t0 = time.perf_counter()
-        from distributed import Client, LocalCluster
-
-        try:
-            if self.scheduler == "local":
-                n = default_workers() if self.workers is None else int(self.workers)
-                self.cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, host="127.0.0.1",
-                                            dashboard_address=None, scheduler_port=0, env=dict(WORKER_ENV))
-                self.client = Client(self.cluster)
-                self.client.run(_ignore_interrupt)  # on each worker's event loop (its main thread)
-                self.info.update(workers=n)
-            else:
-                try:
-                    self.client = Client(self.scheduler, timeout=10)
-                except (OSError, TimeoutError, ValueError) as exc:
-                    raise ArgumentError(f"{self.flag} {self.scheduler}: cannot connect to a Dask scheduler there "
-                                        f"({type(exc).__name__}: {exc})") from None
-                self.info.update(workers=len(self.client.scheduler_info().get("workers", {})))
-            # One warm-up task per worker (kept referenced so that it is not cancelled).
-            self._warm = [self.client.submit(_warm_up, pure=False, workers=[w], allow_other_workers=False)
-                          for w in self.client.scheduler_info().get("workers", {})]
-        except BaseException:
-            self._close()
-            raise
-        self.info["cluster_start_s"] = time.perf_counter() - t0
-        return self
-
-    def _close(self) -> None:
-        t1 = time.perf_counter()
-        if self.client is not None:
-            self.client.close()
-        if self.cluster is not None:
-            self.cluster.close()
-        if self.client is not None:
-            self.info["cluster_stop_s"] = time.perf_counter() - t1
-        self.client = self.cluster = None
-        self._warm = []
-
-    def __exit__(self, *exc: Any) -> None:
-        self._close()
-
-    def run(self, prep: PreparedSweep, todo: list[int], on_result: Callable[[int, Any], None],
-            started: Callable[[], None] = lambda: None) -> None:
-        t0 = time.perf_counter()
-        if self.client is None:
-            started()
-            for k in todo:
-                on_result(k, evaluate_chunk(prep, k))
-        elif todo:
-            from distributed import as_completed
-
-            shared = self.client.scatter(prep, broadcast=True)
-            started()
-            futures = {self.client.submit(evaluate_chunk, shared, k, pure=False): k for k in todo}
-            try:
-                for fut, df in as_completed(futures, with_results=True):
-                    on_result(futures[fut], df)
-                    fut.release()
-            except ImportError as exc:  # a worker of an existing cluster without mancal (or its version)
-                raise ArgumentError(f"{self.flag} {self.scheduler}: a worker cannot import what a chunk needs "
-                                    f"({exc}); every worker needs the same mancal installed") from None
-        self.info["compute_s"] = time.perf_counter() - t0
-
-
 def run_sweep(spec: "SweepSpec | PreparedSweep | Mapping[str, Any] | str | Path", out: str | Path | None = None, *,
-              scheduler: str = "local", workers: int | None = None, fmt: str = "parquet",
+              scheduler: str = "auto", workers: int | None = None, fmt: str = "parquet",
               progress: IO[str] | None = None, plots: bool = True, flags: dict[str, str] | None = None) -> SweepResult:
     """Evaluate every scenario of a sweep; write the chunks, the table, the summary and the plots.
 
@@ -511,10 +352,11 @@ def run_sweep(spec: "SweepSpec | PreparedSweep | Mapping[str, Any] | str | Path"
         Output folder (see the module docstring). ``None`` keeps everything in memory (no
         resume, no plots).
     scheduler : str
-        ``"local"`` (a local cluster of ``workers`` processes), ``"synchronous"`` (in this
-        process) or the address of a running Dask scheduler.
+        ``"auto"`` (this process, or a local cluster where one pays off), ``"local"`` (a local
+        cluster of ``workers`` processes), ``"synchronous"`` (this process) or the address of a
+        running Dask scheduler (:mod:`mancal.sweep.execute`).
     workers : int, optional
-        Workers of the local cluster (default :func:`default_workers`).
+        Workers of the local cluster (default and most: :func:`default_workers`).
     fmt : {"parquet", "csv"}
         Format of the final table.
     progress : file, optional
@@ -533,9 +375,16 @@ def run_sweep(spec: "SweepSpec | PreparedSweep | Mapping[str, Any] | str | Path"
     ParameterError
         Invalid spec (naming the file and key).
     ArgumentError
-        ``out`` holds a sweep of another spec; an unknown ``fmt``; a scheduler that cannot be reached.
+        ``out`` holds a sweep of another spec (or more scenarios of this one); an unknown ``fmt``;
+        a scheduler that cannot be reached.
     OutputPathError
-        ``out`` cannot be created or written, or is a non-empty folder that holds no sweep.
+        ``out`` cannot be created or written, is a non-empty folder that holds no sweep, or
+        another sweep is writing it.
+    ResourceError
+        A chunk was lost on the cluster (its worker died repeatedly, no worker left); the chunks
+        written so far are kept.
+    NumericalError
+        ``out`` holds chunks of another gain; a chunk file changed while the sweep ran.
     KeyboardInterrupt
         The chunks written so far are kept; rerun to resume.
 
@@ -548,10 +397,6 @@ def run_sweep(spec: "SweepSpec | PreparedSweep | Mapping[str, Any] | str | Path"
     >>> res.out is None, len(res.table), res.summary["n_scenarios"]
     (True, 100, 100)
     """
-    import pandas as pd
-
-    from mancal.sweep.summary import summarize, write_plots
-
     flags = {"out": "out", "scheduler": "scheduler", "workers": "workers", "format": "fmt", **(flags or {})}
     if fmt not in ("parquet", "csv"):
         raise ArgumentError(f"{flags['format']} must be parquet or csv, got {fmt!r}")
@@ -559,7 +404,7 @@ def run_sweep(spec: "SweepSpec | PreparedSweep | Mapping[str, Any] | str | Path"
                                 or workers < 1):
         raise ArgumentError(f"{flags['workers']} must be a positive integer, got {workers!r}")
     if not isinstance(scheduler, str) or not scheduler:
-        raise ArgumentError(f"{flags['scheduler']} must be 'local', 'synchronous' or a scheduler address, "
+        raise ArgumentError(f"{flags['scheduler']} must be 'auto', 'local', 'synchronous' or a scheduler address, "
                             f"got {scheduler!r}")
     prep: PreparedSweep | None = spec if isinstance(spec, PreparedSweep) else None
     if prep is not None:
@@ -568,38 +413,51 @@ def run_sweep(spec: "SweepSpec | PreparedSweep | Mapping[str, Any] | str | Path"
         spec = parse_spec(spec)
     elif not isinstance(spec, SweepSpec):
         spec = load_spec(spec)
-    digest = spec.spec_hash()
-    out_path = None if out is None else Path(out)
-    if out_path is not None:
-        _check_out(out_path, spec, digest, flags["out"])  # before any work
+    if out is None:
+        return _run(spec, prep, None, scheduler, workers, fmt, progress, plots, flags)
+    with SweepFolder(out, spec, flags["out"]) as folder:  # before any work: refuses a wrong folder, holds its lock
+        return _run(spec, prep, folder, scheduler, workers, fmt, progress, plots, flags)
+
+
+def _run(spec: SweepSpec, prep: "PreparedSweep | None", folder: "SweepFolder | None", scheduler: str,
+         workers: int | None, fmt: str, progress: IO[str] | None, plots: bool, flags: dict[str, str]) -> SweepResult:
+    """The body of :func:`run_sweep`, with its folder open and locked."""
+    import pandas as pd
+
+    from mancal.sweep.summary import summarize, write_plots
+
     t_start = time.perf_counter()
     n_chunks, cs, total = spec.n_chunks, spec.chunk_size, spec.n_scenarios
-    rows = [min(cs, total - k * cs) for k in range(n_chunks)]
+    ranges = [(k * cs, min((k + 1) * cs, total)) for k in range(n_chunks)]
+    rows = [b - a for a, b in ranges]
+    likely = folder.recorded(ranges) if folder is not None else set()
+    mode, n_workers, reason = choose_execution(
+        scheduler, workers, todo_chunks=n_chunks - len(likely), floquet="floquet" in spec.figures,
+        todo_scenarios=total - sum(rows[k] for k in likely), flag=flags["workers"])
+    where = f"the chunks written to {folder.chunks}" if folder is not None else "no chunks (no folder)"
     done: dict[int, Any] = {}
     # The cluster starts first, so that its workers import while the gain is designed here; it
     # is stopped when the block ends, whatever happens in it (errors, Ctrl-C).
-    with _Executor(scheduler, workers, flags["scheduler"]) as ex:
+    with Executor(mode, n_workers, flags["scheduler"], where) as ex:
         t_cluster = time.perf_counter()
         if prep is None:
             prep = prepare_sweep(spec)
         t_prepared = time.perf_counter()
-        resumed = 0
-        if out_path is not None:
-            _check_gain(out_path, prep, flags["out"])
-            meta = {"format": FORMAT, "spec_hash": digest, "source": spec.source, "n_scenarios": total,
-                    "chunk_size": cs, "n_chunks": n_chunks, "gain": prep.gain_source, "F": prep.F.tolist(),
-                    "spec": spec.to_dict()}
-            (out_path / "spec.json").write_text(json.dumps(meta, indent=1, sort_keys=True) + "\n")
-            for k in range(n_chunks):
-                if _chunk_done(_chunk_path(out_path, k), rows[k]):
-                    done[k] = None
-            resumed = len(done)
+        if folder is not None:
+            folder.check_gain(prep.F, prep.gain_source)
+            folder.write_meta({"gain": prep.gain_source, "F": prep.F.tolist()})
+            columns = [str(c) for c in evaluate_range(prep, 0, 1).columns]
+            done = dict.fromkeys(sorted(folder.verified_chunks(ranges, columns)))
+        resumed = len(done)
         todo = [k for k in range(n_chunks) if k not in done]
         bar = _Progress(progress, n_chunks, total, resumed, sum(rows[k] for k in done))
+        if folder is not None and folder.rejected and progress is not None:
+            progress.write(f"sweep: recomputing {len(folder.rejected)} chunk file(s) that failed their check: "
+                           + "; ".join(f"{name}: {why}" for name, why in folder.rejected) + "\n")
 
         def on_result(k: int, df) -> None:
-            if out_path is not None:
-                _write_parquet(df, _chunk_path(out_path, k))
+            if folder is not None:
+                folder.write_chunk(k, df)
                 done[k] = None
             else:
                 done[k] = df
@@ -608,38 +466,40 @@ def run_sweep(spec: "SweepSpec | PreparedSweep | Mapping[str, Any] | str | Path"
         def started() -> None:  # the rate and ETA count from the first submission
             bar.t0 = time.perf_counter()
 
-        ex.run(prep, todo, on_result, started)
-    info = ex.info
+        ex.run(evaluate_chunk, prep, todo, on_result, started)
+    info = {**ex.info, "reason": reason}
     t_computed = time.perf_counter()
-    if out_path is not None:
-        table = pd.concat([pd.read_parquet(_chunk_path(out_path, k)) for k in range(n_chunks)], ignore_index=True)
+    if folder is not None:
+        table = folder.read_table(n_chunks, total)
     else:
         table = pd.concat([done[k] for k in range(n_chunks)], ignore_index=True)
     summary = summarize(table, prep)
     summary["chunks"] = {"total": n_chunks, "computed": len(todo), "resumed": resumed, "chunk_size": cs}
+    if folder is not None:
+        summary["chunks"]["rejected"] = [{"file": name, "reason": why} for name, why in folder.rejected]
+        if folder.extends is not None:
+            summary["chunks"]["extended_from"] = folder.extends
     n_todo = sum(rows[k] for k in todo)
     summary["timing"] = {"prepare_s": t_prepared - t_cluster, "evaluate_s": t_computed - t_prepared,
                          "scenarios_per_s": (n_todo / info["compute_s"] if todo and info.get("compute_s") else None),
                          **info}
     files: list[Path] = []
-    if out_path is not None:
-        name = "scenarios.parquet" if fmt == "parquet" else "scenarios.csv"
-        target = out_path / name
-        if fmt == "parquet":
-            _write_parquet(table, target)
-        else:
-            table.to_csv(target, index=False)
+    if folder is not None:
+        out_path = folder.out
+        target = out_path / ("scenarios.parquet" if fmt == "parquet" else "scenarios.csv")
+        write_atomic(target, (lambda t: table.to_parquet(t, index=False)) if fmt == "parquet"
+                     else (lambda t: table.to_csv(t, index=False)))
         files.append(target)
         if plots:
             files += write_plots(table, prep, out_path / "plots")
         summary["timing"]["total_s"] = time.perf_counter() - t_start
-        summary["files"] = [str(p.relative_to(out_path)) for p in files] + ["summary.json", "spec.json"]
+        summary["files"] = [str(p.relative_to(out_path)) for p in files] + ["summary.json", "spec.json",
+                                                                            "manifest.json"]
         from mancal.jsonable import to_jsonable
 
-        (out_path / "summary.json").write_text(json.dumps(to_jsonable(summary), indent=1, allow_nan=False) + "\n")
+        text = json.dumps(to_jsonable(summary), indent=1, allow_nan=False) + "\n"
+        write_atomic(out_path / "summary.json", lambda t: t.write_text(text))
         files.append(out_path / "summary.json")
     else:
         summary["timing"]["total_s"] = time.perf_counter() - t_start
-    return SweepResult(table=table, summary=summary, out=out_path, files=files)
-
-
+    return SweepResult(table=table, summary=summary, out=None if folder is None else folder.out, files=files)

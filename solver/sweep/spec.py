@@ -302,6 +302,29 @@ class SweepSpec:
         >>> s.spec_hash() == s.with_options(count=s.count).spec_hash(), len(s.spec_hash())
         (True, 64)
         """
+        return self._digest(self._canonical())
+
+    def prefix_hash(self) -> str:
+        """SHA-256 of the spec without its ``count`` and ``chunk_size``.
+
+        Without a grid axis, two specs with the same prefix hash give the same row ``i`` for every
+        ``i`` below both counts (the seeding of :mod:`mancal.sweep.scenarios`), whatever the chunk
+        size: the smaller sweep is a prefix of the larger. With a grid, ``count`` is per grid point
+        and changing it moves every row.
+
+        Examples
+        --------
+        >>> s = load_spec("prototype-envelope")
+        >>> t = s.with_options(count=2 * s.count, chunk_size=700)
+        >>> s.prefix_hash() == t.prefix_hash(), s.spec_hash() == t.spec_hash()
+        (True, False)
+        """
+        data = self._canonical()
+        data["scenarios"].pop("count")
+        data["scenarios"].pop("chunk_size")
+        return self._digest(data)
+
+    def _canonical(self) -> dict[str, Any]:
         data = self.to_dict()
         data.pop("plots")
         data.pop("name")
@@ -312,6 +335,10 @@ class SweepSpec:
             if key in data["gain"]:
                 data["gain"][key] = Path(data["gain"][key]).name
         data["inputs"] = [list(x) for x in self.inputs]
+        return data
+
+    @staticmethod
+    def _digest(data: dict[str, Any]) -> str:
         text = json.dumps(data, sort_keys=True, separators=(",", ":"))
         return hashlib.sha256(text.encode()).hexdigest()
 

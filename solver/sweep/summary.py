@@ -126,13 +126,13 @@ def summarize(table, prep: Any) -> dict[str, Any]:
 
 
 def _nominal_figures(prep: Any) -> dict[str, Any]:
-    from mancal.sweep.run import _figures
+    from mancal.sweep.run import scenario_figures
 
     model = prep.model
     P = model.nominal[None]
     A, B = model.matrices(P)
     ripple = model.ripple(P) if "floquet" in prep.spec.figures else None
-    f = _figures(prep, A, B, prep.I0, ripple)
+    f = scenario_figures(prep, A, B, prep.I0, ripple)
     return {k: (bool(v[0]) if v.dtype == bool else float(v[0])) for k, v in f.items()}
 
 
