@@ -275,7 +275,7 @@ def test_resume_after_a_partial_run(small_prep, reference, tmp_path, monkeypatch
     assert not (out / "scenarios.parquet").exists()
     monkeypatch.setattr(run_mod, "evaluate_chunk", real)
     res = run_sweep(small_prep, out, scheduler="synchronous", plots=False)
-    assert res.summary["chunks"] == {"total": 4, "computed": 2, "resumed": 2, "chunk_size": 300}
+    assert res.summary["chunks"] == {"total": 4, "computed": 2, "resumed": 2, "chunk_size": 300, "rejected": []}
     pd.testing.assert_frame_equal(pd.read_parquet(out / "scenarios.parquet"), reference)
     again = run_sweep(small_prep, out, scheduler="synchronous", plots=False)
     assert again.summary["chunks"]["computed"] == 0
@@ -339,7 +339,7 @@ def test_cli_csv_json_summary_and_plots(small_spec, reference, tmp_path, capsys)
     assert main(["sweep", "--spec", str(path), "--out", str(tmp_path / "p"), "--scheduler", "synchronous",
                  "--count", "500", "--no-plots"]) == 0
     cap = capsys.readouterr()
-    assert "sweep: 2/2 chunks, 500/500 scenarios" in cap.err and "stable fraction (yield)" in cap.out
+    assert "sweep: 2/2 chunks, 500/500 scenarios" in cap.err and "yield: " in cap.out
     assert not (tmp_path / "p" / "plots").exists()
 
 

@@ -1,8 +1,13 @@
 """Summary of a sweep table: yield, worst scenarios, distributions; plots as PNG.
 
-The *stable fraction* (the yield) is the share of the valid scenarios whose averaged closed
-loop is Hurwitz (``stable``); with the Floquet figure, ``floquet_stable_fraction`` is the share
-whose ripple loop has every multiplier inside the unit circle. The worst scenario by spectral
+The *yield* is the share of the valid scenarios that meet every pass/fail figure the spec
+computes (:data:`YIELD_FIGURES`): the averaged closed loop is Hurwitz (``stable``; for a
+controller file its realistic loop is stable) and, with the Floquet figure, the ripple loop has
+every multiplier inside the unit circle (``floquet_stable``). The *stable fraction* is the share
+meeting the first alone, ``floquet_stable_fraction`` the second alone. Every fraction counts the
+valid scenarios only (``n_valid``, its denominator; ``n_invalid`` are outside the model's
+meaning). The current-limit figure is a bound (the invariant ellipsoid from ``x0``), not a
+verdict: ``n_current_within_bias`` counts the scenarios whose bound stays within ``I_0``. The worst scenario by spectral
 abscissa is the one with the largest abscissa; the worst by cost (and by the other figures
 where "larger is worse") is the largest *finite* value, among the stable scenarios -- an
 unstable scenario's cost is infinite and is counted by ``n_unstable`` instead.
@@ -24,7 +29,8 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["QUANTILES", "FIGURE_COLUMNS", "summarize", "format_summary", "write_plots"]
+__all__ = ["QUANTILES", "FIGURE_COLUMNS", "YIELD_FIGURES", "COST_LABELS", "LIMIT_LINES", "NO_DATA", "summarize",
+           "format_summary", "write_plots", "axis_unit"]
 
 #: Quantiles reported for each figure.
 QUANTILES = (0.0, 0.01, 0.05, 0.25, 0.5, 0.75, 0.95, 0.99, 1.0)
@@ -32,11 +38,30 @@ QUANTILES = (0.0, 0.01, 0.05, 0.25, 0.5, 0.75, 0.95, 0.99, 1.0)
 #: Figure columns: (column, label with unit, larger is worse).
 FIGURE_COLUMNS = (
     ("spectral_abscissa", "spectral abscissa of A + BF (1/s)", True),
-    ("cost", "H2 cost", True),
+    ("cost", "cost x0' P x0 (P the closed loop's Lyapunov solution)", True),
     ("current_limit", "current bound / I_0 (invariant ellipsoid from x0)", True),
     ("floquet_multiplier", "largest Floquet multiplier |mu| of the ripple loop", True),
     ("sensitivity_peak", "plant-input sensitivity peak of the state feedback", True),
     ("spectral_radius", "spectral radius of the sampled loop (controller file)", True),
+)
+
+
+#: The cost's label for each ``figures.cost`` criterion.
+COST_LABELS = {"x0": "cost x0' P x0 (P the closed loop's Lyapunov solution)",
+               "trace": "cost trace(P) / n (P the closed loop's Lyapunov solution)"}
+#: The dashed line of a histogram: where, and what it marks (its legend).
+LIMIT_LINES = {"spectral_abscissa": (0.0, "0: stability limit"),
+               "floquet_multiplier": (1.0, "|mu| = 1: stability limit"),
+               "spectral_radius": (1.0, "1: stability limit"),
+               "current_limit": (1.0, "1: bound equals I_0")}
+
+#: Face colour of the map's empty cells (no scenario there).
+NO_DATA = "#d0d0d0"
+
+#: Pass/fail columns that make the yield: (column, what it says).
+YIELD_FIGURES = (
+    ("stable", "averaged model stable"),
+    ("floquet_stable", "ripple loop stable (Floquet)"),
 )
 
 
@@ -64,8 +89,9 @@ def summarize(table, prep: Any) -> dict[str, Any]:
     -------
     dict
         ``name``, ``spec_hash``, ``system``, ``gain`` (source and ``F``), ``n_scenarios``,
-        ``n_valid``, ``n_stable``, ``n_unstable``, ``stable_fraction``, (``n_floquet_stable``,
-        ``floquet_stable_fraction``), ``worst`` (by figure: scenario, its parameters and
+        ``n_valid``, ``n_invalid``, ``n_stable``, ``n_unstable``, ``stable_fraction``,
+        (``n_floquet_stable``, ``floquet_stable_fraction``), ``yield``, ``n_yield``,
+        ``yield_criteria`` (figure, meaning, ``n_pass`` each), (``n_current_within_bias``), ``worst`` (by figure: scenario, its parameters and
         figures), ``quantiles`` (by figure: finite values of the valid scenarios), ``n_infinite``,
         ``parameters`` (by name: nominal, min, max), ``nominal`` (the figures at the nominal
         parameters).
@@ -95,6 +121,21 @@ def summarize(table, prep: Any) -> dict[str, Any]:
         fs = table["floquet_stable"].to_numpy(dtype=bool)
         out["n_floquet_stable"] = int(fs.sum())
         out["floquet_stable_fraction"] = float(fs.sum() / nv) if nv else None
+    meets = valid.copy()
+    criteria = []
+    for col, what in YIELD_FIGURES:
+        if col in table.columns:
+            ok = table[col].to_numpy(dtype=bool) & valid
+            meets &= ok
+            if col == "stable" and getattr(prep, "loop", None) is not None:
+                what = "realistic loop of the controller stable"
+            criteria.append({"figure": col, "meaning": what, "n_pass": int(ok.sum())})
+    out["yield"] = float(meets.sum() / nv) if nv else None
+    out["n_yield"] = int(meets.sum())
+    out["yield_criteria"] = criteria
+    if "current_limit" in table.columns and prep.I0 is not None:
+        cl = table["current_limit"].to_numpy(dtype=float)
+        out["n_current_within_bias"] = int((valid & (cl <= 1.0)).sum())
     worst: dict[str, Any] = {}
     quant: dict[str, Any] = {}
     n_inf: dict[str, int] = {}
@@ -148,15 +189,27 @@ def format_summary(summary: dict[str, Any]) -> str:
     >>> from mancal.sweep import load_spec, run_sweep
     >>> spec = load_spec("prototype-envelope").with_options(count=50, gain={"design": "lqr"})
     >>> res = run_sweep(spec, scheduler="synchronous")
-    >>> format_summary(res.summary).splitlines()[0].startswith("sweep prototype-envelope: 50 scenarios")
-    True
+    >>> lines = format_summary(res.summary).splitlines()
+    >>> lines[0].startswith("sweep prototype-envelope: 50 scenarios"), lines[1].startswith("yield: ")
+    (True, True)
     """
     s = summary
-    lines = [f"sweep {s['name']}: {s['n_scenarios']} scenarios ({s['n_valid']} valid), gain: {s['gain']['source']}",
-             f"stable fraction (yield): {_fmt(s['stable_fraction'])} ({s['n_stable']} stable, "
-             f"{s['n_unstable']} unstable)"]
-    if "floquet_stable_fraction" in s:
-        lines.append(f"ripple loop stable (Floquet): {_fmt(s['floquet_stable_fraction'])}")
+    nv = s["n_valid"]
+    lines = [f"sweep {s['name']}: {s['n_scenarios']} scenarios ({nv} valid), gain: {s['gain']['source']}"]
+    of = f"of {nv} valid scenarios" + (f"; {s['n_invalid']} invalid ones not counted" if s["n_invalid"] else "")
+    crit = s.get("yield_criteria", [])
+    lines.append(f"yield: {_fmt(s.get('yield'))} ({s.get('n_yield', s['n_stable'])} {of} meet every pass/fail "
+                 f"figure computed: {', '.join(c['meaning'] for c in crit) or 'averaged model stable'})")
+    for c in crit:
+        frac = c["n_pass"] / nv if nv else None
+        extra = ""
+        if c["figure"] == "floquet_stable" and "floquet_multiplier" in s["quantiles"]:
+            extra = f", largest multiplier {s['quantiles']['floquet_multiplier']['1']:.5g}"
+        lines.append(f"  {c['meaning']}: {c['n_pass']} of {nv} ({_fmt(frac)}{extra})")
+    if "n_current_within_bias" in s:
+        top = s["quantiles"].get("current_limit", {}).get("1")
+        lines.append(f"  current bound within I_0 (invariant ellipsoid from x0, a bound, not in the yield): "
+                     f"{s['n_current_within_bias']} of {nv}" + (f" (largest bound / I_0 {top:.4g})" if top else ""))
     for col, w in s["worst"].items():
         params = ", ".join(f"{k} = {v:.6g}" for k, v in w["parameters"].items())
         lines.append(f"worst by {col}: {w[col]:.6g} at scenario {w['scenario']} ({params})")
@@ -168,7 +221,8 @@ def format_summary(summary: dict[str, Any]) -> str:
     if t:
         rate = t.get("scenarios_per_s")
         lines.append(f"time: {t.get('total_s', 0.0):.2f} s ({t.get('scheduler')}, {t.get('workers')} worker(s)"
-                     + (f", {rate:.0f} scenarios/s" if rate else "") + ")")
+                     + (f", {rate:.0f} scenarios/s" if rate else "") + ")"
+                     + (f"; {t['reason']}" if t.get("reason") else ""))
     return "\n".join(lines)
 
 
@@ -213,12 +267,12 @@ def write_plots(table, prep: Any, folder: Path, dpi: int = 110) -> list[Path]:
             ax.hist(data, bins=edges, color="#4c72b0")
             if log:
                 ax.set_xscale("log")
-        if col == "spectral_abscissa":
-            ax.axvline(0.0, color="#c44e52", lw=1.0, ls="--")
-        elif col in ("floquet_multiplier", "current_limit", "spectral_radius"):
-            ax.axvline(1.0, color="#c44e52", lw=1.0, ls="--")
+        if col in LIMIT_LINES:
+            at, what = LIMIT_LINES[col]
+            ax.axvline(at, color="#c44e52", lw=1.0, ls="--", label=what)
+            ax.legend(fontsize=8, loc="best")
         n_off = int((valid & ~np.isfinite(v)).sum())
-        ax.set_xlabel(label)
+        ax.set_xlabel(COST_LABELS.get(prep.spec.criterion, label) if col == "cost" else label)
         ax.set_ylabel("scenarios")
         ax.set_title(f"{prep.spec.name}: {col}" + (f" ({n_off} unstable: infinite, not shown)" if n_off else ""),
                      fontsize=9)
@@ -231,9 +285,22 @@ def write_plots(table, prep: Any, folder: Path, dpi: int = 110) -> list[Path]:
     return files
 
 
-def _label(prep: Any, name: str) -> str:
+def axis_unit(prep: Any, name: str, values: np.ndarray) -> tuple[float, str]:
+    """The factor and label of a parameter's plot axis: lengths in mm or um, other units as they are.
+
+    Examples
+    --------
+    >>> from mancal.sweep import load_spec, prepare_sweep
+    >>> prep = prepare_sweep(load_spec("prototype-envelope").with_options(gain={"design": "lqr"}))
+    >>> axis_unit(prep, "h", np.array([3.6e-4, 4.4e-4]))
+    (1000.0, 'h (mm)')
+    """
     unit = prep.model.units.get(name, "")
-    return f"{name} ({unit})" if unit else name
+    top = float(np.nanmax(np.abs(values))) if values.size else 0.0
+    if unit == "m" and 0.0 < top < 0.1:
+        factor, unit = (1e3, "mm") if top >= 1e-4 else (1e6, "um")
+        return factor, f"{name} ({unit})"
+    return 1.0, (f"{name} ({unit})" if unit else name)
 
 
 def _edges(values: np.ndarray, axis: np.ndarray | None, nb: int) -> np.ndarray:
@@ -256,7 +323,8 @@ def _map(table, prep: Any, folder: Path, valid: np.ndarray, stable: np.ndarray, 
     a, b = spec.map
     x = table[a].to_numpy(dtype=float)[valid]
     y = table[b].to_numpy(dtype=float)[valid]
-    nb = max(2, min(spec.bins, int(math.sqrt(max(x.size, 4)))))
+    # About eight scenarios per cell on average, so that a cell's stable fraction means something.
+    nb = max(2, min(spec.bins, int(math.sqrt(max(x.size, 32) / 8))))
     axes = {p.name: p.grid_values(prep.model.nominal_value(p.name)) for p in spec.grid}
     xe, ye = _edges(x, axes.get(a), nb), _edges(y, axes.get(b), nb)
     ix = np.clip(np.searchsorted(xe, x, side="right") - 1, 0, xe.size - 2)
@@ -282,14 +350,23 @@ def _map(table, prep: Any, folder: Path, valid: np.ndarray, stable: np.ndarray, 
         panels.append((table["floquet_stable"].to_numpy(dtype=bool)[valid].astype(float), "mean",
                        "stable fraction (ripple loop, Floquet)", "RdYlGn"))
     fig = new_figure((5.0 * len(panels), 4.0))
+    fx, xlabel = axis_unit(prep, a, xe)
+    fy, ylabel = axis_unit(prep, b, ye)
     for k, (vals, reduce, title, cmap) in enumerate(panels):
         ax = fig.add_subplot(1, len(panels), k + 1)
-        mesh = ax.pcolormesh(xe, ye, cells(vals, reduce), cmap=cmap, shading="flat",
+        grid = cells(vals, reduce)
+        # An empty cell has no scenario: drawn grey and hatched, unlike any value of the colour scale.
+        ax.set_facecolor(NO_DATA)
+        mesh = ax.pcolormesh(xe * fx, ye * fy, np.ma.masked_invalid(grid), cmap=cmap, shading="flat",
                              **({"vmin": 0.0, "vmax": 1.0} if reduce == "mean" else {}))
         fig.colorbar(mesh, ax=ax)
-        ax.set_xlabel(_label(prep, a))
-        ax.set_ylabel(_label(prep, b))
-        ax.set_title(title, fontsize=9)
+        empty = int(np.isnan(grid).sum())
+        if empty:
+            ax.patch.set_hatch("//")
+        ax.set_xlabel(xlabel)
+        ax.set_ylabel(ylabel)
+        ax.set_title(title + (f"\ngrey hatched: no data ({empty} cell(s) without a scenario)" if empty else ""),
+                     fontsize=9)
     fig.suptitle(f"{spec.name}: {a} x {b}", fontsize=10)
     fig.tight_layout()
     path = folder / f"map_{a}_{b}.png"
