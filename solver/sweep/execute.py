@@ -36,6 +36,7 @@ import signal
 import threading
 import time
 import warnings
+from concurrent.futures import CancelledError
 from typing import Any, Callable, Sequence
 
 from mancal.errors import ArgumentError, MancalWarning, ResourceError
@@ -262,10 +263,13 @@ class Executor:
     def _run_cluster(self, evaluate: Callable[[Any, int], Any], prep: Any, todo: list[int],
                      on_result: Callable[[int, Any], None], started: Callable[[], None]) -> None:
         from distributed import wait
+        from distributed.client import FuturesCancelledError
 
-        shared = self.client.scatter(prep, broadcast=True)
         started()
-        futures = {self.client.submit(evaluate, shared, k, pure=False, retries=RETRIES): k for k in todo}
+        # The prepared sweep (a few kB) travels in each task rather than scattered once: scattered
+        # data dies with its worker, a task's arguments stay with the scheduler, so a replacement
+        # worker can compute any chunk.
+        futures = {self.client.submit(evaluate, prep, k, pure=False, retries=RETRIES): k for k in todo}
         pending = set(futures)
         idle_since: float | None = None
         try:
@@ -274,6 +278,10 @@ class Executor:
                     done, pending = wait(pending, timeout=1.0, return_when="FIRST_COMPLETED")
                 except TimeoutError:
                     done = set()
+                except (FuturesCancelledError, CancelledError) as exc:
+                    raise ResourceError(f"{self.flag} {self.mode}: the Dask cluster cancelled {len(pending)} chunk(s) "
+                                        f"({type(exc).__name__}: a lost worker or scheduler); {self.where} are "
+                                        "kept: rerun the same command to resume") from None
                 for fut in done:
                     on_result(futures[fut], self._result(fut, futures[fut]))
                     fut.release()
