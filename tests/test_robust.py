@@ -142,3 +142,44 @@ def test_cli_scenarios(capsys):
     rc = main(["design", "lqr", "--scenarios", "prototype-envelope"])
     assert rc == 2
     assert "pd2p and structured" in capsys.readouterr().err
+
+
+def test_validation_over_a_floquet_spec_checks_the_ripple_loop():
+    from mancal.analysis.floquet import floquet_analysis
+    from mancal.laws.robust import scenario_set, validate_gain
+
+    proto = mancal.load_system("prototype")
+    F = mancal.design(proto, "pd2p").F
+    sample = scenario_set("prototype-envelope-floquet", count=1000, seed=20261216)
+    assert sample.ripple is not None and scenario_set("prototype-envelope", count=5).ripple is None
+    v = validate_gain(F, sample)
+    f = v.floquet
+    # Averaged-model stability alone says 100 %; the ripple loop fails somewhere in this sample.
+    assert v.stable_fraction == 1.0 and f["n_unstable"] > 0 and f["n_not_integrated"] == 0
+    assert v.yield_fraction == pytest.approx(1.0 - f["n_unstable"] / sample.size, abs=1e-15)
+
+    def reference(values):
+        # One scenario as a system, through the single-system Floquet analysis (tol 1e-9). The
+        # sweep's monodromies use the spec's tol 1e-6: multipliers agree to ~1e-5 relative.
+        return floquet_analysis(proto.with_parameters(**values), F).max_abs_multiplier
+
+    assert f["worst_multiplier"] == pytest.approx(reference(f["worst_values"]), rel=1e-5)
+    assert f["worst_multiplier"] > 1.0
+    # Every scenario near or beyond the unit circle is classified as the independent analysis classifies it.
+    from mancal.sweep.figures import floquet_multipliers, monodromy_scale
+
+    mu = floquet_multipliers(sample.A, sample.B, F, *sample.ripple, monodromy_scale(proto.A), sample.floquet_tol)
+    near = np.flatnonzero(mu > 0.8)
+    assert near.size >= f["n_unstable"]
+    ref = np.array([reference({k: float(x[i]) for k, x in sample.values.items()}) for i in near])
+    np.testing.assert_allclose(mu[near], ref, rtol=1e-5)
+    assert int((ref >= 1.0).sum()) == f["n_unstable"]
+
+
+def test_cli_scenarios_over_a_floquet_spec_reports_ripple_failures(capsys):
+    from mancal.cli.main import main
+
+    rc = main(["design", "pd2p", "--scenarios", "prototype-envelope-floquet", "--count", "20", "--validate", "600"])
+    assert rc == 0
+    lines = [s for s in capsys.readouterr().out.splitlines() if s.startswith("validation on 600")]
+    assert len(lines) == 2 and all("ripple loop stable (Floquet)" in s and "largest multiplier" in s for s in lines)

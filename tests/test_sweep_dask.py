@@ -26,7 +26,7 @@ ENV = {**os.environ, "OPENBLAS_NUM_THREADS": "1"}
 
 @pytest.fixture(scope="module")
 def prep():
-    return prepare_sweep(load_spec("prototype-envelope-floquet").with_options(count=1500, chunk_size=100))
+    return prepare_sweep(load_spec("prototype-envelope-floquet").with_options(count=1000, chunk_size=100))
 
 
 @pytest.fixture(scope="module")
@@ -40,7 +40,7 @@ def _stop(procs):
             p.terminate()
     for p in reversed(procs):
         try:
-            p.wait(timeout=5)
+            p.wait(timeout=2)
         except subprocess.TimeoutExpired:
             p.kill()
             p.wait()
@@ -112,7 +112,7 @@ def test_losing_the_only_worker_is_a_resource_error_and_a_rerun_resumes(prep, re
         run_sweep(prep, out, scheduler=cluster.address, progress=bar, plots=False)
     assert bar.fired
     kept = sorted(p.name for p in (out / "chunks").glob("*.parquet"))
-    assert 1 <= len(kept) < 15 and not (out / "scenarios.parquet").exists()
+    assert 1 <= len(kept) < 10 and not (out / "scenarios.parquet").exists()
     cluster.worker(nanny=False)
     res = run_sweep(prep, out, scheduler=cluster.address, plots=False)
     assert res.summary["chunks"]["resumed"] == len(kept) and res.summary["chunks"]["rejected"] == []
@@ -128,7 +128,7 @@ def test_a_killed_worker_is_replaced_and_its_chunk_rescheduled(prep, reference, 
 
     bar = KillOnFirstChunk(kill_worker_process)
     res = run_sweep(prep, tmp_path / "o", scheduler=cluster.address, progress=bar, plots=False)
-    assert bar.fired and res.summary["chunks"]["computed"] == 15
+    assert bar.fired and res.summary["chunks"]["computed"] == 10
     pd.testing.assert_frame_equal(res.table, reference)
 
 

@@ -517,6 +517,11 @@ class ScenarioSet:
     seed, count : int
     system : System
         The nominal system.
+    ripple : (ndarray (N,), ndarray (N,)) or None
+        Electrical frequency ``w`` (rad/s) and ripple phase ``2 beta`` of each kept scenario, when
+        the spec computes the Floquet figure (then :func:`validate_gain` checks the ripple loop too).
+    floquet_tol : float
+        The spec's tolerance of the Floquet monodromy.
     """
 
     A: np.ndarray = field(repr=False)
@@ -529,6 +534,8 @@ class ScenarioSet:
     seed: int
     count: int
     system: Any = field(repr=False)
+    ripple: Any = field(default=None, repr=False)
+    floquet_tol: float = 1e-6
 
     @property
     def size(self) -> int:
@@ -584,8 +591,13 @@ def scenario_set(spec, *, count: int | None = None, seed: int | None = None) -> 
     finite = np.all(np.isfinite(A), axis=(1, 2)) & np.all(np.isfinite(B), axis=(1, 2))
     A, B = A[finite], B[finite]
     kept = {k: np.asarray(v)[ok][finite] for k, v in values.items()}
+    ripple = None
+    if "floquet" in sp.figures:  # the spec's yield includes the ripple loop: so does a validation
+        omega, phase = model.ripple(P[finite])
+        ripple = (np.asarray(omega, dtype=float), np.asarray(phase, dtype=float))
     return ScenarioSet(A=A, B=B, Q=np.asarray(system.Q, float), R=np.asarray(system.R, float), values=kept,
-                       dropped=int(N - A.shape[0]), spec=sp.name, seed=int(sp.seed), count=int(N), system=system)
+                       dropped=int(N - A.shape[0]), spec=sp.name, seed=int(sp.seed), count=int(N), system=system,
+                       ripple=ripple, floquet_tol=float(sp.floquet_tol))
 
 
 @dataclass(frozen=True)
@@ -595,7 +607,7 @@ class Validation:
     Attributes
     ----------
     stable_fraction : float
-        The yield: the fraction of scenarios whose closed loop is Hurwitz.
+        The fraction of scenarios whose averaged closed loop is Hurwitz.
     worst_abscissa : float
         The largest closed-loop spectral abscissa over the sample (1/s).
     abscissa_quantiles : dict
@@ -604,6 +616,15 @@ class Validation:
         The varied parameters of the worst scenario.
     size : int
     seed : int
+    yield_fraction : float
+        The fraction meeting every stability figure of the spec: the averaged loop and, where the
+        spec computes it, the ripple loop (Floquet).
+    n_unstable : int
+        Scenarios whose averaged loop is not Hurwitz.
+    floquet : dict or None
+        With the Floquet figure: ``stable_fraction``, ``n_unstable`` (multiplier >= 1),
+        ``n_not_integrated`` (ripple period too long to integrate: not certified, counted as
+        failing), ``worst_multiplier`` and ``worst_values``.
     """
 
     stable_fraction: float
@@ -612,15 +633,45 @@ class Validation:
     worst_values: dict
     size: int
     seed: int
+    yield_fraction: float = math.nan
+    n_unstable: int = 0
+    floquet: dict | None = None
 
     def to_dict(self) -> dict:
         return {"stable_fraction": self.stable_fraction, "worst_abscissa": self.worst_abscissa,
                 "abscissa_quantiles": self.abscissa_quantiles, "worst_values": self.worst_values,
-                "size": self.size, "seed": self.seed}
+                "size": self.size, "seed": self.seed, "yield": self.yield_fraction, "n_unstable": self.n_unstable,
+                "floquet": self.floquet}
+
+    def describe(self, name: str) -> str:
+        """One sentence of the validation of the gain called ``name``, from the computed values.
+
+        Examples
+        --------
+        >>> v = Validation(1.0, -212.7, {}, {}, 500, 3, 0.994, 0, {"stable_fraction": 0.994, "n_unstable": 3,
+        ...                "n_not_integrated": 0, "worst_multiplier": 1.52, "worst_values": {}})
+        >>> print(v.describe("robust"))  # doctest: +NORMALIZE_WHITESPACE
+        validation on 500 independent scenarios (seed 3), robust: yield 99.4000%; averaged model stable
+        100.0000% (0 fail), worst spectral abscissa -212.7 1/s; ripple loop stable (Floquet) 99.4000% (3 fail),
+        largest multiplier 1.52
+        """
+        text = (f"validation on {self.size} independent scenarios (seed {self.seed}), {name}: yield "
+                f"{self.yield_fraction:.4%}; averaged model stable {self.stable_fraction:.4%} ({self.n_unstable} "
+                f"fail), worst spectral abscissa {self.worst_abscissa:.5g} 1/s")
+        if self.floquet is not None:
+            f = self.floquet
+            text += (f"; ripple loop stable (Floquet) {f['stable_fraction']:.4%} ({f['n_unstable']} fail"
+                     + (f", {f['n_not_integrated']} not integrated" if f["n_not_integrated"] else "")
+                     + f"), largest multiplier {f['worst_multiplier']:.5g}")
+        return text
 
 
 def validate_gain(F, scenarios: ScenarioSet) -> Validation:
     """Closed-loop stability of one gain on every scenario of a sample (batched eigenvalues).
+
+    Where the sample carries ripple data (a spec with the Floquet figure), the ripple loop's
+    Floquet multipliers are computed too (:func:`mancal.sweep.figures.floquet_multipliers`) and
+    the yield requires both.
 
     Parameters
     ----------
@@ -637,8 +688,11 @@ def validate_gain(F, scenarios: ScenarioSet) -> Validation:
     >>> from mancal.laws.robust import scenario_set, validate_gain
     >>> F = mancal.design(mancal.load_system("prototype"), "pd2p").F
     >>> v = validate_gain(F, scenario_set("prototype-envelope", count=50, seed=2))
-    >>> v.stable_fraction, bool(v.worst_abscissa < 0)
-    (1.0, True)
+    >>> v.stable_fraction, bool(v.worst_abscissa < 0), v.floquet is None
+    (1.0, True, True)
+    >>> w = validate_gain(F, scenario_set("prototype-envelope-floquet", count=50, seed=2))
+    >>> w.yield_fraction == w.floquet["stable_fraction"], w.floquet["worst_multiplier"] > 0
+    (True, True)
     """
     from mancal.linalg.stability import abscissa_is_hurwitz
 
@@ -648,9 +702,26 @@ def validate_gain(F, scenarios: ScenarioSet) -> Validation:
     absc = lam.real.max(axis=1)
     stable = np.asarray(abscissa_is_hurwitz(absc, Acl), dtype=bool)
     worst = int(np.argmax(absc)) if absc.size else 0
+    meets = stable.copy()
+    floquet = None
+    if scenarios.ripple is not None and absc.size:
+        from mancal.sweep.figures import floquet_multipliers, monodromy_scale
+
+        mu = floquet_multipliers(scenarios.A, scenarios.B, F, scenarios.ripple[0], scenarios.ripple[1],
+                                 monodromy_scale(scenarios.system.A), scenarios.floquet_tol)
+        ok = mu < 1.0  # NaN (not integrated) is not certified
+        meets &= ok
+        known = np.isfinite(mu)
+        k = int(np.flatnonzero(known)[np.argmax(mu[known])]) if known.any() else 0
+        floquet = {"stable_fraction": float(np.mean(ok)), "n_unstable": int((known & ~ok).sum()),
+                   "n_not_integrated": int((~known).sum()),
+                   "worst_multiplier": float(mu[k]) if known.any() else math.nan,
+                   "worst_values": {name: float(v[k]) for name, v in scenarios.values.items()}}
     return Validation(stable_fraction=float(np.mean(stable)) if absc.size else math.nan,
                       worst_abscissa=float(absc[worst]) if absc.size else math.nan,
                       abscissa_quantiles={f"q{int(100 * q):02d}": float(np.quantile(absc, q))
-                                          for q in (0.01, 0.5, 0.99)},
-                      worst_values={k: float(v[worst]) for k, v in scenarios.values.items()},
-                      size=int(absc.size), seed=scenarios.seed)
+                                          for q in (0.01, 0.5, 0.99)} if absc.size else {},
+                      worst_values={k: float(v[worst]) for k, v in scenarios.values.items()} if absc.size else {},
+                      size=int(absc.size), seed=scenarios.seed,
+                      yield_fraction=float(np.mean(meets)) if absc.size else math.nan,
+                      n_unstable=int((~stable).sum()), floquet=floquet)

@@ -52,8 +52,8 @@ import numpy as np
 
 from mancal.linalg.stability import abscissa_is_hurwitz
 
-__all__ = ["LYAPUNOV_RTOL", "closed_loop_figures", "lyapunov_stack", "sensitivity_grid", "sensitivity_peaks",
-           "floquet_multipliers"]
+__all__ = ["LYAPUNOV_RTOL", "closed_loop_figures", "monodromy_scale", "lyapunov_stack", "sensitivity_grid",
+           "sensitivity_peaks", "floquet_multipliers"]
 
 #: Relative residual below which an eigendecomposition Lyapunov solution is accepted.
 LYAPUNOV_RTOL = 1e-10
@@ -210,6 +210,35 @@ def sensitivity_peaks(Acl: np.ndarray, B: np.ndarray, F: np.ndarray, grid: np.nd
         peak[sl] = best_v
         freq[sl] = best_w
     return peak, freq
+
+
+def monodromy_scale(A: np.ndarray) -> np.ndarray:
+    """Norm scale of a Floquet monodromy (its error control): positions 1, velocities ``1 / omega_n``.
+
+    ``omega_n`` is the open-loop natural frequency of the nominal ``A``
+    (:func:`mancal.simulation.simulate.natural_frequency`), so that both halves of the state are
+    weighed alike.
+
+    Parameters
+    ----------
+    A : ndarray, shape (n, n)
+
+    Returns
+    -------
+    ndarray, shape (n,)
+
+    Examples
+    --------
+    >>> import mancal
+    >>> s = monodromy_scale(mancal.load_system("prototype").A)
+    >>> s.shape, float(s[0]), bool(s[-1] < 1e-2)
+    ((8,), 1.0, True)
+    """
+    from mancal.simulation.simulate import natural_frequency
+
+    n = np.asarray(A).shape[0]
+    p = n // 2
+    return np.r_[np.ones(p), np.full(n - p, 1.0 / natural_frequency(A))]
 
 
 def floquet_multipliers(A: np.ndarray, B: np.ndarray, F: np.ndarray, omega: np.ndarray, phase: np.ndarray,

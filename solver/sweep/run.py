@@ -208,11 +208,10 @@ def prepare_sweep(spec: "SweepSpec | Mapping[str, Any] | str | Path") -> Prepare
         grid = sensitivity_grid(system.A + system.B @ F, spec.sensitivity_points)
     scale = None
     if "floquet" in spec.figures:
-        from mancal.simulation.simulate import natural_frequency
+        from mancal.sweep.figures import monodromy_scale
 
         model.ripple(model.nominal[None])  # refuses a system without a ripple model, before any work
-        p = n // 2
-        scale = np.r_[np.ones(p), np.full(n - p, 1.0 / natural_frequency(system.A))]
+        scale = monodromy_scale(system.A)
     return PreparedSweep(spec=spec, model=model, F=F, Q=np.asarray(system.Q, dtype=float),
                          R=np.asarray(system.R, dtype=float), x0=x0, I0=I0, gain_source=source, grid=grid,
                          scale=scale, loop=loop)

@@ -309,8 +309,7 @@ def _run_robust(args: argparse.Namespace) -> int:
         print(f"price of robustness: on the nominal machine the robust gain costs {J_rob_nom[0]:.8g} against the "
               f"nominal optimum {J_nom_nom[0]:.8g} (ratio {price:.4f})", file=out)
         for name, v in (("robust", v_rob), ("nominal", v_nom)):
-            print(f"validation on {v.size} independent scenarios (seed {v.seed}), {name}: stable fraction "
-                  f"{v.stable_fraction:.4%}, worst spectral abscissa {v.worst_abscissa:.5g} 1/s", file=out)
+            print(v.describe(name), file=out)
         print(rd.message, file=out)
     if not (rd.stabilizing and rd.converged):
         print("mancal design: failed: the robust design did not converge", file=sys.stderr)
