@@ -4,10 +4,13 @@ Runs the shipped ``prototype-envelope`` spec (supply frequency w/4 .. 2w x gap +
 +-5 %, the nominal PD2p gain; figures: spectral abscissa, x0 cost, current-limit bound) end to
 end, as ``mancal sweep`` does, into fresh temporary folders:
 
-1. the default local cluster (one worker process per core),
-2. a local cluster of 1 worker and of 2 workers (the ratio is the parallel speed-up, whole
+1. the default (``scheduler="auto"``: in this process unless a local cluster pays off, which
+   needs at least three cores; it prints which it chose and why),
+2. a local cluster of one worker process per core (``"local"``),
+3. a local cluster of 1 worker and of 2 workers (the ratio is the parallel speed-up, whole
    run and, separately, the evaluation alone without the cluster's start and stop),
-3. in this process (``scheduler="synchronous"``, one core, no cluster),
+4. in this process (``scheduler="synchronous"``, one core, no cluster), the baseline of the
+   ratios,
 
 and checks that the tables are identical. Then it times the plain per-scenario loop a user
 would write without the batched code: ``load_system("prototype").with_parameters(w=, h=,
@@ -51,9 +54,10 @@ def main() -> None:
     cores = default_workers()
     print(f"prototype-envelope: {spec.n_scenarios} scenarios in {spec.n_chunks} chunks of {spec.chunk_size}; "
           f"{cores} core(s) available; load average {os.getloadavg()[0]:.2f}")
+    run_sweep(spec.with_options(count=1000), scheduler="synchronous")  # warm-up: imports, caches
     tables = {}
     rows = []
-    runs = (("default local cluster", "local", None), ("local, 1 worker", "local", 1),
+    runs = (("auto (default)", "auto", None), ("local, 1 per core", "local", None), ("local, 1 worker", "local", 1),
             ("local, 2 workers", "local", 2), ("synchronous (1 core)", "synchronous", None))
     for label, scheduler, workers in runs:
         with tempfile.TemporaryDirectory() as d:
@@ -68,14 +72,17 @@ def main() -> None:
         t = s["timing"]
         print(f"{label:24s} {t['workers']:7d} {wall:7.2f} {t['prepare_s']:7.2f} {t.get('cluster_start_s', 0):6.2f} "
               f"{t['compute_s']:8.2f} {t.get('cluster_stop_s', 0):6.2f} {t['scenarios_per_s']:8.0f}")
-    one, two = rows[1], rows[2]
+    one, two, sync = rows[2], rows[3], rows[4]
     print(f"1 worker / 2 workers: wall {one[1] / two[1]:.2f}x, compute phase "
           f"{one[2]['timing']['compute_s'] / two[2]['timing']['compute_s']:.2f}x")
-    ref = tables["default local cluster"]
+    print(f"auto chose {rows[0][2]['timing']['scheduler']} ({rows[0][2]['timing']['reason']})")
+    for label, wall, _ in rows[:4]:
+        print(f"{label} / synchronous, wall: {wall / sync[1]:.2f}x")
+    ref = tables["synchronous (1 core)"]
     same = all(t.equals(ref) for t in tables.values())
     print(f"tables identical across runs: {same}")
     s = rows[0][2]
-    print(f"stable fraction {s['stable_fraction']:.6g} ({s['n_stable']}/{s['n_valid']}); worst abscissa "
+    print(f"yield {s['yield']:.6g} ({s['n_yield']}/{s['n_valid']}); stable fraction {s['stable_fraction']:.6g} ({s['n_stable']}/{s['n_valid']}); worst abscissa "
           f"{s['worst']['spectral_abscissa']['spectral_abscissa']:.4g} 1/s at scenario "
           f"{s['worst']['spectral_abscissa']['scenario']}; worst cost {s['worst']['cost']['cost']:.4g}; "
           f"worst current bound / I_0 {s['worst']['current_limit']['current_limit']:.4g}")
@@ -100,12 +107,12 @@ def main() -> None:
     da = np.max(np.abs(np.asarray(alpha) - sample["spectral_abscissa"].to_numpy()) / np.abs(alpha))
     dc = np.max(np.abs(np.asarray(cost) / sample["cost"].to_numpy() - 1))
     batched = rows[0][1] / spec.n_scenarios
-    single = rows[3][2]["timing"]["compute_s"] / spec.n_scenarios
+    single = sync[2]["timing"]["compute_s"] / spec.n_scenarios
     print(f"plain loop over {len(sample)} scenarios: load_system+with_parameters+eig {1e3 * t_eig:.3f} ms/scenario "
           f"({t_eig * spec.n_scenarios:.0f} s for {spec.n_scenarios}); with evaluate_gain (cost) "
           f"{1e3 * t_cost:.3f} ms/scenario")
     print(f"batched, all three figures: {1e6 * single:.1f} us/scenario on one core (synchronous compute), "
-          f"{1e6 * batched:.1f} us/scenario whole default-cluster run; eig-only loop / batched one core "
+          f"{1e6 * batched:.1f} us/scenario whole default run; eig-only loop / batched one core "
           f"{t_eig / single:.0f}x")
     print(f"batched vs loop: max relative difference abscissa {da:.2e}, cost {dc:.2e}")
     _ = pd  # the tables are pandas DataFrames
