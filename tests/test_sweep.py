@@ -427,6 +427,9 @@ def test_failed_start_leaves_a_reusable_folder(small_prep, tmp_path):
     out = tmp_path / "o"
     with pytest.raises(mancal.ArgumentError, match="no physical parameters"):
         run_sweep(parse_spec({**ENVELOPE, "system": "academic"}, source="a.toml"), out, scheduler="synchronous")
+    assert not out.exists()  # it made the folder and wrote nothing there: removed
+    # A run killed before writing spec.json leaves at most partial chunk files: the folder is reusable.
+    (out / "chunks").mkdir(parents=True)
     (out / "chunks" / "chunk-000000.parquet.part").write_bytes(b"partial")
     res = run_sweep(_variant(small_prep, count=10), out, scheduler="synchronous", plots=False)
     assert len(res.table) == 10 and not list((out / "chunks").glob("*.part"))

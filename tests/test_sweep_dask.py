@@ -167,3 +167,25 @@ def test_ctrl_c_on_a_local_cluster_exits_130_with_one_line(tmp_path, second):
     assert stdout == ""
     gone, alive = psutil.wait_procs(children, timeout=10)
     assert not alive, [p.pid for p in alive]
+
+
+def test_workers_beyond_the_cores_start_one_per_core_and_leave_nothing(tmp_path, capsys):
+    from mancal.cli.main import main
+    from mancal.sweep.execute import default_workers
+
+    before = {p.pid for p in psutil.Process().children(recursive=True)}
+    out = tmp_path / "o"
+    assert main(["sweep", "--spec", "prototype-envelope", "--count", "600", "--chunk-size", "200", "--out", str(out),
+                 "--scheduler", "local", "--workers", "64", "--no-plots", "--json"]) == 0
+    cap = capsys.readouterr()
+    cores = default_workers()
+    warned = [s for s in cap.err.splitlines() if "--workers 64" in s]
+    assert len(warned) == 1 and f"gives this process {cores} core(s)" in warned[0]
+    timing = json.loads(cap.out)["timing"]
+    assert timing["scheduler"] == "local" and timing["workers"] == min(cores, 3)
+    # multiprocessing's resource tracker serves this (test) process for its lifetime and ends with it;
+    # every process of the cluster must be gone.
+    left = [p for p in psutil.Process().children(recursive=True)
+            if p.pid not in before and "multiprocessing.resource_tracker" not in " ".join(p.cmdline())]
+    gone, alive = psutil.wait_procs(left, timeout=10)
+    assert not alive, [p.cmdline() for p in alive]

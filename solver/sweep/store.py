@@ -122,9 +122,11 @@ class SweepFolder:
         self.rejected: list[tuple[str, str]] = []
         self._records: dict[str, dict[str, Any]] = {}
         self._lock: Any = None
+        self._created = False
 
     # -- opening ---------------------------------------------------------------------------------
     def __enter__(self) -> "SweepFolder":
+        self._created = not self.out.exists()
         prepare_output_dir(self.out, flag=self.flag)
         self._acquire()
         try:
@@ -138,8 +140,23 @@ class SweepFolder:
             raise
         return self
 
-    def __exit__(self, *exc: Any) -> None:
+    def __exit__(self, exc_type: Any, *exc: Any) -> None:
         self.close()
+        if exc_type is not None and self._created and not (self.out / "spec.json").exists():
+            self._remove_empty()
+
+    def _remove_empty(self) -> None:
+        """Remove the folder this sweep created when it stopped before writing anything of value."""
+        try:
+            for part in self.chunks.glob("*.part"):
+                part.unlink()
+            if self.chunks.is_dir() and not any(self.chunks.iterdir()):
+                self.chunks.rmdir()
+            (self.out / LOCK).unlink(missing_ok=True)
+            if not any(self.out.iterdir()):
+                self.out.rmdir()
+        except OSError:  # another process wrote there meanwhile: leave it
+            pass
 
     def close(self) -> None:
         """Release the folder's lock."""
