@@ -30,6 +30,7 @@ Examples
 """
 from __future__ import annotations
 
+import contextlib
 import logging
 import os
 import signal
@@ -178,6 +179,7 @@ class Executor:
         self.client: Any = None
         self.info: dict[str, Any] = {"scheduler": mode, "workers": 1}
         self._warm: list[Any] = []
+        self._quiet = contextlib.ExitStack()
 
     def __enter__(self) -> "Executor":
         if self.mode == "synchronous":
@@ -185,7 +187,11 @@ class Executor:
         t0 = time.perf_counter()
         import dask
         from distributed import Client, LocalCluster
+        from distributed.utils import silence_logging_cmgr
 
+        # Dask's own log lines (unresponsive event loops, closing comms, lost workers) stay out of
+        # the command's output while the cluster is in use: what matters is reported as errors.
+        self._quiet.enter_context(silence_logging_cmgr(logging.CRITICAL))
         try:
             if self.mode == "local":
                 with dask.config.set({"distributed.scheduler.allowed-failures": ALLOWED_FAILURES}):
@@ -214,6 +220,7 @@ class Executor:
     def close(self) -> None:
         """Stop the local cluster (or leave the running scheduler); Ctrl-C meanwhile is deferred."""
         if self.client is None and self.cluster is None:
+            self._quiet.close()
             return
         t1 = time.perf_counter()
         deferred: list[int] = []
@@ -233,6 +240,7 @@ class Executor:
             self.info["cluster_stop_s"] = time.perf_counter() - t1
             self.client = self.cluster = None
             self._warm = []
+            self._quiet.close()
         if deferred:
             raise KeyboardInterrupt
 
