@@ -247,3 +247,32 @@ def test_map_axes_in_mm():
     assert axis_unit(prep, "h", np.array([3.6e-4, 4.4e-4])) == (1e3, "h (mm)")
     assert axis_unit(prep, "h", np.array([3.6e-5, 4.4e-5])) == (1e6, "h (um)")
     assert axis_unit(prep, "w", np.array([200.0, 1500.0])) == (1.0, "w (rad/s)")
+
+
+def test_plots_label_units_limits_and_empty_cells(prep, reference, tmp_path, monkeypatch):
+    import mancal.plot.figures as pf
+    from mancal.sweep.summary import COST_LABELS, write_plots
+
+    made = []
+    real = pf.new_figure
+
+    def recording(*a, **k):
+        made.append(real(*a, **k))
+        return made[-1]
+
+    monkeypatch.setattr(pf, "new_figure", recording)
+    mapped = dataclasses.replace(prep, spec=parse_spec({**SMALL, "plots": {"map": ["w", "h"]}}, source="small.toml"))
+    # Two clusters of scenarios, at low w and h and at high w and h, leave the off-diagonal cells empty.
+    w, h = reference["w"], reference["h"]
+    low = reference[(w < w.quantile(0.25)) & (h < h.quantile(0.25))].iloc[:40]
+    high = reference[(w > w.quantile(0.75)) & (h > h.quantile(0.75))].iloc[:40]
+    paths = write_plots(pd.concat([low, high], ignore_index=True), mapped, tmp_path / "plots")
+    figs = {p.stem: f for p, f in zip(paths, made)}
+    assert figs["hist_cost"].axes[0].get_xlabel() == COST_LABELS["x0"]
+    legend = figs["hist_current_limit"].axes[0].get_legend()
+    assert legend is not None and [t.get_text() for t in legend.get_texts()] == ["1: bound equals I_0"]
+    panels = [ax for ax in figs["map_w_h"].axes if ax.get_xlabel()]  # not the colour bars
+    assert {ax.get_ylabel() for ax in panels} == {"h (mm)"}
+    assert all("grey hatched: no data" in ax.get_title() for ax in panels)
+    full = write_plots(reference, mapped, tmp_path / "full")
+    assert len(full) == len(paths)
