@@ -138,7 +138,7 @@ def test_ctrl_c_on_a_local_cluster_exits_130_with_one_line(tmp_path, second):
     cmd = [sys.executable, "-c", "import sys; from mancal.cli.main import main; sys.exit(main())", "sweep", "--spec",
            "prototype-envelope-floquet", "--count", "3000", "--chunk-size", "100", "--out", str(out),
            "--scheduler", "local", "--workers", "1", "--no-plots", "--quiet"]
-    # A session of its own: the signal goes to the whole group, as a terminal's Ctrl-C does.
+    # A process group of its own: the signal goes to the whole group, as a terminal's Ctrl-C does.
     proc = subprocess.Popen(cmd, env=ENV, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                             start_new_session=True)
     try:
