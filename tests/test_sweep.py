@@ -275,7 +275,7 @@ def test_resume_after_a_partial_run(small_prep, reference, tmp_path, monkeypatch
     assert not (out / "scenarios.parquet").exists()
     monkeypatch.setattr(run_mod, "evaluate_chunk", real)
     res = run_sweep(small_prep, out, scheduler="synchronous", plots=False)
-    assert res.summary["chunks"] == {"total": 4, "computed": 2, "resumed": 2, "chunk_size": 300}
+    assert res.summary["chunks"] == {"total": 4, "computed": 2, "resumed": 2, "chunk_size": 300, "rejected": []}
     pd.testing.assert_frame_equal(pd.read_parquet(out / "scenarios.parquet"), reference)
     again = run_sweep(small_prep, out, scheduler="synchronous", plots=False)
     assert again.summary["chunks"]["computed"] == 0
@@ -339,7 +339,7 @@ def test_cli_csv_json_summary_and_plots(small_spec, reference, tmp_path, capsys)
     assert main(["sweep", "--spec", str(path), "--out", str(tmp_path / "p"), "--scheduler", "synchronous",
                  "--count", "500", "--no-plots"]) == 0
     cap = capsys.readouterr()
-    assert "sweep: 2/2 chunks, 500/500 scenarios" in cap.err and "stable fraction (yield)" in cap.out
+    assert "sweep: 2/2 chunks, 500/500 scenarios" in cap.err and "yield: " in cap.out
     assert not (tmp_path / "p" / "plots").exists()
 
 
@@ -427,6 +427,9 @@ def test_failed_start_leaves_a_reusable_folder(small_prep, tmp_path):
     out = tmp_path / "o"
     with pytest.raises(mancal.ArgumentError, match="no physical parameters"):
         run_sweep(parse_spec({**ENVELOPE, "system": "academic"}, source="a.toml"), out, scheduler="synchronous")
+    assert not out.exists()  # it made the folder and wrote nothing there: removed
+    # A run killed before writing spec.json leaves at most partial chunk files: the folder is reusable.
+    (out / "chunks").mkdir(parents=True)
     (out / "chunks" / "chunk-000000.parquet.part").write_bytes(b"partial")
     res = run_sweep(_variant(small_prep, count=10), out, scheduler="synchronous", plots=False)
     assert len(res.table) == 10 and not list((out / "chunks").glob("*.part"))
