@@ -1,4 +1,4 @@
-"""The fast batched realistic-loop simulation against the reference (simulate_realistic, DOP853)."""
+"""The fast batched realistic-loop simulation against the reference (simulate_realistic_reference, DOP853)."""
 from __future__ import annotations
 
 import numpy as np
@@ -9,8 +9,9 @@ from mancal.errors import ArgumentError
 from mancal.loop.augment import pd2p
 from mancal.loop.controller import controller_from_gain, controller_from_parametrization
 from mancal.loop.elements import AmplifierSpec, DigitalSpec, LoopSpec, SensorSpec
-from mancal.simulation.fast_realistic import FastRealisticLoop, _magnus_transitions, simulate_realistic_batch
+from mancal.simulation.fast_realistic import FastRealisticLoop, simulate_realistic_batch
 from mancal.simulation.realistic import RealisticResult, simulate_realistic
+from mancal.simulation.realistic_reference import simulate_realistic_reference
 
 THETA = [-11155.7, -21.733]          # the thesis's PD2p, realized from the positions
 
@@ -28,7 +29,7 @@ def ctl():
 @pytest.fixture(scope="module")
 def nonlinear_loop(proto, ctl, tmp_path_factory):
     # one compilation for the module (a few seconds); the cache directory is the test's own
-    return FastRealisticLoop(proto, ctl, model="nonlinear", cache_dir=tmp_path_factory.mktemp("cc"))
+    return FastRealisticLoop(proto, ctl, model="nonlinear", compiled=True, cache_dir=tmp_path_factory.mktemp("cc"))
 
 
 def _states(res) -> np.ndarray:
@@ -49,48 +50,59 @@ def _batch_states(res, b: int) -> np.ndarray:
     return np.hstack([res.x[:, b], res.i[:, b], res.y[:, b]])
 
 
+def _same_events(got, want, atol: float) -> None:
+    """The same kinds and channels in the same order, at times equal to ``atol`` (s)."""
+    assert [(e.kind, e.channel) for e in got] == [(e.kind, e.channel) for e in want]
+    np.testing.assert_allclose([e.time for e in got], [e.time for e in want], rtol=0, atol=atol)
+
+
 @pytest.mark.parametrize("init", ["settled", "zero"])
 def test_lti_is_the_reference(proto, ctl, init):
     fast = simulate_realistic_batch(proto, ctl, _x0(), 0.01, model="lti", controller_init=init)
-    ref = simulate_realistic(proto, ctl, _x0(), 0.01, model="lti", controller_init=init)
+    ref = simulate_realistic_reference(proto, ctl, _x0(), 0.01, model="lti", controller_init=init)
     np.testing.assert_array_equal(fast.t, ref.t)
     assert _deviation(_batch_states(fast, 0), _states(ref)) < 1e-12
     np.testing.assert_allclose(fast.u[:, 0], ref.u, atol=1e-12)
     np.testing.assert_allclose(fast.v_samples[:, 0], ref.v_samples, atol=1e-12)
     np.testing.assert_allclose(fast.max_abs_input[0], ref.max_abs_input, rtol=1e-12)
-    assert [(e.kind, e.time, e.channel) for e in fast.events[0]] == [(e.kind, e.time, e.channel) for e in ref.events]
+    # the crossings of the same exponentials through states equal to 1e-12: times to 1e-15 s
+    _same_events(fast.events[0], ref.events, 1e-15)
 
 
 # The LTP run spans more than the 125-sample cycle after which the transitions are reused.
 @pytest.mark.parametrize("init", ["settled", "zero"])
 def test_ltp_matches_dop853(proto, ctl, init):
     fast = simulate_realistic_batch(proto, ctl, _x0(), 0.013, model="ltp", controller_init=init)
-    tight = simulate_realistic(proto, ctl, _x0(), 0.013, model="ltp", controller_init=init, rtol=1e-12,
+    tight = simulate_realistic_reference(proto, ctl, _x0(), 0.013, model="ltp", controller_init=init, rtol=1e-12,
                                atol_scale=1e-12)
     # measured 1.3e-9: the Magnus steps (8 per output interval) against DOP853 at rtol 1e-12
     assert _deviation(_batch_states(fast, 0), _states(tight)) < 2e-8
     np.testing.assert_allclose(fast.max_abs_input[0], tight.max_abs_input, rtol=1e-8)
     np.testing.assert_allclose(fast.max_abs_displacement[0], tight.max_abs_displacement, rtol=1e-8)
     np.testing.assert_allclose(fast.max_abs_bearing_displacement[0], tight.max_abs_bearing_displacement, rtol=1e-8)
-    assert [(e.kind, e.time, e.channel) for e in fast.events[0]] == [(e.kind, e.time, e.channel) for e in tight.events]
+    # states equal to 2e-8 of their range shift a crossing by that over the slope: 1e-9 s is 4e-5
+    # of an output interval (25 us)
+    _same_events(fast.events[0], tight.events, 1e-9)
 
 
 @pytest.mark.parametrize("init", ["settled", "zero"])
 def test_nonlinear_matches_dop853(proto, ctl, nonlinear_loop, init):
     fast = nonlinear_loop.simulate(_x0(), 0.005, controller_init=init)
     assert fast.method == "dop853-c"
-    tight = simulate_realistic(proto, ctl, _x0(), 0.005, model="nonlinear", controller_init=init, rtol=1e-12,
+    tight = simulate_realistic_reference(proto, ctl, _x0(), 0.005, model="nonlinear", controller_init=init, rtol=1e-12,
                                atol_scale=1e-12)
     # measured 8e-10 (settled) and 4e-9 (zero): more accurate than the reference's default rtol 1e-9
     assert _deviation(_batch_states(fast, 0), _states(tight)) < 5e-8
     np.testing.assert_allclose(fast.max_abs_input[0], tight.max_abs_input, rtol=1e-8)
-    assert [(e.kind, e.time, e.channel) for e in fast.events[0]] == [(e.kind, e.time, e.channel) for e in tight.events]
+    # states equal to 2e-8 of their range shift a crossing by that over the slope: 1e-9 s is 4e-5
+    # of an output interval (25 us)
+    _same_events(fast.events[0], tight.events, 1e-9)
 
 
 def test_nonlinear_default_reference_within_its_accuracy(proto, ctl, nonlinear_loop):
     """Against the reference at its defaults (rtol 1e-9) the difference is the reference's own error."""
     fast = nonlinear_loop.simulate(_x0(), 0.003, controller_init="settled")
-    ref = simulate_realistic(proto, ctl, _x0(), 0.003, model="nonlinear", controller_init="settled")
+    ref = simulate_realistic_reference(proto, ctl, _x0(), 0.003, model="nonlinear", controller_init="settled")
     assert _deviation(_batch_states(fast, 0), _states(ref)) < 1e-5
 
 
@@ -119,8 +131,7 @@ def test_batch_equals_single(proto, ctl, nonlinear_loop, model):
         # the same arithmetic up to the order of the BLAS sums
         assert _deviation(_batch_states(many, b), _batch_states(one, 0)) < 1e-12
         np.testing.assert_allclose(many.max_abs_input[b], one.max_abs_input[0], rtol=1e-12)
-        assert [(e.kind, e.time, e.channel) for e in many.events[b]] == [(e.kind, e.time, e.channel)
-                                                                           for e in one.events[0]]
+        _same_events(many.events[b], one.events[0], 1e-15)
 
 
 def test_summary_store_same_figures(proto, ctl):
@@ -138,7 +149,7 @@ def test_trajectory_is_a_realistic_result(proto, ctl):
     res = simulate_realistic_batch(proto, ctl, _three(), 0.003, model="lti")
     one = res.trajectory(2)
     assert isinstance(one, RealisticResult)
-    ref = simulate_realistic(proto, ctl, _three()[2], 0.003, model="lti")
+    ref = simulate_realistic_reference(proto, ctl, _three()[2], 0.003, model="lti")
     np.testing.assert_allclose(one.max_abs_input, ref.max_abs_input, rtol=1e-12)
     assert one.t_samples.shape == ref.t_samples.shape
     assert sorted(one.to_dict()) == sorted(ref.to_dict())
@@ -148,7 +159,7 @@ def test_current_limit_clips_like_the_reference(proto):
     loop_spec = LoopSpec(amplifier=AmplifierSpec(current_limit=1.0))
     ctl = controller_from_parametrization(pd2p(4, 4, tau=1e-4), THETA, loop=loop_spec)
     fast = simulate_realistic_batch(proto, ctl, _x0(), 0.01, model="ltp", controller_init="zero")
-    ref = simulate_realistic(proto, ctl, _x0(), 0.01, model="ltp", controller_init="zero", rtol=1e-12,
+    ref = simulate_realistic_reference(proto, ctl, _x0(), 0.01, model="ltp", controller_init="zero", rtol=1e-12,
                              atol_scale=1e-12)
     assert np.all(fast.max_abs_input[0] <= 1.0 + 1e-12)
     assert fast.max_abs_command[0, 0] > 1.0          # the command exceeds the limit; the current does not
@@ -160,10 +171,9 @@ def test_contact_ends_the_trajectory_as_the_reference(proto):
     X0 = np.vstack([_x0(), 2 * _x0()])
     fast = simulate_realistic_batch(proto, ctl, X0, 0.05, model="lti")
     for b in range(2):
-        ref = simulate_realistic(proto, ctl, X0[b], 0.05, model="lti")
+        ref = simulate_realistic_reference(proto, ctl, X0[b], 0.05, model="lti")
         assert ref.terminated and fast.terminated[b]
-        got = [(e.kind, e.time, e.channel) for e in fast.events[b]]
-        assert got == [(e.kind, e.time, e.channel) for e in ref.events]
+        _same_events(fast.events[b], ref.events, 1e-15)
         one = fast.trajectory(b)
         assert one.t.size == ref.t.size
         np.testing.assert_allclose(one.x, ref.x, rtol=1e-10, atol=1e-16)
@@ -176,21 +186,9 @@ def test_noise_is_the_reference_realization(proto):
     loop_spec = LoopSpec(sensor=SensorSpec(noise_rms=2e-6))
     ctl = controller_from_parametrization(pd2p(4, 4, tau=1e-4), THETA, loop=loop_spec)
     fast = simulate_realistic_batch(proto, ctl, _x0(), 0.003, model="lti", noise=True, seed=3)
-    ref = simulate_realistic(proto, ctl, _x0(), 0.003, model="lti", noise=True, seed=3)
+    ref = simulate_realistic_reference(proto, ctl, _x0(), 0.003, model="lti", noise=True, seed=3)
     np.testing.assert_allclose(fast.y_samples[:, 0], ref.y_samples, rtol=1e-12, atol=1e-18)
     assert _deviation(_batch_states(fast, 0), _states(ref)) < 1e-12
-
-
-def test_batched_magnus_is_periodic_transitions(proto):
-    from mancal.loop.periodic import periodic_transitions, time_varying_input
-    from mancal.loop.plant import realistic_plant
-
-    plant = realistic_plant(proto)
-    Bt = time_varying_input(proto)
-    Phi, Gam = periodic_transitions(plant, Bt, 2.5e-5, 6, substeps=3)
-    Phi2, Gam2 = _magnus_transitions(plant, Bt, 2.5e-5, 6, 3)
-    np.testing.assert_allclose(Phi2, Phi, rtol=0, atol=1e-13)
-    np.testing.assert_allclose(Gam2, Gam, rtol=0, atol=1e-16)
 
 
 @pytest.mark.parametrize("kwargs, name", [
@@ -241,7 +239,7 @@ def test_other_sampling_and_delay(proto):
     loop_spec = LoopSpec(digital=DigitalSpec(Ts=1.3e-4, delay_samples=0))
     ctl = controller_from_parametrization(pd2p(4, 4, tau=1.3e-4), THETA, loop=loop_spec)
     fast = simulate_realistic_batch(proto, ctl, _x0(), 0.004, model="ltp", controller_init="settled", substeps=3)
-    ref = simulate_realistic(proto, ctl, _x0(), 0.004, model="ltp", controller_init="settled", substeps=3,
+    ref = simulate_realistic_reference(proto, ctl, _x0(), 0.004, model="ltp", controller_init="settled", substeps=3,
                              rtol=1e-12, atol_scale=1e-12)
     np.testing.assert_array_equal(fast.t, ref.t)
     assert _deviation(_batch_states(fast, 0), _states(ref)) < 2e-8
@@ -253,7 +251,7 @@ def test_nonlinear_current_limit_in_the_sample_function(proto):
     ctl = controller_from_parametrization(pd2p(4, 4, tau=1e-4), THETA, loop=loop_spec)
     fast = simulate_realistic_batch(proto, ctl, _x0(), 0.002, model="nonlinear", controller_init="zero",
                                     compiled=False)
-    ref = simulate_realistic(proto, ctl, _x0(), 0.002, model="nonlinear", controller_init="zero", rtol=1e-12,
+    ref = simulate_realistic_reference(proto, ctl, _x0(), 0.002, model="nonlinear", controller_init="zero", rtol=1e-12,
                              atol_scale=1e-12)
     assert fast.max_abs_command[0, 0] > 2.0 >= fast.max_abs_input[0, 0] - 1e-12
     assert _deviation(_batch_states(fast, 0), _states(ref)) < 5e-8
@@ -276,6 +274,6 @@ def test_nonlinear_fewer_steps_than_output_points(proto, ctl):
     """Two integration steps per sample, the middle output points from the Hermite interpolant."""
     fast = simulate_realistic_batch(proto, ctl, _x0(), 0.003, model="nonlinear", controller_init="settled",
                                     compiled=False, steps=2)
-    tight = simulate_realistic(proto, ctl, _x0(), 0.003, model="nonlinear", controller_init="settled", rtol=1e-12,
+    tight = simulate_realistic_reference(proto, ctl, _x0(), 0.003, model="nonlinear", controller_init="settled", rtol=1e-12,
                                atol_scale=1e-12)
     assert _deviation(_batch_states(fast, 0), _states(tight)) < 1e-6          # measured 1.1e-7

@@ -19,6 +19,7 @@ from mancal.loop.plant import realistic_plant
 from mancal.loop.sampled import discrete_augment, sampled_plant
 from mancal.loop.sensitivity import sensor_sensitivity, sensor_sensitivity_peaks
 from mancal.simulation.realistic import simulate_realistic
+from mancal.simulation.realistic_reference import simulate_realistic_reference
 
 control = pytest.importorskip("control")
 
@@ -101,7 +102,7 @@ def test_lti_simulation_is_the_sampled_closed_loop_at_the_samples(proto, init):
 def test_ode_path_agrees_with_the_exact_lti_path(proto):
     ctl = _pd()
     exact = simulate_realistic(proto, ctl, X0, 0.003)
-    ode = simulate_realistic(proto, ctl, X0, 0.003, method="ode")
+    ode = simulate_realistic_reference(proto, ctl, X0, 0.003, method="ode")
     for a, b in ((ode.x, exact.x), (ode.i, exact.i), (ode.y, exact.y)):
         assert np.max(np.abs(a - b) / (np.abs(b).max(axis=0) + 1e-300)) < 1e-5
 
@@ -109,7 +110,7 @@ def test_ode_path_agrees_with_the_exact_lti_path(proto):
 def test_continuous_controller_is_the_limit_of_fast_sampling(proto):
     """Sampled with delay 0, the loop tends to the continuous one as Ts -> 0 (error ~ Ts)."""
     cont = simulate_realistic(proto, _pd(LoopSpec(digital=None)), X0, 0.004, output_step=1e-5)
-    ode = simulate_realistic(proto, _pd(LoopSpec(digital=None)), X0, 0.004, output_step=1e-5, method="ode")
+    ode = simulate_realistic_reference(proto, _pd(LoopSpec(digital=None)), X0, 0.004, output_step=1e-5, method="ode")
     scale = np.abs(cont.x).max(axis=0) + 1e-300
     assert np.max(np.abs(ode.x - cont.x) / scale) < 1e-5
     errs = []

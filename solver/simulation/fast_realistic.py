@@ -73,62 +73,25 @@ Examples
 """
 from __future__ import annotations
 
-import hashlib
 import math
 import os
-import shutil
-import subprocess
-import tempfile
 from dataclasses import dataclass, field, replace
 from fractions import Fraction
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from mancal.errors import ArgumentError, NumericalError, ResourceError
-from mancal.simulation.realistic import (MODELS, RealisticEvent, RealisticResult, _mechanics, _settled_state,
-                                         _zoh)
-
-#: Optimization of the compiled sample function (-O1: a third of -O2's compile time, same speed here).
-_CFLAGS = "-O1"
-
-# The driver: samples after samples, trajectories after trajectories, in C. Appended to CasADi's
-# generated source of ``mancal_realistic_sample`` (arguments w, t, nu; results w+, points, u, v).
-_DRIVER = r"""
-#include <stdlib.h>
-#include <string.h>
-int mancal_realistic_run(const casadi_real* w0, const casadi_real* t, const casadi_real* nu,
-                         long long K, long long B, long long nw, long long npts, long long m, long long q,
-                         casadi_real* pts, casadi_real* U, casadi_real* V) {
-  casadi_int sz_arg, sz_res, sz_iw, sz_w;
-  long long b, k;
-  int flag = 0;
-  const casadi_real** arg; casadi_real** res; casadi_int* iw; casadi_real* w; casadi_real *wa, *wb, *sw;
-  mancal_realistic_sample_work(&sz_arg, &sz_res, &sz_iw, &sz_w);
-  if (sz_arg < 3) sz_arg = 3;
-  if (sz_res < 4) sz_res = 4;
-  arg = (const casadi_real**) malloc(sizeof(casadi_real*) * sz_arg);
-  res = (casadi_real**) malloc(sizeof(casadi_real*) * sz_res);
-  iw = (casadi_int*) malloc(sizeof(casadi_int) * (sz_iw > 0 ? sz_iw : 1));
-  w = (casadi_real*) malloc(sizeof(casadi_real) * (sz_w > 0 ? sz_w : 1));
-  wa = (casadi_real*) malloc(sizeof(casadi_real) * nw);
-  wb = (casadi_real*) malloc(sizeof(casadi_real) * nw);
-  if (!arg || !res || !iw || !w || !wa || !wb) { flag = -1; goto done; }
-  for (b = 0; b < B; ++b) {
-    memcpy(wa, w0 + b * nw, sizeof(casadi_real) * nw);
-    for (k = 0; k < K; ++k) {
-      arg[0] = wa; arg[1] = t + k; arg[2] = nu + k * q;
-      res[0] = wb; res[1] = pts + (b * K + k) * npts; res[2] = U + (b * K + k) * m; res[3] = V + (b * K + k) * m;
-      if (mancal_realistic_sample(arg, res, iw, w, 0)) { flag = 1; goto done; }
-      sw = wa; wa = wb; wb = sw;
-    }
-  }
-done:
-  free(arg); free(res); free(iw); free(w); free(wa); free(wb);
-  return flag;
-}
-"""
+from mancal.loop.controller import Controller, settled_state
+from mancal.loop.periodic import periodic_transitions, time_varying_input
+from mancal.loop.plant import realistic_plant
+from mancal.loop.sampled import zoh
+from mancal.model.systems import load_system
+from mancal.simulation.mechanics import MODELS, plant_mechanics
+from mancal.simulation.realistic_compiled import (build_sample_function, c_compiler, compile_sample_function,
+                                                  run_virtual_machine)
+from mancal.simulation.realistic_events import TrajectoryWatch
+from mancal.simulation.realistic_result import RealisticEvent, RealisticResult
 
 __all__ = ["RealisticBatch", "FastRealisticLoop", "simulate_realistic_batch", "STORE"]
 
@@ -224,101 +187,15 @@ class RealisticBatch:
                                                              else self.max_abs_bearing_displacement[b]))
 
 
-# ------------------------------------------------------------------------------- figures and events
-
-
-class _Watch:
-    """Maxima and events of a batch on the output grid, sample after sample (the reference's rules)."""
-
-    def __init__(self, X0: np.ndarray, U0: np.ndarray, n: int, m: int, mech: Any, stop_at_contact: bool,
-                 check_finite: bool = True) -> None:
-        B = X0.shape[0]
-        self.check_finite = check_finite
-        self.n, self.m, self.mech, self.stop = n, m, mech, stop_at_contact
-        self.alive = np.ones(B, dtype=bool)
-        self.terminated = np.zeros(B, dtype=bool)
-        self.events: list[list[RealisticEvent]] = [[] for _ in range(B)]
-        self.flagged = np.zeros((B, m), dtype=bool)
-        self.max_i = np.abs(X0[:, n:n + m])
-        self.max_u = np.abs(U0)
-        self.max_x = np.abs(X0[:, : n // 2])
-        self.Tsb = mech.sensor_to_bearing
-        self.max_zb = None if self.Tsb is None else np.abs(X0[:, : self.Tsb.shape[0]] @ self.Tsb.T)
-        self.final = X0.copy()
-        self.points = np.ones(B, dtype=int)
-
-    def update(self, ts: np.ndarray, X: np.ndarray, U: np.ndarray, count: int) -> np.ndarray:
-        """Points ``X`` (P, B, N) at ``ts`` (P,) of ``count`` samples (P = count * substeps) with
-        commands ``U`` (count, B, m). Returns the mask (P, B) of the points that belong to the
-        trajectories (False after an end)."""
-        n, m, mech = self.n, self.m, self.mech
-        P, B = X.shape[0], X.shape[1]
-        sub = P // count
-        sample = np.repeat(np.arange(count), sub)
-        last = np.where(self.alive, count - 1, -1)
-        with np.errstate(invalid="ignore"):
-            # (P, B): a NaN or inf anywhere (only the nonlinear model can fail: the linear ones are matrix products)
-            finite = np.isfinite(X.sum(axis=2)) if self.check_finite else np.ones((P, B), dtype=bool)
-            hit = np.zeros((P, B), dtype=bool)
-            zB = None
-            if self.Tsb is not None:
-                zB = X[..., : self.Tsb.shape[0]] @ self.Tsb.T               # (P, B, p) bearing coordinates
-                if mech.gap is not None and self.stop:
-                    half = zB.shape[2] // 2
-                    r2 = zB[..., :half] ** 2 + zB[..., half:] ** 2
-                    hit = np.any(r2 >= mech.gap ** 2, axis=2) & finite
-        ended = (hit | ~finite) & self.alive[None, :]
-        stop_kind: dict[int, str] = {}
-        for b in np.flatnonzero(ended.any(axis=0)):
-            j = int(np.argmax(ended[:, b]))
-            if hit[j, b]:
-                assert zB is not None
-                half = zB.shape[2] // 2
-                radius = np.hypot(zB[j, b, :half], zB[j, b, half:])
-                bc = int(np.argmax(radius >= mech.gap * (1 - 1e-15)))
-                self.events[b].append(RealisticEvent("contact", float(ts[j]), bc, float(radius[bc])))
-                last[b] = sample[j]
-                stop_kind[int(b)] = "contact"
-            else:
-                self.events[b].append(RealisticEvent("diverged", float(ts[j]), -1, float("nan")))
-                last[b] = sample[j] - 1                            # the sample that failed is dropped
-                stop_kind[int(b)] = "diverged"
-        everything = bool(np.all(last == count - 1))
-        if everything:
-            valid = np.ones((P, B), dtype=bool)
-            Xv, Uv, zBv = X, U, zB
-        else:
-            valid = sample[:, None] <= last[None, :]                    # (P, B)
-            Xv = np.where(valid[..., None], X, 0.0)
-            Uv = np.where((np.arange(count)[:, None] <= last[None, :])[..., None], U, 0.0)
-            zBv = None if zB is None else np.where(valid[..., None], zB, 0.0)
-        Iabs = np.abs(Xv[:, :, n:n + m])
-        peak_i = np.max(Iabs, axis=0)
-        if mech.bias_current is not None:
-            for b, k in zip(*np.nonzero((peak_i > mech.bias_current) & ~self.flagged)):
-                j = int(np.argmax(Iabs[:, b, k] > mech.bias_current))
-                self.flagged[b, k] = True
-                self.events[b].append(RealisticEvent("current", float(ts[j]), int(k), float(X[j, b, n + k])))
-        np.maximum(self.max_i, peak_i, out=self.max_i)
-        np.maximum(self.max_x, np.max(np.abs(Xv[:, :, : n // 2]), axis=0), out=self.max_x)
-        if self.max_zb is not None and zBv is not None:
-            np.maximum(self.max_zb, np.max(np.abs(zBv), axis=0), out=self.max_zb)
-        np.maximum(self.max_u, np.max(np.abs(Uv), axis=0), out=self.max_u)
-        nvalid = (last + 1) * sub
-        rows = np.flatnonzero(nvalid > 0)
-        self.final[rows] = X[nvalid[rows] - 1, rows]
-        self.points += np.maximum(nvalid, 0)
-        for b, kind in stop_kind.items():
-            self.alive[b] = False
-            self.terminated[b] = True
-        return valid
-
-
 # ------------------------------------------------------------------------------- the prepared loop
 
 
 #: Points x states a nonlinear summary run holds at once (25 M doubles = 200 MB).
 _NONLINEAR_POINTS = 25_000_000
+
+#: Samples x trajectories from which a nonlinear run compiles its sample function (``compiled=None``):
+#: about a second of the virtual machine, the time of one compilation.
+_COMPILE_AT = 10_000
 
 
 def _concatenate(parts: list[RealisticBatch]) -> RealisticBatch:
@@ -345,21 +222,6 @@ def _cycle(Ts: float, period: float | None, cap: int) -> int:
     return min(cap, ratio.denominator)
 
 
-def _magnus_transitions(plant: Any, B_t: Any, h: float, steps: int, substeps: int) -> tuple[np.ndarray, np.ndarray]:
-    """:func:`mancal.loop.periodic.periodic_transitions` over ``steps`` intervals of ``h`` from 0."""
-    from mancal.loop.periodic import periodic_transitions
-
-    return periodic_transitions(plant, B_t, h, steps, substeps=substeps)
-
-
-def _compiler() -> str | None:
-    for name in ("gcc", "cc", "clang"):
-        path = shutil.which(name)
-        if path:
-            return path
-    return None
-
-
 class FastRealisticLoop:
     """The realistic loop of ``controller`` on ``system``, prepared for fast batched runs.
 
@@ -384,10 +246,6 @@ class FastRealisticLoop:
     def __init__(self, system: Any, controller: Any, *, model: str = "lti", substeps: int = 4,
                  positions: Any = None, compiled: bool | None = None, cache_dir: str | os.PathLike | None = None,
                  magnus_steps: int = 8, steps: int | None = None) -> None:
-        from mancal.loop.controller import Controller
-        from mancal.loop.plant import realistic_plant
-        from mancal.model.systems import load_system
-
         if model not in MODELS:
             raise ArgumentError(f"model must be one of {', '.join(MODELS)}; got {model!r}")
         if not isinstance(controller, Controller):
@@ -419,12 +277,14 @@ class FastRealisticLoop:
         if controller.m != self.m or controller.q != self.q:
             raise ArgumentError(f"the controller maps {controller.q} sensor readings to {controller.m} inputs; "
                                 f"system {self.system.name!r} has {self.q} sensors and {self.m} inputs")
-        self.mech = _mechanics(self.system)
+        self.mech = plant_mechanics(self.system)
         self.dc = controller.discrete
         self.Ts = float(loop.digital.Ts)
         self.delay = int(loop.digital.delay_samples)
         self.ga = float(loop.amplifier.gain)
         self.Imax = loop.amplifier.current_limit
+        # what the events need for the exact current between output points (w_a, g_a, I_max)
+        self.amplifier = (-float(loop.amplifier.pole), self.ga, self.Imax)
         n, m, N = self.n, self.m, self.N
         self.Br = np.zeros((N, m))
         self.Br[n:n + m] = -loop.amplifier.pole * np.eye(m)           # the reference r drives the amplifiers
@@ -438,18 +298,32 @@ class FastRealisticLoop:
             if self.mech.rhs is None:
                 raise ArgumentError(f"--model nonlinear needs a nonlinear model; system {self.system.name!r} "
                                     "has none (use lti)")
-            cc = _compiler()
-            if compiled is True and cc is None:
+            self._cc = c_compiler() if compiled is not False else None
+            if compiled is True and self._cc is None:
                 raise ResourceError("compiled=True needs a C compiler (gcc, cc or clang) on PATH")
-            step = self._build_step()
-            self._step, self.method = step, "dop853-vm"
-            if compiled is not False and cc is not None:
-                try:
-                    self._step, self.method = self._compile(step, cc, cache_dir), "dop853-c"
-                except (ResourceError, OSError):
-                    if compiled is True:
-                        raise
-                    # compiled=None: a compiler that fails leaves the (slower, same) virtual machine
+            self._vm_step = build_sample_function(self)
+            self._step, self.method = self._vm_step, "dop853-vm"
+            self._compiled, self._cache_dir = compiled, cache_dir
+            if compiled is True:
+                self._compile_now()
+
+    def _compile_now(self) -> None:
+        """Compile the sample function (``compiled=None``: a compiler that fails leaves the slower,
+        same virtual machine)."""
+        self._compiled_tried = True
+        try:
+            assert self._cc is not None
+            self._step, self.method = compile_sample_function(self._vm_step, self._cc, self._cache_dir), "dop853-c"
+        except (ResourceError, OSError):
+            if self._compiled is True:
+                raise
+
+    def _choose_nonlinear(self, work: int) -> None:
+        """With ``compiled=None``, compile once the run is long enough to pay for it: the virtual
+        machine takes about 0.1 ms a sample, the compilation about a second (measured here)."""
+        if (self._compiled is None and self._cc is not None and self.method == "dop853-vm"
+                and not getattr(self, "_compiled_tried", False) and work >= _COMPILE_AT):
+            self._compile_now()
 
     # ---------------------------------------------------------------- linear models
 
@@ -457,168 +331,16 @@ class FastRealisticLoop:
         """``(L, Phi, Gamma)``: per output interval of ``L`` samples, reused cyclically."""
         sub, h = self.substeps, self.Ts / self.substeps
         if self.model == "lti":
-            Ah, Bh = _zoh(self.plant.A, self.Br, h)
+            Ah, Bh = zoh(self.plant.A, self.Br, h)
             return 1, np.broadcast_to(Ah, (sub, self.N, self.N)), np.broadcast_to(Bh, (sub, self.N, self.m))
         L = _cycle(self.Ts, self.mech.period, k_total)
         cached = self._transitions
         if cached is not None and (cached[0] == L or cached[0] >= k_total):
             return cached
-        from mancal.loop.periodic import time_varying_input
-
-        Phi, Gam = _magnus_transitions(replace(self.plant, B=self.Br), time_varying_input(self.system), h, L * sub,
-                                       self.magnus_steps)
+        Phi, Gam = periodic_transitions(replace(self.plant, B=self.Br), time_varying_input(self.system), h, L * sub,
+                                        substeps=self.magnus_steps)
         self._transitions = (L, Phi, Gam)
         return self._transitions
-
-    # ---------------------------------------------------------------- nonlinear model
-
-    def _casadi_rhs(self) -> Any:
-        from mancal.simulation.fast import _casadi_rhs
-
-        plant = getattr(self.system, "plant", None)
-        if plant is None:
-            from mancal.generated import casadi_model
-
-            return casadi_model.function("rhs"), None
-        return _casadi_rhs(plant), np.asarray(plant.p, dtype=float)
-
-    def _build_step(self) -> Any:
-        """One sample as a CasADi function ``(w, t, nu) -> (w+, points, u, v)``.
-
-        ``w = [x; i; s; z; delay line]``; ``points`` the ``substeps`` output points
-        ``[x; i; s]`` (columns); ``nu`` the sensor noise of the sample.
-        """
-        import casadi as ca
-        from scipy.integrate import DOP853
-
-        rhs, p = self._casadi_rhs()
-        if p is None:
-            from mancal.model.evaluate import pack
-
-            p = np.asarray(pack(self.system.parameters), dtype=float)
-        n, m, q, N = self.n, self.m, self.q, self.N
-        dc, d = self.dc, self.delay
-        nk = dc.nk
-        loop = self.controller.loop
-        wa, ws, gs = -loop.amplifier.pole, -loop.sensor.pole, loop.sensor.gain
-        sub, steps = self.substeps, self.steps
-        per = sub // steps                         # output points per integration step
-        h = self.Ts / steps
-        P = ca.DM(p)
-        Cp = ca.DM(self.plant.positions)
-        A_rk, B_rk, C_rk = DOP853.A, DOP853.B, DOP853.C
-
-        # x'' along the solution, by forward AD: f_x f + f_i i' + f_t with i' = w_a (r - i)
-        xa, ia, ra, ta = ca.SX.sym("x", n), ca.SX.sym("i", m), ca.SX.sym("r", m), ca.SX.sym("t")
-        fa = rhs(xa, ia, ta, P)
-        second = ca.Function("second", [xa, ia, ta, ra],
-                             [ca.jtimes(fa, ca.vertcat(xa, ia, ta), ca.vertcat(fa, wa * (ra - ia), 1))])
-        # the quintic Hermite basis on [0, 1] from p(0), p'(0), p''(0), p(1), p'(1), p''(1) (monomial
-        # coefficients), and for each output fraction theta of a step: the basis values (x between the step
-        # ends) and the weights of the exact sensor step over the interpolant of C_p x,
-        # int_0^{theta h} w_s exp(-w_s (theta h - tau)) H_j(tau / h) dtau, by 40-point Gauss-Legendre
-        e = np.arange(6.0)
-        cond = np.zeros((6, 6))
-        cond[0, 0], cond[1, 1], cond[2, 2] = 1.0, 1.0, 2.0
-        cond[3], cond[4], cond[5] = 1.0, e, e * (e - 1.0)
-        basis = np.linalg.inv(cond)
-        gx, gw = np.polynomial.legendre.leggauss(40)
-        thetas = [(k + 1) / per for k in range(per)]
-        hermite, sensor = [], []
-        for th in thetas:
-            sig, wq = th * (gx + 1.0) / 2.0, th * gw / 2.0
-            kernel = ws * h * np.exp(-ws * h * (th - sig))
-            sensor.append(np.array([np.sum(wq * kernel * sig ** k) for k in range(6)]) @ basis)
-            hermite.append(th ** e @ basis)
-
-        # one integration step: (x, i, s, f, g; r, t) -> same at t + h (f = x', g = x''), and the
-        # per output points [x; i; s] of the step (the last one at its end)
-        x, i, s = ca.SX.sym("x", n), ca.SX.sym("i", m), ca.SX.sym("s", q)
-        f, g = ca.SX.sym("f", n), ca.SX.sym("g", n)
-        r, t = ca.SX.sym("r", m), ca.SX.sym("t")
-        K = [f]
-        for st in range(1, len(B_rk)):
-            xs = x + h * sum(A_rk[st, j] * K[j] for j in range(st) if A_rk[st, j] != 0.0)
-            cur = r + (i - r) * math.exp(-wa * C_rk[st] * h)
-            K.append(rhs(xs, cur, t + C_rk[st] * h, P))
-        xn = x + h * sum(B_rk[j] * K[j] for j in range(len(B_rk)) if B_rk[j] != 0.0)
-        i_n = r + (i - r) * math.exp(-wa * h)
-        fn = rhs(xn, i_n, t + h, P)
-        gn = second(xn, i_n, t + h, r)
-        ends = [x, h * f, h * h * g, xn, h * fn, h * h * gn]
-        out = []
-        for th, hw, sw in zip(thetas, hermite, sensor):
-            x_th = xn if th == 1.0 else sum(hw[j] * ends[j] for j in range(6))
-            i_th = r + (i - r) * math.exp(-wa * th * h)
-            s_th = math.exp(-ws * th * h) * s + gs * (Cp @ sum(sw[j] * ends[j] for j in range(6)))
-            out.append(ca.vertcat(x_th, i_th, s_th))
-        s_n = out[-1][n + m:]
-        interval = ca.Function("interval", [x, i, s, f, g, r, t], [xn, i_n, s_n, fn, gn, ca.horzcat(*out)])
-        chain = interval.mapaccum("chain", steps, 5)
-
-        # the sample: read, compute, shift the delay line, clip, integrate (MX: the interval is called)
-        w = ca.MX.sym("w", N + nk + d * m)
-        tk, nu = ca.MX.sym("t"), ca.MX.sym("nu", q)
-        xk, ik, sk = w[:n], w[n:n + m], w[n + m:N]
-        z, line = w[N:N + nk], w[N + nk:]
-        yk = sk + nu
-        v = ca.mtimes(ca.DM(dc.C), z) + ca.mtimes(ca.DM(dc.D), yk)
-        zn = ca.mtimes(ca.DM(dc.A), z) + ca.mtimes(ca.DM(dc.B), yk)
-        if d:
-            u, line_n = line[:m], ca.vertcat(line[m:], v)
-        else:
-            u, line_n = v, line
-        rk = self.ga * u
-        if self.Imax is not None:
-            rk = ca.fmin(ca.fmax(rk, -self.Imax), self.Imax)
-        f0 = rhs(xk, ik, tk, P)
-        g0 = second(xk, ik, tk, rk)
-        times = tk + h * ca.DM(np.arange(steps)).T
-        pts = chain(xk, ik, sk, f0, g0, ca.repmat(rk, 1, steps), times)[5]
-        w_next = ca.vertcat(pts[:, -1], zn, line_n)
-        return ca.Function("mancal_realistic_sample", [w, tk, nu], [w_next, pts, u, v])
-
-    def _compile(self, step: Any, cc: str, cache_dir: str | os.PathLike | None) -> Any:
-        """C source of the sample function plus a driver loop over samples and batch, compiled and
-        loaded with ctypes (the driver reads and writes NumPy buffers: no copies, no per-call overhead)."""
-        import ctypes
-
-        import casadi as ca
-
-        cg = ca.CodeGenerator("mancal_realistic_sample.c", {"with_header": False})
-        cg.add(step)
-        source = cg.dump() + _DRIVER
-        digest = hashlib.sha256((source + _CFLAGS).encode()).hexdigest()[:20]
-        if cache_dir is None:
-            # no persistent state: a private directory that lives as long as this object
-            self._tmp = tempfile.TemporaryDirectory(prefix="mancal-fast-realistic-")
-            folder = Path(self._tmp.name)
-        else:
-            folder = Path(cache_dir)
-            try:
-                folder.mkdir(parents=True, exist_ok=True)
-            except OSError as exc:
-                raise ArgumentError(f"cache_dir {str(folder)!r} cannot be created ({exc})") from None
-        lib_path = folder / f"mancal_realistic_{digest}.so"
-        if not lib_path.exists():
-            src = folder / f"mancal_realistic_{digest}.{os.getpid()}.c"
-            src.write_text(source)
-            part = folder / f"mancal_realistic_{digest}.{os.getpid()}.so"
-            cmd = [cc, "-shared", "-fPIC", _CFLAGS, str(src), "-o", str(part), "-lm"]
-            proc = subprocess.run(cmd, capture_output=True, text=True)
-            if proc.returncode != 0:
-                raise ResourceError(f"compiling the realistic-loop sample function failed ({cc}): "
-                                    f"{proc.stderr.strip()[:400]}")
-            os.replace(part, lib_path)              # atomic: a concurrent run never loads half a file
-            src.unlink(missing_ok=True)
-        lib = ctypes.CDLL(str(lib_path))
-        fn = lib.mancal_realistic_run
-        fn.restype = ctypes.c_int
-        fn.argtypes = [ctypes.c_void_p] * 3 + [ctypes.c_longlong] * 6 + [ctypes.c_void_p] * 3
-        self._lib = lib                              # keep the library loaded as long as the function
-        return fn
-
-    # ---------------------------------------------------------------- runs
 
     def simulate(self, X0: Any, t_end: float, *, controller_init: str | None = None, sensors_settled: bool = True,
                  noise: bool = False, seed: int | None = 0, stop_at_contact: bool = True,
@@ -666,7 +388,7 @@ class FastRealisticLoop:
         if controller_init == "zero":
             Z0 = np.zeros((B, dc.nk))
         else:
-            Z0 = np.array([_settled_state(dc.A, dc.B, XC0[b, n + m:], True) for b in range(B)]).reshape(B, dc.nk)
+            Z0 = np.array([settled_state(dc.A, dc.B, XC0[b, n + m:], True) for b in range(B)]).reshape(B, dc.nk)
         if noise:
             rms = self.controller.loop.sensor.noise_rms
             # the reference draws standard_normal(q) sample after sample from default_rng(seed): the same numbers
@@ -695,7 +417,8 @@ class FastRealisticLoop:
         kept: list[tuple[np.ndarray, ...]] = []
         for k0, k1, pts, U, V, Y in chunks:
             if watch is None:     # the command at t = 0 is the first held one (as the reference)
-                watch = _Watch(XC0, U[0], n, m, self.mech, stop_at_contact, check_finite=self.model == "nonlinear")
+                watch = TrajectoryWatch(XC0, U[0], n, m, self.mech, stop_at_contact,
+                                        check_finite=self.model == "nonlinear", amplifier=self.amplifier)
             valid = watch.update(t[1 + k0 * sub:1 + k1 * sub], pts, U, k1 - k0)
             if grid:
                 pts[~valid] = np.nan
@@ -711,7 +434,7 @@ class FastRealisticLoop:
             u = np.concatenate([U[:1], np.repeat(U, sub, axis=0)], axis=0)
             ys = np.concatenate([c[3] for c in kept], axis=0)
             vs = np.concatenate([c[2] for c in kept], axis=0)
-        events = tuple(tuple(sorted(e, key=lambda ev: ev.time)) for e in watch.events)
+        events = watch.sorted_events()
         return RealisticBatch(t=t, x=x, u=u, i=i, y=y, t_samples=t_samples, y_samples=ys, v_samples=vs,
                               model=self.model, method=self.method,
                               events=events, terminated=watch.terminated,
@@ -769,6 +492,7 @@ class FastRealisticLoop:
         n, m, q, N = self.n, self.m, self.q, self.N
         B = XC0.shape[0]
         sub = self.substeps
+        self._choose_nonlinear(B * k_total)
         W0 = np.ascontiguousarray(np.hstack([XC0, Z0, np.zeros((B, self.delay * m))]))
         times = self.Ts * np.arange(k_total)
         nu = np.ascontiguousarray(Nu, dtype=float)
@@ -783,36 +507,12 @@ class FastRealisticLoop:
             pts = P.reshape(B, k_total * sub, N).transpose(1, 0, 2)
             U, V = Ub.transpose(1, 0, 2), Vb.transpose(1, 0, 2)
         else:
-            pts, U, V = self._run_vm(W0, times, nu, k_total)
+            pts, U, V = run_virtual_machine(self._step, W0, times, nu, k_total, N, m, sub)
         # what the controller read: the sensor state at the sample instants, plus the noise
         S = np.concatenate([XC0[None, :, n + m:], pts[sub - 1::sub][:-1, :, n + m:]], axis=0)
         Y = S + Nu[:, None, :]
         return np.ascontiguousarray(pts), np.ascontiguousarray(U), np.ascontiguousarray(V), Y
 
-    def _run_vm(self, W0: np.ndarray, times: np.ndarray, nu: np.ndarray, k_total: int):
-        """CasADi's virtual machine, in chunks of samples (``mapaccum`` costs time in its length)."""
-        import casadi as ca
-
-        N, m = self.N, self.m
-        sub = self.substeps
-        B = W0.shape[0]
-        size = min(k_total, 256)
-        fns: dict[int, Any] = {}
-        pts = np.empty((k_total * sub, B, N))
-        U = np.empty((k_total, B, m))
-        V = np.empty((k_total, B, m))
-        for b in range(B):
-            w = ca.DM(W0[b])
-            for k0 in range(0, k_total, size):
-                k1 = min(k_total, k0 + size)
-                if k1 - k0 not in fns:
-                    fns[k1 - k0] = self._step.mapaccum("chunk", k1 - k0)
-                out = fns[k1 - k0](w, ca.DM(times[k0:k1]).T, ca.DM(nu[k0:k1].T))
-                w = out[0][:, -1]
-                pts[k0 * sub:k1 * sub, b] = np.asarray(out[1]).T
-                U[k0:k1, b] = np.asarray(out[2]).T
-                V[k0:k1, b] = np.asarray(out[3]).T
-        return pts, U, V
 
 
 def simulate_realistic_batch(system: Any, controller: Any, X0: Any, t_end: float, *, model: str = "lti",
@@ -853,9 +553,11 @@ def simulate_realistic_batch(system: Any, controller: Any, X0: Any, t_end: float
         Keep every output point (``(K, batch, .)`` arrays), or only the maxima, events and
         final states (for large batches: 1000 states over 0.1 s are 0.9 GB on the grid).
     compiled : bool, optional
-        Nonlinear model: compile the sample function to C (default: when a C compiler is found,
-        falling back to CasADi's virtual machine if there is none or it fails; ``True`` requires
-        the compilation to succeed, ``False`` uses the virtual machine).
+        Nonlinear model: compile the sample function to C (default: when a C compiler is found
+        and the run has at least 10^4 samples x trajectories, where the compilation, about a
+        second, pays; shorter runs and a failing compiler use CasADi's virtual machine, the same
+        numbers to rounding; ``True`` compiles when prepared and requires it to succeed,
+        ``False`` uses the virtual machine).
     cache_dir : path, optional
         Keep the compiled library there (reused across runs and processes, keyed by a hash of
         its C source); default a temporary directory per call (compilation takes seconds).

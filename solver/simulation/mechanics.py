@@ -1,0 +1,189 @@
+"""The mechanical plant of the realistic loop: its models (LTI, LTP, nonlinear) and limits.
+
+One home for what every realistic-loop simulation reads from a system: the averaged pair
+``(A, B)``, the time-periodic input matrix ``B(t)``, the nonlinear right-hand side
+``f(x, i, t)``, the map from the sensor coordinates to the bearing coordinates, the gap
+``h``, the bias current ``I_0`` and the ripple period ``pi / w`` (motor-bearings; ``None``
+where a matrix system has no such thing).
+
+Examples
+--------
+>>> from mancal.simulation.mechanics import plant_mechanics
+>>> mech = plant_mechanics("prototype")
+>>> mech.A.shape, mech.bias_current, mech.B_t is not None
+((8, 8), 1.17, True)
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any, Callable
+
+import numpy as np
+
+from mancal.errors import ArgumentError
+from mancal.model.evaluate import pack
+from mancal.model.systems import load_system
+
+__all__ = ["MODELS", "Mechanics", "plant_mechanics", "mechanical_rhs", "casadi_rhs"]
+
+#: The plant models of the realistic loop: averaged, time-periodic, nonlinear network forces.
+MODELS: tuple[str, ...] = ("lti", "ltp", "nonlinear")
+
+
+@dataclass(frozen=True, eq=False)
+class Mechanics:
+    """The plant's mechanical model and limits, taken from the system.
+
+    Attributes
+    ----------
+    A, B : ndarray, shapes (n, n), (n, m)
+        The averaged (LTI) model.
+    B_t : callable or None
+        ``t -> B(t)`` (n, m) of the time-periodic model.
+    rhs : callable or None
+        ``(x, i, t) -> x'`` (n,) of the nonlinear model.
+    sensor_to_bearing : ndarray or None, shape (p, n_pos)
+        Sensor coordinates to the bearing coordinates ``[x_a, x_b, y_a, y_b]``.
+    gap : float or None
+        Air gap ``h`` (m).
+    bias_current : float or None
+        ``I_0`` (A).
+    period : float or None
+        Ripple period ``pi / w`` (s).
+    """
+
+    A: np.ndarray
+    B: np.ndarray
+    B_t: Callable[[float], np.ndarray] | None
+    rhs: Callable[[np.ndarray, np.ndarray, float], np.ndarray] | None
+    sensor_to_bearing: np.ndarray | None
+    gap: float | None
+    bias_current: float | None
+    period: float | None
+
+
+def plant_mechanics(system: Any) -> Mechanics:
+    """The mechanical model and limits of ``system`` (a :class:`mancal.System` or a name).
+
+    Parameters
+    ----------
+    system : mancal.System or a name/path :func:`mancal.load_system` takes
+
+    Returns
+    -------
+    Mechanics
+
+    Examples
+    --------
+    >>> from mancal.simulation.mechanics import plant_mechanics
+    >>> plant_mechanics("academic").rhs is None
+    True
+    """
+    system = load_system(system)
+    A = np.asarray(system.A, dtype=float)
+    B = np.asarray(system.B, dtype=float)
+    plant = getattr(system, "plant", None)
+    if plant is not None:
+        # a System that carries its own model (the shipped thesis model or a generated package)
+        def opt(name: str) -> Any:
+            try:
+                return getattr(plant, name)
+            except Exception:  # a package without that function: the model is not available
+                return None
+        tsb = opt("sensor_to_bearing")
+        return Mechanics(A, B, getattr(plant, "B_t", None), getattr(plant, "rhs", None),
+                         None if tsb is None else np.asarray(tsb, float), opt("gap"), opt("bias_current"),
+                         opt("period"))
+    if not getattr(system, "is_physical", False):
+        return Mechanics(A, B, None, None, None, None, None, None)
+    # the shipped motor-bearing through the generated code (imported here: generated/ is large)
+    from mancal.generated import numpy_model as gen
+
+    p = pack(system.parameters)
+    pr = system.parameters
+    return Mechanics(A, B, lambda t: np.asarray(gen.B_t(p, t), dtype=float),
+                     lambda x, u, t: np.asarray(gen.rhs(x, u, t, p), dtype=float),
+                     np.asarray(gen.sensor_to_bearing(p), dtype=float), float(pr.h), float(pr.I_0),
+                     math.pi / float(pr.w))
+
+
+def mechanical_rhs(mech: Mechanics, model: str, name: str) -> Callable[[float, np.ndarray, np.ndarray], np.ndarray]:
+    """``(t, x, i) -> x'`` of the mechanical plant on ``model``.
+
+    Parameters
+    ----------
+    mech : Mechanics
+    model : {"lti", "ltp", "nonlinear"}
+    name : str
+        The system's name, for the message when it lacks the model.
+
+    Raises
+    ------
+    ArgumentError
+        The system has no such model.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from mancal.simulation.mechanics import mechanical_rhs, plant_mechanics
+    >>> f = mechanical_rhs(plant_mechanics("academic"), "lti", "academic")
+    >>> f(0.0, np.zeros(4), np.zeros(2)).shape
+    (4,)
+    """
+    if model == "lti":
+        return lambda t, x, i: mech.A @ x + mech.B @ i
+    if model == "ltp":
+        if mech.B_t is None:
+            raise ArgumentError(f"--model ltp needs a time-periodic model; system {name!r} has none (use lti)")
+        Bt = mech.B_t
+        return lambda t, x, i: mech.A @ x + np.asarray(Bt(t), dtype=float) @ i
+    if model != "nonlinear":
+        raise ArgumentError(f"model must be one of {', '.join(MODELS)}; got {model!r}")
+    if mech.rhs is None:
+        raise ArgumentError(f"--model nonlinear needs a nonlinear model; system {name!r} has none (use lti)")
+    f = mech.rhs
+    return lambda t, x, i: np.asarray(f(x, i, t), dtype=float).reshape(-1)
+
+
+def casadi_rhs(system: Any) -> tuple[Any, np.ndarray]:
+    """The generated CasADi right-hand side ``rhs(x, i, t, p)`` of a system's nonlinear model
+    and its parameter vector ``p``.
+
+    A system with its own model (``system.plant``: the shipped thesis model or a generated
+    model package) brings both; a motor-bearing without one uses the shipped generated code
+    with its packed parameters.
+
+    Parameters
+    ----------
+    system : mancal.System or a name/path :func:`mancal.load_system` takes
+
+    Returns
+    -------
+    rhs : casadi.Function
+    p : ndarray, shape (n_p,)
+
+    Raises
+    ------
+    ArgumentError
+        The system has no nonlinear model.
+
+    Examples
+    --------
+    >>> from mancal.simulation.mechanics import casadi_rhs
+    >>> f, p = casadi_rhs("prototype")
+    >>> f.n_in(), p.ndim
+    (4, 1)
+    """
+    system = load_system(system)
+    plant = getattr(system, "plant", None)
+    package = getattr(plant, "package", None)
+    if package is not None:           # a generated model package
+        module = package.casadi_model
+    else:                             # the shipped generated model (large: imported on use)
+        from mancal.generated import casadi_model as module
+    if plant is not None:
+        return module.function("rhs"), np.asarray(plant.p, dtype=float)
+    if not getattr(system, "is_physical", False):
+        raise ArgumentError(f"system {system.name!r} has no nonlinear model (use lti)")
+    return module.function("rhs"), np.asarray(pack(system.parameters), dtype=float)

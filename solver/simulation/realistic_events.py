@@ -1,0 +1,271 @@
+"""Events and peak figures of realistic-loop trajectories, with event times between output points.
+
+Both realistic-loop simulations (:mod:`mancal.simulation.fast_realistic` and the reference
+:mod:`mancal.simulation.realistic_reference`) hand their output points, sample after sample,
+to :class:`TrajectoryWatch`; it keeps the maxima and the final states, ends a trajectory at
+a bearing contact or a non-finite state, and records the events:
+
+``"current"``
+    a coil control current ``|i_k|`` exceeds the bias current ``I_0``. Between two output
+    points of a sample the amplifier's current is exactly ``i(t) = r + (i_a - r)
+    exp(-w_a (t - t_a))`` (``r`` the held, clipped reference), so the crossing of ``+-I_0``
+    is the root of that exponential, in closed form (:func:`current_crossing`); with a
+    continuous controller (no held reference) the root of the linear interpolant.
+``"contact"``
+    a bearing's radial displacement reaches the gap: the root, by Brent's method, of
+    ``|z_B(t)|^2 - h^2`` on the cubic Hermite interpolant of the bearing coordinates between
+    the two output points (positions and velocities at both ends; error ``O(dt^4)``,
+    :func:`contact_crossing`).
+``"diverged"``
+    the integration left the finite numbers (the nonlinear network is singular at the gap):
+    at the first non-finite output point.
+
+Examples
+--------
+>>> from mancal.simulation.realistic_events import current_crossing
+>>> round(current_crossing(0.0, 1.0, 2.0, 1e-4, 1e4, 1.5) * 1e6, 3)   # i = 2 - e^{-w t}: ln 2 / w
+69.315
+"""
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from scipy.optimize import brentq
+
+from mancal.simulation.simulate import Event
+
+__all__ = ["TrajectoryWatch", "current_crossing", "contact_crossing"]
+
+
+def current_crossing(t_a: float, i_a: float, r: float, dt: float, wa: float | None, level: float,
+                     i_b: float | None = None) -> float:
+    """Time in ``[t_a, t_a + dt]`` where a coil current reaches ``level`` (A).
+
+    Parameters
+    ----------
+    t_a : float
+        Time of the output point before the crossing (s).
+    i_a : float
+        Current there (A), on the near side of ``level``.
+    r : float
+        Held current reference over the interval (A).
+    dt : float
+        Length of the interval (s).
+    wa : float or None
+        Amplifier bandwidth ``-pole`` (rad/s); ``None``: the current between the points is
+        not a known exponential (continuous controller), use the linear interpolant to ``i_b``.
+    level : float
+        ``+I_0`` or ``-I_0``.
+    i_b : float, optional
+        Current at ``t_a + dt`` (needed when ``wa is None``).
+
+    Returns
+    -------
+    float
+        The crossing time (s), clipped to the interval.
+
+    Examples
+    --------
+    >>> from mancal.simulation.realistic_events import current_crossing
+    >>> current_crossing(1.0, 0.0, 0.0, 0.5, None, 1.0, i_b=2.0)
+    1.25
+    """
+    if wa is None:
+        assert i_b is not None
+        frac = (level - i_a) / (i_b - i_a) if i_b != i_a else 1.0
+    else:
+        # i(t) = r + (i_a - r) exp(-wa tau) = level  =>  tau = -ln((level - r) / (i_a - r)) / wa
+        ratio = (level - r) / (i_a - r) if i_a != r else 1.0
+        frac = -np.log(ratio) / (wa * dt) if ratio > 0 else 1.0
+    return float(t_a + dt * min(1.0, max(0.0, frac)))
+
+
+def contact_crossing(t_a: float, x_a: np.ndarray, t_b: float, x_b: np.ndarray, T_sb: np.ndarray,
+                     gap: float) -> tuple[float, int]:
+    """First time in ``[t_a, t_b]`` where a bearing's radial displacement reaches ``gap``.
+
+    Parameters
+    ----------
+    t_a, t_b : float
+        The output points around the contact (s); at ``t_a`` every bearing is inside the gap,
+        at ``t_b`` at least one is not.
+    x_a, x_b : ndarray, shape (n,)
+        Mechanical states ``[positions; velocities]`` there.
+    T_sb : ndarray, shape (p, p)
+        Sensor coordinates to bearing coordinates ``[x_a, x_b, y_a, y_b]``.
+    gap : float
+        The air gap (m).
+
+    Returns
+    -------
+    time : float
+        The root on the cubic Hermite interpolant (s).
+    bearing : int
+        The bearing that touches first (0 = ``a``, 1 = ``b``).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from mancal.simulation.realistic_events import contact_crossing
+    >>> xa, xb = np.array([0.0, 0, 0, 0, 1, 0, 0, 0]), np.array([1.0, 0, 0, 0, 1, 0, 0, 0])
+    >>> t, b = contact_crossing(0.0, xa, 1.0, xb, np.eye(4), 0.25)     # uniform motion: z = t
+    >>> round(t, 12), b
+    (0.25, 0)
+    """
+    p = T_sb.shape[1]
+    half_n = x_a.size // 2
+    dt = t_b - t_a
+    za, zb = T_sb @ x_a[:p], T_sb @ x_b[:p]
+    va, vb = T_sb @ x_a[half_n:half_n + p] * dt, T_sb @ x_b[half_n:half_n + p] * dt
+    half = T_sb.shape[0] // 2
+
+    def z(s: float) -> np.ndarray:
+        h00, h10 = 2 * s ** 3 - 3 * s ** 2 + 1, s ** 3 - 2 * s ** 2 + s
+        h01, h11 = -2 * s ** 3 + 3 * s ** 2, s ** 3 - s ** 2
+        return h00 * za + h10 * va + h01 * zb + h11 * vb
+
+    def excess(s: float, c: int) -> float:
+        zz = z(s)
+        return float(zz[c] ** 2 + zz[c + half] ** 2 - gap ** 2)
+
+    best, which = 1.0, int(np.argmax(np.hypot(zb[:half], zb[half:])))
+    for c in range(half):
+        if excess(1.0, c) >= 0.0:
+            s = 0.0 if excess(0.0, c) >= 0.0 else brentq(excess, 0.0, 1.0, args=(c,), xtol=1e-15, rtol=1e-14)
+            if s < best:
+                best, which = s, c
+    return float(t_a + dt * best), which
+
+
+class TrajectoryWatch:
+    """Maxima, final states and events of a batch, fed sample after sample (module docstring).
+
+    Parameters
+    ----------
+    X0 : ndarray, shape (B, N)
+        Initial states ``[x; i; s]``.
+    U0 : ndarray, shape (B, m)
+        The command at ``t = 0`` (the first held one).
+    n, m : int
+        Mechanical states and inputs.
+    mech : mancal.simulation.mechanics.Mechanics
+    stop_at_contact : bool
+    check_finite : bool
+        End a trajectory at a non-finite point (only the nonlinear model can fail).
+    amplifier : tuple (w_a, g_a, I_max) or None
+        The amplifier, for the exact current between points (``None``: continuous controller).
+    """
+
+    def __init__(self, X0: np.ndarray, U0: np.ndarray, n: int, m: int, mech: Any, stop_at_contact: bool,
+                 check_finite: bool = True, amplifier: tuple[float, float, float | None] | None = None) -> None:
+        B = X0.shape[0]
+        self.check_finite, self.amplifier = check_finite, amplifier
+        self.n, self.m, self.mech, self.stop = n, m, mech, stop_at_contact
+        self.alive = np.ones(B, dtype=bool)
+        self.terminated = np.zeros(B, dtype=bool)
+        self.events: list[list[Event]] = [[] for _ in range(B)]
+        self.flagged = np.zeros((B, m), dtype=bool)
+        self.max_i = np.abs(X0[:, n:n + m])
+        self.max_u = np.abs(U0)
+        self.max_x = np.abs(X0[:, : n // 2])
+        self.Tsb = mech.sensor_to_bearing
+        self.max_zb = None if self.Tsb is None else np.abs(X0[:, : self.Tsb.shape[0]] @ self.Tsb.T)
+        self.final = X0.copy()
+        self.t_last = 0.0
+        self.points = np.ones(B, dtype=int)
+
+    def _before(self, j: int, b: int, ts: np.ndarray, X: np.ndarray, prev: np.ndarray) -> tuple[float, np.ndarray]:
+        """The output point before point ``j`` of trajectory ``b``."""
+        return (float(ts[j - 1]), X[j - 1, b]) if j > 0 else (self.t_last, prev[b])
+
+    def _hits(self, X: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+        """(finite (P, B), contact (P, B), bearing coordinates (P, B, p) or None)."""
+        P, B = X.shape[0], X.shape[1]
+        with np.errstate(invalid="ignore", over="ignore"):
+            finite = np.isfinite(X.sum(axis=2)) if self.check_finite else np.ones((P, B), dtype=bool)
+            hit = np.zeros((P, B), dtype=bool)
+            zB = None
+            if self.Tsb is not None:
+                zB = X[..., : self.Tsb.shape[0]] @ self.Tsb.T
+                if self.mech.gap is not None and self.stop:
+                    half = zB.shape[2] // 2
+                    r2 = zB[..., :half] ** 2 + zB[..., half:] ** 2
+                    hit = np.any(r2 >= self.mech.gap ** 2, axis=2) & finite
+        return finite, hit, zB
+
+    def _current_events(self, ts: np.ndarray, X: np.ndarray, U: np.ndarray, sample: np.ndarray,
+                        Iabs: np.ndarray, peak_i: np.ndarray, prev: np.ndarray) -> None:
+        n, I0 = self.n, self.mech.bias_current
+        for b, k in zip(*np.nonzero((peak_i > I0) & ~self.flagged)):
+            j = int(np.argmax(Iabs[:, b, k] > I0))
+            t_a, xa = self._before(j, b, ts, X, prev)
+            i_a, i_b = float(xa[n + k]), float(X[j, b, n + k])
+            level = float(np.copysign(I0, i_b))
+            if self.amplifier is None:
+                t = current_crossing(t_a, i_a, 0.0, float(ts[j]) - t_a, None, level, i_b=i_b)
+            else:
+                wa, ga, Imax = self.amplifier
+                r = ga * float(U[sample[j], b, k])
+                r = r if Imax is None else min(Imax, max(-Imax, r))
+                t = current_crossing(t_a, i_a, r, float(ts[j]) - t_a, wa, level)
+            self.flagged[b, k] = True
+            self.events[b].append(Event("current", t, int(k), level))
+
+    def update(self, ts: np.ndarray, X: np.ndarray, U: np.ndarray, count: int) -> np.ndarray:
+        """Take the points ``X`` (P, B, N) at ``ts`` (P,) of ``count`` samples (``P = count *
+        substeps``) with the commands ``U`` (count, B, m).
+
+        Returns
+        -------
+        ndarray of bool, shape (P, B)
+            The points that belong to the trajectories (False after an end).
+        """
+        n, m, mech = self.n, self.m, self.mech
+        P, B = X.shape[0], X.shape[1]
+        sub = P // count
+        sample = np.repeat(np.arange(count), sub)
+        last = np.where(self.alive, count - 1, -1)
+        prev = self.final.copy()
+        finite, hit, zB = self._hits(X)
+        ended = (hit | ~finite) & self.alive[None, :]
+        for b in np.flatnonzero(ended.any(axis=0)):
+            j = int(np.argmax(ended[:, b]))
+            if hit[j, b]:
+                t_a, xa = self._before(j, b, ts, X, prev)
+                t, bc = contact_crossing(t_a, xa[:n], float(ts[j]), X[j, b, :n], self.Tsb, mech.gap)
+                self.events[b].append(Event("contact", t, bc, float(mech.gap)))
+                last[b] = sample[j]
+            else:
+                self.events[b].append(Event("diverged", float(ts[j]), -1, float("nan")))
+                last[b] = sample[j] - 1                            # the sample that failed is dropped
+        if np.all(last == count - 1):
+            valid = np.ones((P, B), dtype=bool)
+            Xv, Uv, zBv = X, U, zB
+        else:
+            valid = sample[:, None] <= last[None, :]                    # (P, B)
+            Xv = np.where(valid[..., None], X, 0.0)
+            Uv = np.where((np.arange(count)[:, None] <= last[None, :])[..., None], U, 0.0)
+            zBv = None if zB is None else np.where(valid[..., None], zB, 0.0)
+        Iabs = np.abs(Xv[:, :, n:n + m])
+        peak_i = np.max(Iabs, axis=0)
+        if mech.bias_current is not None:
+            self._current_events(ts, X, U, sample, Iabs, peak_i, prev)
+        np.maximum(self.max_i, peak_i, out=self.max_i)
+        np.maximum(self.max_x, np.max(np.abs(Xv[:, :, : n // 2]), axis=0), out=self.max_x)
+        if self.max_zb is not None and zBv is not None:
+            np.maximum(self.max_zb, np.max(np.abs(zBv), axis=0), out=self.max_zb)
+        np.maximum(self.max_u, np.max(np.abs(Uv), axis=0), out=self.max_u)
+        nvalid = (last + 1) * sub
+        rows = np.flatnonzero(nvalid > 0)
+        self.final[rows] = X[nvalid[rows] - 1, rows]
+        self.points += np.maximum(nvalid, 0)
+        self.t_last = float(ts[-1])
+        ended_now = np.flatnonzero(ended.any(axis=0))
+        self.alive[ended_now] = False
+        self.terminated[ended_now] = True
+        return valid
+
+    def sorted_events(self) -> tuple[tuple[Event, ...], ...]:
+        """Per trajectory, the events in time order."""
+        return tuple(tuple(sorted(e, key=lambda ev: ev.time)) for e in self.events)
