@@ -88,12 +88,13 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, Callable
 
 import numpy as np
 import scipy.linalg as sla
 
 from mancal.errors import ArgumentError, NumericalError, ResourceError
+from mancal.simulation.mechanics import casadi_rhs
 
 __all__ = [
     "BOUND_MODELS",
@@ -474,22 +475,6 @@ def _radial(rows: _GapRows, x: np.ndarray) -> np.ndarray:
 # --------------------------------------------------------------------------- NLP
 
 
-def _casadi_rhs(system):
-    """The CasADi ``rhs(x, u, t, p)`` of the system's physical model and its parameter vector."""
-    import casadi as ca
-
-    plant = system.plant
-    package = getattr(plant, "package", None)
-    module: Any
-    if package is not None:  # a generated model package
-        module = package.casadi_model
-    else:                    # the shipped generated model
-        from mancal.generated import casadi_model
-
-        module = casadi_model
-    return module.function("rhs"), ca.DM(np.asarray(plant.p, dtype=float))
-
-
 def _solve_nlp(plant: _Plant, system, model: str, x0: np.ndarray, T: float, N: int, I_max: float,
                gap: _GapRows | None, P_T: np.ndarray, xs: np.ndarray, us: float, Jref: float,
                init: tuple[np.ndarray, np.ndarray] | None, max_iter: int):
@@ -517,7 +502,8 @@ def _solve_nlp(plant: _Plant, system, model: str, x0: np.ndarray, T: float, N: i
             f = f + ca.bilin(ca.DM(Hs), w, w)
             g.append(Xs[:, k + 1] - ca.mtimes(ca.DM(Phis), w))
     else:
-        rhs, par = _casadi_rhs(system)
+        rhs, p_np = casadi_rhs(system)
+        par = ca.DM(p_np)
         # RK4 step: 1/32 of the ripple period, and at most 0.25 over the fastest open-loop rate.
         rate = float(np.max(np.abs(np.linalg.eigvals(plant.A))))
         h_max = min(2 * math.pi / plant.W / _RK4_STEPS_PER_RIPPLE if plant.ripple else math.inf,
@@ -577,7 +563,8 @@ def _solve_nlp(plant: _Plant, system, model: str, x0: np.ndarray, T: float, N: i
     else:
         w0 = np.concatenate([np.tile(x0 / xs, N + 1), np.zeros(m * N)])
     opts: dict[str, Any] = {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes", "ipopt.tol": 1e-10,
-            "ipopt.max_iter": int(max_iter), "ipopt.mu_strategy": "adaptive"}
+            "ipopt.max_iter": int(max_iter), "ipopt.mu_strategy": "adaptive",
+            "show_eval_warnings": False}      # a backtracked NaN trial point is IPOPT's business
     solver = ca.nlpsol("mancal_bound", "ipopt", {"x": w, "f": f, "g": gv}, opts)
     t0 = time.perf_counter()
     sol = solver(x0=w0, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
@@ -919,7 +906,8 @@ def optimal_bound(system, x0, model: str = "lti", horizon: float | None = None, 
 
 
 def compare_designs(system, bound: Bound, laws: tuple[str, ...] = ("lqr", "lqrd", "pd2p"),
-                    t_end: float | None = None) -> list[dict[str, Any]]:
+                    t_end: float | None = None,
+                    say: Callable[[str], None] = lambda msg: None) -> list[dict[str, Any]]:
     """Each state-feedback design's cost from the bound's ``x0`` on its model, as a ratio to it.
 
     The designs are :func:`mancal.design` with ``x0`` (criterion ``x0'Px0``). On the LTI model
@@ -938,12 +926,17 @@ def compare_designs(system, bound: Bound, laws: tuple[str, ...] = ("lqr", "lqrd"
     laws : tuple of str
     t_end : float, optional
         Simulated time (s); default the bound's horizon.
+    say : callable(str)
+        Told each stage (a design, a simulation).
 
     Returns
     -------
     list of dict
         ``law``, ``cost``, ``ratio``, ``max_abs_input`` (A, per input), ``admissible``,
-        ``stabilizing`` (of the design on the LTI model), ``note``.
+        ``stabilizing`` (of the design on the LTI model), ``converged``, ``failed`` and
+        ``note``. A design that did not converge or does not stabilize is ``failed``: its
+        ``cost``, ``ratio`` and ``max_abs_input`` are ``None`` (never a result) and ``note``
+        says why (the design's message).
 
     Examples
     --------
@@ -965,8 +958,16 @@ def compare_designs(system, bound: Bound, laws: tuple[str, ...] = ("lqr", "lqrd"
     t_end = bound.horizon_s if t_end is None else _positive(t_end, "t_end")
     rows = []
     for law in laws:
+        say(f"designing {law} for x0")
         d = design(system, law, x0=bound.x0)
-        row: dict[str, Any] = {"law": law, "stabilizing": bool(d.stabilizing), "note": ""}
+        row: dict[str, Any] = {"law": law, "stabilizing": bool(d.stabilizing), "converged": bool(d.converged),
+                               "failed": not d.ok, "note": ""}
+        if not d.ok:
+            why = "did not converge" if not d.converged else "does not stabilize"
+            row.update(cost=None, ratio=None, max_abs_input=None, admissible=False,
+                       note=f"design failed: {why} ({d.message})")
+            rows.append(row)
+            continue
         period = system.plant.period if system.plant is not None else None
         samples = max(4001, int(20 * t_end / period) if period else 4001)
         t_eval = np.linspace(0, t_end, samples)
@@ -981,11 +982,12 @@ def compare_designs(system, bound: Bound, laws: tuple[str, ...] = ("lqr", "lqrd"
 
             rx, rt, ru = xs, t_eval, xs @ d.F.T
         else:
+            say(f"simulating {law} on the {bound.model} model")
             try:
                 r = simulate(system, d.F, bound.x0, t_end, model=bound.model, t_eval=t_eval, terminal=False)
                 rx, rt, ru = r.x, r.t, r.u
             except (ArgumentError, NumericalError, ResourceError) as exc:  # e.g. a contact; a budget
-                row.update(cost=math.inf, ratio=math.inf, max_abs_input=None, admissible=False,
+                row.update(cost=None, ratio=None, max_abs_input=None, admissible=False, failed=True,
                            note=f"simulation failed: {exc}")
                 rows.append(row)
                 continue

@@ -1389,7 +1389,9 @@ def design_constrained(loop: AugmentedPlant | DiscreteAugmented, par: Controller
         out = cb_fg(x)
         opts = {"grad_f": cb_gf, "jac_g": cb_jg, "hess_lag": cb_hl, "print_time": False, "calc_lam_p": False,
                 "ipopt.print_level": 0, "ipopt.sb": "yes", "ipopt.tol": tol, "ipopt.max_iter": max_iter,
-                "ipopt.mu_strategy": "adaptive", "ipopt.constr_viol_tol": 1e-9, "ipopt.acceptable_iter": 0}
+                "ipopt.mu_strategy": "adaptive", "ipopt.constr_viol_tol": 1e-9, "ipopt.acceptable_iter": 0,
+                # IPOPT's line search tries points where the LTP rows are NaN and backtracks: not news
+                "show_eval_warnings": False}
         if lam0 is not None:
             opts["ipopt.warm_start_init_point"] = "yes"
         solver = ca.nlpsol("mancal_constrained", "ipopt", {"x": x, "f": out[0], "g": out[1]}, opts)

@@ -57,7 +57,7 @@ import math
 import time
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Any, cast, Mapping
+from typing import Any, Callable, cast, Mapping
 
 import numpy as np
 
@@ -434,6 +434,8 @@ class _Setup:
 
         self.spec, self.system = spec, system
         self._periodic: dict[Any, Any] = {}
+        # the prepared realistic-loop simulations per model (their LTP transitions serve every controller)
+        self.sim_loops: dict[str, Any] = {}
         # the LTP rows' limit as a fraction of the spec's (tightened by a verify_model check)
         self.ltp_scale = {"current": 1.0, "gap": 1.0}
         plant = realistic_plant(system, spec.loop)
@@ -626,27 +628,39 @@ def _limit_values(setup: _Setup) -> dict[str, float]:
 
 def _simulated_peaks(setup: _Setup, ctl: Any, models: tuple[str, ...], t_end: float) -> dict[str, Any]:
     """``max |i|`` and ``max |z_B|`` of the realistic-loop simulations from every initial point
-    of the LTP limits (the spec's initial set), per model."""
+    of the LTP limits (the spec's initial set), per model: one batched run per model."""
+    from mancal.simulation.fast_realistic import FastRealisticLoop
     from mancal.simulation.realistic import simulate_realistic
 
     lim = setup.limits(tuple(k for k, _ in _ltp_tables(setup.spec)))
     points = {pt.tobytes(): pt for pl in lim["periodic"] for pt in pl.points}
+    X0 = np.array([pt[: setup.plant.n] for pt in points.values()])
     out: dict[str, Any] = {}
     for model in models:
-        peaks, bearing = [], []
         try:
-            for pt in points.values():
-                r = simulate_realistic(setup.system, ctl, pt[: setup.plant.n], t_end, model=model,
-                                       controller_init=setup.spec.initial_state)
-                peaks.append(r.max_abs_input)
-                if r.max_abs_bearing_displacement is not None:
-                    bearing.append(r.max_abs_bearing_displacement)
+            if ctl.loop.digital is None:        # a continuous controller: integrated with the plant
+                runs = [simulate_realistic(setup.system, ctl, x0, t_end, model=model,
+                                           controller_init=setup.spec.initial_state) for x0 in X0]
+                out[model] = {"max_abs_input": np.max([r.max_abs_input for r in runs], axis=0).tolist(),
+                              "max_abs_bearing_displacement": (
+                                  None if runs[0].max_abs_bearing_displacement is None else
+                                  np.max([r.max_abs_bearing_displacement for r in runs], axis=0).tolist())}
+                continue
+            prev = setup.sim_loops.get(model)
+            loop = (FastRealisticLoop(setup.system, ctl, model=model) if prev is None
+                    else prev.with_controller(ctl))
+            setup.sim_loops[model] = loop
+            r = loop.simulate(X0, t_end, controller_init=setup.spec.initial_state, store="summary")
         except (ArgumentError, NumericalError) as exc:
             out[model] = {"error": str(exc)}
             continue
-        out[model] = {"max_abs_input": np.max(np.array(peaks), axis=0).tolist(),
-                      "max_abs_bearing_displacement": (np.max(np.array(bearing), axis=0).tolist()
-                                                       if bearing else None)}
+        diverged = [e for ev in r.events for e in ev if e.kind == "diverged"]
+        if diverged:
+            out[model] = {"error": f"the {model} simulation left the finite numbers at t = {diverged[0].time:.6g} s"}
+            continue
+        out[model] = {"max_abs_input": np.max(r.max_abs_input, axis=0).tolist(),
+                      "max_abs_bearing_displacement": (None if r.max_abs_bearing_displacement is None else
+                                                       np.max(r.max_abs_bearing_displacement, axis=0).tolist())}
     out["points"] = len(points)
     return out
 
@@ -685,7 +699,8 @@ def _simulation_check(setup: _Setup, ctl: Any) -> dict:
                     "are the check (SPEC 9.3)"}
 
 
-def _tighten(setup: _Setup, cons: Any, kinds: tuple[str, ...], make_controller: Any) -> tuple[Any, list[dict]]:
+def _tighten(setup: _Setup, cons: Any, kinds: tuple[str, ...], make_controller: Any,
+             say: Callable[[str], None] = lambda msg: None) -> tuple[Any, list[dict]]:
     """Tighten the LTP rows until the simulation on each limit's ``verify_model`` keeps the
     spec's limit: ``scale <- scale / ratio * (1 - 2e-3)`` and redesign from the last point."""
     spec = setup.spec
@@ -698,6 +713,8 @@ def _tighten(setup: _Setup, cons: Any, kinds: tuple[str, ...], make_controller: 
     max_rounds = max(int(t.get("verify_rounds", 6)) for _, t in tabs)
     while True:
         ratios: dict[str, float] = {}
+        say(f"{spec.source}: tightening round {len(rounds) + 1}: simulating "
+            f"{', '.join(sorted({t['verify_model'] for _, t in tabs}))}")
         for kind, t in tabs:
             model = t["verify_model"]
             sim = _simulated_peaks(setup, make_controller(cons.theta), (model,), t_end)[model]
@@ -717,7 +734,8 @@ def _tighten(setup: _Setup, cons: Any, kinds: tuple[str, ...], make_controller: 
 
 
 def design_from_spec(spec: ControllerSpec | str | Path, system: Any = None, *,
-                     penalties: bool = True, simulate_check: bool = True) -> SpecDesign:
+                     penalties: bool = True, simulate_check: bool = True,
+                     say: Callable[[str], None] = lambda msg: None) -> SpecDesign:
     """Design the controller a spec describes.
 
     Steps: the unconstrained design from the spec's start (IPOPT, certified); the constrained
@@ -745,6 +763,8 @@ def design_from_spec(spec: ControllerSpec | str | Path, system: Any = None, *,
         With limits on the time-periodic model, simulate the realistic loop (LTI, LTP,
         nonlinear) from their initial points and record the peaks in
         ``results["simulation_check"]``.
+    say : callable(str)
+        Told each stage (the designs, the tightening rounds, the simulations).
 
     Returns
     -------
@@ -776,6 +796,7 @@ def design_from_spec(spec: ControllerSpec | str | Path, system: Any = None, *,
     system = load_system(spec.system if system is None else system)
     sampled = spec.loop.digital is not None
     setup = _Setup(spec, system, sampled)
+    say(f"{spec.source}: the unconstrained design")
     free = setup.design(setup.theta0, None, bounds=False)
     kinds = tuple(k for k in ("current", "gap", "zone") if getattr(spec, k) is not None)
     cons = None
@@ -791,19 +812,22 @@ def design_from_spec(spec: ControllerSpec | str | Path, system: Any = None, *,
             outside = any(nm in lo_hi and not (lo_hi[nm][0] <= start[names.index(nm)] <= lo_hi[nm][1]) for nm in names)
             if outside:
                 start = setup.theta0
+        say(f"{spec.source}: the constrained design ({', '.join(kinds)})")
         cons = setup.design(start, kinds)
         if _ltp_tables(spec):
             def make_controller(theta: np.ndarray) -> Any:
                 return controller_from_parametrization(setup.cpar, theta, loop=spec.loop, system=system.name,
                                                        discrete_par=setup.par if sampled else None)
 
-            cons, rounds = _tighten(setup, cons, kinds, make_controller)
+            cons, rounds = _tighten(setup, cons, kinds, make_controller, say)
         if penalties and len(kinds) + bool(spec.bounds) > 1:
             for k in kinds:
+                say(f"{spec.source}: the penalty of the {k} constraint")
                 per[k] = setup.design(free.theta, (k,), bounds=False).J - free.J
     final = cons if cons is not None else free
     cont = None
     if sampled and spec.continuous_reference:
+        say(f"{spec.source}: the continuous loop's design (the cost of sampling)")
         cset = _Setup(replace(spec, loop=replace(spec.loop, digital=None)), system, False)
         cont = cset.design(cset.theta0, None, bounds=False)
     Ts = spec.loop.digital.Ts if sampled else None
@@ -859,6 +883,7 @@ def design_from_spec(spec: ControllerSpec | str | Path, system: Any = None, *,
                                           output_names=tuple(getattr(system, "input_names", ())),
                                           results=results)
     if simulate_check and _ltp_tables(spec):
+        say(f"{spec.source}: the simulation check (LTI, LTP, nonlinear)")
         ctl = ctl.with_results(simulation_check=_simulation_check(setup, ctl))
     ok = final.converged and final.stabilizing and all(c.satisfied for c in final.constraints)
     msg = "" if ok else ("not converged: " + str(final.certificate.get("status")))

@@ -66,9 +66,6 @@ _THESIS_LABELS = {"pd2p": "PD2p", "lqr": "LQR", "lqrd": "LQRd"}
 #: Output points per sample of the LTI run whose trapezoidal cost cross-checks the exact one
 #: (relative quadrature error about 5e-4 with 4 points, 5e-5 with 16 on the prototype).
 _COST_SUBSTEPS = 16
-#: DOP853 relative tolerance of the time-periodic and nonlinear runs: the current peaks agree with
-#: those at the default 1e-9 to about 1e-6 relative on the prototype, in about 60 % of the time.
-_RTOL = 1e-7
 
 
 # ----------------------------------------------------------------------------- realization
@@ -392,11 +389,24 @@ def _same_controller(a: Any, b: Any) -> bool:
     return bool(np.max(np.abs(ga - gb)) <= SAME_CONTROLLER_RTOL * max(1e-300, float(np.max(np.abs(ga)))))
 
 
+def _prepared(loops: dict, system, ctl, model: str) -> Any:
+    """The prepared realistic loop of ``ctl`` on ``model``, from the one kept for an earlier
+    controller of the same loop (its LTP transitions reused)."""
+    from mancal.simulation.fast_realistic import FastRealisticLoop
+
+    prev = loops.get(model)
+    loop = FastRealisticLoop(system, ctl, model=model) if prev is None else prev.with_controller(ctl)
+    loops[model] = loop
+    return loop
+
+
 def _on_loop(system, name: str, kind: str, ctl, x0, bound, inits: Sequence[str], t_end: float,
-             done: Sequence[DesignOnLoop], say: Progress, **extra) -> DesignOnLoop:
+             done: Sequence[DesignOnLoop], say: Progress, loops: dict | None = None, **extra) -> DesignOnLoop:
     from mancal.analysis.bound import compare_controller
     from mancal.loop.controller import controller_loop
     from mancal.simulation.realistic import simulate_realistic
+
+    loops = {} if loops is None else loops
 
     cl = controller_loop(system, ctl)
     costs, ratio = {}, {}
@@ -418,10 +428,18 @@ def _on_loop(system, name: str, kind: str, ctl, x0, bound, inits: Sequence[str],
         say(f"machine: {name} on the {', '.join(sorted({m for m, _ in missing}))} models")
     for m, i in missing:
         try:
-            runs[(m, i)] = simulate_realistic(system, ctl, x0, t_end, model=m, controller_init=i, rtol=_RTOL)
+            run = simulate_realistic(system, ctl, x0, t_end, model=m, controller_init=i,
+                                     loop=_prepared(loops, system, ctl, m))
         except NumericalError:          # an unstable loop may blow up: no peak to report
             if cl.stabilizing:
                 raise
+            continue
+        if any(e.kind == "diverged" for e in run.events):
+            if cl.stabilizing:
+                raise NumericalError(f"{name}: the {m} simulation left the finite numbers "
+                                     f"(t = {run.events[-1].time:.6g} s)")
+            continue                    # an unstable loop may blow up: no peak to report
+        runs[(m, i)] = run
     sens = _sensitivity(cl) if cl.stabilizing else None
     return DesignOnLoop(name=name, kind=kind, controller=ctl, spectral_radius=float(cl.spectral_radius),
                         stabilizing=bool(cl.stabilizing), costs=costs, ratio=ratio, runs=runs, sensitivity=sens,
@@ -496,13 +514,14 @@ def compute_machine(system: Any = "prototype", *, specs: Sequence[str] | None = 
     tt = time.perf_counter()
     gains = dict(prototype_designs(system) if thesis_gains is None else thesis_gains)
     thesis: list[DesignOnLoop] = []
+    loops: dict[str, Any] = {}          # model -> prepared realistic loop, shared by the designs
     for law in ("pd2p", "lqr", "lqrd"):
         if law not in gains:
             continue
         F = np.asarray(gains[law], dtype=float)
         ctl = state_feedback_controller(system, F, loop, tau)
         thesis.append(_on_loop(system, _THESIS_LABELS[law], "thesis", ctl, x0, bound, INITS, t_end, thesis, say,
-                               state_feedback=stability_margins(system, F)))
+                               loops, state_feedback=stability_margins(system, F)))
     timings["thesis"] = time.perf_counter() - tt
 
     if specs is None:
@@ -525,7 +544,7 @@ def compute_machine(system: Any = "prototype", *, specs: Sequence[str] | None = 
                 "message": sd.message, "parameters": dict(sd.controller.parameters), "form": spec.form,
                 "design_time_s": res.get("time_s")}
         out.append(_on_loop(system, name, "spec", sd.controller, x0, bound, (sd.controller.results.get(
-            "initial_controller_state") or "settled",), t_end, thesis + out, say, spec=info))
+            "initial_controller_state") or "settled",), t_end, thesis + out, say, loops, spec=info))
         timings[f"spec {name}"] = time.perf_counter() - ts
     I0 = float(system.parameters.I_0)
     cons = [d for d in out if d.spec and d.spec["constrained"] and d.stabilizing and d.costs]

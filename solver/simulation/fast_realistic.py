@@ -194,8 +194,8 @@ class RealisticBatch:
 _NONLINEAR_POINTS = 25_000_000
 
 #: Samples x trajectories from which a nonlinear run compiles its sample function (``compiled=None``):
-#: about a second of the virtual machine, the time of one compilation.
-_COMPILE_AT = 10_000
+#: about a second of the virtual machine (0.3 ms a sample measured here), the time of one compilation.
+_COMPILE_AT = 3_000
 
 
 def _concatenate(parts: list[RealisticBatch]) -> RealisticBatch:
@@ -272,6 +272,7 @@ class FastRealisticLoop:
         self.steps = int(steps)
         self.magnus_steps = int(magnus_steps)
         loop = controller.loop
+        self._positions = positions
         self.plant = plant = realistic_plant(self.system, loop, positions=positions)
         self.n, self.m, self.q, self.N = plant.n, plant.m, plant.q, plant.N
         if controller.m != self.m or controller.q != self.q:
@@ -324,6 +325,37 @@ class FastRealisticLoop:
         if (self._compiled is None and self._cc is not None and self.method == "dop853-vm"
                 and not getattr(self, "_compiled_tried", False) and work >= _COMPILE_AT):
             self._compile_now()
+
+    def with_controller(self, controller: Any) -> "FastRealisticLoop":
+        """The same prepared loop for another controller of the same loop elements.
+
+        The LTI and LTP transitions depend on the plant, the amplifiers, the sensors and the
+        sampling, not on the controller: they are kept (the LTP cycle is most of the cost of a
+        short run); the nonlinear sample function, which holds the controller, is rebuilt.
+
+        Examples
+        --------
+        >>> import numpy as np
+        >>> from mancal.loop.augment import pd2p
+        >>> from mancal.loop.controller import controller_from_parametrization
+        >>> from mancal.simulation.fast_realistic import FastRealisticLoop
+        >>> par = pd2p(4, 4, tau=1e-4)
+        >>> loop = FastRealisticLoop("prototype", controller_from_parametrization(par, [-11155.7, -21.733]))
+        >>> other = loop.with_controller(controller_from_parametrization(par, [-10000.0, -20.0]))
+        >>> other.simulate(1e-4 * np.eye(8)[0], 0.002).x.shape
+        (81, 1, 8)
+        """
+        same = (isinstance(controller, Controller) and controller.loop == self.controller.loop
+                and controller.m == self.m and controller.q == self.q and self.model != "nonlinear")
+        if not same:
+            return FastRealisticLoop(self.system, controller, model=self.model, substeps=self.substeps,
+                                     positions=self._positions, compiled=getattr(self, "_compiled", None),
+                                     cache_dir=getattr(self, "_cache_dir", None), magnus_steps=self.magnus_steps,
+                                     steps=self.steps)
+        other = object.__new__(FastRealisticLoop)
+        other.__dict__.update(self.__dict__)
+        other.controller, other.dc = controller, controller.discrete
+        return other
 
     # ---------------------------------------------------------------- linear models
 
@@ -554,7 +586,7 @@ def simulate_realistic_batch(system: Any, controller: Any, X0: Any, t_end: float
         final states (for large batches: 1000 states over 0.1 s are 0.9 GB on the grid).
     compiled : bool, optional
         Nonlinear model: compile the sample function to C (default: when a C compiler is found
-        and the run has at least 10^4 samples x trajectories, where the compilation, about a
+        and the run has at least 3000 samples x trajectories, where the compilation, about a
         second, pays; shorter runs and a failing compiler use CasADi's virtual machine, the same
         numbers to rounding; ``True`` compiles when prepared and requires it to succeed,
         ``False`` uses the virtual machine).

@@ -96,6 +96,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from mancal.analysis.bound import compare_controller, compare_designs, optimal_bound
+    from mancal.cli.progress import StageProgress
     from mancal.errors import ArgumentError
     from mancal.model.systems import load_system
 
@@ -118,6 +119,9 @@ def run(args: argparse.Namespace) -> int:
     if not system.is_physical and args.i_max is None:
         args.i_max = math.inf
     gap_fraction = None if args.gap_fraction == math.inf else args.gap_fraction
+    say = StageProgress("bound")
+    say(f"the bound on the {args.model} model ({args.intervals} intervals"
+        f"{f', {args.refine} refinements' if args.refine else ''})")
     try:
         b = optimal_bound(system, x0, args.model, horizon=args.horizon, I_max=args.i_max, gap_fraction=gap_fraction,
                           intervals=args.intervals, gap_points=args.gap_points, refinements=args.refine)
@@ -128,8 +132,15 @@ def run(args: argparse.Namespace) -> int:
                           ("horizon", "--horizon"), ("intervals", "--intervals")):
             msg = msg.replace(arg, flag)
         raise ArgumentError(msg) from None
-    rows = compare_designs(system, b) if args.designs else None
-    ctl_rows = [dict(compare_controller(system, b, c), file=str(path)) for path, c in controllers]
+    rows = compare_designs(system, b, say=say) if args.designs else None
+    ctl_rows = []
+    for path, c in controllers:
+        say(f"simulating the realistic loop of {path}")
+        ctl_rows.append(dict(compare_controller(system, b, c), file=str(path)))
+    failed = [r["law"] for r in rows or [] if r.get("failed")]
+    say.done(f"the bound{f', {len(rows)} designs' if rows else ''}"
+             f"{f', {len(ctl_rows)} controller file(s)' if ctl_rows else ''}"
+             f"{f' ({len(failed)} design(s) failed: ' + ', '.join(failed) + ')' if failed else ''}")
     if args.json:
         d = b.to_dict(trajectory=args.trajectory)
         if rows is not None:
@@ -160,6 +171,9 @@ def run(args: argparse.Namespace) -> int:
     print(f"claim: {b.claim}")
     if rows is not None:
         for r in rows:
+            if r.get("failed"):
+                print(f"  {r['law']:5s} FAILED  ({r['note']})")
+                continue
             print(f"  {r['law']:5s} cost {r['cost']:.6g}  ratio {r['ratio']:.4g}  "
                   f"{'admissible' if r['admissible'] else 'violates the limits'}"
                   + (f"  ({r['note']})" if r["note"] else ""))

@@ -182,7 +182,11 @@ def _run_controller(args: argparse.Namespace) -> int:
             raise ArgumentError(f"--{flag.replace('_', '-')} does not apply to law controller (the spec says it)")
     out = None if args.out is None else prepare_output_file(args.out, (".json",), flag="--out", bare=False)
     spec = load_spec(args.spec)
-    res = design_from_spec(spec, system=args.system)
+    from mancal.cli.progress import StageProgress
+
+    say = StageProgress("design")
+    res = design_from_spec(spec, system=args.system, say=say)
+    say.done(f"{spec.source}: {'designed' if res.ok else 'FAILED'}")
     if out is not None:
         res.controller.write(out)
     data = res.to_dict()

@@ -25,6 +25,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from mancal.cli.progress import StageProgress
     from mancal.errors import EXIT_STATUS
     from mancal.report.thesis import build_report, prepare_report_dir
 
@@ -35,7 +36,10 @@ def run(args: argparse.Namespace) -> int:
     from mancal.report.structured import structured_section
 
     extra = () if args.thesis_only else (structured_section, beyond_section, machine_section)
-    res = build_report(args.out, extra_sections=extra)
+    say = StageProgress("reproduce")
+    res = build_report(args.out, progress=say, extra_sections=extra)
+    say.done(f"{say.stages} steps, {len(res.figures)} figure files, "
+             f"{len(res.failed_sections)} failed section(s)")
     print(f"wrote {res.markdown} and {res.merit} with {len(res.figures)} figure files in {res.seconds:.1f} s")
     if res.failed_sections:
         print(f"mancal reproduce: error: {len(res.failed_sections)} section(s) failed: "
