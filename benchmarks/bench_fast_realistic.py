@@ -1,14 +1,14 @@
-"""Fast realistic-loop simulation (mancal.simulation.fast_realistic) against simulate_realistic, same run.
+"""Fast realistic-loop simulation (mancal.simulation.fast_realistic) against the reference simulate_realistic_reference, same run.
 
 The thesis's PD2p realized from the positions (pd2p(4, 4, tau=1e-4), theta = [-11155.7, -21.733]) in
 the default loop (sensor 10 kHz, amplifier 1.5 kHz, Ts = 0.1 ms, one sample of delay), settled
 controller state, x0 = 1e-4 e1 on the prototype:
 
-1. One second of the nonlinear loop (10^4 samples): simulate_realistic (DOP853 per sample, rtol 1e-9)
+1. One second of the nonlinear loop (10^4 samples): simulate_realistic_reference (DOP853 per sample, rtol 1e-9)
    against the compiled sample function; the compilation (prepare) is timed apart, and again with
    the cache directory filled (what a second process pays).
 2. 1000 initial states of the LTP loop over 0.1 s: the batch (Magnus transitions over one
-   125-sample cycle, then matrix products) against simulate_realistic, whose per-state time is
+   125-sample cycle, then matrix products) against simulate_realistic_reference, whose per-state time is
    measured on a sample and multiplied out.
 3. One second of the LTI loop, one state, both methods (both exact).
 Each line gives wall and CPU time (the machine is shared: the CPU time is what the work costs) and
@@ -58,7 +58,7 @@ def main() -> None:
     from mancal.loop.augment import pd2p
     from mancal.loop.controller import controller_from_parametrization
     from mancal.simulation.fast_realistic import FastRealisticLoop
-    from mancal.simulation.realistic import simulate_realistic
+    from mancal.simulation.realistic_reference import simulate_realistic_reference
 
     proto = mancal.load_system("prototype")
     ctl = controller_from_parametrization(pd2p(4, 4, tau=1e-4), [-11155.7, -21.733])
@@ -68,20 +68,20 @@ def main() -> None:
     # 1. nonlinear
     T = args.t_nonlinear
     with tempfile.TemporaryDirectory() as cache:
-        w_prep, _, loop = _timed(lambda: FastRealisticLoop(proto, ctl, model="nonlinear", cache_dir=cache))
-        w_load, _, loop = _timed(lambda: FastRealisticLoop(proto, ctl, model="nonlinear", cache_dir=cache))
-        half = FastRealisticLoop(proto, ctl, model="nonlinear", cache_dir=cache, steps=2)
+        w_prep, _, loop = _timed(lambda: FastRealisticLoop(proto, ctl, model="nonlinear", compiled=True, cache_dir=cache))
+        w_load, _, loop = _timed(lambda: FastRealisticLoop(proto, ctl, model="nonlinear", compiled=True, cache_dir=cache))
+        half = FastRealisticLoop(proto, ctl, model="nonlinear", compiled=True, cache_dir=cache, steps=2)
     best = (float("inf"), float("inf"), None)
     for _ in range(3):
         run = _timed(lambda: loop.simulate(x0, T, controller_init=init))
         best = min(best, run, key=lambda r: r[0])
     w_fast, c_fast, fast = best
-    w_ref, c_ref, ref = _timed(lambda: simulate_realistic(proto, ctl, x0, T, model="nonlinear", controller_init=init))
+    w_ref, c_ref, ref = _timed(lambda: simulate_realistic_reference(proto, ctl, x0, T, model="nonlinear", controller_init=init))
     dev = _deviation(_states_fast(fast), _states_ref(ref))
     short = 0.005
-    tight = simulate_realistic(proto, ctl, x0, short, model="nonlinear", controller_init=init, rtol=1e-12,
+    tight = simulate_realistic_reference(proto, ctl, x0, short, model="nonlinear", controller_init=init, rtol=1e-12,
                                atol_scale=1e-12)
-    dflt = simulate_realistic(proto, ctl, x0, short, model="nonlinear", controller_init=init)
+    dflt = simulate_realistic_reference(proto, ctl, x0, short, model="nonlinear", controller_init=init)
     f_short = loop.simulate(x0, short, controller_init=init)
     print(f"nonlinear, {T:g} s ({int(round(T / 1e-4))} samples): reference {w_ref:.2f} s wall ({c_ref:.2f} CPU), "
           f"fast {w_fast:.3f} s wall ({c_fast:.3f} CPU) [{fast.method}], ratio {w_ref / w_fast:.0f}x wall, "
@@ -107,12 +107,12 @@ def main() -> None:
     grid = FastRealisticLoop(proto, ctl, model="ltp").simulate(X0[: args.sample], 0.1, controller_init=init)
     devs, w_s, c_s = [], 0.0, 0.0
     for b in range(args.sample):
-        w, c, r = _timed(lambda: simulate_realistic(proto, ctl, X0[b], 0.1, model="ltp", controller_init=init))
+        w, c, r = _timed(lambda: simulate_realistic_reference(proto, ctl, X0[b], 0.1, model="ltp", controller_init=init))
         w_s, c_s = w_s + w, c_s + c
         devs.append(_deviation(_states_fast(grid, b), _states_ref(r)))
         np.testing.assert_allclose(batch.max_abs_input[b], r.max_abs_input, rtol=1e-5)
     per_w, per_c = w_s / args.sample, c_s / args.sample
-    tight = simulate_realistic(proto, ctl, X0[0], short, model="ltp", controller_init=init, rtol=1e-12,
+    tight = simulate_realistic_reference(proto, ctl, X0[0], short, model="ltp", controller_init=init, rtol=1e-12,
                                atol_scale=1e-12)
     f_short = FastRealisticLoop(proto, ctl, model="ltp").simulate(X0[0], short, controller_init=init)
     print(f"ltp, {args.states} initial states over 0.1 s: fast {w_b:.2f} s wall ({c_b:.2f} CPU, transitions "
@@ -124,7 +124,7 @@ def main() -> None:
 
     # 3. LTI
     w_l, c_l, fl = _timed(lambda: FastRealisticLoop(proto, ctl, model="lti").simulate(x0, 1.0, controller_init=init))
-    w_r, c_r, rl = _timed(lambda: simulate_realistic(proto, ctl, x0, 1.0, model="lti", controller_init=init))
+    w_r, c_r, rl = _timed(lambda: simulate_realistic_reference(proto, ctl, x0, 1.0, model="lti", controller_init=init))
     print(f"lti, 1 s: reference {w_r:.3f} s wall ({c_r:.3f} CPU), fast {w_l:.3f} s wall ({c_l:.3f} CPU), "
           f"deviation {_deviation(_states_fast(fl), _states_ref(rl)):.1e}")
 

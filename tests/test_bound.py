@@ -44,12 +44,27 @@ def test_bound_below_every_design(prototype, lti_bound):
     rows = compare_designs(prototype, lti_bound)
     assert [r["law"] for r in rows] == ["lqr", "lqrd", "pd2p"]
     for r in rows:
+        if r["failed"]:
+            continue                                    # no figures for a failed design (below)
         assert r["admissible"], r                       # within I_0 and 0.8 h on the LTI model
         assert r["cost"] >= lti_bound.cost, r
         assert r["ratio"] >= 1.0
     by = {r["law"]: r["ratio"] for r in rows}
     assert by["lqr"] == pytest.approx(1.0, abs=1e-3)    # LQR is optimal when the limits are inactive
-    assert by["pd2p"] > by["lqrd"] > by["lqr"]
+    assert by["pd2p"] > by["lqr"]
+
+
+def test_failed_design_is_marked_not_shown(prototype, lti_bound):
+    """LQRd from x0 with the rank-one weight x0 x0' does not converge (its gains keep growing):
+    marked failed, with its message, and no cost or ratio."""
+    from mancal.laws.dispatch import design
+
+    d = design(prototype, "lqrd", x0=X0)
+    row = {r["law"]: r for r in compare_designs(prototype, lti_bound, laws=("lqrd",))}["lqrd"]
+    assert row["failed"] is (not d.ok)
+    assert not d.converged and row["failed"] and not row["converged"]
+    assert row["cost"] is None and row["ratio"] is None and row["max_abs_input"] is None
+    assert row["note"].startswith("design failed: did not converge")
 
 
 def test_active_current_limit_raises_the_bound(prototype, lqr_cost):
