@@ -1,4 +1,4 @@
-"""Fast realistic-loop simulation (mancal.simulation.fast_realistic) against the reference simulate_realistic_reference, same run.
+"""Fast realistic-loop simulation (mancal.simulation.fast_realistic) against simulate_realistic_reference.
 
 The thesis's PD2p realized from the positions (pd2p(4, 4, tau=1e-4), theta = [-11155.7, -21.733]) in
 the default loop (sensor 10 kHz, amplifier 1.5 kHz, Ts = 0.1 ms, one sample of delay), settled
@@ -68,15 +68,19 @@ def main() -> None:
     # 1. nonlinear
     T = args.t_nonlinear
     with tempfile.TemporaryDirectory() as cache:
-        w_prep, _, loop = _timed(lambda: FastRealisticLoop(proto, ctl, model="nonlinear", compiled=True, cache_dir=cache))
-        w_load, _, loop = _timed(lambda: FastRealisticLoop(proto, ctl, model="nonlinear", compiled=True, cache_dir=cache))
+        def prepare():
+            return FastRealisticLoop(proto, ctl, model="nonlinear", compiled=True, cache_dir=cache)
+
+        w_prep, _, loop = _timed(prepare)
+        w_load, _, loop = _timed(prepare)
         half = FastRealisticLoop(proto, ctl, model="nonlinear", compiled=True, cache_dir=cache, steps=2)
     best = (float("inf"), float("inf"), None)
     for _ in range(3):
         run = _timed(lambda: loop.simulate(x0, T, controller_init=init))
         best = min(best, run, key=lambda r: r[0])
     w_fast, c_fast, fast = best
-    w_ref, c_ref, ref = _timed(lambda: simulate_realistic_reference(proto, ctl, x0, T, model="nonlinear", controller_init=init))
+    w_ref, c_ref, ref = _timed(lambda: simulate_realistic_reference(proto, ctl, x0, T, model="nonlinear",
+                                                                    controller_init=init))
     dev = _deviation(_states_fast(fast), _states_ref(ref))
     short = 0.005
     tight = simulate_realistic_reference(proto, ctl, x0, short, model="nonlinear", controller_init=init, rtol=1e-12,
@@ -107,7 +111,8 @@ def main() -> None:
     grid = FastRealisticLoop(proto, ctl, model="ltp").simulate(X0[: args.sample], 0.1, controller_init=init)
     devs, w_s, c_s = [], 0.0, 0.0
     for b in range(args.sample):
-        w, c, r = _timed(lambda: simulate_realistic_reference(proto, ctl, X0[b], 0.1, model="ltp", controller_init=init))
+        w, c, r = _timed(lambda: simulate_realistic_reference(proto, ctl, X0[b], 0.1, model="ltp",
+                                                              controller_init=init))
         w_s, c_s = w_s + w, c_s + c
         devs.append(_deviation(_states_fast(grid, b), _states_ref(r)))
         np.testing.assert_allclose(batch.max_abs_input[b], r.max_abs_input, rtol=1e-5)

@@ -10,7 +10,7 @@ from mancal.loop.augment import pd2p
 from mancal.loop.controller import controller_from_gain, controller_from_parametrization
 from mancal.loop.elements import AmplifierSpec, DigitalSpec, LoopSpec, SensorSpec
 from mancal.simulation.fast_realistic import FastRealisticLoop, simulate_realistic_batch
-from mancal.simulation.realistic import RealisticResult, simulate_realistic
+from mancal.simulation.realistic import RealisticResult
 from mancal.simulation.realistic_reference import simulate_realistic_reference
 
 THETA = [-11155.7, -21.733]          # the thesis's PD2p, realized from the positions
@@ -274,6 +274,6 @@ def test_nonlinear_fewer_steps_than_output_points(proto, ctl):
     """Two integration steps per sample, the middle output points from the Hermite interpolant."""
     fast = simulate_realistic_batch(proto, ctl, _x0(), 0.003, model="nonlinear", controller_init="settled",
                                     compiled=False, steps=2)
-    tight = simulate_realistic_reference(proto, ctl, _x0(), 0.003, model="nonlinear", controller_init="settled", rtol=1e-12,
-                               atol_scale=1e-12)
+    tight = simulate_realistic_reference(proto, ctl, _x0(), 0.003, model="nonlinear", controller_init="settled",
+                                         rtol=1e-12, atol_scale=1e-12)
     assert _deviation(_batch_states(fast, 0), _states(tight)) < 1e-6          # measured 1.1e-7
