@@ -17,14 +17,19 @@ with status 1).
 Extra sections (e.g. the beyond-the-thesis analysis) are callables
 ``section(out_dir: Path, progress: Callable[[str], None]) -> (markdown: str, merit: dict)``
 passed as ``extra_sections``; their Markdown (level-2 heading first, unnumbered) is appended
-and their merit stored under their ``__name__`` (or a ``name`` attribute).
+and their merit stored under their ``__name__`` (or a ``name`` attribute). They depend on
+nothing but the parameter files, so with ``jobs > 1`` they run in worker processes while the
+thesis's sections run here (the same numbers; the wall time is that of the longest part when
+there are cores for them).
 """
 from __future__ import annotations
 
 import json
+import multiprocessing
 import sys
 import time
 import traceback
+from concurrent.futures import Future, ProcessPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable, Iterable, Sequence
@@ -450,8 +455,33 @@ def prepare_report_dir(out_dir: str | Path, flag: str = "out_dir") -> Path:
     return prepare_output_dir(out_dir, flag=flag)
 
 
+def _stderr(msg: str) -> None:
+    """The default progress: one line on stderr."""
+    print(msg, file=sys.stderr, flush=True)
+
+
+def _start_sections(sections: Sequence[Section], out: Path, progress: Progress,
+                    jobs: int) -> tuple[ProcessPoolExecutor | None, list[Future | None]]:
+    """Submit the extra sections to ``jobs`` worker processes (``None`` futures: run here).
+
+    Only with a progress callable that can be sent to a worker (a module-level function or a
+    :class:`mancal.cli.progress.StageProgress`) and a fork start method (the workers inherit
+    the imported modules instead of importing them again).
+    """
+    import pickle
+
+    if jobs <= 1 or not sections or "fork" not in multiprocessing.get_all_start_methods():
+        return None, [None] * len(sections)
+    try:
+        pickle.dumps((progress, list(sections)))
+    except Exception:  # a closure as progress or section: run them here
+        return None, [None] * len(sections)
+    pool = ProcessPoolExecutor(max_workers=min(jobs, len(sections)), mp_context=multiprocessing.get_context("fork"))
+    return pool, [pool.submit(sec, out, progress) for sec in sections]
+
+
 def build_report(out_dir: str | Path, progress: Progress | None = None,
-                 extra_sections: Sequence[Section] = ()) -> ReportResult:
+                 extra_sections: Sequence[Section] = (), jobs: int = 1) -> ReportResult:
     """Recompute the thesis's results and write the report.
 
     Parameters
@@ -464,6 +494,9 @@ def build_report(out_dir: str | Path, progress: Progress | None = None,
         stderr.
     extra_sections : sequence of callables
         ``section(out_dir, progress) -> (markdown, merit)``, appended in order.
+    jobs : int
+        Worker processes for the extra sections (``1``: everything in this process, one after
+        the other).
 
     Returns
     -------
@@ -492,9 +525,9 @@ def build_report(out_dir: str | Path, progress: Progress | None = None,
 
     out = prepare_report_dir(out_dir)
     if progress is None:
-        def progress(msg: str) -> None:
-            print(msg, file=sys.stderr, flush=True)
+        progress = _stderr
     t_start = time.perf_counter()
+    pool, futures = _start_sections(extra_sections, out, progress, int(jobs))
     rep = _Report(out=out, steps=_Steps(10 + len(extra_sections), progress))
     steps = rep.steps
     pub = published()["academic"]
@@ -561,15 +594,17 @@ def build_report(out_dir: str | Path, progress: Progress | None = None,
         rep.run("Prototype: stabilizing region and responses (thesis Figs. 6.2, 7.5-7.8)", prototype_figures)
     rep.merit["prototype"] = merit_proto
 
-    for sec in extra_sections:
+    for sec, fut in zip(extra_sections, futures):
         name = str(getattr(sec, "name", None) or getattr(sec, "__name__", "section"))
-        steps(f"extra section {name}")
+        steps(f"extra section {name}" + ("" if fut is None else " (in a worker process)"))
 
-        def extra(sec=sec, name=name) -> None:
-            smd, smerit = sec(out, progress)
+        def extra(sec=sec, name=name, fut=fut) -> None:
+            smd, smerit = sec(out, progress) if fut is None else fut.result()
             rep.markdown.append(smd)
             rep.merit[name] = smerit
         rep.run(name, extra)
+    if pool is not None:
+        pool.shutdown()
 
     steps.last("writing report")
     seconds = time.perf_counter() - t_start

@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 
 NAME = "reproduce"
@@ -17,8 +18,21 @@ Exit status 1 when a section failed (it is named; the other sections are still w
 ORDER = 90
 
 
+def _jobs(text: str) -> int:
+    try:
+        n = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a whole number >= 1, got {text!r}") from None
+    if n < 1:
+        raise argparse.ArgumentTypeError(f"must be a whole number >= 1, got {text!r}")
+    return n
+
+
 def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", default="report", metavar="DIR", help="output directory (default ./report)")
+    parser.add_argument("--jobs", type=_jobs, default=None, metavar="N",
+                        help="worker processes for the beyond-the-thesis sections, run beside the thesis's "
+                             "(default: up to 3, one per core beyond the first; 1 runs everything in turn)")
     parser.add_argument("--thesis-only", action="store_true",
                         help="skip the beyond-the-thesis sections (structured NLPs, time-periodic and nonlinear "
                              "models, margins)")
@@ -37,7 +51,8 @@ def run(args: argparse.Namespace) -> int:
 
     extra = () if args.thesis_only else (structured_section, beyond_section, machine_section)
     say = StageProgress("reproduce")
-    res = build_report(args.out, progress=say, extra_sections=extra)
+    jobs = args.jobs if args.jobs is not None else max(1, min(3, (os.cpu_count() or 1) - 1))
+    res = build_report(args.out, progress=say, extra_sections=extra, jobs=jobs)
     say.done(f"{say.stages} steps, {len(res.figures)} figure files, "
              f"{len(res.failed_sections)} failed section(s)")
     print(f"wrote {res.markdown} and {res.merit} with {len(res.figures)} figure files in {res.seconds:.1f} s")
