@@ -1,0 +1,173 @@
+"""The simulation check of a spec design: the realistic loop simulated from the spec's initial set.
+
+Limits on the time-periodic model (``model = "ltp"`` or ``"both"`` in a spec's ``current`` or
+``gap`` table) bound the sampled LTV loop's response over the LTP horizon only. With a
+``verify_model`` the realistic loop (:mod:`mancal.simulation.fast_realistic`, one batched run
+per model from every initial point of the limits) is simulated and, while a peak exceeds the
+limit, the LTP rows are tightened (:func:`tighten_ltp_rows`); the final check on the three
+models over twice the horizon is :func:`simulation_check` (SPEC 9.3). Used by
+:func:`mancal.loop.spec.design_from_spec`; the simulations are a higher layer, imported when
+run.
+
+Examples
+--------
+>>> from mancal.loop.spec import load_spec
+>>> from mancal.loop.simulation_check import ltp_tables
+>>> [k for k, _ in ltp_tables(load_spec("proto-pd-current-ltp"))]
+['current']
+"""
+from __future__ import annotations
+
+import math
+import time
+from typing import Any, Callable, Mapping
+
+import numpy as np
+
+from mancal.errors import ArgumentError, NumericalError
+
+__all__ = ["ltp_tables", "limit_values", "simulated_peaks", "peak_ratios", "simulation_check", "tighten_ltp_rows"]
+
+
+def ltp_tables(spec: Any) -> list[tuple[str, Mapping[str, Any]]]:
+    """The spec's limit tables (``current``, ``gap``) that hold on the time-periodic model.
+
+    Examples
+    --------
+    >>> from mancal.loop.spec import load_spec
+    >>> from mancal.loop.simulation_check import ltp_tables
+    >>> ltp_tables(load_spec("proto-pd"))
+    []
+    """
+    return [(k, t) for k, t in (("current", spec.current), ("gap", spec.gap))
+            if t is not None and tuple(t.get("models", ("lti",))) != ("lti",)]
+
+
+def limit_values(setup: Any) -> dict[str, float]:
+    """The spec's physical limit of each kind (A for the currents, m for the gap)."""
+    out = {}
+    for kind, t in ltp_tables(setup.spec):
+        if kind == "current":
+            lim = t.get("limit")
+            out[kind] = float(setup.system.parameters.I_0) if lim is None else float(lim)
+        else:
+            from mancal.simulation.simulate import physical_limits
+
+            out[kind] = float(t["fraction"] * physical_limits(setup.system, contact="axis").gap)
+    return out
+
+
+def simulated_peaks(setup: Any, ctl: Any, models: tuple[str, ...], t_end: float) -> dict[str, Any]:
+    """``max |i|`` and ``max |z_B|`` of the realistic-loop simulations from every initial point
+    of the LTP limits (the spec's initial set), per model: one batched run per model."""
+    from mancal.simulation.fast_realistic import FastRealisticLoop
+    from mancal.simulation.realistic import simulate_realistic
+
+    lim = setup.limits(tuple(k for k, _ in ltp_tables(setup.spec)))
+    points = {pt.tobytes(): pt for pl in lim["periodic"] for pt in pl.points}
+    X0 = np.array([pt[: setup.plant.n] for pt in points.values()])
+    out: dict[str, Any] = {}
+    for model in models:
+        try:
+            if ctl.loop.digital is None:        # a continuous controller: integrated with the plant
+                runs = [simulate_realistic(setup.system, ctl, x0, t_end, model=model,
+                                           controller_init=setup.spec.initial_state) for x0 in X0]
+                out[model] = {"max_abs_input": np.max([r.max_abs_input for r in runs], axis=0).tolist(),
+                              "max_abs_bearing_displacement": (
+                                  None if runs[0].max_abs_bearing_displacement is None else
+                                  np.max([r.max_abs_bearing_displacement for r in runs], axis=0).tolist())}
+                continue
+            prev = setup.sim_loops.get(model)
+            loop = (FastRealisticLoop(setup.system, ctl, model=model) if prev is None
+                    else prev.with_controller(ctl))
+            setup.sim_loops[model] = loop
+            r = loop.simulate(X0, t_end, controller_init=setup.spec.initial_state, store="summary")
+        except (ArgumentError, NumericalError) as exc:
+            out[model] = {"error": str(exc)}
+            continue
+        diverged = [e for ev in r.events for e in ev if e.kind == "diverged"]
+        if diverged:
+            out[model] = {"error": f"the {model} simulation left the finite numbers at t = {diverged[0].time:.6g} s"}
+            continue
+        out[model] = {"max_abs_input": np.max(r.max_abs_input, axis=0).tolist(),
+                      "max_abs_bearing_displacement": (None if r.max_abs_bearing_displacement is None else
+                                                       np.max(r.max_abs_bearing_displacement, axis=0).tolist())}
+    out["points"] = len(points)
+    return out
+
+
+def peak_ratios(entry: Mapping[str, Any], limits: Mapping[str, float]) -> dict[str, float]:
+    """Simulated peak / limit of each kind (``inf`` when the simulation failed).
+
+    Examples
+    --------
+    >>> from mancal.loop.simulation_check import peak_ratios
+    >>> peak_ratios({"max_abs_input": [0.5, 1.17]}, {"current": 1.17})
+    {'current': 1.0}
+    >>> peak_ratios({"error": "diverged"}, {"current": 1.17})
+    {'current': inf}
+    """
+    if "error" in entry:
+        return {k: math.inf for k in limits}
+    out = {}
+    for kind, lim in limits.items():
+        v = entry["max_abs_input"] if kind == "current" else entry["max_abs_bearing_displacement"]
+        out[kind] = math.inf if v is None else float(np.max(v)) / lim
+    return out
+
+
+def simulation_check(setup: Any, ctl: Any) -> dict:
+    """The LTI, LTP and nonlinear realistic-loop simulations from the initial points of the
+    limits on the time-periodic model, over twice the LTP horizon: the check SPEC 9.3 asks for
+    (there is no proof after the horizon, nor on the nonlinear model)."""
+    t_end = 2.0 * max(max(t["ltp_horizon_s"], t["nonlinear_horizon_s"]) for _, t in ltp_tables(setup.spec))
+    limits = limit_values(setup)
+    t0 = time.perf_counter()
+    sims = simulated_peaks(setup, ctl, ("lti", "ltp", "nonlinear"), t_end)
+    models: dict[str, Any] = {}
+    for model in ("lti", "ltp", "nonlinear"):
+        entry = dict(sims[model])
+        if "error" not in entry:
+            r = peak_ratios(entry, limits)
+            entry["limits"] = dict(limits)
+            entry["within_limits"] = bool(all(v <= 1.0 for v in r.values()))
+        models[model] = entry
+    return {"t_end_s": t_end, "points": sims["points"], "models": models, "time_s": time.perf_counter() - t0,
+            "ltp_limit_scale": dict(setup.ltp_scale),
+            "note": "the LTP rows hold at the samples over the LTP horizon (between samples too for the "
+                    "currents); after it, and on the nonlinear model, there is no proof: these simulations "
+                    "are the check (SPEC 9.3)"}
+
+
+def tighten_ltp_rows(setup: Any, cons: Any, kinds: tuple[str, ...], make_controller: Any,
+             say: Callable[[str], None] = lambda msg: None) -> tuple[Any, list[dict]]:
+    """Tighten the LTP rows until the simulation on each limit's ``verify_model`` keeps the
+    spec's limit: ``scale <- scale / ratio * (1 - 2e-3)`` and redesign from the last point."""
+    spec = setup.spec
+    tabs = [(k, t) for k, t in ltp_tables(spec) if t.get("verify_model", "none") != "none"]
+    rounds: list[dict] = []
+    if not tabs:
+        return cons, rounds
+    limits = {k: v for k, v in limit_values(setup).items() if k in dict(tabs)}
+    t_end = 2.0 * max(max(t["ltp_horizon_s"], t["nonlinear_horizon_s"]) for _, t in tabs)
+    max_rounds = max(int(t.get("verify_rounds", 6)) for _, t in tabs)
+    while True:
+        ratios: dict[str, float] = {}
+        say(f"{spec.source}: tightening round {len(rounds) + 1}: simulating "
+            f"{', '.join(sorted({t['verify_model'] for _, t in tabs}))}")
+        for kind, t in tabs:
+            model = t["verify_model"]
+            sim = simulated_peaks(setup, make_controller(cons.theta), (model,), t_end)[model]
+            ratios[kind] = peak_ratios(sim, {kind: limits[kind]})[kind]
+        rounds.append({"ltp_limit_scale": dict(setup.ltp_scale), "cost": cons.J,
+                       "simulated_peak_over_limit": dict(ratios)})
+        bad = {k: r for k, r in ratios.items() if r > 1.0}
+        if not bad:
+            return cons, rounds
+        if len(rounds) > max_rounds or any(not math.isfinite(r) for r in bad.values()):
+            names = ", ".join(f"{k} ({r:.4g} x its limit on {dict(tabs)[k]['verify_model']})" for k, r in bad.items())
+            raise NumericalError(f"{spec.source}: the {names} is still over its limit after "
+                                 f"{len(rounds) - 1} tightening rounds of the LTP rows")
+        for k, r in bad.items():
+            setup.ltp_scale[k] *= (1.0 - 2e-3) / r
+        cons = setup.design(cons.theta, kinds)
