@@ -608,6 +608,91 @@ class _Setup:
                                   sensitivity=lim["sensitivity"], bounds=dict(self.spec.bounds) if bounds else None)
 
 
+def _final_loop_figures(setup: _Setup, theta: np.ndarray, pos_names: list[str],
+                        Ts: float | None) -> tuple[dict, np.ndarray]:
+    """The final controller's sensitivity at the sensor point (per channel and MIMO) and its
+    closed-loop eigenvalues (equivalent continuous ones for a sampled loop)."""
+    from mancal.analysis.margins import iso_zone
+    from mancal.loop.sensitivity import sensor_sensitivity_peaks
+
+    pk = sensor_sensitivity_peaks(setup.loop, setup.par.K(theta), Ts=Ts, points=4000)
+    qnames = [f"s{k + 1}" for k in range(setup.plant.q)]
+    if len(pos_names) == setup.plant.q:
+        qnames = [f"sensor {nm}" for nm in pos_names]
+    sens = {"channels": [{"output": qnames[i], "peak": float(v), "frequency_hz": float(f), "zone": iso_zone(v)}
+                         for i, (v, f) in enumerate(zip(pk.peaks, pk.peak_hz))],
+            "mimo_peak": float(pk.mimo_peak), "mimo_peak_hz": float(pk.mimo_peak_hz),
+            "point": "sensor signal (ISO 14839-3), per channel with the others closed"}
+    ev = np.linalg.eigvals(setup.loop.Abar + setup.loop.Bbar @ setup.par.K(theta) @ setup.loop.Cbar)
+    # a sampled loop's eigenvalues as equivalent continuous ones
+    return sens, (np.log(ev.astype(complex)) / Ts if Ts is not None else ev)
+
+
+def _design_results(spec: ControllerSpec, free: Any, cons: Any, final: Any, cont: Any, per: dict,
+                    sens: dict, ev_show: np.ndarray) -> dict:
+    """The ``results`` a spec design writes into its controller file."""
+    cert = dict(final.certificate)
+    cert["kind"] = "KKT (IPOPT) with the reduced Hessian of the Lagrangian"
+    penalty = None
+    if cons is not None:
+        penalty = {"unconstrained_cost": free.J, "constrained_cost": cons.J, "total": cons.J - free.J,
+                   "relative": (cons.J - free.J) / free.J, "per_constraint": per or None}
+    return {
+        "cost": final.J, "stabilizing": final.stabilizing, "criterion": spec.criterion,
+        "constraints": [c.to_dict() for c in final.constraints],
+        "sensitivity": sens,
+        "closed_loop_eigenvalues": [[float(z.real), float(z.imag)] for z in ev_show],
+        "certificate": cert,
+        "initial_controller_state": spec.initial_state,
+        "spec": spec.source, "form": spec.form,
+        "unconstrained": {"cost": free.J, "parameters": dict(zip(free.names, free.theta.tolist())),
+                          "time_s": free.time_s, "certificate": free.certificate},
+        "penalty": penalty,
+        "sampling": None if cont is None else {
+            "continuous_cost": cont.J, "sampled_cost": free.J, "ratio": free.J / cont.J,
+            "continuous_parameters": dict(zip(cont.names, cont.theta.tolist())),
+            "note": "the sampled cost is the continuous integral of the hybrid loop (Van Loan); the ratio is what "
+                    "sampling, hold and delay cost (unconstrained designs)"},
+        "x0": None if spec.x0 is None else list(spec.x0),
+        "design_time_s": final.time_s,
+    }
+
+
+def _constrained_stage(setup: _Setup, free: Any, kinds: tuple[str, ...], penalties: bool,
+                       say: Callable[[str], None]) -> tuple[Any, list[dict], dict[str, float]]:
+    """The constrained design from the unconstrained optimum, its LTP tightening rounds and the
+    per-constraint penalties: ``(constrained or None, rounds, penalties)``."""
+    from mancal.loop.controller import controller_from_parametrization
+
+    spec, system, sampled = setup.spec, setup.system, setup.sampled
+    cons = None
+    rounds: list[dict] = []
+    per: dict[str, float] = {}
+    if spec.constrained:
+        start = free.theta
+        lo_hi = spec.bounds
+        if lo_hi:
+            # the unconstrained optimum may lie outside the bounds: start from the clipped
+            # thesis start instead when it does
+            names = setup.par.names
+            outside = any(nm in lo_hi and not (lo_hi[nm][0] <= start[names.index(nm)] <= lo_hi[nm][1]) for nm in names)
+            if outside:
+                start = setup.theta0
+        say(f"{spec.source}: the constrained design ({', '.join(kinds)})")
+        cons = setup.design(start, kinds)
+        if ltp_tables(spec):
+            def make_controller(theta: np.ndarray) -> Any:
+                return controller_from_parametrization(setup.cpar, theta, loop=spec.loop, system=system.name,
+                                                       discrete_par=setup.par if sampled else None)
+
+            cons, rounds = tighten_ltp_rows(setup, cons, kinds, make_controller, say)
+        if penalties and len(kinds) + bool(spec.bounds) > 1:
+            for k in kinds:
+                say(f"{spec.source}: the penalty of the {k} constraint")
+                per[k] = setup.design(free.theta, (k,), bounds=False).J - free.J
+    return cons, rounds, per
+
+
 def design_from_spec(spec: ControllerSpec | str | Path, system: Any = None, *,
                      penalties: bool = True, simulate_check: bool = True,
                      say: Callable[[str], None] = lambda msg: None) -> SpecDesign:
@@ -662,7 +747,6 @@ def design_from_spec(spec: ControllerSpec | str | Path, system: Any = None, *,
     (True, True)
     """
     from mancal.loop.controller import controller_from_parametrization
-    from mancal.loop.sensitivity import sensor_sensitivity_peaks
     from mancal.model.systems import load_system
 
     t0 = time.perf_counter()
@@ -674,31 +758,7 @@ def design_from_spec(spec: ControllerSpec | str | Path, system: Any = None, *,
     say(f"{spec.source}: the unconstrained design")
     free = setup.design(setup.theta0, None, bounds=False)
     kinds = tuple(k for k in ("current", "gap", "zone") if getattr(spec, k) is not None)
-    cons = None
-    rounds: list[dict] = []
-    per: dict[str, float] = {}
-    if spec.constrained:
-        start = free.theta
-        lo_hi = spec.bounds
-        if lo_hi:
-            # the unconstrained optimum may lie outside the bounds: start from the clipped
-            # thesis start instead when it does
-            names = setup.par.names
-            outside = any(nm in lo_hi and not (lo_hi[nm][0] <= start[names.index(nm)] <= lo_hi[nm][1]) for nm in names)
-            if outside:
-                start = setup.theta0
-        say(f"{spec.source}: the constrained design ({', '.join(kinds)})")
-        cons = setup.design(start, kinds)
-        if ltp_tables(spec):
-            def make_controller(theta: np.ndarray) -> Any:
-                return controller_from_parametrization(setup.cpar, theta, loop=spec.loop, system=system.name,
-                                                       discrete_par=setup.par if sampled else None)
-
-            cons, rounds = tighten_ltp_rows(setup, cons, kinds, make_controller, say)
-        if penalties and len(kinds) + bool(spec.bounds) > 1:
-            for k in kinds:
-                say(f"{spec.source}: the penalty of the {k} constraint")
-                per[k] = setup.design(free.theta, (k,), bounds=False).J - free.J
+    cons, rounds, per = _constrained_stage(setup, free, kinds, penalties, say)
     final = cons if cons is not None else free
     cont = None
     if sampled and spec.continuous_reference:
@@ -706,48 +766,10 @@ def design_from_spec(spec: ControllerSpec | str | Path, system: Any = None, *,
         cset = _Setup(replace(spec, loop=replace(spec.loop, digital=None)), system, False)
         cont = cset.design(cset.theta0, None, bounds=False)
     Ts = spec.loop.digital.Ts if sampled else None
-    pk = sensor_sensitivity_peaks(setup.loop, setup.par.K(final.theta), Ts=Ts, points=4000)
-    from mancal.analysis.margins import iso_zone
-
-    qnames = [f"s{k + 1}" for k in range(setup.plant.q)]
     pos_names = list(getattr(system, "state_names", ()))[: setup.plant.q]
-    if len(pos_names) == setup.plant.q:
-        qnames = [f"sensor {nm}" for nm in pos_names]
-    sens = {"channels": [{"output": qnames[i], "peak": float(v), "frequency_hz": float(f), "zone": iso_zone(v)}
-                         for i, (v, f) in enumerate(zip(pk.peaks, pk.peak_hz))],
-            "mimo_peak": float(pk.mimo_peak), "mimo_peak_hz": float(pk.mimo_peak_hz),
-            "point": "sensor signal (ISO 14839-3), per channel with the others closed"}
-    ev = np.linalg.eigvals(setup.loop.Abar + setup.loop.Bbar @ setup.par.K(final.theta) @ setup.loop.Cbar)
-    if sampled:
-        ev_show = np.log(ev.astype(complex)) / Ts          # equivalent continuous eigenvalues
-    else:
-        ev_show = ev
-    cert = dict(final.certificate)
-    cert["kind"] = "KKT (IPOPT) with the reduced Hessian of the Lagrangian"
-    penalty = None
-    if cons is not None:
-        penalty = {"unconstrained_cost": free.J, "constrained_cost": cons.J, "total": cons.J - free.J,
-                   "relative": (cons.J - free.J) / free.J, "per_constraint": per or None}
-    results = {
-        "cost": final.J, "stabilizing": final.stabilizing, "criterion": spec.criterion,
-        "constraints": [c.to_dict() for c in final.constraints],
-        "sensitivity": sens,
-        "closed_loop_eigenvalues": [[float(z.real), float(z.imag)] for z in ev_show],
-        "certificate": cert,
-        "initial_controller_state": spec.initial_state,
-        "spec": spec.source, "form": spec.form,
-        "unconstrained": {"cost": free.J, "parameters": dict(zip(free.names, free.theta.tolist())),
-                          "time_s": free.time_s, "certificate": free.certificate},
-        "penalty": penalty,
-        "sampling": None if cont is None else {
-            "continuous_cost": cont.J, "sampled_cost": free.J, "ratio": free.J / cont.J,
-            "continuous_parameters": dict(zip(cont.names, cont.theta.tolist())),
-            "note": "the sampled cost is the continuous integral of the hybrid loop (Van Loan); the ratio is what "
-                    "sampling, hold and delay cost (unconstrained designs)"},
-        "x0": None if spec.x0 is None else list(spec.x0),
-        "time_s": time.perf_counter() - t0,
-        "design_time_s": final.time_s,
-    }
+    sens, ev_show = _final_loop_figures(setup, final.theta, pos_names, Ts)
+    results = _design_results(spec, free, cons, final, cont, per, sens, ev_show)
+    results["time_s"] = time.perf_counter() - t0
     if ltp_tables(spec):
         results["ltp_tightening"] = {"ltp_limit_scale": dict(setup.ltp_scale), "rounds": rounds,
                                      "note": "the LTP rows' limit is the spec's times this scale; each round "
