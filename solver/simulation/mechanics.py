@@ -179,9 +179,10 @@ def casadi_rhs(system: Any) -> tuple[Any, np.ndarray]:
     plant = getattr(system, "plant", None)
     package = getattr(plant, "package", None)
     if package is not None:           # a generated model package
-        module = package.casadi_model
+        module: Any = package.casadi_model
     else:                             # the shipped generated model (large: imported on use)
-        from mancal.generated import casadi_model as module
+        import mancal.generated.casadi_model
+        module = mancal.generated.casadi_model
     if plant is not None:
         return module.function("rhs"), np.asarray(plant.p, dtype=float)
     if not getattr(system, "is_physical", False):

@@ -197,7 +197,7 @@ class TrajectoryWatch:
     def _current_events(self, ts: np.ndarray, X: np.ndarray, U: np.ndarray, sample: np.ndarray,
                         Iabs: np.ndarray, peak_i: np.ndarray, prev: np.ndarray) -> None:
         n, I0 = self.n, self.mech.bias_current
-        for b, k in zip(*np.nonzero((peak_i > I0) & ~self.flagged)):
+        for b, k in ((int(u), int(v)) for u, v in zip(*np.nonzero((peak_i > I0) & ~self.flagged))):
             j = int(np.argmax(Iabs[:, b, k] > I0))
             t_a, xa = self._before(j, b, ts, X, prev)
             i_a, i_b = float(xa[n + k]), float(X[j, b, n + k])
@@ -229,7 +229,7 @@ class TrajectoryWatch:
         prev = self.final.copy()
         finite, hit, zB = self._hits(X)
         ended = (hit | ~finite) & self.alive[None, :]
-        for b in np.flatnonzero(ended.any(axis=0)):
+        for b in (int(v) for v in np.flatnonzero(ended.any(axis=0))):
             j = int(np.argmax(ended[:, b]))
             if hit[j, b]:
                 t_a, xa = self._before(j, b, ts, X, prev)

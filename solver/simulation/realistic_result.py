@@ -77,7 +77,7 @@ class RealisticResult:
     y_samples: np.ndarray = field(repr=False)
     v_samples: np.ndarray = field(repr=False)
     model: str
-    events: tuple[RealisticEvent, ...]
+    events: tuple[Event, ...]
     terminated: bool
     bias_current: float | None = None
     max_abs_bearing_displacement: np.ndarray | None = field(default=None, repr=False)
