@@ -98,3 +98,16 @@ def test_stage_progress_quiet_then_shown():
     loud.done("two stages")
     lines = out.getvalue().splitlines()
     assert len(lines) == 3 and lines[0].endswith("first") and "done: two stages" in lines[2]
+
+
+@pytest.mark.parametrize("model", ["lti", "ltp", "nonlinear"])
+def test_extrema_against_the_tight_reference(proto, ctl, model):
+    """The peaks the commands report (the CLI's default horizon, 0.02 s), against DOP853 at rtol
+    1e-12: to 1e-5 of their range (measured 1e-9 and below; the LTI path is exact)."""
+    fast = simulate_realistic(proto, ctl, X0, 0.02, model=model, controller_init="settled")
+    tight = simulate_realistic_reference(proto, ctl, X0, 0.02, model=model, controller_init="settled", rtol=1e-12,
+                                         atol_scale=1e-12)
+    for a, b in ((fast.max_abs_input, tight.max_abs_input),
+                 (fast.max_abs_bearing_displacement, tight.max_abs_bearing_displacement),
+                 (fast.max_abs_displacement, tight.max_abs_displacement)):
+        assert np.max(np.abs(a - b)) <= 1e-5 * np.max(b)
