@@ -335,7 +335,9 @@ def _on_loop(system, name: str, kind: str, ctl, x0, bound, inits: Sequence[str],
                                      f"(t = {run.events[-1].time:.6g} s)")
             continue                    # an unstable loop may blow up: no peak to report
         runs[(m, i)] = run
-    sens = _sensitivity(cl) if cl.stabilizing else None
+    # the same controller as an earlier design: the same sensitivity (the certified peaks cost a bisection)
+    same_loop = twin is not None and twin.sensitivity is not None and twin.controller.loop == ctl.loop
+    sens = (twin.sensitivity if same_loop else _sensitivity(cl)) if cl.stabilizing else None
     return DesignOnLoop(name=name, kind=kind, controller=ctl, spectral_radius=float(cl.spectral_radius),
                         stabilizing=bool(cl.stabilizing), costs=costs, ratio=ratio, runs=runs, sensitivity=sens,
                         same_as=None if twin is None else twin.name, **extra)
