@@ -15,4 +15,4 @@ def test_failed_design_marked_in_table_and_json(capsys):
     assert main(["bound", "--designs", "--intervals", "40"]) == 0
     out = capsys.readouterr().out
     line = next(ln for ln in out.splitlines() if ln.strip().startswith("lqrd"))
-    assert "FAILED" in line and "did not converge" in line and " cost " not in line and "  ratio " not in line
+    assert line.split("(")[0].split() == ["lqrd", "FAILED"] and "did not converge" in line   # no figures
