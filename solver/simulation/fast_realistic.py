@@ -1,12 +1,14 @@
 """Fast simulation of the realistic loop, batched over initial states.
 
-:func:`mancal.simulation.realistic.simulate_realistic` is the reference: the loop of SPEC
-section 9.2 (plant, amplifiers ``i' = w_a (r - i)`` with ``r = clip(g_a u, +-I_max)``, sensors
-``s' = w_s (g_s C_p x - s)``, the sampled controller with zero-order hold and the computation
-delay) with SciPy's ``DOP853`` over every sample interval on the LTP and nonlinear models, one
-trajectory at a time from Python. This module gives the same trajectories (same initial state,
-same output grid, same result fields) for many initial states at once, by using what each
-model is between two sample instants, where the held reference ``r_k`` is constant:
+The one simulation of the sampled realistic loop of SPEC section 9.2 (plant, amplifiers
+``i' = w_a (r - i)`` with ``r = clip(g_a u, +-I_max)``, sensors ``s' = w_s (g_s C_p x - s)``,
+the sampled controller with zero-order hold and the computation delay):
+:func:`mancal.simulation.realistic.simulate_realistic` is this module for one initial state.
+Its check, :func:`mancal.simulation.realistic_reference.simulate_realistic_reference` (the
+reference below), integrates the same loop with SciPy's ``DOP853`` over every sample interval,
+one trajectory at a time from Python; this module gives the same trajectories (same initial
+state, same output grid, same result fields) for many initial states at once, by using what
+each model is between two sample instants, where the held reference ``r_k`` is constant:
 
 ``"lti"``
     ``xp(t + h) = Phi xp(t) + Gamma r_k`` with the exact zero-order-hold pair of the plant
@@ -34,12 +36,13 @@ model is between two sample instants, where the held reference ``r_k`` is consta
     AD): ``s(t + h) = exp(-w_s h) s(t) + g_s C_p sum_j a_j x^(j)``. The stiff parts (sensor
     pole ``w_s h ~ 1.6``, amplifier ``w_a h ~ 0.24``) are thus integrated exactly and the
     explicit scheme only sees the mechanical time scales (``|lambda| h ~ 0.016``). The
-    function is written out as C (``casadi.CodeGenerator``) with a small driver that loops
-    over the samples and the batch, compiled with the system's C compiler (``-O1``, a few
-    seconds; ``cache_dir`` keeps the library) and called through ``ctypes`` on NumPy
-    buffers. Without a compiler (or ``compiled=False``) the same function runs in CasADi's
-    virtual machine (``mapaccum`` over chunks of samples; slower, the same numbers to
-    rounding).
+    function (:mod:`mancal.simulation.realistic_compiled`) is written out as C
+    (``casadi.CodeGenerator``) with a small driver that loops over the samples and the batch,
+    compiled with the system's C compiler (``-O1``, about a second; ``cache_dir`` keeps the
+    library) and called through ``ctypes`` on NumPy buffers, once a run is long enough to pay
+    for the compilation (3000 samples x trajectories); shorter runs, and runs without a
+    compiler (or ``compiled=False``), use CasADi's virtual machine (``mapaccum`` over chunks
+    of samples; 0.3 ms a sample, the same numbers to rounding).
 
 Accuracy and speed (measured on this 2-core machine, shared, thesis PD2p, x0 = 1e-4 e1,
 benchmarks/bench_fast_realistic.py): against ``DOP853`` at ``rtol = 1e-12`` over 5 ms the
@@ -50,12 +53,13 @@ second of the nonlinear loop: 0.12 s CPU (0.4-0.5 s wall under load) against 10 
 (45-55 s wall) for the reference. 1000 LTP initial states over 0.1 s: 1.1 s CPU (3.8 s wall),
 transitions included. The LTI results equal the reference's to ``1e-14``.
 
-Events are those of the reference, on the same output grid: a ``"current"`` event at the
-first output point where ``|i_k| > I_0``; a ``"contact"`` at the first point where a
-bearing's radial displacement reaches the gap (with ``stop_at_contact``, that trajectory ends
-after the sample in which it happened; its later grid values are NaN). A nonlinear trajectory
-whose fixed-step integration leaves the finite numbers (the network is singular at the gap)
-ends there with an event ``"diverged"``.
+Events are those of the reference (the same :class:`~mancal.simulation.realistic_events.TrajectoryWatch`),
+located between the output points: a ``"current"`` event where ``|i_k|`` crosses ``I_0`` (the
+root of the exact amplifier exponential); a ``"contact"`` where a bearing's radial displacement
+reaches the gap (the root on the cubic Hermite interpolant; with ``stop_at_contact``, that
+trajectory ends after the sample in which it happened; its later grid values are NaN). A
+nonlinear trajectory whose fixed-step integration leaves the finite numbers (the network is
+singular at the gap) ends there with an event ``"diverged"``.
 
 Examples
 --------
@@ -253,7 +257,7 @@ class FastRealisticLoop:
                                 f"{type(controller).__name__}")
         if controller.loop.digital is None or controller.discrete is None:
             raise ArgumentError("controller: the fast realistic simulation needs a sampled controller "
-                                "(loop.digital set); use mancal.simulation.realistic.simulate_realistic")
+                                "(loop.digital set); simulate_realistic integrates a continuous one with the plant")
         if isinstance(substeps, bool) or int(substeps) != substeps or substeps < 1:
             raise ArgumentError(f"substeps must be a whole number >= 1, got {substeps!r}")
         if isinstance(magnus_steps, bool) or int(magnus_steps) != magnus_steps or magnus_steps < 1:
