@@ -57,13 +57,14 @@ import math
 import time
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Any, cast, Mapping
+from typing import Any, Callable, cast, Mapping
 
 import numpy as np
 
-from mancal.errors import ArgumentError, NumericalError, ParameterError
+from mancal.errors import ArgumentError, ParameterError
 from mancal.loop.augment import ControllerParametrization, augment_plant, decentralized_p, filtered_pd, pid
 from mancal.loop.elements import LoopSpec, loop_spec_from_dict
+from mancal.loop.simulation_check import ltp_tables, simulation_check, tighten_ltp_rows
 
 __all__ = ["ControllerSpec", "load_spec", "spec_from_dict", "shipped_specs", "design_from_spec", "SpecDesign",
            "tie_channels"]
@@ -434,6 +435,8 @@ class _Setup:
 
         self.spec, self.system = spec, system
         self._periodic: dict[Any, Any] = {}
+        # the prepared realistic-loop simulations per model (their LTP transitions serve every controller)
+        self.sim_loops: dict[str, Any] = {}
         # the LTP rows' limit as a fraction of the spec's (tightened by a verify_model check)
         self.ltp_scale = {"current": 1.0, "gap": 1.0}
         plant = realistic_plant(system, spec.loop)
@@ -605,119 +608,94 @@ class _Setup:
                                   sensitivity=lim["sensitivity"], bounds=dict(self.spec.bounds) if bounds else None)
 
 
-def _ltp_tables(spec: ControllerSpec) -> list[tuple[str, Mapping[str, Any]]]:
-    return [(k, t) for k, t in (("current", spec.current), ("gap", spec.gap))
-            if t is not None and tuple(t.get("models", ("lti",))) != ("lti",)]
+def _final_loop_figures(setup: _Setup, theta: np.ndarray, pos_names: list[str],
+                        Ts: float | None) -> tuple[dict, np.ndarray]:
+    """The final controller's sensitivity at the sensor point (per channel and MIMO) and its
+    closed-loop eigenvalues (equivalent continuous ones for a sampled loop)."""
+    from mancal.analysis.margins import iso_zone
+    from mancal.loop.sensitivity import sensor_sensitivity_peaks
+
+    pk = sensor_sensitivity_peaks(setup.loop, setup.par.K(theta), Ts=Ts, points=4000)
+    qnames = [f"s{k + 1}" for k in range(setup.plant.q)]
+    if len(pos_names) == setup.plant.q:
+        qnames = [f"sensor {nm}" for nm in pos_names]
+    sens = {"channels": [{"output": qnames[i], "peak": float(v), "frequency_hz": float(f), "zone": iso_zone(v)}
+                         for i, (v, f) in enumerate(zip(pk.peaks, pk.peak_hz))],
+            "mimo_peak": float(pk.mimo_peak), "mimo_peak_hz": float(pk.mimo_peak_hz),
+            "point": "sensor signal (ISO 14839-3), per channel with the others closed"}
+    ev = np.linalg.eigvals(setup.loop.Abar + setup.loop.Bbar @ setup.par.K(theta) @ setup.loop.Cbar)
+    # a sampled loop's eigenvalues as equivalent continuous ones
+    return sens, (np.log(ev.astype(complex)) / Ts if Ts is not None else ev)
 
 
-def _limit_values(setup: _Setup) -> dict[str, float]:
-    """The spec's physical limit of each kind (A for the currents, m for the gap)."""
-    out = {}
-    for kind, t in _ltp_tables(setup.spec):
-        if kind == "current":
-            lim = t.get("limit")
-            out[kind] = float(setup.system.parameters.I_0) if lim is None else float(lim)
-        else:
-            from mancal.simulation.simulate import physical_limits
-
-            out[kind] = float(t["fraction"] * physical_limits(setup.system, contact="axis").gap)
-    return out
-
-
-def _simulated_peaks(setup: _Setup, ctl: Any, models: tuple[str, ...], t_end: float) -> dict[str, Any]:
-    """``max |i|`` and ``max |z_B|`` of the realistic-loop simulations from every initial point
-    of the LTP limits (the spec's initial set), per model."""
-    from mancal.simulation.realistic import simulate_realistic
-
-    lim = setup.limits(tuple(k for k, _ in _ltp_tables(setup.spec)))
-    points = {pt.tobytes(): pt for pl in lim["periodic"] for pt in pl.points}
-    out: dict[str, Any] = {}
-    for model in models:
-        peaks, bearing = [], []
-        try:
-            for pt in points.values():
-                r = simulate_realistic(setup.system, ctl, pt[: setup.plant.n], t_end, model=model,
-                                       controller_init=setup.spec.initial_state)
-                peaks.append(r.max_abs_input)
-                if r.max_abs_bearing_displacement is not None:
-                    bearing.append(r.max_abs_bearing_displacement)
-        except (ArgumentError, NumericalError) as exc:
-            out[model] = {"error": str(exc)}
-            continue
-        out[model] = {"max_abs_input": np.max(np.array(peaks), axis=0).tolist(),
-                      "max_abs_bearing_displacement": (np.max(np.array(bearing), axis=0).tolist()
-                                                       if bearing else None)}
-    out["points"] = len(points)
-    return out
+def _design_results(spec: ControllerSpec, free: Any, cons: Any, final: Any, cont: Any, per: dict,
+                    sens: dict, ev_show: np.ndarray) -> dict:
+    """The ``results`` a spec design writes into its controller file."""
+    cert = dict(final.certificate)
+    cert["kind"] = "KKT (IPOPT) with the reduced Hessian of the Lagrangian"
+    penalty = None
+    if cons is not None:
+        penalty = {"unconstrained_cost": free.J, "constrained_cost": cons.J, "total": cons.J - free.J,
+                   "relative": (cons.J - free.J) / free.J, "per_constraint": per or None}
+    return {
+        "cost": final.J, "stabilizing": final.stabilizing, "criterion": spec.criterion,
+        "constraints": [c.to_dict() for c in final.constraints],
+        "sensitivity": sens,
+        "closed_loop_eigenvalues": [[float(z.real), float(z.imag)] for z in ev_show],
+        "certificate": cert,
+        "initial_controller_state": spec.initial_state,
+        "spec": spec.source, "form": spec.form,
+        "unconstrained": {"cost": free.J, "parameters": dict(zip(free.names, free.theta.tolist())),
+                          "time_s": free.time_s, "certificate": free.certificate},
+        "penalty": penalty,
+        "sampling": None if cont is None else {
+            "continuous_cost": cont.J, "sampled_cost": free.J, "ratio": free.J / cont.J,
+            "continuous_parameters": dict(zip(cont.names, cont.theta.tolist())),
+            "note": "the sampled cost is the continuous integral of the hybrid loop (Van Loan); the ratio is what "
+                    "sampling, hold and delay cost (unconstrained designs)"},
+        "x0": None if spec.x0 is None else list(spec.x0),
+        "design_time_s": final.time_s,
+    }
 
 
-def _ratios(entry: Mapping[str, Any], limits: Mapping[str, float]) -> dict[str, float]:
-    """Simulated peak / limit of each kind (``inf`` when the simulation failed)."""
-    if "error" in entry:
-        return {k: math.inf for k in limits}
-    out = {}
-    for kind, lim in limits.items():
-        v = entry["max_abs_input"] if kind == "current" else entry["max_abs_bearing_displacement"]
-        out[kind] = math.inf if v is None else float(np.max(v)) / lim
-    return out
+def _constrained_stage(setup: _Setup, free: Any, kinds: tuple[str, ...], penalties: bool,
+                       say: Callable[[str], None]) -> tuple[Any, list[dict], dict[str, float]]:
+    """The constrained design from the unconstrained optimum, its LTP tightening rounds and the
+    per-constraint penalties: ``(constrained or None, rounds, penalties)``."""
+    from mancal.loop.controller import controller_from_parametrization
 
-
-def _simulation_check(setup: _Setup, ctl: Any) -> dict:
-    """The LTI, LTP and nonlinear realistic-loop simulations from the initial points of the
-    limits on the time-periodic model, over twice the LTP horizon: the check SPEC 9.3 asks for
-    (there is no proof after the horizon, nor on the nonlinear model)."""
-    t_end = 2.0 * max(max(t["ltp_horizon_s"], t["nonlinear_horizon_s"]) for _, t in _ltp_tables(setup.spec))
-    limits = _limit_values(setup)
-    t0 = time.perf_counter()
-    sims = _simulated_peaks(setup, ctl, ("lti", "ltp", "nonlinear"), t_end)
-    models: dict[str, Any] = {}
-    for model in ("lti", "ltp", "nonlinear"):
-        entry = dict(sims[model])
-        if "error" not in entry:
-            r = _ratios(entry, limits)
-            entry["limits"] = dict(limits)
-            entry["within_limits"] = bool(all(v <= 1.0 for v in r.values()))
-        models[model] = entry
-    return {"t_end_s": t_end, "points": sims["points"], "models": models, "time_s": time.perf_counter() - t0,
-            "ltp_limit_scale": dict(setup.ltp_scale),
-            "note": "the LTP rows hold at the samples over the LTP horizon (between samples too for the "
-                    "currents); after it, and on the nonlinear model, there is no proof: these simulations "
-                    "are the check (SPEC 9.3)"}
-
-
-def _tighten(setup: _Setup, cons: Any, kinds: tuple[str, ...], make_controller: Any) -> tuple[Any, list[dict]]:
-    """Tighten the LTP rows until the simulation on each limit's ``verify_model`` keeps the
-    spec's limit: ``scale <- scale / ratio * (1 - 2e-3)`` and redesign from the last point."""
-    spec = setup.spec
-    tabs = [(k, t) for k, t in _ltp_tables(spec) if t.get("verify_model", "none") != "none"]
+    spec, system, sampled = setup.spec, setup.system, setup.sampled
+    cons = None
     rounds: list[dict] = []
-    if not tabs:
-        return cons, rounds
-    limits = {k: v for k, v in _limit_values(setup).items() if k in dict(tabs)}
-    t_end = 2.0 * max(max(t["ltp_horizon_s"], t["nonlinear_horizon_s"]) for _, t in tabs)
-    max_rounds = max(int(t.get("verify_rounds", 6)) for _, t in tabs)
-    while True:
-        ratios: dict[str, float] = {}
-        for kind, t in tabs:
-            model = t["verify_model"]
-            sim = _simulated_peaks(setup, make_controller(cons.theta), (model,), t_end)[model]
-            ratios[kind] = _ratios(sim, {kind: limits[kind]})[kind]
-        rounds.append({"ltp_limit_scale": dict(setup.ltp_scale), "cost": cons.J,
-                       "simulated_peak_over_limit": dict(ratios)})
-        bad = {k: r for k, r in ratios.items() if r > 1.0}
-        if not bad:
-            return cons, rounds
-        if len(rounds) > max_rounds or any(not math.isfinite(r) for r in bad.values()):
-            names = ", ".join(f"{k} ({r:.4g} x its limit on {dict(tabs)[k]['verify_model']})" for k, r in bad.items())
-            raise NumericalError(f"{spec.source}: the {names} is still over its limit after "
-                                 f"{len(rounds) - 1} tightening rounds of the LTP rows")
-        for k, r in bad.items():
-            setup.ltp_scale[k] *= (1.0 - 2e-3) / r
-        cons = setup.design(cons.theta, kinds)
+    per: dict[str, float] = {}
+    if spec.constrained:
+        start = free.theta
+        lo_hi = spec.bounds
+        if lo_hi:
+            # the unconstrained optimum may lie outside the bounds: start from the clipped
+            # thesis start instead when it does
+            names = setup.par.names
+            outside = any(nm in lo_hi and not (lo_hi[nm][0] <= start[names.index(nm)] <= lo_hi[nm][1]) for nm in names)
+            if outside:
+                start = setup.theta0
+        say(f"{spec.source}: the constrained design ({', '.join(kinds)})")
+        cons = setup.design(start, kinds)
+        if ltp_tables(spec):
+            def make_controller(theta: np.ndarray) -> Any:
+                return controller_from_parametrization(setup.cpar, theta, loop=spec.loop, system=system.name,
+                                                       discrete_par=setup.par if sampled else None)
+
+            cons, rounds = tighten_ltp_rows(setup, cons, kinds, make_controller, say)
+        if penalties and len(kinds) + bool(spec.bounds) > 1:
+            for k in kinds:
+                say(f"{spec.source}: the penalty of the {k} constraint")
+                per[k] = setup.design(free.theta, (k,), bounds=False).J - free.J
+    return cons, rounds, per
 
 
 def design_from_spec(spec: ControllerSpec | str | Path, system: Any = None, *,
-                     penalties: bool = True, simulate_check: bool = True) -> SpecDesign:
+                     penalties: bool = True, simulate_check: bool = True,
+                     say: Callable[[str], None] = lambda msg: None) -> SpecDesign:
     """Design the controller a spec describes.
 
     Steps: the unconstrained design from the spec's start (IPOPT, certified); the constrained
@@ -745,6 +723,8 @@ def design_from_spec(spec: ControllerSpec | str | Path, system: Any = None, *,
         With limits on the time-periodic model, simulate the realistic loop (LTI, LTP,
         nonlinear) from their initial points and record the peaks in
         ``results["simulation_check"]``.
+    say : callable(str)
+        Told each stage (the designs, the tightening rounds, the simulations).
 
     Returns
     -------
@@ -767,7 +747,6 @@ def design_from_spec(spec: ControllerSpec | str | Path, system: Any = None, *,
     (True, True)
     """
     from mancal.loop.controller import controller_from_parametrization
-    from mancal.loop.sensitivity import sensor_sensitivity_peaks
     from mancal.model.systems import load_system
 
     t0 = time.perf_counter()
@@ -776,80 +755,22 @@ def design_from_spec(spec: ControllerSpec | str | Path, system: Any = None, *,
     system = load_system(spec.system if system is None else system)
     sampled = spec.loop.digital is not None
     setup = _Setup(spec, system, sampled)
+    say(f"{spec.source}: the unconstrained design")
     free = setup.design(setup.theta0, None, bounds=False)
     kinds = tuple(k for k in ("current", "gap", "zone") if getattr(spec, k) is not None)
-    cons = None
-    rounds: list[dict] = []
-    per: dict[str, float] = {}
-    if spec.constrained:
-        start = free.theta
-        lo_hi = spec.bounds
-        if lo_hi:
-            # the unconstrained optimum may lie outside the bounds: start from the clipped
-            # thesis start instead when it does
-            names = setup.par.names
-            outside = any(nm in lo_hi and not (lo_hi[nm][0] <= start[names.index(nm)] <= lo_hi[nm][1]) for nm in names)
-            if outside:
-                start = setup.theta0
-        cons = setup.design(start, kinds)
-        if _ltp_tables(spec):
-            def make_controller(theta: np.ndarray) -> Any:
-                return controller_from_parametrization(setup.cpar, theta, loop=spec.loop, system=system.name,
-                                                       discrete_par=setup.par if sampled else None)
-
-            cons, rounds = _tighten(setup, cons, kinds, make_controller)
-        if penalties and len(kinds) + bool(spec.bounds) > 1:
-            for k in kinds:
-                per[k] = setup.design(free.theta, (k,), bounds=False).J - free.J
+    cons, rounds, per = _constrained_stage(setup, free, kinds, penalties, say)
     final = cons if cons is not None else free
     cont = None
     if sampled and spec.continuous_reference:
+        say(f"{spec.source}: the continuous loop's design (the cost of sampling)")
         cset = _Setup(replace(spec, loop=replace(spec.loop, digital=None)), system, False)
         cont = cset.design(cset.theta0, None, bounds=False)
     Ts = spec.loop.digital.Ts if sampled else None
-    pk = sensor_sensitivity_peaks(setup.loop, setup.par.K(final.theta), Ts=Ts, points=4000)
-    from mancal.analysis.margins import iso_zone
-
-    qnames = [f"s{k + 1}" for k in range(setup.plant.q)]
     pos_names = list(getattr(system, "state_names", ()))[: setup.plant.q]
-    if len(pos_names) == setup.plant.q:
-        qnames = [f"sensor {nm}" for nm in pos_names]
-    sens = {"channels": [{"output": qnames[i], "peak": float(v), "frequency_hz": float(f), "zone": iso_zone(v)}
-                         for i, (v, f) in enumerate(zip(pk.peaks, pk.peak_hz))],
-            "mimo_peak": float(pk.mimo_peak), "mimo_peak_hz": float(pk.mimo_peak_hz),
-            "point": "sensor signal (ISO 14839-3), per channel with the others closed"}
-    ev = np.linalg.eigvals(setup.loop.Abar + setup.loop.Bbar @ setup.par.K(final.theta) @ setup.loop.Cbar)
-    if sampled:
-        ev_show = np.log(ev.astype(complex)) / Ts          # equivalent continuous eigenvalues
-    else:
-        ev_show = ev
-    cert = dict(final.certificate)
-    cert["kind"] = "KKT (IPOPT) with the reduced Hessian of the Lagrangian"
-    penalty = None
-    if cons is not None:
-        penalty = {"unconstrained_cost": free.J, "constrained_cost": cons.J, "total": cons.J - free.J,
-                   "relative": (cons.J - free.J) / free.J, "per_constraint": per or None}
-    results = {
-        "cost": final.J, "stabilizing": final.stabilizing, "criterion": spec.criterion,
-        "constraints": [c.to_dict() for c in final.constraints],
-        "sensitivity": sens,
-        "closed_loop_eigenvalues": [[float(z.real), float(z.imag)] for z in ev_show],
-        "certificate": cert,
-        "initial_controller_state": spec.initial_state,
-        "spec": spec.source, "form": spec.form,
-        "unconstrained": {"cost": free.J, "parameters": dict(zip(free.names, free.theta.tolist())),
-                          "time_s": free.time_s, "certificate": free.certificate},
-        "penalty": penalty,
-        "sampling": None if cont is None else {
-            "continuous_cost": cont.J, "sampled_cost": free.J, "ratio": free.J / cont.J,
-            "continuous_parameters": dict(zip(cont.names, cont.theta.tolist())),
-            "note": "the sampled cost is the continuous integral of the hybrid loop (Van Loan); the ratio is what "
-                    "sampling, hold and delay cost (unconstrained designs)"},
-        "x0": None if spec.x0 is None else list(spec.x0),
-        "time_s": time.perf_counter() - t0,
-        "design_time_s": final.time_s,
-    }
-    if _ltp_tables(spec):
+    sens, ev_show = _final_loop_figures(setup, final.theta, pos_names, Ts)
+    results = _design_results(spec, free, cons, final, cont, per, sens, ev_show)
+    results["time_s"] = time.perf_counter() - t0
+    if ltp_tables(spec):
         results["ltp_tightening"] = {"ltp_limit_scale": dict(setup.ltp_scale), "rounds": rounds,
                                      "note": "the LTP rows' limit is the spec's times this scale; each round "
                                              "simulated the verify_model from the initial set"}
@@ -858,8 +779,9 @@ def design_from_spec(spec: ControllerSpec | str | Path, system: Any = None, *,
                                           input_names=[f"sensor {nm}" for nm in pos_names] if pos_names else (),
                                           output_names=tuple(getattr(system, "input_names", ())),
                                           results=results)
-    if simulate_check and _ltp_tables(spec):
-        ctl = ctl.with_results(simulation_check=_simulation_check(setup, ctl))
+    if simulate_check and ltp_tables(spec):
+        say(f"{spec.source}: the simulation check (LTI, LTP, nonlinear)")
+        ctl = ctl.with_results(simulation_check=simulation_check(setup, ctl))
     ok = final.converged and final.stabilizing and all(c.satisfied for c in final.constraints)
     msg = "" if ok else ("not converged: " + str(final.certificate.get("status")))
     return SpecDesign(controller=ctl, unconstrained=free, constrained=cons, continuous=cont, ok=ok, message=msg)
