@@ -82,7 +82,8 @@ def main() -> None:
     same = all(t.equals(ref) for t in tables.values())
     print(f"tables identical across runs: {same}")
     s = rows[0][2]
-    print(f"yield {s['yield']:.6g} ({s['n_yield']}/{s['n_valid']}); stable fraction {s['stable_fraction']:.6g} ({s['n_stable']}/{s['n_valid']}); worst abscissa "
+    print(f"yield {s['yield']:.6g} ({s['n_yield']}/{s['n_valid']})"
+          f"; stable fraction {s['stable_fraction']:.6g} ({s['n_stable']}/{s['n_valid']}); worst abscissa "
           f"{s['worst']['spectral_abscissa']['spectral_abscissa']:.4g} 1/s at scenario "
           f"{s['worst']['spectral_abscissa']['scenario']}; worst cost {s['worst']['cost']['cost']:.4g}; "
           f"worst current bound / I_0 {s['worst']['current_limit']['current_limit']:.4g}")

@@ -41,7 +41,7 @@ import math
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import IO, Any, Callable, Mapping
+from typing import IO, Any, Mapping
 
 import numpy as np
 
@@ -224,7 +224,8 @@ def loop_figures_nominal(system: Any, loop: Any) -> bool:
     return bool(loop_figures(np.asarray(system.A)[None], np.asarray(system.B)[None], loop)["stable"][0])
 
 
-def scenario_figures(prep: "PreparedSweep", A: np.ndarray, B: np.ndarray, I0: Any, ripple: Any) -> dict[str, np.ndarray]:
+def scenario_figures(prep: "PreparedSweep", A: np.ndarray, B: np.ndarray, I0: Any,
+                     ripple: Any) -> dict[str, np.ndarray]:
     """The figures of a stack of plants: the controller's loop, or the state feedback's figures.
 
     Parameters

@@ -91,7 +91,8 @@ def summarize(table, prep: Any) -> dict[str, Any]:
         ``name``, ``spec_hash``, ``system``, ``gain`` (source and ``F``), ``n_scenarios``,
         ``n_valid``, ``n_invalid``, ``n_stable``, ``n_unstable``, ``stable_fraction``,
         (``n_floquet_stable``, ``floquet_stable_fraction``), ``yield``, ``n_yield``,
-        ``yield_criteria`` (figure, meaning, ``n_pass`` each), (``n_current_within_bias``), ``worst`` (by figure: scenario, its parameters and
+        ``yield_criteria`` (figure, meaning, ``n_pass`` each), (``n_current_within_bias``),
+        ``worst`` (by figure: scenario, its parameters and
         figures), ``quantiles`` (by figure: finite values of the valid scenarios), ``n_infinite``,
         ``parameters`` (by name: nominal, min, max), ``nominal`` (the figures at the nominal
         parameters).
