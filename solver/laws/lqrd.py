@@ -236,9 +236,13 @@ def lqrd(system, x0, *, mask=None, init=None, tol: float | None = None,
     proj = st.project(F)
     # No update made (a breakdown on the first one): F is the start, not a gain of the structure.
     theta = proj.theta if proj.relative_residual <= 1e-12 else None
+    start_only = not history  # stopped before its first update: F is still the start
+    if start_only:
+        message += f"; no LQRd gain was reached (the {'LQR' if init is None else 'init'} start gain is not one)"
     d = design_from_gain((A, B, Q, R), F, law="lqrd", x0=x0v, iterations=k, converged=converged,
                          history=tuple(history), method="fixed-point", structure=st.name,
-                         parameter_names=st.parameter_names, theta=theta, criterion="x0", time_s=elapsed)
+                         parameter_names=st.parameter_names, theta=theta, criterion="x0", time_s=elapsed,
+                         start_gain_only=start_only)
     if converged and not d.stabilizing:  # a converged iterate whose successor test was skipped
         converged = False
         message = ("LQRd iteration converged to a non-stabilizing gain "

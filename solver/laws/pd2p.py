@@ -182,15 +182,18 @@ def pd2p(system, *, init=None, tol: float | None = None, max_iter: int = DEFAULT
             break
         old = pd
     else:
-        message = (f"PD2p iteration did not converge in {max_iter} iterations "
-                   f"(last step {history[-1].step:.3g} >= tol {tol:.3g})")
+        last = history[-1].step
+        # The rule compares two iterates: one iteration has no step to test yet.
+        why = (f"last step {last:.3g} >= tol {tol:.3g}" if math.isfinite(last)
+               else "the stopping rule compares two iterates, so it needs at least 2")
+        message = f"PD2p iteration did not converge in {max_iter} iteration(s) ({why})"
 
     elapsed = time.perf_counter() - t_start
-    if pd is None:  # broke down on the first iteration: report the start, failed
+    if pd is None:  # broke down on the first iteration: no PD2p gain was reached
         return design_from_gain((A, B, Q, R), F, law="pd2p", x0=x0v, iterations=0, converged=False,
-                                history=tuple(history), message=message, structure="pd2p",
-                                parameter_names=("p", "d"), criterion="trace", time_s=elapsed,
-                                system=str(getattr(system, "name", "")))
+                                history=tuple(history), message=f"{message}; no PD2p gain was reached",
+                                structure="pd2p", parameter_names=("p", "d"), criterion="trace",
+                                time_s=elapsed, system=str(getattr(system, "name", "")), start_gain_only=True)
     d = design_from_gain((A, B, Q, R), F, law="pd2p", x0=x0v, iterations=k, converged=converged,
                          history=tuple(history), p=pd[0], d=pd[1], criterion="trace", time_s=elapsed)
     start = "stabilizing" if init_stabilizing else "non-stabilizing"

@@ -27,7 +27,7 @@ JSON_KEYS = (
     "converged", "stabilizing", "message", "optimal", "suboptimality", "structure", "criterion",
     "parameters", "theta", "cost", "cost_lambda_max", "p", "d", "channel_gains", "gradient",
     "gradient_norm", "stationarity", "hessian_eigenvalues", "second_order", "spectral_abscissa",
-    "time_s", "projection_residual", "stabilization", "global_check",
+    "time_s", "projection_residual", "stabilization", "global_check", "start_gain_only",
 )
 
 # Structures whose gains are one (position, velocity) pair per channel.
@@ -162,6 +162,10 @@ class Design:
         Wall time of the design (s), not counting the certificate and the global check.
     scaling : dict or None
         NLPs: ``omega0``, ``sigma_u``, ``state_scale`` used internally.
+    start_gain_only : bool
+        The method stopped before its first update (a breakdown on the first iteration): ``F``
+        is the gain it started from (the LQR gain by default), kept for reference and never a
+        result of ``law``. Such a design is never :attr:`ok`.
 
     Notes
     -----
@@ -211,6 +215,15 @@ class Design:
     projection_residual: float | None = None
     time_s: float | None = None
     scaling: dict | None = field(repr=False, default=None)
+    start_gain_only: bool = False
+
+    def __post_init__(self) -> None:
+        # One verdict: a design that did not converge, does not stabilize or never left its
+        # starting gain is never also "optimal", whatever a certificate at its last iterate says.
+        if self.optimal and not (self.converged and self.stabilizing and not self.start_gain_only):
+            object.__setattr__(self, "optimal", False)
+        if self.start_gain_only and self.converged:
+            object.__setattr__(self, "converged", False)
 
     @property
     def ok(self) -> bool:
@@ -334,13 +347,14 @@ class Design:
             "stabilization": None if self.stabilization is None else
             {k: (list(v) if isinstance(v, tuple) else v) for k, v in self.stabilization.items()},
             "global_check": None if self.global_check is None else self.global_check.to_dict(),
+            "start_gain_only": bool(self.start_gain_only),
         }
         if history:
             out["history"] = [h.to_dict() for h in self.history]
         return out
 
 
-def design_from_gain(system, F, *, law: str, x0=None, iterations: int = 0, converged: bool = True,
+def design_from_gain(system, F, /, *, law: str, x0=None, iterations: int = 0, converged: bool = True,
                      history: tuple[IterationRecord, ...] = (), message: str = "", method: str = "fixed-point",
                      p: float | None = None, d: float | None = None, **fields: Any) -> Design:
     """Build a :class:`Design` for gain ``F`` by evaluating its cost and spectrum.
@@ -362,7 +376,8 @@ def design_from_gain(system, F, *, law: str, x0=None, iterations: int = 0, conve
     Returns
     -------
     Design
-        ``system`` is the system's name (``""`` for a tuple).
+        ``system`` is the system's name (``""`` for a tuple) unless ``system=`` is given in
+        ``fields`` (``system`` and ``F`` are positional-only, so a field may share the name).
 
     Examples
     --------

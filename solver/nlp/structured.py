@@ -368,7 +368,9 @@ def _attached_text(converged: bool, verdict: _Verdict) -> str:
     if verdict.optimal:
         if converged:
             return "converged and certified optimal"
-        return "certified optimal although the stopping rule was not met"
+        # The flags agree: a design that did not converge is never reported optimal.
+        return ("NOT converged (the stopping rule was not met; the certificate's checks pass at the last "
+                "iterate, which is therefore not reported optimal)")
     return f"NOT certified optimal ({' and '.join(verdict.reasons)})"
 
 

@@ -121,17 +121,49 @@ def _g(value, fmt: str = ".8g", none: str = "inf (the gain does not stabilize)")
     return none if value is None else format(value, fmt)
 
 
+def certificate_kind(data: dict) -> str:
+    """Which certificate stands behind "optimal": the Riccati equation, the local checks, the grid.
+
+    ``data`` is :meth:`mancal.Design.to_dict`.
+
+    Examples
+    --------
+    >>> certificate_kind({"law": "lqr", "second_order": None, "global_check": None})
+    'Riccati equation: the optimum over all gains'
+    """
+    if data["law"] == "lqr":
+        return "Riccati equation: the optimum over all gains"
+    parts = []
+    if data.get("second_order") is not None:
+        parts.append("local: stationary, reduced Hessian positive definite")
+    gc = data.get("global_check")
+    if gc:
+        parts.append(f"global: best minimum on a {gc['grid']}x{gc['grid']} grid")
+    elif data.get("second_order") is not None:
+        parts.append("no global check (it runs for two-parameter structures)")
+    return "; ".join(parts) or "no certificate"
+
+
 def _verdict(data: dict) -> str:
     """A few words for the first line: what the design is, from its computed flags."""
+    if data.get("start_gain_only"):
+        return "FAILED, no gain reached (the iteration stopped before its first update)"
     if not data["stabilizing"]:
-        return "NOT stabilizing"
+        return "FAILED, NOT stabilizing"
     if not data["converged"]:
-        return "stabilizing, NOT converged"
+        return "FAILED, NOT converged (the gain is the last iterate)"
     if data.get("optimal") is False:
         return "stabilizing, stopping rule met, NOT certified optimal"
     if data.get("optimal") is True:
-        return "stabilizing, converged, certified optimal"
+        return f"stabilizing, converged, certified optimal ({certificate_kind(data)})"
     return "stabilizing, converged (optimality not checked)"
+
+
+def _gain_units(system) -> tuple[str, str]:
+    """Units of a position and a velocity gain (A/m, A s/m on a motor-bearing; none for a matrix system)."""
+    if getattr(system, "is_physical", False):
+        return " A/m", " A s/m"
+    return "", ""
 
 
 def _print_text(d, system=None) -> None:
@@ -142,32 +174,45 @@ def _print_text(d, system=None) -> None:
     if data.get("message"):
         print("\n".join(textwrap.wrap(data["message"], 100, initial_indent="  ", subsequent_indent="  ")),
               file=out)
-    with np.printoptions(precision=6, suppress=False, linewidth=120):
-        print("F =", file=out)
-        print(np.asarray(d.F), file=out)
-    if data.get("p") is not None:
-        # u = p x + d x': A per m and A per m/s on a motor-bearing; a matrix system has no units.
-        units = (" A/m", " A s/m") if getattr(system, "is_physical", False) else ("", "")
+    if data.get("start_gain_only"):
+        # Never print the starting gain (LQR by default) as if it were this law's result.
+        print(f"F: none (no {data['law']} gain was reached; the starting gain is not shown)", file=out)
+    else:
+        units = (" (u = F x; A/m for positions, A s/m for velocities)" if getattr(system, "is_physical", False)
+                 else " (u = F x)")
+        with np.printoptions(precision=6, suppress=False, linewidth=120):
+            print(f"F{units} =" if d.ok else f"F{units}, NOT a solution (last iterate) =", file=out)
+            print(np.asarray(d.F), file=out)
+    if data.get("p") is not None and not data.get("start_gain_only"):
+        units = _gain_units(system)
         print(f"p = {_g(data['p'], none='n/a')}{units[0]}   d = {_g(data['d'], none='n/a')}{units[1]}", file=out)
+    if not data.get("start_gain_only"):
+        _print_costs(d, data, out)
+    optimal = {True: "yes", False: "NO", None: "not checked"}[data.get("optimal")]
+    print(f"iterations {data['iterations']}, stopping rule met: {'yes' if data['converged'] else 'NO'}, "
+          f"certified optimal: {optimal}, stabilizing: {'yes' if data['stabilizing'] else 'NO'}", file=out)
+    if data.get("gradient_norm") is not None and not data.get("start_gain_only"):
+        hess = ", ".join(f"{h:.4g}" for h in data["hessian_eigenvalues"])
+        print(f"certificate ({data['criterion']}; {certificate_kind(data)}): |grad| = "
+              f"{_g(data['gradient_norm'], '.3g', 'n/a')}, "
+              f"relative stationarity {_g(data.get('stationarity'), '.3g', 'n/a')}, reduced Hessian eigenvalues "
+              f"[{hess}] ({'positive definite' if data['second_order'] else 'NOT positive definite'}), "
+              f"spectral abscissa {_g(data.get('spectral_abscissa'), '.5g', 'n/a')} 1/s, "
+              f"{1e3 * (data.get('time_s') or 0.0):.1f} ms", file=out)
+        if data.get("global_check"):
+            print(f"global check: {data['global_check']['message']}", file=out)
+
+
+def _print_costs(d, data: dict, out) -> None:
+    # The costs are integrals of x'Qx + u'Ru: units of Q times state units squared and s (the
+    # thesis's weights make them dimensionless numbers on the prototype), so no unit is printed.
     print(f"tr(P)/n = {_g(data.get('cost_trace'))}", file=out)
     if data.get("cost_x0") is not None or data.get("x0") is not None:
         print(f"x0' P x0 = {_g(data.get('cost_x0'))}", file=out)
     if data.get("cost_lambda_max") is not None:
         print(f"lambda_max(P) = {data['cost_lambda_max']:.8g}", file=out)
     ev = ", ".join(f"{re:.5g}{im:+.5g}j" if im else f"{re:.5g}" for re, im in eigen_pairs(d.eigenvalues))
-    print(f"closed-loop eigenvalues: {ev}", file=out)
-    optimal = {True: "yes", False: "NO", None: "not checked"}[data.get("optimal")]
-    print(f"iterations {data['iterations']}, stopping rule met: {'yes' if data['converged'] else 'NO'}, "
-          f"certified optimal: {optimal}, stabilizing: {'yes' if data['stabilizing'] else 'NO'}", file=out)
-    if data.get("gradient_norm") is not None:
-        hess = ", ".join(f"{h:.4g}" for h in data["hessian_eigenvalues"])
-        print(f"certificate ({data['criterion']}): |grad| = {_g(data['gradient_norm'], '.3g', 'n/a')}, "
-              f"relative stationarity {_g(data.get('stationarity'), '.3g', 'n/a')}, reduced Hessian eigenvalues "
-              f"[{hess}] ({'positive definite' if data['second_order'] else 'NOT positive definite'}), "
-              f"spectral abscissa {_g(data.get('spectral_abscissa'), '.5g', 'n/a')}, "
-              f"{1e3 * (data.get('time_s') or 0.0):.1f} ms", file=out)
-        if data.get("global_check"):
-            print(f"global check: {data['global_check']['message']}", file=out)
+    print(f"closed-loop eigenvalues (1/s): {ev}", file=out)
 
 
 def _run_controller(args: argparse.Namespace) -> int:
