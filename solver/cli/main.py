@@ -44,19 +44,128 @@ import argparse
 import importlib
 import os
 import pkgutil
+import re
 import sys
 import warnings
 
 from mancal.cli import commands
 from mancal.errors import EXIT_STATUS, MancalError, exit_status
 
-__all__ = ["main", "build_parser"]
+__all__ = ["main", "build_parser", "join_negative_values", "VOCABULARY"]
+
+#: The flag names every command uses with one meaning (printed by ``mancal --help``).
+VOCABULARY = """
+Flags mean the same in every command:
+  --system NAME|FILE|DIR  the system (shipped name, TOML file, model package folder)
+  --x0 V1,...,VN          initial state of the response or cost, one value per state (m, then
+                          m/s on a motor-bearing); negative values: --x0 -1e-4,0,... works
+  --design-x0 V1,...,VN   the x0 that a --law design optimizes for (design's --x0)
+  --t-end S               time horizon in s (simulate, analyze attraction; bound: --horizon)
+  --figure FILE           a figure: FILE.png and FILE.svg (region, analyze; --out is an alias
+                          there)
+  --out FILE|DIR          the file or folder the command's result is written to: design, a JSON
+                          file; derive, sweep, reproduce, a folder
+  --count N               scenarios drawn (sweep, design --scenarios)
+  --points N              points of a frequency sweep (analyze floquet; --count is an alias)
+  --json                  one JSON object on stdout, nothing else
+"""
 
 
-def _command_modules():
-    mods = [importlib.import_module(f"{commands.__name__}.{info.name}")
-            for info in pkgutil.iter_modules(commands.__path__) if not info.name.startswith("_")]
+def _command_modules(command: str | None = None) -> list:
+    """The subcommand modules, in ``--help`` order; with ``command``, only the one that defines it.
+
+    The dispatch imports only the command run (the one lazy import of the CLI): a command's
+    start-up then pays for what that command uses, not for every other command's libraries.
+    """
+    names = [info.name for info in pkgutil.iter_modules(commands.__path__) if not info.name.startswith("_")]
+    if command is not None:
+        # A module is named for its command, or NAME_cmd where the name is taken (derive_cmd).
+        for name in (command, f"{command}_cmd"):
+            if name in names:
+                mod = importlib.import_module(f"{commands.__name__}.{name}")
+                if getattr(mod, "NAME", None) == command:
+                    return [mod]
+    mods = [importlib.import_module(f"{commands.__name__}.{name}") for name in names]
     return sorted((m for m in mods if hasattr(m, "NAME")), key=lambda m: (getattr(m, "ORDER", 100), m.NAME))
+
+
+def _command_of(argv: list[str]) -> str | None:
+    """The subcommand named in ``argv``: its first token that is not an option (the top-level
+    options take no value)."""
+    return next((tok for tok in argv if not tok.startswith("-")), None)
+
+
+#: A token that is a number or a comma-separated list of numbers starting with a minus sign
+#: (``-1e-4``, ``-1e-4,0,0``, ``-.5,2``): argparse takes it for an option.
+_NEGATIVE_VALUE = re.compile(r"-(\d|\.\d|inf\b|nan\b)[^\s]*", re.IGNORECASE)
+
+
+def join_negative_values(parser: argparse.ArgumentParser, argv: list[str]) -> list[str]:
+    """Write ``--flag -1e-4,0`` as ``--flag=-1e-4,0`` for every flag of ``parser`` that takes a value.
+
+    argparse reads a token that starts with ``-`` as an option unless it is a plain negative
+    number (``-5``, ``-.5``), so ``--x0 -1e-4,0,0,0`` fails with "expected one argument". This
+    pre-pass joins a value-taking flag (of the top-level parser or any subcommand) with a
+    following token that looks like a number list; everything else is left to argparse.
+
+    Parameters
+    ----------
+    parser : argparse.ArgumentParser
+    argv : list of str
+
+    Returns
+    -------
+    list of str
+        ``argv`` with such pairs joined.
+
+    Examples
+    --------
+    >>> parser = build_parser("design")
+    >>> join_negative_values(parser, ["design", "lqrd", "--x0", "-1e-4,0,0,0", "--json"])
+    ['design', 'lqrd', '--x0=-1e-4,0,0,0', '--json']
+    """
+    takes_value = set()
+    stack = [parser]
+    while stack:
+        p = stack.pop()
+        for action in p._actions:
+            if isinstance(action, argparse._SubParsersAction):
+                stack.extend(action.choices.values())
+            elif action.option_strings and action.nargs is None and action.const is None:
+                takes_value.update(s for s in action.option_strings if s.startswith("--"))
+    out: list[str] = []
+    i = 0
+    while i < len(argv):
+        tok = argv[i]
+        if (tok in takes_value and i + 1 < len(argv) and _NEGATIVE_VALUE.fullmatch(argv[i + 1])
+                and argv[i + 1] != "--"):
+            out.append(f"{tok}={argv[i + 1]}")
+            i += 2
+            continue
+        out.append(tok)
+        i += 1
+    return out
+
+
+#: The exit statuses, as ``mancal --help`` lists them (the table of this module's docstring).
+EXIT_STATUS_HELP = """
+Exit status:
+  0    success
+  1    a failed result: stale derive --check, a design that did not converge or stabilize
+  2    bad input (usage, file, argument, resource budget)
+  3    numerical failure (e.g. a gain or --center that does not stabilize)
+  4    an output location that cannot be written
+  130  interrupted (Ctrl-C)
+"""
+
+
+class _Formatter(argparse.HelpFormatter):
+    """Wraps descriptions as usual; keeps a text that starts with a newline (a table) as written."""
+
+    def _fill_text(self, text, width, indent):
+        if text.startswith("\n"):
+            return "".join(indent + line for line in text.strip("\n").splitlines(keepends=True))
+        return super()._fill_text(text, width, indent)
 
 
 class _Parser(argparse.ArgumentParser):
@@ -67,8 +176,14 @@ class _Parser(argparse.ArgumentParser):
         raise SystemExit(2)
 
 
-def build_parser() -> argparse.ArgumentParser:
+def build_parser(command: str | None = None) -> argparse.ArgumentParser:
     """The argument parser of the ``mancal`` command, with every subcommand.
+
+    Parameters
+    ----------
+    command : str, optional
+        Configure only this subcommand (what :func:`main` does: it imports only the command it
+        runs); default every one. An unknown name configures every one (argparse then lists them).
 
     Examples
     --------
@@ -79,9 +194,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(
         prog="mancal",
         description="Magnetic motor-bearings: derived models, structured optimal control, analysis.",
-        epilog="Exit status: 0 ok, 1 a failed result (stale derive --check, a design that did not "
-               "converge or stabilize), 2 bad input, 3 numerical failure (e.g. a gain or center that "
-               "does not stabilize), 4 an output location that cannot be written.",
+        epilog=EXIT_STATUS_HELP + VOCABULARY,
+        formatter_class=_Formatter,
     )
     try:
         from importlib.metadata import version
@@ -91,8 +205,9 @@ def build_parser() -> argparse.ArgumentParser:
         ver = "unknown (not installed)"
     parser.add_argument("--version", action="version", version=f"mancal {ver}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
-    for mod in _command_modules():
-        p = sub.add_parser(mod.NAME, help=mod.HELP, description=getattr(mod, "DESCRIPTION", mod.HELP))
+    for mod in _command_modules(command):
+        p = sub.add_parser(mod.NAME, help=mod.HELP, description=getattr(mod, "DESCRIPTION", mod.HELP),
+                           epilog=VOCABULARY, formatter_class=_Formatter)
         mod.configure(p)
         p.set_defaults(_run=mod.run)
     return parser
@@ -126,8 +241,10 @@ def main(argv: list[str] | None = None) -> int:
         # owns its process, sets this, and only before NumPy loads; a user's setting wins.
         os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
+    argv = list(sys.argv[1:] if argv is None else argv)
     try:
-        args = build_parser().parse_args(argv)
+        parser = build_parser(_command_of(argv))
+        args = parser.parse_args(join_negative_values(parser, argv))
     except SystemExit as exc:  # usage error (2), --help or --version (0)
         return exc.code if isinstance(exc.code, int) else (0 if exc.code is None else 2)
     # The command's warnings are printed as one line each; the caller's warning state (filters,

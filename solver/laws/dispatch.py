@@ -35,6 +35,7 @@ from __future__ import annotations
 
 import json
 import time
+import warnings
 from dataclasses import replace
 from pathlib import Path
 from typing import Any, Callable
@@ -48,9 +49,10 @@ from mancal.linalg.lyapunov import UnstableError, check_matrix
 from mancal.linalg.stability import is_hurwitz
 from mancal.laws.pd2p import pd2p
 from mancal.laws.results import Design
-from mancal.errors import ArgumentError
+from mancal.errors import ArgumentError, MancalWarning
 
-__all__ = ["LAWS", "METHODS", "DEFAULT_METHODS", "design", "resolve_init", "load_gain", "available_methods"]
+__all__ = ["LAWS", "METHODS", "DEFAULT_METHODS", "design", "resolve_init", "load_gain", "available_methods",
+           "sign_convention_hint"]
 
 LAWS = ("lqr", "lqrd", "pd2p", "structured")
 
@@ -196,6 +198,40 @@ def load_gain(path: str | Path, shape: tuple[int, int] | None = None, name: str 
     return check_matrix(F, label, shape)
 
 
+def sign_convention_hint(system, F) -> str:
+    """A sentence when ``F`` does not stabilize but ``-F`` does: the gain is probably ``K`` of ``u = -K x``.
+
+    mancal's gains act as ``u = F x``; ``control.lqr`` and MATLAB's ``lqr`` return ``K`` for
+    ``u = -K x``, so their gain must be passed as ``F = -K``.
+
+    Parameters
+    ----------
+    system : System or tuple (A, B, Q, R)
+    F : array_like, shape (m, n)
+
+    Returns
+    -------
+    str
+        ``""`` when ``F`` stabilizes or ``-F`` does not either.
+
+    Examples
+    --------
+    >>> import mancal
+    >>> system = mancal.load_system("academic")
+    >>> K = -mancal.design(system, "lqr").F          # what control.lqr returns
+    >>> sign_convention_hint(system, K)[:52]
+    '-F stabilizes: mancal's convention is u = F x (F = -K'
+    >>> sign_convention_hint(system, -K)
+    ''
+    """
+    A, B, _, _ = system_matrices(system)
+    F = np.asarray(F, dtype=float)
+    if is_hurwitz(A + B @ F) or not is_hurwitz(A - B @ F):
+        return ""
+    return ("-F stabilizes: mancal's convention is u = F x (F = -K for the K of u = -K x that control.lqr "
+            "and MATLAB's lqr return); negate the gain")
+
+
 def resolve_init(system, law: str, init, x0=None) -> np.ndarray | None:
     """Turn ``init`` into a gain matrix.
 
@@ -225,9 +261,11 @@ def resolve_init(system, law: str, init, x0=None) -> np.ndarray | None:
         if not d.ok:
             raise ArgumentError(f"init 'decentralized': the LQRd design failed: {d.message}")
         return d.F
-    if isinstance(init, (str, Path)):
-        return load_gain(init, (m, n))
-    return check_matrix(init, "init", (m, n))
+    F = load_gain(init, (m, n)) if isinstance(init, (str, Path)) else check_matrix(init, "init", (m, n))
+    hint = sign_convention_hint((A, B, Q, R), F)
+    if hint:
+        warnings.warn(f"the init gain does not stabilize; {hint}", MancalWarning, stacklevel=2)
+    return F
 
 
 def design(system, law: str, method: str | None = None, x0=None, init=None, tol: float | None = None,

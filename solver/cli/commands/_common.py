@@ -19,7 +19,7 @@ from mancal.errors import ArgumentError
 from mancal.jsonable import to_jsonable
 
 __all__ = [
-    "add_system_argument", "to_jsonable", "eigen_pairs", "print_json", "parse_vector",
+    "add_system_argument", "to_jsonable", "eigen_pairs", "print_json", "write_json", "parse_vector",
     "positive_float", "finite_float", "positive_int", "nonnegative_int", "figure_output", "state_labels",
     "FIGURE_SUFFIXES",
 ]
@@ -51,6 +51,19 @@ def print_json(obj: Any) -> None:
     """Write ``obj`` as JSON on stdout (valid JSON: non-finite numbers become ``null``)."""
     json.dump(to_jsonable(obj), sys.stdout, indent=2, allow_nan=False)
     sys.stdout.write("\n")
+
+
+def write_json(obj: Any, path: Path) -> None:
+    """Write ``obj`` to ``path`` as :func:`print_json` prints it (``path`` checked beforehand).
+
+    Examples
+    --------
+    >>> import json, tempfile, pathlib
+    >>> p = pathlib.Path(tempfile.mkdtemp()) / "d.json"
+    >>> write_json({"F": [[1.0, float("nan")]]}, p); json.loads(p.read_text())
+    {'F': [[1.0, None]]}
+    """
+    Path(path).write_text(json.dumps(to_jsonable(obj), indent=2, allow_nan=False) + "\n")
 
 
 def parse_vector(text: str, name: str, n: int | None = None, what: str = "one per state") -> np.ndarray:

@@ -34,7 +34,7 @@ ORDER = 45
 
 #: Flags of one analysis only; given with another, they are refused rather than ignored.
 _ONLY = {
-    "floquet": {"omega": "--omega", "no_sweep": "--no-sweep", "count": "--count", "w_min": "--w-min",
+    "floquet": {"omega": "--omega", "no_sweep": "--no-sweep", "count": "--points", "w_min": "--w-min",
                 "w_max": "--w-max", "curves": "--curves"},
     "attraction": {"model": "--model", "iterations": "--iterations", "t_end": "--t-end"},
 }
@@ -50,14 +50,15 @@ def configure(parser: argparse.ArgumentParser) -> None:
     add_system_argument(parser)
     add_gain_arguments(parser)
     parser.add_argument("--json", action="store_true", help="print the result as JSON")
-    parser.add_argument("--out", metavar="FILE",
-                        help="plot to FILE.png and FILE.svg (FILE may end in .png or .svg)")
+    parser.add_argument("--figure", "--out", dest="out", metavar="FILE",
+                        help="plot to FILE.png and FILE.svg (FILE may end in .png or .svg; --out is an alias)")
     g = parser.add_argument_group("floquet")
     g.add_argument("--omega", type=positive_float,
                    help="electrical frequency w (rad/s) of a matrix system (a motor-bearing uses its own; "
                         "change it in the parameter file)")
     g.add_argument("--no-sweep", action="store_true", default=None, help="skip the frequency sweep")
-    g.add_argument("--count", type=positive_int, help="sweep points (default 200)")
+    g.add_argument("--points", "--count", dest="count", type=positive_int,
+                   help="frequency sweep points (default 200; --count is an alias)")
     g.add_argument("--w-min", type=positive_float, help="sweep start (rad/s; default w/20)")
     g.add_argument("--w-max", type=positive_float, help="sweep end (rad/s; default 4 w)")
     g.add_argument("--curves", action="store_true", default=None, help="with --json: include the sweep curves")
@@ -86,21 +87,21 @@ def _check_flags(args, system) -> None:
                                 "electrical frequency in rad/s) for its ripple")
         sweeps = system.is_physical and bool(system.plant.period) and not args.no_sweep
         if not sweeps:
-            extra = [f for k, f in (("count", "--count"), ("w_min", "--w-min"), ("w_max", "--w-max"),
+            extra = [f for k, f in (("count", "--points"), ("w_min", "--w-min"), ("w_max", "--w-max"),
                                     ("curves", "--curves")) if getattr(args, k) is not None]
             if extra:
                 raise ArgumentError(f"{', '.join(extra)} configure the frequency sweep, which "
                                     f"{'--no-sweep skips' if args.no_sweep else 'a matrix system has not'}")
             if args.out:
-                raise ArgumentError("--out plots the frequency sweep: it needs a motor-bearing system and no "
+                raise ArgumentError("--figure plots the frequency sweep: it needs a motor-bearing system and no "
                                     "--no-sweep")
         else:
             from mancal.guards import check_sweep_budget
 
             count = 200 if args.count is None else args.count
             if count < 2:
-                raise ArgumentError(f"--count must be at least 2, got {count}")
-            check_sweep_budget(count, flag="--count")
+                raise ArgumentError(f"--points must be at least 2, got {count}")
+            check_sweep_budget(count, flag="--points")
             w0 = float(system.plant.omega)
             lo = args.w_min if args.w_min is not None else w0 / 20
             hi = args.w_max if args.w_max is not None else 4 * w0
@@ -113,8 +114,6 @@ def _check_flags(args, system) -> None:
 
 def _floquet(args, system, F, source):
     from mancal.analysis.floquet import floquet_analysis, floquet_sweep
-    from mancal.plot.floquet import plot_multipliers
-
     from mancal.guards import check_floquet_budget
 
     check_floquet_budget(system, F, args.omega, flag="--omega" if args.omega is not None else "motor.w")
@@ -132,6 +131,8 @@ def _floquet(args, system, F, source):
         out["sweep"] = sweep.to_dict(curves=bool(args.curves))
     files = []
     if args.out:
+        from mancal.plot.floquet import plot_multipliers  # matplotlib only when a figure is asked for
+
         files = plot_multipliers({args.law or "gain": sweep}, args.out, title=f"{system.name}: {source}")
     out["files"] = [str(f) for f in files]
     if args.json:
@@ -164,12 +165,15 @@ def _floquet(args, system, F, source):
 
 def _margins(args, system, F, source):
     from mancal.analysis.margins import stability_margins
-    from mancal.plot.margins import plot_sensitivities
 
     res = stability_margins(system, F)
     names = list(system.input_names)
-    files = (plot_sensitivities({args.law or "gain": res}, args.out, channel_names=names,
-                                title=f"{system.name}: {source}", physical=system.is_physical) if args.out else [])
+    files = []
+    if args.out:
+        from mancal.plot.margins import plot_sensitivities  # matplotlib only when a figure is asked for
+
+        files = plot_sensitivities({args.law or "gain": res}, args.out, channel_names=names,
+                                   title=f"{system.name}: {source}", physical=system.is_physical)
     if args.json:
         d = res.to_dict()
         for ch, name in zip(d["channels"], names):
@@ -192,8 +196,6 @@ def _margins(args, system, F, source):
 
 def _attraction(args, system, F, source):
     from mancal.analysis.attraction import region_of_attraction
-    from mancal.plot.attraction import plot_attraction
-
     from mancal.guards import check_attraction_budget
 
     model = args.model or "nonlinear"
@@ -201,8 +203,12 @@ def _attraction(args, system, F, source):
     check_attraction_budget(system, F, t_end=args.t_end, iterations=iterations,
                             flags={"t_end": "--t-end", "iterations": "--iterations"})
     res = region_of_attraction(system, F, model=model, t_end=args.t_end, iterations=iterations)
-    files = (plot_attraction({args.law or "gain": res}, args.out, gap=float(system.plant.gap),
-                             title=f"{system.name}: {source}") if args.out else [])
+    files = []
+    if args.out:
+        from mancal.plot.attraction import plot_attraction  # matplotlib only when a figure is asked for
+
+        files = plot_attraction({args.law or "gain": res}, args.out, gap=float(system.plant.gap),
+                                title=f"{system.name}: {source}")
     if args.json:
         print_json({"system": system.name, "gain_source": source, **res.to_dict(), "files": [str(f) for f in files]})
         return
@@ -289,7 +295,7 @@ def run(args) -> int:
             raise ArgumentError(f"analyze {args.analysis} needs a state feedback (--law/--gain); --controller "
                                 "analyses the realistic loop at the sensor point (omit the analysis or give margins)")
         if args.out:
-            raise ArgumentError("--out applies to --law/--gain (no plot of the controller analysis yet)")
+            raise ArgumentError("--figure applies to --law/--gain (no plot of the controller analysis yet)")
         system = load_system(args.system)
         args.analysis = "margins"
         _check_flags(args, system)

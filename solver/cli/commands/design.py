@@ -5,12 +5,13 @@ from __future__ import annotations
 import argparse
 import sys
 import textwrap
+from importlib import resources
 
 import numpy as np
 
 from mancal.errors import EXIT_STATUS
 from mancal.cli.commands._common import (add_system_argument, eigen_pairs, parse_vector, positive_float,
-                                         positive_int, print_json)
+                                         positive_int, print_json, write_json)
 
 NAME = "design"
 HELP = "design a gain: LQR, decentralized LQRd, two-parameter PD (PD2p), or any structure"
@@ -24,10 +25,26 @@ A design that does not converge, or converges to a non-stabilizing gain, exits w
 and a one-line reason on stderr (with --json the result, stabilizing false, is still printed).
 controller: a fixed-order controller from the sensors on the realistic loop (sensor, amplifier,
 sampled controller with delay), from a spec file (TOML: form, loop, criterion, constraints;
-shipped: proto-pd, proto-pd-current, proto-pd2p, proto-pd2p-current, proto-pd-zone-a,
-proto-pd-current-tight); --json prints the controller file, --out writes it. A constraint that
-cannot be met exits with status 3 naming it."""
+the shipped specs are listed under --spec); --json prints the controller file, --out writes it.
+A constraint that cannot be met exits with status 3 naming it.
+--out FILE.json writes what --json prints (a design file is a --gain file of simulate and
+analyze). Gains act as u = F x (F = -K for the K of control.lqr)."""
 ORDER = 20
+
+
+def shipped_spec_names() -> list[str]:
+    """Names of the shipped controller specs, read from their data folder.
+
+    The same list as :func:`mancal.loop.spec.shipped_specs`, without importing the loop
+    design (about 0.9 s of start-up) only to print ``--help``.
+
+    Examples
+    --------
+    >>> "proto-pd" in shipped_spec_names()
+    True
+    """
+    folder = resources.files("mancal.loop.data.specs")
+    return sorted(p.name[:-len(".toml")] for p in folder.iterdir() if p.name.endswith(".toml"))
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
@@ -42,8 +59,11 @@ def configure(parser: argparse.ArgumentParser) -> None:
         if "--system" in action.option_strings:
             action.default = None
     parser.add_argument("--spec", metavar="NAME|FILE",
-                        help="controller spec (TOML, or a shipped name) of law controller")
-    parser.add_argument("--out", metavar="FILE.json", help="law controller: write the controller file here")
+                        help="controller spec (TOML, or a shipped name) of law controller; shipped: "
+                             + ", ".join(shipped_spec_names()))
+    parser.add_argument("--out", metavar="FILE.json",
+                        help="write the result to this JSON file: the design (the --json object; a file "
+                             "simulate/analyze --gain reads), or for law controller the controller file")
     parser.add_argument("--method", default=None,
                         help=f"algorithm (available: {', '.join(available_methods())}; default nlp-reduced, "
                              "riccati for lqr)")
@@ -78,8 +98,9 @@ def configure(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from mancal.laws.dispatch import design
     from mancal.errors import ArgumentError
+    from mancal.guards import prepare_output_file
+    from mancal.laws.dispatch import design
     from mancal.model.systems import load_system
 
     if args.law == "controller":
@@ -89,8 +110,9 @@ def run(args: argparse.Namespace) -> int:
     for flag in ("risk", "alpha", "count"):
         if getattr(args, flag) is not None:
             raise ArgumentError(f"--{flag} applies only with --scenarios")
-    if args.spec is not None or args.out is not None:
-        raise ArgumentError("--spec and --out are for law controller")
+    if args.spec is not None:
+        raise ArgumentError("--spec is for law controller")
+    out = None if args.out is None else prepare_output_file(args.out, (".json",), flag="--out", bare=False)
     if args.system is None:
         args.system = "prototype"
     if args.tol is not None and args.tol >= 1:
@@ -105,6 +127,8 @@ def run(args: argparse.Namespace) -> int:
         kw["criterion"] = args.criterion
     d = design(system, args.law, method=args.method, x0=x0, init=args.init, tol=args.tol,
                max_iter=args.max_iter, **kw)
+    if out is not None:
+        write_json(d.to_dict(), out)
     if args.json:
         print_json(d.to_dict())
     else:
@@ -288,7 +312,7 @@ def _run_robust(args: argparse.Namespace) -> int:
         raise ArgumentError(f"--scenarios works with laws pd2p and structured, not {args.law}")
     for flag in ("method", "init", "tol", "spec", "out"):
         if getattr(args, flag) is not None:
-            raise ArgumentError(f"--{flag} does not apply with --scenarios")
+            raise ArgumentError(f"--{flag} does not apply with --scenarios (--json prints the result)")
     if args.alpha is not None and args.risk != "cvar":
         raise ArgumentError("--alpha applies only with --risk cvar")
     alpha = 0.9 if args.alpha is None else args.alpha

@@ -21,16 +21,16 @@ MIN_TOL = 1e-10
 
 def configure(parser: argparse.ArgumentParser) -> None:
     add_system_argument(parser)
-    parser.add_argument("--out", default=None, metavar="FILE",
+    parser.add_argument("--figure", "--out", dest="out", default=None, metavar="FILE",
                         help="output figure: FILE.png and FILE.svg are written (FILE may end in .png or .svg; "
-                             "default region.png without --json, no figure with --json)")
+                             "default region.png without --json, no figure with --json; --out is an alias)")
     parser.add_argument("--step-deg", type=positive_float, default=0.125,
                         help="ray angle step in degrees (default 0.125)")
     parser.add_argument("--angles", default="-45,180", metavar="FROM,TO",
-                        help="first and last ray angle in degrees (default -45,180; write --angles=-45,180 "
-                             "for negative values)")
+                        help="first and last ray angle in degrees (default -45,180)")
     parser.add_argument("--center", metavar="p,d",
-                        help="stabilizing point the rays start from, e.g. --center=-4,-4.5 (default: the PD2p optimum)")
+                        help="stabilizing point (p, d) the rays start from (A/m, A s/m on a motor-bearing), e.g. "
+                             "--center -4,-4.5 (default: the PD2p optimum)")
     parser.add_argument("--tol", type=positive_float, default=1e-6, help="bracket width on each ray (default 1e-6)")
     parser.add_argument("--method", choices=("crossing", "bisection"), default="crossing",
                         help="crossing (default; boundary located from the characteristic polynomial, verified "

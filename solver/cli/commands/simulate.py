@@ -14,6 +14,7 @@ import numpy as np
 from mancal.cli.commands._common import (add_system_argument, figure_output, parse_vector, positive_float,
                                          print_json, state_labels)
 from mancal.errors import ArgumentError, MancalWarning, NumericalError, ResourceError
+from mancal.laws.dispatch import sign_convention_hint
 
 NAME = "simulate"
 HELP = "simulate u = F x on the averaged (LTI), time-periodic (LTP) or nonlinear model"
@@ -104,8 +105,10 @@ def warn_if_not_stabilizing(system, F, source: str) -> float:
     """Warn (one line on stderr) when ``A + B F`` is not Hurwitz; return its spectral abscissa."""
     absc = float(np.max(np.linalg.eigvals(system.A + system.B @ F).real))
     if absc >= 0:
+        hint = sign_convention_hint(system, F)
         warnings.warn(f"the {source} does not stabilize the averaged model: spectral abscissa of A + B F "
-                      f"is {absc:+.4g} 1/s, the response grows", MancalWarning, stacklevel=2)
+                      f"is {absc:+.4g} 1/s, the response grows{'; ' + hint if hint else ''}", MancalWarning,
+                      stacklevel=2)
     return absc
 
 
