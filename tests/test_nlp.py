@@ -3,7 +3,7 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from mancal.nlp.certificate import _grid_costs
+from mancal.nlp.certificate import grid_costs
 from mancal.nlp.lambda_max import LambdaMaxCost
 from mancal.nlp.lqcost import LQProblem, evaluate, scale_problem
 from mancal.laws.lqr import lqr_gain
@@ -299,7 +299,7 @@ def test_grid_costs_match_exact_evaluation(academic):
     prob, s = _problem(academic, "pd2p")
     rng = np.random.default_rng(0)
     pts = rng.uniform(-8, 2, size=(200, 2))
-    Jg = _grid_costs(prob, pts, None)
+    Jg = grid_costs(prob, pts, None)
     for th, J in zip(pts, Jg):
         e = evaluate(prob, th)
         if e.stable:

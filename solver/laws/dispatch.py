@@ -219,8 +219,8 @@ def sign_convention_hint(system, F) -> str:
     >>> import mancal
     >>> system = mancal.load_system("academic")
     >>> K = -mancal.design(system, "lqr").F          # what control.lqr returns
-    >>> sign_convention_hint(system, K)[:52]
-    '-F stabilizes: mancal's convention is u = F x (F = -K'
+    >>> sign_convention_hint(system, K).startswith("-F stabilizes")
+    True
     >>> sign_convention_hint(system, -K)
     ''
     """

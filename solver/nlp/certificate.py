@@ -6,8 +6,9 @@ order sufficient condition: gradient zero and Hessian positive definite make the
 local minimum -- the question the thesis left open) and the spectral abscissa.
 
 :func:`global_check`, for two-parameter structures, evaluates the cost on a grid over a box
-of the parameter plane (vectorised: one batched eigendecomposition per grid, ``P`` from the
-diagonalized Lyapunov equation), keeps the stabilizing points, takes every grid point that is
+of the parameter plane (vectorised: a Routh-Hurwitz screen of the characteristic polynomials,
+interpolated exactly in the two parameters, drops the unstable points; one batched
+eigendecomposition of the rest, ``P`` from the diagonalized Lyapunov equation), keeps the stabilizing points, takes every grid point that is
 no worse than its eight neighbours as a candidate, refines each candidate with the reduced
 Newton method and reports the distinct local minima and whether the given optimum is the best
 of them. The box starts at four times the optimum's size and is doubled while a candidate sits
@@ -26,7 +27,8 @@ from mancal.nlp.lambda_max import LambdaMaxCost
 from mancal.errors import ArgumentError
 from mancal.linalg.stability import abscissa_is_hurwitz
 
-__all__ = ["Certificate", "LocalMinimum", "GlobalCheck", "certify", "global_check", "relative_stationarity"]
+__all__ = ["Certificate", "LocalMinimum", "GlobalCheck", "certify", "global_check", "relative_stationarity",
+           "grid_costs"]
 
 
 def relative_stationarity(scaling: Scaling, e: Evaluation) -> float:
@@ -166,36 +168,142 @@ class GlobalCheck:
         }
 
 
-def _grid_costs(problem: LQProblem, thetas: np.ndarray, D: np.ndarray | None, chunk: int = 4096) -> np.ndarray:
+def _poly_from_roots(roots: np.ndarray) -> np.ndarray:
+    """Monic polynomial coefficients (leading first) from roots, batched: shape (N, n) -> (N, n + 1)."""
+    c = np.zeros((roots.shape[0], roots.shape[1] + 1), dtype=complex)
+    c[:, 0] = 1.0
+    for k in range(roots.shape[1]):
+        c[:, 1:k + 2] = c[:, 1:k + 2] - roots[:, k:k + 1] * c[:, 0:k + 1]
+    return c.real
+
+
+def _charpoly_on_points(problem: LQProblem, thetas: np.ndarray) -> np.ndarray:
+    """Characteristic polynomial coefficients of ``A + B F(theta)`` at many points, shape (N, n + 1).
+
+    ``A_F`` is affine in the two parameters, so its coefficient of ``s^(n-j)`` is a polynomial
+    of degree at most ``j <= n`` in each: it is interpolated exactly (to rounding) from
+    ``(n+1)^2`` Chebyshev nodes of the points' bounding box, each from one eigenvalue solve,
+    and evaluated at every point with two small Chebyshev-Vandermonde products.
+    """
+    n = problem.A.shape[0]
+    lo, hi = thetas.min(axis=0), thetas.max(axis=0)
+    half = np.where(hi > lo, 0.5 * (hi - lo), 1.0)
+    mid = 0.5 * (hi + lo)
+    nodes = np.cos(np.pi * (np.arange(n + 1) + 0.5) / (n + 1))           # in (-1, 1)
+    vander = np.polynomial.chebyshev.chebvander(nodes, n)               # (n+1, n+1)
+    N1, N2 = np.meshgrid(nodes, nodes, indexing="ij")
+    th_nodes = mid + half * np.column_stack([N1.ravel(), N2.ravel()])
+    F = problem.offset[None] + np.tensordot(th_nodes, problem.basis, axes=1)
+    AF = problem.A[None] + problem.B[None] @ F
+    vals = _poly_from_roots(np.linalg.eigvals(AF)).reshape(n + 1, n + 1, n + 1)  # (node1, node2, coefficient)
+    inv = np.linalg.inv(vander)
+    coef = np.einsum("ai,ijc,bj->abc", inv, vals, inv)                  # Chebyshev coefficients
+    x = (thetas - mid) / half
+    T1 = np.polynomial.chebyshev.chebvander(x[:, 0], n)
+    T2 = np.polynomial.chebyshev.chebvander(x[:, 1], n)
+    tmp = (T1 @ coef.reshape(n + 1, -1)).reshape(len(thetas), n + 1, n + 1)   # (point, node2 degree, coefficient)
+    return np.einsum("nbc,nb->nc", tmp, T2)
+
+
+def _maybe_hurwitz(c: np.ndarray, slack: float = 1e-6) -> np.ndarray:
+    """``False`` where the polynomials ``c`` (shape (N, n + 1), leading coefficient first) are
+    certainly not Hurwitz; ``True`` elsewhere.
+
+    Balanced by ``s = sigma z`` with ``sigma = |c_n|^(1/n)``, then the Routh array with every
+    row normalized to unit maximum (a positive scaling keeps the signs). A point is dropped
+    only when a coefficient or a first-column entry is below ``-slack``: a point near the
+    boundary, where rounding could flip a sign, goes on to the exact eigenvalue test.
+    """
+    N, n1 = c.shape
+    n = n1 - 1
+    with np.errstate(all="ignore"):
+        c = c / c[:, :1]
+        sigma = np.abs(c[:, n]) ** (1.0 / n)
+        sigma = np.where(np.isfinite(sigma) & (sigma > 0), sigma, 1.0)
+        c = c / sigma[:, None] ** np.arange(n1)[None, :]
+        finite = np.all(np.isfinite(c), axis=1)
+        c = c / np.max(np.abs(c), axis=1, keepdims=True)
+        ok = np.all(c > -slack, axis=1)
+        width = n // 2 + 1
+        prev, cur = np.zeros((N, width)), np.zeros((N, width))
+        prev[:, :len(range(0, n1, 2))] = c[:, 0::2]
+        cur[:, :len(range(1, n1, 2))] = c[:, 1::2]
+        for _ in range(n):
+            prev = prev / np.max(np.abs(prev), axis=1, keepdims=True)
+            cur = cur / np.max(np.abs(cur), axis=1, keepdims=True)
+            ok &= ~(cur[:, 0] < -slack)
+            lead = np.where(np.abs(cur[:, :1]) > slack, cur[:, :1], slack)
+            nxt = np.zeros_like(prev)
+            nxt[:, :-1] = prev[:, 1:] - prev[:, :1] / lead * cur[:, 1:]
+            prev, cur = cur, nxt
+    return ok | ~finite
+
+
+def grid_costs(problem: LQProblem, thetas: np.ndarray, D: np.ndarray | None = None, chunk: int = 4096,
+               screen: bool = True) -> np.ndarray:
     """Cost at many parameter points (``inf`` where not stabilizing), vectorised.
 
     Diagonalizes each closed loop, ``A_F = V diag(lam) V^-1``; then ``P = V^-H Ph V^-1`` with
     ``Ph_ij = -(V^H K V)_ij / (conj(lam_i) + lam_j)``. Accurate enough to locate basins (the
     candidates are refined by the exact Newton method).
+
+    Parameters
+    ----------
+    problem : LQProblem
+        Scaled problem.
+    thetas : ndarray, shape (N, k)
+        Normalized parameters.
+    D : ndarray, shape (n,), optional
+        Evaluate ``lambda_max(D P D)`` instead of ``tr(P W)``.
+    chunk : int
+        Points per batched eigendecomposition.
+    screen : bool
+        Two parameters: skip the eigendecomposition where a Routh-Hurwitz test of the
+        interpolated characteristic polynomial shows the loop unstable (the same values;
+        ``False`` decomposes every point, for comparison).
+
+    Returns
+    -------
+    ndarray, shape (N,)
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from mancal.nlp.lqcost import LQProblem
+    >>> prob = LQProblem(np.eye(1), np.eye(1), np.eye(1), np.eye(1), np.eye(1), np.ones((1, 1, 1)), np.zeros((1, 1)))
+    >>> grid_costs(prob, np.array([[-2.0], [0.5]])).round(4).tolist()  # P = (1 + 4) / 2 at F = -2
+    [2.5, inf]
     """
     out = np.full(len(thetas), np.inf)
     A, B, Q, R, W = problem.A, problem.B, problem.Q, problem.R, problem.W
-    for s in range(0, len(thetas), chunk):
-        th = thetas[s:s + chunk]
-        F = problem.offset[None] + np.tensordot(th, problem.basis, axes=1)
+    # Most of a box is not stabilizing: a Routh-Hurwitz screen on the interpolated
+    # characteristic polynomials drops those points before the eigendecompositions (~10 us
+    # each: without the screen they were 95 % of a PD2p design's time).
+    maybe = (_maybe_hurwitz(_charpoly_on_points(problem, thetas)) if screen and problem.k == 2
+             else np.ones(len(thetas), dtype=bool))
+    candidates = np.flatnonzero(maybe)
+    for s in range(0, len(candidates), chunk):
+        idx = candidates[s:s + chunk]
+        F = problem.offset[None] + np.tensordot(thetas[idx], problem.basis, axes=1)
         AF = A[None] + B[None] @ F
         lam, V = np.linalg.eig(AF)
         ok = abscissa_is_hurwitz(lam.real.max(axis=1), AF)
         if not ok.any():
             continue
-        lam, V, F = lam[ok], V[ok], F[ok]
+        lam, V, F, idx = lam[ok], V[ok], F[ok], idx[ok]
         K = Q[None] + np.swapaxes(F, 1, 2) @ R[None] @ F
         VH = np.conj(np.swapaxes(V, 1, 2))
         Kh = VH @ K @ V
         Ph = -Kh / (np.conj(lam)[:, :, None] + lam[:, None, :])
         Vi = np.linalg.inv(V)
-        P = (np.conj(np.swapaxes(Vi, 1, 2)) @ Ph @ Vi).real
+        ViH = np.conj(np.swapaxes(Vi, 1, 2))
         if D is None:
-            val = np.einsum("bij,ji->b", P, W)
+            # tr(P W) = tr(Ph Vi W Vi^H): one product fewer than forming P
+            val = np.einsum("bij,bji->b", Ph, Vi @ W[None] @ ViH).real
         else:
+            P = (ViH @ Ph @ Vi).real
             Pd = D[None, :, None] * P * D[None, None, :]
             val = np.linalg.eigvalsh(0.5 * (Pd + np.swapaxes(Pd, 1, 2)))[:, -1]
-        idx = np.flatnonzero(ok) + s
         good = np.isfinite(val) & (val > 0)
         out[idx[good]] = val[good]
     return out
@@ -243,7 +351,7 @@ def global_check(
         axis = np.linspace(-rho, rho, grid)
         T1, T2 = np.meshgrid(axis, axis, indexing="ij")
         pts = np.column_stack([T1.ravel(), T2.ravel()])
-        Jg = _grid_costs(problem, pts, lambda_scale).reshape(grid, grid)
+        Jg = grid_costs(problem, pts, lambda_scale).reshape(grid, grid)
         pad = np.pad(Jg, 1, constant_values=np.inf)
         is_min = np.isfinite(Jg)
         for di in (-1, 0, 1):
