@@ -65,7 +65,7 @@ _EXPORTS = {
     "stability_margins": "mancal.analysis.margins", "region_of_attraction": "mancal.analysis.attraction",
     # report
     "build_report": "mancal.report.thesis",
-    # beyond one design on the ideal loop (issues 9-11)
+    # beyond one design on the ideal loop
     "load_model_package": "mancal.model.package",
     "load_controller": "mancal.loop.controller", "Controller": "mancal.loop.controller",
     "design_from_spec": "mancal.loop.spec", "simulate_realistic": "mancal.simulation.realistic",
@@ -89,6 +89,8 @@ def __getattr__(name: str) -> Any:
         value = getattr(importlib.import_module(module), name)
     elif name in _SUBMODULES:
         value = importlib.import_module(f"{__name__}.{name}")
+    elif name == "__version__":
+        value = _installed_version()
     else:
         raise AttributeError(f"module 'mancal' has no attribute {name!r}")
     globals()[name] = value
@@ -96,12 +98,16 @@ def __getattr__(name: str) -> Any:
 
 
 def __dir__() -> list[str]:
-    return sorted(set(globals()) | set(__all__) | set(_SUBMODULES))
+    # The API only: the exports, the subpackages and the version, not this module's helpers.
+    return sorted({*__all__, *_SUBMODULES, "__version__"})
 
 
-try:
-    from importlib.metadata import PackageNotFoundError, version as _version
+def _installed_version() -> str:
+    """The installed distribution's version (``"unknown"`` in a source tree that is not installed);
+    read on first use of ``mancal.__version__``, since importlib.metadata costs start-up time."""
+    from importlib.metadata import PackageNotFoundError, version
 
-    __version__: str = _version("mancal")
-except PackageNotFoundError:  # a source tree that is not installed
-    __version__ = "unknown"
+    try:
+        return version("mancal")
+    except PackageNotFoundError:
+        return "unknown"

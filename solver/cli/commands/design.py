@@ -5,7 +5,8 @@ from __future__ import annotations
 import argparse
 import sys
 import textwrap
-from importlib import resources
+import importlib.util
+from pathlib import Path
 
 import numpy as np
 
@@ -43,8 +44,9 @@ def shipped_spec_names() -> list[str]:
     >>> "proto-pd" in shipped_spec_names()
     True
     """
-    folder = resources.files("mancal.loop.data.specs")
-    return sorted(p.name[:-len(".toml")] for p in folder.iterdir() if p.name.endswith(".toml"))
+    # find_spec locates the package without running its __init__ (which imports the loop design)
+    folder = Path(importlib.util.find_spec("mancal.loop").submodule_search_locations[0]) / "data" / "specs"
+    return sorted(p.stem for p in folder.glob("*.toml"))
 
 
 def configure(parser: argparse.ArgumentParser) -> None:

@@ -43,7 +43,6 @@ def run(args: argparse.Namespace) -> int:
     from mancal.errors import ArgumentError
     from mancal.guards import check_region_budget
     from mancal.model.systems import load_system
-    from mancal.plot.region import plot_region
 
     # Refuse from the arguments alone, before any work: the figure's path, the angles, the budget.
     out = figure_output(args.out if args.out is not None or args.json else "region.png")
@@ -65,7 +64,11 @@ def run(args: argparse.Namespace) -> int:
                             f"system {system.name!r} has n = {system.n}, m = {system.m}")
     region = stabilizing_region(system, center, angles=(angles[0], angles[1]), step_deg=args.step_deg,
                                 tol=args.tol, method=args.method)
-    files = plot_region(region, out) if out is not None else []
+    files = []
+    if out is not None:
+        from mancal.plot.region import plot_region  # matplotlib only when a figure is written
+
+        files = plot_region(region, out)
     if args.json:
         print_json(region.to_dict() | {"files": [str(f) for f in files]})
     else:
