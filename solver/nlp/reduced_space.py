@@ -298,6 +298,7 @@ def newton(
     dense_limit: int = 60,
     max_backtracks: int = 60,
     fallback: bool = True,
+    max_total: int | None = None,
 ) -> NewtonResult:
     """Minimize ``J(theta)`` over stabilizing gains by a globalized Newton method.
 
@@ -335,6 +336,9 @@ def newton(
     max_backtracks : int
     fallback : bool
         Run phases 2 and 3 when phase 1 does not converge (default True).
+    max_total : int, optional
+        Limit on the iterations of all phases together (a phase gets what the earlier ones
+        left; none runs once it is spent); default: only ``max_iter`` per phase.
 
     Returns
     -------
@@ -365,7 +369,12 @@ def newton(
     if not e.stable:
         raise ArgumentError("newton: the starting gain is not stabilizing")
     run = _Run(cost=cost, order=order, tol=float(tol), stationarity=stationarity, e=e, history=[])
-    converged, message = _line_search_phase(run, int(max_iter), dense, max_backtracks)
+
+    def left(n: int) -> int:
+        # What a phase may use: its own limit, within what the earlier phases left of max_total.
+        return int(n) if max_total is None else min(int(n), max(0, int(max_total) - run.iterations))
+
+    converged, message = _line_search_phase(run, left(max_iter), dense, max_backtracks)
     # The fallback phases need the noise level of J: on an ill-conditioned loop
     # (||A_F|| ~ 1e7) a "decrease" below the rounding error of J is noise, and BFGS will
     # happily descend into it (seen: a full-structure design whose true cost went up by
@@ -379,17 +388,19 @@ def newton(
         # hid a decrease of 5e-5 relative behind a prediction of 1e-10. What they gain is
         # kept only beyond the rounding error of J.
         notes = []
-        if dense:
-            converged, tr_message = _trust_region_phase(run, int(max_iter))
+        if dense and left(max_iter) > 0:
+            converged, tr_message = _trust_region_phase(run, left(max_iter))
             notes.append(f"trust-region phase ({tr_message})")
             if run.order == 1:
                 run.e = cost.derivatives(run.e, 1)
-        if not converged:
-            converged, bfgs_message = _bfgs_phase(run, max(50, 20 * cost.k))
+        if not converged and left(max(50, 20 * cost.k)) > 0:
+            converged, bfgs_message = _bfgs_phase(run, left(max(50, 20 * cost.k)))
             notes.append(f"BFGS phase ({bfgs_message})")
-            if not converged:
-                converged, message2 = _line_search_phase(run, int(max_iter), dense, max_backtracks)
+            if not converged and left(max_iter) > 0:
+                converged, message2 = _line_search_phase(run, left(max_iter), dense, max_backtracks)
                 notes.append(f"Newton again ({message2})")
+        if not converged and max_total is not None and left(1) == 0:
+            notes.append(f"the iteration limit of {max_total} over all phases is spent")
         gain = first.J - run.e.J
         if not converged and gain <= 2.0 * (noise + float(noise_of(run.e))):
             # No decrease beyond the rounding error of J: keep the first phase's point.

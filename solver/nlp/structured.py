@@ -69,6 +69,8 @@ METHODS = ("nlp-reduced", "nlp")
 #: this: below the 8 significant digits to which costs are printed.
 OPTIMALITY_RTOL = 1e-8
 DEFAULT_GRID = 121
+#: Iterations per Newton phase when no ``max_iter`` is given (IPOPT gets five times as many).
+PHASE_ITERATIONS = 200
 
 #: The result type of every design; the name is kept for callers of the structured NLPs.
 StructuredDesign = Design
@@ -128,12 +130,12 @@ def criterion_weight(criterion: str, n: int, x0=None, W=None) -> np.ndarray:
     return check_weight(check_matrix(W, "W", (n, n)), "W", nonzero=True)
 
 
-def _check_options(criterion: str, method: str, tol, max_iter) -> tuple[float, int]:
+def _check_options(criterion: str, method: str, tol, max_iter) -> tuple[float, int | None]:
     if criterion not in CRITERIA:
         raise ArgumentError(f"criterion must be one of {', '.join(CRITERIA)}, got {criterion!r}")
     if method not in METHODS:
         raise ArgumentError(f"method must be one of {', '.join(METHODS)}, got {method!r}")
-    return check_tol(tol), check_max_iter(max_iter)
+    return check_tol(tol), (None if max_iter is None else check_max_iter(max_iter))
 
 
 # ----------------------------------------------------------------------------------------------
@@ -232,7 +234,9 @@ def _solve_reduced(prob: _Scaled, theta_s: np.ndarray, tol: float, max_iter: int
     def measure(e):
         return relative_stationarity(sc, e)
 
-    r = newton(model, theta_s, tol=tol, max_iter=max_iter, stationarity=measure)
+    # An explicit max_iter limits the iterations of all of Newton's phases together.
+    r = newton(model, theta_s, tol=tol, max_iter=max_iter or PHASE_ITERATIONS, stationarity=measure,
+               max_total=max_iter)
     notes = [f"Newton: {r.message} after {r.iterations} iterations"]
     if prob.criterion == "lambda_max" and r.converged and model.multiplicity(r.evaluation) > 1:
         notes.append(f"the {model.multiplicity(r.evaluation)} largest eigenvalues of P coincide at the "
@@ -240,7 +244,7 @@ def _solve_reduced(prob: _Scaled, theta_s: np.ndarray, tol: float, max_iter: int
                      "mean is <= lambda_max with equality there, the point is a local minimum of lambda_max")
     if prob.criterion == "lambda_max" and not r.converged:
         fr = solve_full_space(prob.problem, r.theta, criterion="lambda_max", lambda_scale=prob.D,
-                              max_iter=max_iter * 5)
+                              max_iter=5 * PHASE_ITERATIONS if max_iter is None else max(1, max_iter - r.iterations))
         notes.append("Newton did not converge (lambda_max is nonsmooth where the largest eigenvalues "
                      f"cross): re-solved by the full-space epigraph NLP ({fr.status}, "
                      f"{fr.iterations} iterations)")
@@ -252,7 +256,7 @@ def _solve_reduced(prob: _Scaled, theta_s: np.ndarray, tol: float, max_iter: int
 def _solve_ipopt(prob: _Scaled, theta_s: np.ndarray, tol: float, max_iter: int) -> _Solution:
     model, sc = prob.model, prob.scaling
     fr = solve_full_space(prob.problem, theta_s, criterion="lambda_max" if prob.criterion == "lambda_max" else "trace",
-                          lambda_scale=prob.D, max_iter=max_iter * 5)
+                          lambda_scale=prob.D, max_iter=5 * PHASE_ITERATIONS if max_iter is None else max_iter)
     theta, converged, history = fr.theta, bool(fr.success), ()
     notes = [f"IPOPT: {fr.status} after {fr.iterations} iterations "
              f"({fr.n_variables} variables, {fr.n_constraints} constraints; "
@@ -263,18 +267,19 @@ def _solve_ipopt(prob: _Scaled, theta_s: np.ndarray, tol: float, max_iter: int) 
         # The exact certificate decides: IPOPT may stop with e.g. "search direction too
         # small" at a point that is stationary to 1e-13.
         converged = bool(converged or stat_ip <= tol)
-        if stat_ip > tol:
+        polish = POLISH_ITERATIONS if max_iter is None else min(POLISH_ITERATIONS, max_iter - fr.iterations)
+        if stat_ip > tol and polish > 0:
             # IPOPT's tolerances are absolute in its own scaling; on ill-conditioned problems
             # they stop short of the relative stationarity asked for. A few Newton steps of
             # the reduced problem from IPOPT's point (inside the quadratic convergence
             # region) finish the job; reported, never hidden, and discarded if they fail.
-            r = newton(model, theta, tol=tol, max_iter=POLISH_ITERATIONS,
+            r = newton(model, theta, tol=tol, max_iter=polish,
                        stationarity=lambda e: relative_stationarity(sc, e))
             if r.converged:
                 theta, history, converged = r.theta, _records(prob, r.history), True
             notes.append(f"IPOPT's relative stationarity {stat_ip:.2e} > tol: "
                          + (f"polished by {r.iterations} reduced Newton iteration(s) to {r.stationarity:.2e}"
-                            if r.converged else f"{POLISH_ITERATIONS} reduced Newton iterations did not "
+                            if r.converged else f"{polish} reduced Newton iterations did not "
                                                 "reach it; IPOPT's point is kept"))
     return _Solution(theta, fr.iterations, converged, history, "nlp", tuple(notes))
 
@@ -392,7 +397,7 @@ def design_structured(
     W=None,
     init=None,
     tol: float = 1e-10,
-    max_iter: int = 200,
+    max_iter: int | None = None,
     global_check_grid: int | None = None,
 ) -> Design:
     """Optimal gain within a linear structure, certified and guaranteed stabilizing.
@@ -415,8 +420,10 @@ def design_structured(
         Default: the LQR gain, projected. Need not stabilize.
     tol : float
         Relative stationarity ``||grad J|| ||theta|| / J`` to reach, ``0 < tol < 1``.
-    max_iter : int
-        Newton iterations (``nlp-reduced``); IPOPT gets ``5 * max_iter``.
+    max_iter : int, optional
+        Limit on the iterations, all phases together (``nlp-reduced``: Newton, trust region,
+        BFGS; ``nlp``: IPOPT and its polishing Newton steps). Default: 200 per Newton phase,
+        1000 for IPOPT.
     global_check_grid : int, optional
         Points per axis of the global check (two-parameter structures only); default 121
         for ``k = 2``; ``0`` disables it.

@@ -84,7 +84,7 @@ def run(args: argparse.Namespace) -> int:
     elif system.is_physical:
         print(f"  ({_PHYSICAL_LEGEND})")
         p = system.parameters
-        print(f"  alpha = {data['alpha']:.6g}   (|H(jw)| at w = {p.w:.6g} rad/s, sigma = {p.sigma:g})")
+        print(f"  alpha = {data['alpha']:.6g}   (dimensionless: |H(jw)| at w = {p.w:.6g} rad/s, sigma = {p.sigma:g})")
         print(f"  beta  = {data['beta']:.6g} rad ({np.degrees(data['beta']):.4g} deg)")
         print(f"  k_p   = {data['k_p']:.6g} N/m   (bearing stiffness 2 k_p = {2 * data['k_p']:.6g} N/m)")
         print(f"  k_i   = {data['k_i']:.6g} N/A")
@@ -92,9 +92,12 @@ def run(args: argparse.Namespace) -> int:
             print(f"  note: {key} = {value:g} is outside its plausible range, acknowledged by the parameter "
                   f"file ([acknowledged]; see mancal audit)")
     with np.printoptions(precision=5, linewidth=130, suppress=False):
-        print("A =")
+        # Entry (i, j) is in units of x_i' per unit of x_j (per unit of u_j for B): 1/s and 1/s^2
+        # on a motor-bearing's positions and velocities, m/(s^2 A) for its inputs.
+        units = system.is_physical or any(system.state_units)
+        print("A (units of x_i' per unit of x_j) =" if units else "A =")
         print(system.A)
-        print("B =")
+        print("B (units of x_i' per unit of u_j) =" if units else "B =")
         print(system.B)
     print("open-loop eigenvalues (1/s):" if system.is_physical else "open-loop eigenvalues:")
     for re, im in data["eigenvalues"]:

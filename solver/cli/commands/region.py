@@ -72,9 +72,10 @@ def run(args: argparse.Namespace) -> int:
     if args.json:
         print_json(region.to_dict() | {"files": [str(f) for f in files]})
     else:
-        print(f"{region.angles_deg.size} rays from ({region.center[0]:.6g}, {region.center[1]:.6g}), "
-              f"{region.n_unbounded} unbounded (stable to distance {region.max_radius:.3g}); "
-              f"wrote {', '.join(str(f) for f in files)}")
+        pu, du = (" A/m", " A s/m") if system.is_physical else ("", "")
+        print(f"{region.angles_deg.size} rays from (p, d) = ({region.center[0]:.6g}{pu}, {region.center[1]:.6g}{du}), "
+              f"{region.n_unbounded} unbounded (stable to distance {region.max_radius:.3g} in the (p, d) plane); "
+              f"wrote {', '.join(str(f) for f in files) or 'no figure'}")
     if region.n_unbounded:
         print(f"note: {region.n_unbounded} ray(s) stay stable out to distance {region.max_radius:.3g}",
               file=sys.stderr)
