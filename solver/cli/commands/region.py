@@ -26,8 +26,11 @@ def configure(parser: argparse.ArgumentParser) -> None:
                              "default region.png without --json, no figure with --json; --out is an alias)")
     parser.add_argument("--step-deg", type=positive_float, default=0.125,
                         help="ray angle step in degrees (default 0.125)")
-    parser.add_argument("--angles", default="-45,180", metavar="FROM,TO",
-                        help="first and last ray angle in degrees (default -45,180)")
+    # The full circle by default: the thesis's -45..180 deg leaves the lower-left quadrant (more
+    # negative p and d, where the region extends) unsampled in the figure.
+    parser.add_argument("--angles", default="-180,180", metavar="FROM,TO",
+                        help="first and last ray angle in degrees (default -180,180, the full circle; the "
+                             "thesis's rays: -45,180)")
     parser.add_argument("--center", metavar="p,d",
                         help="stabilizing point (p, d) the rays start from (A/m, A s/m on a motor-bearing), e.g. "
                              "--center -4,-4.5 (default: the PD2p optimum)")
