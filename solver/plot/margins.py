@@ -12,6 +12,7 @@ Examples
 from __future__ import annotations
 
 import math
+import textwrap
 from pathlib import Path
 from typing import TYPE_CHECKING, Mapping, Sequence
 
@@ -110,6 +111,9 @@ def plot_sensitivities(results: "Mapping[str, MarginsResult]", path, *,
         ax.legend(fontsize=7, loc="lower left")
     axes[0].set_ylabel("input sensitivity |S| (dB)")
     if title:
-        fig.suptitle(title)
+        # Wrapped to the figure's width: one panel is narrower than a long gain-source title
+        # (about 11 characters of 9-point text per inch).
+        width_in = fig.get_size_inches()[0]
+        fig.suptitle(textwrap.fill(title, max(20, int(11 * width_in))), fontsize=9)
     fig.tight_layout()
     return save_png_svg(fig, path)
