@@ -158,3 +158,14 @@ def test_keyboard_interrupt_is_status_130(monkeypatch, capsys):
     monkeypatch.setattr(model, "run", interrupted)
     rc, _, err = run(capsys, "model")
     assert rc == 130 and err.strip() == "mancal model: interrupted"
+
+
+def test_region_figure_samples_the_full_circle_by_default(capsys, tmp_path):
+    rc, out, err = run(capsys, "region", "--system", "academic", "--json", "--step-deg", "15",
+                       "--figure", str(tmp_path / "r"))
+    assert rc == 0, err
+    angles = json.loads(out)["angles_deg"]
+    assert angles[0] == -180 and angles[-1] == 180  # the lower-left quadrant is traced
+    rc, out, _ = run(capsys, "region", "--system", "academic", "--json", "--step-deg", "15")
+    angles = json.loads(out)["angles_deg"]
+    assert rc == 0 and angles[0] == -45 and angles[-1] == 180  # boundary data: the thesis's rays

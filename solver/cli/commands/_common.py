@@ -21,7 +21,7 @@ from mancal.jsonable import to_jsonable
 __all__ = [
     "add_system_argument", "to_jsonable", "eigen_pairs", "print_json", "write_json", "parse_vector",
     "positive_float", "finite_float", "positive_int", "nonnegative_int", "figure_output", "state_labels",
-    "FIGURE_SUFFIXES",
+    "FIGURE_SUFFIXES", "SpelledAs", "flag_spelling",
 ]
 
 #: Suffixes accepted by ``--out FILE`` of the figure-writing commands (both files are written).
@@ -38,6 +38,30 @@ def add_system_argument(parser: argparse.ArgumentParser, default: str = "prototy
         help=f"shipped system name ({', '.join(shipped_systems())}), a TOML parameter file, or the folder "
              f"of a model package written by mancal derive --topology FILE --out DIR (default: {default})",
     )
+
+
+class SpelledAs(argparse.Action):
+    """``action=`` of a flag with aliases: stores the value and which spelling was given.
+
+    Messages then name the flag as the user wrote it (:func:`flag_spelling`).
+
+    Examples
+    --------
+    >>> p = argparse.ArgumentParser()
+    >>> _ = p.add_argument("--points", "--count", dest="count", type=int, action=SpelledAs)
+    >>> args = p.parse_args(["--count", "3"])
+    >>> args.count, flag_spelling(args, "count", "--points")
+    (3, '--count')
+    """
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        setattr(namespace, self.dest, values)
+        namespace.flag_spelling = {**(getattr(namespace, "flag_spelling", None) or {}), self.dest: option_string}
+
+
+def flag_spelling(args: argparse.Namespace, dest: str, default: str) -> str:
+    """The spelling under which flag ``dest`` was given (``default`` when it was not)."""
+    return (getattr(args, "flag_spelling", None) or {}).get(dest) or default
 
 
 def eigen_pairs(eigenvalues: np.ndarray) -> list[list[float]]:

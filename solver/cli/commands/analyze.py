@@ -6,8 +6,8 @@ import math
 
 import numpy as np
 
-from mancal.cli.commands._common import (add_system_argument, figure_output, positive_float, positive_int,
-                                         print_json)
+from mancal.cli.commands._common import (SpelledAs, add_system_argument, figure_output, flag_spelling,
+                                         positive_float, positive_int, print_json)
 from mancal.cli.commands.simulate import (add_gain_arguments, require_gain_source, resolve_gain,
                                           warn_if_not_stabilizing)
 from mancal.errors import ArgumentError
@@ -50,14 +50,14 @@ def configure(parser: argparse.ArgumentParser) -> None:
     add_system_argument(parser)
     add_gain_arguments(parser)
     parser.add_argument("--json", action="store_true", help="print the result as JSON")
-    parser.add_argument("--figure", "--out", dest="out", metavar="FILE",
+    parser.add_argument("--figure", "--out", dest="out", metavar="FILE", action=SpelledAs,
                         help="plot to FILE.png and FILE.svg (FILE may end in .png or .svg; --out is an alias)")
     g = parser.add_argument_group("floquet")
     g.add_argument("--omega", type=positive_float,
                    help="electrical frequency w (rad/s) of a matrix system (a motor-bearing uses its own; "
                         "change it in the parameter file)")
     g.add_argument("--no-sweep", action="store_true", default=None, help="skip the frequency sweep")
-    g.add_argument("--points", "--count", dest="count", type=positive_int,
+    g.add_argument("--points", "--count", dest="count", type=positive_int, action=SpelledAs,
                    help="frequency sweep points (default 200; --count is an alias)")
     g.add_argument("--w-min", type=positive_float, help="sweep start (rad/s; default w/20)")
     g.add_argument("--w-max", type=positive_float, help="sweep end (rad/s; default 4 w)")
@@ -73,7 +73,7 @@ def _check_flags(args, system) -> None:
     """Refuse, before any work, flags of another analysis and combinations that cannot be honoured."""
     for analysis, flags in _ONLY.items():
         if analysis != args.analysis:
-            given = [flag for key, flag in flags.items() if getattr(args, key) is not None]
+            given = [flag_spelling(args, key, flag) for key, flag in flags.items() if getattr(args, key) is not None]
             if given:
                 raise ArgumentError(f"{', '.join(given)} applies to analyze {analysis} only, not {args.analysis}")
     if args.analysis == "floquet":
@@ -87,21 +87,22 @@ def _check_flags(args, system) -> None:
                                 "electrical frequency in rad/s) for its ripple")
         sweeps = system.is_physical and bool(system.plant.period) and not args.no_sweep
         if not sweeps:
-            extra = [f for k, f in (("count", "--points"), ("w_min", "--w-min"), ("w_max", "--w-max"),
-                                    ("curves", "--curves")) if getattr(args, k) is not None]
+            extra = [flag_spelling(args, k, f) for k, f in (("count", "--points"), ("w_min", "--w-min"),
+                                                            ("w_max", "--w-max"), ("curves", "--curves"))
+                     if getattr(args, k) is not None]
             if extra:
                 raise ArgumentError(f"{', '.join(extra)} configure the frequency sweep, which "
                                     f"{'--no-sweep skips' if args.no_sweep else 'a matrix system has not'}")
             if args.out:
-                raise ArgumentError("--figure plots the frequency sweep: it needs a motor-bearing system and no "
-                                    "--no-sweep")
+                raise ArgumentError(f"{flag_spelling(args, 'out', '--figure')} plots the frequency sweep: it needs a "
+                                    "motor-bearing system and no --no-sweep")
         else:
             from mancal.guards import check_sweep_budget
 
             count = 200 if args.count is None else args.count
             if count < 2:
-                raise ArgumentError(f"--points must be at least 2, got {count}")
-            check_sweep_budget(count, flag="--points")
+                raise ArgumentError(f"{flag_spelling(args, 'count', '--points')} must be at least 2, got {count}")
+            check_sweep_budget(count, flag=flag_spelling(args, "count", "--points"))
             w0 = float(system.plant.omega)
             lo = args.w_min if args.w_min is not None else w0 / 20
             hi = args.w_max if args.w_max is not None else 4 * w0
@@ -295,7 +296,8 @@ def run(args) -> int:
             raise ArgumentError(f"analyze {args.analysis} needs a state feedback (--law/--gain); --controller "
                                 "analyses the realistic loop at the sensor point (omit the analysis or give margins)")
         if args.out:
-            raise ArgumentError("--figure applies to --law/--gain (no plot of the controller analysis yet)")
+            raise ArgumentError(f"{flag_spelling(args, 'out', '--figure')} applies to --law/--gain (no plot of the "
+                                "controller analysis yet)")
         system = load_system(args.system)
         args.analysis = "margins"
         _check_flags(args, system)
@@ -303,7 +305,7 @@ def run(args) -> int:
         return 0
     if args.analysis is None:
         raise ArgumentError("give the analysis (floquet, margins or attraction) with --law/--gain")
-    out = figure_output(args.out)
+    out = figure_output(args.out, flag=flag_spelling(args, "out", "--figure"))
     system = load_system(args.system)
     _check_flags(args, system)
     args.out = None if out is None else str(out)

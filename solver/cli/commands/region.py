@@ -4,16 +4,22 @@ from __future__ import annotations
 import argparse
 import sys
 
-from mancal.cli.commands._common import (add_system_argument, figure_output, parse_vector, positive_float,
-                                         print_json)
+from mancal.cli.commands._common import (SpelledAs, add_system_argument, figure_output, flag_spelling,
+                                         parse_vector, positive_float, print_json)
 
 NAME = "region"
 HELP = "draw the stabilizing region of the two-parameter PD gain F = [pI, dI]"
 DESCRIPTION = """Trace the boundary of the (p, d) region where F = [pI, dI] stabilizes, along rays
 from a stabilizing center (thesis ch. 6.2), and write it as PNG and SVG (region.png and
-region.svg in the working directory unless --out is given; with --json, a figure is written
-only when --out is given)."""
+region.svg in the working directory unless --figure is given; with --json, a figure is written
+only when --figure is given). Gains act as u = F x; p in A/m and d in A s/m on a motor-bearing."""
 ORDER = 30
+
+#: Default rays of the boundary data (the thesis's ch. 6.2) and of a figure: the thesis's range
+#: leaves the lower-left quadrant (more negative p and d, where the region extends) unsampled,
+#: so a figure gets the full circle.
+THESIS_ANGLES = "-45,180"
+FIGURE_ANGLES = "-180,180"
 
 #: Smallest --tol: below it a bracket is within the rounding error of a boundary distance.
 MIN_TOL = 1e-10
@@ -21,16 +27,14 @@ MIN_TOL = 1e-10
 
 def configure(parser: argparse.ArgumentParser) -> None:
     add_system_argument(parser)
-    parser.add_argument("--figure", "--out", dest="out", default=None, metavar="FILE",
+    parser.add_argument("--figure", "--out", dest="out", default=None, metavar="FILE", action=SpelledAs,
                         help="output figure: FILE.png and FILE.svg are written (FILE may end in .png or .svg; "
                              "default region.png without --json, no figure with --json; --out is an alias)")
     parser.add_argument("--step-deg", type=positive_float, default=0.125,
                         help="ray angle step in degrees (default 0.125)")
-    # The full circle by default: the thesis's -45..180 deg leaves the lower-left quadrant (more
-    # negative p and d, where the region extends) unsampled in the figure.
-    parser.add_argument("--angles", default="-180,180", metavar="FROM,TO",
-                        help="first and last ray angle in degrees (default -180,180, the full circle; the "
-                             "thesis's rays: -45,180)")
+    parser.add_argument("--angles", default=None, metavar="FROM,TO",
+                        help=f"first and last ray angle in degrees (default: {FIGURE_ANGLES} -- the full circle "
+                             f"-- when a figure is written, else the thesis's {THESIS_ANGLES})")
     parser.add_argument("--center", metavar="p,d",
                         help="stabilizing point (p, d) the rays start from (A/m, A s/m on a motor-bearing), e.g. "
                              "--center -4,-4.5 (default: the PD2p optimum)")
@@ -48,10 +52,12 @@ def run(args: argparse.Namespace) -> int:
     from mancal.model.systems import load_system
 
     # Refuse from the arguments alone, before any work: the figure's path, the angles, the budget.
-    out = figure_output(args.out if args.out is not None or args.json else "region.png")
-    angles = parse_vector(args.angles, "--angles", 2, what="first and last angle in degrees")
+    out = figure_output(args.out if args.out is not None or args.json else "region.png",
+                        flag=flag_spelling(args, "out", "--figure"))
+    text = args.angles or (FIGURE_ANGLES if out is not None else THESIS_ANGLES)
+    angles = parse_vector(text, "--angles", 2, what="first and last angle in degrees")
     if not angles[0] < angles[1]:
-        raise ArgumentError(f"--angles must be FROM,TO with FROM < TO, got {args.angles!r}")
+        raise ArgumentError(f"--angles must be FROM,TO with FROM < TO, got {text!r}")
     check_region_budget((angles[0], angles[1]), args.step_deg, flag="--step-deg")
     from mancal.analysis.region import DEFAULT_RADIUS
 
