@@ -147,6 +147,12 @@ def join_negative_values(parser: argparse.ArgumentParser, argv: list[str]) -> li
     return out
 
 
+# The module's documentation (the API pages) shows the same vocabulary as the help.
+__doc__ = (__doc__ or "") + ("\nThe flags that several commands share mean the same in each (``mancal --help``, "
+                             "and the end of every ``mancal COMMAND --help``)::\n"
+                             + "".join(f"    {line}" if line.strip() else line
+                                       for line in VOCABULARY.splitlines(keepends=True)))
+
 #: The exit statuses, as ``mancal --help`` lists them (the table of this module's docstring).
 EXIT_STATUS_HELP = """
 Exit status:
