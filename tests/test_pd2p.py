@@ -173,3 +173,52 @@ def test_absurd_tol_refused(acad):
     for tol in (1.0, 1e9, float("inf"), float("nan")):
         with pytest.raises(ValueError, match="tol must be a positive number below 1"):
             pd2p(acad, tol=tol)
+
+
+def _pd2p_grid(system, half_width_factor=4.0, grid=61):
+    """The scaled PD2p problem of ``system`` and a grid over the global check's first box."""
+    from mancal.laws.structure import resolve_structure
+    from mancal.nlp.lqcost import scale_problem
+    from mancal.laws.cost import system_matrices
+    from mancal.nlp.structured import criterion_weight
+    import mancal
+
+    A, B, Q, R = system_matrices(system)
+    n, m = B.shape
+    st = resolve_structure("pd2p", m, n)
+    problem, scaling = scale_problem(A, B, Q, R, criterion_weight("trace", n, None, None), st.basis, st.offset)
+    theta = scaling.to_scaled(mancal.design(system, "pd2p", global_check_grid=0).theta)
+    rho = half_width_factor * max(float(np.max(np.abs(theta))), 1.0)
+    axis = np.linspace(-rho, rho, grid)
+    T1, T2 = np.meshgrid(axis, axis, indexing="ij")
+    return problem, np.column_stack([T1.ravel(), T2.ravel()])
+
+
+def _random_second_order(seed: int):
+    """A random unstable second-order plant q'' = K q + C q' + B2 u with m = n/2 inputs, (A, B, Q, R)."""
+    rng = np.random.default_rng(seed)
+    p = int(rng.integers(1, 4))
+    K = rng.standard_normal((p, p)) + 2.0 * np.eye(p)   # open-loop unstable (positive stiffness)
+    C = 0.1 * rng.standard_normal((p, p))
+    B2 = np.eye(p) + 0.3 * rng.standard_normal((p, p))
+    A = np.block([[np.zeros((p, p)), np.eye(p)], [K, C]])
+    B = np.vstack([np.zeros((p, p)), B2])
+    return A, B, np.eye(2 * p), np.eye(p)
+
+
+@pytest.mark.parametrize("name", ["academic", "prototype", 1, 2, 3, 4])
+def test_global_check_screen_keeps_every_stabilizing_point(name):
+    # The Routh-Hurwitz screen may only skip points the exact test refuses: the screened grid
+    # must be the unscreened one, point for point (the same eigendecompositions give the same
+    # values, to rounding of the batch: 1e-12 relative).
+    from mancal.nlp.certificate import grid_costs
+
+    system = load_system(name) if isinstance(name, str) else _random_second_order(name)
+    for factor in (4.0, 16.0):
+        problem, pts = _pd2p_grid(system, factor)
+        full = grid_costs(problem, pts, screen=False)
+        fast = grid_costs(problem, pts)
+        assert np.array_equal(np.isfinite(full), np.isfinite(fast))
+        fin = np.isfinite(full)
+        assert fin.any() and not fin.all()
+        np.testing.assert_allclose(fast[fin], full[fin], rtol=1e-12)

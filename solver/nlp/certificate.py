@@ -229,12 +229,12 @@ def _maybe_hurwitz(c: np.ndarray, slack: float = 1e-6) -> np.ndarray:
         prev[:, :len(range(0, n1, 2))] = c[:, 0::2]
         cur[:, :len(range(1, n1, 2))] = c[:, 1::2]
         for _ in range(n):
-            prev = prev / np.max(np.abs(prev), axis=1, keepdims=True)
-            cur = cur / np.max(np.abs(cur), axis=1, keepdims=True)
-            ok &= ~(cur[:, 0] < -slack)
-            lead = np.where(np.abs(cur[:, :1]) > slack, cur[:, :1], slack)
+            ok &= ~(cur[:, 0] < -slack)  # a NaN (a zero pivot upstream) passes to the exact test
+            lead = cur[:, :1].copy()
+            lead[np.abs(lead) <= slack] = slack
             nxt = np.zeros_like(prev)
-            nxt[:, :-1] = prev[:, 1:] - prev[:, :1] / lead * cur[:, 1:]
+            nxt[:, :-1] = prev[:, 1:] - (prev[:, :1] / lead) * cur[:, 1:]
+            nxt /= np.max(np.abs(nxt), axis=1, keepdims=True)
             prev, cur = cur, nxt
     return ok | ~finite
 
