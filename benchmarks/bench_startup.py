@@ -8,8 +8,9 @@ heavy libraries the command imported (matplotlib, pandas, scipy.optimize, dask, 
 sympy), read from ``-X importtime``. A command should import only what it uses: no
 matplotlib without a figure, pandas only for sweeps.
 
-``--source DIR`` runs another checkout's ``solver/`` instead (e.g. an earlier commit
-extracted with ``git archive``), for a before/after comparison on the same machine.
+``--source DIR`` also runs another checkout's ``solver/`` (e.g. an earlier commit extracted
+with ``git archive``), interleaved with this one's runs, for a before/after comparison on the
+same machine under the same load.
 
 Run: ``python benchmarks/bench_startup.py [--repeat 5] [--source DIR]``.
 """
@@ -69,27 +70,31 @@ def _environment(source: str | None) -> dict:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--repeat", type=int, default=5)
-    ap.add_argument("--source", default=None, help="another checkout whose solver/ to run")
+    ap.add_argument("--source", default=None, help="another checkout whose solver/ to run as well")
     args = ap.parse_args()
-    env = _environment(args.source)
+    sources = {"this checkout": _environment(None)}
+    if args.source is not None:
+        sources[args.source] = _environment(args.source)
     py = sys.executable
     runs = {"python -c pass": [py, "-c", "pass"], "python -c 'import numpy'": [py, "-c", "import numpy"]}
     for cmd in COMMANDS:
         runs["mancal " + " ".join(cmd)] = [py, "-X", "importtime", "-m", "mancal.cli.main", *cmd]
-    times: dict[str, list[float]] = {k: [] for k in runs}
-    heavy: dict[str, set[str]] = {k: set() for k in runs}
+    keys = [(src, label) for label in runs for src in sources]
+    times: dict = {k: [] for k in keys}
+    heavy: dict = {k: set() for k in keys}
     for _ in range(args.repeat):
-        for label, argv in runs.items():
-            cpu, imported = _run(argv, env)
-            times[label].append(cpu)
-            heavy[label] |= imported
-    base = statistics.median(times["python -c 'import numpy'"])
-    print(f"source: {args.source or 'this checkout'}; median CPU of {args.repeat} interleaved runs; "
-          f"OPENBLAS_NUM_THREADS=1")
-    print(f"{'command':58s} {'CPU (s)':>8s} {'x numpy':>8s}  heavy imports")
-    for label in runs:
-        t = statistics.median(times[label])
-        print(f"{label:58s} {t:8.3f} {t / base:8.2f}  {', '.join(sorted(heavy[label])) or '-'}")
+        for src, label in keys:  # interleaved: a change of load hits every variant alike
+            cpu, imported = _run(runs[label], sources[src])
+            times[src, label].append(cpu)
+            heavy[src, label] |= imported
+    print(f"median CPU (user + system) of {args.repeat} interleaved runs; OPENBLAS_NUM_THREADS=1")
+    for src in sources:
+        base = statistics.median(times[src, "python -c 'import numpy'"])
+        print(f"\nsource: {src}")
+        print(f"{'command':58s} {'CPU (s)':>8s} {'x numpy':>8s}  heavy imports")
+        for label in runs:
+            t = statistics.median(times[src, label])
+            print(f"{label:58s} {t:8.3f} {t / base:8.2f}  {', '.join(sorted(heavy[src, label])) or '-'}")
 
 
 if __name__ == "__main__":
