@@ -98,7 +98,7 @@ def __getattr__(name: str) -> Any:
 
 
 def __dir__() -> list[str]:
-    # The API only: the exports, the subpackages and the version, not this module's helpers.
+    # The API only: the exports, the subpackages and the version, not this module's internals.
     return sorted({*__all__, *_SUBMODULES, "__version__"})
 
 
