@@ -245,6 +245,7 @@ def _run_controller(args: argparse.Namespace) -> int:
     from mancal.errors import ArgumentError
     from mancal.guards import prepare_output_file
     from mancal.loop.spec import design_from_spec, load_spec
+    from mancal.model.systems import load_system
 
     if args.spec is None:
         raise ArgumentError("law controller needs --spec FILE (or a shipped spec name)")
@@ -260,14 +261,24 @@ def _run_controller(args: argparse.Namespace) -> int:
     if args.json:
         print_json(data)
     else:
-        _print_controller(data)
+        _print_controller(data, physical=bool(getattr(load_system(data["system"]), "is_physical", False)))
     if not res.ok:
         print(f"mancal design: failed: {res.message or 'a constraint is not satisfied'}", file=sys.stderr)
         return EXIT_STATUS["failed result"]
     return 0
 
 
-def _print_controller(d: dict) -> None:
+#: Units of a fixed-order controller's gains by name prefix (sensor signals in m, currents in A).
+_CONTROLLER_UNITS = {"kp": " A/m", "kd": " A s/m", "ki": " A/(m s)", "p": " A/m", "d": " A s/m", "tau": " s"}
+
+
+def _controller_unit(name: str) -> str:
+    """The unit of a controller parameter (``kp2`` -> `` A/m``); ``""`` for a name not known."""
+    base = name.rstrip("0123456789")
+    return _CONTROLLER_UNITS.get(base, "")
+
+
+def _print_controller(d: dict, physical: bool = True) -> None:
     out = sys.stdout
     sampled = d.get("discrete") is not None
     loop = d["loop"]
@@ -276,7 +287,8 @@ def _print_controller(d: dict) -> None:
     print(f"{d['form']} controller from spec {d['spec']} on {d['system']} ({where}; sensor "
           f"{loop['sensor']['bandwidth_hz']:g} Hz, amplifier {loop['amplifier']['bandwidth_hz']:g} Hz), "
           f"{d['criterion']} criterion: {'stabilizing' if d['stabilizing'] else 'NOT stabilizing'}", file=out)
-    print("parameters: " + ", ".join(f"{k} = {v:.6g}" for k, v in d["parameters"].items()), file=out)
+    print("parameters: " + ", ".join(f"{k} = {v:.6g}{_controller_unit(k) if physical else ''}"
+                                     for k, v in d["parameters"].items()), file=out)
     print(f"cost {d['cost']:.8g} (unconstrained {d['unconstrained']['cost']:.8g})", file=out)
     if d.get("penalty"):
         p = d["penalty"]
@@ -371,7 +383,11 @@ def _run_robust(args: argparse.Namespace) -> int:
               + (f" (alpha {alpha:g})" if risk == "cvar" else "") + f", {criterion} criterion: "
               f"{'stabilizes every design scenario' if rd.stabilizing else 'NOT stabilizing'}, "
               f"{'converged' if rd.converged else 'NOT converged'}", file=out)
-        print("theta = " + ", ".join(f"{t:.8g}" for t in rd.theta), file=out)
+        if structure == "pd2p":
+            pu, du = _gain_units(train.system)
+            print(f"p = {rd.theta[0]:.8g}{pu}   d = {rd.theta[1]:.8g}{du}", file=out)
+        else:
+            print("theta = " + ", ".join(f"{t:.8g}" for t in rd.theta), file=out)
         if nominal_risk is None:
             print(f"risk {rd.cost:.8g}; the nominal design does not stabilize every design scenario", file=out)
         else:
