@@ -114,3 +114,14 @@ def test_control_lqr_sign_is_named(capsys, tmp_path):
     # A gain that stabilizes gets no hint, and neither does one whose negative does not stabilize.
     assert sign_convention_hint(mancal.load_system("academic"), lqr.F) == ""
     assert sign_convention_hint(mancal.load_system("academic"), np.zeros((2, 4))) == ""
+
+
+@pytest.mark.parametrize("method", ["nlp-reduced", "fixed-point"])
+def test_cli_max_iter_one_is_one_iteration(capsys, method):
+    rc, out, err = run(capsys, "design", "pd2p", "--system", "academic", "--method", method, "--max-iter", "1",
+                       "--json")
+    d = json.loads(out)
+    assert d["iterations"] <= 1
+    # Either it converged in that iteration (exit 0) or it says it failed (exit 1), never both.
+    assert (rc == 0) == (d["converged"] and d["stabilizing"])
+    assert not (d["optimal"] and not d["converged"])
