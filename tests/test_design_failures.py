@@ -42,6 +42,9 @@ def test_lqrd_breakdown_json_flags(capsys):
     assert rc == 1
     assert d["start_gain_only"] is True and d["converged"] is False and d["optimal"] is False
     assert d["iterations"] == 0 and d["theta"] is None and d["channel_gains"] is None
+    # No gain of the design: neither the start gain nor its cost is reported as the design's.
+    assert d["F"] is None and d["cost_trace"] is None and d["cost_x0"] is None and d["eigenvalues"] == []
+    assert d["stabilizing"] is False
 
 
 def test_pd2p_breakdown_from_zero_gain_is_a_result_not_a_crash(capsys, tmp_path):

@@ -30,6 +30,11 @@ JSON_KEYS = (
     "time_s", "projection_residual", "stabilization", "global_check", "start_gain_only",
 )
 
+# Keys of Design.to_dict that describe the gain; null when no gain was reached (start_gain_only).
+_OF_THE_GAIN = ("F", "cost_trace", "cost_x0", "cost", "cost_lambda_max", "p", "d", "channel_gains", "theta",
+                "parameters", "gradient", "gradient_norm", "stationarity", "hessian_eigenvalues", "second_order",
+                "spectral_abscissa", "suboptimality", "global_check")
+
 # Structures whose gains are one (position, velocity) pair per channel.
 _PD_STRUCTURES = ("decentralized", "pd2p")
 
@@ -165,7 +170,9 @@ class Design:
     start_gain_only : bool
         The method stopped before its first update (a breakdown on the first iteration): ``F``
         is the gain it started from (the LQR gain by default), kept for reference and never a
-        result of ``law``. Such a design is never :attr:`ok`.
+        result of ``law``. Such a design is never :attr:`ok`, and :meth:`to_dict` reports no
+        gain (``F``, the costs, the certificate ``null``; ``eigenvalues`` empty;
+        ``stabilizing`` false).
 
     Notes
     -----
@@ -349,6 +356,9 @@ class Design:
             "global_check": None if self.global_check is None else self.global_check.to_dict(),
             "start_gain_only": bool(self.start_gain_only),
         }
+        if self.start_gain_only:
+            # No gain of this design exists: the start gain's numbers are not reported as its own.
+            out.update({k: None for k in _OF_THE_GAIN}, eigenvalues=[], stabilizing=False)
         if history:
             out["history"] = [h.to_dict() for h in self.history]
         return out

@@ -215,8 +215,9 @@ def _print_text(d, system=None) -> None:
     if not data.get("start_gain_only"):
         _print_costs(d, data, out)
     optimal = {True: "yes", False: "NO", None: "not checked"}[data.get("optimal")]
+    stabilizing = "no gain" if data.get("start_gain_only") else ("yes" if data["stabilizing"] else "NO")
     print(f"iterations {data['iterations']}, stopping rule met: {'yes' if data['converged'] else 'NO'}, "
-          f"certified optimal: {optimal}, stabilizing: {'yes' if data['stabilizing'] else 'NO'}", file=out)
+          f"certified optimal: {optimal}, stabilizing: {stabilizing}", file=out)
     if data.get("gradient_norm") is not None and not data.get("start_gain_only"):
         hess = ", ".join(f"{h:.4g}" for h in data["hessian_eigenvalues"])
         print(f"certificate ({data['criterion']}; {certificate_kind(data)}): |grad| = "
