@@ -178,7 +178,8 @@ def test_region_command(capsys, tmp_path):
                        "--center=-4,-4.5", "--json")
     assert rc == 0, err
     d = json.loads(out)
-    assert d["center"] == [-4.0, -4.5] and len(d["angles_deg"]) == 46
+    # With a figure the rays cover the full circle: -180..180 deg in 5 deg steps
+    assert d["center"] == [-4.0, -4.5] and len(d["angles_deg"]) == 73
     assert out_file.exists() and out_file.with_suffix(".svg").exists()
     rc, _, err = run(capsys, "region", "--system", "academic", "--out", str(out_file), "--center=0,0")
     assert rc == 3 and "does not stabilize" in err
