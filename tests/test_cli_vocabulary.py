@@ -169,3 +169,16 @@ def test_region_figure_samples_the_full_circle_by_default(capsys, tmp_path):
     rc, out, _ = run(capsys, "region", "--system", "academic", "--json", "--step-deg", "15")
     angles = json.loads(out)["angles_deg"]
     assert rc == 0 and angles[0] == -45 and angles[-1] == 180  # boundary data: the thesis's rays
+
+
+def test_t_end_and_figure_mean_the_same_in_bound_and_simulate(capsys, tmp_path):
+    outs = []
+    for flag in ("--t-end", "--horizon"):
+        rc, out, err = run(capsys, "bound", "--system", "academic", "--x0", "1,0,0,0", flag, "5", "--json")
+        assert rc == 0, err
+        outs.append(json.loads(out))
+    assert outs[0]["horizon_s"] == outs[1]["horizon_s"] == 5.0 and outs[0]["cost"] == outs[1]["cost"]
+    for flag in ("--figure", "--out"):
+        rc, _, err = run(capsys, "simulate", "--system", "academic", "--law", "lqr", "--model", "lti",
+                         "--t-end", "0.5", flag, str(tmp_path / flag[2:]))
+        assert rc == 0, err and (tmp_path / f"{flag[2:]}.png").is_file()

@@ -60,9 +60,10 @@ Flags mean the same in every command:
   --x0 V1,...,VN          initial state of the response or cost, one value per state (m, then
                           m/s on a motor-bearing); negative values: --x0 -1e-4,0,... works
   --design-x0 V1,...,VN   the x0 that a --law design optimizes for (design's --x0)
-  --t-end S               time horizon in s (simulate, analyze attraction; bound: --horizon)
-  --figure FILE           a figure: FILE.png and FILE.svg (region, analyze; --out is an alias
-                          there)
+  --t-end S               time horizon in s (simulate, analyze attraction, bound; bound's
+                          --horizon is an alias)
+  --figure FILE           a figure: FILE.png and FILE.svg (region, analyze, simulate; --out is
+                          an alias there)
   --out FILE|DIR          the file or folder the command's result is written to: design, a JSON
                           file; derive, sweep, reproduce, a folder
   --count N               scenarios drawn (sweep, design --scenarios)

@@ -72,8 +72,9 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--model", choices=("lti", "ltp", "nonlinear"), default="lti",
                         help="model (default lti; ltp and nonlinear need a physical system: a motor-bearing or a "
                              "model package)")
-    parser.add_argument("--horizon", type=positive_float, metavar="S",
-                        help="horizon T in s (default 10 time constants of the LQR loop, 21.6 ms on the prototype)")
+    parser.add_argument("--t-end", "--horizon", dest="horizon", type=positive_float, metavar="S",
+                        help="horizon T in s (default 10 time constants of the LQR loop, 21.6 ms on the prototype; "
+                             "--horizon is an alias)")
     parser.add_argument("--i-max", type=_limit("current limit"), metavar="A",
                         help="input limit |u_i| <= A (default the bias I_0; 'none' for no limit)")
     parser.add_argument("--gap-fraction", type=_limit("gap fraction", 1.0), default=0.8, metavar="F",

@@ -130,8 +130,9 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--stop", choices=("contact", "any", "none"), default="contact",
                         help="which limit event ends the simulation (default contact: a coil current "
                              "violation is reported and the response integrated on)")
-    parser.add_argument("--out", metavar="FILE",
-                        help="plot states 1 and 2 to FILE.png and FILE.svg (FILE may end in .png or .svg)")
+    parser.add_argument("--figure", "--out", dest="out", metavar="FILE",
+                        help="plot states 1 and 2 to FILE.png and FILE.svg (FILE may end in .png or .svg; --out is "
+                             "an alias)")
     parser.add_argument("--json", action="store_true", help="print the result as JSON")
     parser.add_argument("--samples", action="store_true", help="with --json: include t, x, u samples")
     c = parser.add_argument_group("realistic loop (--controller)")
