@@ -114,7 +114,8 @@ def test_design_out_writes_a_gain_file_that_analyze_reads(capsys, tmp_path):
     F = mancal.design(mancal.load_system("academic"), "lqr").F
     np.testing.assert_allclose(d["F"], F, rtol=1e-12)  # JSON prints 17 digits: round trip exact
     rc, out, err = run(capsys, "analyze", "margins", "--system", "academic", "--gain", str(path), "--json")
-    assert rc == 0, err and "stabilize" not in err
+    assert rc == 0, err
+    assert "does not stabilize" not in err
     rc, _, err = run(capsys, "design", "lqr", "--system", "academic", "--out", str(tmp_path / "x.txt"))
     assert rc == 2 and ".json" in err
 
@@ -181,4 +182,5 @@ def test_t_end_and_figure_mean_the_same_in_bound_and_simulate(capsys, tmp_path):
     for flag in ("--figure", "--out"):
         rc, _, err = run(capsys, "simulate", "--system", "academic", "--law", "lqr", "--model", "lti",
                          "--t-end", "0.5", flag, str(tmp_path / flag[2:]))
-        assert rc == 0, err and (tmp_path / f"{flag[2:]}.png").is_file()
+        assert rc == 0, err
+        assert (tmp_path / f"{flag[2:]}.png").is_file()
