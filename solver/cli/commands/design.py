@@ -22,8 +22,13 @@ Newton with exact adjoint gradient and Hessian, certified, never unstable), nlp 
 CasADi/IPOPT), fixed-point (the thesis's iterations: lqrd for an x0, pd2p Case II).
 Criteria (NLP methods): trace = tr(P)/n, x0 = x0'P x0 (Case I), lambda_max = largest eigenvalue of P;
 default x0 when --x0 is given, else trace.
-A design that does not converge, or converges to a non-stabilizing gain, exits with status 1
-and a one-line reason on stderr (with --json the result, stabilizing false, is still printed).
+A design that does not converge, or converges to a non-stabilizing gain, says FAILED, exits
+with status 1 and a one-line reason on stderr (with --json the result, stabilizing or converged
+false, is still printed); one that stopped before reaching any gain prints none (JSON: F null).
+"certified optimal" names its certificate: local (stationary, reduced Hessian positive
+definite) and, for two-parameter structures, global (the best minimum of a grid search); a
+design that did not converge is never certified. --max-iter limits the iterations of all of a
+method's phases together.
 controller: a fixed-order controller from the sensors on the realistic loop (sensor, amplifier,
 sampled controller with delay), from a spec file (TOML: form, loop, criterion, constraints;
 the shipped specs are listed under --spec); --json prints the controller file, --out writes it.
@@ -83,7 +88,8 @@ def configure(parser: argparse.ArgumentParser) -> None:
                         help="starting gain: lqr, decentralized, or a .npy/.csv/.json matrix file")
     parser.add_argument("--tol", type=positive_float,
                         help="stopping tolerance in (0, 1) (law's rule; default: the law's)")
-    parser.add_argument("--max-iter", type=positive_int, help="iteration limit")
+    parser.add_argument("--max-iter", type=positive_int, metavar="N",
+                        help="iteration limit, all phases of the method together (default: the method's)")
     parser.add_argument("--scenarios", metavar="SPEC",
                         help="laws pd2p and structured: one gain for the scenarios of a sweep spec (TOML or a "
                              "shipped name, e.g. prototype-envelope): robust design, validated on an independent "
