@@ -128,3 +128,11 @@ def test_cli_max_iter_one_is_one_iteration(capsys, method):
     # Either it converged in that iteration (exit 0) or it says it failed (exit 1), never both.
     assert (rc == 0) == (d["converged"] and d["stabilizing"])
     assert not (d["optimal"] and not d["converged"])
+
+
+def test_init_file_with_the_other_sign_is_named(capsys, tmp_path):
+    lqr = mancal.design(mancal.load_system("academic"), "lqr")
+    K = tmp_path / "K.npy"
+    np.save(K, -lqr.F)
+    rc, _, err = run(capsys, "design", "pd2p", "--system", "academic", "--method", "fixed-point", "--init", str(K))
+    assert "K.npy does not stabilize" in err and "u = F x" in err

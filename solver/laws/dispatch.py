@@ -261,10 +261,13 @@ def resolve_init(system, law: str, init, x0=None) -> np.ndarray | None:
         if not d.ok:
             raise ArgumentError(f"init 'decentralized': the LQRd design failed: {d.message}")
         return d.F
-    F = load_gain(init, (m, n)) if isinstance(init, (str, Path)) else check_matrix(init, "init", (m, n))
+    if not isinstance(init, (str, Path)):
+        return check_matrix(init, "init", (m, n))
+    F = load_gain(init, (m, n))
+    # A gain file may come from another tool's convention (u = -K x); say so when -F stabilizes.
     hint = sign_convention_hint((A, B, Q, R), F)
     if hint:
-        warnings.warn(f"the init gain does not stabilize; {hint}", MancalWarning, stacklevel=2)
+        warnings.warn(f"the init gain in {Path(init).name} does not stabilize; {hint}", MancalWarning, stacklevel=2)
     return F
 
 
