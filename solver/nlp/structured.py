@@ -242,9 +242,9 @@ def _solve_reduced(prob: _Scaled, theta_s: np.ndarray, tol: float, max_iter: int
         notes.append(f"the {model.multiplicity(r.evaluation)} largest eigenvalues of P coincide at the "
                      "solution and their mean is stationary with a positive definite Hessian: since the "
                      "mean is <= lambda_max with equality there, the point is a local minimum of lambda_max")
-    if prob.criterion == "lambda_max" and not r.converged:
-        fr = solve_full_space(prob.problem, r.theta, criterion="lambda_max", lambda_scale=prob.D,
-                              max_iter=5 * PHASE_ITERATIONS if max_iter is None else max(1, max_iter - r.iterations))
+    left = 5 * PHASE_ITERATIONS if max_iter is None else max_iter - r.iterations
+    if prob.criterion == "lambda_max" and not r.converged and left > 0:
+        fr = solve_full_space(prob.problem, r.theta, criterion="lambda_max", lambda_scale=prob.D, max_iter=left)
         notes.append("Newton did not converge (lambda_max is nonsmooth where the largest eigenvalues "
                      f"cross): re-solved by the full-space epigraph NLP ({fr.status}, "
                      f"{fr.iterations} iterations)")
