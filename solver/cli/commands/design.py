@@ -385,28 +385,37 @@ def _run_robust(args: argparse.Namespace) -> int:
     if args.json:
         print_json(data)
     else:
-        out = sys.stdout
-        print(f"robust {structure} over {train.size} scenarios of {spec.name} (seed {train.seed}), risk {risk}"
-              + (f" (alpha {alpha:g})" if risk == "cvar" else "") + f", {criterion} criterion: "
-              f"{'stabilizes every design scenario' if rd.stabilizing else 'NOT stabilizing'}, "
-              f"{'converged' if rd.converged else 'NOT converged'}", file=out)
-        if structure == "pd2p":
-            pu, du = _gain_units(train.system)
-            print(f"p = {rd.theta[0]:.8g}{pu}   d = {rd.theta[1]:.8g}{du}", file=out)
-        else:
-            print("theta = " + ", ".join(f"{t:.8g}" for t in rd.theta), file=out)
-        if nominal_risk is None:
-            print(f"risk {rd.cost:.8g}; the nominal design does not stabilize every design scenario", file=out)
-        else:
-            print(f"risk {rd.cost:.8g} against {nominal_risk:.8g} for the nominal design on the same scenarios "
-                  f"(ratio {rd.cost / nominal_risk:.4f})", file=out)
-        print(f"price of robustness: on the nominal machine the robust gain costs {J_rob_nom[0]:.8g} against the "
-              f"nominal optimum {J_nom_nom[0]:.8g} (ratio {price:.4f})", file=out)
-        for name, v in (("robust", v_rob), ("nominal", v_nom)):
-            print(f"validation on {v.size} independent scenarios (seed {v.seed}), {name}: stable fraction "
-                  f"{v.stable_fraction:.4%}, worst spectral abscissa {v.worst_abscissa:.5g} 1/s", file=out)
-        print(rd.message, file=out)
+        _print_robust(rd, train, spec.name, structure=structure, risk=risk, alpha=alpha, criterion=criterion,
+                      nominal_risk=nominal_risk, nominal_costs=(float(J_rob_nom[0]), float(J_nom_nom[0])),
+                      validations=(("robust", v_rob), ("nominal", v_nom)))
     if not (rd.stabilizing and rd.converged):
         print("mancal design: failed: the robust design did not converge", file=sys.stderr)
         return EXIT_STATUS["failed result"]
     return 0
+
+
+def _print_robust(rd, train, spec_name: str, *, structure: str, risk: str, alpha: float, criterion: str,
+                  nominal_risk: float | None, nominal_costs: tuple[float, float], validations) -> None:
+    """The text of ``design --scenarios``: the gain (with units), its risk, price and validated yield."""
+    out = sys.stdout
+    print(f"robust {structure} over {train.size} scenarios of {spec_name} (seed {train.seed}), risk {risk}"
+          + (f" (alpha {alpha:g})" if risk == "cvar" else "") + f", {criterion} criterion: "
+          f"{'stabilizes every design scenario' if rd.stabilizing else 'NOT stabilizing'}, "
+          f"{'converged' if rd.converged else 'NOT converged'}", file=out)
+    if structure == "pd2p":
+        pu, du = _gain_units(train.system)
+        print(f"p = {rd.theta[0]:.8g}{pu}   d = {rd.theta[1]:.8g}{du}", file=out)
+    else:
+        print("theta = " + ", ".join(f"{t:.8g}" for t in rd.theta), file=out)
+    if nominal_risk is None:
+        print(f"risk {rd.cost:.8g}; the nominal design does not stabilize every design scenario", file=out)
+    else:
+        print(f"risk {rd.cost:.8g} against {nominal_risk:.8g} for the nominal design on the same scenarios "
+              f"(ratio {rd.cost / nominal_risk:.4f})", file=out)
+    robust_cost, nominal_cost = nominal_costs
+    print(f"price of robustness: on the nominal machine the robust gain costs {robust_cost:.8g} against the "
+          f"nominal optimum {nominal_cost:.8g} (ratio {robust_cost / nominal_cost:.4f})", file=out)
+    for name, v in validations:
+        print(f"validation on {v.size} independent scenarios (seed {v.seed}), {name}: stable fraction "
+              f"{v.stable_fraction:.4%}, worst spectral abscissa {v.worst_abscissa:.5g} 1/s", file=out)
+    print(rd.message, file=out)
