@@ -19,9 +19,9 @@ from mancal.errors import ArgumentError
 from mancal.jsonable import to_jsonable
 
 __all__ = [
-    "add_system_argument", "to_jsonable", "eigen_pairs", "print_json", "parse_vector",
+    "add_system_argument", "to_jsonable", "eigen_pairs", "print_json", "write_json", "parse_vector",
     "positive_float", "finite_float", "positive_int", "nonnegative_int", "figure_output", "state_labels",
-    "FIGURE_SUFFIXES",
+    "FIGURE_SUFFIXES", "SpelledAs", "flag_spelling",
 ]
 
 #: Suffixes accepted by ``--out FILE`` of the figure-writing commands (both files are written).
@@ -40,6 +40,30 @@ def add_system_argument(parser: argparse.ArgumentParser, default: str = "prototy
     )
 
 
+class SpelledAs(argparse.Action):
+    """``action=`` of a flag with aliases: stores the value and which spelling was given.
+
+    Messages then name the flag as the user wrote it (:func:`flag_spelling`).
+
+    Examples
+    --------
+    >>> p = argparse.ArgumentParser()
+    >>> _ = p.add_argument("--points", "--count", dest="count", type=int, action=SpelledAs)
+    >>> args = p.parse_args(["--count", "3"])
+    >>> args.count, flag_spelling(args, "count", "--points")
+    (3, '--count')
+    """
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        setattr(namespace, self.dest, values)
+        namespace.flag_spelling = {**(getattr(namespace, "flag_spelling", None) or {}), self.dest: option_string}
+
+
+def flag_spelling(args: argparse.Namespace, dest: str, default: str) -> str:
+    """The spelling under which flag ``dest`` was given (``default`` when it was not)."""
+    return (getattr(args, "flag_spelling", None) or {}).get(dest) or default
+
+
 def eigen_pairs(eigenvalues: np.ndarray) -> list[list[float]]:
     """Eigenvalues as ``[re, im]`` pairs, sorted by real part then imaginary part."""
     ev = np.asarray(eigenvalues, dtype=complex)
@@ -51,6 +75,19 @@ def print_json(obj: Any) -> None:
     """Write ``obj`` as JSON on stdout (valid JSON: non-finite numbers become ``null``)."""
     json.dump(to_jsonable(obj), sys.stdout, indent=2, allow_nan=False)
     sys.stdout.write("\n")
+
+
+def write_json(obj: Any, path: Path) -> None:
+    """Write ``obj`` to ``path`` as :func:`print_json` prints it (``path`` checked beforehand).
+
+    Examples
+    --------
+    >>> import json, tempfile, pathlib
+    >>> p = pathlib.Path(tempfile.mkdtemp()) / "d.json"
+    >>> write_json({"F": [[1.0, float("nan")]]}, p); json.loads(p.read_text())
+    {'F': [[1.0, None]]}
+    """
+    Path(path).write_text(json.dumps(to_jsonable(obj), indent=2, allow_nan=False) + "\n")
 
 
 def parse_vector(text: str, name: str, n: int | None = None, what: str = "one per state") -> np.ndarray:

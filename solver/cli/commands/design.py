@@ -5,12 +5,14 @@ from __future__ import annotations
 import argparse
 import sys
 import textwrap
+import importlib.util
+from pathlib import Path
 
 import numpy as np
 
 from mancal.errors import EXIT_STATUS
 from mancal.cli.commands._common import (add_system_argument, eigen_pairs, parse_vector, positive_float,
-                                         positive_int, print_json)
+                                         positive_int, print_json, write_json)
 
 NAME = "design"
 HELP = "design a gain: LQR, decentralized LQRd, two-parameter PD (PD2p), or any structure"
@@ -20,14 +22,36 @@ Newton with exact adjoint gradient and Hessian, certified, never unstable), nlp 
 CasADi/IPOPT), fixed-point (the thesis's iterations: lqrd for an x0, pd2p Case II).
 Criteria (NLP methods): trace = tr(P)/n, x0 = x0'P x0 (Case I), lambda_max = largest eigenvalue of P;
 default x0 when --x0 is given, else trace.
-A design that does not converge, or converges to a non-stabilizing gain, exits with status 1
-and a one-line reason on stderr (with --json the result, stabilizing false, is still printed).
+A design that does not converge, or converges to a non-stabilizing gain, says FAILED, exits
+with status 1 and a one-line reason on stderr (with --json the result, stabilizing or converged
+false, is still printed); one that stopped before reaching any gain prints none (JSON: F null).
+"certified optimal" names its certificate: local (stationary, reduced Hessian positive
+definite) and, for two-parameter structures, global (the best minimum of a grid search); a
+design that did not converge is never certified. --max-iter limits the iterations of all of a
+method's phases together.
 controller: a fixed-order controller from the sensors on the realistic loop (sensor, amplifier,
 sampled controller with delay), from a spec file (TOML: form, loop, criterion, constraints;
-shipped: proto-pd, proto-pd-current, proto-pd2p, proto-pd2p-current, proto-pd-zone-a,
-proto-pd-current-tight); --json prints the controller file, --out writes it. A constraint that
-cannot be met exits with status 3 naming it."""
+the shipped specs are listed under --spec); --json prints the controller file, --out writes it.
+A constraint that cannot be met exits with status 3 naming it.
+--out FILE.json writes what --json prints (a design file is a --gain file of simulate and
+analyze). Gains act as u = F x (F = -K for the K of control.lqr)."""
 ORDER = 20
+
+
+def shipped_spec_names() -> list[str]:
+    """Names of the shipped controller specs, read from their data folder.
+
+    The same list as :func:`mancal.loop.spec.shipped_specs`, without importing the loop
+    design (about 0.9 s of start-up) only to print ``--help``.
+
+    Examples
+    --------
+    >>> "proto-pd" in shipped_spec_names()
+    True
+    """
+    # find_spec locates the package without running its __init__ (which imports the loop design)
+    folder = Path(importlib.util.find_spec("mancal.loop").submodule_search_locations[0]) / "data" / "specs"
+    return sorted(p.stem for p in folder.glob("*.toml"))
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
@@ -42,8 +66,11 @@ def configure(parser: argparse.ArgumentParser) -> None:
         if "--system" in action.option_strings:
             action.default = None
     parser.add_argument("--spec", metavar="NAME|FILE",
-                        help="controller spec (TOML, or a shipped name) of law controller")
-    parser.add_argument("--out", metavar="FILE.json", help="law controller: write the controller file here")
+                        help="controller spec (TOML, or a shipped name) of law controller; shipped: "
+                             + ", ".join(shipped_spec_names()))
+    parser.add_argument("--out", metavar="FILE.json",
+                        help="write the result to this JSON file: the design (the --json object; a file "
+                             "simulate/analyze --gain reads), or for law controller the controller file")
     parser.add_argument("--method", default=None,
                         help=f"algorithm (available: {', '.join(available_methods())}; default nlp-reduced, "
                              "riccati for lqr)")
@@ -61,7 +88,8 @@ def configure(parser: argparse.ArgumentParser) -> None:
                         help="starting gain: lqr, decentralized, or a .npy/.csv/.json matrix file")
     parser.add_argument("--tol", type=positive_float,
                         help="stopping tolerance in (0, 1) (law's rule; default: the law's)")
-    parser.add_argument("--max-iter", type=positive_int, help="iteration limit")
+    parser.add_argument("--max-iter", type=positive_int, metavar="N",
+                        help="iteration limit, all phases of the method together (default: the method's)")
     parser.add_argument("--scenarios", metavar="SPEC",
                         help="laws pd2p and structured: one gain for the scenarios of a sweep spec (TOML or a "
                              "shipped name, e.g. prototype-envelope): robust design, validated on an independent "
@@ -78,8 +106,9 @@ def configure(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from mancal.laws.dispatch import design
     from mancal.errors import ArgumentError
+    from mancal.guards import prepare_output_file
+    from mancal.laws.dispatch import design
     from mancal.model.systems import load_system
 
     if args.law == "controller":
@@ -89,8 +118,9 @@ def run(args: argparse.Namespace) -> int:
     for flag in ("risk", "alpha", "count"):
         if getattr(args, flag) is not None:
             raise ArgumentError(f"--{flag} applies only with --scenarios")
-    if args.spec is not None or args.out is not None:
-        raise ArgumentError("--spec and --out are for law controller")
+    if args.spec is not None:
+        raise ArgumentError("--spec is for law controller")
+    out = None if args.out is None else prepare_output_file(args.out, (".json",), flag="--out", bare=False)
     if args.system is None:
         args.system = "prototype"
     if args.tol is not None and args.tol >= 1:
@@ -105,6 +135,8 @@ def run(args: argparse.Namespace) -> int:
         kw["criterion"] = args.criterion
     d = design(system, args.law, method=args.method, x0=x0, init=args.init, tol=args.tol,
                max_iter=args.max_iter, **kw)
+    if out is not None:
+        write_json(d.to_dict(), out)
     if args.json:
         print_json(d.to_dict())
     else:
@@ -121,17 +153,49 @@ def _g(value, fmt: str = ".8g", none: str = "inf (the gain does not stabilize)")
     return none if value is None else format(value, fmt)
 
 
+def certificate_kind(data: dict) -> str:
+    """Which certificate stands behind "optimal": the Riccati equation, the local checks, the grid.
+
+    ``data`` is :meth:`mancal.Design.to_dict`.
+
+    Examples
+    --------
+    >>> certificate_kind({"law": "lqr", "second_order": None, "global_check": None})
+    'Riccati equation: the optimum over all gains'
+    """
+    if data["law"] == "lqr":
+        return "Riccati equation: the optimum over all gains"
+    parts = []
+    if data.get("second_order") is not None:
+        parts.append("local: stationary, reduced Hessian positive definite")
+    gc = data.get("global_check")
+    if gc:
+        parts.append(f"global: best minimum on a {gc['grid']}x{gc['grid']} grid")
+    elif data.get("second_order") is not None:
+        parts.append("no global check (it runs for two-parameter structures)")
+    return "; ".join(parts) or "no certificate"
+
+
 def _verdict(data: dict) -> str:
     """A few words for the first line: what the design is, from its computed flags."""
+    if data.get("start_gain_only"):
+        return "FAILED, no gain reached (the iteration stopped before its first update)"
     if not data["stabilizing"]:
-        return "NOT stabilizing"
+        return "FAILED, NOT stabilizing"
     if not data["converged"]:
-        return "stabilizing, NOT converged"
+        return "FAILED, NOT converged (the gain is the last iterate)"
     if data.get("optimal") is False:
         return "stabilizing, stopping rule met, NOT certified optimal"
     if data.get("optimal") is True:
-        return "stabilizing, converged, certified optimal"
+        return f"stabilizing, converged, certified optimal ({certificate_kind(data)})"
     return "stabilizing, converged (optimality not checked)"
+
+
+def _gain_units(system) -> tuple[str, str]:
+    """Units of a position and a velocity gain (A/m, A s/m on a motor-bearing; none for a matrix system)."""
+    if getattr(system, "is_physical", False):
+        return " A/m", " A s/m"
+    return "", ""
 
 
 def _print_text(d, system=None) -> None:
@@ -142,38 +206,53 @@ def _print_text(d, system=None) -> None:
     if data.get("message"):
         print("\n".join(textwrap.wrap(data["message"], 100, initial_indent="  ", subsequent_indent="  ")),
               file=out)
-    with np.printoptions(precision=6, suppress=False, linewidth=120):
-        print("F =", file=out)
-        print(np.asarray(d.F), file=out)
-    if data.get("p") is not None:
-        # u = p x + d x': A per m and A per m/s on a motor-bearing; a matrix system has no units.
-        units = (" A/m", " A s/m") if getattr(system, "is_physical", False) else ("", "")
+    if data.get("start_gain_only"):
+        # Never print the starting gain (LQR by default) as if it were this law's result.
+        print(f"F: none (no {data['law']} gain was reached; the starting gain is not shown)", file=out)
+    else:
+        units = (" (u = F x; A/m for positions, A s/m for velocities)" if getattr(system, "is_physical", False)
+                 else " (u = F x)")
+        with np.printoptions(precision=6, suppress=False, linewidth=120):
+            print(f"F{units} =" if d.ok else f"F{units}, NOT a solution (last iterate) =", file=out)
+            print(np.asarray(d.F), file=out)
+    if data.get("p") is not None and not data.get("start_gain_only"):
+        units = _gain_units(system)
         print(f"p = {_g(data['p'], none='n/a')}{units[0]}   d = {_g(data['d'], none='n/a')}{units[1]}", file=out)
+    if not data.get("start_gain_only"):
+        _print_costs(d, data, out)
+    optimal = {True: "yes", False: "NO", None: "not checked"}[data.get("optimal")]
+    stabilizing = "no gain" if data.get("start_gain_only") else ("yes" if data["stabilizing"] else "NO")
+    print(f"iterations {data['iterations']}, stopping rule met: {'yes' if data['converged'] else 'NO'}, "
+          f"certified optimal: {optimal}, stabilizing: {stabilizing}", file=out)
+    if data.get("gradient_norm") is not None and not data.get("start_gain_only"):
+        hess = ", ".join(f"{h:.4g}" for h in data["hessian_eigenvalues"])
+        print(f"certificate ({data['criterion']}; {certificate_kind(data)}): |grad| = "
+              f"{_g(data['gradient_norm'], '.3g', 'n/a')}, "
+              f"relative stationarity {_g(data.get('stationarity'), '.3g', 'n/a')}, reduced Hessian eigenvalues "
+              f"[{hess}] ({'positive definite' if data['second_order'] else 'NOT positive definite'}), "
+              f"spectral abscissa {_g(data.get('spectral_abscissa'), '.5g', 'n/a')} 1/s, "
+              f"{1e3 * (data.get('time_s') or 0.0):.1f} ms", file=out)
+        if data.get("global_check"):
+            print(f"global check: {data['global_check']['message']}", file=out)
+
+
+def _print_costs(d, data: dict, out) -> None:
+    # The costs are integrals of x'Qx + u'Ru: units of Q times state units squared and s (the
+    # thesis's weights make them dimensionless numbers on the prototype), so no unit is printed.
     print(f"tr(P)/n = {_g(data.get('cost_trace'))}", file=out)
     if data.get("cost_x0") is not None or data.get("x0") is not None:
         print(f"x0' P x0 = {_g(data.get('cost_x0'))}", file=out)
     if data.get("cost_lambda_max") is not None:
         print(f"lambda_max(P) = {data['cost_lambda_max']:.8g}", file=out)
     ev = ", ".join(f"{re:.5g}{im:+.5g}j" if im else f"{re:.5g}" for re, im in eigen_pairs(d.eigenvalues))
-    print(f"closed-loop eigenvalues: {ev}", file=out)
-    optimal = {True: "yes", False: "NO", None: "not checked"}[data.get("optimal")]
-    print(f"iterations {data['iterations']}, stopping rule met: {'yes' if data['converged'] else 'NO'}, "
-          f"certified optimal: {optimal}, stabilizing: {'yes' if data['stabilizing'] else 'NO'}", file=out)
-    if data.get("gradient_norm") is not None:
-        hess = ", ".join(f"{h:.4g}" for h in data["hessian_eigenvalues"])
-        print(f"certificate ({data['criterion']}): |grad| = {_g(data['gradient_norm'], '.3g', 'n/a')}, "
-              f"relative stationarity {_g(data.get('stationarity'), '.3g', 'n/a')}, reduced Hessian eigenvalues "
-              f"[{hess}] ({'positive definite' if data['second_order'] else 'NOT positive definite'}), "
-              f"spectral abscissa {_g(data.get('spectral_abscissa'), '.5g', 'n/a')}, "
-              f"{1e3 * (data.get('time_s') or 0.0):.1f} ms", file=out)
-        if data.get("global_check"):
-            print(f"global check: {data['global_check']['message']}", file=out)
+    print(f"closed-loop eigenvalues (1/s): {ev}", file=out)
 
 
 def _run_controller(args: argparse.Namespace) -> int:
     from mancal.errors import ArgumentError
     from mancal.guards import prepare_output_file
     from mancal.loop.spec import design_from_spec, load_spec
+    from mancal.model.systems import load_system
 
     if args.spec is None:
         raise ArgumentError("law controller needs --spec FILE (or a shipped spec name)")
@@ -193,14 +272,24 @@ def _run_controller(args: argparse.Namespace) -> int:
     if args.json:
         print_json(data)
     else:
-        _print_controller(data)
+        _print_controller(data, physical=bool(getattr(load_system(data["system"]), "is_physical", False)))
     if not res.ok:
         print(f"mancal design: failed: {res.message or 'a constraint is not satisfied'}", file=sys.stderr)
         return EXIT_STATUS["failed result"]
     return 0
 
 
-def _print_controller(d: dict) -> None:
+#: Units of a fixed-order controller's gains by name prefix (sensor signals in m, currents in A).
+_CONTROLLER_UNITS = {"kp": " A/m", "kd": " A s/m", "ki": " A/(m s)", "p": " A/m", "d": " A s/m", "tau": " s"}
+
+
+def _controller_unit(name: str) -> str:
+    """The unit of a controller parameter (``kp2`` -> `` A/m``); ``""`` for a name not known."""
+    base = name.rstrip("0123456789")
+    return _CONTROLLER_UNITS.get(base, "")
+
+
+def _print_controller(d: dict, physical: bool = True) -> None:
     out = sys.stdout
     sampled = d.get("discrete") is not None
     loop = d["loop"]
@@ -209,7 +298,8 @@ def _print_controller(d: dict) -> None:
     print(f"{d['form']} controller from spec {d['spec']} on {d['system']} ({where}; sensor "
           f"{loop['sensor']['bandwidth_hz']:g} Hz, amplifier {loop['amplifier']['bandwidth_hz']:g} Hz), "
           f"{d['criterion']} criterion: {'stabilizing' if d['stabilizing'] else 'NOT stabilizing'}", file=out)
-    print("parameters: " + ", ".join(f"{k} = {v:.6g}" for k, v in d["parameters"].items()), file=out)
+    print("parameters: " + ", ".join(f"{k} = {v:.6g}{_controller_unit(k) if physical else ''}"
+                                     for k, v in d["parameters"].items()), file=out)
     print(f"cost {d['cost']:.8g} (unconstrained {d['unconstrained']['cost']:.8g})", file=out)
     if d.get("penalty"):
         p = d["penalty"]
@@ -247,7 +337,7 @@ def _run_robust(args: argparse.Namespace) -> int:
         raise ArgumentError(f"--scenarios works with laws pd2p and structured, not {args.law}")
     for flag in ("method", "init", "tol", "spec", "out"):
         if getattr(args, flag) is not None:
-            raise ArgumentError(f"--{flag} does not apply with --scenarios")
+            raise ArgumentError(f"--{flag} does not apply with --scenarios (--json prints the result)")
     if args.alpha is not None and args.risk != "cvar":
         raise ArgumentError("--alpha applies only with --risk cvar")
     alpha = 0.9 if args.alpha is None else args.alpha
@@ -299,23 +389,36 @@ def _run_robust(args: argparse.Namespace) -> int:
     if args.json:
         print_json(data)
     else:
-        out = sys.stdout
-        print(f"robust {structure} over {train.size} scenarios of {spec.name} (seed {train.seed}), risk {risk}"
-              + (f" (alpha {alpha:g})" if risk == "cvar" else "") + f", {criterion} criterion: "
-              f"{'stabilizes every design scenario' if rd.stabilizing else 'NOT stabilizing'}, "
-              f"{'converged' if rd.converged else 'NOT converged'}", file=out)
-        print("theta = " + ", ".join(f"{t:.8g}" for t in rd.theta), file=out)
-        if nominal_risk is None:
-            print(f"risk {rd.cost:.8g}; the nominal design does not stabilize every design scenario", file=out)
-        else:
-            print(f"risk {rd.cost:.8g} against {nominal_risk:.8g} for the nominal design on the same scenarios "
-                  f"(ratio {rd.cost / nominal_risk:.4f})", file=out)
-        print(f"price of robustness: on the nominal machine the robust gain costs {J_rob_nom[0]:.8g} against the "
-              f"nominal optimum {J_nom_nom[0]:.8g} (ratio {price:.4f})", file=out)
-        for name, v in (("robust", v_rob), ("nominal", v_nom)):
-            print(v.describe(name), file=out)
-        print(rd.message, file=out)
+        _print_robust(rd, train, spec.name, structure=structure, risk=risk, alpha=alpha, criterion=criterion,
+                      nominal_risk=nominal_risk, nominal_costs=(float(J_rob_nom[0]), float(J_nom_nom[0])),
+                      validations=(("robust", v_rob), ("nominal", v_nom)))
     if not (rd.stabilizing and rd.converged):
         print("mancal design: failed: the robust design did not converge", file=sys.stderr)
         return EXIT_STATUS["failed result"]
     return 0
+
+
+def _print_robust(rd, train, spec_name: str, *, structure: str, risk: str, alpha: float, criterion: str,
+                  nominal_risk: float | None, nominal_costs: tuple[float, float], validations) -> None:
+    """The text of ``design --scenarios``: the gain (with units), its risk, price and validated yield."""
+    out = sys.stdout
+    print(f"robust {structure} over {train.size} scenarios of {spec_name} (seed {train.seed}), risk {risk}"
+          + (f" (alpha {alpha:g})" if risk == "cvar" else "") + f", {criterion} criterion: "
+          f"{'stabilizes every design scenario' if rd.stabilizing else 'NOT stabilizing'}, "
+          f"{'converged' if rd.converged else 'NOT converged'}", file=out)
+    if structure == "pd2p":
+        pu, du = _gain_units(train.system)
+        print(f"p = {rd.theta[0]:.8g}{pu}   d = {rd.theta[1]:.8g}{du}", file=out)
+    else:
+        print("theta = " + ", ".join(f"{t:.8g}" for t in rd.theta), file=out)
+    if nominal_risk is None:
+        print(f"risk {rd.cost:.8g}; the nominal design does not stabilize every design scenario", file=out)
+    else:
+        print(f"risk {rd.cost:.8g} against {nominal_risk:.8g} for the nominal design on the same scenarios "
+              f"(ratio {rd.cost / nominal_risk:.4f})", file=out)
+    robust_cost, nominal_cost = nominal_costs
+    print(f"price of robustness: on the nominal machine the robust gain costs {robust_cost:.8g} against the "
+          f"nominal optimum {nominal_cost:.8g} (ratio {robust_cost / nominal_cost:.4f})", file=out)
+    for name, v in validations:
+        print(v.describe(name), file=out)
+    print(rd.message, file=out)

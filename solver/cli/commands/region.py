@@ -4,16 +4,22 @@ from __future__ import annotations
 import argparse
 import sys
 
-from mancal.cli.commands._common import (add_system_argument, figure_output, parse_vector, positive_float,
-                                         print_json)
+from mancal.cli.commands._common import (SpelledAs, add_system_argument, figure_output, flag_spelling,
+                                         parse_vector, positive_float, print_json)
 
 NAME = "region"
 HELP = "draw the stabilizing region of the two-parameter PD gain F = [pI, dI]"
 DESCRIPTION = """Trace the boundary of the (p, d) region where F = [pI, dI] stabilizes, along rays
 from a stabilizing center (thesis ch. 6.2), and write it as PNG and SVG (region.png and
-region.svg in the working directory unless --out is given; with --json, a figure is written
-only when --out is given)."""
+region.svg in the working directory unless --figure is given; with --json, a figure is written
+only when --figure is given). Gains act as u = F x; p in A/m and d in A s/m on a motor-bearing."""
 ORDER = 30
+
+#: Default rays of the boundary data (the thesis's ch. 6.2) and of a figure: the thesis's range
+#: leaves the lower-left quadrant (more negative p and d, where the region extends) unsampled,
+#: so a figure gets the full circle.
+THESIS_ANGLES = "-45,180"
+FIGURE_ANGLES = "-180,180"
 
 #: Smallest --tol: below it a bracket is within the rounding error of a boundary distance.
 MIN_TOL = 1e-10
@@ -21,16 +27,17 @@ MIN_TOL = 1e-10
 
 def configure(parser: argparse.ArgumentParser) -> None:
     add_system_argument(parser)
-    parser.add_argument("--out", default=None, metavar="FILE",
+    parser.add_argument("--figure", "--out", dest="out", default=None, metavar="FILE", action=SpelledAs,
                         help="output figure: FILE.png and FILE.svg are written (FILE may end in .png or .svg; "
-                             "default region.png without --json, no figure with --json)")
+                             "default region.png without --json, no figure with --json; --out is an alias)")
     parser.add_argument("--step-deg", type=positive_float, default=0.125,
                         help="ray angle step in degrees (default 0.125)")
-    parser.add_argument("--angles", default="-45,180", metavar="FROM,TO",
-                        help="first and last ray angle in degrees (default -45,180; write --angles=-45,180 "
-                             "for negative values)")
+    parser.add_argument("--angles", default=None, metavar="FROM,TO",
+                        help=f"first and last ray angle in degrees (default: {FIGURE_ANGLES} -- the full circle "
+                             f"-- when a figure is written, else the thesis's {THESIS_ANGLES})")
     parser.add_argument("--center", metavar="p,d",
-                        help="stabilizing point the rays start from, e.g. --center=-4,-4.5 (default: the PD2p optimum)")
+                        help="stabilizing point (p, d) the rays start from (A/m, A s/m on a motor-bearing), e.g. "
+                             "--center -4,-4.5 (default: the PD2p optimum)")
     parser.add_argument("--tol", type=positive_float, default=1e-6, help="bracket width on each ray (default 1e-6)")
     parser.add_argument("--method", choices=("crossing", "bisection"), default="crossing",
                         help="crossing (default; boundary located from the characteristic polynomial, verified "
@@ -43,13 +50,14 @@ def run(args: argparse.Namespace) -> int:
     from mancal.errors import ArgumentError
     from mancal.guards import check_region_budget
     from mancal.model.systems import load_system
-    from mancal.plot.region import plot_region
 
     # Refuse from the arguments alone, before any work: the figure's path, the angles, the budget.
-    out = figure_output(args.out if args.out is not None or args.json else "region.png")
-    angles = parse_vector(args.angles, "--angles", 2, what="first and last angle in degrees")
+    out = figure_output(args.out if args.out is not None or args.json else "region.png",
+                        flag=flag_spelling(args, "out", "--figure"))
+    text = args.angles or (FIGURE_ANGLES if out is not None else THESIS_ANGLES)
+    angles = parse_vector(text, "--angles", 2, what="first and last angle in degrees")
     if not angles[0] < angles[1]:
-        raise ArgumentError(f"--angles must be FROM,TO with FROM < TO, got {args.angles!r}")
+        raise ArgumentError(f"--angles must be FROM,TO with FROM < TO, got {text!r}")
     check_region_budget((angles[0], angles[1]), args.step_deg, flag="--step-deg")
     from mancal.analysis.region import DEFAULT_RADIUS
 
@@ -65,13 +73,18 @@ def run(args: argparse.Namespace) -> int:
                             f"system {system.name!r} has n = {system.n}, m = {system.m}")
     region = stabilizing_region(system, center, angles=(angles[0], angles[1]), step_deg=args.step_deg,
                                 tol=args.tol, method=args.method)
-    files = plot_region(region, out) if out is not None else []
+    files = []
+    if out is not None:
+        from mancal.plot.region import plot_region  # matplotlib only when a figure is written
+
+        files = plot_region(region, out)
     if args.json:
         print_json(region.to_dict() | {"files": [str(f) for f in files]})
     else:
-        print(f"{region.angles_deg.size} rays from ({region.center[0]:.6g}, {region.center[1]:.6g}), "
-              f"{region.n_unbounded} unbounded (stable to distance {region.max_radius:.3g}); "
-              f"wrote {', '.join(str(f) for f in files)}")
+        pu, du = (" A/m", " A s/m") if system.is_physical else ("", "")
+        print(f"{region.angles_deg.size} rays from (p, d) = ({region.center[0]:.6g}{pu}, {region.center[1]:.6g}{du}), "
+              f"{region.n_unbounded} unbounded (stable to distance {region.max_radius:.3g} in the (p, d) plane); "
+              f"wrote {', '.join(str(f) for f in files) or 'no figure'}")
     if region.n_unbounded:
         print(f"note: {region.n_unbounded} ray(s) stay stable out to distance {region.max_radius:.3g}",
               file=sys.stderr)

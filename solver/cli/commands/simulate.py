@@ -14,6 +14,7 @@ import numpy as np
 from mancal.cli.commands._common import add_system_argument, figure_output, parse_vector, positive_float, print_json
 from mancal.errors import ArgumentError, MancalWarning, NumericalError, ResourceError
 from mancal.simulation.closed_loop import Limits, contact_channel_name, physical_limits
+from mancal.laws.dispatch import sign_convention_hint
 
 NAME = "simulate"
 HELP = "simulate u = F x on the averaged (LTI), time-periodic (LTP) or nonlinear model"
@@ -104,8 +105,10 @@ def warn_if_not_stabilizing(system, F, source: str) -> float:
     """Warn (one line on stderr) when ``A + B F`` is not Hurwitz; return its spectral abscissa."""
     absc = float(np.max(np.linalg.eigvals(system.A + system.B @ F).real))
     if absc >= 0:
+        hint = sign_convention_hint(system, F)
         warnings.warn(f"the {source} does not stabilize the averaged model: spectral abscissa of A + B F "
-                      f"is {absc:+.4g} 1/s, the response grows", MancalWarning, stacklevel=2)
+                      f"is {absc:+.4g} 1/s, the response grows{'; ' + hint if hint else ''}", MancalWarning,
+                      stacklevel=2)
     return absc
 
 
@@ -127,9 +130,9 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--stop", choices=("contact", "any", "none"), default="contact",
                         help="which limit event ends the simulation (default contact: a coil current "
                              "violation is reported and the response integrated on)")
-    parser.add_argument("--out", metavar="FILE",
+    parser.add_argument("--figure", "--out", dest="out", metavar="FILE",
                         help="plot states 1 and 2 and the largest command against +-I_0 to FILE.png and "
-                             "FILE.svg (FILE may end in .png or .svg)")
+                             "FILE.svg (FILE may end in .png or .svg; --out is an alias)")
     parser.add_argument("--json", action="store_true", help="print the result as JSON")
     parser.add_argument("--samples", action="store_true", help="with --json: include t, x, u samples")
     c = parser.add_argument_group("realistic loop (--controller)")
