@@ -1,4 +1,5 @@
 import json
+import re
 import warnings
 
 import numpy as np
@@ -77,6 +78,8 @@ def test_shipped_state_space_example_simulates(capsys):
     # a first-order system (n odd) simulates and analyses with its own units
     assert main(["simulate", "--law", "lqr", "--system", "amb-axis", "--t-end", "0.05"]) == 0
     out = capsys.readouterr().out
-    assert "max|z| = 1.0018e-04 m" in out and " V, " in out
+    # the peak displacement in the state's own unit (m), printed to 4 significant digits
+    peak = re.search(r"max\|z\| = ([0-9.e+-]+) m", out)
+    assert peak and float(peak.group(1)) == pytest.approx(1.0018e-4, rel=1e-3) and " V, " in out
     assert main(["analyze", "margins", "--law", "lqr", "--system", "amb-axis", "--json"]) == 0
     assert json.loads(capsys.readouterr().out)["channels"][0]["name"] == "v"
