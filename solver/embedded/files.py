@@ -105,19 +105,20 @@ def export_c(path: str | Path, out: str | Path, *, precision: str = "double", na
     ArgumentError
         A bad ``precision`` or ``name`` (checked first).
     ParameterError
-        A bad controller file (named).
+        A bad controller file (named; checked before ``out`` is created).
     OutputPathError
-        ``out`` cannot be created or written (checked before generating).
+        ``out`` cannot be created or written (checked before any file is written).
     """
     if precision not in PRECISIONS:
         raise ArgumentError(f"--precision {precision!r}: must be one of {', '.join(PRECISIONS)}")
     check_name(name)
     folder = Path(out)
+    # the input first (a bad file leaves no empty folder behind), then the folder, then the text
+    plan = read_plan(path)
     if not check:
         prepare_output_dir(folder, flag="--out")
     elif folder.exists() and not folder.is_dir():
         raise OutputPathError(f"--out {folder}: is a file, not a folder")
-    plan = read_plan(path)
     texts = generate_c(plan, precision=precision, name=name, version=version)
     files = tuple(folder / fname for fname in texts)
     if check:

@@ -252,7 +252,7 @@ def embedded_plan(controller: Controller, *, source_bytes: bytes | None = None,
     >>> embedded_plan(Controller(A=[[-1.0]], B=[[1.0]], C=[[2.0]], D=[[3.0]], loop=LoopSpec(digital=None)))
     Traceback (most recent call last):
     ...
-    mancal.errors.ParameterError: <controller>: no discrete realization (loop.digital is null: a continuous controller); design it for a sampled loop
+    mancal.errors.ParameterError: <controller>: no discrete realization (loop.digital is null: ...
     """
     if not isinstance(controller, Controller):
         raise ArgumentError(f"controller must be a mancal.loop.controller.Controller, got {type(controller).__name__}")
