@@ -9,20 +9,27 @@ Python realistic loop.
 from __future__ import annotations
 
 import dataclasses
+import hashlib
 import json
 import os
+import re
 import subprocess
 import sys
 
 import numpy as np
 import pytest
 
+import mancal
 from mancal.cli.main import main
 from mancal.embedded import compile_controller, embedded_plan, export_c, find_c_compiler, generate_c, read_plan
 from mancal.errors import ArgumentError, OutputPathError, ParameterError
 from mancal.loop.augment import pid
-from mancal.loop.controller import Controller, controller_from_parametrization, settled_state
-from mancal.loop.elements import AmplifierSpec, LoopSpec
+from mancal.loop.controller import Controller, DiscreteController, controller_from_parametrization, settled_state
+from mancal.loop.elements import AmplifierSpec, DigitalSpec, LoopSpec, SensorSpec
+from mancal.loop.plant import realistic_plant
+from mancal.loop.sampled import zoh
+from mancal.loop.spec import design_from_spec
+from mancal.simulation.realistic import simulate_realistic
 
 needs_cc = pytest.mark.skipif(find_c_compiler() is None, reason="no C compiler (gcc, cc, clang) on PATH")
 
@@ -35,8 +42,6 @@ UNIT_ROUNDOFF = {"double": 2.0 ** -53, "float": 2.0 ** -24}
 @pytest.fixture(scope="module")
 def pd():
     """The shipped proto-pd design (the controller file's object)."""
-    from mancal.loop.spec import design_from_spec
-
     return design_from_spec("proto-pd").controller
 
 
@@ -48,8 +53,6 @@ def pd_file(pd, tmp_path_factory):
 @pytest.fixture(scope="module")
 def response(pd):
     """A recorded response of the realistic loop (LTI model): the sensor samples and the commands."""
-    from mancal.simulation.realistic import simulate_realistic
-
     return simulate_realistic("prototype", pd, 1e-4 * np.eye(8)[0], 0.05, substeps=1)
 
 
@@ -291,10 +294,6 @@ def _sil(ctl: Controller, c, x0: np.ndarray, K: int):
     The plant part as simulate_realistic advances it with substeps=1: the exact zero-order hold
     of the continuous plant (mechanics, amplifiers, sensors) driven by the clipped reference.
     """
-    import mancal
-    from mancal.loop.plant import realistic_plant
-    from mancal.loop.sampled import zoh
-
     plant = realistic_plant(mancal.load_system("prototype"), ctl.loop)
     n, m = plant.n, plant.m
     amp = ctl.loop.amplifier
@@ -322,8 +321,6 @@ def test_software_in_the_loop(pd, response, tmp_path, limited):
     (simulate_realistic) to 1e-9: the states at every sample and the applied commands. Saturated:
     a limit at half the peak command, reached on about a fifth of the samples (proto-pd has no
     integrator, so the code's clip is the amplifier's; at 40 % this loop no longer settles)."""
-    from mancal.simulation.realistic import simulate_realistic
-
     ctl = _with_limit(pd, 0.5 * float(np.max(np.abs(response.v_samples)))) if limited else pd
     x0 = 1e-4 * np.eye(8)[0]
     ref = simulate_realistic("prototype", ctl, x0, 0.05, substeps=1) if limited else response
@@ -355,9 +352,6 @@ def test_regeneration_is_byte_identical(pd_file, tmp_path):
         assert fa.read_bytes() == fb.read_bytes() == (tmp_path / "c" / fa.name).read_bytes()
     text = a.files[0].read_text()
     plan = read_plan(pd_file)
-    import hashlib
-    import mancal
-
     assert hashlib.sha256(pd_file.read_bytes()).hexdigest() in text
     assert f"mancal {mancal.__version__}" in text
     assert f"Ts = {plan.Ts!r} s" in text
@@ -374,8 +368,6 @@ def test_numbers_read_back(pd):
     dc = pd.discrete
     for precision, cast in (("double", float), ("float", lambda x: float(np.float32(x)))):
         src = generate_c(embedded_plan(pd), precision=precision, name="pd")["pd.c"]
-        import re
-
         literals = {cast(float(t.rstrip("f"))) for t in re.findall(r"\d+\.\d+(?:e[+-]\d+)?f?(?= \*)", src)}
         expected = {abs(cast(x)) for M in (dc.A, dc.B, dc.C, dc.D) for x in M.ravel() if x != 0 and abs(x) != 1}
         assert literals == expected
@@ -452,10 +444,6 @@ def test_library_errors(pd):
 def test_compiles_for_every_shape(tmp_path):
     """Edge shapes compile warning-free and run: no state (a static gain), two samples of delay,
     no delay, a non-unit amplifier and sensor gain (the limit in command units)."""
-    from mancal.embedded import compile_controller
-    from mancal.loop.controller import DiscreteController
-    from mancal.loop.elements import DigitalSpec, SensorSpec
-
     static = Controller(A=np.zeros((0, 0)), B=np.zeros((0, 2)), C=np.zeros((1, 0)), D=[[-2.0, 1.0]])
     c = compile_controller(embedded_plan(static), tmp_path, name="static")
     c.init([1.0, 1.0])
@@ -478,3 +466,21 @@ def test_compiles_for_every_shape(tmp_path):
     c = compile_controller(embedded_plan(nodelay), tmp_path, name="nodelay")
     c.init(Y[0])
     np.testing.assert_allclose(c.run(Y), _reference(nodelay, Y)[0], rtol=0, atol=1e-15)
+
+
+@needs_cc
+@pytest.mark.parametrize("precision", ["double", "float"])
+def test_no_hidden_conversions(pid_limited, tmp_path, precision):
+    """Beyond the required flags: no implicit double arithmetic in the float code (a float-only
+    FPU would emulate it), no narrowing conversion, no shadowing, every function prototyped."""
+    files = generate_c(embedded_plan(pid_limited), precision=precision, name="pidx")
+    for fname, text in files.items():
+        (tmp_path / fname).write_text(text)
+    extra = ["-Wdouble-promotion", "-Wconversion", "-Wfloat-conversion", "-Wshadow", "-Wcast-qual",
+             "-Wstrict-prototypes", "-Wmissing-prototypes"]
+    proc = subprocess.run([find_c_compiler(), "-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic", *extra, "-c",
+                           str(tmp_path / "pidx.c"), "-o", str(tmp_path / "pidx.o")], capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr
+    if precision == "float":
+        body = files["pidx.c"].split("{", 1)[1]
+        assert all(t.endswith("f") for t in re.findall(r"\b\d+\.\d+(?:e[+-]\d+)?f?", body))

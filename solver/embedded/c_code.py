@@ -26,6 +26,7 @@ import re
 
 import numpy as np
 
+import mancal
 from mancal.embedded.plan import PRECISIONS, EmbeddedPlan, nonzero_terms
 from mancal.errors import ArgumentError, ParameterError
 
@@ -332,8 +333,6 @@ def generate_c(plan: EmbeddedPlan, *, precision: str = "double", name: str = DEF
         raise ArgumentError(f"--precision {precision!r}: must be one of {', '.join(PRECISIONS)}")
     check_name(name)
     if version is None:
-        import mancal
-
         version = mancal.__version__
     if precision == "float":
         _check_float_range(plan)

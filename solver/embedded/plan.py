@@ -53,12 +53,14 @@ Examples
 from __future__ import annotations
 
 import hashlib
+import json
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
 from mancal.errors import ArgumentError, ParameterError
+from mancal.jsonable import to_jsonable
 from mancal.loop.controller import Controller, settled_state
 
 __all__ = ["EmbeddedPlan", "embedded_plan", "integrating_states", "nonzero_terms", "PRECISIONS"]
@@ -261,10 +263,6 @@ def embedded_plan(controller: Controller, *, source_bytes: bytes | None = None,
         raise ParameterError(f"{source_name}: no discrete realization (loop.digital is null: a continuous "
                              "controller); design it for a sampled loop")
     if source_bytes is None:
-        import json
-
-        from mancal.jsonable import to_jsonable
-
         source_bytes = (json.dumps(to_jsonable(controller.to_dict()), indent=1) + "\n").encode()
     amp = controller.loop.amplifier
     limit = None if amp.current_limit is None else float(amp.current_limit) / float(amp.gain)
