@@ -21,7 +21,8 @@ import pytest
 
 import mancal
 from mancal.cli.main import main
-from mancal.embedded import compile_controller, embedded_plan, export_c, find_c_compiler, generate_c, read_plan
+from mancal.embedded import (compile_controller, embedded_plan, export_c, find_c_compiler, generate_c,
+                             integrating_states, read_plan, settled_map)
 from mancal.errors import ArgumentError, OutputPathError, ParameterError
 from mancal.loop.augment import pid
 from mancal.loop.controller import Controller, DiscreteController, controller_from_parametrization, settled_state
@@ -169,6 +170,25 @@ def test_plan_of_proto_pd(pd):
     # one product per nonzero entry of the (diagonal) C, D, A, B; one addition per pair
     nnz = sum(np.count_nonzero(M) for M in (dc.A, dc.B, dc.C, dc.D))
     assert plan.operations == {"mul": nnz, "add": nnz // 2, "cmp": 0}
+
+
+def test_settled_map_is_settled_state(pid_limited):
+    """The exactly solved map against settled_state's least squares: the same fixed point to the
+    solve's conditioning (a backward-stable solve is off by cond(I - A) times a few roundoffs),
+    integrators at zero; a singular fixed-point system falls back to settled_state itself."""
+    rng = np.random.default_rng(3)
+    A = 0.3 * rng.standard_normal((12, 12))
+    A[5] = np.eye(12)[5]                                     # one integrator
+    B = rng.standard_normal((12, 3))
+    for Ad, Bd in ((A, B), (pid_limited.discrete.A, pid_limited.discrete.B)):
+        S = settled_map(Ad, Bd)
+        ref = settled_state(Ad, Bd, np.eye(Bd.shape[1]))
+        rows = [i for i in range(Ad.shape[0]) if i not in integrating_states(Ad)]
+        kappa = np.linalg.cond((np.eye(Ad.shape[0]) - Ad)[np.ix_(rows, rows)])
+        np.testing.assert_allclose(S, ref, rtol=0, atol=100 * kappa * 2.0 ** -53 * float(np.max(np.abs(ref))))
+        assert np.all(S[list(integrating_states(Ad))] == 0.0)
+    singular = np.array([[0.5, 0.5], [0.5, 0.5]])             # I - A singular, no row zero
+    np.testing.assert_array_equal(settled_map(singular, np.eye(2)), settled_state(singular, np.eye(2), np.eye(2)))
 
 
 @needs_cc

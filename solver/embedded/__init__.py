@@ -30,9 +30,11 @@ True
 """
 from mancal.embedded.c_code import DEFAULT_NAME, c_literal, check_name, generate_c
 from mancal.embedded.files import ExportResult, export_c, read_plan
-from mancal.embedded.plan import PRECISIONS, EmbeddedPlan, embedded_plan, integrating_states, nonzero_terms
+from mancal.embedded.plan import (EXACT_SETTLED_STATES, PRECISIONS, EmbeddedPlan, embedded_plan, integrating_states,
+                                  nonzero_terms, settled_map)
 from mancal.embedded.sil import STRICT_FLAGS, CompiledController, compile_controller, find_c_compiler
 
 __all__ = ["DEFAULT_NAME", "c_literal", "check_name", "generate_c", "ExportResult", "export_c", "read_plan",
-           "PRECISIONS", "EmbeddedPlan", "embedded_plan", "integrating_states", "nonzero_terms", "STRICT_FLAGS",
+           "PRECISIONS", "EXACT_SETTLED_STATES", "EmbeddedPlan", "embedded_plan", "integrating_states", "settled_map",
+           "nonzero_terms", "STRICT_FLAGS",
            "CompiledController", "compile_controller", "find_c_compiler"]

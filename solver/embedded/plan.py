@@ -34,9 +34,10 @@ The rule of one sample ``k`` (reading ``y_k``)::
   linear recursion: a Schur-stable filter driven by bounded readings stays bounded whatever
   the actuator does, so it cannot wind up, and freezing it would corrupt the derivative the
   loop needs when it leaves the limit.
-* Initialization: ``z_0 = S y_0``, ``S = settled_state(A, B, I_q)``: the settled state is
-  linear in the reading, so the target multiplies by ``S`` instead of solving
-  ``(I - A) z = B y0``. The delay line starts at zero, as in the Python loop.
+* Initialization: ``z_0 = S y_0`` with ``settled_state(A, B, y0) = S y0``: the settled state
+  is linear in the reading, so the target multiplies by ``S`` (:func:`settled_map`, solved
+  exactly) instead of solving ``(I - A) z = B y0``. The delay line starts at zero, as in the
+  Python loop.
 
 Examples
 --------
@@ -55,6 +56,7 @@ from __future__ import annotations
 import hashlib
 import json
 from dataclasses import dataclass, field
+from fractions import Fraction
 from typing import Any
 
 import numpy as np
@@ -63,7 +65,8 @@ from mancal.errors import ArgumentError, ParameterError
 from mancal.jsonable import to_jsonable
 from mancal.loop.controller import Controller, settled_state
 
-__all__ = ["EmbeddedPlan", "embedded_plan", "integrating_states", "nonzero_terms", "PRECISIONS"]
+__all__ = ["EmbeddedPlan", "embedded_plan", "integrating_states", "settled_map", "nonzero_terms", "PRECISIONS",
+           "EXACT_SETTLED_STATES"]
 
 #: The C floating types the generator writes.
 PRECISIONS: tuple[str, ...] = ("double", "float")
@@ -94,6 +97,72 @@ def integrating_states(A: Any) -> tuple[int, ...]:
         return ()
     M = np.eye(A.shape[0]) - A
     return tuple(int(i) for i in np.flatnonzero(~np.any(np.abs(M) > 0, axis=1)))
+
+
+#: Up to this many states the settled map is solved in exact rational arithmetic (a 24-state
+#: controller takes about 0.3 s); above it by least squares, whose last bits may differ between
+#: LAPACK builds.
+EXACT_SETTLED_STATES = 32
+
+
+def _solve_exact(M: np.ndarray, R: np.ndarray) -> np.ndarray | None:
+    """``M X = R`` in exact rational arithmetic (Gauss-Jordan), rounded once to doubles; ``None``
+    when ``M`` is singular."""
+    n = M.shape[0]
+    rows = [[Fraction(float(x)) for x in M[i]] + [Fraction(float(x)) for x in R[i]] for i in range(n)]
+    for c in range(n):
+        p = next((r for r in range(c, n) if rows[r][c] != 0), None)
+        if p is None:
+            return None
+        rows[c], rows[p] = rows[p], rows[c]
+        pivot = rows[c]
+        for r in range(n):
+            if r != c and rows[r][c] != 0:
+                f = rows[r][c] / pivot[c]
+                rows[r] = [x - f * y for x, y in zip(rows[r], pivot)]
+    return np.array([[float(rows[i][n + j] / rows[i][i]) for j in range(R.shape[1])] for i in range(n)],
+                    dtype=float).reshape(n, R.shape[1])
+
+
+def settled_map(A: Any, B: Any) -> np.ndarray:
+    """``S`` with ``settled_state(A, B, y0) = S y0``: the settled state is linear in the reading.
+
+    The same fixed point as :func:`mancal.loop.controller.settled_state` (``(I - A) z = B y0``
+    over the states that have one, :func:`integrating_states` at zero), solved in exact
+    rational arithmetic and rounded once, so that the generated code's digits do not depend on
+    the machine's LAPACK (``--check`` must agree everywhere). A singular fixed-point system, or
+    one above :data:`EXACT_SETTLED_STATES` states, falls back to ``settled_state`` itself.
+
+    Parameters
+    ----------
+    A : array_like, shape (nk, nk)
+    B : array_like, shape (nk, q)
+
+    Returns
+    -------
+    ndarray, shape (nk, q)
+
+    Examples
+    --------
+    >>> settled_map([[0.5, 0.0], [0.0, 1.0]], [[1.0, 0.0], [0.0, 1.0]]).tolist()
+    [[2.0, 0.0], [0.0, 0.0]]
+    """
+    A = np.atleast_2d(np.asarray(A, dtype=float))
+    B = np.asarray(B, dtype=float)
+    nk = A.shape[0] if A.size else 0
+    q = B.shape[1] if B.ndim == 2 else 0
+    S = np.zeros((nk, q))
+    if nk == 0 or q == 0:
+        return S
+    integ = set(integrating_states(A))
+    rows = [i for i in range(nk) if i not in integ]
+    X = None
+    if rows and len(rows) <= EXACT_SETTLED_STATES:
+        X = _solve_exact((np.eye(nk) - A)[np.ix_(rows, rows)], B[rows])
+    if X is None:
+        return settled_state(A, B, np.eye(q), discrete=True).reshape(nk, q)
+    S[rows] = X
+    return S
 
 
 def nonzero_terms(row: np.ndarray) -> list[tuple[int, float]]:
@@ -268,7 +337,7 @@ def embedded_plan(controller: Controller, *, source_bytes: bytes | None = None,
     limit = None if amp.current_limit is None else float(amp.current_limit) / float(amp.gain)
     units_in, units_out = _units(controller)
     init = controller.results.get("initial_controller_state") or "zero"
-    S = settled_state(dc.A, dc.B, np.eye(controller.q), discrete=True).reshape(dc.nk, controller.q)
+    S = settled_map(dc.A, dc.B)
     return EmbeddedPlan(Ts=dc.Ts, delay_samples=dc.delay_samples, A=dc.A.copy(), B=dc.B.copy(), C=dc.C.copy(),
                         D=dc.D.copy(), S=S, integrators=integrating_states(dc.A), command_limit=limit,
                         input_names=controller.input_names, input_units=units_in,
