@@ -150,7 +150,7 @@ def _header(plan: EmbeddedPlan, precision: str, name: str, version: str) -> str:
                   " *   an increment that would deepen the saturation is skipped; the other states run linear."]
     lines += [
         f" * Operations per step: {ops['mul']} multiplications, {ops['add']} additions, {ops['cmp']} comparisons"
-        f" (init: {ops0['mul']}, {ops0['add']}).",
+        f" (init: {ops0['mul']} multiplications, {ops0['add']} additions).",
         " */",
         f"#ifndef {N}_H",
         f"#define {N}_H",
