@@ -4,7 +4,7 @@
 each concept has one home and the import graph is acyclic:
 
     errors, jsonable, guards, iso < linalg < model (with generated) < nlp < laws < loop
-    < simulation < analysis < plot < interop < sweep < report < cli
+    < simulation < analysis < plot < interop, embedded < sweep < report < cli
 
 (the package root ``mancal/__init__`` loads the public names on first use and stands above all
 of them). Beside the order, this file checks:
@@ -40,7 +40,7 @@ LAYERS: tuple[frozenset[str], ...] = tuple(frozenset(x.split()) for x in (
     "simulation",
     "analysis",
     "plot",
-    "interop",
+    "interop embedded",
     "sweep",
     "report",
     "cli",
