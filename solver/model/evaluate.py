@@ -10,6 +10,7 @@ from mancal.generated import numpy_model as gen
 
 from mancal.errors import ArgumentError, ParameterError
 from mancal.model.params import MotorBearingParameters
+from mancal.model.plant import batch_call, bind_casadi
 
 __all__ = ["PARAMETERS", "pack", "Magnetics", "magnetics", "state_space", "periodic_input_matrix", "ThesisPlant"]
 
@@ -151,10 +152,11 @@ def periodic_input_matrix(params: MotorBearingParameters, t: np.ndarray | float)
 class ThesisPlant:
     """The shipped motor-bearing model (``mancal.generated``) at a parameter set.
 
-    One of the two implementations of a :class:`~mancal.model.systems.System`'s ``plant``
-    (the other is :class:`mancal.model.package.PackagePlant`, a generated model package): the
-    simulations, the Floquet analysis and the region of attraction take ``B_t``, ``rhs``, the
-    sensor-to-bearing map, the gap and the bias from it instead of importing
+    One of the implementations of the :class:`~mancal.model.plant.Plant` protocol (a
+    :class:`~mancal.model.systems.System`'s ``plant``; the others are
+    :class:`mancal.model.package_plant.PackagePlant` and :class:`mancal.model.plant.MatrixPlant`):
+    the simulations, the Floquet analysis and the region of attraction take ``B_t``, ``rhs``,
+    the sensor-to-bearing map, the gap and the bias from it instead of importing
     ``mancal.generated`` themselves.
 
     Attributes
@@ -173,6 +175,8 @@ class ThesisPlant:
         ``pi / w`` (s), the period of ``B_t``.
     time_periodic : bool
         True.
+    parameter_names : tuple of str
+        :data:`PARAMETERS`, the packed order; ``packed`` is :func:`pack` of the parameters.
 
     Examples
     --------
@@ -183,18 +187,46 @@ class ThesisPlant:
     """
 
     time_periodic = True
+    omega_parameter = "w"
+    parameter_names: tuple[str, ...] = PARAMETERS
+    #: States: the displacements at the lower sensor ``c`` and the upper sensor ``d`` (x, y axes), then their rates.
+    state_names: tuple[str, ...] = ("x_c", "x_d", "y_c", "y_d", "x_c'", "x_d'", "y_c'", "y_d'")
+    state_units: tuple[str, ...] = ("m",) * 4 + ("m/s",) * 4
+    #: Inputs: the control currents of the lower bearing ``a`` and the upper bearing ``b`` (x, y force axes).
+    input_names: tuple[str, ...] = ("u_ax", "u_bx", "u_ay", "u_by")
+    input_units: tuple[str, ...] = ("A",) * 4
 
     def __init__(self, params: MotorBearingParameters):
         self.parameters = params
         self.p = pack(params)
+        self.p.setflags(write=False)
+        self._cache: dict = {}
+
+    def __getstate__(self):
+        # The CasADi functions are rebuilt where needed (a copy travels as its parameters).
+        return {"parameters": self.parameters, "p": self.p, "_cache": {}}
+
+    def _matrix(self, name: str) -> np.ndarray:
+        if name not in self._cache:
+            value = np.asarray(_evaluate(name, getattr(gen, name), self.parameters), dtype=float)
+            value.setflags(write=False)
+            self._cache[name] = value
+        return self._cache[name]
 
     @property
     def A(self) -> np.ndarray:
-        return _evaluate("A", gen.A, self.parameters)
+        """Averaged state matrix [5.6] (8, 8), evaluated once."""
+        return self._matrix("A")
 
     @property
     def B(self) -> np.ndarray:
-        return _evaluate("B", gen.B, self.parameters)
+        """Averaged input matrix [5.6] (8, 4), evaluated once."""
+        return self._matrix("B")
+
+    @property
+    def packed(self) -> np.ndarray:
+        """The packed parameter vector (22,), read-only."""
+        return self.p
 
     def B_t(self, t) -> np.ndarray:
         """``B(t)`` of [5.4] at times ``t``: shape ``t.shape + (8, 4)``."""
@@ -203,6 +235,47 @@ class ThesisPlant:
     def rhs(self, x, u, t) -> np.ndarray:
         """Nonlinear ``x'`` at states ``x`` (..., 8), inputs ``u`` (..., 4), time ``t`` (s)."""
         return np.asarray(gen.rhs(x, u, t, self.p))
+
+    def rhs_jacobian(self, x, u, t) -> tuple[np.ndarray, np.ndarray]:
+        """``(d rhs/dx, d rhs/du)`` at ``x`` (..., 8), ``u`` (..., 4), ``t``: shapes (..., 8, 8), (..., 8, 4)."""
+        J_x, J_u = gen.rhs_jacobian(x, u, t, self.p)
+        return np.asarray(J_x), np.asarray(J_u)
+
+    def casadi(self, name: str):
+        """The generated CasADi function ``name`` with ``p`` bound: ``"rhs"`` ``(x, u, t) -> dx``,
+        ``"rhs_jacobian"`` ``(x, u, t) -> (J_x, J_u)``, ``"B_t"`` ``(t) -> B_t``, ``"A"`` ``() -> A``, ...
+
+        Raises
+        ------
+        ArgumentError
+            No generated function of that name.
+        """
+        key = ("casadi", name)
+        if key not in self._cache:
+            from mancal.generated import casadi_model  # CasADi loads only where a CasADi function is asked for
+
+            try:
+                fn = casadi_model.function(name)
+            except KeyError as exc:
+                raise ArgumentError(str(exc).strip("\"'")) from None
+            self._cache[key] = bind_casadi(fn, self.p)
+        return self._cache[key]
+
+    def state_space_batch(self, P) -> tuple[np.ndarray, np.ndarray]:
+        """``A`` (..., 8, 8) and ``B`` (..., 8, 4) at stacked packed vectors ``P`` (..., 22).
+
+        Non-finite entries (a meaningless parameter set) are returned, not refused.
+        """
+        return self.evaluate_batch("A", P), self.evaluate_batch("B", P)
+
+    def evaluate_batch(self, name: str, P, *args) -> np.ndarray:
+        """The generated NumPy function ``name`` at stacked packed vectors ``P`` (..., 22), e.g.
+        ``evaluate_batch("beta", P)`` (...,) or ``evaluate_batch("B_t", P, t)``; ``args`` are its
+        other arguments in order (see :func:`mancal.model.plant.batch_call`)."""
+        fn = getattr(gen, name, None)
+        if name.startswith("_") or not callable(fn):
+            raise ArgumentError(f"the shipped model has no generated function {name!r}")
+        return batch_call(fn, P, len(PARAMETERS), args, self.parameters.name)
 
     @property
     def sensor_to_bearing(self) -> np.ndarray:

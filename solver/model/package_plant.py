@@ -14,6 +14,7 @@ import numpy as np
 from mancal.errors import ArgumentError, ParameterError
 from mancal.model.package_loader import (ModelPackage, checked_value, finite_value, load_model_package, parameter_rule,
                                          weight_matrix)
+from mancal.model.plant import batch_call, bind_casadi
 
 __all__ = ["PackageParameters", "PackagePlant", "parse_package_file"]
 
@@ -94,9 +95,11 @@ class PackageParameters:
 class PackagePlant:
     """The physical model of a package at a parameter set (the :class:`System`'s ``plant``).
 
-    The same interface as :class:`mancal.model.evaluate.ThesisPlant`: ``A``, ``B``,
-    ``B_t(t)``, ``rhs(x, u, t)``, ``sensor_to_bearing``, ``gap``, ``bias_current``, ``omega``
-    (electrical frequency or ``None``), ``time_periodic``, ``period`` (``pi/omega`` or ``None``).
+    An implementation of the :class:`~mancal.model.plant.Plant` protocol: ``A``, ``B``,
+    ``B_t(t)``, ``rhs(x, u, t)``, ``rhs_jacobian``, ``casadi(name)`` (the package's
+    ``casadi_model.py`` with ``p`` bound), ``sensor_to_bearing``, ``gap``, ``bias_current``,
+    ``omega`` (electrical frequency or ``None``), ``time_periodic``, ``period`` (``pi/omega``
+    or ``None``), the signal names and units, and the packed parameters for sweeps.
 
     Examples
     --------
@@ -110,7 +113,13 @@ class PackagePlant:
     def __init__(self, params: PackageParameters):
         self.parameters = params
         self.package = params.package
-        self.p = np.asarray(params.values, dtype=float)
+        self.p = np.array(params.values, dtype=float)
+        self.p.setflags(write=False)
+        self._cache: dict = {}
+
+    def __getstate__(self):
+        # The CasADi functions are rebuilt where needed; the package travels as its folder.
+        return {"parameters": self.parameters, "package": self.package, "p": self.p, "_cache": {}}
 
     def call(self, what: str, *args) -> np.ndarray:
         """The package function ``what`` at ``args``, as a float array, refused (ParameterError) unless finite."""
@@ -130,6 +139,11 @@ class PackagePlant:
         return self.package.time_periodic
 
     @property
+    def omega_parameter(self) -> str | None:
+        """Name of the electrical-frequency parameter in the packed vector, or ``None``."""
+        return self.package.omega_parameter
+
+    @property
     def omega(self) -> float | None:
         """Electrical frequency (rad/s) of a time-periodic package, else ``None``."""
         name = self.package.omega_parameter
@@ -142,12 +156,47 @@ class PackagePlant:
         return math.pi / w if w else None
 
     @property
+    def parameter_names(self) -> tuple[str, ...]:
+        """The packed order of ``p`` (the manifest's ``parameters``)."""
+        return self.package.parameter_names
+
+    @property
+    def packed(self) -> np.ndarray:
+        """The packed parameter vector (k,), read-only."""
+        return self.p
+
+    @property
+    def state_names(self) -> tuple[str, ...]:
+        return self.package.state_names
+
+    @property
+    def state_units(self) -> tuple[str, ...]:
+        return self.package.state_units
+
+    @property
+    def input_names(self) -> tuple[str, ...]:
+        return self.package.input_names
+
+    @property
+    def input_units(self) -> tuple[str, ...]:
+        return self.package.input_units
+
+    def _matrix(self, name: str) -> np.ndarray:
+        if name not in self._cache:
+            value = self.call(name, self.p)
+            value.setflags(write=False)
+            self._cache[name] = value
+        return self._cache[name]
+
+    @property
     def A(self) -> np.ndarray:
-        return self.call("A", self.p)
+        """``numpy_model.A(p)`` (n, n), evaluated once."""
+        return self._matrix("A")
 
     @property
     def B(self) -> np.ndarray:
-        return self.call("B", self.p)
+        """``numpy_model.B(p)`` (n, m), evaluated once."""
+        return self._matrix("B")
 
     def B_t(self, t) -> np.ndarray:
         """Input matrix at times ``t``: shape ``t.shape + (n, m)``."""
@@ -159,6 +208,48 @@ class PackagePlant:
         fn = self.package.function("rhs")
         with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
             return np.asarray(fn(x, u, t, self.p))
+
+    def rhs_jacobian(self, x, u, t) -> tuple[np.ndarray, np.ndarray]:
+        """``(d rhs/dx, d rhs/du)`` at ``x`` (..., n), ``u`` (..., m), ``t``: shapes (..., n, n), (..., n, m)."""
+        fn = self.package.function("rhs_jacobian")
+        with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+            J_x, J_u = fn(x, u, t, self.p)
+        return np.asarray(J_x), np.asarray(J_u)
+
+    def casadi(self, name: str):
+        """The package's CasADi function ``name`` with ``p`` bound: ``"rhs"`` ``(x, u, t) -> dx``,
+        ``"rhs_jacobian"`` ``(x, u, t) -> (J_x, J_u)``, ``"B_t"`` ``(t) -> B_t``, ...
+
+        Raises
+        ------
+        ParameterError
+            The package has no (verifiable) ``casadi_model.py``.
+        ArgumentError
+            It has no function of that name.
+        """
+        key = ("casadi", name)
+        if key not in self._cache:
+            module = self.package.casadi_model
+            try:
+                fn = module.function(name)
+            except KeyError:
+                raise ArgumentError(f"model package {self.package.name!r} has no function {name!r} in "
+                                    "casadi_model.py") from None
+            self._cache[key] = bind_casadi(fn, self.p)
+        return self._cache[key]
+
+    def state_space_batch(self, P) -> tuple[np.ndarray, np.ndarray]:
+        """``A`` (..., n, n) and ``B`` (..., n, m) at stacked packed vectors ``P`` (..., k).
+
+        Non-finite entries (a meaningless parameter set) are returned, not refused.
+        """
+        return self.evaluate_batch("A", P), self.evaluate_batch("B", P)
+
+    def evaluate_batch(self, name: str, P, *args) -> np.ndarray:
+        """The package's NumPy function ``name`` at stacked packed vectors ``P`` (..., k), e.g.
+        ``evaluate_batch("B_t", P, t)``; ``args`` are its other arguments in order."""
+        return batch_call(self.package.function(name), P, len(self.package.parameter_names), args,
+                          f"model package {self.package.name!r}")
 
     @property
     def sensor_to_bearing(self) -> np.ndarray:

@@ -3,17 +3,19 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING
 
 import numpy as np
 
-from mancal.model.params import MatrixSystemParameters, MotorBearingParameters, load_parameters
 from mancal.errors import ArgumentError
+from mancal.model.evaluate import ThesisPlant, state_space
+from mancal.model.package_loader import is_model_package, load_model_package
+from mancal.model.package_plant import PackageParameters, PackagePlant, parse_package_file
+from mancal.model.params import (MatrixSystemParameters, MotorBearingParameters, load_parameters, parse_parameters,
+                                 shipped_path, shipped_systems)
+from mancal.model.plant import MatrixPlant, Plant
+from mancal.model.tomlfile import read_toml, resolve_file
 
-if TYPE_CHECKING:
-    from mancal.model.package import PackageParameters
-
-__all__ = ["System", "load_system", "system_from_parameters"]
+__all__ = ["System", "load_system", "system_from_parameters", "plant_of"]
 
 
 @dataclass(frozen=True)
@@ -33,13 +35,18 @@ class System:
         Where the matrices came from. For a motor-bearing, the physical parameters, which
         the time-periodic and nonlinear models need; for a generated model package
         (:mod:`mancal.model.package`), the package and its packed parameter vector.
+    plant : Plant
+        The model behind the matrices, built once (:mod:`mancal.model.plant`):
+        :class:`~mancal.model.evaluate.ThesisPlant`, :class:`~mancal.model.package.PackagePlant`
+        or :class:`~mancal.model.plant.MatrixPlant`; every layer reads ``B_t``, ``rhs``, the
+        gap and the CasADi functions from it. Not compared: two systems are equal as before.
 
     Examples
     --------
     >>> import mancal
     >>> s = mancal.load_system("academic")
-    >>> s.n, s.m, s.is_physical
-    (4, 2, False)
+    >>> s.n, s.m, s.is_physical, type(s.plant).__name__
+    (4, 2, False, 'MatrixPlant')
     """
 
     name: str
@@ -48,6 +55,11 @@ class System:
     Q: np.ndarray = field(repr=False)
     R: np.ndarray = field(repr=False)
     parameters: "MotorBearingParameters | MatrixSystemParameters | PackageParameters" = field(repr=False)
+    #: The model behind ``A``, ``B`` (:class:`mancal.model.plant.Plant`), built once from ``parameters``.
+    plant: Plant = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self):
+        object.__setattr__(self, "plant", plant_of(self.parameters, self.A, self.B))
 
     @property
     def n(self) -> int:
@@ -62,42 +74,19 @@ class System:
     @property
     def is_physical(self) -> bool:
         """True when the system comes from a physical model: motor-bearing parameters (the shipped
-        generated model) or a generated model package. It then has a :attr:`plant` (time-periodic
-        and nonlinear models, gap, bias) and SI units."""
+        generated model) or a generated model package. Its :attr:`plant` then has time-periodic
+        and nonlinear models, a gap and a bias, and SI units; a matrix system's plant is a
+        :class:`~mancal.model.plant.MatrixPlant` (``B_t = B``, no gap, bias or ripple)."""
         return isinstance(self.parameters, MotorBearingParameters) or self.is_package
 
     @property
     def is_package(self) -> bool:
         """True when the system comes from a generated model package (``--system DIR``)."""
-        from mancal.model.package import PackageParameters
-
         return isinstance(self.parameters, PackageParameters)
 
     @property
-    def plant(self):
-        """The physical model behind ``A``, ``B``: ``B_t(t)``, ``rhs(x, u, t)``, ``sensor_to_bearing``,
-        ``gap``, ``bias_current``, ``omega``, ``period`` (see :class:`mancal.model.evaluate.ThesisPlant`,
-        :class:`mancal.model.package.PackagePlant`); ``None`` for a matrix system.
-
-        Examples
-        --------
-        >>> import mancal
-        >>> type(mancal.load_system("prototype").plant).__name__, mancal.load_system("academic").plant
-        ('ThesisPlant', None)
-        """
-        if isinstance(self.parameters, MotorBearingParameters):
-            from mancal.model.evaluate import ThesisPlant
-
-            return ThesisPlant(self.parameters)
-        if self.is_package:
-            from mancal.model.package import PackagePlant
-
-            return PackagePlant(self.parameters)
-        return None
-
-    @property
     def state_names(self) -> tuple[str, ...]:
-        """Names of the states, in order.
+        """Names of the states, in order (the plant's).
 
         A motor-bearing: the sensor displacements ``x_c, x_d, y_c, y_d`` (``c`` the lower
         sensor at height ``geometry.c``, ``d`` the upper one at ``geometry.d``; ``x``, ``y`` the
@@ -113,18 +102,7 @@ class System:
         >>> mancal.load_system("academic").state_names
         ('q1', 'q2', "q1'", "q2'")
         """
-        if self.is_package:
-            return self.parameters.package.state_names
-        if self.is_physical:
-            pos = ("x_c", "x_d", "y_c", "y_d")
-            return pos + tuple(f"{q}'" for q in pos)
-        given = getattr(self.parameters, "signals", {}).get("states")
-        if given:
-            return tuple(given)
-        if getattr(self.parameters, "kind", "") == "second-order":
-            q = tuple(f"q{i + 1}" for i in range(self.n // 2))
-            return q + tuple(f"{v}'" for v in q)
-        return tuple(f"x{i + 1}" for i in range(self.n))
+        return self.plant.state_names
 
     @property
     def state_units(self) -> tuple[str, ...]:
@@ -136,11 +114,7 @@ class System:
         >>> mancal.load_system("prototype").state_units[3:5]
         ('m', 'm/s')
         """
-        if self.is_package:
-            return self.parameters.package.state_units
-        if self.is_physical:
-            return ("m",) * 4 + ("m/s",) * 4
-        return tuple(getattr(self.parameters, "signals", {}).get("state_units", ("",) * self.n))
+        return self.plant.state_units
 
     @property
     def input_names(self) -> tuple[str, ...]:
@@ -153,12 +127,7 @@ class System:
         >>> mancal.load_system("academic").input_names
         ('u1', 'u2')
         """
-        if self.is_package:
-            return self.parameters.package.input_names
-        if self.is_physical:
-            return ("u_ax", "u_bx", "u_ay", "u_by")
-        given = getattr(self.parameters, "signals", {}).get("inputs")
-        return tuple(given) if given else tuple(f"u{k + 1}" for k in range(self.m))
+        return self.plant.input_names
 
     @property
     def input_units(self) -> tuple[str, ...]:
@@ -170,11 +139,7 @@ class System:
         >>> mancal.load_system("prototype").input_units
         ('A', 'A', 'A', 'A')
         """
-        if self.is_package:
-            return self.parameters.package.input_units
-        if self.is_physical:
-            return ("A",) * self.m
-        return tuple(getattr(self.parameters, "signals", {}).get("input_units", ("",) * self.m))
+        return self.plant.input_units
 
     def with_parameters(self, **changes) -> "System":
         """The same system re-derived with some physical parameters changed (e.g. ``w``).
@@ -194,6 +159,36 @@ class System:
         return system_from_parameters(self.parameters.replace(**changes))
 
 
+def plant_of(parameters: "MotorBearingParameters | MatrixSystemParameters | PackageParameters | None",
+             A: np.ndarray, B: np.ndarray) -> Plant:
+    """The :class:`~mancal.model.plant.Plant` of a parameter set (the one place that picks the runtime).
+
+    Parameters
+    ----------
+    parameters : MotorBearingParameters, PackageParameters, MatrixSystemParameters or None
+        Motor-bearing parameters give a :class:`~mancal.model.evaluate.ThesisPlant`, a model
+        package's a :class:`~mancal.model.package.PackagePlant`; anything else (matrices from
+        a file, ROSS, or none) a :class:`~mancal.model.plant.MatrixPlant` of ``A``, ``B``.
+    A : ndarray, shape (n, n)
+    B : ndarray, shape (n, m)
+
+    Returns
+    -------
+    Plant
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> type(plant_of(None, np.zeros((2, 2)), np.ones((2, 1)))).__name__
+    'MatrixPlant'
+    """
+    if isinstance(parameters, MotorBearingParameters):
+        return ThesisPlant(parameters)
+    if isinstance(parameters, PackageParameters):
+        return PackagePlant(parameters)
+    return MatrixPlant(A, B, parameters)
+
+
 def system_from_parameters(params: "MotorBearingParameters | MatrixSystemParameters | PackageParameters") -> System:
     """Build the design model of a parameter set (through the generated code if physical).
 
@@ -205,15 +200,11 @@ def system_from_parameters(params: "MotorBearingParameters | MatrixSystemParamet
     >>> system_from_parameters(mancal.load_parameters("prototype")).A.shape
     (8, 8)
     """
-    from mancal.model.package import PackageParameters, PackagePlant
-
     if isinstance(params, MotorBearingParameters):
-        from mancal.model.evaluate import state_space
-
         A, B = state_space(params)
     elif isinstance(params, PackageParameters):
         plant = PackagePlant(params)
-        A, B = plant.A, plant.B
+        A, B = np.array(plant.A), np.array(plant.B)
         n, m = params.package.n, params.package.m
         if A.shape != (n, n) or B.shape != (n, m):
             raise ArgumentError(f"model package {params.package.name!r}: A(p) has shape {A.shape} and B(p) "
@@ -255,8 +246,6 @@ def load_system(system: "str | Path | System | MotorBearingParameters | MatrixSy
     """
     if isinstance(system, System):
         return system
-    from mancal.model.package import PackageParameters, is_model_package, load_model_package, parse_package_file
-
     if isinstance(system, (MotorBearingParameters, MatrixSystemParameters, PackageParameters)):
         return system_from_parameters(system)
     if isinstance(system, (str, Path)) and is_model_package(system):
@@ -264,9 +253,6 @@ def load_system(system: "str | Path | System | MotorBearingParameters | MatrixSy
         return system_from_parameters(PackageParameters(package=pkg, values=pkg.pack(), name=pkg.name,
                                                         description=pkg.description, source=str(system)))
     if isinstance(system, (str, Path)):
-        from mancal.model.params import parse_parameters, shipped_path, shipped_systems
-        from mancal.model.tomlfile import read_toml, resolve_file
-
         # load_parameters' three steps, with the kind a package file adds.
         path, shown = resolve_file(system, "parameter file", shipped_path,
                                    f" (shipped systems: {', '.join(shipped_systems())})")
