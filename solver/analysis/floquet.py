@@ -425,17 +425,23 @@ def _harmonics(Bs: np.ndarray, w: np.ndarray, t: np.ndarray, name: str):
     return B0, B1, phi
 
 
+def _packed_at(system, w: np.ndarray) -> np.ndarray:
+    """The system's packed parameter vector repeated, shape (w.size, k), with the electrical
+    frequency parameter replaced by ``w`` (what ``system.with_parameters`` would give point by point)."""
+    plant = system.plant
+    P = np.tile(plant.packed, (w.size, 1))
+    P[:, plant.parameter_names.index(plant.omega_parameter)] = w
+    return P
+
+
 def _package_models_at(system, w: np.ndarray, samples: int = 16):
     """(A, B0, B1, phi) stacks of a time-periodic model package at each electrical frequency ``w``:
     the package's functions on packed parameters that differ only in the frequency parameter
     (what ``system.with_parameters`` would give point by point)."""
-    params = system.parameters
-    pkg = params.package
-    P = np.tile(np.asarray(params.values, dtype=float), (w.size, 1))
-    P[:, pkg.index(pkg.omega_parameter)] = w
+    P = _packed_at(system, w)
     t = np.arange(samples)[None, :] * (math.pi / w[:, None]) / samples
-    A = np.asarray(pkg.numpy_model.A(P), dtype=float)
-    Bs = np.asarray(pkg.numpy_model.B_t(P[:, None, :], t), dtype=float)
+    A, _ = system.plant.state_space_batch(P)
+    Bs = system.plant.evaluate_batch("B_t", P[:, None, :], t)
     B0, B1, phi = _harmonics(Bs, w, t, system.name)
     return A, B0, B1, phi
 
@@ -663,13 +669,9 @@ def _models_at(system, w: np.ndarray):
     differ only in ``w``: the same as ``system.with_parameters(w=...)`` point by point (the
     tests check it), without re-validating a parameter file per frequency.
     """
-    from mancal.generated import numpy_model as gen
-
-    from mancal.model.evaluate import pack
-
-    P = np.tile(np.asarray(pack(system.parameters), dtype=float), (w.size, 1))
-    P[:, gen.PARAMETERS.index("w")] = w
-    return np.asarray(gen.A(P)), np.asarray(gen.B(P)), 2.0 * np.asarray(gen.beta(P))
+    P = _packed_at(system, w)
+    A, B = system.plant.state_space_batch(P)
+    return A, B, 2.0 * system.plant.evaluate_batch("beta", P)
 
 
 def floquet_sweep(system, F, w=None, *, w_range: tuple[float, float] | None = None, count: int = 200,
