@@ -443,7 +443,7 @@ def _gap_rows(system, points: str) -> _GapRows | None:
     ``2q`` states) to the bearing ones ``[x_a, x_b, ..., y_a, y_b, ...]``; the radial
     displacement at point ``j`` is ``hypot(Tx[j] x, Ty[j] x)``.
     """
-    if getattr(system, "plant", None) is None:
+    if not getattr(system, "is_physical", False):
         return None
     from mancal.simulation.simulate import physical_limits
 
@@ -815,12 +815,12 @@ def optimal_bound(system, x0, model: str = "lti", horizon: float | None = None, 
     if gap_points not in ("bearings", "sensors", "both"):
         raise ArgumentError(f"gap_points must be 'bearings', 'sensors' or 'both', got {gap_points!r}")
     if I_max is None:
-        I_max = float(system.plant.bias_current) if system.plant is not None else math.inf
+        I_max = float(system.plant.bias_current) if system.is_physical else math.inf
     I_max = _positive(I_max, "I_max", allow_inf=True)
     gap: _GapRows | None = None
     gap_limit = None
     try:
-        gap_rows = _gap_rows(system, gap_points) if system.plant is not None else None
+        gap_rows = _gap_rows(system, gap_points) if system.is_physical else None
     except ArgumentError:
         if gap_fraction is not None:  # e.g. a package with no sensor_to_bearing: say why
             raise
