@@ -9,7 +9,7 @@ from scipy.integrate import solve_ivp
 from scipy.linalg import expm
 
 from mancal.analysis.floquet import (PeriodicLoop, amplification_threshold, floquet_analysis, floquet_sweep,
-                            fundamental_matrix, periodic_loop)
+                            fundamental_matrix, package_ripple, periodic_loop)
 from mancal.plot.floquet import plot_multipliers
 from mancal.laws.lqr import lqr_gain
 from mancal.model.systems import load_system
@@ -69,7 +69,8 @@ def test_monodromy_against_dop853(academic):
 
 
 def test_generated_ripple_matches_closed_form(prototype):
-    """The floquet module uses B (1 - cos(2wt + 2 beta)); the generated B_t must be exactly that."""
+    """The generated B_t is B (1 - cos(2wt + 2 beta)) [5.4], and the harmonics the floquet module
+    reads from it (package_ripple) are B, B and 2 beta."""
     from mancal.generated import numpy_model
     from mancal.model.evaluate import magnetics, pack
 
@@ -79,6 +80,13 @@ def test_generated_ripple_matches_closed_form(prototype):
     for t in np.linspace(0, 2 * math.pi / w, 9):
         np.testing.assert_allclose(numpy_model.B_t(p, t), prototype.B * (1 - math.cos(2 * w * t + 2 * beta)),
                                    rtol=1e-12, atol=1e-12 * np.abs(prototype.B).max())
+    # 16 samples of a one-harmonic signal: the trapezoidal sums are exact up to rounding of
+    # 16 terms (~1e-15 of the largest entry); the phase to the same relative precision.
+    B0, B1, phi = package_ripple(prototype)
+    scale = np.abs(prototype.B).max()
+    np.testing.assert_allclose(B0, prototype.B, rtol=0, atol=1e-12 * scale)
+    np.testing.assert_allclose(B1, prototype.B, rtol=0, atol=1e-12 * scale)
+    assert phi == pytest.approx(2 * beta, rel=1e-12, abs=1e-12)
 
 
 def test_floquet_against_long_simulation(prototype):
@@ -159,6 +167,8 @@ def test_bad_input(academic, prototype, proto_lqr):
         floquet_analysis(academic, F.T, omega=1.0)
     with pytest.raises(ValueError, match="motor-bearing"):
         floquet_sweep(academic, F)
+    with pytest.raises(ValueError, match=r"electrical frequency w = 753\.98.*with_parameters\(w=omega\)"):
+        floquet_analysis(prototype, proto_lqr, omega=100.0)
     with pytest.raises(ValueError, match="increasing"):
         floquet_sweep(prototype, proto_lqr, [2.0, 1.0])
     with pytest.raises(ValueError, match="steps"):

@@ -4,6 +4,12 @@ The loop is ``x' = (A + B(t) F) x`` with ``B(t) = B (1 - cos(2wt + 2beta))``, i.
 
     x' = (A0 - cos(2 pi t/T + phi) A1) x,   A0 = A + B F,  A1 = B F,  T = pi/w,  phi = 2 beta.
 
+The ripple is read from the system's own model: ``B0``, ``B1`` and ``phi`` of
+``B_t = B0 - B1 cos(2wt + phi)`` are the harmonics of ``system.plant.B_t`` over one period
+(:func:`package_ripple`; for the shipped model ``B0 = B1 = B`` and ``phi = 2 beta``), and
+``A0 = A + B0 F``, ``A1 = B1 F``. A system given by its matrices has no ripple of its own: it is
+analysed with ``B0 = B1 = B`` at a given ``omega`` and ``phase``.
+
 Monodromy
 ---------
 The fundamental matrix ``Phi(t, 0)`` is integrated over one period in the normalised time
@@ -369,9 +375,9 @@ class FloquetResult:
 
 
 def package_ripple(system, samples: int = 16) -> tuple[np.ndarray, np.ndarray, float]:
-    """``(B0, B1, phi)`` with ``B_t(t) = B0 - B1 cos(2 w t + phi)`` of a time-periodic model package.
+    """``(B0, B1, phi)`` with ``B_t(t) = B0 - B1 cos(2 w t + phi)`` of a time-periodic model.
 
-    The harmonics of the package's ``B_t`` over one period ``pi/w`` (``samples`` equally
+    The shipped motor-bearing or a model package: the harmonics of ``system.plant.B_t`` over one period ``pi/w`` (``samples`` equally
     spaced points: the trapezoidal rule is exact for the harmonics 0 and ``2w``); the mean is
     ``B0`` and the ``2w`` harmonic must be one real matrix times a phase (as in [5.4], where
     ``B0 = B1 = B`` and ``phi = 2 beta``), checked at the samples to 1e-9 relative.
@@ -379,7 +385,7 @@ def package_ripple(system, samples: int = 16) -> tuple[np.ndarray, np.ndarray, f
     Raises
     ------
     ArgumentError
-        Not a time-periodic package, or its ``B_t`` is not of that form (higher harmonics, or
+        Not a time-periodic model, or its ``B_t`` is not of that form (higher harmonics, or
         entries rippling with different phases): the Floquet analysis here does not apply.
 
     Examples
@@ -393,7 +399,7 @@ def package_ripple(system, samples: int = 16) -> tuple[np.ndarray, np.ndarray, f
     """
     plant = system.plant
     if not getattr(plant, "time_periodic", False) or not plant.period:
-        raise ArgumentError(f"system {system.name!r} is not time-periodic: its model package has no ripple "
+        raise ArgumentError(f"system {system.name!r} is not time-periodic: its model has no ripple "
                             "to analyse (the averaged model is the model)")
     w = np.array([float(plant.omega)])
     t = np.arange(samples)[None, :] * (math.pi / w[:, None]) / samples
@@ -420,7 +426,7 @@ def _harmonics(Bs: np.ndarray, w: np.ndarray, t: np.ndarray, name: str):
     bad = (np.max(np.abs(B1c.imag), axis=(1, 2)) > 1e-9 * scale) | (np.max(np.abs(fit - Bs), axis=(1, 2, 3))
                                                                     > 1e-9 * scale)
     if np.any(bad):
-        raise ArgumentError(f"system {name!r}: the package's B_t is not B0 - B1 cos(2wt + phi) (one "
+        raise ArgumentError(f"system {name!r}: the model's B_t is not B0 - B1 cos(2wt + phi) (one "
                             "harmonic, one phase); the Floquet analysis of [5.4] does not apply")
     return B0, B1, phi
 
@@ -434,10 +440,11 @@ def _packed_at(system, w: np.ndarray) -> np.ndarray:
     return P
 
 
-def _package_models_at(system, w: np.ndarray, samples: int = 16):
-    """(A, B0, B1, phi) stacks of a time-periodic model package at each electrical frequency ``w``:
-    the package's functions on packed parameters that differ only in the frequency parameter
-    (what ``system.with_parameters`` would give point by point)."""
+def _models_at(system, w: np.ndarray, samples: int = 16):
+    """(A, B0, B1, phi) stacks of a time-periodic model at each electrical frequency ``w``: its
+    functions on packed parameters that differ only in the frequency parameter (what
+    ``system.with_parameters`` would give point by point; the tests check it), in one call of
+    the broadcasting model."""
     P = _packed_at(system, w)
     t = np.arange(samples)[None, :] * (math.pi / w[:, None]) / samples
     A, _ = system.plant.state_space_batch(P)
@@ -446,26 +453,28 @@ def _package_models_at(system, w: np.ndarray, samples: int = 16):
     return A, B0, B1, phi
 
 
-def _ripple_data(system, omega, phase):
-    """(A, B, w, 2 beta) of a system: physical parameters by default, else the given values."""
-    if getattr(system, "is_package", False):
-        raise ArgumentError("internal: model packages go through package_ripple")
-    physical = getattr(system, "is_physical", False)
-    if physical and omega is not None and not math.isclose(float(omega), float(system.parameters.w), rel_tol=1e-12):
-        raise ArgumentError("omega differs from the motor-bearing's w, but alpha, beta, k_p and k_i depend on it: "
-                         "analyse system.with_parameters(w=omega) instead")
-    if omega is None:
-        if not physical:
-            raise ArgumentError(f"system {system.name!r} has no electrical frequency: give omega (rad/s)")
-        omega = float(system.parameters.w)
-    if phase is None:
-        if physical:
-            from mancal.model.evaluate import magnetics
+def _ripple_model(system, omega, phase):
+    """``(A, B0, B1, w, phase)`` of the loop on ``B_t = B0 - B1 cos(2 w t + phase)``.
 
-            phase = 2.0 * float(magnetics(system.parameters).beta)
-        else:
-            phase = 0.0
-    return system.A, system.B, float(omega), float(phase)
+    A model with a ripple: the harmonics of its own ``B_t`` at its own frequency (another
+    ``omega`` is refused: the model depends on it). A system given by its matrices:
+    ``B0 = B1 = B`` at the given ``omega`` and ``phase`` (default 0).
+    """
+    plant = system.plant
+    if plant.time_periodic and plant.period:
+        w = float(plant.omega)
+        if omega is not None and not math.isclose(float(omega), w, rel_tol=1e-12):
+            name = plant.omega_parameter
+            raise ArgumentError(f"omega differs from the model's electrical frequency {name} = {w:g} rad/s, on "
+                                f"which the model depends: analyse system.with_parameters({name}=omega) instead")
+        B0, B1, phi = package_ripple(system)
+        return system.A, B0, B1, w, phi if phase is None else float(phase)
+    if getattr(system, "is_physical", False):
+        raise ArgumentError(f"system {system.name!r} is not time-periodic: its model has no ripple to analyse "
+                            "(the averaged model is the model)")
+    if omega is None:
+        raise ArgumentError(f"system {system.name!r} has no electrical frequency: give omega (rad/s)")
+    return system.A, system.B, system.B, float(omega), 0.0 if phase is None else float(phase)
 
 
 def _scale_vector(A, omega_n):
@@ -484,14 +493,16 @@ def floquet_analysis(system, F, *, omega: float | None = None, phase: float | No
     Parameters
     ----------
     system : System
-        A motor-bearing system (``w`` and ``beta`` from its parameters), or a matrix system
-        with ``omega`` given (ripple ``B (1 - cos(2 omega t + phase))``).
+        A time-periodic model (the motor-bearing or a model package: the ripple of its own
+        ``plant.B_t``), or a matrix system with ``omega`` given (ripple
+        ``B (1 - cos(2 omega t + phase))``).
     F : array_like, shape (m, n)
     omega : float, optional
         Electrical frequency (rad/s) of a matrix system. A motor-bearing uses its own ``w``
         (to analyse another, re-derive it: ``system.with_parameters(w=...)``).
     phase : float, optional
-        ``2 beta`` (rad); default from the system's magnetics (0 for a matrix system).
+        The ripple phase ``phi`` (rad); default that of the model's ``B_t`` (``2 beta`` for the
+        motor-bearing; 0 for a matrix system).
     omega_n : float, optional
         Velocity scale of the norm; default ``sqrt(max |eig(A21)|)``.
     steps, tol
@@ -514,27 +525,11 @@ def floquet_analysis(system, F, *, omega: float | None = None, phase: float | No
     """
     from mancal.guards import check_floquet_budget  # refuse a period too long to integrate
 
-    if getattr(system, "is_package", False):
-        # A model package: the ripple of its own B_t (B0, B1 and phi need not be [5.4]'s B, B, 2 beta).
-        w_pkg = system.plant.omega
-        if omega is not None and (w_pkg is None or not math.isclose(float(omega), w_pkg, rel_tol=1e-12)):
-            raise ArgumentError("omega differs from the package's electrical frequency: analyse "
-                                "system.with_parameters(<its frequency parameter>=omega) instead")
-        B0, B1, phi = package_ripple(system)
-        omega = float(w_pkg)
-        check_floquet_budget(system, F, omega)
-        A = system.A
-        F = np.asarray(F, dtype=float)
-        phase = phi if phase is None else float(phase)
-        base = periodic_loop(A, B0, F, omega, phase)
-        loop = PeriodicLoop(A0=base.A0, A1=np.ascontiguousarray((B1 @ F)[None]), phase=base.phase,
-                            period=base.period)
-        B = B0
-    else:
-        check_floquet_budget(system, F, omega)
-        A, B, omega, phase = _ripple_data(system, omega, phase)
-        F = np.asarray(F, dtype=float)
-        loop = periodic_loop(A, B, F, omega, phase)
+    A, B, B1, omega, phase = _ripple_model(system, omega, phase)
+    check_floquet_budget(system, F, omega)
+    F = np.asarray(F, dtype=float)
+    base = periodic_loop(A, B, F, omega, phase)
+    loop = PeriodicLoop(A0=base.A0, A1=np.ascontiguousarray((B1 @ F)[None]), phase=base.phase, period=base.period)
     s, wn = _scale_vector(A, omega_n)
     M, amp, err, used, stored = fundamental_matrix(loop, scale=s, steps=steps, tol=tol, store=True)
     M, Phis = M[0], stored[0]  # Phis: (samples + 1, n, n) on [0, T]
@@ -662,18 +657,6 @@ class FloquetSweep:
         return d
 
 
-def _models_at(system, w: np.ndarray):
-    """(A, B, 2 beta) stacks of a motor-bearing system re-derived at each electrical frequency.
-
-    One call of the generated (broadcasting) model on a stack of packed parameter vectors that
-    differ only in ``w``: the same as ``system.with_parameters(w=...)`` point by point (the
-    tests check it), without re-validating a parameter file per frequency.
-    """
-    P = _packed_at(system, w)
-    A, B = system.plant.state_space_batch(P)
-    return A, B, 2.0 * system.plant.evaluate_batch("beta", P)
-
-
 def floquet_sweep(system, F, w=None, *, w_range: tuple[float, float] | None = None, count: int = 200,
                   threshold: float | None = "auto", omega_n: float | None = None, steps: int | None = None,
                   tol: float = 1e-6, refine: int = 12) -> FloquetSweep:
@@ -718,10 +701,8 @@ def floquet_sweep(system, F, w=None, *, w_range: tuple[float, float] | None = No
     check_sweep_budget(count if w is None else np.size(w))
     if not getattr(system, "is_physical", False):
         raise ArgumentError(f"a frequency sweep needs a motor-bearing system; {system.name!r} is given by its matrices")
-    package = getattr(system, "is_package", False)
-    if package and not system.plant.period:
-        raise ArgumentError(f"system {system.name!r} is not time-periodic: its model package has no ripple "
-                            "to sweep")
+    if not (system.plant.time_periodic and system.plant.period):
+        raise ArgumentError(f"system {system.name!r} is not time-periodic: its model has no ripple to sweep")
     F = np.asarray(F, dtype=float)
     w_nom = float(system.plant.omega)
     if w is None:
@@ -741,13 +722,9 @@ def floquet_sweep(system, F, w=None, *, w_range: tuple[float, float] | None = No
     s, _ = _scale_vector(system.A, omega_n)
 
     def evaluate(ws: np.ndarray):
-        if package:
-            A, B, B1, ph = _package_models_at(system, ws)
-            base = periodic_loop(A, B, F, ws, ph)
-            loop = PeriodicLoop(A0=base.A0, A1=np.ascontiguousarray(B1 @ F), phase=base.phase, period=base.period)
-        else:
-            A, B, ph = _models_at(system, ws)
-            loop = periodic_loop(A, B, F, ws, ph)
+        A, B, B1, ph = _models_at(system, ws)
+        base = periodic_loop(A, B, F, ws, ph)
+        loop = PeriodicLoop(A0=base.A0, A1=np.ascontiguousarray(B1 @ F), phase=base.phase, period=base.period)
         M, amp, _, used, _ = fundamental_matrix(loop, scale=s, steps=steps, tol=tol)
         mu = np.max(np.abs(np.linalg.eigvals(M)), axis=-1)
         absc = np.max(np.linalg.eigvals(A + B @ F).real, axis=-1)
