@@ -377,10 +377,11 @@ class FloquetResult:
 def package_ripple(system, samples: int = 16) -> tuple[np.ndarray, np.ndarray, float]:
     """``(B0, B1, phi)`` with ``B_t(t) = B0 - B1 cos(2 w t + phi)`` of a time-periodic model.
 
-    The shipped motor-bearing or a model package: the harmonics of ``system.plant.B_t`` over one period ``pi/w`` (``samples`` equally
-    spaced points: the trapezoidal rule is exact for the harmonics 0 and ``2w``); the mean is
-    ``B0`` and the ``2w`` harmonic must be one real matrix times a phase (as in [5.4], where
-    ``B0 = B1 = B`` and ``phi = 2 beta``), checked at the samples to 1e-9 relative.
+    The shipped motor-bearing or a model package: the harmonics of ``system.plant.B_t`` over
+    one period ``pi/w`` (``samples`` equally spaced points: the trapezoidal rule is exact for
+    the harmonics 0 and ``2w``); the mean is ``B0`` and the ``2w`` harmonic must be one real
+    matrix times a phase (as in [5.4], where ``B0 = B1 = B`` and ``phi = 2 beta``), checked at
+    the samples to 1e-9 relative.
 
     Raises
     ------
