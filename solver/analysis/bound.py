@@ -443,7 +443,7 @@ def _gap_rows(system, points: str) -> _GapRows | None:
     ``2q`` states) to the bearing ones ``[x_a, x_b, ..., y_a, y_b, ...]``; the radial
     displacement at point ``j`` is ``hypot(Tx[j] x, Ty[j] x)``.
     """
-    if not getattr(system, "is_physical", False):
+    if not system.is_physical:
         return None
     from mancal.simulation.simulate import physical_limits
 

@@ -75,7 +75,7 @@ def casadi_rhs(system: Any) -> tuple[Any, Any]:
     import casadi as ca
 
     plant = getattr(system, "plant", None)
-    if not getattr(system, "is_physical", False):
+    if not system.is_physical:
         raise ArgumentError(f"system {getattr(system, 'name', '?')!r} has no nonlinear model")
     package = getattr(plant, "package", None)
     if package is not None:                     # a generated model package

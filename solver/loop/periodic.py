@@ -90,7 +90,7 @@ def time_varying_input(system: Any) -> Callable[[Any], np.ndarray]:
     """
     plant = getattr(system, "plant", None)
     fn = None
-    if getattr(system, "is_physical", False):
+    if system.is_physical:
         try:
             fn = getattr(plant, "B_t")
         except Exception:  # a model package without a time-periodic model

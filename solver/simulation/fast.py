@@ -328,7 +328,7 @@ def simulate_batch(system, F, X0, t_end: float, *, model: str = "lti", t_eval=No
     u = x @ F.T
     current_at = np.full(X0.shape[0], np.nan)
     contact_at = np.full(X0.shape[0], np.nan)
-    if getattr(system, "is_physical", False):
+    if system.is_physical:
         limits = physical_limits(system)
         over = np.any(np.abs(u) >= limits.bias_current, axis=-1)
         hit = np.any(contact_margin(limits, np.nan_to_num(x, nan=np.inf)) <= 0, axis=-1)

@@ -195,7 +195,7 @@ def _mechanics(system: Any) -> _Mechanics:
     A = np.asarray(system.A, dtype=float)
     B = np.asarray(system.B, dtype=float)
     plant = getattr(system, "plant", None)
-    if getattr(system, "is_physical", False):
+    if system.is_physical:
         # a System that carries its own model (the shipped thesis model or a generated package)
         def opt(name: str) -> Any:
             try:

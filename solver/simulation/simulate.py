@@ -200,7 +200,7 @@ class SimulationResult:
 def _plant(system, what: str):
     """The system's physical model (shipped generated model or model package), required."""
     plant = getattr(system, "plant", None)
-    if not getattr(system, "is_physical", False):
+    if not system.is_physical:
         raise ArgumentError(
             f"{what} needs a physical system (motor-bearing parameters or a model package); system "
             f"{getattr(system, 'name', '?')!r} is given by its matrices")
@@ -384,7 +384,7 @@ def default_tolerances(system, gap: float | None = None) -> tuple[float, np.ndar
     """
     if gap is None:
         plant = getattr(system, "plant", None)
-        gap = float(plant.gap) if getattr(system, "is_physical", False) else 1.0
+        gap = float(plant.gap) if system.is_physical else 1.0
     p = system.n // 2
     wn = natural_frequency(system.A)
     atol = np.concatenate([np.full(p, 1e-9 * gap), np.full(system.n - p, 1e-9 * gap * wn)])
