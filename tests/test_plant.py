@@ -95,6 +95,16 @@ def test_kinds_keep_their_meaning(systems):
     assert type(systems["academic"].plant) is MatrixPlant
 
 
+def test_package_plant_pickles_as_its_folder(package_system):
+    # A sweep ships plants to workers: the package travels as its folder and is verified again there.
+    plant = package_system.plant
+    plant.casadi("B_t")
+    back = pickle.loads(pickle.dumps(plant))
+    assert back.package is not plant.package and back.package.path == plant.package.path
+    np.testing.assert_array_equal(back.packed, plant.packed)
+    np.testing.assert_array_equal(back.state_space_batch(plant.packed[None])[0][0], plant.A)
+
+
 def test_plant_is_not_compared_and_pickles(prototype):
     other = dataclasses.replace(prototype)
     assert other.plant is not prototype.plant and other == prototype   # equal as before: the same fields
