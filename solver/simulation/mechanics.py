@@ -83,7 +83,7 @@ def plant_mechanics(system: Any) -> Mechanics:
     system = load_system(system)
     A = np.asarray(system.A, dtype=float)
     B = np.asarray(system.B, dtype=float)
-    plant = getattr(system, "plant", None)
+    plant = system.plant if system.is_physical else None
     if plant is not None:
         # a System that carries its own model (the shipped thesis model or a generated package)
         def opt(name: str) -> Any:
@@ -176,7 +176,7 @@ def casadi_rhs(system: Any) -> tuple[Any, np.ndarray]:
     (4, 1)
     """
     system = load_system(system)
-    plant = getattr(system, "plant", None)
+    plant = system.plant if system.is_physical else None
     package = getattr(plant, "package", None)
     if package is not None:           # a generated model package
         module: Any = package.casadi_model

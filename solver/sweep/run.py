@@ -196,7 +196,7 @@ def prepare_sweep(spec: "SweepSpec | Mapping[str, Any] | str | Path") -> Prepare
     I0: float | None = None
     if "I_0" in model.names:
         I0 = model.nominal_value("I_0")
-    elif getattr(system, "plant", None) is not None:
+    elif system.is_physical:
         try:
             I0 = float(system.plant.bias_current)
         except (ArithmeticError, ValueError, TypeError, AttributeError):
