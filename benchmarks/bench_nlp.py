@@ -30,7 +30,7 @@ from mancal.laws.lqrd import lqrd
 from mancal.nlp.reduced_space import newton, stabilize
 from mancal.laws.pd2p import pd2p
 from mancal.laws.structure import preset
-from mancal.nlp.structured import design_structured
+from mancal.laws.structured import design_structured
 
 from _timing import best_of  # noqa: E402  (benchmarks/ is the script directory)
 

@@ -20,7 +20,7 @@ from mancal.laws.lqrd import lqrd
 from mancal.laws.pd2p import pd2p
 from mancal.laws.results import JSON_KEYS, Design, IterationRecord
 from mancal.errors import ArgumentError
-from mancal.nlp.structured import StructuredDesign, design_structured
+from mancal.laws.structured import StructuredDesign, design_structured
 
 X0 = [1e-4, 1e-4, 0.0, 0.0]
 F1 = np.array([[0.9501, 0.6068, 0.8913, 0.4565], [0.2311, 0.4860, 0.7621, 0.0185]])

@@ -12,7 +12,7 @@ from mancal.nlp.full_space import solve_full_space
 from mancal.nlp.reduced_space import newton, stabilize
 from mancal.laws.pd2p import pd2p
 from mancal.laws.structure import preset
-from mancal.nlp.structured import StructuredDesignError, design_structured
+from mancal.laws.structured import StructuredDesignError, design_structured
 from mancal.model.systems import load_system
 
 F_RANDOM_1 = np.array([[0.9501, 0.6068, 0.8913, 0.4565], [0.2311, 0.4860, 0.7621, 0.0185]])

@@ -10,7 +10,7 @@ from hypothesis import given, settings, strategies as st
 
 from mancal.laws.cost import evaluate_gain
 from mancal.laws.structure import preset
-from mancal.nlp.structured import StructuredDesignError, design_structured
+from mancal.laws.structured import StructuredDesignError, design_structured
 
 
 def random_plant(seed: int, p: int):

@@ -31,7 +31,7 @@ from mancal.linalg.stability import is_hurwitz
 from mancal.nlp.certificate import relative_stationarity
 from mancal.nlp.lqcost import evaluate, scale_problem
 from mancal.nlp.reduced_space import newton, stabilize
-from mancal.nlp.structured import design_structured
+from mancal.laws.structured import design_structured
 
 control = pytest.importorskip("control")
 EPS = np.finfo(float).eps

@@ -10,7 +10,7 @@ import mancal
 from mancal.errors import ArgumentError, NumericalError
 from mancal.laws.robust import _cvar, _MeanCost, _problems, robust_design, scenario_costs
 from mancal.laws.structure import resolve_structure
-from mancal.nlp.structured import criterion_weight
+from mancal.laws.structured import criterion_weight
 
 
 @pytest.fixture(scope="module")

@@ -11,7 +11,7 @@ with contextlib.redirect_stdout(io.StringIO()):
     assert main(["design", "pd2p", "--system", "prototype", "--json"]) == 0
     assert main(["audit", "--json"]) == 0
 import mancal.generated.casadi_model, mancal.simulation.simulate, mancal.analysis.floquet  # noqa: E401
-import mancal.analysis.margins, mancal.nlp.structured, mancal.report.thesis  # noqa: E401
+import mancal.analysis.margins, mancal.laws.structured, mancal.report.thesis  # noqa: E401
 print("sympy" in sys.modules)
 """
 

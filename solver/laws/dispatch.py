@@ -12,7 +12,7 @@ law             method           algorithm
 ``pd2p``        ``fixed-point``  Case II fixed point [6.70-6.71] (:mod:`mancal.laws.pd2p`)
 ``lqrd``,       ``nlp-reduced``  structured LQR by Newton's method in the gain parameters with
 ``pd2p``,                        exact adjoint gradients and Hessians
-``structured``                   (:mod:`mancal.nlp.structured`); the default for these laws
+``structured``                   (:mod:`mancal.laws.structured`); the default for these laws
 same            ``nlp``          the full-space CasADi/IPOPT NLP (:mod:`mancal.nlp.full_space`)
 ==============  ===============  ==============================================================
 
@@ -23,7 +23,7 @@ when ``x0`` is given, else ``"trace"``); the fixed points solve one criterion ea
 ``x0``; pd2p: ``trace``).
 
 Every combination returns the same :class:`~mancal.laws.results.Design`. The fixed points'
-results get the structured NLPs' certificate (:func:`mancal.nlp.structured.attach_certificate`),
+results get the structured NLPs' certificate (:func:`mancal.laws.structured.attach_certificate`),
 so ``optimal`` -- the certificate's verdict -- means the same whatever the method; the LQR gain
 is optimal by the Riccati equation.
 
@@ -48,6 +48,7 @@ from mancal.linalg.lyapunov import UnstableError, check_matrix
 from mancal.linalg.stability import is_hurwitz
 from mancal.laws.pd2p import pd2p
 from mancal.laws.results import Design
+from mancal.laws.structured import attach_certificate, design_structured
 from mancal.errors import ArgumentError
 
 __all__ = ["LAWS", "METHODS", "DEFAULT_METHODS", "design", "resolve_init", "load_gain", "available_methods"]
@@ -72,8 +73,6 @@ def _lqr(system, x0=None, init=None, tol=None, max_iter=None, **kw) -> Design:
 
 
 def _certified(d: Design, system, structure, criterion: str, global_check_grid) -> Design:
-    from mancal.nlp.structured import attach_certificate
-
     return attach_certificate(d, system, structure, criterion, global_check_grid=global_check_grid)
 
 
@@ -112,8 +111,6 @@ def _pd2p(system, x0=None, init=None, tol=None, max_iter=None, criterion=None, g
 def _structured(law: str, method: str) -> Callable[..., Any]:
     def run(system, x0=None, init=None, tol=None, max_iter=None, structure=None, criterion=None, W=None,
             global_check_grid=None, **kw) -> Design:
-        from mancal.nlp.structured import design_structured
-
         if kw:
             raise ArgumentError(f"{law} {method} takes no options {sorted(kw)}")
         if law in _PRESET_OF_LAW:

@@ -53,6 +53,8 @@ import numpy as np
 from mancal.errors import ArgumentError, NumericalError
 from mancal.laws.cost import system_matrices
 from mancal.laws.structure import GainStructure, resolve_structure
+from mancal.laws.structured import criterion_weight, design_structured
+from mancal.nlp.reduced_space import newton
 from mancal.nlp.lqcost import (Evaluation, LQProblem, Scaling, cost_error, derivatives, evaluate, hessian_vector,
                                scale_problem)
 
@@ -358,7 +360,6 @@ def scenario_costs(systems: Sequence[Any], F, *, criterion: str = "trace", x0=No
     """
     from mancal.linalg.stability import is_hurwitz
     from mancal.laws.cost import evaluate_gain
-    from mancal.nlp.structured import criterion_weight
 
     if not systems:
         raise ArgumentError("systems: no scenario given")
@@ -425,8 +426,6 @@ def robust_design(systems: Sequence[Any], structure: "str | GainStructure" = "pd
     >>> rd.stabilizing, rd.risk, bool(abs(rd.cost - rd.costs.max()) <= 1e-6 * rd.cost)
     (True, 'worst', True)
     """
-    from mancal.nlp.reduced_space import newton
-    from mancal.nlp.structured import criterion_weight, design_structured
 
     systems = list(systems)
     if not systems:

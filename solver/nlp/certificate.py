@@ -23,6 +23,7 @@ import numpy as np
 
 from mancal.nlp.lqcost import Evaluation, LQProblem, Scaling, TraceCost
 from mancal.nlp.lambda_max import LambdaMaxCost
+from mancal.nlp.reduced_space import newton
 from mancal.errors import ArgumentError
 from mancal.linalg.stability import abscissa_is_hurwitz
 
@@ -230,8 +231,6 @@ def global_check(
     -------
     GlobalCheck
     """
-    from mancal.nlp.reduced_space import newton
-
     if problem.k != 2:
         raise ArgumentError(f"the global check is for two-parameter structures, this one has {problem.k}")
     model = TraceCost(problem) if lambda_scale is None else LambdaMaxCost(problem, lambda_scale)

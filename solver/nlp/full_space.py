@@ -62,7 +62,8 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
-from mancal.nlp.lqcost import Evaluation, LQProblem, _solve, evaluate
+from mancal.nlp.lqcost import Evaluation, LQProblem, evaluate, schur_lyapunov_solve
+from mancal.nlp.reduced_space import newton
 from mancal.errors import ArgumentError
 
 __all__ = ["FullSpaceResult", "FullSpaceNLP", "solve_full_space", "build_nlp", "run_ipopt", "extract",
@@ -269,7 +270,7 @@ def build_nlp(problem: LQProblem, theta0: np.ndarray, *, criterion: str = "trace
     if definite_W:
         # Gramian form: J = tr(K L), L = G G' + eps I; with W > 0, L > 0 is itself the
         # Lyapunov certificate of stability, and the objective is >= 0 everywhere.
-        L0 = e0.L() if e0.Lh is not None else U @ _solve(T, -(U.T @ W @ U), transpose_first=False) @ U.T
+        L0 = e0.L() if e0.Lh is not None else U @ schur_lyapunov_solve(T, -(U.T @ W @ U), transpose_first=False) @ U.T
         eps = 1e-3 * float(np.linalg.eigvalsh(L0)[0])
         gv = ca.SX.sym("g", nt)
         add(gv, np.linalg.cholesky(L0 - eps * np.eye(n))[idx], positive_diagonal=True)
@@ -277,7 +278,7 @@ def build_nlp(problem: LQProblem, theta0: np.ndarray, *, criterion: str = "trace
         gs.append(lyap_g(Lm, ca.DM(W)))
         f = ca.sum1(ca.sum2(K * Lm)) / J0
     else:
-        M0 = U @ _solve(T, -np.eye(n), transpose_first=False) @ U.T
+        M0 = U @ schur_lyapunov_solve(T, -np.eye(n), transpose_first=False) @ U.T
         eps = 1e-3 * float(np.linalg.eigvalsh(M0)[0])
         gv = ca.SX.sym("g", nt)
         add(gv, np.linalg.cholesky(M0 - eps * np.eye(n))[idx], positive_diagonal=True)
@@ -504,8 +505,6 @@ def _newton_fallback(problem: LQProblem, result: FullSpaceResult) -> FullSpaceRe
     method (with its trust-region and BFGS phases) finishes from there. Said in ``status``;
     ``success`` stays False (IPOPT did not succeed).
     """
-    from mancal.nlp.reduced_space import newton  # reduced_space does not import this module
-
     r = newton(problem, result.theta)
     if not r.evaluation.J <= evaluate(problem, result.theta, 0).J:
         return result

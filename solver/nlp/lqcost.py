@@ -49,6 +49,7 @@ __all__ = [
     "scale_problem",
     "closed_loop_eigenvalues",
     "cost_error",
+    "schur_lyapunov_solve",
 ]
 
 
@@ -168,8 +169,35 @@ def closed_loop_eigenvalues(A: np.ndarray, B: np.ndarray, F: np.ndarray) -> np.n
     return np.linalg.eigvals(A + B @ F)
 
 
-def _solve(T: np.ndarray, C: np.ndarray, transpose_first: bool) -> np.ndarray:
-    """Solve ``T' X + X T = C`` (``transpose_first``) or ``T X + X T' = C``; symmetric X."""
+def schur_lyapunov_solve(T: np.ndarray, C: np.ndarray, transpose_first: bool) -> np.ndarray:
+    """Solve a Lyapunov equation in the Schur basis of the closed loop.
+
+    Solves ``T' X + X T = C`` (``transpose_first``) or ``T X + X T' = C`` for a real
+    quasi-triangular Schur factor ``T`` (LAPACK ``dtrsyl``, ``O(n^3)`` with no
+    factorization), and symmetrizes the result.
+
+    Parameters
+    ----------
+    T : ndarray, shape (n, n)
+        Real Schur factor of a Hurwitz matrix (``A_F = U T U'``).
+    C : ndarray, shape (n, n)
+        Symmetric right-hand side.
+    transpose_first : bool
+        ``True`` for the observability form ``T' X + X T = C`` (``P``), ``False`` for the
+        controllability form ``T X + X T' = C`` (``L``).
+
+    Returns
+    -------
+    ndarray, shape (n, n)
+        The symmetric solution ``X``.
+
+    Examples
+    --------
+    >>> T = np.array([[-1.0, 2.0], [0.0, -3.0]])
+    >>> X = schur_lyapunov_solve(T, -np.eye(2), transpose_first=True)
+    >>> bool(np.allclose(T.T @ X + X @ T, -np.eye(2)))
+    True
+    """
     if transpose_first:
         X, scale, info = dtrsyl(T, T, C, trana="T", tranb="N")
     else:
@@ -210,7 +238,7 @@ def evaluate(problem: LQProblem, theta: np.ndarray, order: int = 0) -> Evaluatio
     Bh = U.T @ problem.B
     Fh = F @ U
     Kh = U.T @ problem.Q @ U + Fh.T @ problem.R @ Fh
-    Ph = _solve(T, -Kh, transpose_first=True)
+    Ph = schur_lyapunov_solve(T, -Kh, transpose_first=True)
     W = problem.W
     J = float(np.sum(Ph * (U.T @ W @ U)))
     if not np.isfinite(J):
@@ -228,7 +256,7 @@ def derivatives(problem: LQProblem, e: Evaluation, order: int = 2) -> Evaluation
     U, T = e.U, e.T
     if e.Lh is None:
         Wh = U.T @ problem.W @ U
-        Lh = _solve(T, -Wh, transpose_first=False)
+        Lh = schur_lyapunov_solve(T, -Wh, transpose_first=False)
         Eh = np.einsum("kmn,nj->kmj", problem.basis, U)
         Nh = problem.R @ e.Fh + e.Bh.T @ e.Ph
         G = 2.0 * Nh @ Lh
@@ -248,9 +276,9 @@ def _hessian_direction(problem: LQProblem, e: Evaluation, Dh: np.ndarray) -> np.
     dA = Bh @ Dh
     RD = R @ Dh
     S = dA.T @ Ph + Dh.T @ (R @ Fh)
-    dP = _solve(T, -(S + S.T), transpose_first=True)
+    dP = schur_lyapunov_solve(T, -(S + S.T), transpose_first=True)
     S = dA @ Lh
-    dL = _solve(T, -(S + S.T), transpose_first=False)
+    dL = schur_lyapunov_solve(T, -(S + S.T), transpose_first=False)
     dG = 2.0 * (RD + Bh.T @ dP) @ Lh + 2.0 * e.Nh @ dL
     return np.einsum("mn,kmn->k", dG, e.Eh)
 
@@ -265,7 +293,7 @@ def cost_sensitivities(problem: LQProblem, e: Evaluation) -> np.ndarray:
     out = np.empty((problem.k, problem.n, problem.n))
     for q in range(problem.k):
         S = (e.Bh @ Eh[q]).T @ e.Ph + Eh[q].T @ RF
-        out[q] = U @ _solve(T, -(S + S.T), transpose_first=True) @ U.T
+        out[q] = U @ schur_lyapunov_solve(T, -(S + S.T), transpose_first=True) @ U.T
     return out
 
 

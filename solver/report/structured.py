@@ -3,7 +3,7 @@
 The thesis leaves Case I (the initial-state cost of PD2p) unsolved, offers no second-order
 conditions, finds its fixed point converging to non-stabilizing gains from some starts, and
 names ``lambda_max(P)`` without exploring it. This section answers each with
-:func:`mancal.nlp.structured.design_structured`, and draws the cost landscape of the academic
+:func:`mancal.laws.structured.design_structured`, and draws the cost landscape of the academic
 PD2p problem over its stabilizing region with every point the two methods reach.
 
 Phases: :func:`certificate_runs` (the seven NLP designs), :func:`random_start_runs` (fixed
