@@ -27,7 +27,8 @@ from mancal.nlp.certificate import relative_stationarity
 from mancal.nlp.lqcost import evaluate, scale_problem
 from mancal.laws.lqr import lqr_gain
 from mancal.laws.lqrd import lqrd
-from mancal.nlp.reduced_space import newton, stabilize
+from mancal.nlp.reduced_space import newton
+from mancal.nlp.stabilization import stabilize
 from mancal.laws.pd2p import pd2p
 from mancal.laws.structure import preset
 from mancal.laws.structured import design_structured

@@ -9,7 +9,8 @@ from mancal.nlp.lqcost import LQProblem, evaluate, scale_problem
 from mancal.laws.lqr import lqr_gain
 from mancal.laws.lqrd import lqrd
 from mancal.nlp.full_space import solve_full_space
-from mancal.nlp.reduced_space import newton, stabilize
+from mancal.nlp.reduced_space import newton
+from mancal.nlp.stabilization import stabilize
 from mancal.laws.pd2p import pd2p
 from mancal.laws.structure import preset
 from mancal.laws.structured import StructuredDesignError, design_structured

@@ -30,7 +30,8 @@ from mancal.linalg.riccati import RiccatiResidualError, care, care_check, care_c
 from mancal.linalg.stability import is_hurwitz
 from mancal.nlp.certificate import relative_stationarity
 from mancal.nlp.lqcost import evaluate, scale_problem
-from mancal.nlp.reduced_space import newton, stabilize
+from mancal.nlp.reduced_space import newton
+from mancal.nlp.stabilization import shifted_barrier, stabilize
 from mancal.laws.structured import design_structured
 
 control = pytest.importorskip("control")
@@ -336,12 +337,10 @@ STABILIZATION_CASES = [(24, 1), (43, 0), (118, 2), (123, 0), (195, 2), (283, 1),
 
 @pytest.mark.parametrize("seed, which", STABILIZATION_CASES)
 def test_stabilization_finds_a_gain_where_the_single_homotopy_did_not(seed, which):
-    from mancal.nlp.reduced_space import _shifted_barrier
-
     A, B, Q, R, structures = stabilization_case(seed)
     st = structures[which]
     sp, sc, theta0 = _scaled_start(A, B, Q, R, st)
-    th, alpha, _ = _shifted_barrier(sp, theta0, 0.05, 80, [])
+    th, alpha, _ = shifted_barrier(sp, theta0, 0.05, 80, [])
     assert alpha > 0 and not evaluate(sp, th).stable  # the former method stalls here
     r = stabilize(sp, theta0)
     assert r.success and "stabilizing gain found" in r.message and len(r.attempts) >= 2

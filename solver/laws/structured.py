@@ -10,7 +10,7 @@
 3. rescales the problem (:func:`mancal.nlp.lqcost.scale_problem`: time by ``omega0``, velocities
    by ``omega0``, inputs to ``||B~|| = 1``, normalized parameters);
 4. if the start does not stabilize, finds a stabilizing gain *inside the structure*
-   (:func:`mancal.nlp.reduced_space.stabilize`), or raises :class:`StructuredDesignError`;
+   (:func:`mancal.nlp.stabilization.stabilize`), or raises :class:`StructuredDesignError`;
 5. optimizes with ``method="nlp-reduced"`` (Newton on ``theta`` with exact Hessian and a
    stability-preserving line search, :mod:`mancal.nlp.reduced_space`) or ``method="nlp"``
    (full-space CasADi/IPOPT with exact Lagrangian Hessian, :mod:`mancal.nlp.full_space`).
@@ -54,7 +54,8 @@ from mancal.nlp.certificate import Certificate, GlobalCheck, certify, global_che
 from mancal.nlp.full_space import solve_full_space
 from mancal.nlp.lambda_max import LambdaMaxCost
 from mancal.nlp.lqcost import LQProblem, Scaling, TraceCost, scale_problem
-from mancal.nlp.reduced_space import newton, stabilize
+from mancal.nlp.reduced_space import newton
+from mancal.nlp.stabilization import stabilize
 
 __all__ = ["StructuredDesign", "StructuredDesignError", "design_structured", "attach_certificate",
            "criterion_weight", "CRITERIA", "METHODS", "OPTIMALITY_RTOL"]
@@ -199,7 +200,7 @@ def _stabilization_phase(prob: _Scaled, theta_s: np.ndarray) -> tuple[np.ndarray
         raise StructuredDesignError(
             f"structure {prob.structure.name!r}: {stab.message}; spectral abscissa {stab.abscissa * sc.omega0:.6g} "
             f"1/s at theta = {np.array2string(sc.from_scaled(stab.theta), precision=6)}")
-    info = {"needed": bool(stab.shifts), "success": True, "iterations": stab.iterations,
+    info = {"needed": bool(stab.attempts), "success": True, "iterations": stab.iterations,
             "shifts": tuple(float(s * sc.omega0) for s in stab.shifts), "message": stab.message}
     return stab.theta, info
 
@@ -314,6 +315,7 @@ class _Verdict:
     optimal: bool
     reasons: tuple           # why not optimal (empty when optimal)
     notes: tuple
+    converged: bool          # the stopping rule, confirmed by the certificate's stationarity
 
 
 def _suboptimality(cert: Certificate, cost: float) -> float:
@@ -332,8 +334,18 @@ def _suboptimality(cert: Certificate, cost: float) -> float:
     return float(np.sum((V.T @ gn) ** 2 / lam) / (2.0 * cost))
 
 
-def _certificate_phase(prob: _Scaled, theta_s: np.ndarray, cost: float, grid: int) -> _Verdict:
+def _certificate_phase(prob: _Scaled, theta_s: np.ndarray, cost: float, grid: int, converged: bool,
+                       tol: float | None = None) -> _Verdict:
+    """The certificate's verdict on an optimizer's end point.
+
+    ``converged`` is the optimizer's stopping rule, confirmed (when ``tol`` is given) by the
+    certificate's relative stationarity ``<= tol``. ``optimal`` needs it as well: a design
+    that says "not converged" is never also "certified optimal" (seen once in 6487 random
+    systems: a loop whose stationarity stopped at 1e-8, above ``tol``, with a predicted
+    cost excess of 1e-24).
+    """
     cert = certify(prob.model, prob.scaling, theta_s)
+    converged = bool(converged and (tol is None or cert.stationarity <= tol))
     notes = []
     if not cert.smooth:
         notes.append("the largest eigenvalue of P is multiple at the solution (a nonsmooth point): the "
@@ -345,13 +357,17 @@ def _certificate_phase(prob: _Scaled, theta_s: np.ndarray, cost: float, grid: in
         notes.append(gc.message)
     sub = _suboptimality(cert, cost)
     reasons = []
+    if not converged:
+        reasons.append("the stopping rule was not met" + (
+            f" (relative stationarity {cert.stationarity:.2e} > tol {tol:.3g})"
+            if tol is not None and cert.stationarity > tol else ""))
     if not cert.positive_definite:
         reasons.append("reduced Hessian not positive definite")
     elif sub > OPTIMALITY_RTOL:
         reasons.append(f"a Newton step would lower the cost by {sub:.2g} (relative)")
     if gc is not None and not gc.is_global:
         reasons.append("the global check found a better minimum")
-    return _Verdict(cert, gc, sub, not reasons, tuple(reasons), tuple(notes))
+    return _Verdict(cert, gc, sub, not reasons, tuple(reasons), tuple(notes), converged)
 
 
 def _verdict_text(converged: bool, verdict: _Verdict, tol: float) -> tuple[str, str]:
@@ -363,12 +379,10 @@ def _verdict_text(converged: bool, verdict: _Verdict, tol: float) -> tuple[str, 
     return f"stopping rule met (tol {tol:.3g})", f", but NOT certified optimal: {' and '.join(verdict.reasons)}"
 
 
-def _attached_text(converged: bool, verdict: _Verdict) -> str:
+def _attached_text(verdict: _Verdict) -> str:
     """The head put before a fixed point's own message (which says how its iteration ended)."""
     if verdict.optimal:
-        if converged:
-            return "converged and certified optimal"
-        return "certified optimal although the stopping rule was not met"
+        return "converged and certified optimal"
     return f"NOT certified optimal ({' and '.join(verdict.reasons)})"
 
 
@@ -465,9 +479,8 @@ def design_structured(
     ge = evaluate_gain((A, B, Q, R), F, x0v)
     cost, cost_lmax = _criterion_costs(criterion, ge.P, Wm, ge.cost_x0)
     grid = DEFAULT_GRID if global_check_grid is None else int(global_check_grid)
-    verdict = _certificate_phase(prob, sol.theta, cost, grid)
-    cert = verdict.certificate
-    converged = bool(sol.converged and cert.stationarity <= tol)
+    verdict = _certificate_phase(prob, sol.theta, cost, grid, sol.converged, tol)
+    cert, converged = verdict.certificate, verdict.converged
     notes = list(sol.notes)
     if not converged and criterion == "x0":
         notes.append("with a rank-one W = x0 x0' the x0 criterion may have no minimizer (the cost can keep "
@@ -550,8 +563,8 @@ def attach_certificate(design: Design, system, structure: "str | GainStructure",
         return replace(design, optimal=False, **fields)
     cost, cost_lmax = _criterion_costs(criterion, design.P, Wm, design.cost_x0)
     grid = DEFAULT_GRID if global_check_grid is None else int(global_check_grid)
-    verdict = _certificate_phase(prob, theta_s, cost, grid)
-    head = _attached_text(design.converged, verdict)
+    verdict = _certificate_phase(prob, theta_s, cost, grid, design.converged)
+    head = _attached_text(verdict)
     cert = verdict.certificate
     tail = (f"certificate ({criterion}): relative stationarity {cert.stationarity:.2e}, reduced Hessian "
             f"{'positive definite' if cert.positive_definite else 'NOT positive definite'}")

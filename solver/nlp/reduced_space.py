@@ -25,28 +25,21 @@ stability boundary near), :func:`newton` continues with a trust-region Newton ph
 phase before it reports "not converged"; what they gain is kept only beyond the estimated
 rounding error of ``J`` (:func:`mancal.nlp.lqcost.cost_error`).
 
-Stabilization (:func:`stabilize`): from a non-stabilizing start, minimize the barrier cost
-``tr(P_s)`` of the *shifted* closed loop ``A_F - s I`` (with ``Q = R = I``, ``W = I/n``) by
-the same Newton method, which is finite exactly when ``A_F - s I`` is Hurwitz; after each
-minimization the shift moves half-way to the achieved spectral abscissa. Where that
-homotopy stalls at a nonnegative abscissa, a second one (BFGS on the spectral abscissa
-itself), a sampling stage and further starts follow before the structure is declared unable
-to stabilize; the message then names every attempt.
+The search for a stabilizing start is :mod:`mancal.nlp.stabilization`.
 """
 from __future__ import annotations
 
 import warnings
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from typing import Any, Callable
 
 import numpy as np
 import scipy.optimize
 
 from mancal.errors import ArgumentError
-from mancal.linalg.stability import abscissa_is_hurwitz
-from mancal.nlp.lqcost import Evaluation, LQProblem, TraceCost, evaluate
+from mancal.nlp.lqcost import Evaluation, LQProblem, TraceCost
 
-__all__ = ["NewtonResult", "StabilizationResult", "newton", "stabilize", "default_stationarity"]
+__all__ = ["NewtonResult", "newton", "default_stationarity"]
 
 _EPS = np.finfo(float).eps
 
@@ -141,6 +134,24 @@ class _Run:
         return stat
 
 
+def _within_noise(cost, e: Evaluation, trial: Evaluation, slope: float) -> bool:
+    """Whether a full Newton step whose predicted decrease is below the rounding error of ``J``
+    is to be taken although ``J`` did not decrease (the comparison is noise there).
+
+    On an ill-conditioned loop (a closed-loop eigenvalue near the axis, large gains) the
+    error of ``J`` (:func:`mancal.nlp.lqcost.cost_error`, seen 1e-12 relative) exceeds
+    ``64 eps |J|``; the Armijo test then rejects the quadratically convergent Newton step
+    and the iteration stops at a relative stationarity of 1e-9. With a positive definite
+    Hessian and a predicted decrease ``-g'd/2`` under that error, the step is taken when
+    ``J`` rises by no more than the error.
+    """
+    noise_of = getattr(cost, "cost_error", None)
+    if noise_of is None:
+        return False
+    noise = float(noise_of(e))
+    return bool(-0.5 * slope <= noise and trial.J <= e.J + 2.0 * noise)
+
+
 def _line_search_phase(run: _Run, max_iter: int, dense: bool, max_backtracks: int) -> tuple[bool, str]:
     """Saddle-free Newton (or truncated CG) with a stability-checking Armijo backtracking."""
     cost, message = run.cost, "maximum number of iterations reached"
@@ -152,13 +163,14 @@ def _line_search_phase(run: _Run, max_iter: int, dense: bool, max_backtracks: in
             break
         e = run.e
         gnorm = float(np.linalg.norm(e.gradient))
+        pure = False
         if dense:
-            d, _ = _newton_direction(e.hessian, e.gradient)
+            d, pure = _newton_direction(e.hessian, e.gradient)
         else:
             d = _cg_direction(cost, e, max_cg=min(cost.k, 200))
         slope = float(e.gradient @ d)
         if not slope < 0.0:
-            d = -e.gradient
+            d, pure = -e.gradient, False
             slope = -gnorm**2
         alpha = 1.0
         accepted = None
@@ -168,6 +180,9 @@ def _line_search_phase(run: _Run, max_iter: int, dense: bool, max_backtracks: in
             # Armijo with a roundoff allowance: near the optimum the predicted decrease is at
             # the level of the rounding error of J and must not block quadratic convergence.
             if trial.stable and trial.J <= e.J + 1e-4 * alpha * slope + 64 * _EPS * abs(e.J):
+                accepted = trial
+                break
+            if alpha == 1.0 and pure and trial.stable and _within_noise(cost, e, trial, slope):
                 accepted = trial
                 break
             alpha *= 0.5 if trial.stable else 0.25
@@ -415,332 +430,4 @@ def newton(
         history=tuple(run.history),
         message=message,
         evaluations=run.evaluations,
-    )
-
-
-@dataclass(frozen=True)
-class StabilizationResult:
-    """Outcome of :func:`stabilize`.
-
-    Attributes
-    ----------
-    theta : ndarray, shape (k,)
-        Stabilizing when ``success``; otherwise the gain with the lowest abscissa reached.
-    success : bool
-        ``A + B F(theta)`` is Hurwitz (:func:`mancal.linalg.stability.is_hurwitz`).
-    abscissa : float
-        Spectral abscissa of ``A + B F(theta)`` (problem's time unit).
-    shifts : tuple of float
-        The shifts ``s`` of every shifted-barrier run, in the order used (empty when the
-        start was already stabilizing).
-    iterations : int
-        Newton (and abscissa-descent) iterations spent, all attempts together.
-    message : str
-    attempts : tuple of dict
-        One per attempt: ``method`` (``"shifted barrier"`` or ``"abscissa descent"``),
-        ``start`` (where it started), ``abscissa`` (lowest reached), ``iterations``,
-        ``success``.
-    """
-
-    theta: np.ndarray
-    success: bool
-    abscissa: float
-    shifts: tuple
-    iterations: int
-    message: str
-    attempts: tuple = ()
-
-
-def _abscissa(problem: LQProblem, theta: np.ndarray) -> tuple[float, bool]:
-    """Spectral abscissa of ``A + B F(theta)`` and whether it is Hurwitz (the one definition)."""
-    e = evaluate(problem, theta, 0)
-    return float(e.abscissa), bool(e.stable)
-
-
-def _shifted_barrier(problem: LQProblem, theta: np.ndarray, margin: float, max_outer: int,
-                     shifts: list) -> tuple[np.ndarray, float, int]:
-    """The shifted-barrier homotopy from ``theta``: returns the end point, its abscissa, iterations.
-
-    Minimizes ``tr(P_s)`` of ``A_F - s I`` (``Q = R = I``, ``W = I/n``), finite exactly when
-    ``A_F - s I`` is Hurwitz; after each minimization the shift moves half-way to the
-    abscissa reached, so it decreases monotonically, until the gain stabilizes with
-    ``margin`` or the abscissa stalls.
-    """
-    n = problem.n
-    barrier = replace(problem, Q=np.eye(n), R=np.eye(problem.m), W=np.eye(n) / n)
-    alpha, _ = _abscissa(problem, theta)
-    iters = 0
-    history = [alpha]
-    gap = max(1.0, 0.1 * abs(alpha))
-    for _ in range(max_outer):
-        # The shifted loop must be Hurwitz at the start of the minimization *by the package's
-        # definition*, whose margin grows with ||A_F||: widen the gap until it is.
-        s = alpha + gap
-        for _ in range(60):
-            if evaluate(barrier.shifted(s), theta, 0).stable:
-                break
-            gap *= 2.0
-            s = alpha + gap
-        else:
-            break
-        shifts.append(s)
-        r = newton(barrier.shifted(s), theta, tol=1e-4, max_iter=25, fallback=False)
-        iters += r.iterations
-        theta = r.theta
-        alpha_new, stable = _abscissa(problem, theta)
-        alpha = alpha_new
-        history.append(alpha)
-        if stable and alpha < -margin:
-            break
-        gap = 0.5 * (s - alpha)
-        if gap < 0.5e-7 * max(1.0, abs(s)):
-            break  # stalled: the abscissa no longer follows the shift
-        if len(history) > 4 * STALL_WINDOW and alpha > 0.0:
-            # Creeping: at twice the rate of the last STALL_WINDOW shifts the abscissa would
-            # not reach zero within the shifts left (seen: 3.5e-5 per shift at 0.048). Only
-            # in the second half of the budget: a creep can speed up (one run crept for 70
-            # shifts before it stabilized).
-            rate = (history[-STALL_WINDOW - 1] - alpha) / STALL_WINDOW
-            if alpha - 2.0 * rate * (max_outer - len(history) + 1) > 0.0:
-                break
-    return theta, alpha, iters
-
-
-def _abscissa_gradient(problem: LQProblem, theta: np.ndarray) -> tuple[float, np.ndarray]:
-    """Spectral abscissa and its gradient (that of the rightmost eigenvalue's real part)."""
-    AF = problem.A + problem.B @ problem.gain(theta)
-    if not np.all(np.isfinite(AF)):
-        return float("inf"), np.zeros(problem.k)
-    lam, V = np.linalg.eig(AF)
-    j = int(np.argmax(lam.real))
-    v = V[:, j]
-    # Left eigenvector from the inverse of the (complex) eigenvector matrix; d lambda =
-    # w^H (dA) v / (w^H v), with dA_k = B E_k.
-    try:
-        w = np.linalg.solve(V.conj().T, np.eye(len(lam))[:, j])
-    except np.linalg.LinAlgError:
-        return float(lam[j].real), np.zeros(problem.k)
-    denom = np.vdot(w, v)
-    if denom == 0 or not np.isfinite(denom):
-        return float(lam[j].real), np.zeros(problem.k)
-    Bv = problem.B.T @ w.conj()  # (m,): w^H B
-    g = np.einsum("m,kmn,n->k", Bv, problem.basis, v) / denom
-    return float(lam[j].real), np.asarray(g.real, dtype=float)
-
-
-def _abscissa_descent(problem: LQProblem, theta: np.ndarray, margin: float,
-                      max_iter: int = 200) -> tuple[np.ndarray, float, int]:
-    """A second homotopy: BFGS on the spectral abscissa itself (nonsmooth where eigenvalues
-    of largest real part collide, where BFGS still makes progress in practice -- Lewis and
-    Overton, Math. Program. 2013). Stops as soon as the gain stabilizes with ``margin``."""
-    best_alpha = float("inf")
-    best_theta = np.asarray(theta, dtype=float)
-    calls = 0
-
-    def fun(th: np.ndarray) -> tuple[float, np.ndarray]:
-        nonlocal best_alpha, best_theta, calls
-        calls += 1
-        a, g = _abscissa_gradient(problem, th)
-        if a < best_alpha:
-            best_alpha, best_theta = a, np.array(th, dtype=float)
-        if best_alpha < -margin:
-            raise StopIteration
-        return a, g
-
-    try:
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", RuntimeWarning)
-            scipy.optimize.minimize(fun, np.asarray(theta, dtype=float), jac=True, method="BFGS",
-                                    options={"maxiter": int(max_iter), "gtol": 1e-12})
-    except StopIteration:
-        pass  # stabilizing with the margin: done
-    alpha, _ = _abscissa(problem, best_theta)
-    return best_theta, alpha, calls
-
-
-def _sample(problem: LQProblem, theta: np.ndarray, rng: np.random.Generator,
-            per_cloud: int) -> tuple[np.ndarray, float, bool]:
-    """Random points around zero and ``theta`` (radii :data:`STABILIZE_SAMPLE_RADII`), batched.
-
-    Returns a stabilizing point of least abscissa if there is one, else the point of least
-    abscissa, with its abscissa and whether it is stabilizing. A small island of stabilizing
-    gains (seen: k = 2, where neither homotopy found it) is hit by sampling where paths miss it.
-    """
-    k = problem.k
-    best_alpha, best_theta = np.inf, np.asarray(theta, dtype=float)
-    for radius in STABILIZE_SAMPLE_RADII:
-        for center in (np.zeros(k), np.asarray(theta, dtype=float)):
-            pts = center + radius * rng.standard_normal((per_cloud, k))
-            AF = problem.A[None] + problem.B[None] @ (problem.offset[None] + np.tensordot(pts, problem.basis, axes=1))
-            finite = np.all(np.isfinite(AF), axis=(-2, -1))
-            if not finite.any():
-                continue
-            pts, AF = pts[finite], AF[finite]
-            alpha = np.linalg.eigvals(AF).real.max(axis=-1)
-            ok = abscissa_is_hurwitz(alpha, AF)
-            if np.any(ok):
-                j = int(np.flatnonzero(ok)[np.argmin(alpha[ok])])
-                return pts[j], float(alpha[j]), True
-            j = int(np.argmin(alpha))
-            if alpha[j] < best_alpha:
-                best_alpha, best_theta = float(alpha[j]), pts[j]
-    return best_theta, best_alpha, False
-
-
-def _descent_then_barrier(problem: LQProblem, theta: np.ndarray, margin: float,
-                          shifts: list) -> tuple[np.ndarray, float, int]:
-    """Abscissa descent, then the shifted barrier from where it ended (for a margin, or past
-    a stall of the descent at a nonsmooth point)."""
-    point, alpha, used = _abscissa_descent(problem, theta, margin)
-    if not (_abscissa(problem, point)[1] and alpha < -margin):
-        point, alpha, more = _shifted_barrier(problem, point, margin, SECONDARY_MAX_OUTER, shifts)
-        used += more
-    return point, alpha, used
-
-
-#: Window (in shifts) of the creep test of a shifted-barrier run: it stops when, at the rate
-#: of decrease over the window, its abscissa would not reach zero within the shifts left.
-STALL_WINDOW = 10
-#: Shifts allowed to the barrier runs that follow an abscissa descent.
-SECONDARY_MAX_OUTER = 80
-#: Radii (normalized parameters) and points per radius and centre of the sampling stage.
-STABILIZE_SAMPLE_RADII = (0.3, 1.0, 3.0, 10.0, 30.0)
-STABILIZE_SAMPLES = 256
-#: Random starts (after the given start and zero) of :func:`stabilize`, and their radii in
-#: the normalized parameters of the scaled problem.
-STABILIZE_RANDOM_STARTS = 6
-STABILIZE_RADII = (1.0, 3.0, 0.3, 10.0)
-
-
-def stabilize(problem: LQProblem, theta0: np.ndarray, *, margin: float = 0.05, max_outer: int = 80,
-              random_starts: int = STABILIZE_RANDOM_STARTS, seed: int = 0) -> StabilizationResult:
-    """Find a stabilizing gain in the structure: two homotopies, several starts.
-
-    Attempts, in order, until one gives a Hurwitz closed loop
-    (:func:`mancal.linalg.stability.is_hurwitz`):
-
-    1. the shifted-barrier homotopy from ``theta0`` (minimize ``tr(P_s)`` of the shifted
-       loop ``A_F - s I``, moving the shift towards the abscissa reached);
-    2. the abscissa-descent homotopy from ``theta0`` (BFGS on the spectral abscissa), then
-       the shifted barrier from where it ended;
-    3. sampling: 2560 random points around zero and ``theta0`` (radii 0.3 to 30); a
-       stabilizing one ends the search, else the best is a start for step 2;
-    4. step 2 from zero parameters and from ``random_starts`` random points
-       (``numpy.random.default_rng(seed)``, radii :data:`STABILIZE_RADII`, around zero and
-       around ``theta0`` alternately).
-
-    The first homotopy can stall at a local minimum of the abscissa that is not negative
-    (seen on random plants where another start stabilizes); the second follows a different
-    path from the same start. A failure names every attempt and the lowest abscissa reached.
-
-    Parameters
-    ----------
-    problem : LQProblem
-        Ideally scaled (:func:`mancal.nlp.lqcost.scale_problem`), so that eigenvalues are O(1).
-    theta0 : ndarray, shape (k,)
-    margin : float
-        Stop once the spectral abscissa is below ``-margin``; a stall at a negative abscissa
-        is also a success.
-    max_outer : int
-        Maximum number of shifts per shifted-barrier run.
-    random_starts : int
-        Random starts after ``theta0`` and zero.
-    seed : int
-        Seed of the random starts (the result is reproducible).
-
-    Returns
-    -------
-    StabilizationResult
-        Never ``success`` with a non-Hurwitz gain.
-
-    Raises
-    ------
-    ArgumentError
-        ``theta0`` gives a non-finite closed loop.
-
-    Examples
-    --------
-    >>> import numpy as np
-    >>> from mancal.nlp.lqcost import LQProblem
-    >>> from mancal.nlp.reduced_space import stabilize
-    >>> # x' = x + u with u = theta x: stabilizing for theta < -1.
-    >>> prob = LQProblem(np.eye(1), np.eye(1), np.eye(1), np.eye(1), np.eye(1), np.ones((1, 1, 1)), np.zeros((1, 1)))
-    >>> r = stabilize(prob, np.array([0.0]))
-    >>> r.success, bool(r.theta[0] < -1.0)
-    (True, True)
-    """
-    theta = np.asarray(theta0, dtype=float)
-    alpha0, stable0 = _abscissa(problem, theta)
-    if not np.isfinite(alpha0):
-        raise ArgumentError("stabilize: the initial gain gives a non-finite closed loop")
-    if stable0:
-        return StabilizationResult(theta, True, alpha0, (), 0, "initial gain already stabilizing")
-    rng = np.random.default_rng(seed)
-    k = problem.k
-    starts: list[tuple[str, np.ndarray]] = [("the given start", theta), ("zero parameters", np.zeros(k))]
-    for i in range(int(random_starts)):
-        radius = STABILIZE_RADII[i % len(STABILIZE_RADII)]
-        center, where = (np.zeros(k), "zero") if i % 2 == 0 else (theta, "the given start")
-        starts.append((f"a random start (radius {radius:g} around {where})", center + radius * rng.standard_normal(k)))
-    shifts: list = []
-    attempts: list[dict] = []
-    iterations = 0
-    best_alpha, best_theta = alpha0, theta
-    for label, start in starts:
-        if label == "zero parameters":
-            # Between the paths from the given start and the other starts: sampling.
-            point, alpha, stable = _sample(problem, theta, rng, STABILIZE_SAMPLES)
-            n_samples = 2 * len(STABILIZE_SAMPLE_RADII) * STABILIZE_SAMPLES
-            attempts.append({"method": "sampling", "start": f"{n_samples} random points", "abscissa": float(alpha),
-                             "iterations": 0, "success": bool(stable)})
-            if stable:
-                return StabilizationResult(point, True, float(alpha), tuple(shifts), iterations,
-                                           f"stabilizing gain found (sampling {n_samples} random points, after "
-                                           f"{len(attempts) - 1} unsuccessful attempt(s))", tuple(attempts))
-            if alpha < best_alpha:
-                best_alpha, best_theta = alpha, point
-            starts_after = [("the best sampled point", point)]
-        else:
-            starts_after = []
-        for label2, start2 in starts_after:
-            for_attempt = _descent_then_barrier(problem, start2, margin, shifts)
-            iterations += for_attempt[2]
-            a2, st2 = _abscissa(problem, for_attempt[0])
-            attempts.append({"method": "abscissa descent", "start": label2, "abscissa": float(a2),
-                             "iterations": int(for_attempt[2]), "success": bool(st2)})
-            if a2 < best_alpha:
-                best_alpha, best_theta = a2, for_attempt[0]
-            if st2:
-                return StabilizationResult(for_attempt[0], True, float(a2), tuple(shifts), iterations,
-                                           f"stabilizing gain found (abscissa descent from {label2}, after "
-                                           f"{len(attempts) - 1} unsuccessful attempt(s))", tuple(attempts))
-        plan = ["shifted barrier", "abscissa descent"] if label == "the given start" else ["abscissa descent"]
-        for method in plan:
-            point = start
-            if not np.all(np.isfinite(problem.A + problem.B @ problem.gain(point))):
-                continue
-            if method == "shifted barrier":
-                point, alpha, used = _shifted_barrier(problem, point, margin, max_outer, shifts)
-            else:
-                point, alpha, used = _descent_then_barrier(problem, point, margin, shifts)
-            iterations += used
-            alpha, stable = _abscissa(problem, point)
-            attempts.append({"method": method, "start": label, "abscissa": float(alpha), "iterations": int(used),
-                             "success": bool(stable)})
-            if alpha < best_alpha:
-                best_alpha, best_theta = alpha, point
-            if stable:
-                how = f"{method} from {label}"
-                if len(attempts) > 1:
-                    how += f", after {len(attempts) - 1} unsuccessful attempt(s)"
-                text = "stabilizing gain found" if alpha < -margin else "stabilizing gain found (small margin)"
-                return StabilizationResult(point, True, float(alpha), tuple(shifts), iterations, f"{text} ({how})",
-                                           tuple(attempts))
-    tried = "; ".join(f"{a['method']} from {a['start']}: abscissa {a['abscissa']:.4g}" for a in attempts)
-    return StabilizationResult(
-        best_theta, False, float(best_alpha), tuple(shifts), iterations,
-        f"no stabilizing gain found in the structure after {len(attempts)} attempts ({tried}); the lowest "
-        f"spectral abscissa reached is {best_alpha:.6g} (scaled time units); the structure may have a fixed "
-        "unstable mode",
-        tuple(attempts),
     )
