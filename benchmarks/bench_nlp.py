@@ -14,14 +14,25 @@ Table 2 -- scaling on random second-order plants with ``p`` inputs (``n = 2p`` s
 by the time of two Bartels-Stewart Lyapunov solves of that size (``scipy``'s
 ``solve_continuous_lyapunov`` at the optimum's closed loop -- the floor any gradient needs),
 and total times of the reduced method and of the PD2p fixed point at its default tolerance.
+
+Table 3 -- growth with many parameters: ``decentralized`` structure (``k = n``) on the same
+plants, ``n = 16 .. 128``: the design's time (``time_s``) against a plain SciPy BFGS with the
+same exact gradient, from the same stabilizing start, to the same relative stationarity (the
+certificate's exact Hessian, computed once at the end, is timed apart).
+
+Table 4 -- stabilization on a seeded random family (unstable ``A``, random sparse masks of
+1..4 free entries, ``n = 2..6``): refusals ("no stabilizing gain found"), their times, and the
+times of the designs returned.
 """
 from __future__ import annotations
 
 import argparse
+import time
 import warnings
 
 import numpy as np
 import scipy.linalg as sla
+import scipy.optimize
 
 from mancal.nlp.certificate import relative_stationarity
 from mancal.nlp.lqcost import evaluate, scale_problem
@@ -30,8 +41,10 @@ from mancal.laws.lqrd import lqrd
 from mancal.nlp.reduced_space import newton
 from mancal.nlp.stabilization import stabilize
 from mancal.laws.pd2p import pd2p
-from mancal.laws.structure import preset
-from mancal.laws.structured import design_structured
+from mancal.laws.structure import from_mask, preset
+from mancal.nlp.certificate import certify
+from mancal.nlp.lqcost import TraceCost
+from mancal.laws.structured import StructuredDesignError, design_structured
 
 from _timing import best_of  # noqa: E402  (benchmarks/ is the script directory)
 
@@ -158,15 +171,95 @@ def table_scaling(sizes, repeat: int) -> None:
               f"{d.time_s / t_fp:7.2f}")
 
 
+def bfgs_time(problem, scaling, theta0, tol: float) -> tuple[float, int, float]:
+    """Wall time, iterations and final stationarity of SciPy BFGS with the exact gradient."""
+    J0 = evaluate(problem, theta0, 0).J
+    state = {"stat": np.inf}
+
+    def fun(th):
+        e = evaluate(problem, th, 1)
+        if not e.stable:
+            return 1e300, np.zeros_like(th)
+        state["stat"] = relative_stationarity(scaling, e)
+        if state["stat"] <= tol:
+            raise StopIteration
+        return e.J / J0, e.gradient / J0
+
+    t0 = time.perf_counter()
+    nit = 0
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            nit = scipy.optimize.minimize(fun, theta0, jac=True, method="BFGS",
+                                          options={"maxiter": 5000, "gtol": 0.0}).nit
+    except StopIteration:
+        pass
+    return time.perf_counter() - t0, nit, state["stat"]
+
+
+def table_growth(sizes) -> None:
+    print("\nTable 3: growth, decentralized / trace (k = n) on random second-order plants")
+    print(f"{'n':>4s} {'k':>4s} {'design s':>9s} {'iters':>6s} {'stat':>9s} {'bfgs s':>8s} {'bfgs it':>7s} "
+          f"{'bfgs stat':>9s} {'design/bfgs':>11s} {'cert s':>7s}")
+    for n in sizes:
+        A, B, Q, R = random_second_order(n // 2)
+        d = design_structured((A, B, Q, R), "decentralized", global_check_grid=0)
+        s = preset("decentralized", n // 2, n)
+        sp, sc = scale_problem(A, B, Q, R, np.eye(n) / n, s.basis, s.offset)
+        th0 = stabilize(sp, sc.to_scaled(s.project(lqr_gain(A, B, Q, R)[0]).theta)).theta
+        t_b, it_b, stat_b = bfgs_time(sp, sc, th0, 1e-10)
+        t_c, _ = best_of(lambda: certify(TraceCost(sp), sc, sc.to_scaled(d.theta)), 1)
+        print(f"{n:4d} {s.k:4d} {d.time_s:9.2f} {d.iterations:6d} {d.stationarity:9.1e} {t_b:8.2f} {it_b:7d} "
+              f"{stat_b:9.1e} {d.time_s / t_b:11.2f} {t_c:7.2f}")
+
+
+def stabilization_family(seed: int):
+    """An unstable plant and a sparse mask: ``n = 2..6``, ``m <= 3``, 1..4 free entries."""
+    rng = np.random.default_rng(seed)
+    n = int(rng.integers(2, 7))
+    m = int(rng.integers(1, min(3, n) + 1))
+    A = rng.standard_normal((n, n))
+    B = rng.standard_normal((n, m))
+    k = int(rng.integers(1, min(4, m * n) + 1))
+    mask = np.zeros(m * n)
+    mask[rng.choice(m * n, k, replace=False)] = 1
+    return A, B, from_mask(mask.reshape(m, n))
+
+
+def table_stabilization(count: int) -> None:
+    print(f"\nTable 4: stabilization on {count} random sparse-mask systems (seeds 0..{count - 1})")
+    refused, returned = [], []
+    for seed in range(count):
+        A, B, st = stabilization_family(seed)
+        n, m = B.shape
+        t0 = time.perf_counter()
+        try:
+            design_structured((A, B, np.eye(n), np.eye(m)), st, global_check_grid=0)
+            returned.append(time.perf_counter() - t0)
+        except StructuredDesignError:
+            refused.append(time.perf_counter() - t0)
+    r = np.array(refused) if refused else np.array([np.nan])
+    print(f"refused {len(refused)} of {count}; refusal time median {np.median(r):.3f} s, max {np.max(r):.3f} s; "
+          f"returned designs median {np.median(returned):.4f} s, max {np.max(returned):.3f} s")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--repeat", type=int, default=5)
     ap.add_argument("--sizes", default="2,5,10,25,50,100", help="comma-separated input counts p (n = 2p)")
     ap.add_argument("--skip-scaling", action="store_true")
+    ap.add_argument("--growth", default="", help="comma-separated state counts n of Table 3 (e.g. 16,32,64,128)")
+    ap.add_argument("--family", type=int, default=0, help="systems of Table 4 (e.g. 200)")
+    ap.add_argument("--only", action="store_true", help="run only Tables 3 and 4")
     args = ap.parse_args()
-    table_methods(args.repeat)
-    if not args.skip_scaling:
-        table_scaling([int(v) for v in args.sizes.split(",")], max(1, args.repeat // 2))
+    if not args.only:
+        table_methods(args.repeat)
+        if not args.skip_scaling:
+            table_scaling([int(v) for v in args.sizes.split(",")], max(1, args.repeat // 2))
+    if args.growth:
+        table_growth([int(v) for v in args.growth.split(",")])
+    if args.family:
+        table_stabilization(args.family)
 
 
 if __name__ == "__main__":
