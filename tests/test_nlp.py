@@ -241,7 +241,7 @@ def test_truncated_cg_path_reaches_the_same_optimum(academic):
     prob, s = _problem(academic, "decentralized")
     th0 = s.project(lqr_gain(academic.A, academic.B, academic.Q, academic.R)[0]).theta
     dense = newton(prob, th0)
-    cg = newton(prob, th0, dense_limit=0, max_iter=200)
+    cg = newton(prob, th0, dense_limit=0, hessian_limit=0, max_iter=200)
     assert dense.converged and cg.converged
     np.testing.assert_allclose(cg.theta, dense.theta, rtol=1e-8)
 

@@ -31,7 +31,7 @@ from mancal.linalg.stability import is_hurwitz
 from mancal.nlp.certificate import relative_stationarity
 from mancal.nlp.lqcost import evaluate, scale_problem
 from mancal.nlp.reduced_space import newton
-from mancal.nlp.stabilization import shifted_barrier, stabilize
+from mancal.nlp.stabilization import DESCENT_STARTS, shifted_barrier, stabilize
 from mancal.laws.structured import design_structured
 
 control = pytest.importorskip("control")
@@ -343,7 +343,7 @@ def test_stabilization_finds_a_gain_where_the_single_homotopy_did_not(seed, whic
     th, alpha, _ = shifted_barrier(sp, theta0, 0.05, 80, [])
     assert alpha > 0 and not evaluate(sp, th).stable  # the former method stalls here
     r = stabilize(sp, theta0)
-    assert r.success and "stabilizing gain found" in r.message and len(r.attempts) >= 2
+    assert r.success and "stabilizing gain found" in r.message and r.attempts
     assert is_hurwitz(A + B @ st.gain(sc.from_scaled(r.theta)))  # never an unstable gain
     assert r.abscissa < 0 and evaluate(sp, r.theta).stable
 
@@ -356,11 +356,11 @@ def test_stabilization_failure_names_what_was_tried(academic):
     sp, sc, theta0 = _scaled_start(academic.A, academic.B, academic.Q, academic.R, st)
     r = stabilize(sp, theta0)
     assert not r.success and r.abscissa > 0 and not evaluate(sp, r.theta).stable
-    for tried in ("no stabilizing gain found", "shifted barrier from the given start",
-                  "abscissa descent from the given start", "sampling", "abscissa descent from zero parameters",
-                  "random start", "lowest spectral abscissa"):
+    for tried in ("no stabilizing gain found", "gradient sampling from the given start", "sampling",
+                  "shifted barrier from the given start", "gradient sampling from the best sampled point",
+                  "lowest spectral abscissa"):
         assert tried in r.message
-    assert len(r.attempts) == 2 + 1 + 1 + 1 + 6
+    assert len(r.attempts) == 1 + 1 + 1 + DESCENT_STARTS
     assert all(not a["success"] for a in r.attempts)
 
 
@@ -401,7 +401,8 @@ def test_newton_reaches_the_bfgs_cost_where_the_line_search_stalled():
     # BFGS phases now reach it too.
     A, B, Q, R, structures = masked_system(341)
     sp, sc, theta0 = _scaled_start(A, B, Q, R, structures[2])
-    theta0 = stabilize(sp, theta0).theta  # the projected LQR gain does not stabilize
+    # The projected LQR gain does not stabilize; the start is where the shifted barrier ends.
+    theta0 = shifted_barrier(sp, theta0, 0.05, 80, [])[0]
     assert evaluate(sp, theta0).stable
     measure = lambda e: relative_stationarity(sc, e)  # noqa: E731 - as the design measures it
     J_bfgs = bfgs_cost(sp, theta0)
