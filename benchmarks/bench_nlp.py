@@ -18,7 +18,9 @@ and total times of the reduced method and of the PD2p fixed point at its default
 Table 3 -- growth with many parameters: ``decentralized`` structure (``k = n``) on the same
 plants, ``n = 16 .. 128``: the design's time (``time_s``) against a plain SciPy BFGS with the
 same exact gradient, from the same stabilizing start, to the same relative stationarity (the
-certificate's exact Hessian, computed once at the end, is timed apart).
+certificate's exact Hessian, computed once at the end, is timed apart), and against the same
+Newton method with the dense exact Hessian at every iteration (the step used for every
+``k <= 60`` before Hessian-vector products replaced it above ``HESSIAN_LIMIT``).
 
 Table 4 -- stabilization on a seeded random family (unstable ``A``, random sparse masks of
 1..4 free entries, ``n = 2..6``): refusals ("no stabilizing gain found"), their times, and the
@@ -200,7 +202,7 @@ def bfgs_time(problem, scaling, theta0, tol: float) -> tuple[float, int, float]:
 def table_growth(sizes) -> None:
     print("\nTable 3: growth, decentralized / trace (k = n) on random second-order plants")
     print(f"{'n':>4s} {'k':>4s} {'design s':>9s} {'iters':>6s} {'stat':>9s} {'bfgs s':>8s} {'bfgs it':>7s} "
-          f"{'bfgs stat':>9s} {'design/bfgs':>11s} {'cert s':>7s}")
+          f"{'bfgs stat':>9s} {'design/bfgs':>11s} {'cert s':>7s} {'newton s':>9s} {'dense s':>8s} {'dense/cg':>8s}")
     for n in sizes:
         A, B, Q, R = random_second_order(n // 2)
         d = design_structured((A, B, Q, R), "decentralized", global_check_grid=0)
@@ -209,8 +211,14 @@ def table_growth(sizes) -> None:
         th0 = stabilize(sp, sc.to_scaled(s.project(lqr_gain(A, B, Q, R)[0]).theta)).theta
         t_b, it_b, stat_b = bfgs_time(sp, sc, th0, 1e-10)
         t_c, _ = best_of(lambda: certify(TraceCost(sp), sc, sc.to_scaled(d.theta)), 1)
+
+        def measure(e):
+            return relative_stationarity(sc, e)
+
+        t_n, _ = best_of(lambda: newton(sp, th0, stationarity=measure), 1)
+        t_d, _ = best_of(lambda: newton(sp, th0, stationarity=measure, dense_limit=10**6, hessian_limit=10**6), 1)
         print(f"{n:4d} {s.k:4d} {d.time_s:9.2f} {d.iterations:6d} {d.stationarity:9.1e} {t_b:8.2f} {it_b:7d} "
-              f"{stat_b:9.1e} {d.time_s / t_b:11.2f} {t_c:7.2f}")
+              f"{stat_b:9.1e} {d.time_s / t_b:11.2f} {t_c:7.2f} {t_n:9.2f} {t_d:8.2f} {t_d / t_n:8.2f}")
 
 
 def stabilization_family(seed: int):

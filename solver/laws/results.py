@@ -146,9 +146,9 @@ class Design:
     global_check : GlobalCheck or None
         Grid search of the stabilizing set for other minima (two-parameter structures).
     optimal : bool or None
-        The certificate's verdict, independent of ``tol``: stabilizing, reduced Hessian
-        positive definite, ``suboptimality <= 1e-8`` and not beaten in the global check
-        (when one ran). ``True`` for lqr (the Riccati gain is the global optimum); ``None``
+        The certificate's verdict: converged (so never ``True`` beside "not converged"),
+        stabilizing, reduced Hessian positive definite, ``suboptimality <= 1e-8`` and not
+        beaten in the global check (when one ran). ``True`` for lqr (the Riccati gain is the global optimum); ``None``
         when no certificate was computed.
     suboptimality : float or None
         ``g' H^-1 g / (2 J)``: the relative cost decrease a Newton step predicts from here,

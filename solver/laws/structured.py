@@ -340,9 +340,9 @@ def _certificate_phase(prob: _Scaled, theta_s: np.ndarray, cost: float, grid: in
 
     ``converged`` is the optimizer's stopping rule, confirmed (when ``tol`` is given) by the
     certificate's relative stationarity ``<= tol``. ``optimal`` needs it as well: a design
-    that says "not converged" is never also "certified optimal" (seen once in 6487 random
-    systems: a loop whose stationarity stopped at 1e-8, above ``tol``, with a predicted
-    cost excess of 1e-24).
+    that says "not converged" is never also "certified optimal" (on random sparse-mask
+    plants the stationarity can stop at its rounding floor, 1e-9..1e-8, above ``tol``, with a
+    predicted cost excess of 1e-24: the certificate alone would call that optimal).
     """
     cert = certify(prob.model, prob.scaling, theta_s)
     converged = bool(converged and (tol is None or cert.stationarity <= tol))
@@ -373,7 +373,7 @@ def _certificate_phase(prob: _Scaled, theta_s: np.ndarray, cost: float, grid: in
 def _verdict_text(converged: bool, verdict: _Verdict, tol: float) -> tuple[str, str]:
     """Start and end of an NLP's first sentence: never "converged" when the certificate disagrees."""
     if not converged:
-        return "NOT converged", ""
+        return "NOT converged", f", NOT certified optimal: {' and '.join(verdict.reasons)}"
     if verdict.optimal:
         return "converged and certified optimal", ""
     return f"stopping rule met (tol {tol:.3g})", f", but NOT certified optimal: {' and '.join(verdict.reasons)}"
