@@ -389,6 +389,24 @@ def _attached_text(verdict: _Verdict) -> str:
 # ----------------------------------------------------------------------------------------------
 # Phase 6: the result.
 
+def _design_message(sol: _Solution, verdict: _Verdict, criterion: str, start: str, stabilized: bool,
+                    tol: float) -> str:
+    """The design's message: the verdict first, then how the optimizer and certificate ended."""
+    cert, converged = verdict.certificate, verdict.converged
+    notes = list(sol.notes)
+    if not converged and criterion == "x0":
+        notes.append("with a rank-one W = x0 x0' the x0 criterion may have no minimizer (the cost can keep "
+                     "decreasing toward infinite gains along directions that x0 does not excite); consider "
+                     "the trace criterion or a full-rank W")
+    notes.extend(verdict.notes)
+    first, last = _verdict_text(converged, verdict, tol)
+    head = (f"{first} ({sol.method}, {criterion}) from the {start}"
+            f"{' after a stabilization phase' if stabilized else ''}{last}; relative stationarity "
+            f"{cert.stationarity:.2e}, reduced Hessian "
+            f"{'positive definite' if cert.positive_definite else 'NOT positive definite'}")
+    return "; ".join([head] + notes)
+
+
 def _criterion_costs(criterion: str, P: np.ndarray, W: np.ndarray, cost_x0) -> tuple[float, float | None]:
     cost_lmax = float(np.linalg.eigvalsh(P)[-1]) if criterion == "lambda_max" else None
     cost = {"trace": float(np.sum(P * W)), "x0": cost_x0, "lambda_max": cost_lmax}[criterion]
@@ -481,22 +499,12 @@ def design_structured(
     grid = DEFAULT_GRID if global_check_grid is None else int(global_check_grid)
     verdict = _certificate_phase(prob, sol.theta, cost, grid, sol.converged, tol)
     cert, converged = verdict.certificate, verdict.converged
-    notes = list(sol.notes)
-    if not converged and criterion == "x0":
-        notes.append("with a rank-one W = x0 x0' the x0 criterion may have no minimizer (the cost can keep "
-                     "decreasing toward infinite gains along directions that x0 does not excite); consider "
-                     "the trace criterion or a full-rank W")
-    notes.extend(verdict.notes)
-    first, last = _verdict_text(converged, verdict, tol)
-    head = (f"{first} ({sol.method}, {criterion}) from the {start.text}"
-            f"{' after a stabilization phase' if stab_info['needed'] else ''}{last}; relative stationarity "
-            f"{cert.stationarity:.2e}, reduced Hessian "
-            f"{'positive definite' if cert.positive_definite else 'NOT positive definite'}")
     sc = prob.scaling
     return Design(
         law="structured", F=F, cost_trace=ge.cost_trace, cost_x0=ge.cost_x0, x0=x0v,
         eigenvalues=ge.eigenvalues, iterations=int(sol.iterations), converged=converged, stabilizing=True,
-        history=tuple(sol.history), message="; ".join([head] + notes), method=sol.method,
+        history=tuple(sol.history), message=_design_message(sol, verdict, criterion, start.text,
+                                                              bool(stab_info["needed"]), tol), method=sol.method,
         system=str(getattr(system, "name", "")), P=ge.P, structure=st.name, parameter_names=st.parameter_names,
         theta=theta, criterion=criterion, cost=cost, cost_lambda_max=cost_lmax, certificate=cert,
         global_check=verdict.global_check, optimal=verdict.optimal, suboptimality=verdict.suboptimality,

@@ -310,6 +310,51 @@ def _bfgs_phase(run: _Run, max_iter: int) -> tuple[bool, str]:
                        else "BFGS stopped (line search at the roundoff level of J)")
 
 
+def _fallback_phases(run: _Run, message: str, max_iter: int, dense: bool, direct: bool,
+                     max_backtracks: int) -> tuple[bool, str]:
+    """Trust-region and BFGS phases after a first Newton phase that did not converge.
+
+    They need the noise level of J: on an ill-conditioned loop (``||A_F|| ~ 1e7``) a
+    "decrease" below the rounding error of J is noise, and BFGS will happily descend into it
+    (seen: a full-structure design whose true cost went up by 5e-7 while its computed cost
+    went down). Only cost models that estimate their error (TraceCost) get them.
+    """
+    cost = run.cost
+    noise_of = cost.cost_error
+    first = run.e
+    noise = float(noise_of(first))
+    # The phases run even at a tiny predicted Newton decrease: a flat valley (x0 criterion)
+    # hid a decrease of 5e-5 relative behind a prediction of 1e-10. What they gain is
+    # kept only beyond the rounding error of J.
+    notes = []
+    converged = False
+    if dense:
+        converged, tr_message = _trust_region_phase(run, max_iter)
+        notes.append(f"trust-region phase ({tr_message})")
+        if run.order == 1:
+            run.e = cost.derivatives(run.e, 1)
+    if not converged:
+        converged, bfgs_message = _bfgs_phase(run, max(50, 20 * cost.k))
+        notes.append(f"BFGS phase ({bfgs_message})")
+        if not converged:
+            converged, message2 = _line_search_phase(run, max_iter, direct, max_backtracks)
+            notes.append(f"Newton again ({message2})")
+    gain = first.J - run.e.J
+    if not converged and gain <= 2.0 * (noise + float(noise_of(run.e))):
+        # No decrease beyond the rounding error of J: keep the first phase's point.
+        notes.append(f"no decrease beyond the cost's rounding error ({noise:.2e}): the first phase's "
+                     "point is kept")
+        run.e = first
+    else:
+        notes.append(f"cost {first.J:.10g} -> {run.e.J:.10g}")
+    if converged:
+        message = ("converged: relative stationarity below tolerance after a first Newton phase that "
+                   "did not converge (" + message + "); then " + ", ".join(notes))
+    else:
+        message += "; then " + ", ".join(notes)
+    return converged, message
+
+
 def newton(
     cost: Any,
     theta0: np.ndarray,
@@ -331,11 +376,8 @@ def newton(
     2. trust-region Newton with the exact Hessian (dense case): where the line search
        creeps or stalls -- negative curvature, a nearly singular Hessian, the stability
        boundary close -- it follows negative curvature and adapts its step;
-    3. BFGS on ``J`` (infinite outside the stable set), then phase 1 again from its point.
-
-    On random problems the line-search Newton alone stalled far above the cost that a plain
-    BFGS reached from the same gain (``x0`` criterion: 34x on one plant, 4x on several);
-    the fallback phases reach the lower cost (see ``tests/test_numerics_random.py``).
+    3. BFGS on ``J`` (infinite outside the stable set), then phase 1 again from its point
+       (on random plants phase 1 alone stalled at up to 34x the cost BFGS reached).
 
     Parameters
     ----------
@@ -355,12 +397,11 @@ def newton(
     dense_limit : int
         Above this many parameters, no trust-region phase (it needs the dense Hessian).
     hessian_limit : int, optional
-        Above this many parameters (default :data:`HESSIAN_LIMIT`, at most ``dense_limit``)
-        the line-search step is truncated CG with Hessian-vector products, not the dense
-        Hessian.
+        Above this many parameters (default :data:`HESSIAN_LIMIT`) the step is truncated CG
+        with Hessian-vector products, not the dense Hessian.
     max_backtracks : int
     fallback : bool
-        Run phases 2 and 3 when phase 1 does not converge (default True).
+        Run phases 2 and 3 when phase 1 does not converge.
 
     Returns
     -------
@@ -399,38 +440,8 @@ def newton(
     # happily descend into it (seen: a full-structure design whose true cost went up by
     # 5e-7 while its computed cost went down). Only cost models that estimate their error
     # (TraceCost) get the fallbacks; the others keep the first phase's result.
-    noise_of = getattr(cost, "cost_error", None)
-    if not converged and fallback and noise_of is not None:
-        first = run.e
-        noise = float(noise_of(first))
-        # The phases run even at a tiny predicted Newton decrease: a flat valley (x0 criterion)
-        # hid a decrease of 5e-5 relative behind a prediction of 1e-10. What they gain is
-        # kept only beyond the rounding error of J.
-        notes = []
-        if dense:
-            converged, tr_message = _trust_region_phase(run, int(max_iter))
-            notes.append(f"trust-region phase ({tr_message})")
-            if run.order == 1:
-                run.e = cost.derivatives(run.e, 1)
-        if not converged:
-            converged, bfgs_message = _bfgs_phase(run, max(50, 20 * cost.k))
-            notes.append(f"BFGS phase ({bfgs_message})")
-            if not converged:
-                converged, message2 = _line_search_phase(run, int(max_iter), direct, max_backtracks)
-                notes.append(f"Newton again ({message2})")
-        gain = first.J - run.e.J
-        if not converged and gain <= 2.0 * (noise + float(noise_of(run.e))):
-            # No decrease beyond the rounding error of J: keep the first phase's point.
-            notes.append(f"no decrease beyond the cost's rounding error ({noise:.2e}): the first phase's "
-                         "point is kept")
-            run.e = first
-        else:
-            notes.append(f"cost {first.J:.10g} -> {run.e.J:.10g}")
-        if converged:
-            message = ("converged: relative stationarity below tolerance after a first Newton phase that "
-                       "did not converge (" + message + "); then " + ", ".join(notes))
-        else:
-            message += "; then " + ", ".join(notes)
+    if not converged and fallback and getattr(cost, "cost_error", None) is not None:
+        converged, message = _fallback_phases(run, message, int(max_iter), dense, direct, max_backtracks)
     e = run.e
     if direct and e.hessian is None:
         e = cost.derivatives(e, 2)
