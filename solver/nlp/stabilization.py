@@ -39,14 +39,15 @@ __all__ = ["StabilizationResult", "stabilize", "abscissa_gradients", "gradient_s
 SAMPLE_RADII = tuple(10.0 ** (e / 2) for e in range(-2, 11))
 #: Random points per radius and centre (zero, the given start).
 SAMPLES_PER_RADIUS = 96
-#: Descents started from the best sampled points (the best of distinct radii).
-DESCENT_STARTS = 5
+#: Descents started from the best sampled points (the best point of each radius).
+DESCENT_STARTS = 13
 #: Gradient-sampling iterations per descent.
 DESCENT_ITERATIONS = 150
 #: Shifts of the shifted-barrier homotopy.
 BARRIER_SHIFTS = 80
-#: Window (in shifts) of the creep test of a shifted-barrier run: it stops when, at the rate
-#: of decrease over the window, its abscissa would not reach zero within the shifts left.
+#: Window (in shifts or iterations) of the creep test of a shifted-barrier run or a descent: it
+#: stops when, at twice the rate of decrease over the window, its abscissa would not reach the
+#: target within the shifts or iterations left.
 STALL_WINDOW = 10
 
 
@@ -214,8 +215,17 @@ def gradient_sampling(problem: LQProblem, theta0: np.ndarray, *, target: float, 
     step = 1.0
     n_samples = max(2 * k, 2)
     it = 0
+    history = [fx]
     while it < max_iter and fx >= target and eps >= eps_min_rel:
+        if it >= max_iter // 3:
+            # Creeping or stalled: at twice the rate of the last STALL_WINDOW iterations the
+            # target is out of reach within the iterations left (the multi-start goes elsewhere).
+            # Not in the first third: descents from large gains start slowly and speed up.
+            rate = (history[-STALL_WINDOW - 1] - fx) / STALL_WINDOW
+            if fx - 2.0 * rate * (max_iter - it) > target:
+                break
         it += 1
+        history.append(fx)
         size = max(float(np.linalg.norm(x)), 1.0)
         u = rng.standard_normal((n_samples, k))
         u *= (rng.uniform(size=(n_samples, 1)) ** (1.0 / k)) / np.linalg.norm(u, axis=1, keepdims=True)
@@ -236,7 +246,7 @@ def gradient_sampling(problem: LQProblem, theta0: np.ndarray, *, target: float, 
         accepted = False
         for _ in range(50):
             trial = x + t * d
-            ft = float(abscissa_gradients(problem, trial[None])[0][0])
+            ft = float(_abscissae(problem, trial[None])[0][0])
             if ft <= fx - 1e-6 * t * gn:
                 accepted = True
                 break
@@ -456,7 +466,8 @@ def stabilize(problem: LQProblem, theta0: np.ndarray, *, margin: float = 0.05, m
     run = _Search(problem, margin, np.random.default_rng(seed), theta, float(e0.abscissa))
     if run.descend(theta, "the given start"):
         return run.result("gradient sampling from the given start")
-    P, alpha, ok, band = _multistart_points(problem, theta, run.rng, SAMPLES_PER_RADIUS)
+    # Its own stream: the points do not depend on how many draws the first descent used.
+    P, alpha, ok, band = _multistart_points(problem, theta, np.random.default_rng([seed, 1]), SAMPLES_PER_RADIUS)
     where = f"{len(P)} random points on {len(SAMPLE_RADII)} spheres"
     if ok.any():
         j = int(np.flatnonzero(ok)[np.argmin(alpha[ok])])
