@@ -1,4 +1,4 @@
-"""Static state-feedback control laws: LQR, LQRd, PD2p, gain structures, the design result type.
+"""Static state-feedback control laws: LQR, LQRd, PD2p, structured, gain structures, the design result type.
 
 The entry point of every design is :func:`mancal.design` (:func:`mancal.laws.dispatch.design`).
 
