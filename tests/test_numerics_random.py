@@ -360,7 +360,7 @@ def test_stabilization_failure_names_what_was_tried(academic):
                   "shifted barrier from the given start", "gradient sampling from the best sampled point",
                   "lowest spectral abscissa"):
         assert tried in r.message
-    assert len(r.attempts) == 1 + 1 + 1 + DESCENT_STARTS
+    assert len(r.attempts) == 1 + 1 + 1 + 1 + DESCENT_STARTS
     assert all(not a["success"] for a in r.attempts)
 
 

@@ -217,12 +217,12 @@ def gradient_sampling(problem: LQProblem, theta0: np.ndarray, *, target: float, 
     it = 0
     history = [fx]
     while it < max_iter and fx >= target and eps >= eps_min_rel:
-        if it >= max_iter // 3:
-            # Creeping or stalled: at twice the rate of the last STALL_WINDOW iterations the
-            # target is out of reach within the iterations left (the multi-start goes elsewhere).
-            # Not in the first third: descents from large gains start slowly and speed up.
+        if it >= max_iter // 2:
+            # Creeping or stalled: at three times the rate of the last STALL_WINDOW iterations
+            # the target is out of reach within the iterations left (the multi-start goes
+            # elsewhere). Not in the first half: descents from large gains start slowly.
             rate = (history[-STALL_WINDOW - 1] - fx) / STALL_WINDOW
-            if fx - 2.0 * rate * (max_iter - it) > target:
+            if fx - 3.0 * rate * (max_iter - it) > target:
                 break
         it += 1
         history.append(fx)
@@ -414,7 +414,7 @@ def stabilize(problem: LQProblem, theta0: np.ndarray, *, margin: float = 0.05, m
        computation); a stabilizing one is a success (its margin improved by a descent);
     3. the shifted-barrier homotopy from ``theta0`` (at most ``max_outer`` shifts; it reaches
        minimizers where many eigenvalues share the largest real part, where gradient
-       sampling is slow);
+       sampling is slow), then gradient sampling from where it ended;
     4. gradient sampling from the best sampled point of each of the ``descent_starts`` best
        radii.
 
@@ -480,6 +480,10 @@ def stabilize(problem: LQProblem, theta0: np.ndarray, *, margin: float = 0.05, m
     if run.record("shifted barrier", "the given start", th, it):
         run.descend(th, "the shifted barrier's end point")  # for the margin
         return run.result("shifted barrier from the given start")
+    # The barrier can stall just short of the axis (seen: 0.004), at a smooth point where a
+    # nonsmooth descent goes on.
+    if run.descend(th, "the shifted barrier's end point"):
+        return run.result("gradient sampling from the shifted barrier's end point")
     for i in _best_per_band(alpha, band, descent_starts):
         radius = SAMPLE_RADII[band[i]]
         if run.descend(P[i], f"the best sampled point of radius {radius:.3g}"):
