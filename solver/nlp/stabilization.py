@@ -45,9 +45,9 @@ DESCENT_STARTS = 13
 DESCENT_ITERATIONS = 150
 #: Shifts of the shifted-barrier homotopy.
 BARRIER_SHIFTS = 80
-#: Window (in shifts or iterations) of the creep test of a shifted-barrier run or a descent: it
-#: stops when, at twice the rate of decrease over the window, its abscissa would not reach the
-#: target within the shifts or iterations left.
+#: Window (in shifts or iterations) of the creep test of a shifted-barrier run (twice the rate)
+#: or a descent (three times, second half only): it stops when, at that multiple of the rate of
+#: decrease over the window, its abscissa would not reach the target within what is left.
 STALL_WINDOW = 10
 
 
