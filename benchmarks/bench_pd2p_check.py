@@ -28,7 +28,7 @@ import mancal
 from mancal.laws.structure import resolve_structure
 from mancal.nlp.certificate import grid_costs
 from mancal.nlp.lqcost import scale_problem
-from mancal.nlp.structured import DEFAULT_GRID as GRID, criterion_weight
+from mancal.laws.structured import DEFAULT_GRID as GRID, criterion_weight
 
 
 def _median_times(fns: dict, repeat: int) -> dict:

@@ -180,7 +180,7 @@ def _pd2p_grid(system, half_width_factor=4.0, grid=61):
     from mancal.laws.structure import resolve_structure
     from mancal.nlp.lqcost import scale_problem
     from mancal.laws.cost import system_matrices
-    from mancal.nlp.structured import criterion_weight
+    from mancal.laws.structured import criterion_weight
     import mancal
 
     A, B, Q, R = system_matrices(system)

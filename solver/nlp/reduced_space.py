@@ -38,7 +38,6 @@ from dataclasses import dataclass
 from typing import Any, Callable
 
 import numpy as np
-import scipy.optimize
 
 from mancal.errors import ArgumentError
 from mancal.nlp.lqcost import Evaluation, LQProblem, TraceCost
@@ -299,6 +298,7 @@ def _bfgs_phase(run: _Run, max_iter: int) -> tuple[bool, str]:
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", RuntimeWarning)
+            import scipy.optimize  # on use: commands that never get here start without it
             r = scipy.optimize.minimize(fun, np.asarray(run.e.theta, float), jac=True, method="BFGS",
                                         options={"maxiter": int(max_iter), "gtol": 0.0})
         run.iterations += int(r.nit)

@@ -25,7 +25,6 @@ from __future__ import annotations
 from dataclasses import dataclass, replace
 
 import numpy as np
-import scipy.optimize
 
 from mancal.errors import ArgumentError
 from mancal.linalg.stability import abscissa_is_hurwitz
@@ -161,6 +160,7 @@ def _least_norm_in_hull(G: np.ndarray) -> np.ndarray:
     M = np.vstack([Gs.T, rho * np.ones((1, len(G)))])
     b = np.zeros(M.shape[0])
     b[-1] = rho
+    import scipy.optimize  # on use: commands that never get here start without it
     w, _ = scipy.optimize.nnls(M, b, maxiter=50 * len(G))
     s = float(w.sum())
     if not s > 0:
