@@ -48,6 +48,7 @@ from mancal.model.plausibility import check_spin_inertia
 from . import network as nw
 from . import printed as pr
 from .electromagnet import differential_pair, u_magnet
+from .exact import exactly_zero
 from .magnetizing import magnetizing_circuit, rotor_speed
 from .rotor import bearing_coordinates
 from .statespace import alpha_sym, ki_sym, kp_sym, magnetics, state_space
@@ -90,36 +91,20 @@ class Finding:
     basis: str = COMPUTED
 
 
-def _exactly_zero(expr) -> bool:
-    """Whether ``expr`` is identically zero as a rational function of its generators.
-
-    The generators are its symbols and its non-rational parts (``sin(theta)``, ``sqrt(2)``, ...)
-    taken as independent indeterminates; in that field every element has one reduced form, so
-    ``True`` is exact. ``False`` only means "not shown zero this way" (it ignores identities
-    such as ``sin^2 + cos^2 = 1``): callers then simplify, as before.
-    """
-    expr = sp.sympify(expr)
-    if expr == 0:
-        return True
-    # Over one denominator first: sfield converts a sum of nested fractions far more slowly.
-    _, element = sfield(sp.together(expr))
-    return element == 0
-
-
 def _equal(a, b) -> bool:
-    """``a == b`` as rational functions (as :func:`_exactly_zero` of ``a - b``; each side is
+    """``a == b`` as rational functions (as :func:`~mancal.derive.exact.exactly_zero` of ``a - b``; each side is
     brought over one denominator separately, which is cheaper for two large fractions)."""
     _, (ea, eb) = sfield([sp.together(a), sp.together(b)])
     return ea == eb
 
 
 def _simplified(expr) -> sp.Expr:
-    """``0`` when :func:`_exactly_zero`, else ``sp.simplify(expr)`` (the evidence's form).
+    """``0`` when :func:`~mancal.derive.exact.exactly_zero`, else ``sp.simplify(expr)`` (the evidence's form).
 
     The exact field test is far cheaper than ``simplify`` (whose ``factor`` dominated the
     regeneration's profile) and most differences the audit forms are zero.
     """
-    return sp.Integer(0) if _exactly_zero(expr) else sp.simplify(expr)
+    return sp.Integer(0) if exactly_zero(expr) else sp.simplify(expr)
 
 
 def _d(a, b) -> sp.Expr:
@@ -343,7 +328,9 @@ def _lin_diffs(a: tuple, b: tuple) -> tuple[sp.Expr, ...]:
     return tuple(_d(p, q) for p, q in zip(a, b))
 
 
-def _network() -> list[Finding]:
+def _phase_a_network() -> list[Finding]:
+    """Phase A's gap reluctances [3.8-3.11], its force through the pole fluxes, and SPEC 8.2's
+    superposition signs against nodal analysis."""
     out = []
     A_th = nw.phase_a("thesis", alpha=alpha_sym)
     A_c2 = nw.phase_a("ch2", alpha=alpha_sym)
@@ -370,7 +357,14 @@ def _network() -> list[Finding]:
                        "summed with the printed signs, minus the nodal-analysis fluxes with N, S, N, S "
                        f"polarities ([3.1-3.4] currents; cancelled symbolically): {_show(d_sup)}"))
 
-    # [3.12] closed form of f_Ax, against the thesis's own currents [3.1-3.4].
+    return out
+
+def _closed_form_fx() -> list[Finding]:
+    """[3.12], the printed closed form of f_Ax, against the thesis's own currents [3.1-3.4] and
+    the chapter-2 currents."""
+    out = []
+    A_th = nw.phase_a("thesis", alpha=alpha_sym)
+    A_c2 = nw.phase_a("ch2", alpha=alpha_sym)
     res_th = _residuals(pr.f_Ax_closed, A_th.f_x)
     res_c2 = _residuals(pr.f_Ax_closed, A_c2.f_x)
     dlin = _lin_diffs(nw.linearise(pr.f_Ax_closed), nw.linearise(A_th.f_x))
@@ -390,7 +384,14 @@ def _network() -> list[Finding]:
         "[3.12] as printed with i_u = I_0 + u_y, i_d = I_0 - u_y (or, with [3.3-3.4], u_y replaced by "
         "-u_y in delta_0 and delta_1)"))
 
-    # [3.13] closed form of f_Ay, by the same rule.
+    return out
+
+def _closed_form_fy() -> list[Finding]:
+    """[3.13], the printed closed form of f_Ay, by the same rule as [3.12], and the corrected
+    delta_2, delta_3."""
+    out = []
+    A_th = nw.phase_a("thesis", alpha=alpha_sym)
+    A_c2 = nw.phase_a("ch2", alpha=alpha_sym)
     centre = sp.simplify(pr.f_Ay_closed.subs({nw.x: 0, nw.y: 0, nw.u_x: 0, nw.u_y: 0}))
     res_th = _residuals(pr.f_Ay_closed, A_th.f_y)
     res_c2 = _residuals(pr.f_Ay_closed, A_c2.f_y)
@@ -416,7 +417,14 @@ def _network() -> list[Finding]:
         f"{_IDENTITY_TEXT}: {_fmt(res_corr)} N.",
         corrected="" if status == HOLDS or not _all_zero(res_corr) else f"delta_2 = {d2}; delta_3 = {d3}"))
 
-    # [3.16]-[3.17]
+    return out
+
+def _linearised_phase_a() -> list[Finding]:
+    """[3.16]-[3.17]: the linearised phase-A forces, and the current directions of [3.3-3.4]
+    (SPEC 8.1.2)."""
+    out = []
+    A_th = nw.phase_a("thesis", alpha=alpha_sym)
+    A_c2 = nw.phase_a("ch2", alpha=alpha_sym)
     lin_x_th, lin_x_c2 = nw.linearise(A_th.f_x), nw.linearise(A_c2.f_x)
     pr_x = nw.linearise(pr.f_Ax_lin)
     d16_th, d16_c2 = _lin_diffs(lin_x_th, pr_x), _lin_diffs(lin_x_c2, pr_x)
@@ -443,7 +451,14 @@ def _network() -> list[Finding]:
         f"f_Ay = {sp.factor(sum(c * v for c, v in zip(lin_y_th, (nw.x, nw.y, nw.u_x, nw.u_y))))} with [3.3-3.4]"
         + ("; or keep [3.17] and read [3.3-3.4] as i_u = I_A + u_y, i_d = I_A - u_y" if c2_ok else "")))
 
-    # [3.20]
+    return out
+
+def _averaged_phase_a() -> list[Finding]:
+    """[3.20]: the time-averaged phase-A stiffnesses k_p, k_i and the linearised f_Ax."""
+    out = []
+    A_c2 = nw.phase_a("ch2", alpha=alpha_sym)
+    lin_x_c2 = nw.linearise(A_c2.f_x)
+    mag = magnetics()
     alpha_d = magnetizing_circuit().alpha
     kp_d, ki_d = mag.k_p.subs(alpha_d, alpha_sym), mag.k_i.subs(alpha_d, alpha_sym)
     d_kp = _d(mag.k_p, pr.k_p.subs(alpha_sym, alpha_d))
@@ -456,7 +471,12 @@ def _network() -> list[Finding]:
                        f"{sp.factor(ki_d)}; minus the printed k_p, k_i: {d_kp}, {d_ki}; the linearised "
                        f"network minus [3.20]: {d_320}"))
 
-    # Phase B
+    return out
+
+def _phase_b() -> list[Finding]:
+    """Phase B [3.22-3.31]: in its own axes, the thesis's 45-degree rotation against the network
+    solved directly, and its stiffness in x and y."""
+    out = []
     Bd = nw.phase_b_direct(alpha=alpha_sym)
     Br = nw.phase_b_rotated(alpha=alpha_sym)
     xB, yB = pr.x_B, pr.y_B
@@ -483,6 +503,12 @@ def _network() -> list[Finding]:
                        HOLDS if _all_zero(d30) else DIFFERS,
                        f"d f_Bx/dx = {linBx[0]}, d f_By/dy = {linBy[1]}; minus [3.30]/[3.31] and the cross "
                        f"terms d f_Bx/dy, d f_By/dx: {_show(d30)}"))
+    return out
+
+def _both_phases() -> list[Finding]:
+    """[3.32]-[3.33]: the two phases' forces added, and against one network with all eight poles
+    sharing the rotor node."""
+    out = []
     F = nw.bearing_forces("ch2", alpha=alpha_sym)
     lx, ly = nw.linearise(F.f[0]), nw.linearise(F.f[1])
     tot_x = sum(c * v for c, v in zip(lx, (nw.x, nw.y, nw.u_x, nw.u_y)))
@@ -524,6 +550,13 @@ def _network() -> list[Finding]:
                        f"phase A + phase B linearised: f_x = {sp.factor(sp.trigsimp(tot_x))}; minus "
                        f"[3.32], [3.33]: {_show(d32)} (chapter-2 currents for y, see [3.17])"))
     return out
+
+
+def _network() -> list[Finding]:
+    """The thesis's magnetic network, chapter 3: phase A, its closed forms and linearisations, phase B,
+    both phases together."""
+    return [*_phase_a_network(), *_closed_form_fx(), *_closed_form_fy(), *_linearised_phase_a(),
+            *_averaged_phase_a(), *_phase_b(), *_both_phases()]
 
 
 def _field_matrices(**mats: sp.Matrix) -> dict:
