@@ -16,6 +16,8 @@ import sys
 import time
 from pathlib import Path
 
+from mancal.errors import MancalError
+
 __all__ = ["main", "source_checkout"]
 
 
@@ -66,8 +68,10 @@ def main(argv: list[str] | None = None) -> int:
         sys.stdout.flush()
         os.execve(sys.executable, [sys.executable, "-m", "mancal.derive", *argv], env)
     start = time.perf_counter()
+    # The derivations (SymPy) are imported here, not at the top: this module must import without
+    # the derive extra (the CLI asks it for source_checkout() before it checks for SymPy), and
+    # SymPy is loaded only once, after the re-execution with the fixed hash seed.
     if args.topology is not None:
-        from mancal.errors import MancalError
         from mancal.derive.package import package_files
 
         try:

@@ -13,6 +13,7 @@ from dataclasses import dataclass
 import sympy as sp
 from sympy.physics.mechanics import Point, ReferenceFrame, dynamicsymbols
 
+from .magnetizing import rotor_speed
 from .symbols import P
 
 __all__ = ["RotorModel", "rigid_rotor", "bearing_coordinates", "sensor_coordinates"]
@@ -128,14 +129,8 @@ def rigid_rotor() -> RotorModel:
     T_B_inv = jz([xa, xb, ya, yb])
     T_B = sp.simplify(T_B_inv.inv())
     T_D = jz([xc, xd, yc, yd])
-    G = G.subs(w_r, _w_r())
+    G = G.subs(w_r, rotor_speed())
     return RotorModel(M=M, G=G, S=S, C=C, T_c=T_c, T_B=T_B, T_D=T_D)
-
-
-def _w_r() -> sp.Expr:
-    from .magnetizing import rotor_speed
-
-    return rotor_speed()
 
 
 @dataclass(frozen=True)

@@ -65,7 +65,5 @@ def sympy_series() -> str:
     Generated text is byte-identical within one minor series (``1.14.x``), not across them, so
     the header records ``1.14.x``: a patch release must not make ``--check`` fail.
     """
-    import sympy
-
-    major, minor = sympy.__version__.split(".")[:2]
+    major, minor = sp.__version__.split(".")[:2]
     return f"{major}.{minor}.x"

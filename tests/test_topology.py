@@ -17,6 +17,7 @@ import sympy as sp
 
 import mancal
 import mancal.derive.topology as mdt
+from mancal.derive.dag import compile_numpy
 from mancal.derive.topology import derive_topology, parameter_figure, parameter_values
 from mancal.errors import ArgumentError, ParameterError
 from mancal.model.topology import IronPath, Topology, load_topology, parse_topology, shipped_topologies
@@ -395,9 +396,9 @@ def test_flux_gradients_are_the_derivatives_of_the_fluxes():
     vec = [v[p.name] for p in model.parameters]
     q, i = 0.08 * v["h"] * np.array([-0.5, 0.9]), np.array([1.7, 0.4, 2.2])
     args = (mdt.x, mdt.y, *model.currents, *model.parameters)
-    dq_fn = mdt._compile(args, list(model.flux_position_gradient))
-    di_fn = mdt._compile(args, list(model.flux_current_gradient))
-    flux_fn = mdt._compile(args, list(model.fluxes))
+    dq_fn = compile_numpy(args, list(model.flux_position_gradient))
+    di_fn = compile_numpy(args, list(model.flux_current_gradient))
+    flux_fn = compile_numpy(args, list(model.fluxes))
     e = 1e-6 * v["h"]
     num_dq = np.column_stack([(_network(t, v, *(q + e * d), i)[0] - _network(t, v, *(q - e * d), i)[0]) / (2 * e)
                               for d in np.eye(2)])
