@@ -235,8 +235,8 @@ def unit_solutions(n: int, branches: list[Branch], n_coils: int,
     >>> syms = network_symbols(t)
     >>> n, branches, _, _ = network(t, syms, moving=False)
     >>> Vs, D, elim = unit_solutions(n, branches, len(t.coils), GraphOps(lazy=False))
-    >>> sp.simplify(Vs[0][0])       # rotor potential per ampere of coil 0, at the centre
-    N_0*(A_0 - A_1 - A_2)/(A_0 + A_1 + A_2)
+    >>> sp.simplify(Vs[0][0])   # rotor potential per ampere of coil 0 (pole 0's), V = sum P F / sum P
+    A_0*N_0/(A_0 + A_1 + A_2)
     """
     elim = Elimination(n, laplacian(n, branches, ops), ops)
     Vs, D = [], [[sp.Integer(0)] * n_coils for _ in branches]
@@ -254,8 +254,8 @@ def tip_poles(t: Topology) -> set[int]:
     Examples
     --------
     >>> from mancal.model.topology import load_topology
-    >>> tip_poles(load_topology("eight_pole_iron"))      # pole bodies, no leakage permeance
-    set()
+    >>> tip_poles(load_topology("three_pole")), sorted(tip_poles(load_topology("eight_pole_iron")))
+    (set(), [0, 1, 2, 3, 4, 5, 6, 7])
     """
     if t.leakage_permeance is None:
         return set()
