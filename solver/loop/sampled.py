@@ -446,11 +446,6 @@ def _stein_doubling(Phi: np.ndarray, Q: np.ndarray) -> np.ndarray:
     return stein_doubling(Phi, Q)
 
 
-def _dlyap(Phi: np.ndarray, Q: np.ndarray, what: str) -> np.ndarray:
-    # X = Phi X Phi' + Q (see mancal.linalg.stein for why not scipy's bilinear-map solver)
-    return solve_stein(Phi, Q, what)
-
-
 def discrete_cost(da: DiscreteAugmented, K: Any, W: Any) -> DiscreteLoopCost:
     """``J = tr(P W)`` of the sampled loop with gain ``K`` and ``dJ/dK``.
 
@@ -490,8 +485,8 @@ def discrete_cost(da: DiscreteAugmented, K: Any, W: Any) -> DiscreteLoopCost:
     KC = K @ da.Cbar
     Qcl = da.Qbar + da.Sbar @ KC + KC.T @ da.Sbar.T + KC.T @ da.Rbar @ KC
     Qcl = 0.5 * (Qcl + Qcl.T)
-    P = _dlyap(Phi.T, Qcl, "the cost")
-    L = _dlyap(Phi, 0.5 * (W + W.T), "the Gramian")
+    P = solve_stein(Phi.T, Qcl, "the cost")
+    L = solve_stein(Phi, 0.5 * (W + W.T), "the Gramian")
     G = 2.0 * (da.Rbar @ KC + da.Sbar.T + da.Bbar.T @ P @ Phi) @ L @ da.Cbar.T
     return DiscreteLoopCost(J=float(np.sum(P * W)), P=P, L=L, grad_K=G, Phi=Phi, rho=rho)
 
@@ -532,9 +527,9 @@ def discrete_hessian(da: DiscreteAugmented, par: ControllerParametrization, thet
         dPhi = B @ EC
         dQ = Sb @ EC + EC.T @ Sb.T + EC.T @ Rb @ KC + KC.T @ Rb @ EC
         rhsP = dPhi.T @ P @ Phi + Phi.T @ P @ dPhi + dQ
-        dP = _dlyap(Phi.T, 0.5 * (rhsP + rhsP.T), "the cost derivative")
+        dP = solve_stein(Phi.T, 0.5 * (rhsP + rhsP.T), "the cost derivative")
         rhsL = dPhi @ L @ Phi.T + Phi @ L @ dPhi.T
-        dL = _dlyap(Phi, 0.5 * (rhsL + rhsL.T), "the Gramian derivative")
+        dL = solve_stein(Phi, 0.5 * (rhsL + rhsL.T), "the Gramian derivative")
         dG = 2.0 * (Rb @ EC + B.T @ dP @ Phi + B.T @ P @ dPhi) @ L @ C.T + 2.0 * M @ dL @ C.T
         H[i] = par.gradient(dG)
     return 0.5 * (H + H.T)

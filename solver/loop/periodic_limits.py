@@ -1,0 +1,146 @@
+"""Limits on the sampled response of the time-periodic (LTP) and nonlinear loops over a horizon
+(:mod:`mancal.loop.periodic`, :mod:`mancal.loop.nonlinear_loop`): rows and exact derivatives.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from mancal.errors import ArgumentError
+from mancal.loop.loop_derivatives import LoopDerivatives, sym
+
+__all__ = ["PeriodicTrajectoryLimit", "periodic_trajectory_constraint"]
+
+
+# ------------------------------------------------------------------ limits on the time-periodic loop
+
+@dataclass(frozen=True)
+class PeriodicTrajectoryLimit:
+    """``|c(theta)' x_k| <= limit`` at the samples ``k = 0..steps`` of the sampled loop's
+    response on the time-periodic (LTP) model from each initial point.
+
+    ``x_k`` follows the linear time-varying recursion ``x_{k+1} = F_k(theta) x_k`` of
+    :mod:`mancal.loop.periodic` (exact transition matrices of the plant with ``B(t)``, the
+    amplifier, sensors, hold, delay and the discrete controller). For the coil currents the
+    between-sample bound follows from the samples of ``i`` and of the held command by the
+    amplifier's convexity (module docstring; the amplifier is LTI on the LTP model too). The
+    rows hold over the horizon only: there is no invariance argument on the LTP model (SPEC
+    9.3), so the horizon must cover the response's decay and the result is checked by
+    simulation.
+
+    Attributes
+    ----------
+    name, kind, unit : str
+    c : ndarray, shape (nbar,)
+    limit : float
+    points : ndarray, shape (k, nbar)
+        Initial loop states.
+    model : PeriodicAugmented or NonlinearSampledLoop
+        The LTV sampled loop over the horizon (``model.steps`` samples), or the nonlinear one
+        (:mod:`mancal.loop.nonlinear_loop`): anything with ``steps``, ``nbar``, ``nk`` and
+        ``response(par, theta, x0, second)``.
+    dc : ndarray, shape (p, nbar), optional
+        ``c`` linear in ``theta`` (the held command of a loop without computation delay).
+
+    Examples
+    --------
+    >>> import mancal, numpy as np
+    >>> from mancal.loop.plant import realistic_plant
+    >>> from mancal.loop.periodic import periodic_sampled_plant, periodic_augment
+    >>> from mancal.loop.constrained import PeriodicTrajectoryLimit
+    >>> s = mancal.load_system("prototype")
+    >>> pa = periodic_augment(periodic_sampled_plant(realistic_plant(s), s, steps=4), nk=4)
+    >>> PeriodicTrajectoryLimit("i", np.eye(24)[8], 1.17, np.eye(24)[:1] * 1e-4, pa).steps
+    4
+    """
+
+    name: str
+    c: np.ndarray = field(repr=False)
+    limit: float
+    points: np.ndarray = field(repr=False)
+    model: Any = field(repr=False)
+    dc: np.ndarray | None = field(default=None, repr=False)
+    kind: str = "output"
+    unit: str = ""
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.limit) and self.limit > 0):
+            raise ArgumentError(f"limit of {self.name} must be finite and > 0, got {self.limit!r}")
+        if np.asarray(self.points).ndim != 2 or np.asarray(self.points).shape[1] != np.asarray(self.c).size:
+            raise ArgumentError(f"points of {self.name} must have shape (k, {np.asarray(self.c).size})")
+
+    @property
+    def steps(self) -> int:
+        """Samples after the initial one (the horizon is ``steps Ts``)."""
+        return int(self.model.steps)
+
+    @property
+    def rows(self) -> int:
+        """Number of constraint rows ``points x (steps + 1)``."""
+        return int(self.points.shape[0] * (self.steps + 1))
+
+
+def periodic_trajectory_constraint(ev: LoopDerivatives, lim: PeriodicTrajectoryLimit, hessian: bool = True,
+                                   weights: np.ndarray | None = None, cache: dict | None = None) -> tuple:
+    """Rows ``c(theta)' x_k / limit`` on the LTP loop (every point, ``k = 0..steps``).
+
+    Exact derivatives by forward sensitivities of the LTV recursion
+    (:func:`mancal.loop.periodic.periodic_response`); the responses are cached per point in
+    ``cache`` (shared by the limits of one evaluation point).
+
+    Returns
+    -------
+    values : ndarray, shape (points * (steps + 1),)
+        Bounds ``[-1, 1]``.
+    jac : ndarray, shape (rows, p)
+    hess : ndarray, shape (p, p) or None
+        ``sum_r weights[r] d2 values_r``.
+
+    Examples
+    --------
+    >>> import mancal, numpy as np
+    >>> from mancal.loop.plant import realistic_plant
+    >>> from mancal.loop.augment import filtered_pd
+    >>> from mancal.loop.sampled import discretize_parametrization, sampled_plant, discrete_augment
+    >>> from mancal.loop.periodic import periodic_sampled_plant, periodic_augment
+    >>> from mancal.loop.constrained import LoopDerivatives, PeriodicTrajectoryLimit, periodic_trajectory_constraint
+    >>> s = mancal.load_system("prototype")
+    >>> plant = realistic_plant(s)
+    >>> par = discretize_parametrization(filtered_pd(4, 4, tau=1e-4, tied=True), 1e-4)
+    >>> ev = LoopDerivatives(discrete_augment(sampled_plant(plant), par.nk), par, [-11155.7, -21.733])
+    >>> pa = periodic_augment(periodic_sampled_plant(plant, s, steps=3), par.nk)
+    >>> lim = PeriodicTrajectoryLimit("i", np.eye(24)[8], 1.17, np.eye(24)[:1] * 1e-4, pa)
+    >>> v, J, H = periodic_trajectory_constraint(ev, lim)
+    >>> v.shape, J.shape, H.shape
+    ((4,), (4, 2), (2, 2))
+    """
+    cache = {} if cache is None else cache
+    p = len(ev.dP)
+    c0 = lim.c if lim.dc is None else lim.c + ev.theta @ lim.dc
+    per = lim.steps + 1
+    wts = None if weights is None else np.asarray(weights, dtype=float).reshape(-1)
+    vals, jacs = [], []
+    H = np.zeros((p, p)) if hessian else None
+    for a, x0 in enumerate(lim.points):
+        key = ("ltp", id(lim.model), np.asarray(x0, dtype=float).tobytes())
+        tr = cache.get(key + (True,)) or (None if hessian else cache.get(key + (False,)))
+        if tr is None:
+            tr = lim.model.response(ev.par, ev.theta, x0, second=hessian)
+            cache[key + (hessian,)] = tr
+        y = tr.X @ c0
+        dy = tr.dX @ c0
+        if lim.dc is not None:
+            dy = dy + tr.X @ lim.dc.T
+        vals.append(y / lim.limit)
+        jacs.append(dy / lim.limit)
+        if hessian:
+            w = np.ones(per) if wts is None else wts[a * per:(a + 1) * per]
+            d2y = np.einsum("kpqn,n,k->pq", tr.d2X, c0, w)
+            if lim.dc is not None:
+                t1 = np.einsum("kpn,qn,k->pq", tr.dX, lim.dc, w)
+                d2y = d2y + t1 + t1.T
+            H += d2y / lim.limit
+    return np.concatenate(vals), np.vstack(jacs), None if H is None else sym(H)
