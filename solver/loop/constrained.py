@@ -93,7 +93,7 @@ from __future__ import annotations
 
 import math
 import time
-from typing import Any, Sequence
+from typing import Any, Sequence, cast
 
 import numpy as np
 
@@ -194,8 +194,6 @@ def design_constrained(loop: AugmentedPlant | DiscreteAugmented, par: Controller
     >>> bool(abs(free.theta[0]) > 2.5), round(float(lim.theta[0]), 4), lim.constraints[0].active
     (True, -2.5, True)
     """
-    import casadi as ca
-
     t_start = time.perf_counter()
     theta0 = np.asarray(theta0, dtype=float).reshape(-1)
     if theta0.shape != (par.size,):
@@ -203,13 +201,7 @@ def design_constrained(loop: AugmentedPlant | DiscreteAugmented, par: Controller
     W = None if W is None else np.asarray(W, dtype=float)
     G = None if G is None else np.asarray(G, dtype=float)
     periodic = list(periodic)
-    for lim in periodic:
-        if not isinstance(loop, DiscreteAugmented):
-            raise ArgumentError(f"{lim.name}: a limit on the time-periodic sampled loop needs a sampled loop "
-                                "(DiscreteAugmented)")
-        if lim.model.nbar != loop.Abar.shape[0] or lim.model.nk != par.nk:
-            raise ArgumentError(f"{lim.name}: its periodic loop has {lim.model.nbar} states, the loop "
-                                f"{loop.Abar.shape[0]}")
+    _check_periodic(loop, par, periodic)
     try:
         ev0 = LoopDerivatives(loop, par, theta0)
     except NumericalError as exc:
@@ -223,113 +215,148 @@ def design_constrained(loop: AugmentedPlant | DiscreteAugmented, par: Controller
         j = int(np.flatnonzero((theta0 < lo) | (theta0 > hi))[0])
         raise ArgumentError(f"theta0 {par.names[j]} = {theta0[j]:g} is outside its bounds [{lo[j]:g}, {hi[j]:g}]")
     sens = sensitivity
-    CB = casadi_callback_class()
     xi0 = theta0 / d
     lam0 = None
     rounds = 0
     total_iter = 0
+    opts = {"ipopt.tol": tol, "ipopt.max_iter": max_iter}
     while True:
         prob = ConstrainedProblem(loop, par, criterion, W, G, outputs, trajectories, sens, d, J0, periodic)
-        p, ng = par.size, prob.ng
-
-        def fg(x, prob=prob):
-            f, g, _, _ = prob.rows(x.ravel())
-            return [np.array([[f]]), g.reshape(-1, 1)]
-
-        def fg_jac(x, prob=prob):
-            _, _, gf, jg = prob.rows(np.asarray(x).ravel())
-            return [gf.reshape(1, -1), jg]
-
-        def grad_f(x, _p, prob=prob):
-            f, _, gf, _ = prob.rows(x.ravel())
-            return [np.array([[f]]), gf.reshape(-1, 1)]
-
-        def jac_g(x, _p, prob=prob):
-            _, g, _, jg = prob.rows(x.ravel())
-            return [g.reshape(-1, 1), jg]
-
-        def hess_l(x, _p, lf, lg, prob=prob):
-            return [np.triu(prob.hessian(x.ravel(), float(np.asarray(lf).item()), np.asarray(lg).ravel()))]
-
-        cb_fg = CB("mancal_fg", fg, [(p, 1)], [(1, 1), (ng, 1)], jac=fg_jac)
-        cb_gf = CB("mancal_grad_f", grad_f, [(p, 1), (0, 1)], [(1, 1), (p, 1)])
-        cb_jg = CB("mancal_jac_g", jac_g, [(p, 1), (0, 1)], [(ng, 1), (ng, p)])
-        cb_hl = CB("mancal_hess_l", hess_l, [(p, 1), (0, 1), (1, 1), (ng, 1)], [(p, p)],
-                   sparsity_out=[ca.Sparsity.upper(p)])
-        x = ca.MX.sym("xi", p)
-        out = cb_fg(x)
-        opts = {"grad_f": cb_gf, "jac_g": cb_jg, "hess_lag": cb_hl, "print_time": False, "calc_lam_p": False,
-                "ipopt.print_level": 0, "ipopt.sb": "yes", "ipopt.tol": tol, "ipopt.max_iter": max_iter,
-                "ipopt.mu_strategy": "adaptive", "ipopt.constr_viol_tol": 1e-9, "ipopt.acceptable_iter": 0}
-        if lam0 is not None:
-            opts["ipopt.warm_start_init_point"] = "yes"
-        solver = ca.nlpsol("mancal_constrained", "ipopt", {"x": x, "f": out[0], "g": out[1]}, opts)
-        glo, ghi = prob.bounds()
-        args = dict(x0=xi0, lbx=lo / d, ubx=hi / d, lbg=glo, ubg=ghi)
-        if lam0 is not None and lam0[0].size == ng:
-            args.update(lam_x0=lam0[1], lam_g0=lam0[0])
-        sol = solver(**args)
-        stats = solver.stats()
+        xi, lam_g, lam_x, stats = _solve_ipopt(prob, xi0, lo / d, hi / d, lam0, opts)
         total_iter += int(stats.get("iter_count", 0))
-        xi = np.asarray(sol["x"]).ravel()
-        lam_g = np.asarray(sol["lam_g"]).ravel()
-        lam_x = np.asarray(sol["lam_x"]).ravel()
         if sens is None or rounds >= refine_rounds:
             break
-        # re-check the sensitivity peaks on a fine grid; add the frequencies of violations
+        wider = _refined_sensitivity(loop, par, d * xi, sens, verify_points)
+        if wider is None:
+            break
+        # the rows change: restart the multipliers but keep the (stabilizing) point
+        sens, xi0, lam0, rounds = wider, xi, None, rounds + 1
+    return _finish(loop, par, d * xi, J0, prob, lam_g, lam_x, lo, hi, d, str(stats.get("return_status", "")),
+                   total_iter, time.perf_counter() - t_start, sens, verify_points)
+
+
+def _check_periodic(loop: Any, par: ControllerParametrization, periodic: Sequence[PeriodicTrajectoryLimit]) -> None:
+    """Refuse limits on the time-periodic loop that do not fit the sampled loop."""
+    for lim in periodic:
+        if not isinstance(loop, DiscreteAugmented):
+            raise ArgumentError(f"{lim.name}: a limit on the time-periodic sampled loop needs a sampled loop "
+                                "(DiscreteAugmented)")
+        if lim.model.nbar != loop.Abar.shape[0] or lim.model.nk != par.nk:
+            raise ArgumentError(f"{lim.name}: its periodic loop has {lim.model.nbar} states, the loop "
+                                f"{loop.Abar.shape[0]}")
+
+
+def _solve_ipopt(prob: ConstrainedProblem, xi0: np.ndarray, lbx: np.ndarray, ubx: np.ndarray, lam0: Any,
+                 extra: dict) -> tuple[np.ndarray, np.ndarray, np.ndarray, dict]:
+    """One IPOPT solve of the scaled problem from ``xi0``: ``(xi, lam_g, lam_x, stats)``."""
+    import casadi as ca
+
+    CB = casadi_callback_class()
+    p, ng = prob.d.size, prob.ng
+
+    def fg(x):
+        f, g, _, _ = prob.rows(x.ravel())
+        return [np.array([[f]]), g.reshape(-1, 1)]
+
+    def fg_jac(x):
+        _, _, gf, jg = prob.rows(np.asarray(x).ravel())
+        return [gf.reshape(1, -1), jg]
+
+    def grad_f(x, _p):
+        f, _, gf, _ = prob.rows(x.ravel())
+        return [np.array([[f]]), gf.reshape(-1, 1)]
+
+    def jac_g(x, _p):
+        _, g, _, jg = prob.rows(x.ravel())
+        return [g.reshape(-1, 1), jg]
+
+    def hess_l(x, _p, lf, lg):
+        return [np.triu(prob.hessian(x.ravel(), float(np.asarray(lf).item()), np.asarray(lg).ravel()))]
+
+    cb_fg = CB("mancal_fg", fg, [(p, 1)], [(1, 1), (ng, 1)], jac=fg_jac)
+    cb_gf = CB("mancal_grad_f", grad_f, [(p, 1), (0, 1)], [(1, 1), (p, 1)])
+    cb_jg = CB("mancal_jac_g", jac_g, [(p, 1), (0, 1)], [(ng, 1), (ng, p)])
+    cb_hl = CB("mancal_hess_l", hess_l, [(p, 1), (0, 1), (1, 1), (ng, 1)], [(p, p)],
+               sparsity_out=[ca.Sparsity.upper(p)])
+    x = ca.MX.sym("xi", p)
+    out = cb_fg(x)
+    opts = {"grad_f": cb_gf, "jac_g": cb_jg, "hess_lag": cb_hl, "print_time": False, "calc_lam_p": False,
+            "ipopt.print_level": 0, "ipopt.sb": "yes", "ipopt.mu_strategy": "adaptive",
+            "ipopt.constr_viol_tol": 1e-9, "ipopt.acceptable_iter": 0, **extra}
+    if lam0 is not None:
+        opts["ipopt.warm_start_init_point"] = "yes"
+    solver = ca.nlpsol("mancal_constrained", "ipopt", {"x": x, "f": out[0], "g": out[1]}, opts)
+    glo, ghi = prob.bounds()
+    args = dict(x0=xi0, lbx=lbx, ubx=ubx, lbg=glo, ubg=ghi)
+    if lam0 is not None and lam0[0].size == ng:
+        args.update(lam_x0=lam0[1], lam_g0=lam0[0])
+    sol = solver(**args)
+    return (np.asarray(sol["x"]).ravel(), np.asarray(sol["lam_g"]).ravel(), np.asarray(sol["lam_x"]).ravel(),
+            solver.stats())
+
+
+def _refined_sensitivity(loop: Any, par: ControllerParametrization, theta: np.ndarray, sens: SensitivityLimit,
+                         verify_points: int) -> SensitivityLimit | None:
+    """The grid with the frequencies where the fine-grid peaks exceed the limit, or ``None``
+    when none does (or the check cannot be made)."""
+    from mancal.loop.sensitivity import sensor_sensitivity_peaks
+
+    try:
+        pk = sensor_sensitivity_peaks(loop, par.K(theta), Ts=sens.Ts, points=verify_points)
+    except (NumericalError, np.linalg.LinAlgError):
+        return None
+    bad = [2 * math.pi * f * r for v, f in zip(pk.peaks, pk.peak_hz) if v > sens.peak * (1 + 1e-6)
+           for r in (0.99, 0.998, 1.0, 1.002, 1.01)]
+    if not bad:
+        return None
+    return SensitivityLimit(sens.peak, np.unique(np.r_[sens.omega, bad]), sens.Ts)
+
+
+_HOLDS = {"ellipsoid": ("lti", "all phases (time-invariant model), all time (invariant ellipsoid)"),
+          "trajectory": ("lti", "all phases (time-invariant model), all time (samples + ellipsoid tail)"),
+          "frequency-grid": ("lti", "")}
+
+
+def _verified(loop: Any, par: ControllerParametrization, ev: LoopDerivatives, name: str, method: str, lim: Any,
+              theta: np.ndarray, sens: SensitivityLimit | None, verify_points: int) -> float | None:
+    """The independent re-check of a constraint group after the solve, when there is one."""
+    if method == "frequency-grid":
         from mancal.loop.sensitivity import sensor_sensitivity_peaks
 
-        try:
-            pk = sensor_sensitivity_peaks(loop, par.K(d * xi), Ts=sens.Ts, points=verify_points)
-        except (NumericalError, np.linalg.LinAlgError):
-            break
-        bad = [2 * math.pi * f * r for v, f in zip(pk.peaks, pk.peak_hz) if v > sens.peak * (1 + 1e-6)
-               for r in (0.99, 0.998, 1.0, 1.002, 1.01)]
-        if not bad:
-            break
-        sens = SensitivityLimit(sens.peak, np.unique(np.r_[sens.omega, bad]), sens.Ts)
-        # rows change, so restart the multipliers but keep the point
-        xi0, lam0, rounds = xi, None, rounds + 1
-        # keep only the trust of the new point: it is stabilizing (IPOPT never accepted NaN)
-    theta = d * xi
-    return _finish(loop, par, theta, theta0, J0, criterion, W, G, prob, lam_g, lam_x, lo, hi, d,
-                   str(stats.get("return_status", "")), total_iter, time.perf_counter() - t_start, sens,
-                   verify_points)
+        pk = sensor_sensitivity_peaks(loop, par.K(theta), Ts=cast(Any, sens).Ts, points=verify_points)
+        return float(pk.peaks[int(name.rsplit(" ", 1)[1]) - 1])
+    if method == "trajectory" and lim.step is not None:
+        return verify_continuous(ev, lim, theta)
+    if method == "ltp-phase-grid":
+        c = lim.c if lim.dc is None else lim.c + theta @ lim.dc
+        return float(np.max(lim.model.peaks(par, theta, lim.points, c)))
+    return None
 
 
-def _finish(loop, par, theta, theta0, J0, criterion, W, G, prob, lam_g, lam_x, lo, hi, d, status, iterations,
-            elapsed, sens, verify_points) -> ConstrainedDesign:
-    try:
-        ev = LoopDerivatives(loop, par, theta)
-    except NumericalError as exc:
-        raise NumericalError(f"the constrained design ended at a non-stabilizing point ({status}): {exc}") from None
-    xi = theta / d
-    f, g, gf, jg = prob.rows(xi)
-    J = f * J0
+def _group_reports(loop, par, ev, prob, g, lam_g, J0, theta, sens, verify_points) -> list[ConstraintReport]:
+    """One report per named constraint group (value, limit, multiplier, re-check, where it holds)."""
     glo, ghi = prob.bounds()
     reports = []
-    worst_name, worst = None, 0.0
     for name, rows, kind, method, lim in prob.groups():
         gv = g[rows]
         value = physical_value(kind, method, lim, gv)
         limit = float(lim.peak if method == "frequency-grid" else lim.limit)
         mult = float(np.sum(np.abs(lam_g[rows]))) * J0
         at = float(np.max(np.maximum(gv - ghi[rows], glo[rows] - gv))) > -1e-5 if gv.size else False
-        verified = None
-        if method == "frequency-grid":
-            from mancal.loop.sensitivity import sensor_sensitivity_peaks
-
-            pk = sensor_sensitivity_peaks(loop, par.K(theta), Ts=sens.Ts, points=verify_points)
-            verified = float(pk.peaks[int(name.rsplit(" ", 1)[1]) - 1])
-        elif method == "trajectory" and lim.step is not None:
-            verified = verify_continuous(ev, lim, theta)
+        verified = _verified(loop, par, ev, name, method, lim, theta, sens, verify_points)
         shown = value if verified is None else max(value, verified)
-        ok = shown <= limit * (1 + 1e-6)
-        if not ok and (shown / limit - 1) > worst:
-            worst_name, worst = name, shown / limit - 1
-        reports.append(ConstraintReport(name=name, value=value, limit=limit, satisfied=bool(ok),
+        model, phases = _HOLDS.get(method) or (lim.model_name, lim.phases)
+        reports.append(ConstraintReport(name=name, value=value, limit=limit,
+                                        satisfied=bool(shown <= limit * (1 + 1e-6)),
                                         active=bool(at and mult > 1e-9 * J0), multiplier=mult, kind=kind,
-                                        method=method, verified=verified))
+                                        method=method, verified=verified, model=model, phases=phases,
+                                        unit=str(getattr(lim, "unit", ""))))
+    return reports
+
+
+def _bound_reports(par, theta, lam_x, lo, hi, d, J0) -> list[ConstraintReport]:
+    """The reports of the finite parameter bounds."""
+    reports = []
     for j, nm in enumerate(par.names):
         for side, b in (("lower", lo[j]), ("upper", hi[j])):
             if math.isfinite(b):
@@ -339,13 +366,32 @@ def _finish(loop, par, theta, theta0, J0, criterion, W, G, prob, lam_g, lam_x, l
                 reports.append(ConstraintReport(name=f"{side} bound on {nm}", value=float(theta[j]), limit=float(b),
                                                 satisfied=bool(ok), active=bool(at_bound and mult > 0),
                                                 multiplier=mult, kind="bound", method="bound"))
+    return reports
+
+
+def _finish(loop, par, theta, J0, prob, lam_g, lam_x, lo, hi, d, status, iterations, elapsed, sens,
+            verify_points) -> ConstrainedDesign:
+    try:
+        ev = LoopDerivatives(loop, par, theta)
+    except NumericalError as exc:
+        raise NumericalError(f"the constrained design ended at a non-stabilizing point ({status}): {exc}") from None
+    xi = theta / d
+    f, g, _, _ = prob.rows(xi)
+    glo, ghi = prob.bounds()
+    reports = _group_reports(loop, par, ev, prob, g, lam_g, J0, theta, sens, verify_points)
+    worst_name, worst = None, 0.0
+    for r in reports:
+        over = max(r.value, r.value if r.verified is None else r.verified) / r.limit - 1
+        if not r.satisfied and over > worst:
+            worst_name, worst = r.name, over
+    reports += _bound_reports(par, theta, lam_x, lo, hi, d, J0)
     if worst_name is not None and worst > 1e-4:
         raise NumericalError(f"the constraint {worst_name!r} cannot be met from this start: at the best point "
                              f"IPOPT found ({status}) it is {worst * 100:.3g} % over its limit")
     cert = _certificate(prob, xi, lam_g, lam_x, lo / d, hi / d, glo, ghi, J0, theta, status, iterations, ev)
     cert["active"] = [r.name for r in reports if r.active]
     converged = status in ("Solve_Succeeded", "Solved_To_Acceptable_Level") and all(r.satisfied for r in reports)
-    return ConstrainedDesign(theta=theta, names=par.names, J=float(J), J0=float(J0), constraints=tuple(reports),
+    return ConstrainedDesign(theta=theta, names=par.names, J=float(f * J0), J0=float(J0), constraints=tuple(reports),
                              stabilizing=True, stability=float(ev.stability), certificate=cert, converged=converged,
                              time_s=float(elapsed), omega=None if sens is None else sens.omega)
 

@@ -43,7 +43,15 @@ class ConstraintReport:
         ellipsoid of the initial set), ``"frequency-grid"``, ``"bound"``.
     verified : float or None
         The value re-checked independently after the solve (a fine frequency grid with
-        refinement; a finer time grid on a continuous loop), when there is one.
+        refinement; a finer time grid on a continuous loop; four times as many start phases,
+        without margin, on an LTP phase grid), when there is one.
+    model : str
+        The model the limit holds on: ``"lti"``, ``"ltp"`` or ``"nonlinear"`` (``""`` for a
+        parameter bound).
+    phases : str
+        The ripple phases it holds at, in words (every phase on the time-invariant model; the
+        grid and its margin, or the one start phase, on the time-periodic ones).
+    unit : str
     """
 
     name: str
@@ -55,19 +63,38 @@ class ConstraintReport:
     kind: str = "output"
     method: str = ""
     verified: float | None = None
+    model: str = ""
+    phases: str = ""
+    unit: str = ""
+
+    @property
+    def holds(self) -> str:
+        """Where the limit holds, in words: ``"on ltp, all phases (16-point grid + Lipschitz margin)"``.
+
+        Examples
+        --------
+        >>> from mancal.loop.constrained import ConstraintReport
+        >>> ConstraintReport("x", 1.0, 2.0, True, False, 0.0, model="lti", phases="all phases").holds
+        'on lti, all phases'
+        """
+        if not self.model:
+            return ""
+        return f"on {self.model}" + (f", {self.phases}" if self.phases else "")
 
     def to_dict(self) -> dict:
-        """JSON-ready form (CONTROLLER.md's ``constraints`` entries plus ``kind``, ``method``, ``verified``).
+        """JSON-ready form (CONTROLLER.md's ``constraints`` entries plus ``kind``, ``method``,
+        ``verified``, ``model``, ``phases`` and ``holds``).
 
         Examples
         --------
         >>> from mancal.loop.constrained import ConstraintReport
         >>> sorted(ConstraintReport("x", 1.0, 2.0, True, False, 0.0).to_dict())[:3]
-        ['active', 'kind', 'limit']
+        ['active', 'holds', 'kind']
         """
         return {"name": self.name, "value": self.value, "limit": self.limit, "satisfied": self.satisfied,
                 "active": self.active, "multiplier": self.multiplier, "kind": self.kind, "method": self.method,
-                "verified": self.verified}
+                "verified": self.verified, "model": self.model, "phases": self.phases, "holds": self.holds,
+                "unit": self.unit}
 
 
 @dataclass(frozen=True)
@@ -294,8 +321,7 @@ class ConstrainedProblem:
             out.append((lim.name, slice(r, r + k), lim.kind, "trajectory", lim))
             r += k
         for lim in self.periodic:
-            method = "nonlinear-trajectory" if "nonlinear" in type(lim.model).__name__.lower() else "ltp-trajectory"
-            out.append((lim.name, slice(r, r + lim.rows), lim.kind, method, lim))
+            out.append((lim.name, slice(r, r + lim.rows), lim.kind, lim.method, lim))
             r += lim.rows
         if self.sensitivity is not None:
             q = self.loop.q
@@ -307,10 +333,11 @@ class ConstrainedProblem:
 
 
 def physical_value(group_kind: str, method: str, lim: Any, g: np.ndarray) -> float:
-    """The physical value of a constraint group from its normalized rows."""
+    """The physical value of a constraint group from its normalized rows (on a phase grid the
+    bound with its margin, ``max |y| + (Delta / 2) |y'|``)."""
     if method == "ellipsoid":
         return float(math.sqrt(max(float(np.max(g)), 0.0)) * lim.limit)
-    if method in ("ltp-trajectory", "nonlinear-trajectory"):
+    if method in ("ltp-trajectory", "ltp-phase-grid", "nonlinear-trajectory"):
         return float(np.max(np.abs(g)) * lim.limit)
     if method == "trajectory":
         npts = lim.points.shape[0]

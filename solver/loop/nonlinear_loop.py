@@ -218,6 +218,13 @@ class NonlinearSampledLoop:
         return PeriodicResponse(X=X, dX=dX, d2X=d2X)
 
     @property
+    def samples(self) -> int:
+        """Constraint rows per initial point: the samples ``k = 0..steps``."""
+        return self.steps + 1
+
+    method = "nonlinear-trajectory"
+
+    @property
     def horizon_s(self) -> float:
         """``steps Ts`` (s)."""
         return self.steps * self.Ts

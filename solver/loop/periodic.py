@@ -214,6 +214,9 @@ class PeriodicSampledPlant:
     C : ndarray, shape (q, Nd)
     Ts, t0 : float
     delay, N, m, q : int
+    dA, dB : ndarray or None, shapes as ``A``, ``B``
+        ``dA_k / dt0`` and ``dB_k / dt0``, the blocks' derivatives in the start phase
+        (:func:`phase_derivative`), when asked for.
     """
 
     A: np.ndarray = field(repr=False)
@@ -225,6 +228,8 @@ class PeriodicSampledPlant:
     N: int
     m: int
     q: int
+    dA: np.ndarray | None = field(default=None, repr=False)
+    dB: np.ndarray | None = field(default=None, repr=False)
 
     @property
     def steps(self) -> int:
@@ -239,8 +244,8 @@ class PeriodicSampledPlant:
 
 def periodic_sampled_plant(plant: Any, system: Any = None, digital: DigitalSpec | None = None, *,
                            steps: int | None = None, horizon_s: float = 0.02, t0: float = 0.0,
-                           substeps: int = 8, B_t: Callable[[Any], np.ndarray] | None = None
-                           ) -> PeriodicSampledPlant:
+                           substeps: int = 8, B_t: Callable[[Any], np.ndarray] | None = None,
+                           phase_sensitivity: bool = False) -> PeriodicSampledPlant:
     """Sample the realistic plant on the LTP model: ZOH, delay line, ``steps`` intervals.
 
     Parameters
@@ -257,6 +262,8 @@ def periodic_sampled_plant(plant: Any, system: Any = None, digital: DigitalSpec 
     substeps : int
         Magnus steps per sample (:func:`periodic_transitions`).
     B_t : callable, optional
+    phase_sensitivity : bool
+        Also the blocks' derivatives in ``t0`` (:func:`phase_derivative`).
 
     Returns
     -------
@@ -290,20 +297,82 @@ def periodic_sampled_plant(plant: Any, system: Any = None, digital: DigitalSpec 
     N, m = plant.B.shape
     q = plant.C.shape[0]
     d = digital.delay_samples
+    A, B = _delay_line(Phi_c, Gam_c, d, m, True)
+    dA = dB = None
+    if phase_sensitivity:
+        dA, dB = _delay_line(*phase_derivative(plant, B_t, Ts, t0, Phi_c, Gam_c), d, m, False)
+    C = np.zeros((q, A.shape[1]))
+    C[:, :N] = plant.C
+    return PeriodicSampledPlant(A=A, B=B, C=C, Ts=Ts, t0=float(t0), delay=d, N=N, m=m, q=q, dA=dA, dB=dB)
+
+
+def _delay_line(Phi_c: np.ndarray, Gam_c: np.ndarray, d: int, m: int, shift: bool) -> tuple[np.ndarray, np.ndarray]:
+    """``A_k``, ``B_k`` of the plant with a delay line of ``d`` commands from ``Phi_k``, ``Gamma_k``
+    (``shift``: with the line's shift register and command input; without them for the
+    blocks' derivatives in ``t0``, where those constant parts vanish)."""
+    steps, N = Phi_c.shape[0], Phi_c.shape[1]
     Nd = N + d * m
     A = np.zeros((steps, Nd, Nd))
     A[:, :N, :N] = Phi_c
     B = np.zeros((steps, Nd, m))
     if d == 0:
         B[:, :N] = Gam_c
-    else:
-        A[:, :N, N + (d - 1) * m:] = Gam_c          # the held input is the oldest command
+        return A, B
+    A[:, :N, N + (d - 1) * m:] = Gam_c              # the held input is the oldest command
+    if shift:
         for lag in range(1, d):
             A[:, N + lag * m:N + (lag + 1) * m, N + (lag - 1) * m:N + lag * m] = np.eye(m)
         B[:, N:N + m] = np.eye(m)
-    C = np.zeros((q, Nd))
-    C[:, :N] = plant.C
-    return PeriodicSampledPlant(A=A, B=B, C=C, Ts=Ts, t0=float(t0), delay=d, N=N, m=m, q=q)
+    return A, B
+
+
+def phase_derivative(plant: Any, B_t: Callable[[Any], np.ndarray], Ts: float, t0: float, Phi: np.ndarray,
+                     Gam: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``dPhi_k / dt0`` and ``dGamma_k / dt0``: how the sampled LTP plant's blocks move with the
+    ripple phase at which the loop starts.
+
+    ``U_k = U(t0 + (k+1) Ts, t0 + k Ts)`` of the generator ``M(t) = [[A(t), B], [0, 0]]`` obeys
+    ``d U_k / dt0 = M(t_{k+1}) U_k - U_k M(t_k)`` (differentiate ``U(b, a)`` in both ends), with
+    ``U_k = [[Phi_k, Gamma_k], [0, I]]``; exact for the true transitions, so the Magnus error of
+    ``Phi_k`` is the only error.
+
+    Parameters
+    ----------
+    plant : RealisticPlant
+    B_t : callable
+    Ts, t0 : float
+        Sampling period and start time (s).
+    Phi : ndarray, shape (steps, N, N)
+    Gam : ndarray, shape (steps, N, m)
+        From :func:`periodic_transitions` at ``t0``.
+
+    Returns
+    -------
+    dPhi : ndarray, shape (steps, N, N)
+    dGam : ndarray, shape (steps, N, m)
+
+    Examples
+    --------
+    >>> import mancal, numpy as np
+    >>> from mancal.loop.plant import realistic_plant
+    >>> from mancal.loop.periodic import periodic_transitions, phase_derivative, time_varying_input
+    >>> s = mancal.load_system("prototype")
+    >>> plant, Bt = realistic_plant(s), time_varying_input(s)
+    >>> P0, G0 = periodic_transitions(plant, Bt, 1e-4, 2, t0=1e-3)
+    >>> dP, dG = phase_derivative(plant, Bt, 1e-4, 1e-3, P0, G0)
+    >>> P1, _ = periodic_transitions(plant, Bt, 1e-4, 2, t0=1e-3 + 1e-7)
+    >>> bool(np.allclose((P1 - P0) / 1e-7, dP, rtol=1e-3, atol=1e-6 * np.abs(dP).max()))
+    True
+    """
+    steps, N = Phi.shape[0], Phi.shape[1]
+    m = Gam.shape[2]
+    tb = float(t0) + float(Ts) * np.arange(steps + 1)
+    M = _generator(plant, np.asarray(B_t(tb), dtype=float))
+    U = np.zeros((steps, N + m, N + m))
+    U[:, :N, :N], U[:, :N, N:] = Phi, Gam
+    U[:, N:, N:] = np.eye(m)
+    dU = M[1:] @ U - U @ M[:-1]
+    return np.ascontiguousarray(dU[:, :N, :N]), np.ascontiguousarray(dU[:, :N, N:])
 
 
 @dataclass(frozen=True)
@@ -320,6 +389,8 @@ class PeriodicAugmented:
     Cbar : ndarray, shape (q + nk, nbar)
     Nd, m, q, nk : int
     Ts, t0 : float
+    dAbar, dBbar : ndarray or None
+        ``dAbar_k / dt0``, ``dBbar_k / dt0`` (a plant sampled with ``phase_sensitivity``).
     """
 
     Abar: np.ndarray = field(repr=False)
@@ -331,11 +402,18 @@ class PeriodicAugmented:
     nk: int
     Ts: float
     t0: float
+    dAbar: np.ndarray | None = field(default=None, repr=False)
+    dBbar: np.ndarray | None = field(default=None, repr=False)
 
     @property
     def steps(self) -> int:
         """Number of sample intervals."""
         return self.Abar.shape[0]
+
+    @property
+    def samples(self) -> int:
+        """Constraint rows per initial point: the samples ``k = 0..steps``."""
+        return self.steps + 1
 
     @property
     def nbar(self) -> int:
@@ -402,7 +480,14 @@ def periodic_augment(psp: PeriodicSampledPlant, nk: int) -> PeriodicAugmented:
     Cbar = np.zeros((q + nk, Nd + nk))
     Cbar[:q, :Nd] = psp.C
     Cbar[q:, Nd:] = np.eye(nk)
-    return PeriodicAugmented(Abar=Abar, Bbar=Bbar, Cbar=Cbar, Nd=Nd, m=m, q=q, nk=nk, Ts=psp.Ts, t0=psp.t0)
+    dAbar = dBbar = None
+    if psp.dA is not None and psp.dB is not None:
+        dAbar = np.zeros_like(Abar)
+        dAbar[:, :Nd, :Nd] = psp.dA
+        dBbar = np.zeros_like(Bbar)
+        dBbar[:, :Nd, :m] = psp.dB
+    return PeriodicAugmented(Abar=Abar, Bbar=Bbar, Cbar=Cbar, Nd=Nd, m=m, q=q, nk=nk, Ts=psp.Ts, t0=psp.t0,
+                             dAbar=dAbar, dBbar=dBbar)
 
 
 @dataclass(frozen=True)
@@ -460,8 +545,36 @@ def periodic_response(loop: PeriodicAugmented, par: ControllerParametrization, t
     F = loop.closed_loop(par.K(theta))                           # (K, n, n)
     EC = par.E @ loop.Cbar                                       # (p, m+nk, n)
     D = loop.Bbar[:, None] @ EC[None]                            # (K, p, n, n): dF_k / dtheta_p
+    return ltv_response(F, D, x0, second)
+
+
+def ltv_response(F: np.ndarray, D: np.ndarray, x0: Any, second: bool = True) -> PeriodicResponse:
+    """The response of ``x_{k+1} = F_k(theta) x_k`` with ``F_k`` affine in ``theta``, with its
+    exact first (and second) derivatives by forward sensitivities.
+
+    Parameters
+    ----------
+    F : ndarray, shape (steps, n, n)
+        ``F_k`` at ``theta``.
+    D : ndarray, shape (steps, p, n, n)
+        ``dF_k / dtheta_i`` (constant: ``F_k`` is affine).
+    x0 : array_like, shape (n,)
+    second : bool
+
+    Returns
+    -------
+    PeriodicResponse
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from mancal.loop.periodic import ltv_response
+    >>> r = ltv_response(np.full((2, 1, 1), 0.5), np.ones((2, 1, 1, 1)), [1.0])
+    >>> r.X.ravel().tolist(), r.dX.ravel().tolist()          # x_k = t^k, dx_k = k t^(k-1)
+    ([1.0, 0.5, 0.25], [0.0, 1.0, 1.0])
+    """
     steps, n = F.shape[0], F.shape[1]
-    p = par.size
+    p = D.shape[1]
     x = np.asarray(x0, dtype=float).reshape(-1)
     if x.shape != (n,):
         raise ArgumentError(f"x0 must have {n} entries (loop states), got {x.size}")

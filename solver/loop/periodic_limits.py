@@ -79,8 +79,27 @@ class PeriodicTrajectoryLimit:
 
     @property
     def rows(self) -> int:
-        """Number of constraint rows ``points x (steps + 1)``."""
-        return int(self.points.shape[0] * (self.steps + 1))
+        """Number of constraint rows ``points x model.samples`` (``steps + 1`` samples; on a
+        :class:`mancal.loop.phase_grid.PeriodicPhaseGrid` those of every phase and sign)."""
+        return int(self.points.shape[0] * self.model.samples)
+
+    @property
+    def method(self) -> str:
+        """``"ltp-trajectory"``, ``"ltp-phase-grid"`` or ``"nonlinear-trajectory"``."""
+        return str(getattr(self.model, "method", "ltp-trajectory"))
+
+    @property
+    def model_name(self) -> str:
+        """The model the rows hold on: ``"ltp"`` or ``"nonlinear"``."""
+        return "nonlinear" if self.method.startswith("nonlinear") else "ltp"
+
+    @property
+    def phases(self) -> str:
+        """The ripple phases the rows hold at, in words."""
+        describe = getattr(self.model, "describe", None)
+        if describe is not None:
+            return str(describe())
+        return f"phase t0 = {float(getattr(self.model, 't0', 0.0)):g} s only"
 
 
 def periodic_trajectory_constraint(ev: LoopDerivatives, lim: PeriodicTrajectoryLimit, hessian: bool = True,
@@ -120,7 +139,7 @@ def periodic_trajectory_constraint(ev: LoopDerivatives, lim: PeriodicTrajectoryL
     cache = {} if cache is None else cache
     p = len(ev.dP)
     c0 = lim.c if lim.dc is None else lim.c + ev.theta @ lim.dc
-    per = lim.steps + 1
+    per = lim.model.samples
     wts = None if weights is None else np.asarray(weights, dtype=float).reshape(-1)
     vals, jacs = [], []
     H = np.zeros((p, p)) if hessian else None

@@ -35,6 +35,9 @@ name the file and the key)::
     verify_model = "none"                 # "ltp" / "nonlinear": simulate from the initial set and
                                           # tighten the LTP rows' limit until the peak keeps the limit
     verify_rounds = 6                     # at most this many redesigns
+    phases = 16                           # LTP rows at this many ripple start phases, with the
+                                          # Lipschitz margin between them (0: the phase t0 = 0 only)
+    verify_phases = 64                    # start phases of the verify_model simulations
     [constraints.gap]                     # |z_B,k(t)| <= fraction * h at every bearing axis
     fraction = 0.5
     [constraints.zone]                    # every channel's sensitivity peak at the sensor point
@@ -229,7 +232,8 @@ def spec_from_dict(data: Mapping[str, Any], source: str = "controller spec") -> 
         t = _table(cons, name, src)
         key = f"constraints.{name}."
         check_keys(t, {"set", "box", "ellipsoid", "method", "horizon_s", "step_s", "model", "ltp_horizon_s",
-                       "nonlinear_horizon_s", "verify_model", "verify_rounds"} | extra, key, src)
+                       "nonlinear_horizon_s", "verify_model", "verify_rounds", "phases", "verify_phases"} | extra,
+                   key, src)
         out: dict[str, Any] = {}
         given = [k for k in ("box", "ellipsoid") if k in t]
         if len(given) > 1 or (given and "set" in t and t["set"] != given[0]):
@@ -283,6 +287,11 @@ def spec_from_dict(data: Mapping[str, Any], source: str = "controller spec") -> 
         if isinstance(vr, bool) or not isinstance(vr, int) or vr < 0:
             raise ParameterError(f"{src}: {key}verify_rounds must be a whole number >= 0, got {vr!r}")
         out["verify_rounds"] = vr
+        for k, default, least in (("phases", 16, 0), ("verify_phases", 64, 1)):
+            v = t.get(k, default)
+            if isinstance(v, bool) or not isinstance(v, int) or v < least:
+                raise ParameterError(f"{src}: {key}{k} must be a whole number >= {least}, got {v!r}")
+            out[k] = v
         for k in extra:
             if k in t:
                 out[k] = number(t[k], key + k, src)
@@ -540,7 +549,7 @@ class _Setup:
             for model in ("ltp", "nonlinear"):
                 if t["method"] != "trajectory" or model not in t["models"]:
                     continue
-                pl = (self.periodic_loop(t["ltp_horizon_s"]) if model == "ltp"
+                pl = (self.periodic_loop(t["ltp_horizon_s"], t.get("phases", 0)) if model == "ltp"
                       else self.nonlinear_loop(t["nonlinear_horizon_s"]))
                 label = "LTP" if model == "ltp" else "nonlinear"
                 for name, c, lim, unit, dc in all_rows:
@@ -554,16 +563,22 @@ class _Setup:
             out["sensitivity"] = SensitivityLimit(spec.zone["peak"], w, Ts)
         return out
 
-    def periodic_loop(self, horizon_s: float):
-        """The sampled loop on the time-periodic model over ``horizon_s`` (cached: it does not
-        depend on the controller's parameters)."""
+    def periodic_loop(self, horizon_s: float, phases: int = 0):
+        """The sampled loop on the time-periodic model over ``horizon_s``, from ``phases`` ripple
+        start phases with the margin between them (:mod:`mancal.loop.phase_grid`), or from
+        ``t0 = 0`` only (``phases = 0``). Cached: it does not depend on the controller's parameters."""
         from mancal.loop.periodic import periodic_augment, periodic_sampled_plant
+        from mancal.loop.phase_grid import periodic_phase_grid
 
         cache = self._periodic
-        if horizon_s not in cache:
-            psp = periodic_sampled_plant(self.plant, self.system, self.spec.loop.digital, horizon_s=horizon_s)
-            cache[horizon_s] = periodic_augment(psp, self.par.nk)
-        return cache[horizon_s]
+        key = (horizon_s, phases)
+        if key not in cache:
+            dig = self.spec.loop.digital
+            cache[key] = (periodic_phase_grid(self.plant, self.system, dig, phases=phases, nk=self.par.nk,
+                                              horizon_s=horizon_s) if phases else
+                          periodic_augment(periodic_sampled_plant(self.plant, self.system, dig, horizon_s=horizon_s),
+                                           self.par.nk))
+        return cache[key]
 
     def nonlinear_loop(self, horizon_s: float):
         """The sampled loop on the nonlinear model over ``horizon_s`` (its CasADi functions are
@@ -624,9 +639,13 @@ def _limit_values(setup: _Setup) -> dict[str, float]:
     return out
 
 
-def _simulated_peaks(setup: _Setup, ctl: Any, models: tuple[str, ...], t_end: float) -> dict[str, Any]:
+def _simulated_peaks(setup: _Setup, ctl: Any, models: tuple[str, ...], t_end: float,
+                     phases: int = 1) -> dict[str, Any]:
     """``max |i|`` and ``max |z_B|`` of the realistic-loop simulations from every initial point
-    of the LTP limits (the spec's initial set), per model."""
+    of the LTP limits (the spec's initial set), per model; on the time-varying models from
+    ``phases`` ripple start phases over one period (the fast batch path with ``t0``)."""
+    from mancal.loop.phase_grid import ripple_period
+    from mancal.simulation.fast_realistic import FastRealisticLoop
     from mancal.simulation.realistic import simulate_realistic
 
     lim = setup.limits(tuple(k for k, _ in _ltp_tables(setup.spec)))
@@ -635,12 +654,19 @@ def _simulated_peaks(setup: _Setup, ctl: Any, models: tuple[str, ...], t_end: fl
     for model in models:
         peaks, bearing = [], []
         try:
-            for pt in points.values():
-                r = simulate_realistic(setup.system, ctl, pt[: setup.plant.n], t_end, model=model,
-                                       controller_init=setup.spec.initial_state)
-                peaks.append(r.max_abs_input)
+            runs = [(pt, None) for pt in points.values()]
+            if phases > 1 and model != "lti":
+                fast = FastRealisticLoop(setup.system, ctl, model=model)
+                P = ripple_period(setup.system)
+                runs = [(pt, j * P / phases) for pt in points.values() for j in range(phases)]
+            for pt, t0 in runs:
+                r = (simulate_realistic(setup.system, ctl, pt[: setup.plant.n], t_end, model=model,
+                                        controller_init=setup.spec.initial_state) if t0 is None else
+                     fast.simulate(pt[: setup.plant.n], t_end, controller_init=setup.spec.initial_state,
+                                   store="summary", t0=t0))
+                peaks.append(np.ravel(r.max_abs_input))
                 if r.max_abs_bearing_displacement is not None:
-                    bearing.append(r.max_abs_bearing_displacement)
+                    bearing.append(np.ravel(r.max_abs_bearing_displacement))
         except (ArgumentError, NumericalError) as exc:
             out[model] = {"error": str(exc)}
             continue
@@ -648,6 +674,7 @@ def _simulated_peaks(setup: _Setup, ctl: Any, models: tuple[str, ...], t_end: fl
                       "max_abs_bearing_displacement": (np.max(np.array(bearing), axis=0).tolist()
                                                        if bearing else None)}
     out["points"] = len(points)
+    out["phases"] = phases
     return out
 
 
@@ -669,7 +696,8 @@ def _simulation_check(setup: _Setup, ctl: Any) -> dict:
     t_end = 2.0 * max(max(t["ltp_horizon_s"], t["nonlinear_horizon_s"]) for _, t in _ltp_tables(setup.spec))
     limits = _limit_values(setup)
     t0 = time.perf_counter()
-    sims = _simulated_peaks(setup, ctl, ("lti", "ltp", "nonlinear"), t_end)
+    phases = max(int(t.get("verify_phases", 1)) for _, t in _ltp_tables(setup.spec))
+    sims = _simulated_peaks(setup, ctl, ("lti", "ltp", "nonlinear"), t_end, phases)
     models: dict[str, Any] = {}
     for model in ("lti", "ltp", "nonlinear"):
         entry = dict(sims[model])
@@ -678,11 +706,13 @@ def _simulation_check(setup: _Setup, ctl: Any) -> dict:
             entry["limits"] = dict(limits)
             entry["within_limits"] = bool(all(v <= 1.0 for v in r.values()))
         models[model] = entry
-    return {"t_end_s": t_end, "points": sims["points"], "models": models, "time_s": time.perf_counter() - t0,
+    return {"t_end_s": t_end, "points": sims["points"], "phases": phases, "models": models,
+            "time_s": time.perf_counter() - t0,
             "ltp_limit_scale": dict(setup.ltp_scale),
             "note": "the LTP rows hold at the samples over the LTP horizon (between samples too for the "
-                    "currents); after it, and on the nonlinear model, there is no proof: these simulations "
-                    "are the check (SPEC 9.3)"}
+                    "currents), at every ripple start phase with phases >= 1 (grid + Lipschitz margin); after "
+                    f"the horizon, and on the nonlinear model, there is no proof: these simulations at {phases} "
+                    "start phases are the check (SPEC 9.3)"}
 
 
 def _tighten(setup: _Setup, cons: Any, kinds: tuple[str, ...], make_controller: Any) -> tuple[Any, list[dict]]:
@@ -700,7 +730,8 @@ def _tighten(setup: _Setup, cons: Any, kinds: tuple[str, ...], make_controller: 
         ratios: dict[str, float] = {}
         for kind, t in tabs:
             model = t["verify_model"]
-            sim = _simulated_peaks(setup, make_controller(cons.theta), (model,), t_end)[model]
+            sim = _simulated_peaks(setup, make_controller(cons.theta), (model,), t_end,
+                                   int(t.get("verify_phases", 1)))[model]
             ratios[kind] = _ratios(sim, {kind: limits[kind]})[kind]
         rounds.append({"ltp_limit_scale": dict(setup.ltp_scale), "cost": cons.J,
                        "simulated_peak_over_limit": dict(ratios)})

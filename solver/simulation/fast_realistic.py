@@ -345,11 +345,12 @@ def _cycle(Ts: float, period: float | None, cap: int) -> int:
     return min(cap, ratio.denominator)
 
 
-def _magnus_transitions(plant: Any, B_t: Any, h: float, steps: int, substeps: int) -> tuple[np.ndarray, np.ndarray]:
-    """:func:`mancal.loop.periodic.periodic_transitions` over ``steps`` intervals of ``h`` from 0."""
+def _magnus_transitions(plant: Any, B_t: Any, h: float, steps: int, substeps: int,
+                        t0: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`mancal.loop.periodic.periodic_transitions` over ``steps`` intervals of ``h`` from ``t0``."""
     from mancal.loop.periodic import periodic_transitions
 
-    return periodic_transitions(plant, B_t, h, steps, substeps=substeps)
+    return periodic_transitions(plant, B_t, h, steps, t0=t0, substeps=substeps)
 
 
 def _compiler() -> str | None:
@@ -428,7 +429,7 @@ class FastRealisticLoop:
         n, m, N = self.n, self.m, self.N
         self.Br = np.zeros((N, m))
         self.Br[n:n + m] = -loop.amplifier.pole * np.eye(m)           # the reference r drives the amplifiers
-        self._transitions: tuple[int, np.ndarray, np.ndarray] | None = None
+        self._transitions: dict[float, tuple[int, np.ndarray, np.ndarray]] = {}     # per start time t0
         self._step: Any = None
         self.method = {"lti": "zoh", "ltp": "magnus"}.get(model, "")
         if model == "ltp" and self.mech.B_t is None:
@@ -453,22 +454,22 @@ class FastRealisticLoop:
 
     # ---------------------------------------------------------------- linear models
 
-    def _linear_transitions(self, k_total: int) -> tuple[int, np.ndarray, np.ndarray]:
-        """``(L, Phi, Gamma)``: per output interval of ``L`` samples, reused cyclically."""
+    def _linear_transitions(self, k_total: int, t0: float = 0.0) -> tuple[int, np.ndarray, np.ndarray]:
+        """``(L, Phi, Gamma)``: per output interval of ``L`` samples from ``t0``, reused cyclically."""
         sub, h = self.substeps, self.Ts / self.substeps
         if self.model == "lti":
             Ah, Bh = _zoh(self.plant.A, self.Br, h)
             return 1, np.broadcast_to(Ah, (sub, self.N, self.N)), np.broadcast_to(Bh, (sub, self.N, self.m))
         L = _cycle(self.Ts, self.mech.period, k_total)
-        cached = self._transitions
+        cached = self._transitions.get(t0)
         if cached is not None and (cached[0] == L or cached[0] >= k_total):
             return cached
         from mancal.loop.periodic import time_varying_input
 
         Phi, Gam = _magnus_transitions(replace(self.plant, B=self.Br), time_varying_input(self.system), h, L * sub,
-                                       self.magnus_steps)
-        self._transitions = (L, Phi, Gam)
-        return self._transitions
+                                       self.magnus_steps, t0)
+        self._transitions[t0] = (L, Phi, Gam)
+        return self._transitions[t0]
 
     # ---------------------------------------------------------------- nonlinear model
 
@@ -622,10 +623,11 @@ class FastRealisticLoop:
 
     def simulate(self, X0: Any, t_end: float, *, controller_init: str | None = None, sensors_settled: bool = True,
                  noise: bool = False, seed: int | None = 0, stop_at_contact: bool = True,
-                 store: str = "grid") -> RealisticBatch:
+                 store: str = "grid", t0: float = 0.0) -> RealisticBatch:
         """Run the batch ``X0`` (rows: mechanical initial states) over ``t_end`` seconds.
 
-        See :func:`simulate_realistic_batch` for the parameters.
+        See :func:`simulate_realistic_batch` for the parameters (``t0``: the start on the
+        model's clock, the ripple / rotor phase; the outputs' times count from the start).
 
         Examples
         --------
@@ -649,6 +651,9 @@ class FastRealisticLoop:
             raise ArgumentError(f"t_end must be a number of seconds, got {t_end!r}") from None
         if not math.isfinite(T) or T <= 0:
             raise ArgumentError(f"t_end must be finite and > 0 (s), got {t_end!r}")
+        t0 = float(t0)
+        if not math.isfinite(t0):
+            raise ArgumentError(f"t0 must be finite (s), got {t0!r}")
         k_total = int(math.floor(T / self.Ts + 1e-9))
         if k_total < 1:
             raise ArgumentError(f"t_end = {T:g} s is shorter than one sample ({self.Ts:g} s)")
@@ -683,14 +688,15 @@ class FastRealisticLoop:
             # the C driver writes every point of its trajectories: bound the memory by running groups
             parts = [self.simulate(X0[g:g + group], T, controller_init=controller_init,
                                    sensors_settled=sensors_settled, noise=noise, seed=seed,
-                                   stop_at_contact=stop_at_contact, store="summary") for g in range(0, B, group)]
+                                   stop_at_contact=stop_at_contact, store="summary", t0=t0)
+                     for g in range(0, B, group)]
             return _concatenate(parts)
         if self.model == "nonlinear":
-            chunks: Any = [(0, k_total, *self._run_nonlinear(XC0, Z0, Nu, k_total))]
+            chunks: Any = [(0, k_total, *self._run_nonlinear(XC0, Z0, Nu, k_total, t0))]
         else:
             # the maxima need every point; without the grid only a chunk of samples is held at a time
             chunk = max(1, min(k_total, 2_000_000 // max(1, B * sub * N)))
-            chunks = self._run_linear(XC0, Z0, Nu, k_total, chunk)
+            chunks = self._run_linear(XC0, Z0, Nu, k_total, chunk, t0)
         watch = None
         kept: list[tuple[np.ndarray, ...]] = []
         for k0, k1, pts, U, V, Y in chunks:
@@ -719,11 +725,12 @@ class FastRealisticLoop:
                               max_abs_displacement=watch.max_x, max_abs_bearing_displacement=watch.max_zb,
                               bias_current=self.mech.bias_current, points=watch.points)
 
-    def _run_linear(self, XC0: np.ndarray, Z0: np.ndarray, Nu: np.ndarray, k_total: int, chunk: int):
+    def _run_linear(self, XC0: np.ndarray, Z0: np.ndarray, Nu: np.ndarray, k_total: int, chunk: int,
+                    t0: float = 0.0):
         """Yield ``(k0, k1, points, U, V, Y)`` for chunks of ``chunk`` samples."""
         n, m, N = self.n, self.m, self.N
         sub = self.substeps
-        L, Phi, Gam = self._linear_transitions(k_total)
+        L, Phi, Gam = self._linear_transitions(k_total, t0)
         # from the sample instant to each of its output points at once: [xp_k, r_k] @ G[c] gives the
         # substeps points of sample k (c = k mod L) side by side, one product per sample
         G = np.empty((L, N + m, sub * N))
@@ -765,12 +772,12 @@ class FastRealisticLoop:
                 U[k - k0], V[k - k0], Y[k - k0] = uk, vk, yk
             yield k0, k1, pts, U, V, Y
 
-    def _run_nonlinear(self, XC0: np.ndarray, Z0: np.ndarray, Nu: np.ndarray, k_total: int):
+    def _run_nonlinear(self, XC0: np.ndarray, Z0: np.ndarray, Nu: np.ndarray, k_total: int, t0: float = 0.0):
         n, m, q, N = self.n, self.m, self.q, self.N
         B = XC0.shape[0]
         sub = self.substeps
         W0 = np.ascontiguousarray(np.hstack([XC0, Z0, np.zeros((B, self.delay * m))]))
-        times = self.Ts * np.arange(k_total)
+        times = t0 + self.Ts * np.arange(k_total)
         nu = np.ascontiguousarray(Nu, dtype=float)
         if self.method == "dop853-c":
             P = np.empty((B, k_total, sub, N))
@@ -820,7 +827,7 @@ def simulate_realistic_batch(system: Any, controller: Any, X0: Any, t_end: float
                              noise: bool = False, seed: int | None = 0, substeps: int = 4, positions: Any = None,
                              stop_at_contact: bool = True, store: str = "grid", compiled: bool | None = None,
                              cache_dir: str | os.PathLike | None = None, magnus_steps: int = 8,
-                             steps: int | None = None) -> RealisticBatch:
+                             steps: int | None = None, t0: float = 0.0) -> RealisticBatch:
     """Simulate the realistic loop from many initial states, fast (see the module docstring).
 
     Parameters
@@ -867,6 +874,10 @@ def simulate_realistic_batch(system: Any, controller: Any, X0: Any, t_end: float
         Measured on the prototype's PD2p (4 output points): ``steps=2`` is 1.7x faster with a
         deviation of ``1e-7`` (settled controller) but ``3e-5`` after the zero-state derivative
         kick; the default stays at ``1e-9``.
+    t0 : float
+        Start on the model's clock (s): the phase of the ripple (LTP) and of the rotor
+        (nonlinear) the loop starts at; the outputs' times count from the start. No effect
+        on the LTI model.
 
     Returns
     -------
@@ -895,4 +906,4 @@ def simulate_realistic_batch(system: Any, controller: Any, X0: Any, t_end: float
     loop = FastRealisticLoop(system, controller, model=model, substeps=substeps, positions=positions,
                              compiled=compiled, cache_dir=cache_dir, magnus_steps=magnus_steps, steps=steps)
     return loop.simulate(X0, t_end, controller_init=controller_init, sensors_settled=sensors_settled, noise=noise,
-                         seed=seed, stop_at_contact=stop_at_contact, store=store)
+                         seed=seed, stop_at_contact=stop_at_contact, store=store, t0=t0)
