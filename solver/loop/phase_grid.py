@@ -156,35 +156,89 @@ class PeriodicPhaseGrid:
         >>> g.response(par, [-11155.7, -21.733], np.eye(24)[0] * 1e-4).X.shape
         (16, 24)
         """
-        parts = [self._one(lp, par, theta, x0, second) for lp in self.loops]
-        return PeriodicResponse(X=np.concatenate([r.X for r in parts]), dX=np.concatenate([r.dX for r in parts]),
-                                d2X=None if not second else np.concatenate([r.d2X for r in parts]))
-
-    def _one(self, lp: PeriodicAugmented, par: ControllerParametrization, theta: Any, x0: Any,
-             second: bool) -> PeriodicResponse:
         if not self.margin:
-            return lp.response(par, theta, x0, second)
-        if lp.dAbar is None or lp.dBbar is None:
-            raise ArgumentError("the phase margin needs loops sampled with phase_sensitivity")
-        theta = np.asarray(theta, dtype=float).reshape(-1)
-        K = par.K(theta)
-        n = lp.nbar
-        F = lp.closed_loop(K)
-        G = lp.dAbar + lp.dBbar @ (K @ lp.Cbar)
-        EC = par.E @ lp.Cbar
-        D = lp.Bbar[:, None] @ EC[None]
-        Dg = lp.dBbar[:, None] @ EC[None]
-        F2 = np.zeros((lp.steps, 2 * n, 2 * n))
-        F2[:, :n, :n], F2[:, n:, :n], F2[:, n:, n:] = F, G, F
-        D2 = np.zeros((lp.steps, par.size, 2 * n, 2 * n))
-        D2[:, :, :n, :n], D2[:, :, n:, :n], D2[:, :, n:, n:] = D, Dg, D
-        r = ltv_response(F2, D2, np.r_[np.asarray(x0, dtype=float).reshape(-1), np.zeros(n)], second)
+            parts = [lp.response(par, theta, x0, second) for lp in self.loops]
+            return PeriodicResponse(X=np.concatenate([r.X for r in parts]),
+                                    dX=np.concatenate([r.dX for r in parts]),
+                                    d2X=None if not second else np.concatenate([r.d2X for r in parts]))
+        X, dX, d2X = self._batched(par, theta, x0, second)
         h = 0.5 * self.spacing
 
         def rows(A: np.ndarray) -> np.ndarray:
-            return np.concatenate([A[..., :n] + h * A[..., n:], A[..., :n] - h * A[..., n:]])
+            # (J, steps+1, ..., 2n) -> rows (J, sign, k) of x +- h s
+            n = A.shape[-1] // 2
+            R = np.stack([A[..., :n] + h * A[..., n:], A[..., :n] - h * A[..., n:]], axis=1)
+            return R.reshape((-1,) + R.shape[3:])
 
-        return PeriodicResponse(X=rows(r.X), dX=rows(r.dX), d2X=None if not second else rows(r.d2X))
+        return PeriodicResponse(X=rows(X), dX=rows(dX), d2X=None if not second else rows(d2X))
+
+    def _blocks(self) -> tuple[np.ndarray, ...]:
+        """The loops' blocks stacked over the phases (built once)."""
+        got = self._fine.get("blocks")
+        if got is None:
+            if any(lp.dAbar is None or lp.dBbar is None for lp in self.loops):
+                raise ArgumentError("the phase margin needs loops sampled with phase_sensitivity")
+            got = tuple(np.stack([getattr(lp, k) for lp in self.loops]) for k in ("Abar", "Bbar", "dAbar", "dBbar"))
+            self._fine["blocks"] = got
+        return got
+
+    def _batched(self, par: ControllerParametrization, theta: Any, x0: Any,
+                 second: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+        """``[x_k; s_k]`` of every phase with ``theta`` derivatives, all phases advanced together.
+
+        With ``F = F0 + sum theta_i D_i``, ``G = G0 + sum theta_i Dg_i``: ``s' = F s + G x``,
+        ``ds_i' = F ds_i + D_i s + G dx_i + Dg_i x``, ``d2s_ij' = F d2s_ij + D_i ds_j + D_j ds_i
+        + G d2x_ij + Dg_i dx_j + Dg_j dx_i`` (and the same for ``x`` without the ``G`` terms).
+        """
+        A, B, dA, dB = self._blocks()
+        theta = np.asarray(theta, dtype=float).reshape(-1)
+        C = self.loops[0].Cbar
+        KC = par.K(theta) @ C
+        # one BLAS product over all phases and samples
+        F = A + (B.reshape(-1, B.shape[-1]) @ KC).reshape(A.shape)          # (J, K, n, n)
+        G = dA + (dB.reshape(-1, dB.shape[-1]) @ KC).reshape(A.shape)
+        key = ("D", par.E.tobytes())
+        if key not in self._fine:
+            # dF/dtheta and dG/dtheta do not depend on theta
+            EC = par.E @ C                                                  # (p, m+nk, n)
+            self._fine[key] = (B[:, :, None] @ EC[None, None], dB[:, :, None] @ EC[None, None])
+        D, Dg = self._fine[key]                                             # (J, K, p, n, n)
+        J, steps, n = F.shape[0], F.shape[1], F.shape[2]
+        p = par.size
+        x = np.broadcast_to(np.asarray(x0, dtype=float).reshape(-1), (J, n)).copy()
+        s = np.zeros((J, n))
+        dx, ds = np.zeros((J, p, n)), np.zeros((J, p, n))
+        d2x, d2s = np.zeros((J, p, p, n)), np.zeros((J, p, p, n))
+        X = np.empty((J, steps + 1, 2 * n))
+        dX = np.empty((J, steps + 1, p, 2 * n))
+        d2X = np.empty((J, steps + 1, p, p, 2 * n)) if second else None
+
+        def mv(M: np.ndarray, v: np.ndarray) -> np.ndarray:
+            return (M @ v[..., None])[..., 0]
+
+        def cross(M: np.ndarray, v: np.ndarray) -> np.ndarray:
+            # [j, p, q] = M_p v_q for M (J, p, n, n), v (J, q, n)
+            return np.swapaxes(M @ np.swapaxes(v, -1, -2)[:, None], -1, -2)
+
+        for k in range(steps + 1):
+            X[:, k, :n], X[:, k, n:] = x, s
+            dX[:, k, :, :n], dX[:, k, :, n:] = dx, ds
+            if second:
+                d2X[:, k, :, :, :n], d2X[:, k, :, :, n:] = d2x, d2s
+            if k == steps:
+                break
+            Fk, Gk, Dk, Dgk = F[:, k], G[:, k], D[:, k], Dg[:, k]
+            FT, GT = np.swapaxes(Fk, -1, -2), np.swapaxes(Gk, -1, -2)
+            if second:
+                cx = cross(Dk, dx)
+                cs = cross(Dk, ds) + cross(Dgk, dx)
+                d2s = d2s @ FT[:, None] + cs + np.swapaxes(cs, 1, 2) + d2x @ GT[:, None]
+                d2x = d2x @ FT[:, None] + cx + np.swapaxes(cx, 1, 2)
+            ds = ds @ FT + mv(Dk, s[:, None]) + dx @ GT + mv(Dgk, x[:, None])
+            dx = dx @ FT + mv(Dk, x[:, None])
+            s = mv(Fk, s) + mv(Gk, x)
+            x = mv(Fk, x)
+        return X, dX, d2X
 
     def peaks(self, par: ControllerParametrization, theta: Any, points: Any, c: Any, refine: int = 4) -> np.ndarray:
         """``max_k |c' x_k(t0)|`` over the points at ``refine`` times as many phases, without any
