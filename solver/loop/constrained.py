@@ -93,6 +93,7 @@ from __future__ import annotations
 
 import math
 import time
+from dataclasses import replace
 from typing import Any, Sequence, cast
 
 import numpy as np
@@ -217,22 +218,73 @@ def design_constrained(loop: AugmentedPlant | DiscreteAugmented, par: Controller
     sens = sensitivity
     xi0 = theta0 / d
     lam0 = None
-    rounds = 0
+    rounds = screens = 0
     total_iter = 0
     opts = {"ipopt.tol": tol, "ipopt.max_iter": max_iter}
+    used, _ = _screen_rows(ev0, periodic, None)
     while True:
-        prob = ConstrainedProblem(loop, par, criterion, W, G, outputs, trajectories, sens, d, J0, periodic)
+        prob = ConstrainedProblem(loop, par, criterion, W, G, outputs, trajectories, sens, d, J0, used)
         xi, lam_g, lam_x, stats = _solve_ipopt(prob, xi0, lo / d, hi / d, lam0, opts)
         total_iter += int(stats.get("iter_count", 0))
-        if sens is None or rounds >= refine_rounds:
+        # the rows change in either step below: restart the multipliers but keep the (stabilizing) point
+        wider = None
+        if sens is not None and rounds < refine_rounds:
+            wider = _refined_sensitivity(loop, par, d * xi, sens, verify_points)
+        more = False
+        if periodic and screens < 8:
+            try:
+                used, more = _screen_rows(LoopDerivatives(loop, par, d * xi), periodic, used)
+            except NumericalError:
+                more = False
+        if wider is None and not more:
             break
-        wider = _refined_sensitivity(loop, par, d * xi, sens, verify_points)
-        if wider is None:
-            break
-        # the rows change: restart the multipliers but keep the (stabilizing) point
-        sens, xi0, lam0, rounds = wider, xi, None, rounds + 1
-    return _finish(loop, par, d * xi, J0, prob, lam_g, lam_x, lo, hi, d, str(stats.get("return_status", "")),
-                   total_iter, time.perf_counter() - t_start, sens, verify_points)
+        sens, xi0, lam0 = (wider or sens), xi, None
+        rounds, screens = rounds + (wider is not None), screens + more
+    full = ConstrainedProblem(loop, par, criterion, W, G, outputs, trajectories, sens, d, J0, periodic)
+    return _finish(loop, par, d * xi, J0, full, _expand(prob, full, lam_g), lam_x, lo, hi, d,
+                   str(stats.get("return_status", "")), total_iter, time.perf_counter() - t_start, sens,
+                   verify_points)
+
+
+def _screen_rows(ev: LoopDerivatives, periodic: Sequence[PeriodicTrajectoryLimit],
+                 used: Sequence[PeriodicTrajectoryLimit] | None,
+                 keep: float = 0.5) -> tuple[list[PeriodicTrajectoryLimit], bool]:
+    """The limits on the time-varying models with only the rows that can bind in the problem:
+    those at ``keep`` of their limit or more at this point, with the rows kept before.
+    Returns them and whether some row left out is over its limit here (then the problem is
+    solved again with it). The reports and the certificate use every row (constraint
+    generation: the rows left out are checked, not assumed)."""
+    out, more = [], False
+    for a, lim in enumerate(periodic):
+        v = np.abs(periodic_trajectory_constraint(ev, replace(lim, rows_used=None), hessian=False)[0])
+        old = np.zeros(0, dtype=int) if used is None or used[a].rows_used is None else used[a].rows_used
+        miss = np.setdiff1d(np.flatnonzero(v > 1.0 + 1e-7), old)
+        more = more or (used is not None and miss.size > 0)
+        cand = v >= keep
+        first = getattr(lim.model, "first_phase_rows", None)
+        if used is None and first is not None:
+            # a phase grid starts from its first phase only (the rows of t0 = 0: a design close to
+            # the one without the grid, from which the other phases' rows are added as they bind;
+            # from far away the grid's margin rows lead IPOPT astray)
+            cand &= np.tile(first(), lim.points.shape[0])
+        idx = np.union1d(old, np.flatnonzero(cand))
+        if idx.size == 0:
+            idx = np.array([int(np.argmax(v))])
+        out.append(replace(lim, rows_used=idx.astype(int)))
+    return out, more
+
+
+def _expand(prob: ConstrainedProblem, full: ConstrainedProblem, lam_g: np.ndarray) -> np.ndarray:
+    """The multipliers of ``prob``'s rows placed on the rows of ``full`` (the same limits with
+    every row): zero on the rows left out of the problem."""
+    out = np.zeros(full.ng)
+    r_red, r_full = np.arange(prob.ng), np.arange(full.ng)
+    for (_, rs, _, _, lim), (_, fs, _, _, _) in zip(prob.groups(), full.groups()):
+        dst = r_full[fs]
+        if getattr(lim, "rows_used", None) is not None:
+            dst = dst[lim.rows_used]
+        out[dst] = lam_g[r_red[rs]]
+    return out
 
 
 def _check_periodic(loop: Any, par: ControllerParametrization, periodic: Sequence[PeriodicTrajectoryLimit]) -> None:

@@ -65,6 +65,7 @@ class PeriodicTrajectoryLimit:
     dc: np.ndarray | None = field(default=None, repr=False)
     kind: str = "output"
     unit: str = ""
+    rows_used: np.ndarray | None = field(default=None, repr=False)
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.limit) and self.limit > 0):
@@ -73,15 +74,22 @@ class PeriodicTrajectoryLimit:
             raise ArgumentError(f"points of {self.name} must have shape (k, {np.asarray(self.c).size})")
 
     @property
+    def all_rows(self) -> int:
+        """Rows of the whole limit, ``points x model.samples``."""
+        return int(self.points.shape[0] * self.model.samples)
+
+    @property
     def steps(self) -> int:
         """Samples after the initial one (the horizon is ``steps Ts``)."""
         return int(self.model.steps)
 
     @property
     def rows(self) -> int:
-        """Number of constraint rows ``points x model.samples`` (``steps + 1`` samples; on a
-        :class:`mancal.loop.phase_grid.PeriodicPhaseGrid` those of every phase and sign)."""
-        return int(self.points.shape[0] * self.model.samples)
+        """Number of constraint rows in use: ``rows_used`` (the rows a design keeps in its
+        problem, indices into the whole limit), else all ``points x model.samples`` (``steps + 1``
+        samples; on a :class:`mancal.loop.phase_grid.PeriodicPhaseGrid` those of every phase and
+        sign)."""
+        return self.all_rows if self.rows_used is None else int(len(self.rows_used))
 
     @property
     def method(self) -> str:
@@ -104,7 +112,8 @@ class PeriodicTrajectoryLimit:
 
 def periodic_trajectory_constraint(ev: LoopDerivatives, lim: PeriodicTrajectoryLimit, hessian: bool = True,
                                    weights: np.ndarray | None = None, cache: dict | None = None) -> tuple:
-    """Rows ``c(theta)' x_k / limit`` on the LTP loop (every point, ``k = 0..steps``).
+    """Rows ``c(theta)' x_k / limit`` on the LTP loop (every point, ``k = 0..steps``; only
+    ``lim.rows_used`` when set, ``weights`` then one per row in use).
 
     Exact derivatives by forward sensitivities of the LTV recursion
     (:func:`mancal.loop.periodic.periodic_response`); the responses are cached per point in
@@ -141,14 +150,20 @@ def periodic_trajectory_constraint(ev: LoopDerivatives, lim: PeriodicTrajectoryL
     c0 = lim.c if lim.dc is None else lim.c + ev.theta @ lim.dc
     per = lim.model.samples
     wts = None if weights is None else np.asarray(weights, dtype=float).reshape(-1)
+    if wts is not None and lim.rows_used is not None:
+        full = np.zeros(lim.all_rows)
+        full[lim.rows_used] = wts
+        wts = full
     vals, jacs = [], []
     H = np.zeros((p, p)) if hessian else None
     for a, x0 in enumerate(lim.points):
         key = ("ltp", id(lim.model), np.asarray(x0, dtype=float).tobytes())
-        tr = cache.get(key + (True,)) or (None if hessian else cache.get(key + (False,)))
-        if tr is None:
-            tr = lim.model.response(ev.par, ev.theta, x0, second=hessian)
-            cache[key + (hessian,)] = tr
+        tr = cache.get(key)
+        if tr is None or (hessian and tr.d2X is None):
+            # a phase grid's second derivatives cost little more than the first: compute them at
+            # once, for the Hessian IPOPT asks for at the same point
+            tr = lim.model.response(ev.par, ev.theta, x0, second=hessian or getattr(lim.model, "margin", False))
+            cache[key] = tr
         y = tr.X @ c0
         dy = tr.dX @ c0
         if lim.dc is not None:
@@ -157,9 +172,12 @@ def periodic_trajectory_constraint(ev: LoopDerivatives, lim: PeriodicTrajectoryL
         jacs.append(dy / lim.limit)
         if hessian:
             w = np.ones(per) if wts is None else wts[a * per:(a + 1) * per]
-            d2y = np.einsum("kpqn,n,k->pq", tr.d2X, c0, w)
+            d2y = np.tensordot(w, tr.d2X @ c0, axes=1)
             if lim.dc is not None:
-                t1 = np.einsum("kpn,qn,k->pq", tr.dX, lim.dc, w)
+                t1 = np.tensordot(w, tr.dX, axes=1) @ lim.dc.T
                 d2y = d2y + t1 + t1.T
             H += d2y / lim.limit
-    return np.concatenate(vals), np.vstack(jacs), None if H is None else sym(H)
+    v, J = np.concatenate(vals), np.vstack(jacs)
+    if lim.rows_used is not None:
+        v, J = v[lim.rows_used], J[lim.rows_used]
+    return v, J, None if H is None else sym(H)

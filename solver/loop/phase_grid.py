@@ -41,7 +41,7 @@ import numpy as np
 from mancal.errors import ArgumentError
 from mancal.loop.augment import ControllerParametrization
 from mancal.loop.elements import DigitalSpec
-from mancal.loop.periodic import (PeriodicAugmented, PeriodicResponse, ltv_response, periodic_augment,
+from mancal.loop.periodic import (PeriodicAugmented, PeriodicResponse, periodic_augment,
                                   periodic_sampled_plant)
 
 __all__ = ["ripple_period", "PeriodicPhaseGrid", "periodic_phase_grid"]
@@ -133,6 +133,23 @@ class PeriodicPhaseGrid:
     def samples(self) -> int:
         """Rows per initial point: ``phases x (2 with the margin) x (steps + 1)``."""
         return len(self.loops) * (2 if self.margin else 1) * (self.steps + 1)
+
+    def first_phase_rows(self) -> np.ndarray:
+        """Mask of the rows of the first phase (``t0_0``) among one point's rows, shape (samples,).
+
+        Examples
+        --------
+        >>> import mancal
+        >>> from mancal.loop.plant import realistic_plant
+        >>> from mancal.loop.phase_grid import periodic_phase_grid
+        >>> s = mancal.load_system("prototype")
+        >>> g = periodic_phase_grid(realistic_plant(s), s, None, phases=2, nk=0, steps=1)
+        >>> g.first_phase_rows().tolist()
+        [True, True, True, True, False, False, False, False]
+        """
+        mask = np.zeros(self.samples, dtype=bool)
+        mask[: self.samples // len(self.loops)] = True
+        return mask
 
     def describe(self) -> str:
         """Where the rows hold, in words (the constraint report's ``phases``)."""

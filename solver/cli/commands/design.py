@@ -218,9 +218,16 @@ def _print_controller(d: dict) -> None:
               f"loop (x{s['ratio']:.4f})", file=out)
     for c in d["constraints"]:
         ver = "" if c.get("verified") is None else f", verified {c['verified']:.6g}"
-        print(f"  {c['name']}: {c['value']:.6g} <= {c['limit']:.6g} [{c['method']}]{ver}: "
+        where = f"; {c['holds']}" if c.get("holds") else ""
+        print(f"  {c['name']}: {c['value']:.6g} <= {c['limit']:.6g} [{c['method']}{where}]{ver}: "
               f"{'ok' if c['satisfied'] else 'VIOLATED'}{', active' if c['active'] else ''}, "
               f"multiplier {c['multiplier']:.3g}", file=out)
+    check = d.get("simulation_check") or {}
+    for model, e in (check.get("models") or {}).items():
+        if "max_abs_input" in e:
+            print(f"  {model}: checked by simulation (not a proof) at {check.get('phases', 1)} start phases, "
+                  f"{check['points']} initial point(s), {check['t_end_s']:g} s: max |i| {max(e['max_abs_input']):.6g} A"
+                  f"{'' if e.get('within_limits') else ' (OVER the limit)'}", file=out)
     sens = d["sensitivity"]
     print("sensitivity at the sensor point: " + ", ".join(
         f"{c['output']} {c['peak']:.4g} at {c['frequency_hz']:.4g} Hz (zone {c['zone']})" for c in sens["channels"])
