@@ -225,7 +225,8 @@ def _print_controller(d: dict) -> None:
     check = d.get("simulation_check") or {}
     for model, e in (check.get("models") or {}).items():
         if "max_abs_input" in e:
-            print(f"  {model}: checked by simulation (not a proof) at {check.get('phases', 1)} start phases, "
+            at = "every phase (time-invariant)" if model == "lti" else f"{check.get('phases', 1)} start phases"
+            print(f"  {model}: checked by simulation (not a proof) at {at}, "
                   f"{check['points']} initial point(s), {check['t_end_s']:g} s: max |i| {max(e['max_abs_input']):.6g} A"
                   f"{'' if e.get('within_limits') else ' (OVER the limit)'}", file=out)
     sens = d["sensitivity"]
