@@ -58,7 +58,23 @@ sampled loop integrated by Lawson's RK4 around the LTI plant, :mod:`mancal.loop.
 bound the discretized nonlinear response over their horizon, with exact derivatives of that
 recursion; they are about ten times dearer per evaluation. :mod:`mancal.loop.spec` can also
 tighten the LTP rows until the simulation on the nonlinear model keeps the limit
-(``verify_model``).
+(``verify_model``): a check by simulation, not a proof.
+
+Every ripple phase. A machine does not choose the ripple phase ``t0`` at which it starts:
+on a :class:`mancal.loop.phase_grid.PeriodicPhaseGrid` the rows are the response from each of
+``n`` start phases over the ripple period, each widened by half the grid spacing times its exact
+derivative in ``t0`` (a first-order Lipschitz margin), so the limit holds at every phase up to
+the second-order remainder, which the report re-checks on a grid four times finer
+(``verified``). The rows of the time-varying models enter the problem by constraint
+generation: those near binding (a phase grid's first phase at the start), then after each solve
+any row over its limit with those near binding there, until none is; the reports and the
+certificate use every row.
+
+Modules: :mod:`mancal.loop.loop_derivatives` (``P`` and its derivatives),
+:mod:`mancal.loop.output_limits` (ellipsoid limits, criterion, sensitivity),
+:mod:`mancal.loop.trajectory_limits` (LTI samples and tail), :mod:`mancal.loop.periodic_limits`
+(LTP and nonlinear rows), :mod:`mancal.loop.constrained_problem` (the NLP and its results);
+this module holds the solve and re-exports them.
 
 Derivatives
 -----------

@@ -137,7 +137,18 @@ class ConstrainedDesign:
     omega: np.ndarray | None = field(default=None, repr=False)
 
 
-def casadi_callback_class():
+def casadi_callback_class() -> type:
+    """The CasADi callback class through which IPOPT evaluates the NumPy rows and derivatives
+    (CasADi is imported on first use).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from mancal.loop.constrained_problem import casadi_callback_class
+    >>> cb = casadi_callback_class()("square", lambda x: [x * x], [(1, 1)], [(1, 1)])
+    >>> float(cb(3.0))
+    9.0
+    """
     import casadi as ca
 
     class _CB(ca.Callback):
@@ -179,7 +190,21 @@ def casadi_callback_class():
 
 
 class ConstrainedProblem:
-    """Values and derivatives of the scaled NLP at ``xi`` (``theta = d * xi``), cached."""
+    """Values and derivatives of the scaled NLP at ``xi`` (``theta = d * xi``), cached.
+
+    The criterion is ``J / Js``, the rows ``value / limit`` in the order outputs, trajectories,
+    periodic (time-varying models), sensitivity; :meth:`groups` names them.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from mancal.loop.augment import augment, decentralized_p
+    >>> from mancal.loop.constrained_problem import ConstrainedProblem
+    >>> aug = augment([[-1.0]], [[1.0]], [[1.0]], nk=0, Q=[[1.0]], R=[[1.0]])
+    >>> pr = ConstrainedProblem(aug, decentralized_p(1, 1), "x0", np.eye(1), None, (), (), None, np.ones(1), 0.5)
+    >>> round(pr.rows(np.array([-1.0]))[0], 6), pr.ng
+    (1.0, 0)
+    """
 
     def __init__(self, loop, par, criterion, W, G, outputs, trajectories, sensitivity, d, Js, periodic=()):
         self.loop, self.par, self.criterion, self.W, self.G = loop, par, criterion, W, G
@@ -334,7 +359,17 @@ class ConstrainedProblem:
 
 def physical_value(group_kind: str, method: str, lim: Any, g: np.ndarray) -> float:
     """The physical value of a constraint group from its normalized rows (on a phase grid the
-    bound with its margin, ``max |y| + (Delta / 2) |y'|``)."""
+    bound with its margin, ``max |y| + (Delta / 2) |y'|``).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from mancal.loop.constrained_problem import physical_value
+    >>> class Lim:
+    ...     limit = 2.0
+    >>> physical_value("current", "ltp-trajectory", Lim(), np.array([0.5, -0.75]))
+    1.5
+    """
     if method == "ellipsoid":
         return float(math.sqrt(max(float(np.max(g)), 0.0)) * lim.limit)
     if method in ("ltp-trajectory", "ltp-phase-grid", "nonlinear-trajectory"):

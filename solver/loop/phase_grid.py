@@ -27,7 +27,7 @@ Examples
 >>> from mancal.loop.phase_grid import periodic_phase_grid, ripple_period
 >>> s = mancal.load_system("prototype")
 >>> g = periodic_phase_grid(realistic_plant(s), s, None, phases=4, nk=4, steps=3)
->>> round(ripple_period(s) * 1e3, 4), g.samples, [round(t * 1e3, 4) for t in g.phases]
+>>> round(ripple_period(s) * 1e3, 4), g.samples, [round(float(t) * 1e3, 4) for t in g.phases]
 (4.1667, 32, [0.0, 1.0417, 2.0833, 3.125])
 """
 from __future__ import annotations

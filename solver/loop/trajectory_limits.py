@@ -236,7 +236,20 @@ def trajectory_constraint(ev: LoopDerivatives, lim: TrajectoryLimit, hessian: bo
 
 
 def verify_continuous(ev: LoopDerivatives, lim: TrajectoryLimit, theta: np.ndarray, refine: int = 8) -> float:
-    """The continuous response's peak of ``|c' x|`` on a grid ``refine`` times finer, and the tail."""
+    """The continuous response's peak of ``|c' x|`` on a grid ``refine`` times finer than the
+    limit's (the re-check of a continuous loop's sampled rows).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from mancal.loop.augment import augment, decentralized_p
+    >>> from mancal.loop.constrained import LoopDerivatives, TrajectoryLimit
+    >>> from mancal.loop.trajectory_limits import verify_continuous
+    >>> aug = augment([[-1.0]], [[1.0]], [[1.0]], nk=0, Q=[[1.0]], R=[[1.0]])
+    >>> ev = LoopDerivatives(aug, decentralized_p(1, 1), [-1.0])
+    >>> verify_continuous(ev, TrajectoryLimit("x", np.ones(1), 4.0, np.array([[2.0]]), 2, step=0.5), ev.theta)
+    2.0
+    """
     h = float(cast(Any, lim.step)) / refine
     Phi = scipy.linalg.expm(ev.Acl * h)
     c = lim.c if lim.dc is None else lim.c + theta @ lim.dc
