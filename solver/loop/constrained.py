@@ -1,4 +1,4 @@
-"""The constrained LQR of issue 10: a fixed-order controller minimizing the loop's LQ cost
+"""The constrained LQR: a fixed-order controller minimizing the loop's LQ cost
 subject to current, gap, sensitivity and parameter limits, solved with CasADi's IPOPT.
 
 Problem
