@@ -299,4 +299,5 @@ def test_gap_rows_on_the_ltp_model(system):
     ev = LoopDerivatives(st.loop, st.par, st.theta0)
     v = np.concatenate([periodic_trajectory_constraint(ev, pl, hessian=False)[0] for pl in lim["periodic"]])
     # x0 = 1e-4 at the lower sensor: the lower bearing starts near 1e-4 m, a quarter of the gap
-    assert v.shape == (4 * 21,) and 0.3 < np.max(np.abs(v)) < 1.0
+    # 16 start phases (the default grid), both signs of the phase margin, 21 samples
+    assert v.shape == (4 * 16 * 2 * 21,) and 0.3 < np.max(np.abs(v)) < 1.0
