@@ -1,4 +1,4 @@
-"""The realistic loop of issue 10: sensors, amplifiers, a digital fixed-order controller.
+"""The realistic loop: sensors, amplifiers, a digital fixed-order controller.
 
 Modules
 -------
