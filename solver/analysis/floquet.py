@@ -498,6 +498,7 @@ def floquet_analysis(system, F, *, omega: float | None = None, phase: float | No
         ``plant.B_t``), or a matrix system with ``omega`` given (ripple
         ``B (1 - cos(2 omega t + phase))``).
     F : array_like, shape (m, n)
+        The gain of ``u = F x`` (SI: A/m and A s/m for a motor-bearing).
     omega : float, optional
         Electrical frequency (rad/s) of a matrix system. A motor-bearing uses its own ``w``
         (to analyse another, re-derive it: ``system.with_parameters(w=...)``).
@@ -512,6 +513,7 @@ def floquet_analysis(system, F, *, omega: float | None = None, phase: float | No
     Returns
     -------
     FloquetResult
+        The multipliers, the equivalent exponent, the within-period amplification and the verdict.
 
     Examples
     --------
@@ -670,12 +672,14 @@ def floquet_sweep(system, F, w=None, *, w_range: tuple[float, float] | None = No
         the packed parameters with ``w`` replaced, as :meth:`System.with_parameters` would), so
         ``alpha``, ``beta``, ``k_p``, ``k_i`` and the rotor speed follow ``w``.
     F : array_like, shape (m, n)
+        The gain of ``u = F x``, held fixed over the sweep.
     w : array_like, optional
         Frequencies (rad/s); default ``count`` log-spaced points over ``w_range``.
     w_range : (float, float), optional
         Default ``(w_nom / 20, 4 w_nom)`` (6 Hz to 480 Hz for the prototype; below, the
         within-period growth of the prototype's designs exceeds 1e4 and keeps rising).
     count : int
+        Number of frequencies when ``w`` is not given.
     threshold : float, None or "auto"
         Amplification limit; ``"auto"``: :func:`amplification_threshold` with ``1e-4 m``.
     omega_n : float, optional
@@ -688,6 +692,7 @@ def floquet_sweep(system, F, w=None, *, w_range: tuple[float, float] | None = No
     Returns
     -------
     FloquetSweep
+        Per frequency: the largest multiplier, the equivalent exponent, the averaged model's spectral abscissa, the amplification; the critical frequencies.
 
     Examples
     --------

@@ -752,6 +752,19 @@ def check_realizations(A: np.ndarray, B: np.ndarray, C: np.ndarray, D: np.ndarra
 def load_controller(path: str | Path) -> Controller:
     """Read a controller file (JSON, :meth:`Controller.to_dict`).
 
+    Parameters
+    ----------
+    path : str or Path
+        The controller file written by ``mancal design controller --out`` (or
+        :meth:`Controller.to_dict` saved as JSON).
+
+    Returns
+    -------
+    Controller
+        Its continuous and discrete realizations, the loop it was designed for and its
+        results; checked (shapes, finite values, the discrete realization the ZOH of the
+        continuous one at the file's ``Ts``).
+
     Raises
     ------
     ParameterError

@@ -24,6 +24,7 @@ def pack(params: MotorBearingParameters) -> np.ndarray:
     Parameters
     ----------
     params : MotorBearingParameters
+        The physical parameters of the rotor and its two motor-bearings.
 
     Returns
     -------
@@ -91,10 +92,12 @@ def magnetics(params: MotorBearingParameters) -> Magnetics:
     Parameters
     ----------
     params : MotorBearingParameters
+        The physical parameters of the rotor and its two motor-bearings.
 
     Returns
     -------
     Magnetics
+        ``alpha``, ``beta``, ``k_p``, ``k_i`` and the rotor speed at ``params``.
 
     Raises
     ------
@@ -123,11 +126,14 @@ def state_space(params: MotorBearingParameters) -> tuple[np.ndarray, np.ndarray]
     Parameters
     ----------
     params : MotorBearingParameters
+        The physical parameters of the rotor and its two motor-bearings.
 
     Returns
     -------
     A : ndarray, shape (8, 8)
+        State matrix ``A`` of the averaged model [5.6].
     B : ndarray, shape (8, 4)
+        Input matrix ``B``.
 
     Raises
     ------

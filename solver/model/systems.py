@@ -230,6 +230,7 @@ def load_system(system: "str | Path | System | MotorBearingParameters | MatrixSy
     Returns
     -------
     System
+        The system: its ``A``, ``B``, weights, names and units, and its plant (the model behind them).
 
     Raises
     ------
