@@ -350,7 +350,9 @@ def _solve_ipopt(prob: ConstrainedProblem, xi0: np.ndarray, lbx: np.ndarray, ubx
     out = cb_fg(x)
     opts = {"grad_f": cb_gf, "jac_g": cb_jg, "hess_lag": cb_hl, "print_time": False, "calc_lam_p": False,
             "ipopt.print_level": 0, "ipopt.sb": "yes", "ipopt.mu_strategy": "adaptive",
-            "ipopt.constr_viol_tol": 1e-9, "ipopt.acceptable_iter": 0, **extra}
+            "ipopt.constr_viol_tol": 1e-9, "ipopt.acceptable_iter": 0,
+            # IPOPT's line search tries points where the LTP rows are NaN and backtracks: not news
+            "show_eval_warnings": False, **extra}
     if lam0 is not None:
         opts["ipopt.warm_start_init_point"] = "yes"
     solver = ca.nlpsol("mancal_constrained", "ipopt", {"x": x, "f": out[0], "g": out[1]}, opts)
