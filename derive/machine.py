@@ -16,7 +16,10 @@ package (the contract of :mod:`mancal.model.package`, described in ``docs/refere
   cos. A linear network's force is a quadratic form in its currents, so a phase's linearisation
   scales by ``alpha^2 wave^2``, whose period mean is ``alpha^2 / 2``: the averaged model
   (``A``, ``B``) uses the means, ``B_t`` and ``rhs`` the instantaneous values;
-- the rotor (:mod:`mancal.derive.rigid_rotor`) in sensor coordinates, state ``[z_S; z_S']``.
+- the rotor (:mod:`mancal.derive.rigid_rotor`) in sensor coordinates, state ``[z_S; z_S']``;
+- the disturbance input ``B_d(l)``: how a radial force ``(f_x, f_y)`` acting on the rotor at axial
+  position ``l`` (an unbalance plane) enters the state, by the same virtual work ``T(l)' f`` as the
+  bearing forces (:func:`disturbance_spec`).
 
 Several phases of one bearing are separately solved networks whose forces add (the thesis's
 treatment of its two phases, SPEC 2.3).
@@ -38,7 +41,7 @@ from .magnetizing import magnetizing_circuit
 from .rigid_rotor import RigidBody, axis_map, point_mass, rigid_body, sensor_map
 from .symbols import P
 
-__all__ = ["Parameter", "BearingModel", "MachineModel", "derive_machine", "t_sym"]
+__all__ = ["Parameter", "BearingModel", "MachineModel", "derive_machine", "disturbance_spec", "t_sym"]
 
 t_sym = sp.Symbol("t", real=True)
 
@@ -432,6 +435,30 @@ def _rhs_specs(bearings: list[BearingModel], frame: _Frame, exc: _Excitation, p_
     ]
 
 
+def disturbance_spec(frame: _Frame, p_in: cg.Input) -> cg.FunctionSpec:
+    """``disturbance_input(p, l)``: the input matrix ``B_d`` (n, 2) of a radial force at axial position ``l``.
+
+    A force ``f = (f_x, f_y)`` on the rotor axis at height ``l`` does the virtual work of ``T(l)' f``
+    on the centre-of-gravity coordinates (:func:`~mancal.derive.rigid_rotor.axis_map`, the map
+    the bearing forces use), so ``x' = A x + B u + B_d(l) f`` with
+    ``B_d(l) = [0; T_D M^-1 T(l)']``. A point mass takes the force at its centre whatever ``l``.
+
+    Examples
+    --------
+    >>> from mancal.model.machine import load_machine
+    >>> model = derive_machine(load_machine("eight_pole_rotor"))
+    >>> [s.inputs[1].name for s in model.specs if s.name == "disturbance_input"]
+    ['l']
+    """
+    l_sym = sp.Symbol("l", real=True)
+    l_in = cg.Input("l", (l_sym,), (), "axial position of the force plane from the centre of gravity (m)")
+    Bd = sp.Matrix(sp.BlockMatrix([[sp.zeros(frame.dof, 2)],
+                                   [frame.gainS * axis_map(l_sym, frame.dof).T]]))
+    return cg.FunctionSpec("disturbance_input",
+                           "Input matrix of a radial force (f_x, f_y) at axial position l: x' = A x + B u + B_d f.",
+                           (p_in, l_in), (cg.Output("B_d", Bd, "disturbance input matrix (n, 2), 1/kg and 1/(kg m)"),))
+
+
 def derive_machine(machine: Machine) -> MachineModel:
     """Derive a machine's package functions (see the module docstring).
 
@@ -478,6 +505,7 @@ def derive_machine(machine: Machine) -> MachineModel:
         specs += _bearing_specs(bm, K_syms, G_syms, exc, p_in)
         bearing_info.append(_bearing_info(bm, exc, input_names))
     specs += _rhs_specs(bearings, frame, exc, p_in, t_in)
+    specs.append(disturbance_spec(frame, p_in))
     names = [sp_.name for sp_ in specs]
     clash = sorted({n for n in names if names.count(n) > 1})
     if clash:
