@@ -8,6 +8,7 @@ import numpy as np
 
 from mancal.cli.commands._common import (SpelledAs, add_system_argument, figure_output, flag_spelling,
                                          positive_float, positive_int, print_json)
+from mancal.cli.commands._unbalance import UNBALANCE_FLAGS, add_unbalance_arguments, run_unbalance
 from mancal.cli.commands.simulate import (add_gain_arguments, require_gain_source, resolve_gain,
                                           warn_if_not_stabilizing)
 from mancal.errors import ArgumentError
@@ -29,7 +30,8 @@ DESCRIPTION = (
     "contact or current violation. Directions: x_c, x_d, y_c, y_d along one sensor axis (sensor c "
     "the lower, d the upper); c@30deg (d@30deg) radial at 30 deg in the lower (upper) sensor plane, "
     "the other sensor at zero; cyl@30deg a translation (both sensors displaced alike), con@30deg "
-    "a tilt (the sensors displaced oppositely).")
+    "a tilt (the sensors displaced oppositely). unbalance: synchronous response to an ISO 1940 balance grade "
+    "over a speed range (state feedback or --controller FILE), ISO 14839-2 zones at the bearings, currents.")
 ORDER = 45
 
 #: Flags of one analysis only; given with another, they are refused rather than ignored.
@@ -37,6 +39,7 @@ _ONLY = {
     "floquet": {"omega": "--omega", "no_sweep": "--no-sweep", "count": "--points", "w_min": "--w-min",
                 "w_max": "--w-max", "curves": "--curves"},
     "attraction": {"model": "--model", "iterations": "--iterations", "t_end": "--t-end"},
+    "unbalance": UNBALANCE_FLAGS,
 }
 #: Legend of the direction names of ``analyze attraction`` (printed with the text output).
 DIRECTION_LEGEND = ("x_c, x_d, y_c, y_d: along one sensor axis (c lower, d upper sensor); c@/d@<deg>: "
@@ -45,7 +48,7 @@ DIRECTION_LEGEND = ("x_c, x_d, y_c, y_d: along one sensor axis (c lower, d upper
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("analysis", choices=("floquet", "margins", "attraction"), nargs="?",
+    parser.add_argument("analysis", choices=("floquet", "margins", "attraction", "unbalance"), nargs="?",
                         help="the analysis (required with --law/--gain; with --controller omit it or give margins)")
     add_system_argument(parser)
     add_gain_arguments(parser)
@@ -67,6 +70,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
                    help="model for the region of attraction (default nonlinear)")
     a.add_argument("--iterations", type=positive_int, help="bisection halvings (default 12)")
     a.add_argument("--t-end", type=positive_float, help="horizon in s (default from the decay rate)")
+    add_unbalance_arguments(parser)
 
 
 def _check_flags(args, system) -> None:
@@ -291,6 +295,9 @@ def run(args) -> int:
     from mancal.model.systems import load_system
 
     require_gain_source(args)
+    if args.analysis == "unbalance":   # state feedback or a controller file alike
+        _check_flags(args, None)
+        return run_unbalance(args)
     if args.controller:
         if args.analysis not in (None, "margins"):
             raise ArgumentError(f"analyze {args.analysis} needs a state feedback (--law/--gain); --controller "

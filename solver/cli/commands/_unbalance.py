@@ -1,0 +1,106 @@
+"""``mancal analyze unbalance``: the synchronous response to an ISO 1940 balance grade over speed.
+
+Registered by :mod:`mancal.cli.commands.analyze` (its flags and the dispatch); the work is
+:func:`mancal.analysis.unbalance.synchronous_response`.
+"""
+from __future__ import annotations
+
+import argparse
+import math
+
+from mancal.cli.commands._common import figure_output, flag_spelling, print_json
+from mancal.errors import ArgumentError
+
+__all__ = ["UNBALANCE_FLAGS", "add_unbalance_arguments", "run_unbalance"]
+
+#: Flags of ``analyze unbalance`` only (refused with the other analyses).
+UNBALANCE_FLAGS = {"grade": "--grade", "speed": "--speed", "clearance": "--clearance", "couple": "--couple",
+                   "current_limit": "--current-limit", "speed_points": "--speed-points"}
+
+
+def add_unbalance_arguments(parser: argparse.ArgumentParser) -> None:
+    """The ``unbalance`` group of ``mancal analyze``."""
+    g = parser.add_argument_group("unbalance")
+    g.add_argument("--grade", metavar="G", help="ISO 1940 balance grade G (mm/s): e = G / Omega at the rotor's "
+                                               "own speed, split between the bearing planes")
+    g.add_argument("--speed", metavar="FROM,TO", help="speed range in rpm (default 10 %%..120 %% of the rotor's speed)")
+    g.add_argument("--speed-points", metavar="N", help="speeds in the range (default 400)")
+    g.add_argument("--couple", action="store_true", default=None,
+                   help="the two planes' unbalances 180 deg apart (default in phase)")
+    g.add_argument("--clearance", metavar="M", help="touchdown clearance C_min (m) of the ISO 14839-2 zones "
+                                                   "(default the magnetic air gap)")
+    g.add_argument("--current-limit", metavar="A", help="largest control current |u| (A; default the bias current)")
+
+
+def _number(text, flag: str, *, integer: bool = False) -> float:
+    try:
+        value = int(text) if integer else float(text)
+    except (TypeError, ValueError):
+        raise ArgumentError(f"{flag} must be a {'whole ' if integer else ''}number, got {text!r}") from None
+    if not math.isfinite(value) or value <= 0:
+        raise ArgumentError(f"{flag} must be positive, got {text!r}")
+    return value
+
+
+def run_unbalance(args) -> int:
+    """Run ``analyze unbalance`` from parsed arguments; refuses bad input before any work."""
+    import numpy as np
+
+    from mancal.analysis.unbalance import (grade_unbalance, parse_speed_range, service_speed,
+                                           synchronous_response)
+    from mancal.model.systems import load_system
+
+    if args.grade is None:
+        raise ArgumentError("analyze unbalance needs --grade G (the ISO 1940 balance grade, mm/s)")
+    grade = _number(args.grade, "--grade")
+    points = 400 if args.speed_points is None else int(_number(args.speed_points, "--speed-points", integer=True))
+    if not 2 <= points <= 100_000:
+        raise ArgumentError(f"--speed-points must be between 2 and 100000, got {points}")
+    clearance = None if args.clearance is None else _number(args.clearance, "--clearance")
+    limit = None if args.current_limit is None else _number(args.current_limit, "--current-limit")
+    lo_hi = None if args.speed is None else parse_speed_range(args.speed)
+    out = figure_output(args.out, flag=flag_spelling(args, "out", "--figure"))
+    system = load_system(args.system)
+    w0 = service_speed(system)
+    lo, hi = lo_hi if lo_hi is not None else (0.1 * w0, 1.2 * w0)
+    imb = grade_unbalance(system, grade, speed=w0, couple=bool(args.couple))
+    if args.controller:
+        from mancal.loop.controller import load_controller
+
+        kw = {"controller": load_controller(args.controller)}
+        source = f"controller {args.controller}"
+    else:
+        from mancal.cli.commands.simulate import resolve_gain
+
+        F, source = resolve_gain(args, system)
+        kw = {"gain": F}
+    res = synchronous_response(system, imb, np.linspace(lo, hi, points), clearance=clearance, current_limit=limit,
+                               **kw)
+    files = []
+    if out is not None:
+        from mancal.plot.unbalance import plot_runup  # matplotlib only when a figure is asked for
+
+        files = plot_runup(res, out, title=f"{system.name}: {source}; G {grade:g} "
+                                            f"({'couple' if args.couple else 'static'})")
+    doc = {"system": system.name, "gain_source": source, "grade_mm_s": grade, "service_speed_rad_s": w0,
+           "unbalance": {"planes_m": list(imb.planes), "amounts_kg_m": list(imb.amounts),
+                         "phases_rad": list(imb.phases)},
+           **res.to_dict(curves=bool(args.json)), "files": [str(f) for f in files]}
+    if args.json:
+        print_json(doc)
+        return 0
+    k = int(np.argmax(np.max(res.bearing_amplitude, axis=1)))
+    print(f"system {system.name}: {source}; {res.loop}")
+    print(f"  G {grade:g} at {w0 * 30 / math.pi:.5g} rpm: unbalance "
+          + ", ".join(f"{1e6 * u:.4g} g mm at {l:+.4g} m" for u, l in zip(imb.amounts, imb.planes))
+          + (" (180 deg apart)" if args.couple else " (in phase)"))
+    print(f"  speeds {lo * 30 / math.pi:.5g}..{hi * 30 / math.pi:.5g} rpm, {points} points; gyroscopics "
+          f"{'follow the speed' if res.speed_dependent else 'at the system own speed'}")
+    print(f"  largest orbit radius at a bearing {1e6 * res.peak_displacement:.4g} um at "
+          f"{res.speeds[k] * 30 / math.pi:.5g} rpm: ISO 14839-2 zone {res.worst_zone} "
+          f"(C_min = {1e6 * res.clearance:.4g} um; A/B/C below {', '.join(f'{1e6 * z:.4g}' for z in (0.3 * res.clearance, 0.4 * res.clearance, 0.5 * res.clearance))} um)")
+    print(f"  largest control current {res.peak_current:.4g} A, limit {res.current_limit:.4g} A: "
+          f"{'within' if res.within_current_limit else 'EXCEEDED'}")
+    for f in files:
+        print(f"wrote {f}")
+    return 0
