@@ -53,7 +53,7 @@ from mancal.errors import ArgumentError, NumericalError
 from mancal.iso import balance_eccentricity, displacement_zone
 
 __all__ = ["Unbalance", "Runout", "grade_unbalance", "disturbance_input", "rotor_mass", "service_speed",
-           "bearing_planes", "orbit_radius", "SynchronousResponse", "synchronous_response", "parse_speed_range"]
+           "bearing_planes", "orbit_radius", "spin_matrices", "SynchronousResponse", "synchronous_response", "parse_speed_range"]
 
 _ZONES = "ABCD"
 
@@ -410,11 +410,22 @@ def _speeds(speeds: Any) -> np.ndarray:
     return w
 
 
-def _spin_matrices(system: Any) -> tuple[np.ndarray, np.ndarray | None, float]:
+def spin_matrices(system: Any) -> tuple[np.ndarray, np.ndarray | None, float]:
     """``A(Omega) = A_ref + (Omega - Omega_ref) A_1`` where the system has the parameter ``rotor.spin``.
 
     ``A`` is affine in the spin (only the gyroscopic matrix ``I_zz Omega`` holds it), so two
-    evaluations give ``A_1`` exactly. Returns ``(A_ref, A_1 or None, Omega_ref)``.
+    evaluations give ``A_1`` exactly.
+
+    Returns
+    -------
+    tuple
+        ``(A_ref (n, n), A_1 (n, n) or None, Omega_ref (rad/s, nan without a spin parameter))``.
+
+    Examples
+    --------
+    >>> import mancal
+    >>> spin_matrices(mancal.load_system("prototype"))[1] is None    # its speed is w_r, set by the excitation
+    True
     """
     A = np.asarray(system.A, dtype=float)
     if system.is_package and "rotor.spin" in system.plant.parameter_names:
@@ -580,7 +591,7 @@ def synchronous_response(system: Any, unbalance: Unbalance, speeds: Any, *, gain
     if not isinstance(unbalance, Unbalance):
         raise ArgumentError(f"unbalance must be an Unbalance, got {type(unbalance).__name__}")
     w = _speeds(speeds)
-    A_ref, A1, w0 = _spin_matrices(system)
+    A_ref, A1, w0 = spin_matrices(system)
     if gain is not None:
         F = np.asarray(gain, dtype=float)
         for om in (w if A1 is not None else w[:1]):
