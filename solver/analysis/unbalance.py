@@ -51,6 +51,10 @@ from scipy.linalg import expm
 
 from mancal.errors import ArgumentError, NumericalError
 from mancal.iso import balance_eccentricity, displacement_zone
+from mancal.loop.augment import augment_plant
+from mancal.loop.controller_loop import controller_loop
+from mancal.loop.sampled import discrete_augment, sampled_plant
+from mancal.model.evaluate import magnetics
 
 __all__ = ["Unbalance", "Runout", "grade_unbalance", "disturbance_input", "rotor_mass", "service_speed",
            "bearing_planes", "orbit_radius", "spin_matrices", "SynchronousResponse", "synchronous_response", "parse_speed_range"]
@@ -226,8 +230,6 @@ def disturbance_input(system: Any, plane: float) -> np.ndarray:
                                 "with this mancal (mancal derive --topology FILE --out DIR)") from None
     if not system.is_physical:
         raise ArgumentError(f"system {system.name!r} is given by its matrices: no rotor for an unbalance")
-    from mancal.model.evaluate import magnetics
-
     a, b = bearing_planes(system)
     wa, wb = (b - plane) / (b - a), (plane - a) / (b - a)
     # inputs [u_ax, u_bx, u_ay, u_by]: x force to the two x inputs, y force to the two y inputs
@@ -459,8 +461,6 @@ def _bearing_forces(system: Any, zb: np.ndarray, u: np.ndarray) -> np.ndarray | 
             out[:, k], out[:, nb + k] = f[:, 0], f[:, 1]
         return out
     if system.is_physical:
-        from mancal.model.evaluate import magnetics
-
         mag = magnetics(system.parameters)
         # the prototype's bearing: 2 k_p (both phases' mean stiffness) and k_i per axis, inputs [u_ax, u_bx, u_ay, u_by]
         return 2 * mag.k_p * zb + mag.k_i * u
@@ -494,10 +494,6 @@ def _runout_vector(runout: Runout, q: int) -> np.ndarray:
 
 def _controller_response(system, ctl, unbalance, runout, w, A_ref, A1, w0):
     """The realistic loop of a controller: continuous (``s = j Omega``) or sampled (``z = e^{j Omega Ts}``)."""
-    from mancal.loop.augment import augment_plant
-    from mancal.loop.controller_loop import controller_loop
-    from mancal.loop.sampled import discrete_augment, sampled_plant
-
     cl = controller_loop(system, ctl)
     if not cl.stabilizing:
         raise NumericalError("the controller does not stabilize the realistic loop: it has no synchronous "

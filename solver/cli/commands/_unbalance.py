@@ -9,6 +9,7 @@ import argparse
 import math
 
 from mancal.cli.commands._common import figure_output, flag_spelling, print_json
+from mancal.cli.commands.simulate import resolve_gain
 from mancal.errors import ArgumentError
 
 __all__ = ["UNBALANCE_FLAGS", "add_unbalance_arguments", "run_unbalance"]
@@ -44,6 +45,7 @@ def _number(text, flag: str, *, integer: bool = False) -> float:
 
 def run_unbalance(args) -> int:
     """Run ``analyze unbalance`` from parsed arguments; refuses bad input before any work."""
+    # The analysis modules load when the command runs, not when the CLI starts (as in analyze.py).
     import numpy as np
 
     from mancal.analysis.unbalance import (grade_unbalance, parse_speed_range, service_speed,
@@ -70,8 +72,6 @@ def run_unbalance(args) -> int:
         kw = {"controller": load_controller(args.controller)}
         source = f"controller {args.controller}"
     else:
-        from mancal.cli.commands.simulate import resolve_gain
-
         F, source = resolve_gain(args, system)
         kw = {"gain": F}
     res = synchronous_response(system, imb, np.linspace(lo, hi, points), clearance=clearance, current_limit=limit,
