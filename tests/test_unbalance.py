@@ -264,3 +264,45 @@ def test_command_json_reports_the_computed_response(rotor, tmp_path, capsys):
     assert doc["worst_zone"] == res.worst_zone
     assert math.isclose(doc["peak_displacement_m"], res.peak_displacement, rel_tol=1e-9)
     assert sorted(p.rsplit(".", 1)[1] for p in doc["files"]) == ["png", "svg"]
+
+
+# ----------------------------------------------------------------------------- a flexible rotor, against ROSS
+
+
+def test_flexible_rotor_unbalance_against_ross_run_unbalance_response():
+    """ROSS's example rotor on two collocated AMBs with a filtered PD: an unbalance on a disk.
+
+    ROSS's ``run_unbalance_response`` of the rotor with the AMBs' tabulated coefficients as
+    constant bearing coefficients at each speed, against mancal's full-order state-space loop.
+    """
+    pytest.importorskip("ross")
+    import warnings
+
+    import control
+
+    from mancal.interop.ross import (BearingCoefficients, channel_controller, design_filtered_pd, example_rotor,
+                                     rotor_plant, to_ross_bearing)
+    from mancal.interop.ross_unbalance import flexible_unbalance_response, ross_unbalance_response
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        ex = example_rotor(collocated=True)
+    bearings = [BearingCoefficients(n, np.diag([1.0e6, 1.0e6]), np.diag([200.0, 200.0])) for n in ex.bearing_nodes]
+    plant = rotor_plant(ex.rotor, 0.0, bearings, ex.sensor_nodes, max_frequency=1500.0)
+    K = channel_controller(design_filtered_pd(plant).controller, 0)
+    table = np.linspace(2 * math.pi * 2, 2 * math.pi * 400, 1201)
+    w = table[::60]
+    disk = int(ex.rotor.disk_elements[0].n)
+    U, phi = 1e-4, 0.7
+    mine = flexible_unbalance_response(plant.matrices, [K, K], ex.rotor, w, disk, U, phi, ex.bearing_nodes[0])
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        ambs = [to_ross_bearing(b, control.ss2tf(K), table) for b in bearings]
+        theirs = ross_unbalance_response(ex.rotor, ambs, w, disk, U, phi, ex.bearing_nodes[0])
+    # Two formulations of one loop with the same coefficients (state space against ROSS's
+    # dynamic stiffness): agreement to the conditioning of the lightly damped bending
+    # resonances, as for the unit-force response in tests/test_ross.py (1e-7 there).
+    scale = np.max(np.abs(theirs), axis=1, keepdims=True)
+    assert np.max(np.abs(mine - theirs) / scale) < 1e-7
+    # the orbit turns forward with the rotor: y lags x by a quarter turn where the rotor is round
+    assert np.all(np.abs(theirs[:, 1] + 1j * theirs[:, 0]) < 1e-6 * scale[:, 0])

@@ -15,8 +15,8 @@ from matplotlib.figure import Figure
 from mancal.errors import ArgumentError
 from mancal.interop.ross_plant import MU0_ROSS, BearingCoefficients, import_ross, lateral_dofs, second_order_system
 
-__all__ = ["to_ross_bearing", "synchronous_response", "ross_synchronous_response", "channel_controller",
-           "comparison_figure"]
+__all__ = ["to_ross_bearing", "synchronous_response", "ross_synchronous_response", "rotor_at_table_frequency",
+           "channel_controller", "comparison_figure"]
 
 
 def _ross_electromagnet(bearing: BearingCoefficients, gap: float, pole_area: float, alpha: float) -> dict:
@@ -94,7 +94,7 @@ def to_ross_bearing(bearing: BearingCoefficients, controller, frequency, *, gap:
 
 
 def synchronous_response(plant_matrices: dict, controllers: Sequence[Any], rotor, frequency, force_node: int,
-                         response_node: int) -> np.ndarray:
+                         response_node: int, *, force_axis: int = 0, response_axis: int = 0) -> np.ndarray:
     """Mancal's synchronous closed-loop response ``x_out / f_x,in`` (m/N) at each frequency.
 
     The rotor spins at the excitation frequency (as in ROSS's ``run_freq_response``); the
@@ -113,6 +113,8 @@ def synchronous_response(plant_matrices: dict, controllers: Sequence[Any], rotor
         rad/s.
     force_node, response_node : int
         Nodes of the x-force input and the x-displacement output.
+    force_axis, response_axis : int
+        0 (default) for ``x``, 1 for ``y``: the force's and the displacement's direction.
 
     Returns
     -------
@@ -143,9 +145,9 @@ def synchronous_response(plant_matrices: dict, controllers: Sequence[Any], rotor
         raise ArgumentError("synchronous_response needs one input per bearing axis (a diagonal current gain)")
     Sel = B_f.T                                          # bearing readings (collocated)
     fin = np.zeros(N)
-    fin[4 * force_node] = 1.0
+    fin[4 * force_node + force_axis] = 1.0
     out = np.zeros(N)
-    out[4 * response_node] = 1.0
+    out[4 * response_node + response_axis] = 1.0
     C_full, G_full = np.asarray(rotor.C(0.0)), np.asarray(rotor.G())
     Cl, Gl = C_full[np.ix_(lat, lat)], G_full[np.ix_(lat, lat)]
     nk = Ak.shape[0]
@@ -203,19 +205,38 @@ def ross_synchronous_response(rotor, ambs: Sequence[Any], frequency, force_node:
         return np.asarray(fr.freq_resp)[nd * response_node, nd * force_node, :]
     out = np.empty(freq.size, dtype=complex)
     for i, w in enumerate(freq):
-        elements = []
-        for amb in ambs:
-            table = np.asarray(amb.frequency, dtype=float)
-            j = int(np.argmin(np.abs(table - w)))
-            if not math.isclose(table[j], w, rel_tol=1e-12, abs_tol=0.0):
-                raise ArgumentError(f"frequency {w:.6g} rad/s is not a table frequency of {amb.tag}")
-            coef = {key: float(np.asarray(getattr(amb, key))[j])
-                    for key in ("kxx", "kxy", "kyx", "kyy", "cxx", "cxy", "cyx", "cyy")}
-            elements.append(rs.BearingElement(n=amb.n, tag=amb.tag, **coef))
-        full = rs.Rotor(rotor.shaft_elements, rotor.disk_elements, list(rotor.bearing_elements) + elements)
+        full = rotor_at_table_frequency(rotor, ambs, w)
         nd = int(full.number_dof)
         out[i] = np.asarray(full.transfer_matrix(speed=w))[nd * response_node, nd * force_node]
     return out
+
+
+def rotor_at_table_frequency(rotor, ambs: Sequence[Any], w: float):
+    """The ROSS rotor with each AMB replaced by a constant ``BearingElement`` of its coefficients at ``w``.
+
+    ROSS's own computation without the smoothing-spline reading of the AMB tables (see
+    :func:`to_ross_bearing`); ``w`` (rad/s) must be one of the tables' frequencies.
+
+    Raises
+    ------
+    ArgumentError
+        ``w`` is not a table frequency of an AMB.
+
+    Examples
+    --------
+    See ``tests/test_ross.py``.
+    """
+    rs = import_ross()
+    elements = []
+    for amb in ambs:
+        table = np.asarray(amb.frequency, dtype=float)
+        j = int(np.argmin(np.abs(table - w)))
+        if not math.isclose(table[j], w, rel_tol=1e-12, abs_tol=0.0):
+            raise ArgumentError(f"frequency {w:.6g} rad/s is not a table frequency of {amb.tag}")
+        coef = {key: float(np.asarray(getattr(amb, key))[j])
+                for key in ("kxx", "kxy", "kyx", "kyy", "cxx", "cxy", "cyx", "cyy")}
+        elements.append(rs.BearingElement(n=amb.n, tag=amb.tag, **coef))
+    return rs.Rotor(rotor.shaft_elements, rotor.disk_elements, list(rotor.bearing_elements) + elements)
 
 
 def _structural_minimal(siso):
