@@ -306,3 +306,38 @@ def test_flexible_rotor_unbalance_against_ross_run_unbalance_response():
     assert np.max(np.abs(mine - theirs) / scale) < 1e-7
     # the orbit turns forward with the rotor: y lags x by a quarter turn where the rotor is round
     assert np.all(np.abs(theirs[:, 1] + 1j * theirs[:, 0]) < 1e-6 * scale[:, 0])
+
+
+def test_continuous_controller_against_the_loop_algebra(rotor):
+    """A continuous PD2p controller on the realistic loop, gyroscopics at each speed, against
+    the loop closed by hand at ``j W``: mechanics, amplifier and sensor lags, ``K(j W)`` from
+    python-control."""
+    control = pytest.importorskip("control")
+    from mancal.loop.augment import pd2p
+    from mancal.loop.controller import controller_from_parametrization
+    from mancal.loop.elements import LoopSpec
+
+    sf = mancal.design(rotor, "pd2p")
+    ctl = controller_from_parametrization(pd2p(4, 4, tau=1e-4), [sf.p, sf.d], loop=LoopSpec(digital=None))
+    imb = Unbalance((-0.05, 0.1), (3e-5, 1e-5), (0.0, 1.2))
+    r = Runout((5e-7, 0.0), (0.4, 0.0))
+    speeds = np.array([0.3, 1.1]) * RPM_3000
+    res = synchronous_response(rotor, imb, speeds, controller=ctl, runout=r)
+    assert res.loop == "continuous controller" and res.speed_dependent
+    amp, sen = ctl.loop.amplifier, ctl.loop.sensor
+    n, half = rotor.n, rotor.n // 2
+    Cp = np.eye(n)[:half]
+    for k, w in enumerate(speeds):
+        A = rotor.with_parameters(**{"rotor.spin": float(w)}).A
+        s = 1j * w
+        P = np.linalg.inv(s * np.eye(n) - A)
+        Ga = -amp.pole * amp.gain / (s - amp.pole)          # first-order lags, poles at amp.pole, sen.pole
+        Gs = -sen.pole * sen.gain / (s - sen.pole)
+        Kw = control.frequency_response(ctl.to_statespace(), [w]).complex[:, :, 0]
+        ed = sum(disturbance_input(rotor, l) @ f for l, f in zip(imb.planes, imb.forces(w)))
+        loop = rotor.B @ (Ga * Kw) @ (Gs * Cp)
+        X = np.linalg.solve(np.eye(n) - P @ loop, P @ (ed + rotor.B @ (Ga * Kw) @ (Gs * r.readings())))
+        # A solve of conditioning below 1e7 at these speeds: 1e-8 relative leaves a decade of margin.
+        np.testing.assert_allclose(res.sensor[k], X[:half], rtol=1e-8, atol=1e-8 * np.abs(X[:half]).max())
+        U = Kw @ (Gs * (Cp @ X + r.readings()))
+        np.testing.assert_allclose(res.current[k], Ga * U, rtol=1e-8, atol=1e-8 * np.abs(U).max())

@@ -90,12 +90,13 @@ def run_unbalance(args) -> int:
         print_json(doc)
         return 0
     k = int(np.argmax(np.max(res.bearing_amplitude, axis=1)))
+    gyro = "follow the speed" if res.speed_dependent else "at the system's own speed"
     print(f"system {system.name}: {source}; {res.loop}")
     print(f"  G {grade:g} at {w0 * 30 / math.pi:.5g} rpm: unbalance "
           + ", ".join(f"{1e6 * u:.4g} g mm at {l:+.4g} m" for u, l in zip(imb.amounts, imb.planes))
           + (" (180 deg apart)" if args.couple else " (in phase)"))
     print(f"  speeds {lo * 30 / math.pi:.5g}..{hi * 30 / math.pi:.5g} rpm, {points} points; gyroscopics "
-          f"{'follow the speed' if res.speed_dependent else 'at the system own speed'}")
+          f"{gyro}")
     print(f"  largest orbit radius at a bearing {1e6 * res.peak_displacement:.4g} um at "
           f"{res.speeds[k] * 30 / math.pi:.5g} rpm: ISO 14839-2 zone {res.worst_zone} "
           f"(C_min = {1e6 * res.clearance:.4g} um; A/B/C below {', '.join(f'{1e6 * z:.4g}' for z in (0.3 * res.clearance, 0.4 * res.clearance, 0.5 * res.clearance))} um)")
