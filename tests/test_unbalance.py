@@ -341,3 +341,27 @@ def test_continuous_controller_against_the_loop_algebra(rotor):
         np.testing.assert_allclose(res.sensor[k], X[:half], rtol=1e-8, atol=1e-8 * np.abs(X[:half]).max())
         U = Kw @ (Gs * (Cp @ X + r.readings()))
         np.testing.assert_allclose(res.current[k], Ga * U, rtol=1e-8, atol=1e-8 * np.abs(U).max())
+
+
+def test_bearing_forces_balance_the_rotor(rotor, rotor_lqr):
+    """Newton on the rigid rotor in the steady state: ``-W^2 M z + j W G z`` equals the bearing
+    forces' and the unbalance forces' generalized forces (the machine has no passive support)."""
+    P = rotor.parameters
+    w = 0.8 * RPM_3000
+    imb = Unbalance((-0.12, 0.02), (2e-5, 3e-5), (0.5, -1.0))
+    res = synchronous_response(rotor, imb, [w], gain=rotor_lqr)
+    c, d = P["c.position"], P["d.position"]
+    TD = np.array([[1, c, 0, 0], [1, d, 0, 0], [0, 0, 1, c], [0, 0, 1, d]], dtype=float)
+    z = np.linalg.solve(TD, res.sensor[0])
+    M = np.diag([P["rotor.mass"], P["rotor.I_yy"], P["rotor.mass"], P["rotor.I_xx"]])
+    G = np.zeros((4, 4))
+    G[1, 3], G[3, 1] = P["rotor.I_zz"] * w, -P["rotor.I_zz"] * w
+    T = lambda l: np.array([[1, l, 0, 0], [0, 0, 1, l]], dtype=float)  # noqa: E731
+    f = res.force[0]
+    Q = sum(T(l).T @ np.array([f[k], f[2 + k]]) for k, l in enumerate(bearing_planes(rotor)))
+    Q = Q + sum(T(l).T @ fk for l, fk in zip(imb.planes, imb.forces(w)))
+    inertia = -w**2 * M @ z + 1j * w * G @ z
+    # The bearing forces nearly cancel the unbalance (the rotor moves little): the balance is
+    # judged against the unbalance forces' size, and holds to the rounding of ~1e3 N s.
+    scale = np.abs(imb.forces(w)).max() * max(1.0, abs(imb.planes[0]))
+    np.testing.assert_allclose(inertia, Q, atol=1e-9 * scale)

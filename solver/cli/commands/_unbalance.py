@@ -102,6 +102,8 @@ def run_unbalance(args) -> int:
           f"(C_min = {1e6 * res.clearance:.4g} um; A/B/C below {', '.join(f'{1e6 * z:.4g}' for z in (0.3 * res.clearance, 0.4 * res.clearance, 0.5 * res.clearance))} um)")
     print(f"  largest control current {res.peak_current:.4g} A, limit {res.current_limit:.4g} A: "
           f"{'within' if res.within_current_limit else 'EXCEEDED'}")
+    if res.force is not None:
+        print(f"  largest bearing force (linearised) {float(np.max(np.abs(res.force))):.4g} N")
     for f in files:
         print(f"wrote {f}")
     return 0
