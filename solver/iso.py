@@ -9,7 +9,8 @@ ISO 14839-2 (2004, "Evaluation of vibration") judges the displacement of the rot
 the bearings against the minimum radial clearance ``C_min`` of the touchdown (auxiliary)
 bearings: zone A (newly commissioned machines) below 0.3 ``C_min``, B below 0.4 ``C_min``
 (unrestricted long-term operation), C below 0.5 ``C_min`` (limited operation), D above
-(damage may occur). ISO 1940-1 (now ISO 21940-11) states a rotor's permissible residual
+(damage may occur) -- the fractions as commonly quoted, not checked here against the
+standard's text. ISO 1940-1 (now ISO 21940-11) states a rotor's permissible residual
 unbalance as a balance grade ``G = e Omega`` (mm/s): the mass eccentricity ``e`` times the
 maximum service speed ``Omega``; the grades form a series of ratio 2.5 from G 0.4 to G 4000.
 

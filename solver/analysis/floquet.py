@@ -692,7 +692,8 @@ def floquet_sweep(system, F, w=None, *, w_range: tuple[float, float] | None = No
     Returns
     -------
     FloquetSweep
-        Per frequency: the largest multiplier, the equivalent exponent, the averaged model's spectral abscissa, the amplification; the critical frequencies.
+        Per frequency: the largest multiplier, the equivalent exponent, the averaged model's
+        spectral abscissa, the amplification; the critical frequencies.
 
     Examples
     --------

@@ -57,7 +57,8 @@ from mancal.loop.sampled import discrete_augment, sampled_plant
 from mancal.model.evaluate import magnetics
 
 __all__ = ["Unbalance", "Runout", "grade_unbalance", "disturbance_input", "rotor_mass", "service_speed",
-           "bearing_planes", "orbit_radius", "spin_matrices", "SynchronousResponse", "synchronous_response", "parse_speed_range"]
+           "bearing_planes", "orbit_radius", "spin_matrices", "SynchronousResponse", "synchronous_response",
+           "parse_speed_range"]
 
 _ZONES = "ABCD"
 
@@ -72,7 +73,8 @@ def _finite(values: Any, name: str, *, nonnegative: bool = False) -> np.ndarray:
 
 @dataclass(frozen=True)
 class Unbalance:
-    """Unbalances ``U_k = m_k e_k`` (kg m) at axial planes ``l_k`` (m from the centre of gravity), phases ``phi_k`` (rad).
+    """Unbalances ``U_k = m_k e_k`` (kg m) at axial planes ``l_k`` (m from the centre of gravity),
+    phases ``phi_k`` (rad).
 
     Examples
     --------

@@ -11,6 +11,7 @@ import math
 from mancal.cli.commands._common import figure_output, flag_spelling, print_json
 from mancal.cli.commands.simulate import resolve_gain
 from mancal.errors import ArgumentError
+from mancal.iso import DISPLACEMENT_ZONE_LIMITS
 
 __all__ = ["UNBALANCE_FLAGS", "add_unbalance_arguments", "run_unbalance"]
 
@@ -99,7 +100,8 @@ def run_unbalance(args) -> int:
           f"{gyro}")
     print(f"  largest orbit radius at a bearing {1e6 * res.peak_displacement:.4g} um at "
           f"{res.speeds[k] * 30 / math.pi:.5g} rpm: ISO 14839-2 zone {res.worst_zone} "
-          f"(C_min = {1e6 * res.clearance:.4g} um; A/B/C below {', '.join(f'{1e6 * z:.4g}' for z in (0.3 * res.clearance, 0.4 * res.clearance, 0.5 * res.clearance))} um)")
+          f"(C_min = {1e6 * res.clearance:.4g} um; A/B/C below "
+          f"{', '.join(f'{1e6 * z * res.clearance:.4g}' for z in DISPLACEMENT_ZONE_LIMITS)} um)")
     print(f"  largest control current {res.peak_current:.4g} A, limit {res.current_limit:.4g} A: "
           f"{'within' if res.within_current_limit else 'EXCEEDED'}")
     if res.force is not None:
