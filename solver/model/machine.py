@@ -75,7 +75,8 @@ from pathlib import Path
 from typing import Any, Mapping
 
 from mancal.errors import ParameterError
-from mancal.model.tomlfile import check_keys, number, read_toml, resolve_file, table
+from mancal.model.tomlfile import (array, check_keys, choice, nonnegative, number, read_toml, required, resolve_file,
+                                   table)
 from mancal.model.tomlfile import identifier as _identifier, in_range, positive as _positive, string as _string
 from mancal.model.topology import TOPOLOGY_DIR, Topology, parse_topology, topology_path
 
@@ -309,7 +310,6 @@ def parse_machine(data: Mapping[str, Any], source: str = "<machine>", base: Path
     ...     print(exc)
     inline: rotor.mass must be positive, got -2.0
     """
-    base = Path(".") if base is None else base
     if not isinstance(data, Mapping):
         raise ParameterError(f"{source}: a machine document must be a table")
     kind = data.get("kind")
@@ -329,17 +329,41 @@ def parse_machine(data: Mapping[str, Any], source: str = "<machine>", base: Path
     local = data.get("topologies", {})
     if not isinstance(local, Mapping):
         raise ParameterError(f"{source}: topologies must be a table of named topology tables")
-    includes: dict[str, str] = {}
-    cache: dict[str, Topology] = {}
+    topologies = _TopologyResolver(local, Path(".") if base is None else base, source)
+    bearings = _bearings(data.get("bearings"), rotor, excitation, topologies, source)
+    sensors = _unique(tuple(_sensor(e, f"sensors[{k}]", source) for k, e in enumerate(array(data, "sensors", source))),
+                      "sensors", "sensor", source)
+    supports = _unique(tuple(_support(e, f"supports[{k}]", source)
+                             for k, e in enumerate(array(data, "supports", source))), "supports", "support", source)
+    _check_planes(rotor, bearings, sensors, source)
+    names = [b.name for b in bearings] + [s.name for s in supports] + [s.name for s in sensors]
+    for n in names:
+        if names.count(n) > 1:
+            raise ParameterError(f"{source}: the name {n!r} is used by more than one bearing, sensor or "
+                                 "support (names prefix the parameters)")
+    return Machine(name=name, description=description, source=source, kind="machine", rotor=rotor,
+                   bearings=bearings, sensors=sensors, supports=supports, excitation=excitation,
+                   sha256=sha256, includes=tuple(sorted(topologies.includes.items())))
 
-    def topology(value: Any, where: str) -> Topology:
+
+class _TopologyResolver:
+    """A bearing's ``topology`` value (a table, a ``[topologies]`` name, a shipped name or a path)
+    as a :class:`Topology`, each parsed once; the included files' digests kept in ``includes``."""
+
+    def __init__(self, local: Mapping[str, Any], base: Path, source: str):
+        self.local, self.base, self.source = local, base, source
+        self.includes: dict[str, str] = {}
+        self.cache: dict[str, Topology] = {}
+
+    def __call__(self, value: Any, where: str) -> Topology:
+        source, local = self.source, self.local
         if isinstance(value, Mapping):
             return _inline(value, f"{source}: {where}", Path(source).stem)
         if not isinstance(value, str) or not value:
             raise ParameterError(f"{source}: {where} must be a topology name, a path or a table, "
                                  f"got {value!r}")
-        if value in cache:
-            return cache[value]
+        if value in self.cache:
+            return self.cache[value]
         if value in local:
             if not isinstance(local[value], Mapping):
                 raise ParameterError(f"{source}: topologies.{value} must be a table")
@@ -348,18 +372,21 @@ def parse_machine(data: Mapping[str, Any], source: str = "<machine>", base: Path
             looks_like_path = value.endswith(".toml") or "/" in value or "\\" in value
             try:
                 if looks_like_path:
-                    path, shown = resolve_file(base / value, "topology file", topology_path)
+                    path, shown = resolve_file(self.base / value, "topology file", topology_path)
                 else:
                     path, shown = topology_path(value), value
                 doc = read_toml(path, shown, "topology file")
             except ParameterError as exc:
                 raise ParameterError(f"{source}: {where}: {exc}") from None
             top = parse_topology(doc, source=f"{source}: {where} ({path.name})")
-            includes[path.name] = hashlib.sha256(path.read_bytes()).hexdigest()
-        cache[value] = top
+            self.includes[path.name] = hashlib.sha256(path.read_bytes()).hexdigest()
+        self.cache[value] = top
         return top
 
-    raw = data.get("bearings")
+
+def _bearings(raw: Any, rotor: Rotor, excitation: Excitation, topology: _TopologyResolver,
+              source: str) -> tuple[BearingSpec, ...]:
+    """The ``[[bearings]]`` entries, each with one topology or several phases."""
     if not isinstance(raw, list) or not raw:
         raise ParameterError(f"{source}: bearings must be a non-empty array of tables ([[bearings]])")
     bearings: list[BearingSpec] = []
@@ -368,54 +395,54 @@ def parse_machine(data: Mapping[str, Any], source: str = "<machine>", base: Path
         if not isinstance(entry, Mapping):
             raise ParameterError(f"{source}: {where} must be a table")
         check_keys(entry, _BEARING_KEYS, f"{where}.", source)
-        bname = _identifier(_required(entry, "name", where, source), f"{where}.name", source)
+        bname = _identifier(required(entry, "name", f"{where}.", source), f"{where}.name", source)
         if any(b.name == bname for b in bearings):
             raise ParameterError(f"{source}: {where}.name {bname!r} is used by an earlier bearing")
+        # a point mass has one bearing, at 0 unless given; a rigid rotor needs each position
         position = in_range(number(entry.get("position", 0.0) if rotor.I_xx is None
-                                   else _required(entry, "position", where, source), f"{where}.position", source),
-                            f"{where}.position", source, "position")
+                                   else required(entry, "position", f"{where}.", source), f"{where}.position",
+                                   source), f"{where}.position", source, "position")
         if ("topology" in entry) == ("phases" in entry):
             raise ParameterError(f"{source}: {where} needs exactly one of topology (one network) "
                                  "or phases (several networks)")
-        phases: tuple[Phase, ...]
-        if "topology" in entry:
-            phases = (Phase("", topology(entry["topology"], f"{where}.topology"), "sin"),)
-        else:
-            rawp = entry["phases"]
-            if not isinstance(rawp, list) or not rawp:
-                raise ParameterError(f"{source}: {where}.phases must be a non-empty array of tables")
-            plist: list[Phase] = []
-            for j, ph in enumerate(rawp):
-                pw = f"{where}.phases[{j}]"
-                if not isinstance(ph, Mapping):
-                    raise ParameterError(f"{source}: {pw} must be a table")
-                check_keys(ph, _PHASE_KEYS, f"{pw}.", source)
-                pname = _identifier(ph.get("name", "ABCDEFGH"[j] if j < 8 else f"P{j}"),
-                                    f"{pw}.name", source)
-                if any(p.name == pname for p in plist):
-                    raise ParameterError(f"{source}: {pw}.name {pname!r} is used by an earlier phase")
-                wave = ph.get("waveform", "sin")
-                if wave not in WAVEFORMS:
-                    raise ParameterError(f"{source}: {pw}.waveform must be one of "
-                                         f"{', '.join(WAVEFORMS)}, got {wave!r}")
-                plist.append(Phase(pname, topology(_required(ph, "topology", pw, source),
-                                                   f"{pw}.topology"), wave))
-            phases = tuple(plist) if len(plist) > 1 else (Phase("", plist[0].topology, plist[0].waveform),)
+        phases = ((Phase("", topology(entry["topology"], f"{where}.topology"), "sin"),) if "topology" in entry
+                  else _phases(entry["phases"], where, topology, source))
         if excitation.kind == "dc" and any(p.waveform != "sin" for p in phases):
             raise ParameterError(f"{source}: {where}.phases: a waveform needs excitation.kind = "
                                  "\"magnetizing\" (DC coils carry their currents as given)")
         bearings.append(BearingSpec(bname, position, phases))
+    return tuple(bearings)
 
-    sensors = tuple(_sensor(e, f"sensors[{k}]", source)
-                    for k, e in enumerate(_array(data, "sensors", source)))
-    for k, s in enumerate(sensors):
-        if any(o.name == s.name for o in sensors[:k]):
-            raise ParameterError(f"{source}: sensors[{k}].name {s.name!r} is used by an earlier sensor")
-    supports = tuple(_support(e, f"supports[{k}]", source)
-                     for k, e in enumerate(_array(data, "supports", source)))
-    for k, sup in enumerate(supports):
-        if any(o.name == sup.name for o in supports[:k]):
-            raise ParameterError(f"{source}: supports[{k}].name {sup.name!r} is used by an earlier support")
+
+def _phases(rawp: Any, where: str, topology: _TopologyResolver, source: str) -> tuple[Phase, ...]:
+    """A bearing's ``phases`` array; one phase is the bearing's one network (no name)."""
+    if not isinstance(rawp, list) or not rawp:
+        raise ParameterError(f"{source}: {where}.phases must be a non-empty array of tables")
+    plist: list[Phase] = []
+    for j, ph in enumerate(rawp):
+        pw = f"{where}.phases[{j}]"
+        if not isinstance(ph, Mapping):
+            raise ParameterError(f"{source}: {pw} must be a table")
+        check_keys(ph, _PHASE_KEYS, f"{pw}.", source)
+        pname = _identifier(ph.get("name", "ABCDEFGH"[j] if j < 8 else f"P{j}"), f"{pw}.name", source)
+        if any(p.name == pname for p in plist):
+            raise ParameterError(f"{source}: {pw}.name {pname!r} is used by an earlier phase")
+        wave = choice(ph.get("waveform", "sin"), f"{pw}.waveform", source, WAVEFORMS)
+        plist.append(Phase(pname, topology(required(ph, "topology", f"{pw}.", source), f"{pw}.topology"), wave))
+    return tuple(plist) if len(plist) > 1 else (Phase("", plist[0].topology, plist[0].waveform),)
+
+
+def _unique(entries: tuple, key: str, what: str, source: str) -> tuple:
+    """``entries`` (sensors or supports), refusing a name used twice."""
+    for k, e in enumerate(entries):
+        if any(o.name == e.name for o in entries[:k]):
+            raise ParameterError(f"{source}: {key}[{k}].name {e.name!r} is used by an earlier {what}")
+    return entries
+
+
+def _check_planes(rotor: Rotor, bearings: tuple[BearingSpec, ...], sensors: tuple[SensorPlane, ...],
+                  source: str) -> None:
+    """A rigid rotor needs two sensor planes at two heights; a point mass one bearing, one plane at most."""
     if rotor.I_xx is not None:
         if len(sensors) != 2:
             raise ParameterError(f"{source}: sensors: a rigid rotor (4 DOF) needs exactly two sensor "
@@ -423,21 +450,13 @@ def parse_machine(data: Mapping[str, Any], source: str = "<machine>", base: Path
         if sensors[0].position == sensors[1].position:
             raise ParameterError(f"{source}: sensors[1].position equals sensors[0].position: two "
                                  "planes at one height cannot tell tilt from translation")
-    else:
-        if len(bearings) != 1:
-            raise ParameterError(f"{source}: bearings: a point-mass rotor (no rotor.I_xx, I_yy) carries "
-                                 f"exactly one bearing, got {len(bearings)}")
-        if len(sensors) > 1:
-            raise ParameterError(f"{source}: sensors: a point-mass rotor has at most one sensor plane, "
-                                 f"got {len(sensors)}")
-    names = [b.name for b in bearings] + [s.name for s in supports] + [s.name for s in sensors]
-    for n in names:
-        if names.count(n) > 1:
-            raise ParameterError(f"{source}: the name {n!r} is used by more than one bearing, sensor or "
-                                 "support (names prefix the parameters)")
-    return Machine(name=name, description=description, source=source, kind="machine", rotor=rotor,
-                   bearings=tuple(bearings), sensors=sensors, supports=supports,
-                   excitation=excitation, sha256=sha256, includes=tuple(sorted(includes.items())))
+        return
+    if len(bearings) != 1:
+        raise ParameterError(f"{source}: bearings: a point-mass rotor (no rotor.I_xx, I_yy) carries "
+                             f"exactly one bearing, got {len(bearings)}")
+    if len(sensors) > 1:
+        raise ParameterError(f"{source}: sensors: a point-mass rotor has at most one sensor plane, "
+                             f"got {len(sensors)}")
 
 
 def _from_topology(data: Mapping[str, Any], source: str, sha256: str) -> Machine:
@@ -457,7 +476,7 @@ def _from_topology(data: Mapping[str, Any], source: str, sha256: str) -> Machine
     if not isinstance(rot, Mapping):
         raise ParameterError(f"{source}: rotor must be a table")
     check_keys(rot, {"mass"}, "rotor.", source)
-    mass = in_range(_positive(_required(rot, "mass", "rotor", source), "rotor.mass", source), "rotor.mass", source)
+    mass = in_range(_positive(required(rot, "mass", "rotor.", source), "rotor.mass", source), "rotor.mass", source)
     top = parse_topology(rest, source=source)
     bearing = BearingSpec(top.name if top.name.isidentifier() else "bearing", 0.0,
                           (Phase("", top, "sin"),))
@@ -475,7 +494,7 @@ def _inline(value: Mapping[str, Any], source: str, default_name: str) -> Topolog
 
 def _rotor(rot: Mapping[str, Any], source: str) -> Rotor:
     check_keys(rot, _ROTOR_KEYS, "rotor.", source)
-    mass = in_range(_positive(_required(rot, "mass", "rotor", source), "rotor.mass", source), "rotor.mass", source)
+    mass = in_range(_positive(required(rot, "mass", "rotor.", source), "rotor.mass", source), "rotor.mass", source)
     if ("I_xx" in rot) != ("I_yy" in rot):
         raise ParameterError(f"{source}: rotor: give both I_xx and I_yy (a rigid rotor) or neither "
                              "(a point mass)")
@@ -486,10 +505,7 @@ def _rotor(rot: Mapping[str, Any], source: str) -> Rotor:
         return Rotor(mass=mass)
     ixx = in_range(_positive(rot["I_xx"], "rotor.I_xx", source), "rotor.I_xx", source)
     iyy = in_range(_positive(rot["I_yy"], "rotor.I_yy", source), "rotor.I_yy", source)
-    izz = number(rot.get("I_zz", 0.0), "rotor.I_zz", source)
-    if izz < 0:
-        raise ParameterError(f"{source}: rotor.I_zz must not be negative, got {izz!r}")
-    izz = in_range(izz, "rotor.I_zz", source, "machine.rotor.I_zz")
+    izz = in_range(nonnegative(rot.get("I_zz", 0.0), "rotor.I_zz", source), "rotor.I_zz", source, "machine.rotor.I_zz")
     spin = in_range(number(rot.get("spin", 0.0), "rotor.spin", source), "rotor.spin", source)
     return Rotor(mass=mass, I_xx=ixx, I_yy=iyy, I_zz=izz, spin=spin)
 
@@ -508,7 +524,7 @@ def _excitation(value: Any, source: str) -> Excitation:
         raise ParameterError(f"{source}: excitation.kind must be \"dc\" or \"magnetizing\", got {kind!r}")
     vals = {}
     for key in ("w", "slip", "tau_r", "tau_mag", "pole_pairs"):
-        vals[key] = in_range(_positive(_required(value, key, "excitation", source), f"excitation.{key}", source),
+        vals[key] = in_range(_positive(required(value, key, "excitation.", source), f"excitation.{key}", source),
                              f"excitation.{key}", source)
     if vals["slip"] >= 1:
         raise ParameterError(f"{source}: excitation.slip must be below 1, got {vals['slip']!r}")
@@ -519,8 +535,8 @@ def _sensor(entry: Any, where: str, source: str) -> SensorPlane:
     if not isinstance(entry, Mapping):
         raise ParameterError(f"{source}: {where} must be a table")
     check_keys(entry, _SENSOR_KEYS, f"{where}.", source)
-    name = _identifier(_required(entry, "name", where, source), f"{where}.name", source)
-    return SensorPlane(name, in_range(number(_required(entry, "position", where, source), f"{where}.position", source),
+    name = _identifier(required(entry, "name", f"{where}.", source), f"{where}.name", source)
+    return SensorPlane(name, in_range(number(required(entry, "position", f"{where}.", source), f"{where}.position", source),
                                       f"{where}.position", source, "position"))
 
 
@@ -529,31 +545,8 @@ def _support(entry: Any, where: str, source: str) -> Support:
         raise ParameterError(f"{source}: {where} must be a table")
     check_keys(entry, _SUPPORT_KEYS, f"{where}.", source)
     name = _identifier(entry.get("name", f"support{where[9:-1]}"), f"{where}.name", source)
-    pos = in_range(number(_required(entry, "position", where, source), f"{where}.position", source),
+    pos = in_range(number(required(entry, "position", f"{where}.", source), f"{where}.position", source),
                    f"{where}.position", source, "position")
-    k = number(entry.get("stiffness", 0.0), f"{where}.stiffness", source)
-    c = number(entry.get("damping", 0.0), f"{where}.damping", source)
-    for key, v in (("stiffness", k), ("damping", c)):
-        if v < 0:
-            raise ParameterError(f"{source}: {where}.{key} must not be negative, got {v!r}")
-        in_range(v, f"{where}.{key}", source, f"supports.{key}")
+    k, c = (in_range(nonnegative(entry.get(key, 0.0), f"{where}.{key}", source), f"{where}.{key}", source,
+                     f"supports.{key}") for key in ("stiffness", "damping"))
     return Support(name, pos, k, c)
-
-
-def _array(data: Mapping[str, Any], key: str, source: str) -> list:
-    value = data.get(key, [])
-    if not isinstance(value, list):
-        raise ParameterError(f"{source}: {key} must be an array of tables ([[{key}]])")
-    return value
-
-
-def _required(tbl: Mapping[str, Any], key: str, where: str, source: str) -> Any:
-    if key not in tbl:
-        raise ParameterError(f"{source}: missing key {where}.{key}")
-    return tbl[key]
-
-
-
-
-
-

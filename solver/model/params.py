@@ -26,7 +26,8 @@ from typing import Any, Mapping
 import numpy as np
 
 from mancal.errors import ParameterError, ParameterWarning
-from mancal.model.tomlfile import check_keys as _check_keys, number as _number, read_toml, resolve_file, table as _table
+from mancal.model.tomlfile import check_keys as _check_keys, number as _number, read_toml, required, resolve_file
+from mancal.model.tomlfile import table as _table
 from mancal.linalg.weights import check_weight
 from mancal.model.plausibility import MATRIX_ENTRY_LIMIT, check_range, check_spin_inertia
 
@@ -467,10 +468,10 @@ def _parse_motor_bearing(data, source, name, description) -> MotorBearingParamet
     for table_name, schema in _MOTOR_BEARING_SCHEMA.items():
         table = _table(data, table_name, source)
         _check_keys(table, set(schema), f"{table_name}.", source)
-        for key, (required, rule) in schema.items():
+        for key, (needed, rule) in schema.items():
             full = f"{table_name}.{key}"
             if key not in table:
-                if required:
+                if needed:
                     raise ParameterError(f"{source}: missing key {full}")
                 continue
             value = _number(table[key], full, source)
@@ -539,9 +540,7 @@ def _parse_matrix_system(data, source, name, description, kind) -> MatrixSystemP
         _check_keys(table, {"A21", "A22", "B2"}, f"{table_name}.", source)
         mats = {}
         for key in ("A21", "A22", "B2"):
-            if key not in table:
-                raise ParameterError(f"{source}: missing key {table_name}.{key}")
-            mats[key] = _matrix(table[key], f"{table_name}.{key}", source)
+            mats[key] = _matrix(required(table, key, f"{table_name}.", source), f"{table_name}.{key}", source)
         p = mats["A21"].shape[0]
         for key in ("A21", "A22"):
             if mats[key].shape != (p, p):
@@ -553,11 +552,8 @@ def _parse_matrix_system(data, source, name, description, kind) -> MatrixSystemP
         B = np.vstack([np.zeros((p, m)), mats["B2"]])
     else:
         _check_keys(table, {"A", "B"}, f"{table_name}.", source)
-        for key in ("A", "B"):
-            if key not in table:
-                raise ParameterError(f"{source}: missing key {table_name}.{key}")
-        A = _matrix(table["A"], f"{table_name}.A", source)
-        B = _matrix(table["B"], f"{table_name}.B", source)
+        A, B = (_matrix(required(table, key, f"{table_name}.", source), f"{table_name}.{key}", source)
+                for key in ("A", "B"))
         if A.shape[0] != A.shape[1]:
             raise ParameterError(f"{source}: {table_name}.A must be square, got {A.shape}")
         if B.shape[0] != A.shape[0]:

@@ -14,8 +14,8 @@ from typing import Any, Callable, Mapping
 from mancal.errors import ParameterError, ParameterWarning
 from mancal.model.plausibility import check_range
 
-__all__ = ["MAX_FILE_BYTES", "resolve_file", "read_toml", "check_keys", "table", "number", "positive", "string",
-           "identifier", "in_range"]
+__all__ = ["MAX_FILE_BYTES", "resolve_file", "read_toml", "check_keys", "table", "required", "array", "number",
+           "positive", "nonnegative", "whole", "numbers", "boolean", "choice", "string", "identifier", "in_range"]
 
 #: Largest input file read (1 MiB): parameter and topology files are a few kB.
 MAX_FILE_BYTES = 1 << 20
@@ -93,19 +93,76 @@ def check_keys(data: Mapping[str, Any], allowed: set[str], where: str, source: s
                              f"allowed: {', '.join(sorted(allowed))}")
 
 
-def table(data: Mapping[str, Any], name: str, source: str) -> Mapping[str, Any]:
-    """The table ``[name]`` of a document, required.
+def table(data: Mapping[str, Any], name: str, source: str, required: bool = True,
+          where: str = "") -> Mapping[str, Any]:
+    """The table ``[name]`` of a document (or of the table ``where`` names).
+
+    Parameters
+    ----------
+    data : mapping
+        The document or the enclosing table.
+    name : str
+        The table's key.
+    source : str
+        The file, first in every message.
+    required : bool
+        Refuse a missing table; otherwise a missing table is an empty one.
+    where : str
+        The enclosing table's key with its dot (``"constraints."``), for the messages.
 
     Examples
     --------
     >>> table({"rotor": {"m": 1.0}}, "rotor", "f.toml")
     {'m': 1.0}
+    >>> table({}, "plots", "f.toml", required=False)
+    {}
+    >>> try:
+    ...     table({"zone": 3}, "zone", "f.toml", where="constraints.")
+    ... except ParameterError as exc:
+    ...     print(exc)
+    f.toml: constraints.zone must be a table
     """
     if name not in data:
-        raise ParameterError(f"{source}: missing table [{name}]")
+        if required:
+            raise ParameterError(f"{source}: missing table [{where}{name}]")
+        return {}
     if not isinstance(data[name], Mapping):
-        raise ParameterError(f"{source}: {name} must be a table")
+        raise ParameterError(f"{source}: {where}{name} must be a table")
     return data[name]
+
+
+def required(data: Mapping[str, Any], key: str, where: str, source: str) -> Any:
+    """The value of a required ``key`` of a table, named as ``where + key`` when missing.
+
+    Examples
+    --------
+    >>> required({"gap": 5e-4}, "gap", "magnetic.", "f.toml")
+    0.0005
+    >>> try:
+    ...     required({}, "mass", "rotor.", "f.toml")
+    ... except ParameterError as exc:
+    ...     print(exc)
+    f.toml: missing key rotor.mass
+    """
+    if key not in data:
+        raise ParameterError(f"{source}: missing key {where}{key}")
+    return data[key]
+
+
+def array(data: Mapping[str, Any], key: str, source: str) -> list:
+    """The array of tables ``[[key]]`` of a document (empty when absent).
+
+    Examples
+    --------
+    >>> array({"sensors": [{"name": "s"}]}, "sensors", "f.toml")
+    [{'name': 's'}]
+    >>> array({}, "supports", "f.toml")
+    []
+    """
+    value = data.get(key, [])
+    if not isinstance(value, list):
+        raise ParameterError(f"{source}: {key} must be an array of tables ([[{key}]])")
+    return value
 
 
 def number(value: Any, key: str, source: str) -> float:
@@ -169,6 +226,96 @@ def positive(value: Any, key: str, source: str) -> float:
     value = number(value, key, source)
     if value <= 0:
         raise ParameterError(f"{source}: {key} must be positive, got {value!r}")
+    return value
+
+
+def nonnegative(value: Any, key: str, source: str) -> float:
+    """``value`` as a finite float that is not negative, naming ``key``.
+
+    Examples
+    --------
+    >>> nonnegative(0, "supports[0].damping", "f.toml")
+    0.0
+    """
+    value = number(value, key, source)
+    if value < 0:
+        raise ParameterError(f"{source}: {key} must not be negative, got {value!r}")
+    return value
+
+
+def whole(value: Any, key: str, source: str, low: int = 0, high: int | None = None) -> int:
+    """``value`` as a whole number in ``low..high`` (an integral float such as ``1e5`` counts).
+
+    Booleans and fractional numbers are refused, naming ``key``.
+
+    Examples
+    --------
+    >>> whole(1e5, "scenarios.count", "f.toml", 1)
+    100000
+    >>> try:
+    ...     whole(2.5, "scenarios.chunk_size", "f.toml", 1, 1000)
+    ... except ParameterError as exc:
+    ...     print(exc)
+    f.toml: scenarios.chunk_size must be a whole number in 1..1000, got 2.5
+    """
+    bound = f"in {low}..{high}" if high is not None else f">= {low}"
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) \
+            or value != int(value) or value < low or (high is not None and value > high):
+        raise ParameterError(f"{source}: {key} must be a whole number {bound}, got {value!r}")
+    return int(value)
+
+
+def numbers(value: Any, key: str, source: str, count: int | None = None) -> tuple[float, ...]:
+    """``value`` as a non-empty list of finite numbers (``count`` of them when given).
+
+    Examples
+    --------
+    >>> numbers([1, 2.5], "bounds.kd", "f.toml", 2)
+    (1.0, 2.5)
+    >>> try:
+    ...     numbers([1.0], "bounds.kd", "f.toml", 2)
+    ... except ParameterError as exc:
+    ...     print(exc)
+    f.toml: bounds.kd must have 2 entries, got 1
+    """
+    if not isinstance(value, (list, tuple)):
+        raise ParameterError(f"{source}: {key} must be a list of numbers, got {value!r}")
+    if not value:
+        raise ParameterError(f"{source}: {key} is empty: give a list of numbers")
+    out = tuple(number(v, f"{key}[{i}]", source) for i, v in enumerate(value))
+    if count is not None and len(out) != count:
+        raise ParameterError(f"{source}: {key} must have {count} entries, got {len(out)}")
+    return out
+
+
+def boolean(value: Any, key: str, source: str) -> bool:
+    """``value`` if it is ``true`` or ``false`` (numbers and strings refused), naming ``key``.
+
+    Examples
+    --------
+    >>> boolean(False, "design.continuous_reference", "f.toml")
+    False
+    """
+    if not isinstance(value, bool):
+        raise ParameterError(f"{source}: {key} must be true or false, got {value!r}")
+    return value
+
+
+def choice(value: Any, key: str, source: str, choices: tuple[str, ...]) -> str:
+    """``value`` if it is one of the strings ``choices``, naming ``key`` and the choices otherwise.
+
+    Examples
+    --------
+    >>> choice("x0", "figures.cost", "f.toml", ("x0", "trace"))
+    'x0'
+    >>> try:
+    ...     choice("h2", "figures.cost", "f.toml", ("x0", "trace"))
+    ... except ParameterError as exc:
+    ...     print(exc)
+    f.toml: figures.cost must be one of x0, trace, got 'h2'
+    """
+    if not isinstance(value, str) or value not in choices:
+        raise ParameterError(f"{source}: {key} must be one of {', '.join(choices)}, got {value!r}")
     return value
 
 

@@ -75,7 +75,7 @@ from typing import Any, Mapping
 
 from mancal.errors import ParameterError
 from mancal.model.tomlfile import check_keys as _check_keys, number as _number, read_toml, resolve_file, table as _table
-from mancal.model.tomlfile import identifier as _identifier, in_range, positive as _positive, string as _string
+from mancal.model.tomlfile import identifier as _identifier, in_range, positive as _positive, required, string as _string
 
 __all__ = [
     "IronPath", "Pole", "Coil", "Topology",
@@ -319,9 +319,9 @@ def parse_topology(data: Mapping[str, Any], source: str = "<topology>") -> Topol
     _check_keys(mag, _MAGNETIC_KEYS, "magnetic.", source)
     # Every value within the range where the model means something (plausibility.BEARING_RANGES):
     # a gap of 1e300 m or 1e200 turns derives a model of zeros or overflows.
-    gap = in_range(_positive(_required(mag, "gap", "magnetic.", source), "magnetic.gap", source),
+    gap = in_range(_positive(required(mag, "gap", "magnetic.", source), "magnetic.gap", source),
                    "magnetic.gap", source)
-    b_sat = in_range(_positive(_required(mag, "B_sat", "magnetic.", source), "magnetic.B_sat", source),
+    b_sat = in_range(_positive(required(mag, "B_sat", "magnetic.", source), "magnetic.B_sat", source),
                      "magnetic.B_sat", source)
     mu0 = in_range(_positive(mag.get("mu0", MU0), "magnetic.mu0", source), "magnetic.mu0", source)
     leakage = in_range(_at_least_one(mag.get("leakage_factor", 1.0), "magnetic.leakage_factor", source),
@@ -358,7 +358,7 @@ def _coils(data: Mapping[str, Any], inputs: tuple[str, ...], source: str) -> tup
         if not isinstance(entry, Mapping):
             raise ParameterError(f"{source}: {where} must be a table")
         _check_keys(entry, _COIL_KEYS, f"{where}.", source)
-        name = _string(_required(entry, "name", f"{where}.", source), f"{where}.name", source)
+        name = _string(required(entry, "name", f"{where}.", source), f"{where}.name", source)
         if not name:
             raise ParameterError(f"{source}: {where}.name must not be empty")
         if any(c.name == name for c in coils):
@@ -389,21 +389,21 @@ def _poles(data: Mapping[str, Any], coil_names: set[str], source: str) -> tuple[
         if not isinstance(entry, Mapping):
             raise ParameterError(f"{source}: {where} must be a table")
         _check_keys(entry, _POLE_KEYS, f"{where}.", source)
-        angle = in_range(_number(_required(entry, "angle", f"{where}.", source), f"{where}.angle", source),
+        angle = in_range(_number(required(entry, "angle", f"{where}.", source), f"{where}.angle", source),
                          f"{where}.angle", source, "poles.angle")
         for j, other in enumerate(poles):
             # Two poles on one axis would occupy the same stator slot: a typing error, not a design.
             if abs((angle - other.angle + 180.0) % 360.0 - 180.0) < 1e-9:
                 raise ParameterError(f"{source}: {where}.angle {angle} coincides with poles[{j}].angle")
-        area = in_range(_positive(_required(entry, "area", f"{where}.", source), f"{where}.area", source),
+        area = in_range(_positive(required(entry, "area", f"{where}.", source), f"{where}.area", source),
                         f"{where}.area", source, "poles.area")
-        turns = in_range(_positive(_required(entry, "turns", f"{where}.", source), f"{where}.turns", source),
+        turns = in_range(_positive(required(entry, "turns", f"{where}.", source), f"{where}.turns", source),
                          f"{where}.turns", source, "poles.turns")
-        coil = _string(_required(entry, "coil", f"{where}.", source), f"{where}.coil", source)
+        coil = _string(required(entry, "coil", f"{where}.", source), f"{where}.coil", source)
         if coil not in coil_names:
             raise ParameterError(f"{source}: {where}.coil {coil!r} is not a coil "
                                  f"(coils: {', '.join(sorted(coil_names))})")
-        polarity = _required(entry, "polarity", f"{where}.", source)
+        polarity = required(entry, "polarity", f"{where}.", source)
         if isinstance(polarity, bool) or polarity not in (1, -1):
             raise ParameterError(f"{source}: {where}.polarity must be 1 or -1, got {polarity!r}")
         iron = _iron(entry["iron"], f"{where}.iron", source) if "iron" in entry else None
@@ -416,19 +416,13 @@ def _iron(value: Any, where: str, source: str) -> IronPath:
     if not isinstance(value, Mapping):
         raise ParameterError(f"{source}: {where} must be a table with length, area, mu_r")
     _check_keys(value, _IRON_KEYS, f"{where}.", source)
-    length = in_range(_positive(_required(value, "length", f"{where}.", source), f"{where}.length", source),
+    length = in_range(_positive(required(value, "length", f"{where}.", source), f"{where}.length", source),
                       f"{where}.length", source, "iron.length")
-    area = in_range(_positive(_required(value, "area", f"{where}.", source), f"{where}.area", source),
+    area = in_range(_positive(required(value, "area", f"{where}.", source), f"{where}.area", source),
                     f"{where}.area", source, "iron.area")
-    mu_r = in_range(_at_least_one(_required(value, "mu_r", f"{where}.", source), f"{where}.mu_r", source),
+    mu_r = in_range(_at_least_one(required(value, "mu_r", f"{where}.", source), f"{where}.mu_r", source),
                     f"{where}.mu_r", source, "iron.mu_r")
     return IronPath(length=length, area=area, mu_r=mu_r)
-
-
-def _required(table: Mapping[str, Any], key: str, where: str, source: str) -> Any:
-    if key not in table:
-        raise ParameterError(f"{source}: missing key {where}{key}")
-    return table[key]
 
 
 def _at_least_one(value: Any, key: str, source: str) -> float:
