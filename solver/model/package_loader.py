@@ -20,7 +20,7 @@ import numpy as np
 
 from mancal.errors import ArgumentError, ParameterError
 from mancal.model.plausibility import BEARING_RANGES, RANGES, check_range
-from mancal.model.tomlfile import in_range
+from mancal.model.tomlfile import boolean, in_range
 
 __all__ = [
     "FORMAT", "MANIFEST", "BEARING_FUNCTIONS", "ModelPackage", "PackageBearing", "load_model_package",
@@ -491,6 +491,50 @@ def _bearing(entry: Any, k: int, pars: tuple[str, ...], inputs: tuple[str, ...],
         control=control)
 
 
+def _read_manifest(path: str | Path) -> tuple[Path, str, dict]:
+    """``(folder, how messages name it, manifest)`` of a model package: the folder's manifest read
+    as JSON of this format with every required key, the folder resolved."""
+    shown = str(path)
+    folder = Path(path)
+    if not folder.exists():
+        raise ParameterError(f"model package {shown!r} does not exist")
+    if not folder.is_dir():
+        raise ParameterError(f"model package {shown!r} is not a folder")
+    folder = folder.resolve()
+    src = f"model package {shown!r}"
+    mpath = folder / MANIFEST
+    if not mpath.is_file():
+        # Worded for --system, where a folder may also have been meant as a parameter file.
+        raise ParameterError(f"{shown!r} is a directory, not a TOML file, and not a model package: no {MANIFEST} "
+                             "(a package is written by mancal derive --topology FILE --out DIR)")
+    try:
+        raw = mpath.read_bytes()
+        if len(raw) > _MAX_MANIFEST_BYTES:
+            raise ParameterError(f"{src}: {MANIFEST} has {len(raw)} bytes, more than a manifest has")
+        manifest = json.loads(raw.decode("utf-8"))
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise ParameterError(f"{src}: {MANIFEST} is not readable JSON ({exc})") from None
+    if not isinstance(manifest, dict):
+        raise ParameterError(f"{src}: {MANIFEST} must hold a JSON object")
+    if manifest.get("format") != FORMAT:
+        raise ParameterError(f"{src}: {MANIFEST} format is {manifest.get('format')!r}; this mancal reads {FORMAT!r}")
+    missing = [k for k in _REQUIRED_KEYS if k not in manifest]
+    if missing:
+        raise ParameterError(f"{src}: {MANIFEST} lacks the key(s) {', '.join(missing)}")
+    return folder, src, manifest
+
+
+def _omega_parameter(manifest: Mapping[str, Any], pars: tuple[str, ...], src: str) -> str:
+    """The electrical-frequency parameter (rad/s) of a time-periodic package."""
+    exc_ = manifest.get("excitation") or {}
+    fallback = next((k for k in ("w", "excitation.w") if k in pars), None)
+    omega = exc_.get("omega", fallback) if isinstance(exc_, Mapping) else fallback
+    if omega not in pars:
+        raise ParameterError(f"{src}: a time-periodic package needs excitation.omega naming its "
+                             "electrical-frequency parameter (rad/s)")
+    return omega
+
+
 def load_model_package(path: str | Path) -> ModelPackage:
     """Read, verify and import a model package folder.
 
@@ -527,33 +571,7 @@ def load_model_package(path: str | Path) -> ModelPackage:
     ...     print(str(exc).split(": ", 1)[1][:60])
     numpy_model.py does not match its sha256 in manifest.json (e
     """
-    shown = str(path)
-    folder = Path(path)
-    if not folder.exists():
-        raise ParameterError(f"model package {shown!r} does not exist")
-    if not folder.is_dir():
-        raise ParameterError(f"model package {shown!r} is not a folder")
-    folder = folder.resolve()
-    src = f"model package {shown!r}"
-    mpath = folder / MANIFEST
-    if not mpath.is_file():
-        # Worded for --system, where a folder may also have been meant as a parameter file.
-        raise ParameterError(f"{shown!r} is a directory, not a TOML file, and not a model package: no {MANIFEST} "
-                             "(a package is written by mancal derive --topology FILE --out DIR)")
-    try:
-        raw = mpath.read_bytes()
-        if len(raw) > _MAX_MANIFEST_BYTES:
-            raise ParameterError(f"{src}: {MANIFEST} has {len(raw)} bytes, more than a manifest has")
-        manifest = json.loads(raw.decode("utf-8"))
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise ParameterError(f"{src}: {MANIFEST} is not readable JSON ({exc})") from None
-    if not isinstance(manifest, dict):
-        raise ParameterError(f"{src}: {MANIFEST} must hold a JSON object")
-    if manifest.get("format") != FORMAT:
-        raise ParameterError(f"{src}: {MANIFEST} format is {manifest.get('format')!r}; this mancal reads {FORMAT!r}")
-    missing = [k for k in _REQUIRED_KEYS if k not in manifest]
-    if missing:
-        raise ParameterError(f"{src}: {MANIFEST} lacks the key(s) {', '.join(missing)}")
+    folder, src, manifest = _read_manifest(path)
     # Every hashed file first, so that an edited file is named before anything is run; the
     # module runs from the bytes whose hash matched.
     files = manifest["files"]
@@ -578,17 +596,8 @@ def load_model_package(path: str | Path) -> ModelPackage:
         raise ParameterError(f"{src}: {MANIFEST} weights must have Q and R")
     Q = weight_matrix(weights["Q"], "weights.Q", len(states), False, src)
     R = weight_matrix(weights["R"], "weights.R", len(inputs), True, src)
-    time_periodic = manifest["time_periodic"]
-    if not isinstance(time_periodic, bool):
-        raise ParameterError(f"{src}: {MANIFEST} time_periodic must be true or false")
-    omega = None
-    if time_periodic:
-        exc_ = manifest.get("excitation") or {}
-        fallback = next((k for k in ("w", "excitation.w") if k in pars), None)
-        omega = exc_.get("omega", fallback) if isinstance(exc_, Mapping) else fallback
-        if omega not in pars:
-            raise ParameterError(f"{src}: a time-periodic package needs excitation.omega naming its "
-                                 "electrical-frequency parameter (rad/s)")
+    time_periodic = boolean(manifest["time_periodic"], f"{MANIFEST} time_periodic", src)
+    omega = _omega_parameter(manifest, pars, src) if time_periodic else None
     if not isinstance(manifest["bearings"], list):
         raise ParameterError(f"{src}: {MANIFEST} bearings must be a list")
     bearings = tuple(_bearing(b, k, pars, inputs, module, src) for k, b in enumerate(manifest["bearings"]))
