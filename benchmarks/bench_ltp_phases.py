@@ -12,8 +12,8 @@ from mancal.loop.spec import design_from_spec, load_spec
 def main() -> None:
     base = replace(load_spec("proto-pd-current-ltp"), continuous_reference=False)
     walls = {}
-    for phases in (0, base.current["phases"]):
-        spec = replace(base, current={**base.current, "phases": phases})
+    for phases in (0, base.current.phases):
+        spec = replace(base, current=replace(base.current, phases=phases))
         t = time.perf_counter()
         res = design_from_spec(spec, penalties=False, simulate_check=False)
         walls[phases] = time.perf_counter() - t

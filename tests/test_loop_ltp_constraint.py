@@ -222,7 +222,7 @@ def test_ltp_current_design_keeps_i0_on_ltp_and_nonlinear(system):
     from mancal.simulation.realistic import simulate_realistic
 
     spec = load_spec("proto-pd-current-ltp")
-    assert spec.current["models"] == ("lti", "ltp") and spec.current["verify_model"] == "nonlinear"
+    assert spec.current.models == ("lti", "ltp") and spec.current.verify_model == "nonlinear"
     spec = replace(spec, continuous_reference=False)
     res = design_from_spec(spec, penalties=False, simulate_check=False)
     assert res.ok
@@ -282,7 +282,7 @@ def test_spec_model_lists():
 
     base = {"controller": {"form": "filtered-pd"}, "design": {"x0": [1e-4] + [0.0] * 7}}
     t = spec_from_dict({**base, "constraints": {"current": {"model": ["both", "nonlinear"]}}}).current
-    assert t["models"] == ("lti", "ltp", "nonlinear") and t["nonlinear_horizon_s"] == t["ltp_horizon_s"]
+    assert t.models == ("lti", "ltp", "nonlinear") and t.nonlinear_horizon_s == t.ltp_horizon_s
     with pytest.raises(ParameterError, match="constraints.current.model"):
         spec_from_dict({**base, "constraints": {"current": {"model": ["ltp", "floquet"]}}})
 

@@ -126,7 +126,7 @@ def test_spec_phase_keys():
     base = {"controller": {"form": "filtered-pd", "tied": "axes", "tau": 1e-4, "initial": [-11155.7, -21.733]},
             "design": {"x0": [1e-4, 0, 0, 0, 0, 0, 0, 0]}}
     ok = spec_from_dict({**base, "constraints": {"current": {"model": "both", "phases": 8}}})
-    assert ok.current["phases"] == 8 and ok.current["verify_phases"] == 64
+    assert ok.current.phases == 8 and ok.current.verify_phases == 64
     for key, bad in (("phases", -1), ("phases", 2.5), ("verify_phases", 0)):
         with pytest.raises(ParameterError, match=f"constraints.current.{key}"):
             spec_from_dict({**base, "constraints": {"current": {"model": "both", key: bad}}})
@@ -137,7 +137,7 @@ def test_shipped_ltp_design_keeps_i0_at_every_start_phase(system):
     from mancal.simulation.fast_realistic import FastRealisticLoop
 
     spec = replace(load_spec("proto-pd-current-ltp"), continuous_reference=False)
-    assert spec.current["phases"] >= 1
+    assert spec.current.phases >= 1
     res = design_from_spec(spec, penalties=False, simulate_check=False)
     assert res.ok
     d = res.to_dict()

@@ -20,18 +20,19 @@ from __future__ import annotations
 
 import math
 import time
-from typing import Any, Callable, Mapping
+from typing import Any, Callable, Mapping, cast
 
 import numpy as np
 
-from mancal.loop.phase_grid import ripple_period
 from mancal.errors import ArgumentError, NumericalError
+from mancal.loop.constraint_specs import CurrentLimitSpec, GapLimitSpec, OutputLimitSpec
+from mancal.loop.phase_grid import ripple_period
 
 __all__ = ["ltp_tables", "limit_values", "simulated_peaks", "peak_ratios", "simulation_check", "tighten_ltp_rows"]
 
 
-def ltp_tables(spec: Any) -> list[tuple[str, Mapping[str, Any]]]:
-    """The spec's limit tables (``current``, ``gap``) that hold on the time-periodic model.
+def ltp_tables(spec: Any) -> list[tuple[str, OutputLimitSpec]]:
+    """The spec's limits (``current``, ``gap``) that hold on a time-varying model (LTP, nonlinear).
 
     Examples
     --------
@@ -40,21 +41,19 @@ def ltp_tables(spec: Any) -> list[tuple[str, Mapping[str, Any]]]:
     >>> ltp_tables(load_spec("proto-pd"))
     []
     """
-    return [(k, t) for k, t in (("current", spec.current), ("gap", spec.gap))
-            if t is not None and tuple(t.get("models", ("lti",))) != ("lti",)]
+    return [(k, t) for k, t in (("current", spec.current), ("gap", spec.gap)) if t is not None and t.time_varying]
 
 
 def limit_values(setup: Any) -> dict[str, float]:
     """The spec's physical limit of each kind (A for the currents, m for the gap)."""
     out = {}
     for kind, t in ltp_tables(setup.spec):
-        if kind == "current":
-            lim = t.get("limit")
-            out[kind] = float(setup.system.parameters.I_0) if lim is None else float(lim)
+        if isinstance(t, CurrentLimitSpec):
+            out[kind] = t.amperes(setup.system, setup.spec.source)
         else:
             from mancal.simulation.simulate import physical_limits
 
-            out[kind] = float(t["fraction"] * physical_limits(setup.system, contact="axis").gap)
+            out[kind] = float(cast(GapLimitSpec, t).fraction * physical_limits(setup.system, contact="axis").gap)
     return out
 
 
@@ -128,10 +127,10 @@ def simulation_check(setup: Any, ctl: Any) -> dict:
     """The LTI, LTP and nonlinear realistic-loop simulations from the initial points of the
     limits on the time-periodic model, over twice the LTP horizon: the check SPEC 9.3 asks for
     (there is no proof after the horizon, nor on the nonlinear model)."""
-    t_end = 2.0 * max(max(t["ltp_horizon_s"], t["nonlinear_horizon_s"]) for _, t in ltp_tables(setup.spec))
+    t_end = 2.0 * max(max(t.ltp_horizon_s, t.nonlinear_horizon_s) for _, t in ltp_tables(setup.spec))
     limits = limit_values(setup)
     t0 = time.perf_counter()
-    phases = max(int(t.get("verify_phases", 1)) for _, t in ltp_tables(setup.spec))
+    phases = max(t.verify_phases for _, t in ltp_tables(setup.spec))
     sims = simulated_peaks(setup, ctl, ("lti", "ltp", "nonlinear"), t_end, phases)
     models: dict[str, Any] = {}
     for model in ("lti", "ltp", "nonlinear"):
@@ -155,21 +154,20 @@ def tighten_ltp_rows(setup: Any, cons: Any, kinds: tuple[str, ...], make_control
     """Tighten the LTP rows until the simulation on each limit's ``verify_model`` keeps the
     spec's limit: ``scale <- scale / ratio * (1 - 2e-3)`` and redesign from the last point."""
     spec = setup.spec
-    tabs = [(k, t) for k, t in ltp_tables(spec) if t.get("verify_model", "none") != "none"]
+    tabs = [(k, t) for k, t in ltp_tables(spec) if t.verify_model != "none"]
     rounds: list[dict] = []
     if not tabs:
         return cons, rounds
     limits = {k: v for k, v in limit_values(setup).items() if k in dict(tabs)}
-    t_end = 2.0 * max(max(t["ltp_horizon_s"], t["nonlinear_horizon_s"]) for _, t in tabs)
-    max_rounds = max(int(t.get("verify_rounds", 6)) for _, t in tabs)
+    t_end = 2.0 * max(max(t.ltp_horizon_s, t.nonlinear_horizon_s) for _, t in tabs)
+    max_rounds = max(t.verify_rounds for _, t in tabs)
     while True:
         ratios: dict[str, float] = {}
         say(f"{spec.source}: tightening round {len(rounds) + 1}: simulating "
-            f"{', '.join(sorted({t['verify_model'] for _, t in tabs}))}")
+            f"{', '.join(sorted({t.verify_model for _, t in tabs}))}")
         for kind, t in tabs:
-            model = t["verify_model"]
-            sim = simulated_peaks(setup, make_controller(cons.theta), (model,), t_end,
-                                  int(t.get("verify_phases", 1)))[model]
+            model = t.verify_model
+            sim = simulated_peaks(setup, make_controller(cons.theta), (model,), t_end, t.verify_phases)[model]
             ratios[kind] = peak_ratios(sim, {kind: limits[kind]})[kind]
         rounds.append({"ltp_limit_scale": dict(setup.ltp_scale), "cost": cons.J,
                        "simulated_peak_over_limit": dict(ratios)})
@@ -177,7 +175,7 @@ def tighten_ltp_rows(setup: Any, cons: Any, kinds: tuple[str, ...], make_control
         if not bad:
             return cons, rounds
         if len(rounds) > max_rounds or any(not math.isfinite(r) for r in bad.values()):
-            names = ", ".join(f"{k} ({r:.4g} x its limit on {dict(tabs)[k]['verify_model']})" for k, r in bad.items())
+            names = ", ".join(f"{k} ({r:.4g} x its limit on {dict(tabs)[k].verify_model})" for k, r in bad.items())
             raise NumericalError(f"{spec.source}: the {names} is still over its limit after "
                                  f"{len(rounds) - 1} tightening rounds of the LTP rows")
         for k, r in bad.items():

@@ -3,10 +3,12 @@
 A spec names the controller form, its parametrization, the loop elements, the criterion, the
 constraints and the start; :func:`design_from_spec` runs the unconstrained design, the
 constrained one (when there are constraints), the continuous reference (for a sampled loop:
-what sampling and delay cost) and returns the controller with the results of CONTROLLER.md.
+what sampling and delay cost) and returns the controller, its results recorded under the keys of
+:meth:`mancal.loop.controller.Controller.to_dict` (the controller file, docs/reference/control.rst).
 
 File format (every table optional except ``[controller]``; unknown keys are refused, errors
-name the file and the key)::
+name the file and the key; the ``[constraints]`` tables are parsed by
+:mod:`mancal.loop.constraint_specs`)::
 
     system = "prototype"                  # default; --system overrides
     [controller]
@@ -66,8 +68,11 @@ import numpy as np
 
 from mancal.errors import ArgumentError, ParameterError
 from mancal.loop.augment import ControllerParametrization, augment_plant, decentralized_p, filtered_pd, pid
+from mancal.loop.constraint_specs import (CurrentLimitSpec, GapLimitSpec, OutputLimitSpec, ZoneSpec,
+                                          parse_constraints)
 from mancal.loop.elements import LoopSpec, loop_spec_from_dict
 from mancal.loop.simulation_check import ltp_tables, simulation_check, tighten_ltp_rows
+from mancal.model.tomlfile import boolean, check_keys, choice, numbers, positive, read_toml, resolve_file, table
 
 __all__ = ["ControllerSpec", "load_spec", "spec_from_dict", "shipped_specs", "design_from_spec", "SpecDesign",
            "tie_channels"]
@@ -75,7 +80,6 @@ __all__ = ["ControllerSpec", "load_spec", "spec_from_dict", "shipped_specs", "de
 DATA_DIR = Path(__file__).parent / "data" / "specs"
 FORMS = ("p", "filtered-pd", "pid", "pd2p")
 CRITERIA = ("trace", "x0", "lambda_max")
-ZONES = {"A": 3.0, "B": 4.0, "C": 5.0}
 
 
 @dataclass(frozen=True)
@@ -100,10 +104,10 @@ class ControllerSpec:
     criterion: str
     x0: tuple[float, ...] | None
     continuous_reference: bool
-    current: Mapping[str, Any] | None = field(default=None, repr=False)
-    gap: Mapping[str, Any] | None = field(default=None, repr=False)
-    zone: Mapping[str, Any] | None = field(default=None, repr=False)
-    bounds: Mapping[str, tuple[float | None, float | None]] = field(default_factory=dict, repr=False)
+    current: CurrentLimitSpec | None = field(default=None, repr=False)
+    gap: GapLimitSpec | None = field(default=None, repr=False)
+    zone: ZoneSpec | None = field(default=None, repr=False)
+    bounds: Mapping[str, tuple[float, float]] = field(default_factory=dict, repr=False)
 
     @property
     def constrained(self) -> bool:
@@ -142,37 +146,11 @@ def load_spec(spec: str | Path) -> ControllerSpec:
     --------
     >>> from mancal.loop.spec import load_spec
     >>> s = load_spec("proto-pd-current")
-    >>> s.current["set"], s.loop.digital.Ts
+    >>> s.current.set, s.loop.digital.Ts
     ('x0', 0.0001)
     """
-    from mancal.model.tomlfile import read_toml, resolve_file
-
     path, shown = resolve_file(spec, "controller spec", _shipped)
     return spec_from_dict(read_toml(path, shown, "controller spec"), shown)
-
-
-def _str(v: Any, key: str, src: str, choices: tuple[str, ...]) -> str:
-    if not isinstance(v, str) or v not in choices:
-        raise ParameterError(f"{src}: {key} must be one of {', '.join(choices)}, got {v!r}")
-    return v
-
-
-def _numbers(v: Any, key: str, src: str, n: int | None = None) -> tuple[float, ...]:
-    from mancal.model.tomlfile import number
-
-    if not isinstance(v, list) or not v:
-        raise ParameterError(f"{src}: {key} must be a list of numbers, got {v!r}")
-    out = tuple(number(x, f"{key}[{i}]", src) for i, x in enumerate(v))
-    if n is not None and len(out) != n:
-        raise ParameterError(f"{src}: {key} must have {n} entries, got {len(out)}")
-    return out
-
-
-def _table(data: Mapping[str, Any], key: str, src: str) -> Mapping[str, Any]:
-    v = data.get(key, {})
-    if not isinstance(v, Mapping):
-        raise ParameterError(f"{src}: {key} must be a table")
-    return v
 
 
 def spec_from_dict(data: Mapping[str, Any], source: str = "controller spec") -> ControllerSpec:
@@ -181,15 +159,13 @@ def spec_from_dict(data: Mapping[str, Any], source: str = "controller spec") -> 
     Examples
     --------
     >>> from mancal.loop.spec import spec_from_dict
-    >>> spec_from_dict({"controller": {"form": "filtered-pd"}, "constraints": {"zone": {"zone": "A"}}}).zone["peak"]
+    >>> spec_from_dict({"controller": {"form": "filtered-pd"}, "constraints": {"zone": {"zone": "A"}}}).zone.peak
     3.0
     >>> spec_from_dict({"controller": {"form": "lead"}})
     Traceback (most recent call last):
     ...
     mancal.errors.ParameterError: controller spec: controller.form must be one of p, filtered-pd, pid, pd2p, got 'lead'
     """
-    from mancal.model.tomlfile import check_keys, number, table
-
     src = source
     if not isinstance(data, Mapping):
         raise ParameterError(f"{src}: a controller spec is a TOML table")
@@ -197,136 +173,36 @@ def spec_from_dict(data: Mapping[str, Any], source: str = "controller spec") -> 
     system = data.get("system", "prototype")
     if not isinstance(system, str) or not system:
         raise ParameterError(f"{src}: system must be a system name or file, got {system!r}")
-    ctl = table(data, "controller", src)
+    form, tied, tau, initial, istate = _controller_table(table(data, "controller", src), src)
+    loop = loop_spec_from_dict(dict(table(data, "loop", src, required=False)), src, "loop")
+    des = table(data, "design", src, required=False)
+    check_keys(des, {"criterion", "x0", "continuous_reference"}, "design.", src)
+    x0 = None if "x0" not in des else numbers(des["x0"], "design.x0", src)
+    criterion = choice(des.get("criterion", "x0" if x0 is not None else "trace"), "design.criterion", src, CRITERIA)
+    if criterion == "x0" and x0 is None:
+        raise ParameterError(f"{src}: design.criterion x0 needs design.x0")
+    cref = boolean(des.get("continuous_reference", True), "design.continuous_reference", src)
+    cons = parse_constraints(table(data, "constraints", src, required=False), src, x0_given=x0 is not None,
+                             sampled=loop.digital is not None)
+    return ControllerSpec(source=src, system=system, form=form, tied=tied, tau=tau, initial=initial,
+                          initial_state=istate, loop=loop, criterion=criterion, x0=x0, continuous_reference=cref,
+                          current=cons.current, gap=cons.gap, zone=cons.zone, bounds=cons.bounds)
+
+
+def _controller_table(ctl: Mapping[str, Any], src: str) -> tuple[str, bool | str, float, tuple[float, ...] | None,
+                                                                 str]:
+    """``(form, tied, tau, initial, initial_state)`` of the ``[controller]`` table."""
     check_keys(ctl, {"form", "tied", "tau", "initial", "initial_state"}, "controller.", src)
-    form = _str(ctl.get("form", "filtered-pd"), "controller.form", src, FORMS)
+    form = choice(ctl.get("form", "filtered-pd"), "controller.form", src, FORMS)
     tied = ctl.get("tied", form == "pd2p")
     if not (isinstance(tied, bool) or tied == "axes"):
         raise ParameterError(f"{src}: controller.tied must be true, false or \"axes\", got {tied!r}")
     if form == "pd2p" and tied is not True:
         raise ParameterError(f"{src}: controller.tied of the pd2p form is true (one kp and one kd for every channel)")
-    tau = number(ctl.get("tau", 1e-4), "controller.tau", src)
-    if tau <= 0:
-        raise ParameterError(f"{src}: controller.tau must be > 0 (s), got {tau!r}")
-    initial = None if "initial" not in ctl else _numbers(ctl["initial"], "controller.initial", src)
-    istate = _str(ctl.get("initial_state", "settled"), "controller.initial_state", src, ("settled", "zero"))
-    loop_d = dict(_table(data, "loop", src))
-    try:
-        loop = loop_spec_from_dict(loop_d, src, "loop")
-    except ParameterError:
-        raise
-    des = _table(data, "design", src)
-    check_keys(des, {"criterion", "x0", "continuous_reference"}, "design.", src)
-    x0 = None if "x0" not in des else _numbers(des["x0"], "design.x0", src)
-    criterion = _str(des.get("criterion", "x0" if x0 is not None else "trace"), "design.criterion", src, CRITERIA)
-    if criterion == "x0" and x0 is None:
-        raise ParameterError(f"{src}: design.criterion x0 needs design.x0")
-    cref = des.get("continuous_reference", True)
-    if not isinstance(cref, bool):
-        raise ParameterError(f"{src}: design.continuous_reference must be true or false, got {cref!r}")
-    cons = _table(data, "constraints", src)
-    check_keys(cons, {"current", "gap", "zone", "bounds"}, "constraints.", src)
-
-    def output_table(name: str, extra: set[str]) -> dict | None:
-        if name not in cons:
-            return None
-        t = _table(cons, name, src)
-        key = f"constraints.{name}."
-        check_keys(t, {"set", "box", "ellipsoid", "method", "horizon_s", "step_s", "model", "ltp_horizon_s",
-                       "nonlinear_horizon_s", "verify_model", "verify_rounds", "phases", "verify_phases"} | extra,
-                   key, src)
-        out: dict[str, Any] = {}
-        given = [k for k in ("box", "ellipsoid") if k in t]
-        if len(given) > 1 or (given and "set" in t and t["set"] != given[0]):
-            raise ParameterError(f"{src}: {key}set: give one initial set (set = \"x0\", box or ellipsoid)")
-        out["set"] = given[0] if given else _str(t.get("set", "x0"), key + "set", src, ("x0",))
-        if given:
-            out["widths"] = _numbers(t[given[0]], key + given[0], src)
-            if any(w < 0 for w in out["widths"]):
-                raise ParameterError(f"{src}: {key}{given[0]} must be >= 0 (m)")
-        elif x0 is None:
-            raise ParameterError(f"{src}: {key}set x0 needs design.x0")
-        default_method = "ellipsoid" if given and given[0] == "ellipsoid" else "trajectory"
-        out["method"] = _str(t.get("method", default_method), key + "method", src, ("trajectory", "ellipsoid"))
-        if out["method"] == "trajectory" and out["set"] == "ellipsoid":
-            raise ParameterError(f"{src}: {key}method trajectory needs points (x0 or a box); an ellipsoid set "
-                                 "uses method = \"ellipsoid\"")
-        out["horizon_s"] = number(t.get("horizon_s", 0.02), key + "horizon_s", src)
-        out["step_s"] = number(t.get("step_s", 5e-5), key + "step_s", src)
-        if out["horizon_s"] <= 0 or out["step_s"] <= 0:
-            raise ParameterError(f"{src}: {key}horizon_s and step_s must be > 0 (s)")
-        raw = t.get("model", "lti")
-        names = raw if isinstance(raw, list) else [raw]
-        models: list[str] = []
-        for nm in names:
-            for v in (("lti", "ltp") if nm == "both" else
-                      (_str(nm, key + "model", src, ("lti", "ltp", "nonlinear", "both")),)):
-                if v not in models:
-                    models.append(v)
-        if not models:
-            raise ParameterError(f"{src}: {key}model must name at least one model (lti, ltp, nonlinear)")
-        out["models"] = tuple(models)
-        out["model"] = "+".join(models)
-        out["ltp_horizon_s"] = number(t.get("ltp_horizon_s", out["horizon_s"]), key + "ltp_horizon_s", src)
-        out["nonlinear_horizon_s"] = number(t.get("nonlinear_horizon_s", out["ltp_horizon_s"]),
-                                            key + "nonlinear_horizon_s", src)
-        if out["ltp_horizon_s"] <= 0 or out["nonlinear_horizon_s"] <= 0:
-            raise ParameterError(f"{src}: {key}ltp_horizon_s and nonlinear_horizon_s must be > 0 (s)")
-        if models != ["lti"]:
-            if out["method"] != "trajectory":
-                raise ParameterError(f"{src}: {key}model {out['model']} bounds the sampled response on the "
-                                     "time-periodic or nonlinear model: it needs method = \"trajectory\" (no "
-                                     "invariant ellipsoid there)")
-            if loop.digital is None:
-                raise ParameterError(f"{src}: {key}model {out['model']} is for a sampled loop (loop.digital)")
-        out["verify_model"] = _str(t.get("verify_model", "none"), key + "verify_model", src,
-                                   ("none", "ltp", "nonlinear"))
-        if out["verify_model"] != "none" and models == ["lti"]:
-            raise ParameterError(f"{src}: {key}verify_model tightens the rows on the time-varying models: it "
-                                 "needs model = \"ltp\", \"nonlinear\" or \"both\"")
-        vr = t.get("verify_rounds", 6)
-        if isinstance(vr, bool) or not isinstance(vr, int) or vr < 0:
-            raise ParameterError(f"{src}: {key}verify_rounds must be a whole number >= 0, got {vr!r}")
-        out["verify_rounds"] = vr
-        for k, default, least in (("phases", 16, 0), ("verify_phases", 64, 1)):
-            v = t.get(k, default)
-            if isinstance(v, bool) or not isinstance(v, int) or v < least:
-                raise ParameterError(f"{src}: {key}{k} must be a whole number >= {least}, got {v!r}")
-            out[k] = v
-        for k in extra:
-            if k in t:
-                out[k] = number(t[k], key + k, src)
-                if out[k] <= 0:
-                    raise ParameterError(f"{src}: {key}{k} must be > 0, got {out[k]!r}")
-        return out
-
-    current = output_table("current", {"limit"})
-    gap = output_table("gap", {"fraction"})
-    if gap is not None:
-        gap.setdefault("fraction", 0.5)
-    zone = None
-    if "zone" in cons:
-        t = _table(cons, "zone", src)
-        check_keys(t, {"peak", "zone", "points"}, "constraints.zone.", src)
-        if "peak" in t and "zone" in t:
-            raise ParameterError(f"{src}: constraints.zone: give peak or zone, not both")
-        peak = ZONES[_str(t["zone"], "constraints.zone.zone", src, tuple(ZONES))] if "zone" in t else \
-            number(t.get("peak", 3.0), "constraints.zone.peak", src)
-        if peak <= 1.0:
-            raise ParameterError(f"{src}: constraints.zone.peak must be > 1 (a sensitivity peak), got {peak!r}")
-        pts = t.get("points", 150)
-        if isinstance(pts, bool) or not isinstance(pts, int) or pts < 10:
-            raise ParameterError(f"{src}: constraints.zone.points must be a whole number >= 10, got {pts!r}")
-        zone = {"peak": peak, "points": pts}
-    bounds: dict[str, tuple[float | None, float | None]] = {}
-    for name, v in _table(cons, "bounds", src).items():
-        b = _numbers(v, f"constraints.bounds.{name}", src, 2)
-        if b[0] > b[1]:
-            raise ParameterError(f"{src}: constraints.bounds.{name} is empty: [{b[0]:g}, {b[1]:g}]")
-        bounds[name] = (b[0], b[1])
-    return ControllerSpec(source=src, system=system, form=form, tied=tied, tau=tau, initial=initial,
-                          initial_state=istate, loop=loop, criterion=criterion, x0=x0, continuous_reference=cref,
-                          current=current, gap=gap, zone=zone, bounds=bounds)
+    tau = positive(ctl.get("tau", 1e-4), "controller.tau", src)
+    initial = None if "initial" not in ctl else numbers(ctl["initial"], "controller.initial", src)
+    istate = choice(ctl.get("initial_state", "settled"), "controller.initial_state", src, ("settled", "zero"))
+    return form, tied, tau, initial, istate
 
 
 # ------------------------------------------------------------------ parametrizations
@@ -408,7 +284,8 @@ class SpecDesign:
     Attributes
     ----------
     controller : mancal.loop.controller.Controller
-        With the results of CONTROLLER.md (``cost``, ``constraints``, ``sensitivity``, ...).
+        With the design's results (``cost``, ``constraints``, ``sensitivity``, ...: the keys of
+        :meth:`mancal.loop.controller.Controller.to_dict`).
     unconstrained, constrained : ConstrainedDesign or None
     continuous : ConstrainedDesign or None
         The unconstrained design on the continuous loop (reference for sampling + delay).
@@ -424,7 +301,7 @@ class SpecDesign:
     message: str = ""
 
     def to_dict(self) -> dict:
-        """The controller JSON (CONTROLLER.md).
+        """The controller JSON (:meth:`mancal.loop.controller.Controller.to_dict`).
 
         Examples
         --------
@@ -496,13 +373,7 @@ class _Setup:
 
         def rows(kind: str) -> list[tuple[str, np.ndarray, float, str]]:
             if kind == "current":
-                t = cast(Mapping[str, Any], spec.current)
-                lim = t.get("limit")
-                if lim is None:
-                    if not getattr(system, "is_physical", False):
-                        raise ParameterError(f"{spec.source}: constraints.current.limit is needed for a system given "
-                                             "by its matrices (it has no bias current)")
-                    lim = float(system.parameters.I_0)
+                lim = cast(CurrentLimitSpec, spec.current).amperes(system, spec.source)
                 r = [(f"current i({names[j] if j < len(names) else j + 1})", eye[plant.currents.start + j], lim, "A")
                      for j in range(plant.m)]
                 if self.sampled:
@@ -520,40 +391,40 @@ class _Setup:
             lims = physical_limits(system, contact="axis")
             Tsb = lims.sensor_to_bearing @ plant.positions[: lims.sensor_to_bearing.shape[1]]
             labels = ("x_a", "x_b", "y_a", "y_b")
-            zmax = cast(Mapping[str, Any], spec.gap)["fraction"] * lims.gap
+            zmax = cast(GapLimitSpec, spec.gap).fraction * lims.gap
             return [(f"gap at {labels[k] if k < 4 else k}", np.r_[Tsb[k], np.zeros(self.nbar - plant.n)], zmax, "m")
                     for k in range(Tsb.shape[0])]
 
-        def initial(t: Mapping[str, Any]) -> InitialSet:
-            if t["set"] == "x0":
+        def initial(t: OutputLimitSpec) -> InitialSet:
+            if t.set == "x0":
                 return InitialSet.point(self.x0)
-            w = np.asarray(t["widths"], dtype=float)
+            w = np.asarray(t.widths, dtype=float)
             npos = plant.q
             if w.size != npos:
-                raise ParameterError(f"{spec.source}: a {t['set']} of initial displacements needs {npos} widths (m)")
+                raise ParameterError(f"{spec.source}: a {t.set} of initial displacements needs {npos} widths (m)")
             Tp = self.T[:, :npos]
-            return InitialSet.box(Tp, w) if t["set"] == "box" else InitialSet.ellipsoid(Tp, w)
+            return InitialSet.box(Tp, w) if t.set == "box" else InitialSet.ellipsoid(Tp, w)
 
         for kind in ("current", "gap"):
-            t = getattr(spec, kind)
+            t: OutputLimitSpec | None = getattr(spec, kind)
             if t is None or kind not in which:
                 continue
             X = initial(t)
             all_rows = self._with_command(kind, rows(kind))
             for name, c, lim, unit, dc in all_rows:
-                if t["method"] == "ellipsoid":
+                if t.method == "ellipsoid":
                     out["outputs"].append(OutputLimit(name, c, lim, X, dc=dc, kind=kind, unit=unit))
-                elif "lti" in t["models"]:
-                    step = None if self.sampled else t["step_s"]
-                    h = spec.loop.digital.Ts if self.sampled else t["step_s"]
-                    steps = max(1, int(math.ceil(t["horizon_s"] / h)))
+                elif "lti" in t.models:
+                    step = None if self.sampled else t.step_s
+                    h = spec.loop.digital.Ts if self.sampled else t.step_s
+                    steps = max(1, int(math.ceil(t.horizon_s / h)))
                     out["trajectories"].append(TrajectoryLimit(name, c, lim, X.states, steps, step, dc=dc,
                                                                kind=kind, unit=unit))
             for model in ("ltp", "nonlinear"):
-                if t["method"] != "trajectory" or model not in t["models"]:
+                if t.method != "trajectory" or model not in t.models:
                     continue
-                pl = (self.periodic_loop(t["ltp_horizon_s"], t.get("phases", 0)) if model == "ltp"
-                      else self.nonlinear_loop(t["nonlinear_horizon_s"]))
+                pl = (self.periodic_loop(t.ltp_horizon_s, t.phases) if model == "ltp"
+                      else self.nonlinear_loop(t.nonlinear_horizon_s))
                 label = "LTP" if model == "ltp" else "nonlinear"
                 for name, c, lim, unit, dc in all_rows:
                     out["periodic"].append(PeriodicTrajectoryLimit(f"{name} on the {label} model", c,
@@ -562,8 +433,8 @@ class _Setup:
         if spec.zone is not None and "zone" in which:
             Ts = spec.loop.digital.Ts if self.sampled else None
             hi = (math.pi / Ts) * 0.999 if Ts else 2 * math.pi * 2e4
-            w = np.logspace(math.log10(2 * math.pi * 10.0), math.log10(hi), spec.zone["points"])
-            out["sensitivity"] = SensitivityLimit(spec.zone["peak"], w, Ts)
+            w = np.logspace(math.log10(2 * math.pi * 10.0), math.log10(hi), spec.zone.points)
+            out["sensitivity"] = SensitivityLimit(spec.zone.peak, w, Ts)
         return out
 
     def periodic_loop(self, horizon_s: float, phases: int = 0):

@@ -1,0 +1,277 @@
+"""The ``[constraints]`` tables of a controller spec, parsed once into frozen dataclasses.
+
+A controller spec (:mod:`mancal.loop.spec`) may bound the coil currents
+(``[constraints.current]``, :class:`CurrentLimitSpec`), the bearing-axis displacements
+(``[constraints.gap]``, :class:`GapLimitSpec`), the sensitivity peak at the sensor point
+(``[constraints.zone]``, :class:`ZoneSpec`) and the parameters (``[constraints.bounds]``).
+:func:`parse_constraints` checks every key once, with the shared validators of
+:mod:`mancal.model.tomlfile` (each error names the file and the key); the design reads the
+typed fields.
+
+Examples
+--------
+>>> from mancal.loop.constraint_specs import parse_constraints
+>>> c = parse_constraints({"current": {"model": "both", "limit": 1.0}}, "f.toml", x0_given=True, sampled=True)
+>>> c.current.models, c.current.model, c.current.ltp_horizon_s
+(('lti', 'ltp'), 'lti+ltp', 0.02)
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any, Mapping
+
+from mancal.errors import ParameterError
+from mancal.iso import ZONES
+from mancal.model.tomlfile import check_keys, choice, number, numbers, positive, table, whole
+
+__all__ = ["MODELS", "OutputLimitSpec", "CurrentLimitSpec", "GapLimitSpec", "ZoneSpec", "ConstraintSpecs",
+           "parse_constraints"]
+
+#: The models a limit row may hold on (``"both"`` in a file is ``lti`` and ``ltp``).
+MODELS = ("lti", "ltp", "nonlinear")
+_LIMIT_KEYS = {"set", "box", "ellipsoid", "method", "horizon_s", "step_s", "model", "ltp_horizon_s",
+               "nonlinear_horizon_s", "verify_model", "verify_rounds", "phases", "verify_phases"}
+
+
+@dataclass(frozen=True)
+class OutputLimitSpec:
+    """A bound ``|c' x(t)| <= limit`` on loop outputs from an initial set (the fields shared by
+    the current and gap tables).
+
+    Attributes
+    ----------
+    set : str
+        The initial set: ``"x0"`` (the design's ``x0``), ``"box"`` or ``"ellipsoid"`` of
+        initial displacements.
+    widths : tuple of float or None
+        The box's half-widths or the ellipsoid's semi-axes (m, one per position), for a box or
+        an ellipsoid.
+    method : str
+        ``"trajectory"`` (rows at sample times) or ``"ellipsoid"`` (an invariant ellipsoid).
+    horizon_s, step_s : float
+        Horizon and (continuous loop) time step of the LTI rows, s.
+    models : tuple of str
+        The models the rows hold on, in the file's order, from :data:`MODELS`.
+    ltp_horizon_s, nonlinear_horizon_s : float
+        Horizons of the rows on the time-periodic and on the nonlinear model, s.
+    verify_model : str
+        ``"none"``, or the model (``"ltp"``, ``"nonlinear"``) simulated from the initial set to
+        tighten the LTP rows until the peak keeps the limit.
+    verify_rounds : int
+        Most tightening rounds.
+    phases : int
+        Ripple start phases of the LTP rows (0: the phase ``t0 = 0`` only).
+    verify_phases : int
+        Start phases of the ``verify_model`` simulations.
+    """
+
+    set: str = "x0"
+    widths: tuple[float, ...] | None = None
+    method: str = "trajectory"
+    horizon_s: float = 0.02
+    step_s: float = 5e-5
+    models: tuple[str, ...] = ("lti",)
+    ltp_horizon_s: float = 0.02
+    nonlinear_horizon_s: float = 0.02
+    verify_model: str = "none"
+    verify_rounds: int = 6
+    phases: int = 16
+    verify_phases: int = 64
+
+    @property
+    def model(self) -> str:
+        """The models joined by ``+`` (``"lti+ltp"``), as reports name them."""
+        return "+".join(self.models)
+
+    @property
+    def time_varying(self) -> bool:
+        """Whether some rows hold on the time-periodic or the nonlinear model."""
+        return self.models != ("lti",)
+
+
+@dataclass(frozen=True)
+class CurrentLimitSpec(OutputLimitSpec):
+    """``[constraints.current]``: ``|i_j(t)| <= limit`` (A) for every coil.
+
+    Attributes
+    ----------
+    limit : float or None
+        A; ``None``: the system's bias current ``I_0``.
+    """
+
+    limit: float | None = None
+
+    def amperes(self, system: Any, source: str) -> float:
+        """The limit in A: the given one, or the bias current of a motor-bearing system.
+
+        Examples
+        --------
+        >>> import mancal
+        >>> CurrentLimitSpec().amperes(mancal.load_system("prototype"), "f.toml")
+        1.17
+        """
+        if self.limit is not None:
+            return float(self.limit)
+        if not getattr(system, "is_physical", False):
+            raise ParameterError(f"{source}: constraints.current.limit is needed for a system given by its "
+                                 "matrices (it has no bias current)")
+        return float(system.parameters.I_0)
+
+
+@dataclass(frozen=True)
+class GapLimitSpec(OutputLimitSpec):
+    """``[constraints.gap]``: ``|z_B,k(t)| <= fraction * h`` at every bearing axis.
+
+    Attributes
+    ----------
+    fraction : float
+        Of the air gap ``h``.
+    """
+
+    fraction: float = 0.5
+
+
+@dataclass(frozen=True)
+class ZoneSpec:
+    """``[constraints.zone]``: every channel's sensitivity peak at the sensor point at most ``peak``.
+
+    Attributes
+    ----------
+    peak : float
+        The bound (> 1), given or from an ISO 14839-3 zone (:data:`mancal.iso.ZONES`).
+    points : int
+        Frequencies of the constraint's grid.
+    """
+
+    peak: float = 3.0
+    points: int = 150
+
+
+@dataclass(frozen=True)
+class ConstraintSpecs:
+    """The parsed ``[constraints]`` table (``None``: no such constraint)."""
+
+    current: CurrentLimitSpec | None = None
+    gap: GapLimitSpec | None = None
+    zone: ZoneSpec | None = None
+    bounds: Mapping[str, tuple[float, float]] = field(default_factory=dict)
+
+
+def parse_constraints(cons: Mapping[str, Any], source: str, *, x0_given: bool, sampled: bool) -> ConstraintSpecs:
+    """The ``[constraints]`` table of a controller spec, every key checked.
+
+    Parameters
+    ----------
+    cons : mapping
+        The table as :func:`tomllib.loads` gives it.
+    source : str
+        The file, first in every message.
+    x0_given : bool
+        Whether the spec has ``design.x0`` (the default initial set).
+    sampled : bool
+        Whether the loop is sampled (``loop.digital``): rows on the time-varying models need it.
+
+    Examples
+    --------
+    >>> c = parse_constraints({"zone": {"zone": "B"}, "bounds": {"kd": [-100, 0]}}, "f.toml",
+    ...                       x0_given=False, sampled=False)
+    >>> c.zone.peak, c.bounds["kd"], c.current
+    (4.0, (-100.0, 0.0), None)
+    >>> parse_constraints({"gap": {"phases": -1}}, "f.toml", x0_given=True, sampled=True)
+    Traceback (most recent call last):
+    ...
+    mancal.errors.ParameterError: f.toml: constraints.gap.phases must be a whole number >= 0, got -1
+    """
+    check_keys(cons, {"current", "gap", "zone", "bounds"}, "constraints.", source)
+    current = gap = zone = None
+    if "current" in cons:
+        t = table(cons, "current", source, where="constraints.")
+        limit = None if "limit" not in t else positive(t["limit"], "constraints.current.limit", source)
+        current = CurrentLimitSpec(**_output_limit(t, "current", {"limit"}, source, x0_given, sampled), limit=limit)
+    if "gap" in cons:
+        t = table(cons, "gap", source, where="constraints.")
+        fraction = positive(t.get("fraction", GapLimitSpec.fraction), "constraints.gap.fraction", source)
+        gap = GapLimitSpec(**_output_limit(t, "gap", {"fraction"}, source, x0_given, sampled), fraction=fraction)
+    if "zone" in cons:
+        zone = _zone(table(cons, "zone", source, where="constraints."), source)
+    bounds: dict[str, tuple[float, float]] = {}
+    for name, v in table(cons, "bounds", source, required=False, where="constraints.").items():
+        lo, hi = numbers(v, f"constraints.bounds.{name}", source, 2)
+        if lo > hi:
+            raise ParameterError(f"{source}: constraints.bounds.{name} is empty: [{lo:g}, {hi:g}]")
+        bounds[name] = (lo, hi)
+    return ConstraintSpecs(current=current, gap=gap, zone=zone, bounds=bounds)
+
+
+def _zone(t: Mapping[str, Any], source: str) -> ZoneSpec:
+    check_keys(t, {"peak", "zone", "points"}, "constraints.zone.", source)
+    if "peak" in t and "zone" in t:
+        raise ParameterError(f"{source}: constraints.zone: give peak or zone, not both")
+    peak = (ZONES[choice(t["zone"], "constraints.zone.zone", source, tuple(ZONES))] if "zone" in t else
+            number(t.get("peak", ZoneSpec.peak), "constraints.zone.peak", source))
+    if peak <= 1.0:
+        raise ParameterError(f"{source}: constraints.zone.peak must be > 1 (a sensitivity peak), got {peak!r}")
+    return ZoneSpec(peak=peak, points=whole(t.get("points", ZoneSpec.points), "constraints.zone.points", source, 10))
+
+
+def _initial_set(t: Mapping[str, Any], key: str, source: str, x0_given: bool) -> tuple[str, tuple[float, ...] | None]:
+    """``(set, widths)``: ``x0``, or a box or an ellipsoid of initial displacements (m)."""
+    given = [k for k in ("box", "ellipsoid") if k in t]
+    if len(given) > 1 or (given and "set" in t and t["set"] != given[0]):
+        raise ParameterError(f"{source}: {key}set: give one initial set (set = \"x0\", box or ellipsoid)")
+    if not given:
+        choice(t.get("set", "x0"), key + "set", source, ("x0",))
+        if not x0_given:
+            raise ParameterError(f"{source}: {key}set x0 needs design.x0")
+        return "x0", None
+    widths = numbers(t[given[0]], key + given[0], source)
+    if any(w < 0 for w in widths):
+        raise ParameterError(f"{source}: {key}{given[0]} must be >= 0 (m)")
+    return given[0], widths
+
+
+def _models(raw: Any, key: str, source: str) -> tuple[str, ...]:
+    """The ``model`` entry (a name, ``"both"`` or a list of them) as distinct models, in order."""
+    models: list[str] = []
+    for nm in raw if isinstance(raw, list) else [raw]:
+        for v in (("lti", "ltp") if nm == "both" else (choice(nm, key + "model", source, MODELS + ("both",)),)):
+            if v not in models:
+                models.append(v)
+    if not models:
+        raise ParameterError(f"{source}: {key}model must name at least one model (lti, ltp, nonlinear)")
+    return tuple(models)
+
+
+def _output_limit(t: Mapping[str, Any], name: str, extra: set[str], source: str, x0_given: bool,
+                  sampled: bool) -> dict[str, Any]:
+    """The fields of :class:`OutputLimitSpec` from the ``current`` or ``gap`` table."""
+    key = f"constraints.{name}."
+    check_keys(t, _LIMIT_KEYS | extra, key, source)
+    d = OutputLimitSpec
+    kind, widths = _initial_set(t, key, source, x0_given)
+    method = choice(t.get("method", "ellipsoid" if kind == "ellipsoid" else "trajectory"), key + "method", source,
+                    ("trajectory", "ellipsoid"))
+    if method == "trajectory" and kind == "ellipsoid":
+        raise ParameterError(f"{source}: {key}method trajectory needs points (x0 or a box); an ellipsoid set "
+                             "uses method = \"ellipsoid\"")
+    horizon = positive(t.get("horizon_s", d.horizon_s), key + "horizon_s", source)
+    step = positive(t.get("step_s", d.step_s), key + "step_s", source)
+    models = _models(t.get("model", "lti"), key, source)
+    ltp_horizon = positive(t.get("ltp_horizon_s", horizon), key + "ltp_horizon_s", source)
+    nl_horizon = positive(t.get("nonlinear_horizon_s", ltp_horizon), key + "nonlinear_horizon_s", source)
+    if models != ("lti",):
+        shown = "+".join(models)
+        if method != "trajectory":
+            raise ParameterError(f"{source}: {key}model {shown} bounds the sampled response on the time-periodic "
+                                 "or nonlinear model: it needs method = \"trajectory\" (no invariant ellipsoid there)")
+        if not sampled:
+            raise ParameterError(f"{source}: {key}model {shown} is for a sampled loop (loop.digital)")
+    verify = choice(t.get("verify_model", d.verify_model), key + "verify_model", source, ("none", "ltp", "nonlinear"))
+    if verify != "none" and models == ("lti",):
+        raise ParameterError(f"{source}: {key}verify_model tightens the rows on the time-varying models: it "
+                             "needs model = \"ltp\", \"nonlinear\" or \"both\"")
+    return {"set": kind, "widths": widths, "method": method, "horizon_s": horizon, "step_s": step, "models": models,
+            "ltp_horizon_s": ltp_horizon, "nonlinear_horizon_s": nl_horizon, "verify_model": verify,
+            "verify_rounds": whole(t.get("verify_rounds", d.verify_rounds), key + "verify_rounds", source, 0),
+            "phases": whole(t.get("phases", d.phases), key + "phases", source, 0),
+            "verify_phases": whole(t.get("verify_phases", d.verify_phases), key + "verify_phases", source, 1)}
