@@ -18,6 +18,7 @@ import mancal
 from mancal.cli.main import main
 from mancal.sweep import evaluate_range, load_spec, parse_spec, prepare_sweep, run_sweep
 from mancal.sweep.scenarios import SEED_BLOCK
+from mancal.sweep.spec import GainSpec
 
 ENVELOPE = {
     "kind": "sweep", "name": "small", "system": "prototype", "gain": {"design": "pd2p"},
@@ -345,7 +346,8 @@ def test_cli_csv_json_summary_and_plots(small_spec, reference, tmp_path, capsys)
 
 def test_shipped_specs_load():
     env = load_spec("prototype-envelope")
-    assert env.n_scenarios == 100_000 and env.gain == {"design": "pd2p", "method": None}
+    assert env.n_scenarios == 100_000 and env.gain == GainSpec(design="pd2p")
+    assert env.gain.to_dict() == {"design": "pd2p", "method": None}
     w0 = 240 * math.pi
     vals = evaluate_range(prepare_sweep(env), 0, 2000)
     assert vals["w"].between(w0 / 4, 2 * w0).all() and vals["h"].between(3.6e-4, 4.4e-4).all()

@@ -41,7 +41,7 @@ import math
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import IO, Any, Mapping
+from typing import IO, Any, Mapping, cast
 
 import numpy as np
 
@@ -158,32 +158,32 @@ def prepare_sweep(spec: "SweepSpec | Mapping[str, Any] | str | Path") -> Prepare
         x0 = np.asarray(spec.x0, dtype=float)
         if x0.size != n:
             raise ParameterError(f"{spec.source}: figures.x0 must have {n} entries (one per state), got {x0.size}")
-    if "design" in spec.gain:
+    if spec.gain.design is not None:
         from mancal.laws.dispatch import design
 
-        d = design(system, spec.gain["design"], spec.gain.get("method"))
+        d = design(system, spec.gain.design, spec.gain.method)
         F = np.asarray(d.F, dtype=float)
-        source = f"{spec.gain['design']} design on the nominal system"
-    elif "controller" in spec.gain:
+        source = f"{spec.gain.design} design on the nominal system"
+    elif spec.gain.controller is not None:
         from mancal.loop.controller import load_controller
         from mancal.sweep.loops import loop_template
 
         try:
-            ctl = load_controller(spec.gain["controller"])
+            ctl = load_controller(spec.gain.controller)
             loop = loop_template(system, ctl)
         except ArgumentError as exc:
             raise ParameterError(f"{spec.source}: gain.controller: {exc}") from None
         F = loop.K
         source = (f"{'sampled' if loop.sampled else 'continuous'} controller file "
-                  f"{Path(spec.gain['controller']).name} (order {ctl.nk}, realistic loop)")
+                  f"{Path(spec.gain.controller).name} (order {ctl.nk}, realistic loop)")
     else:
         from mancal.laws.dispatch import load_gain
 
         try:
-            F = load_gain(spec.gain["file"], shape=(m, n), name=f"{spec.source}: gain.file")
+            F = load_gain(spec.gain.file, shape=(m, n), name=f"{spec.source}: gain.file")
         except ValueError as exc:
             raise ParameterError(str(exc)) from None
-        source = f"gain file {Path(spec.gain['file']).name}"
+        source = f"gain file {Path(cast(str, spec.gain.file)).name}"
     from mancal.linalg.stability import is_hurwitz
 
     if loop is not None:

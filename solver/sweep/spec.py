@@ -61,15 +61,15 @@ import json
 import math
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any, Mapping, cast
 
 import numpy as np
 
 from mancal.errors import ParameterError
-from mancal.model.tomlfile import check_keys, number, read_toml, resolve_file
+from mancal.model.tomlfile import check_keys, choice, number, numbers, read_toml, resolve_file, string, table, whole
 
-__all__ = ["SPEC_DIR", "FIGURES", "GRID_KINDS", "RANDOM_KINDS", "MAX_SCENARIOS", "ParameterSpec", "SweepSpec",
-           "load_spec", "parse_spec", "shipped_specs", "spec_path"]
+__all__ = ["SPEC_DIR", "FIGURES", "GRID_KINDS", "RANDOM_KINDS", "MAX_SCENARIOS", "ParameterSpec", "GainSpec",
+           "SweepSpec", "load_spec", "parse_spec", "shipped_specs", "spec_path"]
 
 #: Folder of the shipped sweep specifications (``mancal/sweep/data/*.toml``).
 SPEC_DIR = Path(__file__).parent / "data"
@@ -157,6 +157,49 @@ class ParameterSpec:
 
 
 @dataclass(frozen=True)
+class GainSpec:
+    """The ``[gain]`` table: what the sweep evaluates, exactly one of ``design``, ``file``, ``controller``.
+
+    Attributes
+    ----------
+    design : str or None
+        A law of :mod:`mancal.laws.dispatch`, designed on the nominal system.
+    method : str or None
+        The law's method (with ``design`` only).
+    file : str or None
+        A gain file (resolved path).
+    controller : str or None
+        A controller file (resolved path): its realistic loop.
+
+    Examples
+    --------
+    >>> GainSpec(design="pd2p").kind, GainSpec(file="F.json").to_dict()
+    ('design', {'file': 'F.json'})
+    """
+
+    design: str | None = None
+    method: str | None = None
+    file: str | None = None
+    controller: str | None = None
+
+    @property
+    def kind(self) -> str:
+        """``"design"``, ``"file"`` or ``"controller"``."""
+        return "design" if self.design is not None else "file" if self.file is not None else "controller"
+
+    @property
+    def path(self) -> str | None:
+        """The gain or controller file (``None`` for a design)."""
+        return self.file if self.file is not None else self.controller
+
+    def to_dict(self) -> dict[str, Any]:
+        """The ``[gain]`` table (``method`` kept, ``None`` included, beside ``design``)."""
+        if self.design is not None:
+            return {"design": self.design, "method": self.method}
+        return {self.kind: self.path}
+
+
+@dataclass(frozen=True)
 class SweepSpec:
     """A parsed sweep specification.
 
@@ -168,9 +211,8 @@ class SweepSpec:
     system_path : str
         The name to give :func:`mancal.load_system`: a shipped name as it is, a path resolved
         against the spec's folder.
-    gain : dict
-        ``{"design": law, "method": str | None}``, ``{"file": resolved path}`` or
-        ``{"controller": resolved path}``.
+    gain : GainSpec
+        A law designed on the nominal system, a gain file or a controller file (resolved paths).
     parameters : tuple of ParameterSpec
         In the file's order (grid axes first vary slowest, in their order).
     count : int
@@ -196,7 +238,7 @@ class SweepSpec:
     description: str
     system: str
     system_path: str
-    gain: Mapping[str, Any]
+    gain: GainSpec
     parameters: tuple[ParameterSpec, ...]
     count: int
     seed: int
@@ -244,7 +286,7 @@ class SweepSpec:
         Examples
         --------
         >>> s = load_spec("prototype-envelope").with_options(count=1000, chunk_size=300, gain={"design": "lqr"})
-        >>> s.n_scenarios, s.n_chunks, s.gain["design"]
+        >>> s.n_scenarios, s.n_chunks, s.gain.design
         (1000, 4, 'lqr')
         """
         allowed = {"count", "chunk_size", "seed", "figures", "gain"}
@@ -286,7 +328,7 @@ class SweepSpec:
         if self.map is not None:
             plots["map"] = list(self.map)
         return {"kind": "sweep", "name": self.name, "description": self.description, "system": self.system_path,
-                "gain": dict(self.gain), "parameters": params,
+                "gain": self.gain.to_dict(), "parameters": params,
                 "scenarios": {"count": self.count, "seed": self.seed, "chunk_size": self.chunk_size},
                 "figures": figures, "plots": plots}
 
@@ -415,36 +457,6 @@ def load_spec(spec: str | Path) -> SweepSpec:
     return parse_spec(data, source=shown, base=path.parent)
 
 
-def _int(value: Any, key: str, source: str, low: int = 1, high: int | None = None) -> int:
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) \
-            or value != int(value):
-        raise ParameterError(f"{source}: {key} must be an integer, got {value!r}")
-    value = int(value)
-    if value < low or (high is not None and value > high):
-        bound = f"in {low}..{high}" if high is not None else f">= {low}"
-        raise ParameterError(f"{source}: {key} must be {bound}, got {value}")
-    return value
-
-
-def _table(data: Mapping[str, Any], key: str, source: str, required: bool = False) -> Mapping[str, Any]:
-    if key not in data:
-        if required:
-            raise ParameterError(f"{source}: missing table [{key}]")
-        return {}
-    if not isinstance(data[key], Mapping):
-        raise ParameterError(f"{source}: {key} must be a table")
-    return data[key]
-
-
-def _numbers(value: Any, key: str, source: str, count: int | None = None) -> tuple[float, ...]:
-    if not isinstance(value, (list, tuple)):
-        raise ParameterError(f"{source}: {key} must be a list of numbers, got {value!r}")
-    nums = tuple(number(v, f"{key}[{i}]", source) for i, v in enumerate(value))
-    if count is not None and len(nums) != count:
-        raise ParameterError(f"{source}: {key} must have {count} numbers, got {len(nums)}")
-    return nums
-
-
 def _parameter(name: str, entry: Any, source: str) -> ParameterSpec:
     where = f"parameters.{name}"
     if not isinstance(entry, Mapping):
@@ -456,9 +468,7 @@ def _parameter(name: str, entry: Any, source: str) -> ParameterSpec:
                              f"got {', '.join(kinds) or 'none'}")
     kind = kinds[0]
     key = f"{where}.{kind}"
-    scale = entry.get("scale", "absolute")
-    if scale not in ("absolute", "nominal"):
-        raise ParameterError(f"{source}: {where}.scale must be \"absolute\" or \"nominal\", got {scale!r}")
+    scale = choice(entry.get("scale", "absolute"), f"{where}.scale", source, ("absolute", "nominal"))
     raw = entry[kind]
     if kind == "relative":
         if scale != "absolute":
@@ -469,18 +479,16 @@ def _parameter(name: str, entry: Any, source: str) -> ParameterSpec:
             raise ParameterError(f"{source}: {key} must be a fraction in (0, 1) (0.1 for +-10 %), got {frac!r}")
         args: tuple[float, ...] = (frac,)
     elif kind == "values":
-        args = _numbers(raw, key, source)
-        if not args:
-            raise ParameterError(f"{source}: {key} is empty")
+        args = numbers(raw, key, source)
     elif kind == "linspace":
-        args = _numbers(raw, key, source, 3)
-        _int(args[2], f"{key}[2] (count)", source, 1, MAX_AXIS)
+        args = numbers(raw, key, source, 3)
+        whole(args[2], f"{key}[2] (count)", source, 1, MAX_AXIS)
     elif kind == "normal":
-        args = _numbers(raw, key, source, 2)
+        args = numbers(raw, key, source, 2)
         if not args[1] > 0:
             raise ParameterError(f"{source}: {key} must be [mean, std] with std > 0, got {list(args)}")
     else:  # uniform, log_uniform
-        args = _numbers(raw, key, source, 2)
+        args = numbers(raw, key, source, 2)
         if not args[0] < args[1]:
             raise ParameterError(f"{source}: {key} must be [low, high] with low < high, got {list(args)}")
         if kind == "log_uniform" and not args[0] > 0:
@@ -535,11 +543,8 @@ def parse_spec(data: Mapping[str, Any], *, source: str = "<memory>", base: Path 
     check_keys(data, _TOP, "", source)
     if data.get("kind") != "sweep":
         raise ParameterError(f"{source}: kind must be \"sweep\", got {data.get('kind')!r}")
-    name = data.get("name", "sweep")
-    description = data.get("description", "")
-    for key, value in (("name", name), ("description", description)):
-        if not isinstance(value, str):
-            raise ParameterError(f"{source}: {key} must be a string, got {value!r}")
+    name = string(data.get("name", "sweep"), "name", source)
+    description = string(data.get("description", ""), "description", source)
     if not name or any(c in name for c in "/\\\0"):
         raise ParameterError(f"{source}: name must be a non-empty name without path separators, got {name!r}")
     system = data.get("system")
@@ -550,63 +555,76 @@ def parse_spec(data: Mapping[str, Any], *, source: str = "<memory>", base: Path 
     inputs: list[tuple[str, str]] = []
     if system_file is not None and system_file.exists():
         inputs.append(("system", _file_hash(system_file)))
+    gain = _gain(table(data, "gain", source), source, base)
+    if gain.kind != "design":
+        inputs.append(("gain", _file_hash(Path(cast(str, gain.path)))))
+    params_t = table(data, "parameters", source)
+    if not params_t:
+        raise ParameterError(f"{source}: [parameters] is empty: name at least one parameter to vary")
+    parameters = tuple(_parameter(str(k), v, source) for k, v in params_t.items())
+    count, seed, chunk_size = _scenarios(table(data, "scenarios", source, required=False),
+                                         any(not p.is_grid for p in parameters), source)
+    figures, criterion, x0, points, ftol = _figures(table(data, "figures", source, required=False),
+                                                    gain.kind == "controller", source)
+    map_, bins = _plots(table(data, "plots", source, required=False), [p.name for p in parameters], source)
+    spec = SweepSpec(name=name, description=description, system=system, system_path=system_path, gain=gain,
+                     parameters=parameters, count=count, seed=seed, chunk_size=chunk_size, figures=figures,
+                     criterion=criterion, x0=x0, sensitivity_points=points, floquet_tol=ftol, map=map_, bins=bins,
+                     source=source, inputs=tuple(inputs))
+    if spec.n_scenarios > MAX_SCENARIOS:
+        raise ParameterError(f"{source}: the spec holds {spec.n_scenarios} scenarios (grid {spec.grid_shape} x "
+                             f"count {count}); the limit is {MAX_SCENARIOS}")
+    return spec
 
-    gain_t = _table(data, "gain", source, required=True)
+
+def _gain(gain_t: Mapping[str, Any], source: str, base: Path | None) -> GainSpec:
+    """The ``[gain]`` table: a law (and its method), or a gain or controller file that exists."""
     check_keys(gain_t, {"design", "method", "file", "controller"}, "gain.", source)
     given = [k for k in ("design", "file", "controller") if k in gain_t]
     if len(given) != 1:
         raise ParameterError(f"{source}: [gain] needs exactly one of design, file, controller; got "
                              f"{', '.join(given) or 'none'}")
-    gain: dict[str, Any]
     if "design" in gain_t:
         from mancal.laws.dispatch import LAWS
 
-        law = gain_t["design"]
-        if law not in LAWS:
-            raise ParameterError(f"{source}: gain.design must be one of {', '.join(LAWS)}, got {law!r}")
+        law = choice(gain_t["design"], "gain.design", source, tuple(LAWS))
         method = gain_t.get("method")
-        if method is not None and not isinstance(method, str):
-            raise ParameterError(f"{source}: gain.method must be a string, got {method!r}")
-        gain = {"design": law, "method": method}
-    else:
-        if "method" in gain_t:
-            raise ParameterError(f"{source}: gain.method applies only to gain.design")
-        key = given[0]
-        value = gain_t[key]
-        if not isinstance(value, str) or not value:
-            raise ParameterError(f"{source}: gain.{key} must be a file name, got {value!r}")
-        p = Path(value)
-        if base is not None and not p.is_absolute():
-            p = base / p
-        if not p.is_file():
-            raise ParameterError(f"{source}: gain.{key}: no such file {str(p)!r}")
-        gain = {key: str(p)}
-        inputs.append(("gain", _file_hash(p)))
+        return GainSpec(design=law, method=None if method is None else string(method, "gain.method", source))
+    if "method" in gain_t:
+        raise ParameterError(f"{source}: gain.method applies only to gain.design")
+    key = given[0]
+    value = gain_t[key]
+    if not isinstance(value, str) or not value:
+        raise ParameterError(f"{source}: gain.{key} must be a file name, got {value!r}")
+    p = Path(value)
+    if base is not None and not p.is_absolute():
+        p = base / p
+    if not p.is_file():
+        raise ParameterError(f"{source}: gain.{key}: no such file {str(p)!r}")
+    return GainSpec(**{key: str(p)})
 
-    params_t = _table(data, "parameters", source, required=True)
-    if not params_t:
-        raise ParameterError(f"{source}: [parameters] is empty: name at least one parameter to vary")
-    parameters = tuple(_parameter(str(k), v, source) for k, v in params_t.items())
 
-    sc = _table(data, "scenarios", source)
+def _scenarios(sc: Mapping[str, Any], has_random: bool, source: str) -> tuple[int, int, int]:
+    """``(count, seed, chunk_size)`` of the ``[scenarios]`` table; a random parameter needs count and seed."""
     check_keys(sc, {"count", "seed", "chunk_size"}, "scenarios.", source)
-    has_random = any(not p.is_grid for p in parameters)
     if has_random and "count" not in sc:
         raise ParameterError(f"{source}: scenarios.count is required when a parameter is random "
                              "(the number of Monte Carlo samples)")
     if has_random and "seed" not in sc:
         raise ParameterError(f"{source}: scenarios.seed is required when a parameter is random "
                              "(so that the sweep can be repeated)")
-    count = _int(sc.get("count", 1), "scenarios.count", source, 1, MAX_SCENARIOS)
+    count = whole(sc.get("count", 1), "scenarios.count", source, 1, MAX_SCENARIOS)
     if not has_random and count != 1:
         raise ParameterError(f"{source}: scenarios.count is the number of Monte Carlo samples per grid point; "
                              f"no parameter is random here (give a distribution or drop count), got {count}")
-    seed = _int(sc.get("seed", 0), "scenarios.seed", source, 0, 2**63 - 1)
-    chunk_size = _int(sc.get("chunk_size", 5000), "scenarios.chunk_size", source, 1, 1_000_000)
+    seed = whole(sc.get("seed", 0), "scenarios.seed", source, 0, 2**63 - 1)
+    return count, seed, whole(sc.get("chunk_size", 5000), "scenarios.chunk_size", source, 1, 1_000_000)
 
-    fig = _table(data, "figures", source)
+
+def _figures(fig: Mapping[str, Any], controller: bool,
+             source: str) -> tuple[tuple[str, ...], str, tuple[float, ...] | None, int, float]:
+    """``(figures, criterion, x0, sensitivity_points, floquet_tol)`` of the ``[figures]`` table."""
     check_keys(fig, {"compute", "cost", "x0", "sensitivity_points", "floquet_tol"}, "figures.", source)
-    controller = "controller" in gain
     compute = fig.get("compute", ["abscissa"] if controller else ["abscissa", "cost", "current_limit"])
     if not isinstance(compute, list) or not all(isinstance(c, str) for c in compute) or not compute:
         raise ParameterError(f"{source}: figures.compute must be a non-empty list of names "
@@ -620,38 +638,29 @@ def parse_spec(data: Mapping[str, Any], *, source: str = "<memory>", base: Path 
         raise ParameterError(f"{source}: figures.compute: a controller file's realistic loop gives the stability "
                              f"figure (abscissa) only; {', '.join(f for f in figures if f != 'abscissa')} are "
                              "figures of a state-feedback gain")
-    criterion = fig.get("cost", "x0")
-    if criterion not in ("x0", "trace"):
-        raise ParameterError(f"{source}: figures.cost must be \"x0\" or \"trace\", got {criterion!r}")
-    x0 = _numbers(fig["x0"], "figures.x0", source) if "x0" in fig else None
+    criterion = choice(fig.get("cost", "x0"), "figures.cost", source, ("x0", "trace"))
+    x0 = numbers(fig["x0"], "figures.x0", source) if "x0" in fig else None
     if x0 is not None and not any(x0):
         raise ParameterError(f"{source}: figures.x0 must not be the zero vector")
-    points = _int(fig.get("sensitivity_points", 160), "figures.sensitivity_points", source, 8, 100_000)
+    points = whole(fig.get("sensitivity_points", 160), "figures.sensitivity_points", source, 8, 100_000)
     ftol = number(fig.get("floquet_tol", 1e-6), "figures.floquet_tol", source)
     if not 1e-12 <= ftol < 1e-1:
         raise ParameterError(f"{source}: figures.floquet_tol must be in [1e-12, 0.1), got {ftol!r}")
+    return figures, criterion, x0, points, ftol
 
-    pl = _table(data, "plots", source)
+
+def _plots(pl: Mapping[str, Any], names: list[str], source: str) -> tuple[tuple[str, str] | None, int]:
+    """``(map, bins)`` of the ``[plots]`` table; the map defaults to the two varied parameters."""
     check_keys(pl, {"map", "bins"}, "plots.", source)
-    names = [p.name for p in parameters]
     pmap = pl.get("map")
-    if pmap is not None:
+    if pmap is None:
+        map_ = (names[0], names[1]) if len(names) == 2 else None
+    else:
         if not (isinstance(pmap, list) and len(pmap) == 2 and all(isinstance(v, str) for v in pmap)
                 and pmap[0] != pmap[1]):
             raise ParameterError(f"{source}: plots.map must name two different parameters, got {pmap!r}")
         missing = [v for v in pmap if v not in names]
         if missing:
             raise ParameterError(f"{source}: plots.map names {', '.join(missing)}, which [parameters] does not vary")
-        map_: tuple[str, str] | None = (pmap[0], pmap[1])
-    else:
-        map_ = (names[0], names[1]) if len(names) == 2 else None
-    bins = _int(pl.get("bins", 40), "plots.bins", source, 2, 1000)
-
-    spec = SweepSpec(name=name, description=description, system=system, system_path=system_path, gain=gain,
-                     parameters=parameters, count=count, seed=seed, chunk_size=chunk_size, figures=figures,
-                     criterion=criterion, x0=x0, sensitivity_points=points, floquet_tol=ftol, map=map_, bins=bins,
-                     source=source, inputs=tuple(inputs))
-    if spec.n_scenarios > MAX_SCENARIOS:
-        raise ParameterError(f"{source}: the spec holds {spec.n_scenarios} scenarios (grid {spec.grid_shape} x "
-                             f"count {count}); the limit is {MAX_SCENARIOS}")
-    return spec
+        map_ = (pmap[0], pmap[1])
+    return map_, whole(pl.get("bins", 40), "plots.bins", source, 2, 1000)
