@@ -536,8 +536,8 @@ def _sensor(entry: Any, where: str, source: str) -> SensorPlane:
         raise ParameterError(f"{source}: {where} must be a table")
     check_keys(entry, _SENSOR_KEYS, f"{where}.", source)
     name = _identifier(required(entry, "name", f"{where}.", source), f"{where}.name", source)
-    return SensorPlane(name, in_range(number(required(entry, "position", f"{where}.", source), f"{where}.position", source),
-                                      f"{where}.position", source, "position"))
+    position = number(required(entry, "position", f"{where}.", source), f"{where}.position", source)
+    return SensorPlane(name, in_range(position, f"{where}.position", source, "position"))
 
 
 def _support(entry: Any, where: str, source: str) -> Support:

@@ -75,7 +75,8 @@ from typing import Any, Mapping
 
 from mancal.errors import ParameterError
 from mancal.model.tomlfile import check_keys as _check_keys, number as _number, read_toml, resolve_file, table as _table
-from mancal.model.tomlfile import identifier as _identifier, in_range, positive as _positive, required, string as _string
+from mancal.model.tomlfile import identifier as _identifier, in_range, positive as _positive, required
+from mancal.model.tomlfile import string as _string
 
 __all__ = [
     "IronPath", "Pole", "Coil", "Topology",
