@@ -63,6 +63,7 @@ def simulated_peaks(setup: Any, ctl: Any, models: tuple[str, ...], t_end: float,
     of the LTP limits (the spec's initial set), per model: one batched run per model and, on the
     time-varying models, per ripple start phase (``phases`` of them over one period)."""
     from mancal.simulation.fast_realistic import FastRealisticLoop
+    from mancal.simulation.realistic_compiled import c_compiler
     from mancal.simulation.realistic import simulate_realistic
 
     lim = setup.limits(tuple(k for k, _ in ltp_tables(setup.spec)))
@@ -80,8 +81,11 @@ def simulated_peaks(setup: Any, ctl: Any, models: tuple[str, ...], t_end: float,
                                   np.max([r.max_abs_bearing_displacement for r in runs], axis=0).tolist())}
                 continue
             prev = setup.sim_loops.get(model)
-            loop = (FastRealisticLoop(setup.system, ctl, model=model) if prev is None
-                    else prev.with_controller(ctl))
+            # many short nonlinear runs (one per start phase) pay for the compiled sample function
+            # that one of them alone would not reach
+            many = model == "nonlinear" and phases > 1 and c_compiler() is not None
+            loop = (FastRealisticLoop(setup.system, ctl, model=model, compiled=True if many else None)
+                    if prev is None else prev.with_controller(ctl))
             setup.sim_loops[model] = loop
             starts = [0.0] if model == "lti" or phases <= 1 else \
                 [j * ripple_period(setup.system) / phases for j in range(phases)]
