@@ -601,6 +601,7 @@ def design_from_spec(spec: ControllerSpec | str | Path, system: Any = None, *,
     Parameters
     ----------
     spec : ControllerSpec, or a spec file path / shipped name
+        The controller spec: parsed, a TOML file's path, or a shipped spec's name (``mancal design --help`` lists them).
     system : optional
         Overrides the spec's ``system``.
     penalties : bool
@@ -615,6 +616,7 @@ def design_from_spec(spec: ControllerSpec | str | Path, system: Any = None, *,
     Returns
     -------
     SpecDesign
+        The controller with its realizations, the certificate, the constraints (value, limit, model and phases each), the sensitivity at the sensor point and the simulation check.
 
     Raises
     ------

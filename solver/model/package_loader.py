@@ -546,6 +546,7 @@ def load_model_package(path: str | Path) -> ModelPackage:
     Returns
     -------
     ModelPackage
+        The package: its manifest, the verified NumPy and CasADi modules, the parameters, states and inputs.
 
     Raises
     ------

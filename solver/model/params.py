@@ -292,6 +292,7 @@ def load_parameters(system: str | Path) -> MotorBearingParameters | MatrixSystem
     Returns
     -------
     MotorBearingParameters or MatrixSystemParameters
+        The parameters, validated (keys, units, ranges), with the plausibility warnings issued.
 
     Raises
     ------

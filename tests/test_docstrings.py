@@ -1,0 +1,39 @@
+"""The public API's docstrings are complete numpydoc (the docs build checks the same).
+
+Every function ``import mancal`` offers documents each parameter with a description, says
+what it returns, and has an Examples section; each class has a docstring. The checks are
+numpydoc's own validator (:func:`numpydoc.validate.validate`), the one the Sphinx build runs
+with ``numpydoc_validation_checks`` (``docs/conf.py``).
+"""
+from __future__ import annotations
+
+import inspect
+
+import pytest
+
+import mancal
+
+numpydoc_validate = pytest.importorskip("numpydoc.validate")
+
+#: numpydoc's codes: parameters documented (PR01), none unknown (PR02), each described (PR07),
+#: a Returns section (RT01) whose values are described (RT03), an Examples section (EX01).
+FUNCTION_CHECKS = ("PR01", "PR02", "PR07", "RT01", "RT03", "EX01")
+#: A class: a docstring (GL08). Its fields are documented under Attributes, which numpydoc's
+#: constructor-parameter check (PR01) does not read, so that check is left to the functions.
+CLASS_CHECKS = ("GL08",)
+
+
+def _api():
+    for name in mancal.__all__:
+        obj = getattr(mancal, name)
+        if inspect.ismodule(obj) or not hasattr(obj, "__qualname__"):
+            continue
+        yield name, obj
+
+
+@pytest.mark.parametrize("name, obj", list(_api()), ids=lambda v: v if isinstance(v, str) else "")
+def test_public_docstring_is_complete(name, obj):
+    checks = CLASS_CHECKS if inspect.isclass(obj) else FUNCTION_CHECKS
+    report = numpydoc_validate.validate(f"{obj.__module__}.{obj.__qualname__}")
+    errors = [f"{code}: {msg}" for code, msg in report["errors"] if code in checks]
+    assert not errors, f"mancal.{name}: " + "; ".join(errors)
