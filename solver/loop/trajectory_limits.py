@@ -16,10 +16,10 @@ from dataclasses import dataclass, field
 from typing import Any, cast
 
 import numpy as np
-import scipy.linalg
 
 from mancal.errors import ArgumentError
 from mancal.loop.loop_derivatives import LoopDerivatives, sym
+from mancal.loop.response import LinearStep, SampledResponse, output_rows, propagate, transition_derivatives
 
 __all__ = ["TrajectoryLimit", "trajectory_constraint", "verify_continuous"]
 
@@ -67,76 +67,25 @@ class TrajectoryLimit:
             raise ArgumentError(f"steps of {self.name} must be >= 1, got {self.steps!r}")
 
 
-def _expm_derivatives(A: np.ndarray, dA: list[np.ndarray], h: float,
-                      second: bool) -> tuple[np.ndarray, list[np.ndarray], list[list[np.ndarray]] | None]:
-    """``e^{A h}``, its derivatives along ``dA_i`` and (``second``) the mixed second ones,
-    from block-triangular exponentials (Van Loan 1978)."""
-    n = A.shape[0]
-    p = len(dA)
-    Phi = scipy.linalg.expm(A * h)
-    d1 = []
-    for Ei in dA:
-        M = np.zeros((2 * n, 2 * n))
-        M[:n, :n] = A
-        M[n:, n:] = A
-        M[:n, n:] = Ei
-        d1.append(scipy.linalg.expm(M * h)[:n, n:])
-    if not second:
-        return Phi, d1, None
-    d2: list[list[np.ndarray]] = [[np.zeros((n, n))] * p for _ in range(p)]
-    for i in range(p):
-        for j in range(p):
-            M = np.zeros((3 * n, 3 * n))
-            for b in range(3):
-                M[b * n:(b + 1) * n, b * n:(b + 1) * n] = A
-            M[:n, n:2 * n] = dA[i]
-            M[n:2 * n, 2 * n:] = dA[j]
-            d2[i][j] = scipy.linalg.expm(M * h)[:n, 2 * n:]
-    sym = [[d2[i][j] + d2[j][i] for j in range(p)] for i in range(p)]
-    return Phi, d1, sym
-
-
-class _Trajectory:
-    """The response ``x_k`` from one point with its first and second derivatives in ``theta``."""
-
-    def __init__(self, ev: LoopDerivatives, x0: np.ndarray, steps: int, step: float | None, second: bool,
-                 cache: dict):
-        key = ("phi", step, second)
-        if key not in cache:
-            if ev.discrete:
-                p = len(ev.dA)
-                n = ev.Acl.shape[0]
-                cache[key] = (ev.Acl, ev.dA, [[np.zeros((n, n))] * p for _ in range(p)] if second else None)
-            else:
-                if step is None:
-                    raise ArgumentError("a continuous loop's trajectory limit needs a time step")
-                cache[key] = _expm_derivatives(ev.Acl, ev.dA, float(step), second)
-        Phi, d1, d2 = cache[key]
-        p = len(d1)
-        n = Phi.shape[0]
-        D1 = np.array(d1)                                   # (p, n, n)
-        X = np.empty((steps + 1, n))
-        dX = np.empty((steps + 1, p, n))
-        d2X: Any = np.empty((steps + 1, p, p, n)) if second else None
-        x = np.asarray(x0, dtype=float).copy()
-        dx = np.zeros((p, n))
-        d2x = np.zeros((p, p, n)) if second else None
-        D2 = np.array([[d2[i][j] for j in range(p)] for i in range(p)]) if second else None
-        discrete = ev.discrete
-        for k in range(steps + 1):
-            X[k], dX[k] = x, dx
-            if second:
-                d2X[k] = d2x
-            Dx = D1 @ x                                     # (p, n): dPhi_i x
-            if second:
-                cross = np.einsum("pab,qb->pqa", D1, dx)
-                nd2 = d2x @ Phi.T + cross + np.transpose(cross, (1, 0, 2))
-                if not discrete:
-                    nd2 = nd2 + D2 @ x
-                d2x = nd2
-            dx = dx @ Phi.T + Dx
-            x = Phi @ x
-        self.X, self.dX, self.d2X = X, dX, d2X
+def _response(ev: LoopDerivatives, lim: TrajectoryLimit, second: bool, cache: dict) -> SampledResponse:
+    """The response from the limit's points on its grid (shared between the limits of one
+    evaluation point through ``cache``)."""
+    key = ("x", np.asarray(lim.points, dtype=float).tobytes(), lim.steps, lim.step)
+    got = cache.get(key + (True,)) or (None if second else cache.get(key + (False,)))
+    if got is not None:
+        return got
+    skey = ("phi", lim.step, second)
+    if skey not in cache:
+        if ev.discrete:
+            cache[skey] = LinearStep(ev.Acl, np.array(ev.dA))
+        else:
+            if lim.step is None:
+                raise ArgumentError("a continuous loop's trajectory limit needs a time step")
+            Phi, D, D2 = transition_derivatives(ev.Acl, ev.dA, float(lim.step), second)
+            cache[skey] = LinearStep(Phi, D, D2)
+    got = propagate(cache[skey], lim.points, lim.steps, second)
+    cache[key + (second,)] = got
+    return got
 
 
 def _s_terms(ev: LoopDerivatives, c: np.ndarray, dc: np.ndarray | None,
@@ -188,48 +137,33 @@ def trajectory_constraint(ev: LoopDerivatives, lim: TrajectoryLimit, hessian: bo
     p = len(ev.dP)
     c0 = lim.c if lim.dc is None else lim.c + ev.theta @ lim.dc
     s, ds, Hs = _s_terms(ev, c0, lim.dc, hessian)
-    vals, jacs = [], []
     tails, tjacs = [], []
     H = np.zeros((p, p)) if hessian else None
     npts = lim.points.shape[0]
     per = lim.steps + 1
     wts = None if weights is None else np.asarray(weights, dtype=float).reshape(-1)
-    for a, x0 in enumerate(lim.points):
-        # the response depends on the point and the grid only: share it between the limits
-        key = ("x", np.asarray(x0, dtype=float).tobytes(), lim.steps, lim.step)
-        tr = cache.get(key + (True,)) or (None if hessian else cache.get(key + (False,)))
-        if tr is None:
-            tr = _Trajectory(ev, x0, lim.steps, lim.step, hessian, cache)
-            cache[key + (hessian,)] = tr
-        y = tr.X @ c0
-        dy = tr.dX @ c0                                          # (steps+1, p)
-        if lim.dc is not None:
-            dy = dy + tr.X @ lim.dc.T
-        vals.append(y / lim.limit)
-        jacs.append(dy / lim.limit)
-        xN, dxN = tr.X[-1], tr.dX[-1]
+    tr = _response(ev, lim, hessian, cache)
+    w_s = None if wts is None else wts[:npts * per].reshape(npts, per)
+    y, dy, Hy = output_rows(tr, c0, lim.dc, w_s, hessian)
+    vals, jacs = [y.reshape(-1) / lim.limit], [dy.reshape(-1, p) / lim.limit]
+    if hessian:
+        H += cast(Any, Hy) / lim.limit
+    L2 = lim.limit ** 2
+    for a in range(npts):
+        xN, dxN = tr.X[a, -1], tr.dX[a, -1]
         PxN = ev.P @ xN
         rho = float(xN @ PxN)
         drho = 2.0 * dxN @ PxN + np.array([xN @ dP @ xN for dP in ev.dP])
-        L2 = lim.limit ** 2
         tails.append(rho * s / L2)
         tjacs.append((drho * s + rho * ds) / L2)
-        if hessian:
-            w_s = np.ones(per) if wts is None else wts[a * per:(a + 1) * per]
-            d2X: Any = tr.d2X
-            d2y = np.einsum("kpqn,n,k->pq", d2X, c0, w_s)
-            if lim.dc is not None:
-                t1 = np.einsum("kpn,qn,k->pq", tr.dX, lim.dc, w_s)
-                d2y = d2y + t1 + t1.T
-            H += d2y / lim.limit
-            w_t = 1.0 if wts is None else wts[npts * per + a]
-            if w_t != 0.0:
-                d2xN = d2X[-1]
-                dPx = np.array([dP @ xN for dP in ev.dP])           # (p, n)
-                Hrho = (2.0 * dxN @ ev.P @ dxN.T + 2.0 * np.einsum("pqn,n->pq", d2xN, PxN)
-                        + 2.0 * dPx @ dxN.T + 2.0 * dxN @ dPx.T + ev.trace_hessian(np.outer(xN, xN)))
-                Hg = Hrho * s + np.outer(drho, ds) + np.outer(ds, drho) + rho * cast(Any, Hs)
-                H += w_t * sym(Hg) / L2
+        w_t = 1.0 if wts is None else wts[npts * per + a]
+        if hessian and w_t != 0.0:
+            d2xN = cast(Any, tr.d2X)[a, -1]
+            dPx = np.array([dP @ xN for dP in ev.dP])           # (p, n)
+            Hrho = (2.0 * dxN @ ev.P @ dxN.T + 2.0 * np.einsum("pqn,n->pq", d2xN, PxN)
+                    + 2.0 * dPx @ dxN.T + 2.0 * dxN @ dPx.T + ev.trace_hessian(np.outer(xN, xN)))
+            Hg = Hrho * s + np.outer(drho, ds) + np.outer(ds, drho) + rho * cast(Any, Hs)
+            H += w_t * sym(Hg) / L2
     values = np.concatenate(vals + [np.array(tails)])
     jac = np.vstack(jacs + [np.array(tjacs)])
     return values, jac, None if H is None else sym(H), npts
@@ -251,12 +185,7 @@ def verify_continuous(ev: LoopDerivatives, lim: TrajectoryLimit, theta: np.ndarr
     2.0
     """
     h = float(cast(Any, lim.step)) / refine
-    Phi = scipy.linalg.expm(ev.Acl * h)
+    Phi, D, _ = transition_derivatives(ev.Acl, [], h, False)
     c = lim.c if lim.dc is None else lim.c + theta @ lim.dc
-    peak = 0.0
-    for x0 in lim.points:
-        x = np.asarray(x0, dtype=float)
-        for _ in range(lim.steps * refine + 1):
-            peak = max(peak, abs(float(c @ x)))
-            x = Phi @ x
-    return peak
+    y = output_rows(propagate(LinearStep(Phi, D), lim.points, lim.steps * refine, False), c, hessian=False)[0]
+    return float(np.max(np.abs(y)))
