@@ -15,9 +15,10 @@ leaves out::
     k3 = N(E2 y + h/2 k2, t + h/2)   k4 = N(E y + h E2 k3, t + h)
     y+ = E y + h/6 (E k1 + 2 E2 (k2 + k3) + k4)     (E = e^{L h}, E2 = e^{L h/2})
 
-The step ``S`` is a CasADi SX function of the model's generated ``rhs``; the response and its
-exact first and second derivatives in ``theta`` (of the recursion as discretized) follow by
-forward sensitivities::
+The step ``S`` is a CasADi SX expression of the plant's ``rhs`` (``system.plant.casadi("rhs")``,
+the plant protocol of :mod:`mancal.model.plant`; :func:`lawson_rk4` is the step above); the
+response and its exact first and second derivatives in ``theta`` (of the recursion as
+discretized) follow by forward sensitivities (:class:`mancal.loop.response.CasadiStepResponse`)::
 
     dX_{k+1}      = S_X dX_k + S_theta
     d2X_{k+1,ij}  = S_X d2X_{k,ij} + d/dz (S_X D_i + S_theta_i) . [dX_{k,j}; e_j]
@@ -52,39 +53,43 @@ from mancal.errors import ArgumentError
 from mancal.loop.augment import ControllerParametrization
 from mancal.loop.elements import DigitalSpec
 from mancal.loop.periodic import PeriodicResponse
+from mancal.loop.response import CasadiStepResponse
 
-__all__ = ["NonlinearSampledLoop", "casadi_rhs"]
+__all__ = ["NonlinearSampledLoop", "lawson_rk4"]
 
 
-def casadi_rhs(system: Any) -> tuple[Any, Any]:
-    """The CasADi ``rhs(x, u, t, p)`` of a system's nonlinear model and its parameter vector.
+def lawson_rk4(N: Any, E: Any, E2: Any, h: float, y: Any, t: Any) -> Any:
+    """One step of Lawson's integrating-factor RK4 (module docstring) of ``y' = L y + N(y, t)``.
 
-    Raises
-    ------
-    ArgumentError
-        The system has no nonlinear model.
+    Parameters
+    ----------
+    N : callable
+        ``(y, t) -> N(y, t)`` (CasADi or NumPy column vectors).
+    E, E2 : casadi.DM or ndarray, shape (r, r)
+        ``e^{L h}`` and ``e^{L h / 2}``.
+    h : float
+        Step (s).
+    y, t
+        State (r,) and time at the step's start.
+
+    Returns
+    -------
+    The state at ``t + h`` (same kind as ``y``).
 
     Examples
     --------
-    >>> import mancal
-    >>> from mancal.loop.nonlinear_loop import casadi_rhs
-    >>> f, p = casadi_rhs(mancal.load_system("prototype"))
-    >>> f.n_in(), p.shape
-    (4, (22, 1))
+    >>> import numpy as np
+    >>> from mancal.loop.nonlinear_loop import lawson_rk4
+    >>> E, E2 = np.array([[np.exp(-0.1)]]), np.array([[np.exp(-0.05)]])
+    >>> y = lawson_rk4(lambda y, t: 0.0 * y + 1.0, E, E2, 0.1, np.zeros(1), 0.0)    # y' = -y + 1
+    >>> bool(abs(float(y[0]) - (1.0 - np.exp(-0.1))) < 1e-8)           # fourth order: error ~h^5 / 2880
+    True
     """
-    import casadi as ca
-
-    plant = getattr(system, "plant", None)
-    if not system.is_physical:
-        raise ArgumentError(f"system {getattr(system, 'name', '?')!r} has no nonlinear model")
-    package = getattr(plant, "package", None)
-    if package is not None:                     # a generated model package
-        module = package.casadi_model
-    else:                                       # the shipped generated model
-        from mancal.generated import casadi_model
-
-        module = casadi_model
-    return module.function("rhs"), ca.DM(np.asarray(plant.p, dtype=float))
+    k1 = N(y, t)
+    k2 = N(E2 @ (y + (h / 2) * k1), t + h / 2)
+    k3 = N(E2 @ y + (h / 2) * k2, t + h / 2)
+    k4 = N(E @ y + h * (E2 @ k3), t + h)
+    return E @ y + (h / 6) * (E @ k1 + 2 * (E2 @ (k2 + k3)) + k4)
 
 
 class NonlinearSampledLoop:
@@ -124,7 +129,9 @@ class NonlinearSampledLoop:
             raise ArgumentError(f"steps must be a whole number >= 1, got {steps!r}")
         if isinstance(substeps, bool) or int(substeps) != substeps or substeps < 1:
             raise ArgumentError(f"substeps must be a whole number >= 1, got {substeps!r}")
-        rhs, pv = casadi_rhs(system)
+        if not getattr(system, "is_physical", False):
+            raise ArgumentError(f"system {getattr(system, 'name', '?')!r} has no nonlinear model")
+        rhs = system.plant.casadi("rhs")                                # (x, u, t) -> dx, parameters bound
         self.steps, self.Ts, self.t0 = int(steps), float(digital.Ts), float(t0)
         self.nk, self.m, self.q = loop.nk, loop.m, loop.q
         self.nbar = loop.Abar.shape[0]
@@ -136,19 +143,11 @@ class NonlinearSampledLoop:
         La[:N, :N] = plant.A
         La[:N, N:] = plant.B
         E, E2 = ca.DM(scipy.linalg.expm(La * h)), ca.DM(scipy.linalg.expm(La * (h / 2)))
-        A, B = ca.DM(np.asarray(system.A, dtype=float)), ca.DM(np.asarray(system.B, dtype=float))
+        A, B = ca.DM(np.asarray(system.plant.A, dtype=float)), ca.DM(np.asarray(system.plant.B, dtype=float))
         ya, tt = ca.SX.sym("y", N + m), ca.SX.sym("t")
         x, i = ya[:n], ya[n:n + m]
-        Nl = ca.vertcat(rhs(x, i, tt, pv) - (ca.mtimes(A, x) + ca.mtimes(B, i)), ca.SX.zeros(N + m - n))
+        Nl = ca.vertcat(rhs(x, i, tt) - (ca.mtimes(A, x) + ca.mtimes(B, i)), ca.SX.zeros(N + m - n))
         Nf = ca.Function("mancal_nl_part", [ya, tt], [Nl])
-
-        def lawson(y: Any, t: Any) -> Any:
-            k1 = Nf(y, t)
-            k2 = Nf(ca.mtimes(E2, y + (h / 2) * k1), t + h / 2)
-            k3 = Nf(ca.mtimes(E2, y) + (h / 2) * k2, t + h / 2)
-            k4 = Nf(ca.mtimes(E, y) + h * ca.mtimes(E2, k3), t + h)
-            return ca.mtimes(E, y) + (h / 6) * (ca.mtimes(E, k1) + 2 * ca.mtimes(E2, k2 + k3) + k4)
-
         p = par.size
         X, th, tk = ca.SX.sym("X", self.nbar), ca.SX.sym("th", p), ca.SX.sym("tk")
         K: Any = ca.DM(par.K0)
@@ -159,63 +158,35 @@ class NonlinearSampledLoop:
         u = X[N + (d - 1) * m:N + d * m] if d else ub[:m]                         # the held command
         y = ca.vertcat(X[:N], u)
         for s in range(int(substeps)):
-            y = lawson(y, tk + s * h)
+            y = lawson_rk4(Nf, E, E2, h, y, tk + s * h)
         Xn = ca.vertcat(y[:N], lin[N:])
-        # forward sensitivities carried through the step: the state is [X, dX (nb x p),
-        # d2X (nb x p(p+1)/2, pairs a <= b)]; dX+ = S_z [dX; I], d2X+ = S_X d2X + S_zz[Dz_a, Dz_b]
-        z = ca.vertcat(X, th)
-        D = ca.SX.sym("D", self.nbar, p)
-        Dz = ca.vertcat(D, ca.SX.eye(p))
-        G = ca.jtimes(Xn, z, Dz)                                            # (nb, p): S_z Dz
-        pairs = [(a, b) for a in range(p) for b in range(a, p)]
-        D2 = ca.SX.sym("D2", self.nbar, len(pairs))
-        T = ca.horzcat(*[ca.jtimes(G[:, a], z, Dz[:, b]) for a, b in pairs])  # S_zz[Dz_a, Dz_b]
-        H2 = ca.jtimes(Xn, X, D2) + T                                       # S_X d2X + ...
-        S = ca.Function("mancal_nl_step", [X, th, tk], [Xn])
-        S1 = ca.Function("mancal_nl_step1", [ca.horzcat(X, D), th, tk], [ca.horzcat(Xn, G)])
-        S2 = ca.Function("mancal_nl_step2", [ca.horzcat(X, D, D2), th, tk], [ca.horzcat(Xn, G, H2)])
-        self._maps = {0: S.mapaccum("mancal_nl_traj", self.steps), 1: S1.mapaccum("mancal_nl_traj1", self.steps),
-                      2: S2.mapaccum("mancal_nl_traj2", self.steps)}
-        self._pairs = pairs
-        self._tk = self.t0 + self.Ts * np.arange(self.steps)
+        self._engine = CasadiStepResponse(X, th, tk, Xn, self.t0 + self.Ts * np.arange(self.steps))
         self._p = p
 
     def response(self, par: ControllerParametrization, theta: Any, x0: Any, second: bool = True) -> PeriodicResponse:
-        """The response ``x_k`` (``k = 0..steps``) from ``x0`` with its exact derivatives.
+        """The response ``x_k`` (``k = 0..steps``) from ``x0`` (nbar,) or a batch (b, nbar) with
+        its exact derivatives (:class:`mancal.loop.response.CasadiStepResponse`).
 
         Returns
         -------
         PeriodicResponse
-            ``X`` (steps + 1, nbar), ``dX`` (steps + 1, p, nbar), ``d2X`` (steps + 1, p, p, nbar).
+            ``X`` (..., steps + 1, nbar), ``dX`` (..., steps + 1, p, nbar), ``d2X``
+            (..., steps + 1, p, p, nbar), ``...`` the batch of ``x0``.
 
         Examples
         --------
         See the module docstring.
         """
         theta = np.asarray(theta, dtype=float).reshape(-1)
-        p, K, nb = self._p, self.steps, self.nbar
-        if theta.size != p or par.size != p:
-            raise ArgumentError(f"theta must have {p} entries, got {theta.size}")
-        x0 = np.asarray(x0, dtype=float).reshape(-1)
-        if x0.size != nb:
-            raise ArgumentError(f"x0 must have {nb} entries (loop states), got {x0.size}")
-        TH = np.repeat(theta[:, None], K, axis=1)
-        tk = self._tk[None, :]
-        order = 2 if second else 1
-        w = 1 + p + (len(self._pairs) if second else 0)                # columns per step
-        Z0 = np.zeros((nb, w))
-        Z0[:, 0] = x0
-        Z = np.asarray(self._maps[order](Z0, TH, tk)).reshape(nb, K, w).transpose(1, 0, 2)   # (K, nb, w)
-        Z = np.concatenate([Z0[None], Z])                               # (K + 1, nb, w)
-        X = Z[:, :, 0].copy()
-        dX = Z[:, :, 1:1 + p].transpose(0, 2, 1).copy()                 # (K + 1, p, nb)
-        d2X = None
-        if second:
-            d2X = np.empty((K + 1, p, p, nb))
-            for c, (a, b) in enumerate(self._pairs):
-                d2X[:, a, b] = Z[:, :, 1 + p + c]
-                d2X[:, b, a] = Z[:, :, 1 + p + c]
-        return PeriodicResponse(X=X, dX=dX, d2X=d2X)
+        if theta.size != self._p or par.size != self._p:
+            raise ArgumentError(f"theta must have {self._p} entries, got {theta.size}")
+        x0 = np.asarray(x0, dtype=float)
+        if x0.ndim not in (1, 2) or x0.shape[-1] != self.nbar:
+            raise ArgumentError(f"x0 must have {self.nbar} entries (loop states), got shape {x0.shape}")
+        r = self._engine.response(theta, x0.reshape(-1, self.nbar), second)
+        if x0.ndim == 2:
+            return r
+        return PeriodicResponse(X=r.X[0], dX=r.dX[0], d2X=None if r.d2X is None else r.d2X[0])
 
     @property
     def samples(self) -> int:

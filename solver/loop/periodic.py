@@ -26,7 +26,7 @@ those of :mod:`mancal.loop.sampled`, with the sampled plant's blocks now indexed
     xbar_{k+1} = F_k(theta) xbar_k,    F_k = Abar_k + Bbar_k K(theta) Cbar.
 
 ``F_k`` is affine in ``theta``, so the response from ``xbar_0`` and its derivatives follow
-exactly by forward sensitivities (``D_ki = Bbar_k E_i Cbar``)::
+exactly by the forward sensitivities of :mod:`mancal.loop.response` (``D_ki = Bbar_k E_i Cbar``)::
 
     dx_{k+1,i}    = F_k dx_{k,i} + D_ki x_k
     d2x_{k+1,ij}  = F_k d2x_{k,ij} + D_ki dx_{k,j} + D_kj dx_{k,i}
@@ -60,6 +60,7 @@ import numpy as np
 from mancal.errors import ArgumentError
 from mancal.loop.augment import ControllerParametrization
 from mancal.loop.elements import DigitalSpec
+from mancal.loop.response import LinearStep, SampledResponse, propagate
 
 __all__ = ["time_varying_input", "periodic_transitions", "PeriodicSampledPlant", "periodic_sampled_plant",
            "PeriodicAugmented", "periodic_augment", "PeriodicResponse", "periodic_response"]
@@ -71,8 +72,8 @@ def time_varying_input(system: Any) -> Callable[[Any], np.ndarray]:
     """``B(t)`` of a system's time-periodic model: a function of ``t`` (s, array) returning
     shape ``t.shape + (n, m)``.
 
-    From the system's own model (``system.plant.B_t``: the shipped motor-bearing or a model
-    package), else the generated thesis model for a motor-bearing.
+    The system's own model through the plant protocol (``system.plant.B_t``: the shipped
+    motor-bearing or a model package).
 
     Raises
     ------
@@ -89,18 +90,7 @@ def time_varying_input(system: Any) -> Callable[[Any], np.ndarray]:
     (2, 8, 4)
     """
     plant = getattr(system, "plant", None)
-    fn = None
-    if system.is_physical:
-        try:
-            fn = getattr(plant, "B_t")
-        except Exception:  # a model package without a time-periodic model
-            fn = None
-    if fn is None and getattr(system, "is_physical", False):
-        from mancal.generated import numpy_model as gen
-        from mancal.model.evaluate import pack
-
-        p = pack(system.parameters)
-        fn = lambda t: gen.B_t(p, np.asarray(t, dtype=float))   # noqa: E731
+    fn = getattr(plant, "B_t", None) if getattr(system, "is_physical", False) else None
     if fn is None:
         raise ArgumentError(f"system {getattr(system, 'name', '?')!r} has no time-periodic model (B(t)); "
                             "the LTP constraint needs one")
@@ -490,20 +480,9 @@ def periodic_augment(psp: PeriodicSampledPlant, nk: int) -> PeriodicAugmented:
                              dAbar=dAbar, dBbar=dBbar)
 
 
-@dataclass(frozen=True)
-class PeriodicResponse:
-    """The sampled response ``x_k`` (``k = 0..steps``) with its derivatives in ``theta``.
-
-    Attributes
-    ----------
-    X : ndarray, shape (steps + 1, nbar)
-    dX : ndarray, shape (steps + 1, p, nbar)
-    d2X : ndarray or None, shape (steps + 1, p, p, nbar)
-    """
-
-    X: np.ndarray = field(repr=False)
-    dX: np.ndarray = field(repr=False)
-    d2X: np.ndarray | None = field(repr=False)
+#: The sampled response with its ``theta`` derivatives (:class:`mancal.loop.response.SampledResponse`):
+#: ``X`` (..., steps + 1, nbar), ``dX`` (..., steps + 1, p, nbar), ``d2X`` (..., steps + 1, p, p, nbar).
+PeriodicResponse = SampledResponse
 
 
 def periodic_response(loop: PeriodicAugmented, par: ControllerParametrization, theta: Any, x0: Any,
@@ -516,7 +495,8 @@ def periodic_response(loop: PeriodicAugmented, par: ControllerParametrization, t
     par : ControllerParametrization
         The discrete structure (:func:`mancal.loop.sampled.discretize_parametrization`).
     theta : array_like, shape (p,)
-    x0 : array_like, shape (nbar,)
+    x0 : array_like, shape (nbar,) or (b, nbar)
+        One initial state or a batch (the results then have a leading axis b).
     second : bool
         Also the second derivatives.
 
@@ -558,12 +538,13 @@ def ltv_response(F: np.ndarray, D: np.ndarray, x0: Any, second: bool = True) -> 
         ``F_k`` at ``theta``.
     D : ndarray, shape (steps, p, n, n)
         ``dF_k / dtheta_i`` (constant: ``F_k`` is affine).
-    x0 : array_like, shape (n,)
+    x0 : array_like, shape (n,) or (b, n)
     second : bool
 
     Returns
     -------
     PeriodicResponse
+        By :func:`mancal.loop.response.propagate`.
 
     Examples
     --------
@@ -573,26 +554,8 @@ def ltv_response(F: np.ndarray, D: np.ndarray, x0: Any, second: bool = True) -> 
     >>> r.X.ravel().tolist(), r.dX.ravel().tolist()          # x_k = t^k, dx_k = k t^(k-1)
     ([1.0, 0.5, 0.25], [0.0, 1.0, 1.0])
     """
-    steps, n = F.shape[0], F.shape[1]
-    p = D.shape[1]
-    x = np.asarray(x0, dtype=float).reshape(-1)
-    if x.shape != (n,):
-        raise ArgumentError(f"x0 must have {n} entries (loop states), got {x.size}")
-    X = np.empty((steps + 1, n))
-    dX = np.empty((steps + 1, p, n))
-    d2X = np.empty((steps + 1, p, p, n))              # filled only with second=True
-    dx = np.zeros((p, n))
-    d2x = np.zeros((p, p, n))
-    for k in range(steps + 1):
-        X[k], dX[k] = x, dx
-        if second:
-            d2X[k] = d2x
-        if k == steps:
-            break
-        Fk, Dk = F[k], D[k]
-        if second:
-            cross = np.transpose(Dk @ dx.T, (0, 2, 1))          # [p, q] = D_kp dx_q
-            d2x = d2x @ Fk.T + cross + np.transpose(cross, (1, 0, 2))
-        dx = dx @ Fk.T + Dk @ x
-        x = Fk @ x
-    return PeriodicResponse(X=X, dX=dX, d2X=d2X if second else None)
+    F = np.asarray(F, dtype=float)
+    x = np.asarray(x0, dtype=float)
+    if x.ndim < 1 or x.shape[-1] != F.shape[-1]:
+        raise ArgumentError(f"x0 must have {F.shape[-1]} entries (loop states), got {x.shape[-1] if x.ndim else 1}")
+    return propagate(LinearStep(F, D, time_varying=True), x, second=second)

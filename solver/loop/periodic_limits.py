@@ -11,6 +11,7 @@ import numpy as np
 
 from mancal.errors import ArgumentError
 from mancal.loop.loop_derivatives import LoopDerivatives, sym
+from mancal.loop.response import output_rows
 
 __all__ = ["PeriodicTrajectoryLimit", "periodic_trajectory_constraint"]
 
@@ -41,7 +42,8 @@ class PeriodicTrajectoryLimit:
     model : PeriodicAugmented or NonlinearSampledLoop
         The LTV sampled loop over the horizon (``model.steps`` samples), or the nonlinear one
         (:mod:`mancal.loop.nonlinear_loop`): anything with ``steps``, ``nbar``, ``nk`` and
-        ``response(par, theta, x0, second)``.
+        ``response(par, theta, x0, second)`` taking a batch of initial states ``x0`` (b, nbar)
+        (a :class:`mancal.loop.response.SampledResponse` of batch shape (b,)).
     dc : ndarray, shape (p, nbar), optional
         ``c`` linear in ``theta`` (the held command of a loop without computation delay).
 
@@ -116,8 +118,9 @@ def periodic_trajectory_constraint(ev: LoopDerivatives, lim: PeriodicTrajectoryL
     ``lim.rows_used`` when set, ``weights`` then one per row in use).
 
     Exact derivatives by forward sensitivities of the LTV recursion
-    (:func:`mancal.loop.periodic.periodic_response`); the responses are cached per point in
-    ``cache`` (shared by the limits of one evaluation point).
+    (:func:`mancal.loop.periodic.periodic_response`, :mod:`mancal.loop.response`), all points in
+    one batch; the responses are cached in ``cache`` (shared by the limits of one evaluation
+    point).
 
     Returns
     -------
@@ -154,30 +157,17 @@ def periodic_trajectory_constraint(ev: LoopDerivatives, lim: PeriodicTrajectoryL
         full = np.zeros(lim.all_rows)
         full[lim.rows_used] = wts
         wts = full
-    vals, jacs = [], []
-    H = np.zeros((p, p)) if hessian else None
-    for a, x0 in enumerate(lim.points):
-        key = ("ltp", id(lim.model), np.asarray(x0, dtype=float).tobytes())
-        tr = cache.get(key)
-        if tr is None or (hessian and tr.d2X is None):
-            # a phase grid's second derivatives cost little more than the first: compute them at
-            # once, for the Hessian IPOPT asks for at the same point
-            tr = lim.model.response(ev.par, ev.theta, x0, second=hessian or getattr(lim.model, "margin", False))
-            cache[key] = tr
-        y = tr.X @ c0
-        dy = tr.dX @ c0
-        if lim.dc is not None:
-            dy = dy + tr.X @ lim.dc.T
-        vals.append(y / lim.limit)
-        jacs.append(dy / lim.limit)
-        if hessian:
-            w = np.ones(per) if wts is None else wts[a * per:(a + 1) * per]
-            d2y = np.tensordot(w, tr.d2X @ c0, axes=1)
-            if lim.dc is not None:
-                t1 = np.tensordot(w, tr.dX, axes=1) @ lim.dc.T
-                d2y = d2y + t1 + t1.T
-            H += d2y / lim.limit
-    v, J = np.concatenate(vals), np.vstack(jacs)
+    points = np.asarray(lim.points, dtype=float)
+    key = ("ltp", id(lim.model), points.tobytes())
+    tr = cache.get(key)
+    if tr is None or (hessian and tr.d2X is None):
+        # a phase grid's second derivatives cost little more than the first: compute them at
+        # once, for the Hessian IPOPT asks for at the same point
+        tr = lim.model.response(ev.par, ev.theta, points, second=hessian or getattr(lim.model, "margin", False))
+        cache[key] = tr
+    w = None if wts is None else wts.reshape(points.shape[0], per)
+    y, dy, H = output_rows(tr, c0, lim.dc, w, hessian)
+    v, J = y.reshape(-1) / lim.limit, dy.reshape(-1, p) / lim.limit
     if lim.rows_used is not None:
         v, J = v[lim.rows_used], J[lim.rows_used]
-    return v, J, None if H is None else sym(H)
+    return v, J, None if H is None else sym(H / lim.limit)

@@ -18,7 +18,7 @@ the loop: with ``G_k = dF_k / dt0 = dAbar_k + dBbar_k K Cbar`` (the blocks' phas
 :func:`mancal.loop.periodic.phase_derivative`), ``s_{k+1} = F_k s_k + G_k x_k``, ``s_0 = 0``
 (the state at the start is ``x0`` whatever the phase). The stacked recursion of ``[x; s]`` is
 affine in ``theta`` again, so its exact ``theta`` derivatives come from the same forward
-sensitivities (:func:`mancal.loop.periodic.ltv_response`).
+sensitivities (:func:`mancal.loop.response.propagate` with :class:`PhaseStep`).
 
 Examples
 --------
@@ -43,8 +43,9 @@ from mancal.loop.augment import ControllerParametrization
 from mancal.loop.elements import DigitalSpec
 from mancal.loop.periodic import (PeriodicAugmented, PeriodicResponse, periodic_augment,
                                   periodic_sampled_plant)
+from mancal.loop.response import LinearStep, propagate
 
-__all__ = ["ripple_period", "PeriodicPhaseGrid", "periodic_phase_grid"]
+__all__ = ["ripple_period", "PhaseStep", "PeriodicPhaseGrid", "periodic_phase_grid"]
 
 
 def ripple_period(system: Any) -> float:
@@ -76,6 +77,49 @@ def ripple_period(system: Any) -> float:
         raise ArgumentError(f"system {getattr(system, 'name', '?')!r} has no ripple period (no time-periodic "
                             "model): a limit over the ripple phases needs one")
     return float(period)
+
+
+class PhaseStep:
+    """The stacked recursion ``[x; s]_{k+1} = [[F_k, 0], [G_k, F_k]] [x; s]_k`` of the response
+    and its phase derivative, a step of :func:`mancal.loop.response.propagate` that never forms
+    the stacked matrices (``G_k = dF_k / dt0``).
+
+    Parameters
+    ----------
+    F, G : LinearStep
+        ``F_k`` and ``G_k`` with their ``theta`` derivatives (time-varying, batch of phases).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from mancal.loop.response import LinearStep, propagate
+    >>> from mancal.loop.phase_grid import PhaseStep
+    >>> F = LinearStep(np.full((2, 1, 1), 0.5), np.ones((2, 1, 1, 1)), time_varying=True)
+    >>> G = LinearStep(np.ones((2, 1, 1)), np.zeros((2, 1, 1, 1)), time_varying=True)
+    >>> propagate(PhaseStep(F, G), [1.0, 0.0]).X.tolist()         # s_{k+1} = 0.5 s_k + x_k
+    [[1.0, 0.0], [0.5, 1.0], [0.25, 1.0]]
+    """
+
+    def __init__(self, F: LinearStep, G: LinearStep):
+        self.F, self.G = F, G
+        self.n, self.p, self.steps = 2 * F.n, F.p, F.steps
+        self.batch_shape = np.broadcast_shapes(tuple(F.batch_shape), tuple(G.batch_shape))
+
+    def apply(self, k: int, v: np.ndarray) -> np.ndarray:
+        """``[F x; G x + F s]`` for ``v = [x; s]`` (..., e, 2n)."""
+        n = self.F.n
+        x, s = v[..., :n], v[..., n:]
+        return np.concatenate([self.F.apply(k, x), self.G.apply(k, x) + self.F.apply(k, s)], axis=-1)
+
+    def dapply(self, k: int, v: np.ndarray) -> np.ndarray:
+        """``[D_i x; Dg_i x + D_i s]`` (..., e, p, 2n)."""
+        n = self.F.n
+        x, s = v[..., :n], v[..., n:]
+        return np.concatenate([self.F.dapply(k, x), self.G.dapply(k, x) + self.F.dapply(k, s)], axis=-1)
+
+    def d2apply(self, k: int, v: np.ndarray) -> None:
+        """``None``: both blocks are affine in ``theta``."""
+        return None
 
 
 @dataclass(frozen=True)
@@ -173,21 +217,24 @@ class PeriodicPhaseGrid:
         >>> g.response(par, [-11155.7, -21.733], np.eye(24)[0] * 1e-4).X.shape
         (16, 24)
         """
+        x0 = np.asarray(x0, dtype=float)
         if not self.margin:
             parts = [lp.response(par, theta, x0, second) for lp in self.loops]
-            return PeriodicResponse(X=np.concatenate([r.X for r in parts]),
-                                    dX=np.concatenate([r.dX for r in parts]),
-                                    d2X=None if not second else np.concatenate([r.d2X for r in parts]))
-        X, dX, d2X = self._batched(par, theta, x0, second)
+            ax = x0.ndim - 1                                            # the samples' axis
+            return PeriodicResponse(X=np.concatenate([r.X for r in parts], axis=ax),
+                                    dX=np.concatenate([r.dX for r in parts], axis=ax),
+                                    d2X=None if not second else np.concatenate([r.d2X for r in parts], axis=ax))
+        r = self._batched(par, theta, x0, second)
         h = 0.5 * self.spacing
+        lead = x0.ndim - 1
 
         def rows(A: np.ndarray) -> np.ndarray:
-            # (J, steps+1, ..., 2n) -> rows (J, sign, k) of x +- h s
+            # (..., J, steps+1, ..., 2n) -> rows (..., (J, sign, k), ..., n) of x +- h s
             n = A.shape[-1] // 2
-            R = np.stack([A[..., :n] + h * A[..., n:], A[..., :n] - h * A[..., n:]], axis=1)
-            return R.reshape((-1,) + R.shape[3:])
+            R = np.stack([A[..., :n] + h * A[..., n:], A[..., :n] - h * A[..., n:]], axis=lead + 1)
+            return R.reshape(R.shape[:lead] + (-1,) + R.shape[lead + 3:])
 
-        return PeriodicResponse(X=rows(X), dX=rows(dX), d2X=None if not second else rows(d2X))
+        return PeriodicResponse(X=rows(r.X), dX=rows(r.dX), d2X=None if not second else rows(r.d2X))
 
     def _blocks(self) -> tuple[np.ndarray, ...]:
         """The loops' blocks stacked over the phases (built once)."""
@@ -199,14 +246,10 @@ class PeriodicPhaseGrid:
             self._fine["blocks"] = got
         return got
 
-    def _batched(self, par: ControllerParametrization, theta: Any, x0: Any,
-                 second: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
-        """``[x_k; s_k]`` of every phase with ``theta`` derivatives, all phases advanced together.
-
-        With ``F = F0 + sum theta_i D_i``, ``G = G0 + sum theta_i Dg_i``: ``s' = F s + G x``,
-        ``ds_i' = F ds_i + D_i s + G dx_i + Dg_i x``, ``d2s_ij' = F d2s_ij + D_i ds_j + D_j ds_i
-        + G d2x_ij + Dg_i dx_j + Dg_j dx_i`` (and the same for ``x`` without the ``G`` terms).
-        """
+    def _batched(self, par: ControllerParametrization, theta: Any, x0: np.ndarray, second: bool) -> PeriodicResponse:
+        """``[x_k; s_k]`` of every phase with ``theta`` derivatives, all phases (and points)
+        advanced together by :func:`mancal.loop.response.propagate` (batch shape
+        ``x0.shape[:-1] + (phases,)``)."""
         A, B, dA, dB = self._blocks()
         theta = np.asarray(theta, dtype=float).reshape(-1)
         C = self.loops[0].Cbar
@@ -220,42 +263,11 @@ class PeriodicPhaseGrid:
             EC = par.E @ C                                                  # (p, m+nk, n)
             self._fine[key] = (B[:, :, None] @ EC[None, None], dB[:, :, None] @ EC[None, None])
         D, Dg = self._fine[key]                                             # (J, K, p, n, n)
-        J, steps, n = F.shape[0], F.shape[1], F.shape[2]
-        p = par.size
-        x = np.broadcast_to(np.asarray(x0, dtype=float).reshape(-1), (J, n)).copy()
-        s = np.zeros((J, n))
-        dx, ds = np.zeros((J, p, n)), np.zeros((J, p, n))
-        d2x, d2s = np.zeros((J, p, p, n)), np.zeros((J, p, p, n))
-        X = np.empty((J, steps + 1, 2 * n))
-        dX = np.empty((J, steps + 1, p, 2 * n))
-        d2X = np.empty((J, steps + 1, p, p, 2 * n)) if second else None
-
-        def mv(M: np.ndarray, v: np.ndarray) -> np.ndarray:
-            return (M @ v[..., None])[..., 0]
-
-        def cross(M: np.ndarray, v: np.ndarray) -> np.ndarray:
-            # [j, p, q] = M_p v_q for M (J, p, n, n), v (J, q, n)
-            return np.swapaxes(M @ np.swapaxes(v, -1, -2)[:, None], -1, -2)
-
-        for k in range(steps + 1):
-            X[:, k, :n], X[:, k, n:] = x, s
-            dX[:, k, :, :n], dX[:, k, :, n:] = dx, ds
-            if second:
-                d2X[:, k, :, :, :n], d2X[:, k, :, :, n:] = d2x, d2s
-            if k == steps:
-                break
-            Fk, Gk, Dk, Dgk = F[:, k], G[:, k], D[:, k], Dg[:, k]
-            FT, GT = np.swapaxes(Fk, -1, -2), np.swapaxes(Gk, -1, -2)
-            if second:
-                cx = cross(Dk, dx)
-                cs = cross(Dk, ds) + cross(Dgk, dx)
-                d2s = d2s @ FT[:, None] + cs + np.swapaxes(cs, 1, 2) + d2x @ GT[:, None]
-                d2x = d2x @ FT[:, None] + cx + np.swapaxes(cx, 1, 2)
-            ds = ds @ FT + mv(Dk, s[:, None]) + dx @ GT + mv(Dgk, x[:, None])
-            dx = dx @ FT + mv(Dk, x[:, None])
-            s = mv(Fk, s) + mv(Gk, x)
-            x = mv(Fk, x)
-        return X, dX, d2X
+        n = F.shape[-1]
+        z0 = np.zeros(x0.shape[:-1] + (1, 2 * n))                           # s_0 = 0 at every phase
+        z0[..., :n] = x0[..., None, :]
+        return propagate(PhaseStep(LinearStep(F, D, time_varying=True), LinearStep(G, Dg, time_varying=True)),
+                         z0 if x0.ndim > 1 else z0[0], second=second)
 
     def peaks(self, par: ControllerParametrization, theta: Any, points: Any, c: Any, refine: int = 4) -> np.ndarray:
         """``max_k |c' x_k(t0)|`` over the points at ``refine`` times as many phases, without any
@@ -283,8 +295,7 @@ class PeriodicPhaseGrid:
             self._fine[refine] = loops
         c = np.asarray(c, dtype=float)
         pts = np.atleast_2d(np.asarray(points, dtype=float))
-        return np.array([max(float(np.max(np.abs(lp.response(par, theta, x, second=False).X @ c))) for x in pts)
-                         for lp in loops])
+        return np.array([float(np.max(np.abs(lp.response(par, theta, pts, second=False).X @ c))) for lp in loops])
 
 
 def periodic_phase_grid(plant: Any, system: Any, digital: DigitalSpec | None, *, phases: int, nk: int,
