@@ -105,6 +105,14 @@ def test_engine_derivatives_against_finite_differences():
 
     _close(dy, _fd(lambda t: rows(t)[0], th, 1e-5), 1e-8)
     _close(H, _fd(lambda t: np.tensordot(w, rows(t)[1], axes=2), th, 1e-5), 1e-8)
+    # an output C_k per sample: each sample's row is that sample's output alone
+    Ck = np.random.default_rng(3).standard_normal((steps + 1, 3))
+    yk, dyk, Hk = output_rows(r, Ck, weights=w)
+    for k in (0, 5, steps):
+        yo, dyo, _ = output_rows(r, Ck[k], hessian=False)
+        np.testing.assert_allclose(yk[:, k], yo[:, k], rtol=1e-13, atol=1e-15)
+        np.testing.assert_allclose(dyk[:, k], dyo[:, k], rtol=1e-12, atol=1e-14)
+    _close(Hk, np.einsum("akpqn,kn,ak->pq", r.d2X, Ck, w), 1e-12)
 
 
 def test_engine_batch_equals_one_point_at_a_time():

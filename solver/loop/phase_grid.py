@@ -49,8 +49,9 @@ __all__ = ["ripple_period", "PhaseStep", "PeriodicPhaseGrid", "periodic_phase_gr
 
 
 def ripple_period(system: Any) -> float:
-    """The period (s) of the time-periodic model's ripple: ``pi / w`` for a motor-bearing (the
-    ``2 w`` ripple of the control gain), else the model package's ``period``.
+    """The period (s) of the time-periodic model's ripple: the plant's ``period``
+    (:mod:`mancal.model.plant`; ``pi / w`` for a motor-bearing, the ``2 w`` ripple of the
+    control gain).
 
     Raises
     ------
@@ -64,15 +65,7 @@ def ripple_period(system: Any) -> float:
     >>> round(ripple_period(mancal.load_system("prototype")) * 1e3, 4)
     4.1667
     """
-    plant = getattr(system, "plant", None)
-    period = None
-    if plant is not None:
-        try:
-            period = getattr(plant, "period", None)
-        except Exception:  # a model package without a time-periodic model
-            period = None
-    if period is None and getattr(system, "is_physical", False):
-        period = math.pi / float(system.parameters.w)
+    period = getattr(getattr(system, "plant", None), "period", None)     # the plant protocol's
     if period is None or not (math.isfinite(float(period)) and float(period) > 0):
         raise ArgumentError(f"system {getattr(system, 'name', '?')!r} has no ripple period (no time-periodic "
                             "model): a limit over the ripple phases needs one")

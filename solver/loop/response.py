@@ -61,11 +61,21 @@ class SampledResponse:
 
 
 def _mul(v: np.ndarray, M: np.ndarray) -> np.ndarray:
-    """``M v`` for row vectors ``v`` (..., e, n) and matrices ``M`` (..., r, n) -> (..., e, r);
-    one BLAS product when ``M`` has no batch axes."""
+    """``M v`` for row vectors ``v`` (..., e, n) and matrices ``M`` (..., r, n) -> (..., e, r):
+    one BLAS product when ``M`` has no batch axes, else one per matrix of ``M`` with the batch
+    axes of ``v`` that ``M`` lacks folded into its rows."""
     if M.ndim == 2:
         return (v.reshape(-1, v.shape[-1]) @ M.T).reshape(v.shape[:-1] + (M.shape[0],))
-    return v @ np.swapaxes(M, -1, -2)
+    lead = v.ndim - M.ndim                      # batch axes of v in front of M's
+    if lead <= 0 or v.shape[lead:-2] != M.shape[:-2]:
+        return v @ np.swapaxes(M, -1, -2)
+    L, e = v.shape[:lead], v.shape[-2]
+    Bm = M.shape[:-2]
+    # (L, Bm, e, n) -> (Bm, L e, n): one product per matrix of M
+    w = np.moveaxis(v, tuple(range(lead)), tuple(range(len(Bm), len(Bm) + lead)))
+    out = w.reshape(Bm + (-1, v.shape[-1])) @ np.swapaxes(M, -1, -2)
+    out = out.reshape(Bm + L + (e, M.shape[-2]))
+    return np.moveaxis(out, tuple(range(len(Bm), len(Bm) + lead)), tuple(range(lead)))
 
 
 class LinearStep:
@@ -289,8 +299,12 @@ def output_rows(resp: SampledResponse, c: Any, dc: Any = None, weights: Any = No
     if resp.d2X is None:
         raise ArgumentError("the Hessian of the outputs needs a response with second derivatives")
     w = np.ones(y.shape) if weights is None else np.broadcast_to(np.asarray(weights, dtype=float), y.shape)
-    wx = np.tensordot(w, resp.d2X, axes=(tuple(range(w.ndim)), tuple(range(w.ndim))))   # (p, p, n)
-    H = wx @ c if c.ndim == 1 else np.einsum("...kpqn,kn,...k->pq", resp.d2X, c, w)
+    if c.ndim == 1:
+        wx = np.tensordot(w, resp.d2X, axes=(tuple(range(w.ndim)), tuple(range(w.ndim))))   # (p, p, n)
+        H = wx @ c
+    else:
+        d2 = resp.d2X.reshape((-1,) + resp.d2X.shape[-4:])
+        H = np.einsum("akpqn,kn,ak->pq", d2, c, w.reshape(-1, w.shape[-1]))
     if dc is not None:
         t1 = np.tensordot(w, resp.dX, axes=(tuple(range(w.ndim)), tuple(range(w.ndim)))) @ dc.T
         H = H + t1 + t1.T
@@ -303,8 +317,8 @@ class CasadiStepResponse:
 
     The sensitivities are carried through the step: the state is ``[X, dX (n x p), d2X (n x
     p (p+1)/2, pairs a <= b)]`` with ``dX+ = S_z [dX; I]`` and ``d2X+ = S_X d2X + S_zz[Dz_a,
-    Dz_b]`` (``z = [X; theta]``), and ``mapaccum`` runs it over the samples; a batch of initial
-    states is one mapped call.
+    Dz_b]`` (``z = [X; theta]``), and ``mapaccum`` runs it over the samples, one call per initial
+    state.
 
     Parameters
     ----------
@@ -348,7 +362,6 @@ class CasadiStepResponse:
         S2 = ca.Function("mancal_step2", [ca.horzcat(X, D, D2), theta, t], [ca.horzcat(Xn, G, H2)])
         self._maps = {0: S.mapaccum("mancal_traj", self.steps), 1: S1.mapaccum("mancal_traj1", self.steps),
                       2: S2.mapaccum("mancal_traj2", self.steps)}
-        self._mapped: dict = {}
 
     def response(self, theta: Any, x0: Any, second: bool = True) -> SampledResponse:
         """The samples ``k = 0..steps`` from each initial state with their exact derivatives.
@@ -374,15 +387,12 @@ class CasadiStepResponse:
         b = x0.shape[0]
         order = 2 if second else 1
         w = 1 + p + (len(self.pairs) if second else 0)                 # columns per state
-        key = (order, b)
-        if key not in self._mapped:
-            self._mapped[key] = self._maps[order] if b == 1 else self._maps[order].map(b)
         Z0 = np.zeros((b, n, w))
         Z0[:, :, 0] = x0
-        TH = np.tile(np.repeat(theta[:, None], K, axis=1), (1, b))
-        tk = np.tile(self.times[None, :], (1, b))
-        out = np.asarray(self._mapped[key](np.concatenate(list(Z0), axis=1), TH, tk))   # (n, b K w)
-        Z = out.reshape(n, b, K, w).transpose(1, 2, 0, 3)                # (b, K, n, w)
+        TH = np.repeat(theta[:, None], K, axis=1)
+        # one mapaccum call per state: CasADi's map of the accumulated map runs slower than this
+        out = [np.asarray(self._maps[order](Z0[a], TH, self.times[None, :])) for a in range(b)]   # (n, K w)
+        Z = np.stack(out).reshape(b, n, K, w).transpose(0, 2, 1, 3)      # (b, K, n, w)
         Z = np.concatenate([Z0[:, None], Z], axis=1)                     # (b, K + 1, n, w)
         X = Z[..., 0].copy()
         dX = np.swapaxes(Z[..., 1:1 + p], -1, -2).copy()                 # (b, K + 1, p, n)
