@@ -123,6 +123,7 @@ from mancal.loop.output_limits import (InitialSet, OutputLimit, SensitivityLimit
                                        sensitivity_constraint)
 from mancal.loop.periodic_limits import PeriodicTrajectoryLimit, periodic_trajectory_constraint
 from mancal.loop.sampled import DiscreteAugmented
+from mancal.loop.sensitivity import sensor_sensitivity_peaks
 from mancal.loop.trajectory_limits import TrajectoryLimit, trajectory_constraint, verify_continuous
 
 __all__ = ["LoopDerivatives", "InitialSet", "OutputLimit", "SensitivityLimit", "ConstraintReport",
@@ -212,25 +213,8 @@ def design_constrained(loop: AugmentedPlant | DiscreteAugmented, par: Controller
     (True, -2.5, True)
     """
     t_start = time.perf_counter()
-    theta0 = np.asarray(theta0, dtype=float).reshape(-1)
-    if theta0.shape != (par.size,):
-        raise ArgumentError(f"theta0 must have {par.size} entries ({', '.join(par.names)}), got {theta0.size}")
-    W = None if W is None else np.asarray(W, dtype=float)
-    G = None if G is None else np.asarray(G, dtype=float)
     periodic = list(periodic)
-    _check_periodic(loop, par, periodic)
-    try:
-        ev0 = LoopDerivatives(loop, par, theta0)
-    except NumericalError as exc:
-        raise ArgumentError(f"the initial parameters do not stabilize the loop: {exc}") from None
-    J0 = criterion_value(ev0, criterion, W, G, hessian=False)[0]
-    if not (math.isfinite(J0) and J0 > 0):
-        raise NumericalError(f"the criterion at the start is {J0!r}; it must be finite and > 0")
-    d = np.where(theta0 != 0.0, np.abs(theta0), 1.0)
-    lo, hi = _bounds(par, bounds)
-    if np.any((theta0 < lo) | (theta0 > hi)):
-        j = int(np.flatnonzero((theta0 < lo) | (theta0 > hi))[0])
-        raise ArgumentError(f"theta0 {par.names[j]} = {theta0[j]:g} is outside its bounds [{lo[j]:g}, {hi[j]:g}]")
+    theta0, W, G, ev0, J0, d, lo, hi = _start(loop, par, theta0, criterion, W, G, bounds, periodic)
     sens = sensitivity
     xi0 = theta0 / d
     lam0 = None
@@ -260,6 +244,32 @@ def design_constrained(loop: AugmentedPlant | DiscreteAugmented, par: Controller
     return _finish(loop, par, d * xi, J0, full, _expand(prob, full, lam_g), lam_x, lo, hi, d,
                    str(stats.get("return_status", "")), total_iter, time.perf_counter() - t_start, sens,
                    verify_points)
+
+
+def _start(loop: Any, par: ControllerParametrization, theta0: Any, criterion: str, W: Any, G: Any,
+           bounds: Any, periodic: Sequence[PeriodicTrajectoryLimit]) -> tuple:
+    """The checked start of :func:`design_constrained`: ``theta0``, ``W``, ``G``, the loop at
+    ``theta0``, the criterion there, the scaling ``d`` and the bounds (the periodic limits
+    checked against the loop on the way)."""
+    theta0 = np.asarray(theta0, dtype=float).reshape(-1)
+    if theta0.shape != (par.size,):
+        raise ArgumentError(f"theta0 must have {par.size} entries ({', '.join(par.names)}), got {theta0.size}")
+    W = None if W is None else np.asarray(W, dtype=float)
+    G = None if G is None else np.asarray(G, dtype=float)
+    _check_periodic(loop, par, periodic)
+    try:
+        ev0 = LoopDerivatives(loop, par, theta0)
+    except NumericalError as exc:
+        raise ArgumentError(f"the initial parameters do not stabilize the loop: {exc}") from None
+    J0 = criterion_value(ev0, criterion, W, G, hessian=False)[0]
+    if not (math.isfinite(J0) and J0 > 0):
+        raise NumericalError(f"the criterion at the start is {J0!r}; it must be finite and > 0")
+    d = np.where(theta0 != 0.0, np.abs(theta0), 1.0)
+    lo, hi = _bounds(par, bounds)
+    if np.any((theta0 < lo) | (theta0 > hi)):
+        j = int(np.flatnonzero((theta0 < lo) | (theta0 > hi))[0])
+        raise ArgumentError(f"theta0 {par.names[j]} = {theta0[j]:g} is outside its bounds [{lo[j]:g}, {hi[j]:g}]")
+    return theta0, W, G, ev0, J0, d, lo, hi
 
 
 def _screen_rows(ev: LoopDerivatives, periodic: Sequence[PeriodicTrajectoryLimit],
@@ -367,8 +377,6 @@ def _refined_sensitivity(loop: Any, par: ControllerParametrization, theta: np.nd
                          verify_points: int) -> SensitivityLimit | None:
     """The grid with the frequencies where the fine-grid peaks exceed the limit, or ``None``
     when none does (or the check cannot be made)."""
-    from mancal.loop.sensitivity import sensor_sensitivity_peaks
-
     try:
         pk = sensor_sensitivity_peaks(loop, par.K(theta), Ts=sens.Ts, points=verify_points)
     except (NumericalError, np.linalg.LinAlgError):
@@ -389,8 +397,6 @@ def _verified(loop: Any, par: ControllerParametrization, ev: LoopDerivatives, na
               theta: np.ndarray, sens: SensitivityLimit | None, verify_points: int) -> float | None:
     """The independent re-check of a constraint group after the solve, when there is one."""
     if method == "frequency-grid":
-        from mancal.loop.sensitivity import sensor_sensitivity_peaks
-
         pk = sensor_sensitivity_peaks(loop, par.K(theta), Ts=cast(Any, sens).Ts, points=verify_points)
         return float(pk.peaks[int(name.rsplit(" ", 1)[1]) - 1])
     if method == "trajectory" and lim.step is not None:
