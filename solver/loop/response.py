@@ -357,11 +357,9 @@ class CasadiStepResponse:
         D2 = ca.SX.sym("D2", n, len(self.pairs))
         T = ca.horzcat(*[ca.jtimes(G[:, a], z, Dz[:, b]) for a, b in self.pairs])  # S_zz[Dz_a, Dz_b]
         H2 = ca.jtimes(Xn, X, D2) + T                                       # S_X d2X + ...
-        S = ca.Function("mancal_step", [X, theta, t], [Xn])
         S1 = ca.Function("mancal_step1", [ca.horzcat(X, D), theta, t], [ca.horzcat(Xn, G)])
         S2 = ca.Function("mancal_step2", [ca.horzcat(X, D, D2), theta, t], [ca.horzcat(Xn, G, H2)])
-        self._maps = {0: S.mapaccum("mancal_traj", self.steps), 1: S1.mapaccum("mancal_traj1", self.steps),
-                      2: S2.mapaccum("mancal_traj2", self.steps)}
+        self._maps = {1: S1.mapaccum("mancal_traj1", self.steps), 2: S2.mapaccum("mancal_traj2", self.steps)}
 
     def response(self, theta: Any, x0: Any, second: bool = True) -> SampledResponse:
         """The samples ``k = 0..steps`` from each initial state with their exact derivatives.
