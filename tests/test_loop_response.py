@@ -225,3 +225,22 @@ def test_loop_modules_read_the_model_through_the_plant_protocol():
         text = path.read_text()
         assert "mancal.generated" not in text, path.name
         assert "plant.package" not in text and "\"package\")" not in text, path.name
+
+
+def test_a_model_package_gives_the_prototype_responses(tmp_path, system, plant, par, lti_loop):
+    # the shipped model written as a model package: through system.plant the LTP blocks and
+    # the nonlinear step are the prototype's (the same generated code behind both plants)
+    from mancal.model.package import write_test_package
+
+    pkg = mancal.load_system(write_test_package(tmp_path / "pkg"))
+    pplant = realistic_plant(pkg)
+    digital = getattr(plant.spec, "digital", None) or DigitalSpec()
+    X0 = _points(plant, lti_loop.Abar.shape[0])
+    a = NonlinearSampledLoop(system, plant, lti_loop, par, digital, steps=5).response(par, TH, X0)
+    b = NonlinearSampledLoop(pkg, pplant, lti_loop, par, digital, steps=5).response(par, TH, X0)
+    np.testing.assert_allclose(b.X, a.X, rtol=1e-12, atol=1e-18)
+    np.testing.assert_allclose(b.d2X, a.d2X, rtol=1e-10, atol=1e-12 * np.abs(a.d2X).max())
+    ga = periodic_phase_grid(plant, system, None, phases=2, nk=par.nk, steps=4)
+    gb = periodic_phase_grid(pplant, pkg, None, phases=2, nk=par.nk, steps=4)
+    np.testing.assert_allclose(gb.phases, ga.phases, rtol=1e-14)
+    np.testing.assert_allclose(gb.response(par, TH, X0).X, ga.response(par, TH, X0).X, rtol=1e-12, atol=1e-18)
