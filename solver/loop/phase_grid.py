@@ -217,15 +217,20 @@ class PeriodicPhaseGrid:
             return PeriodicResponse(X=np.concatenate([r.X for r in parts], axis=ax),
                                     dX=np.concatenate([r.dX for r in parts], axis=ax),
                                     d2X=None if not second else np.concatenate([r.d2X for r in parts], axis=ax))
+        if x0.ndim > 1:
+            # one point at a time: the phases are the batch of the products (a batch of points
+            # on top would only add the broadcasting's small products, measured slower)
+            parts = [self.response(par, theta, x, second) for x in x0]
+            return PeriodicResponse(X=np.stack([r.X for r in parts]), dX=np.stack([r.dX for r in parts]),
+                                    d2X=None if not second else np.stack([r.d2X for r in parts]))
         r = self._batched(par, theta, x0, second)
         h = 0.5 * self.spacing
-        lead = x0.ndim - 1
 
         def rows(A: np.ndarray) -> np.ndarray:
-            # (..., J, steps+1, ..., 2n) -> rows (..., (J, sign, k), ..., n) of x +- h s
+            # (J, steps+1, ..., 2n) -> rows (J, sign, k) of x +- h s
             n = A.shape[-1] // 2
-            R = np.stack([A[..., :n] + h * A[..., n:], A[..., :n] - h * A[..., n:]], axis=lead + 1)
-            return R.reshape(R.shape[:lead] + (-1,) + R.shape[lead + 3:])
+            R = np.stack([A[..., :n] + h * A[..., n:], A[..., :n] - h * A[..., n:]], axis=1)
+            return R.reshape((-1,) + R.shape[3:])
 
         return PeriodicResponse(X=rows(r.X), dX=rows(r.dX), d2X=None if not second else rows(r.d2X))
 
@@ -240,9 +245,9 @@ class PeriodicPhaseGrid:
         return got
 
     def _batched(self, par: ControllerParametrization, theta: Any, x0: np.ndarray, second: bool) -> PeriodicResponse:
-        """``[x_k; s_k]`` of every phase with ``theta`` derivatives, all phases (and points)
-        advanced together by :func:`mancal.loop.response.propagate` (batch shape
-        ``x0.shape[:-1] + (phases,)``)."""
+        """``[x_k; s_k]`` of every phase from one point ``x0`` (nbar,) with ``theta`` derivatives,
+        all phases advanced together by :func:`mancal.loop.response.propagate` (batch shape
+        ``(phases,)``)."""
         A, B, dA, dB = self._blocks()
         theta = np.asarray(theta, dtype=float).reshape(-1)
         C = self.loops[0].Cbar
@@ -257,10 +262,9 @@ class PeriodicPhaseGrid:
             self._fine[key] = (B[:, :, None] @ EC[None, None], dB[:, :, None] @ EC[None, None])
         D, Dg = self._fine[key]                                             # (J, K, p, n, n)
         n = F.shape[-1]
-        z0 = np.zeros(x0.shape[:-1] + (1, 2 * n))                           # s_0 = 0 at every phase
-        z0[..., :n] = x0[..., None, :]
+        z0 = np.concatenate([x0, np.zeros(n)])                              # s_0 = 0 at every phase
         return propagate(PhaseStep(LinearStep(F, D, time_varying=True), LinearStep(G, Dg, time_varying=True)),
-                         z0 if x0.ndim > 1 else z0[0], second=second)
+                         z0, second=second)
 
     def peaks(self, par: ControllerParametrization, theta: Any, points: Any, c: Any, refine: int = 4) -> np.ndarray:
         """``max_k |c' x_k(t0)|`` over the points at ``refine`` times as many phases, without any

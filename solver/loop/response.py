@@ -61,21 +61,11 @@ class SampledResponse:
 
 
 def _mul(v: np.ndarray, M: np.ndarray) -> np.ndarray:
-    """``M v`` for row vectors ``v`` (..., e, n) and matrices ``M`` (..., r, n) -> (..., e, r):
-    one BLAS product when ``M`` has no batch axes, else one per matrix of ``M`` with the batch
-    axes of ``v`` that ``M`` lacks folded into its rows."""
+    """``M v`` for row vectors ``v`` (..., e, n) and matrices ``M`` (..., r, n) -> (..., e, r);
+    one BLAS product when ``M`` has no batch axes."""
     if M.ndim == 2:
         return (v.reshape(-1, v.shape[-1]) @ M.T).reshape(v.shape[:-1] + (M.shape[0],))
-    lead = v.ndim - M.ndim                      # batch axes of v in front of M's
-    if lead <= 0 or v.shape[lead:-2] != M.shape[:-2]:
-        return v @ np.swapaxes(M, -1, -2)
-    L, e = v.shape[:lead], v.shape[-2]
-    Bm = M.shape[:-2]
-    # (L, Bm, e, n) -> (Bm, L e, n): one product per matrix of M
-    w = np.moveaxis(v, tuple(range(lead)), tuple(range(len(Bm), len(Bm) + lead)))
-    out = w.reshape(Bm + (-1, v.shape[-1])) @ np.swapaxes(M, -1, -2)
-    out = out.reshape(Bm + L + (e, M.shape[-2]))
-    return np.moveaxis(out, tuple(range(len(Bm), len(Bm) + lead)), tuple(range(lead)))
+    return v @ np.swapaxes(M, -1, -2)
 
 
 class LinearStep:
