@@ -616,7 +616,8 @@ def design_from_spec(spec: ControllerSpec | str | Path, system: Any = None, *,
     Returns
     -------
     SpecDesign
-        The controller with its realizations, the certificate, the constraints (value, limit, model and phases each), the sensitivity at the sensor point and the simulation check.
+        The controller with its realizations, the certificate, the constraints (value, limit,
+        model and phases each), the sensitivity at the sensor point and the simulation check.
 
     Raises
     ------
