@@ -13,7 +13,10 @@ Resource budgets
     refuses with :class:`mancal.errors.ResourceError` above a stated budget, naming the
     argument (or, from the command line, the flag) and the largest value that fits. The
     budgets (module constants) are set where a call would take minutes or allocate GiB on a
-    laptop; the defaults of every command are two or more decades below them.
+    laptop; the defaults of every command are two or more decades below them. The estimates
+    that need a model's quantities live with them: a simulation's samples and steps in
+    :mod:`mancal.simulation.budget`, a region of attraction's trajectory steps in
+    :mod:`mancal.analysis.attraction`; the checks here need only their arguments.
 
     =====================================  ===========  ============================================
     budget                                 value        what it bounds (measured cost)
@@ -56,13 +59,10 @@ __all__ = [
     "REGION_MAX_RAYS",
     "ATTRACTION_MAX_WORK",
     "SWEEP_MAX_POINTS",
-    "EXPLICIT_STABILITY_BOUND",
     "prepare_output_file",
     "prepare_output_dir",
-    "simulation_work",
-    "check_simulation_budget",
+    "refuse",
     "check_region_budget",
-    "check_attraction_budget",
     "check_sweep_budget",
     "FLOQUET_MAX_STEPS",
     "check_floquet_budget",
@@ -81,11 +81,6 @@ SWEEP_MAX_POINTS: int = 20_000
 #: RK4 steps over one ripple period for a monodromy matrix (``h T rho <= 0.8`` of
 #: :mod:`mancal.analysis.floquet`; its fine pass is capped at this count too).
 FLOQUET_MAX_STEPS: int = 1 << 16
-#: ``h rho(A)`` beyond which no explicit Runge-Kutta method of SciPy stays stable (DOP853's
-#: real stability interval is about 6; RK45's 3.3): a lower bound on the steps a decayed
-#: trajectory still needs. Taken generously, so the estimate never exceeds the true count.
-EXPLICIT_STABILITY_BOUND: float = 7.0
-_EXPLICIT = ("RK23", "RK45", "DOP853")
 
 
 # ----------------------------------------------------------------------------- output locations
@@ -241,109 +236,28 @@ def prepare_output_dir(path: str | os.PathLike, *, flag: str = "path") -> Path:
 # ----------------------------------------------------------------------------- budgets
 
 
-def _refuse(message: str) -> None:
-    raise ResourceError(message)
-
-
-def _fmt(x: float) -> str:
-    return f"{x:.3g}"
-
-
-def simulation_work(system, t_end: float, *, F=None, t_eval=None, max_step: float | None = None,
-                    method: str = "DOP853") -> tuple[int, float]:
-    """Output samples and a lower bound on the integration steps of :func:`mancal.simulation.simulate.simulate`.
+def refuse(message: str) -> None:
+    """Raise the :class:`~mancal.errors.ResourceError` of a budget check (one place for its kind).
 
     Parameters
     ----------
-    system : System
-    t_end : float
-        Final time (s), positive.
-    F : array_like, shape (m, n), optional
-        The gain; with it, an explicit method's stability limit ``h rho(A + B F) <=``
-        :data:`EXPLICIT_STABILITY_BOUND` bounds the step as well.
-    t_eval, max_step, method
-        As :func:`~mancal.simulation.simulate.simulate` takes them.
-
-    Returns
-    -------
-    samples : int
-    steps : float
-        At least this many steps (``inf`` never: 0 when nothing bounds the step).
-
-    Examples
-    --------
-    >>> import mancal, numpy as np
-    >>> acad = mancal.load_system("academic")
-    >>> samples, steps = simulation_work(acad, 1e9, F=-np.hstack([4 * np.eye(2), 4.5 * np.eye(2)]))
-    >>> samples, f"{steps:.2g}"
-    (2001, '3.7e+08')
-    """
-    physical = getattr(system, "is_physical", False)
-    period = None
-    if physical:
-        from mancal.simulation.simulate import ripple_period
-
-        period = ripple_period(system)
-    if t_eval is not None:
-        samples = int(np.size(t_eval))
-    elif period:
-        samples = max(2001, int(min(math.ceil(32 * t_end / period) + 1, 1e18)))
-    else:
-        samples = 2001
-    step = max_step if max_step is not None else (period / 16 if period else math.inf)
-    steps = t_end / step if step and math.isfinite(step) else 0.0
-    if F is not None and method in _EXPLICIT:
-        rho = float(np.max(np.abs(np.linalg.eigvals(system.A + system.B @ np.asarray(F, dtype=float)))))
-        steps = max(steps, t_end * rho / EXPLICIT_STABILITY_BOUND)
-    return samples, steps
-
-
-def check_simulation_budget(system, t_end, *, F=None, t_eval=None, max_step=None, method: str = "DOP853",
-                            flag: str = "t_end") -> None:
-    """Refuse a simulation above :data:`SIMULATION_MAX_SAMPLES` or :data:`SIMULATION_MAX_STEPS`.
-
-    Arguments the simulation would refuse anyway (non-positive ``t_end``, a gain of the wrong
-    shape) pass here silently, so that its own message names them.
-
-    Parameters
-    ----------
-    system, t_end, F, t_eval, max_step, method
-        As :func:`simulation_work` takes them.
-    flag : str
-        How the message names ``t_end`` (``"--t-end"`` on the command line).
+    message : str
+        What the run would need, the budget, and what fits it.
 
     Raises
     ------
     ResourceError
+        Always.
 
     Examples
     --------
-    >>> import mancal
-    >>> proto = mancal.load_system("prototype")
-    >>> check_simulation_budget(proto, 0.02)      # the default horizon: 2001 samples
     >>> try:
-    ...     check_simulation_budget(proto, 1e9, flag="--t-end")
-    ... except mancal.ResourceError as exc:
-    ...     print(str(exc).split(";")[0])
-    --t-end 1e+09 s would need 7.68e+12 output samples (32 per ripple period)
+    ...     refuse("too many rays")
+    ... except ResourceError as exc:
+    ...     print(exc)
+    too many rays
     """
-    try:
-        t_end = float(t_end)
-        if not (math.isfinite(t_end) and t_end > 0):
-            return
-        samples, steps = simulation_work(system, t_end, F=F, t_eval=t_eval, max_step=max_step, method=method)
-    except (TypeError, ValueError, AttributeError, np.linalg.LinAlgError):
-        return  # malformed arguments: the simulation's own checks name them
-    if t_eval is None and samples > SIMULATION_MAX_SAMPLES:
-        fit = t_end * SIMULATION_MAX_SAMPLES / samples
-        _refuse(f"{flag} {t_end:g} s would need {samples:.3g} output samples (32 per ripple period); the "
-                f"budget is {SIMULATION_MAX_SAMPLES:.0e}: at most {flag} {_fmt(fit)} s")
-    if t_eval is not None and samples > SIMULATION_MAX_SAMPLES:
-        _refuse(f"t_eval has {samples:.3g} samples; the budget is {SIMULATION_MAX_SAMPLES:.0e}")
-    if steps > SIMULATION_MAX_STEPS:
-        fit = t_end * SIMULATION_MAX_STEPS / steps
-        _refuse(f"{flag} {t_end:g} s would need at least {steps:.3g} integration steps; the budget is "
-                f"{SIMULATION_MAX_STEPS:.0e}: at most {flag} {_fmt(fit)} s")
+    raise ResourceError(message)
 
 
 def check_region_budget(angles, step_deg, *, flag: str = "step_deg") -> int:
@@ -380,73 +294,9 @@ def check_region_budget(angles, step_deg, *, flag: str = "step_deg") -> int:
         return 0
     rays = math.floor((hi - lo) / step + 1e-9) + 1
     if rays > REGION_MAX_RAYS:
-        _refuse(f"{flag} {step_deg:g} over {lo:g}..{hi:g} deg would trace {rays} rays; the budget is "
-                f"{REGION_MAX_RAYS:.0e}: use {flag} >= {(hi - lo) / (REGION_MAX_RAYS - 1):.3g}")
+        refuse(f"{flag} {step_deg:g} over {lo:g}..{hi:g} deg would trace {rays} rays; the budget is "
+               f"{REGION_MAX_RAYS:.0e}: use {flag} >= {(hi - lo) / (REGION_MAX_RAYS - 1):.3g}")
     return int(rays)
-
-
-def check_attraction_budget(system, F, *, directions: int = 24, t_end=None, dt=None, iterations: int = 12,
-                            recovery: float = 0.01, flags: dict[str, str] | None = None) -> float:
-    """Refuse a region of attraction above :data:`ATTRACTION_MAX_WORK`; return the work.
-
-    The work is ``directions x ceil(t_end / dt) x (iterations + 3)`` RK4 steps of one trajectory
-    (the bisection halvings, the trial below the initial violation and the linear reference).
-
-    Parameters
-    ----------
-    system, F
-        As :func:`mancal.analysis.attraction.region_of_attraction` takes them.
-    directions : int
-        Number of directions.
-    t_end, dt, iterations, recovery
-        As :func:`~mancal.analysis.attraction.region_of_attraction` takes them (``None``: its
-        defaults).
-    flags : dict, optional
-        How the message names ``t_end``, ``dt`` and ``iterations`` (e.g. ``{"t_end": "--t-end"}``).
-
-    Returns
-    -------
-    float
-        The work (0 when the arguments are malformed: the analysis names them).
-
-    Raises
-    ------
-    ResourceError
-
-    Examples
-    --------
-    >>> import mancal, numpy as np
-    >>> proto = mancal.load_system("prototype")
-    >>> F = mancal.design(proto, "lqr").F
-    >>> check_attraction_budget(proto, F) < 1e6
-    True
-    """
-    names = {"t_end": "t_end", "dt": "dt", "iterations": "iterations", **(flags or {})}
-    try:
-        from mancal.analysis.attraction import attraction_horizon
-
-        F = np.asarray(F, dtype=float)
-        if t_end is not None and dt is None:
-            # A horizon shorter than the default step would be refused by the analysis in terms
-            # of its own arguments: say it in terms of the caller's.
-            _, h0 = attraction_horizon(system, F, None, None, recovery)
-            if 0 < float(t_end) < h0:
-                raise ArgumentError(f"{names['t_end']} {float(t_end):g} s is shorter than one RK4 step of the "
-                                    f"analysis ({h0:.3g} s)")
-        T, h = attraction_horizon(system, F, t_end, dt, recovery)
-        work = float(directions) * math.ceil(T / h) * (int(iterations) + 3)
-    except ArgumentError as exc:
-        if str(exc).startswith(names["t_end"]):
-            raise
-        return 0.0
-    except (TypeError, ValueError, AttributeError, OverflowError, np.linalg.LinAlgError):
-        return 0.0
-    if work > ATTRACTION_MAX_WORK:
-        _refuse(f"the region of attraction would need {work:.3g} trajectory steps ({directions} directions x "
-                f"{math.ceil(T / h)} RK4 steps of {h:.3g} s over {names['t_end']} {T:.4g} s x "
-                f"({names['iterations']} {iterations} + 3) trials); the budget is {ATTRACTION_MAX_WORK:.0e}: "
-                f"lower {names['t_end']} or {names['iterations']}")
-    return work
 
 
 def check_sweep_budget(count, *, flag: str = "count") -> None:
@@ -471,7 +321,7 @@ def check_sweep_budget(count, *, flag: str = "count") -> None:
     except (TypeError, ValueError, OverflowError):
         return
     if count > SWEEP_MAX_POINTS:
-        _refuse(f"{flag} {count} frequencies exceed the budget of {SWEEP_MAX_POINTS} sweep points")
+        refuse(f"{flag} {count} frequencies exceed the budget of {SWEEP_MAX_POINTS} sweep points")
 
 
 def check_floquet_budget(system, F, omega=None, *, flag: str = "omega") -> int:
@@ -526,7 +376,7 @@ def check_floquet_budget(system, F, omega=None, *, flag: str = "omega") -> int:
     steps = period * rho / 0.8
     if steps > FLOQUET_MAX_STEPS:
         fit = math.pi * rho / (0.8 * FLOQUET_MAX_STEPS)
-        _refuse(f"{flag} {w:g} rad/s: the ripple period pi/w = {period:.3g} s needs about {steps:.3g} RK4 steps "
-                f"(h rho(A + B F) <= 0.8, rho = {rho:.3g} 1/s); the budget is {FLOQUET_MAX_STEPS}: use {flag} "
-                f">= {fit:.3g} rad/s")
+        refuse(f"{flag} {w:g} rad/s: the ripple period pi/w = {period:.3g} s needs about {steps:.3g} RK4 steps "
+               f"(h rho(A + B F) <= 0.8, rho = {rho:.3g} 1/s); the budget is {FLOQUET_MAX_STEPS}: use {flag} "
+               f">= {fit:.3g} rad/s")
     return int(math.ceil(steps))

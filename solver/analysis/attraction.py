@@ -43,12 +43,14 @@ from typing import Sequence
 
 import numpy as np
 
+from mancal.errors import ArgumentError
+from mancal.guards import ATTRACTION_MAX_WORK, refuse
 from mancal.simulation.simulate import (Limits, closed_loop_rhs, contact_margin, current_margin, natural_frequency,
                                         physical_limits, ripple_period)
-from mancal.errors import ArgumentError
 
 __all__ = [
     "attraction_horizon",
+    "check_attraction_budget",
     "default_directions",
     "AttractionResult",
     "integrate_batch",
@@ -348,11 +350,27 @@ def region_of_attraction(system, F, directions=None, *, names: Sequence[str] | N
     >>> roa.names, roa.limited_by, bool(0 < roa.radius.min() < proto.parameters.h)
     (('x_c', 'cyl@90deg'), ('current', 'current'), True)
     """
-    from mancal.guards import check_attraction_budget  # refuse an oversized run before integrating
-
     n_directions = 24 if directions is None else len(np.atleast_2d(directions))
     check_attraction_budget(system, F, directions=n_directions, t_end=t_end, dt=dt, iterations=iterations,
                             recovery=recovery)
+    F = _check_arguments(system, F, recovery, iterations)
+    names, V = _unit_directions(system.n // 2, directions, names)
+    limits = physical_limits(system) if limits is None else limits
+    t_end, dt = attraction_horizon(system, F, t_end, dt, recovery)
+    p = system.n // 2
+    wn = natural_frequency(system.A)
+    trial = _Trial(rhs=closed_loop_rhs(system, F, model), X=np.hstack([V, np.zeros((V.shape[0], system.n - p))]),
+                   F=F, limits=limits, t_end=t_end, dt=dt, recovery=recovery,
+                   scale=np.r_[np.ones(p), np.full(system.n - p, 1.0 / wn)])
+    lo, hi, reason = _bisect(trial, iterations)
+    lin = _linear_radius(trial, closed_loop_rhs(system, F, "ltp"))
+    return AttractionResult(names=names, directions=V, radius=lo, failing_radius=hi,
+                            limited_by=tuple(str(r) for r in reason), linear_radius=lin,
+                            t_end=t_end, dt=dt, recovery=recovery, model=model)
+
+
+def _check_arguments(system, F, recovery: float, iterations: int) -> np.ndarray:
+    """The gain as a float array, after the checks of the system, the recovery and the halvings."""
     if not getattr(system, "is_physical", False):
         raise ArgumentError(f"a region of attraction needs a motor-bearing system; {system.name!r} is given "
                             "by its matrices")
@@ -363,7 +381,11 @@ def region_of_attraction(system, F, directions=None, *, names: Sequence[str] | N
         raise ArgumentError(f"recovery must be in (0, 1), got {recovery!r}")
     if not (isinstance(iterations, (int, np.integer)) and iterations >= 1):
         raise ArgumentError(f"iterations must be a positive integer, got {iterations!r}")
-    p = system.n // 2
+    return F
+
+
+def _unit_directions(p: int, directions, names) -> tuple[tuple[str, ...], np.ndarray]:
+    """Names and directions of unit radius, shape (D, p): the defaults or the given ones, checked."""
     if directions is None:
         default_names, V = default_directions(p)
         names = default_names if names is None else names
@@ -379,33 +401,44 @@ def region_of_attraction(system, F, directions=None, *, names: Sequence[str] | N
     names = tuple(names)
     if len(names) != V.shape[0]:
         raise ArgumentError(f"names must have one entry per direction ({V.shape[0]}), got {len(names)}")
-    limits = physical_limits(system) if limits is None else limits
-    t_end, dt = attraction_horizon(system, F, t_end, dt, recovery)
-    wn = natural_frequency(system.A)
-    scale = np.r_[np.ones(p), np.full(system.n - p, 1.0 / wn)]
-    rhs = closed_loop_rhs(system, F, model)
-    D = V.shape[0]
-    Xdir = np.hstack([V, np.zeros((D, system.n - p))])
+    return names, V
 
+
+@dataclass(frozen=True)
+class _Trial:
+    """What every bisection trial shares: the loop, the unit initial states, the limits, the grid."""
+
+    rhs: object                 # batched closed-loop right-hand side
+    X: np.ndarray               # (D, n) unit initial states (displacement, at rest)
+    F: np.ndarray               # (m, n) gain
+    limits: Limits
+    t_end: float                # s
+    dt: float                   # s
+    recovery: float
+    scale: np.ndarray           # (n,) state scaling of the recovery norm
+
+    def codes(self, idx: np.ndarray, r: np.ndarray) -> np.ndarray:
+        """Outcome codes (:data:`_REASONS`) of the directions ``idx`` released at radii ``r``."""
+        _, code, _, settled = integrate_batch(self.rhs, self.X[idx] * r[:, None], self.t_end, self.dt, self.limits,
+                                              self.F, self.scale, settle=self.recovery * r)
+        code = code.copy()
+        code[(code == 0) & ~settled] = 3
+        return code
+
+
+def _bisect(trial: _Trial, iterations: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Recovering radius, failing radius and reason per direction (``iterations`` halvings)."""
+    limits, D = trial.limits, trial.X.shape[0]
     # Radius at which the initial state itself violates a limit (upper bracket).
-    c_unit = limits.gap - contact_margin(limits, Xdir)       # displacement per unit radius
-    u_unit = np.abs(Xdir @ F.T)
+    c_unit = limits.gap - contact_margin(limits, trial.X)       # displacement per unit radius
+    u_unit = np.abs(trial.X @ trial.F.T)
     with np.errstate(divide="ignore"):
         r_c = limits.gap / np.max(c_unit, axis=-1)
         r_u = np.where(np.max(u_unit, axis=-1) > 0, limits.bias_current / np.max(u_unit, axis=-1), np.inf)
     upper = np.minimum(r_c, r_u)
     initial_reason = np.where(r_c <= r_u, "initial contact", "initial current")
-
-    def trial_dirs(idx: np.ndarray, r: np.ndarray) -> np.ndarray:
-        """Outcome codes of the directions ``idx`` released at radii ``r``."""
-        X, code, _, settled = integrate_batch(rhs, Xdir[idx] * r[:, None], t_end, dt, limits, F, scale,
-                                              settle=recovery * r)
-        code = code.copy()
-        code[(code == 0) & ~settled] = 3
-        return code
-
     # Just below the initial violation: if that recovers, the geometry/current is the limit.
-    top = trial_dirs(np.arange(D), upper * (1 - 1e-9))
+    top = trial.codes(np.arange(D), upper * (1 - 1e-9))
     lo = np.where(top == 0, upper, 0.0)
     hi = upper.copy()
     reason = np.array([initial_reason[i] if top[i] == 0 else _REASONS[top[i]] for i in range(D)], dtype=object)
@@ -415,23 +448,85 @@ def region_of_attraction(system, F, directions=None, *, names: Sequence[str] | N
             break
         idx = np.nonzero(todo)[0]
         mid = 0.5 * (lo[idx] + hi[idx])
-        code = trial_dirs(idx, mid)
+        code = trial.codes(idx, mid)
         ok = code == 0
         lo[idx[ok]] = mid[ok]
         hi[idx[~ok]] = mid[~ok]
         for j, c in zip(idx[~ok], code[~ok]):
             reason[j] = _REASONS[int(c)]
+    return lo, hi, reason
 
-    # Linear reference: the time-periodic model scales exactly with the radius.
-    lin_rhs = closed_loop_rhs(system, F, "ltp")
-    X, code, (pk_c, pk_u), _ = integrate_batch(lin_rhs, Xdir * 1e-6, t_end, dt,
+
+def _linear_radius(trial: _Trial, lin_rhs) -> np.ndarray:
+    """The radius on the time-periodic linear model, where it scales exactly (0 where it does not recover)."""
+    limits = trial.limits
+    X, code, (pk_c, pk_u), _ = integrate_batch(lin_rhs, trial.X * 1e-6, trial.t_end, trial.dt,
                                             Limits(1.0, 1.0, limits.sensor_to_bearing, limits.contact),
-                                            F, scale, record_peaks=True)
+                                            trial.F, trial.scale, record_peaks=True)
     with np.errstate(divide="ignore"):
         lin = np.minimum(limits.gap / (np.max(pk_c, axis=-1) / 1e-6),
                          limits.bias_current / (np.max(pk_u, axis=-1) / 1e-6))
-    final = np.sqrt(np.sum((X * scale) ** 2, axis=-1)) / 1e-6
-    lin = np.where(final <= recovery, lin, 0.0)
-    return AttractionResult(names=names, directions=V, radius=lo, failing_radius=hi,
-                            limited_by=tuple(str(r) for r in reason), linear_radius=lin,
-                            t_end=t_end, dt=dt, recovery=recovery, model=model)
+    final = np.sqrt(np.sum((X * trial.scale) ** 2, axis=-1)) / 1e-6
+    return np.where(final <= trial.recovery, lin, 0.0)
+
+
+def check_attraction_budget(system, F, *, directions: int = 24, t_end=None, dt=None, iterations: int = 12,
+                            recovery: float = 0.01, flags: dict[str, str] | None = None) -> float:
+    """Refuse a region of attraction above :data:`mancal.guards.ATTRACTION_MAX_WORK`; return the work.
+
+    The work is ``directions x ceil(t_end / dt) x (iterations + 3)`` RK4 steps of one trajectory
+    (the bisection halvings, the trial below the initial violation and the linear reference).
+
+    Parameters
+    ----------
+    system, F
+        As :func:`region_of_attraction` takes them.
+    directions : int
+        Number of directions.
+    t_end, dt, iterations, recovery
+        As :func:`~mancal.analysis.attraction.region_of_attraction` takes them (``None``: its
+        defaults).
+    flags : dict, optional
+        How the message names ``t_end``, ``dt`` and ``iterations`` (e.g. ``{"t_end": "--t-end"}``).
+
+    Returns
+    -------
+    float
+        The work (0 when the arguments are malformed: the analysis names them).
+
+    Raises
+    ------
+    ResourceError
+
+    Examples
+    --------
+    >>> import mancal, numpy as np
+    >>> proto = mancal.load_system("prototype")
+    >>> F = mancal.design(proto, "lqr").F
+    >>> check_attraction_budget(proto, F) < 1e6
+    True
+    """
+    names = {"t_end": "t_end", "dt": "dt", "iterations": "iterations", **(flags or {})}
+    try:
+        F = np.asarray(F, dtype=float)
+        if t_end is not None and dt is None:
+            # A horizon shorter than the default step would be refused by the analysis in terms
+            # of its own arguments: say it in terms of the caller's.
+            _, h0 = attraction_horizon(system, F, None, None, recovery)
+            if 0 < float(t_end) < h0:
+                raise ArgumentError(f"{names['t_end']} {float(t_end):g} s is shorter than one RK4 step of the "
+                                    f"analysis ({h0:.3g} s)")
+        T, h = attraction_horizon(system, F, t_end, dt, recovery)
+        work = float(directions) * math.ceil(T / h) * (int(iterations) + 3)
+    except ArgumentError as exc:
+        if str(exc).startswith(names["t_end"]):
+            raise
+        return 0.0
+    except (TypeError, ValueError, AttributeError, OverflowError, np.linalg.LinAlgError):
+        return 0.0
+    if work > ATTRACTION_MAX_WORK:
+        refuse(f"the region of attraction would need {work:.3g} trajectory steps ({directions} directions x "
+               f"{math.ceil(T / h)} RK4 steps of {h:.3g} s over {names['t_end']} {T:.4g} s x "
+               f"({names['iterations']} {iterations} + 3) trials); the budget is {ATTRACTION_MAX_WORK:.0e}: "
+               f"lower {names['t_end']} or {names['iterations']}")
+    return work

@@ -60,7 +60,7 @@ import numpy as np
 from scipy.integrate import solve_ivp
 
 from mancal.errors import ArgumentError
-from mancal.guards import check_simulation_budget
+from mancal.simulation.budget import check_simulation_budget
 from mancal.simulation.closed_loop import (EVENT_KINDS, MODELS, Event, Limits, SimulationResult, bearing_displacements,
                                            check_gain, check_model, closed_loop_rhs, contact_margin, contact_value,
                                            current_margin, default_tolerances, event_at, initial_events,

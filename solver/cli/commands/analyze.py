@@ -197,7 +197,7 @@ def _margins(args, system, F, source):
 
 def _attraction(args, system, F, source):
     from mancal.analysis.attraction import region_of_attraction
-    from mancal.guards import check_attraction_budget
+    from mancal.analysis.attraction import check_attraction_budget
 
     model = args.model or "nonlinear"
     iterations = 12 if args.iterations is None else args.iterations
