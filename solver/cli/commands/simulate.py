@@ -7,14 +7,22 @@ from __future__ import annotations
 import argparse
 import math
 import warnings
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from mancal.cli.commands._common import add_system_argument, figure_output, parse_vector, positive_float, print_json
 from mancal.errors import ArgumentError, MancalWarning, NumericalError, ResourceError
+from mancal.guards import SIMULATION_MAX_SAMPLES
+from mancal.laws.dispatch import design, load_gain, sign_convention_hint
+from mancal.loop.controller import controller_loop, load_controller
+from mancal.model.systems import load_system
+from mancal.plot.simulation import plot_responses
+from mancal.simulation.budget import check_simulation_budget
 from mancal.simulation.closed_loop import Limits, contact_channel_name, physical_limits
-from mancal.laws.dispatch import sign_convention_hint
+from mancal.simulation.realistic import simulate_realistic
+from mancal.simulation.simulate import simulate
 
 NAME = "simulate"
 HELP = "simulate u = F x on the averaged (LTI), time-periodic (LTP) or nonlinear model"
@@ -72,8 +80,6 @@ def require_gain_source(args) -> None:
 
 def load_gain_file(path: str, m: int, n: int) -> np.ndarray:
     """Read a gain matrix (m, n) from ``.npy``, ``.csv`` or ``.json``; errors name ``--gain``."""
-    from mancal.laws.dispatch import load_gain
-
     return load_gain(path, (m, n), name="--gain")
 
 
@@ -92,8 +98,6 @@ def resolve_gain(args, system) -> tuple[np.ndarray, str]:
     if args.design_x0:
         x0 = parse_vector(args.design_x0, "--design-x0", system.n)
         note = f" (criterion x0' P x0 for --design-x0 {args.design_x0})"
-    from mancal.laws.dispatch import design
-
     d = design(system, args.law, x0=x0)
     if not d.ok:
         # A design that did not converge or does not stabilize is never used as a gain.
@@ -152,11 +156,6 @@ def _default_t_end(system, F) -> float:
 
 
 def run(args) -> int:
-    from mancal.guards import check_simulation_budget
-    from mancal.model.systems import load_system
-    from mancal.plot.simulation import plot_responses
-    from mancal.simulation.simulate import simulate
-
     # Everything that can be refused from the arguments alone is refused before any work.
     require_gain_source(args)
     if args.samples and not args.json:
@@ -282,28 +281,13 @@ ODE_MAX_SAMPLES = 20_000
 
 def _run_controller(args) -> int:
     """``simulate --controller FILE``: the realistic loop of the file's controller."""
-    import warnings as _w
-
-    from mancal.errors import MancalWarning as _MW
-    from mancal.guards import SIMULATION_MAX_SAMPLES
-    from mancal.loop.controller import controller_loop, load_controller
-    from mancal.model.systems import load_system
-    from mancal.plot.simulation import plot_responses
-    from mancal.simulation.realistic import simulate_realistic
-
     out = figure_output(args.out)
-    if args.contact != "radial":
-        raise ArgumentError("--contact axis applies to --law/--gain; the realistic loop watches radial contact")
-    if args.stop == "any":
-        raise ArgumentError("--stop any applies to --law/--gain; with --controller a current above I_0 is "
-                            "reported and the loop integrated on (--stop contact or none)")
-    if args.seed is not None and not args.noise:
-        raise ArgumentError("--seed applies with --noise only")
+    _check_controller_flags(args)
     ctl = load_controller(args.controller)
     system = load_system(args.system)
     if ctl.system and ctl.system != system.name:
-        _w.warn(f"{args.controller} was designed for system {ctl.system!r}, simulated on {system.name!r}", _MW,
-                stacklevel=2)
+        warnings.warn(f"{args.controller} was designed for system {ctl.system!r}, simulated on {system.name!r}",
+                      MancalWarning, stacklevel=2)
     if args.model in ("ltp", "nonlinear") and not system.is_physical:
         raise ArgumentError(f"--model {args.model} needs a motor-bearing system; {system.name!r} is given by "
                             "its matrices (use --model lti)")
@@ -319,6 +303,43 @@ def _run_controller(args) -> int:
                 else f"spectral abscissa {cl.spectral_abscissa:+.4g} 1/s")
         warnings.warn(f"the controller of {args.controller} does not stabilize the linear realistic loop ({what}); "
                       "the response grows", MancalWarning, stacklevel=2)
+    models = [args.model] if args.model else (["lti", "ltp", "nonlinear"] if system.is_physical else ["lti"])
+    t_end = _controller_horizon(args, system, ctl, cl, models)
+    init = args.controller_init or ctl.results.get("initial_controller_state") or "zero"
+    if init not in ("zero", "settled"):
+        raise ArgumentError(f"{args.controller}: initial_controller_state must be 'zero' or 'settled', got {init!r}")
+    results = {m: simulate_realistic(system, ctl, x0, t_end, model=m, controller_init=init, noise=bool(args.noise),
+                                     seed=0 if args.seed is None else args.seed, stop_at_contact=args.stop != "none")
+               for m in models}
+    source = f"controller {args.controller}"
+    bias = next(iter(results.values())).bias_current
+    files = []
+    if out is not None:
+        files = plot_responses({Path(args.controller).stem: results}, out, title=f"{system.name}: {source}",
+                               gap=float(system.parameters.h) if system.is_physical else None,
+                               state_names=system.state_names, input_names=system.input_names, bias_current=bias)
+    run = _RealisticRun(system=system, ctl=ctl, cl=cl, x0=x0, t_end=t_end, init=init, results=results,
+                        bias=bias, files=tuple(files))
+    if args.json:
+        print_json(_controller_json(args, run))
+    else:
+        _print_controller_text(args, run)
+    return 0
+
+
+def _check_controller_flags(args) -> None:
+    """Refuse the flags of ``--law``/``--gain`` that the realistic loop does not take."""
+    if args.contact != "radial":
+        raise ArgumentError("--contact axis applies to --law/--gain; the realistic loop watches radial contact")
+    if args.stop == "any":
+        raise ArgumentError("--stop any applies to --law/--gain; with --controller a current above I_0 is "
+                            "reported and the loop integrated on (--stop contact or none)")
+    if args.seed is not None and not args.noise:
+        raise ArgumentError("--seed applies with --noise only")
+
+
+def _controller_horizon(args, system, ctl, cl, models) -> float:
+    """The horizon (s): ``--t-end``, else 20 ms for a motor-bearing or five decay times; budget-checked."""
     if args.t_end is not None:
         t_end = args.t_end
     elif system.is_physical:
@@ -327,7 +348,6 @@ def _run_controller(args) -> int:
         rate = (-math.log(cl.spectral_radius) / cl.Ts if cl.Ts is not None and cl.spectral_radius
                 else -(cl.spectral_abscissa or 0.0))
         t_end = 5 * math.log(100) / rate if rate > 0 else 10.0
-    models = [args.model] if args.model else (["lti", "ltp", "nonlinear"] if system.is_physical else ["lti"])
     Ts = ctl.loop.digital.Ts if ctl.loop.digital is not None else None
     samples = t_end / Ts if Ts is not None else t_end / 1e-5
     how = "" if args.t_end is not None else " (the default horizon; give --t-end)"
@@ -338,49 +358,63 @@ def _run_controller(args) -> int:
         raise ResourceError(f"--t-end {t_end:g} s would integrate {samples:.3g} sample intervals of the "
                             f"{'/'.join(m for m in models if m != 'lti')} model{how}; the budget is "
                             f"{ODE_MAX_SAMPLES}: at most --t-end {ODE_MAX_SAMPLES * (Ts or 1e-5):g} s")
-    init = args.controller_init or ctl.results.get("initial_controller_state") or "zero"
-    if init not in ("zero", "settled"):
-        raise ArgumentError(f"{args.controller}: initial_controller_state must be 'zero' or 'settled', got {init!r}")
-    stop_at_contact = args.stop != "none"
-    results = {m: simulate_realistic(system, ctl, x0, t_end, model=m, controller_init=init, noise=bool(args.noise),
-                                     seed=0 if args.seed is None else args.seed, stop_at_contact=stop_at_contact)
-               for m in models}
-    source = f"controller {args.controller}"
-    files = []
-    if out is not None:
-        files = plot_responses({Path(args.controller).stem: results}, out, title=f"{system.name}: {source}",
-                               gap=float(system.parameters.h) if system.is_physical else None,
-                               state_names=system.state_names, input_names=system.input_names,
-                               bias_current=next(iter(results.values())).bias_current)
-    bias = next(iter(results.values())).bias_current
-    if args.json:
-        print_json({
-            "system": system.name, "gain_source": source, "controller_file": str(args.controller),
-            "controller": {"states": ctl.nk, "inputs": list(ctl.input_names), "outputs": list(ctl.output_names),
-                           "sampled": ctl.sampled, "Ts": Ts,
-                           "delay_samples": None if ctl.loop.digital is None else ctl.loop.digital.delay_samples,
-                           "parameters": ctl.parameters},
-            "loop": ctl.to_dict()["loop"], "x0": x0, "t_end": t_end, "controller_init": init,
-            "noise": bool(args.noise), "stabilizing": cl.stabilizing,
-            "spectral_radius": cl.spectral_radius, "spectral_abscissa": cl.spectral_abscissa,
-            "limits": None if bias is None else {"gap_m": float(system.parameters.h), "bias_current_A": bias,
+    return t_end
+
+
+@dataclass(frozen=True)
+class _RealisticRun:
+    """One ``simulate --controller`` run, as the text and JSON outputs report it."""
+
+    system: object
+    ctl: object                 # the controller file
+    cl: object                  # its linear realistic loop
+    x0: np.ndarray              # (n,) initial state
+    t_end: float                # s
+    init: str                   # initial controller state
+    results: dict               # model -> realistic result
+    bias: float | None          # A
+    files: tuple
+
+    @property
+    def Ts(self) -> float | None:
+        """Sample interval (s) of a sampled controller; ``None`` for a continuous one."""
+        return self.ctl.loop.digital.Ts if self.ctl.loop.digital is not None else None
+
+
+def _controller_json(args, run: _RealisticRun) -> dict:
+    """The JSON document of ``simulate --controller --json``."""
+    ctl, system = run.ctl, run.system
+    return {
+        "system": system.name, "gain_source": f"controller {args.controller}",
+        "controller_file": str(args.controller),
+        "controller": {"states": ctl.nk, "inputs": list(ctl.input_names), "outputs": list(ctl.output_names),
+                       "sampled": ctl.sampled, "Ts": run.Ts,
+                       "delay_samples": None if ctl.loop.digital is None else ctl.loop.digital.delay_samples,
+                       "parameters": ctl.parameters},
+        "loop": ctl.to_dict()["loop"], "x0": run.x0, "t_end": run.t_end, "controller_init": run.init,
+        "noise": bool(args.noise), "stabilizing": run.cl.stabilizing,
+        "spectral_radius": run.cl.spectral_radius, "spectral_abscissa": run.cl.spectral_abscissa,
+        "limits": None if run.bias is None else {"gap_m": float(system.parameters.h), "bias_current_A": run.bias,
                                                  "contact": "radial"},
-            "results": {m: r.to_dict(samples=args.samples) for m, r in results.items()},
-            "files": [str(f) for f in files],
-        })
-        return 0
+        "results": {m: r.to_dict(samples=args.samples) for m, r in run.results.items()},
+        "files": [str(f) for f in run.files],
+    }
+
+
+def _print_controller_text(args, run: _RealisticRun) -> None:
+    """The text output of ``simulate --controller``."""
+    ctl, system, Ts = run.ctl, run.system, run.Ts
     loop_txt = (f"sampled Ts = {_quantity(Ts, 's')}, delay {ctl.loop.digital.delay_samples} sample(s)"
                 if Ts is not None and ctl.loop.digital is not None else "continuous controller")
     amp = ctl.loop.amplifier
-    print(f"system {system.name}: {source} ({ctl.nk} states; {loop_txt}; amplifier {amp.bandwidth_hz:g} Hz"
-          f"{'' if amp.current_limit is None else f', limit {amp.current_limit:g} A'}; sensor "
-          f"{ctl.loop.sensor.bandwidth_hz:g} Hz)")
-    print(f"  x0: {_state_text(system, x0)}; t_end = {_quantity(t_end, 's')}; controller state {init}"
+    print(f"system {system.name}: controller {args.controller} ({ctl.nk} states; {loop_txt}; amplifier "
+          f"{amp.bandwidth_hz:g} Hz{'' if amp.current_limit is None else f', limit {amp.current_limit:g} A'}; "
+          f"sensor {ctl.loop.sensor.bandwidth_hz:g} Hz)")
+    print(f"  x0: {_state_text(system, run.x0)}; t_end = {_quantity(run.t_end, 's')}; controller state {run.init}"
           f"{'; sensor noise on' if args.noise else ''}")
-    watched = physical_limits(system) if bias is not None else None  # the realistic loop tests radial contact
-    for m, r in results.items():
+    watched = physical_limits(system) if run.bias is not None else None  # the realistic loop tests radial contact
+    for m, r in run.results.items():
         ev = _events_text(r.events, system, watched)
-        print(f"  {m}: {_peaks_text(system, r.x, r.u, bias)}; {ev}")
-    for f in files:
+        print(f"  {m}: {_peaks_text(system, r.x, r.u, run.bias)}; {ev}")
+    for f in run.files:
         print(f"wrote {f}")
-    return 0
