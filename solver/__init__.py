@@ -70,7 +70,8 @@ _EXPORTS = {
     "load_controller": "mancal.loop.controller", "Controller": "mancal.loop.controller",
     "design_from_spec": "mancal.loop.spec", "simulate_realistic": "mancal.simulation.realistic",
     "optimal_bound": "mancal.analysis.bound", "simulate_batch": "mancal.simulation.fast",
-    "robust_design": "mancal.laws.robust", "scenario_set": "mancal.laws.robust", "validate_gain": "mancal.laws.robust",
+    "robust_design": "mancal.laws.robust",
+    "scenario_set": "mancal.sweep.validation", "validate_gain": "mancal.sweep.validation",
     "run_sweep": "mancal.sweep.run",
 }
 

@@ -11,6 +11,7 @@ from mancal.errors import ArgumentError, NumericalError
 from mancal.laws.robust import _cvar, _MeanCost, _problems, robust_design, scenario_costs
 from mancal.laws.structure import resolve_structure
 from mancal.nlp.structured import criterion_weight
+from mancal.sweep.validation import scenario_set, validate_gain
 
 
 @pytest.fixture(scope="module")
@@ -108,8 +109,6 @@ def test_scenarios_of_other_sizes_refused(scenarios):
 
 
 def test_scenario_set_and_validation():
-    from mancal.laws.robust import scenario_set, validate_gain
-
     a = scenario_set("prototype-envelope", count=30, seed=5)
     b = scenario_set("prototype-envelope", count=30, seed=5)
     np.testing.assert_array_equal(a.A, b.A)                      # seeded: reproducible
@@ -146,8 +145,6 @@ def test_cli_scenarios(capsys):
 
 def test_validation_over_a_floquet_spec_checks_the_ripple_loop():
     from mancal.analysis.floquet import floquet_analysis
-    from mancal.laws.robust import scenario_set, validate_gain
-
     proto = mancal.load_system("prototype")
     F = mancal.design(proto, "pd2p").F
     sample = scenario_set("prototype-envelope-floquet", count=1000, seed=20261216)

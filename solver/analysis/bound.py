@@ -94,7 +94,13 @@ import numpy as np
 import scipy.linalg as sla
 
 from mancal.errors import ArgumentError, NumericalError, ResourceError
+from mancal.laws.cost import check_x0
+from mancal.laws.dispatch import design
+from mancal.laws.lqr import lqr_gain
+from mancal.model.systems import load_system
 from mancal.simulation.mechanics import casadi_rhs
+from mancal.simulation.realistic import simulate_realistic
+from mancal.simulation.simulate import require_physical, physical_limits, natural_frequency, simulate
 
 __all__ = [
     "BOUND_MODELS",
@@ -344,14 +350,10 @@ def periodic_riccati(system, t: float = 0.0, *, tol: float = 1e-10, max_periods:
     """
     from scipy.integrate import solve_ivp
 
-    from mancal.simulation.simulate import require_physical
-
     require_physical(system, "the periodic Riccati solution")
     plant = _plant(system, "ltp")
     A, Q = plant.A, plant.Q
     if not plant.ripple:  # no ripple: the periodic solution is the algebraic one
-        from mancal.laws.lqr import lqr_gain
-
         return lqr_gain(A, plant.B0, Q, plant.R)[1], {"periods": 0, "converged": True, "change": 0.0}
     Rinv = np.linalg.inv(plant.R)
     n = A.shape[0]
@@ -366,7 +368,6 @@ def periodic_riccati(system, t: float = 0.0, *, tol: float = 1e-10, max_periods:
         return ((dP + dP.T) / 2).ravel()
 
     P = np.zeros((n, n))
-    from mancal.laws.lqr import lqr_gain
 
     scale = float(np.linalg.norm(lqr_gain(A, plant.B0, Q, plant.R)[1]))
     change = math.inf
@@ -446,7 +447,6 @@ def _gap_rows(system, points: str) -> _GapRows | None:
     """
     if getattr(system, "plant", None) is None:
         return None
-    from mancal.simulation.simulate import physical_limits
 
     lim = physical_limits(system)
     p = lim.sensor_to_bearing.shape[0]
@@ -785,11 +785,6 @@ def optimal_bound(system, x0, model: str = "lti", horizon: float | None = None, 
     >>> b.certified, bool(b.cost <= lqr), round(b.cost / lqr, 3)   # the limits are inactive here
     (True, True, 1.0)
     """
-    from mancal.laws.cost import check_x0
-    from mancal.laws.lqr import lqr_gain
-    from mancal.model.systems import load_system
-    from mancal.simulation.simulate import require_physical
-
     system = load_system(system)
     model = _check_model(model)
     x0 = check_x0(x0, system.n)
@@ -844,7 +839,6 @@ def optimal_bound(system, x0, model: str = "lti", horizon: float | None = None, 
     unconstrained = float(x0 @ P_0 @ x0)
     Jref = max(unconstrained, 1e-300)
     # Scales: displacements by h (or |x0|), velocities by h w_n, inputs by I_max (or 1).
-    from mancal.simulation.simulate import natural_frequency
 
     d = gap_rows[2] if gap_rows is not None else float(np.max(np.abs(x0)))
     p = system.n // 2 if system.n % 2 == 0 else system.n
@@ -950,10 +944,6 @@ def compare_designs(system, bound: Bound, laws: tuple[str, ...] = ("lqr", "lqrd"
     """
     from scipy.integrate import trapezoid
 
-    from mancal.laws.dispatch import design
-    from mancal.model.systems import load_system
-    from mancal.simulation.simulate import simulate
-
     system = load_system(system)
     t_end = bound.horizon_s if t_end is None else _positive(t_end, "t_end")
     rows = []
@@ -1050,9 +1040,6 @@ def compare_controller(system, bound: Bound, controller, t_end: float | None = N
     (False, True)
     """
     from scipy.integrate import trapezoid
-
-    from mancal.model.systems import load_system
-    from mancal.simulation.realistic import simulate_realistic
 
     system = load_system(system)
     t_end = bound.horizon_s if t_end is None else _positive(t_end, "t_end")

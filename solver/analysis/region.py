@@ -59,11 +59,12 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from mancal.errors import ArgumentError
+from mancal.guards import check_region_budget
 from mancal.laws.cost import system_matrices
+from mancal.laws.pd2p import pd2p_selectors, pd2p
 from mancal.linalg.lyapunov import UnstableError, hurwitz_margin, is_hurwitz
 from mancal.linalg.second_order import second_order_blocks
-from mancal.laws.pd2p import pd2p_selectors
-from mancal.errors import ArgumentError
 
 __all__ = ["Region", "default_center", "gain_units", "margin_limited", "ray_angles", "stabilizing_region",
            "stabilizing_region_loop"]
@@ -191,8 +192,6 @@ def default_center(system) -> np.ndarray:
     ValueError
         If that iteration does not reach a stabilizing fixed point (give a center then).
     """
-    from mancal.laws.pd2p import pd2p
-
     d = pd2p(system)
     if not d.ok:
         raise ArgumentError(f"no default center: the PD2p iteration from the LQR gain did not reach a "
@@ -645,8 +644,6 @@ def stabilizing_region(system, center=None, *, angles: tuple[float, float] = DEF
     >>> [round(float(v), 4) for v in reg.points[k]]
     [-2.0, -4.5]
     """
-    from mancal.guards import check_region_budget  # refuse an oversized run before allocating it
-
     check_region_budget(angles, step_deg)
     if method not in ("crossing", "bisection"):
         raise ArgumentError(f"method must be 'crossing' or 'bisection', got {method!r}")

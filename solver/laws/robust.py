@@ -51,13 +51,15 @@ from typing import Any, Sequence
 import numpy as np
 
 from mancal.errors import ArgumentError, NumericalError
-from mancal.laws.cost import system_matrices
+from mancal.laws.cost import system_matrices, evaluate_gain
 from mancal.laws.structure import GainStructure, resolve_structure
+from mancal.linalg.stability import is_hurwitz
 from mancal.nlp.lqcost import (Evaluation, LQProblem, Scaling, cost_error, derivatives, evaluate, hessian_vector,
                                scale_problem)
+from mancal.nlp.reduced_space import newton
+from mancal.nlp.structured import criterion_weight, design_structured
 
-__all__ = ["RISKS", "RobustDesign", "robust_design", "risk_value", "scenario_costs", "ScenarioSet", "scenario_set",
-           "Validation", "validate_gain"]
+__all__ = ["RISKS", "RobustDesign", "robust_design", "risk_value", "scenario_costs"]
 
 RISKS: tuple[str, ...] = ("mean", "worst", "cvar")
 
@@ -356,10 +358,6 @@ def scenario_costs(systems: Sequence[Any], F, *, criterion: str = "trace", x0=No
     >>> bool(J[0] > 0 and a[0] < 0)
     True
     """
-    from mancal.linalg.stability import is_hurwitz
-    from mancal.laws.cost import evaluate_gain
-    from mancal.nlp.structured import criterion_weight
-
     if not systems:
         raise ArgumentError("systems: no scenario given")
     n = system_matrices(systems[0])[0].shape[0]
@@ -425,41 +423,16 @@ def robust_design(systems: Sequence[Any], structure: "str | GainStructure" = "pd
     >>> rd.stabilizing, rd.risk, bool(abs(rd.cost - rd.costs.max()) <= 1e-6 * rd.cost)
     (True, 'worst', True)
     """
-    from mancal.nlp.reduced_space import newton
-    from mancal.nlp.structured import criterion_weight, design_structured
-
     systems = list(systems)
-    if not systems:
-        raise ArgumentError("systems: no scenario given")
-    if risk not in RISKS:
-        raise ArgumentError(f"risk must be one of {', '.join(RISKS)}, got {risk!r}")
-    if criterion not in ("trace", "x0"):
-        raise ArgumentError(f"criterion must be 'trace' or 'x0' for a robust design, got {criterion!r}")
-    if not (isinstance(alpha, (int, float)) and 0.0 <= alpha < 1.0):
-        raise ArgumentError(f"alpha must be in [0, 1), got {alpha!r}")
+    _check_risk(systems, criterion, risk, alpha)
     A0, B0, _, _ = system_matrices(systems[0])
     n, m = B0.shape
     struct = resolve_structure(structure, m, n)
-    N = len(systems)
-    if weights is None:
-        w = np.full(N, 1.0 / N)
-    else:
-        w = np.asarray(weights, dtype=float).reshape(-1)
-        if w.shape != (N,) or not np.all(np.isfinite(w)) or np.any(w < 0) or w.sum() <= 0:
-            raise ArgumentError(f"weights must be {N} nonnegative finite numbers, not all zero")
-        w = w / w.sum()
+    w = _scenario_weights(weights, len(systems))
     x0a = None if x0 is None else np.asarray(x0, dtype=float)
     Wm = criterion_weight(criterion, n, x0=x0a, W=W)
     problems, scaling = _problems(systems, struct, Wm)
-
-    if init is None:
-        nominal = design_structured(systems[0], struct, criterion=criterion, x0=x0a, W=W, global_check_grid=0)
-        theta0 = np.asarray(nominal.theta, dtype=float)
-        start = "the nominal scenario's optimal gain"
-    else:
-        arr = np.asarray(init, dtype=float)
-        theta0 = arr if arr.shape == (struct.k,) else struct.project(arr).theta
-        start = "the given gain"
+    theta0, start = _start(systems[0], struct, init, criterion=criterion, x0=x0a, W=W)
     theta_s = scaling.to_scaled(theta0)
     for i, e in enumerate(_per_scenario(problems, theta_s, 0)):
         if not e.stable:
@@ -486,6 +459,38 @@ def robust_design(systems: Sequence[Any], structure: "str | GainStructure" = "pd
                         iterations=iterations, message=message)
 
 
+def _check_risk(systems: list, criterion: str, risk: str, alpha: float) -> None:
+    """Refuse an empty scenario set, an unknown risk or criterion, an ``alpha`` outside ``[0, 1)``."""
+    if not systems:
+        raise ArgumentError("systems: no scenario given")
+    if risk not in RISKS:
+        raise ArgumentError(f"risk must be one of {', '.join(RISKS)}, got {risk!r}")
+    if criterion not in ("trace", "x0"):
+        raise ArgumentError(f"criterion must be 'trace' or 'x0' for a robust design, got {criterion!r}")
+    if not (isinstance(alpha, (int, float)) and 0.0 <= alpha < 1.0):
+        raise ArgumentError(f"alpha must be in [0, 1), got {alpha!r}")
+
+
+def _scenario_weights(weights, N: int) -> np.ndarray:
+    """The scenario probabilities, shape (N,), normalized (default uniform)."""
+    if weights is None:
+        return np.full(N, 1.0 / N)
+    w = np.asarray(weights, dtype=float).reshape(-1)
+    if w.shape != (N,) or not np.all(np.isfinite(w)) or np.any(w < 0) or w.sum() <= 0:
+        raise ArgumentError(f"weights must be {N} nonnegative finite numbers, not all zero")
+    return w / w.sum()
+
+
+def _start(nominal_system, struct: GainStructure, init, *, criterion: str, x0, W) -> tuple[np.ndarray, str]:
+    """The starting parameters (unscaled) and how to name them: ``init``, or the nominal's optimum."""
+    if init is None:
+        nominal = design_structured(nominal_system, struct, criterion=criterion, x0=x0, W=W, global_check_grid=0)
+        return np.asarray(nominal.theta, dtype=float), "the nominal scenario's optimal gain"
+    arr = np.asarray(init, dtype=float)
+    theta0 = arr if arr.shape == (struct.k,) else struct.project(arr).theta
+    return theta0, "the given gain"
+
+
 def _cvar(costs: np.ndarray, w: np.ndarray, alpha: float) -> float:
     """CVaR_alpha of a discrete distribution (Rockafellar-Uryasev, exact for atoms)."""
     order = np.argsort(costs)
@@ -493,235 +498,3 @@ def _cvar(costs: np.ndarray, w: np.ndarray, alpha: float) -> float:
     cum = np.cumsum(p)
     eta = float(c[np.searchsorted(cum, alpha, side="left").clip(max=c.size - 1)])
     return eta + float(p @ np.maximum(c - eta, 0.0)) / (1.0 - alpha)
-
-
-# ----------------------------------------------------------------------------------------------
-# Scenarios from a sweep spec, and validation on an independent sample.
-
-@dataclass(frozen=True)
-class ScenarioSet:
-    """The linear models of a sweep spec's scenarios (the valid ones).
-
-    Attributes
-    ----------
-    A : ndarray, shape (N, n, n)
-    B : ndarray, shape (N, n, m)
-    Q, R : ndarray
-        The system's weights, shared.
-    values : dict name -> ndarray, shape (N,)
-        The varied parameters (SI) of each kept scenario.
-    dropped : int
-        Scenarios outside the model's meaning (``valid`` false in a sweep), not kept.
-    spec : str
-        The spec's name; ``seed`` and ``count`` as drawn.
-    seed, count : int
-    system : System
-        The nominal system.
-    ripple : (ndarray (N,), ndarray (N,)) or None
-        Electrical frequency ``w`` (rad/s) and ripple phase ``2 beta`` of each kept scenario, when
-        the spec computes the Floquet figure (then :func:`validate_gain` checks the ripple loop too).
-    floquet_tol : float
-        The spec's tolerance of the Floquet monodromy.
-    """
-
-    A: np.ndarray = field(repr=False)
-    B: np.ndarray = field(repr=False)
-    Q: np.ndarray = field(repr=False)
-    R: np.ndarray = field(repr=False)
-    values: dict = field(repr=False)
-    dropped: int
-    spec: str
-    seed: int
-    count: int
-    system: Any = field(repr=False)
-    ripple: Any = field(default=None, repr=False)
-    floquet_tol: float = 1e-6
-
-    @property
-    def size(self) -> int:
-        """Number of kept scenarios."""
-        return self.A.shape[0]
-
-    def systems(self) -> list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]]:
-        """The scenarios as ``(A, B, Q, R)`` tuples (what :func:`robust_design` takes)."""
-        return [(self.A[i], self.B[i], self.Q, self.R) for i in range(self.size)]
-
-
-def scenario_set(spec, *, count: int | None = None, seed: int | None = None) -> ScenarioSet:
-    """Draw a sweep spec's scenarios as linear models (batched through the generated code).
-
-    Parameters
-    ----------
-    spec : mancal.sweep.SweepSpec, str or Path
-        A sweep spec (:mod:`mancal.sweep.spec`): the system and the parameter distributions.
-        Its gain and figures are not used.
-    count : int, optional
-        Monte Carlo draws (per grid point); default the spec's.
-    seed : int, optional
-        Default the spec's. A validation sample uses another seed: independent draws from the
-        same distributions.
-
-    Returns
-    -------
-    ScenarioSet
-
-    Examples
-    --------
-    >>> from mancal.laws.robust import scenario_set
-    >>> s = scenario_set("prototype-envelope", count=20, seed=1)
-    >>> s.size + s.dropped, s.A.shape[1:], sorted(s.values)
-    (20, (8, 8), ['I_0', 'h', 'w'])
-    """
-    from mancal.model.systems import load_system
-    from mancal.sweep.scenarios import check_parameters, model_of, packed_parameters, scenario_values, valid_mask
-    from mancal.sweep.spec import SweepSpec, load_spec
-
-    sp = spec if isinstance(spec, SweepSpec) else load_spec(spec)
-    changes = {k: v for k, v in (("count", count), ("seed", seed)) if v is not None}
-    if changes:
-        sp = sp.with_options(**changes)
-    system = load_system(sp.system_path)
-    model = model_of(system)
-    check_parameters(sp, model)
-    N = sp.n_scenarios
-    values = scenario_values(sp, model, 0, N)
-    ok = valid_mask(model, values, N)
-    P = packed_parameters(model, values, N)[ok]
-    A, B = model.matrices(P)
-    finite = np.all(np.isfinite(A), axis=(1, 2)) & np.all(np.isfinite(B), axis=(1, 2))
-    A, B = A[finite], B[finite]
-    kept = {k: np.asarray(v)[ok][finite] for k, v in values.items()}
-    ripple = None
-    if "floquet" in sp.figures:  # the spec's yield includes the ripple loop: so does a validation
-        omega, phase = model.ripple(P[finite])
-        ripple = (np.asarray(omega, dtype=float), np.asarray(phase, dtype=float))
-    return ScenarioSet(A=A, B=B, Q=np.asarray(system.Q, float), R=np.asarray(system.R, float), values=kept,
-                       dropped=int(N - A.shape[0]), spec=sp.name, seed=int(sp.seed), count=int(N), system=system,
-                       ripple=ripple, floquet_tol=float(sp.floquet_tol))
-
-
-@dataclass(frozen=True)
-class Validation:
-    """A gain checked on a scenario sample.
-
-    Attributes
-    ----------
-    stable_fraction : float
-        The fraction of scenarios whose averaged closed loop is Hurwitz.
-    worst_abscissa : float
-        The largest closed-loop spectral abscissa over the sample (1/s).
-    abscissa_quantiles : dict
-        ``{"q01", "q50", "q99"}`` of the spectral abscissa (1/s).
-    worst_values : dict
-        The varied parameters of the worst scenario.
-    size : int
-    seed : int
-    yield_fraction : float
-        The fraction meeting every stability figure of the spec: the averaged loop and, where the
-        spec computes it, the ripple loop (Floquet).
-    n_unstable : int
-        Scenarios whose averaged loop is not Hurwitz.
-    floquet : dict or None
-        With the Floquet figure: ``stable_fraction``, ``n_unstable`` (multiplier >= 1),
-        ``n_not_integrated`` (ripple period too long to integrate: not certified, counted as
-        failing), ``worst_multiplier`` and ``worst_values``.
-    """
-
-    stable_fraction: float
-    worst_abscissa: float
-    abscissa_quantiles: dict
-    worst_values: dict
-    size: int
-    seed: int
-    yield_fraction: float = math.nan
-    n_unstable: int = 0
-    floquet: dict | None = None
-
-    def to_dict(self) -> dict:
-        return {"stable_fraction": self.stable_fraction, "worst_abscissa": self.worst_abscissa,
-                "abscissa_quantiles": self.abscissa_quantiles, "worst_values": self.worst_values,
-                "size": self.size, "seed": self.seed, "yield": self.yield_fraction, "n_unstable": self.n_unstable,
-                "floquet": self.floquet}
-
-    def describe(self, name: str) -> str:
-        """One sentence of the validation of the gain called ``name``, from the computed values.
-
-        Examples
-        --------
-        >>> v = Validation(1.0, -212.7, {}, {}, 500, 3, 0.994, 0, {"stable_fraction": 0.994, "n_unstable": 3,
-        ...                "n_not_integrated": 0, "worst_multiplier": 1.52, "worst_values": {}})
-        >>> print(v.describe("robust"))  # doctest: +NORMALIZE_WHITESPACE
-        validation on 500 independent scenarios (seed 3), robust: yield 99.4000%; averaged model stable
-        100.0000% (0 fail), worst spectral abscissa -212.7 1/s; ripple loop stable (Floquet) 99.4000% (3 fail),
-        largest multiplier 1.52
-        """
-        text = (f"validation on {self.size} independent scenarios (seed {self.seed}), {name}: yield "
-                f"{self.yield_fraction:.4%}; averaged model stable {self.stable_fraction:.4%} ({self.n_unstable} "
-                f"fail), worst spectral abscissa {self.worst_abscissa:.5g} 1/s")
-        if self.floquet is not None:
-            f = self.floquet
-            text += (f"; ripple loop stable (Floquet) {f['stable_fraction']:.4%} ({f['n_unstable']} fail"
-                     + (f", {f['n_not_integrated']} not integrated" if f["n_not_integrated"] else "")
-                     + f"), largest multiplier {f['worst_multiplier']:.5g}")
-        return text
-
-
-def validate_gain(F, scenarios: ScenarioSet) -> Validation:
-    """Closed-loop stability of one gain on every scenario of a sample (batched eigenvalues).
-
-    Where the sample carries ripple data (a spec with the Floquet figure), the ripple loop's
-    Floquet multipliers are computed too (:func:`mancal.sweep.figures.floquet_multipliers`) and
-    the yield requires both.
-
-    Parameters
-    ----------
-    F : array_like, shape (m, n)
-    scenarios : ScenarioSet
-
-    Returns
-    -------
-    Validation
-
-    Examples
-    --------
-    >>> import mancal
-    >>> from mancal.laws.robust import scenario_set, validate_gain
-    >>> F = mancal.design(mancal.load_system("prototype"), "pd2p").F
-    >>> v = validate_gain(F, scenario_set("prototype-envelope", count=50, seed=2))
-    >>> v.stable_fraction, bool(v.worst_abscissa < 0), v.floquet is None
-    (1.0, True, True)
-    >>> w = validate_gain(F, scenario_set("prototype-envelope-floquet", count=50, seed=2))
-    >>> w.yield_fraction == w.floquet["stable_fraction"], w.floquet["worst_multiplier"] > 0
-    (True, True)
-    """
-    from mancal.linalg.stability import abscissa_is_hurwitz
-
-    F = np.asarray(F, dtype=float)
-    Acl = scenarios.A + scenarios.B @ F
-    lam = np.linalg.eigvals(Acl)
-    absc = lam.real.max(axis=1)
-    stable = np.asarray(abscissa_is_hurwitz(absc, Acl), dtype=bool)
-    worst = int(np.argmax(absc)) if absc.size else 0
-    meets = stable.copy()
-    floquet = None
-    if scenarios.ripple is not None and absc.size:
-        from mancal.sweep.figures import floquet_multipliers, monodromy_scale
-
-        mu = floquet_multipliers(scenarios.A, scenarios.B, F, scenarios.ripple[0], scenarios.ripple[1],
-                                 monodromy_scale(scenarios.system.A), scenarios.floquet_tol)
-        ok = mu < 1.0  # NaN (not integrated) is not certified
-        meets &= ok
-        known = np.isfinite(mu)
-        k = int(np.flatnonzero(known)[np.argmax(mu[known])]) if known.any() else 0
-        floquet = {"stable_fraction": float(np.mean(ok)), "n_unstable": int((known & ~ok).sum()),
-                   "n_not_integrated": int((~known).sum()),
-                   "worst_multiplier": float(mu[k]) if known.any() else math.nan,
-                   "worst_values": {name: float(v[k]) for name, v in scenarios.values.items()}}
-    return Validation(stable_fraction=float(np.mean(stable)) if absc.size else math.nan,
-                      worst_abscissa=float(absc[worst]) if absc.size else math.nan,
-                      abscissa_quantiles={f"q{int(100 * q):02d}": float(np.quantile(absc, q))
-                                          for q in (0.01, 0.5, 0.99)} if absc.size else {},
-                      worst_values={k: float(v[worst]) for k, v in scenarios.values.items()} if absc.size else {},
-                      size=int(absc.size), seed=scenarios.seed,
-                      yield_fraction=float(np.mean(meets)) if absc.size else math.nan,
-                      n_unstable=int((~stable).sum()), floquet=floquet)

@@ -21,8 +21,19 @@ from typing import Any, Callable, Mapping
 
 import numpy as np
 
+from mancal.analysis.attraction import region_of_attraction
+from mancal.analysis.floquet import floquet_analysis, floquet_sweep
+from mancal.analysis.margins import stability_margins, ZONE_LIMITS
 from mancal.errors import ArgumentError, NumericalError
+from mancal.laws.dispatch import design
+from mancal.model.evaluate import magnetics
+from mancal.model.systems import load_system
+from mancal.plot.attraction import plot_attraction
+from mancal.plot.floquet import plot_multipliers
+from mancal.plot.margins import plot_sensitivities
+from mancal.plot.simulation import plot_responses
 from mancal.report.conclusions import floquet_sentence, ripple_sentence, zone_sentence
+from mancal.simulation.simulate import physical_limits, simulate
 
 __all__ = ["beyond_section", "prototype_designs", "compute_beyond", "beyond_figures", "beyond_merit",
            "BeyondResults", "LQRD_X0", "CHANNELS"]
@@ -46,8 +57,6 @@ def prototype_designs(system) -> dict[str, np.ndarray]:
     NumericalError
         A design did not converge to a stabilizing gain.
     """
-    from mancal.laws.dispatch import design
-
     out = {}
     for law in _LAWS:
         d = design(system, law, x0=LQRD_X0 if law == "lqrd" else None)
@@ -99,11 +108,6 @@ def compute_beyond(system, gains: Mapping[str, np.ndarray], *, sweep_points: int
     -------
     BeyondResults
     """
-    from mancal.analysis.attraction import region_of_attraction
-    from mancal.analysis.floquet import floquet_analysis, floquet_sweep
-    from mancal.analysis.margins import stability_margins
-    from mancal.simulation.simulate import physical_limits, simulate
-
     t0 = time.perf_counter()
     gains = {law: np.asarray(F, dtype=float) for law, F in gains.items()}
     limits = physical_limits(system)
@@ -129,11 +133,6 @@ def compute_beyond(system, gains: Mapping[str, np.ndarray], *, sweep_points: int
 
 def beyond_figures(res: BeyondResults, out_dir: Path) -> list[Path]:
     """``beyond_{responses,floquet,sensitivity,attraction}.png`` and ``.svg``."""
-    from mancal.plot.attraction import plot_attraction
-    from mancal.plot.floquet import plot_multipliers
-    from mancal.plot.margins import plot_sensitivities
-    from mancal.plot.simulation import plot_responses
-
     name = res.system.name
     files = plot_responses(res.responses, out_dir / "beyond_responses.png", gap=res.limits.gap, physical=True,
                            state_names=("x_c", "x_d", "y_c", "y_d"),
@@ -158,8 +157,6 @@ def _md_intro(res: BeyondResults) -> list[str]:
 
 
 def _md_responses(res: BeyondResults) -> list[str]:
-    from mancal.model.evaluate import magnetics
-
     pr = res.system.parameters
     beta = float(magnetics(pr).beta)
     t_zero = (-beta / pr.w) % (math.pi / pr.w)
@@ -223,8 +220,6 @@ def _md_floquet(res: BeyondResults) -> list[str]:
 
 
 def _md_margins(res: BeyondResults) -> list[str]:
-    from mancal.analysis.margins import ZONE_LIMITS
-
     limits = " / ".join(f"{z:g}" for z in ZONE_LIMITS)
     limits_db = " / ".join(f"{20 * math.log10(z):.1f}" for z in ZONE_LIMITS)
     L = ["### ISO 14839-3 sensitivity zones\n",
@@ -331,8 +326,6 @@ def beyond_section(out_dir, progress: Callable[[str], None] | None = None, *,
     ArgumentError
         ``system`` is not a motor-bearing.
     """
-    from mancal.model.systems import load_system
-
     say = progress or (lambda msg: None)
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)

@@ -47,10 +47,23 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 
+from mancal.analysis.bound import compare_controller, optimal_bound
+from mancal.analysis.margins import stability_margins
 from mancal.errors import ArgumentError, NumericalError
+from mancal.loop.augment import ControllerParametrization, filtered_pd
+from mancal.loop.controller import controller_from_parametrization, controller_loop, settled_state
+from mancal.loop.elements import LoopSpec
+from mancal.loop.sampled import discretize_parametrization, discrete_cost
+from mancal.loop.sensitivity import sensor_sensitivity_peaks, sensor_sensitivity
+from mancal.loop.spec import load_spec, design_from_spec, shipped_specs
+from mancal.model.systems import load_system
+from mancal.plot.figures import new_figure, save_png_svg
+from mancal.report.beyond import prototype_designs
 from mancal.report.machine_markdown import machine_markdown
 from mancal.report.machine_results import (COST_SUBSTEPS, INITS, MODELS, SAME_CONTROLLER_RTOL,  # noqa: F401
                                            DesignOnLoop, MachineResults, Progress)
+from mancal.simulation.fast_realistic import FastRealisticLoop
+from mancal.simulation.realistic import simulate_realistic
 
 __all__ = ["machine_section", "compute_machine", "machine_figures", "machine_merit", "MachineResults",
            "DesignOnLoop", "sensor_pd_parametrization", "state_feedback_controller", "loop_initial_state",
@@ -94,8 +107,6 @@ def sensor_pd_parametrization(m: int, q: int, tau: float) -> Any:
     >>> bool(np.allclose(par.K(theta), pd2p(4, 4, tau=1e-4).K([-11155.7, -21.733])))
     True
     """
-    from mancal.loop.augment import ControllerParametrization, filtered_pd
-
     K0 = filtered_pd(q, q, tau).K0       # the q filter rows; its m = q output rows are all zero
     K0 = np.vstack([np.zeros((m, q + q)), K0[q:]])
     t = float(tau)
@@ -149,10 +160,6 @@ def state_feedback_controller(system: Any, F: Any, loop: Any = None, tau: float 
     >>> cl.stabilizing, round(cl.spectral_radius, 3)
     (True, 0.983)
     """
-    from mancal.loop.controller import controller_from_parametrization
-    from mancal.loop.elements import LoopSpec
-    from mancal.loop.sampled import discretize_parametrization
-
     loop = LoopSpec() if loop is None else loop
     F = np.asarray(F, dtype=float)
     m = np.asarray(system.B).shape[1]
@@ -204,13 +211,10 @@ def loop_initial_state(system: Any, controller: Any, init: str = "settled") -> t
     >>> T.shape, float(T[-4, 0])          # the first filter starts on the first reading
     ((24, 8), 1.0)
     """
-    from mancal.loop.controller import controller_loop
-
     if init not in INITS:
         raise ArgumentError(f"init must be one of {', '.join(INITS)}, got {init!r}")
     if controller.discrete is None:
         raise ArgumentError("loop_initial_state needs a sampled controller (a discrete realization)")
-    from mancal.loop.controller import settled_state
 
     cl = controller_loop(system, controller)
     plant, da = cl.plant, cl.loop
@@ -260,8 +264,6 @@ def loop_costs(system: Any, controller: Any, x0: Any, init: str = "settled") -> 
     >>> bool(c["x0"] > 0), round(c["spectral_radius"], 3)
     (True, 0.983)
     """
-    from mancal.loop.sampled import discrete_cost
-
     T, cl = loop_initial_state(system, controller, init)
     x = np.asarray(x0, dtype=float).reshape(-1)
     xb = T @ x
@@ -270,8 +272,6 @@ def loop_costs(system: Any, controller: Any, x0: Any, init: str = "settled") -> 
 
 
 def _sensitivity(cl: Any) -> Any:
-    from mancal.loop.sensitivity import sensor_sensitivity_peaks
-
     return sensor_sensitivity_peaks(cl.loop, cl.K, Ts=cl.Ts, method="hamiltonian")
 
 
@@ -287,8 +287,6 @@ def _same_controller(a: Any, b: Any) -> bool:
 def _prepared(loops: dict, system, ctl, model: str) -> Any:
     """The prepared realistic loop of ``ctl`` on ``model``, from the one kept for an earlier
     controller of the same loop (its LTP transitions reused)."""
-    from mancal.simulation.fast_realistic import FastRealisticLoop
-
     prev = loops.get(model)
     loop = FastRealisticLoop(system, ctl, model=model) if prev is None else prev.with_controller(ctl)
     loops[model] = loop
@@ -297,9 +295,6 @@ def _prepared(loops: dict, system, ctl, model: str) -> Any:
 
 def _on_loop(system, name: str, kind: str, ctl, x0, bound, inits: Sequence[str], t_end: float,
              done: Sequence[DesignOnLoop], say: Progress, loops: dict | None = None, **extra) -> DesignOnLoop:
-    from mancal.analysis.bound import compare_controller
-    from mancal.loop.controller import controller_loop
-    from mancal.simulation.realistic import simulate_realistic
 
     loops = {} if loops is None else loops
 
@@ -350,8 +345,6 @@ def _base_key(spec) -> tuple:
 
 
 def _spec_order(names: Sequence[str]) -> list:
-    from mancal.loop.spec import load_spec
-
     specs = [load_spec(n) for n in names]
     # unconstrained specs first (their designs are the others' "without constraints")
     return sorted(zip(names, specs), key=lambda p: (p[1].constrained, names.index(p[0])))
@@ -387,13 +380,6 @@ def compute_machine(system: Any = "prototype", *, specs: Sequence[str] | None = 
     NumericalError
         A design or the bound failed.
     """
-    from mancal.analysis.bound import optimal_bound
-    from mancal.analysis.margins import stability_margins
-    from mancal.loop.elements import LoopSpec
-    from mancal.loop.spec import design_from_spec, load_spec, shipped_specs
-    from mancal.model.systems import load_system
-    from mancal.report.beyond import prototype_designs
-
     t0 = time.perf_counter()
     timings: dict[str, float] = {}
     system = load_system(system)
@@ -463,9 +449,6 @@ def compute_machine(system: Any = "prototype", *, specs: Sequence[str] | None = 
 
 # ----------------------------------------------------------------------------- figures
 def _sensitivity_curves(system, d: DesignOnLoop, omega: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    from mancal.loop.controller import controller_loop
-    from mancal.loop.sensitivity import sensor_sensitivity
-
     cl = controller_loop(system, d.controller)
     S = sensor_sensitivity(cl.loop, cl.K, omega, Ts=cl.Ts)
     siso = np.abs(np.einsum("kii->ki", S))
@@ -480,8 +463,6 @@ def machine_figures(res: MachineResults, out_dir: str | Path) -> list[Path]:
     (controller settled, and zero) and the best constrained design. Sensitivity: ``|S_ii|`` per
     channel at the sensor point and the MIMO ``sigma_max``, with the zone limits 3, 4, 5.
     """
-    from mancal.plot.figures import new_figure, save_png_svg
-
     out_dir = Path(out_dir)
     sysm = res.system
     I0 = float(sysm.parameters.I_0)

@@ -20,7 +20,11 @@ from typing import Any, Callable
 import numpy as np
 import scipy.linalg
 
+from mancal.analysis.region import stabilizing_region
+from mancal.laws.dispatch import design
 from mancal.linalg.lyapunov import is_hurwitz
+from mancal.model.systems import load_system
+from mancal.plot.landscape import plot_cost_landscape
 from mancal.report.conclusions import landscape_sentence, random_starts_sentence
 from mancal.report.markdown import join_names, yes_no
 from mancal.report.published import published
@@ -87,8 +91,6 @@ def _certificate_row(label: str, d) -> str:
 
 def certificate_runs(acad, proto, progress: Progress) -> dict[str, Any]:
     """The seven structured designs of the table, by label (``mancal design --method nlp-reduced``)."""
-    from mancal.laws.dispatch import design
-
     x0_acad = np.r_[1e-4, 0.0, 0.0, 0.0]
     x0_proto = np.r_[1e-4, np.zeros(7)]
     runs = {
@@ -109,8 +111,6 @@ def certificate_runs(acad, proto, progress: Progress) -> dict[str, Any]:
 
 def random_start_runs(acad) -> dict[str, tuple[Any, Any]]:
     """``{start: (fixed-point design, NLP design)}`` from the thesis's random starts of Ex. 6.3, as printed."""
-    from mancal.laws.dispatch import design
-
     pub = published()["academic"]["pd2p"]
     tol = float(pub["case2"]["tol"])
     out = {}
@@ -136,10 +136,6 @@ def structured_section(out_dir: Path, progress: Progress | None = None) -> tuple
         Level-2 heading first (unnumbered: the report numbers it).
     merit : dict
     """
-    from mancal.analysis.region import stabilizing_region
-    from mancal.model.systems import load_system
-    from mancal.plot.landscape import plot_cost_landscape
-
     progress = progress or (lambda msg: None)
     out = Path(out_dir)
     acad = load_system("academic")

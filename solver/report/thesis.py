@@ -36,14 +36,26 @@ from typing import Any, Callable, Iterable, Sequence
 
 import numpy as np
 
+from mancal.analysis.region import margin_limited, stabilizing_region
+from mancal.guards import prepare_output_dir
 from mancal.jsonable import to_jsonable
-from mancal.report.compare import compare_eigenvalues, compare_matrix, compare_scalar, printed_value
+from mancal.laws.lqr import lqr
+from mancal.laws.lqrd import lqrd
+from mancal.laws.pd2p import pd2p, pd2p_gain
+from mancal.laws.results import design_from_gain
+from mancal.model.evaluate import magnetics
+from mancal.model.params import shipped_path
+from mancal.model.systems import load_system
+from mancal.plot.region import plot_region
+from mancal.plot.states import plot_compare, plot_states, state_axis_labels
+from mancal.report.compare import compare_eigenvalues, compare_matrix, compare_scalar, printed_value, printed_complex
 from mancal.report.conclusions import (lqrd_e1_sentence, lqrd_eigenvalue_sentence, lqrd_x0_sentence,
                                        margin_rays_sentence, matlab_stream_sentence,
                                        printed_start_sentence, rounding_sentence, second_start_sentence)
 from mancal.report.markdown import (TABLE_HEAD, comparison_row, fmt, fmt_eigs, fmt_matrix, number_headings,
                                     report_header, yes_no)
 from mancal.report.published import MATLAB_RAND_STATE0, published
+from mancal.simulation.linear import linear_response
 
 __all__ = ["build_report", "ReportResult", "prepare_report_dir", "REGION_ANGLES"]
 
@@ -123,8 +135,6 @@ class _Report:
 # ----------------------------------------------------------------------------- academic designs
 def _academic_lqr(system, pub: dict, steps: _Steps) -> tuple[str, dict, Any]:
     """Ex. 5.1: the centralized LQR gain against the published P, F_c, costs and eigenvalues."""
-    from mancal.laws.lqr import lqr
-
     steps("LQR and open loop (academic)")
     A = system.A
     e1 = np.array([1e-4, 0, 0, 0])
@@ -152,15 +162,11 @@ def _academic_lqr(system, pub: dict, steps: _Steps) -> tuple[str, dict, Any]:
 
 
 def _printed_eigs(texts: Sequence[str]) -> np.ndarray:
-    from mancal.report.compare import printed_complex
-
     return np.array([printed_complex(t) for t in texts])
 
 
 def _academic_lqrd(system, pub: dict, steps: _Steps) -> tuple[str, dict, Any]:
     """Ex. 5.3: the LQRd fixed point from the x0 its gains come from, and from the x0 it states."""
-    from mancal.laws.lqrd import lqrd
-
     steps("LQRd fixed point (academic)")
     A, B = system.A, system.B
     p = pub["lqrd"]
@@ -219,9 +225,6 @@ def _outcome(d, optimum: tuple[float, float] | None) -> str:
 
 def _academic_pd2p(system, pub: dict, starts_lq: dict, steps: _Steps) -> tuple[str, dict, Any]:
     """Ex. 6.1 and 6.3: the PD2p fixed point from the thesis's starts, and how fragile one is."""
-    from mancal.laws.pd2p import pd2p, pd2p_gain
-    from mancal.laws.results import design_from_gain
-
     steps("PD2p stabilization and Case II fixed points (academic)")
     p = pub["pd2p"]
     p61, d61 = printed_value(p["ex61"]["p"]), printed_value(p["ex61"]["d"])
@@ -311,9 +314,6 @@ def _academic_pd2p(system, pub: dict, starts_lq: dict, steps: _Steps) -> tuple[s
 def _region(system, center, steps: _Steps, out: Path, label: str, fig_no: str,
             marks: dict | None = None) -> tuple[str, dict, list[Path]]:
     """The stabilizing region over the full circle of rays, its figure and its description."""
-    from mancal.analysis.region import margin_limited, stabilizing_region
-    from mancal.plot.region import plot_region
-
     steps(f"PD2p stabilizing region ({label})")
     t0 = time.perf_counter()
     reg = stabilizing_region(system, center, angles=REGION_ANGLES)
@@ -353,9 +353,6 @@ def _settle_time(designs: Iterable, cap: float) -> float:
 def _responses(system, designs: dict, steps: _Steps, out: Path, label: str, cap: float,
                first_fig: int) -> tuple[str, dict, list[Path]]:
     """Thesis Figs. 7.x: responses of the averaged model from 1e-4 e1, per law and compared."""
-    from mancal.plot.states import plot_compare, plot_states, state_axis_labels
-    from mancal.simulation.linear import linear_response
-
     steps(f"closed-loop responses ({label})")
     if not designs:
         return "No design to simulate (the design sections failed).\n", {}, []
@@ -393,11 +390,6 @@ def _responses(system, designs: dict, steps: _Steps, out: Path, label: str, cap:
 # ----------------------------------------------------------------------------- prototype
 def _prototype(system, steps: _Steps) -> tuple[str, dict, dict]:
     """The prototype's magnetic coefficients, designs and costs (thesis Ex. 5.2, 5.4, 6.4)."""
-    from mancal.laws.lqr import lqr
-    from mancal.laws.lqrd import lqrd
-    from mancal.laws.pd2p import pd2p
-    from mancal.model.evaluate import magnetics
-
     steps("prototype model")
     mag = magnetics(system.parameters)
     ol = np.linalg.eigvals(system.A)
@@ -450,8 +442,6 @@ def prepare_report_dir(out_dir: str | Path, flag: str = "out_dir") -> Path:
     >>> prepare_report_dir("rep").is_dir()
     True
     """
-    from mancal.guards import prepare_output_dir
-
     return prepare_output_dir(out_dir, flag=flag)
 
 
@@ -520,9 +510,6 @@ def build_report(out_dir: str | Path, progress: Progress | None = None,
     ...
     mancal.errors.OutputPathError: ...
     """
-    from mancal.model.params import shipped_path
-    from mancal.model.systems import load_system
-
     out = prepare_report_dir(out_dir)
     if progress is None:
         progress = _stderr

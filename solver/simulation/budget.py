@@ -73,7 +73,7 @@ def simulation_work(system, t_end: float, *, F=None, t_eval=None, max_step: floa
 
 def check_simulation_budget(system, t_end, *, F=None, t_eval=None, max_step=None, method: str = "DOP853",
                             flag: str = "t_end") -> None:
-    """Refuse a simulation above :data:`mancal.guards.SIMULATION_MAX_SAMPLES` or :data:`mancal.guards.SIMULATION_MAX_STEPS`.
+    """Refuse a simulation above the budgets of :mod:`mancal.guards` (output samples, integration steps).
 
     Arguments the simulation would refuse anyway (non-positive ``t_end``, a gain of the wrong
     shape) pass here silently, so that its own message names them.

@@ -55,7 +55,7 @@ from scipy.linalg import expm
 from scipy.optimize import brentq, minimize_scalar
 
 from mancal.errors import ArgumentError, NumericalError
-from mancal.generated import casadi_model
+from mancal.model.shipped import casadi_model
 from mancal.simulation.closed_loop import (Event, Limits, closed_loop_rhs, event_at, limit_margins,
                                            natural_frequency, require_plant)
 

@@ -23,6 +23,7 @@ import numpy as np
 
 from mancal.errors import ArgumentError
 from mancal.model.evaluate import pack
+from mancal.model.shipped import casadi_model, numpy_model as gen
 from mancal.model.systems import load_system
 
 __all__ = ["MODELS", "Mechanics", "plant_mechanics", "mechanical_rhs", "casadi_rhs"]
@@ -97,9 +98,7 @@ def plant_mechanics(system: Any) -> Mechanics:
                          opt("period"))
     if not getattr(system, "is_physical", False):
         return Mechanics(A, B, None, None, None, None, None, None)
-    # the shipped motor-bearing through the generated code (imported here: generated/ is large)
-    from mancal.generated import numpy_model as gen
-
+    # the shipped motor-bearing through the generated code
     p = pack(system.parameters)
     pr = system.parameters
     return Mechanics(A, B, lambda t: np.asarray(gen.B_t(p, t), dtype=float),
@@ -180,9 +179,8 @@ def casadi_rhs(system: Any) -> tuple[Any, np.ndarray]:
     package = getattr(plant, "package", None)
     if package is not None:           # a generated model package
         module: Any = package.casadi_model
-    else:                             # the shipped generated model (large: imported on use)
-        import mancal.generated.casadi_model
-        module = mancal.generated.casadi_model
+    else:                             # the shipped generated model
+        module = casadi_model
     if plant is not None:
         return module.function("rhs"), np.asarray(plant.p, dtype=float)
     if not getattr(system, "is_physical", False):

@@ -41,6 +41,8 @@ from concurrent.futures import CancelledError
 from typing import Any, Callable, Sequence
 
 from mancal.errors import ArgumentError, MancalWarning, ResourceError
+# The modules a chunk needs, loaded with this one on a worker that unpickles warm_up.
+from mancal.sweep import figures, scenarios  # noqa: F401
 
 __all__ = ["WORKER_ENV", "MIN_CLUSTER_WORKERS", "CLUSTER_START_S", "RETRIES", "ALLOWED_FAILURES", "NO_WORKER_S",
            "default_workers", "choose_execution", "Executor"]
@@ -138,12 +140,14 @@ def choose_execution(scheduler: str, workers: int | None, *, todo_chunks: int, t
 
 
 def warm_up() -> None:
-    """Import what a chunk needs, on a worker, while the client still designs the gain."""
-    import pandas  # noqa: F401
+    """Import what a chunk needs, on a worker, while the client still designs the gain.
 
-    import mancal.generated.numpy_model  # noqa: F401
-    import mancal.linalg.lyapunov  # noqa: F401
-    import mancal.sweep.figures  # noqa: F401
+    A worker that runs this function imports this module first, and with it the chunk's
+    modules imported at its top (:mod:`mancal.sweep.figures`, :mod:`mancal.sweep.scenarios`:
+    the generated model and the Lyapunov solver); pandas, which this process imports only
+    for a table, is imported here.
+    """
+    import pandas  # noqa: F401
 
 
 def ignore_interrupt() -> None:

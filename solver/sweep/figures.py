@@ -50,10 +50,16 @@ from typing import Any
 
 import numpy as np
 
+from mancal.analysis.floquet import fundamental_matrix, periodic_loop
+from mancal.errors import ArgumentError, NumericalError
+from mancal.guards import FLOQUET_MAX_STEPS
+from mancal.linalg.lyapunov import solve_lyapunov
 from mancal.linalg.stability import abscissa_is_hurwitz
+from mancal.simulation.simulate import natural_frequency
+from mancal.sweep.loops import loop_figures
 
 __all__ = ["LYAPUNOV_RTOL", "closed_loop_figures", "monodromy_scale", "lyapunov_stack", "sensitivity_grid",
-           "sensitivity_peaks", "floquet_multipliers"]
+           "sensitivity_peaks", "floquet_multipliers", "scenario_figures"]
 
 #: Relative residual below which an eigendecomposition Lyapunov solution is accepted.
 LYAPUNOV_RTOL = 1e-10
@@ -99,9 +105,6 @@ def lyapunov_stack(Acl: np.ndarray, K: np.ndarray, lam: np.ndarray | None = None
     res = _residual(Acl, P, K)
     bad = np.nonzero(~(res <= LYAPUNOV_RTOL))[0]
     if bad.size:
-        from mancal.errors import NumericalError
-        from mancal.linalg.lyapunov import solve_lyapunov
-
         for k in bad:
             try:
                 P[k] = solve_lyapunov(Acl[k], K[k], transpose=True, name="closed loop A + B F")
@@ -234,8 +237,6 @@ def monodromy_scale(A: np.ndarray) -> np.ndarray:
     >>> s.shape, float(s[0]), bool(s[-1] < 1e-2)
     ((8,), 1.0, True)
     """
-    from mancal.simulation.simulate import natural_frequency
-
     n = np.asarray(A).shape[0]
     p = n // 2
     return np.r_[np.ones(p), np.full(n - p, 1.0 / natural_frequency(A))]
@@ -261,9 +262,6 @@ def floquet_multipliers(A: np.ndarray, B: np.ndarray, F: np.ndarray, omega: np.n
     >>> round(float(mu[0]), 4)
     0.1459
     """
-    from mancal.analysis.floquet import fundamental_matrix, periodic_loop
-    from mancal.guards import FLOQUET_MAX_STEPS
-
     loop = periodic_loop(A, B, F, omega, phase)
     rho = np.max(np.stack([np.abs(np.linalg.eigvals(M)).max(axis=-1)
                            for M in (loop.A0, loop.A0 - loop.A1, loop.A0 + loop.A1)]), axis=0)
@@ -348,8 +346,6 @@ def closed_loop_figures(A: np.ndarray, B: np.ndarray, F: np.ndarray, Q: np.ndarr
             out["current_limit"] = bound / np.asarray(I0, dtype=float) if I0 is not None else bound
     if "floquet" in figures:
         if ripple is None:
-            from mancal.errors import ArgumentError
-
             raise ArgumentError("the floquet figure needs the ripple data (omega, 2 beta) of each scenario")
         mu = np.full(N, np.nan)
         idx = np.nonzero(valid)[0]
@@ -368,3 +364,40 @@ def closed_loop_figures(A: np.ndarray, B: np.ndarray, F: np.ndarray, Q: np.ndarr
         out["sensitivity_peak"] = peak
         out["sensitivity_frequency"] = freq
     return out
+
+
+def scenario_figures(prep: Any, A: np.ndarray, B: np.ndarray, I0: Any,
+                     ripple: Any) -> dict[str, np.ndarray]:
+    """The figures of a stack of plants: the controller's loop, or the state feedback's figures.
+
+    Parameters
+    ----------
+    prep : mancal.sweep.run.PreparedSweep
+    A : ndarray, shape (N, n, n)
+    B : ndarray, shape (N, n, m)
+    I0 : float, ndarray (N,) or None
+        Bias current (A) of each plant.
+    ripple : (omega (N,), phase (N,)) or None
+        The ripple data of the Floquet figure (:meth:`BatchedModel.ripple`).
+
+    Returns
+    -------
+    dict of ndarray, each shape (N,)
+        :func:`closed_loop_figures` or :func:`mancal.sweep.loops.loop_figures`.
+
+    Examples
+    --------
+    >>> from mancal.sweep.run import prepare_sweep
+    >>> from mancal.sweep.spec import load_spec
+    >>> prep = prepare_sweep(load_spec("prototype-envelope").with_options(gain={"design": "lqr"}))
+    >>> P = prep.model.nominal[None]
+    >>> f = scenario_figures(prep, *prep.model.matrices(P), prep.I0, None)
+    >>> bool(f["stable"][0]), sorted(f)[:3]
+    (True, ['cost', 'current_bound', 'current_limit'])
+    """
+    if prep.loop is not None:
+        return loop_figures(A, B, prep.loop)
+    spec = prep.spec
+    return closed_loop_figures(A, B, prep.F, prep.Q, prep.R, x0=prep.x0, I0=I0, figures=spec.figures,
+                               criterion=spec.criterion, grid=prep.grid, ripple=ripple, scale=prep.scale,
+                               floquet_tol=spec.floquet_tol)

@@ -45,6 +45,8 @@ from typing import Any
 import numpy as np
 
 from mancal.errors import NumericalError
+from mancal.linalg.stability import abscissa_is_hurwitz
+from mancal.loop.controller import controller_loop
 
 __all__ = ["LoopTemplate", "loop_template", "loop_figures"]
 
@@ -113,8 +115,6 @@ def loop_template(system: Any, controller: Any) -> LoopTemplate:
     NumericalError
         The loop's layout is not the one this module relies on (checked on the nominal loop).
     """
-    from mancal.loop.controller import controller_loop
-
     cl = controller_loop(system, controller)
     plant, loop, K = cl.plant, cl.loop, np.asarray(cl.K, dtype=float)
     n, m = plant.n, plant.m
@@ -152,8 +152,6 @@ def loop_figures(A: np.ndarray, B: np.ndarray, tpl: LoopTemplate) -> dict[str, n
         ``valid``, ``spectral_abscissa`` (1/s; sampled: ``log(rho)/Ts``), ``stable`` and, for a
         sampled loop, ``spectral_radius``.
     """
-    from mancal.linalg.stability import abscissa_is_hurwitz
-
     Kn, n, m = A.shape[0], tpl.n, tpl.m
     valid = np.all(np.isfinite(A), axis=(1, 2)) & np.all(np.isfinite(B), axis=(1, 2))
     A = np.where(valid[:, None, None], A, 0.0)

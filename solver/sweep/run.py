@@ -45,10 +45,19 @@ from typing import IO, Any, Mapping
 
 import numpy as np
 
-from mancal.errors import ArgumentError, NumericalError
+from mancal.errors import ArgumentError, NumericalError, ParameterError
+from mancal.jsonable import to_jsonable
+from mancal.laws.dispatch import design, load_gain
+from mancal.linalg.stability import is_hurwitz
+from mancal.loop.controller import load_controller
+from mancal.model.systems import load_system
 from mancal.sweep.execute import WORKER_ENV, Executor, choose_execution, default_workers
+from mancal.sweep.figures import monodromy_scale, scenario_figures, sensitivity_grid
+from mancal.sweep.loops import loop_figures, loop_template
+from mancal.sweep.scenarios import check_parameters, model_of, packed_parameters, scenario_values, valid_mask
 from mancal.sweep.spec import SweepSpec, load_spec, parse_spec
 from mancal.sweep.store import FORMAT, SweepFolder, write_atomic
+from mancal.sweep.summary import summarize, write_plots
 
 __all__ = ["FORMAT", "WORKER_ENV", "PreparedSweep", "SweepResult", "prepare_sweep", "evaluate_range",
            "evaluate_chunk", "scenario_figures", "run_sweep", "default_workers"]
@@ -135,10 +144,6 @@ def prepare_sweep(spec: "SweepSpec | Mapping[str, Any] | str | Path") -> Prepare
     >>> prep.F.shape, prep.gain_source
     ((4, 8), 'pd2p design on the nominal system')
     """
-    from mancal.errors import ParameterError
-    from mancal.model.systems import load_system
-    from mancal.sweep.scenarios import check_parameters, model_of
-
     if isinstance(spec, Mapping):
         spec = parse_spec(spec)
     elif not isinstance(spec, SweepSpec):
@@ -159,15 +164,10 @@ def prepare_sweep(spec: "SweepSpec | Mapping[str, Any] | str | Path") -> Prepare
         if x0.size != n:
             raise ParameterError(f"{spec.source}: figures.x0 must have {n} entries (one per state), got {x0.size}")
     if "design" in spec.gain:
-        from mancal.laws.dispatch import design
-
         d = design(system, spec.gain["design"], spec.gain.get("method"))
         F = np.asarray(d.F, dtype=float)
         source = f"{spec.gain['design']} design on the nominal system"
     elif "controller" in spec.gain:
-        from mancal.loop.controller import load_controller
-        from mancal.sweep.loops import loop_template
-
         try:
             ctl = load_controller(spec.gain["controller"])
             loop = loop_template(system, ctl)
@@ -177,14 +177,11 @@ def prepare_sweep(spec: "SweepSpec | Mapping[str, Any] | str | Path") -> Prepare
         source = (f"{'sampled' if loop.sampled else 'continuous'} controller file "
                   f"{Path(spec.gain['controller']).name} (order {ctl.nk}, realistic loop)")
     else:
-        from mancal.laws.dispatch import load_gain
-
         try:
             F = load_gain(spec.gain["file"], shape=(m, n), name=f"{spec.source}: gain.file")
         except ValueError as exc:
             raise ParameterError(str(exc)) from None
         source = f"gain file {Path(spec.gain['file']).name}"
-    from mancal.linalg.stability import is_hurwitz
 
     if loop is not None:
         if not bool(loop_figures_nominal(system, loop)):
@@ -203,13 +200,9 @@ def prepare_sweep(spec: "SweepSpec | Mapping[str, Any] | str | Path") -> Prepare
             I0 = None
     grid = None
     if "sensitivity" in spec.figures:
-        from mancal.sweep.figures import sensitivity_grid
-
         grid = sensitivity_grid(system.A + system.B @ F, spec.sensitivity_points)
     scale = None
     if "floquet" in spec.figures:
-        from mancal.sweep.figures import monodromy_scale
-
         model.ripple(model.nominal[None])  # refuses a system without a ripple model, before any work
         scale = monodromy_scale(system.A)
     return PreparedSweep(spec=spec, model=model, F=F, Q=np.asarray(system.Q, dtype=float),
@@ -219,48 +212,7 @@ def prepare_sweep(spec: "SweepSpec | Mapping[str, Any] | str | Path") -> Prepare
 
 def loop_figures_nominal(system: Any, loop: Any) -> bool:
     """Whether a controller's loop template is stable on the nominal system."""
-    from mancal.sweep.loops import loop_figures
-
     return bool(loop_figures(np.asarray(system.A)[None], np.asarray(system.B)[None], loop)["stable"][0])
-
-
-def scenario_figures(prep: "PreparedSweep", A: np.ndarray, B: np.ndarray, I0: Any,
-                     ripple: Any) -> dict[str, np.ndarray]:
-    """The figures of a stack of plants: the controller's loop, or the state feedback's figures.
-
-    Parameters
-    ----------
-    prep : PreparedSweep
-    A : ndarray, shape (N, n, n)
-    B : ndarray, shape (N, n, m)
-    I0 : float, ndarray (N,) or None
-        Bias current (A) of each plant.
-    ripple : (omega (N,), phase (N,)) or None
-        The ripple data of the Floquet figure (:meth:`BatchedModel.ripple`).
-
-    Returns
-    -------
-    dict of ndarray, each shape (N,)
-        :func:`mancal.sweep.figures.closed_loop_figures` or :func:`mancal.sweep.loops.loop_figures`.
-
-    Examples
-    --------
-    >>> prep = prepare_sweep(load_spec("prototype-envelope").with_options(gain={"design": "lqr"}))
-    >>> P = prep.model.nominal[None]
-    >>> f = scenario_figures(prep, *prep.model.matrices(P), prep.I0, None)
-    >>> bool(f["stable"][0]), sorted(f)[:3]
-    (True, ['cost', 'current_bound', 'current_limit'])
-    """
-    if prep.loop is not None:
-        from mancal.sweep.loops import loop_figures
-
-        return loop_figures(A, B, prep.loop)
-    from mancal.sweep.figures import closed_loop_figures
-
-    spec = prep.spec
-    return closed_loop_figures(A, B, prep.F, prep.Q, prep.R, x0=prep.x0, I0=I0, figures=spec.figures,
-                               criterion=spec.criterion, grid=prep.grid, ripple=ripple, scale=prep.scale,
-                               floquet_tol=spec.floquet_tol)
 
 
 def evaluate_range(prep: PreparedSweep, start: int, stop: int):
@@ -274,8 +226,6 @@ def evaluate_range(prep: PreparedSweep, start: int, stop: int):
     (['scenario', 'w', 'h', 'I_0', 'valid'], 4)
     """
     import pandas as pd
-
-    from mancal.sweep.scenarios import packed_parameters, scenario_values, valid_mask
 
     spec, model = prep.spec, prep.model
     size = stop - start
@@ -424,8 +374,6 @@ def _run(spec: SweepSpec, prep: "PreparedSweep | None", folder: "SweepFolder | N
     """The body of :func:`run_sweep`, with its folder open and locked."""
     import pandas as pd
 
-    from mancal.sweep.summary import summarize, write_plots
-
     t_start = time.perf_counter()
     n_chunks, cs, total = spec.n_chunks, spec.chunk_size, spec.n_scenarios
     ranges = [(k * cs, min((k + 1) * cs, total)) for k in range(n_chunks)]
@@ -495,7 +443,6 @@ def _run(spec: SweepSpec, prep: "PreparedSweep | None", folder: "SweepFolder | N
         summary["timing"]["total_s"] = time.perf_counter() - t_start
         summary["files"] = [str(p.relative_to(out_path)) for p in files] + ["summary.json", "spec.json",
                                                                             "manifest.json"]
-        from mancal.jsonable import to_jsonable
 
         text = json.dumps(to_jsonable(summary), indent=1, allow_nan=False) + "\n"
         write_atomic(out_path / "summary.json", lambda t: t.write_text(text))

@@ -44,6 +44,10 @@ from typing import Any, Mapping
 import numpy as np
 
 from mancal.errors import ArgumentError, ParameterError
+from mancal.model.evaluate import PARAMETERS, pack
+from mancal.model.params import MotorBearingParameters
+from mancal.model.plausibility import RANGES
+from mancal.model.shipped import numpy_model
 
 __all__ = ["SEED_BLOCK", "BatchedModel", "model_of", "scenario_values", "packed_parameters", "valid_mask"]
 
@@ -96,10 +100,8 @@ class BatchedModel:
         return float(self.nominal[self.names.index(name)])
 
     def module(self) -> Any:
-        """The NumPy model module (imported on the worker that needs it)."""
+        """The NumPy model module: the package's, or the shipped generated model."""
         if self.package is None:
-            from mancal.generated import numpy_model
-
             return numpy_model
         return self.package.numpy_model
 
@@ -129,14 +131,10 @@ class BatchedModel:
 
 
 def _motor_bearing_units() -> dict[str, str]:
-    from mancal.model.plausibility import RANGES
-
     return {key.split(".", 1)[1]: r.unit for key, r in RANGES.items()} | {"w": "rad/s", "sigma": "", "gamma": ""}
 
 
 def _motor_bearing_ranges() -> dict[str, tuple[float, float, bool]]:
-    from mancal.model.plausibility import RANGES
-
     out = {key.split(".", 1)[1]: (r.meaningful[0], r.meaningful[1], r.signed) for key, r in RANGES.items()}
     # The parameter file's own rules (mancal.model.params): slip in (0, 1), winding factor in (0, 1].
     out["sigma"] = (0.0, 1.0, False)
@@ -165,12 +163,8 @@ def model_of(system: Any) -> BatchedModel:
     >>> len(m.names), "L_r" in m.variable
     (22, True)
     """
-    from mancal.model.params import MotorBearingParameters
-
     params = system.parameters
     if isinstance(params, MotorBearingParameters):
-        from mancal.model.evaluate import PARAMETERS, pack
-
         extras = {k: float(getattr(params, k)) for k in _CIRCUIT}
         return BatchedModel(name=system.name, names=tuple(PARAMETERS), nominal=np.asarray(pack(params), dtype=float),
                             extras=extras, ranges=_motor_bearing_ranges(), units=_motor_bearing_units())

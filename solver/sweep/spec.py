@@ -66,6 +66,8 @@ from typing import Any, Mapping
 import numpy as np
 
 from mancal.errors import ParameterError
+from mancal.laws.dispatch import LAWS
+from mancal.model.params import shipped_path
 from mancal.model.tomlfile import check_keys, number, read_toml, resolve_file
 
 __all__ = ["SPEC_DIR", "FIGURES", "GRID_KINDS", "RANDOM_KINDS", "MAX_SCENARIOS", "ParameterSpec", "SweepSpec",
@@ -496,7 +498,6 @@ def _resolve(value: str, base: Path | None) -> tuple[str, Path | None]:
         p = base / p
     if looks_like_path or p.exists():
         return str(p), p
-    from mancal.model.params import shipped_path
 
     try:
         return value, shipped_path(value)
@@ -559,8 +560,6 @@ def parse_spec(data: Mapping[str, Any], *, source: str = "<memory>", base: Path 
                              f"{', '.join(given) or 'none'}")
     gain: dict[str, Any]
     if "design" in gain_t:
-        from mancal.laws.dispatch import LAWS
-
         law = gain_t["design"]
         if law not in LAWS:
             raise ParameterError(f"{source}: gain.design must be one of {', '.join(LAWS)}, got {law!r}")

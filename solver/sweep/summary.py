@@ -29,6 +29,9 @@ from typing import Any
 
 import numpy as np
 
+from mancal.plot.figures import new_figure
+from mancal.sweep.figures import scenario_figures
+
 __all__ = ["QUANTILES", "FIGURE_COLUMNS", "YIELD_FIGURES", "COST_LABELS", "LIMIT_LINES", "NO_DATA", "summarize",
            "format_summary", "write_plots", "axis_unit"]
 
@@ -168,8 +171,6 @@ def summarize(table, prep: Any) -> dict[str, Any]:
 
 
 def _nominal_figures(prep: Any) -> dict[str, Any]:
-    from mancal.sweep.run import scenario_figures
-
     model = prep.model
     P = model.nominal[None]
     A, B = model.matrices(P)
@@ -247,8 +248,6 @@ def write_plots(table, prep: Any, folder: Path, dpi: int = 110) -> list[Path]:
     >>> [p.name for p in write_plots(evaluate_range(prep, 0, 300), prep, Path(tempfile.mkdtemp()))]
     ['hist_spectral_abscissa.png', 'hist_cost.png', 'hist_current_limit.png', 'map_w_h.png']
     """
-    from mancal.plot.figures import new_figure
-
     folder.mkdir(parents=True, exist_ok=True)
     files: list[Path] = []
     valid = table["valid"].to_numpy(dtype=bool)
@@ -318,8 +317,6 @@ def _edges(values: np.ndarray, axis: np.ndarray | None, nb: int) -> np.ndarray:
 
 
 def _map(table, prep: Any, folder: Path, valid: np.ndarray, stable: np.ndarray, dpi: int) -> Path:
-    from mancal.plot.figures import new_figure
-
     spec = prep.spec
     a, b = spec.map
     x = table[a].to_numpy(dtype=float)[valid]

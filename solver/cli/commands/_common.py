@@ -16,7 +16,10 @@ from typing import Any, Callable
 import numpy as np
 
 from mancal.errors import ArgumentError
+from mancal.guards import prepare_output_file
 from mancal.jsonable import to_jsonable
+from mancal.model.params import shipped_systems
+from mancal.model.plausibility import MATRIX_ENTRY_LIMIT
 
 __all__ = [
     "add_system_argument", "to_jsonable", "eigen_pairs", "print_json", "write_json", "parse_vector",
@@ -29,8 +32,6 @@ FIGURE_SUFFIXES = (".png", ".svg")
 
 
 def add_system_argument(parser: argparse.ArgumentParser, default: str = "prototype") -> None:
-    from mancal.model.params import shipped_systems
-
     parser.add_argument(
         "--system",
         default=default,
@@ -100,7 +101,6 @@ def parse_vector(text: str, name: str, n: int | None = None, what: str = "one pe
         raise ArgumentError(f"{name} is empty")
     if not np.all(np.isfinite(values)):
         raise ArgumentError(f"{name} must be finite, got {text!r}")
-    from mancal.model.plausibility import MATRIX_ENTRY_LIMIT
 
     if np.max(np.abs(values)) > MATRIX_ENTRY_LIMIT:
         raise ArgumentError(f"{name} entries must be at most {MATRIX_ENTRY_LIMIT:.0e} in magnitude (the "
@@ -154,7 +154,6 @@ def figure_output(path: str | None, flag: str = "--out") -> Path | None:
     """
     if path is None:
         return None
-    from mancal.guards import prepare_output_file
 
     return prepare_output_file(path, FIGURE_SUFFIXES, flag=flag, writes=FIGURE_SUFFIXES)
 

@@ -6,11 +6,21 @@ import math
 
 import numpy as np
 
-from mancal.cli.commands._common import (SpelledAs, add_system_argument, figure_output, flag_spelling,
-                                         positive_float, positive_int, print_json)
+from mancal.analysis.attraction import region_of_attraction, check_attraction_budget
+from mancal.analysis.floquet import floquet_analysis, floquet_sweep
+from mancal.analysis.margins import stability_margins
+from mancal.cli.commands._common import (SpelledAs, add_system_argument, figure_output, flag_spelling, positive_float,
+                                         positive_int, print_json, eigen_pairs)
 from mancal.cli.commands.simulate import (add_gain_arguments, require_gain_source, resolve_gain,
                                           warn_if_not_stabilizing)
-from mancal.errors import ArgumentError
+from mancal.errors import ArgumentError, MancalWarning
+from mancal.guards import check_floquet_budget, check_sweep_budget
+from mancal.loop.controller import controller_loop, load_controller
+from mancal.loop.sensitivity import sensor_sensitivity_peaks
+from mancal.model.systems import load_system
+from mancal.plot.attraction import plot_attraction
+from mancal.plot.floquet import plot_multipliers
+from mancal.plot.margins import plot_sensitivities
 
 NAME = "analyze"
 HELP = ("Floquet stability of the 2w ripple, ISO 14839-3 margins, nonlinear region of attraction; "
@@ -97,8 +107,6 @@ def _check_flags(args, system) -> None:
                 raise ArgumentError(f"{flag_spelling(args, 'out', '--figure')} plots the frequency sweep: it needs a "
                                     "motor-bearing system and no --no-sweep")
         else:
-            from mancal.guards import check_sweep_budget
-
             count = 200 if args.count is None else args.count
             if count < 2:
                 raise ArgumentError(f"{flag_spelling(args, 'count', '--points')} must be at least 2, got {count}")
@@ -114,9 +122,6 @@ def _check_flags(args, system) -> None:
 
 
 def _floquet(args, system, F, source):
-    from mancal.analysis.floquet import floquet_analysis, floquet_sweep
-    from mancal.guards import check_floquet_budget
-
     check_floquet_budget(system, F, args.omega, flag="--omega" if args.omega is not None else "motor.w")
     if system.is_physical and bool(system.plant.period) and not args.no_sweep:
         lo = args.w_min if args.w_min is not None else float(system.plant.omega) / 20
@@ -132,8 +137,6 @@ def _floquet(args, system, F, source):
         out["sweep"] = sweep.to_dict(curves=bool(args.curves))
     files = []
     if args.out:
-        from mancal.plot.floquet import plot_multipliers  # matplotlib only when a figure is asked for
-
         files = plot_multipliers({args.law or "gain": sweep}, args.out, title=f"{system.name}: {source}")
     out["files"] = [str(f) for f in files]
     if args.json:
@@ -165,14 +168,10 @@ def _floquet(args, system, F, source):
 
 
 def _margins(args, system, F, source):
-    from mancal.analysis.margins import stability_margins
-
     res = stability_margins(system, F)
     names = list(system.input_names)
     files = []
     if args.out:
-        from mancal.plot.margins import plot_sensitivities  # matplotlib only when a figure is asked for
-
         files = plot_sensitivities({args.law or "gain": res}, args.out, channel_names=names,
                                    title=f"{system.name}: {source}", physical=system.is_physical)
     if args.json:
@@ -196,9 +195,6 @@ def _margins(args, system, F, source):
 
 
 def _attraction(args, system, F, source):
-    from mancal.analysis.attraction import region_of_attraction
-    from mancal.analysis.attraction import check_attraction_budget
-
     model = args.model or "nonlinear"
     iterations = 12 if args.iterations is None else args.iterations
     check_attraction_budget(system, F, t_end=args.t_end, iterations=iterations,
@@ -206,8 +202,6 @@ def _attraction(args, system, F, source):
     res = region_of_attraction(system, F, model=model, t_end=args.t_end, iterations=iterations)
     files = []
     if args.out:
-        from mancal.plot.attraction import plot_attraction  # matplotlib only when a figure is asked for
-
         files = plot_attraction({args.law or "gain": res}, args.out, gap=float(system.plant.gap),
                                 title=f"{system.name}: {source}")
     if args.json:
@@ -226,11 +220,6 @@ def _attraction(args, system, F, source):
 def _controller_analysis(args, system) -> None:
     """``analyze --controller FILE``: closed-loop eigenvalues and the sensitivity at the sensor point."""
     import warnings
-
-    from mancal.cli.commands._common import eigen_pairs
-    from mancal.errors import MancalWarning
-    from mancal.loop.controller import controller_loop, load_controller
-    from mancal.loop.sensitivity import sensor_sensitivity_peaks
 
     ctl = load_controller(args.controller)
     if ctl.system and ctl.system != system.name:
@@ -288,8 +277,6 @@ def _controller_analysis(args, system) -> None:
 
 
 def run(args) -> int:
-    from mancal.model.systems import load_system
-
     require_gain_source(args)
     if args.controller:
         if args.analysis not in (None, "margins"):

@@ -24,6 +24,10 @@ from pathlib import Path
 
 from mancal.cli.commands._common import print_json
 from mancal.errors import ArgumentError, ParameterError
+from mancal.model import topology as mt
+from mancal.model.machine import load_machine, shipped_machines
+from mancal.model.shipped import AUDIT, AUDIT_STATUSES
+from mancal.model.tomlfile import read_toml, resolve_file
 
 NAME = "audit"
 HELP = ("print the derivation audit (each printed equation of the thesis against the derivation), "
@@ -33,9 +37,7 @@ ORDER = 30
 
 def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--json", action="store_true", help="print the findings as a JSON list")
-    from mancal.generated.audit import STATUSES
-
-    parser.add_argument("--status", choices=STATUSES, help="only the findings with this status")
+    parser.add_argument("--status", choices=AUDIT_STATUSES, help="only the findings with this status")
     parser.add_argument("--brief", action="store_true", help="one line per finding, no evidence")
     parser.add_argument("--claims", metavar="FILE|NAME", default=None,
                         help="check this claims file (or shipped name, e.g. eight_pole) instead; exit 1 "
@@ -54,8 +56,6 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _thesis(args: argparse.Namespace) -> int:
-    from mancal.generated.audit import AUDIT
-
     findings = [f for f in AUDIT if args.status is None or f["status"] == args.status]
     if args.json:
         print_json(list(findings))
@@ -87,17 +87,11 @@ def _thesis(args: argparse.Namespace) -> int:
 
 def _load_system(given: str):
     """A topology or a machine, by file (its ``kind``) or shipped name (topologies first)."""
-    from mancal.model import topology as mt
-
     path = Path(given)
     if path.suffix == ".toml" or "/" in given or "\\" in given or path.exists():
-        from mancal.model.tomlfile import read_toml, resolve_file
-
         found, shown = resolve_file(given, "system file", mt.topology_path)
         kind = read_toml(found, shown, "system file").get("kind")
         if kind == "machine":
-            from mancal.model.machine import load_machine
-
             return load_machine(given)
         if kind == "topology":
             return mt.load_topology(given)
@@ -105,10 +99,6 @@ def _load_system(given: str):
                              f"--claims, got {kind!r}")
     if given in mt.shipped_topologies():
         return mt.load_topology(given)
-    try:
-        from mancal.model.machine import load_machine, shipped_machines
-    except ImportError:  # pragma: no cover - machine files not in this installation
-        shipped_machines = lambda: []  # noqa: E731
     if given in shipped_machines():
         return load_machine(given)
     raise ParameterError(f"--system {given!r}: no shipped topology or machine of that name; topologies: "

@@ -7,7 +7,12 @@ import sys
 
 import numpy as np
 
+from mancal.analysis.bound import compare_controller, compare_designs, optimal_bound
 from mancal.cli.commands._common import add_system_argument, parse_vector, positive_float, print_json
+from mancal.cli.progress import StageProgress
+from mancal.errors import ArgumentError
+from mancal.loop.controller import load_controller
+from mancal.model.systems import load_system
 
 NAME = "bound"
 HELP = "lower bound on the cost of every controller from x0 under the current and gap limits"
@@ -96,11 +101,6 @@ def configure(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from mancal.analysis.bound import compare_controller, compare_designs, optimal_bound
-    from mancal.cli.progress import StageProgress
-    from mancal.errors import ArgumentError
-    from mancal.model.systems import load_system
-
     if args.trajectory and not args.json:
         raise ArgumentError("--trajectory needs --json")
     if args.intervals * 2 ** args.refine > MAX_INTERVALS:
@@ -108,7 +108,6 @@ def run(args: argparse.Namespace) -> int:
                             f"{args.intervals * 2 ** args.refine} intervals on the finest grid; "
                             f"at most {MAX_INTERVALS}")
     system = load_system(args.system)
-    from mancal.loop.controller import load_controller
 
     controllers = [(path, load_controller(path)) for path in args.controller]   # refused before any work
     x0 = parse_vector(args.x0, "--x0", system.n) if args.x0 else np.eye(system.n)[0] * 1e-4

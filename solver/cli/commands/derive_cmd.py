@@ -8,6 +8,11 @@ import os
 import subprocess
 import sys
 
+from mancal.derive.__main__ import source_checkout
+from mancal.errors import ArgumentError
+from mancal.guards import prepare_output_dir
+from mancal.model.machine import load_machine
+
 NAME = "derive"
 HELP = "regenerate generated/ from the SymPy derivations (needs the 'derive' extra: sympy)"
 ORDER = 10
@@ -26,14 +31,10 @@ def configure(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from mancal.errors import ArgumentError
-
     if args.topology is not None and args.out is None:
         raise ArgumentError("--topology needs --out DIR, the folder that receives the model package "
                             "(plain `mancal derive` regenerates the shipped model in generated/)")
     if args.out is None:
-        from mancal.derive.__main__ import source_checkout
-
         if source_checkout() is None:
             raise ArgumentError("this mancal is installed, not a source checkout: its generated modules "
                                 "are part of the installation; pass --out DIR to write a model package "
@@ -42,8 +43,8 @@ def run(args: argparse.Namespace) -> int:
         raise ArgumentError("regeneration needs SymPy: pip install 'mancal[derive]'")
     child_env = dict(os.environ, PYTHONHASHSEED="0")
     if args.topology is not None:
+        # SymPy is an optional extra: the derivation is imported only when it runs.
         from mancal.derive.topology import derive_topology
-        from mancal.model.machine import load_machine
 
         # A bad file is refused (exit 2, named) before DIR is made: its values at parse time, its
         # bias point (saturation; a warning off equilibrium) by deriving each bearing network,
@@ -54,8 +55,6 @@ def run(args: argparse.Namespace) -> int:
         # The child derives the same networks again: not the same warnings twice.
         child_env["PYTHONWARNINGS"] = "ignore::UserWarning"
     if args.out is not None and not args.check:
-        from mancal.guards import prepare_output_dir
-
         prepare_output_dir(args.out, flag="--out")  # refused before the ~20 s derivation
     # A subprocess: derive re-executes itself with a fixed hash seed for byte-identical output.
     cmd = [sys.executable, "-m", "mancal.derive", *(["--check"] if args.check else []),

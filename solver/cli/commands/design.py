@@ -10,9 +10,17 @@ from pathlib import Path
 
 import numpy as np
 
-from mancal.errors import EXIT_STATUS
 from mancal.cli.commands._common import (add_system_argument, eigen_pairs, parse_vector, positive_float,
                                          positive_int, print_json, write_json)
+from mancal.cli.progress import StageProgress
+from mancal.errors import EXIT_STATUS, ArgumentError
+from mancal.guards import prepare_output_file
+from mancal.laws.dispatch import LAWS, available_methods, design
+from mancal.laws.robust import robust_design, scenario_costs, risk_value
+from mancal.loop.spec import design_from_spec, load_spec as load_design_spec
+from mancal.model.systems import load_system
+from mancal.sweep.spec import load_spec as load_sweep_spec
+from mancal.sweep.validation import scenario_set, validate_gain
 
 NAME = "design"
 HELP = "design a gain: LQR, decentralized LQRd, two-parameter PD (PD2p), or any structure"
@@ -55,8 +63,6 @@ def shipped_spec_names() -> list[str]:
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
-    from mancal.laws.dispatch import LAWS, available_methods
-
     parser.add_argument("law", choices=(*LAWS, "controller"),
                         help="control law (controller: a fixed-order controller from a --spec file)")
     add_system_argument(parser)
@@ -106,11 +112,6 @@ def configure(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from mancal.errors import ArgumentError
-    from mancal.guards import prepare_output_file
-    from mancal.laws.dispatch import design
-    from mancal.model.systems import load_system
-
     if args.law == "controller":
         return _run_controller(args)
     if args.scenarios is not None:
@@ -249,19 +250,13 @@ def _print_costs(d, data: dict, out) -> None:
 
 
 def _run_controller(args: argparse.Namespace) -> int:
-    from mancal.errors import ArgumentError
-    from mancal.guards import prepare_output_file
-    from mancal.loop.spec import design_from_spec, load_spec
-    from mancal.model.systems import load_system
-
     if args.spec is None:
         raise ArgumentError("law controller needs --spec FILE (or a shipped spec name)")
     for flag in ("structure", "criterion", "x0", "init", "tol", "max_iter", "method"):
         if getattr(args, flag) is not None:
             raise ArgumentError(f"--{flag.replace('_', '-')} does not apply to law controller (the spec says it)")
     out = None if args.out is None else prepare_output_file(args.out, (".json",), flag="--out", bare=False)
-    spec = load_spec(args.spec)
-    from mancal.cli.progress import StageProgress
+    spec = load_design_spec(args.spec)
 
     say = StageProgress("design")
     res = design_from_spec(spec, system=args.system, say=say)
@@ -328,11 +323,6 @@ def _print_controller(d: dict, physical: bool = True) -> None:
 
 def _run_robust(args: argparse.Namespace) -> int:
     """``--scenarios``: one gain for a set of scenarios, its price and its validated yield."""
-    from mancal.errors import ArgumentError
-    from mancal.laws.dispatch import design
-    from mancal.laws.robust import robust_design, scenario_costs, scenario_set, validate_gain
-    from mancal.sweep.spec import load_spec
-
     if args.law not in ("pd2p", "structured"):
         raise ArgumentError(f"--scenarios works with laws pd2p and structured, not {args.law}")
     for flag in ("method", "init", "tol", "spec", "out"):
@@ -347,7 +337,7 @@ def _run_robust(args: argparse.Namespace) -> int:
     structure = "pd2p" if args.law == "pd2p" else (args.structure or None)
     if structure is None:
         raise ArgumentError("law structured needs --structure")
-    spec = load_spec(args.scenarios)
+    spec = load_sweep_spec(args.scenarios)
     if args.system is not None:
         raise ArgumentError("--system does not apply with --scenarios: the sweep spec names the system")
     criterion = args.criterion or ("x0" if args.x0 is not None else "trace")
@@ -363,7 +353,6 @@ def _run_robust(args: argparse.Namespace) -> int:
     nominal = design(train.system, "structured", structure=structure, criterion=criterion, x0=x0)
     J_nom, _ = scenario_costs(systems, nominal.F, criterion=criterion, x0=x0)
     w = np.full(train.size, 1.0 / train.size)
-    from mancal.laws.robust import risk_value
 
     nominal_risk = risk_value(J_nom, w, risk, alpha)
     if not np.isfinite(nominal_risk):

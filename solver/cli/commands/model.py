@@ -6,6 +6,8 @@ import argparse
 import numpy as np
 
 from mancal.cli.commands._common import add_system_argument, eigen_pairs, print_json, state_labels
+from mancal.model.evaluate import magnetics
+from mancal.model.package import bearing_figures
 from mancal.model.systems import load_system
 
 NAME = "model"
@@ -52,15 +54,11 @@ def model_dict(system) -> dict:
     """
     out: dict = {}
     if getattr(system, "is_package", False):
-        from mancal.model.package import bearing_figures
-
         pkg = system.parameters.package
         out.update(package=str(pkg.path), parameters=system.parameters.as_dict(),
                    parameter_units=dict(zip(pkg.parameter_names, pkg.parameter_units)),
                    bearings=[b.to_dict() for b in bearing_figures(system)])
     elif system.is_physical:
-        from mancal.model.evaluate import magnetics
-
         mag = magnetics(system.parameters)
         out.update(alpha=mag.alpha, beta=mag.beta, k_p=mag.k_p, k_i=mag.k_i)
     out.update(states=list(system.state_names), state_units=list(system.state_units),

@@ -4,8 +4,13 @@ from __future__ import annotations
 import argparse
 import sys
 
+from mancal.analysis.region import stabilizing_region, DEFAULT_RADIUS
 from mancal.cli.commands._common import (SpelledAs, add_system_argument, figure_output, flag_spelling,
                                          parse_vector, positive_float, print_json)
+from mancal.errors import ArgumentError
+from mancal.guards import check_region_budget
+from mancal.model.systems import load_system
+from mancal.plot.region import plot_region
 
 NAME = "region"
 HELP = "draw the stabilizing region of the two-parameter PD gain F = [pI, dI]"
@@ -46,11 +51,6 @@ def configure(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from mancal.analysis.region import stabilizing_region
-    from mancal.errors import ArgumentError
-    from mancal.guards import check_region_budget
-    from mancal.model.systems import load_system
-
     # Refuse from the arguments alone, before any work: the figure's path, the angles, the budget.
     out = figure_output(args.out if args.out is not None or args.json else "region.png",
                         flag=flag_spelling(args, "out", "--figure"))
@@ -59,7 +59,6 @@ def run(args: argparse.Namespace) -> int:
     if not angles[0] < angles[1]:
         raise ArgumentError(f"--angles must be FROM,TO with FROM < TO, got {text!r}")
     check_region_budget((angles[0], angles[1]), args.step_deg, flag="--step-deg")
-    from mancal.analysis.region import DEFAULT_RADIUS
 
     # The bracket must be narrower than the first bracket end, and wider than the rounding of
     # a boundary distance (bisection cannot halve below it).
@@ -75,8 +74,6 @@ def run(args: argparse.Namespace) -> int:
                                 tol=args.tol, method=args.method)
     files = []
     if out is not None:
-        from mancal.plot.region import plot_region  # matplotlib only when a figure is written
-
         files = plot_region(region, out)
     if args.json:
         print_json(region.to_dict() | {"files": [str(f) for f in files]})

@@ -5,6 +5,13 @@ import argparse
 import os
 import sys
 
+from mancal.cli.progress import StageProgress
+from mancal.errors import EXIT_STATUS
+from mancal.report.beyond import beyond_section
+from mancal.report.machine import machine_section
+from mancal.report.structured import structured_section
+from mancal.report.thesis import build_report, prepare_report_dir
+
 NAME = "reproduce"
 HELP = "recompute the thesis's numbers and figures and write a report (Markdown, PNG, JSON)"
 DESCRIPTION = """Write report.md, merit.json and the figures to --out: every published number of the
@@ -39,15 +46,8 @@ def configure(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from mancal.cli.progress import StageProgress
-    from mancal.errors import EXIT_STATUS
-    from mancal.report.thesis import build_report, prepare_report_dir
-
     # Refuse a bad output location before the ~20 s of work (build_report checks again).
     prepare_report_dir(args.out, flag="--out")
-    from mancal.report.beyond import beyond_section
-    from mancal.report.machine import machine_section
-    from mancal.report.structured import structured_section
 
     extra = () if args.thesis_only else (structured_section, beyond_section, machine_section)
     say = StageProgress("reproduce")

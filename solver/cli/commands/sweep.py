@@ -6,7 +6,10 @@ import sys
 from pathlib import Path
 
 from mancal.cli.commands._common import positive_int, print_json
-from mancal.errors import EXIT_STATUS
+from mancal.errors import EXIT_STATUS, ArgumentError
+from mancal.sweep.run import run_sweep
+from mancal.sweep.spec import load_spec
+from mancal.sweep.summary import format_summary
 
 NAME = "sweep"
 HELP = "evaluate a gain over an operating envelope or tolerance sample (grid or Monte Carlo, on Dask)"
@@ -49,11 +52,6 @@ def configure(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from mancal.errors import ArgumentError
-    from mancal.sweep.run import run_sweep
-    from mancal.sweep.spec import load_spec
-    from mancal.sweep.summary import format_summary
-
     spec = load_spec(args.spec)
     changes = {k: v for k, v in (("count", args.count), ("chunk_size", args.chunk_size)) if v is not None}
     if "count" in changes and not spec.random:

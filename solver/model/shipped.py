@@ -1,0 +1,26 @@
+"""The shipped generated model, as the layers above the model reach it.
+
+``mancal.generated`` is the code that ``derive/`` writes from the SymPy derivation of the
+prototype's four-pole network: :mod:`~mancal.generated.numpy_model` (NumPy functions that
+broadcast over leading axes), :mod:`~mancal.generated.casadi_model` (the CasADi functions the
+exact simulation integrates) and :mod:`~mancal.generated.audit` (the derivation's audit,
+read without SymPy). Only the model layer imports the generated code; the simulation, the
+sweep and the CLI take it from here, so that a change of the generated layout touches one
+module.
+
+Examples
+--------
+>>> from mancal.model.shipped import AUDIT_STATUSES, casadi_model, numpy_model
+>>> numpy_model.PARAMETERS[:3]
+('a', 'b', 'c')
+>>> casadi_model.function("rhs").n_in()
+4
+>>> "holds" in AUDIT_STATUSES
+True
+"""
+from __future__ import annotations
+
+from mancal.generated import casadi_model, numpy_model
+from mancal.generated.audit import AUDIT, STATUSES as AUDIT_STATUSES
+
+__all__ = ["numpy_model", "casadi_model", "AUDIT", "AUDIT_STATUSES"]
