@@ -32,7 +32,6 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.optimize import brentq, minimize_scalar
 
 from mancal.errors import ArgumentError
 from mancal.iso import ZONE_LIMITS, iso_zone
@@ -269,6 +268,8 @@ def _refine_peak(fun, omega: np.ndarray, values: np.ndarray,
 
     ``high_value`` is the limit of ``fun`` as w -> infinity, if known.
     """
+    from scipy.optimize import minimize_scalar  # loaded on use: ~0.1 s of start-up
+
     i = int(np.argmax(values))
     best_w, best_v = float(omega[i]), float(values[i])
     if 0 < i < omega.size - 1:
@@ -289,6 +290,8 @@ def _refine_peak(fun, omega: np.ndarray, values: np.ndarray,
 
 def _roots_on_grid(fun, omega: np.ndarray, values: np.ndarray) -> list[float]:
     """Roots of a real function of w bracketed by sign changes on the grid (brentq)."""
+    from scipy.optimize import brentq  # loaded on use: ~0.1 s of start-up
+
     roots = []
     s = np.sign(values)
     for i in np.nonzero(s[:-1] * s[1:] < 0)[0]:

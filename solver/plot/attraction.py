@@ -26,7 +26,6 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Mapping
 
 import numpy as np
-from matplotlib.ticker import MaxNLocator
 
 from mancal.errors import ArgumentError
 from mancal.plot.figures import new_figure, save_png_svg
@@ -100,6 +99,8 @@ def plot_attraction(results: "Mapping[str, AttractionResult]", path, *, gap: flo
     ...
     mancal.errors.ArgumentError: results is empty: nothing to plot
     """
+    from matplotlib.ticker import MaxNLocator  # loaded on use: ~0.2 s of start-up (matplotlib)
+
     if not results:
         raise ArgumentError("results is empty: nothing to plot")
     fig = new_figure((13, 4.8))

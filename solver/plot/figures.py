@@ -16,8 +16,10 @@ Examples
 from __future__ import annotations
 
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-from matplotlib.figure import Figure
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
 
 __all__ = ["new_figure", "save_png_svg", "figure_stem"]
 
@@ -39,6 +41,9 @@ def new_figure(figsize: tuple[float, float]) -> Figure:
     >>> new_figure((4, 3)).get_size_inches().tolist()
     [4.0, 3.0]
     """
+    # loaded on use: matplotlib costs ~0.2 s of start-up to the commands that draw nothing
+    from matplotlib.figure import Figure
+
     return Figure(figsize=figsize)
 
 

@@ -50,9 +50,7 @@ from typing import Callable
 
 import casadi as ca
 import numpy as np
-from scipy.integrate import solve_ivp
 from scipy.linalg import expm
-from scipy.optimize import brentq, minimize_scalar
 
 from mancal.errors import ArgumentError, NumericalError
 from mancal.model.shipped import casadi_model
@@ -224,6 +222,8 @@ def lti_propagation(A_F: np.ndarray, X0: np.ndarray, t: np.ndarray) -> Propagati
 
 
 def _ltp(system, F: np.ndarray, X0: np.ndarray, t: np.ndarray, ripple: float) -> Propagation:
+    from scipy.integrate import solve_ivp  # loaded on use: ~0.1 s of start-up
+
     n = system.n
     T = require_plant(system, "the time-periodic model").period
     if not T:
@@ -391,6 +391,8 @@ def _candidates(g: np.ndarray, t: np.ndarray) -> list[tuple[int, int, bool]]:
 
 def _first_crossing(f: Callable[[float], float], lo: float, hi: float, f_hi: float) -> float:
     """Time where ``f`` first falls to 0 in ``(lo, hi]`` with ``f(lo) > 0``; ``f = -inf`` past a failure."""
+    from scipy.optimize import brentq  # loaded on use: ~0.1 s of start-up
+
     tol = 1e-12 * (hi - lo)
     f_hi = f(hi) if math.isfinite(f_hi) else f_hi  # on the dense solution, which may differ from the sample
     if f_hi > 0:
@@ -444,6 +446,8 @@ def locate_events(run: Propagation, b: int, limits: Limits, F: np.ndarray,
     >>> events[0].kind, bool(abs(events[0].time * 50 - np.arccosh(4.0)) < 1e-9), k
     ('contact', True, 4)
     """
+    from scipy.optimize import minimize_scalar  # loaded on use: ~0.1 s of start-up
+
     t = run.t
     x = run.x[:, b]
     valid = t.size if run.failed[b] < 0 else int(run.failed[b])

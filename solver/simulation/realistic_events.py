@@ -31,7 +31,6 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
-from scipy.optimize import brentq
 
 from mancal.simulation.simulate import Event
 
@@ -113,6 +112,8 @@ def contact_crossing(t_a: float, x_a: np.ndarray, t_b: float, x_b: np.ndarray, T
     >>> round(t, 12), b
     (0.25, 0)
     """
+    from scipy.optimize import brentq  # loaded on use: ~0.1 s of start-up
+
     p = T_sb.shape[1]
     half_n = x_a.size // 2
     dt = t_b - t_a

@@ -34,7 +34,6 @@ from typing import Any, Callable
 
 import numpy as np
 import scipy.linalg
-from scipy.integrate import solve_ivp
 
 from mancal.errors import ArgumentError, NumericalError
 from mancal.loop.controller import Controller, settled_state
@@ -177,6 +176,8 @@ def _sample_ode(lp: _Loop, xc: np.ndarray, rk: np.ndarray, tk: float, Ts: float,
     """``DOP853`` over one sample: ``(times, points, failed)``; at a failure the points up to the
     last finite state (the nonlinear forces blow up as a gap closes: the caller decides whether
     that is a contact)."""
+    from scipy.integrate import solve_ivp  # loaded on use: ~0.1 s of start-up
+
     def rhs(t: float, s: np.ndarray) -> np.ndarray:
         return lp.f_cont(t, s, rk)
 
@@ -262,6 +263,8 @@ def _sampled(lp: _Loop, T: float, substeps: int, method: str, noise: bool, seed:
 
 def _continuous(lp: _Loop, T: float, method: str, output_step: float | None,
                 stop_at_contact: bool) -> RealisticResult:
+    from scipy.integrate import solve_ivp  # loaded on use: ~0.1 s of start-up
+
     ctl, plant = lp.controller, lp.plant
     A, B, C, D = ctl.A, ctl.B, ctl.C, ctl.D
     n, m, q, N = plant.n, plant.m, plant.q, plant.N

@@ -57,7 +57,6 @@ import math
 from typing import Sequence
 
 import numpy as np
-from scipy.integrate import solve_ivp
 
 from mancal.errors import ArgumentError
 from mancal.simulation.budget import check_simulation_budget
@@ -248,6 +247,8 @@ def _exact(system, F, x0, t_end, model, t_eval, ripple, limits, stops, rtol, ato
 def _reference(system, F, x0, t_end, model, t_eval, ripple, limits, stops, rtol, atol, found, max_step,
                method) -> SimulationResult:
     """The reference path: ``solve_ivp`` (DOP853 by default) with its own event location."""
+    from scipy.integrate import solve_ivp  # loaded on use: ~0.1 s of start-up
+
     rhs = closed_loop_rhs(system, F, model, ripple)
     rt, at = default_tolerances(system, limits.gap if limits is not None else None)
     rtol = rt if rtol is None else rtol
