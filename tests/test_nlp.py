@@ -9,10 +9,11 @@ from mancal.nlp.lqcost import LQProblem, evaluate, scale_problem
 from mancal.laws.lqr import lqr_gain
 from mancal.laws.lqrd import lqrd
 from mancal.nlp.full_space import solve_full_space
-from mancal.nlp.reduced_space import newton, stabilize
+from mancal.nlp.reduced_space import newton
+from mancal.nlp.stabilization import stabilize
 from mancal.laws.pd2p import pd2p
 from mancal.laws.structure import preset
-from mancal.nlp.structured import StructuredDesignError, design_structured
+from mancal.laws.structured import StructuredDesignError, design_structured
 from mancal.model.systems import load_system
 
 F_RANDOM_1 = np.array([[0.9501, 0.6068, 0.8913, 0.4565], [0.2311, 0.4860, 0.7621, 0.0185]])
@@ -240,7 +241,7 @@ def test_truncated_cg_path_reaches_the_same_optimum(academic):
     prob, s = _problem(academic, "decentralized")
     th0 = s.project(lqr_gain(academic.A, academic.B, academic.Q, academic.R)[0]).theta
     dense = newton(prob, th0)
-    cg = newton(prob, th0, dense_limit=0, max_iter=200)
+    cg = newton(prob, th0, dense_limit=0, hessian_limit=0, max_iter=200)
     assert dense.converged and cg.converged
     np.testing.assert_allclose(cg.theta, dense.theta, rtol=1e-8)
 

@@ -359,7 +359,7 @@ def optimal_bound(system, x0, model: str = "lti", horizon: float | None = None, 
     x0 = check_x0(x0, system.n)
     _check_options(system, model, intervals, refinements, gap_points)
     if I_max is None:
-        I_max = float(system.plant.bias_current) if system.plant is not None else math.inf
+        I_max = float(system.plant.bias_current) if system.is_physical else math.inf
     I_max = _positive(I_max, "I_max", allow_inf=True)
     rows, gap = _gap_constraint(system, x0, gap_points, gap_fraction)
     plant = bound_plant(system, model)
@@ -414,7 +414,7 @@ def _gap_constraint(system, x0: np.ndarray, gap_points: str,
         ``gap_fraction`` outside ``(0, 1]``, or ``x0`` outside the limit.
     """
     try:
-        rows = gap_rows(system, gap_points) if system.plant is not None else None
+        rows = gap_rows(system, gap_points) if system.is_physical else None
     except ArgumentError:
         if gap_fraction is not None:  # e.g. a package with no sensor_to_bearing: say why
             raise

@@ -227,7 +227,7 @@ def gap_rows(system, points: str) -> GapRows | None:
     ``2q`` states) to the bearing ones ``[x_a, x_b, ..., y_a, y_b, ...]``; the radial
     displacement at point ``j`` is ``hypot(Tx[j] x, Ty[j] x)``.
     """
-    if getattr(system, "plant", None) is None:
+    if not system.is_physical:
         return None
 
     lim = physical_limits(system)

@@ -51,13 +51,13 @@ from typing import Any, Sequence
 import numpy as np
 
 from mancal.errors import ArgumentError, NumericalError
-from mancal.laws.cost import system_matrices, evaluate_gain
+from mancal.laws.cost import evaluate_gain, system_matrices
 from mancal.laws.structure import GainStructure, resolve_structure
+from mancal.laws.structured import criterion_weight, design_structured
 from mancal.linalg.stability import is_hurwitz
 from mancal.nlp.lqcost import (Evaluation, LQProblem, Scaling, cost_error, derivatives, evaluate, hessian_vector,
                                scale_problem)
 from mancal.nlp.reduced_space import newton
-from mancal.nlp.structured import criterion_weight, design_structured
 
 __all__ = ["RISKS", "RobustDesign", "robust_design", "risk_value", "scenario_costs"]
 

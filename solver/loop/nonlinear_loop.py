@@ -75,7 +75,7 @@ def casadi_rhs(system: Any) -> tuple[Any, Any]:
     import casadi as ca
 
     plant = getattr(system, "plant", None)
-    if plant is None:
+    if not system.is_physical:
         raise ArgumentError(f"system {getattr(system, 'name', '?')!r} has no nonlinear model")
     package = getattr(plant, "package", None)
     if package is not None:                     # a generated model package
@@ -216,6 +216,13 @@ class NonlinearSampledLoop:
                 d2X[:, a, b] = Z[:, :, 1 + p + c]
                 d2X[:, b, a] = Z[:, :, 1 + p + c]
         return PeriodicResponse(X=X, dX=dX, d2X=d2X)
+
+    @property
+    def samples(self) -> int:
+        """Constraint rows per initial point: the samples ``k = 0..steps``."""
+        return self.steps + 1
+
+    method = "nonlinear-trajectory"
 
     @property
     def horizon_s(self) -> float:

@@ -24,6 +24,7 @@ from typing import Any, Callable, Mapping
 
 import numpy as np
 
+from mancal.loop.phase_grid import ripple_period
 from mancal.errors import ArgumentError, NumericalError
 
 __all__ = ["ltp_tables", "limit_values", "simulated_peaks", "peak_ratios", "simulation_check", "tighten_ltp_rows"]
@@ -57,9 +58,11 @@ def limit_values(setup: Any) -> dict[str, float]:
     return out
 
 
-def simulated_peaks(setup: Any, ctl: Any, models: tuple[str, ...], t_end: float) -> dict[str, Any]:
+def simulated_peaks(setup: Any, ctl: Any, models: tuple[str, ...], t_end: float,
+                    phases: int = 1) -> dict[str, Any]:
     """``max |i|`` and ``max |z_B|`` of the realistic-loop simulations from every initial point
-    of the LTP limits (the spec's initial set), per model: one batched run per model."""
+    of the LTP limits (the spec's initial set), per model: one batched run per model and, on the
+    time-varying models, per ripple start phase (``phases`` of them over one period)."""
     from mancal.simulation.fast_realistic import FastRealisticLoop
     from mancal.simulation.realistic import simulate_realistic
 
@@ -81,18 +84,23 @@ def simulated_peaks(setup: Any, ctl: Any, models: tuple[str, ...], t_end: float)
             loop = (FastRealisticLoop(setup.system, ctl, model=model) if prev is None
                     else prev.with_controller(ctl))
             setup.sim_loops[model] = loop
-            r = loop.simulate(X0, t_end, controller_init=setup.spec.initial_state, store="summary")
+            starts = [0.0] if model == "lti" or phases <= 1 else \
+                [j * ripple_period(setup.system) / phases for j in range(phases)]
+            runs = [loop.simulate(X0, t_end, controller_init=setup.spec.initial_state, store="summary", t0=t0)
+                    for t0 in starts]
         except (ArgumentError, NumericalError) as exc:
             out[model] = {"error": str(exc)}
             continue
-        diverged = [e for ev in r.events for e in ev if e.kind == "diverged"]
+        diverged = [e for r in runs for ev in r.events for e in ev if e.kind == "diverged"]
         if diverged:
             out[model] = {"error": f"the {model} simulation left the finite numbers at t = {diverged[0].time:.6g} s"}
             continue
-        out[model] = {"max_abs_input": np.max(r.max_abs_input, axis=0).tolist(),
-                      "max_abs_bearing_displacement": (None if r.max_abs_bearing_displacement is None else
-                                                       np.max(r.max_abs_bearing_displacement, axis=0).tolist())}
+        bearing = [r.max_abs_bearing_displacement for r in runs if r.max_abs_bearing_displacement is not None]
+        out[model] = {"max_abs_input": np.max([np.max(r.max_abs_input, axis=0) for r in runs], axis=0).tolist(),
+                      "max_abs_bearing_displacement": (np.max([np.max(b, axis=0) for b in bearing], axis=0).tolist()
+                                                       if bearing else None)}
     out["points"] = len(points)
+    out["phases"] = phases
     return out
 
 
@@ -123,7 +131,8 @@ def simulation_check(setup: Any, ctl: Any) -> dict:
     t_end = 2.0 * max(max(t["ltp_horizon_s"], t["nonlinear_horizon_s"]) for _, t in ltp_tables(setup.spec))
     limits = limit_values(setup)
     t0 = time.perf_counter()
-    sims = simulated_peaks(setup, ctl, ("lti", "ltp", "nonlinear"), t_end)
+    phases = max(int(t.get("verify_phases", 1)) for _, t in ltp_tables(setup.spec))
+    sims = simulated_peaks(setup, ctl, ("lti", "ltp", "nonlinear"), t_end, phases)
     models: dict[str, Any] = {}
     for model in ("lti", "ltp", "nonlinear"):
         entry = dict(sims[model])
@@ -132,11 +141,13 @@ def simulation_check(setup: Any, ctl: Any) -> dict:
             entry["limits"] = dict(limits)
             entry["within_limits"] = bool(all(v <= 1.0 for v in r.values()))
         models[model] = entry
-    return {"t_end_s": t_end, "points": sims["points"], "models": models, "time_s": time.perf_counter() - t0,
+    return {"t_end_s": t_end, "points": sims["points"], "phases": phases, "models": models,
+            "time_s": time.perf_counter() - t0,
             "ltp_limit_scale": dict(setup.ltp_scale),
             "note": "the LTP rows hold at the samples over the LTP horizon (between samples too for the "
-                    "currents); after it, and on the nonlinear model, there is no proof: these simulations "
-                    "are the check (SPEC 9.3)"}
+                    "currents), at every ripple start phase with phases >= 1 (grid + Lipschitz margin); after "
+                    f"the horizon, and on the nonlinear model, there is no proof: these simulations at {phases} "
+                    "start phases are the check (SPEC 9.3)"}
 
 
 def tighten_ltp_rows(setup: Any, cons: Any, kinds: tuple[str, ...], make_controller: Any,
@@ -157,7 +168,8 @@ def tighten_ltp_rows(setup: Any, cons: Any, kinds: tuple[str, ...], make_control
             f"{', '.join(sorted({t['verify_model'] for _, t in tabs}))}")
         for kind, t in tabs:
             model = t["verify_model"]
-            sim = simulated_peaks(setup, make_controller(cons.theta), (model,), t_end)[model]
+            sim = simulated_peaks(setup, make_controller(cons.theta), (model,), t_end,
+                                  int(t.get("verify_phases", 1)))[model]
             ratios[kind] = peak_ratios(sim, {kind: limits[kind]})[kind]
         rounds.append({"ltp_limit_scale": dict(setup.ltp_scale), "cost": cons.J,
                        "simulated_peak_over_limit": dict(ratios)})

@@ -35,6 +35,9 @@ name the file and the key)::
     verify_model = "none"                 # "ltp" / "nonlinear": simulate from the initial set and
                                           # tighten the LTP rows' limit until the peak keeps the limit
     verify_rounds = 6                     # at most this many redesigns
+    phases = 16                           # LTP rows at this many ripple start phases, with the
+                                          # Lipschitz margin between them (0: the phase t0 = 0 only)
+    verify_phases = 64                    # start phases of the verify_model simulations
     [constraints.gap]                     # |z_B,k(t)| <= fraction * h at every bearing axis
     fraction = 0.5
     [constraints.zone]                    # every channel's sensitivity peak at the sensor point
@@ -230,7 +233,8 @@ def spec_from_dict(data: Mapping[str, Any], source: str = "controller spec") -> 
         t = _table(cons, name, src)
         key = f"constraints.{name}."
         check_keys(t, {"set", "box", "ellipsoid", "method", "horizon_s", "step_s", "model", "ltp_horizon_s",
-                       "nonlinear_horizon_s", "verify_model", "verify_rounds"} | extra, key, src)
+                       "nonlinear_horizon_s", "verify_model", "verify_rounds", "phases", "verify_phases"} | extra,
+                   key, src)
         out: dict[str, Any] = {}
         given = [k for k in ("box", "ellipsoid") if k in t]
         if len(given) > 1 or (given and "set" in t and t["set"] != given[0]):
@@ -284,6 +288,11 @@ def spec_from_dict(data: Mapping[str, Any], source: str = "controller spec") -> 
         if isinstance(vr, bool) or not isinstance(vr, int) or vr < 0:
             raise ParameterError(f"{src}: {key}verify_rounds must be a whole number >= 0, got {vr!r}")
         out["verify_rounds"] = vr
+        for k, default, least in (("phases", 16, 0), ("verify_phases", 64, 1)):
+            v = t.get(k, default)
+            if isinstance(v, bool) or not isinstance(v, int) or v < least:
+                raise ParameterError(f"{src}: {key}{k} must be a whole number >= {least}, got {v!r}")
+            out[k] = v
         for k in extra:
             if k in t:
                 out[k] = number(t[k], key + k, src)
@@ -543,7 +552,7 @@ class _Setup:
             for model in ("ltp", "nonlinear"):
                 if t["method"] != "trajectory" or model not in t["models"]:
                     continue
-                pl = (self.periodic_loop(t["ltp_horizon_s"]) if model == "ltp"
+                pl = (self.periodic_loop(t["ltp_horizon_s"], t.get("phases", 0)) if model == "ltp"
                       else self.nonlinear_loop(t["nonlinear_horizon_s"]))
                 label = "LTP" if model == "ltp" else "nonlinear"
                 for name, c, lim, unit, dc in all_rows:
@@ -557,16 +566,22 @@ class _Setup:
             out["sensitivity"] = SensitivityLimit(spec.zone["peak"], w, Ts)
         return out
 
-    def periodic_loop(self, horizon_s: float):
-        """The sampled loop on the time-periodic model over ``horizon_s`` (cached: it does not
-        depend on the controller's parameters)."""
+    def periodic_loop(self, horizon_s: float, phases: int = 0):
+        """The sampled loop on the time-periodic model over ``horizon_s``, from ``phases`` ripple
+        start phases with the margin between them (:mod:`mancal.loop.phase_grid`), or from
+        ``t0 = 0`` only (``phases = 0``). Cached: it does not depend on the controller's parameters."""
         from mancal.loop.periodic import periodic_augment, periodic_sampled_plant
+        from mancal.loop.phase_grid import periodic_phase_grid
 
         cache = self._periodic
-        if horizon_s not in cache:
-            psp = periodic_sampled_plant(self.plant, self.system, self.spec.loop.digital, horizon_s=horizon_s)
-            cache[horizon_s] = periodic_augment(psp, self.par.nk)
-        return cache[horizon_s]
+        key = (horizon_s, phases)
+        if key not in cache:
+            dig = self.spec.loop.digital
+            cache[key] = (periodic_phase_grid(self.plant, self.system, dig, phases=phases, nk=self.par.nk,
+                                              horizon_s=horizon_s) if phases else
+                          periodic_augment(periodic_sampled_plant(self.plant, self.system, dig, horizon_s=horizon_s),
+                                           self.par.nk))
+        return cache[key]
 
     def nonlinear_loop(self, horizon_s: float):
         """The sampled loop on the nonlinear model over ``horizon_s`` (its CasADi functions are

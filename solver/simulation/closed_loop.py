@@ -214,7 +214,7 @@ def require_plant(system, what: str):
     ...     print(str(exc).split(";")[1])
      system 'academic' is given by its matrices
     """
-    plant = getattr(system, "plant", None)
+    plant = system.plant if getattr(system, "is_physical", False) else None
     if plant is None:
         raise ArgumentError(
             f"{what} needs a physical system (motor-bearing parameters or a model package); system "
@@ -422,8 +422,7 @@ def default_tolerances(system, gap: float | None = None) -> tuple[float, np.ndar
     package) and to 1 otherwise.
     """
     if gap is None:
-        plant = getattr(system, "plant", None)
-        gap = float(plant.gap) if plant is not None else 1.0
+        gap = float(system.plant.gap) if system.is_physical else 1.0
     p = system.n // 2
     wn = natural_frequency(system.A)
     atol = np.concatenate([np.full(p, 1e-9 * gap), np.full(system.n - p, 1e-9 * gap * wn)])

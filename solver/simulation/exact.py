@@ -135,8 +135,7 @@ def output_grid(system, t_end: float) -> np.ndarray:
     (2001,)
     """
     t_end = check_t_end(t_end)
-    plant = getattr(system, "plant", None)
-    period = getattr(plant, "period", None) if plant is not None else None
+    period = system.plant.period
     count = max(2001, int(math.ceil(SAMPLES_PER_PERIOD * t_end / period)) + 1) if period else 2001
     return np.linspace(0.0, t_end, count)
 
@@ -159,8 +158,7 @@ def state_scale(system, gap: float | None = None) -> np.ndarray:
     ['0.0004', '0.251']
     """
     if gap is None:
-        plant = getattr(system, "plant", None)
-        gap = float(plant.gap) if plant is not None else 1.0
+        gap = float(system.plant.gap) if system.is_physical else 1.0
     p = system.n // 2
     return np.concatenate([np.full(p, gap), np.full(system.n - p, gap * natural_frequency(system.A))])
 
