@@ -34,7 +34,6 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-from scipy.optimize import minimize_scalar
 
 from mancal.iso import iso_zone
 from mancal.errors import ArgumentError
@@ -159,6 +158,8 @@ def _default_grid(Acl: np.ndarray, Ts: float | None, points: int) -> np.ndarray:
 
 
 def _refine(fun, omega: np.ndarray, values: np.ndarray) -> tuple[float, float]:
+    from scipy.optimize import minimize_scalar  # loaded on use: ~0.1 s of start-up
+
     i = int(np.argmax(values))
     best_w, best_v = float(omega[i]), float(values[i])
     if 0 < i < omega.size - 1:

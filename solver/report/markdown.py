@@ -23,6 +23,8 @@ from typing import Any, Iterable, Mapping, Sequence
 
 import numpy as np
 
+import mancal
+
 __all__ = ["fmt", "fmt_eigs", "fmt_matrix", "yes_no", "comparison_row", "TABLE_HEAD", "number_headings",
            "join_names", "source_revision", "report_header"]
 
@@ -139,8 +141,6 @@ def source_revision(package_dir: Path | None = None) -> str:
     True
     """
     if package_dir is None:
-        import mancal
-
         package_dir = Path(mancal.__file__).resolve().parent
 
     def git(*args: str) -> str | None:
@@ -189,8 +189,6 @@ def report_header(title: str, parameter_files: Mapping[str, Path], *, version: s
     - generated 2026
     - parameter files: academic `a.toml`
     """
-    import mancal
-
     version = version or str(getattr(mancal, "__version__", "unknown"))
     revision = revision or source_revision()
     date = date or _dt.datetime.now(_dt.timezone.utc).replace(microsecond=0).isoformat()

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import sys
 
+from mancal.embedded.files import export_c
 from mancal.errors import EXIT_STATUS
 
 NAME = "export"
@@ -35,8 +36,6 @@ def configure(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from mancal.embedded.files import export_c
-
     res = export_c(args.controller, args.out, precision=args.precision, name=args.name, check=args.check)
     ops = res.plan.operations
     if args.check:
