@@ -227,6 +227,66 @@ def _node_rows(nodes: Sequence[int], n_nodes: int, what: str) -> np.ndarray:
     return rows
 
 
+def _lateral_matrices(rotor, speed: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``M``, ``K`` and ``D = C + speed G`` of the lateral DOFs (N, N); refuses a coupled rotor."""
+    lat = lateral_dofs(rotor)
+    M_full, K_full, C_full, G_full = (np.asarray(rotor.M(speed)), np.asarray(rotor.K(speed)),
+                                      np.asarray(rotor.C(speed)), np.asarray(rotor.G()))
+    other = np.setdiff1d(np.arange(M_full.shape[0]), lat)
+    coupling = max(float(np.abs(X[np.ix_(lat, other)]).max(initial=0.0)) for X in (M_full, K_full, C_full, G_full))
+    if coupling > 0.0:
+        raise NumericalError(f"this rotor couples its lateral DOFs to the axial/torsional ones (largest entry "
+                             f"{coupling:.3g}); the lateral plant would not be exact")
+    sel = np.ix_(lat, lat)
+    return M_full[sel], K_full[sel], C_full[sel] + speed * G_full[sel]
+
+
+def _bearing_matrices(bearings: Sequence[BearingCoefficients]) -> tuple[np.ndarray, np.ndarray]:
+    """The bearings' negative stiffness ``Ks`` (2 nb, 2 nb) and current gain ``Ki`` (2 nb, inputs)."""
+    nb = len(bearings)
+    Ks = np.zeros((2 * nb, 2 * nb))
+    for j, b in enumerate(bearings):
+        idx = [j, nb + j]
+        Ks[np.ix_(idx, idx)] = b.stiffness
+    diagonal = all(b.current_gain.shape == (2, 2) and b.current_gain[0, 1] == 0 and b.current_gain[1, 0] == 0
+                   for b in bearings)
+    if diagonal:
+        Ki = np.zeros((2 * nb, 2 * nb))
+        for j, b in enumerate(bearings):
+            Ki[j, j] = b.current_gain[0, 0]
+            Ki[nb + j, nb + j] = b.current_gain[1, 1]
+        return Ks, Ki
+    mcount = sum(b.current_gain.shape[1] for b in bearings)
+    Ki = np.zeros((2 * nb, mcount))
+    col = 0
+    for j, b in enumerate(bearings):
+        mb = b.current_gain.shape[1]
+        Ki[j, col:col + mb] = b.current_gain[0]
+        Ki[nb + j, col:col + mb] = b.current_gain[1]
+        col += mb
+    return Ks, Ki
+
+
+def _kept_modes(K_t: np.ndarray, M: np.ndarray, max_frequency: float | None,
+                modes: int | None) -> tuple[np.ndarray, np.ndarray, np.ndarray, int]:
+    """Eigenvalues, mode shapes and frequencies (Hz), unstable first then by frequency, and how many are kept."""
+    lam, Phi = sla.eigh(K_t, M)
+    freq = np.sqrt(np.abs(lam)) / (2 * math.pi)
+    order = np.argsort(np.where(lam < 0, -np.inf, lam))      # unstable first, then by frequency
+    lam, Phi, freq = lam[order], Phi[:, order], freq[order]
+    if modes is not None:
+        if not isinstance(modes, (int, np.integer)) or not 1 <= modes <= lam.size:
+            raise ArgumentError(f"modes must be an integer in 1..{lam.size}, got {modes!r}")
+        keep = int(modes)
+    else:
+        if not (math.isfinite(max_frequency) and max_frequency > 0):
+            raise ArgumentError(f"max_frequency must be positive (Hz), got {max_frequency!r}")
+        keep = int(np.sum((lam < 0) | (freq <= max_frequency)))
+    if keep == 0:
+        raise ArgumentError(f"no mode below max_frequency = {max_frequency} Hz")
+    return lam, Phi, freq, keep
+
+
 def rotor_plant(rotor, speed: float, bearings: Sequence[BearingCoefficients], sensor_nodes: Sequence[int], *,
                 max_frequency: float | None = None, modes: int | None = None) -> FlexiblePlant:
     """The modal plant of a ROSS rotor on mancal bearings (see the module docstring).
@@ -278,63 +338,19 @@ def rotor_plant(rotor, speed: float, bearings: Sequence[BearingCoefficients], se
         raise ArgumentError(f"speed must be finite (rad/s), got {speed!r}")
     if not bearings:
         raise ArgumentError("bearings: at least one bearing is needed")
-    lat = lateral_dofs(rotor)
-    M_full, K_full, C_full, G_full = (np.asarray(rotor.M(speed)), np.asarray(rotor.K(speed)),
-                                      np.asarray(rotor.C(speed)), np.asarray(rotor.G()))
-    other = np.setdiff1d(np.arange(M_full.shape[0]), lat)
-    coupling = max(float(np.abs(X[np.ix_(lat, other)]).max(initial=0.0)) for X in (M_full, K_full, C_full, G_full))
-    if coupling > 0.0:
-        raise NumericalError(f"this rotor couples its lateral DOFs to the axial/torsional ones (largest entry "
-                             f"{coupling:.3g}); the lateral plant would not be exact")
-    M = M_full[np.ix_(lat, lat)]
-    K = K_full[np.ix_(lat, lat)]
-    D = C_full[np.ix_(lat, lat)] + speed * G_full[np.ix_(lat, lat)]
+    M, K, D = _lateral_matrices(rotor, speed)
     n_nodes = len(rotor.nodes)
     nodes = [b.node for b in bearings]
     if len(set(nodes)) != len(nodes):
         raise ParameterError("two bearings at the same node")
-    Sel_b = _node_rows(nodes, n_nodes, "bearing")             # (2 nb, N): [x_b...; y_b...]
-    nb = len(bearings)
-    Ks = np.zeros((2 * nb, 2 * nb))
-    for j, b in enumerate(bearings):
-        idx = [j, nb + j]
-        Ks[np.ix_(idx, idx)] = b.stiffness
-    B_f = Sel_b.T                                             # forces at the bearing nodes
-    diagonal = all(b.current_gain.shape == (2, 2) and b.current_gain[0, 1] == 0 and b.current_gain[1, 0] == 0
-                   for b in bearings)
-    if diagonal:
-        Ki = np.zeros((2 * nb, 2 * nb))
-        for j, b in enumerate(bearings):
-            Ki[j, j] = b.current_gain[0, 0]
-            Ki[nb + j, nb + j] = b.current_gain[1, 1]
-    else:
-        mcount = sum(b.current_gain.shape[1] for b in bearings)
-        Ki = np.zeros((2 * nb, mcount))
-        col = 0
-        for j, b in enumerate(bearings):
-            mb = b.current_gain.shape[1]
-            Ki[j, col:col + mb] = b.current_gain[0]
-            Ki[nb + j, col:col + mb] = b.current_gain[1]
-            col += mb
+    B_f = _node_rows(nodes, n_nodes, "bearing").T             # forces at the bearing nodes; rows [x_b...; y_b...]
+    Ks, Ki = _bearing_matrices(bearings)
     K_t = K - B_f @ Ks @ B_f.T
     C_s = _node_rows(list(sensor_nodes), n_nodes, "sensor")
     if C_s.shape[0] == 0:
         raise ArgumentError("sensor_nodes: at least one sensor node is needed")
-    lam, Phi = sla.eigh(K_t, M)
-    freq = np.sqrt(np.abs(lam)) / (2 * math.pi)
-    order = np.argsort(np.where(lam < 0, -np.inf, lam))      # unstable first, then by frequency
-    lam, Phi, freq = lam[order], Phi[:, order], freq[order]
-    if modes is not None:
-        if not isinstance(modes, (int, np.integer)) or not 1 <= modes <= lam.size:
-            raise ArgumentError(f"modes must be an integer in 1..{lam.size}, got {modes!r}")
-        keep = int(modes)
-    else:
-        if not (math.isfinite(max_frequency) and max_frequency > 0):
-            raise ArgumentError(f"max_frequency must be positive (Hz), got {max_frequency!r}")
-        keep = int(np.sum((lam < 0) | (freq <= max_frequency)))
+    lam, Phi, freq, keep = _kept_modes(K_t, M, max_frequency, modes)
     unstable = int(np.sum(lam[:keep] < 0))
-    if keep == 0:
-        raise ArgumentError(f"no mode below max_frequency = {max_frequency} Hz")
     P = Phi[:, :keep]
     k = keep
     Am = np.block([[np.zeros((k, k)), np.eye(k)], [-np.diag(lam[:k]), -(P.T @ D @ P)]])

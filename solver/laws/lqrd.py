@@ -24,7 +24,7 @@ stability on its first update).
 from __future__ import annotations
 
 import time
-from dataclasses import replace
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -140,6 +140,60 @@ def masked_stationary_gain(B, R, P, X, mask) -> np.ndarray:
     return F
 
 
+@dataclass(frozen=True)
+class _Iteration:
+    """Where the fixed-point iteration stopped: the last gain, the records, and why."""
+
+    F: np.ndarray               # (m, n) last gain
+    history: tuple              # IterationRecord per update
+    converged: bool
+    message: str
+    updates: int                # updates made
+
+
+def _iterate(matrices, S: np.ndarray, F: np.ndarray, x0v: np.ndarray, *, tol: float, max_iter: int,
+             scale0: float) -> _Iteration:
+    """The LQRd updates ``F <- masked stationary gain of (P(F), X(F))`` from ``F`` until ``||dF||_2 < tol``."""
+    A, B, Q, R = matrices
+    X0 = np.outer(x0v, x0v)
+    history: list[IterationRecord] = []
+    converged = False
+    message = ""
+    k = 0
+    for k in range(1, max_iter + 1):
+        AF = A + B @ F
+        if not is_hurwitz(AF):
+            message = (f"LQRd iteration lost stability: the iterate after {k - 1} update(s) does not "
+                       f"stabilize (eigenvalues {format_eigenvalues(np.linalg.eigvals(AF))}); it does not "
+                       f"converge from this x0")
+            k -= 1
+            break
+        try:
+            # Plain (residual-checked) solves for the iterates; the final cost is refined in
+            # mancal.laws.cost.
+            X = controllability_lyapunov(AF, X0, name="closed loop A + B F", refine=0)
+            P = observability_lyapunov(AF, Q + F.T @ R @ F, name="closed loop A + B F", refine=0)
+            F_new = masked_stationary_gain(B, R, P, X, S)
+        except (LyapunovResidualError, np.linalg.LinAlgError) as exc:
+            message = f"LQRd iteration broke down at update {k}: {exc}"
+            k -= 1
+            break
+        step = float(np.linalg.norm(F_new - F, 2))
+        history.append(IterationRecord(k, float(x0v @ P @ x0v), step, float(np.linalg.eigvals(AF).real.max())))
+        F = F_new
+        if not np.all(np.isfinite(F)) or np.linalg.norm(F, 2) > DIVERGENCE_FACTOR * scale0:
+            message = f"LQRd iteration diverged: ||F||_2 = {np.linalg.norm(F, 2):.3g} at update {k}"
+            break
+        if step < tol:
+            converged = True
+            break
+    else:
+        message = (f"LQRd iteration did not converge in {max_iter} updates "
+                   f"(last step {history[-1].step:.3g} >= tol {tol:.3g})")
+
+    return _Iteration(F=F, history=tuple(history), converged=converged, message=message, updates=k)
+
+
 def lqrd(system, x0, *, mask=None, init=None, tol: float | None = None,
          max_iter: int = DEFAULT_MAX_ITER) -> Design:
     """Decentralized LQR gain for an initial state, by the fixed-point iteration.
@@ -195,41 +249,8 @@ def lqrd(system, x0, *, mask=None, init=None, tol: float | None = None,
     if tol is None:
         tol = DEFAULT_RTOL * scale0
 
-    X0 = np.outer(x0v, x0v)
-    history: list[IterationRecord] = []
-    converged = False
-    message = ""
-    k = 0
-    for k in range(1, int(max_iter) + 1):
-        AF = A + B @ F
-        if not is_hurwitz(AF):
-            message = (f"LQRd iteration lost stability: the iterate after {k - 1} update(s) does not "
-                       f"stabilize (eigenvalues {format_eigenvalues(np.linalg.eigvals(AF))}); it does not "
-                       f"converge from this x0")
-            k -= 1
-            break
-        try:
-            # Plain (residual-checked) solves for the iterates; the final cost is refined in
-            # mancal.laws.cost.
-            X = controllability_lyapunov(AF, X0, name="closed loop A + B F", refine=0)
-            P = observability_lyapunov(AF, Q + F.T @ R @ F, name="closed loop A + B F", refine=0)
-            F_new = masked_stationary_gain(B, R, P, X, S)
-        except (LyapunovResidualError, np.linalg.LinAlgError) as exc:
-            message = f"LQRd iteration broke down at update {k}: {exc}"
-            k -= 1
-            break
-        step = float(np.linalg.norm(F_new - F, 2))
-        history.append(IterationRecord(k, float(x0v @ P @ x0v), step, float(np.linalg.eigvals(AF).real.max())))
-        F = F_new
-        if not np.all(np.isfinite(F)) or np.linalg.norm(F, 2) > DIVERGENCE_FACTOR * scale0:
-            message = f"LQRd iteration diverged: ||F||_2 = {np.linalg.norm(F, 2):.3g} at update {k}"
-            break
-        if step < tol:
-            converged = True
-            break
-    else:
-        message = (f"LQRd iteration did not converge in {max_iter} updates "
-                   f"(last step {history[-1].step:.3g} >= tol {tol:.3g})")
+    run = _iterate((A, B, Q, R), S, F, x0v, tol=tol, max_iter=int(max_iter), scale0=scale0)
+    F, history, converged, message, k = run.F, list(run.history), run.converged, run.message, run.updates
 
     elapsed = time.perf_counter() - t_start
     st = mask_structure(S)

@@ -173,29 +173,14 @@ def simulate(system, F, x0, t_end: float, *, model: str = "lti", t_eval=None, ri
     check_simulation_budget(system, t_end, F=F, t_eval=t_eval, max_step=max_step, method=method)
     check_model(model)
     F = check_gain(system, F)
-    x0 = np.asarray(x0, dtype=float)
-    if x0.shape != (system.n,):
-        raise ArgumentError(f"x0 must have shape ({system.n},), got {x0.shape}")
-    if not np.all(np.isfinite(x0)):
-        raise ArgumentError("x0 has non-finite entries")
-    t_end = float(t_end)
-    if not (math.isfinite(t_end) and t_end > 0):
-        raise ArgumentError(f"t_end must be a positive number of seconds, got {t_end!r}")
-    if not math.isfinite(ripple):
-        raise ArgumentError(f"ripple must be finite, got {ripple!r}")
+    x0, t_end = _check_start(system, x0, t_end, ripple)
     if model != "lti":
         require_plant(system, f"model {model!r}")
-    physical = getattr(system, "is_physical", False)
     if isinstance(limits, str):
         if limits != "auto":
             raise ArgumentError(f"limits must be a Limits, None or 'auto', got {limits!r}")
-        limits = physical_limits(system) if physical else None
-    if t_eval is None:
-        t_eval = output_grid(system, t_end)
-    else:
-        t_eval = np.asarray(t_eval, dtype=float)
-        if t_eval.ndim != 1 or np.any(np.diff(t_eval) <= 0) or t_eval[0] < 0 or t_eval[-1] > t_end:
-            raise ArgumentError("t_eval must be increasing and lie in [0, t_end]")
+        limits = physical_limits(system) if getattr(system, "is_physical", False) else None
+    t_eval = _output_times(system, t_eval, t_end)
     stops = terminal_kinds(terminal)
     found = []
     if limits is not None:
@@ -209,6 +194,31 @@ def simulate(system, F, x0, t_end: float, *, model: str = "lti", t_eval=None, ri
                                     message="limit violated at the initial state")
     args = (system, F, x0, t_end, model, t_eval, ripple, limits, stops, rtol, atol)
     return _exact(*args, found) if method == "exact" else _reference(*args, found, max_step, method)
+
+
+def _check_start(system, x0, t_end, ripple: float) -> tuple[np.ndarray, float]:
+    """The initial state (n,) and the horizon (s), checked; a finite ``ripple``."""
+    x0 = np.asarray(x0, dtype=float)
+    if x0.shape != (system.n,):
+        raise ArgumentError(f"x0 must have shape ({system.n},), got {x0.shape}")
+    if not np.all(np.isfinite(x0)):
+        raise ArgumentError("x0 has non-finite entries")
+    t_end = float(t_end)
+    if not (math.isfinite(t_end) and t_end > 0):
+        raise ArgumentError(f"t_end must be a positive number of seconds, got {t_end!r}")
+    if not math.isfinite(ripple):
+        raise ArgumentError(f"ripple must be finite, got {ripple!r}")
+    return x0, t_end
+
+
+def _output_times(system, t_eval, t_end: float) -> np.ndarray:
+    """``t_eval`` checked (increasing, within ``[0, t_end]``), or the default grid."""
+    if t_eval is None:
+        return output_grid(system, t_end)
+    t_eval = np.asarray(t_eval, dtype=float)
+    if t_eval.ndim != 1 or np.any(np.diff(t_eval) <= 0) or t_eval[0] < 0 or t_eval[-1] > t_end:
+        raise ArgumentError("t_eval must be increasing and lie in [0, t_end]")
+    return t_eval
 
 
 def _exact(system, F, x0, t_end, model, t_eval, ripple, limits, stops, rtol, atol, found) -> SimulationResult:
