@@ -250,17 +250,18 @@ def test_map_axes_in_mm():
 
 
 def test_plots_label_units_limits_and_empty_cells(prep, reference, tmp_path, monkeypatch):
-    import mancal.plot.figures as pf
+    import mancal.sweep.summary as summary
     from mancal.sweep.summary import COST_LABELS, write_plots
 
     made = []
-    real = pf.new_figure
+    real = summary.new_figure
 
     def recording(*a, **k):
         made.append(real(*a, **k))
         return made[-1]
 
-    monkeypatch.setattr(pf, "new_figure", recording)
+    # summary holds the name it imported from mancal.plot.figures: record the figures there
+    monkeypatch.setattr(summary, "new_figure", recording)
     mapped = dataclasses.replace(prep, spec=parse_spec({**SMALL, "plots": {"map": ["w", "h"]}}, source="small.toml"))
     # Two clusters of scenarios, at low w and h and at high w and h, leave the off-diagonal cells empty.
     w, h = reference["w"], reference["h"]

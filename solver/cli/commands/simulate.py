@@ -15,7 +15,8 @@ import numpy as np
 from mancal.cli.commands._common import add_system_argument, figure_output, parse_vector, positive_float, print_json
 from mancal.errors import ArgumentError, MancalWarning, NumericalError, ResourceError
 from mancal.guards import SIMULATION_MAX_SAMPLES
-from mancal.laws.dispatch import design, load_gain, sign_convention_hint
+from mancal.laws import dispatch
+from mancal.laws.dispatch import load_gain, sign_convention_hint
 from mancal.loop.controller import controller_loop, load_controller
 from mancal.model.systems import load_system
 from mancal.plot.simulation import plot_responses
@@ -98,7 +99,8 @@ def resolve_gain(args, system) -> tuple[np.ndarray, str]:
     if args.design_x0:
         x0 = parse_vector(args.design_x0, "--design-x0", system.n)
         note = f" (criterion x0' P x0 for --design-x0 {args.design_x0})"
-    d = design(system, args.law, x0=x0)
+    # looked up in its module when it runs, so that a replacement there is the one called
+    d = dispatch.design(system, args.law, x0=x0)
     if not d.ok:
         # A design that did not converge or does not stabilize is never used as a gain.
         raise NumericalError(f"the {args.law} design failed ({d.message}); nothing to analyse")
