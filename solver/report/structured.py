@@ -121,6 +121,19 @@ def random_start_runs(acad) -> dict[str, tuple[Any, Any]]:
     return out
 
 
+def _shared_points(points: dict[str, tuple[float, float]]) -> list[tuple[tuple[float, float], list[str]]]:
+    """The starts grouped by the point they reach (so that starts reaching the same one share a mark)."""
+    groups: list[tuple[tuple[float, float], list[str]]] = []
+    for name, pt in points.items():
+        for g in groups:
+            if np.allclose(g[0], pt, rtol=1e-4, atol=1e-6):  # fixed points agree to ~sqrt(tol)
+                g[1].append(name.split(" (")[0])
+                break
+        else:
+            groups.append((pt, [name.split(" (")[0]]))
+    return groups
+
+
 def structured_section(out_dir: Path, progress: Progress | None = None) -> tuple[str, dict[str, Any]]:
     """Compute, plot and describe the structured-LQR results for both systems.
 
@@ -196,16 +209,7 @@ def structured_section(out_dir: Path, progress: Progress | None = None) -> tuple
     all_marks = {"Case II optimum": ((case2.theta[0], case2.theta[1]), "r*"),
                  "Case I optimum, x0 = e1": ((case1.theta[0], case1.theta[1]), "wo"),
                  "lambda_max optimum": ((lmax.theta[0], lmax.theta[1]), "cs")}
-    # Starts that reach the same non-stabilizing point share one mark.
-    groups: list[tuple[tuple[float, float], list[str]]] = []
-    for name, pt in nonstabilizing.items():
-        for g in groups:
-            if np.allclose(g[0], pt, rtol=1e-4, atol=1e-6):  # fixed points agree to ~sqrt(tol)
-                g[1].append(name.split(" (")[0])
-                break
-        else:
-            groups.append((pt, [name.split(" (")[0]]))
-    for pt, names in groups:
+    for pt, names in _shared_points(nonstabilizing):
         all_marks[f"non-stabilizing fixed point from {join_names(names)}"] = (pt, "rx")
     files = plot_cost_landscape(out / "structured_landscape", p_grid, d_grid, J, region.points, all_marks,
                                 title="academic PD2p: cost over the stabilizing region")

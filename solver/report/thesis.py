@@ -522,6 +522,34 @@ def build_report(out_dir: str | Path, progress: Progress | None = None,
     header_md, header = report_header("mancal reproduce: the thesis's results recomputed", files)
     rep.merit["header"] = header
 
+    merit_acad = _academic_sections(rep, pub, out)
+    rep.merit["academic"] = merit_acad
+    rep.merit["prototype"] = _prototype_sections(rep, out)
+    _extra_sections(rep, extra_sections, futures, out, progress)
+    if pool is not None:
+        pool.shutdown()
+
+    steps.last("writing report")
+    seconds = time.perf_counter() - t_start
+    rep.merit["seconds"] = seconds
+    failed = (["**Failed sections: " + ", ".join(f"`{t}`" for t in rep.failed) + ".**", ""]
+              if rep.failed else [])
+    body = number_headings("\n".join([header_md, "", "Every number below is computed by mancal from the parameter "
+                                      "files; the thesis's values (`mancal/report/data/published.toml`, SPEC 7.2) "
+                                      "are shown beside ours with the relative difference and whether ours rounds "
+                                      "to the printed digits.", "", _summary(merit_acad), "", *failed,
+                                      *rep.markdown]))
+    md_path = out / "report.md"
+    md_path.write_text(body + f"\n\n_Generated in {seconds:.1f} s._\n", encoding="utf-8")
+    merit_path = out / "merit.json"
+    merit_path.write_text(json.dumps(to_jsonable(rep.merit), indent=1), encoding="utf-8")
+    return ReportResult(markdown=md_path, merit=merit_path, figures=tuple(rep.figures), seconds=seconds,
+                        failed_sections=tuple(rep.failed))
+
+
+def _academic_sections(rep: _Report, pub, out: Path) -> dict[str, Any]:
+    """The academic system's sections: the three designs, the region and the responses; their merit."""
+    steps = rep.steps
     # Academic system: the three designs, the region and the responses.
     acad = load_system("academic")
     merit_acad: dict[str, Any] = {}
@@ -552,9 +580,13 @@ def build_report(out_dir: str | Path, progress: Progress | None = None,
         rep.markdown.append("\n".join(["## Academic system: stabilizing region and responses (thesis Figs. 6.1, "
                                        "7.1-7.4)", "", md_r, md_s]))
     rep.run("Academic system: stabilizing region and responses (thesis Figs. 6.1, 7.1-7.4)", academic_figures)
-    rep.merit["academic"] = merit_acad
+    return merit_acad
 
-    # Prototype: model and designs, then its region and responses.
+
+
+def _prototype_sections(rep: _Report, out: Path) -> dict[str, Any]:
+    """The prototype's sections: model and designs, then its region and responses; their merit."""
+    steps = rep.steps
     merit_proto: dict[str, Any] = {}
 
     def prototype() -> dict:
@@ -579,8 +611,13 @@ def build_report(out_dir: str | Path, progress: Progress | None = None,
         rep.markdown.append("\n".join(lines + [md_r, md_s]))
     if designs_proto is not None:
         rep.run("Prototype: stabilizing region and responses (thesis Figs. 6.2, 7.5-7.8)", prototype_figures)
-    rep.merit["prototype"] = merit_proto
+    return merit_proto
 
+
+
+def _extra_sections(rep: _Report, extra_sections, futures, out: Path, progress) -> None:
+    """The extra sections, each computed here or collected from its worker process."""
+    steps = rep.steps
     for sec, fut in zip(extra_sections, futures):
         name = str(getattr(sec, "name", None) or getattr(sec, "__name__", "section"))
         steps(f"extra section {name}" + ("" if fut is None else " (in a worker process)"))
@@ -590,25 +627,6 @@ def build_report(out_dir: str | Path, progress: Progress | None = None,
             rep.markdown.append(smd)
             rep.merit[name] = smerit
         rep.run(name, extra)
-    if pool is not None:
-        pool.shutdown()
-
-    steps.last("writing report")
-    seconds = time.perf_counter() - t_start
-    rep.merit["seconds"] = seconds
-    failed = (["**Failed sections: " + ", ".join(f"`{t}`" for t in rep.failed) + ".**", ""]
-              if rep.failed else [])
-    body = number_headings("\n".join([header_md, "", "Every number below is computed by mancal from the parameter "
-                                      "files; the thesis's values (`mancal/report/data/published.toml`, SPEC 7.2) "
-                                      "are shown beside ours with the relative difference and whether ours rounds "
-                                      "to the printed digits.", "", _summary(merit_acad), "", *failed,
-                                      *rep.markdown]))
-    md_path = out / "report.md"
-    md_path.write_text(body + f"\n\n_Generated in {seconds:.1f} s._\n", encoding="utf-8")
-    merit_path = out / "merit.json"
-    merit_path.write_text(json.dumps(to_jsonable(rep.merit), indent=1), encoding="utf-8")
-    return ReportResult(markdown=md_path, merit=merit_path, figures=tuple(rep.figures), seconds=seconds,
-                        failed_sections=tuple(rep.failed))
 
 
 def _summary(merit_acad: dict) -> str:
