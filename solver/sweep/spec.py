@@ -552,13 +552,35 @@ def parse_spec(data: Mapping[str, Any], *, source: str = "<memory>", base: Path 
     if system_file is not None and system_file.exists():
         inputs.append(("system", _file_hash(system_file)))
 
+    gain, gain_input = _gain(data, source, base)
+    if gain_input is not None:
+        inputs.append(("gain", gain_input))
+    params_t = _table(data, "parameters", source, required=True)
+    if not params_t:
+        raise ParameterError(f"{source}: [parameters] is empty: name at least one parameter to vary")
+    parameters = tuple(_parameter(str(k), v, source) for k, v in params_t.items())
+
+    count, seed, chunk_size = _scenarios(data, source, parameters)
+    figures, criterion, x0, points, ftol = _figures(data, source, controller="controller" in gain)
+    map_, bins = _plots(data, source, [p.name for p in parameters])
+    spec = SweepSpec(name=name, description=description, system=system, system_path=system_path, gain=gain,
+                     parameters=parameters, count=count, seed=seed, chunk_size=chunk_size, figures=figures,
+                     criterion=criterion, x0=x0, sensitivity_points=points, floquet_tol=ftol, map=map_, bins=bins,
+                     source=source, inputs=tuple(inputs))
+    if spec.n_scenarios > MAX_SCENARIOS:
+        raise ParameterError(f"{source}: the spec holds {spec.n_scenarios} scenarios (grid {spec.grid_shape} x "
+                             f"count {count}); the limit is {MAX_SCENARIOS}")
+    return spec
+
+
+def _gain(data: Mapping[str, Any], source: str, base: Path | None) -> tuple[dict[str, Any], str | None]:
+    """The ``[gain]`` table checked: a design, or a file (with its hash, ``None`` for a design)."""
     gain_t = _table(data, "gain", source, required=True)
     check_keys(gain_t, {"design", "method", "file", "controller"}, "gain.", source)
     given = [k for k in ("design", "file", "controller") if k in gain_t]
     if len(given) != 1:
         raise ParameterError(f"{source}: [gain] needs exactly one of design, file, controller; got "
                              f"{', '.join(given) or 'none'}")
-    gain: dict[str, Any]
     if "design" in gain_t:
         law = gain_t["design"]
         if law not in LAWS:
@@ -566,7 +588,7 @@ def parse_spec(data: Mapping[str, Any], *, source: str = "<memory>", base: Path 
         method = gain_t.get("method")
         if method is not None and not isinstance(method, str):
             raise ParameterError(f"{source}: gain.method must be a string, got {method!r}")
-        gain = {"design": law, "method": method}
+        return {"design": law, "method": method}, None
     else:
         if "method" in gain_t:
             raise ParameterError(f"{source}: gain.method applies only to gain.design")
@@ -579,14 +601,11 @@ def parse_spec(data: Mapping[str, Any], *, source: str = "<memory>", base: Path 
             p = base / p
         if not p.is_file():
             raise ParameterError(f"{source}: gain.{key}: no such file {str(p)!r}")
-        gain = {key: str(p)}
-        inputs.append(("gain", _file_hash(p)))
+        return {key: str(p)}, _file_hash(p)
 
-    params_t = _table(data, "parameters", source, required=True)
-    if not params_t:
-        raise ParameterError(f"{source}: [parameters] is empty: name at least one parameter to vary")
-    parameters = tuple(_parameter(str(k), v, source) for k, v in params_t.items())
 
+def _scenarios(data: Mapping[str, Any], source: str, parameters) -> tuple[int, int, int]:
+    """The ``[scenarios]`` table checked: Monte Carlo count, seed, chunk size."""
     sc = _table(data, "scenarios", source)
     check_keys(sc, {"count", "seed", "chunk_size"}, "scenarios.", source)
     has_random = any(not p.is_grid for p in parameters)
@@ -602,10 +621,13 @@ def parse_spec(data: Mapping[str, Any], *, source: str = "<memory>", base: Path 
                              f"no parameter is random here (give a distribution or drop count), got {count}")
     seed = _int(sc.get("seed", 0), "scenarios.seed", source, 0, 2**63 - 1)
     chunk_size = _int(sc.get("chunk_size", 5000), "scenarios.chunk_size", source, 1, 1_000_000)
+    return count, seed, chunk_size
 
+
+def _figures(data: Mapping[str, Any], source: str, *, controller: bool):
+    """The ``[figures]`` table checked: figures, cost criterion, ``x0``, sensitivity points, Floquet tolerance."""
     fig = _table(data, "figures", source)
     check_keys(fig, {"compute", "cost", "x0", "sensitivity_points", "floquet_tol"}, "figures.", source)
-    controller = "controller" in gain
     compute = fig.get("compute", ["abscissa"] if controller else ["abscissa", "cost", "current_limit"])
     if not isinstance(compute, list) or not all(isinstance(c, str) for c in compute) or not compute:
         raise ParameterError(f"{source}: figures.compute must be a non-empty list of names "
@@ -629,10 +651,13 @@ def parse_spec(data: Mapping[str, Any], *, source: str = "<memory>", base: Path 
     ftol = number(fig.get("floquet_tol", 1e-6), "figures.floquet_tol", source)
     if not 1e-12 <= ftol < 1e-1:
         raise ParameterError(f"{source}: figures.floquet_tol must be in [1e-12, 0.1), got {ftol!r}")
+    return figures, criterion, x0, points, ftol
 
+
+def _plots(data: Mapping[str, Any], source: str, names: list[str]) -> tuple[tuple[str, str] | None, int]:
+    """The ``[plots]`` table checked: the two parameters of the map (or none) and the histogram bins."""
     pl = _table(data, "plots", source)
     check_keys(pl, {"map", "bins"}, "plots.", source)
-    names = [p.name for p in parameters]
     pmap = pl.get("map")
     if pmap is not None:
         if not (isinstance(pmap, list) and len(pmap) == 2 and all(isinstance(v, str) for v in pmap)
@@ -645,12 +670,4 @@ def parse_spec(data: Mapping[str, Any], *, source: str = "<memory>", base: Path 
     else:
         map_ = (names[0], names[1]) if len(names) == 2 else None
     bins = _int(pl.get("bins", 40), "plots.bins", source, 2, 1000)
-
-    spec = SweepSpec(name=name, description=description, system=system, system_path=system_path, gain=gain,
-                     parameters=parameters, count=count, seed=seed, chunk_size=chunk_size, figures=figures,
-                     criterion=criterion, x0=x0, sensitivity_points=points, floquet_tol=ftol, map=map_, bins=bins,
-                     source=source, inputs=tuple(inputs))
-    if spec.n_scenarios > MAX_SCENARIOS:
-        raise ParameterError(f"{source}: the spec holds {spec.n_scenarios} scenarios (grid {spec.grid_shape} x "
-                             f"count {count}); the limit is {MAX_SCENARIOS}")
-    return spec
+    return map_, bins
