@@ -378,24 +378,8 @@ class FastRealisticLoop:
         self._transitions[t0] = (L, Phi, Gam)
         return self._transitions[t0]
 
-    def simulate(self, X0: Any, t_end: float, *, controller_init: str | None = None, sensors_settled: bool = True,
-                 noise: bool = False, seed: int | None = 0, stop_at_contact: bool = True,
-                 store: str = "grid", t0: float = 0.0) -> RealisticBatch:
-        """Run the batch ``X0`` (rows: mechanical initial states) over ``t_end`` seconds.
-
-        See :func:`simulate_realistic_batch` for the parameters (``t0``: the start on the
-        model's clock, the ripple / rotor phase; the outputs' times count from the start).
-
-        Examples
-        --------
-        >>> import numpy as np
-        >>> from mancal.loop.controller import controller_from_gain
-        >>> from mancal.simulation.fast_realistic import FastRealisticLoop
-        >>> ctl = controller_from_gain(np.diag([-6000.0, -6000.0]), 2, 2)
-        >>> FastRealisticLoop("academic", ctl).simulate([1e-4, 0, 0, 0], 0.001).x.shape
-        (41, 1, 4)
-        """
-        n, m, q, N = self.n, self.m, self.q, self.N
+    def _check_run(self, X0, t_end, t0, controller_init, store):
+        """The batch (B, n), the horizon and start (s), the controller start and the sample count, checked."""
         if controller_init is None:
             controller_init = self.controller.results.get("initial_controller_state") or "zero"
         if controller_init not in ("zero", "settled"):
@@ -414,6 +398,7 @@ class FastRealisticLoop:
         k_total = int(math.floor(T / self.Ts + 1e-9))
         if k_total < 1:
             raise ArgumentError(f"t_end = {T:g} s is shorter than one sample ({self.Ts:g} s)")
+        n = self.n
         X0 = np.asarray(X0, dtype=float)
         if X0.ndim == 1:
             X0 = X0[None, :]
@@ -421,10 +406,12 @@ class FastRealisticLoop:
             raise ArgumentError(f"X0 must have shape (batch, {n}) or ({n},), got {np.shape(X0)}")
         if not np.all(np.isfinite(X0)):
             raise ArgumentError("X0 has non-finite entries")
-        B = X0.shape[0]
-        T_embed = self.plant.embedding(sensors_settled=sensors_settled)
-        XC0 = X0 @ T_embed.T                                         # (B, N)
-        dc = self.dc
+        return X0, T, t0, controller_init, k_total
+
+    def _controller_start(self, XC0: np.ndarray, controller_init: str, k_total: int, noise: bool,
+                          seed: int | None) -> tuple[np.ndarray, np.ndarray]:
+        """The controller's initial states (B, nk) and the sensor noise of every sample (k_total, q)."""
+        B, dc, n, m, q = XC0.shape[0], self.dc, self.n, self.m, self.q
         if controller_init == "zero":
             Z0 = np.zeros((B, dc.nk))
         else:
@@ -435,6 +422,30 @@ class FastRealisticLoop:
             Nu = rms * np.random.default_rng(seed).standard_normal((k_total, q)) if rms else np.zeros((k_total, q))
         else:
             Nu = np.zeros((k_total, q))
+        return Z0, Nu
+
+    def simulate(self, X0: Any, t_end: float, *, controller_init: str | None = None, sensors_settled: bool = True,
+                 noise: bool = False, seed: int | None = 0, stop_at_contact: bool = True,
+                 store: str = "grid", t0: float = 0.0) -> RealisticBatch:
+        """Run the batch ``X0`` (rows: mechanical initial states) over ``t_end`` seconds.
+
+        See :func:`simulate_realistic_batch` for the parameters (``t0``: the start on the
+        model's clock, the ripple / rotor phase; the outputs' times count from the start).
+
+        Examples
+        --------
+        >>> import numpy as np
+        >>> from mancal.loop.controller import controller_from_gain
+        >>> from mancal.simulation.fast_realistic import FastRealisticLoop
+        >>> ctl = controller_from_gain(np.diag([-6000.0, -6000.0]), 2, 2)
+        >>> FastRealisticLoop("academic", ctl).simulate([1e-4, 0, 0, 0], 0.001).x.shape
+        (41, 1, 4)
+        """
+        n, m, N = self.n, self.m, self.N
+        X0, T, t0, controller_init, k_total = self._check_run(X0, t_end, t0, controller_init, store)
+        B = X0.shape[0]
+        XC0 = X0 @ self.plant.embedding(sensors_settled=sensors_settled).T          # (B, N)
+        Z0, Nu = self._controller_start(XC0, controller_init, k_total, noise, seed)
         sub = self.substeps
         h = self.Ts / sub
         t_samples = self.Ts * np.arange(k_total)
