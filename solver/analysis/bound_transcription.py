@@ -62,6 +62,29 @@ class BoundPlant:
 
 
 def bound_plant(system, model: str) -> BoundPlant:
+    """The plant of the ``model`` bound: ``B`` alone (LTI, or no ripple), or ``B_t``'s harmonics 0 and ``2w``.
+
+    Parameters
+    ----------
+    system : System
+    model : {"lti", "ltp", "nonlinear"}
+
+    Returns
+    -------
+    BoundPlant
+
+    Raises
+    ------
+    NumericalError
+        The generated ``B_t`` is not of the form ``B0 + a harmonic at 2w``.
+
+    Examples
+    --------
+    >>> import mancal
+    >>> p = bound_plant(mancal.load_system("prototype"), "ltp")
+    >>> p.ripple, p.B0.shape
+    (True, (8, 4))
+    """
     A, Q, R = (np.asarray(M, dtype=float) for M in (system.A, system.Q, system.R))
     B = np.asarray(system.B, dtype=float)
     zero = np.zeros_like(B)
@@ -257,9 +280,80 @@ def radial(rows: GapRows, x: np.ndarray) -> np.ndarray:
 # --------------------------------------------------------------------------- NLP
 
 
+def _nonlinear_intervals(plant: BoundPlant, system, N: int, dt: float, xs: np.ndarray, us: float, Jref: float,
+                         Xs, Us):
+    """The nonlinear model's interval maps (RK4 on the generated right-hand side), mapped over the grid.
+
+    Returns the scaled cost of the intervals, the continuity constraints and the RK4 steps per interval.
+    """
+    import casadi as ca
+
+    n, m = plant.B0.shape
+    rhs, p_np = casadi_rhs(system)
+    par = ca.DM(p_np)
+    # RK4 step: 1/32 of the ripple period, and at most 0.25 over the fastest open-loop rate.
+    rate = float(np.max(np.abs(np.linalg.eigvals(plant.A))))
+    h_max = min(2 * math.pi / plant.W / RK4_STEPS_PER_RIPPLE if plant.ripple else math.inf,
+                0.25 / rate if rate > 0 else math.inf)
+    steps = max(1, math.ceil(dt / h_max)) if math.isfinite(h_max) else 1
+    h = dt / steps
+    xv = ca.SX.sym("x", n)   # scaled
+    uv = ca.SX.sym("u", m)   # scaled
+    tv = ca.SX.sym("t")
+    Qd, Rd = ca.DM(plant.Q), ca.DM(plant.R)
+    u_phys = us * uv
+
+    def dyn(xx, tt):
+        return rhs(xx, u_phys, tt, par)
+
+    def ell(xx):
+        return ca.bilin(Qd, xx, xx) + ca.bilin(Rd, u_phys, u_phys)
+
+    xx, cost = ca.DM(xs) * xv, 0
+    for j in range(steps):
+        tt = tv + j * h
+        k1 = dyn(xx, tt)
+        k2 = dyn(xx + h / 2 * k1, tt + h / 2)
+        k3 = dyn(xx + h / 2 * k2, tt + h / 2)
+        k4 = dyn(xx + h * k3, tt + h)
+        cost = cost + h / 6 * (ell(xx) + 2 * ell(xx + h / 2 * k1) + 2 * ell(xx + h / 2 * k2) + ell(xx + h * k3))
+        xx = xx + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    step_fn = ca.Function("interval", [xv, uv, tv], [xx / ca.DM(xs), cost / Jref])
+    xn, ck = step_fn.map(N, "serial")(Xs[:, :N], Us, ca.DM(np.arange(N) * dt).T)
+    return ca.sum2(ck), ca.vec(Xs[:, 1:] - xn), steps
+
+
 def solve_nlp(plant: BoundPlant, system, model: str, x0: np.ndarray, T: float, N: int, I_max: float,
                gap: GapRows | None, P_T: np.ndarray, xs: np.ndarray, us: float, Jref: float,
                init: tuple[np.ndarray, np.ndarray] | None, max_iter: int):
+    """The direct multiple-shooting NLP of the bound on ``N`` intervals, solved by IPOPT.
+
+    States are scaled by ``xs`` (n,), inputs by ``us`` and the cost by ``Jref``; the terminal
+    weight is ``P_T`` (n, n), the inputs are bounded by ``I_max`` (A) and ``gap`` adds the radial
+    constraints at the nodes. ``init`` is a warm start ``(X (N + 1, n), U (N, m))``.
+
+    Returns
+    -------
+    X : ndarray, shape (N + 1, n)
+    U : ndarray, shape (N, m)
+    cost : float
+        The discrete objective (unscaled).
+    mu : ndarray
+        Multipliers of the gap constraints (cost units).
+    info : dict
+        IPOPT's status, iterations, time and problem sizes.
+
+    Examples
+    --------
+    >>> import numpy as np, mancal
+    >>> s = mancal.load_system("academic")
+    >>> p = bound_plant(s, "lti")
+    >>> x0 = np.array([1.0, 0.0, 0.0, 0.0])
+    >>> X, U, J, mu, info = solve_nlp(p, s, "lti", x0, 5.0, 20, np.inf, None, np.zeros((4, 4)), np.ones(4), 1.0,
+    ...                               1.0, None, 200)
+    >>> X.shape, U.shape, info["success"]
+    ((21, 4), (20, 2), True)
+    """
     import casadi as ca
 
     n, m = plant.B0.shape
@@ -284,40 +378,8 @@ def solve_nlp(plant: BoundPlant, system, model: str, x0: np.ndarray, T: float, N
             f = f + ca.bilin(ca.DM(Hs), w, w)
             g.append(Xs[:, k + 1] - ca.mtimes(ca.DM(Phis), w))
     else:
-        rhs, p_np = casadi_rhs(system)
-        par = ca.DM(p_np)
-        # RK4 step: 1/32 of the ripple period, and at most 0.25 over the fastest open-loop rate.
-        rate = float(np.max(np.abs(np.linalg.eigvals(plant.A))))
-        h_max = min(2 * math.pi / plant.W / RK4_STEPS_PER_RIPPLE if plant.ripple else math.inf,
-                    0.25 / rate if rate > 0 else math.inf)
-        steps = max(1, math.ceil(dt / h_max)) if math.isfinite(h_max) else 1
-        h = dt / steps
-        xv = ca.SX.sym("x", n)   # scaled
-        uv = ca.SX.sym("u", m)   # scaled
-        tv = ca.SX.sym("t")
-        Qd, Rd = ca.DM(plant.Q), ca.DM(plant.R)
-        u_phys = us * uv
-
-        def dyn(xx, tt):
-            return rhs(xx, u_phys, tt, par)
-
-        def ell(xx):
-            return ca.bilin(Qd, xx, xx) + ca.bilin(Rd, u_phys, u_phys)
-
-        xx, cost = ca.DM(xs) * xv, 0
-        for j in range(steps):
-            tt = tv + j * h
-            k1 = dyn(xx, tt)
-            k2 = dyn(xx + h / 2 * k1, tt + h / 2)
-            k3 = dyn(xx + h / 2 * k2, tt + h / 2)
-            k4 = dyn(xx + h * k3, tt + h)
-            cost = cost + h / 6 * (ell(xx) + 2 * ell(xx + h / 2 * k1) + 2 * ell(xx + h / 2 * k2) + ell(xx + h * k3))
-            xx = xx + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-        step_fn = ca.Function("interval", [xv, uv, tv], [xx / ca.DM(xs), cost / Jref])
-        xn, ck = step_fn.map(N, "serial")(Xs[:, :N], Us, ca.DM(np.arange(N) * dt).T)
-        f = ca.sum2(ck)
-        g.append(ca.vec(Xs[:, 1:] - xn))
-        plant_steps = steps
+        f, g_dyn, plant_steps = _nonlinear_intervals(plant, system, N, dt, xs, us, Jref, Xs, Us)
+        g.append(g_dyn)
     g.append(Xs[:, 0] - x0 / xs)
     ng_eq = sum(int(gi.numel()) for gi in g)
     f = f + ca.bilin(ca.DM((xs[:, None] * P_T * xs[None, :]) / Jref), Xs[:, N], Xs[:, N])
