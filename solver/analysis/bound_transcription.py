@@ -323,6 +323,23 @@ def _nonlinear_intervals(plant: BoundPlant, system, N: int, dt: float, xs: np.nd
     return ca.sum2(ck), ca.vec(Xs[:, 1:] - xn), steps
 
 
+def _gap_constraints(gap: GapRows | None, xs: np.ndarray, Xs, N: int) -> list:
+    """The scaled radial constraints ``radial^2 / limit^2`` at every point and node ``1..N`` (bounded by 1)."""
+    import casadi as ca
+
+    if gap is None:
+        return []
+    Tx, Ty, glim = gap
+    Txs = ca.DM(Tx * xs[None, :] / glim)      # scaled: radial^2 / glim^2 <= 1
+    Tys = ca.DM(Ty * xs[None, :] / glim)
+    out = []
+    for k in range(1, N + 1):
+        zx = ca.mtimes(Txs, Xs[:, k])
+        zy = ca.mtimes(Tys, Xs[:, k])
+        out.extend(zx[j] ** 2 + zy[j] ** 2 for j in range(Tx.shape[0]))
+    return out
+
+
 def solve_nlp(plant: BoundPlant, system, model: str, x0: np.ndarray, T: float, N: int, I_max: float,
                gap: GapRows | None, P_T: np.ndarray, xs: np.ndarray, us: float, Jref: float,
                init: tuple[np.ndarray, np.ndarray] | None, max_iter: int):
@@ -383,17 +400,9 @@ def solve_nlp(plant: BoundPlant, system, model: str, x0: np.ndarray, T: float, N
     g.append(Xs[:, 0] - x0 / xs)
     ng_eq = sum(int(gi.numel()) for gi in g)
     f = f + ca.bilin(ca.DM((xs[:, None] * P_T * xs[None, :]) / Jref), Xs[:, N], Xs[:, N])
-    n_gap = 0
-    if gap is not None:
-        Tx, Ty, glim = gap
-        Txs = ca.DM(Tx * xs[None, :] / glim)      # scaled: radial^2 / glim^2 <= 1
-        Tys = ca.DM(Ty * xs[None, :] / glim)
-        for k in range(1, N + 1):
-            zx = ca.mtimes(Txs, Xs[:, k])
-            zy = ca.mtimes(Tys, Xs[:, k])
-            for j in range(Tx.shape[0]):
-                g.append(zx[j] ** 2 + zy[j] ** 2)
-                n_gap += 1
+    gap_rows_scaled = _gap_constraints(gap, xs, Xs, N)
+    g.extend(gap_rows_scaled)
+    n_gap = len(gap_rows_scaled)
     w = ca.vertcat(ca.vec(Xs), ca.vec(Us))
     gv = ca.vertcat(*g)
     lbg = np.concatenate([np.zeros(ng_eq), np.full(n_gap, -np.inf)])
