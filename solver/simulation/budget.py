@@ -107,13 +107,15 @@ def check_simulation_budget(system, t_end, *, F=None, t_eval=None, max_step=None
         samples, steps = simulation_work(system, t_end, F=F, t_eval=t_eval, max_step=max_step, method=method)
     except (TypeError, ValueError, AttributeError, np.linalg.LinAlgError):
         return  # malformed arguments: the simulation's own checks name them
+    # Both counts grow in proportion to t_end: the largest horizon that fits is the smaller ratio.
+    step_fit = t_end * SIMULATION_MAX_STEPS / steps if steps > 0 else math.inf
     if t_eval is None and samples > SIMULATION_MAX_SAMPLES:
-        fit = t_end * SIMULATION_MAX_SAMPLES / samples
+        fit = min(t_end * SIMULATION_MAX_SAMPLES / samples, step_fit)
         refuse(f"{flag} {t_end:g} s would need {samples:.3g} output samples (32 per ripple period); the "
                f"budget is {SIMULATION_MAX_SAMPLES:.0e}: at most {flag} {fit:.3g} s")
     if t_eval is not None and samples > SIMULATION_MAX_SAMPLES:
         refuse(f"t_eval has {samples:.3g} samples; the budget is {SIMULATION_MAX_SAMPLES:.0e}")
     if steps > SIMULATION_MAX_STEPS:
-        fit = t_end * SIMULATION_MAX_STEPS / steps
+        fit = step_fit
         refuse(f"{flag} {t_end:g} s would need at least {steps:.3g} integration steps; the budget is "
                f"{SIMULATION_MAX_STEPS:.0e}: at most {flag} {fit:.3g} s")
