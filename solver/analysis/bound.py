@@ -92,8 +92,8 @@ from typing import Any, Callable
 import numpy as np
 import scipy.linalg as sla
 
-from mancal.analysis.bound_transcription import (GapRows, bound_plant, dual_bound, gap_rows, periodic_riccati, radial,
-                                                 solve_nlp)
+from mancal.analysis.bound_transcription import (BoundProblem, GapRows, Tail, bound_plant, dual_bound, gap_rows,
+                                                 periodic_riccati, radial, solve_nlp)
 from mancal.errors import ArgumentError, NumericalError, ResourceError
 from mancal.laws.cost import check_x0
 from mancal.laws.dispatch import design
@@ -370,12 +370,12 @@ def optimal_bound(system, x0, model: str = "lti", horizon: float | None = None, 
     T = _positive(horizon, "horizon")
     if model == "lti" or not plant.ripple:
         # (a physical model without a ripple: its time-periodic model is the LTI one)
-        tail = _Tail(P_T=P_lqr, info={"periods": 0, "change": 0.0, "converged": True}, P_0=P_lqr, kind="riccati")
+        tail = Tail(P_T=P_lqr, info={"periods": 0, "change": 0.0, "converged": True}, P_0=P_lqr, kind="riccati")
     else:
         # (the nonlinear model passes its own to the time-periodic start: computed once)
         P_T, info_T, P_0 = _riccati if _riccati is not None else (*periodic_riccati(system, T),
                                                                     periodic_riccati(system, 0.0)[0])
-        tail = _Tail(P_T=P_T, info=info_T, P_0=P_0, kind="periodic-riccati")
+        tail = Tail(P_T=P_T, info=info_T, P_0=P_0, kind="periodic-riccati")
     init = None
     if model == "nonlinear":
         # Start the nonconvex problem from the time-periodic optimum (its linearization at 0).
@@ -385,7 +385,7 @@ def optimal_bound(system, x0, model: str = "lti", horizon: float | None = None, 
     # Scales: displacements by h (or |x0|), velocities by h w_n, inputs by I_max (or 1).
     d = rows[2] if rows is not None else float(np.max(np.abs(x0)))
     p = system.n // 2 if system.n % 2 == 0 else system.n
-    problem = _Problem(plant=plant, system=system, model=model, x0=x0, T=T, I_max=I_max, gap=gap, tail=tail,
+    problem = BoundProblem(plant=plant, system=system, model=model, x0=x0, T=T, I_max=I_max, gap=gap, tail=tail,
                        xs=np.concatenate([np.full(p, d), np.full(system.n - p, d * natural_frequency(plant.A))]),
                        us=I_max if math.isfinite(I_max) else 1.0, max_iter=max_iter)
     runs, best_lb = _refine(problem, int(intervals), int(refinements), init)
@@ -438,39 +438,7 @@ def _check_gap_fraction(gap_fraction) -> float:
     return value
 
 
-@dataclass(frozen=True)
-class _Tail:
-    """The terminal weight ``P_T`` (at ``T``) and the unconstrained value ``P_0`` (at 0)."""
-
-    P_T: np.ndarray             # (n, n)
-    info: dict                  # periods, change, converged of the periodic Riccati iteration
-    P_0: np.ndarray             # (n, n)
-    kind: str                   # "riccati" or "periodic-riccati"
-
-
-@dataclass(frozen=True)
-class _Problem:
-    """One bound's problem: the plant, the start, the horizon, the limits, the tail, the scales."""
-
-    plant: Any                  # BoundPlant
-    system: Any
-    model: str
-    x0: np.ndarray              # (n,) m, m/s
-    T: float                    # s
-    I_max: float                # A (inf: none)
-    gap: GapRows | None         # rows and limit (m) of the gap constraint
-    tail: _Tail
-    xs: np.ndarray              # (n,) state scales
-    us: float                   # input scale (A)
-    max_iter: int
-
-    @property
-    def Jref(self) -> float:
-        """The cost scale: the unconstrained optimal cost from ``x0``."""
-        return max(float(self.x0 @ self.tail.P_0 @ self.x0), 1e-300)
-
-
-def _refine(problem: _Problem, intervals: int, refinements: int, init) -> tuple[list[dict[str, Any]], float]:
+def _refine(problem: BoundProblem, intervals: int, refinements: int, init) -> tuple[list[dict[str, Any]], float]:
     """Solve on ``N, 2N, ...`` intervals (each grid warm-started from the last); the runs and the best bound."""
     pb, n = problem, problem.system.n
     runs: list[dict[str, Any]] = []
@@ -483,14 +451,13 @@ def _refine(problem: _Problem, intervals: int, refinements: int, init) -> tuple[
             Xi[0::2] = Xp
             Xi[1::2] = (Xp[:-1] + Xp[1:]) / 2
             init = (Xi, np.repeat(Up, 2, axis=0))
-        X, U, fdisc, mu, info = solve_nlp(pb.plant, pb.system, pb.model, pb.x0, pb.T, N, pb.I_max, pb.gap,
-                                          pb.tail.P_T, pb.xs, pb.us, pb.Jref, init, pb.max_iter)
+        X, U, fdisc, mu, info = solve_nlp(pb, N, init)
         if not info["success"] and info["return_status"] != "Solved_To_Acceptable_Level":
             what = "the limits cannot be met from x0" if "Infeasible" in info["return_status"] else "IPOPT failed"
             raise NumericalError(f"{pb.model} bound with {N} intervals: {what} ({info['return_status']})")
         lb = None
         if pb.model != "nonlinear":
-            lb, X, U, margin = dual_bound(pb.plant, pb.x0, pb.T, N, X, U, pb.I_max, pb.gap, mu, pb.tail.P_T)
+            lb, X, U, margin = dual_bound(pb, N, X, U, mu)
             best_lb = max(best_lb, lb)
             # The exact cost of U: the NLP's objective up to its tolerance.
             info["quadrature_margin"] = margin
@@ -499,7 +466,7 @@ def _refine(problem: _Problem, intervals: int, refinements: int, init) -> tuple[
     return runs, best_lb
 
 
-def _bound_result(problem: _Problem, runs: list[dict[str, Any]], best_lb: float, gap_points: str) -> Bound:
+def _bound_result(problem: BoundProblem, runs: list[dict[str, Any]], best_lb: float, gap_points: str) -> Bound:
     """The :class:`Bound` of the finest grid, with its claim and the active limits."""
     pb = problem
     last = runs[-1]

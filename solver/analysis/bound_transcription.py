@@ -28,7 +28,7 @@ from mancal.simulation.mechanics import casadi_rhs
 from mancal.simulation.simulate import physical_limits, require_physical
 
 __all__ = ["QUAD_POINTS", "RK4_STEPS_PER_RIPPLE", "BoundPlant", "bound_plant", "periodic_riccati", "interval_maps",
-           "lift", "GapRows", "gap_rows", "radial", "solve_nlp", "dual_bound"]
+           "lift", "GapRows", "gap_rows", "radial", "Tail", "BoundProblem", "solve_nlp", "dual_bound"]
 
 #: Gauss-Legendre points per interval of the dual bound's quadrature (and twice that for its
 #: error margin).
@@ -277,6 +277,44 @@ def radial(rows: GapRows, x: np.ndarray) -> np.ndarray:
     return np.hypot(x @ Tx.T, x @ Ty.T)
 
 
+# --------------------------------------------------------------------------- the problem
+
+
+@dataclass(frozen=True)
+class Tail:
+    """The terminal weight ``P_T`` (at ``T``) and the unconstrained value ``P_0`` (at 0)."""
+
+    P_T: np.ndarray             # (n, n)
+    info: dict                  # periods, change, converged of the periodic Riccati iteration
+    P_0: np.ndarray             # (n, n)
+    kind: str                   # "riccati" or "periodic-riccati"
+
+
+@dataclass(frozen=True)
+class BoundProblem:
+    """One bound's problem: the plant, the start, the horizon, the limits, the tail, the scales.
+
+    What :func:`solve_nlp` transcribes and :func:`dual_bound` bounds.
+    """
+
+    plant: BoundPlant
+    system: Any
+    model: str
+    x0: np.ndarray              # (n,) m, m/s
+    T: float                    # s
+    I_max: float                # A (inf: none)
+    gap: GapRows | None         # rows and limit (m) of the gap constraint
+    tail: Tail
+    xs: np.ndarray              # (n,) state scales
+    us: float                   # input scale (A)
+    max_iter: int
+
+    @property
+    def Jref(self) -> float:
+        """The cost scale: the unconstrained optimal cost from ``x0``."""
+        return max(float(self.x0 @ self.tail.P_0 @ self.x0), 1e-300)
+
+
 # --------------------------------------------------------------------------- NLP
 
 
@@ -340,14 +378,13 @@ def _gap_constraints(gap: GapRows | None, xs: np.ndarray, Xs, N: int) -> list:
     return out
 
 
-def solve_nlp(plant: BoundPlant, system, model: str, x0: np.ndarray, T: float, N: int, I_max: float,
-               gap: GapRows | None, P_T: np.ndarray, xs: np.ndarray, us: float, Jref: float,
-               init: tuple[np.ndarray, np.ndarray] | None, max_iter: int):
-    """The direct multiple-shooting NLP of the bound on ``N`` intervals, solved by IPOPT.
+def solve_nlp(problem: BoundProblem, N: int, init: tuple[np.ndarray, np.ndarray] | None):
+    """The direct multiple-shooting NLP of ``problem`` on ``N`` intervals, solved by IPOPT.
 
-    States are scaled by ``xs`` (n,), inputs by ``us`` and the cost by ``Jref``; the terminal
-    weight is ``P_T`` (n, n), the inputs are bounded by ``I_max`` (A) and ``gap`` adds the radial
-    constraints at the nodes. ``init`` is a warm start ``(X (N + 1, n), U (N, m))``.
+    States are scaled by ``problem.xs`` (n,), inputs by ``problem.us`` and the cost by
+    ``problem.Jref``; the terminal weight is the tail's ``P_T`` (n, n), the inputs are bounded by
+    ``I_max`` (A) and ``gap`` adds the radial constraints at the nodes. ``init`` is a warm start
+    ``(X (N + 1, n), U (N, m))``.
 
     Returns
     -------
@@ -364,15 +401,19 @@ def solve_nlp(plant: BoundPlant, system, model: str, x0: np.ndarray, T: float, N
     --------
     >>> import numpy as np, mancal
     >>> s = mancal.load_system("academic")
-    >>> p = bound_plant(s, "lti")
-    >>> x0 = np.array([1.0, 0.0, 0.0, 0.0])
-    >>> X, U, J, mu, info = solve_nlp(p, s, "lti", x0, 5.0, 20, np.inf, None, np.zeros((4, 4)), np.ones(4), 1.0,
-    ...                               1.0, None, 200)
+    >>> zero = np.zeros((4, 4))
+    >>> pb = BoundProblem(plant=bound_plant(s, "lti"), system=s, model="lti", x0=np.array([1.0, 0, 0, 0]), T=5.0,
+    ...                   I_max=np.inf, gap=None, tail=Tail(P_T=zero, info={}, P_0=np.eye(4), kind="none"),
+    ...                   xs=np.ones(4), us=1.0, max_iter=200)
+    >>> X, U, J, mu, info = solve_nlp(pb, 20, None)
     >>> X.shape, U.shape, info["success"]
     ((21, 4), (20, 2), True)
     """
     import casadi as ca
 
+    plant, system, model, x0, T, I_max, gap = (problem.plant, problem.system, problem.model, problem.x0, problem.T,
+                                                problem.I_max, problem.gap)
+    P_T, xs, us, Jref, max_iter = problem.tail.P_T, problem.xs, problem.us, problem.Jref, problem.max_iter
     n, m = plant.B0.shape
     dt = T / N
     # SX for the linear models (small dense expressions); MX for the nonlinear one, whose
@@ -440,8 +481,7 @@ def solve_nlp(plant: BoundPlant, system, model: str, x0: np.ndarray, T: float, N
 # --------------------------------------------------------------------------- dual bound
 
 
-def dual_bound(plant: BoundPlant, x0: np.ndarray, T: float, N: int, Xbar: np.ndarray, Ubar: np.ndarray,
-                I_max: float, gap: GapRows | None, mu: np.ndarray, P_T: np.ndarray):
+def dual_bound(problem: BoundProblem, N: int, Xbar: np.ndarray, Ubar: np.ndarray, mu: np.ndarray):
     """``LB`` of the module docstring at a piecewise-constant input near the NLP's ``Ubar``.
 
     The NLP meets its dynamics only to its tolerance, and re-simulating ``Ubar`` alone from
@@ -451,6 +491,8 @@ def dual_bound(plant: BoundPlant, x0: np.ndarray, T: float, N: int, Xbar: np.nda
     stays on the NLP's. Returns ``LB``, the exact states (N + 1, n), that input (N, m) and the
     quadrature margin.
     """
+    plant, x0, T, I_max, gap, P_T = (problem.plant, problem.x0, problem.T, problem.I_max, problem.gap,
+                                     problem.tail.P_T)
     n, m = plant.B0.shape
     dt = T / N
     M, E, C = interval_maps(plant, dt)
