@@ -5,8 +5,6 @@ from __future__ import annotations
 import argparse
 import sys
 import textwrap
-import importlib.util
-from pathlib import Path
 
 import numpy as np
 
@@ -16,8 +14,8 @@ from mancal.cli.progress import StageProgress
 from mancal.errors import EXIT_STATUS, ArgumentError
 from mancal.guards import prepare_output_file
 from mancal.laws.dispatch import LAWS, available_methods, design
-from mancal.laws.robust import robust_design, scenario_costs, risk_value
-from mancal.loop.spec import design_from_spec, load_spec as load_design_spec
+from mancal.laws.robust import risk_value, robust_design, scenario_costs
+from mancal.loop.spec import design_from_spec, load_spec as load_design_spec, shipped_specs
 from mancal.model.systems import load_system
 from mancal.sweep.spec import load_spec as load_sweep_spec
 from mancal.sweep.validation import scenario_set, validate_gain
@@ -46,22 +44,6 @@ analyze). Gains act as u = F x (F = -K for the K of control.lqr)."""
 ORDER = 20
 
 
-def shipped_spec_names() -> list[str]:
-    """Names of the shipped controller specs, read from their data folder.
-
-    The same list as :func:`mancal.loop.spec.shipped_specs`, without importing the loop
-    design (about 0.9 s of start-up) only to print ``--help``.
-
-    Examples
-    --------
-    >>> "proto-pd" in shipped_spec_names()
-    True
-    """
-    # find_spec locates the package without running its __init__ (which imports the loop design)
-    folder = Path(importlib.util.find_spec("mancal.loop").submodule_search_locations[0]) / "data" / "specs"
-    return sorted(p.stem for p in folder.glob("*.toml"))
-
-
 def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("law", choices=(*LAWS, "controller"),
                         help="control law (controller: a fixed-order controller from a --spec file)")
@@ -73,7 +55,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
             action.default = None
     parser.add_argument("--spec", metavar="NAME|FILE",
                         help="controller spec (TOML, or a shipped name) of law controller; shipped: "
-                             + ", ".join(shipped_spec_names()))
+                             + ", ".join(shipped_specs()))
     parser.add_argument("--out", metavar="FILE.json",
                         help="write the result to this JSON file: the design (the --json object; a file "
                              "simulate/analyze --gain reads), or for law controller the controller file")
