@@ -20,7 +20,11 @@ from typing import Any, Callable
 import numpy as np
 import scipy.linalg
 
+from mancal.analysis.region import stabilizing_region
+from mancal.laws.dispatch import design
 from mancal.linalg.lyapunov import is_hurwitz
+from mancal.model.systems import load_system
+from mancal.plot.landscape import plot_cost_landscape
 from mancal.report.conclusions import landscape_sentence, random_starts_sentence
 from mancal.report.markdown import join_names, yes_no
 from mancal.report.published import published
@@ -87,8 +91,6 @@ def _certificate_row(label: str, d) -> str:
 
 def certificate_runs(acad, proto, progress: Progress) -> dict[str, Any]:
     """The seven structured designs of the table, by label (``mancal design --method nlp-reduced``)."""
-    from mancal.laws.dispatch import design
-
     x0_acad = np.r_[1e-4, 0.0, 0.0, 0.0]
     x0_proto = np.r_[1e-4, np.zeros(7)]
     runs = {
@@ -109,8 +111,6 @@ def certificate_runs(acad, proto, progress: Progress) -> dict[str, Any]:
 
 def random_start_runs(acad) -> dict[str, tuple[Any, Any]]:
     """``{start: (fixed-point design, NLP design)}`` from the thesis's random starts of Ex. 6.3, as printed."""
-    from mancal.laws.dispatch import design
-
     pub = published()["academic"]["pd2p"]
     tol = float(pub["case2"]["tol"])
     out = {}
@@ -119,6 +119,19 @@ def random_start_runs(acad) -> dict[str, tuple[Any, Any]]:
         out[name] = (design(acad, "pd2p", method="fixed-point", init=F0, tol=tol),
                      design(acad, "pd2p", method="nlp-reduced", init=F0))
     return out
+
+
+def _shared_points(points: dict[str, tuple[float, float]]) -> list[tuple[tuple[float, float], list[str]]]:
+    """The starts grouped by the point they reach (so that starts reaching the same one share a mark)."""
+    groups: list[tuple[tuple[float, float], list[str]]] = []
+    for name, pt in points.items():
+        for g in groups:
+            if np.allclose(g[0], pt, rtol=1e-4, atol=1e-6):  # fixed points agree to ~sqrt(tol)
+                g[1].append(name.split(" (")[0])
+                break
+        else:
+            groups.append((pt, [name.split(" (")[0]]))
+    return groups
 
 
 def structured_section(out_dir: Path, progress: Progress | None = None) -> tuple[str, dict[str, Any]]:
@@ -136,10 +149,6 @@ def structured_section(out_dir: Path, progress: Progress | None = None) -> tuple
         Level-2 heading first (unnumbered: the report numbers it).
     merit : dict
     """
-    from mancal.analysis.region import stabilizing_region
-    from mancal.model.systems import load_system
-    from mancal.plot.landscape import plot_cost_landscape
-
     progress = progress or (lambda msg: None)
     out = Path(out_dir)
     acad = load_system("academic")
@@ -200,16 +209,7 @@ def structured_section(out_dir: Path, progress: Progress | None = None) -> tuple
     all_marks = {"Case II optimum": ((case2.theta[0], case2.theta[1]), "r*"),
                  "Case I optimum, x0 = e1": ((case1.theta[0], case1.theta[1]), "wo"),
                  "lambda_max optimum": ((lmax.theta[0], lmax.theta[1]), "cs")}
-    # Starts that reach the same non-stabilizing point share one mark.
-    groups: list[tuple[tuple[float, float], list[str]]] = []
-    for name, pt in nonstabilizing.items():
-        for g in groups:
-            if np.allclose(g[0], pt, rtol=1e-4, atol=1e-6):  # fixed points agree to ~sqrt(tol)
-                g[1].append(name.split(" (")[0])
-                break
-        else:
-            groups.append((pt, [name.split(" (")[0]]))
-    for pt, names in groups:
+    for pt, names in _shared_points(nonstabilizing):
         all_marks[f"non-stabilizing fixed point from {join_names(names)}"] = (pt, "rx")
     files = plot_cost_landscape(out / "structured_landscape", p_grid, d_grid, J, region.points, all_marks,
                                 title="academic PD2p: cost over the stabilizing region")

@@ -66,6 +66,8 @@ from typing import Any, Mapping, cast
 import numpy as np
 
 from mancal.errors import ParameterError
+from mancal.laws.dispatch import LAWS
+from mancal.model.params import shipped_path
 from mancal.model.tomlfile import check_keys, choice, number, numbers, read_toml, resolve_file, string, table, whole
 
 __all__ = ["SPEC_DIR", "FIGURES", "GRID_KINDS", "RANDOM_KINDS", "MAX_SCENARIOS", "ParameterSpec", "GainSpec",
@@ -504,7 +506,6 @@ def _resolve(value: str, base: Path | None) -> tuple[str, Path | None]:
         p = base / p
     if looks_like_path or p.exists():
         return str(p), p
-    from mancal.model.params import shipped_path
 
     try:
         return value, shipped_path(value)
@@ -585,8 +586,6 @@ def _gain(gain_t: Mapping[str, Any], source: str, base: Path | None) -> GainSpec
         raise ParameterError(f"{source}: [gain] needs exactly one of design, file, controller; got "
                              f"{', '.join(given) or 'none'}")
     if "design" in gain_t:
-        from mancal.laws.dispatch import LAWS
-
         law = choice(gain_t["design"], "gain.design", source, tuple(LAWS))
         method = gain_t.get("method")
         return GainSpec(design=law, method=None if method is None else string(method, "gain.method", source))

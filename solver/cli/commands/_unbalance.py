@@ -8,10 +8,14 @@ from __future__ import annotations
 import argparse
 import math
 
+from mancal.analysis.unbalance import grade_unbalance, parse_speed_range, service_speed, synchronous_response
 from mancal.cli.commands._common import figure_output, flag_spelling, print_json
 from mancal.cli.commands.simulate import resolve_gain
 from mancal.errors import ArgumentError
 from mancal.iso import DISPLACEMENT_ZONE_LIMITS
+from mancal.loop.controller import load_controller
+from mancal.model.systems import load_system
+from mancal.plot.unbalance import plot_runup
 
 __all__ = ["UNBALANCE_FLAGS", "add_unbalance_arguments", "run_unbalance"]
 
@@ -49,10 +53,6 @@ def run_unbalance(args) -> int:
     # The analysis modules load when the command runs, not when the CLI starts (as in analyze.py).
     import numpy as np
 
-    from mancal.analysis.unbalance import (grade_unbalance, parse_speed_range, service_speed,
-                                           synchronous_response)
-    from mancal.model.systems import load_system
-
     if args.grade is None:
         raise ArgumentError("analyze unbalance needs --grade G (the ISO 1940 balance grade, mm/s)")
     grade = _number(args.grade, "--grade")
@@ -68,8 +68,6 @@ def run_unbalance(args) -> int:
     lo, hi = lo_hi if lo_hi is not None else (0.1 * w0, 1.2 * w0)
     imb = grade_unbalance(system, grade, speed=w0, couple=bool(args.couple))
     if args.controller:
-        from mancal.loop.controller import load_controller
-
         kw = {"controller": load_controller(args.controller)}
         source = f"controller {args.controller}"
     else:
@@ -79,8 +77,6 @@ def run_unbalance(args) -> int:
                                **kw)
     files = []
     if out is not None:
-        from mancal.plot.unbalance import plot_runup  # matplotlib only when a figure is asked for
-
         files = plot_runup(res, out, title=f"{system.name}: {source}; G {grade:g} "
                                             f"({'couple' if args.couple else 'static'})")
     doc = {"system": system.name, "gain_source": source, "grade_mm_s": grade, "service_speed_rad_s": w0,

@@ -5,14 +5,20 @@ from __future__ import annotations
 import argparse
 import sys
 import textwrap
-import importlib.util
-from pathlib import Path
 
 import numpy as np
 
-from mancal.errors import EXIT_STATUS
 from mancal.cli.commands._common import (add_system_argument, eigen_pairs, parse_vector, positive_float,
                                          positive_int, print_json, write_json)
+from mancal.cli.progress import StageProgress
+from mancal.errors import EXIT_STATUS, ArgumentError
+from mancal.guards import prepare_output_file
+from mancal.laws.dispatch import LAWS, available_methods, design
+from mancal.laws.robust import risk_value, robust_design, scenario_costs
+from mancal.loop.spec import design_from_spec, load_spec as load_design_spec, shipped_specs
+from mancal.model.systems import load_system
+from mancal.sweep.spec import load_spec as load_sweep_spec
+from mancal.sweep.validation import scenario_set, validate_gain
 
 NAME = "design"
 HELP = "design a gain: LQR, decentralized LQRd, two-parameter PD (PD2p), or any structure"
@@ -38,25 +44,7 @@ analyze). Gains act as u = F x (F = -K for the K of control.lqr)."""
 ORDER = 20
 
 
-def shipped_spec_names() -> list[str]:
-    """Names of the shipped controller specs, read from their data folder.
-
-    The same list as :func:`mancal.loop.spec.shipped_specs`, without importing the loop
-    design (about 0.9 s of start-up) only to print ``--help``.
-
-    Examples
-    --------
-    >>> "proto-pd" in shipped_spec_names()
-    True
-    """
-    # find_spec locates the package without running its __init__ (which imports the loop design)
-    folder = Path(importlib.util.find_spec("mancal.loop").submodule_search_locations[0]) / "data" / "specs"
-    return sorted(p.stem for p in folder.glob("*.toml"))
-
-
 def configure(parser: argparse.ArgumentParser) -> None:
-    from mancal.laws.dispatch import LAWS, available_methods
-
     parser.add_argument("law", choices=(*LAWS, "controller"),
                         help="control law (controller: a fixed-order controller from a --spec file)")
     add_system_argument(parser)
@@ -67,7 +55,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
             action.default = None
     parser.add_argument("--spec", metavar="NAME|FILE",
                         help="controller spec (TOML, or a shipped name) of law controller; shipped: "
-                             + ", ".join(shipped_spec_names()))
+                             + ", ".join(shipped_specs()))
     parser.add_argument("--out", metavar="FILE.json",
                         help="write the result to this JSON file: the design (the --json object; a file "
                              "simulate/analyze --gain reads), or for law controller the controller file")
@@ -106,11 +94,6 @@ def configure(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from mancal.errors import ArgumentError
-    from mancal.guards import prepare_output_file
-    from mancal.laws.dispatch import design
-    from mancal.model.systems import load_system
-
     if args.law == "controller":
         return _run_controller(args)
     if args.scenarios is not None:
@@ -249,19 +232,13 @@ def _print_costs(d, data: dict, out) -> None:
 
 
 def _run_controller(args: argparse.Namespace) -> int:
-    from mancal.errors import ArgumentError
-    from mancal.guards import prepare_output_file
-    from mancal.loop.spec import design_from_spec, load_spec
-    from mancal.model.systems import load_system
-
     if args.spec is None:
         raise ArgumentError("law controller needs --spec FILE (or a shipped spec name)")
     for flag in ("structure", "criterion", "x0", "init", "tol", "max_iter", "method"):
         if getattr(args, flag) is not None:
             raise ArgumentError(f"--{flag.replace('_', '-')} does not apply to law controller (the spec says it)")
     out = None if args.out is None else prepare_output_file(args.out, (".json",), flag="--out", bare=False)
-    spec = load_spec(args.spec)
-    from mancal.cli.progress import StageProgress
+    spec = load_design_spec(args.spec)
 
     say = StageProgress("design")
     res = design_from_spec(spec, system=args.system, say=say)
@@ -336,11 +313,6 @@ def _print_controller(d: dict, physical: bool = True) -> None:
 
 def _run_robust(args: argparse.Namespace) -> int:
     """``--scenarios``: one gain for a set of scenarios, its price and its validated yield."""
-    from mancal.errors import ArgumentError
-    from mancal.laws.dispatch import design
-    from mancal.laws.robust import robust_design, scenario_costs, scenario_set, validate_gain
-    from mancal.sweep.spec import load_spec
-
     if args.law not in ("pd2p", "structured"):
         raise ArgumentError(f"--scenarios works with laws pd2p and structured, not {args.law}")
     for flag in ("method", "init", "tol", "spec", "out"):
@@ -355,7 +327,7 @@ def _run_robust(args: argparse.Namespace) -> int:
     structure = "pd2p" if args.law == "pd2p" else (args.structure or None)
     if structure is None:
         raise ArgumentError("law structured needs --structure")
-    spec = load_spec(args.scenarios)
+    spec = load_sweep_spec(args.scenarios)
     if args.system is not None:
         raise ArgumentError("--system does not apply with --scenarios: the sweep spec names the system")
     criterion = args.criterion or ("x0" if args.x0 is not None else "trace")
@@ -371,7 +343,6 @@ def _run_robust(args: argparse.Namespace) -> int:
     nominal = design(train.system, "structured", structure=structure, criterion=criterion, x0=x0)
     J_nom, _ = scenario_costs(systems, nominal.F, criterion=criterion, x0=x0)
     w = np.full(train.size, 1.0 / train.size)
-    from mancal.laws.robust import risk_value
 
     nominal_risk = risk_value(J_nom, w, risk, alpha)
     if not np.isfinite(nominal_risk):
