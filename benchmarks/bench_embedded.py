@@ -29,7 +29,7 @@ import numpy as np  # noqa: E402
 
 from _timing import best_of  # noqa: E402
 from mancal.embedded import STRICT_FLAGS, embedded_plan, export_c, find_c_compiler, generate_c  # noqa: E402
-from mancal.loop.spec import design_from_spec  # noqa: E402
+from mancal.synthesis.spec_design import design_from_spec  # noqa: E402
 from mancal.simulation.realistic import simulate_realistic  # noqa: E402
 
 _DRIVER = r"""

@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import time
 
-from mancal.loop.spec import design_from_spec, load_spec
+from mancal.loop.spec import load_spec
+from mancal.synthesis.spec_design import design_from_spec
 
 
 def main() -> None:

@@ -68,7 +68,7 @@ _EXPORTS = {
     # beyond one design on the ideal loop
     "load_model_package": "mancal.model.package",
     "load_controller": "mancal.loop.controller", "Controller": "mancal.loop.controller",
-    "design_from_spec": "mancal.loop.spec", "simulate_realistic": "mancal.simulation.realistic",
+    "design_from_spec": "mancal.synthesis.spec_design", "simulate_realistic": "mancal.simulation.realistic",
     "optimal_bound": "mancal.analysis.bound", "simulate_batch": "mancal.simulation.fast",
     "robust_design": "mancal.laws.robust",
     "scenario_set": "mancal.sweep.validation", "validate_gain": "mancal.sweep.validation",

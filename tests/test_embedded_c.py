@@ -29,7 +29,7 @@ from mancal.loop.controller import Controller, DiscreteController, controller_fr
 from mancal.loop.elements import AmplifierSpec, DigitalSpec, LoopSpec, SensorSpec
 from mancal.loop.plant import realistic_plant
 from mancal.loop.sampled import zoh
-from mancal.loop.spec import design_from_spec
+from mancal.synthesis.spec_design import design_from_spec
 from mancal.simulation.realistic import simulate_realistic
 
 needs_cc = pytest.mark.skipif(find_c_compiler() is None, reason="no C compiler (gcc, cc, clang) on PATH")

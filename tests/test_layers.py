@@ -4,7 +4,7 @@
 each concept has one home and the import graph is acyclic:
 
     errors, jsonable, guards, iso < linalg < model (with generated) < nlp < laws < loop
-    < simulation < analysis < plot < interop, embedded < sweep < report < cli
+    < simulation < analysis < synthesis < plot < interop, embedded < sweep < report < cli
 
 (the package root ``mancal/__init__`` loads the public names on first use and stands above all
 of them). Beside the order, this file checks:
@@ -39,6 +39,7 @@ LAYERS: tuple[frozenset[str], ...] = tuple(frozenset(x.split()) for x in (
     "loop",
     "simulation",
     "analysis",
+    "synthesis",
     "plot",
     "interop embedded",
     "sweep",
@@ -46,7 +47,9 @@ LAYERS: tuple[frozenset[str], ...] = tuple(frozenset(x.split()) for x in (
     "cli",
 ))
 #: Modules (relative to solver/) whose function-level imports of mancal modules are allowed.
-LAZY_ALLOWED = {"__init__.py", "cli/main.py"}
+LAZY_ALLOWED = {"__init__.py", "cli/main.py",
+                # the commands that run a derivation import it (SymPy, an optional extra) when run
+                "cli/commands/audit.py", "cli/commands/derive_cmd.py"}
 #: Modules that may import ``mancal.derive``: the commands that run a derivation.
 DERIVE_ALLOWED = {"cli/commands/derive_cmd.py", "cli/commands/audit.py", "cli/main.py"}
 #: Functions allowed over 100 lines: ``path:function``.

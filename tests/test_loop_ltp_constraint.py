@@ -218,7 +218,8 @@ def test_spec_errors_name_the_key():
 
 def test_ltp_current_design_keeps_i0_on_ltp_and_nonlinear(system):
     from mancal.loop.controller import controller_from_parametrization
-    from mancal.loop.spec import _Setup, design_from_spec, load_spec
+    from mancal.loop.spec import load_spec
+    from mancal.synthesis.spec_design import DesignSetup as _Setup, design_from_spec
     from mancal.simulation.realistic import simulate_realistic
 
     spec = load_spec("proto-pd-current-ltp")
@@ -247,7 +248,8 @@ def test_ltp_current_design_keeps_i0_on_ltp_and_nonlinear(system):
 def test_nonlinear_loop_matches_the_simulation_and_its_derivatives(system):
     from mancal.loop.controller import controller_from_parametrization
     from mancal.loop.nonlinear_loop import NonlinearSampledLoop
-    from mancal.loop.spec import _Setup, load_spec
+    from mancal.loop.spec import load_spec
+    from mancal.synthesis.spec_design import DesignSetup as _Setup
     from mancal.simulation.realistic import simulate_realistic
 
     st = _Setup(load_spec("proto-pd"), system, True)
@@ -288,7 +290,8 @@ def test_spec_model_lists():
 
 
 def test_gap_rows_on_the_ltp_model(system):
-    from mancal.loop.spec import _Setup, spec_from_dict
+    from mancal.loop.spec import spec_from_dict
+    from mancal.synthesis.spec_design import DesignSetup as _Setup
 
     spec = spec_from_dict({"controller": {"form": "filtered-pd", "tied": "axes"},
                            "design": {"x0": [1e-4] + [0.0] * 7, "continuous_reference": False},

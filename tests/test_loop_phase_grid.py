@@ -133,7 +133,8 @@ def test_spec_phase_keys():
 
 
 def test_shipped_ltp_design_keeps_i0_at_every_start_phase(system):
-    from mancal.loop.spec import design_from_spec, load_spec
+    from mancal.loop.spec import load_spec
+    from mancal.synthesis.spec_design import design_from_spec
     from mancal.simulation.fast_realistic import FastRealisticLoop
 
     spec = replace(load_spec("proto-pd-current-ltp"), continuous_reference=False)

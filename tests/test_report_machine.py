@@ -57,7 +57,8 @@ def test_full_matrix_filtered_pd_is_pd2p_for_the_thesis_gain(proto, pd2p_gain):
 
 def test_loop_costs_match_the_spec_design_and_the_simulation(proto):
     from mancal.analysis.bound import compare_controller, optimal_bound
-    from mancal.loop.spec import design_from_spec, load_spec
+    from mancal.loop.spec import load_spec
+    from mancal.synthesis.spec_design import design_from_spec
     from dataclasses import replace
 
     sd = design_from_spec(replace(load_spec("proto-pd2p"), continuous_reference=False), proto)

@@ -34,9 +34,10 @@ from the given initial states. There is no invariance argument on the nonlinear 
 Examples
 --------
 >>> import mancal, numpy as np
->>> from mancal.loop.spec import load_spec, _Setup
+>>> from mancal.loop.spec import load_spec
 >>> from mancal.loop.nonlinear_loop import NonlinearSampledLoop
->>> st = _Setup(load_spec("proto-pd"), mancal.load_system("prototype"), True)
+>>> from mancal.synthesis.spec_design import DesignSetup   # a spec's loop, parametrization and start
+>>> st = DesignSetup(load_spec("proto-pd"), mancal.load_system("prototype"), True)
 >>> nl = NonlinearSampledLoop(st.system, st.plant, st.loop, st.par, st.spec.loop.digital, steps=5)
 >>> r = nl.response(st.par, st.theta0, st.x0)
 >>> r.X.shape, r.dX.shape, r.d2X.shape

@@ -55,7 +55,8 @@ from mancal.loop.controller import controller_from_parametrization, controller_l
 from mancal.loop.elements import LoopSpec
 from mancal.loop.sampled import discretize_parametrization, discrete_cost
 from mancal.loop.sensitivity import sensor_sensitivity_peaks, sensor_sensitivity
-from mancal.loop.spec import load_spec, design_from_spec, shipped_specs
+from mancal.loop.spec import load_spec, shipped_specs
+from mancal.synthesis.spec_design import design_from_spec
 from mancal.model.systems import load_system
 from mancal.plot.figures import new_figure, save_png_svg
 from mancal.report.beyond import prototype_designs

@@ -15,7 +15,8 @@ from mancal.errors import EXIT_STATUS, ArgumentError
 from mancal.guards import prepare_output_file
 from mancal.laws.dispatch import LAWS, available_methods, design
 from mancal.laws.robust import risk_value, robust_design, scenario_costs
-from mancal.loop.spec import design_from_spec, load_spec as load_design_spec, shipped_specs
+from mancal.loop.spec import load_spec as load_design_spec, shipped_specs
+from mancal.synthesis.spec_design import design_from_spec
 from mancal.model.systems import load_system
 from mancal.sweep.spec import load_spec as load_sweep_spec
 from mancal.sweep.validation import scenario_set, validate_gain

@@ -6,13 +6,13 @@ Limits on the time-periodic model (``model = "ltp"`` or ``"both"`` in a spec's `
 per model from every initial point of the limits) is simulated and, while a peak exceeds the
 limit, the LTP rows are tightened (:func:`tighten_ltp_rows`); the final check on the three
 models over twice the horizon is :func:`simulation_check` (SPEC 9.3). Used by
-:func:`mancal.loop.spec.design_from_spec`; the simulations are a higher layer, imported when
+:func:`mancal.synthesis.spec_design.design_from_spec`; the simulations are a higher layer, imported when
 run.
 
 Examples
 --------
 >>> from mancal.loop.spec import load_spec
->>> from mancal.loop.simulation_check import ltp_tables
+>>> from mancal.synthesis.simulation_check import ltp_tables
 >>> [k for k, _ in ltp_tables(load_spec("proto-pd-current-ltp"))]
 ['current']
 """
@@ -27,6 +27,10 @@ import numpy as np
 from mancal.errors import ArgumentError, NumericalError
 from mancal.loop.constraint_specs import CurrentLimitSpec, GapLimitSpec, OutputLimitSpec
 from mancal.loop.phase_grid import ripple_period
+from mancal.simulation.fast_realistic import FastRealisticLoop
+from mancal.simulation.realistic import simulate_realistic
+from mancal.simulation.realistic_compiled import c_compiler
+from mancal.simulation.simulate import physical_limits
 
 __all__ = ["ltp_tables", "limit_values", "simulated_peaks", "peak_ratios", "simulation_check", "tighten_ltp_rows"]
 
@@ -37,7 +41,7 @@ def ltp_tables(spec: Any) -> list[tuple[str, OutputLimitSpec]]:
     Examples
     --------
     >>> from mancal.loop.spec import load_spec
-    >>> from mancal.loop.simulation_check import ltp_tables
+    >>> from mancal.synthesis.simulation_check import ltp_tables
     >>> ltp_tables(load_spec("proto-pd"))
     []
     """
@@ -51,7 +55,6 @@ def limit_values(setup: Any) -> dict[str, float]:
         if isinstance(t, CurrentLimitSpec):
             out[kind] = t.amperes(setup.system, setup.spec.source)
         else:
-            from mancal.simulation.simulate import physical_limits
 
             out[kind] = float(cast(GapLimitSpec, t).fraction * physical_limits(setup.system, contact="axis").gap)
     return out
@@ -62,9 +65,6 @@ def simulated_peaks(setup: Any, ctl: Any, models: tuple[str, ...], t_end: float,
     """``max |i|`` and ``max |z_B|`` of the realistic-loop simulations from every initial point
     of the LTP limits (the spec's initial set), per model: one batched run per model and, on the
     time-varying models, per ripple start phase (``phases`` of them over one period)."""
-    from mancal.simulation.fast_realistic import FastRealisticLoop
-    from mancal.simulation.realistic_compiled import c_compiler
-    from mancal.simulation.realistic import simulate_realistic
 
     lim = setup.limits(tuple(k for k, _ in ltp_tables(setup.spec)))
     points = {pt.tobytes(): pt for pl in lim["periodic"] for pt in pl.points}
@@ -112,7 +112,7 @@ def peak_ratios(entry: Mapping[str, Any], limits: Mapping[str, float]) -> dict[s
 
     Examples
     --------
-    >>> from mancal.loop.simulation_check import peak_ratios
+    >>> from mancal.synthesis.simulation_check import peak_ratios
     >>> peak_ratios({"max_abs_input": [0.5, 1.17]}, {"current": 1.17})
     {'current': 1.0}
     >>> peak_ratios({"error": "diverged"}, {"current": 1.17})
