@@ -38,6 +38,7 @@ from typing import Any, Sequence
 import numpy as np
 
 from mancal.errors import ArgumentError, ParameterError
+from mancal.nlp.lq_engine import AffineGain, LQLoop
 
 __all__ = ["AugmentedPlant", "ControllerParametrization", "augment", "decentralized_p",
            "filtered_pd", "pid", "pd2p", "closed_loop", "augment_plant"]
@@ -96,6 +97,18 @@ class AugmentedPlant:
         W = np.zeros((self.N + self.nk, self.N + self.nk))
         W[: self.N, : self.N] = X
         return W
+
+    def lq_loop(self) -> LQLoop:
+        """The loop data of the LQ engine (:mod:`mancal.nlp.lq_engine`), continuous.
+
+        Examples
+        --------
+        >>> from mancal.loop.augment import augment
+        >>> lp = augment([[-1.0]], [[1.0]], [[1.0]], nk=1).lq_loop()
+        >>> lp.n, lp.m, lp.q, lp.discrete
+        (2, 2, 2, False)
+        """
+        return LQLoop(A=self.Abar, B=self.Bbar, C=self.Cbar, Q=self.Qbar, R=self.Rbar, dt=None)
 
 
 def augment(A: Any, B: Any, C: Any, nk: int, Q: Any = None, R: Any = None) -> AugmentedPlant:
@@ -254,6 +267,17 @@ class ControllerParametrization:
         """
         G = np.asarray(dJ_dK, dtype=float)
         return np.tensordot(self.E, G, axes=([1, 2], [0, 1]))
+
+    def affine_gain(self) -> AffineGain:
+        """The same map ``K(theta)`` as the LQ engine's :class:`mancal.nlp.lq_engine.AffineGain`.
+
+        Examples
+        --------
+        >>> from mancal.loop.augment import filtered_pd
+        >>> filtered_pd(1, 1, tau=0.5).affine_gain().k
+        2
+        """
+        return AffineGain(offset=self.K0, basis=self.E)
 
 
 def _pairing(m: int, q: int, pairing: Sequence[tuple[int, int]] | None) -> list[tuple[int, int]]:

@@ -20,9 +20,13 @@ each ``E_i``: with ``dAcl_i = Bbar E_i Cbar`` and ``dQ_i = Cbar' (E_i' Rbar K + 
 ``H_ij = <2 (Rbar E_i Cbar + Bbar' dP_i) L Cbar' + 2 (Rbar K Cbar + Bbar' P) dL_i Cbar', E_j>``
 (two Lyapunov solves per parameter, with the Schur form of ``Acl`` reusable).
 
-Both Lyapunov equations are solved by :func:`mancal.linalg.lyapunov.solve_lyapunov`, which
-refuses a non-Hurwitz loop (:class:`mancal.linalg.lyapunov.UnstableError`): an unstable loop
-has no cost, never a finite wrong one.
+Everything is computed by the one LQ engine (:class:`mancal.nlp.lq_engine.LQEngine`) on the
+augmented plant's loop data, with its ``"refined"`` solver
+(:func:`mancal.linalg.lyapunov.solve_lyapunov`: compensated refinement and a residual check,
+for the unscaled stiff realistic loop); the Hessian is the engine's forward-sensitivity form
+(one solve per parameter and the Gramian). A non-Hurwitz loop is refused
+(:class:`mancal.linalg.lyapunov.UnstableError`): an unstable loop has no cost, never a finite
+wrong one.
 
 Examples
 --------
@@ -42,10 +46,13 @@ from typing import Any
 import numpy as np
 
 from mancal.errors import ArgumentError
-from mancal.linalg.lyapunov import solve_lyapunov
-from mancal.loop.augment import AugmentedPlant, ControllerParametrization, closed_loop
+from mancal.linalg.lyapunov import UnstableError
+from mancal.loop.augment import AugmentedPlant, ControllerParametrization
+from mancal.nlp.lq_engine import AffineGain, LQEngine, LQPoint
 
-__all__ = ["LoopCost", "loop_cost", "parametrized_cost", "parametrized_hessian"]
+__all__ = ["LoopCost", "loop_cost", "parametrized_cost", "parametrized_hessian", "continuous_engine"]
+
+_NAME = "closed loop Abar + Bbar K Cbar"
 
 
 @dataclass(frozen=True)
@@ -73,6 +80,56 @@ class LoopCost:
     grad_K: np.ndarray = field(repr=False)
     Acl: np.ndarray = field(repr=False)
     grad_theta: np.ndarray | None = field(default=None, repr=False)
+
+
+def continuous_engine(aug: AugmentedPlant, gain: AffineGain) -> LQEngine:
+    """The LQ engine of the continuous augmented loop under ``gain`` (refined Lyapunov solves).
+
+    Parameters
+    ----------
+    aug : AugmentedPlant
+    gain : AffineGain
+        ``K(theta)`` of shape ``aug.K_shape``.
+
+    Returns
+    -------
+    LQEngine
+
+    Examples
+    --------
+    >>> from mancal.loop.augment import augment, decentralized_p
+    >>> from mancal.loop.cost import continuous_engine
+    >>> aug = augment([[-1.0]], [[1.0]], [[1.0]], nk=0, Q=[[1.0]], R=[[1.0]])
+    >>> eng = continuous_engine(aug, decentralized_p(1, 1).affine_gain())
+    >>> eng.cost(eng.point([-1.0]), [[1.0]])
+    0.5
+    """
+    return LQEngine(aug.lq_loop(), gain, solver="refined", name=_NAME)
+
+
+def _stable_point(engine: LQEngine, theta: Any, W: Any) -> tuple[LQPoint, np.ndarray]:
+    """The engine's point at ``theta`` and the checked ``W``; refuses a non-Hurwitz loop."""
+    n = engine.loop.n
+    W = np.asarray(W, dtype=float)
+    if W.shape != (n, n):
+        raise ArgumentError(f"W must have shape {(n, n)}, got {W.shape}")
+    pt = engine.point(theta)
+    if not pt.stable:
+        raise UnstableError(f"{_NAME} is not Hurwitz, so the Lyapunov equation has no "
+                            f"meaningful (positive semidefinite) solution", pt.eigenvalues)
+    return pt, W
+
+
+def _check_fit(aug: AugmentedPlant, par: ControllerParametrization) -> None:
+    if (par.m, par.q, par.nk) != (aug.m, aug.q, aug.nk):
+        raise ArgumentError(f"parametrization (m, q, nk) = {(par.m, par.q, par.nk)} does not fit the augmented "
+                            f"plant's {(aug.m, aug.q, aug.nk)}")
+
+
+def _theta(par: ControllerParametrization, theta: Any) -> np.ndarray:
+    """``theta`` as a vector, its length checked against the parameter names."""
+    par.K(theta)
+    return np.asarray(theta, dtype=float).reshape(-1)
 
 
 def loop_cost(aug: AugmentedPlant, K: Any, W: Any, *, gradient: bool = True) -> LoopCost:
@@ -107,22 +164,16 @@ def loop_cost(aug: AugmentedPlant, K: Any, W: Any, *, gradient: bool = True) -> 
     (0.5, [[-0.25]])
     """
     K = np.asarray(K, dtype=float)
-    Acl = closed_loop(aug, K)
-    W = np.asarray(W, dtype=float)
-    if W.shape != Acl.shape:
-        raise ArgumentError(f"W must have shape {Acl.shape}, got {W.shape}")
-    KC = K @ aug.Cbar
-    Qcl = aug.Qbar + KC.T @ aug.Rbar @ KC
-    Qcl = 0.5 * (Qcl + Qcl.T)
-    name = "closed loop Abar + Bbar K Cbar"
-    P = solve_lyapunov(Acl, Qcl, transpose=True, name=name)
-    J = float(np.sum(P * W))
+    if K.shape != aug.K_shape:
+        raise ArgumentError(f"K must have shape {aug.K_shape}, got {K.shape}")
+    engine = continuous_engine(aug, AffineGain(offset=K, basis=np.zeros((0,) + K.shape)))
+    pt, W = _stable_point(engine, np.zeros(0), W)
+    J = engine.cost(pt, W)
     if not gradient:
         nan = np.full(K.shape, np.nan)
-        return LoopCost(J=J, P=P, L=np.full(P.shape, np.nan), grad_K=nan, Acl=Acl)
-    L = solve_lyapunov(Acl, 0.5 * (W + W.T), name=name)
-    G = 2.0 * (aug.Rbar @ KC + aug.Bbar.T @ P) @ L @ aug.Cbar.T
-    return LoopCost(J=J, P=P, L=L, grad_K=G, Acl=Acl)
+        return LoopCost(J=J, P=pt.P, L=np.full(pt.Acl.shape, np.nan), grad_K=nan, Acl=pt.Acl)
+    L = engine.adjoint(pt, W)
+    return LoopCost(J=J, P=pt.P, L=L, grad_K=engine.gain_gradient(pt, L), Acl=pt.Acl)
 
 
 def parametrized_cost(aug: AugmentedPlant, par: ControllerParametrization, theta: Any, W: Any) -> LoopCost:
@@ -138,11 +189,12 @@ def parametrized_cost(aug: AugmentedPlant, par: ControllerParametrization, theta
     >>> np.round(res.grad_theta, 6).tolist()
     [-0.25]
     """
-    if (par.m, par.q, par.nk) != (aug.m, aug.q, aug.nk):
-        raise ArgumentError(f"parametrization (m, q, nk) = {(par.m, par.q, par.nk)} does not fit the augmented "
-                            f"plant's {(aug.m, aug.q, aug.nk)}")
-    res = loop_cost(aug, par.K(theta), W)
-    return LoopCost(J=res.J, P=res.P, L=res.L, grad_K=res.grad_K, Acl=res.Acl, grad_theta=par.gradient(res.grad_K))
+    _check_fit(aug, par)
+    engine = continuous_engine(aug, par.affine_gain())
+    pt, W = _stable_point(engine, _theta(par, theta), W)
+    L = engine.adjoint(pt, W)
+    return LoopCost(J=engine.cost(pt, W), P=pt.P, L=L, grad_K=engine.gain_gradient(pt, L), Acl=pt.Acl,
+                    grad_theta=engine.gradient(pt, L))
 
 
 def parametrized_hessian(aug: AugmentedPlant, par: ControllerParametrization, theta: Any, W: Any) -> np.ndarray:
@@ -162,21 +214,7 @@ def parametrized_hessian(aug: AugmentedPlant, par: ControllerParametrization, th
     >>> np.round(parametrized_hessian(aug, decentralized_p(1, 1), [-1.0], [[1.0]]), 6).tolist()
     [[0.25]]
     """
-    res = parametrized_cost(aug, par, theta, W)
-    K = par.K(theta)
-    Acl, P, L = res.Acl, res.P, res.L
-    C, B, Rb = aug.Cbar, aug.Bbar, aug.Rbar
-    name = "closed loop Abar + Bbar K Cbar"
-    M = Rb @ K @ C + B.T @ P
-    H = np.zeros((par.size, par.size))
-    for i in range(par.size):
-        Ei = par.E[i]
-        dA = B @ Ei @ C
-        dQ = C.T @ (Ei.T @ Rb @ K + K.T @ Rb @ Ei) @ C
-        rhsP = dA.T @ P + P @ dA + dQ
-        dP = solve_lyapunov(Acl, 0.5 * (rhsP + rhsP.T), transpose=True, name=name)
-        rhsL = dA @ L + L @ dA.T
-        dL = solve_lyapunov(Acl, 0.5 * (rhsL + rhsL.T), name=name)
-        dG = 2.0 * (Rb @ Ei @ C + B.T @ dP) @ L @ C.T + 2.0 * M @ dL @ C.T
-        H[i] = par.gradient(dG)
-    return 0.5 * (H + H.T)
+    _check_fit(aug, par)
+    engine = continuous_engine(aug, par.affine_gain())
+    pt, W = _stable_point(engine, _theta(par, theta), W)
+    return engine.hessian(pt, engine.adjoint(pt, W))
