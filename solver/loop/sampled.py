@@ -39,10 +39,11 @@ from mancal.errors import ArgumentError, NumericalError
 from mancal.linalg.stein import solve_stein, stein_doubling
 from mancal.loop.augment import ControllerParametrization
 from mancal.loop.elements import DigitalSpec
+from mancal.nlp.lq_engine import AffineGain, LQEngine, LQLoop, LQPoint
 
 __all__ = ["zoh", "van_loan", "SampledPlant", "sampled_plant", "DiscreteAugmented", "discrete_augment",
            "discretize_parametrization", "discrete_cost", "spectral_radius", "is_schur",
-           "DiscreteLoopCost", "discrete_hessian"]
+           "DiscreteLoopCost", "discrete_hessian", "sampled_engine"]
 
 
 def _ts(Ts: float) -> float:
@@ -243,7 +244,8 @@ def sampled_plant(plant: Any, digital: DigitalSpec | None = None) -> SampledPlan
 class DiscreteAugmented:
     """The sampled plant augmented with a discrete controller of order ``nk`` (SOF form).
 
-    Stage cost ``xbar' Qbar xbar + 2 xbar' Sbar ubar + ubar' Rbar ubar``.
+    Stage cost ``xbar' Qbar xbar + 2 xbar' Sbar ubar + ubar' Rbar ubar``; ``Ts`` the sampling
+    period (s).
     """
 
     Abar: np.ndarray = field(repr=False)
@@ -256,11 +258,33 @@ class DiscreteAugmented:
     m: int
     q: int
     nk: int
+    Ts: float = float("nan")
 
     @property
     def K_shape(self) -> tuple[int, int]:
         """Shape ``(m + nk, q + nk)`` of ``K``."""
         return (self.m + self.nk, self.q + self.nk)
+
+    def lq_loop(self) -> LQLoop:
+        """The loop data of the LQ engine (:mod:`mancal.nlp.lq_engine`), sampled with ``dt = Ts``.
+
+        Raises
+        ------
+        ArgumentError
+            The container carries no sampling period.
+
+        Examples
+        --------
+        >>> import mancal
+        >>> from mancal.loop.plant import realistic_plant
+        >>> from mancal.loop.sampled import sampled_plant, discrete_augment
+        >>> lp = discrete_augment(sampled_plant(realistic_plant(mancal.load_system("academic"))), nk=0).lq_loop()
+        >>> lp.dt, lp.discrete
+        (0.0001, True)
+        """
+        if not (np.isfinite(self.Ts) and self.Ts > 0):
+            raise ArgumentError(f"the sampled loop needs its sampling period Ts (s) > 0, got {self.Ts!r}")
+        return LQLoop(A=self.Abar, B=self.Bbar, C=self.Cbar, Q=self.Qbar, R=self.Rbar, S=self.Sbar, dt=self.Ts)
 
     def closed_loop(self, K: Any) -> np.ndarray:
         """``Phi = Abar + Bbar K Cbar``.
@@ -331,7 +355,7 @@ def discrete_augment(sp: SampledPlant, nk: int) -> DiscreteAugmented:
     Rbar = np.zeros((m + nk, m + nk))
     Rbar[:m, :m] = sp.Gv.T @ sp.Wd @ sp.Gv
     return DiscreteAugmented(Abar=Abar, Bbar=Bbar, Cbar=Cbar, Qbar=0.5 * (Qbar + Qbar.T), Sbar=Sbar,
-                             Rbar=0.5 * (Rbar + Rbar.T), Nd=Nd, m=m, q=q, nk=nk)
+                             Rbar=0.5 * (Rbar + Rbar.T), Nd=Nd, m=m, q=q, nk=nk, Ts=sp.Ts)
 
 
 def discretize_parametrization(par: ControllerParametrization, Ts: float,
@@ -446,6 +470,45 @@ def _stein_doubling(Phi: np.ndarray, Q: np.ndarray) -> np.ndarray:
     return stein_doubling(Phi, Q)
 
 
+def sampled_engine(da: DiscreteAugmented, gain: AffineGain) -> LQEngine:
+    """The LQ engine of the sampled augmented loop under ``gain`` (Stein solves).
+
+    Parameters
+    ----------
+    da : DiscreteAugmented
+    gain : AffineGain
+        ``K(theta)`` of shape ``da.K_shape``.
+
+    Returns
+    -------
+    LQEngine
+
+    Examples
+    --------
+    >>> import mancal, numpy as np
+    >>> from mancal.loop.plant import realistic_plant
+    >>> from mancal.loop.augment import decentralized_p
+    >>> from mancal.loop.sampled import sampled_plant, discrete_augment, sampled_engine
+    >>> da = discrete_augment(sampled_plant(realistic_plant(mancal.load_system("academic"))), nk=0)
+    >>> sampled_engine(da, decentralized_p(2, 2, tied=True).affine_gain()).k
+    1
+    """
+    return LQEngine(da.lq_loop(), gain, name="sampled closed loop Abar + Bbar K Cbar")
+
+
+def _stable_point(engine: LQEngine, theta: np.ndarray, W: Any) -> tuple[LQPoint, np.ndarray]:
+    """The engine's point and the checked ``W``; refuses a loop that is not Schur-stable."""
+    n = engine.loop.n
+    W = np.asarray(W, dtype=float)
+    if W.shape != (n, n):
+        raise ArgumentError(f"W must have shape {(n, n)}, got {W.shape}")
+    pt = engine.point(theta)
+    if not pt.stable:
+        raise NumericalError(f"the sampled closed loop is not Schur-stable (spectral radius {pt.stability:.6g}); "
+                             "it has no cost")
+    return pt, W
+
+
 def discrete_cost(da: DiscreteAugmented, K: Any, W: Any) -> DiscreteLoopCost:
     """``J = tr(P W)`` of the sampled loop with gain ``K`` and ``dJ/dK``.
 
@@ -475,31 +538,25 @@ def discrete_cost(da: DiscreteAugmented, K: Any, W: Any) -> DiscreteLoopCost:
     (True, 0.983)
     """
     K = np.asarray(K, dtype=float)
-    Phi = da.closed_loop(K)
-    W = np.asarray(W, dtype=float)
-    if W.shape != Phi.shape:
-        raise ArgumentError(f"W must have shape {Phi.shape}, got {W.shape}")
-    rho = spectral_radius(Phi)
-    if not rho < 1.0:
-        raise NumericalError(f"the sampled closed loop is not Schur-stable (spectral radius {rho:.6g}); it has no cost")
-    KC = K @ da.Cbar
-    Qcl = da.Qbar + da.Sbar @ KC + KC.T @ da.Sbar.T + KC.T @ da.Rbar @ KC
-    Qcl = 0.5 * (Qcl + Qcl.T)
-    P = solve_stein(Phi.T, Qcl, "the cost")
-    L = solve_stein(Phi, 0.5 * (W + W.T), "the Gramian")
-    G = 2.0 * (da.Rbar @ KC + da.Sbar.T + da.Bbar.T @ P @ Phi) @ L @ da.Cbar.T
-    return DiscreteLoopCost(J=float(np.sum(P * W)), P=P, L=L, grad_K=G, Phi=Phi, rho=rho)
+    if K.shape != da.K_shape:
+        raise ArgumentError(f"K must have shape {da.K_shape}, got {K.shape}")
+    engine = sampled_engine(da, AffineGain(offset=K, basis=np.zeros((0,) + K.shape)))
+    pt, W = _stable_point(engine, np.zeros(0), W)
+    L = engine.adjoint(pt, W)
+    return DiscreteLoopCost(J=engine.cost(pt, W), P=pt.P, L=L, grad_K=engine.gain_gradient(pt, L), Phi=pt.Acl,
+                            rho=pt.stability)
 
 
 def discrete_hessian(da: DiscreteAugmented, par: ControllerParametrization, theta: Any, W: Any) -> np.ndarray:
     """The exact Hessian ``d^2 J / dtheta^2``, shape (p, p), of the sampled loop's cost.
 
-    With ``dPhi_i = Bbar E_i Cbar``, ``dQ_i`` the derivative of ``Qcl`` along ``E_i``::
+    With ``dPhi_i = Bbar E_i Cbar``, ``dQ_i`` the derivative of ``Qcl`` along ``E_i`` and the
+    forward sensitivities ``dP_i = Phi' dP_i Phi + dPhi_i' P Phi + Phi' P dPhi_i + dQ_i``::
 
-        dP_i = Phi' dP_i Phi + dPhi_i' P Phi + Phi' P dPhi_i + dQ_i
-        dL_i = Phi dL_i Phi' + dPhi_i L Phi' + Phi L dPhi_i'
-        H_ij = <2 (Rbar E_i Cbar + Bbar' dP_i Phi + Bbar' P dPhi_i) L Cbar'
-                + 2 (Rbar K Cbar + Sbar' + Bbar' P Phi) dL_i Cbar', E_j>
+        H_ij = 2 tr(dP_j dPhi_i L Phi') + 2 tr(dP_i dPhi_j L Phi')
+               + 2 tr(E_i' Rbar E_j Cbar L Cbar') + 2 tr(dPhi_i' P dPhi_j L)
+
+    (:meth:`mancal.nlp.lq_engine.LQEngine.hessian`: one Stein solve per parameter and the Gramian).
 
     Examples
     --------
@@ -514,22 +571,7 @@ def discrete_hessian(da: DiscreteAugmented, par: ControllerParametrization, thet
     >>> H.shape, bool(np.all(np.linalg.eigvalsh(H) > 0))
     ((2, 2), True)
     """
-    K = par.K(theta)
-    res = discrete_cost(da, K, W)
-    Phi, P, L = res.Phi, res.P, res.L
-    C, B, Rb, Sb = da.Cbar, da.Bbar, da.Rbar, da.Sbar
-    KC = K @ C
-    M = Rb @ KC + Sb.T + B.T @ P @ Phi
-    H = np.zeros((par.size, par.size))
-    for i in range(par.size):
-        Ei = par.E[i]
-        EC = Ei @ C
-        dPhi = B @ EC
-        dQ = Sb @ EC + EC.T @ Sb.T + EC.T @ Rb @ KC + KC.T @ Rb @ EC
-        rhsP = dPhi.T @ P @ Phi + Phi.T @ P @ dPhi + dQ
-        dP = solve_stein(Phi.T, 0.5 * (rhsP + rhsP.T), "the cost derivative")
-        rhsL = dPhi @ L @ Phi.T + Phi @ L @ dPhi.T
-        dL = solve_stein(Phi, 0.5 * (rhsL + rhsL.T), "the Gramian derivative")
-        dG = 2.0 * (Rb @ EC + B.T @ dP @ Phi + B.T @ P @ dPhi) @ L @ C.T + 2.0 * M @ dL @ C.T
-        H[i] = par.gradient(dG)
-    return 0.5 * (H + H.T)
+    par.K(theta)        # checks the length of theta against the parameter names
+    engine = sampled_engine(da, par.affine_gain())
+    pt, W = _stable_point(engine, np.asarray(theta, dtype=float).reshape(-1), W)
+    return engine.hessian(pt, engine.adjoint(pt, W))
