@@ -1,6 +1,8 @@
 """The loop's cost matrix ``P(theta)`` with exact first and contracted second derivatives in the
 controller's parameters: the forward-sensitivity Lyapunov solves the constrained design
-(:mod:`mancal.loop.constrained`, section *Derivatives*) is built on.
+(:mod:`mancal.loop.constrained`, section *Derivatives*) is built on, all done by the one LQ
+engine (:class:`mancal.nlp.lq_engine.LQEngine`: ``dP_i`` are its sensitivities, the Hessian of
+``tr(P Y)`` its forward-sensitivity Hessian for the weight ``Y``).
 
 Examples
 --------
@@ -17,28 +19,12 @@ from typing import Any
 import numpy as np
 
 from mancal.errors import ArgumentError, NumericalError
-from mancal.linalg.lyapunov import solve_lyapunov
-from mancal.linalg.stein import solve_stein
 from mancal.loop.augment import AugmentedPlant, ControllerParametrization
-from mancal.loop.sampled import DiscreteAugmented, spectral_radius
+from mancal.loop.cost import continuous_engine
+from mancal.loop.sampled import DiscreteAugmented, sampled_engine
+from mancal.nlp.lq_engine import sym
 
 __all__ = ["LoopDerivatives", "sym"]
-
-_NAME = "closed loop Abar + Bbar K Cbar"
-
-
-def sym(X: np.ndarray) -> np.ndarray:
-    """The symmetric part ``(X + X') / 2`` (Lyapunov right-hand sides and Hessians are symmetric
-    up to rounding; the solvers and eigenvalue routines want them exactly so).
-
-    Examples
-    --------
-    >>> import numpy as np
-    >>> from mancal.loop.loop_derivatives import sym
-    >>> sym(np.array([[0.0, 2.0], [0.0, 0.0]])).tolist()
-    [[0.0, 1.0], [1.0, 0.0]]
-    """
-    return 0.5 * (X + X.T)
 
 
 class LoopDerivatives:
@@ -84,49 +70,35 @@ class LoopDerivatives:
             raise ArgumentError(f"parametrization (m, q, nk) = {(par.m, par.q, par.nk)} does not fit the loop's "
                                 f"{(loop.m, loop.q, loop.nk)}")
         self.theta = np.asarray(theta, dtype=float).reshape(-1)
-        K = par.K(self.theta)
-        self.K = K
-        B, C, Rb = loop.Bbar, loop.Cbar, loop.Rbar
-        A = loop.Abar + B @ K @ C
-        self.Acl = A
-        if not np.all(np.isfinite(A)):
+        self.K = par.K(self.theta)
+        gain = par.affine_gain()
+        self.engine = sampled_engine(loop, gain) if self.discrete else continuous_engine(loop, gain)
+        pt = self.engine.point(self.theta)
+        self.point = pt
+        self.Acl = pt.Acl
+        self.stability = pt.stability
+        if not np.all(np.isfinite(pt.Acl)):
             raise NumericalError("the closed loop has non-finite entries")
-        if self.discrete:
-            r = spectral_radius(A)
-            if not r < 1.0:
-                raise NumericalError(f"the sampled closed loop is not Schur-stable (spectral radius {r:.6g})")
-            self.stability = r
-        else:
-            a = float(np.max(np.linalg.eigvals(A).real))
-            if not a < 0.0:
-                raise NumericalError(f"the closed loop is not Hurwitz (spectral abscissa {a:.6g} 1/s)")
-            self.stability = a
-        KC = K @ C
-        Qcl = loop.Qbar + KC.T @ Rb @ KC
-        if self.discrete:
-            S = loop.Sbar
-            Qcl = Qcl + S @ KC + KC.T @ S.T
-        self.P = self._solve_cost(sym(Qcl))
-        self.EC = [Ei @ C for Ei in par.E]
-        self.dA = [B @ ec for ec in self.EC]
-        self.dP = []
-        for ec, dA in zip(self.EC, self.dA):
-            dQ = ec.T @ Rb @ KC + KC.T @ Rb @ ec
+        if not pt.stable:
             if self.discrete:
-                dQ = dQ + S @ ec + ec.T @ S.T
-                rhs = dA.T @ self.P @ A + A.T @ self.P @ dA + dQ
-            else:
-                rhs = dA.T @ self.P + self.P @ dA + dQ
-            self.dP.append(self._solve_cost(sym(rhs)))
+                raise NumericalError(f"the sampled closed loop is not Schur-stable (spectral radius {pt.stability:.6g})")
+            raise NumericalError(f"the closed loop is not Hurwitz (spectral abscissa {pt.stability:.6g} 1/s)")
+        self.P = pt.P
+        self._dPh = self.engine.sensitivities(pt)
+        self.dP = [pt.to_problem(X) for X in self._dPh]
         self._chol: np.ndarray | None = None
 
-    # -- Lyapunov solves -------------------------------------------------------------------
-    def _solve_cost(self, M: np.ndarray) -> np.ndarray:
-        """``X`` with ``Acl' X + X Acl + M = 0`` (or ``X = Phi' X Phi + M``)."""
-        if self.discrete:
-            return solve_stein(self.Acl.T, M, "the cost")
-        return solve_lyapunov(self.Acl, M, transpose=True, name=_NAME)
+    @property
+    def EC(self) -> list[np.ndarray]:
+        """The parameter directions ``E_i Cbar``, each shape (m + nk, nbar)."""
+        return list(self.engine.D)
 
+    @property
+    def dA(self) -> list[np.ndarray]:
+        """The closed-loop directions ``Bbar E_i Cbar``, each shape (nbar, nbar)."""
+        return [self.loop.Bbar @ D for D in self.engine.D]
+
+    # -- Lyapunov solves -------------------------------------------------------------------
     def gramian(self, Y: Any) -> np.ndarray:
         """``L_Y`` with ``Acl L + L Acl' + Y = 0`` (or ``L = Phi L Phi' + Y``).
 
@@ -139,10 +111,8 @@ class LoopDerivatives:
         >>> LoopDerivatives(aug, decentralized_p(1, 1), [-1.0]).gramian([[4.0]]).tolist()
         [[1.0]]
         """
-        Y = sym(np.asarray(Y, dtype=float))
-        if self.discrete:
-            return solve_stein(self.Acl, Y, "the Gramian")
-        return solve_lyapunov(self.Acl, Y, name=_NAME)
+        pt = self.point
+        return pt.to_problem(self.engine.adjoint(pt, np.asarray(Y, dtype=float)))
 
     # -- tr(P Y) and its derivatives -------------------------------------------------------
     def trace_gradient(self, Y: Any) -> np.ndarray:
@@ -172,27 +142,9 @@ class LoopDerivatives:
         >>> np.round(LoopDerivatives(aug, decentralized_p(1, 1), [-1.0]).trace_hessian([[1.0]]), 6).tolist()
         [[0.25]]
         """
-        if L is None:
-            L = self.gramian(Y)
-        Rb = self.loop.Rbar
-        p = len(self.dP)
-        if self.discrete:
-            G = [dA @ L @ self.Acl.T for dA in self.dA]
-        else:
-            G = [dA @ L for dA in self.dA]
-        # T[i, j] = tr(dP_j G_i)
-        T = np.array([[float(np.sum(self.dP[j] * G[i].T)) for j in range(p)] for i in range(p)])
-        H = 2.0 * (T + T.T)
-        for i in range(p):
-            ri = Rb @ self.EC[i] @ L
-            for j in range(i, p):
-                v = 2.0 * float(np.sum(self.EC[j] * ri))          # 2 tr(EC_i' R EC_j L)
-                if self.discrete:
-                    v += 2.0 * float(np.sum((self.dA[i].T @ self.P @ self.dA[j]) * L.T))
-                H[i, j] += v
-                if j != i:
-                    H[j, i] += v
-        return sym(H)
+        pt = self.point
+        Lh = self.engine.adjoint(pt, np.asarray(Y, dtype=float)) if L is None else pt.to_frame(L)
+        return self.engine.hessian(pt, Lh, self._dPh)
 
     # -- P^-1 -----------------------------------------------------------------------------
     def P_solve(self, v: np.ndarray) -> np.ndarray:
