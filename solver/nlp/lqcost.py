@@ -12,11 +12,15 @@ along a direction ``D = sum_l v_l E_l``, with ``dA = B D``,
     A_F dL + dL A_F' + dA L + L dA' = 0,
     d(dJ/dF) = 2 (R D + B' dP) L + 2 (R F + B' P) dL,      (H v)_k = <d(dJ/dF), E_k>,
 
-two more Lyapunov solves per direction. All solves at one ``theta`` share a single real Schur
-form ``A_F = U T U'`` and are done *in the Schur basis* (``P = U P^ U'`` etc.; traces and
-inner products are invariant under the orthogonal change), so each solve is one
-quasi-triangular Sylvester solve (LAPACK ``dtrsyl``) and no back-transformation is needed.
-The Schur form also gives the closed-loop eigenvalues, hence the stability test, for free.
+two more Lyapunov solves per direction; the full Hessian comes from the forward sensitivities
+``dP_k`` (``k + 1`` solves). All of it is the one LQ engine
+(:class:`mancal.nlp.lq_engine.LQEngine`, state feedback ``C = I``, continuous, ``"schur"``
+solver): the solves at one ``theta`` share a single real Schur form ``A_F = U T U'`` and are
+done *in the Schur basis* (``P = U P^ U'`` etc.; traces and inner products are invariant under
+the orthogonal change), so each solve is one quasi-triangular Sylvester solve (LAPACK
+``dtrsyl``) and no back-transformation is needed. The Schur form also gives the closed-loop
+eigenvalues, hence the stability test, for free. This module keeps the problem container, the
+:class:`Evaluation` record and the scaling.
 
 :func:`scale_problem` rescales time, states and inputs so that the prototype's ``1e5 s^-2``
 stiffnesses do not ruin the conditioning; the parameters keep their physical meaning up to a
@@ -29,11 +33,11 @@ from typing import Any
 
 import numpy as np
 import scipy.linalg as sla
-from scipy.linalg.lapack import dtrsyl
+
 from mancal.errors import ArgumentError
 from mancal.linalg.lyapunov import compensated_lyapunov_residual
 from mancal.linalg.second_order import second_order_blocks
-from mancal.linalg.stability import abscissa_is_hurwitz
+from mancal.nlp.lq_engine import AffineGain, LQEngine, LQLoop, LQPoint, schur_lyapunov_solve
 
 _EPS = float(np.finfo(float).eps)
 
@@ -97,6 +101,23 @@ class LQProblem:
         """The same problem for ``A - s I`` (used by the stabilization phase)."""
         return replace(self, A=self.A - s * np.eye(self.n))
 
+    def engine(self) -> LQEngine:
+        """The LQ engine of this problem: state feedback, continuous, Schur-basis solves.
+
+        Examples
+        --------
+        >>> import numpy as np
+        >>> from mancal.nlp.lqcost import LQProblem
+        >>> pb = LQProblem(A=np.array([[-1.0]]), B=np.eye(1), Q=np.eye(1), R=np.eye(1), W=np.eye(1),
+        ...                basis=np.ones((1, 1, 1)), offset=np.zeros((1, 1)))
+        >>> eng = pb.engine()
+        >>> eng.cost(eng.point([-1.0]), pb.W)
+        0.5
+        """
+        return LQEngine(LQLoop(A=self.A, B=self.B, C=None, Q=self.Q, R=self.R),
+                        AffineGain(offset=self.offset, basis=self.basis), solver="schur",
+                        name="closed loop A + B F")
+
 
 @dataclass(frozen=True)
 class Evaluation:
@@ -136,6 +157,7 @@ class Evaluation:
     Ph: Any = field(default=None, repr=False)
     Lh: Any = field(default=None, repr=False)
     Nh: Any = field(default=None, repr=False)
+    point: LQPoint | None = field(default=None, repr=False)
 
     def P(self) -> np.ndarray:
         """The Lyapunov solution ``P`` in the problem's coordinates, shape (n, n)."""
@@ -146,67 +168,9 @@ class Evaluation:
         return self.U @ self.Lh @ self.U.T
 
 
-def _schur_eigenvalues(T: np.ndarray) -> np.ndarray:
-    """Eigenvalues of a standardized real quasi-triangular Schur factor."""
-    n = T.shape[0]
-    ev = np.empty(n, dtype=complex)
-    i = 0
-    while i < n:
-        if i + 1 < n and T[i + 1, i] != 0.0:
-            a, b, c, d = T[i, i], T[i, i + 1], T[i + 1, i], T[i + 1, i + 1]
-            tr, det = 0.5 * (a + d), a * d - b * c
-            disc = complex(tr * tr - det) ** 0.5
-            ev[i], ev[i + 1] = tr + disc, tr - disc
-            i += 2
-        else:
-            ev[i] = T[i, i]
-            i += 1
-    return ev
-
-
 def closed_loop_eigenvalues(A: np.ndarray, B: np.ndarray, F: np.ndarray) -> np.ndarray:
     """Eigenvalues of ``A + B F``."""
     return np.linalg.eigvals(A + B @ F)
-
-
-def schur_lyapunov_solve(T: np.ndarray, C: np.ndarray, transpose_first: bool) -> np.ndarray:
-    """Solve a Lyapunov equation in the Schur basis of the closed loop.
-
-    Solves ``T' X + X T = C`` (``transpose_first``) or ``T X + X T' = C`` for a real
-    quasi-triangular Schur factor ``T`` (LAPACK ``dtrsyl``, ``O(n^3)`` with no
-    factorization), and symmetrizes the result.
-
-    Parameters
-    ----------
-    T : ndarray, shape (n, n)
-        Real Schur factor of a Hurwitz matrix (``A_F = U T U'``).
-    C : ndarray, shape (n, n)
-        Symmetric right-hand side.
-    transpose_first : bool
-        ``True`` for the observability form ``T' X + X T = C`` (``P``), ``False`` for the
-        controllability form ``T X + X T' = C`` (``L``).
-
-    Returns
-    -------
-    ndarray, shape (n, n)
-        The symmetric solution ``X``.
-
-    Examples
-    --------
-    >>> T = np.array([[-1.0, 2.0], [0.0, -3.0]])
-    >>> X = schur_lyapunov_solve(T, -np.eye(2), transpose_first=True)
-    >>> bool(np.allclose(T.T @ X + X @ T, -np.eye(2)))
-    True
-    """
-    if transpose_first:
-        X, scale, info = dtrsyl(T, T, C, trana="T", tranb="N")
-    else:
-        X, scale, info = dtrsyl(T, T, C, trana="N", tranb="T")
-    if info < 0:
-        raise RuntimeError(f"dtrsyl: illegal argument {-info}")
-    if scale != 1.0:
-        X = X / scale
-    return 0.5 * (X + X.T)
 
 
 def evaluate(problem: LQProblem, theta: np.ndarray, order: int = 0) -> Evaluation:
@@ -225,83 +189,59 @@ def evaluate(problem: LQProblem, theta: np.ndarray, order: int = 0) -> Evaluatio
     Evaluation
     """
     theta = np.asarray(theta, dtype=float)
-    F = problem.gain(theta)
-    AF = problem.A + problem.B @ F
-    if not np.all(np.isfinite(AF)):
-        ev = np.full(problem.n, np.nan + 0j)
-        return Evaluation(theta, F, ev, float("inf"), False, float("inf"))
-    T, U = sla.schur(AF, output="real")
-    ev = _schur_eigenvalues(T)
-    abscissa = float(np.max(np.diag(T)))  # the real parts of a standardized real Schur form
-    if not abscissa_is_hurwitz(abscissa, AF):
-        return Evaluation(theta, F, ev, abscissa, False, float("inf"), T=T, U=U)
-    Bh = U.T @ problem.B
-    Fh = F @ U
-    Kh = U.T @ problem.Q @ U + Fh.T @ problem.R @ Fh
-    Ph = schur_lyapunov_solve(T, -Kh, transpose_first=True)
-    W = problem.W
-    J = float(np.sum(Ph * (U.T @ W @ U)))
-    if not np.isfinite(J):
-        return Evaluation(theta, F, ev, abscissa, False, float("inf"), T=T, U=U)
-    e = Evaluation(theta, F, ev, abscissa, True, J, T=T, U=U, Bh=Bh, Fh=Fh, Ph=Ph)
+    engine = problem.engine()
+    pt = engine.point(theta)
+    if not np.all(np.isfinite(pt.Acl)):
+        return Evaluation(theta, pt.F, pt.eigenvalues, float("inf"), False, float("inf"), point=pt)
+    J = engine.cost(pt, problem.W)
+    if not (pt.stable and np.isfinite(J)):
+        return Evaluation(theta, pt.F, pt.eigenvalues, pt.stability, False, float("inf"), T=pt.T, U=pt.U,
+                          point=pt)
+    e = Evaluation(theta, pt.F, pt.eigenvalues, pt.stability, True, J, T=pt.T, U=pt.U, Bh=pt.Bh, Fh=pt.Fh,
+                   Ph=pt.Ph, point=pt)
     return derivatives(problem, e, order) if order > 0 else e
 
 
+def _engine_point(problem: LQProblem, e: Evaluation) -> tuple[LQEngine, LQPoint]:
+    """The engine and its point behind a stable evaluation (recomputed for a hand-made one)."""
+    engine = problem.engine()
+    pt = e.point if e.point is not None else engine.point(e.theta)
+    return engine, pt
+
+
 def derivatives(problem: LQProblem, e: Evaluation, order: int = 2) -> Evaluation:
-    """Add the gradient (``order >= 1``) and Hessian (``order == 2``) to a stable evaluation."""
+    """Add the gradient (``order >= 1``) and Hessian (``order == 2``) to a stable evaluation.
+
+    The gradient costs one Lyapunov solve (the adjoint ``L``), the Hessian ``k`` more (the
+    forward sensitivities, :meth:`mancal.nlp.lq_engine.LQEngine.hessian`).
+    """
     if not e.stable:
         raise ArgumentError("derivatives need a stabilizing gain")
     if order <= 0 or (order == 1 and e.gradient is not None) or (order == 2 and e.hessian is not None):
         return e
-    U, T = e.U, e.T
+    engine, pt = _engine_point(problem, e)
     if e.Lh is None:
-        Wh = U.T @ problem.W @ U
-        Lh = schur_lyapunov_solve(T, -Wh, transpose_first=False)
-        Eh = np.einsum("kmn,nj->kmj", problem.basis, U)
-        Nh = problem.R @ e.Fh + e.Bh.T @ e.Ph
-        G = 2.0 * Nh @ Lh
-        grad = np.einsum("mn,kmn->k", G, Eh)
-        e = replace(e, Lh=Lh, Eh=Eh, Nh=Nh, gradient=grad)
+        Lh = engine.adjoint(pt, problem.W)
+        Nh = engine.multiplier(pt)
+        e = replace(e, Lh=Lh, Eh=pt.Dh, Nh=Nh, gradient=engine.gradient(pt, Lh, Nh), point=pt)
     if order >= 2 and e.hessian is None:
-        H = np.empty((problem.k, problem.k))
-        for l in range(problem.k):
-            H[:, l] = _hessian_direction(problem, e, e.Eh[l])
-        e = replace(e, hessian=0.5 * (H + H.T))
+        e = replace(e, hessian=engine.hessian(pt, e.Lh))
     return e
-
-
-def _hessian_direction(problem: LQProblem, e: Evaluation, Dh: np.ndarray) -> np.ndarray:
-    """``H v`` for the Schur-basis gain direction ``Dh = (sum_l v_l E_l) U``."""
-    R, T, Bh, Fh, Ph, Lh = problem.R, e.T, e.Bh, e.Fh, e.Ph, e.Lh
-    dA = Bh @ Dh
-    RD = R @ Dh
-    S = dA.T @ Ph + Dh.T @ (R @ Fh)
-    dP = schur_lyapunov_solve(T, -(S + S.T), transpose_first=True)
-    S = dA @ Lh
-    dL = schur_lyapunov_solve(T, -(S + S.T), transpose_first=False)
-    dG = 2.0 * (RD + Bh.T @ dP) @ Lh + 2.0 * e.Nh @ dL
-    return np.einsum("mn,kmn->k", dG, e.Eh)
 
 
 def cost_sensitivities(problem: LQProblem, e: Evaluation) -> np.ndarray:
     """``dP/dtheta_k`` in the problem's coordinates, shape (k, n, n) (one solve per parameter)."""
     if not e.stable:
         raise ArgumentError("sensitivities need a stabilizing gain")
-    U, T = e.U, e.T
-    Eh = e.Eh if e.Eh is not None else np.einsum("kmn,nj->kmj", problem.basis, U)
-    RF = problem.R @ e.Fh
-    out = np.empty((problem.k, problem.n, problem.n))
-    for q in range(problem.k):
-        S = (e.Bh @ Eh[q]).T @ e.Ph + Eh[q].T @ RF
-        out[q] = U @ schur_lyapunov_solve(T, -(S + S.T), transpose_first=True) @ U.T
-    return out
+    engine, pt = _engine_point(problem, e)
+    return pt.U @ engine.sensitivities(pt) @ pt.U.T
 
 
 def hessian_vector(problem: LQProblem, e: Evaluation, v: np.ndarray) -> np.ndarray:
     """Hessian-vector product ``H v`` at a stable evaluation (two Lyapunov solves)."""
     e = derivatives(problem, e, 1)
-    Dh = np.tensordot(np.asarray(v, dtype=float), e.Eh, axes=1)
-    return _hessian_direction(problem, e, Dh)
+    engine, pt = _engine_point(problem, e)
+    return engine.hessian_vector(pt, e.Lh, v, e.Nh)
 
 
 def cost_error(problem: LQProblem, e: Evaluation) -> float:
