@@ -1,14 +1,16 @@
 """Unconstrained fixed-order design on the realistic loop: a stabilizing Newton descent.
 
 Minimizes ``J(theta)`` of the continuous (:func:`mancal.loop.cost.parametrized_cost`) or the
-sampled loop (:func:`mancal.loop.sampled.discrete_cost`) with the exact gradient and Hessian.
+sampled loop (:func:`mancal.loop.sampled.discrete_cost`) with the exact gradient and Hessian,
+all from the one LQ engine (:class:`mancal.nlp.lq_engine.LQEngine`; one point per iterate gives
+both the gradient and the Hessian).
 Every iterate is stabilizing: a trial step is accepted only when the loop stays stable and
 the cost decreases enough (Armijo); otherwise it is halved. A step of Newton on a positive
 definite Hessian, else of steepest descent in the metric of the Hessian's absolute
 eigenvalues. At the end the gradient and the Hessian are reported: a small gradient with a
 positive definite Hessian is the second-order sufficient condition of a strict local
-minimum (no constraints are active here -- the constrained NLP with its certificate is
-still to be built, issue 10).
+minimum (no constraints are active here; the constrained design with its certificate is
+:mod:`mancal.loop.constrained`).
 
 Examples
 --------
@@ -32,8 +34,10 @@ import numpy as np
 
 from mancal.errors import ArgumentError, NumericalError
 from mancal.loop.augment import AugmentedPlant, ControllerParametrization
-from mancal.loop.cost import parametrized_cost, parametrized_hessian
-from mancal.loop.sampled import DiscreteAugmented, discrete_cost, discrete_hessian
+from mancal.linalg.lyapunov import UnstableError
+from mancal.loop.cost import continuous_engine, parametrized_cost
+from mancal.loop.sampled import DiscreteAugmented, discrete_cost, sampled_engine
+from mancal.nlp.lq_engine import LQEngine, LQPoint
 
 __all__ = ["LoopDesign", "design_continuous", "design_sampled"]
 
@@ -68,9 +72,37 @@ class LoopDesign:
     names: tuple[str, ...]
 
 
-def _descent(f: Callable[[np.ndarray], float], grad: Callable[[np.ndarray], np.ndarray],
-             hess: Callable[[np.ndarray], np.ndarray], theta0: np.ndarray, names: tuple[str, ...],
-             rtol: float, max_iter: int) -> LoopDesign:
+def _shapes_checked(adapter: Callable[[], Any]) -> None:
+    """Run an adapter once for its argument checks (ArgumentError); an unstable start is left
+    to :func:`_descent`, which reports it as such."""
+    try:
+        adapter()
+    except NumericalError:
+        pass
+
+
+def _engine_functions(engine: LQEngine, W: np.ndarray, refuse: Callable[[LQPoint], None]
+                      ) -> tuple[Callable[[np.ndarray], float], Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]]]:
+    """The cost and the (gradient, Hessian) pair of the engine, one point per call."""
+    def point(theta: np.ndarray) -> LQPoint:
+        pt = engine.point(theta)
+        if not pt.stable:
+            refuse(pt)
+        return pt
+
+    def f(theta: np.ndarray) -> float:
+        return engine.cost(point(theta), W)
+
+    def grad_hess(theta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        pt = point(theta)
+        L = engine.adjoint(pt, W)
+        return engine.gradient(pt, L), engine.hessian(pt, L)
+
+    return f, grad_hess
+
+
+def _descent(f: Callable[[np.ndarray], float], grad_hess: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]],
+             theta0: np.ndarray, names: tuple[str, ...], rtol: float, max_iter: int) -> LoopDesign:
     theta = np.asarray(theta0, dtype=float).reshape(-1).copy()
     try:
         J = f(theta)
@@ -80,8 +112,7 @@ def _descent(f: Callable[[np.ndarray], float], grad: Callable[[np.ndarray], np.n
     converged = False
     it = 0
     for it in range(1, max_iter + 1):
-        g = grad(theta)
-        H = hess(theta)
+        g, H = grad_hess(theta)
         lam, U = np.linalg.eigh(H)
         pd = bool(lam.min() > 1e-12 * abs(lam).max())
         # Newton on a PD Hessian; else the Hessian with its eigenvalues made positive
@@ -104,8 +135,7 @@ def _descent(f: Callable[[np.ndarray], float], grad: Callable[[np.ndarray], np.n
             alpha *= 0.5
         if not accepted:
             break
-    g = grad(theta)
-    H = hess(theta)
+    g, H = grad_hess(theta)
     lam = np.linalg.eigvalsh(H)
     pd = bool(lam.min() > 1e-12 * abs(lam).max())
     return LoopDesign(theta=theta, J=J, J0=J0, gradient=g, hessian=H, hessian_pd=pd, converged=converged,
@@ -131,11 +161,15 @@ def design_continuous(aug: AugmentedPlant, par: ControllerParametrization, theta
     >>> round(float(res.theta[0]), 6), round(1 - 2 ** 0.5, 6)     # the LQR gain
     (-0.414214, -0.414214)
     """
+    theta0 = np.asarray(theta0, dtype=float)
     W = np.asarray(W, dtype=float)
-    return _descent(lambda t: parametrized_cost(aug, par, t, W).J,   # UnstableError is a NumericalError
-                    lambda t: parametrized_cost(aug, par, t, W).grad_theta,
-                    lambda t: parametrized_hessian(aug, par, t, W), np.asarray(theta0, dtype=float),
-                    par.names, rtol, max_iter)
+    _shapes_checked(lambda: parametrized_cost(aug, par, theta0, W))
+
+    def refuse(pt: LQPoint) -> None:
+        raise UnstableError("closed loop Abar + Bbar K Cbar is not Hurwitz", pt.eigenvalues)
+
+    f, grad_hess = _engine_functions(continuous_engine(aug, par.affine_gain()), W, refuse)
+    return _descent(f, grad_hess, theta0, par.names, rtol, max_iter)
 
 
 def design_sampled(da: DiscreteAugmented, par: ControllerParametrization, theta0: Any, W: Any, *,
@@ -157,9 +191,13 @@ def design_sampled(da: DiscreteAugmented, par: ControllerParametrization, theta0
     >>> res.converged, bool(spectral_radius(da.closed_loop(par.K(res.theta))) < 1)
     (True, True)
     """
+    theta0 = np.asarray(theta0, dtype=float)
     W = np.asarray(W, dtype=float)
-    return _descent(lambda t: discrete_cost(da, par.K(t), W).J,
-                    lambda t: par.gradient(discrete_cost(da, par.K(t), W).grad_K),
-                    lambda t: discrete_hessian(da, par, t, W), np.asarray(theta0, dtype=float),
-                    par.names, rtol, max_iter)
+    _shapes_checked(lambda: discrete_cost(da, par.K(theta0), W))
+
+    def refuse(pt: LQPoint) -> None:
+        raise NumericalError(f"the sampled closed loop is not Schur-stable (spectral radius {pt.stability:.6g})")
+
+    f, grad_hess = _engine_functions(sampled_engine(da, par.affine_gain()), W, refuse)
+    return _descent(f, grad_hess, theta0, par.names, rtol, max_iter)
 
