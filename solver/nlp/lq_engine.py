@@ -518,12 +518,12 @@ class LQEngine:
         """
         self._require(pt)
         dP = self.sensitivities(pt) if dP is None else dP
-        dA = np.einsum("nm,kmj->knj", pt.Bh, pt.Dh)
+        dA = pt.Bh @ pt.Dh                              # (k, n, n), stacked matmul: O(k m n^2)
         G = dA @ Lh
         if self.loop.discrete:
             G = G @ pt.T.T
         Tm = np.einsum("jab,iba->ij", dP, G)
-        RDL = np.einsum("mp,kpn,nj->kmj", self.loop.R, pt.Dh, Lh)
+        RDL = (self.loop.R @ pt.Dh) @ Lh
         V = 2.0 * np.einsum("imn,jmn->ij", pt.Dh, RDL)
         if self.loop.discrete:
             V = V + 2.0 * np.einsum("iab,jab->ij", dA, pt.Ph @ dA @ Lh)

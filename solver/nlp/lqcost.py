@@ -29,6 +29,7 @@ per-parameter factor and the cost is invariant up to a known constant.
 from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
+from functools import cached_property
 from typing import Any
 
 import numpy as np
@@ -101,8 +102,10 @@ class LQProblem:
         """The same problem for ``A - s I`` (used by the stabilization phase)."""
         return replace(self, A=self.A - s * np.eye(self.n))
 
+    @cached_property
     def engine(self) -> LQEngine:
-        """The LQ engine of this problem: state feedback, continuous, Schur-basis solves.
+        """The LQ engine of this problem: state feedback, continuous, Schur-basis solves (built
+        once per problem).
 
         Examples
         --------
@@ -110,7 +113,7 @@ class LQProblem:
         >>> from mancal.nlp.lqcost import LQProblem
         >>> pb = LQProblem(A=np.array([[-1.0]]), B=np.eye(1), Q=np.eye(1), R=np.eye(1), W=np.eye(1),
         ...                basis=np.ones((1, 1, 1)), offset=np.zeros((1, 1)))
-        >>> eng = pb.engine()
+        >>> eng = pb.engine
         >>> eng.cost(eng.point([-1.0]), pb.W)
         0.5
         """
@@ -189,7 +192,7 @@ def evaluate(problem: LQProblem, theta: np.ndarray, order: int = 0) -> Evaluatio
     Evaluation
     """
     theta = np.asarray(theta, dtype=float)
-    engine = problem.engine()
+    engine = problem.engine
     pt = engine.point(theta)
     if not np.all(np.isfinite(pt.Acl)):
         return Evaluation(theta, pt.F, pt.eigenvalues, float("inf"), False, float("inf"), point=pt)
@@ -204,7 +207,7 @@ def evaluate(problem: LQProblem, theta: np.ndarray, order: int = 0) -> Evaluatio
 
 def _engine_point(problem: LQProblem, e: Evaluation) -> tuple[LQEngine, LQPoint]:
     """The engine and its point behind a stable evaluation (recomputed for a hand-made one)."""
-    engine = problem.engine()
+    engine = problem.engine
     pt = e.point if e.point is not None else engine.point(e.theta)
     return engine, pt
 
