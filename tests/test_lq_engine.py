@@ -23,7 +23,7 @@ import scipy.linalg
 from mancal.errors import ArgumentError, NumericalError
 from mancal.linalg.lyapunov import UnstableError
 from mancal.loop.augment import augment, filtered_pd
-from mancal.loop.cost import continuous_engine, loop_cost, parametrized_cost, parametrized_hessian
+from mancal.loop.cost import loop_cost, parametrized_cost, parametrized_hessian
 from mancal.loop.elements import DigitalSpec
 from mancal.loop.loop_derivatives import LoopDerivatives
 from mancal.loop.sampled import (discrete_augment, discrete_cost, discrete_hessian, discretize_parametrization,

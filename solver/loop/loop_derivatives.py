@@ -81,7 +81,8 @@ class LoopDerivatives:
             raise NumericalError("the closed loop has non-finite entries")
         if not pt.stable:
             if self.discrete:
-                raise NumericalError(f"the sampled closed loop is not Schur-stable (spectral radius {pt.stability:.6g})")
+                raise NumericalError("the sampled closed loop is not Schur-stable "
+                                     f"(spectral radius {pt.stability:.6g})")
             raise NumericalError(f"the closed loop is not Hurwitz (spectral abscissa {pt.stability:.6g} 1/s)")
         self.P = pt.P
         self._dPh = self.engine.sensitivities(pt)

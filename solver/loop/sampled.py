@@ -36,7 +36,7 @@ import numpy as np
 import scipy.linalg
 
 from mancal.errors import ArgumentError, NumericalError
-from mancal.linalg.stein import solve_stein, stein_doubling
+from mancal.linalg.stein import stein_doubling
 from mancal.loop.augment import ControllerParametrization
 from mancal.loop.elements import DigitalSpec
 from mancal.nlp.lq_engine import AffineGain, LQEngine, LQLoop, LQPoint

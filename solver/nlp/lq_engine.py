@@ -431,7 +431,8 @@ class LQEngine:
 
     def _require(self, pt: LQPoint) -> None:
         if not pt.stable:
-            raise NumericalError(f"the {self.name} is not stable (stability measure {pt.stability:.6g}): it has no cost")
+            raise NumericalError(f"the {self.name} is not stable (stability measure {pt.stability:.6g}): "
+                                 "it has no cost")
 
     def _solve_cost(self, T: np.ndarray, M: np.ndarray, what: str) -> np.ndarray:
         """``X`` with ``T'X + X T + M = 0`` (sampled: ``X = T'X T + M``) in the frame."""
