@@ -14,8 +14,16 @@ the LQ engine) at one ``theta``:
 each also as a ratio to one SciPy Bartels-Stewart Lyapunov solve (``solve_continuous_lyapunov``)
 of the same closed loop, in the same process: the ``O(n^3)`` floor. The last columns are the
 growth exponents ``log2(t(2n) / t(n))`` of the cost and of the Hessian-vector product (3 for
-``O(n^3)`` once the cubic terms dominate). The script uses only the public API of
-:mod:`mancal.nlp.lqcost`, so it times any version of it.
+``O(n^3)`` once the cubic terms dominate).
+
+Table 2 -- the prototype's realistic loop (``--skip-loop`` to leave it out): the continuous
+(:func:`mancal.loop.cost.parametrized_cost`, :func:`~mancal.loop.cost.parametrized_hessian`)
+and the sampled loop (:func:`mancal.loop.sampled.discrete_cost`,
+:func:`~mancal.loop.sampled.discrete_hessian`) under the tied PD2p (``k = 2``) and the
+decentralized filtered PD (``k = 8``), as ratios to one cost of the same loop.
+
+The script uses only public names that every version of these modules has, so it times any
+of them.
 """
 from __future__ import annotations
 
@@ -24,6 +32,9 @@ import argparse
 import numpy as np
 import scipy.linalg as sla
 
+import mancal
+from mancal.loop import (augment_plant, discrete_augment, discrete_cost, discrete_hessian, discretize_parametrization,
+                         filtered_pd, parametrized_cost, parametrized_hessian, pd2p, realistic_plant, sampled_plant)
 from mancal.nlp.lqcost import LQProblem, derivatives, evaluate, hessian_vector
 
 from _timing import best_of  # noqa: E402  (benchmarks/ is the script directory)
@@ -43,11 +54,32 @@ def random_problem(n: int, k: int, seed: int = 0) -> tuple[LQProblem, np.ndarray
     return pb, 0.1 * rng.standard_normal(k)
 
 
+def loop_table(repeat: int) -> None:
+    """Table 2: the realistic prototype loop's cost and Hessian, continuous and sampled."""
+    plant = realistic_plant(mancal.load_system("prototype"))
+    T = plant.embedding()
+    print(f"\n{'loop':>10} {'k':>3} {'cost ms':>8} {'hess ms':>8} {'hess/cost':>9}")
+    for label, par in (("pd2p", pd2p(4, 4, tau=1e-4)), ("pd", filtered_pd(4, 4, tau=1e-4))):
+        theta = np.array([-11155.7, -21.733] * (par.size // 2))
+        aug = augment_plant(plant, par.nk)
+        W = aug.initial_weight(T @ T.T / 8)
+        tc, _ = best_of(lambda: parametrized_cost(aug, par, theta, W), repeat)
+        th, _ = best_of(lambda: parametrized_hessian(aug, par, theta, W), repeat)
+        print(f"{'cont ' + label:>10} {par.size:3d} {1e3 * tc:8.2f} {1e3 * th:8.2f} {th / tc:9.2f}")
+        dpar = discretize_parametrization(par, 1e-4)
+        da = discrete_augment(sampled_plant(plant), dpar.nk)
+        Wd = da.initial_weight(T @ T.T / 8)
+        tc, _ = best_of(lambda: discrete_cost(da, dpar.K(theta), Wd), repeat)
+        th, _ = best_of(lambda: discrete_hessian(da, dpar, theta, Wd), repeat)
+        print(f"{'samp ' + label:>10} {par.size:3d} {1e3 * tc:8.2f} {1e3 * th:8.2f} {th / tc:9.2f}")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeat", type=int, default=5)
     ap.add_argument("--sizes", default="16,32,64,128")
     ap.add_argument("--k", type=int, default=8)
+    ap.add_argument("--skip-loop", action="store_true")
     args = ap.parse_args()
     sizes = [int(s) for s in args.sizes.split(",")]
     print(f"{'n':>5} {'lyap ms':>8} {'cost ms':>8} {'grad ms':>8} {'Hv ms':>8} {'hess ms':>8} "
@@ -74,6 +106,8 @@ def main() -> None:
               f"{1e3 * t_h:8.3f} {t_cost / t_ly:8.2f} {t_grad / t_ly:8.2f} {t_hv / t_ly:7.2f} {t_h / t_ly:8.2f} "
               f"{exps[0]:>8} {exps[1]:>7}")
         prev = (n, t_cost, t_hv)
+    if not args.skip_loop:
+        loop_table(args.repeat)
 
 
 if __name__ == "__main__":
