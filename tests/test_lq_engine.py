@@ -280,3 +280,13 @@ def test_sampled_loop_adapters_against_the_engine_and_finite_differences():
     assert _rel(ref.hessian_vector(pt, L, v), H @ v) < EXACT_RTOL
     with pytest.raises(NumericalError, match="Schur-stable"):
         discrete_cost(da, par.K(np.full(par.size, 1e3)), W)
+
+
+def test_adapters_refuse_a_non_finite_gain():
+    aug = augment([[-1.0]], [[1.0]], [[1.0]], nk=0, Q=[[1.0]], R=[[1.0]])
+    with pytest.raises(ArgumentError, match="K must be finite"):
+        loop_cost(aug, [[np.nan]], [[1.0]])
+    sp = sampled_plant(_Plant(-np.eye(2), np.ones((2, 1)), np.ones((1, 2)), np.eye(2), np.eye(1)), DigitalSpec())
+    da = discrete_augment(sp, 0)
+    with pytest.raises(ArgumentError, match="K must be finite"):
+        discrete_cost(da, [[np.inf]], da.initial_weight(np.eye(2)))

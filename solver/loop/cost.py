@@ -166,6 +166,8 @@ def loop_cost(aug: AugmentedPlant, K: Any, W: Any, *, gradient: bool = True) -> 
     K = np.asarray(K, dtype=float)
     if K.shape != aug.K_shape:
         raise ArgumentError(f"K must have shape {aug.K_shape}, got {K.shape}")
+    if not np.all(np.isfinite(K)):
+        raise ArgumentError("K must be finite")
     engine = continuous_engine(aug, AffineGain(offset=K, basis=np.zeros((0,) + K.shape)))
     pt, W = _stable_point(engine, np.zeros(0), W)
     J = engine.cost(pt, W)

@@ -540,6 +540,8 @@ def discrete_cost(da: DiscreteAugmented, K: Any, W: Any) -> DiscreteLoopCost:
     K = np.asarray(K, dtype=float)
     if K.shape != da.K_shape:
         raise ArgumentError(f"K must have shape {da.K_shape}, got {K.shape}")
+    if not np.all(np.isfinite(K)):
+        raise ArgumentError("K must be finite")
     engine = sampled_engine(da, AffineGain(offset=K, basis=np.zeros((0,) + K.shape)))
     pt, W = _stable_point(engine, np.zeros(0), W)
     L = engine.adjoint(pt, W)
