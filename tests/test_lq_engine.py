@@ -22,7 +22,7 @@ import scipy.linalg
 
 from mancal.errors import ArgumentError, NumericalError
 from mancal.linalg.lyapunov import UnstableError
-from mancal.loop.augment import augment, filtered_pd
+from mancal.loop.augment import AugmentedLoop, augment, augment_blocks, filtered_pd
 from mancal.loop.cost import loop_cost, parametrized_cost, parametrized_hessian
 from mancal.loop.elements import DigitalSpec
 from mancal.loop.loop_derivatives import LoopDerivatives
@@ -290,3 +290,30 @@ def test_adapters_refuse_a_non_finite_gain():
     da = discrete_augment(sp, 0)
     with pytest.raises(ArgumentError, match="K must be finite"):
         discrete_cost(da, [[np.inf]], da.initial_weight(np.eye(2)))
+
+
+def test_one_augmented_container():
+    """The continuous, sampled and (per-sample) periodic loops share the blocks and closed loop."""
+    rng = np.random.default_rng(2)
+    N, m, q, nk = 4, 2, 3, 2
+    A, B, C = rng.standard_normal((N, N)), rng.standard_normal((N, m)), rng.standard_normal((q, N))
+    aug = augment(A, B, C, nk)
+    sp = sampled_plant(_Plant(A, B, C, np.eye(N), np.eye(m)), DigitalSpec(Ts=1e-3, delay_samples=0))
+    da = discrete_augment(sp, nk)
+    assert isinstance(aug, AugmentedLoop) and isinstance(da, AugmentedLoop)
+    K = rng.standard_normal(aug.K_shape)
+    # the closed loop by its definition, formed here block by block
+    Acl = np.block([[A + B @ K[:m, :q] @ C, B @ K[:m, q:]], [K[m:, :q] @ C, K[m:, q:]]])
+    assert np.allclose(aug.closed_loop(K), Acl, rtol=1e-14, atol=1e-13)
+    Phi = np.block([[sp.A + sp.B @ K[:m, :q] @ sp.C, sp.B @ K[:m, q:]], [K[m:, :q] @ sp.C, K[m:, q:]]])
+    assert np.allclose(da.closed_loop(K), Phi, rtol=1e-14, atol=1e-13)
+    # a stack of samples gives the blocks of each sample
+    As, Bs = rng.standard_normal((3, N, N)), rng.standard_normal((3, N, m))
+    Abar, Bbar, Cbar = augment_blocks(As, Bs, C, nk)
+    for k in range(3):
+        a, b, c = augment_blocks(As[k], Bs[k], C, nk)
+        assert np.array_equal(Abar[k], a) and np.array_equal(Bbar[k], b) and np.array_equal(Cbar, c)
+    with pytest.raises(ArgumentError, match="K must have shape"):
+        da.closed_loop(np.zeros((1, 1)))
+    with pytest.raises(ArgumentError, match="nk must be a whole number"):
+        discrete_augment(sp, -1)

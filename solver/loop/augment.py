@@ -40,12 +40,121 @@ import numpy as np
 from mancal.errors import ArgumentError, ParameterError
 from mancal.nlp.lq_engine import AffineGain, LQLoop
 
-__all__ = ["AugmentedPlant", "ControllerParametrization", "augment", "decentralized_p",
+__all__ = ["AugmentedLoop", "augment_blocks", "check_order",
+           "AugmentedPlant", "ControllerParametrization", "augment", "decentralized_p",
            "filtered_pd", "pid", "pd2p", "closed_loop", "augment_plant"]
 
 
 @dataclass(frozen=True)
-class AugmentedPlant:
+class AugmentedLoop:
+    """The static-output-feedback form ``ubar = K Cbar xbar`` common to every augmented loop.
+
+    The continuous (:class:`AugmentedPlant`), sampled
+    (:class:`mancal.loop.sampled.DiscreteAugmented`) and time-periodic sampled loop
+    (:class:`mancal.loop.periodic.PeriodicAugmented`) all extend it with their weights and
+    bookkeeping; the blocks come from :func:`augment_blocks`.
+
+    Attributes
+    ----------
+    Abar : ndarray, shape (..., nbar, nbar)
+        One matrix, or one per sample (a periodic loop: shape (steps, nbar, nbar)).
+    Bbar : ndarray, shape (..., nbar, m + nk)
+    Cbar : ndarray, shape (q + nk, nbar)
+    m, q, nk : int
+        Plant inputs, measured outputs, controller order.
+    """
+
+    Abar: np.ndarray = field(repr=False)
+    Bbar: np.ndarray = field(repr=False)
+    Cbar: np.ndarray = field(repr=False)
+    m: int
+    q: int
+    nk: int
+
+    @property
+    def K_shape(self) -> tuple[int, int]:
+        """Shape ``(m + nk, q + nk)`` of ``K``."""
+        return (self.m + self.nk, self.q + self.nk)
+
+    @property
+    def nbar(self) -> int:
+        """Number of loop states (plant, delay line and controller)."""
+        return self.Abar.shape[-1]
+
+    def closed_loop(self, K: Any) -> np.ndarray:
+        """``Abar + Bbar K Cbar``, shape (..., nbar, nbar) (one per sample for a periodic loop).
+
+        Examples
+        --------
+        >>> from mancal.loop.augment import augment
+        >>> augment([[0.0, 1.0], [1.0, 0.0]], [[0.0], [1.0]], [[1.0, 0.0]], nk=0).closed_loop([[-2.0]]).tolist()
+        [[0.0, 1.0], [-1.0, 0.0]]
+        """
+        K = np.asarray(K, dtype=float)
+        if K.shape != self.K_shape:
+            raise ArgumentError(f"K must have shape {self.K_shape}, got {K.shape}")
+        return self.Abar + self.Bbar @ (K @ self.Cbar)
+
+
+def augment_blocks(A: np.ndarray, B: np.ndarray, C: np.ndarray, nk: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``Abar = blkdiag(A, 0)``, ``Bbar = blkdiag(B, I)``, ``Cbar = blkdiag(C, I)`` for a
+    controller of order ``nk`` (``A``, ``B`` may be stacks, one per sample).
+
+    Parameters
+    ----------
+    A : ndarray, shape (..., N, N)
+    B : ndarray, shape (..., N, m)
+    C : ndarray, shape (q, N)
+    nk : int
+
+    Returns
+    -------
+    Abar : ndarray, shape (..., N + nk, N + nk)
+    Bbar : ndarray, shape (..., N + nk, m + nk)
+    Cbar : ndarray, shape (q + nk, N + nk)
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from mancal.loop.augment import augment_blocks
+    >>> Abar, Bbar, Cbar = augment_blocks(np.zeros((2, 2)), np.ones((2, 1)), np.ones((1, 2)), 1)
+    >>> Bbar.tolist()
+    [[1.0, 0.0], [1.0, 0.0], [0.0, 1.0]]
+    """
+    lead = A.shape[:-2]
+    N, m, q = A.shape[-1], B.shape[-1], C.shape[0]
+    Abar = np.zeros(lead + (N + nk, N + nk))
+    Abar[..., :N, :N] = A
+    Bbar = np.zeros(lead + (N + nk, m + nk))
+    Bbar[..., :N, :m] = B
+    Bbar[..., N:, m:] = np.eye(nk)
+    Cbar = np.zeros((q + nk, N + nk))
+    Cbar[:q, :N] = C
+    Cbar[q:, N:] = np.eye(nk)
+    return Abar, Bbar, Cbar
+
+
+def check_order(nk: Any) -> int:
+    """The controller order ``nk`` as an ``int`` (a whole number ``>= 0``).
+
+    Raises
+    ------
+    ArgumentError
+        ``nk`` is not a whole number ``>= 0``.
+
+    Examples
+    --------
+    >>> from mancal.loop.augment import check_order
+    >>> check_order(2.0)
+    2
+    """
+    if isinstance(nk, bool) or int(nk) != nk or nk < 0:
+        raise ArgumentError(f"nk must be a whole number >= 0, got {nk!r}")
+    return int(nk)
+
+
+@dataclass(frozen=True)
+class AugmentedPlant(AugmentedLoop):
     """The augmented plant of a plant and a controller order ``nk``, with its LQ weights.
 
     Attributes
@@ -60,20 +169,9 @@ class AugmentedPlant:
     N, m, q, nk : int
     """
 
-    Abar: np.ndarray = field(repr=False)
-    Bbar: np.ndarray = field(repr=False)
-    Cbar: np.ndarray = field(repr=False)
     Qbar: np.ndarray = field(repr=False)
     Rbar: np.ndarray = field(repr=False)
     N: int
-    m: int
-    q: int
-    nk: int
-
-    @property
-    def K_shape(self) -> tuple[int, int]:
-        """Shape ``(m + nk, q + nk)`` of ``K``."""
-        return (self.m + self.nk, self.q + self.nk)
 
     def initial_weight(self, Xp0: Any) -> np.ndarray:
         """``W = blkdiag(Xp0, 0_nk)``: plant initial-state second moment, controller at rest.
@@ -147,18 +245,9 @@ def augment(A: Any, B: Any, C: Any, nk: int, Q: Any = None, R: Any = None) -> Au
         raise ArgumentError(f"B must have {N} rows, got shape {B.shape}")
     if C.ndim != 2 or C.shape[1] != N:
         raise ArgumentError(f"C must have {N} columns, got shape {C.shape}")
-    if isinstance(nk, bool) or int(nk) != nk or nk < 0:
-        raise ArgumentError(f"nk must be a whole number >= 0, got {nk!r}")
-    nk = int(nk)
+    nk = check_order(nk)
     m, q = B.shape[1], C.shape[0]
-    Abar = np.zeros((N + nk, N + nk))
-    Abar[:N, :N] = A
-    Bbar = np.zeros((N + nk, m + nk))
-    Bbar[:N, :m] = B
-    Bbar[N:, m:] = np.eye(nk)
-    Cbar = np.zeros((q + nk, N + nk))
-    Cbar[:q, :N] = C
-    Cbar[q:, N:] = np.eye(nk)
+    Abar, Bbar, Cbar = augment_blocks(A, B, C, nk)
     Qbar = np.zeros_like(Abar)
     if Q is not None:
         Qbar[:N, :N] = np.asarray(Q, dtype=float)
@@ -179,10 +268,7 @@ def closed_loop(aug: AugmentedPlant, K: Any) -> np.ndarray:
     >>> closed_loop(aug, [[-2.0]]).tolist()
     [[0.0, 1.0], [-1.0, 0.0]]
     """
-    K = np.asarray(K, dtype=float)
-    if K.shape != aug.K_shape:
-        raise ArgumentError(f"K must have shape {aug.K_shape}, got {K.shape}")
-    return aug.Abar + aug.Bbar @ K @ aug.Cbar
+    return aug.closed_loop(K)
 
 
 @dataclass(frozen=True)

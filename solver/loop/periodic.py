@@ -58,7 +58,7 @@ from typing import Any, Callable
 import numpy as np
 
 from mancal.errors import ArgumentError
-from mancal.loop.augment import ControllerParametrization
+from mancal.loop.augment import AugmentedLoop, ControllerParametrization, augment_blocks, check_order
 from mancal.loop.elements import DigitalSpec
 
 __all__ = ["time_varying_input", "periodic_transitions", "PeriodicSampledPlant", "periodic_sampled_plant",
@@ -376,11 +376,13 @@ def phase_derivative(plant: Any, B_t: Callable[[Any], np.ndarray], Ts: float, t0
 
 
 @dataclass(frozen=True)
-class PeriodicAugmented:
+class PeriodicAugmented(AugmentedLoop):
     """The LTP sampled plant augmented with a discrete controller of order ``nk``.
 
     ``xbar_{k+1} = (Abar_k + Bbar_k K Cbar) xbar_k`` with the blocks of
-    :func:`mancal.loop.sampled.discrete_augment` at each sample.
+    :func:`mancal.loop.sampled.discrete_augment` at each sample (the fields and
+    ``closed_loop`` of :class:`mancal.loop.augment.AugmentedLoop`, with one ``Abar_k``,
+    ``Bbar_k`` per sample).
 
     Attributes
     ----------
@@ -393,13 +395,7 @@ class PeriodicAugmented:
         ``dAbar_k / dt0``, ``dBbar_k / dt0`` (a plant sampled with ``phase_sensitivity``).
     """
 
-    Abar: np.ndarray = field(repr=False)
-    Bbar: np.ndarray = field(repr=False)
-    Cbar: np.ndarray = field(repr=False)
     Nd: int
-    m: int
-    q: int
-    nk: int
     Ts: float
     t0: float
     dAbar: np.ndarray | None = field(default=None, repr=False)
@@ -414,11 +410,6 @@ class PeriodicAugmented:
     def samples(self) -> int:
         """Constraint rows per initial point: the samples ``k = 0..steps``."""
         return self.steps + 1
-
-    @property
-    def nbar(self) -> int:
-        """Loop states ``Nd + nk``."""
-        return self.Abar.shape[1]
 
     def response(self, par: ControllerParametrization, theta: Any, x0: Any, second: bool = True) -> "PeriodicResponse":
         """:func:`periodic_response` of this loop (the interface the constraint rows use).
@@ -437,24 +428,6 @@ class PeriodicAugmented:
         """
         return periodic_response(self, par, theta, x0, second)
 
-    def closed_loop(self, K: Any) -> np.ndarray:
-        """``F_k = Abar_k + Bbar_k K Cbar`` for every ``k``, shape (steps, nbar, nbar).
-
-        Examples
-        --------
-        >>> import mancal, numpy as np
-        >>> from mancal.loop.plant import realistic_plant
-        >>> from mancal.loop.periodic import periodic_sampled_plant, periodic_augment
-        >>> s = mancal.load_system("prototype")
-        >>> pa = periodic_augment(periodic_sampled_plant(realistic_plant(s), s, steps=2), nk=4)
-        >>> pa.closed_loop(np.zeros((8, 8))).shape
-        (2, 24, 24)
-        """
-        K = np.asarray(K, dtype=float)
-        if K.shape != (self.m + self.nk, self.q + self.nk):
-            raise ArgumentError(f"K must have shape {(self.m + self.nk, self.q + self.nk)}, got {K.shape}")
-        return self.Abar + self.Bbar @ (K @ self.Cbar)
-
 
 def periodic_augment(psp: PeriodicSampledPlant, nk: int) -> PeriodicAugmented:
     """Augment a :class:`PeriodicSampledPlant` for a discrete controller of order ``nk``.
@@ -468,18 +441,9 @@ def periodic_augment(psp: PeriodicSampledPlant, nk: int) -> PeriodicAugmented:
     >>> periodic_augment(periodic_sampled_plant(realistic_plant(s), s, steps=2), nk=4).Abar.shape
     (2, 24, 24)
     """
-    if isinstance(nk, bool) or int(nk) != nk or nk < 0:
-        raise ArgumentError(f"nk must be a whole number >= 0, got {nk!r}")
-    nk = int(nk)
-    K, Nd, m, q = psp.steps, psp.Nd, psp.m, psp.q
-    Abar = np.zeros((K, Nd + nk, Nd + nk))
-    Abar[:, :Nd, :Nd] = psp.A
-    Bbar = np.zeros((K, Nd + nk, m + nk))
-    Bbar[:, :Nd, :m] = psp.B
-    Bbar[:, Nd:, m:] = np.eye(nk)
-    Cbar = np.zeros((q + nk, Nd + nk))
-    Cbar[:q, :Nd] = psp.C
-    Cbar[q:, Nd:] = np.eye(nk)
+    nk = check_order(nk)
+    Nd, m, q = psp.Nd, psp.m, psp.q
+    Abar, Bbar, Cbar = augment_blocks(psp.A, psp.B, psp.C, nk)
     dAbar = dBbar = None
     if psp.dA is not None and psp.dB is not None:
         dAbar = np.zeros_like(Abar)

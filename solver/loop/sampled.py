@@ -37,7 +37,7 @@ import scipy.linalg
 
 from mancal.errors import ArgumentError, NumericalError
 from mancal.linalg.stein import stein_doubling
-from mancal.loop.augment import ControllerParametrization
+from mancal.loop.augment import AugmentedLoop, ControllerParametrization, augment_blocks, check_order
 from mancal.loop.elements import DigitalSpec
 from mancal.nlp.lq_engine import AffineGain, LQEngine, LQLoop, LQPoint
 
@@ -241,29 +241,20 @@ def sampled_plant(plant: Any, digital: DigitalSpec | None = None) -> SampledPlan
 
 
 @dataclass(frozen=True)
-class DiscreteAugmented:
+class DiscreteAugmented(AugmentedLoop):
     """The sampled plant augmented with a discrete controller of order ``nk`` (SOF form).
 
-    Stage cost ``xbar' Qbar xbar + 2 xbar' Sbar ubar + ubar' Rbar ubar``; ``Ts`` the sampling
-    period (s).
+    Stage cost ``xbar' Qbar xbar + 2 xbar' Sbar ubar + ubar' Rbar ubar``; ``Nd`` sampled-plant
+    states (plant and delay line), ``Ts`` the sampling period (s). ``Abar``, ``Bbar``, ``Cbar``,
+    ``m``, ``q``, ``nk``, ``K_shape`` and ``closed_loop`` (``Phi = Abar + Bbar K Cbar``) are those
+    of :class:`mancal.loop.augment.AugmentedLoop`.
     """
 
-    Abar: np.ndarray = field(repr=False)
-    Bbar: np.ndarray = field(repr=False)
-    Cbar: np.ndarray = field(repr=False)
     Qbar: np.ndarray = field(repr=False)
     Sbar: np.ndarray = field(repr=False)
     Rbar: np.ndarray = field(repr=False)
     Nd: int
-    m: int
-    q: int
-    nk: int
     Ts: float = float("nan")
-
-    @property
-    def K_shape(self) -> tuple[int, int]:
-        """Shape ``(m + nk, q + nk)`` of ``K``."""
-        return (self.m + self.nk, self.q + self.nk)
 
     def lq_loop(self) -> LQLoop:
         """The loop data of the LQ engine (:mod:`mancal.nlp.lq_engine`), sampled with ``dt = Ts``.
@@ -285,23 +276,6 @@ class DiscreteAugmented:
         if not (np.isfinite(self.Ts) and self.Ts > 0):
             raise ArgumentError(f"the sampled loop needs its sampling period Ts (s) > 0, got {self.Ts!r}")
         return LQLoop(A=self.Abar, B=self.Bbar, C=self.Cbar, Q=self.Qbar, R=self.Rbar, S=self.Sbar, dt=self.Ts)
-
-    def closed_loop(self, K: Any) -> np.ndarray:
-        """``Phi = Abar + Bbar K Cbar``.
-
-        Examples
-        --------
-        >>> import mancal, numpy as np
-        >>> from mancal.loop.plant import realistic_plant
-        >>> from mancal.loop.sampled import sampled_plant, discrete_augment
-        >>> da = discrete_augment(sampled_plant(realistic_plant(mancal.load_system("academic"))), nk=0)
-        >>> da.closed_loop(np.zeros((2, 2))).shape
-        (10, 10)
-        """
-        K = np.asarray(K, dtype=float)
-        if K.shape != self.K_shape:
-            raise ArgumentError(f"K must have shape {self.K_shape}, got {K.shape}")
-        return self.Abar + self.Bbar @ K @ self.Cbar
 
     def initial_weight(self, Xp0: Any) -> np.ndarray:
         """``W``: the continuous plant's initial second moment ``Xp0`` (shape (N, N)), delay
@@ -336,18 +310,9 @@ def discrete_augment(sp: SampledPlant, nk: int) -> DiscreteAugmented:
     >>> discrete_augment(sampled_plant(realistic_plant(mancal.load_system("prototype"))), nk=4).K_shape
     (8, 8)
     """
-    if isinstance(nk, bool) or int(nk) != nk or nk < 0:
-        raise ArgumentError(f"nk must be a whole number >= 0, got {nk!r}")
-    nk = int(nk)
+    nk = check_order(nk)
     Nd, m, q = sp.Nd, sp.m, sp.q
-    Abar = np.zeros((Nd + nk, Nd + nk))
-    Abar[:Nd, :Nd] = sp.A
-    Bbar = np.zeros((Nd + nk, m + nk))
-    Bbar[:Nd, :m] = sp.B
-    Bbar[Nd:, m:] = np.eye(nk)
-    Cbar = np.zeros((q + nk, Nd + nk))
-    Cbar[:q, :Nd] = sp.C
-    Cbar[q:, Nd:] = np.eye(nk)
+    Abar, Bbar, Cbar = augment_blocks(sp.A, sp.B, sp.C, nk)
     Qbar = np.zeros_like(Abar)
     Qbar[:Nd, :Nd] = sp.Gx.T @ sp.Wd @ sp.Gx
     Sbar = np.zeros((Nd + nk, m + nk))
