@@ -154,7 +154,7 @@ def _rotor_symbols(mc: Machine, params: ParameterVector) -> _RotorSymbols:
 def _input_order(mc: Machine, src: str) -> list[tuple[int, str]]:
     """``(bearing index, input name)`` of every entry of the machine's input vector.
 
-    Like the thesis ``[u_ax, u_bx, u_ay, u_by]`` -- by input name, then by bearing -- when every
+    Like the thesis's inputs ``[a.u_x, b.u_x, a.u_y, b.u_y]`` -- by input name, then by bearing -- when every
     bearing has the same inputs; otherwise bearing by bearing.
 
     Raises
@@ -184,7 +184,7 @@ def _rotor_frame(mc: Machine, rs: _RotorSymbols, nu: int) -> _Frame:
         body = point_mass(rs.mass, list(rs.supports))
         TD, TDi = sp.eye(2), sp.eye(2)
         pos_names = ["x", "y"]
-    states = [(n, "m") for n in pos_names] + [(f"d{n}", "m/s") for n in pos_names]
+    states = [(n, "m") for n in pos_names] + [(f"{n}'", "m/s") for n in pos_names]   # rates primed
     Mi = sp.diag(*[1 / body.M[i, i] for i in range(dof)])
     return _Frame(body, TD, TDi, TD * Mi, states, dof, nu)
 

@@ -22,7 +22,7 @@ def test_model_json_prototype(capsys, prototype):
                          "inputs", "input_units"}
     assert data["states"] == ["x_c", "x_d", "y_c", "y_d", "x_c'", "x_d'", "y_c'", "y_d'"]
     assert data["state_units"] == ["m"] * 4 + ["m/s"] * 4
-    assert data["inputs"] == ["u_ax", "u_bx", "u_ay", "u_by"] and data["input_units"] == ["A"] * 4
+    assert data["inputs"] == ["a.u_x", "b.u_x", "a.u_y", "b.u_y"] and data["input_units"] == ["A"] * 4
     np.testing.assert_array_equal(np.array(data["A"]), prototype.A)
     assert np.array(data["B"]).shape == (8, 4)
     ev = sorted(complex(*e).real for e in data["eigenvalues"])
@@ -43,7 +43,7 @@ def test_model_text_and_bad_system(capsys):
     out, err = capsys.readouterr()
     assert "k_p" in out and err == ""  # the shipped prototype's acknowledged I_zz does not warn
     assert "x = [x_c (m), x_d (m), y_c (m), y_d (m), x_c' (m/s)" in out
-    assert "u = [u_ax (A), u_bx (A), u_ay (A), u_by (A)]" in out
+    assert "u = [a.u_x (A), b.u_x (A), a.u_y (A), b.u_y (A)]" in out
     assert "lower sensor c" in out and "note: rotor.I_zz" in out
     assert main(["model", "--system", "nope"]) == 2
     assert "unknown system 'nope'" in capsys.readouterr().err

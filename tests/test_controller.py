@@ -24,7 +24,7 @@ def _pd(**kw):
     theta = np.ravel(np.column_stack([P_THESIS * np.array([1.0, 1.1, 0.9, 1.05]),
                                       D_THESIS * np.array([1.0, 0.95, 1.1, 0.9])]))
     return par, theta, controller_from_parametrization(par, theta, system="prototype",
-                                                       output_names=("u_ax", "u_bx", "u_ay", "u_by"), **kw)
+                                                       output_names=("a.u_x", "b.u_x", "a.u_y", "b.u_y"), **kw)
 
 
 def test_blocks_come_from_the_augmented_gain():

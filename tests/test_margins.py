@@ -175,8 +175,8 @@ def test_plot(tmp_path, academic):
     with pytest.raises(ValueError, match="empty"):
         plot_sensitivities({}, tmp_path / "e.png")
     # The legend names the zone; "(A)" beside a current channel would read as amperes.
-    assert channel_label("u_ax", 1.0, "A") == "u_ax: peak 1.00, zone A"
-    assert "(A)" not in channel_label("u_ax", 1.0, "A")
+    assert channel_label("a.u_x", 1.0, "A") == "a.u_x: peak 1.00, zone A"
+    assert "(A)" not in channel_label("a.u_x", 1.0, "A")
 
 
 def test_cli_margins_json(capsys):
@@ -186,7 +186,7 @@ def test_cli_margins_json(capsys):
 
     assert main(["analyze", "margins", "--law", "lqr", "--system", "prototype", "--json"]) == 0
     out = json.loads(capsys.readouterr().out)
-    assert [c["name"] for c in out["channels"]] == ["u_ax", "u_bx", "u_ay", "u_by"]
+    assert [c["name"] for c in out["channels"]] == ["a.u_x", "b.u_x", "a.u_y", "b.u_y"]
     for c in out["channels"]:
         assert c["zone"] in "ABCD" and c["sensitivity_peak"] >= 1 - 1e-9
         assert c["gain_margin_db"] == "inf" and c["gain_reduction_margin_db"] < 0

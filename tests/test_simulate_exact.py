@@ -148,7 +148,7 @@ def test_cli_text_has_units_and_names(prototype):
     for ln in lines:
         for value, unit in re.findall(r"= (-?\d[\d.e+-]*)( m/s| m| A| s)?\b", ln):
             assert unit, f"no unit after {value} in {ln!r}"
-    assert "current: |u_ax| reached I_0 (u_ax = -1.17 A) at t = " in models[1]
+    assert "current: |a.u_x| reached I_0 (a.u_x = -1.17 A) at t = " in models[1]
     with redirect_stdout(io.StringIO()) as js:
         assert main(["simulate", "--law", "pd2p", "--t-end", "0.005", "--model", "ltp", "--json"]) == 0
     r = json.loads(js.getvalue())["results"]["ltp"]
@@ -163,7 +163,7 @@ def test_plot_with_currents(tmp_path, prototype, pd2p):
                            state_names=prototype.state_names, input_names=prototype.input_names)
     assert [f.suffix for f in files] == [".png", ".svg"]
     svg = files[1].read_text()
-    assert "u_ax" in svg and "I_0" in svg
+    assert "a.u_x" in svg and "I_0" in svg
 
 
 def test_a_model_that_fails_at_contact_ends_at_contact():

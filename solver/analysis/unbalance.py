@@ -234,7 +234,7 @@ def disturbance_input(system: Any, plane: float) -> np.ndarray:
         raise ArgumentError(f"system {system.name!r} is given by its matrices: no rotor for an unbalance")
     a, b = bearing_planes(system)
     wa, wb = (b - plane) / (b - a), (plane - a) / (b - a)
-    # inputs [u_ax, u_bx, u_ay, u_by]: x force to the two x inputs, y force to the two y inputs
+    # inputs [a.u_x, b.u_x, a.u_y, b.u_y]: x force to the two x inputs, y force to the two y inputs
     W = np.array([[wa, 0.0], [wb, 0.0], [0.0, wa], [0.0, wb]])
     return np.asarray(system.B, dtype=float) @ W / magnetics(system.parameters).k_i
 
@@ -464,7 +464,7 @@ def _bearing_forces(system: Any, zb: np.ndarray, u: np.ndarray) -> np.ndarray | 
         return out
     if system.is_physical:
         mag = magnetics(system.parameters)
-        # the prototype's bearing: 2 k_p (both phases' mean stiffness) and k_i per axis, inputs [u_ax, u_bx, u_ay, u_by]
+        # the prototype's bearing: 2 k_p (both phases' mean stiffness) and k_i per axis, inputs [a.u_x, b.u_x, u_ay, u_by]
         return 2 * mag.k_p * zb + mag.k_i * u
     return None
 

@@ -183,7 +183,7 @@ class Controller:
         The controller's inputs (sensor readings, in the order of the plant's position
         outputs).
     output_names : tuple of str, length m
-        The controller's outputs (the plant's inputs, e.g. ``u_ax``).
+        The controller's outputs (the plant's inputs, e.g. ``a.u_x``).
     parameters : dict of str to float
         Named controller parameters ``theta`` (empty if not from a parametrization).
     results : dict
@@ -320,7 +320,8 @@ class Controller:
         Returns
         -------
         control.StateSpace
-            Inputs named by :attr:`input_names`, outputs by :attr:`output_names`.
+            Inputs named by :attr:`input_names`, outputs by :attr:`output_names` (a "." written "_":
+            python-control allows none).
 
         Raises
         ------
@@ -340,7 +341,10 @@ class Controller:
 
         if with_delay and not discrete:
             raise ArgumentError("with_delay applies to the discrete realization only (discrete=True)")
-        names = {"inputs": list(self.input_names), "outputs": list(self.output_names)}
+        # python-control's signal names allow no '.', which a model package's names have
+        # (``a.u_x``: bearing a's input u_x): it gets them with '_' instead
+        names = {"inputs": [n.replace(".", "_") for n in self.input_names],
+                 "outputs": [n.replace(".", "_") for n in self.output_names]}
         if not discrete:
             return control.ss(self.A, self.B, self.C, self.D, **names)
         dc = self.discrete

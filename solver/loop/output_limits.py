@@ -168,7 +168,7 @@ class OutputLimit:
     Attributes
     ----------
     name : str
-        E.g. ``"current i(u_ax)"``.
+        E.g. ``"current i(a.u_x)"``.
     c : ndarray, shape (nbar,)
         The output's fixed part.
     limit : float

@@ -249,7 +249,7 @@ def spec_parametrization(spec: ControllerSpec, m: int, q: int, system: Any) -> C
         if m != 4 or not getattr(system, "is_physical", False):
             raise ParameterError(f"{spec.source}: controller.tied = \"axes\" ties x and y of each bearing of a "
                                  "motor-bearing (4 channels)")
-        par = tie_channels(par, [[1, 3], [2, 4]])       # u_ax with u_ay, u_bx with u_by
+        par = tie_channels(par, [[1, 3], [2, 4]])       # a.u_x with a.u_y, b.u_x with b.u_y
     return par
 
 

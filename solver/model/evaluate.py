@@ -120,7 +120,7 @@ def state_space(params: MotorBearingParameters) -> tuple[np.ndarray, np.ndarray]
 
     States ``x = [x_c, x_d, y_c, y_d, x_c', x_d', y_c', y_d']`` (m, m/s: displacements at the
     lower sensor ``c`` and the upper sensor ``d``, then their velocities), inputs
-    ``u = [u_ax, u_bx, u_ay, u_by]`` (A: control currents of the lower bearing ``a`` and the
+    ``u = [a.u_x, b.u_x, a.u_y, b.u_y]`` (the thesis's ``u_ax, u_bx, u_ay, u_by``) (A: control currents of the lower bearing ``a`` and the
     upper bearing ``b``).
 
     Parameters
@@ -199,7 +199,7 @@ class ThesisPlant:
     state_names: tuple[str, ...] = ("x_c", "x_d", "y_c", "y_d", "x_c'", "x_d'", "y_c'", "y_d'")
     state_units: tuple[str, ...] = ("m",) * 4 + ("m/s",) * 4
     #: Inputs: the control currents of the lower bearing ``a`` and the upper bearing ``b`` (x, y force axes).
-    input_names: tuple[str, ...] = ("u_ax", "u_bx", "u_ay", "u_by")
+    input_names: tuple[str, ...] = ("a.u_x", "b.u_x", "a.u_y", "b.u_y")   # the thesis's u_ax, u_bx, u_ay, u_by
     input_units: tuple[str, ...] = ("A",) * 4
 
     def __init__(self, params: MotorBearingParameters):

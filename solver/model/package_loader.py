@@ -563,7 +563,7 @@ def load_model_package(path: str | Path) -> ModelPackage:
     >>> from mancal.model.package import load_model_package, write_test_package
     >>> folder = pathlib.Path(write_test_package(tempfile.mkdtemp()))
     >>> load_model_package(folder).input_names
-    ('u_ax', 'u_bx', 'u_ay', 'u_by')
+    ('a.u_x', 'b.u_x', 'a.u_y', 'b.u_y')
     >>> with open(folder / "numpy_model.py", "a") as f:
     ...     _ = f.write("# edited\\n")
     >>> try:

@@ -118,7 +118,7 @@ class System:
 
     @property
     def input_names(self) -> tuple[str, ...]:
-        """Names of the inputs: a motor-bearing's control currents ``u_ax, u_bx, u_ay, u_by``
+        """Names of the inputs: a motor-bearing's control currents ``a.u_x, b.u_x, a.u_y, b.u_y`` (the thesis's ``u_ax, ...``)
         (bearing ``a`` the lower, ``b`` the upper; ``x``, ``y`` the force axes), else ``u1..um``.
 
         Examples
@@ -243,7 +243,7 @@ def load_system(system: "str | Path | System | MotorBearingParameters | MatrixSy
     >>> import mancal
     >>> proto = mancal.load_system("prototype")
     >>> proto.A.shape, proto.B.shape, proto.input_names
-    ((8, 8), (8, 4), ('u_ax', 'u_bx', 'u_ay', 'u_by'))
+    ((8, 8), (8, 4), ('a.u_x', 'b.u_x', 'a.u_y', 'b.u_y'))
     """
     if isinstance(system, System):
         return system

@@ -39,8 +39,8 @@ def channel_label(name: str, peak: float, zone: str) -> str:
 
     Examples
     --------
-    >>> channel_label("u_ax", 1.0049, "A")
-    'u_ax: peak 1.00, zone A'
+    >>> channel_label("a.u_x", 1.0049, "A")
+    'a.u_x: peak 1.00, zone A'
     """
     return f"{name}: peak {peak:.2f}, zone {zone}"
 

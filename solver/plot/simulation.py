@@ -77,7 +77,7 @@ def plot_responses(responses: "Mapping[str, Mapping[str, SimulationResult]]", pa
         ``I_0`` (A): the commands panel draws ``+-I_0``, where a coil amplitude ``I_0 -+ u_k``
         reaches zero.
     input_names : sequence of str, optional
-        Names of the inputs (e.g. ``u_ax``); default ``u1, u2, ...``.
+        Names of the inputs (e.g. ``a.u_x``); default ``u1, u2, ...``.
 
     Returns
     -------

@@ -41,7 +41,7 @@ __all__ = ["beyond_section", "prototype_designs", "compute_beyond", "beyond_figu
 #: The initial state the thesis's prototype LQRd gains come from (SPEC 8.1.1).
 LQRD_X0 = 1e-4 * np.r_[1.0, 1.0, 1.0, 1.0, 0.0, 0.0, 0.0, 0.0]
 #: The prototype's inputs: differential current amplitudes of bearings a, b in x and y.
-CHANNELS = ("u_ax", "u_bx", "u_ay", "u_by")
+CHANNELS = ("a.u_x", "b.u_x", "a.u_y", "b.u_y")
 #: The sensor-displacement directions of the region-of-attraction table.
 _AXES = ("x_c", "x_d", "y_c", "y_d")
 

@@ -72,7 +72,7 @@ class Event:
     channel : int
         For contact: the bearing (0 = ``a``, lower; 1 = ``b``, upper) with the radial
         criterion, or the bearing coordinate index of ``[x_a, x_b, y_a, y_b]`` with the
-        per-axis criterion. For current: the plant input ``k`` (``u = [u_ax, u_bx, u_ay, u_by]``).
+        per-axis criterion. For current: the plant input ``k`` (``u = [a.u_x, b.u_x, a.u_y, b.u_y]``).
     value : float
         The displacement (m) or the differential amplitude ``u_k`` (A) at the event.
     """

@@ -382,7 +382,8 @@ def design_from_spec(spec: ControllerSpec | str | Path, system: Any = None, *,
 
     Examples
     --------
-    >>> from mancal.loop.spec import design_from_spec, spec_from_dict
+    >>> from mancal.loop.spec import spec_from_dict
+    >>> from mancal.synthesis.spec_design import design_from_spec
     >>> s = spec_from_dict({"controller": {"form": "pd2p"}, "loop": {"digital": False},
     ...                     "design": {"continuous_reference": False}})
     >>> res = design_from_spec(s)

@@ -16,7 +16,7 @@ HELP = ("print the model (states and inputs, alpha, beta, k_p, k_i or a model pa
 DESCRIPTION = """Print the design model x' = A x + B u of a system, naming its states and inputs.
 A motor-bearing's states are x = [x_c, x_d, y_c, y_d, x_c', x_d', y_c', y_d']: horizontal
 displacements (m) along x and y at the lower sensor c (height geometry.c) and the upper sensor
-d (geometry.d), then their velocities (m/s); its inputs u = [u_ax, u_bx, u_ay, u_by]: control
+d (geometry.d), then their velocities (m/s); its inputs u = [a.u_x, b.u_x, a.u_y, b.u_y]: control
 currents (A) along x and y of the lower bearing a and the upper bearing b. A matrix system's
 states are named by its file ([signals] table), else q1..qp, q1'..qp' (second-order) or
 x1..xn (state-space). A generated model package (--system DIR, from mancal derive --topology
@@ -30,8 +30,8 @@ ORDER = 20
 #: What each motor-bearing state and input is (printed by ``mancal model``).
 _PHYSICAL_LEGEND = (
     "x_c, y_c: displacement at the lower sensor c (geometry.c); x_d, y_d: at the upper sensor d "
-    "(geometry.d); ' = time derivative; u_ax, u_ay: control currents of the lower bearing a "
-    "(geometry.a); u_bx, u_by: of the upper bearing b (geometry.b)")
+    "(geometry.d); ' = time derivative; a.u_x, a.u_y: control currents of the lower bearing a "
+    "(geometry.a); b.u_x, b.u_y: of the upper bearing b (geometry.b)")
 
 
 def configure(parser: argparse.ArgumentParser) -> None:

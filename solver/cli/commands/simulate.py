@@ -33,8 +33,8 @@ DESCRIPTION = (
     "contact (radial displacement reaching the gap h) and coil current amplitude I_0 -+ u going "
     "negative reported as events. Without --model, every model the system supports is simulated "
     "and overlaid. States of a motor-bearing: x_c, x_d, y_c, y_d = horizontal displacements (m) at "
-    "the lower sensor c and the upper sensor d, then their velocities (m/s); inputs u_ax, u_bx, "
-    "u_ay, u_by = control currents (A) of the lower bearing a and the upper bearing b "
+    "the lower sensor c and the upper sensor d, then their velocities (m/s); inputs a.u_x, b.u_x, "
+    "a.u_y, b.u_y = control currents (A) of the lower bearing a and the upper bearing b "
     "(mancal model lists any system's states).")
 ORDER = 40
 
