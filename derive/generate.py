@@ -37,7 +37,8 @@ def function_specs() -> list[cg.FunctionSpec]:
     q_in = cg.Input("q", (nw.x, nw.y), (2,), "rotor displacement at the bearing (x, y) (m)")
     uq_in = cg.Input("u", (nw.u_x, nw.u_y), (2,), "differential current amplitudes (u_x, u_y) (A)")
     x_in = cg.Input("x", tuple(x_syms), (8,), "state [z_S; z_S'] (m, m/s)")
-    u_in = cg.Input("u", tuple(u_syms), (4,), "inputs [a.u_x, b.u_x, a.u_y, b.u_y] (A; the thesis's u_ax, u_bx, u_ay, u_by)")
+    u_in = cg.Input("u", tuple(u_syms), (4,),
+                    "inputs [a.u_x, b.u_x, a.u_y, b.u_y] (A; the thesis's u_ax, u_bx, u_ay, u_by)")
     scalar = lambda name, expr, doc, summary: cg.FunctionSpec(  # noqa: E731
         name, summary, (p_in,), (cg.Output(name, expr, doc),))
     return [

@@ -464,7 +464,8 @@ def _bearing_forces(system: Any, zb: np.ndarray, u: np.ndarray) -> np.ndarray | 
         return out
     if system.is_physical:
         mag = magnetics(system.parameters)
-        # the prototype's bearing: 2 k_p (both phases' mean stiffness) and k_i per axis, inputs [a.u_x, b.u_x, u_ay, u_by]
+        # the prototype's bearing: 2 k_p (both phases' mean stiffness) and k_i per axis,
+        # inputs [a.u_x, b.u_x, a.u_y, b.u_y]
         return 2 * mag.k_p * zb + mag.k_i * u
     return None
 

@@ -120,7 +120,8 @@ def state_space(params: MotorBearingParameters) -> tuple[np.ndarray, np.ndarray]
 
     States ``x = [x_c, x_d, y_c, y_d, x_c', x_d', y_c', y_d']`` (m, m/s: displacements at the
     lower sensor ``c`` and the upper sensor ``d``, then their velocities), inputs
-    ``u = [a.u_x, b.u_x, a.u_y, b.u_y]`` (the thesis's ``u_ax, u_bx, u_ay, u_by``) (A: control currents of the lower bearing ``a`` and the
+    ``u = [a.u_x, b.u_x, a.u_y, b.u_y]``
+    (the thesis's ``u_ax, u_bx, u_ay, u_by``) (A: control currents of the lower bearing ``a`` and the
     upper bearing ``b``).
 
     Parameters

@@ -118,7 +118,8 @@ class System:
 
     @property
     def input_names(self) -> tuple[str, ...]:
-        """Names of the inputs: a motor-bearing's control currents ``a.u_x, b.u_x, a.u_y, b.u_y`` (the thesis's ``u_ax, ...``)
+        """Names of the inputs: a motor-bearing's control currents
+        ``a.u_x, b.u_x, a.u_y, b.u_y`` (the thesis's ``u_ax, ...``)
         (bearing ``a`` the lower, ``b`` the upper; ``x``, ``y`` the force axes), else ``u1..um``.
 
         Examples
