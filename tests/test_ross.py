@@ -187,3 +187,15 @@ def test_shipped_bearing_on_the_example_rotor(tmp_path):
     assert d.converged and d.abscissa < 0 and d.full_order_abscissa < 0
     with pytest.raises(ArgumentError, match="one ROSS node per bearing"):
         bearing_coefficients(mancal.load_system(out), [2])
+
+
+def test_importing_ross_prints_nothing():
+    """ROSS's dependencies print a REFPROP banner from C on their first import; a command's
+    output must not carry it (checked in a fresh process, where the import is the first)."""
+    import subprocess
+    import sys
+
+    out = subprocess.run([sys.executable, "-c", "from mancal.interop.ross_plant import import_ross; import_ross()"],
+                         capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout == "" and "REFPROP" not in out.stderr

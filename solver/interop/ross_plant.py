@@ -4,7 +4,12 @@ See :mod:`mancal.interop.ross` for the model and its conventions.
 """
 from __future__ import annotations
 
+import contextlib
+import ctypes
 import math
+import os
+import sys
+import warnings
 from dataclasses import dataclass, field
 from typing import Any, Sequence
 
@@ -26,10 +31,52 @@ _LATERAL = (0, 1, 3, 4)
 STRUCTURAL_DAMPING = 1e-5   # x, y, alpha, beta among ROSS's six node DOFs
 
 
-def import_ross():
-    """The ``ross`` module, or an error saying how to install it (an optional extra)."""
+@contextlib.contextmanager
+def _native_stdout_silenced():
+    """Send what C code prints to standard output while the block runs to the null device.
+
+    ROSS's thermodynamics dependency (CoolProp) prints a dozen lines about the REFPROP library
+    from C on its first import; they would land in a command's output. The C library's buffer
+    is flushed before the descriptor is restored, so nothing printed inside leaks out later.
+    """
+    sys.stdout.flush()
+    saved = os.dup(1)
+    null = os.open(os.devnull, os.O_WRONLY)
     try:
-        import ross
+        os.dup2(null, 1)
+        yield
+    finally:
+        try:
+            ctypes.CDLL(None).fflush(None)
+        except (OSError, AttributeError):  # pragma: no cover - no C library to flush
+            pass
+        os.dup2(saved, 1)
+        os.close(saved)
+        os.close(null)
+
+
+def import_ross():
+    """The ``ross`` module, or an error saying how to install it (an optional extra).
+
+    Its first import is made quiet: the banner and warnings its dependencies print about an
+    optional fluid-property library that mancal does not use stay out of the output.
+
+    Returns
+    -------
+    module
+        ``ross``.
+
+    Examples
+    --------
+    >>> import_ross().__name__  # doctest: +SKIP
+    'ross'
+    """
+    if "ross" in sys.modules:
+        return sys.modules["ross"]
+    try:
+        with _native_stdout_silenced(), warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            import ross
     except ImportError as exc:  # pragma: no cover - the extra is installed in CI
         raise ArgumentError("flexible rotors need ROSS: pip install 'mancal[ross]'") from exc
     return ross

@@ -77,8 +77,7 @@ def to_ross_bearing(bearing: BearingCoefficients, controller, frequency, *, gap:
     """
     import control
 
-    import_ross()
-    from ross import MagneticBearingElement
+    MagneticBearingElement = import_ross().MagneticBearingElement
 
     if isinstance(controller, control.StateSpace):
         controller = control.ss2tf(controller)
