@@ -108,3 +108,11 @@ def test_bad_input(prototype, proto_lqr):
 def test_plot(tmp_path, prototype, roa):
     files = plot_attraction({"lqr": roa}, tmp_path / "roa.png", gap=prototype.parameters.h)
     assert [f.suffix for f in files] == [".png", ".svg"] and all(f.stat().st_size > 1000 for f in files)
+
+
+def test_a_long_bisection_reports_each_halving(prototype, proto_lqr):
+    """``analyze attraction`` runs for half a minute: each halving is reported as it starts."""
+    said = []
+    region_of_attraction(prototype, proto_lqr, np.array([[1.0, 0, 0, 0]]), names=["x_c"], iterations=2,
+                         progress=said.append)
+    assert said[0].startswith("bisection 1 of at most 2") and said[-1].startswith("the linear model")

@@ -39,7 +39,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Sequence
+from typing import Callable, Sequence
 
 import numpy as np
 
@@ -298,7 +298,8 @@ def attraction_horizon(system, F, t_end: float | None, dt: float | None, recover
 def region_of_attraction(system, F, directions=None, *, names: Sequence[str] | None = None,
                          model: str = "nonlinear", t_end: float | None = None, dt: float | None = None,
                          recovery: float = 0.01, iterations: int = 12,
-                         limits: Limits | None = None) -> AttractionResult:
+                         limits: Limits | None = None,
+                         progress: Callable[[str], None] | None = None) -> AttractionResult:
     """Largest recovering initial displacement along each direction, by vectorised bisection.
 
     Parameters
@@ -323,6 +324,9 @@ def region_of_attraction(system, F, directions=None, *, names: Sequence[str] | N
         Bisection halvings.
     limits : Limits, optional
         Default :func:`mancal.simulation.simulate.physical_limits`.
+    progress : callable, optional
+        Called with a line of text at the start of each bisection halving (and of the linear
+        reference), so that a long run can be shown; default silent.
 
     Returns
     -------
@@ -362,7 +366,9 @@ def region_of_attraction(system, F, directions=None, *, names: Sequence[str] | N
     trial = _Trial(rhs=closed_loop_rhs(system, F, model), X=np.hstack([V, np.zeros((V.shape[0], system.n - p))]),
                    F=F, limits=limits, t_end=t_end, dt=dt, recovery=recovery,
                    scale=np.r_[np.ones(p), np.full(system.n - p, 1.0 / wn)])
-    lo, hi, reason = _bisect(trial, iterations)
+    lo, hi, reason = _bisect(trial, iterations, progress)
+    if progress is not None:
+        progress("the linear model's radius (the reference)")
     lin = _linear_radius(trial, closed_loop_rhs(system, F, "ltp"))
     return AttractionResult(names=names, directions=V, radius=lo, failing_radius=hi,
                             limited_by=tuple(str(r) for r in reason), linear_radius=lin,
@@ -426,7 +432,8 @@ class _Trial:
         return code
 
 
-def _bisect(trial: _Trial, iterations: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def _bisect(trial: _Trial, iterations: int,
+            progress: Callable[[str], None] | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Recovering radius, failing radius and reason per direction (``iterations`` halvings)."""
     limits, D = trial.limits, trial.X.shape[0]
     # Radius at which the initial state itself violates a limit (upper bracket).
@@ -443,10 +450,12 @@ def _bisect(trial: _Trial, iterations: int) -> tuple[np.ndarray, np.ndarray, np.
     hi = upper.copy()
     reason = np.array([initial_reason[i] if top[i] == 0 else _REASONS[top[i]] for i in range(D)], dtype=object)
     todo = top != 0
-    for _ in range(iterations):
+    for k in range(iterations):
         if not np.any(todo):
             break
         idx = np.nonzero(todo)[0]
+        if progress is not None:
+            progress(f"bisection {k + 1} of at most {iterations}: {idx.size} direction(s) integrated")
         mid = 0.5 * (lo[idx] + hi[idx])
         code = trial.codes(idx, mid)
         ok = code == 0

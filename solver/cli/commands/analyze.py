@@ -14,6 +14,7 @@ from mancal.cli.commands._common import (SpelledAs, add_system_argument, eigen_p
 from mancal.cli.commands._unbalance import UNBALANCE_FLAGS, add_unbalance_arguments, run_unbalance
 from mancal.cli.commands.simulate import (add_gain_arguments, require_gain_source, resolve_gain,
                                           warn_if_not_stabilizing)
+from mancal.cli.progress import StageProgress
 from mancal.errors import ArgumentError, MancalWarning
 from mancal.guards import check_floquet_budget, check_sweep_budget
 from mancal.loop.controller import controller_loop, load_controller
@@ -203,7 +204,9 @@ def _attraction(args, system, F, source):
     iterations = 12 if args.iterations is None else args.iterations
     check_attraction_budget(system, F, t_end=args.t_end, iterations=iterations,
                             flags={"t_end": "--t-end", "iterations": "--iterations"})
-    res = region_of_attraction(system, F, model=model, t_end=args.t_end, iterations=iterations)
+    say = StageProgress("analyze attraction")
+    res = region_of_attraction(system, F, model=model, t_end=args.t_end, iterations=iterations, progress=say)
+    say.done(f"radii along {len(res.names)} directions")
     files = []
     if args.out:
         files = plot_attraction({args.law or "gain": res}, args.out, gap=float(system.plant.gap),
