@@ -58,8 +58,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from mancal.simulation.simulate import natural_frequency
 from mancal.errors import ArgumentError
+from mancal.guards import check_floquet_budget, check_sweep_budget
+from mancal.simulation.simulate import natural_frequency, physical_limits
 
 __all__ = [
     "PeriodicLoop",
@@ -526,8 +527,6 @@ def floquet_analysis(system, F, *, omega: float | None = None, phase: float | No
     >>> res.stable, round(res.max_abs_multiplier, 4), round(1e3 * res.period_s, 4)   # period in ms
     (True, 0.1459, 4.1667)
     """
-    from mancal.guards import check_floquet_budget  # refuse a period too long to integrate
-
     A, B, B1, omega, phase = _ripple_model(system, omega, phase)
     check_floquet_budget(system, F, omega)
     F = np.asarray(F, dtype=float)
@@ -590,8 +589,6 @@ def amplification_threshold(system, displacement: float = 1e-4) -> float:
     """
     if not (math.isfinite(displacement) and displacement > 0):
         raise ArgumentError(f"displacement must be positive (m), got {displacement!r}")
-    from mancal.simulation.simulate import physical_limits
-
     lim = physical_limits(system)
     T = lim.sensor_to_bearing
     half = T.shape[0] // 2
@@ -703,8 +700,6 @@ def floquet_sweep(system, F, w=None, *, w_range: tuple[float, float] | None = No
     >>> sw.w.size, sw.below_sweep_stability, round(sw.critical_w_amplification / (2 * 3.141592653589793))  # Hz
     (8, True, 50)
     """
-    from mancal.guards import check_sweep_budget  # refuse an oversized sweep before computing it
-
     check_sweep_budget(count if w is None else np.size(w))
     if not getattr(system, "is_physical", False):
         raise ArgumentError(f"a frequency sweep needs a motor-bearing system; {system.name!r} is given by its matrices")

@@ -45,8 +45,10 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 
 from mancal.errors import ArgumentError, ParameterError
+from mancal.jsonable import to_jsonable
 from mancal.loop.controller_loop import ControllerLoop, controller_loop, settled_state
 from mancal.loop.elements import LoopSpec, loop_spec_from_dict, loop_spec_to_dict
+from mancal.loop.sampled import zoh
 from mancal.model.plausibility import MATRIX_ENTRY_LIMIT
 
 __all__ = ["DiscreteController", "Controller", "controller_from_gain", "controller_from_parametrization",
@@ -426,8 +428,6 @@ class Controller:
         ...     load_controller(p).D.tolist()
         [[3.0]]
         """
-        from mancal.jsonable import to_jsonable
-
         p = Path(path)
         p.write_text(json.dumps(to_jsonable(self.to_dict()), indent=1) + "\n")
         return p
@@ -450,8 +450,6 @@ def discretize_controller(A: Any, B: Any, C: Any, D: Any, Ts: float, method: str
     >>> bool(np.isclose(dc.A[0, 0], np.exp(-1.0))), bool(np.isclose(dc.B[0, 0], 1 - np.exp(-1.0)))
     (True, True)
     """
-    from mancal.loop.sampled import zoh
-
     A = np.asarray(A, dtype=float)
     B = np.asarray(B, dtype=float)
     C = np.asarray(C, dtype=float)

@@ -10,6 +10,9 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from mancal.errors import ArgumentError
+from mancal.loop.augment import augment_plant
+from mancal.loop.plant import realistic_plant
+from mancal.loop.sampled import discrete_augment, sampled_plant
 
 if TYPE_CHECKING:
     from mancal.loop.controller import Controller
@@ -67,10 +70,6 @@ def controller_loop(system: Any, controller: Controller, *, positions: Any = Non
     >>> cl.stabilizing, round(cl.spectral_radius, 3), cl.eigenvalues.size
     (True, 0.983, 24)
     """
-    from mancal.loop.augment import augment_plant
-    from mancal.loop.plant import realistic_plant
-    from mancal.loop.sampled import discrete_augment, sampled_plant
-
     plant = realistic_plant(system, controller.loop, positions=positions)
     if controller.m != plant.m or controller.q != plant.q:
         raise ArgumentError(f"the controller maps {controller.q} sensor readings to {controller.m} inputs; the "

@@ -32,6 +32,7 @@ import numpy as np
 from mancal.errors import ArgumentError, ParameterError
 from mancal.linalg.second_order import second_order_blocks
 from mancal.loop.elements import AmplifierSpec, LoopSpec, SensorSpec
+from mancal.model.systems import load_system
 
 __all__ = ["RealisticPlant", "realistic_plant", "position_selector"]
 
@@ -227,8 +228,6 @@ def realistic_plant(system: Any, spec: LoopSpec | None = None, *, positions: Any
     >>> np.round(np.diag(plant.A)[4:], 1).tolist()
     [-9424.8, -9424.8, -62831.9, -62831.9]
     """
-    from mancal.model.systems import load_system
-
     system = load_system(system)
     spec = LoopSpec() if spec is None else spec
     if not isinstance(spec, LoopSpec):

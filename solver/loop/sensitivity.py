@@ -36,7 +36,7 @@ from typing import Any
 import numpy as np
 
 from mancal.iso import iso_zone
-from mancal.errors import ArgumentError
+from mancal.errors import ArgumentError, NumericalError
 
 __all__ = ["sensor_sensitivity", "SensorSensitivity", "sensor_sensitivity_peaks", "hinf_peak"]
 
@@ -227,8 +227,6 @@ def hinf_peak(A: Any, B: Any, C: Any, D: Any, *, Ts: float | None = None, lower:
     >>> round(peak, 8), round(w, 6), round(1 / (0.2 * 0.99 ** 0.5), 8), round(0.98 ** 0.5, 6)
     (5.02518908, 0.989949, 5.02518908, 0.989949)
     """
-    from mancal.errors import NumericalError
-
     A = np.asarray(A, dtype=float)
     B = np.asarray(B, dtype=float)
     C = np.asarray(C, dtype=float)

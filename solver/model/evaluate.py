@@ -6,11 +6,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from mancal.generated import numpy_model as gen
-
 from mancal.errors import ArgumentError, ParameterError
+from mancal.model import shipped
 from mancal.model.params import MotorBearingParameters
 from mancal.model.plant import batch_call, bind_casadi
+from mancal.model.shipped import numpy_model as gen
 
 __all__ = ["PARAMETERS", "pack", "Magnetics", "magnetics", "state_space", "periodic_input_matrix", "ThesisPlant"]
 
@@ -258,10 +258,9 @@ class ThesisPlant:
         """
         key = ("casadi", name)
         if key not in self._cache:
-            from mancal.generated import casadi_model  # CasADi loads only where a CasADi function is asked for
-
             try:
-                fn = casadi_model.function(name)
+                # CasADi loads on this first access to the CasADi model, not at import
+                fn = shipped.casadi_model.function(name)
             except KeyError as exc:
                 raise ArgumentError(str(exc).strip("\"'")) from None
             self._cache[key] = bind_casadi(fn, self.p)

@@ -70,8 +70,9 @@ from __future__ import annotations
 
 from mancal.model.bearing_report import BearingReport, bearing_figures, load_capacity
 from mancal.model.package_loader import (BEARING_FUNCTIONS, FORMAT, MANIFEST, ModelPackage, PackageBearing,
-                                         is_model_package, load_model_package, write_test_package)
+                                         is_model_package, load_model_package)
 from mancal.model.package_plant import PackageParameters, PackagePlant, parse_package_file
+from mancal.model.package_writer import write_test_package
 
 __all__ = [
     "FORMAT", "MANIFEST", "BEARING_FUNCTIONS", "ModelPackage", "PackageBearing", "PackageParameters",

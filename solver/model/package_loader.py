@@ -19,13 +19,14 @@ from typing import Any, Callable, Mapping
 import numpy as np
 
 from mancal.errors import ArgumentError, ParameterError
+from mancal.linalg.weights import check_weight
 from mancal.model.plausibility import BEARING_RANGES, RANGES, check_range
 from mancal.model.tomlfile import boolean, in_range
 
 __all__ = [
     "FORMAT", "MANIFEST", "BEARING_FUNCTIONS", "ModelPackage", "PackageBearing", "load_model_package",
     "is_model_package", "finite_value", "weight_matrix", "parameter_rule", "checked_value", "read_verified",
-    "exec_module", "write_test_package",
+    "exec_module",
 ]
 
 #: The ``format`` value this runtime reads.
@@ -247,10 +248,6 @@ class ModelPackage:
 # --------------------------------------------------------------------------- loading
 
 
-def _sha256(path: Path) -> str:
-    return hashlib.sha256(path.read_bytes()).hexdigest()
-
-
 def read_verified(folder: Path, fname: str, digest: Any, src: str) -> bytes:
     """The bytes of ``folder / fname``, read once and refused unless their sha256 is ``digest``.
 
@@ -420,8 +417,6 @@ def weight_matrix(W: Any, key: str, size: int, definite: bool, src: str) -> np.n
     >>> weight_matrix([[2.0]], "weights.R", 1, True, "pkg").tolist()
     [[2.0]]
     """
-    from mancal.linalg.weights import check_weight
-
     try:
         W = np.array(W, dtype=float)
     except (TypeError, ValueError):
@@ -607,60 +602,3 @@ def load_model_package(path: str | Path) -> ModelPackage:
                         state_names=states, state_units=state_units, input_names=inputs, input_units=input_units,
                         Q=Q, R=R, time_periodic=time_periodic, omega_parameter=omega, bearings=bearings,
                         numpy_model=module)
-
-
-
-
-def write_test_package(folder: str | Path, name: str = "prototype-package") -> str:
-    """Write the shipped prototype model (``mancal.generated``) as a model package in ``folder``.
-
-    A package by the contract built without the generator: ``numpy_model.py`` and
-    ``casadi_model.py`` are the shipped generated modules, the manifest carries the prototype's
-    parameter values, weights and names (no per-bearing figures). It is what the tests and
-    examples use to exercise the runtime on a model known to 1e-12; a real package comes
-    from ``mancal derive --topology FILE --out DIR``.
-
-    Returns
-    -------
-    str
-        ``folder``.
-
-    Examples
-    --------
-    >>> import tempfile, pathlib
-    >>> folder = write_test_package(tempfile.mkdtemp())
-    >>> sorted(p.name for p in pathlib.Path(folder).iterdir())
-    ['__init__.py', 'casadi_model.py', 'manifest.json', 'numpy_model.py']
-    """
-    import shutil
-
-    import mancal.generated as generated
-    from mancal.model.evaluate import PARAMETERS, pack
-    from mancal.model.params import load_parameters
-    from mancal.model.systems import load_system
-
-    folder = Path(folder)
-    folder.mkdir(parents=True, exist_ok=True)
-    gen_dir = Path(generated.__file__).parent
-    for fname in ("numpy_model.py", "casadi_model.py"):
-        shutil.copyfile(gen_dir / fname, folder / fname)
-    (folder / "__init__.py").write_text('"""Model package of the shipped prototype (mancal.generated)."""\n')
-    params = load_parameters("prototype")
-    system = load_system(params)
-    units = {"a": "m", "b": "m", "c": "m", "d": "m", "g": "m", "h": "m", "m": "kg", "w": "rad/s", "I_0": "A"}
-    fns = ("A", "B", "B_t", "rhs", "rhs_jacobian", "sensor_to_bearing")
-    manifest = {
-        "format": FORMAT, "generator": "mancal (test package)", "sympy": "", "name": name,
-        "description": "the shipped prototype model as a package",
-        "source": {"file": "prototype.toml", "sha256": "", "kind": "machine"}, "includes": [],
-        "parameters": [{"name": k, "value": float(v), "unit": units.get(k, "")}
-                       for k, v in zip(PARAMETERS, pack(params))],
-        "states": [{"name": s, "unit": u} for s, u in zip(system.state_names, system.state_units)],
-        "inputs": [{"name": s, "unit": u} for s, u in zip(system.input_names, system.input_units)],
-        "weights": {"Q": system.Q.tolist(), "R": system.R.tolist()},
-        "time_periodic": True, "excitation": {"omega": "w"}, "bearings": [],
-        "functions": {f: {"args": [], "shape": []} for f in fns},
-        "files": {f: _sha256(folder / f) for f in ("numpy_model.py", "casadi_model.py", "__init__.py")},
-    }
-    (folder / MANIFEST).write_text(json.dumps(manifest, indent=1, sort_keys=True) + "\n")
-    return str(folder)

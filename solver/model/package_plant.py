@@ -15,6 +15,7 @@ from mancal.errors import ArgumentError, ParameterError
 from mancal.model.package_loader import (ModelPackage, checked_value, finite_value, load_model_package, parameter_rule,
                                          weight_matrix)
 from mancal.model.plant import batch_call, bind_casadi
+from mancal.model.tomlfile import check_keys, in_range
 
 __all__ = ["PackageParameters", "PackagePlant", "parse_package_file"]
 
@@ -352,8 +353,6 @@ def parse_package_file(data: Mapping[str, Any], path: Path) -> PackageParameters
     >>> s.name, s.parameters["h"]
     ('prototype-package', 0.0005)
     """
-    from mancal.model.tomlfile import check_keys, in_range
-
     src = str(path)
     check_keys(data, {"kind", "name", "description", "package", "parameters", "weights"}, "", src)
     given = data.get("package")

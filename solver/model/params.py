@@ -29,7 +29,9 @@ from mancal.errors import ParameterError, ParameterWarning
 from mancal.model.tomlfile import check_keys as _check_keys, number as _number, read_toml, required, resolve_file
 from mancal.model.tomlfile import table as _table
 from mancal.linalg.weights import check_weight
+from mancal.model.machine import MACHINE_DIR
 from mancal.model.plausibility import MATRIX_ENTRY_LIMIT, check_range, check_spin_inertia
+from mancal.model.topology import TOPOLOGY_DIR
 
 __all__ = [
     "ParameterError",
@@ -256,9 +258,6 @@ def shipped_path(name: str) -> Path:
     """
     path = DATA_DIR / f"{name}.toml"
     if not path.is_file():
-        from mancal.model.machine import MACHINE_DIR
-        from mancal.model.topology import TOPOLOGY_DIR
-
         # A shipped machine is a system once derived: its model package is generated code, which
         # the runtime (no SymPy) does not write behind the user's back; say the command instead.
         if (MACHINE_DIR / f"{name}.toml").is_file():

@@ -20,7 +20,22 @@ True
 """
 from __future__ import annotations
 
-from mancal.generated import casadi_model, numpy_model
+import importlib
+from types import ModuleType
+
+import mancal.generated as generated
+from mancal.generated import numpy_model
 from mancal.generated.audit import AUDIT, STATUSES as AUDIT_STATUSES
 
 __all__ = ["numpy_model", "casadi_model", "AUDIT", "AUDIT_STATUSES"]
+
+
+def __getattr__(name: str) -> ModuleType:
+    """``casadi_model``, imported on first access (PEP 562).
+
+    The generated CasADi module imports CasADi at its top; loading it here on first use keeps
+    CasADi out of the commands that evaluate the model with NumPy only (``mancal model``).
+    """
+    if name == "casadi_model":
+        return importlib.import_module(f"{generated.__name__}.casadi_model")
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
