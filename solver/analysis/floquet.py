@@ -701,22 +701,7 @@ def floquet_sweep(system, F, w=None, *, w_range: tuple[float, float] | None = No
     (8, True, 50)
     """
     check_sweep_budget(count if w is None else np.size(w))
-    if not getattr(system, "is_physical", False):
-        raise ArgumentError(f"a frequency sweep needs a motor-bearing system; {system.name!r} is given by its matrices")
-    if not (system.plant.time_periodic and system.plant.period):
-        raise ArgumentError(f"system {system.name!r} is not time-periodic: its model has no ripple to sweep")
-    F = np.asarray(F, dtype=float)
-    w_nom = float(system.plant.omega)
-    if w is None:
-        lo, hi = w_range if w_range is not None else (w_nom / 20, 4 * w_nom)
-        if not (0 < lo < hi and math.isfinite(hi)):
-            raise ArgumentError(f"w_range must satisfy 0 < low < high, got {w_range!r}")
-        if not (isinstance(count, (int, np.integer)) and count >= 2):
-            raise ArgumentError(f"count must be an integer >= 2, got {count!r}")
-        w = np.geomspace(lo, hi, count)
-    w = np.asarray(w, dtype=float)
-    if w.ndim != 1 or w.size < 1 or np.any(w <= 0) or np.any(np.diff(w) <= 0):
-        raise ArgumentError("w must be an increasing 1-D array of positive frequencies (rad/s)")
+    w = _sweep_frequencies(system, w, w_range, count)
     if isinstance(threshold, str):
         if threshold != "auto":
             raise ArgumentError(f"threshold must be a number, None or 'auto', got {threshold!r}")
@@ -724,13 +709,7 @@ def floquet_sweep(system, F, w=None, *, w_range: tuple[float, float] | None = No
     s, _ = _scale_vector(system.A, omega_n)
 
     def evaluate(ws: np.ndarray):
-        A, B, B1, ph = _models_at(system, ws)
-        base = periodic_loop(A, B, F, ws, ph)
-        loop = PeriodicLoop(A0=base.A0, A1=np.ascontiguousarray(B1 @ F), phase=base.phase, period=base.period)
-        M, amp, _, used, _ = fundamental_matrix(loop, scale=s, steps=steps, tol=tol)
-        mu = np.max(np.abs(np.linalg.eigvals(M)), axis=-1)
-        absc = np.max(np.linalg.eigvals(A + B @ F).real, axis=-1)
-        return mu, amp, absc
+        return _sweep_points(system, F, ws, s, steps, tol)
 
     mu, amp, absc = evaluate(w)
     T = math.pi / w
@@ -743,27 +722,76 @@ def floquet_sweep(system, F, w=None, *, w_range: tuple[float, float] | None = No
     def ok_amp(m, a):
         return (m < 1.0) & (a < threshold) if threshold is not None else m < 1.0
 
-    def critical(ok) -> tuple[float, bool]:
-        good = ok(mu, amp)
-        if not good[-1]:
-            return math.nan, False
-        bad = np.nonzero(~good)[0]
-        if bad.size == 0:
-            return float(w[0]), True
-        i = int(bad[-1])  # w[i] fails, w[i+1 ...] all hold
-        lo, hi = math.log(w[i]), math.log(w[i + 1])
-        for _ in range(refine):
-            mid = 0.5 * (lo + hi)
-            m_, a_, _ = evaluate(np.array([math.exp(mid)]))
-            if ok(m_, a_)[0]:
-                hi = mid
-            else:
-                lo = mid
-        return math.exp(hi), False
-
-    crit_s, below_s = critical(ok_stab)
-    crit_a, below_a = critical(ok_amp) if threshold is not None else (math.nan, False)
+    crit_s, below_s = _critical_frequency(w, ok_stab(mu, amp), ok_stab, evaluate, refine)
+    crit_a, below_a = (_critical_frequency(w, ok_amp(mu, amp), ok_amp, evaluate, refine)
+                       if threshold is not None else (math.nan, False))
     return FloquetSweep(w=w, max_abs_multiplier=mu, equivalent_exponent=expo, lti_spectral_abscissa=absc,
                         max_amplification=amp, threshold=math.nan if threshold is None else float(threshold),
-                        nominal_w=w_nom, critical_w_stability=crit_s, critical_w_amplification=crit_a,
-                        below_sweep_stability=below_s, below_sweep_amplification=below_a)
+                        nominal_w=float(system.plant.omega), critical_w_stability=crit_s,
+                        critical_w_amplification=crit_a, below_sweep_stability=below_s,
+                        below_sweep_amplification=below_a)
+
+
+def _sweep_frequencies(system, w, w_range: tuple[float, float] | None, count: int) -> np.ndarray:
+    """The checked frequencies (rad/s), shape (k,), of :func:`floquet_sweep`: ``w`` or
+    ``count`` log-spaced points over ``w_range`` (default ``(w_nom / 20, 4 w_nom)``).
+
+    Raises
+    ------
+    ArgumentError
+        The system has no ripple to sweep, or the frequencies are not increasing and positive.
+    """
+    if not getattr(system, "is_physical", False):
+        raise ArgumentError(f"a frequency sweep needs a motor-bearing system; {system.name!r} is given by its matrices")
+    if not (system.plant.time_periodic and system.plant.period):
+        raise ArgumentError(f"system {system.name!r} is not time-periodic: its model has no ripple to sweep")
+    w_nom = float(system.plant.omega)
+    if w is None:
+        lo, hi = w_range if w_range is not None else (w_nom / 20, 4 * w_nom)
+        if not (0 < lo < hi and math.isfinite(hi)):
+            raise ArgumentError(f"w_range must satisfy 0 < low < high, got {w_range!r}")
+        if not (isinstance(count, (int, np.integer)) and count >= 2):
+            raise ArgumentError(f"count must be an integer >= 2, got {count!r}")
+        w = np.geomspace(lo, hi, count)
+    w = np.asarray(w, dtype=float)
+    if w.ndim != 1 or w.size < 1 or np.any(w <= 0) or np.any(np.diff(w) <= 0):
+        raise ArgumentError("w must be an increasing 1-D array of positive frequencies (rad/s)")
+    return w
+
+
+def _sweep_points(system, F, ws: np.ndarray, s: np.ndarray, steps: int | None,
+                  tol: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """At the frequencies ``ws`` (k,): the largest Floquet multiplier modulus, the within-period
+    amplification and the averaged model's spectral abscissa, each shape (k,)."""
+    F = np.asarray(F, dtype=float)
+    A, B, B1, ph = _models_at(system, ws)
+    base = periodic_loop(A, B, F, ws, ph)
+    loop = PeriodicLoop(A0=base.A0, A1=np.ascontiguousarray(B1 @ F), phase=base.phase, period=base.period)
+    M, amp, _, used, _ = fundamental_matrix(loop, scale=s, steps=steps, tol=tol)
+    mu = np.max(np.abs(np.linalg.eigvals(M)), axis=-1)
+    absc = np.max(np.linalg.eigvals(A + B @ F).real, axis=-1)
+    return mu, amp, absc
+
+
+def _critical_frequency(w: np.ndarray, good: np.ndarray, ok, evaluate, refine: int) -> tuple[float, bool]:
+    """The lowest frequency above which every swept point passes ``ok``, bisected in ``log w``
+    ``refine`` times between the last failing point and the next; ``(w[0], True)`` when all pass
+    (the limit lies below the sweep), ``(nan, False)`` when the highest point fails.
+
+    ``good`` (k,) is ``ok`` at the swept points; ``evaluate(ws)`` gives ``(mu, amp, absc)``.
+    """
+    if not good[-1]:
+        return math.nan, False
+    bad = np.nonzero(~good)[0]
+    if bad.size == 0:
+        return float(w[0]), True
+    i = int(bad[-1])  # w[i] fails, w[i+1 ...] all hold
+    lo, hi = math.log(w[i]), math.log(w[i + 1])
+    for _ in range(refine):
+        mid = 0.5 * (lo + hi)
+        m_, a_, _ = evaluate(np.array([math.exp(mid)]))
+        if ok(m_, a_)[0]:
+            hi = mid
+        else:
+            lo = mid
+    return math.exp(hi), False

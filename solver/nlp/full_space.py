@@ -231,96 +231,136 @@ def build_nlp(problem: LQProblem, theta0: np.ndarray, *, criterion: str = "trace
     e0 = _check(problem, np.asarray(theta0, float), criterion)
     n, k = problem.n, problem.k
     idx = np.tril_indices(n)
-    nt = len(idx[0])
-    T, U = e0.T, e0.U
-    assert T is not None and U is not None  # a stable evaluation carries its Schur form
-
     th = ca.SX.sym("theta", k)
     F: Any = ca.DM(problem.offset)
     for q in range(k):
         F = F + th[q] * ca.DM(problem.basis[q])
     AF = ca.DM(problem.A) + ca.mtimes(ca.DM(problem.B), F)
     K = ca.DM(problem.Q) + ca.mtimes([F.T, ca.DM(problem.R), F])
-    I = ca.DM.eye(n)
-
-    def lyap_g(X: Any, Wc: Any) -> Any:  # vech(A_F X + X A_F' + W)
-        return _vech(ca.mtimes(AF, X) + ca.mtimes(X, AF.T) + Wc, idx)
-
-    xs: list[Any] = [th]
-    x0: list[np.ndarray] = [np.asarray(theta0, float)]
-    gs: list[Any] = []
-    pos: list[int] = []
-
-    def add(var: Any, start: Any, positive_diagonal: bool = False) -> int:
-        offset = sum(int(v.numel()) for v in xs)
-        xs.append(var)
-        x0.append(np.atleast_1d(start))
-        if positive_diagonal:
-            pos.extend(int(i) for i in offset + np.flatnonzero(idx[0] == idx[1]))
-        return offset
+    unknowns = _Unknowns(idx=idx)
+    unknowns.add(th, np.asarray(theta0, float))
 
     W = problem.W
     w_min = float(np.linalg.eigvalsh(W)[0])
     definite_W = criterion == "trace" and w_min > 1e-10 * float(np.trace(W))
     lam0 = 1.0
     t_index = epi_start = None
-    # The objective is divided by its starting value: IPOPT's tolerances are absolute, and a
-    # lightly damped plant can have a scaled cost of 1e-6 (seen on random plants).
-    J0 = float(e0.J)
     if definite_W:
-        # Gramian form: J = tr(K L), L = G G' + eps I; with W > 0, L > 0 is itself the
-        # Lyapunov certificate of stability, and the objective is >= 0 everywhere.
-        L0 = e0.L() if e0.Lh is not None else U @ schur_lyapunov_solve(T, -(U.T @ W @ U), transpose_first=False) @ U.T
-        eps = 1e-3 * float(np.linalg.eigvalsh(L0)[0])
-        gv = ca.SX.sym("g", nt)
-        add(gv, np.linalg.cholesky(L0 - eps * np.eye(n))[idx], positive_diagonal=True)
-        Lm = ca.mtimes(_lower(gv, n, idx), _lower(gv, n, idx).T) + eps * I
-        gs.append(lyap_g(Lm, ca.DM(W)))
-        f = ca.sum1(ca.sum2(K * Lm)) / J0
+        f, gs, eps = _gramian_form(e0, W, K, AF, unknowns)
     else:
-        M0 = U @ schur_lyapunov_solve(T, -np.eye(n), transpose_first=False) @ U.T
-        eps = 1e-3 * float(np.linalg.eigvalsh(M0)[0])
-        gv = ca.SX.sym("g", nt)
-        add(gv, np.linalg.cholesky(M0 - eps * np.eye(n))[idx], positive_diagonal=True)
-        Gm = _lower(gv, n, idx)
-        gs.append(lyap_g(ca.mtimes(Gm, Gm.T) + eps * I, I))
-        # P = H H' (H lower triangular, diag >= 0): P >= 0 along the whole path. With a free
-        # symmetric P, infeasible iterates made tr(P W) negative (rank-deficient W = x0 x0',
-        # where the Gramian form would factor the nearly singular L = int e^At x0 x0' e^A't)
-        # and let t >= lambda_max(P) decrease by making P indefinite (lambda_max).
-        P0 = e0.P()
-        hv = ca.SX.sym("h", nt)
-        add(hv, _psd_factor(P0)[idx], positive_diagonal=True)
-        Hm = _lower(hv, n, idx)
-        P = ca.mtimes(Hm, Hm.T)
-        gs.append(_vech(ca.mtimes(AF.T, P) + ca.mtimes(P, AF) + K, idx))
-        if criterion == "trace":
-            f = ca.sum1(ca.sum2(P * ca.DM(W))) / J0
+        gs, eps, P, P0 = _cost_form(e0, K, AF, unknowns)
+        if criterion == "trace":  # divided by its starting value, as in the Gramian form
+            f = ca.sum1(ca.sum2(P * ca.DM(W))) / float(e0.J)
         else:
-            Dv = np.ones(n) if lambda_scale is None else np.asarray(lambda_scale, float)
-            Dm = ca.DM(np.diag(Dv))
-            Pphys0 = Dv[:, None] * P0 * Dv[None, :]
-            lam0 = float(np.linalg.eigvalsh(Pphys0)[-1])
-            t = ca.SX.sym("t")
-            t0 = 1.0 + 1e-2
-            t_index = add(t, t0)
-            cv = ca.SX.sym("c", nt)
-            add(cv, np.linalg.cholesky(t0 * np.eye(n) - Pphys0 / lam0)[idx], positive_diagonal=True)
-            C = _lower(cv, n, idx)
-            epi_start = sum(int(gg.numel()) for gg in gs)
-            gs.append(_vech(t * I - ca.mtimes([Dm, P, Dm]) / lam0 - ca.mtimes(C, C.T), idx))
-            f = t
-    x = ca.vertcat(*xs)
+            f, lam0, t_index, epi_start = _lambda_max_epigraph(P, P0, lambda_scale, unknowns, gs)
+    x = ca.vertcat(*unknowns.xs)
     # Diagonals of the triangular factors are bounded below by zero: IPOPT's barrier on them is
     # -mu sum log G_ii = -(mu/2) log det(G G'), a log-det barrier that keeps the certificate
     # (and the epigraph slack) positive definite along the whole path; the bound also removes
     # the sign ambiguity of the factor.
     lbx = np.full(int(x.numel()), -np.inf)
-    lbx[np.asarray(pos, dtype=int)] = 0.0
+    lbx[np.asarray(unknowns.pos, dtype=int)] = 0.0
     if t_index is not None:
         lbx[t_index] = 0.0  # lambda_max(P) >= 0 at every feasible point; keeps f bounded below
-    return FullSpaceNLP(x=x, f=f, g=ca.vertcat(*gs), x0=np.concatenate(x0), lbx=lbx, k=k, n=n, nt=nt,
-                        eps=eps, criterion=criterion, lam0=lam0, t_index=t_index, epi_start=epi_start)
+    return FullSpaceNLP(x=x, f=f, g=ca.vertcat(*gs), x0=np.concatenate(unknowns.x0), lbx=lbx, k=k, n=n,
+                        nt=len(idx[0]), eps=eps, criterion=criterion, lam0=lam0, t_index=t_index,
+                        epi_start=epi_start)
+
+
+@dataclass
+class _Unknowns:
+    """The NLP's unknowns as :func:`build_nlp` adds them: CasADi symbols ``xs``, their starting
+    values ``x0`` and the indices ``pos`` of the factor diagonals bounded below by zero;
+    ``idx`` is ``np.tril_indices(n)``, the packing of a lower-triangular factor."""
+
+    idx: tuple[np.ndarray, np.ndarray]
+    xs: list[Any] = field(default_factory=list)
+    x0: list[np.ndarray] = field(default_factory=list)
+    pos: list[int] = field(default_factory=list)
+
+    def add(self, var: Any, start: Any, positive_diagonal: bool = False) -> int:
+        """Append ``var`` starting at ``start``; return its offset in the stacked unknowns."""
+        offset = sum(int(v.numel()) for v in self.xs)
+        self.xs.append(var)
+        self.x0.append(np.atleast_1d(start))
+        if positive_diagonal:
+            self.pos.extend(int(i) for i in offset + np.flatnonzero(self.idx[0] == self.idx[1]))
+        return offset
+
+    def factor(self, name: str, start: np.ndarray, n: int) -> Any:
+        """A lower-triangular ``n x n`` factor of unknowns, diagonal >= 0, starting at ``start``."""
+        v = ca.SX.sym(name, len(self.idx[0]))
+        self.add(v, start[self.idx], positive_diagonal=True)
+        return _lower(v, n, self.idx)
+
+
+def _lyapunov_residual(AF: Any, X: Any, Wc: Any, idx: Any) -> Any:
+    """``vech(A_F X + X A_F' + W)``: the Lyapunov equation of the Gramian as constraints."""
+    return _vech(ca.mtimes(AF, X) + ca.mtimes(X, AF.T) + Wc, idx)
+
+
+def _gramian_form(e0: Any, W: np.ndarray, K: Any, AF: Any, unknowns: _Unknowns) -> tuple[Any, list[Any], float]:
+    """Objective ``tr(K L) / J0``, constraints and ``eps`` of the Gramian form (``W > 0``).
+
+    ``L = G G' + eps I``; with ``W > 0``, ``L > 0`` is itself the Lyapunov certificate of
+    stability, and the objective is >= 0 everywhere.
+    """
+    n = W.shape[0]
+    T, U = e0.T, e0.U
+    assert T is not None and U is not None  # a stable evaluation carries its Schur form
+    L0 = e0.L() if e0.Lh is not None else U @ schur_lyapunov_solve(T, -(U.T @ W @ U), transpose_first=False) @ U.T
+    eps = 1e-3 * float(np.linalg.eigvalsh(L0)[0])
+    G = unknowns.factor("g", np.linalg.cholesky(L0 - eps * np.eye(n)), n)
+    Lm = ca.mtimes(G, G.T) + eps * ca.DM.eye(n)
+    # The objective is divided by its starting value: IPOPT's tolerances are absolute, and a
+    # lightly damped plant can have a scaled cost of 1e-6 (seen on random plants).
+    f = ca.sum1(ca.sum2(K * Lm)) / float(e0.J)
+    return f, [_lyapunov_residual(AF, Lm, ca.DM(W), unknowns.idx)], eps
+
+
+def _cost_form(e0: Any, K: Any, AF: Any, unknowns: _Unknowns) -> tuple[list[Any], float, Any, np.ndarray]:
+    """Constraints of the cost form: the stability certificate ``M = G G' + eps I`` and the
+    cost matrix ``P = H H'`` with ``A_F' P + P A_F + K = 0``.
+
+    Returns ``(constraints, eps, P, P0)``; the caller builds the objective on ``P``.
+    """
+    T, U = e0.T, e0.U
+    assert T is not None and U is not None  # a stable evaluation carries its Schur form
+    n = T.shape[0]
+    I = ca.DM.eye(n)
+    M0 = U @ schur_lyapunov_solve(T, -np.eye(n), transpose_first=False) @ U.T
+    eps = 1e-3 * float(np.linalg.eigvalsh(M0)[0])
+    G = unknowns.factor("g", np.linalg.cholesky(M0 - eps * np.eye(n)), n)
+    gs = [_lyapunov_residual(AF, ca.mtimes(G, G.T) + eps * I, I, unknowns.idx)]
+    # P = H H' (H lower triangular, diag >= 0): P >= 0 along the whole path. With a free
+    # symmetric P, infeasible iterates made tr(P W) negative (rank-deficient W = x0 x0',
+    # where the Gramian form would factor the nearly singular L = int e^At x0 x0' e^A't)
+    # and let t >= lambda_max(P) decrease by making P indefinite (lambda_max).
+    P0 = e0.P()
+    H = unknowns.factor("h", _psd_factor(P0), n)
+    P = ca.mtimes(H, H.T)
+    gs.append(_vech(ca.mtimes(AF.T, P) + ca.mtimes(P, AF) + K, unknowns.idx))
+    return gs, eps, P, P0
+
+
+def _lambda_max_epigraph(P: Any, P0: np.ndarray, lambda_scale: np.ndarray | None, unknowns: _Unknowns,
+                         gs: list[Any]) -> tuple[Any, float, int, int]:
+    """Objective ``t`` with ``t I - D P D / lam0 = C C'`` appended to ``gs``.
+
+    Returns ``(t, lam0, offset of t in the unknowns, offset of the epigraph constraints)``.
+    """
+    n = P0.shape[0]
+    Dv = np.ones(n) if lambda_scale is None else np.asarray(lambda_scale, float)
+    Dm = ca.DM(np.diag(Dv))
+    Pphys0 = Dv[:, None] * P0 * Dv[None, :]
+    lam0 = float(np.linalg.eigvalsh(Pphys0)[-1])
+    t = ca.SX.sym("t")
+    t0 = 1.0 + 1e-2
+    t_index = unknowns.add(t, t0)
+    C = unknowns.factor("c", np.linalg.cholesky(t0 * np.eye(n) - Pphys0 / lam0), n)
+    epi_start = sum(int(gg.numel()) for gg in gs)
+    gs.append(_vech(t * ca.DM.eye(n) - ca.mtimes([Dm, P, Dm]) / lam0 - ca.mtimes(C, C.T), unknowns.idx))
+    return t, lam0, t_index, epi_start
 
 
 def run_ipopt(nlp: FullSpaceNLP, problem: LQProblem, *, tol: float = 1e-14, max_iter: int = 500,

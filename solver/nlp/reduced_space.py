@@ -433,16 +433,7 @@ def newton(
     >>> r.converged, round(float(r.theta[0]), 10)
     (True, -2.4142135624)
     """
-    if isinstance(cost, LQProblem):
-        cost = TraceCost(cost)
-    dense = cost.k <= dense_limit
-    limit = HESSIAN_LIMIT if hessian_limit is None else int(hessian_limit)
-    direct = cost.k <= min(limit, dense_limit)
-    order = 2 if direct else 1
-    e = cost.evaluate(theta0, order)
-    if not e.stable:
-        raise ArgumentError("newton: the starting gain is not stabilizing")
-    run = _Run(cost=cost, order=order, tol=float(tol), stationarity=stationarity, e=e, history=[])
+    run, dense, direct = _start(cost, theta0, tol, stationarity, dense_limit, hessian_limit)
 
     def left(n: int) -> int:
         # What a phase may use: its own limit, within what the earlier phases left of max_total.
@@ -454,19 +445,39 @@ def newton(
     # happily descend into it (seen: a full-structure design whose true cost went up by
     # 5e-7 while its computed cost went down). Only cost models that estimate their error
     # (TraceCost) get the fallbacks; the others keep the first phase's result.
-    if not converged and fallback and getattr(cost, "cost_error", None) is not None:
+    if not converged and fallback and getattr(run.cost, "cost_error", None) is not None:
         converged, message = _fallback_phases(run, message, left, int(max_iter), dense, direct, max_backtracks,
                                               max_total)
+    return _result(run, converged, message, direct)
+
+
+def _start(cost: Any, theta0: np.ndarray, tol: float, stationarity: Callable[[Evaluation], float],
+           dense_limit: int, hessian_limit: int | None) -> tuple[_Run, bool, bool]:
+    """The state of a :func:`newton` run at ``theta0``, whether the dense Hessian is within
+    ``dense_limit`` and whether steps solve with it directly (else truncated CG).
+
+    Raises
+    ------
+    ArgumentError
+        The start is not stabilizing.
+    """
+    if isinstance(cost, LQProblem):
+        cost = TraceCost(cost)
+    dense = cost.k <= dense_limit
+    limit = HESSIAN_LIMIT if hessian_limit is None else int(hessian_limit)
+    direct = cost.k <= min(limit, dense_limit)
+    order = 2 if direct else 1
+    e = cost.evaluate(theta0, order)
+    if not e.stable:
+        raise ArgumentError("newton: the starting gain is not stabilizing")
+    return _Run(cost=cost, order=order, tol=float(tol), stationarity=stationarity, e=e, history=[]), dense, direct
+
+
+def _result(run: _Run, converged: bool, message: str, direct: bool) -> NewtonResult:
+    """The :class:`NewtonResult` at the run's last point (with its Hessian where it is dense)."""
     e = run.e
     if direct and e.hessian is None:
-        e = cost.derivatives(e, 2)
-    return NewtonResult(
-        theta=e.theta,
-        evaluation=e,
-        iterations=run.iterations,
-        converged=converged,
-        stationarity=stationarity(e),
-        history=tuple(run.history),
-        message=message,
-        evaluations=run.evaluations,
-    )
+        e = run.cost.derivatives(e, 2)
+    return NewtonResult(theta=e.theta, evaluation=e, iterations=run.iterations, converged=converged,
+                        stationarity=run.stationarity(e), history=tuple(run.history), message=message,
+                        evaluations=run.evaluations)
