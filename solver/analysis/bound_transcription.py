@@ -24,7 +24,6 @@ import scipy.linalg as sla
 
 from mancal.errors import NumericalError
 from mancal.laws.lqr import lqr_gain
-from mancal.simulation.mechanics import casadi_rhs
 from mancal.simulation.simulate import physical_limits, require_physical
 
 __all__ = ["QUAD_POINTS", "RK4_STEPS_PER_RIPPLE", "BoundPlant", "bound_plant", "periodic_riccati", "interval_maps",
@@ -327,8 +326,7 @@ def _nonlinear_intervals(plant: BoundPlant, system, N: int, dt: float, xs: np.nd
     import casadi as ca
 
     n, m = plant.B0.shape
-    rhs, p_np = casadi_rhs(system)
-    par = ca.DM(p_np)
+    rhs = system.plant.casadi("rhs")  # (x, u, t) -> dx, the parameters bound
     # RK4 step: 1/32 of the ripple period, and at most 0.25 over the fastest open-loop rate.
     rate = float(np.max(np.abs(np.linalg.eigvals(plant.A))))
     h_max = min(2 * math.pi / plant.W / RK4_STEPS_PER_RIPPLE if plant.ripple else math.inf,
@@ -342,7 +340,7 @@ def _nonlinear_intervals(plant: BoundPlant, system, N: int, dt: float, xs: np.nd
     u_phys = us * uv
 
     def dyn(xx, tt):
-        return rhs(xx, u_phys, tt, par)
+        return rhs(xx, u_phys, tt)
 
     def ell(xx):
         return ca.bilin(Qd, xx, xx) + ca.bilin(Rd, u_phys, u_phys)

@@ -57,6 +57,7 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
+from scipy.linalg import expm
 
 from mancal.errors import ArgumentError
 from mancal.guards import check_floquet_budget, check_sweep_budget
@@ -563,8 +564,6 @@ def floquet_analysis(system, F, *, omega: float | None = None, phase: float | No
     _, amp_shift, _, _, _ = fundamental_matrix(shifted, scale=s, steps=used[0] // 2, tol=tol)
     worst = float(max(np.max(amp_shift), amp[0]))
     # The averaged loop over the same window, for comparison.
-    from scipy.linalg import expm
-
     ts = np.linspace(0.0, T, 65)
     lti_amp = float(np.max(_scaled_norm(np.stack([expm(AF * t) for t in ts]), s)))
     return FloquetResult(multipliers=mu, max_abs_multiplier=mu_max,

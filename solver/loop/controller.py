@@ -38,7 +38,7 @@ from __future__ import annotations
 
 import json
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any, Mapping, Sequence
 
@@ -411,8 +411,6 @@ class Controller:
         >>> Controller(A=[[-1.0]], B=[[1.0]], C=[[2.0]], D=[[3.0]]).with_results(cost=2.5).to_dict()["cost"]
         2.5
         """
-        from dataclasses import replace
-
         return replace(self, results={**self.results, **results})
 
     def write(self, path: str | Path) -> Path:

@@ -57,6 +57,7 @@ True
 """
 from __future__ import annotations
 
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Mapping
@@ -215,8 +216,6 @@ def tie_channels(par: ControllerParametrization, groups: list[list[int]]) -> Con
     >>> tie_channels(filtered_pd(4, 4, tau=1e-4), [[1, 3], [2, 4]]).names
     ('kp1', 'kd1', 'kp2', 'kd2')
     """
-    import re
-
     kinds: list[str] = []
     by: dict[tuple[str, int], int] = {}
     for j, nm in enumerate(par.names):

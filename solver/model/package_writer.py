@@ -62,7 +62,8 @@ def write_test_package(folder: str | Path, name: str = "prototype-package") -> s
         "weights": {"Q": system.Q.tolist(), "R": system.R.tolist()},
         "time_periodic": True, "excitation": {"omega": "w"}, "bearings": [],
         "functions": {f: {"args": [], "shape": []} for f in fns},
-        "files": {f: hashlib.sha256((folder / f).read_bytes()).hexdigest() for f in ("numpy_model.py", "casadi_model.py", "__init__.py")},
+        "files": {f: hashlib.sha256((folder / f).read_bytes()).hexdigest()
+                  for f in ("numpy_model.py", "casadi_model.py", "__init__.py")},
     }
     (folder / MANIFEST).write_text(json.dumps(manifest, indent=1, sort_keys=True) + "\n")
     return str(folder)

@@ -22,10 +22,14 @@ from __future__ import annotations
 
 import importlib
 from types import ModuleType
+from typing import TYPE_CHECKING
 
 import mancal.generated as generated
 from mancal.generated import numpy_model
 from mancal.generated.audit import AUDIT, STATUSES as AUDIT_STATUSES
+
+if TYPE_CHECKING:  # at run time, module __getattr__ below imports it on first access
+    from mancal.generated import casadi_model
 
 __all__ = ["numpy_model", "casadi_model", "AUDIT", "AUDIT_STATUSES"]
 

@@ -53,12 +53,11 @@ import numpy as np
 from scipy.linalg import expm
 
 from mancal.errors import ArgumentError, NumericalError
-from mancal.model.shipped import casadi_model
 from mancal.simulation.closed_loop import (Event, Limits, closed_loop_rhs, event_at, limit_margins,
                                            natural_frequency, require_plant)
 
 __all__ = ["SAMPLES_PER_PERIOD", "CVODES_MAX_STEPS", "Propagation", "output_grid", "check_t_end", "state_scale",
-           "casadi_rhs", "lti_propagation", "propagate", "locate_events"]
+           "lti_propagation", "propagate", "locate_events"]
 
 #: Output samples per ripple period by default.
 SAMPLES_PER_PERIOD = 32
@@ -163,20 +162,6 @@ def state_scale(system, gap: float | None = None) -> np.ndarray:
     return np.concatenate([np.full(p, gap), np.full(system.n - p, gap * natural_frequency(system.A))])
 
 
-def casadi_rhs(plant):
-    """The generated CasADi right-hand side ``rhs(x, u, t, p)`` of a plant's model.
-
-    Examples
-    --------
-    >>> import mancal
-    >>> casadi_rhs(mancal.load_system("prototype").plant).name()
-    'rhs'
-    """
-    package = getattr(plant, "package", None)
-    if package is not None:
-        return package.casadi_model.function("rhs")
-    return casadi_model.function("rhs")
-
 # --------------------------------------------------------------------------- propagation
 
 
@@ -262,11 +247,11 @@ def _ltp(system, F: np.ndarray, X0: np.ndarray, t: np.ndarray, ripple: float) ->
 
 def _nonlinear(system, F: np.ndarray, X0: np.ndarray, t: np.ndarray, rtol: float, atol: float) -> Propagation:
     plant = require_plant(system, "the nonlinear model")
-    rhs, p = casadi_rhs(plant), ca.DM(np.asarray(plant.p, dtype=float))
+    rhs = plant.casadi("rhs")  # (x, u, t) -> dx, the parameters bound
     D = state_scale(system)
     zs, ts, ss, q = ca.SX.sym("z", system.n), ca.SX.sym("t"), ca.SX.sym("s"), ca.SX.sym("q", 2)
     xs = ca.DM(D) * zs
-    ode = rhs(xs, ca.DM(F) @ xs, ts, p) / ca.DM(D)
+    ode = rhs(xs, ca.DM(F) @ xs, ts) / ca.DM(D)
     opts = {"reltol": rtol, "abstol": atol, "max_num_steps": CVODES_MAX_STEPS, "disable_internal_warnings": True}
     grid = ca.integrator("closed_loop", "cvodes", {"x": zs, "t": ts, "ode": ode}, float(t[0]), list(t[1:]), opts)
     steps: list = []  # the interval integrator, built when a time between samples is asked for

@@ -15,18 +15,15 @@ Examples
 """
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from typing import Any, Callable
 
 import numpy as np
 
 from mancal.errors import ArgumentError
-from mancal.model.evaluate import pack
-from mancal.model.shipped import casadi_model, numpy_model as gen
 from mancal.model.systems import load_system
 
-__all__ = ["MODELS", "Mechanics", "plant_mechanics", "mechanical_rhs", "casadi_rhs"]
+__all__ = ["MODELS", "Mechanics", "plant_mechanics", "mechanical_rhs"]
 
 #: The plant models of the realistic loop: averaged, time-periodic, nonlinear network forces.
 MODELS: tuple[str, ...] = ("lti", "ltp", "nonlinear")
@@ -84,27 +81,20 @@ def plant_mechanics(system: Any) -> Mechanics:
     system = load_system(system)
     A = np.asarray(system.A, dtype=float)
     B = np.asarray(system.B, dtype=float)
-    plant = system.plant if system.is_physical else None
-    if plant is not None:
-        # a System that carries its own model (the shipped thesis model or a generated package)
-        def opt(name: str) -> Any:
-            try:
-                return getattr(plant, name)
-            except Exception:  # a package without that function: the model is not available
-                return None
-        tsb = opt("sensor_to_bearing")
-        return Mechanics(A, B, getattr(plant, "B_t", None), getattr(plant, "rhs", None),
-                         None if tsb is None else np.asarray(tsb, float), opt("gap"), opt("bias_current"),
-                         opt("period"))
-    if not getattr(system, "is_physical", False):
+    if not system.is_physical:
         return Mechanics(A, B, None, None, None, None, None, None)
-    # the shipped motor-bearing through the generated code
-    p = pack(system.parameters)
-    pr = system.parameters
-    return Mechanics(A, B, lambda t: np.asarray(gen.B_t(p, t), dtype=float),
-                     lambda x, u, t: np.asarray(gen.rhs(x, u, t, p), dtype=float),
-                     np.asarray(gen.sensor_to_bearing(p), dtype=float), float(pr.h), float(pr.I_0),
-                     math.pi / float(pr.w))
+    # a physical system carries its own model (the shipped thesis model or a generated package)
+    plant = system.plant
+
+    def opt(name: str) -> Any:
+        try:
+            return getattr(plant, name)
+        except Exception:  # a package without that function: the model is not available
+            return None
+    tsb = opt("sensor_to_bearing")
+    return Mechanics(A, B, getattr(plant, "B_t", None), getattr(plant, "rhs", None),
+                     None if tsb is None else np.asarray(tsb, float), opt("gap"), opt("bias_current"),
+                     opt("period"))
 
 
 def mechanical_rhs(mech: Mechanics, model: str, name: str) -> Callable[[float, np.ndarray, np.ndarray], np.ndarray]:
@@ -143,46 +133,3 @@ def mechanical_rhs(mech: Mechanics, model: str, name: str) -> Callable[[float, n
         raise ArgumentError(f"--model nonlinear needs a nonlinear model; system {name!r} has none (use lti)")
     f = mech.rhs
     return lambda t, x, i: np.asarray(f(x, i, t), dtype=float).reshape(-1)
-
-
-def casadi_rhs(system: Any) -> tuple[Any, np.ndarray]:
-    """The generated CasADi right-hand side ``rhs(x, i, t, p)`` of a system's nonlinear model
-    and its parameter vector ``p``.
-
-    A system with its own model (``system.plant``: the shipped thesis model or a generated
-    model package) brings both; a motor-bearing without one uses the shipped generated code
-    with its packed parameters.
-
-    Parameters
-    ----------
-    system : mancal.System or a name/path :func:`mancal.load_system` takes
-
-    Returns
-    -------
-    rhs : casadi.Function
-    p : ndarray, shape (n_p,)
-
-    Raises
-    ------
-    ArgumentError
-        The system has no nonlinear model.
-
-    Examples
-    --------
-    >>> from mancal.simulation.mechanics import casadi_rhs
-    >>> f, p = casadi_rhs("prototype")
-    >>> f.n_in(), p.ndim
-    (4, 1)
-    """
-    system = load_system(system)
-    plant = system.plant if system.is_physical else None
-    package = getattr(plant, "package", None)
-    if package is not None:           # a generated model package
-        module: Any = package.casadi_model
-    else:                             # the shipped generated model
-        module = casadi_model
-    if plant is not None:
-        return module.function("rhs"), np.asarray(plant.p, dtype=float)
-    if not getattr(system, "is_physical", False):
-        raise ArgumentError(f"system {system.name!r} has no nonlinear model (use lti)")
-    return module.function("rhs"), np.asarray(pack(system.parameters), dtype=float)

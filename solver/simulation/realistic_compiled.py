@@ -31,7 +31,7 @@ from typing import Any
 import numpy as np
 
 from mancal.errors import ArgumentError, ResourceError
-from mancal.simulation.mechanics import casadi_rhs
+from mancal.simulation.closed_loop import require_plant
 
 __all__ = ["CompiledRun", "build_sample_function", "compile_sample_function", "run_virtual_machine", "c_compiler"]
 
@@ -128,7 +128,7 @@ def _hermite_weights(ws: float, h: float, per: int) -> tuple[list[np.ndarray], l
     return hermite, sensor
 
 
-def _interval_function(rhs: Any, P: Any, Cp: Any, second: Any, n: int, m: int, q: int, wa: float, ws: float,
+def _interval_function(rhs: Any, Cp: Any, second: Any, n: int, m: int, q: int, wa: float, ws: float,
                        gs: float, h: float, per: int) -> Any:
     """One integration step as a CasADi function (the DOP853 tableau on the mechanical states,
     the amplifier and the sensor exact)."""
@@ -147,10 +147,10 @@ def _interval_function(rhs: Any, P: Any, Cp: Any, second: Any, n: int, m: int, q
     for st in range(1, len(B_rk)):
         xs = x + h * sum(A_rk[st, j] * K[j] for j in range(st) if A_rk[st, j] != 0.0)
         cur = r + (i - r) * math.exp(-wa * C_rk[st] * h)
-        K.append(rhs(xs, cur, t + C_rk[st] * h, P))
+        K.append(rhs(xs, cur, t + C_rk[st] * h))
     xn = x + h * sum(B_rk[j] * K[j] for j in range(len(B_rk)) if B_rk[j] != 0.0)
     i_n = r + (i - r) * math.exp(-wa * h)
-    fn = rhs(xn, i_n, t + h, P)
+    fn = rhs(xn, i_n, t + h)
     gn = second(xn, i_n, t + h, r)
     ends = [x, h * f, h * h * g, xn, h * fn, h * h * gn]
     out = []
@@ -192,7 +192,7 @@ def build_sample_function(fl: Any) -> Any:
     """
     import casadi as ca
 
-    rhs, p = casadi_rhs(fl.system)
+    rhs = require_plant(fl.system, "the nonlinear model").casadi("rhs")  # (x, i, t) -> x'
     n, m, q, N = fl.n, fl.m, fl.q, fl.N
     dc, d = fl.dc, fl.delay
     nk = dc.nk
@@ -201,14 +201,13 @@ def build_sample_function(fl: Any) -> Any:
     sub, steps = fl.substeps, fl.steps
     per = sub // steps                         # output points per integration step
     h = fl.Ts / steps
-    P = ca.DM(p)
     Cp = ca.DM(fl.plant.positions)
     # x'' along the solution, by forward AD: f_x f + f_i i' + f_t with i' = w_a (r - i)
     xa, ia, ra, ta = ca.SX.sym("x", n), ca.SX.sym("i", m), ca.SX.sym("r", m), ca.SX.sym("t")
-    fa = rhs(xa, ia, ta, P)
+    fa = rhs(xa, ia, ta)
     second = ca.Function("second", [xa, ia, ta, ra],
                          [ca.jtimes(fa, ca.vertcat(xa, ia, ta), ca.vertcat(fa, wa * (ra - ia), 1))])
-    interval = _interval_function(rhs, P, Cp, second, n, m, q, wa, ws, gs, h, per)
+    interval = _interval_function(rhs, Cp, second, n, m, q, wa, ws, gs, h, per)
     chain = interval.mapaccum("chain", steps, 5)
 
     # the sample: read, compute, shift the delay line, clip, integrate (MX: the interval is called)
@@ -226,7 +225,7 @@ def build_sample_function(fl: Any) -> Any:
     rk = fl.ga * u
     if fl.Imax is not None:
         rk = ca.fmin(ca.fmax(rk, -fl.Imax), fl.Imax)
-    f0 = rhs(xk, ik, tk, P)
+    f0 = rhs(xk, ik, tk)
     g0 = second(xk, ik, tk, rk)
     times = tk + h * ca.DM(np.arange(steps)).T
     pts = chain(xk, ik, sk, f0, g0, ca.repmat(rk, 1, steps), times)[5]

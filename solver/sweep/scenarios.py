@@ -169,7 +169,7 @@ def model_of(system: Any) -> BatchedModel:
         return BatchedModel(name=system.name, names=tuple(PARAMETERS), nominal=np.asarray(pack(params), dtype=float),
                             extras=extras, ranges=_motor_bearing_ranges(), units=_motor_bearing_units())
     if getattr(system, "is_package", False):
-        # A generated model package (issue 9); the ModelPackage pickles as its folder, so a
+        # A generated model package; the ModelPackage pickles as its folder, so a
         # worker loads and verifies it again.
         pkg = params.package
         return BatchedModel(name=system.name, names=tuple(pkg.parameter_names),
