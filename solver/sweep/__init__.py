@@ -1,4 +1,4 @@
-"""Operating-envelope and tolerance sweeps (issue 11, SPEC 9.6), on Dask.
+"""Operating-envelope and tolerance sweeps (SPEC 9.6), on Dask.
 
 A sweep varies parameters of a physical system -- supply frequency ``w`` and slip ``sigma``
 (through the magnetizing circuit), gap ``h``, bias ``I_0``, masses, any parameter of a model
