@@ -43,6 +43,7 @@ from typing import Callable, Sequence
 
 import numpy as np
 
+from mancal.linalg.rk4 import rk4_step
 from mancal.errors import ArgumentError
 from mancal.guards import ATTRACTION_MAX_WORK, refuse
 from mancal.simulation.simulate import (Limits, closed_loop_rhs, contact_margin, current_margin, natural_frequency,
@@ -229,11 +230,7 @@ def integrate_batch(rhs, X0: np.ndarray, t_end: float, dt: float, limits: Limits
                 break
             t = i * h
             Y = X[rows]
-            k1 = rhs(t, Y)
-            k2 = rhs(t + 0.5 * h, Y + (0.5 * h) * k1)
-            k3 = rhs(t + 0.5 * h, Y + (0.5 * h) * k2)
-            k4 = rhs(t + h, Y + h * k3)
-            Y = Y + (h / 6.0) * (k1 + 2 * k2 + 2 * k3 + k4)
+            Y, _ = rk4_step(rhs, t, Y, h)
             X[rows] = Y
             check(rows, Y)
     return X, code, ((pk_c, pk_u) if record_peaks else None), settled

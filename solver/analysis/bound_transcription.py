@@ -22,6 +22,7 @@ from typing import Any
 import numpy as np
 import scipy.linalg as sla
 
+from mancal.linalg.rk4 import rk4_step
 from mancal.errors import NumericalError
 from mancal.laws.lqr import lqr_gain
 from mancal.simulation.simulate import physical_limits, require_physical
@@ -348,12 +349,9 @@ def _nonlinear_intervals(plant: BoundPlant, system, N: int, dt: float, xs: np.nd
     xx, cost = ca.DM(xs) * xv, 0
     for j in range(steps):
         tt = tv + j * h
-        k1 = dyn(xx, tt)
-        k2 = dyn(xx + h / 2 * k1, tt + h / 2)
-        k3 = dyn(xx + h / 2 * k2, tt + h / 2)
-        k4 = dyn(xx + h * k3, tt + h)
-        cost = cost + h / 6 * (ell(xx) + 2 * ell(xx + h / 2 * k1) + 2 * ell(xx + h / 2 * k2) + ell(xx + h * k3))
-        xx = xx + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        x_next, (y1, y2, y3, y4) = rk4_step(lambda t_, x_: dyn(x_, t_), tt, xx, h)
+        cost = cost + h / 6 * (ell(y1) + 2 * ell(y2) + 2 * ell(y3) + ell(y4))
+        xx = x_next
     step_fn = ca.Function("interval", [xv, uv, tv], [xx / ca.DM(xs), cost / Jref])
     xn, ck = step_fn.map(N, "serial")(Xs[:, :N], Us, ca.DM(np.arange(N) * dt).T)
     return ca.sum2(ck), ca.vec(Xs[:, 1:] - xn), steps
