@@ -306,12 +306,15 @@ def region_of_attraction(system, F, directions=None, *, names: Sequence[str] | N
     system : System
         A motor-bearing system.
     F : array_like, shape (m, n)
+        State-feedback gain of ``u = F x`` (A per state unit: A/m, A s/m).
     directions : array_like, shape (D, p), optional
         Sensor displacement directions (any length; normalised to unit radius); default
         :func:`default_directions`.
     names : sequence of str, optional
         One per direction (default ``d0, d1, ...`` for given directions).
     model : {"nonlinear", "ltp", "lti"}
+        The plant the trajectories are integrated on: nonlinear (default), time-periodic or
+        LTI linearization.
     t_end : float, optional
         Horizon (s); default three times the averaged loop's decay time to ``recovery``, at
         least ten ripple periods.
@@ -327,6 +330,9 @@ def region_of_attraction(system, F, directions=None, *, names: Sequence[str] | N
     Returns
     -------
     AttractionResult
+        Per direction (shape (D,)): the largest recovering ``radius`` and the smallest failing
+        radius (m), the limit the failing one hits (``limited_by``) and the radius on the
+        time-periodic linear model; with the horizon and step used (s).
 
     Raises
     ------

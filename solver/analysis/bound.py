@@ -314,6 +314,8 @@ def optimal_bound(system, x0, model: str = "lti", horizon: float | None = None, 
     x0 : array_like, shape (n,)
         Initial state (m, m/s), not zero.
     model : {"lti", "ltp", "nonlinear"}
+        The plant the trajectory obeys: the LTI linearization, the time-periodic linearization
+        (the motor's ripple) or the nonlinear model; only the first two give a certified bound.
     horizon : float, optional
         ``T`` (s); default 10 time constants of the LQR closed loop (21.6 ms on the prototype).
     I_max : float, optional
@@ -331,10 +333,18 @@ def optimal_bound(system, x0, model: str = "lti", horizon: float | None = None, 
         finest is reported (its dual bound, or the largest of all, which are all valid).
     max_iter : int
         IPOPT iteration limit.
+    _riccati : tuple (P_T, info, P_0), optional
+        Not for callers: the periodic Riccati tail ``P(T)`` (shape (n, n)), its iteration
+        report and ``P(0)``, which the nonlinear model passes to its time-periodic start so
+        that it is computed once. ``None`` computes it.
 
     Returns
     -------
     Bound
+        ``cost`` (the bound, cost units of ``x' Q x + u' R u`` integrated over time), whether it
+        is ``certified`` and the ``claim`` in words, the optimal ``trajectory`` (states in m and
+        m/s, inputs in A), ``max_abs_input`` (A, shape (m,)), the active-limit counts, one
+        ``convergence`` entry per grid solved and IPOPT's ``solver`` report.
 
     Raises
     ------

@@ -417,6 +417,10 @@ def stability_margins(system, F, *, omega=None, points_per_decade: int = 200) ->
     Returns
     -------
     MarginsResult
+        Per plant input (``m`` loops): the input-sensitivity peak, its frequency (rad/s) and
+        ISO zone, the gain margins (dB) and the phase margin (degrees); the MIMO peak
+        ``max_w sigma_max(S(jw))`` and its frequency; the curves sampled on the grid
+        (shape (K,) rad/s, (K, m) and (K,)).
 
     Raises
     ------

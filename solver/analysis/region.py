@@ -619,6 +619,9 @@ def stabilizing_region(system, center=None, *, angles: tuple[float, float] = DEF
     Returns
     -------
     Region
+        Per ray (shape (k,)): its angle (degrees), the distance from ``center`` to the stable
+        end of the final bracket (``inf`` when unbounded) and the boundary point (shape (k, 2),
+        in the units of (p, d), ``units``); with the eigenvalue and polynomial test counts.
 
     Raises
     ------

@@ -166,6 +166,8 @@ def evaluate_gain(system, F, x0=None) -> GainEvaluation:
     Parameters
     ----------
     system : System or tuple (A, B, Q, R)
+        The plant ``x' = A x + B u`` (``n`` states, ``m`` inputs) and the cost weights ``Q``
+        (shape (n, n)) and ``R`` (shape (m, m)) of ``int x' Q x + u' R u dt``.
     F : array_like, shape (m, n)
         The gain of ``u = F x`` (input units per state unit).
     x0 : array_like, shape (n,), optional

@@ -388,7 +388,9 @@ def robust_design(systems: Sequence[Any], structure: "str | GainStructure" = "pd
     criterion : {"trace", "x0"}
         Each scenario's cost ``tr(P W)`` with ``W = I/n`` (or ``W``) or ``W = x0 x0'``.
     x0 : array_like, shape (n,), optional
+        Initial state (m, m/s for a motor-bearing) of the ``"x0"`` criterion; needed by it.
     W : array_like, shape (n, n), optional
+        State weight of the ``"trace"`` criterion, ``tr(P W)`` (default ``I/n``).
     risk : {"mean", "worst", "cvar"}
         See the module docstring.
     alpha : float
@@ -401,10 +403,15 @@ def robust_design(systems: Sequence[Any], structure: "str | GainStructure" = "pd
     tol : float
         Relative stationarity to reach.
     max_iter : int
+        Iteration limit of the Newton solve of the mean, and again of the SQP solve of the
+        worst case or CVaR that starts from it.
 
     Returns
     -------
     RobustDesign
+        The gain ``F`` (shape (m, n)) and its structure parameters, the risk measure ``cost``
+        and each scenario's cost and closed-loop spectral abscissa (1/s, shape (N,)), with the
+        optimizer's convergence flag, iteration count and message.
 
     Raises
     ------

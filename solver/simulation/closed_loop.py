@@ -251,6 +251,8 @@ def physical_limits(system, contact: str = "radial") -> Limits:
     Returns
     -------
     Limits
+        The air gap ``h`` (m), the bias amplitude ``I_0`` (A), the sensor-to-bearing map
+        ``T`` (shape (p, p), ``z_B = T z_S``) and the ``contact`` criterion.
 
     Raises
     ------

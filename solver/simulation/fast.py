@@ -108,6 +108,8 @@ def simulate_batch(system, F, X0, t_end: float, *, model: str = "lti", t_eval=No
     Parameters
     ----------
     system : System
+        The plant (:func:`mancal.load_system`); ``n`` states, ``m`` inputs. Limits (bias
+        current, contact) are watched for a physical system only.
     F : array_like, shape (m, n)
         State feedback (A per m, A s per m); it need not stabilize.
     X0 : array_like, shape (batch, n) or (n,)
@@ -127,6 +129,10 @@ def simulate_batch(system, F, X0, t_end: float, *, model: str = "lti", t_eval=No
     Returns
     -------
     BatchResult
+        Times ``t`` (s, shape (N,)), states ``x`` (shape (N, batch, n); NaN after a nonlinear
+        trajectory failed) and commands ``u`` (A, shape (N, batch, m)), the largest ``|u_k|``
+        per trajectory (A, shape (batch, m)), and per trajectory the first time (s) the bias
+        current was reached or a bearing touched (NaN: never).
 
     Raises
     ------

@@ -78,7 +78,10 @@ def simulate_realistic(system: Any, controller: Any, x0: Any, t_end: float, *, m
     Parameters
     ----------
     system : mancal.System or a name/path :func:`mancal.load_system` takes
+        The plant; its ``n`` mechanical states and ``m`` inputs must fit the controller.
     controller : mancal.loop.controller.Controller
+        The controller and its loop spec (sensors, amplifiers, sampling and delay); a sampled
+        controller is simulated sample by sample, a continuous one by the reference path.
     x0 : array_like, shape (n,)
         Mechanical initial state.
     t_end : float
@@ -109,6 +112,10 @@ def simulate_realistic(system: Any, controller: Any, x0: Any, t_end: float, *, m
     Returns
     -------
     RealisticResult
+        Times (s, shape (K,)), mechanical states (shape (K, n)), applied commands and coil
+        currents (A, shape (K, m)), sensor outputs, the samples the controller read and
+        computed, the contact events, and the largest bearing displacement (m) of a
+        motor-bearing.
 
     Raises
     ------

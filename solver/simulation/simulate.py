@@ -107,6 +107,8 @@ def simulate(system, F, x0, t_end: float, *, model: str = "lti", t_eval=None, ri
     Parameters
     ----------
     system : System
+        The plant (:func:`mancal.load_system`): a motor-bearing, a model package or a system
+        given by its matrices (``"lti"`` only); ``n`` states, ``m`` inputs.
     F : array_like, shape (m, n)
         State feedback (``u = F x``); it need not stabilize (a simulation may show why not).
     x0 : array_like, shape (n,)
@@ -142,6 +144,9 @@ def simulate(system, F, x0, t_end: float, *, model: str = "lti", t_eval=None, ri
     Returns
     -------
     SimulationResult
+        Output times ``t`` (s, shape (N,)), states ``x`` (m, m/s, shape (N, n)), commands
+        ``u = F x`` (A, shape (N, m)), the limit events in time order, whether a terminal one
+        ended the run, and the method that computed it.
 
     Raises
     ------

@@ -319,6 +319,9 @@ def run_sweep(spec: "SweepSpec | PreparedSweep | Mapping[str, Any] | str | Path"
     Returns
     -------
     SweepResult
+        The ``table`` (one row per scenario: the varied parameters in SI units, ``valid`` and
+        the figures), the ``summary`` (yields, quantiles, timings in s, the files), the output
+        folder (``None`` in memory) and the files written.
 
     Raises
     ------

@@ -99,6 +99,10 @@ def scenario_set(spec, *, count: int | None = None, seed: int | None = None) -> 
     Returns
     -------
     ScenarioSet
+        The kept scenarios' matrices ``A`` (shape (N, n, n)) and ``B`` (shape (N, n, m)), the
+        shared weights ``Q`` and ``R``, the varied parameters (SI, shape (N,) each), how many
+        draws were dropped as outside the model, and the ripple data when the spec computes
+        the Floquet figure.
 
     Examples
     --------
@@ -207,11 +211,18 @@ def validate_gain(F, scenarios: ScenarioSet) -> Validation:
     Parameters
     ----------
     F : array_like, shape (m, n)
+        State-feedback gain of ``u = F x`` (input units per state unit; A/m, A s/m for a
+        motor-bearing).
     scenarios : ScenarioSet
+        The sample, from :func:`scenario_set`; ``N`` scenarios.
 
     Returns
     -------
     Validation
+        The fraction of the ``N`` scenarios whose closed loop ``A + B F`` is Hurwitz, the worst
+        spectral abscissa and its quantiles (1/s), the worst scenario's parameters, the yield
+        over every stability figure of the spec and, with ripple data, the Floquet counts and
+        largest multiplier.
 
     Examples
     --------
