@@ -10,6 +10,10 @@ install of this checkout, ``pip install -e '.[docs]'``); the only files the buil
 """
 from __future__ import annotations
 
+import inspect
+import re
+import types
+
 import mancal
 
 project = "mancal"
@@ -43,6 +47,27 @@ numpydoc_show_class_members = False
 numpydoc_class_members_toctree = False
 numpydoc_xref_param_type = False
 
+
+def _public_functions() -> list[str]:
+    """The names under which the functions of ``mancal.__all__`` are documented: where they
+    are defined (``mancal.laws.cost.evaluate_gain``) and where ``import mancal`` offers them
+    (``mancal.evaluate_gain``)."""
+    names = []
+    for name in mancal.__all__:
+        obj = getattr(mancal, name)
+        if inspect.isfunction(obj):
+            names += [f"{obj.__module__}.{obj.__qualname__}", f"mancal.{name}"]
+    return sorted(set(names))
+
+
+# numpydoc validates the public API's functions with the checks of tests/test_docstrings.py:
+# each parameter documented (PR01), none unknown (PR02), each described (PR07), a Returns
+# section (RT01) whose values are described (RT03), an Examples section (EX01). Every other
+# object is excluded: one expression that matches any name but those (a negative lookahead).
+numpydoc_validation_checks = {"PR01", "PR02", "PR07", "RT01", "RT03", "EX01"}
+numpydoc_validation_exclude = {
+    r"^(?!(?:" + "|".join(re.escape(name) for name in _public_functions()) + r")$)"}
+
 html_theme = "alabaster"
 html_title = f"mancal {release}"
 html_static_path: list[str] = []
@@ -60,7 +85,6 @@ suppress_warnings = ["ref.python"]
 # have a page of their own.
 import importlib  # noqa: E402
 import pkgutil  # noqa: E402
-import re  # noqa: E402
 from pathlib import Path  # noqa: E402
 
 _OWN_PAGE = {"mancal.errors"}
@@ -109,7 +133,18 @@ def _expand_module_lists(app, docname, source) -> None:
     source[0] = _DIRECTIVE.sub(expand, source[0])
 
 
+def _alias_signature(app, what, name, obj, options, signature, return_annotation):
+    """No signature for a type alias (``GapRows = tuple[...]``): autodoc (Sphinx 9.0) documents
+    it as a class whose signature it cannot introspect, and then fails on the one numpydoc
+    supplies from ``tuple.__text_signature__`` (an IndexError, reported as a warning).
+    ``(None, None)`` is the handler's documented "no signature"; run before numpydoc's."""
+    if isinstance(obj, types.GenericAlias):
+        return None, None
+    return None
+
+
 def setup(app):
     app.connect("builder-inited", _write_module_pages)
     app.connect("source-read", _expand_module_lists)
+    app.connect("autodoc-process-signature", _alias_signature, priority=400)
     return {"parallel_read_safe": True}
