@@ -60,6 +60,18 @@ def system_matrices(system) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndar
     Parameters
     ----------
     system : System or tuple (A, B, Q, R)
+        A system (anything with ``A``, ``B``, ``Q``, ``R`` attributes) or the four matrices.
+
+    Returns
+    -------
+    A : ndarray, shape (n, n)
+        State matrix (1/s and 1/s^2 blocks for a motor-bearing).
+    B : ndarray, shape (n, m)
+        Input matrix.
+    Q : ndarray, shape (n, n)
+        State weight, symmetric positive semidefinite.
+    R : ndarray, shape (m, m)
+        Input weight, symmetric positive definite.
 
     Raises
     ------
@@ -67,6 +79,13 @@ def system_matrices(system) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndar
         Wrong shapes or non-finite entries, naming the matrix; ``Q`` not symmetric positive
         semidefinite or ``R`` not symmetric positive definite
         (:func:`mancal.linalg.weights.check_weight`).
+
+    Examples
+    --------
+    >>> import mancal
+    >>> A, B, Q, R = system_matrices(mancal.load_system("academic"))
+    >>> A.shape, B.shape, Q.shape, R.shape
+    ((4, 4), (4, 2), (4, 4), (2, 2))
     """
     if hasattr(system, "A") and hasattr(system, "B") and hasattr(system, "Q") and hasattr(system, "R"):
         A, B, Q, R = system.A, system.B, system.Q, system.R
@@ -84,7 +103,36 @@ def system_matrices(system) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndar
 
 
 def check_x0(x0, n: int, name: str = "x0") -> np.ndarray:
-    """Validate an initial state: real, finite, shape ``(n,)``, not zero."""
+    """Validate an initial state: real, finite, shape ``(n,)``, not zero.
+
+    Parameters
+    ----------
+    x0 : array_like
+        The initial state (m, m/s for a motor-bearing); any shape with ``n`` entries.
+    n : int
+        Number of states.
+    name : str
+        The name to give in the message (``--x0`` on the command line).
+
+    Returns
+    -------
+    ndarray, shape (n,)
+        ``x0`` as a flat float vector.
+
+    Raises
+    ------
+    ArgumentError
+        Not numbers, not ``n`` entries, non-finite entries, or the zero vector.
+
+    Examples
+    --------
+    >>> check_x0([1e-4, 0, 0, 0], 4)
+    array([0.0001, 0.    , 0.    , 0.    ])
+    >>> check_x0([0, 0, 0, 0], 4)
+    Traceback (most recent call last):
+    ...
+    mancal.errors.ArgumentError: x0 must not be the zero vector (the cost would be zero for every gain)
+    """
     try:
         arr = np.asarray(x0, dtype=float).ravel()
     except (TypeError, ValueError):
@@ -108,12 +156,14 @@ def check_tol(tol, name: str = "tol") -> float:
     Parameters
     ----------
     tol : float
+        The tolerance to check.
     name : str
         The name to give in the message (``--tol`` on the command line).
 
     Returns
     -------
     float
+        ``tol`` as a float.
 
     Raises
     ------
@@ -142,6 +192,18 @@ def check_tol(tol, name: str = "tol") -> float:
 
 def check_max_iter(max_iter, name: str = "max_iter") -> int:
     """Validate an iteration limit: a whole number ``>= 1``.
+
+    Parameters
+    ----------
+    max_iter : int or float
+        The limit; a float must be a whole number (``200.0``).
+    name : str
+        The name to give in the message (``--max-iter`` on the command line).
+
+    Returns
+    -------
+    int
+        ``max_iter`` as an int.
 
     Raises
     ------

@@ -148,7 +148,25 @@ METHODS: dict[tuple[str, str], Callable[..., Any]] = {
 
 
 def available_methods(law: str | None = None) -> list[str]:
-    """Method names registered (for ``law``, or all)."""
+    """Method names registered (for ``law``, or all).
+
+    Parameters
+    ----------
+    law : str, optional
+        A design law (``"lqr"``, ``"lqrd"``, ``"pd2p"``, ``"structured"``); ``None``: every law.
+
+    Returns
+    -------
+    list of str
+        The method names, sorted; empty for an unknown law.
+
+    Examples
+    --------
+    >>> available_methods("lqr")
+    ['fixed-point', 'riccati']
+    >>> available_methods("lqrd")
+    ['fixed-point', 'nlp', 'nlp-reduced']
+    """
     return sorted({m for (l, m) in METHODS if law is None or l == law})
 
 
@@ -161,15 +179,32 @@ def load_gain(path: str | Path, shape: tuple[int, int] | None = None, name: str 
     Parameters
     ----------
     path : str or Path
+        The gain file; the suffix (``.npy``, ``.csv``, ``.json``) says how to read it.
     shape : (m, n), optional
         Required shape.
     name : str, optional
         What the gain is, for error messages (default ``"init gain in <file>"``).
 
+    Returns
+    -------
+    ndarray, shape (m, n)
+        The gain of ``u = F x`` (input units per state unit), finite.
+
     Raises
     ------
     ValueError
         Missing file, unknown suffix, unreadable content, wrong shape or non-finite entries.
+
+    Examples
+    --------
+    >>> import json, tempfile
+    >>> from pathlib import Path
+    >>> with tempfile.TemporaryDirectory() as folder:
+    ...     path = Path(folder) / "gain.json"
+    ...     _ = path.write_text(json.dumps({"F": [[-4, 0, -4.5, 0], [0, -4, 0, -4.5]]}))
+    ...     load_gain(path, shape=(2, 4))
+    array([[-4. ,  0. , -4.5,  0. ],
+           [ 0. , -4. ,  0. , -4.5]])
     """
     path = Path(path)
     label = name or f"init gain in {path.name}"
@@ -204,7 +239,10 @@ def sign_convention_hint(system, F) -> str:
     Parameters
     ----------
     system : System or tuple (A, B, Q, R)
+        The plant ``x' = A x + B u`` (``n`` states, ``m`` inputs) and the cost weights ``Q``
+        (shape (n, n)) and ``R`` (shape (m, m)) of ``int x' Q x + u' R u dt``.
     F : array_like, shape (m, n)
+        The gain as given (``u = F x``).
 
     Returns
     -------
@@ -234,10 +272,35 @@ def resolve_init(system, law: str, init, x0=None) -> np.ndarray | None:
 
     Parameters
     ----------
+    system : System or tuple (A, B, Q, R)
+        The plant and weights (``n`` states, ``m`` inputs).
+    law : str
+        The design law the gain starts (``"lqrd"`` reads ``"decentralized"`` differently).
     init : None, "lqr", "decentralized", path, or array_like (m, n)
         ``"lqr"``: the LQR gain. ``"decentralized"``: for ``lqrd``, the LQR gain restricted
         to the PD pattern (must stabilize); for the other laws, the LQRd gain for ``x0``
         (as the thesis starts PD2p from ``F_D``). A path: :func:`load_gain`.
+    x0 : array_like, shape (n,), optional
+        Initial state of the LQRd start (``"decentralized"`` for a law other than ``lqrd``).
+
+    Returns
+    -------
+    ndarray, shape (m, n) or None
+        The starting gain of ``u = F x``; ``None`` when ``init`` is ``None`` (the law's default).
+
+    Raises
+    ------
+    ArgumentError
+        ``"decentralized"`` without ``x0``, or its LQRd design failed; an unreadable gain.
+    UnstableError
+        ``"decentralized"`` for ``lqrd``: the restricted LQR gain does not stabilize.
+
+    Examples
+    --------
+    >>> import mancal
+    >>> system = mancal.load_system("academic")
+    >>> resolve_init(system, "pd2p", "lqr").shape, resolve_init(system, "pd2p", None)
+    ((2, 4), None)
     """
     A, B, Q, R = system_matrices(system)
     n, m = B.shape

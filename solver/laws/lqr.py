@@ -112,6 +112,8 @@ def lqr(system: Any, x0: Any = None) -> Design:
     Parameters
     ----------
     system : System or tuple (A, B, Q, R)
+        The plant ``x' = A x + B u`` (``n`` states, ``m`` inputs) and the cost weights ``Q``
+        (shape (n, n)) and ``R`` (shape (m, m)) of ``int x' Q x + u' R u dt``.
     x0 : array_like, shape (n,), optional
         If given, ``cost_x0 = x0' P x0`` is reported (the gain does not depend on it).
 

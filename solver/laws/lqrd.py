@@ -61,6 +61,13 @@ def pd_mask(n: int, m: int) -> np.ndarray:
     Returns
     -------
     ndarray of bool, shape (m, n)
+        True at input ``i``'s own position ``i`` and velocity ``p + i``.
+
+    Examples
+    --------
+    >>> pd_mask(4, 2).astype(int)
+    array([[1, 0, 1, 0],
+           [0, 1, 0, 1]])
     """
     p = positions_for_inputs(n, m, what="the PD pattern")
     S = np.zeros((m, n), dtype=bool)
@@ -71,7 +78,30 @@ def pd_mask(n: int, m: int) -> np.ndarray:
 
 
 def check_mask(mask, m: int, n: int) -> np.ndarray:
-    """Validate a 0/1 gain pattern of shape ``(m, n)``; row ``i`` is input ``i``'s block."""
+    """Validate a 0/1 gain pattern of shape ``(m, n)``; row ``i`` is input ``i``'s block.
+
+    Parameters
+    ----------
+    mask : array_like, shape (m, n)
+        1 where the gain entry is free, 0 where it is held at zero.
+    m, n : int
+        Numbers of inputs and states.
+
+    Returns
+    -------
+    ndarray of bool, shape (m, n)
+        ``mask`` as booleans.
+
+    Raises
+    ------
+    ArgumentError
+        Wrong shape, an entry other than 0 and 1, or no free entry.
+
+    Examples
+    --------
+    >>> int(check_mask([[1, 0, 1, 0], [0, 1, 0, 1]], 2, 4).sum())
+    4
+    """
     S = check_matrix(mask, "mask", (m, n))
     if not np.all((S == 0) | (S == 1)):
         raise ArgumentError("mask must contain only 0 and 1 (1 = free gain entry)")
@@ -87,6 +117,7 @@ def mask_structure(mask) -> GainStructure:
     Parameters
     ----------
     mask : ndarray of bool, shape (m, n)
+        The free entries of the gain.
 
     Returns
     -------
@@ -112,9 +143,15 @@ def masked_stationary_gain(B, R, P, X, mask) -> np.ndarray:
     Parameters
     ----------
     B : ndarray, shape (n, m)
+        Input matrix.
     R : ndarray, shape (m, m)
+        Input weight.
     P, X : ndarray, shape (n, n)
+        The cost matrix (observability Gramian of the closed loop with weight
+        ``Q + F' R F``) and the state covariance (controllability Gramian with ``x0 x0'``)
+        of the current gain.
     mask : ndarray of bool, shape (m, n)
+        The free entries of the gain.
 
     Returns
     -------
@@ -125,6 +162,17 @@ def masked_stationary_gain(B, R, P, X, mask) -> np.ndarray:
     ------
     numpy.linalg.LinAlgError
         When the linear system is singular (``C_i X C_i'`` singular for diagonal ``R``).
+
+    Examples
+    --------
+    With every entry free the stationary gain is the unconstrained ``-R^-1 B' P``:
+
+    >>> import numpy as np, mancal
+    >>> A, B, Q, R = (np.asarray(M) for M in mancal.laws.cost.system_matrices(mancal.load_system("academic")))
+    >>> F, P = mancal.lqr_gain(A, B, Q, R)
+    >>> G = masked_stationary_gain(B, R, P, np.eye(4), np.ones((2, 4), dtype=bool))
+    >>> bool(np.allclose(G, F))
+    True
     """
     rows, cols = np.nonzero(mask)
     # (R F X)[i, j] = sum_{k, l} R[i, k] F[k, l] X[l, j]; keep free (i, j) and free (k, l).
@@ -201,6 +249,8 @@ def lqrd(system, x0, *, mask=None, init=None, tol: float | None = None,
     Parameters
     ----------
     system : System or tuple (A, B, Q, R)
+        The plant ``x' = A x + B u`` (``n`` states, ``m`` inputs) and the cost weights ``Q``
+        (shape (n, n)) and ``R`` (shape (m, m)) of ``int x' Q x + u' R u dt``.
     x0 : array_like, shape (n,)
         Initial state (``X0 = x0 x0'``); its scale does not change the gain.
     mask : array_like of 0/1, shape (m, n), optional
@@ -212,6 +262,7 @@ def lqrd(system, x0, *, mask=None, init=None, tol: float | None = None,
         Stop when ``||F_new - F||_2 < tol`` (spectral norm; the thesis's rule). Default
         ``1e-8 * max(1, ||init||_2)``.
     max_iter : int
+        Limit on the fixed-point updates.
 
     Returns
     -------
@@ -229,6 +280,13 @@ def lqrd(system, x0, *, mask=None, init=None, tol: float | None = None,
         ``init`` does not stabilize.
     NotStabilizableError
         Default ``init``: ``(A, B)`` is not stabilizable.
+
+    Examples
+    --------
+    >>> import mancal
+    >>> d = lqrd(mancal.load_system("academic"), [1.0, 1.0, 0.0, 0.0])
+    >>> d.law, d.converged, d.stabilizing, bool((d.F[~pd_mask(4, 2)] == 0).all())
+    ('lqrd', True, True, True)
     """
     A, B, Q, R = system_matrices(system)
     n, m = B.shape

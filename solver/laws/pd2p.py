@@ -51,14 +51,63 @@ DIVERGENCE_LIMIT = 1e12
 
 
 def pd2p_selectors(n: int, m: int) -> tuple[np.ndarray, np.ndarray]:
-    """``Delta_p = [I, 0]`` and ``Delta_d = [0, I]``, shape (m, n); need ``m = n/2``."""
+    """``Delta_p = [I, 0]`` and ``Delta_d = [0, I]``, shape (m, n); need ``m = n/2``.
+
+    Parameters
+    ----------
+    n : int
+        Number of states (positions then velocities), even.
+    m : int
+        Number of inputs, ``n / 2``.
+
+    Returns
+    -------
+    Delta_p : ndarray, shape (m, n)
+        Selects the positions: ``Delta_p x = q``.
+    Delta_d : ndarray, shape (m, n)
+        Selects the velocities: ``Delta_d x = q'``.
+
+    Raises
+    ------
+    ArgumentError
+        ``n`` odd or ``m != n / 2``.
+
+    Examples
+    --------
+    >>> Dp, Dd = pd2p_selectors(4, 2)
+    >>> Dp.astype(int).tolist(), Dd.astype(int).tolist()
+    ([[1, 0, 0, 0], [0, 1, 0, 0]], [[0, 0, 1, 0], [0, 0, 0, 1]])
+    """
     p = positions_for_inputs(n, m, what="PD2p F = [pI, dI]")
     I, Z = np.eye(p), np.zeros((p, p))
     return np.hstack([I, Z]), np.hstack([Z, I])
 
 
 def pd2p_gain(p: float, d: float, n: int, m: int | None = None) -> np.ndarray:
-    """``F = [p I, d I]``, shape (n/2, n)."""
+    """``F = [p I, d I]``, shape (n/2, n).
+
+    Parameters
+    ----------
+    p : float
+        Position gain (A/m for a motor-bearing).
+    d : float
+        Velocity gain (A s/m for a motor-bearing).
+    n : int
+        Number of states (positions then velocities), even.
+    m : int, optional
+        Number of inputs; default (and the only value allowed) ``n / 2``.
+
+    Returns
+    -------
+    ndarray, shape (n/2, n)
+        The gain of ``u = F x``.
+
+    Examples
+    --------
+    >>> pd2p_gain(-4.0, -4.5, 4)
+    array([[-4. ,  0. , -4.5,  0. ],
+           [ 0. , -4. ,  0. , -4.5]])
+    """
     Dp, Dd = pd2p_selectors(n, n // 2 if m is None else m)
     return p * Dp + d * Dd + 0.0  # + 0.0 turns the -0.0 of p * 0 into 0.0 (cleaner output)
 
@@ -72,10 +121,16 @@ def pd2p_update(A, B, Q, R, F, *, require_hurwitz: bool = False) -> tuple[float,
         Shapes (n, n), (n, m), (n, n), (m, m).
     F : ndarray, shape (m, n)
         Any gain (need not be of PD2p form nor stabilizing, unless ``require_hurwitz``).
+    require_hurwitz : bool
+        Refuse a gain ``F`` whose closed loop ``A + B F`` is not Hurwitz (the Gramians of an
+        unstable loop solve the Lyapunov equations but are no costs).
 
     Returns
     -------
-    p, d : float
+    p : float
+        The next position gain (units of ``F``'s position block).
+    d : float
+        The next velocity gain (units of ``F``'s velocity block).
 
     Raises
     ------
@@ -83,6 +138,15 @@ def pd2p_update(A, B, Q, R, F, *, require_hurwitz: bool = False) -> tuple[float,
         The 2x2 system is singular.
     LyapunovResidualError, UnstableError
         See :func:`mancal.linalg.lyapunov.solve_lyapunov`.
+
+    Examples
+    --------
+    The update moves ``(-4, -4.5)`` towards the fixed point (about ``(-3.70, -4.38)``):
+
+    >>> import mancal
+    >>> A, B, Q, R = mancal.laws.cost.system_matrices(mancal.load_system("academic"))
+    >>> [round(v, 4) for v in pd2p_update(A, B, Q, R, pd2p_gain(-4.0, -4.5, 4))]
+    [-3.6376, -4.3047]
     """
     p, d, _ = _pd2p_step(A, B, Q, R, F, require_hurwitz)
     return p, d
@@ -122,6 +186,7 @@ def pd2p(system, *, init=None, tol: float | None = None, max_iter: int = DEFAULT
         Stop when ``||(p,d)_k - (p,d)_{k-1}||^2 < tol`` (the thesis's rule; 1e-11 there).
         Default ``1e-14 * max(1, ||(p,d)_1||^2)`` (relative steps below 1e-7).
     max_iter : int
+        Limit on the fixed-point iterations.
     x0 : array_like, shape (n,), optional
         Only to report ``cost_x0``; Case II does not depend on it.
 
@@ -139,6 +204,16 @@ def pd2p(system, *, init=None, tol: float | None = None, max_iter: int = DEFAULT
     ------
     ValueError
         Bad shapes/values, ``m != n/2``.
+
+    Examples
+    --------
+    The academic system from the LQR gain (the thesis's Case II: ``p = -3.6959``,
+    ``d = -4.3791``):
+
+    >>> import mancal
+    >>> r = pd2p(mancal.load_system("academic"))
+    >>> r.law, r.converged, r.stabilizing, round(r.p, 4), round(r.d, 4)
+    ('pd2p', True, True, -3.6959, -4.3791)
     """
     A, B, Q, R = system_matrices(system)
     n, m = B.shape

@@ -372,7 +372,10 @@ def design_from_gain(system, F, /, *, law: str, x0=None, iterations: int = 0, co
     Parameters
     ----------
     system : System or tuple (A, B, Q, R)
+        The plant ``x' = A x + B u`` (``n`` states, ``m`` inputs) and the cost weights ``Q``
+        (shape (n, n)) and ``R`` (shape (m, m)) of ``int x' Q x + u' R u dt``.
     F : array_like, shape (m, n)
+        The gain of ``u = F x`` (input units per state unit).
     law, x0, iterations, converged, history, message, method
         As in :class:`Design`.
     p, d : float, optional

@@ -208,12 +208,15 @@ def risk_value(J, w, risk: str, alpha: float = 0.9) -> float:
     w : array_like, shape (N,)
         Their probabilities (summing to one).
     risk : {"mean", "worst", "cvar"}
+        The measure: expectation, worst case, or conditional value at risk.
     alpha : float
         CVaR level.
 
     Returns
     -------
     float
+        The mean, the largest, or the CVaR (mean of the worst ``1 - alpha`` probability) of
+        ``J``, in the units of ``J``; ``inf`` when any cost is.
 
     Examples
     --------
@@ -335,8 +338,11 @@ def scenario_costs(systems: Sequence[Any], F, *, criterion: str = "trace", x0=No
     Parameters
     ----------
     systems : sequence of System
+        The ``N`` scenarios (or ``(A, B, Q, R)`` tuples), all of the same sizes.
     F : array_like, shape (m, n)
+        The gain of ``u = F x`` (A/m, A s/m for a motor-bearing).
     criterion : {"trace", "x0"}
+        Each scenario's cost ``tr(P W)`` or ``x0' P x0``.
     x0 : array_like, shape (n,), optional
         Needed by ``x0``.
     W : array_like, shape (n, n), optional

@@ -191,6 +191,23 @@ def from_mask(mask, name: str = "mask") -> GainStructure:
     ----------
     mask : array_like, shape (m, n)
         0/1 matrix; parameters are numbered row by row.
+    name : str
+        The structure's name (in messages and in :attr:`GainStructure.name`).
+
+    Returns
+    -------
+    GainStructure
+        One parameter ``F[i,j]`` per entry 1, a basis of shape (k, m, n), no offset.
+
+    Raises
+    ------
+    ArgumentError
+        Not a finite 2-D matrix, an entry other than 0 and 1, or no entry 1.
+
+    Examples
+    --------
+    >>> from_mask([[1, 0, 1, 0], [0, 1, 0, 1]]).parameter_names
+    ('F[0,0]', 'F[0,2]', 'F[1,1]', 'F[1,3]')
     """
     mask = _finite_matrix(mask, f"structure {name!r} mask")
     if not np.all((mask == 0) | (mask == 1)):
@@ -212,8 +229,30 @@ def from_labels(labels, name: str = "labels", parameter_names: Sequence[str] | N
     Parameters
     ----------
     labels : array_like of int, shape (m, n)
+        The label of each gain entry.
+    name : str
+        The structure's name (in messages and in :attr:`GainStructure.name`).
     parameter_names : sequence of str, optional
         One per distinct label, in increasing label order.
+
+    Returns
+    -------
+    GainStructure
+        One parameter per distinct absolute label (default names ``theta<label>``), a basis of
+        shape (k, m, n) with entries 0 and +-1, no offset.
+
+    Raises
+    ------
+    ArgumentError
+        Not a finite 2-D integer matrix, or every label 0.
+
+    Examples
+    --------
+    The PD2p structure ``F = [p I, d I]`` by labels:
+
+    >>> s = from_labels([[1, 0, 2, 0], [0, 1, 0, 2]], parameter_names=("p", "d"))
+    >>> s.parameter_names, s.gain([-4.0, -4.5]).tolist()
+    (('p', 'd'), [[-4.0, 0.0, -4.5, 0.0], [0.0, -4.0, 0.0, -4.5]])
     """
     lab = _finite_matrix(labels, f"structure {name!r} labels")
     if not np.all(lab == np.round(lab)):
@@ -228,7 +267,39 @@ def from_labels(labels, name: str = "labels", parameter_names: Sequence[str] | N
 
 
 def from_basis(basis, offset=None, name: str = "basis", parameter_names: Sequence[str] | None = None) -> GainStructure:
-    """Explicit basis matrices ``E_k`` (shape (k, m, n)) and optional offset ``F0`` (m, n)."""
+    """Explicit basis matrices ``E_k`` (shape (k, m, n)) and optional offset ``F0`` (m, n).
+
+    The gain is ``F = F0 + sum_k theta_k E_k``.
+
+    Parameters
+    ----------
+    basis : array_like, shape (k, m, n) or (m, n)
+        The basis matrices (a single matrix is one parameter).
+    offset : array_like, shape (m, n), optional
+        The fixed part ``F0`` (input units per state unit); default zero.
+    name : str
+        The structure's name (in messages and in :attr:`GainStructure.name`).
+    parameter_names : sequence of str, optional
+        One per basis matrix; default ``theta1, theta2, ...``.
+
+    Returns
+    -------
+    GainStructure
+        The structure of ``F = F0 + sum_k theta_k E_k``.
+
+    Raises
+    ------
+    ArgumentError
+        A non-numeric basis; shapes or names that do not fit (:class:`GainStructure`).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> E = np.stack([np.hstack([np.eye(2), np.zeros((2, 2))]), np.hstack([np.zeros((2, 2)), np.eye(2)])])
+    >>> s = from_basis(E, parameter_names=("p", "d"))
+    >>> s.parameter_names, s.gain([-4.0, -4.5])[0].tolist()
+    (('p', 'd'), [-4.0, 0.0, -4.5, 0.0])
+    """
     try:
         arr = np.asarray(basis, dtype=float)
     except (TypeError, ValueError):
@@ -335,6 +406,34 @@ def load_structure(path: str | Path) -> GainStructure:
     object with exactly one of ``"mask"``, ``"labels"`` or ``"basis"`` (then optional
     ``"offset"``) and optional ``"parameters"`` (names), which removes the ambiguity of a
     one-parameter labels matrix.
+
+    Parameters
+    ----------
+    path : str or Path
+        The structure file (``.json``, ``.npy`` or ``.csv``); its file name becomes the
+        structure's name.
+
+    Returns
+    -------
+    GainStructure
+        The mask, labels or basis structure the file holds.
+
+    Raises
+    ------
+    ArgumentError
+        A missing file, an unknown suffix, unreadable content, or a JSON object without
+        exactly one of ``mask``, ``labels`` and ``basis``.
+
+    Examples
+    --------
+    >>> import json, tempfile
+    >>> from pathlib import Path
+    >>> with tempfile.TemporaryDirectory() as folder:
+    ...     path = Path(folder) / "pd.json"
+    ...     _ = path.write_text(json.dumps({"labels": [[1, 0, 2, 0], [0, 1, 0, 2]], "parameters": ["p", "d"]}))
+    ...     s = load_structure(path)
+    >>> s.name, s.parameter_names
+    ('pd.json', ('p', 'd'))
     """
     path = Path(path)
     name = path.name
@@ -377,7 +476,32 @@ def load_structure(path: str | Path) -> GainStructure:
 
 
 def resolve_structure(spec: "str | Path | GainStructure", m: int, n: int) -> GainStructure:
-    """A structure from a preset name, a file, or a :class:`GainStructure`, checked for ``m x n``."""
+    """A structure from a preset name, a file, or a :class:`GainStructure`, checked for ``m x n``.
+
+    Parameters
+    ----------
+    spec : str, Path or GainStructure
+        A preset name (:func:`preset`, ``diagonal-blocks:b`` included), a ``.json``, ``.npy``
+        or ``.csv`` file (:func:`load_structure`) or a structure.
+    m, n : int
+        Numbers of inputs and states the gain must have.
+
+    Returns
+    -------
+    GainStructure
+        The structure, its gains of shape (m, n).
+
+    Raises
+    ------
+    ArgumentError
+        An unknown name or file type, or a structure of another shape.
+
+    Examples
+    --------
+    >>> s = resolve_structure("pd2p", 2, 4)
+    >>> s.name, s.parameter_names
+    ('pd2p', ('p', 'd'))
+    """
     if isinstance(spec, GainStructure):
         s = spec
     else:

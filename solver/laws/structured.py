@@ -435,6 +435,8 @@ def design_structured(
     Parameters
     ----------
     system : System or tuple (A, B, Q, R)
+        The plant ``x' = A x + B u`` (``n`` states, ``m`` inputs) and the cost weights ``Q``
+        (shape (n, n)) and ``R`` (shape (m, m)) of ``int x' Q x + u' R u dt``.
     structure : str or GainStructure
         Preset (``full``, ``decentralized``, ``pd2p``, ``diagonal-blocks[:b]``), a
         ``.json``/``.npy``/``.csv`` file (see :func:`mancal.laws.structure.load_structure`), or a
@@ -532,8 +534,13 @@ def attach_certificate(design: Design, system, structure: "str | GainStructure",
     Parameters
     ----------
     design : Design
+        The design to certify (its gain ``F``, shape (m, n), and ``x0``).
     system : System or tuple (A, B, Q, R)
+        The plant ``x' = A x + B u`` (``n`` states, ``m`` inputs) and the cost weights ``Q``
+        (shape (n, n)) and ``R`` (shape (m, m)) of ``int x' Q x + u' R u dt``.
     structure : str or GainStructure
+        The structure to certify the gain in: a preset name, a file or a structure
+        (:func:`mancal.laws.structure.resolve_structure`).
     criterion : {"trace", "x0", "lambda_max"}
         ``x0`` uses ``design.x0``.
     W : array_like, shape (n, n), optional
