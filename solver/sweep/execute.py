@@ -69,6 +69,12 @@ NO_WORKER_S = 20.0
 def default_workers() -> int:
     """Cores this process may use (the most workers a local cluster gets).
 
+    Returns
+    -------
+    int
+        The number of CPU cores this process may run on (its affinity; the machine's count
+        where affinity is not available), at least 1.
+
     Examples
     --------
     >>> default_workers() >= 1

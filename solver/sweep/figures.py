@@ -72,6 +72,7 @@ def lyapunov_stack(Acl: np.ndarray, K: np.ndarray, lam: np.ndarray | None = None
     Parameters
     ----------
     Acl : ndarray, shape (N, n, n)
+        Hurwitz closed loops.
     K : ndarray, shape (n, n) or (N, n, n)
         Symmetric.
     lam, V : ndarray, optional
@@ -125,6 +126,18 @@ def _residual(Acl: np.ndarray, P: np.ndarray, K: np.ndarray) -> np.ndarray:
 def sensitivity_grid(Acl_nominal: np.ndarray, points: int = 160) -> np.ndarray:
     """Log-spaced frequencies (rad/s), shape ``(points,)``, two decades around the nominal loop's modes.
 
+    Parameters
+    ----------
+    Acl_nominal : ndarray, shape (n, n)
+        The nominal closed loop; its eigenvalue moduli set the range.
+    points : int
+        Number of frequencies.
+
+    Returns
+    -------
+    ndarray, shape (points,)
+        From a hundredth of the smallest mode modulus to a hundred times the largest (rad/s).
+
     Examples
     --------
     >>> import numpy as np
@@ -157,13 +170,20 @@ def sensitivity_peaks(Acl: np.ndarray, B: np.ndarray, F: np.ndarray, grid: np.nd
     Acl : ndarray, shape (N, n, n)
         Hurwitz closed loops.
     B : ndarray, shape (N, n, m)
+        Their input matrices.
     F : ndarray, shape (m, n)
+        The gain of ``u = F x``.
     grid : ndarray, shape (W,)
         Frequencies (rad/s), increasing.
+    lam, V : ndarray, optional
+        Eigenvalues (N, n) and eigenvectors (N, n, n) of ``Acl`` if already at hand.
+    batch : int
+        Loops evaluated at a time (bounds the memory of the frequency responses).
 
     Returns
     -------
     peak : ndarray, shape (N,)
+        ``max_w sigma_max(S(jw))`` of each loop (linear).
     frequency : ndarray, shape (N,)
         rad/s.
 
@@ -225,10 +245,12 @@ def monodromy_scale(A: np.ndarray) -> np.ndarray:
     Parameters
     ----------
     A : ndarray, shape (n, n)
+        The nominal state matrix (positions then velocities).
 
     Returns
     -------
     ndarray, shape (n,)
+        1 for each position, ``1 / omega_n`` (s) for each velocity.
 
     Examples
     --------
@@ -250,6 +272,31 @@ def floquet_multipliers(A: np.ndarray, B: np.ndarray, F: np.ndarray, omega: np.n
     steps (``T rho / 0.8``, a very low ``w``) are not integrated: their entry is NaN. The
     monodromies are integrated ``batch`` scenarios at a time, which bounds the memory of the
     vectorised RK4 passes.
+
+    Parameters
+    ----------
+    A : ndarray, shape (N, n, n)
+        Averaged state matrices of the scenarios.
+    B : ndarray, shape (N, n, m)
+        Their averaged input matrices (the ripple modulates them).
+    F : ndarray, shape (m, n)
+        The gain of ``u = F x`` (A/m, A s/m).
+    omega : ndarray, shape (N,)
+        Electrical frequency ``w`` of each scenario (rad/s).
+    phase : ndarray, shape (N,)
+        Ripple phase ``2 beta`` of each scenario (rad).
+    scale : ndarray, shape (n,)
+        Norm scale of the monodromy's error control (:func:`monodromy_scale`).
+    tol : float
+        Tolerance of the monodromy integration.
+    batch : int
+        Scenarios integrated at a time.
+
+    Returns
+    -------
+    ndarray, shape (N,)
+        The largest multiplier modulus of each scenario's ripple loop (``< 1``: stable); NaN
+        where the period was not integrated.
 
     Examples
     --------
@@ -286,9 +333,15 @@ def closed_loop_figures(A: np.ndarray, B: np.ndarray, F: np.ndarray, Q: np.ndarr
     Parameters
     ----------
     A : ndarray, shape (N, n, n)
+        State matrices of the ``N`` scenarios (non-finite: an invalid scenario).
     B : ndarray, shape (N, n, m)
+        Their input matrices.
     F : ndarray, shape (m, n)
-    Q, R : ndarray, shapes (n, n), (m, m)
+        The gain of ``u = F x`` shared by all (A/m, A s/m for a motor-bearing).
+    Q : ndarray, shape (n, n)
+        State weight of the cost.
+    R : ndarray, shape (m, m)
+        Input weight of the cost.
     x0 : ndarray, shape (n,)
         Initial state (state units) of the ``x0`` cost and of the current bound.
     I0 : float or ndarray (N,), optional
@@ -304,6 +357,7 @@ def closed_loop_figures(A: np.ndarray, B: np.ndarray, F: np.ndarray, Q: np.ndarr
     scale : ndarray, shape (n,), optional
         Norm scale of the monodromy (only its error control uses it).
     floquet_tol : float
+        Tolerance of the monodromy integration (:func:`floquet_multipliers`).
 
     Returns
     -------
@@ -312,6 +366,18 @@ def closed_loop_figures(A: np.ndarray, B: np.ndarray, F: np.ndarray, Q: np.ndarr
         ``current_limit`` and ``current_bound``, ``floquet_multiplier`` and ``floquet_stable``,
         ``sensitivity_peak`` and ``sensitivity_frequency``. Entries of invalid scenarios are NaN
         (``False`` for the booleans).
+
+    Examples
+    --------
+    The academic LQR gain on the nominal plant and on one twice as stiff:
+
+    >>> import numpy as np, mancal
+    >>> acad = mancal.load_system("academic")
+    >>> F = mancal.design(acad, "lqr").F
+    >>> f = closed_loop_figures(np.stack([acad.A, 2 * acad.A]), np.stack([acad.B] * 2), F, acad.Q, acad.R,
+    ...                         x0=np.array([1.0, 0, 0, 0]), figures=("abscissa", "cost"))
+    >>> f["stable"].tolist(), f["cost"].round(4).tolist()
+    ([True, True], [3.1015, 15.0372])
     """
     N, n = A.shape[0], A.shape[-1]
     F = np.asarray(F, dtype=float)
@@ -373,8 +439,11 @@ def scenario_figures(prep: Any, A: np.ndarray, B: np.ndarray, I0: Any,
     Parameters
     ----------
     prep : mancal.sweep.run.PreparedSweep
+        The prepared sweep: its gain or controller, weights, ``x0`` and the figures asked.
     A : ndarray, shape (N, n, n)
+        State matrices of the ``N`` scenarios.
     B : ndarray, shape (N, n, m)
+        Their input matrices.
     I0 : float, ndarray (N,) or None
         Bias current (A) of each plant.
     ripple : (omega (N,), phase (N,)) or None

@@ -108,12 +108,35 @@ def _zoh(Ap: np.ndarray, Bp: np.ndarray, Ts: float) -> tuple[np.ndarray, np.ndar
 def loop_template(system: Any, controller: Any) -> LoopTemplate:
     """Build the :class:`LoopTemplate` of ``controller`` on the nominal ``system``.
 
+    Parameters
+    ----------
+    system : mancal.System
+        The nominal plant (``n`` mechanical states, ``m`` inputs).
+    controller : mancal.loop.controller.Controller
+        The controller, continuous or sampled, with its loop spec.
+
+    Returns
+    -------
+    LoopTemplate
+        The nominal closed loop (continuous) or sampled loop matrices, the controller's gain and
+        where each scenario's mechanical ``A``, ``B`` go in them.
+
     Raises
     ------
     ArgumentError
         The controller does not fit the system (from :func:`~mancal.loop.controller.controller_loop`).
     NumericalError
         The loop's layout is not the one this module relies on (checked on the nominal loop).
+
+    Examples
+    --------
+    >>> import mancal
+    >>> from mancal.loop.augment import pd2p
+    >>> from mancal.loop.controller import controller_from_parametrization
+    >>> ctl = controller_from_parametrization(pd2p(4, 4, tau=1e-4), [-11155.7, -21.733])
+    >>> tpl = loop_template(mancal.load_system("prototype"), ctl)
+    >>> tpl.sampled, tpl.n, tpl.m, tpl.N
+    (True, 8, 4, 16)
     """
     cl = controller_loop(system, controller)
     plant, loop, K = cl.plant, cl.loop, np.asarray(cl.K, dtype=float)
@@ -146,11 +169,34 @@ def loop_template(system: Any, controller: Any) -> LoopTemplate:
 def loop_figures(A: np.ndarray, B: np.ndarray, tpl: LoopTemplate) -> dict[str, np.ndarray]:
     """Stability figures of the controller's loop on a stack of plants ``A`` (K, n, n), ``B`` (K, n, m).
 
+    Parameters
+    ----------
+    A : ndarray, shape (K, n, n)
+        Mechanical state matrices of the scenarios (non-finite: invalid).
+    B : ndarray, shape (K, n, m)
+        Their input matrices.
+    tpl : LoopTemplate
+        The nominal loop (:func:`loop_template`).
+
     Returns
     -------
     dict of ndarray, each shape (K,)
         ``valid``, ``spectral_abscissa`` (1/s; sampled: ``log(rho)/Ts``), ``stable`` and, for a
         sampled loop, ``spectral_radius``.
+
+    Examples
+    --------
+    The nominal prototype and an invalid (non-finite) scenario:
+
+    >>> import numpy as np, mancal
+    >>> from mancal.loop.augment import pd2p
+    >>> from mancal.loop.controller import controller_from_parametrization
+    >>> proto = mancal.load_system("prototype")
+    >>> ctl = controller_from_parametrization(pd2p(4, 4, tau=1e-4), [-11155.7, -21.733])
+    >>> f = loop_figures(np.stack([proto.A, np.full_like(proto.A, np.nan)]), np.stack([proto.B] * 2),
+    ...                  loop_template(proto, ctl))
+    >>> f["valid"].tolist(), f["stable"].tolist(), bool(f["spectral_radius"][0] < 1)
+    ([True, False], [True, False], True)
     """
     Kn, n, m = A.shape[0], tpl.n, tpl.m
     valid = np.all(np.isfinite(A), axis=(1, 2)) & np.all(np.isfinite(B), axis=(1, 2))

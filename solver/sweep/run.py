@@ -125,10 +125,14 @@ def prepare_sweep(spec: "SweepSpec | Mapping[str, Any] | str | Path") -> Prepare
     Parameters
     ----------
     spec : SweepSpec, a spec's name or path, or a spec as a dict (:func:`parse_spec`)
+        The sweep: its system, parameter distributions, gain and figures.
 
     Returns
     -------
     PreparedSweep
+        The spec, the batched model of its system, the gain ``F`` (the state feedback, shape
+        (m, n); a controller file's SOF gain with its loop template) and where it came from,
+        the weights, ``x0`` (shape (n,)) and the nominal bias current (A).
 
     Raises
     ------
@@ -218,6 +222,19 @@ def loop_figures_nominal(system: Any, loop: Any) -> bool:
 def evaluate_range(prep: PreparedSweep, start: int, stop: int):
     """The table rows of scenarios ``start <= i < stop`` (a :class:`pandas.DataFrame`).
 
+    Parameters
+    ----------
+    prep : PreparedSweep
+        The prepared sweep (:func:`prepare_sweep`).
+    start, stop : int
+        The scenario range, ``0 <= start < stop <= prep.spec.n_scenarios``.
+
+    Returns
+    -------
+    pandas.DataFrame
+        One row per scenario: ``scenario``, the varied parameters (SI), ``valid`` and the
+        figures.
+
     Examples
     --------
     >>> prep = prepare_sweep(load_spec("prototype-envelope").with_options(gain={"design": "lqr"}))
@@ -245,6 +262,18 @@ def evaluate_range(prep: PreparedSweep, start: int, stop: int):
 
 def evaluate_chunk(prep: PreparedSweep, k: int):
     """The rows of chunk ``k`` (scenarios ``k * chunk_size`` up to the next chunk).
+
+    Parameters
+    ----------
+    prep : PreparedSweep
+        The prepared sweep (:func:`prepare_sweep`).
+    k : int
+        The chunk, ``0 <= k < prep.spec.n_chunks``.
+
+    Returns
+    -------
+    pandas.DataFrame
+        The rows of :func:`evaluate_range` over the chunk's scenarios.
 
     Examples
     --------

@@ -151,6 +151,12 @@ def model_of(system: Any) -> BatchedModel:
         A motor-bearing (through :mod:`mancal.generated`) or a system loaded from a model
         package (its ``numpy_model``).
 
+    Returns
+    -------
+    BatchedModel
+        The packed parameter names, nominal vector, units and the batched ``A``, ``B`` (and
+        ripple) functions of the system's model.
+
     Raises
     ------
     ArgumentError
@@ -216,7 +222,9 @@ def scenario_values(spec: Any, model: BatchedModel, start: int, stop: int) -> di
     Parameters
     ----------
     spec : SweepSpec
+        The sweep: its parameter distributions, grid, count and seed.
     model : BatchedModel
+        The model (:func:`model_of`): the nominal values that relative distributions scale.
     start, stop : int
         ``0 <= start < stop <= spec.n_scenarios``.
 
@@ -262,6 +270,20 @@ def scenario_values(spec: Any, model: BatchedModel, start: int, stop: int) -> di
 def packed_parameters(model: BatchedModel, values: Mapping[str, np.ndarray], size: int) -> np.ndarray:
     """The packed parameter stack ``(size, k)``: the nominal vector with the varied values set.
 
+    Parameters
+    ----------
+    model : BatchedModel
+        The model (:func:`model_of`).
+    values : mapping name -> ndarray, shape (size,)
+        The varied parameters (SI), as :func:`scenario_values` gives them.
+    size : int
+        Number of scenarios.
+
+    Returns
+    -------
+    ndarray, shape (size, k)
+        One packed parameter vector per scenario (the derived parameters recomputed).
+
     Examples
     --------
     >>> import mancal, numpy as np
@@ -292,6 +314,20 @@ def valid_mask(model: BatchedModel, values: Mapping[str, np.ndarray], size: int)
     model package) must keep the sign of its nominal value and not be zero. A normal
     distribution's tail can cross such a bound: those scenarios are kept in the table, marked
     ``valid = False``, with no figures.
+
+    Parameters
+    ----------
+    model : BatchedModel
+        The model (:func:`model_of`).
+    values : mapping name -> ndarray, shape (size,)
+        The varied parameters (SI).
+    size : int
+        Number of scenarios.
+
+    Returns
+    -------
+    ndarray of bool, shape (size,)
+        True where every varied value is within its bound.
 
     Examples
     --------

@@ -390,6 +390,11 @@ class SweepSpec:
 def shipped_specs() -> list[str]:
     """Names of the shipped sweep specifications.
 
+    Returns
+    -------
+    list of str
+        The names, sorted (each one :func:`load_spec` takes).
+
     Examples
     --------
     >>> shipped_specs()
@@ -400,6 +405,16 @@ def shipped_specs() -> list[str]:
 
 def spec_path(name: str) -> Path:
     """Path of a shipped sweep specification, by name.
+
+    Parameters
+    ----------
+    name : str
+        One of :func:`shipped_specs`.
+
+    Returns
+    -------
+    Path
+        The spec's TOML file in the package.
 
     Examples
     --------
@@ -435,6 +450,8 @@ def load_spec(spec: str | Path) -> SweepSpec:
     Returns
     -------
     SweepSpec
+        The validated spec: system, gain, parameter distributions, grid, scenario count and
+        seed, chunking, figures.
 
     Raises
     ------
@@ -529,6 +546,7 @@ def parse_spec(data: Mapping[str, Any], *, source: str = "<memory>", base: Path 
     Returns
     -------
     SweepSpec
+        The validated spec.
 
     Examples
     --------

@@ -54,6 +54,16 @@ LOCK = ".lock"
 def sha256_file(path: Path) -> str:
     """Hex SHA-256 of a file's bytes.
 
+    Parameters
+    ----------
+    path : Path
+        The file.
+
+    Returns
+    -------
+    str
+        The 64 hexadecimal digits.
+
     Examples
     --------
     >>> import tempfile, os
@@ -73,6 +83,13 @@ def write_atomic(path: Path, write: Any) -> None:
     """Call ``write(tmp)`` on a temporary path beside ``path``, then rename it to ``path``.
 
     A reader (or a resumed sweep) sees the old file or the new one, never a partial one.
+
+    Parameters
+    ----------
+    path : Path
+        The file to write.
+    write : callable
+        ``write(tmp)`` writes the whole content to the temporary path ``tmp`` (a Path).
 
     Examples
     --------

@@ -87,6 +87,7 @@ def summarize(table, prep: Any) -> dict[str, Any]:
     table : pandas.DataFrame
         As :func:`mancal.sweep.run_sweep` builds it.
     prep : PreparedSweep
+        The prepared sweep: its spec, gain and nominal model.
 
     Returns
     -------
@@ -186,6 +187,17 @@ def _fmt(x: Any) -> str:
 def format_summary(summary: dict[str, Any]) -> str:
     """The summary as a few lines of text (what ``mancal sweep`` prints).
 
+    Parameters
+    ----------
+    summary : dict
+        As :func:`summarize` returns it (``SweepResult.summary``).
+
+    Returns
+    -------
+    str
+        The scenario counts and gain, the yield and its criteria, the worst scenario by each
+        figure and the quantiles of the figures, one item per line.
+
     Examples
     --------
     >>> from mancal.sweep import load_spec, run_sweep
@@ -235,9 +247,21 @@ def write_plots(table, prep: Any, folder: Path, dpi: int = 110) -> list[Path]:
     worst (largest) spectral abscissa and the stable fraction, and with the Floquet figure the
     ripple loop's stable fraction. Figures are :class:`matplotlib.figure.Figure` objects (no pyplot).
 
+    Parameters
+    ----------
+    table : pandas.DataFrame
+        The sweep table (:func:`mancal.sweep.run.evaluate_range`).
+    prep : PreparedSweep
+        The prepared sweep: its spec names the figures and the mapped parameters.
+    folder : Path
+        Where the PNG files go.
+    dpi : int
+        Resolution of the PNG files.
+
     Returns
     -------
     list of Path
+        The files written, histograms first.
 
     Examples
     --------
@@ -287,6 +311,22 @@ def write_plots(table, prep: Any, folder: Path, dpi: int = 110) -> list[Path]:
 
 def axis_unit(prep: Any, name: str, values: np.ndarray) -> tuple[float, str]:
     """The factor and label of a parameter's plot axis: lengths in mm or um, other units as they are.
+
+    Parameters
+    ----------
+    prep : PreparedSweep
+        The prepared sweep (its model's units).
+    name : str
+        The parameter.
+    values : ndarray
+        Its values (SI); their largest modulus chooses mm or um for a length.
+
+    Returns
+    -------
+    factor : float
+        What the SI values are multiplied by on the axis.
+    label : str
+        The axis label with the unit.
 
     Examples
     --------
