@@ -75,6 +75,7 @@ def default_directions(positions: int = 4) -> tuple[tuple[str, ...], np.ndarray]
     Returns
     -------
     names : tuple of str
+        One per direction (``x_c``, ``cyl@90deg``, ``30deg``, ...).
     vectors : ndarray, shape (D, positions)
         Sensor displacements.
 
@@ -174,10 +175,16 @@ def integrate_batch(rhs, X0: np.ndarray, t_end: float, dt: float, limits: Limits
     Parameters
     ----------
     rhs : callable ``g(t, X)``, X of shape (D, n)
+        The batched closed-loop right-hand side (:func:`mancal.simulation.closed_loop.closed_loop_rhs`),
+        returning ``x'`` of each row.
     X0 : ndarray, shape (D, n)
+        Initial states (m, m/s).
     t_end, dt : float
+        Horizon and RK4 step (s); the step is shortened to divide ``t_end``.
     limits : Limits
+        The gap and bias current that end a row (contact, current).
     F : ndarray, shape (m, n)
+        State-feedback gain of ``u = F x`` (A/m, A s/m).
     scale : ndarray, shape (n,)
         Diagonal of the norm scaling ``S``.
     record_peaks : bool
@@ -193,7 +200,25 @@ def integrate_batch(rhs, X0: np.ndarray, t_end: float, dt: float, limits: Limits
     code : ndarray of int, shape (D,)
         0 no violation, 1 contact, 2 current.
     peaks : (ndarray (D, nb), ndarray (D, m)) or None
+        With ``record_peaks``: the largest radial displacement at each bearing (m) and the
+        largest ``|u_k|`` (A) over the run.
     settled : ndarray of bool, shape (D,)
+        Rows stopped because they recovered to ``settle``.
+
+    Examples
+    --------
+    The prototype's LQR loop from 0.1 mm and 0.3 mm on one sensor axis: the second needs more
+    current than the bias.
+
+    >>> import numpy as np, mancal
+    >>> from mancal.simulation.closed_loop import closed_loop_rhs, physical_limits
+    >>> proto = mancal.load_system("prototype")
+    >>> F = mancal.design(proto, "lqr").F
+    >>> X0 = np.zeros((2, 8)); X0[:, 0] = [1e-4, 3e-4]
+    >>> X, code, peaks, settled = integrate_batch(closed_loop_rhs(proto, F, "lti"), X0, 0.01, 1e-5,
+    ...                                           physical_limits(proto), F, np.ones(8))
+    >>> code.tolist(), peaks, settled.tolist()
+    ([0, 2], None, [False, False])
     """
     X = np.array(X0, dtype=float)
     D = X.shape[0]
@@ -247,6 +272,7 @@ def attraction_horizon(system, F, t_end: float | None, dt: float | None, recover
     system : System
         A motor-bearing system.
     F : ndarray, shape (m, n)
+        State-feedback gain of ``u = F x`` (A/m, A s/m).
     t_end, dt : float or None
         Horizon and step (s); None: the defaults (three decay times of the averaged loop to
         ``recovery``, at least ten ripple periods and at most 2 s; ``min(T/32, 0.2/rho(A + B F))``).

@@ -521,8 +521,11 @@ def compare_designs(system, bound: Bound, laws: tuple[str, ...] = ("lqr", "lqrd"
     Parameters
     ----------
     system : System
+        The system the bound was computed for.
     bound : Bound
+        The bound (:func:`optimal_bound`): its ``x0``, model, horizon and limits.
     laws : tuple of str
+        The design laws of :func:`mancal.design` to compare.
     t_end : float, optional
         Simulated time (s); default the bound's horizon.
     say : callable(str)
@@ -618,8 +621,11 @@ def compare_controller(system, bound: Bound, controller, t_end: float | None = N
     Parameters
     ----------
     system : System
+        The system the bound was computed for.
     bound : Bound
+        The bound (:func:`optimal_bound`): its ``x0``, model, horizon and limits.
     controller : mancal.loop.controller.Controller
+        The output-feedback controller and its loop spec.
     t_end : float, optional
         Simulated time (s); default the bound's horizon.
     **simulate_kw

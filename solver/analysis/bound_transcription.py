@@ -67,11 +67,15 @@ def bound_plant(system, model: str) -> BoundPlant:
     Parameters
     ----------
     system : System
+        The system (a motor-bearing or a model package for ``"ltp"``/``"nonlinear"``).
     model : {"lti", "ltp", "nonlinear"}
+        The bound's model.
 
     Returns
     -------
     BoundPlant
+        ``A``, the mean input matrix ``B0``, the ripple's cosine and sine parts ``Bc``, ``Bs``
+        at ``W = 2w`` (rad/s; ``W = 0``: no ripple) and the weights ``Q``, ``R``.
 
     Raises
     ------
@@ -196,6 +200,29 @@ def interval_maps(plant: BoundPlant, dt: float):
     oscillator pair carries the ripple exactly); ``z(t_k) = S_k [x_k; u_k]``. Returns ``E =
     expm(M dt)`` and the Van Loan cost matrix ``C = int_0^dt expm(M s)' Wz expm(M s) ds``
     (``Wz = diag(Q, R, 0, 0)``) with the size of ``z``.
+
+    Parameters
+    ----------
+    plant : BoundPlant
+        The plant (:func:`bound_plant`).
+    dt : float
+        Interval length (s).
+
+    Returns
+    -------
+    M : ndarray, shape (nz, nz)
+        The augmented dynamics, ``nz = n + 3m`` with a ripple, ``n + m`` without.
+    E : ndarray, shape (nz, nz)
+        ``expm(M dt)``.
+    C : ndarray, shape (nz, nz)
+        The cost of the interval, symmetric (cost units per squared state unit).
+
+    Examples
+    --------
+    >>> import numpy as np, scipy.linalg, mancal
+    >>> M, E, C = interval_maps(bound_plant(mancal.load_system("academic"), "lti"), 0.1)
+    >>> M.shape, bool(np.allclose(E, scipy.linalg.expm(0.1 * M))), bool(np.allclose(C, C.T))
+    ((6, 6), True, True)
     """
     A, Q, R = plant.A, plant.Q, plant.R
     n, m = plant.B0.shape
@@ -225,7 +252,27 @@ def interval_maps(plant: BoundPlant, dt: float):
 
 
 def lift(plant: BoundPlant, t: float) -> np.ndarray:
-    """``S_k``: ``z(t_k) = S_k [x; u]``, shape (nz, n + m)."""
+    """``S_k``: ``z(t_k) = S_k [x; u]``, shape (nz, n + m).
+
+    Parameters
+    ----------
+    plant : BoundPlant
+        The plant (:func:`bound_plant`).
+    t : float
+        The node time ``t_k`` (s): the phase of the oscillator pair.
+
+    Returns
+    -------
+    ndarray, shape (nz, n + m)
+        The identity without a ripple; with one, ``u`` also fills ``u cos(W t)`` and
+        ``u sin(W t)``.
+
+    Examples
+    --------
+    >>> import mancal
+    >>> lift(bound_plant(mancal.load_system("prototype"), "ltp"), 0.0).shape
+    (20, 12)
+    """
     n, m = plant.B0.shape
     if not plant.ripple:
         return np.eye(n + m)
@@ -249,6 +296,25 @@ def gap_rows(system, points: str) -> GapRows | None:
     ``sensor_to_bearing`` maps the sensor displacements ``[x_1..x_q, y_1..y_q]`` (the first
     ``2q`` states) to the bearing ones ``[x_a, x_b, ..., y_a, y_b, ...]``; the radial
     displacement at point ``j`` is ``hypot(Tx[j] x, Ty[j] x)``.
+
+    Parameters
+    ----------
+    system : System
+        The system; ``None`` is returned for one given by its matrices.
+    points : {"bearings", "sensors", "both"}
+        The constrained points.
+
+    Returns
+    -------
+    GapRows or None
+        ``(Tx, Ty, h)``: the rows (k, n) and the air gap ``h`` (m).
+
+    Examples
+    --------
+    >>> import mancal
+    >>> Tx, Ty, h = gap_rows(mancal.load_system("prototype"), "bearings")
+    >>> Tx.shape, Ty.shape, h
+    ((2, 8), (2, 8), 0.0004)
     """
     if not system.is_physical:
         return None
@@ -272,7 +338,29 @@ def gap_rows(system, points: str) -> GapRows | None:
 
 
 def radial(rows: GapRows, x: np.ndarray) -> np.ndarray:
-    """Radial displacements (..., k) of states (..., n) at the points of :func:`gap_rows`."""
+    """Radial displacements (..., k) of states (..., n) at the points of :func:`gap_rows`.
+
+    Parameters
+    ----------
+    rows : GapRows
+        ``(Tx, Ty, h)`` of :func:`gap_rows`.
+    x : ndarray, shape (..., n)
+        States (m, m/s).
+
+    Returns
+    -------
+    ndarray, shape (..., k)
+        The radial displacement at each point (m).
+
+    Examples
+    --------
+    0.1 mm at the upper sensor's x axis moves the bearings by the sensor-to-bearing map:
+
+    >>> import numpy as np, mancal
+    >>> x = 1e-4 * np.eye(8)[0]
+    >>> (radial(gap_rows(mancal.load_system("prototype"), "bearings"), x) * 1e6).round(3).tolist()
+    [74.566, 25.788]
+    """
     Tx, Ty, _ = rows
     return np.hypot(x @ Tx.T, x @ Ty.T)
 
@@ -386,10 +474,21 @@ def solve_nlp(problem: BoundProblem, N: int, init: tuple[np.ndarray, np.ndarray]
     ``I_max`` (A) and ``gap`` adds the radial constraints at the nodes. ``init`` is a warm start
     ``(X (N + 1, n), U (N, m))``.
 
+    Parameters
+    ----------
+    problem : BoundProblem
+        The plant, start, horizon, limits, tail and scales.
+    N : int
+        Number of input intervals.
+    init : (ndarray (N + 1, n), ndarray (N, m)) or None
+        Warm start; ``None`` starts from zero inputs.
+
     Returns
     -------
     X : ndarray, shape (N + 1, n)
+        The states at the nodes (m, m/s).
     U : ndarray, shape (N, m)
+        The input on each interval (A).
     cost : float
         The discrete objective (unscaled).
     mu : ndarray
@@ -490,6 +589,46 @@ def dual_bound(problem: BoundProblem, N: int, Xbar: np.ndarray, Ubar: np.ndarray
     the time-varying discrete LQR gain of the exact interval maps, so that the exact trajectory
     stays on the NLP's. Returns ``LB``, the exact states (N + 1, n), that input (N, m) and the
     quadrature margin.
+
+    Parameters
+    ----------
+    problem : BoundProblem
+        The problem :func:`solve_nlp` solved.
+    N : int
+        Number of input intervals.
+    Xbar : ndarray, shape (N + 1, n)
+        The NLP's states at the nodes.
+    Ubar : ndarray, shape (N, m)
+        The NLP's inputs (A).
+    mu : ndarray
+        The NLP's multipliers of the gap constraints (cost units).
+
+    Returns
+    -------
+    LB : float
+        The lower bound (cost units), less the quadrature margin.
+    X : ndarray, shape (N + 1, n)
+        The exact states of the input used.
+    U : ndarray, shape (N, m)
+        That input (A).
+    margin : float
+        The quadrature error margin subtracted from the bound.
+
+    Examples
+    --------
+    On the academic LTI problem without limits the optimum is the LQR cost ``x0' P x0``: the
+    bound lies below it (within 0.01 %), the piecewise-constant optimum above it:
+
+    >>> import numpy as np, mancal
+    >>> s = mancal.load_system("academic")
+    >>> P = mancal.evaluate_gain(s, mancal.design(s, "lqr").F).P
+    >>> pb = BoundProblem(plant=bound_plant(s, "lti"), system=s, model="lti", x0=np.array([1.0, 0, 0, 0]), T=5.0,
+    ...                   I_max=np.inf, gap=None, tail=Tail(P_T=P, info={}, P_0=P, kind="riccati"),
+    ...                   xs=np.ones(4), us=1.0, max_iter=200)
+    >>> X, U, J, mu, info = solve_nlp(pb, 40, None)
+    >>> LB, Xe, Ue, margin = dual_bound(pb, 40, X, U, mu)
+    >>> bool(LB <= P[0, 0] <= J), bool(P[0, 0] - LB < 1e-4 * P[0, 0]), Xe.shape, Ue.shape
+    (True, True, (41, 4), (40, 2))
     """
     plant, x0, T, I_max, gap, P_T = (problem.plant, problem.x0, problem.T, problem.I_max, problem.gap,
                                      problem.tail.P_T)

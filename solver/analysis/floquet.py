@@ -102,12 +102,36 @@ def periodic_loop(A, B, F, omega, phase) -> PeriodicLoop:
     Parameters
     ----------
     A : array_like, shape (n, n) or (N, n, n)
+        Averaged state matrices of the ``N`` plants.
     B : array_like, shape (n, m) or (N, n, m)
+        Their averaged input matrices (the ripple is ``B cos(2wt + phi)``).
     F : array_like, shape (m, n)
+        State-feedback gain of ``u = F x`` (A/m, A s/m).
     omega : float or array_like, shape (N,)
         Electrical frequency ``w`` (rad/s); the ripple is at ``2w``, period ``pi/w``.
     phase : float or array_like, shape (N,)
         ``2 beta`` (rad).
+
+    Returns
+    -------
+    PeriodicLoop
+        ``A0 = A + B F`` and ``A1 = B F`` (shape (N, n, n)), the phases (rad) and the periods
+        ``pi / w`` (s), shape (N,).
+
+    Raises
+    ------
+    ArgumentError
+        Shapes that do not fit, or a frequency that is not positive.
+
+    Examples
+    --------
+    >>> import mancal
+    >>> from mancal.model.evaluate import magnetics
+    >>> proto = mancal.load_system("prototype")
+    >>> loop = periodic_loop(proto.A, proto.B, mancal.design(proto, "lqr").F, proto.parameters.w,
+    ...                      2 * magnetics(proto.parameters).beta)
+    >>> loop.A0.shape, round(float(loop.period[0]) * 1e3, 4)        # period in ms
+    ((1, 8, 8), 4.1667)
     """
     A = np.asarray(A, dtype=float)
     B = np.asarray(B, dtype=float)
@@ -228,6 +252,7 @@ def fundamental_matrix(loop: PeriodicLoop, *, scale=None, steps: int | None = No
     Parameters
     ----------
     loop : PeriodicLoop
+        The batch of ``N`` periodic closed loops (:func:`periodic_loop`).
     scale : array_like, shape (n,), optional
         Diagonal of ``S``; default ``[1]*p + [1/w_n]*p`` with :func:`natural_frequency` of
         the first ``A0 - A1`` (the plant ``A``).
@@ -258,6 +283,20 @@ def fundamental_matrix(loop: PeriodicLoop, *, scale=None, steps: int | None = No
         Fine-pass steps per period used for each loop.
     stored : ndarray, shape (N, min(2*steps, AMPLIFICATION_SAMPLES) + 1, n, n) or None
         At ``t = k T / (samples)``, ``k = 0 .. samples``.
+
+    Examples
+    --------
+    The prototype's LQR loop: the largest Floquet multiplier is the spectral radius of the
+    monodromy.
+
+    >>> import numpy as np, mancal
+    >>> from mancal.model.evaluate import magnetics
+    >>> proto = mancal.load_system("prototype")
+    >>> loop = periodic_loop(proto.A, proto.B, mancal.design(proto, "lqr").F, proto.parameters.w,
+    ...                      2 * magnetics(proto.parameters).beta)
+    >>> M, amplification, error, steps, stored = fundamental_matrix(loop)
+    >>> M.shape, round(float(np.abs(np.linalg.eigvals(M[0])).max()), 4), bool(error[0] < 1e-9), stored
+    ((1, 8, 8), 0.1459, True, None)
     """
     N, n = loop.A0.shape[0], loop.A0.shape[-1]
     if scale is None:
@@ -382,6 +421,22 @@ def package_ripple(system, samples: int = 16) -> tuple[np.ndarray, np.ndarray, f
     the harmonics 0 and ``2w``); the mean is ``B0`` and the ``2w`` harmonic must be one real
     matrix times a phase (as in [5.4], where ``B0 = B1 = B`` and ``phi = 2 beta``), checked at
     the samples to 1e-9 relative.
+
+    Parameters
+    ----------
+    system : System
+        The shipped motor-bearing or a model package with a time-periodic model.
+    samples : int
+        Points per period of the harmonic analysis.
+
+    Returns
+    -------
+    B0 : ndarray, shape (n, m)
+        The mean input matrix.
+    B1 : ndarray, shape (n, m)
+        The amplitude of the ``2w`` harmonic.
+    phi : float
+        Its phase (rad).
 
     Raises
     ------
@@ -587,6 +642,23 @@ def amplification_threshold(system, displacement: float = 1e-4) -> float:
         A motor-bearing system.
     displacement : float
         Norm (m) of the initial sensor displacement (at rest); the thesis's ``1e-4``.
+
+    Returns
+    -------
+    float
+        The amplification ``||S Phi(t, 0) S^-1||`` (dimensionless) that the loop may reach
+        within a period with no such start touching the gap.
+
+    Raises
+    ------
+    ArgumentError
+        A displacement that is not positive, or a system given by its matrices.
+
+    Examples
+    --------
+    >>> import mancal
+    >>> round(amplification_threshold(mancal.load_system("prototype")), 4)
+    5.0772
     """
     if not (math.isfinite(displacement) and displacement > 0):
         raise ArgumentError(f"displacement must be positive (m), got {displacement!r}")

@@ -185,12 +185,26 @@ def frequency_grid(A_F, points_per_decade: int = 200, decades_beyond: float = 2.
     Parameters
     ----------
     A_F : array_like, shape (n, n)
+        The closed loop ``A + B F`` (1/s).
     points_per_decade : int
+        Grid density.
     decades_beyond : float
+        How many decades the grid reaches below the slowest and above the fastest mode.
 
     Returns
     -------
     ndarray, shape (K,)
+        Increasing frequencies (rad/s).
+
+    Examples
+    --------
+    The academic LQR loop's modes have moduli from 0.93 to 2.2 rad/s:
+
+    >>> import mancal
+    >>> acad = mancal.load_system("academic")
+    >>> w = frequency_grid(acad.A + acad.B @ mancal.design(acad, "lqr").F, points_per_decade=10)
+    >>> round(float(w[0]), 5), round(float(w[-1]), 2), w.size
+    (0.0093, 220.31, 50)
     """
     mags = np.abs(np.linalg.eigvals(np.asarray(A_F, dtype=float)))
     mags = mags[mags > 0]
@@ -207,14 +221,28 @@ def input_sensitivity(A, B, F, omega) -> np.ndarray:
     Parameters
     ----------
     A : array_like, shape (n, n)
+        The plant's state matrix.
     B : array_like, shape (n, m)
+        Its input matrix.
     F : array_like, shape (m, n)
+        State-feedback gain.
     omega : array_like, shape (K,)
         Frequencies (rad/s).
 
     Returns
     -------
     ndarray of complex, shape (K, m, m)
+        ``S(jw)`` at each frequency (dimensionless).
+
+    Examples
+    --------
+    ``S`` tends to the identity at high frequency:
+
+    >>> import numpy as np, mancal
+    >>> acad = mancal.load_system("academic")
+    >>> S = input_sensitivity(acad.A, acad.B, mancal.design(acad, "lqr").F, [1e6])
+    >>> S.shape, bool(np.allclose(S[0], np.eye(2), atol=1e-5))
+    ((1, 2, 2), True)
     """
     A, B, F = _check_loop(A, B, F)
     omega = np.atleast_1d(np.asarray(omega, dtype=float))
@@ -243,11 +271,26 @@ def loop_transfer(A, B, F, channel: int, omega) -> np.ndarray:
     A, B, F : array_like
         Shapes (n, n), (n, m), (m, n).
     channel : int
+        The plant input (0-based) at which the loop is broken.
     omega : array_like, shape (K,)
+        Frequencies (rad/s).
 
     Returns
     -------
     ndarray of complex, shape (K,)
+        ``L_k(jw)`` (dimensionless).
+
+    Examples
+    --------
+    The second formulation: ``S_kk = 1 / (1 + L_k)``.
+
+    >>> import numpy as np, mancal
+    >>> acad = mancal.load_system("academic")
+    >>> F = mancal.design(acad, "lqr").F
+    >>> L = loop_transfer(acad.A, acad.B, F, 0, [0.5, 2.0])
+    >>> S = input_sensitivity(acad.A, acad.B, F, [0.5, 2.0])[:, 0, 0]
+    >>> bool(np.allclose(S, 1 / (1 + L)))
+    True
     """
     A, B, F = _check_loop(A, B, F)
     m = B.shape[1]
@@ -314,7 +357,9 @@ def loop_gain_interval(A, B, F, channel: int, omega=None) -> tuple[float, float]
     Parameters
     ----------
     A, B, F : array_like
+        The plant ``(A, B)`` (shapes (n, n), (n, m)) and the stabilizing gain ``F`` (m, n).
     channel : int
+        The plant input (0-based) whose loop gain is scaled.
     omega : array_like, optional
         Grid that brackets the zeros of ``Im g_k``; default :func:`frequency_grid`.
 
@@ -323,6 +368,17 @@ def loop_gain_interval(A, B, F, channel: int, omega=None) -> tuple[float, float]
     (kappa_low, kappa_high) : tuple of float
         ``kappa_low`` may be ``-inf`` or negative (stable down to zero gain and beyond),
         ``kappa_high`` may be ``inf``.
+
+    Examples
+    --------
+    The academic LQR loop: the gain on input 0 may grow without bound (LQR's infinite gain
+    margin), and be lowered to a quarter of its value:
+
+    >>> import mancal
+    >>> acad = mancal.load_system("academic")
+    >>> low, high = loop_gain_interval(acad.A, acad.B, mancal.design(acad, "lqr").F, 0)
+    >>> round(low, 4), high
+    (0.2532, inf)
     """
     A, B, F = _check_loop(A, B, F)
     AF = _closed_loop(A, B, F)

@@ -164,6 +164,16 @@ def gain_units(system) -> tuple[str, str]:
     (m) and velocities (m/s), so p is in A/m and d in A s/m; a system given by its matrices
     (or as a tuple) is taken as dimensionless.
 
+    Parameters
+    ----------
+    system : System or tuple (A, B, Q, R)
+        The system of the region.
+
+    Returns
+    -------
+    (str, str)
+        The units of ``p`` and ``d``; empty strings for a dimensionless system.
+
     Examples
     --------
     >>> import mancal
@@ -174,7 +184,31 @@ def gain_units(system) -> tuple[str, str]:
 
 
 def ray_angles(angles: tuple[float, float] = DEFAULT_ANGLES, step_deg: float = DEFAULT_STEP_DEG) -> np.ndarray:
-    """Ray angles in degrees from ``angles[0]`` to ``angles[1]`` inclusive, ``step_deg`` apart."""
+    """Ray angles in degrees from ``angles[0]`` to ``angles[1]`` inclusive, ``step_deg`` apart.
+
+    Parameters
+    ----------
+    angles : (float, float)
+        First and last angle (degrees), first below last.
+    step_deg : float
+        Angle step (degrees), positive; the last angle is included when the step divides the
+        range.
+
+    Returns
+    -------
+    ndarray, shape (k,)
+        The angles (degrees), increasing.
+
+    Raises
+    ------
+    ArgumentError
+        Angles that are not finite and increasing, or a step that is not positive.
+
+    Examples
+    --------
+    >>> ray_angles((0.0, 90.0), 30.0).tolist()
+    [0.0, 30.0, 60.0, 90.0]
+    """
     lo, hi = float(angles[0]), float(angles[1])
     if not (math.isfinite(lo) and math.isfinite(hi) and hi > lo):
         raise ArgumentError(f"angles must be two finite numbers, first < second, got {angles}")
@@ -187,10 +221,26 @@ def ray_angles(angles: tuple[float, float] = DEFAULT_ANGLES, step_deg: float = D
 def default_center(system) -> np.ndarray:
     """The PD2p Case II optimum (from the LQR gain), the natural stabilizing point to start from.
 
+    Parameters
+    ----------
+    system : System or tuple (A, B, Q, R)
+        ``n`` even, ``m = n/2`` (positions then velocities).
+
+    Returns
+    -------
+    ndarray, shape (2,)
+        ``(p, d)`` of ``F = [pI, dI]`` (A/m and A s/m for a motor-bearing).
+
     Raises
     ------
     ValueError
         If that iteration does not reach a stabilizing fixed point (give a center then).
+
+    Examples
+    --------
+    >>> import mancal
+    >>> default_center(mancal.load_system("academic")).round(4).tolist()
+    [-3.6959, -4.3791]
     """
     d = pd2p(system)
     if not d.ok:
@@ -688,6 +738,36 @@ def stabilizing_region_loop(system, center=None, *, angles: tuple[float, float] 
     Same parameters, stability rule and output as :func:`stabilizing_region` with
     ``method="bisection"`` (the boundary points agree to ``tol``); it exists to test and
     benchmark the batched version.
+
+    Parameters
+    ----------
+    system : System or tuple (A, B, Q, R)
+        ``n`` even, ``m = n/2`` (positions then velocities).
+    center : array_like (2,), optional
+        Stabilizing ``(p, d)``; default :func:`default_center`.
+    angles : (float, float)
+        First and last ray angle in degrees.
+    step_deg : float
+        Angle step (degrees).
+    radius, scale, max_scale_ups
+        First bracket end at ``radius``, multiplied by ``scale`` while stable, at most
+        ``max_scale_ups`` times.
+    tol : float
+        Final bracket width, in the units of (p, d).
+
+    Returns
+    -------
+    Region
+        As :func:`stabilizing_region`, with ``method="loop"``.
+
+    Examples
+    --------
+    >>> import numpy as np, mancal
+    >>> acad = mancal.load_system("academic")
+    >>> ref = stabilizing_region_loop(acad, (-4.0, -4.5), angles=(0.0, 90.0), step_deg=45.0)
+    >>> fast = stabilizing_region(acad, (-4.0, -4.5), angles=(0.0, 90.0), step_deg=45.0, method="bisection")
+    >>> ref.method, bool(np.allclose(ref.radii, fast.radii, atol=1e-6)), ref.radii.round(4).tolist()
+    ('loop', True, [2.0, 2.8284, 3.0685])
     """
     A, B, _, _ = system_matrices(system)
     m = B.shape[1]
@@ -749,6 +829,7 @@ def margin_limited(region: Region, system, factor: float = 2.0) -> np.ndarray:
     Parameters
     ----------
     region : Region
+        The region (:func:`stabilizing_region`) whose rays are examined.
     system : System or tuple (A, B, Q, R)
         The system the region was computed for.
     factor : float

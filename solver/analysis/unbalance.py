@@ -136,6 +136,16 @@ class Runout:
 def rotor_mass(system: Any) -> float:
     """The rotor's mass (kg): ``rotor.mass`` of a machine package, ``m`` of the prototype.
 
+    Parameters
+    ----------
+    system : mancal.System
+        A machine package or the prototype.
+
+    Returns
+    -------
+    float
+        The mass (kg).
+
     Raises
     ------
     ArgumentError
@@ -160,6 +170,16 @@ def rotor_mass(system: Any) -> float:
 def service_speed(system: Any) -> float:
     """The rotor's own spin (rad/s): ``rotor.spin`` of a package, else the prototype's ``w_r``.
 
+    Parameters
+    ----------
+    system : mancal.System
+        A machine package or the prototype.
+
+    Returns
+    -------
+    float
+        The spin speed (rad/s).
+
     Raises
     ------
     ArgumentError
@@ -181,6 +201,16 @@ def service_speed(system: Any) -> float:
 
 def bearing_planes(system: Any) -> tuple[float, ...]:
     """Axial positions (m from the centre of gravity) of the bearings, in the order of ``sensor_to_bearing``.
+
+    Parameters
+    ----------
+    system : mancal.System
+        A machine package or the prototype.
+
+    Returns
+    -------
+    tuple of float
+        One position (m) per bearing.
 
     Examples
     --------
@@ -208,6 +238,18 @@ def disturbance_input(system: Any, plane: float) -> np.ndarray:
     bearings, ``f (b - l)/(b - a)`` at ``a`` and ``f (l - a)/(b - a)`` at ``b`` (the same
     generalized force ``T(l)' f`` on a rigid body, ``T`` affine in the height), and the bearing
     forces' input matrix is ``B / k_i`` (the averaged ``B`` of unit current gain).
+
+    Parameters
+    ----------
+    system : mancal.System
+        A machine package or the prototype.
+    plane : float
+        Axial position of the force (m from the centre of gravity).
+
+    Returns
+    -------
+    ndarray, shape (n, 2)
+        ``x' = ... + B_d [f_x, f_y]`` (state-derivative units per N).
 
     Raises
     ------
@@ -252,6 +294,7 @@ def grade_unbalance(system: Any, grade: float, *, speed: float | None = None, pl
     Parameters
     ----------
     system : mancal.System
+        A machine package or the prototype (its rotor mass and bearing planes).
     grade : float
         ``G`` (mm/s), positive.
     speed : float, optional
@@ -259,10 +302,12 @@ def grade_unbalance(system: Any, grade: float, *, speed: float | None = None, pl
     planes : sequence of float, optional
         Two axial positions (m), either side of the centre of gravity (one for a point mass).
     couple : bool
+        A moment unbalance (second plane at 180 deg) instead of a static one.
 
     Returns
     -------
     Unbalance
+        The planes (m), the amounts ``U_k`` (kg m) and the phases (rad).
 
     Raises
     ------
@@ -291,6 +336,16 @@ def grade_unbalance(system: Any, grade: float, *, speed: float | None = None, pl
 def orbit_radius(X: Any, Y: Any) -> np.ndarray:
     """Largest radius of the orbit ``(Re(X e^{jwt}), Re(Y e^{jwt}))``: the ellipse's semi-major axis.
 
+    Parameters
+    ----------
+    X, Y : complex or array_like of complex
+        The phasors of the x and y displacement (broadcast together).
+
+    Returns
+    -------
+    ndarray
+        The semi-major axis (units of ``X``), of the broadcast shape.
+
     Examples
     --------
     >>> float(orbit_radius(1.0, -1j)), float(orbit_radius(1.0, 1.0))   # a circle; a line at 45 deg
@@ -303,6 +358,23 @@ def orbit_radius(X: Any, Y: Any) -> np.ndarray:
 
 def parse_speed_range(text: str, flag: str = "--speed") -> tuple[float, float]:
     """``"FROM,TO"`` (rpm) -> ``(from, to)`` in rad/s, refusing what is not ``0 < FROM < TO``.
+
+    Parameters
+    ----------
+    text : str
+        ``"FROM,TO"`` in rpm.
+    flag : str
+        The name to give in the message.
+
+    Returns
+    -------
+    (float, float)
+        The range in rad/s.
+
+    Raises
+    ------
+    ArgumentError
+        Not two numbers, or not ``0 < FROM < TO``.
 
     Examples
     --------
@@ -419,6 +491,11 @@ def spin_matrices(system: Any) -> tuple[np.ndarray, np.ndarray | None, float]:
 
     ``A`` is affine in the spin (only the gyroscopic matrix ``I_zz Omega`` holds it), so two
     evaluations give ``A_1`` exactly.
+
+    Parameters
+    ----------
+    system : mancal.System
+        A machine package or the prototype.
 
     Returns
     -------
@@ -550,6 +627,7 @@ def synchronous_response(system: Any, unbalance: Unbalance, speeds: Any, *, gain
     system : mancal.System
         A machine package or the prototype.
     unbalance : Unbalance
+        The unbalances (:func:`grade_unbalance`): planes, amounts (kg m), phases.
     speeds : array_like, shape (s,)
         Spin speeds (rad/s), positive; the unbalance force grows as ``Omega^2``.
     gain : array_like, shape (m, n), optional
@@ -568,6 +646,8 @@ def synchronous_response(system: Any, unbalance: Unbalance, speeds: Any, *, gain
     Returns
     -------
     SynchronousResponse
+        Per speed (shape (s,)): the displacement phasors at the sensors and bearings (m), the
+        control currents (A), the orbit radii (m) and the ISO 14839-2 zone of the worst bearing.
 
     Raises
     ------
