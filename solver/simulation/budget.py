@@ -31,6 +31,7 @@ def simulation_work(system, t_end: float, *, F=None, t_eval=None, max_step: floa
     Parameters
     ----------
     system : System
+        The plant (:func:`mancal.load_system`); ``n`` states, ``m`` inputs.
     t_end : float
         Final time (s), positive.
     F : array_like, shape (m, n), optional
@@ -42,6 +43,7 @@ def simulation_work(system, t_end: float, *, F=None, t_eval=None, max_step: floa
     Returns
     -------
     samples : int
+        Output samples the run would store.
     steps : float
         At least this many steps (``inf`` never: 0 when nothing bounds the step).
 

@@ -190,6 +190,7 @@ def require_plant(system, what: str):
     Parameters
     ----------
     system : System
+        The system that must have a physical model.
     what : str
         What needs it, for the message (e.g. ``"model 'ltp'"``).
 
@@ -226,6 +227,18 @@ def require_physical(system, what: str) -> None:
     """Refuse a system given by its matrices where ``what`` needs physical parameters.
 
     As :func:`require_plant`, for callers that do not use the plant itself.
+
+    Parameters
+    ----------
+    system : System
+        The system that must have physical parameters.
+    what : str
+        What needs them, for the message (e.g. ``"the bound"``).
+
+    Raises
+    ------
+    ArgumentError
+        ``system`` is given by its matrices.
 
     Examples
     --------
@@ -272,7 +285,27 @@ def physical_limits(system, contact: str = "radial") -> Limits:
 
 
 def bearing_displacements(limits: Limits, x) -> np.ndarray:
-    """Bearing displacements ``z_B = T z_S`` of states ``x`` (..., n) -> (..., p)."""
+    """Bearing displacements ``z_B = T z_S`` of states ``x`` (..., n) -> (..., p).
+
+    Parameters
+    ----------
+    limits : Limits
+        The gap ``h`` (m), the bias current ``I_0`` (A), the sensor-to-bearing map and the
+        contact criterion.
+    x : array_like, shape (..., n)
+        States; the first ``p`` are the sensor displacements ``z_S`` (m).
+
+    Returns
+    -------
+    ndarray, shape (..., p)
+        ``z_B = [x_a, x_b, y_a, y_b]`` (m).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> bearing_displacements(Limits(4e-4, 1.0, np.eye(4)), [3e-4, 0, 4e-4, 0, 0, 0, 0, 0]).tolist()
+    [0.0003, 0.0, 0.0004, 0.0]
+    """
     x = np.asarray(x, dtype=float)
     p = limits.sensor_to_bearing.shape[0]
     return x[..., :p] @ limits.sensor_to_bearing.T
@@ -284,11 +317,23 @@ def contact_margin(limits: Limits, x) -> np.ndarray:
     Parameters
     ----------
     limits : Limits
+        The gap ``h`` (m), the bias current ``I_0`` (A), the sensor-to-bearing map and the
+        contact criterion.
     x : array_like, shape (..., n)
+        States (m, m/s).
 
     Returns
     -------
-    ndarray, shape (..., p/2) for radial, (..., p) for axis. Negative means contact.
+    ndarray, shape (..., p/2) for radial, (..., p) for axis
+        The clearance (m); negative means contact.
+
+    Examples
+    --------
+    0.5 mm radial at bearing a (0.3 mm in x, 0.4 mm in y) with a 0.4 mm gap:
+
+    >>> import numpy as np
+    >>> contact_margin(Limits(4e-4, 1.0, np.eye(4)), [3e-4, 0, 4e-4, 0, 0, 0, 0, 0]).round(6).tolist()
+    [-0.0001, 0.0004]
     """
     zB = bearing_displacements(limits, x)
     if limits.contact == "axis":
@@ -298,7 +343,27 @@ def contact_margin(limits: Limits, x) -> np.ndarray:
 
 
 def current_margin(limits: Limits, u) -> np.ndarray:
-    """``I_0 - |u_k|`` (A): the smaller of the two coil amplitudes ``I_0 -+ u_k``; negative = violation."""
+    """``I_0 - |u_k|`` (A): the smaller of the two coil amplitudes ``I_0 -+ u_k``; negative = violation.
+
+    Parameters
+    ----------
+    limits : Limits
+        The gap ``h`` (m), the bias current ``I_0`` (A), the sensor-to-bearing map and the
+        contact criterion.
+    u : array_like, shape (..., m)
+        Commanded differential amplitudes (A).
+
+    Returns
+    -------
+    ndarray, shape (..., m)
+        The margin of each input (A).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> current_margin(Limits(4e-4, 1.0, np.eye(4)), [0.5, -1.2, 0.0, 0.0]).round(6).tolist()
+    [0.5, -0.2, 1.0, 1.0]
+    """
     return limits.bias_current - np.abs(np.asarray(u, dtype=float))
 
 
@@ -307,6 +372,22 @@ def natural_frequency(A) -> float:
 
     For the motor-bearing this is the open-loop negative-stiffness frequency. Falls back to
     ``1`` when ``A21`` is zero (no natural scale).
+
+    Parameters
+    ----------
+    A : array_like, shape (n, n)
+        The state matrix, positions then velocities.
+
+    Returns
+    -------
+    float
+        The frequency (rad/s; 1/time unit of a system given by its matrices).
+
+    Examples
+    --------
+    >>> import mancal
+    >>> round(natural_frequency(mancal.load_system("prototype").A), 2)
+    626.97
     """
     A = np.asarray(A, dtype=float)
     if A.shape[0] % 2:  # not [q; q']: the fastest open-loop mode is the natural scale
@@ -320,12 +401,50 @@ def ripple_period(system) -> float | None:
     """Period ``pi/w`` (s) of the ``2w`` ripple of a motor-bearing system.
 
     ``None`` for a model package that is not time-periodic (a DC-biased bearing: no ripple).
+
+    Parameters
+    ----------
+    system : System
+        A motor-bearing or a model package.
+
+    Returns
+    -------
+    float or None
+        The period (s).
+
+    Raises
+    ------
+    ArgumentError
+        ``system`` is given by its matrices.
+
+    Examples
+    --------
+    >>> import mancal
+    >>> round(ripple_period(mancal.load_system("prototype")) * 1e3, 4)      # ms
+    4.1667
     """
     return require_plant(system, "the ripple period").period
 
 
 def check_gain(system, F) -> np.ndarray:
     """``F`` as a finite float array of shape ``(m, n)`` (inputs x states), or ArgumentError.
+
+    Parameters
+    ----------
+    system : System
+        The system (its ``m`` inputs and ``n`` states).
+    F : array_like, shape (m, n)
+        The gain to check.
+
+    Returns
+    -------
+    ndarray, shape (m, n)
+        ``F`` as floats.
+
+    Raises
+    ------
+    ArgumentError
+        Not numbers, another shape, or non-finite entries.
 
     Examples
     --------
@@ -344,6 +463,21 @@ def check_gain(system, F) -> np.ndarray:
 def check_model(model: str) -> str:
     """``model`` if it is one of :data:`MODELS`, else ArgumentError.
 
+    Parameters
+    ----------
+    model : str
+        The model name to check.
+
+    Returns
+    -------
+    str
+        ``model``.
+
+    Raises
+    ------
+    ArgumentError
+        Not one of :data:`MODELS`.
+
     Examples
     --------
     >>> check_model("ltp")
@@ -360,6 +494,27 @@ def mean_input_matrix(system, points: int = 8) -> np.ndarray:
     ``B_t`` holds only the harmonics 0 and ``2w``, so the trapezoidal rule on ``points >= 3``
     equally spaced samples of one ripple period is exact. A plant that is not time-periodic
     returns its ``B_t(0)``.
+
+    Parameters
+    ----------
+    system : System
+        A motor-bearing or a model package.
+    points : int
+        Samples of the period, ``>= 3``.
+
+    Returns
+    -------
+    ndarray, shape (n, m)
+        The period-averaged input matrix.
+
+    Examples
+    --------
+    The prototype's mean ``B_t`` is its averaged ``B`` [5.6]:
+
+    >>> import numpy as np, mancal
+    >>> proto = mancal.load_system("prototype")
+    >>> bool(np.allclose(mean_input_matrix(proto), proto.B))
+    True
     """
     plant = require_plant(system, "the time-periodic input matrix")
     period = plant.period
@@ -375,8 +530,11 @@ def closed_loop_rhs(system, F, model: str = "lti", ripple: float = 1.0) -> Calla
     Parameters
     ----------
     system : System
+        The plant (:func:`mancal.load_system`); ``n`` states, ``m`` inputs.
     F : array_like, shape (m, n)
+        State-feedback gain of ``u = F x`` (A/m, A s/m for a motor-bearing).
     model : {"lti", "ltp", "nonlinear"}
+        The plant model.
     ripple : float
         ``"ltp"`` only: scale of the ripple about the period-averaged input matrix,
         ``B(t) = B_mean + ripple (B_t(t) - B_mean)``; 1 is the model [5.4], 0 removes the
@@ -386,6 +544,17 @@ def closed_loop_rhs(system, F, model: str = "lti", ripple: float = 1.0) -> Calla
     -------
     callable ``g(t, x)``
         ``x`` of shape (..., n) (a batch is allowed); returns the same shape.
+
+    Examples
+    --------
+    On the LTI model ``g(t, x) = (A + B F) x``:
+
+    >>> import numpy as np, mancal
+    >>> acad = mancal.load_system("academic")
+    >>> F = mancal.design(acad, "lqr").F
+    >>> x = np.array([1.0, 0.0, 0.0, 0.0])
+    >>> bool(np.allclose(closed_loop_rhs(acad, F)(0.0, x), (acad.A + acad.B @ F) @ x))
+    True
     """
     check_model(model)
     F = check_gain(system, F)
@@ -422,6 +591,28 @@ def default_tolerances(system, gap: float | None = None) -> tuple[float, np.ndar
 
     ``gap`` defaults to ``h`` for a motor-bearing (the smallest bearing gap of a model
     package) and to 1 otherwise.
+
+    Parameters
+    ----------
+    system : System
+        The system.
+    gap : float, optional
+        The displacement scale (m).
+
+    Returns
+    -------
+    rtol : float
+        Relative tolerance.
+    atol : ndarray, shape (n,)
+        Absolute tolerance per state (m, m/s): ``1e-9`` of
+        :func:`mancal.simulation.exact.state_scale`.
+
+    Examples
+    --------
+    >>> import mancal
+    >>> rtol, atol = default_tolerances(mancal.load_system("prototype"))
+    >>> rtol, f"{atol[0]:.3g}"          # 1e-9 of h = 0.4 mm
+    (1e-08, '4e-13')
     """
     if gap is None:
         gap = float(system.plant.gap) if system.is_physical else 1.0
@@ -434,6 +625,21 @@ def default_tolerances(system, gap: float | None = None) -> tuple[float, np.ndar
 
 def contact_value(limits: Limits, x, j: int) -> float:
     """The displacement (m) that contact channel ``j`` tests: radial ``r_j`` or axis ``z_B,j``.
+
+    Parameters
+    ----------
+    limits : Limits
+        The gap ``h`` (m), the bias current ``I_0`` (A), the sensor-to-bearing map and the
+        contact criterion.
+    x : array_like, shape (n,)
+        A state (m, m/s).
+    j : int
+        The contact channel (a bearing for radial contact, a coordinate for axis contact).
+
+    Returns
+    -------
+    float
+        The displacement (m).
 
     Examples
     --------
@@ -453,6 +659,19 @@ def contact_channel_name(limits: Limits, channel: int) -> str:
     """What contact channel ``channel`` tests: ``"bearing a"`` (radial) or ``"x_a"`` (axis).
 
     Bearings are lettered from ``a`` (the lower) as in ``z_B = [x_a, x_b, y_a, y_b]``.
+
+    Parameters
+    ----------
+    limits : Limits
+        The gap ``h`` (m), the bias current ``I_0`` (A), the sensor-to-bearing map and the
+        contact criterion.
+    channel : int
+        The contact channel.
+
+    Returns
+    -------
+    str
+        ``"bearing a"``, ``"bearing b"``, ... (radial) or ``"x_a"``, ``"y_b"``, ... (axis).
 
     Examples
     --------
@@ -474,8 +693,12 @@ def limit_margins(limits: Limits, x, F) -> tuple[np.ndarray, tuple[tuple[str, in
     Parameters
     ----------
     limits : Limits
+        The gap ``h`` (m), the bias current ``I_0`` (A), the sensor-to-bearing map and the
+        contact criterion.
     x : array_like, shape (..., n)
+        States (m, m/s).
     F : ndarray, shape (m, n)
+        State-feedback gain of ``u = F x`` (A/m, A s/m).
 
     Returns
     -------
@@ -501,6 +724,28 @@ def limit_margins(limits: Limits, x, F) -> tuple[np.ndarray, tuple[tuple[str, in
 def event_at(limits: Limits, F, kind: str, channel: int, time: float, x) -> Event:
     """The :class:`Event` record of channel ``(kind, channel)`` at state ``x`` (value in m or A).
 
+    Parameters
+    ----------
+    limits : Limits
+        The gap ``h`` (m), the bias current ``I_0`` (A), the sensor-to-bearing map and the
+        contact criterion.
+    F : ndarray, shape (m, n)
+        State-feedback gain of ``u = F x`` (A/m, A s/m).
+    kind : {"contact", "current"}
+        The event kind.
+    channel : int
+        The contact channel or the input.
+    time : float
+        When it happens (s).
+    x : array_like, shape (n,)
+        The state then (m, m/s).
+
+    Returns
+    -------
+    Event
+        The kind, the channel, the time (s) and the tested value (m for contact, the command
+        ``u_k`` in A for current).
+
     Examples
     --------
     >>> import numpy as np
@@ -516,6 +761,21 @@ def event_at(limits: Limits, F, kind: str, channel: int, time: float, x) -> Even
 def initial_events(limits: Limits, F, x0) -> list[Event]:
     """Limits already violated at ``t = 0`` (no crossing to locate), contact first.
 
+    Parameters
+    ----------
+    limits : Limits
+        The gap ``h`` (m), the bias current ``I_0`` (A), the sensor-to-bearing map and the
+        contact criterion.
+    F : ndarray, shape (m, n)
+        State-feedback gain of ``u = F x`` (A/m, A s/m).
+    x0 : array_like, shape (n,)
+        The initial state (m, m/s).
+
+    Returns
+    -------
+    list of Event
+        One per violated channel at ``t = 0``, contact channels first.
+
     Examples
     --------
     >>> import numpy as np
@@ -528,6 +788,21 @@ def initial_events(limits: Limits, F, x0) -> list[Event]:
 
 def terminal_kinds(terminal: bool | Sequence[str]) -> frozenset:
     """The event kinds that end a run: ``True`` all, ``False`` none, or the kinds named.
+
+    Parameters
+    ----------
+    terminal : bool or sequence of {"contact", "current"}
+        As :func:`mancal.simulation.simulate.simulate` takes it.
+
+    Returns
+    -------
+    frozenset of str
+        The terminal kinds.
+
+    Raises
+    ------
+    ArgumentError
+        An unknown kind.
 
     Examples
     --------

@@ -101,6 +101,21 @@ class Propagation:
 def check_t_end(t_end) -> float:
     """``t_end`` as a positive finite float (s), or ArgumentError.
 
+    Parameters
+    ----------
+    t_end : float or str
+        The horizon (s).
+
+    Returns
+    -------
+    float
+        ``t_end`` as a float.
+
+    Raises
+    ------
+    ArgumentError
+        Not a number, not finite or not positive.
+
     Examples
     --------
     >>> check_t_end("0.5")
@@ -121,12 +136,14 @@ def output_grid(system, t_end: float) -> np.ndarray:
     Parameters
     ----------
     system : System
+        The system (its ripple period, for a motor-bearing).
     t_end : float
         Seconds, positive.
 
     Returns
     -------
     ndarray, shape (N,)
+        Equally spaced times from 0 to ``t_end`` (s).
 
     Examples
     --------
@@ -147,9 +164,17 @@ def state_scale(system, gap: float | None = None) -> np.ndarray:
     :func:`mancal.simulation.closed_loop.natural_frequency`. The reference tolerances of
     :func:`mancal.simulation.closed_loop.default_tolerances` are ``1e-9`` of this.
 
+    Parameters
+    ----------
+    system : System
+        The system.
+    gap : float, optional
+        The displacement scale ``h`` (m).
+
     Returns
     -------
     ndarray, shape (n,)
+        ``h`` (m) for each displacement, ``h w_n`` (m/s) for each velocity.
 
     Examples
     --------
@@ -165,6 +190,16 @@ def state_scale(system, gap: float | None = None) -> np.ndarray:
 
 def casadi_rhs(plant):
     """The generated CasADi right-hand side ``rhs(x, u, t, p)`` of a plant's model.
+
+    Parameters
+    ----------
+    plant : object
+        A system's physical model (``system.plant``).
+
+    Returns
+    -------
+    casadi.Function
+        ``rhs(x, u, t, p) -> x'`` of the nonlinear model.
 
     Examples
     --------
@@ -188,6 +223,7 @@ def lti_propagation(A_F: np.ndarray, X0: np.ndarray, t: np.ndarray) -> Propagati
     A_F : ndarray, shape (n, n)
         Closed-loop state matrix ``A + B F``.
     X0 : ndarray, shape (batch, n)
+        Initial states at ``t[0]``.
     t : ndarray, shape (N,)
         Increasing times, the first that of ``X0``.
 
@@ -317,7 +353,9 @@ def propagate(system, F: np.ndarray, X0: np.ndarray, t: np.ndarray, *, model: st
     Parameters
     ----------
     system : System
+        The plant (:func:`mancal.load_system`); ``n`` states, ``m`` inputs.
     F : ndarray, shape (m, n)
+        State-feedback gain of ``u = F x`` (A/m, A s/m for a motor-bearing).
     X0 : ndarray, shape (batch, n)
         Initial states at ``t[0]`` (m, m/s).
     t : ndarray, shape (N,)
@@ -337,6 +375,8 @@ def propagate(system, F: np.ndarray, X0: np.ndarray, t: np.ndarray, *, model: st
     Returns
     -------
     Propagation
+        The grid (s), the states (shape (N, batch, n)), the method (``"expm"``, ``"floquet"``
+        or ``"cvodes"``), the first sample each trajectory did not reach and the dense solution.
 
     Raises
     ------
@@ -416,10 +456,13 @@ def locate_events(run: Propagation, b: int, limits: Limits, F: np.ndarray,
     Parameters
     ----------
     run : Propagation
+        The trajectories and their dense solution (:func:`propagate`).
     b : int
         Trajectory index.
     limits : Limits
+        The gap, bias current and contact criterion watched.
     F : ndarray, shape (m, n)
+        State-feedback gain of ``u = F x`` (A/m, A s/m).
     stops : frozenset of str
         Terminal event kinds (:func:`mancal.simulation.closed_loop.terminal_kinds`).
 

@@ -579,6 +579,7 @@ def simulate_realistic_batch(system: Any, controller: Any, X0: Any, t_end: float
     Parameters
     ----------
     system : mancal.System or a name/path :func:`mancal.load_system` takes
+        The plant; its ``n`` mechanical states and ``m`` inputs must fit the controller.
     controller : mancal.loop.controller.Controller
         With a sampled loop (``loop.digital``); a continuous controller is refused.
     X0 : array_like, shape (batch, n) or (n,)
@@ -595,6 +596,7 @@ def simulate_realistic_batch(system: Any, controller: Any, X0: Any, t_end: float
         The sensors' white noise, seeded by ``seed``: the same realization for every initial
         state, and the same numbers as the reference with that seed.
     seed : int or None
+        Seed of the noise (NumPy ``default_rng``).
     substeps : int
         Output points per sample (as the reference), ``>= 1``; on the nonlinear model also the
         number of integration steps per sample.
@@ -630,6 +632,9 @@ def simulate_realistic_batch(system: Any, controller: Any, X0: Any, t_end: float
     Returns
     -------
     RealisticBatch
+        Times (s, shape (K,)), per trajectory the states, held commands and coil currents
+        (A) and sensor outputs (``None`` with ``store="summary"``), the samples, the largest
+        ``|u|`` (A) and bearing displacement (m), the events and the final states.
 
     Raises
     ------

@@ -33,10 +33,13 @@ def linear_response(A: np.ndarray, B: np.ndarray, F: np.ndarray, x0: np.ndarray,
     Parameters
     ----------
     A : ndarray, shape (n, n)
+        State matrix.
     B : ndarray, shape (n, m)
+        Input matrix.
     F : ndarray, shape (m, n)
         State feedback ``u = F x``.
     x0 : ndarray, shape (n,)
+        Initial state.
     t_end : float
         Final time (the system's time unit; s for a motor-bearing).
     samples : int
@@ -45,7 +48,9 @@ def linear_response(A: np.ndarray, B: np.ndarray, F: np.ndarray, x0: np.ndarray,
     Returns
     -------
     t : ndarray, shape (samples,)
+        The output times, from 0 to ``t_end``.
     x : ndarray, shape (samples, n)
+        The state at each time.
 
     Raises
     ------

@@ -70,10 +70,14 @@ def plant_mechanics(system: Any) -> Mechanics:
     Parameters
     ----------
     system : mancal.System or a name/path :func:`mancal.load_system` takes
+        The plant.
 
     Returns
     -------
     Mechanics
+        The averaged ``A``, ``B``, the time-periodic ``B_t`` and nonlinear right-hand side
+        where the system has them, the sensor-to-bearing map, the gap ``h`` (m), the bias
+        current (A) and the ripple period (s) (``None`` where the system lacks them).
 
     Examples
     --------
@@ -113,9 +117,16 @@ def mechanical_rhs(mech: Mechanics, model: str, name: str) -> Callable[[float, n
     Parameters
     ----------
     mech : Mechanics
+        The mechanical model (:func:`plant_mechanics`).
     model : {"lti", "ltp", "nonlinear"}
+        Which of its models.
     name : str
         The system's name, for the message when it lacks the model.
+
+    Returns
+    -------
+    callable ``(t, x, i) -> x'``
+        ``x`` the mechanical state, shape (n,); ``i`` the coil control currents (A), shape (m,).
 
     Raises
     ------
@@ -156,11 +167,14 @@ def casadi_rhs(system: Any) -> tuple[Any, np.ndarray]:
     Parameters
     ----------
     system : mancal.System or a name/path :func:`mancal.load_system` takes
+        The plant.
 
     Returns
     -------
     rhs : casadi.Function
+        ``rhs(x, i, t, p) -> x'`` of the nonlinear model.
     p : ndarray, shape (n_p,)
+        Its parameter vector (packed, SI).
 
     Raises
     ------

@@ -114,8 +114,8 @@ def simulate_realistic(system: Any, controller: Any, x0: Any, t_end: float, *, m
     RealisticResult
         Times (s, shape (K,)), mechanical states (shape (K, n)), applied commands and coil
         currents (A, shape (K, m)), sensor outputs, the samples the controller read and
-        computed, the contact events, and the largest bearing displacement (m) of a
-        motor-bearing.
+        computed, the limit events (contact, current), and the largest bearing displacement
+        (m) of a motor-bearing.
 
     Raises
     ------

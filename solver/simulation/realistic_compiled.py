@@ -92,6 +92,11 @@ class CompiledRun:
 def c_compiler() -> str | None:
     """The first C compiler on ``PATH`` (``gcc``, ``cc``, ``clang``), or ``None``.
 
+    Returns
+    -------
+    str or None
+        The compiler's path; ``None`` when none is found.
+
     Examples
     --------
     >>> from mancal.simulation.realistic_compiled import c_compiler
@@ -251,6 +256,7 @@ def compile_sample_function(step: Any, cc: str, cache_dir: str | os.PathLike | N
     Returns
     -------
     CompiledRun
+        The loaded driver ``mancal_realistic_run`` and what keeps it loaded.
 
     Raises
     ------
@@ -258,6 +264,17 @@ def compile_sample_function(step: Any, cc: str, cache_dir: str | os.PathLike | N
         The compilation failed.
     ArgumentError
         ``cache_dir`` cannot be created.
+
+    Examples
+    --------
+    >>> from mancal.loop.augment import pd2p
+    >>> from mancal.loop.controller import controller_from_parametrization
+    >>> from mancal.simulation.fast_realistic import FastRealisticLoop
+    >>> ctl = controller_from_parametrization(pd2p(4, 4, tau=1e-4), [-11155.7, -21.733])
+    >>> step = build_sample_function(FastRealisticLoop("prototype", ctl, model="lti"))
+    >>> cc = c_compiler()
+    >>> cc is None or isinstance(compile_sample_function(step, cc, None), CompiledRun)
+    True
     """
     import casadi as ca
 
@@ -298,7 +315,53 @@ def compile_sample_function(step: Any, cc: str, cache_dir: str | os.PathLike | N
 def run_virtual_machine(step: Any, W0: np.ndarray, times: np.ndarray, nu: np.ndarray, k_total: int, N: int, m: int,
                         sub: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Run :func:`build_sample_function` in CasADi's virtual machine, in chunks of samples
-    (``mapaccum`` costs time in its length): ``(points (K sub, B, N), U (K, B, m), V (K, B, m))``."""
+    (``mapaccum`` costs time in its length): ``(points (K sub, B, N), U (K, B, m), V (K, B, m))``.
+
+    Parameters
+    ----------
+    step : casadi.Function
+        :func:`build_sample_function`.
+    W0 : ndarray, shape (B, nw)
+        The loop's initial state ``w`` of each of ``B`` trajectories.
+    times : ndarray, shape (K,)
+        The sample instants (s).
+    nu : ndarray, shape (K, q)
+        The sensor noise of each sample.
+    k_total : int
+        Number of samples ``K``.
+    N : int
+        Size of an output point ``[x; i; s]``.
+    m : int
+        Number of inputs.
+    sub : int
+        Output points per sample.
+
+    Returns
+    -------
+    points : ndarray, shape (K sub, B, N)
+        The output points.
+    U : ndarray, shape (K, B, m)
+        The held commands (A).
+    V : ndarray, shape (K, B, m)
+        What the controller computed.
+
+    Examples
+    --------
+    The loop at rest stays at rest:
+
+    >>> import numpy as np
+    >>> from mancal.loop.augment import pd2p
+    >>> from mancal.loop.controller import controller_from_parametrization
+    >>> from mancal.simulation.fast_realistic import FastRealisticLoop
+    >>> ctl = controller_from_parametrization(pd2p(4, 4, tau=1e-4), [-11155.7, -21.733])
+    >>> fl = FastRealisticLoop("prototype", ctl, model="lti")
+    >>> step = build_sample_function(fl)
+    >>> nw, q = step.size_in(0)[0], step.size_in(2)[0]
+    >>> pts, U, V = run_virtual_machine(step, np.zeros((1, nw)), 1e-4 * np.arange(3), np.zeros((3, q)), 3,
+    ...                                 fl.N, fl.m, fl.substeps)
+    >>> pts.shape, U.shape, bool(np.abs(pts).max() < 1e-12)
+    ((12, 1, 16), (3, 1, 4), True)
+    """
     import casadi as ca
 
     B = W0.shape[0]

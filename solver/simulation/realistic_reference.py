@@ -123,8 +123,11 @@ def simulate_realistic_reference(system: Any, controller: Any, x0: Any, t_end: f
 
     Parameters
     ----------
-    system, controller, x0, t_end, model, controller_init, sensors_settled, noise, seed, substeps, positions,
-    stop_at_contact
+    system, controller, x0, t_end, model, controller_init
+        The plant, the controller and its loop, the mechanical initial state, the horizon
+        (s), the model and the initial controller state, as
+        :func:`mancal.simulation.realistic.simulate_realistic` takes them.
+    sensors_settled, noise, seed, substeps, positions, stop_at_contact
         As :func:`mancal.simulation.realistic.simulate_realistic`.
     output_step : float, optional
         Output spacing for a continuous controller (default ``1e-5`` s).
@@ -138,6 +141,8 @@ def simulate_realistic_reference(system: Any, controller: Any, x0: Any, t_end: f
     Returns
     -------
     RealisticResult
+        As :func:`mancal.simulation.realistic.simulate_realistic` returns it: times (s),
+        states, applied commands and coil currents (A), sensor outputs, samples and events.
 
     Raises
     ------

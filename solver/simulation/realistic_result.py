@@ -136,6 +136,36 @@ def assemble_result(t: np.ndarray, X: np.ndarray, U: np.ndarray, n: int, m: int,
     """A :class:`RealisticResult` from the output points ``X = [x, i, s]`` (K, n + m + q), the
     commands ``U`` (K, m), the samples ``ts``, ``ys``, ``vs`` and the events (sorted here).
 
+    Parameters
+    ----------
+    t : ndarray, shape (K,)
+        Output times (s).
+    X : ndarray, shape (K, n + m + q)
+        Output points ``[x, i, s]``: mechanical states, coil currents (A), sensor outputs.
+    U : ndarray, shape (K, m)
+        The held commands (A).
+    n, m, q : int
+        Numbers of mechanical states, inputs and sensor outputs.
+    ts : ndarray, shape (k,)
+        Sample instants (s).
+    ys : ndarray, shape (k, q)
+        What the controller read.
+    vs : ndarray, shape (k, m)
+        What it computed.
+    model : str
+        ``"lti"``, ``"ltp"`` or ``"nonlinear"``.
+    events : sequence of RealisticEvent
+        The limit events (contact, current), in any order.
+    terminated : bool
+        The run stopped at a contact before its horizon.
+    mech : Mechanics
+        The plant's limits (bias current, sensor-to-bearing map) for the maxima.
+
+    Returns
+    -------
+    RealisticResult
+        The trajectory, with the largest ``|u|`` (A) and bearing displacement (m).
+
     Examples
     --------
     >>> import numpy as np
