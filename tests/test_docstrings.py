@@ -3,11 +3,15 @@
 Every function ``import mancal`` offers documents each parameter with a description, says
 what it returns, and has an Examples section; each class has a docstring. The checks are
 numpydoc's own validator (:func:`numpydoc.validate.validate`), the one the Sphinx build runs
-with ``numpydoc_validation_checks`` (``docs/conf.py``).
+with ``numpydoc_validation_checks`` (``docs/conf.py``). The same function checks hold for the
+public functions (each module's ``__all__``) of the analysis, simulation, sweep and laws
+subpackages.
 """
 from __future__ import annotations
 
+import importlib
 import inspect
+import pkgutil
 
 import pytest
 
@@ -37,3 +41,29 @@ def test_public_docstring_is_complete(name, obj):
     report = numpydoc_validate.validate(f"{obj.__module__}.{obj.__qualname__}")
     errors = [f"{code}: {msg}" for code, msg in report["errors"] if code in checks]
     assert not errors, f"mancal.{name}: " + "; ".join(errors)
+
+
+#: Subpackages whose modules' public functions meet the same checks as ``mancal.__all__``.
+SUBPACKAGES = ("mancal.analysis", "mancal.simulation", "mancal.sweep", "mancal.laws")
+
+
+def _subpackage_functions():
+    for package_name in SUBPACKAGES:
+        package = importlib.import_module(package_name)
+        modules = [package_name] + sorted(
+            info.name for info in pkgutil.walk_packages(package.__path__, f"{package_name}.")
+            if not info.name.rsplit(".", 1)[-1].startswith("_"))
+        for module_name in modules:
+            module = importlib.import_module(module_name)
+            for name in getattr(module, "__all__", ()):
+                obj = getattr(module, name)
+                # A function re-exported from elsewhere is checked in the module that defines it.
+                if inspect.isfunction(obj) and obj.__module__ == module_name:
+                    yield f"{module_name}.{name}"
+
+
+@pytest.mark.parametrize("qualified", list(_subpackage_functions()))
+def test_subpackage_function_docstring_is_complete(qualified):
+    report = numpydoc_validate.validate(qualified)
+    errors = [f"{code}: {msg}" for code, msg in report["errors"] if code in FUNCTION_CHECKS]
+    assert not errors, f"{qualified}: " + "; ".join(errors)
