@@ -208,12 +208,15 @@ def risk_value(J, w, risk: str, alpha: float = 0.9) -> float:
     w : array_like, shape (N,)
         Their probabilities (summing to one).
     risk : {"mean", "worst", "cvar"}
+        The measure: expectation, worst case, or conditional value at risk.
     alpha : float
         CVaR level.
 
     Returns
     -------
     float
+        The mean, the largest, or the CVaR (mean of the worst ``1 - alpha`` probability) of
+        ``J``, in the units of ``J``; ``inf`` when any cost is.
 
     Examples
     --------
@@ -335,8 +338,11 @@ def scenario_costs(systems: Sequence[Any], F, *, criterion: str = "trace", x0=No
     Parameters
     ----------
     systems : sequence of System
+        The ``N`` scenarios (or ``(A, B, Q, R)`` tuples), all of the same sizes.
     F : array_like, shape (m, n)
+        The gain of ``u = F x`` (A/m, A s/m for a motor-bearing).
     criterion : {"trace", "x0"}
+        Each scenario's cost ``tr(P W)`` or ``x0' P x0``.
     x0 : array_like, shape (n,), optional
         Needed by ``x0``.
     W : array_like, shape (n, n), optional
@@ -388,7 +394,9 @@ def robust_design(systems: Sequence[Any], structure: "str | GainStructure" = "pd
     criterion : {"trace", "x0"}
         Each scenario's cost ``tr(P W)`` with ``W = I/n`` (or ``W``) or ``W = x0 x0'``.
     x0 : array_like, shape (n,), optional
+        Initial state (m, m/s for a motor-bearing) of the ``"x0"`` criterion; needed by it.
     W : array_like, shape (n, n), optional
+        State weight of the ``"trace"`` criterion, ``tr(P W)`` (default ``I/n``).
     risk : {"mean", "worst", "cvar"}
         See the module docstring.
     alpha : float
@@ -401,10 +409,15 @@ def robust_design(systems: Sequence[Any], structure: "str | GainStructure" = "pd
     tol : float
         Relative stationarity to reach.
     max_iter : int
+        Iteration limit of the Newton solve of the mean, and again of the SQP solve of the
+        worst case or CVaR that starts from it.
 
     Returns
     -------
     RobustDesign
+        The gain ``F`` (shape (m, n)) and its structure parameters, the risk measure ``cost``
+        and each scenario's cost and closed-loop spectral abscissa (1/s, shape (N,)), with the
+        optimizer's convergence flag, iteration count and message.
 
     Raises
     ------

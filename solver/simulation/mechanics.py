@@ -67,10 +67,14 @@ def plant_mechanics(system: Any) -> Mechanics:
     Parameters
     ----------
     system : mancal.System or a name/path :func:`mancal.load_system` takes
+        The plant.
 
     Returns
     -------
     Mechanics
+        The averaged ``A``, ``B``, the time-periodic ``B_t`` and nonlinear right-hand side
+        where the system has them, the sensor-to-bearing map, the gap ``h`` (m), the bias
+        current (A) and the ripple period (s) (``None`` where the system lacks them).
 
     Examples
     --------
@@ -103,9 +107,16 @@ def mechanical_rhs(mech: Mechanics, model: str, name: str) -> Callable[[float, n
     Parameters
     ----------
     mech : Mechanics
+        The mechanical model (:func:`plant_mechanics`).
     model : {"lti", "ltp", "nonlinear"}
+        Which of its models.
     name : str
         The system's name, for the message when it lacks the model.
+
+    Returns
+    -------
+    callable ``(t, x, i) -> x'``
+        ``x`` the mechanical state, shape (n,); ``i`` the coil control currents (A), shape (m,).
 
     Raises
     ------
