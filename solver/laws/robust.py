@@ -184,7 +184,7 @@ class _MeanCost:
         return self._combine(e.theta, parts)
 
     def hessian_vector(self, e: Evaluation, v: np.ndarray) -> np.ndarray:
-        return sum(w * hessian_vector(p, ei, v) for w, p, ei in zip(self.weights, self.problems, e.T))
+        return np.sum([w * hessian_vector(p, ei, v) for w, p, ei in zip(self.weights, self.problems, e.T)], axis=0)
 
     def cost_error(self, e: Evaluation) -> float:
         return float(sum(w * cost_error(p, ei) for w, p, ei in zip(self.weights, self.problems, e.T)))
@@ -303,7 +303,7 @@ def _minimax(problems: list[LQProblem], weights: np.ndarray, theta0: np.ndarray,
     lam[int(np.argmax(J))] = 1.0
     for it in range(1, max_iter + 1):
         G = np.array([e.gradient for e in parts])
-        H = sum(l * e.hessian for l, e in zip(lam, parts) if l > 0)
+        H = np.sum([l * e.hessian for l, e in zip(lam, parts) if l > 0], axis=0)
         ev, V = np.linalg.eigh(0.5 * (H + H.T))
         floor = 1e-8 * max(float(np.max(np.abs(ev))), 1e-300)
         Hpd = (V * np.maximum(ev, floor)) @ V.T

@@ -229,7 +229,7 @@ def _records(prob: _Scaled, newton_history) -> tuple[IterationRecord, ...]:
         for i, h in enumerate(newton_history))
 
 
-def _solve_reduced(prob: _Scaled, theta_s: np.ndarray, tol: float, max_iter: int) -> _Solution:
+def _solve_reduced(prob: _Scaled, theta_s: np.ndarray, tol: float, max_iter: int | None) -> _Solution:
     model, sc = prob.model, prob.scaling
 
     def measure(e):
@@ -254,7 +254,7 @@ def _solve_reduced(prob: _Scaled, theta_s: np.ndarray, tol: float, max_iter: int
                      tuple(notes))
 
 
-def _solve_ipopt(prob: _Scaled, theta_s: np.ndarray, tol: float, max_iter: int) -> _Solution:
+def _solve_ipopt(prob: _Scaled, theta_s: np.ndarray, tol: float, max_iter: int | None) -> _Solution:
     model, sc = prob.model, prob.scaling
     fr = solve_full_space(prob.problem, theta_s, criterion="lambda_max" if prob.criterion == "lambda_max" else "trace",
                           lambda_scale=prob.D, max_iter=5 * PHASE_ITERATIONS if max_iter is None else max_iter)
@@ -285,7 +285,7 @@ def _solve_ipopt(prob: _Scaled, theta_s: np.ndarray, tol: float, max_iter: int) 
     return _Solution(theta, fr.iterations, converged, history, "nlp", tuple(notes))
 
 
-def _solve_phase(prob: _Scaled, theta_s: np.ndarray, method: str, tol: float, max_iter: int) -> _Solution:
+def _solve_phase(prob: _Scaled, theta_s: np.ndarray, method: str, tol: float, max_iter: int | None) -> _Solution:
     if method == "nlp-reduced":
         return _solve_reduced(prob, theta_s, tol, max_iter)
     return _solve_ipopt(prob, theta_s, tol, max_iter)

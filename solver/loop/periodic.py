@@ -53,7 +53,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Any, Callable
+from typing import Any, Callable, TypeAlias
 
 import numpy as np
 
@@ -446,7 +446,7 @@ def periodic_augment(psp: PeriodicSampledPlant, nk: int) -> PeriodicAugmented:
 
 #: The sampled response with its ``theta`` derivatives (:class:`mancal.loop.response.SampledResponse`):
 #: ``X`` (..., steps + 1, nbar), ``dX`` (..., steps + 1, p, nbar), ``d2X`` (..., steps + 1, p, p, nbar).
-PeriodicResponse = SampledResponse
+PeriodicResponse: TypeAlias = SampledResponse
 
 
 def periodic_response(loop: PeriodicAugmented, par: ControllerParametrization, theta: Any, x0: Any,

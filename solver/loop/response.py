@@ -228,7 +228,7 @@ def propagate(step: Any, x0: Any, steps: int | None = None, second: bool = True)
     d2X = np.empty(batch + (steps + 1, p, p, n)) if second else None
     for k in range(steps + 1):
         X[..., k, :], dX[..., k, :, :] = x[..., 0, :], dx
-        if second:
+        if d2X is not None and d2x is not None:
             d2X[..., k, :, :, :] = d2x.reshape(batch + (p, p, n))
         if k == steps:
             break
