@@ -62,4 +62,4 @@ def test_infeasible_current_limit_exits_3_naming_it(tmp_path, capsys):
                     '[design]\ncriterion = "trace"\nx0 = [1e-4, 0, 0, 0, 0, 0, 0, 0]\n'
                     '[constraints.current]\nlimit = 0.05\nhorizon_s = 0.004\nstep_s = 1e-4\n')
     rc, out, err = _run(["design", "controller", "--spec", str(spec)], capsys)
-    assert rc == 3 and "current i(u_" in err
+    assert rc == 3 and "current i(a.u_x)" in err
