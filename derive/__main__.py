@@ -68,10 +68,9 @@ def main(argv: list[str] | None = None) -> int:
         sys.stdout.flush()
         os.execve(sys.executable, [sys.executable, "-m", "mancal.derive", *argv], env)
     start = time.perf_counter()
-    # A derivation takes seconds (the thesis model with its audit about ten): say what runs.
-    what = f"the machine or topology {args.topology}" if args.topology is not None else \
-        "the thesis model and its audit"
-    print(f"mancal derive: deriving {what} from first principles (SymPy) ...", file=sys.stderr, flush=True)
+    if args.topology is None:  # about ten seconds: say what runs (a topology takes two or three)
+        print("mancal derive: deriving the thesis model and its audit from first principles (SymPy) ...",
+              file=sys.stderr, flush=True)
     # The derivations (SymPy) are imported here, not at the top: this module must import without
     # the derive extra (the CLI asks it for source_checkout() before it checks for SymPy), and
     # SymPy is loaded only once, after the re-execution with the fixed hash seed.
