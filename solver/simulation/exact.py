@@ -20,7 +20,7 @@ integration tolerance), for any number of initial states at once:
     integrator call; a time between samples is a second, time-scaled integrator started from
     the sample before it (``x' = dt f(x, F x, t_k + s dt)`` on ``s`` in ``[0, 1]``).
 
-Events (:func:`locate_events`): a margin of :func:`mancal.simulation.closed_loop.limit_margins`
+Events (:func:`locate_events`): a margin of :func:`mancal.simulation.events.limit_margins`
 falling through zero. Candidates come from the samples: a sign change between two samples, or a
 sample that is a local minimum whose parabola through its neighbours comes within a twentieth of
 its second difference of zero (a dip between samples: the parabola's error at 32 samples per
@@ -53,8 +53,8 @@ import numpy as np
 from scipy.linalg import expm
 
 from mancal.errors import ArgumentError, NumericalError
-from mancal.simulation.closed_loop import (Event, Limits, closed_loop_rhs, event_at, limit_margins,
-                                           natural_frequency, require_plant)
+from mancal.simulation.closed_loop import Event, Limits, closed_loop_rhs, natural_frequency, require_plant
+from mancal.simulation.events import event_at, limit_margins
 
 __all__ = ["SAMPLES_PER_PERIOD", "CVODES_MAX_STEPS", "Propagation", "output_grid", "check_t_end", "state_scale",
            "lti_propagation", "propagate", "locate_events"]
@@ -439,7 +439,7 @@ def locate_events(run: Propagation, b: int, limits: Limits, F: np.ndarray,
     F : ndarray, shape (m, n)
         State-feedback gain of ``u = F x`` (A/m, A s/m).
     stops : frozenset of str
-        Terminal event kinds (:func:`mancal.simulation.closed_loop.terminal_kinds`).
+        Terminal event kinds (:func:`mancal.simulation.events.terminal_kinds`).
 
     Returns
     -------

@@ -61,10 +61,10 @@ import numpy as np
 from mancal.errors import ArgumentError
 from mancal.simulation.budget import check_simulation_budget
 from mancal.simulation.closed_loop import (EVENT_KINDS, MODELS, Event, Limits, SimulationResult, bearing_displacements,
-                                           check_gain, check_model, closed_loop_rhs, contact_margin, contact_value,
-                                           current_margin, default_tolerances, event_at, initial_events,
-                                           limit_margins, mean_input_matrix, natural_frequency, physical_limits,
-                                           require_physical, require_plant, ripple_period, terminal_kinds)
+                                           check_gain, check_model, closed_loop_rhs, contact_margin, current_margin,
+                                           default_tolerances, mean_input_matrix, natural_frequency, physical_limits,
+                                           require_physical, require_plant, ripple_period)
+from mancal.simulation.events import contact_value, event_at, initial_events, limit_margins, terminal_kinds
 from mancal.simulation.exact import output_grid, propagate, locate_events, state_scale
 
 # The records and model pieces live in mancal.simulation.closed_loop; they are importable from

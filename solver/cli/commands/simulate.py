@@ -21,7 +21,8 @@ from mancal.loop.controller import controller_loop, load_controller
 from mancal.model.systems import load_system
 from mancal.plot.simulation import plot_responses
 from mancal.simulation.budget import check_simulation_budget
-from mancal.simulation.closed_loop import Limits, contact_channel_name, physical_limits
+from mancal.simulation.closed_loop import Limits, physical_limits
+from mancal.simulation.events import contact_channel_name
 from mancal.simulation.realistic import simulate_realistic
 from mancal.simulation.simulate import simulate
 
