@@ -43,7 +43,8 @@ def main() -> None:
 
     from mancal.analysis.attraction import region_of_attraction
     from mancal.report.beyond import LQRD_X0
-    from mancal.analysis.floquet import _models_at, floquet_sweep, periodic_loop, fundamental_matrix
+    from mancal.analysis.floquet import models_at, periodic_loop, fundamental_matrix
+    from mancal.analysis.floquet_sweep import floquet_sweep
     from mancal.simulation.simulate import simulate
     from mancal.model.systems import load_system
 
@@ -74,7 +75,7 @@ def main() -> None:
 
     w = np.geomspace(system.parameters.w / 20, 4 * system.parameters.w, 200)
     print("Floquet sweep, 200 electrical frequencies, gain fixed")
-    t_models, (A, B, ph) = best_of(lambda: _models_at(system, w), 1)
+    t_models, (A, B, _, ph) = best_of(lambda: models_at(system, w), 1)
     print(f"  model re-derivation at 200 w (generated A, B, beta on a parameter stack): {t_models * 1e3:.2f} ms")
     loop = periodic_loop(A, B, F, w, ph)
     t_rk, (M, amp, err, steps, _) = best_of(lambda: fundamental_matrix(loop, tol=1e-6), args.repeat)

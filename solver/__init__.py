@@ -61,7 +61,7 @@ _EXPORTS = {
     "stabilizing_region": "mancal.analysis.region", "Region": "mancal.analysis.region",
     "simulate": "mancal.simulation.simulate", "SimulationResult": "mancal.simulation.simulate",
     "physical_limits": "mancal.simulation.simulate",
-    "floquet_analysis": "mancal.analysis.floquet", "floquet_sweep": "mancal.analysis.floquet",
+    "floquet_analysis": "mancal.analysis.floquet", "floquet_sweep": "mancal.analysis.floquet_sweep",
     "stability_margins": "mancal.analysis.margins", "region_of_attraction": "mancal.analysis.attraction",
     # report
     "build_report": "mancal.report.thesis",

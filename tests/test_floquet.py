@@ -8,8 +8,9 @@ import pytest
 from scipy.integrate import solve_ivp
 from scipy.linalg import expm
 
-from mancal.analysis.floquet import (PeriodicLoop, amplification_threshold, floquet_analysis, floquet_sweep,
-                            fundamental_matrix, package_ripple, periodic_loop)
+from mancal.analysis.floquet import (PeriodicLoop, amplification_threshold, floquet_analysis, fundamental_matrix,
+                                     package_ripple, periodic_loop)
+from mancal.analysis.floquet_sweep import floquet_sweep
 from mancal.plot.floquet import plot_multipliers
 from mancal.laws.lqr import lqr_gain
 from mancal.model.systems import load_system

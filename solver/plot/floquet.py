@@ -1,4 +1,4 @@
-"""Figure of :func:`mancal.analysis.floquet.floquet_sweep`: multipliers and amplification against ``w``.
+"""Figure of :func:`mancal.analysis.floquet_sweep.floquet_sweep`: multipliers and amplification against ``w``.
 
 Examples
 --------
@@ -20,7 +20,7 @@ from mancal.errors import ArgumentError
 from mancal.plot.figures import new_figure, save_png_svg
 
 if TYPE_CHECKING:
-    from mancal.analysis.floquet import FloquetSweep
+    from mancal.analysis.floquet_sweep import FloquetSweep
 
 __all__ = ["plot_multipliers"]
 

@@ -22,7 +22,8 @@ from typing import Any, Callable, Mapping
 import numpy as np
 
 from mancal.analysis.attraction import region_of_attraction
-from mancal.analysis.floquet import floquet_analysis, floquet_sweep
+from mancal.analysis.floquet import floquet_analysis
+from mancal.analysis.floquet_sweep import floquet_sweep
 from mancal.analysis.margins import stability_margins, ZONE_LIMITS
 from mancal.errors import ArgumentError, NumericalError
 from mancal.laws.dispatch import design

@@ -7,7 +7,8 @@ import math
 import numpy as np
 
 from mancal.analysis.attraction import check_attraction_budget, region_of_attraction
-from mancal.analysis.floquet import floquet_analysis, floquet_sweep
+from mancal.analysis.floquet import floquet_analysis
+from mancal.analysis.floquet_sweep import floquet_sweep
 from mancal.analysis.margins import stability_margins
 from mancal.cli.commands._common import (SpelledAs, add_system_argument, eigen_pairs, figure_output, flag_spelling,
                                          positive_float, positive_int, print_json)
