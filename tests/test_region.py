@@ -7,14 +7,12 @@ import pytest
 import mancal.analysis.region as region_module
 from mancal.linalg.lyapunov import UnstableError, is_hurwitz
 from mancal.laws.pd2p import pd2p_gain
-from mancal.analysis.region import (
+from mancal.analysis.region import ray_angles, stabilizing_region, stabilizing_region_loop
+from mancal.analysis.region_crossing import (
     _complex_form,
     _hurwitz_from_coefficients,
     _pencil_charpoly,
     _second_order_blocks,
-    ray_angles,
-    stabilizing_region,
-    stabilizing_region_loop,
 )
 from mancal.model.systems import load_system
 from mancal.plot.region import plot_region
@@ -249,7 +247,7 @@ def test_plant_without_pencil_uses_eigenvalue_bisection(acad):
 def test_wrong_locator_is_caught_and_bisected(acad, monkeypatch):
     # Sabotage the polynomial locator on every other ray: the eigenvalue check must reject
     # those brackets and the fallback bisection must still give the loop's boundary.
-    real_locate = region_module._locate
+    real_locate = region_module.locate_crossings
 
     def bad_locate(*args, **kwargs):
         t, bounded, levels = real_locate(*args, **kwargs)
@@ -257,7 +255,7 @@ def test_wrong_locator_is_caught_and_bisected(acad, monkeypatch):
         t[::2] *= 1.01
         return t, bounded, levels
 
-    monkeypatch.setattr(region_module, "_locate", bad_locate)
+    monkeypatch.setattr(region_module, "locate_crossings", bad_locate)
     kw = {"angles": (-45, 180), "step_deg": 5.0}
     cr = stabilizing_region(acad, (-4.0, -4.5), **kw)
     loop = stabilizing_region_loop(acad, (-4.0, -4.5), **kw)

@@ -24,7 +24,8 @@ from typing import Sequence
 import numpy as np
 
 from mancal.errors import ArgumentError
-from mancal.simulation.closed_loop import EVENT_KINDS, Event, Limits, bearing_displacements, contact_margin, current_margin
+from mancal.simulation.closed_loop import (EVENT_KINDS, Event, Limits, bearing_displacements, contact_margin,
+                                           current_margin)
 
 __all__ = ["contact_value", "contact_channel_name", "limit_margins", "event_at", "initial_events", "terminal_kinds"]
 
