@@ -86,7 +86,7 @@ has no such bound). It is *not* a certified bound: ``certified`` is false and ``
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any, Callable
 
 import numpy as np
@@ -299,8 +299,7 @@ def _claims(model: str, I_max: float, gap_limit: float | None, converged: bool) 
 
 def optimal_bound(system, x0, model: str = "lti", horizon: float | None = None, I_max: float | None = None,
                   gap_fraction: float | None = DEFAULT_GAP_FRACTION, intervals: int = DEFAULT_INTERVALS, *,
-                  gap_points: str = "bearings", refinements: int = 0, max_iter: int = 1000,
-                  _riccati: tuple | None = None) -> Bound:
+                  gap_points: str = "bearings", refinements: int = 0, max_iter: int = 1000) -> Bound:
     """The constrained open-loop optimal cost from ``x0``: a lower bound for every controller.
 
     See the module docstring for the problem, the proof that it bounds every admissible
@@ -333,10 +332,6 @@ def optimal_bound(system, x0, model: str = "lti", horizon: float | None = None, 
         finest is reported (its dual bound, or the largest of all, which are all valid).
     max_iter : int
         IPOPT iteration limit.
-    _riccati : tuple (P_T, info, P_0), optional
-        Not for callers: the periodic Riccati tail ``P(T)`` (shape (n, n)), its iteration
-        report and ``P(0)``, which the nonlinear model passes to its time-periodic start so
-        that it is computed once. ``None`` computes it.
 
     Returns
     -------
@@ -372,6 +367,29 @@ def optimal_bound(system, x0, model: str = "lti", horizon: float | None = None, 
         I_max = float(system.plant.bias_current) if system.is_physical else math.inf
     I_max = _positive(I_max, "I_max", allow_inf=True)
     rows, gap = _gap_constraint(system, x0, gap_points, gap_fraction)
+    problem = _bound_problem(system, model, x0, horizon, I_max, rows, gap, max_iter)
+    init = None
+    if model == "nonlinear":
+        # Start the nonconvex problem from the time-periodic optimum (its linearization at 0):
+        # the same plant, tail and scales (bound_plant is the same for both models).
+        lin = _refine(replace(problem, model="ltp"), int(intervals), 0, None)[0][-1]
+        init = (lin["X"], lin["U"])
+    runs, best_lb = _refine(problem, int(intervals), int(refinements), init)
+    return _bound_result(problem, runs, best_lb, gap_points)
+
+
+def _bound_problem(system, model: str, x0: np.ndarray, horizon: float | None, I_max: float,
+                   rows: GapRows | None, gap: GapRows | None, max_iter: int) -> BoundProblem:
+    """The :class:`BoundProblem` of checked arguments: plant, horizon, tail and scales.
+
+    ``horizon`` ``None`` is the default (10 LQR closed-loop time constants); the tail is the LQR
+    Riccati solution on the LTI model (or a model without ripple), else the periodic one.
+
+    Raises
+    ------
+    ArgumentError
+        ``horizon`` not a positive number.
+    """
     plant = bound_plant(system, model)
     F_lqr, P_lqr = lqr_gain(plant.A, plant.B0, plant.Q, plant.R)
     if horizon is None:
@@ -382,24 +400,14 @@ def optimal_bound(system, x0, model: str = "lti", horizon: float | None = None, 
         # (a physical model without a ripple: its time-periodic model is the LTI one)
         tail = Tail(P_T=P_lqr, info={"periods": 0, "change": 0.0, "converged": True}, P_0=P_lqr, kind="riccati")
     else:
-        # (the nonlinear model passes its own to the time-periodic start: computed once)
-        P_T, info_T, P_0 = _riccati if _riccati is not None else (*periodic_riccati(system, T),
-                                                                    periodic_riccati(system, 0.0)[0])
-        tail = Tail(P_T=P_T, info=info_T, P_0=P_0, kind="periodic-riccati")
-    init = None
-    if model == "nonlinear":
-        # Start the nonconvex problem from the time-periodic optimum (its linearization at 0).
-        lin = optimal_bound(system, x0, "ltp", T, I_max, gap_fraction, int(intervals), gap_points=gap_points,
-                            max_iter=max_iter, _riccati=(tail.P_T, tail.info, tail.P_0))
-        init = (lin.trajectory.x, lin.trajectory.u)
+        P_T, info_T = periodic_riccati(system, T)
+        tail = Tail(P_T=P_T, info=info_T, P_0=periodic_riccati(system, 0.0)[0], kind="periodic-riccati")
     # Scales: displacements by h (or |x0|), velocities by h w_n, inputs by I_max (or 1).
     d = rows[2] if rows is not None else float(np.max(np.abs(x0)))
     p = system.n // 2 if system.n % 2 == 0 else system.n
-    problem = BoundProblem(plant=plant, system=system, model=model, x0=x0, T=T, I_max=I_max, gap=gap, tail=tail,
-                       xs=np.concatenate([np.full(p, d), np.full(system.n - p, d * natural_frequency(plant.A))]),
-                       us=I_max if math.isfinite(I_max) else 1.0, max_iter=max_iter)
-    runs, best_lb = _refine(problem, int(intervals), int(refinements), init)
-    return _bound_result(problem, runs, best_lb, gap_points)
+    return BoundProblem(plant=plant, system=system, model=model, x0=x0, T=T, I_max=I_max, gap=gap, tail=tail,
+                        xs=np.concatenate([np.full(p, d), np.full(system.n - p, d * natural_frequency(plant.A))]),
+                        us=I_max if math.isfinite(I_max) else 1.0, max_iter=max_iter)
 
 
 def _check_options(system, model: str, intervals, refinements, gap_points: str) -> None:

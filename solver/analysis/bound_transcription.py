@@ -406,6 +406,32 @@ class BoundProblem:
 # --------------------------------------------------------------------------- NLP
 
 
+def _linear_intervals(plant: BoundPlant, N: int, dt: float, xs: np.ndarray, us: float, Jref: float,
+                      Xs, Us) -> tuple[Any, list]:
+    """The linear models' exact interval maps (Van Loan), scaled, over the grid.
+
+    Returns the scaled cost of the intervals and the list of continuity constraints
+    ``X_{k+1} - Phi_k [X_k; U_k]`` (one (n,) expression per interval).
+    """
+    import casadi as ca
+
+    n, m = plant.B0.shape
+    _, E, C = interval_maps(plant, dt)
+    Dk = np.concatenate([xs, np.full(m, us)])
+    f: Any = 0
+    g: list[Any] = []
+    for k in range(N):
+        S = lift(plant, k * dt)
+        Phi = (E @ S)[:n]                       # x_{k+1} = Phi [x_k; u_k]
+        H = S.T @ C @ S                           # interval cost [x;u]' H [x;u]
+        Hs = (Dk[:, None] * H * Dk[None, :]) / Jref
+        Phis = Phi * Dk[None, :] / xs[:, None]
+        w = ca.vertcat(Xs[:, k], Us[:, k])
+        f = f + ca.bilin(ca.DM(Hs), w, w)
+        g.append(Xs[:, k + 1] - ca.mtimes(ca.DM(Phis), w))
+    return f, g
+
+
 def _nonlinear_intervals(plant: BoundPlant, system, N: int, dt: float, xs: np.ndarray, us: float, Jref: float,
                          Xs, Us):
     """The nonlinear model's interval maps (RK4 on the generated right-hand side), mapped over the grid.
@@ -516,23 +542,12 @@ def solve_nlp(problem: BoundProblem, N: int, init: tuple[np.ndarray, np.ndarray]
     sym: Any = ca.MX if model == "nonlinear" else ca.SX
     Xs: Any = sym.sym("X", n, N + 1)  # scaled states
     Us: Any = sym.sym("U", m, N)       # scaled inputs
-    f: Any = 0
-    g: list[Any] = []
+    g: list[Any]
     if model in ("lti", "ltp"):
-        _, E, C = interval_maps(plant, dt)
-        Dk = np.concatenate([xs, np.full(m, us)])
-        for k in range(N):
-            S = lift(plant, k * dt)
-            Phi = (E @ S)[:n]                       # x_{k+1} = Phi [x_k; u_k]
-            H = S.T @ C @ S                           # interval cost [x;u]' H [x;u]
-            Hs = (Dk[:, None] * H * Dk[None, :]) / Jref
-            Phis = Phi * Dk[None, :] / xs[:, None]
-            w = ca.vertcat(Xs[:, k], Us[:, k])
-            f = f + ca.bilin(ca.DM(Hs), w, w)
-            g.append(Xs[:, k + 1] - ca.mtimes(ca.DM(Phis), w))
+        f, g = _linear_intervals(plant, N, dt, xs, us, Jref, Xs, Us)
     else:
         f, g_dyn, plant_steps = _nonlinear_intervals(plant, system, N, dt, xs, us, Jref, Xs, Us)
-        g.append(g_dyn)
+        g = [g_dyn]
     g.append(Xs[:, 0] - x0 / xs)
     ng_eq = sum(int(gi.numel()) for gi in g)
     f = f + ca.bilin(ca.DM((xs[:, None] * P_T * xs[None, :]) / Jref), Xs[:, N], Xs[:, N])
@@ -574,6 +589,106 @@ def solve_nlp(problem: BoundProblem, N: int, init: tuple[np.ndarray, np.ndarray]
 
 
 # --------------------------------------------------------------------------- dual bound
+
+
+def _interval_lqr_gains(Phis: list[np.ndarray], Hs: list[np.ndarray], P_T: np.ndarray) -> np.ndarray:
+    """The time-varying discrete LQR gains ``K_k`` (N, m, n) of the exact interval problem.
+
+    Backward Riccati recursion on the interval maps ``x_{k+1} = Phis[k] [x_k; u_k]``
+    (each (n, n + m)) with interval costs ``[x; u]' Hs[k] [x; u]`` and terminal weight ``P_T``
+    (n, n); ``u_k = K_k x_k`` is the optimal feedback.
+    """
+    n = P_T.shape[0]
+    N, m = len(Phis), Phis[0].shape[1] - n
+    K = np.zeros((N, m, n))
+    Pn = P_T
+    for k in range(N - 1, -1, -1):
+        Ax, Bu = Phis[k][:, :n], Phis[k][:, n:]
+        H = Hs[k]
+        Guu = H[n:, n:] + Bu.T @ Pn @ Bu
+        Gux = H[n:, :n] + Bu.T @ Pn @ Ax
+        K[k] = -np.linalg.solve(Guu, Gux)
+        Pn = H[:n, :n] + Ax.T @ Pn @ Ax + Gux.T @ K[k]
+        Pn = (Pn + Pn.T) / 2
+    return K
+
+
+def _gap_penalty(gap: GapRows | None, mu: np.ndarray, X: np.ndarray) -> tuple[float, np.ndarray]:
+    """The gap constraints' Lagrangian term ``sum mu g(x_k)`` on the states ``X`` (N + 1, n).
+
+    Returns that term (cost units) and its gradient ``nu`` (N + 1, n) at each node, the jump of
+    the costate there. ``mu`` is ordered as :func:`solve_nlp` orders the constraints.
+    """
+    N = X.shape[0] - 1
+    nu = np.zeros_like(X)
+    J = 0.0
+    if gap is None or not mu.size:
+        return J, nu
+    Tx, Ty, glim = gap
+    zx, zy = X @ Tx.T, X @ Ty.T
+    idx = 0
+    for k in range(1, N + 1):   # the NLP's order: node, then point
+        for j in range(Tx.shape[0]):
+            gk = (zx[k, j] ** 2 + zy[k, j] ** 2) / glim ** 2 - 1.0
+            J += mu[idx] * gk
+            nu[k] += mu[idx] * 2 * (zx[k, j] * Tx[j] + zy[k, j] * Ty[j]) / glim ** 2
+            idx += 1
+    return J, nu
+
+
+def _costates(plant: BoundPlant, M: np.ndarray, dt: float, Z0: np.ndarray, p_T: np.ndarray,
+              nu: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The Hamiltonian interval system and the state-costate pair at the start of each interval.
+
+    ``M`` is the lifted interval generator (nz, nz) of :func:`interval_maps`, ``Z0`` (N, nz) the
+    lifted states at ``t_k``, ``p_T`` (n,) the terminal costate and ``nu`` (N + 1, n) the costate
+    jumps of the gap terms. Returns ``MH`` (nz + n, nz + n), the generator of ``[z, p]`` with
+    ``p' = -A'p - 2 Q x``, and ``[Z0, p(t_k^+)]`` (N, nz + n).
+    """
+    n = plant.A.shape[0]
+    N, nz = Z0.shape
+    MH = np.zeros((nz + n, nz + n))
+    MH[:nz, :nz] = M
+    MH[nz:, :n] = -2 * plant.Q
+    MH[nz:, nz:] = -plant.A.T
+    EH = sla.expm(MH * dt)
+    Epz, Epp = EH[nz:, :nz], EH[nz:, nz:]
+    Pk = np.zeros((N, n))
+    p_end = p_T + nu[N]
+    for k in range(N - 1, -1, -1):   # backward pass for p(t_k^+)
+        Pk[k] = np.linalg.solve(Epp, p_end - Epz @ Z0[k])
+        p_end = Pk[k] + nu[k]
+    return MH, np.concatenate([Z0, Pk], axis=1)
+
+
+def _minimized_hamiltonian_gap(plant: BoundPlant, MH: np.ndarray, ZP: np.ndarray, U: np.ndarray, dt: float,
+                               lim: float, points: int) -> float:
+    """Step 3's ``sum_i int_0^T min_{|v| <= lim} [G_i (v - u_i) + r (v - u_i)^2] dt`` by quadrature.
+
+    ``points``-point Gauss-Legendre on each interval; ``ZP`` (N, nz + n) holds ``[z, p]`` at each
+    interval's start, ``U`` (N, m) the input (A), ``lim`` the bound on ``|v|`` (A; inf: none)
+    and ``r = lambda_min(R)``. The value is <= 0 (``v = u`` is admissible).
+    """
+    N = ZP.shape[0]
+    nz = MH.shape[0] - plant.A.shape[0]
+    r = float(np.linalg.eigvalsh(plant.R)[0])
+    s, wts = np.polynomial.legendre.leggauss(points)
+    s = (s + 1) * dt / 2
+    wts = wts * dt / 2
+    total = 0.0
+    for sj, wj in zip(s, wts):
+        ZH = ZP @ sla.expm(MH * sj).T         # (N, nz + n) at t_k + sj
+        tj = np.arange(N) * dt + sj
+        p = ZH[:, nz:]
+        if plant.ripple:
+            G = (2 * U @ plant.R + p @ plant.B0 + np.cos(plant.W * tj)[:, None] * (p @ plant.Bc)
+                 + np.sin(plant.W * tj)[:, None] * (p @ plant.Bs))
+        else:
+            G = 2 * U @ plant.R + p @ plant.B0
+        v = np.clip(U - G / (2 * r), -lim, lim)
+        d = v - U
+        total += wj * float(np.sum(G * d + r * d * d))
+    return total
 
 
 def dual_bound(problem: BoundProblem, N: int, Xbar: np.ndarray, Ubar: np.ndarray, mu: np.ndarray):
@@ -635,17 +750,7 @@ def dual_bound(problem: BoundProblem, N: int, Xbar: np.ndarray, Ubar: np.ndarray
     lifts = [lift(plant, k * dt) for k in range(N)]
     Phis = [(E @ S)[:n] for S in lifts]
     Hs = [S.T @ C @ S for S in lifts]
-    # Backward discrete Riccati recursion of the exact interval problem (terminal P_T).
-    K = np.zeros((N, m, n))
-    Pn = P_T
-    for k in range(N - 1, -1, -1):
-        Ax, Bu = Phis[k][:, :n], Phis[k][:, n:]
-        H = Hs[k]
-        Guu = H[n:, n:] + Bu.T @ Pn @ Bu
-        Gux = H[n:, :n] + Bu.T @ Pn @ Ax
-        K[k] = -np.linalg.solve(Guu, Gux)
-        Pn = H[:n, :n] + Ax.T @ Pn @ Ax + Gux.T @ K[k]
-        Pn = (Pn + Pn.T) / 2
+    K = _interval_lqr_gains(Phis, Hs, P_T)
     # Exact forward pass and the exact cost L(u) = J_T + sum mu g.
     X = np.zeros((N + 1, n))
     U = np.zeros((N, m))
@@ -659,53 +764,11 @@ def dual_bound(problem: BoundProblem, N: int, Xbar: np.ndarray, Ubar: np.ndarray
         J += float(zk @ C @ zk)
         X[k + 1] = (E @ zk)[:n]
     J += float(X[N] @ P_T @ X[N])
-    nu = np.zeros((N + 1, n))
-    if gap is not None and mu.size:
-        Tx, Ty, glim = gap
-        zx, zy = X @ Tx.T, X @ Ty.T
-        idx = 0
-        for k in range(1, N + 1):   # the NLP's order: node, then point
-            for j in range(Tx.shape[0]):
-                gk = (zx[k, j] ** 2 + zy[k, j] ** 2) / glim ** 2 - 1.0
-                J += mu[idx] * gk
-                nu[k] += mu[idx] * 2 * (zx[k, j] * Tx[j] + zy[k, j] * Ty[j]) / glim ** 2
-                idx += 1
-    # Hamiltonian interval system on [z, p]: p' = -A'p - 2 Q x.
-    MH = np.zeros((nz + n, nz + n))
-    MH[:nz, :nz] = M
-    MH[nz:, :n] = -2 * plant.Q
-    MH[nz:, nz:] = -plant.A.T
-    EH = sla.expm(MH * dt)
-    Epz, Epp = EH[nz:, :nz], EH[nz:, nz:]
-    # Backward pass for p(t_k^+).
-    Pk = np.zeros((N, n))
-    p_end = 2 * P_T @ X[N] + nu[N]
-    for k in range(N - 1, -1, -1):
-        Pk[k] = np.linalg.solve(Epp, p_end - Epz @ Z0[k])
-        p_end = Pk[k] + nu[k]
-    r = float(np.linalg.eigvalsh(plant.R)[0])
+    J_gap, nu = _gap_penalty(gap, mu, X)
+    J += J_gap
+    MH, ZP = _costates(plant, M, dt, Z0, 2 * P_T @ X[N], nu)
     lim = I_max if math.isfinite(I_max) else np.inf
-
-    def integral(points: int) -> float:
-        s, wts = np.polynomial.legendre.leggauss(points)
-        s = (s + 1) * dt / 2
-        wts = wts * dt / 2
-        total = 0.0
-        for sj, wj in zip(s, wts):
-            Ej = sla.expm(MH * sj)
-            ZH = np.concatenate([Z0, Pk], axis=1) @ Ej.T         # (N, nz + n) at t_k + sj
-            tj = np.arange(N) * dt + sj
-            p = ZH[:, nz:]
-            if plant.ripple:
-                G = (2 * U @ plant.R + p @ plant.B0 + np.cos(plant.W * tj)[:, None] * (p @ plant.Bc)
-                     + np.sin(plant.W * tj)[:, None] * (p @ plant.Bs))
-            else:
-                G = 2 * U @ plant.R + p @ plant.B0
-            v = np.clip(U - G / (2 * r), -lim, lim)
-            d = v - U
-            total += wj * float(np.sum(G * d + r * d * d))
-        return total
-
-    coarse, fine = integral(QUAD_POINTS), integral(2 * QUAD_POINTS)
+    coarse = _minimized_hamiltonian_gap(plant, MH, ZP, U, dt, lim, QUAD_POINTS)
+    fine = _minimized_hamiltonian_gap(plant, MH, ZP, U, dt, lim, 2 * QUAD_POINTS)
     margin = abs(fine - coarse)
     return J + fine - margin, X, U, margin

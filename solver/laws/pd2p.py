@@ -172,6 +172,55 @@ def _pd2p_step(A, B, Q, R, F, require_hurwitz: bool) -> tuple[float, float, np.n
     return float(p), float(d), P
 
 
+def _fixed_point(A, B, Q, R, F: np.ndarray, tol: float | None,
+                 max_iter: int) -> tuple[np.ndarray, np.ndarray | None, int, bool, str, list[IterationRecord]]:
+    """The fixed-point iteration [6.70-6.71] of :func:`pd2p` from the gain ``F`` (m, n).
+
+    ``tol`` ``None`` is the default rule, fixed after the first iteration. Returns the last gain
+    (m, n), its ``(p, d)`` (``None`` if the first iteration broke down), the iterations done,
+    whether the stopping rule was met, the message of a breakdown, divergence or iteration
+    limit (empty otherwise) and the history.
+    """
+    n, m = B.shape
+    history: list[IterationRecord] = []
+    old: np.ndarray | None = None
+    converged = False
+    message = ""
+    pd = None
+    k = 0
+    for k in range(1, int(max_iter) + 1):
+        AF = A + B @ F
+        stable = bool(is_hurwitz(AF))
+        try:
+            p_new, d_new, P = _pd2p_step(A, B, Q, R, F, require_hurwitz=False)
+        except (LyapunovResidualError, np.linalg.LinAlgError) as exc:
+            message = f"PD2p iteration broke down at iteration {k}: {exc}"
+            k -= 1
+            break
+        pd_new = np.array([p_new, d_new])
+        cost = float(np.trace(P)) / n if stable else math.inf  # P is a cost only when stable
+        step = math.nan if old is None else float(np.sum((pd_new - old) ** 2))
+        history.append(IterationRecord(k, cost, step, float(np.linalg.eigvals(AF).real.max())))
+        pd = pd_new
+        F = pd2p_gain(pd[0], pd[1], n, m)
+        if not np.all(np.isfinite(pd)) or np.abs(pd).max() > DIVERGENCE_LIMIT:
+            message = f"PD2p iteration diverged: (p, d) = ({pd[0]:.3g}, {pd[1]:.3g}) at iteration {k}"
+            break
+        if old is None and tol is None:
+            tol = DEFAULT_TOL * max(1.0, float(pd @ pd))
+        if old is not None and tol is not None and step < tol:
+            converged = True
+            break
+        old = pd
+    else:
+        last = history[-1].step
+        # The rule compares two iterates: one iteration has no step to test yet.
+        why = (f"last step {last:.3g} >= tol {tol:.3g}" if math.isfinite(last)
+               else "the stopping rule compares two iterates, so it needs at least 2")
+        message = f"PD2p iteration did not converge in {max_iter} iteration(s) ({why})"
+    return F, pd, k, converged, message, history
+
+
 def pd2p(system, *, init=None, tol: float | None = None, max_iter: int = DEFAULT_MAX_ITER,
          x0=None) -> Design:
     """PD2p Case II gain ``F = [pI, dI]`` by the fixed-point iteration [6.70-6.71].
@@ -226,43 +275,7 @@ def pd2p(system, *, init=None, tol: float | None = None, max_iter: int = DEFAULT
     F = lqr_gain(A, B, Q, R)[0] if init is None else check_matrix(init, "init", (m, n))
     init_stabilizing = bool(is_hurwitz(A + B @ F))
 
-    history: list[IterationRecord] = []
-    old: np.ndarray | None = None
-    converged = False
-    message = ""
-    pd = None
-    k = 0
-    for k in range(1, int(max_iter) + 1):
-        AF = A + B @ F
-        stable = bool(is_hurwitz(AF))
-        try:
-            p_new, d_new, P = _pd2p_step(A, B, Q, R, F, require_hurwitz=False)
-        except (LyapunovResidualError, np.linalg.LinAlgError) as exc:
-            message = f"PD2p iteration broke down at iteration {k}: {exc}"
-            k -= 1
-            break
-        pd_new = np.array([p_new, d_new])
-        cost = float(np.trace(P)) / n if stable else math.inf  # P is a cost only when stable
-        step = math.nan if old is None else float(np.sum((pd_new - old) ** 2))
-        history.append(IterationRecord(k, cost, step, float(np.linalg.eigvals(AF).real.max())))
-        pd = pd_new
-        F = pd2p_gain(pd[0], pd[1], n, m)
-        if not np.all(np.isfinite(pd)) or np.abs(pd).max() > DIVERGENCE_LIMIT:
-            message = f"PD2p iteration diverged: (p, d) = ({pd[0]:.3g}, {pd[1]:.3g}) at iteration {k}"
-            break
-        if old is None and tol is None:
-            tol = DEFAULT_TOL * max(1.0, float(pd @ pd))
-        if old is not None and tol is not None and step < tol:
-            converged = True
-            break
-        old = pd
-    else:
-        last = history[-1].step
-        # The rule compares two iterates: one iteration has no step to test yet.
-        why = (f"last step {last:.3g} >= tol {tol:.3g}" if math.isfinite(last)
-               else "the stopping rule compares two iterates, so it needs at least 2")
-        message = f"PD2p iteration did not converge in {max_iter} iteration(s) ({why})"
-
+    F, pd, k, converged, message, history = _fixed_point(A, B, Q, R, F, tol, max_iter)
     elapsed = time.perf_counter() - t_start
     if pd is None:  # broke down on the first iteration: no PD2p gain was reached
         return design_from_gain((A, B, Q, R), F, law="pd2p", x0=x0v, iterations=0, converged=False,
