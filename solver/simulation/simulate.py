@@ -181,10 +181,7 @@ def simulate(system, F, x0, t_end: float, *, model: str = "lti", t_eval=None, ri
     x0, t_end = _check_start(system, x0, t_end, ripple)
     if model != "lti":
         require_plant(system, f"model {model!r}")
-    if isinstance(limits, str):
-        if limits != "auto":
-            raise ArgumentError(f"limits must be a Limits, None or 'auto', got {limits!r}")
-        limits = physical_limits(system) if getattr(system, "is_physical", False) else None
+    limits = _resolve_limits(system, limits)
     t_eval = _output_times(system, t_eval, t_end)
     stops = terminal_kinds(terminal)
     found = []
@@ -194,11 +191,31 @@ def simulate(system, F, x0, t_end: float, *, model: str = "lti", t_eval=None, ri
         # Initial violations have no crossing to locate: report them (and stop if terminal).
         found = initial_events(limits, F, x0)
         if any(e.kind in stops for e in found):
-            return SimulationResult(t=np.array([0.0]), x=x0[None, :], u=(F @ x0)[None, :], model=model,
-                                    events=tuple(found), terminated=True, method=method if method != "exact" else "",
-                                    message="limit violated at the initial state")
+            return _stopped_at_start(F, x0, model, method, found)
     args = (system, F, x0, t_end, model, t_eval, ripple, limits, stops, rtol, atol)
     return _exact(*args, found) if method == "exact" else _reference(*args, found, max_step, method)
+
+
+def _resolve_limits(system, limits: Limits | None | str) -> Limits | None:
+    """``limits`` as given (a Limits or None), or for ``"auto"`` the physical limits (None on a matrix system).
+
+    Raises
+    ------
+    ArgumentError
+        ``limits`` is a string other than ``"auto"``.
+    """
+    if isinstance(limits, str):
+        if limits != "auto":
+            raise ArgumentError(f"limits must be a Limits, None or 'auto', got {limits!r}")
+        limits = physical_limits(system) if getattr(system, "is_physical", False) else None
+    return limits
+
+
+def _stopped_at_start(F: np.ndarray, x0: np.ndarray, model: str, method: str, found: list[Event]) -> SimulationResult:
+    """The result of a run that a terminal limit violated at ``x0`` (n,) ends before it starts."""
+    return SimulationResult(t=np.array([0.0]), x=x0[None, :], u=(F @ x0)[None, :], model=model,
+                            events=tuple(found), terminated=True, method=method if method != "exact" else "",
+                            message="limit violated at the initial state")
 
 
 def _check_start(system, x0, t_end, ripple: float) -> tuple[np.ndarray, float]:
