@@ -322,6 +322,42 @@ def floquet_multipliers(A: np.ndarray, B: np.ndarray, F: np.ndarray, omega: np.n
     return mu
 
 
+def _lyapunov_figures(Acl: np.ndarray, F: np.ndarray, K: np.ndarray, lam: np.ndarray, V: np.ndarray,
+                      valid: np.ndarray, stable: np.ndarray, *, x0: np.ndarray, I0: Any, figures: tuple[str, ...],
+                      criterion: str) -> dict[str, np.ndarray]:
+    """The figures of the closed-loop Lyapunov solutions ``P``: ``cost`` and ``current_limit``.
+
+    ``Acl`` (N, n, n) are the closed loops with eigenpairs ``lam`` (N, n), ``V`` (N, n, n),
+    ``K = Q + F' R F`` (n, n) the cost weight of ``u = F x`` (``F`` (m, n)) and ``valid``,
+    ``stable`` (N,) the masks of :func:`closed_loop_figures`. Returns ``cost`` and/or
+    ``current_bound`` (A) and ``current_limit`` (per unit of ``I0``), each (N,): ``inf`` where
+    unstable, ``nan`` where invalid.
+    """
+    N, n = Acl.shape[0], Acl.shape[-1]
+    out: dict[str, np.ndarray] = {}
+    idx = np.nonzero(stable)[0]
+    P = np.full((N, n, n), np.nan)
+    if idx.size:
+        P[idx], _ = lyapunov_stack(Acl[idx], K, lam[idx], V[idx])
+    x0 = np.asarray(x0, dtype=float)
+    rho = np.einsum("i,bij,j->b", x0, P, x0)
+    inf_or_nan = np.where(valid, np.inf, np.nan)
+    if "cost" in figures:
+        val = rho if criterion == "x0" else np.trace(P, axis1=1, axis2=2) / n
+        out["cost"] = np.where(stable, val, inf_or_nan)
+    if "current_limit" in figures:
+        bound = np.full(N, np.nan)
+        if idx.size:
+            with np.errstate(all="ignore"):
+                Y = np.linalg.solve(P[idx], np.broadcast_to(F.T, (idx.size, n, F.shape[0])))
+                q = np.einsum("ij,bji->bi", F, Y)  # f_i' P^-1 f_i, (N, m)
+                bound[idx] = np.sqrt(np.maximum(rho[idx], 0.0) * np.maximum(q.max(axis=1), 0.0))
+        bound = np.where(stable, bound, inf_or_nan)
+        out["current_bound"] = bound
+        out["current_limit"] = bound / np.asarray(I0, dtype=float) if I0 is not None else bound
+    return out
+
+
 def closed_loop_figures(A: np.ndarray, B: np.ndarray, F: np.ndarray, Q: np.ndarray, R: np.ndarray, *,
                         x0: np.ndarray, I0: Any = None, figures: tuple[str, ...] = ("abscissa", "cost",
                                                                                       "current_limit"),
@@ -387,29 +423,9 @@ def closed_loop_figures(A: np.ndarray, B: np.ndarray, F: np.ndarray, Q: np.ndarr
     alpha = np.where(valid, lam.real.max(axis=1), np.nan)
     stable = abscissa_is_hurwitz(alpha, Acl) & valid
     out: dict[str, np.ndarray] = {"valid": valid, "spectral_abscissa": alpha, "stable": stable}
-    need_P = "cost" in figures or "current_limit" in figures
-    if need_P:
-        K = Q + F.T @ R @ F
-        idx = np.nonzero(stable)[0]
-        P = np.full((N, n, n), np.nan)
-        if idx.size:
-            P[idx], _ = lyapunov_stack(Acl[idx], K, lam[idx], V[idx])
-        x0 = np.asarray(x0, dtype=float)
-        rho = np.einsum("i,bij,j->b", x0, P, x0)
-        inf_or_nan = np.where(valid, np.inf, np.nan)
-        if "cost" in figures:
-            val = rho if criterion == "x0" else np.trace(P, axis1=1, axis2=2) / n
-            out["cost"] = np.where(stable, val, inf_or_nan)
-        if "current_limit" in figures:
-            bound = np.full(N, np.nan)
-            if idx.size:
-                with np.errstate(all="ignore"):
-                    Y = np.linalg.solve(P[idx], np.broadcast_to(F.T, (idx.size, n, F.shape[0])))
-                    q = np.einsum("ij,bji->bi", F, Y)  # f_i' P^-1 f_i, (N, m)
-                    bound[idx] = np.sqrt(np.maximum(rho[idx], 0.0) * np.maximum(q.max(axis=1), 0.0))
-            bound = np.where(stable, bound, inf_or_nan)
-            out["current_bound"] = bound
-            out["current_limit"] = bound / np.asarray(I0, dtype=float) if I0 is not None else bound
+    if "cost" in figures or "current_limit" in figures:
+        out.update(_lyapunov_figures(Acl, F, Q + F.T @ R @ F, lam, V, valid, stable, x0=x0, I0=I0,
+                                     figures=figures, criterion=criterion))
     if "floquet" in figures:
         if ripple is None:
             raise ArgumentError("the floquet figure needs the ripple data (omega, 2 beta) of each scenario")
