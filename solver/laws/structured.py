@@ -418,18 +418,22 @@ def _criterion_costs(criterion: str, P: np.ndarray, W: np.ndarray, cost_x0) -> t
     return cost, cost_lmax
 
 
-def _certified_costs(prob: _Scaled, theta_s: np.ndarray, P: np.ndarray, cost_x0, global_check_grid: int | None,
-                     converged: bool, tol: float | None = None) -> tuple[float, float | None, _Verdict]:
-    """The criterion's cost of the gain at ``theta_s`` and the certificate's verdict there.
+def _certified_fields(prob: _Scaled, theta_s: np.ndarray, P: np.ndarray, cost_x0, global_check_grid: int | None,
+                      converged: bool, tol: float | None = None) -> tuple[_Verdict, dict[str, Any]]:
+    """The certificate's verdict on the gain at ``theta_s`` and the :class:`Design` fields it fills.
 
     ``P`` (n, n) is the gain's cost matrix, ``cost_x0`` its cost from ``x0`` (or ``None``);
     ``global_check_grid`` ``None`` is the default grid; ``converged`` and ``tol`` go to
-    :func:`_certificate_phase`. Returns the cost, ``lambda_max(P)`` (criterion ``lambda_max``
-    only, else ``None``) and the verdict.
+    :func:`_certificate_phase`. The fields are ``cost`` (the criterion's), ``cost_lambda_max``
+    (criterion ``lambda_max`` only, else ``None``), ``certificate``, ``global_check``,
+    ``optimal`` and ``suboptimality``.
     """
     cost, cost_lmax = _criterion_costs(prob.criterion, P, prob.W, cost_x0)
     grid = DEFAULT_GRID if global_check_grid is None else int(global_check_grid)
-    return cost, cost_lmax, _certificate_phase(prob, theta_s, cost, grid, converged, tol)
+    verdict = _certificate_phase(prob, theta_s, cost, grid, converged, tol)
+    return verdict, {"cost": cost, "cost_lambda_max": cost_lmax, "certificate": verdict.certificate,
+                     "global_check": verdict.global_check, "optimal": verdict.optimal,
+                     "suboptimality": verdict.suboptimality}
 
 
 def design_structured(
@@ -518,8 +522,7 @@ def design_structured(
     theta, F = _check_stabilizing(prob, sol, A, B)
 
     ge = evaluate_gain((A, B, Q, R), F, x0v)
-    cost, cost_lmax, verdict = _certified_costs(prob, sol.theta, ge.P, ge.cost_x0, global_check_grid,
-                                                sol.converged, tol)
+    verdict, certified = _certified_fields(prob, sol.theta, ge.P, ge.cost_x0, global_check_grid, sol.converged, tol)
     sc = prob.scaling
     return Design(
         law="structured", F=F, cost_trace=ge.cost_trace, cost_x0=ge.cost_x0, x0=x0v,
@@ -527,10 +530,8 @@ def design_structured(
         history=tuple(sol.history), message=_design_message(sol, verdict, criterion, start.text,
                                                               bool(stab_info["needed"]), tol), method=sol.method,
         system=str(getattr(system, "name", "")), P=ge.P, structure=st.name, parameter_names=st.parameter_names,
-        theta=theta, criterion=criterion, cost=cost, cost_lambda_max=cost_lmax, certificate=verdict.certificate,
-        global_check=verdict.global_check, optimal=verdict.optimal, suboptimality=verdict.suboptimality,
-        stabilization=stab_info, projection_residual=start.residual, time_s=float(elapsed),
-        scaling={"omega0": sc.omega0, "sigma_u": sc.sigma_u, "state_scale": sc.S.tolist()},
+        theta=theta, criterion=criterion, **certified, stabilization=stab_info, projection_residual=start.residual,
+        time_s=float(elapsed), scaling={"omega0": sc.omega0, "sigma_u": sc.sigma_u, "state_scale": sc.S.tolist()},
     )
 
 
@@ -595,13 +596,11 @@ def attach_certificate(design: Design, system, structure: "str | GainStructure",
     theta_s = prob.scaling.to_scaled(theta)
     if not prob.model.evaluate(theta_s, 0).stable:  # stable by eigenvalues but without a margin
         return replace(design, optimal=False, **fields)
-    cost, cost_lmax, verdict = _certified_costs(prob, theta_s, design.P, design.cost_x0, global_check_grid,
-                                                design.converged)
+    verdict, certified = _certified_fields(prob, theta_s, design.P, design.cost_x0, global_check_grid,
+                                           design.converged)
     head = _attached_text(verdict)
     cert = verdict.certificate
     tail = (f"certificate ({criterion}): relative stationarity {cert.stationarity:.2e}, reduced Hessian "
             f"{'positive definite' if cert.positive_definite else 'NOT positive definite'}")
     message = "; ".join([head + ": " + design.message if design.message else head, tail, *verdict.notes])
-    return replace(design, cost=cost, cost_lambda_max=cost_lmax, certificate=cert,
-                   global_check=verdict.global_check, optimal=verdict.optimal,
-                   suboptimality=verdict.suboptimality, message=message, **fields)
+    return replace(design, message=message, **certified, **fields)
