@@ -216,6 +216,7 @@ def test_spec_errors_name_the_key():
 
 # ---------------------------------------------------------------- end to end
 
+@pytest.mark.slow
 def test_ltp_current_design_keeps_i0_on_ltp_and_nonlinear(system):
     from mancal.loop.controller import controller_from_parametrization
     from mancal.loop.spec import load_spec

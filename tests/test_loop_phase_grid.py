@@ -132,6 +132,7 @@ def test_spec_phase_keys():
             spec_from_dict({**base, "constraints": {"current": {"model": "both", key: bad}}})
 
 
+@pytest.mark.slow
 def test_shipped_ltp_design_keeps_i0_at_every_start_phase(system):
     from mancal.loop.spec import load_spec
     from mancal.synthesis.spec_design import design_from_spec

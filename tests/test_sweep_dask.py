@@ -21,6 +21,8 @@ import pytest
 import mancal
 from mancal.sweep import load_spec, prepare_sweep, run_sweep
 
+pytestmark = pytest.mark.slow  # real scheduler and worker processes: tens of seconds
+
 ENV = {**os.environ, "OPENBLAS_NUM_THREADS": "1"}
 
 
