@@ -192,3 +192,20 @@ def test_machine_phases_read_back():
     m = parse_machine(doc, source=SRC)
     assert [(p.name, p.waveform) for p in m.bearings[0].phases] == [("A", "sin"), ("B", "cos")]
     assert m.bearings[0].phases[0].topology is m.bearings[0].phases[1].topology     # parsed once
+
+
+def test_a_sample_time_too_long_for_the_plant_is_a_clear_error_not_numpy_overflow(tmp_path):
+    """Ts = 0.1 s on the prototype (open-loop growth exp(63) per sample) used to print NumPy's
+    overflow warnings and then fail on the spectral radius; it is refused naming Ts."""
+    import warnings
+
+    from mancal.errors import ArgumentError
+    from mancal.synthesis.spec_design import design_from_spec
+
+    spec = tmp_path / "slow.toml"
+    spec.write_text('system = "prototype"\n[controller]\nform = "filtered-pd"\ntied = "axes"\ntau = 1e-4\n'
+                    'initial = [-11155.7, -21.733]\n[loop.digital]\nTs = 0.1\ndelay_samples = 1\n')
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", RuntimeWarning)
+        with pytest.raises(ArgumentError, match=r"Ts = 0.1 s is too long for this plant"):
+            design_from_spec(str(spec))

@@ -138,7 +138,15 @@ def van_loan(A: Any, B: Any, Q: Any, R: Any, Ts: float, S: Any = None) -> tuple[
     C[:k, :k] = -F.T
     C[:k, k:] = W
     C[k:, k:] = F
-    E = scipy.linalg.expm(C * _ts(Ts))
+    # A sample long against the open loop's unstable time constants (Ts = 0.1 s on the
+    # prototype: exp(600 * 0.1) ~ 1e26) overflows the weight integral; the check below says so
+    # instead of NumPy's overflow warnings.
+    with np.errstate(over="ignore", invalid="ignore"):
+        E = scipy.linalg.expm(C * _ts(Ts))
+    if not np.all(np.isfinite(E)):
+        grow = float(np.max(np.linalg.eigvals(A).real)) * _ts(Ts)
+        raise ArgumentError(f"Ts = {_ts(Ts):g} s is too long for this plant: the open loop grows by "
+                            f"exp({grow:.3g}) over one sample, beyond what the sampled cost can represent")
     # E[:k, k:] = int_0^T e^{-F'(T-s)} W e^{Fs} ds and E[k:, k:] = e^{FT}, so
     # e^{F'T} E[:k, k:] = int_0^T e^{F's} W e^{Fs} ds (substituting s -> T - s is not needed).
     Wd = E[k:, k:].T @ E[:k, k:]
