@@ -227,8 +227,12 @@ class Executor:
         self.info["cluster_start_s"] = time.perf_counter() - t0
         return self
 
-    def close(self) -> None:
-        """Stop the local cluster (or leave the running scheduler); Ctrl-C meanwhile is deferred."""
+    def close(self, interrupted: bool = False) -> None:
+        """Stop the local cluster (or leave the running scheduler); Ctrl-C meanwhile is deferred.
+
+        After an interrupt (``interrupted``, or a Ctrl-C deferred here) the run is ending: a
+        further Ctrl-C is then ignored rather than let kill the process while it reports what
+        it kept (the previous handler is not restored)."""
         if self.client is None and self.cluster is None:
             self._quiet.close()
             return
@@ -246,7 +250,7 @@ class Executor:
                     self.cluster.close()
         finally:
             if old is not None:
-                signal.signal(signal.SIGINT, old)
+                signal.signal(signal.SIGINT, signal.SIG_IGN if (interrupted or deferred) else old)
             self.info["cluster_stop_s"] = time.perf_counter() - t1
             self.client = self.cluster = None
             self._warm = []
@@ -254,8 +258,8 @@ class Executor:
         if deferred:
             raise KeyboardInterrupt
 
-    def __exit__(self, *exc: Any) -> None:
-        self.close()
+    def __exit__(self, exc_type: Any, *exc: Any) -> None:
+        self.close(interrupted=exc_type is not None and issubclass(exc_type, KeyboardInterrupt))
 
     def run(self, evaluate: Callable[[Any, int], Any], prep: Any, todo: Sequence[int],
             on_result: Callable[[int, Any], None], started: Callable[[], None] = lambda: None) -> None:
