@@ -55,82 +55,14 @@ from mancal.loop.augment import augment_plant
 from mancal.loop.controller_loop import controller_loop
 from mancal.loop.sampled import discrete_augment, sampled_plant
 from mancal.model.evaluate import magnetics
+from mancal.model.unbalance import (Runout, Unbalance, bearing_planes, disturbance_input,
+                                     unbalance_forcing)
 
 __all__ = ["Unbalance", "Runout", "grade_unbalance", "disturbance_input", "rotor_mass", "service_speed",
            "bearing_planes", "orbit_radius", "spin_matrices", "SynchronousResponse", "synchronous_response",
            "parse_speed_range"]
 
 _ZONES = "ABCD"
-
-
-def _finite(values: Any, name: str, *, nonnegative: bool = False) -> np.ndarray:
-    arr = np.atleast_1d(np.asarray(values, dtype=float))
-    if arr.ndim != 1 or not np.all(np.isfinite(arr)) or (nonnegative and np.any(arr < 0)):
-        what = "finite non-negative" if nonnegative else "finite"
-        raise ArgumentError(f"{name} must be a list of {what} numbers, got {values!r}")
-    return arr
-
-
-@dataclass(frozen=True)
-class Unbalance:
-    """Unbalances ``U_k = m_k e_k`` (kg m) at axial planes ``l_k`` (m from the centre of gravity),
-    phases ``phi_k`` (rad).
-
-    Examples
-    --------
-    >>> u = Unbalance(planes=(-0.1, 0.1), amounts=(1e-5, 1e-5), phases=(0.0, math.pi))   # a couple
-    >>> np.round(u.forces(100.0), 6).tolist()      # phasors (x, y) per plane at 100 rad/s (N)
-    [[(0.1+0j), -0.1j], [(-0.1+0j), 0.1j]]
-    """
-
-    planes: tuple[float, ...]
-    amounts: tuple[float, ...]
-    phases: tuple[float, ...]
-
-    def __post_init__(self) -> None:
-        planes = _finite(self.planes, "unbalance planes")
-        amounts = _finite(self.amounts, "unbalance amounts (kg m)", nonnegative=True)
-        phases = _finite(self.phases, "unbalance phases (rad)")
-        if not planes.size == amounts.size == phases.size:
-            raise ArgumentError(f"unbalance: {planes.size} planes, {amounts.size} amounts and {phases.size} phases; "
-                                "give one of each per plane")
-        for key, arr in (("planes", planes), ("amounts", amounts), ("phases", phases)):
-            object.__setattr__(self, key, tuple(float(v) for v in arr))
-
-    def forces(self, omega: float) -> np.ndarray:
-        """Force phasors (k, 2) (N) on ``x``, ``y`` of each plane at spin ``omega`` (rad/s)."""
-        amp = np.asarray(self.amounts) * omega**2 * np.exp(1j * np.asarray(self.phases))
-        return amp[:, None] * np.array([1.0, -1j])
-
-
-@dataclass(frozen=True)
-class Runout:
-    """Synchronous runout of amplitude ``amplitudes[k]`` (m) at phase ``phases[k]`` (rad) in sensor plane ``k``.
-
-    The runout rotates with the rotor (an eccentric target): phasors ``rho e^{j psi} [1, -j]`` on
-    the plane's ``x`` and ``y`` readings.
-
-    Examples
-    --------
-    >>> np.round(Runout((1e-6,), (0.0,)).readings(), 9).tolist()   # (x, y) of one plane
-    [(1e-06+0j), -1e-06j]
-    """
-
-    amplitudes: tuple[float, ...]
-    phases: tuple[float, ...]
-
-    def __post_init__(self) -> None:
-        amp = _finite(self.amplitudes, "runout amplitudes (m)", nonnegative=True)
-        ph = _finite(self.phases, "runout phases (rad)")
-        if amp.size != ph.size:
-            raise ArgumentError(f"runout: {amp.size} amplitudes and {ph.size} phases; give one of each per plane")
-        object.__setattr__(self, "amplitudes", tuple(float(v) for v in amp))
-        object.__setattr__(self, "phases", tuple(float(v) for v in ph))
-
-    def readings(self) -> np.ndarray:
-        """Phasors of the readings, ordered as the position states: all ``x`` by plane, then all ``y``."""
-        c = np.asarray(self.amplitudes) * np.exp(1j * np.asarray(self.phases))
-        return np.concatenate([c, -1j * c])
 
 
 def rotor_mass(system: Any) -> float:
@@ -197,88 +129,6 @@ def service_speed(system: Any) -> float:
     elif system.is_physical:
         return float(system.parameters.w_r)
     raise ArgumentError(f"system {system.name!r} states no spin speed: give the service speed (--speed)")
-
-
-def bearing_planes(system: Any) -> tuple[float, ...]:
-    """Axial positions (m from the centre of gravity) of the bearings, in the order of ``sensor_to_bearing``.
-
-    Parameters
-    ----------
-    system : mancal.System
-        A machine package or the prototype.
-
-    Returns
-    -------
-    tuple of float
-        One position (m) per bearing.
-
-    Examples
-    --------
-    >>> import mancal
-    >>> bearing_planes(mancal.load_system("prototype"))
-    (-0.0689, 0.0828)
-    """
-    if system.is_package:
-        pkg = system.plant.package
-        names = [f"{b.name}.position" for b in pkg.bearings]
-        if all(n in pkg.parameter_names for n in names):
-            return tuple(float(system.parameters[n]) for n in names)
-        if system.n == 4:
-            return (0.0,)
-    elif system.is_physical:
-        return (float(system.parameters.a), float(system.parameters.b))
-    raise ArgumentError(f"system {system.name!r} states no bearing positions")
-
-
-def disturbance_input(system: Any, plane: float) -> np.ndarray:
-    """``B_d`` (n, 2): how a radial force ``(f_x, f_y)`` (N) at axial ``plane`` (m) enters ``x'``.
-
-    A machine package's generated ``disturbance_input(p, l)``. The prototype's generated code
-    predates it: there a force at ``l`` is replaced by its statically equivalent pair at the two
-    bearings, ``f (b - l)/(b - a)`` at ``a`` and ``f (l - a)/(b - a)`` at ``b`` (the same
-    generalized force ``T(l)' f`` on a rigid body, ``T`` affine in the height), and the bearing
-    forces' input matrix is ``B / k_i`` (the averaged ``B`` of unit current gain).
-
-    Parameters
-    ----------
-    system : mancal.System
-        A machine package or the prototype.
-    plane : float
-        Axial position of the force (m from the centre of gravity).
-
-    Returns
-    -------
-    ndarray, shape (n, 2)
-        ``x' = ... + B_d [f_x, f_y]`` (state-derivative units per N).
-
-    Raises
-    ------
-    ArgumentError
-        A system given by its matrices, or a package derived before the function existed.
-
-    Examples
-    --------
-    >>> import mancal
-    >>> Bd = disturbance_input(mancal.load_system("prototype"), 0.0)
-    >>> Bd.shape, round(float(Bd[4, 0] + Bd[5, 0]) * 4.91, 6)     # a force at the centre: 2/m on x_c + x_d
-    ((8, 2), 2.0)
-    """
-    plane = float(plane)
-    if not math.isfinite(plane):
-        raise ArgumentError(f"unbalance plane must be a finite axial position (m), got {plane!r}")
-    if system.is_package:
-        try:
-            return system.plant.call("disturbance_input", system.plant.packed, plane)
-        except ArgumentError:
-            raise ArgumentError(f"model package {system.name!r} has no disturbance_input(p, l): derive it again "
-                                "with this mancal (mancal derive --topology FILE --out DIR)") from None
-    if not system.is_physical:
-        raise ArgumentError(f"system {system.name!r} is given by its matrices: no rotor for an unbalance")
-    a, b = bearing_planes(system)
-    wa, wb = (b - plane) / (b - a), (plane - a) / (b - a)
-    # inputs [a.u_x, b.u_x, a.u_y, b.u_y]: x force to the two x inputs, y force to the two y inputs
-    W = np.array([[wa, 0.0], [wb, 0.0], [0.0, wa], [0.0, wb]])
-    return np.asarray(system.B, dtype=float) @ W / magnetics(system.parameters).k_i
 
 
 def grade_unbalance(system: Any, grade: float, *, speed: float | None = None, planes: Sequence[float] | None = None,
@@ -517,13 +367,6 @@ def spin_matrices(system: Any) -> tuple[np.ndarray, np.ndarray | None, float]:
     return A, None, float("nan")
 
 
-def _forcing(system: Any, unbalance: Unbalance, omega: float) -> np.ndarray:
-    """``sum_k B_d(l_k) f_k(Omega)``, shape (n,), complex."""
-    f = unbalance.forces(omega)
-    return sum((disturbance_input(system, l) @ fk for l, fk in zip(unbalance.planes, f)),
-               np.zeros(system.n, dtype=complex))
-
-
 def _bearing_forces(system: Any, zb: np.ndarray, u: np.ndarray) -> np.ndarray | None:
     """Linearised bearing forces ``K_b q_b + K_i,b u_b`` (N), columns as ``zb``."""
     nb = zb.shape[1] // 2
@@ -559,7 +402,7 @@ def _state_feedback(system, F, unbalance, runout, w, A_ref, A1, w0):
     for k, om in enumerate(w):
         A = A_ref if A1 is None else A_ref + (om - w0) * A1
         rho = np.concatenate([r, 1j * om * r])          # the measured velocity is the reading's derivative
-        rhs = _forcing(system, unbalance, om) + B @ (F @ rho)
+        rhs = unbalance_forcing(system, unbalance, om).phasor + B @ (F @ rho)
         X[k] = np.linalg.solve(1j * om * np.eye(n) - A - B @ F, rhs)
         U[k] = F @ (X[k] + rho)
     return X, U
@@ -595,7 +438,7 @@ def _controller_response(system, ctl, unbalance, runout, w, A_ref, A1, w0):
             Ap[:n, :n] = A_ref + (om - w0) * A1
             pl = dataclasses.replace(plant, A=Ap)
         E = np.zeros(N, dtype=complex)
-        E[:n] = _forcing(system, unbalance, om)
+        E[:n] = unbalance_forcing(system, unbalance, om).phasor
         E += Er @ r
         if cl.Ts is None:
             loop = cl.loop if A1 is None else augment_plant(pl, ctl.nk)
