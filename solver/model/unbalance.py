@@ -245,7 +245,7 @@ class SynchronousForcing:
         --------
         >>> import numpy as np
         >>> SynchronousForcing(np.array([1.0j]), np.pi).at([0.0, 0.5]).round(12).tolist()
-        [[-0.0], [1.0]]
+        [[0.0], [-1.0]]
         """
         t = np.asarray(t, dtype=float)
         return (np.multiply.outer(np.exp(1j * self.omega * t), self.phasor)).real
