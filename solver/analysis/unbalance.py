@@ -53,6 +53,7 @@ from mancal.errors import ArgumentError, NumericalError
 from mancal.iso import balance_eccentricity, displacement_zone
 from mancal.loop.augment import augment_plant
 from mancal.loop.controller_loop import controller_loop
+from mancal.loop.notch import NotchSpec, notch_controller
 from mancal.loop.sampled import discrete_augment, sampled_plant
 from mancal.model.evaluate import magnetics
 from mancal.model.unbalance import (Runout, Unbalance, bearing_planes, disturbance_input,
@@ -272,6 +273,8 @@ class SynchronousResponse:
         ``"state feedback"``, ``"continuous controller"`` or ``"sampled controller"``.
     names : dict
         ``bearings``, ``sensors``, ``currents``: labels of the columns.
+    notch : dict or None
+        The notch of the loop (mode, gain, speed: ``None`` when scheduled, coupling), if any.
     """
 
     speeds: np.ndarray = field(repr=False)
@@ -287,6 +290,7 @@ class SynchronousResponse:
     speed_dependent: bool
     loop: str
     names: dict = field(repr=False)
+    notch: dict | None = field(default=None, repr=False)
 
     @property
     def worst_zone(self) -> str:
@@ -317,7 +321,7 @@ class SynchronousResponse:
             "worst_zone": self.worst_zone, "peak_displacement_m": self.peak_displacement,
             "peak_displacement_speed_rad_s": float(self.speeds[k]),
             "peak_current_A": self.peak_current, "current_limit_A": self.current_limit,
-            "within_current_limit": self.within_current_limit, "names": self.names,
+            "within_current_limit": self.within_current_limit, "names": self.names, "notch": self.notch,
         }
         if curves:
             out["curves"] = {
@@ -463,7 +467,7 @@ def _controller_response(system, ctl, unbalance, runout, w, A_ref, A1, w0):
 
 def synchronous_response(system: Any, unbalance: Unbalance, speeds: Any, *, gain: Any = None, controller: Any = None,
                          runout: Runout | None = None, clearance: float | None = None,
-                         current_limit: float | None = None) -> SynchronousResponse:
+                         current_limit: float | None = None, notch: NotchSpec | None = None) -> SynchronousResponse:
     """The synchronous steady state to ``unbalance`` (and ``runout``) at each spin speed.
 
     Parameters
@@ -486,6 +490,9 @@ def synchronous_response(system: Any, unbalance: Unbalance, speeds: Any, *, gain
         touchdown clearance of a real machine is smaller: give it).
     current_limit : float, optional
         Largest allowed ``|u|`` (A); default the bias current.
+    notch : NotchSpec, optional
+        With ``controller`` only: add the generalized notch (:mod:`mancal.loop.notch`), fixed
+        at ``notch.speed`` or (``speed=None``) tuned at each speed of ``speeds``.
 
     Returns
     -------
@@ -512,6 +519,11 @@ def synchronous_response(system: Any, unbalance: Unbalance, speeds: Any, *, gain
         raise ArgumentError("give exactly one of gain (state feedback u = F x) and controller")
     if not isinstance(unbalance, Unbalance):
         raise ArgumentError(f"unbalance must be an Unbalance, got {type(unbalance).__name__}")
+    if notch is not None and not isinstance(notch, NotchSpec):
+        raise ArgumentError(f"notch must be a mancal.loop.notch.NotchSpec, got {type(notch).__name__}")
+    if notch is not None and controller is None:
+        raise ArgumentError("a notch is added to an output-feedback controller: give controller (a controller "
+                            "file), not a state-feedback gain")
     w = _speeds(speeds)
     A_ref, A1, w0 = spin_matrices(system)
     if gain is not None:
@@ -523,6 +535,8 @@ def synchronous_response(system: Any, unbalance: Unbalance, speeds: Any, *, gain
                                      "synchronous steady state")
         X, I = _state_feedback(system, F, unbalance, runout, w, A_ref, A1, w0)
         loop = "state feedback"
+    elif notch is not None:
+        X, I, loop = _notched_response(system, controller, notch, unbalance, runout, w, A_ref, A1, w0)
     else:
         X, I, loop = _controller_response(system, controller, unbalance, runout, w, A_ref, A1, w0)
     half = system.n // 2
@@ -541,7 +555,26 @@ def synchronous_response(system: Any, unbalance: Unbalance, speeds: Any, *, gain
              "sensors": [n.split("_", 1)[-1] for n in system.state_names[:ns]], "currents": list(system.input_names)}
     return SynchronousResponse(speeds=w, sensor=zs, bearing=zb, current=I, force=_bearing_forces(system, zb, I),
                                bearing_amplitude=amp_b, sensor_amplitude=amp_s, clearance=c, current_limit=lim,
-                               zones=zones, speed_dependent=A1 is not None, loop=loop, names=names)
+                               zones=zones, speed_dependent=A1 is not None, loop=loop, names=names,
+                               notch=None if notch is None else {"mode": notch.mode, "gain_1_s": notch.gain,
+                                                                 "speed_rad_s": notch.speed,
+                                                                 "coupling": notch.coupling})
+
+
+def _notched_response(system, controller, notch, unbalance, runout, w, A_ref, A1, w0):
+    """The loop with the notch: one controller (a fixed notch) or one per speed (scheduled)."""
+    kw = {"mode": notch.mode, "gain": notch.gain, "coupling": notch.coupling}
+    if notch.speed is not None:
+        ctl = notch_controller(system, controller, notch.speed, **kw).controller
+        X, I, loop = _controller_response(system, ctl, unbalance, runout, w, A_ref, A1, w0)
+        return X, I, f"{loop} with a {notch.mode} notch at {notch.speed:.6g} rad/s"
+    X = np.empty((w.size, system.n), dtype=complex)
+    I = np.empty((w.size, system.m), dtype=complex)
+    for k, om in enumerate(w):
+        ctl = notch_controller(system, controller, om, **kw).controller
+        Xk, Ik, loop = _controller_response(system, ctl, unbalance, runout, w[k:k + 1], A_ref, A1, w0)
+        X[k], I[k] = Xk[0], Ik[0]
+    return X, I, f"{loop} with a {notch.mode} notch scheduled with the speed"
 
 
 def _plane_names(system: Any, nb: int) -> list[str]:
