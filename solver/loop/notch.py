@@ -310,8 +310,9 @@ def notch_blocks(speed: float, gain: float, T: Any, Ts: float | None = None) -> 
     --------
     >>> import numpy as np
     >>> An, Bn, Cn = notch_blocks(10.0, 2.0, np.eye(1))
-    >>> np.sort_complex(np.linalg.eigvals(An)).tolist(), Cn.tolist()
-    ([-10j, 10j], [[2.0, 0.0]])
+    >>> ev = np.linalg.eigvals(An)
+    >>> np.sort(ev.imag).round(12).tolist(), float(np.max(np.abs(ev.real))), Cn.tolist()
+    ([-10.0, 10.0], 0.0, [[2.0, 0.0]])
     """
     om, eps = _speed(speed), _speed(gain, "notch gain eps (1/s)")
     T = np.atleast_2d(np.asarray(T, dtype=complex))
