@@ -56,7 +56,7 @@ from mancal.loop.controller_loop import controller_loop
 from mancal.loop.notch import NotchSpec, notch_controller
 from mancal.loop.sampled import discrete_augment, sampled_plant
 from mancal.model.evaluate import magnetics
-from mancal.model.unbalance import (Runout, Unbalance, bearing_planes, disturbance_input,
+from mancal.model.unbalance import (Runout, Unbalance, bearing_planes, disturbance_input, service_speed,
                                      unbalance_forcing)
 
 __all__ = ["Unbalance", "Runout", "grade_unbalance", "disturbance_input", "rotor_mass", "service_speed",
@@ -98,38 +98,6 @@ def rotor_mass(system: Any) -> float:
         return float(params.m)
     raise ArgumentError(f"system {system.name!r} has no rotor mass: an unbalance needs a physical rotor "
                         "(a machine package or the prototype)")
-
-
-def service_speed(system: Any) -> float:
-    """The rotor's own spin (rad/s): ``rotor.spin`` of a package, else the prototype's ``w_r``.
-
-    Parameters
-    ----------
-    system : mancal.System
-        A machine package or the prototype.
-
-    Returns
-    -------
-    float
-        The spin speed (rad/s).
-
-    Raises
-    ------
-    ArgumentError
-        The system states no spin (give the service speed explicitly).
-
-    Examples
-    --------
-    >>> import mancal
-    >>> round(service_speed(mancal.load_system("prototype")), 2)
-    358.14
-    """
-    if system.is_package:
-        if "rotor.spin" in system.plant.parameter_names:
-            return float(system.parameters["rotor.spin"])
-    elif system.is_physical:
-        return float(system.parameters.w_r)
-    raise ArgumentError(f"system {system.name!r} states no spin speed: give the service speed (--speed)")
 
 
 def grade_unbalance(system: Any, grade: float, *, speed: float | None = None, planes: Sequence[float] | None = None,

@@ -31,7 +31,8 @@ import numpy as np
 from mancal.errors import ArgumentError
 from mancal.model.evaluate import magnetics
 
-__all__ = ["Unbalance", "Runout", "bearing_planes", "disturbance_input", "SynchronousForcing", "unbalance_forcing"]
+__all__ = ["Unbalance", "Runout", "service_speed", "bearing_planes", "disturbance_input", "SynchronousForcing",
+           "unbalance_forcing", "resolve_forcing"]
 
 
 def _finite(values: Any, name: str, *, nonnegative: bool = False) -> np.ndarray:
@@ -102,6 +103,38 @@ class Runout:
         """Phasors of the readings, ordered as the position states: all ``x`` by plane, then all ``y``."""
         c = np.asarray(self.amplitudes) * np.exp(1j * np.asarray(self.phases))
         return np.concatenate([c, -1j * c])
+
+
+def service_speed(system: Any) -> float:
+    """The rotor's own spin (rad/s): ``rotor.spin`` of a package, else the prototype's ``w_r``.
+
+    Parameters
+    ----------
+    system : mancal.System
+        A machine package or the prototype.
+
+    Returns
+    -------
+    float
+        The spin speed (rad/s).
+
+    Raises
+    ------
+    ArgumentError
+        The system states no spin (give the service speed explicitly).
+
+    Examples
+    --------
+    >>> import mancal
+    >>> round(service_speed(mancal.load_system("prototype")), 2)
+    358.14
+    """
+    if system.is_package:
+        if "rotor.spin" in system.plant.parameter_names:
+            return float(system.parameters["rotor.spin"])
+    elif system.is_physical:
+        return float(system.parameters.w_r)
+    raise ArgumentError(f"system {system.name!r} states no spin speed: give the service speed (--speed)")
 
 
 def bearing_planes(system: Any) -> tuple[float, ...]:
@@ -340,3 +373,50 @@ def unbalance_forcing(system: Any, unbalance: Unbalance, omega: float) -> Synchr
     E = sum((disturbance_input(system, l) @ fk for l, fk in zip(unbalance.planes, f)),
             np.zeros(system.n, dtype=complex))
     return SynchronousForcing(E, om)
+
+
+def resolve_forcing(system: Any, unbalance: Any, speed: float | None = None) -> SynchronousForcing | None:
+    """What a time simulation adds to ``x'``: ``None``, a :class:`SynchronousForcing` as given, or that of an unbalance.
+
+    Parameters
+    ----------
+    system : mancal.System
+        The plant (its disturbance input; ``n`` states).
+    unbalance : Unbalance, SynchronousForcing or None
+        The unbalance (at ``speed``), a forcing already built (``speed`` must then be ``None``),
+        or nothing.
+    speed : float, optional
+        Spin speed (rad/s) of an :class:`Unbalance`; default :func:`service_speed`. The
+        system's own gyroscopic terms are not changed by it (set ``rotor.spin`` of a package).
+
+    Returns
+    -------
+    SynchronousForcing or None
+        The forcing (``n`` states), or ``None`` without an unbalance.
+
+    Raises
+    ------
+    ArgumentError
+        Not one of those types, a forcing of the wrong size, a speed with a forcing or without
+        an unbalance, or a speed that is not positive.
+
+    Examples
+    --------
+    >>> import mancal
+    >>> s = mancal.load_system("prototype")
+    >>> resolve_forcing(s, None) is None, round(resolve_forcing(s, Unbalance((0.0,), (1e-5,), (0.0,))).omega, 2)
+    (True, 358.14)
+    """
+    if unbalance is None:
+        if speed is not None:
+            raise ArgumentError("a speed was given without an unbalance")
+        return None
+    if isinstance(unbalance, SynchronousForcing):
+        if speed is not None:
+            raise ArgumentError("a SynchronousForcing carries its speed: give no speed with it")
+        if unbalance.n != system.n:
+            raise ArgumentError(f"the synchronous forcing acts on {unbalance.n} states, the system has {system.n}")
+        return unbalance
+    if not isinstance(unbalance, Unbalance):
+        raise ArgumentError(f"unbalance must be an Unbalance or a SynchronousForcing, got {type(unbalance).__name__}")
+    return unbalance_forcing(system, unbalance, service_speed(system) if speed is None else speed)

@@ -25,6 +25,7 @@ from typing import Callable
 import numpy as np
 
 from mancal.errors import ArgumentError
+from mancal.model.unbalance import SynchronousForcing
 
 __all__ = [
     "MODELS",
@@ -519,7 +520,8 @@ def mean_input_matrix(system, points: int = 8) -> np.ndarray:
     return np.mean([np.asarray(plant.B_t(t), dtype=float) for t in ts], axis=0)
 
 
-def closed_loop_rhs(system, F, model: str = "lti", ripple: float = 1.0) -> Callable[[float, np.ndarray], np.ndarray]:
+def closed_loop_rhs(system, F, model: str = "lti", ripple: float = 1.0,
+                    forcing: SynchronousForcing | None = None) -> Callable[[float, np.ndarray], np.ndarray]:
     """Right-hand side ``x' = g(t, x)`` of the closed loop ``u = F x``.
 
     Parameters
@@ -534,6 +536,9 @@ def closed_loop_rhs(system, F, model: str = "lti", ripple: float = 1.0) -> Calla
         ``"ltp"`` only: scale of the ripple about the period-averaged input matrix,
         ``B(t) = B_mean + ripple (B_t(t) - B_mean)``; 1 is the model [5.4], 0 removes the
         ripple (``B_mean`` is the average of the generated ``B_t``, which equals ``B`` of [5.6]).
+    forcing : SynchronousForcing, optional
+        A synchronous forcing ``d(t)`` added to ``x'`` on every model (an unbalance:
+        :func:`mancal.model.unbalance.resolve_forcing`).
 
     Returns
     -------
@@ -551,6 +556,20 @@ def closed_loop_rhs(system, F, model: str = "lti", ripple: float = 1.0) -> Calla
     >>> bool(np.allclose(closed_loop_rhs(acad, F)(0.0, x), (acad.A + acad.B @ F) @ x))
     True
     """
+    g = _feedback_rhs(system, F, model, ripple)
+    if forcing is None:
+        return g
+    if not isinstance(forcing, SynchronousForcing) or forcing.n != system.n:
+        raise ArgumentError(f"forcing must be a SynchronousForcing on the system's {system.n} states")
+
+    def forced(t, x):
+        return g(t, x) + forcing.at(t)
+
+    return forced
+
+
+def _feedback_rhs(system, F, model: str, ripple: float) -> Callable[[float, np.ndarray], np.ndarray]:
+    """``x' = g(t, x)`` of ``u = F x`` alone (:func:`closed_loop_rhs` without the forcing)."""
     check_model(model)
     F = check_gain(system, F)
     if not math.isfinite(ripple):

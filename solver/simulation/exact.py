@@ -53,6 +53,7 @@ import numpy as np
 from scipy.linalg import expm
 
 from mancal.errors import ArgumentError, NumericalError
+from mancal.model.unbalance import SynchronousForcing
 from mancal.simulation.closed_loop import Event, Limits, closed_loop_rhs, natural_frequency, require_plant
 from mancal.simulation.events import event_at, limit_margins
 
@@ -230,15 +231,35 @@ def lti_propagation(A_F: np.ndarray, X0: np.ndarray, t: np.ndarray) -> Propagati
     return Propagation(t=t, x=x, method="expm", failed=np.full(X0.shape[0], -1), state=state)
 
 
-def _ltp(system, F: np.ndarray, X0: np.ndarray, t: np.ndarray, ripple: float) -> Propagation:
-    from scipy.integrate import solve_ivp  # loaded on use: ~0.1 s of start-up
-
-    n = system.n
+def _ltp(system, F: np.ndarray, X0: np.ndarray, t: np.ndarray, ripple: float,
+         forcing: SynchronousForcing | None = None) -> Propagation:
     T = require_plant(system, "the time-periodic model").period
     if not T:
         # Not time-periodic (a DC bearing package): the LTP model is the LTI one.
-        return lti_propagation(system.A + np.asarray(system.plant.B_t(0.0)) @ F, X0, t)
+        A_F = system.A + np.asarray(system.plant.B_t(0.0)) @ F
+        if forcing is None:
+            return lti_propagation(A_F, X0, t)
+        return _strip(lti_propagation(_with_exosystem(A_F, forcing), _exo_start(X0, forcing), t), system.n)
     g = closed_loop_rhs(system, F, "ltp", ripple)
+    if forcing is None:
+        return _floquet(g, system.n, T, X0, t)
+    n = system.n
+    # exosystem states scaled to the static deflection they cause, so that the fundamental
+    # matrix's blocks are of one size and its absolute tolerance means the same in all of them
+    sw = max(float(np.max(np.abs(forcing.phasor))) / natural_frequency(system.A) ** 2, 1e-300)
+    G, W = forcing.input_matrix() / sw, forcing.exosystem()
+
+    def g_aug(s, y):
+        # the exosystem w = [cos, sin] keeps the augmented loop periodic with the ripple
+        y = np.asarray(y)
+        return np.concatenate([g(s, y[..., :n]) + y[..., n:] @ G.T, y[..., n:] @ W.T], axis=-1)
+
+    return _strip(_floquet(g_aug, n + 2, T, _exo_start(X0, forcing, scale=sw), t), n)
+
+
+def _floquet(g, n: int, T: float, X0: np.ndarray, t: np.ndarray) -> Propagation:
+    """``x(jT + tau) = Phi(tau) M^j x0`` of the ``T``-periodic linear ``x' = g(t, x)`` (module docstring)."""
+    from scipy.integrate import solve_ivp  # loaded on use: ~0.1 s of start-up
 
     def matrix_ode(s, y):
         # Columns of Phi are states: g works on rows, so transpose in and out.
@@ -271,13 +292,17 @@ def _ltp(system, F: np.ndarray, X0: np.ndarray, t: np.ndarray, ripple: float) ->
     return Propagation(t=t, x=x, method="floquet", failed=np.full(X0.shape[0], -1), state=state)
 
 
-def _nonlinear(system, F: np.ndarray, X0: np.ndarray, t: np.ndarray, rtol: float, atol: float) -> Propagation:
+def _nonlinear(system, F: np.ndarray, X0: np.ndarray, t: np.ndarray, rtol: float, atol: float,
+               forcing: SynchronousForcing | None = None) -> Propagation:
     plant = require_plant(system, "the nonlinear model")
     rhs = plant.casadi("rhs")  # (x, u, t) -> dx, the parameters bound
     D = state_scale(system)
     zs, ts, ss, q = ca.SX.sym("z", system.n), ca.SX.sym("t"), ca.SX.sym("s"), ca.SX.sym("q", 2)
     xs = ca.DM(D) * zs
-    ode = rhs(xs, ca.DM(F) @ xs, ts) / ca.DM(D)
+    dx = rhs(xs, ca.DM(F) @ xs, ts)
+    if forcing is not None:
+        dx = dx + ca.DM(forcing.input_matrix()) @ ca.vertcat(ca.cos(forcing.omega * ts), ca.sin(forcing.omega * ts))
+    ode = dx / ca.DM(D)
     opts = {"reltol": rtol, "abstol": atol, "max_num_steps": CVODES_MAX_STEPS, "disable_internal_warnings": True}
     grid = ca.integrator("closed_loop", "cvodes", {"x": zs, "t": ts, "ode": ode}, float(t[0]), list(t[1:]), opts)
     steps: list = []  # the interval integrator, built when a time between samples is asked for
@@ -320,7 +345,7 @@ def _nonlinear(system, F: np.ndarray, X0: np.ndarray, t: np.ndarray, rtol: float
 
 
 def propagate(system, F: np.ndarray, X0: np.ndarray, t: np.ndarray, *, model: str = "lti", ripple: float = 1.0,
-              rtol: float = 1e-10, atol: float | None = None) -> Propagation:
+              rtol: float = 1e-10, atol: float | None = None, forcing: SynchronousForcing | None = None) -> Propagation:
     """Trajectories of ``u = F x`` from each row of ``X0`` on the grid ``t``, on the exact path.
 
     Arguments are not checked here (the simulators check them).
@@ -346,6 +371,11 @@ def propagate(system, F: np.ndarray, X0: np.ndarray, t: np.ndarray, *, model: st
         error estimate is looser than an explicit order-8 pair's, and at ``1e-9`` CVODES is
         ~1e-6 of the response off a tight solution, at ``1e-12`` ~1e-9, for the same cost),
         tightened to ``1e-9`` of the largest scaled initial state when that is smaller.
+    forcing : SynchronousForcing, optional
+        A synchronous forcing ``d(t) = G [cos Omega t, sin Omega t]`` added to ``x'`` (an
+        unbalance). The LTI and LTP paths append its two-state exosystem to the state, so they
+        stay exact (the augmented loop is still periodic with the ripple); CVODES integrates
+        ``d(t)`` with the rest.
 
     Returns
     -------
@@ -368,13 +398,40 @@ def propagate(system, F: np.ndarray, X0: np.ndarray, t: np.ndarray, *, model: st
     ((5, 1, 4), 'expm', [-1])
     """
     if model == "lti":
-        return lti_propagation(system.A + system.B @ F, X0, t)
+        if forcing is None:
+            return lti_propagation(system.A + system.B @ F, X0, t)
+        return _strip(lti_propagation(_with_exosystem(system.A + system.B @ F, forcing), _exo_start(X0, forcing), t),
+                      system.n)
     if model == "ltp":
-        return _ltp(system, F, X0, t, ripple)
+        return _ltp(system, F, X0, t, ripple, forcing)
     if atol is None:
         size = float(np.max(np.abs(X0) / state_scale(system)))
+        if forcing is not None:
+            # a start at rest is driven by the forcing: size the tolerance by its static deflection
+            size = max(size, float(np.max(np.abs(forcing.phasor)) / natural_frequency(system.A) ** 2
+                                   / np.max(state_scale(system)[: system.n // 2])))
         atol = max(min(1e-12, 1e-9 * size), 1e-20)
-    return _nonlinear(system, F, X0, t, rtol, atol)
+    return _nonlinear(system, F, X0, t, rtol, atol, forcing)
+
+
+def _with_exosystem(A_F: np.ndarray, forcing: SynchronousForcing) -> np.ndarray:
+    """``[[A_F, G], [0, W]]`` (n + 2): the loop driven by ``d = G w``, ``w' = W w``."""
+    n = A_F.shape[0]
+    M = np.zeros((n + 2, n + 2))
+    M[:n, :n], M[:n, n:], M[n:, n:] = A_F, forcing.input_matrix(), forcing.exosystem()
+    return M
+
+
+def _exo_start(X0: np.ndarray, forcing: SynchronousForcing, scale: float = 1.0) -> np.ndarray:
+    """``[x0, scale w(0)]`` per row of ``X0`` (batch, n + 2)."""
+    return np.hstack([X0, np.tile(scale * forcing.exo_state(0.0), (X0.shape[0], 1))])
+
+
+def _strip(run: Propagation, n: int) -> Propagation:
+    """The propagation of the augmented state, seen on the plant's ``n`` states."""
+    inner = run.state
+    return Propagation(t=run.t, x=run.x[..., :n], method=run.method, failed=run.failed,
+                       state=lambda b, k, time: inner(b, k, time)[:n])
 
 
 # --------------------------------------------------------------------------- events

@@ -34,6 +34,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from mancal.errors import ArgumentError
+from mancal.model.unbalance import resolve_forcing
 from mancal.simulation.closed_loop import check_gain, check_model, contact_margin, physical_limits, require_plant
 from mancal.simulation.exact import SAMPLES_PER_PERIOD, check_t_end, output_grid, propagate
 
@@ -102,7 +103,7 @@ def _grid(system, t_end: float, t_eval) -> np.ndarray:
 
 
 def simulate_batch(system, F, X0, t_end: float, *, model: str = "lti", t_eval=None, ripple: float = 1.0,
-                   rtol: float = 1e-10) -> BatchResult:
+                   rtol: float = 1e-10, unbalance=None, speed: float | None = None) -> BatchResult:
     """Simulate ``u = F x`` from many initial states at once, fast (see the module docstring).
 
     Parameters
@@ -125,6 +126,11 @@ def simulate_batch(system, F, X0, t_end: float, *, model: str = "lti", t_eval=No
         ``"ltp"`` only: the ripple scale of :func:`mancal.simulation.closed_loop.closed_loop_rhs`.
     rtol : float
         ``"nonlinear"`` only: CVODES's relative tolerance.
+    unbalance : Unbalance or SynchronousForcing, optional
+        A rotor unbalance at ``speed`` added to the plant of every trajectory, as
+        :func:`mancal.simulate` takes it.
+    speed : float, optional
+        The unbalance's spin speed (rad/s); default the rotor's own.
 
     Returns
     -------
@@ -164,7 +170,8 @@ def simulate_batch(system, F, X0, t_end: float, *, model: str = "lti", t_eval=No
         raise ArgumentError(f"rtol must be in (0, 0.01), got {rtol!r}")
     if model != "lti":
         require_plant(system, f"model {model!r}")
-    run = propagate(system, F, X0, t, model=model, ripple=ripple, rtol=rtol)
+    forcing = resolve_forcing(system, unbalance, speed)
+    run = propagate(system, F, X0, t, model=model, ripple=ripple, rtol=rtol, forcing=forcing)
     x, method = run.x, run.method
     u = x @ F.T
     current_at = np.full(X0.shape[0], np.nan)

@@ -59,6 +59,7 @@ from typing import Sequence
 import numpy as np
 
 from mancal.errors import ArgumentError
+from mancal.model.unbalance import resolve_forcing
 from mancal.simulation.budget import check_simulation_budget
 from mancal.simulation.closed_loop import (EVENT_KINDS, MODELS, Event, Limits, SimulationResult, bearing_displacements,
                                            check_gain, check_model, closed_loop_rhs, contact_margin, current_margin,
@@ -101,7 +102,7 @@ METHODS: tuple[str, ...] = ("exact", "DOP853", "RK45", "RK23", "Radau", "BDF", "
 def simulate(system, F, x0, t_end: float, *, model: str = "lti", t_eval=None, ripple: float = 1.0,
              limits: Limits | None | str = "auto", terminal: bool | Sequence[str] = True,
              rtol: float | None = None, atol=None, max_step: float | None = None,
-             method: str = "exact") -> SimulationResult:
+             method: str = "exact", unbalance=None, speed: float | None = None) -> SimulationResult:
     """Simulate the closed loop ``u = F x`` from ``x0`` on one of the three models.
 
     Parameters
@@ -140,6 +141,13 @@ def simulate(system, F, x0, t_end: float, *, model: str = "lti", t_eval=None, ri
     method : str
         ``"exact"`` (default) or a ``solve_ivp`` method of the reference (``"DOP853"``); see
         the module docstring.
+    unbalance : Unbalance or SynchronousForcing, optional
+        A rotor unbalance (:class:`mancal.model.unbalance.Unbalance`) spinning at ``speed``:
+        its force ``B_d F(t)`` is added to the plant on every model (a
+        :class:`~mancal.model.unbalance.SynchronousForcing` is taken as it is).
+    speed : float, optional
+        The unbalance's spin speed (rad/s); default the rotor's own
+        (:func:`mancal.model.unbalance.service_speed`).
 
     Returns
     -------
@@ -179,6 +187,7 @@ def simulate(system, F, x0, t_end: float, *, model: str = "lti", t_eval=None, ri
     check_model(model)
     F = check_gain(system, F)
     x0, t_end = _check_start(system, x0, t_end, ripple)
+    forcing = resolve_forcing(system, unbalance, speed)
     if model != "lti":
         require_plant(system, f"model {model!r}")
     limits = _resolve_limits(system, limits)
@@ -192,7 +201,7 @@ def simulate(system, F, x0, t_end: float, *, model: str = "lti", t_eval=None, ri
         found = initial_events(limits, F, x0)
         if any(e.kind in stops for e in found):
             return _stopped_at_start(F, x0, model, method, found)
-    args = (system, F, x0, t_end, model, t_eval, ripple, limits, stops, rtol, atol)
+    args = (system, F, x0, t_end, model, t_eval, ripple, limits, stops, rtol, atol, forcing)
     return _exact(*args, found) if method == "exact" else _reference(*args, found, max_step, method)
 
 
@@ -243,7 +252,7 @@ def _output_times(system, t_eval, t_end: float) -> np.ndarray:
     return t_eval
 
 
-def _exact(system, F, x0, t_end, model, t_eval, ripple, limits, stops, rtol, atol, found) -> SimulationResult:
+def _exact(system, F, x0, t_end, model, t_eval, ripple, limits, stops, rtol, atol, forcing, found) -> SimulationResult:
     """The exact path (see the module docstring)."""
     rtol = 1e-10 if rtol is None else rtol
     if not (isinstance(rtol, (int, float)) and 0 < rtol < 1e-2):
@@ -256,7 +265,7 @@ def _exact(system, F, x0, t_end, model, t_eval, ripple, limits, stops, rtol, ato
         atol = float(np.min(atol / scale))  # CVODES takes one tolerance on the scaled states
     # Events are located between the samples of the default grid, whatever t_eval asks for.
     grid = np.union1d(output_grid(system, t_end), t_eval)
-    run = propagate(system, F, x0[None, :], grid, model=model, ripple=ripple, rtol=rtol, atol=atol)
+    run = propagate(system, F, x0[None, :], grid, model=model, ripple=ripple, rtol=rtol, atol=atol, forcing=forcing)
     events, stop_k, stop_x = locate_events(run, 0, limits, F, stops) if limits is not None else ([], None, None)
     if stop_k is None and run.failed[0] >= 0:
         hint = (" (past a contact the network model is singular: let contact stop the run)"
@@ -276,12 +285,12 @@ def _exact(system, F, x0, t_end, model, t_eval, ripple, limits, stops, rtol, ato
                             message=message, method=run.method)
 
 
-def _reference(system, F, x0, t_end, model, t_eval, ripple, limits, stops, rtol, atol, found, max_step,
+def _reference(system, F, x0, t_end, model, t_eval, ripple, limits, stops, rtol, atol, forcing, found, max_step,
                method) -> SimulationResult:
     """The reference path: ``solve_ivp`` (DOP853 by default) with its own event location."""
     from scipy.integrate import solve_ivp  # loaded on use: ~0.1 s of start-up
 
-    rhs = closed_loop_rhs(system, F, model, ripple)
+    rhs = closed_loop_rhs(system, F, model, ripple, forcing)
     rt, at = default_tolerances(system, limits.gap if limits is not None else None)
     rtol = rt if rtol is None else rtol
     atol = at if atol is None else atol
