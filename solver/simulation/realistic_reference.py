@@ -40,6 +40,7 @@ from mancal.loop.controller import Controller, settled_state
 from mancal.loop.plant import realistic_plant
 from mancal.loop.sampled import zoh
 from mancal.model.systems import load_system
+from mancal.model.unbalance import SynchronousForcing, resolve_forcing
 from mancal.simulation.mechanics import MODELS, Mechanics, mechanical_rhs, plant_mechanics
 from mancal.simulation.realistic_events import TrajectoryWatch
 from mancal.simulation.realistic_result import RealisticResult, assemble_result
@@ -64,10 +65,11 @@ class _Loop:
     wa: float
     ga: float
     Imax: float | None
+    forcing: SynchronousForcing | None = None
 
 
 def _setup(system: Any, controller: Any, x0: Any, model: str, controller_init: str | None, sensors_settled: bool,
-           positions: Any, rtol: float, atol_scale: float) -> _Loop:
+           positions: Any, rtol: float, atol_scale: float, unbalance: Any = None, speed: float | None = None) -> _Loop:
     if model not in MODELS:
         raise ArgumentError(f"model must be one of {', '.join(MODELS)}; got {model!r}")
     if not isinstance(controller, Controller):
@@ -88,12 +90,14 @@ def _setup(system: Any, controller: Any, x0: Any, model: str, controller_init: s
         raise ArgumentError(f"x0 must be {n} finite numbers, got shape {x0.shape}")
     mech = plant_mechanics(system)
     f_mech = mechanical_rhs(mech, model, system.name)
+    forcing = resolve_forcing(system, unbalance, speed)
     wa, ws, gs = -loop.amplifier.pole, -loop.sensor.pole, loop.sensor.gain
     Cp = plant.positions
 
     def f_cont(t: float, xc: np.ndarray, r: np.ndarray) -> np.ndarray:
         x, i, s = xc[:n], xc[n:n + m], xc[n + m:]
-        return np.concatenate([f_mech(t, x, i), wa * (r - i), ws * (gs * (Cp @ x) - s)])
+        dx = f_mech(t, x, i) if forcing is None else f_mech(t, x, i) + forcing.at(t)
+        return np.concatenate([dx, wa * (r - i), ws * (gs * (Cp @ x) - s)])
 
     # the continuous part with the current reference r as input (exact for the LTI model)
     Br = np.zeros((plant.N, m))
@@ -105,7 +109,7 @@ def _setup(system: Any, controller: Any, x0: Any, model: str, controller_init: s
                             np.full(m, i_scale), np.full(q, pos_scale * gs)])
     return _Loop(controller, plant, mech, model, f_cont, Br, plant.embed(x0, sensors_settled=sensors_settled),
                  atol_scale * scale, rtol, controller_init, wa, float(loop.amplifier.gain),
-                 loop.amplifier.current_limit)
+                 loop.amplifier.current_limit, forcing)
 
 
 def _reference(lp: _Loop, u: np.ndarray) -> np.ndarray:
@@ -118,7 +122,8 @@ def simulate_realistic_reference(system: Any, controller: Any, x0: Any, t_end: f
                                  noise: bool = False, seed: int | None = 0, substeps: int = 4,
                                  output_step: float | None = None, positions: Any = None, rtol: float = 1e-9,
                                  atol_scale: float = 1e-9, method: str = "auto",
-                                 stop_at_contact: bool = True) -> RealisticResult:
+                                 stop_at_contact: bool = True, unbalance: Any = None,
+                                 speed: float | None = None) -> RealisticResult:
     """Simulate the realistic loop the reference way (module docstring).
 
     Parameters
@@ -137,6 +142,14 @@ def simulate_realistic_reference(system: Any, controller: Any, x0: Any, t_end: f
         eigenvalue modulus of the plant for the velocities, ``I_0`` (or 1 A) for the currents.
     method : {"auto", "ode"}
         ``"ode"`` forces ``DOP853`` on the LTI model too (a check of the exact LTI steps).
+    unbalance : Unbalance or SynchronousForcing, optional
+        A rotor unbalance at ``speed`` (default the rotor's own): its force ``B_d F(t)`` is
+        added to the mechanical plant on every model
+        (:func:`mancal.model.unbalance.resolve_forcing`). The exact LTI steps of a sampled
+        controller take it exactly (its two-state exosystem appended); a continuous controller
+        is then integrated by ``DOP853``.
+    speed : float, optional
+        The unbalance's spin speed (rad/s).
 
     Returns
     -------
@@ -168,7 +181,8 @@ def simulate_realistic_reference(system: Any, controller: Any, x0: Any, t_end: f
         raise ArgumentError(f"t_end must be finite and > 0 (s), got {t_end!r}")
     if isinstance(substeps, bool) or int(substeps) != substeps or substeps < 1:
         raise ArgumentError(f"substeps must be a whole number >= 1, got {substeps!r}")
-    lp = _setup(system, controller, x0, model, controller_init, sensors_settled, positions, rtol, atol_scale)
+    lp = _setup(system, controller, x0, model, controller_init, sensors_settled, positions, rtol, atol_scale,
+                unbalance, speed)
     if controller.loop.digital is None:
         if noise:
             raise ArgumentError("noise applies to a sampled controller (the loop has no digital part)")
@@ -209,7 +223,7 @@ def _sampled(lp: _Loop, T: float, substeps: int, method: str, noise: bool, seed:
     h = Ts / substeps
     exact = lp.model == "lti" and method == "auto"
     if exact:
-        Ah, Bh = zoh(plant.A, lp.Br, h)
+        Ah, Bh = _exact_step(lp, h)
     rng = np.random.default_rng(seed)
     noise_rms = ctl.loop.sensor.noise_rms if noise else 0.0
     xc = lp.xc0.copy()
@@ -238,7 +252,10 @@ def _sampled(lp: _Loop, T: float, substeps: int, method: str, noise: bool, seed:
         if exact:
             pts = np.empty((substeps, N))
             for j in range(substeps):
-                xc = Ah @ xc + Bh @ rk
+                if lp.forcing is None:
+                    xc = Ah @ xc + Bh @ rk
+                else:       # the exosystem's state taken at the step's start: no drift over a long run
+                    xc = Ah @ np.concatenate([xc, lp.forcing.exo_state(tk + j * h)]) + Bh @ rk
                 pts[j] = xc
         else:
             tt, pts, failed = _sample_ode(lp, xc, rk, tk, Ts, tt)
@@ -266,6 +283,17 @@ def _sampled(lp: _Loop, T: float, substeps: int, method: str, noise: bool, seed:
                            np.array(ys_list), np.array(vs_list), lp.model, watch.events[0], terminated, mech)
 
 
+def _exact_step(lp: _Loop, h: float) -> tuple[np.ndarray, np.ndarray]:
+    """The exact LTI step over ``h``: ``(N, N)``, ``(N, m)``; with a forcing ``(N, N + 2)`` on ``[xc; w]``."""
+    A, N = lp.plant.A, lp.plant.N
+    if lp.forcing is None:
+        return zoh(A, lp.Br, h)
+    M = np.zeros((N + 2, N + 2))
+    M[:N, :N], M[:lp.plant.n, N:], M[N:, N:] = A, lp.forcing.input_matrix(), lp.forcing.exosystem()
+    Ah, Bh = zoh(M, np.vstack([lp.Br, np.zeros((2, lp.Br.shape[1]))]), h)
+    return Ah[:N], Bh[:N]
+
+
 def _continuous(lp: _Loop, T: float, method: str, output_step: float | None,
                 stop_at_contact: bool) -> RealisticResult:
     from scipy.integrate import solve_ivp  # loaded on use: ~0.1 s of start-up
@@ -282,7 +310,7 @@ def _continuous(lp: _Loop, T: float, method: str, output_step: float | None,
     xc0 = lp.xc0
     z0 = np.zeros(nk) if lp.controller_init == "zero" else settled_state(A, B, xc0[n + m:], False)
     w0 = np.concatenate([xc0, z0])
-    if lp.model == "lti" and method == "auto" and lp.Imax is None:
+    if lp.model == "lti" and method == "auto" and lp.Imax is None and lp.forcing is None:
         # no clipping: the closed loop is linear; exact on the output grid
         Acl = np.zeros((N + nk, N + nk))
         Acl[:N, :N] = plant.A + lp.Br @ (lp.ga * D) @ plant.C
