@@ -242,7 +242,9 @@ class SynchronousResponse:
     names : dict
         ``bearings``, ``sensors``, ``currents``: labels of the columns.
     notch : dict or None
-        The notch of the loop (mode, gain, speed: ``None`` when scheduled, coupling), if any.
+        The notch of the loop, if any: mode, gain (``None``: the default at each speed), speed
+        (``None``: scheduled), coupling, and the worst closed-loop margin over the notches
+        designed (``-max Re s`` in 1/s, or ``1 - max |z|`` when ``sampled``) with its speed.
     """
 
     speeds: np.ndarray = field(repr=False)
@@ -494,6 +496,7 @@ def synchronous_response(system: Any, unbalance: Unbalance, speeds: Any, *, gain
                             "file), not a state-feedback gain")
     w = _speeds(speeds)
     A_ref, A1, w0 = spin_matrices(system)
+    margins: dict = {}
     if gain is not None:
         F = np.asarray(gain, dtype=float)
         for om in (w if A1 is not None else w[:1]):
@@ -504,7 +507,7 @@ def synchronous_response(system: Any, unbalance: Unbalance, speeds: Any, *, gain
         X, I = _state_feedback(system, F, unbalance, runout, w, A_ref, A1, w0)
         loop = "state feedback"
     elif notch is not None:
-        X, I, loop = _notched_response(system, controller, notch, unbalance, runout, w, A_ref, A1, w0)
+        X, I, loop, margins = _notched_response(system, controller, notch, unbalance, runout, w, A_ref, A1, w0)
     else:
         X, I, loop = _controller_response(system, controller, unbalance, runout, w, A_ref, A1, w0)
     half = system.n // 2
@@ -526,23 +529,32 @@ def synchronous_response(system: Any, unbalance: Unbalance, speeds: Any, *, gain
                                zones=zones, speed_dependent=A1 is not None, loop=loop, names=names,
                                notch=None if notch is None else {"mode": notch.mode, "gain_1_s": notch.gain,
                                                                  "speed_rad_s": notch.speed,
-                                                                 "coupling": notch.coupling})
+                                                                 "coupling": notch.coupling, **margins})
 
 
 def _notched_response(system, controller, notch, unbalance, runout, w, A_ref, A1, w0):
     """The loop with the notch: one controller (a fixed notch) or one per speed (scheduled)."""
     kw = {"mode": notch.mode, "gain": notch.gain, "coupling": notch.coupling}
     if notch.speed is not None:
-        ctl = notch_controller(system, controller, notch.speed, **kw).controller
-        X, I, loop = _controller_response(system, ctl, unbalance, runout, w, A_ref, A1, w0)
-        return X, I, f"{loop} with a {notch.mode} notch at {notch.speed:.6g} rad/s"
+        design = notch_controller(system, controller, notch.speed, **kw)
+        X, I, loop = _controller_response(system, design.controller, unbalance, runout, w, A_ref, A1, w0)
+        return X, I, f"{loop} with a {notch.mode} notch at {notch.speed:.6g} rad/s", _margins([design])
     X = np.empty((w.size, system.n), dtype=complex)
     I = np.empty((w.size, system.m), dtype=complex)
+    designs = []
     for k, om in enumerate(w):
-        ctl = notch_controller(system, controller, om, **kw).controller
-        Xk, Ik, loop = _controller_response(system, ctl, unbalance, runout, w[k:k + 1], A_ref, A1, w0)
+        designs.append(notch_controller(system, controller, om, **kw))
+        Xk, Ik, loop = _controller_response(system, designs[-1].controller, unbalance, runout, w[k:k + 1], A_ref,
+                                            A1, w0)
         X[k], I[k] = Xk[0], Ik[0]
-    return X, I, f"{loop} with a {notch.mode} notch scheduled with the speed"
+    return X, I, f"{loop} with a {notch.mode} notch scheduled with the speed", _margins(designs)
+
+
+def _margins(designs) -> dict:
+    """The worst closed-loop margin of the notch designs and its speed; the gain at it."""
+    k = int(np.argmin([d.margin for d in designs]))
+    return {"worst_margin": designs[k].margin, "worst_margin_speed_rad_s": designs[k].speed,
+            "gain_at_worst_1_s": designs[k].gain, "sampled": designs[k].Ts is not None}
 
 
 def _plane_names(system: Any, nb: int) -> list[str]:

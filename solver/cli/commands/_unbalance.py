@@ -14,6 +14,7 @@ from mancal.cli.commands.simulate import resolve_gain
 from mancal.errors import ArgumentError
 from mancal.iso import DISPLACEMENT_ZONE_LIMITS
 from mancal.loop.controller import load_controller
+from mancal.loop.notch import NOTCH_MODES, NotchSpec
 from mancal.model.systems import load_system
 from mancal.plot.unbalance import plot_runup
 
@@ -21,7 +22,8 @@ __all__ = ["UNBALANCE_FLAGS", "add_unbalance_arguments", "run_unbalance"]
 
 #: Flags of ``analyze unbalance`` only (refused with the other analyses).
 UNBALANCE_FLAGS = {"grade": "--grade", "speed": "--speed", "clearance": "--clearance", "couple": "--couple",
-                   "current_limit": "--current-limit", "speed_points": "--speed-points"}
+                   "current_limit": "--current-limit", "speed_points": "--speed-points", "notch": "--notch",
+                   "notch_gain": "--notch-gain", "notch_speed": "--notch-speed"}
 
 
 def add_unbalance_arguments(parser: argparse.ArgumentParser) -> None:
@@ -36,6 +38,13 @@ def add_unbalance_arguments(parser: argparse.ArgumentParser) -> None:
     g.add_argument("--clearance", metavar="M", help="touchdown clearance C_min (m) of the ISO 14839-2 zones "
                                                    "(default the magnetic air gap)")
     g.add_argument("--current-limit", metavar="A", help="largest control current |u| (A; default the bias current)")
+    g.add_argument("--notch", metavar="MODE", help="add a generalized notch at the rotor speed to --controller: "
+                                                  "force (no synchronous current) or displacement (no synchronous "
+                                                  "sensor signal); scheduled with the speed unless --notch-speed")
+    g.add_argument("--notch-gain", metavar="EPS", help="notch gain eps (1/s): its poles at j Omega - eps/2 "
+                                                      "(default 0.1 Omega at each speed)")
+    g.add_argument("--notch-speed", metavar="RPM", help="a fixed notch at this speed (rpm) instead of one scheduled "
+                                                       "with the speed")
 
 
 def _number(text, flag: str, *, integer: bool = False) -> float:
@@ -46,6 +55,36 @@ def _number(text, flag: str, *, integer: bool = False) -> float:
     if not math.isfinite(value) or value <= 0:
         raise ArgumentError(f"{flag} must be positive, got {text!r}")
     return value
+
+
+def _notch_spec(args) -> NotchSpec | None:
+    """``--notch``, ``--notch-gain``, ``--notch-speed`` checked (the notch needs ``--controller``)."""
+    extra = [flag for key, flag in (("notch_gain", "--notch-gain"), ("notch_speed", "--notch-speed"))
+             if getattr(args, key, None) is not None]
+    if args.notch is None:
+        if extra:
+            raise ArgumentError(f"{extra[0]} applies with --notch force|displacement")
+        return None
+    if args.notch not in NOTCH_MODES:
+        raise ArgumentError(f"--notch must be one of {', '.join(NOTCH_MODES)}, got {args.notch!r}")
+    if not args.controller:
+        raise ArgumentError("--notch is added to an output-feedback controller: give --controller FILE "
+                            "(not --law/--gain, a state feedback)")
+    gain = None if args.notch_gain is None else _number(args.notch_gain, "--notch-gain")
+    speed = None if args.notch_speed is None else _number(args.notch_speed, "--notch-speed") * math.pi / 30
+    return NotchSpec(args.notch, gain, speed)
+
+
+def _print_notch(res, base) -> None:
+    """The notch's line: its margin and the synchronous current and displacement with and without."""
+    n = res.notch
+    where = "scheduled with the speed" if n["speed_rad_s"] is None else f"at {n['speed_rad_s'] * 30 / math.pi:.5g} rpm"
+    unit = "" if n["sampled"] else " 1/s"
+    margin = "1 - max|z|" if n["sampled"] else "-max Re(s)"
+    print(f"  {n['mode']} notch {where}: worst closed-loop margin ({margin}) {n['worst_margin']:.4g}{unit} at "
+          f"{n['worst_margin_speed_rad_s'] * 30 / math.pi:.5g} rpm (gain {n['gain_at_worst_1_s']:.4g} 1/s)")
+    print(f"  without the notch: largest orbit radius {1e6 * base.peak_displacement:.4g} um, largest current "
+          f"{base.peak_current:.4g} A; with it {1e6 * res.peak_displacement:.4g} um, {res.peak_current:.4g} A")
 
 
 def run_unbalance(args) -> int:
@@ -62,6 +101,7 @@ def run_unbalance(args) -> int:
     clearance = None if args.clearance is None else _number(args.clearance, "--clearance")
     limit = None if args.current_limit is None else _number(args.current_limit, "--current-limit")
     lo_hi = None if args.speed is None else parse_speed_range(args.speed)
+    notch = _notch_spec(args)
     out = figure_output(args.out, flag=flag_spelling(args, "out", "--figure"))
     system = load_system(args.system)
     w0 = service_speed(system)
@@ -73,16 +113,20 @@ def run_unbalance(args) -> int:
     else:
         F, source = resolve_gain(args, system)
         kw = {"gain": F}
-    res = synchronous_response(system, imb, np.linspace(lo, hi, points), clearance=clearance, current_limit=limit,
-                               **kw)
+    speeds = np.linspace(lo, hi, points)
+    res = synchronous_response(system, imb, speeds, clearance=clearance, current_limit=limit, notch=notch, **kw)
+    base = None if notch is None else synchronous_response(system, imb, speeds, clearance=clearance,
+                                                           current_limit=limit, **kw)
     files = []
     if out is not None:
         files = plot_runup(res, out, title=f"{system.name}: {source}; G {grade:g} "
-                                            f"({'couple' if args.couple else 'static'})")
+                                            f"({'couple' if args.couple else 'static'})", baseline=base)
     doc = {"system": system.name, "gain_source": source, "grade_mm_s": grade, "service_speed_rad_s": w0,
            "unbalance": {"planes_m": list(imb.planes), "amounts_kg_m": list(imb.amounts),
                          "phases_rad": list(imb.phases)},
            **res.to_dict(curves=bool(args.json)), "files": [str(f) for f in files]}
+    if base is not None:
+        doc["without_notch"] = base.to_dict(curves=bool(args.json))
     if args.json:
         print_json(doc)
         return 0
@@ -102,6 +146,8 @@ def run_unbalance(args) -> int:
           f"{'within' if res.within_current_limit else 'EXCEEDED'}")
     if res.force is not None:
         print(f"  largest bearing force (linearised) {float(np.max(np.abs(res.force))):.4g} N")
+    if base is not None and res.notch is not None:
+        _print_notch(res, base)
     for f in files:
         print(f"wrote {f}")
     return 0
