@@ -193,16 +193,21 @@ def simulate(system, F, x0, t_end: float, *, model: str = "lti", t_eval=None, ri
     limits = _resolve_limits(system, limits)
     t_eval = _output_times(system, t_eval, t_end)
     stops = terminal_kinds(terminal)
-    found = []
-    if limits is not None:
-        if limits.sensor_to_bearing.shape[0] > system.n // 2:
-            raise ArgumentError("limits.sensor_to_bearing is larger than the number of displacements")
-        # Initial violations have no crossing to locate: report them (and stop if terminal).
-        found = initial_events(limits, F, x0)
-        if any(e.kind in stops for e in found):
-            return _stopped_at_start(F, x0, model, method, found)
+    found = _initial_violations(system, limits, F, x0)
+    if any(e.kind in stops for e in found):
+        return _stopped_at_start(F, x0, model, method, found)
     args = (system, F, x0, t_end, model, t_eval, ripple, limits, stops, rtol, atol, forcing)
     return _exact(*args, found) if method == "exact" else _reference(*args, found, max_step, method)
+
+
+def _initial_violations(system, limits: Limits | None, F: np.ndarray, x0: np.ndarray) -> list[Event]:
+    """The limits violated at ``x0`` (none without limits): they have no crossing to locate, so
+    they are reported as they are (and stop the run if terminal)."""
+    if limits is None:
+        return []
+    if limits.sensor_to_bearing.shape[0] > system.n // 2:
+        raise ArgumentError("limits.sensor_to_bearing is larger than the number of displacements")
+    return list(initial_events(limits, F, x0))
 
 
 def _resolve_limits(system, limits: Limits | None | str) -> Limits | None:
