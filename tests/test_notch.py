@@ -17,6 +17,7 @@ import pytest
 import mancal
 from mancal.analysis.unbalance import grade_unbalance, service_speed, synchronous_response
 from mancal.cli.main import main
+from mancal.embedded.files import export_c
 from mancal.errors import ArgumentError, NumericalError
 from mancal.loop.augment import pd2p
 from mancal.loop.controller import controller_from_parametrization, load_controller
@@ -196,6 +197,8 @@ def test_notched_controller_file_is_one_controller(proto, sampled_ctl, tmp_path)
     ctl = notch_controller(proto, sampled_ctl, 300.0, mode="force", gain=60.0).controller
     again = load_controller(ctl.write(tmp_path / "notched.json"))      # check_realizations on reading
     assert again.nk == sampled_ctl.nk + 2 * sampled_ctl.q
+    exported = export_c(tmp_path / "notched.json", tmp_path / "c")       # the C export takes it as it is
+    assert sorted(f.suffix for f in exported.files) == [".c", ".h"]
     assert np.array_equal(again.discrete.A, ctl.discrete.A)
     # the displacement notch's poles are exactly at z0 (the force notch's own loop moves them)
     disp = notch_controller(proto, sampled_ctl, 300.0, mode="displacement", gain=60.0).controller
