@@ -22,7 +22,7 @@ from mancal.errors import ArgumentError, NumericalError
 from mancal.loop.augment import pd2p
 from mancal.loop.controller import controller_from_parametrization, load_controller
 from mancal.loop.elements import LoopSpec
-from mancal.loop.notch import NotchSpec, notch_controller, notch_stability
+from mancal.loop.notch import NotchSpec, notch_controller, notch_matrix, notch_stability
 from mancal.loop.plant import realistic_plant
 from mancal.model.unbalance import SynchronousForcing, unbalance_forcing
 from mancal.simulation.closed_loop import ripple_period
@@ -358,3 +358,20 @@ def test_command_notch_needs_a_controller(capsys):
     rc = main(["analyze", "unbalance", "--law", "pd2p", "--grade", "6.3", "--notch", "force"])
     err = capsys.readouterr().err.strip()
     assert rc == 2 and "--notch is added to an output-feedback controller" in err
+
+
+def test_pair_coupling_inverts_each_planes_block_only(proto, sampled_ctl):
+    full = notch_matrix(proto, sampled_ctl, 300.0, "force", "full")
+    pair = notch_matrix(proto, sampled_ctl, 300.0, "force", "pair")
+    q = sampled_ctl.q
+    mask = np.zeros((q, q), bool)
+    for k in range(q // 2):
+        mask[np.ix_([k, k + q // 2], [k, k + q // 2])] = True
+    assert np.all(pair[~mask] == 0) and np.max(np.abs(full[~mask])) > 0.1 * np.max(np.abs(full))
+    # full T = -z0 H^-1: so H = -z0 full^-1, and each pair's block of pair T inverts H's block
+    H = -np.exp(300j * 1e-4) * np.linalg.inv(full)
+    for k in range(q // 2):
+        idx = [k, k + q // 2]
+        block = -np.exp(300j * 1e-4) * np.linalg.inv(H[np.ix_(idx, idx)])
+        assert np.allclose(pair[np.ix_(idx, idx)], block, rtol=1e-9, atol=0)
+    assert notch_stability(proto, sampled_ctl, [300.0], gain=30.0, coupling="pair").stabilizing
