@@ -17,6 +17,7 @@ import pytest
 import mancal
 from mancal.analysis.unbalance import grade_unbalance, service_speed, synchronous_response
 from mancal.cli.main import main
+from mancal.derive.package import package_files
 from mancal.embedded.files import export_c
 from mancal.errors import ArgumentError, NumericalError
 from mancal.loop.augment import pd2p
@@ -112,6 +113,35 @@ def test_too_large_a_gain_is_refused_not_returned(proto, sampled_ctl):
         notch_controller(proto, sampled_ctl, 300.0, mode="force", gain=2000.0)
     st = notch_stability(proto, sampled_ctl, [300.0], mode="force", gain=2000.0)
     assert not st.stabilizing and st.worst_margin < 0
+
+
+@pytest.fixture(scope="module")
+def rotor(tmp_path_factory):
+    """The 8-pole machine's package (its gyroscopic terms follow ``rotor.spin``) and a stabilizing PD2p."""
+    folder = tmp_path_factory.mktemp("pkg") / "eight_pole_rotor"
+    folder.mkdir()
+    for name, text in package_files("eight_pole_rotor").items():
+        (folder / name).write_text(text)
+    system = mancal.load_system(folder)
+    return system, controller_from_parametrization(pd2p(4, 4, tau=1e-4), [-5000.0, -10.0], system=str(folder))
+
+
+def test_notch_on_a_spinning_rotor_follows_the_gyroscopics(rotor):
+    system, ctl = rotor
+    speeds = np.array([120.0, 380.0])
+    st = notch_stability(system, ctl, speeds, mode="force", gain=20.0)
+    for om, margin in zip(speeds, st.margins):
+        at = system.with_parameters(**{"rotor.spin": float(om)})
+        notched = notch_controller(at, ctl, om, mode="force", gain=20.0).controller
+        _, P = _plant_ss(at, notched)
+        Pd = control.c2d(control.ss(P.A, P.B, P.C[: ctl.q], 0), ctl.discrete.Ts, "zoh")
+        rho = float(np.max(np.abs(control.feedback(Pd, notched.to_statespace(True, with_delay=True), sign=1).poles())))
+        assert abs((1.0 - rho) - margin) < 1e-8          # as the stability test above
+    imb = grade_unbalance(system, 2.5)
+    base = synchronous_response(system, imb, speeds, controller=ctl)
+    res = synchronous_response(system, imb, speeds, controller=ctl, notch=NotchSpec("force", 20.0))
+    assert res.speed_dependent
+    assert np.all(np.max(np.abs(res.current), axis=1) < 1e-6 * np.max(np.abs(base.current), axis=1))
 
 
 # --------------------------------------------------------------------------- synchronous rejection
