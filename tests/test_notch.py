@@ -405,3 +405,13 @@ def test_pair_coupling_inverts_each_planes_block_only(proto, sampled_ctl):
         block = -np.exp(300j * 1e-4) * np.linalg.inv(H[np.ix_(idx, idx)])
         assert np.allclose(pair[np.ix_(idx, idx)], block, rtol=1e-9, atol=0)
     assert notch_stability(proto, sampled_ctl, [300.0], gain=30.0, coupling="pair").stabilizing
+
+
+def test_notched_controller_reports_its_own_loop_not_the_base_design(proto, sampled_ctl):
+    base = sampled_ctl.with_results(cost=1.5, closed_loop_eigenvalues=[[0.5, 0.0]], initial_controller_state="zero")
+    d = notch_controller(proto, base, 300.0, mode="force", gain=60.0)
+    res = d.controller.results
+    assert res["cost"] is None and res["base_design"]["cost"] == 1.5
+    assert res["initial_controller_state"] == "zero" and res["stabilizing"] is True
+    ev = np.array([complex(a, b) for a, b in res["closed_loop_eigenvalues"]])
+    assert ev.size == d.eigenvalues.size and 1.0 - np.max(np.abs(ev)) == pytest.approx(d.margin)

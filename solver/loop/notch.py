@@ -64,7 +64,7 @@ import numpy as np
 from scipy.linalg import expm, logm
 
 from mancal.errors import ArgumentError, NumericalError
-from mancal.loop.controller import Controller, DiscreteController, check_realizations
+from mancal.loop.controller import RESULT_KEYS, Controller, DiscreteController, check_realizations
 from mancal.loop.controller_loop import controller_loop
 from mancal.loop.sensitivity import sensor_sensitivity
 
@@ -287,7 +287,8 @@ def notch_matrix(system: Any, controller: Controller, speed: float, mode: str = 
     return T if cl.Ts is None else np.exp(1j * om * cl.Ts) * T
 
 
-def notch_blocks(speed: float, gain: float, T: Any, Ts: float | None = None) -> tuple[np.ndarray, ...]:
+def notch_blocks(speed: float, gain: float, T: Any,
+                 Ts: float | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The notch ``xi' = A_n xi + B_n e``, ``w = C_n xi`` (or its sampled form), ``2 q`` states.
 
     Parameters
@@ -328,7 +329,8 @@ def notch_blocks(speed: float, gain: float, T: Any, Ts: float | None = None) -> 
     return An, Bn, eps * np.hstack([T.real, T.imag])
 
 
-def _compose(A, B, C, D, An, Bn, Cn, mode):
+def _compose(A: np.ndarray, B: np.ndarray, C: np.ndarray, D: np.ndarray, An: np.ndarray, Bn: np.ndarray,
+             Cn: np.ndarray, mode: str) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """``u = K (y + w)``, ``w = C_n xi``, ``xi`` driven by ``y + w`` (force) or ``y`` (displacement)."""
     nk, q2 = A.shape[0], An.shape[0]
     Ac = np.zeros((nk + q2, nk + q2))
@@ -371,7 +373,9 @@ def compose_notch(controller: Controller, speed: float, gain: float, T: Any, mod
     -------
     Controller
         States ``[z; xi]`` (``nk + 2 q``); a sampled controller gets the sampled notch and, as its
-        continuous realization, the one whose zero-order hold the composed discrete one is.
+        continuous realization, the one whose zero-order hold the composed discrete one is. Its
+        ``results`` hold the notch (``notch``) and the original's results (``base_design``); the
+        design-result keys are ``None`` (:func:`notch_controller` sets the loop's eigenvalues).
 
     Raises
     ------
@@ -393,8 +397,14 @@ def compose_notch(controller: Controller, speed: float, gain: float, T: Any, mod
     if T.shape != (controller.q, controller.q):
         raise ArgumentError(f"notch T must have shape {(controller.q, controller.q)}, got {T.shape}")
     params = {**controller.parameters, "notch_speed": float(speed), "notch_gain": float(gain)}
-    results = {**controller.results, "notch": {"mode": mode, "speed_rad_s": float(speed), "gain_1_s": float(gain),
-                                               "T_real": T.real.tolist(), "T_imag": T.imag.tolist()}}
+    # the design results describe the controller without the notch: they move under base_design,
+    # and the file's result keys are unknown until the loop with the notch is checked
+    results: dict[str, Any] = {key: None for key in RESULT_KEYS}
+    if "initial_controller_state" in controller.results:
+        results["initial_controller_state"] = controller.results["initial_controller_state"]
+    results["base_design"] = dict(controller.results)
+    results["notch"] = {"mode": mode, "speed_rad_s": float(speed), "gain_1_s": float(gain),
+                        "T_real": T.real.tolist(), "T_imag": T.imag.tolist()}
     dc = controller.discrete
     if dc is None:
         Ac, Bc, Cc, Dc = _compose(controller.A, controller.B, controller.C, controller.D,
@@ -462,6 +472,8 @@ def notch_controller(system: Any, controller: Controller, speed: float, *, mode:
     if margin <= 0:
         raise NumericalError(f"the {mode} notch at {om:.6g} rad/s with gain {eps:.6g} 1/s destabilizes the loop "
                              f"(margin {margin:.3g}): lower the notch gain")
+    ctl = ctl.with_results(stabilizing=True,
+                           closed_loop_eigenvalues=[[float(z.real), float(z.imag)] for z in cl.eigenvalues])
     return NotchDesign(om, mode, eps, T, cl.Ts, ctl, pole, cl.eigenvalues, margin)
 
 
