@@ -6,7 +6,9 @@ on ``x``, ``y``, ``U = m_k e`` the unbalance (kg m). As a phasor (``x(t) = Re(X 
 that is ``U Omega^2 e^{j phi} [1, -j]``: a forward-whirling force. The force enters the state by
 the disturbance input ``B_d(l)`` of its axial plane ``l`` (the machine package's generated
 ``disturbance_input(p, l)``, by the same virtual work as the bearing forces; for the shipped
-prototype the same rigid-body kinematics evaluated here: see :func:`disturbance_input`).
+prototype the same rigid-body kinematics: see :func:`mancal.model.unbalance.disturbance_input`;
+:mod:`mancal.model.unbalance` is the home of the unbalance and its forcing, which the time
+simulations take too).
 
 Sensor runout (the target's eccentricity, a surface or electrical defect) adds a synchronous
 signal ``r`` to what a sensor reads, not to where the rotor is: with state feedback the
@@ -19,7 +21,12 @@ The steady state at each speed is a frequency response of the closed loop at ``s
 - a sampled controller: the exact discretization of a sinusoidal input over one sample,
   ``Gamma(Omega) = int_0^Ts e^{A (Ts - tau)} E e^{j Omega tau} dtau`` (the top-right block of
   ``expm([[A, E], [0, j Omega I]] Ts)``), and the discrete closed loop at ``z = e^{j Omega Ts}``:
-  ``X_k = (z I - Phi_cl)^-1 Gamma w`` at the sampling instants.
+  ``X_k = (z I - Phi_cl)^-1 Gamma w`` at the sampling instants;
+- a controller with a generalized notch (``notch=``, :mod:`mancal.loop.notch`): the loop of
+  the composed controller, tuned at one speed or at each speed of the range (scheduled). In
+  force mode the synchronous current vanishes at the notch speed, in displacement mode the
+  synchronous sensor signal (at the sampling instants of a sampled loop; the displacement keeps
+  what the held command puts between them).
 
 The gyroscopic terms follow the speed where the system has a spin parameter (``rotor.spin`` of a
 machine package: ``A`` is affine in it); otherwise ``A`` stays at the system's own speed, and the
