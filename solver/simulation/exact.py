@@ -239,7 +239,7 @@ def _ltp(system, F: np.ndarray, X0: np.ndarray, t: np.ndarray, ripple: float,
         A_F = system.A + np.asarray(system.plant.B_t(0.0)) @ F
         if forcing is None:
             return lti_propagation(A_F, X0, t)
-        return _strip(lti_propagation(_with_exosystem(A_F, forcing), _exo_start(X0, forcing), t), system.n)
+        return _strip(lti_propagation(_with_exosystem(A_F, forcing), _exo_start(X0, forcing, float(t[0])), t), system.n)
     g = closed_loop_rhs(system, F, "ltp", ripple)
     if forcing is None:
         return _floquet(g, system.n, T, X0, t)
@@ -254,7 +254,7 @@ def _ltp(system, F: np.ndarray, X0: np.ndarray, t: np.ndarray, ripple: float,
         y = np.asarray(y)
         return np.concatenate([g(s, y[..., :n]) + y[..., n:] @ G.T, y[..., n:] @ W.T], axis=-1)
 
-    return _strip(_floquet(g_aug, n + 2, T, _exo_start(X0, forcing, scale=sw), t), n)
+    return _strip(_floquet(g_aug, n + 2, T, _exo_start(X0, forcing, float(t[0]), scale=sw), t), n)
 
 
 def _floquet(g, n: int, T: float, X0: np.ndarray, t: np.ndarray) -> Propagation:
@@ -400,8 +400,8 @@ def propagate(system, F: np.ndarray, X0: np.ndarray, t: np.ndarray, *, model: st
     if model == "lti":
         if forcing is None:
             return lti_propagation(system.A + system.B @ F, X0, t)
-        return _strip(lti_propagation(_with_exosystem(system.A + system.B @ F, forcing), _exo_start(X0, forcing), t),
-                      system.n)
+        A_aug = _with_exosystem(system.A + system.B @ F, forcing)
+        return _strip(lti_propagation(A_aug, _exo_start(X0, forcing, float(t[0])), t), system.n)
     if model == "ltp":
         return _ltp(system, F, X0, t, ripple, forcing)
     if atol is None:
@@ -422,9 +422,9 @@ def _with_exosystem(A_F: np.ndarray, forcing: SynchronousForcing) -> np.ndarray:
     return M
 
 
-def _exo_start(X0: np.ndarray, forcing: SynchronousForcing, scale: float = 1.0) -> np.ndarray:
-    """``[x0, scale w(0)]`` per row of ``X0`` (batch, n + 2)."""
-    return np.hstack([X0, np.tile(scale * forcing.exo_state(0.0), (X0.shape[0], 1))])
+def _exo_start(X0: np.ndarray, forcing: SynchronousForcing, t0: float, scale: float = 1.0) -> np.ndarray:
+    """``[x0, scale w(t0)]`` per row of ``X0`` (batch, n + 2): the forcing's phase at the grid's start."""
+    return np.hstack([X0, np.tile(scale * forcing.exo_state(t0), (X0.shape[0], 1))])
 
 
 def _strip(run: Propagation, n: int) -> Propagation:
