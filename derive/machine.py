@@ -17,6 +17,10 @@ package (the contract of :mod:`mancal.model.package`, described in ``docs/refere
   scales by ``alpha^2 wave^2``, whose period mean is ``alpha^2 / 2``: the averaged model
   (``A``, ``B``) uses the means, ``B_t`` and ``rhs`` the instantaneous values;
 - the rotor (:mod:`mancal.derive.rigid_rotor`) in sensor coordinates, state ``[z_S; z_S']``;
+- the static loads: gravity ``m g d`` at the centre of gravity and each bearing's constant
+  ``load``, parameters of the package (``gravity.g``, ``gravity.direction_x``, ``<b>.load_y``,
+  ...) that enter ``rhs`` as forces on the rotor (:func:`load_forces`); ``A`` and ``B`` stay the
+  linearisation at the centre, the loaded one is :mod:`mancal.model.operating_point`'s;
 - the disturbance input ``B_d(l)``: how a radial force ``(f_x, f_y)`` acting on the rotor at axial
   position ``l`` (an unbalance plane) enters the state, by the same virtual work ``T(l)' f`` as the
   bearing forces (:func:`disturbance_spec`).
@@ -41,7 +45,7 @@ from .magnetizing import magnetizing_circuit
 from .rigid_rotor import RigidBody, axis_map, point_mass, rigid_body, sensor_map
 from .symbols import P
 
-__all__ = ["Parameter", "BearingModel", "MachineModel", "derive_machine", "disturbance_spec", "t_sym"]
+__all__ = ["Parameter", "BearingModel", "MachineModel", "derive_machine", "disturbance_spec", "load_forces", "t_sym"]
 
 t_sym = sp.Symbol("t", real=True)
 
@@ -380,10 +384,37 @@ def _bearing_info(bm: BearingModel, exc: _Excitation, input_names: list[tuple[st
     }
 
 
+def load_forces(mc: Machine, params: ParameterVector, rs: _RotorSymbols) -> list[tuple[sp.Expr, sp.Matrix]]:
+    """The machine's static loads as ``(axial position, force (f_x, f_y))`` pairs, their
+    parameters appended to ``params`` (after every other, so that an unloaded machine's packed
+    vector is unchanged): gravity ``m g (d_x, d_y)`` at the centre of gravity
+    (``gravity.g`` m/s^2, ``gravity.direction_x``, ``gravity.direction_y``) and each bearing's
+    ``load`` (``<b>.load_x``, ``<b>.load_y``, N) at the bearing's plane.
+
+    Examples
+    --------
+    >>> from mancal.model.machine import load_machine
+    >>> model = derive_machine(load_machine("eight_pole_horizontal"))
+    >>> [p.name for p in model.parameters if p.name.startswith("gravity.")]
+    ['gravity.g', 'gravity.direction_x', 'gravity.direction_y']
+    """
+    out: list[tuple[sp.Expr, sp.Matrix]] = []
+    if mc.gravity is not None:
+        g = params.add("gravity.g", mc.gravity.g, "m/s^2", nonnegative=True)
+        d = [params.add(f"gravity.direction_{a}", v, "1", real=True) for a, v in zip("xy", mc.gravity.direction)]
+        out.append((sp.Integer(0), sp.Matrix([rs.mass * g * d[0], rs.mass * g * d[1]])))
+    for b in mc.bearings:
+        if b.load is not None:
+            f = [params.add(f"{b.name}.load_{a}", v, "N", real=True) for a, v in zip("xy", b.load)]
+            out.append((rs.heights.get(b.name, sp.Integer(0)), sp.Matrix(f)))
+    return out
+
+
 def _rhs_specs(bearings: list[BearingModel], frame: _Frame, exc: _Excitation, p_in: cg.Input,
-               t_in: cg.Input) -> list[cg.FunctionSpec]:
+               t_in: cg.Input, loads: list[tuple[sp.Expr, sp.Matrix]] = ()) -> list[cg.FunctionSpec]:  # type: ignore[assignment]
     """``rhs`` and ``rhs_jacobian``: bearing displacements and velocities from the sensor state,
-    then each bearing's force (a call of its generated function) at its coil currents."""
+    then each bearing's force (a call of its generated function) at its coil currents, and the
+    static ``loads`` (:func:`load_forces`), which leave the Jacobians as they are."""
     dof, nu, body, TDi, gainS = frame.dof, frame.nu, frame.body, frame.TDi, frame.gainS
     n = 2 * dof
     x_syms = tuple(sp.Symbol(f"x{k}", real=True) for k in range(n))
@@ -398,6 +429,8 @@ def _rhs_specs(bearings: list[BearingModel], frame: _Frame, exc: _Excitation, p_
     calls: list[cg.Call] = []
     jcalls: list[cg.Call] = []
     Q = -body.S * zs - (body.G + body.C) * vs
+    for height, force in loads:
+        Q += axis_map(height, dof).T * force
     Jq = -body.S
     Ju = sp.zeros(dof, nu)
     for bm in bearings:
@@ -494,6 +527,7 @@ def derive_machine(machine: Machine) -> MachineModel:
     single = mc.kind == "topology"
     input_names = [((f"{mc.bearings[k].name}." if not single else "") + u, "A") for k, u in order]
     frame = _rotor_frame(mc, rs, len(order))
+    loads = load_forces(mc, params, rs)
     p_sym = tuple(pp_.symbol for pp_ in params.items)
     p_in = cg.Input("p", p_sym, (len(p_sym),), "packed parameters in the order of ``PARAMETERS``")
     t_in = cg.Input("t", (t_sym,), (), "time (s)")
@@ -504,7 +538,7 @@ def derive_machine(machine: Machine) -> MachineModel:
     for bm in bearings:
         specs += _bearing_specs(bm, K_syms, G_syms, exc, p_in)
         bearing_info.append(_bearing_info(bm, exc, input_names))
-    specs += _rhs_specs(bearings, frame, exc, p_in, t_in)
+    specs += _rhs_specs(bearings, frame, exc, p_in, t_in, loads)
     specs.append(disturbance_spec(frame, p_in))
     names = [sp_.name for sp_ in specs]
     clash = sorted({n for n in names if names.count(n) > 1})

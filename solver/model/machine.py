@@ -26,6 +26,8 @@ A TOML document with ``kind = "machine"``::
     position = -0.12                     # m, axial position from the centre of gravity
     topology = "eight_pole"              # shipped name, path relative to this file, a name
                                          # of [topologies.NAME] below, or an inline table
+    load = [0.0, -40.0]                  # optional: N, a constant external force (f_x, f_y) on
+                                         # the rotor at the bearing's plane
     # phases = [{ topology = "...", waveform = "sin" }, ...]   # instead of topology: several
                                          # separately solved networks whose forces add
 
@@ -38,6 +40,10 @@ A TOML document with ``kind = "machine"``::
     position = -0.2                      # m
     stiffness = 1.0e3                    # N/m
     damping = 3.0                        # N s/m
+
+    [gravity]                            # optional: the rotor's weight at its centre of gravity
+    g = 9.80665                          # m/s^2 (the default)
+    direction = [0, -1]                  # (x, y) radial direction of gravity, normalised
 
     [excitation]                         # optional; kind = "dc" (the default) or:
     kind = "magnetizing"                 # the thesis's AC supply (SPEC 2.1)
@@ -53,7 +59,10 @@ A TOML document with ``kind = "machine"``::
 With ``kind = "magnetizing"`` every coil's magnetizing current is
 ``alpha (bias + C u) wave(w t + beta)``, ``alpha = |H(j w)|``, ``beta = arg H(j w)`` of the
 magnetizing circuit, ``wave`` the phase's waveform (``sin``, the default, or ``cos``: phases in
-quadrature). A bearing topology file (``kind = "topology"``) is also accepted: a single bearing
+quadrature). Gravity and the bearings' ``load`` become parameters of the derived package
+(``gravity.g``, ``gravity.direction_x``, ``gravity.direction_y``, ``<bearing>.load_x``,
+``<bearing>.load_y``), so that they can be varied like any other; the loaded operating point is
+:mod:`mancal.model.operating_point`. A bearing topology file (``kind = "topology"``) is also accepted: a single bearing
 on a point mass (2 DOF), whose mass is the required key ``[rotor] mass`` of that file.
 
 Every error is a :class:`~mancal.errors.ParameterError` whose message starts with the file and
@@ -70,18 +79,19 @@ Examples
 from __future__ import annotations
 
 import hashlib
+import math
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Mapping
 
 from mancal.errors import ParameterError
-from mancal.model.tomlfile import (array, check_keys, choice, nonnegative, number, read_toml, required, resolve_file,
-                                   table)
+from mancal.model.tomlfile import (array, check_keys, choice, nonnegative, number, numbers, read_toml, required,
+                                   resolve_file, table)
 from mancal.model.tomlfile import identifier as _identifier, in_range, positive as _positive, string as _string
 from mancal.model.topology import TOPOLOGY_DIR, Topology, parse_topology, topology_path
 
 __all__ = [
-    "Phase", "BearingSpec", "SensorPlane", "Support", "Excitation", "Rotor", "Machine",
+    "Phase", "BearingSpec", "SensorPlane", "Support", "Excitation", "Rotor", "Gravity", "Machine",
     "load_machine", "parse_machine", "machine_path", "shipped_machines", "MACHINE_DIR", "WAVEFORMS",
 ]
 
@@ -91,9 +101,12 @@ MACHINE_DIR = Path(__file__).parent / "data" / "machines"
 WAVEFORMS = ("sin", "cos")
 
 _TOP_KEYS = {"kind", "name", "description", "rotor", "bearings", "sensors", "supports",
-             "excitation", "topologies"}
+             "excitation", "topologies", "gravity"}
 _ROTOR_KEYS = {"mass", "I_xx", "I_yy", "I_zz", "spin"}
-_BEARING_KEYS = {"name", "position", "topology", "phases"}
+_BEARING_KEYS = {"name", "position", "topology", "phases", "load"}
+_GRAVITY_KEYS = {"g", "direction"}
+#: Standard gravity (m/s^2), the default of ``[gravity] g``.
+STANDARD_GRAVITY = 9.80665
 _PHASE_KEYS = {"name", "topology", "waveform"}
 _SENSOR_KEYS = {"name", "position"}
 _SUPPORT_KEYS = {"name", "position", "stiffness", "damping"}
@@ -116,6 +129,8 @@ class BearingSpec:
     name: str
     position: float
     phases: tuple[Phase, ...]
+    #: Constant external force (f_x, f_y) (N) on the rotor at the bearing's plane, or ``None``.
+    load: tuple[float, float] | None = None
 
     @property
     def inputs(self) -> tuple[str, ...]:
@@ -172,6 +187,15 @@ class Rotor:
 
 
 @dataclass(frozen=True)
+class Gravity:
+    """Gravity on the rotor's mass at its centre of gravity: ``g`` (m/s^2) along the unit
+    radial ``direction`` (x, y)."""
+
+    g: float = STANDARD_GRAVITY
+    direction: tuple[float, float] = (0.0, -1.0)
+
+
+@dataclass(frozen=True)
 class Machine:
     """A validated machine (SI units).
 
@@ -189,6 +213,8 @@ class Machine:
         Hex digest of the source file's bytes.
     includes : tuple of (str, str)
         ``(file name, sha256)`` of every topology file the machine references.
+    gravity : Gravity or None
+        The ``[gravity]`` table, ``None`` without one (the rotor's weight is not modelled).
     """
 
     name: str
@@ -202,6 +228,12 @@ class Machine:
     excitation: Excitation
     sha256: str
     includes: tuple[tuple[str, str], ...] = ()
+    gravity: Gravity | None = None
+
+    @property
+    def loaded(self) -> bool:
+        """Whether the machine states gravity or a bearing load (its model has a loaded operating point)."""
+        return self.gravity is not None or any(b.load is not None for b in self.bearings)
 
     @property
     def dof(self) -> int:
@@ -343,7 +375,8 @@ def parse_machine(data: Mapping[str, Any], source: str = "<machine>", base: Path
                                  "support (names prefix the parameters)")
     return Machine(name=name, description=description, source=source, kind="machine", rotor=rotor,
                    bearings=bearings, sensors=sensors, supports=supports, excitation=excitation,
-                   sha256=sha256, includes=tuple(sorted(topologies.includes.items())))
+                   sha256=sha256, includes=tuple(sorted(topologies.includes.items())),
+                   gravity=_gravity(data, source))
 
 
 class _TopologyResolver:
@@ -410,7 +443,8 @@ def _bearings(raw: Any, rotor: Rotor, excitation: Excitation, topology: _Topolog
         if excitation.kind == "dc" and any(p.waveform != "sin" for p in phases):
             raise ParameterError(f"{source}: {where}.phases: a waveform needs excitation.kind = "
                                  "\"magnetizing\" (DC coils carry their currents as given)")
-        bearings.append(BearingSpec(bname, position, phases))
+        load = _force(entry["load"], f"{where}.load", source) if "load" in entry else None
+        bearings.append(BearingSpec(bname, position, phases, load))
     return tuple(bearings)
 
 
@@ -529,6 +563,30 @@ def _excitation(value: Any, source: str) -> Excitation:
     if vals["slip"] >= 1:
         raise ParameterError(f"{source}: excitation.slip must be below 1, got {vals['slip']!r}")
     return Excitation(kind="magnetizing", **vals)
+
+
+def _force(value: Any, key: str, source: str) -> tuple[float, float]:
+    """A constant radial force ``[f_x, f_y]`` (N)."""
+    fx, fy = numbers(value, key, source, 2)
+    return (fx, fy)
+
+
+def _gravity(data: Mapping[str, Any], source: str) -> Gravity | None:
+    """The optional ``[gravity]`` table: ``g`` (m/s^2, default standard gravity) along ``direction``."""
+    if "gravity" not in data:
+        return None
+    grav = table(data, "gravity", source)
+    check_keys(grav, _GRAVITY_KEYS, "gravity.", source)
+    g = in_range(nonnegative(grav.get("g", STANDARD_GRAVITY), "gravity.g", source), "gravity.g", source)
+    dx, dy = numbers(required(grav, "direction", "gravity.", source), "gravity.direction", source, 2)
+    norm = math.hypot(dx, dy)
+    if not norm > 0 or not math.isfinite(norm):
+        raise ParameterError(f"{source}: gravity.direction must be a non-zero (x, y) vector, got {[dx, dy]!r}")
+    if abs(norm - 1.0) > 1e-6:
+        # A direction, not a magnitude: g carries the size; a vector far from unit length is a slip.
+        raise ParameterError(f"{source}: gravity.direction must be a unit vector (its length is {norm:.6g}); "
+                             "give the size in gravity.g")
+    return Gravity(g=g, direction=(dx / norm, dy / norm))
 
 
 def _sensor(entry: Any, where: str, source: str) -> SensorPlane:
