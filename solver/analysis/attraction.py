@@ -37,6 +37,7 @@ displacement — the difference is what the force nonlinearity costs.
 """
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass, field
 from typing import Callable, Sequence
@@ -466,11 +467,15 @@ def _bisect(trial: _Trial, iterations: int,
     """Recovering radius, failing radius and reason per direction (``iterations`` halvings)."""
     limits, D = trial.limits, trial.X.shape[0]
     # Radius at which the initial state itself violates a limit (upper bracket).
-    c_unit = limits.gap - contact_margin(limits, trial.X)       # displacement per unit radius
-    u_unit = np.abs(trial.X @ trial.F.T)
-    with np.errstate(divide="ignore"):
+    # Displacement per unit radius (from the operating point); the loaded operating input
+    # shifts each input's room to the limit: bias - u_op towards +, bias + u_op towards -.
+    c_unit = limits.gap - contact_margin(dataclasses.replace(limits, state_offset=None), trial.X)
+    u_signed = trial.X @ trial.F.T
+    u_op = np.zeros(u_signed.shape[-1]) if limits.input_offset is None else limits.input_offset
+    with np.errstate(divide="ignore", invalid="ignore"):
         r_c = limits.gap / np.max(c_unit, axis=-1)
-        r_u = np.where(np.max(u_unit, axis=-1) > 0, limits.bias_current / np.max(u_unit, axis=-1), np.inf)
+        room = limits.bias_current - np.sign(u_signed) * u_op
+        r_u = np.min(np.where(u_signed != 0, room / np.abs(u_signed), np.inf), axis=-1)
     upper = np.minimum(r_c, r_u)
     initial_reason = np.where(r_c <= r_u, "initial contact", "initial current")
     # Just below the initial violation: if that recovers, the geometry/current is the limit.
@@ -502,8 +507,9 @@ def _linear_radius(trial: _Trial, lin_rhs) -> np.ndarray:
                                             Limits(1.0, 1.0, limits.sensor_to_bearing, limits.contact),
                                             trial.F, trial.scale, record_peaks=True)
     with np.errstate(divide="ignore"):
-        lin = np.minimum(limits.gap / (np.max(pk_c, axis=-1) / 1e-6),
-                         limits.bias_current / (np.max(pk_u, axis=-1) / 1e-6))
+        # The operating input uses part of the current room (an estimate where it is not zero).
+        room = limits.bias_current - (0.0 if limits.input_offset is None else np.max(np.abs(limits.input_offset)))
+        lin = np.minimum(limits.gap / (np.max(pk_c, axis=-1) / 1e-6), room / (np.max(pk_u, axis=-1) / 1e-6))
     final = np.sqrt(np.sum((X * trial.scale) ** 2, axis=-1)) / 1e-6
     return np.where(final <= trial.recovery, lin, 0.0)
 

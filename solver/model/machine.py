@@ -247,7 +247,7 @@ def shipped_machines() -> list[str]:
     Examples
     --------
     >>> shipped_machines()
-    ['eight_pole_rotor', 'thesis']
+    ['eight_pole_horizontal', 'eight_pole_rotor', 'thesis']
     """
     return sorted(p.stem for p in MACHINE_DIR.glob("*.toml"))
 

@@ -29,6 +29,12 @@ which kind of plant it has. The calls:
 ``sensor_to_bearing``, ``gap``, ``bias_current``
     ``z_B = T z_S`` (p, p) and the contact and current limits (m, A); ``None`` for a matrix
     system, which has no bearings.
+``operating_state``, ``operating_input`` (optional)
+    A plant linearised at a loaded operating point
+    (:class:`mancal.model.loaded_plant.LoadedPlant`) works in deviations ``dx``, ``du`` from
+    ``x_op`` (n,), ``u_op`` (m,): the contact check applies to ``x_op + dx``, the current limit
+    to ``u_op + du``. Other plants have none (zero offsets); :func:`operating_offsets` reads
+    them for any plant.
 ``omega``, ``period``, ``time_periodic``
     Electrical frequency (rad/s) and the period ``pi / omega`` (s) of ``B_t``; ``None``
     where there is no ripple.
@@ -60,7 +66,7 @@ import numpy as np
 
 from mancal.errors import ArgumentError
 
-__all__ = ["Plant", "MatrixPlant", "bind_casadi", "batch_call", "matrix_signals"]
+__all__ = ["Plant", "MatrixPlant", "bind_casadi", "batch_call", "matrix_signals", "operating_offsets"]
 
 
 @runtime_checkable
@@ -130,6 +136,35 @@ class Plant(Protocol):
     def state_space_batch(self, P: Any) -> tuple[np.ndarray, np.ndarray]: ...
 
     def evaluate_batch(self, name: str, P: Any, *args: Any) -> np.ndarray: ...
+
+
+def operating_offsets(plant: Any) -> tuple[np.ndarray, np.ndarray]:
+    """``(x_op, u_op)``: the operating point a plant's states and inputs are deviations from.
+
+    Zero for a plant linearised at the centre (every plant but a loaded package's
+    :class:`~mancal.model.loaded_plant.LoadedPlant`), whose states and inputs are absolute.
+
+    Parameters
+    ----------
+    plant : Plant
+
+    Returns
+    -------
+    x_op : ndarray, shape (n,)
+    u_op : ndarray, shape (m,)
+
+    Examples
+    --------
+    >>> import mancal
+    >>> x_op, u_op = operating_offsets(mancal.load_system("academic").plant)
+    >>> x_op.tolist(), u_op.tolist()
+    ([0.0, 0.0, 0.0, 0.0], [0.0, 0.0])
+    """
+    n, m = np.shape(plant.B)
+    x_op = getattr(plant, "operating_state", None)
+    u_op = getattr(plant, "operating_input", None)
+    return (np.zeros(n) if x_op is None else np.asarray(x_op, dtype=float),
+            np.zeros(m) if u_op is None else np.asarray(u_op, dtype=float))
 
 
 def bind_casadi(fn: Any, p: np.ndarray) -> Any:

@@ -8,6 +8,8 @@ import numpy as np
 
 from mancal.errors import ArgumentError
 from mancal.model.evaluate import ThesisPlant, state_space
+from mancal.model.loaded_plant import LoadedPlant
+from mancal.model.operating_point import is_loaded
 from mancal.model.package_loader import is_model_package, load_model_package
 from mancal.model.package_plant import PackageParameters, PackagePlant, parse_package_file
 from mancal.model.params import (MatrixSystemParameters, MotorBearingParameters, load_parameters, parse_parameters,
@@ -168,7 +170,9 @@ def plant_of(parameters: "MotorBearingParameters | MatrixSystemParameters | Pack
     ----------
     parameters : MotorBearingParameters, PackageParameters, MatrixSystemParameters or None
         Motor-bearing parameters give a :class:`~mancal.model.evaluate.ThesisPlant`, a model
-        package's a :class:`~mancal.model.package.PackagePlant`; anything else (matrices from
+        package's a :class:`~mancal.model.package.PackagePlant`, or, where its machine states
+        gravity or bearing loads, a :class:`~mancal.model.loaded_plant.LoadedPlant` at the
+        loaded operating point; anything else (matrices from
         a file, ROSS, or none) a :class:`~mancal.model.plant.MatrixPlant` of ``A``, ``B``.
     A : ndarray, shape (n, n)
     B : ndarray, shape (n, m)
@@ -186,7 +190,8 @@ def plant_of(parameters: "MotorBearingParameters | MatrixSystemParameters | Pack
     if isinstance(parameters, MotorBearingParameters):
         return ThesisPlant(parameters)
     if isinstance(parameters, PackageParameters):
-        return PackagePlant(parameters)
+        # A package with static loads is linearised where they are balanced, not at the centre.
+        return LoadedPlant(parameters) if is_loaded(parameters.package) else PackagePlant(parameters)
     return MatrixPlant(A, B, parameters)
 
 
@@ -204,7 +209,7 @@ def system_from_parameters(params: "MotorBearingParameters | MatrixSystemParamet
     if isinstance(params, MotorBearingParameters):
         A, B = state_space(params)
     elif isinstance(params, PackageParameters):
-        plant = PackagePlant(params)
+        plant = plant_of(params, np.zeros((0, 0)), np.zeros((0, 0)))
         A, B = np.array(plant.A), np.array(plant.B)
         n, m = params.package.n, params.package.m
         if A.shape != (n, n) or B.shape != (n, m):

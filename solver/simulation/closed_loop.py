@@ -25,6 +25,7 @@ from typing import Callable
 import numpy as np
 
 from mancal.errors import ArgumentError
+from mancal.model.plant import operating_offsets
 
 __all__ = [
     "MODELS",
@@ -95,12 +96,20 @@ class Limits:
         ``z_B = T z_S`` with ``z_B = [x_a, x_b, y_a, y_b]``.
     contact : str
         ``"radial"`` (default) or ``"axis"``; see the module docstring.
+    state_offset : ndarray, shape (n,), optional
+        ``x_op`` of a plant linearised at a loaded operating point: the contact check applies
+        to ``x_op + x`` (the gap is measured from the stator). ``None``: zero.
+    input_offset : ndarray, shape (m,), optional
+        ``u_op``: the current limit applies to ``u_op + u`` (the operating input shifts the
+        bias). ``None``: zero.
     """
 
     gap: float
     bias_current: float
     sensor_to_bearing: np.ndarray = field(repr=False)
     contact: str = "radial"
+    state_offset: np.ndarray | None = field(default=None, repr=False)
+    input_offset: np.ndarray | None = field(default=None, repr=False)
 
     def __post_init__(self):
         if not (math.isfinite(self.gap) and self.gap > 0):
@@ -275,8 +284,10 @@ def physical_limits(system, contact: str = "radial") -> Limits:
     (0.0004, 1.17, 'radial', (4, 4))
     """
     plant = require_plant(system, "physical limits")
+    x_op, u_op = operating_offsets(plant)
     return Limits(gap=float(plant.gap), bias_current=float(plant.bias_current),
-                  sensor_to_bearing=plant.sensor_to_bearing, contact=contact)
+                  sensor_to_bearing=plant.sensor_to_bearing, contact=contact,
+                  state_offset=x_op if np.any(x_op) else None, input_offset=u_op if np.any(u_op) else None)
 
 
 def bearing_displacements(limits: Limits, x) -> np.ndarray:
@@ -303,6 +314,8 @@ def bearing_displacements(limits: Limits, x) -> np.ndarray:
     """
     x = np.asarray(x, dtype=float)
     p = limits.sensor_to_bearing.shape[0]
+    if limits.state_offset is not None:
+        x = x + limits.state_offset
     return x[..., :p] @ limits.sensor_to_bearing.T
 
 
@@ -346,7 +359,8 @@ def current_margin(limits: Limits, u) -> np.ndarray:
         The gap ``h`` (m), the bias current ``I_0`` (A), the sensor-to-bearing map and the
         contact criterion.
     u : array_like, shape (..., m)
-        Commanded differential amplitudes (A).
+        Commanded differential amplitudes (A); deviations from ``limits.input_offset`` where
+        the plant is linearised at a loaded operating point.
 
     Returns
     -------
@@ -359,7 +373,8 @@ def current_margin(limits: Limits, u) -> np.ndarray:
     >>> current_margin(Limits(4e-4, 1.0, np.eye(4)), [0.5, -1.2, 0.0, 0.0]).round(6).tolist()
     [0.5, -0.2, 1.0, 1.0]
     """
-    return limits.bias_current - np.abs(np.asarray(u, dtype=float))
+    u = np.asarray(u, dtype=float)
+    return limits.bias_current - np.abs(u if limits.input_offset is None else u + limits.input_offset)
 
 
 def natural_frequency(A) -> float:
