@@ -1,4 +1,6 @@
-"""A model package's bearings at the centre and bias: their figures and load capacity.
+"""A model package's bearings at the centre and bias: their figures and load capacity; and at
+the loaded operating point (:mod:`mancal.model.operating_point`): currents, flux densities,
+remaining capacity, stiffness and current gain beside the centre's (:func:`loaded_figures`).
 
 See :mod:`mancal.model.package` for the package contract (``bearings[*].functions``).
 """
@@ -10,9 +12,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from mancal.errors import ArgumentError, ParameterError
+from mancal.model.operating_point import LOAD_DIRECTIONS, bearing_states, remaining_capacity
 from mancal.model.package_plant import PackagePlant
 
-__all__ = ["BearingReport", "bearing_figures", "load_capacity"]
+__all__ = ["BearingReport", "LoadedBearingReport", "bearing_figures", "loaded_figures", "load_capacity"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -244,4 +247,90 @@ def bearing_figures(system, directions: int = 72) -> list[BearingReport]:
             current_gain=fig("current_gain", p).reshape(2, -1), inductance=fig("inductance", p).reshape(
                 len(b.coils), len(b.coils)), flux_density=Bk, bias_force=fig("bias_force", p).reshape(2),
             load_capacity=cap, load_capacity_over=over_what, B_sat=b.B_sat))
+    return out
+
+
+@dataclass(frozen=True, eq=False)
+class LoadedBearingReport:
+    """A package bearing at the loaded operating point, SI units.
+
+    Attributes
+    ----------
+    name : str
+    inputs : tuple of str
+    u : ndarray
+        The bearing's operating inputs (A).
+    currents : ndarray
+        Coil currents there (A).
+    flux_density : ndarray
+        Pole flux densities there (T).
+    B_sat : float
+    force : ndarray, shape (2,)
+        The bearing's force on the rotor (N).
+    capacity : dict
+        Direction (``"+x"``, ``"-x"``, ``"+y"``, ``"-y"``) -> the largest extra force (N) there.
+    capacity_limit : dict
+        Direction -> what limits it, in words.
+    stiffness, stiffness_centre : ndarray, shape (2, 2)
+        ``df/dq`` (N/m) at the operating point and at the centre with bias.
+    current_gain, current_gain_centre : ndarray, shape (2, m_b)
+        ``df/du`` (N/A) likewise.
+    """
+
+    name: str
+    inputs: tuple[str, ...]
+    u: np.ndarray
+    currents: np.ndarray
+    flux_density: np.ndarray
+    B_sat: float
+    force: np.ndarray
+    capacity: dict
+    capacity_limit: dict
+    stiffness: np.ndarray
+    stiffness_centre: np.ndarray
+    current_gain: np.ndarray
+    current_gain_centre: np.ndarray
+
+    def to_dict(self) -> dict:
+        return {"name": self.name, "inputs": list(self.inputs), "u": self.u, "currents": self.currents,
+                "flux_density": self.flux_density, "B_sat": self.B_sat, "force": self.force,
+                "capacity": dict(self.capacity), "capacity_limit": dict(self.capacity_limit),
+                "stiffness": self.stiffness, "stiffness_centre": self.stiffness_centre,
+                "current_gain": self.current_gain, "current_gain_centre": self.current_gain_centre}
+
+
+def loaded_figures(system) -> list[LoadedBearingReport]:
+    """Every bearing of a loaded package's system at its operating point.
+
+    Parameters
+    ----------
+    system : System
+        A system whose plant is a :class:`~mancal.model.loaded_plant.LoadedPlant` (a package
+        whose machine states gravity or bearing loads).
+
+    Returns
+    -------
+    list of LoadedBearingReport
+        Empty where the plant is linearised at the centre (no loads) or time-periodic.
+
+    Examples
+    --------
+    >>> import tempfile, mancal
+    >>> from mancal.model.package import write_test_package
+    >>> loaded_figures(mancal.load_system(write_test_package(tempfile.mkdtemp())))
+    []
+    """
+    plant = getattr(system, "plant", None)
+    base, point = getattr(plant, "base", None), getattr(plant, "point", None)
+    if base is None or point is None or base.time_periodic:
+        return []
+    caps = {c.bearing: c for c in remaining_capacity(base, point)}
+    out = []
+    for st in bearing_states(base, point):
+        cap = caps[st.name]
+        out.append(LoadedBearingReport(
+            name=st.name, inputs=st.inputs, u=st.u, currents=st.currents, flux_density=st.flux_density,
+            B_sat=st.B_sat, force=st.force, capacity={d: cap.force[d] for d, _ in LOAD_DIRECTIONS},
+            capacity_limit={d: cap.limits[d] for d, _ in LOAD_DIRECTIONS}, stiffness=st.stiffness,
+            stiffness_centre=st.stiffness_centre, current_gain=st.gain, current_gain_centre=st.gain_centre))
     return out

@@ -12,7 +12,7 @@ over its period.
 
 At that point :func:`bearing_states` gives each bearing's coil currents, pole flux densities
 (``pole_flux_density_<b>``) against ``B_sat``, and its stiffness and current gain
-(``force_jacobian_<b>``) beside the centre's; :func:`load_capacity` the largest extra force in
+(``force_jacobian_<b>``) beside the centre's; :func:`remaining_capacity` the largest extra force in
 +x, -x, +y, -y before a pole saturates or a coil current reaches zero (the bias current is used
 up), by a 1-D root find on that margin; :func:`loaded_operating_point` refuses loads beyond the
 capacity, naming the bearing and the direction.
@@ -39,9 +39,9 @@ from scipy.optimize import brentq
 from mancal.errors import ArgumentError, NumericalError, ParameterError
 
 __all__ = ["OperatingPoint", "BearingState", "Capacity", "LOAD_DIRECTIONS", "load_parameter_names", "is_loaded",
-           "operating_point", "equilibrium_position", "bearing_states", "load_capacity", "loaded_operating_point"]
+           "operating_point", "equilibrium_position", "bearing_states", "remaining_capacity", "loaded_operating_point"]
 
-#: The directions of :func:`load_capacity`: name and unit (x, y) vector.
+#: The directions of :func:`remaining_capacity`: name and unit (x, y) vector.
 LOAD_DIRECTIONS: tuple[tuple[str, tuple[float, float]], ...] = (
     ("+x", (1.0, 0.0)), ("-x", (-1.0, 0.0)), ("+y", (0.0, 1.0)), ("-y", (0.0, -1.0)))
 #: Samples per period of a time-periodic package's average: the forces are quadratic in
@@ -446,7 +446,7 @@ def _largest(margin: Callable[[float], tuple[float, str]], f_start: float) -> tu
     return root, margin(root * (1 + 1e-9) + 1e-12)[1]
 
 
-def load_capacity(plant: Any, op: OperatingPoint | None = None) -> list[Capacity]:
+def remaining_capacity(plant: Any, op: OperatingPoint | None = None) -> list[Capacity]:
     """Each bearing's remaining load capacity in +x, -x, +y, -y beyond the operating point.
 
     The largest extra force ``F`` (N) at the bearing's plane (entering through
@@ -468,7 +468,7 @@ def load_capacity(plant: Any, op: OperatingPoint | None = None) -> list[Capacity
     Examples
     --------
     >>> import mancal  # doctest: +SKIP
-    >>> load_capacity(plant)[0].force["-y"]  # doctest: +SKIP
+    >>> remaining_capacity(plant)[0].force["-y"]  # doctest: +SKIP
     """
     pkg = plant.package
     op = operating_point(plant) if op is None else op

@@ -7,6 +7,7 @@ import numpy as np
 
 from mancal.cli.commands._common import add_system_argument, eigen_pairs, print_json, state_labels
 from mancal.model.evaluate import magnetics
+from mancal.model.bearing_report import loaded_figures
 from mancal.model.package import bearing_figures
 from mancal.model.systems import load_system
 
@@ -24,7 +25,12 @@ FILE --out DIR) names its states and inputs in its manifest, and prints per bear
 centre and bias: stiffness df/dq (2x2, N/m), current_gain df/du (N/A), inductance (H),
 flux_density per pole (T), bias_force (N), load_capacity (N: the largest force in the weakest
 direction with every pole at |B| <= B_sat), and the package's parameters by name (SI). A bias
-whose flux density exceeds B_sat is refused, naming the bearing and the pole (exit 2)."""
+whose flux density exceeds B_sat is refused, naming the bearing and the pole (exit 2). A package
+whose machine states gravity or bearing loads is linearised at its loaded operating point (A, B
+there): per bearing the operating control currents, each pole's flux density against B_sat, the
+remaining load capacity in +x, -x, +y, -y (the largest extra force before a pole saturates or a
+coil current reaches zero) and the stiffness and current gain there beside the centre's. Loads
+beyond a bearing's capacity are refused, naming the bearing and the direction (exit 2)."""
 ORDER = 20
 
 #: What each motor-bearing state and input is (printed by ``mancal model``).
@@ -58,6 +64,11 @@ def model_dict(system) -> dict:
         out.update(package=str(pkg.path), parameters=system.parameters.as_dict(),
                    parameter_units=dict(zip(pkg.parameter_names, pkg.parameter_units)),
                    bearings=[b.to_dict() for b in bearing_figures(system)])
+        loaded = loaded_figures(system)
+        if loaded:
+            out.update(operating_point={"inputs": dict(zip(system.input_names,
+                                                           system.plant.operating_input.tolist())),
+                                        "bearings": [b.to_dict() for b in loaded]})
     elif system.is_physical:
         mag = magnetics(system.parameters)
         out.update(alpha=mag.alpha, beta=mag.beta, k_p=mag.k_p, k_i=mag.k_i)
@@ -119,3 +130,26 @@ def _print_package(system, data: dict) -> None:
             print(f"    bias force (N) = {np.array2string(np.asarray(b['bias_force']))}")
             print(f"    load capacity = {b['load_capacity']:.6g} N (weakest direction, |B| <= B_sat, over "
                   f"{b['load_capacity_over']})")
+    if "operating_point" in data:
+        _print_loaded(data)
+
+
+def _print_loaded(data: dict) -> None:
+    """The loaded operating point's section of ``mancal model``."""
+    op = data["operating_point"]
+    print("  loaded operating point (rotor at the centre; A, B above are linearised here):")
+    print("    operating inputs: " + ", ".join(f"{k} = {v:.6g} A" for k, v in op["inputs"].items()))
+    with np.printoptions(precision=5, linewidth=130, suppress=False):
+        for b in op["bearings"]:
+            flux = np.asarray(b["flux_density"])
+            print(f"    bearing {b['name']}: coil currents (A) = {np.array2string(np.asarray(b['currents']))}, "
+                  f"force (N) = {np.array2string(np.asarray(b['force']))}")
+            print(f"      pole flux density (T) = {np.array2string(flux)}  (max |B| = {np.max(np.abs(flux)):.4g} T "
+                  f"= {100 * np.max(np.abs(flux)) / b['B_sat']:.1f} % of B_sat = {b['B_sat']:g} T)")
+            print("      remaining load capacity (N): " + ", ".join(f"{d} {v:.6g}" for d, v in b["capacity"].items()))
+            for d, why in b["capacity_limit"].items():
+                print(f"        {d}: {why}")
+            for key, label in (("stiffness", "stiffness df/dq (N/m)"), ("current_gain", "current gain df/du (N/A)")):
+                here, centre = np.asarray(b[key]), np.asarray(b[key + "_centre"])
+                print(f"      {label}: loaded {np.array2string(here, prefix=' ' * 8)}")
+                print(f"        centre {np.array2string(centre, prefix=' ' * 8)}")
