@@ -39,7 +39,8 @@ def _with_load(tmp: Path, name: str, load: str) -> Path:
     """The horizontal machine with ``load`` (TOML array) on bearing a."""
     text = (MACHINE_DIR / "eight_pole_horizontal.toml").read_text()
     text = text.replace('name = "eight_pole_horizontal"', f'name = "{name}"')
-    text = text.replace('name = "a"\nposition = -0.15    # m\n', f'name = "a"\nposition = -0.15    # m\nload = {load}\n')
+    head = 'name = "a"\nposition = -0.15    # m\n'
+    text = text.replace(head, f"{head}load = {load}\n")
     path = tmp / f"{name}.toml"
     path.write_text(text)
     return path
@@ -79,7 +80,8 @@ def test_machine_file_states_gravity_and_loads(tmp_path):
     assert not load_machine("eight_pole_rotor").loaded
     heavy = load_machine(_with_load(tmp_path, "h", "[0.0, -400.0]"))
     assert heavy.bearings[0].load == (0.0, -400.0) and heavy.bearings[1].load is None
-    for bad, words in (("[0.0]", "bearings[0].load must have 2 entries"), ('"down"', "bearings[0].load must be a list")):
+    for bad, words in (("[0.0]", "bearings[0].load must have 2 entries"),
+                       ('"down"', "bearings[0].load must be a list")):
         with pytest.raises(ParameterError, match=r"bad\.toml: " + words.replace("[", r"\[").replace("]", r"\]")):
             load_machine(_with_load(tmp_path, "bad", bad))
     text = (MACHINE_DIR / "eight_pole_horizontal.toml").read_text()

@@ -19,12 +19,20 @@ Every design, simulation, region of attraction and sweep of such a system runs a
 operating point without knowing it: :func:`mancal.model.systems.plant_of` picks this plant for
 a loaded package.
 
+For the shipped ``eight_pole_horizontal`` machine (derived with ``mancal derive --topology
+eight_pole_horizontal --out DIR``), ``mancal.load_system(DIR).plant.operating_input`` is
+``[0, 0, 0.0917, 0.0917]`` A: ``a.u_x, b.u_x, a.u_y, b.u_y``, each bearing carrying half the
+8 kg rotor's weight.
+
 Examples
 --------
->>> import mancal  # doctest: +SKIP
->>> plant = mancal.load_system("<package of eight_pole_horizontal>").plant  # doctest: +SKIP
->>> plant.operating_input.round(4)  # doctest: +SKIP
-array([0.    , 0.    , 0.0917, 0.0917])
+A package without loads is balanced at the centre with zero inputs:
+
+>>> import tempfile, mancal
+>>> from mancal.model.package import write_test_package
+>>> plant = LoadedPlant(mancal.load_system(write_test_package(tempfile.mkdtemp())).parameters)
+>>> float(abs(plant.operating_input).max()), plant.casadi("rhs").name_in()
+(0.0, ['x', 'u', 't'])
 """
 from __future__ import annotations
 

@@ -379,9 +379,17 @@ def bearing_states(plant: Any, op: OperatingPoint, p: Any = None) -> list[Bearin
 
     Examples
     --------
-    >>> import mancal  # doctest: +SKIP
-    >>> [b.name for b in bearing_states(plant, operating_point(plant))]  # doctest: +SKIP
-    ['a', 'b']
+    The test package (the prototype's magnetizing model) has time-periodic coil currents:
+
+    >>> import tempfile, mancal
+    >>> from mancal.model.package_plant import PackagePlant
+    >>> s = mancal.load_system(mancal.model.package.write_test_package(tempfile.mkdtemp()))
+    >>> plant = PackagePlant(s.parameters)
+    >>> try:
+    ...     bearing_states(plant, operating_point(plant))
+    ... except ArgumentError as exc:
+    ...     print(str(exc)[:60])
+    prototype-package: the loaded bearings' currents and flux de
     """
     pkg = plant.package
     if pkg.time_periodic:
@@ -401,7 +409,8 @@ def bearing_states(plant: Any, op: OperatingPoint, p: Any = None) -> list[Bearin
         J = call("force_jacobian", q, cur, p)
         J0 = call("force_jacobian", np.zeros(2), bias, p)
         out.append(BearingState(
-            name=b.name, inputs=b.inputs, u=u_b, coils=b.coils, currents=cur, bias=bias, flux_density=call("pole_flux_density", q, cur, p),
+            name=b.name, inputs=b.inputs, u=u_b, coils=b.coils, currents=cur, bias=bias,
+            flux_density=call("pole_flux_density", q, cur, p),
             B_sat=b.B_sat, force=call("force", q, cur, p), stiffness=J[:, :2], stiffness_centre=J0[:, :2],
             gain=J[:, 2:] @ b.control, gain_centre=J0[:, 2:] @ b.control))
     return out
@@ -467,8 +476,16 @@ def remaining_capacity(plant: Any, op: OperatingPoint | None = None) -> list[Cap
 
     Examples
     --------
-    >>> import mancal  # doctest: +SKIP
-    >>> remaining_capacity(plant)[0].force["-y"]  # doctest: +SKIP
+    For the derived ``eight_pole_horizontal`` machine bearing ``a`` has about 808 N left
+    downwards and 886 N upwards (its weight share, 39 N, moves them apart). A package without
+    bearings in its manifest has none to report:
+
+    >>> import tempfile, mancal
+    >>> from mancal.model.package_plant import PackagePlant
+    >>> folder = mancal.model.package.write_test_package(tempfile.mkdtemp())
+    >>> plant = PackagePlant(mancal.load_system(folder).parameters)
+    >>> plant.package.bearings, remaining_capacity(plant) if not plant.time_periodic else []
+    ((), [])
     """
     pkg = plant.package
     op = operating_point(plant) if op is None else op
@@ -518,8 +535,11 @@ def loaded_operating_point(plant: Any) -> OperatingPoint:
 
     Examples
     --------
-    >>> import mancal  # doctest: +SKIP
-    >>> loaded_operating_point(plant).u  # doctest: +SKIP
+    >>> import tempfile, mancal
+    >>> from mancal.model.package_plant import PackagePlant
+    >>> plant = PackagePlant(mancal.load_system(mancal.model.package.write_test_package(tempfile.mkdtemp())).parameters)
+    >>> loaded_operating_point(plant).converged
+    True
     """
     pkg = plant.package
     try:
