@@ -214,3 +214,30 @@ def test_model_command_prints_the_loaded_point(horizontal, capsys):
     out = capsys.readouterr().out
     assert "loaded operating point" in out and "a.u_y = 0.0916" in out
     assert "remaining load capacity (N): +x" in out and "% of B_sat" in out
+
+
+def test_a_load_is_a_sweep_parameter(heavy):
+    from mancal.sweep import parse_spec, run_sweep
+    from mancal.sweep.scenarios import model_of
+
+    folder = str(heavy.parameters.package.path)
+    loads = [-600.0, -400.0, -200.0, 0.0]
+    spec = parse_spec({"kind": "sweep", "name": "loads", "system": folder, "gain": {"design": "lqr"},
+                       "parameters": {"a.load_y": {"values": loads}},
+                       "scenarios": {"count": 1, "seed": 1, "chunk_size": 4}}, source="loads.toml")
+    table = run_sweep(spec, scheduler="synchronous").table
+    assert sorted(table["a.load_y"]) == loads and table["valid"].all() and table["stable"].all()
+    # the sweep's matrices are those of the system re-derived at each load (its own Newton solve)
+    model = model_of(heavy)
+    k = model.names.index("a.load_y")
+    P = np.tile(model.nominal, (len(loads), 1))
+    P[:, k] = loads
+    A, B = model.matrices(P)
+    stiff = []
+    for j, v in enumerate(loads):
+        s = heavy.with_parameters(**{"a.load_y": v})
+        np.testing.assert_allclose(A[j], s.A, rtol=1e-9, atol=1e-9 * np.max(np.abs(s.A)))
+        np.testing.assert_allclose(B[j], s.B, rtol=1e-9, atol=1e-9 * np.max(np.abs(s.B)))
+        stiff.append(bearing_states(s.plant.base, s.plant.point)[0].stiffness[1, 1])
+    # the bearing stiffens with its load along y (the bias flux grows on the loaded side)
+    assert all(a > b for a, b in zip(stiff, stiff[1:]))

@@ -40,8 +40,7 @@ from typing import Any
 
 import numpy as np
 
-from mancal.errors import ArgumentError
-from mancal.model.operating_point import OperatingPoint, bearing_states, loaded_operating_point, operating_point
+from mancal.model.operating_point import OperatingPoint, bearing_states, loaded_operating_point, loaded_state_space
 from mancal.model.package_plant import PackageParameters, PackagePlant
 
 __all__ = ["LoadedPlant"]
@@ -184,31 +183,9 @@ class LoadedPlant:
 
     # -- batches (sweeps) --------------------------------------------------------------------
     def state_space_batch(self, P: Any) -> tuple[np.ndarray, np.ndarray]:
-        """``A`` (..., n, n), ``B`` (..., n, m) at the operating point of each packed vector of ``P`` (..., k).
-
-        One Newton solve per vector, started from this plant's operating input; where no
-        inputs balance the loads the matrices are NaN (a sweep flags the scenario).
-        """
-        P = np.asarray(P, dtype=float)
-        k = len(self.parameter_names)
-        if P.ndim < 1 or P.shape[-1] != k:
-            raise ArgumentError(f"model package {self.package.name!r}: packed parameter vectors must have a last "
-                                f"axis of {k}, got shape {P.shape}")
-        n, m = self.package.n, self.package.m
-        flat = P.reshape(-1, k)
-        A = np.full((flat.shape[0], n, n), np.nan)
-        B = np.full((flat.shape[0], n, m), np.nan)
-        t = self._times()
-        for j, p in enumerate(flat):
-            op = operating_point(self.base, u0=self.point.u, p=p, strict=False)
-            if not op.converged:
-                continue
-            X = np.broadcast_to(op.x, t.shape + op.x.shape)
-            U = np.broadcast_to(op.u, t.shape + op.u.shape)
-            with np.errstate(all="ignore"):
-                J_x, J_u = self.package.function("rhs_jacobian")(X, U, t, p)
-            A[j], B[j] = np.asarray(J_x).mean(axis=0), np.asarray(J_u).mean(axis=0)
-        return A.reshape(P.shape[:-1] + (n, n)), B.reshape(P.shape[:-1] + (n, m))
+        """``A`` (..., n, n), ``B`` (..., n, m) at the operating point of each packed vector of ``P`` (..., k)
+        (:func:`~mancal.model.operating_point.loaded_state_space`; NaN where no inputs balance the loads)."""
+        return loaded_state_space(self.package, P, u0=self.point.u)
 
     def evaluate_batch(self, name: str, P: Any, *args: Any) -> np.ndarray:
         """``"A"``, ``"B"`` at the operating points (:meth:`state_space_batch`); any other generated

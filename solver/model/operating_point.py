@@ -37,9 +37,11 @@ import numpy as np
 from scipy.optimize import brentq
 
 from mancal.errors import ArgumentError, NumericalError, ParameterError
+from mancal.model.package_plant import PackageParameters, PackagePlant
 
 __all__ = ["OperatingPoint", "BearingState", "Capacity", "LOAD_DIRECTIONS", "load_parameter_names", "is_loaded",
-           "operating_point", "equilibrium_position", "bearing_states", "remaining_capacity", "loaded_operating_point"]
+           "operating_point", "equilibrium_position", "bearing_states", "remaining_capacity", "loaded_operating_point",
+           "loaded_state_space"]
 
 #: The directions of :func:`remaining_capacity`: name and unit (x, y) vector.
 LOAD_DIRECTIONS: tuple[tuple[str, tuple[float, float]], ...] = (
@@ -583,3 +585,62 @@ def loaded_operating_point(plant: Any) -> OperatingPoint:
         f"{100 * lo:.1f} % of the loads {worst.limit()}, with the bearing carrying "
         f"{float(np.linalg.norm(worst.force)):.4g} N (reduce the load on bearing {worst.name!r} in "
         f"{_direction(-worst.force)}, or give it more capacity)")
+
+
+def loaded_state_space(package: Any, P: Any, u0: Any = None) -> tuple[np.ndarray, np.ndarray]:
+    """``A`` (..., n, n), ``B`` (..., n, m) linearised at the operating point of each packed vector of ``P``.
+
+    One Newton solve (:func:`operating_point`) per vector, each started from the previous
+    solution (``u0`` first); the Jacobians ``rhs_jacobian`` there, averaged over the period of
+    a time-periodic package. Where no inputs balance the loads the matrices are NaN (a sweep
+    flags the scenario as meaningless).
+
+    Parameters
+    ----------
+    package : ModelPackage
+    P : array_like, shape (..., k)
+        Packed parameter vectors (a load, ``gravity.g``, ... varied like any parameter).
+    u0 : array_like, shape (m,), optional
+
+    Returns
+    -------
+    A : ndarray, shape (..., n, n)
+    B : ndarray, shape (..., n, m)
+
+    Raises
+    ------
+    ArgumentError
+        ``P``'s last axis is not the package's parameter count.
+
+    Examples
+    --------
+    Without loads the operating point is the centre, and the matrices are the generated ``A``, ``B``:
+
+    >>> import tempfile, mancal, numpy as np
+    >>> from mancal.model.package import load_model_package, write_test_package
+    >>> pkg = load_model_package(write_test_package(tempfile.mkdtemp()))
+    >>> A, B = loaded_state_space(pkg, pkg.pack()[None])
+    >>> A.shape, bool(np.allclose(A[0], pkg.numpy_model.A(pkg.pack()), rtol=1e-9, atol=1e-6))
+    ((1, 8, 8), True)
+    """
+    P = np.asarray(P, dtype=float)
+    k = len(package.parameter_names)
+    if P.ndim < 1 or P.shape[-1] != k:
+        raise ArgumentError(f"model package {package.name!r}: packed parameter vectors must have a last axis of {k}, "
+                            f"got shape {P.shape}")
+    n, m = package.n, package.m
+    flat = P.reshape(-1, k)
+    A = np.full((flat.shape[0], n, n), np.nan)
+    B = np.full((flat.shape[0], n, m), np.nan)
+    start = None if u0 is None else np.asarray(u0, dtype=float)
+    for j, p in enumerate(flat):
+        if not np.all(np.isfinite(p)):
+            continue
+        plant = PackagePlant(PackageParameters(package=package, values=p, name=package.name))
+        op = operating_point(plant, u0=start, strict=False)
+        if not op.converged:
+            continue
+        start = op.u
+        t = _times(plant)
+        _, A[j], B[j] = _averaged(plant, op.x, op.u, p, t)
+    return A.reshape(P.shape[:-1] + (n, n)), B.reshape(P.shape[:-1] + (n, m))

@@ -45,6 +45,7 @@ import numpy as np
 
 from mancal.errors import ArgumentError, ParameterError
 from mancal.model.evaluate import PARAMETERS, pack
+from mancal.model.operating_point import is_loaded, load_parameter_names, loaded_state_space
 from mancal.model.params import MotorBearingParameters
 from mancal.model.plausibility import RANGES
 from mancal.model.shipped import numpy_model
@@ -116,6 +117,9 @@ class BatchedModel:
         >>> A.shape, B.shape, bool(np.allclose(A[1], mancal.load_system("prototype").A))
         ((3, 8, 8), (3, 8, 4), True)
         """
+        if self.package is not None and is_loaded(self.package):
+            # A package with static loads is linearised at each scenario's operating point.
+            return loaded_state_space(self.package, P)
         mod = self.module()
         with np.errstate(all="ignore"):  # a meaningless scenario gives non-finite entries, flagged later
             return np.asarray(mod.A(P), dtype=float), np.asarray(mod.B(P), dtype=float)
@@ -178,8 +182,10 @@ def model_of(system: Any) -> BatchedModel:
         # A generated model package; the ModelPackage pickles as its folder, so a
         # worker loads and verifies it again.
         pkg = params.package
+        # A static load may be zero or change sign (gravity.g is nonnegative by its own rule).
+        loads = {n: (0.0, math.inf, n != "gravity.g") for n in load_parameter_names(pkg)}
         return BatchedModel(name=system.name, names=tuple(pkg.parameter_names),
-                            nominal=np.asarray(params.values, dtype=float), package=pkg,
+                            nominal=np.asarray(params.values, dtype=float), package=pkg, ranges=loads,
                             units=dict(zip(pkg.parameter_names, pkg.parameter_units)))
     raise ArgumentError(f"system {system.name!r} is given by its matrices: it has no physical parameters to vary "
                         "(give a motor-bearing parameter file or a model package)")
