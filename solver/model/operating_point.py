@@ -34,7 +34,6 @@ from dataclasses import dataclass, field
 from typing import Any, Callable
 
 import numpy as np
-from scipy.optimize import brentq
 
 from mancal.errors import ArgumentError, NumericalError, ParameterError
 from mancal.model.package_plant import PackageParameters, PackagePlant
@@ -431,6 +430,10 @@ def _margin(plant: Any, extra: np.ndarray, u0: np.ndarray) -> tuple[float, str, 
 
 def _largest(margin: Callable[[float], tuple[float, str]], f_start: float) -> tuple[float, str]:
     """The largest ``F >= 0`` with ``margin(F) >= 0`` (``margin(0) >= 0``), by bracketing and ``brentq``."""
+    # SciPy's optimizers load here, not with the module: every command that loads a system
+    # imports this module, and most never compute a capacity (mancal's start-up budget).
+    from scipy.optimize import brentq
+
     lo, hi = 0.0, f_start
     m_hi, why = margin(hi)
     for _ in range(60):
