@@ -241,3 +241,46 @@ def test_a_load_is_a_sweep_parameter(heavy):
         stiff.append(bearing_states(s.plant.base, s.plant.point)[0].stiffness[1, 1])
     # the bearing stiffens with its load along y (the bias flux grows on the loaded side)
     assert all(a > b for a, b in zip(stiff, stiff[1:]))
+
+
+_THREE_POLE = """kind = "machine"
+name = "three_pole_mass"
+[rotor]
+mass = {mass}
+[gravity]
+direction = [0.0, -1.0]
+[[bearings]]
+name = "a"
+topology = "three_pole"
+"""
+
+
+def test_three_pole_bias_force_carries_the_weight(tmp_path):
+    """A point mass (2 states per axis pair, one bearing) under a 3-pole bearing whose bias pulls
+    115.8 N upwards: there is no zero-input equilibrium, and the Newton solve finds the inputs."""
+    (tmp_path / "m.toml").write_text(_THREE_POLE.format(mass=11.0))
+    s = mancal.load_system(_derive(tmp_path / "m.toml", tmp_path / "pkg"))
+    plant = s.plant
+    assert plant.package.n == 4 and isinstance(plant, LoadedPlant)
+    b = plant.package.bearings[0]
+    bias = np.array([plant.parameters[n] for n in b.bias])
+    force = plant.package.function(b.functions["force"])
+    f0 = np.asarray(force(np.zeros(2), bias, plant.packed))
+    assert f0[1] == pytest.approx(115.8, abs=0.05)
+    weight = 11.0 * G
+    k = b.inputs.index("a.u_y")
+
+    def excess(u: float) -> float:
+        ub = np.zeros(len(b.inputs))
+        ub[k] = u
+        return float(np.asarray(force(np.zeros(2), bias + b.control @ ub, plant.packed))[1]) - weight
+
+    u_y = brentq(excess, -1.0, 1.0, xtol=1e-15, rtol=1e-15)
+    assert u_y < 0      # the bias pulls more than the weight: the control takes some away
+    u = dict(zip(plant.input_names, plant.operating_input))
+    assert u["a.u_y"] == pytest.approx(u_y, rel=1e-8) and abs(u["a.u_x"]) < 1e-12
+    assert np.max(np.abs(plant.rhs(np.zeros(4), np.zeros(2), 0.0))) < 1e-9 * G
+    # a light rotor leaves most of the bias force to be cancelled, beyond the coil currents
+    (tmp_path / "light.toml").write_text(_THREE_POLE.format(mass=2.0))
+    with pytest.raises(ParameterError, match=r"bearing 'a' cannot balance the loads.*coil c1 of bearing 'a'"):
+        mancal.load_system(_derive(tmp_path / "light.toml", tmp_path / "light"))

@@ -136,7 +136,8 @@ class BearingState:
         if self.current_margin < self.flux_margin:
             ratio = np.where(self.bias > 0, self.currents / np.where(self.bias > 0, self.bias, 1.0), np.inf)
             c = int(np.argmin(ratio))
-            return (f"coil {self.coils[c]} of bearing {self.name!r} reaches {self.currents[c]:.4g} A "
+            value = self.currents[c] if abs(self.currents[c]) > 1e-6 * self.bias[c] else 0.0
+            return (f"coil {self.coils[c]} of bearing {self.name!r} reaches {value:.4g} A "
                     f"(its bias {self.bias[c]:.4g} A used up)")
         return (f"pole {k} of bearing {self.name!r} reaches {abs(float(self.flux_density[k])):.4g} T "
                 f"(B_sat = {self.B_sat:.4g} T)")
@@ -573,8 +574,17 @@ def loaded_operating_point(plant: Any) -> OperatingPoint:
         return min(s.margin for s in st), st
 
     lo, hi = 0.0, 1.0
-    if at(0.0)[0] < 0:
-        raise ParameterError(f"{pkg.name}: even without loads a bearing is beyond its limits at the centre")
+    m0, st0 = at(0.0)
+    if m0 < 0:
+        # The bearings' own bias forces (a 3-pole bearing's) already need more than the limits allow.
+        if not st0:
+            raise ParameterError(f"{pkg.name}: no control inputs balance the bearings' bias forces at the centre")
+        worst = min(st0, key=lambda s: s.margin)
+        raise ParameterError(
+            f"{pkg.name}: bearing {worst.name!r} cannot balance the loads: even without them, cancelling its bias "
+            f"force needs inputs where {worst.limit()}; the loads ({', '.join(names)}) must carry that force, "
+            f"{float(np.linalg.norm(worst.force)):.4g} N towards {_direction(-worst.force)} less what the bearing "
+            "may give")
     for _ in range(50):
         mid = 0.5 * (lo + hi)
         if at(mid)[0] >= 0:
