@@ -8,6 +8,7 @@ attraction about the operating point.
 """
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import numpy as np
@@ -15,11 +16,15 @@ import pytest
 from scipy.optimize import brentq
 
 import mancal
+from mancal.cli.main import main
 from mancal.errors import ParameterError
 from mancal.laws.lqr import lqr_gain
 from mancal.model.loaded_plant import LoadedPlant
 from mancal.model.machine import MACHINE_DIR, load_machine
-from mancal.model.operating_point import bearing_states, operating_point, remaining_capacity
+from mancal.model.operating_point import bearing_states, equilibrium_position, operating_point, remaining_capacity
+from mancal.simulation.closed_loop import current_margin
+from mancal.sweep import parse_spec, run_sweep
+from mancal.sweep.scenarios import model_of
 
 pytest.importorskip("sympy")
 
@@ -205,21 +210,46 @@ def test_region_of_attraction_about_the_loaded_point(horizontal):
     assert np.all(roa.radius <= s.plant.gap * 1.5)
     lim = mancal.physical_limits(s)
     np.testing.assert_allclose(lim.input_offset, s.plant.operating_input)
+    # the current limit applies to u_op + du: du = -u_op is zero current command, full room
+    np.testing.assert_allclose(current_margin(lim, -s.plant.operating_input), lim.bias_current)
+    assert current_margin(lim, np.zeros(4))[2] == pytest.approx(lim.bias_current - s.plant.operating_input[2])
+    # the initial-current bracket sees the offset: the -y direction (du_y > 0 under LQR) has
+    # less room than +y
+    assert roa.failing_radius[1] < roa.failing_radius[0]
+
+
+def test_equilibrium_position_for_zero_inputs(horizontal):
+    """With no control current the rotor's unstable equilibrium lies where the bias pull balances the
+    weight: y = m g / 2 / k_s up to the stiffness' growth; checked by brentq on the generated force."""
+    plant = horizontal.plant.base
+    eq = equilibrium_position(plant, np.zeros(4))
+    b = plant.package.bearings[0]
+    bias = np.array([plant.parameters[n] for n in b.bias])
+    force = plant.package.function(b.functions["force"])
+    weight_share = plant.parameters["rotor.mass"] * G / 2
+    y = brentq(lambda q: float(np.asarray(force(np.array([0.0, q]), bias, plant.packed))[1]) - weight_share,
+               0.0, 1e-4, xtol=1e-18, rtol=1e-15)
+    k_s = float(np.asarray(plant.package.function(b.functions["stiffness"])(plant.packed))[1, 1])
+    assert y == pytest.approx(weight_share / k_s, rel=1e-2)
+    zB = plant.sensor_to_bearing @ eq.x[:4]
+    # both bearings at y (the rotor symmetric about its centre of gravity); Newton to 1e-10 of the forces
+    np.testing.assert_allclose(zB[2:], y, rtol=1e-7)
+    np.testing.assert_allclose(zB[:2], 0.0, atol=1e-12)
 
 
 def test_model_command_prints_the_loaded_point(horizontal, capsys):
-    from mancal.cli.main import main
-
     assert main(["model", "--system", str(horizontal.parameters.package.path)]) == 0
     out = capsys.readouterr().out
     assert "loaded operating point" in out and "a.u_y = 0.0916" in out
     assert "remaining load capacity (N): +x" in out and "% of B_sat" in out
+    assert main(["model", "--system", str(horizontal.parameters.package.path), "--json"]) == 0
+    data = json.loads(capsys.readouterr().out)
+    op = data["operating_point"]
+    assert op["inputs"]["a.u_y"] == pytest.approx(horizontal.plant.operating_input[2], rel=1e-12)
+    assert [b["name"] for b in op["bearings"]] == ["a", "b"] and op["bearings"][0]["capacity"]["-y"] > 0
 
 
 def test_a_load_is_a_sweep_parameter(heavy):
-    from mancal.sweep import parse_spec, run_sweep
-    from mancal.sweep.scenarios import model_of
-
     folder = str(heavy.parameters.package.path)
     loads = [-600.0, -400.0, -200.0, 0.0]
     spec = parse_spec({"kind": "sweep", "name": "loads", "system": folder, "gain": {"design": "lqr"},

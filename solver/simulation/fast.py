@@ -34,7 +34,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from mancal.errors import ArgumentError
-from mancal.simulation.closed_loop import check_gain, check_model, contact_margin, physical_limits, require_plant
+from mancal.simulation.closed_loop import (check_gain, check_model, contact_margin, current_margin, physical_limits,
+                                           require_plant)
 from mancal.simulation.exact import SAMPLES_PER_PERIOD, check_t_end, output_grid, propagate
 
 __all__ = ["BatchResult", "simulate_batch", "output_grid", "SAMPLES_PER_PERIOD"]
@@ -171,7 +172,7 @@ def simulate_batch(system, F, X0, t_end: float, *, model: str = "lti", t_eval=No
     contact_at = np.full(X0.shape[0], np.nan)
     if system.is_physical:
         limits = physical_limits(system)
-        over = np.any(np.abs(u) >= limits.bias_current, axis=-1)
+        over = np.any(current_margin(limits, u) <= 0, axis=-1)   # u_op + u at a loaded operating point
         hit = np.any(contact_margin(limits, np.nan_to_num(x, nan=np.inf)) <= 0, axis=-1)
         for b in range(X0.shape[0]):
             if over[:, b].any():

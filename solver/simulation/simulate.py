@@ -294,7 +294,7 @@ def _reference(system, F, x0, t_end, model, t_eval, ripple, limits, stops, rtol,
             events.append(_event_fn(lambda t, x, j=j: contact_margin(limits, x)[j], "contact" in stops))
             labels.append(("contact", j))
         for k in range(system.m):
-            events.append(_event_fn(lambda t, x, k=k: limits.bias_current - abs(F[k] @ x), "current" in stops))
+            events.append(_event_fn(lambda t, x, k=k: current_margin(limits, F @ x)[k], "current" in stops))
             labels.append(("current", k))
     sol = solve_ivp(rhs, (0.0, t_end), x0, method=method, t_eval=t_eval, rtol=rtol, atol=atol,
                     max_step=max_step, events=events or None)
