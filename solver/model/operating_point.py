@@ -483,15 +483,18 @@ def remaining_capacity(plant: Any, op: OperatingPoint | None = None) -> list[Cap
     Examples
     --------
     For the derived ``eight_pole_horizontal`` machine bearing ``a`` has about 808 N left
-    downwards and 886 N upwards (its weight share, 39 N, moves them apart). A package without
-    bearings in its manifest has none to report:
+
+    downwards and 886 N upwards (its weight share, 39 N, moves them apart). The capacity needs
+    DC coils (``bias + control u``); the test package's are magnetizing:
 
     >>> import tempfile, mancal
     >>> from mancal.model.package_plant import PackagePlant
     >>> folder = mancal.model.package.write_test_package(tempfile.mkdtemp())
-    >>> plant = PackagePlant(mancal.load_system(folder).parameters)
-    >>> plant.package.bearings, remaining_capacity(plant) if not plant.time_periodic else []
-    ((), [])
+    >>> try:
+    ...     remaining_capacity(PackagePlant(mancal.load_system(folder).parameters))
+    ... except mancal.ArgumentError as exc:
+    ...     print(str(exc)[:50])
+    prototype-package: the loaded bearings' currents a
     """
     pkg = plant.package
     op = operating_point(plant) if op is None else op
@@ -499,7 +502,8 @@ def remaining_capacity(plant: Any, op: OperatingPoint | None = None) -> list[Cap
     out = []
     for k, (b, st) in enumerate(zip(pkg.bearings, base)):
         Bd = np.asarray(pkg.function("disturbance_input")(plant.packed, _bearing_position(plant, k)), dtype=float)
-        # Start the bracket at the force one ampere of control gives: the scale of the bearing.
+        # Start the bracket at a quarter of the force one ampere of control gives (the
+        # bearing's scale); it doubles from there until a limit is passed.
         f_start = max(float(np.max(np.abs(st.gain_centre))), 1e-6) * 0.25
         forces, limits = {}, {}
         for name, d in LOAD_DIRECTIONS:
@@ -548,12 +552,13 @@ def loaded_operating_point(plant: Any) -> OperatingPoint:
     True
     """
     pkg = plant.package
+    if pkg.time_periodic:
+        # Magnetizing coils: their currents are not bias + control u, the limits are not checked.
+        return operating_point(plant)
     try:
         op = operating_point(plant)
     except NumericalError:
         op = None
-    if op is not None and pkg.time_periodic:
-        return op
     states = bearing_states(plant, op) if op is not None else []
     if op is not None and min(s.margin for s in states) >= 0:
         return op
