@@ -31,7 +31,7 @@ treatment of its two phases, SPEC 2.3).
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, Sequence
 
 import sympy as sp
 
@@ -411,7 +411,7 @@ def load_forces(mc: Machine, params: ParameterVector, rs: _RotorSymbols) -> list
 
 
 def _rhs_specs(bearings: list[BearingModel], frame: _Frame, exc: _Excitation, p_in: cg.Input,
-               t_in: cg.Input, loads: list[tuple[sp.Expr, sp.Matrix]] = ()) -> list[cg.FunctionSpec]:  # type: ignore[assignment]
+               t_in: cg.Input, loads: Sequence[tuple[sp.Expr, sp.Matrix]] = ()) -> list[cg.FunctionSpec]:
     """``rhs`` and ``rhs_jacobian``: bearing displacements and velocities from the sensor state,
     then each bearing's force (a call of its generated function) at its coil currents, and the
     static ``loads`` (:func:`load_forces`), which leave the Jacobians as they are."""
