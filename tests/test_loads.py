@@ -314,3 +314,27 @@ def test_three_pole_bias_force_carries_the_weight(tmp_path):
     (tmp_path / "light.toml").write_text(_THREE_POLE.format(mass=2.0))
     with pytest.raises(ParameterError, match=r"bearing 'a' cannot balance the loads.*coil c1 of bearing 'a'"):
         mancal.load_system(_derive(tmp_path / "light.toml", tmp_path / "light"))
+
+
+def test_loaded_plant_casadi_matches_numpy(horizontal):
+    plant = horizontal.plant
+    rng = np.random.default_rng(3)
+    dx = np.concatenate([rng.normal(0, 2e-5, 4), rng.normal(0, 1e-2, 4)])
+    du = rng.normal(0, 0.1, 4)
+    # the CasADi and NumPy code are generated from one expression: rounding-level agreement,
+    # 1e-9 of the accelerations (~1e3 m/s^2 at 20 um)
+    scale = np.max(np.abs(plant.rhs(dx, du, 0.0)))
+    np.testing.assert_allclose(np.asarray(plant.casadi("rhs")(dx, du, 0.0)).ravel(), plant.rhs(dx, du, 0.0),
+                               atol=1e-9 * scale)
+    J_x, J_u = plant.casadi("rhs_jacobian")(np.zeros(8), np.zeros(4), 0.0)
+    np.testing.assert_allclose(np.asarray(J_x), plant.A, atol=1e-9 * np.max(np.abs(plant.A)))
+    np.testing.assert_allclose(np.asarray(J_u), plant.B, atol=1e-9 * np.max(np.abs(plant.B)))
+    np.testing.assert_allclose(np.asarray(plant.casadi("B_t")(0.0)), plant.B_t(0.0),
+                               atol=1e-9 * np.max(np.abs(plant.B)))
+    # A is the Jacobian of the loaded rhs: central differences, step 1e-9 m (1e-6 m/s on rates):
+    # truncation (h / gap)^2 ~ 4e-12, rounding 1e-16 * 10 m/s^2 / 1e-9 m ~ 1e-6 1/s^2 against
+    # entries of 6e5 1/s^2: 1e-6 of the largest entry holds with room
+    h = np.concatenate([np.full(4, 1e-9), np.full(4, 1e-6)])
+    fd = np.column_stack([(plant.rhs(h[j] * e, np.zeros(4), 0.0) - plant.rhs(-h[j] * e, np.zeros(4), 0.0)) / (2 * h[j])
+                          for j, e in enumerate(np.eye(8))])
+    np.testing.assert_allclose(fd, plant.A, atol=1e-6 * np.max(np.abs(plant.A)))
