@@ -21,6 +21,7 @@ from mancal.errors import ParameterError
 from mancal.laws.lqr import lqr_gain
 from mancal.model.loaded_plant import LoadedPlant
 from mancal.model.machine import MACHINE_DIR, load_machine
+from mancal.model.topology import load_topology
 from mancal.model.operating_point import bearing_states, equilibrium_position, operating_point, remaining_capacity
 from mancal.simulation.closed_loop import current_margin
 from mancal.sweep import parse_spec, run_sweep
@@ -157,6 +158,46 @@ def test_loaded_stiffness_against_finite_differences(heavy):
     # the plant's A carries that stiffness: its y block differs from the centred model's
     centred = mancal.load_system(_derive("eight_pole_rotor", Path(plant.package.path).parent / "centred"))
     assert np.max(np.abs(heavy.A[6:, 2:4] - centred.A[6:, 2:4])) > 0.05 * np.max(np.abs(centred.A[6:, 2:4]))
+
+
+def _network_force(top, gap: float, mu0: float, fringe: float, q: np.ndarray, currents: np.ndarray) -> np.ndarray:
+    """The force (N) of an ideal-iron reluctance network written here from the physics (no mancal
+    code): each pole an MMF ``polarity N i`` between the stator (potential 0) and its tip, a gap
+    permeance ``P_k = mu0 k_f A_k / g_k`` with ``g_k = h - q . (cos, sin) theta_k`` to the rotor,
+    whose potential follows from the flux balance ``sum P_k (F_k - V_r) = 0``; the force is the
+    co-energy gradient at constant MMF, ``1/2 sum (F_k - V_r)^2 dP_k/dq`` (``V_r`` stationary)."""
+    theta = np.radians([p.angle for p in top.poles])
+    e = np.stack([np.cos(theta), np.sin(theta)], axis=1)
+    F = np.array([p.polarity * p.turns * currents[top.coil_index(p.coil)] for p in top.poles])
+    g = gap - e @ q
+    P = mu0 * fringe * np.array([p.area for p in top.poles]) / g
+    V = np.sum(P * F) / np.sum(P)
+    return 0.5 * np.sum(((F - V) ** 2 * P / g)[:, None] * e, axis=0)
+
+
+def test_loaded_stiffness_against_an_independent_network(heavy):
+    """The stiffness at bearing a with 400 N on it against the network of :func:`_network_force`:
+    the operating current by brentq on that network, the stiffness by central differences of it."""
+    plant = heavy.plant
+    top = load_topology("eight_pole")
+    v = plant.parameters
+    net = lambda q, i: _network_force(top, v["a.gap"], v["a.mu0"], v["a.fringing_factor"], q, i)  # noqa: E731
+    bias = np.array([c.bias for c in top.coils])
+    C = np.array([c.control for c in top.coils], dtype=float).reshape(len(top.coils), len(top.inputs))
+    share = 400.0 + v["rotor.mass"] * G / 2
+    u_y = brentq(lambda u: net(np.zeros(2), bias + C @ np.array([0.0, u]))[1] - share, 0.0, 1.9,
+                 xtol=1e-15, rtol=1e-15)
+    u = dict(zip(plant.input_names, plant.operating_input))
+    # Newton to 1e-10 of the forces; the network's brentq at the rounding floor
+    assert u["a.u_y"] == pytest.approx(u_y, rel=1e-8)
+    st = {s.name: s for s in bearing_states(plant.base, plant.point)}["a"]
+    i_op = bias + C @ np.array([0.0, u_y])
+    # step 1e-8 m: truncation (1e-8 / 5e-4)^2 ~ 4e-10, rounding 1e-16 * 440 N / 1e-8 m ~ 4e-6 N/m
+    # against 2e6 N/m: 1e-7 of the largest entry
+    h = 1e-8
+    K_net = np.column_stack([(net(h * e, i_op) - net(-h * e, i_op)) / (2 * h) for e in np.eye(2)])
+    np.testing.assert_allclose(st.stiffness, K_net, rtol=1e-7, atol=1e-7 * np.max(np.abs(K_net)))
+    assert np.max(np.abs(st.force - net(np.zeros(2), i_op))) < 1e-9 * share
 
 
 def test_remaining_capacity_reaches_saturation(horizontal):
