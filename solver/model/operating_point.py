@@ -202,8 +202,9 @@ def _newton(residual: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]], z0:
             ) -> tuple[np.ndarray, float, int, bool]:
     """Damped Newton (minimum-norm steps, halved until the residual norm falls) from ``z0``.
 
-    Converged when the residual is below ``1e-10 scale`` (``scale``: the acceleration the loads
-    cause, so that the balance is exact to 10 digits of the forces involved).
+    Converged when the residual is below ``1e-10 scale`` (``scale``: the accelerations the loads
+    and a unit step of the unknowns cause, so that the balance is exact to 10 digits of the
+    forces involved).
     """
     z = np.array(z0, dtype=float)
     r, J = residual(z)
