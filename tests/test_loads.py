@@ -215,10 +215,13 @@ def test_remaining_capacity_reaches_saturation(horizontal):
     assert np.max(np.abs(flux)) == pytest.approx(plant.package.bearings[0].B_sat, rel=1e-6)
 
 
-def test_load_beyond_capacity_names_bearing_and_direction(tmp_path):
+def test_load_beyond_capacity_names_bearing_and_direction(tmp_path, capsys):
     folder = _derive(_with_load(tmp_path, "overloaded", "[0.0, -2000.0]"), tmp_path / "pkg")
     with pytest.raises(ParameterError, match=r"bearing 'a' in -y"):
         mancal.load_system(folder)
+    assert main(["model", "--system", str(folder)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "bearing 'a' in -y" in err and "B_sat" in err
     side = _derive(_with_load(tmp_path, "sideways", "[1500.0, 0.0]"), tmp_path / "side")
     with pytest.raises(ParameterError, match=r"bearing 'a' in \+x"):
         mancal.load_system(side)
