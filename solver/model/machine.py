@@ -50,6 +50,12 @@ A TOML document with ``kind = "machine"``::
     [topologies.phase_b]                 # optional named inline topologies
     # ... the keys of a topology file (kind may be left out)
 
+A ``[rotor]`` with ``mass`` alone (no ``I_xx``, ``I_yy``, ``I_zz``, ``spin``) is a point mass: two
+degrees of freedom ``[x, y]`` (states ``[x, y, x', y']``), ``m q'' = f(q, i)`` with the force of
+its one ``[[bearings]]`` entry (whose ``position`` may be left out) and of its supports; at most
+one ``[[sensors]]`` plane, which reads ``(x, y)`` (``position`` optional, by default the
+bearing's). The shipped ``three_pole_mass`` and ``eight_pole_mass`` are such machines.
+
 With ``kind = "magnetizing"`` every coil's magnetizing current is
 ``alpha (bias + C u) wave(w t + beta)``, ``alpha = |H(j w)|``, ``beta = arg H(j w)`` of the
 magnetizing circuit, ``wave`` the phase's waveform (``sin``, the default, or ``cos``: phases in
@@ -215,7 +221,7 @@ def shipped_machines() -> list[str]:
     Examples
     --------
     >>> shipped_machines()
-    ['eight_pole_rotor', 'thesis']
+    ['eight_pole_mass', 'eight_pole_rotor', 'three_pole_mass', 'thesis']
     """
     return sorted(p.stem for p in MACHINE_DIR.glob("*.toml"))
 
@@ -331,8 +337,10 @@ def parse_machine(data: Mapping[str, Any], source: str = "<machine>", base: Path
         raise ParameterError(f"{source}: topologies must be a table of named topology tables")
     topologies = _TopologyResolver(local, Path(".") if base is None else base, source)
     bearings = _bearings(data.get("bearings"), rotor, excitation, topologies, source)
-    sensors = _unique(tuple(_sensor(e, f"sensors[{k}]", source) for k, e in enumerate(array(data, "sensors", source))),
-                      "sensors", "sensor", source)
+    # A point mass's one sensor plane reads its (x, y) wherever it is: by default at the bearing.
+    at = None if rotor.I_xx is not None else bearings[0].position
+    sensors = _unique(tuple(_sensor(e, f"sensors[{k}]", source, at)
+                            for k, e in enumerate(array(data, "sensors", source))), "sensors", "sensor", source)
     supports = _unique(tuple(_support(e, f"supports[{k}]", source)
                              for k, e in enumerate(array(data, "supports", source))), "supports", "support", source)
     _check_planes(rotor, bearings, sensors, source)
@@ -452,8 +460,10 @@ def _check_planes(rotor: Rotor, bearings: tuple[BearingSpec, ...], sensors: tupl
                                  "planes at one height cannot tell tilt from translation")
         return
     if len(bearings) != 1:
-        raise ParameterError(f"{source}: bearings: a point-mass rotor (no rotor.I_xx, I_yy) carries "
-                             f"exactly one bearing, got {len(bearings)}")
+        raise ParameterError(f"{source}: rotor.I_xx and rotor.I_yy are missing: a rotor without transverse "
+                             f"inertias is a point-mass rotor, which carries exactly one bearing, and "
+                             f"bearings has {len(bearings)}; give rotor.I_xx and rotor.I_yy (kg m^2) for a "
+                             "rigid rotor on several bearings")
     if len(sensors) > 1:
         raise ParameterError(f"{source}: sensors: a point-mass rotor has at most one sensor plane, "
                              f"got {len(sensors)}")
@@ -531,12 +541,15 @@ def _excitation(value: Any, source: str) -> Excitation:
     return Excitation(kind="magnetizing", **vals)
 
 
-def _sensor(entry: Any, where: str, source: str) -> SensorPlane:
+def _sensor(entry: Any, where: str, source: str, default_position: float | None = None) -> SensorPlane:
+    """A ``[[sensors]]`` entry; ``position`` is required unless ``default_position`` is given."""
     if not isinstance(entry, Mapping):
         raise ParameterError(f"{source}: {where} must be a table")
     check_keys(entry, _SENSOR_KEYS, f"{where}.", source)
     name = _identifier(required(entry, "name", f"{where}.", source), f"{where}.name", source)
-    position = number(required(entry, "position", f"{where}.", source), f"{where}.position", source)
+    raw = (required(entry, "position", f"{where}.", source) if default_position is None
+           else entry.get("position", default_position))
+    position = number(raw, f"{where}.position", source)
     return SensorPlane(name, in_range(position, f"{where}.position", source, "position"))
 
 
