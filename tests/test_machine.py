@@ -108,7 +108,7 @@ def _figures(machine):
 
 
 def test_shipped_machines_load():
-    assert shipped_machines() == ["eight_pole_rotor", "thesis"]
+    assert shipped_machines() == ["eight_pole_mass", "eight_pole_rotor", "thesis", "three_pole_mass"]
     m = load_machine("eight_pole_rotor")
     assert m.dof == 4 and [b.position for b in m.bearings] == [-0.15, 0.15]
     assert m.includes[0][0] == "eight_pole.toml" and len(m.includes[0][1]) == 64

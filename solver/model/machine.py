@@ -221,7 +221,7 @@ def shipped_machines() -> list[str]:
     Examples
     --------
     >>> shipped_machines()
-    ['eight_pole_mass', 'eight_pole_rotor', 'three_pole_mass', 'thesis']
+    ['eight_pole_mass', 'eight_pole_rotor', 'thesis', 'three_pole_mass']
     """
     return sorted(p.stem for p in MACHINE_DIR.glob("*.toml"))
 
