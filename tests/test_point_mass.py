@@ -274,3 +274,30 @@ def test_eight_pole_mass_header_states_the_computed_figures(eight):
     assert f"stiffness {K[0, 0] / 1e6:.3f} MN/m per axis, current gain {G[0, 0]:.1f} N/A" in text
     assert f"+-sqrt(k/m) = +-{np.sqrt(K[0, 0] / m):.1f} rad/s" in text
     assert np.max(np.abs(_coil_currents(top, np.zeros(2)) - 2.0)) == 0.0
+
+
+def test_point_mass_body_is_lagrange_and_the_rigid_rotor_without_tilt():
+    """``point_mass`` against Lagrange's equations of ``T = m (x'^2 + y'^2) / 2`` with the
+    supports' potential ``k (x^2 + y^2) / 2`` and Rayleigh dissipation ``c (x'^2 + y'^2) / 2``,
+    and against the translational rows of the 4-DOF ``rigid_body`` with its supports at the
+    centre of gravity (where a force does no work on the tilts)."""
+    import sympy as sp
+
+    from mancal.derive.rigid_rotor import point_mass, rigid_body
+
+    t, m, k1, c1, k2, c2, Ixx, Izz, w = sp.symbols("t m k_1 c_1 k_2 c_2 I_xx I_zz w", positive=True)
+    q = [sp.Function("x")(t), sp.Function("y")(t)]
+    qd = [sp.diff(v, t) for v in q]
+    T = m * sum(v ** 2 for v in qd) / 2
+    V = (k1 + k2) * sum(v ** 2 for v in q) / 2
+    D = (c1 + c2) * sum(v ** 2 for v in qd) / 2
+    eom = [sp.expand(sp.diff(sp.diff(T - V, qd[j]), t) - sp.diff(T - V, q[j]) + sp.diff(D, qd[j])) for j in range(2)]
+    coef = lambda e, s: sp.Matrix(2, 2, lambda r, cc: e[r].coeff(s[cc]))  # noqa: E731
+    acc = [sp.diff(v, t, 2) for v in q]
+    body = point_mass(m, [(sp.Symbol("l_1"), k1, c1), (sp.Symbol("l_2"), k2, c2)])
+    assert body.M == coef(eom, acc) and body.C == coef(eom, qd) and body.S == coef(eom, q)
+    assert body.G == sp.zeros(2) and body.dof == 2
+    rigid = rigid_body(m, Ixx, Ixx, Izz, w, [(0, k1, c1), (0, k2, c2)])
+    tr = [0, 2]                                                     # x, y of z = [x, beta, y, -alpha]
+    for mine, theirs in ((body.M, rigid.M), (body.S, rigid.S), (body.C, rigid.C), (body.G, rigid.G)):
+        assert mine == theirs.extract(tr, tr)
