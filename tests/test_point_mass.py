@@ -72,6 +72,11 @@ def _coil_currents(top: Topology, u: np.ndarray) -> np.ndarray:
     return np.array([c.bias + np.dot(c.control, u) for c in top.coils])   # control: one factor per input
 
 
+def _gravity(which: str) -> np.ndarray:
+    """The acceleration (m/s^2) of gravity in the machine file: -g along y for the 3-pole, none for the 8-pole."""
+    return np.array([0.0, -STANDARD_GRAVITY]) if which == "three" else np.zeros(2)
+
+
 def _rel(a, b) -> float:
     a, b = np.asarray(a, float), np.asarray(b, float)
     return float(np.max(np.abs(a - b)) / np.max(np.abs(b)))
@@ -136,7 +141,9 @@ def test_point_mass_A_B_against_the_bearing_figures(which, request):
     K, G = nm.stiffness_a(p), nm.current_gain_a(p)
     A_ref = np.block([[np.zeros((2, 2)), np.eye(2)], [K / m, np.zeros((2, 2))]])
     B_ref = np.vstack([np.zeros((2, 2)), G / m])
-    assert _rel(system.A, A_ref) < 1e-13 and _rel(system.B, B_ref) < 1e-13
+    assert _rel(nm.A(p), A_ref) < 1e-13 and _rel(nm.B(p), B_ref) < 1e-13    # at the centre and bias
+    if which == "eight":                        # unloaded: the system is the centre's linearisation
+        assert _rel(system.A, A_ref) < 1e-13 and _rel(system.B, B_ref) < 1e-13
     assert system.state_names == ("x", "y", "x'", "y'") and system.input_names == ("a.u_x", "a.u_y")
     top = load_machine(f"{'three_pole' if which == 'three' else 'eight_pole'}_mass").bearings[0].phases[0].topology
     gap = float(p[list(nm.PARAMETERS).index("a.gap")])
@@ -153,9 +160,10 @@ def test_point_mass_A_B_against_the_bearing_figures(which, request):
 
 @pytest.mark.parametrize("which", ["three", "eight"])
 def test_point_mass_rhs_is_the_network_force_over_the_mass(which, request):
-    """At displaced points and inputs the nonlinear ``rhs`` is ``[v; f(q, bias + C u) / m]``, with
-    ``f`` the NumPy star force: both sum a few positive pulls, so they agree to ~1e-15 relative;
-    1e-12 allows for the gap's cancellation ``h - q e`` at q up to 0.4 h."""
+    """At displaced points and inputs the nonlinear ``rhs`` is ``[v; f(q, bias + C u) / m + g d]``,
+    with ``f`` the NumPy star force and ``g d`` the file's gravity (none on the 8-pole): both sum a
+    few positive pulls, so they agree to ~1e-15 relative; 1e-12 allows for the gap's cancellation
+    ``h - q e`` at q up to 0.4 h."""
     system = request.getfixturevalue(which)
     nm, p = _nm_p(system)
     m = float(p[list(nm.PARAMETERS).index("rotor.mass")])
@@ -167,10 +175,10 @@ def test_point_mass_rhs_is_the_network_force_over_the_mass(which, request):
             rng.uniform(-0.8, 0.8, 2)
         dx = nm.rhs(np.concatenate([q, v]), u, 0.0, p)
         f = _star_force(top, q, _coil_currents(top, u), gap)
-        assert _rel(dx[:2], v) < 1e-15 and _rel(dx[2:], f / m) < 1e-12
+        assert _rel(dx[:2], v) < 1e-15 and _rel(dx[2:], f / m + _gravity(which)) < 1e-12
         assert _rel(nm.force_a(q, _coil_currents(top, u), p), f) < 1e-12
     Jx, Ju = nm.rhs_jacobian(np.zeros(4), np.zeros(2), 0.0, p)
-    assert _rel(Jx, system.A) < 1e-13 and _rel(Ju, system.B) < 1e-13
+    assert _rel(Jx, nm.A(p)) < 1e-13 and _rel(Ju, nm.B(p)) < 1e-13
 
 
 def test_point_mass_package_regenerates_byte_identically(three, tmp_path):
@@ -201,7 +209,7 @@ def test_lqr_on_the_eight_pole_point_mass_is_stabilizing(eight):
 
 def test_three_pole_centre_is_not_an_equilibrium(three, tmp_path, capsys):
     """Deriving the machine warns that the bias pulls the centred rotor (the NumPy star network's
-    115.8 N upward), and at rest with zero input the rotor accelerates by that force over m."""
+    115.8 N upward), and at rest with zero input the rotor accelerates by that force over m less g."""
     with warnings.catch_warnings():
         warnings.simplefilter("always")          # shown even where an earlier derivation warned
         assert main(["derive", "--topology", "three_pole_mass", "--out", str(tmp_path / "pkg")]) == 0
@@ -213,7 +221,7 @@ def test_three_pole_centre_is_not_an_equilibrium(three, tmp_path, capsys):
     nm, p = _nm_p(three)
     assert _rel(nm.bias_force_a(p), f0) < 1e-12
     dx = nm.rhs(np.zeros(4), np.zeros(2), 0.0, p)
-    assert _rel(dx[2:], f0 / 11.0) < 1e-12
+    assert _rel(dx[2:], f0 / 11.0 + _gravity("three")) < 1e-12
 
 
 # --------------------------------------------------------------------------- the files' comments
@@ -301,3 +309,77 @@ def test_point_mass_body_is_lagrange_and_the_rigid_rotor_without_tilt():
     tr = [0, 2]                                                     # x, y of z = [x, beta, y, -alpha]
     for mine, theirs in ((body.M, rigid.M), (body.S, rigid.S), (body.C, rigid.C), (body.G, rigid.G)):
         assert mine == theirs.extract(tr, tr)
+
+
+# --------------------------------------------------------------------------- end to end, with gravity
+
+def _star_balance(top: Topology, load: np.ndarray) -> np.ndarray:
+    """The inputs (A) where the NumPy star force holds ``load`` (N) at the centre, by ``fsolve``."""
+    from scipy.optimize import fsolve
+
+    u, info, ier, msg = fsolve(lambda u: _star_force(top, np.zeros(2), _coil_currents(top, u), top.gap) + load,
+                               np.zeros(2), xtol=1e-13, full_output=True)
+    assert ier == 1, msg
+    return u
+
+
+def test_three_pole_mass_has_an_operating_point_where_its_force_holds_the_weight(three):
+    """The loaded plant's operating input against ``fsolve`` on the generated force and on the NumPy
+    star force. The balance's Jacobian is the current gain (19-58 N/A) and the residual floor
+    ~1e-13 N, so both solves fix ``u`` to ~1e-14 A; 1e-10 A is far above that and far below
+    the 0.419 A found. The loaded A, B are the star network's derivatives there over m (central
+    differences, the steps and tolerance of the centre's check)."""
+    plant = three.plant
+    nm, p = _nm_p(three)
+    top = load_machine("three_pole_mass").bearings[0].phases[0].topology
+    weight = np.array([0.0, -11.0 * STANDARD_GRAVITY])
+    u_gen, u_star = _balance(nm, p, top, weight), _star_balance(top, weight)
+    assert np.allclose(plant.operating_state, 0.0) and plant.point.converged
+    assert np.max(np.abs(plant.operating_input - u_gen)) < 1e-10
+    assert np.max(np.abs(plant.operating_input - u_star)) < 1e-10
+    assert -0.5 < plant.operating_input[1] < -0.35 and abs(plant.operating_input[0]) < 1e-10
+    i_op, h, di = _coil_currents(top, u_star), 1e-8, 1e-4
+    K_op = np.column_stack([(_star_force(top, h * e, i_op, top.gap) - _star_force(top, -h * e, i_op, top.gap))
+                            / (2 * h) for e in np.eye(2)])
+    G_op = np.column_stack([(_star_force(top, np.zeros(2), _coil_currents(top, u_star + di * e), top.gap)
+                             - _star_force(top, np.zeros(2), _coil_currents(top, u_star - di * e), top.gap))
+                            / (2 * di) for e in np.eye(2)])
+    assert _rel(three.A[2:, :2], K_op / 11.0) < 1e-7 and _rel(three.B[2:], G_op / 11.0) < 1e-7
+    assert np.max(np.abs(three.A[:2] - np.hstack([np.zeros((2, 2)), np.eye(2)]))) == 0.0
+    # holding the weight lowers the stiffness from the centre's at bias (the top pole's flux drops)
+    assert K_op[1, 1] < nm.stiffness_a(p)[1, 1]
+
+
+def test_lqr_on_the_loaded_three_pole_mass_is_stabilizing_and_holds_the_rotor(three):
+    """LQR on the loaded plant against python-control (the tolerance of the 8-pole check), and
+    the nonlinear loop about the operating point: from 50 um off it settles (closed-loop poles
+    near -140 rad/s: e^-14 after 0.1 s) without touching a limit."""
+    control = pytest.importorskip("control")
+    design = mancal.design(three, "lqr")
+    assert design.stabilizing and design.converged
+    K, _, _ = control.lqr(three.A, three.B, three.Q, three.R)
+    assert _rel(design.F, -np.asarray(K)) < 1e-8
+    assert np.max(np.linalg.eigvals(three.A + three.B @ design.F).real) < 0
+    x0 = np.array([5e-5, -5e-5, 0.0, 0.0])
+    sim = mancal.simulate(three, design.F, x0=x0, t_end=0.1, model="nonlinear")
+    assert not sim.events and np.max(np.abs(sim.x[-1, :2])) < 1e-3 * np.max(np.abs(x0))
+
+
+def test_three_pole_mass_region_of_attraction_is_positive_with_gravity(three, tmp_path):
+    """About the loaded operating point the region of attraction has a positive radius in every
+    direction, below the gap; the same machine without its [gravity] table (linearised at the
+    centre, which is no equilibrium) recovers from no displacement at all."""
+    V = np.array([[1.0, 0.0], [-1.0, 0.0], [0.0, 1.0], [0.0, -1.0]])
+    names = ["+x", "-x", "+y", "-y"]
+    design = mancal.design(three, "lqr")
+    roa = mancal.region_of_attraction(three, design.F, V, names=names, iterations=6)
+    assert np.all(roa.radius > 0) and np.all(roa.radius < three.plant.gap)
+    text = (MACHINE_DIR / "three_pole_mass.toml").read_text()
+    path = tmp_path / "no_gravity.toml"
+    path.write_text(text[:text.index("[gravity]")])
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", ParameterWarning)
+        bare = mancal.load_system(_derive(str(path), tmp_path / "pkg"))
+    assert type(bare.plant).__name__ == "PackagePlant"
+    bare_roa = mancal.region_of_attraction(bare, mancal.design(bare, "lqr").F, V, names=names, iterations=6)
+    assert np.all(bare_roa.radius == 0)
