@@ -383,3 +383,18 @@ def test_three_pole_mass_region_of_attraction_is_positive_with_gravity(three, tm
     assert type(bare.plant).__name__ == "PackagePlant"
     bare_roa = mancal.region_of_attraction(bare, mancal.design(bare, "lqr").F, V, names=names, iterations=6)
     assert np.all(bare_roa.radius == 0)
+
+
+def test_three_pole_mass_runs_through_the_commands(three, capsys):
+    """``mancal model`` and ``mancal analyze attraction`` on the derived folder: the loaded
+    linearisation is what the command prints, and its region of attraction is positive."""
+    import json
+
+    folder = three.parameters.source
+    assert main(["model", "--system", folder, "--json"]) == 0
+    model = json.loads(capsys.readouterr().out)
+    assert _rel(np.array(model["A"]), three.A) < 1e-12 and _rel(np.array(model["B"]), three.B) < 1e-12
+    assert main(["analyze", "attraction", "--system", folder, "--law", "lqr", "--json"]) == 0
+    roa = json.loads(capsys.readouterr().out)
+    assert roa["system"] == "three_pole_mass" and 0 < roa["min_radius_m"] < three.plant.gap
+    assert min(roa["radii_m"].values()) == roa["min_radius_m"]
