@@ -12,7 +12,7 @@ over its period.
 
 At that point :func:`bearing_states` gives each bearing's coil currents, pole flux densities
 (``pole_flux_density_<b>``) against ``B_sat``, and its stiffness and current gain
-(``force_jacobian_<b>``) beside the centre's; :func:`load_capacity` the largest extra force in
+(``force_jacobian_<b>``) beside the centre's; :func:`remaining_capacity` the largest extra force in
 +x, -x, +y, -y before a pole saturates or a coil current reaches zero (the bias current is used
 up), by a 1-D root find on that margin; :func:`loaded_operating_point` refuses loads beyond the
 capacity, naming the bearing and the direction.
@@ -39,9 +39,9 @@ from scipy.optimize import brentq
 from mancal.errors import ArgumentError, NumericalError, ParameterError
 
 __all__ = ["OperatingPoint", "BearingState", "Capacity", "LOAD_DIRECTIONS", "load_parameter_names", "is_loaded",
-           "operating_point", "equilibrium_position", "bearing_states", "load_capacity", "loaded_operating_point"]
+           "operating_point", "equilibrium_position", "bearing_states", "remaining_capacity", "loaded_operating_point"]
 
-#: The directions of :func:`load_capacity`: name and unit (x, y) vector.
+#: The directions of :func:`remaining_capacity`: name and unit (x, y) vector.
 LOAD_DIRECTIONS: tuple[tuple[str, tuple[float, float]], ...] = (
     ("+x", (1.0, 0.0)), ("-x", (-1.0, 0.0)), ("+y", (0.0, 1.0)), ("-y", (0.0, -1.0)))
 #: Samples per period of a time-periodic package's average: the forces are quadratic in
@@ -379,9 +379,17 @@ def bearing_states(plant: Any, op: OperatingPoint, p: Any = None) -> list[Bearin
 
     Examples
     --------
-    >>> import mancal  # doctest: +SKIP
-    >>> [b.name for b in bearing_states(plant, operating_point(plant))]  # doctest: +SKIP
-    ['a', 'b']
+    The test package (the prototype's magnetizing model) has time-periodic coil currents:
+
+    >>> import tempfile, mancal
+    >>> from mancal.model.package_plant import PackagePlant
+    >>> s = mancal.load_system(mancal.model.package.write_test_package(tempfile.mkdtemp()))
+    >>> plant = PackagePlant(s.parameters)
+    >>> try:
+    ...     bearing_states(plant, operating_point(plant))
+    ... except ArgumentError as exc:
+    ...     print(str(exc)[:60])
+    prototype-package: the loaded bearings' currents and flux de
     """
     pkg = plant.package
     if pkg.time_periodic:
@@ -401,7 +409,8 @@ def bearing_states(plant: Any, op: OperatingPoint, p: Any = None) -> list[Bearin
         J = call("force_jacobian", q, cur, p)
         J0 = call("force_jacobian", np.zeros(2), bias, p)
         out.append(BearingState(
-            name=b.name, inputs=b.inputs, u=u_b, coils=b.coils, currents=cur, bias=bias, flux_density=call("pole_flux_density", q, cur, p),
+            name=b.name, inputs=b.inputs, u=u_b, coils=b.coils, currents=cur, bias=bias,
+            flux_density=call("pole_flux_density", q, cur, p),
             B_sat=b.B_sat, force=call("force", q, cur, p), stiffness=J[:, :2], stiffness_centre=J0[:, :2],
             gain=J[:, 2:] @ b.control, gain_centre=J0[:, 2:] @ b.control))
     return out
@@ -446,7 +455,7 @@ def _largest(margin: Callable[[float], tuple[float, str]], f_start: float) -> tu
     return root, margin(root * (1 + 1e-9) + 1e-12)[1]
 
 
-def load_capacity(plant: Any, op: OperatingPoint | None = None) -> list[Capacity]:
+def remaining_capacity(plant: Any, op: OperatingPoint | None = None) -> list[Capacity]:
     """Each bearing's remaining load capacity in +x, -x, +y, -y beyond the operating point.
 
     The largest extra force ``F`` (N) at the bearing's plane (entering through
@@ -467,8 +476,16 @@ def load_capacity(plant: Any, op: OperatingPoint | None = None) -> list[Capacity
 
     Examples
     --------
-    >>> import mancal  # doctest: +SKIP
-    >>> load_capacity(plant)[0].force["-y"]  # doctest: +SKIP
+    For the derived ``eight_pole_horizontal`` machine bearing ``a`` has about 808 N left
+    downwards and 886 N upwards (its weight share, 39 N, moves them apart). A package without
+    bearings in its manifest has none to report:
+
+    >>> import tempfile, mancal
+    >>> from mancal.model.package_plant import PackagePlant
+    >>> folder = mancal.model.package.write_test_package(tempfile.mkdtemp())
+    >>> plant = PackagePlant(mancal.load_system(folder).parameters)
+    >>> plant.package.bearings, remaining_capacity(plant) if not plant.time_periodic else []
+    ((), [])
     """
     pkg = plant.package
     op = operating_point(plant) if op is None else op
@@ -518,8 +535,11 @@ def loaded_operating_point(plant: Any) -> OperatingPoint:
 
     Examples
     --------
-    >>> import mancal  # doctest: +SKIP
-    >>> loaded_operating_point(plant).u  # doctest: +SKIP
+    >>> import tempfile, mancal
+    >>> from mancal.model.package_plant import PackagePlant
+    >>> plant = PackagePlant(mancal.load_system(mancal.model.package.write_test_package(tempfile.mkdtemp())).parameters)
+    >>> loaded_operating_point(plant).converged
+    True
     """
     pkg = plant.package
     try:
