@@ -10,6 +10,13 @@ meaningless value.
 Bandwidths are in hertz (the -3 dB frequency of a first-order low-pass); the pole is at
 ``-2 pi f`` rad/s.
 
+Two amplifiers: :class:`AmplifierSpec`, the first-order current source of SPEC section 9.2,
+and :class:`VoltageAmplifierSpec`, a voltage source on the coil (inductance ``L``, resistance
+``R``, back-EMF ``k_e``) closed by a PI current loop, with the bus voltage as its limit. Its
+default PI gains ``Kp = 2 pi f_c L``, ``Ki = 2 pi f_c R`` cancel the coil's pole, so without
+back-EMF and below the bus limit its current follows the reference exactly as the first-order
+amplifier of bandwidth ``f_c`` (:mod:`mancal.loop.plant`).
+
 Examples
 --------
 >>> from mancal.loop.elements import LoopSpec
@@ -21,10 +28,12 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import Any
 
 from mancal.errors import ParameterError
 
-__all__ = ["SensorSpec", "AmplifierSpec", "DigitalSpec", "LoopSpec", "loop_spec_to_dict", "loop_spec_from_dict"]
+__all__ = ["SensorSpec", "AmplifierSpec", "VoltageAmplifierSpec", "DigitalSpec", "LoopSpec", "loop_spec_to_dict",
+           "loop_spec_from_dict"]
 
 
 def _positive(value: float, name: str) -> float:
@@ -134,6 +143,109 @@ class AmplifierSpec:
         return -2.0 * math.pi * self.bandwidth_hz
 
 
+def _optional_positive(value: float | None, name: str) -> float | None:
+    """``None``, or ``value`` checked by :func:`_positive`."""
+    return None if value is None else _positive(value, name)
+
+
+@dataclass(frozen=True)
+class VoltageAmplifierSpec:
+    """A voltage amplifier: a PI current loop driving each channel's coil from a DC bus.
+
+    Per input channel ``j`` (its coil current deviation ``i_j`` from the bias ``I_0``)::
+
+        L i' = v - R i - k_e z_b'        v = Kp e + Ki xi,   xi' = e,   e = g u - i
+
+    (``z_b'`` the velocity of the bearing axis the channel acts on, ``u`` the command, ``g``
+    the gain in A per unit command). ``v`` is the control voltage, the coil voltage less the
+    bias drop ``R I_0`` that the bias current takes from the bus: each coil of a differential
+    pair carries ``I_0 +- i``, so the headroom left to the control is ``V_bus - R I_0`` either
+    way, and the simulations clip ``v`` to ``[-(V_bus - R I_0), V_bus - R I_0]`` with
+    back-calculation anti-windup ``xi' = e + (v_clipped - v) / Kp`` (the integrator stops
+    winding up while the bus is the limit; continuous in the state, so the integrators see no
+    switch). The switching ripple of the PWM stage is averaged out (``v`` is its mean over a
+    period). The linear designs use the unclipped dynamics; a ``[constraints.voltage]`` row
+    keeps ``|v|`` within the headroom there.
+
+    Parameters
+    ----------
+    inductance : float or None
+        ``L`` in H; ``None`` (default): from the model package, each channel's coil
+        inductance at the centre (``inductance_<b>(p)``, :func:`mancal.loop.plant.coil_figures`).
+    resistance : float
+        ``R`` in Ohm, default 1.0 (a spec value: the packages carry no winding resistance).
+    back_emf : float
+        ``k_e`` in V s/m, ``>= 0``, default 0 (a spec value; by reciprocity of the co-energy it
+        equals the force gain ``df/di`` of the coil, about half a differential pair's current
+        gain).
+    bandwidth_hz : float
+        The current loop's design bandwidth ``f_c`` in Hz (default 1.5 kHz, the first-order
+        amplifier's): the default gains are ``Kp = 2 pi f_c L``, ``Ki = 2 pi f_c R``.
+    kp, ki : float or None
+        PI gains in V/A and V/(A s); ``None``: the defaults above.
+    bus_voltage : float or None
+        ``V_bus`` in V; ``None`` (default): unlimited.
+    gain : float
+        ``g`` (A per unit command; 1.0: the command is the current reference in A).
+    current_limit : float or None
+        ``I_max`` in A: the current reference ``g u`` is clipped to ``[-I_max, I_max]``
+        (as :class:`AmplifierSpec`); ``None``: unlimited.
+
+    Raises
+    ------
+    ParameterError
+        A non-finite or non-positive inductance, resistance, bandwidth, gain, PI gain, bus
+        voltage or current limit; a negative back-EMF gain.
+
+    Examples
+    --------
+    >>> from mancal.loop.elements import VoltageAmplifierSpec
+    >>> amp = VoltageAmplifierSpec(inductance=0.058, bus_voltage=150.0)
+    >>> round(amp.gains(0.058, 1.0)[0], 1), round(amp.pole, 1)
+    (546.6, -9424.8)
+    """
+
+    inductance: float | None = None
+    resistance: float = 1.0
+    back_emf: float = 0.0
+    bandwidth_hz: float = 1.5e3
+    kp: float | None = None
+    ki: float | None = None
+    bus_voltage: float | None = None
+    gain: float = 1.0
+    current_limit: float | None = None
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "inductance", _optional_positive(self.inductance, "amplifier inductance"))
+        object.__setattr__(self, "resistance", _positive(self.resistance, "amplifier resistance"))
+        object.__setattr__(self, "back_emf", _nonnegative(self.back_emf, "amplifier back_emf"))
+        object.__setattr__(self, "bandwidth_hz", _positive(self.bandwidth_hz, "amplifier bandwidth_hz"))
+        object.__setattr__(self, "kp", _optional_positive(self.kp, "amplifier kp"))
+        object.__setattr__(self, "ki", _optional_positive(self.ki, "amplifier ki"))
+        object.__setattr__(self, "bus_voltage", _optional_positive(self.bus_voltage, "amplifier bus_voltage"))
+        object.__setattr__(self, "gain", _positive(self.gain, "amplifier gain"))
+        object.__setattr__(self, "current_limit", _optional_positive(self.current_limit, "amplifier current_limit"))
+
+    @property
+    def pole(self) -> float:
+        """The current loop's design pole ``-2 pi f_c`` in rad/s."""
+        return -2.0 * math.pi * self.bandwidth_hz
+
+    def gains(self, inductance: float, resistance: float) -> tuple[float, float]:
+        """``(Kp, Ki)`` for a coil of ``inductance`` (H) and ``resistance`` (Ohm): the given
+        gains, else ``Kp = 2 pi f_c L``, ``Ki = 2 pi f_c R`` (the PI zero on the coil's pole).
+
+        Examples
+        --------
+        >>> from mancal.loop.elements import VoltageAmplifierSpec
+        >>> VoltageAmplifierSpec(kp=100.0).gains(0.05, 2.0)[0]
+        100.0
+        """
+        wc = -self.pole
+        return (wc * inductance if self.kp is None else self.kp,
+                wc * resistance if self.ki is None else self.ki)
+
+
 @dataclass(frozen=True)
 class DigitalSpec:
     """A digital controller: sampling period, zero-order hold, computation delay.
@@ -179,7 +291,8 @@ class DigitalSpec:
 @dataclass(frozen=True)
 class LoopSpec:
     """The realistic loop: one sensor spec for every position channel, one amplifier spec for
-    every input, and the digital controller (``None``: a continuous controller).
+    every input (the first-order :class:`AmplifierSpec` or the :class:`VoltageAmplifierSpec`),
+    and the digital controller (``None``: a continuous controller).
 
     Examples
     --------
@@ -189,14 +302,15 @@ class LoopSpec:
     """
 
     sensor: SensorSpec = field(default_factory=SensorSpec)
-    amplifier: AmplifierSpec = field(default_factory=AmplifierSpec)
+    amplifier: AmplifierSpec | VoltageAmplifierSpec = field(default_factory=AmplifierSpec)
     digital: DigitalSpec | None = field(default_factory=DigitalSpec)
 
     def __post_init__(self) -> None:
         if not isinstance(self.sensor, SensorSpec):
             raise ParameterError(f"loop sensor must be a SensorSpec, got {type(self.sensor).__name__}")
-        if not isinstance(self.amplifier, AmplifierSpec):
-            raise ParameterError(f"loop amplifier must be an AmplifierSpec, got {type(self.amplifier).__name__}")
+        if not isinstance(self.amplifier, (AmplifierSpec, VoltageAmplifierSpec)):
+            raise ParameterError(f"loop amplifier must be an AmplifierSpec or a VoltageAmplifierSpec, got "
+                                 f"{type(self.amplifier).__name__}")
         if self.digital is not None and not isinstance(self.digital, DigitalSpec):
             raise ParameterError(f"loop digital must be a DigitalSpec or None, got {type(self.digital).__name__}")
 
@@ -212,16 +326,22 @@ def loop_spec_to_dict(spec: LoopSpec) -> dict:
     >>> loop_spec_to_dict(LoopSpec())["digital"]
     {'Ts': 0.0001, 'delay_samples': 1}
     """
+    amp = spec.amplifier
+    if isinstance(amp, VoltageAmplifierSpec):
+        amp_d: dict = {"kind": "voltage", **{f: getattr(amp, f) for f in _VOLTAGE_FIELDS}}
+    else:
+        amp_d = {"bandwidth_hz": amp.bandwidth_hz, "gain": amp.gain, "current_limit": amp.current_limit}
     return {
         "sensor": {"bandwidth_hz": spec.sensor.bandwidth_hz, "gain": spec.sensor.gain,
                    "noise_rms": spec.sensor.noise_rms},
-        "amplifier": {"bandwidth_hz": spec.amplifier.bandwidth_hz, "gain": spec.amplifier.gain,
-                      "current_limit": spec.amplifier.current_limit},
+        "amplifier": amp_d,
         "digital": None if spec.digital is None else {"Ts": spec.digital.Ts,
                                                       "delay_samples": spec.digital.delay_samples},
     }
 
 
+_VOLTAGE_FIELDS = ("inductance", "resistance", "back_emf", "bandwidth_hz", "kp", "ki", "bus_voltage", "gain",
+                   "current_limit")
 _FIELDS = {"sensor": ("bandwidth_hz", "gain", "noise_rms"),
            "amplifier": ("bandwidth_hz", "gain", "current_limit"),
            "digital": ("Ts", "delay_samples")}
@@ -231,7 +351,10 @@ def loop_spec_from_dict(data: object, source: str = "loop", key: str = "loop") -
     """A :class:`LoopSpec` from its dict form; absent tables/fields take the defaults.
 
     ``digital`` may be absent (default :class:`DigitalSpec`) or ``None``/``false`` (a
-    continuous controller).
+    continuous controller). ``amplifier.kind = "voltage"`` selects the
+    :class:`VoltageAmplifierSpec` (its fields: ``inductance``, ``resistance``, ``back_emf``,
+    ``bandwidth_hz``, ``kp``, ``ki``, ``bus_voltage``, ``gain``, ``current_limit``);
+    ``"current"`` (default) the first-order :class:`AmplifierSpec`.
 
     Parameters
     ----------
@@ -254,6 +377,8 @@ def loop_spec_from_dict(data: object, source: str = "loop", key: str = "loop") -
     >>> spec = loop_spec_from_dict({"amplifier": {"bandwidth_hz": 2000.0}, "digital": None})
     >>> spec.amplifier.bandwidth_hz, spec.digital is None, spec.sensor.bandwidth_hz
     (2000.0, True, 10000.0)
+    >>> loop_spec_from_dict({"amplifier": {"kind": "voltage", "bus_voltage": 150.0}}).amplifier.bus_voltage
+    150.0
     """
     if not isinstance(data, dict):
         raise ParameterError(f"{source}: {key} must be a table/object, got {type(data).__name__}")
@@ -261,7 +386,9 @@ def loop_spec_from_dict(data: object, source: str = "loop", key: str = "loop") -
     if unknown:
         raise ParameterError(f"{source}: unknown key {key}.{unknown[0]} (expected {', '.join(_FIELDS)})")
     parts: dict[str, object] = {}
-    for name, cls in (("sensor", SensorSpec), ("amplifier", AmplifierSpec), ("digital", DigitalSpec)):
+    classes: tuple[tuple[str, Any], ...] = (("sensor", SensorSpec), ("amplifier", AmplifierSpec),
+                                            ("digital", DigitalSpec))
+    for name, cls in classes:
         if name not in data:
             continue
         sub = data[name]
@@ -270,10 +397,19 @@ def loop_spec_from_dict(data: object, source: str = "loop", key: str = "loop") -
             continue
         if not isinstance(sub, dict):
             raise ParameterError(f"{source}: {key}.{name} must be a table/object, got {type(sub).__name__}")
-        bad = sorted(set(sub) - set(_FIELDS[name]))
+        fields: tuple[str, ...] = _FIELDS[name]
+        if name == "amplifier":
+            sub = dict(sub)
+            kind = sub.pop("kind", "current")
+            if kind not in ("current", "voltage"):
+                raise ParameterError(f"{source}: {key}.amplifier.kind must be \"current\" (first-order) or "
+                                     f"\"voltage\" (PI current loop on the coil), got {kind!r}")
+            if kind == "voltage":
+                cls, fields = VoltageAmplifierSpec, _VOLTAGE_FIELDS
+        bad = sorted(set(sub) - set(fields))
         if bad:
             raise ParameterError(f"{source}: unknown key {key}.{name}.{bad[0]} "
-                                 f"(expected {', '.join(_FIELDS[name])})")
+                                 f"(expected {', '.join(fields)})")
         try:
             parts[name] = cls(**sub)
         except ParameterError as exc:

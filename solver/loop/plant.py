@@ -9,7 +9,22 @@ realistic plant of SPEC section 9.2 adds
   ``s' = w_s (g_s C_p x - s)`` (``C_p`` selects the positions);
 
 and measures only the sensor outputs: ``y = s``. The state is ``xp = [x; i; s]``
-(``n + m + q`` states). The LQ weight on it weights the mechanical states with the system's
+(``n + m + q`` states).
+
+With a voltage amplifier (:class:`mancal.loop.elements.VoltageAmplifierSpec`) every input
+channel is a coil driven by a PI current loop instead:
+``L_j i_j' = Kp_j (g u_j - i_j) + Ki_j xi_j - R_j i_j - k_e z_b,j'``, ``xi_j' = g u_j - i_j``
+(``z_b,j'`` the velocity of the bearing axis of channel ``j``), and the PI integrators are
+appended: ``xp = [x; i; s; xi]`` (``n + 2 m + q`` states), so that every linear design
+(sampled, time-periodic, constrained) takes the amplifier with the plant. The control voltage
+``v = Kp (g u - i) + Ki xi`` is an output of the loop (:meth:`RealisticPlant.voltage_output`).
+With the default gains (``Kp = 2 pi f_c L``, ``Ki = 2 pi f_c R``) and no back-EMF the PI zero
+cancels the coil's pole: the current follows the reference as the first-order amplifier of
+bandwidth ``f_c`` does, and the loop has the first-order loop's eigenvalues plus ``-R/L``.
+The coil figures (:func:`coil_figures`): ``L`` the spec's, else the model package's coil
+inductance at the centre (``inductance_<b>(p)``; for a differential pair driven by
+``I_0 +- u_j``, ``c' L_coils c / c' c`` with ``c`` the channel's column of the current law);
+``R`` and ``k_e`` the spec's values. The LQ weight on it weights the mechanical states with the system's
 ``Q`` and the *actual* coil currents ``i`` (amplifier states) with ``current_weight``
 (default the system's ``R``: the thesis's input weight moved onto the currents that flow);
 the commanded current ``u`` has the weight ``command_weight`` (default zero).
@@ -31,20 +46,126 @@ import numpy as np
 
 from mancal.errors import ArgumentError, ParameterError
 from mancal.linalg.second_order import second_order_blocks
-from mancal.loop.elements import AmplifierSpec, LoopSpec, SensorSpec
+from mancal.loop.elements import LoopSpec, SensorSpec, VoltageAmplifierSpec
+from mancal.model.package_plant import PackagePlant
 from mancal.model.systems import load_system
 
-__all__ = ["RealisticPlant", "realistic_plant", "position_selector"]
+__all__ = ["RealisticPlant", "CoilFigures", "coil_figures", "realistic_plant", "position_selector"]
+
+
+@dataclass(frozen=True, eq=False)
+class CoilFigures:
+    """The per-channel coil and current-loop figures of a voltage amplifier, SI units.
+
+    Attributes
+    ----------
+    inductance, resistance, back_emf : ndarray, shape (m,)
+        ``L`` (H), ``R`` (Ohm), ``k_e`` (V s/m).
+    kp, ki : ndarray, shape (m,)
+        PI gains (V/A, V/(A s)).
+    gain : float
+        ``g`` (A per unit command).
+    headroom : ndarray or None, shape (m,)
+        ``V_bus - R I_0`` (V): the largest ``|v|`` the bus leaves to the control; ``None``
+        without a bus limit.
+    bias_current : float
+        ``I_0`` (A) of the headroom (0 for a system without a bias).
+    source : str
+        Where ``L`` came from (``"spec"`` or ``"package inductance at the centre"``).
+    """
+
+    inductance: np.ndarray
+    resistance: np.ndarray
+    back_emf: np.ndarray
+    kp: np.ndarray
+    ki: np.ndarray
+    gain: float
+    headroom: np.ndarray | None
+    bias_current: float
+    source: str
+
+
+def _package_inductances(system: Any) -> np.ndarray | None:
+    """Per input, ``c' L c / c' c`` of the package bearing that input drives (``None``: no coil data)."""
+    params = getattr(system, "parameters", None)
+    pkg = getattr(params, "package", None)
+    if pkg is None:
+        return None
+    plant, pvals = PackagePlant(params), np.asarray(params.values, dtype=float)
+    names = list(system.input_names)
+    out = np.full(len(names), np.nan)
+    for b in pkg.bearings:
+        fname = b.functions.get("inductance")
+        if fname is None or b.control is None:
+            continue
+        Lc = plant.call(fname, pvals).reshape(len(b.coils), len(b.coils))
+        for col, inp in enumerate(b.inputs):
+            if inp in names:
+                c = np.asarray(b.control, dtype=float)[:, col]
+                out[names.index(inp)] = float(c @ Lc @ c / (c @ c))
+    return None if np.any(~np.isfinite(out)) else out
+
+
+def coil_figures(system: Any, amp: VoltageAmplifierSpec) -> CoilFigures:
+    """The coil figures of ``amp`` on ``system``'s input channels (see the module docstring).
+
+    Parameters
+    ----------
+    system : mancal.System or anything :func:`mancal.load_system` takes
+    amp : VoltageAmplifierSpec
+
+    Returns
+    -------
+    CoilFigures
+
+    Raises
+    ------
+    ParameterError
+        ``amp.inductance`` not given for a system without coil data (no model package with
+        inductance functions); a bus voltage at or below the bias drop ``R I_0``.
+
+    Examples
+    --------
+    >>> from mancal.loop.elements import VoltageAmplifierSpec
+    >>> from mancal.loop.plant import coil_figures
+    >>> c = coil_figures("prototype", VoltageAmplifierSpec(inductance=0.05, bus_voltage=100.0))
+    >>> c.inductance.tolist(), round(float(c.headroom[0]), 2)
+    ([0.05, 0.05, 0.05, 0.05], 98.83)
+    """
+    system = load_system(system)
+    m = np.asarray(system.B).shape[1]
+    if amp.inductance is not None:
+        L, source = np.full(m, amp.inductance), "spec"
+    else:
+        Lp = _package_inductances(system)
+        if Lp is None:
+            raise ParameterError(f"loop.amplifier.inductance is needed: system {system.name!r} carries no coil "
+                                 "inductance (a model package with inductance_<b> functions has one)")
+        L, source = Lp, "package inductance at the centre"
+    R = np.full(m, amp.resistance)
+    kp, ki = (np.array(v) for v in zip(*(amp.gains(float(L[j]), float(R[j])) for j in range(m))))
+    bias = 0.0
+    if getattr(system, "is_physical", False):
+        bias = float(getattr(system.plant, "bias_current", None) or 0.0)
+    headroom = None
+    if amp.bus_voltage is not None:
+        headroom = amp.bus_voltage - R * bias
+        if np.any(headroom <= 0.0):
+            raise ParameterError(f"loop.amplifier.bus_voltage = {amp.bus_voltage:g} V leaves no headroom over the "
+                                 f"bias drop R I_0 = {float(np.max(R * bias)):g} V")
+    return CoilFigures(inductance=L, resistance=R, back_emf=np.full(m, amp.back_emf), kp=kp, ki=ki,
+                       gain=float(amp.gain), headroom=headroom, bias_current=bias, source=source)
 
 
 @dataclass(frozen=True)
 class RealisticPlant:
-    """``xp' = A xp + B u``, ``y = C xp`` with LQ weights, state ``xp = [x; i; s]``.
+    """``xp' = A xp + B u``, ``y = C xp`` with LQ weights, state ``xp = [x; i; s]`` (``[x; i; s; xi]``
+    with a voltage amplifier).
 
     Attributes
     ----------
     A : ndarray, shape (N, N)
-        ``N = n + m + q``.
+        ``N = n + m + q`` (``n + 2 m + q`` with a voltage amplifier).
     B : ndarray, shape (N, m)
         Commanded currents (A) into the amplifiers.
     C : ndarray, shape (q, N)
@@ -59,6 +180,8 @@ class RealisticPlant:
         ``C_p``: the positions the sensors read.
     state_names : tuple of str
     spec : LoopSpec
+    coils : CoilFigures or None
+        The voltage amplifier's coil figures (``None``: the first-order current amplifier).
     """
 
     A: np.ndarray = field(repr=False)
@@ -72,10 +195,11 @@ class RealisticPlant:
     positions: np.ndarray = field(repr=False)
     state_names: tuple[str, ...] = field(repr=False)
     spec: LoopSpec = field(repr=False)
+    coils: CoilFigures | None = field(default=None, repr=False)
 
     @property
     def N(self) -> int:
-        """Number of plant states ``n + m + q``."""
+        """Number of plant states ``n + m + q`` (``n + 2 m + q`` with a voltage amplifier)."""
         return self.A.shape[0]
 
     @property
@@ -91,7 +215,38 @@ class RealisticPlant:
     @property
     def sensors(self) -> slice:
         """Slice of the sensor states ``s`` in ``xp``."""
-        return slice(self.n + self.m, self.N)
+        return slice(self.n + self.m, self.n + self.m + self.q)
+
+    @property
+    def integrators(self) -> slice:
+        """Slice of the voltage amplifier's PI integrator states ``xi`` (empty without one)."""
+        return slice(self.n + self.m + self.q, self.N)
+
+    def voltage_output(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(Cv, Dv)``, shapes (m, N), (m, m): the control voltage ``v = Cv xp + Dv u`` (V).
+
+        Raises
+        ------
+        ArgumentError
+            The loop's amplifier is the first-order current source (no voltage).
+
+        Examples
+        --------
+        >>> from mancal.loop.elements import LoopSpec, VoltageAmplifierSpec
+        >>> from mancal.loop.plant import realistic_plant
+        >>> plant = realistic_plant("academic", LoopSpec(amplifier=VoltageAmplifierSpec(inductance=0.05)))
+        >>> Cv, Dv = plant.voltage_output()
+        >>> Cv.shape, round(float(Dv[0, 0]), 2)
+        ((2, 10), 471.24)
+        """
+        if self.coils is None:
+            raise ArgumentError("the loop's amplifier is a first-order current source: it has no coil voltage "
+                                "(loop.amplifier.kind = \"voltage\" models one)")
+        c, m = self.coils, self.m
+        Cv = np.zeros((m, self.N))
+        Cv[:, self.currents] = -np.diag(c.kp)
+        Cv[:, self.integrators] = np.diag(c.ki)
+        return Cv, np.diag(c.kp * c.gain)
 
     def embed(self, x0: Any, *, sensors_settled: bool = True) -> np.ndarray:
         """The plant state ``xp0`` of a mechanical initial state ``x0``.
@@ -232,25 +387,29 @@ def realistic_plant(system: Any, spec: LoopSpec | None = None, *, positions: Any
     spec = LoopSpec() if spec is None else spec
     if not isinstance(spec, LoopSpec):
         raise ArgumentError(f"spec must be a LoopSpec, got {type(spec).__name__}")
-    amp: AmplifierSpec = spec.amplifier
     sen: SensorSpec = spec.sensor
     A = np.asarray(system.A, dtype=float)
     B = np.asarray(system.B, dtype=float)
     n, m = B.shape
     Cp = position_selector(system, positions)
     q = Cp.shape[0]
-    N = n + m + q
-    wa, ws = -amp.pole, -sen.pole
+    coils = coil_figures(system, spec.amplifier) if isinstance(spec.amplifier, VoltageAmplifierSpec) else None
+    N = n + m + q + (0 if coils is None else m)
+    ws = -sen.pole
     Ap = np.zeros((N, N))
     Ap[:n, :n] = A
     Ap[:n, n:n + m] = B                       # the force comes from the current that flows
-    Ap[n:n + m, n:n + m] = -wa * np.eye(m)
-    Ap[n + m:, :n] = ws * sen.gain * Cp
-    Ap[n + m:, n + m:] = -ws * np.eye(q)
+    Ap[n + m:n + m + q, :n] = ws * sen.gain * Cp
+    Ap[n + m:n + m + q, n + m:n + m + q] = -ws * np.eye(q)
     Bp = np.zeros((N, m))
-    Bp[n:n + m] = wa * amp.gain * np.eye(m)
+    if coils is None:
+        wa = -spec.amplifier.pole
+        Ap[n:n + m, n:n + m] = -wa * np.eye(m)
+        Bp[n:n + m] = wa * spec.amplifier.gain * np.eye(m)
+    else:
+        _coil_dynamics(Ap, Bp, coils, system, n, m, q)
     Cy = np.zeros((q, N))
-    Cy[:, n + m:] = np.eye(q)
+    Cy[:, n + m:n + m + q] = np.eye(q)
     Qi = _weight(system.R if current_weight is None else current_weight, m, "current_weight")
     Ru = _weight(np.zeros((m, m)) if command_weight is None else command_weight, m, "command_weight")
     Qp = np.zeros((N, N))
@@ -258,5 +417,53 @@ def realistic_plant(system: Any, spec: LoopSpec | None = None, *, positions: Any
     Qp[n:n + m, n:n + m] = Qi
     names = tuple(system.state_names) + tuple(f"i({u})" for u in system.input_names)
     names += tuple(f"s{k + 1}" for k in range(q))
+    if coils is not None:
+        names += tuple(f"xi({u})" for u in system.input_names)
     return RealisticPlant(A=Ap, B=Bp, C=Cy, Q=Qp, R=Ru, n=n, m=m, q=q, positions=Cp,
-                          state_names=names, spec=spec)
+                          state_names=names, spec=spec, coils=coils)
+
+
+def _coil_dynamics(Ap: np.ndarray, Bp: np.ndarray, c: CoilFigures, system: Any, n: int, m: int, q: int) -> None:
+    """Fill the PI current loop of every coil into ``Ap``, ``Bp`` (module docstring)."""
+    cur, integ = slice(n, n + m), slice(n + m + q, n + 2 * m + q)
+    invL = 1.0 / c.inductance
+    Ap[cur, cur] = -np.diag(invL * (c.kp + c.resistance))
+    Ap[cur, integ] = np.diag(invL * c.ki)
+    Ap[integ, cur] = -np.eye(m)
+    Bp[cur] = np.diag(invL * c.kp * c.gain)
+    Bp[integ] = c.gain * np.eye(m)
+    if np.any(c.back_emf > 0.0):
+        Ap[cur, :n] = -(invL * c.back_emf)[:, None] * axis_velocities(system, m)
+
+
+def axis_velocities(system: Any, m: int) -> np.ndarray:
+    """``V``, shape (m, n): ``V x`` the velocity of the bearing axis each input channel acts on (m/s).
+
+    The channels are the bearing axes in the order ``[x_a, x_b, ..., y_a, y_b, ...]`` of the
+    model's ``sensor_to_bearing`` map (every motor-bearing model and package orders its inputs
+    so); the velocities are the second half of the state.
+
+    Raises
+    ------
+    ParameterError
+        A system without bearing geometry (given by its matrices), or whose bearing axes do
+        not match its inputs one to one.
+
+    Examples
+    --------
+    >>> from mancal.loop.plant import axis_velocities
+    >>> axis_velocities("prototype", 4).shape
+    (4, 8)
+    """
+    system = load_system(system)
+    tsb = None
+    if getattr(system, "is_physical", False):
+        tsb = getattr(system.plant, "sensor_to_bearing", None)
+    if tsb is None or np.asarray(tsb).shape[0] != m:
+        raise ParameterError(f"loop.amplifier.back_emf needs the bearing axes of system {system.name!r} "
+                             f"({m} inputs, one per axis); give back_emf = 0 for a system without them")
+    tsb = np.asarray(tsb, dtype=float)
+    n = np.asarray(system.A).shape[0]
+    V = np.zeros((m, n))
+    V[:, n // 2:n // 2 + tsb.shape[1]] = tsb
+    return V
