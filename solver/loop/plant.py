@@ -70,6 +70,8 @@ class CoilFigures:
         without a bus limit.
     bias_current : float
         ``I_0`` (A) of the headroom (0 for a system without a bias).
+    current_limit : float or None
+        ``I_max`` (A) of the current reference ``r = clip(g u, -I_max, I_max)``.
     source : str
         Where ``L`` came from (``"spec"`` or ``"package inductance at the centre"``).
     """
@@ -82,7 +84,73 @@ class CoilFigures:
     gain: float
     headroom: np.ndarray | None
     bias_current: float
+    current_limit: float | None
     source: str
+
+    def reference(self, u: Any) -> Any:
+        """The current reference ``r = clip(g u, -I_max, I_max)`` (A) of commands ``u``.
+
+        Examples
+        --------
+        >>> from mancal.loop.elements import VoltageAmplifierSpec
+        >>> from mancal.loop.plant import coil_figures
+        >>> float(coil_figures("academic", VoltageAmplifierSpec(inductance=0.05, current_limit=1.0)).reference(3.0))
+        1.0
+        """
+        r = self.gain * np.asarray(u, dtype=float)
+        return r if self.current_limit is None else np.clip(r, -self.current_limit, self.current_limit)
+
+    def voltage(self, u: Any, i: Any, xi: Any) -> np.ndarray:
+        """The control voltage ``v`` (V, clipped to the headroom) at commands ``u``, currents
+        ``i`` and integrators ``xi`` (arrays of shape (..., m)).
+
+        Examples
+        --------
+        >>> from mancal.loop.elements import VoltageAmplifierSpec
+        >>> from mancal.loop.plant import coil_figures
+        >>> c = coil_figures("academic", VoltageAmplifierSpec(inductance=0.05, kp=100.0, ki=1.0))
+        >>> c.voltage([0.5, 0.0], [0.0, 0.0], [0.0, 2.0]).tolist()
+        [50.0, 2.0]
+        """
+        return np.asarray(self.rates(self.reference(u), np.asarray(i, dtype=float), np.asarray(xi, dtype=float))[0])
+
+    def rates(self, r: Any, i: Any, xi: Any, velocity: Any = None, *, clip: Any = None,
+              lift: Any = np.asarray) -> tuple[Any, Any, Any]:
+        """``(v, i', xi')`` of the coils: the control voltage (clipped to the headroom, V) and the
+        rates of the currents and PI integrators, with back-calculation anti-windup
+        ``xi' = e + (v - v_unclipped) / Kp`` (:class:`mancal.loop.elements.VoltageAmplifierSpec`).
+
+        Parameters
+        ----------
+        r, i, xi : array_like, shape (m,) or (..., m)
+            Current references (A), coil currents (A), integrators (A s).
+        velocity : array_like, optional
+            The channels' bearing-axis velocities (m/s) of the back-EMF (needed when ``k_e > 0``).
+        clip : callable ``(v, lo, hi) -> v``, optional
+            The clipping (default :func:`numpy.clip`; CasADi passes ``fmin``/``fmax``).
+        lift : callable
+            Turns the figures into the arithmetic's constants (NumPy arrays, or ``casadi.DM``).
+
+        Examples
+        --------
+        >>> import numpy as np
+        >>> from mancal.loop.elements import VoltageAmplifierSpec
+        >>> from mancal.loop.plant import coil_figures
+        >>> c = coil_figures("academic", VoltageAmplifierSpec(inductance=0.05, kp=100.0, ki=1.0, bus_voltage=10.0))
+        >>> [round(float(a[0]), 9) for a in c.rates(np.ones(2), np.zeros(2), np.zeros(2))]  # 100 V asked, 10 V given
+        [10.0, 200.0, 0.1]
+        """
+        kp, ki, R, L = lift(self.kp), lift(self.ki), lift(self.resistance), lift(self.inductance)
+        e = r - i
+        vu = kp * e + ki * xi
+        v = vu
+        if self.headroom is not None:
+            H = lift(self.headroom)
+            v = (clip or np.clip)(vu, -H, H)
+        drop = v - R * i
+        if velocity is not None and np.any(self.back_emf > 0.0):
+            drop = drop - lift(self.back_emf) * velocity
+        return v, drop / L, e + (v - vu) / kp
 
 
 def _package_inductances(system: Any) -> np.ndarray | None:
@@ -154,7 +222,8 @@ def coil_figures(system: Any, amp: VoltageAmplifierSpec) -> CoilFigures:
             raise ParameterError(f"loop.amplifier.bus_voltage = {amp.bus_voltage:g} V leaves no headroom over the "
                                  f"bias drop R I_0 = {float(np.max(R * bias)):g} V")
     return CoilFigures(inductance=L, resistance=R, back_emf=np.full(m, amp.back_emf), kp=kp, ki=ki,
-                       gain=float(amp.gain), headroom=headroom, bias_current=bias, source=source)
+                       gain=float(amp.gain), headroom=headroom, bias_current=bias,
+                       current_limit=amp.current_limit, source=source)
 
 
 @dataclass(frozen=True)

@@ -53,6 +53,16 @@ second of the nonlinear loop: 0.12 s CPU (0.4-0.5 s wall under load) against 10 
 (45-55 s wall) for the reference. 1000 LTP initial states over 0.1 s: 1.1 s CPU (3.8 s wall),
 transitions included. The LTI results equal the reference's to ``1e-14``.
 
+A voltage amplifier (:class:`mancal.loop.elements.VoltageAmplifierSpec`) adds its coil
+currents' PI integrators to the state (``[x; i; s; xi]``, :mod:`mancal.loop.plant`). Without
+a bus limit its loop is linear and the LTI and LTP paths take it as they are; the bus limit
+(``v`` clipped to ``V_bus - R I_0`` with back-calculation anti-windup) is simulated on the
+nonlinear model, where the coil currents and integrators join the mechanical states in the
+``DOP853`` steps (the clipped voltage is continuous in the state; its kink costs the scheme's
+order only in the step where saturation starts or ends). The LTI and LTP paths refuse a bus
+limit (their exact transitions hold for the linear loop only); the reference integrates it on
+every model.
+
 Events are those of the reference (the same :class:`~mancal.simulation.realistic_events.TrajectoryWatch`),
 located between the output points: a ``"current"`` event where ``|i_k|`` crosses ``I_0`` (the
 root of the exact amplifier exponential); a ``"contact"`` where a bearing's radial displacement
@@ -114,6 +124,8 @@ class RealisticBatch:
     x, u, i, y : ndarray or None, shapes (K, batch, n), (K, batch, m), (K, batch, m), (K, batch, q)
         Mechanical states (m, m/s), held commands (A), coil currents (A), sensor outputs;
         NaN after a trajectory ended; ``None`` with ``store="summary"``.
+    xi : ndarray or None, shape (K, batch, m)
+        A voltage amplifier's PI integrators (A s); ``None`` without one or with ``store="summary"``.
     t_samples : ndarray, shape (k,)
         Sample instants.
     y_samples, v_samples : ndarray or None, shapes (k, batch, q), (k, batch, m)
@@ -133,6 +145,11 @@ class RealisticBatch:
         ``max |x_j|`` per position state (m).
     max_abs_bearing_displacement : ndarray or None, shape (batch, p)
     bias_current : float or None
+    max_abs_voltage : ndarray or None, shape (batch, m)
+        A voltage amplifier's ``max |v_k|`` (V), the instants after each sample included
+        (``None``: a first-order amplifier).
+    coils : mancal.loop.plant.CoilFigures or None
+        The voltage amplifier's coils.
     """
 
     t: np.ndarray = field(repr=False)
@@ -154,6 +171,9 @@ class RealisticBatch:
     max_abs_bearing_displacement: np.ndarray | None = field(repr=False)
     bias_current: float | None
     points: np.ndarray = field(repr=False, default=None)  # type: ignore[assignment]
+    xi: np.ndarray | None = field(repr=False, default=None)
+    max_abs_voltage: np.ndarray | None = field(repr=False, default=None)
+    coils: Any = field(repr=False, default=None)
 
     @property
     def batch(self) -> int:
@@ -183,12 +203,19 @@ class RealisticBatch:
         K = int(self.points[b])
         k = int(np.sum(self.t_samples < self.t[K - 1] - 1e-15)) if K > 1 else 0
         assert self.y_samples is not None and self.v_samples is not None
+        c = self.coils
+        volt = None
+        if c is not None:
+            volt = c.voltage(self.u[:K, b], self.i[:K, b], self.xi[:K, b])
         return RealisticResult(t=self.t[:K], x=self.x[:K, b], u=self.u[:K, b], i=self.i[:K, b],
                                y=self.y[:K, b], t_samples=self.t_samples[:k], y_samples=self.y_samples[:k, b],
                                v_samples=self.v_samples[:k, b], model=self.model, events=self.events[b],
                                terminated=bool(self.terminated[b]), bias_current=self.bias_current,
                                max_abs_bearing_displacement=(None if self.max_abs_bearing_displacement is None
-                                                             else self.max_abs_bearing_displacement[b]))
+                                                             else self.max_abs_bearing_displacement[b]),
+                               voltage=volt,
+                               max_abs_voltage=None if self.max_abs_voltage is None else self.max_abs_voltage[b],
+                               voltage_headroom=None if c is None else c.headroom)
 
 
 # ------------------------------------------------------------------------------- the prepared loop
@@ -213,7 +240,9 @@ def _concatenate(parts: list[RealisticBatch]) -> RealisticBatch:
                           max_abs_command=cat("max_abs_command"), max_abs_displacement=cat("max_abs_displacement"),
                           max_abs_bearing_displacement=(None if first.max_abs_bearing_displacement is None
                                                         else cat("max_abs_bearing_displacement")),
-                          bias_current=first.bias_current, points=cat("points"))
+                          bias_current=first.bias_current, points=cat("points"),
+                          max_abs_voltage=None if first.max_abs_voltage is None else cat("max_abs_voltage"),
+                          coils=first.coils, xi=None)
 
 
 def _cycle(Ts: float, period: float | None, cap: int) -> int:
@@ -288,11 +317,15 @@ class FastRealisticLoop:
         self.delay = int(loop.digital.delay_samples)
         self.ga = float(loop.amplifier.gain)
         self.Imax = loop.amplifier.current_limit
-        # what the events need for the exact current between output points (w_a, g_a, I_max)
-        self.amplifier = (-float(loop.amplifier.pole), self.ga, self.Imax)
-        n, m, N = self.n, self.m, self.N
-        self.Br = np.zeros((N, m))
-        self.Br[n:n + m] = -loop.amplifier.pole * np.eye(m)           # the reference r drives the amplifiers
+        self.coils = plant.coils
+        # what the events need for the exact current between output points (w_a, g_a, I_max); a
+        # voltage amplifier's current is no exponential there (the events interpolate)
+        self.amplifier = None if self.coils is not None else (-float(loop.amplifier.pole), self.ga, self.Imax)
+        self.Br = plant.B / self.ga                                    # the reference r drives the amplifiers
+        if self.coils is not None and self.coils.headroom is not None and model != "nonlinear":
+            raise ArgumentError(f"model {model!r}: the bus voltage limit of the voltage amplifier is simulated on "
+                                "the nonlinear model (or by simulate_realistic_reference); the exact LTI/LTP "
+                                "transitions hold for the unlimited loop (loop.amplifier.bus_voltage unset)")
         self._transitions: dict[float, tuple[int, np.ndarray, np.ndarray]] = {}     # per start time t0
         self._step: Any = None
         self.method = {"lti": "zoh", "ltp": "magnus"}.get(model, "")
@@ -411,11 +444,12 @@ class FastRealisticLoop:
     def _controller_start(self, XC0: np.ndarray, controller_init: str, k_total: int, noise: bool,
                           seed: int | None) -> tuple[np.ndarray, np.ndarray]:
         """The controller's initial states (B, nk) and the sensor noise of every sample (k_total, q)."""
-        B, dc, n, m, q = XC0.shape[0], self.dc, self.n, self.m, self.q
+        B, dc, q = XC0.shape[0], self.dc, self.q
         if controller_init == "zero":
             Z0 = np.zeros((B, dc.nk))
         else:
-            Z0 = np.array([settled_state(dc.A, dc.B, XC0[b, n + m:], True) for b in range(B)]).reshape(B, dc.nk)
+            sens = self.plant.sensors
+            Z0 = np.array([settled_state(dc.A, dc.B, XC0[b, sens], True) for b in range(B)]).reshape(B, dc.nk)
         if noise:
             rms = self.controller.loop.sensor.noise_rms
             # the reference draws standard_normal(q) sample after sample from default_rng(seed): the same numbers
@@ -470,7 +504,8 @@ class FastRealisticLoop:
         for k0, k1, pts, U, V, Y in chunks:
             if watch is None:     # the command at t = 0 is the first held one (as the reference)
                 watch = TrajectoryWatch(XC0, U[0], n, m, self.mech, stop_at_contact,
-                                        check_finite=self.model == "nonlinear", amplifier=self.amplifier)
+                                        check_finite=self.model == "nonlinear", amplifier=self.amplifier,
+                                        coils=self.coils)
             valid = watch.update(t[1 + k0 * sub:1 + k1 * sub], pts, U, k1 - k0)
             if grid:
                 pts[~valid] = np.nan
@@ -478,10 +513,11 @@ class FastRealisticLoop:
                 U[~valid[sub - 1::sub]] = np.nan
                 kept.append((pts, U, V, Y))
         assert watch is not None
-        x = u = i = y = ys = vs = None
+        x = u = i = y = ys = vs = xi = None
         if grid:
             full = np.concatenate([XC0[None]] + [c[0] for c in kept], axis=0)
-            x, i, y = full[..., :n], full[..., n:n + m], full[..., n + m:]
+            x, i, y = full[..., :n], full[..., n:n + m], full[..., self.plant.sensors]
+            xi = full[..., self.plant.integrators] if self.coils is not None else None
             U = np.concatenate([c[1] for c in kept], axis=0)
             u = np.concatenate([U[:1], np.repeat(U, sub, axis=0)], axis=0)
             ys = np.concatenate([c[3] for c in kept], axis=0)
@@ -492,12 +528,13 @@ class FastRealisticLoop:
                               events=events, terminated=watch.terminated,
                               final_state=watch.final, max_abs_input=watch.max_i, max_abs_command=watch.max_u,
                               max_abs_displacement=watch.max_x, max_abs_bearing_displacement=watch.max_zb,
-                              bias_current=self.mech.bias_current, points=watch.points)
+                              bias_current=self.mech.bias_current, points=watch.points, xi=xi,
+                              max_abs_voltage=watch.max_v, coils=self.coils)
 
     def _run_linear(self, XC0: np.ndarray, Z0: np.ndarray, Nu: np.ndarray, k_total: int, chunk: int,
                     t0: float = 0.0):
         """Yield ``(k0, k1, points, U, V, Y)`` for chunks of ``chunk`` samples."""
-        n, m, N = self.n, self.m, self.N
+        m, N = self.m, self.N
         sub = self.substeps
         L, Phi, Gam = self._linear_transitions(k_total, t0)
         # from the sample instant to each of its output points at once: [xp_k, r_k] @ G[c] gives the
@@ -522,8 +559,9 @@ class FastRealisticLoop:
             U = np.empty((k1 - k0, B, m))
             V = np.empty((k1 - k0, B, m))
             Y = np.empty((k1 - k0, B, self.q))
+            sens = self.plant.sensors
             for k in range(k0, k1):
-                yk = xc[:, n + m:] + Nu[k]
+                yk = xc[:, sens] + Nu[k]
                 vk = z @ CdT + yk @ DdT
                 z = z @ AdT + yk @ BdT
                 if d:
@@ -542,7 +580,7 @@ class FastRealisticLoop:
             yield k0, k1, pts, U, V, Y
 
     def _run_nonlinear(self, XC0: np.ndarray, Z0: np.ndarray, Nu: np.ndarray, k_total: int, t0: float = 0.0):
-        n, m, q, N = self.n, self.m, self.q, self.N
+        m, q, N = self.m, self.q, self.N
         B = XC0.shape[0]
         sub = self.substeps
         self._choose_nonlinear(B * k_total)
@@ -562,7 +600,8 @@ class FastRealisticLoop:
         else:
             pts, U, V = run_virtual_machine(self._step, W0, times, nu, k_total, N, m, sub)
         # what the controller read: the sensor state at the sample instants, plus the noise
-        S = np.concatenate([XC0[None, :, n + m:], pts[sub - 1::sub][:-1, :, n + m:]], axis=0)
+        sens = self.plant.sensors
+        S = np.concatenate([XC0[None, :, sens], pts[sub - 1::sub][:-1, :, sens]], axis=0)
         Y = S + Nu[:, None, :]
         return np.ascontiguousarray(pts), np.ascontiguousarray(U), np.ascontiguousarray(V), Y
 

@@ -9,6 +9,13 @@ compiles it with the system's C compiler (``-O1``, a few seconds) and loads it t
 ``ctypes``; :func:`run_virtual_machine` runs the same function in CasADi's virtual machine
 where there is no compiler.
 
+With a voltage amplifier (:class:`mancal.loop.elements.VoltageAmplifierSpec`) the coil
+currents and PI integrators are no exponential over a step: they join the mechanical states
+in the ``DOP853`` stages (``L i' = v - R i - k_e z_b'``, ``v`` clipped to the bus headroom,
+back-calculation anti-windup: :meth:`mancal.loop.plant.CoilFigures.rates`), the sensor stays
+exact over the quintic Hermite interpolant of ``C_p x`` and the output points inside a step
+take the cubic Hermite interpolant of the currents and integrators.
+
 Examples
 --------
 >>> from mancal.simulation.realistic_compiled import c_compiler
@@ -31,6 +38,7 @@ from typing import Any
 import numpy as np
 
 from mancal.errors import ArgumentError, ResourceError
+from mancal.loop.plant import axis_velocities
 from mancal.simulation.closed_loop import require_plant
 
 __all__ = ["CompiledRun", "build_sample_function", "compile_sample_function", "run_virtual_machine", "c_compiler"]
@@ -169,6 +177,63 @@ def _interval_function(rhs: Any, Cp: Any, second: Any, n: int, m: int, q: int, w
     return interval
 
 
+def _coil_interval_function(rhs: Any, Cp: Any, second: Any, amp: Any, n: int, m: int, q: int, ws: float,
+                            gs: float, h: float, per: int) -> Any:
+    """One integration step with a voltage amplifier: the DOP853 tableau on ``[x; i; xi]``, the
+    sensor exact over the quintic Hermite interpolant of ``C_p x`` (the signature of
+    :func:`_interval_function` with the integrators after the sensor)."""
+    import casadi as ca
+    from scipy.integrate import DOP853
+
+    A_rk, B_rk, C_rk = DOP853.A, DOP853.B, DOP853.C
+    hermite, sensor = _hermite_weights(ws, h, per)
+    thetas = [(k + 1) / per for k in range(per)]
+    x, i, s, xi = ca.SX.sym("x", n), ca.SX.sym("i", m), ca.SX.sym("s", q), ca.SX.sym("xi", m)
+    f, g = ca.SX.sym("f", n), ca.SX.sym("g", n)
+    r, t = ca.SX.sym("r", m), ca.SX.sym("t")
+
+    def full(xx: Any, ii: Any, zz: Any, tt: Any) -> Any:
+        return ca.vertcat(rhs(xx, ii, tt), *amp(xx, ii, zz, r))
+
+    y = ca.vertcat(x, i, xi)
+    K = [ca.vertcat(f, *amp(x, i, xi, r))]
+    for st in range(1, len(B_rk)):
+        ys = y + h * sum(A_rk[st, j] * K[j] for j in range(st) if A_rk[st, j] != 0.0)
+        K.append(full(ys[:n], ys[n:n + m], ys[n + m:], t + C_rk[st] * h))
+    yn = y + h * sum(B_rk[j] * K[j] for j in range(len(B_rk)) if B_rk[j] != 0.0)
+    xn, i_n, xi_n = yn[:n], yn[n:n + m], yn[n + m:]
+    fn = rhs(xn, i_n, t + h)
+    gn = second(xn, i_n, xi_n, t + h, r)
+    dy0, dyn = K[0][n:], full(xn, i_n, xi_n, t + h)[n:]
+    ends = [x, h * f, h * h * g, xn, h * fn, h * h * gn]
+    out = []
+    for th, hw, sw in zip(thetas, hermite, sensor):
+        x_th = xn if th == 1.0 else sum(hw[j] * ends[j] for j in range(6))
+        # cubic Hermite of the currents and integrators (values and rates at the step ends)
+        h00, h10 = 2 * th ** 3 - 3 * th ** 2 + 1, th ** 3 - 2 * th ** 2 + th
+        h01, h11 = -2 * th ** 3 + 3 * th ** 2, th ** 3 - th ** 2
+        a_th = (yn[n:] if th == 1.0 else h00 * y[n:] + h10 * h * dy0 + h01 * yn[n:] + h11 * h * dyn)
+        s_th = math.exp(-ws * th * h) * s + gs * (Cp @ sum(sw[j] * ends[j] for j in range(6)))
+        out.append(ca.vertcat(x_th, a_th[:m], s_th, a_th[m:]))
+    s_n = out[-1][n + m:n + m + q]
+    return ca.Function("interval", [x, i, s, xi, f, g, r, t], [xn, i_n, s_n, xi_n, fn, gn, ca.horzcat(*out)])
+
+
+def _coil_rates(fl: Any) -> Any:
+    """``(x, i, xi, r) -> (i', xi')`` of the voltage amplifier in CasADi (clipped voltage, anti-windup)."""
+    import casadi as ca
+
+    c = fl.coils
+    V = None if not np.any(c.back_emf > 0) else ca.DM(axis_velocities(fl.system, fl.m))
+
+    def amp(x: Any, i: Any, xi: Any, r: Any) -> tuple[Any, Any]:
+        _, di, dxi = c.rates(r, i, xi, None if V is None else ca.mtimes(V, x),
+                             clip=lambda v, lo, hi: ca.fmin(ca.fmax(v, lo), hi), lift=ca.DM)
+        return di, dxi
+
+    return amp
+
+
 def build_sample_function(fl: Any) -> Any:
     """One sample of the loop as a CasADi function ``(w, t, nu) -> (w+, points, u, v)``.
 
@@ -180,8 +245,9 @@ def build_sample_function(fl: Any) -> Any:
     Returns
     -------
     casadi.Function
-        ``w = [x; i; s; z; delay line]``; ``points`` the ``substeps`` output points
-        ``[x; i; s]`` (columns); ``nu`` the sensor noise of the sample.
+        ``w = [x; i; s; z; delay line]`` (``[x; i; s; xi; z; delay line]`` with a voltage
+        amplifier); ``points`` the ``substeps`` output points ``[x; i; s]`` (``[x; i; s; xi]``)
+        (columns); ``nu`` the sensor noise of the sample.
 
     Examples
     --------
@@ -207,18 +273,29 @@ def build_sample_function(fl: Any) -> Any:
     per = sub // steps                         # output points per integration step
     h = fl.Ts / steps
     Cp = ca.DM(fl.plant.positions)
-    # x'' along the solution, by forward AD: f_x f + f_i i' + f_t with i' = w_a (r - i)
+    coils = fl.coils
     xa, ia, ra, ta = ca.SX.sym("x", n), ca.SX.sym("i", m), ca.SX.sym("r", m), ca.SX.sym("t")
     fa = rhs(xa, ia, ta)
-    second = ca.Function("second", [xa, ia, ta, ra],
-                         [ca.jtimes(fa, ca.vertcat(xa, ia, ta), ca.vertcat(fa, wa * (ra - ia), 1))])
-    interval = _interval_function(rhs, Cp, second, n, m, q, wa, ws, gs, h, per)
-    chain = interval.mapaccum("chain", steps, 5)
+    na = N - n - m - q                         # the voltage amplifier's integrators (0 without one)
+    if coils is None:
+        # x'' along the solution, by forward AD: f_x f + f_i i' + f_t with i' = w_a (r - i)
+        second = ca.Function("second", [xa, ia, ta, ra],
+                             [ca.jtimes(fa, ca.vertcat(xa, ia, ta), ca.vertcat(fa, wa * (ra - ia), 1))])
+        interval = _interval_function(rhs, Cp, second, n, m, q, wa, ws, gs, h, per)
+        chain = interval.mapaccum("chain", steps, 5)
+    else:
+        amp = _coil_rates(fl)
+        za = ca.SX.sym("xi", m)
+        di_a = amp(xa, ia, za, ra)[0]
+        second = ca.Function("second", [xa, ia, za, ta, ra],
+                             [ca.jtimes(fa, ca.vertcat(xa, ia, ta), ca.vertcat(fa, di_a, 1))])
+        interval = _coil_interval_function(rhs, Cp, second, amp, n, m, q, ws, gs, h, per)
+        chain = interval.mapaccum("chain", steps, 6)
 
     # the sample: read, compute, shift the delay line, clip, integrate (MX: the interval is called)
     w = ca.MX.sym("w", N + nk + d * m)
     tk, nu = ca.MX.sym("t"), ca.MX.sym("nu", q)
-    xk, ik, sk = w[:n], w[n:n + m], w[n + m:N]
+    xk, ik, sk, zk = w[:n], w[n:n + m], w[n + m:n + m + q], w[n + m + q:N]
     z, line = w[N:N + nk], w[N + nk:]
     yk = sk + nu
     v = ca.mtimes(ca.DM(dc.C), z) + ca.mtimes(ca.DM(dc.D), yk)
@@ -231,9 +308,13 @@ def build_sample_function(fl: Any) -> Any:
     if fl.Imax is not None:
         rk = ca.fmin(ca.fmax(rk, -fl.Imax), fl.Imax)
     f0 = rhs(xk, ik, tk)
-    g0 = second(xk, ik, tk, rk)
     times = tk + h * ca.DM(np.arange(steps)).T
-    pts = chain(xk, ik, sk, f0, g0, ca.repmat(rk, 1, steps), times)[5]
+    if na:
+        g0 = second(xk, ik, zk, tk, rk)
+        pts = chain(xk, ik, sk, zk, f0, g0, ca.repmat(rk, 1, steps), times)[6]
+    else:
+        g0 = second(xk, ik, tk, rk)
+        pts = chain(xk, ik, sk, f0, g0, ca.repmat(rk, 1, steps), times)[5]
     w_next = ca.vertcat(pts[:, -1], zn, line_n)
     return ca.Function("mancal_realistic_sample", [w, tk, nu], [w_next, pts, u, v])
 

@@ -16,6 +16,11 @@ a bearing contact or a non-finite state, and records the events:
     ``|z_B(t)|^2 - h^2`` on the cubic Hermite interpolant of the bearing coordinates between
     the two output points (positions and velocities at both ends; error ``O(dt^4)``,
     :func:`contact_crossing`).
+``"voltage"``
+    a voltage amplifier's control voltage ``|v_k|`` reaches its headroom ``V_bus - R I_0``
+    (the bus limit; the amplifier saturates): at the sample instant where the new command
+    asks for it (``v`` jumps there with the held command), else at the root of the linear
+    interpolant between the output points. Its ``level`` is the headroom (V).
 ``"diverged"``
     the integration left the finite numbers (the nonlinear network is singular at the gap):
     at the first non-finite output point.
@@ -155,14 +160,22 @@ class TrajectoryWatch:
     check_finite : bool
         End a trajectory at a non-finite point (only the nonlinear model can fail).
     amplifier : tuple (w_a, g_a, I_max) or None
-        The amplifier, for the exact current between points (``None``: continuous controller).
+        The first-order amplifier, for the exact current between points (``None``: continuous
+        controller or a voltage amplifier: the linear interpolant).
+    coils : mancal.loop.plant.CoilFigures or None
+        A voltage amplifier's coils: the control voltage is watched (its peak and the
+        ``"voltage"`` event); ``X`` then ends with the PI integrators ``xi`` (``[x; i; s; xi]``).
     """
 
     def __init__(self, X0: np.ndarray, U0: np.ndarray, n: int, m: int, mech: Any, stop_at_contact: bool,
-                 check_finite: bool = True, amplifier: tuple[float, float, float | None] | None = None) -> None:
+                 check_finite: bool = True, amplifier: tuple[float, float, float | None] | None = None,
+                 coils: Any = None) -> None:
         B = X0.shape[0]
         self.check_finite, self.amplifier = check_finite, amplifier
         self.n, self.m, self.mech, self.stop = n, m, mech, stop_at_contact
+        self.coils = coils
+        self.max_v = None if coils is None else np.abs(self._voltage(X0, U0))
+        self.flagged_v = np.zeros((B, m), dtype=bool)
         self.alive = np.ones(B, dtype=bool)
         self.terminated = np.zeros(B, dtype=bool)
         self.events: list[list[Event]] = [[] for _ in range(B)]
@@ -175,6 +188,42 @@ class TrajectoryWatch:
         self.final = X0.copy()
         self.t_last = 0.0
         self.points = np.ones(B, dtype=int)
+
+    def _voltage(self, X: np.ndarray, U: np.ndarray) -> np.ndarray:
+        """Control voltages (..., m) at points ``X`` (..., N) under the held commands ``U`` (..., m)."""
+        n, m = self.n, self.m
+        return self.coils.voltage(U, X[..., n:n + m], X[..., X.shape[-1] - m:])
+
+    def _voltage_figures(self, ts: np.ndarray, X: np.ndarray, U: np.ndarray, sample: np.ndarray,
+                         valid: np.ndarray, prev: np.ndarray, count: int) -> None:
+        """The voltage peak and the ``"voltage"`` events of the points (and of each sample's start,
+        where the held command changes)."""
+        sub = X.shape[0] // count
+        starts = np.concatenate([prev[None], X[sub - 1:-1:sub]], axis=0) if count > 1 else prev[None]
+        t_starts = np.concatenate([[self.t_last], ts[sub - 1:-1:sub]]) if count > 1 else np.array([self.t_last])
+        ok_s = valid[::sub]                                                  # (count, B)
+        Vs = np.where(ok_s[..., None], np.abs(self._voltage(starts, U)), 0.0)
+        Vp = np.where(valid[..., None], np.abs(self._voltage(X, U[sample])), 0.0)
+        np.maximum(self.max_v, np.max(Vs, axis=0), out=self.max_v)
+        np.maximum(self.max_v, np.max(Vp, axis=0), out=self.max_v)
+        H = self.coils.headroom
+        if H is None:
+            return
+        tol = 1e-9 * H                     # the clip holds |v| at the headroom exactly: reaching it counts
+        hit_s, hit_p = Vs >= H - tol, Vp >= H - tol
+        for b, k in zip(*np.nonzero((hit_s.any(axis=0) | hit_p.any(axis=0)) & ~self.flagged_v)):
+            b, k = int(b), int(k)
+            c = int(np.argmax(hit_s[:, b, k])) if hit_s[:, b, k].any() else count
+            j = int(np.argmax(hit_p[:, b, k])) if hit_p[:, b, k].any() else X.shape[0]
+            if c * sub <= j:
+                t = float(t_starts[c])
+            else:                          # reached inside a sample: between the points before and at j
+                t_a = float(ts[j - 1]) if j % sub else float(t_starts[j // sub])
+                va = float(Vp[j - 1, b, k]) if j % sub else float(Vs[j // sub, b, k])
+                frac = (H[k] - va) / (Vp[j, b, k] - va) if Vp[j, b, k] != va else 1.0
+                t = t_a + (float(ts[j]) - t_a) * min(1.0, max(0.0, float(frac)))
+            self.flagged_v[b, k] = True
+            self.events[b].append(Event("voltage", t, k, float(H[k])))
 
     def _before(self, j: int, b: int, ts: np.ndarray, X: np.ndarray, prev: np.ndarray) -> tuple[float, np.ndarray]:
         """The output point before point ``j`` of trajectory ``b``."""
@@ -257,6 +306,8 @@ class TrajectoryWatch:
         if self.max_zb is not None and zBv is not None:
             np.maximum(self.max_zb, np.max(np.abs(zBv), axis=0), out=self.max_zb)
         np.maximum(self.max_u, np.max(np.abs(Uv), axis=0), out=self.max_u)
+        if self.coils is not None:
+            self._voltage_figures(ts, X, U, sample, valid, prev, count)
         nvalid = (last + 1) * sub
         rows = np.flatnonzero(nvalid > 0)
         self.final[rows] = X[nvalid[rows] - 1, rows]

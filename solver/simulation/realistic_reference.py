@@ -8,6 +8,12 @@ interval (with ``t_eval`` at the same points). A continuous controller (``loop.d
 None``) is integrated with the plant, exactly by the matrix exponential of the closed loop on
 the LTI model without a current limit.
 
+With a voltage amplifier (:class:`mancal.loop.elements.VoltageAmplifierSpec`) the coil
+currents and PI integrators are integrated with the plant (``L i' = v - R i - k_e z_b'``,
+``v`` clipped to the bus headroom with back-calculation anti-windup,
+:meth:`mancal.loop.plant.CoilFigures.rates`); the exact LTI steps hold without a bus limit
+(the loop is linear then), ``DOP853`` integrates it with one.
+
 This is the check of :func:`mancal.simulation.fast_realistic.simulate_realistic_batch` (the
 path :func:`~mancal.simulation.realistic.simulate_realistic` takes for a sampled
 controller): an independent formulation (adaptive Runge-Kutta with error control against
@@ -37,7 +43,7 @@ import scipy.linalg
 
 from mancal.errors import ArgumentError, NumericalError
 from mancal.loop.controller import Controller, settled_state
-from mancal.loop.plant import realistic_plant
+from mancal.loop.plant import axis_velocities, realistic_plant
 from mancal.loop.sampled import zoh
 from mancal.model.systems import load_system
 from mancal.simulation.mechanics import MODELS, Mechanics, mechanical_rhs, plant_mechanics
@@ -64,6 +70,12 @@ class _Loop:
     wa: float
     ga: float
     Imax: float | None
+    coils: Any = None
+
+    @property
+    def linear(self) -> bool:
+        """Whether the continuous part is linear in the state and the reference (no bus limit)."""
+        return self.coils is None or self.coils.headroom is None
 
 
 def _setup(system: Any, controller: Any, x0: Any, model: str, controller_init: str | None, sensors_settled: bool,
@@ -90,22 +102,29 @@ def _setup(system: Any, controller: Any, x0: Any, model: str, controller_init: s
     f_mech = mechanical_rhs(mech, model, system.name)
     wa, ws, gs = -loop.amplifier.pole, -loop.sensor.pole, loop.sensor.gain
     Cp = plant.positions
+    coils = plant.coils
+    sens, integ = plant.sensors, plant.integrators
+    V = None if coils is None or not np.any(coils.back_emf > 0) else axis_velocities(system, m)
 
     def f_cont(t: float, xc: np.ndarray, r: np.ndarray) -> np.ndarray:
-        x, i, s = xc[:n], xc[n:n + m], xc[n + m:]
-        return np.concatenate([f_mech(t, x, i), wa * (r - i), ws * (gs * (Cp @ x) - s)])
+        x, i, s = xc[:n], xc[n:n + m], xc[sens]
+        if coils is None:
+            di, dxi = wa * (r - i), np.zeros(0)
+        else:
+            di, dxi = coils.rates(r, i, xc[integ], None if V is None else V @ x)[1:]
+        return np.concatenate([f_mech(t, x, i), di, ws * (gs * (Cp @ x) - s), dxi])
 
     # the continuous part with the current reference r as input (exact for the LTI model)
-    Br = np.zeros((plant.N, m))
-    Br[n:n + m] = wa * np.eye(m)
+    Br = plant.B / float(loop.amplifier.gain)
     pos_scale = max(float(np.max(np.abs(x0[: n // 2]))) if n >= 2 else 0.0, 1e-4)
     wmax = float(np.max(np.abs(np.linalg.eigvals(plant.A)))) or 1.0
     i_scale = mech.bias_current if mech.bias_current is not None else 1.0
     scale = np.concatenate([np.full(n // 2, pos_scale), np.full(n - n // 2, pos_scale * wmax),
-                            np.full(m, i_scale), np.full(q, pos_scale * gs)])
+                            np.full(m, i_scale), np.full(q, pos_scale * gs),
+                            np.full(plant.N - n - m - q, i_scale / wa)])      # integrators: A s
     return _Loop(controller, plant, mech, model, f_cont, Br, plant.embed(x0, sensors_settled=sensors_settled),
                  atol_scale * scale, rtol, controller_init, wa, float(loop.amplifier.gain),
-                 loop.amplifier.current_limit)
+                 loop.amplifier.current_limit, coils)
 
 
 def _reference(lp: _Loop, u: np.ndarray) -> np.ndarray:
@@ -207,13 +226,14 @@ def _sampled(lp: _Loop, T: float, substeps: int, method: str, noise: bool, seed:
     if k_total < 1:
         raise ArgumentError(f"t_end = {T:g} s is shorter than one sample ({Ts:g} s)")
     h = Ts / substeps
-    exact = lp.model == "lti" and method == "auto"
+    exact = lp.model == "lti" and method == "auto" and lp.linear
     if exact:
         Ah, Bh = zoh(plant.A, lp.Br, h)
     rng = np.random.default_rng(seed)
     noise_rms = ctl.loop.sensor.noise_rms if noise else 0.0
     xc = lp.xc0.copy()
-    z = np.zeros(dc.nk) if lp.controller_init == "zero" else settled_state(dc.A, dc.B, xc[n + m:], True)
+    sens = plant.sensors
+    z = np.zeros(dc.nk) if lp.controller_init == "zero" else settled_state(dc.A, dc.B, xc[sens], True)
     line = [np.zeros(m) for _ in range(d)]        # commands on their way (oldest first)
     T_out, X_out, U_out = [np.zeros(1)], [xc[None, :]], []
     ts_list, ys_list, vs_list = [], [], []
@@ -221,7 +241,7 @@ def _sampled(lp: _Loop, T: float, substeps: int, method: str, noise: bool, seed:
     terminated = False
     for k in range(k_total):
         tk = k * Ts
-        yk = xc[n + m:] + (noise_rms * rng.standard_normal(q) if noise_rms else 0.0)
+        yk = xc[sens] + (noise_rms * rng.standard_normal(q) if noise_rms else 0.0)
         vk = dc.C @ z + dc.D @ yk
         z = dc.A @ z + dc.B @ yk
         line.append(vk)
@@ -232,7 +252,8 @@ def _sampled(lp: _Loop, T: float, substeps: int, method: str, noise: bool, seed:
         rk = _reference(lp, uk)
         if watch is None:           # the command at t = 0 is the first held one
             watch = TrajectoryWatch(lp.xc0[None, :], uk[None, :], n, m, mech, stop_at_contact, check_finite=False,
-                                    amplifier=(lp.wa, lp.ga, lp.Imax))
+                                    amplifier=None if lp.coils is not None else (lp.wa, lp.ga, lp.Imax),
+                                    coils=lp.coils)
         tt = tk + h * np.arange(1, substeps + 1)
         failed = False
         if exact:
@@ -263,7 +284,8 @@ def _sampled(lp: _Loop, T: float, substeps: int, method: str, noise: bool, seed:
     assert watch is not None
     U = np.concatenate([U_out[0][:1]] + U_out)          # the command at t = 0 is the first held one
     return assemble_result(np.concatenate(T_out), np.concatenate(X_out), U, n, m, q, np.array(ts_list),
-                           np.array(ys_list), np.array(vs_list), lp.model, watch.events[0], terminated, mech)
+                           np.array(ys_list), np.array(vs_list), lp.model, watch.events[0], terminated, mech,
+                           lp.coils, None if watch.max_v is None else watch.max_v[0])
 
 
 def _continuous(lp: _Loop, T: float, method: str, output_step: float | None,
@@ -280,9 +302,10 @@ def _continuous(lp: _Loop, T: float, method: str, output_step: float | None,
     npts = int(math.ceil(T / step)) + 1
     t = np.linspace(0.0, T, npts)
     xc0 = lp.xc0
-    z0 = np.zeros(nk) if lp.controller_init == "zero" else settled_state(A, B, xc0[n + m:], False)
+    sens = plant.sensors
+    z0 = np.zeros(nk) if lp.controller_init == "zero" else settled_state(A, B, xc0[sens], False)
     w0 = np.concatenate([xc0, z0])
-    if lp.model == "lti" and method == "auto" and lp.Imax is None:
+    if lp.model == "lti" and method == "auto" and lp.Imax is None and lp.linear:
         # no clipping: the closed loop is linear; exact on the output grid
         Acl = np.zeros((N + nk, N + nk))
         Acl[:N, :N] = plant.A + lp.Br @ (lp.ga * D) @ plant.C
@@ -297,7 +320,7 @@ def _continuous(lp: _Loop, T: float, method: str, output_step: float | None,
     else:
         def f(tt: float, w: np.ndarray) -> np.ndarray:
             xc, zc = w[:N], w[N:]
-            y = xc[n + m:]
+            y = xc[sens]
             return np.concatenate([lp.f_cont(tt, xc, _reference(lp, C @ zc + D @ y)), A @ zc + B @ y])
 
         scale_z = np.full(nk, float(np.max(lp.atol)))
@@ -308,11 +331,12 @@ def _continuous(lp: _Loop, T: float, method: str, output_step: float | None,
                                  f"({sol.message})")
         W, t = sol.y.T, sol.t
     X = W[:, :N]
-    U = (W[:, N:] @ C.T) + X[:, n + m:] @ D.T
+    U = (W[:, N:] @ C.T) + X[:, sens] @ D.T
     # every output point its own "sample" (no held reference: the current crossings interpolate)
-    watch = TrajectoryWatch(X[:1], U[:1], n, m, lp.mech, stop_at_contact, check_finite=False)
+    watch = TrajectoryWatch(X[:1], U[:1], n, m, lp.mech, stop_at_contact, check_finite=False, coils=lp.coils)
     valid = watch.update(t[1:], X[1:, None, :], U[1:, None, :], t.size - 1)
     keep = 1 + int(np.sum(valid[:, 0]))
     t, X, U = t[:keep], X[:keep], U[:keep]
-    return assemble_result(t, X, U, n, m, q, t, X[:, n + m:], U, lp.model, watch.events[0],
-                           bool(watch.terminated[0]), lp.mech)
+    return assemble_result(t, X, U, n, m, q, t, X[:, sens], U, lp.model, watch.events[0],
+                           bool(watch.terminated[0]), lp.mech, lp.coils,
+                           None if watch.max_v is None else watch.max_v[0])

@@ -56,6 +56,14 @@ class RealisticResult:
         ``I_0`` of a motor-bearing (``None`` for a matrix system).
     max_abs_bearing_displacement : ndarray or None, shape (p,)
         ``max |z_B|`` per bearing coordinate ``[x_a, x_b, y_a, y_b]`` (motor-bearings).
+    voltage : ndarray or None, shape (K, m)
+        A voltage amplifier's control voltage at the output points (V; ``None``: a first-order
+        current amplifier), under the command held up to each point.
+    max_abs_voltage : ndarray or None, shape (m,)
+        ``max |v_k|`` (V) over the trajectory, the instants just after each sample (where the
+        new command makes ``v`` jump) included.
+    voltage_headroom : ndarray or None, shape (m,)
+        ``V_bus - R I_0`` (V), the bus limit of ``|v_k|`` (``None``: unlimited).
 
     Examples
     --------
@@ -81,6 +89,9 @@ class RealisticResult:
     terminated: bool
     bias_current: float | None = None
     max_abs_bearing_displacement: np.ndarray | None = field(default=None, repr=False)
+    voltage: np.ndarray | None = field(default=None, repr=False)
+    max_abs_voltage: np.ndarray | None = field(default=None, repr=False)
+    voltage_headroom: np.ndarray | None = field(default=None, repr=False)
 
     @property
     def max_abs_input(self) -> np.ndarray:
@@ -125,6 +136,10 @@ class RealisticResult:
             "message": ("stopped at a bearing contact" if self.terminated
                         else "integrated to t_end"),
         }
+        if self.max_abs_voltage is not None:       # a voltage amplifier: its peak against the bus
+            d["max_abs_voltage"] = self.max_abs_voltage
+            d["within_bus_voltage"] = (None if self.voltage_headroom is None else
+                                       bool(np.all(self.max_abs_voltage <= self.voltage_headroom * (1 + 1e-9))))
         if samples:
             d.update(t=self.t, x=self.x, u=self.u, i=self.i, y=self.y)
         return d
@@ -132,7 +147,7 @@ class RealisticResult:
 
 def assemble_result(t: np.ndarray, X: np.ndarray, U: np.ndarray, n: int, m: int, q: int, ts: np.ndarray,
                     ys: np.ndarray, vs: np.ndarray, model: str, events: Any, terminated: bool,
-                    mech: Any) -> RealisticResult:
+                    mech: Any, coils: Any = None, max_abs_voltage: np.ndarray | None = None) -> RealisticResult:
     """A :class:`RealisticResult` from the output points ``X = [x, i, s]`` (K, n + m + q), the
     commands ``U`` (K, m), the samples ``ts``, ``ys``, ``vs`` and the events (sorted here).
 
@@ -160,6 +175,11 @@ def assemble_result(t: np.ndarray, X: np.ndarray, U: np.ndarray, n: int, m: int,
         The run stopped at a contact before its horizon.
     mech : Mechanics
         The plant's limits (bias current, sensor-to-bearing map) for the maxima.
+    coils : mancal.loop.plant.CoilFigures, optional
+        A voltage amplifier's coils: ``X`` is ``[x, i, s, xi]`` (K, n + 2 m + q) and the
+        control voltage is computed at the points.
+    max_abs_voltage : ndarray, optional, shape (m,)
+        The voltage peak the simulation's watch kept (between the points included).
 
     Returns
     -------
@@ -180,7 +200,11 @@ def assemble_result(t: np.ndarray, X: np.ndarray, U: np.ndarray, n: int, m: int,
     if mech.sensor_to_bearing is not None:
         p = mech.sensor_to_bearing.shape[0]
         bearing = np.max(np.abs(X[:, :p] @ mech.sensor_to_bearing.T), axis=0)
-    return RealisticResult(t=t, x=X[:, :n], u=U, i=X[:, n:n + m], y=X[:, n + m:], t_samples=ts,
+    volt = None if coils is None else coils.voltage(U, X[:, n:n + m], X[:, n + m + q:])
+    return RealisticResult(t=t, x=X[:, :n], u=U, i=X[:, n:n + m], y=X[:, n + m:n + m + q], t_samples=ts,
                            y_samples=ys.reshape(-1, q), v_samples=vs.reshape(-1, m), model=model,
                            events=tuple(sorted(events, key=lambda e: e.time)), terminated=terminated,
-                           bias_current=mech.bias_current, max_abs_bearing_displacement=bearing)
+                           bias_current=mech.bias_current, max_abs_bearing_displacement=bearing, voltage=volt,
+                           max_abs_voltage=(None if coils is None else max_abs_voltage if max_abs_voltage is not None
+                                            else np.max(np.abs(volt), axis=0)),
+                           voltage_headroom=None if coils is None else coils.headroom)
