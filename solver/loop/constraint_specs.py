@@ -2,7 +2,8 @@
 
 A controller spec (:mod:`mancal.loop.spec`) may bound the coil currents
 (``[constraints.current]``, :class:`CurrentLimitSpec`), the bearing-axis displacements
-(``[constraints.gap]``, :class:`GapLimitSpec`), the sensitivity peak at the sensor point
+(``[constraints.gap]``, :class:`GapLimitSpec`), a voltage amplifier's control voltage
+(``[constraints.voltage]``, :class:`VoltageLimitSpec`), the sensitivity peak at the sensor point
 (``[constraints.zone]``, :class:`ZoneSpec`) and the parameters (``[constraints.bounds]``).
 :func:`parse_constraints` checks every key once, with the shared validators of
 :mod:`mancal.model.tomlfile` (each error names the file and the key); the design reads the
@@ -24,8 +25,8 @@ from mancal.errors import ParameterError
 from mancal.iso import ZONES
 from mancal.model.tomlfile import check_keys, choice, number, numbers, positive, table, whole
 
-__all__ = ["MODELS", "OutputLimitSpec", "CurrentLimitSpec", "GapLimitSpec", "ZoneSpec", "ConstraintSpecs",
-           "parse_constraints"]
+__all__ = ["MODELS", "OutputLimitSpec", "CurrentLimitSpec", "GapLimitSpec", "VoltageLimitSpec", "ZoneSpec",
+           "ConstraintSpecs", "parse_constraints"]
 
 #: The models a limit row may hold on (``"both"`` in a file is ``lti`` and ``ltp``).
 MODELS = ("lti", "ltp", "nonlinear")
@@ -132,6 +133,58 @@ class GapLimitSpec(OutputLimitSpec):
 
 
 @dataclass(frozen=True)
+class VoltageLimitSpec(OutputLimitSpec):
+    """``[constraints.voltage]``: ``|v_j| <= limit`` (V) for every coil of a voltage amplifier.
+
+    The rows bound the control voltage ``v = Kp (g u - i) + Ki xi`` at the instants just after
+    each sample (the held command changes there and ``v`` jumps with it;
+    :func:`mancal.loop.trajectory_limits.voltage_rows`), on the loop without the bus clip.
+
+    Attributes
+    ----------
+    limit : float or None
+        V; ``None``: the amplifier's headroom ``V_bus - R I_0`` (its ``bus_voltage`` less the
+        bias drop, :class:`mancal.loop.elements.VoltageAmplifierSpec`).
+    """
+
+    limit: float | None = None
+
+    def volts(self, coils: Any, source: str) -> float:
+        """The limit in V: the given one, or the smallest headroom of the amplifier's coils.
+
+        Parameters
+        ----------
+        coils : mancal.loop.plant.CoilFigures or None
+            The realistic plant's coil figures (``None``: a first-order current amplifier).
+        source : str
+            The spec file, for the messages.
+
+        Raises
+        ------
+        ParameterError
+            The loop has no voltage amplifier; no limit and no bus voltage.
+
+        Examples
+        --------
+        >>> from mancal.loop.elements import LoopSpec, VoltageAmplifierSpec
+        >>> from mancal.loop.plant import realistic_plant
+        >>> plant = realistic_plant("prototype", LoopSpec(amplifier=VoltageAmplifierSpec(inductance=0.05,
+        ...                                                                             bus_voltage=100.0)))
+        >>> round(VoltageLimitSpec().volts(plant.coils, "f.toml"), 2)
+        98.83
+        """
+        if coils is None:
+            raise ParameterError(f"{source}: constraints.voltage bounds a voltage amplifier's coil voltage: the "
+                                 "loop needs loop.amplifier.kind = \"voltage\"")
+        if self.limit is not None:
+            return float(self.limit)
+        if coils.headroom is None:
+            raise ParameterError(f"{source}: constraints.voltage.limit is needed (or loop.amplifier.bus_voltage, "
+                                 "whose headroom V_bus - R I_0 is the default)")
+        return float(min(coils.headroom))
+
+
+@dataclass(frozen=True)
 class ZoneSpec:
     """``[constraints.zone]``: every channel's sensitivity peak at the sensor point at most ``peak``.
 
@@ -154,6 +207,7 @@ class ConstraintSpecs:
     current: CurrentLimitSpec | None = None
     gap: GapLimitSpec | None = None
     zone: ZoneSpec | None = None
+    voltage: VoltageLimitSpec | None = None
     bounds: Mapping[str, tuple[float, float]] = field(default_factory=dict)
 
 
@@ -177,13 +231,15 @@ def parse_constraints(cons: Mapping[str, Any], source: str, *, x0_given: bool, s
     ...                       x0_given=False, sampled=False)
     >>> c.zone.peak, c.bounds["kd"], c.current
     (4.0, (-100.0, 0.0), None)
+    >>> parse_constraints({"voltage": {"limit": 150.0}}, "f.toml", x0_given=True, sampled=True).voltage.limit
+    150.0
     >>> parse_constraints({"gap": {"phases": -1}}, "f.toml", x0_given=True, sampled=True)
     Traceback (most recent call last):
     ...
     mancal.errors.ParameterError: f.toml: constraints.gap.phases must be a whole number >= 0, got -1
     """
-    check_keys(cons, {"current", "gap", "zone", "bounds"}, "constraints.", source)
-    current = gap = zone = None
+    check_keys(cons, {"current", "gap", "voltage", "zone", "bounds"}, "constraints.", source)
+    current = gap = zone = voltage = None
     if "current" in cons:
         t = table(cons, "current", source, where="constraints.")
         limit = None if "limit" not in t else positive(t["limit"], "constraints.current.limit", source)
@@ -192,6 +248,14 @@ def parse_constraints(cons: Mapping[str, Any], source: str, *, x0_given: bool, s
         t = table(cons, "gap", source, where="constraints.")
         fraction = positive(t.get("fraction", GapLimitSpec.fraction), "constraints.gap.fraction", source)
         gap = GapLimitSpec(**_output_limit(t, "gap", {"fraction"}, source, x0_given, sampled), fraction=fraction)
+    if "voltage" in cons:
+        t = table(cons, "voltage", source, where="constraints.")
+        limit = None if "limit" not in t else positive(t["limit"], "constraints.voltage.limit", source)
+        fields = _output_limit(t, "voltage", {"limit"}, source, x0_given, sampled)
+        if fields["verify_model"] != "none":
+            raise ParameterError(f"{source}: constraints.voltage.verify_model: the simulation check tightens the "
+                                 "current and gap rows; the voltage rows take none")
+        voltage = VoltageLimitSpec(**fields, limit=limit)
     if "zone" in cons:
         zone = _zone(table(cons, "zone", source, where="constraints."), source)
     bounds: dict[str, tuple[float, float]] = {}
@@ -200,7 +264,7 @@ def parse_constraints(cons: Mapping[str, Any], source: str, *, x0_given: bool, s
         if lo > hi:
             raise ParameterError(f"{source}: constraints.bounds.{name} is empty: [{lo:g}, {hi:g}]")
         bounds[name] = (lo, hi)
-    return ConstraintSpecs(current=current, gap=gap, zone=zone, bounds=bounds)
+    return ConstraintSpecs(current=current, gap=gap, zone=zone, bounds=bounds, voltage=voltage)
 
 
 def _zone(t: Mapping[str, Any], source: str) -> ZoneSpec:
@@ -244,7 +308,7 @@ def _models(raw: Any, key: str, source: str) -> tuple[str, ...]:
 
 def _output_limit(t: Mapping[str, Any], name: str, extra: set[str], source: str, x0_given: bool,
                   sampled: bool) -> dict[str, Any]:
-    """The fields of :class:`OutputLimitSpec` from the ``current`` or ``gap`` table."""
+    """The fields of :class:`OutputLimitSpec` from the ``current``, ``gap`` or ``voltage`` table."""
     key = f"constraints.{name}."
     check_keys(t, _LIMIT_KEYS | extra, key, source)
     d = OutputLimitSpec

@@ -18,6 +18,7 @@ name the file and the key; the ``[constraints]`` tables are parsed by
     initial_state = "settled"             # controller state at t = 0: "settled" on y0, or "zero"
     [loop.sensor]     bandwidth_hz = 10e3, gain = 1.0, noise_rms = 0.0
     [loop.amplifier]  bandwidth_hz = 1.5e3, gain = 1.0
+                      (kind = "voltage": inductance, resistance, back_emf, kp, ki, bus_voltage too)
     [loop.digital]    Ts = 1e-4, delay_samples = 1        (loop.digital = false: continuous)
     [design]
     criterion = "trace"                   # "trace", "x0", "lambda_max"
@@ -39,6 +40,8 @@ name the file and the key; the ``[constraints]`` tables are parsed by
     phases = 16                           # LTP rows at this many ripple start phases, with the
                                           # Lipschitz margin between them (0: the phase t0 = 0 only)
     verify_phases = 64                    # start phases of the verify_model simulations
+    [constraints.voltage]                 # |v_j| <= limit for a voltage amplifier's coils
+    limit = 148.0                         # V; default the headroom V_bus - R I_0 (same keys as current)
     [constraints.gap]                     # |z_B,k(t)| <= fraction * h at every bearing axis
     fraction = 0.5
     [constraints.zone]                    # every channel's sensitivity peak at the sensor point
@@ -66,7 +69,7 @@ import numpy as np
 
 from mancal.errors import ArgumentError, ParameterError
 from mancal.loop.augment import ControllerParametrization, decentralized_p, filtered_pd, pid
-from mancal.loop.constraint_specs import (CurrentLimitSpec, GapLimitSpec, ZoneSpec,
+from mancal.loop.constraint_specs import (CurrentLimitSpec, GapLimitSpec, VoltageLimitSpec, ZoneSpec,
                                           parse_constraints)
 from mancal.loop.elements import LoopSpec, loop_spec_from_dict
 from mancal.model.tomlfile import boolean, check_keys, choice, numbers, positive, read_toml, resolve_file, table
@@ -105,11 +108,12 @@ class ControllerSpec:
     gap: GapLimitSpec | None = field(default=None, repr=False)
     zone: ZoneSpec | None = field(default=None, repr=False)
     bounds: Mapping[str, tuple[float, float]] = field(default_factory=dict, repr=False)
+    voltage: VoltageLimitSpec | None = field(default=None, repr=False)
 
     @property
     def constrained(self) -> bool:
         """Whether the spec has any constraint."""
-        return bool(self.current or self.gap or self.zone or self.bounds)
+        return bool(self.current or self.gap or self.zone or self.bounds or self.voltage)
 
 
 def shipped_specs() -> tuple[str, ...]:
@@ -183,7 +187,8 @@ def spec_from_dict(data: Mapping[str, Any], source: str = "controller spec") -> 
                              sampled=loop.digital is not None)
     return ControllerSpec(source=src, system=system, form=form, tied=tied, tau=tau, initial=initial,
                           initial_state=istate, loop=loop, criterion=criterion, x0=x0, continuous_reference=cref,
-                          current=cons.current, gap=cons.gap, zone=cons.zone, bounds=cons.bounds)
+                          current=cons.current, gap=cons.gap, zone=cons.zone, bounds=cons.bounds,
+                          voltage=cons.voltage)
 
 
 def _controller_table(ctl: Mapping[str, Any], src: str) -> tuple[str, bool | str, float, tuple[float, ...] | None,

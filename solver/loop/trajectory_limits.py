@@ -1,6 +1,7 @@
 """Limits on the sampled (or finely stepped) response of the LTI loop from initial points, with
 the invariant-ellipsoid tail (:mod:`mancal.loop.constrained`): rows, exact derivatives and the
-finer-grid re-check of a continuous loop.
+finer-grid re-check of a continuous loop; the rows of a voltage amplifier's coil voltage
+(:func:`voltage_rows`).
 
 Examples
 --------
@@ -21,7 +22,7 @@ from mancal.errors import ArgumentError
 from mancal.loop.loop_derivatives import LoopDerivatives, sym
 from mancal.loop.response import LinearStep, SampledResponse, output_rows, propagate, transition_derivatives
 
-__all__ = ["TrajectoryLimit", "trajectory_constraint", "verify_continuous"]
+__all__ = ["TrajectoryLimit", "trajectory_constraint", "verify_continuous", "voltage_rows"]
 
 
 # ------------------------------------------------------------------ trajectory limits
@@ -189,3 +190,61 @@ def verify_continuous(ev: LoopDerivatives, lim: TrajectoryLimit, theta: np.ndarr
     c = lim.c if lim.dc is None else lim.c + theta @ lim.dc
     y = output_rows(propagate(LinearStep(Phi, D), lim.points, lim.steps * refine, False), c, hessian=False)[0]
     return float(np.max(np.abs(y)))
+
+
+def voltage_rows(plant: Any, loop: Any, par: Any, limit: float, delay: int | None,
+                 names: tuple[str, ...] = ()) -> list[tuple[str, np.ndarray, float, str, np.ndarray | None]]:
+    """The rows ``|v_j| <= limit`` of a voltage amplifier's control voltage on the loop state.
+
+    ``v = Cv xp + Dv u`` (:meth:`mancal.loop.plant.RealisticPlant.voltage_output`) with ``u``
+    the command the amplifier holds: with a computation delay it is the delay line's last
+    slot of the sampled loop state (the command of the interval starting at the sample, so
+    the row is ``v`` just after the sample, where it jumps); without one, and on a continuous
+    loop, it is the controller's output ``(K(theta) Cbar x)_j``, linear in ``theta`` (``dc``).
+
+    Parameters
+    ----------
+    plant : mancal.loop.plant.RealisticPlant
+        With a voltage amplifier (``plant.coils``).
+    loop : augmented loop
+        ``Abar``, ``Cbar`` (:func:`mancal.loop.augment.augment_plant` or the discrete one).
+    par : mancal.loop.augment.ControllerParametrization
+    limit : float
+        V.
+    delay : int or None
+        The sampled loop's delay in samples (``None``: a continuous loop).
+    names : tuple of str
+        The input names, for the rows' names.
+
+    Returns
+    -------
+    list of (name, c, limit, unit, dc)
+        ``c`` shape (nbar,), ``dc`` shape (p, nbar) or ``None``.
+
+    Examples
+    --------
+    >>> from mancal.loop.augment import augment_plant, decentralized_p
+    >>> from mancal.loop.elements import LoopSpec, VoltageAmplifierSpec
+    >>> from mancal.loop.plant import realistic_plant
+    >>> plant = realistic_plant("academic", LoopSpec(amplifier=VoltageAmplifierSpec(inductance=0.05), digital=None))
+    >>> par = decentralized_p(2, 2)
+    >>> rows = voltage_rows(plant, augment_plant(plant, par.nk), par, 100.0, None)
+    >>> [r[0] for r in rows], rows[0][4].shape
+    (['coil voltage v(1)', 'coil voltage v(2)'], (2, 10))
+    """
+    Cv, Dv = plant.voltage_output()
+    nbar = loop.Abar.shape[0]
+    m = plant.m
+    out: list[tuple[str, np.ndarray, float, str, np.ndarray | None]] = []
+    for j in range(m):
+        c = np.zeros(nbar)
+        c[:plant.N] = Cv[j]
+        dc = None
+        if delay:
+            c[plant.N + (delay - 1) * m + j] += Dv[j, j]
+        else:
+            C = loop.Cbar
+            c = c + Dv[j, j] * (par.K0[j] @ C)
+            dc = Dv[j, j] * np.array([Ei[j] @ C for Ei in par.E])
+        out.append((f"coil voltage v({names[j] if j < len(names) else j + 1})", c, float(limit), "V", dc))
+    return out

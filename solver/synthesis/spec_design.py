@@ -28,7 +28,7 @@ from mancal.iso import iso_zone
 from mancal.loop.augment import augment_plant
 from mancal.loop.constrained import (InitialSet, OutputLimit, PeriodicTrajectoryLimit, SensitivityLimit,
                                      TrajectoryLimit, design_constrained)
-from mancal.loop.constraint_specs import CurrentLimitSpec, GapLimitSpec, OutputLimitSpec
+from mancal.loop.constraint_specs import CurrentLimitSpec, GapLimitSpec, OutputLimitSpec, VoltageLimitSpec
 from mancal.loop.controller import controller_from_parametrization, settled_state
 from mancal.loop.nonlinear_loop import NonlinearSampledLoop
 from mancal.loop.periodic import periodic_augment, periodic_sampled_plant
@@ -37,6 +37,7 @@ from mancal.loop.plant import realistic_plant
 from mancal.loop.sampled import discrete_augment, discretize_parametrization, sampled_plant
 from mancal.loop.sensitivity import sensor_sensitivity_peaks
 from mancal.loop.spec import ControllerSpec, load_spec, spec_parametrization, spec_start
+from mancal.loop.trajectory_limits import voltage_rows
 from mancal.model.systems import load_system
 from mancal.simulation.simulate import physical_limits
 from mancal.synthesis.simulation_check import ltp_tables, simulation_check, tighten_ltp_rows
@@ -89,7 +90,7 @@ class DesignSetup:
         # the prepared realistic-loop simulations per model (their LTP transitions serve every controller)
         self.sim_loops: dict[str, Any] = {}
         # the LTP rows' limit as a fraction of the spec's (tightened by a verify_model check)
-        self.ltp_scale = {"current": 1.0, "gap": 1.0}
+        self.ltp_scale = {"current": 1.0, "gap": 1.0, "voltage": 1.0}
         plant = realistic_plant(system, spec.loop)
         self.plant = plant
         self.cpar = spec_parametrization(spec, plant.m, plant.q, system)
@@ -126,7 +127,7 @@ class DesignSetup:
         self.W = np.outer(cast(Any, self.x0), cast(Any, self.x0)) if spec.criterion == "x0" else T @ T.T / n
         self.G = T if spec.criterion == "lambda_max" else None
 
-    def limits(self, which: tuple[str, ...] = ("current", "gap", "zone")) -> dict:
+    def limits(self, which: tuple[str, ...] = ("current", "gap", "voltage", "zone")) -> dict:
 
         spec, plant, system = self.spec, self.plant, self.system
         out: dict[str, Any] = {"outputs": [], "trajectories": [], "periodic": [], "sensitivity": None}
@@ -166,12 +167,16 @@ class DesignSetup:
             Tp = self.T[:, :npos]
             return InitialSet.box(Tp, w) if t.set == "box" else InitialSet.ellipsoid(Tp, w)
 
-        for kind in ("current", "gap"):
+        for kind in ("current", "gap", "voltage"):
             t: OutputLimitSpec | None = getattr(spec, kind)
             if t is None or kind not in which:
                 continue
             X = initial(t)
-            all_rows = self._with_command(kind, rows(kind))
+            if kind == "voltage":
+                all_rows = voltage_rows(plant, self.loop, self.par, cast(VoltageLimitSpec, t).volts(
+                    plant.coils, spec.source), self.sp.delay if self.sampled else None, names)
+            else:
+                all_rows = self._with_command(kind, rows(kind))
             for name, c, lim, unit, dc in all_rows:
                 if t.method == "ellipsoid":
                     out["outputs"].append(OutputLimit(name, c, lim, X, dc=dc, kind=kind, unit=unit))
@@ -399,7 +404,7 @@ def design_from_spec(spec: ControllerSpec | str | Path, system: Any = None, *,
     setup = DesignSetup(spec, system, sampled)
     say(f"{spec.source}: the unconstrained design")
     free = setup.design(setup.theta0, None, bounds=False)
-    kinds = tuple(k for k in ("current", "gap", "zone") if getattr(spec, k) is not None)
+    kinds = tuple(k for k in ("current", "gap", "voltage", "zone") if getattr(spec, k) is not None)
     cons, rounds, per = _constrained_stage(setup, free, kinds, penalties, say)
     final = cons if cons is not None else free
     cont = None
