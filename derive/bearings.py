@@ -1,10 +1,12 @@
-"""A machine's bearings: each phase's network in the machine's symbols, and its force staged.
+"""A machine's bearings: each phase's network in the machine's symbols, its force and flux linkages staged.
 
 :func:`bearing_model` derives every phase of a bearing (:func:`mancal.derive.topology.derive_topology`)
 and renames its symbols into the packed parameter vector (:class:`ParameterVector`), the
 bearing's displacement, inputs and coil currents. :func:`net_force` stages one phase network's
 force ``f = -1/2 sum_k Phi_k^2 dR_k/dq`` (virtual work) and its exact Jacobian for the
-generated code.
+generated code; :func:`net_linkage` the coils' flux linkages ``psi`` from the same nodal
+solution and their Jacobian in ``(q, i)``, and :func:`coil_specs` makes the bearing's
+``flux_linkage_<b>`` and ``flux_linkage_jacobian_<b>`` of them (DC coils).
 """
 from __future__ import annotations
 
@@ -16,11 +18,13 @@ import sympy as sp
 from mancal.errors import ArgumentError, ParameterError
 from mancal.model.machine import BearingSpec, Machine, Phase
 
+from . import codegen as cg
 from . import topology as dtop
-from .dag import forward_stages, stage_dag, xreplace_dag
+from .dag import forward_stages, merge_stages, stage_dag, xreplace_dag
 from .parameters import long_name
 
-__all__ = ["Parameter", "ParameterVector", "PhaseNet", "BearingModel", "bearing_model", "net_force"]
+__all__ = ["Parameter", "ParameterVector", "PhaseNet", "BearingModel", "bearing_model", "net_force", "net_linkage",
+           "coil_specs"]
 
 
 @dataclass(frozen=True)
@@ -53,6 +57,10 @@ class PhaseNet:
     gap_param: str                     # package name of the gap parameter
     virtual_work: bool                 # star network: re-solved in stages here
     fig_stages: dict[str, list] = field(default_factory=dict)   # stages of staged figures
+    linkages: tuple[sp.Expr, ...] = ()  # the network's flux linkage of each coil, without k_l
+    leakage_factor: sp.Expr = sp.Integer(1)
+    resistance: tuple[sp.Expr, ...] = ()          # per coil (ohm); empty without the coil equation
+    resistance_params: tuple[str, ...] = ()       # package name of each coil's resistance parameter
 
 
 @dataclass(frozen=True)
@@ -160,6 +168,19 @@ class _BearingSymbols:
     prefix: str                                  # package-name prefix ("" for a single topology)
     q: tuple[sp.Symbol, sp.Symbol]
     inputs: tuple[sp.Symbol, ...]
+    coils: bool = True                           # DC coils: the coil equation's resistances too
+
+
+def _resistances(ph: Phase, pre: str, params: ParameterVector) -> tuple[tuple[sp.Expr, ...], tuple[str, ...]]:
+    """Each coil's resistance symbol and parameter name: one ``coil_resistance`` when the phase's
+    coils share one value (a sweep varies them together), else ``coil_resistance_c`` per coil."""
+    values = [c.resistance for c in ph.topology.coils]
+    if len(set(values)) == 1:
+        name = pre + long_name("R_coil")
+        sym = params.add(name, values[0], "ohm", positive=True)
+        return (sym,) * len(values), (name,) * len(values)
+    names = tuple(pre + long_name(f"R_coil_{c}") for c in range(len(values)))
+    return tuple(params.add(n, v, "ohm", positive=True) for n, v in zip(names, values)), names
 
 
 def _phase_net(ph: Phase, model: dtop.TopologyModel, b: _BearingSymbols, params: ParameterVector) -> PhaseNet:
@@ -172,6 +193,7 @@ def _phase_net(ph: Phase, model: dtop.TopologyModel, b: _BearingSymbols, params:
     for s in model.parameters:
         sub[s] = params.add(pre + long_name(s.name), values[s.name], units.get(s.name, ""),
                             **({"real": True} if s.name.startswith("I_bias") else {"positive": True}))
+    resistance, resistance_params = _resistances(ph, pre, params) if b.coils else ((), ())
     tag = f"{ident}_{ph.name}_" if ph.name else f"{ident}_"
     currents = tuple(sp.Symbol(f"i_{tag}{c}", real=True) for c in range(len(model.currents)))
     sub.update(dict(zip(model.currents, currents)))
@@ -199,7 +221,9 @@ def _phase_net(ph: Phase, model: dtop.TopologyModel, b: _BearingSymbols, params:
         areas=areas, gap_param=pre + long_name("h"), stiffness=xm(model.stiffness), gain=gain,
         bias_force=xm(model.bias_force), inductance=xm(model.inductance),
         flux_density=tuple(xr(e) for e in model.flux_density), coil_params=coil_params,
-        virtual_work=plain)
+        virtual_work=plain, linkages=tuple(xr(e) for e in model.network_linkages),
+        leakage_factor=sub[next(s for s in model.parameters if s.name == "k_leak")],
+        resistance=resistance, resistance_params=resistance_params)
     return net if plain else _staged_figures(net, tag)
 
 
@@ -238,7 +262,7 @@ def bearing_model(spec: BearingSpec, machine: Machine, params: ParameterVector, 
     prefix = "" if machine.kind == "topology" else f"{spec.name}."
     q = (sp.Symbol(f"q_{ident}_x", real=True), sp.Symbol(f"q_{ident}_y", real=True))
     inputs = tuple(sp.Symbol(f"u_{ident}_{u}", real=True) for u in spec.inputs)
-    b = _BearingSymbols(spec, prefix, q, inputs)
+    b = _BearingSymbols(spec, prefix, q, inputs, coils=machine.excitation.kind != "magnetizing")
     nets = [_phase_net(ph, derive_network(ph.topology, cache), b, params) for ph in spec.phases]
     return BearingModel(spec=spec, ident=ident, prefix=prefix, position=position, q=q, inputs=inputs,
                         input_index=input_index, nets=nets)
@@ -267,6 +291,45 @@ def _nodal_force(net: PhaseNet, variables: tuple, dR: list, tag: str):
     return fstages, jst, f, J, phis
 
 
+@dataclass(frozen=True)
+class _StarSolution:
+    """The star network solved in stages (see :func:`net_force`), with the stages of its derivatives."""
+
+    stages: tuple
+    jacobian_stages: tuple
+    phis: list[sp.Symbol]                  # pole fluxes
+    dphis: list[list[sp.Symbol]]           # d phi_k / d variables[c]
+    dR: list[list[sp.Expr]]                # d R_k / d variables[c]
+
+
+def _star_solution(net: PhaseNet, variables: tuple, tag: str) -> _StarSolution:
+    """Permeances ``P_k = 1/R_k``, rotor potential ``V = sum P_k F_k / sum P_k``, fluxes
+    ``Phi_k = P_k (F_k - V)`` and their derivatives in ``variables``, stage by stage."""
+    nk = len(net.reluctances)
+    dR = [[sp.diff(R, v) for v in variables] for R in net.reluctances]   # only the gaps move
+    sym = lambda name, k="": sp.Symbol(f"_{name}_{tag}{k}", real=True)  # noqa: E731
+    Ps = [sym("P", k) for k in range(nk)]
+    Fs = [sym("F", k) for k in range(nk)]
+    S_, V_ = sym("Psum"), sym("V")
+    phis = [sym("phi", k) for k in range(nk)]
+    st1 = [(Ps[k], 1 / net.reluctances[k]) for k in range(nk)] + [(Fs[k], net.mmfs[k]) for k in range(nk)]
+    st2 = [(S_, sum(Ps, sp.Integer(0)))]
+    st3 = [(V_, sum((P * F for P, F in zip(Ps, Fs)), sp.Integer(0)) / S_)]
+    st4 = [(phis[k], Ps[k] * (Fs[k] - V_)) for k in range(nk)]
+    dF = [[sp.diff(F, v) for v in variables] for F in net.mmfs]
+    # dV/dv, then dPhi_k/dv (permeances are linear-fractional in q, MMFs linear in the currents).
+    dVs = [sym("dV", c) for c in range(len(variables))]
+    dphis = [[sym(f"dphi{k}_", c) for c in range(len(variables))] for k in range(nk)]
+    st5, st6 = [], []
+    for c in range(len(variables)):
+        dP = [-dR[k][c] * Ps[k] ** 2 for k in range(nk)]
+        st5.append((dVs[c], (sum((dP[k] * Fs[k] + Ps[k] * dF[k][c] for k in range(nk)), sp.Integer(0))
+                             - V_ * sum(dP, sp.Integer(0))) / S_))
+        st6 += [(dphis[k][c], dP[k] * (Fs[k] - V_) + Ps[k] * (dF[k][c] - dVs[c])) for k in range(nk)]
+    return _StarSolution((tuple(st1), tuple(st2), tuple(st3), tuple(st4)), (tuple(st5), tuple(st6)),
+                         phis, dphis, dR)
+
+
 def net_force(net: PhaseNet, q: tuple[sp.Symbol, sp.Symbol], tag: str):
     """Stages, force ``(f_x, f_y)`` and Jacobian in ``(q, currents)`` of one network, and its
     pole fluxes (as stage symbols where staged).
@@ -292,39 +355,109 @@ def net_force(net: PhaseNet, q: tuple[sp.Symbol, sp.Symbol], tag: str):
     """
     variables = (*q, *net.currents)
     nk = len(net.reluctances)
-    dR = [[sp.diff(R, v) for v in variables] for R in net.reluctances]   # only the gaps move
     if not net.virtual_work:
+        dR = [[sp.diff(R, v) for v in variables] for R in net.reluctances]   # only the gaps move
         return _nodal_force(net, variables, dR, tag)
-    sym = lambda name, k="": sp.Symbol(f"_{name}_{tag}{k}", real=True)  # noqa: E731
-    Ps = [sym("P", k) for k in range(nk)]
-    Fs = [sym("F", k) for k in range(nk)]
-    S_, V_ = sym("Psum"), sym("V")
-    phis = [sym("phi", k) for k in range(nk)]
-    st1 = [(Ps[k], 1 / net.reluctances[k]) for k in range(nk)] + [(Fs[k], net.mmfs[k]) for k in range(nk)]
-    st2 = [(S_, sum(Ps, sp.Integer(0)))]
-    st3 = [(V_, sum((P * F for P, F in zip(Ps, Fs)), sp.Integer(0)) / S_)]
-    st4 = [(phis[k], Ps[k] * (Fs[k] - V_)) for k in range(nk)]
-    dF = [[sp.diff(F, v) for v in variables] for F in net.mmfs]
+    sol = _star_solution(net, variables, tag)
+    phis, dphis, dR = sol.phis, sol.dphis, sol.dR
     f = sp.Matrix([-sum((phis[k] ** 2 * dR[k][r] for k in range(nk)), sp.Integer(0)) / 2 for r in range(2)])
-    # Jacobian stages: dV/dv, then dPhi_k/dv (permeances are linear-fractional in q, MMFs
-    # linear in the currents), then dF/dv = -sum_k Phi_k dPhi_k/dv dR_k/dq (+ the d2R term).
-    dVs = [sym("dV", c) for c in range(len(variables))]
-    dphis = [[sym(f"dphi{k}_", c) for c in range(len(variables))] for k in range(nk)]
-    st5, st6 = [], []
+    # dF/dv = -sum_k Phi_k dPhi_k/dv dR_k/dq (+ the d2R term).
     J = sp.zeros(2, len(variables))
     for c, v in enumerate(variables):
-        dP = [-dR[k][c] * Ps[k] ** 2 for k in range(nk)]
-        st5.append((dVs[c], (sum((dP[k] * Fs[k] + Ps[k] * dF[k][c] for k in range(nk)), sp.Integer(0))
-                             - V_ * sum(dP, sp.Integer(0))) / S_))
         for k in range(nk):
-            st6.append((dphis[k][c], dP[k] * (Fs[k] - V_) + Ps[k] * (dF[k][c] - dVs[c])))
             for r in range(2):
                 J[r, c] += -phis[k] * dphis[k][c] * dR[k][r]
                 d2 = sp.diff(dR[k][r], v)
                 if d2 != 0:
                     J[r, c] -= phis[k] ** 2 * d2 / 2
-    jstages = (tuple(st5), tuple(st6))
-    stages = (tuple(st1), tuple(st2), tuple(st3), tuple(st4))
-    return stages, jstages, f, J, phis
+    return sol.stages, sol.jacobian_stages, f, J, phis
 
 
+def net_linkage(net: PhaseNet, q: tuple[sp.Symbol, sp.Symbol], tag: str):
+    """Stages, coil flux linkages ``psi`` (Wb-turns) and their Jacobian in ``(q, currents)`` of one network.
+
+    ``psi_c = sum_j (dE_j/di_c) Phi_j + (1 - 1/k_l) (L i)_c``: the flux of every branch that
+    carries coil ``c``'s MMF times the turns it links (for the star network, the coil's poles'
+    turns times their gap fluxes), from the same nodal solution as :func:`net_force` -- the
+    co-energy's current gradient, so ``d psi/dq = (d f/d i)'`` -- plus the leakage factor's
+    extra linkage as a fixed leakage inductance: ``L`` is ``inductance_<b>``, ``k_l`` times the
+    network's at the centre, so ``d psi/d i = L`` there. The leakage path of ``k_l`` does not
+    cross the gap, so it does not move with the rotor and adds nothing to ``d psi/dq``.
+
+    Returns
+    -------
+    stages, jacobian_stages : tuple of tuple of (Symbol, Expr)
+        The linkages' stages, and the Jacobian's further stages.
+    psi : sympy.Matrix, shape (n_currents, 1)
+    jacobian : sympy.Matrix, shape (n_currents, 2 + n_currents)
+        ``[d psi/dq | d psi/d i]``.
+    """
+    variables = (*q, *net.currents)
+    nc = len(net.currents)
+    lk = 1 - 1 / net.leakage_factor
+    leak = net.inductance * sp.Matrix(net.currents)
+    if net.virtual_work:
+        sol = _star_solution(net, variables, tag)
+        dF = [[sp.diff(F, i) for i in net.currents] for F in net.mmfs]     # turns (with sense) per coil
+        nk = len(net.mmfs)
+        psi = sp.Matrix([sum((dF[k][c] * sol.phis[k] for k in range(nk) if dF[k][c] != 0), sp.Integer(0))
+                         for c in range(nc)])
+        J = sp.Matrix(nc, len(variables), lambda c, v: sum((dF[k][c] * sol.dphis[k][v] for k in range(nk)
+                                                            if dF[k][c] != 0), sp.Integer(0)))
+        stages, jstages = sol.stages, sol.jacobian_stages
+    else:
+        lstages, louts = stage_dag(list(net.linkages), f"_l_{tag}")
+        dstages, douts = forward_stages(lstages, louts, variables, f"_dl_{tag}")
+        psi = sp.Matrix(louts)
+        J = sp.Matrix(douts)
+        fig = net.fig_stages.get("inductance", [])
+        stages = merge_stages(lstages, fig)
+        jstages = tuple(tuple(st) for st in dstages if st)
+    J[:, 2:] += lk * net.inductance
+    return stages, jstages, psi + lk * leak, J
+
+
+def coil_specs(bm: BearingModel, q_in: cg.Input, i_in: cg.Input, p_in: cg.Input) -> list[cg.FunctionSpec]:
+    """``flux_linkage_<b>(q, i, p)`` and ``flux_linkage_jacobian_<b>(q, i, p)`` of a bearing with DC coils.
+
+    Every phase's :func:`net_linkage`, phase by phase in the order of ``bm.currents``; the
+    phases are separate networks, so the Jacobian's current block is block diagonal. The NumPy
+    Jacobian prints the derivation's derivatives; the CasADi one differentiates
+    ``flux_linkage_<b>`` by algorithmic differentiation (``FunctionSpec.derivative``).
+
+    Examples
+    --------
+    >>> import sympy as sp
+    >>> from mancal.model.machine import load_machine
+    >>> mc = load_machine("eight_pole_rotor")
+    >>> params = ParameterVector("eight_pole_rotor")
+    >>> bm = bearing_model(mc.bearings[0], mc, params, {}, (0, 2), sp.Integer(0))
+    >>> p_in = cg.Input("p", tuple(p.symbol for p in params.items), (len(params.items),), "p")
+    >>> q_in = cg.Input("q", bm.q, (2,), "q")
+    >>> i_in = cg.Input("i", bm.currents, (4,), "i")
+    >>> [s.name for s in coil_specs(bm, q_in, i_in, p_in)]
+    ['flux_linkage_a', 'flux_linkage_jacobian_a']
+    """
+    b, nc = bm.ident, len(bm.currents)
+    stages: list = []
+    jst: list = []
+    psi, J = sp.zeros(nc, 1), sp.zeros(nc, 2 + nc)
+    row = 0
+    for k, nt in enumerate(bm.nets):
+        st, js, psi_k, J_k = net_linkage(nt, bm.q, f"{b}_{k}_")
+        stages, jst = list(merge_stages(stages, st)), list(merge_stages(jst, js))
+        n = len(nt.currents)
+        psi[row:row + n, 0] = psi_k
+        J[row:row + n, :2] = J_k[:, :2]
+        J[row:row + n, 2 + row:2 + row + n] = J_k[:, 2:]
+        row += n
+    return [
+        cg.FunctionSpec(f"flux_linkage_{b}", f"Bearing {b}: flux linkage of every coil at q and i.",
+                        (q_in, i_in, p_in), (cg.Output("psi", psi, "coil flux linkages (Wb-turns = V s)"),),
+                        stages=tuple(stages),
+                        notes="psi_c = turns x flux of every branch carrying coil c's MMF, from the nodal\n"
+                              "solution of the force, plus the leakage factor's fixed leakage inductance."),
+        cg.FunctionSpec(f"flux_linkage_jacobian_{b}", f"Bearing {b}: Jacobian of ``flux_linkage_{b}`` in (q, i).",
+                        (q_in, i_in, p_in), (cg.Output("J", J, "d psi / d(q_x, q_y, i...): [motional | inductance]"),),
+                        stages=tuple(stages) + tuple(jst), derivative=(f"flux_linkage_{b}", (("q", "i"),))),
+    ]

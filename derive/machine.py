@@ -35,7 +35,7 @@ from mancal.errors import ParameterError
 from mancal.model.machine import Machine
 
 from . import codegen as cg
-from .bearings import BearingModel, Parameter, ParameterVector, PhaseNet, bearing_model, net_force
+from .bearings import BearingModel, Parameter, ParameterVector, PhaseNet, bearing_model, coil_specs, net_force
 from .dag import merge_stages
 from .magnetizing import magnetizing_circuit
 from .rigid_rotor import RigidBody, axis_map, point_mass, rigid_body, sensor_map
@@ -324,6 +324,9 @@ def _bearing_specs(bm: BearingModel, K_syms: dict, G_syms: dict, exc: _Excitatio
     ps = ((*exc.pre_stage,),) if exc.magnetizing else ()
     fig = lambda key: (*ps, *_figure_stages([bm], key))  # noqa: E731
     what = "period mean" if exc.magnetizing else "at the centre and bias"
+    # DC coils: the coil equation's flux linkages (through the magnetizing circuit the coils
+    # are the motor-bearing's windings, whose voltage equation is not this network's).
+    coils = [] if exc.magnetizing else coil_specs(bm, q_in, i_in, p_in)
     return [
         cg.FunctionSpec(f"stiffness_{b}", f"Bearing {b}: position stiffness df/dq ({what}).", (p_in,),
                         (cg.Output("K", K, "stiffness (N/m), positive = destabilizing"),),
@@ -348,7 +351,8 @@ def _bearing_specs(bm: BearingModel, K_syms: dict, G_syms: dict, exc: _Excitatio
                         stages=fst + tuple(jst), derivative=(f"force_{b}", (("q", "i"),))),
         cg.FunctionSpec(f"pole_flux_density_{b}", f"Bearing {b}: flux density of every pole at q and i.",
                         (q_in, i_in, p_in), (cg.Output("B", pfd, "pole flux densities (T)"),),
-                        stages=fst if all(nt.virtual_work for nt in bm.nets) else ()),
+                        stages=fst),
+        *coils,
     ]
 
 
@@ -363,7 +367,8 @@ def _bearing_info(bm: BearingModel, exc: _Excitation, input_names: list[tuple[st
                           "waveform": nt.phase.waveform if exc.magnetizing else "dc",
                           "bias": coil.bias, "bias_parameter": nt.coil_params[c],
                           "control": [coil.control[top.inputs.index(u)] if u in top.inputs else 0.0
-                                      for u in bm.spec.inputs]})
+                                      for u in bm.spec.inputs],
+                          **({"resistance_parameter": nt.resistance_params[c]} if nt.resistance_params else {})})
         for pole in top.poles:
             poles.append({"angle": pole.angle, "coil": ph + pole.coil, "polarity": pole.polarity,
                           "area": pole.area, "turns": pole.turns})
@@ -376,7 +381,8 @@ def _bearing_info(bm: BearingModel, exc: _Excitation, input_names: list[tuple[st
         "topologies": [nt.phase.topology.name for nt in bm.nets],
         "functions": {key: f"{key}_{bm.ident}" for key in ("stiffness", "current_gain", "inductance", "flux_density",
                                                            "bias_force", "force", "force_jacobian",
-                                                           "pole_flux_density")},
+                                                           "pole_flux_density")
+                      + (() if exc.magnetizing else ("flux_linkage", "flux_linkage_jacobian"))},
     }
 
 

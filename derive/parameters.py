@@ -68,7 +68,7 @@ def parameter_values(topology: Topology, uniform: bool = False) -> dict[str, flo
 
 #: SI unit of each parameter name (per-pole and per-coil names by their stem).
 UNITS = {"h": "m", "mu0": "H/m", "k_fringe": "1", "k_leak": "1", "P_leak": "H", "R_yoke": "1/H",
-          "A": "m^2", "N": "1", "I_bias": "A", "R_fe": "1/H"}
+          "A": "m^2", "N": "1", "I_bias": "A", "R_fe": "1/H", "R_coil": "ohm"}
 
 
 def parameter_units(topology: Topology, uniform: bool = False) -> dict[str, str]:
@@ -92,10 +92,13 @@ def parameter_units(topology: Topology, uniform: bool = False) -> dict[str, str]
 
 #: Long names of the shared parameter symbols (those of ``mancal model --json`` and of model
 #: packages, without the bearing prefix), and of the per-pole and per-coil ones by their stem.
+#: ``R_coil`` (the coils' resistance, ohm) is no parameter of the reluctance network: a model
+#: package of DC coils adds it for the coil equation (one shared, or one per coil).
 LONG_NAMES = {"h": "gap", "mu0": "mu0", "k_fringe": "fringing_factor", "k_leak": "leakage_factor",
               "P_leak": "leakage_permeance", "R_yoke": "yoke_reluctance", "A": "pole_area",
-              "N": "turns_per_pole", "I_bias": "bias_current"}
-LONG_STEMS = {"A": "pole_area", "N": "turns", "I_bias": "bias_current", "R_fe": "iron_reluctance"}
+              "N": "turns_per_pole", "I_bias": "bias_current", "R_coil": "coil_resistance"}
+LONG_STEMS = {"A": "pole_area", "N": "turns", "I_bias": "bias_current", "R_fe": "iron_reluctance",
+              "R_coil": "coil_resistance"}
 
 
 def long_name(name: str) -> str:

@@ -165,6 +165,12 @@ class TopologyModel:
         ``dPhi_k/d(x, y)`` at ``(x, y)`` and the currents, shape (n_poles, 2), Wb/m, from the
         linearised nodal equations (equal to differentiating :attr:`fluxes`, without walking
         the nested solution: with a yoke ``sympy.diff`` of a flux takes a minute).
+    network_linkages : tuple of sympy.Expr
+        ``sum_j (dE_j/di_c) Phi_j``: the flux the network links with each coil (Wb-turns), in
+        ``x, y``, the currents and the parameters, without the leakage factor ``k_l``
+        (``flux_linkages = k_l network_linkages``). The co-energy's current gradient
+        ``dW'/di_c``: by the symmetry of its second derivatives, ``d network_linkages/dq``
+        is the transposed current gradient of :attr:`force` (reciprocity).
 
     Notes
     -----
@@ -200,6 +206,7 @@ class TopologyModel:
     rotor_potential_reference: str = "stator"
     flux_current_gradient: sp.Matrix = field(default_factory=lambda: sp.zeros(0, 0))
     flux_position_gradient: sp.Matrix = field(default_factory=lambda: sp.zeros(0, 0))
+    network_linkages: tuple[sp.Expr, ...] = ()
     _compiled: dict[str, Callable[..., Any]] = field(default_factory=dict, repr=False, compare=False)
 
     def __repr__(self) -> str:
@@ -444,6 +451,7 @@ class _MovingRotor:
     flux_linkages: tuple[sp.Expr, ...]
     flux_current_gradient: sp.Matrix
     flux_position_gradient: sp.Matrix
+    network_linkages: tuple[sp.Expr, ...]
 
 
 @dataclass(frozen=True)
@@ -553,9 +561,11 @@ def _moving_rotor(t: Topology, s: _DerivationSymbols, grad_R: tuple) -> _MovingR
                                         [gap_branch[k] for k in range(n_poles)])
     flux_di = sp.Matrix(n_poles, nc, lambda k, c: J_q[gap_branch[k]][c])
     flux_dq = sp.Matrix(n_poles, 2, lambda k, s_: dq_cols[s_][k])
-    linkages = tuple(ops.mul(syms["k_leak"], ops.add([ops.mul(br.E[c], phi_i[j]) for j, br in enumerate(branches)
-                                                      if br.E[c] != 0])) for c in range(nc))
-    return _MovingRotor(ops, tuple(branches), gap_branch, reference, V, fluxes, W, force, linkages, flux_di, flux_dq)
+    linked = tuple(ops.add([ops.mul(br.E[c], phi_i[j]) for j, br in enumerate(branches) if br.E[c] != 0])
+                   for c in range(nc))
+    linkages = tuple(ops.mul(syms["k_leak"], psi) for psi in linked)
+    return _MovingRotor(ops, tuple(branches), gap_branch, reference, V, fluxes, W, force, linkages, flux_di, flux_dq,
+                        linked)
 
 
 def _tidy(expr: sp.Expr, simplify: bool) -> sp.Expr:
@@ -663,7 +673,7 @@ def derive_topology(topology: Topology, uniform: bool = False, simplify: bool = 
         force_hessian=cen.force_hessian, flux_jacobian=cen.flux_jacobian, uniform=uniform,
         iron_labels=cen.iron_labels, iron_flux_density=cen.iron_flux_density,
         rotor_potential_reference=mov.reference, flux_current_gradient=mov.flux_current_gradient,
-        flux_position_gradient=mov.flux_position_gradient)
+        flux_position_gradient=mov.flux_position_gradient, network_linkages=mov.network_linkages)
     if check:
         check_operating_point(model)
     return model

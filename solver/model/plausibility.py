@@ -251,6 +251,8 @@ BEARING_RANGES: dict[str, Range] = {
     "magnetic.leakage_permeance": Range("H", (1e-12, 1e-3), (1e-20, 1.0), why="not a leakage path's permeance"),
     "coils.bias": Range("A", (0.0, 1e3), (0.0, 1e7), signed=True, why="not a coil current"),
     "coils.control": Range("A", (0.0, 1e3), (0.0, 1e7), signed=True, why="not a coil current per unit input"),
+    # From a few milliohm (a few turns of thick wire) to a few hundred ohm (thousands of thin turns).
+    "coils.resistance": Range("ohm", (1e-3, 1e3), (1e-9, 1e9), why="not a winding's resistance"),
     "poles.angle": Range("deg", (0.0, 360.0), (0.0, 1e6), signed=True, why=_TURN),
     "poles.area": RANGES["magnetic.S_a"],
     "poles.turns": RANGES["winding.n"],

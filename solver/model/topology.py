@@ -26,6 +26,7 @@ A TOML document with ``kind = "topology"``::
     name = "x+"
     bias = 2.0                           # A, bias current
     control = { u_x = 1.0 }              # A per unit input: i = bias + sum_j c_j u_j
+    resistance = 1.0                     # ohm, optional (default DEFAULT_COIL_RESISTANCE)
 
     [[coils]]
     name = "x-"
@@ -79,18 +80,22 @@ from mancal.model.tomlfile import identifier as _identifier, in_range, positive 
 from mancal.model.tomlfile import string as _string
 
 __all__ = [
-    "IronPath", "Pole", "Coil", "Topology",
+    "IronPath", "Pole", "Coil", "Topology", "DEFAULT_COIL_RESISTANCE",
     "load_topology", "parse_topology", "shipped_topologies", "topology_path", "TOPOLOGY_DIR",
 ]
 
 #: Folder of the shipped topology files (``mancal/model/data/topologies/*.toml``).
 TOPOLOGY_DIR = Path(__file__).parent / "data" / "topologies"
 MU0 = 4e-7 * math.pi
+#: A coil's resistance (ohm) when its file gives none: a 240-turn horseshoe coil of 1 mm^2
+#: copper with 0.15 m per turn has 36 m of wire, 0.017 ohm mm^2/m * 36 m / 1 mm^2 = 0.62 ohm;
+#: 1 ohm is the round figure of that size (a small industrial AMB coil, a few tenths to a few ohm).
+DEFAULT_COIL_RESISTANCE = 1.0
 #: Largest topology file read (bytes); a topology is a few kB.
 
 _TOP_KEYS = {"kind", "name", "description", "inputs", "magnetic", "coils", "poles", "yoke"}
 _MAGNETIC_KEYS = {"gap", "B_sat", "mu0", "leakage_factor", "leakage_permeance", "fringing_factor"}
-_COIL_KEYS = {"name", "bias", "control"}
+_COIL_KEYS = {"name", "bias", "control", "resistance"}
 _POLE_KEYS = {"angle", "area", "turns", "coil", "polarity", "iron"}
 _IRON_KEYS = {"length", "area", "mu_r"}
 
@@ -128,11 +133,13 @@ class Pole:
 @dataclass(frozen=True)
 class Coil:
     """One coil: its current is ``bias + sum_j control[j] * u_j`` (A), ``control`` aligned
-    with :attr:`Topology.inputs`."""
+    with :attr:`Topology.inputs`; ``resistance`` (ohm) is its winding's DC resistance, the
+    ``R`` of the coil equation ``v = R i + d psi/dt`` (default :data:`DEFAULT_COIL_RESISTANCE`)."""
 
     name: str
     bias: float
     control: tuple[float, ...]
+    resistance: float = DEFAULT_COIL_RESISTANCE
 
 
 @dataclass(frozen=True)
@@ -375,7 +382,9 @@ def _coils(data: Mapping[str, Any], inputs: tuple[str, ...], source: str) -> tup
                                      f"(inputs: {', '.join(inputs) or 'none'})")
         coeffs = tuple(in_range(_number(control.get(u, 0.0), f"{where}.control.{u}", source),
                                 f"{where}.control.{u}", source, "coils.control") for u in inputs)
-        coils.append(Coil(name=name, bias=bias, control=coeffs))
+        resistance = in_range(_number(entry.get("resistance", DEFAULT_COIL_RESISTANCE), f"{where}.resistance",
+                                      source), f"{where}.resistance", source, "coils.resistance")
+        coils.append(Coil(name=name, bias=bias, control=coeffs, resistance=resistance))
     return tuple(coils)
 
 
