@@ -195,6 +195,9 @@ class ThesisPlant:
 
     time_periodic = True
     omega_parameter = "w"
+    #: No coil equation: the motor-bearing windings (fed through the magnetizing circuit) are
+    #: not in the reluctance-network derivation (:attr:`mancal.model.plant.Plant.coils`).
+    coils = None
     parameter_names: tuple[str, ...] = PARAMETERS
     #: States: the displacements at the lower sensor ``c`` and the upper sensor ``d`` (x, y axes), then their rates.
     state_names: tuple[str, ...] = ("x_c", "x_d", "y_c", "y_d", "x_c'", "x_d'", "y_c'", "y_d'")

@@ -24,7 +24,7 @@ from mancal.model.plausibility import BEARING_RANGES, RANGES, check_range
 from mancal.model.tomlfile import boolean, in_range
 
 __all__ = [
-    "FORMAT", "MANIFEST", "BEARING_FUNCTIONS", "ModelPackage", "PackageBearing", "load_model_package",
+    "FORMAT", "MANIFEST", "BEARING_FUNCTIONS", "COIL_FUNCTIONS", "ModelPackage", "PackageBearing", "load_model_package",
     "is_model_package", "finite_value", "weight_matrix", "parameter_rule", "checked_value", "read_verified",
     "exec_module",
 ]
@@ -41,6 +41,10 @@ _CORE_FUNCTIONS = ("A", "B", "B_t", "rhs")
 #: Per-bearing functions of the contract (``bearings[*].functions``).
 BEARING_FUNCTIONS = ("stiffness", "current_gain", "inductance", "flux_density", "bias_force", "force",
                      "pole_flux_density")
+#: Per-bearing functions of the coil equation (``bearings[*].functions``), with each coil's
+#: ``resistance_parameter``: optional, since packages of a magnetizing circuit and those written
+#: before the coil equation have none; :mod:`mancal.model.coils` asks for them.
+COIL_FUNCTIONS = ("flux_linkage", "flux_linkage_jacobian")
 #: Largest manifest read (bytes); a manifest is a few kB.
 _MAX_MANIFEST_BYTES = 4 << 20
 
@@ -82,6 +86,9 @@ class PackageBearing:
         Per coil, the parameter name of its bias current (A) (``current_law.bias``).
     control : ndarray, shape (n_coils, len(inputs)) or None
         ``i_coil = bias + control @ u_b`` (``current_law.control``).
+    resistance : tuple of str or None
+        Per coil, the parameter name of its resistance (ohm; ``coils[*].resistance_parameter``),
+        ``None`` when the manifest gives none (no coil equation).
     """
 
     name: str
@@ -93,6 +100,7 @@ class PackageBearing:
     gap: str | None = None
     bias: tuple[str, ...] | None = None
     control: np.ndarray | None = field(default=None, repr=False)
+    resistance: tuple[str, ...] | None = None
 
 
 @dataclass(frozen=True, eq=False)
@@ -321,7 +329,8 @@ _PARAMETER_RULES = {
     "fringing_factor": "magnetic.fringing_factor", "leakage_factor": "magnetic.leakage_factor",
     "leakage_permeance": "magnetic.leakage_permeance", "yoke_reluctance": "iron.reluctance",
     "iron_reluctance": "iron.reluctance", "pole_area": "poles.area", "turns_per_pole": "poles.turns",
-    "turns": "poles.turns", "bias_current": "coils.bias", "stiffness": "supports.stiffness",
+    "turns": "poles.turns", "bias_current": "coils.bias", "coil_resistance": "coils.resistance",
+    "stiffness": "supports.stiffness",
     "damping": "supports.damping",
 }
 
@@ -478,12 +487,25 @@ def _bearing(entry: Any, k: int, pars: tuple[str, ...], inputs: tuple[str, ...],
         missing = [b for b in bias if b not in pars]
         if missing or len(bias) != len(coil_names):
             raise ParameterError(f"{src}: {where}.current_law.bias must name one parameter per coil")
+    resistance = _coil_resistances(coils, pars, where, src)
     return PackageBearing(
-        name=str(entry["name"]), inputs=b_inputs, coils=coil_names,
+        name=str(entry["name"]), inputs=b_inputs, coils=coil_names, resistance=resistance,
         poles=tuple(dict(p) for p in entry["poles"]),
         B_sat=in_range(finite_value(entry["B_sat"], f"{where}.B_sat", src), f"{MANIFEST} {where}.B_sat", src,
                        "magnetic.B_sat"), functions=fns, gap=gap, bias=bias,
         control=control)
+
+
+def _coil_resistances(coils: list, pars: tuple[str, ...], where: str, src: str) -> tuple[str, ...] | None:
+    """Each coil's ``resistance_parameter`` (all or none), each a parameter of the package."""
+    given = [c.get("resistance_parameter") if isinstance(c, Mapping) else None for c in coils]
+    if all(g is None for g in given):
+        return None
+    for c, g in enumerate(given):
+        if not isinstance(g, str) or g not in pars:
+            raise ParameterError(f"{src}: {where}.coils[{c}].resistance_parameter is {g!r}, not a parameter of "
+                                 "the package (every coil names one, or none does)")
+    return tuple(str(g) for g in given)
 
 
 def _read_manifest(path: str | Path) -> tuple[Path, str, dict]:

@@ -12,6 +12,7 @@ from typing import Any, Mapping
 import numpy as np
 
 from mancal.errors import ArgumentError, ParameterError
+from mancal.model.coils import PlantCoils, plant_coils
 from mancal.model.package_loader import (ModelPackage, checked_value, finite_value, load_model_package, parameter_rule,
                                          weight_matrix)
 from mancal.model.plant import batch_call, bind_casadi
@@ -100,7 +101,8 @@ class PackagePlant:
     ``B_t(t)``, ``rhs(x, u, t)``, ``rhs_jacobian``, ``casadi(name)`` (the package's
     ``casadi_model.py`` with ``p`` bound), ``sensor_to_bearing``, ``gap``, ``bias_current``,
     ``omega`` (electrical frequency or ``None``), ``time_periodic``, ``period`` (``pi/omega``
-    or ``None``), the signal names and units, and the packed parameters for sweeps.
+    or ``None``), ``coils`` (the coil equation, or ``None``), the signal names and units, and
+    the packed parameters for sweeps.
 
     Examples
     --------
@@ -282,6 +284,17 @@ class PackagePlant:
             return np.kron(np.eye(2), W)
         raise ArgumentError(f"model package {pkg.name!r} has no sensor_to_bearing(p): the bearing displacements "
                             "(contact limits) are unknown")
+
+    @property
+    def coils(self) -> PlantCoils | None:
+        """The coil equation of the bearings at these parameters (:class:`~mancal.model.coils.PlantCoils`).
+
+        ``None`` for a package without one: a magnetizing circuit's (time-periodic) or one
+        written before the coil equation (:func:`~mancal.model.coils.require_coils` says which).
+        """
+        if "coils" not in self._cache:
+            self._cache["coils"] = plant_coils(self.package, self.p)
+        return self._cache["coils"]
 
     @property
     def gap(self) -> float:

@@ -37,6 +37,12 @@ which kind of plant it has. The calls:
 ``parameter_names``, ``packed``, ``omega_parameter``
     The packed parameter order, the packed vector (k,) and the name of the frequency
     parameter in it (``None`` without one); a matrix system has ``k = 0``.
+``coils``
+    The coil equation of voltage-driven coils (:class:`~mancal.model.coils.PlantCoils`: flux
+    linkages, inductances, back-EMF, per-channel figures), or ``None`` for a plant without coil
+    data: a matrix system, the thesis's prototype (its motor-bearing windings, fed through the
+    magnetizing circuit, are not in the reluctance-network derivation) and a package of a
+    magnetizing circuit or one written before the coil equation.
 ``state_space_batch(P)``, ``evaluate_batch(name, P, *args)``
     ``A``, ``B`` stacks and any generated function at stacked packed vectors ``P``
     (..., k), in one call of the broadcasting generated code.
@@ -126,6 +132,9 @@ class Plant(Protocol):
 
     @property
     def omega_parameter(self) -> str | None: ...
+
+    @property
+    def coils(self) -> Any: ...
 
     def state_space_batch(self, P: Any) -> tuple[np.ndarray, np.ndarray]: ...
 
@@ -287,6 +296,7 @@ class MatrixPlant:
     omega = None
     period = None
     omega_parameter = None
+    coils = None             # no coils: the matrices are the whole model
     parameter_names: tuple[str, ...] = ()
 
     def __init__(self, A: Any, B: Any, parameters: Any = None):

@@ -1,0 +1,469 @@
+"""The coil equation of a model package's bearings: voltage-driven coils, ``v = R i + d psi/dt``.
+
+A coil's voltage is its resistive drop plus the rate of its flux linkage,
+
+    v = R i + d psi/dt = R i + L(q, i) di/dt + (d psi/dq) q',
+
+with ``psi(q, i)`` the package's generated ``flux_linkage_<b>`` (the turns times the flux of the
+bearing's reluctance network, from the nodal solution of the force) and ``L = d psi/d i``,
+``d psi/dq`` the two blocks of its generated Jacobian ``flux_linkage_jacobian_<b>``. Nothing
+here is written by hand: at the centre ``L`` is ``inductance_<b>``, and the motional block is
+the transposed current-force map ``(df/di)'`` (the co-energy's mixed second derivatives: the
+tests check both on the generated code).
+
+:class:`BearingCoils` holds one bearing's coils at a parameter set: the voltages from
+``(q, q', i, i')``, the current rates from a voltage, and the per-input-channel linear figures
+(:class:`CoilChannel`: inductance, resistance, back-EMF gain, at the centre or at an operating
+point) that a loop's amplifier model needs. :class:`PlantCoils` is what ``plant.coils`` answers
+for a model package of DC coils; :func:`require_coils` names what is missing otherwise.
+:class:`CurrentLoop` is the PI current loop of a voltage amplifier, ``v = sat(Kp e + Ki int e,
++-V_bus)``, its gains from a bandwidth and the bandwidth of given gains.
+
+Examples
+--------
+>>> import numpy as np
+>>> loop = CurrentLoop.for_bandwidth(0.058, 0.6, 2 * np.pi * 500.0, v_bus=150.0)
+>>> print(f"Kp = {loop.kp:.1f} V/A, Ki = {loop.ki:.1f} V/(A s), "
+...       f"bandwidth {loop.bandwidth(0.058, 0.6) / (2 * np.pi):.1f} Hz")
+Kp = 182.2 V/A, Ki = 1885.0 V/(A s), bandwidth 500.0 Hz
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any, Callable
+
+import numpy as np
+
+from mancal.errors import ArgumentError, NumericalError, ParameterError
+from mancal.model.package_loader import COIL_FUNCTIONS, ModelPackage
+
+__all__ = ["CoilChannel", "BearingCoils", "PlantCoils", "CurrentLoop", "plant_coils", "require_coils"]
+
+
+@dataclass(frozen=True)
+class CoilChannel:
+    """The linear figures of one input channel's coils, per coil and per unit control coefficient.
+
+    A channel ``u_j`` drives its bearing's coils ``i = i_b + c u_j`` (``c`` the control column).
+    Each coil ``k`` of the channel has its own amplifier; its voltage is
+
+        v_k = R_k i_k + c_k (inductance u_j' + back_emf . q') + (coupling terms),
+
+    so the figures are the projections ``c' X c / c' c`` of the coil equation's matrices on
+    ``c``: exact for a channel of identical coils whose inductance column ``L c`` is parallel to
+    ``c`` (``coupling = 0``, the 8-pole bearing at the centre).
+
+    Attributes
+    ----------
+    input : str
+        The plant input (``a.u_x``).
+    bearing : str
+    coils : tuple of str
+        The bearing's coils with a non-zero coefficient in ``c``.
+    control : ndarray, shape (n_coils,)
+        ``c`` over all the bearing's coils (A per unit input).
+    inductance : float
+        ``c' L c / c' c`` (H).
+    resistance : float
+        ``c' diag(R) c / c' c`` (ohm).
+    back_emf : ndarray, shape (2,)
+        ``c' (d psi/dq) / c' c`` (V s/m = N/A): by reciprocity the channel's current-gain column
+        over ``c' c``.
+    bias_voltage : float
+        ``max_k R_k |i_k|`` over the channel's coils at the operating point (V): the part of the
+        bus a coil's resistance takes before any control.
+    coupling : float
+        ``|L c - inductance c| / |L c|``: how far ``L c`` is from parallel to ``c``
+        (mutual inductance with other channels' coils).
+    """
+
+    input: str
+    bearing: str
+    coils: tuple[str, ...]
+    control: np.ndarray = field(repr=False)
+    inductance: float
+    resistance: float
+    back_emf: np.ndarray
+    bias_voltage: float
+    coupling: float
+
+    @property
+    def time_constant(self) -> float:
+        """``L / R`` (s): the coil's electrical time constant."""
+        return self.inductance / self.resistance
+
+    @property
+    def corner(self) -> float:
+        """``R / L`` (rad/s): the coil's electrical pole, the bandwidth of a bare voltage-driven coil."""
+        return self.resistance / self.inductance
+
+    def slew_rate(self, v_bus: float) -> float:
+        """Largest ``|u_j'|`` (A/s) a bus of ``v_bus`` (V) drives: ``(v_bus - bias_voltage) / inductance``.
+
+        Raises
+        ------
+        ArgumentError
+            ``v_bus`` does not exceed :attr:`bias_voltage` (the bus cannot even hold the bias).
+        """
+        v_bus = float(v_bus)
+        if not v_bus > self.bias_voltage:
+            raise ArgumentError(f"v_bus = {v_bus:g} V does not exceed the {self.bias_voltage:.4g} V that "
+                                f"{self.input}'s coil resistance takes at its current")
+        return (v_bus - self.bias_voltage) / self.inductance
+
+
+@dataclass(frozen=True, eq=False)
+class BearingCoils:
+    """One bearing's coils at a parameter set: the coil equation ``v = R i + L(q, i) i' + (d psi/dq) q'``.
+
+    Attributes
+    ----------
+    name : str
+        The bearing.
+    coils : tuple of str
+    inputs : tuple of str
+        The plant inputs that drive the coils.
+    bias : ndarray, shape (n_coils,)
+        Bias currents (A).
+    control : ndarray, shape (n_coils, len(inputs))
+        ``i = bias + control @ u_b``.
+    resistance : ndarray, shape (n_coils,)
+        Each coil's resistance (ohm).
+    flux_function, jacobian_function : callable
+        ``(q, i) -> psi`` (..., n_coils) and ``(q, i) -> J`` (..., n_coils, 2 + n_coils): the
+        package's generated functions with ``p`` bound.
+    """
+
+    name: str
+    coils: tuple[str, ...]
+    inputs: tuple[str, ...]
+    bias: np.ndarray = field(repr=False)
+    control: np.ndarray = field(repr=False)
+    resistance: np.ndarray = field(repr=False)
+    flux_function: Callable[[Any, Any], np.ndarray] = field(repr=False)
+    jacobian_function: Callable[[Any, Any], np.ndarray] = field(repr=False)
+
+    def currents(self, u: Any = None) -> np.ndarray:
+        """Coil currents ``bias + control @ u`` (A) at the bearing's inputs ``u`` (..., m_b); bias at ``None``."""
+        if u is None:
+            return self.bias.copy()
+        return self.bias + np.asarray(u, dtype=float) @ self.control.T
+
+    def flux_linkage(self, q: Any, i: Any) -> np.ndarray:
+        """``psi(q, i)`` (..., n_coils) in Wb-turns (V s), at displacements ``q`` (..., 2) m and currents ``i`` (A)."""
+        return np.asarray(self.flux_function(q, i), dtype=float)
+
+    def jacobian(self, q: Any, i: Any) -> np.ndarray:
+        """``[d psi/dq | d psi/d i]`` (..., n_coils, 2 + n_coils): V s/m and H."""
+        return np.asarray(self.jacobian_function(q, i), dtype=float)
+
+    def inductance(self, q: Any = None, i: Any = None) -> np.ndarray:
+        """``L(q, i) = d psi/d i`` (..., n_coils, n_coils) in H; at the centre and bias by default."""
+        q = np.zeros(2) if q is None else q
+        return self.jacobian(q, self.bias if i is None else i)[..., 2:]
+
+    def motional(self, q: Any = None, i: Any = None) -> np.ndarray:
+        """``d psi/dq`` (..., n_coils, 2) in V s/m: the back-EMF per unit rotor velocity."""
+        q = np.zeros(2) if q is None else q
+        return self.jacobian(q, self.bias if i is None else i)[..., :2]
+
+    def voltage(self, q: Any, dq: Any, i: Any, di: Any) -> np.ndarray:
+        """Coil voltages ``R i + L(q, i) i' + (d psi/dq) q'`` (..., n_coils) in V.
+
+        Parameters
+        ----------
+        q, dq : array_like, shape (..., 2)
+            Rotor displacement (m) and velocity (m/s) at the bearing.
+        i, di : array_like, shape (..., n_coils)
+            Coil currents (A) and their rates (A/s).
+
+        Returns
+        -------
+        ndarray, shape (..., n_coils)
+        """
+        J = self.jacobian(q, i)
+        i, di, dq = (np.asarray(v, dtype=float) for v in (i, di, dq))
+        return (self.resistance * i + np.einsum("...kc,...c->...k", J[..., 2:], di)
+                + np.einsum("...kr,...r->...k", J[..., :2], dq))
+
+    def current_rate(self, q: Any, dq: Any, i: Any, v: Any) -> np.ndarray:
+        """Current rates ``i' = L(q, i)^-1 (v - R i - (d psi/dq) q')`` (..., n_coils) in A/s.
+
+        Parameters
+        ----------
+        q, dq : array_like, shape (..., 2)
+            Rotor displacement (m) and velocity (m/s) at the bearing.
+        i, v : array_like, shape (..., n_coils)
+            Coil currents (A) and voltages (V).
+
+        Returns
+        -------
+        ndarray, shape (..., n_coils)
+
+        Raises
+        ------
+        NumericalError
+            ``L(q, i)`` is singular (a coil that links no flux).
+        """
+        J = self.jacobian(q, i)
+        i, v, dq = (np.asarray(x, dtype=float) for x in (i, v, dq))
+        rhs = v - self.resistance * i - np.einsum("...kr,...r->...k", J[..., :2], dq)
+        try:
+            return np.linalg.solve(J[..., 2:], rhs[..., None])[..., 0]
+        except np.linalg.LinAlgError:
+            raise NumericalError(f"bearing {self.name}: the coil inductance matrix is singular at this "
+                                 "displacement and current") from None
+
+    def channel(self, j: int, q: Any = None, u: Any = None, input_name: str | None = None) -> CoilChannel:
+        """The :class:`CoilChannel` figures of the bearing's input ``j`` at ``q`` (m) and inputs ``u`` (A).
+
+        Parameters
+        ----------
+        j : int
+            Position of the input in :attr:`inputs`.
+        q : array_like, shape (2,), optional
+            Rotor displacement at the bearing (default the centre).
+        u : array_like, shape (len(inputs),), optional
+            The bearing's inputs (default 0: the coils at bias).
+        input_name : str, optional
+            The name the figures carry (default ``inputs[j]``).
+
+        Returns
+        -------
+        CoilChannel
+
+        Raises
+        ------
+        ArgumentError
+            ``j`` is not an input position, or the input drives no coil.
+        """
+        if not 0 <= j < len(self.inputs):
+            raise ArgumentError(f"bearing {self.name} has inputs 0..{len(self.inputs) - 1}, not {j}")
+        c = self.control[:, j]
+        if not np.any(c):
+            raise ArgumentError(f"input {self.inputs[j]} drives no coil of bearing {self.name}")
+        q = np.zeros(2) if q is None else np.asarray(q, dtype=float)
+        i = self.currents(u)
+        J = self.jacobian(q, i)
+        L, Psi_q = J[:, 2:], J[:, :2]
+        cc = float(c @ c)
+        Lc = L @ c
+        ind = float(c @ Lc) / cc
+        used = c != 0
+        return CoilChannel(
+            input=input_name or self.inputs[j], bearing=self.name,
+            coils=tuple(n for n, k in zip(self.coils, used) if k), control=c.copy(), inductance=ind,
+            resistance=float(c @ (self.resistance * c)) / cc, back_emf=(c @ Psi_q) / cc,
+            bias_voltage=float(np.max(np.abs(self.resistance[used] * i[used]))),
+            coupling=float(np.linalg.norm(Lc - ind * c) / np.linalg.norm(Lc)))
+
+
+@dataclass(frozen=True, eq=False)
+class PlantCoils:
+    """The coils of a model package's bearings at a parameter set (what ``plant.coils`` answers).
+
+    Attributes
+    ----------
+    bearings : tuple of BearingCoils
+    input_names : tuple of str
+        The plant's inputs, in order.
+
+    Examples
+    --------
+    >>> import mancal                                              # doctest: +SKIP
+    >>> coils = mancal.load_system("my_bearing").plant.coils      # doctest: +SKIP
+    >>> ch = coils.channel("a.u_x")                               # doctest: +SKIP
+    >>> round(ch.inductance * 1e3, 1), ch.resistance               # doctest: +SKIP
+    (57.9, 0.6)
+    """
+
+    bearings: tuple[BearingCoils, ...]
+    input_names: tuple[str, ...]
+
+    def bearing(self, name: str) -> BearingCoils:
+        """The bearing called ``name``.
+
+        Raises
+        ------
+        ArgumentError
+            No bearing of that name (the message lists them).
+        """
+        for b in self.bearings:
+            if b.name == name:
+                return b
+        raise ArgumentError(f"no bearing {name!r}; the bearings: {', '.join(b.name for b in self.bearings)}")
+
+    def channel(self, input: str | int, q: Any = None, u: Any = None) -> CoilChannel:
+        """The :class:`CoilChannel` of a plant input (name or index), at the bearing displacement
+        ``q`` (2,) m and the plant inputs ``u`` (m,) A (defaults: centre and bias).
+
+        Raises
+        ------
+        ArgumentError
+            Not an input of the plant.
+        """
+        name = self.input_names[input] if isinstance(input, int) and 0 <= input < len(self.input_names) else input
+        for b in self.bearings:
+            if name in b.inputs:
+                ub = None
+                if u is not None:
+                    u = np.asarray(u, dtype=float)
+                    ub = np.array([u[self.input_names.index(n)] for n in b.inputs])
+                return b.channel(b.inputs.index(str(name)), q, ub, input_name=str(name))
+        raise ArgumentError(f"{input!r} is not an input of the plant; its inputs: {', '.join(self.input_names)}")
+
+    def channels(self) -> tuple[CoilChannel, ...]:
+        """Every input's :class:`CoilChannel` at the centre and bias, in the order of the plant's inputs."""
+        return tuple(self.channel(n) for n in self.input_names)
+
+
+@dataclass(frozen=True)
+class CurrentLoop:
+    """A voltage amplifier's PI current loop: ``v = sat(kp e + ki int e, +-v_bus)``, ``e = i_ref - i``.
+
+    Attributes
+    ----------
+    kp : float
+        Proportional gain (V/A).
+    ki : float
+        Integral gain (V/(A s)).
+    v_bus : float
+        Bus voltage (V): the command saturates at ``+-v_bus``.
+    """
+
+    kp: float
+    ki: float
+    v_bus: float
+
+    def __post_init__(self):
+        for name in ("kp", "ki", "v_bus"):
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float)) and math.isfinite(value)):
+                raise ArgumentError(f"CurrentLoop.{name} must be a finite number, got {value!r}")
+        if self.kp <= 0 or self.ki < 0 or self.v_bus <= 0:
+            raise ArgumentError(f"CurrentLoop needs kp > 0, ki >= 0 and v_bus > 0 (got kp = {self.kp:g} V/A, "
+                                f"ki = {self.ki:g} V/(A s), v_bus = {self.v_bus:g} V)")
+
+    @classmethod
+    def for_bandwidth(cls, inductance: float, resistance: float, bandwidth: float, v_bus: float) -> "CurrentLoop":
+        """The PI gains that cancel the coil's pole: ``kp = L w_b``, ``ki = R w_b``.
+
+        With ``ki / kp = R / L`` the loop ``(kp s + ki) / (s (L s + R))`` is ``w_b / s`` and the
+        closed loop the first-order ``w_b / (s + w_b)``: bandwidth ``w_b`` (rad/s) while the
+        voltage does not saturate.
+
+        Raises
+        ------
+        ArgumentError
+            A non-positive inductance, resistance or bandwidth.
+        """
+        if not (inductance > 0 and resistance > 0 and bandwidth > 0):
+            raise ArgumentError(f"CurrentLoop.for_bandwidth needs inductance, resistance and bandwidth > 0 "
+                                f"(got {inductance!r} H, {resistance!r} ohm, {bandwidth!r} rad/s)")
+        return cls(kp=float(inductance * bandwidth), ki=float(resistance * bandwidth), v_bus=float(v_bus))
+
+    def bandwidth(self, inductance: float, resistance: float) -> float:
+        """The unsaturated closed loop's -3 dB bandwidth (rad/s) on a coil ``1 / (L s + R)``.
+
+        ``T = (kp s + ki) / (L s^2 + (R + kp) s + ki)``; ``|T(jw)|^2 = 1/2`` is the quadratic
+        ``L^2 W^2 + ((R + kp)^2 - 2 ki L - 2 kp^2) W - ki^2 = 0`` in ``W = w^2``, whose positive
+        root is the bandwidth (one positive root: the constant term is negative). Without
+        integral action (``ki = 0``) the closed loop is ``kp / (L s + R + kp)``, whose -3 dB
+        point is where ``|T|^2`` falls to half its DC value.
+        """
+        L, R, kp, ki = float(inductance), float(resistance), self.kp, self.ki
+        if ki == 0.0:
+            return (R + kp) / L
+        b = (R + kp) ** 2 - 2.0 * ki * L - 2.0 * kp ** 2
+        W = (-b + math.sqrt(b * b + 4.0 * L * L * ki * ki)) / (2.0 * L * L)
+        return math.sqrt(W)
+
+    def command(self, error: Any, integral: Any) -> np.ndarray:
+        """``sat(kp error + ki integral, +-v_bus)`` (V), elementwise."""
+        return np.clip(self.kp * np.asarray(error, dtype=float) + self.ki * np.asarray(integral, dtype=float),
+                       -self.v_bus, self.v_bus)
+
+
+def _bound(fn: Callable[..., Any], p: np.ndarray) -> Callable[[Any, Any], np.ndarray]:
+    return lambda q, i: fn(q, i, p)
+
+
+def plant_coils(package: ModelPackage, p: np.ndarray) -> PlantCoils | None:
+    """The coils of ``package`` at the packed parameters ``p``, or ``None`` without a coil equation.
+
+    ``None`` for a package with no bearings, a time-periodic one (its coils are fed through the
+    magnetizing circuit, whose voltage equation is not the network's) or one written before the
+    coil equation (no ``flux_linkage`` functions).
+
+    Parameters
+    ----------
+    package : ModelPackage
+    p : ndarray, shape (k,)
+
+    Returns
+    -------
+    PlantCoils or None
+
+    Raises
+    ------
+    ParameterError
+        A bearing lists the coil functions but no coil resistances or no current law.
+    """
+    if package.time_periodic or not package.bearings:
+        return None
+    if not all(all(role in b.functions for role in COIL_FUNCTIONS) for b in package.bearings):
+        return None
+    out = []
+    for b in package.bearings:
+        if b.resistance is None or b.bias is None or b.control is None:
+            raise ParameterError(f"model package {package.name!r}: bearing {b.name} has flux_linkage functions but "
+                                 "no coil resistances or current law (coils[*].resistance_parameter, bias_parameter)")
+        value = lambda names: np.array([p[package.index(n)] for n in names], dtype=float)  # noqa: E731
+        out.append(BearingCoils(
+            name=b.name, coils=b.coils, inputs=b.inputs, bias=value(b.bias), control=np.array(b.control, dtype=float),
+            resistance=value(b.resistance),
+            flux_function=_bound(package.function(b.functions["flux_linkage"]), p),
+            jacobian_function=_bound(package.function(b.functions["flux_linkage_jacobian"]), p)))
+    return PlantCoils(bearings=tuple(out), input_names=package.input_names)
+
+
+def require_coils(plant: Any, what: str = "the coil equation") -> PlantCoils:
+    """``plant.coils``, or a clear error naming why the plant has none.
+
+    Parameters
+    ----------
+    plant : Plant
+    what : str
+        What needed the coils (named in the message).
+
+    Returns
+    -------
+    PlantCoils
+
+    Raises
+    ------
+    ArgumentError
+        The plant has no coil data: a system given by its matrices, the thesis's prototype (its
+        motor-bearing windings are not in this derivation), a time-periodic package, or a
+        package written before the coil equation (regenerate it).
+
+    Examples
+    --------
+    >>> import mancal
+    >>> try:
+    ...     require_coils(mancal.load_system("academic").plant)
+    ... except mancal.ArgumentError as exc:
+    ...     print(str(exc)[:60])
+    the coil equation needs a model package of DC coils (mancal
+    """
+    coils = getattr(plant, "coils", None)
+    if coils is not None:
+        return coils
+    package = getattr(plant, "package", None)
+    if package is not None and not package.time_periodic and package.bearings:
+        raise ArgumentError(f"{what}: model package {package.name!r} has no flux_linkage functions (written before "
+                            "the coil equation): regenerate it with mancal derive --topology FILE --out DIR")
+    raise ArgumentError(f"{what} needs a model package of DC coils (mancal derive --topology FILE --out DIR); "
+                        "this plant has no coil data (a matrix system, the thesis's motor-bearing or a "
+                        "magnetizing-circuit package)")
