@@ -322,19 +322,30 @@ class PlantCoils:
 class CurrentLoop:
     """A voltage amplifier's PI current loop: ``v = sat(kp e + ki int e, +-v_bus)``, ``e = i_ref - i``.
 
+    Anti-windup by back-calculation: the integral state ``z`` (A s) obeys
+    ``z' = e + (v - w) / (ki T_t)`` with ``w = kp e + ki z`` the unsaturated command and ``v``
+    the applied one, so while the command saturates ``ki z`` is pulled back towards the limit
+    with the tracking time ``T_t`` instead of winding up; unsaturated ``v = w`` and ``z' = e``.
+    The law is continuous in the state (no switching of the integrator), which a simulation
+    integrates without chattering at the limit.
+
     Attributes
     ----------
     kp : float
         Proportional gain (V/A).
     ki : float
-        Integral gain (V/(A s)).
+        Integral gain (V/(A s)); 0 for a proportional loop.
     v_bus : float
         Bus voltage (V): the command saturates at ``+-v_bus``.
+    tracking_time : float or None
+        ``T_t`` (s); ``None``: a tenth of the integral time ``kp / ki`` (the back-calculation
+        should be faster than the integrator it limits).
     """
 
     kp: float
     ki: float
     v_bus: float
+    tracking_time: float | None = None
 
     def __post_init__(self):
         for name in ("kp", "ki", "v_bus"):
@@ -344,6 +355,16 @@ class CurrentLoop:
         if self.kp <= 0 or self.ki < 0 or self.v_bus <= 0:
             raise ArgumentError(f"CurrentLoop needs kp > 0, ki >= 0 and v_bus > 0 (got kp = {self.kp:g} V/A, "
                                 f"ki = {self.ki:g} V/(A s), v_bus = {self.v_bus:g} V)")
+        tt = self.tracking_time
+        if tt is not None and not (isinstance(tt, (int, float)) and math.isfinite(tt) and tt > 0):
+            raise ArgumentError(f"CurrentLoop.tracking_time must be a positive number of seconds, got {tt!r}")
+
+    @property
+    def tracking(self) -> float:
+        """The tracking time ``T_t`` in use (s); ``inf`` without integral action."""
+        if self.ki == 0.0:
+            return math.inf
+        return self.tracking_time if self.tracking_time is not None else 0.1 * self.kp / self.ki
 
     @classmethod
     def for_bandwidth(cls, inductance: float, resistance: float, bandwidth: float, v_bus: float) -> "CurrentLoop":
@@ -379,10 +400,21 @@ class CurrentLoop:
         W = (-b + math.sqrt(b * b + 4.0 * L * L * ki * ki)) / (2.0 * L * L)
         return math.sqrt(W)
 
+    def unsaturated(self, error: Any, integral: Any) -> np.ndarray:
+        """``w = kp error + ki integral`` (V), elementwise: the command before the limit."""
+        return self.kp * np.asarray(error, dtype=float) + self.ki * np.asarray(integral, dtype=float)
+
     def command(self, error: Any, integral: Any) -> np.ndarray:
-        """``sat(kp error + ki integral, +-v_bus)`` (V), elementwise."""
-        return np.clip(self.kp * np.asarray(error, dtype=float) + self.ki * np.asarray(integral, dtype=float),
-                       -self.v_bus, self.v_bus)
+        """``v = sat(kp error + ki integral, +-v_bus)`` (V), elementwise."""
+        return np.clip(self.unsaturated(error, integral), -self.v_bus, self.v_bus)
+
+    def integral_rate(self, error: Any, integral: Any) -> np.ndarray:
+        """``z' = e + (v - w) / (ki T_t)`` (A), the back-calculated integrator; ``0`` when ``ki = 0``."""
+        e = np.asarray(error, dtype=float)
+        if self.ki == 0.0:
+            return np.zeros_like(e)
+        w = self.unsaturated(e, integral)
+        return e + (np.clip(w, -self.v_bus, self.v_bus) - w) / (self.ki * self.tracking)
 
 
 def _bound(fn: Callable[..., Any], p: np.ndarray) -> Callable[[Any, Any], np.ndarray]:
@@ -454,8 +486,8 @@ def require_coils(plant: Any, what: str = "the coil equation") -> PlantCoils:
     >>> try:
     ...     require_coils(mancal.load_system("academic").plant)
     ... except mancal.ArgumentError as exc:
-    ...     print(str(exc)[:60])
-    the coil equation needs a model package of DC coils (mancal
+    ...     print(str(exc)[:51])
+    the coil equation needs a model package of DC coils
     """
     coils = getattr(plant, "coils", None)
     if coils is not None:
