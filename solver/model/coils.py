@@ -338,8 +338,11 @@ class CurrentLoop:
     v_bus : float
         Bus voltage (V): the command saturates at ``+-v_bus``.
     tracking_time : float or None
-        ``T_t`` (s); ``None``: a tenth of the integral time ``kp / ki`` (the back-calculation
-        should be faster than the integrator it limits).
+        ``T_t`` (s); ``None``: the integral time ``kp / ki``. With the pole-cancelling gains of
+        :meth:`for_bandwidth` the integrator then follows the resistive drop while the command
+        saturates -- ``d(ki z)/dt = (R/L)(V - ki z)`` against ``d(R i)/dt = (R/L)(V - R i)``,
+        from ``ki z = R i`` at rest -- so the loop leaves the limit on its first-order response,
+        without the slow tail (time constant ``L/R``) that a wound-up or frozen integrator leaves.
     """
 
     kp: float
@@ -364,7 +367,7 @@ class CurrentLoop:
         """The tracking time ``T_t`` in use (s); ``inf`` without integral action."""
         if self.ki == 0.0:
             return math.inf
-        return self.tracking_time if self.tracking_time is not None else 0.1 * self.kp / self.ki
+        return self.tracking_time if self.tracking_time is not None else self.kp / self.ki
 
     @classmethod
     def for_bandwidth(cls, inductance: float, resistance: float, bandwidth: float, v_bus: float) -> "CurrentLoop":
