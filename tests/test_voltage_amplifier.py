@@ -67,11 +67,14 @@ def test_spec_round_trip_and_file_table():
 def test_bad_coil_data_is_refused():
     with pytest.raises(ParameterError, match="loop.amplifier.inductance is needed"):
         realistic_plant("prototype", LoopSpec(amplifier=VoltageAmplifierSpec()))
+    with pytest.raises(ParameterError, match="loop.amplifier.resistance is needed"):
+        realistic_plant("prototype", LoopSpec(amplifier=VoltageAmplifierSpec(inductance=0.05)))
     with pytest.raises(ParameterError, match="no headroom over the bias drop"):
         realistic_plant("prototype", LoopSpec(amplifier=VoltageAmplifierSpec(inductance=0.05, resistance=10.0,
                                                                              bus_voltage=5.0)))
     with pytest.raises(ParameterError, match="back_emf needs the bearing axes"):
-        realistic_plant("academic", LoopSpec(amplifier=VoltageAmplifierSpec(inductance=0.05, back_emf=1.0)))
+        realistic_plant("academic", LoopSpec(amplifier=VoltageAmplifierSpec(inductance=0.05, resistance=1.0,
+                                                                            back_emf=1.0)))
 
 
 def test_plant_against_an_interconnection():
@@ -207,7 +210,7 @@ def test_reference_saturated_loop_against_written_out_equations():
 
 
 def test_fast_linear_paths_refuse_the_bus_limit(pd_proto):
-    volt = _with_amp(pd_proto, VoltageAmplifierSpec(inductance=0.05, bus_voltage=100.0))
+    volt = _with_amp(pd_proto, VoltageAmplifierSpec(inductance=0.05, resistance=2.0, bus_voltage=100.0))
     for model in ("lti", "ltp"):
         with pytest.raises(ArgumentError, match="bus voltage limit .* nonlinear model"):
             simulate_realistic_batch("prototype", volt, X0_PROTO, 0.002, model=model)
@@ -232,12 +235,10 @@ X0_ROTOR = [5e-5, 0, 0, 0, 0, 0, 0, 0]
 
 
 def _rotor_spec(rotor, constrained: bool):
-    ki = bearing_figures(rotor)[0].current_gain[0, 0]
     doc = {"controller": {"form": "filtered-pd", "tied": "axes", "tau": 1e-4, "initial": [-10000.0, -6.0],
                           "initial_state": "settled"},
-           # back-EMF by reciprocity: a coil's flux linkage per metre equals its force per ampere,
-           # half the differential pair's current gain
-           "loop": {"amplifier": {"kind": "voltage", "bus_voltage": 150.0, "back_emf": ki / 2}},
+           # L, R and the back-EMF from the package's coil equation
+           "loop": {"amplifier": {"kind": "voltage", "bus_voltage": 150.0}},
            "design": {"criterion": "x0", "x0": X0_ROTOR}}
     if constrained:
         doc["constraints"] = {"voltage": {"horizon_s": 0.02}}
@@ -250,17 +251,49 @@ def rotor_designs(rotor):
             design_from_spec(_rotor_spec(rotor, True), system=rotor))
 
 
-def test_package_inductance_is_the_coil_inductance(rotor):
+def test_coil_figures_come_from_the_package(rotor):
     plant = realistic_plant(rotor, LoopSpec(amplifier=VoltageAmplifierSpec(bus_voltage=150.0)))
-    L = bearing_figures(rotor)[0].inductance[0, 0]
-    assert plant.coils.source == "package inductance at the centre"
-    np.testing.assert_allclose(plant.coils.inductance, L, rtol=1e-12)
-    assert plant.coils.headroom == pytest.approx(150.0 - 1.0 * 2.0)       # V_bus - R I_0, R = 1 Ohm, I_0 = 2 A
+    c = plant.coils
+    assert c.source == "inductance: model, resistance: model, back_emf: model"
+    np.testing.assert_allclose(c.inductance, bearing_figures(rotor)[0].inductance[0, 0], rtol=1e-12)
+    bias = rotor.plant.bias_current
+    np.testing.assert_allclose(c.headroom, 150.0 - c.resistance * bias, rtol=1e-12)     # V_bus - R I_0
+    # the back-EMF rows against the coil equation's motional voltage: a rotor velocity, the bearing
+    # velocities it gives, the voltages of bearing a's coils at the centre and bias (di/dt = 0)
+    n = rotor.A.shape[0]
+    x = np.zeros(n)
+    x[n // 2:] = [0.03, -0.02, 0.01, 0.05]
+    tsb = np.asarray(rotor.plant.sensor_to_bearing)
+    zdot = tsb @ x[n // 2:]
+    bc = rotor.plant.coils.bearing("a")
+    i0 = bc.currents()
+    v = bc.voltage(np.zeros(2), np.array([zdot[0], zdot[2]]), i0, np.zeros(len(i0))) - bc.resistance * i0
+    for j, name in ((0, "a.u_x"), (2, "a.u_y")):
+        col = bc.control[:, bc.inputs.index(name)]
+        expected = col @ v / (col @ col)          # the channel's share, per unit control coefficient
+        assert float(c.emf[j] @ x) == pytest.approx(expected, rel=1e-10)
+
+
+def test_rates_follow_the_models_current_loop():
+    """The loop's vectorized PI law (its CasADi form too) against mancal.model.coils.CurrentLoop,
+    saturated and not."""
+    from mancal.model.coils import CurrentLoop
+
+    amp = VoltageAmplifierSpec(inductance=0.05, resistance=2.0, bus_voltage=40.0)
+    c = realistic_plant("academic", LoopSpec(amplifier=amp)).coils
+    ref = CurrentLoop.for_bandwidth(0.05, 2.0, 2 * np.pi * amp.bandwidth_hz, v_bus=40.0)
+    assert (c.kp[0], c.ki[0]) == pytest.approx((ref.kp, ref.ki), rel=1e-15)
+    r, i, xi = np.array([0.5, 0.01]), np.array([0.1, 0.0]), np.array([1e-3, 2e-4])
+    v, di, dxi = c.rates(r, i, xi)
+    np.testing.assert_allclose(v, ref.command(r - i, xi), rtol=1e-14)
+    np.testing.assert_allclose(dxi, ref.integral_rate(r - i, xi), rtol=1e-14)
+    np.testing.assert_allclose(di, (v - 2.0 * i) / 0.05, rtol=1e-14)
+    assert abs(v[0]) == pytest.approx(40.0) and abs(v[1]) < 40.0          # one saturated, one not
 
 
 def test_voltage_rows_keep_the_nonlinear_loop_within_the_bus(rotor, rotor_designs):
     free, cons = rotor_designs
-    H = 148.0
+    H = float(realistic_plant(rotor, free.controller.loop).coils.headroom.min())      # 150 V - R I_0
     # without the rows the linear loop asks for more than the bus gives, and the nonlinear loop saturates
     unlimited = _with_amp(free.controller, replace(free.controller.loop.amplifier, bus_voltage=None))
     lin = simulate_realistic_batch(rotor, unlimited, X0_ROTOR, 0.01, model="lti").trajectory(0)

@@ -168,8 +168,8 @@ class VoltageLimitSpec(OutputLimitSpec):
         --------
         >>> from mancal.loop.elements import LoopSpec, VoltageAmplifierSpec
         >>> from mancal.loop.plant import realistic_plant
-        >>> plant = realistic_plant("prototype", LoopSpec(amplifier=VoltageAmplifierSpec(inductance=0.05,
-        ...                                                                             bus_voltage=100.0)))
+        >>> amp = VoltageAmplifierSpec(inductance=0.05, resistance=1.0, bus_voltage=100.0)
+        >>> plant = realistic_plant("prototype", LoopSpec(amplifier=amp))
         >>> round(VoltageLimitSpec().volts(plant.coils, "f.toml"), 2)
         98.83
         """

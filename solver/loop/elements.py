@@ -169,15 +169,14 @@ class VoltageAmplifierSpec:
 
     Parameters
     ----------
-    inductance : float or None
-        ``L`` in H; ``None`` (default): from the model package, each channel's coil
-        inductance at the centre (``inductance_<b>(p)``, :func:`mancal.loop.plant.coil_figures`).
-    resistance : float
-        ``R`` in Ohm, default 1.0 (a spec value: the packages carry no winding resistance).
-    back_emf : float
-        ``k_e`` in V s/m, ``>= 0``, default 0 (a spec value; by reciprocity of the co-energy it
-        equals the force gain ``df/di`` of the coil, about half a differential pair's current
-        gain).
+    inductance, resistance : float or None
+        ``L`` in H and ``R`` in Ohm; ``None`` (default): the model's (the coil equation of a
+        model package, :func:`mancal.loop.plant.coil_figures`: the coil inductance at the
+        centre and the winding resistance); a system without coil data needs both given.
+    back_emf : float or None
+        ``k_e`` in V s/m, ``>= 0``, on the velocity of the channel's own bearing axis;
+        ``None`` (default): the model's (the flux linkage's motional derivative, by reciprocity
+        the current-force map of the coil), none for a system without coil data.
     bandwidth_hz : float
         The current loop's design bandwidth ``f_c`` in Hz (default 1.5 kHz, the first-order
         amplifier's): the default gains are ``Kp = 2 pi f_c L``, ``Ki = 2 pi f_c R``.
@@ -206,8 +205,8 @@ class VoltageAmplifierSpec:
     """
 
     inductance: float | None = None
-    resistance: float = 1.0
-    back_emf: float = 0.0
+    resistance: float | None = None
+    back_emf: float | None = None
     bandwidth_hz: float = 1.5e3
     kp: float | None = None
     ki: float | None = None
@@ -217,8 +216,9 @@ class VoltageAmplifierSpec:
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "inductance", _optional_positive(self.inductance, "amplifier inductance"))
-        object.__setattr__(self, "resistance", _positive(self.resistance, "amplifier resistance"))
-        object.__setattr__(self, "back_emf", _nonnegative(self.back_emf, "amplifier back_emf"))
+        object.__setattr__(self, "resistance", _optional_positive(self.resistance, "amplifier resistance"))
+        if self.back_emf is not None:
+            object.__setattr__(self, "back_emf", _nonnegative(self.back_emf, "amplifier back_emf"))
         object.__setattr__(self, "bandwidth_hz", _positive(self.bandwidth_hz, "amplifier bandwidth_hz"))
         object.__setattr__(self, "kp", _optional_positive(self.kp, "amplifier kp"))
         object.__setattr__(self, "ki", _optional_positive(self.ki, "amplifier ki"))
@@ -233,7 +233,8 @@ class VoltageAmplifierSpec:
 
     def gains(self, inductance: float, resistance: float) -> tuple[float, float]:
         """``(Kp, Ki)`` for a coil of ``inductance`` (H) and ``resistance`` (Ohm): the given
-        gains, else ``Kp = 2 pi f_c L``, ``Ki = 2 pi f_c R`` (the PI zero on the coil's pole).
+        gains, else ``Kp = 2 pi f_c L``, ``Ki = 2 pi f_c R`` (the PI zero on the coil's pole, as
+        :meth:`mancal.model.coils.CurrentLoop.for_bandwidth`).
 
         Examples
         --------

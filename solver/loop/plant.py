@@ -21,10 +21,17 @@ appended: ``xp = [x; i; s; xi]`` (``n + 2 m + q`` states), so that every linear 
 With the default gains (``Kp = 2 pi f_c L``, ``Ki = 2 pi f_c R``) and no back-EMF the PI zero
 cancels the coil's pole: the current follows the reference as the first-order amplifier of
 bandwidth ``f_c`` does, and the loop has the first-order loop's eigenvalues plus ``-R/L``.
-The coil figures (:func:`coil_figures`): ``L`` the spec's, else the model package's coil
-inductance at the centre (``inductance_<b>(p)``; for a differential pair driven by
-``I_0 +- u_j``, ``c' L_coils c / c' c`` with ``c`` the channel's column of the current law);
-``R`` and ``k_e`` the spec's values. The LQ weight on it weights the mechanical states with the system's
+The coil figures (:func:`coil_figures`): each of ``L``, ``R``, ``k_e`` the spec's, else the
+model's (``plant.coils``, :mod:`mancal.model.coils`: the coil equation of a model package at
+the centre and bias -- ``L`` the coil inductance ``inductance_<b>``, projected on the channel
+``c' L c / c' c`` for the differential pair ``I_0 +- u_j``, ``R`` the winding resistance,
+``k_e`` the flux linkage's motional derivative, by reciprocity the current-force map), and the
+bias drop the model's ``bias_voltage`` (``R I_0``). The thesis's prototype has no coil data:
+its control currents flow in the two-phase motor-bearing windings, fed through the
+magnetizing circuit, whose inductance and resistance the thesis gives for the motor only, so
+there ``L`` and ``R`` must be given.
+
+The LQ weight on the plant state weights the mechanical states with the system's
 ``Q`` and the *actual* coil currents ``i`` (amplifier states) with ``current_weight``
 (default the system's ``R``: the thesis's input weight moved onto the currents that flow);
 the commanded current ``u`` has the weight ``command_weight`` (default zero).
@@ -47,7 +54,6 @@ import numpy as np
 from mancal.errors import ArgumentError, ParameterError
 from mancal.linalg.second_order import second_order_blocks
 from mancal.loop.elements import LoopSpec, SensorSpec, VoltageAmplifierSpec
-from mancal.model.package_plant import PackagePlant
 from mancal.model.systems import load_system
 
 __all__ = ["RealisticPlant", "CoilFigures", "coil_figures", "realistic_plant", "position_selector"]
@@ -59,31 +65,35 @@ class CoilFigures:
 
     Attributes
     ----------
-    inductance, resistance, back_emf : ndarray, shape (m,)
-        ``L`` (H), ``R`` (Ohm), ``k_e`` (V s/m).
+    inductance, resistance : ndarray, shape (m,)
+        ``L`` (H), ``R`` (Ohm).
+    emf : ndarray or None, shape (m, n)
+        The back-EMF map: ``emf @ x`` the motional voltage of each channel's coil (V) at the
+        mechanical state ``x``; ``None``: no back-EMF.
     kp, ki : ndarray, shape (m,)
         PI gains (V/A, V/(A s)).
     gain : float
         ``g`` (A per unit command).
     headroom : ndarray or None, shape (m,)
-        ``V_bus - R I_0`` (V): the largest ``|v|`` the bus leaves to the control; ``None``
-        without a bus limit.
-    bias_current : float
-        ``I_0`` (A) of the headroom (0 for a system without a bias).
+        ``V_bus`` less the bias drop (V): the largest ``|v|`` the bus leaves to the control;
+        ``None`` without a bus limit.
+    bias_drop : ndarray, shape (m,)
+        The bias drop ``R I_0`` of each channel's coils (V; the model's ``bias_voltage`` when
+        its resistance is used).
     current_limit : float or None
         ``I_max`` (A) of the current reference ``r = clip(g u, -I_max, I_max)``.
     source : str
-        Where ``L`` came from (``"spec"`` or ``"package inductance at the centre"``).
+        Where ``L``, ``R`` and ``k_e`` came from (``"spec"`` or ``"model"`` each).
     """
 
     inductance: np.ndarray
     resistance: np.ndarray
-    back_emf: np.ndarray
+    emf: np.ndarray | None
     kp: np.ndarray
     ki: np.ndarray
     gain: float
     headroom: np.ndarray | None
-    bias_current: float
+    bias_drop: np.ndarray
     current_limit: float | None
     source: str
 
@@ -94,7 +104,8 @@ class CoilFigures:
         --------
         >>> from mancal.loop.elements import VoltageAmplifierSpec
         >>> from mancal.loop.plant import coil_figures
-        >>> float(coil_figures("academic", VoltageAmplifierSpec(inductance=0.05, current_limit=1.0)).reference(3.0))
+        >>> amp = VoltageAmplifierSpec(inductance=0.05, resistance=1.0, current_limit=1.0)
+        >>> float(coil_figures("academic", amp).reference(3.0))
         1.0
         """
         r = self.gain * np.asarray(u, dtype=float)
@@ -108,24 +119,27 @@ class CoilFigures:
         --------
         >>> from mancal.loop.elements import VoltageAmplifierSpec
         >>> from mancal.loop.plant import coil_figures
-        >>> c = coil_figures("academic", VoltageAmplifierSpec(inductance=0.05, kp=100.0, ki=1.0))
+        >>> c = coil_figures("academic", VoltageAmplifierSpec(inductance=0.05, resistance=1.0, kp=100.0, ki=1.0))
         >>> c.voltage([0.5, 0.0], [0.0, 0.0], [0.0, 2.0]).tolist()
         [50.0, 2.0]
         """
         return np.asarray(self.rates(self.reference(u), np.asarray(i, dtype=float), np.asarray(xi, dtype=float))[0])
 
-    def rates(self, r: Any, i: Any, xi: Any, velocity: Any = None, *, clip: Any = None,
+    def rates(self, r: Any, i: Any, xi: Any, emf: Any = None, *, clip: Any = None,
               lift: Any = np.asarray) -> tuple[Any, Any, Any]:
         """``(v, i', xi')`` of the coils: the control voltage (clipped to the headroom, V) and the
-        rates of the currents and PI integrators, with back-calculation anti-windup
-        ``xi' = e + (v - v_unclipped) / Kp`` (:class:`mancal.loop.elements.VoltageAmplifierSpec`).
+        rates of the currents and PI integrators.
+
+        The law of :class:`mancal.model.coils.CurrentLoop` (back-calculation anti-windup with
+        the tracking time ``Kp/Ki``: ``xi' = e + (v - v_unclipped) / Kp``), per channel, in a
+        form CasADi can trace too.
 
         Parameters
         ----------
         r, i, xi : array_like, shape (m,) or (..., m)
             Current references (A), coil currents (A), integrators (A s).
-        velocity : array_like, optional
-            The channels' bearing-axis velocities (m/s) of the back-EMF (needed when ``k_e > 0``).
+        emf : array_like, optional
+            The motional voltages ``emf @ x`` (V); ``None``: none.
         clip : callable ``(v, lo, hi) -> v``, optional
             The clipping (default :func:`numpy.clip`; CasADi passes ``fmin``/``fmax``).
         lift : callable
@@ -136,7 +150,8 @@ class CoilFigures:
         >>> import numpy as np
         >>> from mancal.loop.elements import VoltageAmplifierSpec
         >>> from mancal.loop.plant import coil_figures
-        >>> c = coil_figures("academic", VoltageAmplifierSpec(inductance=0.05, kp=100.0, ki=1.0, bus_voltage=10.0))
+        >>> amp = VoltageAmplifierSpec(inductance=0.05, resistance=1.0, kp=100.0, ki=1.0, bus_voltage=10.0)
+        >>> c = coil_figures("academic", amp)
         >>> [round(float(a[0]), 9) for a in c.rates(np.ones(2), np.zeros(2), np.zeros(2))]  # 100 V asked, 10 V given
         [10.0, 200.0, 0.1]
         """
@@ -148,34 +163,42 @@ class CoilFigures:
             H = lift(self.headroom)
             v = (clip or np.clip)(vu, -H, H)
         drop = v - R * i
-        if velocity is not None and np.any(self.back_emf > 0.0):
-            drop = drop - lift(self.back_emf) * velocity
+        if emf is not None:
+            drop = drop - emf
         return v, drop / L, e + (v - vu) / kp
 
 
-def _package_inductances(system: Any) -> np.ndarray | None:
-    """Per input, ``c' L c / c' c`` of the package bearing that input drives (``None``: no coil data)."""
-    params = getattr(system, "parameters", None)
-    pkg = getattr(params, "package", None)
-    if pkg is None:
+def _model_channels(system: Any) -> tuple[Any, ...] | None:
+    """The model's per-input coil figures at the centre and bias (``plant.coils``), or ``None``."""
+    if not getattr(system, "is_physical", False):
         return None
-    plant, pvals = PackagePlant(params), np.asarray(params.values, dtype=float)
-    names = list(system.input_names)
-    out = np.full(len(names), np.nan)
-    for b in pkg.bearings:
-        fname = b.functions.get("inductance")
-        if fname is None or b.control is None:
-            continue
-        Lc = plant.call(fname, pvals).reshape(len(b.coils), len(b.coils))
-        for col, inp in enumerate(b.inputs):
-            if inp in names:
-                c = np.asarray(b.control, dtype=float)[:, col]
-                out[names.index(inp)] = float(c @ Lc @ c / (c @ c))
-    return None if np.any(~np.isfinite(out)) else out
+    coils = getattr(system.plant, "coils", None)
+    return None if coils is None else coils.channels()
+
+
+def _model_emf(system: Any, channels: tuple[Any, ...]) -> np.ndarray:
+    """The back-EMF map (m, n) of the model's channels: ``k_e . z_b'`` on each channel's bearing."""
+    n = np.asarray(system.A).shape[0]
+    tsb = np.asarray(system.plant.sensor_to_bearing, dtype=float)
+    bearings = list(dict.fromkeys(ch.bearing for ch in channels))
+    p = tsb.shape[0] // 2
+    if len(bearings) != p:
+        raise ParameterError(f"system {system.name!r}: {len(bearings)} bearings with coils, {p} in its "
+                             "sensor_to_bearing map: the back-EMF cannot be placed")
+    E = np.zeros((len(channels), n))
+    for j, ch in enumerate(channels):
+        k = bearings.index(ch.bearing)
+        E[j, n // 2:n // 2 + tsb.shape[1]] = ch.back_emf[0] * tsb[k] + ch.back_emf[1] * tsb[p + k]
+    return E
 
 
 def coil_figures(system: Any, amp: VoltageAmplifierSpec) -> CoilFigures:
     """The coil figures of ``amp`` on ``system``'s input channels (see the module docstring).
+
+    Each of ``L``, ``R``, ``k_e`` is the spec's when given, else the model's
+    (:attr:`mancal.model.coils.PlantCoils.channels` at the centre and bias: the coil equation
+    of a model package); a system without coil data needs ``L`` and ``R`` in the spec and has
+    no back-EMF unless the spec gives ``k_e``.
 
     Parameters
     ----------
@@ -189,41 +212,48 @@ def coil_figures(system: Any, amp: VoltageAmplifierSpec) -> CoilFigures:
     Raises
     ------
     ParameterError
-        ``amp.inductance`` not given for a system without coil data (no model package with
-        inductance functions); a bus voltage at or below the bias drop ``R I_0``.
+        ``L`` or ``R`` not given for a system without coil data; a bus voltage at or below
+        the bias drop.
 
     Examples
     --------
     >>> from mancal.loop.elements import VoltageAmplifierSpec
     >>> from mancal.loop.plant import coil_figures
-    >>> c = coil_figures("prototype", VoltageAmplifierSpec(inductance=0.05, bus_voltage=100.0))
-    >>> c.inductance.tolist(), round(float(c.headroom[0]), 2)
-    ([0.05, 0.05, 0.05, 0.05], 98.83)
+    >>> c = coil_figures("prototype", VoltageAmplifierSpec(inductance=0.05, resistance=1.0, bus_voltage=100.0))
+    >>> c.inductance.tolist(), round(float(c.headroom[0]), 2), c.source
+    ([0.05, 0.05, 0.05, 0.05], 98.83, 'inductance: spec, resistance: spec, back_emf: none')
     """
     system = load_system(system)
     m = np.asarray(system.B).shape[1]
-    if amp.inductance is not None:
-        L, source = np.full(m, amp.inductance), "spec"
+    chans = _model_channels(system)
+    for name in ("inductance", "resistance"):
+        if getattr(amp, name) is None and chans is None:
+            raise ParameterError(f"loop.amplifier.{name} is needed: system {system.name!r} carries no coil data "
+                                 "(a model package with the coil equation has it)")
+    L = np.full(m, amp.inductance) if amp.inductance is not None else np.array([c.inductance for c in chans or ()])
+    R = np.full(m, amp.resistance) if amp.resistance is not None else np.array([c.resistance for c in chans or ()])
+    if amp.back_emf is not None:
+        emf = amp.back_emf * axis_velocities(system, m) if amp.back_emf > 0 else None
+        emf_src = "spec"
     else:
-        Lp = _package_inductances(system)
-        if Lp is None:
-            raise ParameterError(f"loop.amplifier.inductance is needed: system {system.name!r} carries no coil "
-                                 "inductance (a model package with inductance_<b> functions has one)")
-        L, source = Lp, "package inductance at the centre"
-    R = np.full(m, amp.resistance)
+        emf = None if chans is None else _model_emf(system, chans)
+        emf_src = "none" if chans is None else "model"
     kp, ki = (np.array(v) for v in zip(*(amp.gains(float(L[j]), float(R[j])) for j in range(m))))
-    bias = 0.0
-    if getattr(system, "is_physical", False):
-        bias = float(getattr(system.plant, "bias_current", None) or 0.0)
+    if amp.resistance is None:
+        drop = np.array([c.bias_voltage for c in chans or ()])
+    else:
+        bias = float(getattr(system.plant, "bias_current", None) or 0.0) if getattr(system, "is_physical", False) \
+            else 0.0
+        drop = R * bias
     headroom = None
     if amp.bus_voltage is not None:
-        headroom = amp.bus_voltage - R * bias
+        headroom = amp.bus_voltage - drop
         if np.any(headroom <= 0.0):
             raise ParameterError(f"loop.amplifier.bus_voltage = {amp.bus_voltage:g} V leaves no headroom over the "
-                                 f"bias drop R I_0 = {float(np.max(R * bias)):g} V")
-    return CoilFigures(inductance=L, resistance=R, back_emf=np.full(m, amp.back_emf), kp=kp, ki=ki,
-                       gain=float(amp.gain), headroom=headroom, bias_current=bias,
-                       current_limit=amp.current_limit, source=source)
+                                 f"bias drop R I_0 = {float(np.max(drop)):g} V")
+    src = ", ".join(f"{k}: {'spec' if getattr(amp, k) is not None else 'model'}" for k in ("inductance", "resistance"))
+    return CoilFigures(inductance=L, resistance=R, emf=emf, kp=kp, ki=ki, gain=float(amp.gain), headroom=headroom,
+                       bias_drop=drop, current_limit=amp.current_limit, source=f"{src}, back_emf: {emf_src}")
 
 
 @dataclass(frozen=True)
@@ -303,7 +333,8 @@ class RealisticPlant:
         --------
         >>> from mancal.loop.elements import LoopSpec, VoltageAmplifierSpec
         >>> from mancal.loop.plant import realistic_plant
-        >>> plant = realistic_plant("academic", LoopSpec(amplifier=VoltageAmplifierSpec(inductance=0.05)))
+        >>> amp = VoltageAmplifierSpec(inductance=0.05, resistance=1.0)
+        >>> plant = realistic_plant("academic", LoopSpec(amplifier=amp))
         >>> Cv, Dv = plant.voltage_output()
         >>> Cv.shape, round(float(Dv[0, 0]), 2)
         ((2, 10), 471.24)
@@ -501,8 +532,8 @@ def _coil_dynamics(Ap: np.ndarray, Bp: np.ndarray, c: CoilFigures, system: Any, 
     Ap[integ, cur] = -np.eye(m)
     Bp[cur] = np.diag(invL * c.kp * c.gain)
     Bp[integ] = c.gain * np.eye(m)
-    if np.any(c.back_emf > 0.0):
-        Ap[cur, :n] = -(invL * c.back_emf)[:, None] * axis_velocities(system, m)
+    if c.emf is not None:
+        Ap[cur, :n] = -invL[:, None] * c.emf
 
 
 def axis_velocities(system: Any, m: int) -> np.ndarray:

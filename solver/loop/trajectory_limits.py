@@ -226,7 +226,8 @@ def voltage_rows(plant: Any, loop: Any, par: Any, limit: float, delay: int | Non
     >>> from mancal.loop.augment import augment_plant, decentralized_p
     >>> from mancal.loop.elements import LoopSpec, VoltageAmplifierSpec
     >>> from mancal.loop.plant import realistic_plant
-    >>> plant = realistic_plant("academic", LoopSpec(amplifier=VoltageAmplifierSpec(inductance=0.05), digital=None))
+    >>> amp = VoltageAmplifierSpec(inductance=0.05, resistance=1.0)
+    >>> plant = realistic_plant("academic", LoopSpec(amplifier=amp, digital=None))
     >>> par = decentralized_p(2, 2)
     >>> rows = voltage_rows(plant, augment_plant(plant, par.nk), par, 100.0, None)
     >>> [r[0] for r in rows], rows[0][4].shape

@@ -38,7 +38,6 @@ from typing import Any
 import numpy as np
 
 from mancal.errors import ArgumentError, ResourceError
-from mancal.loop.plant import axis_velocities
 from mancal.simulation.closed_loop import require_plant
 
 __all__ = ["CompiledRun", "build_sample_function", "compile_sample_function", "run_virtual_machine", "c_compiler"]
@@ -224,10 +223,10 @@ def _coil_rates(fl: Any) -> Any:
     import casadi as ca
 
     c = fl.coils
-    V = None if not np.any(c.back_emf > 0) else ca.DM(axis_velocities(fl.system, fl.m))
+    E = None if c.emf is None else ca.DM(c.emf)
 
     def amp(x: Any, i: Any, xi: Any, r: Any) -> tuple[Any, Any]:
-        _, di, dxi = c.rates(r, i, xi, None if V is None else ca.mtimes(V, x),
+        _, di, dxi = c.rates(r, i, xi, None if E is None else ca.mtimes(E, x),
                              clip=lambda v, lo, hi: ca.fmin(ca.fmax(v, lo), hi), lift=ca.DM)
         return di, dxi
 

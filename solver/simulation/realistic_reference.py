@@ -43,7 +43,7 @@ import scipy.linalg
 
 from mancal.errors import ArgumentError, NumericalError
 from mancal.loop.controller import Controller, settled_state
-from mancal.loop.plant import axis_velocities, realistic_plant
+from mancal.loop.plant import realistic_plant
 from mancal.loop.sampled import zoh
 from mancal.model.systems import load_system
 from mancal.simulation.mechanics import MODELS, Mechanics, mechanical_rhs, plant_mechanics
@@ -104,14 +104,14 @@ def _setup(system: Any, controller: Any, x0: Any, model: str, controller_init: s
     Cp = plant.positions
     coils = plant.coils
     sens, integ = plant.sensors, plant.integrators
-    V = None if coils is None or not np.any(coils.back_emf > 0) else axis_velocities(system, m)
+    E = None if coils is None else coils.emf
 
     def f_cont(t: float, xc: np.ndarray, r: np.ndarray) -> np.ndarray:
         x, i, s = xc[:n], xc[n:n + m], xc[sens]
         if coils is None:
             di, dxi = wa * (r - i), np.zeros(0)
         else:
-            di, dxi = coils.rates(r, i, xc[integ], None if V is None else V @ x)[1:]
+            di, dxi = coils.rates(r, i, xc[integ], None if E is None else E @ x)[1:]
         return np.concatenate([f_mech(t, x, i), di, ws * (gs * (Cp @ x) - s), dxi])
 
     # the continuous part with the current reference r as input (exact for the LTI model)
