@@ -444,6 +444,14 @@ def plant_coils(package: ModelPackage, p: np.ndarray) -> PlantCoils | None:
     ------
     ParameterError
         A bearing lists the coil functions but no coil resistances or no current law.
+
+    Examples
+    --------
+    >>> import tempfile, mancal
+    >>> from mancal.model.package import write_test_package
+    >>> pkg = mancal.load_system(write_test_package(tempfile.mkdtemp())).parameters.package
+    >>> plant_coils(pkg, pkg.pack()) is None          # the thesis's prototype: a magnetizing circuit
+    True
     """
     if package.time_periodic or not package.bearings:
         return None

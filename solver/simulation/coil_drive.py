@@ -95,6 +95,7 @@ def simulate_coil_drive(coils: BearingCoils, loop: CurrentLoop, i_ref: Any, t_en
     Returns
     -------
     CoilDriveResult
+        Currents, voltages, integrator states and saturation at ``t_eval``, and the switches.
 
     Raises
     ------
