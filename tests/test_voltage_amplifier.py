@@ -326,3 +326,26 @@ def test_compiled_saturated_loop_against_the_reference(rotor, rotor_designs):
     assert np.abs(fast.i[::4] - ref.i).max() <= 1e-5 * np.abs(ref.i).max()
     np.testing.assert_allclose(fast.max_abs_voltage, ref.max_abs_voltage, rtol=1e-5, atol=1e-6)
     assert [e.kind for e in fast.events] == [e.kind for e in ref.events]
+
+
+def test_voltage_rows_on_the_time_periodic_model_match_its_simulation():
+    """The LTP rows' values are the LTP loop's voltage peaks: the prototype with an assumed coil
+    (L = 50 mH, R = 2 Ohm: the thesis gives none) and rows on both models, none active."""
+    doc = {"controller": {"form": "filtered-pd", "tied": "axes", "tau": 1e-4, "initial": [-11155.7, -21.733],
+                          "initial_state": "settled"},
+           "loop": {"amplifier": {"kind": "voltage", "inductance": 0.05, "resistance": 2.0}},
+           "design": {"criterion": "x0", "x0": list(X0_PROTO)},
+           "constraints": {"voltage": {"limit": 1000.0, "model": "both", "phases": 0, "horizon_s": 0.01}}}
+    res = design_from_spec(spec_from_dict(doc, "prototype voltage spec"))
+    rows = {c["name"]: c["value"] for c in res.to_dict()["constraints"] if c["kind"] == "voltage"}
+    sim = simulate_realistic_batch("prototype", res.controller, X0_PROTO, 0.01, model="ltp").trajectory(0)
+    names = mancal.load_system("prototype").input_names
+    for j in (0, 1):                         # the x channels the displacement drives
+        row = rows[f"coil voltage v({names[j]}) on the LTP model"]
+        # the rows see v just after each sample, where the new command makes it jump; the
+        # simulation also every output point between, so it is not smaller -- up to the two
+        # fourth-order Magnus discretizations of the LTP model (rows and simulation step it
+        # differently), which agree to 3e-8 here; and equal, as the current follows its
+        # reference monotonically inside a sample
+        assert sim.max_abs_voltage[j] >= row * (1 - 1e-6)
+        assert sim.max_abs_voltage[j] == pytest.approx(row, rel=1e-6)
