@@ -321,7 +321,8 @@ def test_compiled_saturated_loop_against_the_reference(rotor, rotor_designs):
                                     compiled=None).trajectory(0)
     rng = np.abs(ref.x).max(axis=0)
     # the clip's kink where saturation ends costs the fixed-step scheme its order in that step:
-    # measured 1.2e-6 of the range at 16 steps (5e-4 at 4, 1.8e-5 at 8); 1e-5 leaves a factor 8
+    # measured 2.5e-7 of the range at 16 steps (2e-4 at 4, 5e-6 at 8), 6e-7 of the currents'; 1e-5 leaves
+    # a factor 16
     assert (np.abs(fast.x[::4] - ref.x) / rng).max() <= 1e-5
     assert np.abs(fast.i[::4] - ref.i).max() <= 1e-5 * np.abs(ref.i).max()
     np.testing.assert_allclose(fast.max_abs_voltage, ref.max_abs_voltage, rtol=1e-5, atol=1e-6)

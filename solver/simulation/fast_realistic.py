@@ -61,7 +61,12 @@ nonlinear model, where the coil currents and integrators join the mechanical sta
 ``DOP853`` steps (the clipped voltage is continuous in the state; its kink costs the scheme's
 order only in the step where saturation starts or ends). The LTI and LTP paths refuse a bus
 limit (their exact transitions hold for the linear loop only); the reference integrates it on
-every model.
+every model. Measured against ``DOP853`` at ``rtol = 1e-12``
+(tests/test_voltage_amplifier.py and the runs behind it): without the bus limit (the prototype's
+PD2p, an assumed 50 mH / 2 Ohm coil) ``4e-10`` of each state's range, as without the voltage
+amplifier; with the clip active for the first samples (the 8-pole machine's unconstrained design
+at 150 V) ``2e-4`` at 4 steps a sample, ``5e-6`` at 8 and ``2.5e-7`` at 16 -- the kink costs
+order, so a run whose voltage saturates wants ``substeps`` of 8 or more.
 
 Events are those of the reference (the same :class:`~mancal.simulation.realistic_events.TrajectoryWatch`),
 located between the output points: a ``"current"`` event where ``|i_k|`` crosses ``I_0`` (the
