@@ -241,7 +241,9 @@ def _rotor_spec(rotor, constrained: bool):
            "loop": {"amplifier": {"kind": "voltage", "bus_voltage": 150.0}},
            "design": {"criterion": "x0", "x0": X0_ROTOR}}
     if constrained:
-        doc["constraints"] = {"voltage": {"horizon_s": 0.02}}
+        # rows at 145 V, 3.8 V under the headroom: the rows hold on the averaged model, the check
+        # below is on the nonlinear one (the peak is the first sample's step, the same on both)
+        doc["constraints"] = {"voltage": {"limit": 145.0, "horizon_s": 0.02}}
     return spec_from_dict(doc, "eight-pole voltage spec")
 
 
@@ -305,9 +307,10 @@ def test_voltage_rows_keep_the_nonlinear_loop_within_the_bus(rotor, rotor_design
     assert cons.ok
     rows = [c for c in cons.to_dict()["constraints"] if c["kind"] == "voltage"]
     assert len(rows) == 4 and any(r["active"] for r in rows) and all(r["satisfied"] for r in rows)
+    assert max(r["value"] for r in rows) == pytest.approx(145.0, rel=1e-6)
     run = simulate_realistic_batch(rotor, cons.controller, X0_ROTOR, 0.02, model="nonlinear").trajectory(0)
     assert not any(e.kind == "voltage" for e in run.events)
-    assert run.max_abs_voltage.max() <= H
+    assert run.max_abs_voltage.max() <= 145.0 * (1 + 1e-3) < H
     assert run.to_dict()["within_bus_voltage"] is True
 
 
@@ -350,3 +353,14 @@ def test_voltage_rows_on_the_time_periodic_model_match_its_simulation():
         # reference monotonically inside a sample
         assert sim.max_abs_voltage[j] >= row * (1 - 1e-6)
         assert sim.max_abs_voltage[j] == pytest.approx(row, rel=1e-6)
+
+
+def test_simulate_realistic_takes_the_bus_limit_on_the_linear_models(pd_proto):
+    """``simulate_realistic`` runs a bus-limited LTI loop by the reference (the fast path refuses it)."""
+    from mancal.simulation.realistic import simulate_realistic
+
+    volt = _with_amp(pd_proto, VoltageAmplifierSpec(inductance=0.05, resistance=2.0, bus_voltage=100.0))
+    res = simulate_realistic("prototype", volt, X0_PROTO, 0.003, model="lti", controller_init="settled")
+    ref = simulate_realistic_reference("prototype", volt, X0_PROTO, 0.003, model="lti", controller_init="settled")
+    np.testing.assert_array_equal(res.x, ref.x)                 # the same computation
+    assert res.max_abs_voltage.max() == pytest.approx(100.0 - 2.0 * 1.17)          # the clip at V_bus - R I_0

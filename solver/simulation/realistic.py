@@ -29,7 +29,9 @@ closed loop of :mod:`mancal.loop.sampled` at the sample instants. Events (a coil
 above ``I_0``, a bearing contact) are located between the output points by root finding
 (:mod:`mancal.simulation.realistic_events`). A continuous controller (no digital part) is
 integrated with the plant by :func:`mancal.simulation.realistic_reference.simulate_realistic_reference`,
-which also holds the plain ``DOP853`` integration the fast paths are tested against.
+which also holds the plain ``DOP853`` integration the fast paths are tested against; so is a
+voltage amplifier's bus limit on the LTI and LTP models (:mod:`mancal.simulation.fast_realistic`
+holds it on the nonlinear model only).
 
 Initial state: the mechanical ``x0``, amplifier currents zero, sensors settled on ``x0``
 (``s0 = g_s C_p x0``, as :meth:`mancal.loop.plant.RealisticPlant.embed`) unless
@@ -136,7 +138,10 @@ def simulate_realistic(system: Any, controller: Any, x0: Any, t_end: float, *, m
     """
     if not isinstance(controller, Controller):
         raise ArgumentError(f"controller must be a mancal.loop.controller.Controller, got {type(controller).__name__}")
-    if controller.loop.digital is None:
+    amp = controller.loop.amplifier
+    bus_on_linear = model != "nonlinear" and getattr(amp, "bus_voltage", None) is not None
+    if controller.loop.digital is None or bus_on_linear:
+        # a continuous controller, or a bus clip the exact LTI/LTP transitions cannot hold: DOP853
         return simulate_realistic_reference(system, controller, x0, t_end, model=model,
                                             controller_init=controller_init, sensors_settled=sensors_settled,
                                             noise=noise, seed=seed, substeps=substeps, output_step=output_step,

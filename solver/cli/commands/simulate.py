@@ -269,6 +269,9 @@ def _events_text(events, system, limits: Limits | None) -> str:
         if e.kind == "current":
             name, unit = system.input_names[e.channel], system.input_units[e.channel]
             out.append(f"current: |{name}| reached I_0 ({name} = {_quantity(e.value, unit)}) at {when}")
+        elif e.kind == "voltage":             # a voltage amplifier's control voltage at the bus headroom
+            name = system.input_names[e.channel]
+            out.append(f"voltage: |v({name})| reached the bus headroom {_quantity(e.value, 'V')} at {when}")
         else:
             where, value = contact_channel_name(limits, e.channel), _quantity(e.value, system.state_units[0])
             out.append(f"contact: {where} = {value} at {when}" if limits.contact == "axis"
