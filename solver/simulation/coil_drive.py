@@ -119,8 +119,13 @@ def simulate_coil_drive(coils: BearingCoils, loop: CurrentLoop, i_ref: Any, t_en
     n = len(coils.coils)
     if not (isinstance(t_end, (int, float)) and np.isfinite(t_end) and t_end > 0):
         raise ArgumentError(f"simulate_coil_drive: t_end must be a positive number of seconds, got {t_end!r}")
-    ref: Callable[[float], np.ndarray] = (i_ref if callable(i_ref) else
-                                          (lambda t, r=_checked(i_ref, (n,), "i_ref"): r))
+    if callable(i_ref):
+        ref: Callable[[float], np.ndarray] = i_ref
+    else:
+        fixed = _checked(i_ref, (n,), "i_ref")
+
+        def ref(t: float) -> np.ndarray:
+            return fixed
     i_start = coils.bias.copy() if i0 is None else _checked(i0, (n,), "i0")
     qv = np.zeros(2) if q is None else _checked(q, (2,), "q")
     dqv = np.zeros(2) if dq is None else _checked(dq, (2,), "dq")
