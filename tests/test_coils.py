@@ -233,6 +233,9 @@ def test_channel_figures_of_the_eight_pole_bearing(eight):
         np.testing.assert_allclose(ch.back_emf, K_i["ab".index(ch.bearing)][:, j] / col, rtol=1e-12,
                                    atol=1e-12 * np.abs(ch.back_emf).max())
         assert ch.slew_rate(V_BUS) == pytest.approx((V_BUS - 1.2) / L_coil, rel=1e-13)
+        # a 1 A sinusoid at that frequency needs exactly the bus beside the bias drop
+        w = ch.voltage_bandwidth(V_BUS, 1.0)
+        assert abs(complex(ch.resistance, w * ch.inductance)) + ch.bias_voltage == pytest.approx(V_BUS, rel=1e-13)
     # Off centre the rotor couples the coils: the channel is no longer an eigen-direction of L.
     off = coils.channel("a.u_x", q=[0.2 * top.gap, 0.1 * top.gap], u=[0.5, 0, 0, 0])
     assert off.coupling > 0.01 and off.inductance > channels[0].inductance

@@ -112,6 +112,26 @@ class CoilChannel:
                                 f"{self.input}'s coil resistance takes at its current")
         return (v_bus - self.bias_voltage) / self.inductance
 
+    def voltage_bandwidth(self, v_bus: float, amplitude: float) -> float:
+        """Highest frequency (rad/s) of a sinusoidal ``u_j`` of ``amplitude`` (A) the bus drives.
+
+        The coil needs ``|R + j w L| amplitude`` on top of :attr:`bias_voltage`; the bus
+        ``v_bus`` (V) allows ``w = sqrt(((v_bus - bias_voltage) / amplitude)^2 - R^2) / L``,
+        the large-signal limit a current loop's small-signal bandwidth cannot pass.
+
+        Raises
+        ------
+        ArgumentError
+            A non-positive amplitude, or a bus that cannot hold ``R amplitude`` beside the bias.
+        """
+        headroom = float(v_bus) - self.bias_voltage
+        if not amplitude > 0:
+            raise ArgumentError(f"the amplitude must be positive, got {amplitude!r} A")
+        if not headroom > self.resistance * amplitude:
+            raise ArgumentError(f"v_bus = {v_bus:g} V cannot hold {amplitude:g} A in {self.input}'s coils "
+                                f"({self.resistance:.4g} ohm, {self.bias_voltage:.4g} V taken by the bias)")
+        return math.sqrt((headroom / amplitude) ** 2 - self.resistance ** 2) / self.inductance
+
 
 @dataclass(frozen=True, eq=False)
 class BearingCoils:
