@@ -339,8 +339,8 @@ def test_current_step_with_the_voltage_saturated(eight):
     y0 = np.concatenate([coils.bias, R * coils.bias / ki])
     ref = solve_ivp(rhs, (0.0, 1.5e-3), y0, method="Radau", t_eval=t, rtol=1e-11, atol=1e-12, max_step=2e-6)
     # Both integrate to rtol ~1e-10, but the kink where the command leaves the limit is
-    # resolved only to the step control's accuracy there: 1e-7 A is a hundred times the
-    # difference seen and ten thousand times below the 1 A step.
+    # resolved only to the step control's accuracy there (Radau's max_step 2 us against the
+    # kink's curvature): 1e-7 A is about seven times the 1.5e-8 A seen, 1e-7 of the step.
     np.testing.assert_allclose(res.i, ref.y[:4].T, rtol=0, atol=1e-7)
 
     # While saturated, the closed form of L i' = +-V_bus - R i: an exponential towards
@@ -350,6 +350,7 @@ def test_current_step_with_the_voltage_saturated(eight):
     ts = t[sat]
     for k, sign in ((0, 1.0), (2, -1.0)):
         closed = sign * V_BUS / R + (2.0 - sign * V_BUS / R) * np.exp(-R * ts / L)
+        # DOP853 at rtol 1e-10 of a smooth exponential: 3e-14 A seen, 1e-9 A (1e-9 of the step) allowed
         np.testing.assert_allclose(res.i[sat, k], closed, rtol=0, atol=1e-9)
         slope = np.gradient(res.i[:, k], t)[1:int(sat.sum()) - 1]
         expected = (sign * V_BUS - R * res.i[1:int(sat.sum()) - 1, k]) / L
@@ -365,7 +366,7 @@ def test_current_step_with_the_voltage_saturated(eight):
     assert res.switches[0][0] == pytest.approx((1.0 - V_BUS / kp) / ((V_BUS - R * 2.3) / L), rel=0.05)
     # After the limit the pole-cancelling loop is first order at its 1 kHz bandwidth (the
     # back-calculated integrator left no slow mode): e(t) = e(t_1) exp(-w_b (t - t_1)).
-    # Anchored at the first output after the switch; 1e-8 A is the integrations' accuracy above.
+    # Anchored at the first output after the switch; 1e-8 A is ten times the 9e-10 A seen.
     t1 = next(ts_ for ts_, k, what in res.switches if k == 0 and what == "leaves saturation")
     after = np.flatnonzero(t > t1)
     e = i_ref[0] - res.i[after, 0]
