@@ -375,3 +375,34 @@ def test_current_step_with_the_voltage_saturated(eight):
     # the y coils are not driven and stay at bias
     np.testing.assert_allclose(res.i[:, [1, 3]], 2.0, atol=1e-9)
     assert math.isfinite(loop.bandwidth(ch.inductance, ch.resistance))
+
+
+def test_energy_balance_with_the_rotor_moving(eight):
+    """Power into the coils = resistive loss + rate of magnetic energy + mechanical power.
+
+    The rotor crosses the bearing at 0.1 m/s (x from -0.1 mm to +0.1 mm in 2 ms) while the loops
+    step a.u_x by 0.05 A (unsaturated). Over the run, int v.i dt = int R i^2 dt + dW + int f.q' dt,
+    with W = 1/2 psi.i (a linear network's energy equals its co-energy) and f the generated
+    force_a: the coil equation's back-EMF is what pays for the mechanical work.
+    """
+    from scipy.integrate import simpson
+
+    coils = eight.plant.coils.bearing("a")
+    ch = eight.plant.coils.channel("a.u_x")
+    loop = CurrentLoop.for_bandwidth(ch.inductance, ch.resistance, 2 * np.pi * 1000.0, V_BUS)
+    speed = np.array([0.1, 0.0])
+    motion = lambda t: (np.array([-1e-4, 0.0]) + speed * t, speed)  # noqa: E731
+    t = np.linspace(0.0, 2e-3, 4001)
+    res = simulate_coil_drive(coils, loop, coils.currents([0.05, 0.0]), 2e-3, motion=motion, t_eval=t)
+    assert not res.saturated.any()
+    fns, p = _bearing_functions(eight)
+    q = np.array([motion(tk)[0] for tk in t])
+    W = 0.5 * np.einsum("nk,nk->n", fns["flux_linkage"](q, res.i, p), res.i)
+    electrical = simpson(np.einsum("nk,nk->n", res.v, res.i), x=t)
+    loss = simpson(np.einsum("k,nk->n", coils.resistance, res.i ** 2), x=t)
+    mechanical = simpson(fns["force"](q, res.i, p) @ speed, x=t)
+    # Simpson's rule on 4000 intervals of smooth signals (the unsaturated loop): its error,
+    # (dt^4 / 180) |(v i)''''| T, is far below 1e-9 of the terms; the integration's 1e-10.
+    balance = electrical - loss - (W[-1] - W[0]) - mechanical
+    assert abs(balance) <= 1e-7 * max(abs(electrical), abs(mechanical), abs(W[-1] - W[0]))
+    assert abs(mechanical) > 0.01 * abs(electrical)      # the motion's term is not negligible

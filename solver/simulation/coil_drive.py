@@ -67,7 +67,8 @@ def _checked(value: Any, shape: tuple[int, ...], name: str) -> np.ndarray:
 
 
 def simulate_coil_drive(coils: BearingCoils, loop: CurrentLoop, i_ref: Any, t_end: float, *,
-                        i0: Any = None, q: Any = None, dq: Any = None, t_eval: Any = None,
+                        i0: Any = None, q: Any = None, dq: Any = None,
+                        motion: Callable[[float], tuple[Any, Any]] | None = None, t_eval: Any = None,
                         rtol: float = 1e-10) -> CoilDriveResult:
     """Simulate a bearing's coils, each on a voltage amplifier with a PI current loop.
 
@@ -87,6 +88,9 @@ def simulate_coil_drive(coils: BearingCoils, loop: CurrentLoop, i_ref: Any, t_en
     q, dq : array_like, shape (2,), optional
         The rotor's displacement (m) and velocity (m/s) at the bearing, held (default: centred,
         at rest).
+    motion : callable, optional
+        ``t -> (q(t), dq(t))``: a prescribed rotor motion at the bearing instead of ``q``, ``dq``
+        (its back-EMF ``(d psi/dq) q'`` loads the amplifiers).
     t_eval : array_like, optional
         Output times (default 401 points over ``[0, t_end]``).
     rtol : float
@@ -127,8 +131,12 @@ def simulate_coil_drive(coils: BearingCoils, loop: CurrentLoop, i_ref: Any, t_en
         def ref(t: float) -> np.ndarray:
             return fixed
     i_start = coils.bias.copy() if i0 is None else _checked(i0, (n,), "i0")
-    qv = np.zeros(2) if q is None else _checked(q, (2,), "q")
-    dqv = np.zeros(2) if dq is None else _checked(dq, (2,), "dq")
+    if motion is None:
+        held = (np.zeros(2) if q is None else _checked(q, (2,), "q"),
+                np.zeros(2) if dq is None else _checked(dq, (2,), "dq"))
+
+        def motion(t: float) -> tuple[Any, Any]:
+            return held
     # The integrators hold the resistive drop, as a loop settled at i0 would (e = 0).
     z0 = coils.resistance * i_start / loop.ki if loop.ki > 0 else np.zeros(n)
 
@@ -136,7 +144,8 @@ def simulate_coil_drive(coils: BearingCoils, loop: CurrentLoop, i_ref: Any, t_en
         i, z = y[:n], y[n:]
         e = ref(t) - i
         v = loop.command(e, z)
-        return np.concatenate([coils.current_rate(qv, dqv, i, v), loop.integral_rate(e, z)])
+        qt, dqt = motion(t)
+        return np.concatenate([coils.current_rate(qt, dqt, i, v), loop.integral_rate(e, z)])
 
     def crossing(k: int) -> Callable[[float, np.ndarray], float]:
         def g(t: float, y: np.ndarray) -> float:
