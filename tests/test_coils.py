@@ -402,7 +402,8 @@ def test_energy_balance_with_the_rotor_moving(eight):
     loss = simpson(np.einsum("k,nk->n", coils.resistance, res.i ** 2), x=t)
     mechanical = simpson(fns["force"](q, res.i, p) @ speed, x=t)
     # Simpson's rule on 4000 intervals of smooth signals (the unsaturated loop): its error,
-    # (dt^4 / 180) |(v i)''''| T, is far below 1e-9 of the terms; the integration's 1e-10.
+    # dt^4 / 180 times the fourth derivative of v.i times T, and the integration's rtol 1e-10
+    # bound the balance; 2e-12 of the terms is seen, 1e-10 allowed.
     balance = electrical - loss - (W[-1] - W[0]) - mechanical
-    assert abs(balance) <= 1e-7 * max(abs(electrical), abs(mechanical), abs(W[-1] - W[0]))
+    assert abs(balance) <= 1e-10 * max(abs(electrical), abs(loss), abs(W[-1] - W[0]))
     assert abs(mechanical) > 0.01 * abs(electrical)      # the motion's term is not negligible
