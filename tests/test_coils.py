@@ -183,6 +183,14 @@ def test_jacobian_blocks_inductance_casadi_and_reciprocity(which, request):
         np.testing.assert_allclose(J[:, 2:] @ i, psi, rtol=0, atol=1e-12 * np.abs(psi).max())
 
 
+def test_pole_flux_density_of_a_network_with_a_yoke(yoke):
+    """The nodal network's pole flux densities at (q, i) are generated with their flux stages:
+    at the centre and bias they are the bias figure ``flux_density``."""
+    fns, p = _bearing_functions(yoke)
+    B = fns["pole_flux_density"](np.zeros(2), np.full(4, 2.0), p)
+    np.testing.assert_allclose(B, fns["flux_density"](p), rtol=1e-13)
+
+
 def test_the_leakage_factor_adds_a_fixed_leakage_inductance(yoke):
     """With k_l = 1.3 the centre inductance is k_l times the network's, and the extra linkage
     does not move with the rotor (reciprocity above holds with it)."""
