@@ -162,14 +162,19 @@ def simulate_coil_drive(coils: BearingCoils, loop: CurrentLoop, i_ref: Any, t_en
     i, z = sol.y[:n].T, sol.y[n:].T
     e = np.array([ref(t) for t in sol.t]) - i
     w = loop.unsaturated(e, z)
-    switches = []
+    return CoilDriveResult(t=sol.t, i=i, v=np.clip(w, -loop.v_bus, loop.v_bus), integral=z,
+                           saturated=np.abs(w) >= loop.v_bus, switches=_switches(sol, rhs, ref, loop, n),
+                           coils=coils.coils, loop=loop)
+
+
+def _switches(sol: Any, rhs: Callable, ref: Callable, loop: CurrentLoop, n: int) -> tuple[tuple[float, int, str], ...]:
+    """The located crossings of ``|w_k| = v_bus``, each told by the sign of ``|w_k|``'s rate
+    there (``w' = -kp i' + ki z'`` for a held reference): outward, the command saturates."""
+    out = []
     for k, (te, ye) in enumerate(zip(sol.t_events, sol.y_events)):
         for t_k, y_k in zip(te, ye):
             slope = rhs(float(t_k), y_k)
-            ek, zk = ref(float(t_k))[k] - y_k[k], y_k[n + k]
             dw = -loop.kp * slope[k] + loop.ki * slope[n + k]
-            outward = np.sign(loop.unsaturated(ek, zk)) * dw > 0
-            switches.append((float(t_k), k, "saturates" if outward else "leaves saturation"))
-    return CoilDriveResult(t=sol.t, i=i, v=np.clip(w, -loop.v_bus, loop.v_bus), integral=z,
-                           saturated=np.abs(w) >= loop.v_bus, switches=tuple(sorted(switches)),
-                           coils=coils.coils, loop=loop)
+            outward = np.sign(loop.unsaturated(ref(float(t_k))[k] - y_k[k], y_k[n + k])) * dw > 0
+            out.append((float(t_k), k, "saturates" if outward else "leaves saturation"))
+    return tuple(sorted(out))
