@@ -183,6 +183,14 @@ def test_jacobian_blocks_inductance_casadi_and_reciprocity(which, request):
         np.testing.assert_allclose(J[:, 2:] @ i, psi, rtol=0, atol=1e-12 * np.abs(psi).max())
 
 
+def test_pole_flux_density_of_a_network_with_a_yoke(yoke):
+    """The nodal network's pole flux densities at (q, i) are generated with their flux stages:
+    at the centre and bias they are the bias figure ``flux_density``."""
+    fns, p = _bearing_functions(yoke)
+    B = fns["pole_flux_density"](np.zeros(2), np.full(4, 2.0), p)
+    np.testing.assert_allclose(B, fns["flux_density"](p), rtol=1e-13)
+
+
 def test_the_leakage_factor_adds_a_fixed_leakage_inductance(yoke):
     """With k_l = 1.3 the centre inductance is k_l times the network's, and the extra linkage
     does not move with the rotor (reciprocity above holds with it)."""
@@ -233,6 +241,9 @@ def test_channel_figures_of_the_eight_pole_bearing(eight):
         np.testing.assert_allclose(ch.back_emf, K_i["ab".index(ch.bearing)][:, j] / col, rtol=1e-12,
                                    atol=1e-12 * np.abs(ch.back_emf).max())
         assert ch.slew_rate(V_BUS) == pytest.approx((V_BUS - 1.2) / L_coil, rel=1e-13)
+        # a 1 A sinusoid at that frequency needs exactly the bus beside the bias drop
+        w = ch.voltage_bandwidth(V_BUS, 1.0)
+        assert abs(complex(ch.resistance, w * ch.inductance)) + ch.bias_voltage == pytest.approx(V_BUS, rel=1e-13)
     # Off centre the rotor couples the coils: the channel is no longer an eigen-direction of L.
     off = coils.channel("a.u_x", q=[0.2 * top.gap, 0.1 * top.gap], u=[0.5, 0, 0, 0])
     assert off.coupling > 0.01 and off.inductance > channels[0].inductance
@@ -336,8 +347,8 @@ def test_current_step_with_the_voltage_saturated(eight):
     y0 = np.concatenate([coils.bias, R * coils.bias / ki])
     ref = solve_ivp(rhs, (0.0, 1.5e-3), y0, method="Radau", t_eval=t, rtol=1e-11, atol=1e-12, max_step=2e-6)
     # Both integrate to rtol ~1e-10, but the kink where the command leaves the limit is
-    # resolved only to the step control's accuracy there: 1e-7 A is a hundred times the
-    # difference seen and ten thousand times below the 1 A step.
+    # resolved only to the step control's accuracy there (Radau's max_step 2 us against the
+    # kink's curvature): 1e-7 A is about seven times the 1.5e-8 A seen, 1e-7 of the step.
     np.testing.assert_allclose(res.i, ref.y[:4].T, rtol=0, atol=1e-7)
 
     # While saturated, the closed form of L i' = +-V_bus - R i: an exponential towards
@@ -347,6 +358,7 @@ def test_current_step_with_the_voltage_saturated(eight):
     ts = t[sat]
     for k, sign in ((0, 1.0), (2, -1.0)):
         closed = sign * V_BUS / R + (2.0 - sign * V_BUS / R) * np.exp(-R * ts / L)
+        # DOP853 at rtol 1e-10 of a smooth exponential: 3e-14 A seen, 1e-9 A (1e-9 of the step) allowed
         np.testing.assert_allclose(res.i[sat, k], closed, rtol=0, atol=1e-9)
         slope = np.gradient(res.i[:, k], t)[1:int(sat.sum()) - 1]
         expected = (sign * V_BUS - R * res.i[1:int(sat.sum()) - 1, k]) / L
@@ -362,7 +374,7 @@ def test_current_step_with_the_voltage_saturated(eight):
     assert res.switches[0][0] == pytest.approx((1.0 - V_BUS / kp) / ((V_BUS - R * 2.3) / L), rel=0.05)
     # After the limit the pole-cancelling loop is first order at its 1 kHz bandwidth (the
     # back-calculated integrator left no slow mode): e(t) = e(t_1) exp(-w_b (t - t_1)).
-    # Anchored at the first output after the switch; 1e-8 A is the integrations' accuracy above.
+    # Anchored at the first output after the switch; 1e-8 A is ten times the 9e-10 A seen.
     t1 = next(ts_ for ts_, k, what in res.switches if k == 0 and what == "leaves saturation")
     after = np.flatnonzero(t > t1)
     e = i_ref[0] - res.i[after, 0]
@@ -371,3 +383,35 @@ def test_current_step_with_the_voltage_saturated(eight):
     # the y coils are not driven and stay at bias
     np.testing.assert_allclose(res.i[:, [1, 3]], 2.0, atol=1e-9)
     assert math.isfinite(loop.bandwidth(ch.inductance, ch.resistance))
+
+
+def test_energy_balance_with_the_rotor_moving(eight):
+    """Power into the coils = resistive loss + rate of magnetic energy + mechanical power.
+
+    The rotor crosses the bearing at 0.1 m/s (x from -0.1 mm to +0.1 mm in 2 ms) while the loops
+    step a.u_x by 0.05 A (unsaturated). Over the run, int v.i dt = int R i^2 dt + dW + int f.q' dt,
+    with W = 1/2 psi.i (a linear network's energy equals its co-energy) and f the generated
+    force_a: the coil equation's back-EMF is what pays for the mechanical work.
+    """
+    from scipy.integrate import simpson
+
+    coils = eight.plant.coils.bearing("a")
+    ch = eight.plant.coils.channel("a.u_x")
+    loop = CurrentLoop.for_bandwidth(ch.inductance, ch.resistance, 2 * np.pi * 1000.0, V_BUS)
+    speed = np.array([0.1, 0.0])
+    motion = lambda t: (np.array([-1e-4, 0.0]) + speed * t, speed)  # noqa: E731
+    t = np.linspace(0.0, 2e-3, 4001)
+    res = simulate_coil_drive(coils, loop, coils.currents([0.05, 0.0]), 2e-3, motion=motion, t_eval=t)
+    assert not res.saturated.any()
+    fns, p = _bearing_functions(eight)
+    q = np.array([motion(tk)[0] for tk in t])
+    W = 0.5 * np.einsum("nk,nk->n", fns["flux_linkage"](q, res.i, p), res.i)
+    electrical = simpson(np.einsum("nk,nk->n", res.v, res.i), x=t)
+    loss = simpson(np.einsum("k,nk->n", coils.resistance, res.i ** 2), x=t)
+    mechanical = simpson(fns["force"](q, res.i, p) @ speed, x=t)
+    # Simpson's rule on 4000 intervals of smooth signals (the unsaturated loop): its error,
+    # dt^4 / 180 times the fourth derivative of v.i times T, and the integration's rtol 1e-10
+    # bound the balance; 2e-12 of the terms is seen, 1e-10 allowed.
+    balance = electrical - loss - (W[-1] - W[0]) - mechanical
+    assert abs(balance) <= 1e-10 * max(abs(electrical), abs(loss), abs(W[-1] - W[0]))
+    assert abs(mechanical) > 0.01 * abs(electrical)      # the motion's term is not negligible
