@@ -33,7 +33,7 @@ Examples
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any, Sequence
+from typing import Any, ClassVar, Sequence
 
 import numpy as np
 
@@ -294,6 +294,9 @@ class ControllerParametrization:
     q: int
     nk: int
     form: str = "custom"
+    #: ``K(theta)`` is affine: ``E`` holds everywhere (a block structure,
+    #: :class:`mancal.loop.blocks.BlockStructure`, is not).
+    affine: ClassVar[bool] = True
 
     def __post_init__(self) -> None:
         K0 = np.asarray(self.K0, dtype=float)
@@ -364,6 +367,41 @@ class ControllerParametrization:
         2
         """
         return AffineGain(offset=self.K0, basis=self.E)
+
+    def gain_map(self) -> AffineGain:
+        """The map the LQ engine takes (:meth:`affine_gain`; a block structure returns itself).
+
+        Examples
+        --------
+        >>> from mancal.loop.augment import decentralized_p
+        >>> decentralized_p(2, 2).gain_map().affine
+        True
+        """
+        return self.affine_gain()
+
+    def jacobian(self, theta: Any) -> np.ndarray:
+        """``dK/dtheta``, shape (p, m + nk, q + nk): ``E`` at every ``theta``.
+
+        Examples
+        --------
+        >>> from mancal.loop.augment import decentralized_p
+        >>> decentralized_p(2, 2).jacobian([1.0, 2.0]).shape
+        (2, 2, 2)
+        """
+        self.K(theta)
+        return self.E
+
+    def local(self, theta: Any) -> "ControllerParametrization":
+        """The affine structure that agrees with this one to first order at ``theta``: itself.
+
+        Examples
+        --------
+        >>> from mancal.loop.augment import decentralized_p
+        >>> par = decentralized_p(2, 2)
+        >>> par.local([1.0, 2.0]) is par
+        True
+        """
+        return self
 
 
 def _pairing(m: int, q: int, pairing: Sequence[tuple[int, int]] | None) -> list[tuple[int, int]]:

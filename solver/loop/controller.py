@@ -548,10 +548,11 @@ def controller_from_parametrization(par: Any, theta: Any, *, loop: LoopSpec | No
 
     Parameters
     ----------
-    par : ControllerParametrization
+    par : ControllerParametrization or mancal.loop.blocks.BlockStructure
         The continuous structure.
     theta : array_like, shape (p,)
-        Its parameters (recorded under ``par.names``).
+        Its parameters (recorded under ``par.names``; a block structure's in their units,
+        with the structure itself under ``results["structure"]``).
     loop : LoopSpec, optional
     system : str
     discrete_par : ControllerParametrization, optional
@@ -577,9 +578,14 @@ def controller_from_parametrization(par: Any, theta: Any, *, loop: LoopSpec | No
     th = np.asarray(theta, dtype=float).reshape(-1)
     K = par.K(th)
     Kd = None if discrete_par is None else discrete_par.K(th)
+    params = dict(zip(par.names, th.tolist()))
+    if not par.affine:
+        # a block structure: its parameters in their units, and the blocks that rebuild it
+        params = par.values(th)
+        results = {**dict(results or {}), "structure": par.to_dict(th)}
     return controller_from_gain(K, par.m, par.q, loop=loop, system=system, discrete_K=Kd, method=method,
                                 input_names=input_names, output_names=output_names,
-                                parameters=dict(zip(par.names, th.tolist())), results=results)
+                                parameters=params, results=results)
 
 
 def _names(value: Any, where: str) -> tuple[str, ...]:

@@ -192,7 +192,7 @@ def parametrized_cost(aug: AugmentedPlant, par: ControllerParametrization, theta
     [-0.25]
     """
     _check_fit(aug, par)
-    engine = continuous_engine(aug, par.affine_gain())
+    engine = continuous_engine(aug, par.gain_map())
     pt, W = _stable_point(engine, _theta(par, theta), W)
     L = engine.adjoint(pt, W)
     return LoopCost(J=engine.cost(pt, W), P=pt.P, L=L, grad_K=engine.gain_gradient(pt, L), Acl=pt.Acl,
@@ -217,6 +217,6 @@ def parametrized_hessian(aug: AugmentedPlant, par: ControllerParametrization, th
     [[0.25]]
     """
     _check_fit(aug, par)
-    engine = continuous_engine(aug, par.affine_gain())
+    engine = continuous_engine(aug, par.gain_map())
     pt, W = _stable_point(engine, _theta(par, theta), W)
     return engine.hessian(pt, engine.adjoint(pt, W))

@@ -168,7 +168,7 @@ def design_continuous(aug: AugmentedPlant, par: ControllerParametrization, theta
     def refuse(pt: LQPoint) -> None:
         raise UnstableError("closed loop Abar + Bbar K Cbar is not Hurwitz", pt.eigenvalues)
 
-    f, grad_hess = _engine_functions(continuous_engine(aug, par.affine_gain()), W, refuse)
+    f, grad_hess = _engine_functions(continuous_engine(aug, par.gain_map()), W, refuse)
     return _descent(f, grad_hess, theta0, par.names, rtol, max_iter)
 
 
@@ -198,6 +198,6 @@ def design_sampled(da: DiscreteAugmented, par: ControllerParametrization, theta0
     def refuse(pt: LQPoint) -> None:
         raise NumericalError(f"the sampled closed loop is not Schur-stable (spectral radius {pt.stability:.6g})")
 
-    f, grad_hess = _engine_functions(sampled_engine(da, par.affine_gain()), W, refuse)
+    f, grad_hess = _engine_functions(sampled_engine(da, par.gain_map()), W, refuse)
     return _descent(f, grad_hess, theta0, par.names, rtol, max_iter)
 

@@ -71,7 +71,7 @@ class LoopDerivatives:
                                 f"{(loop.m, loop.q, loop.nk)}")
         self.theta = np.asarray(theta, dtype=float).reshape(-1)
         self.K = par.K(self.theta)
-        gain = par.affine_gain()
+        gain = par.gain_map()
         self.engine = sampled_engine(loop, gain) if self.discrete else continuous_engine(loop, gain)
         pt = self.engine.point(self.theta)
         self.point = pt
@@ -92,12 +92,12 @@ class LoopDerivatives:
     @property
     def EC(self) -> list[np.ndarray]:
         """The parameter directions ``E_i Cbar``, each shape (m + nk, nbar)."""
-        return list(self.engine.D)
+        return list(self.point.D)
 
     @property
     def dA(self) -> list[np.ndarray]:
         """The closed-loop directions ``Bbar E_i Cbar``, each shape (nbar, nbar)."""
-        return [self.loop.Bbar @ D for D in self.engine.D]
+        return [self.loop.Bbar @ D for D in self.point.D]
 
     # -- Lyapunov solves -------------------------------------------------------------------
     def gramian(self, Y: Any) -> np.ndarray:

@@ -370,6 +370,9 @@ def discretize_parametrization(par: ControllerParametrization, Ts: float,
     m, q, nk = par.m, par.q, par.nk
     if method not in ("zoh", "tustin"):
         raise ArgumentError(f"method must be 'zoh' or 'tustin', got {method!r}")
+    if not par.affine:
+        # a block structure holds its own sampled map (the exact hold of each unit)
+        return par.discretized(Ts, method)
     if np.any(par.E[:, m:, :] != 0.0):
         raise ArgumentError("discretize_parametrization needs A_K and B_K free of parameters "
                             f"(structure {par.form!r} has parameters in the controller's state equation)")
@@ -547,6 +550,6 @@ def discrete_hessian(da: DiscreteAugmented, par: ControllerParametrization, thet
     ((2, 2), True)
     """
     par.K(theta)        # checks the length of theta against the parameter names
-    engine = sampled_engine(da, par.affine_gain())
+    engine = sampled_engine(da, par.gain_map())
     pt, W = _stable_point(engine, np.asarray(theta, dtype=float).reshape(-1), W)
     return engine.hessian(pt, engine.adjoint(pt, W))

@@ -11,11 +11,17 @@ name the file and the key; the ``[constraints]`` tables are parsed by
 
     system = "prototype"                  # default; --system overrides
     [controller]
-    form = "filtered-pd"                  # "p", "filtered-pd", "pid", "pd2p"
+    form = "filtered-pd"                  # "p", "filtered-pd", "pid", "pd2p", "blocks"
     tied = "axes"                         # false (per channel), true (one set), "axes" (x, y alike)
     tau = 1e-4                            # derivative filter time constant, s (fixed)
     initial = [-11155.7, -21.733]         # start: one value per parameter, or one per kind (kp, kd)
     initial_state = "settled"             # controller state at t = 0: "settled" on y0, or "zero"
+    [[controller.blocks]]                 # form = "blocks": one table per block, in signal order
+    kind = "notch"                        # (mancal.loop.block_spec; no tau, no initial: the
+    f_hz = 240.0                          # blocks' values are the start)
+    zeta_z = 0.05
+    zeta_p = 0.5
+    free = ["zeta_z", "zeta_p"]
     [loop.sensor]     bandwidth_hz = 10e3, gain = 1.0, noise_rms = 0.0
     [loop.amplifier]  bandwidth_hz = 1.5e3, gain = 1.0
     [loop.digital]    Ts = 1e-4, delay_samples = 1        (loop.digital = false: continuous)
@@ -66,6 +72,8 @@ import numpy as np
 
 from mancal.errors import ArgumentError, ParameterError
 from mancal.loop.augment import ControllerParametrization, decentralized_p, filtered_pd, pid
+from mancal.loop.block_spec import parse_blocks, spec_block_structure
+from mancal.loop.blocks import Block, BlockStructure
 from mancal.loop.constraint_specs import (CurrentLimitSpec, GapLimitSpec, ZoneSpec,
                                           parse_constraints)
 from mancal.loop.elements import LoopSpec, loop_spec_from_dict
@@ -75,7 +83,7 @@ __all__ = ["ControllerSpec", "load_spec", "spec_from_dict", "shipped_specs", "ti
            "spec_start"]
 
 DATA_DIR = Path(__file__).parent / "data" / "specs"
-FORMS = ("p", "filtered-pd", "pid", "pd2p")
+FORMS = ("p", "filtered-pd", "pid", "pd2p", "blocks")
 CRITERIA = ("trace", "x0", "lambda_max")
 
 
@@ -105,6 +113,7 @@ class ControllerSpec:
     gap: GapLimitSpec | None = field(default=None, repr=False)
     zone: ZoneSpec | None = field(default=None, repr=False)
     bounds: Mapping[str, tuple[float, float]] = field(default_factory=dict, repr=False)
+    blocks: tuple[Block, ...] = field(default=(), repr=False)
 
     @property
     def constrained(self) -> bool:
@@ -161,7 +170,7 @@ def spec_from_dict(data: Mapping[str, Any], source: str = "controller spec") -> 
     >>> spec_from_dict({"controller": {"form": "lead"}})
     Traceback (most recent call last):
     ...
-    mancal.errors.ParameterError: controller spec: controller.form must be one of p, filtered-pd, pid, pd2p, got 'lead'
+    mancal.errors.ParameterError: controller spec: controller.form must be one of p, filtered-pd, pid, pd2p, blocks, got 'lead'
     """
     src = source
     if not isinstance(data, Mapping):
@@ -170,7 +179,9 @@ def spec_from_dict(data: Mapping[str, Any], source: str = "controller spec") -> 
     system = data.get("system", "prototype")
     if not isinstance(system, str) or not system:
         raise ParameterError(f"{src}: system must be a system name or file, got {system!r}")
-    form, tied, tau, initial, istate = _controller_table(table(data, "controller", src), src)
+    ctl = table(data, "controller", src)
+    form, tied, tau, initial, istate = _controller_table(ctl, src)
+    blocks = parse_blocks(ctl.get("blocks"), src) if form == "blocks" else ()
     loop = loop_spec_from_dict(dict(table(data, "loop", src, required=False)), src, "loop")
     des = table(data, "design", src, required=False)
     check_keys(des, {"criterion", "x0", "continuous_reference"}, "design.", src)
@@ -183,14 +194,17 @@ def spec_from_dict(data: Mapping[str, Any], source: str = "controller spec") -> 
                              sampled=loop.digital is not None)
     return ControllerSpec(source=src, system=system, form=form, tied=tied, tau=tau, initial=initial,
                           initial_state=istate, loop=loop, criterion=criterion, x0=x0, continuous_reference=cref,
-                          current=cons.current, gap=cons.gap, zone=cons.zone, bounds=cons.bounds)
+                          current=cons.current, gap=cons.gap, zone=cons.zone, bounds=cons.bounds, blocks=blocks)
 
 
 def _controller_table(ctl: Mapping[str, Any], src: str) -> tuple[str, bool | str, float, tuple[float, ...] | None,
                                                                  str]:
     """``(form, tied, tau, initial, initial_state)`` of the ``[controller]`` table."""
-    check_keys(ctl, {"form", "tied", "tau", "initial", "initial_state"}, "controller.", src)
     form = choice(ctl.get("form", "filtered-pd"), "controller.form", src, FORMS)
+    if form == "blocks":
+        check_keys(ctl, {"form", "tied", "blocks", "initial_state"}, "controller.", src)
+    else:
+        check_keys(ctl, {"form", "tied", "tau", "initial", "initial_state"}, "controller.", src)
     tied = ctl.get("tied", form == "pd2p")
     if not (isinstance(tied, bool) or tied == "axes"):
         raise ParameterError(f"{src}: controller.tied must be true, false or \"axes\", got {tied!r}")
@@ -234,7 +248,31 @@ def tie_channels(par: ControllerParametrization, groups: list[list[int]]) -> Con
                                      form=par.form)
 
 
-def spec_parametrization(spec: ControllerSpec, m: int, q: int, system: Any) -> ControllerParametrization:
+def spec_parametrization(spec: ControllerSpec, m: int, q: int,
+                         system: Any) -> ControllerParametrization | BlockStructure:
+    """The structure a spec names on a plant with ``m`` inputs and ``q`` sensors.
+
+    Parameters
+    ----------
+    spec : ControllerSpec
+    m, q : int
+    system : System
+        Its channels name a block structure's parameters; ``tied = "axes"`` needs a motor-bearing.
+
+    Returns
+    -------
+    ControllerParametrization or BlockStructure
+        Affine (``p``, ``filtered-pd``, ``pid``, ``pd2p``) or assembled from blocks.
+
+    Examples
+    --------
+    >>> import mancal
+    >>> from mancal.loop.spec import load_spec, spec_parametrization
+    >>> spec_parametrization(load_spec("proto-pd"), 4, 4, mancal.load_system("prototype")).names
+    ('kp1', 'kd1', 'kp2', 'kd2')
+    """
+    if spec.form == "blocks":
+        return spec_block_structure(spec.blocks, spec.tied, m, q, system, spec.source)
     tied = spec.tied is True
     if spec.form == "p":
         par = decentralized_p(m, q, tied=tied)
@@ -252,7 +290,29 @@ def spec_parametrization(spec: ControllerSpec, m: int, q: int, system: Any) -> C
     return par
 
 
-def spec_start(spec: ControllerSpec, par: ControllerParametrization) -> np.ndarray:
+def spec_start(spec: ControllerSpec, par: ControllerParametrization | BlockStructure) -> np.ndarray:
+    """The design's start: ``controller.initial`` (per parameter or per kind), the thesis's PD2p
+    gains by default; a block structure's start is its blocks' values.
+
+    Parameters
+    ----------
+    spec : ControllerSpec
+    par : ControllerParametrization or BlockStructure
+
+    Returns
+    -------
+    ndarray, shape (p,)
+
+    Examples
+    --------
+    >>> import mancal
+    >>> from mancal.loop.spec import load_spec, spec_parametrization, spec_start
+    >>> s = load_spec("proto-pd")
+    >>> spec_start(s, spec_parametrization(s, 4, 4, mancal.load_system("prototype"))).tolist()
+    [-11155.7, -21.733, -11155.7, -21.733]
+    """
+    if isinstance(par, BlockStructure):
+        return par.start()
     kinds = []
     for nm in par.names:
         k = nm.rstrip("0123456789")

@@ -11,7 +11,10 @@ stage weight ``x'Q x + 2 x'S u + u'R u``. With the state-feedback gain ``F = K C
     J = tr(P W),     dJ/dF = 2 N L,   N = R F + S' + B'P      (sampled: B'P Acl)
 
 ``K(theta) = K0 + sum_k theta_k E_k`` (:class:`AffineGain`), so ``dJ/dK = dJ/dF C'`` and
-``g_k = <dJ/dK, E_k> = <dJ/dF, D_k>`` with ``D_k = E_k C``. Along a direction
+``g_k = <dJ/dK, E_k> = <dJ/dF, D_k>`` with ``D_k = E_k C``. A nonaffine map (a
+:class:`GainMap`: e.g. :class:`mancal.loop.blocks.BlockStructure`) is its local affine gain
+at each point, ``E_k = dK/dtheta_k`` there, which gives the exact gradient; its exact Hessian
+is the affine one plus the curvature ``sum_ab (dJ/dK)_ab d^2 K_ab / dtheta^2``. Along a direction
 ``D = sum v_k D_k`` (``dA = B D``, ``dQ = S D + D'S' + D'R F + F'R D``) the second-order
 adjoint gives the Hessian-vector product with two more solves::
 
@@ -52,7 +55,7 @@ Examples
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any, Literal
+from typing import Any, Literal, Protocol, runtime_checkable
 
 import numpy as np
 import scipy.linalg as sla
@@ -63,7 +66,7 @@ from mancal.linalg.lyapunov import solve_lyapunov
 from mancal.linalg.stability import abscissa_is_hurwitz
 from mancal.linalg.stein import solve_stein
 
-__all__ = ["LQLoop", "AffineGain", "LQPoint", "LQEngine", "schur_lyapunov_solve", "schur_eigenvalues",
+__all__ = ["LQLoop", "GainMap", "AffineGain", "LQPoint", "LQEngine", "schur_lyapunov_solve", "schur_eigenvalues",
            "sym"]
 
 Solver = Literal["schur", "refined"]
@@ -177,9 +180,43 @@ class LQLoop:
         return self.A + self.B @ self.state_gain(K)
 
 
+@runtime_checkable
+class GainMap(Protocol):
+    """A differentiable gain ``theta -> K(theta)`` the engine accepts.
+
+    ``affine`` True: ``jacobian`` does not depend on ``theta`` and ``curvature`` is zero (the
+    engine then skips it).
+
+    Examples
+    --------
+    >>> from mancal.nlp.lq_engine import AffineGain, GainMap
+    >>> isinstance(AffineGain(offset=[[0.0]], basis=[[[1.0]]]), GainMap)
+    True
+    """
+
+    affine: bool
+
+    @property
+    def k(self) -> int:
+        """Number of parameters."""
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        """Shape ``(m, q)`` of ``K``."""
+
+    def K(self, theta: Any) -> np.ndarray:
+        """``K(theta)``, shape (m, q)."""
+
+    def jacobian(self, theta: Any) -> np.ndarray:
+        """``dK/dtheta_k``, shape (k, m, q)."""
+
+    def curvature(self, theta: Any, G: Any) -> np.ndarray:
+        """``sum_ab G_ab d^2 K_ab / dtheta^2``, shape (k, k), for ``G`` of shape (m, q)."""
+
+
 @dataclass(frozen=True)
 class AffineGain:
-    """``K(theta) = offset + sum_k theta_k basis[k]``.
+    """``K(theta) = offset + sum_k theta_k basis[k]`` (a :class:`GainMap` with no curvature).
 
     Attributes
     ----------
@@ -190,6 +227,7 @@ class AffineGain:
 
     offset: np.ndarray = field(repr=False)
     basis: np.ndarray = field(repr=False)
+    affine = True
 
     def __post_init__(self) -> None:
         K0 = np.asarray(self.offset, dtype=float)
@@ -210,6 +248,19 @@ class AffineGain:
         if theta.shape != (self.k,):
             raise ArgumentError(f"theta must have {self.k} entries, got {theta.size}")
         return self.offset + np.tensordot(theta, self.basis, axes=1)
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        """Shape ``(m, q)`` of ``K``."""
+        return self.offset.shape
+
+    def jacobian(self, theta: Any) -> np.ndarray:
+        """``basis``, shape (k, m, q), whatever ``theta``."""
+        return self.basis
+
+    def curvature(self, theta: Any, G: Any) -> np.ndarray:
+        """Zero, shape (k, k): an affine map has no second derivative."""
+        return np.zeros((self.k, self.k))
 
 
 @dataclass(frozen=True)
@@ -234,6 +285,9 @@ class LQPoint:
     T, Bh, Fh, Dh, Ph : ndarray or None
         ``U'Acl U``, ``U'B``, ``F U``, ``D_k U`` (shape (k, m, n)) and ``U'P U``; None when
         not stable.
+    D : ndarray, shape (k, m, n), or None
+        The parameter directions ``D_k = (dK/dtheta_k) C`` at this point, problem coordinates
+        (None when not stable).
     """
 
     theta: np.ndarray
@@ -249,6 +303,7 @@ class LQPoint:
     Fh: Any = field(default=None, repr=False)
     Dh: Any = field(default=None, repr=False)
     Ph: Any = field(default=None, repr=False)
+    D: Any = field(default=None, repr=False)
 
     def to_problem(self, Xh: np.ndarray) -> np.ndarray:
         """A frame matrix ``U'X U`` back in the problem's coordinates, shape (n, n)."""
@@ -340,8 +395,9 @@ class LQEngine:
     Parameters
     ----------
     loop : LQLoop
-    gain : AffineGain
-        ``offset`` of shape ``(loop.m, loop.q)``.
+    gain : GainMap
+        An :class:`AffineGain` or any map with the :class:`GainMap` methods, of shape
+        ``(loop.m, loop.q)``.
     solver : {"schur", "refined"}
         Continuous loops only (see the module docstring); a sampled loop uses the Stein solver.
     name : str
@@ -357,23 +413,28 @@ class LQEngine:
     1.333333
     """
 
-    def __init__(self, loop: LQLoop, gain: AffineGain, *, solver: Solver = "schur",
+    def __init__(self, loop: LQLoop, gain: GainMap, *, solver: Solver = "schur",
                  name: str = "closed loop A + B K C"):
-        if gain.offset.shape != (loop.m, loop.q):
-            raise ArgumentError(f"the gain must have shape {(loop.m, loop.q)}, got {gain.offset.shape}")
+        if tuple(gain.shape) != (loop.m, loop.q):
+            raise ArgumentError(f"the gain must have shape {(loop.m, loop.q)}, got {tuple(gain.shape)}")
         if solver not in ("schur", "refined"):
             raise ArgumentError(f"solver must be 'schur' or 'refined', got {solver!r}")
         self.loop = loop
         self.gain = gain
         self.solver = solver
         self.name = name
-        # the parameter directions in state-feedback form, D_k = E_k C
-        self.D = gain.basis if loop.C is None else gain.basis @ loop.C
+        # an affine gain's parameter directions in state-feedback form, D_k = E_k C, once
+        self.D = self._directions(gain.jacobian(None)) if gain.affine else None
 
     @property
     def k(self) -> int:
         """Number of parameters."""
         return self.gain.k
+
+    def _directions(self, E: np.ndarray) -> np.ndarray:
+        """``D_k = E_k C``, shape (k, m, n)."""
+        E = np.asarray(E, dtype=float).reshape((-1, self.loop.m, self.loop.q))
+        return E if self.loop.C is None else E @ self.loop.C
 
     # -- the point and its solves ---------------------------------------------------------
     def point(self, theta: Any) -> LQPoint:
@@ -419,8 +480,9 @@ class LQEngine:
         Ph = self._solve_cost(T, sym(Qcl), "the cost")
         if not np.all(np.isfinite(Ph)):
             return LQPoint(theta, K, F, Acl, ev, stability, False, U=U, T=T)
+        D = self.D if self.D is not None else self._directions(self.gain.jacobian(theta))
         return LQPoint(theta, K, F, Acl, ev, stability, True, U=U, T=T, Bh=Bh, Fh=Fh,
-                       Dh=self.D if U is None else self.D @ U, Ph=Ph)
+                       Dh=D if U is None else D @ U, Ph=Ph, D=D)
 
     def _Sh(self, U: np.ndarray | None) -> np.ndarray:
         """The cross weight in the frame, shape (n, m)."""
@@ -528,7 +590,24 @@ class LQEngine:
         V = 2.0 * np.einsum("imn,jmn->ij", pt.Dh, RDL)
         if self.loop.discrete:
             V = V + 2.0 * np.einsum("iab,jab->ij", dA, pt.Ph @ dA @ Lh)
-        return sym(2.0 * (Tm + Tm.T) + V)
+        return sym(2.0 * (Tm + Tm.T) + V + self.curvature(pt, Lh))
+
+    def curvature(self, pt: LQPoint, Lh: np.ndarray) -> np.ndarray:
+        """The Hessian's term of a nonaffine gain, ``sum_ab (dJ/dK)_ab d^2 K_ab / dtheta^2``,
+        shape (k, k) (zero for an affine gain), from the Gramian ``Lh``.
+
+        Examples
+        --------
+        >>> from mancal.nlp.lq_engine import AffineGain, LQEngine, LQLoop
+        >>> eng = LQEngine(LQLoop(A=[[-1.0]], B=[[1.0]], C=None, Q=[[1.0]], R=[[1.0]]),
+        ...                AffineGain(offset=[[0.0]], basis=[[[1.0]]]))
+        >>> pt = eng.point([-1.0])
+        >>> eng.curvature(pt, eng.adjoint(pt, [[1.0]])).tolist()
+        [[0.0]]
+        """
+        if self.gain.affine:
+            return np.zeros((self.k, self.k))
+        return np.asarray(self.gain.curvature(pt.theta, self.gain_gradient(pt, Lh)), dtype=float)
 
     def hessian_vector(self, pt: LQPoint, Lh: np.ndarray, v: Any, N: np.ndarray | None = None) -> np.ndarray:
         """``H v``, shape (k,), by the second-order adjoint (two solves)."""
@@ -538,7 +617,7 @@ class LQEngine:
             raise ArgumentError(f"v must have {self.k} entries, got {v.size}")
         Dh = np.tensordot(v, pt.Dh, axes=1)
         N = self.multiplier(pt) if N is None else N
-        return np.einsum("mn,kmn->k", self.direction_gradient(pt, Lh, Dh, N), pt.Dh)
+        return np.einsum("mn,kmn->k", self.direction_gradient(pt, Lh, Dh, N), pt.Dh) + self.curvature(pt, Lh) @ v
 
     def direction_gradient(self, pt: LQPoint, Lh: np.ndarray, Dh: np.ndarray, N: np.ndarray) -> np.ndarray:
         """``d(dJ/dF)`` along the frame direction ``Dh``, in the frame, shape (m, n) (two solves)."""

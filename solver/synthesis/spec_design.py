@@ -111,13 +111,15 @@ class DesignSetup:
         # controller settled on the first reading (or zero)
         T = np.zeros((self.nbar, n))
         T[: plant.N] = plant.embedding()
-        if spec.initial_state == "settled" and nk:
-
-            AK, BK = self.par.K0[plant.m:, plant.q:], self.par.K0[plant.m:, :plant.q]
-            y0 = plant.C @ plant.embedding()                   # (q, n)
-            T[plant.N + extra:] = settled_state(AK, BK, y0, sampled)
-        self.T = T
         self.theta0 = spec_start(spec, self.par)
+        if spec.initial_state == "settled" and nk:
+            y0 = plant.C @ plant.embedding()                   # (q, n)
+            if self.par.affine:
+                AK, BK = self.par.K0[plant.m:, plant.q:], self.par.K0[plant.m:, :plant.q]
+                T[plant.N + extra:] = settled_state(AK, BK, y0, sampled)
+            else:
+                T[plant.N + extra:] = self.par.settled(self.theta0, y0, sampled, spec.source)
+        self.T = T
         x0 = None if spec.x0 is None else np.asarray(spec.x0, dtype=float)
         if x0 is not None and x0.size != n:
             raise ParameterError(f"{spec.source}: design.x0 must have {n} entries (one per state of "
@@ -246,9 +248,12 @@ class DesignSetup:
 
         lim = self.limits(which) if which else {"outputs": [], "trajectories": [], "periodic": [],
                                                 "sensitivity": None}
+        box = dict(self.spec.bounds) if bounds else {}
+        if not self.par.affine:
+            box.update(self.par.theta_bounds())     # a block's bounds are the domain of its parameters
         return design_constrained(self.loop, self.par, theta0, criterion=self.spec.criterion, W=self.W, G=self.G,
                                   outputs=lim["outputs"], trajectories=lim["trajectories"], periodic=lim["periodic"],
-                                  sensitivity=lim["sensitivity"], bounds=dict(self.spec.bounds) if bounds else None)
+                                  sensitivity=lim["sensitivity"], bounds=box or None)
 
 
 def _final_loop_figures(setup: DesignSetup, theta: np.ndarray, pos_names: list[str],
@@ -411,6 +416,11 @@ def design_from_spec(spec: ControllerSpec | str | Path, system: Any = None, *,
     pos_names = list(getattr(system, "state_names", ()))[: setup.plant.q]
     sens, ev_show = _final_loop_figures(setup, final.theta, pos_names, Ts)
     results = _design_results(spec, free, cons, final, cont, per, sens, ev_show)
+    if not setup.par.affine:
+        # a block structure's parameters in their units (theta holds the log of positive ones)
+        results["unconstrained"]["parameters"] = setup.par.values(free.theta)
+        if cont is not None:
+            results["sampling"]["continuous_parameters"] = setup.cpar.values(cont.theta)
     results["time_s"] = time.perf_counter() - t0
     if ltp_tables(spec):
         results["ltp_tightening"] = {"ltp_limit_scale": dict(setup.ltp_scale), "rounds": rounds,
