@@ -87,7 +87,7 @@ def parse_blocks(items: Any, src: str) -> tuple[Block, ...]:
     ...     parse_blocks([{"kind": "notch", "f_hz": 240.0, "zeta_z": 0.1, "zeta_p": -0.5}], "f.toml")
     ... except Exception as exc:
     ...     print(exc)
-    f.toml: controller.blocks[0]: block notch: zeta_p must be finite and > 0 (it keeps the block proper and stable), got -0.5
+    f.toml: controller.blocks[0]: block notch: zeta_p must be finite and > 0 (a proper, stable block), got -0.5
     """
     if not isinstance(items, list) or not items:
         raise ParameterError(f"{src}: controller.blocks must be a non-empty array of tables ([[controller.blocks]])")

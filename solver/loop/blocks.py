@@ -70,6 +70,7 @@ import numpy as np
 
 from mancal.errors import ArgumentError, NumericalError, ParameterError
 from mancal.loop.augment import ControllerParametrization
+from mancal.loop.block_realize import ZOH_RANGE, parallel, realize, series, zoh_unit
 from mancal.loop.controller_loop import settled_state
 
 __all__ = ["Block", "BlockStructure", "block_structure", "check_block", "KINDS", "block_transfer", "ZOH_RANGE"]
@@ -85,9 +86,6 @@ KINDS: dict[str, tuple[tuple[str, str, bool], ...]] = {
     "notch": (("f_hz", "Hz", True), ("zeta_z", "1", True), ("zeta_p", "1", True)),
     "statespace": (),
 }
-#: Largest ``||[A_K B_K]||_1 Ts`` of a unit for which the sampled map is exact to rounding.
-ZOH_RANGE = 100.0
-_SQUARINGS, _TAYLOR = 10, 8
 
 
 @dataclass(frozen=True)
@@ -160,7 +158,7 @@ def _check_value(blk: Block, key: str, v: Any, positive: bool) -> float:
         raise ParameterError(f"block {blk.label}: {key} must be a number, got {v!r}") from None
     if not math.isfinite(x) or (positive and x <= 0.0):
         rule = "finite and > 0" if positive else "finite"
-        raise ParameterError(f"block {blk.label}: {key} must be {rule} (it keeps the block proper and stable), "
+        raise ParameterError(f"block {blk.label}: {key} must be {rule} (a proper, stable block), "
                              f"got {v!r}")
     return x
 
@@ -245,7 +243,7 @@ def check_block(block: Block) -> None:
     ...     check_block(Block("derivative", {"k": -1.0, "tau_s": 0.0}))
     ... except Exception as exc:
     ...     print(exc)
-    block derivative: tau_s must be finite and > 0 (it keeps the block proper and stable), got 0.0
+    block derivative: tau_s must be finite and > 0 (a proper, stable block), got 0.0
     """
     if not block.mimo:
         _block_params(block, 1, 1)
@@ -261,97 +259,6 @@ def _from_theta(p: _Param, t: Any) -> Any:
     import casadi as ca  # CasADi loads only where a block map is built
 
     return ca.exp(t) if p.positive else t
-
-
-def _realize(kind: str, v: Mapping[str, Any], order: int = 0, n_in: int = 1, n_out: int = 1) -> tuple:
-    """``(A, B, C, D)`` object arrays of a block from its parameter values (floats or SX);
-    the realizations settle on their input where they have a DC path (the filters' states
-    are scaled so: ``z = u`` at rest), so a settled controller state seldom depends on theta."""
-    tp = 2.0 * math.pi
-
-    def arr(rows: list) -> np.ndarray:
-        return np.array(rows, dtype=object)
-
-    if kind == "gain":
-        return np.empty((0, 0), object), np.empty((0, 1), object), np.empty((1, 0), object), arr([[v["k"]]])
-    if kind == "integrator":
-        if "leak_hz" not in v:
-            return arr([[0.0]]), arr([[1.0]]), arr([[v["k"]]]), arr([[0.0]])
-        wl = tp * v["leak_hz"]
-        return arr([[-wl]]), arr([[wl]]), arr([[v["k"] / wl]]), arr([[0.0]])
-    if kind == "derivative":
-        it = 1.0 / v["tau_s"]
-        return arr([[-it]]), arr([[it]]), arr([[-v["k"] * it]]), arr([[v["k"] * it]])
-    if kind == "leadlag":
-        wz, wp = tp * v["f_zero_hz"], tp * v["f_pole_hz"]
-        return arr([[-wp]]), arr([[wp]]), arr([[(wz - wp) / wz]]), arr([[wp / wz]])
-    if kind == "lowpass":
-        w = tp * v["f_hz"]
-        return arr([[-w]]), arr([[w]]), arr([[1.0]]), arr([[0.0]])
-    if kind in ("lowpass2", "notch"):
-        w = tp * v["f_hz"]
-        zp = v["zeta"] if kind == "lowpass2" else v["zeta_p"]
-        A = arr([[0.0, w], [-w, -2.0 * zp * w]])
-        B = arr([[0.0], [w]])
-        if kind == "lowpass2":
-            return A, B, arr([[1.0, 0.0]]), arr([[0.0]])
-        return A, B, arr([[0.0, 2.0 * (v["zeta_z"] - zp)]]), arr([[1.0]])
-    mats = []
-    for key, shape in (("A", (order, order)), ("B", (order, n_in)), ("C", (n_out, order)), ("D", (n_out, n_in))):
-        X = np.empty(shape, dtype=object)
-        for idx in np.ndindex(*shape):
-            X[idx] = v[key + "".join(str(i + 1) for i in idx) if X.size > 1 else key]
-        mats.append(X)
-    return tuple(mats)
-
-
-def _series(first: tuple, second: tuple) -> tuple:
-    """``second`` after ``first``: ``A = [[A1, 0], [B2 C1, A2]]``, ``B = [B1; B2 D1]``,
-    ``C = [D2 C1, C2]``, ``D = D2 D1``."""
-    A1, B1, C1, D1 = first
-    A2, B2, C2, D2 = second
-    n1, n2 = A1.shape[0], A2.shape[0]
-    A = np.zeros((n1 + n2, n1 + n2), dtype=object)
-    A[:n1, :n1], A[n1:, n1:], A[n1:, :n1] = A1, A2, B2 @ C1 if n1 and n2 else np.zeros((n2, n1))
-    B = np.vstack([B1, B2 @ D1]) if n1 + n2 else np.zeros((0, D1.shape[1]), dtype=object)
-    C = np.hstack([D2 @ C1, C2]) if n1 + n2 else np.zeros((D2.shape[0], 0), dtype=object)
-    return A, B, C, D2 @ D1
-
-
-def _parallel(one: tuple, other: tuple) -> tuple:
-    """The sum of two systems of one input and output size."""
-    A1, B1, C1, D1 = one
-    A2, B2, C2, D2 = other
-    n1, n2 = A1.shape[0], A2.shape[0]
-    A = np.zeros((n1 + n2, n1 + n2), dtype=object)
-    A[:n1, :n1], A[n1:, n1:] = A1, A2
-    return A, np.vstack([B1, B2]), np.hstack([C1, C2]), D1 + D2
-
-
-def _expm_taylor(M: np.ndarray) -> np.ndarray:
-    """``expm(M)`` by scaling, a degree-:data:`_TAYLOR` Taylor series and squaring (object
-    arrays: the CasADi expression, exact to rounding while ``||M|| <=`` :data:`ZOH_RANGE`)."""
-    n = M.shape[0]
-    X = M * (2.0 ** -_SQUARINGS)
-    I = np.eye(n, dtype=object)
-    E = I + X / float(math.factorial(_TAYLOR))
-    for k in range(_TAYLOR - 1, 0, -1):           # Horner: I + X/1 (I + X/2 (... ))
-        E = I + (X @ E) / float(k)
-    for _ in range(_SQUARINGS):
-        E = E @ E
-    return E
-
-
-def _zoh_unit(sys: tuple, Ts: float) -> tuple:
-    """The exact zero-order hold of one unit: ``expm([[A, B], [0, 0]] Ts)``."""
-    A, B, C, D = sys
-    n, r = B.shape
-    if n == 0:
-        return sys
-    M = np.zeros((n + r, n + r), dtype=object)
-    M[:n, :n], M[:n, n:] = A * Ts, B * Ts
-    E = _expm_taylor(M)
-    return E[:n, :n], E[:n, n:], C, D
 
 
 @dataclass(frozen=True)
@@ -373,7 +280,7 @@ def _unit_system(unit: _Unit, vals: dict[tuple[str, str, str], Any], m: int, q: 
     for blk in unit.blocks:
         v = {nm: x for (g, b, nm), x in vals.items() if g == unit.group and b == blk.label}
         order = np.asarray(blk.values["A"]).shape[0] if blk.kind == "statespace" else 0
-        sys = _realize(blk.kind, v, order, n_in if blk.mimo else 1, n_out if blk.mimo else 1)
+        sys = realize(blk.kind, v, order, n_in if blk.mimo else 1, n_out if blk.mimo else 1)
         if blk.mimo or not blk.parallel:
             stages.append([sys])
         elif blk.parallel in labels:
@@ -385,8 +292,8 @@ def _unit_system(unit: _Unit, vals: dict[tuple[str, str, str], Any], m: int, q: 
     for stage in stages if not unit.blocks[0].mimo else [[s[0] for s in stages]]:
         one = stage[0]
         for other in stage[1:]:
-            one = _parallel(one, other)
-        total = one if total is None else _series(total, one)
+            one = parallel(one, other)
+        total = one if total is None else series(total, one)
     return total
 
 
@@ -479,7 +386,7 @@ class BlockStructure:
         m, q, off = self.m, self.q, 0
         for u, n in zip(self._units, self._orders):
             sys = _unit_system(u, vals, m, q)
-            for K, (A, B, C, D) in ((Kc, sys), (Ks, _zoh_unit(sys, self.Ts) if self.Ts else sys)):
+            for K, (A, B, C, D) in ((Kc, sys), (Ks, zoh_unit(sys, self.Ts) if self.Ts else sys)):
                 o, i = np.array(u.outputs), np.array(u.inputs)
                 K[np.ix_(o, i)] += D
                 K[np.ix_(o, q + off + np.arange(n))] = C
@@ -801,7 +708,7 @@ def block_transfer(block: Block, s: Any) -> np.ndarray:
     """
     v = {p.name: p.value for p in _block_params(block, 1, 1)}
     order = np.asarray(block.values["A"]).shape[0] if block.kind == "statespace" else 0
-    A, B, C, D = (np.asarray(X, dtype=float) for X in _realize(block.kind, v, order))
+    A, B, C, D = (np.asarray(X, dtype=float) for X in realize(block.kind, v, order))
     s = np.asarray(s, dtype=complex)
     out = np.empty(s.shape, dtype=complex)
     for idx in np.ndindex(*s.shape):

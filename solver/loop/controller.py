@@ -716,7 +716,7 @@ def check_realizations(A: np.ndarray, B: np.ndarray, C: np.ndarray, D: np.ndarra
     >>> try:
     ...     check_realizations(-A, B, C, D, discretize_controller(A, B, C, D, 1e-4), "c.json")
     ... except ParameterError as exc:
-    ...     print(str(exc)[:76])
+    ...     print(str(exc)[:75])
     c.json: discrete.A is not the zero-order hold of controller.A, controller.B
     """
     blocks = {"controller": (A, B, C, D)}

@@ -167,10 +167,11 @@ def spec_from_dict(data: Mapping[str, Any], source: str = "controller spec") -> 
     >>> from mancal.loop.spec import spec_from_dict
     >>> spec_from_dict({"controller": {"form": "filtered-pd"}, "constraints": {"zone": {"zone": "A"}}}).zone.peak
     3.0
-    >>> spec_from_dict({"controller": {"form": "lead"}})
-    Traceback (most recent call last):
-    ...
-    mancal.errors.ParameterError: controller spec: controller.form must be one of p, filtered-pd, pid, pd2p, blocks, got 'lead'
+    >>> try:
+    ...     spec_from_dict({"controller": {"form": "lead"}})
+    ... except Exception as exc:
+    ...     print(exc)
+    controller spec: controller.form must be one of p, filtered-pd, pid, pd2p, blocks, got 'lead'
     """
     src = source
     if not isinstance(data, Mapping):
