@@ -19,7 +19,8 @@ import numpy as np
 
 __all__ = ["realize", "series", "parallel", "expm_taylor", "zoh_unit", "ZOH_RANGE"]
 
-#: Largest ``||[A_K B_K]||_1 Ts`` of a unit for which the sampled map is exact to rounding.
+#: Largest ``||A_K||_inf Ts`` of a unit for which the sampled map is exact to rounding (the
+#: hold's ``B`` block is linear in ``B_K``, so only ``A_K`` sets the series' remainder).
 ZOH_RANGE = 100.0
 #: Scaling ``2^-SQUARINGS`` and Taylor degree of :func:`expm_taylor`.
 SQUARINGS, TAYLOR = 10, 8
@@ -149,8 +150,10 @@ def parallel(one: tuple, other: tuple) -> tuple:
 
 def expm_taylor(M: np.ndarray) -> np.ndarray:
     """``expm(M)`` by scaling, a degree-:data:`TAYLOR` Taylor series and squaring (object
-    arrays: the CasADi expression, exact to rounding while ``||M|| <=`` :data:`ZOH_RANGE`:
-    the series' remainder ``(||M|| 2^-10)^9 / 9!`` is below ``3e-15`` there).
+    arrays: the CasADi expression). While ``||M|| <=`` :data:`ZOH_RANGE` the series'
+    remainder ``(||M|| 2^-10)^9 / 9!`` of the scaled step is below ``3e-15``, and below ``1e-11``
+    after the ``2^10`` of the squarings; at the ``||M|| ~ 1`` of a controller sampled well
+    above its poles it is far below rounding.
 
     Parameters
     ----------

@@ -45,7 +45,8 @@ The map ``theta -> K(theta)`` is built once as a CasADi expression; its Jacobian
 contraction ``<G, d^2K/dtheta^2>`` are CasADi's exact AD of it. A sampled controller
 (:meth:`BlockStructure.discretized`) is the exact zero-order hold of each unit, ``expm`` of
 ``[[A, B], [0, 0]] Ts`` by scaling and squaring (``2^-10`` and a degree-8 Taylor series:
-relative error below ``3e-15`` while ``||[A B]|| Ts <= 100``, checked at every evaluation).
+relative error below ``1e-11`` while each block's ``||A|| Ts <= 100``, checked at every evaluation: the
+series' remainder ``3e-15`` of a scaled step, grown by the ``2^10`` of the squarings).
 
 Examples
 --------
@@ -273,7 +274,8 @@ class _Unit:
 
 
 def _unit_system(unit: _Unit, vals: dict[tuple[str, str, str], Any], m: int, q: int) -> tuple:
-    """The unit's ``(A, B, C, D)``: its stages in series, each the sum of its blocks."""
+    """The unit's ``(A, B, C, D)``: its stages in series, each the sum of its blocks; and the
+    blocks' orders in the order of the unit's states (the diagonal blocks of ``A``)."""
     stages: list[list[tuple]] = []
     labels: dict[str, int] = {}
     n_in, n_out = (len(unit.inputs), len(unit.outputs))
@@ -289,12 +291,13 @@ def _unit_system(unit: _Unit, vals: dict[tuple[str, str, str], Any], m: int, q: 
             labels[blk.parallel] = len(stages)
             stages.append([sys])
     total = None
-    for stage in stages if not unit.blocks[0].mimo else [[s[0] for s in stages]]:
+    stages = stages if not unit.blocks[0].mimo else [[s[0] for s in stages]]
+    for stage in stages:
         one = stage[0]
         for other in stage[1:]:
             one = parallel(one, other)
         total = one if total is None else series(total, one)
-    return total
+    return total, [sys[0].shape[0] for stage in stages for sys in stage]
 
 
 class BlockStructure:
@@ -343,8 +346,9 @@ class BlockStructure:
         self.names = tuple(".".join(x for x in k if x) for k in self._free)
         self.units = tuple(self._params[k].unit for k in self._free)
         self._fun: dict[str, Any] = {}
-        self._orders = [_unit_system(u, {k: p.value for k, p in self._params.items()}, m, q)[0].shape[0]
-                        for u in self._units]
+        given = {k: p.value for k, p in self._params.items()}
+        self._pieces = [_unit_system(u, given, m, q)[1] for u in self._units]
+        self._orders = [sum(p) for p in self._pieces]
         self.nk = int(sum(self._orders))
 
     @property
@@ -385,7 +389,7 @@ class BlockStructure:
         Kc = np.zeros(self.shape, dtype=object)
         m, q, off = self.m, self.q, 0
         for u, n in zip(self._units, self._orders):
-            sys = _unit_system(u, vals, m, q)
+            sys = _unit_system(u, vals, m, q)[0]
             for K, (A, B, C, D) in ((Kc, sys), (Ks, zoh_unit(sys, self.Ts) if self.Ts else sys)):
                 o, i = np.array(u.outputs), np.array(u.inputs)
                 K[np.ix_(o, i)] += D
@@ -413,13 +417,16 @@ class BlockStructure:
     def _check_range(self, th: np.ndarray) -> None:
         """Refuse a point where the sampled map's series is not exact (a pole far beyond 1/Ts)."""
         Kc = np.asarray(self._functions()["Kc"](th)).reshape(self.shape)
+        # The hold's B block is linear in B_K and a unit's A_K is block triangular (stages in
+        # series) with the couplings entering linearly: the blocks' own A set the accuracy.
         off = 0
-        for n in self._orders:
-            AB = Kc[self.m + off:self.m + off + n]
-            off += n
-            if n and np.abs(AB).sum(axis=1).max() * float(self.Ts) > ZOH_RANGE:   # type: ignore[arg-type]
-                raise NumericalError(f"a controller pole is far beyond the sampling rate (||[A_K B_K]|| Ts > "
-                                     f"{ZOH_RANGE:g}): the sampled block map is not exact there")
+        for pieces in self._pieces:
+            for n in pieces:
+                A = Kc[self.m + off:self.m + off + n, self.q + off:self.q + off + n]
+                off += n
+                if n and np.abs(A).sum(axis=1).max() * float(self.Ts) > ZOH_RANGE:   # type: ignore[arg-type]
+                    raise NumericalError(f"a controller pole is far beyond the sampling rate (a block's ||A|| Ts > "
+                                         f"{ZOH_RANGE:g}): the sampled block map is not exact there")
 
     def K(self, theta: Any) -> np.ndarray:
         """``K(theta)``, shape (m + nk, q + nk).
@@ -565,6 +572,19 @@ class BlockStructure:
                 lo, hi = p.bounds
                 out[nm] = (math.log(lo), math.log(hi)) if p.positive else (lo, hi)
         return out
+
+    def physical(self, j: int, t: float) -> float:
+        """Parameter ``j``'s value (in its unit) at the design variable ``t``.
+
+        Examples
+        --------
+        >>> import math
+        >>> from mancal.loop.blocks import Block, block_structure
+        >>> par = block_structure([Block("lowpass", {"f_hz": 1.0}, free=("f_hz",))], 1, 1)
+        >>> round(par.physical(0, math.log(3.0)), 12)
+        3.0
+        """
+        return math.exp(t) if self._params[self._free[j]].positive else float(t)
 
     def values(self, theta: Any) -> dict[str, float]:
         """The free parameters' physical values at ``theta`` (name to value, in :attr:`units`).

@@ -436,15 +436,17 @@ def _group_reports(loop, par, ev, prob, g, lam_g, J0, theta, sens, verify_points
 
 
 def _bound_reports(par, theta, lam_x, lo, hi, d, J0) -> list[ConstraintReport]:
-    """The reports of the finite parameter bounds."""
+    """The reports of the finite parameter bounds (a block structure's in its parameters' units)."""
     reports = []
+    unit = (lambda j, x: x) if par.affine else par.physical
     for j, nm in enumerate(par.names):
         for side, b in (("lower", lo[j]), ("upper", hi[j])):
             if math.isfinite(b):
                 mult = abs(float(lam_x[j])) * J0 / d[j] if (lam_x[j] < 0) == (side == "lower") else 0.0
                 ok = theta[j] >= b - 1e-9 * abs(b) if side == "lower" else theta[j] <= b + 1e-9 * abs(b)
                 at_bound = abs(theta[j] - b) <= 1e-6 * max(1, abs(b))
-                reports.append(ConstraintReport(name=f"{side} bound on {nm}", value=float(theta[j]), limit=float(b),
+                reports.append(ConstraintReport(name=f"{side} bound on {nm}", value=unit(j, float(theta[j])),
+                                                limit=unit(j, float(b)),
                                                 satisfied=bool(ok), active=bool(at_bound and mult > 0),
                                                 multiplier=mult, kind="bound", method="bound"))
     return reports
