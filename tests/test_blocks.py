@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import math
 
+import casadi as ca
 import numpy as np
 import pytest
 import scipy.linalg
@@ -16,6 +17,7 @@ from mancal.errors import ArgumentError, ParameterError
 from mancal.loop.augment import filtered_pd
 from mancal.loop.blocks import Block, BlockStructure, block_structure, block_transfer
 from mancal.loop.controller import controller_from_dict, discretize_controller
+from mancal.loop.nonlinear_loop import NonlinearSampledLoop
 from mancal.loop.spec import load_spec, spec_from_dict, tie_channels
 from mancal.loop.sampled import discretize_parametrization, sampled_engine
 from mancal.synthesis.spec_design import DesignSetup, design_from_spec
@@ -191,6 +193,30 @@ def test_engine_gradient_and_hessian_with_curvature(prototype_setup):
     assert not np.allclose(H - curv, Hfd, atol=1e-5 * scale)
     v = np.cos(np.arange(th.size))
     assert np.allclose(eng.hessian_vector(pt, L, v), H @ v, atol=1e-8 * scale * np.abs(v).sum())
+
+
+def test_nonlinear_loop_response_derivatives_with_blocks(prototype_setup):
+    st = prototype_setup
+    nl = NonlinearSampledLoop(st.system, st.plant, st.loop, st.par, st.spec.loop.digital, steps=12)
+    th = st.theta0 + np.linspace(-0.03, 0.03, st.par.size)
+    r = nl.response(st.par, th, st.x0)
+    # the map enters the CasADi step itself: the LTI-loop's K at every sample is the block map's
+    K = st.par.K(th)
+    assert np.allclose(np.asarray(ca_eval(st.par, th)), K, rtol=1e-14, atol=1e-14 * np.abs(K).max())
+    h = 1e-5       # the states are ~1e-4 m: FD error ~h^2 relative, rounding ~1e-16 / h ~ 1e-11
+    for j in (0, 1, 4):
+        e = np.zeros(th.size)
+        e[j] = h
+        rp, rm = nl.response(st.par, th + e, st.x0), nl.response(st.par, th - e, st.x0)
+        scale = np.abs(r.dX[:, j]).max()
+        assert np.allclose(r.dX[:, j], (rp.X - rm.X) / (2 * h), atol=1e-6 * scale)
+        scale2 = np.abs(r.d2X[:, j]).max()
+        assert np.allclose(r.d2X[:, j], (rp.dX - rm.dX) / (2 * h), atol=1e-5 * scale2)
+
+
+def ca_eval(par, th):
+    t = ca.SX.sym("t", par.size)
+    return ca.Function("K", [t], [par.casadi_gain(t)])(th)
 
 
 def test_positive_parameters_keep_the_blocks_stable():

@@ -391,6 +391,24 @@ class ControllerParametrization:
         self.K(theta)
         return self.E
 
+    def casadi_gain(self, theta: Any) -> Any:
+        """``K(theta)`` as a CasADi expression of the symbol ``theta`` (shape (p, 1)).
+
+        Examples
+        --------
+        >>> import casadi as ca
+        >>> from mancal.loop.augment import decentralized_p
+        >>> K = decentralized_p(2, 2, tied=True).casadi_gain(ca.SX.sym("t", 1))
+        >>> K.shape
+        (2, 2)
+        """
+        import casadi as ca  # CasADi loads only where a CasADi expression is asked for
+
+        K = ca.DM(self.K0)
+        for j in range(self.size):
+            K = K + theta[j] * ca.DM(self.E[j])
+        return K
+
     def local(self, theta: Any) -> "ControllerParametrization":
         """The affine structure that agrees with this one to first order at ``theta``: itself.
 

@@ -469,6 +469,23 @@ class BlockStructure:
             raise ArgumentError(f"G must have shape {self.shape}, got {G.shape}")
         return np.asarray(self._functions()["H"](self._theta(theta), G.ravel()))
 
+    def casadi_gain(self, theta: Any) -> Any:
+        """``K(theta)`` as a CasADi expression of the symbol ``theta`` (shape (p, 1)), shape
+        (m + nk, q + nk): the assembled map itself (for models built in CasADi).
+
+        Examples
+        --------
+        >>> import casadi as ca
+        >>> from mancal.loop.blocks import Block, block_structure
+        >>> par = block_structure([Block("lowpass", {"f_hz": 1.0}, free=("f_hz",))], 1, 1)
+        >>> par.casadi_gain(ca.SX.sym("t", 1)).shape
+        (2, 2)
+        """
+        import casadi as ca  # CasADi loads only where a block map is built
+
+        flat = self._functions()["K"](theta)
+        return ca.reshape(flat, self.shape[1], self.shape[0]).T     # the map is flattened row by row
+
     def gain_map(self) -> "BlockStructure":
         """The map the LQ engine takes (this structure itself)."""
         return self

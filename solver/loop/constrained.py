@@ -214,11 +214,13 @@ def design_constrained(loop: AugmentedPlant | DiscreteAugmented, par: Controller
     """
     t_start = time.perf_counter()
     periodic = list(periodic)
-    if not par.affine and (trajectories or periodic or sensitivity is not None):
+    ltp = [lim.name for lim in periodic if getattr(lim.model, "method", "") != "nonlinear-trajectory"]
+    if not par.affine and (trajectories or ltp or sensitivity is not None):
         # their second derivatives take K(theta) affine (E fixed): not yet for a block structure
-        raise ArgumentError("trajectory, time-periodic and sensitivity limits do not accept a nonaffine (block) "
-                            "controller structure yet; with blocks use the criterion, ellipsoid output limits "
-                            "(method = \"ellipsoid\") and bounds")
+        # (the nonlinear model's rows are CasADi's AD of the whole step: exact for any map)
+        raise ArgumentError("LTI trajectory, time-periodic (LTP) and sensitivity limits do not accept a nonaffine "
+                            "(block) controller structure yet; with blocks use the criterion, ellipsoid output "
+                            "limits (method = \"ellipsoid\"), limits on the nonlinear model and bounds")
     theta0, W, G, ev0, J0, d, lo, hi = _start(loop, par, theta0, criterion, W, G, bounds, periodic)
     sens = sensitivity
     xi0 = theta0 / d

@@ -103,8 +103,9 @@ class NonlinearSampledLoop:
     plant : RealisticPlant
     loop : DiscreteAugmented
         The LTI sampled loop of the same plant (its controller, hold and delay rows are used).
-    par : ControllerParametrization
-        The discrete structure ``K(theta)``.
+    par : ControllerParametrization or mancal.loop.blocks.BlockStructure
+        The discrete structure ``K(theta)`` (a nonaffine one enters the step as its CasADi
+        expression, so the derivatives stay exact).
     digital : DigitalSpec
     steps : int
     substeps : int
@@ -151,9 +152,7 @@ class NonlinearSampledLoop:
         Nf = ca.Function("mancal_nl_part", [ya, tt], [Nl])
         p = par.size
         X, th, tk = ca.SX.sym("X", self.nbar), ca.SX.sym("th", p), ca.SX.sym("tk")
-        K: Any = ca.DM(par.K0)
-        for j in range(p):
-            K = K + th[j] * ca.DM(par.E[j])
+        K = par.casadi_gain(th)              # affine, or a block structure's nonaffine map (exact AD)
         ub = ca.mtimes(K, ca.mtimes(ca.DM(loop.Cbar), X))
         lin = ca.mtimes(ca.DM(loop.Abar), X) + ca.mtimes(ca.DM(loop.Bbar), ub)   # controller, delay line
         u = X[N + (d - 1) * m:N + d * m] if d else ub[:m]                         # the held command
