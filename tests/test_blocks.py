@@ -14,9 +14,13 @@ import scipy.linalg
 
 import mancal
 from mancal.errors import ArgumentError, ParameterError
-from mancal.loop.augment import filtered_pd
+from mancal.loop.augment import augment_plant, filtered_pd
+from mancal.loop.cost import parametrized_cost, parametrized_hessian
+from mancal.loop.design import design_continuous
+from mancal.loop.plant import realistic_plant
 from mancal.loop.blocks import Block, BlockStructure, block_structure, block_transfer
 from mancal.loop.controller import controller_from_dict, discretize_controller
+from mancal.loop.controller_loop import settled_state
 from mancal.loop.nonlinear_loop import NonlinearSampledLoop
 from mancal.loop.spec import load_spec, spec_from_dict, tie_channels
 from mancal.loop.sampled import discretize_parametrization, sampled_engine
@@ -193,6 +197,42 @@ def test_engine_gradient_and_hessian_with_curvature(prototype_setup):
     assert not np.allclose(H - curv, Hfd, atol=1e-5 * scale)
     v = np.cos(np.arange(th.size))
     assert np.allclose(eng.hessian_vector(pt, L, v), H @ v, atol=1e-8 * scale * np.abs(v).sum())
+
+
+def test_continuous_design_of_blocks_is_the_filtered_pd_design():
+    system = mancal.load_system("prototype")
+    plant = realistic_plant(system)
+    ref = tie_channels(filtered_pd(4, 4, tau=1e-4), [[1, 3], [2, 4]])
+    blocks = [Block("gain", {"k": -11155.7}, free=("k",), parallel="pd"),
+              Block("derivative", {"k": -21.733, "tau_s": 1e-4}, free=("k",), parallel="pd")]
+    par = block_structure(blocks, 4, 4, groups=[[0, 2], [1, 3]], group_names=["a", "b"])
+    aug = augment_plant(plant, par.nk)
+    T = plant.embedding()
+    W = aug.initial_weight(T @ T.T / 8)
+    theta0 = np.array([-11155.7, -21.733, -11155.7, -21.733])
+    a, b = design_continuous(aug, ref, theta0, W), design_continuous(aug, par, theta0, W)
+    assert a.converged and b.converged
+    # one problem, two formulations: the optimum agrees to the Newton decrement's 1e-12 of J
+    assert b.J == pytest.approx(a.J, rel=1e-10) and np.allclose(b.theta, a.theta, rtol=1e-6)
+
+
+def test_continuous_hessian_of_a_block_map_against_finite_differences():
+    plant = realistic_plant(mancal.load_system("prototype"))
+    par = _pd_notch()
+    aug = augment_plant(plant, par.nk)
+    T = np.zeros((aug.Abar.shape[0], plant.n))
+    T[:plant.N] = plant.embedding()
+    AK, BK, _, _ = par.blocks(par.start())           # a fixed weight: the controller settled at the start
+    T[plant.N:] = settled_state(AK, BK, plant.C @ plant.embedding(), discrete=False)
+    W = T @ T.T / plant.n
+    th = par.start()
+    H = parametrized_hessian(aug, par, th, W)
+    h = 1e-5        # refined Lyapunov solves of the stiff loop: gradients to ~1e-11 relative
+    for j in range(par.size):
+        e = np.zeros(par.size)
+        e[j] = h
+        fd = (parametrized_cost(aug, par, th + e, W).grad_theta - parametrized_cost(aug, par, th - e, W).grad_theta)
+        assert np.allclose(H[:, j], fd / (2 * h), atol=1e-5 * np.abs(H).max())
 
 
 def test_nonlinear_loop_response_derivatives_with_blocks(prototype_setup):

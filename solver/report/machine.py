@@ -342,7 +342,7 @@ def _on_loop(system, name: str, kind: str, ctl, x0, bound, inits: Sequence[str],
 def _base_key(spec) -> tuple:
     # the unconstrained design a spec starts from: everything but the constraints
     return (spec.system, spec.form, spec.tied, spec.tau, spec.initial, spec.initial_state, spec.loop,
-            spec.criterion, spec.x0)
+            spec.criterion, spec.x0, repr(spec.blocks))
 
 
 def _spec_order(names: Sequence[str]) -> list:
