@@ -5,6 +5,7 @@ files and the prototype's filtered PD with free filter and a ripple notch agains
 """
 from __future__ import annotations
 
+import json
 import math
 
 import casadi as ca
@@ -13,6 +14,7 @@ import pytest
 import scipy.linalg
 
 import mancal
+from mancal.cli.main import main
 from mancal.errors import ArgumentError, ParameterError
 from mancal.loop.augment import augment_plant, filtered_pd
 from mancal.loop.cost import parametrized_cost, parametrized_hessian
@@ -280,7 +282,7 @@ def test_block_bounds_are_box_bounds_of_the_design_variables():
                                bounds={"tau_s": (2e-4, 1e-2)})], 1, 1)
 
 
-def test_prototype_notch_design_improves_on_proto_pd():
+def test_prototype_notch_design_improves_on_proto_pd(tmp_path, capsys):
     pd_spec, notch_spec = load_spec("proto-pd"), load_spec("proto-pd-notch")
     # side by side: the same system, loop, criterion, x0 and initial controller state
     for key in ("system", "loop", "criterion", "x0", "initial_state", "tied"):
@@ -299,6 +301,12 @@ def test_prototype_notch_design_improves_on_proto_pd():
     assert all(v > 0 for k, v in d["parameters"].items() if not k.endswith(".k"))
     back = controller_from_dict(d, "notch.json")         # reloads: both realizations, one controller
     assert np.array_equal(back.A, ctl.A) and np.array_equal(back.discrete.A, ctl.discrete.A)
+    path = ctl.write(tmp_path / "notch.json")            # simulates and exports like any controller file
+    assert main(["export", "c", str(path), "--out", str(tmp_path / "c")]) == 0
+    assert (tmp_path / "c" / "mancal_controller.c").is_file()
+    capsys.readouterr()
+    assert main(["simulate", "--controller", str(path), "--model", "lti", "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["stabilizing"] is True
 
 
 BASE = {"form": "blocks", "tied": "axes",
