@@ -20,7 +20,8 @@ from mancal.loop.augment import augment_plant, filtered_pd
 from mancal.loop.cost import parametrized_cost, parametrized_hessian
 from mancal.loop.design import design_continuous
 from mancal.loop.plant import realistic_plant
-from mancal.loop.blocks import Block, BlockStructure, block_structure, block_transfer
+from mancal.loop.block_spec import block_transfer, structure_from_dict
+from mancal.loop.blocks import Block, BlockStructure, block_structure
 from mancal.loop.controller import controller_from_dict, discretize_controller
 from mancal.loop.controller_loop import settled_state
 from mancal.loop.nonlinear_loop import NonlinearSampledLoop
@@ -301,6 +302,8 @@ def test_prototype_notch_design_improves_on_proto_pd(tmp_path, capsys):
     assert all(v > 0 for k, v in d["parameters"].items() if not k.endswith(".k"))
     back = controller_from_dict(d, "notch.json")         # reloads: both realizations, one controller
     assert np.array_equal(back.A, ctl.A) and np.array_equal(back.discrete.A, ctl.discrete.A)
+    again, theta = structure_from_dict(back.results["structure"], "notch.json")   # the recorded blocks
+    assert np.allclose(again.K(theta), np.block([[ctl.D, ctl.C], [ctl.B, ctl.A]]), rtol=1e-12, atol=1e-9)
     path = ctl.write(tmp_path / "notch.json")            # simulates and exports like any controller file
     assert main(["export", "c", str(path), "--out", str(tmp_path / "c")]) == 0
     assert (tmp_path / "c" / "mancal_controller.c").is_file()

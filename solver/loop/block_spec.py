@@ -1,5 +1,6 @@
-"""The ``[[controller.blocks]]`` tables of a controller spec (``form = "blocks"``) and the
-block structure they name on a system's channels.
+"""The ``[[controller.blocks]]`` tables of a controller spec (``form = "blocks"``), the block
+structure they name on a system's channels, the structure a controller file records, and a
+block's transfer function.
 
 Each table is one block (:class:`mancal.loop.blocks.Block`)::
 
@@ -25,13 +26,16 @@ Examples
 """
 from __future__ import annotations
 
+from dataclasses import replace
 from typing import Any, Mapping, Sequence
+
+import numpy as np
 
 from mancal.errors import ParameterError
 from mancal.loop.blocks import KINDS, Block, BlockStructure, block_structure, check_block
 from mancal.model.tomlfile import boolean, check_keys, choice, numbers, string
 
-__all__ = ["parse_blocks", "channel_names", "spec_block_structure"]
+__all__ = ["parse_blocks", "channel_names", "spec_block_structure", "structure_from_dict", "block_transfer"]
 
 _COMMON = {"kind", "name", "parallel", "free", "bounds", "mimo"}
 
@@ -169,3 +173,87 @@ def spec_block_structure(blocks: Sequence[Block], tied: bool | str, m: int, q: i
         return block_structure(blocks, m, q, channel_names=names, tied=tied is True)
     except ParameterError as exc:
         raise ParameterError(f"{src}: {exc}") from None
+
+
+def structure_from_dict(data: Mapping[str, Any], source: str = "controller") -> tuple[BlockStructure, np.ndarray]:
+    """The block structure a controller file records (:meth:`BlockStructure.to_dict`) and its
+    design variables: the designed controller rebuilt, for a redesign or a check.
+
+    Parameters
+    ----------
+    data : mapping
+        ``results["structure"]`` of a controller file.
+    source : str
+        Named in messages.
+
+    Returns
+    -------
+    structure : BlockStructure
+        Continuous, or sampled at the recorded ``Ts``.
+    theta : ndarray, shape (p,)
+
+    Raises
+    ------
+    ParameterError
+        A missing key or a bad block.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from mancal.loop.blocks import Block, block_structure
+    >>> from mancal.loop.block_spec import structure_from_dict
+    >>> par = block_structure([Block("lowpass", {"f_hz": 3.0}, free=("f_hz",))], 1, 1)
+    >>> again, theta = structure_from_dict(par.to_dict(np.log([7.0])))
+    >>> bool(np.allclose(again.K(theta), par.K(np.log([7.0]))))
+    True
+    """
+    try:
+        blocks = [Block(kind=b["kind"], values=b["values"], free=tuple(b["free"]), name=b["name"],
+                        parallel=b["parallel"], bounds={k: tuple(v) for k, v in b["bounds"].items()},
+                        mimo=bool(b["mimo"])) for b in data["blocks"]]
+        names = list(data["channels"])
+        groups = [[names.index(c) for c in g] for g in data["groups"]]
+        par = block_structure(blocks, int(data["m"]), int(data["q"]), pairing=[tuple(p) for p in data["pairing"]],
+                              groups=groups, group_names=list(data["group_names"]), channel_names=names)
+        values = data["values"]
+        Ts = data["Ts"]
+    except (KeyError, TypeError, ValueError) as exc:
+        raise ParameterError(f"{source}: structure is not a recorded block structure "
+                             f"({exc!r} missing or bad)") from None
+    except ParameterError as exc:
+        raise ParameterError(f"{source}: structure: {exc}") from None
+    par = par if Ts is None else par.discretized(Ts)
+    return par, par.theta_of(values)
+
+
+def block_transfer(block: Block, s: Any) -> np.ndarray:
+    """A SISO block's transfer function at the complex frequencies ``s`` (its realization at
+    the block's values: ``C (sI - A)^-1 B + D``), shape like ``s``.
+
+    Parameters
+    ----------
+    block : Block
+    s : array_like of complex
+        Frequencies, rad/s (``1j * w``).
+
+    Returns
+    -------
+    ndarray of complex
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from mancal.loop.blocks import Block
+    >>> from mancal.loop.block_spec import block_transfer
+    >>> b = Block("notch", {"f_hz": 1.0, "zeta_z": 0.01, "zeta_p": 0.5})
+    >>> round(abs(complex(block_transfer(b, 2j * np.pi))), 12)       # depth zeta_z / zeta_p at the centre
+    0.02
+    """
+    par = block_structure([replace(block, free=())], 1, 1)
+    A, B, C, D = par.blocks(np.zeros(0))
+    s = np.asarray(s, dtype=complex)
+    out = np.empty(s.shape, dtype=complex)
+    n = A.shape[0]
+    for idx in np.ndindex(*s.shape):
+        out[idx] = (D + (C @ np.linalg.solve(s[idx] * np.eye(n) - A, B) if n else 0.0))[0, 0]
+    return out

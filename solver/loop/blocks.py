@@ -74,7 +74,7 @@ from mancal.loop.augment import ControllerParametrization
 from mancal.loop.block_realize import ZOH_RANGE, parallel, realize, series, zoh_unit
 from mancal.loop.controller_loop import settled_state
 
-__all__ = ["Block", "BlockStructure", "block_structure", "check_block", "KINDS", "block_transfer", "ZOH_RANGE"]
+__all__ = ["Block", "BlockStructure", "block_structure", "check_block", "KINDS", "ZOH_RANGE"]
 
 #: Per kind: its parameters ``(name, unit, positive)``; ``statespace`` parameters depend on the order.
 KINDS: dict[str, tuple[tuple[str, str, bool], ...]] = {
@@ -658,10 +658,45 @@ class BlockStructure:
             out.append({"kind": blk.kind, "name": blk.label, "values": vals, "free": list(blk.free),
                         "parallel": blk.parallel, "bounds": {k: list(b) for k, b in blk.bounds.items()},
                         "mimo": blk.mimo})
-        return {"form": "blocks", "blocks": out, "groups": self._spec["groups"], "names": list(self.names),
-                "units": list(self.units), "values": got, "Ts": self.Ts, "hold": None if self.Ts is None else "zoh",
-                "note": "values at the first channel of each tied group; a statespace block's entries are "
-                        "named A11.., B1.., C1.., D"}
+        return {"form": "blocks", "m": self.m, "q": self.q, "blocks": out,
+                **{k: self._spec[k] for k in ("channels", "pairing", "groups", "group_names")},
+                "names": list(self.names), "units": list(self.units), "values": got, "Ts": self.Ts,
+                "hold": None if self.Ts is None else "zoh",
+                "note": "blocks[].values at the first group (every group's under values); a statespace block's "
+                        "entries are named A11.., B1.., C1.., D"}
+
+    def theta_of(self, values: Mapping[str, float]) -> np.ndarray:
+        """The design variables of the free parameters' values (inverse of :meth:`values`).
+
+        Parameters
+        ----------
+        values : mapping of str to float
+            A value for each of :attr:`names`, in its unit.
+
+        Returns
+        -------
+        ndarray, shape (p,)
+
+        Examples
+        --------
+        >>> import math
+        >>> from mancal.loop.blocks import Block, block_structure
+        >>> par = block_structure([Block("lowpass", {"f_hz": 1.0}, free=("f_hz",))], 1, 1)
+        >>> bool(math.isclose(par.theta_of({"c1.lowpass.f_hz": 50.0})[0], math.log(50.0)))
+        True
+        """
+        missing = [nm for nm in self.names if nm not in values]
+        if missing:
+            raise ParameterError(f"the block structure's values lack {', '.join(missing)}")
+        out = []
+        for nm, k in zip(self.names, self._free):
+            positive = self._params[k].positive
+            v = values[nm]
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or (positive and v <= 0):
+                raise ParameterError(f"the value of {nm} must be a finite number{' > 0' if positive else ''}, "
+                                     f"got {v!r}")
+            out.append(math.log(v) if positive else float(v))
+        return np.array(out)
 
 
 def block_structure(blocks: Sequence[Block], m: int, q: int, *, pairing: Sequence[tuple[int, int]] | None = None,
@@ -727,28 +762,6 @@ def block_structure(blocks: Sequence[Block], m: int, q: int, *, pairing: Sequenc
     units = [_Unit(of[c], (j,), (i,), tuple(chan)) for c, (i, j) in enumerate(pairs)] if chan else []
     if mimo:
         units.append(_Unit("mimo", tuple(range(q)), tuple(range(m)), tuple(mimo)))
-    spec = {"blocks": list(blocks), "groups": [[names[c] for c in g] for g in groups]}
+    spec = {"blocks": list(blocks), "groups": [[names[c] for c in g] for g in groups], "group_names": gnames,
+            "channels": names, "pairing": [list(pr) for pr in pairs]}
     return BlockStructure(units, m, q, spec)
-
-
-def block_transfer(block: Block, s: Any) -> np.ndarray:
-    """A SISO block's transfer function at the complex frequencies ``s`` (its realization:
-    ``C (sI - A)^-1 B + D`` at the block's values), shape like ``s``.
-
-    Examples
-    --------
-    >>> import numpy as np
-    >>> from mancal.loop.blocks import Block, block_transfer
-    >>> b = Block("notch", {"f_hz": 1.0, "zeta_z": 0.01, "zeta_p": 0.5})
-    >>> round(abs(complex(block_transfer(b, 2j * np.pi))), 12)       # depth zeta_z / zeta_p at the centre
-    0.02
-    """
-    v = {p.name: p.value for p in _block_params(block, 1, 1)}
-    order = np.asarray(block.values["A"]).shape[0] if block.kind == "statespace" else 0
-    A, B, C, D = (np.asarray(X, dtype=float) for X in realize(block.kind, v, order))
-    s = np.asarray(s, dtype=complex)
-    out = np.empty(s.shape, dtype=complex)
-    for idx in np.ndindex(*s.shape):
-        n = A.shape[0]
-        out[idx] = (D + (C @ np.linalg.solve(s[idx] * np.eye(n) - A, B) if n else 0.0))[0, 0]
-    return out
