@@ -17,6 +17,7 @@ import mancal
 from mancal.cli.main import main
 from mancal.errors import ArgumentError, ParameterError
 from mancal.loop.augment import augment_plant, filtered_pd
+from mancal.loop.constrained import LoopDerivatives, SensitivityLimit, sensitivity_constraint
 from mancal.loop.cost import parametrized_cost, parametrized_hessian
 from mancal.loop.design import design_continuous
 from mancal.loop.plant import realistic_plant
@@ -353,4 +354,24 @@ def test_bad_block_use_gives_clear_errors():
     limited = spec_from_dict({"controller": BASE, "design": {"x0": [1e-4] + [0] * 7},
                               "constraints": {"current": {"limit": 1.0, "method": "trajectory"}}}, "lim.toml")
     with pytest.raises(ArgumentError, match="nonaffine"):
-        design_from_spec(limited)
+        design_from_spec(limited)          # LTI trajectory rows: their Hessian takes K affine
+
+
+def test_sensitivity_rows_of_a_block_map_against_finite_differences(prototype_setup):
+    st = prototype_setup
+    w = 2 * np.pi * np.array([200.0, 766.0, 1500.0])
+    lim = SensitivityLimit(3.0, w, st.spec.loop.digital.Ts)
+    th = st.theta0 + np.linspace(-0.05, 0.05, st.par.size)
+    wts = np.cos(np.arange(w.size * st.plant.q))
+    h, jac, H = sensitivity_constraint(LoopDerivatives(st.loop, st.par, th), lim, weights=wts)
+    step = 1e-5    # |S|^2 ~ 1 with solves to ~1e-13: FD error ~1e-8 of the Jacobian's scale
+    for j in range(th.size):
+        e = np.zeros(th.size)
+        e[j] = step
+        hp, jp, _ = sensitivity_constraint(LoopDerivatives(st.loop, st.par, th + e), lim, hessian=False)
+        hm, jm, _ = sensitivity_constraint(LoopDerivatives(st.loop, st.par, th - e), lim, hessian=False)
+        assert np.allclose(jac[:, j], (hp - hm) / (2 * step), atol=1e-6 * np.abs(jac).max())
+        assert np.allclose(H[:, j], wts @ (jp - jm) / (2 * step), atol=1e-6 * np.abs(H).max())
+    # the tangent affine structure has the same rows and Jacobian but misses the map's curvature
+    _, jac_t, H_t = sensitivity_constraint(LoopDerivatives(st.loop, st.par.local(th), th), lim, weights=wts)
+    assert np.allclose(jac_t, jac, atol=1e-9 * np.abs(jac).max()) and np.abs(H_t - H).max() > 0.1 * np.abs(H).max()

@@ -295,8 +295,9 @@ def sensitivity_constraint(ev: LoopDerivatives, lim: SensitivityLimit, hessian: 
     n = ev.Acl.shape[0]
     w = np.asarray(lim.omega, dtype=float).reshape(-1)
     lam = np.exp(1j * w * lim.Ts) if lim.Ts is not None else 1j * w
-    E = par.E
+    E = par.jacobian(ev.theta)            # E_j = dK/dtheta_j here (everywhere for an affine structure)
     p = E.shape[0]
+    GK = np.zeros(E.shape[1:]) if hessian and not par.affine else None   # sum_r w_r dh_r/dK
     h = np.empty((w.size, q))
     jac = np.empty((w.size, q, p))
     H = np.zeros((p, p)) if hessian else None
@@ -325,4 +326,9 @@ def sensitivity_constraint(ev: LoopDerivatives, lim: SensitivityLimit, hessian: 
                 term = np.conj(dS).T[:, :, None] * dS.T[:, None, :]  # (q, p, p): conj(dS_a) dS_b
                 tot = 2.0 * (np.transpose(term, (1, 2, 0)) + np.conj(Sd)[None, None, :] * d2).real
                 H += np.einsum("abi,i->ab", tot, wk)
+                if GK is not None:
+                    # dS_ii/dK_ab = U_ia V_bi: the weight of a nonaffine map's curvature
+                    GK += 2.0 * np.einsum("i,ia,bi->ab", wk * np.conj(Sd), U, V).real
+    if GK is not None and H is not None:
+        H += par.curvature(ev.theta, GK)
     return h.reshape(-1), jac.reshape(-1, p), None if H is None else sym(H)
