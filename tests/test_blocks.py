@@ -295,7 +295,7 @@ def test_prototype_notch_design_improves_on_proto_pd(tmp_path, capsys):
     assert pd.ok and notch.ok
     Jpd, Jn = pd.to_dict()["cost"], notch.to_dict()["cost"]
     # the block structure holds proto-pd's (zeta_z = zeta_p, tau = 1e-4): it cannot do worse;
-    # the free filter and notch gain a few percent (5.1 % when written), well above IPOPT's 1e-9
+    # the free filter and notch gain a few percent, far above IPOPT's tolerance of 1e-9
     assert Jn < 0.99 * Jpd
     ctl = notch.controller
     d = ctl.to_dict()

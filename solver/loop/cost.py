@@ -11,7 +11,9 @@ the gradient is the output-feedback form of the state-feedback one::
 
     dJ/dK = 2 (Rbar K Cbar + Bbar' P) L Cbar'
 
-and for ``K(theta) = K0 + sum theta_j E_j``, ``dJ/dtheta_j = <dJ/dK, E_j>``.
+and for ``K(theta) = K0 + sum theta_j E_j``, ``dJ/dtheta_j = <dJ/dK, E_j>`` (for a structure
+assembled from blocks, :mod:`mancal.loop.blocks`, ``E_j = dK/dtheta_j`` at ``theta``, and the
+Hessian gains the map's curvature ``sum_ab (dJ/dK)_ab d^2 K_ab / dtheta^2``).
 
 The Hessian in ``theta`` (:func:`parametrized_hessian`) differentiates the gradient along
 each ``E_i``: with ``dAcl_i = Bbar E_i Cbar`` and ``dQ_i = Cbar' (E_i' Rbar K + K' Rbar E_i) Cbar``,

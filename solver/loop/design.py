@@ -12,6 +12,10 @@ positive definite Hessian is the second-order sufficient condition of a strict l
 minimum (no constraints are active here; the constrained design with its certificate is
 :mod:`mancal.loop.constrained`).
 
+The structure ``par`` is an affine :class:`mancal.loop.augment.ControllerParametrization` or a
+controller assembled from blocks (:class:`mancal.loop.blocks.BlockStructure`, nonaffine: the
+engine adds its map's curvature to the Hessian); both give the engine their ``gain_map()``.
+
 Examples
 --------
 >>> import mancal, numpy as np
