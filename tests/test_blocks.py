@@ -7,6 +7,8 @@ from __future__ import annotations
 
 import json
 import math
+from dataclasses import replace
+from types import SimpleNamespace
 
 import casadi as ca
 import numpy as np
@@ -17,7 +19,8 @@ import mancal
 from mancal.cli.main import main
 from mancal.errors import ArgumentError, ParameterError
 from mancal.loop.augment import augment_plant, filtered_pd
-from mancal.loop.constrained import LoopDerivatives, SensitivityLimit, sensitivity_constraint
+from mancal.loop.constrained import (LoopDerivatives, SensitivityLimit, TrajectoryLimit, design_constrained,
+                                     sensitivity_constraint, trajectory_constraint)
 from mancal.loop.cost import parametrized_cost, parametrized_hessian
 from mancal.loop.design import design_continuous
 from mancal.loop.plant import realistic_plant
@@ -351,10 +354,10 @@ def test_bad_block_use_gives_clear_errors():
         par.E
     with pytest.raises(ArgumentError, match="theta must have 4 entries"):
         par.K([1.0])
-    limited = spec_from_dict({"controller": BASE, "design": {"x0": [1e-4] + [0] * 7},
-                              "constraints": {"current": {"limit": 1.0, "method": "trajectory"}}}, "lim.toml")
-    with pytest.raises(ArgumentError, match="nonaffine"):
-        design_from_spec(limited)          # LTI trajectory rows: their Hessian takes K affine
+    setup = DesignSetup(_spec(), system, True)
+    ltp_row = SimpleNamespace(name="current on the LTP model", model=SimpleNamespace(method="ltp-trajectory"))
+    with pytest.raises(ArgumentError, match="time-periodic.*nonaffine"):
+        design_constrained(setup.loop, setup.par, setup.theta0, criterion="trace", W=setup.W, periodic=[ltp_row])
 
 
 def test_sensitivity_rows_of_a_block_map_against_finite_differences(prototype_setup):
@@ -375,3 +378,55 @@ def test_sensitivity_rows_of_a_block_map_against_finite_differences(prototype_se
     # the tangent affine structure has the same rows and Jacobian but misses the map's curvature
     _, jac_t, H_t = sensitivity_constraint(LoopDerivatives(st.loop, st.par.local(th), th), lim, weights=wts)
     assert np.allclose(jac_t, jac, atol=1e-9 * np.abs(jac).max()) and np.abs(H_t - H).max() > 0.1 * np.abs(H).max()
+
+
+def test_sampled_trajectory_rows_of_a_block_map_against_finite_differences(prototype_setup):
+    st = prototype_setup
+    c = np.eye(st.nbar)[st.plant.currents.start]                   # the coil current of a.u_x
+    lim = TrajectoryLimit("current", c, 1.0, np.vstack([st.x0, 0.5 * st.x0]), 30)
+    th = st.theta0 + np.linspace(-0.05, 0.05, st.par.size)
+    v, jac, _, _ = trajectory_constraint(LoopDerivatives(st.loop, st.par, th), lim)
+    wts = np.sin(1.0 + np.arange(v.size))
+    H = trajectory_constraint(LoopDerivatives(st.loop, st.par, th), lim, weights=wts)[2]
+    step = 1e-5     # rows ~1, sampled recursions and Stein solves to ~1e-13: FD error ~1e-8 of the scale
+    for j in range(th.size):
+        e = np.zeros(th.size)
+        e[j] = step
+        vp, jp, _, _ = trajectory_constraint(LoopDerivatives(st.loop, st.par, th + e), lim, hessian=False)
+        vm, jm, _, _ = trajectory_constraint(LoopDerivatives(st.loop, st.par, th - e), lim, hessian=False)
+        assert np.allclose(jac[:, j], (vp - vm) / (2 * step), atol=1e-6 * np.abs(jac).max())
+        assert np.allclose(H[:, j], wts @ (jp - jm) / (2 * step), atol=1e-6 * np.abs(H).max())
+    # without d^2K (the tangent affine structure) the Hessian misses a visible part
+    H_t = trajectory_constraint(LoopDerivatives(st.loop, st.par.local(th), th), lim, weights=wts)[2]
+    assert np.abs(H_t - H).max() > 0.1 * np.abs(H).max()
+
+
+def test_second_derivative_of_the_map_against_finite_differences():
+    par = _pd_notch(1e-4)
+    th = par.start() + 0.03
+    S = par.second(th)
+    h = 1e-5
+    for j in (0, 2, 4, 7):
+        e = np.zeros(par.size)
+        e[j] = h
+        fd = (par.jacobian(th + e) - par.jacobian(th - e)) / (2 * h)
+        assert np.allclose(S[:, j], fd, atol=1e-6 * np.abs(S).max())
+    G = np.cos(np.arange(np.prod(par.shape))).reshape(par.shape)
+    assert np.allclose(np.tensordot(S, G, axes=([2, 3], [0, 1])), par.curvature(th, G), rtol=1e-10,
+                       atol=1e-12 * np.abs(S).max())
+
+
+def test_at_one_current_limit_the_notch_design_costs_less():
+    # side by side under the same sampled-LTI current limit from the same x0 (trajectory rows
+    # with the ellipsoid tail, held commands included): the block design's extra freedom keeps
+    # its lower cost where the limit binds both designs
+    pd = load_spec("proto-pd-current")
+    current = replace(pd.current, limit=0.9)
+    res = {}
+    for spec in (replace(pd, current=current), replace(load_spec("proto-pd-notch"), current=current)):
+        d = design_from_spec(spec, penalties=False, simulate_check=False)
+        assert d.ok
+        worst = max(c.value for c in d.constrained.constraints if c.kind == "current")
+        assert worst <= 0.9 * (1 + 1e-6) and any(c.active for c in d.constrained.constraints if c.kind == "current")
+        res[spec.form] = d.constrained.J
+    assert res["blocks"] < 0.99 * res["filtered-pd"]

@@ -403,6 +403,7 @@ class BlockStructure:
                      "Kc": ca.Function("Kc", [th], [ca.vertcat(*[ca.SX(x) for x in Kc.ravel()])]),
                      "J": ca.Function("J", [th], [ca.jacobian(flat, th)]),
                      "H": ca.Function("H", [th, G], [ca.hessian(ca.dot(G, flat), th)[0]]),
+                     "J2": ca.Function("J2", [th], [ca.jacobian(ca.vec(ca.jacobian(flat, th)), th)]),
                      "v": ca.Function("v", [th], [ca.vertcat(*[ca.SX(vals[k]) for k in self._free])])}
         return self._fun
 
@@ -485,6 +486,24 @@ class BlockStructure:
 
         flat = self._functions()["K"](theta)
         return ca.reshape(flat, self.shape[1], self.shape[0]).T     # the map is flattened row by row
+
+    def second(self, theta: Any) -> np.ndarray:
+        """``d^2 K / dtheta_i dtheta_j``, shape (p, p, m + nk, q + nk) (for recursions that carry
+        the second derivative of ``K`` itself, e.g. the sampled response's rows).
+
+        Examples
+        --------
+        >>> import numpy as np
+        >>> from mancal.loop.blocks import Block, block_structure
+        >>> par = block_structure([Block("lowpass", {"f_hz": 1.0}, free=("f_hz",))], 1, 1)
+        >>> np.round(par.second([0.0])[0, 0], 6).tolist()        # d^2(2 pi e^t)/dt^2 = 2 pi
+        [[0.0, 0.0], [6.283185, -6.283185]]
+        """
+        th = self._theta(theta)
+        p, (a, b) = self.size, self.shape
+        # J2[(r, j), i] = d^2 K_r / dtheta_j dtheta_i, r row-major over K, (r, j) column-major over J
+        J2 = np.asarray(self._functions()["J2"](th)).reshape(p, a * b, p)     # [j, r, i]
+        return np.transpose(J2, (2, 0, 1)).reshape(p, p, a, b)
 
     def gain_map(self) -> "BlockStructure":
         """The map the LQ engine takes (this structure itself)."""

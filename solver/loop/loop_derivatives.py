@@ -95,6 +95,15 @@ class LoopDerivatives:
         return list(self.point.D)
 
     @property
+    def d2A(self) -> np.ndarray | None:
+        """The closed loop's second derivatives ``Bbar d^2K/dtheta_i dtheta_j Cbar``, shape
+        (p, p, nbar, nbar); ``None`` for an affine structure (they are zero)."""
+        if self.par.affine:
+            return None
+        d2K = self.par.second(self.theta)
+        return self.loop.Bbar @ d2K @ self.loop.Cbar
+
+    @property
     def dA(self) -> list[np.ndarray]:
         """The closed-loop directions ``Bbar E_i Cbar``, each shape (nbar, nbar)."""
         return [self.loop.Bbar @ D for D in self.point.D]

@@ -77,10 +77,13 @@ def _response(ev: LoopDerivatives, lim: TrajectoryLimit, second: bool, cache: di
     skey = ("phi", lim.step, second)
     if skey not in cache:
         if ev.discrete:
-            cache[skey] = LinearStep(ev.Acl, np.array(ev.dA))
+            cache[skey] = LinearStep(ev.Acl, np.array(ev.dA), ev.d2A if second else None)
         else:
             if lim.step is None:
                 raise ArgumentError("a continuous loop's trajectory limit needs a time step")
+            if not ev.par.affine:
+                raise ArgumentError("a continuous loop's trajectory limit does not accept a nonaffine (block) "
+                                    "controller structure yet (its transition derivatives take A affine)")
             Phi, D, D2 = transition_derivatives(ev.Acl, ev.dA, float(lim.step), second)
             cache[skey] = LinearStep(Phi, D, D2)
     got = propagate(cache[skey], lim.points, lim.steps, second)
