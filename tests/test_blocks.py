@@ -344,6 +344,8 @@ def test_bad_block_specs_name_file_and_key(blocks, message):
 def test_bad_block_use_gives_clear_errors():
     with pytest.raises(ParameterError, match="unknown key.*controller.tau"):
         _spec(tau=1e-4)
+    with pytest.raises(ParameterError, match="bad.toml: constraints.bounds do not apply"):
+        spec_from_dict({"controller": BASE, "constraints": {"bounds": {"a.gain.k": [-1e5, 0.0]}}}, "bad.toml")
     system = mancal.load_system("prototype")
     moving = _spec(blocks=[{"kind": "gain", "k": -9000.0, "free": ["k"]},
                            {"kind": "lowpass", "f_hz": 2000.0}])

@@ -16,7 +16,11 @@ Each table is one block (:class:`mancal.loop.blocks.Block`)::
     parallel = "pd"                # blocks with one label are summed into one stage
     mimo = false                   # a statespace block from every sensor to every input
 
-Errors name the file and the key (``controller.blocks[2].zeta_z``).
+Errors name the file and the key (``controller.blocks[2].zeta_z``). A block structure takes
+the criterion, its blocks' bounds, ellipsoid output limits, the sampled loop's trajectory limits
+(currents, gaps: exact second derivatives of the map), sensitivity zones and limits on the
+nonlinear model; limits on the time-periodic (LTP) model, trajectory limits of a continuous loop
+and ``[constraints.bounds]`` are refused with a message naming them.
 
 Examples
 --------

@@ -193,6 +193,11 @@ def spec_from_dict(data: Mapping[str, Any], source: str = "controller spec") -> 
     cref = boolean(des.get("continuous_reference", True), "design.continuous_reference", src)
     cons = parse_constraints(table(data, "constraints", src, required=False), src, x0_given=x0 is not None,
                              sampled=loop.digital is not None)
+    if blocks and cons.bounds:
+        # the design variables of positive block parameters are their logarithms: a bound in
+        # the parameter's unit belongs to the block, which maps it
+        raise ParameterError(f"{src}: constraints.bounds do not apply to form = \"blocks\"; give a block's "
+                             "bounds in its table (bounds = {{ name = [lo, hi] }}, in the parameter's unit)")
     return ControllerSpec(source=src, system=system, form=form, tied=tied, tau=tau, initial=initial,
                           initial_state=istate, loop=loop, criterion=criterion, x0=x0, continuous_reference=cref,
                           current=cons.current, gap=cons.gap, zone=cons.zone, bounds=cons.bounds, blocks=blocks)
