@@ -12,6 +12,10 @@ positive definite Hessian is the second-order sufficient condition of a strict l
 minimum (no constraints are active here; the constrained design with its certificate is
 :mod:`mancal.loop.constrained`).
 
+The structure ``par`` is an affine :class:`mancal.loop.augment.ControllerParametrization` or a
+controller assembled from blocks (:class:`mancal.loop.blocks.BlockStructure`, nonaffine: the
+engine adds its map's curvature to the Hessian); both give the engine their ``gain_map()``.
+
 Examples
 --------
 >>> import mancal, numpy as np
@@ -168,7 +172,7 @@ def design_continuous(aug: AugmentedPlant, par: ControllerParametrization, theta
     def refuse(pt: LQPoint) -> None:
         raise UnstableError("closed loop Abar + Bbar K Cbar is not Hurwitz", pt.eigenvalues)
 
-    f, grad_hess = _engine_functions(continuous_engine(aug, par.affine_gain()), W, refuse)
+    f, grad_hess = _engine_functions(continuous_engine(aug, par.gain_map()), W, refuse)
     return _descent(f, grad_hess, theta0, par.names, rtol, max_iter)
 
 
@@ -198,6 +202,6 @@ def design_sampled(da: DiscreteAugmented, par: ControllerParametrization, theta0
     def refuse(pt: LQPoint) -> None:
         raise NumericalError(f"the sampled closed loop is not Schur-stable (spectral radius {pt.stability:.6g})")
 
-    f, grad_hess = _engine_functions(sampled_engine(da, par.affine_gain()), W, refuse)
+    f, grad_hess = _engine_functions(sampled_engine(da, par.gain_map()), W, refuse)
     return _descent(f, grad_hess, theta0, par.names, rtol, max_iter)
 
