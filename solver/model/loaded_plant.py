@@ -184,8 +184,10 @@ class LoadedPlant:
     # -- batches (sweeps) --------------------------------------------------------------------
     def state_space_batch(self, P: Any) -> tuple[np.ndarray, np.ndarray]:
         """``A`` (..., n, n), ``B`` (..., n, m) at the operating point of each packed vector of ``P`` (..., k)
-        (:func:`~mancal.model.operating_point.loaded_state_space`; NaN where no inputs balance the loads)."""
-        return loaded_state_space(self.package, P, u0=self.point.u)
+        (:func:`~mancal.model.operating_point.loaded_state_space`; NaN where no inputs balance the loads
+        within the bearings' capacity)."""
+        lin = loaded_state_space(self.package, P, u0=self.point.u)
+        return lin.A, lin.B
 
     def evaluate_batch(self, name: str, P: Any, *args: Any) -> np.ndarray:
         """``"A"``, ``"B"`` at the operating points (:meth:`state_space_batch`); any other generated

@@ -58,8 +58,9 @@ A TOML document with ``kind = "machine"``::
 
 A ``[rotor]`` with ``mass`` alone (no ``I_xx``, ``I_yy``, ``I_zz``, ``spin``) is a point mass: two
 degrees of freedom ``[x, y]`` (states ``[x, y, x', y']``), ``m q'' = f(q, i)`` with the force of
-its one ``[[bearings]]`` entry (whose ``position`` may be left out) and of its supports; at most
-one ``[[sensors]]`` plane, which reads ``(x, y)`` (``position`` optional, by default the
+its one ``[[bearings]]`` entry (whose ``position`` may be left out) and of its supports (whose
+``position`` may be left out too: a support acts at the mass wherever it is; by default the
+bearing's); at most one ``[[sensors]]`` plane, which reads ``(x, y)`` (``position`` optional, by default the
 bearing's). The shipped ``three_pole_mass`` and ``eight_pole_mass`` are such machines.
 
 With ``kind = "magnetizing"`` every coil's magnetizing current is
@@ -373,7 +374,7 @@ def parse_machine(data: Mapping[str, Any], source: str = "<machine>", base: Path
     at = None if rotor.I_xx is not None else bearings[0].position
     sensors = _unique(tuple(_sensor(e, f"sensors[{k}]", source, at)
                             for k, e in enumerate(array(data, "sensors", source))), "sensors", "sensor", source)
-    supports = _unique(tuple(_support(e, f"supports[{k}]", source)
+    supports = _unique(tuple(_support(e, f"supports[{k}]", source, at)
                              for k, e in enumerate(array(data, "supports", source))), "supports", "support", source)
     _check_planes(rotor, bearings, sensors, source)
     names = [b.name for b in bearings] + [s.name for s in supports] + [s.name for s in sensors]
@@ -611,13 +612,15 @@ def _sensor(entry: Any, where: str, source: str, default_position: float | None 
     return SensorPlane(name, in_range(position, f"{where}.position", source, "position"))
 
 
-def _support(entry: Any, where: str, source: str) -> Support:
+def _support(entry: Any, where: str, source: str, default_position: float | None = None) -> Support:
+    """A ``[[supports]]`` entry; ``position`` is required unless ``default_position`` is given (a point mass)."""
     if not isinstance(entry, Mapping):
         raise ParameterError(f"{source}: {where} must be a table")
     check_keys(entry, _SUPPORT_KEYS, f"{where}.", source)
     name = _identifier(entry.get("name", f"support{where[9:-1]}"), f"{where}.name", source)
-    pos = in_range(number(required(entry, "position", f"{where}.", source), f"{where}.position", source),
-                   f"{where}.position", source, "position")
+    raw = (required(entry, "position", f"{where}.", source) if default_position is None
+           else entry.get("position", default_position))
+    pos = in_range(number(raw, f"{where}.position", source), f"{where}.position", source, "position")
     k, c = (in_range(nonnegative(entry.get(key, 0.0), f"{where}.{key}", source), f"{where}.{key}", source,
                      f"supports.{key}") for key in ("stiffness", "damping"))
     return Support(name, pos, k, c)

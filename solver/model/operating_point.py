@@ -40,7 +40,7 @@ from mancal.model.package_plant import PackageParameters, PackagePlant
 
 __all__ = ["OperatingPoint", "BearingState", "Capacity", "LOAD_DIRECTIONS", "load_parameter_names", "is_loaded",
            "operating_point", "equilibrium_position", "bearing_states", "remaining_capacity", "loaded_operating_point",
-           "loaded_state_space"]
+           "capacity_exceeded", "LoadedStateSpace", "loaded_state_space"]
 
 #: The directions of :func:`remaining_capacity`: name and unit (x, y) vector.
 LOAD_DIRECTIONS: tuple[tuple[str, tuple[float, float]], ...] = (
@@ -560,8 +560,7 @@ def loaded_operating_point(plant: Any) -> OperatingPoint:
         op = operating_point(plant)
     except NumericalError:
         op = None
-    states = bearing_states(plant, op) if op is not None else []
-    if op is not None and min(s.margin for s in states) >= 0:
+    if op is not None and capacity_exceeded(bearing_states(plant, op)) is None:
         return op
     # Beyond a limit: scale the loads down to where the first limit is reached, to name the
     # bearing that reaches it and the direction of its load there.
@@ -606,13 +605,77 @@ def loaded_operating_point(plant: Any) -> OperatingPoint:
         f"{_direction(-worst.force)}, or give it more capacity)")
 
 
-def loaded_state_space(package: Any, P: Any, u0: Any = None) -> tuple[np.ndarray, np.ndarray]:
-    """``A`` (..., n, n), ``B`` (..., n, m) linearised at the operating point of each packed vector of ``P``.
+def capacity_exceeded(states: list[BearingState]) -> BearingState | None:
+    """The bearing beyond its capacity (a pole past ``B_sat`` or a coil current below zero), or ``None``.
+
+    The one rule of :func:`loaded_operating_point` (which refuses such loads) and of
+    :func:`loaded_state_space` (which marks such a scenario as a failure): the bearing of
+    smallest :attr:`BearingState.margin` where that margin is negative.
+
+    Parameters
+    ----------
+    states : list of BearingState
+        The bearings at an operating point (:func:`bearing_states`).
+
+    Returns
+    -------
+    BearingState or None
+
+    Examples
+    --------
+    >>> capacity_exceeded([]) is None
+    True
+    """
+    if not states:
+        return None
+    worst = min(states, key=lambda st: st.margin)
+    return worst if worst.margin < 0 else None
+
+
+@dataclass(frozen=True, eq=False)
+class LoadedStateSpace:
+    """A stack of parameter vectors linearised at their operating points (:func:`loaded_state_space`).
+
+    Attributes
+    ----------
+    A : ndarray, shape (..., n, n)
+    B : ndarray, shape (..., n, m)
+        The Jacobians at each operating point (period mean); NaN where it failed.
+    u : ndarray, shape (..., m)
+        The operating inputs ``u_op`` (A); NaN where they failed.
+    failure : ndarray of str, shape (...)
+        ``""`` where the loads are balanced within the bearings' capacity, else why not (no inputs
+        balance them, or the bearing and the limit its capacity reaches).
+    """
+
+    A: np.ndarray = field(repr=False)
+    B: np.ndarray = field(repr=False)
+    u: np.ndarray = field(repr=False)
+    failure: np.ndarray = field(repr=False)
+
+
+def _scenario_failure(plant: Any, op: OperatingPoint, p: np.ndarray) -> str:
+    """Why the operating point ``op`` at the parameters ``p`` is no solution, or ``""``."""
+    if not op.converged:
+        return (f"no control inputs balance the loads (Newton stopped after {op.iterations} steps with "
+                f"{op.residual:.3g} m/s^2 left)")
+    if plant.package.time_periodic:
+        return ""  # magnetizing coils: the limits are not checked (as loaded_operating_point)
+    worst = capacity_exceeded(bearing_states(plant, op, p=p))
+    if worst is None:
+        return ""
+    return (f"the loads exceed the capacity of bearing {worst.name!r} in {_direction(-worst.force)}: "
+            f"{worst.limit()}")
+
+
+def loaded_state_space(package: Any, P: Any, u0: Any = None) -> LoadedStateSpace:
+    """``A``, ``B`` and ``u_op`` at the operating point of each packed vector of ``P``.
 
     One Newton solve (:func:`operating_point`) per vector, each started from the previous
     solution (``u0`` first); the Jacobians ``rhs_jacobian`` there, averaged over the period of
-    a time-periodic package. Where no inputs balance the loads the matrices are NaN (a sweep
-    flags the scenario as meaningless).
+    a time-periodic package. Where no inputs balance the loads, or the balance takes a bearing
+    beyond its capacity (:func:`capacity_exceeded`, the rule that :func:`loaded_operating_point`
+    refuses by), the matrices and inputs are NaN and ``failure`` says why (a sweep records it).
 
     Parameters
     ----------
@@ -623,8 +686,8 @@ def loaded_state_space(package: Any, P: Any, u0: Any = None) -> tuple[np.ndarray
 
     Returns
     -------
-    A : ndarray, shape (..., n, n)
-    B : ndarray, shape (..., n, m)
+    LoadedStateSpace
+        ``A`` (..., n, n), ``B`` (..., n, m), ``u`` (..., m) and ``failure`` (...).
 
     Raises
     ------
@@ -638,9 +701,11 @@ def loaded_state_space(package: Any, P: Any, u0: Any = None) -> tuple[np.ndarray
     >>> import tempfile, mancal, numpy as np
     >>> from mancal.model.package import load_model_package, write_test_package
     >>> pkg = load_model_package(write_test_package(tempfile.mkdtemp()))
-    >>> A, B = loaded_state_space(pkg, pkg.pack()[None])
-    >>> A.shape, bool(np.allclose(A[0], pkg.numpy_model.A(pkg.pack()), rtol=1e-9, atol=1e-6))
+    >>> lin = loaded_state_space(pkg, pkg.pack()[None])
+    >>> lin.A.shape, bool(np.allclose(lin.A[0], pkg.numpy_model.A(pkg.pack()), rtol=1e-9, atol=1e-6))
     ((1, 8, 8), True)
+    >>> float(np.abs(lin.u).max()), lin.failure.tolist()
+    (0.0, [''])
     """
     P = np.asarray(P, dtype=float)
     k = len(package.parameter_names)
@@ -651,15 +716,19 @@ def loaded_state_space(package: Any, P: Any, u0: Any = None) -> tuple[np.ndarray
     flat = P.reshape(-1, k)
     A = np.full((flat.shape[0], n, n), np.nan)
     B = np.full((flat.shape[0], n, m), np.nan)
+    U = np.full((flat.shape[0], m), np.nan)
+    why = np.full(flat.shape[0], "non-finite parameters", dtype=object)
     start = None if u0 is None else np.asarray(u0, dtype=float)
     for j, p in enumerate(flat):
         if not np.all(np.isfinite(p)):
             continue
         plant = PackagePlant(PackageParameters(package=package, values=p, name=package.name))
         op = operating_point(plant, u0=start, strict=False)
-        if not op.converged:
+        why[j] = _scenario_failure(plant, op, p)
+        if why[j]:
             continue
-        start = op.u
-        t = _times(plant)
-        _, A[j], B[j] = _averaged(plant, op.x, op.u, p, t)
-    return A.reshape(P.shape[:-1] + (n, n)), B.reshape(P.shape[:-1] + (n, m))
+        start = U[j] = op.u
+        _, A[j], B[j] = _averaged(plant, op.x, op.u, p, _times(plant))
+    lead = P.shape[:-1]
+    return LoadedStateSpace(A=A.reshape(lead + (n, n)), B=B.reshape(lead + (n, m)), u=U.reshape(lead + (m,)),
+                            failure=why.astype(str).reshape(lead))

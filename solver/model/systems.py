@@ -1,7 +1,7 @@
 """Systems ready for design: the linear model with its weights, from any parameter source."""
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import InitVar, dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -42,6 +42,10 @@ class System:
         :class:`~mancal.model.evaluate.ThesisPlant`, :class:`~mancal.model.package.PackagePlant`
         or :class:`~mancal.model.plant.MatrixPlant`; every layer reads ``B_t``, ``rhs``, the
         gap and the CasADi functions from it. Not compared: two systems are equal as before.
+    built_plant : Plant, optional
+        The plant of ``parameters`` when the caller has built it already (the loaded operating
+        point of a package is then solved once, not again here); by default built from
+        ``parameters``.
 
     Examples
     --------
@@ -59,9 +63,11 @@ class System:
     parameters: "MotorBearingParameters | MatrixSystemParameters | PackageParameters" = field(repr=False)
     #: The model behind ``A``, ``B`` (:class:`mancal.model.plant.Plant`), built once from ``parameters``.
     plant: Plant = field(init=False, repr=False, compare=False)
+    built_plant: InitVar["Plant | None"] = None
 
-    def __post_init__(self):
-        object.__setattr__(self, "plant", plant_of(self.parameters, self.A, self.B))
+    def __post_init__(self, built_plant: "Plant | None"):
+        plant = plant_of(self.parameters, self.A, self.B) if built_plant is None else built_plant
+        object.__setattr__(self, "plant", plant)
 
     @property
     def n(self) -> int:
@@ -206,9 +212,11 @@ def system_from_parameters(params: "MotorBearingParameters | MatrixSystemParamet
     >>> system_from_parameters(mancal.load_parameters("prototype")).A.shape
     (8, 8)
     """
+    plant = None
     if isinstance(params, MotorBearingParameters):
         A, B = state_space(params)
     elif isinstance(params, PackageParameters):
+        # The plant that gives A and B is the system's: its operating point is solved once.
         plant = plant_of(params, np.zeros((0, 0)), np.zeros((0, 0)))
         A, B = np.array(plant.A), np.array(plant.B)
         n, m = params.package.n, params.package.m
@@ -217,7 +225,7 @@ def system_from_parameters(params: "MotorBearingParameters | MatrixSystemParamet
                                 f"{B.shape}; its manifest has {n} states and {m} inputs")
     else:
         A, B = params.A, params.B
-    return System(name=params.name, A=A, B=B, Q=params.Q, R=params.R, parameters=params)
+    return System(name=params.name, A=A, B=B, Q=params.Q, R=params.R, parameters=params, built_plant=plant)
 
 
 def load_system(system: "str | Path | System | MotorBearingParameters | MatrixSystemParameters | PackageParameters"

@@ -17,9 +17,13 @@ For each scenario ``k`` with ``A_k`` (n, n), ``B_k`` (n, m) and the fixed gain `
     :func:`mancal.linalg.lyapunov.solve_lyapunov` (Bartels-Stewart with refinement).
 ``current_limit``
     The invariant-ellipsoid bound (SPEC 9.3) on the largest control current from ``x0``:
-    ``max_i sqrt(rho f_i' P^-1 f_i)`` with ``rho = x0' P x0`` and ``f_i`` the rows of ``F``,
-    divided by the bias ``I_0`` (a value above 1 means a coil current could reverse on the
-    linear loop); ``current_bound`` is the bound in amperes. ``P`` is the cost matrix above.
+    ``max_i (|u_op,i| + sqrt(rho f_i' P^-1 f_i))`` with ``rho = x0' P x0`` and ``f_i`` the rows
+    of ``F`` -- the largest ``|u_op,i + du_i|`` over the ellipsoid ``x' P x <= rho``, where
+    ``du = F x`` and ``u_op`` is the scenario's operating input (zero but on a loaded package,
+    whose current limit applies to ``u_op + du``, as in
+    :func:`mancal.simulation.closed_loop.current_margin`) -- divided by the bias ``I_0`` (a value
+    above 1 means a coil current could reverse on the linear loop); ``current_bound`` is the
+    bound in amperes. ``P`` is the cost matrix above.
 ``floquet_multiplier``
     Largest modulus of the Floquet multipliers of the ripple loop
     ``x' = (A + B (1 - cos(2 w t + 2 beta)) F) x`` (:mod:`mancal.analysis.floquet`, batched
@@ -324,14 +328,14 @@ def floquet_multipliers(A: np.ndarray, B: np.ndarray, F: np.ndarray, omega: np.n
 
 def _lyapunov_figures(Acl: np.ndarray, F: np.ndarray, K: np.ndarray, lam: np.ndarray, V: np.ndarray,
                       valid: np.ndarray, stable: np.ndarray, *, x0: np.ndarray, I0: Any, figures: tuple[str, ...],
-                      criterion: str) -> dict[str, np.ndarray]:
+                      criterion: str, u_op: np.ndarray | None = None) -> dict[str, np.ndarray]:
     """The figures of the closed-loop Lyapunov solutions ``P``: ``cost`` and ``current_limit``.
 
     ``Acl`` (N, n, n) are the closed loops with eigenpairs ``lam`` (N, n), ``V`` (N, n, n),
     ``K = Q + F' R F`` (n, n) the cost weight of ``u = F x`` (``F`` (m, n)) and ``valid``,
-    ``stable`` (N,) the masks of :func:`closed_loop_figures`. Returns ``cost`` and/or
-    ``current_bound`` (A) and ``current_limit`` (per unit of ``I0``), each (N,): ``inf`` where
-    unstable, ``nan`` where invalid.
+    ``stable`` (N,) the masks of :func:`closed_loop_figures`, ``u_op`` (N, m) the operating inputs
+    (``None``: zero). Returns ``cost`` and/or ``current_bound`` (A, on ``|u_op + du|``) and
+    ``current_limit`` (per unit of ``I0``), each (N,): ``inf`` where unstable, ``nan`` where invalid.
     """
     N, n = Acl.shape[0], Acl.shape[-1]
     out: dict[str, np.ndarray] = {}
@@ -351,7 +355,11 @@ def _lyapunov_figures(Acl: np.ndarray, F: np.ndarray, K: np.ndarray, lam: np.nda
             with np.errstate(all="ignore"):
                 Y = np.linalg.solve(P[idx], np.broadcast_to(F.T, (idx.size, n, F.shape[0])))
                 q = np.einsum("ij,bji->bi", F, Y)  # f_i' P^-1 f_i, (N, m)
-                bound[idx] = np.sqrt(np.maximum(rho[idx], 0.0) * np.maximum(q.max(axis=1), 0.0))
+                # du_i = f_i x spans [-r_i, r_i] on the (symmetric) ellipsoid, so |u_op,i + du_i|
+                # reaches |u_op,i| + r_i.
+                r = np.sqrt(np.maximum(rho[idx, None], 0.0) * np.maximum(q, 0.0))
+                offset = 0.0 if u_op is None else np.abs(np.asarray(u_op, dtype=float)[idx])
+                bound[idx] = (offset + r).max(axis=1)
         bound = np.where(stable, bound, inf_or_nan)
         out["current_bound"] = bound
         out["current_limit"] = bound / np.asarray(I0, dtype=float) if I0 is not None else bound
@@ -363,7 +371,7 @@ def closed_loop_figures(A: np.ndarray, B: np.ndarray, F: np.ndarray, Q: np.ndarr
                                                                                       "current_limit"),
                         criterion: str = "x0", grid: np.ndarray | None = None,
                         ripple: tuple[np.ndarray, np.ndarray] | None = None, scale: np.ndarray | None = None,
-                        floquet_tol: float = 1e-6) -> dict[str, np.ndarray]:
+                        floquet_tol: float = 1e-6, u_op: np.ndarray | None = None) -> dict[str, np.ndarray]:
     """Evaluate the figures of ``u = F x`` on a stack of plants.
 
     Parameters
@@ -394,6 +402,9 @@ def closed_loop_figures(A: np.ndarray, B: np.ndarray, F: np.ndarray, Q: np.ndarr
         Norm scale of the monodromy (only its error control uses it).
     floquet_tol : float
         Tolerance of the monodromy integration (:func:`floquet_multipliers`).
+    u_op : ndarray, shape (N, m), optional
+        Each scenario's operating input (A), from which ``u = F x`` is a deviation: the current
+        bound is on ``|u_op + F x|`` (default zero: a plant linearised at the centre).
 
     Returns
     -------
@@ -425,7 +436,7 @@ def closed_loop_figures(A: np.ndarray, B: np.ndarray, F: np.ndarray, Q: np.ndarr
     out: dict[str, np.ndarray] = {"valid": valid, "spectral_abscissa": alpha, "stable": stable}
     if "cost" in figures or "current_limit" in figures:
         out.update(_lyapunov_figures(Acl, F, Q + F.T @ R @ F, lam, V, valid, stable, x0=x0, I0=I0,
-                                     figures=figures, criterion=criterion))
+                                     figures=figures, criterion=criterion, u_op=u_op))
     if "floquet" in figures:
         if ripple is None:
             raise ArgumentError("the floquet figure needs the ripple data (omega, 2 beta) of each scenario")
@@ -449,7 +460,7 @@ def closed_loop_figures(A: np.ndarray, B: np.ndarray, F: np.ndarray, Q: np.ndarr
 
 
 def scenario_figures(prep: Any, A: np.ndarray, B: np.ndarray, I0: Any,
-                     ripple: Any) -> dict[str, np.ndarray]:
+                     ripple: Any, u_op: np.ndarray | None = None) -> dict[str, np.ndarray]:
     """The figures of a stack of plants: the controller's loop, or the state feedback's figures.
 
     Parameters
@@ -464,6 +475,9 @@ def scenario_figures(prep: Any, A: np.ndarray, B: np.ndarray, I0: Any,
         Bias current (A) of each plant.
     ripple : (omega (N,), phase (N,)) or None
         The ripple data of the Floquet figure (:meth:`BatchedModel.ripple`).
+    u_op : ndarray, shape (N, m), optional
+        The operating inputs (A) of each scenario (:meth:`BatchedModel.linearised`); the
+        current bound is on ``u_op + du``.
 
     Returns
     -------
@@ -476,7 +490,8 @@ def scenario_figures(prep: Any, A: np.ndarray, B: np.ndarray, I0: Any,
     >>> from mancal.sweep.spec import load_spec
     >>> prep = prepare_sweep(load_spec("prototype-envelope").with_options(gain={"design": "lqr"}))
     >>> P = prep.model.nominal[None]
-    >>> f = scenario_figures(prep, *prep.model.matrices(P), prep.I0, None)
+    >>> lin = prep.model.linearised(P)
+    >>> f = scenario_figures(prep, lin.A, lin.B, prep.I0, None, lin.u)
     >>> bool(f["stable"][0]), sorted(f)[:3]
     (True, ['cost', 'current_bound', 'current_limit'])
     """
@@ -485,4 +500,4 @@ def scenario_figures(prep: Any, A: np.ndarray, B: np.ndarray, I0: Any,
     spec = prep.spec
     return closed_loop_figures(A, B, prep.F, prep.Q, prep.R, x0=prep.x0, I0=I0, figures=spec.figures,
                                criterion=spec.criterion, grid=prep.grid, ripple=ripple, scale=prep.scale,
-                               floquet_tol=spec.floquet_tol)
+                               floquet_tol=spec.floquet_tol, u_op=u_op)

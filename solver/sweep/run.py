@@ -233,7 +233,10 @@ def evaluate_range(prep: PreparedSweep, start: int, stop: int):
     -------
     pandas.DataFrame
         One row per scenario: ``scenario``, the varied parameters (SI), ``valid`` and the
-        figures.
+        figures; for a model package with static loads also ``operating_current`` (A, the
+        largest ``|u_op|`` of the scenario's operating point) and ``load_failure`` (``""``, or
+        why the scenario's loads are not balanced within the bearings' capacity: then it is
+        not ``valid``).
 
     Examples
     --------
@@ -249,14 +252,20 @@ def evaluate_range(prep: PreparedSweep, start: int, stop: int):
     values = scenario_values(spec, model, start, stop)
     P = packed_parameters(model, values, size)
     ok = valid_mask(model, values, size)
-    A, B = model.matrices(P)
+    lin = model.linearised(P)
+    A = lin.A
     A[~ok] = np.nan
     ripple = model.ripple(P) if "floquet" in spec.figures else None
     I0 = values.get("I_0", prep.I0) if prep.I0 is not None else None
-    figs = scenario_figures(prep, A, B, I0, ripple)
+    figs = scenario_figures(prep, A, lin.B, I0, ripple, lin.u)
     cols: dict[str, Any] = {"scenario": np.arange(start, stop, dtype=np.int64)}
     cols.update(values)
     cols.update(figs)
+    if model.loaded:
+        # Each scenario's own operating point: the largest operating input, and why a scenario
+        # has none (its loads beyond a bearing's capacity), which leaves it invalid.
+        cols["operating_current"] = np.abs(lin.u).max(axis=-1)
+        cols["load_failure"] = lin.failure
     return pd.DataFrame(cols)
 
 

@@ -45,7 +45,7 @@ import numpy as np
 
 from mancal.errors import ArgumentError, ParameterError
 from mancal.model.evaluate import PARAMETERS, pack
-from mancal.model.operating_point import is_loaded, load_parameter_names, loaded_state_space
+from mancal.model.operating_point import LoadedStateSpace, is_loaded, load_parameter_names, loaded_state_space
 from mancal.model.params import MotorBearingParameters
 from mancal.model.plausibility import RANGES
 from mancal.model.shipped import numpy_model
@@ -106,8 +106,13 @@ class BatchedModel:
             return numpy_model
         return self.package.numpy_model
 
+    @property
+    def loaded(self) -> bool:
+        """Whether each scenario has its own operating point: a model package with static loads."""
+        return self.package is not None and is_loaded(self.package)
+
     def matrices(self, P: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """``A`` (N, n, n) and ``B`` (N, n, m) at the packed vectors ``P`` (N, k).
+        """``A`` (N, n, n) and ``B`` (N, n, m) at the packed vectors ``P`` (N, k) (:meth:`linearised`).
 
         Examples
         --------
@@ -117,12 +122,32 @@ class BatchedModel:
         >>> A.shape, B.shape, bool(np.allclose(A[1], mancal.load_system("prototype").A))
         ((3, 8, 8), (3, 8, 4), True)
         """
-        if self.package is not None and is_loaded(self.package):
-            # A package with static loads is linearised at each scenario's operating point.
+        lin = self.linearised(P)
+        return lin.A, lin.B
+
+    def linearised(self, P: np.ndarray) -> LoadedStateSpace:
+        """``A``, ``B``, the operating inputs ``u_op`` (N, m) and each scenario's failure at ``P`` (N, k).
+
+        A package with static loads is linearised at each scenario's own operating point
+        (:func:`~mancal.model.operating_point.loaded_state_space`: NaN matrices and a ``failure``
+        where the loads are not balanced within the bearings' capacity); any other model at the
+        centre, ``u_op = 0``, no failure.
+
+        Examples
+        --------
+        >>> import mancal, numpy as np
+        >>> lin = model_of(mancal.load_system("prototype")).linearised(np.tile(model_of(
+        ...     mancal.load_system("prototype")).nominal, (2, 1)))
+        >>> lin.u.shape, float(np.abs(lin.u).max()), lin.failure.tolist()
+        ((2, 4), 0.0, ['', ''])
+        """
+        if self.loaded:
             return loaded_state_space(self.package, P)
         mod = self.module()
         with np.errstate(all="ignore"):  # a meaningless scenario gives non-finite entries, flagged later
-            return np.asarray(mod.A(P), dtype=float), np.asarray(mod.B(P), dtype=float)
+            A, B = np.asarray(mod.A(P), dtype=float), np.asarray(mod.B(P), dtype=float)
+        return LoadedStateSpace(A=A, B=B, u=np.zeros(B.shape[:-2] + B.shape[-1:]),
+                                failure=np.full(B.shape[:-2], "", dtype=str))
 
     def ripple(self, P: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Electrical frequency ``w`` (N,) and ripple phase ``2 beta`` (N,) for the Floquet figure."""

@@ -96,6 +96,7 @@ def summarize(table, prep: Any) -> dict[str, Any]:
         ``n_valid``, ``n_invalid``, ``n_stable``, ``n_unstable``, ``stable_fraction``,
         (``n_floquet_stable``, ``floquet_stable_fraction``), ``yield``, ``n_yield``,
         ``yield_criteria`` (figure, meaning, ``n_pass`` each), (``n_current_within_bias``),
+        (``n_load_failures`` and ``first_load_failure`` for a loaded package),
         ``worst`` (by figure: scenario, its parameters and
         figures), ``quantiles`` (by figure: finite values of the valid scenarios), ``n_infinite``,
         ``parameters`` (by name: nominal, min, max), ``nominal`` (the figures at the nominal
@@ -138,6 +139,14 @@ def summarize(table, prep: Any) -> dict[str, Any]:
     out["yield"] = float(meets.sum() / nv) if nv else None
     out["n_yield"] = int(meets.sum())
     out["yield_criteria"] = criteria
+    if "load_failure" in table.columns:
+        # A loaded package's scenarios whose loads no inputs balance within the bearings' capacity.
+        why = table["load_failure"].astype(str).to_numpy()
+        failed = np.flatnonzero(why != "")
+        out["n_load_failures"] = int(failed.size)
+        if failed.size:
+            first = int(failed[0])
+            out["first_load_failure"] = {"scenario": int(table["scenario"].iloc[first]), "reason": str(why[first])}
     if "current_limit" in table.columns and prep.I0 is not None:
         cl = table["current_limit"].to_numpy(dtype=float)
         out["n_current_within_bias"] = int((valid & (cl <= 1.0)).sum())
@@ -174,9 +183,9 @@ def summarize(table, prep: Any) -> dict[str, Any]:
 def _nominal_figures(prep: Any) -> dict[str, Any]:
     model = prep.model
     P = model.nominal[None]
-    A, B = model.matrices(P)
+    lin = model.linearised(P)
     ripple = model.ripple(P) if "floquet" in prep.spec.figures else None
-    f = scenario_figures(prep, A, B, prep.I0, ripple)
+    f = scenario_figures(prep, lin.A, lin.B, prep.I0, ripple, lin.u)
     return {k: (bool(v[0]) if v.dtype == bool else float(v[0])) for k, v in f.items()}
 
 
@@ -220,6 +229,10 @@ def format_summary(summary: dict[str, Any]) -> str:
         if c["figure"] == "floquet_stable" and "floquet_multiplier" in s["quantiles"]:
             extra = f", largest multiplier {s['quantiles']['floquet_multiplier']['1']:.5g}"
         lines.append(f"  {c['meaning']}: {c['n_pass']} of {nv} ({_fmt(frac)}{extra})")
+    if s.get("n_load_failures"):
+        first = s["first_load_failure"]
+        lines.append(f"  loads beyond the bearings' capacity (invalid): {s['n_load_failures']} scenario(s), the first "
+                     f"{first['scenario']}: {first['reason']}")
     if "n_current_within_bias" in s:
         top = s["quantiles"].get("current_limit", {}).get("1")
         lines.append(f"  current bound within I_0 (invariant ellipsoid from x0, a bound, not in the yield): "
