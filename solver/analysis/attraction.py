@@ -33,7 +33,11 @@ halvings (default 12: the bracket is ``2^-12`` of the initial one, ~0.1 micromet
 
 As a reference the same limits are evaluated on the time-periodic *linear* model, where the
 radius scales exactly: ``r_lin = min(h / max_t r_j(t), I_0 / max_t |u_k(t)|)`` for the unit
-displacement — the difference is what the force nonlinearity costs.
+displacement — the difference is what the force nonlinearity costs. About a loaded operating
+point (a model package with static loads, :mod:`mancal.model.loaded_plant`) the states and
+commands are deviations from ``(x_op, u_op)``: contact is tested at ``x_op + x`` and the current
+at ``u_op + u``, so the reference's current term is
+``min_k min((I_0 - u_op,k) / max_t u_k(t), (I_0 + u_op,k) / max_t (-u_k(t)))``.
 """
 from __future__ import annotations
 
@@ -190,7 +194,8 @@ def integrate_batch(rhs, X0: np.ndarray, t_end: float, dt: float, limits: Limits
     scale : ndarray, shape (n,)
         Diagonal of the norm scaling ``S``.
     record_peaks : bool
-        Also return the largest radial bearing displacement and ``|u_k|`` over time.
+        Also return the largest radial bearing displacement and the largest ``u_k`` and
+        ``-u_k`` over time.
     settle : array_like, shape (D,), optional
         A row whose scaled norm ``||S x||`` falls to ``settle`` stops being integrated (it has
         recovered); its code stays 0 and it is flagged in ``settled``.
@@ -201,9 +206,11 @@ def integrate_batch(rhs, X0: np.ndarray, t_end: float, dt: float, limits: Limits
         Final states (state at the violation, or at settling, for rows that stopped early).
     code : ndarray of int, shape (D,)
         0 no violation, 1 contact, 2 current.
-    peaks : (ndarray (D, nb), ndarray (D, m)) or None
-        With ``record_peaks``: the largest radial displacement at each bearing (m) and the
-        largest ``|u_k|`` (A) over the run.
+    peaks : (ndarray (D, nb), ndarray (D, m), ndarray (D, m)) or None
+        With ``record_peaks``: the largest radial displacement at each bearing (m), and the
+        largest ``u_k`` and ``-u_k`` (A, at least 0) over the run: the command's two senses,
+        which a loaded operating input ``u_op`` leaves different room (``I_0 - u_op`` and
+        ``I_0 + u_op``).
     settled : ndarray of bool, shape (D,)
         Rows stopped because they recovered to ``settle``.
 
@@ -231,7 +238,7 @@ def integrate_batch(rhs, X0: np.ndarray, t_end: float, dt: float, limits: Limits
     steps = max(int(math.ceil(t_end / dt)), 1)
     h = t_end / steps
     pk_c = np.zeros((D, contact_margin(limits, X[:1]).shape[-1])) if record_peaks else None
-    pk_u = np.zeros((D, F.shape[0])) if record_peaks else None
+    pk_u = np.zeros((2, D, F.shape[0])) if record_peaks else None
 
     def check(rows, Xr):
         bad_c = np.any(contact_margin(limits, Xr) <= 0, axis=-1) | ~np.all(np.isfinite(Xr), axis=-1)
@@ -246,7 +253,9 @@ def integrate_batch(rhs, X0: np.ndarray, t_end: float, dt: float, limits: Limits
         if record_peaks:
             good = np.all(np.isfinite(Xr), axis=-1)
             pk_c[rows[good]] = np.maximum(pk_c[rows[good]], limits.gap - contact_margin(limits, Xr[good]))
-            pk_u[rows[good]] = np.maximum(pk_u[rows[good]], np.abs(Xr[good] @ F.T))
+            u = Xr[good] @ F.T
+            pk_u[0, rows[good]] = np.maximum(pk_u[0, rows[good]], u)
+            pk_u[1, rows[good]] = np.maximum(pk_u[1, rows[good]], -u)
 
     check(np.arange(D), X)
     with np.errstate(all="ignore"):
@@ -259,7 +268,7 @@ def integrate_batch(rhs, X0: np.ndarray, t_end: float, dt: float, limits: Limits
             Y, _ = rk4_step(rhs, t, Y, h)
             X[rows] = Y
             check(rows, Y)
-    return X, code, ((pk_c, pk_u) if record_peaks else None), settled
+    return X, code, ((pk_c, pk_u[0], pk_u[1]) if record_peaks else None), settled
 
 
 def attraction_horizon(system, F, t_end: float | None, dt: float | None, recovery: float) -> tuple[float, float]:
@@ -503,13 +512,17 @@ def _bisect(trial: _Trial, iterations: int,
 def _linear_radius(trial: _Trial, lin_rhs) -> np.ndarray:
     """The radius on the time-periodic linear model, where it scales exactly (0 where it does not recover)."""
     limits = trial.limits
-    X, code, (pk_c, pk_u), _ = integrate_batch(lin_rhs, trial.X * 1e-6, trial.t_end, trial.dt,
+    X, code, (pk_c, up, down), _ = integrate_batch(lin_rhs, trial.X * 1e-6, trial.t_end, trial.dt,
                                             Limits(1.0, 1.0, limits.sensor_to_bearing, limits.contact),
                                             trial.F, trial.scale, record_peaks=True)
+    u_op = np.zeros(up.shape[-1]) if limits.input_offset is None else limits.input_offset
     with np.errstate(divide="ignore"):
-        # The operating input uses part of the current room (an estimate where it is not zero).
-        room = limits.bias_current - (0.0 if limits.input_offset is None else np.max(np.abs(limits.input_offset)))
-        lin = np.minimum(limits.gap / (np.max(pk_c, axis=-1) / 1e-6), room / (np.max(pk_u, axis=-1) / 1e-6))
+        # The command scales with the radius; the operating input leaves I_0 - u_op for its
+        # positive sense and I_0 + u_op for its negative one (|u_op + r du| <= I_0).
+        r_up = (limits.bias_current - u_op) / (up / 1e-6)
+        r_down = (limits.bias_current + u_op) / (down / 1e-6)
+        r_u = np.min(np.minimum(r_up, r_down), axis=-1)
+        lin = np.minimum(limits.gap / (np.max(pk_c, axis=-1) / 1e-6), r_u)
     final = np.sqrt(np.sum((X * trial.scale) ** 2, axis=-1)) / 1e-6
     return np.where(final <= trial.recovery, lin, 0.0)
 

@@ -98,6 +98,7 @@ from mancal.errors import ArgumentError, NumericalError, ResourceError
 from mancal.laws.cost import check_x0
 from mancal.laws.dispatch import design
 from mancal.laws.lqr import lqr_gain
+from mancal.model.plant import operating_offsets
 from mancal.model.systems import load_system
 from mancal.simulation.realistic import simulate_realistic
 from mancal.simulation.simulate import require_physical, natural_frequency, simulate
@@ -165,7 +166,9 @@ class Bound:
     horizon_s : float
         ``T`` (s).
     max_abs_input : ndarray, shape (m,)
-        Largest ``|u_i|`` of the optimal trajectory (A).
+        Largest ``|u_i|`` of the optimal trajectory (A); on a loaded system (inputs ``u``
+        deviations from the operating input ``u_op``, as in ``trajectory``) of the total
+        ``|u_op,i + u_i|``, the current that ``I_max`` limits.
     trajectory : BoundTrajectory
     model : str
         ``"lti"``, ``"ltp"`` or ``"nonlinear"``.
@@ -319,7 +322,9 @@ def optimal_bound(system, x0, model: str = "lti", horizon: float | None = None, 
         ``T`` (s); default 10 time constants of the LQR closed loop (21.6 ms on the prototype).
     I_max : float, optional
         Input limit ``|u_i| <= I_max`` (A); default the bias ``I_0`` of a motor-bearing, none
-        (``inf``) for a matrix system. ``math.inf`` removes it.
+        (``inf``) for a matrix system. ``math.inf`` removes it. On a system linearised at a
+        loaded operating point the inputs are deviations from its operating input ``u_op``
+        and the limit is ``|u_op,i + u_i| <= I_max``.
     gap_fraction : float or None
         Radial displacement limit as a fraction of ``h`` (default 0.8); ``None`` removes it
         (always none for a matrix system).
@@ -405,9 +410,15 @@ def _bound_problem(system, model: str, x0: np.ndarray, horizon: float | None, I_
     # Scales: displacements by h (or |x0|), velocities by h w_n, inputs by I_max (or 1).
     d = rows[2] if rows is not None else float(np.max(np.abs(x0)))
     p = system.n // 2 if system.n % 2 == 0 else system.n
+    x_op, u_op = operating_offsets(system.plant)
+    if np.any(x_op):
+        # The gap rows measure the deviation from the centre; a loaded plant is balanced there.
+        raise ArgumentError(f"system {system.name!r} is linearised off the centre (operating state "
+                            f"{x_op.tolist()}): the bound's gap limit is about the centre")
     return BoundProblem(plant=plant, system=system, model=model, x0=x0, T=T, I_max=I_max, gap=gap, tail=tail,
                         xs=np.concatenate([np.full(p, d), np.full(system.n - p, d * natural_frequency(plant.A))]),
-                        us=I_max if math.isfinite(I_max) else 1.0, max_iter=max_iter)
+                        us=I_max if math.isfinite(I_max) else 1.0, max_iter=max_iter,
+                        u_op=u_op if np.any(u_op) else None)
 
 
 def _check_options(system, model: str, intervals, refinements, gap_points: str) -> None:
@@ -495,14 +506,15 @@ def _bound_result(problem: BoundProblem, runs: list[dict[str, Any]], best_lb: fl
     if pb.model != "lti":
         info = dict(info, riccati_periods=pb.tail.info["periods"], riccati_change=pb.tail.info["change"])
     tol_u = 1e-6 * (pb.I_max if math.isfinite(pb.I_max) else 1.0)
-    active = {"current": int(np.sum(np.abs(U) >= pb.I_max - tol_u)) if math.isfinite(pb.I_max) else 0, "gap": 0}
+    total = U if pb.u_op is None else U + pb.u_op   # the limit is on the total current u_op + u
+    active = {"current": int(np.sum(np.abs(total) >= pb.I_max - tol_u)) if math.isfinite(pb.I_max) else 0, "gap": 0}
     ratio = None
     if pb.gap is not None:
         rad = radial(pb.gap, X[1:]) / gap_limit
         ratio = float(np.max(rad))
         active["gap"] = int(np.sum(rad >= 1 - 1e-6))
     return Bound(
-        cost=float(cost), horizon_s=pb.T, max_abs_input=np.max(np.abs(U), axis=0), model=pb.model,
+        cost=float(cost), horizon_s=pb.T, max_abs_input=np.max(np.abs(total), axis=0), model=pb.model,
         trajectory=BoundTrajectory(t=np.linspace(0.0, pb.T, N + 1), x=X, u=U), certified=certified, claim=claim,
         discrete_cost=float(last["discrete_cost"]), lower_bound=None if pb.model == "nonlinear" else float(best_lb),
         unconstrained_cost=float(pb.x0 @ pb.tail.P_0 @ pb.x0), I_max=pb.I_max, gap_limit=gap_limit,
@@ -542,7 +554,7 @@ def compare_designs(system, bound: Bound, laws: tuple[str, ...] = ("lqr", "lqrd"
     Returns
     -------
     list of dict
-        ``law``, ``cost``, ``ratio``, ``max_abs_input`` (A, per input), ``admissible``,
+        ``law``, ``cost``, ``ratio``, ``max_abs_input`` (A, per input; of the total ``u_op + u`` on a loaded system), ``admissible``,
         ``stabilizing`` (of the design on the LTI model), ``converged``, ``failed`` and
         ``note``. A design that did not converge or does not stabilize is ``failed``: its
         ``cost``, ``ratio`` and ``max_abs_input`` are ``None`` (never a result) and ``note``
@@ -603,11 +615,12 @@ def compare_designs(system, bound: Bound, laws: tuple[str, ...] = ("lqr", "lqrd"
             ell = np.einsum("ti,ij,tj->t", rx, system.Q, rx) + np.einsum("ti,ij,tj->t", ru, system.R, ru)
             cost = float(trapezoid(ell, rt))
             row["note"] = f"cost integrated over {t_end:g} s of simulation"
-        ok = bool(np.all(np.abs(ru) <= bound.I_max * (1 + 1e-9)))
+        u_op = operating_offsets(system.plant)[1]
+        ok = bool(np.all(np.abs(ru + u_op) <= bound.I_max * (1 + 1e-9)))   # the total current's limit
         if bound.gap_limit is not None:
             rows_gap = gap_rows(system, bound.gap_points)
             ok = ok and rows_gap is not None and bool(np.max(radial(rows_gap, rx)) <= bound.gap_limit)
-        row.update(cost=cost, ratio=bound.ratio(cost), max_abs_input=np.max(np.abs(ru), axis=0).tolist(),
+        row.update(cost=cost, ratio=bound.ratio(cost), max_abs_input=np.max(np.abs(ru + u_op), axis=0).tolist(),
                    admissible=ok and bool(np.all(np.isfinite(rx))))
         rows.append(row)
     return rows

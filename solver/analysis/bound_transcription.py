@@ -396,6 +396,26 @@ class BoundProblem:
     xs: np.ndarray              # (n,) state scales
     us: float                   # input scale (A)
     max_iter: int
+    #: (m,) A: the operating input the plant's inputs are deviations from (a loaded package's
+    #: ``u_op``; ``None``: zero). The current limit applies to ``u_op + u``.
+    u_op: np.ndarray | None = None
+
+    def input_box(self) -> tuple[np.ndarray, np.ndarray]:
+        """Bounds ``lo``, ``hi`` (m,) (A) on the input ``u``: ``|u_op + u| <= I_max`` (``inf``: none).
+
+        Examples
+        --------
+        >>> import numpy as np, mancal
+        >>> s = mancal.load_system("academic")
+        >>> pb = BoundProblem(plant=bound_plant(s, "lti"), system=s, model="lti", x0=np.ones(4), T=1.0, I_max=2.0,
+        ...                   gap=None, tail=Tail(P_T=np.eye(4), info={}, P_0=np.eye(4), kind="none"),
+        ...                   xs=np.ones(4), us=1.0, max_iter=10, u_op=np.array([0.5, 0.0]))
+        >>> [v.tolist() for v in pb.input_box()]
+        [[-2.5, -2.0], [1.5, 2.0]]
+        """
+        m = self.plant.B0.shape[1]
+        u_op = np.zeros(m) if self.u_op is None else np.asarray(self.u_op, dtype=float)
+        return -self.I_max - u_op, self.I_max - u_op
 
     @property
     def Jref(self) -> float:
@@ -493,7 +513,7 @@ def solve_nlp(problem: BoundProblem, N: int, init: tuple[np.ndarray, np.ndarray]
 
     States are scaled by ``problem.xs`` (n,), inputs by ``problem.us`` and the cost by
     ``problem.Jref``; the terminal weight is the tail's ``P_T`` (n, n), the inputs are bounded by
-    ``I_max`` (A) and ``gap`` adds the radial constraints at the nodes. ``init`` is a warm start
+    :meth:`BoundProblem.input_box` (``|u_op + u| <= I_max``, A) and ``gap`` adds the radial constraints at the nodes. ``init`` is a warm start
     ``(X (N + 1, n), U (N, m))``.
 
     Parameters
@@ -532,8 +552,8 @@ def solve_nlp(problem: BoundProblem, N: int, init: tuple[np.ndarray, np.ndarray]
     """
     import casadi as ca
 
-    plant, system, model, x0, T, I_max, gap = (problem.plant, problem.system, problem.model, problem.x0, problem.T,
-                                                problem.I_max, problem.gap)
+    plant, system, model, x0, T, gap = (problem.plant, problem.system, problem.model, problem.x0, problem.T,
+                                         problem.gap)
     P_T, xs, us, Jref, max_iter = problem.tail.P_T, problem.xs, problem.us, problem.Jref, problem.max_iter
     n, m = plant.B0.shape
     dt = T / N
@@ -558,12 +578,13 @@ def solve_nlp(problem: BoundProblem, N: int, init: tuple[np.ndarray, np.ndarray]
     gv = ca.vertcat(*g)
     lbg = np.concatenate([np.zeros(ng_eq), np.full(n_gap, -np.inf)])
     ubg = np.concatenate([np.zeros(ng_eq), np.ones(n_gap)])
-    ub_u = I_max / us if math.isfinite(I_max) else np.inf
-    lbx = np.concatenate([np.full(n * (N + 1), -np.inf), np.full(m * N, -ub_u)])
-    ubx = -lbx
+    # ca.vec(Us) stacks the intervals' inputs: the (m,) box repeats N times.
+    lo_u, hi_u = (v / us for v in problem.input_box())
+    lbx = np.concatenate([np.full(n * (N + 1), -np.inf), np.tile(lo_u, N)])
+    ubx = np.concatenate([np.full(n * (N + 1), np.inf), np.tile(hi_u, N)])
     if init is not None:
         xi, ui = init
-        w0 = np.concatenate([(xi / xs).ravel(), np.clip(ui / us, -ub_u, ub_u).ravel()])
+        w0 = np.concatenate([(xi / xs).ravel(), np.clip(ui / us, lo_u, hi_u).ravel()])
     else:
         w0 = np.concatenate([np.tile(x0 / xs, N + 1), np.zeros(m * N)])
     opts: dict[str, Any] = {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes", "ipopt.tol": 1e-10,
@@ -662,12 +683,15 @@ def _costates(plant: BoundPlant, M: np.ndarray, dt: float, Z0: np.ndarray, p_T: 
 
 
 def _minimized_hamiltonian_gap(plant: BoundPlant, MH: np.ndarray, ZP: np.ndarray, U: np.ndarray, dt: float,
-                               lim: float, points: int) -> float:
-    """Step 3's ``sum_i int_0^T min_{|v| <= lim} [G_i (v - u_i) + r (v - u_i)^2] dt`` by quadrature.
+                               box: tuple[np.ndarray, np.ndarray], points: int) -> float:
+    """Step 3's ``sum_i int_0^T min_{lo <= v <= hi} [G_i (v - u_i) + r (v - u_i)^2] dt`` by quadrature.
 
     ``points``-point Gauss-Legendre on each interval; ``ZP`` (N, nz + n) holds ``[z, p]`` at each
-    interval's start, ``U`` (N, m) the input (A), ``lim`` the bound on ``|v|`` (A; inf: none)
-    and ``r = lambda_min(R)``. The value is <= 0 (``v = u`` is admissible).
+    interval's start, ``U`` (N, m) the input (A), ``box`` the bounds ``(lo, hi)`` (m,) on ``v``
+    (A; :meth:`BoundProblem.input_box`, infinite: none) and ``r = lambda_min(R)``. The value is
+    <= 0 (``v = u`` is admissible). The box need not be symmetric (a loaded operating input
+    shifts it): the minimum over a box is still the clipped unconstrained minimizer, each input
+    on its own (the quadratic term is ``r |v - u|^2``).
     """
     N = ZP.shape[0]
     nz = MH.shape[0] - plant.A.shape[0]
@@ -685,7 +709,7 @@ def _minimized_hamiltonian_gap(plant: BoundPlant, MH: np.ndarray, ZP: np.ndarray
                  + np.sin(plant.W * tj)[:, None] * (p @ plant.Bs))
         else:
             G = 2 * U @ plant.R + p @ plant.B0
-        v = np.clip(U - G / (2 * r), -lim, lim)
+        v = np.clip(U - G / (2 * r), box[0], box[1])
         d = v - U
         total += wj * float(np.sum(G * d + r * d * d))
     return total
@@ -741,8 +765,7 @@ def dual_bound(problem: BoundProblem, N: int, Xbar: np.ndarray, Ubar: np.ndarray
     >>> bool(LB <= P[0, 0] <= J), bool(P[0, 0] - LB < 1e-4 * P[0, 0]), Xe.shape, Ue.shape
     (True, True, (41, 4), (40, 2))
     """
-    plant, x0, T, I_max, gap, P_T = (problem.plant, problem.x0, problem.T, problem.I_max, problem.gap,
-                                     problem.tail.P_T)
+    plant, x0, T, gap, P_T = problem.plant, problem.x0, problem.T, problem.gap, problem.tail.P_T
     n, m = plant.B0.shape
     dt = T / N
     M, E, C = interval_maps(plant, dt)
@@ -767,8 +790,8 @@ def dual_bound(problem: BoundProblem, N: int, Xbar: np.ndarray, Ubar: np.ndarray
     J_gap, nu = _gap_penalty(gap, mu, X)
     J += J_gap
     MH, ZP = _costates(plant, M, dt, Z0, 2 * P_T @ X[N], nu)
-    lim = I_max if math.isfinite(I_max) else np.inf
-    coarse = _minimized_hamiltonian_gap(plant, MH, ZP, U, dt, lim, QUAD_POINTS)
-    fine = _minimized_hamiltonian_gap(plant, MH, ZP, U, dt, lim, 2 * QUAD_POINTS)
+    box = problem.input_box()
+    coarse = _minimized_hamiltonian_gap(plant, MH, ZP, U, dt, box, QUAD_POINTS)
+    fine = _minimized_hamiltonian_gap(plant, MH, ZP, U, dt, box, 2 * QUAD_POINTS)
     margin = abs(fine - coarse)
     return J + fine - margin, X, U, margin

@@ -5,6 +5,7 @@ Also holds the gain-source arguments (``--law`` / ``--gain``) shared with ``manc
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import math
 import warnings
 from dataclasses import dataclass
@@ -195,18 +196,23 @@ def run(args) -> int:
     limits = physical_limits(system, args.contact) if system.is_physical else None
     terminal = {"contact": ("contact",), "any": True, "none": False}[args.stop]
     results = {m: simulate(system, F, x0, t_end, model=m, limits=limits, terminal=terminal) for m in models}
+    # A loaded system's commands are deviations du from its operating input u_op; its current
+    # limit, the text and the plot speak of the total u_op + du.
+    u_op = None if limits is None else limits.input_offset
     files = []
     if out is not None:
         label = args.law or Path(args.gain).stem
-        files = plot_responses({label: results}, out, title=f"{system.name}: {source}",
+        totals = results if u_op is None else {m: dataclasses.replace(r, u=r.u + u_op) for m, r in results.items()}
+        files = plot_responses({label: totals}, out, title=f"{system.name}: {source}",
                                gap=limits.gap if limits else None, state_names=system.state_names,
                                bias_current=limits.bias_current if limits else None, input_names=system.input_names)
     if args.json:
         print_json({
             "system": system.name, "gain_source": source, "F": F, "x0": x0, "t_end": t_end,
             "stabilizing": absc < 0, "spectral_abscissa": absc,
-            "limits": None if limits is None else {"gap_m": limits.gap, "bias_current_A": limits.bias_current,
-                                                   "contact": limits.contact},
+            "limits": None if limits is None else {
+                "gap_m": limits.gap, "bias_current_A": limits.bias_current, "contact": limits.contact,
+                "operating_input_A": None if u_op is None else dict(zip(system.input_names, u_op.tolist()))},
             "results": {m: r.to_dict(samples=args.samples) for m, r in results.items()},
             "files": [str(f) for f in files],
         })
@@ -217,7 +223,8 @@ def run(args) -> int:
         ev = _events_text(r.events, system, limits)
         if absc >= 0:
             ev += f"; the loop is UNSTABLE (spectral abscissa {absc:+.3g} 1/s)"
-        print(f"  {m} ({r.method}): {_peaks_text(system, r.x, r.u, limits.bias_current if limits else None)}, "
+        peaks = _peaks_text(system, r.x, r.u, limits.bias_current if limits else None, u_op)
+        print(f"  {m} ({r.method}): {peaks}, "
               f"|positions(t_end)| = {_quantity(np.linalg.norm(r.x[-1, : system.n // 2]), system.state_units[0])}; "
               f"{ev}")
     for f in files:
@@ -243,18 +250,31 @@ def _state_text(system, x) -> str:
     return ", ".join(parts) + ("" if len(parts) == system.n else " (the other states 0)")
 
 
-def _peaks_text(system, x, u, bias_current: float | None) -> str:
-    """Peak displacement (of the largest state) and peak command, by name, with units."""
+def _solved(value: float, scale: float | None) -> float:
+    """An operating input as solved: zero below ``1e-9`` of the bias current (the Newton solve
+    balances the forces to ``1e-10`` of their scale; below that a printed digit means nothing)."""
+    return 0.0 if scale is not None and abs(value) < 1e-9 * scale else float(value)
+
+
+def _peaks_text(system, x, u, bias_current: float | None, u_op: np.ndarray | None = None) -> str:
+    """Peak displacement (of the largest state) and peak current, by name, with units.
+
+    ``u`` (N, m) are the commands; on a loaded system (``u_op`` (m,), its operating input) they
+    are deviations and the peak, and its verdict against ``I_0``, are of the total ``u_op + u``.
+    """
     p = system.n // 2 or system.n
     j = int(np.argmax(np.max(np.abs(x[:, :p]), axis=0)))
-    k = int(np.argmax(np.max(np.abs(u), axis=0)))
-    peak_u = float(np.max(np.abs(u[:, k])))
-    within = ""
+    total = np.asarray(u, dtype=float) if u_op is None else np.asarray(u, dtype=float) + u_op
+    k = int(np.argmax(np.max(np.abs(total), axis=0)))
+    peak_u = float(np.max(np.abs(total[:, k])))
+    unit = system.input_units[k]
+    notes = [] if u_op is None else [f"the total u_op + du, u_op = {_quantity(_solved(u_op[k], bias_current), unit)}"]
     if bias_current is not None:
-        within = (f" (within I_0 = {_quantity(bias_current, 'A')})" if peak_u < bias_current
-                  else f" (EXCEEDS I_0 = {_quantity(bias_current, 'A')})")
+        notes.append(f"within I_0 = {_quantity(bias_current, 'A')}" if peak_u < bias_current
+                     else f"EXCEEDS I_0 = {_quantity(bias_current, 'A')}")
+    within = f" ({'; '.join(notes)})" if notes else ""
     return (f"max|{system.state_names[j]}| = {_quantity(float(np.max(np.abs(x[:, j]))), system.state_units[j])}, "
-            f"max|{system.input_names[k]}| = {_quantity(peak_u, system.input_units[k])}{within}")
+            f"max|{system.input_names[k]}| = {_quantity(peak_u, unit)}{within}")
 
 
 def _events_text(events, system, limits: Limits | None) -> str:
@@ -268,7 +288,13 @@ def _events_text(events, system, limits: Limits | None) -> str:
         when = f"t = {_quantity(e.time, 's')}"
         if e.kind == "current":
             name, unit = system.input_names[e.channel], system.input_units[e.channel]
-            out.append(f"current: |{name}| reached I_0 ({name} = {_quantity(e.value, unit)}) at {when}")
+            if limits.input_offset is None:
+                out.append(f"current: |{name}| reached I_0 ({name} = {_quantity(e.value, unit)}) at {when}")
+            else:
+                # The event's value is the command du; the limit is on the total current.
+                u_op = _solved(limits.input_offset[e.channel], limits.bias_current)
+                out.append(f"current: |{name}| reached I_0 ({name} = u_op + du = {_quantity(u_op + e.value, unit)}, "
+                           f"u_op = {_quantity(u_op, unit)}) at {when}")
         else:
             where, value = contact_channel_name(limits, e.channel), _quantity(e.value, system.state_units[0])
             out.append(f"contact: {where} = {value} at {when}" if limits.contact == "axis"
