@@ -554,8 +554,8 @@ def compare_designs(system, bound: Bound, laws: tuple[str, ...] = ("lqr", "lqrd"
     Returns
     -------
     list of dict
-        ``law``, ``cost``, ``ratio``, ``max_abs_input`` (A, per input; of the total ``u_op + u`` on a loaded system), ``admissible``,
-        ``stabilizing`` (of the design on the LTI model), ``converged``, ``failed`` and
+        ``law``, ``cost``, ``ratio``, ``max_abs_input`` (A, per input; of the total ``u_op + u`` on a
+        loaded system), ``admissible``, ``stabilizing`` (of the design on the LTI model), ``converged``, ``failed`` and
         ``note``. A design that did not converge or does not stabilize is ``failed``: its
         ``cost``, ``ratio`` and ``max_abs_input`` are ``None`` (never a result) and ``note``
         says why (the design's message).

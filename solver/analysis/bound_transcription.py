@@ -513,8 +513,8 @@ def solve_nlp(problem: BoundProblem, N: int, init: tuple[np.ndarray, np.ndarray]
 
     States are scaled by ``problem.xs`` (n,), inputs by ``problem.us`` and the cost by
     ``problem.Jref``; the terminal weight is the tail's ``P_T`` (n, n), the inputs are bounded by
-    :meth:`BoundProblem.input_box` (``|u_op + u| <= I_max``, A) and ``gap`` adds the radial constraints at the nodes. ``init`` is a warm start
-    ``(X (N + 1, n), U (N, m))``.
+    :meth:`BoundProblem.input_box` (``|u_op + u| <= I_max``, A) and ``gap`` adds the radial
+    constraints at the nodes. ``init`` is a warm start ``(X (N + 1, n), U (N, m))``.
 
     Parameters
     ----------
