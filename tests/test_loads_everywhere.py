@@ -145,6 +145,23 @@ def test_sweep_current_bound_is_of_the_total_current_and_an_overload_is_reported
     assert f"loads beyond the bearings' capacity (invalid): 2 scenario(s), the first 0: {first['reason']}" in text
 
 
+def test_sweep_judges_each_scenario_against_its_own_bias(heavy):
+    """Varying a bearing's bias current moves the limit with it: each row's current_limit is its
+    bound over min(bias_a, bias_b) (differential pairs b +- u: a coil reverses at |u| = b)."""
+    biases = [1.5, 2.0, 2.5]
+    spec = parse_spec({"kind": "sweep", "name": "bias", "system": str(heavy.parameters.package.path),
+                       "gain": {"design": "lqr"}, "parameters": {"a.bias_current": {"values": biases}},
+                       "scenarios": {"count": 1, "seed": 1, "chunk_size": 3}}, source="bias.toml")
+    table = run_sweep(spec, scheduler="synchronous").table.set_index("a.bias_current")
+    b_bias = heavy.plant.parameters["b.bias_current"]
+    for v in biases:
+        row = table.loc[v]
+        assert row["valid"] and row["current_limit"] == pytest.approx(row["current_bound"] / min(v, b_bias),
+                                                                      rel=1e-12)
+        s = heavy.with_parameters(**{"a.bias_current": v})
+        assert row["operating_current"] == pytest.approx(np.max(np.abs(s.plant.operating_input)), rel=1e-9)
+
+
 def _simulate_text(folder: str, x0: str, capsys) -> str:
     assert main(["simulate", "--system", folder, "--law", "lqr", "--model", "lti", "--x0", x0,
                  "--stop", "none"]) == 0

@@ -256,7 +256,11 @@ def evaluate_range(prep: PreparedSweep, start: int, stop: int):
     A = lin.A
     A[~ok] = np.nan
     ripple = model.ripple(P) if "floquet" in spec.figures else None
-    I0 = values.get("I_0", prep.I0) if prep.I0 is not None else None
+    I0 = None
+    if prep.I0 is not None:
+        # The limit each scenario's current is judged against: its own where the sweep varies it.
+        I0 = model.bias_currents(P, tuple(values))
+        I0 = values.get("I_0", prep.I0) if I0 is None else I0
     figs = scenario_figures(prep, A, lin.B, I0, ripple, lin.u)
     cols: dict[str, Any] = {"scenario": np.arange(start, stop, dtype=np.int64)}
     cols.update(values)

@@ -46,6 +46,7 @@ import numpy as np
 from mancal.errors import ArgumentError, ParameterError
 from mancal.model.evaluate import PARAMETERS, pack
 from mancal.model.operating_point import LoadedStateSpace, is_loaded, load_parameter_names, loaded_state_space
+from mancal.model.package_plant import PackageParameters, PackagePlant
 from mancal.model.params import MotorBearingParameters
 from mancal.model.plausibility import RANGES
 from mancal.model.shipped import numpy_model
@@ -148,6 +149,31 @@ class BatchedModel:
             A, B = np.asarray(mod.A(P), dtype=float), np.asarray(mod.B(P), dtype=float)
         return LoadedStateSpace(A=A, B=B, u=np.zeros(B.shape[:-2] + B.shape[-1:]),
                                 failure=np.full(B.shape[:-2], "", dtype=str))
+
+    def bias_currents(self, P: np.ndarray, varied: tuple[str, ...]) -> np.ndarray | None:
+        """Each scenario's current limit (A) (N,) where the sweep varies what sets it, else ``None``.
+
+        A model package's limit is :attr:`mancal.model.package_plant.PackagePlant.bias_current`
+        of its coils' bias parameters: where ``varied`` holds one of them, it is evaluated at
+        each packed vector of ``P`` (N, k). A motor-bearing's ``I_0`` is a varied value itself.
+
+        Examples
+        --------
+        >>> import mancal, numpy as np
+        >>> model = model_of(mancal.load_system("prototype"))
+        >>> model.bias_currents(model.nominal[None], ("I_0",)) is None
+        True
+        """
+        if self.package is None:
+            return None
+        biases = {name for b in self.package.bearings for name in (b.bias or ())}
+        if not biases & set(varied):
+            return None
+        out = np.full(P.shape[0], np.nan)
+        for j, p in enumerate(P):
+            if np.all(np.isfinite(p)):
+                out[j] = PackagePlant(PackageParameters(package=self.package, values=p, name=self.name)).bias_current
+        return out
 
     def ripple(self, P: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Electrical frequency ``w`` (N,) and ripple phase ``2 beta`` (N,) for the Floquet figure."""
