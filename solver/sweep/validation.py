@@ -46,7 +46,8 @@ class ScenarioSet:
     values : dict name -> ndarray, shape (N,)
         The varied parameters (SI) of each kept scenario.
     dropped : int
-        Scenarios outside the model's meaning (``valid`` false in a sweep), not kept.
+        Scenarios outside the model's meaning (``valid`` false in a sweep: out of range, or a
+        loaded package's loads beyond a bearing's capacity), not kept.
     spec : str
         The spec's name; ``seed`` and ``count`` as drawn.
     seed, count : int
