@@ -7,7 +7,10 @@ every multiplier inside the unit circle (``floquet_stable``). The *stable fracti
 meeting the first alone, ``floquet_stable_fraction`` the second alone. Every fraction counts the
 valid scenarios only (``n_valid``, its denominator; ``n_invalid`` are outside the model's
 meaning). The current-limit figure is a bound (the invariant ellipsoid from ``x0``), not a
-verdict: ``n_current_within_bias`` counts the scenarios whose bound stays within ``I_0``. The worst scenario by spectral
+verdict: ``n_current_within_bias`` counts the scenarios whose bound stays within ``I_0`` (on a
+model package with static loads, the bound on the total current ``u_op + du`` at each scenario's
+operating point; ``n_load_failures`` counts the scenarios whose loads exceed a bearing's
+capacity, invalid, the first with its reason). The worst scenario by spectral
 abscissa is the one with the largest abscissa; the worst by cost (and by the other figures
 where "larger is worse") is the largest *finite* value, among the stable scenarios -- an
 unstable scenario's cost is infinite and is counted by ``n_unstable`` instead.
