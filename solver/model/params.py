@@ -29,7 +29,7 @@ from mancal.errors import ParameterError, ParameterWarning
 from mancal.model.tomlfile import check_keys as _check_keys, number as _number, read_toml, required, resolve_file
 from mancal.model.tomlfile import table as _table
 from mancal.linalg.weights import check_weight
-from mancal.model.machine import MACHINE_DIR
+from mancal.model.machine import MACHINE_DIR, load_machine, shipped_machines
 from mancal.model.plausibility import MATRIX_ENTRY_LIMIT, check_range, check_spin_inertia
 from mancal.model.topology import TOPOLOGY_DIR
 
@@ -243,6 +243,12 @@ def shipped_systems() -> list[str]:
     return sorted(p.stem for p in DATA_DIR.glob("*.toml"))
 
 
+def _machines_carrying(topology: str) -> list[str]:
+    """The shipped machines with a bearing of the shipped ``topology`` (by name), sorted."""
+    return [m for m in shipped_machines()
+            if any(ph.topology.name == topology for b in load_machine(m).bearings for ph in b.phases)]
+
+
 def shipped_path(name: str) -> Path:
     """Path of a shipped parameter file, by name.
 
@@ -266,10 +272,15 @@ def shipped_path(name: str) -> Path:
                 f"`mancal derive --topology {name} --out {name}`, then use the folder "
                 f"(--system {name}, mancal.load_system({name!r}))")
         if (TOPOLOGY_DIR / f"{name}.toml").is_file():
+            carriers = _machines_carrying(name)
+            shipped = (f"a shipped machine that carries it, {', '.join(carriers)}: `mancal derive --topology "
+                       f"{carriers[0]} --out {carriers[0]}`" if carriers else
+                       "the shipped eight_pole_rotor: "
+                       "`mancal derive --topology eight_pole_rotor --out eight_pole_rotor`")
             raise ParameterError(
                 f"{name!r} is a shipped bearing topology, not a system: a system needs a rotor; derive a "
-                f"machine that carries it (a machine file with [[bearings]] topology = {name!r}, or the "
-                "shipped eight_pole_rotor: `mancal derive --topology eight_pole_rotor --out eight_pole_rotor`)")
+                f"machine that carries it (a machine file with [[bearings]] topology = {name!r}, or "
+                f"{shipped})")
         raise ParameterError(
             f"unknown system {name!r}: shipped systems are {', '.join(shipped_systems())}, "
             "or give the path of a TOML file, or the folder of a model package"

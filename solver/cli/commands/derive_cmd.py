@@ -7,11 +7,12 @@ import importlib.util
 import os
 import subprocess
 import sys
+from pathlib import Path
 
 from mancal.derive.__main__ import source_checkout
 from mancal.errors import ArgumentError
 from mancal.guards import prepare_output_dir
-from mancal.model.machine import load_machine
+from mancal.model.machine import load_machine, shipped_machines
 
 NAME = "derive"
 HELP = "regenerate generated/ from the SymPy derivations (needs the 'derive' extra: sympy)"
@@ -26,8 +27,9 @@ def configure(parser: argparse.ArgumentParser) -> None:
                              "checkout; required when mancal is installed, not a checkout)")
     parser.add_argument("--topology", default=None, metavar="FILE",
                         help="a machine file, a topology file with [rotor] mass, or a shipped machine's "
-                             "name (eight_pole_rotor, thesis): derive it into a model package in --out DIR "
-                             "(a package folder is code: load only packages you trust, as any Python package)")
+                             f"name ({', '.join(shipped_machines())}): derive it into a model package in "
+                             "--out DIR (a package folder is code: load only packages you trust, as any "
+                             "Python package)")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -42,6 +44,7 @@ def run(args: argparse.Namespace) -> int:
     if importlib.util.find_spec("sympy") is None:
         raise ArgumentError("regeneration needs SymPy: pip install 'mancal[derive]'")
     child_env = dict(os.environ, PYTHONHASHSEED="0")
+    topology = args.topology
     if args.topology is not None:
         # SymPy is an optional extra: the derivation is imported only when it runs.
         from mancal.derive.topology import derive_topology
@@ -54,11 +57,15 @@ def run(args: argparse.Namespace) -> int:
             derive_topology(top)
         # The child derives the same networks again: not the same warnings twice.
         child_env["PYTHONWARNINGS"] = "ignore::UserWarning"
+        # The child gets the file this process resolved: a shipped name given with the same
+        # --out (`--topology eight_pole_rotor --out eight_pole_rotor`) would otherwise name the
+        # folder made below. The package records the file's name only, so its bytes are the same.
+        topology = str(Path(machine.source).resolve())
     if args.out is not None and not args.check:
         prepare_output_dir(args.out, flag="--out")  # refused before the ~20 s derivation
     # A subprocess: derive re-executes itself with a fixed hash seed for byte-identical output.
     cmd = [sys.executable, "-m", "mancal.derive", *(["--check"] if args.check else []),
            *(["--out", args.out] if args.out else []),
-           *(["--topology", args.topology] if args.topology is not None else [])]
+           *(["--topology", topology] if topology is not None else [])]
     # The fixed hash seed is set here, so that the child need not re-execute itself for it.
     return subprocess.call(cmd, env=child_env)
