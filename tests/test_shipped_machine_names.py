@@ -11,7 +11,7 @@ import pytest
 import mancal
 from mancal.cli.main import main
 from mancal.errors import ParameterError, ParameterWarning
-from mancal.model.machine import load_machine, shipped_machines
+from mancal.model.machine import MACHINE_DIR, load_machine, shipped_machines
 
 
 def test_derive_help_lists_every_shipped_machine(capsys):
@@ -31,8 +31,8 @@ def test_a_topology_name_points_to_the_machines_that_carry_it(topology):
     with pytest.raises(ParameterError) as exc:
         mancal.load_system(topology)
     message = str(exc.value)
-    carriers = [m for m in shipped_machines()
-                if any(ph.topology.name == topology for b in load_machine(m).bearings for ph in b.phases)]
+    carriers = [m for m in shipped_machines() if any(
+        ph.topology.name == topology for b in load_machine(MACHINE_DIR / f"{m}.toml").bearings for ph in b.phases)]
     assert carriers and all(name in message for name in carriers)
     assert "three_pole_mass" in message if topology == "three_pole" else "three_pole_mass" not in message
 
@@ -52,3 +52,6 @@ def test_the_suggested_command_works_with_the_folder_named_like_the_machine(tmp_
         capsys.readouterr()
         system = mancal.load_system(out)
     assert system.is_package and system.name == "three_pole_mass" and system.A.shape == (4, 4)
+    # with that folder in the working directory the topology's name still gets its message
+    with pytest.raises(ParameterError, match="shipped bearing topology.*three_pole_mass"):
+        mancal.load_system("three_pole")

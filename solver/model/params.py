@@ -245,8 +245,9 @@ def shipped_systems() -> list[str]:
 
 def _machines_carrying(topology: str) -> list[str]:
     """The shipped machines with a bearing of the shipped ``topology`` (by name), sorted."""
-    return [m for m in shipped_machines()
-            if any(ph.topology.name == topology for b in load_machine(m).bearings for ph in b.phases)]
+    # By path: a folder in the working directory may bear a machine's name (its derived package).
+    return [m for m in shipped_machines() if any(
+        ph.topology.name == topology for b in load_machine(MACHINE_DIR / f"{m}.toml").bearings for ph in b.phases)]
 
 
 def shipped_path(name: str) -> Path:
