@@ -56,7 +56,11 @@ def test_the_pages_with_examples():
     assert all(f"   {Path(p).stem}\n" in toctree for p in pages)
 
 
-@pytest.mark.parametrize("page", _pages())
+#: Pages whose examples take more than about 5 s (the project's mark "slow"): their derivations.
+SLOW = {"loads.rst"}
+
+
+@pytest.mark.parametrize("page", [pytest.param(p, marks=pytest.mark.slow) if p in SLOW else p for p in _pages()])
 def test_reference_page_runs_as_written(page, tmp_path, monkeypatch, capsys):
     if page in DERIVING:
         pytest.importorskip("sympy")
