@@ -5,7 +5,8 @@ import argparse
 
 import numpy as np
 
-from mancal.cli.commands._common import add_system_argument, eigen_pairs, print_json, state_labels
+from mancal.cli.commands._common import add_system_argument, eigen_pairs, positive_float, print_json, state_labels
+from mancal.errors import ArgumentError
 from mancal.model.evaluate import magnetics
 from mancal.model.bearing_report import loaded_figures
 from mancal.model.package import bearing_figures
@@ -30,7 +31,11 @@ whose machine states gravity or bearing loads is linearised at its loaded operat
 there): per bearing the operating control currents, each pole's flux density against B_sat, the
 remaining load capacity in +x, -x, +y, -y (the largest extra force before a pole saturates or a
 coil current reaches zero) and the stiffness and current gain there beside the centre's. Loads
-beyond a bearing's capacity are refused, naming the bearing and the direction (exit 2)."""
+beyond a bearing's capacity are refused, naming the bearing and the direction (exit 2).
+A package of DC coils (written with the coil equation) also prints per input channel, at the
+centre and bias, the coil figures a voltage amplifier sees: the channel's inductance L (H) and
+resistance R (ohm), the electrical time constant L/R and corner R/(2 pi L), the bias drop R I_0
+and the slew rate (V_bus - R I_0)/L (A/s) at the bus voltage --v-bus (default 150 V)."""
 ORDER = 20
 
 #: What each motor-bearing state and input is (printed by ``mancal model``).
@@ -40,16 +45,25 @@ _PHYSICAL_LEGEND = (
     "(geometry.a); b.u_x, b.u_y: of the upper bearing b (geometry.b)")
 
 
+#: The bus voltage of ``mancal model``'s slew rates when ``--v-bus`` is not given (V).
+DEFAULT_V_BUS = 150.0
+
+
 def configure(parser: argparse.ArgumentParser) -> None:
     add_system_argument(parser)
     parser.add_argument("--json", action="store_true", help="print one JSON object on stdout, nothing else")
+    parser.add_argument("--v-bus", type=positive_float, default=None, metavar="V",
+                        help=f"bus voltage (V) of the coil figures' slew rate (V_bus - R I_0)/L, for a model "
+                             f"package of DC coils (default {DEFAULT_V_BUS:g} V)")
 
 
-def model_dict(system) -> dict:
+def model_dict(system, v_bus: float = DEFAULT_V_BUS) -> dict:
     """The model as plain data: the keys of ``mancal model --json``.
 
     ``states``/``inputs`` name the entries of ``x`` and ``u``; ``state_units``/``input_units``
-    give their units (empty strings for a matrix system without a ``[signals]`` table).
+    give their units (empty strings for a matrix system without a ``[signals]`` table). A
+    model package of DC coils adds ``coils``: per input channel the :func:`coil_channel_dict`
+    figures at the bus voltage ``v_bus`` (V).
 
     Examples
     --------
@@ -69,6 +83,9 @@ def model_dict(system) -> dict:
             out.update(operating_point={"inputs": dict(zip(system.input_names,
                                                            system.plant.operating_input.tolist())),
                                         "bearings": [b.to_dict() for b in loaded]})
+        coils = system.plant.coils
+        if coils is not None:
+            out["coils"] = [coil_channel_dict(ch, v_bus) for ch in coils.channels()]
     elif system.is_physical:
         mag = magnetics(system.parameters)
         out.update(alpha=mag.alpha, beta=mag.beta, k_p=mag.k_p, k_i=mag.k_i)
@@ -78,9 +95,53 @@ def model_dict(system) -> dict:
     return out
 
 
+def coil_channel_dict(channel, v_bus: float) -> dict:
+    """One input channel's coil figures as plain data (SI units), with its slew rate at ``v_bus``.
+
+    Parameters
+    ----------
+    channel : mancal.model.coils.CoilChannel
+    v_bus : float
+        Bus voltage (V).
+
+    Returns
+    -------
+    dict
+        ``input``, ``bearing``, ``coils``, ``inductance`` (H), ``resistance`` (ohm),
+        ``time_constant`` (s), ``corner_hz`` (Hz), ``back_emf`` (V s/m, along x and y),
+        ``bias_voltage`` (V), ``coupling``, ``v_bus`` (V) and ``slew_rate`` (A/s).
+
+    Raises
+    ------
+    ArgumentError
+        ``v_bus`` does not exceed the channel's bias drop (naming ``--v-bus``).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from mancal.model.coils import CoilChannel
+    >>> ch = CoilChannel(input="a.u_x", bearing="a", coils=("x+", "x-"), control=np.array([1.0, -1.0]),
+    ...                  inductance=0.05, resistance=0.5, back_emf=np.array([200.0, 0.0]),
+    ...                  bias_voltage=1.0, coupling=0.0)
+    >>> coil_channel_dict(ch, 101.0)["slew_rate"]
+    2000.0
+    """
+    if not v_bus > channel.bias_voltage:
+        raise ArgumentError(f"--v-bus {v_bus:g} V does not exceed the {channel.bias_voltage:.4g} V bias drop "
+                            f"R I_0 of {channel.input}'s coils: the bus cannot hold the bias current")
+    return {"input": channel.input, "bearing": channel.bearing, "coils": list(channel.coils),
+            "inductance": channel.inductance, "resistance": channel.resistance,
+            "time_constant": channel.time_constant, "corner_hz": channel.corner / (2.0 * np.pi),
+            "back_emf": channel.back_emf.tolist(), "bias_voltage": channel.bias_voltage,
+            "coupling": channel.coupling, "v_bus": float(v_bus), "slew_rate": channel.slew_rate(v_bus)}
+
+
 def run(args: argparse.Namespace) -> int:
     system = load_system(args.system)
-    data = model_dict(system)
+    if args.v_bus is not None and getattr(getattr(system, "plant", None), "coils", None) is None:
+        raise ArgumentError(f"--v-bus applies to a model package of DC coils; system {system.name!r} has no coil "
+                            "data (mancal derive --topology FILE --out DIR writes one)")
+    data = model_dict(system, DEFAULT_V_BUS if args.v_bus is None else args.v_bus)
     if args.json:
         print_json(data)
         return 0
@@ -132,6 +193,21 @@ def _print_package(system, data: dict) -> None:
                   f"{b['load_capacity_over']})")
     if "operating_point" in data:
         _print_loaded(data)
+    if "coils" in data:
+        _print_coils(data["coils"])
+
+
+def _print_coils(channels: list[dict]) -> None:
+    """The coil figures' section of ``mancal model``: one line per input channel."""
+    print(f"  coils per input channel (centre and bias; slew rate (V_bus - R I_0)/L at V_bus = "
+          f"{channels[0]['v_bus']:g} V):")
+    for c in channels:
+        coupling = f", coupling {c['coupling']:.3g}" if c["coupling"] > 1e-12 else ""
+        print(f"    {c['input']} (coils {', '.join(c['coils'])}): L = {1e3 * c['inductance']:.4g} mH, "
+              f"R = {c['resistance']:.4g} ohm, L/R = {1e3 * c['time_constant']:.4g} ms "
+              f"(corner {c['corner_hz']:.4g} Hz), R I_0 = {c['bias_voltage']:.4g} V, "
+              f"k_e = ({c['back_emf'][0]:.4g}, {c['back_emf'][1]:.4g}) V s/m, "
+              f"slew rate {c['slew_rate']:.4g} A/s{coupling}")
 
 
 def _print_loaded(data: dict) -> None:
