@@ -15,7 +15,10 @@ from mancal.errors import EXIT_STATUS, ArgumentError
 from mancal.guards import prepare_output_file
 from mancal.laws.dispatch import LAWS, available_methods, design
 from mancal.laws.robust import risk_value, robust_design, scenario_costs
+from mancal.loop.elements import VoltageAmplifierSpec
+from mancal.loop.plant import coil_figures
 from mancal.loop.spec import load_spec as load_design_spec, shipped_specs
+from mancal.model.coils import CurrentLoop
 from mancal.synthesis.spec_design import design_from_spec
 from mancal.model.systems import load_system
 from mancal.sweep.spec import load_spec as load_sweep_spec
@@ -241,8 +244,11 @@ def _run_controller(args: argparse.Namespace) -> int:
     out = None if args.out is None else prepare_output_file(args.out, (".json",), flag="--out", bare=False)
     spec = load_design_spec(args.spec)
 
+    # loaded once here: the controller file records the system's name, which for a model
+    # package is not a path load_system could reopen
+    system = load_system(spec.system if args.system is None else args.system)
     say = StageProgress("design")
-    res = design_from_spec(spec, system=args.system, say=say)
+    res = design_from_spec(spec, system=system, say=say)
     say.done(f"{spec.source}: {'designed' if res.ok else 'FAILED'}")
     if out is not None:
         res.controller.write(out)
@@ -250,7 +256,8 @@ def _run_controller(args: argparse.Namespace) -> int:
     if args.json:
         print_json(data)
     else:
-        _print_controller(data, physical=bool(getattr(load_system(data["system"]), "is_physical", False)))
+        _print_controller(data, physical=bool(getattr(system, "is_physical", False)),
+                          amplifier=amplifier_figures(system, res.controller.loop.amplifier))
     if not res.ok:
         print(f"mancal design: failed: {res.message or 'a constraint is not satisfied'}", file=sys.stderr)
         return EXIT_STATUS["failed result"]
@@ -267,15 +274,92 @@ def _controller_unit(name: str) -> str:
     return _CONTROLLER_UNITS.get(base, "")
 
 
-def _print_controller(d: dict, physical: bool = True) -> None:
+def amplifier_figures(system, amp) -> dict:
+    """What a loop's amplifier is on ``system``, as plain data for ``mancal design controller``.
+
+    Parameters
+    ----------
+    system : mancal.System
+    amp : mancal.loop.elements.AmplifierSpec or VoltageAmplifierSpec
+
+    Returns
+    -------
+    dict
+        ``kind`` ``"current"`` with ``bandwidth_hz``; or ``"voltage"`` with ``v_bus`` (V or
+        ``None``), per input channel ``inductance`` (H), ``resistance`` (ohm), ``kp`` (V/A),
+        ``ki`` (V/(A s)), ``bandwidth_hz`` (the unsaturated PI current loop's -3 dB bandwidth on
+        the coil, Hz) and ``headroom`` (``V_bus - R I_0``, V, or ``None``), and ``source``.
+
+    Examples
+    --------
+    >>> import mancal
+    >>> from mancal.loop.elements import VoltageAmplifierSpec
+    >>> amp = VoltageAmplifierSpec(inductance=0.05, resistance=2.0, bus_voltage=100.0)
+    >>> f = amplifier_figures(mancal.load_system("prototype"), amp)
+    >>> round(f["bandwidth_hz"][0], 6), round(f["headroom"][0], 2)
+    (1500.0, 97.66)
+    """
+    if not isinstance(amp, VoltageAmplifierSpec):
+        return {"kind": "current", "bandwidth_hz": amp.bandwidth_hz}
+    c = coil_figures(system, amp)
+    # the small-signal bandwidth does not depend on the bus; CurrentLoop needs one to exist
+    bw = [CurrentLoop(kp=float(kp), ki=float(ki), v_bus=amp.bus_voltage or 1.0).bandwidth(float(L), float(R))
+          / (2.0 * np.pi) for kp, ki, L, R in zip(c.kp, c.ki, c.inductance, c.resistance)]
+    return {"kind": "voltage", "v_bus": amp.bus_voltage, "inductance": c.inductance.tolist(),
+            "resistance": c.resistance.tolist(), "kp": c.kp.tolist(), "ki": c.ki.tolist(), "bandwidth_hz": bw,
+            "headroom": None if c.headroom is None else c.headroom.tolist(), "source": c.source}
+
+
+def _span(values, fmt: str, scale: float = 1.0) -> str:
+    """One value, or ``min..max`` when the channels differ (at the printed precision)."""
+    shown = [format(scale * v, fmt) for v in values]
+    lo, hi = format(scale * min(values), fmt), format(scale * max(values), fmt)
+    return shown[0] if len(set(shown)) == 1 else f"{lo}..{hi}"
+
+
+def _amplifier_text(amp: dict) -> tuple[str, list[str]]:
+    """The amplifier's words in the first line of a controller's text, and its own lines."""
+    if amp["kind"] == "current":
+        return f"amplifier {amp['bandwidth_hz']:g} Hz", []
+    bus = "unlimited bus" if amp["v_bus"] is None else f"V_bus {amp['v_bus']:g} V"
+    lines = [f"voltage amplifier: {bus}; PI current loop bandwidth {_span(amp['bandwidth_hz'], '.5g')} Hz "
+             f"(Kp {_span(amp['kp'], '.5g')} V/A, Ki {_span(amp['ki'], '.5g')} V/(A s)) on coils of "
+             f"L {_span(amp['inductance'], '.5g', 1e3)} mH, R {_span(amp['resistance'], '.5g')} ohm "
+             f"({amp['source']})"]
+    if amp["headroom"] is not None:
+        lines.append(f"  headroom V_bus - R I_0 = {_span(amp['headroom'], '.5g')} V per coil")
+    return f"voltage amplifier {_span(amp['bandwidth_hz'], '.4g')} Hz", lines
+
+
+def _voltage_peaks(d: dict, amp: dict) -> list[str]:
+    """The design's voltage peaks (its ``[constraints.voltage]`` rows) against the headroom."""
+    rows = [c for c in d["constraints"] if c.get("kind") == "voltage"]
+    when = "just after each sample" if d.get("discrete") is not None else "on the continuous loop"
+    out = []
+    for model in dict.fromkeys(r.get("model", "lti") for r in rows):
+        peak = max(r["value"] for r in rows if r.get("model", "lti") == model)
+        against = ""
+        if amp.get("headroom") is not None:
+            room = min(amp["headroom"])
+            against = f" against the headroom {room:.5g} V ({room - peak:.4g} V left)"
+        out.append(f"  coil voltage peak |v| {peak:.6g} V on the {model} model (the design's rows, {when})"
+                   f"{against}")
+    return out
+
+
+def _print_controller(d: dict, physical: bool = True, amplifier: dict | None = None) -> None:
     out = sys.stdout
     sampled = d.get("discrete") is not None
     loop = d["loop"]
+    amp = amplifier or {"kind": "current", "bandwidth_hz": loop["amplifier"]["bandwidth_hz"]}
+    amp_words, amp_lines = _amplifier_text(amp)
     where = (f"sampled Ts = {loop['digital']['Ts'] * 1e6:g} us, delay {loop['digital']['delay_samples']}"
              if sampled else "continuous controller")
     print(f"{d['form']} controller from spec {d['spec']} on {d['system']} ({where}; sensor "
-          f"{loop['sensor']['bandwidth_hz']:g} Hz, amplifier {loop['amplifier']['bandwidth_hz']:g} Hz), "
+          f"{loop['sensor']['bandwidth_hz']:g} Hz, {amp_words}), "
           f"{d['criterion']} criterion: {'stabilizing' if d['stabilizing'] else 'NOT stabilizing'}", file=out)
+    for line in amp_lines + _voltage_peaks(d, amp):
+        print(line, file=out)
     print("parameters: " + ", ".join(f"{k} = {v:.6g}{_controller_unit(k) if physical else ''}"
                                      for k, v in d["parameters"].items()), file=out)
     print(f"cost {d['cost']:.8g} (unconstrained {d['unconstrained']['cost']:.8g})", file=out)
