@@ -342,8 +342,8 @@ def _voltage_peaks(d: dict, amp: dict) -> list[str]:
         if amp.get("headroom") is not None:
             room = min(amp["headroom"])
             against = f" against the headroom {room:.5g} V ({room - peak:.4g} V left)"
-        out.append(f"  coil voltage peak |v| {peak:.6g} V on the {model} model (the design's rows, {when})"
-                   f"{against}")
+        out.append(f"  coil voltage |v| at most {peak:.6g} V on the {model} model (the largest of the design's rows, "
+                   f"v {when}){against}")
     return out
 
 
