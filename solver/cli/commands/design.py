@@ -317,8 +317,32 @@ def _span(values, fmt: str, scale: float = 1.0) -> str:
     return shown[0] if len(set(shown)) == 1 else f"{lo}..{hi}"
 
 
-def _amplifier_text(amp: dict) -> tuple[str, list[str]]:
-    """The amplifier's words in the first line of a controller's text, and its own lines."""
+def amplifier_text(amp: dict) -> tuple[str, list[str]]:
+    """The words for a loop's amplifier in the first line of a controller's text, and its own lines.
+
+    Parameters
+    ----------
+    amp : dict
+        :func:`amplifier_figures`.
+
+    Returns
+    -------
+    words : str
+        ``"amplifier 1500 Hz"`` (a current amplifier) or ``"voltage amplifier 1500 Hz"``.
+    lines : list of str
+        For a voltage amplifier the bus, the PI loop's bandwidth and gains, the coil's ``L``
+        and ``R`` and the headroom; none for a current amplifier.
+
+    Examples
+    --------
+    >>> amplifier_text({"kind": "current", "bandwidth_hz": 1500.0})
+    ('amplifier 1500 Hz', [])
+    >>> words, lines = amplifier_text({"kind": "voltage", "v_bus": 150.0, "bandwidth_hz": [564.0, 564.0],
+    ...                                "kp": [200.0] * 2, "ki": [2e4] * 2, "inductance": [0.0579] * 2,
+    ...                                "resistance": [0.6] * 2, "headroom": [148.8] * 2, "source": "spec"})
+    >>> words, lines[1]
+    ('voltage amplifier 564 Hz', '  headroom V_bus - R I_0 = 148.8 V per coil')
+    """
     if amp["kind"] == "current":
         return f"amplifier {amp['bandwidth_hz']:g} Hz", []
     bus = "unlimited bus" if amp["v_bus"] is None else f"V_bus {amp['v_bus']:g} V"
@@ -352,7 +376,7 @@ def _print_controller(d: dict, physical: bool = True, amplifier: dict | None = N
     sampled = d.get("discrete") is not None
     loop = d["loop"]
     amp = amplifier or {"kind": "current", "bandwidth_hz": loop["amplifier"]["bandwidth_hz"]}
-    amp_words, amp_lines = _amplifier_text(amp)
+    amp_words, amp_lines = amplifier_text(amp)
     where = (f"sampled Ts = {loop['digital']['Ts'] * 1e6:g} us, delay {loop['digital']['delay_samples']}"
              if sampled else "continuous controller")
     print(f"{d['form']} controller from spec {d['spec']} on {d['system']} ({where}; sensor "
