@@ -174,6 +174,14 @@ def test_design_prints_the_voltage_amplifier(capsys, tmp_path, rotor_dir):
     assert sim.max_abs_voltage.max() == pytest.approx(peak, rel=1e-9)
 
 
+def test_design_of_a_current_amplifier_prints_its_bandwidth(capsys):
+    """The first-order current amplifier keeps its one figure, and no voltage lines."""
+    assert main(["design", "controller", "--spec", "proto-pd"]) == 0
+    text = capsys.readouterr().out
+    assert "; sensor 10000 Hz, amplifier 1500 Hz)" in text.splitlines()[0]
+    assert "voltage" not in text and "headroom" not in text
+
+
 def test_the_pages_examples_run(tmp_path, monkeypatch):
     """Every ``>>>`` example of ``docs/reference/coils.rst``, in an empty folder."""
     monkeypatch.chdir(tmp_path)
