@@ -365,7 +365,8 @@ def _voltage_peaks(d: dict, amp: dict) -> list[str]:
         against = ""
         if amp.get("headroom") is not None:
             room = min(amp["headroom"])
-            against = f" against the headroom {room:.5g} V ({room - peak:.4g} V left)"
+            left = f"{room - peak:.4g} V left" if peak <= room else f"OVER it by {peak - room:.4g} V: the bus clips"
+            against = f" against the headroom {room:.5g} V ({left})"
         out.append(f"  coil voltage |v| at most {peak:.6g} V on the {model} model (the largest of the design's rows, "
                    f"v {when}){against}")
     return out
