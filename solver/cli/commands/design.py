@@ -203,8 +203,8 @@ def _print_text(d, system=None) -> None:
             print(f"F{units} =" if d.ok else f"F{units}, NOT a solution (last iterate) =", file=out)
             print(np.asarray(d.F), file=out)
     if data.get("p") is not None and not data.get("start_gain_only"):
-        units = _gain_units(system)
-        print(f"p = {_g(data['p'], none='n/a')}{units[0]}   d = {_g(data['d'], none='n/a')}{units[1]}", file=out)
+        pu, du = _gain_units(system)
+        print(f"p = {_g(data['p'], none='n/a')}{pu}   d = {_g(data['d'], none='n/a')}{du}", file=out)
     if not data.get("start_gain_only"):
         _print_costs(d, data, out)
     optimal = {True: "yes", False: "NO", None: "not checked"}[data.get("optimal")]
