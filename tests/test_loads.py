@@ -382,3 +382,19 @@ def test_loaded_plant_casadi_matches_numpy(horizontal):
     fd = np.column_stack([(plant.rhs(h[j] * e, np.zeros(4), 0.0) - plant.rhs(-h[j] * e, np.zeros(4), 0.0)) / (2 * h[j])
                           for j, e in enumerate(np.eye(8))])
     np.testing.assert_allclose(fd, plant.A, atol=1e-6 * np.max(np.abs(plant.A)))
+
+
+def test_loaded_plant_coils_are_taken_at_the_operating_input(heavy):
+    """The coil equation of a loaded plant is the base's; its channel figures are taken at u_op,
+    so the bias drop is that of the more loaded coil (R (I_0 + |u_op|)), not R I_0."""
+    plant = heavy.plant
+    coils = plant.coils
+    assert coils is not None
+    k = list(plant.input_names).index("a.u_y")
+    u_op = float(plant.operating_input[k])
+    loaded, centred = coils.channel("a.u_y"), plant.base.coils.channel("a.u_y")
+    R, I0 = loaded.resistance, plant.base.bias_current
+    # one coil of the differential pair carries I_0 + |u_op|: its drop is the largest
+    assert loaded.bias_voltage == pytest.approx(R * (I0 + abs(u_op)), rel=1e-12)
+    assert centred.bias_voltage == pytest.approx(R * I0, rel=1e-12)
+    assert abs(u_op) > 0.5            # 400 N on bearing a: the figures differ for a reason

@@ -288,6 +288,9 @@ class PlantCoils:
     bearings : tuple of BearingCoils
     input_names : tuple of str
         The plant's inputs, in order.
+    operating_input : ndarray, shape (m,), or None
+        The inputs (A) the channels' figures are taken at by default: a loaded plant's operating
+        input ``u_op``; ``None`` for the bias alone.
 
     Examples
     --------
@@ -300,6 +303,7 @@ class PlantCoils:
 
     bearings: tuple[BearingCoils, ...]
     input_names: tuple[str, ...]
+    operating_input: np.ndarray | None = None
 
     def bearing(self, name: str) -> BearingCoils:
         """The bearing called ``name``.
@@ -316,7 +320,8 @@ class PlantCoils:
 
     def channel(self, input: str | int, q: Any = None, u: Any = None) -> CoilChannel:
         """The :class:`CoilChannel` of a plant input (name or index), at the bearing displacement
-        ``q`` (2,) m and the plant inputs ``u`` (m,) A (defaults: centre and bias).
+        ``q`` (2,) m and the plant inputs ``u`` (m,) A (defaults: the centre, and
+        :attr:`operating_input`, which is the bias alone unless the plant is loaded).
 
         Raises
         ------
@@ -324,6 +329,8 @@ class PlantCoils:
             Not an input of the plant.
         """
         name = self.input_names[input] if isinstance(input, int) and 0 <= input < len(self.input_names) else input
+        if u is None:
+            u = self.operating_input
         for b in self.bearings:
             if name in b.inputs:
                 ub = None
@@ -334,7 +341,8 @@ class PlantCoils:
         raise ArgumentError(f"{input!r} is not an input of the plant; its inputs: {', '.join(self.input_names)}")
 
     def channels(self) -> tuple[CoilChannel, ...]:
-        """Every input's :class:`CoilChannel` at the centre and bias, in the order of the plant's inputs."""
+        """Every input's :class:`CoilChannel` at the centre and the operating input (the bias alone
+        for an unloaded plant), in the order of the plant's inputs."""
         return tuple(self.channel(n) for n in self.input_names)
 
 

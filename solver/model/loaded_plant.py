@@ -36,11 +36,13 @@ A package without loads is balanced at the centre with zero inputs:
 """
 from __future__ import annotations
 
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
 
 from mancal.model.operating_point import OperatingPoint, bearing_states, loaded_operating_point, loaded_state_space
+from mancal.model.coils import PlantCoils
 from mancal.model.package_plant import PackageParameters, PackagePlant
 
 __all__ = ["LoadedPlant"]
@@ -98,6 +100,13 @@ class LoadedPlant:
     input_units = property(lambda self: self.base.input_units)
     sensor_to_bearing = property(lambda self: self.base.sensor_to_bearing)
     gap = property(lambda self: self.base.gap, doc="The smallest nominal air gap (m), from the centre.")
+
+    @property
+    def coils(self) -> PlantCoils | None:
+        """The base's coil equation (absolute currents), its channel figures taken at the
+        operating input ``u_op`` by default; ``None`` where the base has no coil data."""
+        c = self.base.coils
+        return None if c is None else replace(c, operating_input=self.point.u.copy())
 
     @property
     def bias_current(self) -> float:
