@@ -1,5 +1,8 @@
 """``mancal derive [--check] [--out DIR]``: regenerate ``generated/`` or check that it is current.
 
+``generated/`` holds the thesis pipeline's modules and, in ``generated/prototype/``, the model
+package of the shipped machine file ``thesis.toml`` (the prototype's runtime model).
+
 ``mancal derive --topology FILE --out DIR [--check]`` derives a machine file (or a topology
 file with ``[rotor] mass``) into a model package in ``DIR`` (:mod:`mancal.derive.package`).
 
@@ -69,7 +72,8 @@ def main(argv: list[str] | None = None) -> int:
         os.execve(sys.executable, [sys.executable, "-m", "mancal.derive", *argv], env)
     start = time.perf_counter()
     if args.topology is None:  # about ten seconds: say what runs (a topology takes two or three)
-        print("mancal derive: deriving the thesis model and its audit from first principles (SymPy) ...",
+        print("mancal derive: deriving the thesis model, its audit and the prototype's model package from "
+              "first principles (SymPy) ...",
               file=sys.stderr, flush=True)
     # The derivations (SymPy) are imported here, not at the top: this module must import without
     # the derive extra (the CLI asks it for source_checkout() before it checks for SymPy), and

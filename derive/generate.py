@@ -1,7 +1,10 @@
 """What ``mancal derive`` writes: the text of every file in ``generated/``.
 
 :func:`generate` returns ``{relative path: text}`` and touches no file; :mod:`derive.__main__`
-writes or checks them.
+writes or checks them. Besides the thesis pipeline's modules (``numpy_model.py``,
+``casadi_model.py``, ``audit.py``) it holds the general pipeline's model package of the shipped
+machine file ``thesis.toml`` in ``prototype/`` (:data:`PROTOTYPE_FOLDER`): the prototype's
+runtime model (:mod:`mancal.model.evaluate`), which the thesis modules check.
 """
 from __future__ import annotations
 
@@ -9,9 +12,15 @@ from . import codegen as cg
 from .statespace import (magnetics, nonlinear_model, state_space, t_sym, u_syms,
                          x_syms)
 from . import network as nw
+from .package import package_files
 from .symbols import P, PARAMETER_DOCS, PARAMETERS, sympy_series
 
-__all__ = ["generate", "function_specs"]
+__all__ = ["generate", "function_specs", "PROTOTYPE_FOLDER", "PROTOTYPE_MACHINE"]
+
+#: Folder of ``generated/`` that receives the model package of :data:`PROTOTYPE_MACHINE`.
+PROTOTYPE_FOLDER = "prototype"
+#: The shipped machine file (``mancal.model.data.machines``) whose package is the prototype's runtime model.
+PROTOTYPE_MACHINE = "thesis"
 
 _SOURCES = ("derive/symbols.py, derive/magnetizing.py, derive/network.py, derive/rotor.py, "
             "derive/statespace.py")
@@ -87,7 +96,7 @@ def _parameter_block() -> str:
 
 
 def generate() -> dict[str, str]:
-    """Text of every generated file, by path relative to the repository root."""
+    """Text of every generated file, by path relative to ``generated/`` (the package under ``prototype/``)."""
     specs = function_specs()
     exports = ("PARAMETERS", "N_PARAMETERS")
     files = {
@@ -101,4 +110,6 @@ def generate() -> dict[str, str]:
     from .audit import audit_module_text
 
     files["audit.py"] = audit_module_text()
+    for name, text in package_files(PROTOTYPE_MACHINE).items():
+        files[f"{PROTOTYPE_FOLDER}/{name}"] = text
     return files
