@@ -1,6 +1,7 @@
 """The Plant protocol: every System's plant answers the same calls, each against an independent evaluation.
 
-The thesis plant is checked against :mod:`mancal.generated` called directly, the package plant
+The thesis plant is checked against its runtime model, the prototype's package
+(``mancal.generated.prototype``) called directly at the mapped parameters, the package plant
 against its package's own modules, the matrix plant against ``A``, ``B``; the CasADi functions
 against the NumPy ones at random points; the batched state space against the per-point
 ``System.with_parameters``.
@@ -16,10 +17,12 @@ import pytest
 
 import mancal
 from mancal.errors import ArgumentError
-from mancal.generated import casadi_model, numpy_model as gen
+from mancal.generated import numpy_model as gen
+from mancal.generated.prototype import casadi_model as proto_casadi, numpy_model as proto_gen
 from mancal.model.evaluate import magnetics, pack
 from mancal.model.package import write_test_package
 from mancal.model.plant import MatrixPlant, Plant
+from mancal.model.prototype_map import package_vector
 from mancal.model.systems import System
 
 # CasADi and NumPy evaluate the same generated expressions in IEEE double with a different
@@ -129,22 +132,24 @@ def test_a_system_without_parameters_is_a_matrix_system():
 
 def test_thesis_plant_is_the_generated_model(prototype):
     plant, p = prototype.plant, pack(prototype.parameters)
+    q = package_vector(p)
     x, u, t = _points(plant, 8, 4, 6, seed=1)
-    # The same generated functions on the same packed vector: equal to the last bit.
-    np.testing.assert_array_equal(plant.A, gen.A(p))
-    np.testing.assert_array_equal(plant.B, gen.B(p))
-    np.testing.assert_array_equal(plant.B_t(t), gen.B_t(p, t))
-    np.testing.assert_array_equal(plant.rhs(x, u, t), gen.rhs(x, u, t, p))
-    for a, b in zip(plant.rhs_jacobian(x, u, t), gen.rhs_jacobian(x, u, t, p)):
+    # The same generated functions (the prototype's package) on the same mapped vector: equal to
+    # the last bit (the thesis pipeline is its reference to 1e-12, tests/test_prototype_package.py).
+    np.testing.assert_array_equal(plant.A, proto_gen.A(q))
+    np.testing.assert_array_equal(plant.B, proto_gen.B(q))
+    np.testing.assert_array_equal(plant.B_t(t), proto_gen.B_t(q, t))
+    np.testing.assert_array_equal(plant.rhs(x, u, t), proto_gen.rhs(x, u, t, q))
+    for a, b in zip(plant.rhs_jacobian(x, u, t), proto_gen.rhs_jacobian(x, u, t, q)):
         np.testing.assert_array_equal(a, b)
     np.testing.assert_array_equal(plant.sensor_to_bearing, gen.sensor_to_bearing(p))
     pr = prototype.parameters
     assert (plant.gap, plant.bias_current, plant.omega) == (pr.h, pr.I_0, pr.w)
     assert plant.period == math.pi / pr.w and plant.parameter_names == gen.PARAMETERS
     # The bound CasADi function is the generated one with p given.
-    f = casadi_model.function("rhs")
+    f = proto_casadi.function("rhs")
     np.testing.assert_array_equal(np.asarray(plant.casadi("rhs")(x[0], u[0], t[0])),
-                                  np.asarray(f(x[0], u[0], t[0], p)))
+                                  np.asarray(f(x[0], u[0], t[0], q)))
 
 
 def test_package_plant_is_the_package(package_system):

@@ -1,8 +1,20 @@
-"""The motor-bearing model at a parameter set, evaluated through the generated code."""
+"""The motor-bearing model at a parameter set, evaluated through the generated code.
+
+The prototype's runtime model is the general pipeline's package of the shipped machine file
+``thesis.toml`` (``mancal.generated.prototype``), reached with the thesis's parameter names and
+packed order (:data:`PARAMETERS`) through :mod:`mancal.model.prototype_map`: ``A``, ``B``,
+``B_t``, ``rhs``, ``rhs_jacobian`` and their CasADi functions, and every other function of the
+package. The thesis pipeline's modules (``mancal.generated.numpy_model``, ``casadi_model``)
+stay the reference the audit and the regression tests check, and give the thesis-only figures
+the package has no counterpart of: the magnetizing circuit's ``alpha``, ``beta``, the
+stiffnesses ``k_p``, ``k_i`` and the rotor speed ``w_r`` (:func:`magnetics`), the sensor maps,
+and the differential-current ``bearing_force``.
+"""
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any, Callable
 
 import numpy as np
 
@@ -10,12 +22,28 @@ from mancal.errors import ArgumentError, ParameterError
 from mancal.model import shipped
 from mancal.model.params import MotorBearingParameters
 from mancal.model.plant import batch_call, bind_casadi
-from mancal.model.shipped import numpy_model as gen
+from mancal.model.prototype_map import PACKAGE_PARAMETERS, package_vector
+from mancal.model.shipped import numpy_model as gen, prototype_numpy_model as pkg
 
-__all__ = ["PARAMETERS", "pack", "Magnetics", "magnetics", "state_space", "periodic_input_matrix", "ThesisPlant"]
+__all__ = ["PARAMETERS", "RUNTIME_FUNCTIONS", "pack", "Magnetics", "magnetics", "state_space",
+           "periodic_input_matrix", "ThesisPlant"]
 
-#: Packed parameter order of the generated functions.
+#: Packed parameter order of the prototype's parameters (the thesis names).
 PARAMETERS: tuple[str, ...] = gen.PARAMETERS
+
+#: The functions evaluated on the prototype's model package (the rest come from the thesis pipeline).
+RUNTIME_FUNCTIONS: frozenset[str] = frozenset(
+    name for name in pkg.__all__ if callable(getattr(pkg, name)) and not name.startswith("_"))
+
+
+def _numpy_function(name: str) -> tuple[Callable[..., Any], bool] | None:
+    """The NumPy function ``name`` and whether it takes the package's parameters, or ``None``."""
+    if name.startswith("_"):
+        return None
+    if name in RUNTIME_FUNCTIONS:
+        return getattr(pkg, name), True
+    fn = getattr(gen, name, None)
+    return (fn, False) if callable(fn) and name in gen.__all__ else None
 
 
 def pack(params: MotorBearingParameters) -> np.ndarray:
@@ -51,10 +79,13 @@ def _finite(name: str, value, params: MotorBearingParameters):
     return value
 
 
-def _evaluate(name: str, fn, params: MotorBearingParameters, *args):
+def _evaluate(name: str, what: str, params: MotorBearingParameters, *args):
+    # ``what``: the function (the package's where it has it, see RUNTIME_FUNCTIONS); ``name``: its label.
+    fn, on_package = _numpy_function(what)
+    p = pack(params)
     with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
         try:
-            value = fn(pack(params), *args)
+            value = fn(package_vector(p, params.name) if on_package else p, *args)
         except (ArithmeticError, ValueError) as exc:
             raise ParameterError(f"{params.name}: the model's {name} cannot be evaluated at these parameters "
                                  f"({type(exc).__name__}: {exc})") from None
@@ -111,7 +142,7 @@ def magnetics(params: MotorBearingParameters) -> Magnetics:
     >>> round(mag.k_p, -2), round(mag.w_r, 2)   # N/m, rad/s
     (477600.0, 358.14)
     """
-    return Magnetics(**{k: float(_evaluate(k, getattr(gen, k), params))
+    return Magnetics(**{k: float(_evaluate(k, k, params))
                         for k in ("alpha", "beta", "k_p", "k_i", "w_r")})
 
 
@@ -148,18 +179,47 @@ def state_space(params: MotorBearingParameters) -> tuple[np.ndarray, np.ndarray]
     >>> A.shape, B.shape
     ((8, 8), (8, 4))
     """
-    return _evaluate("A", gen.A, params), _evaluate("B", gen.B, params)
+    return _evaluate("A", "A", params), _evaluate("B", "B", params)
 
 
 def periodic_input_matrix(params: MotorBearingParameters, t: np.ndarray | float) -> np.ndarray:
-    """Time-periodic input matrix of [5.4] at times ``t``: shape ``t.shape + (8, 4)``."""
-    return _evaluate("B(t)", gen.B_t, params, np.asarray(t, dtype=float))
+    """Time-periodic input matrix of [5.4] at times ``t``: shape ``t.shape + (8, 4)``.
+
+    Parameters
+    ----------
+    params : MotorBearingParameters
+        The physical parameters of the rotor and its two motor-bearings.
+    t : float or ndarray
+        Times (s).
+
+    Returns
+    -------
+    ndarray, shape t.shape + (8, 4)
+        ``B(t)`` of the prototype's model package.
+
+    Raises
+    ------
+    ParameterError
+        The model is not finite at these parameters.
+
+    Examples
+    --------
+    >>> import mancal, numpy as np
+    >>> p = mancal.load_parameters("prototype")
+    >>> periodic_input_matrix(p, np.linspace(0.0, 1e-3, 3)).shape
+    (3, 8, 4)
+    """
+    return _evaluate("B(t)", "B_t", params, np.asarray(t, dtype=float))
 
 
 class ThesisPlant:
-    """The shipped motor-bearing model (``mancal.generated``) at a parameter set.
+    """The shipped motor-bearing model at a parameter set, with the thesis's parameter names.
 
-    One of the implementations of the :class:`~mancal.model.plant.Plant` protocol (a
+    The model is the prototype's package (``mancal.generated.prototype``, the general pipeline's
+    package of ``thesis.toml``) at :func:`~mancal.model.prototype_map.package_vector` of the
+    thesis-packed parameters; the thesis-only figures (``alpha``, ``beta``, ``k_p``, ``k_i``,
+    ``w_r``, the sensor maps, ``bearing_force``) come from the thesis pipeline's modules. One of
+    the implementations of the :class:`~mancal.model.plant.Plant` protocol (a
     :class:`~mancal.model.systems.System`'s ``plant``; the others are
     :class:`mancal.model.package_plant.PackagePlant` and :class:`mancal.model.plant.MatrixPlant`):
     the simulations, the Floquet analysis and the region of attraction take ``B_t``, ``rhs``,
@@ -184,6 +244,8 @@ class ThesisPlant:
         True.
     parameter_names : tuple of str
         :data:`PARAMETERS`, the packed order; ``packed`` is :func:`pack` of the parameters.
+    package_packed : ndarray, shape (44,)
+        The same parameters in the package's order (:data:`~mancal.model.prototype_map.PACKAGE_PARAMETERS`).
 
     Examples
     --------
@@ -207,15 +269,17 @@ class ThesisPlant:
         self.parameters = params
         self.p = pack(params)
         self.p.setflags(write=False)
+        self.q = package_vector(self.p, params.name)
+        self.q.setflags(write=False)
         self._cache: dict = {}
 
     def __getstate__(self):
         # The CasADi functions are rebuilt where needed (a copy travels as its parameters).
-        return {"parameters": self.parameters, "p": self.p, "_cache": {}}
+        return {"parameters": self.parameters, "p": self.p, "q": self.q, "_cache": {}}
 
     def _matrix(self, name: str) -> np.ndarray:
         if name not in self._cache:
-            value = np.asarray(_evaluate(name, getattr(gen, name), self.parameters), dtype=float)
+            value = np.asarray(_evaluate(name, name, self.parameters), dtype=float)
             value.setflags(write=False)
             self._cache[name] = value
         return self._cache[name]
@@ -235,22 +299,30 @@ class ThesisPlant:
         """The packed parameter vector (22,), read-only."""
         return self.p
 
+    @property
+    def package_packed(self) -> np.ndarray:
+        """The packed vector of the prototype's model package (44,), read-only."""
+        return self.q
+
     def B_t(self, t) -> np.ndarray:
         """``B(t)`` of [5.4] at times ``t``: shape ``t.shape + (8, 4)``."""
-        return np.asarray(gen.B_t(self.p, np.asarray(t, dtype=float)))
+        return np.asarray(pkg.B_t(self.q, np.asarray(t, dtype=float)))
 
     def rhs(self, x, u, t) -> np.ndarray:
         """Nonlinear ``x'`` at states ``x`` (..., 8), inputs ``u`` (..., 4), time ``t`` (s)."""
-        return np.asarray(gen.rhs(x, u, t, self.p))
+        return np.asarray(pkg.rhs(x, u, t, self.q))
 
     def rhs_jacobian(self, x, u, t) -> tuple[np.ndarray, np.ndarray]:
         """``(d rhs/dx, d rhs/du)`` at ``x`` (..., 8), ``u`` (..., 4), ``t``: shapes (..., 8, 8), (..., 8, 4)."""
-        J_x, J_u = gen.rhs_jacobian(x, u, t, self.p)
+        J_x, J_u = pkg.rhs_jacobian(x, u, t, self.q)
         return np.asarray(J_x), np.asarray(J_u)
 
     def casadi(self, name: str):
         """The generated CasADi function ``name`` with ``p`` bound: ``"rhs"`` ``(x, u, t) -> dx``,
         ``"rhs_jacobian"`` ``(x, u, t) -> (J_x, J_u)``, ``"B_t"`` ``(t) -> B_t``, ``"A"`` ``() -> A``, ...
+
+        The package's function where it has one (:data:`RUNTIME_FUNCTIONS`, its 44 parameters
+        bound), else the thesis pipeline's (``"beta"``, ``"bearing_force"``, ...).
 
         Raises
         ------
@@ -259,12 +331,16 @@ class ThesisPlant:
         """
         key = ("casadi", name)
         if key not in self._cache:
+            # CasADi loads on this first access to a CasADi model, not at import
+            module, p = ((shipped.prototype_casadi_model, self.q) if name in RUNTIME_FUNCTIONS
+                         else (shipped.casadi_model, self.p))
             try:
-                # CasADi loads on this first access to the CasADi model, not at import
-                fn = shipped.casadi_model.function(name)
-            except KeyError as exc:
-                raise ArgumentError(str(exc).strip("\"'")) from None
-            self._cache[key] = bind_casadi(fn, self.p)
+                fn = module.function(name)
+            except KeyError:
+                known = sorted(RUNTIME_FUNCTIONS | set(shipped.casadi_model.functions()))
+                raise ArgumentError(f"the shipped model has no generated CasADi function {name!r}; available: "
+                                    f"{', '.join(known)}") from None
+            self._cache[key] = bind_casadi(fn, p)
         return self._cache[key]
 
     def state_space_batch(self, P) -> tuple[np.ndarray, np.ndarray]:
@@ -277,11 +353,16 @@ class ThesisPlant:
     def evaluate_batch(self, name: str, P, *args) -> np.ndarray:
         """The generated NumPy function ``name`` at stacked packed vectors ``P`` (..., 22), e.g.
         ``evaluate_batch("beta", P)`` (...,) or ``evaluate_batch("B_t", P, t)``; ``args`` are its
-        other arguments in order (see :func:`mancal.model.plant.batch_call`)."""
-        fn = getattr(gen, name, None)
-        if name.startswith("_") or not callable(fn):
+        other arguments in order (see :func:`mancal.model.plant.batch_call`). The package's
+        function (at the mapped vectors, (..., 44)) where it has one, else the thesis pipeline's."""
+        found = _numpy_function(name)
+        if found is None:
             raise ArgumentError(f"the shipped model has no generated function {name!r}")
-        return batch_call(fn, P, len(PARAMETERS), args, self.parameters.name)
+        fn, on_package = found
+        where = self.parameters.name
+        if on_package:
+            return batch_call(fn, package_vector(P, where), len(PACKAGE_PARAMETERS), args, where)
+        return batch_call(fn, P, len(PARAMETERS), args, where)
 
     @property
     def sensor_to_bearing(self) -> np.ndarray:

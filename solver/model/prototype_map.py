@@ -17,7 +17,8 @@ parameter takes (:data:`PACKAGE_SOURCES`, read from ``thesis.toml``'s comments):
   (the effective turns ``n_eq``), and ``fringing_factor = leakage_factor = 1`` (the thesis's
   network has neither fringing nor leakage).
 
-:func:`package_vector` applies it to stacked packed vectors with three NumPy operations.
+:func:`package_vector` applies it to stacked packed vectors with three NumPy operations,
+:func:`package_entries` to one vector of any element type (CasADi symbols).
 
 Examples
 --------
@@ -32,14 +33,15 @@ Examples
 from __future__ import annotations
 
 from types import MappingProxyType
-from typing import Mapping
+from typing import Any, Mapping, Sequence
 
 import numpy as np
 
 from mancal.errors import ArgumentError
 from mancal.model.shipped import numpy_model as thesis_model, prototype_numpy_model as package_model
 
-__all__ = ["THESIS_PARAMETERS", "PACKAGE_PARAMETERS", "PACKAGE_SOURCES", "package_source", "package_vector"]
+__all__ = ["THESIS_PARAMETERS", "PACKAGE_PARAMETERS", "PACKAGE_SOURCES", "package_source", "package_vector",
+           "package_entries"]
 
 #: Packed order of the thesis names (``mancal.generated.numpy_model.PARAMETERS``, 22 names).
 THESIS_PARAMETERS: tuple[str, ...] = tuple(thesis_model.PARAMETERS)
@@ -158,3 +160,47 @@ def package_vector(P, where: str = "prototype") -> np.ndarray:
     Q[..., _PROD_COLS] *= P[..., _SECOND]
     Q[..., _CONST_COLS] = _CONSTS
     return Q
+
+
+def package_entries(p: Sequence[Any]) -> list[Any]:
+    """The package's parameters as expressions of one thesis-packed vector of any element type.
+
+    The same map as :func:`package_vector`, entry by entry, for a vector that is not a NumPy
+    array (CasADi symbols: a CasADi function of the thesis-packed parameters).
+
+    Parameters
+    ----------
+    p : sequence, length 22
+        Packed parameters in the order of :data:`THESIS_PARAMETERS` (floats or symbols).
+
+    Returns
+    -------
+    list, length 44
+        ``p``'s entries or their products, and floats for the constants, in the order of
+        :data:`PACKAGE_PARAMETERS`.
+
+    Raises
+    ------
+    ArgumentError
+        ``p`` does not have 22 entries.
+
+    Examples
+    --------
+    >>> import mancal
+    >>> p = list(mancal.pack(mancal.load_parameters("prototype")))
+    >>> q = package_entries(p)
+    >>> len(q), float(q[PACKAGE_PARAMETERS.index("b.A.turns_per_pole")])
+    (44, 99.0)
+    """
+    if len(p) != len(THESIS_PARAMETERS):
+        raise ArgumentError(f"the prototype's packed parameters have {len(THESIS_PARAMETERS)} entries, got {len(p)}")
+    out = []
+    for src in PACKAGE_SOURCES.values():
+        if isinstance(src, float):
+            out.append(src)
+            continue
+        value = p[THESIS_PARAMETERS.index(src[0])]
+        for name in src[1:]:
+            value = value * p[THESIS_PARAMETERS.index(name)]
+        out.append(value)
+    return out
