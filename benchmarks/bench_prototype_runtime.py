@@ -9,7 +9,12 @@ pipeline's ``mancal.generated`` at the thesis-packed vector. In the same process
    ``B_t`` at 50 sets x 64 times (``evaluate_batch``), as sweeps and the Floquet sweep call them;
 3. the CasADi ``rhs`` and ``rhs_jacobian`` with the parameters bound (what the compiled
    simulations integrate): the SX instruction count, one call from Python, and 1000 points in
-   one mapped call (the evaluation cost without Python's overhead).
+   one mapped call (the evaluation cost without Python's overhead);
+4. the batched simulations (``mancal.simulation.fast.simulate_batch``) on the prototype with its
+   PD2p gain: 1000 initial states of the time-periodic loop over 0.1 s (Floquet: DOP853 on the
+   fundamental matrix, ``B_t`` per step) and 1 s of the nonlinear loop (CVODES on the CasADi
+   ``rhs``), CPU time, best of four alternating runs; the old runtime is a ``ThesisPlant`` whose
+   ``B_t``, ``rhs`` and ``casadi`` are the thesis pipeline's.
 
 Each line gives old, new and new / old.
 
@@ -78,6 +83,55 @@ def _casadi_lines(plant, gc, p, rng) -> None:
               best_of(lambda: new_map(X, U, T), number=20)[0])
 
 
+def _old_plant_system(system):
+    """The system with the old runtime: a ThesisPlant whose calls go to the thesis pipeline."""
+    import dataclasses
+
+    from mancal.model import evaluate, shipped
+    from mancal.model.plant import bind_casadi
+
+    gn = shipped.numpy_model
+
+    class OldPlant(evaluate.ThesisPlant):
+        def B_t(self, t):
+            return np.asarray(gn.B_t(self.p, np.asarray(t, dtype=float)))
+
+        def rhs(self, x, u, t):
+            return np.asarray(gn.rhs(x, u, t, self.p))
+
+        def casadi(self, name):
+            key = ("casadi", name)
+            if key not in self._cache:
+                self._cache[key] = bind_casadi(shipped.casadi_model.function(name), self.p)
+            return self._cache[key]
+
+    old = dataclasses.replace(system)
+    object.__setattr__(old, "plant", OldPlant(system.parameters))
+    return old
+
+
+def _simulation_lines(system) -> None:
+    import time
+
+    import mancal
+    from mancal.simulation.fast import simulate_batch
+
+    old = _old_plant_system(system)
+    F = mancal.design(system, "pd2p").F
+    X0 = np.zeros((1000, system.n))
+    X0[:, 0] = np.linspace(-5e-5, 5e-5, 1000)
+    x0 = 5e-5 * np.eye(system.n)[:1]
+    for what, model, states, t_end in (("simulate_batch ltp, 1000 states, 0.1 s", "ltp", X0, 0.1),
+                                       ("simulate_batch nonlinear, 1 state, 1 s", "nonlinear", x0, 1.0)):
+        cpu = {"old": [], "new": []}
+        for _ in range(4):
+            for name, s in (("old", old), ("new", system)):
+                c = time.process_time()
+                simulate_batch(s, F, states, t_end, model=model)
+                cpu[name].append(time.process_time() - c)
+        _line(what + " (CPU)", min(cpu["old"]), min(cpu["new"]), "ms", 1e3)
+
+
 def main() -> None:
     import mancal
     import mancal.generated.casadi_model as gc
@@ -85,7 +139,8 @@ def main() -> None:
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")   # the printed I_zz's plausibility note
-        plant = mancal.load_system("prototype").plant
+        system = mancal.load_system("prototype")
+    plant = system.plant
     p = np.asarray(plant.packed)
     rng = np.random.default_rng(0)
     print(f"prototype runtime: old = mancal.generated (thesis pipeline), new = {type(plant).__name__} "
@@ -93,6 +148,7 @@ def main() -> None:
     _numpy_lines(plant, gn, p, rng)
     _batch_lines(plant, gn, p, rng)
     _casadi_lines(plant, gc, p, rng)
+    _simulation_lines(system)
 
 
 if __name__ == "__main__":

@@ -26,7 +26,7 @@ from mancal.model.prototype_map import PACKAGE_PARAMETERS, package_vector
 from mancal.model.shipped import numpy_model as gen, prototype_numpy_model as pkg
 
 __all__ = ["PARAMETERS", "RUNTIME_FUNCTIONS", "pack", "Magnetics", "magnetics", "state_space",
-           "periodic_input_matrix", "ThesisPlant"]
+           "periodic_input_matrix", "evaluate_batch", "ThesisPlant"]
 
 #: Packed parameter order of the prototype's parameters (the thesis names).
 PARAMETERS: tuple[str, ...] = gen.PARAMETERS
@@ -81,7 +81,10 @@ def _finite(name: str, value, params: MotorBearingParameters):
 
 def _evaluate(name: str, what: str, params: MotorBearingParameters, *args):
     # ``what``: the function (the package's where it has it, see RUNTIME_FUNCTIONS); ``name``: its label.
-    fn, on_package = _numpy_function(what)
+    found = _numpy_function(what)
+    if found is None:
+        raise ArgumentError(f"the shipped model has no generated function {what!r}")
+    fn, on_package = found
     p = pack(params)
     with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
         try:
@@ -210,6 +213,50 @@ def periodic_input_matrix(params: MotorBearingParameters, t: np.ndarray | float)
     (3, 8, 4)
     """
     return _evaluate("B(t)", "B_t", params, np.asarray(t, dtype=float))
+
+
+def evaluate_batch(name: str, P, *args, where: str = "prototype") -> np.ndarray:
+    """The prototype's generated NumPy function ``name`` at stacked thesis-packed vectors ``P``.
+
+    The package's function (at the mapped vectors, (..., 44)) where it has one
+    (:data:`RUNTIME_FUNCTIONS`), else the thesis pipeline's (``"beta"``, ``"k_p"``, ...).
+    Non-finite entries (a meaningless parameter set) are returned, not refused.
+
+    Parameters
+    ----------
+    name : str
+        ``"A"``, ``"B"``, ``"B_t"``, ``"rhs"``, ``"beta"``, ...
+    P : array_like, shape (..., 22)
+        Packed parameters in the order of :data:`PARAMETERS`.
+    *args
+        The function's other arguments in order (see :func:`mancal.model.plant.batch_call`).
+    where : str
+        Names the model in error messages.
+
+    Returns
+    -------
+    ndarray or tuple of ndarray
+        The function's outputs, with ``P``'s leading axes broadcast against ``args``'.
+
+    Raises
+    ------
+    ArgumentError
+        No generated function of that name, or ``P``'s last axis is not 22 long.
+
+    Examples
+    --------
+    >>> import mancal, numpy as np
+    >>> p = mancal.pack(mancal.load_parameters("prototype"))
+    >>> evaluate_batch("A", np.stack([p, p])).shape, evaluate_batch("beta", p[None]).shape
+    ((2, 8, 8), (1,))
+    """
+    found = _numpy_function(name)
+    if found is None:
+        raise ArgumentError(f"the shipped model has no generated function {name!r}")
+    fn, on_package = found
+    if on_package:
+        return batch_call(fn, package_vector(P, where), len(PACKAGE_PARAMETERS), args, where)
+    return batch_call(fn, P, len(PARAMETERS), args, where)
 
 
 class ThesisPlant:
@@ -355,14 +402,7 @@ class ThesisPlant:
         ``evaluate_batch("beta", P)`` (...,) or ``evaluate_batch("B_t", P, t)``; ``args`` are its
         other arguments in order (see :func:`mancal.model.plant.batch_call`). The package's
         function (at the mapped vectors, (..., 44)) where it has one, else the thesis pipeline's."""
-        found = _numpy_function(name)
-        if found is None:
-            raise ArgumentError(f"the shipped model has no generated function {name!r}")
-        fn, on_package = found
-        where = self.parameters.name
-        if on_package:
-            return batch_call(fn, package_vector(P, where), len(PACKAGE_PARAMETERS), args, where)
-        return batch_call(fn, P, len(PARAMETERS), args, where)
+        return evaluate_batch(name, P, *args, where=self.parameters.name)
 
     @property
     def sensor_to_bearing(self) -> np.ndarray:

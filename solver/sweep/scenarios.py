@@ -44,7 +44,7 @@ from typing import Any, Mapping
 import numpy as np
 
 from mancal.errors import ArgumentError, ParameterError
-from mancal.model.evaluate import PARAMETERS, pack
+from mancal.model.evaluate import PARAMETERS, evaluate_batch, pack
 from mancal.model.params import MotorBearingParameters
 from mancal.model.plausibility import RANGES
 from mancal.model.shipped import numpy_model
@@ -116,6 +116,8 @@ class BatchedModel:
         >>> A.shape, B.shape, bool(np.allclose(A[1], mancal.load_system("prototype").A))
         ((3, 8, 8), (3, 8, 4), True)
         """
+        if self.package is None:  # the motor-bearing's runtime model (non-finite entries returned as well)
+            return evaluate_batch("A", P, where=self.name), evaluate_batch("B", P, where=self.name)
         mod = self.module()
         with np.errstate(all="ignore"):  # a meaningless scenario gives non-finite entries, flagged later
             return np.asarray(mod.A(P), dtype=float), np.asarray(mod.B(P), dtype=float)
