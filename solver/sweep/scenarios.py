@@ -44,7 +44,7 @@ from typing import Any, Mapping
 import numpy as np
 
 from mancal.errors import ArgumentError, ParameterError
-from mancal.model.evaluate import PARAMETERS, pack
+from mancal.model.evaluate import PARAMETERS, evaluate_batch, pack
 from mancal.model.operating_point import LoadedStateSpace, is_loaded, load_parameter_names, loaded_state_space
 from mancal.model.package_plant import PackageParameters, PackagePlant
 from mancal.model.params import MotorBearingParameters
@@ -144,9 +144,12 @@ class BatchedModel:
         """
         if self.loaded:
             return loaded_state_space(self.package, P)
-        mod = self.module()
-        with np.errstate(all="ignore"):  # a meaningless scenario gives non-finite entries, flagged later
-            A, B = np.asarray(mod.A(P), dtype=float), np.asarray(mod.B(P), dtype=float)
+        if self.package is None:  # the motor-bearing's runtime model (non-finite entries returned as well)
+            A, B = evaluate_batch("A", P, where=self.name), evaluate_batch("B", P, where=self.name)
+        else:
+            mod = self.module()
+            with np.errstate(all="ignore"):  # a meaningless scenario gives non-finite entries, flagged later
+                A, B = np.asarray(mod.A(P), dtype=float), np.asarray(mod.B(P), dtype=float)
         return LoadedStateSpace(A=A, B=B, u=np.zeros(B.shape[:-2] + B.shape[-1:]),
                                 failure=np.full(B.shape[:-2], "", dtype=str))
 
