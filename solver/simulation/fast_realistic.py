@@ -68,10 +68,19 @@ amplifier; with the clip active for the first samples (the 8-pole machine's unco
 at 150 V) ``2e-4`` at 4 steps a sample, ``5e-6`` at 8 and ``2.5e-7`` at 16 -- the kink costs
 order, so a run whose voltage saturates wants ``substeps`` of 8 or more.
 
+A rotor unbalance (``unbalance=``, ``speed=``: :func:`mancal.model.unbalance.resolve_forcing`)
+adds ``d(t) = G [cos Omega t, sin Omega t]`` to ``x'`` on every model, as the reference does. On
+the LTI and LTP models its two-state exosystem ``w' = W w`` joins the continuous part in the
+transitions (``[xp; w]``: the zero-order-hold pair and the Magnus products of the augmented
+system), and ``w`` at each sample instant is taken exactly from the clock, so the linear paths
+stay exact; on the nonlinear model the forcing is an explicit function of ``t`` in the compiled
+step (its rate enters the second derivative of the Hermite interpolant through the forward AD).
+
 Events are those of the reference (the same :class:`~mancal.simulation.realistic_events.TrajectoryWatch`),
-located between the output points: a ``"current"`` event where ``|i_k|`` crosses ``I_0`` (the
-root of the exact amplifier exponential); a ``"contact"`` where a bearing's radial displacement
-reaches the gap (the root on the cubic Hermite interpolant; with ``stop_at_contact``, that
+located between the output points: a ``"current"`` event where the total ``|u_op,k + i_k|``
+crosses ``I_0`` (``u_op`` the operating input of a loaded package, zero elsewhere; the root of
+the exact amplifier exponential); a ``"contact"`` where a bearing's radial displacement (of
+``x_op + x``) reaches the gap (the root on the cubic Hermite interpolant; with ``stop_at_contact``, that
 trajectory ends after the sample in which it happened; its later grid values are NaN). A
 nonlinear trajectory whose fixed-step integration leaves the finite numbers (the network is
 singular at the gap) ends there with an event ``"diverged"``.
@@ -106,6 +115,7 @@ from mancal.loop.periodic import periodic_transitions, time_varying_input
 from mancal.loop.plant import realistic_plant
 from mancal.loop.sampled import zoh
 from mancal.model.systems import load_system
+from mancal.model.unbalance import SynchronousForcing, resolve_forcing
 from mancal.simulation.mechanics import MODELS, plant_mechanics
 from mancal.simulation.realistic_compiled import (build_sample_function, c_compiler, compile_sample_function,
                                                   run_virtual_machine)
@@ -146,6 +156,9 @@ class RealisticBatch:
         ``[x; i; s]`` at the last point of each trajectory.
     max_abs_input, max_abs_command : ndarray, shape (batch, m)
         ``max |i_k|`` and ``max |u_k|`` over each trajectory (A).
+    max_abs_total_current : ndarray, shape (batch, m)
+        ``max |u_op,k + i_k|`` (A), what the bias current bounds (``max_abs_input`` where the
+        plant is linearised at the centre).
     max_abs_displacement : ndarray, shape (batch, n/2)
         ``max |x_j|`` per position state (m).
     max_abs_bearing_displacement : ndarray or None, shape (batch, p)
@@ -155,6 +168,8 @@ class RealisticBatch:
         (``None``: a first-order amplifier).
     coils : mancal.loop.plant.CoilFigures or None
         The voltage amplifier's coils.
+    operating_input : ndarray or None, shape (m,)
+        ``u_op`` (A) of a loaded package (``None``: the centre).
     """
 
     t: np.ndarray = field(repr=False)
@@ -179,6 +194,8 @@ class RealisticBatch:
     xi: np.ndarray | None = field(repr=False, default=None)
     max_abs_voltage: np.ndarray | None = field(repr=False, default=None)
     coils: Any = field(repr=False, default=None)
+    max_abs_total_current: np.ndarray = field(repr=False, default=None)  # type: ignore[assignment]
+    operating_input: np.ndarray | None = field(repr=False, default=None)
 
     @property
     def batch(self) -> int:
@@ -220,7 +237,8 @@ class RealisticBatch:
                                                              else self.max_abs_bearing_displacement[b]),
                                voltage=volt,
                                max_abs_voltage=None if self.max_abs_voltage is None else self.max_abs_voltage[b],
-                               voltage_headroom=None if c is None else c.headroom)
+                               voltage_headroom=None if c is None else c.headroom,
+                               operating_input=self.operating_input)
 
 
 # ------------------------------------------------------------------------------- the prepared loop
@@ -247,7 +265,8 @@ def _concatenate(parts: list[RealisticBatch]) -> RealisticBatch:
                                                         else cat("max_abs_bearing_displacement")),
                           bias_current=first.bias_current, points=cat("points"),
                           max_abs_voltage=None if first.max_abs_voltage is None else cat("max_abs_voltage"),
-                          coils=first.coils, xi=None)
+                          coils=first.coils, xi=None, max_abs_total_current=cat("max_abs_total_current"),
+                          operating_input=first.operating_input)
 
 
 def _cycle(Ts: float, period: float | None, cap: int) -> int:
@@ -258,6 +277,16 @@ def _cycle(Ts: float, period: float | None, cap: int) -> int:
     if abs(float(ratio) - Ts / period) > 1e-12 * (Ts / period):
         return cap
     return min(cap, ratio.denominator)
+
+
+@dataclass(frozen=True, eq=False)
+class _Augmented:
+    """The continuous part with the unbalance's exosystem as :func:`periodic_transitions` reads a
+    plant: ``A`` (N + 2, N + 2), ``B`` (N + 2, m), ``n`` mechanical states."""
+
+    A: np.ndarray
+    B: np.ndarray
+    n: int
 
 
 class FastRealisticLoop:
@@ -283,7 +312,8 @@ class FastRealisticLoop:
 
     def __init__(self, system: Any, controller: Any, *, model: str = "lti", substeps: int = 4,
                  positions: Any = None, compiled: bool | None = None, cache_dir: str | os.PathLike | None = None,
-                 magnus_steps: int = 8, steps: int | None = None) -> None:
+                 magnus_steps: int = 8, steps: int | None = None, unbalance: Any = None,
+                 speed: float | None = None) -> None:
         if model not in MODELS:
             raise ArgumentError(f"model must be one of {', '.join(MODELS)}; got {model!r}")
         if not isinstance(controller, Controller):
@@ -299,6 +329,8 @@ class FastRealisticLoop:
         if compiled not in (None, True, False):
             raise ArgumentError(f"compiled must be None, True or False, got {compiled!r}")
         self.system = load_system(system)
+        #: the synchronous forcing of an unbalance (None without one): part of the prepared loop
+        self.forcing: SynchronousForcing | None = resolve_forcing(self.system, unbalance, speed)
         self.controller = controller
         self.model = model
         self.substeps = int(substeps)
@@ -393,7 +425,7 @@ class FastRealisticLoop:
             return FastRealisticLoop(self.system, controller, model=self.model, substeps=self.substeps,
                                      positions=self._positions, compiled=getattr(self, "_compiled", None),
                                      cache_dir=getattr(self, "_cache_dir", None), magnus_steps=self.magnus_steps,
-                                     steps=self.steps)
+                                     steps=self.steps, unbalance=self.forcing)
         other = object.__new__(FastRealisticLoop)
         other.__dict__.update(self.__dict__)
         other.controller, other.dc = controller, controller.discrete
@@ -401,17 +433,31 @@ class FastRealisticLoop:
 
     # ---------------------------------------------------------------- linear models
 
+    def _augmented(self) -> tuple[np.ndarray, np.ndarray]:
+        """The continuous part with the unbalance's exosystem: ``A`` (N + 2, N + 2) on ``[xp; w]``
+        (``w' = W w``, ``x' += G w``) and the reference's input (N + 2, m)."""
+        N, n, f = self.N, self.n, self.forcing
+        assert f is not None
+        A = np.zeros((N + 2, N + 2))
+        A[:N, :N], A[:n, N:], A[N:, N:] = self.plant.A, f.input_matrix(), f.exosystem()
+        return A, np.vstack([self.Br, np.zeros((2, self.m))])
+
     def _linear_transitions(self, k_total: int, t0: float = 0.0) -> tuple[int, np.ndarray, np.ndarray]:
-        """``(L, Phi, Gamma)``: per output interval of ``L`` samples from ``t0``, reused cyclically."""
+        """``(L, Phi, Gamma)``: per output interval of ``L`` samples from ``t0``, reused cyclically;
+        with an unbalance on ``[xp; w]`` (``Phi`` (., N + 2, N + 2), ``Gamma`` (., N + 2, m))."""
         sub, h = self.substeps, self.Ts / self.substeps
+        A, Br = (self.plant.A, self.Br) if self.forcing is None else self._augmented()
         if self.model == "lti":
-            Ah, Bh = zoh(self.plant.A, self.Br, h)
-            return 1, np.broadcast_to(Ah, (sub, self.N, self.N)), np.broadcast_to(Bh, (sub, self.N, self.m))
+            Ah, Bh = zoh(A, Br, h)
+            return 1, np.broadcast_to(Ah, (sub,) + Ah.shape), np.broadcast_to(Bh, (sub,) + Bh.shape)
         L = _cycle(self.Ts, self.mech.period, k_total)
         cached = self._transitions.get(t0)
         if cached is not None and (cached[0] == L or cached[0] >= k_total):
             return cached
-        Phi, Gam = periodic_transitions(replace(self.plant, B=self.Br), time_varying_input(self.system), h, L * sub,
+        # the exosystem is autonomous: the augmented generator varies with t through B(t) alone, so
+        # the transitions keep the ripple's period (periodic_transitions reads A, B and n)
+        plant = replace(self.plant, B=self.Br) if self.forcing is None else _Augmented(A, Br, self.n)
+        Phi, Gam = periodic_transitions(plant, time_varying_input(self.system), h, L * sub,
                                         t0=t0, substeps=self.magnus_steps)
         self._transitions[t0] = (L, Phi, Gam)
         return self._transitions[t0]
@@ -534,7 +580,9 @@ class FastRealisticLoop:
                               final_state=watch.final, max_abs_input=watch.max_i, max_abs_command=watch.max_u,
                               max_abs_displacement=watch.max_x, max_abs_bearing_displacement=watch.max_zb,
                               bias_current=self.mech.bias_current, points=watch.points, xi=xi,
-                              max_abs_voltage=watch.max_v, coils=self.coils)
+                              max_abs_voltage=watch.max_v, coils=self.coils,
+                              max_abs_total_current=watch.max_total_current,
+                              operating_input=self.mech.operating_input)
 
     def _run_linear(self, XC0: np.ndarray, Z0: np.ndarray, Nu: np.ndarray, k_total: int, chunk: int,
                     t0: float = 0.0):
@@ -542,16 +590,21 @@ class FastRealisticLoop:
         m, N = self.m, self.N
         sub = self.substeps
         L, Phi, Gam = self._linear_transitions(k_total, t0)
-        # from the sample instant to each of its output points at once: [xp_k, r_k] @ G[c] gives the
-        # substeps points of sample k (c = k mod L) side by side, one product per sample
-        G = np.empty((L, N + m, sub * N))
+        Na = Phi.shape[-1]                     # N, or N + 2 with the unbalance's exosystem
+        # from the sample instant to each of its output points at once: [xp_k, (w_k,) r_k] @ G[c]
+        # gives the substeps points of sample k (c = k mod L) side by side, one product per sample
+        G = np.empty((L, Na + m, sub * N))
         for c in range(L):
-            P_acc, G_acc = np.eye(N), np.zeros((N, m))
+            P_acc, G_acc = np.eye(Na), np.zeros((Na, m))
             for j in range(sub):
                 P_acc = Phi[c * sub + j] @ P_acc
                 G_acc = Phi[c * sub + j] @ G_acc + Gam[c * sub + j]
-                G[c, :N, j * N:(j + 1) * N] = P_acc.T
-                G[c, N:, j * N:(j + 1) * N] = G_acc.T
+                G[c, :Na, j * N:(j + 1) * N] = P_acc[:N].T
+                G[c, Na:, j * N:(j + 1) * N] = G_acc[:N].T
+        # the exosystem's state at each sample instant from the clock: no drift over a long run
+        om = 0.0 if self.forcing is None else self.forcing.omega
+        phase = om * (t0 + self.Ts * np.arange(k_total))
+        exo = np.column_stack([np.cos(phase), np.sin(phase)])[:, :Na - N]
         dc, d = self.dc, self.delay
         AdT, BdT, CdT, DdT = dc.A.T, dc.B.T, dc.C.T, dc.D.T
         B = XC0.shape[0]
@@ -578,7 +631,10 @@ class FastRealisticLoop:
                 if Imax is not None:
                     rk = np.clip(rk, -Imax, Imax)
                 row = (k - k0) * sub
-                block = np.hstack([xc, rk]) @ G[k % L]                  # (B, sub * N)
+                if Na > N:
+                    block = np.hstack([xc, np.broadcast_to(exo[k], (B, 2)), rk]) @ G[k % L]   # (B, sub * N)
+                else:
+                    block = np.hstack([xc, rk]) @ G[k % L]
                 pts[row:row + sub] = block.reshape(B, sub, N).transpose(1, 0, 2)
                 xc = block[:, (sub - 1) * N:]
                 U[k - k0], V[k - k0], Y[k - k0] = uk, vk, yk
@@ -617,7 +673,8 @@ def simulate_realistic_batch(system: Any, controller: Any, X0: Any, t_end: float
                              noise: bool = False, seed: int | None = 0, substeps: int = 4, positions: Any = None,
                              stop_at_contact: bool = True, store: str = "grid", compiled: bool | None = None,
                              cache_dir: str | os.PathLike | None = None, magnus_steps: int = 8,
-                             steps: int | None = None, t0: float = 0.0) -> RealisticBatch:
+                             steps: int | None = None, t0: float = 0.0, unbalance: Any = None,
+                             speed: float | None = None) -> RealisticBatch:
     """Simulate the realistic loop from many initial states, fast (see the module docstring).
 
     Parameters
@@ -671,7 +728,14 @@ def simulate_realistic_batch(system: Any, controller: Any, X0: Any, t_end: float
     t0 : float
         Start on the model's clock (s): the phase of the ripple (LTP) and of the rotor
         (nonlinear) the loop starts at; the outputs' times count from the start. No effect
-        on the LTI model.
+        on the LTI model but through an unbalance's phase.
+    unbalance : Unbalance or SynchronousForcing, optional
+        A rotor unbalance at ``speed`` (default the rotor's own): its force ``B_d F(t)`` is
+        added to the mechanical plant on every model, as
+        :func:`~mancal.simulation.realistic_reference.simulate_realistic_reference` adds it
+        (:func:`mancal.model.unbalance.resolve_forcing`; module docstring).
+    speed : float, optional
+        The unbalance's spin speed (rad/s).
 
     Returns
     -------
@@ -685,7 +749,8 @@ def simulate_realistic_batch(system: Any, controller: Any, X0: Any, t_end: float
     ArgumentError
         An unknown model or store; a model the system lacks; ``X0`` of the wrong shape or not
         finite; a non-positive or too short ``t_end``; a controller that is not sampled or does
-        not fit the plant; bad ``substeps``, ``controller_init``, ``compiled``.
+        not fit the plant; bad ``substeps``, ``controller_init``, ``compiled``; a bad unbalance
+        or speed.
     ResourceError
         ``compiled=True`` without a C compiler, or the compilation failed.
 
@@ -701,6 +766,7 @@ def simulate_realistic_batch(system: Any, controller: Any, X0: Any, t_end: float
     ('ltp', 'current')
     """
     loop = FastRealisticLoop(system, controller, model=model, substeps=substeps, positions=positions,
-                             compiled=compiled, cache_dir=cache_dir, magnus_steps=magnus_steps, steps=steps)
+                             compiled=compiled, cache_dir=cache_dir, magnus_steps=magnus_steps, steps=steps,
+                             unbalance=unbalance, speed=speed)
     return loop.simulate(X0, t_end, controller_init=controller_init, sensors_settled=sensors_settled, noise=noise,
                          seed=seed, stop_at_contact=stop_at_contact, store=store, t0=t0)

@@ -3,8 +3,11 @@
 One home for what every realistic-loop simulation reads from a system: the averaged pair
 ``(A, B)``, the time-periodic input matrix ``B(t)``, the nonlinear right-hand side
 ``f(x, i, t)``, the map from the sensor coordinates to the bearing coordinates, the gap
-``h``, the bias current ``I_0`` and the ripple period ``pi / w`` (motor-bearings; ``None``
-where a matrix system has no such thing).
+``h``, the bias current ``I_0``, the ripple period ``pi / w`` (motor-bearings; ``None``
+where a matrix system has no such thing) and the operating point ``(x_op, u_op)`` a loaded
+package's states and inputs are deviations from (:func:`mancal.model.plant.operating_offsets`;
+``None`` where it is the centre): the gap is measured from the stator, so the contact test is
+on ``x_op + x``, and the coil amplitudes are ``I_0 -+ (u_op + i)``.
 
 Examples
 --------
@@ -21,6 +24,7 @@ from typing import Any, Callable
 import numpy as np
 
 from mancal.errors import ArgumentError
+from mancal.model.plant import operating_offsets
 from mancal.model.systems import load_system
 
 __all__ = ["MODELS", "Mechanics", "plant_mechanics", "mechanical_rhs"]
@@ -49,6 +53,10 @@ class Mechanics:
         ``I_0`` (A).
     period : float or None
         Ripple period ``pi / w`` (s).
+    operating_state : ndarray or None, shape (n,)
+        ``x_op`` of a plant linearised at a loaded operating point (``None``: the centre).
+    operating_input : ndarray or None, shape (m,)
+        ``u_op`` (A) likewise: the current limit applies to ``u_op + i``.
     """
 
     A: np.ndarray
@@ -59,6 +67,8 @@ class Mechanics:
     gap: float | None
     bias_current: float | None
     period: float | None
+    operating_state: np.ndarray | None = None
+    operating_input: np.ndarray | None = None
 
 
 def plant_mechanics(system: Any) -> Mechanics:
@@ -74,7 +84,8 @@ def plant_mechanics(system: Any) -> Mechanics:
     Mechanics
         The averaged ``A``, ``B``, the time-periodic ``B_t`` and nonlinear right-hand side
         where the system has them, the sensor-to-bearing map, the gap ``h`` (m), the bias
-        current (A) and the ripple period (s) (``None`` where the system lacks them).
+        current (A) and the ripple period (s) (``None`` where the system lacks them), and the
+        operating state and input of a loaded package (``None`` at the centre).
 
     Examples
     --------
@@ -96,9 +107,10 @@ def plant_mechanics(system: Any) -> Mechanics:
         except Exception:  # a package without that function: the model is not available
             return None
     tsb = opt("sensor_to_bearing")
+    x_op, u_op = operating_offsets(plant)
     return Mechanics(A, B, getattr(plant, "B_t", None), getattr(plant, "rhs", None),
                      None if tsb is None else np.asarray(tsb, float), opt("gap"), opt("bias_current"),
-                     opt("period"))
+                     opt("period"), x_op if np.any(x_op) else None, u_op if np.any(u_op) else None)
 
 
 def mechanical_rhs(mech: Mechanics, model: str, name: str) -> Callable[[float, np.ndarray, np.ndarray], np.ndarray]:

@@ -25,7 +25,8 @@ One simulator: :func:`simulate_realistic` is the batched
 the continuous part (plant, amplifiers, sensors) is advanced by the exact zero-order-hold
 pair on the LTI model, by fourth-order Magnus products on the LTP model and by the compiled
 eighth-order sample function on the nonlinear model. The LTI result is exactly the sampled
-closed loop of :mod:`mancal.loop.sampled` at the sample instants. Events (a coil current
+closed loop of :mod:`mancal.loop.sampled` at the sample instants. A rotor unbalance
+(``unbalance=``, ``speed=``) forces the plant on every model as in the reference. Events (a coil current
 above ``I_0``, a bearing contact) are located between the output points by root finding
 (:mod:`mancal.simulation.realistic_events`). A continuous controller (no digital part) is
 integrated with the plant by :func:`mancal.simulation.realistic_reference.simulate_realistic_reference`,
@@ -62,6 +63,7 @@ import numpy as np
 
 from mancal.errors import ArgumentError
 from mancal.loop.controller import Controller
+from mancal.model.unbalance import SynchronousForcing, resolve_forcing
 from mancal.simulation.fast_realistic import FastRealisticLoop
 from mancal.simulation.mechanics import MODELS
 from mancal.simulation.realistic_reference import simulate_realistic_reference
@@ -74,7 +76,8 @@ def simulate_realistic(system: Any, controller: Any, x0: Any, t_end: float, *, m
                        controller_init: str | None = None, sensors_settled: bool = True, noise: bool = False,
                        seed: int | None = 0, substeps: int = 4, output_step: float | None = None,
                        positions: Any = None, stop_at_contact: bool = True,
-                       loop: FastRealisticLoop | None = None) -> RealisticResult:
+                       loop: FastRealisticLoop | None = None, unbalance: Any = None,
+                       speed: float | None = None) -> RealisticResult:
     """Simulate the realistic loop of ``controller`` (its own ``loop`` spec) on ``system``.
 
     Parameters
@@ -109,7 +112,15 @@ def simulate_realistic(system: Any, controller: Any, x0: Any, t_end: float, *, m
         End at the sample in which a bearing's radial displacement reaches the gap.
     loop : FastRealisticLoop, optional
         A prepared loop of this system, controller, model and substeps (reused across calls:
-        the LTP transitions and the compiled nonlinear sample function are built once).
+        the LTP transitions and the compiled nonlinear sample function are built once); it
+        carries its own unbalance, which ``unbalance``/``speed`` must then equal.
+    unbalance : Unbalance or SynchronousForcing, optional
+        A rotor unbalance at ``speed`` (default the rotor's own), its force added to the plant
+        on every model (:func:`mancal.model.unbalance.resolve_forcing`): exactly in the LTI and
+        LTP transitions (its exosystem appended), as a function of time in the compiled
+        nonlinear step (:mod:`mancal.simulation.fast_realistic`).
+    speed : float, optional
+        The unbalance's spin speed (rad/s).
 
     Returns
     -------
@@ -123,7 +134,8 @@ def simulate_realistic(system: Any, controller: Any, x0: Any, t_end: float, *, m
     ------
     ArgumentError
         An unknown model; a model the system lacks; ``x0`` of the wrong size; a controller
-        whose sizes do not fit the plant; noise with a continuous controller.
+        whose sizes do not fit the plant; noise with a continuous controller; a bad unbalance
+        or speed, or a prepared ``loop`` of another unbalance.
 
     Examples
     --------
@@ -145,15 +157,27 @@ def simulate_realistic(system: Any, controller: Any, x0: Any, t_end: float, *, m
         return simulate_realistic_reference(system, controller, x0, t_end, model=model,
                                             controller_init=controller_init, sensors_settled=sensors_settled,
                                             noise=noise, seed=seed, substeps=substeps, output_step=output_step,
-                                            positions=positions, stop_at_contact=stop_at_contact)
+                                            positions=positions, stop_at_contact=stop_at_contact,
+                                            unbalance=unbalance, speed=speed)
     if loop is None:
-        loop = FastRealisticLoop(system, controller, model=model, substeps=substeps, positions=positions)
+        loop = FastRealisticLoop(system, controller, model=model, substeps=substeps, positions=positions,
+                                 unbalance=unbalance, speed=speed)
     elif loop.controller is not controller or loop.model != model or loop.substeps != substeps:
         raise ArgumentError("loop: a prepared FastRealisticLoop of another controller, model or substeps")
+    elif not _same_forcing(loop.forcing, resolve_forcing(loop.system, unbalance, speed)):
+        raise ArgumentError("loop: a prepared FastRealisticLoop of another unbalance (give the loop's own, "
+                            "or none to the loop and here)")
     x0 = _one_state(x0, loop.n)
     res = loop.simulate(x0, t_end, controller_init=controller_init, sensors_settled=sensors_settled, noise=noise,
                         seed=seed, stop_at_contact=stop_at_contact)
     return res.trajectory(0)
+
+
+def _same_forcing(a: SynchronousForcing | None, b: SynchronousForcing | None) -> bool:
+    """Whether two synchronous forcings (or their absence) are the same."""
+    if a is None or b is None:
+        return a is b
+    return a.omega == b.omega and bool(np.array_equal(a.phasor, b.phasor))
 
 
 def _one_state(x0: Any, n: int) -> Any:

@@ -233,13 +233,25 @@ def _coil_rates(fl: Any) -> Any:
     return amp
 
 
+def _forced(rhs: Any, forcing: Any) -> Any:
+    """``(x, i, t) -> rhs(x, i, t) + G [cos Omega t, sin Omega t]``: an unbalance's forcing as an
+    explicit function of the time (``rhs`` itself without one)."""
+    if forcing is None:
+        return rhs
+    import casadi as ca
+
+    G, om = ca.DM(forcing.input_matrix()), float(forcing.omega)
+    return lambda x, i, t: rhs(x, i, t) + ca.mtimes(G, ca.vertcat(ca.cos(om * t), ca.sin(om * t)))
+
+
 def build_sample_function(fl: Any) -> Any:
     """One sample of the loop as a CasADi function ``(w, t, nu) -> (w+, points, u, v)``.
 
     Parameters
     ----------
     fl : mancal.simulation.fast_realistic.FastRealisticLoop
-        The prepared loop (system, plant, controller, substeps, steps).
+        The prepared loop (system, plant, controller, substeps, steps, and the synchronous
+        forcing of an unbalance, added to ``x'`` as a function of ``t``).
 
     Returns
     -------
@@ -262,7 +274,7 @@ def build_sample_function(fl: Any) -> Any:
     """
     import casadi as ca
 
-    rhs = require_plant(fl.system, "the nonlinear model").casadi("rhs")  # (x, i, t) -> x'
+    rhs = _forced(require_plant(fl.system, "the nonlinear model").casadi("rhs"), fl.forcing)  # (x, i, t) -> x'
     n, m, q, N = fl.n, fl.m, fl.q, fl.N
     dc, d = fl.dc, fl.delay
     nk = dc.nk

@@ -6,13 +6,17 @@ to :class:`TrajectoryWatch`; it keeps the maxima and the final states, ends a tr
 a bearing contact or a non-finite state, and records the events:
 
 ``"current"``
-    a coil control current ``|i_k|`` exceeds the bias current ``I_0``. Between two output
-    points of a sample the amplifier's current is exactly ``i(t) = r + (i_a - r)
-    exp(-w_a (t - t_a))`` (``r`` the held, clipped reference), so the crossing of ``+-I_0``
-    is the root of that exponential, in closed form (:func:`current_crossing`); with a
-    continuous controller (no held reference) the root of the linear interpolant.
+    a coil control current ``|u_op,k + i_k|`` exceeds the bias current ``I_0`` (``u_op`` the
+    operating input of a plant linearised at a loaded operating point, whose ``i`` are
+    deviations from it; zero elsewhere): ``i_k`` reaches ``I_0 - u_op,k`` or ``-I_0 - u_op,k``,
+    the event's ``level`` (the deviation, as the state-feedback events record the command).
+    Between two output points of a sample the amplifier's current is exactly ``i(t) = r +
+    (i_a - r) exp(-w_a (t - t_a))`` (``r`` the held, clipped reference), so the crossing is the
+    root of that exponential, in closed form (:func:`current_crossing`); with a continuous
+    controller (no held reference) the root of the linear interpolant.
 ``"contact"``
-    a bearing's radial displacement reaches the gap: the root, by Brent's method, of
+    a bearing's radial displacement (of ``x_op + x``: the gap is measured from the stator)
+    reaches the gap: the root, by Brent's method, of
     ``|z_B(t)|^2 - h^2`` on the cubic Hermite interpolant of the bearing coordinates between
     the two output points (positions and velocities at both ends; error ``O(dt^4)``,
     :func:`contact_crossing`).
@@ -181,13 +185,27 @@ class TrajectoryWatch:
         self.events: list[list[Event]] = [[] for _ in range(B)]
         self.flagged = np.zeros((B, m), dtype=bool)
         self.max_i = np.abs(X0[:, n:n + m])
+        # a loaded plant's deviations: the limits apply to u_op + i and x_op + x (None: the centre)
+        self.u_op, self.x_op = mech.operating_input, mech.operating_state
+        self.max_total = None if self.u_op is None else np.abs(X0[:, n:n + m] + self.u_op)
         self.max_u = np.abs(U0)
         self.max_x = np.abs(X0[:, : n // 2])
         self.Tsb = mech.sensor_to_bearing
-        self.max_zb = None if self.Tsb is None else np.abs(X0[:, : self.Tsb.shape[0]] @ self.Tsb.T)
+        self.max_zb = None if self.Tsb is None else np.abs(self._bearing(X0))
         self.final = X0.copy()
         self.t_last = 0.0
         self.points = np.ones(B, dtype=int)
+
+    @property
+    def max_total_current(self) -> np.ndarray:
+        """``max |u_op + i|`` (B, m) (A): the current limit's figure (``max |i|`` at the centre)."""
+        return self.max_i if self.max_total is None else self.max_total
+
+    def _bearing(self, X: np.ndarray) -> np.ndarray:
+        """Bearing coordinates (..., p) of the points ``X`` (..., N), from the centre (``x_op`` added)."""
+        p = self.Tsb.shape[0]
+        z = X[..., :p] if self.x_op is None else X[..., :p] + self.x_op[:p]
+        return z @ self.Tsb.T
 
     def _voltage(self, X: np.ndarray, U: np.ndarray) -> np.ndarray:
         """Control voltages (..., m) at points ``X`` (..., N) under the held commands ``U`` (..., m)."""
@@ -237,7 +255,7 @@ class TrajectoryWatch:
             hit = np.zeros((P, B), dtype=bool)
             zB = None
             if self.Tsb is not None:
-                zB = X[..., : self.Tsb.shape[0]] @ self.Tsb.T
+                zB = self._bearing(X)
                 if self.mech.gap is not None and self.stop:
                     half = zB.shape[2] // 2
                     r2 = zB[..., :half] ** 2 + zB[..., half:] ** 2
@@ -246,12 +264,15 @@ class TrajectoryWatch:
 
     def _current_events(self, ts: np.ndarray, X: np.ndarray, U: np.ndarray, sample: np.ndarray,
                         Iabs: np.ndarray, peak_i: np.ndarray, prev: np.ndarray) -> None:
+        """The ``"current"`` events: ``Iabs`` (P, B, m) and ``peak_i`` (B, m) of the total ``|u_op + i|``."""
         n, I0 = self.n, self.mech.bias_current
         for b, k in ((int(u), int(v)) for u, v in zip(*np.nonzero((peak_i > I0) & ~self.flagged))):
             j = int(np.argmax(Iabs[:, b, k] > I0))
             t_a, xa = self._before(j, b, ts, X, prev)
             i_a, i_b = float(xa[n + k]), float(X[j, b, n + k])
-            level = float(np.copysign(I0, i_b))
+            u_op = 0.0 if self.u_op is None else float(self.u_op[k])
+            # the total reaches +-I_0 where the deviation i reaches +-I_0 - u_op
+            level = float(np.copysign(I0, u_op + i_b)) - u_op
             if self.amplifier is None:
                 t = current_crossing(t_a, i_a, 0.0, float(ts[j]) - t_a, None, level, i_b=i_b)
             else:
@@ -283,7 +304,8 @@ class TrajectoryWatch:
             j = int(np.argmax(ended[:, b]))
             if hit[j, b]:
                 t_a, xa = self._before(j, b, ts, X, prev)
-                t, bc = contact_crossing(t_a, xa[:n], float(ts[j]), X[j, b, :n], self.Tsb, mech.gap)
+                x_op = 0.0 if self.x_op is None else self.x_op     # zero velocities: an equilibrium
+                t, bc = contact_crossing(t_a, xa[:n] + x_op, float(ts[j]), X[j, b, :n] + x_op, self.Tsb, mech.gap)
                 self.events[b].append(Event("contact", t, bc, float(mech.gap)))
                 last[b] = sample[j]
             else:
@@ -299,8 +321,14 @@ class TrajectoryWatch:
             zBv = None if zB is None else np.where(valid[..., None], zB, 0.0)
         Iabs = np.abs(Xv[:, :, n:n + m])
         peak_i = np.max(Iabs, axis=0)
+        if self.u_op is None:
+            Itot, peak_tot = Iabs, peak_i
+        else:
+            Itot = np.where(valid[..., None], np.abs(Xv[:, :, n:n + m] + self.u_op), 0.0)
+            peak_tot = np.max(Itot, axis=0)
+            np.maximum(self.max_total, peak_tot, out=self.max_total)
         if mech.bias_current is not None:
-            self._current_events(ts, X, U, sample, Iabs, peak_i, prev)
+            self._current_events(ts, X, U, sample, Itot, peak_tot, prev)
         np.maximum(self.max_i, peak_i, out=self.max_i)
         np.maximum(self.max_x, np.max(np.abs(Xv[:, :, : n // 2]), axis=0), out=self.max_x)
         if self.max_zb is not None and zBv is not None:

@@ -39,7 +39,8 @@ class RealisticResult:
     u : ndarray, shape (K, m)
         Command applied to the amplifiers (A; the held, delayed controller output).
     i : ndarray, shape (K, m)
-        Coil control currents (amplifier outputs, A).
+        Coil control currents (amplifier outputs, A); on a plant linearised at a loaded
+        operating point the deviations from its operating input ``u_op``.
     y : ndarray, shape (K, q)
         Sensor outputs ``s(t)`` (without the sampled noise).
     t_samples : ndarray, shape (k,)
@@ -55,7 +56,8 @@ class RealisticResult:
     bias_current : float or None
         ``I_0`` of a motor-bearing (``None`` for a matrix system).
     max_abs_bearing_displacement : ndarray or None, shape (p,)
-        ``max |z_B|`` per bearing coordinate ``[x_a, x_b, y_a, y_b]`` (motor-bearings).
+        ``max |z_B|`` per bearing coordinate ``[x_a, x_b, y_a, y_b]`` (motor-bearings), from
+        the centre (of ``x_op + x`` on a loaded plant).
     voltage : ndarray or None, shape (K, m)
         A voltage amplifier's control voltage at the output points (V; ``None``: a first-order
         current amplifier), under the command held up to each point.
@@ -64,6 +66,9 @@ class RealisticResult:
         new command makes ``v`` jump) included.
     voltage_headroom : ndarray or None, shape (m,)
         ``V_bus - R I_0`` (V), the bus limit of ``|v_k|`` (``None``: unlimited).
+    operating_input : ndarray or None, shape (m,)
+        ``u_op`` (A) of a plant linearised at a loaded operating point (``None``: the centre);
+        the current limit applies to ``u_op + i``.
 
     Examples
     --------
@@ -92,11 +97,19 @@ class RealisticResult:
     voltage: np.ndarray | None = field(default=None, repr=False)
     max_abs_voltage: np.ndarray | None = field(default=None, repr=False)
     voltage_headroom: np.ndarray | None = field(default=None, repr=False)
+    operating_input: np.ndarray | None = field(default=None, repr=False)
 
     @property
     def max_abs_input(self) -> np.ndarray:
-        """``max_t |i_k(t)|`` per input (A): the coil currents that flow, shape (m,)."""
+        """``max_t |i_k(t)|`` per input (A): the coil control currents, shape (m,)."""
         return np.max(np.abs(self.i), axis=0)
+
+    @property
+    def max_abs_total_current(self) -> np.ndarray:
+        """``max_t |u_op,k + i_k(t)|`` per input (A), shape (m,): what the bias current bounds
+        (:attr:`max_abs_input` where the plant is linearised at the centre)."""
+        return self.max_abs_input if self.operating_input is None else np.max(np.abs(self.i + self.operating_input),
+                                                                                 axis=0)
 
     @property
     def max_abs_command(self) -> np.ndarray:
@@ -131,11 +144,14 @@ class RealisticResult:
             "max_abs_displacement": self.max_abs_displacement,
             "max_abs_bearing_displacement": self.max_abs_bearing_displacement,
             "within_bias_current": (None if self.bias_current is None
-                                    else bool(np.all(self.max_abs_input <= self.bias_current))),
+                                    else bool(np.all(self.max_abs_total_current <= self.bias_current))),
             "final_state": self.x[-1],
             "message": ("stopped at a bearing contact" if self.terminated
                         else "integrated to t_end"),
         }
+        if self.operating_input is not None:      # a loaded plant: the total current u_op + i
+            d["operating_input"] = self.operating_input
+            d["max_abs_total_current"] = self.max_abs_total_current
         if self.max_abs_voltage is not None:       # a voltage amplifier: its peak against the bus
             d["max_abs_voltage"] = self.max_abs_voltage
             d["within_bus_voltage"] = (None if self.voltage_headroom is None else
@@ -174,7 +190,7 @@ def assemble_result(t: np.ndarray, X: np.ndarray, U: np.ndarray, n: int, m: int,
     terminated : bool
         The run stopped at a contact before its horizon.
     mech : Mechanics
-        The plant's limits (bias current, sensor-to-bearing map) for the maxima.
+        The plant's limits (bias current, sensor-to-bearing map, operating point) for the maxima.
     coils : mancal.loop.plant.CoilFigures, optional
         A voltage amplifier's coils: ``X`` is ``[x, i, s, xi]`` (K, n + 2 m + q) and the
         control voltage is computed at the points.
@@ -199,7 +215,8 @@ def assemble_result(t: np.ndarray, X: np.ndarray, U: np.ndarray, n: int, m: int,
     bearing = None
     if mech.sensor_to_bearing is not None:
         p = mech.sensor_to_bearing.shape[0]
-        bearing = np.max(np.abs(X[:, :p] @ mech.sensor_to_bearing.T), axis=0)
+        z = X[:, :p] if mech.operating_state is None else X[:, :p] + mech.operating_state[:p]
+        bearing = np.max(np.abs(z @ mech.sensor_to_bearing.T), axis=0)      # from the centre
     volt = None if coils is None else coils.voltage(U, X[:, n:n + m], X[:, n + m + q:])
     return RealisticResult(t=t, x=X[:, :n], u=U, i=X[:, n:n + m], y=X[:, n + m:n + m + q], t_samples=ts,
                            y_samples=ys.reshape(-1, q), v_samples=vs.reshape(-1, m), model=model,
@@ -207,4 +224,5 @@ def assemble_result(t: np.ndarray, X: np.ndarray, U: np.ndarray, n: int, m: int,
                            bias_current=mech.bias_current, max_abs_bearing_displacement=bearing, voltage=volt,
                            max_abs_voltage=(None if coils is None else max_abs_voltage if max_abs_voltage is not None
                                             else np.max(np.abs(volt), axis=0)),
-                           voltage_headroom=None if coils is None else coils.headroom)
+                           voltage_headroom=None if coils is None else coils.headroom,
+                           operating_input=mech.operating_input)
