@@ -634,8 +634,9 @@ def compare_controller(system, bound: Bound, controller, t_end: float | None = N
     on the bound's model) is simulated from ``x0``; the cost is
     ``int_0^t_end (x'Qx + i'Ri) dt`` with ``i`` the coil control currents that flow (the amplifier
     outputs: the plant input of the bound), trapezoidal on the output grid, the tail beyond
-    ``t_end`` left out (so the ratio is if anything too low). ``admissible``: ``|i_k| <= I_max``
-    and the radial displacement within ``gap_limit`` on the whole run. The bound covers this
+    ``t_end`` left out (so the ratio is if anything too low). ``admissible``: ``|u_op,k + i_k| <=
+    I_max`` (``u_op`` the operating input of a loaded package, zero elsewhere: the limit is on the
+    total current, as the bound's) and the radial displacement within ``gap_limit`` on the whole run. The bound covers this
     controller exactly when it is admissible (its plant trajectory is one of those of the
     module docstring's argument, whatever the loop's own states).
 
@@ -655,8 +656,8 @@ def compare_controller(system, bound: Bound, controller, t_end: float | None = N
     Returns
     -------
     dict
-        ``cost``, ``ratio``, ``max_abs_input`` (A), ``admissible``, ``terminated`` (contact),
-        ``note``.
+        ``cost``, ``ratio``, ``max_abs_input`` (A, of the total ``u_op + i``), ``admissible``,
+        ``terminated`` (contact), ``note``.
 
     Examples
     --------
@@ -679,12 +680,14 @@ def compare_controller(system, bound: Bound, controller, t_end: float | None = N
     x, i = res.x, res.i
     ell = np.einsum("ti,ij,tj->t", x, system.Q, x) + np.einsum("ti,ij,tj->t", i, system.R, i)
     cost = float(trapezoid(ell, res.t))
-    ok = bool(np.all(np.abs(i) <= bound.I_max * (1 + 1e-9))) and not res.terminated
+    # a loaded package's currents are deviations from its operating input: the limit is on the total
+    total = i + operating_offsets(system.plant)[1]
+    ok = bool(np.all(np.abs(total) <= bound.I_max * (1 + 1e-9))) and not res.terminated
     if bound.gap_limit is not None:
         rows_gap = gap_rows(system, bound.gap_points)
         ok = ok and rows_gap is not None and bool(np.max(radial(rows_gap, x)) <= bound.gap_limit)
     note = f"cost integrated over {float(res.t[-1]):g} s of simulation"
     if res.terminated:
         note += " (stopped at a contact)"
-    return {"cost": cost, "ratio": bound.ratio(cost), "max_abs_input": np.max(np.abs(i), axis=0).tolist(),
+    return {"cost": cost, "ratio": bound.ratio(cost), "max_abs_input": np.max(np.abs(total), axis=0).tolist(),
             "admissible": ok and bool(np.all(np.isfinite(x))), "terminated": bool(res.terminated), "note": note}

@@ -206,7 +206,9 @@ def disturbance_input(system: Any, plane: float) -> np.ndarray:
         raise ArgumentError(f"unbalance plane must be a finite axial position (m), got {plane!r}")
     if system.is_package:
         try:
-            return system.plant.call("disturbance_input", system.plant.packed, plane)
+            # a loaded package's LoadedPlant: B_d depends on no state, its absolute-coordinate base has it
+            plant = getattr(system.plant, "base", system.plant)
+            return plant.call("disturbance_input", plant.packed, plane)
         except ArgumentError:
             raise ArgumentError(f"model package {system.name!r} has no disturbance_input(p, l): derive it again "
                                 "with this mancal (mancal derive --topology FILE --out DIR)") from None

@@ -13,12 +13,14 @@ from pathlib import Path
 
 import numpy as np
 
+from mancal.analysis.unbalance import grade_unbalance, service_speed
 from mancal.cli.commands._common import add_system_argument, figure_output, parse_vector, positive_float, print_json
 from mancal.errors import ArgumentError, MancalWarning, NumericalError, ResourceError
 from mancal.guards import SIMULATION_MAX_SAMPLES
 from mancal.laws import dispatch
 from mancal.laws.dispatch import load_gain, sign_convention_hint
 from mancal.loop.controller import controller_loop, load_controller
+from mancal.loop.elements import VoltageAmplifierSpec
 from mancal.model.systems import load_system
 from mancal.plot.simulation import plot_responses
 from mancal.simulation.budget import check_simulation_budget
@@ -150,6 +152,14 @@ def configure(parser: argparse.ArgumentParser) -> None:
     c.add_argument("--noise", action="store_true", default=None,
                    help="add the sensors' noise_rms (from the controller file's loop) to the samples")
     c.add_argument("--seed", type=int, help="seed of the sensor noise (default 0)")
+    g = parser.add_argument_group("unbalance")
+    g.add_argument("--unbalance-grade", type=positive_float, metavar="G",
+                   help="force the rotor with the residual unbalance of ISO 1940 balance grade G (mm/s): e = G / "
+                        "Omega at the rotor's own speed, split between the bearing planes (as analyze unbalance "
+                        "--grade), spinning at --speed")
+    g.add_argument("--speed", type=positive_float, metavar="RPM",
+                   help="spin speed of the unbalance in rpm (default the rotor's own; the model's gyroscopic terms "
+                        "stay those of its own speed)")
 
 
 def _default_t_end(system, F) -> float:
@@ -172,6 +182,7 @@ def run(args) -> int:
         raise ArgumentError(f"{', '.join(extra)} applies to --controller (the realistic loop) only")
     out = figure_output(args.out)
     system = load_system(args.system)
+    imb = _unbalance(args, system)
     if args.contact != "radial" and not system.is_physical:
         raise ArgumentError("--contact applies to motor-bearing systems only")
     if args.model in ("ltp", "nonlinear") and not system.is_physical:
@@ -195,7 +206,8 @@ def run(args) -> int:
         models = ["lti", "ltp", "nonlinear"] if system.is_physical else ["lti"]
     limits = physical_limits(system, args.contact) if system.is_physical else None
     terminal = {"contact": ("contact",), "any": True, "none": False}[args.stop]
-    results = {m: simulate(system, F, x0, t_end, model=m, limits=limits, terminal=terminal) for m in models}
+    results = {m: simulate(system, F, x0, t_end, model=m, limits=limits, terminal=terminal, **imb.kwargs)
+               for m in models}
     # A loaded system's commands are deviations du from its operating input u_op; its current
     # limit, the text and the plot speak of the total u_op + du.
     u_op = None if limits is None else limits.input_offset
@@ -214,11 +226,13 @@ def run(args) -> int:
                 "gap_m": limits.gap, "bias_current_A": limits.bias_current, "contact": limits.contact,
                 "operating_input_A": None if u_op is None else dict(zip(system.input_names, u_op.tolist()))},
             "results": {m: r.to_dict(samples=args.samples) for m, r in results.items()},
-            "files": [str(f) for f in files],
+            "unbalance": imb.to_dict(), "files": [str(f) for f in files],
         })
         return 0
     print(f"system {system.name}: {source}; t_end = {_quantity(t_end, 's')}")
     print(f"  x0: {_state_text(system, x0)}")
+    if imb.text:
+        print(f"  {imb.text}")
     for m, r in results.items():
         ev = _events_text(r.events, system, limits)
         if absc >= 0:
@@ -324,6 +338,7 @@ def _run_controller(args) -> int:
         raise ArgumentError(f"--model {args.model} needs a motor-bearing system; {system.name!r} is given by "
                             "its matrices (use --model lti)")
     x0 = parse_vector(args.x0, "--x0", system.n) if args.x0 else np.eye(system.n)[0] * 1e-4
+    imb = _unbalance(args, system)
     try:
         cl = controller_loop(system, ctl)
     except ArgumentError as exc:
@@ -341,7 +356,8 @@ def _run_controller(args) -> int:
     if init not in ("zero", "settled"):
         raise ArgumentError(f"{args.controller}: initial_controller_state must be 'zero' or 'settled', got {init!r}")
     results = {m: simulate_realistic(system, ctl, x0, t_end, model=m, controller_init=init, noise=bool(args.noise),
-                                     seed=0 if args.seed is None else args.seed, stop_at_contact=args.stop != "none")
+                                     seed=0 if args.seed is None else args.seed, stop_at_contact=args.stop != "none",
+                                     **imb.kwargs)
                for m in models}
     source = f"controller {args.controller}"
     bias = next(iter(results.values())).bias_current
@@ -351,7 +367,7 @@ def _run_controller(args) -> int:
                                gap=float(system.parameters.h) if system.is_physical else None,
                                state_names=system.state_names, input_names=system.input_names, bias_current=bias)
     run = _RealisticRun(system=system, ctl=ctl, cl=cl, x0=x0, t_end=t_end, init=init, results=results,
-                        bias=bias, files=tuple(files))
+                        bias=bias, files=tuple(files), unbalance=imb)
     if args.json:
         print_json(_controller_json(args, run))
     else:
@@ -406,6 +422,7 @@ class _RealisticRun:
     results: dict               # model -> realistic result
     bias: float | None          # A
     files: tuple
+    unbalance: "_UnbalanceRun"  # the rotor's unbalance forcing (none: no --unbalance-grade)
 
     @property
     def Ts(self) -> float | None:
@@ -429,7 +446,7 @@ def _controller_json(args, run: _RealisticRun) -> dict:
         "limits": None if run.bias is None else {"gap_m": float(system.parameters.h), "bias_current_A": run.bias,
                                                  "contact": "radial"},
         "results": {m: r.to_dict(samples=args.samples) for m, r in run.results.items()},
-        "files": [str(f) for f in run.files],
+        "unbalance": run.unbalance.to_dict(), "files": [str(f) for f in run.files],
     }
 
 
@@ -438,15 +455,93 @@ def _print_controller_text(args, run: _RealisticRun) -> None:
     ctl, system, Ts = run.ctl, run.system, run.Ts
     loop_txt = (f"sampled Ts = {_quantity(Ts, 's')}, delay {ctl.loop.digital.delay_samples} sample(s)"
                 if Ts is not None and ctl.loop.digital is not None else "continuous controller")
-    amp = ctl.loop.amplifier
-    print(f"system {system.name}: controller {args.controller} ({ctl.nk} states; {loop_txt}; amplifier "
-          f"{amp.bandwidth_hz:g} Hz{'' if amp.current_limit is None else f', limit {amp.current_limit:g} A'}; "
-          f"sensor {ctl.loop.sensor.bandwidth_hz:g} Hz)")
+    print(f"system {system.name}: controller {args.controller} ({ctl.nk} states; {loop_txt}; "
+          f"{_amplifier_text(ctl.loop.amplifier)}; sensor {ctl.loop.sensor.bandwidth_hz:g} Hz)")
     print(f"  x0: {_state_text(system, run.x0)}; t_end = {_quantity(run.t_end, 's')}; controller state {run.init}"
           f"{'; sensor noise on' if args.noise else ''}")
+    if run.unbalance.text:
+        print(f"  {run.unbalance.text}")
     watched = physical_limits(system) if run.bias is not None else None  # the realistic loop tests radial contact
+    # a loaded package's commands are deviations from its operating input: the peak is of the total
+    u_op = None if watched is None else watched.input_offset
     for m, r in run.results.items():
         ev = _events_text(r.events, system, watched)
-        print(f"  {m}: {_peaks_text(system, r.x, r.u, run.bias)}; {ev}")
+        print(f"  {m}: {_peaks_text(system, r.x, r.u, run.bias, u_op)}{_voltage_text(system, r)}; {ev}")
     for f in run.files:
         print(f"wrote {f}")
+
+
+def _amplifier_text(amp) -> str:
+    """The amplifier as the text output names it: a first-order current amplifier, or a voltage
+    amplifier's PI current loop and bus."""
+    limit = "" if amp.current_limit is None else f", limit {amp.current_limit:g} A"
+    if not isinstance(amp, VoltageAmplifierSpec):
+        return f"amplifier {amp.bandwidth_hz:g} Hz{limit}"
+    bus = "unlimited bus" if amp.bus_voltage is None else f"V_bus = {amp.bus_voltage:g} V"
+    return f"voltage amplifier (PI current loop {amp.bandwidth_hz:g} Hz, {bus}{limit})"
+
+
+def _voltage_text(system, r) -> str:
+    """``, max|v(name)| = .. V (..)`` of a voltage amplifier's run (empty for a current amplifier)."""
+    if r.max_abs_voltage is None:
+        return ""
+    k = int(np.argmax(r.max_abs_voltage))
+    v = float(r.max_abs_voltage[k])
+    peak = f", max|v({system.input_names[k]})| = {_quantity(v, 'V')}"
+    if r.voltage_headroom is None:
+        return peak + " (no bus limit)"
+    H = float(r.voltage_headroom[k])
+    # the clip holds |v| at the headroom exactly: reaching it (to rounding) is saturation
+    verdict = "at the bus headroom" if v >= H * (1 - 1e-9) else "within the bus headroom"
+    return peak + f" ({verdict} {_quantity(H, 'V')} = V_bus - R I_0)"
+
+
+@dataclass(frozen=True)
+class _UnbalanceRun:
+    """``--unbalance-grade`` / ``--speed`` resolved: the unbalance, its speed and how the outputs name it."""
+
+    grade: float | None = None          # mm/s
+    unbalance: object = None            # mancal.model.unbalance.Unbalance
+    speed: float | None = None          # rad/s
+
+    @property
+    def kwargs(self) -> dict:
+        """What the simulators take (nothing without an unbalance)."""
+        return {} if self.unbalance is None else {"unbalance": self.unbalance, "speed": self.speed}
+
+    @property
+    def text(self) -> str:
+        """One line for the text output (empty without an unbalance)."""
+        if self.unbalance is None or self.speed is None:
+            return ""
+        amounts = ", ".join(f"{1e6 * a:.4g}" for a in self.unbalance.amounts)
+        planes = ", ".join(f"{p:g}" for p in self.unbalance.planes)
+        return (f"unbalance: ISO 1940 G {self.grade:g} mm/s, {amounts} g mm at {planes} m, spinning at "
+                f"{self.speed * 30 / math.pi:.5g} rpm")
+
+    def to_dict(self) -> dict | None:
+        """The JSON entry (``None`` without an unbalance)."""
+        if self.unbalance is None:
+            return None
+        return {"grade_mm_s": self.grade, "speed_rad_s": self.speed, "planes_m": list(self.unbalance.planes),
+                "amounts_kg_m": list(self.unbalance.amounts), "phases_rad": list(self.unbalance.phases)}
+
+
+def _unbalance(args, system) -> _UnbalanceRun:
+    """The ISO 1940 unbalance of ``--unbalance-grade`` at ``--speed`` (rpm), as ``analyze unbalance`` sizes it."""
+    if args.unbalance_grade is None:
+        if args.speed is not None:
+            raise ArgumentError("--speed applies with --unbalance-grade (the speed the unbalance spins at)")
+        return _UnbalanceRun()
+    if not system.is_physical:
+        raise ArgumentError(f"--unbalance-grade needs a rotor; system {system.name!r} is given by its matrices")
+    speed = None if args.speed is None else args.speed * math.pi / 30
+    try:
+        w0 = service_speed(system)
+    except ArgumentError:
+        if speed is None:
+            raise ArgumentError(f"--unbalance-grade: system {system.name!r} states no spin speed: give --speed RPM "
+                                "(the grade's e = G / Omega is then taken at that speed)") from None
+        w0 = speed
+    imb = grade_unbalance(system, args.unbalance_grade, speed=w0)
+    return _UnbalanceRun(float(args.unbalance_grade), imb, float(w0 if speed is None else speed))
