@@ -11,6 +11,10 @@ controller state, x0 = 1e-4 e1 on the prototype:
    125-sample cycle, then matrix products) against simulate_realistic_reference, whose per-state time is
    measured on a sample and multiplied out.
 3. One second of the LTI loop, one state, both methods (both exact).
+4. An ISO 1940 G 6.3 unbalance at the rotor's speed on each model (the exosystem in the LTI and
+   LTP transitions, the forcing a function of t in the compiled nonlinear step): the fast run
+   with the unbalance against the same run without it, the loop prepared apart (ratio of the
+   runs), and its deviation from the reference with the same unbalance at rtol 1e-12 over 5 ms.
 Each line gives wall and CPU time (the machine is shared: the CPU time is what the work costs) and
 the largest deviation relative to each state's range, against the reference at its defaults and,
 on a short horizon, against DOP853 at rtol 1e-12 (the truth to ~1e-11).
@@ -18,6 +22,7 @@ on a short horizon, against DOP853 at rtol 1e-12 (the truth to ~1e-11).
 The nonlinear line also gives steps=2 (two integration steps per sample, faster, less accurate).
 
 Run: python benchmarks/bench_fast_realistic.py [--states 1000] [--sample 3] [--t-nonlinear 1.0]
+[--unbalance-only]
 """
 from __future__ import annotations
 
@@ -52,7 +57,11 @@ def main() -> None:
     ap.add_argument("--states", type=int, default=1000)
     ap.add_argument("--sample", type=int, default=3, help="reference LTP runs timed for the batch baseline")
     ap.add_argument("--t-nonlinear", type=float, default=1.0, help="nonlinear horizon (s)")
+    ap.add_argument("--unbalance-only", action="store_true", help="run section 4 alone")
     args = ap.parse_args()
+    if args.unbalance_only:
+        _unbalance(args)
+        return
 
     import mancal
     from mancal.loop.augment import pd2p
@@ -132,6 +141,46 @@ def main() -> None:
     w_r, c_r, rl = _timed(lambda: simulate_realistic_reference(proto, ctl, x0, 1.0, model="lti", controller_init=init))
     print(f"lti, 1 s: reference {w_r:.3f} s wall ({c_r:.3f} CPU), fast {w_l:.3f} s wall ({c_l:.3f} CPU), "
           f"deviation {_deviation(_states_fast(fl), _states_ref(rl)):.1e}")
+    _unbalance(args)
+
+
+def _unbalance(args) -> None:
+    """Section 4: each model's fast run with an unbalance against the same run without it."""
+    import mancal
+    from mancal.analysis.unbalance import grade_unbalance
+    from mancal.loop.augment import pd2p
+    from mancal.loop.controller import controller_from_parametrization
+    from mancal.simulation.fast_realistic import FastRealisticLoop
+    from mancal.simulation.realistic_reference import simulate_realistic_reference
+
+    proto = mancal.load_system("prototype")
+    ctl = controller_from_parametrization(pd2p(4, 4, tau=1e-4), [-11155.7, -21.733])
+    imb = grade_unbalance(proto, 6.3)
+    rng = np.random.default_rng(1)
+    X0 = np.zeros((min(args.states, 100), proto.n))
+    X0[:, : proto.n // 2] = 1e-4 * rng.uniform(-1, 1, X0[:, : proto.n // 2].shape)
+    cases = (("lti", X0[:1], 1.0), ("ltp", X0, 0.1), ("nonlinear", X0[:1], min(args.t_nonlinear, 0.2)))
+    with tempfile.TemporaryDirectory() as cache:
+        for model, X, T in cases:
+            kw = {"compiled": True, "cache_dir": cache} if model == "nonlinear" else {}
+            plain = FastRealisticLoop(proto, ctl, model=model, **kw)
+            forced = FastRealisticLoop(proto, ctl, model=model, unbalance=imb, **kw)
+            store = "summary" if X.shape[0] > 1 else "grid"
+            # best of 3 each, the LTP transitions cached by the first run of each loop (as in use)
+            runs = {}
+            for name, loop in (("without", plain), ("with", forced)):
+                loop.simulate(X, min(T, 0.01), controller_init="settled", store=store)
+                runs[name] = min((_timed(lambda: loop.simulate(X, T, controller_init="settled", store=store))
+                                  for _ in range(3)), key=lambda r: r[0])
+            short = 0.005
+            tight = simulate_realistic_reference(proto, ctl, X[0], short, model=model, controller_init="settled",
+                                                 rtol=1e-12, atol_scale=1e-12, unbalance=imb)
+            dev = _deviation(_states_fast(forced.simulate(X[0], short, controller_init="settled")),
+                             _states_ref(tight))
+            (w0, c0, _), (w1, c1, _) = runs["without"], runs["with"]
+            print(f"unbalance G 6.3, {model} [{forced.method}], {X.shape[0]} state(s) over {T:g} s: with "
+                  f"{w1:.3f} s wall ({c1:.3f} CPU), without {w0:.3f} s wall ({c0:.3f} CPU), ratio {w1 / w0:.2f} "
+                  f"wall, {c1 / max(c0, 1e-9):.2f} CPU; vs DOP853 rtol 1e-12 over {short * 1e3:g} ms: {dev:.1e}")
 
 
 if __name__ == "__main__":
