@@ -636,9 +636,9 @@ def compare_controller(system, bound: Bound, controller, t_end: float | None = N
     outputs: the plant input of the bound), trapezoidal on the output grid, the tail beyond
     ``t_end`` left out (so the ratio is if anything too low). ``admissible``: ``|u_op,k + i_k| <=
     I_max`` (``u_op`` the operating input of a loaded package, zero elsewhere: the limit is on the
-    total current, as the bound's) and the radial displacement within ``gap_limit`` on the whole run. The bound covers this
-    controller exactly when it is admissible (its plant trajectory is one of those of the
-    module docstring's argument, whatever the loop's own states).
+    total current, as the bound's) and the radial displacement within ``gap_limit`` on the whole
+    run. The bound covers this controller exactly when it is admissible (its plant trajectory is
+    one of those of the module docstring's argument, whatever the loop's own states).
 
     Parameters
     ----------

@@ -729,13 +729,9 @@ def simulate_realistic_batch(system: Any, controller: Any, X0: Any, t_end: float
         Start on the model's clock (s): the phase of the ripple (LTP) and of the rotor
         (nonlinear) the loop starts at; the outputs' times count from the start. No effect
         on the LTI model but through an unbalance's phase.
-    unbalance : Unbalance or SynchronousForcing, optional
-        A rotor unbalance at ``speed`` (default the rotor's own): its force ``B_d F(t)`` is
-        added to the mechanical plant on every model, as
-        :func:`~mancal.simulation.realistic_reference.simulate_realistic_reference` adds it
-        (:func:`mancal.model.unbalance.resolve_forcing`; module docstring).
-    speed : float, optional
-        The unbalance's spin speed (rad/s).
+    unbalance, speed : Unbalance or SynchronousForcing, float, optional
+        A rotor unbalance at ``speed`` (rad/s, default the rotor's own), its force added to the
+        plant on every model as the reference adds it (module docstring).
 
     Returns
     -------
