@@ -151,7 +151,7 @@ def test_simulate_text_speaks_of_the_total_current(three, design, tmp_path, caps
                  "--x0", "0,1e-4,0,0"]) == 0
     out = capsys.readouterr().out
     res = simulate_realistic(three, design, [0.0, 1e-4, 0.0, 0.0], 0.02, model="lti")
-    peak = float(np.max(np.abs(res.u[:, 1] + u_op[1])))      # the text's peak is of the held command
+    peak = float(np.max(np.abs(res.i[:, 1] + u_op[1])))      # the coil current that flows
     assert (f"max|a.u_y| = {peak:.4g} A (the total u_op + du, u_op = {u_op[1]:.4g} A; EXCEEDS I_0 = "
             f"{I0:.4g} A)") in out
     assert f"current: |a.u_y| reached I_0 (a.u_y = u_op + du = {-I0:.4g} A, u_op = {u_op[1]:.4g} A)" in out

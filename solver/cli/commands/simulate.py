@@ -462,11 +462,13 @@ def _print_controller_text(args, run: _RealisticRun) -> None:
     if run.unbalance.text:
         print(f"  {run.unbalance.text}")
     watched = physical_limits(system) if run.bias is not None else None  # the realistic loop tests radial contact
-    # a loaded package's commands are deviations from its operating input: the peak is of the total
+    # I_0 bounds the coil currents that flow (the amplifier outputs, as the current events and
+    # within_bias_current judge them), not the held commands; a loaded package's currents are
+    # deviations from its operating input: the peak is of the total
     u_op = None if watched is None else watched.input_offset
     for m, r in run.results.items():
         ev = _events_text(r.events, system, watched)
-        print(f"  {m}: {_peaks_text(system, r.x, r.u, run.bias, u_op)}{_voltage_text(system, r)}; {ev}")
+        print(f"  {m}: {_peaks_text(system, r.x, r.i, run.bias, u_op)}{_voltage_text(system, r)}; {ev}")
     for f in run.files:
         print(f"wrote {f}")
 
