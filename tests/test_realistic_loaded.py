@@ -21,12 +21,14 @@ import pytest
 
 import mancal
 from mancal.analysis.bound import compare_controller, optimal_bound
+from mancal.analysis.unbalance import grade_unbalance
 from mancal.cli.main import main
 from mancal.errors import ParameterWarning
 from mancal.loop.spec import spec_from_dict
 from mancal.simulation.mechanics import plant_mechanics
 from mancal.simulation.realistic import simulate_realistic
 from mancal.simulation.realistic_events import TrajectoryWatch
+from mancal.simulation.realistic_reference import simulate_realistic_reference
 from mancal.synthesis.spec_design import design_from_spec
 
 pytest.importorskip("sympy")
@@ -155,3 +157,24 @@ def test_simulate_text_speaks_of_the_total_current(three, design, tmp_path, caps
     assert (f"max|a.u_y| = {peak:.4g} A (the total u_op + du, u_op = {u_op[1]:.4g} A; EXCEEDS I_0 = "
             f"{I0:.4g} A)") in out
     assert f"current: |a.u_y| reached I_0 (a.u_y = u_op + du = {-I0:.4g} A, u_op = {u_op[1]:.4g} A)" in out
+
+
+@pytest.mark.parametrize("model, tol", [("lti", 1e-12), ("nonlinear", 1e-8)])
+def test_unbalance_about_the_operating_point(three, design, model, tol):
+    """An unbalance on the loaded package (its disturbance input is the base package's: B_d holds
+    no state): the fast path against the reference with the same forcing. Tolerances as in
+    tests/test_realistic_unbalance.py: the exact LTI steps agree to rounding; the nonlinear fixed
+    DOP853 steps to their measured 1.7e-9 of each state's range (2e-12 measured here)."""
+    om = 300.0                       # the point mass states no spin: the grade's e = G / Omega here
+    imb = grade_unbalance(three, 6.3, speed=om)
+    fast = simulate_realistic(three, design, np.zeros(4), 0.01, model=model, unbalance=imb, speed=om)
+    ref = simulate_realistic_reference(three, design, np.zeros(4), 0.01, model=model, unbalance=imb, speed=om,
+                                       rtol=1e-12, atol_scale=1e-12)
+    rng = np.abs(ref.x).max(axis=0)
+    assert (np.abs(fast.x - ref.x) / rng).max() < tol
+    u_op = three.plant.operating_input
+    # the same grid, currents within tol of their range: the peaks within 10 tol of theirs (1.7 A)
+    np.testing.assert_allclose(fast.max_abs_total_current, np.max(np.abs(ref.i + u_op), axis=0), rtol=10 * tol,
+                               atol=10 * tol * np.abs(ref.i).max())
+    # from rest, the unbalance alone moves the rotor (U Omega^2 = 20.8 N at 300 rad/s)
+    assert rng[1] > 1e-5
