@@ -75,6 +75,10 @@ transitions (``[xp; w]``: the zero-order-hold pair and the Magnus products of th
 system), and ``w`` at each sample instant is taken exactly from the clock, so the linear paths
 stay exact; on the nonlinear model the forcing is an explicit function of ``t`` in the compiled
 step (its rate enters the second derivative of the Hermite interpolant through the forward AD).
+Measured with the prototype's G 6.3 unbalance against ``DOP853`` at ``rtol = 1e-12`` over 5 ms:
+``1.4e-14`` (LTI), ``2.9e-10`` (LTP), ``2.5e-10`` (nonlinear) of each state's range; a run costs
+1.2x (LTI, one state), 1.06x (LTP, 100 states) and 1.06x (nonlinear, compiled) the same run
+without it (benchmarks/bench_fast_realistic.py).
 
 Events are those of the reference (the same :class:`~mancal.simulation.realistic_events.TrajectoryWatch`),
 located between the output points: a ``"current"`` event where the total ``|u_op,k + i_k|``
