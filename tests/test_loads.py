@@ -398,3 +398,28 @@ def test_loaded_plant_coils_are_taken_at_the_operating_input(heavy):
     assert loaded.bias_voltage == pytest.approx(R * (I0 + abs(u_op)), rel=1e-12)
     assert centred.bias_voltage == pytest.approx(R * I0, rel=1e-12)
     assert abs(u_op) > 0.5            # 400 N on bearing a: the figures differ for a reason
+
+
+def test_synchronous_response_about_the_loaded_point(heavy):
+    """The unbalance response of a loaded machine is that of its loaded linearisation: against
+    python-control's frequency response of A_cl = A + B F at the operating point, and the bearing
+    forces from the loaded stiffness and current gain (not the centre's)."""
+    control = pytest.importorskip("control")
+    from mancal.analysis.unbalance import disturbance_input, grade_unbalance, synchronous_response
+    F = mancal.design(heavy, "lqr").F
+    w = float(heavy.plant.omega or 0.0) or 3000 * np.pi / 30
+    imb = grade_unbalance(heavy, 2.5, speed=w)
+    res = synchronous_response(heavy, imb, [w], gain=F)
+    Acl = heavy.A + heavy.B @ F
+    Bd = np.hstack([disturbance_input(heavy, plane) for plane in imb.planes])
+    sys = control.ss(Acl, Bd, np.eye(heavy.n), np.zeros((heavy.n, Bd.shape[1])))
+    X = control.frequency_response(sys, [w]).complex[:, :, 0] @ imb.forces(w).reshape(-1)
+    # cond(j w I - A_cl) is below 1e6: both solves carry errors near 1e-10 relative
+    np.testing.assert_allclose(res.sensor[0], X[: heavy.n // 2], rtol=1e-9, atol=1e-9 * np.abs(X).max())
+    st = heavy.plant.bearings()[0]
+    zb, u = res.bearing[0], res.current[0]
+    idx = [list(heavy.plant.input_names).index(n) for n in st.inputs]
+    nb = zb.shape[0] // 2
+    f_a = st.stiffness @ zb[[0, nb]] + st.gain @ u[idx]
+    np.testing.assert_allclose(res.force[0][[0, nb]], f_a, rtol=1e-12, atol=1e-12 * np.abs(f_a).max())
+    assert not np.allclose(st.stiffness, st.stiffness_centre, rtol=0.05)   # the load matters here

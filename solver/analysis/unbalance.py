@@ -63,6 +63,7 @@ from mancal.loop.controller_loop import controller_loop
 from mancal.loop.notch import NotchSpec, notch_controller
 from mancal.loop.sampled import discrete_augment, sampled_plant
 from mancal.model.evaluate import magnetics
+from mancal.model.loaded_plant import LoadedPlant
 from mancal.model.unbalance import (Runout, Unbalance, bearing_planes, disturbance_input, service_speed,
                                      unbalance_forcing)
 
@@ -356,9 +357,14 @@ def _bearing_forces(system: Any, zb: np.ndarray, u: np.ndarray) -> np.ndarray | 
         pkg, plant = system.plant.package, system.plant
         if len(pkg.bearings) != nb:
             return None
+        # a loaded plant's bearings are linearised at its operating point, not at the centre
+        states = plant.bearings() if isinstance(plant, LoadedPlant) else None
         for k, b in enumerate(pkg.bearings):
-            K = plant.call(b.functions["stiffness"], plant.packed)
-            G = plant.call(b.functions["current_gain"], plant.packed)
+            if states is None:
+                K = plant.call(b.functions["stiffness"], plant.packed)
+                G = plant.call(b.functions["current_gain"], plant.packed)
+            else:
+                K, G = states[k].stiffness, states[k].gain
             idx = [pkg.input_names.index(n) for n in b.inputs]
             f = zb[:, [k, nb + k]] @ K.T + u[:, idx] @ G.T
             out[:, k], out[:, nb + k] = f[:, 0], f[:, 1]
