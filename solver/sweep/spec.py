@@ -518,11 +518,16 @@ def _parameter(name: str, entry: Any, source: str) -> ParameterSpec:
 def _resolve(value: str, base: Path | None) -> tuple[str, Path | None]:
     """(name for the loader, the file or folder it reads or None for a shipped name)."""
     p = Path(value)
-    looks_like_path = p.suffix == ".toml" or "/" in value or "\\" in value or p.exists()
-    if base is not None and looks_like_path and not p.is_absolute():
-        p = base / p
-    if looks_like_path or p.exists():
+    written_as_path = p.suffix == ".toml" or "/" in value or "\\" in value
+    if written_as_path:
+        p = base / p if base is not None and not p.is_absolute() else p
         return str(p), p
+    # A bare name: a file or folder beside the spec, else one in the working directory (a
+    # derived package such as ``eight_pole_horizontal``, the name load_system resolves the
+    # same way), else a shipped name.
+    for candidate in ([base / p] if base is not None else []) + [p]:
+        if candidate.exists():
+            return str(candidate), candidate
 
     try:
         return value, shipped_path(value)

@@ -58,6 +58,9 @@ class ScenarioSet:
         the spec computes the Floquet figure (then :func:`validate_gain` checks the ripple loop too).
     floquet_tol : float
         The spec's tolerance of the Floquet monodromy.
+    operating_inputs : ndarray, shape (N, m) or None
+        Each kept scenario's operating input ``u_op`` (A): the currents that balance its static
+        loads, about which its ``A``, ``B`` are linearised (zero for a model without loads).
     """
 
     A: np.ndarray = field(repr=False)
@@ -72,6 +75,7 @@ class ScenarioSet:
     system: Any = field(repr=False)
     ripple: Any = field(default=None, repr=False)
     floquet_tol: float = 1e-6
+    operating_inputs: Any = field(default=None, repr=False)
 
     @property
     def size(self) -> int:
@@ -100,10 +104,11 @@ def scenario_set(spec, *, count: int | None = None, seed: int | None = None) -> 
     Returns
     -------
     ScenarioSet
-        The kept scenarios' matrices ``A`` (shape (N, n, n)) and ``B`` (shape (N, n, m)), the
-        shared weights ``Q`` and ``R``, the varied parameters (SI, shape (N,) each), how many
-        draws were dropped as outside the model, and the ripple data when the spec computes
-        the Floquet figure.
+        The kept scenarios' matrices ``A`` (shape (N, n, n)) and ``B`` (shape (N, n, m)), each
+        at its operating point (``operating_inputs``, shape (N, m), A), the shared weights
+        ``Q`` and ``R``, the varied parameters (SI, shape (N,) each), how many draws were
+        dropped as outside the model (or with loads beyond a bearing's capacity), and the
+        ripple data when the spec computes the Floquet figure.
 
     Examples
     --------
@@ -123,9 +128,10 @@ def scenario_set(spec, *, count: int | None = None, seed: int | None = None) -> 
     values = scenario_values(sp, model, 0, N)
     ok = valid_mask(model, values, N)
     P = packed_parameters(model, values, N)[ok]
-    A, B = model.matrices(P)
-    finite = np.all(np.isfinite(A), axis=(1, 2)) & np.all(np.isfinite(B), axis=(1, 2))
-    A, B = A[finite], B[finite]
+    # A loaded package's scenarios each at their own operating point (NaN beyond the capacity)
+    lin = model.linearised(P)
+    finite = np.all(np.isfinite(lin.A), axis=(1, 2)) & np.all(np.isfinite(lin.B), axis=(1, 2))
+    A, B = lin.A[finite], lin.B[finite]
     kept = {k: np.asarray(v)[ok][finite] for k, v in values.items()}
     ripple = None
     if "floquet" in sp.figures:  # the spec's yield includes the ripple loop: so does a validation
@@ -133,7 +139,8 @@ def scenario_set(spec, *, count: int | None = None, seed: int | None = None) -> 
         ripple = (np.asarray(omega, dtype=float), np.asarray(phase, dtype=float))
     return ScenarioSet(A=A, B=B, Q=np.asarray(system.Q, float), R=np.asarray(system.R, float), values=kept,
                        dropped=int(N - A.shape[0]), spec=sp.name, seed=int(sp.seed), count=int(N), system=system,
-                       ripple=ripple, floquet_tol=float(sp.floquet_tol))
+                       ripple=ripple, floquet_tol=float(sp.floquet_tol),
+                       operating_inputs=np.asarray(lin.u, dtype=float)[finite])
 
 
 @dataclass(frozen=True)
