@@ -398,7 +398,7 @@ def shipped_specs() -> list[str]:
     Examples
     --------
     >>> shipped_specs()
-    ['prototype-envelope', 'prototype-envelope-floquet', 'prototype-map']
+    ['eight-pole-load-envelope', 'prototype-envelope', 'prototype-envelope-floquet', 'prototype-map']
     """
     return sorted(p.stem for p in SPEC_DIR.glob("*.toml"))
 

@@ -8,13 +8,13 @@ from pathlib import Path
 from mancal.cli.commands._common import positive_int, print_json
 from mancal.errors import EXIT_STATUS, ArgumentError
 from mancal.sweep.run import run_sweep
-from mancal.sweep.spec import load_spec
+from mancal.sweep.spec import load_spec, shipped_specs
 from mancal.sweep.summary import format_summary
 
 NAME = "sweep"
 HELP = "evaluate a gain over an operating envelope or tolerance sample (grid or Monte Carlo, on Dask)"
 DESCRIPTION = """Evaluate every scenario of a sweep spec (TOML; see mancal.sweep.spec for the
-format; shipped: prototype-envelope, prototype-envelope-floquet, prototype-map): the model through
+format; shipped: """ + ", ".join(shipped_specs()) + """): the model through
 the batched generated code, the closed loop's spectral abscissa, H2 cost, current-limit figure
 and, where the spec asks, the Floquet multiplier of the ripple loop and the plant-input
 sensitivity peak (for a controller file: the stability of its realistic loop). Chunks run in this
@@ -29,8 +29,7 @@ ORDER = 45
 
 def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--spec", required=True, metavar="NAME|FILE",
-                        help="sweep spec: a shipped name (prototype-envelope, prototype-envelope-floquet, "
-                             "prototype-map) or a TOML file")
+                        help=f"sweep spec: a shipped name ({', '.join(shipped_specs())}) or a TOML file")
     parser.add_argument("--out", default=None, metavar="DIR",
                         help="output folder (default sweep-NAME in the working directory, NAME the spec's name)")
     parser.add_argument("--scheduler", default="auto", metavar="ADDRESS",
