@@ -245,8 +245,8 @@ class ConstrainedProblem:
             g, jac = [], []
             for lim in self.outputs:
                 for val, grad, _ in output_constraint(ev, lim, hessian=False):
-                    g.append(np.array([val / lim.limit ** 2]))
-                    jac.append(grad[None, :] / lim.limit ** 2)
+                    g.append(np.array([val / lim.room ** 2]))
+                    jac.append(grad[None, :] / lim.room ** 2)
             for lim in self.trajectories:
                 v, Jt, _, _ = trajectory_constraint(ev, lim, hessian=False, cache=h["traj"])
                 g.append(v)
@@ -282,7 +282,7 @@ class ConstrainedProblem:
             for lim in self.outputs:
                 for _, _, Hg in output_constraint(ev, lim, hessian=True):
                     if lam_g[r] != 0.0:
-                        H += lam_g[r] * Hg / lim.limit ** 2
+                        H += lam_g[r] * Hg / lim.room ** 2
                     r += 1
             for lim in self.trajectories:
                 nr = lim.points.shape[0] * (lim.steps + 2)
@@ -370,13 +370,16 @@ def physical_value(group_kind: str, method: str, lim: Any, g: np.ndarray) -> flo
     >>> physical_value("current", "ltp-trajectory", Lim(), np.array([0.5, -0.75]))
     1.5
     """
+    # the ellipsoid rows bound the deviation by room = limit - |offset| (an operating value)
+    offset = abs(float(getattr(lim, "offset", 0.0)))
     if method == "ellipsoid":
-        return float(math.sqrt(max(float(np.max(g)), 0.0)) * lim.limit)
+        return float(offset + math.sqrt(max(float(np.max(g)), 0.0)) * lim.room)
     if method in ("ltp-trajectory", "ltp-phase-grid", "nonlinear-trajectory"):
         return float(np.max(np.abs(g)) * lim.limit)
     if method == "trajectory":
         npts = lim.points.shape[0]
         samples = g[: npts * (lim.steps + 1)]
         tail = g[npts * (lim.steps + 1):]
-        return float(max(float(np.max(np.abs(samples))), math.sqrt(max(float(np.max(tail)), 0.0))) * lim.limit)
+        return float(max(float(np.max(np.abs(samples))) * lim.limit,
+                         offset + math.sqrt(max(float(np.max(tail)), 0.0)) * lim.room))
     return float(math.sqrt(max(float(np.max(g)), 0.0)) * lim.peak)

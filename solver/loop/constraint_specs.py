@@ -103,7 +103,9 @@ class CurrentLimitSpec(OutputLimitSpec):
     limit: float | None = None
 
     def amperes(self, system: Any, source: str) -> float:
-        """The limit in A: the given one, or the bias current of a motor-bearing system.
+        """The limit in A: the given one, or the bias current of a physical system (a model
+        package's :attr:`~mancal.model.package_plant.PackagePlant.bias_current`, the largest
+        ``|u|`` that keeps every coil current nonnegative).
 
         Examples
         --------
@@ -116,6 +118,8 @@ class CurrentLimitSpec(OutputLimitSpec):
         if not getattr(system, "is_physical", False):
             raise ParameterError(f"{source}: constraints.current.limit is needed for a system given by its "
                                  "matrices (it has no bias current)")
+        if getattr(system, "is_package", False):
+            return float(system.plant.bias_current)
         return float(system.parameters.I_0)
 
 

@@ -19,6 +19,7 @@ import numpy as np
 
 from mancal.errors import ArgumentError, NumericalError
 from mancal.loop.loop_derivatives import LoopDerivatives, sym
+from mancal.loop.trajectory_limits import check_offset
 
 __all__ = ["InitialSet", "criterion_value", "OutputLimit", "output_constraint", "SensitivityLimit",
            "sensitivity_constraint"]
@@ -180,6 +181,10 @@ class OutputLimit:
     kind : str
         ``"current"``, ``"gap"`` or ``"output"`` (what the report groups by).
     unit : str
+    offset : float
+        The output's value at the operating point: the limit is on ``offset + c' x(t)`` (a coil
+        current ``u_op + du`` of a loaded plant); the ellipsoid, symmetric about the operating
+        point, bounds ``|c' x|`` by :attr:`room` ``= limit - |offset|``.
     """
 
     name: str
@@ -189,10 +194,17 @@ class OutputLimit:
     dc: np.ndarray | None = field(default=None, repr=False)
     kind: str = "output"
     unit: str = ""
+    offset: float = 0.0
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.limit) and self.limit > 0):
             raise ArgumentError(f"limit of {self.name} must be finite and > 0, got {self.limit!r}")
+        check_offset(self.name, self.offset, self.limit, self.unit)
+
+    @property
+    def room(self) -> float:
+        """``limit - |offset|``: the bound on ``|c' x(t)|`` (the row ``rho c' P^-1 c <= room^2``)."""
+        return self.limit - abs(self.offset)
 
 
 def output_constraint(ev: LoopDerivatives, lim: OutputLimit, c0: np.ndarray | None = None,

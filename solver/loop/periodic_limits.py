@@ -12,6 +12,7 @@ import numpy as np
 from mancal.errors import ArgumentError
 from mancal.loop.loop_derivatives import LoopDerivatives, sym
 from mancal.loop.response import output_rows
+from mancal.loop.trajectory_limits import check_offset
 
 __all__ = ["PeriodicTrajectoryLimit", "periodic_trajectory_constraint"]
 
@@ -46,6 +47,9 @@ class PeriodicTrajectoryLimit:
         (a :class:`mancal.loop.response.SampledResponse` of batch shape (b,)).
     dc : ndarray, shape (p, nbar), optional
         ``c`` linear in ``theta`` (the held command of a loop without computation delay).
+    offset : float
+        The output's value at the operating point: the rows bound ``offset + c' x_k`` (a coil
+        current ``u_op + du`` of a loaded plant).
 
     Examples
     --------
@@ -68,10 +72,12 @@ class PeriodicTrajectoryLimit:
     kind: str = "output"
     unit: str = ""
     rows_used: np.ndarray | None = field(default=None, repr=False)
+    offset: float = 0.0
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.limit) and self.limit > 0):
             raise ArgumentError(f"limit of {self.name} must be finite and > 0, got {self.limit!r}")
+        check_offset(self.name, self.offset, self.limit, self.unit)
         if np.asarray(self.points).ndim != 2 or np.asarray(self.points).shape[1] != np.asarray(self.c).size:
             raise ArgumentError(f"points of {self.name} must have shape (k, {np.asarray(self.c).size})")
 
@@ -167,7 +173,7 @@ def periodic_trajectory_constraint(ev: LoopDerivatives, lim: PeriodicTrajectoryL
         cache[key] = tr
     w = None if wts is None else wts.reshape(points.shape[0], per)
     y, dy, H = output_rows(tr, c0, lim.dc, w, hessian)
-    v, J = y.reshape(-1) / lim.limit, dy.reshape(-1, p) / lim.limit
+    v, J = (lim.offset + y.reshape(-1)) / lim.limit, dy.reshape(-1, p) / lim.limit
     if lim.rows_used is not None:
         v, J = v[lim.rows_used], J[lim.rows_used]
     return v, J, None if H is None else sym(H / lim.limit)

@@ -22,7 +22,7 @@ from mancal.errors import ArgumentError
 from mancal.loop.loop_derivatives import LoopDerivatives, sym
 from mancal.loop.response import LinearStep, SampledResponse, output_rows, propagate, transition_derivatives
 
-__all__ = ["TrajectoryLimit", "trajectory_constraint", "verify_continuous", "voltage_rows"]
+__all__ = ["TrajectoryLimit", "check_offset", "trajectory_constraint", "verify_continuous", "voltage_rows"]
 
 
 # ------------------------------------------------------------------ trajectory limits
@@ -49,6 +49,10 @@ class TrajectoryLimit:
         ``h`` (s) for a continuous loop; ``None`` on a sampled one.
     dc : ndarray, shape (p, nbar), optional
         ``c`` linear in ``theta`` (held command of a sampled loop without delay).
+    offset : float
+        The output's value at the operating point, in its unit: the limit is on
+        ``offset + c' x_k`` (a coil current ``u_op + du`` of a loaded plant, whose loop states
+        are deviations, :func:`mancal.model.plant.operating_offsets`); ``|offset| < limit``.
     """
 
     name: str
@@ -60,12 +64,51 @@ class TrajectoryLimit:
     dc: np.ndarray | None = field(default=None, repr=False)
     kind: str = "output"
     unit: str = ""
+    offset: float = 0.0
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.limit) and self.limit > 0):
             raise ArgumentError(f"limit of {self.name} must be finite and > 0, got {self.limit!r}")
         if int(self.steps) < 1:
             raise ArgumentError(f"steps of {self.name} must be >= 1, got {self.steps!r}")
+        check_offset(self.name, self.offset, self.limit, self.unit)
+
+    @property
+    def room(self) -> float:
+        """``limit - |offset|``: what a symmetric set of deviations (the ellipsoid tail) may use."""
+        return self.limit - abs(self.offset)
+
+
+def check_offset(name: str, offset: float, limit: float, unit: str = "") -> None:
+    """Refuse an operating value that leaves no room within the limit, naming the output.
+
+    Parameters
+    ----------
+    name : str
+        The output (``"current i(a.u_y)"``).
+    offset : float
+        Its value at the operating point.
+    limit : float
+        The bound on ``|offset + deviation|``.
+    unit : str
+
+    Raises
+    ------
+    ArgumentError
+        ``|offset| >= limit`` or not finite.
+
+    Examples
+    --------
+    >>> check_offset("current i(a.u_y)", 0.09, 2.0, "A")
+    >>> try:
+    ...     check_offset("current i(a.u_y)", 2.5, 2.0, "A")
+    ... except Exception as exc:
+    ...     print(exc)
+    current i(a.u_y): the operating value 2.5 A already reaches the limit 2 A: no room for the control
+    """
+    if not (math.isfinite(offset) and abs(offset) < limit):
+        raise ArgumentError(f"{name}: the operating value {offset:.4g}{' ' + unit if unit else ''} already "
+                            f"reaches the limit {limit:.4g}{' ' + unit if unit else ''}: no room for the control")
 
 
 def _response(ev: LoopDerivatives, lim: TrajectoryLimit, second: bool, cache: dict) -> SampledResponse:
@@ -114,13 +157,16 @@ def _s_terms(ev: LoopDerivatives, c: np.ndarray, dc: np.ndarray | None,
 
 def trajectory_constraint(ev: LoopDerivatives, lim: TrajectoryLimit, hessian: bool = True,
                           weights: np.ndarray | None = None, cache: dict | None = None) -> tuple:
-    """Rows ``y_k / limit`` (for ``k = 0..steps``, every point) and the tail rows.
+    """Rows ``(offset + y_k) / limit`` (for ``k = 0..steps``, every point) and the tail rows.
+
+    The tail's ellipsoid is symmetric about the operating point, so its deviations keep
+    ``limit - |offset|`` (:attr:`TrajectoryLimit.room`): ``|offset| + sqrt(rho s) <= limit``.
 
     Returns
     -------
     values : ndarray, shape (r,)
         First the samples (``points x (steps + 1)``, bounds ``[-1, 1]``), then one tail row
-        per point (``rho s / limit^2``, bound ``<= 1``).
+        per point (``rho s / room^2``, bound ``<= 1``).
     jac : ndarray, shape (r, p)
     hess : ndarray, shape (p, p) or None
         ``sum_r weights[r] d2 values_r``.
@@ -149,10 +195,10 @@ def trajectory_constraint(ev: LoopDerivatives, lim: TrajectoryLimit, hessian: bo
     tr = _response(ev, lim, hessian, cache)
     w_s = None if wts is None else wts[:npts * per].reshape(npts, per)
     y, dy, Hy = output_rows(tr, c0, lim.dc, w_s, hessian)
-    vals, jacs = [y.reshape(-1) / lim.limit], [dy.reshape(-1, p) / lim.limit]
+    vals, jacs = [(lim.offset + y.reshape(-1)) / lim.limit], [dy.reshape(-1, p) / lim.limit]
     if hessian:
         H += cast(Any, Hy) / lim.limit
-    L2 = lim.limit ** 2
+    L2 = lim.room ** 2
     for a in range(npts):
         xN, dxN = tr.X[a, -1], tr.dX[a, -1]
         PxN = ev.P @ xN
@@ -174,8 +220,8 @@ def trajectory_constraint(ev: LoopDerivatives, lim: TrajectoryLimit, hessian: bo
 
 
 def verify_continuous(ev: LoopDerivatives, lim: TrajectoryLimit, theta: np.ndarray, refine: int = 8) -> float:
-    """The continuous response's peak of ``|c' x|`` on a grid ``refine`` times finer than the
-    limit's (the re-check of a continuous loop's sampled rows).
+    """The continuous response's peak of ``|offset + c' x|`` on a grid ``refine`` times finer
+    than the limit's (the re-check of a continuous loop's sampled rows).
 
     Examples
     --------
@@ -192,7 +238,7 @@ def verify_continuous(ev: LoopDerivatives, lim: TrajectoryLimit, theta: np.ndarr
     Phi, D, _ = transition_derivatives(ev.Acl, [], h, False)
     c = lim.c if lim.dc is None else lim.c + theta @ lim.dc
     y = output_rows(propagate(LinearStep(Phi, D), lim.points, lim.steps * refine, False), c, hessian=False)[0]
-    return float(np.max(np.abs(y)))
+    return float(np.max(np.abs(lim.offset + y)))
 
 
 def voltage_rows(plant: Any, loop: Any, par: Any, limit: float, delay: int | None,

@@ -38,6 +38,7 @@ from mancal.loop.sampled import discrete_augment, discretize_parametrization, sa
 from mancal.loop.sensitivity import sensor_sensitivity_peaks
 from mancal.loop.spec import ControllerSpec, load_spec, spec_parametrization, spec_start
 from mancal.loop.trajectory_limits import voltage_rows
+from mancal.model.plant import operating_offsets
 from mancal.model.systems import load_system
 from mancal.simulation.simulate import physical_limits
 from mancal.synthesis.simulation_check import ltp_tables, simulation_check, tighten_ltp_rows
@@ -179,25 +180,29 @@ class DesignSetup:
                     plant.coils, spec.source), self.sp.delay if self.sampled else None, names)
             else:
                 all_rows = self._with_command(kind, rows(kind))
-            for name, c, lim, unit, dc in all_rows:
+            # a loaded plant's loop runs in deviations: a coil carries u_op + du (the current
+            # rows are the m currents, then the m held commands)
+            u_op = operating_offsets(system.plant)[1] if kind == "current" else np.zeros(plant.m)
+            offsets = [float(u_op[r % plant.m]) for r in range(len(all_rows))]
+            for (name, c, lim, unit, dc), off in zip(all_rows, offsets):
                 if t.method == "ellipsoid":
-                    out["outputs"].append(OutputLimit(name, c, lim, X, dc=dc, kind=kind, unit=unit))
+                    out["outputs"].append(OutputLimit(name, c, lim, X, dc=dc, kind=kind, unit=unit, offset=off))
                 elif "lti" in t.models:
                     step = None if self.sampled else t.step_s
                     h = spec.loop.digital.Ts if self.sampled else t.step_s
                     steps = max(1, int(math.ceil(t.horizon_s / h)))
                     out["trajectories"].append(TrajectoryLimit(name, c, lim, X.states, steps, step, dc=dc,
-                                                               kind=kind, unit=unit))
+                                                               kind=kind, unit=unit, offset=off))
             for model in ("ltp", "nonlinear"):
                 if t.method != "trajectory" or model not in t.models:
                     continue
                 pl = (self.periodic_loop(t.ltp_horizon_s, t.phases) if model == "ltp"
                       else self.nonlinear_loop(t.nonlinear_horizon_s))
                 label = "LTP" if model == "ltp" else "nonlinear"
-                for name, c, lim, unit, dc in all_rows:
+                for (name, c, lim, unit, dc), off in zip(all_rows, offsets):
                     out["periodic"].append(PeriodicTrajectoryLimit(f"{name} on the {label} model", c,
                                                                    lim * self.ltp_scale[kind], X.states, pl,
-                                                                   dc=dc, kind=kind, unit=unit))
+                                                                   dc=dc, kind=kind, unit=unit, offset=off))
         if spec.zone is not None and "zone" in which:
             Ts = spec.loop.digital.Ts if self.sampled else None
             hi = (math.pi / Ts) * 0.999 if Ts else 2 * math.pi * 2e4
