@@ -154,6 +154,10 @@ def test_scenario_set_drops_loads_beyond_the_capacity(loadable):
     s = scenario_set(_load_spec(plant.package.path, {"a.load_y": {"values": loads}}))
     assert s.dropped == 2 and s.values["a.load_y"].tolist() == loads[2:]
     assert np.all(np.isfinite(s.A)) and s.operating_inputs.shape == (3, 4)
+    v = validate_gain(mancal.design(loadable, "pd2p").F, s)
+    assert v.size == 3 and v.dropped == 2 and v.to_dict()["dropped"] == 2
+    assert v.describe("nominal").endswith("; 2 further draw(s) not counted (outside the model, or loads beyond "
+                                          "a bearing's capacity)")
 
 
 def test_shipped_load_envelope_runs_on_the_derived_package(tmp_path, monkeypatch):

@@ -168,6 +168,9 @@ class Validation:
         With the Floquet figure: ``stable_fraction``, ``n_unstable`` (multiplier >= 1),
         ``n_not_integrated`` (ripple period too long to integrate: not certified, counted as
         failing), ``worst_multiplier`` and ``worst_values``.
+    dropped : int
+        Draws of the sample that are no scenario (outside the model's meaning, or loads beyond
+        a bearing's capacity): not in ``size``, not in the fractions.
     """
 
     stable_fraction: float
@@ -179,12 +182,13 @@ class Validation:
     yield_fraction: float = math.nan
     n_unstable: int = 0
     floquet: dict | None = None
+    dropped: int = 0
 
     def to_dict(self) -> dict:
         return {"stable_fraction": self.stable_fraction, "worst_abscissa": self.worst_abscissa,
                 "abscissa_quantiles": self.abscissa_quantiles, "worst_values": self.worst_values,
                 "size": self.size, "seed": self.seed, "yield": self.yield_fraction, "n_unstable": self.n_unstable,
-                "floquet": self.floquet}
+                "floquet": self.floquet, "dropped": self.dropped}
 
     def describe(self, name: str) -> str:
         """One sentence of the validation of the gain called ``name``, from the computed values.
@@ -206,6 +210,9 @@ class Validation:
             text += (f"; ripple loop stable (Floquet) {f['stable_fraction']:.4%} ({f['n_unstable']} fail"
                      + (f", {f['n_not_integrated']} not integrated" if f["n_not_integrated"] else "")
                      + f"), largest multiplier {f['worst_multiplier']:.5g}")
+        if self.dropped:
+            text += (f"; {self.dropped} further draw(s) not counted (outside the model, or loads beyond a "
+                     "bearing's capacity)")
         return text
 
 
@@ -270,4 +277,4 @@ def validate_gain(F, scenarios: ScenarioSet) -> Validation:
                       worst_values={k: float(v[worst]) for k, v in scenarios.values.items()} if absc.size else {},
                       size=int(absc.size), seed=scenarios.seed,
                       yield_fraction=float(np.mean(meets)) if absc.size else math.nan,
-                      n_unstable=int((~stable).sum()), floquet=floquet)
+                      n_unstable=int((~stable).sum()), floquet=floquet, dropped=int(scenarios.dropped))
