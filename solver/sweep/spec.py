@@ -524,10 +524,12 @@ def _resolve(value: str, base: Path | None) -> tuple[str, Path | None]:
         return str(p), p
     # A bare name: a file or folder beside the spec, else one in the working directory (a
     # derived package such as ``eight_pole_horizontal``, the name load_system resolves the
-    # same way), else a shipped name.
-    for candidate in ([base / p] if base is not None else []) + [p]:
-        if candidate.exists():
-            return str(candidate), candidate
+    # same way; made absolute, as a worker process need not share the directory), else a
+    # shipped name.
+    if base is not None and (base / p).exists():
+        return str(base / p), base / p
+    if p.exists():
+        return str(p.resolve()), p.resolve()
 
     try:
         return value, shipped_path(value)
