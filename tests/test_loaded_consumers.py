@@ -206,3 +206,27 @@ def test_margins_of_a_loaded_plant_are_those_of_its_own_linearisation(heavy):
         assert lp.sensitivity_peak == pytest.approx(float(np.max(np.abs(S))), rel=1e-4)
     # the 22 % stiffer loaded y axis of bearing a: its margins differ from the centre's
     assert abs(res.loops[2].phase_margin_deg - centre.loops[2].phase_margin_deg) > 0.5
+
+
+def test_floquet_models_of_a_loaded_plant_across_frequencies(thesis_loaded):
+    """models_at (the Floquet sweep's models) at the system's own frequency is the loaded plant's
+    A and the harmonics of its B_t at u_op; at another frequency it is the re-derived system's."""
+    from mancal.analysis.floquet import models_at, package_ripple
+
+    s = thesis_loaded
+    w0 = s.plant.omega
+    A, B0, B1, phi = models_at(s, np.array([w0, 0.5 * w0]))
+    # the same Newton solve and Jacobians, batched: rounding only
+    np.testing.assert_allclose(A[0], s.A, rtol=1e-9, atol=1e-9 * np.max(np.abs(s.A)))
+    R0, R1, rphi = package_ripple(s)
+    np.testing.assert_allclose(B0[0], R0, rtol=1e-9, atol=1e-12 * np.max(np.abs(R0)))
+    np.testing.assert_allclose(B1[0], R1, rtol=1e-9, atol=1e-12 * np.max(np.abs(R1)))
+    assert phi[0] == pytest.approx(rphi, abs=1e-9)
+    half = s.with_parameters(**{s.plant.omega_parameter: 0.5 * w0})
+    # the operating input at w0 / 2 is that system's own (Newton to 1e-10 of the forces)
+    np.testing.assert_allclose(A[1], half.A, rtol=1e-7, atol=1e-7 * np.max(np.abs(half.A)))
+    H0, _, _ = package_ripple(half)
+    np.testing.assert_allclose(B0[1], H0, rtol=1e-7, atol=1e-9 * np.max(np.abs(H0)))
+    # and not the centre's: the loaded A differs from the generated one at zero inputs
+    A_c = s.plant.base.A
+    assert np.max(np.abs(A[0] - A_c)) > 1e-3 * np.max(np.abs(A_c))

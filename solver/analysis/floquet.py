@@ -59,8 +59,10 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.linalg import expm
 
-from mancal.errors import ArgumentError
+from mancal.errors import ArgumentError, ParameterError
 from mancal.guards import check_floquet_budget
+from mancal.model.loaded_plant import LoadedPlant
+from mancal.model.operating_point import loaded_state_space
 from mancal.simulation.simulate import natural_frequency, physical_limits
 
 __all__ = [
@@ -540,10 +542,29 @@ def models_at(system, w: np.ndarray, samples: int = 16) -> tuple[np.ndarray, np.
     """
     P = _packed_at(system, w)
     t = np.arange(samples)[None, :] * (math.pi / w[:, None]) / samples
-    A, _ = system.plant.state_space_batch(P)
-    Bs = system.plant.evaluate_batch("B_t", P[:, None, :], t)
+    plant = system.plant
+    if isinstance(plant, LoadedPlant):
+        A, Bs = _loaded_models(system, P, w, t)
+    else:
+        A, _ = plant.state_space_batch(P)
+        Bs = plant.evaluate_batch("B_t", P[:, None, :], t)
     B0, B1, phi = _harmonics(Bs, w, t, system.name)
     return A, B0, B1, phi
+
+
+def _loaded_models(system, P: np.ndarray, w: np.ndarray, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``A`` (N, n, n) and ``B_t`` (N, S, n, m) of a loaded package at the operating point of each
+    frequency: the inputs that balance the loads depend on ``w`` (the magnetizing currents'
+    forces do), and ``B_t`` is the input Jacobian there, not the generated one at zero inputs."""
+    plant = system.plant
+    lin = loaded_state_space(plant.package, P, u0=plant.operating_input)
+    bad = np.flatnonzero(lin.failure != "")
+    if bad.size:
+        raise ParameterError(f"system {system.name!r} at {plant.omega_parameter} = {w[bad[0]]:g} rad/s: "
+                             f"{lin.failure[bad[0]]}")
+    x = np.broadcast_to(plant.operating_state, t.shape + plant.operating_state.shape)
+    u = np.broadcast_to(lin.u[:, None, :], t.shape + lin.u.shape[-1:])
+    return lin.A, np.asarray(plant.base.evaluate_batch("rhs_jacobian", P[:, None, :], x, u, t)[1], dtype=float)
 
 
 def _ripple_model(system, omega, phase):
