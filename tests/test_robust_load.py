@@ -8,6 +8,7 @@ nominal gains' closed-loop eigenvalues are taken from those.
 """
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import numpy as np
@@ -15,6 +16,7 @@ import pytest
 from scipy.optimize import brentq
 
 import mancal
+from mancal.cli.main import main
 from mancal.laws.robust import robust_design, scenario_costs
 from mancal.model.machine import MACHINE_DIR
 from mancal.sweep import parse_spec
@@ -160,11 +162,18 @@ def test_scenario_set_drops_loads_beyond_the_capacity(loadable):
                                           "a bearing's capacity)")
 
 
-def test_shipped_load_envelope_runs_on_the_derived_package(tmp_path, monkeypatch):
+@pytest.fixture(scope="module")
+def horizontal_dir(tmp_path_factory):
+    """A folder holding the derived eight_pole_horizontal package, as its docs derive it."""
+    tmp = tmp_path_factory.mktemp("horizontal")
+    _derive("eight_pole_horizontal", tmp / "eight_pole_horizontal")
+    return tmp
+
+
+def test_shipped_load_envelope_runs_on_the_derived_package(horizontal_dir, monkeypatch):
     """The shipped spec names the derived eight_pole_horizontal folder (found in the working
     directory); its scenarios are the weight m g_s along -y, each bearing carrying m g_s / 2."""
-    _derive("eight_pole_horizontal", tmp_path / "eight_pole_horizontal")
-    monkeypatch.chdir(tmp_path)
+    monkeypatch.chdir(horizontal_dir)
     spec = load_spec("eight-pole-load-envelope")
     s = scenario_set(spec, count=4, seed=5)
     assert s.size == 4 and s.dropped == 0
@@ -184,3 +193,24 @@ def test_shipped_load_envelope_without_the_derived_package_says_how(tmp_path, mo
     monkeypatch.chdir(tmp_path)
     with pytest.raises(mancal.ParameterError, match="mancal derive --topology eight_pole_horizontal"):
         scenario_set(load_spec("eight-pole-load-envelope"), count=2)
+
+
+def test_design_scenarios_command_over_the_load_envelope(horizontal_dir, monkeypatch, capsys):
+    """``mancal design pd2p --scenarios eight-pole-load-envelope``: the robust gain's validation is
+    its closed loop on each validation scenario, recomputed here from the scenario set's own A, B."""
+    monkeypatch.chdir(horizontal_dir)
+    assert main(["design", "pd2p", "--scenarios", "eight-pole-load-envelope", "--count", "8", "--risk", "worst",
+                 "--validate", "60", "--json"]) == 0
+    data = json.loads(capsys.readouterr().out)
+    F = np.array(data["robust"]["F"])
+    val = scenario_set(load_spec("eight-pole-load-envelope"), count=60, seed=data["scenarios"]["validation_seed"])
+    absc = np.array([_abscissa(A, B, F) for A, B in zip(val.A, val.B)])
+    v = data["validation"]["robust"]
+    assert v["size"] == 60 and v["yield"] == float(np.mean(absc < 0)) == 1.0
+    assert v["worst_abscissa"] == pytest.approx(float(absc.max()), rel=1e-12)
+    assert v["worst_values"]["gravity.g"] == pytest.approx(float(val.values["gravity.g"][np.argmax(absc)]))
+    # the nominal gain (designed at 1 g) on the same sample: stable, less damped at its worst
+    F_nom = np.array(data["nominal"]["F"])
+    nom = np.array([_abscissa(A, B, F_nom) for A, B in zip(val.A, val.B)])
+    assert data["validation"]["nominal"]["worst_abscissa"] == pytest.approx(float(nom.max()), rel=1e-12)
+    assert float(absc.max()) < float(nom.max()) < 0
