@@ -53,7 +53,8 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Any, Callable, TypeAlias
+from fractions import Fraction
+from typing import Any, Callable, TypeAlias, cast
 
 import numpy as np
 
@@ -62,8 +63,9 @@ from mancal.loop.augment import AugmentedLoop, ControllerParametrization, augmen
 from mancal.loop.elements import DigitalSpec
 from mancal.loop.response import LinearStep, SampledResponse, propagate
 
-__all__ = ["time_varying_input", "periodic_transitions", "PeriodicSampledPlant", "periodic_sampled_plant",
-           "PeriodicAugmented", "periodic_augment", "PeriodicResponse", "periodic_response"]
+__all__ = ["time_varying_input", "interval_transitions", "periodic_transitions", "PeriodicTransitions",
+           "PeriodicSampledPlant", "periodic_sampled_plant", "PeriodicAugmented", "periodic_augment",
+           "PeriodicResponse", "periodic_response"]
 
 _G = math.sqrt(3.0) / 6.0
 
@@ -125,8 +127,83 @@ def _expm_small(Om: np.ndarray) -> np.ndarray:
     return E
 
 
+def _check_counts(Ts: float, steps: int, substeps: int) -> tuple[float, int, int]:
+    Ts = float(Ts)
+    if not math.isfinite(Ts) or Ts <= 0:
+        raise ArgumentError(f"Ts must be finite and > 0 (s), got {Ts!r}")
+    if isinstance(steps, bool) or int(steps) != steps or steps < 1:
+        raise ArgumentError(f"steps must be a whole number >= 1, got {steps!r}")
+    if isinstance(substeps, bool) or int(substeps) != substeps or substeps < 1:
+        raise ArgumentError(f"substeps must be a whole number >= 1, got {substeps!r}")
+    return Ts, int(steps), int(substeps)
+
+
+def interval_transitions(plant: Any, B_t: Callable[[Any], np.ndarray], starts: Any, Ts: float,
+                         substeps: int = 8) -> tuple[np.ndarray, np.ndarray]:
+    """``Phi``, ``Gamma`` of the realistic plant on the LTP model over the intervals
+    ``[s, s + Ts]`` for each start time ``s`` (any order, not necessarily consecutive).
+
+    Each interval is a product of ``substeps`` fourth-order Magnus steps (module docstring);
+    the intervals are computed in groups of a few thousand exponentials (the memory stays
+    bounded for the thousands of intervals of a table of start phases).
+
+    Parameters
+    ----------
+    plant : RealisticPlant
+    B_t : callable
+        ``t`` (array, s) -> ``B(t)``, shape ``t.shape + (n, m)``.
+    starts : array_like, shape (S,)
+        Start times (s).
+    Ts : float
+        Interval length (s).
+    substeps : int
+
+    Returns
+    -------
+    Phi : ndarray, shape (S, N, N)
+    Gamma : ndarray, shape (S, N, m)
+
+    Examples
+    --------
+    >>> import mancal, numpy as np
+    >>> from mancal.loop.plant import realistic_plant
+    >>> from mancal.loop.periodic import interval_transitions, periodic_transitions, time_varying_input
+    >>> s = mancal.load_system("prototype")
+    >>> plant, Bt = realistic_plant(s), time_varying_input(s)
+    >>> P1, _ = interval_transitions(plant, Bt, [2e-4], 1e-4)
+    >>> P3, _ = periodic_transitions(plant, Bt, 1e-4, 3)
+    >>> bool(np.allclose(P1[0], P3[2], rtol=0, atol=1e-13))
+    True
+    """
+    starts = np.asarray(starts, dtype=float).reshape(-1)
+    N, m = plant.B.shape
+    n = plant.n
+    h = float(Ts) / substeps
+    Phi = np.empty((starts.size, N, N))
+    Gam = np.empty((starts.size, N, m))
+    group = max(1, 4096 // substeps)
+    for g in range(0, starts.size, group):
+        sub = (starts[g:g + group, None] + h * np.arange(substeps)[None, :]).ravel()
+        tg = np.concatenate([sub + h * (0.5 - _G), sub + h * (0.5 + _G)])
+        Bt = np.asarray(B_t(tg), dtype=float)
+        if Bt.shape != (tg.size, n, m):
+            raise ArgumentError(f"B_t must return shape (k, {n}, {m}) for k times, got {Bt.shape}")
+        M = _generator(plant, Bt)
+        M1, M2 = M[: sub.size], M[sub.size:]
+        Om = 0.5 * h * (M1 + M2) + (math.sqrt(3.0) / 12.0) * h * h * (M2 @ M1 - M1 @ M2)
+        # all the exponentials of the group at once, then the products over the substeps
+        # vectorized across the intervals
+        E = _expm_small(Om).reshape(-1, substeps, N + m, N + m)
+        U = E[:, 0]
+        for j in range(1, substeps):
+            U = E[:, j] @ U
+        Phi[g:g + group], Gam[g:g + group] = U[:, :N, :N], U[:, :N, N:]
+    return Phi, Gam
+
+
 def periodic_transitions(plant: Any, B_t: Callable[[Any], np.ndarray], Ts: float, steps: int, *,
-                         t0: float = 0.0, substeps: int = 8) -> tuple[np.ndarray, np.ndarray]:
+                         t0: float = 0.0, substeps: int = 8,
+                         period: float | None = None) -> tuple[np.ndarray, np.ndarray]:
     """``Phi_k``, ``Gamma_k`` of the realistic plant on the LTP model over ``steps`` samples.
 
     Parameters
@@ -143,6 +220,9 @@ def periodic_transitions(plant: Any, B_t: Callable[[Any], np.ndarray], Ts: float
         Time of the first sample (s): the ripple's phase.
     substeps : int
         Magnus steps per sample (fourth order, two Gauss points each).
+    period : float, optional
+        The period (s) of ``B_t``: each interval is then computed once modulo the period
+        (:class:`PeriodicTransitions`; a horizon of several periods repeats its intervals).
 
     Returns
     -------
@@ -162,32 +242,128 @@ def periodic_transitions(plant: Any, B_t: Callable[[Any], np.ndarray], Ts: float
     >>> bool(np.allclose(Phi[1], Ad, atol=1e-12)), bool(np.allclose(Gam[0], Bd, atol=1e-12))
     (True, True)
     """
-    Ts = float(Ts)
-    if not math.isfinite(Ts) or Ts <= 0:
-        raise ArgumentError(f"Ts must be finite and > 0 (s), got {Ts!r}")
-    if isinstance(steps, bool) or int(steps) != steps or steps < 1:
-        raise ArgumentError(f"steps must be a whole number >= 1, got {steps!r}")
-    if isinstance(substeps, bool) or int(substeps) != substeps or substeps < 1:
-        raise ArgumentError(f"substeps must be a whole number >= 1, got {substeps!r}")
-    steps, substeps = int(steps), int(substeps)
-    N, m = plant.B.shape
-    n = plant.n
-    h = Ts / substeps
-    starts = float(t0) + h * np.arange(steps * substeps)
-    tg = np.concatenate([starts + h * (0.5 - _G), starts + h * (0.5 + _G)])
-    Bt = np.asarray(B_t(tg), dtype=float)
-    if Bt.shape != (tg.size, n, m):
-        raise ArgumentError(f"B_t must return shape (k, {n}, {m}) for k times, got {Bt.shape}")
-    M = _generator(plant, Bt)
-    M1, M2 = M[: starts.size], M[starts.size:]
-    Om = 0.5 * h * (M1 + M2) + (math.sqrt(3.0) / 12.0) * h * h * (M2 @ M1 - M1 @ M2)
-    # All the steps' exponentials at once, then the products over the substeps vectorized
-    # across the intervals (the thousands of steps of a ripple cycle).
-    E = _expm_small(Om).reshape(steps, substeps, N + m, N + m)
-    U = E[:, 0]
-    for j in range(1, substeps):
-        U = E[:, j] @ U
-    return np.ascontiguousarray(U[:, :N, :N]), np.ascontiguousarray(U[:, :N, N:])
+    Ts, steps, substeps = _check_counts(Ts, steps, substeps)
+    if period is not None:
+        Phi, Gam = PeriodicTransitions(plant, B_t, Ts, period, substeps).sequences([t0], steps)
+        return Phi[0], Gam[0]
+    return interval_transitions(plant, B_t, float(t0) + Ts * np.arange(steps), Ts, substeps)
+
+
+#: Largest common denominator (of the start phases and the interval, as fractions of the period)
+#: for which :class:`PeriodicTransitions` shares intervals; finer grids are computed directly.
+_MAX_GRID = 10 ** 9
+
+
+def _period_fraction(t: float, period: float) -> Fraction | None:
+    """``t / period`` as a fraction of denominator <= 10**6 that reproduces it to 1e-12 (else None)."""
+    r = t / period
+    f = Fraction(r).limit_denominator(10 ** 6)
+    return f if abs(float(f) - r) <= 1e-12 * max(1.0, abs(r)) else None
+
+
+class PeriodicTransitions:
+    """A table of the LTP plant's transitions over intervals of one length ``Ts``: each
+    interval's start time is taken modulo the ripple period and computed once.
+
+    ``B(t)`` has the period ``P``, so ``U(s + Ts, s)`` depends on ``s mod P`` only. Start phases
+    ``t0_j`` and the interval that are rational multiples of ``P`` (as fractions of denominator up
+    to 10**6, to 1e-12) put every interval start ``t0_j + k Ts`` on one grid ``P / D`` (``D`` the
+    least common multiple of the denominators): the distinct starts number at most ``D``, against
+    ``phases x steps`` (16 phases of 300 samples at ``Ts / P = 3/125``: 2000 instead of 4800;
+    the 64 phases of the check after the design add 6000 more instead of 19200). Each interval is
+    computed at the reduced start ``r P / D`` in ``[0, P)``: the same product of Magnus steps as at
+    ``t0_j + k Ts``, the two differing only by the rounding of the times (``1e-16`` relative of
+    the phase ``2 w t``). Phases off such a grid are computed directly, interval by interval.
+
+    Parameters
+    ----------
+    plant : RealisticPlant
+    B_t : callable
+    Ts : float
+        Interval length (s).
+    period : float
+        The period of ``B_t`` (s).
+    substeps : int
+        Magnus steps per interval.
+
+    Examples
+    --------
+    >>> import mancal, numpy as np
+    >>> from mancal.loop.plant import realistic_plant
+    >>> from mancal.loop.periodic import PeriodicTransitions, periodic_transitions, time_varying_input
+    >>> s = mancal.load_system("prototype")
+    >>> plant, Bt, P = realistic_plant(s), time_varying_input(s), s.plant.period
+    >>> table = PeriodicTransitions(plant, Bt, 1e-4, P)
+    >>> Phi, Gam = table.sequences([0.0, P / 4], 300)
+    >>> Phi.shape, table.computed                          # 125 + 125 distinct intervals, not 600
+    ((2, 300, 16, 16), 250)
+    >>> P0, _ = periodic_transitions(plant, Bt, 1e-4, 300, t0=P / 4)
+    >>> bool(np.allclose(Phi[1], P0, rtol=0, atol=1e-12))
+    True
+    """
+
+    def __init__(self, plant: Any, B_t: Callable[[Any], np.ndarray], Ts: float, period: float, substeps: int = 8):
+        period = float(period)
+        if not (math.isfinite(period) and period > 0):
+            raise ArgumentError(f"period must be finite and > 0 (s), got {period!r}")
+        self.Ts, _, self.substeps = _check_counts(Ts, 1, substeps)
+        self.plant, self.B_t, self.period = plant, B_t, period
+        self._rows: dict[Fraction, int] = {}            # reduced start (fraction of P) -> row of the table
+        N, m = plant.B.shape
+        self._Phi, self._Gam = np.empty((0, N, N)), np.empty((0, N, m))
+
+    @property
+    def computed(self) -> int:
+        """Distinct intervals computed so far."""
+        return len(self._rows)
+
+    def _grid(self, t0s: np.ndarray) -> tuple[int, np.ndarray, int] | None:
+        """``(D, a, b)``: ``t0_j = a_j P / D`` and ``Ts = b P / D``, or None (no common grid)."""
+        fr = [_period_fraction(float(t), self.period) for t in t0s] + [_period_fraction(self.Ts, self.period)]
+        if any(f is None for f in fr):
+            return None
+        D = 1
+        for f in fr:
+            D = D * cast(Fraction, f).denominator // math.gcd(D, cast(Fraction, f).denominator)
+            if D > _MAX_GRID:
+                return None
+        nums = [int(cast(Fraction, f) * D) for f in fr]
+        return D, np.array(nums[:-1], dtype=np.int64), nums[-1]
+
+    def sequences(self, t0s: Any, steps: int) -> tuple[np.ndarray, np.ndarray]:
+        """``Phi_k``, ``Gamma_k`` from each start time over ``steps`` intervals.
+
+        Parameters
+        ----------
+        t0s : array_like, shape (J,)
+            Start times (s).
+        steps : int
+
+        Returns
+        -------
+        Phi : ndarray, shape (J, steps, N, N)
+        Gamma : ndarray, shape (J, steps, N, m)
+        """
+        t0s = np.asarray(t0s, dtype=float).reshape(-1)
+        _, steps, _ = _check_counts(self.Ts, steps, self.substeps)
+        grid = self._grid(t0s)
+        if grid is None:
+            out = [interval_transitions(self.plant, self.B_t, t + self.Ts * np.arange(steps), self.Ts, self.substeps)
+                   for t in t0s]
+            return np.stack([o[0] for o in out]), np.stack([o[1] for o in out])
+        D, a, b = grid
+        res = (a[:, None] + b * np.arange(steps, dtype=np.int64)[None, :]) % D        # (J, steps)
+        uniq, inv = np.unique(res, return_inverse=True)
+        keys = [Fraction(int(r), D) for r in uniq]
+        new = [k for k in keys if k not in self._rows]
+        if new:
+            Phi, Gam = interval_transitions(self.plant, self.B_t, self.period * np.array([float(k) for k in new]),
+                                            self.Ts, self.substeps)
+            base = self._Phi.shape[0]
+            self._rows.update({k: base + i for i, k in enumerate(new)})
+            self._Phi, self._Gam = np.concatenate([self._Phi, Phi]), np.concatenate([self._Gam, Gam])
+        rows = np.array([self._rows[k] for k in keys], dtype=np.int64)[inv.reshape(res.shape)]
+        return self._Phi[rows], self._Gam[rows]
 
 
 @dataclass(frozen=True)
@@ -235,7 +411,8 @@ class PeriodicSampledPlant:
 def periodic_sampled_plant(plant: Any, system: Any = None, digital: DigitalSpec | None = None, *,
                            steps: int | None = None, horizon_s: float = 0.02, t0: float = 0.0,
                            substeps: int = 8, B_t: Callable[[Any], np.ndarray] | None = None,
-                           phase_sensitivity: bool = False) -> PeriodicSampledPlant:
+                           phase_sensitivity: bool = False,
+                           transitions: PeriodicTransitions | None = None) -> PeriodicSampledPlant:
     """Sample the realistic plant on the LTP model: ZOH, delay line, ``steps`` intervals.
 
     Parameters
@@ -254,6 +431,11 @@ def periodic_sampled_plant(plant: Any, system: Any = None, digital: DigitalSpec 
     B_t : callable, optional
     phase_sensitivity : bool
         Also the blocks' derivatives in ``t0`` (:func:`phase_derivative`).
+    transitions : PeriodicTransitions, optional
+        The table the intervals come from (shared by the start phases of a grid); default one
+        of this horizon alone when the system's plant has a period (``system.plant.period``),
+        else the intervals one by one. Its interval and Magnus steps must be ``Ts`` and
+        ``substeps``.
 
     Returns
     -------
@@ -273,17 +455,28 @@ def periodic_sampled_plant(plant: Any, system: Any = None, digital: DigitalSpec 
         digital = getattr(spec, "digital", None) or DigitalSpec()
     if not isinstance(digital, DigitalSpec):
         raise ArgumentError(f"digital must be a DigitalSpec, got {type(digital).__name__}")
+    period = None
     if B_t is None:
         if system is None:
             raise ArgumentError("periodic_sampled_plant needs the system (for B(t)) or B_t")
         B_t = time_varying_input(system)
+        # the period of the system's own B(t) (the plant protocol's), not of a B_t given
+        period = getattr(system.plant, "period", None)
     Ts = digital.Ts
     if steps is None:
         hz = float(horizon_s)
         if not math.isfinite(hz) or hz <= 0:
             raise ArgumentError(f"horizon_s must be finite and > 0 (s), got {horizon_s!r}")
         steps = max(1, int(math.ceil(hz / Ts - 1e-9)))
-    Phi_c, Gam_c = periodic_transitions(plant, B_t, Ts, steps, t0=t0, substeps=substeps)
+    if transitions is not None:
+        if (transitions.Ts, transitions.substeps) != (float(Ts), substeps):
+            raise ArgumentError(f"transitions: a table of {transitions.Ts:g} s intervals in {transitions.substeps} "
+                                f"Magnus steps cannot serve Ts = {Ts:g} s in {substeps}")
+        Phi, Gam = transitions.sequences([t0], steps)
+        Phi_c, Gam_c = Phi[0], Gam[0]
+    else:
+        Phi_c, Gam_c = periodic_transitions(plant, B_t, Ts, steps, t0=t0, substeps=substeps,
+                                            period=period if period else None)
     N, m = plant.B.shape
     q = plant.C.shape[0]
     d = digital.delay_samples

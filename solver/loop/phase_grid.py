@@ -41,9 +41,9 @@ import numpy as np
 from mancal.errors import ArgumentError
 from mancal.loop.augment import ControllerParametrization
 from mancal.loop.elements import DigitalSpec
-from mancal.loop.periodic import (PeriodicAugmented, PeriodicResponse, periodic_augment,
-                                  periodic_sampled_plant)
-from mancal.loop.response import LinearStep, propagate
+from mancal.loop.periodic import (PeriodicAugmented, PeriodicResponse, PeriodicTransitions, periodic_augment,
+                                  periodic_sampled_plant, time_varying_input)
+from mancal.loop.response import LinearStep
 
 __all__ = ["ripple_period", "PhaseStep", "PeriodicPhaseGrid", "periodic_phase_grid"]
 
@@ -217,54 +217,86 @@ class PeriodicPhaseGrid:
             return PeriodicResponse(X=np.concatenate([r.X for r in parts], axis=ax),
                                     dX=np.concatenate([r.dX for r in parts], axis=ax),
                                     d2X=None if not second else np.concatenate([r.d2X for r in parts], axis=ax))
-        if x0.ndim > 1:
-            # one point at a time: the phases are the batch of the products (a batch of points
-            # on top would only add the broadcasting's small products, measured slower)
-            parts = [self.response(par, theta, x, second) for x in x0]
-            return PeriodicResponse(X=np.stack([r.X for r in parts]), dX=np.stack([r.dX for r in parts]),
-                                    d2X=None if not second else np.stack([r.d2X for r in parts]))
-        r = self._batched(par, theta, x0, second)
+        H = self._batched(par, theta, x0, second)                      # (J, b, steps+1, cols, 2, n)
+        J, b, K1, _, _, n = H.shape
+        p = par.E.shape[0]
         h = 0.5 * self.spacing
+        lead = (b,) if x0.ndim > 1 else ()
 
-        def rows(A: np.ndarray) -> np.ndarray:
-            # (J, steps+1, ..., 2n) -> rows (J, sign, k) of x +- h s
-            n = A.shape[-1] // 2
-            R = np.stack([A[..., :n] + h * A[..., n:], A[..., :n] - h * A[..., n:]], axis=1)
-            return R.reshape((-1,) + R.shape[3:])
+        def rows(sl: slice, tail: tuple[int, ...]) -> np.ndarray:
+            # the columns sl of x +- h s as rows (point, phase, sign, k), contiguous (the constraint
+            # rows' products over the rows then read them without a copy)
+            x, hs = H[:, :, :, sl, 0], h * H[:, :, :, sl, 1]                # (J, b, steps+1, cs, n)
+            out = np.empty((b, J, 2, K1) + x.shape[-2:])
+            np.add(x, hs, out=np.swapaxes(out[:, :, 0], 0, 1))
+            np.subtract(x, hs, out=np.swapaxes(out[:, :, 1], 0, 1))
+            return out.reshape(lead + (J * 2 * K1,) + tail + (n,))
 
-        return PeriodicResponse(X=rows(r.X), dX=rows(r.dX), d2X=None if not second else rows(r.d2X))
+        return PeriodicResponse(X=rows(slice(0, 1), ()), dX=rows(slice(1, 1 + p), (p,)),
+                                d2X=rows(slice(1 + p, None), (p, p)) if second else None)
 
-    def _blocks(self) -> tuple[np.ndarray, ...]:
-        """The loops' blocks stacked over the phases (built once)."""
+    def phase_step(self, par: ControllerParametrization, theta: Any) -> PhaseStep:
+        """The grid's stacked recursion ``[x; s]`` at ``theta`` as a step of
+        :func:`mancal.loop.response.propagate` (batch shape ``(phases,)``): the formulation
+        :meth:`response` computes column by column, kept as its reference.
+
+        Examples
+        --------
+        >>> import mancal, numpy as np
+        >>> from mancal.loop.plant import realistic_plant
+        >>> from mancal.loop.augment import filtered_pd
+        >>> from mancal.loop.sampled import discretize_parametrization
+        >>> from mancal.loop.phase_grid import periodic_phase_grid
+        >>> from mancal.loop.response import propagate
+        >>> s = mancal.load_system("prototype")
+        >>> par = discretize_parametrization(filtered_pd(4, 4, tau=1e-4, tied=True), 1e-4)
+        >>> g = periodic_phase_grid(realistic_plant(s), s, None, phases=2, nk=par.nk, steps=3)
+        >>> th, x0 = [-11155.7, -21.733], np.eye(24)[0] * 1e-4
+        >>> r = propagate(g.phase_step(par, th), np.r_[x0, np.zeros(24)])
+        >>> h = 0.5 * g.spacing
+        >>> bool(np.allclose(g.response(par, th, x0).X[:4], r.X[0, :, :24] + h * r.X[0, :, 24:], rtol=1e-12))
+        True
+        """
+        if any(lp.dAbar is None or lp.dBbar is None for lp in self.loops):
+            raise ArgumentError("the phase margin needs loops sampled with phase_sensitivity")
+        A, B, dA, dB = (np.stack([getattr(lp, k) for lp in self.loops]) for k in ("Abar", "Bbar", "dAbar", "dBbar"))
+        C = self.loops[0].Cbar
+        KC = par.K(np.asarray(theta, dtype=float).reshape(-1)) @ C
+        EC = par.E @ C                                                  # (p, m+nk, n)
+        F = A + (B.reshape(-1, B.shape[-1]) @ KC).reshape(A.shape)      # (J, K, n, n)
+        G = dA + (dB.reshape(-1, dB.shape[-1]) @ KC).reshape(A.shape)
+        D, Dg = B[:, :, None] @ EC[None, None], dB[:, :, None] @ EC[None, None]     # (J, K, p, n, n)
+        return PhaseStep(LinearStep(F, D, time_varying=True), LinearStep(G, Dg, time_varying=True))
+
+    def _blocks(self) -> np.ndarray:
+        """The step of the stacked recursion for row vectors ``[x', w', s', w_s']`` of every
+        phase: ``[[A_k | B_k]', [dA_k | dB_k]'; 0, [A_k | B_k]']``, shape (steps, phases,
+        2 (nbar + m + nk), 2 nbar) (theta-free, built once)."""
         got = self._fine.get("blocks")
         if got is None:
             if any(lp.dAbar is None or lp.dBbar is None for lp in self.loops):
                 raise ArgumentError("the phase margin needs loops sampled with phase_sensitivity")
-            got = tuple(np.stack([getattr(lp, k) for lp in self.loops]) for k in ("Abar", "Bbar", "dAbar", "dBbar"))
+            M1T = _stacked_blocks([lp.Abar for lp in self.loops], [lp.Bbar for lp in self.loops])
+            M2T = _stacked_blocks([lp.dAbar for lp in self.loops], [lp.dBbar for lp in self.loops])
+            r, n = M1T.shape[-2:]
+            got = np.zeros(M1T.shape[:2] + (2 * r, 2 * n))
+            got[..., :r, :n], got[..., :r, n:], got[..., r:, n:] = M1T, M2T, M1T
             self._fine["blocks"] = got
         return got
 
-    def _batched(self, par: ControllerParametrization, theta: Any, x0: np.ndarray, second: bool) -> PeriodicResponse:
-        """``[x_k; s_k]`` of every phase from one point ``x0`` (nbar,) with ``theta`` derivatives,
-        all phases advanced together by :func:`mancal.loop.response.propagate` (batch shape
-        ``(phases,)``)."""
-        A, B, dA, dB = self._blocks()
+    def _batched(self, par: ControllerParametrization, theta: Any, x0: np.ndarray, second: bool) -> np.ndarray:
+        """``[x_k; s_k]`` of every phase with their ``theta`` derivatives from ``x0`` (nbar,) or
+        (b, nbar): shape (J, b, steps + 1, cols, 2, nbar), ``cols`` = ``[x, dx_i, d2x_ij]``, then
+        ``x`` and ``s``
+        (:func:`_advance_columns`, the recursion of :class:`PhaseStep` with every derivative a
+        column)."""
+        M = self._blocks()
         theta = np.asarray(theta, dtype=float).reshape(-1)
-        C = self.loops[0].Cbar
-        KC = par.K(theta) @ C
-        # one BLAS product over all phases and samples
-        F = A + (B.reshape(-1, B.shape[-1]) @ KC).reshape(A.shape)          # (J, K, n, n)
-        G = dA + (dB.reshape(-1, dB.shape[-1]) @ KC).reshape(A.shape)
-        key = ("D", par.E.tobytes())
-        if key not in self._fine:
-            # dF/dtheta and dG/dtheta do not depend on theta
-            EC = par.E @ C                                                  # (p, m+nk, n)
-            self._fine[key] = (B[:, :, None] @ EC[None, None], dB[:, :, None] @ EC[None, None])
-        D, Dg = self._fine[key]                                             # (J, K, p, n, n)
-        n = F.shape[-1]
-        z0 = np.concatenate([x0, np.zeros(n)])                              # s_0 = 0 at every phase
-        return propagate(PhaseStep(LinearStep(F, D, time_varying=True), LinearStep(G, Dg, time_varying=True)),
-                         z0, second=second)
+        inputs = _ColumnInputs(self.loops[0].Cbar, par.K(theta), par.E, second)
+        pts = np.atleast_2d(x0)
+        Z0 = np.zeros((len(self.loops), pts.shape[0], inputs.cols, 2, pts.shape[-1]))
+        Z0[:, :, 0, 0] = pts                                            # s_0 = 0 at every phase
+        return _advance_columns(M, inputs, Z0)
 
     def peaks(self, par: ControllerParametrization, theta: Any, points: Any, c: Any, refine: int = 4) -> np.ndarray:
         """``max_k |c' x_k(t0)|`` over the points at ``refine`` times as many phases, without any
@@ -283,16 +315,77 @@ class PeriodicPhaseGrid:
         >>> g.peaks(par, [-11155.7, -21.733], np.eye(24)[:1] * 1e-4, np.eye(24)[0], refine=2).shape
         (4,)
         """
-        loops = self._fine.get(refine)
-        if loops is None:
-            src = self._fine["source"]
-            loops = tuple(periodic_augment(periodic_sampled_plant(src[0], src[1], src[2], steps=self.steps, t0=t),
-                                           self.nk) for t in self.period * np.arange(refine * len(self.loops))
-                          / (refine * len(self.loops)))
-            self._fine[refine] = loops
+        blocks = self._fine.get(refine)
+        if blocks is None:
+            plant, system, digital, table = self._fine["source"]
+            t0s = self.period * np.arange(refine * len(self.loops)) / (refine * len(self.loops))
+            lps = [periodic_augment(periodic_sampled_plant(plant, system, digital, steps=self.steps, t0=float(t),
+                                                           transitions=table), self.nk) for t in t0s]
+            blocks = self._fine[refine] = _stacked_blocks([lp.Abar for lp in lps], [lp.Bbar for lp in lps])
         c = np.asarray(c, dtype=float)
         pts = np.atleast_2d(np.asarray(points, dtype=float))
-        return np.array([float(np.max(np.abs(lp.response(par, theta, pts, second=False).X @ c))) for lp in loops])
+        theta = np.asarray(theta, dtype=float).reshape(-1)
+        inputs = _ColumnInputs(self.loops[0].Cbar, par.K(theta), par.E[:0], False)
+        Z0 = np.broadcast_to(pts[None, :, None, None, :], (blocks.shape[1],) + pts.shape[:1] + (1, 1) + pts.shape[1:])
+        H = _advance_columns(blocks, inputs, Z0)                              # (J, b, steps+1, 1, 1, n)
+        return np.max(np.abs(H[:, :, :, 0, 0] @ c), axis=(1, 2))
+
+
+def _stacked_blocks(A: list[np.ndarray], B: list[np.ndarray]) -> np.ndarray:
+    """``[A_k | B_k]'`` of the phases' blocks (each (steps, n, n) and (steps, n, r)), shape
+    (steps, phases, n + r, n): the right operand of a row vector ``[x', w']``."""
+    M = np.concatenate([np.stack(A, axis=1), np.stack(B, axis=1)], axis=-1)     # (steps, J, n, n + r)
+    return np.ascontiguousarray(np.swapaxes(M, -1, -2))
+
+
+class _ColumnInputs:
+    """The controller inputs ``w`` that drive the columns ``[x, dx_i, (d2x_ij)]`` (each a loop
+    state, n) of the forward sensitivities (:mod:`mancal.loop.response`; ``F = A + B K C``
+    affine in ``theta``, ``D_i = B E_i C``)::
+
+        w = K C x,   K C dx_i + E_i C x,   K C d2x_ij + E_i C dx_j + E_j C dx_i
+
+    with ``C`` applied first (``q + nk`` readings, fewer than the states) and the ``E_i`` only to
+    the columns of ``x`` and ``dx``."""
+
+    def __init__(self, C: np.ndarray, K: np.ndarray, E: np.ndarray, second: bool):
+        self.p = E.shape[0]
+        self.cols = 1 + self.p + (self.p * self.p if second else 0)
+        self.CT, self.KT = np.ascontiguousarray(C.T), np.ascontiguousarray(K.T)
+        self.ET = np.ascontiguousarray(E.reshape(-1, E.shape[-1]).T)        # (q + nk, p (m + nk))
+
+    def __call__(self, Z: np.ndarray) -> np.ndarray:
+        """``w`` of the columns ``Z`` (..., cols, parts, n) -> (..., cols, parts, m + nk)."""
+        p = self.p
+        Y = Z @ self.CT                                                 # (..., cols, parts, q + nk)
+        W = Y @ self.KT
+        if p == 0:
+            return W
+        EY = Y[..., : 1 + p, :, :] @ self.ET
+        EY = EY.reshape(EY.shape[:-1] + (p, -1))                        # [col, part, i] = E_i C col
+        W[..., 1:1 + p, :, :] += np.swapaxes(EY[..., 0, :, :, :], -3, -2)
+        if self.cols > 1 + p:
+            T = np.moveaxis(EY[..., 1:, :, :, :], -4, -2)               # [part, i, j] = E_i C dx_j
+            T = T + np.swapaxes(T, -3, -2)
+            W[..., 1 + p:, :, :] += np.moveaxis(T.reshape(T.shape[:-3] + (p * p, -1)), -3, -2)
+        return W
+
+
+def _advance_columns(M: np.ndarray, inputs: Any, Z0: np.ndarray) -> np.ndarray:
+    """Run the recursion ``z_{k+1} = A_k z_k + B_k w_k`` of every phase, point and column at
+    once, one product per sample: ``Z0`` (J, b, cols, parts, n), ``w`` of each column and part
+    from ``inputs`` (:class:`_ColumnInputs`), ``M`` (steps, J, parts (n + r), parts n) the step
+    for the row vectors ``[z', w']`` of the parts side by side (one part: ``[A_k | B_k]'``; two,
+    the response and its phase derivative ``s_{k+1} = dA_k z_k + dB_k w_k + A_k s_k + B_k w^s_k``:
+    :meth:`PeriodicPhaseGrid._blocks`). Returns every sample, shape (J, b, steps + 1, cols, parts, n)."""
+    steps, J = M.shape[0], M.shape[1]
+    _, b, cols, parts, n = Z0.shape
+    H = np.empty((J, b, steps + 1, cols, parts, n))
+    Z = H[:, :, 0] = Z0
+    for k in range(steps):
+        P = np.concatenate([Z, inputs(Z)], axis=-1).reshape(J, b * cols, -1)       # rows [z', w', s', w_s']
+        Z = H[:, :, k + 1] = (P @ M[k]).reshape(J, b, cols, parts, n)
+    return H
 
 
 def periodic_phase_grid(plant: Any, system: Any, digital: DigitalSpec | None, *, phases: int, nk: int,
@@ -341,8 +434,14 @@ def periodic_phase_grid(plant: Any, system: Any, digital: DigitalSpec | None, *,
         raise ArgumentError(f"phases must be a whole number >= 1, got {phases!r}")
     P = ripple_period(system) if period is None else float(period)
     t0s = P * np.arange(int(phases)) / int(phases)
+    if digital is None:
+        digital = getattr(getattr(plant, "spec", None), "digital", None) or DigitalSpec()
+    # one table of transitions for the grid and the finer grids of the check: an interval whose
+    # start is the same modulo the period is computed once
+    table = PeriodicTransitions(plant, time_varying_input(system), digital.Ts, P)
     loops = tuple(periodic_augment(periodic_sampled_plant(plant, system, digital, steps=steps, horizon_s=horizon_s,
-                                                          t0=float(t), phase_sensitivity=margin), nk) for t in t0s)
+                                                          t0=float(t), phase_sensitivity=margin,
+                                                          transitions=table), nk) for t in t0s)
     grid = PeriodicPhaseGrid(loops=loops, period=P, margin=margin)
-    grid._fine["source"] = (plant, system, digital)
+    grid._fine["source"] = (plant, system, digital, table)
     return grid

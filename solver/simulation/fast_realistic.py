@@ -87,7 +87,7 @@ import numpy as np
 
 from mancal.errors import ArgumentError, NumericalError, ResourceError
 from mancal.loop.controller import Controller, settled_state
-from mancal.loop.periodic import periodic_transitions, time_varying_input
+from mancal.loop.periodic import PeriodicTransitions, periodic_transitions, time_varying_input
 from mancal.loop.plant import realistic_plant
 from mancal.loop.sampled import zoh
 from mancal.model.systems import load_system
@@ -373,8 +373,15 @@ class FastRealisticLoop:
         cached = self._transitions.get(t0)
         if cached is not None and (cached[0] == L or cached[0] >= k_total):
             return cached
-        Phi, Gam = periodic_transitions(replace(self.plant, B=self.Br), time_varying_input(self.system), h, L * sub,
-                                        t0=t0, substeps=self.magnus_steps)
+        plant, Bt = replace(self.plant, B=self.Br), time_varying_input(self.system)
+        if not self.mech.period:
+            Phi, Gam = periodic_transitions(plant, Bt, h, L * sub, t0=t0, substeps=self.magnus_steps)
+        else:
+            if getattr(self, "_table", None) is None:
+                # one table for every start phase (shared by the copies of with_controller): an output
+                # interval that starts at the same time modulo the ripple period is computed once
+                self._table = PeriodicTransitions(plant, Bt, h, self.mech.period, self.magnus_steps)
+            Phi, Gam = (a[0] for a in self._table.sequences([t0], L * sub))
         self._transitions[t0] = (L, Phi, Gam)
         return self._transitions[t0]
 
