@@ -281,8 +281,9 @@ def _screen_rows(ev: LoopDerivatives, periodic: Sequence[PeriodicTrajectoryLimit
     solved again with it). The reports and the certificate use every row (constraint
     generation: the rows left out are checked, not assumed)."""
     out, more = [], False
+    cache: dict = {}                    # the limits of one model share its response at this point
     for a, lim in enumerate(periodic):
-        v = np.abs(periodic_trajectory_constraint(ev, replace(lim, rows_used=None), hessian=False)[0])
+        v = np.abs(periodic_trajectory_constraint(ev, replace(lim, rows_used=None), hessian=False, cache=cache)[0])
         old = np.zeros(0, dtype=int) if used is None or used[a].rows_used is None else used[a].rows_used
         miss = np.setdiff1d(np.flatnonzero(v > 1.0 + 1e-7), old)
         more = more or (used is not None and miss.size > 0)

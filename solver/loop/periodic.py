@@ -65,7 +65,7 @@ from mancal.loop.response import LinearStep, SampledResponse, propagate
 
 __all__ = ["time_varying_input", "interval_transitions", "periodic_transitions", "PeriodicTransitions",
            "PeriodicSampledPlant", "periodic_sampled_plant", "PeriodicAugmented", "periodic_augment",
-           "PeriodicResponse", "periodic_response"]
+           "PeriodicResponse", "periodic_response", "rows_horizon"]
 
 _G = math.sqrt(3.0) / 6.0
 
@@ -111,16 +111,20 @@ def _generator(plant: Any, Bt: np.ndarray) -> np.ndarray:
 
 
 def _expm_small(Om: np.ndarray) -> np.ndarray:
-    """``expm`` of a stack of matrices (k, n, n) by a degree-14 Taylor polynomial after scaling
-    to a 1-norm of at most 1/2 (then squaring): truncation below ``0.5**15 / 15! = 2e-17``, so
-    the rounding of the products is the error. The Magnus steps have norms near ``w_s dt``
-    (0.2 at the defaults), where this needs no squaring at all."""
+    """``expm`` of a stack of matrices (k, n, n) by a Taylor polynomial after scaling to a
+    1-norm ``theta`` of at most 1/2 (then squaring), of the lowest degree ``d`` whose remainder
+    bound ``theta^(d+1) / (d+1)!`` is within that of degree 14 at 1/2 (``2e-17``): the rounding of
+    the products is the error. The Magnus steps have norms near ``w_s dt`` (0.2 at the defaults:
+    degree 11, no squaring; the realistic loop's output intervals, a quarter of that: degree 9)."""
     norm = float(np.max(np.sum(np.abs(Om), axis=-2))) if Om.size else 0.0
     squarings = max(0, int(math.ceil(math.log2(norm / 0.5)))) if norm > 0.5 else 0
     X = Om / (2.0 ** squarings)
+    theta = norm / (2.0 ** squarings)
+    bound = 0.5 ** 15 / math.factorial(15)
+    degree = next(d for d in range(1, 15) if theta ** (d + 1) / math.factorial(d + 1) <= bound) if theta else 1
     eye = np.eye(Om.shape[-1])
-    E = eye + X / 14.0
-    for k in range(13, 0, -1):
+    E = eye + X / degree
+    for k in range(degree - 1, 0, -1):
         E = eye + (X @ E) / k
     for _ in range(squarings):
         E = E @ E
@@ -594,8 +598,13 @@ class PeriodicAugmented(AugmentedLoop):
         """Constraint rows per initial point: the samples ``k = 0..steps``."""
         return self.steps + 1
 
-    def response(self, par: ControllerParametrization, theta: Any, x0: Any, second: bool = True) -> "PeriodicResponse":
-        """:func:`periodic_response` of this loop (the interface the constraint rows use).
+    #: :meth:`response` takes ``steps`` (a shorter horizon: the rows a problem keeps end early)
+    partial_response = True
+
+    def response(self, par: ControllerParametrization, theta: Any, x0: Any, second: bool = True,
+                 steps: int | None = None) -> "PeriodicResponse":
+        """:func:`periodic_response` of this loop (the interface the constraint rows use), over
+        the first ``steps`` samples (default all).
 
         Examples
         --------
@@ -609,7 +618,7 @@ class PeriodicAugmented(AugmentedLoop):
         >>> pa.response(decentralized_p(4, 4, tied=True), [-1e4], np.eye(pa.nbar)[0]).X.shape
         (3, 20)
         """
-        return periodic_response(self, par, theta, x0, second)
+        return periodic_response(self, par, theta, x0, second, steps)
 
 
 def periodic_augment(psp: PeriodicSampledPlant, nk: int) -> PeriodicAugmented:
@@ -637,13 +646,49 @@ def periodic_augment(psp: PeriodicSampledPlant, nk: int) -> PeriodicAugmented:
                              dAbar=dAbar, dBbar=dBbar)
 
 
+def rows_horizon(rows: Any, steps: int, block: int = 64) -> tuple[int, np.ndarray]:
+    """The horizon a set of constraint rows needs and their indices in a response over it.
+
+    The rows of a response come in blocks of ``steps + 1`` samples (a point, a start phase and
+    sign of a phase grid: ``row = block (steps + 1) + k``). Rows that end at sample ``k_max``
+    need the recursion up to there only: the horizon is ``k_max`` rounded up to a multiple of
+    ``block`` (the limits of one problem then share a response), at most ``steps``.
+
+    Parameters
+    ----------
+    rows : array_like of int
+        Row indices in the full response.
+    steps : int
+        The full response's samples after the initial one.
+    block : int
+
+    Returns
+    -------
+    horizon : int
+    rows : ndarray of int
+        The same rows in a response over ``horizon`` samples.
+
+    Examples
+    --------
+    >>> from mancal.loop.periodic import rows_horizon
+    >>> h, r = rows_horizon([3, 301 + 40], 300)           # sample 3 of block 0, 40 of block 1
+    >>> h, r.tolist()
+    (64, [3, 105])
+    """
+    rows = np.asarray(rows, dtype=np.int64).reshape(-1)
+    per = int(steps) + 1
+    k = rows % per
+    horizon = int(steps) if k.size == 0 else min(int(steps), block * (int(np.max(k)) // block + 1))
+    return horizon, (rows // per) * (horizon + 1) + k
+
+
 #: The sampled response with its ``theta`` derivatives (:class:`mancal.loop.response.SampledResponse`):
 #: ``X`` (..., steps + 1, nbar), ``dX`` (..., steps + 1, p, nbar), ``d2X`` (..., steps + 1, p, p, nbar).
 PeriodicResponse: TypeAlias = SampledResponse
 
 
 def periodic_response(loop: PeriodicAugmented, par: ControllerParametrization, theta: Any, x0: Any,
-                      second: bool = True) -> PeriodicResponse:
+                      second: bool = True, steps: int | None = None) -> PeriodicResponse:
     """The LTV loop's response from ``x0`` and its exact first (and second) derivatives.
 
     Parameters
@@ -656,6 +701,8 @@ def periodic_response(loop: PeriodicAugmented, par: ControllerParametrization, t
         One initial state or a batch (the results then have a leading axis b).
     second : bool
         Also the second derivatives.
+    steps : int, optional
+        Only the first ``steps`` samples after the initial one (default all ``loop.steps``).
 
     Returns
     -------
@@ -679,9 +726,14 @@ def periodic_response(loop: PeriodicAugmented, par: ControllerParametrization, t
     if (par.m, par.q, par.nk) != (loop.m, loop.q, loop.nk):
         raise ArgumentError(f"parametrization (m, q, nk) = {(par.m, par.q, par.nk)} does not fit the loop's "
                             f"{(loop.m, loop.q, loop.nk)}")
-    F = loop.closed_loop(par.K(theta))                           # (K, n, n)
+    if steps is None:
+        steps = loop.steps
+    if isinstance(steps, bool) or int(steps) != steps or not 0 <= steps <= loop.steps:
+        raise ArgumentError(f"steps must be a whole number in [0, {loop.steps}], got {steps!r}")
+    steps = int(steps)
+    F = loop.Abar[:steps] + loop.Bbar[:steps] @ (par.K(theta) @ loop.Cbar)      # (K, n, n)
     EC = par.E @ loop.Cbar                                       # (p, m+nk, n)
-    D = loop.Bbar[:, None] @ EC[None]                            # (K, p, n, n): dF_k / dtheta_p
+    D = loop.Bbar[:steps, None] @ EC[None]                       # (K, p, n, n): dF_k / dtheta_p
     return ltv_response(F, D, x0, second)
 
 

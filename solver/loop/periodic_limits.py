@@ -11,6 +11,7 @@ import numpy as np
 
 from mancal.errors import ArgumentError
 from mancal.loop.loop_derivatives import LoopDerivatives, sym
+from mancal.loop.periodic import rows_horizon
 from mancal.loop.response import output_rows
 
 __all__ = ["PeriodicTrajectoryLimit", "periodic_trajectory_constraint"]
@@ -151,23 +152,34 @@ def periodic_trajectory_constraint(ev: LoopDerivatives, lim: PeriodicTrajectoryL
     cache = {} if cache is None else cache
     p = len(ev.dP)
     c0 = lim.c if lim.dc is None else lim.c + ev.theta @ lim.dc
-    per = lim.model.samples
-    wts = None if weights is None else np.asarray(weights, dtype=float).reshape(-1)
-    if wts is not None and lim.rows_used is not None:
-        full = np.zeros(lim.all_rows)
-        full[lim.rows_used] = wts
-        wts = full
     points = np.asarray(lim.points, dtype=float)
-    key = ("ltp", id(lim.model), points.tobytes())
-    tr = cache.get(key)
-    if tr is None or (hessian and tr.d2X is None):
-        # a phase grid's second derivatives cost little more than the first: compute them at
-        # once, for the Hessian IPOPT asks for at the same point
-        tr = lim.model.response(ev.par, ev.theta, points, second=hessian or getattr(lim.model, "margin", False))
-        cache[key] = tr
-    w = None if wts is None else wts.reshape(points.shape[0], per)
+    rows, horizon = lim.rows_used, lim.steps
+    if rows is not None and getattr(lim.model, "partial_response", False):
+        # the rows in use end early (the peak, not the decayed tail): the recursion stops at the
+        # last sample they need; the rows left out are not part of the problem
+        horizon = rows_horizon(rows, lim.steps)[0]
+    # the responses at this point, any over at least this horizon serving (computed for another limit)
+    blocks = lim.model.samples // (lim.steps + 1)                     # of steps + 1 samples per point
+    kept = cache.setdefault(("ltp", id(lim.model), points.tobytes()), [])
+    tr = next((t for t in kept if t.X.shape[-2] // blocks > horizon and (t.d2X is not None or not hessian)), None)
+    if tr is None:
+        # a phase grid's second derivatives: computed at once, for the Hessian IPOPT asks for at the same point
+        second = hessian or getattr(lim.model, "margin", False)
+        tr = (lim.model.response(ev.par, ev.theta, points, second=second, steps=horizon) if horizon < lim.steps
+              else lim.model.response(ev.par, ev.theta, points, second=second))
+        kept.append(tr)
+    per = tr.X.shape[-2]
+    if rows is not None:
+        rows = (rows // (lim.steps + 1)) * (per // blocks) + rows % (lim.steps + 1)
+    w = None
+    if weights is not None:
+        w = np.asarray(weights, dtype=float).reshape(-1)
+        if rows is not None:
+            w = np.zeros(points.shape[0] * per)
+            w[rows] = np.asarray(weights, dtype=float).reshape(-1)
+        w = w.reshape(points.shape[0], per)
     y, dy, H = output_rows(tr, c0, lim.dc, w, hessian)
     v, J = y.reshape(-1) / lim.limit, dy.reshape(-1, p) / lim.limit
-    if lim.rows_used is not None:
-        v, J = v[lim.rows_used], J[lim.rows_used]
+    if rows is not None:
+        v, J = v[rows], J[rows]
     return v, J, None if H is None else sym(H / lim.limit)

@@ -193,9 +193,14 @@ class PeriodicPhaseGrid:
         how = "grid + Lipschitz margin" if self.margin else "grid only"
         return f"all phases ({len(self.loops)}-point {how})"
 
-    def response(self, par: ControllerParametrization, theta: Any, x0: Any, second: bool = True) -> PeriodicResponse:
+    #: :meth:`response` takes ``steps`` (a shorter horizon: the rows a problem keeps end early)
+    partial_response = True
+
+    def response(self, par: ControllerParametrization, theta: Any, x0: Any, second: bool = True,
+                 steps: int | None = None) -> PeriodicResponse:
         """The rows' states ``x_k +- (Delta / 2) s_k`` of every phase, with exact ``theta``
-        derivatives (stacked phase-major, then sign, then ``k``).
+        derivatives (stacked phase-major, then sign, then ``k``), over the first ``steps``
+        samples (default all).
 
         Examples
         --------
@@ -212,12 +217,12 @@ class PeriodicPhaseGrid:
         """
         x0 = np.asarray(x0, dtype=float)
         if not self.margin:
-            parts = [lp.response(par, theta, x0, second) for lp in self.loops]
+            parts = [lp.response(par, theta, x0, second, steps) for lp in self.loops]
             ax = x0.ndim - 1                                            # the samples' axis
             return PeriodicResponse(X=np.concatenate([r.X for r in parts], axis=ax),
                                     dX=np.concatenate([r.dX for r in parts], axis=ax),
                                     d2X=None if not second else np.concatenate([r.d2X for r in parts], axis=ax))
-        H = self._batched(par, theta, x0, second)                      # (J, b, steps+1, cols, 2, n)
+        H = self._batched(par, theta, x0, second, steps)               # (J, b, steps+1, cols, 2, n)
         J, b, K1, _, _, n = H.shape
         p = par.E.shape[0]
         h = 0.5 * self.spacing
@@ -284,13 +289,18 @@ class PeriodicPhaseGrid:
             self._fine["blocks"] = got
         return got
 
-    def _batched(self, par: ControllerParametrization, theta: Any, x0: np.ndarray, second: bool) -> np.ndarray:
+    def _batched(self, par: ControllerParametrization, theta: Any, x0: np.ndarray, second: bool,
+                 steps: int | None = None) -> np.ndarray:
         """``[x_k; s_k]`` of every phase with their ``theta`` derivatives from ``x0`` (nbar,) or
         (b, nbar): shape (J, b, steps + 1, cols, 2, nbar), ``cols`` = ``[x, dx_i, d2x_ij]``, then
         ``x`` and ``s``
         (:func:`_advance_columns`, the recursion of :class:`PhaseStep` with every derivative a
         column)."""
         M = self._blocks()
+        if steps is not None:
+            if isinstance(steps, bool) or int(steps) != steps or not 0 <= steps <= self.steps:
+                raise ArgumentError(f"steps must be a whole number in [0, {self.steps}], got {steps!r}")
+            M = M[: int(steps)]
         theta = np.asarray(theta, dtype=float).reshape(-1)
         inputs = _ColumnInputs(self.loops[0].Cbar, par.K(theta), par.E, second)
         pts = np.atleast_2d(x0)
@@ -351,23 +361,22 @@ class _ColumnInputs:
     def __init__(self, C: np.ndarray, K: np.ndarray, E: np.ndarray, second: bool):
         self.p = E.shape[0]
         self.cols = 1 + self.p + (self.p * self.p if second else 0)
-        self.CT, self.KT = np.ascontiguousarray(C.T), np.ascontiguousarray(K.T)
-        self.ET = np.ascontiguousarray(E.reshape(-1, E.shape[-1]).T)        # (q + nk, p (m + nk))
+        self.KCT = np.ascontiguousarray((K @ C).T)                            # (n, m + nk)
+        self.ECT = np.ascontiguousarray((E @ C).reshape(-1, C.shape[1]).T)    # (n, p (m + nk))
 
     def __call__(self, Z: np.ndarray) -> np.ndarray:
-        """``w`` of the columns ``Z`` (..., cols, parts, n) -> (..., cols, parts, m + nk)."""
-        p = self.p
-        Y = Z @ self.CT                                                 # (..., cols, parts, q + nk)
-        W = Y @ self.KT
+        """``w`` of the columns ``Z`` (J, b, cols, parts, n) -> (J, b, cols, parts, m + nk)."""
+        p, n = self.p, Z.shape[-1]
+        # 2-D products (one BLAS call each, not one per stacked column)
+        W = (Z.reshape(-1, n) @ self.KCT).reshape(Z.shape[:-1] + (-1,))
         if p == 0:
             return W
-        EY = Y[..., : 1 + p, :, :] @ self.ET
-        EY = EY.reshape(EY.shape[:-1] + (p, -1))                        # [col, part, i] = E_i C col
-        W[..., 1:1 + p, :, :] += np.swapaxes(EY[..., 0, :, :, :], -3, -2)
+        J, b, _, parts, _ = Z.shape
+        EY = (Z[:, :, : 1 + p].reshape(-1, n) @ self.ECT).reshape(J, b, 1 + p, parts, p, -1)   # [col, part, i]
+        W[:, :, 1:1 + p] += np.swapaxes(EY[:, :, 0], 2, 3)
         if self.cols > 1 + p:
-            T = np.moveaxis(EY[..., 1:, :, :, :], -4, -2)               # [part, i, j] = E_i C dx_j
-            T = T + np.swapaxes(T, -3, -2)
-            W[..., 1 + p:, :, :] += np.moveaxis(T.reshape(T.shape[:-3] + (p * p, -1)), -3, -2)
+            A = np.transpose(EY[:, :, 1:], (0, 1, 4, 2, 3, 5))          # [i, j, part] = E_i C dx_j
+            W[:, :, 1 + p:] += (A + np.swapaxes(A, 2, 3)).reshape(J, b, p * p, parts, -1)
         return W
 
 
