@@ -17,6 +17,10 @@ package (the contract of :mod:`mancal.model.package`, described in ``docs/refere
   scales by ``alpha^2 wave^2``, whose period mean is ``alpha^2 / 2``: the averaged model
   (``A``, ``B``) uses the means, ``B_t`` and ``rhs`` the instantaneous values;
 - the rotor (:mod:`mancal.derive.rigid_rotor`) in sensor coordinates, state ``[z_S; z_S']``;
+- the static loads: gravity ``m g d`` at the centre of gravity and each bearing's constant
+  ``load``, parameters of the package (``gravity.g``, ``gravity.direction_x``, ``<b>.load_y``,
+  ...) that enter ``rhs`` as forces on the rotor (:func:`load_forces`); ``A`` and ``B`` stay the
+  linearisation at the centre, the loaded one is :mod:`mancal.model.operating_point`'s;
 - the disturbance input ``B_d(l)``: how a radial force ``(f_x, f_y)`` acting on the rotor at axial
   position ``l`` (an unbalance plane) enters the state, by the same virtual work ``T(l)' f`` as the
   bearing forces (:func:`disturbance_spec`).
@@ -27,7 +31,7 @@ treatment of its two phases, SPEC 2.3).
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, Sequence
 
 import sympy as sp
 
@@ -35,13 +39,13 @@ from mancal.errors import ParameterError
 from mancal.model.machine import Machine
 
 from . import codegen as cg
-from .bearings import BearingModel, Parameter, ParameterVector, PhaseNet, bearing_model, net_force
+from .bearings import BearingModel, Parameter, ParameterVector, PhaseNet, bearing_model, coil_specs, net_force
 from .dag import merge_stages
 from .magnetizing import magnetizing_circuit
 from .rigid_rotor import RigidBody, axis_map, point_mass, rigid_body, sensor_map
 from .symbols import P
 
-__all__ = ["Parameter", "BearingModel", "MachineModel", "derive_machine", "disturbance_spec", "t_sym"]
+__all__ = ["Parameter", "BearingModel", "MachineModel", "derive_machine", "disturbance_spec", "load_forces", "t_sym"]
 
 t_sym = sp.Symbol("t", real=True)
 
@@ -324,6 +328,9 @@ def _bearing_specs(bm: BearingModel, K_syms: dict, G_syms: dict, exc: _Excitatio
     ps = ((*exc.pre_stage,),) if exc.magnetizing else ()
     fig = lambda key: (*ps, *_figure_stages([bm], key))  # noqa: E731
     what = "period mean" if exc.magnetizing else "at the centre and bias"
+    # DC coils: the coil equation's flux linkages (through the magnetizing circuit the coils
+    # are the motor-bearing's windings, whose voltage equation is not this network's).
+    coils = [] if exc.magnetizing else coil_specs(bm, q_in, i_in, p_in)
     return [
         cg.FunctionSpec(f"stiffness_{b}", f"Bearing {b}: position stiffness df/dq ({what}).", (p_in,),
                         (cg.Output("K", K, "stiffness (N/m), positive = destabilizing"),),
@@ -348,7 +355,8 @@ def _bearing_specs(bm: BearingModel, K_syms: dict, G_syms: dict, exc: _Excitatio
                         stages=fst + tuple(jst), derivative=(f"force_{b}", (("q", "i"),))),
         cg.FunctionSpec(f"pole_flux_density_{b}", f"Bearing {b}: flux density of every pole at q and i.",
                         (q_in, i_in, p_in), (cg.Output("B", pfd, "pole flux densities (T)"),),
-                        stages=fst if all(nt.virtual_work for nt in bm.nets) else ()),
+                        stages=fst),
+        *coils,
     ]
 
 
@@ -363,7 +371,8 @@ def _bearing_info(bm: BearingModel, exc: _Excitation, input_names: list[tuple[st
                           "waveform": nt.phase.waveform if exc.magnetizing else "dc",
                           "bias": coil.bias, "bias_parameter": nt.coil_params[c],
                           "control": [coil.control[top.inputs.index(u)] if u in top.inputs else 0.0
-                                      for u in bm.spec.inputs]})
+                                      for u in bm.spec.inputs],
+                          **({"resistance_parameter": nt.resistance_params[c]} if nt.resistance_params else {})})
         for pole in top.poles:
             poles.append({"angle": pole.angle, "coil": ph + pole.coil, "polarity": pole.polarity,
                           "area": pole.area, "turns": pole.turns})
@@ -376,14 +385,42 @@ def _bearing_info(bm: BearingModel, exc: _Excitation, input_names: list[tuple[st
         "topologies": [nt.phase.topology.name for nt in bm.nets],
         "functions": {key: f"{key}_{bm.ident}" for key in ("stiffness", "current_gain", "inductance", "flux_density",
                                                            "bias_force", "force", "force_jacobian",
-                                                           "pole_flux_density")},
+                                                           "pole_flux_density")
+                      + (() if exc.magnetizing else ("flux_linkage", "flux_linkage_jacobian"))},
     }
 
 
+def load_forces(mc: Machine, params: ParameterVector, rs: _RotorSymbols) -> list[tuple[sp.Expr, sp.Matrix]]:
+    """The machine's static loads as ``(axial position, force (f_x, f_y))`` pairs, their
+    parameters appended to ``params`` (after every other, so that an unloaded machine's packed
+    vector is unchanged): gravity ``m g (d_x, d_y)`` at the centre of gravity
+    (``gravity.g`` m/s^2, ``gravity.direction_x``, ``gravity.direction_y``) and each bearing's
+    ``load`` (``<b>.load_x``, ``<b>.load_y``, N) at the bearing's plane.
+
+    Examples
+    --------
+    >>> from mancal.model.machine import load_machine
+    >>> model = derive_machine(load_machine("eight_pole_horizontal"))
+    >>> [p.name for p in model.parameters if p.name.startswith("gravity.")]
+    ['gravity.g', 'gravity.direction_x', 'gravity.direction_y']
+    """
+    out: list[tuple[sp.Expr, sp.Matrix]] = []
+    if mc.gravity is not None:
+        g = params.add("gravity.g", mc.gravity.g, "m/s^2", nonnegative=True)
+        d = [params.add(f"gravity.direction_{a}", v, "1", real=True) for a, v in zip("xy", mc.gravity.direction)]
+        out.append((sp.Integer(0), sp.Matrix([rs.mass * g * d[0], rs.mass * g * d[1]])))
+    for b in mc.bearings:
+        if b.load is not None:
+            f = [params.add(f"{b.name}.load_{a}", v, "N", real=True) for a, v in zip("xy", b.load)]
+            out.append((rs.heights.get(b.name, sp.Integer(0)), sp.Matrix(f)))
+    return out
+
+
 def _rhs_specs(bearings: list[BearingModel], frame: _Frame, exc: _Excitation, p_in: cg.Input,
-               t_in: cg.Input) -> list[cg.FunctionSpec]:
+               t_in: cg.Input, loads: Sequence[tuple[sp.Expr, sp.Matrix]] = ()) -> list[cg.FunctionSpec]:
     """``rhs`` and ``rhs_jacobian``: bearing displacements and velocities from the sensor state,
-    then each bearing's force (a call of its generated function) at its coil currents."""
+    then each bearing's force (a call of its generated function) at its coil currents, and the
+    static ``loads`` (:func:`load_forces`), which leave the Jacobians as they are."""
     dof, nu, body, TDi, gainS = frame.dof, frame.nu, frame.body, frame.TDi, frame.gainS
     n = 2 * dof
     x_syms = tuple(sp.Symbol(f"x{k}", real=True) for k in range(n))
@@ -398,6 +435,8 @@ def _rhs_specs(bearings: list[BearingModel], frame: _Frame, exc: _Excitation, p_
     calls: list[cg.Call] = []
     jcalls: list[cg.Call] = []
     Q = -body.S * zs - (body.G + body.C) * vs
+    for height, force in loads:
+        Q += axis_map(height, dof).T * force
     Jq = -body.S
     Ju = sp.zeros(dof, nu)
     for bm in bearings:
@@ -494,6 +533,7 @@ def derive_machine(machine: Machine) -> MachineModel:
     single = mc.kind == "topology"
     input_names = [((f"{mc.bearings[k].name}." if not single else "") + u, "A") for k, u in order]
     frame = _rotor_frame(mc, rs, len(order))
+    loads = load_forces(mc, params, rs)
     p_sym = tuple(pp_.symbol for pp_ in params.items)
     p_in = cg.Input("p", p_sym, (len(p_sym),), "packed parameters in the order of ``PARAMETERS``")
     t_in = cg.Input("t", (t_sym,), (), "time (s)")
@@ -504,7 +544,7 @@ def derive_machine(machine: Machine) -> MachineModel:
     for bm in bearings:
         specs += _bearing_specs(bm, K_syms, G_syms, exc, p_in)
         bearing_info.append(_bearing_info(bm, exc, input_names))
-    specs += _rhs_specs(bearings, frame, exc, p_in, t_in)
+    specs += _rhs_specs(bearings, frame, exc, p_in, t_in, loads)
     specs.append(disturbance_spec(frame, p_in))
     names = [sp_.name for sp_ in specs]
     clash = sorted({n for n in names if names.count(n) > 1})

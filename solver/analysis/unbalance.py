@@ -6,7 +6,9 @@ on ``x``, ``y``, ``U = m_k e`` the unbalance (kg m). As a phasor (``x(t) = Re(X 
 that is ``U Omega^2 e^{j phi} [1, -j]``: a forward-whirling force. The force enters the state by
 the disturbance input ``B_d(l)`` of its axial plane ``l`` (the machine package's generated
 ``disturbance_input(p, l)``, by the same virtual work as the bearing forces; for the shipped
-prototype the same rigid-body kinematics evaluated here: see :func:`disturbance_input`).
+prototype the same rigid-body kinematics: see :func:`mancal.model.unbalance.disturbance_input`;
+:mod:`mancal.model.unbalance` is the home of the unbalance and its forcing, which the time
+simulations take too).
 
 Sensor runout (the target's eccentricity, a surface or electrical defect) adds a synchronous
 signal ``r`` to what a sensor reads, not to where the rotor is: with state feedback the
@@ -19,7 +21,12 @@ The steady state at each speed is a frequency response of the closed loop at ``s
 - a sampled controller: the exact discretization of a sinusoidal input over one sample,
   ``Gamma(Omega) = int_0^Ts e^{A (Ts - tau)} E e^{j Omega tau} dtau`` (the top-right block of
   ``expm([[A, E], [0, j Omega I]] Ts)``), and the discrete closed loop at ``z = e^{j Omega Ts}``:
-  ``X_k = (z I - Phi_cl)^-1 Gamma w`` at the sampling instants.
+  ``X_k = (z I - Phi_cl)^-1 Gamma w`` at the sampling instants;
+- a controller with a generalized notch (``notch=``, :mod:`mancal.loop.notch`): the loop of
+  the composed controller, tuned at one speed or at each speed of the range (scheduled). In
+  force mode the synchronous current vanishes at the notch speed, in displacement mode the
+  synchronous sensor signal (at the sampling instants of a sampled loop; the displacement keeps
+  what the held command puts between them).
 
 The gyroscopic terms follow the speed where the system has a spin parameter (``rotor.spin`` of a
 machine package: ``A`` is affine in it); otherwise ``A`` stays at the system's own speed, and the
@@ -53,84 +60,17 @@ from mancal.errors import ArgumentError, NumericalError
 from mancal.iso import balance_eccentricity, displacement_zone
 from mancal.loop.augment import augment_plant
 from mancal.loop.controller_loop import controller_loop
+from mancal.loop.notch import NotchSpec, notch_controller
 from mancal.loop.sampled import discrete_augment, sampled_plant
 from mancal.model.evaluate import magnetics
+from mancal.model.unbalance import (Runout, Unbalance, bearing_planes, disturbance_input, service_speed,
+                                     unbalance_forcing)
 
 __all__ = ["Unbalance", "Runout", "grade_unbalance", "disturbance_input", "rotor_mass", "service_speed",
            "bearing_planes", "orbit_radius", "spin_matrices", "SynchronousResponse", "synchronous_response",
            "parse_speed_range"]
 
 _ZONES = "ABCD"
-
-
-def _finite(values: Any, name: str, *, nonnegative: bool = False) -> np.ndarray:
-    arr = np.atleast_1d(np.asarray(values, dtype=float))
-    if arr.ndim != 1 or not np.all(np.isfinite(arr)) or (nonnegative and np.any(arr < 0)):
-        what = "finite non-negative" if nonnegative else "finite"
-        raise ArgumentError(f"{name} must be a list of {what} numbers, got {values!r}")
-    return arr
-
-
-@dataclass(frozen=True)
-class Unbalance:
-    """Unbalances ``U_k = m_k e_k`` (kg m) at axial planes ``l_k`` (m from the centre of gravity),
-    phases ``phi_k`` (rad).
-
-    Examples
-    --------
-    >>> u = Unbalance(planes=(-0.1, 0.1), amounts=(1e-5, 1e-5), phases=(0.0, math.pi))   # a couple
-    >>> np.round(u.forces(100.0), 6).tolist()      # phasors (x, y) per plane at 100 rad/s (N)
-    [[(0.1+0j), -0.1j], [(-0.1+0j), 0.1j]]
-    """
-
-    planes: tuple[float, ...]
-    amounts: tuple[float, ...]
-    phases: tuple[float, ...]
-
-    def __post_init__(self) -> None:
-        planes = _finite(self.planes, "unbalance planes")
-        amounts = _finite(self.amounts, "unbalance amounts (kg m)", nonnegative=True)
-        phases = _finite(self.phases, "unbalance phases (rad)")
-        if not planes.size == amounts.size == phases.size:
-            raise ArgumentError(f"unbalance: {planes.size} planes, {amounts.size} amounts and {phases.size} phases; "
-                                "give one of each per plane")
-        for key, arr in (("planes", planes), ("amounts", amounts), ("phases", phases)):
-            object.__setattr__(self, key, tuple(float(v) for v in arr))
-
-    def forces(self, omega: float) -> np.ndarray:
-        """Force phasors (k, 2) (N) on ``x``, ``y`` of each plane at spin ``omega`` (rad/s)."""
-        amp = np.asarray(self.amounts) * omega**2 * np.exp(1j * np.asarray(self.phases))
-        return amp[:, None] * np.array([1.0, -1j])
-
-
-@dataclass(frozen=True)
-class Runout:
-    """Synchronous runout of amplitude ``amplitudes[k]`` (m) at phase ``phases[k]`` (rad) in sensor plane ``k``.
-
-    The runout rotates with the rotor (an eccentric target): phasors ``rho e^{j psi} [1, -j]`` on
-    the plane's ``x`` and ``y`` readings.
-
-    Examples
-    --------
-    >>> np.round(Runout((1e-6,), (0.0,)).readings(), 9).tolist()   # (x, y) of one plane
-    [(1e-06+0j), -1e-06j]
-    """
-
-    amplitudes: tuple[float, ...]
-    phases: tuple[float, ...]
-
-    def __post_init__(self) -> None:
-        amp = _finite(self.amplitudes, "runout amplitudes (m)", nonnegative=True)
-        ph = _finite(self.phases, "runout phases (rad)")
-        if amp.size != ph.size:
-            raise ArgumentError(f"runout: {amp.size} amplitudes and {ph.size} phases; give one of each per plane")
-        object.__setattr__(self, "amplitudes", tuple(float(v) for v in amp))
-        object.__setattr__(self, "phases", tuple(float(v) for v in ph))
-
-    def readings(self) -> np.ndarray:
-        """Phasors of the readings, ordered as the position states: all ``x`` by plane, then all ``y``."""
-        c = np.asarray(self.amplitudes) * np.exp(1j * np.asarray(self.phases))
-        return np.concatenate([c, -1j * c])
 
 
 def rotor_mass(system: Any) -> float:
@@ -165,120 +105,6 @@ def rotor_mass(system: Any) -> float:
         return float(params.m)
     raise ArgumentError(f"system {system.name!r} has no rotor mass: an unbalance needs a physical rotor "
                         "(a machine package or the prototype)")
-
-
-def service_speed(system: Any) -> float:
-    """The rotor's own spin (rad/s): ``rotor.spin`` of a package, else the prototype's ``w_r``.
-
-    Parameters
-    ----------
-    system : mancal.System
-        A machine package or the prototype.
-
-    Returns
-    -------
-    float
-        The spin speed (rad/s).
-
-    Raises
-    ------
-    ArgumentError
-        The system states no spin (give the service speed explicitly).
-
-    Examples
-    --------
-    >>> import mancal
-    >>> round(service_speed(mancal.load_system("prototype")), 2)
-    358.14
-    """
-    if system.is_package:
-        if "rotor.spin" in system.plant.parameter_names:
-            return float(system.parameters["rotor.spin"])
-    elif system.is_physical:
-        return float(system.parameters.w_r)
-    raise ArgumentError(f"system {system.name!r} states no spin speed: give the service speed (--speed)")
-
-
-def bearing_planes(system: Any) -> tuple[float, ...]:
-    """Axial positions (m from the centre of gravity) of the bearings, in the order of ``sensor_to_bearing``.
-
-    Parameters
-    ----------
-    system : mancal.System
-        A machine package or the prototype.
-
-    Returns
-    -------
-    tuple of float
-        One position (m) per bearing.
-
-    Examples
-    --------
-    >>> import mancal
-    >>> bearing_planes(mancal.load_system("prototype"))
-    (-0.0689, 0.0828)
-    """
-    if system.is_package:
-        pkg = system.plant.package
-        names = [f"{b.name}.position" for b in pkg.bearings]
-        if all(n in pkg.parameter_names for n in names):
-            return tuple(float(system.parameters[n]) for n in names)
-        if system.n == 4:
-            return (0.0,)
-    elif system.is_physical:
-        return (float(system.parameters.a), float(system.parameters.b))
-    raise ArgumentError(f"system {system.name!r} states no bearing positions")
-
-
-def disturbance_input(system: Any, plane: float) -> np.ndarray:
-    """``B_d`` (n, 2): how a radial force ``(f_x, f_y)`` (N) at axial ``plane`` (m) enters ``x'``.
-
-    A machine package's generated ``disturbance_input(p, l)``. The prototype's generated code
-    predates it: there a force at ``l`` is replaced by its statically equivalent pair at the two
-    bearings, ``f (b - l)/(b - a)`` at ``a`` and ``f (l - a)/(b - a)`` at ``b`` (the same
-    generalized force ``T(l)' f`` on a rigid body, ``T`` affine in the height), and the bearing
-    forces' input matrix is ``B / k_i`` (the averaged ``B`` of unit current gain).
-
-    Parameters
-    ----------
-    system : mancal.System
-        A machine package or the prototype.
-    plane : float
-        Axial position of the force (m from the centre of gravity).
-
-    Returns
-    -------
-    ndarray, shape (n, 2)
-        ``x' = ... + B_d [f_x, f_y]`` (state-derivative units per N).
-
-    Raises
-    ------
-    ArgumentError
-        A system given by its matrices, or a package derived before the function existed.
-
-    Examples
-    --------
-    >>> import mancal
-    >>> Bd = disturbance_input(mancal.load_system("prototype"), 0.0)
-    >>> Bd.shape, round(float(Bd[4, 0] + Bd[5, 0]) * 4.91, 6)     # a force at the centre: 2/m on x_c + x_d
-    ((8, 2), 2.0)
-    """
-    plane = float(plane)
-    if not math.isfinite(plane):
-        raise ArgumentError(f"unbalance plane must be a finite axial position (m), got {plane!r}")
-    if system.is_package:
-        try:
-            return system.plant.call("disturbance_input", system.plant.packed, plane)
-        except ArgumentError:
-            raise ArgumentError(f"model package {system.name!r} has no disturbance_input(p, l): derive it again "
-                                "with this mancal (mancal derive --topology FILE --out DIR)") from None
-    if not system.is_physical:
-        raise ArgumentError(f"system {system.name!r} is given by its matrices: no rotor for an unbalance")
-    a, b = bearing_planes(system)
-    wa, wb = (b - plane) / (b - a), (plane - a) / (b - a)
-    # inputs [a.u_x, b.u_x, a.u_y, b.u_y]: x force to the two x inputs, y force to the two y inputs
-    W = np.array([[wa, 0.0], [wb, 0.0], [0.0, wa], [0.0, wb]])
-    return np.asarray(system.B, dtype=float) @ W / magnetics(system.parameters).k_i
 
 
 def grade_unbalance(system: Any, grade: float, *, speed: float | None = None, planes: Sequence[float] | None = None,
@@ -422,6 +248,10 @@ class SynchronousResponse:
         ``"state feedback"``, ``"continuous controller"`` or ``"sampled controller"``.
     names : dict
         ``bearings``, ``sensors``, ``currents``: labels of the columns.
+    notch : dict or None
+        The notch of the loop, if any: mode, gain (``None``: the default at each speed), speed
+        (``None``: scheduled), coupling, and the worst closed-loop margin over the notches
+        designed (``-max Re s`` in 1/s, or ``1 - max |z|`` when ``sampled``) with its speed.
     """
 
     speeds: np.ndarray = field(repr=False)
@@ -437,6 +267,7 @@ class SynchronousResponse:
     speed_dependent: bool
     loop: str
     names: dict = field(repr=False)
+    notch: dict | None = field(default=None, repr=False)
 
     @property
     def worst_zone(self) -> str:
@@ -467,7 +298,7 @@ class SynchronousResponse:
             "worst_zone": self.worst_zone, "peak_displacement_m": self.peak_displacement,
             "peak_displacement_speed_rad_s": float(self.speeds[k]),
             "peak_current_A": self.peak_current, "current_limit_A": self.current_limit,
-            "within_current_limit": self.within_current_limit, "names": self.names,
+            "within_current_limit": self.within_current_limit, "names": self.names, "notch": self.notch,
         }
         if curves:
             out["curves"] = {
@@ -517,13 +348,6 @@ def spin_matrices(system: Any) -> tuple[np.ndarray, np.ndarray | None, float]:
     return A, None, float("nan")
 
 
-def _forcing(system: Any, unbalance: Unbalance, omega: float) -> np.ndarray:
-    """``sum_k B_d(l_k) f_k(Omega)``, shape (n,), complex."""
-    f = unbalance.forces(omega)
-    return sum((disturbance_input(system, l) @ fk for l, fk in zip(unbalance.planes, f)),
-               np.zeros(system.n, dtype=complex))
-
-
 def _bearing_forces(system: Any, zb: np.ndarray, u: np.ndarray) -> np.ndarray | None:
     """Linearised bearing forces ``K_b q_b + K_i,b u_b`` (N), columns as ``zb``."""
     nb = zb.shape[1] // 2
@@ -559,7 +383,7 @@ def _state_feedback(system, F, unbalance, runout, w, A_ref, A1, w0):
     for k, om in enumerate(w):
         A = A_ref if A1 is None else A_ref + (om - w0) * A1
         rho = np.concatenate([r, 1j * om * r])          # the measured velocity is the reading's derivative
-        rhs = _forcing(system, unbalance, om) + B @ (F @ rho)
+        rhs = unbalance_forcing(system, unbalance, om).phasor + B @ (F @ rho)
         X[k] = np.linalg.solve(1j * om * np.eye(n) - A - B @ F, rhs)
         U[k] = F @ (X[k] + rho)
     return X, U
@@ -595,7 +419,7 @@ def _controller_response(system, ctl, unbalance, runout, w, A_ref, A1, w0):
             Ap[:n, :n] = A_ref + (om - w0) * A1
             pl = dataclasses.replace(plant, A=Ap)
         E = np.zeros(N, dtype=complex)
-        E[:n] = _forcing(system, unbalance, om)
+        E[:n] = unbalance_forcing(system, unbalance, om).phasor
         E += Er @ r
         if cl.Ts is None:
             loop = cl.loop if A1 is None else augment_plant(pl, ctl.nk)
@@ -620,7 +444,7 @@ def _controller_response(system, ctl, unbalance, runout, w, A_ref, A1, w0):
 
 def synchronous_response(system: Any, unbalance: Unbalance, speeds: Any, *, gain: Any = None, controller: Any = None,
                          runout: Runout | None = None, clearance: float | None = None,
-                         current_limit: float | None = None) -> SynchronousResponse:
+                         current_limit: float | None = None, notch: NotchSpec | None = None) -> SynchronousResponse:
     """The synchronous steady state to ``unbalance`` (and ``runout``) at each spin speed.
 
     Parameters
@@ -643,6 +467,9 @@ def synchronous_response(system: Any, unbalance: Unbalance, speeds: Any, *, gain
         touchdown clearance of a real machine is smaller: give it).
     current_limit : float, optional
         Largest allowed ``|u|`` (A); default the bias current.
+    notch : NotchSpec, optional
+        With ``controller`` only: add the generalized notch (:mod:`mancal.loop.notch`), fixed
+        at ``notch.speed`` or (``speed=None``) tuned at each speed of ``speeds``.
 
     Returns
     -------
@@ -669,8 +496,14 @@ def synchronous_response(system: Any, unbalance: Unbalance, speeds: Any, *, gain
         raise ArgumentError("give exactly one of gain (state feedback u = F x) and controller")
     if not isinstance(unbalance, Unbalance):
         raise ArgumentError(f"unbalance must be an Unbalance, got {type(unbalance).__name__}")
+    if notch is not None and not isinstance(notch, NotchSpec):
+        raise ArgumentError(f"notch must be a mancal.loop.notch.NotchSpec, got {type(notch).__name__}")
+    if notch is not None and controller is None:
+        raise ArgumentError("a notch is added to an output-feedback controller: give controller (a controller "
+                            "file), not a state-feedback gain")
     w = _speeds(speeds)
     A_ref, A1, w0 = spin_matrices(system)
+    margins: dict = {}
     if gain is not None:
         F = np.asarray(gain, dtype=float)
         for om in (w if A1 is not None else w[:1]):
@@ -680,6 +513,8 @@ def synchronous_response(system: Any, unbalance: Unbalance, speeds: Any, *, gain
                                      "synchronous steady state")
         X, I = _state_feedback(system, F, unbalance, runout, w, A_ref, A1, w0)
         loop = "state feedback"
+    elif notch is not None:
+        X, I, loop, margins = _notched_response(system, controller, notch, unbalance, runout, w, A_ref, A1, w0)
     else:
         X, I, loop = _controller_response(system, controller, unbalance, runout, w, A_ref, A1, w0)
     half = system.n // 2
@@ -698,7 +533,35 @@ def synchronous_response(system: Any, unbalance: Unbalance, speeds: Any, *, gain
              "sensors": [n.split("_", 1)[-1] for n in system.state_names[:ns]], "currents": list(system.input_names)}
     return SynchronousResponse(speeds=w, sensor=zs, bearing=zb, current=I, force=_bearing_forces(system, zb, I),
                                bearing_amplitude=amp_b, sensor_amplitude=amp_s, clearance=c, current_limit=lim,
-                               zones=zones, speed_dependent=A1 is not None, loop=loop, names=names)
+                               zones=zones, speed_dependent=A1 is not None, loop=loop, names=names,
+                               notch=None if notch is None else {"mode": notch.mode, "gain_1_s": notch.gain,
+                                                                 "speed_rad_s": notch.speed,
+                                                                 "coupling": notch.coupling, **margins})
+
+
+def _notched_response(system, controller, notch, unbalance, runout, w, A_ref, A1, w0):
+    """The loop with the notch: one controller (a fixed notch) or one per speed (scheduled)."""
+    kw = {"mode": notch.mode, "gain": notch.gain, "coupling": notch.coupling}
+    if notch.speed is not None:
+        design = notch_controller(system, controller, notch.speed, **kw)
+        X, I, loop = _controller_response(system, design.controller, unbalance, runout, w, A_ref, A1, w0)
+        return X, I, f"{loop} with a {notch.mode} notch at {notch.speed:.6g} rad/s", _margins([design])
+    X = np.empty((w.size, system.n), dtype=complex)
+    I = np.empty((w.size, system.m), dtype=complex)
+    designs = []
+    for k, om in enumerate(w):
+        designs.append(notch_controller(system, controller, om, **kw))
+        Xk, Ik, loop = _controller_response(system, designs[-1].controller, unbalance, runout, w[k:k + 1], A_ref,
+                                            A1, w0)
+        X[k], I[k] = Xk[0], Ik[0]
+    return X, I, f"{loop} with a {notch.mode} notch scheduled with the speed", _margins(designs)
+
+
+def _margins(designs) -> dict:
+    """The worst closed-loop margin of the notch designs and its speed; the gain at it."""
+    k = int(np.argmin([d.margin for d in designs]))
+    return {"worst_margin": designs[k].margin, "worst_margin_speed_rad_s": designs[k].speed,
+            "gain_at_worst_1_s": designs[k].gain, "sampled": designs[k].Ts is not None}
 
 
 def _plane_names(system: Any, nb: int) -> list[str]:

@@ -25,6 +25,8 @@ from typing import Callable
 import numpy as np
 
 from mancal.errors import ArgumentError
+from mancal.model.plant import operating_offsets
+from mancal.model.unbalance import SynchronousForcing
 
 __all__ = [
     "MODELS",
@@ -95,12 +97,20 @@ class Limits:
         ``z_B = T z_S`` with ``z_B = [x_a, x_b, y_a, y_b]``.
     contact : str
         ``"radial"`` (default) or ``"axis"``; see the module docstring.
+    state_offset : ndarray, shape (n,), optional
+        ``x_op`` of a plant linearised at a loaded operating point: the contact check applies
+        to ``x_op + x`` (the gap is measured from the stator). ``None``: zero.
+    input_offset : ndarray, shape (m,), optional
+        ``u_op``: the current limit applies to ``u_op + u`` (the operating input shifts the
+        bias). ``None``: zero.
     """
 
     gap: float
     bias_current: float
     sensor_to_bearing: np.ndarray = field(repr=False)
     contact: str = "radial"
+    state_offset: np.ndarray | None = field(default=None, repr=False)
+    input_offset: np.ndarray | None = field(default=None, repr=False)
 
     def __post_init__(self):
         if not (math.isfinite(self.gap) and self.gap > 0):
@@ -275,8 +285,10 @@ def physical_limits(system, contact: str = "radial") -> Limits:
     (0.0004, 1.17, 'radial', (4, 4))
     """
     plant = require_plant(system, "physical limits")
+    x_op, u_op = operating_offsets(plant)
     return Limits(gap=float(plant.gap), bias_current=float(plant.bias_current),
-                  sensor_to_bearing=plant.sensor_to_bearing, contact=contact)
+                  sensor_to_bearing=plant.sensor_to_bearing, contact=contact,
+                  state_offset=x_op if np.any(x_op) else None, input_offset=u_op if np.any(u_op) else None)
 
 
 def bearing_displacements(limits: Limits, x) -> np.ndarray:
@@ -303,6 +315,8 @@ def bearing_displacements(limits: Limits, x) -> np.ndarray:
     """
     x = np.asarray(x, dtype=float)
     p = limits.sensor_to_bearing.shape[0]
+    if limits.state_offset is not None:
+        x = x + limits.state_offset
     return x[..., :p] @ limits.sensor_to_bearing.T
 
 
@@ -346,7 +360,8 @@ def current_margin(limits: Limits, u) -> np.ndarray:
         The gap ``h`` (m), the bias current ``I_0`` (A), the sensor-to-bearing map and the
         contact criterion.
     u : array_like, shape (..., m)
-        Commanded differential amplitudes (A).
+        Commanded differential amplitudes (A); deviations from ``limits.input_offset`` where
+        the plant is linearised at a loaded operating point.
 
     Returns
     -------
@@ -359,7 +374,8 @@ def current_margin(limits: Limits, u) -> np.ndarray:
     >>> current_margin(Limits(4e-4, 1.0, np.eye(4)), [0.5, -1.2, 0.0, 0.0]).round(6).tolist()
     [0.5, -0.2, 1.0, 1.0]
     """
-    return limits.bias_current - np.abs(np.asarray(u, dtype=float))
+    u = np.asarray(u, dtype=float)
+    return limits.bias_current - np.abs(u if limits.input_offset is None else u + limits.input_offset)
 
 
 def natural_frequency(A) -> float:
@@ -519,7 +535,8 @@ def mean_input_matrix(system, points: int = 8) -> np.ndarray:
     return np.mean([np.asarray(plant.B_t(t), dtype=float) for t in ts], axis=0)
 
 
-def closed_loop_rhs(system, F, model: str = "lti", ripple: float = 1.0) -> Callable[[float, np.ndarray], np.ndarray]:
+def closed_loop_rhs(system, F, model: str = "lti", ripple: float = 1.0,
+                    forcing: SynchronousForcing | None = None) -> Callable[[float, np.ndarray], np.ndarray]:
     """Right-hand side ``x' = g(t, x)`` of the closed loop ``u = F x``.
 
     Parameters
@@ -534,6 +551,9 @@ def closed_loop_rhs(system, F, model: str = "lti", ripple: float = 1.0) -> Calla
         ``"ltp"`` only: scale of the ripple about the period-averaged input matrix,
         ``B(t) = B_mean + ripple (B_t(t) - B_mean)``; 1 is the model [5.4], 0 removes the
         ripple (``B_mean`` is the average of the generated ``B_t``, which equals ``B`` of [5.6]).
+    forcing : SynchronousForcing, optional
+        A synchronous forcing ``d(t)`` added to ``x'`` on every model (an unbalance:
+        :func:`mancal.model.unbalance.resolve_forcing`).
 
     Returns
     -------
@@ -551,6 +571,20 @@ def closed_loop_rhs(system, F, model: str = "lti", ripple: float = 1.0) -> Calla
     >>> bool(np.allclose(closed_loop_rhs(acad, F)(0.0, x), (acad.A + acad.B @ F) @ x))
     True
     """
+    g = _feedback_rhs(system, F, model, ripple)
+    if forcing is None:
+        return g
+    if not isinstance(forcing, SynchronousForcing) or forcing.n != system.n:
+        raise ArgumentError(f"forcing must be a SynchronousForcing on the system's {system.n} states")
+
+    def forced(t, x):
+        return g(t, x) + forcing.at(t)
+
+    return forced
+
+
+def _feedback_rhs(system, F, model: str, ripple: float) -> Callable[[float, np.ndarray], np.ndarray]:
+    """``x' = g(t, x)`` of ``u = F x`` alone (:func:`closed_loop_rhs` without the forcing)."""
     check_model(model)
     F = check_gain(system, F)
     if not math.isfinite(ripple):
