@@ -18,7 +18,6 @@ import mancal
 from mancal.analysis.attraction import attraction_horizon, check_attraction_budget, region_of_attraction
 from mancal.guards import ATTRACTION_MAX_WORK, SIMULATION_MAX_SAMPLES, SIMULATION_MAX_STEPS
 from mancal.simulation.budget import check_simulation_budget, simulation_work
-from mancal.simulation.closed_loop import ripple_period
 from mancal.simulation.simulate import simulate
 
 
@@ -40,7 +39,7 @@ def test_the_sample_count_is_what_the_simulation_returns(proto):
         samples, _ = simulation_work(proto, t_end)
         res = simulate(proto, F, 1e-5 * np.eye(8)[0], t_end, terminal=False, limits=None)
         assert samples == res.t.size
-        assert samples == max(2001, math.ceil(32 * t_end / ripple_period(proto)) + 1)
+        assert samples == max(2001, math.ceil(32 * t_end / proto.plant.period) + 1)
 
 
 def test_the_step_bound_is_below_the_steps_an_explicit_method_takes(academic):

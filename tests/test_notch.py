@@ -26,7 +26,6 @@ from mancal.loop.elements import LoopSpec
 from mancal.loop.notch import NotchSpec, notch_controller, notch_matrix, notch_stability
 from mancal.loop.plant import realistic_plant
 from mancal.model.unbalance import SynchronousForcing, unbalance_forcing
-from mancal.simulation.closed_loop import ripple_period
 from mancal.simulation.fast import simulate_batch
 from mancal.simulation.realistic_reference import simulate_realistic_reference
 
@@ -285,7 +284,7 @@ def test_state_feedback_simulations_settle_on_the_synchronous_response(proto, pd
     ref = synchronous_response(proto, imb, [om], gain=pd2p_sf).sensor[0]
     t_end = 0.15
     t = np.linspace(t_end - 0.03, t_end, 1500)
-    w2 = 2 * math.pi / ripple_period(proto)
+    w2 = 2 * math.pi / proto.plant.period
     sims = {}
     for key, kw in {"lti": {"model": "lti"}, "ltp0": {"model": "ltp", "ripple": 0.0}, "ltp": {"model": "ltp"},
                     "ltp_ref": {"model": "ltp", "method": "DOP853"}, "nonlinear": {"model": "nonlinear"}}.items():

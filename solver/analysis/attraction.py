@@ -48,7 +48,7 @@ from mancal.linalg.rk4 import rk4_step
 from mancal.errors import ArgumentError
 from mancal.guards import ATTRACTION_MAX_WORK, refuse
 from mancal.simulation.simulate import (Limits, closed_loop_rhs, contact_margin, current_margin, natural_frequency,
-                                        physical_limits, ripple_period)
+                                        physical_limits, require_plant)
 
 __all__ = [
     "attraction_horizon",
@@ -299,7 +299,7 @@ def attraction_horizon(system, F, t_end: float | None, dt: float | None, recover
     AF = system.A + system.B @ F
     ev = np.linalg.eigvals(AF)
     absc = float(np.max(ev.real))
-    T = ripple_period(system)
+    T = require_plant(system, "the region of attraction").period
     if T is None:
         # No ripple (a DC-biased model package): the open-loop natural period sets the scale.
         T = 2 * math.pi / natural_frequency(system.A)

@@ -49,9 +49,11 @@ __all__ = ["ripple_period", "PhaseStep", "PeriodicPhaseGrid", "periodic_phase_gr
 
 
 def ripple_period(system: Any) -> float:
-    """The period (s) of the time-periodic model's ripple: the plant's ``period``
-    (:mod:`mancal.model.plant`; ``pi / w`` for a motor-bearing, the ``2 w`` ripple of the
-    control gain).
+    """The period (s) of the time-periodic model's ripple where one is required: the plant
+    protocol's ``system.plant.period`` (:mod:`mancal.model.plant`; ``pi / w`` for a
+    motor-bearing, the ``2 w`` ripple of the control gain), or the one error that says there is
+    none. Where no ripple is an answer (a DC-biased model package), read
+    ``system.plant.period`` itself (``None``).
 
     Raises
     ------

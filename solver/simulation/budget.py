@@ -13,7 +13,6 @@ import math
 import numpy as np
 
 from mancal.guards import SIMULATION_MAX_SAMPLES, SIMULATION_MAX_STEPS, refuse
-from mancal.simulation.closed_loop import ripple_period
 
 __all__ = ["EXPLICIT_STABILITY_BOUND", "simulation_work", "check_simulation_budget"]
 
@@ -58,7 +57,7 @@ def simulation_work(system, t_end: float, *, F=None, t_eval=None, max_step: floa
     physical = getattr(system, "is_physical", False)
     period = None
     if physical:
-        period = ripple_period(system)
+        period = system.plant.period          # None: a model package without ripple
     if t_eval is not None:
         samples = int(np.size(t_eval))
     elif period:

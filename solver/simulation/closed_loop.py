@@ -41,7 +41,6 @@ __all__ = [
     "contact_margin",
     "current_margin",
     "natural_frequency",
-    "ripple_period",
     "check_gain",
     "check_model",
     "mean_input_matrix",
@@ -406,35 +405,6 @@ def natural_frequency(A) -> float:
     p = A.shape[0] // 2
     lam = float(np.max(np.abs(np.linalg.eigvals(A[p:, :p])))) if p else 0.0
     return math.sqrt(lam) if lam > 0 else 1.0
-
-
-def ripple_period(system) -> float | None:
-    """Period ``pi/w`` (s) of the ``2w`` ripple of a motor-bearing system.
-
-    ``None`` for a model package that is not time-periodic (a DC-biased bearing: no ripple).
-
-    Parameters
-    ----------
-    system : System
-        A motor-bearing or a model package.
-
-    Returns
-    -------
-    float or None
-        The period (s).
-
-    Raises
-    ------
-    ArgumentError
-        ``system`` is given by its matrices.
-
-    Examples
-    --------
-    >>> import mancal
-    >>> round(ripple_period(mancal.load_system("prototype")) * 1e3, 4)      # ms
-    4.1667
-    """
-    return require_plant(system, "the ripple period").period
 
 
 def check_gain(system, F) -> np.ndarray:

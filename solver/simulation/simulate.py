@@ -64,7 +64,7 @@ from mancal.simulation.budget import check_simulation_budget
 from mancal.simulation.closed_loop import (EVENT_KINDS, MODELS, Event, Limits, SimulationResult, bearing_displacements,
                                            check_gain, check_model, closed_loop_rhs, contact_margin, current_margin,
                                            default_tolerances, mean_input_matrix, natural_frequency, physical_limits,
-                                           require_physical, require_plant, ripple_period)
+                                           require_physical, require_plant)
 from mancal.simulation.events import contact_value, event_at, initial_events, limit_margins, terminal_kinds
 from mancal.simulation.exact import output_grid, propagate, locate_events, state_scale
 
@@ -84,7 +84,6 @@ __all__ = [
     "current_margin",
     "limit_margins",
     "natural_frequency",
-    "ripple_period",
     "mean_input_matrix",
     "closed_loop_rhs",
     "default_tolerances",
@@ -299,7 +298,7 @@ def _reference(system, F, x0, t_end, model, t_eval, ripple, limits, stops, rtol,
     rt, at = default_tolerances(system, limits.gap if limits is not None else None)
     rtol = rt if rtol is None else rtol
     atol = at if atol is None else atol
-    period = ripple_period(system) if getattr(system, "is_physical", False) else None
+    period = system.plant.period if getattr(system, "is_physical", False) else None
     if max_step is None:
         max_step = period / 16 if period else math.inf
     events, labels = [], []
