@@ -171,13 +171,13 @@ def periodic_trajectory_constraint(ev: LoopDerivatives, lim: PeriodicTrajectoryL
     per = tr.X.shape[-2]
     if rows is not None:
         rows = (rows // (lim.steps + 1)) * (per // blocks) + rows % (lim.steps + 1)
-    w = None
+    w: np.ndarray | None = None
     if weights is not None:
-        w = np.asarray(weights, dtype=float).reshape(-1)
+        flat = np.asarray(weights, dtype=float).reshape(-1)
         if rows is not None:
-            w = np.zeros(points.shape[0] * per)
-            w[rows] = np.asarray(weights, dtype=float).reshape(-1)
-        w = w.reshape(points.shape[0], per)
+            flat = np.zeros(points.shape[0] * per)
+            flat[rows] = np.asarray(weights, dtype=float).reshape(-1)
+        w = flat.reshape(points.shape[0], per)
     y, dy, H = output_rows(tr, c0, lim.dc, w, hessian)
     v, J = y.reshape(-1) / lim.limit, dy.reshape(-1, p) / lim.limit
     if rows is not None:
