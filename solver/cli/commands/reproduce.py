@@ -39,7 +39,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", default="report", metavar="DIR", help="output directory (default ./report)")
     parser.add_argument("--jobs", type=_jobs, default=None, metavar="N",
                         help="worker processes for the beyond-the-thesis sections, run beside the thesis's "
-                             "(default: up to 3, one per core; 1 runs everything in turn)")
+                             "(default: up to 3, one per core beyond the first; 1 runs everything in turn)")
     parser.add_argument("--thesis-only", action="store_true",
                         help="skip the beyond-the-thesis sections (structured NLPs, time-periodic and nonlinear "
                              "models, margins)")
@@ -51,9 +51,7 @@ def run(args: argparse.Namespace) -> int:
 
     extra = () if args.thesis_only else (structured_section, beyond_section, machine_section)
     say = StageProgress("reproduce")
-    # one worker per core: the thesis's sections here are a fifth of the work and share a core
-    # with them (on two cores the machine section, most of the work, then has one to itself)
-    jobs = args.jobs if args.jobs is not None else max(1, min(3, os.cpu_count() or 1))
+    jobs = args.jobs if args.jobs is not None else max(1, min(3, (os.cpu_count() or 1) - 1))
     res = build_report(args.out, progress=say, extra_sections=extra, jobs=jobs)
     say.done(f"{say.stages} steps, {len(res.figures)} figure files, "
              f"{len(res.failed_sections)} failed section(s)")
