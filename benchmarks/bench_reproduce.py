@@ -117,21 +117,21 @@ def report_stages() -> None:
     from mancal.report.structured import structured_section
     from mancal.report.thesis import build_report
 
-    marks: list[tuple[float, str]] = []
+    marks: list[tuple[float, float, str]] = []
 
     def progress(msg: str) -> None:
-        marks.append((time.perf_counter(), msg))
+        marks.append((time.perf_counter(), time.process_time(), msg))
 
     with tempfile.TemporaryDirectory(prefix="bench-reproduce-") as out:
         c0, t0 = time.process_time(), time.perf_counter()
         build_report(out, progress=progress, extra_sections=(structured_section, beyond_section, machine_section),
                      jobs=1)
         wall, cpu = time.perf_counter() - t0, time.process_time() - c0
-    ends = [t for t, _ in marks[1:]] + [t0 + wall]
-    slow = sorted(((e - t, m) for (t, m), e in zip(marks, ends)), reverse=True)
-    print(f"mancal reproduce (jobs = 1): {wall:.1f} s wall, {cpu:.1f} s CPU; the slowest steps:")
-    for dt, msg in slow[:12]:
-        print(f"  {dt:6.2f} s  {msg}")
+    ends = [(t, c) for t, c, _ in marks[1:]] + [(t0 + wall, c0 + cpu)]
+    slow = sorted(((e[1] - c, e[0] - t, m) for (t, c, m), e in zip(marks, ends)), reverse=True)
+    print(f"mancal reproduce (jobs = 1): {wall:.1f} s wall, {cpu:.1f} s CPU; the steps of most CPU:")
+    for dc, dt, msg in slow[:12]:
+        print(f"  {dc:6.2f} s CPU {dt:6.2f} s wall  {msg}")
 
 
 if __name__ == "__main__":

@@ -337,10 +337,17 @@ class PeriodicPhaseGrid:
         c = np.asarray(c, dtype=float)
         pts = np.atleast_2d(np.asarray(points, dtype=float))
         theta = np.asarray(theta, dtype=float).reshape(-1)
-        inputs = _ColumnInputs(self.loops[0].Cbar, par.K(theta), par.E[:0], False)
-        Z0 = np.broadcast_to(pts[None, :, None, None, :], (blocks.shape[1],) + pts.shape[:1] + (1, 1) + pts.shape[1:])
-        H = _advance_columns(blocks, inputs, Z0)                              # (J, b, steps+1, 1, 1, n)
-        return np.max(np.abs(H[:, :, :, 0, 0] @ c), axis=(1, 2))
+        K = par.K(theta)
+        # the response does not depend on c: the limits checked at one point share it (the last kept)
+        key = (refine, K.tobytes(), pts.tobytes())
+        last = self._fine.get("peaks")
+        if last is None or last[0] != key:
+            inputs = _ColumnInputs(self.loops[0].Cbar, K, par.E[:0], False)
+            Z0 = np.broadcast_to(pts[None, :, None, None, :],
+                                 (blocks.shape[1],) + pts.shape[:1] + (1, 1) + pts.shape[1:])
+            H = _advance_columns(blocks, inputs, Z0)                          # (J, b, steps+1, 1, 1, n)
+            last = self._fine["peaks"] = (key, H[:, :, :, 0, 0])
+        return np.max(np.abs(last[1] @ c), axis=(1, 2))
 
 
 def _stacked_blocks(A: list[np.ndarray], B: list[np.ndarray]) -> np.ndarray:
