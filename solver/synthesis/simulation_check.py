@@ -70,7 +70,15 @@ def simulated_peaks(setup: Any, ctl: Any, models: tuple[str, ...], t_end: float,
     points = {pt.tobytes(): pt for pl in lim["periodic"] for pt in pl.points}
     X0 = np.array([pt[: setup.plant.n] for pt in points.values()])
     out: dict[str, Any] = {}
+    dc = ctl.discrete
+    base = None if dc is None else (float(t_end), int(phases), setup.spec.initial_state, X0.tobytes(),
+                                    dc.delay_samples) + tuple(np.asarray(M).tobytes() for M in (dc.A, dc.B, dc.C, dc.D))
     for model in models:
+        # the same controller simulated before (the last tightening round's is the final one): its peaks
+        key = None if base is None else (model,) + base
+        if key is not None and key in setup.sim_peaks:
+            out[model] = setup.sim_peaks[key]
+            continue
         try:
             if ctl.loop.digital is None:        # a continuous controller: integrated with the plant
                 runs = [simulate_realistic(setup.system, ctl, x0, t_end, model=model,
@@ -102,6 +110,8 @@ def simulated_peaks(setup: Any, ctl: Any, models: tuple[str, ...], t_end: float,
         out[model] = {"max_abs_input": np.max([np.max(r.max_abs_input, axis=0) for r in runs], axis=0).tolist(),
                       "max_abs_bearing_displacement": (np.max([np.max(b, axis=0) for b in bearing], axis=0).tolist()
                                                        if bearing else None)}
+        if key is not None:
+            setup.sim_peaks[key] = out[model]
     out["points"] = len(points)
     out["phases"] = phases
     return out

@@ -89,6 +89,8 @@ class DesignSetup:
         self._periodic: dict[Any, Any] = {}
         # the prepared realistic-loop simulations per model (their LTP transitions serve every controller)
         self.sim_loops: dict[str, Any] = {}
+        # their peaks per model, horizon, phases and controller (a controller is simulated once)
+        self.sim_peaks: dict[tuple, dict] = {}
         # the LTP rows' limit as a fraction of the spec's (tightened by a verify_model check)
         self.ltp_scale = {"current": 1.0, "gap": 1.0, "voltage": 1.0}
         plant = realistic_plant(system, spec.loop)
