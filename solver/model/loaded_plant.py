@@ -36,11 +36,13 @@ A package without loads is balanced at the centre with zero inputs:
 """
 from __future__ import annotations
 
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
 
 from mancal.model.operating_point import OperatingPoint, bearing_states, loaded_operating_point, loaded_state_space
+from mancal.model.coils import PlantCoils
 from mancal.model.package_plant import PackageParameters, PackagePlant
 
 __all__ = ["LoadedPlant"]
@@ -98,6 +100,13 @@ class LoadedPlant:
     input_units = property(lambda self: self.base.input_units)
     sensor_to_bearing = property(lambda self: self.base.sensor_to_bearing)
     gap = property(lambda self: self.base.gap, doc="The smallest nominal air gap (m), from the centre.")
+
+    @property
+    def coils(self) -> PlantCoils | None:
+        """The base's coil equation (absolute currents), its channel figures taken at the
+        operating input ``u_op`` by default; ``None`` where the base has no coil data."""
+        c = self.base.coils
+        return None if c is None else replace(c, operating_input=self.point.u.copy())
 
     @property
     def bias_current(self) -> float:
@@ -184,8 +193,10 @@ class LoadedPlant:
     # -- batches (sweeps) --------------------------------------------------------------------
     def state_space_batch(self, P: Any) -> tuple[np.ndarray, np.ndarray]:
         """``A`` (..., n, n), ``B`` (..., n, m) at the operating point of each packed vector of ``P`` (..., k)
-        (:func:`~mancal.model.operating_point.loaded_state_space`; NaN where no inputs balance the loads)."""
-        return loaded_state_space(self.package, P, u0=self.point.u)
+        (:func:`~mancal.model.operating_point.loaded_state_space`; NaN where no inputs balance the loads
+        within the bearings' capacity)."""
+        lin = loaded_state_space(self.package, P, u0=self.point.u)
+        return lin.A, lin.B
 
     def evaluate_batch(self, name: str, P: Any, *args: Any) -> np.ndarray:
         """``"A"``, ``"B"`` at the operating points (:meth:`state_space_batch`); any other generated

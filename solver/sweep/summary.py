@@ -7,7 +7,10 @@ every multiplier inside the unit circle (``floquet_stable``). The *stable fracti
 meeting the first alone, ``floquet_stable_fraction`` the second alone. Every fraction counts the
 valid scenarios only (``n_valid``, its denominator; ``n_invalid`` are outside the model's
 meaning). The current-limit figure is a bound (the invariant ellipsoid from ``x0``), not a
-verdict: ``n_current_within_bias`` counts the scenarios whose bound stays within ``I_0``. The worst scenario by spectral
+verdict: ``n_current_within_bias`` counts the scenarios whose bound stays within ``I_0`` (on a
+model package with static loads, the bound on the total current ``u_op + du`` at each scenario's
+operating point; ``n_load_failures`` counts the scenarios whose loads exceed a bearing's
+capacity, invalid, the first with its reason). The worst scenario by spectral
 abscissa is the one with the largest abscissa; the worst by cost (and by the other figures
 where "larger is worse") is the largest *finite* value, among the stable scenarios -- an
 unstable scenario's cost is infinite and is counted by ``n_unstable`` instead.
@@ -96,6 +99,7 @@ def summarize(table, prep: Any) -> dict[str, Any]:
         ``n_valid``, ``n_invalid``, ``n_stable``, ``n_unstable``, ``stable_fraction``,
         (``n_floquet_stable``, ``floquet_stable_fraction``), ``yield``, ``n_yield``,
         ``yield_criteria`` (figure, meaning, ``n_pass`` each), (``n_current_within_bias``),
+        (``n_load_failures`` and ``first_load_failure`` for a loaded package),
         ``worst`` (by figure: scenario, its parameters and
         figures), ``quantiles`` (by figure: finite values of the valid scenarios), ``n_infinite``,
         ``parameters`` (by name: nominal, min, max), ``nominal`` (the figures at the nominal
@@ -138,6 +142,14 @@ def summarize(table, prep: Any) -> dict[str, Any]:
     out["yield"] = float(meets.sum() / nv) if nv else None
     out["n_yield"] = int(meets.sum())
     out["yield_criteria"] = criteria
+    if "load_failure" in table.columns:
+        # A loaded package's scenarios whose loads no inputs balance within the bearings' capacity.
+        why = table["load_failure"].astype(str).to_numpy()
+        failed = np.flatnonzero(why != "")
+        out["n_load_failures"] = int(failed.size)
+        if failed.size:
+            first = int(failed[0])
+            out["first_load_failure"] = {"scenario": int(table["scenario"].iloc[first]), "reason": str(why[first])}
     if "current_limit" in table.columns and prep.I0 is not None:
         cl = table["current_limit"].to_numpy(dtype=float)
         out["n_current_within_bias"] = int((valid & (cl <= 1.0)).sum())
@@ -174,9 +186,9 @@ def summarize(table, prep: Any) -> dict[str, Any]:
 def _nominal_figures(prep: Any) -> dict[str, Any]:
     model = prep.model
     P = model.nominal[None]
-    A, B = model.matrices(P)
+    lin = model.linearised(P)
     ripple = model.ripple(P) if "floquet" in prep.spec.figures else None
-    f = scenario_figures(prep, A, B, prep.I0, ripple)
+    f = scenario_figures(prep, lin.A, lin.B, prep.I0, ripple, lin.u)
     return {k: (bool(v[0]) if v.dtype == bool else float(v[0])) for k, v in f.items()}
 
 
@@ -220,6 +232,10 @@ def format_summary(summary: dict[str, Any]) -> str:
         if c["figure"] == "floquet_stable" and "floquet_multiplier" in s["quantiles"]:
             extra = f", largest multiplier {s['quantiles']['floquet_multiplier']['1']:.5g}"
         lines.append(f"  {c['meaning']}: {c['n_pass']} of {nv} ({_fmt(frac)}{extra})")
+    if s.get("n_load_failures"):
+        first = s["first_load_failure"]
+        lines.append(f"  loads beyond the bearings' capacity (invalid): {s['n_load_failures']} scenario(s), the first "
+                     f"{first['scenario']}: {first['reason']}")
     if "n_current_within_bias" in s:
         top = s["quantiles"].get("current_limit", {}).get("1")
         lines.append(f"  current bound within I_0 (invariant ellipsoid from x0, a bound, not in the yield): "
