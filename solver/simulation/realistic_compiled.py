@@ -40,7 +40,7 @@ import numpy as np
 from mancal.errors import ArgumentError, ResourceError
 from mancal.simulation.closed_loop import require_plant
 
-__all__ = ["CompiledRun", "build_sample_function", "compile_sample_function", "run_virtual_machine", "c_compiler"]
+__all__ = ["CompiledRun", "build_plant_interval", "build_sample_function", "compile_sample_function", "run_virtual_machine", "c_compiler"]
 
 #: Optimization of the compiled sample function (-O1: a third of -O2's compile time, same speed here).
 _CFLAGS = "-O1"
@@ -233,6 +233,78 @@ def _coil_rates(fl: Any) -> Any:
     return amp
 
 
+def build_plant_interval(fl: Any) -> Any:
+    """One sample interval of the plant alone (mechanics, amplifiers, sensors) as a CasADi function.
+
+    The continuous part of :func:`build_sample_function`, which calls it: ``(xp, t, r) ->
+    points``, from the plant state ``xp = [x; i; s]`` (``[x; i; s; xi]`` with a voltage
+    amplifier) at the sample instant ``t`` under the held, clipped current reference ``r``
+    (A), ``steps`` fixed ``DOP853`` steps with the amplifier and sensor exact. A controller
+    outside CasADi (the compiled C of :mod:`mancal.embedded`) closes the loop around it.
+
+    Parameters
+    ----------
+    fl : mancal.simulation.fast_realistic.FastRealisticLoop
+        The prepared loop (system, plant, substeps, steps).
+
+    Returns
+    -------
+    casadi.Function
+        ``mancal_plant_interval``; ``points`` shape (N, substeps): the output points of the
+        interval, the last one at its end (the next sample's plant state).
+
+    Examples
+    --------
+    >>> from mancal.loop.augment import pd2p
+    >>> from mancal.loop.controller import controller_from_parametrization
+    >>> from mancal.simulation.fast_realistic import FastRealisticLoop
+    >>> ctl = controller_from_parametrization(pd2p(4, 4, tau=1e-4), [-11155.7, -21.733])
+    >>> f = build_plant_interval(FastRealisticLoop("prototype", ctl, model="lti"))
+    >>> f.name(), f.size_in(0), f.size_out(0)
+    ('mancal_plant_interval', (16, 1), (16, 4))
+    """
+    import casadi as ca
+
+    rhs = require_plant(fl.system, "the nonlinear model").casadi("rhs")  # (x, i, t) -> x'
+    n, m, q, N = fl.n, fl.m, fl.q, fl.N
+    loop = fl.controller.loop
+    wa, ws, gs = -loop.amplifier.pole, -loop.sensor.pole, loop.sensor.gain
+    sub, steps = fl.substeps, fl.steps
+    per = sub // steps                         # output points per integration step
+    h = fl.Ts / steps
+    Cp = ca.DM(fl.plant.positions)
+    coils = fl.coils
+    xa, ia, ra, ta = ca.SX.sym("x", n), ca.SX.sym("i", m), ca.SX.sym("r", m), ca.SX.sym("t")
+    fa = rhs(xa, ia, ta)
+    na = N - n - m - q                         # the voltage amplifier's integrators (0 without one)
+    if coils is None:
+        # x'' along the solution, by forward AD: f_x f + f_i i' + f_t with i' = w_a (r - i)
+        second = ca.Function("second", [xa, ia, ta, ra],
+                             [ca.jtimes(fa, ca.vertcat(xa, ia, ta), ca.vertcat(fa, wa * (ra - ia), 1))])
+        interval = _interval_function(rhs, Cp, second, n, m, q, wa, ws, gs, h, per)
+        chain = interval.mapaccum("chain", steps, 5)
+    else:
+        amp = _coil_rates(fl)
+        za = ca.SX.sym("xi", m)
+        di_a = amp(xa, ia, za, ra)[0]
+        second = ca.Function("second", [xa, ia, za, ta, ra],
+                             [ca.jtimes(fa, ca.vertcat(xa, ia, ta), ca.vertcat(fa, di_a, 1))])
+        interval = _coil_interval_function(rhs, Cp, second, amp, n, m, q, ws, gs, h, per)
+        chain = interval.mapaccum("chain", steps, 6)
+
+    xp, tk, rk = ca.MX.sym("xp", N), ca.MX.sym("t"), ca.MX.sym("r", m)
+    xk, ik, sk, zk = xp[:n], xp[n:n + m], xp[n + m:n + m + q], xp[n + m + q:]
+    f0 = rhs(xk, ik, tk)
+    times = tk + h * ca.DM(np.arange(steps)).T
+    if na:
+        g0 = second(xk, ik, zk, tk, rk)
+        pts = chain(xk, ik, sk, zk, f0, g0, ca.repmat(rk, 1, steps), times)[6]
+    else:
+        g0 = second(xk, ik, tk, rk)
+        pts = chain(xk, ik, sk, f0, g0, ca.repmat(rk, 1, steps), times)[5]
+    return ca.Function("mancal_plant_interval", [xp, tk, rk], [pts])
+
+
 def build_sample_function(fl: Any) -> Any:
     """One sample of the loop as a CasADi function ``(w, t, nu) -> (w+, points, u, v)``.
 
@@ -262,39 +334,16 @@ def build_sample_function(fl: Any) -> Any:
     """
     import casadi as ca
 
-    rhs = require_plant(fl.system, "the nonlinear model").casadi("rhs")  # (x, i, t) -> x'
-    n, m, q, N = fl.n, fl.m, fl.q, fl.N
+    plant = build_plant_interval(fl)
+    m, q, N = fl.m, fl.q, fl.N
     dc, d = fl.dc, fl.delay
     nk = dc.nk
-    loop = fl.controller.loop
-    wa, ws, gs = -loop.amplifier.pole, -loop.sensor.pole, loop.sensor.gain
-    sub, steps = fl.substeps, fl.steps
-    per = sub // steps                         # output points per integration step
-    h = fl.Ts / steps
-    Cp = ca.DM(fl.plant.positions)
-    coils = fl.coils
-    xa, ia, ra, ta = ca.SX.sym("x", n), ca.SX.sym("i", m), ca.SX.sym("r", m), ca.SX.sym("t")
-    fa = rhs(xa, ia, ta)
-    na = N - n - m - q                         # the voltage amplifier's integrators (0 without one)
-    if coils is None:
-        # x'' along the solution, by forward AD: f_x f + f_i i' + f_t with i' = w_a (r - i)
-        second = ca.Function("second", [xa, ia, ta, ra],
-                             [ca.jtimes(fa, ca.vertcat(xa, ia, ta), ca.vertcat(fa, wa * (ra - ia), 1))])
-        interval = _interval_function(rhs, Cp, second, n, m, q, wa, ws, gs, h, per)
-        chain = interval.mapaccum("chain", steps, 5)
-    else:
-        amp = _coil_rates(fl)
-        za = ca.SX.sym("xi", m)
-        di_a = amp(xa, ia, za, ra)[0]
-        second = ca.Function("second", [xa, ia, za, ta, ra],
-                             [ca.jtimes(fa, ca.vertcat(xa, ia, ta), ca.vertcat(fa, di_a, 1))])
-        interval = _coil_interval_function(rhs, Cp, second, amp, n, m, q, ws, gs, h, per)
-        chain = interval.mapaccum("chain", steps, 6)
 
     # the sample: read, compute, shift the delay line, clip, integrate (MX: the interval is called)
     w = ca.MX.sym("w", N + nk + d * m)
     tk, nu = ca.MX.sym("t"), ca.MX.sym("nu", q)
-    xk, ik, sk, zk = w[:n], w[n:n + m], w[n + m:n + m + q], w[n + m + q:N]
+    n = fl.n
+    sk = w[n + m:n + m + q]
     z, line = w[N:N + nk], w[N + nk:]
     yk = sk + nu
     v = ca.mtimes(ca.DM(dc.C), z) + ca.mtimes(ca.DM(dc.D), yk)
@@ -306,14 +355,7 @@ def build_sample_function(fl: Any) -> Any:
     rk = fl.ga * u
     if fl.Imax is not None:
         rk = ca.fmin(ca.fmax(rk, -fl.Imax), fl.Imax)
-    f0 = rhs(xk, ik, tk)
-    times = tk + h * ca.DM(np.arange(steps)).T
-    if na:
-        g0 = second(xk, ik, zk, tk, rk)
-        pts = chain(xk, ik, sk, zk, f0, g0, ca.repmat(rk, 1, steps), times)[6]
-    else:
-        g0 = second(xk, ik, tk, rk)
-        pts = chain(xk, ik, sk, f0, g0, ca.repmat(rk, 1, steps), times)[5]
+    pts = plant(w[:N], tk, rk)
     w_next = ca.vertcat(pts[:, -1], zn, line_n)
     return ca.Function("mancal_realistic_sample", [w, tk, nu], [w_next, pts, u, v])
 
