@@ -28,6 +28,7 @@ Examples
 from __future__ import annotations
 
 import ctypes
+import hashlib
 import shutil
 import subprocess
 from pathlib import Path
@@ -122,6 +123,16 @@ class CompiledController:
         self._step(ctypes.byref(self._state), self._y.ctypes.data, self._u.ctypes.data)
         return self._u.astype(float)
 
+    @property
+    def computed(self) -> np.ndarray:
+        """The command the last ``step`` computed (saturated), shape (m,): the newest entry of the
+        delay line, which ``step`` returns ``delay_samples`` samples later (now without a delay)."""
+        d, m = self.plan.delay_samples, self.plan.m
+        if d == 0:
+            return self._u.astype(float)
+        row = (int(self._state.head) - 1) % d          # step advanced the head past the newest entry
+        return np.array(self._state.line[row * m:(row + 1) * m], dtype=float)
+
     def run(self, Y: Any) -> np.ndarray:
         """``step`` on each row of ``Y`` (K, q) from the present state; the commands (K, m)."""
         Y = np.asarray(Y, dtype=float)
@@ -139,7 +150,9 @@ def compile_controller(plan: EmbeddedPlan, folder: str | Path, *, precision: str
     ----------
     plan : EmbeddedPlan
     folder : str or Path
-        Receives ``NAME.h``, ``NAME.c`` and ``libNAME.so`` (must exist).
+        Receives ``NAME.h``, ``NAME.c`` and ``libNAME-HASH.so`` (must exist; ``HASH`` of the source
+        and flags, so that another controller compiled under the same name is loaded, not the
+        library already loaded from that path).
     precision : {"double", "float"}
     name : str
     cc : str, optional
@@ -160,7 +173,10 @@ def compile_controller(plan: EmbeddedPlan, folder: str | Path, *, precision: str
     texts = generate_c(plan, precision=precision, name=name)
     for fname, text in texts.items():
         (out / fname).write_bytes(text.encode("utf-8"))
-    lib = out / f"lib{name}.so"
+    # the library's name carries a hash of its source and flags: the loader keeps a library loaded by
+    # its path, so a recompiled controller under the old name would silently run the old code
+    digest = hashlib.sha256("\0".join([*texts.values(), *flags]).encode()).hexdigest()[:16]
+    lib = out / f"lib{name}-{digest}.so"
     cmd = [cc, *STRICT_FLAGS, *flags, "-ffp-contract=off", "-fPIC", "-shared", str(out / f"{name}.c"), "-o",
            str(lib)]
     proc = subprocess.run(cmd, capture_output=True, text=True)

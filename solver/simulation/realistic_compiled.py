@@ -40,7 +40,8 @@ import numpy as np
 from mancal.errors import ArgumentError, ResourceError
 from mancal.simulation.closed_loop import require_plant
 
-__all__ = ["CompiledRun", "build_plant_interval", "build_sample_function", "compile_sample_function", "run_virtual_machine", "c_compiler"]
+__all__ = ["CompiledRun", "build_plant_interval", "build_sample_function", "compile_sample_function",
+           "run_virtual_machine", "c_compiler"]
 
 #: Optimization of the compiled sample function (-O1: a third of -O2's compile time, same speed here).
 _CFLAGS = "-O1"
