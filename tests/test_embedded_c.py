@@ -125,10 +125,13 @@ def _rounding_bound(ctl: Controller, Z: np.ndarray, Y: np.ndarray, u: float) -> 
     One sample adds a local error ``|delta_k| <= gamma_{n+2} (|A| |z_k| + |B| |y_k|)`` to the
     state (``n`` products per row; the +2 covers the coefficient and the reading rounded to the
     arithmetic once), and the recursion carries the earlier ones forward through the powers of
-    ``A``: ``|e_k| <= ||A^k|| |e_0| + sum_j ||A^j|| max |delta|``. The command adds
-    ``||C|| |e_k|`` and its own ``gamma (|C| |z_k| + |D| |y_k|)``. The initial error ``e_0`` is
-    ``S y0`` against the reference's own least-squares solve: each solve is backward stable, so
-    each is off the exact fixed point by ``gamma_nk cond(I - A) |z_0|`` at most (first order).
+    ``A``: the command's error is ``C e_k`` with ``e_k = A^k e_0 + sum_j A^j delta_(k-1-j)``, so at
+    most ``max_j ||C A^j|| |e_0| + sum_j ||C A^j|| max |delta|`` (``||C A^j||`` rather than
+    ``||C|| ||A^j||``: a notch's non-normal realization has large powers in directions ``C``
+    hardly sees), plus the command's own ``gamma (|C| |z_k| + |D| |y_k|)``. The initial error
+    ``e_0`` is ``S y0`` against the reference's own least-squares solve: each solve is backward
+    stable, so each is off the exact fixed point by ``gamma_nk cond(I - A) |z_0|`` at most (first
+    order; ``cond`` over the states with a fixed point, zero for a zero start).
     """
     dc = ctl.discrete
     A, B, C, D = (np.abs(M) for M in (dc.A, dc.B, dc.C, dc.D))
@@ -136,16 +139,19 @@ def _rounding_bound(ctl: Controller, Z: np.ndarray, Y: np.ndarray, u: float) -> 
     nv = int(max(np.count_nonzero(dc.C[i]) + np.count_nonzero(dc.D[i]) for i in range(ctl.m)))
     Zk, Yk = np.abs(Z[:-1]), np.abs(Y)
     delta = _gamma(nz + 2, u) * float(np.max(Zk @ A.T + Yk @ B.T))
-    powers, P = [], np.eye(dc.nk)
+    gains, P = [], dc.C.copy()
     for _ in range(len(Y) + 1):
-        powers.append(np.linalg.norm(P, np.inf))
+        gains.append(np.linalg.norm(P, np.inf))
         P = P @ dc.A
     S = settled_state(dc.A, dc.B, np.eye(ctl.q))
-    kappa = np.linalg.cond(np.eye(dc.nk) - dc.A)
-    e0 = (_gamma(ctl.q + 2, u) * float(np.max(np.abs(S) @ np.abs(Y[0])))
-          + 2 * _gamma(dc.nk, 2.0 ** -53) * kappa * float(np.max(np.abs(Z[0]))))
-    ez = max(powers) * e0 + sum(powers) * delta
-    return float(np.linalg.norm(dc.C, np.inf) * ez + _gamma(nv + 2, u) * float(np.max(Zk @ C.T + Yk @ D.T)))
+    e0 = 0.0
+    if np.any(Z[0] != 0.0):
+        rows = [i for i in range(dc.nk) if i not in integrating_states(dc.A)]
+        kappa = np.linalg.cond((np.eye(dc.nk) - dc.A)[np.ix_(rows, rows)])
+        e0 = (_gamma(ctl.q + 2, u) * float(np.max(np.abs(S) @ np.abs(Y[0])))
+              + 2 * _gamma(dc.nk, 2.0 ** -53) * kappa * float(np.max(np.abs(Z[0]))))
+    return float(max(gains) * e0 + sum(gains[:-1]) * delta
+                 + _gamma(nv + 2, u) * float(np.max(Zk @ C.T + Yk @ D.T)))
 
 
 def _sequences(response, q: int) -> dict[str, np.ndarray]:
@@ -504,3 +510,113 @@ def test_no_hidden_conversions(pid_limited, tmp_path, precision):
     if precision == "float":
         body = files["pidx.c"].split("{", 1)[1]
         assert all(t.endswith("f") for t in re.findall(r"\b\d+\.\d+(?:e[+-]\d+)?f?", body))
+
+
+# ----------------------------------------------------------------------------- every controller kind
+
+
+def _ross_filtered_pd() -> Controller:
+    """The ROSS example rotor's filtered PD (mancal.interop.ross), sampled on the default loop."""
+    import warnings
+
+    from mancal.interop.ross import BearingCoefficients, design_filtered_pd, example_rotor, rotor_plant
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")            # ROSS's own deprecation chatter
+        ex = example_rotor()
+    bearings = [BearingCoefficients(n, np.diag([1.0e6, 1.0e6]), np.diag([200.0, 200.0])) for n in ex.bearing_nodes]
+    return design_filtered_pd(rotor_plant(ex.rotor, 0.0, bearings, ex.sensor_nodes, max_frequency=1500.0)).controller
+
+
+def _has_ross() -> bool:
+    try:
+        import ross  # noqa: F401
+    except Exception:                               # ROSS absent, or failing to import (its optional extras)
+        return False
+    return True
+
+
+KINDS = ["blocks", "notch", "pid", pytest.param("ross", marks=pytest.mark.skipif(not _has_ross(),
+                                                                                   reason="ROSS not installed"))]
+
+
+@pytest.fixture(scope="module")
+def kinds(pd):
+    """One controller of each kind the design commands write, built on first use."""
+    from mancal.loop.notch import notch_controller
+
+    made: dict[str, Controller] = {}
+
+    def get(kind: str) -> Controller:
+        if kind not in made:
+            if kind == "blocks":                     # proto-pd's filter free, after a 240 Hz notch block
+                made[kind] = design_from_spec("proto-pd-notch").controller
+            elif kind == "notch":                    # proto-pd with a force notch composed at 300 rad/s
+                made[kind] = notch_controller(mancal.load_system("prototype"), pd, 300.0, mode="force",
+                                              gain=60.0).controller
+            elif kind == "pid":                      # derivative filters and integrators, no limit
+                made[kind] = controller_from_parametrization(pid(4, 4, tau=1e-4),
+                                                             np.tile([-11155.7, -21.733, -2.0e5], 4),
+                                                             system="prototype")
+            else:
+                made[kind] = _ross_filtered_pd()
+        return made[kind]
+
+    return get
+
+
+@needs_cc
+@pytest.mark.parametrize("precision", ["double", "float"])
+@pytest.mark.parametrize("kind", KINDS)
+def test_every_kind_compiles_and_matches_the_recursion(kinds, tmp_path, kind, precision):
+    """Block-structured, notched, PID and flexible-rotor controllers: strict C99 (compile_controller
+    compiles with -std=c99 -Wall -Wextra -Werror -pedantic), and the commands of the Python
+    recursion on a random walk of readings within the rounding bound of ``_rounding_bound``.
+
+    The readings: the controller's own closed loop on the prototype (the notched controller is
+    open-loop unstable, |z| = 1.004: on arbitrary readings its recursion grows), a random walk for
+    the ROSS rotor. Measured against the command's peak (double / float): blocks 1.3e-14 /
+    6.7e-6, notch 4.4e-14 / 2.4e-6, PID 3e-19 / 4.7e-8, ROSS 0 / 5.9e-7, so double is held to
+    1e-12 and float to 1e-4. The derived bound (double / float): blocks 3.8e-11 / 1.6e-4, PID
+    1.9e-13 / 1e-4, ROSS 6e-15 / 3.3e-6; the notch's is 1.1e-6 / 0.27: its composed realization
+    has ``|C| |z|`` 1e5 times its command (C entries of 6.8e6 A/m on states that cancel), and the
+    bound takes every rounding at that magnitude with the worst sign.
+    """
+    ctl = kinds(kind)
+    plan = embedded_plan(ctl)
+    c = compile_controller(plan, tmp_path, precision=precision, name=f"k_{kind}_{precision}")
+    if kind == "ross":                               # no mancal model of that rotor: a random walk
+        rng = np.random.default_rng(11)
+        Y = 2e-6 * np.cumsum(rng.standard_normal((3000, ctl.q)), axis=0)
+    else:                                            # the readings of the controller's own loop
+        Y = simulate_realistic("prototype", ctl, 1e-4 * np.eye(8)[0], 0.05, substeps=1).y_samples
+    init = plan.initial_state
+    U_ref, V_ref, Z_ref = _reference(ctl, Y, init=init)
+    if init == "settled":
+        c.init(Y[0])
+    else:
+        c.reset()
+    U = c.run(Y)
+    scale = float(np.max(np.abs(V_ref)))
+    bound = _rounding_bound(ctl, Z_ref, Y, UNIT_ROUNDOFF[precision])
+    err = float(np.max(np.abs(U - U_ref)))
+    assert err <= bound, (kind, err, bound)
+    assert err <= (1e-12 if precision == "double" else 1e-4) * scale, (kind, err / scale)
+
+
+@needs_cc
+@pytest.mark.parametrize("kind", ["blocks", "notch", "pid"])
+def test_every_kind_in_the_nonlinear_loop(kinds, tmp_path, kind):
+    """On the prototype (a mancal system), the compiled controller closes the nonlinear realistic
+    loop and reproduces simulate_realistic to 1e-9 of each range, states at every output point and
+    commands (measured: 1e-14). The PID runs without a current limit: with one, the code's
+    anti-windup is a different loop from the Python one, which has none."""
+    from mancal.embedded import simulate_in_the_loop
+
+    ctl = kinds(kind)
+    c = compile_controller(embedded_plan(ctl), tmp_path, name=f"loop_{kind}")
+    x0 = 1e-4 * np.eye(8)[0]
+    res = simulate_in_the_loop("prototype", ctl, c, x0, 0.03, model="nonlinear")
+    ref = simulate_realistic("prototype", ctl, x0, 0.03, model="nonlinear")
+    for a, b in ((res.x, ref.x), (res.i, ref.i), (res.u, ref.u)):
+        np.testing.assert_allclose(a, b, rtol=0, atol=1e-9 * float(np.max(np.abs(b))))

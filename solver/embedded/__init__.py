@@ -17,6 +17,8 @@ Modules
     Controller file in, C files out, or ``--check`` that they are current.
 :mod:`mancal.embedded.sil`
     The generated code compiled and called through ``ctypes`` (software in the loop).
+:mod:`mancal.embedded.in_the_loop`
+    The compiled code closing the realistic loop (nonlinear, LTP or LTI plant).
 
 Examples
 --------
@@ -32,9 +34,10 @@ from mancal.embedded.c_code import DEFAULT_NAME, c_literal, check_name, generate
 from mancal.embedded.files import ExportResult, export_c, read_plan
 from mancal.embedded.plan import (EXACT_SETTLED_STATES, PRECISIONS, EmbeddedPlan, embedded_plan, integrating_states,
                                   nonzero_terms, settled_map)
+from mancal.embedded.in_the_loop import PlantInterval, simulate_in_the_loop
 from mancal.embedded.sil import STRICT_FLAGS, CompiledController, compile_controller, find_c_compiler
 
 __all__ = ["DEFAULT_NAME", "c_literal", "check_name", "generate_c", "ExportResult", "export_c", "read_plan",
            "PRECISIONS", "EXACT_SETTLED_STATES", "EmbeddedPlan", "embedded_plan", "integrating_states", "settled_map",
            "nonzero_terms", "STRICT_FLAGS",
-           "CompiledController", "compile_controller", "find_c_compiler"]
+           "CompiledController", "compile_controller", "find_c_compiler", "PlantInterval", "simulate_in_the_loop"]
