@@ -96,7 +96,7 @@ class CompiledController:
         self._step = getattr(self._lib, f"{name}_step")
         for fn in (self._init, self._reset, self._step):
             fn.restype = None
-        ptr = ctypes.POINTER(self._State)
+        ptr: Any = ctypes.POINTER(self._State)
         self._init.argtypes = [ptr, ctypes.c_void_p]
         self._reset.argtypes = [ptr]
         self._step.argtypes = [ptr, ctypes.c_void_p, ctypes.c_void_p]
