@@ -93,6 +93,32 @@ def test_nonlinear_loop_reproduces_python(pd, pd_file, saturated, tmp_path, limi
         assert float(np.max(np.abs(res.u))) <= limit
 
 
+def test_contact_ends_the_run_as_in_python(pd, tmp_path):
+    """A 0.3 A limit cannot hold a 2e-4 m start: the rotor reaches the 4e-4 m gap. The run ends
+    after that sample, at the same point and with the same located contact as the Python loop."""
+    ctl = _limited(pd, 0.3)
+    code = compile_controller(embedded_plan(ctl), tmp_path, name="pd_contact")
+    x0 = 2e-4 * np.eye(8)[0]
+    res = simulate_in_the_loop("prototype", ctl, code, x0, T_END, model="nonlinear")
+    ref = simulate_realistic("prototype", ctl, x0, T_END, model="nonlinear")
+    assert res.terminated and ref.terminated and res.events[-1].kind == "contact"
+    assert res.t[-1] < 0.2 * T_END
+    _compare(res, ref, 0.3)
+
+
+def test_sensor_noise_is_the_python_loops(pd, tmp_path):
+    """With 1e-7 m of sensor noise (seeded), the code reads the same noisy samples as the Python
+    loop and the responses agree to 1e-9 (the noise is a reading, not a rounding)."""
+    sensor = dataclasses.replace(pd.loop.sensor, noise_rms=1e-7)
+    ctl = dataclasses.replace(pd, loop=dataclasses.replace(pd.loop, sensor=sensor))
+    code = compile_controller(embedded_plan(ctl), tmp_path, name="pd_noise")
+    res = simulate_in_the_loop("prototype", ctl, code, X0, T_END, model="nonlinear", noise=True, seed=5)
+    ref = simulate_realistic("prototype", ctl, X0, T_END, model="nonlinear", noise=True, seed=5)
+    quiet = simulate_realistic("prototype", ctl, X0, T_END, model="nonlinear")
+    assert float(np.max(np.abs(ref.y_samples - quiet.y_samples))) > 1e-7      # the noise is there
+    _compare(res, ref, None)
+
+
 @pytest.mark.parametrize("model", ["lti", "ltp"])
 def test_linear_models_reproduce_python(saturated, tmp_path, model):
     """The LTI and LTP plants (exact hold, Magnus transitions) closed by the C, saturated: 1e-9."""

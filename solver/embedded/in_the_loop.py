@@ -250,9 +250,15 @@ def simulate_in_the_loop(system: Any, controller: Any, compiled: Any, x0: Any, t
                 stop_at_contact)
 
 
+#: Samples between two looks of the event watch (its per-call cost is that of ~10 samples).
+_WATCH_EVERY = 128
+
+
 def _run(lp: FastRealisticLoop, plant: PlantInterval, code: CompiledController, xc: np.ndarray, init: str,
          Nu: np.ndarray, k_total: int, stop_at_contact: bool) -> RealisticResult:
-    """Sample after sample: read, ``step``, clip, advance the plant, watch the limits."""
+    """Sample after sample: read, ``step``, clip, advance the plant; the limits watched every
+    :data:`_WATCH_EVERY` samples (a run that ends, at a contact or a divergence, is cut where the
+    watch says, as the fast simulation cuts its batch)."""
     n, m, q, N, sub = lp.n, lp.m, lp.q, lp.N, lp.substeps
     sens = lp.plant.sensors
     h = lp.Ts / sub
@@ -268,22 +274,24 @@ def _run(lp: FastRealisticLoop, plant: PlantInterval, code: CompiledController, 
     else:
         code.reset()
     watch = None
-    for k in range(k_total):
-        y = xc[sens] + Nu[k]
-        u = code.step(y)
-        r = lp.ga * u
-        if lp.Imax is not None:
-            r = np.clip(r, -lp.Imax, lp.Imax)
-        P = plant.advance(xc, k, r)
+    for k0 in range(0, k_total, _WATCH_EVERY):
+        k1 = min(k_total, k0 + _WATCH_EVERY)
+        for k in range(k0, k1):
+            y = xc[sens] + Nu[k]
+            u = code.step(y)
+            r = lp.ga * u
+            if lp.Imax is not None:
+                r = np.clip(r, -lp.Imax, lp.Imax)
+            P = plant.advance(xc, k, r)
+            pts[k * sub:(k + 1) * sub, 0], U[k, 0], V[k, 0], Y[k, 0] = P, u, code.computed, y
+            xc = P[-1]
         if watch is None:          # the command at t = 0 is the first held one (as simulate_realistic)
-            watch = TrajectoryWatch(XC0[None], u[None], n, m, lp.mech, stop_at_contact,
+            watch = TrajectoryWatch(XC0[None], U[0], n, m, lp.mech, stop_at_contact,
                                     check_finite=lp.model == "nonlinear", amplifier=lp.amplifier, coils=lp.coils)
-        valid = watch.update(t[1 + k * sub:1 + (k + 1) * sub], P[:, None, :], u[None, None, :], 1)
-        Y[k, 0], V[k, 0] = y, code.computed
-        if not valid[-1, 0]:
-            break
-        pts[k * sub:(k + 1) * sub, 0], U[k, 0] = P, u
-        xc = P[-1]
+        block = pts[k0 * sub:k1 * sub]
+        valid = watch.update(t[1 + k0 * sub:1 + k1 * sub], block, U[k0:k1], k1 - k0)
+        block[~valid] = np.nan
+        U[k0:k1][~valid[sub - 1::sub]] = np.nan
         if not watch.alive[0]:
             break
     assert watch is not None
