@@ -17,6 +17,7 @@ from mancal.embedded.in_the_loop import simulate_in_the_loop
 from mancal.errors import ArgumentError
 from mancal.loop.augment import pid
 from mancal.loop.controller import Controller, controller_from_parametrization, load_controller
+from mancal.loop.elements import VoltageAmplifierSpec
 from mancal.loop.notch import notch_controller
 from mancal.loop.plant import realistic_plant
 from mancal.loop.sampled import zoh
@@ -117,6 +118,22 @@ def test_sensor_noise_is_the_python_loops(pd, tmp_path):
     quiet = simulate_realistic("prototype", ctl, X0, T_END, model="nonlinear")
     assert float(np.max(np.abs(ref.y_samples - quiet.y_samples))) > 1e-7      # the noise is there
     _compare(res, ref, None)
+
+
+@pytest.mark.parametrize("bus", [None, 20.0], ids=["unlimited", "bus-limited"])
+def test_voltage_amplifier_in_the_loop(pd, tmp_path, bus):
+    """A voltage amplifier (50 mH, 2 Ohm coils, PI current loop): its integrators join the plant
+    interval's state. Unlimited, and with a 20 V bus the voltage clips at once and the rotor
+    reaches the gap: the same voltages, events and end as the Python loop, to 1e-9."""
+    amp = VoltageAmplifierSpec(inductance=0.05, resistance=2.0, bandwidth_hz=1.5e3, bus_voltage=bus)
+    ctl = dataclasses.replace(pd, loop=dataclasses.replace(pd.loop, amplifier=amp))
+    code = compile_controller(embedded_plan(ctl), tmp_path, name="pd_volt")
+    res = simulate_in_the_loop("prototype", ctl, code, X0, T_END, model="nonlinear")
+    ref = simulate_realistic("prototype", ctl, X0, T_END, model="nonlinear")
+    _compare(res, ref, None)
+    np.testing.assert_allclose(res.voltage, ref.voltage, rtol=0, atol=1e-9 * float(np.max(np.abs(ref.voltage))))
+    np.testing.assert_allclose(res.max_abs_voltage, ref.max_abs_voltage, rtol=1e-9)
+    assert res.terminated == (bus is not None) == any(e.kind == "voltage" for e in res.events)
 
 
 @pytest.mark.parametrize("model", ["lti", "ltp"])

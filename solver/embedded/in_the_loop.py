@@ -17,6 +17,9 @@ one the fast realistic simulation uses:
 ``"lti"``
     the exact zero-order-hold pair (:func:`mancal.loop.sampled.zoh`) of one output interval.
 
+A voltage amplifier (:class:`mancal.loop.elements.VoltageAmplifierSpec`) is part of the plant
+interval on the nonlinear model, its bus limit included (its PI integrators join the state).
+
 The result is a :class:`~mancal.simulation.realistic_result.RealisticResult` on the grid of
 ``simulate_realistic`` (its figures, events and summary apply). Two fields say what the code
 does rather than what the Python loop records: ``u`` is the command the code returned (clipped
