@@ -22,6 +22,7 @@ from mancal.loop.notch import notch_controller
 from mancal.loop.plant import realistic_plant
 from mancal.loop.sampled import zoh
 from mancal.model.systems import load_system
+from mancal.simulation.fast_realistic import simulate_realistic_batch
 from mancal.simulation.realistic import simulate_realistic
 from mancal.synthesis.spec_design import design_from_spec
 
@@ -143,6 +144,18 @@ def test_linear_models_reproduce_python(saturated, tmp_path, model):
     res = simulate_in_the_loop("prototype", saturated, code, X0, T_END, model=model)
     ref = simulate_realistic("prototype", saturated, X0, T_END, model=model)
     _compare(res, ref, saturated.loop.amplifier.current_limit)
+
+
+@pytest.mark.parametrize("model", ["ltp", "nonlinear"])
+def test_start_phase(pd, tmp_path, model):
+    """Started at t0 = 1.3 ms on the model's clock (the ripple's and the rotor's phase): the fast
+    batch simulation's trajectory from the same phase, to 1e-9."""
+    code = compile_controller(embedded_plan(pd), tmp_path, name="pd_t0")
+    res = simulate_in_the_loop("prototype", pd, code, X0, 0.01, model=model, t0=1.3e-3)
+    ref = simulate_realistic_batch("prototype", pd, X0, 0.01, model=model, t0=1.3e-3).trajectory(0)
+    at_zero = simulate_realistic("prototype", pd, X0, 0.01, model=model)
+    assert float(np.max(np.abs(ref.i - at_zero.i))) > 1e-6          # the phase matters
+    _compare(res, ref, None)
 
 
 def _gamma(n: int, u: float) -> float:
