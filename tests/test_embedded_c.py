@@ -4,7 +4,8 @@ The generated code is compiled as strict C99 and called through ctypes; its comm
 compared with the Python controller's discrete recursion (the one the realistic loop runs) under
 a rounding-error bound derived from the recursion itself (``_rounding_bound``), its saturation
 and anti-windup with a Python transcription of the same rule, and its closed loop with the
-Python realistic loop.
+Python realistic loop; the same for every controller kind (block-structured, notched, PID, a
+ROSS flexible rotor's filtered PD), on the nonlinear loop through mancal.embedded.in_the_loop.
 """
 from __future__ import annotations
 
