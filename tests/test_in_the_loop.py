@@ -13,16 +13,16 @@ import numpy as np
 import pytest
 
 from mancal.embedded import compile_controller, embedded_plan, find_c_compiler, read_plan
-from mancal.embedded.in_the_loop import simulate_in_the_loop
+from mancal.embedded.in_the_loop import PlantInterval, simulate_in_the_loop
 from mancal.errors import ArgumentError
 from mancal.loop.augment import pid
-from mancal.loop.controller import Controller, controller_from_parametrization, load_controller
+from mancal.loop.controller import Controller, controller_from_parametrization, load_controller, settled_state
 from mancal.loop.elements import VoltageAmplifierSpec
 from mancal.loop.notch import notch_controller
 from mancal.loop.plant import realistic_plant
 from mancal.loop.sampled import zoh
 from mancal.model.systems import load_system
-from mancal.simulation.fast_realistic import simulate_realistic_batch
+from mancal.simulation.fast_realistic import FastRealisticLoop, simulate_realistic_batch
 from mancal.simulation.realistic import simulate_realistic
 from mancal.synthesis.spec_design import design_from_spec
 
@@ -135,6 +135,60 @@ def test_voltage_amplifier_in_the_loop(pd, tmp_path, bus):
     np.testing.assert_allclose(res.voltage, ref.voltage, rtol=0, atol=1e-9 * float(np.max(np.abs(ref.voltage))))
     np.testing.assert_allclose(res.max_abs_voltage, ref.max_abs_voltage, rtol=1e-9)
     assert res.terminated == (bus is not None) == any(e.kind == "voltage" for e in res.events)
+
+
+def _rule_in_the_loop(ctl: Controller, x0: np.ndarray, K: int) -> tuple[np.ndarray, np.ndarray]:
+    """The embedded rule (saturation, conditional integration, delay) transcribed in NumPy from its
+    statement in mancal.embedded.plan, closing the same nonlinear plant interval: the states at
+    the sample instants (K + 1, n) and the applied commands (K, m)."""
+    lp = FastRealisticLoop("prototype", ctl, model="nonlinear", compiled=False)
+    plant = PlantInterval(lp, K)
+    dc, amp = ctl.discrete, ctl.loop.amplifier
+    L = amp.current_limit / amp.gain
+    integ = [i for i in range(dc.nk) if np.all(np.eye(dc.nk)[i] - dc.A[i] == 0.0)]
+    xc = lp.plant.embedding(sensors_settled=True) @ x0
+    z = settled_state(dc.A, dc.B, xc[lp.plant.sensors])
+    line = [np.zeros(ctl.m) for _ in range(dc.delay_samples)]
+    X, U = [xc[:lp.n]], []
+    for k in range(K):
+        y = xc[lp.plant.sensors]
+        v = dc.C @ z + dc.D @ y
+        sat = np.clip(v, -L, L)
+        zn = dc.A @ z + dc.B @ y
+        for i in integ:
+            if (dc.B[i] @ y) * (dc.C[:, i] @ (v - sat)) > 0:
+                zn[i] = z[i]
+        z = zn
+        line.append(sat)
+        u = line.pop(0)
+        xc = plant.advance(xc, k, np.clip(amp.gain * u, -amp.current_limit, amp.current_limit))[-1]
+        X.append(xc[:lp.n])
+        U.append(u)
+    return np.array(X), np.array(U)
+
+
+def test_pid_anti_windup_in_the_nonlinear_loop(tmp_path):
+    """A PID with a 1.5 A limit (clipped on 19 samples from the 10th): the compiled code's loop is
+    the rule's loop transcribed in NumPy on the same plant interval, to 1e-9; and up to the
+    first clip's effect it is the Python realistic loop (which clips without anti-windup), after
+    which the clamped integrators leave a residual displacement at 0.1 s 7 times smaller than
+    the unclamped loop's (measured -2.4e-8 m against -1.8e-7 m)."""
+    ctl = controller_from_parametrization(pid(4, 4, tau=1e-4), np.tile([-11155.7, -21.733, -2.0e5], 4),
+                                          system="prototype")
+    ctl = _limited(ctl, 1.5)
+    code = compile_controller(embedded_plan(ctl), tmp_path, name="pid_aw")
+    res = simulate_in_the_loop("prototype", ctl, code, X0, 0.1, model="nonlinear", controller_init="settled")
+    K = len(res.t_samples)
+    X, U = _rule_in_the_loop(ctl, X0, K)
+    np.testing.assert_allclose(res.x[::4], X, rtol=0, atol=1e-9 * float(np.max(np.abs(X))))
+    np.testing.assert_allclose(res.u[1::4], U, rtol=0, atol=1e-9 * 1.5)
+    clipped = np.flatnonzero(np.any(np.abs(res.v_samples) == 1.5, axis=1))
+    assert clipped.size > 10 and float(np.max(np.abs(res.u))) == 1.5
+    ref = simulate_realistic("prototype", ctl, X0, 0.1, model="nonlinear", controller_init="settled")
+    first = int(clipped[0]) + ctl.discrete.delay_samples        # the first clipped command applies here
+    np.testing.assert_allclose(res.x[:4 * first + 1], ref.x[:4 * first + 1], rtol=0,
+                               atol=1e-9 * float(np.max(np.abs(ref.x))))
+    assert abs(res.x[-1, 0]) < 0.5 * abs(ref.x[-1, 0])
 
 
 @pytest.mark.parametrize("model", ["lti", "ltp"])
