@@ -168,7 +168,7 @@ def _rule_in_the_loop(ctl: Controller, x0: np.ndarray, K: int) -> tuple[np.ndarr
 
 
 def test_pid_anti_windup_in_the_nonlinear_loop(tmp_path):
-    """A PID with a 1.5 A limit (clipped on 19 samples from the 10th): the compiled code's loop is
+    """A PID with a 1.5 A limit (the code clips on 20 samples from the 10th): the compiled code's loop is
     the rule's loop transcribed in NumPy on the same plant interval, to 1e-9; and up to the
     first clip's effect it is the Python realistic loop (which clips without anti-windup), after
     which the clamped integrators leave a residual displacement at 0.1 s 7 times smaller than
