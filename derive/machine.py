@@ -101,6 +101,7 @@ class _Excitation:
     theta: sp.Symbol
     pre_stage: tuple                   # ((alpha, alpha(p)),) through the magnetizing circuit, else ()
     t_stage: tuple                     # ((alpha, alpha(p)), (theta, w t + beta)), else ()
+    omega: sp.Expr = sp.Integer(0)     # d theta / dt: the electrical frequency w (rad/s)
 
     def mean_sq(self) -> sp.Expr:
         """Period mean of ``alpha^2 wave^2`` (a linearisation's factor): ``alpha^2 / 2``, or 1 for DC."""
@@ -205,7 +206,7 @@ def _excitation(rs: _RotorSymbols) -> _Excitation:
     msub = {P["w"]: w, P["sigma"]: slip, P["tau_r"]: tau_r, P["tau_mag"]: tau_mag}
     alpha_expr, beta_expr = circ.alpha.xreplace(msub), circ.beta.xreplace(msub)
     return _Excitation(True, alpha, theta, ((alpha, alpha_expr),),
-                       ((alpha, alpha_expr), (theta, w * t_sym + beta_expr)))
+                       ((alpha, alpha_expr), (theta, w * t_sym + beta_expr)), omega=w)
 
 
 def _input_selector(bm: BearingModel, nu: int) -> sp.Matrix:
@@ -312,9 +313,49 @@ def _bearing_force(bm: BearingModel) -> tuple[tuple, tuple, sp.Matrix, sp.Matrix
     return tuple(fstages), tuple(jst), f, J, sp.Matrix(pfd_entries)
 
 
+def _winding_specs(bm: BearingModel, exc: _Excitation, p_in: cg.Input, t_in: cg.Input) -> list[cg.FunctionSpec]:
+    """``winding_flux_linkage_<b>(q, u, t, p)`` and its Jacobian: the flux linkage of every coil of a
+    bearing fed through the magnetizing circuit, at its control inputs ``u`` and time ``t``.
+
+    The network's linkage (``flux_linkage_<b>``) at the magnetizing currents
+    ``alpha (bias + C u) wave(w t + beta)`` -- the control current does not flow apart from the
+    magnetizing current: it is the amplitude of the same winding's current, so the linkage is
+    time-periodic in ``t``. The NumPy Jacobian is the chain rule through the currents
+    (``flux_linkage_jacobian_<b>`` times ``d i/d(u, t)``); the CasADi one differentiates
+    ``winding_flux_linkage_<b>`` by algorithmic differentiation.
+    """
+    b, nc, m = bm.ident, len(bm.currents), len(bm.inputs)
+    q_in = cg.Input("q", bm.q, (2,), "rotor displacement at the bearing (x, y) (m)")
+    u_in = cg.Input("u", bm.inputs, (m,), "the bearing's control inputs (A), in the order of its manifest inputs")
+    cur = [exc.inst(nt) * e for nt in bm.nets for e in nt.law]
+    psi = sp.Matrix([sp.Symbol(f"_psi_{b}_{k}", real=True) for k in range(nc)])
+    Js = sp.Matrix(nc, 2 + nc, lambda r, c: sp.Symbol(f"_Jw_{b}_{r}_{c}", real=True))
+    call = cg.Call(f"flux_linkage_{b}", ("q", tuple(cur), "p"), tuple((psi[k], (k,)) for k in range(nc)))
+    jcall = cg.Call(f"flux_linkage_jacobian_{b}", ("q", tuple(cur), "p"),
+                    tuple((Js[r, c], (r, c)) for r in range(nc) for c in range(2 + nc)))
+    di_du = sp.Matrix([[sp.diff(e, u) for u in bm.inputs] for e in cur])
+    di_dt = sp.Matrix([sp.diff(e, exc.theta) * exc.omega for e in cur])
+    J = Js[:, :2].row_join(Js[:, 2:] * di_du)
+    ins = (q_in, u_in, t_in, p_in)
+    return [
+        cg.FunctionSpec(f"winding_flux_linkage_{b}",
+                        f"Bearing {b}: flux linkage of every coil at q, the control inputs u and time t.", ins,
+                        (cg.Output("psi", psi, "coil flux linkages (Wb-turns = V s)"),),
+                        stages=(exc.t_stage, (call,)),  # type: ignore[arg-type]  # Call items
+                        notes="flux_linkage at the magnetizing currents alpha (bias + C u) wave(w t + beta)."),
+        cg.FunctionSpec(f"winding_flux_linkage_jacobian_{b}",
+                        f"Bearing {b}: Jacobians of ``winding_flux_linkage_{b}`` in (q, u) and in t.", ins,
+                        (cg.Output("J", J, "d psi / d(q_x, q_y, u...): [motional | control]"),
+                         cg.Output("dpsi_dt", Js[:, 2:] * di_dt, "d psi / dt at fixed q and u (V)")),
+                        stages=(exc.t_stage, (jcall,)),  # type: ignore[arg-type]
+                        derivative=(f"winding_flux_linkage_{b}", (("q", "u"), ("t",)))),
+    ]
+
+
 def _bearing_specs(bm: BearingModel, K_syms: dict, G_syms: dict, exc: _Excitation,
-                   p_in: cg.Input) -> list[cg.FunctionSpec]:
-    """The eight functions of one bearing: its figures, force, force Jacobian and pole flux densities."""
+                   p_in: cg.Input, t_in: cg.Input) -> list[cg.FunctionSpec]:
+    """The functions of one bearing: its figures, force, force Jacobian, pole flux densities and
+    coil flux linkages (with the windings' time-periodic ones through the magnetizing circuit)."""
     b = bm.ident
     q_in = cg.Input("q", bm.q, (2,), "rotor displacement at the bearing (x, y) (m)")
     i_in = cg.Input("i", bm.currents, (len(bm.currents),),
@@ -328,9 +369,9 @@ def _bearing_specs(bm: BearingModel, K_syms: dict, G_syms: dict, exc: _Excitatio
     ps = ((*exc.pre_stage,),) if exc.magnetizing else ()
     fig = lambda key: (*ps, *_figure_stages([bm], key))  # noqa: E731
     what = "period mean" if exc.magnetizing else "at the centre and bias"
-    # DC coils: the coil equation's flux linkages (through the magnetizing circuit the coils
-    # are the motor-bearing's windings, whose voltage equation is not this network's).
-    coils = [] if exc.magnetizing else coil_specs(bm, q_in, i_in, p_in)
+    # The network's flux linkages at the coil currents (the magnetizing currents through the
+    # magnetizing circuit, whose windings' linkages at u and t follow from them).
+    coils = coil_specs(bm, q_in, i_in, p_in) + (_winding_specs(bm, exc, p_in, t_in) if exc.magnetizing else [])
     return [
         cg.FunctionSpec(f"stiffness_{b}", f"Bearing {b}: position stiffness df/dq ({what}).", (p_in,),
                         (cg.Output("K", K, "stiffness (N/m), positive = destabilizing"),),
@@ -385,8 +426,9 @@ def _bearing_info(bm: BearingModel, exc: _Excitation, input_names: list[tuple[st
         "topologies": [nt.phase.topology.name for nt in bm.nets],
         "functions": {key: f"{key}_{bm.ident}" for key in ("stiffness", "current_gain", "inductance", "flux_density",
                                                            "bias_force", "force", "force_jacobian",
-                                                           "pole_flux_density")
-                      + (() if exc.magnetizing else ("flux_linkage", "flux_linkage_jacobian"))},
+                                                           "pole_flux_density", "flux_linkage",
+                                                           "flux_linkage_jacobian")
+                      + (("winding_flux_linkage", "winding_flux_linkage_jacobian") if exc.magnetizing else ())},
     }
 
 
@@ -542,7 +584,7 @@ def derive_machine(machine: Machine) -> MachineModel:
     specs = _averaged_specs(bearings, frame, exc, K_syms, G_syms, p_in, t_in)
     bearing_info = []
     for bm in bearings:
-        specs += _bearing_specs(bm, K_syms, G_syms, exc, p_in)
+        specs += _bearing_specs(bm, K_syms, G_syms, exc, p_in, t_in)
         bearing_info.append(_bearing_info(bm, exc, input_names))
     specs += _rhs_specs(bearings, frame, exc, p_in, t_in, loads)
     specs.append(disturbance_spec(frame, p_in))

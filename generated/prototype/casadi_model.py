@@ -653,6 +653,150 @@ def _build_pole_flux_density_a():
 
 
 @functools.cache
+def _build_flux_linkage_a():
+    """``flux_linkage_a(q, i, p) -> (psi)``: Bearing a: flux linkage of every coil at q and i."""
+    _in_q = casadi.SX.sym('q', 2)
+    _in_i = casadi.SX.sym('i', 5)
+    _in_p = casadi.SX.sym('p', 44)
+    q_a_x = _in_q[0]
+    q_a_y = _in_q[1]
+    i_a_A_0 = _in_i[0]
+    i_a_A_1 = _in_i[1]
+    i_a_A_2 = _in_i[2]
+    i_a_A_3 = _in_i[3]
+    i_a_B_0 = _in_i[4]
+    a_A_gap = _in_p[16]
+    a_A_mu0 = _in_p[17]
+    a_A_fringing_factor = _in_p[18]
+    a_A_leakage_factor = _in_p[19]
+    a_A_pole_area = _in_p[20]
+    a_A_turns_per_pole = _in_p[21]
+    a_B_gap = _in_p[23]
+    a_B_mu0 = _in_p[24]
+    a_B_fringing_factor = _in_p[25]
+    a_B_leakage_factor = _in_p[26]
+    a_B_pole_area = _in_p[27]
+    a_B_turns_per_pole = _in_p[28]
+    _s0_0 = a_A_fringing_factor*a_A_mu0*a_A_pole_area
+    _s0_1 = 0.7071067811865476
+    _s0_2 = _s0_1*q_a_x
+    _s0_3 = _s0_1*q_a_y
+    _s0_4 = _s0_2 + _s0_3
+    _s0_5 = a_B_fringing_factor*a_B_mu0*a_B_pole_area
+    _s0_6 = a_B_turns_per_pole*i_a_B_0
+    _s0_7 = -_s0_6
+    _P_a_0_0 = _s0_0/(a_A_gap - q_a_x)
+    _P_a_0_1 = _s0_0/(a_A_gap - q_a_y)
+    _P_a_0_2 = _s0_0/(a_A_gap + q_a_x)
+    _P_a_0_3 = _s0_0/(a_A_gap + q_a_y)
+    _F_a_0_0 = a_A_turns_per_pole*i_a_A_0
+    _F_a_0_1 = -a_A_turns_per_pole*i_a_A_1
+    _F_a_0_2 = a_A_turns_per_pole*i_a_A_2
+    _F_a_0_3 = -a_A_turns_per_pole*i_a_A_3
+    _P_a_1_0 = _s0_5/(-_s0_4 + a_B_gap)
+    _P_a_1_1 = _s0_5/(_s0_2 - _s0_3 + a_B_gap)
+    _P_a_1_2 = _s0_5/(_s0_4 + a_B_gap)
+    _P_a_1_3 = _s0_5/(-_s0_2 + _s0_3 + a_B_gap)
+    _F_a_1_0 = _s0_6
+    _F_a_1_1 = _s0_7
+    _F_a_1_2 = _s0_6
+    _F_a_1_3 = _s0_7
+    _Psum_a_0_ = _P_a_0_0 + _P_a_0_1 + _P_a_0_2 + _P_a_0_3
+    _Psum_a_1_ = _P_a_1_0 + _P_a_1_1 + _P_a_1_2 + _P_a_1_3
+    _V_a_0_ = (_F_a_0_0*_P_a_0_0 + _F_a_0_1*_P_a_0_1 + _F_a_0_2*_P_a_0_2 + _F_a_0_3*_P_a_0_3)/_Psum_a_0_
+    _V_a_1_ = (_F_a_1_0*_P_a_1_0 + _F_a_1_1*_P_a_1_1 + _F_a_1_2*_P_a_1_2 + _F_a_1_3*_P_a_1_3)/_Psum_a_1_
+    _s3_0 = -_V_a_0_
+    _s3_1 = -_V_a_1_
+    _phi_a_0_0 = _P_a_0_0*(_F_a_0_0 + _s3_0)
+    _phi_a_0_1 = _P_a_0_1*(_F_a_0_1 + _s3_0)
+    _phi_a_0_2 = _P_a_0_2*(_F_a_0_2 + _s3_0)
+    _phi_a_0_3 = _P_a_0_3*(_F_a_0_3 + _s3_0)
+    _phi_a_1_0 = _P_a_1_0*(_F_a_1_0 + _s3_1)
+    _phi_a_1_1 = _P_a_1_1*(_F_a_1_1 + _s3_1)
+    _phi_a_1_2 = _P_a_1_2*(_F_a_1_2 + _s3_1)
+    _phi_a_1_3 = _P_a_1_3*(_F_a_1_3 + _s3_1)
+    _o0 = 1 - 1/a_A_leakage_factor
+    _o1 = a_A_fringing_factor*a_A_leakage_factor*a_A_mu0*a_A_pole_area*a_A_turns_per_pole**2/a_A_gap
+    _o2 = (1/4)*_o1
+    _o3 = _o2*i_a_A_2
+    _o4 = (3/4)*_o1
+    _o5 = _o2*i_a_A_1
+    _o6 = _o2*i_a_A_3
+    _o7 = _o5 + _o6
+    _o8 = _o2*i_a_A_0
+    _o9 = _o3 + _o8
+    _out_psi = casadi.SX.zeros(5, 1)
+    _out_psi[0, 0] = _o0*(-_o3 + _o4*i_a_A_0 + _o7) + _phi_a_0_0*a_A_turns_per_pole
+    _out_psi[1, 0] = _o0*(_o4*i_a_A_1 - _o6 + _o9) - _phi_a_0_1*a_A_turns_per_pole
+    _out_psi[2, 0] = _o0*(_o4*i_a_A_2 + _o7 - _o8) + _phi_a_0_2*a_A_turns_per_pole
+    _out_psi[3, 0] = _o0*(_o4*i_a_A_3 - _o5 + _o9) - _phi_a_0_3*a_A_turns_per_pole
+    _out_psi[4, 0] = _phi_a_1_0*a_B_turns_per_pole - _phi_a_1_1*a_B_turns_per_pole + _phi_a_1_2*a_B_turns_per_pole - _phi_a_1_3*a_B_turns_per_pole + 4*a_B_fringing_factor*a_B_leakage_factor*a_B_mu0*a_B_pole_area*a_B_turns_per_pole**2*i_a_B_0*(1 - 1/a_B_leakage_factor)/a_B_gap
+    return casadi.Function('flux_linkage_a', [_in_q, _in_i, _in_p], [_out_psi], ['q', 'i', 'p'], ['psi'])
+
+
+@functools.cache
+def _build_flux_linkage_jacobian_a():
+    """``flux_linkage_jacobian_a(q, i, p) -> (J)``: Bearing a: Jacobian of ``flux_linkage_a`` in (q, i). By CasADi's algorithmic differentiation of ``flux_linkage_a``."""
+    _in_q = casadi.SX.sym('q', 2)
+    _in_i = casadi.SX.sym('i', 5)
+    _in_p = casadi.SX.sym('p', 44)
+    _f = _build_flux_linkage_a()(_in_q, _in_i, _in_p)
+    _f = _f[0] if isinstance(_f, (list, tuple)) else _f
+    _out_J = casadi.jacobian(_f, casadi.vertcat(_in_q, _in_i))
+    return casadi.Function('flux_linkage_jacobian_a', [_in_q, _in_i, _in_p], [_out_J], ['q', 'i', 'p'], ['J'])
+
+
+@functools.cache
+def _build_winding_flux_linkage_a():
+    """``winding_flux_linkage_a(q, u, t, p) -> (psi)``: Bearing a: flux linkage of every coil at q, the control inputs u and time t."""
+    _in_q = casadi.SX.sym('q', 2)
+    _in_u = casadi.SX.sym('u', 2)
+    _in_t = casadi.SX.sym('t', 1)
+    _in_p = casadi.SX.sym('p', 44)
+    u_a_u_x = _in_u[0]
+    u_a_u_y = _in_u[1]
+    excitation_w = _in_p[4]
+    excitation_slip = _in_p[5]
+    excitation_tau_r = _in_p[6]
+    excitation_tau_mag = _in_p[7]
+    a_A_bias_current = _in_p[22]
+    a_B_bias_current = _in_p[29]
+    t = _in_t[0]
+    _s0_0 = excitation_slip**2*excitation_w**2
+    _s0_1 = _s0_0*excitation_tau_r**2 + 1
+    _s0_2 = _s0_0*excitation_tau_mag*excitation_tau_r
+    _alpha = casadi.sqrt(_s0_1)/casadi.sqrt(_s0_0*excitation_tau_mag**2 + _s0_1 + 2*_s0_2)
+    _theta = excitation_w*t - casadi.atan(excitation_slip*excitation_tau_mag*excitation_w/(_s0_1 + _s0_2))
+    _c1_0 = _build_flux_linkage_a()(_in_q, casadi.vertcat(_alpha*(a_A_bias_current + u_a_u_x)*casadi.sin(_theta), _alpha*(a_A_bias_current + u_a_u_y)*casadi.sin(_theta), _alpha*(a_A_bias_current - u_a_u_x)*casadi.sin(_theta), _alpha*(a_A_bias_current - u_a_u_y)*casadi.sin(_theta), _alpha*a_B_bias_current*casadi.cos(_theta)), _in_p)
+    _psi_a_0 = _c1_0[0]
+    _psi_a_1 = _c1_0[1]
+    _psi_a_2 = _c1_0[2]
+    _psi_a_3 = _c1_0[3]
+    _psi_a_4 = _c1_0[4]
+    _out_psi = casadi.SX.zeros(5, 1)
+    _out_psi[0, 0] = _psi_a_0
+    _out_psi[1, 0] = _psi_a_1
+    _out_psi[2, 0] = _psi_a_2
+    _out_psi[3, 0] = _psi_a_3
+    _out_psi[4, 0] = _psi_a_4
+    return casadi.Function('winding_flux_linkage_a', [_in_q, _in_u, _in_t, _in_p], [_out_psi], ['q', 'u', 't', 'p'], ['psi'])
+
+
+@functools.cache
+def _build_winding_flux_linkage_jacobian_a():
+    """``winding_flux_linkage_jacobian_a(q, u, t, p) -> (J, dpsi_dt)``: Bearing a: Jacobians of ``winding_flux_linkage_a`` in (q, u) and in t. By CasADi's algorithmic differentiation of ``winding_flux_linkage_a``."""
+    _in_q = casadi.SX.sym('q', 2)
+    _in_u = casadi.SX.sym('u', 2)
+    _in_t = casadi.SX.sym('t', 1)
+    _in_p = casadi.SX.sym('p', 44)
+    _f = _build_winding_flux_linkage_a()(_in_q, _in_u, _in_t, _in_p)
+    _f = _f[0] if isinstance(_f, (list, tuple)) else _f
+    _out_J = casadi.jacobian(_f, casadi.vertcat(_in_q, _in_u))
+    _out_dpsi_dt = casadi.jacobian(_f, casadi.vertcat(_in_t))
+    return casadi.Function('winding_flux_linkage_jacobian_a', [_in_q, _in_u, _in_t, _in_p], [_out_J, _out_dpsi_dt], ['q', 'u', 't', 'p'], ['J', 'dpsi_dt'])
+
+
+@functools.cache
 def _build_stiffness_b():
     """``stiffness_b(p) -> (K)``: Bearing b: position stiffness df/dq (period mean)."""
     _in_p = casadi.SX.sym('p', 44)
@@ -960,6 +1104,150 @@ def _build_pole_flux_density_b():
 
 
 @functools.cache
+def _build_flux_linkage_b():
+    """``flux_linkage_b(q, i, p) -> (psi)``: Bearing b: flux linkage of every coil at q and i."""
+    _in_q = casadi.SX.sym('q', 2)
+    _in_i = casadi.SX.sym('i', 5)
+    _in_p = casadi.SX.sym('p', 44)
+    q_b_x = _in_q[0]
+    q_b_y = _in_q[1]
+    i_b_A_0 = _in_i[0]
+    i_b_A_1 = _in_i[1]
+    i_b_A_2 = _in_i[2]
+    i_b_A_3 = _in_i[3]
+    i_b_B_0 = _in_i[4]
+    b_A_gap = _in_p[30]
+    b_A_mu0 = _in_p[31]
+    b_A_fringing_factor = _in_p[32]
+    b_A_leakage_factor = _in_p[33]
+    b_A_pole_area = _in_p[34]
+    b_A_turns_per_pole = _in_p[35]
+    b_B_gap = _in_p[37]
+    b_B_mu0 = _in_p[38]
+    b_B_fringing_factor = _in_p[39]
+    b_B_leakage_factor = _in_p[40]
+    b_B_pole_area = _in_p[41]
+    b_B_turns_per_pole = _in_p[42]
+    _s0_0 = b_A_fringing_factor*b_A_mu0*b_A_pole_area
+    _s0_1 = 0.7071067811865476
+    _s0_2 = _s0_1*q_b_x
+    _s0_3 = _s0_1*q_b_y
+    _s0_4 = _s0_2 + _s0_3
+    _s0_5 = b_B_fringing_factor*b_B_mu0*b_B_pole_area
+    _s0_6 = b_B_turns_per_pole*i_b_B_0
+    _s0_7 = -_s0_6
+    _P_b_0_0 = _s0_0/(b_A_gap - q_b_x)
+    _P_b_0_1 = _s0_0/(b_A_gap - q_b_y)
+    _P_b_0_2 = _s0_0/(b_A_gap + q_b_x)
+    _P_b_0_3 = _s0_0/(b_A_gap + q_b_y)
+    _F_b_0_0 = b_A_turns_per_pole*i_b_A_0
+    _F_b_0_1 = -b_A_turns_per_pole*i_b_A_1
+    _F_b_0_2 = b_A_turns_per_pole*i_b_A_2
+    _F_b_0_3 = -b_A_turns_per_pole*i_b_A_3
+    _P_b_1_0 = _s0_5/(-_s0_4 + b_B_gap)
+    _P_b_1_1 = _s0_5/(_s0_2 - _s0_3 + b_B_gap)
+    _P_b_1_2 = _s0_5/(_s0_4 + b_B_gap)
+    _P_b_1_3 = _s0_5/(-_s0_2 + _s0_3 + b_B_gap)
+    _F_b_1_0 = _s0_6
+    _F_b_1_1 = _s0_7
+    _F_b_1_2 = _s0_6
+    _F_b_1_3 = _s0_7
+    _Psum_b_0_ = _P_b_0_0 + _P_b_0_1 + _P_b_0_2 + _P_b_0_3
+    _Psum_b_1_ = _P_b_1_0 + _P_b_1_1 + _P_b_1_2 + _P_b_1_3
+    _V_b_0_ = (_F_b_0_0*_P_b_0_0 + _F_b_0_1*_P_b_0_1 + _F_b_0_2*_P_b_0_2 + _F_b_0_3*_P_b_0_3)/_Psum_b_0_
+    _V_b_1_ = (_F_b_1_0*_P_b_1_0 + _F_b_1_1*_P_b_1_1 + _F_b_1_2*_P_b_1_2 + _F_b_1_3*_P_b_1_3)/_Psum_b_1_
+    _s3_0 = -_V_b_0_
+    _s3_1 = -_V_b_1_
+    _phi_b_0_0 = _P_b_0_0*(_F_b_0_0 + _s3_0)
+    _phi_b_0_1 = _P_b_0_1*(_F_b_0_1 + _s3_0)
+    _phi_b_0_2 = _P_b_0_2*(_F_b_0_2 + _s3_0)
+    _phi_b_0_3 = _P_b_0_3*(_F_b_0_3 + _s3_0)
+    _phi_b_1_0 = _P_b_1_0*(_F_b_1_0 + _s3_1)
+    _phi_b_1_1 = _P_b_1_1*(_F_b_1_1 + _s3_1)
+    _phi_b_1_2 = _P_b_1_2*(_F_b_1_2 + _s3_1)
+    _phi_b_1_3 = _P_b_1_3*(_F_b_1_3 + _s3_1)
+    _o0 = 1 - 1/b_A_leakage_factor
+    _o1 = b_A_fringing_factor*b_A_leakage_factor*b_A_mu0*b_A_pole_area*b_A_turns_per_pole**2/b_A_gap
+    _o2 = (1/4)*_o1
+    _o3 = _o2*i_b_A_2
+    _o4 = (3/4)*_o1
+    _o5 = _o2*i_b_A_1
+    _o6 = _o2*i_b_A_3
+    _o7 = _o5 + _o6
+    _o8 = _o2*i_b_A_0
+    _o9 = _o3 + _o8
+    _out_psi = casadi.SX.zeros(5, 1)
+    _out_psi[0, 0] = _o0*(-_o3 + _o4*i_b_A_0 + _o7) + _phi_b_0_0*b_A_turns_per_pole
+    _out_psi[1, 0] = _o0*(_o4*i_b_A_1 - _o6 + _o9) - _phi_b_0_1*b_A_turns_per_pole
+    _out_psi[2, 0] = _o0*(_o4*i_b_A_2 + _o7 - _o8) + _phi_b_0_2*b_A_turns_per_pole
+    _out_psi[3, 0] = _o0*(_o4*i_b_A_3 - _o5 + _o9) - _phi_b_0_3*b_A_turns_per_pole
+    _out_psi[4, 0] = _phi_b_1_0*b_B_turns_per_pole - _phi_b_1_1*b_B_turns_per_pole + _phi_b_1_2*b_B_turns_per_pole - _phi_b_1_3*b_B_turns_per_pole + 4*b_B_fringing_factor*b_B_leakage_factor*b_B_mu0*b_B_pole_area*b_B_turns_per_pole**2*i_b_B_0*(1 - 1/b_B_leakage_factor)/b_B_gap
+    return casadi.Function('flux_linkage_b', [_in_q, _in_i, _in_p], [_out_psi], ['q', 'i', 'p'], ['psi'])
+
+
+@functools.cache
+def _build_flux_linkage_jacobian_b():
+    """``flux_linkage_jacobian_b(q, i, p) -> (J)``: Bearing b: Jacobian of ``flux_linkage_b`` in (q, i). By CasADi's algorithmic differentiation of ``flux_linkage_b``."""
+    _in_q = casadi.SX.sym('q', 2)
+    _in_i = casadi.SX.sym('i', 5)
+    _in_p = casadi.SX.sym('p', 44)
+    _f = _build_flux_linkage_b()(_in_q, _in_i, _in_p)
+    _f = _f[0] if isinstance(_f, (list, tuple)) else _f
+    _out_J = casadi.jacobian(_f, casadi.vertcat(_in_q, _in_i))
+    return casadi.Function('flux_linkage_jacobian_b', [_in_q, _in_i, _in_p], [_out_J], ['q', 'i', 'p'], ['J'])
+
+
+@functools.cache
+def _build_winding_flux_linkage_b():
+    """``winding_flux_linkage_b(q, u, t, p) -> (psi)``: Bearing b: flux linkage of every coil at q, the control inputs u and time t."""
+    _in_q = casadi.SX.sym('q', 2)
+    _in_u = casadi.SX.sym('u', 2)
+    _in_t = casadi.SX.sym('t', 1)
+    _in_p = casadi.SX.sym('p', 44)
+    u_b_u_x = _in_u[0]
+    u_b_u_y = _in_u[1]
+    excitation_w = _in_p[4]
+    excitation_slip = _in_p[5]
+    excitation_tau_r = _in_p[6]
+    excitation_tau_mag = _in_p[7]
+    b_A_bias_current = _in_p[36]
+    b_B_bias_current = _in_p[43]
+    t = _in_t[0]
+    _s0_0 = excitation_slip**2*excitation_w**2
+    _s0_1 = _s0_0*excitation_tau_r**2 + 1
+    _s0_2 = _s0_0*excitation_tau_mag*excitation_tau_r
+    _alpha = casadi.sqrt(_s0_1)/casadi.sqrt(_s0_0*excitation_tau_mag**2 + _s0_1 + 2*_s0_2)
+    _theta = excitation_w*t - casadi.atan(excitation_slip*excitation_tau_mag*excitation_w/(_s0_1 + _s0_2))
+    _c1_0 = _build_flux_linkage_b()(_in_q, casadi.vertcat(_alpha*(b_A_bias_current + u_b_u_x)*casadi.sin(_theta), _alpha*(b_A_bias_current + u_b_u_y)*casadi.sin(_theta), _alpha*(b_A_bias_current - u_b_u_x)*casadi.sin(_theta), _alpha*(b_A_bias_current - u_b_u_y)*casadi.sin(_theta), _alpha*b_B_bias_current*casadi.cos(_theta)), _in_p)
+    _psi_b_0 = _c1_0[0]
+    _psi_b_1 = _c1_0[1]
+    _psi_b_2 = _c1_0[2]
+    _psi_b_3 = _c1_0[3]
+    _psi_b_4 = _c1_0[4]
+    _out_psi = casadi.SX.zeros(5, 1)
+    _out_psi[0, 0] = _psi_b_0
+    _out_psi[1, 0] = _psi_b_1
+    _out_psi[2, 0] = _psi_b_2
+    _out_psi[3, 0] = _psi_b_3
+    _out_psi[4, 0] = _psi_b_4
+    return casadi.Function('winding_flux_linkage_b', [_in_q, _in_u, _in_t, _in_p], [_out_psi], ['q', 'u', 't', 'p'], ['psi'])
+
+
+@functools.cache
+def _build_winding_flux_linkage_jacobian_b():
+    """``winding_flux_linkage_jacobian_b(q, u, t, p) -> (J, dpsi_dt)``: Bearing b: Jacobians of ``winding_flux_linkage_b`` in (q, u) and in t. By CasADi's algorithmic differentiation of ``winding_flux_linkage_b``."""
+    _in_q = casadi.SX.sym('q', 2)
+    _in_u = casadi.SX.sym('u', 2)
+    _in_t = casadi.SX.sym('t', 1)
+    _in_p = casadi.SX.sym('p', 44)
+    _f = _build_winding_flux_linkage_b()(_in_q, _in_u, _in_t, _in_p)
+    _f = _f[0] if isinstance(_f, (list, tuple)) else _f
+    _out_J = casadi.jacobian(_f, casadi.vertcat(_in_q, _in_u))
+    _out_dpsi_dt = casadi.jacobian(_f, casadi.vertcat(_in_t))
+    return casadi.Function('winding_flux_linkage_jacobian_b', [_in_q, _in_u, _in_t, _in_p], [_out_J, _out_dpsi_dt], ['q', 'u', 't', 'p'], ['J', 'dpsi_dt'])
+
+
+@functools.cache
 def _build_rhs():
     """``rhs(x, u, t, p) -> (dx)``: Nonlinear right-hand side x' = f(x, u, t) with every bearing's network force."""
     _in_x = casadi.SX.sym('x', 8)
@@ -1098,6 +1386,10 @@ def functions():
         'force_a': _build_force_a(),
         'force_jacobian_a': _build_force_jacobian_a(),
         'pole_flux_density_a': _build_pole_flux_density_a(),
+        'flux_linkage_a': _build_flux_linkage_a(),
+        'flux_linkage_jacobian_a': _build_flux_linkage_jacobian_a(),
+        'winding_flux_linkage_a': _build_winding_flux_linkage_a(),
+        'winding_flux_linkage_jacobian_a': _build_winding_flux_linkage_jacobian_a(),
         'stiffness_b': _build_stiffness_b(),
         'current_gain_b': _build_current_gain_b(),
         'inductance_b': _build_inductance_b(),
@@ -1106,6 +1398,10 @@ def functions():
         'force_b': _build_force_b(),
         'force_jacobian_b': _build_force_jacobian_b(),
         'pole_flux_density_b': _build_pole_flux_density_b(),
+        'flux_linkage_b': _build_flux_linkage_b(),
+        'flux_linkage_jacobian_b': _build_flux_linkage_jacobian_b(),
+        'winding_flux_linkage_b': _build_winding_flux_linkage_b(),
+        'winding_flux_linkage_jacobian_b': _build_winding_flux_linkage_jacobian_b(),
         'rhs': _build_rhs(),
         'rhs_jacobian': _build_rhs_jacobian(),
         'disturbance_input': _build_disturbance_input(),

@@ -1067,6 +1067,524 @@ def pole_flux_density_a(q, i, p):
     return _out_B
 
 
+def _k_flux_linkage_a(xp, q_a_x, q_a_y, i_a_A_0, i_a_A_1, i_a_A_2, i_a_A_3, i_a_B_0, a_A_gap, a_A_mu0, a_A_fringing_factor, a_A_leakage_factor, a_A_pole_area, a_A_turns_per_pole, a_B_gap, a_B_mu0, a_B_fringing_factor, a_B_leakage_factor, a_B_pole_area, a_B_turns_per_pole):
+    """The non-zero output entries of ``flux_linkage_a``, row-major, one at a time, on ``xp``: numpy or math."""
+    _s0_0 = a_A_fringing_factor*a_A_mu0*a_A_pole_area
+    _s0_1 = 0.7071067811865476
+    _s0_2 = _s0_1*q_a_x
+    _s0_3 = _s0_1*q_a_y
+    _s0_4 = _s0_2 + _s0_3
+    _s0_5 = a_B_fringing_factor*a_B_mu0*a_B_pole_area
+    _s0_6 = a_B_turns_per_pole*i_a_B_0
+    _s0_7 = -_s0_6
+    _P_a_0_0 = _s0_0/(a_A_gap - q_a_x)
+    _P_a_0_1 = _s0_0/(a_A_gap - q_a_y)
+    _P_a_0_2 = _s0_0/(a_A_gap + q_a_x)
+    _P_a_0_3 = _s0_0/(a_A_gap + q_a_y)
+    _F_a_0_0 = a_A_turns_per_pole*i_a_A_0
+    _F_a_0_1 = -a_A_turns_per_pole*i_a_A_1
+    _F_a_0_2 = a_A_turns_per_pole*i_a_A_2
+    _F_a_0_3 = -a_A_turns_per_pole*i_a_A_3
+    _P_a_1_0 = _s0_5/(-_s0_4 + a_B_gap)
+    _P_a_1_1 = _s0_5/(_s0_2 - _s0_3 + a_B_gap)
+    _P_a_1_2 = _s0_5/(_s0_4 + a_B_gap)
+    _P_a_1_3 = _s0_5/(-_s0_2 + _s0_3 + a_B_gap)
+    _F_a_1_0 = _s0_6
+    _F_a_1_1 = _s0_7
+    _F_a_1_2 = _s0_6
+    _F_a_1_3 = _s0_7
+    _Psum_a_0_ = _P_a_0_0 + _P_a_0_1 + _P_a_0_2 + _P_a_0_3
+    _Psum_a_1_ = _P_a_1_0 + _P_a_1_1 + _P_a_1_2 + _P_a_1_3
+    _V_a_0_ = (_F_a_0_0*_P_a_0_0 + _F_a_0_1*_P_a_0_1 + _F_a_0_2*_P_a_0_2 + _F_a_0_3*_P_a_0_3)/_Psum_a_0_
+    _V_a_1_ = (_F_a_1_0*_P_a_1_0 + _F_a_1_1*_P_a_1_1 + _F_a_1_2*_P_a_1_2 + _F_a_1_3*_P_a_1_3)/_Psum_a_1_
+    _s3_0 = -_V_a_0_
+    _s3_1 = -_V_a_1_
+    _phi_a_0_0 = _P_a_0_0*(_F_a_0_0 + _s3_0)
+    _phi_a_0_1 = _P_a_0_1*(_F_a_0_1 + _s3_0)
+    _phi_a_0_2 = _P_a_0_2*(_F_a_0_2 + _s3_0)
+    _phi_a_0_3 = _P_a_0_3*(_F_a_0_3 + _s3_0)
+    _phi_a_1_0 = _P_a_1_0*(_F_a_1_0 + _s3_1)
+    _phi_a_1_1 = _P_a_1_1*(_F_a_1_1 + _s3_1)
+    _phi_a_1_2 = _P_a_1_2*(_F_a_1_2 + _s3_1)
+    _phi_a_1_3 = _P_a_1_3*(_F_a_1_3 + _s3_1)
+    _o0 = 1 - 1/a_A_leakage_factor
+    _o1 = a_A_fringing_factor*a_A_leakage_factor*a_A_mu0*a_A_pole_area*a_A_turns_per_pole**2/a_A_gap
+    _o2 = (1/4)*_o1
+    _o3 = _o2*i_a_A_2
+    _o4 = (3/4)*_o1
+    _o5 = _o2*i_a_A_1
+    _o6 = _o2*i_a_A_3
+    _o7 = _o5 + _o6
+    _o8 = _o2*i_a_A_0
+    _o9 = _o3 + _o8
+    yield _o0*(-_o3 + _o4*i_a_A_0 + _o7) + _phi_a_0_0*a_A_turns_per_pole
+    yield _o0*(_o4*i_a_A_1 - _o6 + _o9) - _phi_a_0_1*a_A_turns_per_pole
+    yield _o0*(_o4*i_a_A_2 + _o7 - _o8) + _phi_a_0_2*a_A_turns_per_pole
+    yield _o0*(_o4*i_a_A_3 - _o5 + _o9) - _phi_a_0_3*a_A_turns_per_pole
+    yield _phi_a_1_0*a_B_turns_per_pole - _phi_a_1_1*a_B_turns_per_pole + _phi_a_1_2*a_B_turns_per_pole - _phi_a_1_3*a_B_turns_per_pole + 4*a_B_fringing_factor*a_B_leakage_factor*a_B_mu0*a_B_pole_area*a_B_turns_per_pole**2*i_a_B_0*(1 - 1/a_B_leakage_factor)/a_B_gap
+
+
+def flux_linkage_a(q, i, p):
+    """Bearing a: flux linkage of every coil at q and i.
+
+    Parameters
+    ----------
+    q : array_like, shape (..., 2)
+        rotor displacement at the bearing (x, y) (m)
+    i : array_like, shape (..., 5)
+        coil currents (A); through the magnetizing circuit: the magnetizing currents
+    p : array_like, shape (..., 44)
+        packed parameters in the order of ``PARAMETERS``
+
+    Returns
+    -------
+    psi : ndarray, shape (..., 5)
+        coil flux linkages (Wb-turns = V s)
+
+    Notes
+    -----
+    psi_c = turns x flux of every branch carrying coil c's MMF, from the nodal
+    solution of the force, plus the leakage factor's fixed leakage inductance.
+    """
+    q = _as_array(q, 'q', (2,))
+    i = _as_array(i, 'i', (5,))
+    p = _as_array(p, 'p', (44,))
+    _batch = numpy.broadcast_shapes(q.shape[:-1], i.shape[:-1], p.shape[:-1])
+    _e = _evaluate(_k_flux_linkage_a, _batch, ((q, (0, 1)), (i, (0, 1, 2, 3, 4)), (p, (16, 17, 18, 19, 20, 21, 23, 24, 25, 26, 27, 28))))
+    if type(_e) is tuple:
+        _out_psi = numpy.zeros(5)
+        _out_psi[[0, 1, 2, 3, 4]] = _e[0:5]
+        _out_psi = _out_psi.reshape((5,))
+    else:
+        _out_psi = numpy.zeros(_batch + (5,))
+        _out_psi[..., 0] = next(_e)
+        _out_psi[..., 1] = next(_e)
+        _out_psi[..., 2] = next(_e)
+        _out_psi[..., 3] = next(_e)
+        _out_psi[..., 4] = next(_e)
+    return _out_psi
+
+
+def _k_flux_linkage_jacobian_a(xp, q_a_x, q_a_y, i_a_A_0, i_a_A_1, i_a_A_2, i_a_A_3, i_a_B_0, a_A_gap, a_A_mu0, a_A_fringing_factor, a_A_leakage_factor, a_A_pole_area, a_A_turns_per_pole, a_B_gap, a_B_mu0, a_B_fringing_factor, a_B_leakage_factor, a_B_pole_area, a_B_turns_per_pole):
+    """The non-zero output entries of ``flux_linkage_jacobian_a``, row-major, one at a time, on ``xp``: numpy or math."""
+    _s0_0 = a_A_fringing_factor*a_A_mu0*a_A_pole_area
+    _s0_1 = 0.7071067811865476
+    _s0_2 = _s0_1*q_a_x
+    _s0_3 = _s0_1*q_a_y
+    _s0_4 = _s0_2 + _s0_3
+    _s0_5 = a_B_fringing_factor*a_B_mu0*a_B_pole_area
+    _s0_6 = a_B_turns_per_pole*i_a_B_0
+    _s0_7 = -_s0_6
+    _P_a_0_0 = _s0_0/(a_A_gap - q_a_x)
+    _P_a_0_1 = _s0_0/(a_A_gap - q_a_y)
+    _P_a_0_2 = _s0_0/(a_A_gap + q_a_x)
+    _P_a_0_3 = _s0_0/(a_A_gap + q_a_y)
+    _F_a_0_0 = a_A_turns_per_pole*i_a_A_0
+    _F_a_0_1 = -a_A_turns_per_pole*i_a_A_1
+    _F_a_0_2 = a_A_turns_per_pole*i_a_A_2
+    _F_a_0_3 = -a_A_turns_per_pole*i_a_A_3
+    _P_a_1_0 = _s0_5/(-_s0_4 + a_B_gap)
+    _P_a_1_1 = _s0_5/(_s0_2 - _s0_3 + a_B_gap)
+    _P_a_1_2 = _s0_5/(_s0_4 + a_B_gap)
+    _P_a_1_3 = _s0_5/(-_s0_2 + _s0_3 + a_B_gap)
+    _F_a_1_0 = _s0_6
+    _F_a_1_1 = _s0_7
+    _F_a_1_2 = _s0_6
+    _F_a_1_3 = _s0_7
+    _Psum_a_0_ = _P_a_0_0 + _P_a_0_1 + _P_a_0_2 + _P_a_0_3
+    _Psum_a_1_ = _P_a_1_0 + _P_a_1_1 + _P_a_1_2 + _P_a_1_3
+    _V_a_0_ = (_F_a_0_0*_P_a_0_0 + _F_a_0_1*_P_a_0_1 + _F_a_0_2*_P_a_0_2 + _F_a_0_3*_P_a_0_3)/_Psum_a_0_
+    _V_a_1_ = (_F_a_1_0*_P_a_1_0 + _F_a_1_1*_P_a_1_1 + _F_a_1_2*_P_a_1_2 + _F_a_1_3*_P_a_1_3)/_Psum_a_1_
+    _s3_0 = -_V_a_0_
+    _s3_1 = -_V_a_1_
+    _phi_a_0_0 = _P_a_0_0*(_F_a_0_0 + _s3_0)
+    _phi_a_0_1 = _P_a_0_1*(_F_a_0_1 + _s3_0)
+    _phi_a_0_2 = _P_a_0_2*(_F_a_0_2 + _s3_0)
+    _phi_a_0_3 = _P_a_0_3*(_F_a_0_3 + _s3_0)
+    _phi_a_1_0 = _P_a_1_0*(_F_a_1_0 + _s3_1)
+    _phi_a_1_1 = _P_a_1_1*(_F_a_1_1 + _s3_1)
+    _phi_a_1_2 = _P_a_1_2*(_F_a_1_2 + _s3_1)
+    _phi_a_1_3 = _P_a_1_3*(_F_a_1_3 + _s3_1)
+    _s4_0 = 1/_Psum_a_0_
+    _s4_1 = 1/a_A_fringing_factor
+    _s4_2 = 1/a_A_mu0
+    _s4_3 = 1/a_A_pole_area
+    _s4_4 = _s4_1*_s4_2*_s4_3
+    _s4_5 = _P_a_0_2**2*_s4_4
+    _s4_6 = _P_a_0_0**2
+    _s4_7 = _P_a_0_3**2*_s4_4
+    _s4_8 = _P_a_0_1**2
+    _s4_9 = _s4_0*a_A_turns_per_pole
+    _s4_10 = 1/_Psum_a_1_
+    _s4_11 = 1.4142135623730951
+    _s4_12 = 1/a_B_fringing_factor
+    _s4_13 = 1/a_B_mu0
+    _s4_14 = 1/a_B_pole_area
+    _s4_15 = (1/2)*_s4_11*_s4_12*_s4_13*_s4_14
+    _s4_16 = _P_a_1_3**2*_s4_15
+    _s4_17 = _P_a_1_1**2*_s4_15
+    _s4_18 = _P_a_1_0**2
+    _s4_19 = _P_a_1_2**2*_s4_15
+    _s4_20 = _s4_15*_s4_18 - _s4_19
+    _s4_21 = _F_a_1_1*_s4_17
+    _s4_22 = _F_a_1_3*_s4_16
+    _s4_23 = -1/2*_F_a_1_0*_s4_11*_s4_12*_s4_13*_s4_14*_s4_18 + _F_a_1_2*_s4_19
+    _dV_a_0_0 = _s4_0*(_F_a_0_0*_s4_1*_s4_2*_s4_3*_s4_6 - _F_a_0_2*_s4_5 - _V_a_0_*(_s4_4*_s4_6 - _s4_5))
+    _dV_a_0_1 = _s4_0*(_F_a_0_1*_s4_1*_s4_2*_s4_3*_s4_8 - _F_a_0_3*_s4_7 - _V_a_0_*(_s4_4*_s4_8 - _s4_7))
+    _dV_a_0_2 = _P_a_0_0*_s4_9
+    _dV_a_0_3 = -_P_a_0_1*_s4_9
+    _dV_a_0_4 = _P_a_0_2*_s4_9
+    _dV_a_0_5 = -_P_a_0_3*_s4_9
+    _dV_a_1_0 = _s4_10*(-_V_a_1_*(_s4_16 - _s4_17 + _s4_20) - _s4_21 + _s4_22 - _s4_23)
+    _dV_a_1_1 = _s4_10*(-_V_a_1_*(-_s4_16 + _s4_17 + _s4_20) + _s4_21 - _s4_22 - _s4_23)
+    _dV_a_1_2 = _s4_10*(_P_a_1_0*a_B_turns_per_pole - _P_a_1_1*a_B_turns_per_pole + _P_a_1_2*a_B_turns_per_pole - _P_a_1_3*a_B_turns_per_pole)
+    _s5_0 = -_V_a_0_
+    _s5_1 = 1/(a_A_fringing_factor*a_A_mu0*a_A_pole_area)
+    _s5_2 = -a_A_turns_per_pole
+    _s5_3 = -_V_a_1_
+    _s5_4 = (1/2)*1.4142135623730951/(a_B_fringing_factor*a_B_mu0*a_B_pole_area)
+    _s5_5 = _P_a_1_0**2*_s5_4*(_F_a_1_0 + _s5_3)
+    _s5_6 = _P_a_1_1**2*_s5_4*(_F_a_1_1 + _s5_3)
+    _s5_7 = _P_a_1_2**2*_s5_4*(_F_a_1_2 + _s5_3)
+    _s5_8 = _P_a_1_3**2*_s5_4*(_F_a_1_3 + _s5_3)
+    _s5_9 = -_dV_a_1_2 + a_B_turns_per_pole
+    _s5_10 = -_dV_a_1_2 - a_B_turns_per_pole
+    _dphi0__a_0_0 = _P_a_0_0**2*_s5_1*(_F_a_0_0 + _s5_0) - _P_a_0_0*_dV_a_0_0
+    _dphi1__a_0_0 = -_P_a_0_1*_dV_a_0_0
+    _dphi2__a_0_0 = -_P_a_0_2**2*_s5_1*(_F_a_0_2 + _s5_0) - _P_a_0_2*_dV_a_0_0
+    _dphi3__a_0_0 = -_P_a_0_3*_dV_a_0_0
+    _dphi0__a_0_1 = -_P_a_0_0*_dV_a_0_1
+    _dphi1__a_0_1 = _P_a_0_1**2*_s5_1*(_F_a_0_1 + _s5_0) - _P_a_0_1*_dV_a_0_1
+    _dphi2__a_0_1 = -_P_a_0_2*_dV_a_0_1
+    _dphi3__a_0_1 = -_P_a_0_3**2*_s5_1*(_F_a_0_3 + _s5_0) - _P_a_0_3*_dV_a_0_1
+    _dphi0__a_0_2 = _P_a_0_0*(-_dV_a_0_2 - _s5_2)
+    _dphi1__a_0_2 = -_P_a_0_1*_dV_a_0_2
+    _dphi2__a_0_2 = -_P_a_0_2*_dV_a_0_2
+    _dphi3__a_0_2 = -_P_a_0_3*_dV_a_0_2
+    _dphi0__a_0_3 = -_P_a_0_0*_dV_a_0_3
+    _dphi1__a_0_3 = _P_a_0_1*(-_dV_a_0_3 - a_A_turns_per_pole)
+    _dphi2__a_0_3 = -_P_a_0_2*_dV_a_0_3
+    _dphi3__a_0_3 = -_P_a_0_3*_dV_a_0_3
+    _dphi0__a_0_4 = -_P_a_0_0*_dV_a_0_4
+    _dphi1__a_0_4 = -_P_a_0_1*_dV_a_0_4
+    _dphi2__a_0_4 = _P_a_0_2*(-_dV_a_0_4 - _s5_2)
+    _dphi3__a_0_4 = -_P_a_0_3*_dV_a_0_4
+    _dphi0__a_0_5 = -_P_a_0_0*_dV_a_0_5
+    _dphi1__a_0_5 = -_P_a_0_1*_dV_a_0_5
+    _dphi2__a_0_5 = -_P_a_0_2*_dV_a_0_5
+    _dphi3__a_0_5 = _P_a_0_3*(-_dV_a_0_5 - a_A_turns_per_pole)
+    _dphi0__a_1_0 = -_P_a_1_0*_dV_a_1_0 + _s5_5
+    _dphi1__a_1_0 = -_P_a_1_1*_dV_a_1_0 - _s5_6
+    _dphi2__a_1_0 = -_P_a_1_2*_dV_a_1_0 - _s5_7
+    _dphi3__a_1_0 = -_P_a_1_3*_dV_a_1_0 + _s5_8
+    _dphi0__a_1_1 = -_P_a_1_0*_dV_a_1_1 + _s5_5
+    _dphi1__a_1_1 = -_P_a_1_1*_dV_a_1_1 + _s5_6
+    _dphi2__a_1_1 = -_P_a_1_2*_dV_a_1_1 - _s5_7
+    _dphi3__a_1_1 = -_P_a_1_3*_dV_a_1_1 - _s5_8
+    _dphi0__a_1_2 = _P_a_1_0*_s5_9
+    _dphi1__a_1_2 = _P_a_1_1*_s5_10
+    _dphi2__a_1_2 = _P_a_1_2*_s5_9
+    _dphi3__a_1_2 = _P_a_1_3*_s5_10
+    _o0 = 1/a_A_gap
+    _o1 = a_A_turns_per_pole**2
+    _o2 = 1 - 1/a_A_leakage_factor
+    _o3 = _o0*_o1*_o2*a_A_fringing_factor*a_A_leakage_factor*a_A_mu0*a_A_pole_area
+    _o4 = (3/4)*_o3
+    _o5 = (1/4)*_o3
+    _o6 = -_o5
+    _o7 = -3/4*_o0*_o1*_o2*a_A_fringing_factor*a_A_leakage_factor*a_A_mu0*a_A_pole_area
+    yield _dphi0__a_0_0*a_A_turns_per_pole
+    yield _dphi0__a_0_1*a_A_turns_per_pole
+    yield _dphi0__a_0_2*a_A_turns_per_pole + _o4
+    yield _dphi0__a_0_3*a_A_turns_per_pole + _o5
+    yield _dphi0__a_0_4*a_A_turns_per_pole + _o6
+    yield _dphi0__a_0_5*a_A_turns_per_pole + _o5
+    yield -_dphi1__a_0_0*a_A_turns_per_pole
+    yield -_dphi1__a_0_1*a_A_turns_per_pole
+    yield -_dphi1__a_0_2*a_A_turns_per_pole - _o6
+    yield -_dphi1__a_0_3*a_A_turns_per_pole - _o7
+    yield -_dphi1__a_0_4*a_A_turns_per_pole - _o6
+    yield -_dphi1__a_0_5*a_A_turns_per_pole - _o5
+    yield _dphi2__a_0_0*a_A_turns_per_pole
+    yield _dphi2__a_0_1*a_A_turns_per_pole
+    yield _dphi2__a_0_2*a_A_turns_per_pole + _o6
+    yield _dphi2__a_0_3*a_A_turns_per_pole + _o5
+    yield _dphi2__a_0_4*a_A_turns_per_pole + _o4
+    yield _dphi2__a_0_5*a_A_turns_per_pole + _o5
+    yield -_dphi3__a_0_0*a_A_turns_per_pole
+    yield -_dphi3__a_0_1*a_A_turns_per_pole
+    yield -_dphi3__a_0_2*a_A_turns_per_pole - _o6
+    yield -_dphi3__a_0_3*a_A_turns_per_pole - _o5
+    yield -_dphi3__a_0_4*a_A_turns_per_pole - _o6
+    yield -_dphi3__a_0_5*a_A_turns_per_pole - _o7
+    yield _dphi0__a_1_0*a_B_turns_per_pole - _dphi1__a_1_0*a_B_turns_per_pole + _dphi2__a_1_0*a_B_turns_per_pole - _dphi3__a_1_0*a_B_turns_per_pole
+    yield _dphi0__a_1_1*a_B_turns_per_pole - _dphi1__a_1_1*a_B_turns_per_pole + _dphi2__a_1_1*a_B_turns_per_pole - _dphi3__a_1_1*a_B_turns_per_pole
+    yield _dphi0__a_1_2*a_B_turns_per_pole - _dphi1__a_1_2*a_B_turns_per_pole + _dphi2__a_1_2*a_B_turns_per_pole - _dphi3__a_1_2*a_B_turns_per_pole + 4*a_B_fringing_factor*a_B_leakage_factor*a_B_mu0*a_B_pole_area*a_B_turns_per_pole**2*(1 - 1/a_B_leakage_factor)/a_B_gap
+
+
+def flux_linkage_jacobian_a(q, i, p):
+    """Bearing a: Jacobian of ``flux_linkage_a`` in (q, i).
+
+    Parameters
+    ----------
+    q : array_like, shape (..., 2)
+        rotor displacement at the bearing (x, y) (m)
+    i : array_like, shape (..., 5)
+        coil currents (A); through the magnetizing circuit: the magnetizing currents
+    p : array_like, shape (..., 44)
+        packed parameters in the order of ``PARAMETERS``
+
+    Returns
+    -------
+    J : ndarray, shape (..., 5, 7)
+        d psi / d(q_x, q_y, i...): [motional | inductance]
+    """
+    q = _as_array(q, 'q', (2,))
+    i = _as_array(i, 'i', (5,))
+    p = _as_array(p, 'p', (44,))
+    _batch = numpy.broadcast_shapes(q.shape[:-1], i.shape[:-1], p.shape[:-1])
+    _e = _evaluate(_k_flux_linkage_jacobian_a, _batch, ((q, (0, 1)), (i, (0, 1, 2, 3, 4)), (p, (16, 17, 18, 19, 20, 21, 23, 24, 25, 26, 27, 28))))
+    if type(_e) is tuple:
+        _out_J = numpy.zeros(35)
+        _out_J[[0, 1, 2, 3, 4, 5, 7, 8, 9, 10, 11, 12, 14, 15, 16, 17, 18, 19, 21, 22, 23, 24, 25, 26, 28, 29, 34]] = _e[0:27]
+        _out_J = _out_J.reshape((5, 7))
+    else:
+        _out_J = numpy.zeros(_batch + (5, 7))
+        _out_J[..., 0, 0] = next(_e)
+        _out_J[..., 0, 1] = next(_e)
+        _out_J[..., 0, 2] = next(_e)
+        _out_J[..., 0, 3] = next(_e)
+        _out_J[..., 0, 4] = next(_e)
+        _out_J[..., 0, 5] = next(_e)
+        _out_J[..., 1, 0] = next(_e)
+        _out_J[..., 1, 1] = next(_e)
+        _out_J[..., 1, 2] = next(_e)
+        _out_J[..., 1, 3] = next(_e)
+        _out_J[..., 1, 4] = next(_e)
+        _out_J[..., 1, 5] = next(_e)
+        _out_J[..., 2, 0] = next(_e)
+        _out_J[..., 2, 1] = next(_e)
+        _out_J[..., 2, 2] = next(_e)
+        _out_J[..., 2, 3] = next(_e)
+        _out_J[..., 2, 4] = next(_e)
+        _out_J[..., 2, 5] = next(_e)
+        _out_J[..., 3, 0] = next(_e)
+        _out_J[..., 3, 1] = next(_e)
+        _out_J[..., 3, 2] = next(_e)
+        _out_J[..., 3, 3] = next(_e)
+        _out_J[..., 3, 4] = next(_e)
+        _out_J[..., 3, 5] = next(_e)
+        _out_J[..., 4, 0] = next(_e)
+        _out_J[..., 4, 1] = next(_e)
+        _out_J[..., 4, 6] = next(_e)
+    return _out_J
+
+
+def _k_winding_flux_linkage_a(xp, q_a_x, q_a_y, u_a_u_x, u_a_u_y, t, excitation_w, excitation_slip, excitation_tau_r, excitation_tau_mag, a_A_gap, a_A_mu0, a_A_fringing_factor, a_A_leakage_factor, a_A_pole_area, a_A_turns_per_pole, a_A_bias_current, a_B_gap, a_B_mu0, a_B_fringing_factor, a_B_leakage_factor, a_B_pole_area, a_B_turns_per_pole, a_B_bias_current):
+    """The non-zero output entries of ``winding_flux_linkage_a``, row-major, one at a time, on ``xp``: numpy or math."""
+    _s0_0 = excitation_slip**2*excitation_w**2
+    _s0_1 = _s0_0*excitation_tau_r**2 + 1
+    _s0_2 = _s0_0*excitation_tau_mag*excitation_tau_r
+    _alpha = xp.sqrt(_s0_1)/xp.sqrt(_s0_0*excitation_tau_mag**2 + _s0_1 + 2*_s0_2)
+    _theta = excitation_w*t - xp.atan(excitation_slip*excitation_tau_mag*excitation_w/(_s0_1 + _s0_2))
+    _c1_0 = tuple(_k_flux_linkage_a(xp, q_a_x, q_a_y, _alpha*(a_A_bias_current + u_a_u_x)*xp.sin(_theta), _alpha*(a_A_bias_current + u_a_u_y)*xp.sin(_theta), _alpha*(a_A_bias_current - u_a_u_x)*xp.sin(_theta), _alpha*(a_A_bias_current - u_a_u_y)*xp.sin(_theta), _alpha*a_B_bias_current*xp.cos(_theta), a_A_gap, a_A_mu0, a_A_fringing_factor, a_A_leakage_factor, a_A_pole_area, a_A_turns_per_pole, a_B_gap, a_B_mu0, a_B_fringing_factor, a_B_leakage_factor, a_B_pole_area, a_B_turns_per_pole))
+    _psi_a_0 = _c1_0[0]
+    _psi_a_1 = _c1_0[1]
+    _psi_a_2 = _c1_0[2]
+    _psi_a_3 = _c1_0[3]
+    _psi_a_4 = _c1_0[4]
+    yield _psi_a_0
+    yield _psi_a_1
+    yield _psi_a_2
+    yield _psi_a_3
+    yield _psi_a_4
+
+
+def winding_flux_linkage_a(q, u, t, p):
+    """Bearing a: flux linkage of every coil at q, the control inputs u and time t.
+
+    Parameters
+    ----------
+    q : array_like, shape (..., 2)
+        rotor displacement at the bearing (x, y) (m)
+    u : array_like, shape (..., 2)
+        the bearing's control inputs (A), in the order of its manifest inputs
+    t : array_like, shape (...)
+        time (s)
+    p : array_like, shape (..., 44)
+        packed parameters in the order of ``PARAMETERS``
+
+    Returns
+    -------
+    psi : ndarray, shape (..., 5)
+        coil flux linkages (Wb-turns = V s)
+
+    Notes
+    -----
+    flux_linkage at the magnetizing currents alpha (bias + C u) wave(w t + beta).
+    """
+    q = _as_array(q, 'q', (2,))
+    u = _as_array(u, 'u', (2,))
+    t = _as_array(t, 't', ())
+    p = _as_array(p, 'p', (44,))
+    _batch = numpy.broadcast_shapes(q.shape[:-1], u.shape[:-1], t.shape, p.shape[:-1])
+    _e = _evaluate(_k_winding_flux_linkage_a, _batch, ((q, (0, 1)), (u, (0, 1)), (t, None), (p, (4, 5, 6, 7, 16, 17, 18, 19, 20, 21, 22, 23, 24, 25, 26, 27, 28, 29))))
+    if type(_e) is tuple:
+        _out_psi = numpy.zeros(5)
+        _out_psi[[0, 1, 2, 3, 4]] = _e[0:5]
+        _out_psi = _out_psi.reshape((5,))
+    else:
+        _out_psi = numpy.zeros(_batch + (5,))
+        _out_psi[..., 0] = next(_e)
+        _out_psi[..., 1] = next(_e)
+        _out_psi[..., 2] = next(_e)
+        _out_psi[..., 3] = next(_e)
+        _out_psi[..., 4] = next(_e)
+    return _out_psi
+
+
+def _k_winding_flux_linkage_jacobian_a(xp, q_a_x, q_a_y, u_a_u_x, u_a_u_y, t, excitation_w, excitation_slip, excitation_tau_r, excitation_tau_mag, a_A_gap, a_A_mu0, a_A_fringing_factor, a_A_leakage_factor, a_A_pole_area, a_A_turns_per_pole, a_A_bias_current, a_B_gap, a_B_mu0, a_B_fringing_factor, a_B_leakage_factor, a_B_pole_area, a_B_turns_per_pole, a_B_bias_current):
+    """The non-zero output entries of ``winding_flux_linkage_jacobian_a``, row-major, one at a time, on ``xp``: numpy or math."""
+    _s0_0 = excitation_slip**2*excitation_w**2
+    _s0_1 = _s0_0*excitation_tau_r**2 + 1
+    _s0_2 = _s0_0*excitation_tau_mag*excitation_tau_r
+    _alpha = xp.sqrt(_s0_1)/xp.sqrt(_s0_0*excitation_tau_mag**2 + _s0_1 + 2*_s0_2)
+    _theta = excitation_w*t - xp.atan(excitation_slip*excitation_tau_mag*excitation_w/(_s0_1 + _s0_2))
+    _c1_0 = tuple(_k_flux_linkage_jacobian_a(xp, q_a_x, q_a_y, _alpha*(a_A_bias_current + u_a_u_x)*xp.sin(_theta), _alpha*(a_A_bias_current + u_a_u_y)*xp.sin(_theta), _alpha*(a_A_bias_current - u_a_u_x)*xp.sin(_theta), _alpha*(a_A_bias_current - u_a_u_y)*xp.sin(_theta), _alpha*a_B_bias_current*xp.cos(_theta), a_A_gap, a_A_mu0, a_A_fringing_factor, a_A_leakage_factor, a_A_pole_area, a_A_turns_per_pole, a_B_gap, a_B_mu0, a_B_fringing_factor, a_B_leakage_factor, a_B_pole_area, a_B_turns_per_pole))
+    _Jw_a_0_0 = _c1_0[0]
+    _Jw_a_0_1 = _c1_0[1]
+    _Jw_a_0_2 = _c1_0[2]
+    _Jw_a_0_3 = _c1_0[3]
+    _Jw_a_0_4 = _c1_0[4]
+    _Jw_a_0_5 = _c1_0[5]
+    _Jw_a_0_6 = 0.0
+    _Jw_a_1_0 = _c1_0[6]
+    _Jw_a_1_1 = _c1_0[7]
+    _Jw_a_1_2 = _c1_0[8]
+    _Jw_a_1_3 = _c1_0[9]
+    _Jw_a_1_4 = _c1_0[10]
+    _Jw_a_1_5 = _c1_0[11]
+    _Jw_a_1_6 = 0.0
+    _Jw_a_2_0 = _c1_0[12]
+    _Jw_a_2_1 = _c1_0[13]
+    _Jw_a_2_2 = _c1_0[14]
+    _Jw_a_2_3 = _c1_0[15]
+    _Jw_a_2_4 = _c1_0[16]
+    _Jw_a_2_5 = _c1_0[17]
+    _Jw_a_2_6 = 0.0
+    _Jw_a_3_0 = _c1_0[18]
+    _Jw_a_3_1 = _c1_0[19]
+    _Jw_a_3_2 = _c1_0[20]
+    _Jw_a_3_3 = _c1_0[21]
+    _Jw_a_3_4 = _c1_0[22]
+    _Jw_a_3_5 = _c1_0[23]
+    _Jw_a_3_6 = 0.0
+    _Jw_a_4_0 = _c1_0[24]
+    _Jw_a_4_1 = _c1_0[25]
+    _Jw_a_4_2 = 0.0
+    _Jw_a_4_3 = 0.0
+    _Jw_a_4_4 = 0.0
+    _Jw_a_4_5 = 0.0
+    _Jw_a_4_6 = _c1_0[26]
+    _o0 = _alpha*xp.sin(_theta)
+    _o1 = _o0*a_B_bias_current*excitation_w
+    _o2 = _alpha*excitation_w*xp.cos(_theta)
+    _o3 = _o2*(a_A_bias_current + u_a_u_x)
+    _o4 = _o2*(a_A_bias_current + u_a_u_y)
+    _o5 = _o2*(a_A_bias_current - u_a_u_x)
+    _o6 = _o2*(a_A_bias_current - u_a_u_y)
+    yield _Jw_a_0_0
+    yield _Jw_a_0_1
+    yield _Jw_a_0_2*_o0 - _Jw_a_0_4*_o0
+    yield _Jw_a_0_3*_o0 - _Jw_a_0_5*_o0
+    yield _Jw_a_1_0
+    yield _Jw_a_1_1
+    yield _Jw_a_1_2*_o0 - _Jw_a_1_4*_o0
+    yield _Jw_a_1_3*_o0 - _Jw_a_1_5*_o0
+    yield _Jw_a_2_0
+    yield _Jw_a_2_1
+    yield _Jw_a_2_2*_o0 - _Jw_a_2_4*_o0
+    yield _Jw_a_2_3*_o0 - _Jw_a_2_5*_o0
+    yield _Jw_a_3_0
+    yield _Jw_a_3_1
+    yield _Jw_a_3_2*_o0 - _Jw_a_3_4*_o0
+    yield _Jw_a_3_3*_o0 - _Jw_a_3_5*_o0
+    yield _Jw_a_4_0
+    yield _Jw_a_4_1
+    yield _Jw_a_4_2*_o0 - _Jw_a_4_4*_o0
+    yield _Jw_a_4_3*_o0 - _Jw_a_4_5*_o0
+    yield _Jw_a_0_2*_o3 + _Jw_a_0_3*_o4 + _Jw_a_0_4*_o5 + _Jw_a_0_5*_o6 - _Jw_a_0_6*_o1
+    yield _Jw_a_1_2*_o3 + _Jw_a_1_3*_o4 + _Jw_a_1_4*_o5 + _Jw_a_1_5*_o6 - _Jw_a_1_6*_o1
+    yield _Jw_a_2_2*_o3 + _Jw_a_2_3*_o4 + _Jw_a_2_4*_o5 + _Jw_a_2_5*_o6 - _Jw_a_2_6*_o1
+    yield _Jw_a_3_2*_o3 + _Jw_a_3_3*_o4 + _Jw_a_3_4*_o5 + _Jw_a_3_5*_o6 - _Jw_a_3_6*_o1
+    yield _Jw_a_4_2*_o3 + _Jw_a_4_3*_o4 + _Jw_a_4_4*_o5 + _Jw_a_4_5*_o6 - _Jw_a_4_6*_o1
+
+
+def winding_flux_linkage_jacobian_a(q, u, t, p):
+    """Bearing a: Jacobians of ``winding_flux_linkage_a`` in (q, u) and in t.
+
+    Parameters
+    ----------
+    q : array_like, shape (..., 2)
+        rotor displacement at the bearing (x, y) (m)
+    u : array_like, shape (..., 2)
+        the bearing's control inputs (A), in the order of its manifest inputs
+    t : array_like, shape (...)
+        time (s)
+    p : array_like, shape (..., 44)
+        packed parameters in the order of ``PARAMETERS``
+
+    Returns
+    -------
+    J : ndarray, shape (..., 5, 4)
+        d psi / d(q_x, q_y, u...): [motional | control]
+    dpsi_dt : ndarray, shape (..., 5)
+        d psi / dt at fixed q and u (V)
+    """
+    q = _as_array(q, 'q', (2,))
+    u = _as_array(u, 'u', (2,))
+    t = _as_array(t, 't', ())
+    p = _as_array(p, 'p', (44,))
+    _batch = numpy.broadcast_shapes(q.shape[:-1], u.shape[:-1], t.shape, p.shape[:-1])
+    _e = _evaluate(_k_winding_flux_linkage_jacobian_a, _batch, ((q, (0, 1)), (u, (0, 1)), (t, None), (p, (4, 5, 6, 7, 16, 17, 18, 19, 20, 21, 22, 23, 24, 25, 26, 27, 28, 29))))
+    if type(_e) is tuple:
+        _out_J = numpy.zeros(20)
+        _out_J[[0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15, 16, 17, 18, 19]] = _e[0:20]
+        _out_J = _out_J.reshape((5, 4))
+        _out_dpsi_dt = numpy.zeros(5)
+        _out_dpsi_dt[[0, 1, 2, 3, 4]] = _e[20:25]
+        _out_dpsi_dt = _out_dpsi_dt.reshape((5,))
+    else:
+        _out_J = numpy.zeros(_batch + (5, 4))
+        _out_dpsi_dt = numpy.zeros(_batch + (5,))
+        _out_J[..., 0, 0] = next(_e)
+        _out_J[..., 0, 1] = next(_e)
+        _out_J[..., 0, 2] = next(_e)
+        _out_J[..., 0, 3] = next(_e)
+        _out_J[..., 1, 0] = next(_e)
+        _out_J[..., 1, 1] = next(_e)
+        _out_J[..., 1, 2] = next(_e)
+        _out_J[..., 1, 3] = next(_e)
+        _out_J[..., 2, 0] = next(_e)
+        _out_J[..., 2, 1] = next(_e)
+        _out_J[..., 2, 2] = next(_e)
+        _out_J[..., 2, 3] = next(_e)
+        _out_J[..., 3, 0] = next(_e)
+        _out_J[..., 3, 1] = next(_e)
+        _out_J[..., 3, 2] = next(_e)
+        _out_J[..., 3, 3] = next(_e)
+        _out_J[..., 4, 0] = next(_e)
+        _out_J[..., 4, 1] = next(_e)
+        _out_J[..., 4, 2] = next(_e)
+        _out_J[..., 4, 3] = next(_e)
+        _out_dpsi_dt[..., 0] = next(_e)
+        _out_dpsi_dt[..., 1] = next(_e)
+        _out_dpsi_dt[..., 2] = next(_e)
+        _out_dpsi_dt[..., 3] = next(_e)
+        _out_dpsi_dt[..., 4] = next(_e)
+    return _out_J, _out_dpsi_dt
+
+
 def _k_stiffness_b(xp, excitation_w, excitation_slip, excitation_tau_r, excitation_tau_mag, b_A_gap, b_A_mu0, b_A_fringing_factor, b_A_pole_area, b_A_turns_per_pole, b_A_bias_current, b_B_gap, b_B_mu0, b_B_fringing_factor, b_B_pole_area, b_B_turns_per_pole, b_B_bias_current):
     """The non-zero output entries of ``stiffness_b``, row-major, one at a time, on ``xp``: numpy or math."""
     _s0_0 = excitation_slip**2*excitation_w**2
@@ -1670,6 +2188,524 @@ def pole_flux_density_b(q, i, p):
     return _out_B
 
 
+def _k_flux_linkage_b(xp, q_b_x, q_b_y, i_b_A_0, i_b_A_1, i_b_A_2, i_b_A_3, i_b_B_0, b_A_gap, b_A_mu0, b_A_fringing_factor, b_A_leakage_factor, b_A_pole_area, b_A_turns_per_pole, b_B_gap, b_B_mu0, b_B_fringing_factor, b_B_leakage_factor, b_B_pole_area, b_B_turns_per_pole):
+    """The non-zero output entries of ``flux_linkage_b``, row-major, one at a time, on ``xp``: numpy or math."""
+    _s0_0 = b_A_fringing_factor*b_A_mu0*b_A_pole_area
+    _s0_1 = 0.7071067811865476
+    _s0_2 = _s0_1*q_b_x
+    _s0_3 = _s0_1*q_b_y
+    _s0_4 = _s0_2 + _s0_3
+    _s0_5 = b_B_fringing_factor*b_B_mu0*b_B_pole_area
+    _s0_6 = b_B_turns_per_pole*i_b_B_0
+    _s0_7 = -_s0_6
+    _P_b_0_0 = _s0_0/(b_A_gap - q_b_x)
+    _P_b_0_1 = _s0_0/(b_A_gap - q_b_y)
+    _P_b_0_2 = _s0_0/(b_A_gap + q_b_x)
+    _P_b_0_3 = _s0_0/(b_A_gap + q_b_y)
+    _F_b_0_0 = b_A_turns_per_pole*i_b_A_0
+    _F_b_0_1 = -b_A_turns_per_pole*i_b_A_1
+    _F_b_0_2 = b_A_turns_per_pole*i_b_A_2
+    _F_b_0_3 = -b_A_turns_per_pole*i_b_A_3
+    _P_b_1_0 = _s0_5/(-_s0_4 + b_B_gap)
+    _P_b_1_1 = _s0_5/(_s0_2 - _s0_3 + b_B_gap)
+    _P_b_1_2 = _s0_5/(_s0_4 + b_B_gap)
+    _P_b_1_3 = _s0_5/(-_s0_2 + _s0_3 + b_B_gap)
+    _F_b_1_0 = _s0_6
+    _F_b_1_1 = _s0_7
+    _F_b_1_2 = _s0_6
+    _F_b_1_3 = _s0_7
+    _Psum_b_0_ = _P_b_0_0 + _P_b_0_1 + _P_b_0_2 + _P_b_0_3
+    _Psum_b_1_ = _P_b_1_0 + _P_b_1_1 + _P_b_1_2 + _P_b_1_3
+    _V_b_0_ = (_F_b_0_0*_P_b_0_0 + _F_b_0_1*_P_b_0_1 + _F_b_0_2*_P_b_0_2 + _F_b_0_3*_P_b_0_3)/_Psum_b_0_
+    _V_b_1_ = (_F_b_1_0*_P_b_1_0 + _F_b_1_1*_P_b_1_1 + _F_b_1_2*_P_b_1_2 + _F_b_1_3*_P_b_1_3)/_Psum_b_1_
+    _s3_0 = -_V_b_0_
+    _s3_1 = -_V_b_1_
+    _phi_b_0_0 = _P_b_0_0*(_F_b_0_0 + _s3_0)
+    _phi_b_0_1 = _P_b_0_1*(_F_b_0_1 + _s3_0)
+    _phi_b_0_2 = _P_b_0_2*(_F_b_0_2 + _s3_0)
+    _phi_b_0_3 = _P_b_0_3*(_F_b_0_3 + _s3_0)
+    _phi_b_1_0 = _P_b_1_0*(_F_b_1_0 + _s3_1)
+    _phi_b_1_1 = _P_b_1_1*(_F_b_1_1 + _s3_1)
+    _phi_b_1_2 = _P_b_1_2*(_F_b_1_2 + _s3_1)
+    _phi_b_1_3 = _P_b_1_3*(_F_b_1_3 + _s3_1)
+    _o0 = 1 - 1/b_A_leakage_factor
+    _o1 = b_A_fringing_factor*b_A_leakage_factor*b_A_mu0*b_A_pole_area*b_A_turns_per_pole**2/b_A_gap
+    _o2 = (1/4)*_o1
+    _o3 = _o2*i_b_A_2
+    _o4 = (3/4)*_o1
+    _o5 = _o2*i_b_A_1
+    _o6 = _o2*i_b_A_3
+    _o7 = _o5 + _o6
+    _o8 = _o2*i_b_A_0
+    _o9 = _o3 + _o8
+    yield _o0*(-_o3 + _o4*i_b_A_0 + _o7) + _phi_b_0_0*b_A_turns_per_pole
+    yield _o0*(_o4*i_b_A_1 - _o6 + _o9) - _phi_b_0_1*b_A_turns_per_pole
+    yield _o0*(_o4*i_b_A_2 + _o7 - _o8) + _phi_b_0_2*b_A_turns_per_pole
+    yield _o0*(_o4*i_b_A_3 - _o5 + _o9) - _phi_b_0_3*b_A_turns_per_pole
+    yield _phi_b_1_0*b_B_turns_per_pole - _phi_b_1_1*b_B_turns_per_pole + _phi_b_1_2*b_B_turns_per_pole - _phi_b_1_3*b_B_turns_per_pole + 4*b_B_fringing_factor*b_B_leakage_factor*b_B_mu0*b_B_pole_area*b_B_turns_per_pole**2*i_b_B_0*(1 - 1/b_B_leakage_factor)/b_B_gap
+
+
+def flux_linkage_b(q, i, p):
+    """Bearing b: flux linkage of every coil at q and i.
+
+    Parameters
+    ----------
+    q : array_like, shape (..., 2)
+        rotor displacement at the bearing (x, y) (m)
+    i : array_like, shape (..., 5)
+        coil currents (A); through the magnetizing circuit: the magnetizing currents
+    p : array_like, shape (..., 44)
+        packed parameters in the order of ``PARAMETERS``
+
+    Returns
+    -------
+    psi : ndarray, shape (..., 5)
+        coil flux linkages (Wb-turns = V s)
+
+    Notes
+    -----
+    psi_c = turns x flux of every branch carrying coil c's MMF, from the nodal
+    solution of the force, plus the leakage factor's fixed leakage inductance.
+    """
+    q = _as_array(q, 'q', (2,))
+    i = _as_array(i, 'i', (5,))
+    p = _as_array(p, 'p', (44,))
+    _batch = numpy.broadcast_shapes(q.shape[:-1], i.shape[:-1], p.shape[:-1])
+    _e = _evaluate(_k_flux_linkage_b, _batch, ((q, (0, 1)), (i, (0, 1, 2, 3, 4)), (p, (30, 31, 32, 33, 34, 35, 37, 38, 39, 40, 41, 42))))
+    if type(_e) is tuple:
+        _out_psi = numpy.zeros(5)
+        _out_psi[[0, 1, 2, 3, 4]] = _e[0:5]
+        _out_psi = _out_psi.reshape((5,))
+    else:
+        _out_psi = numpy.zeros(_batch + (5,))
+        _out_psi[..., 0] = next(_e)
+        _out_psi[..., 1] = next(_e)
+        _out_psi[..., 2] = next(_e)
+        _out_psi[..., 3] = next(_e)
+        _out_psi[..., 4] = next(_e)
+    return _out_psi
+
+
+def _k_flux_linkage_jacobian_b(xp, q_b_x, q_b_y, i_b_A_0, i_b_A_1, i_b_A_2, i_b_A_3, i_b_B_0, b_A_gap, b_A_mu0, b_A_fringing_factor, b_A_leakage_factor, b_A_pole_area, b_A_turns_per_pole, b_B_gap, b_B_mu0, b_B_fringing_factor, b_B_leakage_factor, b_B_pole_area, b_B_turns_per_pole):
+    """The non-zero output entries of ``flux_linkage_jacobian_b``, row-major, one at a time, on ``xp``: numpy or math."""
+    _s0_0 = b_A_fringing_factor*b_A_mu0*b_A_pole_area
+    _s0_1 = 0.7071067811865476
+    _s0_2 = _s0_1*q_b_x
+    _s0_3 = _s0_1*q_b_y
+    _s0_4 = _s0_2 + _s0_3
+    _s0_5 = b_B_fringing_factor*b_B_mu0*b_B_pole_area
+    _s0_6 = b_B_turns_per_pole*i_b_B_0
+    _s0_7 = -_s0_6
+    _P_b_0_0 = _s0_0/(b_A_gap - q_b_x)
+    _P_b_0_1 = _s0_0/(b_A_gap - q_b_y)
+    _P_b_0_2 = _s0_0/(b_A_gap + q_b_x)
+    _P_b_0_3 = _s0_0/(b_A_gap + q_b_y)
+    _F_b_0_0 = b_A_turns_per_pole*i_b_A_0
+    _F_b_0_1 = -b_A_turns_per_pole*i_b_A_1
+    _F_b_0_2 = b_A_turns_per_pole*i_b_A_2
+    _F_b_0_3 = -b_A_turns_per_pole*i_b_A_3
+    _P_b_1_0 = _s0_5/(-_s0_4 + b_B_gap)
+    _P_b_1_1 = _s0_5/(_s0_2 - _s0_3 + b_B_gap)
+    _P_b_1_2 = _s0_5/(_s0_4 + b_B_gap)
+    _P_b_1_3 = _s0_5/(-_s0_2 + _s0_3 + b_B_gap)
+    _F_b_1_0 = _s0_6
+    _F_b_1_1 = _s0_7
+    _F_b_1_2 = _s0_6
+    _F_b_1_3 = _s0_7
+    _Psum_b_0_ = _P_b_0_0 + _P_b_0_1 + _P_b_0_2 + _P_b_0_3
+    _Psum_b_1_ = _P_b_1_0 + _P_b_1_1 + _P_b_1_2 + _P_b_1_3
+    _V_b_0_ = (_F_b_0_0*_P_b_0_0 + _F_b_0_1*_P_b_0_1 + _F_b_0_2*_P_b_0_2 + _F_b_0_3*_P_b_0_3)/_Psum_b_0_
+    _V_b_1_ = (_F_b_1_0*_P_b_1_0 + _F_b_1_1*_P_b_1_1 + _F_b_1_2*_P_b_1_2 + _F_b_1_3*_P_b_1_3)/_Psum_b_1_
+    _s3_0 = -_V_b_0_
+    _s3_1 = -_V_b_1_
+    _phi_b_0_0 = _P_b_0_0*(_F_b_0_0 + _s3_0)
+    _phi_b_0_1 = _P_b_0_1*(_F_b_0_1 + _s3_0)
+    _phi_b_0_2 = _P_b_0_2*(_F_b_0_2 + _s3_0)
+    _phi_b_0_3 = _P_b_0_3*(_F_b_0_3 + _s3_0)
+    _phi_b_1_0 = _P_b_1_0*(_F_b_1_0 + _s3_1)
+    _phi_b_1_1 = _P_b_1_1*(_F_b_1_1 + _s3_1)
+    _phi_b_1_2 = _P_b_1_2*(_F_b_1_2 + _s3_1)
+    _phi_b_1_3 = _P_b_1_3*(_F_b_1_3 + _s3_1)
+    _s4_0 = 1/_Psum_b_0_
+    _s4_1 = 1/b_A_fringing_factor
+    _s4_2 = 1/b_A_mu0
+    _s4_3 = 1/b_A_pole_area
+    _s4_4 = _s4_1*_s4_2*_s4_3
+    _s4_5 = _P_b_0_2**2*_s4_4
+    _s4_6 = _P_b_0_0**2
+    _s4_7 = _P_b_0_3**2*_s4_4
+    _s4_8 = _P_b_0_1**2
+    _s4_9 = _s4_0*b_A_turns_per_pole
+    _s4_10 = 1/_Psum_b_1_
+    _s4_11 = 1.4142135623730951
+    _s4_12 = 1/b_B_fringing_factor
+    _s4_13 = 1/b_B_mu0
+    _s4_14 = 1/b_B_pole_area
+    _s4_15 = (1/2)*_s4_11*_s4_12*_s4_13*_s4_14
+    _s4_16 = _P_b_1_3**2*_s4_15
+    _s4_17 = _P_b_1_1**2*_s4_15
+    _s4_18 = _P_b_1_0**2
+    _s4_19 = _P_b_1_2**2*_s4_15
+    _s4_20 = _s4_15*_s4_18 - _s4_19
+    _s4_21 = _F_b_1_1*_s4_17
+    _s4_22 = _F_b_1_3*_s4_16
+    _s4_23 = -1/2*_F_b_1_0*_s4_11*_s4_12*_s4_13*_s4_14*_s4_18 + _F_b_1_2*_s4_19
+    _dV_b_0_0 = _s4_0*(_F_b_0_0*_s4_1*_s4_2*_s4_3*_s4_6 - _F_b_0_2*_s4_5 - _V_b_0_*(_s4_4*_s4_6 - _s4_5))
+    _dV_b_0_1 = _s4_0*(_F_b_0_1*_s4_1*_s4_2*_s4_3*_s4_8 - _F_b_0_3*_s4_7 - _V_b_0_*(_s4_4*_s4_8 - _s4_7))
+    _dV_b_0_2 = _P_b_0_0*_s4_9
+    _dV_b_0_3 = -_P_b_0_1*_s4_9
+    _dV_b_0_4 = _P_b_0_2*_s4_9
+    _dV_b_0_5 = -_P_b_0_3*_s4_9
+    _dV_b_1_0 = _s4_10*(-_V_b_1_*(_s4_16 - _s4_17 + _s4_20) - _s4_21 + _s4_22 - _s4_23)
+    _dV_b_1_1 = _s4_10*(-_V_b_1_*(-_s4_16 + _s4_17 + _s4_20) + _s4_21 - _s4_22 - _s4_23)
+    _dV_b_1_2 = _s4_10*(_P_b_1_0*b_B_turns_per_pole - _P_b_1_1*b_B_turns_per_pole + _P_b_1_2*b_B_turns_per_pole - _P_b_1_3*b_B_turns_per_pole)
+    _s5_0 = -_V_b_0_
+    _s5_1 = 1/(b_A_fringing_factor*b_A_mu0*b_A_pole_area)
+    _s5_2 = -b_A_turns_per_pole
+    _s5_3 = -_V_b_1_
+    _s5_4 = (1/2)*1.4142135623730951/(b_B_fringing_factor*b_B_mu0*b_B_pole_area)
+    _s5_5 = _P_b_1_0**2*_s5_4*(_F_b_1_0 + _s5_3)
+    _s5_6 = _P_b_1_1**2*_s5_4*(_F_b_1_1 + _s5_3)
+    _s5_7 = _P_b_1_2**2*_s5_4*(_F_b_1_2 + _s5_3)
+    _s5_8 = _P_b_1_3**2*_s5_4*(_F_b_1_3 + _s5_3)
+    _s5_9 = -_dV_b_1_2 + b_B_turns_per_pole
+    _s5_10 = -_dV_b_1_2 - b_B_turns_per_pole
+    _dphi0__b_0_0 = _P_b_0_0**2*_s5_1*(_F_b_0_0 + _s5_0) - _P_b_0_0*_dV_b_0_0
+    _dphi1__b_0_0 = -_P_b_0_1*_dV_b_0_0
+    _dphi2__b_0_0 = -_P_b_0_2**2*_s5_1*(_F_b_0_2 + _s5_0) - _P_b_0_2*_dV_b_0_0
+    _dphi3__b_0_0 = -_P_b_0_3*_dV_b_0_0
+    _dphi0__b_0_1 = -_P_b_0_0*_dV_b_0_1
+    _dphi1__b_0_1 = _P_b_0_1**2*_s5_1*(_F_b_0_1 + _s5_0) - _P_b_0_1*_dV_b_0_1
+    _dphi2__b_0_1 = -_P_b_0_2*_dV_b_0_1
+    _dphi3__b_0_1 = -_P_b_0_3**2*_s5_1*(_F_b_0_3 + _s5_0) - _P_b_0_3*_dV_b_0_1
+    _dphi0__b_0_2 = _P_b_0_0*(-_dV_b_0_2 - _s5_2)
+    _dphi1__b_0_2 = -_P_b_0_1*_dV_b_0_2
+    _dphi2__b_0_2 = -_P_b_0_2*_dV_b_0_2
+    _dphi3__b_0_2 = -_P_b_0_3*_dV_b_0_2
+    _dphi0__b_0_3 = -_P_b_0_0*_dV_b_0_3
+    _dphi1__b_0_3 = _P_b_0_1*(-_dV_b_0_3 - b_A_turns_per_pole)
+    _dphi2__b_0_3 = -_P_b_0_2*_dV_b_0_3
+    _dphi3__b_0_3 = -_P_b_0_3*_dV_b_0_3
+    _dphi0__b_0_4 = -_P_b_0_0*_dV_b_0_4
+    _dphi1__b_0_4 = -_P_b_0_1*_dV_b_0_4
+    _dphi2__b_0_4 = _P_b_0_2*(-_dV_b_0_4 - _s5_2)
+    _dphi3__b_0_4 = -_P_b_0_3*_dV_b_0_4
+    _dphi0__b_0_5 = -_P_b_0_0*_dV_b_0_5
+    _dphi1__b_0_5 = -_P_b_0_1*_dV_b_0_5
+    _dphi2__b_0_5 = -_P_b_0_2*_dV_b_0_5
+    _dphi3__b_0_5 = _P_b_0_3*(-_dV_b_0_5 - b_A_turns_per_pole)
+    _dphi0__b_1_0 = -_P_b_1_0*_dV_b_1_0 + _s5_5
+    _dphi1__b_1_0 = -_P_b_1_1*_dV_b_1_0 - _s5_6
+    _dphi2__b_1_0 = -_P_b_1_2*_dV_b_1_0 - _s5_7
+    _dphi3__b_1_0 = -_P_b_1_3*_dV_b_1_0 + _s5_8
+    _dphi0__b_1_1 = -_P_b_1_0*_dV_b_1_1 + _s5_5
+    _dphi1__b_1_1 = -_P_b_1_1*_dV_b_1_1 + _s5_6
+    _dphi2__b_1_1 = -_P_b_1_2*_dV_b_1_1 - _s5_7
+    _dphi3__b_1_1 = -_P_b_1_3*_dV_b_1_1 - _s5_8
+    _dphi0__b_1_2 = _P_b_1_0*_s5_9
+    _dphi1__b_1_2 = _P_b_1_1*_s5_10
+    _dphi2__b_1_2 = _P_b_1_2*_s5_9
+    _dphi3__b_1_2 = _P_b_1_3*_s5_10
+    _o0 = 1/b_A_gap
+    _o1 = b_A_turns_per_pole**2
+    _o2 = 1 - 1/b_A_leakage_factor
+    _o3 = _o0*_o1*_o2*b_A_fringing_factor*b_A_leakage_factor*b_A_mu0*b_A_pole_area
+    _o4 = (3/4)*_o3
+    _o5 = (1/4)*_o3
+    _o6 = -_o5
+    _o7 = -3/4*_o0*_o1*_o2*b_A_fringing_factor*b_A_leakage_factor*b_A_mu0*b_A_pole_area
+    yield _dphi0__b_0_0*b_A_turns_per_pole
+    yield _dphi0__b_0_1*b_A_turns_per_pole
+    yield _dphi0__b_0_2*b_A_turns_per_pole + _o4
+    yield _dphi0__b_0_3*b_A_turns_per_pole + _o5
+    yield _dphi0__b_0_4*b_A_turns_per_pole + _o6
+    yield _dphi0__b_0_5*b_A_turns_per_pole + _o5
+    yield -_dphi1__b_0_0*b_A_turns_per_pole
+    yield -_dphi1__b_0_1*b_A_turns_per_pole
+    yield -_dphi1__b_0_2*b_A_turns_per_pole - _o6
+    yield -_dphi1__b_0_3*b_A_turns_per_pole - _o7
+    yield -_dphi1__b_0_4*b_A_turns_per_pole - _o6
+    yield -_dphi1__b_0_5*b_A_turns_per_pole - _o5
+    yield _dphi2__b_0_0*b_A_turns_per_pole
+    yield _dphi2__b_0_1*b_A_turns_per_pole
+    yield _dphi2__b_0_2*b_A_turns_per_pole + _o6
+    yield _dphi2__b_0_3*b_A_turns_per_pole + _o5
+    yield _dphi2__b_0_4*b_A_turns_per_pole + _o4
+    yield _dphi2__b_0_5*b_A_turns_per_pole + _o5
+    yield -_dphi3__b_0_0*b_A_turns_per_pole
+    yield -_dphi3__b_0_1*b_A_turns_per_pole
+    yield -_dphi3__b_0_2*b_A_turns_per_pole - _o6
+    yield -_dphi3__b_0_3*b_A_turns_per_pole - _o5
+    yield -_dphi3__b_0_4*b_A_turns_per_pole - _o6
+    yield -_dphi3__b_0_5*b_A_turns_per_pole - _o7
+    yield _dphi0__b_1_0*b_B_turns_per_pole - _dphi1__b_1_0*b_B_turns_per_pole + _dphi2__b_1_0*b_B_turns_per_pole - _dphi3__b_1_0*b_B_turns_per_pole
+    yield _dphi0__b_1_1*b_B_turns_per_pole - _dphi1__b_1_1*b_B_turns_per_pole + _dphi2__b_1_1*b_B_turns_per_pole - _dphi3__b_1_1*b_B_turns_per_pole
+    yield _dphi0__b_1_2*b_B_turns_per_pole - _dphi1__b_1_2*b_B_turns_per_pole + _dphi2__b_1_2*b_B_turns_per_pole - _dphi3__b_1_2*b_B_turns_per_pole + 4*b_B_fringing_factor*b_B_leakage_factor*b_B_mu0*b_B_pole_area*b_B_turns_per_pole**2*(1 - 1/b_B_leakage_factor)/b_B_gap
+
+
+def flux_linkage_jacobian_b(q, i, p):
+    """Bearing b: Jacobian of ``flux_linkage_b`` in (q, i).
+
+    Parameters
+    ----------
+    q : array_like, shape (..., 2)
+        rotor displacement at the bearing (x, y) (m)
+    i : array_like, shape (..., 5)
+        coil currents (A); through the magnetizing circuit: the magnetizing currents
+    p : array_like, shape (..., 44)
+        packed parameters in the order of ``PARAMETERS``
+
+    Returns
+    -------
+    J : ndarray, shape (..., 5, 7)
+        d psi / d(q_x, q_y, i...): [motional | inductance]
+    """
+    q = _as_array(q, 'q', (2,))
+    i = _as_array(i, 'i', (5,))
+    p = _as_array(p, 'p', (44,))
+    _batch = numpy.broadcast_shapes(q.shape[:-1], i.shape[:-1], p.shape[:-1])
+    _e = _evaluate(_k_flux_linkage_jacobian_b, _batch, ((q, (0, 1)), (i, (0, 1, 2, 3, 4)), (p, (30, 31, 32, 33, 34, 35, 37, 38, 39, 40, 41, 42))))
+    if type(_e) is tuple:
+        _out_J = numpy.zeros(35)
+        _out_J[[0, 1, 2, 3, 4, 5, 7, 8, 9, 10, 11, 12, 14, 15, 16, 17, 18, 19, 21, 22, 23, 24, 25, 26, 28, 29, 34]] = _e[0:27]
+        _out_J = _out_J.reshape((5, 7))
+    else:
+        _out_J = numpy.zeros(_batch + (5, 7))
+        _out_J[..., 0, 0] = next(_e)
+        _out_J[..., 0, 1] = next(_e)
+        _out_J[..., 0, 2] = next(_e)
+        _out_J[..., 0, 3] = next(_e)
+        _out_J[..., 0, 4] = next(_e)
+        _out_J[..., 0, 5] = next(_e)
+        _out_J[..., 1, 0] = next(_e)
+        _out_J[..., 1, 1] = next(_e)
+        _out_J[..., 1, 2] = next(_e)
+        _out_J[..., 1, 3] = next(_e)
+        _out_J[..., 1, 4] = next(_e)
+        _out_J[..., 1, 5] = next(_e)
+        _out_J[..., 2, 0] = next(_e)
+        _out_J[..., 2, 1] = next(_e)
+        _out_J[..., 2, 2] = next(_e)
+        _out_J[..., 2, 3] = next(_e)
+        _out_J[..., 2, 4] = next(_e)
+        _out_J[..., 2, 5] = next(_e)
+        _out_J[..., 3, 0] = next(_e)
+        _out_J[..., 3, 1] = next(_e)
+        _out_J[..., 3, 2] = next(_e)
+        _out_J[..., 3, 3] = next(_e)
+        _out_J[..., 3, 4] = next(_e)
+        _out_J[..., 3, 5] = next(_e)
+        _out_J[..., 4, 0] = next(_e)
+        _out_J[..., 4, 1] = next(_e)
+        _out_J[..., 4, 6] = next(_e)
+    return _out_J
+
+
+def _k_winding_flux_linkage_b(xp, q_b_x, q_b_y, u_b_u_x, u_b_u_y, t, excitation_w, excitation_slip, excitation_tau_r, excitation_tau_mag, b_A_gap, b_A_mu0, b_A_fringing_factor, b_A_leakage_factor, b_A_pole_area, b_A_turns_per_pole, b_A_bias_current, b_B_gap, b_B_mu0, b_B_fringing_factor, b_B_leakage_factor, b_B_pole_area, b_B_turns_per_pole, b_B_bias_current):
+    """The non-zero output entries of ``winding_flux_linkage_b``, row-major, one at a time, on ``xp``: numpy or math."""
+    _s0_0 = excitation_slip**2*excitation_w**2
+    _s0_1 = _s0_0*excitation_tau_r**2 + 1
+    _s0_2 = _s0_0*excitation_tau_mag*excitation_tau_r
+    _alpha = xp.sqrt(_s0_1)/xp.sqrt(_s0_0*excitation_tau_mag**2 + _s0_1 + 2*_s0_2)
+    _theta = excitation_w*t - xp.atan(excitation_slip*excitation_tau_mag*excitation_w/(_s0_1 + _s0_2))
+    _c1_0 = tuple(_k_flux_linkage_b(xp, q_b_x, q_b_y, _alpha*(b_A_bias_current + u_b_u_x)*xp.sin(_theta), _alpha*(b_A_bias_current + u_b_u_y)*xp.sin(_theta), _alpha*(b_A_bias_current - u_b_u_x)*xp.sin(_theta), _alpha*(b_A_bias_current - u_b_u_y)*xp.sin(_theta), _alpha*b_B_bias_current*xp.cos(_theta), b_A_gap, b_A_mu0, b_A_fringing_factor, b_A_leakage_factor, b_A_pole_area, b_A_turns_per_pole, b_B_gap, b_B_mu0, b_B_fringing_factor, b_B_leakage_factor, b_B_pole_area, b_B_turns_per_pole))
+    _psi_b_0 = _c1_0[0]
+    _psi_b_1 = _c1_0[1]
+    _psi_b_2 = _c1_0[2]
+    _psi_b_3 = _c1_0[3]
+    _psi_b_4 = _c1_0[4]
+    yield _psi_b_0
+    yield _psi_b_1
+    yield _psi_b_2
+    yield _psi_b_3
+    yield _psi_b_4
+
+
+def winding_flux_linkage_b(q, u, t, p):
+    """Bearing b: flux linkage of every coil at q, the control inputs u and time t.
+
+    Parameters
+    ----------
+    q : array_like, shape (..., 2)
+        rotor displacement at the bearing (x, y) (m)
+    u : array_like, shape (..., 2)
+        the bearing's control inputs (A), in the order of its manifest inputs
+    t : array_like, shape (...)
+        time (s)
+    p : array_like, shape (..., 44)
+        packed parameters in the order of ``PARAMETERS``
+
+    Returns
+    -------
+    psi : ndarray, shape (..., 5)
+        coil flux linkages (Wb-turns = V s)
+
+    Notes
+    -----
+    flux_linkage at the magnetizing currents alpha (bias + C u) wave(w t + beta).
+    """
+    q = _as_array(q, 'q', (2,))
+    u = _as_array(u, 'u', (2,))
+    t = _as_array(t, 't', ())
+    p = _as_array(p, 'p', (44,))
+    _batch = numpy.broadcast_shapes(q.shape[:-1], u.shape[:-1], t.shape, p.shape[:-1])
+    _e = _evaluate(_k_winding_flux_linkage_b, _batch, ((q, (0, 1)), (u, (0, 1)), (t, None), (p, (4, 5, 6, 7, 30, 31, 32, 33, 34, 35, 36, 37, 38, 39, 40, 41, 42, 43))))
+    if type(_e) is tuple:
+        _out_psi = numpy.zeros(5)
+        _out_psi[[0, 1, 2, 3, 4]] = _e[0:5]
+        _out_psi = _out_psi.reshape((5,))
+    else:
+        _out_psi = numpy.zeros(_batch + (5,))
+        _out_psi[..., 0] = next(_e)
+        _out_psi[..., 1] = next(_e)
+        _out_psi[..., 2] = next(_e)
+        _out_psi[..., 3] = next(_e)
+        _out_psi[..., 4] = next(_e)
+    return _out_psi
+
+
+def _k_winding_flux_linkage_jacobian_b(xp, q_b_x, q_b_y, u_b_u_x, u_b_u_y, t, excitation_w, excitation_slip, excitation_tau_r, excitation_tau_mag, b_A_gap, b_A_mu0, b_A_fringing_factor, b_A_leakage_factor, b_A_pole_area, b_A_turns_per_pole, b_A_bias_current, b_B_gap, b_B_mu0, b_B_fringing_factor, b_B_leakage_factor, b_B_pole_area, b_B_turns_per_pole, b_B_bias_current):
+    """The non-zero output entries of ``winding_flux_linkage_jacobian_b``, row-major, one at a time, on ``xp``: numpy or math."""
+    _s0_0 = excitation_slip**2*excitation_w**2
+    _s0_1 = _s0_0*excitation_tau_r**2 + 1
+    _s0_2 = _s0_0*excitation_tau_mag*excitation_tau_r
+    _alpha = xp.sqrt(_s0_1)/xp.sqrt(_s0_0*excitation_tau_mag**2 + _s0_1 + 2*_s0_2)
+    _theta = excitation_w*t - xp.atan(excitation_slip*excitation_tau_mag*excitation_w/(_s0_1 + _s0_2))
+    _c1_0 = tuple(_k_flux_linkage_jacobian_b(xp, q_b_x, q_b_y, _alpha*(b_A_bias_current + u_b_u_x)*xp.sin(_theta), _alpha*(b_A_bias_current + u_b_u_y)*xp.sin(_theta), _alpha*(b_A_bias_current - u_b_u_x)*xp.sin(_theta), _alpha*(b_A_bias_current - u_b_u_y)*xp.sin(_theta), _alpha*b_B_bias_current*xp.cos(_theta), b_A_gap, b_A_mu0, b_A_fringing_factor, b_A_leakage_factor, b_A_pole_area, b_A_turns_per_pole, b_B_gap, b_B_mu0, b_B_fringing_factor, b_B_leakage_factor, b_B_pole_area, b_B_turns_per_pole))
+    _Jw_b_0_0 = _c1_0[0]
+    _Jw_b_0_1 = _c1_0[1]
+    _Jw_b_0_2 = _c1_0[2]
+    _Jw_b_0_3 = _c1_0[3]
+    _Jw_b_0_4 = _c1_0[4]
+    _Jw_b_0_5 = _c1_0[5]
+    _Jw_b_0_6 = 0.0
+    _Jw_b_1_0 = _c1_0[6]
+    _Jw_b_1_1 = _c1_0[7]
+    _Jw_b_1_2 = _c1_0[8]
+    _Jw_b_1_3 = _c1_0[9]
+    _Jw_b_1_4 = _c1_0[10]
+    _Jw_b_1_5 = _c1_0[11]
+    _Jw_b_1_6 = 0.0
+    _Jw_b_2_0 = _c1_0[12]
+    _Jw_b_2_1 = _c1_0[13]
+    _Jw_b_2_2 = _c1_0[14]
+    _Jw_b_2_3 = _c1_0[15]
+    _Jw_b_2_4 = _c1_0[16]
+    _Jw_b_2_5 = _c1_0[17]
+    _Jw_b_2_6 = 0.0
+    _Jw_b_3_0 = _c1_0[18]
+    _Jw_b_3_1 = _c1_0[19]
+    _Jw_b_3_2 = _c1_0[20]
+    _Jw_b_3_3 = _c1_0[21]
+    _Jw_b_3_4 = _c1_0[22]
+    _Jw_b_3_5 = _c1_0[23]
+    _Jw_b_3_6 = 0.0
+    _Jw_b_4_0 = _c1_0[24]
+    _Jw_b_4_1 = _c1_0[25]
+    _Jw_b_4_2 = 0.0
+    _Jw_b_4_3 = 0.0
+    _Jw_b_4_4 = 0.0
+    _Jw_b_4_5 = 0.0
+    _Jw_b_4_6 = _c1_0[26]
+    _o0 = _alpha*xp.sin(_theta)
+    _o1 = _o0*b_B_bias_current*excitation_w
+    _o2 = _alpha*excitation_w*xp.cos(_theta)
+    _o3 = _o2*(b_A_bias_current + u_b_u_x)
+    _o4 = _o2*(b_A_bias_current + u_b_u_y)
+    _o5 = _o2*(b_A_bias_current - u_b_u_x)
+    _o6 = _o2*(b_A_bias_current - u_b_u_y)
+    yield _Jw_b_0_0
+    yield _Jw_b_0_1
+    yield _Jw_b_0_2*_o0 - _Jw_b_0_4*_o0
+    yield _Jw_b_0_3*_o0 - _Jw_b_0_5*_o0
+    yield _Jw_b_1_0
+    yield _Jw_b_1_1
+    yield _Jw_b_1_2*_o0 - _Jw_b_1_4*_o0
+    yield _Jw_b_1_3*_o0 - _Jw_b_1_5*_o0
+    yield _Jw_b_2_0
+    yield _Jw_b_2_1
+    yield _Jw_b_2_2*_o0 - _Jw_b_2_4*_o0
+    yield _Jw_b_2_3*_o0 - _Jw_b_2_5*_o0
+    yield _Jw_b_3_0
+    yield _Jw_b_3_1
+    yield _Jw_b_3_2*_o0 - _Jw_b_3_4*_o0
+    yield _Jw_b_3_3*_o0 - _Jw_b_3_5*_o0
+    yield _Jw_b_4_0
+    yield _Jw_b_4_1
+    yield _Jw_b_4_2*_o0 - _Jw_b_4_4*_o0
+    yield _Jw_b_4_3*_o0 - _Jw_b_4_5*_o0
+    yield _Jw_b_0_2*_o3 + _Jw_b_0_3*_o4 + _Jw_b_0_4*_o5 + _Jw_b_0_5*_o6 - _Jw_b_0_6*_o1
+    yield _Jw_b_1_2*_o3 + _Jw_b_1_3*_o4 + _Jw_b_1_4*_o5 + _Jw_b_1_5*_o6 - _Jw_b_1_6*_o1
+    yield _Jw_b_2_2*_o3 + _Jw_b_2_3*_o4 + _Jw_b_2_4*_o5 + _Jw_b_2_5*_o6 - _Jw_b_2_6*_o1
+    yield _Jw_b_3_2*_o3 + _Jw_b_3_3*_o4 + _Jw_b_3_4*_o5 + _Jw_b_3_5*_o6 - _Jw_b_3_6*_o1
+    yield _Jw_b_4_2*_o3 + _Jw_b_4_3*_o4 + _Jw_b_4_4*_o5 + _Jw_b_4_5*_o6 - _Jw_b_4_6*_o1
+
+
+def winding_flux_linkage_jacobian_b(q, u, t, p):
+    """Bearing b: Jacobians of ``winding_flux_linkage_b`` in (q, u) and in t.
+
+    Parameters
+    ----------
+    q : array_like, shape (..., 2)
+        rotor displacement at the bearing (x, y) (m)
+    u : array_like, shape (..., 2)
+        the bearing's control inputs (A), in the order of its manifest inputs
+    t : array_like, shape (...)
+        time (s)
+    p : array_like, shape (..., 44)
+        packed parameters in the order of ``PARAMETERS``
+
+    Returns
+    -------
+    J : ndarray, shape (..., 5, 4)
+        d psi / d(q_x, q_y, u...): [motional | control]
+    dpsi_dt : ndarray, shape (..., 5)
+        d psi / dt at fixed q and u (V)
+    """
+    q = _as_array(q, 'q', (2,))
+    u = _as_array(u, 'u', (2,))
+    t = _as_array(t, 't', ())
+    p = _as_array(p, 'p', (44,))
+    _batch = numpy.broadcast_shapes(q.shape[:-1], u.shape[:-1], t.shape, p.shape[:-1])
+    _e = _evaluate(_k_winding_flux_linkage_jacobian_b, _batch, ((q, (0, 1)), (u, (0, 1)), (t, None), (p, (4, 5, 6, 7, 30, 31, 32, 33, 34, 35, 36, 37, 38, 39, 40, 41, 42, 43))))
+    if type(_e) is tuple:
+        _out_J = numpy.zeros(20)
+        _out_J[[0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15, 16, 17, 18, 19]] = _e[0:20]
+        _out_J = _out_J.reshape((5, 4))
+        _out_dpsi_dt = numpy.zeros(5)
+        _out_dpsi_dt[[0, 1, 2, 3, 4]] = _e[20:25]
+        _out_dpsi_dt = _out_dpsi_dt.reshape((5,))
+    else:
+        _out_J = numpy.zeros(_batch + (5, 4))
+        _out_dpsi_dt = numpy.zeros(_batch + (5,))
+        _out_J[..., 0, 0] = next(_e)
+        _out_J[..., 0, 1] = next(_e)
+        _out_J[..., 0, 2] = next(_e)
+        _out_J[..., 0, 3] = next(_e)
+        _out_J[..., 1, 0] = next(_e)
+        _out_J[..., 1, 1] = next(_e)
+        _out_J[..., 1, 2] = next(_e)
+        _out_J[..., 1, 3] = next(_e)
+        _out_J[..., 2, 0] = next(_e)
+        _out_J[..., 2, 1] = next(_e)
+        _out_J[..., 2, 2] = next(_e)
+        _out_J[..., 2, 3] = next(_e)
+        _out_J[..., 3, 0] = next(_e)
+        _out_J[..., 3, 1] = next(_e)
+        _out_J[..., 3, 2] = next(_e)
+        _out_J[..., 3, 3] = next(_e)
+        _out_J[..., 4, 0] = next(_e)
+        _out_J[..., 4, 1] = next(_e)
+        _out_J[..., 4, 2] = next(_e)
+        _out_J[..., 4, 3] = next(_e)
+        _out_dpsi_dt[..., 0] = next(_e)
+        _out_dpsi_dt[..., 1] = next(_e)
+        _out_dpsi_dt[..., 2] = next(_e)
+        _out_dpsi_dt[..., 3] = next(_e)
+        _out_dpsi_dt[..., 4] = next(_e)
+    return _out_J, _out_dpsi_dt
+
+
 def _k_rhs(xp, x0, x1, x2, x3, x4, x5, x6, x7, u0, u1, u2, u3, t, rotor_mass, rotor_I_xx, rotor_I_yy, rotor_I_zz, excitation_w, excitation_slip, excitation_tau_r, excitation_tau_mag, excitation_pole_pairs, a_position, b_position, c_position, d_position, axial_position, axial_stiffness, axial_damping, a_A_gap, a_A_mu0, a_A_fringing_factor, a_A_pole_area, a_A_turns_per_pole, a_A_bias_current, a_B_gap, a_B_mu0, a_B_fringing_factor, a_B_pole_area, a_B_turns_per_pole, a_B_bias_current, b_A_gap, b_A_mu0, b_A_fringing_factor, b_A_pole_area, b_A_turns_per_pole, b_A_bias_current, b_B_gap, b_B_mu0, b_B_fringing_factor, b_B_pole_area, b_B_turns_per_pole, b_B_bias_current):
     """The non-zero output entries of ``rhs``, row-major, one at a time, on ``xp``: numpy or math."""
     _s0_0 = excitation_slip**2*excitation_w**2
@@ -2093,4 +3129,4 @@ def disturbance_input(p, l):
     return _out_B_d
 
 
-__all__ = ["PARAMETERS", "N_PARAMETERS", "DEFAULTS", 'A', 'B', 'B_t', 'stiffness_a', 'current_gain_a', 'inductance_a', 'flux_density_a', 'bias_force_a', 'force_a', 'force_jacobian_a', 'pole_flux_density_a', 'stiffness_b', 'current_gain_b', 'inductance_b', 'flux_density_b', 'bias_force_b', 'force_b', 'force_jacobian_b', 'pole_flux_density_b', 'rhs', 'rhs_jacobian', 'disturbance_input']
+__all__ = ["PARAMETERS", "N_PARAMETERS", "DEFAULTS", 'A', 'B', 'B_t', 'stiffness_a', 'current_gain_a', 'inductance_a', 'flux_density_a', 'bias_force_a', 'force_a', 'force_jacobian_a', 'pole_flux_density_a', 'flux_linkage_a', 'flux_linkage_jacobian_a', 'winding_flux_linkage_a', 'winding_flux_linkage_jacobian_a', 'stiffness_b', 'current_gain_b', 'inductance_b', 'flux_density_b', 'bias_force_b', 'force_b', 'force_jacobian_b', 'pole_flux_density_b', 'flux_linkage_b', 'flux_linkage_jacobian_b', 'winding_flux_linkage_b', 'winding_flux_linkage_jacobian_b', 'rhs', 'rhs_jacobian', 'disturbance_input']
