@@ -271,10 +271,9 @@ def _toml(text: str) -> dict:
 
 
 def test_plants_without_coil_data_say_why(eight, tmp_path):
-    assert mancal.load_system("prototype").plant.coils is None
     assert mancal.load_system("academic").plant.coils is None
     with pytest.raises(mancal.ArgumentError, match="model package of DC coils"):
-        require_coils(mancal.load_system("prototype").plant)
+        require_coils(mancal.load_system("academic").plant)
     # A package written before the coil equation: its manifest lists no flux_linkage functions.
     src = eight.parameters.package.path
     old = tmp_path / "old"

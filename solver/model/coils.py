@@ -31,14 +31,15 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Any, Callable
+from typing import Any, Callable, Mapping
 
 import numpy as np
 
 from mancal.errors import ArgumentError, NumericalError, ParameterError
 from mancal.model.package_loader import COIL_FUNCTIONS, ModelPackage
 
-__all__ = ["CoilChannel", "BearingCoils", "PlantCoils", "CurrentLoop", "plant_coils", "require_coils"]
+__all__ = ["CoilChannel", "BearingCoils", "WindingCoils", "PlantCoils", "CurrentLoop", "plant_coils", "winding_coils",
+           "require_coils"]
 
 
 @dataclass(frozen=True)
@@ -279,13 +280,152 @@ class BearingCoils:
             coupling=float(np.linalg.norm(Lc - ind * c) / np.linalg.norm(Lc)))
 
 
+def _first_harmonic(values: np.ndarray, phase: np.ndarray) -> np.ndarray:
+    """``(2/N) sum_k x_k e^{-j phase_k}`` over N samples of one period (axis 0): the complex amplitude
+    of the fundamental, exact for a sinusoid sampled at N >= 3 equally spaced points."""
+    w = np.exp(-1j * phase).reshape((-1,) + (1,) * (values.ndim - 1))
+    return 2.0 * np.mean(values * w, axis=0)
+
+
+@dataclass(frozen=True, eq=False)
+class WindingCoils:
+    """One bearing's windings fed through the magnetizing circuit: ``v = R i_e + d psi(q, u, t)/dt``.
+
+    Each winding carries the stator current ``i_e = (bias + control @ u) wave(w t)`` (``wave`` its
+    phase's sin or cos); the network sees the magnetizing current ``alpha i_e`` shifted by
+    ``beta``, so the winding's flux linkage ``psi(q, u, t)`` is the package's time-periodic
+    ``winding_flux_linkage_<b>`` (period ``2 pi / w``) and its voltage
+
+        v = R i_e + (d psi/dq) q' + (d psi/du) u' + d psi/dt.
+
+    The control input ``u`` is the amplitude of the winding's current, not a current of its own:
+    :meth:`channel` gives the figures of that amplitude (the envelope), the fundamental of the
+    ripple-period terms (see its docstring).
+
+    Attributes
+    ----------
+    name : str
+    coils : tuple of str
+    inputs : tuple of str
+    bias : ndarray, shape (n_coils,)
+        Bias amplitudes of the winding currents (A).
+    control : ndarray, shape (n_coils, len(inputs))
+    resistance : ndarray, shape (n_coils,)
+        Winding resistances (ohm).
+    cosine : ndarray of bool, shape (n_coils,)
+        The windings whose current is ``cos(w t)``-shaped (the others ``sin``).
+    omega : float
+        ``w`` (rad/s).
+    flux_function, jacobian_function : callable
+        ``(q, u, t) -> psi`` (..., n_coils) and ``(q, u, t) -> (J, dpsi_dt)``, ``J`` (..., n_coils,
+        2 + len(inputs)) and ``dpsi_dt`` (..., n_coils): the package's functions with ``p`` bound.
+    """
+
+    name: str
+    coils: tuple[str, ...]
+    inputs: tuple[str, ...]
+    bias: np.ndarray = field(repr=False)
+    control: np.ndarray = field(repr=False)
+    resistance: np.ndarray = field(repr=False)
+    cosine: np.ndarray = field(repr=False)
+    omega: float
+    flux_function: Callable[[Any, Any, Any], np.ndarray] = field(repr=False)
+    jacobian_function: Callable[[Any, Any, Any], Any] = field(repr=False)
+
+    def currents(self, u: Any, t: Any) -> np.ndarray:
+        """Winding currents ``(bias + control @ u) wave(w t)`` (A), shape (..., n_coils), at inputs
+        ``u`` (..., m_b) A and times ``t`` (...) s."""
+        amp = self.bias + np.asarray(u, dtype=float) @ self.control.T
+        th = self.omega * np.asarray(t, dtype=float)[..., None]
+        return amp * np.where(self.cosine, np.cos(th), np.sin(th))
+
+    def flux_linkage(self, q: Any, u: Any, t: Any) -> np.ndarray:
+        """``psi(q, u, t)`` (..., n_coils) in Wb-turns (V s)."""
+        return np.asarray(self.flux_function(q, u, t), dtype=float)
+
+    def voltage(self, q: Any, dq: Any, u: Any, du: Any, t: Any) -> np.ndarray:
+        """Winding voltages ``R i_e + (d psi/dq) q' + (d psi/du) u' + d psi/dt`` (..., n_coils) in V.
+
+        Parameters
+        ----------
+        q, dq : array_like, shape (..., 2)
+            Rotor displacement (m) and velocity (m/s) at the bearing.
+        u, du : array_like, shape (..., len(inputs))
+            Control inputs (A) and their rates (A/s).
+        t : float or array_like, shape (...)
+            Time (s).
+
+        Returns
+        -------
+        ndarray, shape (..., n_coils)
+        """
+        J, dt = (np.asarray(a, dtype=float) for a in self.jacobian_function(q, u, t))
+        dq, du = np.asarray(dq, dtype=float), np.asarray(du, dtype=float)
+        return (self.resistance * self.currents(u, t) + np.einsum("...kr,...r->...k", J[..., :2], dq)
+                + np.einsum("...kr,...r->...k", J[..., 2:], du) + dt)
+
+    def harmonics(self, q: Any = None, u: Any = None, samples: int = 16) -> tuple[np.ndarray, np.ndarray]:
+        """The fundamentals over one period ``2 pi / w`` at fixed ``q`` (2,) m and ``u`` (m_b,) A.
+
+        Returns
+        -------
+        J : ndarray, complex, shape (n_coils, 2 + len(inputs))
+            Of ``[d psi/dq | d psi/du]`` (V s/m, H): exact, as the linear network's linkage is
+            ``wave(w t + beta)`` times a function of ``q`` and ``u``.
+        v : ndarray, complex, shape (n_coils,)
+            Of the voltage at rest (``q' = u' = 0``): the carrier the currents alone ask for (V).
+        """
+        q = np.zeros(2) if q is None else np.asarray(q, dtype=float)
+        u = np.zeros(len(self.inputs)) if u is None else np.asarray(u, dtype=float)
+        t = np.arange(samples) * (2.0 * math.pi / self.omega / samples)
+        Q, U = np.broadcast_to(q, (samples, 2)), np.broadcast_to(u, (samples, len(u)))
+        J, dt = (np.asarray(a, dtype=float) for a in self.jacobian_function(Q, U, t))
+        v = self.resistance * self.currents(U, t) + dt
+        return _first_harmonic(J, self.omega * t), _first_harmonic(v, self.omega * t)
+
+    def channel(self, j: int, q: Any = None, u: Any = None, input_name: str | None = None) -> CoilChannel:
+        """The :class:`CoilChannel` figures of the amplitude ``u_j`` at ``q`` (2,) m and inputs ``u`` (A).
+
+        Averaged over the ripple period: with ``a`` the fundamental of ``d psi/du_j`` (complex),
+        ``inductance = |c' a| / c' c`` (the amplitude of the incremental inductance the envelope
+        ``u_j`` sees), ``back_emf`` the fundamental of ``c' d psi/dq / c' c`` in phase with
+        ``c' a`` (the two are in phase at the centre), ``resistance = c' diag(R) c / c' c`` and
+        ``bias_voltage`` the largest amplitude of the carrier voltage of the channel's windings
+        at rest (``|R + j w alpha e^{j beta} L| I`` at the centre): the share of the bus the
+        currents take before any control. The carrier's own part of a change of ``u_j``
+        (``j w alpha e^{j beta} L c u_j``) is not in these figures (docs/reference/coils.rst).
+
+        Raises
+        ------
+        ArgumentError
+            ``j`` is not an input position, or the input drives no winding.
+        """
+        if not 0 <= j < len(self.inputs):
+            raise ArgumentError(f"bearing {self.name} has inputs 0..{len(self.inputs) - 1}, not {j}")
+        c = self.control[:, j]
+        if not np.any(c):
+            raise ArgumentError(f"input {self.inputs[j]} drives no winding of bearing {self.name}")
+        hJ, hv = self.harmonics(q, u)
+        a = hJ[:, 2 + j]
+        cc = float(c @ c)
+        ca = complex(c @ a)
+        rot = np.exp(-1j * np.angle(ca))
+        used = c != 0
+        return CoilChannel(
+            input=input_name or self.inputs[j], bearing=self.name,
+            coils=tuple(n for n, k in zip(self.coils, used) if k), control=c.copy(), inductance=abs(ca) / cc,
+            resistance=float(c @ (self.resistance * c)) / cc, back_emf=np.real((c @ hJ[:, :2]) * rot) / cc,
+            bias_voltage=float(np.max(np.abs(hv[used]))),
+            coupling=float(np.linalg.norm(a - ca / cc * c) / np.linalg.norm(a)))
+
+
 @dataclass(frozen=True, eq=False)
 class PlantCoils:
     """The coils of a model package's bearings at a parameter set (what ``plant.coils`` answers).
 
     Attributes
     ----------
-    bearings : tuple of BearingCoils
+    bearings : tuple of BearingCoils or WindingCoils
     input_names : tuple of str
         The plant's inputs, in order.
     operating_input : ndarray, shape (m,), or None
@@ -301,11 +441,11 @@ class PlantCoils:
     (57.9, 0.6)
     """
 
-    bearings: tuple[BearingCoils, ...]
+    bearings: tuple[BearingCoils | WindingCoils, ...]
     input_names: tuple[str, ...]
     operating_input: np.ndarray | None = None
 
-    def bearing(self, name: str) -> BearingCoils:
+    def bearing(self, name: str) -> BearingCoils | WindingCoils:
         """The bearing called ``name``.
 
         Raises
@@ -455,9 +595,10 @@ def _bound(fn: Callable[..., Any], p: np.ndarray) -> Callable[[Any, Any], np.nda
 def plant_coils(package: ModelPackage, p: np.ndarray) -> PlantCoils | None:
     """The coils of ``package`` at the packed parameters ``p``, or ``None`` without a coil equation.
 
-    ``None`` for a package with no bearings, a time-periodic one (its coils are fed through the
-    magnetizing circuit, whose voltage equation is not the network's) or one written before the
-    coil equation (no ``flux_linkage`` functions).
+    ``None`` for a package with no bearings, a time-periodic one (its windings are fed through
+    the magnetizing circuit and it carries no winding resistance: :func:`winding_coils` builds
+    their equation given one, as the prototype's plant does) or one written before the coil
+    equation (no ``flux_linkage`` functions).
 
     Parameters
     ----------
@@ -478,7 +619,7 @@ def plant_coils(package: ModelPackage, p: np.ndarray) -> PlantCoils | None:
     >>> import tempfile, mancal
     >>> from mancal.model.package import write_test_package
     >>> pkg = mancal.load_system(write_test_package(tempfile.mkdtemp())).parameters.package
-    >>> plant_coils(pkg, pkg.pack()) is None          # the thesis's prototype: a magnetizing circuit
+    >>> plant_coils(pkg, pkg.pack()) is None          # the prototype's package: no winding resistance
     True
     """
     if package.time_periodic or not package.bearings:
@@ -499,6 +640,60 @@ def plant_coils(package: ModelPackage, p: np.ndarray) -> PlantCoils | None:
     return PlantCoils(bearings=tuple(out), input_names=package.input_names)
 
 
+def winding_coils(manifest: Mapping[str, Any], functions: Callable[[str], Callable[..., Any]], p: np.ndarray,
+                  resistance: float) -> PlantCoils:
+    """The windings of a magnetizing-circuit package's bearings (:class:`WindingCoils`) at ``p``.
+
+    Parameters
+    ----------
+    manifest : mapping
+        The package's parsed ``manifest.json`` (its bearings' coils, current law and
+        ``winding_flux_linkage`` functions, the excitation's frequency parameter).
+    functions : callable
+        ``name -> NumPy function`` of the package.
+    p : ndarray, shape (k,)
+        The package's packed parameters.
+    resistance : float
+        Every winding's resistance (ohm): a package of a magnetizing circuit carries none.
+
+    Returns
+    -------
+    PlantCoils
+
+    Raises
+    ------
+    ParameterError
+        A time-independent package, or one without the windings' flux linkage (written before it).
+
+    Examples
+    --------
+    >>> import mancal
+    >>> coils = mancal.load_system("prototype").plant.coils
+    >>> type(coils.bearing("a")).__name__, coils.bearing("a").coils
+    ('WindingCoils', ('A.r', 'A.u', 'A.l', 'A.d', 'B.B'))
+    """
+    names = [str(e["name"]) for e in manifest["parameters"]]
+    if not manifest.get("time_periodic"):
+        raise ParameterError(f"model package {manifest.get('name')!r}: winding_coils needs a magnetizing circuit")
+    omega = float(p[names.index(manifest["excitation"]["omega"])])
+    out = []
+    for b in manifest["bearings"]:
+        fn = b["functions"]
+        if "winding_flux_linkage" not in fn:
+            raise ParameterError(f"model package {manifest.get('name')!r}: bearing {b['name']} has no "
+                                 "winding_flux_linkage function (regenerate it with mancal derive)")
+        coils = b["coils"]
+        psi, jac = functions(fn["winding_flux_linkage"]), functions(fn["winding_flux_linkage_jacobian"])
+        out.append(WindingCoils(
+            name=str(b["name"]), coils=tuple(str(c["name"]) for c in coils), inputs=tuple(b["inputs"]),
+            bias=np.array([p[names.index(c["bias_parameter"])] for c in coils], dtype=float),
+            control=np.array([c["control"] for c in coils], dtype=float),
+            resistance=np.full(len(coils), float(resistance)),
+            cosine=np.array([c["waveform"] == "cos" for c in coils]), omega=omega,
+            flux_function=lambda q, u, t, f=psi: f(q, u, t, p), jacobian_function=lambda q, u, t, f=jac: f(q, u, t, p)))
+    return PlantCoils(bearings=tuple(out), input_names=tuple(str(e["name"]) for e in manifest["inputs"]))
+
+
 def require_coils(plant: Any, what: str = "the coil equation") -> PlantCoils:
     """``plant.coils``, or a clear error naming why the plant has none.
 
@@ -515,9 +710,9 @@ def require_coils(plant: Any, what: str = "the coil equation") -> PlantCoils:
     Raises
     ------
     ArgumentError
-        The plant has no coil data: a system given by its matrices, the thesis's prototype (its
-        motor-bearing windings are not in this derivation), a time-periodic package, or a
-        package written before the coil equation (regenerate it).
+        The plant has no coil data: a system given by its matrices, a user's time-periodic
+        package (its windings' resistance is in no package; the prototype's is an assumption of
+        its parameter file), or a package written before the coil equation (regenerate it).
 
     Examples
     --------
@@ -536,5 +731,4 @@ def require_coils(plant: Any, what: str = "the coil equation") -> PlantCoils:
         raise ArgumentError(f"{what}: model package {package.name!r} has no flux_linkage functions (written before "
                             "the coil equation): regenerate it with mancal derive --topology FILE --out DIR")
     raise ArgumentError(f"{what} needs a model package of DC coils (mancal derive --topology FILE --out DIR); "
-                        "this plant has no coil data (a matrix system, the thesis's motor-bearing or a "
-                        "magnetizing-circuit package)")
+                        "this plant has no coil data (a matrix system or a magnetizing-circuit package)")

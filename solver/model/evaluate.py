@@ -12,6 +12,7 @@ and the differential-current ``bearing_force``.
 """
 from __future__ import annotations
 
+import json
 import math
 from dataclasses import dataclass
 from typing import Any, Callable
@@ -20,6 +21,7 @@ import numpy as np
 
 from mancal.errors import ArgumentError, ParameterError
 from mancal.model import shipped
+from mancal.model.coils import PlantCoils, winding_coils
 from mancal.model.params import MotorBearingParameters
 from mancal.model.plant import batch_call, bind_casadi
 from mancal.model.prototype_map import PACKAGE_PARAMETERS, package_vector
@@ -304,9 +306,6 @@ class ThesisPlant:
 
     time_periodic = True
     omega_parameter = "w"
-    #: No coil equation: the motor-bearing windings (fed through the magnetizing circuit) are
-    #: not in the reluctance-network derivation (:attr:`mancal.model.plant.Plant.coils`).
-    coils = None
     parameter_names: tuple[str, ...] = PARAMETERS
     #: States: the displacements at the lower sensor ``c`` and the upper sensor ``d`` (x, y axes), then their rates.
     state_names: tuple[str, ...] = ("x_c", "x_d", "y_c", "y_d", "x_c'", "x_d'", "y_c'", "y_d'")
@@ -410,6 +409,18 @@ class ThesisPlant:
     @property
     def sensor_to_bearing(self) -> np.ndarray:
         return np.asarray(gen.sensor_to_bearing(self.p), dtype=float)
+
+    @property
+    def coils(self) -> PlantCoils:
+        """The windings' voltage equation (:class:`~mancal.model.coils.WindingCoils` per bearing):
+        the package's time-periodic flux linkage ``winding_flux_linkage_<b>`` and the assumed
+        winding resistance ``R_coil`` of the parameter file (the thesis gives none); the voltage
+        amplifier's per-channel figures are its :meth:`~mancal.model.coils.WindingCoils.channel`."""
+        if "coils" not in self._cache:
+            manifest = json.loads((shipped.PROTOTYPE_PACKAGE / "manifest.json").read_text())
+            self._cache["coils"] = winding_coils(manifest, lambda name: getattr(pkg, name), self.q,
+                                                 float(self.parameters.R_coil))
+        return self._cache["coils"]
 
     @property
     def gap(self) -> float:

@@ -46,6 +46,10 @@ __all__ = [
 
 DATA_DIR = Path(__file__).parent / "data"
 MU0 = 4e-7 * math.pi
+#: ``winding.R_coil`` of a motor-bearing file that gives none (ohm): the resistance of
+#: ``n = 165`` turns of 0.8 mm copper wire (1.72e-8 ohm m at 20 C) of mean turn length 0.30 m,
+#: ``rho n l / (pi d^2 / 4)``. An assumption (the thesis gives no resistance), as prototype.toml's.
+DEFAULT_R_COIL = 1.72e-8 * 165 * 0.30 / (math.pi * 0.8e-3 ** 2 / 4)
 
 
 
@@ -56,7 +60,7 @@ _MOTOR_BEARING_SCHEMA: dict[str, dict[str, tuple[bool, str]]] = {
     "geometry": {k: (True, "real") for k in ("a", "b", "c", "d", "g")},
     "rotor": {"m": (True, "pos"), "I_xx": (True, "pos"), "I_yy": (True, "pos"), "I_zz": (True, "pos")},
     "axial_bearing": {"K_h": (True, "nonneg"), "C_h": (True, "nonneg")},
-    "winding": {"gamma": (True, "frac"), "n": (True, "pos"), "n_e": (False, "pos")},
+    "winding": {"gamma": (True, "frac"), "n": (True, "pos"), "n_e": (False, "pos"), "R_coil": (False, "pos")},
     "magnetic": {"h": (True, "pos"), "S_a": (True, "pos"), "I_0": (True, "pos"), "mu0": (False, "pos")},
     "motor": {
         "L_r": (True, "pos"),
@@ -123,6 +127,9 @@ class MotorBearingParameters:
     #: ``(table.key, value)`` pairs of the file's ``[acknowledged]`` table: plausibility warnings
     #: the file acknowledges, silent while the parameter keeps exactly that value.
     acknowledged: tuple[tuple[str, float], ...] = ()
+    #: Resistance of one pole's winding (ohm): not in the thesis, an assumption of the parameter
+    #: file (``winding.R_coil``; :data:`DEFAULT_R_COIL` when the file gives none).
+    R_coil: float = DEFAULT_R_COIL
 
     @property
     def n_eq(self) -> float:
@@ -506,6 +513,7 @@ def _parse_motor_bearing(data, source, name, description) -> MotorBearingParamet
             "make the sensor-coordinate map T_D singular"
         )
     values.setdefault("mu0", MU0)
+    values.setdefault("R_coil", DEFAULT_R_COIL)
     for tau, L in (("tau_r", "L_r"), ("tau_mag", "L_mag")):
         derived = values[L] / values["R_r"]
         if tau not in values:

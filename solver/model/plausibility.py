@@ -220,6 +220,9 @@ RANGES: dict[str, Range] = {
     "axial_bearing.K_h": Range("N/m", (0.0, 1e9), (0.0, 1e15), why="stiffer than steel contact"),
     "axial_bearing.C_h": Range("N s/m", (0.0, 1e6), (0.0, 1e12), why="not a bearing's damping"),
     "winding.n": Range("turns", (1.0, 1e5), (1e-3, 1e8), why="not a winding"),
+    # A pole winding of the prototype's size: 165 turns of 0.25 .. 1.6 mm wire, mean turn 0.2 .. 0.5 m,
+    # spans about 0.3 .. 20 ohm; the meaningful bounds are a winding's (coils.resistance below).
+    "winding.R_coil": Range("Ohm", (0.1, 20.0), (1e-9, 1e9), why="not a winding's resistance"),
     "magnetic.h": Range("m", (1e-5, 1e-2), (1e-9, 1.0),
                         why="below 1 nm the gap is of atomic size and a reluctance h/(mu0 S_a) has no meaning; "
                             "above 1 m it is not a bearing"),
