@@ -66,9 +66,9 @@ def test_spec_round_trip_and_file_table():
 
 def test_bad_coil_data_is_refused():
     with pytest.raises(ParameterError, match="loop.amplifier.inductance is needed"):
-        realistic_plant("prototype", LoopSpec(amplifier=VoltageAmplifierSpec()))
+        realistic_plant("academic", LoopSpec(amplifier=VoltageAmplifierSpec()))
     with pytest.raises(ParameterError, match="loop.amplifier.resistance is needed"):
-        realistic_plant("prototype", LoopSpec(amplifier=VoltageAmplifierSpec(inductance=0.05)))
+        realistic_plant("academic", LoopSpec(amplifier=VoltageAmplifierSpec(inductance=0.05)))
     with pytest.raises(ParameterError, match="no headroom over the bias drop"):
         realistic_plant("prototype", LoopSpec(amplifier=VoltageAmplifierSpec(inductance=0.05, resistance=10.0,
                                                                              bus_voltage=5.0)))
@@ -124,7 +124,8 @@ def test_plant_against_an_interconnection():
 def test_pi_zero_on_the_coil_pole_is_the_first_order_amplifier(pd_proto, model):
     """Default gains ``Kp = 2 pi f_c L``, ``Ki = 2 pi f_c R``, no back-EMF, no bus: the current
     follows the reference as the first-order amplifier of bandwidth ``f_c``."""
-    volt = _with_amp(pd_proto, VoltageAmplifierSpec(inductance=0.05, resistance=2.0, bandwidth_hz=1.5e3))
+    volt = _with_amp(pd_proto, VoltageAmplifierSpec(inductance=0.05, resistance=2.0, back_emf=0.0,
+                                                    bandwidth_hz=1.5e3))
     a = simulate_realistic_batch("prototype", pd_proto, X0_PROTO, 0.005, model=model).trajectory(0)
     b = simulate_realistic_batch("prototype", volt, X0_PROTO, 0.005, model=model).trajectory(0)
     # LTI/LTP: exact transitions of two realizations (rounding, 1e-10 of the range); nonlinear:

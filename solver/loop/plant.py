@@ -221,7 +221,7 @@ def coil_figures(system: Any, amp: VoltageAmplifierSpec) -> CoilFigures:
     >>> from mancal.loop.plant import coil_figures
     >>> c = coil_figures("prototype", VoltageAmplifierSpec(inductance=0.05, resistance=1.0, bus_voltage=100.0))
     >>> c.inductance.tolist(), round(float(c.headroom[0]), 2), c.source
-    ([0.05, 0.05, 0.05, 0.05], 98.83, 'inductance: spec, resistance: spec, back_emf: none')
+    ([0.05, 0.05, 0.05, 0.05], 98.83, 'inductance: spec, resistance: spec, back_emf: model')
     """
     system = load_system(system)
     m = np.asarray(system.B).shape[1]

@@ -592,6 +592,10 @@ def _bound(fn: Callable[..., Any], p: np.ndarray) -> Callable[[Any, Any], np.nda
     return lambda q, i: fn(q, i, p)
 
 
+def _bound_timed(fn: Callable[..., Any], p: np.ndarray) -> Callable[[Any, Any, Any], Any]:
+    return lambda q, u, t: fn(q, u, t, p)
+
+
 def plant_coils(package: ModelPackage, p: np.ndarray) -> PlantCoils | None:
     """The coils of ``package`` at the packed parameters ``p``, or ``None`` without a coil equation.
 
@@ -690,7 +694,7 @@ def winding_coils(manifest: Mapping[str, Any], functions: Callable[[str], Callab
             control=np.array([c["control"] for c in coils], dtype=float),
             resistance=np.full(len(coils), float(resistance)),
             cosine=np.array([c["waveform"] == "cos" for c in coils]), omega=omega,
-            flux_function=lambda q, u, t, f=psi: f(q, u, t, p), jacobian_function=lambda q, u, t, f=jac: f(q, u, t, p)))
+            flux_function=_bound_timed(psi, p), jacobian_function=_bound_timed(jac, p)))
     return PlantCoils(bearings=tuple(out), input_names=tuple(str(e["name"]) for e in manifest["inputs"]))
 
 
