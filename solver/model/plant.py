@@ -45,10 +45,10 @@ which kind of plant it has. The calls:
     parameter in it (``None`` without one); a matrix system has ``k = 0``.
 ``coils``
     The coil equation of voltage-driven coils (:class:`~mancal.model.coils.PlantCoils`: flux
-    linkages, inductances, back-EMF, per-channel figures), or ``None`` for a plant without coil
-    data: a matrix system, the thesis's prototype (its motor-bearing windings, fed through the
-    magnetizing circuit, are not in the reluctance-network derivation) and a package of a
-    magnetizing circuit or one written before the coil equation.
+    linkages, inductances, back-EMF, per-channel figures; the thesis's prototype's windings,
+    fed through the magnetizing circuit, as :class:`~mancal.model.coils.WindingCoils`), or
+    ``None`` for a plant without coil data: a matrix system, a user's package of a magnetizing
+    circuit (no winding resistance) or one written before the coil equation.
 ``state_space_batch(P)``, ``evaluate_batch(name, P, *args)``
     ``A``, ``B`` stacks and any generated function at stacked packed vectors ``P``
     (..., k), in one call of the broadcasting generated code.
