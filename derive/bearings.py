@@ -6,7 +6,8 @@ bearing's displacement, inputs and coil currents. :func:`net_force` stages one p
 force ``f = -1/2 sum_k Phi_k^2 dR_k/dq`` (virtual work) and its exact Jacobian for the
 generated code; :func:`net_linkage` the coils' flux linkages ``psi`` from the same nodal
 solution and their Jacobian in ``(q, i)``, and :func:`coil_specs` makes the bearing's
-``flux_linkage_<b>`` and ``flux_linkage_jacobian_<b>`` of them (DC coils).
+``flux_linkage_<b>`` and ``flux_linkage_jacobian_<b>`` of them (at the coil currents: DC coils'
+currents, or a magnetizing circuit's magnetizing currents).
 """
 from __future__ import annotations
 
@@ -418,7 +419,7 @@ def net_linkage(net: PhaseNet, q: tuple[sp.Symbol, sp.Symbol], tag: str):
 
 
 def coil_specs(bm: BearingModel, q_in: cg.Input, i_in: cg.Input, p_in: cg.Input) -> list[cg.FunctionSpec]:
-    """``flux_linkage_<b>(q, i, p)`` and ``flux_linkage_jacobian_<b>(q, i, p)`` of a bearing with DC coils.
+    """``flux_linkage_<b>(q, i, p)`` and ``flux_linkage_jacobian_<b>(q, i, p)`` of a bearing at its coil currents.
 
     Every phase's :func:`net_linkage`, phase by phase in the order of ``bm.currents``; the
     phases are separate networks, so the Jacobian's current block is block diagonal. The NumPy

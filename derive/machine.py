@@ -16,6 +16,10 @@ package (the contract of :mod:`mancal.model.package`, described in ``docs/refere
   cos. A linear network's force is a quadratic form in its currents, so a phase's linearisation
   scales by ``alpha^2 wave^2``, whose period mean is ``alpha^2 / 2``: the averaged model
   (``A``, ``B``) uses the means, ``B_t`` and ``rhs`` the instantaneous values;
+- the coils' flux linkage ``flux_linkage_<b>(q, i, p)`` from the same nodal solution and its
+  Jacobian; through the magnetizing circuit also the windings' time-periodic
+  ``winding_flux_linkage_<b>(q, u, t, p)``, the same at ``alpha (bias + C u) wave(w t + beta)``
+  (the control input is the amplitude of the winding's current, not a current of its own);
 - the rotor (:mod:`mancal.derive.rigid_rotor`) in sensor coordinates, state ``[z_S; z_S']``;
 - the static loads: gravity ``m g d`` at the centre of gravity and each bearing's constant
   ``load``, parameters of the package (``gravity.g``, ``gravity.direction_x``, ``<b>.load_y``,

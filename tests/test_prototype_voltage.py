@@ -192,10 +192,11 @@ def _winding_voltage_peak(proto, controller) -> float:
 
 
 def test_the_windings_instantaneous_voltage_against_the_bus(proto, designs):
-    """The same done-when on the windings' instantaneous voltage, which the envelope figures only
-    bound: the unconstrained design's (unlimited bus) exceeds V_bus, the constrained one's stays
-    below it (measured 509 V and 308 V against 460 V: the envelope's rows are conservative here,
-    the carrier's quadrature and the control's in-phase voltage peak at different instants)."""
+    """The same comparison on the windings' instantaneous voltage, which the envelope figures do
+    not bound (they leave out the control current's carrier): the unconstrained design's
+    (unlimited bus) exceeds V_bus, the constrained one's stays below it (measured 509 V and 308 V
+    against 460 V: here the envelope's rows are the stricter, the carrier and the control's
+    voltage peaking at different instants of the 120 Hz period)."""
     free, cons = designs
     amp = free.controller.loop.amplifier
     unlimited = replace(free.controller, loop=replace(free.controller.loop, amplifier=replace(amp, bus_voltage=None)))
