@@ -167,7 +167,9 @@ def test_voltage_limited_design_on_the_prototype(proto, designs):
     assert not any(e.kind == "voltage" for e in run.events)
     # the rows hold on the averaged model at the samples; the nonlinear loop's peak is the first
     # sample's step, the same on both (measured within 1e-4 of the limit): 1e-3
-    assert run.max_abs_voltage.max() <= H * (1 + 1e-3)
+    limit = load_spec("proto-pd-voltage").voltage.limit
+    assert max(r["value"] for r in rows) == pytest.approx(limit, rel=1e-6)
+    assert run.max_abs_voltage.max() <= limit * (1 + 1e-3) < H
     assert run.to_dict()["within_bus_voltage"] is True
 
 
@@ -194,7 +196,7 @@ def _winding_voltage_peak(proto, controller) -> float:
 def test_the_windings_instantaneous_voltage_against_the_bus(proto, designs):
     """The same comparison on the windings' instantaneous voltage, which the envelope figures do
     not bound (they leave out the control current's carrier): the unconstrained design's
-    (unlimited bus) exceeds V_bus, the constrained one's stays below it (measured 509 V and 308 V
+    (unlimited bus) exceeds V_bus, the constrained one's stays below it (measured 508 V and 303 V
     against 460 V: here the envelope's rows are the stricter, the carrier and the control's
     voltage peaking at different instants of the 120 Hz period)."""
     free, cons = designs
