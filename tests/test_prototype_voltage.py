@@ -12,7 +12,6 @@ import math
 import tomllib
 import warnings
 from dataclasses import replace
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -20,14 +19,14 @@ import pytest
 import mancal
 from mancal.errors import ParameterError, ParameterWarning
 from mancal.loop.plant import realistic_plant
-from mancal.loop.spec import load_spec, spec_from_dict
+from mancal.loop.spec import DATA_DIR as SPEC_DIR, load_spec, spec_from_dict
 from mancal.model.params import DATA_DIR, parse_parameters
 from mancal.model.shipped import prototype_casadi_model as cm, prototype_numpy_model as pkg
 from mancal.simulation.fast_realistic import simulate_realistic_batch
 from mancal.synthesis.spec_design import design_from_spec
 
 X0 = [1e-4, 0, 0, 0, 0, 0, 0, 0]
-SPEC = Path(mancal.loop.spec.__file__).parent / "data" / "specs" / "proto-pd-voltage.toml"
+SPEC = SPEC_DIR / "proto-pd-voltage.toml"
 
 
 @pytest.fixture(scope="module")
