@@ -16,6 +16,9 @@ tests check both on the generated code).
 (:class:`CoilChannel`: inductance, resistance, back-EMF gain, at the centre or at an operating
 point) that a loop's amplifier model needs. :class:`PlantCoils` is what ``plant.coils`` answers
 for a model package of DC coils; :func:`require_coils` names what is missing otherwise.
+:class:`WindingCoils` is the same for windings fed through a magnetizing circuit (the thesis's
+prototype, :func:`winding_coils`): their time-periodic flux linkage ``psi(q, u, t)``, the
+winding voltage, and the figures of the current amplitude ``u`` over the ripple period.
 :class:`CurrentLoop` is the PI current loop of a voltage amplifier, ``v = sat(Kp e + Ki int e,
 +-V_bus)``, its gains from a bandwidth and the bandwidth of given gains.
 
