@@ -1,8 +1,17 @@
 """Code generators: SymPy expressions to NumPy and CasADi source text.
 
 Text generation is pure: every function here returns strings; writing files is the job of
-:mod:`derive.generate`. Common subexpressions are eliminated per function (and per stage of
-intermediates) with :func:`sympy.cse`, and zero outputs are not emitted.
+:mod:`derive.generate`. What a function computes is planned once for both targets:
+
+- structural zeros are dropped: a staged intermediate that is identically zero (after
+  ``expand``, for the small ones) or a callee's entry that is structurally zero is replaced by 0
+  in everything after it, and an output entry that is then zero is never computed (the NumPy
+  kernel yields only the structurally non-zero entries and its wrapper places them);
+- common subexpressions are shared over the whole function: one :func:`sympy.cse` over its
+  staged intermediates, call arguments and outputs together, the staged symbols kept (so the
+  stage structure of :mod:`derive.dag` stays), each assignment placed where its operands are
+  ready; pure numbers are folded by the printers and copies are not named;
+- the CasADi functions also run CasADi's own elimination (:data:`CASADI_OPTIONS`).
 
 Functions are printed only through :data:`FUNCTION_TABLE`, one counterpart per target (NumPy,
 ``math`` for the scalar fast path, CasADi); anything else is refused with a
@@ -34,7 +43,7 @@ from sympy.printing.pycode import PythonCodePrinter
 from mancal.errors import ArgumentError
 
 __all__ = ["Input", "Output", "Call", "FunctionSpec", "CodegenError", "FUNCTION_TABLE", "NUMPY_RUNTIME",
-           "numpy_function", "casadi_function", "numpy_module", "casadi_module"]
+           "CASADI_OPTIONS", "numpy_function", "casadi_function", "numpy_module", "casadi_module"]
 
 
 @dataclass(frozen=True)
@@ -128,6 +137,10 @@ FUNCTION_TABLE: dict[type, tuple[str, str]] = {
     sp.Abs: ("abs", "casadi.fabs"),
 }
 _TARGETS = ("kernel", "CasADi")
+#: Options of every generated ``casadi.Function``: CasADi's own common-subexpression
+#: elimination merges the equal nodes that inlining the callees' SX graphs creates (the
+#: excitation's figures that two bearings' forces both compute, AD's repeated partials).
+CASADI_OPTIONS = {"cse": True}
 
 
 class _TablePrinter:
@@ -202,75 +215,224 @@ def _symbol_name(sym: sp.Symbol) -> str:
 
 @dataclass(frozen=True)
 class _Plan:
-    """The result of CSE for one function, ready to be printed by any printer.
+    """What one function computes after its structural zeros are dropped and its common
+    subexpressions shared, ready to be printed by any printer.
 
-    ``steps`` are ``("assign", name, expr)`` or ``("call", var, Call, args)`` with ``args``
-    already renamed; ``outputs`` are the non-zero output entries after CSE.
+    ``steps`` are ``("assign", name, expr)`` or ``("call", var, Call, args, targets)`` in an
+    order in which every name is assigned before its use; ``args`` are the call's arguments in
+    the planned names and ``targets`` are ``(name, position, index)``: ``name`` is entry
+    ``position`` of the callee's non-zero entries, at ``index`` of its first output.
+    ``entries`` are the structurally non-zero output entries ``(output, row, column)`` and
+    ``outputs`` their expressions; ``used`` the names of the symbols the steps and outputs read.
     """
 
     steps: tuple
     entries: tuple
     outputs: tuple
+    used: frozenset
 
 
-def _plan(spec: FunctionSpec) -> _Plan:
-    """Common subexpressions of the stages (stage by stage) and of the outputs."""
-    steps: list = []
-    rename: dict = {}
-    for k, stage in enumerate(spec.stages):
-        plain = [item for item in stage if not isinstance(item, Call)]
-        calls = [item for item in stage if isinstance(item, Call)]
-        if plain:
-            exprs = [e.xreplace(rename) for _, e in plain]
-            reps, reduced = sp.cse(exprs, symbols=sp.numbered_symbols(f"_s{k}_"))
-            steps += [("assign", str(sym), e) for sym, e in reps]
-            steps += [("assign", _symbol_name(sym), e) for (sym, _), e in zip(plain, reduced)]
-        for c, call in enumerate(calls):
-            args = tuple(a if isinstance(a, str) else tuple(sp.sympify(e).xreplace(rename) for e in a)
-                         for a in call.args)
-            steps.append(("call", f"_c{k}_{c}", call, args))
-        rename.update({sym: sp.Symbol(_symbol_name(sym)) for item in stage
-                       for sym in ([item[0]] if not isinstance(item, Call) else [t for t, _ in item.targets])})
-    entries = _entries(spec)
-    exprs = [e.xreplace(rename) for *_, e in entries]
-    reps, reduced = sp.cse(exprs, symbols=sp.numbered_symbols("_o"))
-    steps += [("assign", str(sym), e) for sym, e in reps]
-    return _Plan(tuple(steps), tuple(entries), tuple(reduced))
+#: Largest expression (in nodes) that :func:`_is_zero` expands; larger ones (nested network
+#: solutions, whose trees are exponentially larger than their graphs) are only compared with 0.
+_EXPAND_NODES = 400
 
 
-def _plan_lines(plan: _Plan, printer, call_text) -> list[str]:
-    lines = []
-    for step in plan.steps:
-        if step[0] == "assign":
-            lines.append(f"{step[1]} = {printer.doprint(step[2])}")
-        else:
-            _, var, call, args = step
-            printed = [a if isinstance(a, str) else tuple(printer.doprint(e) for e in a) for a in args]
-            lines.append(f"{var} = {call_text(call.function, printed)}")
-            for sym, idx in call.targets:
-                lines.append(f"{_symbol_name(sym)} = {call_text.index(var, idx)}")
-    return lines
+def _is_zero(expr: sp.Expr) -> bool:
+    """Whether ``expr`` is identically zero: equal to 0 or, when small, after ``expand``."""
+    if expr == 0:
+        return True
+    if expr.is_Atom:
+        return False
+    for n, _ in enumerate(sp.preorder_traversal(expr)):
+        if n >= _EXPAND_NODES:
+            return False
+    return sp.expand(expr) == 0
 
 
-class _CasadiCalls:
-    def __call__(self, function, args):
-        parts = [f"_in_{a}" if isinstance(a, str) else f"casadi.vertcat({', '.join(a)})" for a in args]
-        return f"_build_{function}()({', '.join(parts)})"
-
-    @staticmethod
-    def index(var, idx):
-        return f"{var}[{', '.join(map(str, idx))}]"
-
-
-def _unpack_lines(spec: FunctionSpec, index: str) -> list[str]:
-    lines = []
-    used = set()
-    for st in spec.stages:
-        for item in st:
-            used |= {str(s) for s in (item.free_symbols() if isinstance(item, Call)
-                                      else sp.sympify(item[1]).free_symbols)}
+def _output_entries(spec: FunctionSpec, rename: dict) -> list[tuple[str, int, int, sp.Expr]]:
+    """The output entries in the planned names that are not structurally zero, row-major."""
+    out = []
     for o in spec.outputs:
-        used |= {str(s) for s in sp.sympify(o.expr).free_symbols}
+        M = _as_matrix(o.expr)
+        for i in range(M.rows):
+            for j in range(M.cols):
+                e = sp.sympify(M[i, j]).xreplace(rename)
+                if not _is_zero(e):
+                    out.append((o.name, i, j, e))
+    return out
+
+
+def _stage_items(spec: FunctionSpec, callees: Mapping[str, FunctionSpec], plans: dict) -> tuple[list, dict]:
+    """The stages in order, in the planned names, with the structural zeros propagated.
+
+    A staged symbol whose expression is identically zero, or a call target that is not among
+    the callee's non-zero entries, is replaced by 0 in everything after it (so a product with
+    it vanishes and the sum it enters loses a term); one that is a symbol or a number, or an
+    expression an earlier staged symbol computes, is replaced by it. Returns the items and the
+    replacement of the staged symbols.
+    """
+    rename: dict = {}
+    items: list = []
+    seen: dict = {}  # expression -> the staged symbol that computes it first
+    for k, stage in enumerate(spec.stages):
+        c = 0
+        for item in stage:
+            if not isinstance(item, Call):
+                sym, e = item
+                e = sp.sympify(e).xreplace(rename)
+                if _is_zero(e):
+                    rename[sym] = sp.Integer(0)
+                elif e.is_Atom or e in seen:
+                    rename[sym] = seen.get(e, e)
+                else:
+                    rename[sym] = seen[e] = sp.Symbol(_symbol_name(sym))
+                    items.append(("assign", rename[sym], e))
+                continue
+            if item.function not in callees:
+                raise CodegenError(f"{spec.name} calls {item.function}, which is not among the generated functions")
+            cplan = _plan(callees[item.function], callees, plans)
+            first = callees[item.function].outputs[0].name
+            positions = {(i, j): n for n, (name, i, j) in enumerate(cplan.entries) if name == first}
+            args = tuple(a if isinstance(a, str) else tuple(sp.sympify(e).xreplace(rename) for e in a)
+                         for a in item.args)
+            targets = []
+            for sym, idx in item.targets:
+                key = (idx[0], 0) if len(idx) == 1 else tuple(idx)
+                if key in positions:
+                    rename[sym] = sp.Symbol(_symbol_name(sym))
+                    targets.append((rename[sym], positions[key], tuple(idx)))
+                else:
+                    rename[sym] = sp.Integer(0)
+            items.append(("call", f"_c{k}_{c}", item, args, tuple(targets)))
+            c += 1
+    return items, rename
+
+
+def _schedule(assigns: list, calls: list) -> list:
+    """``assigns`` and ``calls`` in an order in which every name is assigned before its use.
+
+    Each assignment comes as early as its operands allow (the order among the ready ones is
+    that of ``assigns``), each call after everything its arguments read and in the order of
+    ``calls``; deterministic.
+    """
+    produced = {s[1] for s in assigns} | {t[0] for c in calls for t in c[4]}
+    defined: set = set()
+    out: list = []
+
+    def reads(step) -> set:
+        exprs = [step[2]] if step[0] == "assign" else [e for a in step[3] if not isinstance(a, str) for e in a]
+        return set().union(*(sp.sympify(e).free_symbols for e in exprs)) & produced
+
+    pending = [(s, reads(s)) for s in assigns]
+
+    def flush() -> None:
+        nonlocal pending
+        progress = True
+        while progress:
+            progress, rest = False, []
+            for step, need in pending:
+                if need <= defined:
+                    out.append(step)
+                    defined.add(step[1])
+                    progress = True
+                else:
+                    rest.append((step, need))
+            pending = rest
+
+    for call in calls:
+        flush()
+        if not reads(call) <= defined:
+            raise CodegenError(f"the arguments of the call {call[1]} read names assigned only after it")
+        out.append(call)
+        defined.update(t[0] for t in call[4])
+    flush()
+    if pending:
+        raise CodegenError(f"cyclic or missing names in {[s[1] for s, _ in pending]}")
+    return out
+
+
+def _fresh_symbols(prefix: str, taken: set[str]):
+    """``prefix0``, ``prefix1``, ... skipping the names in ``taken``."""
+    n = 0
+    while True:
+        name = f"{prefix}{n}"
+        n += 1
+        if name not in taken:
+            yield sp.Symbol(name)
+
+
+def _shared(exprs: list, taken: set[str]) -> tuple[list, list]:
+    """:func:`sympy.cse` of ``exprs`` with pure numbers and copies substituted, not named."""
+    reps, reduced = sp.cse(exprs, symbols=_fresh_symbols("_e", taken))
+    inline: dict = {}
+    kept = []
+    for sym, e in reps:
+        e = e.xreplace(inline)
+        if e.is_Atom or not e.free_symbols:
+            inline[sym] = e
+        else:
+            kept.append((sym, e))
+    return kept, [e.xreplace(inline) for e in reduced]
+
+
+def _plan(spec: FunctionSpec, callees: Mapping[str, FunctionSpec], plans: dict | None = None) -> _Plan:
+    """Structural zeros dropped and common subexpressions shared, over the whole function.
+
+    One :func:`sympy.cse` runs over every staged expression, every call argument and every
+    output at once (the staged symbols stay symbols, so the stage structure is kept: a shared
+    subexpression of two stages is computed once, where its operands are ready). Pure numbers
+    and copies are not named: they are substituted into their uses (the printers fold numbers).
+    ``plans`` caches the plans by function name (a caller's plan needs its callees').
+    """
+    plans = {} if plans is None else plans
+    if spec.name in plans:
+        return plans[spec.name]
+    items, rename = _stage_items(spec, callees, plans)
+    entries = _output_entries(spec, rename)
+    exprs = [s[2] for s in items if s[0] == "assign"]
+    exprs += [e for s in items if s[0] == "call" for a in s[3] if not isinstance(a, str) for e in a]
+    exprs += [e for *_, e in entries]
+    taken = {str(f) for e in exprs for f in sp.sympify(e).free_symbols}
+    taken |= {str(s[1]) for s in items if s[0] == "assign"}
+    reps, reduced = _shared(exprs, taken)
+    copies: dict = {}
+    assigns = [("assign", sym, e) for sym, e in reps]
+    pos = 0
+    for s in items:
+        if s[0] == "assign":
+            e = reduced[pos].xreplace(copies)
+            pos += 1
+            if e.is_Atom:  # a copy of a shared subexpression: its uses read that directly
+                copies[s[1]] = e
+            else:
+                assigns.append(("assign", s[1], e))
+    assigns = [("assign", s[1], s[2].xreplace(copies)) for s in assigns]
+    calls = []
+    for s in items:
+        if s[0] == "call":
+            args = []
+            for a in s[3]:
+                if not isinstance(a, str):
+                    a = tuple(reduced[pos + n].xreplace(copies) for n in range(len(a)))
+                    pos += len(a)
+                args.append(a)
+            calls.append(("call", s[1], s[2], tuple(args), s[4]))
+    outputs = tuple(e.xreplace(copies) for e in reduced[pos:])
+    steps = tuple(_schedule(assigns, calls))
+    used = {str(f) for s in steps for f in _step_symbols(s)} | {str(f) for e in outputs for f in e.free_symbols}
+    plan = _Plan(steps, tuple((n, i, j) for n, i, j, _ in entries), outputs, frozenset(used))
+    plans[spec.name] = plan
+    return plan
+
+
+def _step_symbols(step) -> set:
+    if step[0] == "assign":
+        return step[2].free_symbols
+    return set().union(set(), *(sp.sympify(e).free_symbols for a in step[3] if not isinstance(a, str) for e in a))
+
+
+def _unpack_lines(spec: FunctionSpec, index: str, used: frozenset) -> list[str]:
+    lines = []
     for inp in spec.inputs:
         if inp.shape == ():
             if str(inp.symbols[0]) != inp.name:
@@ -285,17 +447,6 @@ def _unpack_lines(spec: FunctionSpec, index: str) -> list[str]:
 
 def _as_matrix(expr) -> sp.Matrix:
     return expr if isinstance(expr, sp.MatrixBase) else sp.Matrix([[expr]])
-
-
-def _entries(spec: FunctionSpec) -> list[tuple[str, int, int, sp.Expr]]:
-    out = []
-    for o in spec.outputs:
-        M = _as_matrix(o.expr)
-        for i in range(M.rows):
-            for j in range(M.cols):
-                if M[i, j] != 0:
-                    out.append((o.name, i, j, M[i, j]))
-    return out
 
 
 def _shape_text(expr) -> tuple[int, ...]:
@@ -340,26 +491,12 @@ def _evaluate(kernel, batch, inputs):
 '''
 
 
-def _used_names(spec: FunctionSpec) -> set[str]:
-    used: set[str] = set()
-    for st in spec.stages:
-        for item in st:
-            used |= {str(s) for s in (item.free_symbols() if isinstance(item, Call)
-                                      else sp.sympify(item[1]).free_symbols)}
-    for o in spec.outputs:
-        used |= {str(s) for s in sp.sympify(o.expr).free_symbols}
-    return used
-
-
 def _kernel_arguments(spec: FunctionSpec, callees: Mapping[str, FunctionSpec],
-                      memo: dict | None = None) -> tuple[tuple[int, int | None], ...]:
+                      plans: dict) -> tuple[tuple[int, int | None], ...]:
     """What a function's kernel takes, in order: ``(input index, entry)`` (``None``: a scalar
-    input), the entries its own expressions use and those its callees take from an input
-    passed through to them by name."""
-    memo = {} if memo is None else memo
-    if spec.name in memo:
-        return memo[spec.name]
-    used = _used_names(spec)
+    input), the entries its planned expressions read (an entry that only a structural zero
+    used is not taken) and those its callees take from an input passed through to them by name."""
+    plan = _plan(spec, callees, plans)
     need: set[tuple[int, int | None]] = set()
     for i, inp in enumerate(spec.inputs):
         if inp.shape == ():
@@ -368,38 +505,32 @@ def _kernel_arguments(spec: FunctionSpec, callees: Mapping[str, FunctionSpec],
             raise CodegenError(f"{spec.name}: input {inp.name} has shape {inp.shape}; generated inputs are "
                                "scalars or vectors")
         else:
-            need |= {(i, k) for k, sym in enumerate(inp.symbols) if str(sym) in used}
+            need |= {(i, k) for k, sym in enumerate(inp.symbols) if str(sym) in plan.used}
     names = [inp.name for inp in spec.inputs]
-    for stage in spec.stages:
-        for item in stage:
-            if not isinstance(item, Call):
-                continue
-            if item.function not in callees:
-                raise CodegenError(f"{spec.name} calls {item.function}, which is not among the generated functions")
-            callee = callees[item.function]
-            for ci, k in _kernel_arguments(callee, callees, memo):
-                arg = item.args[ci]
+    for step in plan.steps:
+        if step[0] == "call":
+            for ci, k in _kernel_arguments(callees[step[2].function], callees, plans):
+                arg = step[3][ci]
                 if isinstance(arg, str):
                     need.add((names.index(arg), k))
-    memo[spec.name] = tuple(sorted(need, key=lambda ik: (ik[0], -1 if ik[1] is None else ik[1])))
-    return memo[spec.name]
+    return tuple(sorted(need, key=lambda ik: (ik[0], -1 if ik[1] is None else ik[1])))
 
 
-def _kernel_text(spec: FunctionSpec, callees: Mapping[str, FunctionSpec], plan: _Plan) -> str:
+def _kernel_text(spec: FunctionSpec, callees: Mapping[str, FunctionSpec], plans: dict) -> str:
     """``_k_<name>(xp, ...)``: the function's arithmetic once, on ``numpy`` or ``math``."""
+    plan = _plan(spec, callees, plans)
     printer = _KernelPrinter()
     params = ["xp"]
-    for i, k in _kernel_arguments(spec, callees):
+    for i, k in _kernel_arguments(spec, callees, plans):
         params.append(_symbol_name(spec.inputs[i].symbols[0 if k is None else k]))
     lines = []
     for step in plan.steps:
         if step[0] == "assign":
             lines.append(f"{step[1]} = {printer.doprint(step[2])}")
             continue
-        _, var, call, args = step
-        callee = callees[call.function]
+        _, var, call, args, targets = step
         passed = []
-        for ci, k in _kernel_arguments(callee, callees):
+        for ci, k in _kernel_arguments(callees[call.function], callees, plans):
             arg = args[ci]
             if isinstance(arg, str):  # the caller's own input, passed through by name
                 own = spec.inputs[[inp.name for inp in spec.inputs].index(arg)]
@@ -407,27 +538,26 @@ def _kernel_text(spec: FunctionSpec, callees: Mapping[str, FunctionSpec], plan: 
             else:
                 passed.append(printer.doprint(arg[0 if k is None else k]))
         lines.append(f"{var} = tuple(_k_{call.function}({', '.join(['xp', *passed])}))")
-        first = callee.outputs[0].name
-        positions = {(i, j): n for n, (name, i, j, _) in enumerate(_entries(callee)) if name == first}
-        for sym, idx in call.targets:
-            key = (idx[0], 0) if len(idx) == 1 else tuple(idx)
-            lines.append(f"{_symbol_name(sym)} = {var}[{positions[key]}]" if key in positions
-                         else f"{_symbol_name(sym)} = 0.0")
+        lines += [f"{sym} = {var}[{position}]" for sym, position, _ in targets]
     lines += [f"yield {printer.doprint(e)}" for e in plan.outputs] or ["yield from ()"]
-    doc = (f'    """The non-zero output entries of ``{spec.name}``, row-major, one at a time, on '
-           '``xp``: numpy or math."""')
+    doc = (f'    """The structurally non-zero output entries of ``{spec.name}``, row-major, one at a '
+           'time, on ``xp``: numpy or math."""')
     return "\n".join([f"def _k_{spec.name}({', '.join(params)}):", doc, *["    " + ln for ln in lines]]) + "\n"
 
 
-def numpy_function(spec: FunctionSpec, callees: Mapping[str, FunctionSpec] | None = None) -> str:
+def numpy_function(spec: FunctionSpec, callees: Mapping[str, FunctionSpec] | None = None,
+                   plans: dict | None = None) -> str:
     """Source of a NumPy function broadcasting over leading batch axes of every input.
 
     The function's arithmetic is one kernel, ``_k_<name>(xp, ...)``, run on ``math`` for one
     unbatched call and on ``numpy`` otherwise (see :data:`NUMPY_RUNTIME`). ``callees`` maps the
     names of the functions that ``spec``'s stages call to their specs (their kernels are called
-    directly, with no intermediate arrays).
+    directly, with no intermediate arrays); ``plans`` caches what each function computes
+    (:func:`numpy_module` shares one cache among a module's functions). The kernel computes
+    only the structurally non-zero entries; the function places them.
     """
     callees = dict(callees or {})
+    plans = {} if plans is None else plans
     callees.setdefault(spec.name, spec)
     args = ", ".join(i.name for i in spec.inputs)
     doc = [f'    """{spec.summary}', "", "    Parameters", "    ----------"]
@@ -441,7 +571,7 @@ def numpy_function(spec: FunctionSpec, callees: Mapping[str, FunctionSpec] | Non
     if spec.notes:
         doc += ["", "    Notes", "    -----", *[f"    {ln}" if ln else "" for ln in spec.notes.splitlines()]]
     doc.append('    """')
-    plan = _plan(spec)
+    plan = _plan(spec, callees, plans)
     body = []
     for i in spec.inputs:
         body.append(f"{i.name} = _as_array({i.name}, {i.name!r}, {i.shape!r})")
@@ -450,7 +580,7 @@ def numpy_function(spec: FunctionSpec, callees: Mapping[str, FunctionSpec] | Non
     comma = "," if len(spec.inputs) == 1 else ""  # a one-argument call still passes a tuple
     body.append(f"_batch = numpy.broadcast_shapes({batch}{comma})")
     groups: dict[int, list] = {}
-    for i, k in _kernel_arguments(spec, callees):
+    for i, k in _kernel_arguments(spec, callees, plans):
         groups.setdefault(i, []).append(k)
     pairs = []
     for i, ks in groups.items():
@@ -466,7 +596,7 @@ def numpy_function(spec: FunctionSpec, callees: Mapping[str, FunctionSpec] | Non
         size = 1
         for d in dims:
             size *= d
-        flat = [i * (dims[1] if len(dims) == 2 else 1) + j for name, i, j, _ in plan.entries if name == o.name]
+        flat = [i * (dims[1] if len(dims) == 2 else 1) + j for name, i, j in plan.entries if name == o.name]
         stop = start + len(flat)
         if flat:
             body += [f"    _out_{o.name} = numpy.zeros({size})",
@@ -479,14 +609,14 @@ def numpy_function(spec: FunctionSpec, callees: Mapping[str, FunctionSpec] | Non
     for o in spec.outputs:
         dims = _shape_text(o.expr)
         body.append(f"    _out_{o.name} = numpy.zeros(_batch + {dims!r})")
-    for name, i, j, _ in plan.entries:
+    for name, i, j in plan.entries:
         dims = _shape_text(next(o.expr for o in spec.outputs if o.name == name))
         idx = {0: "...", 1: f"..., {i}", 2: f"..., {i}, {j}"}[len(dims)]
         body.append(f"    _out_{name}[{idx}] = next(_e)")
     rets = ", ".join(f"_out_{o.name}" for o in spec.outputs)
     body.append(f"return {rets}")
     wrapper = "\n".join([f"def {spec.name}({args}):", *doc, *["    " + ln for ln in body]]) + "\n"
-    return _kernel_text(spec, callees, plan) + "\n\n" + wrapper
+    return _kernel_text(spec, callees, plans) + "\n\n" + wrapper
 
 
 def _casadi_derivative(spec: FunctionSpec) -> str:
@@ -506,59 +636,90 @@ def _casadi_derivative(spec: FunctionSpec) -> str:
     outs = ", ".join(f"_out_{o.name}" for o in spec.outputs)
     in_names = ", ".join(repr(i.name) for i in spec.inputs)
     out_names = ", ".join(repr(o.name) for o in spec.outputs)
-    body.append(f"return casadi.Function({spec.name!r}, [{ins}], [{outs}], [{in_names}], [{out_names}])")
+    body.append(f"return casadi.Function({spec.name!r}, [{ins}], [{outs}], [{in_names}], [{out_names}], "
+                f"{CASADI_OPTIONS!r})")
     sig = ", ".join(i.name for i in spec.inputs)
     doc = (f'    """``{spec.name}({sig}) -> ({", ".join(o.name for o in spec.outputs)})``: {spec.summary} '
            f'By CasADi\'s algorithmic differentiation of ``{function}``."""')
     return "\n".join(["@functools.cache", f"def _build_{spec.name}():", doc, *["    " + ln for ln in body]]) + "\n"
 
 
-def casadi_function(spec: FunctionSpec) -> str:
-    """Source of a builder returning a ``casadi.Function`` with named inputs and outputs."""
+def _casadi_steps(plan: _Plan, printer) -> list[str]:
+    """The plan's steps on CasADi symbols; a call inlines the callee's SX graph."""
+    lines = []
+    for step in plan.steps:
+        if step[0] == "assign":
+            lines.append(f"{step[1]} = {printer.doprint(step[2])}")
+            continue
+        _, var, call, args, targets = step
+        parts = [f"_in_{a}" if isinstance(a, str) else f"casadi.vertcat({', '.join(map(printer.doprint, a))})"
+                 for a in args]
+        lines.append(f"{var} = _build_{call.function}()({', '.join(parts)})")
+        lines += [f"{sym} = {var}[{', '.join(map(str, idx))}]" for sym, _, idx in targets]
+    return lines
+
+
+def casadi_function(spec: FunctionSpec, callees: Mapping[str, FunctionSpec] | None = None,
+                    plans: dict | None = None) -> str:
+    """Source of a builder returning a ``casadi.Function`` with named inputs and outputs.
+
+    ``callees`` and ``plans`` as for :func:`numpy_function`: the structurally zero entries are
+    constant zeros of the dense output, never computed.
+    """
     if spec.derivative is not None:
         return _casadi_derivative(spec)
+    callees = dict(callees or {})
+    callees.setdefault(spec.name, spec)
+    plan = _plan(spec, callees, plans)
     printer = _CasadiPrinter()
     body = []
     for i in spec.inputs:
         n = 1 if i.shape == () else i.shape[0]
         body.append(f"_in_{i.name} = casadi.SX.sym({i.name!r}, {n})")
-    body += _unpack_lines(spec, "_in_{name}[{k}]")
+    body += _unpack_lines(spec, "_in_{name}[{k}]", plan.used)
     for i in spec.inputs:
         if i.shape == ():
             body.append(f"{_symbol_name(i.symbols[0])} = _in_{i.name}[0]")
-    plan = _plan(spec)
-    body += _plan_lines(plan, printer, _CasadiCalls())
+    body += _casadi_steps(plan, printer)
     for o in spec.outputs:
         M = _as_matrix(o.expr)
         body.append(f"_out_{o.name} = casadi.SX.zeros({M.rows}, {M.cols})")
-    for (name, i, j, _), e in zip(plan.entries, plan.outputs):
+    for (name, i, j), e in zip(plan.entries, plan.outputs):
         body.append(f"_out_{name}[{i}, {j}] = {printer.doprint(e)}")
     ins = ", ".join(f"_in_{i.name}" for i in spec.inputs)
     outs = ", ".join(f"_out_{o.name}" for o in spec.outputs)
     in_names = ", ".join(repr(i.name) for i in spec.inputs)
     out_names = ", ".join(repr(o.name) for o in spec.outputs)
-    body.append(f"return casadi.Function({spec.name!r}, [{ins}], [{outs}], [{in_names}], [{out_names}])")
+    body.append(f"return casadi.Function({spec.name!r}, [{ins}], [{outs}], [{in_names}], [{out_names}], "
+                f"{CASADI_OPTIONS!r})")
     sig = ", ".join(i.name for i in spec.inputs)
     doc = f'    """``{spec.name}({sig}) -> ({", ".join(o.name for o in spec.outputs)})``: {spec.summary}"""'
     return "\n".join(["@functools.cache", f"def _build_{spec.name}():", doc, *["    " + ln for ln in body]]) + "\n"
 
 
-def numpy_module(header: str, parameters: str, specs: list[FunctionSpec], exports: tuple[str, ...]) -> str:
+def numpy_module(header: str, parameters: str, specs: list[FunctionSpec], exports: tuple[str, ...],
+                 plans: dict | None = None) -> str:
     """Text of a generated NumPy module: ``header`` (its docstring), the ``parameters`` block,
-    the runtime helpers and one function per spec; ``__all__`` is ``exports`` and the functions."""
+    the runtime helpers and one function per spec; ``__all__`` is ``exports`` and the functions.
+    ``plans`` (filled here when given) lets :func:`casadi_module` reuse what is planned here."""
     by_name = {spec.name: spec for spec in specs}
+    plans = {} if plans is None else plans
     parts = [header, "import math\n\nimport numpy\n\n", parameters, NUMPY_RUNTIME]
-    parts += ["\n\n" + numpy_function(spec, by_name) for spec in specs]
+    parts += ["\n\n" + numpy_function(spec, by_name, plans) for spec in specs]
     names = [*exports, *(spec.name for spec in specs)]
     parts.append("\n\n__all__ = [" + ", ".join(f'"{n}"' if n in exports else repr(n) for n in names) + "]\n")
     return "".join(parts)
 
 
-def casadi_module(header: str, parameters: str, specs: list[FunctionSpec], exports: tuple[str, ...]) -> str:
+def casadi_module(header: str, parameters: str, specs: list[FunctionSpec], exports: tuple[str, ...],
+                  plans: dict | None = None) -> str:
     """Text of a generated CasADi module: a cached builder per spec, ``functions()`` (all of
-    them by name) and ``function(name)``; ``__all__`` is ``exports`` and those two."""
+    them by name) and ``function(name)``; ``__all__`` is ``exports`` and those two. ``plans``
+    as for :func:`numpy_module` (the same cache for the same specs)."""
+    by_name = {spec.name: spec for spec in specs}
+    plans = {} if plans is None else plans
     parts = [header, "import functools\nimport math\n\nimport casadi\n\n", parameters]
-    parts += ["\n\n" + casadi_function(spec) for spec in specs]
+    parts += ["\n\n" + casadi_function(spec, by_name, plans) for spec in specs]
     parts.append(
         "\n\n@functools.cache\ndef functions():\n"
         '    """All CasADi functions by name (built once per process: they are immutable)."""\n'

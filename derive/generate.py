@@ -99,13 +99,14 @@ def generate() -> dict[str, str]:
     """Text of every generated file, by path relative to ``generated/`` (the package under ``prototype/``)."""
     specs = function_specs()
     exports = ("PARAMETERS", "N_PARAMETERS")
+    plans: dict = {}  # what each function computes, planned once for both targets
     files = {
         "numpy_model.py": cg.numpy_module(
             _header("NumPy functions of the motor-bearing model; every function broadcasts over leading batch axes."),
-            _parameter_block(), specs, exports),
+            _parameter_block(), specs, exports, plans),
         "casadi_model.py": cg.casadi_module(
             _header("CasADi functions of the motor-bearing model, with named inputs and outputs."),
-            _parameter_block(), specs, exports),
+            _parameter_block(), specs, exports, plans),
     }
     from .audit import audit_module_text
 

@@ -54,15 +54,16 @@ def _parameter_block(model: MachineModel) -> str:
 def model_files(model: MachineModel, source_name: str) -> dict[str, str]:
     """``numpy_model.py`` and ``casadi_model.py`` of a derived machine."""
     exports = ("PARAMETERS", "N_PARAMETERS", "DEFAULTS")
+    plans: dict = {}  # what each function computes, planned once for both targets
     return {
         "numpy_model.py": cg.numpy_module(
             _header(f"NumPy functions of the machine {model.machine.name!r}; every function "
                     "broadcasts over leading batch axes.", source_name),
-            _parameter_block(model), list(model.specs), exports),
+            _parameter_block(model), list(model.specs), exports, plans),
         "casadi_model.py": cg.casadi_module(
             _header(f"CasADi functions of the machine {model.machine.name!r}, with named inputs "
                     "and outputs.", source_name),
-            _parameter_block(model), list(model.specs), exports),
+            _parameter_block(model), list(model.specs), exports, plans),
     }
 
 

@@ -44,11 +44,11 @@ def _build_alpha():
     tau_mag = _in_p[18]
     w = _in_p[19]
     sigma = _in_p[20]
-    _o0 = sigma**2*w**2
-    _o1 = _o0*tau_r**2 + 1
+    _e0 = sigma**2*w**2
+    _e1 = _e0*tau_r**2 + 1
     _out_alpha = casadi.SX.zeros(1, 1)
-    _out_alpha[0, 0] = casadi.sqrt(_o1)/casadi.sqrt(_o0*tau_mag**2 + 2*_o0*tau_mag*tau_r + _o1)
-    return casadi.Function('alpha', [_in_p], [_out_alpha], ['p'], ['alpha'])
+    _out_alpha[0, 0] = casadi.sqrt(_e1)/casadi.sqrt(_e0*tau_mag**2 + 2*_e0*tau_mag*tau_r + _e1)
+    return casadi.Function('alpha', [_in_p], [_out_alpha], ['p'], ['alpha'], {'cse': True})
 
 
 @functools.cache
@@ -59,10 +59,10 @@ def _build_beta():
     tau_mag = _in_p[18]
     w = _in_p[19]
     sigma = _in_p[20]
-    _o0 = sigma**2*w**2
+    _e0 = sigma**2*w**2
     _out_beta = casadi.SX.zeros(1, 1)
-    _out_beta[0, 0] = -casadi.atan(sigma*tau_mag*w/(_o0*tau_mag*tau_r + _o0*tau_r**2 + 1))
-    return casadi.Function('beta', [_in_p], [_out_beta], ['p'], ['beta'])
+    _out_beta[0, 0] = -casadi.atan(sigma*tau_mag*w/(_e0*tau_mag*tau_r + _e0*tau_r**2 + 1))
+    return casadi.Function('beta', [_in_p], [_out_beta], ['p'], ['beta'], {'cse': True})
 
 
 @functools.cache
@@ -79,11 +79,11 @@ def _build_k_p():
     tau_mag = _in_p[18]
     w = _in_p[19]
     sigma = _in_p[20]
-    _o0 = sigma**2*w**2
-    _o1 = _o0*tau_r**2 + 1
+    _e0 = sigma**2*w**2
+    _e1 = _e0*tau_r**2 + 1
     _out_k_p = casadi.SX.zeros(1, 1)
-    _out_k_p[0, 0] = I_0**2*S_a*_o1*gamma**2*mu0*n**2/(h**3*(_o0*tau_mag**2 + 2*_o0*tau_mag*tau_r + _o1))
-    return casadi.Function('k_p', [_in_p], [_out_k_p], ['p'], ['k_p'])
+    _out_k_p[0, 0] = I_0**2*S_a*_e1*gamma**2*mu0*n**2/(h**3*(_e0*tau_mag**2 + 2*_e0*tau_mag*tau_r + _e1))
+    return casadi.Function('k_p', [_in_p], [_out_k_p], ['p'], ['k_p'], {'cse': True})
 
 
 @functools.cache
@@ -100,11 +100,11 @@ def _build_k_i():
     tau_mag = _in_p[18]
     w = _in_p[19]
     sigma = _in_p[20]
-    _o0 = sigma**2*w**2
-    _o1 = _o0*tau_r**2 + 1
+    _e0 = sigma**2*w**2
+    _e1 = _e0*tau_r**2 + 1
     _out_k_i = casadi.SX.zeros(1, 1)
-    _out_k_i[0, 0] = I_0*S_a*_o1*gamma**2*mu0*n**2/(h**2*(_o0*tau_mag**2 + 2*_o0*tau_mag*tau_r + _o1))
-    return casadi.Function('k_i', [_in_p], [_out_k_i], ['p'], ['k_i'])
+    _out_k_i[0, 0] = I_0*S_a*_e1*gamma**2*mu0*n**2/(h**2*(_e0*tau_mag**2 + 2*_e0*tau_mag*tau_r + _e1))
+    return casadi.Function('k_i', [_in_p], [_out_k_i], ['p'], ['k_i'], {'cse': True})
 
 
 @functools.cache
@@ -116,7 +116,7 @@ def _build_w_r():
     pole_pairs = _in_p[21]
     _out_w_r = casadi.SX.zeros(1, 1)
     _out_w_r[0, 0] = w*(1 - sigma)/pole_pairs
-    return casadi.Function('w_r', [_in_p], [_out_w_r], ['p'], ['w_r'])
+    return casadi.Function('w_r', [_in_p], [_out_w_r], ['p'], ['w_r'], {'cse': True})
 
 
 @functools.cache
@@ -145,102 +145,102 @@ def _build_A():
     w = _in_p[19]
     sigma = _in_p[20]
     pole_pairs = _in_p[21]
-    _o0 = I_yy*K_h
-    _o1 = -_o0*g
-    _o2 = sigma**2*w**2
-    _o3 = _o2*tau_r**2 + 1
-    _o4 = I_0**2*S_a*_o3*gamma**2*mu0*n**2/(h**3*(_o2*tau_mag**2 + 2*_o2*tau_mag*tau_r + _o3))
-    _o5 = I_yy*_o4
-    _o6 = 4*_o5
-    _o7 = 2*_o5
-    _o8 = _o7*a
-    _o9 = _o7*b
-    _o10 = _o0*d + _o1 - _o6*d + _o8 + _o9
-    _o11 = c*m
-    _o12 = K_h*g**2
-    _o13 = a**2
-    _o14 = 2*_o4
-    _o15 = _o11*_o14
-    _o16 = b**2
-    _o17 = -_o11*_o12 + _o13*_o15 + _o15*_o16
-    _o18 = g*m
-    _o19 = _o18*c
-    _o20 = _o15*d
-    _o21 = K_h*_o19*d - _o20*a - _o20*b
-    _o22 = _o17 + _o21
-    _o23 = 1/I_yy
-    _o24 = 1/(c - d)
-    _o25 = _o24/m
-    _o26 = _o23*_o25
-    _o27 = c**2
-    _o28 = K_h*_o18
-    _o29 = _o14*m
-    _o30 = _o27*_o29
-    _o31 = _o17 + _o27*_o28 - _o30*a - _o30*b
-    _o32 = _o0*c + _o1 - _o6*c + _o8 + _o9
-    _o33 = -g
-    _o34 = _o33 + d
-    _o35 = C_h*_o26
-    _o36 = _o35*(I_yy + _o19)
-    _o37 = _o33 + c
-    _o38 = I_zz*_o24*w*(sigma - 1)/pole_pairs
-    _o39 = _o23*_o38
-    _o40 = _o39*c
-    _o41 = d**2
-    _o42 = _o29*_o41
-    _o43 = d*m
-    _o44 = _o14*_o43
-    _o45 = -_o12*_o43 + _o13*_o44 + _o16*_o44
-    _o46 = _o28*_o41 - _o42*a - _o42*b + _o45
-    _o47 = _o21 + _o45
-    _o48 = _o18*d
-    _o49 = _o35*(I_yy + _o48)
-    _o50 = _o39*d
-    _o51 = I_xx*K_h
-    _o52 = I_xx*_o4
-    _o53 = 4*_o52
-    _o54 = 2*_o52
-    _o55 = -_o51*g + _o54*a + _o54*b
-    _o56 = _o51*d - _o53*d + _o55
-    _o57 = 1/I_xx
-    _o58 = _o25*_o57
-    _o59 = _o51*c - _o53*c + _o55
-    _o60 = _o38*_o57
-    _o61 = _o60*c
-    _o62 = C_h*_o58
-    _o63 = _o62*(I_xx + _o19)
-    _o64 = _o60*d
-    _o65 = _o62*(I_xx + _o48)
+    _e0 = I_yy*K_h
+    _e1 = -_e0*g
+    _e2 = sigma**2*w**2
+    _e3 = _e2*tau_r**2 + 1
+    _e4 = I_0**2*S_a*_e3*gamma**2*mu0*n**2/(h**3*(_e2*tau_mag**2 + 2*_e2*tau_mag*tau_r + _e3))
+    _e5 = I_yy*_e4
+    _e6 = 4*_e5
+    _e7 = 2*_e5
+    _e8 = _e7*a
+    _e9 = _e7*b
+    _e10 = _e0*d + _e1 - _e6*d + _e8 + _e9
+    _e11 = c*m
+    _e12 = K_h*g**2
+    _e13 = a**2
+    _e14 = 2*_e4
+    _e15 = _e11*_e14
+    _e16 = b**2
+    _e17 = -_e11*_e12 + _e13*_e15 + _e15*_e16
+    _e18 = g*m
+    _e19 = _e18*c
+    _e20 = _e15*d
+    _e21 = K_h*_e19*d - _e20*a - _e20*b
+    _e22 = _e17 + _e21
+    _e23 = 1/I_yy
+    _e24 = 1/(c - d)
+    _e25 = _e24/m
+    _e26 = _e23*_e25
+    _e27 = c**2
+    _e28 = K_h*_e18
+    _e29 = _e14*m
+    _e30 = _e27*_e29
+    _e31 = _e17 + _e27*_e28 - _e30*a - _e30*b
+    _e32 = _e0*c + _e1 - _e6*c + _e8 + _e9
+    _e33 = -g
+    _e34 = _e33 + d
+    _e35 = C_h*_e26
+    _e36 = _e35*(I_yy + _e19)
+    _e37 = _e33 + c
+    _e38 = I_zz*_e24*w*(sigma - 1)/pole_pairs
+    _e39 = _e23*_e38
+    _e40 = _e39*c
+    _e41 = d**2
+    _e42 = _e29*_e41
+    _e43 = d*m
+    _e44 = _e14*_e43
+    _e45 = -_e12*_e43 + _e13*_e44 + _e16*_e44
+    _e46 = _e28*_e41 - _e42*a - _e42*b + _e45
+    _e47 = _e21 + _e45
+    _e48 = _e18*d
+    _e49 = _e35*(I_yy + _e48)
+    _e50 = _e39*d
+    _e51 = I_xx*K_h
+    _e52 = I_xx*_e4
+    _e53 = 4*_e52
+    _e54 = 2*_e52
+    _e55 = -_e51*g + _e54*a + _e54*b
+    _e56 = _e51*d - _e53*d + _e55
+    _e57 = 1/I_xx
+    _e58 = _e25*_e57
+    _e59 = _e51*c - _e53*c + _e55
+    _e60 = _e38*_e57
+    _e61 = _e60*c
+    _e62 = C_h*_e58
+    _e63 = _e62*(I_xx + _e19)
+    _e64 = _e60*d
+    _e65 = _e62*(I_xx + _e48)
     _out_A = casadi.SX.zeros(8, 8)
     _out_A[0, 4] = 1
     _out_A[1, 5] = 1
     _out_A[2, 6] = 1
     _out_A[3, 7] = 1
-    _out_A[4, 0] = _o26*(_o10 + _o22)
-    _out_A[4, 1] = -_o26*(_o31 + _o32)
-    _out_A[4, 4] = _o34*_o36
-    _out_A[4, 5] = -_o36*_o37
-    _out_A[4, 6] = _o40
-    _out_A[4, 7] = -_o40
-    _out_A[5, 0] = _o26*(_o10 + _o46)
-    _out_A[5, 1] = -_o26*(_o32 + _o47)
-    _out_A[5, 4] = _o34*_o49
-    _out_A[5, 5] = -_o37*_o49
-    _out_A[5, 6] = _o50
-    _out_A[5, 7] = -_o50
-    _out_A[6, 2] = _o58*(_o22 + _o56)
-    _out_A[6, 3] = -_o58*(_o31 + _o59)
-    _out_A[6, 4] = -_o61
-    _out_A[6, 5] = _o61
-    _out_A[6, 6] = _o34*_o63
-    _out_A[6, 7] = -_o37*_o63
-    _out_A[7, 2] = _o58*(_o46 + _o56)
-    _out_A[7, 3] = -_o58*(_o47 + _o59)
-    _out_A[7, 4] = -_o64
-    _out_A[7, 5] = _o64
-    _out_A[7, 6] = _o34*_o65
-    _out_A[7, 7] = -_o37*_o65
-    return casadi.Function('A', [_in_p], [_out_A], ['p'], ['A'])
+    _out_A[4, 0] = _e26*(_e10 + _e22)
+    _out_A[4, 1] = -_e26*(_e31 + _e32)
+    _out_A[4, 4] = _e34*_e36
+    _out_A[4, 5] = -_e36*_e37
+    _out_A[4, 6] = _e40
+    _out_A[4, 7] = -_e40
+    _out_A[5, 0] = _e26*(_e10 + _e46)
+    _out_A[5, 1] = -_e26*(_e32 + _e47)
+    _out_A[5, 4] = _e34*_e49
+    _out_A[5, 5] = -_e37*_e49
+    _out_A[5, 6] = _e50
+    _out_A[5, 7] = -_e50
+    _out_A[6, 2] = _e58*(_e22 + _e56)
+    _out_A[6, 3] = -_e58*(_e31 + _e59)
+    _out_A[6, 4] = -_e61
+    _out_A[6, 5] = _e61
+    _out_A[6, 6] = _e34*_e63
+    _out_A[6, 7] = -_e37*_e63
+    _out_A[7, 2] = _e58*(_e46 + _e56)
+    _out_A[7, 3] = -_e58*(_e47 + _e59)
+    _out_A[7, 4] = -_e64
+    _out_A[7, 5] = _e64
+    _out_A[7, 6] = _e34*_e65
+    _out_A[7, 7] = -_e37*_e65
+    return casadi.Function('A', [_in_p], [_out_A], ['p'], ['A'], {'cse': True})
 
 
 @functools.cache
@@ -264,27 +264,27 @@ def _build_B():
     tau_mag = _in_p[18]
     w = _in_p[19]
     sigma = _in_p[20]
-    _o0 = c*m
-    _o1 = _o0*a
-    _o2 = sigma**2*w**2
-    _o3 = _o2*tau_r**2 + 1
-    _o4 = I_0*S_a*_o3*gamma**2*mu0*n**2/(h**2*m*(_o2*tau_mag**2 + 2*_o2*tau_mag*tau_r + _o3))
-    _o5 = _o4/I_yy
-    _o6 = _o0*b
-    _o7 = d*m
-    _o8 = _o7*a
-    _o9 = _o7*b
-    _o10 = _o4/I_xx
+    _e0 = c*m
+    _e1 = _e0*a
+    _e2 = sigma**2*w**2
+    _e3 = _e2*tau_r**2 + 1
+    _e4 = I_0*S_a*_e3*gamma**2*mu0*n**2/(h**2*m*(_e2*tau_mag**2 + 2*_e2*tau_mag*tau_r + _e3))
+    _e5 = _e4/I_yy
+    _e6 = _e0*b
+    _e7 = d*m
+    _e8 = _e7*a
+    _e9 = _e7*b
+    _e10 = _e4/I_xx
     _out_B = casadi.SX.zeros(8, 4)
-    _out_B[4, 0] = _o5*(I_yy + _o1)
-    _out_B[4, 1] = _o5*(I_yy + _o6)
-    _out_B[5, 0] = _o5*(I_yy + _o8)
-    _out_B[5, 1] = _o5*(I_yy + _o9)
-    _out_B[6, 2] = _o10*(I_xx + _o1)
-    _out_B[6, 3] = _o10*(I_xx + _o6)
-    _out_B[7, 2] = _o10*(I_xx + _o8)
-    _out_B[7, 3] = _o10*(I_xx + _o9)
-    return casadi.Function('B', [_in_p], [_out_B], ['p'], ['B'])
+    _out_B[4, 0] = _e5*(I_yy + _e1)
+    _out_B[4, 1] = _e5*(I_yy + _e6)
+    _out_B[5, 0] = _e5*(I_yy + _e8)
+    _out_B[5, 1] = _e5*(I_yy + _e9)
+    _out_B[6, 2] = _e10*(I_xx + _e1)
+    _out_B[6, 3] = _e10*(I_xx + _e6)
+    _out_B[7, 2] = _e10*(I_xx + _e8)
+    _out_B[7, 3] = _e10*(I_xx + _e9)
+    return casadi.Function('B', [_in_p], [_out_B], ['p'], ['B'], {'cse': True})
 
 
 @functools.cache
@@ -310,28 +310,28 @@ def _build_B_t():
     w = _in_p[19]
     sigma = _in_p[20]
     t = _in_t[0]
-    _o0 = c*m
-    _o1 = _o0*a
-    _o2 = sigma**2*w**2
-    _o3 = _o2*tau_mag*tau_r
-    _o4 = _o2*tau_r**2 + 1
-    _o5 = I_0*S_a*_o4*gamma**2*mu0*n**2*(1 - casadi.cos(2*t*w - 2*casadi.atan(sigma*tau_mag*w/(_o3 + _o4))))/(h**2*m*(_o2*tau_mag**2 + 2*_o3 + _o4))
-    _o6 = _o5/I_yy
-    _o7 = _o0*b
-    _o8 = d*m
-    _o9 = _o8*a
-    _o10 = _o8*b
-    _o11 = _o5/I_xx
+    _e0 = c*m
+    _e1 = _e0*a
+    _e2 = sigma**2*w**2
+    _e3 = _e2*tau_mag*tau_r
+    _e4 = _e2*tau_r**2 + 1
+    _e5 = I_0*S_a*_e4*gamma**2*mu0*n**2*(1 - casadi.cos(2*t*w - 2*casadi.atan(sigma*tau_mag*w/(_e3 + _e4))))/(h**2*m*(_e2*tau_mag**2 + 2*_e3 + _e4))
+    _e6 = _e5/I_yy
+    _e7 = _e0*b
+    _e8 = d*m
+    _e9 = _e8*a
+    _e10 = _e8*b
+    _e11 = _e5/I_xx
     _out_B_t = casadi.SX.zeros(8, 4)
-    _out_B_t[4, 0] = _o6*(I_yy + _o1)
-    _out_B_t[4, 1] = _o6*(I_yy + _o7)
-    _out_B_t[5, 0] = _o6*(I_yy + _o9)
-    _out_B_t[5, 1] = _o6*(I_yy + _o10)
-    _out_B_t[6, 2] = _o11*(I_xx + _o1)
-    _out_B_t[6, 3] = _o11*(I_xx + _o7)
-    _out_B_t[7, 2] = _o11*(I_xx + _o9)
-    _out_B_t[7, 3] = _o11*(I_xx + _o10)
-    return casadi.Function('B_t', [_in_p, _in_t], [_out_B_t], ['p', 't'], ['B_t'])
+    _out_B_t[4, 0] = _e6*(I_yy + _e1)
+    _out_B_t[4, 1] = _e6*(I_yy + _e7)
+    _out_B_t[5, 0] = _e6*(I_yy + _e9)
+    _out_B_t[5, 1] = _e6*(I_yy + _e10)
+    _out_B_t[6, 2] = _e11*(I_xx + _e1)
+    _out_B_t[6, 3] = _e11*(I_xx + _e7)
+    _out_B_t[7, 2] = _e11*(I_xx + _e9)
+    _out_B_t[7, 3] = _e11*(I_xx + _e10)
+    return casadi.Function('B_t', [_in_p, _in_t], [_out_B_t], ['p', 't'], ['B_t'], {'cse': True})
 
 
 @functools.cache
@@ -342,23 +342,23 @@ def _build_sensor_map():
     b = _in_p[1]
     c = _in_p[2]
     d = _in_p[3]
-    _o0 = -c
-    _o1 = 1/(a - b)
-    _o2 = -_o1*(_o0 + b)
-    _o3 = _o1*(_o0 + a)
-    _o4 = -d
-    _o5 = -_o1*(_o4 + b)
-    _o6 = _o1*(_o4 + a)
+    _e0 = -c
+    _e1 = 1/(a - b)
+    _e2 = -_e1*(_e0 + b)
+    _e3 = _e1*(_e0 + a)
+    _e4 = -d
+    _e5 = -_e1*(_e4 + b)
+    _e6 = _e1*(_e4 + a)
     _out_T_S = casadi.SX.zeros(4, 4)
-    _out_T_S[0, 0] = _o2
-    _out_T_S[0, 1] = _o3
-    _out_T_S[1, 0] = _o5
-    _out_T_S[1, 1] = _o6
-    _out_T_S[2, 2] = _o2
-    _out_T_S[2, 3] = _o3
-    _out_T_S[3, 2] = _o5
-    _out_T_S[3, 3] = _o6
-    return casadi.Function('sensor_map', [_in_p], [_out_T_S], ['p'], ['T_S'])
+    _out_T_S[0, 0] = _e2
+    _out_T_S[0, 1] = _e3
+    _out_T_S[1, 0] = _e5
+    _out_T_S[1, 1] = _e6
+    _out_T_S[2, 2] = _e2
+    _out_T_S[2, 3] = _e3
+    _out_T_S[3, 2] = _e5
+    _out_T_S[3, 3] = _e6
+    return casadi.Function('sensor_map', [_in_p], [_out_T_S], ['p'], ['T_S'], {'cse': True})
 
 
 @functools.cache
@@ -369,23 +369,23 @@ def _build_sensor_to_bearing():
     b = _in_p[1]
     c = _in_p[2]
     d = _in_p[3]
-    _o0 = -d
-    _o1 = 1/(_o0 + c)
-    _o2 = _o1*(_o0 + a)
-    _o3 = -c
-    _o4 = -_o1*(_o3 + a)
-    _o5 = _o1*(_o0 + b)
-    _o6 = -_o1*(_o3 + b)
+    _e0 = -d
+    _e1 = 1/(_e0 + c)
+    _e2 = _e1*(_e0 + a)
+    _e3 = -c
+    _e4 = -_e1*(_e3 + a)
+    _e5 = _e1*(_e0 + b)
+    _e6 = -_e1*(_e3 + b)
     _out_T_S_inv = casadi.SX.zeros(4, 4)
-    _out_T_S_inv[0, 0] = _o2
-    _out_T_S_inv[0, 1] = _o4
-    _out_T_S_inv[1, 0] = _o5
-    _out_T_S_inv[1, 1] = _o6
-    _out_T_S_inv[2, 2] = _o2
-    _out_T_S_inv[2, 3] = _o4
-    _out_T_S_inv[3, 2] = _o5
-    _out_T_S_inv[3, 3] = _o6
-    return casadi.Function('sensor_to_bearing', [_in_p], [_out_T_S_inv], ['p'], ['T_S_inv'])
+    _out_T_S_inv[0, 0] = _e2
+    _out_T_S_inv[0, 1] = _e4
+    _out_T_S_inv[1, 0] = _e5
+    _out_T_S_inv[1, 1] = _e6
+    _out_T_S_inv[2, 2] = _e2
+    _out_T_S_inv[2, 3] = _e4
+    _out_T_S_inv[3, 2] = _e5
+    _out_T_S_inv[3, 3] = _e6
+    return casadi.Function('sensor_to_bearing', [_in_p], [_out_T_S_inv], ['p'], ['T_S_inv'], {'cse': True})
 
 
 @functools.cache
@@ -410,103 +410,101 @@ def _build_bearing_force():
     w = _in_p[19]
     sigma = _in_p[20]
     t = _in_t[0]
-    _s0_0 = sigma**2*w**2
-    _s0_1 = _s0_0*tau_r**2 + 1
-    _s0_2 = _s0_0*tau_mag*tau_r
-    alpha = casadi.sqrt(_s0_1)/casadi.sqrt(_s0_0*tau_mag**2 + _s0_1 + 2*_s0_2)
-    theta = t*w - casadi.atan(sigma*tau_mag*w/(_s0_1 + _s0_2))
-    _o0 = h - x
-    _o1 = I_0 + u_x
-    _o2 = alpha*gamma*n
-    _o3 = _o2*casadi.sin(theta)
-    _o4 = h - y
-    _o5 = h + x
-    _o6 = h + y
-    _o7 = _o5*_o6
-    _o8 = _o4*_o7
-    _o9 = I_0 + u_y
-    _o10 = _o0*_o7
-    _o11 = I_0 - u_x
-    _o12 = _o0*_o6
-    _o13 = _o12*_o4
-    _o14 = I_0 - u_y
-    _o15 = _o4*_o5
-    _o16 = _o0*_o15
-    _o17 = _o1*_o8 - _o10*_o9 + _o11*_o13 - _o14*_o16
-    _o18 = _o10 + _o13 + _o16 + _o8
-    _o19 = _o3/_o18
-    _o20 = _o17*_o19
-    _o21 = -_o20
-    _o22 = _o1*_o3 + _o21
-    _o23 = S_a*mu0
-    _o24 = (1/2)*_o23
-    _o25 = _o11*_o3 + _o21
-    _o26 = _o0*_o4
-    _o27 = 2*_o19
-    _o28 = _o26 - _o5*_o6
-    _o29 = 2*_o17*_o3/_o18**2
-    _o30 = _o24*(-_o27*(_o1*_o4*_o6 - _o11*_o4*_o6 - _o12*_o9 - _o14*_o26 + _o14*_o4*_o5 + _o5*_o6*_o9) - _o29*(-_o12 + _o15 - _o28))
-    _o31 = _o25/_o5
-    _o32 = -_o14*_o3 - _o20
-    _o33 = _o32/_o6
-    _o34 = _o22/_o0
-    _o35 = -_o20 - _o3*_o9
-    _o36 = _o35/_o4
-    _o37 = 1.4142135623730951
-    _o38 = _o37*y
-    _o39 = (1/2)*_o38
-    _o40 = _o37*x
-    _o41 = (1/2)*_o40
-    _o42 = _o41 + h
-    _o43 = _o39 + _o42
-    _o44 = 1/_o43
-    _o45 = I_0*_o2*casadi.cos(theta)
-    _o46 = -_o38 - _o40 + 2*h
-    _o47 = 2*h
-    _o48 = _o40 + _o47
-    _o49 = _o38 + _o48
-    _o50 = -_o38 + _o48
-    _o51 = _o49*_o50
-    _o52 = _o46*_o51
-    _o53 = _o38 - _o40 + _o47
-    _o54 = _o46*_o53
-    _o55 = _o49*_o54
-    _o56 = _o50*_o54 + _o51*_o53
-    _o57 = -_o52 - _o55 + _o56
-    _o58 = _o52 + _o55 + _o56
-    _o59 = _o45/_o58
-    _o60 = _o57*_o59
-    _o61 = _o45 - _o60
-    _o62 = 2*_o37
-    _o63 = 2*_o37*_o49*_o53 - _o46*_o50*_o62
-    _o64 = 2*_o59
-    _o65 = 2*_o37*_o49*_o50 - _o54*_o62
-    _o66 = 2*_o45*_o57/_o58**2
-    _o67 = _o24*(-_o63*_o64 - _o65*_o66)
-    _o68 = _o61*_o67
-    _o69 = -_o39 + _o42
-    _o70 = 1/_o69
-    _o71 = -_o45 - _o60
-    _o72 = _o67*_o71
-    _o73 = _o39 - _o41 + h
-    _o74 = 1/_o73
-    _o75 = -_o39 - _o41 + h
-    _o76 = 1/_o75
-    _o77 = (1/4)*_o23*_o37
-    _o78 = _o71**2*_o77
-    _o79 = _o78/_o69**2
-    _o80 = _o78/_o73**2
-    _o81 = _o61**2*_o77
-    _o82 = _o81/_o75**2 - _o81/_o43**2
-    _o83 = _o0*_o5
-    _o84 = _o24*(-_o27*(_o1*_o15 - _o1*_o7 - _o11*_o12 + _o11*_o26 + _o14*_o83 - _o83*_o9) - _o29*(_o12 - _o15 - _o28))
-    _o85 = _o24*(-_o63*_o66 - _o64*_o65)
-    _o86 = _o61*_o85
-    _o87 = _o71*_o85
+    _e0 = sigma**2*w**2
+    _e1 = _e0*tau_r**2 + 1
+    _e2 = _e0*tau_mag*tau_r
+    _e3 = h - x
+    _e4 = I_0 + u_x
+    _e7 = h - y
+    _e8 = h + x
+    _e9 = h + y
+    _e10 = _e8*_e9
+    _e11 = _e10*_e7
+    _e12 = I_0 + u_y
+    _e13 = _e10*_e3
+    _e14 = I_0 - u_x
+    _e15 = _e3*_e9
+    _e16 = _e15*_e7
+    _e17 = I_0 - u_y
+    _e18 = _e7*_e8
+    _e19 = _e18*_e3
+    _e20 = _e11*_e4 - _e12*_e13 + _e14*_e16 - _e17*_e19
+    _e21 = _e11 + _e13 + _e16 + _e19
+    _e26 = S_a*mu0
+    _e27 = (1/2)*_e26
+    _e29 = _e3*_e7
+    _e31 = _e29 - _e8*_e9
+    _e41 = 1.4142135623730951*y
+    _e42 = (1/2)*_e41
+    _e43 = 1.4142135623730951*x
+    _e44 = (1/2)*_e43
+    _e45 = _e44 + h
+    _e46 = _e42 + _e45
+    _e47 = 1/_e46
+    _e49 = -_e41 - _e43 + 2*h
+    _e50 = 2*h
+    _e51 = _e43 + _e50
+    _e52 = _e41 + _e51
+    _e53 = -_e41 + _e51
+    _e54 = _e52*_e53
+    _e55 = _e49*_e54
+    _e56 = _e41 - _e43 + _e50
+    _e57 = _e49*_e56
+    _e58 = _e52*_e57
+    _e59 = _e53*_e57 + _e54*_e56
+    _e60 = -_e55 - _e58 + _e59
+    _e61 = _e55 + _e58 + _e59
+    _e66 = -2*1.4142135623730951*_e49*_e53 + 2*1.4142135623730951*_e52*_e56
+    _e68 = 2*1.4142135623730951*_e52*_e53 - 2*1.4142135623730951*_e57
+    _e72 = -_e42 + _e45
+    _e73 = 1/_e72
+    _e76 = _e42 - _e44 + h
+    _e77 = 1/_e76
+    _e78 = -_e42 - _e44 + h
+    _e79 = 1/_e78
+    _e80 = (1/4)*1.4142135623730951*_e26
+    _e86 = _e3*_e8
+    alpha = casadi.sqrt(_e1)/casadi.sqrt(_e0*tau_mag**2 + _e1 + 2*_e2)
+    theta = t*w - casadi.atan(sigma*tau_mag*w/(_e1 + _e2))
+    _e5 = alpha*gamma*n
+    _e6 = _e5*casadi.sin(theta)
+    _e22 = _e6/_e21
+    _e23 = _e20*_e22
+    _e24 = -_e23
+    _e25 = _e24 + _e4*_e6
+    _e28 = _e14*_e6 + _e24
+    _e30 = 2*_e22
+    _e32 = 2*_e20*_e6/_e21**2
+    _e33 = _e27*(-_e30*(-_e12*_e15 + _e12*_e8*_e9 - _e14*_e7*_e9 - _e17*_e29 + _e17*_e7*_e8 + _e4*_e7*_e9) - _e32*(-_e15 + _e18 - _e31))
+    _e34 = _e28/_e8
+    _e35 = -_e17*_e6 - _e23
+    _e36 = _e35/_e9
+    _e37 = _e25/_e3
+    _e38 = -_e12*_e6 - _e23
+    _e39 = _e38/_e7
+    _e48 = I_0*_e5*casadi.cos(theta)
+    _e62 = _e48/_e61
+    _e63 = _e60*_e62
+    _e64 = _e48 - _e63
+    _e67 = 2*_e62
+    _e69 = 2*_e48*_e60/_e61**2
+    _e70 = _e27*(-_e66*_e67 - _e68*_e69)
+    _e71 = _e64*_e70
+    _e74 = -_e48 - _e63
+    _e75 = _e70*_e74
+    _e81 = _e74**2*_e80
+    _e82 = _e81/_e72**2
+    _e83 = _e81/_e76**2
+    _e84 = _e64**2*_e80
+    _e85 = _e84/_e78**2 - _e84/_e46**2
+    _e87 = _e27*(-_e30*(-_e10*_e4 - _e12*_e86 - _e14*_e15 + _e14*_e29 + _e17*_e86 + _e18*_e4) - _e32*(_e15 - _e18 - _e31))
+    _e88 = _e27*(-_e66*_e69 - _e67*_e68)
+    _e89 = _e64*_e88
+    _e90 = _e74*_e88
     _out_f = casadi.SX.zeros(2, 1)
-    _out_f[0, 0] = -_o24*_o25**2/_o5**2 + _o30*_o31 + _o30*_o33 + _o30*_o34 + _o30*_o36 + _o44*_o68 + _o68*_o76 + _o70*_o72 + _o72*_o74 - _o79 + _o80 + _o82 + _o22**2*_o24/_o0**2
-    _out_f[1, 0] = -_o24*_o32**2/_o6**2 + _o24*_o35**2/_o4**2 + _o31*_o84 + _o33*_o84 + _o34*_o84 + _o36*_o84 + _o44*_o86 + _o70*_o87 + _o74*_o87 + _o76*_o86 + _o79 - _o80 + _o82
-    return casadi.Function('bearing_force', [_in_q, _in_u, _in_t, _in_p], [_out_f], ['q', 'u', 't', 'p'], ['f'])
+    _out_f[0, 0] = _e25**2*_e27/_e3**2 - _e27*_e28**2/_e8**2 + _e33*_e34 + _e33*_e36 + _e33*_e37 + _e33*_e39 + _e47*_e71 + _e71*_e79 + _e73*_e75 + _e75*_e77 - _e82 + _e83 + _e85
+    _out_f[1, 0] = -_e27*_e35**2/_e9**2 + _e27*_e38**2/_e7**2 + _e34*_e87 + _e36*_e87 + _e37*_e87 + _e39*_e87 + _e47*_e89 + _e73*_e90 + _e77*_e90 + _e79*_e89 + _e82 - _e83 + _e85
+    return casadi.Function('bearing_force', [_in_q, _in_u, _in_t, _in_p], [_out_f], ['q', 'u', 't', 'p'], ['f'], {'cse': True})
 
 
 @functools.cache
@@ -519,7 +517,7 @@ def _build_bearing_force_jacobian():
     _f = _build_bearing_force()(_in_q, _in_u, _in_t, _in_p)
     _f = _f[0] if isinstance(_f, (list, tuple)) else _f
     _out_J = casadi.jacobian(_f, casadi.vertcat(_in_q, _in_u))
-    return casadi.Function('bearing_force_jacobian', [_in_q, _in_u, _in_t, _in_p], [_out_J], ['q', 'u', 't', 'p'], ['J'])
+    return casadi.Function('bearing_force_jacobian', [_in_q, _in_u, _in_t, _in_p], [_out_J], ['q', 'u', 't', 'p'], ['J'], {'cse': True})
 
 
 @functools.cache
@@ -556,97 +554,91 @@ def _build_rhs():
     sigma = _in_p[20]
     pole_pairs = _in_p[21]
     t = _in_t[0]
-    _s0_0 = -d
-    _s0_1 = _s0_0 + a
-    _s0_2 = 1/(_s0_0 + c)
-    _s0_3 = _s0_2*x0
-    _s0_4 = -c
-    _s0_5 = _s0_4 + a
-    _s0_6 = _s0_2*x1
-    _s0_7 = _s0_0 + b
-    _s0_8 = _s0_4 + b
-    _s0_9 = _s0_2*x2
-    _s0_10 = _s0_2*x3
-    _s0_11 = _s0_2*x4
-    _s0_12 = _s0_2*x5
-    _s0_13 = _s0_2*x6
-    _s0_14 = _s0_2*x7
-    zB0 = _s0_1*_s0_3 - _s0_5*_s0_6
-    zB1 = _s0_3*_s0_7 - _s0_6*_s0_8
-    zB2 = _s0_1*_s0_9 - _s0_10*_s0_5
-    zB3 = -_s0_10*_s0_8 + _s0_7*_s0_9
-    vB0 = _s0_1*_s0_11 - _s0_12*_s0_5
-    vB1 = _s0_11*_s0_7 - _s0_12*_s0_8
-    vB2 = _s0_1*_s0_13 - _s0_14*_s0_5
-    vB3 = _s0_13*_s0_7 - _s0_14*_s0_8
+    _e0 = -d
+    _e1 = _e0 + a
+    _e2 = 1/(_e0 + c)
+    _e3 = _e2*x0
+    _e4 = -c
+    _e5 = _e4 + a
+    _e6 = _e2*x1
+    _e7 = _e0 + b
+    _e8 = _e4 + b
+    _e9 = _e2*x2
+    _e10 = _e2*x3
+    _e11 = _e2*x4
+    _e12 = _e2*x5
+    _e13 = _e2*x6
+    _e14 = _e2*x7
+    _e15 = a**2*m
+    _e16 = I_yy + _e15
+    _e17 = 1/I_yy
+    _e18 = 1/m
+    _e19 = a - b
+    _e20 = 1/_e19
+    _e21 = _e18*_e20
+    _e22 = _e17*_e21
+    _e23 = _e22*_e8
+    _e24 = a*b*m
+    _e25 = I_yy + _e24
+    _e26 = _e19**(-2)
+    _e27 = I_zz*w*(sigma - 1)/pole_pairs
+    _e28 = _e26*_e27
+    _e30 = -g
+    _e31 = _e30 + b
+    _e32 = _e26*_e31**2
+    _e33 = C_h*_e32
+    _e34 = K_h*_e32
+    _e36 = _e30 + a
+    _e37 = _e31*_e36
+    _e38 = C_h*_e37
+    _e39 = _e26*_e38
+    _e40 = K_h*_e26*_e37
+    _e42 = b**2*m
+    _e43 = I_yy + _e42
+    _e44 = _e26*_e36**2
+    _e45 = C_h*_e44
+    _e46 = K_h*_e44
+    _e49 = _e22*_e7
+    _e50 = I_xx + _e15
+    _e51 = 1/I_xx
+    _e52 = _e21*_e51
+    _e53 = _e52*_e8
+    _e54 = I_xx + _e24
+    _e58 = I_xx + _e42
+    _e60 = _e52*_e7
+    zB0 = _e1*_e3 - _e5*_e6
+    zB1 = _e3*_e7 - _e6*_e8
+    zB2 = _e1*_e9 - _e10*_e5
+    zB3 = -_e10*_e8 + _e7*_e9
+    vB0 = _e1*_e11 - _e12*_e5
+    vB1 = _e11*_e7 - _e12*_e8
+    vB2 = _e1*_e13 - _e14*_e5
+    vB3 = _e13*_e7 - _e14*_e8
+    _e29 = _e28*vB2
+    _e35 = _e28*vB3
+    _e47 = _e26*vB0
+    _e55 = _e28*vB1
+    _e56 = _e27*_e47
     _c1_0 = _build_bearing_force()(casadi.vertcat(zB0, zB2), casadi.vertcat(u0, u2), _in_t, _in_p)
     fB0 = _c1_0[0]
     fB2 = _c1_0[1]
+    _e41 = _e29 - _e33*vB0 - _e34*zB0 - _e35 + _e39*vB1 + _e40*zB1 + fB0
+    _e57 = -_e33*vB2 - _e34*zB2 + _e39*vB3 + _e40*zB3 + _e55 - _e56 + fB2
     _c1_1 = _build_bearing_force()(casadi.vertcat(zB1, zB3), casadi.vertcat(u1, u3), _in_t, _in_p)
     fB1 = _c1_1[0]
     fB3 = _c1_1[1]
-    _o0 = a**2*m
-    _o1 = I_yy + _o0
-    _o2 = -c
-    _o3 = _o2 + b
-    _o4 = 1/I_yy
-    _o5 = 1/m
-    _o6 = a - b
-    _o7 = 1/_o6
-    _o8 = _o5*_o7
-    _o9 = _o4*_o8
-    _o10 = _o3*_o9
-    _o11 = _o2 + a
-    _o12 = a*b*m
-    _o13 = I_yy + _o12
-    _o14 = _o6**(-2)
-    _o15 = I_zz*w*(sigma - 1)/pole_pairs
-    _o16 = _o14*_o15
-    _o17 = _o16*vB2
-    _o18 = -g
-    _o19 = _o18 + b
-    _o20 = _o14*_o19**2
-    _o21 = C_h*_o20
-    _o22 = K_h*_o20
-    _o23 = _o16*vB3
-    _o24 = _o18 + a
-    _o25 = _o19*_o24
-    _o26 = C_h*_o25
-    _o27 = _o14*_o26
-    _o28 = K_h*_o14*_o25
-    _o29 = _o17 - _o21*vB0 - _o22*zB0 - _o23 + _o27*vB1 + _o28*zB1 + fB0
-    _o30 = b**2*m
-    _o31 = I_yy + _o30
-    _o32 = _o14*_o24**2
-    _o33 = C_h*_o32
-    _o34 = K_h*_o32
-    _o35 = _o14*vB0
-    _o36 = -_o17 + _o23 + _o26*_o35 + _o28*zB0 - _o33*vB1 - _o34*zB1 + fB1
-    _o37 = -d
-    _o38 = _o37 + b
-    _o39 = _o38*_o9
-    _o40 = _o37 + a
-    _o41 = I_xx + _o0
-    _o42 = 1/I_xx
-    _o43 = _o42*_o8
-    _o44 = _o3*_o43
-    _o45 = I_xx + _o12
-    _o46 = _o16*vB1
-    _o47 = _o15*_o35
-    _o48 = -_o21*vB2 - _o22*zB2 + _o27*vB3 + _o28*zB3 + _o46 - _o47 + fB2
-    _o49 = I_xx + _o30
-    _o50 = _o27*vB2 + _o28*zB2 - _o33*vB3 - _o34*zB3 - _o46 + _o47 + fB3
-    _o51 = _o38*_o43
+    _e48 = -_e29 + _e35 + _e38*_e47 + _e40*zB0 - _e45*vB1 - _e46*zB1 + fB1
+    _e59 = _e39*vB2 + _e40*zB2 - _e45*vB3 - _e46*zB3 - _e55 + _e56 + fB3
     _out_dx = casadi.SX.zeros(8, 1)
     _out_dx[0, 0] = x4
     _out_dx[1, 0] = x5
     _out_dx[2, 0] = x6
     _out_dx[3, 0] = x7
-    _out_dx[4, 0] = _o29*(-_o1*_o10 + _o11*_o13*_o4*_o5*_o7) + _o36*(-_o10*_o13 + _o11*_o31*_o9)
-    _out_dx[5, 0] = _o29*(-_o1*_o39 + _o13*_o4*_o40*_o5*_o7) + _o36*(-_o13*_o39 + _o31*_o40*_o9)
-    _out_dx[6, 0] = _o48*(_o11*_o42*_o45*_o5*_o7 - _o41*_o44) + _o50*(_o11*_o43*_o49 - _o44*_o45)
-    _out_dx[7, 0] = _o48*(_o40*_o42*_o45*_o5*_o7 - _o41*_o51) + _o50*(_o40*_o43*_o49 - _o45*_o51)
-    return casadi.Function('rhs', [_in_x, _in_u, _in_t, _in_p], [_out_dx], ['x', 'u', 't', 'p'], ['dx'])
+    _out_dx[4, 0] = _e41*(-_e16*_e23 + _e17*_e18*_e20*_e25*_e5) + _e48*(_e22*_e43*_e5 - _e23*_e25)
+    _out_dx[5, 0] = _e41*(_e1*_e17*_e18*_e20*_e25 - _e16*_e49) + _e48*(_e1*_e22*_e43 - _e25*_e49)
+    _out_dx[6, 0] = _e57*(_e18*_e20*_e5*_e51*_e54 - _e50*_e53) + _e59*(_e5*_e52*_e58 - _e53*_e54)
+    _out_dx[7, 0] = _e57*(_e1*_e18*_e20*_e51*_e54 - _e50*_e60) + _e59*(_e1*_e52*_e58 - _e54*_e60)
+    return casadi.Function('rhs', [_in_x, _in_u, _in_t, _in_p], [_out_dx], ['x', 'u', 't', 'p'], ['dx'], {'cse': True})
 
 
 @functools.cache
@@ -660,7 +652,7 @@ def _build_rhs_jacobian():
     _f = _f[0] if isinstance(_f, (list, tuple)) else _f
     _out_J_x = casadi.jacobian(_f, casadi.vertcat(_in_x))
     _out_J_u = casadi.jacobian(_f, casadi.vertcat(_in_u))
-    return casadi.Function('rhs_jacobian', [_in_x, _in_u, _in_t, _in_p], [_out_J_x, _out_J_u], ['x', 'u', 't', 'p'], ['J_x', 'J_u'])
+    return casadi.Function('rhs_jacobian', [_in_x, _in_u, _in_t, _in_p], [_out_J_x, _out_J_u], ['x', 'u', 't', 'p'], ['J_x', 'J_u'], {'cse': True})
 
 
 @functools.cache

@@ -68,10 +68,10 @@ def _evaluate(kernel, batch, inputs):
 
 
 def _k_alpha(xp, tau_r, tau_mag, w, sigma):
-    """The non-zero output entries of ``alpha``, row-major, one at a time, on ``xp``: numpy or math."""
-    _o0 = sigma**2*w**2
-    _o1 = _o0*tau_r**2 + 1
-    yield xp.sqrt(_o1)/xp.sqrt(_o0*tau_mag**2 + 2*_o0*tau_mag*tau_r + _o1)
+    """The structurally non-zero output entries of ``alpha``, row-major, one at a time, on ``xp``: numpy or math."""
+    _e0 = sigma**2*w**2
+    _e1 = _e0*tau_r**2 + 1
+    yield xp.sqrt(_e1)/xp.sqrt(_e0*tau_mag**2 + 2*_e0*tau_mag*tau_r + _e1)
 
 
 def alpha(p):
@@ -101,9 +101,9 @@ def alpha(p):
 
 
 def _k_beta(xp, tau_r, tau_mag, w, sigma):
-    """The non-zero output entries of ``beta``, row-major, one at a time, on ``xp``: numpy or math."""
-    _o0 = sigma**2*w**2
-    yield -xp.atan(sigma*tau_mag*w/(_o0*tau_mag*tau_r + _o0*tau_r**2 + 1))
+    """The structurally non-zero output entries of ``beta``, row-major, one at a time, on ``xp``: numpy or math."""
+    _e0 = sigma**2*w**2
+    yield -xp.atan(sigma*tau_mag*w/(_e0*tau_mag*tau_r + _e0*tau_r**2 + 1))
 
 
 def beta(p):
@@ -133,10 +133,10 @@ def beta(p):
 
 
 def _k_k_p(xp, gamma, n, h, S_a, I_0, mu0, tau_r, tau_mag, w, sigma):
-    """The non-zero output entries of ``k_p``, row-major, one at a time, on ``xp``: numpy or math."""
-    _o0 = sigma**2*w**2
-    _o1 = _o0*tau_r**2 + 1
-    yield I_0**2*S_a*_o1*gamma**2*mu0*n**2/(h**3*(_o0*tau_mag**2 + 2*_o0*tau_mag*tau_r + _o1))
+    """The structurally non-zero output entries of ``k_p``, row-major, one at a time, on ``xp``: numpy or math."""
+    _e0 = sigma**2*w**2
+    _e1 = _e0*tau_r**2 + 1
+    yield I_0**2*S_a*_e1*gamma**2*mu0*n**2/(h**3*(_e0*tau_mag**2 + 2*_e0*tau_mag*tau_r + _e1))
 
 
 def k_p(p):
@@ -166,10 +166,10 @@ def k_p(p):
 
 
 def _k_k_i(xp, gamma, n, h, S_a, I_0, mu0, tau_r, tau_mag, w, sigma):
-    """The non-zero output entries of ``k_i``, row-major, one at a time, on ``xp``: numpy or math."""
-    _o0 = sigma**2*w**2
-    _o1 = _o0*tau_r**2 + 1
-    yield I_0*S_a*_o1*gamma**2*mu0*n**2/(h**2*(_o0*tau_mag**2 + 2*_o0*tau_mag*tau_r + _o1))
+    """The structurally non-zero output entries of ``k_i``, row-major, one at a time, on ``xp``: numpy or math."""
+    _e0 = sigma**2*w**2
+    _e1 = _e0*tau_r**2 + 1
+    yield I_0*S_a*_e1*gamma**2*mu0*n**2/(h**2*(_e0*tau_mag**2 + 2*_e0*tau_mag*tau_r + _e1))
 
 
 def k_i(p):
@@ -199,7 +199,7 @@ def k_i(p):
 
 
 def _k_w_r(xp, w, sigma, pole_pairs):
-    """The non-zero output entries of ``w_r``, row-major, one at a time, on ``xp``: numpy or math."""
+    """The structurally non-zero output entries of ``w_r``, row-major, one at a time, on ``xp``: numpy or math."""
     yield w*(1 - sigma)/pole_pairs
 
 
@@ -230,101 +230,101 @@ def w_r(p):
 
 
 def _k_A(xp, a, b, c, d, g, m, I_xx, I_yy, I_zz, K_h, C_h, gamma, n, h, S_a, I_0, mu0, tau_r, tau_mag, w, sigma, pole_pairs):
-    """The non-zero output entries of ``A``, row-major, one at a time, on ``xp``: numpy or math."""
-    _o0 = I_yy*K_h
-    _o1 = -_o0*g
-    _o2 = sigma**2*w**2
-    _o3 = _o2*tau_r**2 + 1
-    _o4 = I_0**2*S_a*_o3*gamma**2*mu0*n**2/(h**3*(_o2*tau_mag**2 + 2*_o2*tau_mag*tau_r + _o3))
-    _o5 = I_yy*_o4
-    _o6 = 4*_o5
-    _o7 = 2*_o5
-    _o8 = _o7*a
-    _o9 = _o7*b
-    _o10 = _o0*d + _o1 - _o6*d + _o8 + _o9
-    _o11 = c*m
-    _o12 = K_h*g**2
-    _o13 = a**2
-    _o14 = 2*_o4
-    _o15 = _o11*_o14
-    _o16 = b**2
-    _o17 = -_o11*_o12 + _o13*_o15 + _o15*_o16
-    _o18 = g*m
-    _o19 = _o18*c
-    _o20 = _o15*d
-    _o21 = K_h*_o19*d - _o20*a - _o20*b
-    _o22 = _o17 + _o21
-    _o23 = 1/I_yy
-    _o24 = 1/(c - d)
-    _o25 = _o24/m
-    _o26 = _o23*_o25
-    _o27 = c**2
-    _o28 = K_h*_o18
-    _o29 = _o14*m
-    _o30 = _o27*_o29
-    _o31 = _o17 + _o27*_o28 - _o30*a - _o30*b
-    _o32 = _o0*c + _o1 - _o6*c + _o8 + _o9
-    _o33 = -g
-    _o34 = _o33 + d
-    _o35 = C_h*_o26
-    _o36 = _o35*(I_yy + _o19)
-    _o37 = _o33 + c
-    _o38 = I_zz*_o24*w*(sigma - 1)/pole_pairs
-    _o39 = _o23*_o38
-    _o40 = _o39*c
-    _o41 = d**2
-    _o42 = _o29*_o41
-    _o43 = d*m
-    _o44 = _o14*_o43
-    _o45 = -_o12*_o43 + _o13*_o44 + _o16*_o44
-    _o46 = _o28*_o41 - _o42*a - _o42*b + _o45
-    _o47 = _o21 + _o45
-    _o48 = _o18*d
-    _o49 = _o35*(I_yy + _o48)
-    _o50 = _o39*d
-    _o51 = I_xx*K_h
-    _o52 = I_xx*_o4
-    _o53 = 4*_o52
-    _o54 = 2*_o52
-    _o55 = -_o51*g + _o54*a + _o54*b
-    _o56 = _o51*d - _o53*d + _o55
-    _o57 = 1/I_xx
-    _o58 = _o25*_o57
-    _o59 = _o51*c - _o53*c + _o55
-    _o60 = _o38*_o57
-    _o61 = _o60*c
-    _o62 = C_h*_o58
-    _o63 = _o62*(I_xx + _o19)
-    _o64 = _o60*d
-    _o65 = _o62*(I_xx + _o48)
+    """The structurally non-zero output entries of ``A``, row-major, one at a time, on ``xp``: numpy or math."""
+    _e0 = I_yy*K_h
+    _e1 = -_e0*g
+    _e2 = sigma**2*w**2
+    _e3 = _e2*tau_r**2 + 1
+    _e4 = I_0**2*S_a*_e3*gamma**2*mu0*n**2/(h**3*(_e2*tau_mag**2 + 2*_e2*tau_mag*tau_r + _e3))
+    _e5 = I_yy*_e4
+    _e6 = 4*_e5
+    _e7 = 2*_e5
+    _e8 = _e7*a
+    _e9 = _e7*b
+    _e10 = _e0*d + _e1 - _e6*d + _e8 + _e9
+    _e11 = c*m
+    _e12 = K_h*g**2
+    _e13 = a**2
+    _e14 = 2*_e4
+    _e15 = _e11*_e14
+    _e16 = b**2
+    _e17 = -_e11*_e12 + _e13*_e15 + _e15*_e16
+    _e18 = g*m
+    _e19 = _e18*c
+    _e20 = _e15*d
+    _e21 = K_h*_e19*d - _e20*a - _e20*b
+    _e22 = _e17 + _e21
+    _e23 = 1/I_yy
+    _e24 = 1/(c - d)
+    _e25 = _e24/m
+    _e26 = _e23*_e25
+    _e27 = c**2
+    _e28 = K_h*_e18
+    _e29 = _e14*m
+    _e30 = _e27*_e29
+    _e31 = _e17 + _e27*_e28 - _e30*a - _e30*b
+    _e32 = _e0*c + _e1 - _e6*c + _e8 + _e9
+    _e33 = -g
+    _e34 = _e33 + d
+    _e35 = C_h*_e26
+    _e36 = _e35*(I_yy + _e19)
+    _e37 = _e33 + c
+    _e38 = I_zz*_e24*w*(sigma - 1)/pole_pairs
+    _e39 = _e23*_e38
+    _e40 = _e39*c
+    _e41 = d**2
+    _e42 = _e29*_e41
+    _e43 = d*m
+    _e44 = _e14*_e43
+    _e45 = -_e12*_e43 + _e13*_e44 + _e16*_e44
+    _e46 = _e28*_e41 - _e42*a - _e42*b + _e45
+    _e47 = _e21 + _e45
+    _e48 = _e18*d
+    _e49 = _e35*(I_yy + _e48)
+    _e50 = _e39*d
+    _e51 = I_xx*K_h
+    _e52 = I_xx*_e4
+    _e53 = 4*_e52
+    _e54 = 2*_e52
+    _e55 = -_e51*g + _e54*a + _e54*b
+    _e56 = _e51*d - _e53*d + _e55
+    _e57 = 1/I_xx
+    _e58 = _e25*_e57
+    _e59 = _e51*c - _e53*c + _e55
+    _e60 = _e38*_e57
+    _e61 = _e60*c
+    _e62 = C_h*_e58
+    _e63 = _e62*(I_xx + _e19)
+    _e64 = _e60*d
+    _e65 = _e62*(I_xx + _e48)
     yield 1
     yield 1
     yield 1
     yield 1
-    yield _o26*(_o10 + _o22)
-    yield -_o26*(_o31 + _o32)
-    yield _o34*_o36
-    yield -_o36*_o37
-    yield _o40
-    yield -_o40
-    yield _o26*(_o10 + _o46)
-    yield -_o26*(_o32 + _o47)
-    yield _o34*_o49
-    yield -_o37*_o49
-    yield _o50
-    yield -_o50
-    yield _o58*(_o22 + _o56)
-    yield -_o58*(_o31 + _o59)
-    yield -_o61
-    yield _o61
-    yield _o34*_o63
-    yield -_o37*_o63
-    yield _o58*(_o46 + _o56)
-    yield -_o58*(_o47 + _o59)
-    yield -_o64
-    yield _o64
-    yield _o34*_o65
-    yield -_o37*_o65
+    yield _e26*(_e10 + _e22)
+    yield -_e26*(_e31 + _e32)
+    yield _e34*_e36
+    yield -_e36*_e37
+    yield _e40
+    yield -_e40
+    yield _e26*(_e10 + _e46)
+    yield -_e26*(_e32 + _e47)
+    yield _e34*_e49
+    yield -_e37*_e49
+    yield _e50
+    yield -_e50
+    yield _e58*(_e22 + _e56)
+    yield -_e58*(_e31 + _e59)
+    yield -_e61
+    yield _e61
+    yield _e34*_e63
+    yield -_e37*_e63
+    yield _e58*(_e46 + _e56)
+    yield -_e58*(_e47 + _e59)
+    yield -_e64
+    yield _e64
+    yield _e34*_e65
+    yield -_e37*_e65
 
 
 def A(p):
@@ -381,26 +381,26 @@ def A(p):
 
 
 def _k_B(xp, a, b, c, d, m, I_xx, I_yy, gamma, n, h, S_a, I_0, mu0, tau_r, tau_mag, w, sigma):
-    """The non-zero output entries of ``B``, row-major, one at a time, on ``xp``: numpy or math."""
-    _o0 = c*m
-    _o1 = _o0*a
-    _o2 = sigma**2*w**2
-    _o3 = _o2*tau_r**2 + 1
-    _o4 = I_0*S_a*_o3*gamma**2*mu0*n**2/(h**2*m*(_o2*tau_mag**2 + 2*_o2*tau_mag*tau_r + _o3))
-    _o5 = _o4/I_yy
-    _o6 = _o0*b
-    _o7 = d*m
-    _o8 = _o7*a
-    _o9 = _o7*b
-    _o10 = _o4/I_xx
-    yield _o5*(I_yy + _o1)
-    yield _o5*(I_yy + _o6)
-    yield _o5*(I_yy + _o8)
-    yield _o5*(I_yy + _o9)
-    yield _o10*(I_xx + _o1)
-    yield _o10*(I_xx + _o6)
-    yield _o10*(I_xx + _o8)
-    yield _o10*(I_xx + _o9)
+    """The structurally non-zero output entries of ``B``, row-major, one at a time, on ``xp``: numpy or math."""
+    _e0 = c*m
+    _e1 = _e0*a
+    _e2 = sigma**2*w**2
+    _e3 = _e2*tau_r**2 + 1
+    _e4 = I_0*S_a*_e3*gamma**2*mu0*n**2/(h**2*m*(_e2*tau_mag**2 + 2*_e2*tau_mag*tau_r + _e3))
+    _e5 = _e4/I_yy
+    _e6 = _e0*b
+    _e7 = d*m
+    _e8 = _e7*a
+    _e9 = _e7*b
+    _e10 = _e4/I_xx
+    yield _e5*(I_yy + _e1)
+    yield _e5*(I_yy + _e6)
+    yield _e5*(I_yy + _e8)
+    yield _e5*(I_yy + _e9)
+    yield _e10*(I_xx + _e1)
+    yield _e10*(I_xx + _e6)
+    yield _e10*(I_xx + _e8)
+    yield _e10*(I_xx + _e9)
 
 
 def B(p):
@@ -437,27 +437,27 @@ def B(p):
 
 
 def _k_B_t(xp, a, b, c, d, m, I_xx, I_yy, gamma, n, h, S_a, I_0, mu0, tau_r, tau_mag, w, sigma, t):
-    """The non-zero output entries of ``B_t``, row-major, one at a time, on ``xp``: numpy or math."""
-    _o0 = c*m
-    _o1 = _o0*a
-    _o2 = sigma**2*w**2
-    _o3 = _o2*tau_mag*tau_r
-    _o4 = _o2*tau_r**2 + 1
-    _o5 = I_0*S_a*_o4*gamma**2*mu0*n**2*(1 - xp.cos(2*t*w - 2*xp.atan(sigma*tau_mag*w/(_o3 + _o4))))/(h**2*m*(_o2*tau_mag**2 + 2*_o3 + _o4))
-    _o6 = _o5/I_yy
-    _o7 = _o0*b
-    _o8 = d*m
-    _o9 = _o8*a
-    _o10 = _o8*b
-    _o11 = _o5/I_xx
-    yield _o6*(I_yy + _o1)
-    yield _o6*(I_yy + _o7)
-    yield _o6*(I_yy + _o9)
-    yield _o6*(I_yy + _o10)
-    yield _o11*(I_xx + _o1)
-    yield _o11*(I_xx + _o7)
-    yield _o11*(I_xx + _o9)
-    yield _o11*(I_xx + _o10)
+    """The structurally non-zero output entries of ``B_t``, row-major, one at a time, on ``xp``: numpy or math."""
+    _e0 = c*m
+    _e1 = _e0*a
+    _e2 = sigma**2*w**2
+    _e3 = _e2*tau_mag*tau_r
+    _e4 = _e2*tau_r**2 + 1
+    _e5 = I_0*S_a*_e4*gamma**2*mu0*n**2*(1 - xp.cos(2*t*w - 2*xp.atan(sigma*tau_mag*w/(_e3 + _e4))))/(h**2*m*(_e2*tau_mag**2 + 2*_e3 + _e4))
+    _e6 = _e5/I_yy
+    _e7 = _e0*b
+    _e8 = d*m
+    _e9 = _e8*a
+    _e10 = _e8*b
+    _e11 = _e5/I_xx
+    yield _e6*(I_yy + _e1)
+    yield _e6*(I_yy + _e7)
+    yield _e6*(I_yy + _e9)
+    yield _e6*(I_yy + _e10)
+    yield _e11*(I_xx + _e1)
+    yield _e11*(I_xx + _e7)
+    yield _e11*(I_xx + _e9)
+    yield _e11*(I_xx + _e10)
 
 
 def B_t(p, t):
@@ -497,22 +497,22 @@ def B_t(p, t):
 
 
 def _k_sensor_map(xp, a, b, c, d):
-    """The non-zero output entries of ``sensor_map``, row-major, one at a time, on ``xp``: numpy or math."""
-    _o0 = -c
-    _o1 = 1/(a - b)
-    _o2 = -_o1*(_o0 + b)
-    _o3 = _o1*(_o0 + a)
-    _o4 = -d
-    _o5 = -_o1*(_o4 + b)
-    _o6 = _o1*(_o4 + a)
-    yield _o2
-    yield _o3
-    yield _o5
-    yield _o6
-    yield _o2
-    yield _o3
-    yield _o5
-    yield _o6
+    """The structurally non-zero output entries of ``sensor_map``, row-major, one at a time, on ``xp``: numpy or math."""
+    _e0 = -c
+    _e1 = 1/(a - b)
+    _e2 = -_e1*(_e0 + b)
+    _e3 = _e1*(_e0 + a)
+    _e4 = -d
+    _e5 = -_e1*(_e4 + b)
+    _e6 = _e1*(_e4 + a)
+    yield _e2
+    yield _e3
+    yield _e5
+    yield _e6
+    yield _e2
+    yield _e3
+    yield _e5
+    yield _e6
 
 
 def sensor_map(p):
@@ -549,22 +549,22 @@ def sensor_map(p):
 
 
 def _k_sensor_to_bearing(xp, a, b, c, d):
-    """The non-zero output entries of ``sensor_to_bearing``, row-major, one at a time, on ``xp``: numpy or math."""
-    _o0 = -d
-    _o1 = 1/(_o0 + c)
-    _o2 = _o1*(_o0 + a)
-    _o3 = -c
-    _o4 = -_o1*(_o3 + a)
-    _o5 = _o1*(_o0 + b)
-    _o6 = -_o1*(_o3 + b)
-    yield _o2
-    yield _o4
-    yield _o5
-    yield _o6
-    yield _o2
-    yield _o4
-    yield _o5
-    yield _o6
+    """The structurally non-zero output entries of ``sensor_to_bearing``, row-major, one at a time, on ``xp``: numpy or math."""
+    _e0 = -d
+    _e1 = 1/(_e0 + c)
+    _e2 = _e1*(_e0 + a)
+    _e3 = -c
+    _e4 = -_e1*(_e3 + a)
+    _e5 = _e1*(_e0 + b)
+    _e6 = -_e1*(_e3 + b)
+    yield _e2
+    yield _e4
+    yield _e5
+    yield _e6
+    yield _e2
+    yield _e4
+    yield _e5
+    yield _e6
 
 
 def sensor_to_bearing(p):
@@ -601,102 +601,100 @@ def sensor_to_bearing(p):
 
 
 def _k_bearing_force(xp, x, y, u_x, u_y, t, gamma, n, h, S_a, I_0, mu0, tau_r, tau_mag, w, sigma):
-    """The non-zero output entries of ``bearing_force``, row-major, one at a time, on ``xp``: numpy or math."""
-    _s0_0 = sigma**2*w**2
-    _s0_1 = _s0_0*tau_r**2 + 1
-    _s0_2 = _s0_0*tau_mag*tau_r
-    alpha = xp.sqrt(_s0_1)/xp.sqrt(_s0_0*tau_mag**2 + _s0_1 + 2*_s0_2)
-    theta = t*w - xp.atan(sigma*tau_mag*w/(_s0_1 + _s0_2))
-    _o0 = h - x
-    _o1 = I_0 + u_x
-    _o2 = alpha*gamma*n
-    _o3 = _o2*xp.sin(theta)
-    _o4 = h - y
-    _o5 = h + x
-    _o6 = h + y
-    _o7 = _o5*_o6
-    _o8 = _o4*_o7
-    _o9 = I_0 + u_y
-    _o10 = _o0*_o7
-    _o11 = I_0 - u_x
-    _o12 = _o0*_o6
-    _o13 = _o12*_o4
-    _o14 = I_0 - u_y
-    _o15 = _o4*_o5
-    _o16 = _o0*_o15
-    _o17 = _o1*_o8 - _o10*_o9 + _o11*_o13 - _o14*_o16
-    _o18 = _o10 + _o13 + _o16 + _o8
-    _o19 = _o3/_o18
-    _o20 = _o17*_o19
-    _o21 = -_o20
-    _o22 = _o1*_o3 + _o21
-    _o23 = S_a*mu0
-    _o24 = (1/2)*_o23
-    _o25 = _o11*_o3 + _o21
-    _o26 = _o0*_o4
-    _o27 = 2*_o19
-    _o28 = _o26 - _o5*_o6
-    _o29 = 2*_o17*_o3/_o18**2
-    _o30 = _o24*(-_o27*(_o1*_o4*_o6 - _o11*_o4*_o6 - _o12*_o9 - _o14*_o26 + _o14*_o4*_o5 + _o5*_o6*_o9) - _o29*(-_o12 + _o15 - _o28))
-    _o31 = _o25/_o5
-    _o32 = -_o14*_o3 - _o20
-    _o33 = _o32/_o6
-    _o34 = _o22/_o0
-    _o35 = -_o20 - _o3*_o9
-    _o36 = _o35/_o4
-    _o37 = 1.4142135623730951
-    _o38 = _o37*y
-    _o39 = (1/2)*_o38
-    _o40 = _o37*x
-    _o41 = (1/2)*_o40
-    _o42 = _o41 + h
-    _o43 = _o39 + _o42
-    _o44 = 1/_o43
-    _o45 = I_0*_o2*xp.cos(theta)
-    _o46 = -_o38 - _o40 + 2*h
-    _o47 = 2*h
-    _o48 = _o40 + _o47
-    _o49 = _o38 + _o48
-    _o50 = -_o38 + _o48
-    _o51 = _o49*_o50
-    _o52 = _o46*_o51
-    _o53 = _o38 - _o40 + _o47
-    _o54 = _o46*_o53
-    _o55 = _o49*_o54
-    _o56 = _o50*_o54 + _o51*_o53
-    _o57 = -_o52 - _o55 + _o56
-    _o58 = _o52 + _o55 + _o56
-    _o59 = _o45/_o58
-    _o60 = _o57*_o59
-    _o61 = _o45 - _o60
-    _o62 = 2*_o37
-    _o63 = 2*_o37*_o49*_o53 - _o46*_o50*_o62
-    _o64 = 2*_o59
-    _o65 = 2*_o37*_o49*_o50 - _o54*_o62
-    _o66 = 2*_o45*_o57/_o58**2
-    _o67 = _o24*(-_o63*_o64 - _o65*_o66)
-    _o68 = _o61*_o67
-    _o69 = -_o39 + _o42
-    _o70 = 1/_o69
-    _o71 = -_o45 - _o60
-    _o72 = _o67*_o71
-    _o73 = _o39 - _o41 + h
-    _o74 = 1/_o73
-    _o75 = -_o39 - _o41 + h
-    _o76 = 1/_o75
-    _o77 = (1/4)*_o23*_o37
-    _o78 = _o71**2*_o77
-    _o79 = _o78/_o69**2
-    _o80 = _o78/_o73**2
-    _o81 = _o61**2*_o77
-    _o82 = _o81/_o75**2 - _o81/_o43**2
-    _o83 = _o0*_o5
-    _o84 = _o24*(-_o27*(_o1*_o15 - _o1*_o7 - _o11*_o12 + _o11*_o26 + _o14*_o83 - _o83*_o9) - _o29*(_o12 - _o15 - _o28))
-    _o85 = _o24*(-_o63*_o66 - _o64*_o65)
-    _o86 = _o61*_o85
-    _o87 = _o71*_o85
-    yield -_o24*_o25**2/_o5**2 + _o30*_o31 + _o30*_o33 + _o30*_o34 + _o30*_o36 + _o44*_o68 + _o68*_o76 + _o70*_o72 + _o72*_o74 - _o79 + _o80 + _o82 + _o22**2*_o24/_o0**2
-    yield -_o24*_o32**2/_o6**2 + _o24*_o35**2/_o4**2 + _o31*_o84 + _o33*_o84 + _o34*_o84 + _o36*_o84 + _o44*_o86 + _o70*_o87 + _o74*_o87 + _o76*_o86 + _o79 - _o80 + _o82
+    """The structurally non-zero output entries of ``bearing_force``, row-major, one at a time, on ``xp``: numpy or math."""
+    _e0 = sigma**2*w**2
+    _e1 = _e0*tau_r**2 + 1
+    _e2 = _e0*tau_mag*tau_r
+    _e3 = h - x
+    _e4 = I_0 + u_x
+    _e7 = h - y
+    _e8 = h + x
+    _e9 = h + y
+    _e10 = _e8*_e9
+    _e11 = _e10*_e7
+    _e12 = I_0 + u_y
+    _e13 = _e10*_e3
+    _e14 = I_0 - u_x
+    _e15 = _e3*_e9
+    _e16 = _e15*_e7
+    _e17 = I_0 - u_y
+    _e18 = _e7*_e8
+    _e19 = _e18*_e3
+    _e20 = _e11*_e4 - _e12*_e13 + _e14*_e16 - _e17*_e19
+    _e21 = _e11 + _e13 + _e16 + _e19
+    _e26 = S_a*mu0
+    _e27 = (1/2)*_e26
+    _e29 = _e3*_e7
+    _e31 = _e29 - _e8*_e9
+    _e41 = 1.4142135623730951*y
+    _e42 = (1/2)*_e41
+    _e43 = 1.4142135623730951*x
+    _e44 = (1/2)*_e43
+    _e45 = _e44 + h
+    _e46 = _e42 + _e45
+    _e47 = 1/_e46
+    _e49 = -_e41 - _e43 + 2*h
+    _e50 = 2*h
+    _e51 = _e43 + _e50
+    _e52 = _e41 + _e51
+    _e53 = -_e41 + _e51
+    _e54 = _e52*_e53
+    _e55 = _e49*_e54
+    _e56 = _e41 - _e43 + _e50
+    _e57 = _e49*_e56
+    _e58 = _e52*_e57
+    _e59 = _e53*_e57 + _e54*_e56
+    _e60 = -_e55 - _e58 + _e59
+    _e61 = _e55 + _e58 + _e59
+    _e66 = -2*1.4142135623730951*_e49*_e53 + 2*1.4142135623730951*_e52*_e56
+    _e68 = 2*1.4142135623730951*_e52*_e53 - 2*1.4142135623730951*_e57
+    _e72 = -_e42 + _e45
+    _e73 = 1/_e72
+    _e76 = _e42 - _e44 + h
+    _e77 = 1/_e76
+    _e78 = -_e42 - _e44 + h
+    _e79 = 1/_e78
+    _e80 = (1/4)*1.4142135623730951*_e26
+    _e86 = _e3*_e8
+    alpha = xp.sqrt(_e1)/xp.sqrt(_e0*tau_mag**2 + _e1 + 2*_e2)
+    theta = t*w - xp.atan(sigma*tau_mag*w/(_e1 + _e2))
+    _e5 = alpha*gamma*n
+    _e6 = _e5*xp.sin(theta)
+    _e22 = _e6/_e21
+    _e23 = _e20*_e22
+    _e24 = -_e23
+    _e25 = _e24 + _e4*_e6
+    _e28 = _e14*_e6 + _e24
+    _e30 = 2*_e22
+    _e32 = 2*_e20*_e6/_e21**2
+    _e33 = _e27*(-_e30*(-_e12*_e15 + _e12*_e8*_e9 - _e14*_e7*_e9 - _e17*_e29 + _e17*_e7*_e8 + _e4*_e7*_e9) - _e32*(-_e15 + _e18 - _e31))
+    _e34 = _e28/_e8
+    _e35 = -_e17*_e6 - _e23
+    _e36 = _e35/_e9
+    _e37 = _e25/_e3
+    _e38 = -_e12*_e6 - _e23
+    _e39 = _e38/_e7
+    _e48 = I_0*_e5*xp.cos(theta)
+    _e62 = _e48/_e61
+    _e63 = _e60*_e62
+    _e64 = _e48 - _e63
+    _e67 = 2*_e62
+    _e69 = 2*_e48*_e60/_e61**2
+    _e70 = _e27*(-_e66*_e67 - _e68*_e69)
+    _e71 = _e64*_e70
+    _e74 = -_e48 - _e63
+    _e75 = _e70*_e74
+    _e81 = _e74**2*_e80
+    _e82 = _e81/_e72**2
+    _e83 = _e81/_e76**2
+    _e84 = _e64**2*_e80
+    _e85 = _e84/_e78**2 - _e84/_e46**2
+    _e87 = _e27*(-_e30*(-_e10*_e4 - _e12*_e86 - _e14*_e15 + _e14*_e29 + _e17*_e86 + _e18*_e4) - _e32*(_e15 - _e18 - _e31))
+    _e88 = _e27*(-_e66*_e69 - _e67*_e68)
+    _e89 = _e64*_e88
+    _e90 = _e74*_e88
+    yield _e25**2*_e27/_e3**2 - _e27*_e28**2/_e8**2 + _e33*_e34 + _e33*_e36 + _e33*_e37 + _e33*_e39 + _e47*_e71 + _e71*_e79 + _e73*_e75 + _e75*_e77 - _e82 + _e83 + _e85
+    yield -_e27*_e35**2/_e9**2 + _e27*_e38**2/_e7**2 + _e34*_e87 + _e36*_e87 + _e37*_e87 + _e39*_e87 + _e47*_e89 + _e73*_e90 + _e77*_e90 + _e79*_e89 + _e82 - _e83 + _e85
 
 
 def bearing_force(q, u, t, p):
@@ -741,224 +739,221 @@ def bearing_force(q, u, t, p):
 
 
 def _k_bearing_force_jacobian(xp, x, y, u_x, u_y, t, gamma, n, h, S_a, I_0, mu0, tau_r, tau_mag, w, sigma):
-    """The non-zero output entries of ``bearing_force_jacobian``, row-major, one at a time, on ``xp``: numpy or math."""
-    _s0_0 = sigma**2*w**2
-    _s0_1 = _s0_0*tau_r**2 + 1
-    _s0_2 = _s0_0*tau_mag*tau_r
-    alpha = xp.sqrt(_s0_1)/xp.sqrt(_s0_0*tau_mag**2 + _s0_1 + 2*_s0_2)
-    theta = t*w - xp.atan(sigma*tau_mag*w/(_s0_1 + _s0_2))
-    _o0 = h + x
-    _o1 = I_0 - u_x
-    _o2 = alpha*gamma*n
-    _o3 = _o2*xp.sin(theta)
-    _o4 = h + y
-    _o5 = _o0*_o4
-    _o6 = I_0 + u_x
-    _o7 = h - y
-    _o8 = I_0 + u_y
-    _o9 = h - x
-    _o10 = _o8*_o9
-    _o11 = _o4*_o9
-    _o12 = _o1*_o7
-    _o13 = _o0*_o7
-    _o14 = I_0 - u_y
-    _o15 = _o14*_o9
-    _o16 = -_o10*_o5 + _o11*_o12 - _o13*_o15 + _o5*_o6*_o7
-    _o17 = _o5*_o9
-    _o18 = _o13*_o9
-    _o19 = _o11*_o7
-    _o20 = _o17 + _o18 + _o19 + _o5*_o7
-    _o21 = 1/_o20
-    _o22 = _o21*_o3
-    _o23 = _o16*_o22
-    _o24 = -_o23
-    _o25 = _o1*_o3 + _o24
-    _o26 = S_a*mu0
-    _o27 = _o24 + _o3*_o6
-    _o28 = _o7*_o9
-    _o29 = _o0*_o14*_o7 + _o0*_o4*_o8 - _o1*_o4*_o7 - _o11*_o8 - _o14*_o28 + _o4*_o6*_o7
-    _o30 = 2*_o3
-    _o31 = _o21*_o30
-    _o32 = _o20**(-2)
-    _o33 = -_o13
-    _o34 = _o28 - _o5
-    _o35 = -_o11 - _o33 - _o34
-    _o36 = _o32*_o35
-    _o37 = _o30*_o36
-    _o38 = -_o16*_o37 - _o29*_o31
-    _o39 = _o26*_o38
-    _o40 = _o27/_o9**2
-    _o41 = _o16*_o3
-    _o42 = _o32*_o41
-    _o43 = 8*_o42*h
-    _o44 = 4*_o3
-    _o45 = 2*_o13
-    _o46 = 2*_o11
-    _o47 = -2*_o0*_o4 + 2*_o28
-    _o48 = _o45 - _o46 - _o47
-    _o49 = _o16*_o30/_o20**3
-    _o50 = _o35*_o49
-    _o51 = -_o29*_o36*_o44 - _o31*(2*_o14*_o7 + 2*_o4*_o8) - _o43 - _o48*_o50
-    _o52 = (1/2)*_o26
-    _o53 = _o52/_o0
-    _o54 = _o25*_o53
-    _o55 = -_o22*_o29 - _o36*_o41
-    _o56 = _o38*_o55
-    _o57 = -_o14*_o3 - _o23
-    _o58 = _o52/_o4
-    _o59 = _o57*_o58
-    _o60 = _o52/_o9
-    _o61 = _o27*_o60
-    _o62 = -_o23 - _o3*_o8
-    _o63 = _o52/_o7
-    _o64 = _o62*_o63
-    _o65 = 1.4142135623730951
-    _o66 = _o65*x
-    _o67 = (1/2)*_o66
-    _o68 = _o65*y
-    _o69 = (1/2)*_o68
-    _o70 = _o67 + _o69
-    _o71 = _o70 + h
-    _o72 = _o52/_o71
-    _o73 = I_0*_o2*xp.cos(theta)
-    _o74 = -_o66 - _o68 + 2*h
-    _o75 = 2*h
-    _o76 = _o66 + _o75
-    _o77 = _o68 + _o76
-    _o78 = -_o68 + _o76
-    _o79 = _o77*_o78
-    _o80 = _o74*_o79
-    _o81 = -_o66 + _o68 + _o75
-    _o82 = _o74*_o81
-    _o83 = _o77*_o82
-    _o84 = _o78*_o82 + _o79*_o81
-    _o85 = -_o80 - _o83 + _o84
-    _o86 = _o80 + _o83 + _o84
-    _o87 = _o73/_o86
-    _o88 = _o85*_o87
-    _o89 = _o73 - _o88
-    _o90 = 4*_o65
-    _o91 = 4*_o65*_o77*_o78 - _o82*_o90
-    _o92 = 2*_o65
-    _o93 = 2*_o65*_o77*_o78 - _o82*_o92
-    _o94 = 2*_o73*_o85/_o86**3
-    _o95 = _o93*_o94
-    _o96 = _o74*_o78
-    _o97 = 2*_o65*_o77*_o81 - _o92*_o96
-    _o98 = _o73/_o86**2
-    _o99 = _o85*_o98
-    _o100 = 64*h
-    _o101 = _o100*_o99 + 4*_o93*_o97*_o98
-    _o102 = -_o101 - _o91*_o95
-    _o103 = _o102*_o89
-    _o104 = _o87*_o97
-    _o105 = _o93*_o99
-    _o106 = -_o104 - _o105
-    _o107 = -2*_o104 - 2*_o105
-    _o108 = _o106*_o107
-    _o109 = _o67 - _o69 + h
-    _o110 = _o52/_o109
-    _o111 = -_o73 - _o88
-    _o112 = _o102*_o111
-    _o113 = -_o67 + _o69 + h
-    _o114 = _o52/_o113
-    _o115 = -_o70 + h
-    _o116 = _o52/_o115
-    _o117 = _o25/_o0**2
-    _o118 = _o107*_o65
-    _o119 = _o118*_o52
-    _o120 = _o111/_o113**2
-    _o121 = _o115**(-2)
-    _o122 = _o119*_o89
-    _o123 = _o71**(-2)
-    _o124 = _o111/_o109**2
-    _o125 = _o111**2*_o52
-    _o126 = _o125/_o109**3
-    _o127 = _o125/_o113**3
-    _o128 = _o52*_o89**2
-    _o129 = _o128/_o71**3 + _o128/_o115**3
-    _o130 = _o126 + _o127 + _o129
-    _o131 = -_o45 + _o46 - _o47
-    _o132 = _o0*_o15 - _o0*_o8*_o9 - _o1*_o11 + _o1*_o28 + _o13*_o6 - _o5*_o6
-    _o133 = -_o11
-    _o134 = -_o13 - _o133 - _o34
-    _o135 = _o134*_o32
-    _o136 = _o135*_o30
-    _o137 = _o132*_o37 + _o136*_o29 + _o31*(-_o0*_o14 + _o0*_o8 + _o1*_o4 - _o10 - _o12 + _o14*_o9 - _o4*_o6 + _o6*_o7)
-    _o138 = -_o131*_o50 - _o137
-    _o139 = -_o132*_o22 - _o134*_o42
-    _o140 = _o139*_o38
-    _o141 = 4*_o65*_o77*_o81 - _o90*_o96
-    _o142 = 2*_o98
-    _o143 = _o100*_o87 + _o142*_o93**2 + _o142*_o97**2
-    _o144 = -_o141*_o95 - _o143
-    _o145 = _o144*_o89
-    _o146 = _o87*_o93
-    _o147 = _o97*_o99
-    _o148 = -_o146 - _o147
-    _o149 = _o107*_o148
-    _o150 = _o111*_o144
-    _o151 = -_o132*_o31 - _o136*_o16
-    _o152 = _o151*_o52
-    _o153 = _o62/_o7**2
-    _o154 = _o38*_o52
-    _o155 = _o57/_o4**2
-    _o156 = _o123*_o89
-    _o157 = (1/4)*_o26
-    _o158 = _o118*_o157
-    _o159 = -2*_o146 - 2*_o147
-    _o160 = _o159*_o65
-    _o161 = _o157*_o160
-    _o162 = _o121*_o89
-    _o163 = -_o117*_o152 - _o120*_o158 + _o120*_o161 + _o124*_o158 - _o124*_o161 - _o126 - _o127 + _o129 + _o152*_o40 + _o153*_o154 - _o154*_o155 - _o156*_o158 - _o156*_o161 + _o158*_o162 + _o161*_o162
-    _o164 = -_o30
-    _o165 = _o0*_o4*_o7 - _o19
-    _o166 = _o165*_o31
-    _o167 = 4*_o22
-    _o168 = -_o165*_o37 - _o167*_o4*_o7
-    _o169 = _o165*_o22
-    _o170 = _o169*_o38
-    _o171 = _o53*(-_o169 - _o3)
-    _o172 = -_o3
-    _o173 = _o60*(-_o169 - _o172)
-    _o174 = -_o17 + _o18
-    _o175 = _o174*_o22
-    _o176 = _o175*_o26
-    _o177 = _o133 + _o28 + _o33 + _o5
-    _o178 = -_o174*_o37 - _o177*_o31
-    _o179 = _o175*_o38
-    _o180 = _o58*(-_o172 - _o175)
-    _o181 = _o63*(-_o175 - _o3)
-    _o182 = _o134*_o49
-    _o183 = -_o137 - _o182*_o48
-    _o184 = _o151*_o55
-    _o185 = _o94*_o97
-    _o186 = -_o143 - _o185*_o91
-    _o187 = _o186*_o89
-    _o188 = _o106*_o159
-    _o189 = _o111*_o186
-    _o190 = _o151*_o26
-    _o191 = -_o131*_o182 - _o132*_o135*_o44 - _o31*(-2*_o0*_o6 - 2*_o1*_o9) - _o43
-    _o192 = _o139*_o151
-    _o193 = -_o101 - _o141*_o185
-    _o194 = _o193*_o89
-    _o195 = _o148*_o159
-    _o196 = _o111*_o193
-    _o197 = _o160*_o52
-    _o198 = _o169*_o26
-    _o199 = -_o136*_o165 + _o177*_o31
-    _o200 = _o151*_o169
-    _o201 = _o174*_o31
-    _o202 = _o0*_o167*_o9 - _o136*_o174
-    _o203 = _o151*_o175
-    yield _o103*_o116 + _o103*_o72 + _o108*_o110 + _o108*_o114 + _o108*_o116 + _o108*_o72 + _o110*_o112 + _o112*_o114 - _o117*_o39 + _o119*_o120 - _o119*_o124 + _o121*_o122 - _o122*_o123 + _o130 + _o26*_o27**2/_o9**3 + _o39*_o40 + _o51*_o54 + _o51*_o59 + _o51*_o61 + _o51*_o64 + _o53*_o56 + _o56*_o58 + _o56*_o60 + _o56*_o63 + _o25**2*_o26/_o0**3
-    yield _o110*_o149 + _o110*_o150 + _o114*_o149 + _o114*_o150 + _o116*_o145 + _o116*_o149 + _o138*_o54 + _o138*_o59 + _o138*_o61 + _o138*_o64 + _o140*_o53 + _o140*_o58 + _o140*_o60 + _o140*_o63 + _o145*_o72 + _o149*_o72 + _o163
-    yield -_o117*_o52*(-_o166 - _o30) + _o168*_o54 + _o168*_o59 + _o168*_o61 + _o168*_o64 - _o170*_o58 - _o170*_o63 + _o171*_o38 + _o173*_o38 + _o40*_o52*(-_o164 - _o166)
-    yield _o117*_o176 - _o176*_o40 + _o178*_o54 + _o178*_o59 + _o178*_o61 + _o178*_o64 - _o179*_o53 - _o179*_o60 + _o180*_o38 + _o181*_o38
-    yield _o110*_o188 + _o110*_o189 + _o114*_o188 + _o114*_o189 + _o116*_o187 + _o116*_o188 + _o163 + _o183*_o54 + _o183*_o59 + _o183*_o61 + _o183*_o64 + _o184*_o53 + _o184*_o58 + _o184*_o60 + _o184*_o63 + _o187*_o72 + _o188*_o72
-    yield _o110*_o195 + _o110*_o196 + _o114*_o195 + _o114*_o196 + _o116*_o194 + _o116*_o195 - _o120*_o197 + _o124*_o197 + _o130 + _o153*_o190 - _o155*_o190 - _o156*_o197 + _o162*_o197 + _o191*_o54 + _o191*_o59 + _o191*_o61 + _o191*_o64 + _o192*_o53 + _o192*_o58 + _o192*_o60 + _o192*_o63 + _o194*_o72 + _o195*_o72 + _o26*_o62**2/_o7**3 + _o26*_o57**2/_o4**3
-    yield _o151*_o171 + _o151*_o173 - _o153*_o198 + _o155*_o198 + _o199*_o54 + _o199*_o59 + _o199*_o61 + _o199*_o64 - _o200*_o58 - _o200*_o63
-    yield _o151*_o180 + _o151*_o181 + _o153*_o52*(-_o201 - _o30) - _o155*_o52*(-_o164 - _o201) + _o202*_o54 + _o202*_o59 + _o202*_o61 + _o202*_o64 - _o203*_o53 - _o203*_o60
+    """The structurally non-zero output entries of ``bearing_force_jacobian``, row-major, one at a time, on ``xp``: numpy or math."""
+    _e0 = sigma**2*w**2
+    _e1 = _e0*tau_r**2 + 1
+    _e2 = _e0*tau_mag*tau_r
+    _e3 = h + x
+    _e4 = I_0 - u_x
+    _e7 = h + y
+    _e8 = _e3*_e7
+    _e9 = I_0 + u_x
+    _e10 = h - y
+    _e11 = I_0 + u_y
+    _e12 = h - x
+    _e13 = _e11*_e12
+    _e14 = _e12*_e7
+    _e15 = _e10*_e4
+    _e16 = _e10*_e3
+    _e17 = I_0 - u_y
+    _e18 = _e12*_e17
+    _e19 = _e10*_e8*_e9 - _e13*_e8 + _e14*_e15 - _e16*_e18
+    _e20 = _e12*_e8
+    _e21 = _e12*_e16
+    _e22 = _e10*_e14
+    _e23 = _e10*_e8 + _e20 + _e21 + _e22
+    _e24 = 1/_e23
+    _e29 = S_a*mu0
+    _e31 = _e10*_e12
+    _e32 = _e10*_e17*_e3 - _e10*_e4*_e7 + _e10*_e7*_e9 - _e11*_e14 + _e11*_e3*_e7 - _e17*_e31
+    _e35 = _e23**(-2)
+    _e36 = -_e16
+    _e37 = _e31 - _e8
+    _e38 = -_e14 - _e36 - _e37
+    _e39 = _e35*_e38
+    _e48 = 2*_e16
+    _e49 = 2*_e14
+    _e50 = -2*_e3*_e7 + 2*_e31
+    _e51 = _e48 - _e49 - _e50
+    _e55 = (1/2)*_e29
+    _e56 = _e55/_e3
+    _e61 = _e55/_e7
+    _e63 = _e55/_e12
+    _e66 = _e55/_e10
+    _e69 = 1.4142135623730951*x
+    _e70 = (1/2)*_e69
+    _e71 = 1.4142135623730951*y
+    _e72 = (1/2)*_e71
+    _e73 = _e70 + _e72
+    _e74 = _e73 + h
+    _e75 = _e55/_e74
+    _e77 = -_e69 - _e71 + 2*h
+    _e78 = 2*h
+    _e79 = _e69 + _e78
+    _e80 = _e71 + _e79
+    _e81 = -_e71 + _e79
+    _e82 = _e80*_e81
+    _e83 = _e77*_e82
+    _e84 = -_e69 + _e71 + _e78
+    _e85 = _e77*_e84
+    _e86 = _e80*_e85
+    _e87 = _e81*_e85 + _e82*_e84
+    _e88 = -_e83 - _e86 + _e87
+    _e89 = _e83 + _e86 + _e87
+    _e94 = 4*1.4142135623730951*_e80*_e81 - 4*1.4142135623730951*_e85
+    _e96 = 2*1.4142135623730951*_e80*_e81 - 2*1.4142135623730951*_e85
+    _e99 = _e77*_e81
+    _e100 = 2*1.4142135623730951*_e80*_e84 - 2*1.4142135623730951*_e99
+    _e103 = 64*h
+    _e112 = _e70 - _e72 + h
+    _e113 = _e55/_e112
+    _e116 = -_e70 + _e72 + h
+    _e117 = _e55/_e116
+    _e118 = -_e73 + h
+    _e119 = _e55/_e118
+    _e124 = _e118**(-2)
+    _e126 = _e74**(-2)
+    _e134 = -_e48 + _e49 - _e50
+    _e135 = -_e11*_e12*_e3 - _e14*_e4 + _e16*_e9 + _e18*_e3 + _e31*_e4 - _e8*_e9
+    _e136 = -_e14
+    _e137 = -_e136 - _e16 - _e37
+    _e138 = _e137*_e35
+    _e144 = 4*1.4142135623730951*_e80*_e84 - 4*1.4142135623730951*_e99
+    _e160 = (1/4)*_e29
+    _e168 = _e10*_e3*_e7 - _e22
+    _e177 = -_e20 + _e21
+    _e180 = _e136 + _e31 + _e36 + _e8
+    alpha = xp.sqrt(_e1)/xp.sqrt(_e0*tau_mag**2 + _e1 + 2*_e2)
+    theta = t*w - xp.atan(sigma*tau_mag*w/(_e1 + _e2))
+    _e5 = alpha*gamma*n
+    _e6 = _e5*xp.sin(theta)
+    _e25 = _e24*_e6
+    _e26 = _e19*_e25
+    _e27 = -_e26
+    _e28 = _e27 + _e4*_e6
+    _e30 = _e27 + _e6*_e9
+    _e33 = 2*_e6
+    _e34 = _e24*_e33
+    _e40 = _e33*_e39
+    _e41 = -_e19*_e40 - _e32*_e34
+    _e42 = _e29*_e41
+    _e43 = _e30/_e12**2
+    _e44 = _e19*_e6
+    _e45 = _e35*_e44
+    _e46 = 8*_e45*h
+    _e47 = 4*_e6
+    _e52 = _e19*_e33/_e23**3
+    _e53 = _e38*_e52
+    _e54 = -_e32*_e39*_e47 - _e34*(2*_e10*_e17 + 2*_e11*_e7) - _e46 - _e51*_e53
+    _e57 = _e28*_e56
+    _e58 = -_e25*_e32 - _e39*_e44
+    _e59 = _e41*_e58
+    _e60 = -_e17*_e6 - _e26
+    _e62 = _e60*_e61
+    _e64 = _e30*_e63
+    _e65 = -_e11*_e6 - _e26
+    _e67 = _e65*_e66
+    _e76 = I_0*_e5*xp.cos(theta)
+    _e90 = _e76/_e89
+    _e91 = _e88*_e90
+    _e92 = _e76 - _e91
+    _e97 = 2*_e76*_e88/_e89**3
+    _e98 = _e96*_e97
+    _e101 = _e76/_e89**2
+    _e102 = _e101*_e88
+    _e104 = 4*_e100*_e101*_e96 + _e102*_e103
+    _e105 = -_e104 - _e94*_e98
+    _e106 = _e105*_e92
+    _e107 = _e100*_e90
+    _e108 = _e102*_e96
+    _e109 = -_e107 - _e108
+    _e110 = -2*_e107 - 2*_e108
+    _e111 = _e109*_e110
+    _e114 = -_e76 - _e91
+    _e115 = _e105*_e114
+    _e120 = _e28/_e3**2
+    _e121 = 1.4142135623730951*_e110
+    _e122 = _e121*_e55
+    _e123 = _e114/_e116**2
+    _e125 = _e122*_e92
+    _e127 = _e114/_e112**2
+    _e128 = _e114**2*_e55
+    _e129 = _e128/_e112**3
+    _e130 = _e128/_e116**3
+    _e131 = _e55*_e92**2
+    _e132 = _e131/_e74**3 + _e131/_e118**3
+    _e133 = _e129 + _e130 + _e132
+    _e139 = _e138*_e33
+    _e140 = _e135*_e40 + _e139*_e32 + _e34*(_e10*_e9 + _e11*_e3 + _e12*_e17 - _e13 - _e15 - _e17*_e3 + _e4*_e7 - _e7*_e9)
+    _e141 = -_e134*_e53 - _e140
+    _e142 = -_e135*_e25 - _e137*_e45
+    _e143 = _e142*_e41
+    _e145 = 2*_e101
+    _e146 = _e100**2*_e145 + _e103*_e90 + _e145*_e96**2
+    _e147 = -_e144*_e98 - _e146
+    _e148 = _e147*_e92
+    _e149 = _e90*_e96
+    _e150 = _e100*_e102
+    _e151 = -_e149 - _e150
+    _e152 = _e110*_e151
+    _e153 = _e114*_e147
+    _e154 = -_e135*_e34 - _e139*_e19
+    _e155 = _e154*_e55
+    _e156 = _e65/_e10**2
+    _e157 = _e41*_e55
+    _e158 = _e60/_e7**2
+    _e159 = _e126*_e92
+    _e161 = _e121*_e160
+    _e162 = -2*_e149 - 2*_e150
+    _e163 = 1.4142135623730951*_e162
+    _e164 = _e160*_e163
+    _e165 = _e124*_e92
+    _e166 = -_e120*_e155 - _e123*_e161 + _e123*_e164 + _e127*_e161 - _e127*_e164 - _e129 - _e130 + _e132 + _e155*_e43 + _e156*_e157 - _e157*_e158 - _e159*_e161 - _e159*_e164 + _e161*_e165 + _e164*_e165
+    _e167 = -_e33
+    _e169 = _e168*_e34
+    _e170 = 4*_e25
+    _e171 = -_e10*_e170*_e7 - _e168*_e40
+    _e172 = _e168*_e25
+    _e173 = _e172*_e41
+    _e174 = _e56*(-_e172 - _e6)
+    _e175 = -_e6
+    _e176 = _e63*(-_e172 - _e175)
+    _e178 = _e177*_e25
+    _e179 = _e178*_e29
+    _e181 = -_e177*_e40 - _e180*_e34
+    _e182 = _e178*_e41
+    _e183 = _e61*(-_e175 - _e178)
+    _e184 = _e66*(-_e178 - _e6)
+    _e185 = _e137*_e52
+    _e186 = -_e140 - _e185*_e51
+    _e187 = _e154*_e58
+    _e188 = _e100*_e97
+    _e189 = -_e146 - _e188*_e94
+    _e190 = _e189*_e92
+    _e191 = _e109*_e162
+    _e192 = _e114*_e189
+    _e193 = _e154*_e29
+    _e194 = -_e134*_e185 - _e135*_e138*_e47 - _e34*(-2*_e12*_e4 - 2*_e3*_e9) - _e46
+    _e195 = _e142*_e154
+    _e196 = -_e104 - _e144*_e188
+    _e197 = _e196*_e92
+    _e198 = _e151*_e162
+    _e199 = _e114*_e196
+    _e200 = _e163*_e55
+    _e201 = _e172*_e29
+    _e202 = -_e139*_e168 + _e180*_e34
+    _e203 = _e154*_e172
+    _e204 = _e177*_e34
+    _e205 = _e12*_e170*_e3 - _e139*_e177
+    _e206 = _e154*_e178
+    yield _e106*_e119 + _e106*_e75 + _e111*_e113 + _e111*_e117 + _e111*_e119 + _e111*_e75 + _e113*_e115 + _e115*_e117 - _e120*_e42 + _e122*_e123 - _e122*_e127 + _e124*_e125 - _e125*_e126 + _e133 + _e28**2*_e29/_e3**3 + _e42*_e43 + _e54*_e57 + _e54*_e62 + _e54*_e64 + _e54*_e67 + _e56*_e59 + _e59*_e61 + _e59*_e63 + _e59*_e66 + _e29*_e30**2/_e12**3
+    yield _e113*_e152 + _e113*_e153 + _e117*_e152 + _e117*_e153 + _e119*_e148 + _e119*_e152 + _e141*_e57 + _e141*_e62 + _e141*_e64 + _e141*_e67 + _e143*_e56 + _e143*_e61 + _e143*_e63 + _e143*_e66 + _e148*_e75 + _e152*_e75 + _e166
+    yield -_e120*_e55*(-_e169 - _e33) + _e171*_e57 + _e171*_e62 + _e171*_e64 + _e171*_e67 - _e173*_e61 - _e173*_e66 + _e174*_e41 + _e176*_e41 + _e43*_e55*(-_e167 - _e169)
+    yield _e120*_e179 - _e179*_e43 + _e181*_e57 + _e181*_e62 + _e181*_e64 + _e181*_e67 - _e182*_e56 - _e182*_e63 + _e183*_e41 + _e184*_e41
+    yield _e113*_e191 + _e113*_e192 + _e117*_e191 + _e117*_e192 + _e119*_e190 + _e119*_e191 + _e166 + _e186*_e57 + _e186*_e62 + _e186*_e64 + _e186*_e67 + _e187*_e56 + _e187*_e61 + _e187*_e63 + _e187*_e66 + _e190*_e75 + _e191*_e75
+    yield _e113*_e198 + _e113*_e199 + _e117*_e198 + _e117*_e199 + _e119*_e197 + _e119*_e198 - _e123*_e200 + _e127*_e200 + _e133 + _e156*_e193 - _e158*_e193 - _e159*_e200 + _e165*_e200 + _e194*_e57 + _e194*_e62 + _e194*_e64 + _e194*_e67 + _e195*_e56 + _e195*_e61 + _e195*_e63 + _e195*_e66 + _e197*_e75 + _e198*_e75 + _e29*_e60**2/_e7**3 + _e29*_e65**2/_e10**3
+    yield _e154*_e174 + _e154*_e176 - _e156*_e201 + _e158*_e201 + _e202*_e57 + _e202*_e62 + _e202*_e64 + _e202*_e67 - _e203*_e61 - _e203*_e66
+    yield _e154*_e183 + _e154*_e184 + _e156*_e55*(-_e204 - _e33) - _e158*_e55*(-_e167 - _e204) + _e205*_e57 + _e205*_e62 + _e205*_e64 + _e205*_e67 - _e206*_e56 - _e206*_e63
 
 
 def bearing_force_jacobian(q, u, t, p):
@@ -1004,96 +999,90 @@ def bearing_force_jacobian(q, u, t, p):
 
 
 def _k_rhs(xp, x0, x1, x2, x3, x4, x5, x6, x7, u0, u1, u2, u3, t, a, b, c, d, g, m, I_xx, I_yy, I_zz, K_h, C_h, gamma, n, h, S_a, I_0, mu0, tau_r, tau_mag, w, sigma, pole_pairs):
-    """The non-zero output entries of ``rhs``, row-major, one at a time, on ``xp``: numpy or math."""
-    _s0_0 = -d
-    _s0_1 = _s0_0 + a
-    _s0_2 = 1/(_s0_0 + c)
-    _s0_3 = _s0_2*x0
-    _s0_4 = -c
-    _s0_5 = _s0_4 + a
-    _s0_6 = _s0_2*x1
-    _s0_7 = _s0_0 + b
-    _s0_8 = _s0_4 + b
-    _s0_9 = _s0_2*x2
-    _s0_10 = _s0_2*x3
-    _s0_11 = _s0_2*x4
-    _s0_12 = _s0_2*x5
-    _s0_13 = _s0_2*x6
-    _s0_14 = _s0_2*x7
-    zB0 = _s0_1*_s0_3 - _s0_5*_s0_6
-    zB1 = _s0_3*_s0_7 - _s0_6*_s0_8
-    zB2 = _s0_1*_s0_9 - _s0_10*_s0_5
-    zB3 = -_s0_10*_s0_8 + _s0_7*_s0_9
-    vB0 = _s0_1*_s0_11 - _s0_12*_s0_5
-    vB1 = _s0_11*_s0_7 - _s0_12*_s0_8
-    vB2 = _s0_1*_s0_13 - _s0_14*_s0_5
-    vB3 = _s0_13*_s0_7 - _s0_14*_s0_8
+    """The structurally non-zero output entries of ``rhs``, row-major, one at a time, on ``xp``: numpy or math."""
+    _e0 = -d
+    _e1 = _e0 + a
+    _e2 = 1/(_e0 + c)
+    _e3 = _e2*x0
+    _e4 = -c
+    _e5 = _e4 + a
+    _e6 = _e2*x1
+    _e7 = _e0 + b
+    _e8 = _e4 + b
+    _e9 = _e2*x2
+    _e10 = _e2*x3
+    _e11 = _e2*x4
+    _e12 = _e2*x5
+    _e13 = _e2*x6
+    _e14 = _e2*x7
+    _e15 = a**2*m
+    _e16 = I_yy + _e15
+    _e17 = 1/I_yy
+    _e18 = 1/m
+    _e19 = a - b
+    _e20 = 1/_e19
+    _e21 = _e18*_e20
+    _e22 = _e17*_e21
+    _e23 = _e22*_e8
+    _e24 = a*b*m
+    _e25 = I_yy + _e24
+    _e26 = _e19**(-2)
+    _e27 = I_zz*w*(sigma - 1)/pole_pairs
+    _e28 = _e26*_e27
+    _e30 = -g
+    _e31 = _e30 + b
+    _e32 = _e26*_e31**2
+    _e33 = C_h*_e32
+    _e34 = K_h*_e32
+    _e36 = _e30 + a
+    _e37 = _e31*_e36
+    _e38 = C_h*_e37
+    _e39 = _e26*_e38
+    _e40 = K_h*_e26*_e37
+    _e42 = b**2*m
+    _e43 = I_yy + _e42
+    _e44 = _e26*_e36**2
+    _e45 = C_h*_e44
+    _e46 = K_h*_e44
+    _e49 = _e22*_e7
+    _e50 = I_xx + _e15
+    _e51 = 1/I_xx
+    _e52 = _e21*_e51
+    _e53 = _e52*_e8
+    _e54 = I_xx + _e24
+    _e58 = I_xx + _e42
+    _e60 = _e52*_e7
+    zB0 = _e1*_e3 - _e5*_e6
+    zB1 = _e3*_e7 - _e6*_e8
+    zB2 = _e1*_e9 - _e10*_e5
+    zB3 = -_e10*_e8 + _e7*_e9
+    vB0 = _e1*_e11 - _e12*_e5
+    vB1 = _e11*_e7 - _e12*_e8
+    vB2 = _e1*_e13 - _e14*_e5
+    vB3 = _e13*_e7 - _e14*_e8
+    _e29 = _e28*vB2
+    _e35 = _e28*vB3
+    _e47 = _e26*vB0
+    _e55 = _e28*vB1
+    _e56 = _e27*_e47
     _c1_0 = tuple(_k_bearing_force(xp, zB0, zB2, u0, u2, t, gamma, n, h, S_a, I_0, mu0, tau_r, tau_mag, w, sigma))
     fB0 = _c1_0[0]
     fB2 = _c1_0[1]
+    _e41 = _e29 - _e33*vB0 - _e34*zB0 - _e35 + _e39*vB1 + _e40*zB1 + fB0
+    _e57 = -_e33*vB2 - _e34*zB2 + _e39*vB3 + _e40*zB3 + _e55 - _e56 + fB2
     _c1_1 = tuple(_k_bearing_force(xp, zB1, zB3, u1, u3, t, gamma, n, h, S_a, I_0, mu0, tau_r, tau_mag, w, sigma))
     fB1 = _c1_1[0]
     fB3 = _c1_1[1]
-    _o0 = a**2*m
-    _o1 = I_yy + _o0
-    _o2 = -c
-    _o3 = _o2 + b
-    _o4 = 1/I_yy
-    _o5 = 1/m
-    _o6 = a - b
-    _o7 = 1/_o6
-    _o8 = _o5*_o7
-    _o9 = _o4*_o8
-    _o10 = _o3*_o9
-    _o11 = _o2 + a
-    _o12 = a*b*m
-    _o13 = I_yy + _o12
-    _o14 = _o6**(-2)
-    _o15 = I_zz*w*(sigma - 1)/pole_pairs
-    _o16 = _o14*_o15
-    _o17 = _o16*vB2
-    _o18 = -g
-    _o19 = _o18 + b
-    _o20 = _o14*_o19**2
-    _o21 = C_h*_o20
-    _o22 = K_h*_o20
-    _o23 = _o16*vB3
-    _o24 = _o18 + a
-    _o25 = _o19*_o24
-    _o26 = C_h*_o25
-    _o27 = _o14*_o26
-    _o28 = K_h*_o14*_o25
-    _o29 = _o17 - _o21*vB0 - _o22*zB0 - _o23 + _o27*vB1 + _o28*zB1 + fB0
-    _o30 = b**2*m
-    _o31 = I_yy + _o30
-    _o32 = _o14*_o24**2
-    _o33 = C_h*_o32
-    _o34 = K_h*_o32
-    _o35 = _o14*vB0
-    _o36 = -_o17 + _o23 + _o26*_o35 + _o28*zB0 - _o33*vB1 - _o34*zB1 + fB1
-    _o37 = -d
-    _o38 = _o37 + b
-    _o39 = _o38*_o9
-    _o40 = _o37 + a
-    _o41 = I_xx + _o0
-    _o42 = 1/I_xx
-    _o43 = _o42*_o8
-    _o44 = _o3*_o43
-    _o45 = I_xx + _o12
-    _o46 = _o16*vB1
-    _o47 = _o15*_o35
-    _o48 = -_o21*vB2 - _o22*zB2 + _o27*vB3 + _o28*zB3 + _o46 - _o47 + fB2
-    _o49 = I_xx + _o30
-    _o50 = _o27*vB2 + _o28*zB2 - _o33*vB3 - _o34*zB3 - _o46 + _o47 + fB3
-    _o51 = _o38*_o43
+    _e48 = -_e29 + _e35 + _e38*_e47 + _e40*zB0 - _e45*vB1 - _e46*zB1 + fB1
+    _e59 = _e39*vB2 + _e40*zB2 - _e45*vB3 - _e46*zB3 - _e55 + _e56 + fB3
     yield x4
     yield x5
     yield x6
     yield x7
-    yield _o29*(-_o1*_o10 + _o11*_o13*_o4*_o5*_o7) + _o36*(-_o10*_o13 + _o11*_o31*_o9)
-    yield _o29*(-_o1*_o39 + _o13*_o4*_o40*_o5*_o7) + _o36*(-_o13*_o39 + _o31*_o40*_o9)
-    yield _o48*(_o11*_o42*_o45*_o5*_o7 - _o41*_o44) + _o50*(_o11*_o43*_o49 - _o44*_o45)
-    yield _o48*(_o40*_o42*_o45*_o5*_o7 - _o41*_o51) + _o50*(_o40*_o43*_o49 - _o45*_o51)
+    yield _e41*(-_e16*_e23 + _e17*_e18*_e20*_e25*_e5) + _e48*(_e22*_e43*_e5 - _e23*_e25)
+    yield _e41*(_e1*_e17*_e18*_e20*_e25 - _e16*_e49) + _e48*(_e1*_e22*_e43 - _e25*_e49)
+    yield _e57*(_e18*_e20*_e5*_e51*_e54 - _e50*_e53) + _e59*(_e5*_e52*_e58 - _e53*_e54)
+    yield _e57*(_e1*_e18*_e20*_e51*_e54 - _e50*_e60) + _e59*(_e1*_e52*_e58 - _e54*_e60)
 
 
 def rhs(x, u, t, p):
@@ -1139,30 +1128,104 @@ def rhs(x, u, t, p):
 
 
 def _k_rhs_jacobian(xp, x0, x1, x2, x3, x4, x5, x6, x7, u0, u1, u2, u3, t, a, b, c, d, g, m, I_xx, I_yy, I_zz, K_h, C_h, gamma, n, h, S_a, I_0, mu0, tau_r, tau_mag, w, sigma, pole_pairs):
-    """The non-zero output entries of ``rhs_jacobian``, row-major, one at a time, on ``xp``: numpy or math."""
-    _s0_0 = -d
-    _s0_1 = _s0_0 + a
-    _s0_2 = 1/(_s0_0 + c)
-    _s0_3 = _s0_2*x0
-    _s0_4 = -c
-    _s0_5 = _s0_4 + a
-    _s0_6 = _s0_2*x1
-    _s0_7 = _s0_0 + b
-    _s0_8 = _s0_4 + b
-    _s0_9 = _s0_2*x2
-    _s0_10 = _s0_2*x3
-    _s0_11 = _s0_2*x4
-    _s0_12 = _s0_2*x5
-    _s0_13 = _s0_2*x6
-    _s0_14 = _s0_2*x7
-    zB0 = _s0_1*_s0_3 - _s0_5*_s0_6
-    zB1 = _s0_3*_s0_7 - _s0_6*_s0_8
-    zB2 = _s0_1*_s0_9 - _s0_10*_s0_5
-    zB3 = -_s0_10*_s0_8 + _s0_7*_s0_9
-    vB0 = _s0_1*_s0_11 - _s0_12*_s0_5
-    vB1 = _s0_11*_s0_7 - _s0_12*_s0_8
-    vB2 = _s0_1*_s0_13 - _s0_14*_s0_5
-    vB3 = _s0_13*_s0_7 - _s0_14*_s0_8
+    """The structurally non-zero output entries of ``rhs_jacobian``, row-major, one at a time, on ``xp``: numpy or math."""
+    _e0 = -d
+    _e1 = _e0 + a
+    _e2 = 1/(_e0 + c)
+    _e3 = _e2*x0
+    _e4 = -c
+    _e5 = _e4 + a
+    _e6 = _e2*x1
+    _e7 = _e0 + b
+    _e8 = _e4 + b
+    _e9 = _e2*x2
+    _e10 = _e2*x3
+    _e11 = _e2*x4
+    _e12 = _e2*x5
+    _e13 = _e2*x6
+    _e14 = _e2*x7
+    _e15 = b**2*m
+    _e16 = I_yy + _e15
+    _e17 = 1/I_yy
+    _e18 = 1/m
+    _e19 = a - b
+    _e20 = 1/_e19
+    _e21 = _e18*_e20
+    _e22 = _e17*_e21
+    _e23 = a*b*m
+    _e24 = I_yy + _e23
+    _e25 = _e22*_e8
+    _e26 = _e16*_e22*_e5 - _e24*_e25
+    _e27 = _e19**(-2)
+    _e28 = K_h*_e27
+    _e29 = -g
+    _e30 = _e29 + a
+    _e31 = _e29 + b
+    _e32 = _e30*_e31
+    _e33 = _e28*_e32
+    _e34 = _e31**2
+    _e35 = -_e28*_e34
+    _e37 = a**2*m
+    _e38 = I_yy + _e37
+    _e39 = -_e17*_e18*_e20*_e24*_e5 + _e25*_e38
+    _e40 = -_e39
+    _e42 = _e30**2
+    _e43 = -_e28*_e42
+    _e50 = -_e26
+    _e51 = C_h*_e27
+    _e52 = _e32*_e51
+    _e53 = _e2*(C_h*_e27*_e34*_e39 - _e50*_e52)
+    _e54 = _e42*_e51
+    _e55 = _e2*(-_e39*_e52 + _e50*_e54)
+    _e56 = 1/pole_pairs
+    _e57 = sigma - 1
+    _e58 = I_zz*_e27*_e56*_e57*w
+    _e59 = -I_zz*_e27*_e50*_e56*_e57*w + _e39*_e58
+    _e60 = -_e2*_e59
+    _e61 = _e2*_e59
+    _e62 = _e22*_e7
+    _e63 = _e1*_e16*_e22 - _e24*_e62
+    _e64 = -_e1*_e17*_e18*_e20*_e24 + _e38*_e62
+    _e65 = -_e64
+    _e70 = -_e63
+    _e71 = _e2*(C_h*_e27*_e34*_e64 - _e52*_e70)
+    _e72 = _e2*(-_e52*_e64 + _e54*_e70)
+    _e73 = -I_zz*_e27*_e56*_e57*_e70*w + _e58*_e64
+    _e74 = -_e2*_e73
+    _e75 = _e2*_e73
+    _e76 = I_xx + _e37
+    _e77 = 1/I_xx
+    _e78 = _e21*_e77
+    _e79 = _e78*_e8
+    _e80 = I_xx + _e23
+    _e81 = -_e18*_e20*_e5*_e77*_e80 + _e76*_e79
+    _e82 = -_e81
+    _e85 = I_xx + _e15
+    _e86 = _e5*_e78*_e85 - _e79*_e80
+    _e93 = -_e86
+    _e94 = _e58*_e81 - _e58*_e93
+    _e95 = _e2*_e94
+    _e96 = -_e2*_e94
+    _e97 = _e2*(C_h*_e27*_e34*_e81 - _e52*_e93)
+    _e98 = _e2*(-_e52*_e81 + _e54*_e93)
+    _e99 = _e7*_e78
+    _e100 = -_e1*_e18*_e20*_e77*_e80 + _e76*_e99
+    _e101 = -_e100
+    _e103 = _e1*_e78*_e85 - _e80*_e99
+    _e107 = -_e103
+    _e108 = _e100*_e58 - _e107*_e58
+    _e109 = _e108*_e2
+    _e110 = -_e108*_e2
+    _e111 = _e2*(C_h*_e100*_e27*_e34 - _e107*_e52)
+    _e112 = _e2*(-_e100*_e52 + _e107*_e54)
+    zB0 = _e1*_e3 - _e5*_e6
+    zB1 = _e3*_e7 - _e6*_e8
+    zB2 = _e1*_e9 - _e10*_e5
+    zB3 = -_e10*_e8 + _e7*_e9
+    vB0 = _e1*_e11 - _e12*_e5
+    vB1 = _e11*_e7 - _e12*_e8
+    vB2 = _e1*_e13 - _e14*_e5
+    vB3 = _e13*_e7 - _e14*_e8
     _c1_0 = tuple(_k_bearing_force_jacobian(xp, zB0, zB2, u0, u2, t, gamma, n, h, S_a, I_0, mu0, tau_r, tau_mag, w, sigma))
     KB00 = _c1_0[0]
     UB00 = _c1_0[2]
@@ -1172,6 +1235,18 @@ def _k_rhs_jacobian(xp, x0, x1, x2, x3, x4, x5, x6, x7, u0, u1, u2, u3, t, a, b,
     UB20 = _c1_0[6]
     KB22 = _c1_0[5]
     UB22 = _c1_0[7]
+    _e36 = KB00 + _e35
+    _e41 = _e2*(_e26*_e33 + _e36*_e40)
+    _e46 = KB02*_e2
+    _e47 = _e40*_e46
+    _e66 = _e2*(_e33*_e63 + _e36*_e65)
+    _e68 = _e46*_e65
+    _e83 = KB20*_e2
+    _e84 = _e82*_e83
+    _e89 = KB22 + _e35
+    _e90 = _e2*(_e33*_e86 + _e82*_e89)
+    _e102 = _e101*_e83
+    _e105 = _e2*(_e101*_e89 + _e103*_e33)
     _c1_1 = tuple(_k_bearing_force_jacobian(xp, zB1, zB3, u1, u3, t, gamma, n, h, S_a, I_0, mu0, tau_r, tau_mag, w, sigma))
     KB11 = _c1_1[0]
     UB11 = _c1_1[2]
@@ -1181,163 +1256,70 @@ def _k_rhs_jacobian(xp, x0, x1, x2, x3, x4, x5, x6, x7, u0, u1, u2, u3, t, a, b,
     UB31 = _c1_1[6]
     KB33 = _c1_1[5]
     UB33 = _c1_1[7]
-    _o0 = -d
-    _o1 = _o0 + a
-    _o2 = 1/(_o0 + c)
-    _o3 = b**2*m
-    _o4 = I_yy + _o3
-    _o5 = -c
-    _o6 = _o5 + a
-    _o7 = 1/I_yy
-    _o8 = 1/m
-    _o9 = a - b
-    _o10 = 1/_o9
-    _o11 = _o10*_o8
-    _o12 = _o11*_o7
-    _o13 = a*b*m
-    _o14 = I_yy + _o13
-    _o15 = _o5 + b
-    _o16 = _o12*_o15
-    _o17 = _o12*_o4*_o6 - _o14*_o16
-    _o18 = _o9**(-2)
-    _o19 = K_h*_o18
-    _o20 = -g
-    _o21 = _o20 + a
-    _o22 = _o20 + b
-    _o23 = _o21*_o22
-    _o24 = _o19*_o23
-    _o25 = _o22**2
-    _o26 = -_o19*_o25
-    _o27 = KB00 + _o26
-    _o28 = a**2*m
-    _o29 = I_yy + _o28
-    _o30 = -_o10*_o14*_o6*_o7*_o8 + _o16*_o29
-    _o31 = -_o30
-    _o32 = _o2*(_o17*_o24 + _o27*_o31)
-    _o33 = _o0 + b
-    _o34 = _o21**2
-    _o35 = -_o19*_o34
-    _o36 = KB11 + _o35
-    _o37 = _o2*(_o17*_o36 + _o24*_o31)
-    _o38 = KB02*_o2
-    _o39 = _o31*_o38
-    _o40 = KB13*_o2
-    _o41 = _o17*_o40
-    _o42 = -_o17
-    _o43 = C_h*_o18
-    _o44 = _o23*_o43
-    _o45 = _o2*(C_h*_o18*_o25*_o30 - _o42*_o44)
-    _o46 = _o34*_o43
-    _o47 = _o2*(-_o30*_o44 + _o42*_o46)
-    _o48 = 1/pole_pairs
-    _o49 = sigma - 1
-    _o50 = I_zz*_o18*_o48*_o49*w
-    _o51 = -I_zz*_o18*_o42*_o48*_o49*w + _o30*_o50
-    _o52 = -_o2*_o51
-    _o53 = _o2*_o51
-    _o54 = _o12*_o33
-    _o55 = _o1*_o12*_o4 - _o14*_o54
-    _o56 = -_o1*_o10*_o14*_o7*_o8 + _o29*_o54
-    _o57 = -_o56
-    _o58 = _o2*(_o24*_o55 + _o27*_o57)
-    _o59 = _o2*(_o24*_o57 + _o36*_o55)
-    _o60 = _o38*_o57
-    _o61 = _o40*_o55
-    _o62 = -_o55
-    _o63 = _o2*(C_h*_o18*_o25*_o56 - _o44*_o62)
-    _o64 = _o2*(-_o44*_o56 + _o46*_o62)
-    _o65 = -I_zz*_o18*_o48*_o49*_o62*w + _o50*_o56
-    _o66 = -_o2*_o65
-    _o67 = _o2*_o65
-    _o68 = I_xx + _o28
-    _o69 = 1/I_xx
-    _o70 = _o11*_o69
-    _o71 = _o15*_o70
-    _o72 = I_xx + _o13
-    _o73 = -_o10*_o6*_o69*_o72*_o8 + _o68*_o71
-    _o74 = -_o73
-    _o75 = KB20*_o2
-    _o76 = _o74*_o75
-    _o77 = I_xx + _o3
-    _o78 = _o6*_o70*_o77 - _o71*_o72
-    _o79 = KB31*_o2
-    _o80 = _o78*_o79
-    _o81 = KB22 + _o26
-    _o82 = _o2*(_o24*_o78 + _o74*_o81)
-    _o83 = KB33 + _o35
-    _o84 = _o2*(_o24*_o74 + _o78*_o83)
-    _o85 = -_o78
-    _o86 = _o50*_o73 - _o50*_o85
-    _o87 = _o2*_o86
-    _o88 = -_o2*_o86
-    _o89 = _o2*(C_h*_o18*_o25*_o73 - _o44*_o85)
-    _o90 = _o2*(-_o44*_o73 + _o46*_o85)
-    _o91 = _o33*_o70
-    _o92 = -_o1*_o10*_o69*_o72*_o8 + _o68*_o91
-    _o93 = -_o92
-    _o94 = _o75*_o93
-    _o95 = _o1*_o70*_o77 - _o72*_o91
-    _o96 = _o79*_o95
-    _o97 = _o2*(_o24*_o95 + _o81*_o93)
-    _o98 = _o2*(_o24*_o93 + _o83*_o95)
-    _o99 = -_o95
-    _o100 = _o50*_o92 - _o50*_o99
-    _o101 = _o100*_o2
-    _o102 = -_o100*_o2
-    _o103 = _o2*(C_h*_o18*_o25*_o92 - _o44*_o99)
-    _o104 = _o2*(-_o44*_o92 + _o46*_o99)
+    _e44 = KB11 + _e43
+    _e45 = _e2*(_e26*_e44 + _e33*_e40)
+    _e48 = KB13*_e2
+    _e49 = _e26*_e48
+    _e67 = _e2*(_e33*_e65 + _e44*_e63)
+    _e69 = _e48*_e63
+    _e87 = KB31*_e2
+    _e88 = _e86*_e87
+    _e91 = KB33 + _e43
+    _e92 = _e2*(_e33*_e82 + _e86*_e91)
+    _e104 = _e103*_e87
+    _e106 = _e2*(_e101*_e33 + _e103*_e91)
     yield 1
     yield 1
     yield 1
     yield 1
-    yield _o1*_o32 + _o33*_o37
-    yield -_o15*_o37 - _o32*_o6
-    yield _o1*_o39 + _o33*_o41
-    yield -_o15*_o41 - _o39*_o6
-    yield _o1*_o45 + _o33*_o47
-    yield -_o15*_o47 - _o45*_o6
-    yield _o1*_o52 + _o33*_o53
-    yield -_o15*_o53 - _o52*_o6
-    yield _o1*_o58 + _o33*_o59
-    yield -_o15*_o59 - _o58*_o6
-    yield _o1*_o60 + _o33*_o61
-    yield -_o15*_o61 - _o6*_o60
-    yield _o1*_o63 + _o33*_o64
-    yield -_o15*_o64 - _o6*_o63
-    yield _o1*_o66 + _o33*_o67
-    yield -_o15*_o67 - _o6*_o66
-    yield _o1*_o76 + _o33*_o80
-    yield -_o15*_o80 - _o6*_o76
-    yield _o1*_o82 + _o33*_o84
-    yield -_o15*_o84 - _o6*_o82
-    yield _o1*_o87 + _o33*_o88
-    yield -_o15*_o88 - _o6*_o87
-    yield _o1*_o89 + _o33*_o90
-    yield -_o15*_o90 - _o6*_o89
-    yield _o1*_o94 + _o33*_o96
-    yield -_o15*_o96 - _o6*_o94
-    yield _o1*_o97 + _o33*_o98
-    yield -_o15*_o98 - _o6*_o97
-    yield _o1*_o101 + _o102*_o33
-    yield -_o101*_o6 - _o102*_o15
-    yield _o1*_o103 + _o104*_o33
-    yield -_o103*_o6 - _o104*_o15
-    yield UB00*_o31
-    yield UB11*_o17
-    yield UB02*_o31
-    yield UB13*_o17
-    yield UB00*_o57
-    yield UB11*_o55
-    yield UB02*_o57
-    yield UB13*_o55
-    yield UB20*_o74
-    yield UB31*_o78
-    yield UB22*_o74
-    yield UB33*_o78
-    yield UB20*_o93
-    yield UB31*_o95
-    yield UB22*_o93
-    yield UB33*_o95
+    yield _e1*_e41 + _e45*_e7
+    yield -_e41*_e5 - _e45*_e8
+    yield _e1*_e47 + _e49*_e7
+    yield -_e47*_e5 - _e49*_e8
+    yield _e1*_e53 + _e55*_e7
+    yield -_e5*_e53 - _e55*_e8
+    yield _e1*_e60 + _e61*_e7
+    yield -_e5*_e60 - _e61*_e8
+    yield _e1*_e66 + _e67*_e7
+    yield -_e5*_e66 - _e67*_e8
+    yield _e1*_e68 + _e69*_e7
+    yield -_e5*_e68 - _e69*_e8
+    yield _e1*_e71 + _e7*_e72
+    yield -_e5*_e71 - _e72*_e8
+    yield _e1*_e74 + _e7*_e75
+    yield -_e5*_e74 - _e75*_e8
+    yield _e1*_e84 + _e7*_e88
+    yield -_e5*_e84 - _e8*_e88
+    yield _e1*_e90 + _e7*_e92
+    yield -_e5*_e90 - _e8*_e92
+    yield _e1*_e95 + _e7*_e96
+    yield -_e5*_e95 - _e8*_e96
+    yield _e1*_e97 + _e7*_e98
+    yield -_e5*_e97 - _e8*_e98
+    yield _e1*_e102 + _e104*_e7
+    yield -_e102*_e5 - _e104*_e8
+    yield _e1*_e105 + _e106*_e7
+    yield -_e105*_e5 - _e106*_e8
+    yield _e1*_e109 + _e110*_e7
+    yield -_e109*_e5 - _e110*_e8
+    yield _e1*_e111 + _e112*_e7
+    yield -_e111*_e5 - _e112*_e8
+    yield UB00*_e40
+    yield UB11*_e26
+    yield UB02*_e40
+    yield UB13*_e26
+    yield UB00*_e65
+    yield UB11*_e63
+    yield UB02*_e65
+    yield UB13*_e63
+    yield UB20*_e82
+    yield UB31*_e86
+    yield UB22*_e82
+    yield UB33*_e86
+    yield UB20*_e101
+    yield UB31*_e103
+    yield UB22*_e101
+    yield UB33*_e103
 
 
 def rhs_jacobian(x, u, t, p):

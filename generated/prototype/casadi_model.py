@@ -78,119 +78,91 @@ def _build_A():
     axial_position = _in_p[13]
     axial_stiffness = _in_p[14]
     axial_damping = _in_p[15]
+    _e0 = 1/(-c_position + d_position)
+    _e1 = 1/rotor_mass
+    _e2 = -axial_stiffness
+    _e4 = -axial_position*axial_stiffness
+    _e6 = 1/rotor_I_yy
+    _e7 = _e6*c_position
+    _e10 = a_position**2
+    _e11 = b_position**2
+    _e12 = axial_position**2
+    _e13 = -_e12*axial_stiffness
+    _e16 = _e1*axial_damping
+    _e17 = _e7*axial_damping
+    _e18 = _e0*(-_e16 - _e17*axial_position)
+    _e19 = _e16*axial_position
+    _e20 = -_e0*(-_e12*_e17 - _e19)
+    _e21 = _e0*excitation_w*rotor_I_zz*(1 - excitation_slip)/excitation_pole_pairs
+    _e22 = _e21*_e7
+    _e23 = _e6*d_position
+    _e26 = _e23*axial_damping
+    _e27 = _e0*(-_e16 - _e26*axial_position)
+    _e28 = -_e0*(-_e12*_e26 - _e19)
+    _e29 = _e21*_e23
+    _e32 = 1/rotor_I_xx
+    _e33 = _e32*c_position
+    _e38 = _e21*_e33
+    _e39 = _e33*axial_damping
+    _e40 = _e0*(-_e16 - _e39*axial_position)
+    _e41 = -_e0*(-_e12*_e39 - _e19)
+    _e42 = _e32*d_position
+    _e45 = _e21*_e42
+    _e46 = _e42*axial_damping
+    _e47 = _e0*(-_e16 - _e46*axial_position)
+    _e48 = -_e0*(-_e12*_e46 - _e19)
     _c0_0 = _build_stiffness_a()(_in_p)
     _K_a_00 = _c0_0[0, 0]
-    _K_a_01 = _c0_0[0, 1]
-    _K_a_10 = _c0_0[1, 0]
     _K_a_11 = _c0_0[1, 1]
     _c0_1 = _build_stiffness_b()(_in_p)
     _K_b_00 = _c0_1[0, 0]
-    _K_b_01 = _c0_1[0, 1]
-    _K_b_10 = _c0_1[1, 0]
     _K_b_11 = _c0_1[1, 1]
-    _o0 = 1/(-c_position + d_position)
-    _o1 = 1/rotor_mass
-    _o2 = -axial_stiffness
-    _o3 = _o1*(_K_a_00 + _K_b_00 + _o2)
-    _o4 = -axial_position*axial_stiffness
-    _o5 = _K_a_00*a_position + _K_b_00*b_position + _o4
-    _o6 = 1/rotor_I_yy
-    _o7 = _o6*c_position
-    _o8 = _o0*(_o3 + _o5*_o7)
-    _o9 = _o1*_o5
-    _o10 = a_position**2
-    _o11 = b_position**2
-    _o12 = axial_position**2
-    _o13 = -_o12*axial_stiffness
-    _o14 = _K_a_00*_o10 + _K_b_00*_o11 + _o13
-    _o15 = -_o0*(_o14*_o7 + _o9)
-    _o16 = _o1*(_K_a_01 + _K_b_01)
-    _o17 = _K_a_01*a_position + _K_b_01*b_position
-    _o18 = _o0*(_o16 + _o17*_o7)
-    _o19 = _o1*_o17
-    _o20 = _K_a_01*_o10 + _K_b_01*_o11
-    _o21 = -_o0*(_o19 + _o20*_o7)
-    _o22 = _o1*axial_damping
-    _o23 = _o7*axial_damping
-    _o24 = _o0*(-_o22 - _o23*axial_position)
-    _o25 = _o22*axial_position
-    _o26 = -_o0*(-_o12*_o23 - _o25)
-    _o27 = _o0*excitation_w*rotor_I_zz*(1 - excitation_slip)/excitation_pole_pairs
-    _o28 = _o27*_o7
-    _o29 = _o6*d_position
-    _o30 = _o0*(_o29*_o5 + _o3)
-    _o31 = -_o0*(_o14*_o29 + _o9)
-    _o32 = _o0*(_o16 + _o17*_o29)
-    _o33 = -_o0*(_o19 + _o20*_o29)
-    _o34 = _o29*axial_damping
-    _o35 = _o0*(-_o22 - _o34*axial_position)
-    _o36 = -_o0*(-_o12*_o34 - _o25)
-    _o37 = _o27*_o29
-    _o38 = _o1*(_K_a_10 + _K_b_10)
-    _o39 = _K_a_10*a_position + _K_b_10*b_position
-    _o40 = 1/rotor_I_xx
-    _o41 = _o40*c_position
-    _o42 = _o0*(_o38 + _o39*_o41)
-    _o43 = _o1*_o39
-    _o44 = _K_a_10*_o10 + _K_b_10*_o11
-    _o45 = -_o0*(_o41*_o44 + _o43)
-    _o46 = _o1*(_K_a_11 + _K_b_11 + _o2)
-    _o47 = _K_a_11*a_position + _K_b_11*b_position + _o4
-    _o48 = _o0*(_o41*_o47 + _o46)
-    _o49 = _o1*_o47
-    _o50 = _K_a_11*_o10 + _K_b_11*_o11 + _o13
-    _o51 = -_o0*(_o41*_o50 + _o49)
-    _o52 = _o27*_o41
-    _o53 = _o41*axial_damping
-    _o54 = _o0*(-_o22 - _o53*axial_position)
-    _o55 = -_o0*(-_o12*_o53 - _o25)
-    _o56 = _o40*d_position
-    _o57 = _o0*(_o38 + _o39*_o56)
-    _o58 = -_o0*(_o43 + _o44*_o56)
-    _o59 = _o0*(_o46 + _o47*_o56)
-    _o60 = -_o0*(_o49 + _o50*_o56)
-    _o61 = _o27*_o56
-    _o62 = _o56*axial_damping
-    _o63 = _o0*(-_o22 - _o62*axial_position)
-    _o64 = -_o0*(-_o12*_o62 - _o25)
+    _e3 = _e1*(_K_a_00 + _K_b_00 + _e2)
+    _e5 = _K_a_00*a_position + _K_b_00*b_position + _e4
+    _e8 = _e0*(_e3 + _e5*_e7)
+    _e9 = _e1*_e5
+    _e14 = _K_a_00*_e10 + _K_b_00*_e11 + _e13
+    _e15 = -_e0*(_e14*_e7 + _e9)
+    _e24 = _e0*(_e23*_e5 + _e3)
+    _e25 = -_e0*(_e14*_e23 + _e9)
+    _e30 = _e1*(_K_a_11 + _K_b_11 + _e2)
+    _e31 = _K_a_11*a_position + _K_b_11*b_position + _e4
+    _e34 = _e0*(_e30 + _e31*_e33)
+    _e35 = _e1*_e31
+    _e36 = _K_a_11*_e10 + _K_b_11*_e11 + _e13
+    _e37 = -_e0*(_e33*_e36 + _e35)
+    _e43 = _e0*(_e30 + _e31*_e42)
+    _e44 = -_e0*(_e35 + _e36*_e42)
     _out_A = casadi.SX.zeros(8, 8)
     _out_A[0, 4] = 1
     _out_A[1, 5] = 1
     _out_A[2, 6] = 1
     _out_A[3, 7] = 1
-    _out_A[4, 0] = _o15 + _o8*d_position
-    _out_A[4, 1] = -_o15 - _o8*c_position
-    _out_A[4, 2] = _o18*d_position + _o21
-    _out_A[4, 3] = -_o18*c_position - _o21
-    _out_A[4, 4] = _o24*d_position + _o26
-    _out_A[4, 5] = -_o24*c_position - _o26
-    _out_A[4, 6] = _o28
-    _out_A[4, 7] = -_o28
-    _out_A[5, 0] = _o30*d_position + _o31
-    _out_A[5, 1] = -_o30*c_position - _o31
-    _out_A[5, 2] = _o32*d_position + _o33
-    _out_A[5, 3] = -_o32*c_position - _o33
-    _out_A[5, 4] = _o35*d_position + _o36
-    _out_A[5, 5] = -_o35*c_position - _o36
-    _out_A[5, 6] = _o37
-    _out_A[5, 7] = -_o37
-    _out_A[6, 0] = _o42*d_position + _o45
-    _out_A[6, 1] = -_o42*c_position - _o45
-    _out_A[6, 2] = _o48*d_position + _o51
-    _out_A[6, 3] = -_o48*c_position - _o51
-    _out_A[6, 4] = -_o52
-    _out_A[6, 5] = _o52
-    _out_A[6, 6] = _o54*d_position + _o55
-    _out_A[6, 7] = -_o54*c_position - _o55
-    _out_A[7, 0] = _o57*d_position + _o58
-    _out_A[7, 1] = -_o57*c_position - _o58
-    _out_A[7, 2] = _o59*d_position + _o60
-    _out_A[7, 3] = -_o59*c_position - _o60
-    _out_A[7, 4] = -_o61
-    _out_A[7, 5] = _o61
-    _out_A[7, 6] = _o63*d_position + _o64
-    _out_A[7, 7] = -_o63*c_position - _o64
-    return casadi.Function('A', [_in_p], [_out_A], ['p'], ['A'])
+    _out_A[4, 0] = _e15 + _e8*d_position
+    _out_A[4, 1] = -_e15 - _e8*c_position
+    _out_A[4, 4] = _e18*d_position + _e20
+    _out_A[4, 5] = -_e18*c_position - _e20
+    _out_A[4, 6] = _e22
+    _out_A[4, 7] = -_e22
+    _out_A[5, 0] = _e24*d_position + _e25
+    _out_A[5, 1] = -_e24*c_position - _e25
+    _out_A[5, 4] = _e27*d_position + _e28
+    _out_A[5, 5] = -_e27*c_position - _e28
+    _out_A[5, 6] = _e29
+    _out_A[5, 7] = -_e29
+    _out_A[6, 2] = _e34*d_position + _e37
+    _out_A[6, 3] = -_e34*c_position - _e37
+    _out_A[6, 4] = -_e38
+    _out_A[6, 5] = _e38
+    _out_A[6, 6] = _e40*d_position + _e41
+    _out_A[6, 7] = -_e40*c_position - _e41
+    _out_A[7, 2] = _e43*d_position + _e44
+    _out_A[7, 3] = -_e43*c_position - _e44
+    _out_A[7, 4] = -_e45
+    _out_A[7, 5] = _e45
+    _out_A[7, 6] = _e47*d_position + _e48
+    _out_A[7, 7] = -_e47*c_position - _e48
+    return casadi.Function('A', [_in_p], [_out_A], ['p'], ['A'], {'cse': True})
 
 
 @functools.cache
@@ -204,57 +176,37 @@ def _build_B():
     b_position = _in_p[10]
     c_position = _in_p[11]
     d_position = _in_p[12]
+    _e0 = 1/rotor_mass
+    _e2 = 1/rotor_I_yy
+    _e3 = _e2*c_position
+    _e7 = _e2*d_position
+    _e9 = 1/rotor_I_xx
+    _e10 = _e9*c_position
+    _e14 = _e9*d_position
     _c0_0 = _build_current_gain_a()(_in_p)
     _G_a_00 = _c0_0[0, 0]
-    _G_a_01 = _c0_0[0, 1]
-    _G_a_10 = _c0_0[1, 0]
     _G_a_11 = _c0_0[1, 1]
+    _e1 = _G_a_00*_e0
+    _e4 = _G_a_00*a_position
+    _e8 = _G_a_11*_e0
+    _e11 = _G_a_11*a_position
     _c0_1 = _build_current_gain_b()(_in_p)
     _G_b_00 = _c0_1[0, 0]
-    _G_b_01 = _c0_1[0, 1]
-    _G_b_10 = _c0_1[1, 0]
     _G_b_11 = _c0_1[1, 1]
-    _o0 = 1/rotor_mass
-    _o1 = _G_a_00*_o0
-    _o2 = 1/rotor_I_yy
-    _o3 = _o2*c_position
-    _o4 = _o3*a_position
-    _o5 = _G_b_00*_o0
-    _o6 = _o3*b_position
-    _o7 = _G_a_01*_o0
-    _o8 = _G_b_01*_o0
-    _o9 = _o2*d_position
-    _o10 = _o9*a_position
-    _o11 = _o9*b_position
-    _o12 = _G_a_10*_o0
-    _o13 = 1/rotor_I_xx
-    _o14 = _o13*c_position
-    _o15 = _o14*a_position
-    _o16 = _G_b_10*_o0
-    _o17 = _o14*b_position
-    _o18 = _G_a_11*_o0
-    _o19 = _G_b_11*_o0
-    _o20 = _o13*d_position
-    _o21 = _o20*a_position
-    _o22 = _o20*b_position
+    _e5 = _G_b_00*_e0
+    _e6 = _G_b_00*b_position
+    _e12 = _G_b_11*_e0
+    _e13 = _G_b_11*b_position
     _out_B = casadi.SX.zeros(8, 4)
-    _out_B[4, 0] = _G_a_00*_o4 + _o1
-    _out_B[4, 1] = _G_b_00*_o6 + _o5
-    _out_B[4, 2] = _G_a_01*_o4 + _o7
-    _out_B[4, 3] = _G_b_01*_o6 + _o8
-    _out_B[5, 0] = _G_a_00*_o10 + _o1
-    _out_B[5, 1] = _G_b_00*_o11 + _o5
-    _out_B[5, 2] = _G_a_01*_o10 + _o7
-    _out_B[5, 3] = _G_b_01*_o11 + _o8
-    _out_B[6, 0] = _G_a_10*_o15 + _o12
-    _out_B[6, 1] = _G_b_10*_o17 + _o16
-    _out_B[6, 2] = _G_a_11*_o15 + _o18
-    _out_B[6, 3] = _G_b_11*_o17 + _o19
-    _out_B[7, 0] = _G_a_10*_o21 + _o12
-    _out_B[7, 1] = _G_b_10*_o22 + _o16
-    _out_B[7, 2] = _G_a_11*_o21 + _o18
-    _out_B[7, 3] = _G_b_11*_o22 + _o19
-    return casadi.Function('B', [_in_p], [_out_B], ['p'], ['B'])
+    _out_B[4, 0] = _e1 + _e3*_e4
+    _out_B[4, 1] = _e3*_e6 + _e5
+    _out_B[5, 0] = _e1 + _e4*_e7
+    _out_B[5, 1] = _e5 + _e6*_e7
+    _out_B[6, 2] = _e10*_e11 + _e8
+    _out_B[6, 3] = _e10*_e13 + _e12
+    _out_B[7, 2] = _e11*_e14 + _e8
+    _out_B[7, 3] = _e12 + _e13*_e14
+    return casadi.Function('B', [_in_p], [_out_B], ['p'], ['B'], {'cse': True})
 
 
 @functools.cache
@@ -286,63 +238,35 @@ def _build_B_t():
     b_A_turns_per_pole = _in_p[35]
     b_A_bias_current = _in_p[36]
     t = _in_t[0]
-    _s0_0 = excitation_slip**2*excitation_w**2
-    _s0_1 = _s0_0*excitation_tau_r**2 + 1
-    _s0_2 = _s0_0*excitation_tau_mag*excitation_tau_r
-    _alpha = casadi.sqrt(_s0_1)/casadi.sqrt(_s0_0*excitation_tau_mag**2 + _s0_1 + 2*_s0_2)
-    _theta = excitation_w*t - casadi.atan(excitation_slip*excitation_tau_mag*excitation_w/(_s0_1 + _s0_2))
-    _s1_0 = 2*_alpha**2*casadi.sin(_theta)**2
-    _s1_1 = _s1_0*a_A_bias_current*a_A_fringing_factor*a_A_mu0*a_A_pole_area*a_A_turns_per_pole**2/a_A_gap**2
-    _s1_2 = _s1_0*b_A_bias_current*b_A_fringing_factor*b_A_mu0*b_A_pole_area*b_A_turns_per_pole**2/b_A_gap**2
-    _Gt_a_00 = _s1_1
-    _Gt_a_01 = 0
-    _Gt_a_10 = 0
-    _Gt_a_11 = _s1_1
-    _Gt_b_00 = _s1_2
-    _Gt_b_01 = 0
-    _Gt_b_10 = 0
-    _Gt_b_11 = _s1_2
-    _o0 = 1/rotor_mass
-    _o1 = _Gt_a_00*_o0
-    _o2 = 1/rotor_I_yy
-    _o3 = _o2*c_position
-    _o4 = _o3*a_position
-    _o5 = _Gt_b_00*_o0
-    _o6 = _o3*b_position
-    _o7 = _Gt_a_01*_o0
-    _o8 = _Gt_b_01*_o0
-    _o9 = _o2*d_position
-    _o10 = _o9*a_position
-    _o11 = _o9*b_position
-    _o12 = _Gt_a_10*_o0
-    _o13 = 1/rotor_I_xx
-    _o14 = _o13*c_position
-    _o15 = _o14*a_position
-    _o16 = _Gt_b_10*_o0
-    _o17 = _o14*b_position
-    _o18 = _Gt_a_11*_o0
-    _o19 = _Gt_b_11*_o0
-    _o20 = _o13*d_position
-    _o21 = _o20*a_position
-    _o22 = _o20*b_position
+    _e0 = excitation_slip**2*excitation_w**2
+    _e1 = _e0*excitation_tau_r**2 + 1
+    _e2 = _e0*excitation_tau_mag*excitation_tau_r
+    _e4 = 1/rotor_mass
+    _e6 = 1/rotor_I_yy
+    _e7 = _e6*c_position
+    _e11 = _e6*d_position
+    _e12 = 1/rotor_I_xx
+    _e13 = _e12*c_position
+    _e14 = _e12*d_position
+    _alpha = casadi.sqrt(_e1)/casadi.sqrt(_e0*excitation_tau_mag**2 + _e1 + 2*_e2)
+    _theta = excitation_w*t - casadi.atan(excitation_slip*excitation_tau_mag*excitation_w/(_e1 + _e2))
+    _e3 = 2*_alpha**2*casadi.sin(_theta)**2
+    _Gt_a_00 = _e3*a_A_bias_current*a_A_fringing_factor*a_A_mu0*a_A_pole_area*a_A_turns_per_pole**2/a_A_gap**2
+    _Gt_b_00 = _e3*b_A_bias_current*b_A_fringing_factor*b_A_mu0*b_A_pole_area*b_A_turns_per_pole**2/b_A_gap**2
+    _e5 = _Gt_a_00*_e4
+    _e8 = _Gt_a_00*a_position
+    _e9 = _Gt_b_00*_e4
+    _e10 = _Gt_b_00*b_position
     _out_B_t = casadi.SX.zeros(8, 4)
-    _out_B_t[4, 0] = _Gt_a_00*_o4 + _o1
-    _out_B_t[4, 1] = _Gt_b_00*_o6 + _o5
-    _out_B_t[4, 2] = _Gt_a_01*_o4 + _o7
-    _out_B_t[4, 3] = _Gt_b_01*_o6 + _o8
-    _out_B_t[5, 0] = _Gt_a_00*_o10 + _o1
-    _out_B_t[5, 1] = _Gt_b_00*_o11 + _o5
-    _out_B_t[5, 2] = _Gt_a_01*_o10 + _o7
-    _out_B_t[5, 3] = _Gt_b_01*_o11 + _o8
-    _out_B_t[6, 0] = _Gt_a_10*_o15 + _o12
-    _out_B_t[6, 1] = _Gt_b_10*_o17 + _o16
-    _out_B_t[6, 2] = _Gt_a_11*_o15 + _o18
-    _out_B_t[6, 3] = _Gt_b_11*_o17 + _o19
-    _out_B_t[7, 0] = _Gt_a_10*_o21 + _o12
-    _out_B_t[7, 1] = _Gt_b_10*_o22 + _o16
-    _out_B_t[7, 2] = _Gt_a_11*_o21 + _o18
-    _out_B_t[7, 3] = _Gt_b_11*_o22 + _o19
-    return casadi.Function('B_t', [_in_p, _in_t], [_out_B_t], ['p', 't'], ['B_t'])
+    _out_B_t[4, 0] = _e5 + _e7*_e8
+    _out_B_t[4, 1] = _e10*_e7 + _e9
+    _out_B_t[5, 0] = _e11*_e8 + _e5
+    _out_B_t[5, 1] = _e10*_e11 + _e9
+    _out_B_t[6, 2] = _e13*_e8 + _e5
+    _out_B_t[6, 3] = _e10*_e13 + _e9
+    _out_B_t[7, 2] = _e14*_e8 + _e5
+    _out_B_t[7, 3] = _e10*_e14 + _e9
+    return casadi.Function('B_t', [_in_p, _in_t], [_out_B_t], ['p', 't'], ['B_t'], {'cse': True})
 
 
 @functools.cache
@@ -365,15 +289,15 @@ def _build_stiffness_a():
     a_B_pole_area = _in_p[27]
     a_B_turns_per_pole = _in_p[28]
     a_B_bias_current = _in_p[29]
-    _s0_0 = excitation_slip**2*excitation_w**2
-    _s0_1 = _s0_0*excitation_tau_r**2 + 1
-    _alpha = casadi.sqrt(_s0_1)/casadi.sqrt(_s0_0*excitation_tau_mag**2 + 2*_s0_0*excitation_tau_mag*excitation_tau_r + _s0_1)
-    _o0 = _alpha**2
-    _o1 = _o0*a_A_bias_current**2*a_A_fringing_factor*a_A_mu0*a_A_pole_area*a_A_turns_per_pole**2/a_A_gap**3 + _o0*a_B_bias_current**2*a_B_fringing_factor*a_B_mu0*a_B_pole_area*a_B_turns_per_pole**2/a_B_gap**3
+    _e0 = excitation_slip**2*excitation_w**2
+    _e1 = _e0*excitation_tau_r**2 + 1
+    _alpha = casadi.sqrt(_e1)/casadi.sqrt(_e0*excitation_tau_mag**2 + 2*_e0*excitation_tau_mag*excitation_tau_r + _e1)
+    _e2 = _alpha**2
+    _e3 = _e2*a_A_bias_current**2*a_A_fringing_factor*a_A_mu0*a_A_pole_area*a_A_turns_per_pole**2/a_A_gap**3 + _e2*a_B_bias_current**2*a_B_fringing_factor*a_B_mu0*a_B_pole_area*a_B_turns_per_pole**2/a_B_gap**3
     _out_K = casadi.SX.zeros(2, 2)
-    _out_K[0, 0] = _o1
-    _out_K[1, 1] = _o1
-    return casadi.Function('stiffness_a', [_in_p], [_out_K], ['p'], ['K'])
+    _out_K[0, 0] = _e3
+    _out_K[1, 1] = _e3
+    return casadi.Function('stiffness_a', [_in_p], [_out_K], ['p'], ['K'], {'cse': True})
 
 
 @functools.cache
@@ -390,14 +314,14 @@ def _build_current_gain_a():
     a_A_pole_area = _in_p[20]
     a_A_turns_per_pole = _in_p[21]
     a_A_bias_current = _in_p[22]
-    _s0_0 = excitation_slip**2*excitation_w**2
-    _s0_1 = _s0_0*excitation_tau_r**2 + 1
-    _alpha = casadi.sqrt(_s0_1)/casadi.sqrt(_s0_0*excitation_tau_mag**2 + 2*_s0_0*excitation_tau_mag*excitation_tau_r + _s0_1)
-    _o0 = _alpha**2*a_A_bias_current*a_A_fringing_factor*a_A_mu0*a_A_pole_area*a_A_turns_per_pole**2/a_A_gap**2
+    _e0 = excitation_slip**2*excitation_w**2
+    _e1 = _e0*excitation_tau_r**2 + 1
+    _alpha = casadi.sqrt(_e1)/casadi.sqrt(_e0*excitation_tau_mag**2 + 2*_e0*excitation_tau_mag*excitation_tau_r + _e1)
+    _e2 = _alpha**2*a_A_bias_current*a_A_fringing_factor*a_A_mu0*a_A_pole_area*a_A_turns_per_pole**2/a_A_gap**2
     _out_K_i = casadi.SX.zeros(2, 2)
-    _out_K_i[0, 0] = _o0
-    _out_K_i[1, 1] = _o0
-    return casadi.Function('current_gain_a', [_in_p], [_out_K_i], ['p'], ['K_i'])
+    _out_K_i[0, 0] = _e2
+    _out_K_i[1, 1] = _e2
+    return casadi.Function('current_gain_a', [_in_p], [_out_K_i], ['p'], ['K_i'], {'cse': True})
 
 
 @functools.cache
@@ -416,29 +340,29 @@ def _build_inductance_a():
     a_B_leakage_factor = _in_p[26]
     a_B_pole_area = _in_p[27]
     a_B_turns_per_pole = _in_p[28]
-    _o0 = a_A_fringing_factor*a_A_leakage_factor*a_A_mu0*a_A_pole_area*a_A_turns_per_pole**2/a_A_gap
-    _o1 = (3/4)*_o0
-    _o2 = (1/4)*_o0
-    _o3 = -_o2
+    _e0 = a_A_fringing_factor*a_A_leakage_factor*a_A_mu0*a_A_pole_area*a_A_turns_per_pole**2/a_A_gap
+    _e1 = (3/4)*_e0
+    _e2 = (1/4)*_e0
+    _e3 = -_e2
     _out_L = casadi.SX.zeros(5, 5)
-    _out_L[0, 0] = _o1
-    _out_L[0, 1] = _o2
-    _out_L[0, 2] = _o3
-    _out_L[0, 3] = _o2
-    _out_L[1, 0] = _o2
-    _out_L[1, 1] = _o1
-    _out_L[1, 2] = _o2
-    _out_L[1, 3] = _o3
-    _out_L[2, 0] = _o3
-    _out_L[2, 1] = _o2
-    _out_L[2, 2] = _o1
-    _out_L[2, 3] = _o2
-    _out_L[3, 0] = _o2
-    _out_L[3, 1] = _o3
-    _out_L[3, 2] = _o2
-    _out_L[3, 3] = _o1
+    _out_L[0, 0] = _e1
+    _out_L[0, 1] = _e2
+    _out_L[0, 2] = _e3
+    _out_L[0, 3] = _e2
+    _out_L[1, 0] = _e2
+    _out_L[1, 1] = _e1
+    _out_L[1, 2] = _e2
+    _out_L[1, 3] = _e3
+    _out_L[2, 0] = _e3
+    _out_L[2, 1] = _e2
+    _out_L[2, 2] = _e1
+    _out_L[2, 3] = _e2
+    _out_L[3, 0] = _e2
+    _out_L[3, 1] = _e3
+    _out_L[3, 2] = _e2
+    _out_L[3, 3] = _e1
     _out_L[4, 4] = 4*a_B_fringing_factor*a_B_leakage_factor*a_B_mu0*a_B_pole_area*a_B_turns_per_pole**2/a_B_gap
-    return casadi.Function('inductance_a', [_in_p], [_out_L], ['p'], ['L'])
+    return casadi.Function('inductance_a', [_in_p], [_out_L], ['p'], ['L'], {'cse': True})
 
 
 @functools.cache
@@ -459,23 +383,23 @@ def _build_flux_density_a():
     a_B_fringing_factor = _in_p[25]
     a_B_turns_per_pole = _in_p[28]
     a_B_bias_current = _in_p[29]
-    _s0_0 = excitation_slip**2*excitation_w**2
-    _s0_1 = _s0_0*excitation_tau_r**2 + 1
-    _alpha = casadi.sqrt(_s0_1)/casadi.sqrt(_s0_0*excitation_tau_mag**2 + 2*_s0_0*excitation_tau_mag*excitation_tau_r + _s0_1)
-    _o0 = _alpha*a_A_bias_current*a_A_fringing_factor*a_A_mu0*a_A_turns_per_pole/a_A_gap
-    _o1 = -_o0
-    _o2 = _alpha*a_B_bias_current*a_B_fringing_factor*a_B_mu0*a_B_turns_per_pole/a_B_gap
-    _o3 = -_o2
+    _e0 = excitation_slip**2*excitation_w**2
+    _e1 = _e0*excitation_tau_r**2 + 1
+    _alpha = casadi.sqrt(_e1)/casadi.sqrt(_e0*excitation_tau_mag**2 + 2*_e0*excitation_tau_mag*excitation_tau_r + _e1)
+    _e2 = _alpha*a_A_bias_current*a_A_fringing_factor*a_A_mu0*a_A_turns_per_pole/a_A_gap
+    _e3 = -_e2
+    _e4 = _alpha*a_B_bias_current*a_B_fringing_factor*a_B_mu0*a_B_turns_per_pole/a_B_gap
+    _e5 = -_e4
     _out_B = casadi.SX.zeros(8, 1)
-    _out_B[0, 0] = _o0
-    _out_B[1, 0] = _o1
-    _out_B[2, 0] = _o0
-    _out_B[3, 0] = _o1
-    _out_B[4, 0] = _o2
-    _out_B[5, 0] = _o3
-    _out_B[6, 0] = _o2
-    _out_B[7, 0] = _o3
-    return casadi.Function('flux_density_a', [_in_p], [_out_B], ['p'], ['B'])
+    _out_B[0, 0] = _e2
+    _out_B[1, 0] = _e3
+    _out_B[2, 0] = _e2
+    _out_B[3, 0] = _e3
+    _out_B[4, 0] = _e4
+    _out_B[5, 0] = _e5
+    _out_B[6, 0] = _e4
+    _out_B[7, 0] = _e5
+    return casadi.Function('flux_density_a', [_in_p], [_out_B], ['p'], ['B'], {'cse': True})
 
 
 @functools.cache
@@ -486,11 +410,11 @@ def _build_bias_force_a():
     excitation_slip = _in_p[5]
     excitation_tau_r = _in_p[6]
     excitation_tau_mag = _in_p[7]
-    _s0_0 = excitation_slip**2*excitation_w**2
-    _s0_1 = _s0_0*excitation_tau_r**2 + 1
-    _alpha = casadi.sqrt(_s0_1)/casadi.sqrt(_s0_0*excitation_tau_mag**2 + 2*_s0_0*excitation_tau_mag*excitation_tau_r + _s0_1)
+    _e0 = excitation_slip**2*excitation_w**2
+    _e1 = _e0*excitation_tau_r**2 + 1
+    _alpha = casadi.sqrt(_e1)/casadi.sqrt(_e0*excitation_tau_mag**2 + 2*_e0*excitation_tau_mag*excitation_tau_r + _e1)
     _out_f0 = casadi.SX.zeros(2, 1)
-    return casadi.Function('bias_force_a', [_in_p], [_out_f0], ['p'], ['f0'])
+    return casadi.Function('bias_force_a', [_in_p], [_out_f0], ['p'], ['f0'], {'cse': True})
 
 
 @functools.cache
@@ -516,53 +440,50 @@ def _build_force_a():
     a_B_fringing_factor = _in_p[25]
     a_B_pole_area = _in_p[27]
     a_B_turns_per_pole = _in_p[28]
-    _s0_0 = a_A_fringing_factor*a_A_mu0*a_A_pole_area
-    _s0_1 = 0.7071067811865476
-    _s0_2 = _s0_1*q_a_x
-    _s0_3 = _s0_1*q_a_y
-    _s0_4 = _s0_2 + _s0_3
-    _s0_5 = a_B_fringing_factor*a_B_mu0*a_B_pole_area
-    _s0_6 = a_B_turns_per_pole*i_a_B_0
-    _s0_7 = -_s0_6
-    _P_a_0_0 = _s0_0/(a_A_gap - q_a_x)
-    _P_a_0_1 = _s0_0/(a_A_gap - q_a_y)
-    _P_a_0_2 = _s0_0/(a_A_gap + q_a_x)
-    _P_a_0_3 = _s0_0/(a_A_gap + q_a_y)
+    _e0 = a_A_fringing_factor*a_A_mu0*a_A_pole_area
+    _e3 = (1/2)*1.4142135623730951*q_a_x
+    _e4 = (1/2)*1.4142135623730951*q_a_y
+    _e5 = _e3 + _e4
+    _e6 = a_B_fringing_factor*a_B_mu0*a_B_pole_area
+    _e7 = a_B_turns_per_pole*i_a_B_0
+    _e12 = (1/2)/(a_A_fringing_factor*a_A_mu0*a_A_pole_area)
+    _e13 = (1/4)*1.4142135623730951/(a_B_fringing_factor*a_B_mu0*a_B_pole_area)
+    _P_a_0_0 = _e0/(a_A_gap - q_a_x)
+    _P_a_0_1 = _e0/(a_A_gap - q_a_y)
+    _P_a_0_2 = _e0/(a_A_gap + q_a_x)
+    _P_a_0_3 = _e0/(a_A_gap + q_a_y)
     _F_a_0_0 = a_A_turns_per_pole*i_a_A_0
     _F_a_0_1 = -a_A_turns_per_pole*i_a_A_1
     _F_a_0_2 = a_A_turns_per_pole*i_a_A_2
     _F_a_0_3 = -a_A_turns_per_pole*i_a_A_3
-    _P_a_1_0 = _s0_5/(-_s0_4 + a_B_gap)
-    _P_a_1_1 = _s0_5/(_s0_2 - _s0_3 + a_B_gap)
-    _P_a_1_2 = _s0_5/(_s0_4 + a_B_gap)
-    _P_a_1_3 = _s0_5/(-_s0_2 + _s0_3 + a_B_gap)
-    _F_a_1_0 = _s0_6
-    _F_a_1_1 = _s0_7
-    _F_a_1_2 = _s0_6
-    _F_a_1_3 = _s0_7
+    _P_a_1_0 = _e6/(-_e5 + a_B_gap)
+    _P_a_1_1 = _e6/(_e3 - _e4 + a_B_gap)
+    _P_a_1_2 = _e6/(_e5 + a_B_gap)
+    _P_a_1_3 = _e6/(-_e3 + _e4 + a_B_gap)
+    _F_a_1_1 = -_e7
     _Psum_a_0_ = _P_a_0_0 + _P_a_0_1 + _P_a_0_2 + _P_a_0_3
     _Psum_a_1_ = _P_a_1_0 + _P_a_1_1 + _P_a_1_2 + _P_a_1_3
     _V_a_0_ = (_F_a_0_0*_P_a_0_0 + _F_a_0_1*_P_a_0_1 + _F_a_0_2*_P_a_0_2 + _F_a_0_3*_P_a_0_3)/_Psum_a_0_
-    _V_a_1_ = (_F_a_1_0*_P_a_1_0 + _F_a_1_1*_P_a_1_1 + _F_a_1_2*_P_a_1_2 + _F_a_1_3*_P_a_1_3)/_Psum_a_1_
-    _s3_0 = -_V_a_0_
-    _s3_1 = -_V_a_1_
-    _phi_a_0_0 = _P_a_0_0*(_F_a_0_0 + _s3_0)
-    _phi_a_0_1 = _P_a_0_1*(_F_a_0_1 + _s3_0)
-    _phi_a_0_2 = _P_a_0_2*(_F_a_0_2 + _s3_0)
-    _phi_a_0_3 = _P_a_0_3*(_F_a_0_3 + _s3_0)
-    _phi_a_1_0 = _P_a_1_0*(_F_a_1_0 + _s3_1)
-    _phi_a_1_1 = _P_a_1_1*(_F_a_1_1 + _s3_1)
-    _phi_a_1_2 = _P_a_1_2*(_F_a_1_2 + _s3_1)
-    _phi_a_1_3 = _P_a_1_3*(_F_a_1_3 + _s3_1)
-    _o0 = (1/2)/(a_A_fringing_factor*a_A_mu0*a_A_pole_area)
-    _o1 = (1/4)*1.4142135623730951/(a_B_fringing_factor*a_B_mu0*a_B_pole_area)
-    _o2 = _o1*_phi_a_1_1**2
-    _o3 = _o1*_phi_a_1_3**2
-    _o4 = _o1*_phi_a_1_0**2 - _o1*_phi_a_1_2**2
+    _V_a_1_ = (_F_a_1_1*_P_a_1_1 + _F_a_1_1*_P_a_1_3 + _P_a_1_0*_e7 + _P_a_1_2*_e7)/_Psum_a_1_
+    _e8 = -_V_a_0_
+    _e9 = -_V_a_1_
+    _e10 = _e7 + _e9
+    _e11 = _F_a_1_1 + _e9
+    _phi_a_0_0 = _P_a_0_0*(_F_a_0_0 + _e8)
+    _phi_a_0_1 = _P_a_0_1*(_F_a_0_1 + _e8)
+    _phi_a_0_2 = _P_a_0_2*(_F_a_0_2 + _e8)
+    _phi_a_0_3 = _P_a_0_3*(_F_a_0_3 + _e8)
+    _phi_a_1_0 = _P_a_1_0*_e10
+    _phi_a_1_1 = _P_a_1_1*_e11
+    _phi_a_1_2 = _P_a_1_2*_e10
+    _phi_a_1_3 = _P_a_1_3*_e11
+    _e14 = _e13*_phi_a_1_1**2
+    _e15 = _e13*_phi_a_1_3**2
+    _e16 = _e13*_phi_a_1_0**2 - _e13*_phi_a_1_2**2
     _out_f = casadi.SX.zeros(2, 1)
-    _out_f[0, 0] = _o0*_phi_a_0_0**2 - _o0*_phi_a_0_2**2 - _o2 + _o3 + _o4
-    _out_f[1, 0] = _o0*_phi_a_0_1**2 - _o0*_phi_a_0_3**2 + _o2 - _o3 + _o4
-    return casadi.Function('force_a', [_in_q, _in_i, _in_p], [_out_f], ['q', 'i', 'p'], ['f'])
+    _out_f[0, 0] = _e12*_phi_a_0_0**2 - _e12*_phi_a_0_2**2 - _e14 + _e15 + _e16
+    _out_f[1, 0] = _e12*_phi_a_0_1**2 - _e12*_phi_a_0_3**2 + _e14 - _e15 + _e16
+    return casadi.Function('force_a', [_in_q, _in_i, _in_p], [_out_f], ['q', 'i', 'p'], ['f'], {'cse': True})
 
 
 @functools.cache
@@ -574,7 +495,7 @@ def _build_force_jacobian_a():
     _f = _build_force_a()(_in_q, _in_i, _in_p)
     _f = _f[0] if isinstance(_f, (list, tuple)) else _f
     _out_J = casadi.jacobian(_f, casadi.vertcat(_in_q, _in_i))
-    return casadi.Function('force_jacobian_a', [_in_q, _in_i, _in_p], [_out_J], ['q', 'i', 'p'], ['J'])
+    return casadi.Function('force_jacobian_a', [_in_q, _in_i, _in_p], [_out_J], ['q', 'i', 'p'], ['J'], {'cse': True})
 
 
 @functools.cache
@@ -600,56 +521,53 @@ def _build_pole_flux_density_a():
     a_B_fringing_factor = _in_p[25]
     a_B_pole_area = _in_p[27]
     a_B_turns_per_pole = _in_p[28]
-    _s0_0 = a_A_fringing_factor*a_A_mu0*a_A_pole_area
-    _s0_1 = 0.7071067811865476
-    _s0_2 = _s0_1*q_a_x
-    _s0_3 = _s0_1*q_a_y
-    _s0_4 = _s0_2 + _s0_3
-    _s0_5 = a_B_fringing_factor*a_B_mu0*a_B_pole_area
-    _s0_6 = a_B_turns_per_pole*i_a_B_0
-    _s0_7 = -_s0_6
-    _P_a_0_0 = _s0_0/(a_A_gap - q_a_x)
-    _P_a_0_1 = _s0_0/(a_A_gap - q_a_y)
-    _P_a_0_2 = _s0_0/(a_A_gap + q_a_x)
-    _P_a_0_3 = _s0_0/(a_A_gap + q_a_y)
+    _e0 = a_A_fringing_factor*a_A_mu0*a_A_pole_area
+    _e2 = (1/2)*1.4142135623730951*q_a_x
+    _e3 = (1/2)*1.4142135623730951*q_a_y
+    _e4 = _e2 + _e3
+    _e5 = a_B_fringing_factor*a_B_mu0*a_B_pole_area
+    _e6 = a_B_turns_per_pole*i_a_B_0
+    _e11 = 1/a_A_pole_area
+    _e12 = 1/a_B_pole_area
+    _P_a_0_0 = _e0/(a_A_gap - q_a_x)
+    _P_a_0_1 = _e0/(a_A_gap - q_a_y)
+    _P_a_0_2 = _e0/(a_A_gap + q_a_x)
+    _P_a_0_3 = _e0/(a_A_gap + q_a_y)
     _F_a_0_0 = a_A_turns_per_pole*i_a_A_0
     _F_a_0_1 = -a_A_turns_per_pole*i_a_A_1
     _F_a_0_2 = a_A_turns_per_pole*i_a_A_2
     _F_a_0_3 = -a_A_turns_per_pole*i_a_A_3
-    _P_a_1_0 = _s0_5/(-_s0_4 + a_B_gap)
-    _P_a_1_1 = _s0_5/(_s0_2 - _s0_3 + a_B_gap)
-    _P_a_1_2 = _s0_5/(_s0_4 + a_B_gap)
-    _P_a_1_3 = _s0_5/(-_s0_2 + _s0_3 + a_B_gap)
-    _F_a_1_0 = _s0_6
-    _F_a_1_1 = _s0_7
-    _F_a_1_2 = _s0_6
-    _F_a_1_3 = _s0_7
+    _P_a_1_0 = _e5/(-_e4 + a_B_gap)
+    _P_a_1_1 = _e5/(_e2 - _e3 + a_B_gap)
+    _P_a_1_2 = _e5/(_e4 + a_B_gap)
+    _P_a_1_3 = _e5/(-_e2 + _e3 + a_B_gap)
+    _F_a_1_1 = -_e6
     _Psum_a_0_ = _P_a_0_0 + _P_a_0_1 + _P_a_0_2 + _P_a_0_3
     _Psum_a_1_ = _P_a_1_0 + _P_a_1_1 + _P_a_1_2 + _P_a_1_3
     _V_a_0_ = (_F_a_0_0*_P_a_0_0 + _F_a_0_1*_P_a_0_1 + _F_a_0_2*_P_a_0_2 + _F_a_0_3*_P_a_0_3)/_Psum_a_0_
-    _V_a_1_ = (_F_a_1_0*_P_a_1_0 + _F_a_1_1*_P_a_1_1 + _F_a_1_2*_P_a_1_2 + _F_a_1_3*_P_a_1_3)/_Psum_a_1_
-    _s3_0 = -_V_a_0_
-    _s3_1 = -_V_a_1_
-    _phi_a_0_0 = _P_a_0_0*(_F_a_0_0 + _s3_0)
-    _phi_a_0_1 = _P_a_0_1*(_F_a_0_1 + _s3_0)
-    _phi_a_0_2 = _P_a_0_2*(_F_a_0_2 + _s3_0)
-    _phi_a_0_3 = _P_a_0_3*(_F_a_0_3 + _s3_0)
-    _phi_a_1_0 = _P_a_1_0*(_F_a_1_0 + _s3_1)
-    _phi_a_1_1 = _P_a_1_1*(_F_a_1_1 + _s3_1)
-    _phi_a_1_2 = _P_a_1_2*(_F_a_1_2 + _s3_1)
-    _phi_a_1_3 = _P_a_1_3*(_F_a_1_3 + _s3_1)
-    _o0 = 1/a_A_pole_area
-    _o1 = 1/a_B_pole_area
+    _V_a_1_ = (_F_a_1_1*_P_a_1_1 + _F_a_1_1*_P_a_1_3 + _P_a_1_0*_e6 + _P_a_1_2*_e6)/_Psum_a_1_
+    _e7 = -_V_a_0_
+    _e8 = -_V_a_1_
+    _e9 = _e6 + _e8
+    _e10 = _F_a_1_1 + _e8
+    _phi_a_0_0 = _P_a_0_0*(_F_a_0_0 + _e7)
+    _phi_a_0_1 = _P_a_0_1*(_F_a_0_1 + _e7)
+    _phi_a_0_2 = _P_a_0_2*(_F_a_0_2 + _e7)
+    _phi_a_0_3 = _P_a_0_3*(_F_a_0_3 + _e7)
+    _phi_a_1_0 = _P_a_1_0*_e9
+    _phi_a_1_1 = _P_a_1_1*_e10
+    _phi_a_1_2 = _P_a_1_2*_e9
+    _phi_a_1_3 = _P_a_1_3*_e10
     _out_B = casadi.SX.zeros(8, 1)
-    _out_B[0, 0] = _o0*_phi_a_0_0
-    _out_B[1, 0] = _o0*_phi_a_0_1
-    _out_B[2, 0] = _o0*_phi_a_0_2
-    _out_B[3, 0] = _o0*_phi_a_0_3
-    _out_B[4, 0] = _o1*_phi_a_1_0
-    _out_B[5, 0] = _o1*_phi_a_1_1
-    _out_B[6, 0] = _o1*_phi_a_1_2
-    _out_B[7, 0] = _o1*_phi_a_1_3
-    return casadi.Function('pole_flux_density_a', [_in_q, _in_i, _in_p], [_out_B], ['q', 'i', 'p'], ['B'])
+    _out_B[0, 0] = _e11*_phi_a_0_0
+    _out_B[1, 0] = _e11*_phi_a_0_1
+    _out_B[2, 0] = _e11*_phi_a_0_2
+    _out_B[3, 0] = _e11*_phi_a_0_3
+    _out_B[4, 0] = _e12*_phi_a_1_0
+    _out_B[5, 0] = _e12*_phi_a_1_1
+    _out_B[6, 0] = _e12*_phi_a_1_2
+    _out_B[7, 0] = _e12*_phi_a_1_3
+    return casadi.Function('pole_flux_density_a', [_in_q, _in_i, _in_p], [_out_B], ['q', 'i', 'p'], ['B'], {'cse': True})
 
 
 @functools.cache
@@ -672,15 +590,15 @@ def _build_stiffness_b():
     b_B_pole_area = _in_p[41]
     b_B_turns_per_pole = _in_p[42]
     b_B_bias_current = _in_p[43]
-    _s0_0 = excitation_slip**2*excitation_w**2
-    _s0_1 = _s0_0*excitation_tau_r**2 + 1
-    _alpha = casadi.sqrt(_s0_1)/casadi.sqrt(_s0_0*excitation_tau_mag**2 + 2*_s0_0*excitation_tau_mag*excitation_tau_r + _s0_1)
-    _o0 = _alpha**2
-    _o1 = _o0*b_A_bias_current**2*b_A_fringing_factor*b_A_mu0*b_A_pole_area*b_A_turns_per_pole**2/b_A_gap**3 + _o0*b_B_bias_current**2*b_B_fringing_factor*b_B_mu0*b_B_pole_area*b_B_turns_per_pole**2/b_B_gap**3
+    _e0 = excitation_slip**2*excitation_w**2
+    _e1 = _e0*excitation_tau_r**2 + 1
+    _alpha = casadi.sqrt(_e1)/casadi.sqrt(_e0*excitation_tau_mag**2 + 2*_e0*excitation_tau_mag*excitation_tau_r + _e1)
+    _e2 = _alpha**2
+    _e3 = _e2*b_A_bias_current**2*b_A_fringing_factor*b_A_mu0*b_A_pole_area*b_A_turns_per_pole**2/b_A_gap**3 + _e2*b_B_bias_current**2*b_B_fringing_factor*b_B_mu0*b_B_pole_area*b_B_turns_per_pole**2/b_B_gap**3
     _out_K = casadi.SX.zeros(2, 2)
-    _out_K[0, 0] = _o1
-    _out_K[1, 1] = _o1
-    return casadi.Function('stiffness_b', [_in_p], [_out_K], ['p'], ['K'])
+    _out_K[0, 0] = _e3
+    _out_K[1, 1] = _e3
+    return casadi.Function('stiffness_b', [_in_p], [_out_K], ['p'], ['K'], {'cse': True})
 
 
 @functools.cache
@@ -697,14 +615,14 @@ def _build_current_gain_b():
     b_A_pole_area = _in_p[34]
     b_A_turns_per_pole = _in_p[35]
     b_A_bias_current = _in_p[36]
-    _s0_0 = excitation_slip**2*excitation_w**2
-    _s0_1 = _s0_0*excitation_tau_r**2 + 1
-    _alpha = casadi.sqrt(_s0_1)/casadi.sqrt(_s0_0*excitation_tau_mag**2 + 2*_s0_0*excitation_tau_mag*excitation_tau_r + _s0_1)
-    _o0 = _alpha**2*b_A_bias_current*b_A_fringing_factor*b_A_mu0*b_A_pole_area*b_A_turns_per_pole**2/b_A_gap**2
+    _e0 = excitation_slip**2*excitation_w**2
+    _e1 = _e0*excitation_tau_r**2 + 1
+    _alpha = casadi.sqrt(_e1)/casadi.sqrt(_e0*excitation_tau_mag**2 + 2*_e0*excitation_tau_mag*excitation_tau_r + _e1)
+    _e2 = _alpha**2*b_A_bias_current*b_A_fringing_factor*b_A_mu0*b_A_pole_area*b_A_turns_per_pole**2/b_A_gap**2
     _out_K_i = casadi.SX.zeros(2, 2)
-    _out_K_i[0, 0] = _o0
-    _out_K_i[1, 1] = _o0
-    return casadi.Function('current_gain_b', [_in_p], [_out_K_i], ['p'], ['K_i'])
+    _out_K_i[0, 0] = _e2
+    _out_K_i[1, 1] = _e2
+    return casadi.Function('current_gain_b', [_in_p], [_out_K_i], ['p'], ['K_i'], {'cse': True})
 
 
 @functools.cache
@@ -723,29 +641,29 @@ def _build_inductance_b():
     b_B_leakage_factor = _in_p[40]
     b_B_pole_area = _in_p[41]
     b_B_turns_per_pole = _in_p[42]
-    _o0 = b_A_fringing_factor*b_A_leakage_factor*b_A_mu0*b_A_pole_area*b_A_turns_per_pole**2/b_A_gap
-    _o1 = (3/4)*_o0
-    _o2 = (1/4)*_o0
-    _o3 = -_o2
+    _e0 = b_A_fringing_factor*b_A_leakage_factor*b_A_mu0*b_A_pole_area*b_A_turns_per_pole**2/b_A_gap
+    _e1 = (3/4)*_e0
+    _e2 = (1/4)*_e0
+    _e3 = -_e2
     _out_L = casadi.SX.zeros(5, 5)
-    _out_L[0, 0] = _o1
-    _out_L[0, 1] = _o2
-    _out_L[0, 2] = _o3
-    _out_L[0, 3] = _o2
-    _out_L[1, 0] = _o2
-    _out_L[1, 1] = _o1
-    _out_L[1, 2] = _o2
-    _out_L[1, 3] = _o3
-    _out_L[2, 0] = _o3
-    _out_L[2, 1] = _o2
-    _out_L[2, 2] = _o1
-    _out_L[2, 3] = _o2
-    _out_L[3, 0] = _o2
-    _out_L[3, 1] = _o3
-    _out_L[3, 2] = _o2
-    _out_L[3, 3] = _o1
+    _out_L[0, 0] = _e1
+    _out_L[0, 1] = _e2
+    _out_L[0, 2] = _e3
+    _out_L[0, 3] = _e2
+    _out_L[1, 0] = _e2
+    _out_L[1, 1] = _e1
+    _out_L[1, 2] = _e2
+    _out_L[1, 3] = _e3
+    _out_L[2, 0] = _e3
+    _out_L[2, 1] = _e2
+    _out_L[2, 2] = _e1
+    _out_L[2, 3] = _e2
+    _out_L[3, 0] = _e2
+    _out_L[3, 1] = _e3
+    _out_L[3, 2] = _e2
+    _out_L[3, 3] = _e1
     _out_L[4, 4] = 4*b_B_fringing_factor*b_B_leakage_factor*b_B_mu0*b_B_pole_area*b_B_turns_per_pole**2/b_B_gap
-    return casadi.Function('inductance_b', [_in_p], [_out_L], ['p'], ['L'])
+    return casadi.Function('inductance_b', [_in_p], [_out_L], ['p'], ['L'], {'cse': True})
 
 
 @functools.cache
@@ -766,23 +684,23 @@ def _build_flux_density_b():
     b_B_fringing_factor = _in_p[39]
     b_B_turns_per_pole = _in_p[42]
     b_B_bias_current = _in_p[43]
-    _s0_0 = excitation_slip**2*excitation_w**2
-    _s0_1 = _s0_0*excitation_tau_r**2 + 1
-    _alpha = casadi.sqrt(_s0_1)/casadi.sqrt(_s0_0*excitation_tau_mag**2 + 2*_s0_0*excitation_tau_mag*excitation_tau_r + _s0_1)
-    _o0 = _alpha*b_A_bias_current*b_A_fringing_factor*b_A_mu0*b_A_turns_per_pole/b_A_gap
-    _o1 = -_o0
-    _o2 = _alpha*b_B_bias_current*b_B_fringing_factor*b_B_mu0*b_B_turns_per_pole/b_B_gap
-    _o3 = -_o2
+    _e0 = excitation_slip**2*excitation_w**2
+    _e1 = _e0*excitation_tau_r**2 + 1
+    _alpha = casadi.sqrt(_e1)/casadi.sqrt(_e0*excitation_tau_mag**2 + 2*_e0*excitation_tau_mag*excitation_tau_r + _e1)
+    _e2 = _alpha*b_A_bias_current*b_A_fringing_factor*b_A_mu0*b_A_turns_per_pole/b_A_gap
+    _e3 = -_e2
+    _e4 = _alpha*b_B_bias_current*b_B_fringing_factor*b_B_mu0*b_B_turns_per_pole/b_B_gap
+    _e5 = -_e4
     _out_B = casadi.SX.zeros(8, 1)
-    _out_B[0, 0] = _o0
-    _out_B[1, 0] = _o1
-    _out_B[2, 0] = _o0
-    _out_B[3, 0] = _o1
-    _out_B[4, 0] = _o2
-    _out_B[5, 0] = _o3
-    _out_B[6, 0] = _o2
-    _out_B[7, 0] = _o3
-    return casadi.Function('flux_density_b', [_in_p], [_out_B], ['p'], ['B'])
+    _out_B[0, 0] = _e2
+    _out_B[1, 0] = _e3
+    _out_B[2, 0] = _e2
+    _out_B[3, 0] = _e3
+    _out_B[4, 0] = _e4
+    _out_B[5, 0] = _e5
+    _out_B[6, 0] = _e4
+    _out_B[7, 0] = _e5
+    return casadi.Function('flux_density_b', [_in_p], [_out_B], ['p'], ['B'], {'cse': True})
 
 
 @functools.cache
@@ -793,11 +711,11 @@ def _build_bias_force_b():
     excitation_slip = _in_p[5]
     excitation_tau_r = _in_p[6]
     excitation_tau_mag = _in_p[7]
-    _s0_0 = excitation_slip**2*excitation_w**2
-    _s0_1 = _s0_0*excitation_tau_r**2 + 1
-    _alpha = casadi.sqrt(_s0_1)/casadi.sqrt(_s0_0*excitation_tau_mag**2 + 2*_s0_0*excitation_tau_mag*excitation_tau_r + _s0_1)
+    _e0 = excitation_slip**2*excitation_w**2
+    _e1 = _e0*excitation_tau_r**2 + 1
+    _alpha = casadi.sqrt(_e1)/casadi.sqrt(_e0*excitation_tau_mag**2 + 2*_e0*excitation_tau_mag*excitation_tau_r + _e1)
     _out_f0 = casadi.SX.zeros(2, 1)
-    return casadi.Function('bias_force_b', [_in_p], [_out_f0], ['p'], ['f0'])
+    return casadi.Function('bias_force_b', [_in_p], [_out_f0], ['p'], ['f0'], {'cse': True})
 
 
 @functools.cache
@@ -823,53 +741,50 @@ def _build_force_b():
     b_B_fringing_factor = _in_p[39]
     b_B_pole_area = _in_p[41]
     b_B_turns_per_pole = _in_p[42]
-    _s0_0 = b_A_fringing_factor*b_A_mu0*b_A_pole_area
-    _s0_1 = 0.7071067811865476
-    _s0_2 = _s0_1*q_b_x
-    _s0_3 = _s0_1*q_b_y
-    _s0_4 = _s0_2 + _s0_3
-    _s0_5 = b_B_fringing_factor*b_B_mu0*b_B_pole_area
-    _s0_6 = b_B_turns_per_pole*i_b_B_0
-    _s0_7 = -_s0_6
-    _P_b_0_0 = _s0_0/(b_A_gap - q_b_x)
-    _P_b_0_1 = _s0_0/(b_A_gap - q_b_y)
-    _P_b_0_2 = _s0_0/(b_A_gap + q_b_x)
-    _P_b_0_3 = _s0_0/(b_A_gap + q_b_y)
+    _e0 = b_A_fringing_factor*b_A_mu0*b_A_pole_area
+    _e3 = (1/2)*1.4142135623730951*q_b_x
+    _e4 = (1/2)*1.4142135623730951*q_b_y
+    _e5 = _e3 + _e4
+    _e6 = b_B_fringing_factor*b_B_mu0*b_B_pole_area
+    _e7 = b_B_turns_per_pole*i_b_B_0
+    _e12 = (1/2)/(b_A_fringing_factor*b_A_mu0*b_A_pole_area)
+    _e13 = (1/4)*1.4142135623730951/(b_B_fringing_factor*b_B_mu0*b_B_pole_area)
+    _P_b_0_0 = _e0/(b_A_gap - q_b_x)
+    _P_b_0_1 = _e0/(b_A_gap - q_b_y)
+    _P_b_0_2 = _e0/(b_A_gap + q_b_x)
+    _P_b_0_3 = _e0/(b_A_gap + q_b_y)
     _F_b_0_0 = b_A_turns_per_pole*i_b_A_0
     _F_b_0_1 = -b_A_turns_per_pole*i_b_A_1
     _F_b_0_2 = b_A_turns_per_pole*i_b_A_2
     _F_b_0_3 = -b_A_turns_per_pole*i_b_A_3
-    _P_b_1_0 = _s0_5/(-_s0_4 + b_B_gap)
-    _P_b_1_1 = _s0_5/(_s0_2 - _s0_3 + b_B_gap)
-    _P_b_1_2 = _s0_5/(_s0_4 + b_B_gap)
-    _P_b_1_3 = _s0_5/(-_s0_2 + _s0_3 + b_B_gap)
-    _F_b_1_0 = _s0_6
-    _F_b_1_1 = _s0_7
-    _F_b_1_2 = _s0_6
-    _F_b_1_3 = _s0_7
+    _P_b_1_0 = _e6/(-_e5 + b_B_gap)
+    _P_b_1_1 = _e6/(_e3 - _e4 + b_B_gap)
+    _P_b_1_2 = _e6/(_e5 + b_B_gap)
+    _P_b_1_3 = _e6/(-_e3 + _e4 + b_B_gap)
+    _F_b_1_1 = -_e7
     _Psum_b_0_ = _P_b_0_0 + _P_b_0_1 + _P_b_0_2 + _P_b_0_3
     _Psum_b_1_ = _P_b_1_0 + _P_b_1_1 + _P_b_1_2 + _P_b_1_3
     _V_b_0_ = (_F_b_0_0*_P_b_0_0 + _F_b_0_1*_P_b_0_1 + _F_b_0_2*_P_b_0_2 + _F_b_0_3*_P_b_0_3)/_Psum_b_0_
-    _V_b_1_ = (_F_b_1_0*_P_b_1_0 + _F_b_1_1*_P_b_1_1 + _F_b_1_2*_P_b_1_2 + _F_b_1_3*_P_b_1_3)/_Psum_b_1_
-    _s3_0 = -_V_b_0_
-    _s3_1 = -_V_b_1_
-    _phi_b_0_0 = _P_b_0_0*(_F_b_0_0 + _s3_0)
-    _phi_b_0_1 = _P_b_0_1*(_F_b_0_1 + _s3_0)
-    _phi_b_0_2 = _P_b_0_2*(_F_b_0_2 + _s3_0)
-    _phi_b_0_3 = _P_b_0_3*(_F_b_0_3 + _s3_0)
-    _phi_b_1_0 = _P_b_1_0*(_F_b_1_0 + _s3_1)
-    _phi_b_1_1 = _P_b_1_1*(_F_b_1_1 + _s3_1)
-    _phi_b_1_2 = _P_b_1_2*(_F_b_1_2 + _s3_1)
-    _phi_b_1_3 = _P_b_1_3*(_F_b_1_3 + _s3_1)
-    _o0 = (1/2)/(b_A_fringing_factor*b_A_mu0*b_A_pole_area)
-    _o1 = (1/4)*1.4142135623730951/(b_B_fringing_factor*b_B_mu0*b_B_pole_area)
-    _o2 = _o1*_phi_b_1_1**2
-    _o3 = _o1*_phi_b_1_3**2
-    _o4 = _o1*_phi_b_1_0**2 - _o1*_phi_b_1_2**2
+    _V_b_1_ = (_F_b_1_1*_P_b_1_1 + _F_b_1_1*_P_b_1_3 + _P_b_1_0*_e7 + _P_b_1_2*_e7)/_Psum_b_1_
+    _e8 = -_V_b_0_
+    _e9 = -_V_b_1_
+    _e10 = _e7 + _e9
+    _e11 = _F_b_1_1 + _e9
+    _phi_b_0_0 = _P_b_0_0*(_F_b_0_0 + _e8)
+    _phi_b_0_1 = _P_b_0_1*(_F_b_0_1 + _e8)
+    _phi_b_0_2 = _P_b_0_2*(_F_b_0_2 + _e8)
+    _phi_b_0_3 = _P_b_0_3*(_F_b_0_3 + _e8)
+    _phi_b_1_0 = _P_b_1_0*_e10
+    _phi_b_1_1 = _P_b_1_1*_e11
+    _phi_b_1_2 = _P_b_1_2*_e10
+    _phi_b_1_3 = _P_b_1_3*_e11
+    _e14 = _e13*_phi_b_1_1**2
+    _e15 = _e13*_phi_b_1_3**2
+    _e16 = _e13*_phi_b_1_0**2 - _e13*_phi_b_1_2**2
     _out_f = casadi.SX.zeros(2, 1)
-    _out_f[0, 0] = _o0*_phi_b_0_0**2 - _o0*_phi_b_0_2**2 - _o2 + _o3 + _o4
-    _out_f[1, 0] = _o0*_phi_b_0_1**2 - _o0*_phi_b_0_3**2 + _o2 - _o3 + _o4
-    return casadi.Function('force_b', [_in_q, _in_i, _in_p], [_out_f], ['q', 'i', 'p'], ['f'])
+    _out_f[0, 0] = _e12*_phi_b_0_0**2 - _e12*_phi_b_0_2**2 - _e14 + _e15 + _e16
+    _out_f[1, 0] = _e12*_phi_b_0_1**2 - _e12*_phi_b_0_3**2 + _e14 - _e15 + _e16
+    return casadi.Function('force_b', [_in_q, _in_i, _in_p], [_out_f], ['q', 'i', 'p'], ['f'], {'cse': True})
 
 
 @functools.cache
@@ -881,7 +796,7 @@ def _build_force_jacobian_b():
     _f = _build_force_b()(_in_q, _in_i, _in_p)
     _f = _f[0] if isinstance(_f, (list, tuple)) else _f
     _out_J = casadi.jacobian(_f, casadi.vertcat(_in_q, _in_i))
-    return casadi.Function('force_jacobian_b', [_in_q, _in_i, _in_p], [_out_J], ['q', 'i', 'p'], ['J'])
+    return casadi.Function('force_jacobian_b', [_in_q, _in_i, _in_p], [_out_J], ['q', 'i', 'p'], ['J'], {'cse': True})
 
 
 @functools.cache
@@ -907,56 +822,53 @@ def _build_pole_flux_density_b():
     b_B_fringing_factor = _in_p[39]
     b_B_pole_area = _in_p[41]
     b_B_turns_per_pole = _in_p[42]
-    _s0_0 = b_A_fringing_factor*b_A_mu0*b_A_pole_area
-    _s0_1 = 0.7071067811865476
-    _s0_2 = _s0_1*q_b_x
-    _s0_3 = _s0_1*q_b_y
-    _s0_4 = _s0_2 + _s0_3
-    _s0_5 = b_B_fringing_factor*b_B_mu0*b_B_pole_area
-    _s0_6 = b_B_turns_per_pole*i_b_B_0
-    _s0_7 = -_s0_6
-    _P_b_0_0 = _s0_0/(b_A_gap - q_b_x)
-    _P_b_0_1 = _s0_0/(b_A_gap - q_b_y)
-    _P_b_0_2 = _s0_0/(b_A_gap + q_b_x)
-    _P_b_0_3 = _s0_0/(b_A_gap + q_b_y)
+    _e0 = b_A_fringing_factor*b_A_mu0*b_A_pole_area
+    _e2 = (1/2)*1.4142135623730951*q_b_x
+    _e3 = (1/2)*1.4142135623730951*q_b_y
+    _e4 = _e2 + _e3
+    _e5 = b_B_fringing_factor*b_B_mu0*b_B_pole_area
+    _e6 = b_B_turns_per_pole*i_b_B_0
+    _e11 = 1/b_A_pole_area
+    _e12 = 1/b_B_pole_area
+    _P_b_0_0 = _e0/(b_A_gap - q_b_x)
+    _P_b_0_1 = _e0/(b_A_gap - q_b_y)
+    _P_b_0_2 = _e0/(b_A_gap + q_b_x)
+    _P_b_0_3 = _e0/(b_A_gap + q_b_y)
     _F_b_0_0 = b_A_turns_per_pole*i_b_A_0
     _F_b_0_1 = -b_A_turns_per_pole*i_b_A_1
     _F_b_0_2 = b_A_turns_per_pole*i_b_A_2
     _F_b_0_3 = -b_A_turns_per_pole*i_b_A_3
-    _P_b_1_0 = _s0_5/(-_s0_4 + b_B_gap)
-    _P_b_1_1 = _s0_5/(_s0_2 - _s0_3 + b_B_gap)
-    _P_b_1_2 = _s0_5/(_s0_4 + b_B_gap)
-    _P_b_1_3 = _s0_5/(-_s0_2 + _s0_3 + b_B_gap)
-    _F_b_1_0 = _s0_6
-    _F_b_1_1 = _s0_7
-    _F_b_1_2 = _s0_6
-    _F_b_1_3 = _s0_7
+    _P_b_1_0 = _e5/(-_e4 + b_B_gap)
+    _P_b_1_1 = _e5/(_e2 - _e3 + b_B_gap)
+    _P_b_1_2 = _e5/(_e4 + b_B_gap)
+    _P_b_1_3 = _e5/(-_e2 + _e3 + b_B_gap)
+    _F_b_1_1 = -_e6
     _Psum_b_0_ = _P_b_0_0 + _P_b_0_1 + _P_b_0_2 + _P_b_0_3
     _Psum_b_1_ = _P_b_1_0 + _P_b_1_1 + _P_b_1_2 + _P_b_1_3
     _V_b_0_ = (_F_b_0_0*_P_b_0_0 + _F_b_0_1*_P_b_0_1 + _F_b_0_2*_P_b_0_2 + _F_b_0_3*_P_b_0_3)/_Psum_b_0_
-    _V_b_1_ = (_F_b_1_0*_P_b_1_0 + _F_b_1_1*_P_b_1_1 + _F_b_1_2*_P_b_1_2 + _F_b_1_3*_P_b_1_3)/_Psum_b_1_
-    _s3_0 = -_V_b_0_
-    _s3_1 = -_V_b_1_
-    _phi_b_0_0 = _P_b_0_0*(_F_b_0_0 + _s3_0)
-    _phi_b_0_1 = _P_b_0_1*(_F_b_0_1 + _s3_0)
-    _phi_b_0_2 = _P_b_0_2*(_F_b_0_2 + _s3_0)
-    _phi_b_0_3 = _P_b_0_3*(_F_b_0_3 + _s3_0)
-    _phi_b_1_0 = _P_b_1_0*(_F_b_1_0 + _s3_1)
-    _phi_b_1_1 = _P_b_1_1*(_F_b_1_1 + _s3_1)
-    _phi_b_1_2 = _P_b_1_2*(_F_b_1_2 + _s3_1)
-    _phi_b_1_3 = _P_b_1_3*(_F_b_1_3 + _s3_1)
-    _o0 = 1/b_A_pole_area
-    _o1 = 1/b_B_pole_area
+    _V_b_1_ = (_F_b_1_1*_P_b_1_1 + _F_b_1_1*_P_b_1_3 + _P_b_1_0*_e6 + _P_b_1_2*_e6)/_Psum_b_1_
+    _e7 = -_V_b_0_
+    _e8 = -_V_b_1_
+    _e9 = _e6 + _e8
+    _e10 = _F_b_1_1 + _e8
+    _phi_b_0_0 = _P_b_0_0*(_F_b_0_0 + _e7)
+    _phi_b_0_1 = _P_b_0_1*(_F_b_0_1 + _e7)
+    _phi_b_0_2 = _P_b_0_2*(_F_b_0_2 + _e7)
+    _phi_b_0_3 = _P_b_0_3*(_F_b_0_3 + _e7)
+    _phi_b_1_0 = _P_b_1_0*_e9
+    _phi_b_1_1 = _P_b_1_1*_e10
+    _phi_b_1_2 = _P_b_1_2*_e9
+    _phi_b_1_3 = _P_b_1_3*_e10
     _out_B = casadi.SX.zeros(8, 1)
-    _out_B[0, 0] = _o0*_phi_b_0_0
-    _out_B[1, 0] = _o0*_phi_b_0_1
-    _out_B[2, 0] = _o0*_phi_b_0_2
-    _out_B[3, 0] = _o0*_phi_b_0_3
-    _out_B[4, 0] = _o1*_phi_b_1_0
-    _out_B[5, 0] = _o1*_phi_b_1_1
-    _out_B[6, 0] = _o1*_phi_b_1_2
-    _out_B[7, 0] = _o1*_phi_b_1_3
-    return casadi.Function('pole_flux_density_b', [_in_q, _in_i, _in_p], [_out_B], ['q', 'i', 'p'], ['B'])
+    _out_B[0, 0] = _e11*_phi_b_0_0
+    _out_B[1, 0] = _e11*_phi_b_0_1
+    _out_B[2, 0] = _e11*_phi_b_0_2
+    _out_B[3, 0] = _e11*_phi_b_0_3
+    _out_B[4, 0] = _e12*_phi_b_1_0
+    _out_B[5, 0] = _e12*_phi_b_1_1
+    _out_B[6, 0] = _e12*_phi_b_1_2
+    _out_B[7, 0] = _e12*_phi_b_1_3
+    return casadi.Function('pole_flux_density_b', [_in_q, _in_i, _in_p], [_out_B], ['q', 'i', 'p'], ['B'], {'cse': True})
 
 
 @functools.cache
@@ -999,52 +911,54 @@ def _build_rhs():
     b_A_bias_current = _in_p[36]
     b_B_bias_current = _in_p[43]
     t = _in_t[0]
-    _s0_0 = excitation_slip**2*excitation_w**2
-    _s0_1 = _s0_0*excitation_tau_r**2 + 1
-    _s0_2 = _s0_0*excitation_tau_mag*excitation_tau_r
-    _s0_3 = 1/(-c_position + d_position)
-    _alpha = casadi.sqrt(_s0_1)/casadi.sqrt(_s0_0*excitation_tau_mag**2 + _s0_1 + 2*_s0_2)
-    _theta = excitation_w*t - casadi.atan(excitation_slip*excitation_tau_mag*excitation_w/(_s0_1 + _s0_2))
-    _z0 = -_s0_3*c_position*x1 + _s0_3*d_position*x0
-    _z1 = -_s0_3*x0 + _s0_3*x1
-    _z2 = -_s0_3*c_position*x3 + _s0_3*d_position*x2
-    _z3 = -_s0_3*x2 + _s0_3*x3
-    _v0 = -_s0_3*c_position*x5 + _s0_3*d_position*x4
-    _v1 = -_s0_3*x4 + _s0_3*x5
-    _v2 = -_s0_3*c_position*x7 + _s0_3*d_position*x6
-    _v3 = -_s0_3*x6 + _s0_3*x7
-    _c1_0 = _build_force_a()(casadi.vertcat(_z0 + _z1*a_position, _z2 + _z3*a_position), casadi.vertcat(_alpha*(a_A_bias_current + u0)*casadi.sin(_theta), _alpha*(a_A_bias_current + u2)*casadi.sin(_theta), _alpha*(a_A_bias_current - u0)*casadi.sin(_theta), _alpha*(a_A_bias_current - u2)*casadi.sin(_theta), _alpha*a_B_bias_current*casadi.cos(_theta)), _in_p)
+    _e0 = excitation_slip**2*excitation_w**2
+    _e1 = _e0*excitation_tau_r**2 + 1
+    _e2 = _e0*excitation_tau_mag*excitation_tau_r
+    _e3 = 1/(-c_position + d_position)
+    _e6 = 1/rotor_mass
+    _e12 = axial_position**2
+    _e13 = 1/excitation_pole_pairs
+    _e14 = 1 - excitation_slip
+    _alpha = casadi.sqrt(_e1)/casadi.sqrt(_e0*excitation_tau_mag**2 + _e1 + 2*_e2)
+    _theta = excitation_w*t - casadi.atan(excitation_slip*excitation_tau_mag*excitation_w/(_e1 + _e2))
+    _z0 = -_e3*c_position*x1 + _e3*d_position*x0
+    _z1 = -_e3*x0 + _e3*x1
+    _z2 = -_e3*c_position*x3 + _e3*d_position*x2
+    _z3 = -_e3*x2 + _e3*x3
+    _v0 = -_e3*c_position*x5 + _e3*d_position*x4
+    _v1 = -_e3*x4 + _e3*x5
+    _v2 = -_e3*c_position*x7 + _e3*d_position*x6
+    _v3 = -_e3*x6 + _e3*x7
+    _e4 = _alpha*casadi.sin(_theta)
+    _e5 = _alpha*casadi.cos(_theta)
+    _e7 = _v0*axial_damping
+    _e8 = _z0*axial_stiffness
+    _e9 = _v1*axial_damping
+    _e10 = _z1*axial_stiffness
+    _e16 = _v2*axial_damping
+    _e17 = _z2*axial_stiffness
+    _e18 = _v3*axial_damping
+    _e19 = _z3*axial_stiffness
+    _c1_0 = _build_force_a()(casadi.vertcat(_z0 + _z1*a_position, _z2 + _z3*a_position), casadi.vertcat(_e4*(a_A_bias_current + u0), _e4*(a_A_bias_current + u2), _e4*(a_A_bias_current - u0), _e4*(a_A_bias_current - u2), _e5*a_B_bias_current), _in_p)
     _f_a_0 = _c1_0[0]
     _f_a_1 = _c1_0[1]
-    _c1_1 = _build_force_b()(casadi.vertcat(_z0 + _z1*b_position, _z2 + _z3*b_position), casadi.vertcat(_alpha*(b_A_bias_current + u1)*casadi.sin(_theta), _alpha*(b_A_bias_current + u3)*casadi.sin(_theta), _alpha*(b_A_bias_current - u1)*casadi.sin(_theta), _alpha*(b_A_bias_current - u3)*casadi.sin(_theta), _alpha*b_B_bias_current*casadi.cos(_theta)), _in_p)
+    _c1_1 = _build_force_b()(casadi.vertcat(_z0 + _z1*b_position, _z2 + _z3*b_position), casadi.vertcat(_e4*(b_A_bias_current + u1), _e4*(b_A_bias_current + u3), _e4*(b_A_bias_current - u1), _e4*(b_A_bias_current - u3), _e5*b_B_bias_current), _in_p)
     _f_b_0 = _c1_1[0]
     _f_b_1 = _c1_1[1]
-    _o0 = 1/rotor_mass
-    _o1 = _v0*axial_damping
-    _o2 = _z0*axial_stiffness
-    _o3 = _v1*axial_damping
-    _o4 = _z1*axial_stiffness
-    _o5 = _o0*(_f_a_0 + _f_b_0 - _o1 - _o2 - _o3*axial_position - _o4*axial_position)
-    _o6 = axial_position**2
-    _o7 = 1/excitation_pole_pairs
-    _o8 = 1 - excitation_slip
-    _o9 = (_f_a_0*a_position + _f_b_0*b_position - _o1*axial_position - _o2*axial_position - _o3*_o6 - _o4*_o6 - _o7*_o8*_v3*excitation_w*rotor_I_zz)/rotor_I_yy
-    _o10 = _v2*axial_damping
-    _o11 = _z2*axial_stiffness
-    _o12 = _v3*axial_damping
-    _o13 = _z3*axial_stiffness
-    _o14 = _o0*(_f_a_1 + _f_b_1 - _o10 - _o11 - _o12*axial_position - _o13*axial_position)
-    _o15 = (_f_a_1*a_position + _f_b_1*b_position - _o10*axial_position - _o11*axial_position - _o12*_o6 - _o13*_o6 + _o7*_o8*_v1*excitation_w*rotor_I_zz)/rotor_I_xx
+    _e11 = _e6*(-_e10*axial_position - _e7 - _e8 - _e9*axial_position + _f_a_0 + _f_b_0)
+    _e15 = (-_e10*_e12 - _e12*_e9 - _e13*_e14*_v3*excitation_w*rotor_I_zz - _e7*axial_position - _e8*axial_position + _f_a_0*a_position + _f_b_0*b_position)/rotor_I_yy
+    _e20 = _e6*(-_e16 - _e17 - _e18*axial_position - _e19*axial_position + _f_a_1 + _f_b_1)
+    _e21 = (-_e12*_e18 - _e12*_e19 + _e13*_e14*_v1*excitation_w*rotor_I_zz - _e16*axial_position - _e17*axial_position + _f_a_1*a_position + _f_b_1*b_position)/rotor_I_xx
     _out_dx = casadi.SX.zeros(8, 1)
     _out_dx[0, 0] = x4
     _out_dx[1, 0] = x5
     _out_dx[2, 0] = x6
     _out_dx[3, 0] = x7
-    _out_dx[4, 0] = _o5 + _o9*c_position
-    _out_dx[5, 0] = _o5 + _o9*d_position
-    _out_dx[6, 0] = _o14 + _o15*c_position
-    _out_dx[7, 0] = _o14 + _o15*d_position
-    return casadi.Function('rhs', [_in_x, _in_u, _in_t, _in_p], [_out_dx], ['x', 'u', 't', 'p'], ['dx'])
+    _out_dx[4, 0] = _e11 + _e15*c_position
+    _out_dx[5, 0] = _e11 + _e15*d_position
+    _out_dx[6, 0] = _e20 + _e21*c_position
+    _out_dx[7, 0] = _e20 + _e21*d_position
+    return casadi.Function('rhs', [_in_x, _in_u, _in_t, _in_p], [_out_dx], ['x', 'u', 't', 'p'], ['dx'], {'cse': True})
 
 
 @functools.cache
@@ -1058,7 +972,7 @@ def _build_rhs_jacobian():
     _f = _f[0] if isinstance(_f, (list, tuple)) else _f
     _out_J_x = casadi.jacobian(_f, casadi.vertcat(_in_x))
     _out_J_u = casadi.jacobian(_f, casadi.vertcat(_in_u))
-    return casadi.Function('rhs_jacobian', [_in_x, _in_u, _in_t, _in_p], [_out_J_x, _out_J_u], ['x', 'u', 't', 'p'], ['J_x', 'J_u'])
+    return casadi.Function('rhs_jacobian', [_in_x, _in_u, _in_t, _in_p], [_out_J_x, _out_J_u], ['x', 'u', 't', 'p'], ['J_x', 'J_u'], {'cse': True})
 
 
 @functools.cache
@@ -1072,15 +986,15 @@ def _build_disturbance_input():
     c_position = _in_p[11]
     d_position = _in_p[12]
     l = _in_l[0]
-    _o0 = 1/rotor_mass
-    _o1 = l/rotor_I_yy
-    _o2 = l/rotor_I_xx
+    _e0 = 1/rotor_mass
+    _e1 = l/rotor_I_yy
+    _e2 = l/rotor_I_xx
     _out_B_d = casadi.SX.zeros(8, 2)
-    _out_B_d[4, 0] = _o0 + _o1*c_position
-    _out_B_d[5, 0] = _o0 + _o1*d_position
-    _out_B_d[6, 1] = _o0 + _o2*c_position
-    _out_B_d[7, 1] = _o0 + _o2*d_position
-    return casadi.Function('disturbance_input', [_in_p, _in_l], [_out_B_d], ['p', 'l'], ['B_d'])
+    _out_B_d[4, 0] = _e0 + _e1*c_position
+    _out_B_d[5, 0] = _e0 + _e1*d_position
+    _out_B_d[6, 1] = _e0 + _e2*c_position
+    _out_B_d[7, 1] = _e0 + _e2*d_position
+    return casadi.Function('disturbance_input', [_in_p, _in_l], [_out_B_d], ['p', 'l'], ['B_d'], {'cse': True})
 
 
 @functools.cache

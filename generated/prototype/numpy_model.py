@@ -92,118 +92,90 @@ def _evaluate(kernel, batch, inputs):
 
 
 def _k_A(xp, rotor_mass, rotor_I_xx, rotor_I_yy, rotor_I_zz, excitation_w, excitation_slip, excitation_tau_r, excitation_tau_mag, excitation_pole_pairs, a_position, b_position, c_position, d_position, axial_position, axial_stiffness, axial_damping, a_A_gap, a_A_mu0, a_A_fringing_factor, a_A_pole_area, a_A_turns_per_pole, a_A_bias_current, a_B_gap, a_B_mu0, a_B_fringing_factor, a_B_pole_area, a_B_turns_per_pole, a_B_bias_current, b_A_gap, b_A_mu0, b_A_fringing_factor, b_A_pole_area, b_A_turns_per_pole, b_A_bias_current, b_B_gap, b_B_mu0, b_B_fringing_factor, b_B_pole_area, b_B_turns_per_pole, b_B_bias_current):
-    """The non-zero output entries of ``A``, row-major, one at a time, on ``xp``: numpy or math."""
+    """The structurally non-zero output entries of ``A``, row-major, one at a time, on ``xp``: numpy or math."""
+    _e0 = 1/(-c_position + d_position)
+    _e1 = 1/rotor_mass
+    _e2 = -axial_stiffness
+    _e4 = -axial_position*axial_stiffness
+    _e6 = 1/rotor_I_yy
+    _e7 = _e6*c_position
+    _e10 = a_position**2
+    _e11 = b_position**2
+    _e12 = axial_position**2
+    _e13 = -_e12*axial_stiffness
+    _e16 = _e1*axial_damping
+    _e17 = _e7*axial_damping
+    _e18 = _e0*(-_e16 - _e17*axial_position)
+    _e19 = _e16*axial_position
+    _e20 = -_e0*(-_e12*_e17 - _e19)
+    _e21 = _e0*excitation_w*rotor_I_zz*(1 - excitation_slip)/excitation_pole_pairs
+    _e22 = _e21*_e7
+    _e23 = _e6*d_position
+    _e26 = _e23*axial_damping
+    _e27 = _e0*(-_e16 - _e26*axial_position)
+    _e28 = -_e0*(-_e12*_e26 - _e19)
+    _e29 = _e21*_e23
+    _e32 = 1/rotor_I_xx
+    _e33 = _e32*c_position
+    _e38 = _e21*_e33
+    _e39 = _e33*axial_damping
+    _e40 = _e0*(-_e16 - _e39*axial_position)
+    _e41 = -_e0*(-_e12*_e39 - _e19)
+    _e42 = _e32*d_position
+    _e45 = _e21*_e42
+    _e46 = _e42*axial_damping
+    _e47 = _e0*(-_e16 - _e46*axial_position)
+    _e48 = -_e0*(-_e12*_e46 - _e19)
     _c0_0 = tuple(_k_stiffness_a(xp, excitation_w, excitation_slip, excitation_tau_r, excitation_tau_mag, a_A_gap, a_A_mu0, a_A_fringing_factor, a_A_pole_area, a_A_turns_per_pole, a_A_bias_current, a_B_gap, a_B_mu0, a_B_fringing_factor, a_B_pole_area, a_B_turns_per_pole, a_B_bias_current))
     _K_a_00 = _c0_0[0]
-    _K_a_01 = 0.0
-    _K_a_10 = 0.0
     _K_a_11 = _c0_0[1]
     _c0_1 = tuple(_k_stiffness_b(xp, excitation_w, excitation_slip, excitation_tau_r, excitation_tau_mag, b_A_gap, b_A_mu0, b_A_fringing_factor, b_A_pole_area, b_A_turns_per_pole, b_A_bias_current, b_B_gap, b_B_mu0, b_B_fringing_factor, b_B_pole_area, b_B_turns_per_pole, b_B_bias_current))
     _K_b_00 = _c0_1[0]
-    _K_b_01 = 0.0
-    _K_b_10 = 0.0
     _K_b_11 = _c0_1[1]
-    _o0 = 1/(-c_position + d_position)
-    _o1 = 1/rotor_mass
-    _o2 = -axial_stiffness
-    _o3 = _o1*(_K_a_00 + _K_b_00 + _o2)
-    _o4 = -axial_position*axial_stiffness
-    _o5 = _K_a_00*a_position + _K_b_00*b_position + _o4
-    _o6 = 1/rotor_I_yy
-    _o7 = _o6*c_position
-    _o8 = _o0*(_o3 + _o5*_o7)
-    _o9 = _o1*_o5
-    _o10 = a_position**2
-    _o11 = b_position**2
-    _o12 = axial_position**2
-    _o13 = -_o12*axial_stiffness
-    _o14 = _K_a_00*_o10 + _K_b_00*_o11 + _o13
-    _o15 = -_o0*(_o14*_o7 + _o9)
-    _o16 = _o1*(_K_a_01 + _K_b_01)
-    _o17 = _K_a_01*a_position + _K_b_01*b_position
-    _o18 = _o0*(_o16 + _o17*_o7)
-    _o19 = _o1*_o17
-    _o20 = _K_a_01*_o10 + _K_b_01*_o11
-    _o21 = -_o0*(_o19 + _o20*_o7)
-    _o22 = _o1*axial_damping
-    _o23 = _o7*axial_damping
-    _o24 = _o0*(-_o22 - _o23*axial_position)
-    _o25 = _o22*axial_position
-    _o26 = -_o0*(-_o12*_o23 - _o25)
-    _o27 = _o0*excitation_w*rotor_I_zz*(1 - excitation_slip)/excitation_pole_pairs
-    _o28 = _o27*_o7
-    _o29 = _o6*d_position
-    _o30 = _o0*(_o29*_o5 + _o3)
-    _o31 = -_o0*(_o14*_o29 + _o9)
-    _o32 = _o0*(_o16 + _o17*_o29)
-    _o33 = -_o0*(_o19 + _o20*_o29)
-    _o34 = _o29*axial_damping
-    _o35 = _o0*(-_o22 - _o34*axial_position)
-    _o36 = -_o0*(-_o12*_o34 - _o25)
-    _o37 = _o27*_o29
-    _o38 = _o1*(_K_a_10 + _K_b_10)
-    _o39 = _K_a_10*a_position + _K_b_10*b_position
-    _o40 = 1/rotor_I_xx
-    _o41 = _o40*c_position
-    _o42 = _o0*(_o38 + _o39*_o41)
-    _o43 = _o1*_o39
-    _o44 = _K_a_10*_o10 + _K_b_10*_o11
-    _o45 = -_o0*(_o41*_o44 + _o43)
-    _o46 = _o1*(_K_a_11 + _K_b_11 + _o2)
-    _o47 = _K_a_11*a_position + _K_b_11*b_position + _o4
-    _o48 = _o0*(_o41*_o47 + _o46)
-    _o49 = _o1*_o47
-    _o50 = _K_a_11*_o10 + _K_b_11*_o11 + _o13
-    _o51 = -_o0*(_o41*_o50 + _o49)
-    _o52 = _o27*_o41
-    _o53 = _o41*axial_damping
-    _o54 = _o0*(-_o22 - _o53*axial_position)
-    _o55 = -_o0*(-_o12*_o53 - _o25)
-    _o56 = _o40*d_position
-    _o57 = _o0*(_o38 + _o39*_o56)
-    _o58 = -_o0*(_o43 + _o44*_o56)
-    _o59 = _o0*(_o46 + _o47*_o56)
-    _o60 = -_o0*(_o49 + _o50*_o56)
-    _o61 = _o27*_o56
-    _o62 = _o56*axial_damping
-    _o63 = _o0*(-_o22 - _o62*axial_position)
-    _o64 = -_o0*(-_o12*_o62 - _o25)
+    _e3 = _e1*(_K_a_00 + _K_b_00 + _e2)
+    _e5 = _K_a_00*a_position + _K_b_00*b_position + _e4
+    _e8 = _e0*(_e3 + _e5*_e7)
+    _e9 = _e1*_e5
+    _e14 = _K_a_00*_e10 + _K_b_00*_e11 + _e13
+    _e15 = -_e0*(_e14*_e7 + _e9)
+    _e24 = _e0*(_e23*_e5 + _e3)
+    _e25 = -_e0*(_e14*_e23 + _e9)
+    _e30 = _e1*(_K_a_11 + _K_b_11 + _e2)
+    _e31 = _K_a_11*a_position + _K_b_11*b_position + _e4
+    _e34 = _e0*(_e30 + _e31*_e33)
+    _e35 = _e1*_e31
+    _e36 = _K_a_11*_e10 + _K_b_11*_e11 + _e13
+    _e37 = -_e0*(_e33*_e36 + _e35)
+    _e43 = _e0*(_e30 + _e31*_e42)
+    _e44 = -_e0*(_e35 + _e36*_e42)
     yield 1
     yield 1
     yield 1
     yield 1
-    yield _o15 + _o8*d_position
-    yield -_o15 - _o8*c_position
-    yield _o18*d_position + _o21
-    yield -_o18*c_position - _o21
-    yield _o24*d_position + _o26
-    yield -_o24*c_position - _o26
-    yield _o28
-    yield -_o28
-    yield _o30*d_position + _o31
-    yield -_o30*c_position - _o31
-    yield _o32*d_position + _o33
-    yield -_o32*c_position - _o33
-    yield _o35*d_position + _o36
-    yield -_o35*c_position - _o36
-    yield _o37
-    yield -_o37
-    yield _o42*d_position + _o45
-    yield -_o42*c_position - _o45
-    yield _o48*d_position + _o51
-    yield -_o48*c_position - _o51
-    yield -_o52
-    yield _o52
-    yield _o54*d_position + _o55
-    yield -_o54*c_position - _o55
-    yield _o57*d_position + _o58
-    yield -_o57*c_position - _o58
-    yield _o59*d_position + _o60
-    yield -_o59*c_position - _o60
-    yield -_o61
-    yield _o61
-    yield _o63*d_position + _o64
-    yield -_o63*c_position - _o64
+    yield _e15 + _e8*d_position
+    yield -_e15 - _e8*c_position
+    yield _e18*d_position + _e20
+    yield -_e18*c_position - _e20
+    yield _e22
+    yield -_e22
+    yield _e24*d_position + _e25
+    yield -_e24*c_position - _e25
+    yield _e27*d_position + _e28
+    yield -_e27*c_position - _e28
+    yield _e29
+    yield -_e29
+    yield _e34*d_position + _e37
+    yield -_e34*c_position - _e37
+    yield -_e38
+    yield _e38
+    yield _e40*d_position + _e41
+    yield -_e40*c_position - _e41
+    yield _e43*d_position + _e44
+    yield -_e43*c_position - _e44
+    yield -_e45
+    yield _e45
+    yield _e47*d_position + _e48
+    yield -_e47*c_position - _e48
 
 
 def A(p):
@@ -224,7 +196,7 @@ def A(p):
     _e = _evaluate(_k_A, _batch, ((p, (0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15, 16, 17, 18, 20, 21, 22, 23, 24, 25, 27, 28, 29, 30, 31, 32, 34, 35, 36, 37, 38, 39, 41, 42, 43)),))
     if type(_e) is tuple:
         _out_A = numpy.zeros(64)
-        _out_A[[4, 13, 22, 31, 32, 33, 34, 35, 36, 37, 38, 39, 40, 41, 42, 43, 44, 45, 46, 47, 48, 49, 50, 51, 52, 53, 54, 55, 56, 57, 58, 59, 60, 61, 62, 63]] = _e[0:36]
+        _out_A[[4, 13, 22, 31, 32, 33, 36, 37, 38, 39, 40, 41, 44, 45, 46, 47, 50, 51, 52, 53, 54, 55, 58, 59, 60, 61, 62, 63]] = _e[0:28]
         _out_A = _out_A.reshape((8, 8))
     else:
         _out_A = numpy.zeros(_batch + (8, 8))
@@ -234,30 +206,22 @@ def A(p):
         _out_A[..., 3, 7] = next(_e)
         _out_A[..., 4, 0] = next(_e)
         _out_A[..., 4, 1] = next(_e)
-        _out_A[..., 4, 2] = next(_e)
-        _out_A[..., 4, 3] = next(_e)
         _out_A[..., 4, 4] = next(_e)
         _out_A[..., 4, 5] = next(_e)
         _out_A[..., 4, 6] = next(_e)
         _out_A[..., 4, 7] = next(_e)
         _out_A[..., 5, 0] = next(_e)
         _out_A[..., 5, 1] = next(_e)
-        _out_A[..., 5, 2] = next(_e)
-        _out_A[..., 5, 3] = next(_e)
         _out_A[..., 5, 4] = next(_e)
         _out_A[..., 5, 5] = next(_e)
         _out_A[..., 5, 6] = next(_e)
         _out_A[..., 5, 7] = next(_e)
-        _out_A[..., 6, 0] = next(_e)
-        _out_A[..., 6, 1] = next(_e)
         _out_A[..., 6, 2] = next(_e)
         _out_A[..., 6, 3] = next(_e)
         _out_A[..., 6, 4] = next(_e)
         _out_A[..., 6, 5] = next(_e)
         _out_A[..., 6, 6] = next(_e)
         _out_A[..., 6, 7] = next(_e)
-        _out_A[..., 7, 0] = next(_e)
-        _out_A[..., 7, 1] = next(_e)
         _out_A[..., 7, 2] = next(_e)
         _out_A[..., 7, 3] = next(_e)
         _out_A[..., 7, 4] = next(_e)
@@ -268,56 +232,36 @@ def A(p):
 
 
 def _k_B(xp, rotor_mass, rotor_I_xx, rotor_I_yy, excitation_w, excitation_slip, excitation_tau_r, excitation_tau_mag, a_position, b_position, c_position, d_position, a_A_gap, a_A_mu0, a_A_fringing_factor, a_A_pole_area, a_A_turns_per_pole, a_A_bias_current, b_A_gap, b_A_mu0, b_A_fringing_factor, b_A_pole_area, b_A_turns_per_pole, b_A_bias_current):
-    """The non-zero output entries of ``B``, row-major, one at a time, on ``xp``: numpy or math."""
+    """The structurally non-zero output entries of ``B``, row-major, one at a time, on ``xp``: numpy or math."""
+    _e0 = 1/rotor_mass
+    _e2 = 1/rotor_I_yy
+    _e3 = _e2*c_position
+    _e7 = _e2*d_position
+    _e9 = 1/rotor_I_xx
+    _e10 = _e9*c_position
+    _e14 = _e9*d_position
     _c0_0 = tuple(_k_current_gain_a(xp, excitation_w, excitation_slip, excitation_tau_r, excitation_tau_mag, a_A_gap, a_A_mu0, a_A_fringing_factor, a_A_pole_area, a_A_turns_per_pole, a_A_bias_current))
     _G_a_00 = _c0_0[0]
-    _G_a_01 = 0.0
-    _G_a_10 = 0.0
     _G_a_11 = _c0_0[1]
+    _e1 = _G_a_00*_e0
+    _e4 = _G_a_00*a_position
+    _e8 = _G_a_11*_e0
+    _e11 = _G_a_11*a_position
     _c0_1 = tuple(_k_current_gain_b(xp, excitation_w, excitation_slip, excitation_tau_r, excitation_tau_mag, b_A_gap, b_A_mu0, b_A_fringing_factor, b_A_pole_area, b_A_turns_per_pole, b_A_bias_current))
     _G_b_00 = _c0_1[0]
-    _G_b_01 = 0.0
-    _G_b_10 = 0.0
     _G_b_11 = _c0_1[1]
-    _o0 = 1/rotor_mass
-    _o1 = _G_a_00*_o0
-    _o2 = 1/rotor_I_yy
-    _o3 = _o2*c_position
-    _o4 = _o3*a_position
-    _o5 = _G_b_00*_o0
-    _o6 = _o3*b_position
-    _o7 = _G_a_01*_o0
-    _o8 = _G_b_01*_o0
-    _o9 = _o2*d_position
-    _o10 = _o9*a_position
-    _o11 = _o9*b_position
-    _o12 = _G_a_10*_o0
-    _o13 = 1/rotor_I_xx
-    _o14 = _o13*c_position
-    _o15 = _o14*a_position
-    _o16 = _G_b_10*_o0
-    _o17 = _o14*b_position
-    _o18 = _G_a_11*_o0
-    _o19 = _G_b_11*_o0
-    _o20 = _o13*d_position
-    _o21 = _o20*a_position
-    _o22 = _o20*b_position
-    yield _G_a_00*_o4 + _o1
-    yield _G_b_00*_o6 + _o5
-    yield _G_a_01*_o4 + _o7
-    yield _G_b_01*_o6 + _o8
-    yield _G_a_00*_o10 + _o1
-    yield _G_b_00*_o11 + _o5
-    yield _G_a_01*_o10 + _o7
-    yield _G_b_01*_o11 + _o8
-    yield _G_a_10*_o15 + _o12
-    yield _G_b_10*_o17 + _o16
-    yield _G_a_11*_o15 + _o18
-    yield _G_b_11*_o17 + _o19
-    yield _G_a_10*_o21 + _o12
-    yield _G_b_10*_o22 + _o16
-    yield _G_a_11*_o21 + _o18
-    yield _G_b_11*_o22 + _o19
+    _e5 = _G_b_00*_e0
+    _e6 = _G_b_00*b_position
+    _e12 = _G_b_11*_e0
+    _e13 = _G_b_11*b_position
+    yield _e1 + _e3*_e4
+    yield _e3*_e6 + _e5
+    yield _e1 + _e4*_e7
+    yield _e5 + _e6*_e7
+    yield _e10*_e11 + _e8
+    yield _e10*_e13 + _e12
+    yield _e11*_e14 + _e8
+    yield _e12 + _e13*_e14
 
 
 def B(p):
@@ -338,86 +282,50 @@ def B(p):
     _e = _evaluate(_k_B, _batch, ((p, (0, 1, 2, 4, 5, 6, 7, 9, 10, 11, 12, 16, 17, 18, 20, 21, 22, 30, 31, 32, 34, 35, 36)),))
     if type(_e) is tuple:
         _out_B = numpy.zeros(32)
-        _out_B[[16, 17, 18, 19, 20, 21, 22, 23, 24, 25, 26, 27, 28, 29, 30, 31]] = _e[0:16]
+        _out_B[[16, 17, 20, 21, 26, 27, 30, 31]] = _e[0:8]
         _out_B = _out_B.reshape((8, 4))
     else:
         _out_B = numpy.zeros(_batch + (8, 4))
         _out_B[..., 4, 0] = next(_e)
         _out_B[..., 4, 1] = next(_e)
-        _out_B[..., 4, 2] = next(_e)
-        _out_B[..., 4, 3] = next(_e)
         _out_B[..., 5, 0] = next(_e)
         _out_B[..., 5, 1] = next(_e)
-        _out_B[..., 5, 2] = next(_e)
-        _out_B[..., 5, 3] = next(_e)
-        _out_B[..., 6, 0] = next(_e)
-        _out_B[..., 6, 1] = next(_e)
         _out_B[..., 6, 2] = next(_e)
         _out_B[..., 6, 3] = next(_e)
-        _out_B[..., 7, 0] = next(_e)
-        _out_B[..., 7, 1] = next(_e)
         _out_B[..., 7, 2] = next(_e)
         _out_B[..., 7, 3] = next(_e)
     return _out_B
 
 
 def _k_B_t(xp, rotor_mass, rotor_I_xx, rotor_I_yy, excitation_w, excitation_slip, excitation_tau_r, excitation_tau_mag, a_position, b_position, c_position, d_position, a_A_gap, a_A_mu0, a_A_fringing_factor, a_A_pole_area, a_A_turns_per_pole, a_A_bias_current, b_A_gap, b_A_mu0, b_A_fringing_factor, b_A_pole_area, b_A_turns_per_pole, b_A_bias_current, t):
-    """The non-zero output entries of ``B_t``, row-major, one at a time, on ``xp``: numpy or math."""
-    _s0_0 = excitation_slip**2*excitation_w**2
-    _s0_1 = _s0_0*excitation_tau_r**2 + 1
-    _s0_2 = _s0_0*excitation_tau_mag*excitation_tau_r
-    _alpha = xp.sqrt(_s0_1)/xp.sqrt(_s0_0*excitation_tau_mag**2 + _s0_1 + 2*_s0_2)
-    _theta = excitation_w*t - xp.atan(excitation_slip*excitation_tau_mag*excitation_w/(_s0_1 + _s0_2))
-    _s1_0 = 2*_alpha**2*xp.sin(_theta)**2
-    _s1_1 = _s1_0*a_A_bias_current*a_A_fringing_factor*a_A_mu0*a_A_pole_area*a_A_turns_per_pole**2/a_A_gap**2
-    _s1_2 = _s1_0*b_A_bias_current*b_A_fringing_factor*b_A_mu0*b_A_pole_area*b_A_turns_per_pole**2/b_A_gap**2
-    _Gt_a_00 = _s1_1
-    _Gt_a_01 = 0
-    _Gt_a_10 = 0
-    _Gt_a_11 = _s1_1
-    _Gt_b_00 = _s1_2
-    _Gt_b_01 = 0
-    _Gt_b_10 = 0
-    _Gt_b_11 = _s1_2
-    _o0 = 1/rotor_mass
-    _o1 = _Gt_a_00*_o0
-    _o2 = 1/rotor_I_yy
-    _o3 = _o2*c_position
-    _o4 = _o3*a_position
-    _o5 = _Gt_b_00*_o0
-    _o6 = _o3*b_position
-    _o7 = _Gt_a_01*_o0
-    _o8 = _Gt_b_01*_o0
-    _o9 = _o2*d_position
-    _o10 = _o9*a_position
-    _o11 = _o9*b_position
-    _o12 = _Gt_a_10*_o0
-    _o13 = 1/rotor_I_xx
-    _o14 = _o13*c_position
-    _o15 = _o14*a_position
-    _o16 = _Gt_b_10*_o0
-    _o17 = _o14*b_position
-    _o18 = _Gt_a_11*_o0
-    _o19 = _Gt_b_11*_o0
-    _o20 = _o13*d_position
-    _o21 = _o20*a_position
-    _o22 = _o20*b_position
-    yield _Gt_a_00*_o4 + _o1
-    yield _Gt_b_00*_o6 + _o5
-    yield _Gt_a_01*_o4 + _o7
-    yield _Gt_b_01*_o6 + _o8
-    yield _Gt_a_00*_o10 + _o1
-    yield _Gt_b_00*_o11 + _o5
-    yield _Gt_a_01*_o10 + _o7
-    yield _Gt_b_01*_o11 + _o8
-    yield _Gt_a_10*_o15 + _o12
-    yield _Gt_b_10*_o17 + _o16
-    yield _Gt_a_11*_o15 + _o18
-    yield _Gt_b_11*_o17 + _o19
-    yield _Gt_a_10*_o21 + _o12
-    yield _Gt_b_10*_o22 + _o16
-    yield _Gt_a_11*_o21 + _o18
-    yield _Gt_b_11*_o22 + _o19
+    """The structurally non-zero output entries of ``B_t``, row-major, one at a time, on ``xp``: numpy or math."""
+    _e0 = excitation_slip**2*excitation_w**2
+    _e1 = _e0*excitation_tau_r**2 + 1
+    _e2 = _e0*excitation_tau_mag*excitation_tau_r
+    _e4 = 1/rotor_mass
+    _e6 = 1/rotor_I_yy
+    _e7 = _e6*c_position
+    _e11 = _e6*d_position
+    _e12 = 1/rotor_I_xx
+    _e13 = _e12*c_position
+    _e14 = _e12*d_position
+    _alpha = xp.sqrt(_e1)/xp.sqrt(_e0*excitation_tau_mag**2 + _e1 + 2*_e2)
+    _theta = excitation_w*t - xp.atan(excitation_slip*excitation_tau_mag*excitation_w/(_e1 + _e2))
+    _e3 = 2*_alpha**2*xp.sin(_theta)**2
+    _Gt_a_00 = _e3*a_A_bias_current*a_A_fringing_factor*a_A_mu0*a_A_pole_area*a_A_turns_per_pole**2/a_A_gap**2
+    _Gt_b_00 = _e3*b_A_bias_current*b_A_fringing_factor*b_A_mu0*b_A_pole_area*b_A_turns_per_pole**2/b_A_gap**2
+    _e5 = _Gt_a_00*_e4
+    _e8 = _Gt_a_00*a_position
+    _e9 = _Gt_b_00*_e4
+    _e10 = _Gt_b_00*b_position
+    yield _e5 + _e7*_e8
+    yield _e10*_e7 + _e9
+    yield _e11*_e8 + _e5
+    yield _e10*_e11 + _e9
+    yield _e13*_e8 + _e5
+    yield _e10*_e13 + _e9
+    yield _e14*_e8 + _e5
+    yield _e10*_e14 + _e9
 
 
 def B_t(p, t):
@@ -441,38 +349,30 @@ def B_t(p, t):
     _e = _evaluate(_k_B_t, _batch, ((p, (0, 1, 2, 4, 5, 6, 7, 9, 10, 11, 12, 16, 17, 18, 20, 21, 22, 30, 31, 32, 34, 35, 36)), (t, None)))
     if type(_e) is tuple:
         _out_B_t = numpy.zeros(32)
-        _out_B_t[[16, 17, 18, 19, 20, 21, 22, 23, 24, 25, 26, 27, 28, 29, 30, 31]] = _e[0:16]
+        _out_B_t[[16, 17, 20, 21, 26, 27, 30, 31]] = _e[0:8]
         _out_B_t = _out_B_t.reshape((8, 4))
     else:
         _out_B_t = numpy.zeros(_batch + (8, 4))
         _out_B_t[..., 4, 0] = next(_e)
         _out_B_t[..., 4, 1] = next(_e)
-        _out_B_t[..., 4, 2] = next(_e)
-        _out_B_t[..., 4, 3] = next(_e)
         _out_B_t[..., 5, 0] = next(_e)
         _out_B_t[..., 5, 1] = next(_e)
-        _out_B_t[..., 5, 2] = next(_e)
-        _out_B_t[..., 5, 3] = next(_e)
-        _out_B_t[..., 6, 0] = next(_e)
-        _out_B_t[..., 6, 1] = next(_e)
         _out_B_t[..., 6, 2] = next(_e)
         _out_B_t[..., 6, 3] = next(_e)
-        _out_B_t[..., 7, 0] = next(_e)
-        _out_B_t[..., 7, 1] = next(_e)
         _out_B_t[..., 7, 2] = next(_e)
         _out_B_t[..., 7, 3] = next(_e)
     return _out_B_t
 
 
 def _k_stiffness_a(xp, excitation_w, excitation_slip, excitation_tau_r, excitation_tau_mag, a_A_gap, a_A_mu0, a_A_fringing_factor, a_A_pole_area, a_A_turns_per_pole, a_A_bias_current, a_B_gap, a_B_mu0, a_B_fringing_factor, a_B_pole_area, a_B_turns_per_pole, a_B_bias_current):
-    """The non-zero output entries of ``stiffness_a``, row-major, one at a time, on ``xp``: numpy or math."""
-    _s0_0 = excitation_slip**2*excitation_w**2
-    _s0_1 = _s0_0*excitation_tau_r**2 + 1
-    _alpha = xp.sqrt(_s0_1)/xp.sqrt(_s0_0*excitation_tau_mag**2 + 2*_s0_0*excitation_tau_mag*excitation_tau_r + _s0_1)
-    _o0 = _alpha**2
-    _o1 = _o0*a_A_bias_current**2*a_A_fringing_factor*a_A_mu0*a_A_pole_area*a_A_turns_per_pole**2/a_A_gap**3 + _o0*a_B_bias_current**2*a_B_fringing_factor*a_B_mu0*a_B_pole_area*a_B_turns_per_pole**2/a_B_gap**3
-    yield _o1
-    yield _o1
+    """The structurally non-zero output entries of ``stiffness_a``, row-major, one at a time, on ``xp``: numpy or math."""
+    _e0 = excitation_slip**2*excitation_w**2
+    _e1 = _e0*excitation_tau_r**2 + 1
+    _alpha = xp.sqrt(_e1)/xp.sqrt(_e0*excitation_tau_mag**2 + 2*_e0*excitation_tau_mag*excitation_tau_r + _e1)
+    _e2 = _alpha**2
+    _e3 = _e2*a_A_bias_current**2*a_A_fringing_factor*a_A_mu0*a_A_pole_area*a_A_turns_per_pole**2/a_A_gap**3 + _e2*a_B_bias_current**2*a_B_fringing_factor*a_B_mu0*a_B_pole_area*a_B_turns_per_pole**2/a_B_gap**3
+    yield _e3
+    yield _e3
 
 
 def stiffness_a(p):
@@ -503,13 +403,13 @@ def stiffness_a(p):
 
 
 def _k_current_gain_a(xp, excitation_w, excitation_slip, excitation_tau_r, excitation_tau_mag, a_A_gap, a_A_mu0, a_A_fringing_factor, a_A_pole_area, a_A_turns_per_pole, a_A_bias_current):
-    """The non-zero output entries of ``current_gain_a``, row-major, one at a time, on ``xp``: numpy or math."""
-    _s0_0 = excitation_slip**2*excitation_w**2
-    _s0_1 = _s0_0*excitation_tau_r**2 + 1
-    _alpha = xp.sqrt(_s0_1)/xp.sqrt(_s0_0*excitation_tau_mag**2 + 2*_s0_0*excitation_tau_mag*excitation_tau_r + _s0_1)
-    _o0 = _alpha**2*a_A_bias_current*a_A_fringing_factor*a_A_mu0*a_A_pole_area*a_A_turns_per_pole**2/a_A_gap**2
-    yield _o0
-    yield _o0
+    """The structurally non-zero output entries of ``current_gain_a``, row-major, one at a time, on ``xp``: numpy or math."""
+    _e0 = excitation_slip**2*excitation_w**2
+    _e1 = _e0*excitation_tau_r**2 + 1
+    _alpha = xp.sqrt(_e1)/xp.sqrt(_e0*excitation_tau_mag**2 + 2*_e0*excitation_tau_mag*excitation_tau_r + _e1)
+    _e2 = _alpha**2*a_A_bias_current*a_A_fringing_factor*a_A_mu0*a_A_pole_area*a_A_turns_per_pole**2/a_A_gap**2
+    yield _e2
+    yield _e2
 
 
 def current_gain_a(p):
@@ -540,27 +440,27 @@ def current_gain_a(p):
 
 
 def _k_inductance_a(xp, a_A_gap, a_A_mu0, a_A_fringing_factor, a_A_leakage_factor, a_A_pole_area, a_A_turns_per_pole, a_B_gap, a_B_mu0, a_B_fringing_factor, a_B_leakage_factor, a_B_pole_area, a_B_turns_per_pole):
-    """The non-zero output entries of ``inductance_a``, row-major, one at a time, on ``xp``: numpy or math."""
-    _o0 = a_A_fringing_factor*a_A_leakage_factor*a_A_mu0*a_A_pole_area*a_A_turns_per_pole**2/a_A_gap
-    _o1 = (3/4)*_o0
-    _o2 = (1/4)*_o0
-    _o3 = -_o2
-    yield _o1
-    yield _o2
-    yield _o3
-    yield _o2
-    yield _o2
-    yield _o1
-    yield _o2
-    yield _o3
-    yield _o3
-    yield _o2
-    yield _o1
-    yield _o2
-    yield _o2
-    yield _o3
-    yield _o2
-    yield _o1
+    """The structurally non-zero output entries of ``inductance_a``, row-major, one at a time, on ``xp``: numpy or math."""
+    _e0 = a_A_fringing_factor*a_A_leakage_factor*a_A_mu0*a_A_pole_area*a_A_turns_per_pole**2/a_A_gap
+    _e1 = (3/4)*_e0
+    _e2 = (1/4)*_e0
+    _e3 = -_e2
+    yield _e1
+    yield _e2
+    yield _e3
+    yield _e2
+    yield _e2
+    yield _e1
+    yield _e2
+    yield _e3
+    yield _e3
+    yield _e2
+    yield _e1
+    yield _e2
+    yield _e2
+    yield _e3
+    yield _e2
+    yield _e1
     yield 4*a_B_fringing_factor*a_B_leakage_factor*a_B_mu0*a_B_pole_area*a_B_turns_per_pole**2/a_B_gap
 
 
@@ -607,22 +507,22 @@ def inductance_a(p):
 
 
 def _k_flux_density_a(xp, excitation_w, excitation_slip, excitation_tau_r, excitation_tau_mag, a_A_gap, a_A_mu0, a_A_fringing_factor, a_A_turns_per_pole, a_A_bias_current, a_B_gap, a_B_mu0, a_B_fringing_factor, a_B_turns_per_pole, a_B_bias_current):
-    """The non-zero output entries of ``flux_density_a``, row-major, one at a time, on ``xp``: numpy or math."""
-    _s0_0 = excitation_slip**2*excitation_w**2
-    _s0_1 = _s0_0*excitation_tau_r**2 + 1
-    _alpha = xp.sqrt(_s0_1)/xp.sqrt(_s0_0*excitation_tau_mag**2 + 2*_s0_0*excitation_tau_mag*excitation_tau_r + _s0_1)
-    _o0 = _alpha*a_A_bias_current*a_A_fringing_factor*a_A_mu0*a_A_turns_per_pole/a_A_gap
-    _o1 = -_o0
-    _o2 = _alpha*a_B_bias_current*a_B_fringing_factor*a_B_mu0*a_B_turns_per_pole/a_B_gap
-    _o3 = -_o2
-    yield _o0
-    yield _o1
-    yield _o0
-    yield _o1
-    yield _o2
-    yield _o3
-    yield _o2
-    yield _o3
+    """The structurally non-zero output entries of ``flux_density_a``, row-major, one at a time, on ``xp``: numpy or math."""
+    _e0 = excitation_slip**2*excitation_w**2
+    _e1 = _e0*excitation_tau_r**2 + 1
+    _alpha = xp.sqrt(_e1)/xp.sqrt(_e0*excitation_tau_mag**2 + 2*_e0*excitation_tau_mag*excitation_tau_r + _e1)
+    _e2 = _alpha*a_A_bias_current*a_A_fringing_factor*a_A_mu0*a_A_turns_per_pole/a_A_gap
+    _e3 = -_e2
+    _e4 = _alpha*a_B_bias_current*a_B_fringing_factor*a_B_mu0*a_B_turns_per_pole/a_B_gap
+    _e5 = -_e4
+    yield _e2
+    yield _e3
+    yield _e2
+    yield _e3
+    yield _e4
+    yield _e5
+    yield _e4
+    yield _e5
 
 
 def flux_density_a(p):
@@ -659,10 +559,10 @@ def flux_density_a(p):
 
 
 def _k_bias_force_a(xp, excitation_w, excitation_slip, excitation_tau_r, excitation_tau_mag):
-    """The non-zero output entries of ``bias_force_a``, row-major, one at a time, on ``xp``: numpy or math."""
-    _s0_0 = excitation_slip**2*excitation_w**2
-    _s0_1 = _s0_0*excitation_tau_r**2 + 1
-    _alpha = xp.sqrt(_s0_1)/xp.sqrt(_s0_0*excitation_tau_mag**2 + 2*_s0_0*excitation_tau_mag*excitation_tau_r + _s0_1)
+    """The structurally non-zero output entries of ``bias_force_a``, row-major, one at a time, on ``xp``: numpy or math."""
+    _e0 = excitation_slip**2*excitation_w**2
+    _e1 = _e0*excitation_tau_r**2 + 1
+    _alpha = xp.sqrt(_e1)/xp.sqrt(_e0*excitation_tau_mag**2 + 2*_e0*excitation_tau_mag*excitation_tau_r + _e1)
     yield from ()
 
 
@@ -690,52 +590,49 @@ def bias_force_a(p):
 
 
 def _k_force_a(xp, q_a_x, q_a_y, i_a_A_0, i_a_A_1, i_a_A_2, i_a_A_3, i_a_B_0, a_A_gap, a_A_mu0, a_A_fringing_factor, a_A_pole_area, a_A_turns_per_pole, a_B_gap, a_B_mu0, a_B_fringing_factor, a_B_pole_area, a_B_turns_per_pole):
-    """The non-zero output entries of ``force_a``, row-major, one at a time, on ``xp``: numpy or math."""
-    _s0_0 = a_A_fringing_factor*a_A_mu0*a_A_pole_area
-    _s0_1 = 0.7071067811865476
-    _s0_2 = _s0_1*q_a_x
-    _s0_3 = _s0_1*q_a_y
-    _s0_4 = _s0_2 + _s0_3
-    _s0_5 = a_B_fringing_factor*a_B_mu0*a_B_pole_area
-    _s0_6 = a_B_turns_per_pole*i_a_B_0
-    _s0_7 = -_s0_6
-    _P_a_0_0 = _s0_0/(a_A_gap - q_a_x)
-    _P_a_0_1 = _s0_0/(a_A_gap - q_a_y)
-    _P_a_0_2 = _s0_0/(a_A_gap + q_a_x)
-    _P_a_0_3 = _s0_0/(a_A_gap + q_a_y)
+    """The structurally non-zero output entries of ``force_a``, row-major, one at a time, on ``xp``: numpy or math."""
+    _e0 = a_A_fringing_factor*a_A_mu0*a_A_pole_area
+    _e3 = (1/2)*1.4142135623730951*q_a_x
+    _e4 = (1/2)*1.4142135623730951*q_a_y
+    _e5 = _e3 + _e4
+    _e6 = a_B_fringing_factor*a_B_mu0*a_B_pole_area
+    _e7 = a_B_turns_per_pole*i_a_B_0
+    _e12 = (1/2)/(a_A_fringing_factor*a_A_mu0*a_A_pole_area)
+    _e13 = (1/4)*1.4142135623730951/(a_B_fringing_factor*a_B_mu0*a_B_pole_area)
+    _P_a_0_0 = _e0/(a_A_gap - q_a_x)
+    _P_a_0_1 = _e0/(a_A_gap - q_a_y)
+    _P_a_0_2 = _e0/(a_A_gap + q_a_x)
+    _P_a_0_3 = _e0/(a_A_gap + q_a_y)
     _F_a_0_0 = a_A_turns_per_pole*i_a_A_0
     _F_a_0_1 = -a_A_turns_per_pole*i_a_A_1
     _F_a_0_2 = a_A_turns_per_pole*i_a_A_2
     _F_a_0_3 = -a_A_turns_per_pole*i_a_A_3
-    _P_a_1_0 = _s0_5/(-_s0_4 + a_B_gap)
-    _P_a_1_1 = _s0_5/(_s0_2 - _s0_3 + a_B_gap)
-    _P_a_1_2 = _s0_5/(_s0_4 + a_B_gap)
-    _P_a_1_3 = _s0_5/(-_s0_2 + _s0_3 + a_B_gap)
-    _F_a_1_0 = _s0_6
-    _F_a_1_1 = _s0_7
-    _F_a_1_2 = _s0_6
-    _F_a_1_3 = _s0_7
+    _P_a_1_0 = _e6/(-_e5 + a_B_gap)
+    _P_a_1_1 = _e6/(_e3 - _e4 + a_B_gap)
+    _P_a_1_2 = _e6/(_e5 + a_B_gap)
+    _P_a_1_3 = _e6/(-_e3 + _e4 + a_B_gap)
+    _F_a_1_1 = -_e7
     _Psum_a_0_ = _P_a_0_0 + _P_a_0_1 + _P_a_0_2 + _P_a_0_3
     _Psum_a_1_ = _P_a_1_0 + _P_a_1_1 + _P_a_1_2 + _P_a_1_3
     _V_a_0_ = (_F_a_0_0*_P_a_0_0 + _F_a_0_1*_P_a_0_1 + _F_a_0_2*_P_a_0_2 + _F_a_0_3*_P_a_0_3)/_Psum_a_0_
-    _V_a_1_ = (_F_a_1_0*_P_a_1_0 + _F_a_1_1*_P_a_1_1 + _F_a_1_2*_P_a_1_2 + _F_a_1_3*_P_a_1_3)/_Psum_a_1_
-    _s3_0 = -_V_a_0_
-    _s3_1 = -_V_a_1_
-    _phi_a_0_0 = _P_a_0_0*(_F_a_0_0 + _s3_0)
-    _phi_a_0_1 = _P_a_0_1*(_F_a_0_1 + _s3_0)
-    _phi_a_0_2 = _P_a_0_2*(_F_a_0_2 + _s3_0)
-    _phi_a_0_3 = _P_a_0_3*(_F_a_0_3 + _s3_0)
-    _phi_a_1_0 = _P_a_1_0*(_F_a_1_0 + _s3_1)
-    _phi_a_1_1 = _P_a_1_1*(_F_a_1_1 + _s3_1)
-    _phi_a_1_2 = _P_a_1_2*(_F_a_1_2 + _s3_1)
-    _phi_a_1_3 = _P_a_1_3*(_F_a_1_3 + _s3_1)
-    _o0 = (1/2)/(a_A_fringing_factor*a_A_mu0*a_A_pole_area)
-    _o1 = (1/4)*1.4142135623730951/(a_B_fringing_factor*a_B_mu0*a_B_pole_area)
-    _o2 = _o1*_phi_a_1_1**2
-    _o3 = _o1*_phi_a_1_3**2
-    _o4 = _o1*_phi_a_1_0**2 - _o1*_phi_a_1_2**2
-    yield _o0*_phi_a_0_0**2 - _o0*_phi_a_0_2**2 - _o2 + _o3 + _o4
-    yield _o0*_phi_a_0_1**2 - _o0*_phi_a_0_3**2 + _o2 - _o3 + _o4
+    _V_a_1_ = (_F_a_1_1*_P_a_1_1 + _F_a_1_1*_P_a_1_3 + _P_a_1_0*_e7 + _P_a_1_2*_e7)/_Psum_a_1_
+    _e8 = -_V_a_0_
+    _e9 = -_V_a_1_
+    _e10 = _e7 + _e9
+    _e11 = _F_a_1_1 + _e9
+    _phi_a_0_0 = _P_a_0_0*(_F_a_0_0 + _e8)
+    _phi_a_0_1 = _P_a_0_1*(_F_a_0_1 + _e8)
+    _phi_a_0_2 = _P_a_0_2*(_F_a_0_2 + _e8)
+    _phi_a_0_3 = _P_a_0_3*(_F_a_0_3 + _e8)
+    _phi_a_1_0 = _P_a_1_0*_e10
+    _phi_a_1_1 = _P_a_1_1*_e11
+    _phi_a_1_2 = _P_a_1_2*_e10
+    _phi_a_1_3 = _P_a_1_3*_e11
+    _e14 = _e13*_phi_a_1_1**2
+    _e15 = _e13*_phi_a_1_3**2
+    _e16 = _e13*_phi_a_1_0**2 - _e13*_phi_a_1_2**2
+    yield _e12*_phi_a_0_0**2 - _e12*_phi_a_0_2**2 - _e14 + _e15 + _e16
+    yield _e12*_phi_a_0_1**2 - _e12*_phi_a_0_3**2 + _e14 - _e15 + _e16
 
 
 def force_a(q, i, p):
@@ -777,98 +674,71 @@ def force_a(q, i, p):
 
 
 def _k_force_jacobian_a(xp, q_a_x, q_a_y, i_a_A_0, i_a_A_1, i_a_A_2, i_a_A_3, i_a_B_0, a_A_gap, a_A_mu0, a_A_fringing_factor, a_A_pole_area, a_A_turns_per_pole, a_B_gap, a_B_mu0, a_B_fringing_factor, a_B_pole_area, a_B_turns_per_pole):
-    """The non-zero output entries of ``force_jacobian_a``, row-major, one at a time, on ``xp``: numpy or math."""
-    _s0_0 = a_A_fringing_factor*a_A_mu0*a_A_pole_area
-    _s0_1 = 0.7071067811865476
-    _s0_2 = _s0_1*q_a_x
-    _s0_3 = _s0_1*q_a_y
-    _s0_4 = _s0_2 + _s0_3
-    _s0_5 = a_B_fringing_factor*a_B_mu0*a_B_pole_area
-    _s0_6 = a_B_turns_per_pole*i_a_B_0
-    _s0_7 = -_s0_6
-    _P_a_0_0 = _s0_0/(a_A_gap - q_a_x)
-    _P_a_0_1 = _s0_0/(a_A_gap - q_a_y)
-    _P_a_0_2 = _s0_0/(a_A_gap + q_a_x)
-    _P_a_0_3 = _s0_0/(a_A_gap + q_a_y)
+    """The structurally non-zero output entries of ``force_jacobian_a``, row-major, one at a time, on ``xp``: numpy or math."""
+    _e0 = a_A_fringing_factor*a_A_mu0*a_A_pole_area
+    _e3 = (1/2)*1.4142135623730951*q_a_x
+    _e4 = (1/2)*1.4142135623730951*q_a_y
+    _e5 = _e3 + _e4
+    _e6 = a_B_fringing_factor*a_B_mu0*a_B_pole_area
+    _e7 = a_B_turns_per_pole*i_a_B_0
+    _e18 = 1/a_A_fringing_factor
+    _e19 = 1/a_A_mu0
+    _e20 = 1/a_A_pole_area
+    _e21 = _e18*_e19*_e20
+    _e29 = 1/a_B_fringing_factor
+    _e30 = 1/a_B_mu0
+    _e31 = 1/a_B_pole_area
+    _e32 = (1/2)*1.4142135623730951*_e29*_e30*_e31
+    _e42 = -a_A_turns_per_pole
+    _P_a_0_0 = _e0/(a_A_gap - q_a_x)
+    _P_a_0_1 = _e0/(a_A_gap - q_a_y)
+    _P_a_0_2 = _e0/(a_A_gap + q_a_x)
+    _P_a_0_3 = _e0/(a_A_gap + q_a_y)
     _F_a_0_0 = a_A_turns_per_pole*i_a_A_0
     _F_a_0_1 = -a_A_turns_per_pole*i_a_A_1
     _F_a_0_2 = a_A_turns_per_pole*i_a_A_2
     _F_a_0_3 = -a_A_turns_per_pole*i_a_A_3
-    _P_a_1_0 = _s0_5/(-_s0_4 + a_B_gap)
-    _P_a_1_1 = _s0_5/(_s0_2 - _s0_3 + a_B_gap)
-    _P_a_1_2 = _s0_5/(_s0_4 + a_B_gap)
-    _P_a_1_3 = _s0_5/(-_s0_2 + _s0_3 + a_B_gap)
-    _F_a_1_0 = _s0_6
-    _F_a_1_1 = _s0_7
-    _F_a_1_2 = _s0_6
-    _F_a_1_3 = _s0_7
+    _P_a_1_0 = _e6/(-_e5 + a_B_gap)
+    _P_a_1_1 = _e6/(_e3 - _e4 + a_B_gap)
+    _P_a_1_2 = _e6/(_e5 + a_B_gap)
+    _P_a_1_3 = _e6/(-_e3 + _e4 + a_B_gap)
+    _F_a_1_1 = -_e7
     _Psum_a_0_ = _P_a_0_0 + _P_a_0_1 + _P_a_0_2 + _P_a_0_3
     _Psum_a_1_ = _P_a_1_0 + _P_a_1_1 + _P_a_1_2 + _P_a_1_3
-    _V_a_0_ = (_F_a_0_0*_P_a_0_0 + _F_a_0_1*_P_a_0_1 + _F_a_0_2*_P_a_0_2 + _F_a_0_3*_P_a_0_3)/_Psum_a_0_
-    _V_a_1_ = (_F_a_1_0*_P_a_1_0 + _F_a_1_1*_P_a_1_1 + _F_a_1_2*_P_a_1_2 + _F_a_1_3*_P_a_1_3)/_Psum_a_1_
-    _s3_0 = -_V_a_0_
-    _s3_1 = -_V_a_1_
-    _phi_a_0_0 = _P_a_0_0*(_F_a_0_0 + _s3_0)
-    _phi_a_0_1 = _P_a_0_1*(_F_a_0_1 + _s3_0)
-    _phi_a_0_2 = _P_a_0_2*(_F_a_0_2 + _s3_0)
-    _phi_a_0_3 = _P_a_0_3*(_F_a_0_3 + _s3_0)
-    _phi_a_1_0 = _P_a_1_0*(_F_a_1_0 + _s3_1)
-    _phi_a_1_1 = _P_a_1_1*(_F_a_1_1 + _s3_1)
-    _phi_a_1_2 = _P_a_1_2*(_F_a_1_2 + _s3_1)
-    _phi_a_1_3 = _P_a_1_3*(_F_a_1_3 + _s3_1)
-    _s4_0 = 1/_Psum_a_0_
-    _s4_1 = 1/a_A_fringing_factor
-    _s4_2 = 1/a_A_mu0
-    _s4_3 = 1/a_A_pole_area
-    _s4_4 = _s4_1*_s4_2*_s4_3
-    _s4_5 = _P_a_0_2**2*_s4_4
-    _s4_6 = _P_a_0_0**2
-    _s4_7 = _P_a_0_3**2*_s4_4
-    _s4_8 = _P_a_0_1**2
-    _s4_9 = _s4_0*a_A_turns_per_pole
-    _s4_10 = 1/_Psum_a_1_
-    _s4_11 = 1.4142135623730951
-    _s4_12 = 1/a_B_fringing_factor
-    _s4_13 = 1/a_B_mu0
-    _s4_14 = 1/a_B_pole_area
-    _s4_15 = (1/2)*_s4_11*_s4_12*_s4_13*_s4_14
-    _s4_16 = _P_a_1_3**2*_s4_15
-    _s4_17 = _P_a_1_1**2*_s4_15
-    _s4_18 = _P_a_1_0**2
-    _s4_19 = _P_a_1_2**2*_s4_15
-    _s4_20 = _s4_15*_s4_18 - _s4_19
-    _s4_21 = _F_a_1_1*_s4_17
-    _s4_22 = _F_a_1_3*_s4_16
-    _s4_23 = -1/2*_F_a_1_0*_s4_11*_s4_12*_s4_13*_s4_14*_s4_18 + _F_a_1_2*_s4_19
-    _dV_a_0_0 = _s4_0*(_F_a_0_0*_s4_1*_s4_2*_s4_3*_s4_6 - _F_a_0_2*_s4_5 - _V_a_0_*(_s4_4*_s4_6 - _s4_5))
-    _dV_a_0_1 = _s4_0*(_F_a_0_1*_s4_1*_s4_2*_s4_3*_s4_8 - _F_a_0_3*_s4_7 - _V_a_0_*(_s4_4*_s4_8 - _s4_7))
-    _dV_a_0_2 = _P_a_0_0*_s4_9
-    _dV_a_0_3 = -_P_a_0_1*_s4_9
-    _dV_a_0_4 = _P_a_0_2*_s4_9
-    _dV_a_0_5 = -_P_a_0_3*_s4_9
-    _dV_a_1_0 = _s4_10*(-_V_a_1_*(_s4_16 - _s4_17 + _s4_20) - _s4_21 + _s4_22 - _s4_23)
-    _dV_a_1_1 = _s4_10*(-_V_a_1_*(-_s4_16 + _s4_17 + _s4_20) + _s4_21 - _s4_22 - _s4_23)
-    _dV_a_1_2 = _s4_10*(_P_a_1_0*a_B_turns_per_pole - _P_a_1_1*a_B_turns_per_pole + _P_a_1_2*a_B_turns_per_pole - _P_a_1_3*a_B_turns_per_pole)
-    _s5_0 = -_V_a_0_
-    _s5_1 = 1/(a_A_fringing_factor*a_A_mu0*a_A_pole_area)
-    _s5_2 = -a_A_turns_per_pole
-    _s5_3 = -_V_a_1_
-    _s5_4 = (1/2)*1.4142135623730951/(a_B_fringing_factor*a_B_mu0*a_B_pole_area)
-    _s5_5 = _P_a_1_0**2*_s5_4*(_F_a_1_0 + _s5_3)
-    _s5_6 = _P_a_1_1**2*_s5_4*(_F_a_1_1 + _s5_3)
-    _s5_7 = _P_a_1_2**2*_s5_4*(_F_a_1_2 + _s5_3)
-    _s5_8 = _P_a_1_3**2*_s5_4*(_F_a_1_3 + _s5_3)
-    _s5_9 = -_dV_a_1_2 + a_B_turns_per_pole
-    _s5_10 = -_dV_a_1_2 - a_B_turns_per_pole
-    _dphi0__a_0_0 = _P_a_0_0**2*_s5_1*(_F_a_0_0 + _s5_0) - _P_a_0_0*_dV_a_0_0
+    _e8 = 1/_Psum_a_0_
+    _e9 = 1/_Psum_a_1_
+    _e22 = _P_a_0_2**2*_e21
+    _e23 = _P_a_0_0**2
+    _e24 = _e21*_e23
+    _e25 = _P_a_0_3**2*_e21
+    _e26 = _P_a_0_1**2
+    _e27 = _e21*_e26
+    _e28 = _e8*a_A_turns_per_pole
+    _e33 = _P_a_1_3**2*_e32
+    _e34 = _P_a_1_1**2*_e32
+    _e35 = _P_a_1_0**2
+    _e36 = _e32*_e35
+    _e37 = _P_a_1_2**2*_e32
+    _e38 = _e36 - _e37
+    _e39 = _F_a_1_1*_e34
+    _e40 = _F_a_1_1*_e33
+    _e41 = -1/2*1.4142135623730951*_e29*_e30*_e31*_e35*_e7 + _e37*_e7
+    _V_a_0_ = _e8*(_F_a_0_0*_P_a_0_0 + _F_a_0_1*_P_a_0_1 + _F_a_0_2*_P_a_0_2 + _F_a_0_3*_P_a_0_3)
+    _V_a_1_ = _e9*(_F_a_1_1*_P_a_1_1 + _F_a_1_1*_P_a_1_3 + _P_a_1_0*_e7 + _P_a_1_2*_e7)
+    _dV_a_0_0 = _e8*(_F_a_0_0*_e18*_e19*_e20*_e23 - _F_a_0_2*_e22 - _V_a_0_*(-_e22 + _e24))
+    _dV_a_0_1 = _e8*(_F_a_0_1*_e18*_e19*_e20*_e26 - _F_a_0_3*_e25 - _V_a_0_*(-_e25 + _e27))
+    _dV_a_0_2 = _P_a_0_0*_e28
+    _dV_a_0_3 = -_P_a_0_1*_e28
+    _dV_a_0_4 = _P_a_0_2*_e28
+    _dV_a_0_5 = -_P_a_0_3*_e28
+    _dV_a_1_0 = _e9*(-_V_a_1_*(_e33 - _e34 + _e38) - _e39 + _e40 - _e41)
+    _dV_a_1_1 = _e9*(-_V_a_1_*(-_e33 + _e34 + _e38) + _e39 - _e40 - _e41)
+    _dV_a_1_2 = _e9*(_P_a_1_0*a_B_turns_per_pole - _P_a_1_1*a_B_turns_per_pole + _P_a_1_2*a_B_turns_per_pole - _P_a_1_3*a_B_turns_per_pole)
     _dphi1__a_0_0 = -_P_a_0_1*_dV_a_0_0
-    _dphi2__a_0_0 = -_P_a_0_2**2*_s5_1*(_F_a_0_2 + _s5_0) - _P_a_0_2*_dV_a_0_0
     _dphi3__a_0_0 = -_P_a_0_3*_dV_a_0_0
     _dphi0__a_0_1 = -_P_a_0_0*_dV_a_0_1
-    _dphi1__a_0_1 = _P_a_0_1**2*_s5_1*(_F_a_0_1 + _s5_0) - _P_a_0_1*_dV_a_0_1
     _dphi2__a_0_1 = -_P_a_0_2*_dV_a_0_1
-    _dphi3__a_0_1 = -_P_a_0_3**2*_s5_1*(_F_a_0_3 + _s5_0) - _P_a_0_3*_dV_a_0_1
-    _dphi0__a_0_2 = _P_a_0_0*(-_dV_a_0_2 - _s5_2)
+    _dphi0__a_0_2 = _P_a_0_0*(-_dV_a_0_2 - _e42)
     _dphi1__a_0_2 = -_P_a_0_1*_dV_a_0_2
     _dphi2__a_0_2 = -_P_a_0_2*_dV_a_0_2
     _dphi3__a_0_2 = -_P_a_0_3*_dV_a_0_2
@@ -878,57 +748,81 @@ def _k_force_jacobian_a(xp, q_a_x, q_a_y, i_a_A_0, i_a_A_1, i_a_A_2, i_a_A_3, i_
     _dphi3__a_0_3 = -_P_a_0_3*_dV_a_0_3
     _dphi0__a_0_4 = -_P_a_0_0*_dV_a_0_4
     _dphi1__a_0_4 = -_P_a_0_1*_dV_a_0_4
-    _dphi2__a_0_4 = _P_a_0_2*(-_dV_a_0_4 - _s5_2)
+    _dphi2__a_0_4 = _P_a_0_2*(-_dV_a_0_4 - _e42)
     _dphi3__a_0_4 = -_P_a_0_3*_dV_a_0_4
     _dphi0__a_0_5 = -_P_a_0_0*_dV_a_0_5
     _dphi1__a_0_5 = -_P_a_0_1*_dV_a_0_5
     _dphi2__a_0_5 = -_P_a_0_2*_dV_a_0_5
     _dphi3__a_0_5 = _P_a_0_3*(-_dV_a_0_5 - a_A_turns_per_pole)
-    _dphi0__a_1_0 = -_P_a_1_0*_dV_a_1_0 + _s5_5
-    _dphi1__a_1_0 = -_P_a_1_1*_dV_a_1_0 - _s5_6
-    _dphi2__a_1_0 = -_P_a_1_2*_dV_a_1_0 - _s5_7
-    _dphi3__a_1_0 = -_P_a_1_3*_dV_a_1_0 + _s5_8
-    _dphi0__a_1_1 = -_P_a_1_0*_dV_a_1_1 + _s5_5
-    _dphi1__a_1_1 = -_P_a_1_1*_dV_a_1_1 + _s5_6
-    _dphi2__a_1_1 = -_P_a_1_2*_dV_a_1_1 - _s5_7
-    _dphi3__a_1_1 = -_P_a_1_3*_dV_a_1_1 - _s5_8
-    _dphi0__a_1_2 = _P_a_1_0*_s5_9
-    _dphi1__a_1_2 = _P_a_1_1*_s5_10
-    _dphi2__a_1_2 = _P_a_1_2*_s5_9
-    _dphi3__a_1_2 = _P_a_1_3*_s5_10
-    _o0 = 1/(a_A_fringing_factor*a_A_mu0*a_A_pole_area)
-    _o1 = _o0*_phi_a_0_0
-    _o2 = _o0*_phi_a_0_2
-    _o3 = (1/2)*1.4142135623730951/(a_B_fringing_factor*a_B_mu0*a_B_pole_area)
-    _o4 = _o3*_phi_a_1_3
-    _o5 = _dphi3__a_1_0*_o4
-    _o6 = _o3*_phi_a_1_1
-    _o7 = _dphi1__a_1_0*_o6
-    _o8 = _o3*_phi_a_1_0
-    _o9 = _o3*_phi_a_1_2
-    _o10 = _dphi0__a_1_0*_o8 - _dphi2__a_1_0*_o9
-    _o11 = _dphi3__a_1_1*_o4
-    _o12 = _dphi1__a_1_1*_o6
-    _o13 = _dphi0__a_1_1*_o8 - _dphi2__a_1_1*_o9
-    _o14 = _dphi3__a_1_2*_o4
-    _o15 = _dphi1__a_1_2*_o6
-    _o16 = _dphi0__a_1_2*_o8 - _dphi2__a_1_2*_o9
-    _o17 = _o0*_phi_a_0_1
-    _o18 = _o0*_phi_a_0_3
-    yield _dphi0__a_0_0*_o1 - _dphi2__a_0_0*_o2 + _o10 + _o5 - _o7
-    yield _dphi0__a_0_1*_o1 - _dphi2__a_0_1*_o2 + _o11 - _o12 + _o13
-    yield _dphi0__a_0_2*_o1 - _dphi2__a_0_2*_o2
-    yield _dphi0__a_0_3*_o1 - _dphi2__a_0_3*_o2
-    yield _dphi0__a_0_4*_o1 - _dphi2__a_0_4*_o2
-    yield _dphi0__a_0_5*_o1 - _dphi2__a_0_5*_o2
-    yield _o14 - _o15 + _o16
-    yield _dphi1__a_0_0*_o17 - _dphi3__a_0_0*_o18 + _o10 - _o5 + _o7
-    yield _dphi1__a_0_1*_o17 - _dphi3__a_0_1*_o18 - _o11 + _o12 + _o13
-    yield _dphi1__a_0_2*_o17 - _dphi3__a_0_2*_o18
-    yield _dphi1__a_0_3*_o17 - _dphi3__a_0_3*_o18
-    yield _dphi1__a_0_4*_o17 - _dphi3__a_0_4*_o18
-    yield _dphi1__a_0_5*_o17 - _dphi3__a_0_5*_o18
-    yield -_o14 + _o15 + _o16
+    _e10 = -_V_a_0_
+    _e11 = _F_a_0_0 + _e10
+    _e12 = _F_a_0_1 + _e10
+    _e13 = _F_a_0_2 + _e10
+    _e14 = _F_a_0_3 + _e10
+    _e15 = -_V_a_1_
+    _e16 = _e15 + _e7
+    _e17 = _F_a_1_1 + _e15
+    _e43 = _e16*_e36
+    _e44 = _e17*_e34
+    _e45 = _e16*_e37
+    _e46 = _e17*_e33
+    _e47 = -_dV_a_1_2 + a_B_turns_per_pole
+    _e48 = -_dV_a_1_2 - a_B_turns_per_pole
+    _phi_a_0_0 = _P_a_0_0*_e11
+    _phi_a_0_1 = _P_a_0_1*_e12
+    _phi_a_0_2 = _P_a_0_2*_e13
+    _phi_a_0_3 = _P_a_0_3*_e14
+    _phi_a_1_0 = _P_a_1_0*_e16
+    _phi_a_1_1 = _P_a_1_1*_e17
+    _phi_a_1_2 = _P_a_1_2*_e16
+    _phi_a_1_3 = _P_a_1_3*_e17
+    _dphi0__a_0_0 = -_P_a_0_0*_dV_a_0_0 + _e11*_e24
+    _dphi2__a_0_0 = -_P_a_0_2*_dV_a_0_0 - _e13*_e22
+    _dphi1__a_0_1 = -_P_a_0_1*_dV_a_0_1 + _e12*_e27
+    _dphi3__a_0_1 = -_P_a_0_3*_dV_a_0_1 - _e14*_e25
+    _dphi0__a_1_0 = -_P_a_1_0*_dV_a_1_0 + _e43
+    _dphi1__a_1_0 = -_P_a_1_1*_dV_a_1_0 - _e44
+    _dphi2__a_1_0 = -_P_a_1_2*_dV_a_1_0 - _e45
+    _dphi3__a_1_0 = -_P_a_1_3*_dV_a_1_0 + _e46
+    _dphi0__a_1_1 = -_P_a_1_0*_dV_a_1_1 + _e43
+    _dphi1__a_1_1 = -_P_a_1_1*_dV_a_1_1 + _e44
+    _dphi2__a_1_1 = -_P_a_1_2*_dV_a_1_1 - _e45
+    _dphi3__a_1_1 = -_P_a_1_3*_dV_a_1_1 - _e46
+    _dphi0__a_1_2 = _P_a_1_0*_e47
+    _dphi1__a_1_2 = _P_a_1_1*_e48
+    _dphi2__a_1_2 = _P_a_1_2*_e47
+    _dphi3__a_1_2 = _P_a_1_3*_e48
+    _e49 = _e21*_phi_a_0_0
+    _e50 = _e21*_phi_a_0_2
+    _e51 = _e32*_phi_a_1_3
+    _e52 = _dphi3__a_1_0*_e51
+    _e53 = _e32*_phi_a_1_1
+    _e54 = _dphi1__a_1_0*_e53
+    _e55 = _e32*_phi_a_1_0
+    _e56 = _e32*_phi_a_1_2
+    _e57 = _dphi0__a_1_0*_e55 - _dphi2__a_1_0*_e56
+    _e58 = _dphi3__a_1_1*_e51
+    _e59 = _dphi1__a_1_1*_e53
+    _e60 = _dphi0__a_1_1*_e55 - _dphi2__a_1_1*_e56
+    _e61 = _dphi3__a_1_2*_e51
+    _e62 = _dphi1__a_1_2*_e53
+    _e63 = _dphi0__a_1_2*_e55 - _dphi2__a_1_2*_e56
+    _e64 = _e21*_phi_a_0_1
+    _e65 = _e21*_phi_a_0_3
+    yield _dphi0__a_0_0*_e49 - _dphi2__a_0_0*_e50 + _e52 - _e54 + _e57
+    yield _dphi0__a_0_1*_e49 - _dphi2__a_0_1*_e50 + _e58 - _e59 + _e60
+    yield _dphi0__a_0_2*_e49 - _dphi2__a_0_2*_e50
+    yield _dphi0__a_0_3*_e49 - _dphi2__a_0_3*_e50
+    yield _dphi0__a_0_4*_e49 - _dphi2__a_0_4*_e50
+    yield _dphi0__a_0_5*_e49 - _dphi2__a_0_5*_e50
+    yield _e61 - _e62 + _e63
+    yield _dphi1__a_0_0*_e64 - _dphi3__a_0_0*_e65 - _e52 + _e54 + _e57
+    yield _dphi1__a_0_1*_e64 - _dphi3__a_0_1*_e65 - _e58 + _e59 + _e60
+    yield _dphi1__a_0_2*_e64 - _dphi3__a_0_2*_e65
+    yield _dphi1__a_0_3*_e64 - _dphi3__a_0_3*_e65
+    yield _dphi1__a_0_4*_e64 - _dphi3__a_0_4*_e65
+    yield _dphi1__a_0_5*_e64 - _dphi3__a_0_5*_e65
+    yield -_e61 + _e62 + _e63
 
 
 def force_jacobian_a(q, i, p):
@@ -977,55 +871,52 @@ def force_jacobian_a(q, i, p):
 
 
 def _k_pole_flux_density_a(xp, q_a_x, q_a_y, i_a_A_0, i_a_A_1, i_a_A_2, i_a_A_3, i_a_B_0, a_A_gap, a_A_mu0, a_A_fringing_factor, a_A_pole_area, a_A_turns_per_pole, a_B_gap, a_B_mu0, a_B_fringing_factor, a_B_pole_area, a_B_turns_per_pole):
-    """The non-zero output entries of ``pole_flux_density_a``, row-major, one at a time, on ``xp``: numpy or math."""
-    _s0_0 = a_A_fringing_factor*a_A_mu0*a_A_pole_area
-    _s0_1 = 0.7071067811865476
-    _s0_2 = _s0_1*q_a_x
-    _s0_3 = _s0_1*q_a_y
-    _s0_4 = _s0_2 + _s0_3
-    _s0_5 = a_B_fringing_factor*a_B_mu0*a_B_pole_area
-    _s0_6 = a_B_turns_per_pole*i_a_B_0
-    _s0_7 = -_s0_6
-    _P_a_0_0 = _s0_0/(a_A_gap - q_a_x)
-    _P_a_0_1 = _s0_0/(a_A_gap - q_a_y)
-    _P_a_0_2 = _s0_0/(a_A_gap + q_a_x)
-    _P_a_0_3 = _s0_0/(a_A_gap + q_a_y)
+    """The structurally non-zero output entries of ``pole_flux_density_a``, row-major, one at a time, on ``xp``: numpy or math."""
+    _e0 = a_A_fringing_factor*a_A_mu0*a_A_pole_area
+    _e2 = (1/2)*1.4142135623730951*q_a_x
+    _e3 = (1/2)*1.4142135623730951*q_a_y
+    _e4 = _e2 + _e3
+    _e5 = a_B_fringing_factor*a_B_mu0*a_B_pole_area
+    _e6 = a_B_turns_per_pole*i_a_B_0
+    _e11 = 1/a_A_pole_area
+    _e12 = 1/a_B_pole_area
+    _P_a_0_0 = _e0/(a_A_gap - q_a_x)
+    _P_a_0_1 = _e0/(a_A_gap - q_a_y)
+    _P_a_0_2 = _e0/(a_A_gap + q_a_x)
+    _P_a_0_3 = _e0/(a_A_gap + q_a_y)
     _F_a_0_0 = a_A_turns_per_pole*i_a_A_0
     _F_a_0_1 = -a_A_turns_per_pole*i_a_A_1
     _F_a_0_2 = a_A_turns_per_pole*i_a_A_2
     _F_a_0_3 = -a_A_turns_per_pole*i_a_A_3
-    _P_a_1_0 = _s0_5/(-_s0_4 + a_B_gap)
-    _P_a_1_1 = _s0_5/(_s0_2 - _s0_3 + a_B_gap)
-    _P_a_1_2 = _s0_5/(_s0_4 + a_B_gap)
-    _P_a_1_3 = _s0_5/(-_s0_2 + _s0_3 + a_B_gap)
-    _F_a_1_0 = _s0_6
-    _F_a_1_1 = _s0_7
-    _F_a_1_2 = _s0_6
-    _F_a_1_3 = _s0_7
+    _P_a_1_0 = _e5/(-_e4 + a_B_gap)
+    _P_a_1_1 = _e5/(_e2 - _e3 + a_B_gap)
+    _P_a_1_2 = _e5/(_e4 + a_B_gap)
+    _P_a_1_3 = _e5/(-_e2 + _e3 + a_B_gap)
+    _F_a_1_1 = -_e6
     _Psum_a_0_ = _P_a_0_0 + _P_a_0_1 + _P_a_0_2 + _P_a_0_3
     _Psum_a_1_ = _P_a_1_0 + _P_a_1_1 + _P_a_1_2 + _P_a_1_3
     _V_a_0_ = (_F_a_0_0*_P_a_0_0 + _F_a_0_1*_P_a_0_1 + _F_a_0_2*_P_a_0_2 + _F_a_0_3*_P_a_0_3)/_Psum_a_0_
-    _V_a_1_ = (_F_a_1_0*_P_a_1_0 + _F_a_1_1*_P_a_1_1 + _F_a_1_2*_P_a_1_2 + _F_a_1_3*_P_a_1_3)/_Psum_a_1_
-    _s3_0 = -_V_a_0_
-    _s3_1 = -_V_a_1_
-    _phi_a_0_0 = _P_a_0_0*(_F_a_0_0 + _s3_0)
-    _phi_a_0_1 = _P_a_0_1*(_F_a_0_1 + _s3_0)
-    _phi_a_0_2 = _P_a_0_2*(_F_a_0_2 + _s3_0)
-    _phi_a_0_3 = _P_a_0_3*(_F_a_0_3 + _s3_0)
-    _phi_a_1_0 = _P_a_1_0*(_F_a_1_0 + _s3_1)
-    _phi_a_1_1 = _P_a_1_1*(_F_a_1_1 + _s3_1)
-    _phi_a_1_2 = _P_a_1_2*(_F_a_1_2 + _s3_1)
-    _phi_a_1_3 = _P_a_1_3*(_F_a_1_3 + _s3_1)
-    _o0 = 1/a_A_pole_area
-    _o1 = 1/a_B_pole_area
-    yield _o0*_phi_a_0_0
-    yield _o0*_phi_a_0_1
-    yield _o0*_phi_a_0_2
-    yield _o0*_phi_a_0_3
-    yield _o1*_phi_a_1_0
-    yield _o1*_phi_a_1_1
-    yield _o1*_phi_a_1_2
-    yield _o1*_phi_a_1_3
+    _V_a_1_ = (_F_a_1_1*_P_a_1_1 + _F_a_1_1*_P_a_1_3 + _P_a_1_0*_e6 + _P_a_1_2*_e6)/_Psum_a_1_
+    _e7 = -_V_a_0_
+    _e8 = -_V_a_1_
+    _e9 = _e6 + _e8
+    _e10 = _F_a_1_1 + _e8
+    _phi_a_0_0 = _P_a_0_0*(_F_a_0_0 + _e7)
+    _phi_a_0_1 = _P_a_0_1*(_F_a_0_1 + _e7)
+    _phi_a_0_2 = _P_a_0_2*(_F_a_0_2 + _e7)
+    _phi_a_0_3 = _P_a_0_3*(_F_a_0_3 + _e7)
+    _phi_a_1_0 = _P_a_1_0*_e9
+    _phi_a_1_1 = _P_a_1_1*_e10
+    _phi_a_1_2 = _P_a_1_2*_e9
+    _phi_a_1_3 = _P_a_1_3*_e10
+    yield _e11*_phi_a_0_0
+    yield _e11*_phi_a_0_1
+    yield _e11*_phi_a_0_2
+    yield _e11*_phi_a_0_3
+    yield _e12*_phi_a_1_0
+    yield _e12*_phi_a_1_1
+    yield _e12*_phi_a_1_2
+    yield _e12*_phi_a_1_3
 
 
 def pole_flux_density_a(q, i, p):
@@ -1068,14 +959,14 @@ def pole_flux_density_a(q, i, p):
 
 
 def _k_stiffness_b(xp, excitation_w, excitation_slip, excitation_tau_r, excitation_tau_mag, b_A_gap, b_A_mu0, b_A_fringing_factor, b_A_pole_area, b_A_turns_per_pole, b_A_bias_current, b_B_gap, b_B_mu0, b_B_fringing_factor, b_B_pole_area, b_B_turns_per_pole, b_B_bias_current):
-    """The non-zero output entries of ``stiffness_b``, row-major, one at a time, on ``xp``: numpy or math."""
-    _s0_0 = excitation_slip**2*excitation_w**2
-    _s0_1 = _s0_0*excitation_tau_r**2 + 1
-    _alpha = xp.sqrt(_s0_1)/xp.sqrt(_s0_0*excitation_tau_mag**2 + 2*_s0_0*excitation_tau_mag*excitation_tau_r + _s0_1)
-    _o0 = _alpha**2
-    _o1 = _o0*b_A_bias_current**2*b_A_fringing_factor*b_A_mu0*b_A_pole_area*b_A_turns_per_pole**2/b_A_gap**3 + _o0*b_B_bias_current**2*b_B_fringing_factor*b_B_mu0*b_B_pole_area*b_B_turns_per_pole**2/b_B_gap**3
-    yield _o1
-    yield _o1
+    """The structurally non-zero output entries of ``stiffness_b``, row-major, one at a time, on ``xp``: numpy or math."""
+    _e0 = excitation_slip**2*excitation_w**2
+    _e1 = _e0*excitation_tau_r**2 + 1
+    _alpha = xp.sqrt(_e1)/xp.sqrt(_e0*excitation_tau_mag**2 + 2*_e0*excitation_tau_mag*excitation_tau_r + _e1)
+    _e2 = _alpha**2
+    _e3 = _e2*b_A_bias_current**2*b_A_fringing_factor*b_A_mu0*b_A_pole_area*b_A_turns_per_pole**2/b_A_gap**3 + _e2*b_B_bias_current**2*b_B_fringing_factor*b_B_mu0*b_B_pole_area*b_B_turns_per_pole**2/b_B_gap**3
+    yield _e3
+    yield _e3
 
 
 def stiffness_b(p):
@@ -1106,13 +997,13 @@ def stiffness_b(p):
 
 
 def _k_current_gain_b(xp, excitation_w, excitation_slip, excitation_tau_r, excitation_tau_mag, b_A_gap, b_A_mu0, b_A_fringing_factor, b_A_pole_area, b_A_turns_per_pole, b_A_bias_current):
-    """The non-zero output entries of ``current_gain_b``, row-major, one at a time, on ``xp``: numpy or math."""
-    _s0_0 = excitation_slip**2*excitation_w**2
-    _s0_1 = _s0_0*excitation_tau_r**2 + 1
-    _alpha = xp.sqrt(_s0_1)/xp.sqrt(_s0_0*excitation_tau_mag**2 + 2*_s0_0*excitation_tau_mag*excitation_tau_r + _s0_1)
-    _o0 = _alpha**2*b_A_bias_current*b_A_fringing_factor*b_A_mu0*b_A_pole_area*b_A_turns_per_pole**2/b_A_gap**2
-    yield _o0
-    yield _o0
+    """The structurally non-zero output entries of ``current_gain_b``, row-major, one at a time, on ``xp``: numpy or math."""
+    _e0 = excitation_slip**2*excitation_w**2
+    _e1 = _e0*excitation_tau_r**2 + 1
+    _alpha = xp.sqrt(_e1)/xp.sqrt(_e0*excitation_tau_mag**2 + 2*_e0*excitation_tau_mag*excitation_tau_r + _e1)
+    _e2 = _alpha**2*b_A_bias_current*b_A_fringing_factor*b_A_mu0*b_A_pole_area*b_A_turns_per_pole**2/b_A_gap**2
+    yield _e2
+    yield _e2
 
 
 def current_gain_b(p):
@@ -1143,27 +1034,27 @@ def current_gain_b(p):
 
 
 def _k_inductance_b(xp, b_A_gap, b_A_mu0, b_A_fringing_factor, b_A_leakage_factor, b_A_pole_area, b_A_turns_per_pole, b_B_gap, b_B_mu0, b_B_fringing_factor, b_B_leakage_factor, b_B_pole_area, b_B_turns_per_pole):
-    """The non-zero output entries of ``inductance_b``, row-major, one at a time, on ``xp``: numpy or math."""
-    _o0 = b_A_fringing_factor*b_A_leakage_factor*b_A_mu0*b_A_pole_area*b_A_turns_per_pole**2/b_A_gap
-    _o1 = (3/4)*_o0
-    _o2 = (1/4)*_o0
-    _o3 = -_o2
-    yield _o1
-    yield _o2
-    yield _o3
-    yield _o2
-    yield _o2
-    yield _o1
-    yield _o2
-    yield _o3
-    yield _o3
-    yield _o2
-    yield _o1
-    yield _o2
-    yield _o2
-    yield _o3
-    yield _o2
-    yield _o1
+    """The structurally non-zero output entries of ``inductance_b``, row-major, one at a time, on ``xp``: numpy or math."""
+    _e0 = b_A_fringing_factor*b_A_leakage_factor*b_A_mu0*b_A_pole_area*b_A_turns_per_pole**2/b_A_gap
+    _e1 = (3/4)*_e0
+    _e2 = (1/4)*_e0
+    _e3 = -_e2
+    yield _e1
+    yield _e2
+    yield _e3
+    yield _e2
+    yield _e2
+    yield _e1
+    yield _e2
+    yield _e3
+    yield _e3
+    yield _e2
+    yield _e1
+    yield _e2
+    yield _e2
+    yield _e3
+    yield _e2
+    yield _e1
     yield 4*b_B_fringing_factor*b_B_leakage_factor*b_B_mu0*b_B_pole_area*b_B_turns_per_pole**2/b_B_gap
 
 
@@ -1210,22 +1101,22 @@ def inductance_b(p):
 
 
 def _k_flux_density_b(xp, excitation_w, excitation_slip, excitation_tau_r, excitation_tau_mag, b_A_gap, b_A_mu0, b_A_fringing_factor, b_A_turns_per_pole, b_A_bias_current, b_B_gap, b_B_mu0, b_B_fringing_factor, b_B_turns_per_pole, b_B_bias_current):
-    """The non-zero output entries of ``flux_density_b``, row-major, one at a time, on ``xp``: numpy or math."""
-    _s0_0 = excitation_slip**2*excitation_w**2
-    _s0_1 = _s0_0*excitation_tau_r**2 + 1
-    _alpha = xp.sqrt(_s0_1)/xp.sqrt(_s0_0*excitation_tau_mag**2 + 2*_s0_0*excitation_tau_mag*excitation_tau_r + _s0_1)
-    _o0 = _alpha*b_A_bias_current*b_A_fringing_factor*b_A_mu0*b_A_turns_per_pole/b_A_gap
-    _o1 = -_o0
-    _o2 = _alpha*b_B_bias_current*b_B_fringing_factor*b_B_mu0*b_B_turns_per_pole/b_B_gap
-    _o3 = -_o2
-    yield _o0
-    yield _o1
-    yield _o0
-    yield _o1
-    yield _o2
-    yield _o3
-    yield _o2
-    yield _o3
+    """The structurally non-zero output entries of ``flux_density_b``, row-major, one at a time, on ``xp``: numpy or math."""
+    _e0 = excitation_slip**2*excitation_w**2
+    _e1 = _e0*excitation_tau_r**2 + 1
+    _alpha = xp.sqrt(_e1)/xp.sqrt(_e0*excitation_tau_mag**2 + 2*_e0*excitation_tau_mag*excitation_tau_r + _e1)
+    _e2 = _alpha*b_A_bias_current*b_A_fringing_factor*b_A_mu0*b_A_turns_per_pole/b_A_gap
+    _e3 = -_e2
+    _e4 = _alpha*b_B_bias_current*b_B_fringing_factor*b_B_mu0*b_B_turns_per_pole/b_B_gap
+    _e5 = -_e4
+    yield _e2
+    yield _e3
+    yield _e2
+    yield _e3
+    yield _e4
+    yield _e5
+    yield _e4
+    yield _e5
 
 
 def flux_density_b(p):
@@ -1262,10 +1153,10 @@ def flux_density_b(p):
 
 
 def _k_bias_force_b(xp, excitation_w, excitation_slip, excitation_tau_r, excitation_tau_mag):
-    """The non-zero output entries of ``bias_force_b``, row-major, one at a time, on ``xp``: numpy or math."""
-    _s0_0 = excitation_slip**2*excitation_w**2
-    _s0_1 = _s0_0*excitation_tau_r**2 + 1
-    _alpha = xp.sqrt(_s0_1)/xp.sqrt(_s0_0*excitation_tau_mag**2 + 2*_s0_0*excitation_tau_mag*excitation_tau_r + _s0_1)
+    """The structurally non-zero output entries of ``bias_force_b``, row-major, one at a time, on ``xp``: numpy or math."""
+    _e0 = excitation_slip**2*excitation_w**2
+    _e1 = _e0*excitation_tau_r**2 + 1
+    _alpha = xp.sqrt(_e1)/xp.sqrt(_e0*excitation_tau_mag**2 + 2*_e0*excitation_tau_mag*excitation_tau_r + _e1)
     yield from ()
 
 
@@ -1293,52 +1184,49 @@ def bias_force_b(p):
 
 
 def _k_force_b(xp, q_b_x, q_b_y, i_b_A_0, i_b_A_1, i_b_A_2, i_b_A_3, i_b_B_0, b_A_gap, b_A_mu0, b_A_fringing_factor, b_A_pole_area, b_A_turns_per_pole, b_B_gap, b_B_mu0, b_B_fringing_factor, b_B_pole_area, b_B_turns_per_pole):
-    """The non-zero output entries of ``force_b``, row-major, one at a time, on ``xp``: numpy or math."""
-    _s0_0 = b_A_fringing_factor*b_A_mu0*b_A_pole_area
-    _s0_1 = 0.7071067811865476
-    _s0_2 = _s0_1*q_b_x
-    _s0_3 = _s0_1*q_b_y
-    _s0_4 = _s0_2 + _s0_3
-    _s0_5 = b_B_fringing_factor*b_B_mu0*b_B_pole_area
-    _s0_6 = b_B_turns_per_pole*i_b_B_0
-    _s0_7 = -_s0_6
-    _P_b_0_0 = _s0_0/(b_A_gap - q_b_x)
-    _P_b_0_1 = _s0_0/(b_A_gap - q_b_y)
-    _P_b_0_2 = _s0_0/(b_A_gap + q_b_x)
-    _P_b_0_3 = _s0_0/(b_A_gap + q_b_y)
+    """The structurally non-zero output entries of ``force_b``, row-major, one at a time, on ``xp``: numpy or math."""
+    _e0 = b_A_fringing_factor*b_A_mu0*b_A_pole_area
+    _e3 = (1/2)*1.4142135623730951*q_b_x
+    _e4 = (1/2)*1.4142135623730951*q_b_y
+    _e5 = _e3 + _e4
+    _e6 = b_B_fringing_factor*b_B_mu0*b_B_pole_area
+    _e7 = b_B_turns_per_pole*i_b_B_0
+    _e12 = (1/2)/(b_A_fringing_factor*b_A_mu0*b_A_pole_area)
+    _e13 = (1/4)*1.4142135623730951/(b_B_fringing_factor*b_B_mu0*b_B_pole_area)
+    _P_b_0_0 = _e0/(b_A_gap - q_b_x)
+    _P_b_0_1 = _e0/(b_A_gap - q_b_y)
+    _P_b_0_2 = _e0/(b_A_gap + q_b_x)
+    _P_b_0_3 = _e0/(b_A_gap + q_b_y)
     _F_b_0_0 = b_A_turns_per_pole*i_b_A_0
     _F_b_0_1 = -b_A_turns_per_pole*i_b_A_1
     _F_b_0_2 = b_A_turns_per_pole*i_b_A_2
     _F_b_0_3 = -b_A_turns_per_pole*i_b_A_3
-    _P_b_1_0 = _s0_5/(-_s0_4 + b_B_gap)
-    _P_b_1_1 = _s0_5/(_s0_2 - _s0_3 + b_B_gap)
-    _P_b_1_2 = _s0_5/(_s0_4 + b_B_gap)
-    _P_b_1_3 = _s0_5/(-_s0_2 + _s0_3 + b_B_gap)
-    _F_b_1_0 = _s0_6
-    _F_b_1_1 = _s0_7
-    _F_b_1_2 = _s0_6
-    _F_b_1_3 = _s0_7
+    _P_b_1_0 = _e6/(-_e5 + b_B_gap)
+    _P_b_1_1 = _e6/(_e3 - _e4 + b_B_gap)
+    _P_b_1_2 = _e6/(_e5 + b_B_gap)
+    _P_b_1_3 = _e6/(-_e3 + _e4 + b_B_gap)
+    _F_b_1_1 = -_e7
     _Psum_b_0_ = _P_b_0_0 + _P_b_0_1 + _P_b_0_2 + _P_b_0_3
     _Psum_b_1_ = _P_b_1_0 + _P_b_1_1 + _P_b_1_2 + _P_b_1_3
     _V_b_0_ = (_F_b_0_0*_P_b_0_0 + _F_b_0_1*_P_b_0_1 + _F_b_0_2*_P_b_0_2 + _F_b_0_3*_P_b_0_3)/_Psum_b_0_
-    _V_b_1_ = (_F_b_1_0*_P_b_1_0 + _F_b_1_1*_P_b_1_1 + _F_b_1_2*_P_b_1_2 + _F_b_1_3*_P_b_1_3)/_Psum_b_1_
-    _s3_0 = -_V_b_0_
-    _s3_1 = -_V_b_1_
-    _phi_b_0_0 = _P_b_0_0*(_F_b_0_0 + _s3_0)
-    _phi_b_0_1 = _P_b_0_1*(_F_b_0_1 + _s3_0)
-    _phi_b_0_2 = _P_b_0_2*(_F_b_0_2 + _s3_0)
-    _phi_b_0_3 = _P_b_0_3*(_F_b_0_3 + _s3_0)
-    _phi_b_1_0 = _P_b_1_0*(_F_b_1_0 + _s3_1)
-    _phi_b_1_1 = _P_b_1_1*(_F_b_1_1 + _s3_1)
-    _phi_b_1_2 = _P_b_1_2*(_F_b_1_2 + _s3_1)
-    _phi_b_1_3 = _P_b_1_3*(_F_b_1_3 + _s3_1)
-    _o0 = (1/2)/(b_A_fringing_factor*b_A_mu0*b_A_pole_area)
-    _o1 = (1/4)*1.4142135623730951/(b_B_fringing_factor*b_B_mu0*b_B_pole_area)
-    _o2 = _o1*_phi_b_1_1**2
-    _o3 = _o1*_phi_b_1_3**2
-    _o4 = _o1*_phi_b_1_0**2 - _o1*_phi_b_1_2**2
-    yield _o0*_phi_b_0_0**2 - _o0*_phi_b_0_2**2 - _o2 + _o3 + _o4
-    yield _o0*_phi_b_0_1**2 - _o0*_phi_b_0_3**2 + _o2 - _o3 + _o4
+    _V_b_1_ = (_F_b_1_1*_P_b_1_1 + _F_b_1_1*_P_b_1_3 + _P_b_1_0*_e7 + _P_b_1_2*_e7)/_Psum_b_1_
+    _e8 = -_V_b_0_
+    _e9 = -_V_b_1_
+    _e10 = _e7 + _e9
+    _e11 = _F_b_1_1 + _e9
+    _phi_b_0_0 = _P_b_0_0*(_F_b_0_0 + _e8)
+    _phi_b_0_1 = _P_b_0_1*(_F_b_0_1 + _e8)
+    _phi_b_0_2 = _P_b_0_2*(_F_b_0_2 + _e8)
+    _phi_b_0_3 = _P_b_0_3*(_F_b_0_3 + _e8)
+    _phi_b_1_0 = _P_b_1_0*_e10
+    _phi_b_1_1 = _P_b_1_1*_e11
+    _phi_b_1_2 = _P_b_1_2*_e10
+    _phi_b_1_3 = _P_b_1_3*_e11
+    _e14 = _e13*_phi_b_1_1**2
+    _e15 = _e13*_phi_b_1_3**2
+    _e16 = _e13*_phi_b_1_0**2 - _e13*_phi_b_1_2**2
+    yield _e12*_phi_b_0_0**2 - _e12*_phi_b_0_2**2 - _e14 + _e15 + _e16
+    yield _e12*_phi_b_0_1**2 - _e12*_phi_b_0_3**2 + _e14 - _e15 + _e16
 
 
 def force_b(q, i, p):
@@ -1380,98 +1268,71 @@ def force_b(q, i, p):
 
 
 def _k_force_jacobian_b(xp, q_b_x, q_b_y, i_b_A_0, i_b_A_1, i_b_A_2, i_b_A_3, i_b_B_0, b_A_gap, b_A_mu0, b_A_fringing_factor, b_A_pole_area, b_A_turns_per_pole, b_B_gap, b_B_mu0, b_B_fringing_factor, b_B_pole_area, b_B_turns_per_pole):
-    """The non-zero output entries of ``force_jacobian_b``, row-major, one at a time, on ``xp``: numpy or math."""
-    _s0_0 = b_A_fringing_factor*b_A_mu0*b_A_pole_area
-    _s0_1 = 0.7071067811865476
-    _s0_2 = _s0_1*q_b_x
-    _s0_3 = _s0_1*q_b_y
-    _s0_4 = _s0_2 + _s0_3
-    _s0_5 = b_B_fringing_factor*b_B_mu0*b_B_pole_area
-    _s0_6 = b_B_turns_per_pole*i_b_B_0
-    _s0_7 = -_s0_6
-    _P_b_0_0 = _s0_0/(b_A_gap - q_b_x)
-    _P_b_0_1 = _s0_0/(b_A_gap - q_b_y)
-    _P_b_0_2 = _s0_0/(b_A_gap + q_b_x)
-    _P_b_0_3 = _s0_0/(b_A_gap + q_b_y)
+    """The structurally non-zero output entries of ``force_jacobian_b``, row-major, one at a time, on ``xp``: numpy or math."""
+    _e0 = b_A_fringing_factor*b_A_mu0*b_A_pole_area
+    _e3 = (1/2)*1.4142135623730951*q_b_x
+    _e4 = (1/2)*1.4142135623730951*q_b_y
+    _e5 = _e3 + _e4
+    _e6 = b_B_fringing_factor*b_B_mu0*b_B_pole_area
+    _e7 = b_B_turns_per_pole*i_b_B_0
+    _e18 = 1/b_A_fringing_factor
+    _e19 = 1/b_A_mu0
+    _e20 = 1/b_A_pole_area
+    _e21 = _e18*_e19*_e20
+    _e29 = 1/b_B_fringing_factor
+    _e30 = 1/b_B_mu0
+    _e31 = 1/b_B_pole_area
+    _e32 = (1/2)*1.4142135623730951*_e29*_e30*_e31
+    _e42 = -b_A_turns_per_pole
+    _P_b_0_0 = _e0/(b_A_gap - q_b_x)
+    _P_b_0_1 = _e0/(b_A_gap - q_b_y)
+    _P_b_0_2 = _e0/(b_A_gap + q_b_x)
+    _P_b_0_3 = _e0/(b_A_gap + q_b_y)
     _F_b_0_0 = b_A_turns_per_pole*i_b_A_0
     _F_b_0_1 = -b_A_turns_per_pole*i_b_A_1
     _F_b_0_2 = b_A_turns_per_pole*i_b_A_2
     _F_b_0_3 = -b_A_turns_per_pole*i_b_A_3
-    _P_b_1_0 = _s0_5/(-_s0_4 + b_B_gap)
-    _P_b_1_1 = _s0_5/(_s0_2 - _s0_3 + b_B_gap)
-    _P_b_1_2 = _s0_5/(_s0_4 + b_B_gap)
-    _P_b_1_3 = _s0_5/(-_s0_2 + _s0_3 + b_B_gap)
-    _F_b_1_0 = _s0_6
-    _F_b_1_1 = _s0_7
-    _F_b_1_2 = _s0_6
-    _F_b_1_3 = _s0_7
+    _P_b_1_0 = _e6/(-_e5 + b_B_gap)
+    _P_b_1_1 = _e6/(_e3 - _e4 + b_B_gap)
+    _P_b_1_2 = _e6/(_e5 + b_B_gap)
+    _P_b_1_3 = _e6/(-_e3 + _e4 + b_B_gap)
+    _F_b_1_1 = -_e7
     _Psum_b_0_ = _P_b_0_0 + _P_b_0_1 + _P_b_0_2 + _P_b_0_3
     _Psum_b_1_ = _P_b_1_0 + _P_b_1_1 + _P_b_1_2 + _P_b_1_3
-    _V_b_0_ = (_F_b_0_0*_P_b_0_0 + _F_b_0_1*_P_b_0_1 + _F_b_0_2*_P_b_0_2 + _F_b_0_3*_P_b_0_3)/_Psum_b_0_
-    _V_b_1_ = (_F_b_1_0*_P_b_1_0 + _F_b_1_1*_P_b_1_1 + _F_b_1_2*_P_b_1_2 + _F_b_1_3*_P_b_1_3)/_Psum_b_1_
-    _s3_0 = -_V_b_0_
-    _s3_1 = -_V_b_1_
-    _phi_b_0_0 = _P_b_0_0*(_F_b_0_0 + _s3_0)
-    _phi_b_0_1 = _P_b_0_1*(_F_b_0_1 + _s3_0)
-    _phi_b_0_2 = _P_b_0_2*(_F_b_0_2 + _s3_0)
-    _phi_b_0_3 = _P_b_0_3*(_F_b_0_3 + _s3_0)
-    _phi_b_1_0 = _P_b_1_0*(_F_b_1_0 + _s3_1)
-    _phi_b_1_1 = _P_b_1_1*(_F_b_1_1 + _s3_1)
-    _phi_b_1_2 = _P_b_1_2*(_F_b_1_2 + _s3_1)
-    _phi_b_1_3 = _P_b_1_3*(_F_b_1_3 + _s3_1)
-    _s4_0 = 1/_Psum_b_0_
-    _s4_1 = 1/b_A_fringing_factor
-    _s4_2 = 1/b_A_mu0
-    _s4_3 = 1/b_A_pole_area
-    _s4_4 = _s4_1*_s4_2*_s4_3
-    _s4_5 = _P_b_0_2**2*_s4_4
-    _s4_6 = _P_b_0_0**2
-    _s4_7 = _P_b_0_3**2*_s4_4
-    _s4_8 = _P_b_0_1**2
-    _s4_9 = _s4_0*b_A_turns_per_pole
-    _s4_10 = 1/_Psum_b_1_
-    _s4_11 = 1.4142135623730951
-    _s4_12 = 1/b_B_fringing_factor
-    _s4_13 = 1/b_B_mu0
-    _s4_14 = 1/b_B_pole_area
-    _s4_15 = (1/2)*_s4_11*_s4_12*_s4_13*_s4_14
-    _s4_16 = _P_b_1_3**2*_s4_15
-    _s4_17 = _P_b_1_1**2*_s4_15
-    _s4_18 = _P_b_1_0**2
-    _s4_19 = _P_b_1_2**2*_s4_15
-    _s4_20 = _s4_15*_s4_18 - _s4_19
-    _s4_21 = _F_b_1_1*_s4_17
-    _s4_22 = _F_b_1_3*_s4_16
-    _s4_23 = -1/2*_F_b_1_0*_s4_11*_s4_12*_s4_13*_s4_14*_s4_18 + _F_b_1_2*_s4_19
-    _dV_b_0_0 = _s4_0*(_F_b_0_0*_s4_1*_s4_2*_s4_3*_s4_6 - _F_b_0_2*_s4_5 - _V_b_0_*(_s4_4*_s4_6 - _s4_5))
-    _dV_b_0_1 = _s4_0*(_F_b_0_1*_s4_1*_s4_2*_s4_3*_s4_8 - _F_b_0_3*_s4_7 - _V_b_0_*(_s4_4*_s4_8 - _s4_7))
-    _dV_b_0_2 = _P_b_0_0*_s4_9
-    _dV_b_0_3 = -_P_b_0_1*_s4_9
-    _dV_b_0_4 = _P_b_0_2*_s4_9
-    _dV_b_0_5 = -_P_b_0_3*_s4_9
-    _dV_b_1_0 = _s4_10*(-_V_b_1_*(_s4_16 - _s4_17 + _s4_20) - _s4_21 + _s4_22 - _s4_23)
-    _dV_b_1_1 = _s4_10*(-_V_b_1_*(-_s4_16 + _s4_17 + _s4_20) + _s4_21 - _s4_22 - _s4_23)
-    _dV_b_1_2 = _s4_10*(_P_b_1_0*b_B_turns_per_pole - _P_b_1_1*b_B_turns_per_pole + _P_b_1_2*b_B_turns_per_pole - _P_b_1_3*b_B_turns_per_pole)
-    _s5_0 = -_V_b_0_
-    _s5_1 = 1/(b_A_fringing_factor*b_A_mu0*b_A_pole_area)
-    _s5_2 = -b_A_turns_per_pole
-    _s5_3 = -_V_b_1_
-    _s5_4 = (1/2)*1.4142135623730951/(b_B_fringing_factor*b_B_mu0*b_B_pole_area)
-    _s5_5 = _P_b_1_0**2*_s5_4*(_F_b_1_0 + _s5_3)
-    _s5_6 = _P_b_1_1**2*_s5_4*(_F_b_1_1 + _s5_3)
-    _s5_7 = _P_b_1_2**2*_s5_4*(_F_b_1_2 + _s5_3)
-    _s5_8 = _P_b_1_3**2*_s5_4*(_F_b_1_3 + _s5_3)
-    _s5_9 = -_dV_b_1_2 + b_B_turns_per_pole
-    _s5_10 = -_dV_b_1_2 - b_B_turns_per_pole
-    _dphi0__b_0_0 = _P_b_0_0**2*_s5_1*(_F_b_0_0 + _s5_0) - _P_b_0_0*_dV_b_0_0
+    _e8 = 1/_Psum_b_0_
+    _e9 = 1/_Psum_b_1_
+    _e22 = _P_b_0_2**2*_e21
+    _e23 = _P_b_0_0**2
+    _e24 = _e21*_e23
+    _e25 = _P_b_0_3**2*_e21
+    _e26 = _P_b_0_1**2
+    _e27 = _e21*_e26
+    _e28 = _e8*b_A_turns_per_pole
+    _e33 = _P_b_1_3**2*_e32
+    _e34 = _P_b_1_1**2*_e32
+    _e35 = _P_b_1_0**2
+    _e36 = _e32*_e35
+    _e37 = _P_b_1_2**2*_e32
+    _e38 = _e36 - _e37
+    _e39 = _F_b_1_1*_e34
+    _e40 = _F_b_1_1*_e33
+    _e41 = -1/2*1.4142135623730951*_e29*_e30*_e31*_e35*_e7 + _e37*_e7
+    _V_b_0_ = _e8*(_F_b_0_0*_P_b_0_0 + _F_b_0_1*_P_b_0_1 + _F_b_0_2*_P_b_0_2 + _F_b_0_3*_P_b_0_3)
+    _V_b_1_ = _e9*(_F_b_1_1*_P_b_1_1 + _F_b_1_1*_P_b_1_3 + _P_b_1_0*_e7 + _P_b_1_2*_e7)
+    _dV_b_0_0 = _e8*(_F_b_0_0*_e18*_e19*_e20*_e23 - _F_b_0_2*_e22 - _V_b_0_*(-_e22 + _e24))
+    _dV_b_0_1 = _e8*(_F_b_0_1*_e18*_e19*_e20*_e26 - _F_b_0_3*_e25 - _V_b_0_*(-_e25 + _e27))
+    _dV_b_0_2 = _P_b_0_0*_e28
+    _dV_b_0_3 = -_P_b_0_1*_e28
+    _dV_b_0_4 = _P_b_0_2*_e28
+    _dV_b_0_5 = -_P_b_0_3*_e28
+    _dV_b_1_0 = _e9*(-_V_b_1_*(_e33 - _e34 + _e38) - _e39 + _e40 - _e41)
+    _dV_b_1_1 = _e9*(-_V_b_1_*(-_e33 + _e34 + _e38) + _e39 - _e40 - _e41)
+    _dV_b_1_2 = _e9*(_P_b_1_0*b_B_turns_per_pole - _P_b_1_1*b_B_turns_per_pole + _P_b_1_2*b_B_turns_per_pole - _P_b_1_3*b_B_turns_per_pole)
     _dphi1__b_0_0 = -_P_b_0_1*_dV_b_0_0
-    _dphi2__b_0_0 = -_P_b_0_2**2*_s5_1*(_F_b_0_2 + _s5_0) - _P_b_0_2*_dV_b_0_0
     _dphi3__b_0_0 = -_P_b_0_3*_dV_b_0_0
     _dphi0__b_0_1 = -_P_b_0_0*_dV_b_0_1
-    _dphi1__b_0_1 = _P_b_0_1**2*_s5_1*(_F_b_0_1 + _s5_0) - _P_b_0_1*_dV_b_0_1
     _dphi2__b_0_1 = -_P_b_0_2*_dV_b_0_1
-    _dphi3__b_0_1 = -_P_b_0_3**2*_s5_1*(_F_b_0_3 + _s5_0) - _P_b_0_3*_dV_b_0_1
-    _dphi0__b_0_2 = _P_b_0_0*(-_dV_b_0_2 - _s5_2)
+    _dphi0__b_0_2 = _P_b_0_0*(-_dV_b_0_2 - _e42)
     _dphi1__b_0_2 = -_P_b_0_1*_dV_b_0_2
     _dphi2__b_0_2 = -_P_b_0_2*_dV_b_0_2
     _dphi3__b_0_2 = -_P_b_0_3*_dV_b_0_2
@@ -1481,57 +1342,81 @@ def _k_force_jacobian_b(xp, q_b_x, q_b_y, i_b_A_0, i_b_A_1, i_b_A_2, i_b_A_3, i_
     _dphi3__b_0_3 = -_P_b_0_3*_dV_b_0_3
     _dphi0__b_0_4 = -_P_b_0_0*_dV_b_0_4
     _dphi1__b_0_4 = -_P_b_0_1*_dV_b_0_4
-    _dphi2__b_0_4 = _P_b_0_2*(-_dV_b_0_4 - _s5_2)
+    _dphi2__b_0_4 = _P_b_0_2*(-_dV_b_0_4 - _e42)
     _dphi3__b_0_4 = -_P_b_0_3*_dV_b_0_4
     _dphi0__b_0_5 = -_P_b_0_0*_dV_b_0_5
     _dphi1__b_0_5 = -_P_b_0_1*_dV_b_0_5
     _dphi2__b_0_5 = -_P_b_0_2*_dV_b_0_5
     _dphi3__b_0_5 = _P_b_0_3*(-_dV_b_0_5 - b_A_turns_per_pole)
-    _dphi0__b_1_0 = -_P_b_1_0*_dV_b_1_0 + _s5_5
-    _dphi1__b_1_0 = -_P_b_1_1*_dV_b_1_0 - _s5_6
-    _dphi2__b_1_0 = -_P_b_1_2*_dV_b_1_0 - _s5_7
-    _dphi3__b_1_0 = -_P_b_1_3*_dV_b_1_0 + _s5_8
-    _dphi0__b_1_1 = -_P_b_1_0*_dV_b_1_1 + _s5_5
-    _dphi1__b_1_1 = -_P_b_1_1*_dV_b_1_1 + _s5_6
-    _dphi2__b_1_1 = -_P_b_1_2*_dV_b_1_1 - _s5_7
-    _dphi3__b_1_1 = -_P_b_1_3*_dV_b_1_1 - _s5_8
-    _dphi0__b_1_2 = _P_b_1_0*_s5_9
-    _dphi1__b_1_2 = _P_b_1_1*_s5_10
-    _dphi2__b_1_2 = _P_b_1_2*_s5_9
-    _dphi3__b_1_2 = _P_b_1_3*_s5_10
-    _o0 = 1/(b_A_fringing_factor*b_A_mu0*b_A_pole_area)
-    _o1 = _o0*_phi_b_0_0
-    _o2 = _o0*_phi_b_0_2
-    _o3 = (1/2)*1.4142135623730951/(b_B_fringing_factor*b_B_mu0*b_B_pole_area)
-    _o4 = _o3*_phi_b_1_3
-    _o5 = _dphi3__b_1_0*_o4
-    _o6 = _o3*_phi_b_1_1
-    _o7 = _dphi1__b_1_0*_o6
-    _o8 = _o3*_phi_b_1_0
-    _o9 = _o3*_phi_b_1_2
-    _o10 = _dphi0__b_1_0*_o8 - _dphi2__b_1_0*_o9
-    _o11 = _dphi3__b_1_1*_o4
-    _o12 = _dphi1__b_1_1*_o6
-    _o13 = _dphi0__b_1_1*_o8 - _dphi2__b_1_1*_o9
-    _o14 = _dphi3__b_1_2*_o4
-    _o15 = _dphi1__b_1_2*_o6
-    _o16 = _dphi0__b_1_2*_o8 - _dphi2__b_1_2*_o9
-    _o17 = _o0*_phi_b_0_1
-    _o18 = _o0*_phi_b_0_3
-    yield _dphi0__b_0_0*_o1 - _dphi2__b_0_0*_o2 + _o10 + _o5 - _o7
-    yield _dphi0__b_0_1*_o1 - _dphi2__b_0_1*_o2 + _o11 - _o12 + _o13
-    yield _dphi0__b_0_2*_o1 - _dphi2__b_0_2*_o2
-    yield _dphi0__b_0_3*_o1 - _dphi2__b_0_3*_o2
-    yield _dphi0__b_0_4*_o1 - _dphi2__b_0_4*_o2
-    yield _dphi0__b_0_5*_o1 - _dphi2__b_0_5*_o2
-    yield _o14 - _o15 + _o16
-    yield _dphi1__b_0_0*_o17 - _dphi3__b_0_0*_o18 + _o10 - _o5 + _o7
-    yield _dphi1__b_0_1*_o17 - _dphi3__b_0_1*_o18 - _o11 + _o12 + _o13
-    yield _dphi1__b_0_2*_o17 - _dphi3__b_0_2*_o18
-    yield _dphi1__b_0_3*_o17 - _dphi3__b_0_3*_o18
-    yield _dphi1__b_0_4*_o17 - _dphi3__b_0_4*_o18
-    yield _dphi1__b_0_5*_o17 - _dphi3__b_0_5*_o18
-    yield -_o14 + _o15 + _o16
+    _e10 = -_V_b_0_
+    _e11 = _F_b_0_0 + _e10
+    _e12 = _F_b_0_1 + _e10
+    _e13 = _F_b_0_2 + _e10
+    _e14 = _F_b_0_3 + _e10
+    _e15 = -_V_b_1_
+    _e16 = _e15 + _e7
+    _e17 = _F_b_1_1 + _e15
+    _e43 = _e16*_e36
+    _e44 = _e17*_e34
+    _e45 = _e16*_e37
+    _e46 = _e17*_e33
+    _e47 = -_dV_b_1_2 + b_B_turns_per_pole
+    _e48 = -_dV_b_1_2 - b_B_turns_per_pole
+    _phi_b_0_0 = _P_b_0_0*_e11
+    _phi_b_0_1 = _P_b_0_1*_e12
+    _phi_b_0_2 = _P_b_0_2*_e13
+    _phi_b_0_3 = _P_b_0_3*_e14
+    _phi_b_1_0 = _P_b_1_0*_e16
+    _phi_b_1_1 = _P_b_1_1*_e17
+    _phi_b_1_2 = _P_b_1_2*_e16
+    _phi_b_1_3 = _P_b_1_3*_e17
+    _dphi0__b_0_0 = -_P_b_0_0*_dV_b_0_0 + _e11*_e24
+    _dphi2__b_0_0 = -_P_b_0_2*_dV_b_0_0 - _e13*_e22
+    _dphi1__b_0_1 = -_P_b_0_1*_dV_b_0_1 + _e12*_e27
+    _dphi3__b_0_1 = -_P_b_0_3*_dV_b_0_1 - _e14*_e25
+    _dphi0__b_1_0 = -_P_b_1_0*_dV_b_1_0 + _e43
+    _dphi1__b_1_0 = -_P_b_1_1*_dV_b_1_0 - _e44
+    _dphi2__b_1_0 = -_P_b_1_2*_dV_b_1_0 - _e45
+    _dphi3__b_1_0 = -_P_b_1_3*_dV_b_1_0 + _e46
+    _dphi0__b_1_1 = -_P_b_1_0*_dV_b_1_1 + _e43
+    _dphi1__b_1_1 = -_P_b_1_1*_dV_b_1_1 + _e44
+    _dphi2__b_1_1 = -_P_b_1_2*_dV_b_1_1 - _e45
+    _dphi3__b_1_1 = -_P_b_1_3*_dV_b_1_1 - _e46
+    _dphi0__b_1_2 = _P_b_1_0*_e47
+    _dphi1__b_1_2 = _P_b_1_1*_e48
+    _dphi2__b_1_2 = _P_b_1_2*_e47
+    _dphi3__b_1_2 = _P_b_1_3*_e48
+    _e49 = _e21*_phi_b_0_0
+    _e50 = _e21*_phi_b_0_2
+    _e51 = _e32*_phi_b_1_3
+    _e52 = _dphi3__b_1_0*_e51
+    _e53 = _e32*_phi_b_1_1
+    _e54 = _dphi1__b_1_0*_e53
+    _e55 = _e32*_phi_b_1_0
+    _e56 = _e32*_phi_b_1_2
+    _e57 = _dphi0__b_1_0*_e55 - _dphi2__b_1_0*_e56
+    _e58 = _dphi3__b_1_1*_e51
+    _e59 = _dphi1__b_1_1*_e53
+    _e60 = _dphi0__b_1_1*_e55 - _dphi2__b_1_1*_e56
+    _e61 = _dphi3__b_1_2*_e51
+    _e62 = _dphi1__b_1_2*_e53
+    _e63 = _dphi0__b_1_2*_e55 - _dphi2__b_1_2*_e56
+    _e64 = _e21*_phi_b_0_1
+    _e65 = _e21*_phi_b_0_3
+    yield _dphi0__b_0_0*_e49 - _dphi2__b_0_0*_e50 + _e52 - _e54 + _e57
+    yield _dphi0__b_0_1*_e49 - _dphi2__b_0_1*_e50 + _e58 - _e59 + _e60
+    yield _dphi0__b_0_2*_e49 - _dphi2__b_0_2*_e50
+    yield _dphi0__b_0_3*_e49 - _dphi2__b_0_3*_e50
+    yield _dphi0__b_0_4*_e49 - _dphi2__b_0_4*_e50
+    yield _dphi0__b_0_5*_e49 - _dphi2__b_0_5*_e50
+    yield _e61 - _e62 + _e63
+    yield _dphi1__b_0_0*_e64 - _dphi3__b_0_0*_e65 - _e52 + _e54 + _e57
+    yield _dphi1__b_0_1*_e64 - _dphi3__b_0_1*_e65 - _e58 + _e59 + _e60
+    yield _dphi1__b_0_2*_e64 - _dphi3__b_0_2*_e65
+    yield _dphi1__b_0_3*_e64 - _dphi3__b_0_3*_e65
+    yield _dphi1__b_0_4*_e64 - _dphi3__b_0_4*_e65
+    yield _dphi1__b_0_5*_e64 - _dphi3__b_0_5*_e65
+    yield -_e61 + _e62 + _e63
 
 
 def force_jacobian_b(q, i, p):
@@ -1580,55 +1465,52 @@ def force_jacobian_b(q, i, p):
 
 
 def _k_pole_flux_density_b(xp, q_b_x, q_b_y, i_b_A_0, i_b_A_1, i_b_A_2, i_b_A_3, i_b_B_0, b_A_gap, b_A_mu0, b_A_fringing_factor, b_A_pole_area, b_A_turns_per_pole, b_B_gap, b_B_mu0, b_B_fringing_factor, b_B_pole_area, b_B_turns_per_pole):
-    """The non-zero output entries of ``pole_flux_density_b``, row-major, one at a time, on ``xp``: numpy or math."""
-    _s0_0 = b_A_fringing_factor*b_A_mu0*b_A_pole_area
-    _s0_1 = 0.7071067811865476
-    _s0_2 = _s0_1*q_b_x
-    _s0_3 = _s0_1*q_b_y
-    _s0_4 = _s0_2 + _s0_3
-    _s0_5 = b_B_fringing_factor*b_B_mu0*b_B_pole_area
-    _s0_6 = b_B_turns_per_pole*i_b_B_0
-    _s0_7 = -_s0_6
-    _P_b_0_0 = _s0_0/(b_A_gap - q_b_x)
-    _P_b_0_1 = _s0_0/(b_A_gap - q_b_y)
-    _P_b_0_2 = _s0_0/(b_A_gap + q_b_x)
-    _P_b_0_3 = _s0_0/(b_A_gap + q_b_y)
+    """The structurally non-zero output entries of ``pole_flux_density_b``, row-major, one at a time, on ``xp``: numpy or math."""
+    _e0 = b_A_fringing_factor*b_A_mu0*b_A_pole_area
+    _e2 = (1/2)*1.4142135623730951*q_b_x
+    _e3 = (1/2)*1.4142135623730951*q_b_y
+    _e4 = _e2 + _e3
+    _e5 = b_B_fringing_factor*b_B_mu0*b_B_pole_area
+    _e6 = b_B_turns_per_pole*i_b_B_0
+    _e11 = 1/b_A_pole_area
+    _e12 = 1/b_B_pole_area
+    _P_b_0_0 = _e0/(b_A_gap - q_b_x)
+    _P_b_0_1 = _e0/(b_A_gap - q_b_y)
+    _P_b_0_2 = _e0/(b_A_gap + q_b_x)
+    _P_b_0_3 = _e0/(b_A_gap + q_b_y)
     _F_b_0_0 = b_A_turns_per_pole*i_b_A_0
     _F_b_0_1 = -b_A_turns_per_pole*i_b_A_1
     _F_b_0_2 = b_A_turns_per_pole*i_b_A_2
     _F_b_0_3 = -b_A_turns_per_pole*i_b_A_3
-    _P_b_1_0 = _s0_5/(-_s0_4 + b_B_gap)
-    _P_b_1_1 = _s0_5/(_s0_2 - _s0_3 + b_B_gap)
-    _P_b_1_2 = _s0_5/(_s0_4 + b_B_gap)
-    _P_b_1_3 = _s0_5/(-_s0_2 + _s0_3 + b_B_gap)
-    _F_b_1_0 = _s0_6
-    _F_b_1_1 = _s0_7
-    _F_b_1_2 = _s0_6
-    _F_b_1_3 = _s0_7
+    _P_b_1_0 = _e5/(-_e4 + b_B_gap)
+    _P_b_1_1 = _e5/(_e2 - _e3 + b_B_gap)
+    _P_b_1_2 = _e5/(_e4 + b_B_gap)
+    _P_b_1_3 = _e5/(-_e2 + _e3 + b_B_gap)
+    _F_b_1_1 = -_e6
     _Psum_b_0_ = _P_b_0_0 + _P_b_0_1 + _P_b_0_2 + _P_b_0_3
     _Psum_b_1_ = _P_b_1_0 + _P_b_1_1 + _P_b_1_2 + _P_b_1_3
     _V_b_0_ = (_F_b_0_0*_P_b_0_0 + _F_b_0_1*_P_b_0_1 + _F_b_0_2*_P_b_0_2 + _F_b_0_3*_P_b_0_3)/_Psum_b_0_
-    _V_b_1_ = (_F_b_1_0*_P_b_1_0 + _F_b_1_1*_P_b_1_1 + _F_b_1_2*_P_b_1_2 + _F_b_1_3*_P_b_1_3)/_Psum_b_1_
-    _s3_0 = -_V_b_0_
-    _s3_1 = -_V_b_1_
-    _phi_b_0_0 = _P_b_0_0*(_F_b_0_0 + _s3_0)
-    _phi_b_0_1 = _P_b_0_1*(_F_b_0_1 + _s3_0)
-    _phi_b_0_2 = _P_b_0_2*(_F_b_0_2 + _s3_0)
-    _phi_b_0_3 = _P_b_0_3*(_F_b_0_3 + _s3_0)
-    _phi_b_1_0 = _P_b_1_0*(_F_b_1_0 + _s3_1)
-    _phi_b_1_1 = _P_b_1_1*(_F_b_1_1 + _s3_1)
-    _phi_b_1_2 = _P_b_1_2*(_F_b_1_2 + _s3_1)
-    _phi_b_1_3 = _P_b_1_3*(_F_b_1_3 + _s3_1)
-    _o0 = 1/b_A_pole_area
-    _o1 = 1/b_B_pole_area
-    yield _o0*_phi_b_0_0
-    yield _o0*_phi_b_0_1
-    yield _o0*_phi_b_0_2
-    yield _o0*_phi_b_0_3
-    yield _o1*_phi_b_1_0
-    yield _o1*_phi_b_1_1
-    yield _o1*_phi_b_1_2
-    yield _o1*_phi_b_1_3
+    _V_b_1_ = (_F_b_1_1*_P_b_1_1 + _F_b_1_1*_P_b_1_3 + _P_b_1_0*_e6 + _P_b_1_2*_e6)/_Psum_b_1_
+    _e7 = -_V_b_0_
+    _e8 = -_V_b_1_
+    _e9 = _e6 + _e8
+    _e10 = _F_b_1_1 + _e8
+    _phi_b_0_0 = _P_b_0_0*(_F_b_0_0 + _e7)
+    _phi_b_0_1 = _P_b_0_1*(_F_b_0_1 + _e7)
+    _phi_b_0_2 = _P_b_0_2*(_F_b_0_2 + _e7)
+    _phi_b_0_3 = _P_b_0_3*(_F_b_0_3 + _e7)
+    _phi_b_1_0 = _P_b_1_0*_e9
+    _phi_b_1_1 = _P_b_1_1*_e10
+    _phi_b_1_2 = _P_b_1_2*_e9
+    _phi_b_1_3 = _P_b_1_3*_e10
+    yield _e11*_phi_b_0_0
+    yield _e11*_phi_b_0_1
+    yield _e11*_phi_b_0_2
+    yield _e11*_phi_b_0_3
+    yield _e12*_phi_b_1_0
+    yield _e12*_phi_b_1_1
+    yield _e12*_phi_b_1_2
+    yield _e12*_phi_b_1_3
 
 
 def pole_flux_density_b(q, i, p):
@@ -1671,51 +1553,53 @@ def pole_flux_density_b(q, i, p):
 
 
 def _k_rhs(xp, x0, x1, x2, x3, x4, x5, x6, x7, u0, u1, u2, u3, t, rotor_mass, rotor_I_xx, rotor_I_yy, rotor_I_zz, excitation_w, excitation_slip, excitation_tau_r, excitation_tau_mag, excitation_pole_pairs, a_position, b_position, c_position, d_position, axial_position, axial_stiffness, axial_damping, a_A_gap, a_A_mu0, a_A_fringing_factor, a_A_pole_area, a_A_turns_per_pole, a_A_bias_current, a_B_gap, a_B_mu0, a_B_fringing_factor, a_B_pole_area, a_B_turns_per_pole, a_B_bias_current, b_A_gap, b_A_mu0, b_A_fringing_factor, b_A_pole_area, b_A_turns_per_pole, b_A_bias_current, b_B_gap, b_B_mu0, b_B_fringing_factor, b_B_pole_area, b_B_turns_per_pole, b_B_bias_current):
-    """The non-zero output entries of ``rhs``, row-major, one at a time, on ``xp``: numpy or math."""
-    _s0_0 = excitation_slip**2*excitation_w**2
-    _s0_1 = _s0_0*excitation_tau_r**2 + 1
-    _s0_2 = _s0_0*excitation_tau_mag*excitation_tau_r
-    _s0_3 = 1/(-c_position + d_position)
-    _alpha = xp.sqrt(_s0_1)/xp.sqrt(_s0_0*excitation_tau_mag**2 + _s0_1 + 2*_s0_2)
-    _theta = excitation_w*t - xp.atan(excitation_slip*excitation_tau_mag*excitation_w/(_s0_1 + _s0_2))
-    _z0 = -_s0_3*c_position*x1 + _s0_3*d_position*x0
-    _z1 = -_s0_3*x0 + _s0_3*x1
-    _z2 = -_s0_3*c_position*x3 + _s0_3*d_position*x2
-    _z3 = -_s0_3*x2 + _s0_3*x3
-    _v0 = -_s0_3*c_position*x5 + _s0_3*d_position*x4
-    _v1 = -_s0_3*x4 + _s0_3*x5
-    _v2 = -_s0_3*c_position*x7 + _s0_3*d_position*x6
-    _v3 = -_s0_3*x6 + _s0_3*x7
-    _c1_0 = tuple(_k_force_a(xp, _z0 + _z1*a_position, _z2 + _z3*a_position, _alpha*(a_A_bias_current + u0)*xp.sin(_theta), _alpha*(a_A_bias_current + u2)*xp.sin(_theta), _alpha*(a_A_bias_current - u0)*xp.sin(_theta), _alpha*(a_A_bias_current - u2)*xp.sin(_theta), _alpha*a_B_bias_current*xp.cos(_theta), a_A_gap, a_A_mu0, a_A_fringing_factor, a_A_pole_area, a_A_turns_per_pole, a_B_gap, a_B_mu0, a_B_fringing_factor, a_B_pole_area, a_B_turns_per_pole))
+    """The structurally non-zero output entries of ``rhs``, row-major, one at a time, on ``xp``: numpy or math."""
+    _e0 = excitation_slip**2*excitation_w**2
+    _e1 = _e0*excitation_tau_r**2 + 1
+    _e2 = _e0*excitation_tau_mag*excitation_tau_r
+    _e3 = 1/(-c_position + d_position)
+    _e6 = 1/rotor_mass
+    _e12 = axial_position**2
+    _e13 = 1/excitation_pole_pairs
+    _e14 = 1 - excitation_slip
+    _alpha = xp.sqrt(_e1)/xp.sqrt(_e0*excitation_tau_mag**2 + _e1 + 2*_e2)
+    _theta = excitation_w*t - xp.atan(excitation_slip*excitation_tau_mag*excitation_w/(_e1 + _e2))
+    _z0 = -_e3*c_position*x1 + _e3*d_position*x0
+    _z1 = -_e3*x0 + _e3*x1
+    _z2 = -_e3*c_position*x3 + _e3*d_position*x2
+    _z3 = -_e3*x2 + _e3*x3
+    _v0 = -_e3*c_position*x5 + _e3*d_position*x4
+    _v1 = -_e3*x4 + _e3*x5
+    _v2 = -_e3*c_position*x7 + _e3*d_position*x6
+    _v3 = -_e3*x6 + _e3*x7
+    _e4 = _alpha*xp.sin(_theta)
+    _e5 = _alpha*xp.cos(_theta)
+    _e7 = _v0*axial_damping
+    _e8 = _z0*axial_stiffness
+    _e9 = _v1*axial_damping
+    _e10 = _z1*axial_stiffness
+    _e16 = _v2*axial_damping
+    _e17 = _z2*axial_stiffness
+    _e18 = _v3*axial_damping
+    _e19 = _z3*axial_stiffness
+    _c1_0 = tuple(_k_force_a(xp, _z0 + _z1*a_position, _z2 + _z3*a_position, _e4*(a_A_bias_current + u0), _e4*(a_A_bias_current + u2), _e4*(a_A_bias_current - u0), _e4*(a_A_bias_current - u2), _e5*a_B_bias_current, a_A_gap, a_A_mu0, a_A_fringing_factor, a_A_pole_area, a_A_turns_per_pole, a_B_gap, a_B_mu0, a_B_fringing_factor, a_B_pole_area, a_B_turns_per_pole))
     _f_a_0 = _c1_0[0]
     _f_a_1 = _c1_0[1]
-    _c1_1 = tuple(_k_force_b(xp, _z0 + _z1*b_position, _z2 + _z3*b_position, _alpha*(b_A_bias_current + u1)*xp.sin(_theta), _alpha*(b_A_bias_current + u3)*xp.sin(_theta), _alpha*(b_A_bias_current - u1)*xp.sin(_theta), _alpha*(b_A_bias_current - u3)*xp.sin(_theta), _alpha*b_B_bias_current*xp.cos(_theta), b_A_gap, b_A_mu0, b_A_fringing_factor, b_A_pole_area, b_A_turns_per_pole, b_B_gap, b_B_mu0, b_B_fringing_factor, b_B_pole_area, b_B_turns_per_pole))
+    _c1_1 = tuple(_k_force_b(xp, _z0 + _z1*b_position, _z2 + _z3*b_position, _e4*(b_A_bias_current + u1), _e4*(b_A_bias_current + u3), _e4*(b_A_bias_current - u1), _e4*(b_A_bias_current - u3), _e5*b_B_bias_current, b_A_gap, b_A_mu0, b_A_fringing_factor, b_A_pole_area, b_A_turns_per_pole, b_B_gap, b_B_mu0, b_B_fringing_factor, b_B_pole_area, b_B_turns_per_pole))
     _f_b_0 = _c1_1[0]
     _f_b_1 = _c1_1[1]
-    _o0 = 1/rotor_mass
-    _o1 = _v0*axial_damping
-    _o2 = _z0*axial_stiffness
-    _o3 = _v1*axial_damping
-    _o4 = _z1*axial_stiffness
-    _o5 = _o0*(_f_a_0 + _f_b_0 - _o1 - _o2 - _o3*axial_position - _o4*axial_position)
-    _o6 = axial_position**2
-    _o7 = 1/excitation_pole_pairs
-    _o8 = 1 - excitation_slip
-    _o9 = (_f_a_0*a_position + _f_b_0*b_position - _o1*axial_position - _o2*axial_position - _o3*_o6 - _o4*_o6 - _o7*_o8*_v3*excitation_w*rotor_I_zz)/rotor_I_yy
-    _o10 = _v2*axial_damping
-    _o11 = _z2*axial_stiffness
-    _o12 = _v3*axial_damping
-    _o13 = _z3*axial_stiffness
-    _o14 = _o0*(_f_a_1 + _f_b_1 - _o10 - _o11 - _o12*axial_position - _o13*axial_position)
-    _o15 = (_f_a_1*a_position + _f_b_1*b_position - _o10*axial_position - _o11*axial_position - _o12*_o6 - _o13*_o6 + _o7*_o8*_v1*excitation_w*rotor_I_zz)/rotor_I_xx
+    _e11 = _e6*(-_e10*axial_position - _e7 - _e8 - _e9*axial_position + _f_a_0 + _f_b_0)
+    _e15 = (-_e10*_e12 - _e12*_e9 - _e13*_e14*_v3*excitation_w*rotor_I_zz - _e7*axial_position - _e8*axial_position + _f_a_0*a_position + _f_b_0*b_position)/rotor_I_yy
+    _e20 = _e6*(-_e16 - _e17 - _e18*axial_position - _e19*axial_position + _f_a_1 + _f_b_1)
+    _e21 = (-_e12*_e18 - _e12*_e19 + _e13*_e14*_v1*excitation_w*rotor_I_zz - _e16*axial_position - _e17*axial_position + _f_a_1*a_position + _f_b_1*b_position)/rotor_I_xx
     yield x4
     yield x5
     yield x6
     yield x7
-    yield _o5 + _o9*c_position
-    yield _o5 + _o9*d_position
-    yield _o14 + _o15*c_position
-    yield _o14 + _o15*d_position
+    yield _e11 + _e15*c_position
+    yield _e11 + _e15*d_position
+    yield _e20 + _e21*c_position
+    yield _e20 + _e21*d_position
 
 
 def rhs(x, u, t, p):
@@ -1761,22 +1645,56 @@ def rhs(x, u, t, p):
 
 
 def _k_rhs_jacobian(xp, x0, x1, x2, x3, x4, x5, x6, x7, u0, u1, u2, u3, t, rotor_mass, rotor_I_xx, rotor_I_yy, rotor_I_zz, excitation_w, excitation_slip, excitation_tau_r, excitation_tau_mag, excitation_pole_pairs, a_position, b_position, c_position, d_position, axial_position, axial_stiffness, axial_damping, a_A_gap, a_A_mu0, a_A_fringing_factor, a_A_pole_area, a_A_turns_per_pole, a_A_bias_current, a_B_gap, a_B_mu0, a_B_fringing_factor, a_B_pole_area, a_B_turns_per_pole, a_B_bias_current, b_A_gap, b_A_mu0, b_A_fringing_factor, b_A_pole_area, b_A_turns_per_pole, b_A_bias_current, b_B_gap, b_B_mu0, b_B_fringing_factor, b_B_pole_area, b_B_turns_per_pole, b_B_bias_current):
-    """The non-zero output entries of ``rhs_jacobian``, row-major, one at a time, on ``xp``: numpy or math."""
-    _s0_0 = excitation_slip**2*excitation_w**2
-    _s0_1 = _s0_0*excitation_tau_r**2 + 1
-    _s0_2 = _s0_0*excitation_tau_mag*excitation_tau_r
-    _s0_3 = 1/(-c_position + d_position)
-    _alpha = xp.sqrt(_s0_1)/xp.sqrt(_s0_0*excitation_tau_mag**2 + _s0_1 + 2*_s0_2)
-    _theta = excitation_w*t - xp.atan(excitation_slip*excitation_tau_mag*excitation_w/(_s0_1 + _s0_2))
-    _z0 = -_s0_3*c_position*x1 + _s0_3*d_position*x0
-    _z1 = -_s0_3*x0 + _s0_3*x1
-    _z2 = -_s0_3*c_position*x3 + _s0_3*d_position*x2
-    _z3 = -_s0_3*x2 + _s0_3*x3
-    _v0 = -_s0_3*c_position*x5 + _s0_3*d_position*x4
-    _v1 = -_s0_3*x4 + _s0_3*x5
-    _v2 = -_s0_3*c_position*x7 + _s0_3*d_position*x6
-    _v3 = -_s0_3*x6 + _s0_3*x7
-    _c1_0 = tuple(_k_force_jacobian_a(xp, _z0 + _z1*a_position, _z2 + _z3*a_position, _alpha*(a_A_bias_current + u0)*xp.sin(_theta), _alpha*(a_A_bias_current + u2)*xp.sin(_theta), _alpha*(a_A_bias_current - u0)*xp.sin(_theta), _alpha*(a_A_bias_current - u2)*xp.sin(_theta), _alpha*a_B_bias_current*xp.cos(_theta), a_A_gap, a_A_mu0, a_A_fringing_factor, a_A_pole_area, a_A_turns_per_pole, a_B_gap, a_B_mu0, a_B_fringing_factor, a_B_pole_area, a_B_turns_per_pole))
+    """The structurally non-zero output entries of ``rhs_jacobian``, row-major, one at a time, on ``xp``: numpy or math."""
+    _e0 = excitation_slip**2*excitation_w**2
+    _e1 = _e0*excitation_tau_r**2 + 1
+    _e2 = _e0*excitation_tau_mag*excitation_tau_r
+    _e3 = 1/(-c_position + d_position)
+    _e6 = 1/rotor_mass
+    _e7 = -axial_stiffness
+    _e9 = -axial_position*axial_stiffness
+    _e11 = 1/rotor_I_yy
+    _e12 = _e11*c_position
+    _e15 = a_position**2
+    _e16 = b_position**2
+    _e17 = axial_position**2
+    _e18 = -_e17*axial_stiffness
+    _e27 = _e6*axial_damping
+    _e28 = _e12*axial_damping
+    _e29 = _e3*(-_e27 - _e28*axial_position)
+    _e30 = _e27*axial_position
+    _e31 = -_e3*(-_e17*_e28 - _e30)
+    _e32 = _e3*excitation_w*rotor_I_zz*(1 - excitation_slip)/excitation_pole_pairs
+    _e33 = _e12*_e32
+    _e34 = _e11*d_position
+    _e39 = _e34*axial_damping
+    _e40 = _e3*(-_e27 - _e39*axial_position)
+    _e41 = -_e3*(-_e17*_e39 - _e30)
+    _e42 = _e32*_e34
+    _e45 = 1/rotor_I_xx
+    _e46 = _e45*c_position
+    _e57 = _e32*_e46
+    _e58 = _e46*axial_damping
+    _e59 = _e3*(-_e27 - _e58*axial_position)
+    _e60 = -_e3*(-_e17*_e58 - _e30)
+    _e61 = _e45*d_position
+    _e66 = _e32*_e61
+    _e67 = _e61*axial_damping
+    _e68 = _e3*(-_e27 - _e67*axial_position)
+    _e69 = -_e3*(-_e17*_e67 - _e30)
+    _alpha = xp.sqrt(_e1)/xp.sqrt(_e0*excitation_tau_mag**2 + _e1 + 2*_e2)
+    _theta = excitation_w*t - xp.atan(excitation_slip*excitation_tau_mag*excitation_w/(_e1 + _e2))
+    _z0 = -_e3*c_position*x1 + _e3*d_position*x0
+    _z1 = -_e3*x0 + _e3*x1
+    _z2 = -_e3*c_position*x3 + _e3*d_position*x2
+    _z3 = -_e3*x2 + _e3*x3
+    _v0 = -_e3*c_position*x5 + _e3*d_position*x4
+    _v1 = -_e3*x4 + _e3*x5
+    _v2 = -_e3*c_position*x7 + _e3*d_position*x6
+    _v3 = -_e3*x6 + _e3*x7
+    _e4 = _alpha*xp.sin(_theta)
+    _e5 = _alpha*xp.cos(_theta)
+    _c1_0 = tuple(_k_force_jacobian_a(xp, _z0 + _z1*a_position, _z2 + _z3*a_position, _e4*(a_A_bias_current + u0), _e4*(a_A_bias_current + u2), _e4*(a_A_bias_current - u0), _e4*(a_A_bias_current - u2), _e5*a_B_bias_current, a_A_gap, a_A_mu0, a_A_fringing_factor, a_A_pole_area, a_A_turns_per_pole, a_B_gap, a_B_mu0, a_B_fringing_factor, a_B_pole_area, a_B_turns_per_pole))
     _J_a_0_0 = _c1_0[0]
     _J_a_0_1 = _c1_0[1]
     _J_a_0_2 = _c1_0[2]
@@ -1791,7 +1709,23 @@ def _k_rhs_jacobian(xp, x0, x1, x2, x3, x4, x5, x6, x7, u0, u1, u2, u3, t, rotor
     _J_a_1_4 = _c1_0[11]
     _J_a_1_5 = _c1_0[12]
     _J_a_1_6 = _c1_0[13]
-    _c1_1 = tuple(_k_force_jacobian_b(xp, _z0 + _z1*b_position, _z2 + _z3*b_position, _alpha*(b_A_bias_current + u1)*xp.sin(_theta), _alpha*(b_A_bias_current + u3)*xp.sin(_theta), _alpha*(b_A_bias_current - u1)*xp.sin(_theta), _alpha*(b_A_bias_current - u3)*xp.sin(_theta), _alpha*b_B_bias_current*xp.cos(_theta), b_A_gap, b_A_mu0, b_A_fringing_factor, b_A_pole_area, b_A_turns_per_pole, b_B_gap, b_B_mu0, b_B_fringing_factor, b_B_pole_area, b_B_turns_per_pole))
+    _e70 = _J_a_0_2*_e4
+    _e71 = _J_a_0_4*_e4
+    _e72 = _e6*(_e70 - _e71)
+    _e73 = _e70*a_position - _e71*a_position
+    _e78 = _J_a_0_3*_e4
+    _e79 = _J_a_0_5*_e4
+    _e80 = _e6*(_e78 - _e79)
+    _e81 = _e78*a_position - _e79*a_position
+    _e86 = _J_a_1_2*_e4
+    _e87 = _J_a_1_4*_e4
+    _e88 = _e6*(_e86 - _e87)
+    _e89 = _e86*a_position - _e87*a_position
+    _e94 = _J_a_1_3*_e4
+    _e95 = _J_a_1_5*_e4
+    _e96 = _e6*(_e94 - _e95)
+    _e97 = _e94*a_position - _e95*a_position
+    _c1_1 = tuple(_k_force_jacobian_b(xp, _z0 + _z1*b_position, _z2 + _z3*b_position, _e4*(b_A_bias_current + u1), _e4*(b_A_bias_current + u3), _e4*(b_A_bias_current - u1), _e4*(b_A_bias_current - u3), _e5*b_B_bias_current, b_A_gap, b_A_mu0, b_A_fringing_factor, b_A_pole_area, b_A_turns_per_pole, b_B_gap, b_B_mu0, b_B_fringing_factor, b_B_pole_area, b_B_turns_per_pole))
     _J_b_0_0 = _c1_1[0]
     _J_b_0_1 = _c1_1[1]
     _J_b_0_2 = _c1_1[2]
@@ -1806,156 +1740,106 @@ def _k_rhs_jacobian(xp, x0, x1, x2, x3, x4, x5, x6, x7, u0, u1, u2, u3, t, rotor
     _J_b_1_4 = _c1_1[11]
     _J_b_1_5 = _c1_1[12]
     _J_b_1_6 = _c1_1[13]
-    _o0 = 1/(-c_position + d_position)
-    _o1 = 1/rotor_mass
-    _o2 = -axial_stiffness
-    _o3 = _o1*(_J_a_0_0 + _J_b_0_0 + _o2)
-    _o4 = -axial_position*axial_stiffness
-    _o5 = _J_a_0_0*a_position + _J_b_0_0*b_position + _o4
-    _o6 = 1/rotor_I_yy
-    _o7 = _o6*c_position
-    _o8 = _o0*(_o3 + _o5*_o7)
-    _o9 = _o1*_o5
-    _o10 = a_position**2
-    _o11 = b_position**2
-    _o12 = axial_position**2
-    _o13 = -_o12*axial_stiffness
-    _o14 = _J_a_0_0*_o10 + _J_b_0_0*_o11 + _o13
-    _o15 = -_o0*(_o14*_o7 + _o9)
-    _o16 = _o1*(_J_a_0_1 + _J_b_0_1)
-    _o17 = _J_a_0_1*a_position + _J_b_0_1*b_position
-    _o18 = _o0*(_o16 + _o17*_o7)
-    _o19 = _o1*_o17
-    _o20 = _J_a_0_1*_o10 + _J_b_0_1*_o11
-    _o21 = -_o0*(_o19 + _o20*_o7)
-    _o22 = _o1*axial_damping
-    _o23 = _o7*axial_damping
-    _o24 = _o0*(-_o22 - _o23*axial_position)
-    _o25 = _o22*axial_position
-    _o26 = -_o0*(-_o12*_o23 - _o25)
-    _o27 = _o0*excitation_w*rotor_I_zz*(1 - excitation_slip)/excitation_pole_pairs
-    _o28 = _o27*_o7
-    _o29 = _o6*d_position
-    _o30 = _o0*(_o29*_o5 + _o3)
-    _o31 = -_o0*(_o14*_o29 + _o9)
-    _o32 = _o0*(_o16 + _o17*_o29)
-    _o33 = -_o0*(_o19 + _o20*_o29)
-    _o34 = _o29*axial_damping
-    _o35 = _o0*(-_o22 - _o34*axial_position)
-    _o36 = -_o0*(-_o12*_o34 - _o25)
-    _o37 = _o27*_o29
-    _o38 = _o1*(_J_a_1_0 + _J_b_1_0)
-    _o39 = _J_a_1_0*a_position + _J_b_1_0*b_position
-    _o40 = 1/rotor_I_xx
-    _o41 = _o40*c_position
-    _o42 = _o0*(_o38 + _o39*_o41)
-    _o43 = _o1*_o39
-    _o44 = _J_a_1_0*_o10 + _J_b_1_0*_o11
-    _o45 = -_o0*(_o41*_o44 + _o43)
-    _o46 = _o1*(_J_a_1_1 + _J_b_1_1 + _o2)
-    _o47 = _J_a_1_1*a_position + _J_b_1_1*b_position + _o4
-    _o48 = _o0*(_o41*_o47 + _o46)
-    _o49 = _o1*_o47
-    _o50 = _J_a_1_1*_o10 + _J_b_1_1*_o11 + _o13
-    _o51 = -_o0*(_o41*_o50 + _o49)
-    _o52 = _o27*_o41
-    _o53 = _o41*axial_damping
-    _o54 = _o0*(-_o22 - _o53*axial_position)
-    _o55 = -_o0*(-_o12*_o53 - _o25)
-    _o56 = _o40*d_position
-    _o57 = _o0*(_o38 + _o39*_o56)
-    _o58 = -_o0*(_o43 + _o44*_o56)
-    _o59 = _o0*(_o46 + _o47*_o56)
-    _o60 = -_o0*(_o49 + _o50*_o56)
-    _o61 = _o27*_o56
-    _o62 = _o56*axial_damping
-    _o63 = _o0*(-_o22 - _o62*axial_position)
-    _o64 = -_o0*(-_o12*_o62 - _o25)
-    _o65 = _alpha*xp.sin(_theta)
-    _o66 = _J_a_0_2*_o65
-    _o67 = _J_a_0_4*_o65
-    _o68 = _o1*(_o66 - _o67)
-    _o69 = _o66*a_position - _o67*a_position
-    _o70 = _J_b_0_2*_o65
-    _o71 = _J_b_0_4*_o65
-    _o72 = _o1*(_o70 - _o71)
-    _o73 = _o70*b_position - _o71*b_position
-    _o74 = _J_a_0_3*_o65
-    _o75 = _J_a_0_5*_o65
-    _o76 = _o1*(_o74 - _o75)
-    _o77 = _o74*a_position - _o75*a_position
-    _o78 = _J_b_0_3*_o65
-    _o79 = _J_b_0_5*_o65
-    _o80 = _o1*(_o78 - _o79)
-    _o81 = _o78*b_position - _o79*b_position
-    _o82 = _J_a_1_2*_o65
-    _o83 = _J_a_1_4*_o65
-    _o84 = _o1*(_o82 - _o83)
-    _o85 = _o82*a_position - _o83*a_position
-    _o86 = _J_b_1_2*_o65
-    _o87 = _J_b_1_4*_o65
-    _o88 = _o1*(_o86 - _o87)
-    _o89 = _o86*b_position - _o87*b_position
-    _o90 = _J_a_1_3*_o65
-    _o91 = _J_a_1_5*_o65
-    _o92 = _o1*(_o90 - _o91)
-    _o93 = _o90*a_position - _o91*a_position
-    _o94 = _J_b_1_3*_o65
-    _o95 = _J_b_1_5*_o65
-    _o96 = _o1*(_o94 - _o95)
-    _o97 = _o94*b_position - _o95*b_position
+    _e8 = _e6*(_J_a_0_0 + _J_b_0_0 + _e7)
+    _e10 = _J_a_0_0*a_position + _J_b_0_0*b_position + _e9
+    _e13 = _e3*(_e10*_e12 + _e8)
+    _e14 = _e10*_e6
+    _e19 = _J_a_0_0*_e15 + _J_b_0_0*_e16 + _e18
+    _e20 = -_e3*(_e12*_e19 + _e14)
+    _e21 = _e6*(_J_a_0_1 + _J_b_0_1)
+    _e22 = _J_a_0_1*a_position + _J_b_0_1*b_position
+    _e23 = _e3*(_e12*_e22 + _e21)
+    _e24 = _e22*_e6
+    _e25 = _J_a_0_1*_e15 + _J_b_0_1*_e16
+    _e26 = -_e3*(_e12*_e25 + _e24)
+    _e35 = _e3*(_e10*_e34 + _e8)
+    _e36 = -_e3*(_e14 + _e19*_e34)
+    _e37 = _e3*(_e21 + _e22*_e34)
+    _e38 = -_e3*(_e24 + _e25*_e34)
+    _e43 = _e6*(_J_a_1_0 + _J_b_1_0)
+    _e44 = _J_a_1_0*a_position + _J_b_1_0*b_position
+    _e47 = _e3*(_e43 + _e44*_e46)
+    _e48 = _e44*_e6
+    _e49 = _J_a_1_0*_e15 + _J_b_1_0*_e16
+    _e50 = -_e3*(_e46*_e49 + _e48)
+    _e51 = _e6*(_J_a_1_1 + _J_b_1_1 + _e7)
+    _e52 = _J_a_1_1*a_position + _J_b_1_1*b_position + _e9
+    _e53 = _e3*(_e46*_e52 + _e51)
+    _e54 = _e52*_e6
+    _e55 = _J_a_1_1*_e15 + _J_b_1_1*_e16 + _e18
+    _e56 = -_e3*(_e46*_e55 + _e54)
+    _e62 = _e3*(_e43 + _e44*_e61)
+    _e63 = -_e3*(_e48 + _e49*_e61)
+    _e64 = _e3*(_e51 + _e52*_e61)
+    _e65 = -_e3*(_e54 + _e55*_e61)
+    _e74 = _J_b_0_2*_e4
+    _e75 = _J_b_0_4*_e4
+    _e76 = _e6*(_e74 - _e75)
+    _e77 = _e74*b_position - _e75*b_position
+    _e82 = _J_b_0_3*_e4
+    _e83 = _J_b_0_5*_e4
+    _e84 = _e6*(_e82 - _e83)
+    _e85 = _e82*b_position - _e83*b_position
+    _e90 = _J_b_1_2*_e4
+    _e91 = _J_b_1_4*_e4
+    _e92 = _e6*(_e90 - _e91)
+    _e93 = _e90*b_position - _e91*b_position
+    _e98 = _J_b_1_3*_e4
+    _e99 = _J_b_1_5*_e4
+    _e100 = _e6*(_e98 - _e99)
+    _e101 = _e98*b_position - _e99*b_position
     yield 1
     yield 1
     yield 1
     yield 1
-    yield _o15 + _o8*d_position
-    yield -_o15 - _o8*c_position
-    yield _o18*d_position + _o21
-    yield -_o18*c_position - _o21
-    yield _o24*d_position + _o26
-    yield -_o24*c_position - _o26
-    yield _o28
-    yield -_o28
-    yield _o30*d_position + _o31
-    yield -_o30*c_position - _o31
-    yield _o32*d_position + _o33
-    yield -_o32*c_position - _o33
-    yield _o35*d_position + _o36
-    yield -_o35*c_position - _o36
-    yield _o37
-    yield -_o37
-    yield _o42*d_position + _o45
-    yield -_o42*c_position - _o45
-    yield _o48*d_position + _o51
-    yield -_o48*c_position - _o51
-    yield -_o52
-    yield _o52
-    yield _o54*d_position + _o55
-    yield -_o54*c_position - _o55
-    yield _o57*d_position + _o58
-    yield -_o57*c_position - _o58
-    yield _o59*d_position + _o60
-    yield -_o59*c_position - _o60
-    yield -_o61
-    yield _o61
-    yield _o63*d_position + _o64
-    yield -_o63*c_position - _o64
-    yield _o68 + _o69*_o7
-    yield _o7*_o73 + _o72
-    yield _o7*_o77 + _o76
-    yield _o7*_o81 + _o80
-    yield _o29*_o69 + _o68
-    yield _o29*_o73 + _o72
-    yield _o29*_o77 + _o76
-    yield _o29*_o81 + _o80
-    yield _o41*_o85 + _o84
-    yield _o41*_o89 + _o88
-    yield _o41*_o93 + _o92
-    yield _o41*_o97 + _o96
-    yield _o56*_o85 + _o84
-    yield _o56*_o89 + _o88
-    yield _o56*_o93 + _o92
-    yield _o56*_o97 + _o96
+    yield _e13*d_position + _e20
+    yield -_e13*c_position - _e20
+    yield _e23*d_position + _e26
+    yield -_e23*c_position - _e26
+    yield _e29*d_position + _e31
+    yield -_e29*c_position - _e31
+    yield _e33
+    yield -_e33
+    yield _e35*d_position + _e36
+    yield -_e35*c_position - _e36
+    yield _e37*d_position + _e38
+    yield -_e37*c_position - _e38
+    yield _e40*d_position + _e41
+    yield -_e40*c_position - _e41
+    yield _e42
+    yield -_e42
+    yield _e47*d_position + _e50
+    yield -_e47*c_position - _e50
+    yield _e53*d_position + _e56
+    yield -_e53*c_position - _e56
+    yield -_e57
+    yield _e57
+    yield _e59*d_position + _e60
+    yield -_e59*c_position - _e60
+    yield _e62*d_position + _e63
+    yield -_e62*c_position - _e63
+    yield _e64*d_position + _e65
+    yield -_e64*c_position - _e65
+    yield -_e66
+    yield _e66
+    yield _e68*d_position + _e69
+    yield -_e68*c_position - _e69
+    yield _e12*_e73 + _e72
+    yield _e12*_e77 + _e76
+    yield _e12*_e81 + _e80
+    yield _e12*_e85 + _e84
+    yield _e34*_e73 + _e72
+    yield _e34*_e77 + _e76
+    yield _e34*_e81 + _e80
+    yield _e34*_e85 + _e84
+    yield _e46*_e89 + _e88
+    yield _e46*_e93 + _e92
+    yield _e46*_e97 + _e96
+    yield _e100 + _e101*_e46
+    yield _e61*_e89 + _e88
+    yield _e61*_e93 + _e92
+    yield _e61*_e97 + _e96
+    yield _e100 + _e101*_e61
 
 
 def rhs_jacobian(x, u, t, p):
@@ -2051,14 +1935,14 @@ def rhs_jacobian(x, u, t, p):
 
 
 def _k_disturbance_input(xp, rotor_mass, rotor_I_xx, rotor_I_yy, c_position, d_position, l):
-    """The non-zero output entries of ``disturbance_input``, row-major, one at a time, on ``xp``: numpy or math."""
-    _o0 = 1/rotor_mass
-    _o1 = l/rotor_I_yy
-    _o2 = l/rotor_I_xx
-    yield _o0 + _o1*c_position
-    yield _o0 + _o1*d_position
-    yield _o0 + _o2*c_position
-    yield _o0 + _o2*d_position
+    """The structurally non-zero output entries of ``disturbance_input``, row-major, one at a time, on ``xp``: numpy or math."""
+    _e0 = 1/rotor_mass
+    _e1 = l/rotor_I_yy
+    _e2 = l/rotor_I_xx
+    yield _e0 + _e1*c_position
+    yield _e0 + _e1*d_position
+    yield _e0 + _e2*c_position
+    yield _e0 + _e2*d_position
 
 
 def disturbance_input(p, l):
