@@ -262,50 +262,98 @@ def _output_entries(spec: FunctionSpec, rename: dict) -> list[tuple[str, int, in
     return out
 
 
-def _stage_items(spec: FunctionSpec, callees: Mapping[str, FunctionSpec], plans: dict) -> tuple[list, dict]:
-    """The stages in order, in the planned names, with the structural zeros propagated.
+class _Items:
+    """The steps of a plan under construction, in the planned names, with the structural zeros
+    propagated.
 
     A staged symbol whose expression is identically zero, or a call target that is not among
     the callee's non-zero entries, is replaced by 0 in everything after it (so a product with
     it vanishes and the sum it enters loses a term); one that is a symbol or a number, or an
-    expression an earlier staged symbol computes, is replaced by it. Returns the items and the
-    replacement of the staged symbols.
+    expression an earlier staged symbol computes, is replaced by it. ``rename`` maps the staged
+    symbols to what replaces them.
     """
-    rename: dict = {}
-    items: list = []
-    seen: dict = {}  # expression -> the staged symbol that computes it first
+
+    def __init__(self) -> None:
+        self.rename: dict = {}
+        self.steps: list = []
+        self.seen: dict = {}  # expression -> the planned symbol that computes it first
+
+    def bind(self, expr: sp.Expr, name: sp.Symbol) -> sp.Expr:
+        """What replaces a staged symbol ``name`` of the (planned) expression ``expr``."""
+        if _is_zero(expr):
+            return sp.Integer(0)
+        if expr.is_Atom or expr in self.seen:
+            return self.seen.get(expr, expr)
+        self.seen[expr] = name
+        self.steps.append(("assign", name, expr))
+        return name
+
+    def call(self, spec: FunctionSpec, item: Call, var: str, callees: Mapping[str, FunctionSpec],
+             plans: dict) -> None:
+        """A call: inlined when it passes the caller's own inputs through by name (the callees
+        of one function then share what they compute from them: the excitation's figures of
+        every bearing), else a call step."""
+        if item.function not in callees:
+            raise CodegenError(f"{spec.name} calls {item.function}, which is not among the generated functions")
+        callee = callees[item.function]
+        cplan = _plan(callee, callees, plans)
+        first = callee.outputs[0].name
+        positions = {(i, j): n for n, (name, i, j) in enumerate(cplan.entries) if name == first}
+        if all(isinstance(a, str) for a in item.args):
+            outputs = self.inline(spec, callee, cplan, item.args, var)
+            for sym, idx in item.targets:
+                key = (idx[0], 0) if len(idx) == 1 else tuple(idx)
+                self.rename[sym] = (self.bind(outputs[positions[key]], sp.Symbol(_symbol_name(sym)))
+                                    if key in positions else sp.Integer(0))
+            return
+        args = tuple(a if isinstance(a, str) else tuple(sp.sympify(e).xreplace(self.rename) for e in a)
+                     for a in item.args)
+        targets = []
+        for sym, idx in item.targets:
+            key = (idx[0], 0) if len(idx) == 1 else tuple(idx)
+            if key in positions:
+                self.rename[sym] = sp.Symbol(_symbol_name(sym))
+                targets.append((self.rename[sym], positions[key], tuple(idx)))
+            else:
+                self.rename[sym] = sp.Integer(0)
+        self.steps.append(("call", var, item, args, tuple(targets)))
+
+    def inline(self, spec: FunctionSpec, callee: FunctionSpec, cplan: _Plan, args: tuple, var: str) -> list:
+        """The callee's planned steps in the caller's names (its own prefixed by ``var``);
+        returns its output entries' expressions."""
+        own = {inp.name: inp for inp in spec.inputs}
+        local: dict = {}
+        for inp, a in zip(callee.inputs, args):
+            local.update(zip(inp.symbols, own[a].symbols))
+        by_name = {inp.name: a for inp, a in zip(callee.inputs, args)}
+        for step in cplan.steps:
+            if step[0] == "assign":
+                local[step[1]] = self.bind(step[2].xreplace(local), sp.Symbol(f"{var}{step[1]}"))
+                continue
+            _, cvar, item, cargs, targets = step
+            cargs = tuple(by_name[a] if isinstance(a, str) else tuple(e.xreplace(local) for e in a) for a in cargs)
+            renamed = []
+            for sym, position, idx in targets:
+                local[sym] = sp.Symbol(f"{var}{sym}")
+                renamed.append((local[sym], position, idx))
+            self.steps.append(("call", f"{var}{cvar}", item, cargs, tuple(renamed)))
+        return [e.xreplace(local) for e in cplan.outputs]
+
+
+def _stage_items(spec: FunctionSpec, callees: Mapping[str, FunctionSpec], plans: dict) -> tuple[list, dict]:
+    """The stages in order as :class:`_Items` plans them; the steps and the replacement of the
+    staged symbols."""
+    items = _Items()
     for k, stage in enumerate(spec.stages):
         c = 0
         for item in stage:
-            if not isinstance(item, Call):
+            if isinstance(item, Call):
+                items.call(spec, item, f"_c{k}_{c}", callees, plans)
+                c += 1
+            else:
                 sym, e = item
-                e = sp.sympify(e).xreplace(rename)
-                if _is_zero(e):
-                    rename[sym] = sp.Integer(0)
-                elif e.is_Atom or e in seen:
-                    rename[sym] = seen.get(e, e)
-                else:
-                    rename[sym] = seen[e] = sp.Symbol(_symbol_name(sym))
-                    items.append(("assign", rename[sym], e))
-                continue
-            if item.function not in callees:
-                raise CodegenError(f"{spec.name} calls {item.function}, which is not among the generated functions")
-            cplan = _plan(callees[item.function], callees, plans)
-            first = callees[item.function].outputs[0].name
-            positions = {(i, j): n for n, (name, i, j) in enumerate(cplan.entries) if name == first}
-            args = tuple(a if isinstance(a, str) else tuple(sp.sympify(e).xreplace(rename) for e in a)
-                         for a in item.args)
-            targets = []
-            for sym, idx in item.targets:
-                key = (idx[0], 0) if len(idx) == 1 else tuple(idx)
-                if key in positions:
-                    rename[sym] = sp.Symbol(_symbol_name(sym))
-                    targets.append((rename[sym], positions[key], tuple(idx)))
-                else:
-                    rename[sym] = sp.Integer(0)
-            items.append(("call", f"_c{k}_{c}", item, args, tuple(targets)))
-            c += 1
-    return items, rename
+                items.rename[sym] = items.bind(sp.sympify(e).xreplace(items.rename), sp.Symbol(_symbol_name(sym)))
+    return items.steps, items.rename
 
 
 def _schedule(assigns: list, calls: list) -> list:

@@ -95,87 +95,78 @@ def _k_A(xp, rotor_mass, rotor_I_xx, rotor_I_yy, rotor_I_zz, excitation_w, excit
     """The structurally non-zero output entries of ``A``, row-major, one at a time, on ``xp``: numpy or math."""
     _e0 = 1/(-c_position + d_position)
     _e1 = 1/rotor_mass
-    _e2 = -axial_stiffness
-    _e4 = -axial_position*axial_stiffness
-    _e6 = 1/rotor_I_yy
-    _e7 = _e6*c_position
-    _e10 = a_position**2
-    _e11 = b_position**2
-    _e12 = axial_position**2
-    _e13 = -_e12*axial_stiffness
-    _e16 = _e1*axial_damping
-    _e17 = _e7*axial_damping
-    _e18 = _e0*(-_e16 - _e17*axial_position)
-    _e19 = _e16*axial_position
-    _e20 = -_e0*(-_e12*_e17 - _e19)
-    _e21 = _e0*excitation_w*rotor_I_zz*(1 - excitation_slip)/excitation_pole_pairs
-    _e22 = _e21*_e7
-    _e23 = _e6*d_position
-    _e26 = _e23*axial_damping
-    _e27 = _e0*(-_e16 - _e26*axial_position)
-    _e28 = -_e0*(-_e12*_e26 - _e19)
-    _e29 = _e21*_e23
-    _e32 = 1/rotor_I_xx
-    _e33 = _e32*c_position
-    _e38 = _e21*_e33
-    _e39 = _e33*axial_damping
-    _e40 = _e0*(-_e16 - _e39*axial_position)
-    _e41 = -_e0*(-_e12*_e39 - _e19)
-    _e42 = _e32*d_position
-    _e45 = _e21*_e42
-    _e46 = _e42*axial_damping
-    _e47 = _e0*(-_e16 - _e46*axial_position)
-    _e48 = -_e0*(-_e12*_e46 - _e19)
-    _c0_0 = tuple(_k_stiffness_a(xp, excitation_w, excitation_slip, excitation_tau_r, excitation_tau_mag, a_A_gap, a_A_mu0, a_A_fringing_factor, a_A_pole_area, a_A_turns_per_pole, a_A_bias_current, a_B_gap, a_B_mu0, a_B_fringing_factor, a_B_pole_area, a_B_turns_per_pole, a_B_bias_current))
-    _K_a_00 = _c0_0[0]
-    _K_a_11 = _c0_0[1]
-    _c0_1 = tuple(_k_stiffness_b(xp, excitation_w, excitation_slip, excitation_tau_r, excitation_tau_mag, b_A_gap, b_A_mu0, b_A_fringing_factor, b_A_pole_area, b_A_turns_per_pole, b_A_bias_current, b_B_gap, b_B_mu0, b_B_fringing_factor, b_B_pole_area, b_B_turns_per_pole, b_B_bias_current))
-    _K_b_00 = _c0_1[0]
-    _K_b_11 = _c0_1[1]
-    _e3 = _e1*(_K_a_00 + _K_b_00 + _e2)
-    _e5 = _K_a_00*a_position + _K_b_00*b_position + _e4
-    _e8 = _e0*(_e3 + _e5*_e7)
-    _e9 = _e1*_e5
-    _e14 = _K_a_00*_e10 + _K_b_00*_e11 + _e13
-    _e15 = -_e0*(_e14*_e7 + _e9)
-    _e24 = _e0*(_e23*_e5 + _e3)
-    _e25 = -_e0*(_e14*_e23 + _e9)
-    _e30 = _e1*(_K_a_11 + _K_b_11 + _e2)
-    _e31 = _K_a_11*a_position + _K_b_11*b_position + _e4
-    _e34 = _e0*(_e30 + _e31*_e33)
-    _e35 = _e1*_e31
-    _e36 = _K_a_11*_e10 + _K_b_11*_e11 + _e13
-    _e37 = -_e0*(_e33*_e36 + _e35)
-    _e43 = _e0*(_e30 + _e31*_e42)
-    _e44 = -_e0*(_e35 + _e36*_e42)
+    _e4 = 1/rotor_I_yy
+    _e5 = _e4*c_position
+    _e8 = axial_position**2
+    _e11 = _e1*axial_damping
+    _e12 = _e5*axial_damping
+    _e13 = _e0*(-_e11 - _e12*axial_position)
+    _e14 = _e11*axial_position
+    _e15 = -_e0*(-_e12*_e8 - _e14)
+    _e16 = _e0*excitation_w*rotor_I_zz*(1 - excitation_slip)/excitation_pole_pairs
+    _e17 = _e16*_e5
+    _e18 = _e4*d_position
+    _e21 = _e18*axial_damping
+    _e22 = _e0*(-_e11 - _e21*axial_position)
+    _e23 = -_e0*(-_e14 - _e21*_e8)
+    _e24 = _e16*_e18
+    _e25 = 1/rotor_I_xx
+    _e26 = _e25*c_position
+    _e29 = _e16*_e26
+    _e30 = _e26*axial_damping
+    _e31 = _e0*(-_e11 - _e30*axial_position)
+    _e32 = -_e0*(-_e14 - _e30*_e8)
+    _e33 = _e25*d_position
+    _e36 = _e16*_e33
+    _e37 = _e33*axial_damping
+    _e38 = _e0*(-_e11 - _e37*axial_position)
+    _e39 = -_e0*(-_e14 - _e37*_e8)
+    _c0_0_e0 = excitation_slip**2*excitation_w**2
+    _c0_0_e1 = _c0_0_e0*excitation_tau_r**2 + 1
+    _c0_0_alpha = xp.sqrt(_c0_0_e1)/xp.sqrt(_c0_0_e0*excitation_tau_mag**2 + 2*_c0_0_e0*excitation_tau_mag*excitation_tau_r + _c0_0_e1)
+    _c0_0_e2 = _c0_0_alpha**2
+    _c0_0_e3 = _c0_0_e2*a_A_bias_current**2*a_A_fringing_factor*a_A_mu0*a_A_pole_area*a_A_turns_per_pole**2/a_A_gap**3 + _c0_0_e2*a_B_bias_current**2*a_B_fringing_factor*a_B_mu0*a_B_pole_area*a_B_turns_per_pole**2/a_B_gap**3
+    _c0_1_e3 = _c0_0_e2*b_A_bias_current**2*b_A_fringing_factor*b_A_mu0*b_A_pole_area*b_A_turns_per_pole**2/b_A_gap**3 + _c0_0_e2*b_B_bias_current**2*b_B_fringing_factor*b_B_mu0*b_B_pole_area*b_B_turns_per_pole**2/b_B_gap**3
+    _e2 = _e1*(_c0_0_e3 + _c0_1_e3 - axial_stiffness)
+    _e3 = _c0_0_e3*a_position + _c0_1_e3*b_position - axial_position*axial_stiffness
+    _e6 = _e0*(_e2 + _e3*_e5)
+    _e7 = _e1*_e3
+    _e9 = _c0_0_e3*a_position**2 + _c0_1_e3*b_position**2 - _e8*axial_stiffness
+    _e10 = -_e0*(_e5*_e9 + _e7)
+    _e19 = _e0*(_e18*_e3 + _e2)
+    _e20 = -_e0*(_e18*_e9 + _e7)
+    _e27 = _e0*(_e2 + _e26*_e3)
+    _e28 = -_e0*(_e26*_e9 + _e7)
+    _e34 = _e0*(_e2 + _e3*_e33)
+    _e35 = -_e0*(_e33*_e9 + _e7)
     yield 1
     yield 1
     yield 1
     yield 1
-    yield _e15 + _e8*d_position
-    yield -_e15 - _e8*c_position
-    yield _e18*d_position + _e20
-    yield -_e18*c_position - _e20
-    yield _e22
-    yield -_e22
-    yield _e24*d_position + _e25
-    yield -_e24*c_position - _e25
+    yield _e10 + _e6*d_position
+    yield -_e10 - _e6*c_position
+    yield _e13*d_position + _e15
+    yield -_e13*c_position - _e15
+    yield _e17
+    yield -_e17
+    yield _e19*d_position + _e20
+    yield -_e19*c_position - _e20
+    yield _e22*d_position + _e23
+    yield -_e22*c_position - _e23
+    yield _e24
+    yield -_e24
     yield _e27*d_position + _e28
     yield -_e27*c_position - _e28
-    yield _e29
     yield -_e29
-    yield _e34*d_position + _e37
-    yield -_e34*c_position - _e37
-    yield -_e38
-    yield _e38
-    yield _e40*d_position + _e41
-    yield -_e40*c_position - _e41
-    yield _e43*d_position + _e44
-    yield -_e43*c_position - _e44
-    yield -_e45
-    yield _e45
-    yield _e47*d_position + _e48
-    yield -_e47*c_position - _e48
+    yield _e29
+    yield _e31*d_position + _e32
+    yield -_e31*c_position - _e32
+    yield _e34*d_position + _e35
+    yield -_e34*c_position - _e35
+    yield -_e36
+    yield _e36
+    yield _e38*d_position + _e39
+    yield -_e38*c_position - _e39
 
 
 def A(p):
@@ -233,35 +224,31 @@ def A(p):
 
 def _k_B(xp, rotor_mass, rotor_I_xx, rotor_I_yy, excitation_w, excitation_slip, excitation_tau_r, excitation_tau_mag, a_position, b_position, c_position, d_position, a_A_gap, a_A_mu0, a_A_fringing_factor, a_A_pole_area, a_A_turns_per_pole, a_A_bias_current, b_A_gap, b_A_mu0, b_A_fringing_factor, b_A_pole_area, b_A_turns_per_pole, b_A_bias_current):
     """The structurally non-zero output entries of ``B``, row-major, one at a time, on ``xp``: numpy or math."""
-    _e0 = 1/rotor_mass
-    _e2 = 1/rotor_I_yy
-    _e3 = _e2*c_position
-    _e7 = _e2*d_position
+    _e1 = 1/rotor_mass
+    _e3 = 1/rotor_I_yy
+    _e4 = _e3*c_position
+    _e8 = _e3*d_position
     _e9 = 1/rotor_I_xx
     _e10 = _e9*c_position
-    _e14 = _e9*d_position
-    _c0_0 = tuple(_k_current_gain_a(xp, excitation_w, excitation_slip, excitation_tau_r, excitation_tau_mag, a_A_gap, a_A_mu0, a_A_fringing_factor, a_A_pole_area, a_A_turns_per_pole, a_A_bias_current))
-    _G_a_00 = _c0_0[0]
-    _G_a_11 = _c0_0[1]
-    _e1 = _G_a_00*_e0
-    _e4 = _G_a_00*a_position
-    _e8 = _G_a_11*_e0
-    _e11 = _G_a_11*a_position
-    _c0_1 = tuple(_k_current_gain_b(xp, excitation_w, excitation_slip, excitation_tau_r, excitation_tau_mag, b_A_gap, b_A_mu0, b_A_fringing_factor, b_A_pole_area, b_A_turns_per_pole, b_A_bias_current))
-    _G_b_00 = _c0_1[0]
-    _G_b_11 = _c0_1[1]
-    _e5 = _G_b_00*_e0
-    _e6 = _G_b_00*b_position
-    _e12 = _G_b_11*_e0
-    _e13 = _G_b_11*b_position
-    yield _e1 + _e3*_e4
-    yield _e3*_e6 + _e5
-    yield _e1 + _e4*_e7
-    yield _e5 + _e6*_e7
-    yield _e10*_e11 + _e8
-    yield _e10*_e13 + _e12
-    yield _e11*_e14 + _e8
-    yield _e12 + _e13*_e14
+    _e11 = _e9*d_position
+    _c0_0_e0 = excitation_slip**2*excitation_w**2
+    _c0_0_e1 = _c0_0_e0*excitation_tau_r**2 + 1
+    _c0_0_alpha = xp.sqrt(_c0_0_e1)/xp.sqrt(_c0_0_e0*excitation_tau_mag**2 + 2*_c0_0_e0*excitation_tau_mag*excitation_tau_r + _c0_0_e1)
+    _e0 = _c0_0_alpha**2
+    _c0_0_e2 = _e0*a_A_bias_current*a_A_fringing_factor*a_A_mu0*a_A_pole_area*a_A_turns_per_pole**2/a_A_gap**2
+    _c0_1_e2 = _e0*b_A_bias_current*b_A_fringing_factor*b_A_mu0*b_A_pole_area*b_A_turns_per_pole**2/b_A_gap**2
+    _e2 = _c0_0_e2*_e1
+    _e5 = _c0_0_e2*a_position
+    _e6 = _c0_1_e2*_e1
+    _e7 = _c0_1_e2*b_position
+    yield _e2 + _e4*_e5
+    yield _e4*_e7 + _e6
+    yield _e2 + _e5*_e8
+    yield _e6 + _e7*_e8
+    yield _e10*_e5 + _e2
+    yield _e10*_e7 + _e6
+    yield _e11*_e5 + _e2
+    yield _e11*_e7 + _e6
 
 
 def B(p):
