@@ -176,6 +176,18 @@ class _TablePrinter:
                 "mancal.derive.codegen.FUNCTION_TABLE are generated")
         return super()._print(expr, **kwargs)
 
+    def _print_Mul(self, expr, **kwargs):
+        # The factors without symbols (a rational and sqrt(2), from a pole at 45 degrees) are one
+        # number: their product, rounded once, instead of a product of roundings at every call.
+        numbers = [a for a in expr.args if not a.free_symbols]
+        if len(numbers) > 1:
+            rest = [a for a in expr.args if a.free_symbols]
+            coeff = sp.Float(float(sp.Mul(*numbers).evalf(30)))
+            expr = sp.Mul(coeff, *rest, evaluate=False) if rest else coeff
+            if not rest:
+                return self._print(expr)
+        return super()._print_Mul(expr, **kwargs)
+
 
 # What the printers' own methods may print: real arithmetic on symbols and constants.
 _PLAIN = (sp.Symbol, sp.Number, sp.NumberSymbol, sp.Add, sp.Mul, sp.Pow)

@@ -579,13 +579,13 @@ def bias_force_a(p):
 def _k_force_a(xp, q_a_x, q_a_y, i_a_A_0, i_a_A_1, i_a_A_2, i_a_A_3, i_a_B_0, a_A_gap, a_A_mu0, a_A_fringing_factor, a_A_pole_area, a_A_turns_per_pole, a_B_gap, a_B_mu0, a_B_fringing_factor, a_B_pole_area, a_B_turns_per_pole):
     """The structurally non-zero output entries of ``force_a``, row-major, one at a time, on ``xp``: numpy or math."""
     _e0 = a_A_fringing_factor*a_A_mu0*a_A_pole_area
-    _e3 = (1/2)*1.4142135623730951*q_a_x
-    _e4 = (1/2)*1.4142135623730951*q_a_y
+    _e3 = 0.7071067811865476*q_a_x
+    _e4 = 0.7071067811865476*q_a_y
     _e5 = _e3 + _e4
     _e6 = a_B_fringing_factor*a_B_mu0*a_B_pole_area
     _e7 = a_B_turns_per_pole*i_a_B_0
     _e12 = (1/2)/(a_A_fringing_factor*a_A_mu0*a_A_pole_area)
-    _e13 = (1/4)*1.4142135623730951/(a_B_fringing_factor*a_B_mu0*a_B_pole_area)
+    _e13 = 0.3535533905932738/(a_B_fringing_factor*a_B_mu0*a_B_pole_area)
     _P_a_0_0 = _e0/(a_A_gap - q_a_x)
     _P_a_0_1 = _e0/(a_A_gap - q_a_y)
     _P_a_0_2 = _e0/(a_A_gap + q_a_x)
@@ -663,8 +663,8 @@ def force_a(q, i, p):
 def _k_force_jacobian_a(xp, q_a_x, q_a_y, i_a_A_0, i_a_A_1, i_a_A_2, i_a_A_3, i_a_B_0, a_A_gap, a_A_mu0, a_A_fringing_factor, a_A_pole_area, a_A_turns_per_pole, a_B_gap, a_B_mu0, a_B_fringing_factor, a_B_pole_area, a_B_turns_per_pole):
     """The structurally non-zero output entries of ``force_jacobian_a``, row-major, one at a time, on ``xp``: numpy or math."""
     _e0 = a_A_fringing_factor*a_A_mu0*a_A_pole_area
-    _e3 = (1/2)*1.4142135623730951*q_a_x
-    _e4 = (1/2)*1.4142135623730951*q_a_y
+    _e3 = 0.7071067811865476*q_a_x
+    _e4 = 0.7071067811865476*q_a_y
     _e5 = _e3 + _e4
     _e6 = a_B_fringing_factor*a_B_mu0*a_B_pole_area
     _e7 = a_B_turns_per_pole*i_a_B_0
@@ -675,7 +675,7 @@ def _k_force_jacobian_a(xp, q_a_x, q_a_y, i_a_A_0, i_a_A_1, i_a_A_2, i_a_A_3, i_
     _e29 = 1/a_B_fringing_factor
     _e30 = 1/a_B_mu0
     _e31 = 1/a_B_pole_area
-    _e32 = (1/2)*1.4142135623730951*_e29*_e30*_e31
+    _e32 = 0.7071067811865476*_e29*_e30*_e31
     _e42 = -a_A_turns_per_pole
     _P_a_0_0 = _e0/(a_A_gap - q_a_x)
     _P_a_0_1 = _e0/(a_A_gap - q_a_y)
@@ -709,7 +709,7 @@ def _k_force_jacobian_a(xp, q_a_x, q_a_y, i_a_A_0, i_a_A_1, i_a_A_2, i_a_A_3, i_
     _e38 = _e36 - _e37
     _e39 = _F_a_1_1*_e34
     _e40 = _F_a_1_1*_e33
-    _e41 = -1/2*1.4142135623730951*_e29*_e30*_e31*_e35*_e7 + _e37*_e7
+    _e41 = -0.7071067811865476*_e29*_e30*_e31*_e35*_e7 + _e37*_e7
     _V_a_0_ = _e8*(_F_a_0_0*_P_a_0_0 + _F_a_0_1*_P_a_0_1 + _F_a_0_2*_P_a_0_2 + _F_a_0_3*_P_a_0_3)
     _V_a_1_ = _e9*(_F_a_1_1*_P_a_1_1 + _F_a_1_1*_P_a_1_3 + _P_a_1_0*_e7 + _P_a_1_2*_e7)
     _dV_a_0_0 = _e8*(_F_a_0_0*_e18*_e19*_e20*_e23 - _F_a_0_2*_e22 - _V_a_0_*(-_e22 + _e24))
@@ -860,8 +860,8 @@ def force_jacobian_a(q, i, p):
 def _k_pole_flux_density_a(xp, q_a_x, q_a_y, i_a_A_0, i_a_A_1, i_a_A_2, i_a_A_3, i_a_B_0, a_A_gap, a_A_mu0, a_A_fringing_factor, a_A_pole_area, a_A_turns_per_pole, a_B_gap, a_B_mu0, a_B_fringing_factor, a_B_pole_area, a_B_turns_per_pole):
     """The structurally non-zero output entries of ``pole_flux_density_a``, row-major, one at a time, on ``xp``: numpy or math."""
     _e0 = a_A_fringing_factor*a_A_mu0*a_A_pole_area
-    _e2 = (1/2)*1.4142135623730951*q_a_x
-    _e3 = (1/2)*1.4142135623730951*q_a_y
+    _e2 = 0.7071067811865476*q_a_x
+    _e3 = 0.7071067811865476*q_a_y
     _e4 = _e2 + _e3
     _e5 = a_B_fringing_factor*a_B_mu0*a_B_pole_area
     _e6 = a_B_turns_per_pole*i_a_B_0
@@ -1173,13 +1173,13 @@ def bias_force_b(p):
 def _k_force_b(xp, q_b_x, q_b_y, i_b_A_0, i_b_A_1, i_b_A_2, i_b_A_3, i_b_B_0, b_A_gap, b_A_mu0, b_A_fringing_factor, b_A_pole_area, b_A_turns_per_pole, b_B_gap, b_B_mu0, b_B_fringing_factor, b_B_pole_area, b_B_turns_per_pole):
     """The structurally non-zero output entries of ``force_b``, row-major, one at a time, on ``xp``: numpy or math."""
     _e0 = b_A_fringing_factor*b_A_mu0*b_A_pole_area
-    _e3 = (1/2)*1.4142135623730951*q_b_x
-    _e4 = (1/2)*1.4142135623730951*q_b_y
+    _e3 = 0.7071067811865476*q_b_x
+    _e4 = 0.7071067811865476*q_b_y
     _e5 = _e3 + _e4
     _e6 = b_B_fringing_factor*b_B_mu0*b_B_pole_area
     _e7 = b_B_turns_per_pole*i_b_B_0
     _e12 = (1/2)/(b_A_fringing_factor*b_A_mu0*b_A_pole_area)
-    _e13 = (1/4)*1.4142135623730951/(b_B_fringing_factor*b_B_mu0*b_B_pole_area)
+    _e13 = 0.3535533905932738/(b_B_fringing_factor*b_B_mu0*b_B_pole_area)
     _P_b_0_0 = _e0/(b_A_gap - q_b_x)
     _P_b_0_1 = _e0/(b_A_gap - q_b_y)
     _P_b_0_2 = _e0/(b_A_gap + q_b_x)
@@ -1257,8 +1257,8 @@ def force_b(q, i, p):
 def _k_force_jacobian_b(xp, q_b_x, q_b_y, i_b_A_0, i_b_A_1, i_b_A_2, i_b_A_3, i_b_B_0, b_A_gap, b_A_mu0, b_A_fringing_factor, b_A_pole_area, b_A_turns_per_pole, b_B_gap, b_B_mu0, b_B_fringing_factor, b_B_pole_area, b_B_turns_per_pole):
     """The structurally non-zero output entries of ``force_jacobian_b``, row-major, one at a time, on ``xp``: numpy or math."""
     _e0 = b_A_fringing_factor*b_A_mu0*b_A_pole_area
-    _e3 = (1/2)*1.4142135623730951*q_b_x
-    _e4 = (1/2)*1.4142135623730951*q_b_y
+    _e3 = 0.7071067811865476*q_b_x
+    _e4 = 0.7071067811865476*q_b_y
     _e5 = _e3 + _e4
     _e6 = b_B_fringing_factor*b_B_mu0*b_B_pole_area
     _e7 = b_B_turns_per_pole*i_b_B_0
@@ -1269,7 +1269,7 @@ def _k_force_jacobian_b(xp, q_b_x, q_b_y, i_b_A_0, i_b_A_1, i_b_A_2, i_b_A_3, i_
     _e29 = 1/b_B_fringing_factor
     _e30 = 1/b_B_mu0
     _e31 = 1/b_B_pole_area
-    _e32 = (1/2)*1.4142135623730951*_e29*_e30*_e31
+    _e32 = 0.7071067811865476*_e29*_e30*_e31
     _e42 = -b_A_turns_per_pole
     _P_b_0_0 = _e0/(b_A_gap - q_b_x)
     _P_b_0_1 = _e0/(b_A_gap - q_b_y)
@@ -1303,7 +1303,7 @@ def _k_force_jacobian_b(xp, q_b_x, q_b_y, i_b_A_0, i_b_A_1, i_b_A_2, i_b_A_3, i_
     _e38 = _e36 - _e37
     _e39 = _F_b_1_1*_e34
     _e40 = _F_b_1_1*_e33
-    _e41 = -1/2*1.4142135623730951*_e29*_e30*_e31*_e35*_e7 + _e37*_e7
+    _e41 = -0.7071067811865476*_e29*_e30*_e31*_e35*_e7 + _e37*_e7
     _V_b_0_ = _e8*(_F_b_0_0*_P_b_0_0 + _F_b_0_1*_P_b_0_1 + _F_b_0_2*_P_b_0_2 + _F_b_0_3*_P_b_0_3)
     _V_b_1_ = _e9*(_F_b_1_1*_P_b_1_1 + _F_b_1_1*_P_b_1_3 + _P_b_1_0*_e7 + _P_b_1_2*_e7)
     _dV_b_0_0 = _e8*(_F_b_0_0*_e18*_e19*_e20*_e23 - _F_b_0_2*_e22 - _V_b_0_*(-_e22 + _e24))
@@ -1454,8 +1454,8 @@ def force_jacobian_b(q, i, p):
 def _k_pole_flux_density_b(xp, q_b_x, q_b_y, i_b_A_0, i_b_A_1, i_b_A_2, i_b_A_3, i_b_B_0, b_A_gap, b_A_mu0, b_A_fringing_factor, b_A_pole_area, b_A_turns_per_pole, b_B_gap, b_B_mu0, b_B_fringing_factor, b_B_pole_area, b_B_turns_per_pole):
     """The structurally non-zero output entries of ``pole_flux_density_b``, row-major, one at a time, on ``xp``: numpy or math."""
     _e0 = b_A_fringing_factor*b_A_mu0*b_A_pole_area
-    _e2 = (1/2)*1.4142135623730951*q_b_x
-    _e3 = (1/2)*1.4142135623730951*q_b_y
+    _e2 = 0.7071067811865476*q_b_x
+    _e3 = 0.7071067811865476*q_b_y
     _e4 = _e2 + _e3
     _e5 = b_B_fringing_factor*b_B_mu0*b_B_pole_area
     _e6 = b_B_turns_per_pole*i_b_B_0
