@@ -4,7 +4,8 @@ subexpressions, inlined figures, CasADi's ``cse``).
 The baseline is ``derive/codegen.py`` at a git revision (``--baseline``, default the last one
 before the planning), loaded from ``git show`` as a module of its own; both generators write
 the packages of the same derived machines (the prototype's ``thesis`` and the 8-pole
-``eight_pole_rotor``, or ``--machines``) into a temporary folder, from which both are imported.
+``eight_pole_rotor``, or ``--machines``: shipped names or machine files) into a temporary
+folder, from which both are imported.
 Per machine: the generation time (the code generation alone, after one shared derivation) and
 the file sizes; then, in the same process and alternating old and new, best of ``--rounds``:
 
@@ -101,6 +102,7 @@ def _generate(machine: str, old_cg, folder: Path) -> dict:
     model = derive_machine(load_machine(machine))
     derive_s = time.process_time() - t0
     out = {"derive_s": derive_s}
+    machine = Path(machine).stem   # a machine file's path names its folders by its stem
     for tag, gen in (("old", _Generator(old_cg)), ("new", None)):
         t0 = time.process_time()
         if gen is None:

@@ -186,7 +186,7 @@ class _TablePrinter:
             expr = sp.Mul(coeff, *rest, evaluate=False) if rest else coeff
             if not rest:
                 return self._print(expr)
-        return super()._print_Mul(expr, **kwargs)
+        return super()._print_Mul(expr, **kwargs)  # type: ignore[misc]
 
 
 # What the printers' own methods may print: real arithmetic on symbols and constants.
