@@ -12,7 +12,9 @@ the file sizes; then, in the same process and alternating old and new, best of `
 - NumPy ``A(p)``, ``B(p)`` at one parameter set and at 2000, ``B_t(p, t)``, ``rhs`` and
   ``rhs_jacobian`` at one point, and ``rhs`` at 1000 points;
 - CasADi: the SX instruction count of each function, one call from Python, and ``A``, ``B``
-  mapped over the 2000 sets (the evaluation without Python's overhead).
+  mapped over the 2000 sets (the evaluation without Python's overhead);
+- for ``thesis``, the package's batched ``A``, ``B`` and ``B_t`` against the thesis pipeline's
+  ``mancal.generated`` (the same model, written in its own parameters).
 
 Each line gives old, new and new / old; before timing, old and new are checked to agree (the
 largest difference relative to the output's largest entry is printed).
@@ -176,6 +178,31 @@ def _bench_machine(machine: str, out: dict, rounds: int) -> None:
         (lambda: [m[0](bT) for m in maps], lambda: [m[1](bT) for m in maps]), rounds, 3))
 
 
+def _against_thesis_pipeline(nn, old, rounds: int) -> None:
+    """The prototype's package (old and new) against the thesis pipeline's ``mancal.generated``,
+    the same model in its own 22 parameters: batched A, B and one B_t."""
+    import warnings
+
+    import mancal.generated.numpy_model as gn
+    from mancal.model.evaluate import pack
+    from mancal.model.params import load_parameters
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")   # the printed I_zz's plausibility note
+        pt = pack(load_parameters("prototype"))
+    pp = np.array(nn.DEFAULTS, float)
+    rng = np.random.default_rng(1)
+    bt, bp = pt * rng.uniform(0.9, 1.1, (2000, pt.size)), pp * rng.uniform(0.9, 1.1, (2000, pp.size))
+    print("  against the thesis pipeline (mancal.generated), the package's old and new / thesis:")
+    for what, fns, number in (
+            ("NumPy A, B, 2000 sets", (lambda: (gn.A(bt), gn.B(bt)), lambda: (old.A(bp), old.B(bp)),
+                                       lambda: (nn.A(bp), nn.B(bp))), 3),
+            ("NumPy B_t, 1 set", (lambda: gn.B_t(pt, 1e-3), lambda: old.B_t(pp, 1e-3), lambda: nn.B_t(pp, 1e-3)),
+             200)):
+        thesis, before, after = _alternate(fns, rounds, number)
+        print(f"  {what:<40} thesis {thesis * 1e6:9.2f} us  old {before / thesis:5.2f}x  new {after / thesis:5.2f}x")
+
+
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--baseline", default=BASELINE, help="git revision of the baseline derive/codegen.py")
@@ -188,7 +215,10 @@ def main(argv: list[str] | None = None) -> None:
         print(f"baseline: derive/codegen.py at {args.baseline[:12]}; load average {os.getloadavg()[0]:.2f} "
               f"on {os.cpu_count()} cores")
         for machine in args.machines:
-            _bench_machine(machine, _generate(machine, old_cg, folder), args.rounds)
+            out = _generate(machine, old_cg, folder)
+            _bench_machine(machine, out, args.rounds)
+            if machine == "thesis":
+                _against_thesis_pipeline(out["new"][0], out["old"][0], args.rounds)
 
 
 if __name__ == "__main__":

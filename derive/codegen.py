@@ -22,7 +22,7 @@ Examples
 >>> import sympy as sp
 >>> x = sp.Symbol("x", real=True)
 >>> spec = FunctionSpec("f", "demo", (Input("x", (x,), (), "x"),), (Output("f", sp.asin(x), "f"),))
->>> "casadi.asin(x)" in casadi_function(spec), "numpy.arcsin(x)" in numpy_function(spec)
+>>> "casadi.asin(x)" in casadi_function(spec), "xp.asin(x)" in numpy_function(spec)
 (True, True)
 >>> spec = FunctionSpec("g", "demo", (Input("x", (x,), (), "x"),), (Output("g", sp.Max(x, 0), "g"),))
 >>> try:

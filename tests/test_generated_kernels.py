@@ -195,16 +195,19 @@ def test_thesis_pipeline_against_its_derivation():
     assert not failures, failures
 
 
-def test_eight_pole_package_against_its_derivation(tmp_path):
+@pytest.mark.parametrize("machine", ["eight_pole_rotor", "three_pole_mass"])
+def test_package_against_its_derivation(tmp_path, machine):
+    """A rigid rotor on two 8-pole bearings with a magnetizing excitation, and a point mass on
+    one 3-pole bearing with DC coils (its ``B_t`` is ``B``)."""
     from mancal.derive.machine import derive_machine
     from mancal.derive.package import model_files
     from mancal.model.machine import load_machine
 
-    model = derive_machine(load_machine("eight_pole_rotor"))
-    files = model_files(model, "eight_pole_rotor.toml")
+    model = derive_machine(load_machine(machine))
+    files = model_files(model, f"{machine}.toml")
     for name, text in files.items():
         (tmp_path / name).write_text(text)
     nm, cm = _load(tmp_path, "numpy_model"), _load(tmp_path, "casadi_model")
     failures = _check_module(list(model.specs), nm, cm, files["numpy_model.py"], _package_p(nm), seed=3)
     assert not failures, failures
-    assert model_files(model, "eight_pole_rotor.toml") == files   # the same text on a second run
+    assert model_files(model, f"{machine}.toml") == files   # the same text on a second run
