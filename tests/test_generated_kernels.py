@@ -22,6 +22,8 @@ is zero only after ``expand`` cancels to the working precision, not to 0).
 """
 from __future__ import annotations
 
+import doctest
+import importlib
 import importlib.util
 import inspect
 import itertools
@@ -211,3 +213,15 @@ def test_package_against_its_derivation(tmp_path, machine):
     failures = _check_module(list(model.specs), nm, cm, files["numpy_model.py"], _package_p(nm), seed=3)
     assert not failures, failures
     assert model_files(model, f"{machine}.toml") == files   # the same text on a second run
+
+
+@pytest.mark.parametrize("name", ["specs", "plan", "codegen"])
+def test_generator_examples(name):
+    """The examples of the generator's modules (a zero staged symbol dropped, a refused function)."""
+    module = importlib.import_module(f"mancal.derive.{name}")
+    runner = doctest.DocTestRunner(optionflags=doctest.ELLIPSIS | doctest.NORMALIZE_WHITESPACE)
+    tests = [t for t in doctest.DocTestFinder().find(module, module.__name__) if t.examples]
+    assert tests, f"mancal.derive.{name} has no examples"
+    for test in tests:
+        runner.run(test)
+    assert runner.summarize(verbose=False).failed == 0
