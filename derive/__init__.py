@@ -17,5 +17,7 @@ Claims files: their format (:mod:`~mancal.derive.claims_file`), formulas
 (:mod:`~mancal.derive.claim_systems`), exact arithmetic (:mod:`~mancal.derive.exact`) and the
 check (:mod:`~mancal.derive.claims`).
 
-Code generation: :mod:`~mancal.derive.codegen`, :mod:`~mancal.derive.generate`.
+Code generation: the functions' specs (:mod:`~mancal.derive.specs`), what each computes
+(:mod:`~mancal.derive.plan`), their text (:mod:`~mancal.derive.codegen`) and the files
+(:mod:`~mancal.derive.generate`).
 """
