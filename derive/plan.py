@@ -320,6 +320,8 @@ def plan_function(spec: FunctionSpec, callees: Mapping[str, FunctionSpec], plans
     outputs = tuple(e.xreplace(copies) for e in reduced[pos:])
     steps = tuple(_schedule(assigns, calls))
     used = {str(f) for s in steps for f in _step_symbols(s)} | {str(f) for e in outputs for f in e.free_symbols}
+    # a callee's entry that nothing reads is not bound to a name
+    steps = tuple(s if s[0] == "assign" else (*s[:4], tuple(t for t in s[4] if str(t[0]) in used)) for s in steps)
     plan = Plan(steps, tuple((n, i, j) for n, i, j, _ in entries), outputs, frozenset(used))
     plans[spec.name] = plan
     return plan
