@@ -29,6 +29,7 @@ Examples
 """
 from __future__ import annotations
 
+import re
 from dataclasses import dataclass
 from typing import Mapping
 
@@ -322,9 +323,29 @@ def plan_function(spec: FunctionSpec, callees: Mapping[str, FunctionSpec], plans
     used = {str(f) for s in steps for f in _step_symbols(s)} | {str(f) for e in outputs for f in e.free_symbols}
     # a callee's entry that nothing reads is not bound to a name
     steps = tuple(s if s[0] == "assign" else (*s[:4], tuple(t for t in s[4] if str(t[0]) in used)) for s in steps)
+    steps, outputs, used = _renumbered(steps, outputs, used)
     plan = Plan(steps, tuple((n, i, j) for n, i, j, _ in entries), outputs, frozenset(used))
     plans[spec.name] = plan
     return plan
+
+
+#: The names of shared subexpressions (``_e3``; ``_c0_1_e3`` inlined from a call).
+_SHARED_NAME = re.compile(r"(_c\d+_\d+)*_e\d+")
+
+
+def _renumbered(steps: tuple, outputs: tuple, used: set) -> tuple[tuple, tuple, set]:
+    """The shared subexpressions named ``_e0``, ``_e1``, ... in the order they are computed
+    (dropped copies and inlined callees leave gaps and prefixes in the names ``sympy.cse`` gave)."""
+    order = [s[1] for s in steps if s[0] == "assign" and _SHARED_NAME.fullmatch(str(s[1]))]
+    names = {str(sym) for sym in order}
+    if any(_SHARED_NAME.fullmatch(n) for n in used - names):   # a name of that form not assigned here
+        return steps, outputs, used
+    new = {sym: sp.Symbol(f"_e{k}") for k, sym in enumerate(order)}
+    steps = tuple((s[0], new.get(s[1], s[1]), s[2].xreplace(new)) if s[0] == "assign" else
+                  (*s[:3], tuple(a if isinstance(a, str) else tuple(e.xreplace(new) for e in a) for a in s[3]), s[4])
+                  for s in steps)
+    rename = {str(k): str(v) for k, v in new.items()}
+    return steps, tuple(e.xreplace(new) for e in outputs), {rename.get(n, n) for n in used}
 
 
 def _step_symbols(step) -> set:

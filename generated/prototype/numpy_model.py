@@ -95,78 +95,78 @@ def _k_A(xp, rotor_mass, rotor_I_xx, rotor_I_yy, rotor_I_zz, excitation_w, excit
     """The structurally non-zero output entries of ``A``, row-major, one at a time, on ``xp``: numpy or math."""
     _e0 = 1/(-c_position + d_position)
     _e1 = 1/rotor_mass
-    _e4 = 1/rotor_I_yy
-    _e5 = _e4*c_position
-    _e8 = axial_position**2
-    _e11 = _e1*axial_damping
-    _e12 = _e5*axial_damping
-    _e13 = _e0*(-_e11 - _e12*axial_position)
-    _e14 = _e11*axial_position
-    _e15 = -_e0*(-_e12*_e8 - _e14)
-    _e16 = _e0*excitation_w*rotor_I_zz*(1 - excitation_slip)/excitation_pole_pairs
-    _e17 = _e16*_e5
-    _e18 = _e4*d_position
-    _e21 = _e18*axial_damping
-    _e22 = _e0*(-_e11 - _e21*axial_position)
-    _e23 = -_e0*(-_e14 - _e21*_e8)
-    _e24 = _e16*_e18
-    _e25 = 1/rotor_I_xx
-    _e26 = _e25*c_position
-    _e29 = _e16*_e26
-    _e30 = _e26*axial_damping
-    _e31 = _e0*(-_e11 - _e30*axial_position)
-    _e32 = -_e0*(-_e14 - _e30*_e8)
-    _e33 = _e25*d_position
-    _e36 = _e16*_e33
-    _e37 = _e33*axial_damping
-    _e38 = _e0*(-_e11 - _e37*axial_position)
-    _e39 = -_e0*(-_e14 - _e37*_e8)
-    _c0_0_e0 = excitation_slip**2*excitation_w**2
-    _c0_0_e1 = _c0_0_e0*excitation_tau_r**2 + 1
-    _c0_0_alpha = xp.sqrt(_c0_0_e1)/xp.sqrt(_c0_0_e0*excitation_tau_mag**2 + 2*_c0_0_e0*excitation_tau_mag*excitation_tau_r + _c0_0_e1)
-    _c0_0_e2 = _c0_0_alpha**2
-    _c0_0_e3 = _c0_0_e2*a_A_bias_current**2*a_A_fringing_factor*a_A_mu0*a_A_pole_area*a_A_turns_per_pole**2/a_A_gap**3 + _c0_0_e2*a_B_bias_current**2*a_B_fringing_factor*a_B_mu0*a_B_pole_area*a_B_turns_per_pole**2/a_B_gap**3
-    _c0_1_e3 = _c0_0_e2*b_A_bias_current**2*b_A_fringing_factor*b_A_mu0*b_A_pole_area*b_A_turns_per_pole**2/b_A_gap**3 + _c0_0_e2*b_B_bias_current**2*b_B_fringing_factor*b_B_mu0*b_B_pole_area*b_B_turns_per_pole**2/b_B_gap**3
-    _e2 = _e1*(_c0_0_e3 + _c0_1_e3 - axial_stiffness)
-    _e3 = _c0_0_e3*a_position + _c0_1_e3*b_position - axial_position*axial_stiffness
-    _e6 = _e0*(_e2 + _e3*_e5)
-    _e7 = _e1*_e3
-    _e9 = _c0_0_e3*a_position**2 + _c0_1_e3*b_position**2 - _e8*axial_stiffness
-    _e10 = -_e0*(_e5*_e9 + _e7)
-    _e19 = _e0*(_e18*_e3 + _e2)
-    _e20 = -_e0*(_e18*_e9 + _e7)
-    _e27 = _e0*(_e2 + _e26*_e3)
-    _e28 = -_e0*(_e26*_e9 + _e7)
-    _e34 = _e0*(_e2 + _e3*_e33)
-    _e35 = -_e0*(_e33*_e9 + _e7)
+    _e2 = 1/rotor_I_yy
+    _e3 = _e2*c_position
+    _e4 = axial_position**2
+    _e5 = _e1*axial_damping
+    _e6 = _e3*axial_damping
+    _e7 = _e0*(-_e5 - _e6*axial_position)
+    _e8 = _e5*axial_position
+    _e9 = -_e0*(-_e4*_e6 - _e8)
+    _e10 = _e0*excitation_w*rotor_I_zz*(1 - excitation_slip)/excitation_pole_pairs
+    _e11 = _e10*_e3
+    _e12 = _e2*d_position
+    _e13 = _e12*axial_damping
+    _e14 = _e0*(-_e13*axial_position - _e5)
+    _e15 = -_e0*(-_e13*_e4 - _e8)
+    _e16 = _e10*_e12
+    _e17 = 1/rotor_I_xx
+    _e18 = _e17*c_position
+    _e19 = _e10*_e18
+    _e20 = _e18*axial_damping
+    _e21 = _e0*(-_e20*axial_position - _e5)
+    _e22 = -_e0*(-_e20*_e4 - _e8)
+    _e23 = _e17*d_position
+    _e24 = _e10*_e23
+    _e25 = _e23*axial_damping
+    _e26 = _e0*(-_e25*axial_position - _e5)
+    _e27 = -_e0*(-_e25*_e4 - _e8)
+    _e28 = excitation_slip**2*excitation_w**2
+    _e29 = _e28*excitation_tau_r**2 + 1
+    _c0_0_alpha = xp.sqrt(_e29)/xp.sqrt(_e28*excitation_tau_mag**2 + 2*_e28*excitation_tau_mag*excitation_tau_r + _e29)
+    _e30 = _c0_0_alpha**2
+    _e31 = _e30*a_A_bias_current**2*a_A_fringing_factor*a_A_mu0*a_A_pole_area*a_A_turns_per_pole**2/a_A_gap**3 + _e30*a_B_bias_current**2*a_B_fringing_factor*a_B_mu0*a_B_pole_area*a_B_turns_per_pole**2/a_B_gap**3
+    _e32 = _e30*b_A_bias_current**2*b_A_fringing_factor*b_A_mu0*b_A_pole_area*b_A_turns_per_pole**2/b_A_gap**3 + _e30*b_B_bias_current**2*b_B_fringing_factor*b_B_mu0*b_B_pole_area*b_B_turns_per_pole**2/b_B_gap**3
+    _e33 = _e1*(_e31 + _e32 - axial_stiffness)
+    _e34 = _e31*a_position + _e32*b_position - axial_position*axial_stiffness
+    _e35 = _e0*(_e3*_e34 + _e33)
+    _e36 = _e1*_e34
+    _e37 = _e31*a_position**2 + _e32*b_position**2 - _e4*axial_stiffness
+    _e38 = -_e0*(_e3*_e37 + _e36)
+    _e39 = _e0*(_e12*_e34 + _e33)
+    _e40 = -_e0*(_e12*_e37 + _e36)
+    _e41 = _e0*(_e18*_e34 + _e33)
+    _e42 = -_e0*(_e18*_e37 + _e36)
+    _e43 = _e0*(_e23*_e34 + _e33)
+    _e44 = -_e0*(_e23*_e37 + _e36)
     yield 1
     yield 1
     yield 1
     yield 1
-    yield _e10 + _e6*d_position
-    yield -_e10 - _e6*c_position
-    yield _e13*d_position + _e15
-    yield -_e13*c_position - _e15
-    yield _e17
-    yield -_e17
-    yield _e19*d_position + _e20
-    yield -_e19*c_position - _e20
-    yield _e22*d_position + _e23
-    yield -_e22*c_position - _e23
-    yield _e24
+    yield _e35*d_position + _e38
+    yield -_e35*c_position - _e38
+    yield _e7*d_position + _e9
+    yield -_e7*c_position - _e9
+    yield _e11
+    yield -_e11
+    yield _e39*d_position + _e40
+    yield -_e39*c_position - _e40
+    yield _e14*d_position + _e15
+    yield -_e14*c_position - _e15
+    yield _e16
+    yield -_e16
+    yield _e41*d_position + _e42
+    yield -_e41*c_position - _e42
+    yield -_e19
+    yield _e19
+    yield _e21*d_position + _e22
+    yield -_e21*c_position - _e22
+    yield _e43*d_position + _e44
+    yield -_e43*c_position - _e44
     yield -_e24
-    yield _e27*d_position + _e28
-    yield -_e27*c_position - _e28
-    yield -_e29
-    yield _e29
-    yield _e31*d_position + _e32
-    yield -_e31*c_position - _e32
-    yield _e34*d_position + _e35
-    yield -_e34*c_position - _e35
-    yield -_e36
-    yield _e36
-    yield _e38*d_position + _e39
-    yield -_e38*c_position - _e39
+    yield _e24
+    yield _e26*d_position + _e27
+    yield -_e26*c_position - _e27
 
 
 def A(p):
@@ -224,31 +224,31 @@ def A(p):
 
 def _k_B(xp, rotor_mass, rotor_I_xx, rotor_I_yy, excitation_w, excitation_slip, excitation_tau_r, excitation_tau_mag, a_position, b_position, c_position, d_position, a_A_gap, a_A_mu0, a_A_fringing_factor, a_A_pole_area, a_A_turns_per_pole, a_A_bias_current, b_A_gap, b_A_mu0, b_A_fringing_factor, b_A_pole_area, b_A_turns_per_pole, b_A_bias_current):
     """The structurally non-zero output entries of ``B``, row-major, one at a time, on ``xp``: numpy or math."""
-    _e1 = 1/rotor_mass
-    _e3 = 1/rotor_I_yy
-    _e4 = _e3*c_position
-    _e8 = _e3*d_position
-    _e9 = 1/rotor_I_xx
-    _e10 = _e9*c_position
-    _e11 = _e9*d_position
-    _c0_0_e0 = excitation_slip**2*excitation_w**2
-    _c0_0_e1 = _c0_0_e0*excitation_tau_r**2 + 1
-    _c0_0_alpha = xp.sqrt(_c0_0_e1)/xp.sqrt(_c0_0_e0*excitation_tau_mag**2 + 2*_c0_0_e0*excitation_tau_mag*excitation_tau_r + _c0_0_e1)
-    _e0 = _c0_0_alpha**2
-    _c0_0_e2 = _e0*a_A_bias_current*a_A_fringing_factor*a_A_mu0*a_A_pole_area*a_A_turns_per_pole**2/a_A_gap**2
-    _c0_1_e2 = _e0*b_A_bias_current*b_A_fringing_factor*b_A_mu0*b_A_pole_area*b_A_turns_per_pole**2/b_A_gap**2
-    _e2 = _c0_0_e2*_e1
-    _e5 = _c0_0_e2*a_position
-    _e6 = _c0_1_e2*_e1
-    _e7 = _c0_1_e2*b_position
-    yield _e2 + _e4*_e5
-    yield _e4*_e7 + _e6
-    yield _e2 + _e5*_e8
-    yield _e6 + _e7*_e8
-    yield _e10*_e5 + _e2
-    yield _e10*_e7 + _e6
-    yield _e11*_e5 + _e2
-    yield _e11*_e7 + _e6
+    _e0 = 1/rotor_mass
+    _e1 = 1/rotor_I_yy
+    _e2 = _e1*c_position
+    _e3 = _e1*d_position
+    _e4 = 1/rotor_I_xx
+    _e5 = _e4*c_position
+    _e6 = _e4*d_position
+    _e7 = excitation_slip**2*excitation_w**2
+    _e8 = _e7*excitation_tau_r**2 + 1
+    _c0_0_alpha = xp.sqrt(_e8)/xp.sqrt(_e7*excitation_tau_mag**2 + 2*_e7*excitation_tau_mag*excitation_tau_r + _e8)
+    _e9 = _c0_0_alpha**2
+    _e10 = _e9*a_A_bias_current*a_A_fringing_factor*a_A_mu0*a_A_pole_area*a_A_turns_per_pole**2/a_A_gap**2
+    _e11 = _e9*b_A_bias_current*b_A_fringing_factor*b_A_mu0*b_A_pole_area*b_A_turns_per_pole**2/b_A_gap**2
+    _e12 = _e0*_e10
+    _e13 = _e10*a_position
+    _e14 = _e0*_e11
+    _e15 = _e11*b_position
+    yield _e12 + _e13*_e2
+    yield _e14 + _e15*_e2
+    yield _e12 + _e13*_e3
+    yield _e14 + _e15*_e3
+    yield _e12 + _e13*_e5
+    yield _e14 + _e15*_e5
+    yield _e12 + _e13*_e6
+    yield _e14 + _e15*_e6
 
 
 def B(p):
@@ -289,30 +289,30 @@ def _k_B_t(xp, rotor_mass, rotor_I_xx, rotor_I_yy, excitation_w, excitation_slip
     _e0 = excitation_slip**2*excitation_w**2
     _e1 = _e0*excitation_tau_r**2 + 1
     _e2 = _e0*excitation_tau_mag*excitation_tau_r
-    _e4 = 1/rotor_mass
-    _e6 = 1/rotor_I_yy
-    _e7 = _e6*c_position
-    _e11 = _e6*d_position
-    _e12 = 1/rotor_I_xx
-    _e13 = _e12*c_position
-    _e14 = _e12*d_position
+    _e3 = 1/rotor_mass
+    _e4 = 1/rotor_I_yy
+    _e5 = _e4*c_position
+    _e6 = _e4*d_position
+    _e7 = 1/rotor_I_xx
+    _e8 = _e7*c_position
+    _e9 = _e7*d_position
     _alpha = xp.sqrt(_e1)/xp.sqrt(_e0*excitation_tau_mag**2 + _e1 + 2*_e2)
     _theta = excitation_w*t - xp.atan(excitation_slip*excitation_tau_mag*excitation_w/(_e1 + _e2))
-    _e3 = 2*_alpha**2*xp.sin(_theta)**2
-    _Gt_a_00 = _e3*a_A_bias_current*a_A_fringing_factor*a_A_mu0*a_A_pole_area*a_A_turns_per_pole**2/a_A_gap**2
-    _Gt_b_00 = _e3*b_A_bias_current*b_A_fringing_factor*b_A_mu0*b_A_pole_area*b_A_turns_per_pole**2/b_A_gap**2
-    _e5 = _Gt_a_00*_e4
-    _e8 = _Gt_a_00*a_position
-    _e9 = _Gt_b_00*_e4
-    _e10 = _Gt_b_00*b_position
-    yield _e5 + _e7*_e8
-    yield _e10*_e7 + _e9
-    yield _e11*_e8 + _e5
-    yield _e10*_e11 + _e9
-    yield _e13*_e8 + _e5
-    yield _e10*_e13 + _e9
-    yield _e14*_e8 + _e5
-    yield _e10*_e14 + _e9
+    _e10 = 2*_alpha**2*xp.sin(_theta)**2
+    _Gt_a_00 = _e10*a_A_bias_current*a_A_fringing_factor*a_A_mu0*a_A_pole_area*a_A_turns_per_pole**2/a_A_gap**2
+    _Gt_b_00 = _e10*b_A_bias_current*b_A_fringing_factor*b_A_mu0*b_A_pole_area*b_A_turns_per_pole**2/b_A_gap**2
+    _e11 = _Gt_a_00*_e3
+    _e12 = _Gt_a_00*a_position
+    _e13 = _Gt_b_00*_e3
+    _e14 = _Gt_b_00*b_position
+    yield _e11 + _e12*_e5
+    yield _e13 + _e14*_e5
+    yield _e11 + _e12*_e6
+    yield _e13 + _e14*_e6
+    yield _e11 + _e12*_e8
+    yield _e13 + _e14*_e8
+    yield _e11 + _e12*_e9
+    yield _e13 + _e14*_e9
 
 
 def B_t(p, t):
@@ -579,13 +579,13 @@ def bias_force_a(p):
 def _k_force_a(xp, q_a_x, q_a_y, i_a_A_0, i_a_A_1, i_a_A_2, i_a_A_3, i_a_B_0, a_A_gap, a_A_mu0, a_A_fringing_factor, a_A_pole_area, a_A_turns_per_pole, a_B_gap, a_B_mu0, a_B_fringing_factor, a_B_pole_area, a_B_turns_per_pole):
     """The structurally non-zero output entries of ``force_a``, row-major, one at a time, on ``xp``: numpy or math."""
     _e0 = a_A_fringing_factor*a_A_mu0*a_A_pole_area
-    _e3 = 0.7071067811865476*q_a_x
-    _e4 = 0.7071067811865476*q_a_y
-    _e5 = _e3 + _e4
-    _e6 = a_B_fringing_factor*a_B_mu0*a_B_pole_area
-    _e7 = a_B_turns_per_pole*i_a_B_0
-    _e12 = (1/2)/(a_A_fringing_factor*a_A_mu0*a_A_pole_area)
-    _e13 = 0.3535533905932738/(a_B_fringing_factor*a_B_mu0*a_B_pole_area)
+    _e1 = 0.7071067811865476*q_a_x
+    _e2 = 0.7071067811865476*q_a_y
+    _e3 = _e1 + _e2
+    _e4 = a_B_fringing_factor*a_B_mu0*a_B_pole_area
+    _e5 = a_B_turns_per_pole*i_a_B_0
+    _e6 = (1/2)/(a_A_fringing_factor*a_A_mu0*a_A_pole_area)
+    _e7 = 0.3535533905932738/(a_B_fringing_factor*a_B_mu0*a_B_pole_area)
     _P_a_0_0 = _e0/(a_A_gap - q_a_x)
     _P_a_0_1 = _e0/(a_A_gap - q_a_y)
     _P_a_0_2 = _e0/(a_A_gap + q_a_x)
@@ -594,18 +594,18 @@ def _k_force_a(xp, q_a_x, q_a_y, i_a_A_0, i_a_A_1, i_a_A_2, i_a_A_3, i_a_B_0, a_
     _F_a_0_1 = -a_A_turns_per_pole*i_a_A_1
     _F_a_0_2 = a_A_turns_per_pole*i_a_A_2
     _F_a_0_3 = -a_A_turns_per_pole*i_a_A_3
-    _P_a_1_0 = _e6/(-_e5 + a_B_gap)
-    _P_a_1_1 = _e6/(_e3 - _e4 + a_B_gap)
-    _P_a_1_2 = _e6/(_e5 + a_B_gap)
-    _P_a_1_3 = _e6/(-_e3 + _e4 + a_B_gap)
-    _F_a_1_1 = -_e7
+    _P_a_1_0 = _e4/(-_e3 + a_B_gap)
+    _P_a_1_1 = _e4/(_e1 - _e2 + a_B_gap)
+    _P_a_1_2 = _e4/(_e3 + a_B_gap)
+    _P_a_1_3 = _e4/(-_e1 + _e2 + a_B_gap)
+    _F_a_1_1 = -_e5
     _Psum_a_0_ = _P_a_0_0 + _P_a_0_1 + _P_a_0_2 + _P_a_0_3
     _Psum_a_1_ = _P_a_1_0 + _P_a_1_1 + _P_a_1_2 + _P_a_1_3
     _V_a_0_ = (_F_a_0_0*_P_a_0_0 + _F_a_0_1*_P_a_0_1 + _F_a_0_2*_P_a_0_2 + _F_a_0_3*_P_a_0_3)/_Psum_a_0_
-    _V_a_1_ = (_F_a_1_1*_P_a_1_1 + _F_a_1_1*_P_a_1_3 + _P_a_1_0*_e7 + _P_a_1_2*_e7)/_Psum_a_1_
+    _V_a_1_ = (_F_a_1_1*_P_a_1_1 + _F_a_1_1*_P_a_1_3 + _P_a_1_0*_e5 + _P_a_1_2*_e5)/_Psum_a_1_
     _e8 = -_V_a_0_
     _e9 = -_V_a_1_
-    _e10 = _e7 + _e9
+    _e10 = _e5 + _e9
     _e11 = _F_a_1_1 + _e9
     _phi_a_0_0 = _P_a_0_0*(_F_a_0_0 + _e8)
     _phi_a_0_1 = _P_a_0_1*(_F_a_0_1 + _e8)
@@ -615,11 +615,11 @@ def _k_force_a(xp, q_a_x, q_a_y, i_a_A_0, i_a_A_1, i_a_A_2, i_a_A_3, i_a_B_0, a_
     _phi_a_1_1 = _P_a_1_1*_e11
     _phi_a_1_2 = _P_a_1_2*_e10
     _phi_a_1_3 = _P_a_1_3*_e11
-    _e14 = _e13*_phi_a_1_1**2
-    _e15 = _e13*_phi_a_1_3**2
-    _e16 = _e13*_phi_a_1_0**2 - _e13*_phi_a_1_2**2
-    yield _e12*_phi_a_0_0**2 - _e12*_phi_a_0_2**2 - _e14 + _e15 + _e16
-    yield _e12*_phi_a_0_1**2 - _e12*_phi_a_0_3**2 + _e14 - _e15 + _e16
+    _e12 = _e7*_phi_a_1_1**2
+    _e13 = _e7*_phi_a_1_3**2
+    _e14 = _e7*_phi_a_1_0**2 - _e7*_phi_a_1_2**2
+    yield -_e12 + _e13 + _e14 + _e6*_phi_a_0_0**2 - _e6*_phi_a_0_2**2
+    yield _e12 - _e13 + _e14 + _e6*_phi_a_0_1**2 - _e6*_phi_a_0_3**2
 
 
 def force_a(q, i, p):
@@ -663,20 +663,20 @@ def force_a(q, i, p):
 def _k_force_jacobian_a(xp, q_a_x, q_a_y, i_a_A_0, i_a_A_1, i_a_A_2, i_a_A_3, i_a_B_0, a_A_gap, a_A_mu0, a_A_fringing_factor, a_A_pole_area, a_A_turns_per_pole, a_B_gap, a_B_mu0, a_B_fringing_factor, a_B_pole_area, a_B_turns_per_pole):
     """The structurally non-zero output entries of ``force_jacobian_a``, row-major, one at a time, on ``xp``: numpy or math."""
     _e0 = a_A_fringing_factor*a_A_mu0*a_A_pole_area
-    _e3 = 0.7071067811865476*q_a_x
-    _e4 = 0.7071067811865476*q_a_y
-    _e5 = _e3 + _e4
-    _e6 = a_B_fringing_factor*a_B_mu0*a_B_pole_area
-    _e7 = a_B_turns_per_pole*i_a_B_0
-    _e18 = 1/a_A_fringing_factor
-    _e19 = 1/a_A_mu0
-    _e20 = 1/a_A_pole_area
-    _e21 = _e18*_e19*_e20
-    _e29 = 1/a_B_fringing_factor
-    _e30 = 1/a_B_mu0
-    _e31 = 1/a_B_pole_area
-    _e32 = 0.7071067811865476*_e29*_e30*_e31
-    _e42 = -a_A_turns_per_pole
+    _e1 = 0.7071067811865476*q_a_x
+    _e2 = 0.7071067811865476*q_a_y
+    _e3 = _e1 + _e2
+    _e4 = a_B_fringing_factor*a_B_mu0*a_B_pole_area
+    _e5 = a_B_turns_per_pole*i_a_B_0
+    _e6 = 1/a_A_fringing_factor
+    _e7 = 1/a_A_mu0
+    _e8 = 1/a_A_pole_area
+    _e9 = _e6*_e7*_e8
+    _e10 = 1/a_B_fringing_factor
+    _e11 = 1/a_B_mu0
+    _e12 = 1/a_B_pole_area
+    _e13 = 0.7071067811865476*_e10*_e11*_e12
+    _e14 = -a_A_turns_per_pole
     _P_a_0_0 = _e0/(a_A_gap - q_a_x)
     _P_a_0_1 = _e0/(a_A_gap - q_a_y)
     _P_a_0_2 = _e0/(a_A_gap + q_a_x)
@@ -685,47 +685,47 @@ def _k_force_jacobian_a(xp, q_a_x, q_a_y, i_a_A_0, i_a_A_1, i_a_A_2, i_a_A_3, i_
     _F_a_0_1 = -a_A_turns_per_pole*i_a_A_1
     _F_a_0_2 = a_A_turns_per_pole*i_a_A_2
     _F_a_0_3 = -a_A_turns_per_pole*i_a_A_3
-    _P_a_1_0 = _e6/(-_e5 + a_B_gap)
-    _P_a_1_1 = _e6/(_e3 - _e4 + a_B_gap)
-    _P_a_1_2 = _e6/(_e5 + a_B_gap)
-    _P_a_1_3 = _e6/(-_e3 + _e4 + a_B_gap)
-    _F_a_1_1 = -_e7
+    _P_a_1_0 = _e4/(-_e3 + a_B_gap)
+    _P_a_1_1 = _e4/(_e1 - _e2 + a_B_gap)
+    _P_a_1_2 = _e4/(_e3 + a_B_gap)
+    _P_a_1_3 = _e4/(-_e1 + _e2 + a_B_gap)
+    _F_a_1_1 = -_e5
     _Psum_a_0_ = _P_a_0_0 + _P_a_0_1 + _P_a_0_2 + _P_a_0_3
     _Psum_a_1_ = _P_a_1_0 + _P_a_1_1 + _P_a_1_2 + _P_a_1_3
-    _e8 = 1/_Psum_a_0_
-    _e9 = 1/_Psum_a_1_
-    _e22 = _P_a_0_2**2*_e21
-    _e23 = _P_a_0_0**2
-    _e24 = _e21*_e23
-    _e25 = _P_a_0_3**2*_e21
-    _e26 = _P_a_0_1**2
-    _e27 = _e21*_e26
-    _e28 = _e8*a_A_turns_per_pole
-    _e33 = _P_a_1_3**2*_e32
-    _e34 = _P_a_1_1**2*_e32
-    _e35 = _P_a_1_0**2
-    _e36 = _e32*_e35
-    _e37 = _P_a_1_2**2*_e32
-    _e38 = _e36 - _e37
-    _e39 = _F_a_1_1*_e34
-    _e40 = _F_a_1_1*_e33
-    _e41 = -0.7071067811865476*_e29*_e30*_e31*_e35*_e7 + _e37*_e7
-    _V_a_0_ = _e8*(_F_a_0_0*_P_a_0_0 + _F_a_0_1*_P_a_0_1 + _F_a_0_2*_P_a_0_2 + _F_a_0_3*_P_a_0_3)
-    _V_a_1_ = _e9*(_F_a_1_1*_P_a_1_1 + _F_a_1_1*_P_a_1_3 + _P_a_1_0*_e7 + _P_a_1_2*_e7)
-    _dV_a_0_0 = _e8*(_F_a_0_0*_e18*_e19*_e20*_e23 - _F_a_0_2*_e22 - _V_a_0_*(-_e22 + _e24))
-    _dV_a_0_1 = _e8*(_F_a_0_1*_e18*_e19*_e20*_e26 - _F_a_0_3*_e25 - _V_a_0_*(-_e25 + _e27))
-    _dV_a_0_2 = _P_a_0_0*_e28
-    _dV_a_0_3 = -_P_a_0_1*_e28
-    _dV_a_0_4 = _P_a_0_2*_e28
-    _dV_a_0_5 = -_P_a_0_3*_e28
-    _dV_a_1_0 = _e9*(-_V_a_1_*(_e33 - _e34 + _e38) - _e39 + _e40 - _e41)
-    _dV_a_1_1 = _e9*(-_V_a_1_*(-_e33 + _e34 + _e38) + _e39 - _e40 - _e41)
-    _dV_a_1_2 = _e9*(_P_a_1_0*a_B_turns_per_pole - _P_a_1_1*a_B_turns_per_pole + _P_a_1_2*a_B_turns_per_pole - _P_a_1_3*a_B_turns_per_pole)
+    _e15 = 1/_Psum_a_0_
+    _e16 = 1/_Psum_a_1_
+    _e17 = _P_a_0_2**2*_e9
+    _e18 = _P_a_0_0**2
+    _e19 = _e18*_e9
+    _e20 = _P_a_0_3**2*_e9
+    _e21 = _P_a_0_1**2
+    _e22 = _e21*_e9
+    _e23 = _e15*a_A_turns_per_pole
+    _e24 = _P_a_1_3**2*_e13
+    _e25 = _P_a_1_1**2*_e13
+    _e26 = _P_a_1_0**2
+    _e27 = _e13*_e26
+    _e28 = _P_a_1_2**2*_e13
+    _e29 = _e27 - _e28
+    _e30 = _F_a_1_1*_e25
+    _e31 = _F_a_1_1*_e24
+    _e32 = -0.7071067811865476*_e10*_e11*_e12*_e26*_e5 + _e28*_e5
+    _V_a_0_ = _e15*(_F_a_0_0*_P_a_0_0 + _F_a_0_1*_P_a_0_1 + _F_a_0_2*_P_a_0_2 + _F_a_0_3*_P_a_0_3)
+    _V_a_1_ = _e16*(_F_a_1_1*_P_a_1_1 + _F_a_1_1*_P_a_1_3 + _P_a_1_0*_e5 + _P_a_1_2*_e5)
+    _dV_a_0_0 = _e15*(_F_a_0_0*_e18*_e6*_e7*_e8 - _F_a_0_2*_e17 - _V_a_0_*(-_e17 + _e19))
+    _dV_a_0_1 = _e15*(_F_a_0_1*_e21*_e6*_e7*_e8 - _F_a_0_3*_e20 - _V_a_0_*(-_e20 + _e22))
+    _dV_a_0_2 = _P_a_0_0*_e23
+    _dV_a_0_3 = -_P_a_0_1*_e23
+    _dV_a_0_4 = _P_a_0_2*_e23
+    _dV_a_0_5 = -_P_a_0_3*_e23
+    _dV_a_1_0 = _e16*(-_V_a_1_*(_e24 - _e25 + _e29) - _e30 + _e31 - _e32)
+    _dV_a_1_1 = _e16*(-_V_a_1_*(-_e24 + _e25 + _e29) + _e30 - _e31 - _e32)
+    _dV_a_1_2 = _e16*(_P_a_1_0*a_B_turns_per_pole - _P_a_1_1*a_B_turns_per_pole + _P_a_1_2*a_B_turns_per_pole - _P_a_1_3*a_B_turns_per_pole)
     _dphi1__a_0_0 = -_P_a_0_1*_dV_a_0_0
     _dphi3__a_0_0 = -_P_a_0_3*_dV_a_0_0
     _dphi0__a_0_1 = -_P_a_0_0*_dV_a_0_1
     _dphi2__a_0_1 = -_P_a_0_2*_dV_a_0_1
-    _dphi0__a_0_2 = _P_a_0_0*(-_dV_a_0_2 - _e42)
+    _dphi0__a_0_2 = _P_a_0_0*(-_dV_a_0_2 - _e14)
     _dphi1__a_0_2 = -_P_a_0_1*_dV_a_0_2
     _dphi2__a_0_2 = -_P_a_0_2*_dV_a_0_2
     _dphi3__a_0_2 = -_P_a_0_3*_dV_a_0_2
@@ -735,81 +735,81 @@ def _k_force_jacobian_a(xp, q_a_x, q_a_y, i_a_A_0, i_a_A_1, i_a_A_2, i_a_A_3, i_
     _dphi3__a_0_3 = -_P_a_0_3*_dV_a_0_3
     _dphi0__a_0_4 = -_P_a_0_0*_dV_a_0_4
     _dphi1__a_0_4 = -_P_a_0_1*_dV_a_0_4
-    _dphi2__a_0_4 = _P_a_0_2*(-_dV_a_0_4 - _e42)
+    _dphi2__a_0_4 = _P_a_0_2*(-_dV_a_0_4 - _e14)
     _dphi3__a_0_4 = -_P_a_0_3*_dV_a_0_4
     _dphi0__a_0_5 = -_P_a_0_0*_dV_a_0_5
     _dphi1__a_0_5 = -_P_a_0_1*_dV_a_0_5
     _dphi2__a_0_5 = -_P_a_0_2*_dV_a_0_5
     _dphi3__a_0_5 = _P_a_0_3*(-_dV_a_0_5 - a_A_turns_per_pole)
-    _e10 = -_V_a_0_
-    _e11 = _F_a_0_0 + _e10
-    _e12 = _F_a_0_1 + _e10
-    _e13 = _F_a_0_2 + _e10
-    _e14 = _F_a_0_3 + _e10
-    _e15 = -_V_a_1_
-    _e16 = _e15 + _e7
-    _e17 = _F_a_1_1 + _e15
-    _e43 = _e16*_e36
-    _e44 = _e17*_e34
-    _e45 = _e16*_e37
-    _e46 = _e17*_e33
-    _e47 = -_dV_a_1_2 + a_B_turns_per_pole
-    _e48 = -_dV_a_1_2 - a_B_turns_per_pole
-    _phi_a_0_0 = _P_a_0_0*_e11
-    _phi_a_0_1 = _P_a_0_1*_e12
-    _phi_a_0_2 = _P_a_0_2*_e13
-    _phi_a_0_3 = _P_a_0_3*_e14
-    _phi_a_1_0 = _P_a_1_0*_e16
-    _phi_a_1_1 = _P_a_1_1*_e17
-    _phi_a_1_2 = _P_a_1_2*_e16
-    _phi_a_1_3 = _P_a_1_3*_e17
-    _dphi0__a_0_0 = -_P_a_0_0*_dV_a_0_0 + _e11*_e24
-    _dphi2__a_0_0 = -_P_a_0_2*_dV_a_0_0 - _e13*_e22
-    _dphi1__a_0_1 = -_P_a_0_1*_dV_a_0_1 + _e12*_e27
-    _dphi3__a_0_1 = -_P_a_0_3*_dV_a_0_1 - _e14*_e25
-    _dphi0__a_1_0 = -_P_a_1_0*_dV_a_1_0 + _e43
-    _dphi1__a_1_0 = -_P_a_1_1*_dV_a_1_0 - _e44
-    _dphi2__a_1_0 = -_P_a_1_2*_dV_a_1_0 - _e45
-    _dphi3__a_1_0 = -_P_a_1_3*_dV_a_1_0 + _e46
-    _dphi0__a_1_1 = -_P_a_1_0*_dV_a_1_1 + _e43
-    _dphi1__a_1_1 = -_P_a_1_1*_dV_a_1_1 + _e44
-    _dphi2__a_1_1 = -_P_a_1_2*_dV_a_1_1 - _e45
-    _dphi3__a_1_1 = -_P_a_1_3*_dV_a_1_1 - _e46
-    _dphi0__a_1_2 = _P_a_1_0*_e47
-    _dphi1__a_1_2 = _P_a_1_1*_e48
-    _dphi2__a_1_2 = _P_a_1_2*_e47
-    _dphi3__a_1_2 = _P_a_1_3*_e48
-    _e49 = _e21*_phi_a_0_0
-    _e50 = _e21*_phi_a_0_2
-    _e51 = _e32*_phi_a_1_3
-    _e52 = _dphi3__a_1_0*_e51
-    _e53 = _e32*_phi_a_1_1
-    _e54 = _dphi1__a_1_0*_e53
-    _e55 = _e32*_phi_a_1_0
-    _e56 = _e32*_phi_a_1_2
-    _e57 = _dphi0__a_1_0*_e55 - _dphi2__a_1_0*_e56
-    _e58 = _dphi3__a_1_1*_e51
-    _e59 = _dphi1__a_1_1*_e53
-    _e60 = _dphi0__a_1_1*_e55 - _dphi2__a_1_1*_e56
-    _e61 = _dphi3__a_1_2*_e51
-    _e62 = _dphi1__a_1_2*_e53
-    _e63 = _dphi0__a_1_2*_e55 - _dphi2__a_1_2*_e56
-    _e64 = _e21*_phi_a_0_1
-    _e65 = _e21*_phi_a_0_3
-    yield _dphi0__a_0_0*_e49 - _dphi2__a_0_0*_e50 + _e52 - _e54 + _e57
-    yield _dphi0__a_0_1*_e49 - _dphi2__a_0_1*_e50 + _e58 - _e59 + _e60
-    yield _dphi0__a_0_2*_e49 - _dphi2__a_0_2*_e50
-    yield _dphi0__a_0_3*_e49 - _dphi2__a_0_3*_e50
-    yield _dphi0__a_0_4*_e49 - _dphi2__a_0_4*_e50
-    yield _dphi0__a_0_5*_e49 - _dphi2__a_0_5*_e50
-    yield _e61 - _e62 + _e63
-    yield _dphi1__a_0_0*_e64 - _dphi3__a_0_0*_e65 - _e52 + _e54 + _e57
-    yield _dphi1__a_0_1*_e64 - _dphi3__a_0_1*_e65 - _e58 + _e59 + _e60
-    yield _dphi1__a_0_2*_e64 - _dphi3__a_0_2*_e65
-    yield _dphi1__a_0_3*_e64 - _dphi3__a_0_3*_e65
-    yield _dphi1__a_0_4*_e64 - _dphi3__a_0_4*_e65
-    yield _dphi1__a_0_5*_e64 - _dphi3__a_0_5*_e65
-    yield -_e61 + _e62 + _e63
+    _e33 = -_V_a_0_
+    _e34 = _F_a_0_0 + _e33
+    _e35 = _F_a_0_1 + _e33
+    _e36 = _F_a_0_2 + _e33
+    _e37 = _F_a_0_3 + _e33
+    _e38 = -_V_a_1_
+    _e39 = _e38 + _e5
+    _e40 = _F_a_1_1 + _e38
+    _e41 = _e27*_e39
+    _e42 = _e25*_e40
+    _e43 = _e28*_e39
+    _e44 = _e24*_e40
+    _e45 = -_dV_a_1_2 + a_B_turns_per_pole
+    _e46 = -_dV_a_1_2 - a_B_turns_per_pole
+    _phi_a_0_0 = _P_a_0_0*_e34
+    _phi_a_0_1 = _P_a_0_1*_e35
+    _phi_a_0_2 = _P_a_0_2*_e36
+    _phi_a_0_3 = _P_a_0_3*_e37
+    _phi_a_1_0 = _P_a_1_0*_e39
+    _phi_a_1_1 = _P_a_1_1*_e40
+    _phi_a_1_2 = _P_a_1_2*_e39
+    _phi_a_1_3 = _P_a_1_3*_e40
+    _dphi0__a_0_0 = -_P_a_0_0*_dV_a_0_0 + _e19*_e34
+    _dphi2__a_0_0 = -_P_a_0_2*_dV_a_0_0 - _e17*_e36
+    _dphi1__a_0_1 = -_P_a_0_1*_dV_a_0_1 + _e22*_e35
+    _dphi3__a_0_1 = -_P_a_0_3*_dV_a_0_1 - _e20*_e37
+    _dphi0__a_1_0 = -_P_a_1_0*_dV_a_1_0 + _e41
+    _dphi1__a_1_0 = -_P_a_1_1*_dV_a_1_0 - _e42
+    _dphi2__a_1_0 = -_P_a_1_2*_dV_a_1_0 - _e43
+    _dphi3__a_1_0 = -_P_a_1_3*_dV_a_1_0 + _e44
+    _dphi0__a_1_1 = -_P_a_1_0*_dV_a_1_1 + _e41
+    _dphi1__a_1_1 = -_P_a_1_1*_dV_a_1_1 + _e42
+    _dphi2__a_1_1 = -_P_a_1_2*_dV_a_1_1 - _e43
+    _dphi3__a_1_1 = -_P_a_1_3*_dV_a_1_1 - _e44
+    _dphi0__a_1_2 = _P_a_1_0*_e45
+    _dphi1__a_1_2 = _P_a_1_1*_e46
+    _dphi2__a_1_2 = _P_a_1_2*_e45
+    _dphi3__a_1_2 = _P_a_1_3*_e46
+    _e47 = _e9*_phi_a_0_0
+    _e48 = _e9*_phi_a_0_2
+    _e49 = _e13*_phi_a_1_3
+    _e50 = _dphi3__a_1_0*_e49
+    _e51 = _e13*_phi_a_1_1
+    _e52 = _dphi1__a_1_0*_e51
+    _e53 = _e13*_phi_a_1_0
+    _e54 = _e13*_phi_a_1_2
+    _e55 = _dphi0__a_1_0*_e53 - _dphi2__a_1_0*_e54
+    _e56 = _dphi3__a_1_1*_e49
+    _e57 = _dphi1__a_1_1*_e51
+    _e58 = _dphi0__a_1_1*_e53 - _dphi2__a_1_1*_e54
+    _e59 = _dphi3__a_1_2*_e49
+    _e60 = _dphi1__a_1_2*_e51
+    _e61 = _dphi0__a_1_2*_e53 - _dphi2__a_1_2*_e54
+    _e62 = _e9*_phi_a_0_1
+    _e63 = _e9*_phi_a_0_3
+    yield _dphi0__a_0_0*_e47 - _dphi2__a_0_0*_e48 + _e50 - _e52 + _e55
+    yield _dphi0__a_0_1*_e47 - _dphi2__a_0_1*_e48 + _e56 - _e57 + _e58
+    yield _dphi0__a_0_2*_e47 - _dphi2__a_0_2*_e48
+    yield _dphi0__a_0_3*_e47 - _dphi2__a_0_3*_e48
+    yield _dphi0__a_0_4*_e47 - _dphi2__a_0_4*_e48
+    yield _dphi0__a_0_5*_e47 - _dphi2__a_0_5*_e48
+    yield _e59 - _e60 + _e61
+    yield _dphi1__a_0_0*_e62 - _dphi3__a_0_0*_e63 - _e50 + _e52 + _e55
+    yield _dphi1__a_0_1*_e62 - _dphi3__a_0_1*_e63 - _e56 + _e57 + _e58
+    yield _dphi1__a_0_2*_e62 - _dphi3__a_0_2*_e63
+    yield _dphi1__a_0_3*_e62 - _dphi3__a_0_3*_e63
+    yield _dphi1__a_0_4*_e62 - _dphi3__a_0_4*_e63
+    yield _dphi1__a_0_5*_e62 - _dphi3__a_0_5*_e63
+    yield -_e59 + _e60 + _e61
 
 
 def force_jacobian_a(q, i, p):
@@ -860,13 +860,13 @@ def force_jacobian_a(q, i, p):
 def _k_pole_flux_density_a(xp, q_a_x, q_a_y, i_a_A_0, i_a_A_1, i_a_A_2, i_a_A_3, i_a_B_0, a_A_gap, a_A_mu0, a_A_fringing_factor, a_A_pole_area, a_A_turns_per_pole, a_B_gap, a_B_mu0, a_B_fringing_factor, a_B_pole_area, a_B_turns_per_pole):
     """The structurally non-zero output entries of ``pole_flux_density_a``, row-major, one at a time, on ``xp``: numpy or math."""
     _e0 = a_A_fringing_factor*a_A_mu0*a_A_pole_area
-    _e2 = 0.7071067811865476*q_a_x
-    _e3 = 0.7071067811865476*q_a_y
-    _e4 = _e2 + _e3
-    _e5 = a_B_fringing_factor*a_B_mu0*a_B_pole_area
-    _e6 = a_B_turns_per_pole*i_a_B_0
-    _e11 = 1/a_A_pole_area
-    _e12 = 1/a_B_pole_area
+    _e1 = 0.7071067811865476*q_a_x
+    _e2 = 0.7071067811865476*q_a_y
+    _e3 = _e1 + _e2
+    _e4 = a_B_fringing_factor*a_B_mu0*a_B_pole_area
+    _e5 = a_B_turns_per_pole*i_a_B_0
+    _e6 = 1/a_A_pole_area
+    _e7 = 1/a_B_pole_area
     _P_a_0_0 = _e0/(a_A_gap - q_a_x)
     _P_a_0_1 = _e0/(a_A_gap - q_a_y)
     _P_a_0_2 = _e0/(a_A_gap + q_a_x)
@@ -875,35 +875,35 @@ def _k_pole_flux_density_a(xp, q_a_x, q_a_y, i_a_A_0, i_a_A_1, i_a_A_2, i_a_A_3,
     _F_a_0_1 = -a_A_turns_per_pole*i_a_A_1
     _F_a_0_2 = a_A_turns_per_pole*i_a_A_2
     _F_a_0_3 = -a_A_turns_per_pole*i_a_A_3
-    _P_a_1_0 = _e5/(-_e4 + a_B_gap)
-    _P_a_1_1 = _e5/(_e2 - _e3 + a_B_gap)
-    _P_a_1_2 = _e5/(_e4 + a_B_gap)
-    _P_a_1_3 = _e5/(-_e2 + _e3 + a_B_gap)
-    _F_a_1_1 = -_e6
+    _P_a_1_0 = _e4/(-_e3 + a_B_gap)
+    _P_a_1_1 = _e4/(_e1 - _e2 + a_B_gap)
+    _P_a_1_2 = _e4/(_e3 + a_B_gap)
+    _P_a_1_3 = _e4/(-_e1 + _e2 + a_B_gap)
+    _F_a_1_1 = -_e5
     _Psum_a_0_ = _P_a_0_0 + _P_a_0_1 + _P_a_0_2 + _P_a_0_3
     _Psum_a_1_ = _P_a_1_0 + _P_a_1_1 + _P_a_1_2 + _P_a_1_3
     _V_a_0_ = (_F_a_0_0*_P_a_0_0 + _F_a_0_1*_P_a_0_1 + _F_a_0_2*_P_a_0_2 + _F_a_0_3*_P_a_0_3)/_Psum_a_0_
-    _V_a_1_ = (_F_a_1_1*_P_a_1_1 + _F_a_1_1*_P_a_1_3 + _P_a_1_0*_e6 + _P_a_1_2*_e6)/_Psum_a_1_
-    _e7 = -_V_a_0_
-    _e8 = -_V_a_1_
-    _e9 = _e6 + _e8
-    _e10 = _F_a_1_1 + _e8
-    _phi_a_0_0 = _P_a_0_0*(_F_a_0_0 + _e7)
-    _phi_a_0_1 = _P_a_0_1*(_F_a_0_1 + _e7)
-    _phi_a_0_2 = _P_a_0_2*(_F_a_0_2 + _e7)
-    _phi_a_0_3 = _P_a_0_3*(_F_a_0_3 + _e7)
-    _phi_a_1_0 = _P_a_1_0*_e9
-    _phi_a_1_1 = _P_a_1_1*_e10
-    _phi_a_1_2 = _P_a_1_2*_e9
-    _phi_a_1_3 = _P_a_1_3*_e10
-    yield _e11*_phi_a_0_0
-    yield _e11*_phi_a_0_1
-    yield _e11*_phi_a_0_2
-    yield _e11*_phi_a_0_3
-    yield _e12*_phi_a_1_0
-    yield _e12*_phi_a_1_1
-    yield _e12*_phi_a_1_2
-    yield _e12*_phi_a_1_3
+    _V_a_1_ = (_F_a_1_1*_P_a_1_1 + _F_a_1_1*_P_a_1_3 + _P_a_1_0*_e5 + _P_a_1_2*_e5)/_Psum_a_1_
+    _e8 = -_V_a_0_
+    _e9 = -_V_a_1_
+    _e10 = _e5 + _e9
+    _e11 = _F_a_1_1 + _e9
+    _phi_a_0_0 = _P_a_0_0*(_F_a_0_0 + _e8)
+    _phi_a_0_1 = _P_a_0_1*(_F_a_0_1 + _e8)
+    _phi_a_0_2 = _P_a_0_2*(_F_a_0_2 + _e8)
+    _phi_a_0_3 = _P_a_0_3*(_F_a_0_3 + _e8)
+    _phi_a_1_0 = _P_a_1_0*_e10
+    _phi_a_1_1 = _P_a_1_1*_e11
+    _phi_a_1_2 = _P_a_1_2*_e10
+    _phi_a_1_3 = _P_a_1_3*_e11
+    yield _e6*_phi_a_0_0
+    yield _e6*_phi_a_0_1
+    yield _e6*_phi_a_0_2
+    yield _e6*_phi_a_0_3
+    yield _e7*_phi_a_1_0
+    yield _e7*_phi_a_1_1
+    yield _e7*_phi_a_1_2
+    yield _e7*_phi_a_1_3
 
 
 def pole_flux_density_a(q, i, p):
@@ -1173,13 +1173,13 @@ def bias_force_b(p):
 def _k_force_b(xp, q_b_x, q_b_y, i_b_A_0, i_b_A_1, i_b_A_2, i_b_A_3, i_b_B_0, b_A_gap, b_A_mu0, b_A_fringing_factor, b_A_pole_area, b_A_turns_per_pole, b_B_gap, b_B_mu0, b_B_fringing_factor, b_B_pole_area, b_B_turns_per_pole):
     """The structurally non-zero output entries of ``force_b``, row-major, one at a time, on ``xp``: numpy or math."""
     _e0 = b_A_fringing_factor*b_A_mu0*b_A_pole_area
-    _e3 = 0.7071067811865476*q_b_x
-    _e4 = 0.7071067811865476*q_b_y
-    _e5 = _e3 + _e4
-    _e6 = b_B_fringing_factor*b_B_mu0*b_B_pole_area
-    _e7 = b_B_turns_per_pole*i_b_B_0
-    _e12 = (1/2)/(b_A_fringing_factor*b_A_mu0*b_A_pole_area)
-    _e13 = 0.3535533905932738/(b_B_fringing_factor*b_B_mu0*b_B_pole_area)
+    _e1 = 0.7071067811865476*q_b_x
+    _e2 = 0.7071067811865476*q_b_y
+    _e3 = _e1 + _e2
+    _e4 = b_B_fringing_factor*b_B_mu0*b_B_pole_area
+    _e5 = b_B_turns_per_pole*i_b_B_0
+    _e6 = (1/2)/(b_A_fringing_factor*b_A_mu0*b_A_pole_area)
+    _e7 = 0.3535533905932738/(b_B_fringing_factor*b_B_mu0*b_B_pole_area)
     _P_b_0_0 = _e0/(b_A_gap - q_b_x)
     _P_b_0_1 = _e0/(b_A_gap - q_b_y)
     _P_b_0_2 = _e0/(b_A_gap + q_b_x)
@@ -1188,18 +1188,18 @@ def _k_force_b(xp, q_b_x, q_b_y, i_b_A_0, i_b_A_1, i_b_A_2, i_b_A_3, i_b_B_0, b_
     _F_b_0_1 = -b_A_turns_per_pole*i_b_A_1
     _F_b_0_2 = b_A_turns_per_pole*i_b_A_2
     _F_b_0_3 = -b_A_turns_per_pole*i_b_A_3
-    _P_b_1_0 = _e6/(-_e5 + b_B_gap)
-    _P_b_1_1 = _e6/(_e3 - _e4 + b_B_gap)
-    _P_b_1_2 = _e6/(_e5 + b_B_gap)
-    _P_b_1_3 = _e6/(-_e3 + _e4 + b_B_gap)
-    _F_b_1_1 = -_e7
+    _P_b_1_0 = _e4/(-_e3 + b_B_gap)
+    _P_b_1_1 = _e4/(_e1 - _e2 + b_B_gap)
+    _P_b_1_2 = _e4/(_e3 + b_B_gap)
+    _P_b_1_3 = _e4/(-_e1 + _e2 + b_B_gap)
+    _F_b_1_1 = -_e5
     _Psum_b_0_ = _P_b_0_0 + _P_b_0_1 + _P_b_0_2 + _P_b_0_3
     _Psum_b_1_ = _P_b_1_0 + _P_b_1_1 + _P_b_1_2 + _P_b_1_3
     _V_b_0_ = (_F_b_0_0*_P_b_0_0 + _F_b_0_1*_P_b_0_1 + _F_b_0_2*_P_b_0_2 + _F_b_0_3*_P_b_0_3)/_Psum_b_0_
-    _V_b_1_ = (_F_b_1_1*_P_b_1_1 + _F_b_1_1*_P_b_1_3 + _P_b_1_0*_e7 + _P_b_1_2*_e7)/_Psum_b_1_
+    _V_b_1_ = (_F_b_1_1*_P_b_1_1 + _F_b_1_1*_P_b_1_3 + _P_b_1_0*_e5 + _P_b_1_2*_e5)/_Psum_b_1_
     _e8 = -_V_b_0_
     _e9 = -_V_b_1_
-    _e10 = _e7 + _e9
+    _e10 = _e5 + _e9
     _e11 = _F_b_1_1 + _e9
     _phi_b_0_0 = _P_b_0_0*(_F_b_0_0 + _e8)
     _phi_b_0_1 = _P_b_0_1*(_F_b_0_1 + _e8)
@@ -1209,11 +1209,11 @@ def _k_force_b(xp, q_b_x, q_b_y, i_b_A_0, i_b_A_1, i_b_A_2, i_b_A_3, i_b_B_0, b_
     _phi_b_1_1 = _P_b_1_1*_e11
     _phi_b_1_2 = _P_b_1_2*_e10
     _phi_b_1_3 = _P_b_1_3*_e11
-    _e14 = _e13*_phi_b_1_1**2
-    _e15 = _e13*_phi_b_1_3**2
-    _e16 = _e13*_phi_b_1_0**2 - _e13*_phi_b_1_2**2
-    yield _e12*_phi_b_0_0**2 - _e12*_phi_b_0_2**2 - _e14 + _e15 + _e16
-    yield _e12*_phi_b_0_1**2 - _e12*_phi_b_0_3**2 + _e14 - _e15 + _e16
+    _e12 = _e7*_phi_b_1_1**2
+    _e13 = _e7*_phi_b_1_3**2
+    _e14 = _e7*_phi_b_1_0**2 - _e7*_phi_b_1_2**2
+    yield -_e12 + _e13 + _e14 + _e6*_phi_b_0_0**2 - _e6*_phi_b_0_2**2
+    yield _e12 - _e13 + _e14 + _e6*_phi_b_0_1**2 - _e6*_phi_b_0_3**2
 
 
 def force_b(q, i, p):
@@ -1257,20 +1257,20 @@ def force_b(q, i, p):
 def _k_force_jacobian_b(xp, q_b_x, q_b_y, i_b_A_0, i_b_A_1, i_b_A_2, i_b_A_3, i_b_B_0, b_A_gap, b_A_mu0, b_A_fringing_factor, b_A_pole_area, b_A_turns_per_pole, b_B_gap, b_B_mu0, b_B_fringing_factor, b_B_pole_area, b_B_turns_per_pole):
     """The structurally non-zero output entries of ``force_jacobian_b``, row-major, one at a time, on ``xp``: numpy or math."""
     _e0 = b_A_fringing_factor*b_A_mu0*b_A_pole_area
-    _e3 = 0.7071067811865476*q_b_x
-    _e4 = 0.7071067811865476*q_b_y
-    _e5 = _e3 + _e4
-    _e6 = b_B_fringing_factor*b_B_mu0*b_B_pole_area
-    _e7 = b_B_turns_per_pole*i_b_B_0
-    _e18 = 1/b_A_fringing_factor
-    _e19 = 1/b_A_mu0
-    _e20 = 1/b_A_pole_area
-    _e21 = _e18*_e19*_e20
-    _e29 = 1/b_B_fringing_factor
-    _e30 = 1/b_B_mu0
-    _e31 = 1/b_B_pole_area
-    _e32 = 0.7071067811865476*_e29*_e30*_e31
-    _e42 = -b_A_turns_per_pole
+    _e1 = 0.7071067811865476*q_b_x
+    _e2 = 0.7071067811865476*q_b_y
+    _e3 = _e1 + _e2
+    _e4 = b_B_fringing_factor*b_B_mu0*b_B_pole_area
+    _e5 = b_B_turns_per_pole*i_b_B_0
+    _e6 = 1/b_A_fringing_factor
+    _e7 = 1/b_A_mu0
+    _e8 = 1/b_A_pole_area
+    _e9 = _e6*_e7*_e8
+    _e10 = 1/b_B_fringing_factor
+    _e11 = 1/b_B_mu0
+    _e12 = 1/b_B_pole_area
+    _e13 = 0.7071067811865476*_e10*_e11*_e12
+    _e14 = -b_A_turns_per_pole
     _P_b_0_0 = _e0/(b_A_gap - q_b_x)
     _P_b_0_1 = _e0/(b_A_gap - q_b_y)
     _P_b_0_2 = _e0/(b_A_gap + q_b_x)
@@ -1279,47 +1279,47 @@ def _k_force_jacobian_b(xp, q_b_x, q_b_y, i_b_A_0, i_b_A_1, i_b_A_2, i_b_A_3, i_
     _F_b_0_1 = -b_A_turns_per_pole*i_b_A_1
     _F_b_0_2 = b_A_turns_per_pole*i_b_A_2
     _F_b_0_3 = -b_A_turns_per_pole*i_b_A_3
-    _P_b_1_0 = _e6/(-_e5 + b_B_gap)
-    _P_b_1_1 = _e6/(_e3 - _e4 + b_B_gap)
-    _P_b_1_2 = _e6/(_e5 + b_B_gap)
-    _P_b_1_3 = _e6/(-_e3 + _e4 + b_B_gap)
-    _F_b_1_1 = -_e7
+    _P_b_1_0 = _e4/(-_e3 + b_B_gap)
+    _P_b_1_1 = _e4/(_e1 - _e2 + b_B_gap)
+    _P_b_1_2 = _e4/(_e3 + b_B_gap)
+    _P_b_1_3 = _e4/(-_e1 + _e2 + b_B_gap)
+    _F_b_1_1 = -_e5
     _Psum_b_0_ = _P_b_0_0 + _P_b_0_1 + _P_b_0_2 + _P_b_0_3
     _Psum_b_1_ = _P_b_1_0 + _P_b_1_1 + _P_b_1_2 + _P_b_1_3
-    _e8 = 1/_Psum_b_0_
-    _e9 = 1/_Psum_b_1_
-    _e22 = _P_b_0_2**2*_e21
-    _e23 = _P_b_0_0**2
-    _e24 = _e21*_e23
-    _e25 = _P_b_0_3**2*_e21
-    _e26 = _P_b_0_1**2
-    _e27 = _e21*_e26
-    _e28 = _e8*b_A_turns_per_pole
-    _e33 = _P_b_1_3**2*_e32
-    _e34 = _P_b_1_1**2*_e32
-    _e35 = _P_b_1_0**2
-    _e36 = _e32*_e35
-    _e37 = _P_b_1_2**2*_e32
-    _e38 = _e36 - _e37
-    _e39 = _F_b_1_1*_e34
-    _e40 = _F_b_1_1*_e33
-    _e41 = -0.7071067811865476*_e29*_e30*_e31*_e35*_e7 + _e37*_e7
-    _V_b_0_ = _e8*(_F_b_0_0*_P_b_0_0 + _F_b_0_1*_P_b_0_1 + _F_b_0_2*_P_b_0_2 + _F_b_0_3*_P_b_0_3)
-    _V_b_1_ = _e9*(_F_b_1_1*_P_b_1_1 + _F_b_1_1*_P_b_1_3 + _P_b_1_0*_e7 + _P_b_1_2*_e7)
-    _dV_b_0_0 = _e8*(_F_b_0_0*_e18*_e19*_e20*_e23 - _F_b_0_2*_e22 - _V_b_0_*(-_e22 + _e24))
-    _dV_b_0_1 = _e8*(_F_b_0_1*_e18*_e19*_e20*_e26 - _F_b_0_3*_e25 - _V_b_0_*(-_e25 + _e27))
-    _dV_b_0_2 = _P_b_0_0*_e28
-    _dV_b_0_3 = -_P_b_0_1*_e28
-    _dV_b_0_4 = _P_b_0_2*_e28
-    _dV_b_0_5 = -_P_b_0_3*_e28
-    _dV_b_1_0 = _e9*(-_V_b_1_*(_e33 - _e34 + _e38) - _e39 + _e40 - _e41)
-    _dV_b_1_1 = _e9*(-_V_b_1_*(-_e33 + _e34 + _e38) + _e39 - _e40 - _e41)
-    _dV_b_1_2 = _e9*(_P_b_1_0*b_B_turns_per_pole - _P_b_1_1*b_B_turns_per_pole + _P_b_1_2*b_B_turns_per_pole - _P_b_1_3*b_B_turns_per_pole)
+    _e15 = 1/_Psum_b_0_
+    _e16 = 1/_Psum_b_1_
+    _e17 = _P_b_0_2**2*_e9
+    _e18 = _P_b_0_0**2
+    _e19 = _e18*_e9
+    _e20 = _P_b_0_3**2*_e9
+    _e21 = _P_b_0_1**2
+    _e22 = _e21*_e9
+    _e23 = _e15*b_A_turns_per_pole
+    _e24 = _P_b_1_3**2*_e13
+    _e25 = _P_b_1_1**2*_e13
+    _e26 = _P_b_1_0**2
+    _e27 = _e13*_e26
+    _e28 = _P_b_1_2**2*_e13
+    _e29 = _e27 - _e28
+    _e30 = _F_b_1_1*_e25
+    _e31 = _F_b_1_1*_e24
+    _e32 = -0.7071067811865476*_e10*_e11*_e12*_e26*_e5 + _e28*_e5
+    _V_b_0_ = _e15*(_F_b_0_0*_P_b_0_0 + _F_b_0_1*_P_b_0_1 + _F_b_0_2*_P_b_0_2 + _F_b_0_3*_P_b_0_3)
+    _V_b_1_ = _e16*(_F_b_1_1*_P_b_1_1 + _F_b_1_1*_P_b_1_3 + _P_b_1_0*_e5 + _P_b_1_2*_e5)
+    _dV_b_0_0 = _e15*(_F_b_0_0*_e18*_e6*_e7*_e8 - _F_b_0_2*_e17 - _V_b_0_*(-_e17 + _e19))
+    _dV_b_0_1 = _e15*(_F_b_0_1*_e21*_e6*_e7*_e8 - _F_b_0_3*_e20 - _V_b_0_*(-_e20 + _e22))
+    _dV_b_0_2 = _P_b_0_0*_e23
+    _dV_b_0_3 = -_P_b_0_1*_e23
+    _dV_b_0_4 = _P_b_0_2*_e23
+    _dV_b_0_5 = -_P_b_0_3*_e23
+    _dV_b_1_0 = _e16*(-_V_b_1_*(_e24 - _e25 + _e29) - _e30 + _e31 - _e32)
+    _dV_b_1_1 = _e16*(-_V_b_1_*(-_e24 + _e25 + _e29) + _e30 - _e31 - _e32)
+    _dV_b_1_2 = _e16*(_P_b_1_0*b_B_turns_per_pole - _P_b_1_1*b_B_turns_per_pole + _P_b_1_2*b_B_turns_per_pole - _P_b_1_3*b_B_turns_per_pole)
     _dphi1__b_0_0 = -_P_b_0_1*_dV_b_0_0
     _dphi3__b_0_0 = -_P_b_0_3*_dV_b_0_0
     _dphi0__b_0_1 = -_P_b_0_0*_dV_b_0_1
     _dphi2__b_0_1 = -_P_b_0_2*_dV_b_0_1
-    _dphi0__b_0_2 = _P_b_0_0*(-_dV_b_0_2 - _e42)
+    _dphi0__b_0_2 = _P_b_0_0*(-_dV_b_0_2 - _e14)
     _dphi1__b_0_2 = -_P_b_0_1*_dV_b_0_2
     _dphi2__b_0_2 = -_P_b_0_2*_dV_b_0_2
     _dphi3__b_0_2 = -_P_b_0_3*_dV_b_0_2
@@ -1329,81 +1329,81 @@ def _k_force_jacobian_b(xp, q_b_x, q_b_y, i_b_A_0, i_b_A_1, i_b_A_2, i_b_A_3, i_
     _dphi3__b_0_3 = -_P_b_0_3*_dV_b_0_3
     _dphi0__b_0_4 = -_P_b_0_0*_dV_b_0_4
     _dphi1__b_0_4 = -_P_b_0_1*_dV_b_0_4
-    _dphi2__b_0_4 = _P_b_0_2*(-_dV_b_0_4 - _e42)
+    _dphi2__b_0_4 = _P_b_0_2*(-_dV_b_0_4 - _e14)
     _dphi3__b_0_4 = -_P_b_0_3*_dV_b_0_4
     _dphi0__b_0_5 = -_P_b_0_0*_dV_b_0_5
     _dphi1__b_0_5 = -_P_b_0_1*_dV_b_0_5
     _dphi2__b_0_5 = -_P_b_0_2*_dV_b_0_5
     _dphi3__b_0_5 = _P_b_0_3*(-_dV_b_0_5 - b_A_turns_per_pole)
-    _e10 = -_V_b_0_
-    _e11 = _F_b_0_0 + _e10
-    _e12 = _F_b_0_1 + _e10
-    _e13 = _F_b_0_2 + _e10
-    _e14 = _F_b_0_3 + _e10
-    _e15 = -_V_b_1_
-    _e16 = _e15 + _e7
-    _e17 = _F_b_1_1 + _e15
-    _e43 = _e16*_e36
-    _e44 = _e17*_e34
-    _e45 = _e16*_e37
-    _e46 = _e17*_e33
-    _e47 = -_dV_b_1_2 + b_B_turns_per_pole
-    _e48 = -_dV_b_1_2 - b_B_turns_per_pole
-    _phi_b_0_0 = _P_b_0_0*_e11
-    _phi_b_0_1 = _P_b_0_1*_e12
-    _phi_b_0_2 = _P_b_0_2*_e13
-    _phi_b_0_3 = _P_b_0_3*_e14
-    _phi_b_1_0 = _P_b_1_0*_e16
-    _phi_b_1_1 = _P_b_1_1*_e17
-    _phi_b_1_2 = _P_b_1_2*_e16
-    _phi_b_1_3 = _P_b_1_3*_e17
-    _dphi0__b_0_0 = -_P_b_0_0*_dV_b_0_0 + _e11*_e24
-    _dphi2__b_0_0 = -_P_b_0_2*_dV_b_0_0 - _e13*_e22
-    _dphi1__b_0_1 = -_P_b_0_1*_dV_b_0_1 + _e12*_e27
-    _dphi3__b_0_1 = -_P_b_0_3*_dV_b_0_1 - _e14*_e25
-    _dphi0__b_1_0 = -_P_b_1_0*_dV_b_1_0 + _e43
-    _dphi1__b_1_0 = -_P_b_1_1*_dV_b_1_0 - _e44
-    _dphi2__b_1_0 = -_P_b_1_2*_dV_b_1_0 - _e45
-    _dphi3__b_1_0 = -_P_b_1_3*_dV_b_1_0 + _e46
-    _dphi0__b_1_1 = -_P_b_1_0*_dV_b_1_1 + _e43
-    _dphi1__b_1_1 = -_P_b_1_1*_dV_b_1_1 + _e44
-    _dphi2__b_1_1 = -_P_b_1_2*_dV_b_1_1 - _e45
-    _dphi3__b_1_1 = -_P_b_1_3*_dV_b_1_1 - _e46
-    _dphi0__b_1_2 = _P_b_1_0*_e47
-    _dphi1__b_1_2 = _P_b_1_1*_e48
-    _dphi2__b_1_2 = _P_b_1_2*_e47
-    _dphi3__b_1_2 = _P_b_1_3*_e48
-    _e49 = _e21*_phi_b_0_0
-    _e50 = _e21*_phi_b_0_2
-    _e51 = _e32*_phi_b_1_3
-    _e52 = _dphi3__b_1_0*_e51
-    _e53 = _e32*_phi_b_1_1
-    _e54 = _dphi1__b_1_0*_e53
-    _e55 = _e32*_phi_b_1_0
-    _e56 = _e32*_phi_b_1_2
-    _e57 = _dphi0__b_1_0*_e55 - _dphi2__b_1_0*_e56
-    _e58 = _dphi3__b_1_1*_e51
-    _e59 = _dphi1__b_1_1*_e53
-    _e60 = _dphi0__b_1_1*_e55 - _dphi2__b_1_1*_e56
-    _e61 = _dphi3__b_1_2*_e51
-    _e62 = _dphi1__b_1_2*_e53
-    _e63 = _dphi0__b_1_2*_e55 - _dphi2__b_1_2*_e56
-    _e64 = _e21*_phi_b_0_1
-    _e65 = _e21*_phi_b_0_3
-    yield _dphi0__b_0_0*_e49 - _dphi2__b_0_0*_e50 + _e52 - _e54 + _e57
-    yield _dphi0__b_0_1*_e49 - _dphi2__b_0_1*_e50 + _e58 - _e59 + _e60
-    yield _dphi0__b_0_2*_e49 - _dphi2__b_0_2*_e50
-    yield _dphi0__b_0_3*_e49 - _dphi2__b_0_3*_e50
-    yield _dphi0__b_0_4*_e49 - _dphi2__b_0_4*_e50
-    yield _dphi0__b_0_5*_e49 - _dphi2__b_0_5*_e50
-    yield _e61 - _e62 + _e63
-    yield _dphi1__b_0_0*_e64 - _dphi3__b_0_0*_e65 - _e52 + _e54 + _e57
-    yield _dphi1__b_0_1*_e64 - _dphi3__b_0_1*_e65 - _e58 + _e59 + _e60
-    yield _dphi1__b_0_2*_e64 - _dphi3__b_0_2*_e65
-    yield _dphi1__b_0_3*_e64 - _dphi3__b_0_3*_e65
-    yield _dphi1__b_0_4*_e64 - _dphi3__b_0_4*_e65
-    yield _dphi1__b_0_5*_e64 - _dphi3__b_0_5*_e65
-    yield -_e61 + _e62 + _e63
+    _e33 = -_V_b_0_
+    _e34 = _F_b_0_0 + _e33
+    _e35 = _F_b_0_1 + _e33
+    _e36 = _F_b_0_2 + _e33
+    _e37 = _F_b_0_3 + _e33
+    _e38 = -_V_b_1_
+    _e39 = _e38 + _e5
+    _e40 = _F_b_1_1 + _e38
+    _e41 = _e27*_e39
+    _e42 = _e25*_e40
+    _e43 = _e28*_e39
+    _e44 = _e24*_e40
+    _e45 = -_dV_b_1_2 + b_B_turns_per_pole
+    _e46 = -_dV_b_1_2 - b_B_turns_per_pole
+    _phi_b_0_0 = _P_b_0_0*_e34
+    _phi_b_0_1 = _P_b_0_1*_e35
+    _phi_b_0_2 = _P_b_0_2*_e36
+    _phi_b_0_3 = _P_b_0_3*_e37
+    _phi_b_1_0 = _P_b_1_0*_e39
+    _phi_b_1_1 = _P_b_1_1*_e40
+    _phi_b_1_2 = _P_b_1_2*_e39
+    _phi_b_1_3 = _P_b_1_3*_e40
+    _dphi0__b_0_0 = -_P_b_0_0*_dV_b_0_0 + _e19*_e34
+    _dphi2__b_0_0 = -_P_b_0_2*_dV_b_0_0 - _e17*_e36
+    _dphi1__b_0_1 = -_P_b_0_1*_dV_b_0_1 + _e22*_e35
+    _dphi3__b_0_1 = -_P_b_0_3*_dV_b_0_1 - _e20*_e37
+    _dphi0__b_1_0 = -_P_b_1_0*_dV_b_1_0 + _e41
+    _dphi1__b_1_0 = -_P_b_1_1*_dV_b_1_0 - _e42
+    _dphi2__b_1_0 = -_P_b_1_2*_dV_b_1_0 - _e43
+    _dphi3__b_1_0 = -_P_b_1_3*_dV_b_1_0 + _e44
+    _dphi0__b_1_1 = -_P_b_1_0*_dV_b_1_1 + _e41
+    _dphi1__b_1_1 = -_P_b_1_1*_dV_b_1_1 + _e42
+    _dphi2__b_1_1 = -_P_b_1_2*_dV_b_1_1 - _e43
+    _dphi3__b_1_1 = -_P_b_1_3*_dV_b_1_1 - _e44
+    _dphi0__b_1_2 = _P_b_1_0*_e45
+    _dphi1__b_1_2 = _P_b_1_1*_e46
+    _dphi2__b_1_2 = _P_b_1_2*_e45
+    _dphi3__b_1_2 = _P_b_1_3*_e46
+    _e47 = _e9*_phi_b_0_0
+    _e48 = _e9*_phi_b_0_2
+    _e49 = _e13*_phi_b_1_3
+    _e50 = _dphi3__b_1_0*_e49
+    _e51 = _e13*_phi_b_1_1
+    _e52 = _dphi1__b_1_0*_e51
+    _e53 = _e13*_phi_b_1_0
+    _e54 = _e13*_phi_b_1_2
+    _e55 = _dphi0__b_1_0*_e53 - _dphi2__b_1_0*_e54
+    _e56 = _dphi3__b_1_1*_e49
+    _e57 = _dphi1__b_1_1*_e51
+    _e58 = _dphi0__b_1_1*_e53 - _dphi2__b_1_1*_e54
+    _e59 = _dphi3__b_1_2*_e49
+    _e60 = _dphi1__b_1_2*_e51
+    _e61 = _dphi0__b_1_2*_e53 - _dphi2__b_1_2*_e54
+    _e62 = _e9*_phi_b_0_1
+    _e63 = _e9*_phi_b_0_3
+    yield _dphi0__b_0_0*_e47 - _dphi2__b_0_0*_e48 + _e50 - _e52 + _e55
+    yield _dphi0__b_0_1*_e47 - _dphi2__b_0_1*_e48 + _e56 - _e57 + _e58
+    yield _dphi0__b_0_2*_e47 - _dphi2__b_0_2*_e48
+    yield _dphi0__b_0_3*_e47 - _dphi2__b_0_3*_e48
+    yield _dphi0__b_0_4*_e47 - _dphi2__b_0_4*_e48
+    yield _dphi0__b_0_5*_e47 - _dphi2__b_0_5*_e48
+    yield _e59 - _e60 + _e61
+    yield _dphi1__b_0_0*_e62 - _dphi3__b_0_0*_e63 - _e50 + _e52 + _e55
+    yield _dphi1__b_0_1*_e62 - _dphi3__b_0_1*_e63 - _e56 + _e57 + _e58
+    yield _dphi1__b_0_2*_e62 - _dphi3__b_0_2*_e63
+    yield _dphi1__b_0_3*_e62 - _dphi3__b_0_3*_e63
+    yield _dphi1__b_0_4*_e62 - _dphi3__b_0_4*_e63
+    yield _dphi1__b_0_5*_e62 - _dphi3__b_0_5*_e63
+    yield -_e59 + _e60 + _e61
 
 
 def force_jacobian_b(q, i, p):
@@ -1454,13 +1454,13 @@ def force_jacobian_b(q, i, p):
 def _k_pole_flux_density_b(xp, q_b_x, q_b_y, i_b_A_0, i_b_A_1, i_b_A_2, i_b_A_3, i_b_B_0, b_A_gap, b_A_mu0, b_A_fringing_factor, b_A_pole_area, b_A_turns_per_pole, b_B_gap, b_B_mu0, b_B_fringing_factor, b_B_pole_area, b_B_turns_per_pole):
     """The structurally non-zero output entries of ``pole_flux_density_b``, row-major, one at a time, on ``xp``: numpy or math."""
     _e0 = b_A_fringing_factor*b_A_mu0*b_A_pole_area
-    _e2 = 0.7071067811865476*q_b_x
-    _e3 = 0.7071067811865476*q_b_y
-    _e4 = _e2 + _e3
-    _e5 = b_B_fringing_factor*b_B_mu0*b_B_pole_area
-    _e6 = b_B_turns_per_pole*i_b_B_0
-    _e11 = 1/b_A_pole_area
-    _e12 = 1/b_B_pole_area
+    _e1 = 0.7071067811865476*q_b_x
+    _e2 = 0.7071067811865476*q_b_y
+    _e3 = _e1 + _e2
+    _e4 = b_B_fringing_factor*b_B_mu0*b_B_pole_area
+    _e5 = b_B_turns_per_pole*i_b_B_0
+    _e6 = 1/b_A_pole_area
+    _e7 = 1/b_B_pole_area
     _P_b_0_0 = _e0/(b_A_gap - q_b_x)
     _P_b_0_1 = _e0/(b_A_gap - q_b_y)
     _P_b_0_2 = _e0/(b_A_gap + q_b_x)
@@ -1469,35 +1469,35 @@ def _k_pole_flux_density_b(xp, q_b_x, q_b_y, i_b_A_0, i_b_A_1, i_b_A_2, i_b_A_3,
     _F_b_0_1 = -b_A_turns_per_pole*i_b_A_1
     _F_b_0_2 = b_A_turns_per_pole*i_b_A_2
     _F_b_0_3 = -b_A_turns_per_pole*i_b_A_3
-    _P_b_1_0 = _e5/(-_e4 + b_B_gap)
-    _P_b_1_1 = _e5/(_e2 - _e3 + b_B_gap)
-    _P_b_1_2 = _e5/(_e4 + b_B_gap)
-    _P_b_1_3 = _e5/(-_e2 + _e3 + b_B_gap)
-    _F_b_1_1 = -_e6
+    _P_b_1_0 = _e4/(-_e3 + b_B_gap)
+    _P_b_1_1 = _e4/(_e1 - _e2 + b_B_gap)
+    _P_b_1_2 = _e4/(_e3 + b_B_gap)
+    _P_b_1_3 = _e4/(-_e1 + _e2 + b_B_gap)
+    _F_b_1_1 = -_e5
     _Psum_b_0_ = _P_b_0_0 + _P_b_0_1 + _P_b_0_2 + _P_b_0_3
     _Psum_b_1_ = _P_b_1_0 + _P_b_1_1 + _P_b_1_2 + _P_b_1_3
     _V_b_0_ = (_F_b_0_0*_P_b_0_0 + _F_b_0_1*_P_b_0_1 + _F_b_0_2*_P_b_0_2 + _F_b_0_3*_P_b_0_3)/_Psum_b_0_
-    _V_b_1_ = (_F_b_1_1*_P_b_1_1 + _F_b_1_1*_P_b_1_3 + _P_b_1_0*_e6 + _P_b_1_2*_e6)/_Psum_b_1_
-    _e7 = -_V_b_0_
-    _e8 = -_V_b_1_
-    _e9 = _e6 + _e8
-    _e10 = _F_b_1_1 + _e8
-    _phi_b_0_0 = _P_b_0_0*(_F_b_0_0 + _e7)
-    _phi_b_0_1 = _P_b_0_1*(_F_b_0_1 + _e7)
-    _phi_b_0_2 = _P_b_0_2*(_F_b_0_2 + _e7)
-    _phi_b_0_3 = _P_b_0_3*(_F_b_0_3 + _e7)
-    _phi_b_1_0 = _P_b_1_0*_e9
-    _phi_b_1_1 = _P_b_1_1*_e10
-    _phi_b_1_2 = _P_b_1_2*_e9
-    _phi_b_1_3 = _P_b_1_3*_e10
-    yield _e11*_phi_b_0_0
-    yield _e11*_phi_b_0_1
-    yield _e11*_phi_b_0_2
-    yield _e11*_phi_b_0_3
-    yield _e12*_phi_b_1_0
-    yield _e12*_phi_b_1_1
-    yield _e12*_phi_b_1_2
-    yield _e12*_phi_b_1_3
+    _V_b_1_ = (_F_b_1_1*_P_b_1_1 + _F_b_1_1*_P_b_1_3 + _P_b_1_0*_e5 + _P_b_1_2*_e5)/_Psum_b_1_
+    _e8 = -_V_b_0_
+    _e9 = -_V_b_1_
+    _e10 = _e5 + _e9
+    _e11 = _F_b_1_1 + _e9
+    _phi_b_0_0 = _P_b_0_0*(_F_b_0_0 + _e8)
+    _phi_b_0_1 = _P_b_0_1*(_F_b_0_1 + _e8)
+    _phi_b_0_2 = _P_b_0_2*(_F_b_0_2 + _e8)
+    _phi_b_0_3 = _P_b_0_3*(_F_b_0_3 + _e8)
+    _phi_b_1_0 = _P_b_1_0*_e10
+    _phi_b_1_1 = _P_b_1_1*_e11
+    _phi_b_1_2 = _P_b_1_2*_e10
+    _phi_b_1_3 = _P_b_1_3*_e11
+    yield _e6*_phi_b_0_0
+    yield _e6*_phi_b_0_1
+    yield _e6*_phi_b_0_2
+    yield _e6*_phi_b_0_3
+    yield _e7*_phi_b_1_0
+    yield _e7*_phi_b_1_1
+    yield _e7*_phi_b_1_2
+    yield _e7*_phi_b_1_3
 
 
 def pole_flux_density_b(q, i, p):
@@ -1545,10 +1545,10 @@ def _k_rhs(xp, x0, x1, x2, x3, x4, x5, x6, x7, u0, u1, u2, u3, t, rotor_mass, ro
     _e1 = _e0*excitation_tau_r**2 + 1
     _e2 = _e0*excitation_tau_mag*excitation_tau_r
     _e3 = 1/(-c_position + d_position)
-    _e6 = 1/rotor_mass
-    _e12 = axial_position**2
-    _e13 = 1/excitation_pole_pairs
-    _e14 = 1 - excitation_slip
+    _e4 = 1/rotor_mass
+    _e5 = axial_position**2
+    _e6 = 1/excitation_pole_pairs
+    _e7 = 1 - excitation_slip
     _alpha = xp.sqrt(_e1)/xp.sqrt(_e0*excitation_tau_mag**2 + _e1 + 2*_e2)
     _theta = excitation_w*t - xp.atan(excitation_slip*excitation_tau_mag*excitation_w/(_e1 + _e2))
     _z0 = -_e3*c_position*x1 + _e3*d_position*x0
@@ -1559,32 +1559,32 @@ def _k_rhs(xp, x0, x1, x2, x3, x4, x5, x6, x7, u0, u1, u2, u3, t, rotor_mass, ro
     _v1 = -_e3*x4 + _e3*x5
     _v2 = -_e3*c_position*x7 + _e3*d_position*x6
     _v3 = -_e3*x6 + _e3*x7
-    _e4 = _alpha*xp.sin(_theta)
-    _e5 = _alpha*xp.cos(_theta)
-    _e7 = _v0*axial_damping
-    _e8 = _z0*axial_stiffness
-    _e9 = _v1*axial_damping
-    _e10 = _z1*axial_stiffness
-    _e16 = _v2*axial_damping
-    _e17 = _z2*axial_stiffness
-    _e18 = _v3*axial_damping
-    _e19 = _z3*axial_stiffness
-    _c1_0 = tuple(_k_force_a(xp, _z0 + _z1*a_position, _z2 + _z3*a_position, _e4*(a_A_bias_current + u0), _e4*(a_A_bias_current + u2), _e4*(a_A_bias_current - u0), _e4*(a_A_bias_current - u2), _e5*a_B_bias_current, a_A_gap, a_A_mu0, a_A_fringing_factor, a_A_pole_area, a_A_turns_per_pole, a_B_gap, a_B_mu0, a_B_fringing_factor, a_B_pole_area, a_B_turns_per_pole))
+    _e8 = _alpha*xp.sin(_theta)
+    _e9 = _alpha*xp.cos(_theta)
+    _e10 = _v0*axial_damping
+    _e11 = _z0*axial_stiffness
+    _e12 = _v1*axial_damping
+    _e13 = _z1*axial_stiffness
+    _e14 = _v2*axial_damping
+    _e15 = _z2*axial_stiffness
+    _e16 = _v3*axial_damping
+    _e17 = _z3*axial_stiffness
+    _c1_0 = tuple(_k_force_a(xp, _z0 + _z1*a_position, _z2 + _z3*a_position, _e8*(a_A_bias_current + u0), _e8*(a_A_bias_current + u2), _e8*(a_A_bias_current - u0), _e8*(a_A_bias_current - u2), _e9*a_B_bias_current, a_A_gap, a_A_mu0, a_A_fringing_factor, a_A_pole_area, a_A_turns_per_pole, a_B_gap, a_B_mu0, a_B_fringing_factor, a_B_pole_area, a_B_turns_per_pole))
     _f_a_0 = _c1_0[0]
     _f_a_1 = _c1_0[1]
-    _c1_1 = tuple(_k_force_b(xp, _z0 + _z1*b_position, _z2 + _z3*b_position, _e4*(b_A_bias_current + u1), _e4*(b_A_bias_current + u3), _e4*(b_A_bias_current - u1), _e4*(b_A_bias_current - u3), _e5*b_B_bias_current, b_A_gap, b_A_mu0, b_A_fringing_factor, b_A_pole_area, b_A_turns_per_pole, b_B_gap, b_B_mu0, b_B_fringing_factor, b_B_pole_area, b_B_turns_per_pole))
+    _c1_1 = tuple(_k_force_b(xp, _z0 + _z1*b_position, _z2 + _z3*b_position, _e8*(b_A_bias_current + u1), _e8*(b_A_bias_current + u3), _e8*(b_A_bias_current - u1), _e8*(b_A_bias_current - u3), _e9*b_B_bias_current, b_A_gap, b_A_mu0, b_A_fringing_factor, b_A_pole_area, b_A_turns_per_pole, b_B_gap, b_B_mu0, b_B_fringing_factor, b_B_pole_area, b_B_turns_per_pole))
     _f_b_0 = _c1_1[0]
     _f_b_1 = _c1_1[1]
-    _e11 = _e6*(-_e10*axial_position - _e7 - _e8 - _e9*axial_position + _f_a_0 + _f_b_0)
-    _e15 = (-_e10*_e12 - _e12*_e9 - _e13*_e14*_v3*excitation_w*rotor_I_zz - _e7*axial_position - _e8*axial_position + _f_a_0*a_position + _f_b_0*b_position)/rotor_I_yy
-    _e20 = _e6*(-_e16 - _e17 - _e18*axial_position - _e19*axial_position + _f_a_1 + _f_b_1)
-    _e21 = (-_e12*_e18 - _e12*_e19 + _e13*_e14*_v1*excitation_w*rotor_I_zz - _e16*axial_position - _e17*axial_position + _f_a_1*a_position + _f_b_1*b_position)/rotor_I_xx
+    _e18 = _e4*(-_e10 - _e11 - _e12*axial_position - _e13*axial_position + _f_a_0 + _f_b_0)
+    _e19 = (-_e10*axial_position - _e11*axial_position - _e12*_e5 - _e13*_e5 - _e6*_e7*_v3*excitation_w*rotor_I_zz + _f_a_0*a_position + _f_b_0*b_position)/rotor_I_yy
+    _e20 = _e4*(-_e14 - _e15 - _e16*axial_position - _e17*axial_position + _f_a_1 + _f_b_1)
+    _e21 = (-_e14*axial_position - _e15*axial_position - _e16*_e5 - _e17*_e5 + _e6*_e7*_v1*excitation_w*rotor_I_zz + _f_a_1*a_position + _f_b_1*b_position)/rotor_I_xx
     yield x4
     yield x5
     yield x6
     yield x7
-    yield _e11 + _e15*c_position
-    yield _e11 + _e15*d_position
+    yield _e18 + _e19*c_position
+    yield _e18 + _e19*d_position
     yield _e20 + _e21*c_position
     yield _e20 + _e21*d_position
 
@@ -1637,38 +1637,38 @@ def _k_rhs_jacobian(xp, x0, x1, x2, x3, x4, x5, x6, x7, u0, u1, u2, u3, t, rotor
     _e1 = _e0*excitation_tau_r**2 + 1
     _e2 = _e0*excitation_tau_mag*excitation_tau_r
     _e3 = 1/(-c_position + d_position)
-    _e6 = 1/rotor_mass
-    _e7 = -axial_stiffness
-    _e9 = -axial_position*axial_stiffness
-    _e11 = 1/rotor_I_yy
-    _e12 = _e11*c_position
-    _e15 = a_position**2
-    _e16 = b_position**2
-    _e17 = axial_position**2
-    _e18 = -_e17*axial_stiffness
-    _e27 = _e6*axial_damping
-    _e28 = _e12*axial_damping
-    _e29 = _e3*(-_e27 - _e28*axial_position)
-    _e30 = _e27*axial_position
-    _e31 = -_e3*(-_e17*_e28 - _e30)
-    _e32 = _e3*excitation_w*rotor_I_zz*(1 - excitation_slip)/excitation_pole_pairs
-    _e33 = _e12*_e32
-    _e34 = _e11*d_position
-    _e39 = _e34*axial_damping
-    _e40 = _e3*(-_e27 - _e39*axial_position)
-    _e41 = -_e3*(-_e17*_e39 - _e30)
-    _e42 = _e32*_e34
-    _e45 = 1/rotor_I_xx
-    _e46 = _e45*c_position
-    _e57 = _e32*_e46
-    _e58 = _e46*axial_damping
-    _e59 = _e3*(-_e27 - _e58*axial_position)
-    _e60 = -_e3*(-_e17*_e58 - _e30)
-    _e61 = _e45*d_position
-    _e66 = _e32*_e61
-    _e67 = _e61*axial_damping
-    _e68 = _e3*(-_e27 - _e67*axial_position)
-    _e69 = -_e3*(-_e17*_e67 - _e30)
+    _e4 = 1/rotor_mass
+    _e5 = -axial_stiffness
+    _e6 = -axial_position*axial_stiffness
+    _e7 = 1/rotor_I_yy
+    _e8 = _e7*c_position
+    _e9 = a_position**2
+    _e10 = b_position**2
+    _e11 = axial_position**2
+    _e12 = -_e11*axial_stiffness
+    _e13 = _e4*axial_damping
+    _e14 = _e8*axial_damping
+    _e15 = _e3*(-_e13 - _e14*axial_position)
+    _e16 = _e13*axial_position
+    _e17 = -_e3*(-_e11*_e14 - _e16)
+    _e18 = _e3*excitation_w*rotor_I_zz*(1 - excitation_slip)/excitation_pole_pairs
+    _e19 = _e18*_e8
+    _e20 = _e7*d_position
+    _e21 = _e20*axial_damping
+    _e22 = _e3*(-_e13 - _e21*axial_position)
+    _e23 = -_e3*(-_e11*_e21 - _e16)
+    _e24 = _e18*_e20
+    _e25 = 1/rotor_I_xx
+    _e26 = _e25*c_position
+    _e27 = _e18*_e26
+    _e28 = _e26*axial_damping
+    _e29 = _e3*(-_e13 - _e28*axial_position)
+    _e30 = -_e3*(-_e11*_e28 - _e16)
+    _e31 = _e25*d_position
+    _e32 = _e18*_e31
+    _e33 = _e31*axial_damping
+    _e34 = _e3*(-_e13 - _e33*axial_position)
+    _e35 = -_e3*(-_e11*_e33 - _e16)
     _alpha = xp.sqrt(_e1)/xp.sqrt(_e0*excitation_tau_mag**2 + _e1 + 2*_e2)
     _theta = excitation_w*t - xp.atan(excitation_slip*excitation_tau_mag*excitation_w/(_e1 + _e2))
     _z0 = -_e3*c_position*x1 + _e3*d_position*x0
@@ -1679,9 +1679,9 @@ def _k_rhs_jacobian(xp, x0, x1, x2, x3, x4, x5, x6, x7, u0, u1, u2, u3, t, rotor
     _v1 = -_e3*x4 + _e3*x5
     _v2 = -_e3*c_position*x7 + _e3*d_position*x6
     _v3 = -_e3*x6 + _e3*x7
-    _e4 = _alpha*xp.sin(_theta)
-    _e5 = _alpha*xp.cos(_theta)
-    _c1_0 = tuple(_k_force_jacobian_a(xp, _z0 + _z1*a_position, _z2 + _z3*a_position, _e4*(a_A_bias_current + u0), _e4*(a_A_bias_current + u2), _e4*(a_A_bias_current - u0), _e4*(a_A_bias_current - u2), _e5*a_B_bias_current, a_A_gap, a_A_mu0, a_A_fringing_factor, a_A_pole_area, a_A_turns_per_pole, a_B_gap, a_B_mu0, a_B_fringing_factor, a_B_pole_area, a_B_turns_per_pole))
+    _e36 = _alpha*xp.sin(_theta)
+    _e37 = _alpha*xp.cos(_theta)
+    _c1_0 = tuple(_k_force_jacobian_a(xp, _z0 + _z1*a_position, _z2 + _z3*a_position, _e36*(a_A_bias_current + u0), _e36*(a_A_bias_current + u2), _e36*(a_A_bias_current - u0), _e36*(a_A_bias_current - u2), _e37*a_B_bias_current, a_A_gap, a_A_mu0, a_A_fringing_factor, a_A_pole_area, a_A_turns_per_pole, a_B_gap, a_B_mu0, a_B_fringing_factor, a_B_pole_area, a_B_turns_per_pole))
     _J_a_0_0 = _c1_0[0]
     _J_a_0_1 = _c1_0[1]
     _J_a_0_2 = _c1_0[2]
@@ -1694,23 +1694,23 @@ def _k_rhs_jacobian(xp, x0, x1, x2, x3, x4, x5, x6, x7, u0, u1, u2, u3, t, rotor
     _J_a_1_3 = _c1_0[10]
     _J_a_1_4 = _c1_0[11]
     _J_a_1_5 = _c1_0[12]
-    _e70 = _J_a_0_2*_e4
-    _e71 = _J_a_0_4*_e4
-    _e72 = _e6*(_e70 - _e71)
-    _e73 = _e70*a_position - _e71*a_position
-    _e78 = _J_a_0_3*_e4
-    _e79 = _J_a_0_5*_e4
-    _e80 = _e6*(_e78 - _e79)
-    _e81 = _e78*a_position - _e79*a_position
-    _e86 = _J_a_1_2*_e4
-    _e87 = _J_a_1_4*_e4
-    _e88 = _e6*(_e86 - _e87)
-    _e89 = _e86*a_position - _e87*a_position
-    _e94 = _J_a_1_3*_e4
-    _e95 = _J_a_1_5*_e4
-    _e96 = _e6*(_e94 - _e95)
-    _e97 = _e94*a_position - _e95*a_position
-    _c1_1 = tuple(_k_force_jacobian_b(xp, _z0 + _z1*b_position, _z2 + _z3*b_position, _e4*(b_A_bias_current + u1), _e4*(b_A_bias_current + u3), _e4*(b_A_bias_current - u1), _e4*(b_A_bias_current - u3), _e5*b_B_bias_current, b_A_gap, b_A_mu0, b_A_fringing_factor, b_A_pole_area, b_A_turns_per_pole, b_B_gap, b_B_mu0, b_B_fringing_factor, b_B_pole_area, b_B_turns_per_pole))
+    _e38 = _J_a_0_2*_e36
+    _e39 = _J_a_0_4*_e36
+    _e40 = _e4*(_e38 - _e39)
+    _e41 = _e38*a_position - _e39*a_position
+    _e42 = _J_a_0_3*_e36
+    _e43 = _J_a_0_5*_e36
+    _e44 = _e4*(_e42 - _e43)
+    _e45 = _e42*a_position - _e43*a_position
+    _e46 = _J_a_1_2*_e36
+    _e47 = _J_a_1_4*_e36
+    _e48 = _e4*(_e46 - _e47)
+    _e49 = _e46*a_position - _e47*a_position
+    _e50 = _J_a_1_3*_e36
+    _e51 = _J_a_1_5*_e36
+    _e52 = _e4*(_e50 - _e51)
+    _e53 = _e50*a_position - _e51*a_position
+    _c1_1 = tuple(_k_force_jacobian_b(xp, _z0 + _z1*b_position, _z2 + _z3*b_position, _e36*(b_A_bias_current + u1), _e36*(b_A_bias_current + u3), _e36*(b_A_bias_current - u1), _e36*(b_A_bias_current - u3), _e37*b_B_bias_current, b_A_gap, b_A_mu0, b_A_fringing_factor, b_A_pole_area, b_A_turns_per_pole, b_B_gap, b_B_mu0, b_B_fringing_factor, b_B_pole_area, b_B_turns_per_pole))
     _J_b_0_0 = _c1_1[0]
     _J_b_0_1 = _c1_1[1]
     _J_b_0_2 = _c1_1[2]
@@ -1723,106 +1723,106 @@ def _k_rhs_jacobian(xp, x0, x1, x2, x3, x4, x5, x6, x7, u0, u1, u2, u3, t, rotor
     _J_b_1_3 = _c1_1[10]
     _J_b_1_4 = _c1_1[11]
     _J_b_1_5 = _c1_1[12]
-    _e8 = _e6*(_J_a_0_0 + _J_b_0_0 + _e7)
-    _e10 = _J_a_0_0*a_position + _J_b_0_0*b_position + _e9
-    _e13 = _e3*(_e10*_e12 + _e8)
-    _e14 = _e10*_e6
-    _e19 = _J_a_0_0*_e15 + _J_b_0_0*_e16 + _e18
-    _e20 = -_e3*(_e12*_e19 + _e14)
-    _e21 = _e6*(_J_a_0_1 + _J_b_0_1)
-    _e22 = _J_a_0_1*a_position + _J_b_0_1*b_position
-    _e23 = _e3*(_e12*_e22 + _e21)
-    _e24 = _e22*_e6
-    _e25 = _J_a_0_1*_e15 + _J_b_0_1*_e16
-    _e26 = -_e3*(_e12*_e25 + _e24)
-    _e35 = _e3*(_e10*_e34 + _e8)
-    _e36 = -_e3*(_e14 + _e19*_e34)
-    _e37 = _e3*(_e21 + _e22*_e34)
-    _e38 = -_e3*(_e24 + _e25*_e34)
-    _e43 = _e6*(_J_a_1_0 + _J_b_1_0)
-    _e44 = _J_a_1_0*a_position + _J_b_1_0*b_position
-    _e47 = _e3*(_e43 + _e44*_e46)
-    _e48 = _e44*_e6
-    _e49 = _J_a_1_0*_e15 + _J_b_1_0*_e16
-    _e50 = -_e3*(_e46*_e49 + _e48)
-    _e51 = _e6*(_J_a_1_1 + _J_b_1_1 + _e7)
-    _e52 = _J_a_1_1*a_position + _J_b_1_1*b_position + _e9
-    _e53 = _e3*(_e46*_e52 + _e51)
-    _e54 = _e52*_e6
-    _e55 = _J_a_1_1*_e15 + _J_b_1_1*_e16 + _e18
-    _e56 = -_e3*(_e46*_e55 + _e54)
-    _e62 = _e3*(_e43 + _e44*_e61)
-    _e63 = -_e3*(_e48 + _e49*_e61)
-    _e64 = _e3*(_e51 + _e52*_e61)
-    _e65 = -_e3*(_e54 + _e55*_e61)
-    _e74 = _J_b_0_2*_e4
-    _e75 = _J_b_0_4*_e4
-    _e76 = _e6*(_e74 - _e75)
-    _e77 = _e74*b_position - _e75*b_position
-    _e82 = _J_b_0_3*_e4
-    _e83 = _J_b_0_5*_e4
-    _e84 = _e6*(_e82 - _e83)
-    _e85 = _e82*b_position - _e83*b_position
-    _e90 = _J_b_1_2*_e4
-    _e91 = _J_b_1_4*_e4
-    _e92 = _e6*(_e90 - _e91)
+    _e54 = _e4*(_J_a_0_0 + _J_b_0_0 + _e5)
+    _e55 = _J_a_0_0*a_position + _J_b_0_0*b_position + _e6
+    _e56 = _e3*(_e54 + _e55*_e8)
+    _e57 = _e4*_e55
+    _e58 = _J_a_0_0*_e9 + _J_b_0_0*_e10 + _e12
+    _e59 = -_e3*(_e57 + _e58*_e8)
+    _e60 = _e4*(_J_a_0_1 + _J_b_0_1)
+    _e61 = _J_a_0_1*a_position + _J_b_0_1*b_position
+    _e62 = _e3*(_e60 + _e61*_e8)
+    _e63 = _e4*_e61
+    _e64 = _J_a_0_1*_e9 + _J_b_0_1*_e10
+    _e65 = -_e3*(_e63 + _e64*_e8)
+    _e66 = _e3*(_e20*_e55 + _e54)
+    _e67 = -_e3*(_e20*_e58 + _e57)
+    _e68 = _e3*(_e20*_e61 + _e60)
+    _e69 = -_e3*(_e20*_e64 + _e63)
+    _e70 = _e4*(_J_a_1_0 + _J_b_1_0)
+    _e71 = _J_a_1_0*a_position + _J_b_1_0*b_position
+    _e72 = _e3*(_e26*_e71 + _e70)
+    _e73 = _e4*_e71
+    _e74 = _J_a_1_0*_e9 + _J_b_1_0*_e10
+    _e75 = -_e3*(_e26*_e74 + _e73)
+    _e76 = _e4*(_J_a_1_1 + _J_b_1_1 + _e5)
+    _e77 = _J_a_1_1*a_position + _J_b_1_1*b_position + _e6
+    _e78 = _e3*(_e26*_e77 + _e76)
+    _e79 = _e4*_e77
+    _e80 = _J_a_1_1*_e9 + _J_b_1_1*_e10 + _e12
+    _e81 = -_e3*(_e26*_e80 + _e79)
+    _e82 = _e3*(_e31*_e71 + _e70)
+    _e83 = -_e3*(_e31*_e74 + _e73)
+    _e84 = _e3*(_e31*_e77 + _e76)
+    _e85 = -_e3*(_e31*_e80 + _e79)
+    _e86 = _J_b_0_2*_e36
+    _e87 = _J_b_0_4*_e36
+    _e88 = _e4*(_e86 - _e87)
+    _e89 = _e86*b_position - _e87*b_position
+    _e90 = _J_b_0_3*_e36
+    _e91 = _J_b_0_5*_e36
+    _e92 = _e4*(_e90 - _e91)
     _e93 = _e90*b_position - _e91*b_position
-    _e98 = _J_b_1_3*_e4
-    _e99 = _J_b_1_5*_e4
-    _e100 = _e6*(_e98 - _e99)
+    _e94 = _J_b_1_2*_e36
+    _e95 = _J_b_1_4*_e36
+    _e96 = _e4*(_e94 - _e95)
+    _e97 = _e94*b_position - _e95*b_position
+    _e98 = _J_b_1_3*_e36
+    _e99 = _J_b_1_5*_e36
+    _e100 = _e4*(_e98 - _e99)
     _e101 = _e98*b_position - _e99*b_position
     yield 1
     yield 1
     yield 1
     yield 1
-    yield _e13*d_position + _e20
-    yield -_e13*c_position - _e20
-    yield _e23*d_position + _e26
-    yield -_e23*c_position - _e26
-    yield _e29*d_position + _e31
-    yield -_e29*c_position - _e31
-    yield _e33
-    yield -_e33
-    yield _e35*d_position + _e36
-    yield -_e35*c_position - _e36
-    yield _e37*d_position + _e38
-    yield -_e37*c_position - _e38
-    yield _e40*d_position + _e41
-    yield -_e40*c_position - _e41
-    yield _e42
-    yield -_e42
-    yield _e47*d_position + _e50
-    yield -_e47*c_position - _e50
-    yield _e53*d_position + _e56
-    yield -_e53*c_position - _e56
-    yield -_e57
-    yield _e57
-    yield _e59*d_position + _e60
-    yield -_e59*c_position - _e60
-    yield _e62*d_position + _e63
-    yield -_e62*c_position - _e63
-    yield _e64*d_position + _e65
-    yield -_e64*c_position - _e65
-    yield -_e66
-    yield _e66
+    yield _e56*d_position + _e59
+    yield -_e56*c_position - _e59
+    yield _e62*d_position + _e65
+    yield -_e62*c_position - _e65
+    yield _e15*d_position + _e17
+    yield -_e15*c_position - _e17
+    yield _e19
+    yield -_e19
+    yield _e66*d_position + _e67
+    yield -_e66*c_position - _e67
     yield _e68*d_position + _e69
     yield -_e68*c_position - _e69
-    yield _e12*_e73 + _e72
-    yield _e12*_e77 + _e76
-    yield _e12*_e81 + _e80
-    yield _e12*_e85 + _e84
-    yield _e34*_e73 + _e72
-    yield _e34*_e77 + _e76
-    yield _e34*_e81 + _e80
-    yield _e34*_e85 + _e84
-    yield _e46*_e89 + _e88
-    yield _e46*_e93 + _e92
-    yield _e46*_e97 + _e96
-    yield _e100 + _e101*_e46
-    yield _e61*_e89 + _e88
-    yield _e61*_e93 + _e92
-    yield _e61*_e97 + _e96
-    yield _e100 + _e101*_e61
+    yield _e22*d_position + _e23
+    yield -_e22*c_position - _e23
+    yield _e24
+    yield -_e24
+    yield _e72*d_position + _e75
+    yield -_e72*c_position - _e75
+    yield _e78*d_position + _e81
+    yield -_e78*c_position - _e81
+    yield -_e27
+    yield _e27
+    yield _e29*d_position + _e30
+    yield -_e29*c_position - _e30
+    yield _e82*d_position + _e83
+    yield -_e82*c_position - _e83
+    yield _e84*d_position + _e85
+    yield -_e84*c_position - _e85
+    yield -_e32
+    yield _e32
+    yield _e34*d_position + _e35
+    yield -_e34*c_position - _e35
+    yield _e40 + _e41*_e8
+    yield _e8*_e89 + _e88
+    yield _e44 + _e45*_e8
+    yield _e8*_e93 + _e92
+    yield _e20*_e41 + _e40
+    yield _e20*_e89 + _e88
+    yield _e20*_e45 + _e44
+    yield _e20*_e93 + _e92
+    yield _e26*_e49 + _e48
+    yield _e26*_e97 + _e96
+    yield _e26*_e53 + _e52
+    yield _e100 + _e101*_e26
+    yield _e31*_e49 + _e48
+    yield _e31*_e97 + _e96
+    yield _e31*_e53 + _e52
+    yield _e100 + _e101*_e31
 
 
 def rhs_jacobian(x, u, t, p):
