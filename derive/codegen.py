@@ -1,8 +1,13 @@
 """Code generators: SymPy expressions to NumPy and CasADi source text.
 
 Text generation is pure: every function here returns strings; writing files is the job of
-:mod:`derive.generate`. Common subexpressions are eliminated per function (and per stage of
-intermediates) with :func:`sympy.cse`, and zero outputs are not emitted.
+:mod:`derive.generate`. What a function computes is planned once for both targets by
+:func:`derive.plan.plan_function` (structural zeros dropped, pass-through callees inlined,
+common subexpressions shared over the whole function): the NumPy kernel yields only the
+structurally non-zero entries and its wrapper places them, the CasADi function leaves them
+constant zeros, and the CasADi functions also run CasADi's own elimination
+(:data:`CASADI_OPTIONS`). The specs themselves (:class:`Input`, :class:`Output`,
+:class:`Call`, :class:`FunctionSpec`) live in :mod:`derive.specs`.
 
 Functions are printed only through :data:`FUNCTION_TABLE`, one counterpart per target (NumPy,
 ``math`` for the scalar fast path, CasADi); anything else is refused with a
@@ -13,7 +18,7 @@ Examples
 >>> import sympy as sp
 >>> x = sp.Symbol("x", real=True)
 >>> spec = FunctionSpec("f", "demo", (Input("x", (x,), (), "x"),), (Output("f", sp.asin(x), "f"),))
->>> "casadi.asin(x)" in casadi_function(spec), "numpy.arcsin(x)" in numpy_function(spec)
+>>> "casadi.asin(x)" in casadi_function(spec), "xp.asin(x)" in numpy_function(spec)
 (True, True)
 >>> spec = FunctionSpec("g", "demo", (Input("x", (x,), (), "x"),), (Output("g", sp.Max(x, 0), "g"),))
 >>> try:
@@ -24,83 +29,17 @@ the CasADi printer has no counterpart for the SymPy function Max (in Max(0, x));
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field
 from typing import Mapping
 
 import sympy as sp
 from sympy.core.function import Application
 from sympy.printing.pycode import PythonCodePrinter
 
-from mancal.errors import ArgumentError
+from .plan import Plan, as_matrix, plan_function, symbol_name
+from .specs import Call, CodegenError, FunctionSpec, Input, Output
 
 __all__ = ["Input", "Output", "Call", "FunctionSpec", "CodegenError", "FUNCTION_TABLE", "NUMPY_RUNTIME",
-           "numpy_function", "casadi_function", "numpy_module", "casadi_module"]
-
-
-@dataclass(frozen=True)
-class Call:
-    """A stage item that calls another generated function.
-
-    ``args`` are, per argument, either the name of an input passed through (``"p"``) or a
-    tuple of expressions stacked into a vector; ``targets`` bind symbols to entries of the
-    callee's (first) output.
-    """
-
-    function: str
-    args: tuple
-    targets: tuple[tuple[sp.Symbol, tuple[int, ...]], ...]
-
-    def free_symbols(self) -> set:
-        out = set()
-        for a in self.args:
-            if not isinstance(a, str):
-                for e in a:
-                    out |= sp.sympify(e).free_symbols
-        return out
-
-
-@dataclass(frozen=True)
-class Input:
-    """A function argument: its trailing shape and the symbols of its entries (row-major).
-
-    ``shape == ()`` is a scalar that broadcasts over the batch.
-    """
-
-    name: str
-    symbols: tuple[sp.Symbol, ...]
-    shape: tuple[int, ...]
-    doc: str
-
-
-@dataclass(frozen=True)
-class Output:
-    name: str
-    expr: sp.Matrix
-    doc: str
-
-
-@dataclass(frozen=True)
-class FunctionSpec:
-    """One generated function: inputs, staged intermediates, outputs."""
-
-    name: str
-    summary: str
-    inputs: tuple[Input, ...]
-    outputs: tuple[Output, ...]
-    stages: tuple[tuple[tuple[sp.Symbol, sp.Expr], ...], ...] = field(default=())
-    notes: str = ""
-    #: ``(function, wrt)``: the outputs are the Jacobians of ``function``'s (first) output with
-    #: respect to the inputs named in each ``wrt[k]`` (stacked). The NumPy function prints the
-    #: derivation's expressions; the CasADi function differentiates ``function`` by CasADi's
-    #: algorithmic differentiation instead, so the two are independent computations.
-    derivative: tuple[str, tuple[tuple[str, ...], ...]] | None = None
-
-
-class CodegenError(ArgumentError):
-    """An expression holds something a target printer has no counterpart for.
-
-    The message names the SymPy function (or construct) and the printer's table.
-    """
+           "CASADI_OPTIONS", "numpy_function", "casadi_function", "numpy_module", "casadi_module"]
 
 
 #: SymPy function -> its counterpart in each target, (kernel, CasADi). A kernel is written once
@@ -128,6 +67,10 @@ FUNCTION_TABLE: dict[type, tuple[str, str]] = {
     sp.Abs: ("abs", "casadi.fabs"),
 }
 _TARGETS = ("kernel", "CasADi")
+#: Options of every generated ``casadi.Function``: CasADi's own common-subexpression
+#: elimination merges the equal nodes that inlining the callees' SX graphs creates (the
+#: excitation's figures that two bearings' forces both compute, AD's repeated partials).
+CASADI_OPTIONS = {"cse": True}
 
 
 class _TablePrinter:
@@ -163,6 +106,18 @@ class _TablePrinter:
                 "mancal.derive.codegen.FUNCTION_TABLE are generated")
         return super()._print(expr, **kwargs)
 
+    def _print_Mul(self, expr, **kwargs):
+        # The factors without symbols (a rational and sqrt(2), from a pole at 45 degrees) are one
+        # number: their product, rounded once, instead of a product of roundings at every call.
+        numbers = [a for a in expr.args if not a.free_symbols]
+        if len(numbers) > 1:
+            rest = [a for a in expr.args if a.free_symbols]
+            coeff = sp.Float(float(sp.Mul(*numbers).evalf(30)))
+            expr = sp.Mul(coeff, *rest, evaluate=False) if rest else coeff
+            if not rest:
+                return self._print(expr)
+        return super()._print_Mul(expr, **kwargs)  # type: ignore[misc]
+
 
 # What the printers' own methods may print: real arithmetic on symbols and constants.
 _PLAIN = (sp.Symbol, sp.Number, sp.NumberSymbol, sp.Add, sp.Mul, sp.Pow)
@@ -195,107 +150,20 @@ class _CasadiPrinter(_TablePrinter, PythonCodePrinter):
         return super()._print_Pow(expr, rational)
 
 
-def _symbol_name(sym: sp.Symbol) -> str:
-    name = str(sym)
-    return name if name.isidentifier() else "_" + "".join(c if c.isalnum() else "_" for c in name)
-
-
-@dataclass(frozen=True)
-class _Plan:
-    """The result of CSE for one function, ready to be printed by any printer.
-
-    ``steps`` are ``("assign", name, expr)`` or ``("call", var, Call, args)`` with ``args``
-    already renamed; ``outputs`` are the non-zero output entries after CSE.
-    """
-
-    steps: tuple
-    entries: tuple
-    outputs: tuple
-
-
-def _plan(spec: FunctionSpec) -> _Plan:
-    """Common subexpressions of the stages (stage by stage) and of the outputs."""
-    steps: list = []
-    rename: dict = {}
-    for k, stage in enumerate(spec.stages):
-        plain = [item for item in stage if not isinstance(item, Call)]
-        calls = [item for item in stage if isinstance(item, Call)]
-        if plain:
-            exprs = [e.xreplace(rename) for _, e in plain]
-            reps, reduced = sp.cse(exprs, symbols=sp.numbered_symbols(f"_s{k}_"))
-            steps += [("assign", str(sym), e) for sym, e in reps]
-            steps += [("assign", _symbol_name(sym), e) for (sym, _), e in zip(plain, reduced)]
-        for c, call in enumerate(calls):
-            args = tuple(a if isinstance(a, str) else tuple(sp.sympify(e).xreplace(rename) for e in a)
-                         for a in call.args)
-            steps.append(("call", f"_c{k}_{c}", call, args))
-        rename.update({sym: sp.Symbol(_symbol_name(sym)) for item in stage
-                       for sym in ([item[0]] if not isinstance(item, Call) else [t for t, _ in item.targets])})
-    entries = _entries(spec)
-    exprs = [e.xreplace(rename) for *_, e in entries]
-    reps, reduced = sp.cse(exprs, symbols=sp.numbered_symbols("_o"))
-    steps += [("assign", str(sym), e) for sym, e in reps]
-    return _Plan(tuple(steps), tuple(entries), tuple(reduced))
-
-
-def _plan_lines(plan: _Plan, printer, call_text) -> list[str]:
+def _unpack_lines(spec: FunctionSpec, index: str, used: frozenset) -> list[str]:
     lines = []
-    for step in plan.steps:
-        if step[0] == "assign":
-            lines.append(f"{step[1]} = {printer.doprint(step[2])}")
-        else:
-            _, var, call, args = step
-            printed = [a if isinstance(a, str) else tuple(printer.doprint(e) for e in a) for a in args]
-            lines.append(f"{var} = {call_text(call.function, printed)}")
-            for sym, idx in call.targets:
-                lines.append(f"{_symbol_name(sym)} = {call_text.index(var, idx)}")
-    return lines
-
-
-class _CasadiCalls:
-    def __call__(self, function, args):
-        parts = [f"_in_{a}" if isinstance(a, str) else f"casadi.vertcat({', '.join(a)})" for a in args]
-        return f"_build_{function}()({', '.join(parts)})"
-
-    @staticmethod
-    def index(var, idx):
-        return f"{var}[{', '.join(map(str, idx))}]"
-
-
-def _unpack_lines(spec: FunctionSpec, index: str) -> list[str]:
-    lines = []
-    used = set()
-    for st in spec.stages:
-        for item in st:
-            used |= {str(s) for s in (item.free_symbols() if isinstance(item, Call)
-                                      else sp.sympify(item[1]).free_symbols)}
-    for o in spec.outputs:
-        used |= {str(s) for s in sp.sympify(o.expr).free_symbols}
     for inp in spec.inputs:
         if inp.shape == ():
             if str(inp.symbols[0]) != inp.name:
-                lines.append(f"{_symbol_name(inp.symbols[0])} = {inp.name}")
+                lines.append(f"{symbol_name(inp.symbols[0])} = {inp.name}")
             continue
         for k, sym in enumerate(inp.symbols):
             if str(sym) in used:
                 idx = index.format(name=inp.name, k=k)
-                lines.append(f"{_symbol_name(sym)} = {idx}")
+                lines.append(f"{symbol_name(sym)} = {idx}")
     return lines
 
 
-def _as_matrix(expr) -> sp.Matrix:
-    return expr if isinstance(expr, sp.MatrixBase) else sp.Matrix([[expr]])
-
-
-def _entries(spec: FunctionSpec) -> list[tuple[str, int, int, sp.Expr]]:
-    out = []
-    for o in spec.outputs:
-        M = _as_matrix(o.expr)
-        for i in range(M.rows):
-            for j in range(M.cols):
-                if M[i, j] != 0:
-                    out.append((o.name, i, j, M[i, j]))
-    return out
 
 
 def _shape_text(expr) -> tuple[int, ...]:
@@ -340,26 +208,12 @@ def _evaluate(kernel, batch, inputs):
 '''
 
 
-def _used_names(spec: FunctionSpec) -> set[str]:
-    used: set[str] = set()
-    for st in spec.stages:
-        for item in st:
-            used |= {str(s) for s in (item.free_symbols() if isinstance(item, Call)
-                                      else sp.sympify(item[1]).free_symbols)}
-    for o in spec.outputs:
-        used |= {str(s) for s in sp.sympify(o.expr).free_symbols}
-    return used
-
-
 def _kernel_arguments(spec: FunctionSpec, callees: Mapping[str, FunctionSpec],
-                      memo: dict | None = None) -> tuple[tuple[int, int | None], ...]:
+                      plans: dict) -> tuple[tuple[int, int | None], ...]:
     """What a function's kernel takes, in order: ``(input index, entry)`` (``None``: a scalar
-    input), the entries its own expressions use and those its callees take from an input
-    passed through to them by name."""
-    memo = {} if memo is None else memo
-    if spec.name in memo:
-        return memo[spec.name]
-    used = _used_names(spec)
+    input), the entries its planned expressions read (an entry that only a structural zero
+    used is not taken) and those its callees take from an input passed through to them by name."""
+    plan = plan_function(spec, callees, plans)
     need: set[tuple[int, int | None]] = set()
     for i, inp in enumerate(spec.inputs):
         if inp.shape == ():
@@ -368,66 +222,59 @@ def _kernel_arguments(spec: FunctionSpec, callees: Mapping[str, FunctionSpec],
             raise CodegenError(f"{spec.name}: input {inp.name} has shape {inp.shape}; generated inputs are "
                                "scalars or vectors")
         else:
-            need |= {(i, k) for k, sym in enumerate(inp.symbols) if str(sym) in used}
+            need |= {(i, k) for k, sym in enumerate(inp.symbols) if str(sym) in plan.used}
     names = [inp.name for inp in spec.inputs]
-    for stage in spec.stages:
-        for item in stage:
-            if not isinstance(item, Call):
-                continue
-            if item.function not in callees:
-                raise CodegenError(f"{spec.name} calls {item.function}, which is not among the generated functions")
-            callee = callees[item.function]
-            for ci, k in _kernel_arguments(callee, callees, memo):
-                arg = item.args[ci]
+    for step in plan.steps:
+        if step[0] == "call":
+            for ci, k in _kernel_arguments(callees[step[2].function], callees, plans):
+                arg = step[3][ci]
                 if isinstance(arg, str):
                     need.add((names.index(arg), k))
-    memo[spec.name] = tuple(sorted(need, key=lambda ik: (ik[0], -1 if ik[1] is None else ik[1])))
-    return memo[spec.name]
+    return tuple(sorted(need, key=lambda ik: (ik[0], -1 if ik[1] is None else ik[1])))
 
 
-def _kernel_text(spec: FunctionSpec, callees: Mapping[str, FunctionSpec], plan: _Plan) -> str:
+def _kernel_text(spec: FunctionSpec, callees: Mapping[str, FunctionSpec], plans: dict) -> str:
     """``_k_<name>(xp, ...)``: the function's arithmetic once, on ``numpy`` or ``math``."""
+    plan = plan_function(spec, callees, plans)
     printer = _KernelPrinter()
     params = ["xp"]
-    for i, k in _kernel_arguments(spec, callees):
-        params.append(_symbol_name(spec.inputs[i].symbols[0 if k is None else k]))
+    for i, k in _kernel_arguments(spec, callees, plans):
+        params.append(symbol_name(spec.inputs[i].symbols[0 if k is None else k]))
     lines = []
     for step in plan.steps:
         if step[0] == "assign":
             lines.append(f"{step[1]} = {printer.doprint(step[2])}")
             continue
-        _, var, call, args = step
-        callee = callees[call.function]
+        _, var, call, args, targets = step
         passed = []
-        for ci, k in _kernel_arguments(callee, callees):
+        for ci, k in _kernel_arguments(callees[call.function], callees, plans):
             arg = args[ci]
             if isinstance(arg, str):  # the caller's own input, passed through by name
                 own = spec.inputs[[inp.name for inp in spec.inputs].index(arg)]
-                passed.append(_symbol_name(own.symbols[0 if k is None else k]))
+                passed.append(symbol_name(own.symbols[0 if k is None else k]))
             else:
                 passed.append(printer.doprint(arg[0 if k is None else k]))
         lines.append(f"{var} = tuple(_k_{call.function}({', '.join(['xp', *passed])}))")
-        first = callee.outputs[0].name
-        positions = {(i, j): n for n, (name, i, j, _) in enumerate(_entries(callee)) if name == first}
-        for sym, idx in call.targets:
-            key = (idx[0], 0) if len(idx) == 1 else tuple(idx)
-            lines.append(f"{_symbol_name(sym)} = {var}[{positions[key]}]" if key in positions
-                         else f"{_symbol_name(sym)} = 0.0")
+        lines += [f"{sym} = {var}[{position}]" for sym, position, _ in targets]
     lines += [f"yield {printer.doprint(e)}" for e in plan.outputs] or ["yield from ()"]
-    doc = (f'    """The non-zero output entries of ``{spec.name}``, row-major, one at a time, on '
-           '``xp``: numpy or math."""')
+    doc = (f'    """The structurally non-zero output entries of ``{spec.name}``, row-major, one at a '
+           'time, on ``xp``: numpy or math."""')
     return "\n".join([f"def _k_{spec.name}({', '.join(params)}):", doc, *["    " + ln for ln in lines]]) + "\n"
 
 
-def numpy_function(spec: FunctionSpec, callees: Mapping[str, FunctionSpec] | None = None) -> str:
+def numpy_function(spec: FunctionSpec, callees: Mapping[str, FunctionSpec] | None = None,
+                   plans: dict | None = None) -> str:
     """Source of a NumPy function broadcasting over leading batch axes of every input.
 
     The function's arithmetic is one kernel, ``_k_<name>(xp, ...)``, run on ``math`` for one
     unbatched call and on ``numpy`` otherwise (see :data:`NUMPY_RUNTIME`). ``callees`` maps the
     names of the functions that ``spec``'s stages call to their specs (their kernels are called
-    directly, with no intermediate arrays).
+    directly, with no intermediate arrays); ``plans`` caches what each function computes
+    (:func:`numpy_module` shares one cache among a module's functions). The kernel computes
+    only the structurally non-zero entries; the function places them.
     """
     callees = dict(callees or {})
+    plans = {} if plans is None else plans
     callees.setdefault(spec.name, spec)
     args = ", ".join(i.name for i in spec.inputs)
     doc = [f'    """{spec.summary}', "", "    Parameters", "    ----------"]
@@ -441,7 +288,7 @@ def numpy_function(spec: FunctionSpec, callees: Mapping[str, FunctionSpec] | Non
     if spec.notes:
         doc += ["", "    Notes", "    -----", *[f"    {ln}" if ln else "" for ln in spec.notes.splitlines()]]
     doc.append('    """')
-    plan = _plan(spec)
+    plan = plan_function(spec, callees, plans)
     body = []
     for i in spec.inputs:
         body.append(f"{i.name} = _as_array({i.name}, {i.name!r}, {i.shape!r})")
@@ -450,7 +297,7 @@ def numpy_function(spec: FunctionSpec, callees: Mapping[str, FunctionSpec] | Non
     comma = "," if len(spec.inputs) == 1 else ""  # a one-argument call still passes a tuple
     body.append(f"_batch = numpy.broadcast_shapes({batch}{comma})")
     groups: dict[int, list] = {}
-    for i, k in _kernel_arguments(spec, callees):
+    for i, k in _kernel_arguments(spec, callees, plans):
         groups.setdefault(i, []).append(k)
     pairs = []
     for i, ks in groups.items():
@@ -466,7 +313,7 @@ def numpy_function(spec: FunctionSpec, callees: Mapping[str, FunctionSpec] | Non
         size = 1
         for d in dims:
             size *= d
-        flat = [i * (dims[1] if len(dims) == 2 else 1) + j for name, i, j, _ in plan.entries if name == o.name]
+        flat = [i * (dims[1] if len(dims) == 2 else 1) + j for name, i, j in plan.entries if name == o.name]
         stop = start + len(flat)
         if flat:
             body += [f"    _out_{o.name} = numpy.zeros({size})",
@@ -479,14 +326,14 @@ def numpy_function(spec: FunctionSpec, callees: Mapping[str, FunctionSpec] | Non
     for o in spec.outputs:
         dims = _shape_text(o.expr)
         body.append(f"    _out_{o.name} = numpy.zeros(_batch + {dims!r})")
-    for name, i, j, _ in plan.entries:
+    for name, i, j in plan.entries:
         dims = _shape_text(next(o.expr for o in spec.outputs if o.name == name))
         idx = {0: "...", 1: f"..., {i}", 2: f"..., {i}, {j}"}[len(dims)]
         body.append(f"    _out_{name}[{idx}] = next(_e)")
     rets = ", ".join(f"_out_{o.name}" for o in spec.outputs)
     body.append(f"return {rets}")
     wrapper = "\n".join([f"def {spec.name}({args}):", *doc, *["    " + ln for ln in body]]) + "\n"
-    return _kernel_text(spec, callees, plan) + "\n\n" + wrapper
+    return _kernel_text(spec, callees, plans) + "\n\n" + wrapper
 
 
 def _casadi_derivative(spec: FunctionSpec) -> str:
@@ -506,59 +353,90 @@ def _casadi_derivative(spec: FunctionSpec) -> str:
     outs = ", ".join(f"_out_{o.name}" for o in spec.outputs)
     in_names = ", ".join(repr(i.name) for i in spec.inputs)
     out_names = ", ".join(repr(o.name) for o in spec.outputs)
-    body.append(f"return casadi.Function({spec.name!r}, [{ins}], [{outs}], [{in_names}], [{out_names}])")
+    body.append(f"return casadi.Function({spec.name!r}, [{ins}], [{outs}], [{in_names}], [{out_names}], "
+                f"{CASADI_OPTIONS!r})")
     sig = ", ".join(i.name for i in spec.inputs)
     doc = (f'    """``{spec.name}({sig}) -> ({", ".join(o.name for o in spec.outputs)})``: {spec.summary} '
            f'By CasADi\'s algorithmic differentiation of ``{function}``."""')
     return "\n".join(["@functools.cache", f"def _build_{spec.name}():", doc, *["    " + ln for ln in body]]) + "\n"
 
 
-def casadi_function(spec: FunctionSpec) -> str:
-    """Source of a builder returning a ``casadi.Function`` with named inputs and outputs."""
+def _casadi_steps(plan: Plan, printer) -> list[str]:
+    """The plan's steps on CasADi symbols; a call inlines the callee's SX graph."""
+    lines = []
+    for step in plan.steps:
+        if step[0] == "assign":
+            lines.append(f"{step[1]} = {printer.doprint(step[2])}")
+            continue
+        _, var, call, args, targets = step
+        parts = [f"_in_{a}" if isinstance(a, str) else f"casadi.vertcat({', '.join(map(printer.doprint, a))})"
+                 for a in args]
+        lines.append(f"{var} = _build_{call.function}()({', '.join(parts)})")
+        lines += [f"{sym} = {var}[{', '.join(map(str, idx))}]" for sym, _, idx in targets]
+    return lines
+
+
+def casadi_function(spec: FunctionSpec, callees: Mapping[str, FunctionSpec] | None = None,
+                    plans: dict | None = None) -> str:
+    """Source of a builder returning a ``casadi.Function`` with named inputs and outputs.
+
+    ``callees`` and ``plans`` as for :func:`numpy_function`: the structurally zero entries are
+    constant zeros of the dense output, never computed.
+    """
     if spec.derivative is not None:
         return _casadi_derivative(spec)
+    callees = dict(callees or {})
+    callees.setdefault(spec.name, spec)
+    plan = plan_function(spec, callees, plans)
     printer = _CasadiPrinter()
     body = []
     for i in spec.inputs:
         n = 1 if i.shape == () else i.shape[0]
         body.append(f"_in_{i.name} = casadi.SX.sym({i.name!r}, {n})")
-    body += _unpack_lines(spec, "_in_{name}[{k}]")
+    body += _unpack_lines(spec, "_in_{name}[{k}]", plan.used)
     for i in spec.inputs:
         if i.shape == ():
-            body.append(f"{_symbol_name(i.symbols[0])} = _in_{i.name}[0]")
-    plan = _plan(spec)
-    body += _plan_lines(plan, printer, _CasadiCalls())
+            body.append(f"{symbol_name(i.symbols[0])} = _in_{i.name}[0]")
+    body += _casadi_steps(plan, printer)
     for o in spec.outputs:
-        M = _as_matrix(o.expr)
+        M = as_matrix(o.expr)
         body.append(f"_out_{o.name} = casadi.SX.zeros({M.rows}, {M.cols})")
-    for (name, i, j, _), e in zip(plan.entries, plan.outputs):
+    for (name, i, j), e in zip(plan.entries, plan.outputs):
         body.append(f"_out_{name}[{i}, {j}] = {printer.doprint(e)}")
     ins = ", ".join(f"_in_{i.name}" for i in spec.inputs)
     outs = ", ".join(f"_out_{o.name}" for o in spec.outputs)
     in_names = ", ".join(repr(i.name) for i in spec.inputs)
     out_names = ", ".join(repr(o.name) for o in spec.outputs)
-    body.append(f"return casadi.Function({spec.name!r}, [{ins}], [{outs}], [{in_names}], [{out_names}])")
+    body.append(f"return casadi.Function({spec.name!r}, [{ins}], [{outs}], [{in_names}], [{out_names}], "
+                f"{CASADI_OPTIONS!r})")
     sig = ", ".join(i.name for i in spec.inputs)
     doc = f'    """``{spec.name}({sig}) -> ({", ".join(o.name for o in spec.outputs)})``: {spec.summary}"""'
     return "\n".join(["@functools.cache", f"def _build_{spec.name}():", doc, *["    " + ln for ln in body]]) + "\n"
 
 
-def numpy_module(header: str, parameters: str, specs: list[FunctionSpec], exports: tuple[str, ...]) -> str:
+def numpy_module(header: str, parameters: str, specs: list[FunctionSpec], exports: tuple[str, ...],
+                 plans: dict | None = None) -> str:
     """Text of a generated NumPy module: ``header`` (its docstring), the ``parameters`` block,
-    the runtime helpers and one function per spec; ``__all__`` is ``exports`` and the functions."""
+    the runtime helpers and one function per spec; ``__all__`` is ``exports`` and the functions.
+    ``plans`` (filled here when given) lets :func:`casadi_module` reuse what is planned here."""
     by_name = {spec.name: spec for spec in specs}
+    plans = {} if plans is None else plans
     parts = [header, "import math\n\nimport numpy\n\n", parameters, NUMPY_RUNTIME]
-    parts += ["\n\n" + numpy_function(spec, by_name) for spec in specs]
+    parts += ["\n\n" + numpy_function(spec, by_name, plans) for spec in specs]
     names = [*exports, *(spec.name for spec in specs)]
     parts.append("\n\n__all__ = [" + ", ".join(f'"{n}"' if n in exports else repr(n) for n in names) + "]\n")
     return "".join(parts)
 
 
-def casadi_module(header: str, parameters: str, specs: list[FunctionSpec], exports: tuple[str, ...]) -> str:
+def casadi_module(header: str, parameters: str, specs: list[FunctionSpec], exports: tuple[str, ...],
+                  plans: dict | None = None) -> str:
     """Text of a generated CasADi module: a cached builder per spec, ``functions()`` (all of
-    them by name) and ``function(name)``; ``__all__`` is ``exports`` and those two."""
+    them by name) and ``function(name)``; ``__all__`` is ``exports`` and those two. ``plans``
+    as for :func:`numpy_module` (the same cache for the same specs)."""
+    by_name = {spec.name: spec for spec in specs}
+    plans = {} if plans is None else plans
     parts = [header, "import functools\nimport math\n\nimport casadi\n\n", parameters]
-    parts += ["\n\n" + casadi_function(spec) for spec in specs]
+    parts += ["\n\n" + casadi_function(spec, by_name, plans) for spec in specs]
     parts.append(
         "\n\n@functools.cache\ndef functions():\n"
         '    """All CasADi functions by name (built once per process: they are immutable)."""\n'

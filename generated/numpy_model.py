@@ -68,10 +68,10 @@ def _evaluate(kernel, batch, inputs):
 
 
 def _k_alpha(xp, tau_r, tau_mag, w, sigma):
-    """The non-zero output entries of ``alpha``, row-major, one at a time, on ``xp``: numpy or math."""
-    _o0 = sigma**2*w**2
-    _o1 = _o0*tau_r**2 + 1
-    yield xp.sqrt(_o1)/xp.sqrt(_o0*tau_mag**2 + 2*_o0*tau_mag*tau_r + _o1)
+    """The structurally non-zero output entries of ``alpha``, row-major, one at a time, on ``xp``: numpy or math."""
+    _e0 = sigma**2*w**2
+    _e1 = _e0*tau_r**2 + 1
+    yield xp.sqrt(_e1)/xp.sqrt(_e0*tau_mag**2 + 2*_e0*tau_mag*tau_r + _e1)
 
 
 def alpha(p):
@@ -101,9 +101,9 @@ def alpha(p):
 
 
 def _k_beta(xp, tau_r, tau_mag, w, sigma):
-    """The non-zero output entries of ``beta``, row-major, one at a time, on ``xp``: numpy or math."""
-    _o0 = sigma**2*w**2
-    yield -xp.atan(sigma*tau_mag*w/(_o0*tau_mag*tau_r + _o0*tau_r**2 + 1))
+    """The structurally non-zero output entries of ``beta``, row-major, one at a time, on ``xp``: numpy or math."""
+    _e0 = sigma**2*w**2
+    yield -xp.atan(sigma*tau_mag*w/(_e0*tau_mag*tau_r + _e0*tau_r**2 + 1))
 
 
 def beta(p):
@@ -133,10 +133,10 @@ def beta(p):
 
 
 def _k_k_p(xp, gamma, n, h, S_a, I_0, mu0, tau_r, tau_mag, w, sigma):
-    """The non-zero output entries of ``k_p``, row-major, one at a time, on ``xp``: numpy or math."""
-    _o0 = sigma**2*w**2
-    _o1 = _o0*tau_r**2 + 1
-    yield I_0**2*S_a*_o1*gamma**2*mu0*n**2/(h**3*(_o0*tau_mag**2 + 2*_o0*tau_mag*tau_r + _o1))
+    """The structurally non-zero output entries of ``k_p``, row-major, one at a time, on ``xp``: numpy or math."""
+    _e0 = sigma**2*w**2
+    _e1 = _e0*tau_r**2 + 1
+    yield I_0**2*S_a*_e1*gamma**2*mu0*n**2/(h**3*(_e0*tau_mag**2 + 2*_e0*tau_mag*tau_r + _e1))
 
 
 def k_p(p):
@@ -166,10 +166,10 @@ def k_p(p):
 
 
 def _k_k_i(xp, gamma, n, h, S_a, I_0, mu0, tau_r, tau_mag, w, sigma):
-    """The non-zero output entries of ``k_i``, row-major, one at a time, on ``xp``: numpy or math."""
-    _o0 = sigma**2*w**2
-    _o1 = _o0*tau_r**2 + 1
-    yield I_0*S_a*_o1*gamma**2*mu0*n**2/(h**2*(_o0*tau_mag**2 + 2*_o0*tau_mag*tau_r + _o1))
+    """The structurally non-zero output entries of ``k_i``, row-major, one at a time, on ``xp``: numpy or math."""
+    _e0 = sigma**2*w**2
+    _e1 = _e0*tau_r**2 + 1
+    yield I_0*S_a*_e1*gamma**2*mu0*n**2/(h**2*(_e0*tau_mag**2 + 2*_e0*tau_mag*tau_r + _e1))
 
 
 def k_i(p):
@@ -199,7 +199,7 @@ def k_i(p):
 
 
 def _k_w_r(xp, w, sigma, pole_pairs):
-    """The non-zero output entries of ``w_r``, row-major, one at a time, on ``xp``: numpy or math."""
+    """The structurally non-zero output entries of ``w_r``, row-major, one at a time, on ``xp``: numpy or math."""
     yield w*(1 - sigma)/pole_pairs
 
 
@@ -230,101 +230,101 @@ def w_r(p):
 
 
 def _k_A(xp, a, b, c, d, g, m, I_xx, I_yy, I_zz, K_h, C_h, gamma, n, h, S_a, I_0, mu0, tau_r, tau_mag, w, sigma, pole_pairs):
-    """The non-zero output entries of ``A``, row-major, one at a time, on ``xp``: numpy or math."""
-    _o0 = I_yy*K_h
-    _o1 = -_o0*g
-    _o2 = sigma**2*w**2
-    _o3 = _o2*tau_r**2 + 1
-    _o4 = I_0**2*S_a*_o3*gamma**2*mu0*n**2/(h**3*(_o2*tau_mag**2 + 2*_o2*tau_mag*tau_r + _o3))
-    _o5 = I_yy*_o4
-    _o6 = 4*_o5
-    _o7 = 2*_o5
-    _o8 = _o7*a
-    _o9 = _o7*b
-    _o10 = _o0*d + _o1 - _o6*d + _o8 + _o9
-    _o11 = c*m
-    _o12 = K_h*g**2
-    _o13 = a**2
-    _o14 = 2*_o4
-    _o15 = _o11*_o14
-    _o16 = b**2
-    _o17 = -_o11*_o12 + _o13*_o15 + _o15*_o16
-    _o18 = g*m
-    _o19 = _o18*c
-    _o20 = _o15*d
-    _o21 = K_h*_o19*d - _o20*a - _o20*b
-    _o22 = _o17 + _o21
-    _o23 = 1/I_yy
-    _o24 = 1/(c - d)
-    _o25 = _o24/m
-    _o26 = _o23*_o25
-    _o27 = c**2
-    _o28 = K_h*_o18
-    _o29 = _o14*m
-    _o30 = _o27*_o29
-    _o31 = _o17 + _o27*_o28 - _o30*a - _o30*b
-    _o32 = _o0*c + _o1 - _o6*c + _o8 + _o9
-    _o33 = -g
-    _o34 = _o33 + d
-    _o35 = C_h*_o26
-    _o36 = _o35*(I_yy + _o19)
-    _o37 = _o33 + c
-    _o38 = I_zz*_o24*w*(sigma - 1)/pole_pairs
-    _o39 = _o23*_o38
-    _o40 = _o39*c
-    _o41 = d**2
-    _o42 = _o29*_o41
-    _o43 = d*m
-    _o44 = _o14*_o43
-    _o45 = -_o12*_o43 + _o13*_o44 + _o16*_o44
-    _o46 = _o28*_o41 - _o42*a - _o42*b + _o45
-    _o47 = _o21 + _o45
-    _o48 = _o18*d
-    _o49 = _o35*(I_yy + _o48)
-    _o50 = _o39*d
-    _o51 = I_xx*K_h
-    _o52 = I_xx*_o4
-    _o53 = 4*_o52
-    _o54 = 2*_o52
-    _o55 = -_o51*g + _o54*a + _o54*b
-    _o56 = _o51*d - _o53*d + _o55
-    _o57 = 1/I_xx
-    _o58 = _o25*_o57
-    _o59 = _o51*c - _o53*c + _o55
-    _o60 = _o38*_o57
-    _o61 = _o60*c
-    _o62 = C_h*_o58
-    _o63 = _o62*(I_xx + _o19)
-    _o64 = _o60*d
-    _o65 = _o62*(I_xx + _o48)
+    """The structurally non-zero output entries of ``A``, row-major, one at a time, on ``xp``: numpy or math."""
+    _e0 = I_yy*K_h
+    _e1 = -_e0*g
+    _e2 = sigma**2*w**2
+    _e3 = _e2*tau_r**2 + 1
+    _e4 = I_0**2*S_a*_e3*gamma**2*mu0*n**2/(h**3*(_e2*tau_mag**2 + 2*_e2*tau_mag*tau_r + _e3))
+    _e5 = I_yy*_e4
+    _e6 = 4*_e5
+    _e7 = 2*_e5
+    _e8 = _e7*a
+    _e9 = _e7*b
+    _e10 = _e0*d + _e1 - _e6*d + _e8 + _e9
+    _e11 = c*m
+    _e12 = K_h*g**2
+    _e13 = a**2
+    _e14 = 2*_e4
+    _e15 = _e11*_e14
+    _e16 = b**2
+    _e17 = -_e11*_e12 + _e13*_e15 + _e15*_e16
+    _e18 = g*m
+    _e19 = _e18*c
+    _e20 = _e15*d
+    _e21 = K_h*_e19*d - _e20*a - _e20*b
+    _e22 = _e17 + _e21
+    _e23 = 1/I_yy
+    _e24 = 1/(c - d)
+    _e25 = _e24/m
+    _e26 = _e23*_e25
+    _e27 = c**2
+    _e28 = K_h*_e18
+    _e29 = _e14*m
+    _e30 = _e27*_e29
+    _e31 = _e17 + _e27*_e28 - _e30*a - _e30*b
+    _e32 = _e0*c + _e1 - _e6*c + _e8 + _e9
+    _e33 = -g
+    _e34 = _e33 + d
+    _e35 = C_h*_e26
+    _e36 = _e35*(I_yy + _e19)
+    _e37 = _e33 + c
+    _e38 = I_zz*_e24*w*(sigma - 1)/pole_pairs
+    _e39 = _e23*_e38
+    _e40 = _e39*c
+    _e41 = d**2
+    _e42 = _e29*_e41
+    _e43 = d*m
+    _e44 = _e14*_e43
+    _e45 = -_e12*_e43 + _e13*_e44 + _e16*_e44
+    _e46 = _e28*_e41 - _e42*a - _e42*b + _e45
+    _e47 = _e21 + _e45
+    _e48 = _e18*d
+    _e49 = _e35*(I_yy + _e48)
+    _e50 = _e39*d
+    _e51 = I_xx*K_h
+    _e52 = I_xx*_e4
+    _e53 = 4*_e52
+    _e54 = 2*_e52
+    _e55 = -_e51*g + _e54*a + _e54*b
+    _e56 = _e51*d - _e53*d + _e55
+    _e57 = 1/I_xx
+    _e58 = _e25*_e57
+    _e59 = _e51*c - _e53*c + _e55
+    _e60 = _e38*_e57
+    _e61 = _e60*c
+    _e62 = C_h*_e58
+    _e63 = _e62*(I_xx + _e19)
+    _e64 = _e60*d
+    _e65 = _e62*(I_xx + _e48)
     yield 1
     yield 1
     yield 1
     yield 1
-    yield _o26*(_o10 + _o22)
-    yield -_o26*(_o31 + _o32)
-    yield _o34*_o36
-    yield -_o36*_o37
-    yield _o40
-    yield -_o40
-    yield _o26*(_o10 + _o46)
-    yield -_o26*(_o32 + _o47)
-    yield _o34*_o49
-    yield -_o37*_o49
-    yield _o50
-    yield -_o50
-    yield _o58*(_o22 + _o56)
-    yield -_o58*(_o31 + _o59)
-    yield -_o61
-    yield _o61
-    yield _o34*_o63
-    yield -_o37*_o63
-    yield _o58*(_o46 + _o56)
-    yield -_o58*(_o47 + _o59)
-    yield -_o64
-    yield _o64
-    yield _o34*_o65
-    yield -_o37*_o65
+    yield _e26*(_e10 + _e22)
+    yield -_e26*(_e31 + _e32)
+    yield _e34*_e36
+    yield -_e36*_e37
+    yield _e40
+    yield -_e40
+    yield _e26*(_e10 + _e46)
+    yield -_e26*(_e32 + _e47)
+    yield _e34*_e49
+    yield -_e37*_e49
+    yield _e50
+    yield -_e50
+    yield _e58*(_e22 + _e56)
+    yield -_e58*(_e31 + _e59)
+    yield -_e61
+    yield _e61
+    yield _e34*_e63
+    yield -_e37*_e63
+    yield _e58*(_e46 + _e56)
+    yield -_e58*(_e47 + _e59)
+    yield -_e64
+    yield _e64
+    yield _e34*_e65
+    yield -_e37*_e65
 
 
 def A(p):
@@ -381,26 +381,26 @@ def A(p):
 
 
 def _k_B(xp, a, b, c, d, m, I_xx, I_yy, gamma, n, h, S_a, I_0, mu0, tau_r, tau_mag, w, sigma):
-    """The non-zero output entries of ``B``, row-major, one at a time, on ``xp``: numpy or math."""
-    _o0 = c*m
-    _o1 = _o0*a
-    _o2 = sigma**2*w**2
-    _o3 = _o2*tau_r**2 + 1
-    _o4 = I_0*S_a*_o3*gamma**2*mu0*n**2/(h**2*m*(_o2*tau_mag**2 + 2*_o2*tau_mag*tau_r + _o3))
-    _o5 = _o4/I_yy
-    _o6 = _o0*b
-    _o7 = d*m
-    _o8 = _o7*a
-    _o9 = _o7*b
-    _o10 = _o4/I_xx
-    yield _o5*(I_yy + _o1)
-    yield _o5*(I_yy + _o6)
-    yield _o5*(I_yy + _o8)
-    yield _o5*(I_yy + _o9)
-    yield _o10*(I_xx + _o1)
-    yield _o10*(I_xx + _o6)
-    yield _o10*(I_xx + _o8)
-    yield _o10*(I_xx + _o9)
+    """The structurally non-zero output entries of ``B``, row-major, one at a time, on ``xp``: numpy or math."""
+    _e0 = c*m
+    _e1 = _e0*a
+    _e2 = sigma**2*w**2
+    _e3 = _e2*tau_r**2 + 1
+    _e4 = I_0*S_a*_e3*gamma**2*mu0*n**2/(h**2*m*(_e2*tau_mag**2 + 2*_e2*tau_mag*tau_r + _e3))
+    _e5 = _e4/I_yy
+    _e6 = _e0*b
+    _e7 = d*m
+    _e8 = _e7*a
+    _e9 = _e7*b
+    _e10 = _e4/I_xx
+    yield _e5*(I_yy + _e1)
+    yield _e5*(I_yy + _e6)
+    yield _e5*(I_yy + _e8)
+    yield _e5*(I_yy + _e9)
+    yield _e10*(I_xx + _e1)
+    yield _e10*(I_xx + _e6)
+    yield _e10*(I_xx + _e8)
+    yield _e10*(I_xx + _e9)
 
 
 def B(p):
@@ -437,27 +437,27 @@ def B(p):
 
 
 def _k_B_t(xp, a, b, c, d, m, I_xx, I_yy, gamma, n, h, S_a, I_0, mu0, tau_r, tau_mag, w, sigma, t):
-    """The non-zero output entries of ``B_t``, row-major, one at a time, on ``xp``: numpy or math."""
-    _o0 = c*m
-    _o1 = _o0*a
-    _o2 = sigma**2*w**2
-    _o3 = _o2*tau_mag*tau_r
-    _o4 = _o2*tau_r**2 + 1
-    _o5 = I_0*S_a*_o4*gamma**2*mu0*n**2*(1 - xp.cos(2*t*w - 2*xp.atan(sigma*tau_mag*w/(_o3 + _o4))))/(h**2*m*(_o2*tau_mag**2 + 2*_o3 + _o4))
-    _o6 = _o5/I_yy
-    _o7 = _o0*b
-    _o8 = d*m
-    _o9 = _o8*a
-    _o10 = _o8*b
-    _o11 = _o5/I_xx
-    yield _o6*(I_yy + _o1)
-    yield _o6*(I_yy + _o7)
-    yield _o6*(I_yy + _o9)
-    yield _o6*(I_yy + _o10)
-    yield _o11*(I_xx + _o1)
-    yield _o11*(I_xx + _o7)
-    yield _o11*(I_xx + _o9)
-    yield _o11*(I_xx + _o10)
+    """The structurally non-zero output entries of ``B_t``, row-major, one at a time, on ``xp``: numpy or math."""
+    _e0 = c*m
+    _e1 = _e0*a
+    _e2 = sigma**2*w**2
+    _e3 = _e2*tau_mag*tau_r
+    _e4 = _e2*tau_r**2 + 1
+    _e5 = I_0*S_a*_e4*gamma**2*mu0*n**2*(1 - xp.cos(2*t*w - 2*xp.atan(sigma*tau_mag*w/(_e3 + _e4))))/(h**2*m*(_e2*tau_mag**2 + 2*_e3 + _e4))
+    _e6 = _e5/I_yy
+    _e7 = _e0*b
+    _e8 = d*m
+    _e9 = _e8*a
+    _e10 = _e8*b
+    _e11 = _e5/I_xx
+    yield _e6*(I_yy + _e1)
+    yield _e6*(I_yy + _e7)
+    yield _e6*(I_yy + _e9)
+    yield _e6*(I_yy + _e10)
+    yield _e11*(I_xx + _e1)
+    yield _e11*(I_xx + _e7)
+    yield _e11*(I_xx + _e9)
+    yield _e11*(I_xx + _e10)
 
 
 def B_t(p, t):
@@ -497,22 +497,22 @@ def B_t(p, t):
 
 
 def _k_sensor_map(xp, a, b, c, d):
-    """The non-zero output entries of ``sensor_map``, row-major, one at a time, on ``xp``: numpy or math."""
-    _o0 = -c
-    _o1 = 1/(a - b)
-    _o2 = -_o1*(_o0 + b)
-    _o3 = _o1*(_o0 + a)
-    _o4 = -d
-    _o5 = -_o1*(_o4 + b)
-    _o6 = _o1*(_o4 + a)
-    yield _o2
-    yield _o3
-    yield _o5
-    yield _o6
-    yield _o2
-    yield _o3
-    yield _o5
-    yield _o6
+    """The structurally non-zero output entries of ``sensor_map``, row-major, one at a time, on ``xp``: numpy or math."""
+    _e0 = -c
+    _e1 = 1/(a - b)
+    _e2 = -_e1*(_e0 + b)
+    _e3 = _e1*(_e0 + a)
+    _e4 = -d
+    _e5 = -_e1*(_e4 + b)
+    _e6 = _e1*(_e4 + a)
+    yield _e2
+    yield _e3
+    yield _e5
+    yield _e6
+    yield _e2
+    yield _e3
+    yield _e5
+    yield _e6
 
 
 def sensor_map(p):
@@ -549,22 +549,22 @@ def sensor_map(p):
 
 
 def _k_sensor_to_bearing(xp, a, b, c, d):
-    """The non-zero output entries of ``sensor_to_bearing``, row-major, one at a time, on ``xp``: numpy or math."""
-    _o0 = -d
-    _o1 = 1/(_o0 + c)
-    _o2 = _o1*(_o0 + a)
-    _o3 = -c
-    _o4 = -_o1*(_o3 + a)
-    _o5 = _o1*(_o0 + b)
-    _o6 = -_o1*(_o3 + b)
-    yield _o2
-    yield _o4
-    yield _o5
-    yield _o6
-    yield _o2
-    yield _o4
-    yield _o5
-    yield _o6
+    """The structurally non-zero output entries of ``sensor_to_bearing``, row-major, one at a time, on ``xp``: numpy or math."""
+    _e0 = -d
+    _e1 = 1/(_e0 + c)
+    _e2 = _e1*(_e0 + a)
+    _e3 = -c
+    _e4 = -_e1*(_e3 + a)
+    _e5 = _e1*(_e0 + b)
+    _e6 = -_e1*(_e3 + b)
+    yield _e2
+    yield _e4
+    yield _e5
+    yield _e6
+    yield _e2
+    yield _e4
+    yield _e5
+    yield _e6
 
 
 def sensor_to_bearing(p):
@@ -601,102 +601,100 @@ def sensor_to_bearing(p):
 
 
 def _k_bearing_force(xp, x, y, u_x, u_y, t, gamma, n, h, S_a, I_0, mu0, tau_r, tau_mag, w, sigma):
-    """The non-zero output entries of ``bearing_force``, row-major, one at a time, on ``xp``: numpy or math."""
-    _s0_0 = sigma**2*w**2
-    _s0_1 = _s0_0*tau_r**2 + 1
-    _s0_2 = _s0_0*tau_mag*tau_r
-    alpha = xp.sqrt(_s0_1)/xp.sqrt(_s0_0*tau_mag**2 + _s0_1 + 2*_s0_2)
-    theta = t*w - xp.atan(sigma*tau_mag*w/(_s0_1 + _s0_2))
-    _o0 = h - x
-    _o1 = I_0 + u_x
-    _o2 = alpha*gamma*n
-    _o3 = _o2*xp.sin(theta)
-    _o4 = h - y
-    _o5 = h + x
-    _o6 = h + y
-    _o7 = _o5*_o6
-    _o8 = _o4*_o7
-    _o9 = I_0 + u_y
-    _o10 = _o0*_o7
-    _o11 = I_0 - u_x
-    _o12 = _o0*_o6
-    _o13 = _o12*_o4
-    _o14 = I_0 - u_y
-    _o15 = _o4*_o5
-    _o16 = _o0*_o15
-    _o17 = _o1*_o8 - _o10*_o9 + _o11*_o13 - _o14*_o16
-    _o18 = _o10 + _o13 + _o16 + _o8
-    _o19 = _o3/_o18
-    _o20 = _o17*_o19
-    _o21 = -_o20
-    _o22 = _o1*_o3 + _o21
-    _o23 = S_a*mu0
-    _o24 = (1/2)*_o23
-    _o25 = _o11*_o3 + _o21
-    _o26 = _o0*_o4
-    _o27 = 2*_o19
-    _o28 = _o26 - _o5*_o6
-    _o29 = 2*_o17*_o3/_o18**2
-    _o30 = _o24*(-_o27*(_o1*_o4*_o6 - _o11*_o4*_o6 - _o12*_o9 - _o14*_o26 + _o14*_o4*_o5 + _o5*_o6*_o9) - _o29*(-_o12 + _o15 - _o28))
-    _o31 = _o25/_o5
-    _o32 = -_o14*_o3 - _o20
-    _o33 = _o32/_o6
-    _o34 = _o22/_o0
-    _o35 = -_o20 - _o3*_o9
-    _o36 = _o35/_o4
-    _o37 = 1.4142135623730951
-    _o38 = _o37*y
-    _o39 = (1/2)*_o38
-    _o40 = _o37*x
-    _o41 = (1/2)*_o40
-    _o42 = _o41 + h
-    _o43 = _o39 + _o42
-    _o44 = 1/_o43
-    _o45 = I_0*_o2*xp.cos(theta)
-    _o46 = -_o38 - _o40 + 2*h
-    _o47 = 2*h
-    _o48 = _o40 + _o47
-    _o49 = _o38 + _o48
-    _o50 = -_o38 + _o48
-    _o51 = _o49*_o50
-    _o52 = _o46*_o51
-    _o53 = _o38 - _o40 + _o47
-    _o54 = _o46*_o53
-    _o55 = _o49*_o54
-    _o56 = _o50*_o54 + _o51*_o53
-    _o57 = -_o52 - _o55 + _o56
-    _o58 = _o52 + _o55 + _o56
-    _o59 = _o45/_o58
-    _o60 = _o57*_o59
-    _o61 = _o45 - _o60
-    _o62 = 2*_o37
-    _o63 = 2*_o37*_o49*_o53 - _o46*_o50*_o62
-    _o64 = 2*_o59
-    _o65 = 2*_o37*_o49*_o50 - _o54*_o62
-    _o66 = 2*_o45*_o57/_o58**2
-    _o67 = _o24*(-_o63*_o64 - _o65*_o66)
-    _o68 = _o61*_o67
-    _o69 = -_o39 + _o42
-    _o70 = 1/_o69
-    _o71 = -_o45 - _o60
-    _o72 = _o67*_o71
-    _o73 = _o39 - _o41 + h
-    _o74 = 1/_o73
-    _o75 = -_o39 - _o41 + h
-    _o76 = 1/_o75
-    _o77 = (1/4)*_o23*_o37
-    _o78 = _o71**2*_o77
-    _o79 = _o78/_o69**2
-    _o80 = _o78/_o73**2
-    _o81 = _o61**2*_o77
-    _o82 = _o81/_o75**2 - _o81/_o43**2
-    _o83 = _o0*_o5
-    _o84 = _o24*(-_o27*(_o1*_o15 - _o1*_o7 - _o11*_o12 + _o11*_o26 + _o14*_o83 - _o83*_o9) - _o29*(_o12 - _o15 - _o28))
-    _o85 = _o24*(-_o63*_o66 - _o64*_o65)
-    _o86 = _o61*_o85
-    _o87 = _o71*_o85
-    yield -_o24*_o25**2/_o5**2 + _o30*_o31 + _o30*_o33 + _o30*_o34 + _o30*_o36 + _o44*_o68 + _o68*_o76 + _o70*_o72 + _o72*_o74 - _o79 + _o80 + _o82 + _o22**2*_o24/_o0**2
-    yield -_o24*_o32**2/_o6**2 + _o24*_o35**2/_o4**2 + _o31*_o84 + _o33*_o84 + _o34*_o84 + _o36*_o84 + _o44*_o86 + _o70*_o87 + _o74*_o87 + _o76*_o86 + _o79 - _o80 + _o82
+    """The structurally non-zero output entries of ``bearing_force``, row-major, one at a time, on ``xp``: numpy or math."""
+    _e0 = sigma**2*w**2
+    _e1 = _e0*tau_r**2 + 1
+    _e2 = _e0*tau_mag*tau_r
+    _e3 = h - x
+    _e4 = I_0 + u_x
+    _e5 = h - y
+    _e6 = h + x
+    _e7 = h + y
+    _e8 = _e6*_e7
+    _e9 = _e5*_e8
+    _e10 = I_0 + u_y
+    _e11 = _e3*_e8
+    _e12 = I_0 - u_x
+    _e13 = _e3*_e7
+    _e14 = _e13*_e5
+    _e15 = I_0 - u_y
+    _e16 = _e5*_e6
+    _e17 = _e16*_e3
+    _e18 = -_e10*_e11 + _e12*_e14 - _e15*_e17 + _e4*_e9
+    _e19 = _e11 + _e14 + _e17 + _e9
+    _e20 = S_a*mu0
+    _e21 = (1/2)*_e20
+    _e22 = _e3*_e5
+    _e23 = _e22 - _e6*_e7
+    _e24 = 1.4142135623730951*y
+    _e25 = (1/2)*_e24
+    _e26 = 1.4142135623730951*x
+    _e27 = (1/2)*_e26
+    _e28 = _e27 + h
+    _e29 = _e25 + _e28
+    _e30 = 1/_e29
+    _e31 = -_e24 - _e26 + 2*h
+    _e32 = 2*h
+    _e33 = _e26 + _e32
+    _e34 = _e24 + _e33
+    _e35 = -_e24 + _e33
+    _e36 = _e34*_e35
+    _e37 = _e31*_e36
+    _e38 = _e24 - _e26 + _e32
+    _e39 = _e31*_e38
+    _e40 = _e34*_e39
+    _e41 = _e35*_e39 + _e36*_e38
+    _e42 = -_e37 - _e40 + _e41
+    _e43 = _e37 + _e40 + _e41
+    _e44 = -2.8284271247461903*_e31*_e35 + 2.8284271247461903*_e34*_e38
+    _e45 = 2.8284271247461903*_e34*_e35 - 2.8284271247461903*_e39
+    _e46 = -_e25 + _e28
+    _e47 = 1/_e46
+    _e48 = _e25 - _e27 + h
+    _e49 = 1/_e48
+    _e50 = -_e25 - _e27 + h
+    _e51 = 1/_e50
+    _e52 = 0.3535533905932738*_e20
+    _e53 = _e3*_e6
+    alpha = xp.sqrt(_e1)/xp.sqrt(_e0*tau_mag**2 + _e1 + 2*_e2)
+    theta = t*w - xp.atan(sigma*tau_mag*w/(_e1 + _e2))
+    _e54 = alpha*gamma*n
+    _e55 = _e54*xp.sin(theta)
+    _e56 = _e55/_e19
+    _e57 = _e18*_e56
+    _e58 = -_e57
+    _e59 = _e4*_e55 + _e58
+    _e60 = _e12*_e55 + _e58
+    _e61 = 2*_e56
+    _e62 = 2*_e18*_e55/_e19**2
+    _e63 = _e21*(-_e61*(-_e10*_e13 + _e10*_e6*_e7 - _e12*_e5*_e7 - _e15*_e22 + _e15*_e5*_e6 + _e4*_e5*_e7) - _e62*(-_e13 + _e16 - _e23))
+    _e64 = _e60/_e6
+    _e65 = -_e15*_e55 - _e57
+    _e66 = _e65/_e7
+    _e67 = _e59/_e3
+    _e68 = -_e10*_e55 - _e57
+    _e69 = _e68/_e5
+    _e70 = I_0*_e54*xp.cos(theta)
+    _e71 = _e70/_e43
+    _e72 = _e42*_e71
+    _e73 = _e70 - _e72
+    _e74 = 2*_e71
+    _e75 = 2*_e42*_e70/_e43**2
+    _e76 = _e21*(-_e44*_e74 - _e45*_e75)
+    _e77 = _e73*_e76
+    _e78 = -_e70 - _e72
+    _e79 = _e76*_e78
+    _e80 = _e52*_e78**2
+    _e81 = _e80/_e46**2
+    _e82 = _e80/_e48**2
+    _e83 = _e52*_e73**2
+    _e84 = _e83/_e50**2 - _e83/_e29**2
+    _e85 = _e21*(-_e61*(-_e10*_e53 - _e12*_e13 + _e12*_e22 + _e15*_e53 + _e16*_e4 - _e4*_e8) - _e62*(_e13 - _e16 - _e23))
+    _e86 = _e21*(-_e44*_e75 - _e45*_e74)
+    _e87 = _e73*_e86
+    _e88 = _e78*_e86
+    yield -_e21*_e60**2/_e6**2 + _e21*_e59**2/_e3**2 + _e30*_e77 + _e47*_e79 + _e49*_e79 + _e51*_e77 + _e63*_e64 + _e63*_e66 + _e63*_e67 + _e63*_e69 - _e81 + _e82 + _e84
+    yield -_e21*_e65**2/_e7**2 + _e21*_e68**2/_e5**2 + _e30*_e87 + _e47*_e88 + _e49*_e88 + _e51*_e87 + _e64*_e85 + _e66*_e85 + _e67*_e85 + _e69*_e85 + _e81 - _e82 + _e84
 
 
 def bearing_force(q, u, t, p):
@@ -741,224 +739,221 @@ def bearing_force(q, u, t, p):
 
 
 def _k_bearing_force_jacobian(xp, x, y, u_x, u_y, t, gamma, n, h, S_a, I_0, mu0, tau_r, tau_mag, w, sigma):
-    """The non-zero output entries of ``bearing_force_jacobian``, row-major, one at a time, on ``xp``: numpy or math."""
-    _s0_0 = sigma**2*w**2
-    _s0_1 = _s0_0*tau_r**2 + 1
-    _s0_2 = _s0_0*tau_mag*tau_r
-    alpha = xp.sqrt(_s0_1)/xp.sqrt(_s0_0*tau_mag**2 + _s0_1 + 2*_s0_2)
-    theta = t*w - xp.atan(sigma*tau_mag*w/(_s0_1 + _s0_2))
-    _o0 = h + x
-    _o1 = I_0 - u_x
-    _o2 = alpha*gamma*n
-    _o3 = _o2*xp.sin(theta)
-    _o4 = h + y
-    _o5 = _o0*_o4
-    _o6 = I_0 + u_x
-    _o7 = h - y
-    _o8 = I_0 + u_y
-    _o9 = h - x
-    _o10 = _o8*_o9
-    _o11 = _o4*_o9
-    _o12 = _o1*_o7
-    _o13 = _o0*_o7
-    _o14 = I_0 - u_y
-    _o15 = _o14*_o9
-    _o16 = -_o10*_o5 + _o11*_o12 - _o13*_o15 + _o5*_o6*_o7
-    _o17 = _o5*_o9
-    _o18 = _o13*_o9
-    _o19 = _o11*_o7
-    _o20 = _o17 + _o18 + _o19 + _o5*_o7
-    _o21 = 1/_o20
-    _o22 = _o21*_o3
-    _o23 = _o16*_o22
-    _o24 = -_o23
-    _o25 = _o1*_o3 + _o24
-    _o26 = S_a*mu0
-    _o27 = _o24 + _o3*_o6
-    _o28 = _o7*_o9
-    _o29 = _o0*_o14*_o7 + _o0*_o4*_o8 - _o1*_o4*_o7 - _o11*_o8 - _o14*_o28 + _o4*_o6*_o7
-    _o30 = 2*_o3
-    _o31 = _o21*_o30
-    _o32 = _o20**(-2)
-    _o33 = -_o13
-    _o34 = _o28 - _o5
-    _o35 = -_o11 - _o33 - _o34
-    _o36 = _o32*_o35
-    _o37 = _o30*_o36
-    _o38 = -_o16*_o37 - _o29*_o31
-    _o39 = _o26*_o38
-    _o40 = _o27/_o9**2
-    _o41 = _o16*_o3
-    _o42 = _o32*_o41
-    _o43 = 8*_o42*h
-    _o44 = 4*_o3
-    _o45 = 2*_o13
-    _o46 = 2*_o11
-    _o47 = -2*_o0*_o4 + 2*_o28
-    _o48 = _o45 - _o46 - _o47
-    _o49 = _o16*_o30/_o20**3
-    _o50 = _o35*_o49
-    _o51 = -_o29*_o36*_o44 - _o31*(2*_o14*_o7 + 2*_o4*_o8) - _o43 - _o48*_o50
-    _o52 = (1/2)*_o26
-    _o53 = _o52/_o0
-    _o54 = _o25*_o53
-    _o55 = -_o22*_o29 - _o36*_o41
-    _o56 = _o38*_o55
-    _o57 = -_o14*_o3 - _o23
-    _o58 = _o52/_o4
-    _o59 = _o57*_o58
-    _o60 = _o52/_o9
-    _o61 = _o27*_o60
-    _o62 = -_o23 - _o3*_o8
-    _o63 = _o52/_o7
-    _o64 = _o62*_o63
-    _o65 = 1.4142135623730951
-    _o66 = _o65*x
-    _o67 = (1/2)*_o66
-    _o68 = _o65*y
-    _o69 = (1/2)*_o68
-    _o70 = _o67 + _o69
-    _o71 = _o70 + h
-    _o72 = _o52/_o71
-    _o73 = I_0*_o2*xp.cos(theta)
-    _o74 = -_o66 - _o68 + 2*h
-    _o75 = 2*h
-    _o76 = _o66 + _o75
-    _o77 = _o68 + _o76
-    _o78 = -_o68 + _o76
-    _o79 = _o77*_o78
-    _o80 = _o74*_o79
-    _o81 = -_o66 + _o68 + _o75
-    _o82 = _o74*_o81
-    _o83 = _o77*_o82
-    _o84 = _o78*_o82 + _o79*_o81
-    _o85 = -_o80 - _o83 + _o84
-    _o86 = _o80 + _o83 + _o84
-    _o87 = _o73/_o86
-    _o88 = _o85*_o87
-    _o89 = _o73 - _o88
-    _o90 = 4*_o65
-    _o91 = 4*_o65*_o77*_o78 - _o82*_o90
-    _o92 = 2*_o65
-    _o93 = 2*_o65*_o77*_o78 - _o82*_o92
-    _o94 = 2*_o73*_o85/_o86**3
-    _o95 = _o93*_o94
-    _o96 = _o74*_o78
-    _o97 = 2*_o65*_o77*_o81 - _o92*_o96
-    _o98 = _o73/_o86**2
-    _o99 = _o85*_o98
-    _o100 = 64*h
-    _o101 = _o100*_o99 + 4*_o93*_o97*_o98
-    _o102 = -_o101 - _o91*_o95
-    _o103 = _o102*_o89
-    _o104 = _o87*_o97
-    _o105 = _o93*_o99
-    _o106 = -_o104 - _o105
-    _o107 = -2*_o104 - 2*_o105
-    _o108 = _o106*_o107
-    _o109 = _o67 - _o69 + h
-    _o110 = _o52/_o109
-    _o111 = -_o73 - _o88
-    _o112 = _o102*_o111
-    _o113 = -_o67 + _o69 + h
-    _o114 = _o52/_o113
-    _o115 = -_o70 + h
-    _o116 = _o52/_o115
-    _o117 = _o25/_o0**2
-    _o118 = _o107*_o65
-    _o119 = _o118*_o52
-    _o120 = _o111/_o113**2
-    _o121 = _o115**(-2)
-    _o122 = _o119*_o89
-    _o123 = _o71**(-2)
-    _o124 = _o111/_o109**2
-    _o125 = _o111**2*_o52
-    _o126 = _o125/_o109**3
-    _o127 = _o125/_o113**3
-    _o128 = _o52*_o89**2
-    _o129 = _o128/_o71**3 + _o128/_o115**3
-    _o130 = _o126 + _o127 + _o129
-    _o131 = -_o45 + _o46 - _o47
-    _o132 = _o0*_o15 - _o0*_o8*_o9 - _o1*_o11 + _o1*_o28 + _o13*_o6 - _o5*_o6
-    _o133 = -_o11
-    _o134 = -_o13 - _o133 - _o34
-    _o135 = _o134*_o32
-    _o136 = _o135*_o30
-    _o137 = _o132*_o37 + _o136*_o29 + _o31*(-_o0*_o14 + _o0*_o8 + _o1*_o4 - _o10 - _o12 + _o14*_o9 - _o4*_o6 + _o6*_o7)
-    _o138 = -_o131*_o50 - _o137
-    _o139 = -_o132*_o22 - _o134*_o42
-    _o140 = _o139*_o38
-    _o141 = 4*_o65*_o77*_o81 - _o90*_o96
-    _o142 = 2*_o98
-    _o143 = _o100*_o87 + _o142*_o93**2 + _o142*_o97**2
-    _o144 = -_o141*_o95 - _o143
-    _o145 = _o144*_o89
-    _o146 = _o87*_o93
-    _o147 = _o97*_o99
-    _o148 = -_o146 - _o147
-    _o149 = _o107*_o148
-    _o150 = _o111*_o144
-    _o151 = -_o132*_o31 - _o136*_o16
-    _o152 = _o151*_o52
-    _o153 = _o62/_o7**2
-    _o154 = _o38*_o52
-    _o155 = _o57/_o4**2
-    _o156 = _o123*_o89
-    _o157 = (1/4)*_o26
-    _o158 = _o118*_o157
-    _o159 = -2*_o146 - 2*_o147
-    _o160 = _o159*_o65
-    _o161 = _o157*_o160
-    _o162 = _o121*_o89
-    _o163 = -_o117*_o152 - _o120*_o158 + _o120*_o161 + _o124*_o158 - _o124*_o161 - _o126 - _o127 + _o129 + _o152*_o40 + _o153*_o154 - _o154*_o155 - _o156*_o158 - _o156*_o161 + _o158*_o162 + _o161*_o162
-    _o164 = -_o30
-    _o165 = _o0*_o4*_o7 - _o19
-    _o166 = _o165*_o31
-    _o167 = 4*_o22
-    _o168 = -_o165*_o37 - _o167*_o4*_o7
-    _o169 = _o165*_o22
-    _o170 = _o169*_o38
-    _o171 = _o53*(-_o169 - _o3)
-    _o172 = -_o3
-    _o173 = _o60*(-_o169 - _o172)
-    _o174 = -_o17 + _o18
-    _o175 = _o174*_o22
-    _o176 = _o175*_o26
-    _o177 = _o133 + _o28 + _o33 + _o5
-    _o178 = -_o174*_o37 - _o177*_o31
-    _o179 = _o175*_o38
-    _o180 = _o58*(-_o172 - _o175)
-    _o181 = _o63*(-_o175 - _o3)
-    _o182 = _o134*_o49
-    _o183 = -_o137 - _o182*_o48
-    _o184 = _o151*_o55
-    _o185 = _o94*_o97
-    _o186 = -_o143 - _o185*_o91
-    _o187 = _o186*_o89
-    _o188 = _o106*_o159
-    _o189 = _o111*_o186
-    _o190 = _o151*_o26
-    _o191 = -_o131*_o182 - _o132*_o135*_o44 - _o31*(-2*_o0*_o6 - 2*_o1*_o9) - _o43
-    _o192 = _o139*_o151
-    _o193 = -_o101 - _o141*_o185
-    _o194 = _o193*_o89
-    _o195 = _o148*_o159
-    _o196 = _o111*_o193
-    _o197 = _o160*_o52
-    _o198 = _o169*_o26
-    _o199 = -_o136*_o165 + _o177*_o31
-    _o200 = _o151*_o169
-    _o201 = _o174*_o31
-    _o202 = _o0*_o167*_o9 - _o136*_o174
-    _o203 = _o151*_o175
-    yield _o103*_o116 + _o103*_o72 + _o108*_o110 + _o108*_o114 + _o108*_o116 + _o108*_o72 + _o110*_o112 + _o112*_o114 - _o117*_o39 + _o119*_o120 - _o119*_o124 + _o121*_o122 - _o122*_o123 + _o130 + _o26*_o27**2/_o9**3 + _o39*_o40 + _o51*_o54 + _o51*_o59 + _o51*_o61 + _o51*_o64 + _o53*_o56 + _o56*_o58 + _o56*_o60 + _o56*_o63 + _o25**2*_o26/_o0**3
-    yield _o110*_o149 + _o110*_o150 + _o114*_o149 + _o114*_o150 + _o116*_o145 + _o116*_o149 + _o138*_o54 + _o138*_o59 + _o138*_o61 + _o138*_o64 + _o140*_o53 + _o140*_o58 + _o140*_o60 + _o140*_o63 + _o145*_o72 + _o149*_o72 + _o163
-    yield -_o117*_o52*(-_o166 - _o30) + _o168*_o54 + _o168*_o59 + _o168*_o61 + _o168*_o64 - _o170*_o58 - _o170*_o63 + _o171*_o38 + _o173*_o38 + _o40*_o52*(-_o164 - _o166)
-    yield _o117*_o176 - _o176*_o40 + _o178*_o54 + _o178*_o59 + _o178*_o61 + _o178*_o64 - _o179*_o53 - _o179*_o60 + _o180*_o38 + _o181*_o38
-    yield _o110*_o188 + _o110*_o189 + _o114*_o188 + _o114*_o189 + _o116*_o187 + _o116*_o188 + _o163 + _o183*_o54 + _o183*_o59 + _o183*_o61 + _o183*_o64 + _o184*_o53 + _o184*_o58 + _o184*_o60 + _o184*_o63 + _o187*_o72 + _o188*_o72
-    yield _o110*_o195 + _o110*_o196 + _o114*_o195 + _o114*_o196 + _o116*_o194 + _o116*_o195 - _o120*_o197 + _o124*_o197 + _o130 + _o153*_o190 - _o155*_o190 - _o156*_o197 + _o162*_o197 + _o191*_o54 + _o191*_o59 + _o191*_o61 + _o191*_o64 + _o192*_o53 + _o192*_o58 + _o192*_o60 + _o192*_o63 + _o194*_o72 + _o195*_o72 + _o26*_o62**2/_o7**3 + _o26*_o57**2/_o4**3
-    yield _o151*_o171 + _o151*_o173 - _o153*_o198 + _o155*_o198 + _o199*_o54 + _o199*_o59 + _o199*_o61 + _o199*_o64 - _o200*_o58 - _o200*_o63
-    yield _o151*_o180 + _o151*_o181 + _o153*_o52*(-_o201 - _o30) - _o155*_o52*(-_o164 - _o201) + _o202*_o54 + _o202*_o59 + _o202*_o61 + _o202*_o64 - _o203*_o53 - _o203*_o60
+    """The structurally non-zero output entries of ``bearing_force_jacobian``, row-major, one at a time, on ``xp``: numpy or math."""
+    _e0 = sigma**2*w**2
+    _e1 = _e0*tau_r**2 + 1
+    _e2 = _e0*tau_mag*tau_r
+    _e3 = h + x
+    _e4 = I_0 - u_x
+    _e5 = h + y
+    _e6 = _e3*_e5
+    _e7 = I_0 + u_x
+    _e8 = h - y
+    _e9 = I_0 + u_y
+    _e10 = h - x
+    _e11 = _e10*_e9
+    _e12 = _e10*_e5
+    _e13 = _e4*_e8
+    _e14 = _e3*_e8
+    _e15 = I_0 - u_y
+    _e16 = _e10*_e15
+    _e17 = -_e11*_e6 + _e12*_e13 - _e14*_e16 + _e6*_e7*_e8
+    _e18 = _e10*_e6
+    _e19 = _e10*_e14
+    _e20 = _e12*_e8
+    _e21 = _e18 + _e19 + _e20 + _e6*_e8
+    _e22 = 1/_e21
+    _e23 = S_a*mu0
+    _e24 = _e10*_e8
+    _e25 = -_e12*_e9 - _e15*_e24 + _e15*_e3*_e8 + _e3*_e5*_e9 - _e4*_e5*_e8 + _e5*_e7*_e8
+    _e26 = _e21**(-2)
+    _e27 = -_e14
+    _e28 = _e24 - _e6
+    _e29 = -_e12 - _e27 - _e28
+    _e30 = _e26*_e29
+    _e31 = 2*_e14
+    _e32 = 2*_e12
+    _e33 = 2*_e24 - 2*_e3*_e5
+    _e34 = _e31 - _e32 - _e33
+    _e35 = (1/2)*_e23
+    _e36 = _e35/_e3
+    _e37 = _e35/_e5
+    _e38 = _e35/_e10
+    _e39 = _e35/_e8
+    _e40 = 1.4142135623730951*x
+    _e41 = (1/2)*_e40
+    _e42 = 1.4142135623730951*y
+    _e43 = (1/2)*_e42
+    _e44 = _e41 + _e43
+    _e45 = _e44 + h
+    _e46 = _e35/_e45
+    _e47 = -_e40 - _e42 + 2*h
+    _e48 = 2*h
+    _e49 = _e40 + _e48
+    _e50 = _e42 + _e49
+    _e51 = -_e42 + _e49
+    _e52 = _e50*_e51
+    _e53 = _e47*_e52
+    _e54 = -_e40 + _e42 + _e48
+    _e55 = _e47*_e54
+    _e56 = _e50*_e55
+    _e57 = _e51*_e55 + _e52*_e54
+    _e58 = -_e53 - _e56 + _e57
+    _e59 = _e53 + _e56 + _e57
+    _e60 = 5.656854249492381*_e50*_e51 - 5.656854249492381*_e55
+    _e61 = 2.8284271247461903*_e50*_e51 - 2.8284271247461903*_e55
+    _e62 = _e47*_e51
+    _e63 = 2.8284271247461903*_e50*_e54 - 2.8284271247461903*_e62
+    _e64 = 64*h
+    _e65 = _e41 - _e43 + h
+    _e66 = _e35/_e65
+    _e67 = -_e41 + _e43 + h
+    _e68 = _e35/_e67
+    _e69 = -_e44 + h
+    _e70 = _e35/_e69
+    _e71 = _e69**(-2)
+    _e72 = _e45**(-2)
+    _e73 = -_e31 + _e32 - _e33
+    _e74 = -_e10*_e3*_e9 - _e12*_e4 + _e14*_e7 + _e16*_e3 + _e24*_e4 - _e6*_e7
+    _e75 = -_e12
+    _e76 = -_e14 - _e28 - _e75
+    _e77 = _e26*_e76
+    _e78 = 5.656854249492381*_e50*_e54 - 5.656854249492381*_e62
+    _e79 = (1/4)*_e23
+    _e80 = -_e20 + _e3*_e5*_e8
+    _e81 = -_e18 + _e19
+    _e82 = _e24 + _e27 + _e6 + _e75
+    alpha = xp.sqrt(_e1)/xp.sqrt(_e0*tau_mag**2 + _e1 + 2*_e2)
+    theta = t*w - xp.atan(sigma*tau_mag*w/(_e1 + _e2))
+    _e83 = alpha*gamma*n
+    _e84 = _e83*xp.sin(theta)
+    _e85 = _e22*_e84
+    _e86 = _e17*_e85
+    _e87 = -_e86
+    _e88 = _e4*_e84 + _e87
+    _e89 = _e7*_e84 + _e87
+    _e90 = 2*_e84
+    _e91 = _e22*_e90
+    _e92 = _e30*_e90
+    _e93 = -_e17*_e92 - _e25*_e91
+    _e94 = _e23*_e93
+    _e95 = _e89/_e10**2
+    _e96 = _e17*_e84
+    _e97 = _e26*_e96
+    _e98 = 8*_e97*h
+    _e99 = 4*_e84
+    _e100 = _e17*_e90/_e21**3
+    _e101 = _e100*_e29
+    _e102 = -_e101*_e34 - _e25*_e30*_e99 - _e91*(2*_e15*_e8 + 2*_e5*_e9) - _e98
+    _e103 = _e36*_e88
+    _e104 = -_e25*_e85 - _e30*_e96
+    _e105 = _e104*_e93
+    _e106 = -_e15*_e84 - _e86
+    _e107 = _e106*_e37
+    _e108 = _e38*_e89
+    _e109 = -_e84*_e9 - _e86
+    _e110 = _e109*_e39
+    _e111 = I_0*_e83*xp.cos(theta)
+    _e112 = _e111/_e59
+    _e113 = _e112*_e58
+    _e114 = _e111 - _e113
+    _e115 = 2*_e111*_e58/_e59**3
+    _e116 = _e115*_e61
+    _e117 = _e111/_e59**2
+    _e118 = _e117*_e58
+    _e119 = 4*_e117*_e61*_e63 + _e118*_e64
+    _e120 = -_e116*_e60 - _e119
+    _e121 = _e114*_e120
+    _e122 = _e112*_e63
+    _e123 = _e118*_e61
+    _e124 = -_e122 - _e123
+    _e125 = -2*_e122 - 2*_e123
+    _e126 = _e124*_e125
+    _e127 = -_e111 - _e113
+    _e128 = _e120*_e127
+    _e129 = _e88/_e3**2
+    _e130 = 1.4142135623730951*_e125
+    _e131 = _e130*_e35
+    _e132 = _e127/_e67**2
+    _e133 = _e114*_e131
+    _e134 = _e127/_e65**2
+    _e135 = _e127**2*_e35
+    _e136 = _e135/_e65**3
+    _e137 = _e135/_e67**3
+    _e138 = _e114**2*_e35
+    _e139 = _e138/_e69**3 + _e138/_e45**3
+    _e140 = _e136 + _e137 + _e139
+    _e141 = _e77*_e90
+    _e142 = _e141*_e25 + _e74*_e92 + _e91*(_e10*_e15 - _e11 - _e13 - _e15*_e3 + _e3*_e9 + _e4*_e5 - _e5*_e7 + _e7*_e8)
+    _e143 = -_e101*_e73 - _e142
+    _e144 = -_e74*_e85 - _e76*_e97
+    _e145 = _e144*_e93
+    _e146 = 2*_e117
+    _e147 = _e112*_e64 + _e146*_e61**2 + _e146*_e63**2
+    _e148 = -_e116*_e78 - _e147
+    _e149 = _e114*_e148
+    _e150 = _e112*_e61
+    _e151 = _e118*_e63
+    _e152 = -_e150 - _e151
+    _e153 = _e125*_e152
+    _e154 = _e127*_e148
+    _e155 = -_e141*_e17 - _e74*_e91
+    _e156 = _e155*_e35
+    _e157 = _e109/_e8**2
+    _e158 = _e35*_e93
+    _e159 = _e106/_e5**2
+    _e160 = _e114*_e72
+    _e161 = _e130*_e79
+    _e162 = -2*_e150 - 2*_e151
+    _e163 = 1.4142135623730951*_e162
+    _e164 = _e163*_e79
+    _e165 = _e114*_e71
+    _e166 = -_e129*_e156 - _e132*_e161 + _e132*_e164 + _e134*_e161 - _e134*_e164 - _e136 - _e137 + _e139 + _e156*_e95 + _e157*_e158 - _e158*_e159 - _e160*_e161 - _e160*_e164 + _e161*_e165 + _e164*_e165
+    _e167 = -_e90
+    _e168 = _e80*_e91
+    _e169 = 4*_e85
+    _e170 = -_e169*_e5*_e8 - _e80*_e92
+    _e171 = _e80*_e85
+    _e172 = _e171*_e93
+    _e173 = _e36*(-_e171 - _e84)
+    _e174 = -_e84
+    _e175 = _e38*(-_e171 - _e174)
+    _e176 = _e81*_e85
+    _e177 = _e176*_e23
+    _e178 = -_e81*_e92 - _e82*_e91
+    _e179 = _e176*_e93
+    _e180 = _e37*(-_e174 - _e176)
+    _e181 = _e39*(-_e176 - _e84)
+    _e182 = _e100*_e76
+    _e183 = -_e142 - _e182*_e34
+    _e184 = _e104*_e155
+    _e185 = _e115*_e63
+    _e186 = -_e147 - _e185*_e60
+    _e187 = _e114*_e186
+    _e188 = _e124*_e162
+    _e189 = _e127*_e186
+    _e190 = _e155*_e23
+    _e191 = -_e182*_e73 - _e74*_e77*_e99 - _e91*(-2*_e10*_e4 - 2*_e3*_e7) - _e98
+    _e192 = _e144*_e155
+    _e193 = -_e119 - _e185*_e78
+    _e194 = _e114*_e193
+    _e195 = _e152*_e162
+    _e196 = _e127*_e193
+    _e197 = _e163*_e35
+    _e198 = _e171*_e23
+    _e199 = -_e141*_e80 + _e82*_e91
+    _e200 = _e155*_e171
+    _e201 = _e81*_e91
+    _e202 = _e10*_e169*_e3 - _e141*_e81
+    _e203 = _e155*_e176
+    yield _e102*_e103 + _e102*_e107 + _e102*_e108 + _e102*_e110 + _e105*_e36 + _e105*_e37 + _e105*_e38 + _e105*_e39 + _e121*_e46 + _e121*_e70 + _e126*_e46 + _e126*_e66 + _e126*_e68 + _e126*_e70 + _e128*_e66 + _e128*_e68 - _e129*_e94 + _e131*_e132 - _e131*_e134 + _e133*_e71 - _e133*_e72 + _e140 + _e23*_e88**2/_e3**3 + _e94*_e95 + _e23*_e89**2/_e10**3
+    yield _e103*_e143 + _e107*_e143 + _e108*_e143 + _e110*_e143 + _e145*_e36 + _e145*_e37 + _e145*_e38 + _e145*_e39 + _e149*_e46 + _e149*_e70 + _e153*_e46 + _e153*_e66 + _e153*_e68 + _e153*_e70 + _e154*_e66 + _e154*_e68 + _e166
+    yield _e103*_e170 + _e107*_e170 + _e108*_e170 + _e110*_e170 - _e129*_e35*(-_e168 - _e90) - _e172*_e37 - _e172*_e39 + _e173*_e93 + _e175*_e93 + _e35*_e95*(-_e167 - _e168)
+    yield _e103*_e178 + _e107*_e178 + _e108*_e178 + _e110*_e178 + _e129*_e177 - _e177*_e95 - _e179*_e36 - _e179*_e38 + _e180*_e93 + _e181*_e93
+    yield _e103*_e183 + _e107*_e183 + _e108*_e183 + _e110*_e183 + _e166 + _e184*_e36 + _e184*_e37 + _e184*_e38 + _e184*_e39 + _e187*_e46 + _e187*_e70 + _e188*_e46 + _e188*_e66 + _e188*_e68 + _e188*_e70 + _e189*_e66 + _e189*_e68
+    yield _e103*_e191 + _e106**2*_e23/_e5**3 + _e107*_e191 + _e108*_e191 + _e109**2*_e23/_e8**3 + _e110*_e191 - _e132*_e197 + _e134*_e197 + _e140 + _e157*_e190 - _e159*_e190 - _e160*_e197 + _e165*_e197 + _e192*_e36 + _e192*_e37 + _e192*_e38 + _e192*_e39 + _e194*_e46 + _e194*_e70 + _e195*_e46 + _e195*_e66 + _e195*_e68 + _e195*_e70 + _e196*_e66 + _e196*_e68
+    yield _e103*_e199 + _e107*_e199 + _e108*_e199 + _e110*_e199 + _e155*_e173 + _e155*_e175 - _e157*_e198 + _e159*_e198 - _e200*_e37 - _e200*_e39
+    yield _e103*_e202 + _e107*_e202 + _e108*_e202 + _e110*_e202 + _e155*_e180 + _e155*_e181 + _e157*_e35*(-_e201 - _e90) - _e159*_e35*(-_e167 - _e201) - _e203*_e36 - _e203*_e38
 
 
 def bearing_force_jacobian(q, u, t, p):
@@ -1004,96 +999,90 @@ def bearing_force_jacobian(q, u, t, p):
 
 
 def _k_rhs(xp, x0, x1, x2, x3, x4, x5, x6, x7, u0, u1, u2, u3, t, a, b, c, d, g, m, I_xx, I_yy, I_zz, K_h, C_h, gamma, n, h, S_a, I_0, mu0, tau_r, tau_mag, w, sigma, pole_pairs):
-    """The non-zero output entries of ``rhs``, row-major, one at a time, on ``xp``: numpy or math."""
-    _s0_0 = -d
-    _s0_1 = _s0_0 + a
-    _s0_2 = 1/(_s0_0 + c)
-    _s0_3 = _s0_2*x0
-    _s0_4 = -c
-    _s0_5 = _s0_4 + a
-    _s0_6 = _s0_2*x1
-    _s0_7 = _s0_0 + b
-    _s0_8 = _s0_4 + b
-    _s0_9 = _s0_2*x2
-    _s0_10 = _s0_2*x3
-    _s0_11 = _s0_2*x4
-    _s0_12 = _s0_2*x5
-    _s0_13 = _s0_2*x6
-    _s0_14 = _s0_2*x7
-    zB0 = _s0_1*_s0_3 - _s0_5*_s0_6
-    zB1 = _s0_3*_s0_7 - _s0_6*_s0_8
-    zB2 = _s0_1*_s0_9 - _s0_10*_s0_5
-    zB3 = -_s0_10*_s0_8 + _s0_7*_s0_9
-    vB0 = _s0_1*_s0_11 - _s0_12*_s0_5
-    vB1 = _s0_11*_s0_7 - _s0_12*_s0_8
-    vB2 = _s0_1*_s0_13 - _s0_14*_s0_5
-    vB3 = _s0_13*_s0_7 - _s0_14*_s0_8
+    """The structurally non-zero output entries of ``rhs``, row-major, one at a time, on ``xp``: numpy or math."""
+    _e0 = -d
+    _e1 = _e0 + a
+    _e2 = 1/(_e0 + c)
+    _e3 = _e2*x0
+    _e4 = -c
+    _e5 = _e4 + a
+    _e6 = _e2*x1
+    _e7 = _e0 + b
+    _e8 = _e4 + b
+    _e9 = _e2*x2
+    _e10 = _e2*x3
+    _e11 = _e2*x4
+    _e12 = _e2*x5
+    _e13 = _e2*x6
+    _e14 = _e2*x7
+    _e15 = a**2*m
+    _e16 = I_yy + _e15
+    _e17 = 1/I_yy
+    _e18 = 1/m
+    _e19 = a - b
+    _e20 = 1/_e19
+    _e21 = _e18*_e20
+    _e22 = _e17*_e21
+    _e23 = _e22*_e8
+    _e24 = a*b*m
+    _e25 = I_yy + _e24
+    _e26 = _e19**(-2)
+    _e27 = I_zz*w*(sigma - 1)/pole_pairs
+    _e28 = _e26*_e27
+    _e29 = -g
+    _e30 = _e29 + b
+    _e31 = _e26*_e30**2
+    _e32 = C_h*_e31
+    _e33 = K_h*_e31
+    _e34 = _e29 + a
+    _e35 = _e30*_e34
+    _e36 = C_h*_e35
+    _e37 = _e26*_e36
+    _e38 = K_h*_e26*_e35
+    _e39 = b**2*m
+    _e40 = I_yy + _e39
+    _e41 = _e26*_e34**2
+    _e42 = C_h*_e41
+    _e43 = K_h*_e41
+    _e44 = _e22*_e7
+    _e45 = I_xx + _e15
+    _e46 = 1/I_xx
+    _e47 = _e21*_e46
+    _e48 = _e47*_e8
+    _e49 = I_xx + _e24
+    _e50 = I_xx + _e39
+    _e51 = _e47*_e7
+    zB0 = _e1*_e3 - _e5*_e6
+    zB1 = _e3*_e7 - _e6*_e8
+    zB2 = _e1*_e9 - _e10*_e5
+    zB3 = -_e10*_e8 + _e7*_e9
+    vB0 = _e1*_e11 - _e12*_e5
+    vB1 = _e11*_e7 - _e12*_e8
+    vB2 = _e1*_e13 - _e14*_e5
+    vB3 = _e13*_e7 - _e14*_e8
+    _e52 = _e28*vB2
+    _e53 = _e28*vB3
+    _e54 = _e26*vB0
+    _e55 = _e28*vB1
+    _e56 = _e27*_e54
     _c1_0 = tuple(_k_bearing_force(xp, zB0, zB2, u0, u2, t, gamma, n, h, S_a, I_0, mu0, tau_r, tau_mag, w, sigma))
     fB0 = _c1_0[0]
     fB2 = _c1_0[1]
+    _e57 = -_e32*vB0 - _e33*zB0 + _e37*vB1 + _e38*zB1 + _e52 - _e53 + fB0
+    _e58 = -_e32*vB2 - _e33*zB2 + _e37*vB3 + _e38*zB3 + _e55 - _e56 + fB2
     _c1_1 = tuple(_k_bearing_force(xp, zB1, zB3, u1, u3, t, gamma, n, h, S_a, I_0, mu0, tau_r, tau_mag, w, sigma))
     fB1 = _c1_1[0]
     fB3 = _c1_1[1]
-    _o0 = a**2*m
-    _o1 = I_yy + _o0
-    _o2 = -c
-    _o3 = _o2 + b
-    _o4 = 1/I_yy
-    _o5 = 1/m
-    _o6 = a - b
-    _o7 = 1/_o6
-    _o8 = _o5*_o7
-    _o9 = _o4*_o8
-    _o10 = _o3*_o9
-    _o11 = _o2 + a
-    _o12 = a*b*m
-    _o13 = I_yy + _o12
-    _o14 = _o6**(-2)
-    _o15 = I_zz*w*(sigma - 1)/pole_pairs
-    _o16 = _o14*_o15
-    _o17 = _o16*vB2
-    _o18 = -g
-    _o19 = _o18 + b
-    _o20 = _o14*_o19**2
-    _o21 = C_h*_o20
-    _o22 = K_h*_o20
-    _o23 = _o16*vB3
-    _o24 = _o18 + a
-    _o25 = _o19*_o24
-    _o26 = C_h*_o25
-    _o27 = _o14*_o26
-    _o28 = K_h*_o14*_o25
-    _o29 = _o17 - _o21*vB0 - _o22*zB0 - _o23 + _o27*vB1 + _o28*zB1 + fB0
-    _o30 = b**2*m
-    _o31 = I_yy + _o30
-    _o32 = _o14*_o24**2
-    _o33 = C_h*_o32
-    _o34 = K_h*_o32
-    _o35 = _o14*vB0
-    _o36 = -_o17 + _o23 + _o26*_o35 + _o28*zB0 - _o33*vB1 - _o34*zB1 + fB1
-    _o37 = -d
-    _o38 = _o37 + b
-    _o39 = _o38*_o9
-    _o40 = _o37 + a
-    _o41 = I_xx + _o0
-    _o42 = 1/I_xx
-    _o43 = _o42*_o8
-    _o44 = _o3*_o43
-    _o45 = I_xx + _o12
-    _o46 = _o16*vB1
-    _o47 = _o15*_o35
-    _o48 = -_o21*vB2 - _o22*zB2 + _o27*vB3 + _o28*zB3 + _o46 - _o47 + fB2
-    _o49 = I_xx + _o30
-    _o50 = _o27*vB2 + _o28*zB2 - _o33*vB3 - _o34*zB3 - _o46 + _o47 + fB3
-    _o51 = _o38*_o43
+    _e59 = _e36*_e54 + _e38*zB0 - _e42*vB1 - _e43*zB1 - _e52 + _e53 + fB1
+    _e60 = _e37*vB2 + _e38*zB2 - _e42*vB3 - _e43*zB3 - _e55 + _e56 + fB3
     yield x4
     yield x5
     yield x6
     yield x7
-    yield _o29*(-_o1*_o10 + _o11*_o13*_o4*_o5*_o7) + _o36*(-_o10*_o13 + _o11*_o31*_o9)
-    yield _o29*(-_o1*_o39 + _o13*_o4*_o40*_o5*_o7) + _o36*(-_o13*_o39 + _o31*_o40*_o9)
-    yield _o48*(_o11*_o42*_o45*_o5*_o7 - _o41*_o44) + _o50*(_o11*_o43*_o49 - _o44*_o45)
-    yield _o48*(_o40*_o42*_o45*_o5*_o7 - _o41*_o51) + _o50*(_o40*_o43*_o49 - _o45*_o51)
+    yield _e57*(-_e16*_e23 + _e17*_e18*_e20*_e25*_e5) + _e59*(_e22*_e40*_e5 - _e23*_e25)
+    yield _e57*(_e1*_e17*_e18*_e20*_e25 - _e16*_e44) + _e59*(_e1*_e22*_e40 - _e25*_e44)
+    yield _e58*(_e18*_e20*_e46*_e49*_e5 - _e45*_e48) + _e60*(_e47*_e5*_e50 - _e48*_e49)
+    yield _e58*(_e1*_e18*_e20*_e46*_e49 - _e45*_e51) + _e60*(_e1*_e47*_e50 - _e49*_e51)
 
 
 def rhs(x, u, t, p):
@@ -1139,30 +1128,104 @@ def rhs(x, u, t, p):
 
 
 def _k_rhs_jacobian(xp, x0, x1, x2, x3, x4, x5, x6, x7, u0, u1, u2, u3, t, a, b, c, d, g, m, I_xx, I_yy, I_zz, K_h, C_h, gamma, n, h, S_a, I_0, mu0, tau_r, tau_mag, w, sigma, pole_pairs):
-    """The non-zero output entries of ``rhs_jacobian``, row-major, one at a time, on ``xp``: numpy or math."""
-    _s0_0 = -d
-    _s0_1 = _s0_0 + a
-    _s0_2 = 1/(_s0_0 + c)
-    _s0_3 = _s0_2*x0
-    _s0_4 = -c
-    _s0_5 = _s0_4 + a
-    _s0_6 = _s0_2*x1
-    _s0_7 = _s0_0 + b
-    _s0_8 = _s0_4 + b
-    _s0_9 = _s0_2*x2
-    _s0_10 = _s0_2*x3
-    _s0_11 = _s0_2*x4
-    _s0_12 = _s0_2*x5
-    _s0_13 = _s0_2*x6
-    _s0_14 = _s0_2*x7
-    zB0 = _s0_1*_s0_3 - _s0_5*_s0_6
-    zB1 = _s0_3*_s0_7 - _s0_6*_s0_8
-    zB2 = _s0_1*_s0_9 - _s0_10*_s0_5
-    zB3 = -_s0_10*_s0_8 + _s0_7*_s0_9
-    vB0 = _s0_1*_s0_11 - _s0_12*_s0_5
-    vB1 = _s0_11*_s0_7 - _s0_12*_s0_8
-    vB2 = _s0_1*_s0_13 - _s0_14*_s0_5
-    vB3 = _s0_13*_s0_7 - _s0_14*_s0_8
+    """The structurally non-zero output entries of ``rhs_jacobian``, row-major, one at a time, on ``xp``: numpy or math."""
+    _e0 = -d
+    _e1 = _e0 + a
+    _e2 = 1/(_e0 + c)
+    _e3 = _e2*x0
+    _e4 = -c
+    _e5 = _e4 + a
+    _e6 = _e2*x1
+    _e7 = _e0 + b
+    _e8 = _e4 + b
+    _e9 = _e2*x2
+    _e10 = _e2*x3
+    _e11 = _e2*x4
+    _e12 = _e2*x5
+    _e13 = _e2*x6
+    _e14 = _e2*x7
+    _e15 = b**2*m
+    _e16 = I_yy + _e15
+    _e17 = 1/I_yy
+    _e18 = 1/m
+    _e19 = a - b
+    _e20 = 1/_e19
+    _e21 = _e18*_e20
+    _e22 = _e17*_e21
+    _e23 = a*b*m
+    _e24 = I_yy + _e23
+    _e25 = _e22*_e8
+    _e26 = _e16*_e22*_e5 - _e24*_e25
+    _e27 = _e19**(-2)
+    _e28 = K_h*_e27
+    _e29 = -g
+    _e30 = _e29 + a
+    _e31 = _e29 + b
+    _e32 = _e30*_e31
+    _e33 = _e28*_e32
+    _e34 = _e31**2
+    _e35 = -_e28*_e34
+    _e36 = a**2*m
+    _e37 = I_yy + _e36
+    _e38 = -_e17*_e18*_e20*_e24*_e5 + _e25*_e37
+    _e39 = -_e38
+    _e40 = _e30**2
+    _e41 = -_e28*_e40
+    _e42 = -_e26
+    _e43 = C_h*_e27
+    _e44 = _e32*_e43
+    _e45 = _e2*(C_h*_e27*_e34*_e38 - _e42*_e44)
+    _e46 = _e40*_e43
+    _e47 = _e2*(-_e38*_e44 + _e42*_e46)
+    _e48 = 1/pole_pairs
+    _e49 = sigma - 1
+    _e50 = I_zz*_e27*_e48*_e49*w
+    _e51 = -I_zz*_e27*_e42*_e48*_e49*w + _e38*_e50
+    _e52 = -_e2*_e51
+    _e53 = _e2*_e51
+    _e54 = _e22*_e7
+    _e55 = _e1*_e16*_e22 - _e24*_e54
+    _e56 = -_e1*_e17*_e18*_e20*_e24 + _e37*_e54
+    _e57 = -_e56
+    _e58 = -_e55
+    _e59 = _e2*(C_h*_e27*_e34*_e56 - _e44*_e58)
+    _e60 = _e2*(-_e44*_e56 + _e46*_e58)
+    _e61 = -I_zz*_e27*_e48*_e49*_e58*w + _e50*_e56
+    _e62 = -_e2*_e61
+    _e63 = _e2*_e61
+    _e64 = I_xx + _e36
+    _e65 = 1/I_xx
+    _e66 = _e21*_e65
+    _e67 = _e66*_e8
+    _e68 = I_xx + _e23
+    _e69 = -_e18*_e20*_e5*_e65*_e68 + _e64*_e67
+    _e70 = -_e69
+    _e71 = I_xx + _e15
+    _e72 = _e5*_e66*_e71 - _e67*_e68
+    _e73 = -_e72
+    _e74 = _e50*_e69 - _e50*_e73
+    _e75 = _e2*_e74
+    _e76 = -_e2*_e74
+    _e77 = _e2*(C_h*_e27*_e34*_e69 - _e44*_e73)
+    _e78 = _e2*(-_e44*_e69 + _e46*_e73)
+    _e79 = _e66*_e7
+    _e80 = -_e1*_e18*_e20*_e65*_e68 + _e64*_e79
+    _e81 = -_e80
+    _e82 = _e1*_e66*_e71 - _e68*_e79
+    _e83 = -_e82
+    _e84 = _e50*_e80 - _e50*_e83
+    _e85 = _e2*_e84
+    _e86 = -_e2*_e84
+    _e87 = _e2*(C_h*_e27*_e34*_e80 - _e44*_e83)
+    _e88 = _e2*(-_e44*_e80 + _e46*_e83)
+    zB0 = _e1*_e3 - _e5*_e6
+    zB1 = _e3*_e7 - _e6*_e8
+    zB2 = _e1*_e9 - _e10*_e5
+    zB3 = -_e10*_e8 + _e7*_e9
+    vB0 = _e1*_e11 - _e12*_e5
+    vB1 = _e11*_e7 - _e12*_e8
+    vB2 = _e1*_e13 - _e14*_e5
+    vB3 = _e13*_e7 - _e14*_e8
     _c1_0 = tuple(_k_bearing_force_jacobian(xp, zB0, zB2, u0, u2, t, gamma, n, h, S_a, I_0, mu0, tau_r, tau_mag, w, sigma))
     KB00 = _c1_0[0]
     UB00 = _c1_0[2]
@@ -1172,6 +1235,18 @@ def _k_rhs_jacobian(xp, x0, x1, x2, x3, x4, x5, x6, x7, u0, u1, u2, u3, t, a, b,
     UB20 = _c1_0[6]
     KB22 = _c1_0[5]
     UB22 = _c1_0[7]
+    _e89 = KB00 + _e35
+    _e90 = _e2*(_e26*_e33 + _e39*_e89)
+    _e91 = KB02*_e2
+    _e92 = _e39*_e91
+    _e93 = _e2*(_e33*_e55 + _e57*_e89)
+    _e94 = _e57*_e91
+    _e95 = KB20*_e2
+    _e96 = _e70*_e95
+    _e97 = KB22 + _e35
+    _e98 = _e2*(_e33*_e72 + _e70*_e97)
+    _e99 = _e81*_e95
+    _e100 = _e2*(_e33*_e82 + _e81*_e97)
     _c1_1 = tuple(_k_bearing_force_jacobian(xp, zB1, zB3, u1, u3, t, gamma, n, h, S_a, I_0, mu0, tau_r, tau_mag, w, sigma))
     KB11 = _c1_1[0]
     UB11 = _c1_1[2]
@@ -1181,163 +1256,70 @@ def _k_rhs_jacobian(xp, x0, x1, x2, x3, x4, x5, x6, x7, u0, u1, u2, u3, t, a, b,
     UB31 = _c1_1[6]
     KB33 = _c1_1[5]
     UB33 = _c1_1[7]
-    _o0 = -d
-    _o1 = _o0 + a
-    _o2 = 1/(_o0 + c)
-    _o3 = b**2*m
-    _o4 = I_yy + _o3
-    _o5 = -c
-    _o6 = _o5 + a
-    _o7 = 1/I_yy
-    _o8 = 1/m
-    _o9 = a - b
-    _o10 = 1/_o9
-    _o11 = _o10*_o8
-    _o12 = _o11*_o7
-    _o13 = a*b*m
-    _o14 = I_yy + _o13
-    _o15 = _o5 + b
-    _o16 = _o12*_o15
-    _o17 = _o12*_o4*_o6 - _o14*_o16
-    _o18 = _o9**(-2)
-    _o19 = K_h*_o18
-    _o20 = -g
-    _o21 = _o20 + a
-    _o22 = _o20 + b
-    _o23 = _o21*_o22
-    _o24 = _o19*_o23
-    _o25 = _o22**2
-    _o26 = -_o19*_o25
-    _o27 = KB00 + _o26
-    _o28 = a**2*m
-    _o29 = I_yy + _o28
-    _o30 = -_o10*_o14*_o6*_o7*_o8 + _o16*_o29
-    _o31 = -_o30
-    _o32 = _o2*(_o17*_o24 + _o27*_o31)
-    _o33 = _o0 + b
-    _o34 = _o21**2
-    _o35 = -_o19*_o34
-    _o36 = KB11 + _o35
-    _o37 = _o2*(_o17*_o36 + _o24*_o31)
-    _o38 = KB02*_o2
-    _o39 = _o31*_o38
-    _o40 = KB13*_o2
-    _o41 = _o17*_o40
-    _o42 = -_o17
-    _o43 = C_h*_o18
-    _o44 = _o23*_o43
-    _o45 = _o2*(C_h*_o18*_o25*_o30 - _o42*_o44)
-    _o46 = _o34*_o43
-    _o47 = _o2*(-_o30*_o44 + _o42*_o46)
-    _o48 = 1/pole_pairs
-    _o49 = sigma - 1
-    _o50 = I_zz*_o18*_o48*_o49*w
-    _o51 = -I_zz*_o18*_o42*_o48*_o49*w + _o30*_o50
-    _o52 = -_o2*_o51
-    _o53 = _o2*_o51
-    _o54 = _o12*_o33
-    _o55 = _o1*_o12*_o4 - _o14*_o54
-    _o56 = -_o1*_o10*_o14*_o7*_o8 + _o29*_o54
-    _o57 = -_o56
-    _o58 = _o2*(_o24*_o55 + _o27*_o57)
-    _o59 = _o2*(_o24*_o57 + _o36*_o55)
-    _o60 = _o38*_o57
-    _o61 = _o40*_o55
-    _o62 = -_o55
-    _o63 = _o2*(C_h*_o18*_o25*_o56 - _o44*_o62)
-    _o64 = _o2*(-_o44*_o56 + _o46*_o62)
-    _o65 = -I_zz*_o18*_o48*_o49*_o62*w + _o50*_o56
-    _o66 = -_o2*_o65
-    _o67 = _o2*_o65
-    _o68 = I_xx + _o28
-    _o69 = 1/I_xx
-    _o70 = _o11*_o69
-    _o71 = _o15*_o70
-    _o72 = I_xx + _o13
-    _o73 = -_o10*_o6*_o69*_o72*_o8 + _o68*_o71
-    _o74 = -_o73
-    _o75 = KB20*_o2
-    _o76 = _o74*_o75
-    _o77 = I_xx + _o3
-    _o78 = _o6*_o70*_o77 - _o71*_o72
-    _o79 = KB31*_o2
-    _o80 = _o78*_o79
-    _o81 = KB22 + _o26
-    _o82 = _o2*(_o24*_o78 + _o74*_o81)
-    _o83 = KB33 + _o35
-    _o84 = _o2*(_o24*_o74 + _o78*_o83)
-    _o85 = -_o78
-    _o86 = _o50*_o73 - _o50*_o85
-    _o87 = _o2*_o86
-    _o88 = -_o2*_o86
-    _o89 = _o2*(C_h*_o18*_o25*_o73 - _o44*_o85)
-    _o90 = _o2*(-_o44*_o73 + _o46*_o85)
-    _o91 = _o33*_o70
-    _o92 = -_o1*_o10*_o69*_o72*_o8 + _o68*_o91
-    _o93 = -_o92
-    _o94 = _o75*_o93
-    _o95 = _o1*_o70*_o77 - _o72*_o91
-    _o96 = _o79*_o95
-    _o97 = _o2*(_o24*_o95 + _o81*_o93)
-    _o98 = _o2*(_o24*_o93 + _o83*_o95)
-    _o99 = -_o95
-    _o100 = _o50*_o92 - _o50*_o99
-    _o101 = _o100*_o2
-    _o102 = -_o100*_o2
-    _o103 = _o2*(C_h*_o18*_o25*_o92 - _o44*_o99)
-    _o104 = _o2*(-_o44*_o92 + _o46*_o99)
+    _e101 = KB11 + _e41
+    _e102 = _e2*(_e101*_e26 + _e33*_e39)
+    _e103 = KB13*_e2
+    _e104 = _e103*_e26
+    _e105 = _e2*(_e101*_e55 + _e33*_e57)
+    _e106 = _e103*_e55
+    _e107 = KB31*_e2
+    _e108 = _e107*_e72
+    _e109 = KB33 + _e41
+    _e110 = _e2*(_e109*_e72 + _e33*_e70)
+    _e111 = _e107*_e82
+    _e112 = _e2*(_e109*_e82 + _e33*_e81)
     yield 1
     yield 1
     yield 1
     yield 1
-    yield _o1*_o32 + _o33*_o37
-    yield -_o15*_o37 - _o32*_o6
-    yield _o1*_o39 + _o33*_o41
-    yield -_o15*_o41 - _o39*_o6
-    yield _o1*_o45 + _o33*_o47
-    yield -_o15*_o47 - _o45*_o6
-    yield _o1*_o52 + _o33*_o53
-    yield -_o15*_o53 - _o52*_o6
-    yield _o1*_o58 + _o33*_o59
-    yield -_o15*_o59 - _o58*_o6
-    yield _o1*_o60 + _o33*_o61
-    yield -_o15*_o61 - _o6*_o60
-    yield _o1*_o63 + _o33*_o64
-    yield -_o15*_o64 - _o6*_o63
-    yield _o1*_o66 + _o33*_o67
-    yield -_o15*_o67 - _o6*_o66
-    yield _o1*_o76 + _o33*_o80
-    yield -_o15*_o80 - _o6*_o76
-    yield _o1*_o82 + _o33*_o84
-    yield -_o15*_o84 - _o6*_o82
-    yield _o1*_o87 + _o33*_o88
-    yield -_o15*_o88 - _o6*_o87
-    yield _o1*_o89 + _o33*_o90
-    yield -_o15*_o90 - _o6*_o89
-    yield _o1*_o94 + _o33*_o96
-    yield -_o15*_o96 - _o6*_o94
-    yield _o1*_o97 + _o33*_o98
-    yield -_o15*_o98 - _o6*_o97
-    yield _o1*_o101 + _o102*_o33
-    yield -_o101*_o6 - _o102*_o15
-    yield _o1*_o103 + _o104*_o33
-    yield -_o103*_o6 - _o104*_o15
-    yield UB00*_o31
-    yield UB11*_o17
-    yield UB02*_o31
-    yield UB13*_o17
-    yield UB00*_o57
-    yield UB11*_o55
-    yield UB02*_o57
-    yield UB13*_o55
-    yield UB20*_o74
-    yield UB31*_o78
-    yield UB22*_o74
-    yield UB33*_o78
-    yield UB20*_o93
-    yield UB31*_o95
-    yield UB22*_o93
-    yield UB33*_o95
+    yield _e1*_e90 + _e102*_e7
+    yield -_e102*_e8 - _e5*_e90
+    yield _e1*_e92 + _e104*_e7
+    yield -_e104*_e8 - _e5*_e92
+    yield _e1*_e45 + _e47*_e7
+    yield -_e45*_e5 - _e47*_e8
+    yield _e1*_e52 + _e53*_e7
+    yield -_e5*_e52 - _e53*_e8
+    yield _e1*_e93 + _e105*_e7
+    yield -_e105*_e8 - _e5*_e93
+    yield _e1*_e94 + _e106*_e7
+    yield -_e106*_e8 - _e5*_e94
+    yield _e1*_e59 + _e60*_e7
+    yield -_e5*_e59 - _e60*_e8
+    yield _e1*_e62 + _e63*_e7
+    yield -_e5*_e62 - _e63*_e8
+    yield _e1*_e96 + _e108*_e7
+    yield -_e108*_e8 - _e5*_e96
+    yield _e1*_e98 + _e110*_e7
+    yield -_e110*_e8 - _e5*_e98
+    yield _e1*_e75 + _e7*_e76
+    yield -_e5*_e75 - _e76*_e8
+    yield _e1*_e77 + _e7*_e78
+    yield -_e5*_e77 - _e78*_e8
+    yield _e1*_e99 + _e111*_e7
+    yield -_e111*_e8 - _e5*_e99
+    yield _e1*_e100 + _e112*_e7
+    yield -_e100*_e5 - _e112*_e8
+    yield _e1*_e85 + _e7*_e86
+    yield -_e5*_e85 - _e8*_e86
+    yield _e1*_e87 + _e7*_e88
+    yield -_e5*_e87 - _e8*_e88
+    yield UB00*_e39
+    yield UB11*_e26
+    yield UB02*_e39
+    yield UB13*_e26
+    yield UB00*_e57
+    yield UB11*_e55
+    yield UB02*_e57
+    yield UB13*_e55
+    yield UB20*_e70
+    yield UB31*_e72
+    yield UB22*_e70
+    yield UB33*_e72
+    yield UB20*_e81
+    yield UB31*_e82
+    yield UB22*_e81
+    yield UB33*_e82
 
 
 def rhs_jacobian(x, u, t, p):

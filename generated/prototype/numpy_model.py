@@ -92,118 +92,81 @@ def _evaluate(kernel, batch, inputs):
 
 
 def _k_A(xp, rotor_mass, rotor_I_xx, rotor_I_yy, rotor_I_zz, excitation_w, excitation_slip, excitation_tau_r, excitation_tau_mag, excitation_pole_pairs, a_position, b_position, c_position, d_position, axial_position, axial_stiffness, axial_damping, a_A_gap, a_A_mu0, a_A_fringing_factor, a_A_pole_area, a_A_turns_per_pole, a_A_bias_current, a_B_gap, a_B_mu0, a_B_fringing_factor, a_B_pole_area, a_B_turns_per_pole, a_B_bias_current, b_A_gap, b_A_mu0, b_A_fringing_factor, b_A_pole_area, b_A_turns_per_pole, b_A_bias_current, b_B_gap, b_B_mu0, b_B_fringing_factor, b_B_pole_area, b_B_turns_per_pole, b_B_bias_current):
-    """The non-zero output entries of ``A``, row-major, one at a time, on ``xp``: numpy or math."""
-    _c0_0 = tuple(_k_stiffness_a(xp, excitation_w, excitation_slip, excitation_tau_r, excitation_tau_mag, a_A_gap, a_A_mu0, a_A_fringing_factor, a_A_pole_area, a_A_turns_per_pole, a_A_bias_current, a_B_gap, a_B_mu0, a_B_fringing_factor, a_B_pole_area, a_B_turns_per_pole, a_B_bias_current))
-    _K_a_00 = _c0_0[0]
-    _K_a_01 = 0.0
-    _K_a_10 = 0.0
-    _K_a_11 = _c0_0[1]
-    _c0_1 = tuple(_k_stiffness_b(xp, excitation_w, excitation_slip, excitation_tau_r, excitation_tau_mag, b_A_gap, b_A_mu0, b_A_fringing_factor, b_A_pole_area, b_A_turns_per_pole, b_A_bias_current, b_B_gap, b_B_mu0, b_B_fringing_factor, b_B_pole_area, b_B_turns_per_pole, b_B_bias_current))
-    _K_b_00 = _c0_1[0]
-    _K_b_01 = 0.0
-    _K_b_10 = 0.0
-    _K_b_11 = _c0_1[1]
-    _o0 = 1/(-c_position + d_position)
-    _o1 = 1/rotor_mass
-    _o2 = -axial_stiffness
-    _o3 = _o1*(_K_a_00 + _K_b_00 + _o2)
-    _o4 = -axial_position*axial_stiffness
-    _o5 = _K_a_00*a_position + _K_b_00*b_position + _o4
-    _o6 = 1/rotor_I_yy
-    _o7 = _o6*c_position
-    _o8 = _o0*(_o3 + _o5*_o7)
-    _o9 = _o1*_o5
-    _o10 = a_position**2
-    _o11 = b_position**2
-    _o12 = axial_position**2
-    _o13 = -_o12*axial_stiffness
-    _o14 = _K_a_00*_o10 + _K_b_00*_o11 + _o13
-    _o15 = -_o0*(_o14*_o7 + _o9)
-    _o16 = _o1*(_K_a_01 + _K_b_01)
-    _o17 = _K_a_01*a_position + _K_b_01*b_position
-    _o18 = _o0*(_o16 + _o17*_o7)
-    _o19 = _o1*_o17
-    _o20 = _K_a_01*_o10 + _K_b_01*_o11
-    _o21 = -_o0*(_o19 + _o20*_o7)
-    _o22 = _o1*axial_damping
-    _o23 = _o7*axial_damping
-    _o24 = _o0*(-_o22 - _o23*axial_position)
-    _o25 = _o22*axial_position
-    _o26 = -_o0*(-_o12*_o23 - _o25)
-    _o27 = _o0*excitation_w*rotor_I_zz*(1 - excitation_slip)/excitation_pole_pairs
-    _o28 = _o27*_o7
-    _o29 = _o6*d_position
-    _o30 = _o0*(_o29*_o5 + _o3)
-    _o31 = -_o0*(_o14*_o29 + _o9)
-    _o32 = _o0*(_o16 + _o17*_o29)
-    _o33 = -_o0*(_o19 + _o20*_o29)
-    _o34 = _o29*axial_damping
-    _o35 = _o0*(-_o22 - _o34*axial_position)
-    _o36 = -_o0*(-_o12*_o34 - _o25)
-    _o37 = _o27*_o29
-    _o38 = _o1*(_K_a_10 + _K_b_10)
-    _o39 = _K_a_10*a_position + _K_b_10*b_position
-    _o40 = 1/rotor_I_xx
-    _o41 = _o40*c_position
-    _o42 = _o0*(_o38 + _o39*_o41)
-    _o43 = _o1*_o39
-    _o44 = _K_a_10*_o10 + _K_b_10*_o11
-    _o45 = -_o0*(_o41*_o44 + _o43)
-    _o46 = _o1*(_K_a_11 + _K_b_11 + _o2)
-    _o47 = _K_a_11*a_position + _K_b_11*b_position + _o4
-    _o48 = _o0*(_o41*_o47 + _o46)
-    _o49 = _o1*_o47
-    _o50 = _K_a_11*_o10 + _K_b_11*_o11 + _o13
-    _o51 = -_o0*(_o41*_o50 + _o49)
-    _o52 = _o27*_o41
-    _o53 = _o41*axial_damping
-    _o54 = _o0*(-_o22 - _o53*axial_position)
-    _o55 = -_o0*(-_o12*_o53 - _o25)
-    _o56 = _o40*d_position
-    _o57 = _o0*(_o38 + _o39*_o56)
-    _o58 = -_o0*(_o43 + _o44*_o56)
-    _o59 = _o0*(_o46 + _o47*_o56)
-    _o60 = -_o0*(_o49 + _o50*_o56)
-    _o61 = _o27*_o56
-    _o62 = _o56*axial_damping
-    _o63 = _o0*(-_o22 - _o62*axial_position)
-    _o64 = -_o0*(-_o12*_o62 - _o25)
+    """The structurally non-zero output entries of ``A``, row-major, one at a time, on ``xp``: numpy or math."""
+    _e0 = 1/(-c_position + d_position)
+    _e1 = 1/rotor_mass
+    _e2 = 1/rotor_I_yy
+    _e3 = _e2*c_position
+    _e4 = axial_position**2
+    _e5 = _e1*axial_damping
+    _e6 = _e3*axial_damping
+    _e7 = _e0*(-_e5 - _e6*axial_position)
+    _e8 = _e5*axial_position
+    _e9 = -_e0*(-_e4*_e6 - _e8)
+    _e10 = _e0*excitation_w*rotor_I_zz*(1 - excitation_slip)/excitation_pole_pairs
+    _e11 = _e10*_e3
+    _e12 = _e2*d_position
+    _e13 = _e12*axial_damping
+    _e14 = _e0*(-_e13*axial_position - _e5)
+    _e15 = -_e0*(-_e13*_e4 - _e8)
+    _e16 = _e10*_e12
+    _e17 = 1/rotor_I_xx
+    _e18 = _e17*c_position
+    _e19 = _e10*_e18
+    _e20 = _e18*axial_damping
+    _e21 = _e0*(-_e20*axial_position - _e5)
+    _e22 = -_e0*(-_e20*_e4 - _e8)
+    _e23 = _e17*d_position
+    _e24 = _e10*_e23
+    _e25 = _e23*axial_damping
+    _e26 = _e0*(-_e25*axial_position - _e5)
+    _e27 = -_e0*(-_e25*_e4 - _e8)
+    _e28 = excitation_slip**2*excitation_w**2
+    _e29 = _e28*excitation_tau_r**2 + 1
+    _c0_0_alpha = xp.sqrt(_e29)/xp.sqrt(_e28*excitation_tau_mag**2 + 2*_e28*excitation_tau_mag*excitation_tau_r + _e29)
+    _e30 = _c0_0_alpha**2
+    _e31 = _e30*a_A_bias_current**2*a_A_fringing_factor*a_A_mu0*a_A_pole_area*a_A_turns_per_pole**2/a_A_gap**3 + _e30*a_B_bias_current**2*a_B_fringing_factor*a_B_mu0*a_B_pole_area*a_B_turns_per_pole**2/a_B_gap**3
+    _e32 = _e30*b_A_bias_current**2*b_A_fringing_factor*b_A_mu0*b_A_pole_area*b_A_turns_per_pole**2/b_A_gap**3 + _e30*b_B_bias_current**2*b_B_fringing_factor*b_B_mu0*b_B_pole_area*b_B_turns_per_pole**2/b_B_gap**3
+    _e33 = _e1*(_e31 + _e32 - axial_stiffness)
+    _e34 = _e31*a_position + _e32*b_position - axial_position*axial_stiffness
+    _e35 = _e0*(_e3*_e34 + _e33)
+    _e36 = _e1*_e34
+    _e37 = _e31*a_position**2 + _e32*b_position**2 - _e4*axial_stiffness
+    _e38 = -_e0*(_e3*_e37 + _e36)
+    _e39 = _e0*(_e12*_e34 + _e33)
+    _e40 = -_e0*(_e12*_e37 + _e36)
+    _e41 = _e0*(_e18*_e34 + _e33)
+    _e42 = -_e0*(_e18*_e37 + _e36)
+    _e43 = _e0*(_e23*_e34 + _e33)
+    _e44 = -_e0*(_e23*_e37 + _e36)
     yield 1
     yield 1
     yield 1
     yield 1
-    yield _o15 + _o8*d_position
-    yield -_o15 - _o8*c_position
-    yield _o18*d_position + _o21
-    yield -_o18*c_position - _o21
-    yield _o24*d_position + _o26
-    yield -_o24*c_position - _o26
-    yield _o28
-    yield -_o28
-    yield _o30*d_position + _o31
-    yield -_o30*c_position - _o31
-    yield _o32*d_position + _o33
-    yield -_o32*c_position - _o33
-    yield _o35*d_position + _o36
-    yield -_o35*c_position - _o36
-    yield _o37
-    yield -_o37
-    yield _o42*d_position + _o45
-    yield -_o42*c_position - _o45
-    yield _o48*d_position + _o51
-    yield -_o48*c_position - _o51
-    yield -_o52
-    yield _o52
-    yield _o54*d_position + _o55
-    yield -_o54*c_position - _o55
-    yield _o57*d_position + _o58
-    yield -_o57*c_position - _o58
-    yield _o59*d_position + _o60
-    yield -_o59*c_position - _o60
-    yield -_o61
-    yield _o61
-    yield _o63*d_position + _o64
-    yield -_o63*c_position - _o64
+    yield _e35*d_position + _e38
+    yield -_e35*c_position - _e38
+    yield _e7*d_position + _e9
+    yield -_e7*c_position - _e9
+    yield _e11
+    yield -_e11
+    yield _e39*d_position + _e40
+    yield -_e39*c_position - _e40
+    yield _e14*d_position + _e15
+    yield -_e14*c_position - _e15
+    yield _e16
+    yield -_e16
+    yield _e41*d_position + _e42
+    yield -_e41*c_position - _e42
+    yield -_e19
+    yield _e19
+    yield _e21*d_position + _e22
+    yield -_e21*c_position - _e22
+    yield _e43*d_position + _e44
+    yield -_e43*c_position - _e44
+    yield -_e24
+    yield _e24
+    yield _e26*d_position + _e27
+    yield -_e26*c_position - _e27
 
 
 def A(p):
@@ -224,7 +187,7 @@ def A(p):
     _e = _evaluate(_k_A, _batch, ((p, (0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15, 16, 17, 18, 20, 21, 22, 23, 24, 25, 27, 28, 29, 30, 31, 32, 34, 35, 36, 37, 38, 39, 41, 42, 43)),))
     if type(_e) is tuple:
         _out_A = numpy.zeros(64)
-        _out_A[[4, 13, 22, 31, 32, 33, 34, 35, 36, 37, 38, 39, 40, 41, 42, 43, 44, 45, 46, 47, 48, 49, 50, 51, 52, 53, 54, 55, 56, 57, 58, 59, 60, 61, 62, 63]] = _e[0:36]
+        _out_A[[4, 13, 22, 31, 32, 33, 36, 37, 38, 39, 40, 41, 44, 45, 46, 47, 50, 51, 52, 53, 54, 55, 58, 59, 60, 61, 62, 63]] = _e[0:28]
         _out_A = _out_A.reshape((8, 8))
     else:
         _out_A = numpy.zeros(_batch + (8, 8))
@@ -234,30 +197,22 @@ def A(p):
         _out_A[..., 3, 7] = next(_e)
         _out_A[..., 4, 0] = next(_e)
         _out_A[..., 4, 1] = next(_e)
-        _out_A[..., 4, 2] = next(_e)
-        _out_A[..., 4, 3] = next(_e)
         _out_A[..., 4, 4] = next(_e)
         _out_A[..., 4, 5] = next(_e)
         _out_A[..., 4, 6] = next(_e)
         _out_A[..., 4, 7] = next(_e)
         _out_A[..., 5, 0] = next(_e)
         _out_A[..., 5, 1] = next(_e)
-        _out_A[..., 5, 2] = next(_e)
-        _out_A[..., 5, 3] = next(_e)
         _out_A[..., 5, 4] = next(_e)
         _out_A[..., 5, 5] = next(_e)
         _out_A[..., 5, 6] = next(_e)
         _out_A[..., 5, 7] = next(_e)
-        _out_A[..., 6, 0] = next(_e)
-        _out_A[..., 6, 1] = next(_e)
         _out_A[..., 6, 2] = next(_e)
         _out_A[..., 6, 3] = next(_e)
         _out_A[..., 6, 4] = next(_e)
         _out_A[..., 6, 5] = next(_e)
         _out_A[..., 6, 6] = next(_e)
         _out_A[..., 6, 7] = next(_e)
-        _out_A[..., 7, 0] = next(_e)
-        _out_A[..., 7, 1] = next(_e)
         _out_A[..., 7, 2] = next(_e)
         _out_A[..., 7, 3] = next(_e)
         _out_A[..., 7, 4] = next(_e)
@@ -268,56 +223,32 @@ def A(p):
 
 
 def _k_B(xp, rotor_mass, rotor_I_xx, rotor_I_yy, excitation_w, excitation_slip, excitation_tau_r, excitation_tau_mag, a_position, b_position, c_position, d_position, a_A_gap, a_A_mu0, a_A_fringing_factor, a_A_pole_area, a_A_turns_per_pole, a_A_bias_current, b_A_gap, b_A_mu0, b_A_fringing_factor, b_A_pole_area, b_A_turns_per_pole, b_A_bias_current):
-    """The non-zero output entries of ``B``, row-major, one at a time, on ``xp``: numpy or math."""
-    _c0_0 = tuple(_k_current_gain_a(xp, excitation_w, excitation_slip, excitation_tau_r, excitation_tau_mag, a_A_gap, a_A_mu0, a_A_fringing_factor, a_A_pole_area, a_A_turns_per_pole, a_A_bias_current))
-    _G_a_00 = _c0_0[0]
-    _G_a_01 = 0.0
-    _G_a_10 = 0.0
-    _G_a_11 = _c0_0[1]
-    _c0_1 = tuple(_k_current_gain_b(xp, excitation_w, excitation_slip, excitation_tau_r, excitation_tau_mag, b_A_gap, b_A_mu0, b_A_fringing_factor, b_A_pole_area, b_A_turns_per_pole, b_A_bias_current))
-    _G_b_00 = _c0_1[0]
-    _G_b_01 = 0.0
-    _G_b_10 = 0.0
-    _G_b_11 = _c0_1[1]
-    _o0 = 1/rotor_mass
-    _o1 = _G_a_00*_o0
-    _o2 = 1/rotor_I_yy
-    _o3 = _o2*c_position
-    _o4 = _o3*a_position
-    _o5 = _G_b_00*_o0
-    _o6 = _o3*b_position
-    _o7 = _G_a_01*_o0
-    _o8 = _G_b_01*_o0
-    _o9 = _o2*d_position
-    _o10 = _o9*a_position
-    _o11 = _o9*b_position
-    _o12 = _G_a_10*_o0
-    _o13 = 1/rotor_I_xx
-    _o14 = _o13*c_position
-    _o15 = _o14*a_position
-    _o16 = _G_b_10*_o0
-    _o17 = _o14*b_position
-    _o18 = _G_a_11*_o0
-    _o19 = _G_b_11*_o0
-    _o20 = _o13*d_position
-    _o21 = _o20*a_position
-    _o22 = _o20*b_position
-    yield _G_a_00*_o4 + _o1
-    yield _G_b_00*_o6 + _o5
-    yield _G_a_01*_o4 + _o7
-    yield _G_b_01*_o6 + _o8
-    yield _G_a_00*_o10 + _o1
-    yield _G_b_00*_o11 + _o5
-    yield _G_a_01*_o10 + _o7
-    yield _G_b_01*_o11 + _o8
-    yield _G_a_10*_o15 + _o12
-    yield _G_b_10*_o17 + _o16
-    yield _G_a_11*_o15 + _o18
-    yield _G_b_11*_o17 + _o19
-    yield _G_a_10*_o21 + _o12
-    yield _G_b_10*_o22 + _o16
-    yield _G_a_11*_o21 + _o18
-    yield _G_b_11*_o22 + _o19
+    """The structurally non-zero output entries of ``B``, row-major, one at a time, on ``xp``: numpy or math."""
+    _e0 = 1/rotor_mass
+    _e1 = 1/rotor_I_yy
+    _e2 = _e1*c_position
+    _e3 = _e1*d_position
+    _e4 = 1/rotor_I_xx
+    _e5 = _e4*c_position
+    _e6 = _e4*d_position
+    _e7 = excitation_slip**2*excitation_w**2
+    _e8 = _e7*excitation_tau_r**2 + 1
+    _c0_0_alpha = xp.sqrt(_e8)/xp.sqrt(_e7*excitation_tau_mag**2 + 2*_e7*excitation_tau_mag*excitation_tau_r + _e8)
+    _e9 = _c0_0_alpha**2
+    _e10 = _e9*a_A_bias_current*a_A_fringing_factor*a_A_mu0*a_A_pole_area*a_A_turns_per_pole**2/a_A_gap**2
+    _e11 = _e9*b_A_bias_current*b_A_fringing_factor*b_A_mu0*b_A_pole_area*b_A_turns_per_pole**2/b_A_gap**2
+    _e12 = _e0*_e10
+    _e13 = _e10*a_position
+    _e14 = _e0*_e11
+    _e15 = _e11*b_position
+    yield _e12 + _e13*_e2
+    yield _e14 + _e15*_e2
+    yield _e12 + _e13*_e3
+    yield _e14 + _e15*_e3
+    yield _e12 + _e13*_e5
+    yield _e14 + _e15*_e5
+    yield _e12 + _e13*_e6
+    yield _e14 + _e15*_e6
 
 
 def B(p):
@@ -338,86 +269,50 @@ def B(p):
     _e = _evaluate(_k_B, _batch, ((p, (0, 1, 2, 4, 5, 6, 7, 9, 10, 11, 12, 16, 17, 18, 20, 21, 22, 30, 31, 32, 34, 35, 36)),))
     if type(_e) is tuple:
         _out_B = numpy.zeros(32)
-        _out_B[[16, 17, 18, 19, 20, 21, 22, 23, 24, 25, 26, 27, 28, 29, 30, 31]] = _e[0:16]
+        _out_B[[16, 17, 20, 21, 26, 27, 30, 31]] = _e[0:8]
         _out_B = _out_B.reshape((8, 4))
     else:
         _out_B = numpy.zeros(_batch + (8, 4))
         _out_B[..., 4, 0] = next(_e)
         _out_B[..., 4, 1] = next(_e)
-        _out_B[..., 4, 2] = next(_e)
-        _out_B[..., 4, 3] = next(_e)
         _out_B[..., 5, 0] = next(_e)
         _out_B[..., 5, 1] = next(_e)
-        _out_B[..., 5, 2] = next(_e)
-        _out_B[..., 5, 3] = next(_e)
-        _out_B[..., 6, 0] = next(_e)
-        _out_B[..., 6, 1] = next(_e)
         _out_B[..., 6, 2] = next(_e)
         _out_B[..., 6, 3] = next(_e)
-        _out_B[..., 7, 0] = next(_e)
-        _out_B[..., 7, 1] = next(_e)
         _out_B[..., 7, 2] = next(_e)
         _out_B[..., 7, 3] = next(_e)
     return _out_B
 
 
 def _k_B_t(xp, rotor_mass, rotor_I_xx, rotor_I_yy, excitation_w, excitation_slip, excitation_tau_r, excitation_tau_mag, a_position, b_position, c_position, d_position, a_A_gap, a_A_mu0, a_A_fringing_factor, a_A_pole_area, a_A_turns_per_pole, a_A_bias_current, b_A_gap, b_A_mu0, b_A_fringing_factor, b_A_pole_area, b_A_turns_per_pole, b_A_bias_current, t):
-    """The non-zero output entries of ``B_t``, row-major, one at a time, on ``xp``: numpy or math."""
-    _s0_0 = excitation_slip**2*excitation_w**2
-    _s0_1 = _s0_0*excitation_tau_r**2 + 1
-    _s0_2 = _s0_0*excitation_tau_mag*excitation_tau_r
-    _alpha = xp.sqrt(_s0_1)/xp.sqrt(_s0_0*excitation_tau_mag**2 + _s0_1 + 2*_s0_2)
-    _theta = excitation_w*t - xp.atan(excitation_slip*excitation_tau_mag*excitation_w/(_s0_1 + _s0_2))
-    _s1_0 = 2*_alpha**2*xp.sin(_theta)**2
-    _s1_1 = _s1_0*a_A_bias_current*a_A_fringing_factor*a_A_mu0*a_A_pole_area*a_A_turns_per_pole**2/a_A_gap**2
-    _s1_2 = _s1_0*b_A_bias_current*b_A_fringing_factor*b_A_mu0*b_A_pole_area*b_A_turns_per_pole**2/b_A_gap**2
-    _Gt_a_00 = _s1_1
-    _Gt_a_01 = 0
-    _Gt_a_10 = 0
-    _Gt_a_11 = _s1_1
-    _Gt_b_00 = _s1_2
-    _Gt_b_01 = 0
-    _Gt_b_10 = 0
-    _Gt_b_11 = _s1_2
-    _o0 = 1/rotor_mass
-    _o1 = _Gt_a_00*_o0
-    _o2 = 1/rotor_I_yy
-    _o3 = _o2*c_position
-    _o4 = _o3*a_position
-    _o5 = _Gt_b_00*_o0
-    _o6 = _o3*b_position
-    _o7 = _Gt_a_01*_o0
-    _o8 = _Gt_b_01*_o0
-    _o9 = _o2*d_position
-    _o10 = _o9*a_position
-    _o11 = _o9*b_position
-    _o12 = _Gt_a_10*_o0
-    _o13 = 1/rotor_I_xx
-    _o14 = _o13*c_position
-    _o15 = _o14*a_position
-    _o16 = _Gt_b_10*_o0
-    _o17 = _o14*b_position
-    _o18 = _Gt_a_11*_o0
-    _o19 = _Gt_b_11*_o0
-    _o20 = _o13*d_position
-    _o21 = _o20*a_position
-    _o22 = _o20*b_position
-    yield _Gt_a_00*_o4 + _o1
-    yield _Gt_b_00*_o6 + _o5
-    yield _Gt_a_01*_o4 + _o7
-    yield _Gt_b_01*_o6 + _o8
-    yield _Gt_a_00*_o10 + _o1
-    yield _Gt_b_00*_o11 + _o5
-    yield _Gt_a_01*_o10 + _o7
-    yield _Gt_b_01*_o11 + _o8
-    yield _Gt_a_10*_o15 + _o12
-    yield _Gt_b_10*_o17 + _o16
-    yield _Gt_a_11*_o15 + _o18
-    yield _Gt_b_11*_o17 + _o19
-    yield _Gt_a_10*_o21 + _o12
-    yield _Gt_b_10*_o22 + _o16
-    yield _Gt_a_11*_o21 + _o18
-    yield _Gt_b_11*_o22 + _o19
+    """The structurally non-zero output entries of ``B_t``, row-major, one at a time, on ``xp``: numpy or math."""
+    _e0 = excitation_slip**2*excitation_w**2
+    _e1 = _e0*excitation_tau_r**2 + 1
+    _e2 = _e0*excitation_tau_mag*excitation_tau_r
+    _e3 = 1/rotor_mass
+    _e4 = 1/rotor_I_yy
+    _e5 = _e4*c_position
+    _e6 = _e4*d_position
+    _e7 = 1/rotor_I_xx
+    _e8 = _e7*c_position
+    _e9 = _e7*d_position
+    _alpha = xp.sqrt(_e1)/xp.sqrt(_e0*excitation_tau_mag**2 + _e1 + 2*_e2)
+    _theta = excitation_w*t - xp.atan(excitation_slip*excitation_tau_mag*excitation_w/(_e1 + _e2))
+    _e10 = 2*_alpha**2*xp.sin(_theta)**2
+    _Gt_a_00 = _e10*a_A_bias_current*a_A_fringing_factor*a_A_mu0*a_A_pole_area*a_A_turns_per_pole**2/a_A_gap**2
+    _Gt_b_00 = _e10*b_A_bias_current*b_A_fringing_factor*b_A_mu0*b_A_pole_area*b_A_turns_per_pole**2/b_A_gap**2
+    _e11 = _Gt_a_00*_e3
+    _e12 = _Gt_a_00*a_position
+    _e13 = _Gt_b_00*_e3
+    _e14 = _Gt_b_00*b_position
+    yield _e11 + _e12*_e5
+    yield _e13 + _e14*_e5
+    yield _e11 + _e12*_e6
+    yield _e13 + _e14*_e6
+    yield _e11 + _e12*_e8
+    yield _e13 + _e14*_e8
+    yield _e11 + _e12*_e9
+    yield _e13 + _e14*_e9
 
 
 def B_t(p, t):
@@ -441,38 +336,30 @@ def B_t(p, t):
     _e = _evaluate(_k_B_t, _batch, ((p, (0, 1, 2, 4, 5, 6, 7, 9, 10, 11, 12, 16, 17, 18, 20, 21, 22, 30, 31, 32, 34, 35, 36)), (t, None)))
     if type(_e) is tuple:
         _out_B_t = numpy.zeros(32)
-        _out_B_t[[16, 17, 18, 19, 20, 21, 22, 23, 24, 25, 26, 27, 28, 29, 30, 31]] = _e[0:16]
+        _out_B_t[[16, 17, 20, 21, 26, 27, 30, 31]] = _e[0:8]
         _out_B_t = _out_B_t.reshape((8, 4))
     else:
         _out_B_t = numpy.zeros(_batch + (8, 4))
         _out_B_t[..., 4, 0] = next(_e)
         _out_B_t[..., 4, 1] = next(_e)
-        _out_B_t[..., 4, 2] = next(_e)
-        _out_B_t[..., 4, 3] = next(_e)
         _out_B_t[..., 5, 0] = next(_e)
         _out_B_t[..., 5, 1] = next(_e)
-        _out_B_t[..., 5, 2] = next(_e)
-        _out_B_t[..., 5, 3] = next(_e)
-        _out_B_t[..., 6, 0] = next(_e)
-        _out_B_t[..., 6, 1] = next(_e)
         _out_B_t[..., 6, 2] = next(_e)
         _out_B_t[..., 6, 3] = next(_e)
-        _out_B_t[..., 7, 0] = next(_e)
-        _out_B_t[..., 7, 1] = next(_e)
         _out_B_t[..., 7, 2] = next(_e)
         _out_B_t[..., 7, 3] = next(_e)
     return _out_B_t
 
 
 def _k_stiffness_a(xp, excitation_w, excitation_slip, excitation_tau_r, excitation_tau_mag, a_A_gap, a_A_mu0, a_A_fringing_factor, a_A_pole_area, a_A_turns_per_pole, a_A_bias_current, a_B_gap, a_B_mu0, a_B_fringing_factor, a_B_pole_area, a_B_turns_per_pole, a_B_bias_current):
-    """The non-zero output entries of ``stiffness_a``, row-major, one at a time, on ``xp``: numpy or math."""
-    _s0_0 = excitation_slip**2*excitation_w**2
-    _s0_1 = _s0_0*excitation_tau_r**2 + 1
-    _alpha = xp.sqrt(_s0_1)/xp.sqrt(_s0_0*excitation_tau_mag**2 + 2*_s0_0*excitation_tau_mag*excitation_tau_r + _s0_1)
-    _o0 = _alpha**2
-    _o1 = _o0*a_A_bias_current**2*a_A_fringing_factor*a_A_mu0*a_A_pole_area*a_A_turns_per_pole**2/a_A_gap**3 + _o0*a_B_bias_current**2*a_B_fringing_factor*a_B_mu0*a_B_pole_area*a_B_turns_per_pole**2/a_B_gap**3
-    yield _o1
-    yield _o1
+    """The structurally non-zero output entries of ``stiffness_a``, row-major, one at a time, on ``xp``: numpy or math."""
+    _e0 = excitation_slip**2*excitation_w**2
+    _e1 = _e0*excitation_tau_r**2 + 1
+    _alpha = xp.sqrt(_e1)/xp.sqrt(_e0*excitation_tau_mag**2 + 2*_e0*excitation_tau_mag*excitation_tau_r + _e1)
+    _e2 = _alpha**2
+    _e3 = _e2*a_A_bias_current**2*a_A_fringing_factor*a_A_mu0*a_A_pole_area*a_A_turns_per_pole**2/a_A_gap**3 + _e2*a_B_bias_current**2*a_B_fringing_factor*a_B_mu0*a_B_pole_area*a_B_turns_per_pole**2/a_B_gap**3
+    yield _e3
+    yield _e3
 
 
 def stiffness_a(p):
@@ -503,13 +390,13 @@ def stiffness_a(p):
 
 
 def _k_current_gain_a(xp, excitation_w, excitation_slip, excitation_tau_r, excitation_tau_mag, a_A_gap, a_A_mu0, a_A_fringing_factor, a_A_pole_area, a_A_turns_per_pole, a_A_bias_current):
-    """The non-zero output entries of ``current_gain_a``, row-major, one at a time, on ``xp``: numpy or math."""
-    _s0_0 = excitation_slip**2*excitation_w**2
-    _s0_1 = _s0_0*excitation_tau_r**2 + 1
-    _alpha = xp.sqrt(_s0_1)/xp.sqrt(_s0_0*excitation_tau_mag**2 + 2*_s0_0*excitation_tau_mag*excitation_tau_r + _s0_1)
-    _o0 = _alpha**2*a_A_bias_current*a_A_fringing_factor*a_A_mu0*a_A_pole_area*a_A_turns_per_pole**2/a_A_gap**2
-    yield _o0
-    yield _o0
+    """The structurally non-zero output entries of ``current_gain_a``, row-major, one at a time, on ``xp``: numpy or math."""
+    _e0 = excitation_slip**2*excitation_w**2
+    _e1 = _e0*excitation_tau_r**2 + 1
+    _alpha = xp.sqrt(_e1)/xp.sqrt(_e0*excitation_tau_mag**2 + 2*_e0*excitation_tau_mag*excitation_tau_r + _e1)
+    _e2 = _alpha**2*a_A_bias_current*a_A_fringing_factor*a_A_mu0*a_A_pole_area*a_A_turns_per_pole**2/a_A_gap**2
+    yield _e2
+    yield _e2
 
 
 def current_gain_a(p):
@@ -540,27 +427,27 @@ def current_gain_a(p):
 
 
 def _k_inductance_a(xp, a_A_gap, a_A_mu0, a_A_fringing_factor, a_A_leakage_factor, a_A_pole_area, a_A_turns_per_pole, a_B_gap, a_B_mu0, a_B_fringing_factor, a_B_leakage_factor, a_B_pole_area, a_B_turns_per_pole):
-    """The non-zero output entries of ``inductance_a``, row-major, one at a time, on ``xp``: numpy or math."""
-    _o0 = a_A_fringing_factor*a_A_leakage_factor*a_A_mu0*a_A_pole_area*a_A_turns_per_pole**2/a_A_gap
-    _o1 = (3/4)*_o0
-    _o2 = (1/4)*_o0
-    _o3 = -_o2
-    yield _o1
-    yield _o2
-    yield _o3
-    yield _o2
-    yield _o2
-    yield _o1
-    yield _o2
-    yield _o3
-    yield _o3
-    yield _o2
-    yield _o1
-    yield _o2
-    yield _o2
-    yield _o3
-    yield _o2
-    yield _o1
+    """The structurally non-zero output entries of ``inductance_a``, row-major, one at a time, on ``xp``: numpy or math."""
+    _e0 = a_A_fringing_factor*a_A_leakage_factor*a_A_mu0*a_A_pole_area*a_A_turns_per_pole**2/a_A_gap
+    _e1 = (3/4)*_e0
+    _e2 = (1/4)*_e0
+    _e3 = -_e2
+    yield _e1
+    yield _e2
+    yield _e3
+    yield _e2
+    yield _e2
+    yield _e1
+    yield _e2
+    yield _e3
+    yield _e3
+    yield _e2
+    yield _e1
+    yield _e2
+    yield _e2
+    yield _e3
+    yield _e2
+    yield _e1
     yield 4*a_B_fringing_factor*a_B_leakage_factor*a_B_mu0*a_B_pole_area*a_B_turns_per_pole**2/a_B_gap
 
 
@@ -607,22 +494,22 @@ def inductance_a(p):
 
 
 def _k_flux_density_a(xp, excitation_w, excitation_slip, excitation_tau_r, excitation_tau_mag, a_A_gap, a_A_mu0, a_A_fringing_factor, a_A_turns_per_pole, a_A_bias_current, a_B_gap, a_B_mu0, a_B_fringing_factor, a_B_turns_per_pole, a_B_bias_current):
-    """The non-zero output entries of ``flux_density_a``, row-major, one at a time, on ``xp``: numpy or math."""
-    _s0_0 = excitation_slip**2*excitation_w**2
-    _s0_1 = _s0_0*excitation_tau_r**2 + 1
-    _alpha = xp.sqrt(_s0_1)/xp.sqrt(_s0_0*excitation_tau_mag**2 + 2*_s0_0*excitation_tau_mag*excitation_tau_r + _s0_1)
-    _o0 = _alpha*a_A_bias_current*a_A_fringing_factor*a_A_mu0*a_A_turns_per_pole/a_A_gap
-    _o1 = -_o0
-    _o2 = _alpha*a_B_bias_current*a_B_fringing_factor*a_B_mu0*a_B_turns_per_pole/a_B_gap
-    _o3 = -_o2
-    yield _o0
-    yield _o1
-    yield _o0
-    yield _o1
-    yield _o2
-    yield _o3
-    yield _o2
-    yield _o3
+    """The structurally non-zero output entries of ``flux_density_a``, row-major, one at a time, on ``xp``: numpy or math."""
+    _e0 = excitation_slip**2*excitation_w**2
+    _e1 = _e0*excitation_tau_r**2 + 1
+    _alpha = xp.sqrt(_e1)/xp.sqrt(_e0*excitation_tau_mag**2 + 2*_e0*excitation_tau_mag*excitation_tau_r + _e1)
+    _e2 = _alpha*a_A_bias_current*a_A_fringing_factor*a_A_mu0*a_A_turns_per_pole/a_A_gap
+    _e3 = -_e2
+    _e4 = _alpha*a_B_bias_current*a_B_fringing_factor*a_B_mu0*a_B_turns_per_pole/a_B_gap
+    _e5 = -_e4
+    yield _e2
+    yield _e3
+    yield _e2
+    yield _e3
+    yield _e4
+    yield _e5
+    yield _e4
+    yield _e5
 
 
 def flux_density_a(p):
@@ -659,10 +546,10 @@ def flux_density_a(p):
 
 
 def _k_bias_force_a(xp, excitation_w, excitation_slip, excitation_tau_r, excitation_tau_mag):
-    """The non-zero output entries of ``bias_force_a``, row-major, one at a time, on ``xp``: numpy or math."""
-    _s0_0 = excitation_slip**2*excitation_w**2
-    _s0_1 = _s0_0*excitation_tau_r**2 + 1
-    _alpha = xp.sqrt(_s0_1)/xp.sqrt(_s0_0*excitation_tau_mag**2 + 2*_s0_0*excitation_tau_mag*excitation_tau_r + _s0_1)
+    """The structurally non-zero output entries of ``bias_force_a``, row-major, one at a time, on ``xp``: numpy or math."""
+    _e0 = excitation_slip**2*excitation_w**2
+    _e1 = _e0*excitation_tau_r**2 + 1
+    _alpha = xp.sqrt(_e1)/xp.sqrt(_e0*excitation_tau_mag**2 + 2*_e0*excitation_tau_mag*excitation_tau_r + _e1)
     yield from ()
 
 
@@ -690,52 +577,49 @@ def bias_force_a(p):
 
 
 def _k_force_a(xp, q_a_x, q_a_y, i_a_A_0, i_a_A_1, i_a_A_2, i_a_A_3, i_a_B_0, a_A_gap, a_A_mu0, a_A_fringing_factor, a_A_pole_area, a_A_turns_per_pole, a_B_gap, a_B_mu0, a_B_fringing_factor, a_B_pole_area, a_B_turns_per_pole):
-    """The non-zero output entries of ``force_a``, row-major, one at a time, on ``xp``: numpy or math."""
-    _s0_0 = a_A_fringing_factor*a_A_mu0*a_A_pole_area
-    _s0_1 = 0.7071067811865476
-    _s0_2 = _s0_1*q_a_x
-    _s0_3 = _s0_1*q_a_y
-    _s0_4 = _s0_2 + _s0_3
-    _s0_5 = a_B_fringing_factor*a_B_mu0*a_B_pole_area
-    _s0_6 = a_B_turns_per_pole*i_a_B_0
-    _s0_7 = -_s0_6
-    _P_a_0_0 = _s0_0/(a_A_gap - q_a_x)
-    _P_a_0_1 = _s0_0/(a_A_gap - q_a_y)
-    _P_a_0_2 = _s0_0/(a_A_gap + q_a_x)
-    _P_a_0_3 = _s0_0/(a_A_gap + q_a_y)
+    """The structurally non-zero output entries of ``force_a``, row-major, one at a time, on ``xp``: numpy or math."""
+    _e0 = a_A_fringing_factor*a_A_mu0*a_A_pole_area
+    _e1 = 0.7071067811865476*q_a_x
+    _e2 = 0.7071067811865476*q_a_y
+    _e3 = _e1 + _e2
+    _e4 = a_B_fringing_factor*a_B_mu0*a_B_pole_area
+    _e5 = a_B_turns_per_pole*i_a_B_0
+    _e6 = (1/2)/(a_A_fringing_factor*a_A_mu0*a_A_pole_area)
+    _e7 = 0.3535533905932738/(a_B_fringing_factor*a_B_mu0*a_B_pole_area)
+    _P_a_0_0 = _e0/(a_A_gap - q_a_x)
+    _P_a_0_1 = _e0/(a_A_gap - q_a_y)
+    _P_a_0_2 = _e0/(a_A_gap + q_a_x)
+    _P_a_0_3 = _e0/(a_A_gap + q_a_y)
     _F_a_0_0 = a_A_turns_per_pole*i_a_A_0
     _F_a_0_1 = -a_A_turns_per_pole*i_a_A_1
     _F_a_0_2 = a_A_turns_per_pole*i_a_A_2
     _F_a_0_3 = -a_A_turns_per_pole*i_a_A_3
-    _P_a_1_0 = _s0_5/(-_s0_4 + a_B_gap)
-    _P_a_1_1 = _s0_5/(_s0_2 - _s0_3 + a_B_gap)
-    _P_a_1_2 = _s0_5/(_s0_4 + a_B_gap)
-    _P_a_1_3 = _s0_5/(-_s0_2 + _s0_3 + a_B_gap)
-    _F_a_1_0 = _s0_6
-    _F_a_1_1 = _s0_7
-    _F_a_1_2 = _s0_6
-    _F_a_1_3 = _s0_7
+    _P_a_1_0 = _e4/(-_e3 + a_B_gap)
+    _P_a_1_1 = _e4/(_e1 - _e2 + a_B_gap)
+    _P_a_1_2 = _e4/(_e3 + a_B_gap)
+    _P_a_1_3 = _e4/(-_e1 + _e2 + a_B_gap)
+    _F_a_1_1 = -_e5
     _Psum_a_0_ = _P_a_0_0 + _P_a_0_1 + _P_a_0_2 + _P_a_0_3
     _Psum_a_1_ = _P_a_1_0 + _P_a_1_1 + _P_a_1_2 + _P_a_1_3
     _V_a_0_ = (_F_a_0_0*_P_a_0_0 + _F_a_0_1*_P_a_0_1 + _F_a_0_2*_P_a_0_2 + _F_a_0_3*_P_a_0_3)/_Psum_a_0_
-    _V_a_1_ = (_F_a_1_0*_P_a_1_0 + _F_a_1_1*_P_a_1_1 + _F_a_1_2*_P_a_1_2 + _F_a_1_3*_P_a_1_3)/_Psum_a_1_
-    _s3_0 = -_V_a_0_
-    _s3_1 = -_V_a_1_
-    _phi_a_0_0 = _P_a_0_0*(_F_a_0_0 + _s3_0)
-    _phi_a_0_1 = _P_a_0_1*(_F_a_0_1 + _s3_0)
-    _phi_a_0_2 = _P_a_0_2*(_F_a_0_2 + _s3_0)
-    _phi_a_0_3 = _P_a_0_3*(_F_a_0_3 + _s3_0)
-    _phi_a_1_0 = _P_a_1_0*(_F_a_1_0 + _s3_1)
-    _phi_a_1_1 = _P_a_1_1*(_F_a_1_1 + _s3_1)
-    _phi_a_1_2 = _P_a_1_2*(_F_a_1_2 + _s3_1)
-    _phi_a_1_3 = _P_a_1_3*(_F_a_1_3 + _s3_1)
-    _o0 = (1/2)/(a_A_fringing_factor*a_A_mu0*a_A_pole_area)
-    _o1 = (1/4)*1.4142135623730951/(a_B_fringing_factor*a_B_mu0*a_B_pole_area)
-    _o2 = _o1*_phi_a_1_1**2
-    _o3 = _o1*_phi_a_1_3**2
-    _o4 = _o1*_phi_a_1_0**2 - _o1*_phi_a_1_2**2
-    yield _o0*_phi_a_0_0**2 - _o0*_phi_a_0_2**2 - _o2 + _o3 + _o4
-    yield _o0*_phi_a_0_1**2 - _o0*_phi_a_0_3**2 + _o2 - _o3 + _o4
+    _V_a_1_ = (_F_a_1_1*_P_a_1_1 + _F_a_1_1*_P_a_1_3 + _P_a_1_0*_e5 + _P_a_1_2*_e5)/_Psum_a_1_
+    _e8 = -_V_a_0_
+    _e9 = -_V_a_1_
+    _e10 = _e5 + _e9
+    _e11 = _F_a_1_1 + _e9
+    _phi_a_0_0 = _P_a_0_0*(_F_a_0_0 + _e8)
+    _phi_a_0_1 = _P_a_0_1*(_F_a_0_1 + _e8)
+    _phi_a_0_2 = _P_a_0_2*(_F_a_0_2 + _e8)
+    _phi_a_0_3 = _P_a_0_3*(_F_a_0_3 + _e8)
+    _phi_a_1_0 = _P_a_1_0*_e10
+    _phi_a_1_1 = _P_a_1_1*_e11
+    _phi_a_1_2 = _P_a_1_2*_e10
+    _phi_a_1_3 = _P_a_1_3*_e11
+    _e12 = _e7*_phi_a_1_1**2
+    _e13 = _e7*_phi_a_1_3**2
+    _e14 = _e7*_phi_a_1_0**2 - _e7*_phi_a_1_2**2
+    yield -_e12 + _e13 + _e14 + _e6*_phi_a_0_0**2 - _e6*_phi_a_0_2**2
+    yield _e12 - _e13 + _e14 + _e6*_phi_a_0_1**2 - _e6*_phi_a_0_3**2
 
 
 def force_a(q, i, p):
@@ -777,98 +661,71 @@ def force_a(q, i, p):
 
 
 def _k_force_jacobian_a(xp, q_a_x, q_a_y, i_a_A_0, i_a_A_1, i_a_A_2, i_a_A_3, i_a_B_0, a_A_gap, a_A_mu0, a_A_fringing_factor, a_A_pole_area, a_A_turns_per_pole, a_B_gap, a_B_mu0, a_B_fringing_factor, a_B_pole_area, a_B_turns_per_pole):
-    """The non-zero output entries of ``force_jacobian_a``, row-major, one at a time, on ``xp``: numpy or math."""
-    _s0_0 = a_A_fringing_factor*a_A_mu0*a_A_pole_area
-    _s0_1 = 0.7071067811865476
-    _s0_2 = _s0_1*q_a_x
-    _s0_3 = _s0_1*q_a_y
-    _s0_4 = _s0_2 + _s0_3
-    _s0_5 = a_B_fringing_factor*a_B_mu0*a_B_pole_area
-    _s0_6 = a_B_turns_per_pole*i_a_B_0
-    _s0_7 = -_s0_6
-    _P_a_0_0 = _s0_0/(a_A_gap - q_a_x)
-    _P_a_0_1 = _s0_0/(a_A_gap - q_a_y)
-    _P_a_0_2 = _s0_0/(a_A_gap + q_a_x)
-    _P_a_0_3 = _s0_0/(a_A_gap + q_a_y)
+    """The structurally non-zero output entries of ``force_jacobian_a``, row-major, one at a time, on ``xp``: numpy or math."""
+    _e0 = a_A_fringing_factor*a_A_mu0*a_A_pole_area
+    _e1 = 0.7071067811865476*q_a_x
+    _e2 = 0.7071067811865476*q_a_y
+    _e3 = _e1 + _e2
+    _e4 = a_B_fringing_factor*a_B_mu0*a_B_pole_area
+    _e5 = a_B_turns_per_pole*i_a_B_0
+    _e6 = 1/a_A_fringing_factor
+    _e7 = 1/a_A_mu0
+    _e8 = 1/a_A_pole_area
+    _e9 = _e6*_e7*_e8
+    _e10 = 1/a_B_fringing_factor
+    _e11 = 1/a_B_mu0
+    _e12 = 1/a_B_pole_area
+    _e13 = 0.7071067811865476*_e10*_e11*_e12
+    _e14 = -a_A_turns_per_pole
+    _P_a_0_0 = _e0/(a_A_gap - q_a_x)
+    _P_a_0_1 = _e0/(a_A_gap - q_a_y)
+    _P_a_0_2 = _e0/(a_A_gap + q_a_x)
+    _P_a_0_3 = _e0/(a_A_gap + q_a_y)
     _F_a_0_0 = a_A_turns_per_pole*i_a_A_0
     _F_a_0_1 = -a_A_turns_per_pole*i_a_A_1
     _F_a_0_2 = a_A_turns_per_pole*i_a_A_2
     _F_a_0_3 = -a_A_turns_per_pole*i_a_A_3
-    _P_a_1_0 = _s0_5/(-_s0_4 + a_B_gap)
-    _P_a_1_1 = _s0_5/(_s0_2 - _s0_3 + a_B_gap)
-    _P_a_1_2 = _s0_5/(_s0_4 + a_B_gap)
-    _P_a_1_3 = _s0_5/(-_s0_2 + _s0_3 + a_B_gap)
-    _F_a_1_0 = _s0_6
-    _F_a_1_1 = _s0_7
-    _F_a_1_2 = _s0_6
-    _F_a_1_3 = _s0_7
+    _P_a_1_0 = _e4/(-_e3 + a_B_gap)
+    _P_a_1_1 = _e4/(_e1 - _e2 + a_B_gap)
+    _P_a_1_2 = _e4/(_e3 + a_B_gap)
+    _P_a_1_3 = _e4/(-_e1 + _e2 + a_B_gap)
+    _F_a_1_1 = -_e5
     _Psum_a_0_ = _P_a_0_0 + _P_a_0_1 + _P_a_0_2 + _P_a_0_3
     _Psum_a_1_ = _P_a_1_0 + _P_a_1_1 + _P_a_1_2 + _P_a_1_3
-    _V_a_0_ = (_F_a_0_0*_P_a_0_0 + _F_a_0_1*_P_a_0_1 + _F_a_0_2*_P_a_0_2 + _F_a_0_3*_P_a_0_3)/_Psum_a_0_
-    _V_a_1_ = (_F_a_1_0*_P_a_1_0 + _F_a_1_1*_P_a_1_1 + _F_a_1_2*_P_a_1_2 + _F_a_1_3*_P_a_1_3)/_Psum_a_1_
-    _s3_0 = -_V_a_0_
-    _s3_1 = -_V_a_1_
-    _phi_a_0_0 = _P_a_0_0*(_F_a_0_0 + _s3_0)
-    _phi_a_0_1 = _P_a_0_1*(_F_a_0_1 + _s3_0)
-    _phi_a_0_2 = _P_a_0_2*(_F_a_0_2 + _s3_0)
-    _phi_a_0_3 = _P_a_0_3*(_F_a_0_3 + _s3_0)
-    _phi_a_1_0 = _P_a_1_0*(_F_a_1_0 + _s3_1)
-    _phi_a_1_1 = _P_a_1_1*(_F_a_1_1 + _s3_1)
-    _phi_a_1_2 = _P_a_1_2*(_F_a_1_2 + _s3_1)
-    _phi_a_1_3 = _P_a_1_3*(_F_a_1_3 + _s3_1)
-    _s4_0 = 1/_Psum_a_0_
-    _s4_1 = 1/a_A_fringing_factor
-    _s4_2 = 1/a_A_mu0
-    _s4_3 = 1/a_A_pole_area
-    _s4_4 = _s4_1*_s4_2*_s4_3
-    _s4_5 = _P_a_0_2**2*_s4_4
-    _s4_6 = _P_a_0_0**2
-    _s4_7 = _P_a_0_3**2*_s4_4
-    _s4_8 = _P_a_0_1**2
-    _s4_9 = _s4_0*a_A_turns_per_pole
-    _s4_10 = 1/_Psum_a_1_
-    _s4_11 = 1.4142135623730951
-    _s4_12 = 1/a_B_fringing_factor
-    _s4_13 = 1/a_B_mu0
-    _s4_14 = 1/a_B_pole_area
-    _s4_15 = (1/2)*_s4_11*_s4_12*_s4_13*_s4_14
-    _s4_16 = _P_a_1_3**2*_s4_15
-    _s4_17 = _P_a_1_1**2*_s4_15
-    _s4_18 = _P_a_1_0**2
-    _s4_19 = _P_a_1_2**2*_s4_15
-    _s4_20 = _s4_15*_s4_18 - _s4_19
-    _s4_21 = _F_a_1_1*_s4_17
-    _s4_22 = _F_a_1_3*_s4_16
-    _s4_23 = -1/2*_F_a_1_0*_s4_11*_s4_12*_s4_13*_s4_14*_s4_18 + _F_a_1_2*_s4_19
-    _dV_a_0_0 = _s4_0*(_F_a_0_0*_s4_1*_s4_2*_s4_3*_s4_6 - _F_a_0_2*_s4_5 - _V_a_0_*(_s4_4*_s4_6 - _s4_5))
-    _dV_a_0_1 = _s4_0*(_F_a_0_1*_s4_1*_s4_2*_s4_3*_s4_8 - _F_a_0_3*_s4_7 - _V_a_0_*(_s4_4*_s4_8 - _s4_7))
-    _dV_a_0_2 = _P_a_0_0*_s4_9
-    _dV_a_0_3 = -_P_a_0_1*_s4_9
-    _dV_a_0_4 = _P_a_0_2*_s4_9
-    _dV_a_0_5 = -_P_a_0_3*_s4_9
-    _dV_a_1_0 = _s4_10*(-_V_a_1_*(_s4_16 - _s4_17 + _s4_20) - _s4_21 + _s4_22 - _s4_23)
-    _dV_a_1_1 = _s4_10*(-_V_a_1_*(-_s4_16 + _s4_17 + _s4_20) + _s4_21 - _s4_22 - _s4_23)
-    _dV_a_1_2 = _s4_10*(_P_a_1_0*a_B_turns_per_pole - _P_a_1_1*a_B_turns_per_pole + _P_a_1_2*a_B_turns_per_pole - _P_a_1_3*a_B_turns_per_pole)
-    _s5_0 = -_V_a_0_
-    _s5_1 = 1/(a_A_fringing_factor*a_A_mu0*a_A_pole_area)
-    _s5_2 = -a_A_turns_per_pole
-    _s5_3 = -_V_a_1_
-    _s5_4 = (1/2)*1.4142135623730951/(a_B_fringing_factor*a_B_mu0*a_B_pole_area)
-    _s5_5 = _P_a_1_0**2*_s5_4*(_F_a_1_0 + _s5_3)
-    _s5_6 = _P_a_1_1**2*_s5_4*(_F_a_1_1 + _s5_3)
-    _s5_7 = _P_a_1_2**2*_s5_4*(_F_a_1_2 + _s5_3)
-    _s5_8 = _P_a_1_3**2*_s5_4*(_F_a_1_3 + _s5_3)
-    _s5_9 = -_dV_a_1_2 + a_B_turns_per_pole
-    _s5_10 = -_dV_a_1_2 - a_B_turns_per_pole
-    _dphi0__a_0_0 = _P_a_0_0**2*_s5_1*(_F_a_0_0 + _s5_0) - _P_a_0_0*_dV_a_0_0
+    _e15 = 1/_Psum_a_0_
+    _e16 = 1/_Psum_a_1_
+    _e17 = _P_a_0_2**2*_e9
+    _e18 = _P_a_0_0**2
+    _e19 = _e18*_e9
+    _e20 = _P_a_0_3**2*_e9
+    _e21 = _P_a_0_1**2
+    _e22 = _e21*_e9
+    _e23 = _e15*a_A_turns_per_pole
+    _e24 = _P_a_1_3**2*_e13
+    _e25 = _P_a_1_1**2*_e13
+    _e26 = _P_a_1_0**2
+    _e27 = _e13*_e26
+    _e28 = _P_a_1_2**2*_e13
+    _e29 = _e27 - _e28
+    _e30 = _F_a_1_1*_e25
+    _e31 = _F_a_1_1*_e24
+    _e32 = -0.7071067811865476*_e10*_e11*_e12*_e26*_e5 + _e28*_e5
+    _V_a_0_ = _e15*(_F_a_0_0*_P_a_0_0 + _F_a_0_1*_P_a_0_1 + _F_a_0_2*_P_a_0_2 + _F_a_0_3*_P_a_0_3)
+    _V_a_1_ = _e16*(_F_a_1_1*_P_a_1_1 + _F_a_1_1*_P_a_1_3 + _P_a_1_0*_e5 + _P_a_1_2*_e5)
+    _dV_a_0_0 = _e15*(_F_a_0_0*_e18*_e6*_e7*_e8 - _F_a_0_2*_e17 - _V_a_0_*(-_e17 + _e19))
+    _dV_a_0_1 = _e15*(_F_a_0_1*_e21*_e6*_e7*_e8 - _F_a_0_3*_e20 - _V_a_0_*(-_e20 + _e22))
+    _dV_a_0_2 = _P_a_0_0*_e23
+    _dV_a_0_3 = -_P_a_0_1*_e23
+    _dV_a_0_4 = _P_a_0_2*_e23
+    _dV_a_0_5 = -_P_a_0_3*_e23
+    _dV_a_1_0 = _e16*(-_V_a_1_*(_e24 - _e25 + _e29) - _e30 + _e31 - _e32)
+    _dV_a_1_1 = _e16*(-_V_a_1_*(-_e24 + _e25 + _e29) + _e30 - _e31 - _e32)
+    _dV_a_1_2 = _e16*(_P_a_1_0*a_B_turns_per_pole - _P_a_1_1*a_B_turns_per_pole + _P_a_1_2*a_B_turns_per_pole - _P_a_1_3*a_B_turns_per_pole)
     _dphi1__a_0_0 = -_P_a_0_1*_dV_a_0_0
-    _dphi2__a_0_0 = -_P_a_0_2**2*_s5_1*(_F_a_0_2 + _s5_0) - _P_a_0_2*_dV_a_0_0
     _dphi3__a_0_0 = -_P_a_0_3*_dV_a_0_0
     _dphi0__a_0_1 = -_P_a_0_0*_dV_a_0_1
-    _dphi1__a_0_1 = _P_a_0_1**2*_s5_1*(_F_a_0_1 + _s5_0) - _P_a_0_1*_dV_a_0_1
     _dphi2__a_0_1 = -_P_a_0_2*_dV_a_0_1
-    _dphi3__a_0_1 = -_P_a_0_3**2*_s5_1*(_F_a_0_3 + _s5_0) - _P_a_0_3*_dV_a_0_1
-    _dphi0__a_0_2 = _P_a_0_0*(-_dV_a_0_2 - _s5_2)
+    _dphi0__a_0_2 = _P_a_0_0*(-_dV_a_0_2 - _e14)
     _dphi1__a_0_2 = -_P_a_0_1*_dV_a_0_2
     _dphi2__a_0_2 = -_P_a_0_2*_dV_a_0_2
     _dphi3__a_0_2 = -_P_a_0_3*_dV_a_0_2
@@ -878,57 +735,81 @@ def _k_force_jacobian_a(xp, q_a_x, q_a_y, i_a_A_0, i_a_A_1, i_a_A_2, i_a_A_3, i_
     _dphi3__a_0_3 = -_P_a_0_3*_dV_a_0_3
     _dphi0__a_0_4 = -_P_a_0_0*_dV_a_0_4
     _dphi1__a_0_4 = -_P_a_0_1*_dV_a_0_4
-    _dphi2__a_0_4 = _P_a_0_2*(-_dV_a_0_4 - _s5_2)
+    _dphi2__a_0_4 = _P_a_0_2*(-_dV_a_0_4 - _e14)
     _dphi3__a_0_4 = -_P_a_0_3*_dV_a_0_4
     _dphi0__a_0_5 = -_P_a_0_0*_dV_a_0_5
     _dphi1__a_0_5 = -_P_a_0_1*_dV_a_0_5
     _dphi2__a_0_5 = -_P_a_0_2*_dV_a_0_5
     _dphi3__a_0_5 = _P_a_0_3*(-_dV_a_0_5 - a_A_turns_per_pole)
-    _dphi0__a_1_0 = -_P_a_1_0*_dV_a_1_0 + _s5_5
-    _dphi1__a_1_0 = -_P_a_1_1*_dV_a_1_0 - _s5_6
-    _dphi2__a_1_0 = -_P_a_1_2*_dV_a_1_0 - _s5_7
-    _dphi3__a_1_0 = -_P_a_1_3*_dV_a_1_0 + _s5_8
-    _dphi0__a_1_1 = -_P_a_1_0*_dV_a_1_1 + _s5_5
-    _dphi1__a_1_1 = -_P_a_1_1*_dV_a_1_1 + _s5_6
-    _dphi2__a_1_1 = -_P_a_1_2*_dV_a_1_1 - _s5_7
-    _dphi3__a_1_1 = -_P_a_1_3*_dV_a_1_1 - _s5_8
-    _dphi0__a_1_2 = _P_a_1_0*_s5_9
-    _dphi1__a_1_2 = _P_a_1_1*_s5_10
-    _dphi2__a_1_2 = _P_a_1_2*_s5_9
-    _dphi3__a_1_2 = _P_a_1_3*_s5_10
-    _o0 = 1/(a_A_fringing_factor*a_A_mu0*a_A_pole_area)
-    _o1 = _o0*_phi_a_0_0
-    _o2 = _o0*_phi_a_0_2
-    _o3 = (1/2)*1.4142135623730951/(a_B_fringing_factor*a_B_mu0*a_B_pole_area)
-    _o4 = _o3*_phi_a_1_3
-    _o5 = _dphi3__a_1_0*_o4
-    _o6 = _o3*_phi_a_1_1
-    _o7 = _dphi1__a_1_0*_o6
-    _o8 = _o3*_phi_a_1_0
-    _o9 = _o3*_phi_a_1_2
-    _o10 = _dphi0__a_1_0*_o8 - _dphi2__a_1_0*_o9
-    _o11 = _dphi3__a_1_1*_o4
-    _o12 = _dphi1__a_1_1*_o6
-    _o13 = _dphi0__a_1_1*_o8 - _dphi2__a_1_1*_o9
-    _o14 = _dphi3__a_1_2*_o4
-    _o15 = _dphi1__a_1_2*_o6
-    _o16 = _dphi0__a_1_2*_o8 - _dphi2__a_1_2*_o9
-    _o17 = _o0*_phi_a_0_1
-    _o18 = _o0*_phi_a_0_3
-    yield _dphi0__a_0_0*_o1 - _dphi2__a_0_0*_o2 + _o10 + _o5 - _o7
-    yield _dphi0__a_0_1*_o1 - _dphi2__a_0_1*_o2 + _o11 - _o12 + _o13
-    yield _dphi0__a_0_2*_o1 - _dphi2__a_0_2*_o2
-    yield _dphi0__a_0_3*_o1 - _dphi2__a_0_3*_o2
-    yield _dphi0__a_0_4*_o1 - _dphi2__a_0_4*_o2
-    yield _dphi0__a_0_5*_o1 - _dphi2__a_0_5*_o2
-    yield _o14 - _o15 + _o16
-    yield _dphi1__a_0_0*_o17 - _dphi3__a_0_0*_o18 + _o10 - _o5 + _o7
-    yield _dphi1__a_0_1*_o17 - _dphi3__a_0_1*_o18 - _o11 + _o12 + _o13
-    yield _dphi1__a_0_2*_o17 - _dphi3__a_0_2*_o18
-    yield _dphi1__a_0_3*_o17 - _dphi3__a_0_3*_o18
-    yield _dphi1__a_0_4*_o17 - _dphi3__a_0_4*_o18
-    yield _dphi1__a_0_5*_o17 - _dphi3__a_0_5*_o18
-    yield -_o14 + _o15 + _o16
+    _e33 = -_V_a_0_
+    _e34 = _F_a_0_0 + _e33
+    _e35 = _F_a_0_1 + _e33
+    _e36 = _F_a_0_2 + _e33
+    _e37 = _F_a_0_3 + _e33
+    _e38 = -_V_a_1_
+    _e39 = _e38 + _e5
+    _e40 = _F_a_1_1 + _e38
+    _e41 = _e27*_e39
+    _e42 = _e25*_e40
+    _e43 = _e28*_e39
+    _e44 = _e24*_e40
+    _e45 = -_dV_a_1_2 + a_B_turns_per_pole
+    _e46 = -_dV_a_1_2 - a_B_turns_per_pole
+    _phi_a_0_0 = _P_a_0_0*_e34
+    _phi_a_0_1 = _P_a_0_1*_e35
+    _phi_a_0_2 = _P_a_0_2*_e36
+    _phi_a_0_3 = _P_a_0_3*_e37
+    _phi_a_1_0 = _P_a_1_0*_e39
+    _phi_a_1_1 = _P_a_1_1*_e40
+    _phi_a_1_2 = _P_a_1_2*_e39
+    _phi_a_1_3 = _P_a_1_3*_e40
+    _dphi0__a_0_0 = -_P_a_0_0*_dV_a_0_0 + _e19*_e34
+    _dphi2__a_0_0 = -_P_a_0_2*_dV_a_0_0 - _e17*_e36
+    _dphi1__a_0_1 = -_P_a_0_1*_dV_a_0_1 + _e22*_e35
+    _dphi3__a_0_1 = -_P_a_0_3*_dV_a_0_1 - _e20*_e37
+    _dphi0__a_1_0 = -_P_a_1_0*_dV_a_1_0 + _e41
+    _dphi1__a_1_0 = -_P_a_1_1*_dV_a_1_0 - _e42
+    _dphi2__a_1_0 = -_P_a_1_2*_dV_a_1_0 - _e43
+    _dphi3__a_1_0 = -_P_a_1_3*_dV_a_1_0 + _e44
+    _dphi0__a_1_1 = -_P_a_1_0*_dV_a_1_1 + _e41
+    _dphi1__a_1_1 = -_P_a_1_1*_dV_a_1_1 + _e42
+    _dphi2__a_1_1 = -_P_a_1_2*_dV_a_1_1 - _e43
+    _dphi3__a_1_1 = -_P_a_1_3*_dV_a_1_1 - _e44
+    _dphi0__a_1_2 = _P_a_1_0*_e45
+    _dphi1__a_1_2 = _P_a_1_1*_e46
+    _dphi2__a_1_2 = _P_a_1_2*_e45
+    _dphi3__a_1_2 = _P_a_1_3*_e46
+    _e47 = _e9*_phi_a_0_0
+    _e48 = _e9*_phi_a_0_2
+    _e49 = _e13*_phi_a_1_3
+    _e50 = _dphi3__a_1_0*_e49
+    _e51 = _e13*_phi_a_1_1
+    _e52 = _dphi1__a_1_0*_e51
+    _e53 = _e13*_phi_a_1_0
+    _e54 = _e13*_phi_a_1_2
+    _e55 = _dphi0__a_1_0*_e53 - _dphi2__a_1_0*_e54
+    _e56 = _dphi3__a_1_1*_e49
+    _e57 = _dphi1__a_1_1*_e51
+    _e58 = _dphi0__a_1_1*_e53 - _dphi2__a_1_1*_e54
+    _e59 = _dphi3__a_1_2*_e49
+    _e60 = _dphi1__a_1_2*_e51
+    _e61 = _dphi0__a_1_2*_e53 - _dphi2__a_1_2*_e54
+    _e62 = _e9*_phi_a_0_1
+    _e63 = _e9*_phi_a_0_3
+    yield _dphi0__a_0_0*_e47 - _dphi2__a_0_0*_e48 + _e50 - _e52 + _e55
+    yield _dphi0__a_0_1*_e47 - _dphi2__a_0_1*_e48 + _e56 - _e57 + _e58
+    yield _dphi0__a_0_2*_e47 - _dphi2__a_0_2*_e48
+    yield _dphi0__a_0_3*_e47 - _dphi2__a_0_3*_e48
+    yield _dphi0__a_0_4*_e47 - _dphi2__a_0_4*_e48
+    yield _dphi0__a_0_5*_e47 - _dphi2__a_0_5*_e48
+    yield _e59 - _e60 + _e61
+    yield _dphi1__a_0_0*_e62 - _dphi3__a_0_0*_e63 - _e50 + _e52 + _e55
+    yield _dphi1__a_0_1*_e62 - _dphi3__a_0_1*_e63 - _e56 + _e57 + _e58
+    yield _dphi1__a_0_2*_e62 - _dphi3__a_0_2*_e63
+    yield _dphi1__a_0_3*_e62 - _dphi3__a_0_3*_e63
+    yield _dphi1__a_0_4*_e62 - _dphi3__a_0_4*_e63
+    yield _dphi1__a_0_5*_e62 - _dphi3__a_0_5*_e63
+    yield -_e59 + _e60 + _e61
 
 
 def force_jacobian_a(q, i, p):
@@ -977,55 +858,52 @@ def force_jacobian_a(q, i, p):
 
 
 def _k_pole_flux_density_a(xp, q_a_x, q_a_y, i_a_A_0, i_a_A_1, i_a_A_2, i_a_A_3, i_a_B_0, a_A_gap, a_A_mu0, a_A_fringing_factor, a_A_pole_area, a_A_turns_per_pole, a_B_gap, a_B_mu0, a_B_fringing_factor, a_B_pole_area, a_B_turns_per_pole):
-    """The non-zero output entries of ``pole_flux_density_a``, row-major, one at a time, on ``xp``: numpy or math."""
-    _s0_0 = a_A_fringing_factor*a_A_mu0*a_A_pole_area
-    _s0_1 = 0.7071067811865476
-    _s0_2 = _s0_1*q_a_x
-    _s0_3 = _s0_1*q_a_y
-    _s0_4 = _s0_2 + _s0_3
-    _s0_5 = a_B_fringing_factor*a_B_mu0*a_B_pole_area
-    _s0_6 = a_B_turns_per_pole*i_a_B_0
-    _s0_7 = -_s0_6
-    _P_a_0_0 = _s0_0/(a_A_gap - q_a_x)
-    _P_a_0_1 = _s0_0/(a_A_gap - q_a_y)
-    _P_a_0_2 = _s0_0/(a_A_gap + q_a_x)
-    _P_a_0_3 = _s0_0/(a_A_gap + q_a_y)
+    """The structurally non-zero output entries of ``pole_flux_density_a``, row-major, one at a time, on ``xp``: numpy or math."""
+    _e0 = a_A_fringing_factor*a_A_mu0*a_A_pole_area
+    _e1 = 0.7071067811865476*q_a_x
+    _e2 = 0.7071067811865476*q_a_y
+    _e3 = _e1 + _e2
+    _e4 = a_B_fringing_factor*a_B_mu0*a_B_pole_area
+    _e5 = a_B_turns_per_pole*i_a_B_0
+    _e6 = 1/a_A_pole_area
+    _e7 = 1/a_B_pole_area
+    _P_a_0_0 = _e0/(a_A_gap - q_a_x)
+    _P_a_0_1 = _e0/(a_A_gap - q_a_y)
+    _P_a_0_2 = _e0/(a_A_gap + q_a_x)
+    _P_a_0_3 = _e0/(a_A_gap + q_a_y)
     _F_a_0_0 = a_A_turns_per_pole*i_a_A_0
     _F_a_0_1 = -a_A_turns_per_pole*i_a_A_1
     _F_a_0_2 = a_A_turns_per_pole*i_a_A_2
     _F_a_0_3 = -a_A_turns_per_pole*i_a_A_3
-    _P_a_1_0 = _s0_5/(-_s0_4 + a_B_gap)
-    _P_a_1_1 = _s0_5/(_s0_2 - _s0_3 + a_B_gap)
-    _P_a_1_2 = _s0_5/(_s0_4 + a_B_gap)
-    _P_a_1_3 = _s0_5/(-_s0_2 + _s0_3 + a_B_gap)
-    _F_a_1_0 = _s0_6
-    _F_a_1_1 = _s0_7
-    _F_a_1_2 = _s0_6
-    _F_a_1_3 = _s0_7
+    _P_a_1_0 = _e4/(-_e3 + a_B_gap)
+    _P_a_1_1 = _e4/(_e1 - _e2 + a_B_gap)
+    _P_a_1_2 = _e4/(_e3 + a_B_gap)
+    _P_a_1_3 = _e4/(-_e1 + _e2 + a_B_gap)
+    _F_a_1_1 = -_e5
     _Psum_a_0_ = _P_a_0_0 + _P_a_0_1 + _P_a_0_2 + _P_a_0_3
     _Psum_a_1_ = _P_a_1_0 + _P_a_1_1 + _P_a_1_2 + _P_a_1_3
     _V_a_0_ = (_F_a_0_0*_P_a_0_0 + _F_a_0_1*_P_a_0_1 + _F_a_0_2*_P_a_0_2 + _F_a_0_3*_P_a_0_3)/_Psum_a_0_
-    _V_a_1_ = (_F_a_1_0*_P_a_1_0 + _F_a_1_1*_P_a_1_1 + _F_a_1_2*_P_a_1_2 + _F_a_1_3*_P_a_1_3)/_Psum_a_1_
-    _s3_0 = -_V_a_0_
-    _s3_1 = -_V_a_1_
-    _phi_a_0_0 = _P_a_0_0*(_F_a_0_0 + _s3_0)
-    _phi_a_0_1 = _P_a_0_1*(_F_a_0_1 + _s3_0)
-    _phi_a_0_2 = _P_a_0_2*(_F_a_0_2 + _s3_0)
-    _phi_a_0_3 = _P_a_0_3*(_F_a_0_3 + _s3_0)
-    _phi_a_1_0 = _P_a_1_0*(_F_a_1_0 + _s3_1)
-    _phi_a_1_1 = _P_a_1_1*(_F_a_1_1 + _s3_1)
-    _phi_a_1_2 = _P_a_1_2*(_F_a_1_2 + _s3_1)
-    _phi_a_1_3 = _P_a_1_3*(_F_a_1_3 + _s3_1)
-    _o0 = 1/a_A_pole_area
-    _o1 = 1/a_B_pole_area
-    yield _o0*_phi_a_0_0
-    yield _o0*_phi_a_0_1
-    yield _o0*_phi_a_0_2
-    yield _o0*_phi_a_0_3
-    yield _o1*_phi_a_1_0
-    yield _o1*_phi_a_1_1
-    yield _o1*_phi_a_1_2
-    yield _o1*_phi_a_1_3
+    _V_a_1_ = (_F_a_1_1*_P_a_1_1 + _F_a_1_1*_P_a_1_3 + _P_a_1_0*_e5 + _P_a_1_2*_e5)/_Psum_a_1_
+    _e8 = -_V_a_0_
+    _e9 = -_V_a_1_
+    _e10 = _e5 + _e9
+    _e11 = _F_a_1_1 + _e9
+    _phi_a_0_0 = _P_a_0_0*(_F_a_0_0 + _e8)
+    _phi_a_0_1 = _P_a_0_1*(_F_a_0_1 + _e8)
+    _phi_a_0_2 = _P_a_0_2*(_F_a_0_2 + _e8)
+    _phi_a_0_3 = _P_a_0_3*(_F_a_0_3 + _e8)
+    _phi_a_1_0 = _P_a_1_0*_e10
+    _phi_a_1_1 = _P_a_1_1*_e11
+    _phi_a_1_2 = _P_a_1_2*_e10
+    _phi_a_1_3 = _P_a_1_3*_e11
+    yield _e6*_phi_a_0_0
+    yield _e6*_phi_a_0_1
+    yield _e6*_phi_a_0_2
+    yield _e6*_phi_a_0_3
+    yield _e7*_phi_a_1_0
+    yield _e7*_phi_a_1_1
+    yield _e7*_phi_a_1_2
+    yield _e7*_phi_a_1_3
 
 
 def pole_flux_density_a(q, i, p):
@@ -1068,60 +946,57 @@ def pole_flux_density_a(q, i, p):
 
 
 def _k_flux_linkage_a(xp, q_a_x, q_a_y, i_a_A_0, i_a_A_1, i_a_A_2, i_a_A_3, i_a_B_0, a_A_gap, a_A_mu0, a_A_fringing_factor, a_A_leakage_factor, a_A_pole_area, a_A_turns_per_pole, a_B_gap, a_B_mu0, a_B_fringing_factor, a_B_leakage_factor, a_B_pole_area, a_B_turns_per_pole):
-    """The non-zero output entries of ``flux_linkage_a``, row-major, one at a time, on ``xp``: numpy or math."""
-    _s0_0 = a_A_fringing_factor*a_A_mu0*a_A_pole_area
-    _s0_1 = 0.7071067811865476
-    _s0_2 = _s0_1*q_a_x
-    _s0_3 = _s0_1*q_a_y
-    _s0_4 = _s0_2 + _s0_3
-    _s0_5 = a_B_fringing_factor*a_B_mu0*a_B_pole_area
-    _s0_6 = a_B_turns_per_pole*i_a_B_0
-    _s0_7 = -_s0_6
-    _P_a_0_0 = _s0_0/(a_A_gap - q_a_x)
-    _P_a_0_1 = _s0_0/(a_A_gap - q_a_y)
-    _P_a_0_2 = _s0_0/(a_A_gap + q_a_x)
-    _P_a_0_3 = _s0_0/(a_A_gap + q_a_y)
+    """The structurally non-zero output entries of ``flux_linkage_a``, row-major, one at a time, on ``xp``: numpy or math."""
+    _e0 = a_A_fringing_factor*a_A_mu0*a_A_pole_area
+    _e1 = 0.7071067811865476*q_a_x
+    _e2 = 0.7071067811865476*q_a_y
+    _e3 = _e1 + _e2
+    _e4 = a_B_fringing_factor*a_B_mu0*a_B_pole_area
+    _e5 = a_B_turns_per_pole*i_a_B_0
+    _e6 = 1 - 1/a_A_leakage_factor
+    _e7 = _e0*a_A_leakage_factor*a_A_turns_per_pole**2/a_A_gap
+    _e8 = (1/4)*_e7
+    _e9 = _e8*i_a_A_2
+    _e10 = (3/4)*_e7
+    _e11 = _e8*i_a_A_1
+    _e12 = _e8*i_a_A_3
+    _e13 = _e11 + _e12
+    _e14 = _e8*i_a_A_0
+    _e15 = _e14 + _e9
+    _P_a_0_0 = _e0/(a_A_gap - q_a_x)
+    _P_a_0_1 = _e0/(a_A_gap - q_a_y)
+    _P_a_0_2 = _e0/(a_A_gap + q_a_x)
+    _P_a_0_3 = _e0/(a_A_gap + q_a_y)
     _F_a_0_0 = a_A_turns_per_pole*i_a_A_0
     _F_a_0_1 = -a_A_turns_per_pole*i_a_A_1
     _F_a_0_2 = a_A_turns_per_pole*i_a_A_2
     _F_a_0_3 = -a_A_turns_per_pole*i_a_A_3
-    _P_a_1_0 = _s0_5/(-_s0_4 + a_B_gap)
-    _P_a_1_1 = _s0_5/(_s0_2 - _s0_3 + a_B_gap)
-    _P_a_1_2 = _s0_5/(_s0_4 + a_B_gap)
-    _P_a_1_3 = _s0_5/(-_s0_2 + _s0_3 + a_B_gap)
-    _F_a_1_0 = _s0_6
-    _F_a_1_1 = _s0_7
-    _F_a_1_2 = _s0_6
-    _F_a_1_3 = _s0_7
+    _P_a_1_0 = _e4/(-_e3 + a_B_gap)
+    _P_a_1_1 = _e4/(_e1 - _e2 + a_B_gap)
+    _P_a_1_2 = _e4/(_e3 + a_B_gap)
+    _P_a_1_3 = _e4/(-_e1 + _e2 + a_B_gap)
+    _F_a_1_1 = -_e5
     _Psum_a_0_ = _P_a_0_0 + _P_a_0_1 + _P_a_0_2 + _P_a_0_3
     _Psum_a_1_ = _P_a_1_0 + _P_a_1_1 + _P_a_1_2 + _P_a_1_3
     _V_a_0_ = (_F_a_0_0*_P_a_0_0 + _F_a_0_1*_P_a_0_1 + _F_a_0_2*_P_a_0_2 + _F_a_0_3*_P_a_0_3)/_Psum_a_0_
-    _V_a_1_ = (_F_a_1_0*_P_a_1_0 + _F_a_1_1*_P_a_1_1 + _F_a_1_2*_P_a_1_2 + _F_a_1_3*_P_a_1_3)/_Psum_a_1_
-    _s3_0 = -_V_a_0_
-    _s3_1 = -_V_a_1_
-    _phi_a_0_0 = _P_a_0_0*(_F_a_0_0 + _s3_0)
-    _phi_a_0_1 = _P_a_0_1*(_F_a_0_1 + _s3_0)
-    _phi_a_0_2 = _P_a_0_2*(_F_a_0_2 + _s3_0)
-    _phi_a_0_3 = _P_a_0_3*(_F_a_0_3 + _s3_0)
-    _phi_a_1_0 = _P_a_1_0*(_F_a_1_0 + _s3_1)
-    _phi_a_1_1 = _P_a_1_1*(_F_a_1_1 + _s3_1)
-    _phi_a_1_2 = _P_a_1_2*(_F_a_1_2 + _s3_1)
-    _phi_a_1_3 = _P_a_1_3*(_F_a_1_3 + _s3_1)
-    _o0 = 1 - 1/a_A_leakage_factor
-    _o1 = a_A_fringing_factor*a_A_leakage_factor*a_A_mu0*a_A_pole_area*a_A_turns_per_pole**2/a_A_gap
-    _o2 = (1/4)*_o1
-    _o3 = _o2*i_a_A_2
-    _o4 = (3/4)*_o1
-    _o5 = _o2*i_a_A_1
-    _o6 = _o2*i_a_A_3
-    _o7 = _o5 + _o6
-    _o8 = _o2*i_a_A_0
-    _o9 = _o3 + _o8
-    yield _o0*(-_o3 + _o4*i_a_A_0 + _o7) + _phi_a_0_0*a_A_turns_per_pole
-    yield _o0*(_o4*i_a_A_1 - _o6 + _o9) - _phi_a_0_1*a_A_turns_per_pole
-    yield _o0*(_o4*i_a_A_2 + _o7 - _o8) + _phi_a_0_2*a_A_turns_per_pole
-    yield _o0*(_o4*i_a_A_3 - _o5 + _o9) - _phi_a_0_3*a_A_turns_per_pole
-    yield _phi_a_1_0*a_B_turns_per_pole - _phi_a_1_1*a_B_turns_per_pole + _phi_a_1_2*a_B_turns_per_pole - _phi_a_1_3*a_B_turns_per_pole + 4*a_B_fringing_factor*a_B_leakage_factor*a_B_mu0*a_B_pole_area*a_B_turns_per_pole**2*i_a_B_0*(1 - 1/a_B_leakage_factor)/a_B_gap
+    _V_a_1_ = (_F_a_1_1*_P_a_1_1 + _F_a_1_1*_P_a_1_3 + _P_a_1_0*_e5 + _P_a_1_2*_e5)/_Psum_a_1_
+    _e16 = -_V_a_0_
+    _e17 = -_V_a_1_
+    _e18 = _e17 + _e5
+    _e19 = _F_a_1_1 + _e17
+    _phi_a_0_0 = _P_a_0_0*(_F_a_0_0 + _e16)
+    _phi_a_0_1 = _P_a_0_1*(_F_a_0_1 + _e16)
+    _phi_a_0_2 = _P_a_0_2*(_F_a_0_2 + _e16)
+    _phi_a_0_3 = _P_a_0_3*(_F_a_0_3 + _e16)
+    _phi_a_1_0 = _P_a_1_0*_e18
+    _phi_a_1_1 = _P_a_1_1*_e19
+    _phi_a_1_2 = _P_a_1_2*_e18
+    _phi_a_1_3 = _P_a_1_3*_e19
+    yield _e6*(_e10*i_a_A_0 + _e13 - _e9) + _phi_a_0_0*a_A_turns_per_pole
+    yield _e6*(_e10*i_a_A_1 - _e12 + _e15) - _phi_a_0_1*a_A_turns_per_pole
+    yield _e6*(_e10*i_a_A_2 + _e13 - _e14) + _phi_a_0_2*a_A_turns_per_pole
+    yield _e6*(_e10*i_a_A_3 - _e11 + _e15) - _phi_a_0_3*a_A_turns_per_pole
+    yield 4*_e4*a_B_leakage_factor*a_B_turns_per_pole**2*i_a_B_0*(1 - 1/a_B_leakage_factor)/a_B_gap + _phi_a_1_0*a_B_turns_per_pole - _phi_a_1_1*a_B_turns_per_pole + _phi_a_1_2*a_B_turns_per_pole - _phi_a_1_3*a_B_turns_per_pole
 
 
 def flux_linkage_a(q, i, p):
@@ -1166,98 +1041,79 @@ def flux_linkage_a(q, i, p):
 
 
 def _k_flux_linkage_jacobian_a(xp, q_a_x, q_a_y, i_a_A_0, i_a_A_1, i_a_A_2, i_a_A_3, i_a_B_0, a_A_gap, a_A_mu0, a_A_fringing_factor, a_A_leakage_factor, a_A_pole_area, a_A_turns_per_pole, a_B_gap, a_B_mu0, a_B_fringing_factor, a_B_leakage_factor, a_B_pole_area, a_B_turns_per_pole):
-    """The non-zero output entries of ``flux_linkage_jacobian_a``, row-major, one at a time, on ``xp``: numpy or math."""
-    _s0_0 = a_A_fringing_factor*a_A_mu0*a_A_pole_area
-    _s0_1 = 0.7071067811865476
-    _s0_2 = _s0_1*q_a_x
-    _s0_3 = _s0_1*q_a_y
-    _s0_4 = _s0_2 + _s0_3
-    _s0_5 = a_B_fringing_factor*a_B_mu0*a_B_pole_area
-    _s0_6 = a_B_turns_per_pole*i_a_B_0
-    _s0_7 = -_s0_6
-    _P_a_0_0 = _s0_0/(a_A_gap - q_a_x)
-    _P_a_0_1 = _s0_0/(a_A_gap - q_a_y)
-    _P_a_0_2 = _s0_0/(a_A_gap + q_a_x)
-    _P_a_0_3 = _s0_0/(a_A_gap + q_a_y)
+    """The structurally non-zero output entries of ``flux_linkage_jacobian_a``, row-major, one at a time, on ``xp``: numpy or math."""
+    _e0 = a_A_fringing_factor*a_A_mu0*a_A_pole_area
+    _e1 = 0.7071067811865476*q_a_x
+    _e2 = 0.7071067811865476*q_a_y
+    _e3 = _e1 + _e2
+    _e4 = a_B_fringing_factor*a_B_mu0*a_B_pole_area
+    _e5 = a_B_turns_per_pole*i_a_B_0
+    _e6 = 1/a_A_fringing_factor
+    _e7 = 1/a_A_mu0
+    _e8 = 1/a_A_pole_area
+    _e9 = _e6*_e7*_e8
+    _e10 = 1/a_B_fringing_factor
+    _e11 = 1/a_B_mu0
+    _e12 = 1/a_B_pole_area
+    _e13 = 0.7071067811865476*_e10*_e11*_e12
+    _e14 = -a_A_turns_per_pole
+    _e15 = 1/a_A_gap
+    _e16 = a_A_turns_per_pole**2
+    _e17 = 1 - 1/a_A_leakage_factor
+    _e18 = _e0*_e15*_e16*_e17*a_A_leakage_factor
+    _e19 = (3/4)*_e18
+    _e20 = (1/4)*_e18
+    _e21 = -_e20
+    _e22 = -3/4*_e15*_e16*_e17*a_A_fringing_factor*a_A_leakage_factor*a_A_mu0*a_A_pole_area
+    _P_a_0_0 = _e0/(a_A_gap - q_a_x)
+    _P_a_0_1 = _e0/(a_A_gap - q_a_y)
+    _P_a_0_2 = _e0/(a_A_gap + q_a_x)
+    _P_a_0_3 = _e0/(a_A_gap + q_a_y)
     _F_a_0_0 = a_A_turns_per_pole*i_a_A_0
     _F_a_0_1 = -a_A_turns_per_pole*i_a_A_1
     _F_a_0_2 = a_A_turns_per_pole*i_a_A_2
     _F_a_0_3 = -a_A_turns_per_pole*i_a_A_3
-    _P_a_1_0 = _s0_5/(-_s0_4 + a_B_gap)
-    _P_a_1_1 = _s0_5/(_s0_2 - _s0_3 + a_B_gap)
-    _P_a_1_2 = _s0_5/(_s0_4 + a_B_gap)
-    _P_a_1_3 = _s0_5/(-_s0_2 + _s0_3 + a_B_gap)
-    _F_a_1_0 = _s0_6
-    _F_a_1_1 = _s0_7
-    _F_a_1_2 = _s0_6
-    _F_a_1_3 = _s0_7
+    _P_a_1_0 = _e4/(-_e3 + a_B_gap)
+    _P_a_1_1 = _e4/(_e1 - _e2 + a_B_gap)
+    _P_a_1_2 = _e4/(_e3 + a_B_gap)
+    _P_a_1_3 = _e4/(-_e1 + _e2 + a_B_gap)
+    _F_a_1_1 = -_e5
     _Psum_a_0_ = _P_a_0_0 + _P_a_0_1 + _P_a_0_2 + _P_a_0_3
     _Psum_a_1_ = _P_a_1_0 + _P_a_1_1 + _P_a_1_2 + _P_a_1_3
-    _V_a_0_ = (_F_a_0_0*_P_a_0_0 + _F_a_0_1*_P_a_0_1 + _F_a_0_2*_P_a_0_2 + _F_a_0_3*_P_a_0_3)/_Psum_a_0_
-    _V_a_1_ = (_F_a_1_0*_P_a_1_0 + _F_a_1_1*_P_a_1_1 + _F_a_1_2*_P_a_1_2 + _F_a_1_3*_P_a_1_3)/_Psum_a_1_
-    _s3_0 = -_V_a_0_
-    _s3_1 = -_V_a_1_
-    _phi_a_0_0 = _P_a_0_0*(_F_a_0_0 + _s3_0)
-    _phi_a_0_1 = _P_a_0_1*(_F_a_0_1 + _s3_0)
-    _phi_a_0_2 = _P_a_0_2*(_F_a_0_2 + _s3_0)
-    _phi_a_0_3 = _P_a_0_3*(_F_a_0_3 + _s3_0)
-    _phi_a_1_0 = _P_a_1_0*(_F_a_1_0 + _s3_1)
-    _phi_a_1_1 = _P_a_1_1*(_F_a_1_1 + _s3_1)
-    _phi_a_1_2 = _P_a_1_2*(_F_a_1_2 + _s3_1)
-    _phi_a_1_3 = _P_a_1_3*(_F_a_1_3 + _s3_1)
-    _s4_0 = 1/_Psum_a_0_
-    _s4_1 = 1/a_A_fringing_factor
-    _s4_2 = 1/a_A_mu0
-    _s4_3 = 1/a_A_pole_area
-    _s4_4 = _s4_1*_s4_2*_s4_3
-    _s4_5 = _P_a_0_2**2*_s4_4
-    _s4_6 = _P_a_0_0**2
-    _s4_7 = _P_a_0_3**2*_s4_4
-    _s4_8 = _P_a_0_1**2
-    _s4_9 = _s4_0*a_A_turns_per_pole
-    _s4_10 = 1/_Psum_a_1_
-    _s4_11 = 1.4142135623730951
-    _s4_12 = 1/a_B_fringing_factor
-    _s4_13 = 1/a_B_mu0
-    _s4_14 = 1/a_B_pole_area
-    _s4_15 = (1/2)*_s4_11*_s4_12*_s4_13*_s4_14
-    _s4_16 = _P_a_1_3**2*_s4_15
-    _s4_17 = _P_a_1_1**2*_s4_15
-    _s4_18 = _P_a_1_0**2
-    _s4_19 = _P_a_1_2**2*_s4_15
-    _s4_20 = _s4_15*_s4_18 - _s4_19
-    _s4_21 = _F_a_1_1*_s4_17
-    _s4_22 = _F_a_1_3*_s4_16
-    _s4_23 = -1/2*_F_a_1_0*_s4_11*_s4_12*_s4_13*_s4_14*_s4_18 + _F_a_1_2*_s4_19
-    _dV_a_0_0 = _s4_0*(_F_a_0_0*_s4_1*_s4_2*_s4_3*_s4_6 - _F_a_0_2*_s4_5 - _V_a_0_*(_s4_4*_s4_6 - _s4_5))
-    _dV_a_0_1 = _s4_0*(_F_a_0_1*_s4_1*_s4_2*_s4_3*_s4_8 - _F_a_0_3*_s4_7 - _V_a_0_*(_s4_4*_s4_8 - _s4_7))
-    _dV_a_0_2 = _P_a_0_0*_s4_9
-    _dV_a_0_3 = -_P_a_0_1*_s4_9
-    _dV_a_0_4 = _P_a_0_2*_s4_9
-    _dV_a_0_5 = -_P_a_0_3*_s4_9
-    _dV_a_1_0 = _s4_10*(-_V_a_1_*(_s4_16 - _s4_17 + _s4_20) - _s4_21 + _s4_22 - _s4_23)
-    _dV_a_1_1 = _s4_10*(-_V_a_1_*(-_s4_16 + _s4_17 + _s4_20) + _s4_21 - _s4_22 - _s4_23)
-    _dV_a_1_2 = _s4_10*(_P_a_1_0*a_B_turns_per_pole - _P_a_1_1*a_B_turns_per_pole + _P_a_1_2*a_B_turns_per_pole - _P_a_1_3*a_B_turns_per_pole)
-    _s5_0 = -_V_a_0_
-    _s5_1 = 1/(a_A_fringing_factor*a_A_mu0*a_A_pole_area)
-    _s5_2 = -a_A_turns_per_pole
-    _s5_3 = -_V_a_1_
-    _s5_4 = (1/2)*1.4142135623730951/(a_B_fringing_factor*a_B_mu0*a_B_pole_area)
-    _s5_5 = _P_a_1_0**2*_s5_4*(_F_a_1_0 + _s5_3)
-    _s5_6 = _P_a_1_1**2*_s5_4*(_F_a_1_1 + _s5_3)
-    _s5_7 = _P_a_1_2**2*_s5_4*(_F_a_1_2 + _s5_3)
-    _s5_8 = _P_a_1_3**2*_s5_4*(_F_a_1_3 + _s5_3)
-    _s5_9 = -_dV_a_1_2 + a_B_turns_per_pole
-    _s5_10 = -_dV_a_1_2 - a_B_turns_per_pole
-    _dphi0__a_0_0 = _P_a_0_0**2*_s5_1*(_F_a_0_0 + _s5_0) - _P_a_0_0*_dV_a_0_0
+    _e23 = 1/_Psum_a_0_
+    _e24 = 1/_Psum_a_1_
+    _e25 = _P_a_0_2**2*_e9
+    _e26 = _P_a_0_0**2
+    _e27 = _e26*_e9
+    _e28 = _P_a_0_3**2*_e9
+    _e29 = _P_a_0_1**2
+    _e30 = _e29*_e9
+    _e31 = _e23*a_A_turns_per_pole
+    _e32 = _P_a_1_3**2*_e13
+    _e33 = _P_a_1_1**2*_e13
+    _e34 = _P_a_1_0**2
+    _e35 = _e13*_e34
+    _e36 = _P_a_1_2**2*_e13
+    _e37 = _e35 - _e36
+    _e38 = _F_a_1_1*_e33
+    _e39 = _F_a_1_1*_e32
+    _e40 = -0.7071067811865476*_e10*_e11*_e12*_e34*_e5 + _e36*_e5
+    _V_a_0_ = _e23*(_F_a_0_0*_P_a_0_0 + _F_a_0_1*_P_a_0_1 + _F_a_0_2*_P_a_0_2 + _F_a_0_3*_P_a_0_3)
+    _V_a_1_ = _e24*(_F_a_1_1*_P_a_1_1 + _F_a_1_1*_P_a_1_3 + _P_a_1_0*_e5 + _P_a_1_2*_e5)
+    _dV_a_0_0 = _e23*(_F_a_0_0*_e26*_e6*_e7*_e8 - _F_a_0_2*_e25 - _V_a_0_*(-_e25 + _e27))
+    _dV_a_0_1 = _e23*(_F_a_0_1*_e29*_e6*_e7*_e8 - _F_a_0_3*_e28 - _V_a_0_*(-_e28 + _e30))
+    _dV_a_0_2 = _P_a_0_0*_e31
+    _dV_a_0_3 = -_P_a_0_1*_e31
+    _dV_a_0_4 = _P_a_0_2*_e31
+    _dV_a_0_5 = -_P_a_0_3*_e31
+    _dV_a_1_0 = _e24*(-_V_a_1_*(_e32 - _e33 + _e37) - _e38 + _e39 - _e40)
+    _dV_a_1_1 = _e24*(-_V_a_1_*(-_e32 + _e33 + _e37) + _e38 - _e39 - _e40)
+    _dV_a_1_2 = _e24*(_P_a_1_0*a_B_turns_per_pole - _P_a_1_1*a_B_turns_per_pole + _P_a_1_2*a_B_turns_per_pole - _P_a_1_3*a_B_turns_per_pole)
     _dphi1__a_0_0 = -_P_a_0_1*_dV_a_0_0
-    _dphi2__a_0_0 = -_P_a_0_2**2*_s5_1*(_F_a_0_2 + _s5_0) - _P_a_0_2*_dV_a_0_0
     _dphi3__a_0_0 = -_P_a_0_3*_dV_a_0_0
     _dphi0__a_0_1 = -_P_a_0_0*_dV_a_0_1
-    _dphi1__a_0_1 = _P_a_0_1**2*_s5_1*(_F_a_0_1 + _s5_0) - _P_a_0_1*_dV_a_0_1
     _dphi2__a_0_1 = -_P_a_0_2*_dV_a_0_1
-    _dphi3__a_0_1 = -_P_a_0_3**2*_s5_1*(_F_a_0_3 + _s5_0) - _P_a_0_3*_dV_a_0_1
-    _dphi0__a_0_2 = _P_a_0_0*(-_dV_a_0_2 - _s5_2)
+    _dphi0__a_0_2 = _P_a_0_0*(-_dV_a_0_2 - _e14)
     _dphi1__a_0_2 = -_P_a_0_1*_dV_a_0_2
     _dphi2__a_0_2 = -_P_a_0_2*_dV_a_0_2
     _dphi3__a_0_2 = -_P_a_0_3*_dV_a_0_2
@@ -1267,59 +1123,77 @@ def _k_flux_linkage_jacobian_a(xp, q_a_x, q_a_y, i_a_A_0, i_a_A_1, i_a_A_2, i_a_
     _dphi3__a_0_3 = -_P_a_0_3*_dV_a_0_3
     _dphi0__a_0_4 = -_P_a_0_0*_dV_a_0_4
     _dphi1__a_0_4 = -_P_a_0_1*_dV_a_0_4
-    _dphi2__a_0_4 = _P_a_0_2*(-_dV_a_0_4 - _s5_2)
+    _dphi2__a_0_4 = _P_a_0_2*(-_dV_a_0_4 - _e14)
     _dphi3__a_0_4 = -_P_a_0_3*_dV_a_0_4
     _dphi0__a_0_5 = -_P_a_0_0*_dV_a_0_5
     _dphi1__a_0_5 = -_P_a_0_1*_dV_a_0_5
     _dphi2__a_0_5 = -_P_a_0_2*_dV_a_0_5
     _dphi3__a_0_5 = _P_a_0_3*(-_dV_a_0_5 - a_A_turns_per_pole)
-    _dphi0__a_1_0 = -_P_a_1_0*_dV_a_1_0 + _s5_5
-    _dphi1__a_1_0 = -_P_a_1_1*_dV_a_1_0 - _s5_6
-    _dphi2__a_1_0 = -_P_a_1_2*_dV_a_1_0 - _s5_7
-    _dphi3__a_1_0 = -_P_a_1_3*_dV_a_1_0 + _s5_8
-    _dphi0__a_1_1 = -_P_a_1_0*_dV_a_1_1 + _s5_5
-    _dphi1__a_1_1 = -_P_a_1_1*_dV_a_1_1 + _s5_6
-    _dphi2__a_1_1 = -_P_a_1_2*_dV_a_1_1 - _s5_7
-    _dphi3__a_1_1 = -_P_a_1_3*_dV_a_1_1 - _s5_8
-    _dphi0__a_1_2 = _P_a_1_0*_s5_9
-    _dphi1__a_1_2 = _P_a_1_1*_s5_10
-    _dphi2__a_1_2 = _P_a_1_2*_s5_9
-    _dphi3__a_1_2 = _P_a_1_3*_s5_10
-    _o0 = 1/a_A_gap
-    _o1 = a_A_turns_per_pole**2
-    _o2 = 1 - 1/a_A_leakage_factor
-    _o3 = _o0*_o1*_o2*a_A_fringing_factor*a_A_leakage_factor*a_A_mu0*a_A_pole_area
-    _o4 = (3/4)*_o3
-    _o5 = (1/4)*_o3
-    _o6 = -_o5
-    _o7 = -3/4*_o0*_o1*_o2*a_A_fringing_factor*a_A_leakage_factor*a_A_mu0*a_A_pole_area
+    _e41 = -_V_a_0_
+    _e42 = _F_a_0_0 + _e41
+    _e43 = _F_a_0_1 + _e41
+    _e44 = _F_a_0_2 + _e41
+    _e45 = _F_a_0_3 + _e41
+    _e46 = -_V_a_1_
+    _e47 = _e46 + _e5
+    _e48 = _F_a_1_1 + _e46
+    _e49 = _e35*_e47
+    _e50 = _e33*_e48
+    _e51 = _e36*_e47
+    _e52 = _e32*_e48
+    _e53 = -_dV_a_1_2 + a_B_turns_per_pole
+    _e54 = -_dV_a_1_2 - a_B_turns_per_pole
+    _phi_a_0_0 = _P_a_0_0*_e42
+    _phi_a_0_1 = _P_a_0_1*_e43
+    _phi_a_0_2 = _P_a_0_2*_e44
+    _phi_a_0_3 = _P_a_0_3*_e45
+    _phi_a_1_0 = _P_a_1_0*_e47
+    _phi_a_1_1 = _P_a_1_1*_e48
+    _phi_a_1_2 = _P_a_1_2*_e47
+    _phi_a_1_3 = _P_a_1_3*_e48
+    _dphi0__a_0_0 = -_P_a_0_0*_dV_a_0_0 + _e27*_e42
+    _dphi2__a_0_0 = -_P_a_0_2*_dV_a_0_0 - _e25*_e44
+    _dphi1__a_0_1 = -_P_a_0_1*_dV_a_0_1 + _e30*_e43
+    _dphi3__a_0_1 = -_P_a_0_3*_dV_a_0_1 - _e28*_e45
+    _dphi0__a_1_0 = -_P_a_1_0*_dV_a_1_0 + _e49
+    _dphi1__a_1_0 = -_P_a_1_1*_dV_a_1_0 - _e50
+    _dphi2__a_1_0 = -_P_a_1_2*_dV_a_1_0 - _e51
+    _dphi3__a_1_0 = -_P_a_1_3*_dV_a_1_0 + _e52
+    _dphi0__a_1_1 = -_P_a_1_0*_dV_a_1_1 + _e49
+    _dphi1__a_1_1 = -_P_a_1_1*_dV_a_1_1 + _e50
+    _dphi2__a_1_1 = -_P_a_1_2*_dV_a_1_1 - _e51
+    _dphi3__a_1_1 = -_P_a_1_3*_dV_a_1_1 - _e52
+    _dphi0__a_1_2 = _P_a_1_0*_e53
+    _dphi1__a_1_2 = _P_a_1_1*_e54
+    _dphi2__a_1_2 = _P_a_1_2*_e53
+    _dphi3__a_1_2 = _P_a_1_3*_e54
     yield _dphi0__a_0_0*a_A_turns_per_pole
     yield _dphi0__a_0_1*a_A_turns_per_pole
-    yield _dphi0__a_0_2*a_A_turns_per_pole + _o4
-    yield _dphi0__a_0_3*a_A_turns_per_pole + _o5
-    yield _dphi0__a_0_4*a_A_turns_per_pole + _o6
-    yield _dphi0__a_0_5*a_A_turns_per_pole + _o5
+    yield _dphi0__a_0_2*a_A_turns_per_pole + _e19
+    yield _dphi0__a_0_3*a_A_turns_per_pole + _e20
+    yield _dphi0__a_0_4*a_A_turns_per_pole + _e21
+    yield _dphi0__a_0_5*a_A_turns_per_pole + _e20
     yield -_dphi1__a_0_0*a_A_turns_per_pole
     yield -_dphi1__a_0_1*a_A_turns_per_pole
-    yield -_dphi1__a_0_2*a_A_turns_per_pole - _o6
-    yield -_dphi1__a_0_3*a_A_turns_per_pole - _o7
-    yield -_dphi1__a_0_4*a_A_turns_per_pole - _o6
-    yield -_dphi1__a_0_5*a_A_turns_per_pole - _o5
+    yield -_dphi1__a_0_2*a_A_turns_per_pole - _e21
+    yield -_dphi1__a_0_3*a_A_turns_per_pole - _e22
+    yield -_dphi1__a_0_4*a_A_turns_per_pole - _e21
+    yield -_dphi1__a_0_5*a_A_turns_per_pole - _e20
     yield _dphi2__a_0_0*a_A_turns_per_pole
     yield _dphi2__a_0_1*a_A_turns_per_pole
-    yield _dphi2__a_0_2*a_A_turns_per_pole + _o6
-    yield _dphi2__a_0_3*a_A_turns_per_pole + _o5
-    yield _dphi2__a_0_4*a_A_turns_per_pole + _o4
-    yield _dphi2__a_0_5*a_A_turns_per_pole + _o5
+    yield _dphi2__a_0_2*a_A_turns_per_pole + _e21
+    yield _dphi2__a_0_3*a_A_turns_per_pole + _e20
+    yield _dphi2__a_0_4*a_A_turns_per_pole + _e19
+    yield _dphi2__a_0_5*a_A_turns_per_pole + _e20
     yield -_dphi3__a_0_0*a_A_turns_per_pole
     yield -_dphi3__a_0_1*a_A_turns_per_pole
-    yield -_dphi3__a_0_2*a_A_turns_per_pole - _o6
-    yield -_dphi3__a_0_3*a_A_turns_per_pole - _o5
-    yield -_dphi3__a_0_4*a_A_turns_per_pole - _o6
-    yield -_dphi3__a_0_5*a_A_turns_per_pole - _o7
+    yield -_dphi3__a_0_2*a_A_turns_per_pole - _e21
+    yield -_dphi3__a_0_3*a_A_turns_per_pole - _e20
+    yield -_dphi3__a_0_4*a_A_turns_per_pole - _e21
+    yield -_dphi3__a_0_5*a_A_turns_per_pole - _e22
     yield _dphi0__a_1_0*a_B_turns_per_pole - _dphi1__a_1_0*a_B_turns_per_pole + _dphi2__a_1_0*a_B_turns_per_pole - _dphi3__a_1_0*a_B_turns_per_pole
     yield _dphi0__a_1_1*a_B_turns_per_pole - _dphi1__a_1_1*a_B_turns_per_pole + _dphi2__a_1_1*a_B_turns_per_pole - _dphi3__a_1_1*a_B_turns_per_pole
-    yield _dphi0__a_1_2*a_B_turns_per_pole - _dphi1__a_1_2*a_B_turns_per_pole + _dphi2__a_1_2*a_B_turns_per_pole - _dphi3__a_1_2*a_B_turns_per_pole + 4*a_B_fringing_factor*a_B_leakage_factor*a_B_mu0*a_B_pole_area*a_B_turns_per_pole**2*(1 - 1/a_B_leakage_factor)/a_B_gap
+    yield _dphi0__a_1_2*a_B_turns_per_pole - _dphi1__a_1_2*a_B_turns_per_pole + _dphi2__a_1_2*a_B_turns_per_pole - _dphi3__a_1_2*a_B_turns_per_pole + 4*_e4*a_B_leakage_factor*a_B_turns_per_pole**2*(1 - 1/a_B_leakage_factor)/a_B_gap
 
 
 def flux_linkage_jacobian_a(q, i, p):
@@ -1381,13 +1255,14 @@ def flux_linkage_jacobian_a(q, i, p):
 
 
 def _k_winding_flux_linkage_a(xp, q_a_x, q_a_y, u_a_u_x, u_a_u_y, t, excitation_w, excitation_slip, excitation_tau_r, excitation_tau_mag, a_A_gap, a_A_mu0, a_A_fringing_factor, a_A_leakage_factor, a_A_pole_area, a_A_turns_per_pole, a_A_bias_current, a_B_gap, a_B_mu0, a_B_fringing_factor, a_B_leakage_factor, a_B_pole_area, a_B_turns_per_pole, a_B_bias_current):
-    """The non-zero output entries of ``winding_flux_linkage_a``, row-major, one at a time, on ``xp``: numpy or math."""
-    _s0_0 = excitation_slip**2*excitation_w**2
-    _s0_1 = _s0_0*excitation_tau_r**2 + 1
-    _s0_2 = _s0_0*excitation_tau_mag*excitation_tau_r
-    _alpha = xp.sqrt(_s0_1)/xp.sqrt(_s0_0*excitation_tau_mag**2 + _s0_1 + 2*_s0_2)
-    _theta = excitation_w*t - xp.atan(excitation_slip*excitation_tau_mag*excitation_w/(_s0_1 + _s0_2))
-    _c1_0 = tuple(_k_flux_linkage_a(xp, q_a_x, q_a_y, _alpha*(a_A_bias_current + u_a_u_x)*xp.sin(_theta), _alpha*(a_A_bias_current + u_a_u_y)*xp.sin(_theta), _alpha*(a_A_bias_current - u_a_u_x)*xp.sin(_theta), _alpha*(a_A_bias_current - u_a_u_y)*xp.sin(_theta), _alpha*a_B_bias_current*xp.cos(_theta), a_A_gap, a_A_mu0, a_A_fringing_factor, a_A_leakage_factor, a_A_pole_area, a_A_turns_per_pole, a_B_gap, a_B_mu0, a_B_fringing_factor, a_B_leakage_factor, a_B_pole_area, a_B_turns_per_pole))
+    """The structurally non-zero output entries of ``winding_flux_linkage_a``, row-major, one at a time, on ``xp``: numpy or math."""
+    _e0 = excitation_slip**2*excitation_w**2
+    _e1 = _e0*excitation_tau_r**2 + 1
+    _e2 = _e0*excitation_tau_mag*excitation_tau_r
+    _alpha = xp.sqrt(_e1)/xp.sqrt(_e0*excitation_tau_mag**2 + _e1 + 2*_e2)
+    _theta = excitation_w*t - xp.atan(excitation_slip*excitation_tau_mag*excitation_w/(_e1 + _e2))
+    _e3 = _alpha*xp.sin(_theta)
+    _c1_0 = tuple(_k_flux_linkage_a(xp, q_a_x, q_a_y, _e3*(a_A_bias_current + u_a_u_x), _e3*(a_A_bias_current + u_a_u_y), _e3*(a_A_bias_current - u_a_u_x), _e3*(a_A_bias_current - u_a_u_y), _alpha*a_B_bias_current*xp.cos(_theta), a_A_gap, a_A_mu0, a_A_fringing_factor, a_A_leakage_factor, a_A_pole_area, a_A_turns_per_pole, a_B_gap, a_B_mu0, a_B_fringing_factor, a_B_leakage_factor, a_B_pole_area, a_B_turns_per_pole))
     _psi_a_0 = _c1_0[0]
     _psi_a_1 = _c1_0[1]
     _psi_a_2 = _c1_0[2]
@@ -1444,80 +1319,74 @@ def winding_flux_linkage_a(q, u, t, p):
 
 
 def _k_winding_flux_linkage_jacobian_a(xp, q_a_x, q_a_y, u_a_u_x, u_a_u_y, t, excitation_w, excitation_slip, excitation_tau_r, excitation_tau_mag, a_A_gap, a_A_mu0, a_A_fringing_factor, a_A_leakage_factor, a_A_pole_area, a_A_turns_per_pole, a_A_bias_current, a_B_gap, a_B_mu0, a_B_fringing_factor, a_B_leakage_factor, a_B_pole_area, a_B_turns_per_pole, a_B_bias_current):
-    """The non-zero output entries of ``winding_flux_linkage_jacobian_a``, row-major, one at a time, on ``xp``: numpy or math."""
-    _s0_0 = excitation_slip**2*excitation_w**2
-    _s0_1 = _s0_0*excitation_tau_r**2 + 1
-    _s0_2 = _s0_0*excitation_tau_mag*excitation_tau_r
-    _alpha = xp.sqrt(_s0_1)/xp.sqrt(_s0_0*excitation_tau_mag**2 + _s0_1 + 2*_s0_2)
-    _theta = excitation_w*t - xp.atan(excitation_slip*excitation_tau_mag*excitation_w/(_s0_1 + _s0_2))
-    _c1_0 = tuple(_k_flux_linkage_jacobian_a(xp, q_a_x, q_a_y, _alpha*(a_A_bias_current + u_a_u_x)*xp.sin(_theta), _alpha*(a_A_bias_current + u_a_u_y)*xp.sin(_theta), _alpha*(a_A_bias_current - u_a_u_x)*xp.sin(_theta), _alpha*(a_A_bias_current - u_a_u_y)*xp.sin(_theta), _alpha*a_B_bias_current*xp.cos(_theta), a_A_gap, a_A_mu0, a_A_fringing_factor, a_A_leakage_factor, a_A_pole_area, a_A_turns_per_pole, a_B_gap, a_B_mu0, a_B_fringing_factor, a_B_leakage_factor, a_B_pole_area, a_B_turns_per_pole))
+    """The structurally non-zero output entries of ``winding_flux_linkage_jacobian_a``, row-major, one at a time, on ``xp``: numpy or math."""
+    _e0 = excitation_slip**2*excitation_w**2
+    _e1 = _e0*excitation_tau_r**2 + 1
+    _e2 = _e0*excitation_tau_mag*excitation_tau_r
+    _e3 = a_A_bias_current + u_a_u_x
+    _e4 = a_A_bias_current + u_a_u_y
+    _e5 = a_A_bias_current - u_a_u_x
+    _e6 = a_A_bias_current - u_a_u_y
+    _alpha = xp.sqrt(_e1)/xp.sqrt(_e0*excitation_tau_mag**2 + _e1 + 2*_e2)
+    _theta = excitation_w*t - xp.atan(excitation_slip*excitation_tau_mag*excitation_w/(_e1 + _e2))
+    _e7 = _alpha*xp.sin(_theta)
+    _e8 = _alpha*xp.cos(_theta)
+    _e9 = _e8*excitation_w
+    _e10 = _e3*_e9
+    _e11 = _e4*_e9
+    _e12 = _e5*_e9
+    _e13 = _e6*_e9
+    _c1_0 = tuple(_k_flux_linkage_jacobian_a(xp, q_a_x, q_a_y, _e3*_e7, _e4*_e7, _e5*_e7, _e6*_e7, _e8*a_B_bias_current, a_A_gap, a_A_mu0, a_A_fringing_factor, a_A_leakage_factor, a_A_pole_area, a_A_turns_per_pole, a_B_gap, a_B_mu0, a_B_fringing_factor, a_B_leakage_factor, a_B_pole_area, a_B_turns_per_pole))
     _Jw_a_0_0 = _c1_0[0]
     _Jw_a_0_1 = _c1_0[1]
     _Jw_a_0_2 = _c1_0[2]
     _Jw_a_0_3 = _c1_0[3]
     _Jw_a_0_4 = _c1_0[4]
     _Jw_a_0_5 = _c1_0[5]
-    _Jw_a_0_6 = 0.0
     _Jw_a_1_0 = _c1_0[6]
     _Jw_a_1_1 = _c1_0[7]
     _Jw_a_1_2 = _c1_0[8]
     _Jw_a_1_3 = _c1_0[9]
     _Jw_a_1_4 = _c1_0[10]
     _Jw_a_1_5 = _c1_0[11]
-    _Jw_a_1_6 = 0.0
     _Jw_a_2_0 = _c1_0[12]
     _Jw_a_2_1 = _c1_0[13]
     _Jw_a_2_2 = _c1_0[14]
     _Jw_a_2_3 = _c1_0[15]
     _Jw_a_2_4 = _c1_0[16]
     _Jw_a_2_5 = _c1_0[17]
-    _Jw_a_2_6 = 0.0
     _Jw_a_3_0 = _c1_0[18]
     _Jw_a_3_1 = _c1_0[19]
     _Jw_a_3_2 = _c1_0[20]
     _Jw_a_3_3 = _c1_0[21]
     _Jw_a_3_4 = _c1_0[22]
     _Jw_a_3_5 = _c1_0[23]
-    _Jw_a_3_6 = 0.0
     _Jw_a_4_0 = _c1_0[24]
     _Jw_a_4_1 = _c1_0[25]
-    _Jw_a_4_2 = 0.0
-    _Jw_a_4_3 = 0.0
-    _Jw_a_4_4 = 0.0
-    _Jw_a_4_5 = 0.0
     _Jw_a_4_6 = _c1_0[26]
-    _o0 = _alpha*xp.sin(_theta)
-    _o1 = _o0*a_B_bias_current*excitation_w
-    _o2 = _alpha*excitation_w*xp.cos(_theta)
-    _o3 = _o2*(a_A_bias_current + u_a_u_x)
-    _o4 = _o2*(a_A_bias_current + u_a_u_y)
-    _o5 = _o2*(a_A_bias_current - u_a_u_x)
-    _o6 = _o2*(a_A_bias_current - u_a_u_y)
     yield _Jw_a_0_0
     yield _Jw_a_0_1
-    yield _Jw_a_0_2*_o0 - _Jw_a_0_4*_o0
-    yield _Jw_a_0_3*_o0 - _Jw_a_0_5*_o0
+    yield _Jw_a_0_2*_e7 - _Jw_a_0_4*_e7
+    yield _Jw_a_0_3*_e7 - _Jw_a_0_5*_e7
     yield _Jw_a_1_0
     yield _Jw_a_1_1
-    yield _Jw_a_1_2*_o0 - _Jw_a_1_4*_o0
-    yield _Jw_a_1_3*_o0 - _Jw_a_1_5*_o0
+    yield _Jw_a_1_2*_e7 - _Jw_a_1_4*_e7
+    yield _Jw_a_1_3*_e7 - _Jw_a_1_5*_e7
     yield _Jw_a_2_0
     yield _Jw_a_2_1
-    yield _Jw_a_2_2*_o0 - _Jw_a_2_4*_o0
-    yield _Jw_a_2_3*_o0 - _Jw_a_2_5*_o0
+    yield _Jw_a_2_2*_e7 - _Jw_a_2_4*_e7
+    yield _Jw_a_2_3*_e7 - _Jw_a_2_5*_e7
     yield _Jw_a_3_0
     yield _Jw_a_3_1
-    yield _Jw_a_3_2*_o0 - _Jw_a_3_4*_o0
-    yield _Jw_a_3_3*_o0 - _Jw_a_3_5*_o0
+    yield _Jw_a_3_2*_e7 - _Jw_a_3_4*_e7
+    yield _Jw_a_3_3*_e7 - _Jw_a_3_5*_e7
     yield _Jw_a_4_0
     yield _Jw_a_4_1
-    yield _Jw_a_4_2*_o0 - _Jw_a_4_4*_o0
-    yield _Jw_a_4_3*_o0 - _Jw_a_4_5*_o0
-    yield _Jw_a_0_2*_o3 + _Jw_a_0_3*_o4 + _Jw_a_0_4*_o5 + _Jw_a_0_5*_o6 - _Jw_a_0_6*_o1
-    yield _Jw_a_1_2*_o3 + _Jw_a_1_3*_o4 + _Jw_a_1_4*_o5 + _Jw_a_1_5*_o6 - _Jw_a_1_6*_o1
-    yield _Jw_a_2_2*_o3 + _Jw_a_2_3*_o4 + _Jw_a_2_4*_o5 + _Jw_a_2_5*_o6 - _Jw_a_2_6*_o1
-    yield _Jw_a_3_2*_o3 + _Jw_a_3_3*_o4 + _Jw_a_3_4*_o5 + _Jw_a_3_5*_o6 - _Jw_a_3_6*_o1
-    yield _Jw_a_4_2*_o3 + _Jw_a_4_3*_o4 + _Jw_a_4_4*_o5 + _Jw_a_4_5*_o6 - _Jw_a_4_6*_o1
+    yield _Jw_a_0_2*_e10 + _Jw_a_0_3*_e11 + _Jw_a_0_4*_e12 + _Jw_a_0_5*_e13
+    yield _Jw_a_1_2*_e10 + _Jw_a_1_3*_e11 + _Jw_a_1_4*_e12 + _Jw_a_1_5*_e13
+    yield _Jw_a_2_2*_e10 + _Jw_a_2_3*_e11 + _Jw_a_2_4*_e12 + _Jw_a_2_5*_e13
+    yield _Jw_a_3_2*_e10 + _Jw_a_3_3*_e11 + _Jw_a_3_4*_e12 + _Jw_a_3_5*_e13
+    yield -_Jw_a_4_6*_e7*a_B_bias_current*excitation_w
 
 
 def winding_flux_linkage_jacobian_a(q, u, t, p):
@@ -1549,10 +1418,10 @@ def winding_flux_linkage_jacobian_a(q, u, t, p):
     _e = _evaluate(_k_winding_flux_linkage_jacobian_a, _batch, ((q, (0, 1)), (u, (0, 1)), (t, None), (p, (4, 5, 6, 7, 16, 17, 18, 19, 20, 21, 22, 23, 24, 25, 26, 27, 28, 29))))
     if type(_e) is tuple:
         _out_J = numpy.zeros(20)
-        _out_J[[0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15, 16, 17, 18, 19]] = _e[0:20]
+        _out_J[[0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15, 16, 17]] = _e[0:18]
         _out_J = _out_J.reshape((5, 4))
         _out_dpsi_dt = numpy.zeros(5)
-        _out_dpsi_dt[[0, 1, 2, 3, 4]] = _e[20:25]
+        _out_dpsi_dt[[0, 1, 2, 3, 4]] = _e[18:23]
         _out_dpsi_dt = _out_dpsi_dt.reshape((5,))
     else:
         _out_J = numpy.zeros(_batch + (5, 4))
@@ -1575,8 +1444,6 @@ def winding_flux_linkage_jacobian_a(q, u, t, p):
         _out_J[..., 3, 3] = next(_e)
         _out_J[..., 4, 0] = next(_e)
         _out_J[..., 4, 1] = next(_e)
-        _out_J[..., 4, 2] = next(_e)
-        _out_J[..., 4, 3] = next(_e)
         _out_dpsi_dt[..., 0] = next(_e)
         _out_dpsi_dt[..., 1] = next(_e)
         _out_dpsi_dt[..., 2] = next(_e)
@@ -1586,14 +1453,14 @@ def winding_flux_linkage_jacobian_a(q, u, t, p):
 
 
 def _k_stiffness_b(xp, excitation_w, excitation_slip, excitation_tau_r, excitation_tau_mag, b_A_gap, b_A_mu0, b_A_fringing_factor, b_A_pole_area, b_A_turns_per_pole, b_A_bias_current, b_B_gap, b_B_mu0, b_B_fringing_factor, b_B_pole_area, b_B_turns_per_pole, b_B_bias_current):
-    """The non-zero output entries of ``stiffness_b``, row-major, one at a time, on ``xp``: numpy or math."""
-    _s0_0 = excitation_slip**2*excitation_w**2
-    _s0_1 = _s0_0*excitation_tau_r**2 + 1
-    _alpha = xp.sqrt(_s0_1)/xp.sqrt(_s0_0*excitation_tau_mag**2 + 2*_s0_0*excitation_tau_mag*excitation_tau_r + _s0_1)
-    _o0 = _alpha**2
-    _o1 = _o0*b_A_bias_current**2*b_A_fringing_factor*b_A_mu0*b_A_pole_area*b_A_turns_per_pole**2/b_A_gap**3 + _o0*b_B_bias_current**2*b_B_fringing_factor*b_B_mu0*b_B_pole_area*b_B_turns_per_pole**2/b_B_gap**3
-    yield _o1
-    yield _o1
+    """The structurally non-zero output entries of ``stiffness_b``, row-major, one at a time, on ``xp``: numpy or math."""
+    _e0 = excitation_slip**2*excitation_w**2
+    _e1 = _e0*excitation_tau_r**2 + 1
+    _alpha = xp.sqrt(_e1)/xp.sqrt(_e0*excitation_tau_mag**2 + 2*_e0*excitation_tau_mag*excitation_tau_r + _e1)
+    _e2 = _alpha**2
+    _e3 = _e2*b_A_bias_current**2*b_A_fringing_factor*b_A_mu0*b_A_pole_area*b_A_turns_per_pole**2/b_A_gap**3 + _e2*b_B_bias_current**2*b_B_fringing_factor*b_B_mu0*b_B_pole_area*b_B_turns_per_pole**2/b_B_gap**3
+    yield _e3
+    yield _e3
 
 
 def stiffness_b(p):
@@ -1624,13 +1491,13 @@ def stiffness_b(p):
 
 
 def _k_current_gain_b(xp, excitation_w, excitation_slip, excitation_tau_r, excitation_tau_mag, b_A_gap, b_A_mu0, b_A_fringing_factor, b_A_pole_area, b_A_turns_per_pole, b_A_bias_current):
-    """The non-zero output entries of ``current_gain_b``, row-major, one at a time, on ``xp``: numpy or math."""
-    _s0_0 = excitation_slip**2*excitation_w**2
-    _s0_1 = _s0_0*excitation_tau_r**2 + 1
-    _alpha = xp.sqrt(_s0_1)/xp.sqrt(_s0_0*excitation_tau_mag**2 + 2*_s0_0*excitation_tau_mag*excitation_tau_r + _s0_1)
-    _o0 = _alpha**2*b_A_bias_current*b_A_fringing_factor*b_A_mu0*b_A_pole_area*b_A_turns_per_pole**2/b_A_gap**2
-    yield _o0
-    yield _o0
+    """The structurally non-zero output entries of ``current_gain_b``, row-major, one at a time, on ``xp``: numpy or math."""
+    _e0 = excitation_slip**2*excitation_w**2
+    _e1 = _e0*excitation_tau_r**2 + 1
+    _alpha = xp.sqrt(_e1)/xp.sqrt(_e0*excitation_tau_mag**2 + 2*_e0*excitation_tau_mag*excitation_tau_r + _e1)
+    _e2 = _alpha**2*b_A_bias_current*b_A_fringing_factor*b_A_mu0*b_A_pole_area*b_A_turns_per_pole**2/b_A_gap**2
+    yield _e2
+    yield _e2
 
 
 def current_gain_b(p):
@@ -1661,27 +1528,27 @@ def current_gain_b(p):
 
 
 def _k_inductance_b(xp, b_A_gap, b_A_mu0, b_A_fringing_factor, b_A_leakage_factor, b_A_pole_area, b_A_turns_per_pole, b_B_gap, b_B_mu0, b_B_fringing_factor, b_B_leakage_factor, b_B_pole_area, b_B_turns_per_pole):
-    """The non-zero output entries of ``inductance_b``, row-major, one at a time, on ``xp``: numpy or math."""
-    _o0 = b_A_fringing_factor*b_A_leakage_factor*b_A_mu0*b_A_pole_area*b_A_turns_per_pole**2/b_A_gap
-    _o1 = (3/4)*_o0
-    _o2 = (1/4)*_o0
-    _o3 = -_o2
-    yield _o1
-    yield _o2
-    yield _o3
-    yield _o2
-    yield _o2
-    yield _o1
-    yield _o2
-    yield _o3
-    yield _o3
-    yield _o2
-    yield _o1
-    yield _o2
-    yield _o2
-    yield _o3
-    yield _o2
-    yield _o1
+    """The structurally non-zero output entries of ``inductance_b``, row-major, one at a time, on ``xp``: numpy or math."""
+    _e0 = b_A_fringing_factor*b_A_leakage_factor*b_A_mu0*b_A_pole_area*b_A_turns_per_pole**2/b_A_gap
+    _e1 = (3/4)*_e0
+    _e2 = (1/4)*_e0
+    _e3 = -_e2
+    yield _e1
+    yield _e2
+    yield _e3
+    yield _e2
+    yield _e2
+    yield _e1
+    yield _e2
+    yield _e3
+    yield _e3
+    yield _e2
+    yield _e1
+    yield _e2
+    yield _e2
+    yield _e3
+    yield _e2
+    yield _e1
     yield 4*b_B_fringing_factor*b_B_leakage_factor*b_B_mu0*b_B_pole_area*b_B_turns_per_pole**2/b_B_gap
 
 
@@ -1728,22 +1595,22 @@ def inductance_b(p):
 
 
 def _k_flux_density_b(xp, excitation_w, excitation_slip, excitation_tau_r, excitation_tau_mag, b_A_gap, b_A_mu0, b_A_fringing_factor, b_A_turns_per_pole, b_A_bias_current, b_B_gap, b_B_mu0, b_B_fringing_factor, b_B_turns_per_pole, b_B_bias_current):
-    """The non-zero output entries of ``flux_density_b``, row-major, one at a time, on ``xp``: numpy or math."""
-    _s0_0 = excitation_slip**2*excitation_w**2
-    _s0_1 = _s0_0*excitation_tau_r**2 + 1
-    _alpha = xp.sqrt(_s0_1)/xp.sqrt(_s0_0*excitation_tau_mag**2 + 2*_s0_0*excitation_tau_mag*excitation_tau_r + _s0_1)
-    _o0 = _alpha*b_A_bias_current*b_A_fringing_factor*b_A_mu0*b_A_turns_per_pole/b_A_gap
-    _o1 = -_o0
-    _o2 = _alpha*b_B_bias_current*b_B_fringing_factor*b_B_mu0*b_B_turns_per_pole/b_B_gap
-    _o3 = -_o2
-    yield _o0
-    yield _o1
-    yield _o0
-    yield _o1
-    yield _o2
-    yield _o3
-    yield _o2
-    yield _o3
+    """The structurally non-zero output entries of ``flux_density_b``, row-major, one at a time, on ``xp``: numpy or math."""
+    _e0 = excitation_slip**2*excitation_w**2
+    _e1 = _e0*excitation_tau_r**2 + 1
+    _alpha = xp.sqrt(_e1)/xp.sqrt(_e0*excitation_tau_mag**2 + 2*_e0*excitation_tau_mag*excitation_tau_r + _e1)
+    _e2 = _alpha*b_A_bias_current*b_A_fringing_factor*b_A_mu0*b_A_turns_per_pole/b_A_gap
+    _e3 = -_e2
+    _e4 = _alpha*b_B_bias_current*b_B_fringing_factor*b_B_mu0*b_B_turns_per_pole/b_B_gap
+    _e5 = -_e4
+    yield _e2
+    yield _e3
+    yield _e2
+    yield _e3
+    yield _e4
+    yield _e5
+    yield _e4
+    yield _e5
 
 
 def flux_density_b(p):
@@ -1780,10 +1647,10 @@ def flux_density_b(p):
 
 
 def _k_bias_force_b(xp, excitation_w, excitation_slip, excitation_tau_r, excitation_tau_mag):
-    """The non-zero output entries of ``bias_force_b``, row-major, one at a time, on ``xp``: numpy or math."""
-    _s0_0 = excitation_slip**2*excitation_w**2
-    _s0_1 = _s0_0*excitation_tau_r**2 + 1
-    _alpha = xp.sqrt(_s0_1)/xp.sqrt(_s0_0*excitation_tau_mag**2 + 2*_s0_0*excitation_tau_mag*excitation_tau_r + _s0_1)
+    """The structurally non-zero output entries of ``bias_force_b``, row-major, one at a time, on ``xp``: numpy or math."""
+    _e0 = excitation_slip**2*excitation_w**2
+    _e1 = _e0*excitation_tau_r**2 + 1
+    _alpha = xp.sqrt(_e1)/xp.sqrt(_e0*excitation_tau_mag**2 + 2*_e0*excitation_tau_mag*excitation_tau_r + _e1)
     yield from ()
 
 
@@ -1811,52 +1678,49 @@ def bias_force_b(p):
 
 
 def _k_force_b(xp, q_b_x, q_b_y, i_b_A_0, i_b_A_1, i_b_A_2, i_b_A_3, i_b_B_0, b_A_gap, b_A_mu0, b_A_fringing_factor, b_A_pole_area, b_A_turns_per_pole, b_B_gap, b_B_mu0, b_B_fringing_factor, b_B_pole_area, b_B_turns_per_pole):
-    """The non-zero output entries of ``force_b``, row-major, one at a time, on ``xp``: numpy or math."""
-    _s0_0 = b_A_fringing_factor*b_A_mu0*b_A_pole_area
-    _s0_1 = 0.7071067811865476
-    _s0_2 = _s0_1*q_b_x
-    _s0_3 = _s0_1*q_b_y
-    _s0_4 = _s0_2 + _s0_3
-    _s0_5 = b_B_fringing_factor*b_B_mu0*b_B_pole_area
-    _s0_6 = b_B_turns_per_pole*i_b_B_0
-    _s0_7 = -_s0_6
-    _P_b_0_0 = _s0_0/(b_A_gap - q_b_x)
-    _P_b_0_1 = _s0_0/(b_A_gap - q_b_y)
-    _P_b_0_2 = _s0_0/(b_A_gap + q_b_x)
-    _P_b_0_3 = _s0_0/(b_A_gap + q_b_y)
+    """The structurally non-zero output entries of ``force_b``, row-major, one at a time, on ``xp``: numpy or math."""
+    _e0 = b_A_fringing_factor*b_A_mu0*b_A_pole_area
+    _e1 = 0.7071067811865476*q_b_x
+    _e2 = 0.7071067811865476*q_b_y
+    _e3 = _e1 + _e2
+    _e4 = b_B_fringing_factor*b_B_mu0*b_B_pole_area
+    _e5 = b_B_turns_per_pole*i_b_B_0
+    _e6 = (1/2)/(b_A_fringing_factor*b_A_mu0*b_A_pole_area)
+    _e7 = 0.3535533905932738/(b_B_fringing_factor*b_B_mu0*b_B_pole_area)
+    _P_b_0_0 = _e0/(b_A_gap - q_b_x)
+    _P_b_0_1 = _e0/(b_A_gap - q_b_y)
+    _P_b_0_2 = _e0/(b_A_gap + q_b_x)
+    _P_b_0_3 = _e0/(b_A_gap + q_b_y)
     _F_b_0_0 = b_A_turns_per_pole*i_b_A_0
     _F_b_0_1 = -b_A_turns_per_pole*i_b_A_1
     _F_b_0_2 = b_A_turns_per_pole*i_b_A_2
     _F_b_0_3 = -b_A_turns_per_pole*i_b_A_3
-    _P_b_1_0 = _s0_5/(-_s0_4 + b_B_gap)
-    _P_b_1_1 = _s0_5/(_s0_2 - _s0_3 + b_B_gap)
-    _P_b_1_2 = _s0_5/(_s0_4 + b_B_gap)
-    _P_b_1_3 = _s0_5/(-_s0_2 + _s0_3 + b_B_gap)
-    _F_b_1_0 = _s0_6
-    _F_b_1_1 = _s0_7
-    _F_b_1_2 = _s0_6
-    _F_b_1_3 = _s0_7
+    _P_b_1_0 = _e4/(-_e3 + b_B_gap)
+    _P_b_1_1 = _e4/(_e1 - _e2 + b_B_gap)
+    _P_b_1_2 = _e4/(_e3 + b_B_gap)
+    _P_b_1_3 = _e4/(-_e1 + _e2 + b_B_gap)
+    _F_b_1_1 = -_e5
     _Psum_b_0_ = _P_b_0_0 + _P_b_0_1 + _P_b_0_2 + _P_b_0_3
     _Psum_b_1_ = _P_b_1_0 + _P_b_1_1 + _P_b_1_2 + _P_b_1_3
     _V_b_0_ = (_F_b_0_0*_P_b_0_0 + _F_b_0_1*_P_b_0_1 + _F_b_0_2*_P_b_0_2 + _F_b_0_3*_P_b_0_3)/_Psum_b_0_
-    _V_b_1_ = (_F_b_1_0*_P_b_1_0 + _F_b_1_1*_P_b_1_1 + _F_b_1_2*_P_b_1_2 + _F_b_1_3*_P_b_1_3)/_Psum_b_1_
-    _s3_0 = -_V_b_0_
-    _s3_1 = -_V_b_1_
-    _phi_b_0_0 = _P_b_0_0*(_F_b_0_0 + _s3_0)
-    _phi_b_0_1 = _P_b_0_1*(_F_b_0_1 + _s3_0)
-    _phi_b_0_2 = _P_b_0_2*(_F_b_0_2 + _s3_0)
-    _phi_b_0_3 = _P_b_0_3*(_F_b_0_3 + _s3_0)
-    _phi_b_1_0 = _P_b_1_0*(_F_b_1_0 + _s3_1)
-    _phi_b_1_1 = _P_b_1_1*(_F_b_1_1 + _s3_1)
-    _phi_b_1_2 = _P_b_1_2*(_F_b_1_2 + _s3_1)
-    _phi_b_1_3 = _P_b_1_3*(_F_b_1_3 + _s3_1)
-    _o0 = (1/2)/(b_A_fringing_factor*b_A_mu0*b_A_pole_area)
-    _o1 = (1/4)*1.4142135623730951/(b_B_fringing_factor*b_B_mu0*b_B_pole_area)
-    _o2 = _o1*_phi_b_1_1**2
-    _o3 = _o1*_phi_b_1_3**2
-    _o4 = _o1*_phi_b_1_0**2 - _o1*_phi_b_1_2**2
-    yield _o0*_phi_b_0_0**2 - _o0*_phi_b_0_2**2 - _o2 + _o3 + _o4
-    yield _o0*_phi_b_0_1**2 - _o0*_phi_b_0_3**2 + _o2 - _o3 + _o4
+    _V_b_1_ = (_F_b_1_1*_P_b_1_1 + _F_b_1_1*_P_b_1_3 + _P_b_1_0*_e5 + _P_b_1_2*_e5)/_Psum_b_1_
+    _e8 = -_V_b_0_
+    _e9 = -_V_b_1_
+    _e10 = _e5 + _e9
+    _e11 = _F_b_1_1 + _e9
+    _phi_b_0_0 = _P_b_0_0*(_F_b_0_0 + _e8)
+    _phi_b_0_1 = _P_b_0_1*(_F_b_0_1 + _e8)
+    _phi_b_0_2 = _P_b_0_2*(_F_b_0_2 + _e8)
+    _phi_b_0_3 = _P_b_0_3*(_F_b_0_3 + _e8)
+    _phi_b_1_0 = _P_b_1_0*_e10
+    _phi_b_1_1 = _P_b_1_1*_e11
+    _phi_b_1_2 = _P_b_1_2*_e10
+    _phi_b_1_3 = _P_b_1_3*_e11
+    _e12 = _e7*_phi_b_1_1**2
+    _e13 = _e7*_phi_b_1_3**2
+    _e14 = _e7*_phi_b_1_0**2 - _e7*_phi_b_1_2**2
+    yield -_e12 + _e13 + _e14 + _e6*_phi_b_0_0**2 - _e6*_phi_b_0_2**2
+    yield _e12 - _e13 + _e14 + _e6*_phi_b_0_1**2 - _e6*_phi_b_0_3**2
 
 
 def force_b(q, i, p):
@@ -1898,98 +1762,71 @@ def force_b(q, i, p):
 
 
 def _k_force_jacobian_b(xp, q_b_x, q_b_y, i_b_A_0, i_b_A_1, i_b_A_2, i_b_A_3, i_b_B_0, b_A_gap, b_A_mu0, b_A_fringing_factor, b_A_pole_area, b_A_turns_per_pole, b_B_gap, b_B_mu0, b_B_fringing_factor, b_B_pole_area, b_B_turns_per_pole):
-    """The non-zero output entries of ``force_jacobian_b``, row-major, one at a time, on ``xp``: numpy or math."""
-    _s0_0 = b_A_fringing_factor*b_A_mu0*b_A_pole_area
-    _s0_1 = 0.7071067811865476
-    _s0_2 = _s0_1*q_b_x
-    _s0_3 = _s0_1*q_b_y
-    _s0_4 = _s0_2 + _s0_3
-    _s0_5 = b_B_fringing_factor*b_B_mu0*b_B_pole_area
-    _s0_6 = b_B_turns_per_pole*i_b_B_0
-    _s0_7 = -_s0_6
-    _P_b_0_0 = _s0_0/(b_A_gap - q_b_x)
-    _P_b_0_1 = _s0_0/(b_A_gap - q_b_y)
-    _P_b_0_2 = _s0_0/(b_A_gap + q_b_x)
-    _P_b_0_3 = _s0_0/(b_A_gap + q_b_y)
+    """The structurally non-zero output entries of ``force_jacobian_b``, row-major, one at a time, on ``xp``: numpy or math."""
+    _e0 = b_A_fringing_factor*b_A_mu0*b_A_pole_area
+    _e1 = 0.7071067811865476*q_b_x
+    _e2 = 0.7071067811865476*q_b_y
+    _e3 = _e1 + _e2
+    _e4 = b_B_fringing_factor*b_B_mu0*b_B_pole_area
+    _e5 = b_B_turns_per_pole*i_b_B_0
+    _e6 = 1/b_A_fringing_factor
+    _e7 = 1/b_A_mu0
+    _e8 = 1/b_A_pole_area
+    _e9 = _e6*_e7*_e8
+    _e10 = 1/b_B_fringing_factor
+    _e11 = 1/b_B_mu0
+    _e12 = 1/b_B_pole_area
+    _e13 = 0.7071067811865476*_e10*_e11*_e12
+    _e14 = -b_A_turns_per_pole
+    _P_b_0_0 = _e0/(b_A_gap - q_b_x)
+    _P_b_0_1 = _e0/(b_A_gap - q_b_y)
+    _P_b_0_2 = _e0/(b_A_gap + q_b_x)
+    _P_b_0_3 = _e0/(b_A_gap + q_b_y)
     _F_b_0_0 = b_A_turns_per_pole*i_b_A_0
     _F_b_0_1 = -b_A_turns_per_pole*i_b_A_1
     _F_b_0_2 = b_A_turns_per_pole*i_b_A_2
     _F_b_0_3 = -b_A_turns_per_pole*i_b_A_3
-    _P_b_1_0 = _s0_5/(-_s0_4 + b_B_gap)
-    _P_b_1_1 = _s0_5/(_s0_2 - _s0_3 + b_B_gap)
-    _P_b_1_2 = _s0_5/(_s0_4 + b_B_gap)
-    _P_b_1_3 = _s0_5/(-_s0_2 + _s0_3 + b_B_gap)
-    _F_b_1_0 = _s0_6
-    _F_b_1_1 = _s0_7
-    _F_b_1_2 = _s0_6
-    _F_b_1_3 = _s0_7
+    _P_b_1_0 = _e4/(-_e3 + b_B_gap)
+    _P_b_1_1 = _e4/(_e1 - _e2 + b_B_gap)
+    _P_b_1_2 = _e4/(_e3 + b_B_gap)
+    _P_b_1_3 = _e4/(-_e1 + _e2 + b_B_gap)
+    _F_b_1_1 = -_e5
     _Psum_b_0_ = _P_b_0_0 + _P_b_0_1 + _P_b_0_2 + _P_b_0_3
     _Psum_b_1_ = _P_b_1_0 + _P_b_1_1 + _P_b_1_2 + _P_b_1_3
-    _V_b_0_ = (_F_b_0_0*_P_b_0_0 + _F_b_0_1*_P_b_0_1 + _F_b_0_2*_P_b_0_2 + _F_b_0_3*_P_b_0_3)/_Psum_b_0_
-    _V_b_1_ = (_F_b_1_0*_P_b_1_0 + _F_b_1_1*_P_b_1_1 + _F_b_1_2*_P_b_1_2 + _F_b_1_3*_P_b_1_3)/_Psum_b_1_
-    _s3_0 = -_V_b_0_
-    _s3_1 = -_V_b_1_
-    _phi_b_0_0 = _P_b_0_0*(_F_b_0_0 + _s3_0)
-    _phi_b_0_1 = _P_b_0_1*(_F_b_0_1 + _s3_0)
-    _phi_b_0_2 = _P_b_0_2*(_F_b_0_2 + _s3_0)
-    _phi_b_0_3 = _P_b_0_3*(_F_b_0_3 + _s3_0)
-    _phi_b_1_0 = _P_b_1_0*(_F_b_1_0 + _s3_1)
-    _phi_b_1_1 = _P_b_1_1*(_F_b_1_1 + _s3_1)
-    _phi_b_1_2 = _P_b_1_2*(_F_b_1_2 + _s3_1)
-    _phi_b_1_3 = _P_b_1_3*(_F_b_1_3 + _s3_1)
-    _s4_0 = 1/_Psum_b_0_
-    _s4_1 = 1/b_A_fringing_factor
-    _s4_2 = 1/b_A_mu0
-    _s4_3 = 1/b_A_pole_area
-    _s4_4 = _s4_1*_s4_2*_s4_3
-    _s4_5 = _P_b_0_2**2*_s4_4
-    _s4_6 = _P_b_0_0**2
-    _s4_7 = _P_b_0_3**2*_s4_4
-    _s4_8 = _P_b_0_1**2
-    _s4_9 = _s4_0*b_A_turns_per_pole
-    _s4_10 = 1/_Psum_b_1_
-    _s4_11 = 1.4142135623730951
-    _s4_12 = 1/b_B_fringing_factor
-    _s4_13 = 1/b_B_mu0
-    _s4_14 = 1/b_B_pole_area
-    _s4_15 = (1/2)*_s4_11*_s4_12*_s4_13*_s4_14
-    _s4_16 = _P_b_1_3**2*_s4_15
-    _s4_17 = _P_b_1_1**2*_s4_15
-    _s4_18 = _P_b_1_0**2
-    _s4_19 = _P_b_1_2**2*_s4_15
-    _s4_20 = _s4_15*_s4_18 - _s4_19
-    _s4_21 = _F_b_1_1*_s4_17
-    _s4_22 = _F_b_1_3*_s4_16
-    _s4_23 = -1/2*_F_b_1_0*_s4_11*_s4_12*_s4_13*_s4_14*_s4_18 + _F_b_1_2*_s4_19
-    _dV_b_0_0 = _s4_0*(_F_b_0_0*_s4_1*_s4_2*_s4_3*_s4_6 - _F_b_0_2*_s4_5 - _V_b_0_*(_s4_4*_s4_6 - _s4_5))
-    _dV_b_0_1 = _s4_0*(_F_b_0_1*_s4_1*_s4_2*_s4_3*_s4_8 - _F_b_0_3*_s4_7 - _V_b_0_*(_s4_4*_s4_8 - _s4_7))
-    _dV_b_0_2 = _P_b_0_0*_s4_9
-    _dV_b_0_3 = -_P_b_0_1*_s4_9
-    _dV_b_0_4 = _P_b_0_2*_s4_9
-    _dV_b_0_5 = -_P_b_0_3*_s4_9
-    _dV_b_1_0 = _s4_10*(-_V_b_1_*(_s4_16 - _s4_17 + _s4_20) - _s4_21 + _s4_22 - _s4_23)
-    _dV_b_1_1 = _s4_10*(-_V_b_1_*(-_s4_16 + _s4_17 + _s4_20) + _s4_21 - _s4_22 - _s4_23)
-    _dV_b_1_2 = _s4_10*(_P_b_1_0*b_B_turns_per_pole - _P_b_1_1*b_B_turns_per_pole + _P_b_1_2*b_B_turns_per_pole - _P_b_1_3*b_B_turns_per_pole)
-    _s5_0 = -_V_b_0_
-    _s5_1 = 1/(b_A_fringing_factor*b_A_mu0*b_A_pole_area)
-    _s5_2 = -b_A_turns_per_pole
-    _s5_3 = -_V_b_1_
-    _s5_4 = (1/2)*1.4142135623730951/(b_B_fringing_factor*b_B_mu0*b_B_pole_area)
-    _s5_5 = _P_b_1_0**2*_s5_4*(_F_b_1_0 + _s5_3)
-    _s5_6 = _P_b_1_1**2*_s5_4*(_F_b_1_1 + _s5_3)
-    _s5_7 = _P_b_1_2**2*_s5_4*(_F_b_1_2 + _s5_3)
-    _s5_8 = _P_b_1_3**2*_s5_4*(_F_b_1_3 + _s5_3)
-    _s5_9 = -_dV_b_1_2 + b_B_turns_per_pole
-    _s5_10 = -_dV_b_1_2 - b_B_turns_per_pole
-    _dphi0__b_0_0 = _P_b_0_0**2*_s5_1*(_F_b_0_0 + _s5_0) - _P_b_0_0*_dV_b_0_0
+    _e15 = 1/_Psum_b_0_
+    _e16 = 1/_Psum_b_1_
+    _e17 = _P_b_0_2**2*_e9
+    _e18 = _P_b_0_0**2
+    _e19 = _e18*_e9
+    _e20 = _P_b_0_3**2*_e9
+    _e21 = _P_b_0_1**2
+    _e22 = _e21*_e9
+    _e23 = _e15*b_A_turns_per_pole
+    _e24 = _P_b_1_3**2*_e13
+    _e25 = _P_b_1_1**2*_e13
+    _e26 = _P_b_1_0**2
+    _e27 = _e13*_e26
+    _e28 = _P_b_1_2**2*_e13
+    _e29 = _e27 - _e28
+    _e30 = _F_b_1_1*_e25
+    _e31 = _F_b_1_1*_e24
+    _e32 = -0.7071067811865476*_e10*_e11*_e12*_e26*_e5 + _e28*_e5
+    _V_b_0_ = _e15*(_F_b_0_0*_P_b_0_0 + _F_b_0_1*_P_b_0_1 + _F_b_0_2*_P_b_0_2 + _F_b_0_3*_P_b_0_3)
+    _V_b_1_ = _e16*(_F_b_1_1*_P_b_1_1 + _F_b_1_1*_P_b_1_3 + _P_b_1_0*_e5 + _P_b_1_2*_e5)
+    _dV_b_0_0 = _e15*(_F_b_0_0*_e18*_e6*_e7*_e8 - _F_b_0_2*_e17 - _V_b_0_*(-_e17 + _e19))
+    _dV_b_0_1 = _e15*(_F_b_0_1*_e21*_e6*_e7*_e8 - _F_b_0_3*_e20 - _V_b_0_*(-_e20 + _e22))
+    _dV_b_0_2 = _P_b_0_0*_e23
+    _dV_b_0_3 = -_P_b_0_1*_e23
+    _dV_b_0_4 = _P_b_0_2*_e23
+    _dV_b_0_5 = -_P_b_0_3*_e23
+    _dV_b_1_0 = _e16*(-_V_b_1_*(_e24 - _e25 + _e29) - _e30 + _e31 - _e32)
+    _dV_b_1_1 = _e16*(-_V_b_1_*(-_e24 + _e25 + _e29) + _e30 - _e31 - _e32)
+    _dV_b_1_2 = _e16*(_P_b_1_0*b_B_turns_per_pole - _P_b_1_1*b_B_turns_per_pole + _P_b_1_2*b_B_turns_per_pole - _P_b_1_3*b_B_turns_per_pole)
     _dphi1__b_0_0 = -_P_b_0_1*_dV_b_0_0
-    _dphi2__b_0_0 = -_P_b_0_2**2*_s5_1*(_F_b_0_2 + _s5_0) - _P_b_0_2*_dV_b_0_0
     _dphi3__b_0_0 = -_P_b_0_3*_dV_b_0_0
     _dphi0__b_0_1 = -_P_b_0_0*_dV_b_0_1
-    _dphi1__b_0_1 = _P_b_0_1**2*_s5_1*(_F_b_0_1 + _s5_0) - _P_b_0_1*_dV_b_0_1
     _dphi2__b_0_1 = -_P_b_0_2*_dV_b_0_1
-    _dphi3__b_0_1 = -_P_b_0_3**2*_s5_1*(_F_b_0_3 + _s5_0) - _P_b_0_3*_dV_b_0_1
-    _dphi0__b_0_2 = _P_b_0_0*(-_dV_b_0_2 - _s5_2)
+    _dphi0__b_0_2 = _P_b_0_0*(-_dV_b_0_2 - _e14)
     _dphi1__b_0_2 = -_P_b_0_1*_dV_b_0_2
     _dphi2__b_0_2 = -_P_b_0_2*_dV_b_0_2
     _dphi3__b_0_2 = -_P_b_0_3*_dV_b_0_2
@@ -1999,57 +1836,81 @@ def _k_force_jacobian_b(xp, q_b_x, q_b_y, i_b_A_0, i_b_A_1, i_b_A_2, i_b_A_3, i_
     _dphi3__b_0_3 = -_P_b_0_3*_dV_b_0_3
     _dphi0__b_0_4 = -_P_b_0_0*_dV_b_0_4
     _dphi1__b_0_4 = -_P_b_0_1*_dV_b_0_4
-    _dphi2__b_0_4 = _P_b_0_2*(-_dV_b_0_4 - _s5_2)
+    _dphi2__b_0_4 = _P_b_0_2*(-_dV_b_0_4 - _e14)
     _dphi3__b_0_4 = -_P_b_0_3*_dV_b_0_4
     _dphi0__b_0_5 = -_P_b_0_0*_dV_b_0_5
     _dphi1__b_0_5 = -_P_b_0_1*_dV_b_0_5
     _dphi2__b_0_5 = -_P_b_0_2*_dV_b_0_5
     _dphi3__b_0_5 = _P_b_0_3*(-_dV_b_0_5 - b_A_turns_per_pole)
-    _dphi0__b_1_0 = -_P_b_1_0*_dV_b_1_0 + _s5_5
-    _dphi1__b_1_0 = -_P_b_1_1*_dV_b_1_0 - _s5_6
-    _dphi2__b_1_0 = -_P_b_1_2*_dV_b_1_0 - _s5_7
-    _dphi3__b_1_0 = -_P_b_1_3*_dV_b_1_0 + _s5_8
-    _dphi0__b_1_1 = -_P_b_1_0*_dV_b_1_1 + _s5_5
-    _dphi1__b_1_1 = -_P_b_1_1*_dV_b_1_1 + _s5_6
-    _dphi2__b_1_1 = -_P_b_1_2*_dV_b_1_1 - _s5_7
-    _dphi3__b_1_1 = -_P_b_1_3*_dV_b_1_1 - _s5_8
-    _dphi0__b_1_2 = _P_b_1_0*_s5_9
-    _dphi1__b_1_2 = _P_b_1_1*_s5_10
-    _dphi2__b_1_2 = _P_b_1_2*_s5_9
-    _dphi3__b_1_2 = _P_b_1_3*_s5_10
-    _o0 = 1/(b_A_fringing_factor*b_A_mu0*b_A_pole_area)
-    _o1 = _o0*_phi_b_0_0
-    _o2 = _o0*_phi_b_0_2
-    _o3 = (1/2)*1.4142135623730951/(b_B_fringing_factor*b_B_mu0*b_B_pole_area)
-    _o4 = _o3*_phi_b_1_3
-    _o5 = _dphi3__b_1_0*_o4
-    _o6 = _o3*_phi_b_1_1
-    _o7 = _dphi1__b_1_0*_o6
-    _o8 = _o3*_phi_b_1_0
-    _o9 = _o3*_phi_b_1_2
-    _o10 = _dphi0__b_1_0*_o8 - _dphi2__b_1_0*_o9
-    _o11 = _dphi3__b_1_1*_o4
-    _o12 = _dphi1__b_1_1*_o6
-    _o13 = _dphi0__b_1_1*_o8 - _dphi2__b_1_1*_o9
-    _o14 = _dphi3__b_1_2*_o4
-    _o15 = _dphi1__b_1_2*_o6
-    _o16 = _dphi0__b_1_2*_o8 - _dphi2__b_1_2*_o9
-    _o17 = _o0*_phi_b_0_1
-    _o18 = _o0*_phi_b_0_3
-    yield _dphi0__b_0_0*_o1 - _dphi2__b_0_0*_o2 + _o10 + _o5 - _o7
-    yield _dphi0__b_0_1*_o1 - _dphi2__b_0_1*_o2 + _o11 - _o12 + _o13
-    yield _dphi0__b_0_2*_o1 - _dphi2__b_0_2*_o2
-    yield _dphi0__b_0_3*_o1 - _dphi2__b_0_3*_o2
-    yield _dphi0__b_0_4*_o1 - _dphi2__b_0_4*_o2
-    yield _dphi0__b_0_5*_o1 - _dphi2__b_0_5*_o2
-    yield _o14 - _o15 + _o16
-    yield _dphi1__b_0_0*_o17 - _dphi3__b_0_0*_o18 + _o10 - _o5 + _o7
-    yield _dphi1__b_0_1*_o17 - _dphi3__b_0_1*_o18 - _o11 + _o12 + _o13
-    yield _dphi1__b_0_2*_o17 - _dphi3__b_0_2*_o18
-    yield _dphi1__b_0_3*_o17 - _dphi3__b_0_3*_o18
-    yield _dphi1__b_0_4*_o17 - _dphi3__b_0_4*_o18
-    yield _dphi1__b_0_5*_o17 - _dphi3__b_0_5*_o18
-    yield -_o14 + _o15 + _o16
+    _e33 = -_V_b_0_
+    _e34 = _F_b_0_0 + _e33
+    _e35 = _F_b_0_1 + _e33
+    _e36 = _F_b_0_2 + _e33
+    _e37 = _F_b_0_3 + _e33
+    _e38 = -_V_b_1_
+    _e39 = _e38 + _e5
+    _e40 = _F_b_1_1 + _e38
+    _e41 = _e27*_e39
+    _e42 = _e25*_e40
+    _e43 = _e28*_e39
+    _e44 = _e24*_e40
+    _e45 = -_dV_b_1_2 + b_B_turns_per_pole
+    _e46 = -_dV_b_1_2 - b_B_turns_per_pole
+    _phi_b_0_0 = _P_b_0_0*_e34
+    _phi_b_0_1 = _P_b_0_1*_e35
+    _phi_b_0_2 = _P_b_0_2*_e36
+    _phi_b_0_3 = _P_b_0_3*_e37
+    _phi_b_1_0 = _P_b_1_0*_e39
+    _phi_b_1_1 = _P_b_1_1*_e40
+    _phi_b_1_2 = _P_b_1_2*_e39
+    _phi_b_1_3 = _P_b_1_3*_e40
+    _dphi0__b_0_0 = -_P_b_0_0*_dV_b_0_0 + _e19*_e34
+    _dphi2__b_0_0 = -_P_b_0_2*_dV_b_0_0 - _e17*_e36
+    _dphi1__b_0_1 = -_P_b_0_1*_dV_b_0_1 + _e22*_e35
+    _dphi3__b_0_1 = -_P_b_0_3*_dV_b_0_1 - _e20*_e37
+    _dphi0__b_1_0 = -_P_b_1_0*_dV_b_1_0 + _e41
+    _dphi1__b_1_0 = -_P_b_1_1*_dV_b_1_0 - _e42
+    _dphi2__b_1_0 = -_P_b_1_2*_dV_b_1_0 - _e43
+    _dphi3__b_1_0 = -_P_b_1_3*_dV_b_1_0 + _e44
+    _dphi0__b_1_1 = -_P_b_1_0*_dV_b_1_1 + _e41
+    _dphi1__b_1_1 = -_P_b_1_1*_dV_b_1_1 + _e42
+    _dphi2__b_1_1 = -_P_b_1_2*_dV_b_1_1 - _e43
+    _dphi3__b_1_1 = -_P_b_1_3*_dV_b_1_1 - _e44
+    _dphi0__b_1_2 = _P_b_1_0*_e45
+    _dphi1__b_1_2 = _P_b_1_1*_e46
+    _dphi2__b_1_2 = _P_b_1_2*_e45
+    _dphi3__b_1_2 = _P_b_1_3*_e46
+    _e47 = _e9*_phi_b_0_0
+    _e48 = _e9*_phi_b_0_2
+    _e49 = _e13*_phi_b_1_3
+    _e50 = _dphi3__b_1_0*_e49
+    _e51 = _e13*_phi_b_1_1
+    _e52 = _dphi1__b_1_0*_e51
+    _e53 = _e13*_phi_b_1_0
+    _e54 = _e13*_phi_b_1_2
+    _e55 = _dphi0__b_1_0*_e53 - _dphi2__b_1_0*_e54
+    _e56 = _dphi3__b_1_1*_e49
+    _e57 = _dphi1__b_1_1*_e51
+    _e58 = _dphi0__b_1_1*_e53 - _dphi2__b_1_1*_e54
+    _e59 = _dphi3__b_1_2*_e49
+    _e60 = _dphi1__b_1_2*_e51
+    _e61 = _dphi0__b_1_2*_e53 - _dphi2__b_1_2*_e54
+    _e62 = _e9*_phi_b_0_1
+    _e63 = _e9*_phi_b_0_3
+    yield _dphi0__b_0_0*_e47 - _dphi2__b_0_0*_e48 + _e50 - _e52 + _e55
+    yield _dphi0__b_0_1*_e47 - _dphi2__b_0_1*_e48 + _e56 - _e57 + _e58
+    yield _dphi0__b_0_2*_e47 - _dphi2__b_0_2*_e48
+    yield _dphi0__b_0_3*_e47 - _dphi2__b_0_3*_e48
+    yield _dphi0__b_0_4*_e47 - _dphi2__b_0_4*_e48
+    yield _dphi0__b_0_5*_e47 - _dphi2__b_0_5*_e48
+    yield _e59 - _e60 + _e61
+    yield _dphi1__b_0_0*_e62 - _dphi3__b_0_0*_e63 - _e50 + _e52 + _e55
+    yield _dphi1__b_0_1*_e62 - _dphi3__b_0_1*_e63 - _e56 + _e57 + _e58
+    yield _dphi1__b_0_2*_e62 - _dphi3__b_0_2*_e63
+    yield _dphi1__b_0_3*_e62 - _dphi3__b_0_3*_e63
+    yield _dphi1__b_0_4*_e62 - _dphi3__b_0_4*_e63
+    yield _dphi1__b_0_5*_e62 - _dphi3__b_0_5*_e63
+    yield -_e59 + _e60 + _e61
 
 
 def force_jacobian_b(q, i, p):
@@ -2098,55 +1959,52 @@ def force_jacobian_b(q, i, p):
 
 
 def _k_pole_flux_density_b(xp, q_b_x, q_b_y, i_b_A_0, i_b_A_1, i_b_A_2, i_b_A_3, i_b_B_0, b_A_gap, b_A_mu0, b_A_fringing_factor, b_A_pole_area, b_A_turns_per_pole, b_B_gap, b_B_mu0, b_B_fringing_factor, b_B_pole_area, b_B_turns_per_pole):
-    """The non-zero output entries of ``pole_flux_density_b``, row-major, one at a time, on ``xp``: numpy or math."""
-    _s0_0 = b_A_fringing_factor*b_A_mu0*b_A_pole_area
-    _s0_1 = 0.7071067811865476
-    _s0_2 = _s0_1*q_b_x
-    _s0_3 = _s0_1*q_b_y
-    _s0_4 = _s0_2 + _s0_3
-    _s0_5 = b_B_fringing_factor*b_B_mu0*b_B_pole_area
-    _s0_6 = b_B_turns_per_pole*i_b_B_0
-    _s0_7 = -_s0_6
-    _P_b_0_0 = _s0_0/(b_A_gap - q_b_x)
-    _P_b_0_1 = _s0_0/(b_A_gap - q_b_y)
-    _P_b_0_2 = _s0_0/(b_A_gap + q_b_x)
-    _P_b_0_3 = _s0_0/(b_A_gap + q_b_y)
+    """The structurally non-zero output entries of ``pole_flux_density_b``, row-major, one at a time, on ``xp``: numpy or math."""
+    _e0 = b_A_fringing_factor*b_A_mu0*b_A_pole_area
+    _e1 = 0.7071067811865476*q_b_x
+    _e2 = 0.7071067811865476*q_b_y
+    _e3 = _e1 + _e2
+    _e4 = b_B_fringing_factor*b_B_mu0*b_B_pole_area
+    _e5 = b_B_turns_per_pole*i_b_B_0
+    _e6 = 1/b_A_pole_area
+    _e7 = 1/b_B_pole_area
+    _P_b_0_0 = _e0/(b_A_gap - q_b_x)
+    _P_b_0_1 = _e0/(b_A_gap - q_b_y)
+    _P_b_0_2 = _e0/(b_A_gap + q_b_x)
+    _P_b_0_3 = _e0/(b_A_gap + q_b_y)
     _F_b_0_0 = b_A_turns_per_pole*i_b_A_0
     _F_b_0_1 = -b_A_turns_per_pole*i_b_A_1
     _F_b_0_2 = b_A_turns_per_pole*i_b_A_2
     _F_b_0_3 = -b_A_turns_per_pole*i_b_A_3
-    _P_b_1_0 = _s0_5/(-_s0_4 + b_B_gap)
-    _P_b_1_1 = _s0_5/(_s0_2 - _s0_3 + b_B_gap)
-    _P_b_1_2 = _s0_5/(_s0_4 + b_B_gap)
-    _P_b_1_3 = _s0_5/(-_s0_2 + _s0_3 + b_B_gap)
-    _F_b_1_0 = _s0_6
-    _F_b_1_1 = _s0_7
-    _F_b_1_2 = _s0_6
-    _F_b_1_3 = _s0_7
+    _P_b_1_0 = _e4/(-_e3 + b_B_gap)
+    _P_b_1_1 = _e4/(_e1 - _e2 + b_B_gap)
+    _P_b_1_2 = _e4/(_e3 + b_B_gap)
+    _P_b_1_3 = _e4/(-_e1 + _e2 + b_B_gap)
+    _F_b_1_1 = -_e5
     _Psum_b_0_ = _P_b_0_0 + _P_b_0_1 + _P_b_0_2 + _P_b_0_3
     _Psum_b_1_ = _P_b_1_0 + _P_b_1_1 + _P_b_1_2 + _P_b_1_3
     _V_b_0_ = (_F_b_0_0*_P_b_0_0 + _F_b_0_1*_P_b_0_1 + _F_b_0_2*_P_b_0_2 + _F_b_0_3*_P_b_0_3)/_Psum_b_0_
-    _V_b_1_ = (_F_b_1_0*_P_b_1_0 + _F_b_1_1*_P_b_1_1 + _F_b_1_2*_P_b_1_2 + _F_b_1_3*_P_b_1_3)/_Psum_b_1_
-    _s3_0 = -_V_b_0_
-    _s3_1 = -_V_b_1_
-    _phi_b_0_0 = _P_b_0_0*(_F_b_0_0 + _s3_0)
-    _phi_b_0_1 = _P_b_0_1*(_F_b_0_1 + _s3_0)
-    _phi_b_0_2 = _P_b_0_2*(_F_b_0_2 + _s3_0)
-    _phi_b_0_3 = _P_b_0_3*(_F_b_0_3 + _s3_0)
-    _phi_b_1_0 = _P_b_1_0*(_F_b_1_0 + _s3_1)
-    _phi_b_1_1 = _P_b_1_1*(_F_b_1_1 + _s3_1)
-    _phi_b_1_2 = _P_b_1_2*(_F_b_1_2 + _s3_1)
-    _phi_b_1_3 = _P_b_1_3*(_F_b_1_3 + _s3_1)
-    _o0 = 1/b_A_pole_area
-    _o1 = 1/b_B_pole_area
-    yield _o0*_phi_b_0_0
-    yield _o0*_phi_b_0_1
-    yield _o0*_phi_b_0_2
-    yield _o0*_phi_b_0_3
-    yield _o1*_phi_b_1_0
-    yield _o1*_phi_b_1_1
-    yield _o1*_phi_b_1_2
-    yield _o1*_phi_b_1_3
+    _V_b_1_ = (_F_b_1_1*_P_b_1_1 + _F_b_1_1*_P_b_1_3 + _P_b_1_0*_e5 + _P_b_1_2*_e5)/_Psum_b_1_
+    _e8 = -_V_b_0_
+    _e9 = -_V_b_1_
+    _e10 = _e5 + _e9
+    _e11 = _F_b_1_1 + _e9
+    _phi_b_0_0 = _P_b_0_0*(_F_b_0_0 + _e8)
+    _phi_b_0_1 = _P_b_0_1*(_F_b_0_1 + _e8)
+    _phi_b_0_2 = _P_b_0_2*(_F_b_0_2 + _e8)
+    _phi_b_0_3 = _P_b_0_3*(_F_b_0_3 + _e8)
+    _phi_b_1_0 = _P_b_1_0*_e10
+    _phi_b_1_1 = _P_b_1_1*_e11
+    _phi_b_1_2 = _P_b_1_2*_e10
+    _phi_b_1_3 = _P_b_1_3*_e11
+    yield _e6*_phi_b_0_0
+    yield _e6*_phi_b_0_1
+    yield _e6*_phi_b_0_2
+    yield _e6*_phi_b_0_3
+    yield _e7*_phi_b_1_0
+    yield _e7*_phi_b_1_1
+    yield _e7*_phi_b_1_2
+    yield _e7*_phi_b_1_3
 
 
 def pole_flux_density_b(q, i, p):
@@ -2189,60 +2047,57 @@ def pole_flux_density_b(q, i, p):
 
 
 def _k_flux_linkage_b(xp, q_b_x, q_b_y, i_b_A_0, i_b_A_1, i_b_A_2, i_b_A_3, i_b_B_0, b_A_gap, b_A_mu0, b_A_fringing_factor, b_A_leakage_factor, b_A_pole_area, b_A_turns_per_pole, b_B_gap, b_B_mu0, b_B_fringing_factor, b_B_leakage_factor, b_B_pole_area, b_B_turns_per_pole):
-    """The non-zero output entries of ``flux_linkage_b``, row-major, one at a time, on ``xp``: numpy or math."""
-    _s0_0 = b_A_fringing_factor*b_A_mu0*b_A_pole_area
-    _s0_1 = 0.7071067811865476
-    _s0_2 = _s0_1*q_b_x
-    _s0_3 = _s0_1*q_b_y
-    _s0_4 = _s0_2 + _s0_3
-    _s0_5 = b_B_fringing_factor*b_B_mu0*b_B_pole_area
-    _s0_6 = b_B_turns_per_pole*i_b_B_0
-    _s0_7 = -_s0_6
-    _P_b_0_0 = _s0_0/(b_A_gap - q_b_x)
-    _P_b_0_1 = _s0_0/(b_A_gap - q_b_y)
-    _P_b_0_2 = _s0_0/(b_A_gap + q_b_x)
-    _P_b_0_3 = _s0_0/(b_A_gap + q_b_y)
+    """The structurally non-zero output entries of ``flux_linkage_b``, row-major, one at a time, on ``xp``: numpy or math."""
+    _e0 = b_A_fringing_factor*b_A_mu0*b_A_pole_area
+    _e1 = 0.7071067811865476*q_b_x
+    _e2 = 0.7071067811865476*q_b_y
+    _e3 = _e1 + _e2
+    _e4 = b_B_fringing_factor*b_B_mu0*b_B_pole_area
+    _e5 = b_B_turns_per_pole*i_b_B_0
+    _e6 = 1 - 1/b_A_leakage_factor
+    _e7 = _e0*b_A_leakage_factor*b_A_turns_per_pole**2/b_A_gap
+    _e8 = (1/4)*_e7
+    _e9 = _e8*i_b_A_2
+    _e10 = (3/4)*_e7
+    _e11 = _e8*i_b_A_1
+    _e12 = _e8*i_b_A_3
+    _e13 = _e11 + _e12
+    _e14 = _e8*i_b_A_0
+    _e15 = _e14 + _e9
+    _P_b_0_0 = _e0/(b_A_gap - q_b_x)
+    _P_b_0_1 = _e0/(b_A_gap - q_b_y)
+    _P_b_0_2 = _e0/(b_A_gap + q_b_x)
+    _P_b_0_3 = _e0/(b_A_gap + q_b_y)
     _F_b_0_0 = b_A_turns_per_pole*i_b_A_0
     _F_b_0_1 = -b_A_turns_per_pole*i_b_A_1
     _F_b_0_2 = b_A_turns_per_pole*i_b_A_2
     _F_b_0_3 = -b_A_turns_per_pole*i_b_A_3
-    _P_b_1_0 = _s0_5/(-_s0_4 + b_B_gap)
-    _P_b_1_1 = _s0_5/(_s0_2 - _s0_3 + b_B_gap)
-    _P_b_1_2 = _s0_5/(_s0_4 + b_B_gap)
-    _P_b_1_3 = _s0_5/(-_s0_2 + _s0_3 + b_B_gap)
-    _F_b_1_0 = _s0_6
-    _F_b_1_1 = _s0_7
-    _F_b_1_2 = _s0_6
-    _F_b_1_3 = _s0_7
+    _P_b_1_0 = _e4/(-_e3 + b_B_gap)
+    _P_b_1_1 = _e4/(_e1 - _e2 + b_B_gap)
+    _P_b_1_2 = _e4/(_e3 + b_B_gap)
+    _P_b_1_3 = _e4/(-_e1 + _e2 + b_B_gap)
+    _F_b_1_1 = -_e5
     _Psum_b_0_ = _P_b_0_0 + _P_b_0_1 + _P_b_0_2 + _P_b_0_3
     _Psum_b_1_ = _P_b_1_0 + _P_b_1_1 + _P_b_1_2 + _P_b_1_3
     _V_b_0_ = (_F_b_0_0*_P_b_0_0 + _F_b_0_1*_P_b_0_1 + _F_b_0_2*_P_b_0_2 + _F_b_0_3*_P_b_0_3)/_Psum_b_0_
-    _V_b_1_ = (_F_b_1_0*_P_b_1_0 + _F_b_1_1*_P_b_1_1 + _F_b_1_2*_P_b_1_2 + _F_b_1_3*_P_b_1_3)/_Psum_b_1_
-    _s3_0 = -_V_b_0_
-    _s3_1 = -_V_b_1_
-    _phi_b_0_0 = _P_b_0_0*(_F_b_0_0 + _s3_0)
-    _phi_b_0_1 = _P_b_0_1*(_F_b_0_1 + _s3_0)
-    _phi_b_0_2 = _P_b_0_2*(_F_b_0_2 + _s3_0)
-    _phi_b_0_3 = _P_b_0_3*(_F_b_0_3 + _s3_0)
-    _phi_b_1_0 = _P_b_1_0*(_F_b_1_0 + _s3_1)
-    _phi_b_1_1 = _P_b_1_1*(_F_b_1_1 + _s3_1)
-    _phi_b_1_2 = _P_b_1_2*(_F_b_1_2 + _s3_1)
-    _phi_b_1_3 = _P_b_1_3*(_F_b_1_3 + _s3_1)
-    _o0 = 1 - 1/b_A_leakage_factor
-    _o1 = b_A_fringing_factor*b_A_leakage_factor*b_A_mu0*b_A_pole_area*b_A_turns_per_pole**2/b_A_gap
-    _o2 = (1/4)*_o1
-    _o3 = _o2*i_b_A_2
-    _o4 = (3/4)*_o1
-    _o5 = _o2*i_b_A_1
-    _o6 = _o2*i_b_A_3
-    _o7 = _o5 + _o6
-    _o8 = _o2*i_b_A_0
-    _o9 = _o3 + _o8
-    yield _o0*(-_o3 + _o4*i_b_A_0 + _o7) + _phi_b_0_0*b_A_turns_per_pole
-    yield _o0*(_o4*i_b_A_1 - _o6 + _o9) - _phi_b_0_1*b_A_turns_per_pole
-    yield _o0*(_o4*i_b_A_2 + _o7 - _o8) + _phi_b_0_2*b_A_turns_per_pole
-    yield _o0*(_o4*i_b_A_3 - _o5 + _o9) - _phi_b_0_3*b_A_turns_per_pole
-    yield _phi_b_1_0*b_B_turns_per_pole - _phi_b_1_1*b_B_turns_per_pole + _phi_b_1_2*b_B_turns_per_pole - _phi_b_1_3*b_B_turns_per_pole + 4*b_B_fringing_factor*b_B_leakage_factor*b_B_mu0*b_B_pole_area*b_B_turns_per_pole**2*i_b_B_0*(1 - 1/b_B_leakage_factor)/b_B_gap
+    _V_b_1_ = (_F_b_1_1*_P_b_1_1 + _F_b_1_1*_P_b_1_3 + _P_b_1_0*_e5 + _P_b_1_2*_e5)/_Psum_b_1_
+    _e16 = -_V_b_0_
+    _e17 = -_V_b_1_
+    _e18 = _e17 + _e5
+    _e19 = _F_b_1_1 + _e17
+    _phi_b_0_0 = _P_b_0_0*(_F_b_0_0 + _e16)
+    _phi_b_0_1 = _P_b_0_1*(_F_b_0_1 + _e16)
+    _phi_b_0_2 = _P_b_0_2*(_F_b_0_2 + _e16)
+    _phi_b_0_3 = _P_b_0_3*(_F_b_0_3 + _e16)
+    _phi_b_1_0 = _P_b_1_0*_e18
+    _phi_b_1_1 = _P_b_1_1*_e19
+    _phi_b_1_2 = _P_b_1_2*_e18
+    _phi_b_1_3 = _P_b_1_3*_e19
+    yield _e6*(_e10*i_b_A_0 + _e13 - _e9) + _phi_b_0_0*b_A_turns_per_pole
+    yield _e6*(_e10*i_b_A_1 - _e12 + _e15) - _phi_b_0_1*b_A_turns_per_pole
+    yield _e6*(_e10*i_b_A_2 + _e13 - _e14) + _phi_b_0_2*b_A_turns_per_pole
+    yield _e6*(_e10*i_b_A_3 - _e11 + _e15) - _phi_b_0_3*b_A_turns_per_pole
+    yield 4*_e4*b_B_leakage_factor*b_B_turns_per_pole**2*i_b_B_0*(1 - 1/b_B_leakage_factor)/b_B_gap + _phi_b_1_0*b_B_turns_per_pole - _phi_b_1_1*b_B_turns_per_pole + _phi_b_1_2*b_B_turns_per_pole - _phi_b_1_3*b_B_turns_per_pole
 
 
 def flux_linkage_b(q, i, p):
@@ -2287,98 +2142,79 @@ def flux_linkage_b(q, i, p):
 
 
 def _k_flux_linkage_jacobian_b(xp, q_b_x, q_b_y, i_b_A_0, i_b_A_1, i_b_A_2, i_b_A_3, i_b_B_0, b_A_gap, b_A_mu0, b_A_fringing_factor, b_A_leakage_factor, b_A_pole_area, b_A_turns_per_pole, b_B_gap, b_B_mu0, b_B_fringing_factor, b_B_leakage_factor, b_B_pole_area, b_B_turns_per_pole):
-    """The non-zero output entries of ``flux_linkage_jacobian_b``, row-major, one at a time, on ``xp``: numpy or math."""
-    _s0_0 = b_A_fringing_factor*b_A_mu0*b_A_pole_area
-    _s0_1 = 0.7071067811865476
-    _s0_2 = _s0_1*q_b_x
-    _s0_3 = _s0_1*q_b_y
-    _s0_4 = _s0_2 + _s0_3
-    _s0_5 = b_B_fringing_factor*b_B_mu0*b_B_pole_area
-    _s0_6 = b_B_turns_per_pole*i_b_B_0
-    _s0_7 = -_s0_6
-    _P_b_0_0 = _s0_0/(b_A_gap - q_b_x)
-    _P_b_0_1 = _s0_0/(b_A_gap - q_b_y)
-    _P_b_0_2 = _s0_0/(b_A_gap + q_b_x)
-    _P_b_0_3 = _s0_0/(b_A_gap + q_b_y)
+    """The structurally non-zero output entries of ``flux_linkage_jacobian_b``, row-major, one at a time, on ``xp``: numpy or math."""
+    _e0 = b_A_fringing_factor*b_A_mu0*b_A_pole_area
+    _e1 = 0.7071067811865476*q_b_x
+    _e2 = 0.7071067811865476*q_b_y
+    _e3 = _e1 + _e2
+    _e4 = b_B_fringing_factor*b_B_mu0*b_B_pole_area
+    _e5 = b_B_turns_per_pole*i_b_B_0
+    _e6 = 1/b_A_fringing_factor
+    _e7 = 1/b_A_mu0
+    _e8 = 1/b_A_pole_area
+    _e9 = _e6*_e7*_e8
+    _e10 = 1/b_B_fringing_factor
+    _e11 = 1/b_B_mu0
+    _e12 = 1/b_B_pole_area
+    _e13 = 0.7071067811865476*_e10*_e11*_e12
+    _e14 = -b_A_turns_per_pole
+    _e15 = 1/b_A_gap
+    _e16 = b_A_turns_per_pole**2
+    _e17 = 1 - 1/b_A_leakage_factor
+    _e18 = _e0*_e15*_e16*_e17*b_A_leakage_factor
+    _e19 = (3/4)*_e18
+    _e20 = (1/4)*_e18
+    _e21 = -_e20
+    _e22 = -3/4*_e15*_e16*_e17*b_A_fringing_factor*b_A_leakage_factor*b_A_mu0*b_A_pole_area
+    _P_b_0_0 = _e0/(b_A_gap - q_b_x)
+    _P_b_0_1 = _e0/(b_A_gap - q_b_y)
+    _P_b_0_2 = _e0/(b_A_gap + q_b_x)
+    _P_b_0_3 = _e0/(b_A_gap + q_b_y)
     _F_b_0_0 = b_A_turns_per_pole*i_b_A_0
     _F_b_0_1 = -b_A_turns_per_pole*i_b_A_1
     _F_b_0_2 = b_A_turns_per_pole*i_b_A_2
     _F_b_0_3 = -b_A_turns_per_pole*i_b_A_3
-    _P_b_1_0 = _s0_5/(-_s0_4 + b_B_gap)
-    _P_b_1_1 = _s0_5/(_s0_2 - _s0_3 + b_B_gap)
-    _P_b_1_2 = _s0_5/(_s0_4 + b_B_gap)
-    _P_b_1_3 = _s0_5/(-_s0_2 + _s0_3 + b_B_gap)
-    _F_b_1_0 = _s0_6
-    _F_b_1_1 = _s0_7
-    _F_b_1_2 = _s0_6
-    _F_b_1_3 = _s0_7
+    _P_b_1_0 = _e4/(-_e3 + b_B_gap)
+    _P_b_1_1 = _e4/(_e1 - _e2 + b_B_gap)
+    _P_b_1_2 = _e4/(_e3 + b_B_gap)
+    _P_b_1_3 = _e4/(-_e1 + _e2 + b_B_gap)
+    _F_b_1_1 = -_e5
     _Psum_b_0_ = _P_b_0_0 + _P_b_0_1 + _P_b_0_2 + _P_b_0_3
     _Psum_b_1_ = _P_b_1_0 + _P_b_1_1 + _P_b_1_2 + _P_b_1_3
-    _V_b_0_ = (_F_b_0_0*_P_b_0_0 + _F_b_0_1*_P_b_0_1 + _F_b_0_2*_P_b_0_2 + _F_b_0_3*_P_b_0_3)/_Psum_b_0_
-    _V_b_1_ = (_F_b_1_0*_P_b_1_0 + _F_b_1_1*_P_b_1_1 + _F_b_1_2*_P_b_1_2 + _F_b_1_3*_P_b_1_3)/_Psum_b_1_
-    _s3_0 = -_V_b_0_
-    _s3_1 = -_V_b_1_
-    _phi_b_0_0 = _P_b_0_0*(_F_b_0_0 + _s3_0)
-    _phi_b_0_1 = _P_b_0_1*(_F_b_0_1 + _s3_0)
-    _phi_b_0_2 = _P_b_0_2*(_F_b_0_2 + _s3_0)
-    _phi_b_0_3 = _P_b_0_3*(_F_b_0_3 + _s3_0)
-    _phi_b_1_0 = _P_b_1_0*(_F_b_1_0 + _s3_1)
-    _phi_b_1_1 = _P_b_1_1*(_F_b_1_1 + _s3_1)
-    _phi_b_1_2 = _P_b_1_2*(_F_b_1_2 + _s3_1)
-    _phi_b_1_3 = _P_b_1_3*(_F_b_1_3 + _s3_1)
-    _s4_0 = 1/_Psum_b_0_
-    _s4_1 = 1/b_A_fringing_factor
-    _s4_2 = 1/b_A_mu0
-    _s4_3 = 1/b_A_pole_area
-    _s4_4 = _s4_1*_s4_2*_s4_3
-    _s4_5 = _P_b_0_2**2*_s4_4
-    _s4_6 = _P_b_0_0**2
-    _s4_7 = _P_b_0_3**2*_s4_4
-    _s4_8 = _P_b_0_1**2
-    _s4_9 = _s4_0*b_A_turns_per_pole
-    _s4_10 = 1/_Psum_b_1_
-    _s4_11 = 1.4142135623730951
-    _s4_12 = 1/b_B_fringing_factor
-    _s4_13 = 1/b_B_mu0
-    _s4_14 = 1/b_B_pole_area
-    _s4_15 = (1/2)*_s4_11*_s4_12*_s4_13*_s4_14
-    _s4_16 = _P_b_1_3**2*_s4_15
-    _s4_17 = _P_b_1_1**2*_s4_15
-    _s4_18 = _P_b_1_0**2
-    _s4_19 = _P_b_1_2**2*_s4_15
-    _s4_20 = _s4_15*_s4_18 - _s4_19
-    _s4_21 = _F_b_1_1*_s4_17
-    _s4_22 = _F_b_1_3*_s4_16
-    _s4_23 = -1/2*_F_b_1_0*_s4_11*_s4_12*_s4_13*_s4_14*_s4_18 + _F_b_1_2*_s4_19
-    _dV_b_0_0 = _s4_0*(_F_b_0_0*_s4_1*_s4_2*_s4_3*_s4_6 - _F_b_0_2*_s4_5 - _V_b_0_*(_s4_4*_s4_6 - _s4_5))
-    _dV_b_0_1 = _s4_0*(_F_b_0_1*_s4_1*_s4_2*_s4_3*_s4_8 - _F_b_0_3*_s4_7 - _V_b_0_*(_s4_4*_s4_8 - _s4_7))
-    _dV_b_0_2 = _P_b_0_0*_s4_9
-    _dV_b_0_3 = -_P_b_0_1*_s4_9
-    _dV_b_0_4 = _P_b_0_2*_s4_9
-    _dV_b_0_5 = -_P_b_0_3*_s4_9
-    _dV_b_1_0 = _s4_10*(-_V_b_1_*(_s4_16 - _s4_17 + _s4_20) - _s4_21 + _s4_22 - _s4_23)
-    _dV_b_1_1 = _s4_10*(-_V_b_1_*(-_s4_16 + _s4_17 + _s4_20) + _s4_21 - _s4_22 - _s4_23)
-    _dV_b_1_2 = _s4_10*(_P_b_1_0*b_B_turns_per_pole - _P_b_1_1*b_B_turns_per_pole + _P_b_1_2*b_B_turns_per_pole - _P_b_1_3*b_B_turns_per_pole)
-    _s5_0 = -_V_b_0_
-    _s5_1 = 1/(b_A_fringing_factor*b_A_mu0*b_A_pole_area)
-    _s5_2 = -b_A_turns_per_pole
-    _s5_3 = -_V_b_1_
-    _s5_4 = (1/2)*1.4142135623730951/(b_B_fringing_factor*b_B_mu0*b_B_pole_area)
-    _s5_5 = _P_b_1_0**2*_s5_4*(_F_b_1_0 + _s5_3)
-    _s5_6 = _P_b_1_1**2*_s5_4*(_F_b_1_1 + _s5_3)
-    _s5_7 = _P_b_1_2**2*_s5_4*(_F_b_1_2 + _s5_3)
-    _s5_8 = _P_b_1_3**2*_s5_4*(_F_b_1_3 + _s5_3)
-    _s5_9 = -_dV_b_1_2 + b_B_turns_per_pole
-    _s5_10 = -_dV_b_1_2 - b_B_turns_per_pole
-    _dphi0__b_0_0 = _P_b_0_0**2*_s5_1*(_F_b_0_0 + _s5_0) - _P_b_0_0*_dV_b_0_0
+    _e23 = 1/_Psum_b_0_
+    _e24 = 1/_Psum_b_1_
+    _e25 = _P_b_0_2**2*_e9
+    _e26 = _P_b_0_0**2
+    _e27 = _e26*_e9
+    _e28 = _P_b_0_3**2*_e9
+    _e29 = _P_b_0_1**2
+    _e30 = _e29*_e9
+    _e31 = _e23*b_A_turns_per_pole
+    _e32 = _P_b_1_3**2*_e13
+    _e33 = _P_b_1_1**2*_e13
+    _e34 = _P_b_1_0**2
+    _e35 = _e13*_e34
+    _e36 = _P_b_1_2**2*_e13
+    _e37 = _e35 - _e36
+    _e38 = _F_b_1_1*_e33
+    _e39 = _F_b_1_1*_e32
+    _e40 = -0.7071067811865476*_e10*_e11*_e12*_e34*_e5 + _e36*_e5
+    _V_b_0_ = _e23*(_F_b_0_0*_P_b_0_0 + _F_b_0_1*_P_b_0_1 + _F_b_0_2*_P_b_0_2 + _F_b_0_3*_P_b_0_3)
+    _V_b_1_ = _e24*(_F_b_1_1*_P_b_1_1 + _F_b_1_1*_P_b_1_3 + _P_b_1_0*_e5 + _P_b_1_2*_e5)
+    _dV_b_0_0 = _e23*(_F_b_0_0*_e26*_e6*_e7*_e8 - _F_b_0_2*_e25 - _V_b_0_*(-_e25 + _e27))
+    _dV_b_0_1 = _e23*(_F_b_0_1*_e29*_e6*_e7*_e8 - _F_b_0_3*_e28 - _V_b_0_*(-_e28 + _e30))
+    _dV_b_0_2 = _P_b_0_0*_e31
+    _dV_b_0_3 = -_P_b_0_1*_e31
+    _dV_b_0_4 = _P_b_0_2*_e31
+    _dV_b_0_5 = -_P_b_0_3*_e31
+    _dV_b_1_0 = _e24*(-_V_b_1_*(_e32 - _e33 + _e37) - _e38 + _e39 - _e40)
+    _dV_b_1_1 = _e24*(-_V_b_1_*(-_e32 + _e33 + _e37) + _e38 - _e39 - _e40)
+    _dV_b_1_2 = _e24*(_P_b_1_0*b_B_turns_per_pole - _P_b_1_1*b_B_turns_per_pole + _P_b_1_2*b_B_turns_per_pole - _P_b_1_3*b_B_turns_per_pole)
     _dphi1__b_0_0 = -_P_b_0_1*_dV_b_0_0
-    _dphi2__b_0_0 = -_P_b_0_2**2*_s5_1*(_F_b_0_2 + _s5_0) - _P_b_0_2*_dV_b_0_0
     _dphi3__b_0_0 = -_P_b_0_3*_dV_b_0_0
     _dphi0__b_0_1 = -_P_b_0_0*_dV_b_0_1
-    _dphi1__b_0_1 = _P_b_0_1**2*_s5_1*(_F_b_0_1 + _s5_0) - _P_b_0_1*_dV_b_0_1
     _dphi2__b_0_1 = -_P_b_0_2*_dV_b_0_1
-    _dphi3__b_0_1 = -_P_b_0_3**2*_s5_1*(_F_b_0_3 + _s5_0) - _P_b_0_3*_dV_b_0_1
-    _dphi0__b_0_2 = _P_b_0_0*(-_dV_b_0_2 - _s5_2)
+    _dphi0__b_0_2 = _P_b_0_0*(-_dV_b_0_2 - _e14)
     _dphi1__b_0_2 = -_P_b_0_1*_dV_b_0_2
     _dphi2__b_0_2 = -_P_b_0_2*_dV_b_0_2
     _dphi3__b_0_2 = -_P_b_0_3*_dV_b_0_2
@@ -2388,59 +2224,77 @@ def _k_flux_linkage_jacobian_b(xp, q_b_x, q_b_y, i_b_A_0, i_b_A_1, i_b_A_2, i_b_
     _dphi3__b_0_3 = -_P_b_0_3*_dV_b_0_3
     _dphi0__b_0_4 = -_P_b_0_0*_dV_b_0_4
     _dphi1__b_0_4 = -_P_b_0_1*_dV_b_0_4
-    _dphi2__b_0_4 = _P_b_0_2*(-_dV_b_0_4 - _s5_2)
+    _dphi2__b_0_4 = _P_b_0_2*(-_dV_b_0_4 - _e14)
     _dphi3__b_0_4 = -_P_b_0_3*_dV_b_0_4
     _dphi0__b_0_5 = -_P_b_0_0*_dV_b_0_5
     _dphi1__b_0_5 = -_P_b_0_1*_dV_b_0_5
     _dphi2__b_0_5 = -_P_b_0_2*_dV_b_0_5
     _dphi3__b_0_5 = _P_b_0_3*(-_dV_b_0_5 - b_A_turns_per_pole)
-    _dphi0__b_1_0 = -_P_b_1_0*_dV_b_1_0 + _s5_5
-    _dphi1__b_1_0 = -_P_b_1_1*_dV_b_1_0 - _s5_6
-    _dphi2__b_1_0 = -_P_b_1_2*_dV_b_1_0 - _s5_7
-    _dphi3__b_1_0 = -_P_b_1_3*_dV_b_1_0 + _s5_8
-    _dphi0__b_1_1 = -_P_b_1_0*_dV_b_1_1 + _s5_5
-    _dphi1__b_1_1 = -_P_b_1_1*_dV_b_1_1 + _s5_6
-    _dphi2__b_1_1 = -_P_b_1_2*_dV_b_1_1 - _s5_7
-    _dphi3__b_1_1 = -_P_b_1_3*_dV_b_1_1 - _s5_8
-    _dphi0__b_1_2 = _P_b_1_0*_s5_9
-    _dphi1__b_1_2 = _P_b_1_1*_s5_10
-    _dphi2__b_1_2 = _P_b_1_2*_s5_9
-    _dphi3__b_1_2 = _P_b_1_3*_s5_10
-    _o0 = 1/b_A_gap
-    _o1 = b_A_turns_per_pole**2
-    _o2 = 1 - 1/b_A_leakage_factor
-    _o3 = _o0*_o1*_o2*b_A_fringing_factor*b_A_leakage_factor*b_A_mu0*b_A_pole_area
-    _o4 = (3/4)*_o3
-    _o5 = (1/4)*_o3
-    _o6 = -_o5
-    _o7 = -3/4*_o0*_o1*_o2*b_A_fringing_factor*b_A_leakage_factor*b_A_mu0*b_A_pole_area
+    _e41 = -_V_b_0_
+    _e42 = _F_b_0_0 + _e41
+    _e43 = _F_b_0_1 + _e41
+    _e44 = _F_b_0_2 + _e41
+    _e45 = _F_b_0_3 + _e41
+    _e46 = -_V_b_1_
+    _e47 = _e46 + _e5
+    _e48 = _F_b_1_1 + _e46
+    _e49 = _e35*_e47
+    _e50 = _e33*_e48
+    _e51 = _e36*_e47
+    _e52 = _e32*_e48
+    _e53 = -_dV_b_1_2 + b_B_turns_per_pole
+    _e54 = -_dV_b_1_2 - b_B_turns_per_pole
+    _phi_b_0_0 = _P_b_0_0*_e42
+    _phi_b_0_1 = _P_b_0_1*_e43
+    _phi_b_0_2 = _P_b_0_2*_e44
+    _phi_b_0_3 = _P_b_0_3*_e45
+    _phi_b_1_0 = _P_b_1_0*_e47
+    _phi_b_1_1 = _P_b_1_1*_e48
+    _phi_b_1_2 = _P_b_1_2*_e47
+    _phi_b_1_3 = _P_b_1_3*_e48
+    _dphi0__b_0_0 = -_P_b_0_0*_dV_b_0_0 + _e27*_e42
+    _dphi2__b_0_0 = -_P_b_0_2*_dV_b_0_0 - _e25*_e44
+    _dphi1__b_0_1 = -_P_b_0_1*_dV_b_0_1 + _e30*_e43
+    _dphi3__b_0_1 = -_P_b_0_3*_dV_b_0_1 - _e28*_e45
+    _dphi0__b_1_0 = -_P_b_1_0*_dV_b_1_0 + _e49
+    _dphi1__b_1_0 = -_P_b_1_1*_dV_b_1_0 - _e50
+    _dphi2__b_1_0 = -_P_b_1_2*_dV_b_1_0 - _e51
+    _dphi3__b_1_0 = -_P_b_1_3*_dV_b_1_0 + _e52
+    _dphi0__b_1_1 = -_P_b_1_0*_dV_b_1_1 + _e49
+    _dphi1__b_1_1 = -_P_b_1_1*_dV_b_1_1 + _e50
+    _dphi2__b_1_1 = -_P_b_1_2*_dV_b_1_1 - _e51
+    _dphi3__b_1_1 = -_P_b_1_3*_dV_b_1_1 - _e52
+    _dphi0__b_1_2 = _P_b_1_0*_e53
+    _dphi1__b_1_2 = _P_b_1_1*_e54
+    _dphi2__b_1_2 = _P_b_1_2*_e53
+    _dphi3__b_1_2 = _P_b_1_3*_e54
     yield _dphi0__b_0_0*b_A_turns_per_pole
     yield _dphi0__b_0_1*b_A_turns_per_pole
-    yield _dphi0__b_0_2*b_A_turns_per_pole + _o4
-    yield _dphi0__b_0_3*b_A_turns_per_pole + _o5
-    yield _dphi0__b_0_4*b_A_turns_per_pole + _o6
-    yield _dphi0__b_0_5*b_A_turns_per_pole + _o5
+    yield _dphi0__b_0_2*b_A_turns_per_pole + _e19
+    yield _dphi0__b_0_3*b_A_turns_per_pole + _e20
+    yield _dphi0__b_0_4*b_A_turns_per_pole + _e21
+    yield _dphi0__b_0_5*b_A_turns_per_pole + _e20
     yield -_dphi1__b_0_0*b_A_turns_per_pole
     yield -_dphi1__b_0_1*b_A_turns_per_pole
-    yield -_dphi1__b_0_2*b_A_turns_per_pole - _o6
-    yield -_dphi1__b_0_3*b_A_turns_per_pole - _o7
-    yield -_dphi1__b_0_4*b_A_turns_per_pole - _o6
-    yield -_dphi1__b_0_5*b_A_turns_per_pole - _o5
+    yield -_dphi1__b_0_2*b_A_turns_per_pole - _e21
+    yield -_dphi1__b_0_3*b_A_turns_per_pole - _e22
+    yield -_dphi1__b_0_4*b_A_turns_per_pole - _e21
+    yield -_dphi1__b_0_5*b_A_turns_per_pole - _e20
     yield _dphi2__b_0_0*b_A_turns_per_pole
     yield _dphi2__b_0_1*b_A_turns_per_pole
-    yield _dphi2__b_0_2*b_A_turns_per_pole + _o6
-    yield _dphi2__b_0_3*b_A_turns_per_pole + _o5
-    yield _dphi2__b_0_4*b_A_turns_per_pole + _o4
-    yield _dphi2__b_0_5*b_A_turns_per_pole + _o5
+    yield _dphi2__b_0_2*b_A_turns_per_pole + _e21
+    yield _dphi2__b_0_3*b_A_turns_per_pole + _e20
+    yield _dphi2__b_0_4*b_A_turns_per_pole + _e19
+    yield _dphi2__b_0_5*b_A_turns_per_pole + _e20
     yield -_dphi3__b_0_0*b_A_turns_per_pole
     yield -_dphi3__b_0_1*b_A_turns_per_pole
-    yield -_dphi3__b_0_2*b_A_turns_per_pole - _o6
-    yield -_dphi3__b_0_3*b_A_turns_per_pole - _o5
-    yield -_dphi3__b_0_4*b_A_turns_per_pole - _o6
-    yield -_dphi3__b_0_5*b_A_turns_per_pole - _o7
+    yield -_dphi3__b_0_2*b_A_turns_per_pole - _e21
+    yield -_dphi3__b_0_3*b_A_turns_per_pole - _e20
+    yield -_dphi3__b_0_4*b_A_turns_per_pole - _e21
+    yield -_dphi3__b_0_5*b_A_turns_per_pole - _e22
     yield _dphi0__b_1_0*b_B_turns_per_pole - _dphi1__b_1_0*b_B_turns_per_pole + _dphi2__b_1_0*b_B_turns_per_pole - _dphi3__b_1_0*b_B_turns_per_pole
     yield _dphi0__b_1_1*b_B_turns_per_pole - _dphi1__b_1_1*b_B_turns_per_pole + _dphi2__b_1_1*b_B_turns_per_pole - _dphi3__b_1_1*b_B_turns_per_pole
-    yield _dphi0__b_1_2*b_B_turns_per_pole - _dphi1__b_1_2*b_B_turns_per_pole + _dphi2__b_1_2*b_B_turns_per_pole - _dphi3__b_1_2*b_B_turns_per_pole + 4*b_B_fringing_factor*b_B_leakage_factor*b_B_mu0*b_B_pole_area*b_B_turns_per_pole**2*(1 - 1/b_B_leakage_factor)/b_B_gap
+    yield _dphi0__b_1_2*b_B_turns_per_pole - _dphi1__b_1_2*b_B_turns_per_pole + _dphi2__b_1_2*b_B_turns_per_pole - _dphi3__b_1_2*b_B_turns_per_pole + 4*_e4*b_B_leakage_factor*b_B_turns_per_pole**2*(1 - 1/b_B_leakage_factor)/b_B_gap
 
 
 def flux_linkage_jacobian_b(q, i, p):
@@ -2502,13 +2356,14 @@ def flux_linkage_jacobian_b(q, i, p):
 
 
 def _k_winding_flux_linkage_b(xp, q_b_x, q_b_y, u_b_u_x, u_b_u_y, t, excitation_w, excitation_slip, excitation_tau_r, excitation_tau_mag, b_A_gap, b_A_mu0, b_A_fringing_factor, b_A_leakage_factor, b_A_pole_area, b_A_turns_per_pole, b_A_bias_current, b_B_gap, b_B_mu0, b_B_fringing_factor, b_B_leakage_factor, b_B_pole_area, b_B_turns_per_pole, b_B_bias_current):
-    """The non-zero output entries of ``winding_flux_linkage_b``, row-major, one at a time, on ``xp``: numpy or math."""
-    _s0_0 = excitation_slip**2*excitation_w**2
-    _s0_1 = _s0_0*excitation_tau_r**2 + 1
-    _s0_2 = _s0_0*excitation_tau_mag*excitation_tau_r
-    _alpha = xp.sqrt(_s0_1)/xp.sqrt(_s0_0*excitation_tau_mag**2 + _s0_1 + 2*_s0_2)
-    _theta = excitation_w*t - xp.atan(excitation_slip*excitation_tau_mag*excitation_w/(_s0_1 + _s0_2))
-    _c1_0 = tuple(_k_flux_linkage_b(xp, q_b_x, q_b_y, _alpha*(b_A_bias_current + u_b_u_x)*xp.sin(_theta), _alpha*(b_A_bias_current + u_b_u_y)*xp.sin(_theta), _alpha*(b_A_bias_current - u_b_u_x)*xp.sin(_theta), _alpha*(b_A_bias_current - u_b_u_y)*xp.sin(_theta), _alpha*b_B_bias_current*xp.cos(_theta), b_A_gap, b_A_mu0, b_A_fringing_factor, b_A_leakage_factor, b_A_pole_area, b_A_turns_per_pole, b_B_gap, b_B_mu0, b_B_fringing_factor, b_B_leakage_factor, b_B_pole_area, b_B_turns_per_pole))
+    """The structurally non-zero output entries of ``winding_flux_linkage_b``, row-major, one at a time, on ``xp``: numpy or math."""
+    _e0 = excitation_slip**2*excitation_w**2
+    _e1 = _e0*excitation_tau_r**2 + 1
+    _e2 = _e0*excitation_tau_mag*excitation_tau_r
+    _alpha = xp.sqrt(_e1)/xp.sqrt(_e0*excitation_tau_mag**2 + _e1 + 2*_e2)
+    _theta = excitation_w*t - xp.atan(excitation_slip*excitation_tau_mag*excitation_w/(_e1 + _e2))
+    _e3 = _alpha*xp.sin(_theta)
+    _c1_0 = tuple(_k_flux_linkage_b(xp, q_b_x, q_b_y, _e3*(b_A_bias_current + u_b_u_x), _e3*(b_A_bias_current + u_b_u_y), _e3*(b_A_bias_current - u_b_u_x), _e3*(b_A_bias_current - u_b_u_y), _alpha*b_B_bias_current*xp.cos(_theta), b_A_gap, b_A_mu0, b_A_fringing_factor, b_A_leakage_factor, b_A_pole_area, b_A_turns_per_pole, b_B_gap, b_B_mu0, b_B_fringing_factor, b_B_leakage_factor, b_B_pole_area, b_B_turns_per_pole))
     _psi_b_0 = _c1_0[0]
     _psi_b_1 = _c1_0[1]
     _psi_b_2 = _c1_0[2]
@@ -2565,80 +2420,74 @@ def winding_flux_linkage_b(q, u, t, p):
 
 
 def _k_winding_flux_linkage_jacobian_b(xp, q_b_x, q_b_y, u_b_u_x, u_b_u_y, t, excitation_w, excitation_slip, excitation_tau_r, excitation_tau_mag, b_A_gap, b_A_mu0, b_A_fringing_factor, b_A_leakage_factor, b_A_pole_area, b_A_turns_per_pole, b_A_bias_current, b_B_gap, b_B_mu0, b_B_fringing_factor, b_B_leakage_factor, b_B_pole_area, b_B_turns_per_pole, b_B_bias_current):
-    """The non-zero output entries of ``winding_flux_linkage_jacobian_b``, row-major, one at a time, on ``xp``: numpy or math."""
-    _s0_0 = excitation_slip**2*excitation_w**2
-    _s0_1 = _s0_0*excitation_tau_r**2 + 1
-    _s0_2 = _s0_0*excitation_tau_mag*excitation_tau_r
-    _alpha = xp.sqrt(_s0_1)/xp.sqrt(_s0_0*excitation_tau_mag**2 + _s0_1 + 2*_s0_2)
-    _theta = excitation_w*t - xp.atan(excitation_slip*excitation_tau_mag*excitation_w/(_s0_1 + _s0_2))
-    _c1_0 = tuple(_k_flux_linkage_jacobian_b(xp, q_b_x, q_b_y, _alpha*(b_A_bias_current + u_b_u_x)*xp.sin(_theta), _alpha*(b_A_bias_current + u_b_u_y)*xp.sin(_theta), _alpha*(b_A_bias_current - u_b_u_x)*xp.sin(_theta), _alpha*(b_A_bias_current - u_b_u_y)*xp.sin(_theta), _alpha*b_B_bias_current*xp.cos(_theta), b_A_gap, b_A_mu0, b_A_fringing_factor, b_A_leakage_factor, b_A_pole_area, b_A_turns_per_pole, b_B_gap, b_B_mu0, b_B_fringing_factor, b_B_leakage_factor, b_B_pole_area, b_B_turns_per_pole))
+    """The structurally non-zero output entries of ``winding_flux_linkage_jacobian_b``, row-major, one at a time, on ``xp``: numpy or math."""
+    _e0 = excitation_slip**2*excitation_w**2
+    _e1 = _e0*excitation_tau_r**2 + 1
+    _e2 = _e0*excitation_tau_mag*excitation_tau_r
+    _e3 = b_A_bias_current + u_b_u_x
+    _e4 = b_A_bias_current + u_b_u_y
+    _e5 = b_A_bias_current - u_b_u_x
+    _e6 = b_A_bias_current - u_b_u_y
+    _alpha = xp.sqrt(_e1)/xp.sqrt(_e0*excitation_tau_mag**2 + _e1 + 2*_e2)
+    _theta = excitation_w*t - xp.atan(excitation_slip*excitation_tau_mag*excitation_w/(_e1 + _e2))
+    _e7 = _alpha*xp.sin(_theta)
+    _e8 = _alpha*xp.cos(_theta)
+    _e9 = _e8*excitation_w
+    _e10 = _e3*_e9
+    _e11 = _e4*_e9
+    _e12 = _e5*_e9
+    _e13 = _e6*_e9
+    _c1_0 = tuple(_k_flux_linkage_jacobian_b(xp, q_b_x, q_b_y, _e3*_e7, _e4*_e7, _e5*_e7, _e6*_e7, _e8*b_B_bias_current, b_A_gap, b_A_mu0, b_A_fringing_factor, b_A_leakage_factor, b_A_pole_area, b_A_turns_per_pole, b_B_gap, b_B_mu0, b_B_fringing_factor, b_B_leakage_factor, b_B_pole_area, b_B_turns_per_pole))
     _Jw_b_0_0 = _c1_0[0]
     _Jw_b_0_1 = _c1_0[1]
     _Jw_b_0_2 = _c1_0[2]
     _Jw_b_0_3 = _c1_0[3]
     _Jw_b_0_4 = _c1_0[4]
     _Jw_b_0_5 = _c1_0[5]
-    _Jw_b_0_6 = 0.0
     _Jw_b_1_0 = _c1_0[6]
     _Jw_b_1_1 = _c1_0[7]
     _Jw_b_1_2 = _c1_0[8]
     _Jw_b_1_3 = _c1_0[9]
     _Jw_b_1_4 = _c1_0[10]
     _Jw_b_1_5 = _c1_0[11]
-    _Jw_b_1_6 = 0.0
     _Jw_b_2_0 = _c1_0[12]
     _Jw_b_2_1 = _c1_0[13]
     _Jw_b_2_2 = _c1_0[14]
     _Jw_b_2_3 = _c1_0[15]
     _Jw_b_2_4 = _c1_0[16]
     _Jw_b_2_5 = _c1_0[17]
-    _Jw_b_2_6 = 0.0
     _Jw_b_3_0 = _c1_0[18]
     _Jw_b_3_1 = _c1_0[19]
     _Jw_b_3_2 = _c1_0[20]
     _Jw_b_3_3 = _c1_0[21]
     _Jw_b_3_4 = _c1_0[22]
     _Jw_b_3_5 = _c1_0[23]
-    _Jw_b_3_6 = 0.0
     _Jw_b_4_0 = _c1_0[24]
     _Jw_b_4_1 = _c1_0[25]
-    _Jw_b_4_2 = 0.0
-    _Jw_b_4_3 = 0.0
-    _Jw_b_4_4 = 0.0
-    _Jw_b_4_5 = 0.0
     _Jw_b_4_6 = _c1_0[26]
-    _o0 = _alpha*xp.sin(_theta)
-    _o1 = _o0*b_B_bias_current*excitation_w
-    _o2 = _alpha*excitation_w*xp.cos(_theta)
-    _o3 = _o2*(b_A_bias_current + u_b_u_x)
-    _o4 = _o2*(b_A_bias_current + u_b_u_y)
-    _o5 = _o2*(b_A_bias_current - u_b_u_x)
-    _o6 = _o2*(b_A_bias_current - u_b_u_y)
     yield _Jw_b_0_0
     yield _Jw_b_0_1
-    yield _Jw_b_0_2*_o0 - _Jw_b_0_4*_o0
-    yield _Jw_b_0_3*_o0 - _Jw_b_0_5*_o0
+    yield _Jw_b_0_2*_e7 - _Jw_b_0_4*_e7
+    yield _Jw_b_0_3*_e7 - _Jw_b_0_5*_e7
     yield _Jw_b_1_0
     yield _Jw_b_1_1
-    yield _Jw_b_1_2*_o0 - _Jw_b_1_4*_o0
-    yield _Jw_b_1_3*_o0 - _Jw_b_1_5*_o0
+    yield _Jw_b_1_2*_e7 - _Jw_b_1_4*_e7
+    yield _Jw_b_1_3*_e7 - _Jw_b_1_5*_e7
     yield _Jw_b_2_0
     yield _Jw_b_2_1
-    yield _Jw_b_2_2*_o0 - _Jw_b_2_4*_o0
-    yield _Jw_b_2_3*_o0 - _Jw_b_2_5*_o0
+    yield _Jw_b_2_2*_e7 - _Jw_b_2_4*_e7
+    yield _Jw_b_2_3*_e7 - _Jw_b_2_5*_e7
     yield _Jw_b_3_0
     yield _Jw_b_3_1
-    yield _Jw_b_3_2*_o0 - _Jw_b_3_4*_o0
-    yield _Jw_b_3_3*_o0 - _Jw_b_3_5*_o0
+    yield _Jw_b_3_2*_e7 - _Jw_b_3_4*_e7
+    yield _Jw_b_3_3*_e7 - _Jw_b_3_5*_e7
     yield _Jw_b_4_0
     yield _Jw_b_4_1
-    yield _Jw_b_4_2*_o0 - _Jw_b_4_4*_o0
-    yield _Jw_b_4_3*_o0 - _Jw_b_4_5*_o0
-    yield _Jw_b_0_2*_o3 + _Jw_b_0_3*_o4 + _Jw_b_0_4*_o5 + _Jw_b_0_5*_o6 - _Jw_b_0_6*_o1
-    yield _Jw_b_1_2*_o3 + _Jw_b_1_3*_o4 + _Jw_b_1_4*_o5 + _Jw_b_1_5*_o6 - _Jw_b_1_6*_o1
-    yield _Jw_b_2_2*_o3 + _Jw_b_2_3*_o4 + _Jw_b_2_4*_o5 + _Jw_b_2_5*_o6 - _Jw_b_2_6*_o1
-    yield _Jw_b_3_2*_o3 + _Jw_b_3_3*_o4 + _Jw_b_3_4*_o5 + _Jw_b_3_5*_o6 - _Jw_b_3_6*_o1
-    yield _Jw_b_4_2*_o3 + _Jw_b_4_3*_o4 + _Jw_b_4_4*_o5 + _Jw_b_4_5*_o6 - _Jw_b_4_6*_o1
+    yield _Jw_b_0_2*_e10 + _Jw_b_0_3*_e11 + _Jw_b_0_4*_e12 + _Jw_b_0_5*_e13
+    yield _Jw_b_1_2*_e10 + _Jw_b_1_3*_e11 + _Jw_b_1_4*_e12 + _Jw_b_1_5*_e13
+    yield _Jw_b_2_2*_e10 + _Jw_b_2_3*_e11 + _Jw_b_2_4*_e12 + _Jw_b_2_5*_e13
+    yield _Jw_b_3_2*_e10 + _Jw_b_3_3*_e11 + _Jw_b_3_4*_e12 + _Jw_b_3_5*_e13
+    yield -_Jw_b_4_6*_e7*b_B_bias_current*excitation_w
 
 
 def winding_flux_linkage_jacobian_b(q, u, t, p):
@@ -2670,10 +2519,10 @@ def winding_flux_linkage_jacobian_b(q, u, t, p):
     _e = _evaluate(_k_winding_flux_linkage_jacobian_b, _batch, ((q, (0, 1)), (u, (0, 1)), (t, None), (p, (4, 5, 6, 7, 30, 31, 32, 33, 34, 35, 36, 37, 38, 39, 40, 41, 42, 43))))
     if type(_e) is tuple:
         _out_J = numpy.zeros(20)
-        _out_J[[0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15, 16, 17, 18, 19]] = _e[0:20]
+        _out_J[[0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15, 16, 17]] = _e[0:18]
         _out_J = _out_J.reshape((5, 4))
         _out_dpsi_dt = numpy.zeros(5)
-        _out_dpsi_dt[[0, 1, 2, 3, 4]] = _e[20:25]
+        _out_dpsi_dt[[0, 1, 2, 3, 4]] = _e[18:23]
         _out_dpsi_dt = _out_dpsi_dt.reshape((5,))
     else:
         _out_J = numpy.zeros(_batch + (5, 4))
@@ -2696,8 +2545,6 @@ def winding_flux_linkage_jacobian_b(q, u, t, p):
         _out_J[..., 3, 3] = next(_e)
         _out_J[..., 4, 0] = next(_e)
         _out_J[..., 4, 1] = next(_e)
-        _out_J[..., 4, 2] = next(_e)
-        _out_J[..., 4, 3] = next(_e)
         _out_dpsi_dt[..., 0] = next(_e)
         _out_dpsi_dt[..., 1] = next(_e)
         _out_dpsi_dt[..., 2] = next(_e)
@@ -2707,51 +2554,53 @@ def winding_flux_linkage_jacobian_b(q, u, t, p):
 
 
 def _k_rhs(xp, x0, x1, x2, x3, x4, x5, x6, x7, u0, u1, u2, u3, t, rotor_mass, rotor_I_xx, rotor_I_yy, rotor_I_zz, excitation_w, excitation_slip, excitation_tau_r, excitation_tau_mag, excitation_pole_pairs, a_position, b_position, c_position, d_position, axial_position, axial_stiffness, axial_damping, a_A_gap, a_A_mu0, a_A_fringing_factor, a_A_pole_area, a_A_turns_per_pole, a_A_bias_current, a_B_gap, a_B_mu0, a_B_fringing_factor, a_B_pole_area, a_B_turns_per_pole, a_B_bias_current, b_A_gap, b_A_mu0, b_A_fringing_factor, b_A_pole_area, b_A_turns_per_pole, b_A_bias_current, b_B_gap, b_B_mu0, b_B_fringing_factor, b_B_pole_area, b_B_turns_per_pole, b_B_bias_current):
-    """The non-zero output entries of ``rhs``, row-major, one at a time, on ``xp``: numpy or math."""
-    _s0_0 = excitation_slip**2*excitation_w**2
-    _s0_1 = _s0_0*excitation_tau_r**2 + 1
-    _s0_2 = _s0_0*excitation_tau_mag*excitation_tau_r
-    _s0_3 = 1/(-c_position + d_position)
-    _alpha = xp.sqrt(_s0_1)/xp.sqrt(_s0_0*excitation_tau_mag**2 + _s0_1 + 2*_s0_2)
-    _theta = excitation_w*t - xp.atan(excitation_slip*excitation_tau_mag*excitation_w/(_s0_1 + _s0_2))
-    _z0 = -_s0_3*c_position*x1 + _s0_3*d_position*x0
-    _z1 = -_s0_3*x0 + _s0_3*x1
-    _z2 = -_s0_3*c_position*x3 + _s0_3*d_position*x2
-    _z3 = -_s0_3*x2 + _s0_3*x3
-    _v0 = -_s0_3*c_position*x5 + _s0_3*d_position*x4
-    _v1 = -_s0_3*x4 + _s0_3*x5
-    _v2 = -_s0_3*c_position*x7 + _s0_3*d_position*x6
-    _v3 = -_s0_3*x6 + _s0_3*x7
-    _c1_0 = tuple(_k_force_a(xp, _z0 + _z1*a_position, _z2 + _z3*a_position, _alpha*(a_A_bias_current + u0)*xp.sin(_theta), _alpha*(a_A_bias_current + u2)*xp.sin(_theta), _alpha*(a_A_bias_current - u0)*xp.sin(_theta), _alpha*(a_A_bias_current - u2)*xp.sin(_theta), _alpha*a_B_bias_current*xp.cos(_theta), a_A_gap, a_A_mu0, a_A_fringing_factor, a_A_pole_area, a_A_turns_per_pole, a_B_gap, a_B_mu0, a_B_fringing_factor, a_B_pole_area, a_B_turns_per_pole))
+    """The structurally non-zero output entries of ``rhs``, row-major, one at a time, on ``xp``: numpy or math."""
+    _e0 = excitation_slip**2*excitation_w**2
+    _e1 = _e0*excitation_tau_r**2 + 1
+    _e2 = _e0*excitation_tau_mag*excitation_tau_r
+    _e3 = 1/(-c_position + d_position)
+    _e4 = 1/rotor_mass
+    _e5 = axial_position**2
+    _e6 = 1/excitation_pole_pairs
+    _e7 = 1 - excitation_slip
+    _alpha = xp.sqrt(_e1)/xp.sqrt(_e0*excitation_tau_mag**2 + _e1 + 2*_e2)
+    _theta = excitation_w*t - xp.atan(excitation_slip*excitation_tau_mag*excitation_w/(_e1 + _e2))
+    _z0 = -_e3*c_position*x1 + _e3*d_position*x0
+    _z1 = -_e3*x0 + _e3*x1
+    _z2 = -_e3*c_position*x3 + _e3*d_position*x2
+    _z3 = -_e3*x2 + _e3*x3
+    _v0 = -_e3*c_position*x5 + _e3*d_position*x4
+    _v1 = -_e3*x4 + _e3*x5
+    _v2 = -_e3*c_position*x7 + _e3*d_position*x6
+    _v3 = -_e3*x6 + _e3*x7
+    _e8 = _alpha*xp.sin(_theta)
+    _e9 = _alpha*xp.cos(_theta)
+    _e10 = _v0*axial_damping
+    _e11 = _z0*axial_stiffness
+    _e12 = _v1*axial_damping
+    _e13 = _z1*axial_stiffness
+    _e14 = _v2*axial_damping
+    _e15 = _z2*axial_stiffness
+    _e16 = _v3*axial_damping
+    _e17 = _z3*axial_stiffness
+    _c1_0 = tuple(_k_force_a(xp, _z0 + _z1*a_position, _z2 + _z3*a_position, _e8*(a_A_bias_current + u0), _e8*(a_A_bias_current + u2), _e8*(a_A_bias_current - u0), _e8*(a_A_bias_current - u2), _e9*a_B_bias_current, a_A_gap, a_A_mu0, a_A_fringing_factor, a_A_pole_area, a_A_turns_per_pole, a_B_gap, a_B_mu0, a_B_fringing_factor, a_B_pole_area, a_B_turns_per_pole))
     _f_a_0 = _c1_0[0]
     _f_a_1 = _c1_0[1]
-    _c1_1 = tuple(_k_force_b(xp, _z0 + _z1*b_position, _z2 + _z3*b_position, _alpha*(b_A_bias_current + u1)*xp.sin(_theta), _alpha*(b_A_bias_current + u3)*xp.sin(_theta), _alpha*(b_A_bias_current - u1)*xp.sin(_theta), _alpha*(b_A_bias_current - u3)*xp.sin(_theta), _alpha*b_B_bias_current*xp.cos(_theta), b_A_gap, b_A_mu0, b_A_fringing_factor, b_A_pole_area, b_A_turns_per_pole, b_B_gap, b_B_mu0, b_B_fringing_factor, b_B_pole_area, b_B_turns_per_pole))
+    _c1_1 = tuple(_k_force_b(xp, _z0 + _z1*b_position, _z2 + _z3*b_position, _e8*(b_A_bias_current + u1), _e8*(b_A_bias_current + u3), _e8*(b_A_bias_current - u1), _e8*(b_A_bias_current - u3), _e9*b_B_bias_current, b_A_gap, b_A_mu0, b_A_fringing_factor, b_A_pole_area, b_A_turns_per_pole, b_B_gap, b_B_mu0, b_B_fringing_factor, b_B_pole_area, b_B_turns_per_pole))
     _f_b_0 = _c1_1[0]
     _f_b_1 = _c1_1[1]
-    _o0 = 1/rotor_mass
-    _o1 = _v0*axial_damping
-    _o2 = _z0*axial_stiffness
-    _o3 = _v1*axial_damping
-    _o4 = _z1*axial_stiffness
-    _o5 = _o0*(_f_a_0 + _f_b_0 - _o1 - _o2 - _o3*axial_position - _o4*axial_position)
-    _o6 = axial_position**2
-    _o7 = 1/excitation_pole_pairs
-    _o8 = 1 - excitation_slip
-    _o9 = (_f_a_0*a_position + _f_b_0*b_position - _o1*axial_position - _o2*axial_position - _o3*_o6 - _o4*_o6 - _o7*_o8*_v3*excitation_w*rotor_I_zz)/rotor_I_yy
-    _o10 = _v2*axial_damping
-    _o11 = _z2*axial_stiffness
-    _o12 = _v3*axial_damping
-    _o13 = _z3*axial_stiffness
-    _o14 = _o0*(_f_a_1 + _f_b_1 - _o10 - _o11 - _o12*axial_position - _o13*axial_position)
-    _o15 = (_f_a_1*a_position + _f_b_1*b_position - _o10*axial_position - _o11*axial_position - _o12*_o6 - _o13*_o6 + _o7*_o8*_v1*excitation_w*rotor_I_zz)/rotor_I_xx
+    _e18 = _e4*(-_e10 - _e11 - _e12*axial_position - _e13*axial_position + _f_a_0 + _f_b_0)
+    _e19 = (-_e10*axial_position - _e11*axial_position - _e12*_e5 - _e13*_e5 - _e6*_e7*_v3*excitation_w*rotor_I_zz + _f_a_0*a_position + _f_b_0*b_position)/rotor_I_yy
+    _e20 = _e4*(-_e14 - _e15 - _e16*axial_position - _e17*axial_position + _f_a_1 + _f_b_1)
+    _e21 = (-_e14*axial_position - _e15*axial_position - _e16*_e5 - _e17*_e5 + _e6*_e7*_v1*excitation_w*rotor_I_zz + _f_a_1*a_position + _f_b_1*b_position)/rotor_I_xx
     yield x4
     yield x5
     yield x6
     yield x7
-    yield _o5 + _o9*c_position
-    yield _o5 + _o9*d_position
-    yield _o14 + _o15*c_position
-    yield _o14 + _o15*d_position
+    yield _e18 + _e19*c_position
+    yield _e18 + _e19*d_position
+    yield _e20 + _e21*c_position
+    yield _e20 + _e21*d_position
 
 
 def rhs(x, u, t, p):
@@ -2797,201 +2646,197 @@ def rhs(x, u, t, p):
 
 
 def _k_rhs_jacobian(xp, x0, x1, x2, x3, x4, x5, x6, x7, u0, u1, u2, u3, t, rotor_mass, rotor_I_xx, rotor_I_yy, rotor_I_zz, excitation_w, excitation_slip, excitation_tau_r, excitation_tau_mag, excitation_pole_pairs, a_position, b_position, c_position, d_position, axial_position, axial_stiffness, axial_damping, a_A_gap, a_A_mu0, a_A_fringing_factor, a_A_pole_area, a_A_turns_per_pole, a_A_bias_current, a_B_gap, a_B_mu0, a_B_fringing_factor, a_B_pole_area, a_B_turns_per_pole, a_B_bias_current, b_A_gap, b_A_mu0, b_A_fringing_factor, b_A_pole_area, b_A_turns_per_pole, b_A_bias_current, b_B_gap, b_B_mu0, b_B_fringing_factor, b_B_pole_area, b_B_turns_per_pole, b_B_bias_current):
-    """The non-zero output entries of ``rhs_jacobian``, row-major, one at a time, on ``xp``: numpy or math."""
-    _s0_0 = excitation_slip**2*excitation_w**2
-    _s0_1 = _s0_0*excitation_tau_r**2 + 1
-    _s0_2 = _s0_0*excitation_tau_mag*excitation_tau_r
-    _s0_3 = 1/(-c_position + d_position)
-    _alpha = xp.sqrt(_s0_1)/xp.sqrt(_s0_0*excitation_tau_mag**2 + _s0_1 + 2*_s0_2)
-    _theta = excitation_w*t - xp.atan(excitation_slip*excitation_tau_mag*excitation_w/(_s0_1 + _s0_2))
-    _z0 = -_s0_3*c_position*x1 + _s0_3*d_position*x0
-    _z1 = -_s0_3*x0 + _s0_3*x1
-    _z2 = -_s0_3*c_position*x3 + _s0_3*d_position*x2
-    _z3 = -_s0_3*x2 + _s0_3*x3
-    _v0 = -_s0_3*c_position*x5 + _s0_3*d_position*x4
-    _v1 = -_s0_3*x4 + _s0_3*x5
-    _v2 = -_s0_3*c_position*x7 + _s0_3*d_position*x6
-    _v3 = -_s0_3*x6 + _s0_3*x7
-    _c1_0 = tuple(_k_force_jacobian_a(xp, _z0 + _z1*a_position, _z2 + _z3*a_position, _alpha*(a_A_bias_current + u0)*xp.sin(_theta), _alpha*(a_A_bias_current + u2)*xp.sin(_theta), _alpha*(a_A_bias_current - u0)*xp.sin(_theta), _alpha*(a_A_bias_current - u2)*xp.sin(_theta), _alpha*a_B_bias_current*xp.cos(_theta), a_A_gap, a_A_mu0, a_A_fringing_factor, a_A_pole_area, a_A_turns_per_pole, a_B_gap, a_B_mu0, a_B_fringing_factor, a_B_pole_area, a_B_turns_per_pole))
+    """The structurally non-zero output entries of ``rhs_jacobian``, row-major, one at a time, on ``xp``: numpy or math."""
+    _e0 = excitation_slip**2*excitation_w**2
+    _e1 = _e0*excitation_tau_r**2 + 1
+    _e2 = _e0*excitation_tau_mag*excitation_tau_r
+    _e3 = 1/(-c_position + d_position)
+    _e4 = 1/rotor_mass
+    _e5 = -axial_stiffness
+    _e6 = -axial_position*axial_stiffness
+    _e7 = 1/rotor_I_yy
+    _e8 = _e7*c_position
+    _e9 = a_position**2
+    _e10 = b_position**2
+    _e11 = axial_position**2
+    _e12 = -_e11*axial_stiffness
+    _e13 = _e4*axial_damping
+    _e14 = _e8*axial_damping
+    _e15 = _e3*(-_e13 - _e14*axial_position)
+    _e16 = _e13*axial_position
+    _e17 = -_e3*(-_e11*_e14 - _e16)
+    _e18 = _e3*excitation_w*rotor_I_zz*(1 - excitation_slip)/excitation_pole_pairs
+    _e19 = _e18*_e8
+    _e20 = _e7*d_position
+    _e21 = _e20*axial_damping
+    _e22 = _e3*(-_e13 - _e21*axial_position)
+    _e23 = -_e3*(-_e11*_e21 - _e16)
+    _e24 = _e18*_e20
+    _e25 = 1/rotor_I_xx
+    _e26 = _e25*c_position
+    _e27 = _e18*_e26
+    _e28 = _e26*axial_damping
+    _e29 = _e3*(-_e13 - _e28*axial_position)
+    _e30 = -_e3*(-_e11*_e28 - _e16)
+    _e31 = _e25*d_position
+    _e32 = _e18*_e31
+    _e33 = _e31*axial_damping
+    _e34 = _e3*(-_e13 - _e33*axial_position)
+    _e35 = -_e3*(-_e11*_e33 - _e16)
+    _alpha = xp.sqrt(_e1)/xp.sqrt(_e0*excitation_tau_mag**2 + _e1 + 2*_e2)
+    _theta = excitation_w*t - xp.atan(excitation_slip*excitation_tau_mag*excitation_w/(_e1 + _e2))
+    _z0 = -_e3*c_position*x1 + _e3*d_position*x0
+    _z1 = -_e3*x0 + _e3*x1
+    _z2 = -_e3*c_position*x3 + _e3*d_position*x2
+    _z3 = -_e3*x2 + _e3*x3
+    _v0 = -_e3*c_position*x5 + _e3*d_position*x4
+    _v1 = -_e3*x4 + _e3*x5
+    _v2 = -_e3*c_position*x7 + _e3*d_position*x6
+    _v3 = -_e3*x6 + _e3*x7
+    _e36 = _alpha*xp.sin(_theta)
+    _e37 = _alpha*xp.cos(_theta)
+    _c1_0 = tuple(_k_force_jacobian_a(xp, _z0 + _z1*a_position, _z2 + _z3*a_position, _e36*(a_A_bias_current + u0), _e36*(a_A_bias_current + u2), _e36*(a_A_bias_current - u0), _e36*(a_A_bias_current - u2), _e37*a_B_bias_current, a_A_gap, a_A_mu0, a_A_fringing_factor, a_A_pole_area, a_A_turns_per_pole, a_B_gap, a_B_mu0, a_B_fringing_factor, a_B_pole_area, a_B_turns_per_pole))
     _J_a_0_0 = _c1_0[0]
     _J_a_0_1 = _c1_0[1]
     _J_a_0_2 = _c1_0[2]
     _J_a_0_3 = _c1_0[3]
     _J_a_0_4 = _c1_0[4]
     _J_a_0_5 = _c1_0[5]
-    _J_a_0_6 = _c1_0[6]
     _J_a_1_0 = _c1_0[7]
     _J_a_1_1 = _c1_0[8]
     _J_a_1_2 = _c1_0[9]
     _J_a_1_3 = _c1_0[10]
     _J_a_1_4 = _c1_0[11]
     _J_a_1_5 = _c1_0[12]
-    _J_a_1_6 = _c1_0[13]
-    _c1_1 = tuple(_k_force_jacobian_b(xp, _z0 + _z1*b_position, _z2 + _z3*b_position, _alpha*(b_A_bias_current + u1)*xp.sin(_theta), _alpha*(b_A_bias_current + u3)*xp.sin(_theta), _alpha*(b_A_bias_current - u1)*xp.sin(_theta), _alpha*(b_A_bias_current - u3)*xp.sin(_theta), _alpha*b_B_bias_current*xp.cos(_theta), b_A_gap, b_A_mu0, b_A_fringing_factor, b_A_pole_area, b_A_turns_per_pole, b_B_gap, b_B_mu0, b_B_fringing_factor, b_B_pole_area, b_B_turns_per_pole))
+    _e38 = _J_a_0_2*_e36
+    _e39 = _J_a_0_4*_e36
+    _e40 = _e4*(_e38 - _e39)
+    _e41 = _e38*a_position - _e39*a_position
+    _e42 = _J_a_0_3*_e36
+    _e43 = _J_a_0_5*_e36
+    _e44 = _e4*(_e42 - _e43)
+    _e45 = _e42*a_position - _e43*a_position
+    _e46 = _J_a_1_2*_e36
+    _e47 = _J_a_1_4*_e36
+    _e48 = _e4*(_e46 - _e47)
+    _e49 = _e46*a_position - _e47*a_position
+    _e50 = _J_a_1_3*_e36
+    _e51 = _J_a_1_5*_e36
+    _e52 = _e4*(_e50 - _e51)
+    _e53 = _e50*a_position - _e51*a_position
+    _c1_1 = tuple(_k_force_jacobian_b(xp, _z0 + _z1*b_position, _z2 + _z3*b_position, _e36*(b_A_bias_current + u1), _e36*(b_A_bias_current + u3), _e36*(b_A_bias_current - u1), _e36*(b_A_bias_current - u3), _e37*b_B_bias_current, b_A_gap, b_A_mu0, b_A_fringing_factor, b_A_pole_area, b_A_turns_per_pole, b_B_gap, b_B_mu0, b_B_fringing_factor, b_B_pole_area, b_B_turns_per_pole))
     _J_b_0_0 = _c1_1[0]
     _J_b_0_1 = _c1_1[1]
     _J_b_0_2 = _c1_1[2]
     _J_b_0_3 = _c1_1[3]
     _J_b_0_4 = _c1_1[4]
     _J_b_0_5 = _c1_1[5]
-    _J_b_0_6 = _c1_1[6]
     _J_b_1_0 = _c1_1[7]
     _J_b_1_1 = _c1_1[8]
     _J_b_1_2 = _c1_1[9]
     _J_b_1_3 = _c1_1[10]
     _J_b_1_4 = _c1_1[11]
     _J_b_1_5 = _c1_1[12]
-    _J_b_1_6 = _c1_1[13]
-    _o0 = 1/(-c_position + d_position)
-    _o1 = 1/rotor_mass
-    _o2 = -axial_stiffness
-    _o3 = _o1*(_J_a_0_0 + _J_b_0_0 + _o2)
-    _o4 = -axial_position*axial_stiffness
-    _o5 = _J_a_0_0*a_position + _J_b_0_0*b_position + _o4
-    _o6 = 1/rotor_I_yy
-    _o7 = _o6*c_position
-    _o8 = _o0*(_o3 + _o5*_o7)
-    _o9 = _o1*_o5
-    _o10 = a_position**2
-    _o11 = b_position**2
-    _o12 = axial_position**2
-    _o13 = -_o12*axial_stiffness
-    _o14 = _J_a_0_0*_o10 + _J_b_0_0*_o11 + _o13
-    _o15 = -_o0*(_o14*_o7 + _o9)
-    _o16 = _o1*(_J_a_0_1 + _J_b_0_1)
-    _o17 = _J_a_0_1*a_position + _J_b_0_1*b_position
-    _o18 = _o0*(_o16 + _o17*_o7)
-    _o19 = _o1*_o17
-    _o20 = _J_a_0_1*_o10 + _J_b_0_1*_o11
-    _o21 = -_o0*(_o19 + _o20*_o7)
-    _o22 = _o1*axial_damping
-    _o23 = _o7*axial_damping
-    _o24 = _o0*(-_o22 - _o23*axial_position)
-    _o25 = _o22*axial_position
-    _o26 = -_o0*(-_o12*_o23 - _o25)
-    _o27 = _o0*excitation_w*rotor_I_zz*(1 - excitation_slip)/excitation_pole_pairs
-    _o28 = _o27*_o7
-    _o29 = _o6*d_position
-    _o30 = _o0*(_o29*_o5 + _o3)
-    _o31 = -_o0*(_o14*_o29 + _o9)
-    _o32 = _o0*(_o16 + _o17*_o29)
-    _o33 = -_o0*(_o19 + _o20*_o29)
-    _o34 = _o29*axial_damping
-    _o35 = _o0*(-_o22 - _o34*axial_position)
-    _o36 = -_o0*(-_o12*_o34 - _o25)
-    _o37 = _o27*_o29
-    _o38 = _o1*(_J_a_1_0 + _J_b_1_0)
-    _o39 = _J_a_1_0*a_position + _J_b_1_0*b_position
-    _o40 = 1/rotor_I_xx
-    _o41 = _o40*c_position
-    _o42 = _o0*(_o38 + _o39*_o41)
-    _o43 = _o1*_o39
-    _o44 = _J_a_1_0*_o10 + _J_b_1_0*_o11
-    _o45 = -_o0*(_o41*_o44 + _o43)
-    _o46 = _o1*(_J_a_1_1 + _J_b_1_1 + _o2)
-    _o47 = _J_a_1_1*a_position + _J_b_1_1*b_position + _o4
-    _o48 = _o0*(_o41*_o47 + _o46)
-    _o49 = _o1*_o47
-    _o50 = _J_a_1_1*_o10 + _J_b_1_1*_o11 + _o13
-    _o51 = -_o0*(_o41*_o50 + _o49)
-    _o52 = _o27*_o41
-    _o53 = _o41*axial_damping
-    _o54 = _o0*(-_o22 - _o53*axial_position)
-    _o55 = -_o0*(-_o12*_o53 - _o25)
-    _o56 = _o40*d_position
-    _o57 = _o0*(_o38 + _o39*_o56)
-    _o58 = -_o0*(_o43 + _o44*_o56)
-    _o59 = _o0*(_o46 + _o47*_o56)
-    _o60 = -_o0*(_o49 + _o50*_o56)
-    _o61 = _o27*_o56
-    _o62 = _o56*axial_damping
-    _o63 = _o0*(-_o22 - _o62*axial_position)
-    _o64 = -_o0*(-_o12*_o62 - _o25)
-    _o65 = _alpha*xp.sin(_theta)
-    _o66 = _J_a_0_2*_o65
-    _o67 = _J_a_0_4*_o65
-    _o68 = _o1*(_o66 - _o67)
-    _o69 = _o66*a_position - _o67*a_position
-    _o70 = _J_b_0_2*_o65
-    _o71 = _J_b_0_4*_o65
-    _o72 = _o1*(_o70 - _o71)
-    _o73 = _o70*b_position - _o71*b_position
-    _o74 = _J_a_0_3*_o65
-    _o75 = _J_a_0_5*_o65
-    _o76 = _o1*(_o74 - _o75)
-    _o77 = _o74*a_position - _o75*a_position
-    _o78 = _J_b_0_3*_o65
-    _o79 = _J_b_0_5*_o65
-    _o80 = _o1*(_o78 - _o79)
-    _o81 = _o78*b_position - _o79*b_position
-    _o82 = _J_a_1_2*_o65
-    _o83 = _J_a_1_4*_o65
-    _o84 = _o1*(_o82 - _o83)
-    _o85 = _o82*a_position - _o83*a_position
-    _o86 = _J_b_1_2*_o65
-    _o87 = _J_b_1_4*_o65
-    _o88 = _o1*(_o86 - _o87)
-    _o89 = _o86*b_position - _o87*b_position
-    _o90 = _J_a_1_3*_o65
-    _o91 = _J_a_1_5*_o65
-    _o92 = _o1*(_o90 - _o91)
-    _o93 = _o90*a_position - _o91*a_position
-    _o94 = _J_b_1_3*_o65
-    _o95 = _J_b_1_5*_o65
-    _o96 = _o1*(_o94 - _o95)
-    _o97 = _o94*b_position - _o95*b_position
+    _e54 = _e4*(_J_a_0_0 + _J_b_0_0 + _e5)
+    _e55 = _J_a_0_0*a_position + _J_b_0_0*b_position + _e6
+    _e56 = _e3*(_e54 + _e55*_e8)
+    _e57 = _e4*_e55
+    _e58 = _J_a_0_0*_e9 + _J_b_0_0*_e10 + _e12
+    _e59 = -_e3*(_e57 + _e58*_e8)
+    _e60 = _e4*(_J_a_0_1 + _J_b_0_1)
+    _e61 = _J_a_0_1*a_position + _J_b_0_1*b_position
+    _e62 = _e3*(_e60 + _e61*_e8)
+    _e63 = _e4*_e61
+    _e64 = _J_a_0_1*_e9 + _J_b_0_1*_e10
+    _e65 = -_e3*(_e63 + _e64*_e8)
+    _e66 = _e3*(_e20*_e55 + _e54)
+    _e67 = -_e3*(_e20*_e58 + _e57)
+    _e68 = _e3*(_e20*_e61 + _e60)
+    _e69 = -_e3*(_e20*_e64 + _e63)
+    _e70 = _e4*(_J_a_1_0 + _J_b_1_0)
+    _e71 = _J_a_1_0*a_position + _J_b_1_0*b_position
+    _e72 = _e3*(_e26*_e71 + _e70)
+    _e73 = _e4*_e71
+    _e74 = _J_a_1_0*_e9 + _J_b_1_0*_e10
+    _e75 = -_e3*(_e26*_e74 + _e73)
+    _e76 = _e4*(_J_a_1_1 + _J_b_1_1 + _e5)
+    _e77 = _J_a_1_1*a_position + _J_b_1_1*b_position + _e6
+    _e78 = _e3*(_e26*_e77 + _e76)
+    _e79 = _e4*_e77
+    _e80 = _J_a_1_1*_e9 + _J_b_1_1*_e10 + _e12
+    _e81 = -_e3*(_e26*_e80 + _e79)
+    _e82 = _e3*(_e31*_e71 + _e70)
+    _e83 = -_e3*(_e31*_e74 + _e73)
+    _e84 = _e3*(_e31*_e77 + _e76)
+    _e85 = -_e3*(_e31*_e80 + _e79)
+    _e86 = _J_b_0_2*_e36
+    _e87 = _J_b_0_4*_e36
+    _e88 = _e4*(_e86 - _e87)
+    _e89 = _e86*b_position - _e87*b_position
+    _e90 = _J_b_0_3*_e36
+    _e91 = _J_b_0_5*_e36
+    _e92 = _e4*(_e90 - _e91)
+    _e93 = _e90*b_position - _e91*b_position
+    _e94 = _J_b_1_2*_e36
+    _e95 = _J_b_1_4*_e36
+    _e96 = _e4*(_e94 - _e95)
+    _e97 = _e94*b_position - _e95*b_position
+    _e98 = _J_b_1_3*_e36
+    _e99 = _J_b_1_5*_e36
+    _e100 = _e4*(_e98 - _e99)
+    _e101 = _e98*b_position - _e99*b_position
     yield 1
     yield 1
     yield 1
     yield 1
-    yield _o15 + _o8*d_position
-    yield -_o15 - _o8*c_position
-    yield _o18*d_position + _o21
-    yield -_o18*c_position - _o21
-    yield _o24*d_position + _o26
-    yield -_o24*c_position - _o26
-    yield _o28
-    yield -_o28
-    yield _o30*d_position + _o31
-    yield -_o30*c_position - _o31
-    yield _o32*d_position + _o33
-    yield -_o32*c_position - _o33
-    yield _o35*d_position + _o36
-    yield -_o35*c_position - _o36
-    yield _o37
-    yield -_o37
-    yield _o42*d_position + _o45
-    yield -_o42*c_position - _o45
-    yield _o48*d_position + _o51
-    yield -_o48*c_position - _o51
-    yield -_o52
-    yield _o52
-    yield _o54*d_position + _o55
-    yield -_o54*c_position - _o55
-    yield _o57*d_position + _o58
-    yield -_o57*c_position - _o58
-    yield _o59*d_position + _o60
-    yield -_o59*c_position - _o60
-    yield -_o61
-    yield _o61
-    yield _o63*d_position + _o64
-    yield -_o63*c_position - _o64
-    yield _o68 + _o69*_o7
-    yield _o7*_o73 + _o72
-    yield _o7*_o77 + _o76
-    yield _o7*_o81 + _o80
-    yield _o29*_o69 + _o68
-    yield _o29*_o73 + _o72
-    yield _o29*_o77 + _o76
-    yield _o29*_o81 + _o80
-    yield _o41*_o85 + _o84
-    yield _o41*_o89 + _o88
-    yield _o41*_o93 + _o92
-    yield _o41*_o97 + _o96
-    yield _o56*_o85 + _o84
-    yield _o56*_o89 + _o88
-    yield _o56*_o93 + _o92
-    yield _o56*_o97 + _o96
+    yield _e56*d_position + _e59
+    yield -_e56*c_position - _e59
+    yield _e62*d_position + _e65
+    yield -_e62*c_position - _e65
+    yield _e15*d_position + _e17
+    yield -_e15*c_position - _e17
+    yield _e19
+    yield -_e19
+    yield _e66*d_position + _e67
+    yield -_e66*c_position - _e67
+    yield _e68*d_position + _e69
+    yield -_e68*c_position - _e69
+    yield _e22*d_position + _e23
+    yield -_e22*c_position - _e23
+    yield _e24
+    yield -_e24
+    yield _e72*d_position + _e75
+    yield -_e72*c_position - _e75
+    yield _e78*d_position + _e81
+    yield -_e78*c_position - _e81
+    yield -_e27
+    yield _e27
+    yield _e29*d_position + _e30
+    yield -_e29*c_position - _e30
+    yield _e82*d_position + _e83
+    yield -_e82*c_position - _e83
+    yield _e84*d_position + _e85
+    yield -_e84*c_position - _e85
+    yield -_e32
+    yield _e32
+    yield _e34*d_position + _e35
+    yield -_e34*c_position - _e35
+    yield _e40 + _e41*_e8
+    yield _e8*_e89 + _e88
+    yield _e44 + _e45*_e8
+    yield _e8*_e93 + _e92
+    yield _e20*_e41 + _e40
+    yield _e20*_e89 + _e88
+    yield _e20*_e45 + _e44
+    yield _e20*_e93 + _e92
+    yield _e26*_e49 + _e48
+    yield _e26*_e97 + _e96
+    yield _e26*_e53 + _e52
+    yield _e100 + _e101*_e26
+    yield _e31*_e49 + _e48
+    yield _e31*_e97 + _e96
+    yield _e31*_e53 + _e52
+    yield _e100 + _e101*_e31
 
 
 def rhs_jacobian(x, u, t, p):
@@ -3087,14 +2932,14 @@ def rhs_jacobian(x, u, t, p):
 
 
 def _k_disturbance_input(xp, rotor_mass, rotor_I_xx, rotor_I_yy, c_position, d_position, l):
-    """The non-zero output entries of ``disturbance_input``, row-major, one at a time, on ``xp``: numpy or math."""
-    _o0 = 1/rotor_mass
-    _o1 = l/rotor_I_yy
-    _o2 = l/rotor_I_xx
-    yield _o0 + _o1*c_position
-    yield _o0 + _o1*d_position
-    yield _o0 + _o2*c_position
-    yield _o0 + _o2*d_position
+    """The structurally non-zero output entries of ``disturbance_input``, row-major, one at a time, on ``xp``: numpy or math."""
+    _e0 = 1/rotor_mass
+    _e1 = l/rotor_I_yy
+    _e2 = l/rotor_I_xx
+    yield _e0 + _e1*c_position
+    yield _e0 + _e1*d_position
+    yield _e0 + _e2*c_position
+    yield _e0 + _e2*d_position
 
 
 def disturbance_input(p, l):
