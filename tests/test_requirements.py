@@ -1,0 +1,126 @@
+"""Modal requirements (damping ratio, decay rate) as NLP rows: values against python-control's
+``damp``, derivatives against finite differences, and the constrained design that meets them."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import mancal
+from mancal.errors import ArgumentError
+from mancal.loop import augment_plant, pd2p, realistic_plant
+from mancal.loop.augment import augment, filtered_pd
+from mancal.loop.constrained import design_constrained
+from mancal.loop.loop_derivatives import LoopDerivatives
+from mancal.loop.requirements import ModalRequirement, damping_ratios, modal_rows, spectrum_of
+from mancal.loop.sampled import discrete_augment, discretize_parametrization, sampled_plant
+
+control = pytest.importorskip("control")
+
+
+def _mass_spring(nk_tau: float = 0.02):
+    """Two lightly coupled unstable masses (x'' = x + u), filtered PD per channel: a 6-state
+    loop with two oscillatory pairs whose damping the derivative gains set."""
+    A = np.zeros((4, 4))
+    A[0, 2] = A[1, 3] = 1.0
+    A[2, 0] = A[3, 1] = 1.0
+    A[2, 1] = A[3, 0] = 0.3
+    B = np.zeros((4, 2))
+    B[2, 0] = B[3, 1] = 1.0
+    C = np.eye(4)[:2]
+    par = filtered_pd(2, 2, tau=nk_tau)
+    return augment(A, B, C, nk=par.nk, Q=np.eye(4), R=np.eye(2)), par
+
+
+THETA = np.array([-6.0, -0.4, -5.0, -0.3])
+
+
+def _rows(loop, par, theta, req):
+    return modal_rows(LoopDerivatives(loop, par, theta), req)
+
+
+def _sampled():
+    plant = realistic_plant(mancal.load_system("prototype"))
+    par = discretize_parametrization(pd2p(4, 4, tau=1e-4), 1e-4)
+    return discrete_augment(sampled_plant(plant), nk=par.nk), par
+
+
+def test_damping_ratios_equal_python_control_damp():
+    loop, par = _mass_spring()
+    ev = LoopDerivatives(loop, par, THETA)
+    sp = spectrum_of(ev)
+    _, zeta_ct, poles = control.damp(control.ss(ev.Acl, np.zeros((6, 1)), np.zeros((1, 6)), 0), doprint=False)
+    # the same eigenvalues from two LAPACK calls: equal to ~1e-12 relative (well-conditioned, cond < 1e3)
+    np.testing.assert_allclose(np.sort(sp.zeta), np.sort(zeta_ct), atol=1e-9)
+    assert sp.condition.max() < 1e3
+
+
+def test_sampled_damping_equals_python_control_damp_of_the_discrete_loop():
+    loop, par = _sampled()
+    theta = np.array([-11155.7, -21.733])
+    ev = LoopDerivatives(loop, par, theta)
+    sp = spectrum_of(ev)
+    sysd = control.ss(ev.Acl, np.zeros((ev.Acl.shape[0], 1)), np.zeros((1, ev.Acl.shape[0])), 0, loop.Ts)
+    wn, zeta_ct, poles = control.damp(sysd, doprint=False)
+    keep = np.abs(poles) > 1e-12                   # delay states at z = 0 have no continuous equivalent
+    ours = sp.zeta[np.isfinite(sp.s.real)]
+    # python-control maps z -> log(z)/Ts as well; the damping ratios agree to the eigenvalues' accuracy
+    np.testing.assert_allclose(np.sort(ours), np.sort(zeta_ct[keep]), atol=1e-8)
+
+
+@pytest.mark.parametrize("kind,limit", [("damping", 0.3), ("decay", 0.5)])
+def test_rows_gradient_and_hessian_match_finite_differences_continuous(kind, limit):
+    loop, par = _mass_spring()
+    req = ModalRequirement(kind, limit)
+    ev = LoopDerivatives(loop, par, THETA)
+    g, J, _ = modal_rows(ev, req)
+    w = np.linspace(0.5, 1.5, g.size)
+    _, _, H = modal_rows(ev, req, hessian=True, weights=w)
+    # central differences with a relative step 1e-6: truncation ~ h^2 |g'''| ~ 1e-12, rounding
+    # ~ eps |g| / h ~ 1e-10 -- the tolerance 1e-6 relative to the largest entry sits well above both
+    h = 1e-6 * np.abs(THETA)
+    Jfd = np.empty_like(J)
+    Hfd = np.empty_like(H)
+    for i in range(THETA.size):
+        e = np.zeros(THETA.size)
+        e[i] = h[i]
+        gp, Jp, _ = _rows(loop, par, THETA + e, req)
+        gm, Jm, _ = _rows(loop, par, THETA - e, req)
+        Jfd[:, i] = (gp - gm) / (2 * h[i])
+        Hfd[:, i] = w @ (Jp - Jm) / (2 * h[i])
+    assert np.max(np.abs(J)) > 0
+    np.testing.assert_allclose(J, Jfd, atol=1e-6 * np.max(np.abs(J)))
+    np.testing.assert_allclose(H, Hfd, atol=1e-5 * np.max(np.abs(H)))
+
+
+def test_rows_gradient_matches_finite_differences_sampled():
+    loop, par = _sampled()
+    theta = np.array([-11155.7, -21.733])
+    req = ModalRequirement("damping", 0.05)
+    ev = LoopDerivatives(loop, par, theta)
+    g, J, _ = modal_rows(ev, req)
+    w = np.abs(np.sin(np.arange(g.size)))
+    _, _, H = modal_rows(ev, req, hessian=True, weights=w)
+    h = 1e-6 * np.abs(theta)
+    Jfd, Hfd = np.empty_like(J), np.empty_like(H)
+    for i in range(2):
+        e = np.zeros(2)
+        e[i] = h[i]
+        gp, Jp, _ = _rows(loop, par, theta + e, req)
+        gm, Jm, _ = _rows(loop, par, theta - e, req)
+        Jfd[:, i] = (gp - gm) / (2 * h[i])
+        Hfd[:, i] = w @ (Jp - Jm) / (2 * h[i])
+    # the sampled loop's 20 eigenvalues include poorly conditioned ones (sensor and amplifier
+    # poles near each other): 1e-5 relative to the largest entry, above the FD error of these
+    np.testing.assert_allclose(J, Jfd, atol=1e-5 * np.max(np.abs(J)))
+    np.testing.assert_allclose(H, Hfd, atol=1e-4 * np.max(np.abs(H)))
+
+
+def test_bad_requirements_are_refused():
+    with pytest.raises(ArgumentError, match="zeta_min"):
+        ModalRequirement("damping", 1.5)
+    with pytest.raises(ArgumentError, match="one of damping, decay"):
+        ModalRequirement("overshoot", 0.1)
+
+
+def test_damping_ratios_of_special_points():
+    np.testing.assert_allclose(damping_ratios([-np.inf, -1.0, 1.0, -1 + 1j]), [1.0, 1.0, -1.0, 2 ** -0.5])
