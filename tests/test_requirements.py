@@ -124,3 +124,45 @@ def test_bad_requirements_are_refused():
 
 def test_damping_ratios_of_special_points():
     np.testing.assert_allclose(damping_ratios([-np.inf, -1.0, 1.0, -1 + 1j]), [1.0, 1.0, -1.0, 2 ** -0.5])
+
+
+W6 = np.diag([1.0, 1.0, 1.0, 1.0, 0.0, 0.0])
+
+
+def _design(z: float | None, kind: str = "damping", start=THETA):
+    loop, par = _mass_spring()
+    reqs = [] if z is None else [ModalRequirement(kind, z)]
+    return design_constrained(loop, par, start, criterion="trace", W=W6, requirements=reqs)
+
+
+def test_constrained_design_meets_the_damping_and_its_multiplier_is_the_price():
+    free = _design(None)
+    zeta_free = spectrum_of(LoopDerivatives(*_mass_spring(), free.theta)).zeta.min()
+    assert zeta_free < 0.4                        # the LQ optimum is less damped than required
+    d = _design(0.5, start=free.theta)
+    rep = d.constraints[0]
+    assert d.converged and d.certificate["second_order"]
+    assert rep.active and rep.satisfied and abs(rep.value - 0.5) < 1e-7
+    # the attained damping, recomputed from python-control's damp of the closed loop
+    ev = LoopDerivatives(*_mass_spring(), d.theta)
+    _, zeta_ct, _ = control.damp(control.ss(ev.Acl, np.zeros((6, 1)), np.zeros((1, 6)), 0), doprint=False)
+    assert abs(zeta_ct.min() - rep.value) < 1e-9
+    entry = d.certificate["requirements"][0]
+    assert entry["active"] and entry["margin"] == rep.value - rep.limit
+    # the multiplier is the price of the limit: dJ*/dzeta_min = mu / zeta_min (KKT sensitivity),
+    # checked by re-solving at zeta_min +- 1e-4 (central difference: O(1e-8) relative truncation,
+    # the solves' own accuracy ~1e-9 relative; 1e-4 relative tolerance)
+    up, dn = _design(0.5 + 1e-4, start=d.theta), _design(0.5 - 1e-4, start=d.theta)
+    slope = (up.J - dn.J) / 2e-4
+    np.testing.assert_allclose(slope, rep.multiplier / 0.5, rtol=1e-4)
+
+
+def test_constrained_design_meets_a_decay_rate():
+    free = _design(None)
+    a_free = spectrum_of(LoopDerivatives(*_mass_spring(), free.theta)).s.real.max()
+    sigma = 1.5 * -a_free
+    d = _design(sigma, "decay", start=free.theta)
+    rep = d.constraints[0]
+    assert d.converged and rep.active and rep.satisfied
+    a = np.linalg.eigvals(LoopDerivatives(*_mass_spring(), d.theta).Acl).real.max()
+    assert abs(-a - sigma) < 1e-7 * sigma and d.J > free.J

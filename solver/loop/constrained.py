@@ -10,6 +10,7 @@ on the continuous augmented loop (``Acl = Abar + Bbar K Cbar``) or the sampled o
     minimize    J(theta) = tr(P W)          (trace / x0 criteria)   or  lambda_max(G' P G)
     subject to  rho(theta) c' P(theta)^-1 c <= z_max^2     for every limited output c
                 |S_ii(w_k)|^2 <= S_max^2                 on a frequency grid w_k
+                zeta(s_k) >= zeta_min, Re s_k <= -sigma_min  every closed-loop mode s_k
                 lo <= theta <= hi
 
 with ``P`` the cost's Lyapunov matrix (``Acl' P + P Acl + Qcl = 0``, or
@@ -71,6 +72,7 @@ any row over its limit with those near binding there, until none is; the reports
 certificate use every row.
 
 Modules: :mod:`mancal.loop.loop_derivatives` (``P`` and its derivatives),
+:mod:`mancal.loop.requirements` (damping and decay rows from the eigenvalues),
 :mod:`mancal.loop.output_limits` (ellipsoid limits, criterion, sensitivity),
 :mod:`mancal.loop.trajectory_limits` (LTI samples and tail), :mod:`mancal.loop.periodic_limits`
 (LTP and nonlinear rows), :mod:`mancal.loop.constrained_problem` (the NLP and its results);
@@ -122,6 +124,7 @@ from mancal.loop.loop_derivatives import LoopDerivatives
 from mancal.loop.output_limits import (InitialSet, OutputLimit, SensitivityLimit, criterion_value, output_constraint,
                                        sensitivity_constraint)
 from mancal.loop.periodic_limits import PeriodicTrajectoryLimit, periodic_trajectory_constraint
+from mancal.loop.requirements import ModalRequirement, attained, spectrum_of
 from mancal.loop.sampled import DiscreteAugmented
 from mancal.loop.sensitivity import sensor_sensitivity_peaks
 from mancal.loop.trajectory_limits import TrajectoryLimit, trajectory_constraint, verify_continuous
@@ -129,7 +132,7 @@ from mancal.loop.trajectory_limits import TrajectoryLimit, trajectory_constraint
 __all__ = ["LoopDerivatives", "InitialSet", "OutputLimit", "SensitivityLimit", "ConstraintReport",
            "ConstrainedDesign", "design_constrained", "output_constraint", "sensitivity_constraint",
            "criterion_value", "PeriodicTrajectoryLimit", "periodic_trajectory_constraint", "TrajectoryLimit",
-           "trajectory_constraint"]
+           "trajectory_constraint", "ModalRequirement"]
 
 
 def _bounds(par: ControllerParametrization, bounds: Any) -> tuple[np.ndarray, np.ndarray]:
@@ -158,7 +161,7 @@ def design_constrained(loop: AugmentedPlant | DiscreteAugmented, par: Controller
                        outputs: Sequence[OutputLimit] = (), trajectories: Sequence[TrajectoryLimit] = (),
                        periodic: Sequence[PeriodicTrajectoryLimit] = (),
                        sensitivity: SensitivityLimit | None = None, bounds: Any = None,
-                       tol: float = 1e-9, max_iter: int = 300, refine_rounds: int = 8,
+                       requirements: Sequence[ModalRequirement] = (), tol: float = 1e-9, max_iter: int = 300, refine_rounds: int = 8,
                        verify_points: int = 4000) -> ConstrainedDesign:
     """Minimize the loop's criterion over ``theta`` subject to the given limits (IPOPT via CasADi).
 
@@ -185,6 +188,11 @@ def design_constrained(loop: AugmentedPlant | DiscreteAugmented, par: Controller
         fine grid with refinement, and a channel's peak frequency above the limit joins the grid
         (``refine_rounds`` times at most).
     bounds : dict name -> (lo, hi) or (lo array, hi array), optional
+    requirements : sequence of ModalRequirement
+        A minimum damping ratio or decay rate of every closed-loop mode
+        (:mod:`mancal.loop.requirements`; on a sampled loop of ``s = log(z) / Ts``). Their
+        reports give the attained minimum, the margin to the limit and the multiplier; the
+        certificate lists them under ``requirements``.
     tol, max_iter : IPOPT's tolerance and iteration limit.
 
     Returns
@@ -223,7 +231,8 @@ def design_constrained(loop: AugmentedPlant | DiscreteAugmented, par: Controller
     opts = {"ipopt.tol": tol, "ipopt.max_iter": max_iter}
     used, _ = _screen_rows(ev0, periodic, None)
     while True:
-        prob = ConstrainedProblem(loop, par, criterion, W, G, outputs, trajectories, sens, d, J0, used)
+        prob = ConstrainedProblem(loop, par, criterion, W, G, outputs, trajectories, sens, d, J0, used,
+                                  requirements)
         xi, lam_g, lam_x, stats = _solve_ipopt(prob, xi0, lo / d, hi / d, lam0, opts)
         total_iter += int(stats.get("iter_count", 0))
         # the rows change in either step below: restart the multipliers but keep the (stabilizing) point
@@ -240,7 +249,7 @@ def design_constrained(loop: AugmentedPlant | DiscreteAugmented, par: Controller
             break
         sens, xi0, lam0 = (wider or sens), xi, None
         rounds, screens = rounds + (wider is not None), screens + more
-    full = ConstrainedProblem(loop, par, criterion, W, G, outputs, trajectories, sens, d, J0, periodic)
+    full = ConstrainedProblem(loop, par, criterion, W, G, outputs, trajectories, sens, d, J0, periodic, requirements)
     return _finish(loop, par, d * xi, J0, full, _expand(prob, full, lam_g), lam_x, lo, hi, d,
                    str(stats.get("return_status", "")), total_iter, time.perf_counter() - t_start, sens,
                    verify_points)
@@ -415,6 +424,9 @@ def _group_reports(loop, par, ev, prob, g, lam_g, J0, theta, sens, verify_points
     reports = []
     for name, rows, kind, method, lim in prob.groups():
         gv = g[rows]
+        if method == "eigenvalue":
+            reports.append(_requirement_report(lim, ev, gv, ghi[rows], lam_g[rows], J0))
+            continue
         value = physical_value(kind, method, lim, gv)
         limit = float(lim.peak if method == "frequency-grid" else lim.limit)
         mult = float(np.sum(np.abs(lam_g[rows]))) * J0
@@ -428,6 +440,33 @@ def _group_reports(loop, par, ev, prob, g, lam_g, J0, theta, sens, verify_points
                                         method=method, verified=verified, model=model, phases=phases,
                                         unit=str(getattr(lim, "unit", ""))))
     return reports
+
+
+def _requirement_report(req: ModalRequirement, ev: LoopDerivatives, gv: np.ndarray, ghi: np.ndarray,
+                        lam: np.ndarray, J0: float) -> ConstraintReport:
+    """The report of a modal requirement: the attained minimum against its (lower) limit, the
+    multiplier of its rows in units of the cost, active when a row is at its bound with a
+    positive multiplier."""
+    value, _ = attained(req, spectrum_of(ev))
+    mult = float(np.sum(np.abs(lam))) * J0
+    at = bool(gv.size and float(np.max(gv - ghi)) > -1e-5)
+    return ConstraintReport(name=req.name, value=value, limit=req.limit,
+                            satisfied=bool(value >= req.limit * (1 - 1e-6)), active=bool(at and mult > 1e-9 * J0),
+                            multiplier=mult, kind=req.kind, method="eigenvalue", model="lti",
+                            phases="all phases (time-invariant model)", unit=req.unit)
+
+
+def _requirement_entry(r: ConstraintReport, ev: LoopDerivatives) -> dict:
+    """The certificate's entry of a modal requirement: value, limit, margin, multiplier, whether
+    active, and the mode that attains the value (its eigenvalue, frequency and damping)."""
+    req = ModalRequirement(r.kind, r.limit, r.name)
+    _, s = attained(req, spectrum_of(ev))
+    finite = math.isfinite(s.real)
+    return {"name": r.name, "value": r.value, "limit": r.limit, "margin": r.value - r.limit,
+            "multiplier": r.multiplier, "active": r.active, "unit": r.unit,
+            "mode": {"s": [s.real, s.imag] if finite else None,
+                     "frequency_hz": abs(s.imag) / (2 * math.pi) if finite else None,
+                     "damping": -s.real / abs(s) if finite and abs(s) > 0 else 1.0}}
 
 
 def _bound_reports(par, theta, lam_x, lo, hi, d, J0) -> list[ConstraintReport]:
@@ -458,6 +497,8 @@ def _finish(loop, par, theta, J0, prob, lam_g, lam_x, lo, hi, d, status, iterati
     worst_name, worst = None, 0.0
     for r in reports:
         over = max(r.value, r.value if r.verified is None else r.verified) / r.limit - 1
+        if r.method == "eigenvalue":            # a lower bound: how far below its limit
+            over = 1 - r.value / r.limit
         if not r.satisfied and over > worst:
             worst_name, worst = r.name, over
     reports += _bound_reports(par, theta, lam_x, lo, hi, d, J0)
@@ -466,6 +507,7 @@ def _finish(loop, par, theta, J0, prob, lam_g, lam_x, lo, hi, d, status, iterati
                              f"IPOPT found ({status}) it is {worst * 100:.3g} % over its limit")
     cert = _certificate(prob, xi, lam_g, lam_x, lo / d, hi / d, glo, ghi, J0, theta, status, iterations, ev)
     cert["active"] = [r.name for r in reports if r.active]
+    cert["requirements"] = [_requirement_entry(r, ev) for r in reports if r.method == "eigenvalue"]
     converged = status in ("Solve_Succeeded", "Solved_To_Acceptable_Level") and all(r.satisfied for r in reports)
     return ConstrainedDesign(theta=theta, names=par.names, J=float(f * J0), J0=float(J0), constraints=tuple(reports),
                              stabilizing=True, stability=float(ev.stability), certificate=cert, converged=converged,

@@ -13,6 +13,7 @@ from mancal.errors import NumericalError
 from mancal.loop.loop_derivatives import LoopDerivatives
 from mancal.loop.output_limits import criterion_value, output_constraint, sensitivity_constraint
 from mancal.loop.periodic_limits import periodic_trajectory_constraint
+from mancal.loop.requirements import requirement_rows
 from mancal.loop.trajectory_limits import trajectory_constraint
 
 __all__ = ["ConstraintReport", "ConstrainedDesign", "ConstrainedProblem", "casadi_callback_class", "physical_value"]
@@ -193,7 +194,8 @@ class ConstrainedProblem:
     """Values and derivatives of the scaled NLP at ``xi`` (``theta = d * xi``), cached.
 
     The criterion is ``J / Js``, the rows ``value / limit`` in the order outputs, trajectories,
-    periodic (time-varying models), sensitivity; :meth:`groups` names them.
+    periodic (time-varying models), sensitivity, then the modal requirements' rows
+    (:mod:`mancal.loop.requirements`, ``<= 0``, one per loop state each); :meth:`groups` names them.
 
     Examples
     --------
@@ -206,8 +208,10 @@ class ConstrainedProblem:
     (1.0, 0)
     """
 
-    def __init__(self, loop, par, criterion, W, G, outputs, trajectories, sensitivity, d, Js, periodic=()):
+    def __init__(self, loop, par, criterion, W, G, outputs, trajectories, sensitivity, d, Js, periodic=(),
+                 requirements=()):
         self.loop, self.par, self.criterion, self.W, self.G = loop, par, criterion, W, G
+        self.requirements = list(requirements)
         self.outputs, self.trajectories, self.sensitivity = list(outputs), list(trajectories), sensitivity
         self.periodic = list(periodic)
         self.d, self.Js = d, Js
@@ -259,6 +263,10 @@ class ConstrainedProblem:
                 hv, hj, _ = sensitivity_constraint(ev, self.sensitivity, hessian=False)
                 g.append(hv / self.sensitivity.peak ** 2)
                 jac.append(hj / self.sensitivity.peak ** 2)
+            if self.requirements:
+                rv, rj, _ = requirement_rows(ev, self.requirements)
+                g.append(rv)
+                jac.append(rj)
             gv = np.concatenate(g) if g else np.zeros(0)
             jv = np.vstack(jac) if jac else np.zeros((0, p))
             out = (J / self.Js, gv, gJ * self.d / self.Js, jv * self.d[None, :])
@@ -297,10 +305,14 @@ class ConstrainedProblem:
                     H += periodic_trajectory_constraint(ev, lim, hessian=True, weights=w, cache=h["traj"])[2]
                 r += nr
             if self.sensitivity is not None:
-                w = lam_g[r:]
+                nr = self.sensitivity.omega.size * self.loop.q
+                w = lam_g[r:r + nr]
                 if np.any(w != 0.0):
                     H += sensitivity_constraint(ev, self.sensitivity, hessian=True, weights=w)[2] / \
                         self.sensitivity.peak ** 2
+                r += nr
+            if self.requirements and np.any(lam_g[r:] != 0.0):
+                H += cast(Any, requirement_rows(ev, self.requirements, hessian=True, weights=lam_g[r:])[2])
         except NumericalError:
             return np.full((p, p), math.nan)
         return self.d[:, None] * H * self.d[None, :]
@@ -312,6 +324,7 @@ class ConstrainedProblem:
         n += sum(lim.rows for lim in self.periodic)
         if self.sensitivity is not None:
             n += self.sensitivity.omega.size * self.loop.q
+        n += len(self.requirements) * self.loop.Abar.shape[0]
         return n
 
     def bounds(self) -> tuple[np.ndarray, np.ndarray]:
@@ -331,6 +344,9 @@ class ConstrainedProblem:
             k = self.sensitivity.omega.size * self.loop.q
             lo += [-np.inf] * k
             hi += [1.0] * k
+        k = len(self.requirements) * self.loop.Abar.shape[0]
+        lo += [-np.inf] * k
+        hi += [0.0] * k
         return np.array(lo), np.array(hi)
 
     def groups(self) -> list[tuple[str, slice, str, str, Any]]:
@@ -354,6 +370,11 @@ class ConstrainedProblem:
             for i in range(q):
                 out.append((f"sensitivity peak, channel {i + 1}", slice(r + i, r + nw * q, q), "sensitivity",
                             "frequency-grid", self.sensitivity))
+            r += nw * q
+        n = self.loop.Abar.shape[0]
+        for req in self.requirements:
+            out.append((req.name, slice(r, r + n), req.kind, "eigenvalue", req))
+            r += n
         return out
 
 

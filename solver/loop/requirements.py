@@ -7,13 +7,16 @@ For each closed-loop eigenvalue ``s`` (continuous loop: the eigenvalues of ``Acl
 loop: ``s = log(z) / Ts`` of the eigenvalues ``z`` of ``Phi``, its continuous equivalent) with
 ``x = Re s``, ``y = Im s``, ``r = |s|`` and the damping ratio ``zeta = -x / r``:
 
-* damping ``zeta >= zeta_min``: the row ``zeta_min - zeta(s) <= 0`` (dimensionless; a real
-  negative eigenvalue has ``zeta = 1``);
+* damping ``zeta >= zeta_min``: the row ``1 - zeta(s) / zeta_min <= 0`` (a real negative
+  eigenvalue has ``zeta = 1``);
 * decay ``Re s <= -sigma_min``: the row ``1 + Re(s) / sigma_min <= 0``.
+
+Both are normalized by their limit, so that a row's multiplier ``mu`` (in units of the cost)
+gives the price of the requirement: ``dJ* / d limit = mu / limit`` at an active row.
 
 Both are functions of ``(x, y)`` that are even in ``y``, so a conjugate pair has one value:
 the member with ``Im s > 0`` and every real eigenvalue carry the rows, the member with
-``Im s < 0`` carries a constant inactive row (``zeta_min - 1``, the value of a real
+``Im s < 0`` carries a constant inactive row (``1 - 1 / zeta_min``, the value of a real
 eigenvalue, and ``-1``) so that the number of rows stays the loop's order while pairs split
 and merge. The rows are ordered by decreasing ``Im s``, then decreasing ``Re s``: an order
 that changes only where two modes cross in frequency. The branch cut of ``log`` on the
@@ -61,11 +64,10 @@ import scipy.linalg
 
 from mancal.errors import ArgumentError
 from mancal.loop.augment import ControllerParametrization
-from mancal.loop.constrained_problem import ConstraintReport
 from mancal.loop.loop_derivatives import sym
 
-__all__ = ["KINDS", "ModalRequirement", "ModalSpectrum", "modal_spectrum", "modal_rows", "requirement_report",
-           "damping_ratios", "spectrum_of", "parameter_directions"]
+__all__ = ["KINDS", "ModalRequirement", "ModalSpectrum", "modal_spectrum", "modal_rows", "attained",
+           "damping_ratios", "spectrum_of", "parameter_directions", "requirement_rows"]
 
 #: The requirement kinds: a minimum damping ratio and a minimum decay rate (1/s).
 KINDS = ("damping", "decay")
@@ -254,14 +256,14 @@ def _row_derivatives(kind: str, limit: float, s: complex, ds: np.ndarray, d2s: n
         return 1.0 + x / limit, dx / limit, None if d2s is None else d2s.real / limit
     r = math.hypot(x, y)
     zx, zy = -y * y / r ** 3, x * y / r ** 3
-    value = limit + x / r
-    grad = -(zx * dx + zy * dy)
+    value = 1.0 + x / (r * limit)
+    grad = -(zx * dx + zy * dy) / limit
     if d2s is None:
         return value, grad, None
     zxx, zxy, zyy = 3 * x * y * y / r ** 5, y * (y * y - 2 * x * x) / r ** 5, x * (x * x - 2 * y * y) / r ** 5
     H = (zxx * np.outer(dx, dx) + zxy * (np.outer(dx, dy) + np.outer(dy, dx)) + zyy * np.outer(dy, dy)
          + zx * d2s.real + zy * d2s.imag)
-    return value, grad, -H
+    return value, grad, -H / limit
 
 
 def modal_rows(ev: Any, req: ModalRequirement, hessian: bool = False, weights: np.ndarray | None = None,
@@ -304,7 +306,7 @@ def modal_rows(ev: Any, req: ModalRequirement, hessian: bool = False, weights: n
     jac = np.zeros((n, p))
     H = np.zeros((p, p)) if hessian else None
     w = np.ones(n) if weights is None else np.asarray(weights, dtype=float).reshape(n)
-    idle = req.limit - 1.0 if req.kind == "damping" else -1.0
+    idle = 1.0 - 1.0 / req.limit if req.kind == "damping" else -1.0
     for k in range(n):
         if not sp.carries[k]:
             g[k] = idle
@@ -348,28 +350,75 @@ def parameter_directions(loop: Any, par: ControllerParametrization) -> list[np.n
     return [loop.Bbar @ Ei @ loop.Cbar for Ei in par.E]
 
 
-def requirement_report(req: ModalRequirement, spectrum: ModalSpectrum, multiplier: float, active: bool
-                       ) -> ConstraintReport:
-    """The report of one requirement: the attained minimum (damping ratio, or decay rate in
-    1/s) against the limit, with the multiplier of its rows in units of the cost.
+def attained(req: ModalRequirement, spectrum: ModalSpectrum) -> tuple[float, complex]:
+    """The attained value of a requirement and the mode that attains it.
 
-    ``satisfied`` means ``value >= limit`` (up to ``1e-6`` relative): these are lower bounds.
+    Returns
+    -------
+    value : float
+        The smallest damping ratio, or the smallest decay rate ``-max Re s`` (1/s), over the
+        modes that carry rows (``+inf``/``1`` with none).
+    s : complex
+        That mode's continuous(-equivalent) eigenvalue (1/s).
 
     Examples
     --------
-    >>> import numpy as np
-    >>> from mancal.loop.requirements import ModalRequirement, modal_spectrum, requirement_report
+    >>> from mancal.loop.requirements import ModalRequirement, attained, modal_spectrum
     >>> sp = modal_spectrum([[0.0, 1.0], [-4.0, -0.4]], [])
-    >>> r = requirement_report(ModalRequirement("damping", 0.05), sp, 0.0, False)
-    >>> round(r.value, 4), r.satisfied
-    (0.1, True)
+    >>> v, s = attained(ModalRequirement("damping", 0.05), sp)
+    >>> round(v, 6), round(s.real, 6)
+    (0.1, -0.2)
     """
     s = spectrum.s[spectrum.carries]
-    if req.kind == "damping":
-        value = float(np.min(damping_ratios(s))) if s.size else 1.0
-    else:
-        value = float(-np.max(s.real)) if s.size else math.inf
-    return ConstraintReport(name=req.name, value=value, limit=req.limit,
-                            satisfied=bool(value >= req.limit * (1 - 1e-6)), active=bool(active),
-                            multiplier=float(multiplier), kind=req.kind, method="eigenvalue", model="lti",
-                            phases="all phases (time-invariant model)", unit=req.unit)
+    if s.size == 0:
+        return (1.0 if req.kind == "damping" else math.inf), complex(-math.inf)
+    vals = damping_ratios(s) if req.kind == "damping" else -s.real
+    k = int(np.argmin(vals))
+    return float(vals[k]), complex(s[k])
+
+
+def requirement_rows(ev: Any, reqs: Sequence[ModalRequirement], hessian: bool = False,
+                     weights: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+    """The rows of several requirements at one point (one eigendecomposition), stacked.
+
+    Parameters
+    ----------
+    ev : LoopDerivatives
+    reqs : sequence of ModalRequirement
+    hessian : bool
+    weights : ndarray, shape (len(reqs) * n,), optional
+        Multipliers of the stacked rows.
+
+    Returns
+    -------
+    g : ndarray, shape (len(reqs) * n,)
+    jac : ndarray, shape (len(reqs) * n, p)
+    hess : ndarray, shape (p, p) or None
+
+    Examples
+    --------
+    >>> from mancal.loop.augment import augment, decentralized_p
+    >>> from mancal.loop.loop_derivatives import LoopDerivatives
+    >>> from mancal.loop.requirements import ModalRequirement, requirement_rows
+    >>> ev = LoopDerivatives(augment([[-1.0]], [[1.0]], [[1.0]], nk=0, Q=[[1.0]], R=[[1.0]]),
+    ...                      decentralized_p(1, 1), [-1.0])
+    >>> requirement_rows(ev, [ModalRequirement("decay", 1.0)])[0].tolist()     # s = -2: 1 - 2/1
+    [-1.0]
+    """
+    p = np.asarray(ev.theta).size
+    if not reqs:
+        return np.zeros(0), np.zeros((0, p)), np.zeros((p, p)) if hessian else None
+    sp = spectrum_of(ev)
+    n = sp.s.size
+    wts = None if weights is None else np.asarray(weights, dtype=float).reshape(len(reqs), n)
+    g, jac = [], []
+    H = np.zeros((p, p)) if hessian else None
+    for a, req in enumerate(reqs):
+        wa = None if wts is None else wts[a]
+        need = hessian and (wa is None or np.any(wa != 0.0))
+        v, j, h = modal_rows(ev, req, hessian=need, weights=wa, spectrum=sp)
+        g.append(v)
+        jac.append(j)
+        if H is not None and h is not None:
+            H += h
+    return np.concatenate(g), np.vstack(jac), H
