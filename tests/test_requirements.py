@@ -166,3 +166,17 @@ def test_constrained_design_meets_a_decay_rate():
     assert d.converged and rep.active and rep.satisfied
     a = np.linalg.eigvals(LoopDerivatives(*_mass_spring(), d.theta).Acl).real.max()
     assert abs(-a - sigma) < 1e-7 * sigma and d.J > free.J
+
+
+def test_spec_tables_parse_into_requirements():
+    from mancal.errors import ParameterError
+    from mancal.loop.constraint_specs import parse_constraints
+
+    c = parse_constraints({"damping": {"zeta": 0.05}, "decay": {"sigma": 3.0}}, "f.toml", x0_given=False,
+                          sampled=True)
+    assert [(r.kind, r.limit) for r in c.requirements] == [("damping", 0.05), ("decay", 3.0)]
+    for bad, msg in (({"damping": {"zeta": 1.0}}, "constraints.damping.zeta must be < 1"),
+                     ({"damping": {}}, "constraints.damping needs zeta"),
+                     ({"decay": {"sigma": 1.0, "rate": 2}}, "constraints.decay.rate")):
+        with pytest.raises(ParameterError, match=msg):
+            parse_constraints(bad, "f.toml", x0_given=False, sampled=True)

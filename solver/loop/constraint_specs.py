@@ -3,7 +3,9 @@
 A controller spec (:mod:`mancal.loop.spec`) may bound the coil currents
 (``[constraints.current]``, :class:`CurrentLimitSpec`), the bearing-axis displacements
 (``[constraints.gap]``, :class:`GapLimitSpec`), the sensitivity peak at the sensor point
-(``[constraints.zone]``, :class:`ZoneSpec`) and the parameters (``[constraints.bounds]``).
+(``[constraints.zone]``, :class:`ZoneSpec`), the damping ratio and decay rate of every
+closed-loop mode (``[constraints.damping]``, ``[constraints.decay]``, :class:`ModalSpec`) and
+the parameters (``[constraints.bounds]``).
 :func:`parse_constraints` checks every key once, with the shared validators of
 :mod:`mancal.model.tomlfile` (each error names the file and the key); the design reads the
 typed fields.
@@ -22,10 +24,11 @@ from typing import Any, Mapping
 
 from mancal.errors import ParameterError
 from mancal.iso import ZONES
+from mancal.loop.requirements import ModalRequirement
 from mancal.model.tomlfile import check_keys, choice, number, numbers, positive, table, whole
 
-__all__ = ["MODELS", "OutputLimitSpec", "CurrentLimitSpec", "GapLimitSpec", "ZoneSpec", "ConstraintSpecs",
-           "parse_constraints"]
+__all__ = ["MODELS", "OutputLimitSpec", "CurrentLimitSpec", "GapLimitSpec", "ZoneSpec", "ModalSpec",
+           "ConstraintSpecs", "parse_constraints"]
 
 #: The models a limit row may hold on (``"both"`` in a file is ``lti`` and ``ltp``).
 MODELS = ("lti", "ltp", "nonlinear")
@@ -148,6 +151,34 @@ class ZoneSpec:
 
 
 @dataclass(frozen=True)
+class ModalSpec:
+    """``[constraints.damping] zeta = 0.05`` or ``[constraints.decay] sigma = 5.0``: every
+    closed-loop mode damped at least ``zeta`` or decaying at least as fast as ``e^{-sigma t}``
+    (:mod:`mancal.loop.requirements`).
+
+    Attributes
+    ----------
+    kind : {"damping", "decay"}
+    limit : float
+        ``zeta`` in (0, 1), or ``sigma`` > 0 (1/s).
+    """
+
+    kind: str
+    limit: float
+
+    def requirement(self) -> Any:
+        """The NLP's :class:`mancal.loop.requirements.ModalRequirement`.
+
+        Examples
+        --------
+        >>> from mancal.loop.constraint_specs import ModalSpec
+        >>> ModalSpec("damping", 0.05).requirement().name
+        'damping ratio >= 0.05'
+        """
+        return ModalRequirement(self.kind, self.limit)
+
+
+@dataclass(frozen=True)
 class ConstraintSpecs:
     """The parsed ``[constraints]`` table (``None``: no such constraint)."""
 
@@ -155,6 +186,13 @@ class ConstraintSpecs:
     gap: GapLimitSpec | None = None
     zone: ZoneSpec | None = None
     bounds: Mapping[str, tuple[float, float]] = field(default_factory=dict)
+    damping: ModalSpec | None = None
+    decay: ModalSpec | None = None
+
+    @property
+    def requirements(self) -> tuple[Any, ...]:
+        """The modal requirements (damping, then decay) as NLP requirements."""
+        return tuple(t.requirement() for t in (self.damping, self.decay) if t is not None)
 
 
 def parse_constraints(cons: Mapping[str, Any], source: str, *, x0_given: bool, sampled: bool) -> ConstraintSpecs:
@@ -177,12 +215,18 @@ def parse_constraints(cons: Mapping[str, Any], source: str, *, x0_given: bool, s
     ...                       x0_given=False, sampled=False)
     >>> c.zone.peak, c.bounds["kd"], c.current
     (4.0, (-100.0, 0.0), None)
+    >>> parse_constraints({"damping": {"zeta": 0.05}}, "f.toml", x0_given=False, sampled=True).requirements[0].name
+    'damping ratio >= 0.05'
+    >>> parse_constraints({"decay": {"sigma": -1}}, "f.toml", x0_given=False, sampled=True)
+    Traceback (most recent call last):
+    ...
+    mancal.errors.ParameterError: f.toml: constraints.decay.sigma must be positive, got -1.0
     >>> parse_constraints({"gap": {"phases": -1}}, "f.toml", x0_given=True, sampled=True)
     Traceback (most recent call last):
     ...
     mancal.errors.ParameterError: f.toml: constraints.gap.phases must be a whole number >= 0, got -1
     """
-    check_keys(cons, {"current", "gap", "zone", "bounds"}, "constraints.", source)
+    check_keys(cons, {"current", "gap", "zone", "bounds", "damping", "decay"}, "constraints.", source)
     current = gap = zone = None
     if "current" in cons:
         t = table(cons, "current", source, where="constraints.")
@@ -200,7 +244,23 @@ def parse_constraints(cons: Mapping[str, Any], source: str, *, x0_given: bool, s
         if lo > hi:
             raise ParameterError(f"{source}: constraints.bounds.{name} is empty: [{lo:g}, {hi:g}]")
         bounds[name] = (lo, hi)
-    return ConstraintSpecs(current=current, gap=gap, zone=zone, bounds=bounds)
+    damping, decay = (_modal(cons, k, source) for k in ("damping", "decay"))
+    return ConstraintSpecs(current=current, gap=gap, zone=zone, bounds=bounds, damping=damping, decay=decay)
+
+
+def _modal(cons: Mapping[str, Any], kind: str, source: str) -> ModalSpec | None:
+    """The ``damping`` (key ``zeta``, in (0, 1)) or ``decay`` (key ``sigma``, 1/s) table."""
+    if kind not in cons:
+        return None
+    key = "zeta" if kind == "damping" else "sigma"
+    t = table(cons, kind, source, where="constraints.")
+    check_keys(t, {key}, f"constraints.{kind}.", source)
+    if key not in t:
+        raise ParameterError(f"{source}: constraints.{kind} needs {key}")
+    v = positive(t[key], f"constraints.{kind}.{key}", source)
+    if kind == "damping" and v >= 1.0:
+        raise ParameterError(f"{source}: constraints.damping.zeta must be < 1 (a damping ratio), got {v!r}")
+    return ModalSpec(kind, v)
 
 
 def _zone(t: Mapping[str, Any], source: str) -> ZoneSpec:
