@@ -180,3 +180,45 @@ def test_spec_tables_parse_into_requirements():
                      ({"decay": {"sigma": 1.0, "rate": 2}}, "constraints.decay.rate")):
         with pytest.raises(ParameterError, match=msg):
             parse_constraints(bad, "f.toml", x0_given=False, sampled=True)
+
+
+def test_mimo_sensitivity_rows_match_finite_differences_and_the_singular_values():
+    from mancal.loop.sensitivity import mimo_sensitivity_rows, sensor_sensitivity
+
+    loop, par = _mass_spring()
+    ev = LoopDerivatives(loop, par, THETA)
+    w = np.array([0.3, 1.0, 2.5])
+    h, J, _ = mimo_sensitivity_rows(ev, w)
+    S = sensor_sensitivity(loop, par.K(THETA), w)
+    np.testing.assert_allclose(h, np.linalg.norm(S, 2, axis=(1, 2)) ** 2, rtol=1e-12)
+    wt = np.array([0.7, 1.0, 1.3])
+    _, _, H = mimo_sensitivity_rows(ev, w, hessian=True, weights=wt)
+    hstep = 1e-6 * np.abs(THETA)
+    Jfd, Hfd = np.empty_like(J), np.empty_like(H)
+    for i in range(THETA.size):
+        e = np.zeros(THETA.size)
+        e[i] = hstep[i]
+        hp, Jp, _ = mimo_sensitivity_rows(LoopDerivatives(loop, par, THETA + e), w)
+        hm, Jm, _ = mimo_sensitivity_rows(LoopDerivatives(loop, par, THETA - e), w)
+        Jfd[:, i] = (hp - hm) / (2 * hstep[i])
+        Hfd[:, i] = wt @ (Jp - Jm) / (2 * hstep[i])
+    # central differences at a relative step 1e-6 on well-separated singular values: ~1e-10 error
+    np.testing.assert_allclose(J, Jfd, atol=1e-6 * np.abs(J).max())
+    np.testing.assert_allclose(H, Hfd, atol=1e-5 * np.abs(H).max())
+
+
+def test_mimo_sensitivity_bound_is_met_at_the_certified_peak():
+    from mancal.loop.constrained import SensitivityLimit
+    from mancal.loop.sensitivity import sensor_sensitivity_peaks
+
+    loop, par = _mass_spring()
+    free = _design(None)
+    pk0 = sensor_sensitivity_peaks(loop, par.K(free.theta), method="hamiltonian")
+    bound = 0.9 * pk0.mimo_peak
+    lim = SensitivityLimit(10.0 * pk0.mimo_peak, np.logspace(-1.5, 1.5, 60), mimo=bound)
+    d = design_constrained(loop, par, free.theta, criterion="trace", W=W6, sensitivity=lim)
+    rep = [c for c in d.constraints if c.name == "sensitivity peak, MIMO"][0]
+    pk = sensor_sensitivity_peaks(loop, par.K(d.theta), method="hamiltonian")
+    # the Hamiltonian iteration certifies the peak to 1e-10; the bound is met to IPOPT's 1e-9
+    assert d.converged and rep.active and abs(pk.mimo_peak / bound - 1) < 1e-6
+    assert rep.verified is not None and abs(rep.verified - pk.mimo_peak) < 1e-8 * bound

@@ -389,27 +389,46 @@ def _refined_sensitivity(loop: Any, par: ControllerParametrization, theta: np.nd
     """The grid with the frequencies where the fine-grid peaks exceed the limit, or ``None``
     when none does (or the check cannot be made)."""
     try:
-        pk = sensor_sensitivity_peaks(loop, par.K(theta), Ts=sens.Ts, points=verify_points)
+        pk = _certified_peaks(loop, par, theta, sens.Ts, verify_points)
     except (NumericalError, np.linalg.LinAlgError):
         return None
-    bad = [2 * math.pi * f * r for v, f in zip(pk.peaks, pk.peak_hz) if v > sens.peak * (1 + 1e-6)
-           for r in (0.99, 0.998, 1.0, 1.002, 1.01)]
+    over = [(v, f) for v, f in zip(pk.peaks, pk.peak_hz) if v > sens.peak * (1 + 1e-6)]
+    if sens.mimo is not None and pk.mimo_peak > sens.mimo * (1 + 1e-6):
+        over.append((pk.mimo_peak, pk.mimo_peak_hz))
+    bad = [2 * math.pi * f * r for _, f in over for r in (0.99, 0.998, 1.0, 1.002, 1.01)]
     if not bad:
         return None
-    return SensitivityLimit(sens.peak, np.unique(np.r_[sens.omega, bad]), sens.Ts)
+    return replace(sens, omega=np.unique(np.r_[sens.omega, bad]))
+
+
+def _certified_peaks(loop: Any, par: ControllerParametrization, theta: np.ndarray, Ts: float | None,
+                     points: int) -> Any:
+    """The sensitivity peaks at the sensor point, certified by the Hamiltonian iteration
+    (:func:`mancal.loop.sensitivity.hinf_peak`: a sharp peak between grid points is found), or
+    on the refined grid where that iteration does not converge."""
+    K = par.K(theta)
+    try:
+        return sensor_sensitivity_peaks(loop, K, Ts=Ts, points=points, method="hamiltonian")
+    except NumericalError:
+        return sensor_sensitivity_peaks(loop, K, Ts=Ts, points=points)
 
 
 _HOLDS = {"ellipsoid": ("lti", "all phases (time-invariant model), all time (invariant ellipsoid)"),
           "trajectory": ("lti", "all phases (time-invariant model), all time (samples + ellipsoid tail)"),
-          "frequency-grid": ("lti", "")}
+          "frequency-grid": ("lti", ""), "frequency-grid-mimo": ("lti", "")}
 
 
 def _verified(loop: Any, par: ControllerParametrization, ev: LoopDerivatives, name: str, method: str, lim: Any,
-              theta: np.ndarray, sens: SensitivityLimit | None, verify_points: int) -> float | None:
-    """The independent re-check of a constraint group after the solve, when there is one."""
-    if method == "frequency-grid":
-        pk = sensor_sensitivity_peaks(loop, par.K(theta), Ts=cast(Any, sens).Ts, points=verify_points)
-        return float(pk.peaks[int(name.rsplit(" ", 1)[1]) - 1])
+              theta: np.ndarray, sens: SensitivityLimit | None, verify_points: int,
+              cache: dict | None = None) -> float | None:
+    """The independent re-check of a constraint group after the solve, when there is one
+    (``cache`` keeps the certified sensitivity peaks between the groups of one point)."""
+    if method in ("frequency-grid", "frequency-grid-mimo"):
+        cache = {} if cache is None else cache
+        if "peaks" not in cache:
+            cache["peaks"] = _certified_peaks(loop, par, theta, cast(Any, sens).Ts, verify_points)
+        pk = cache["peaks"]
+        return float(pk.mimo_peak if method == "frequency-grid-mimo" else pk.peaks[int(name.rsplit(" ", 1)[1]) - 1])
     if method == "trajectory" and lim.step is not None:
         return verify_continuous(ev, lim, theta)
     if method == "ltp-phase-grid":
@@ -422,16 +441,18 @@ def _group_reports(loop, par, ev, prob, g, lam_g, J0, theta, sens, verify_points
     """One report per named constraint group (value, limit, multiplier, re-check, where it holds)."""
     glo, ghi = prob.bounds()
     reports = []
+    cache: dict = {}
     for name, rows, kind, method, lim in prob.groups():
         gv = g[rows]
         if method == "eigenvalue":
             reports.append(_requirement_report(lim, ev, gv, ghi[rows], lam_g[rows], J0))
             continue
         value = physical_value(kind, method, lim, gv)
-        limit = float(lim.peak if method == "frequency-grid" else lim.limit)
+        limit = float(lim.peak if method == "frequency-grid" else lim.mimo if method == "frequency-grid-mimo"
+                      else lim.limit)
         mult = float(np.sum(np.abs(lam_g[rows]))) * J0
         at = float(np.max(np.maximum(gv - ghi[rows], glo[rows] - gv))) > -1e-5 if gv.size else False
-        verified = _verified(loop, par, ev, name, method, lim, theta, sens, verify_points)
+        verified = _verified(loop, par, ev, name, method, lim, theta, sens, verify_points, cache)
         shown = value if verified is None else max(value, verified)
         model, phases = _HOLDS.get(method) or (lim.model_name, lim.phases)
         reports.append(ConstraintReport(name=name, value=value, limit=limit,

@@ -14,6 +14,7 @@ from mancal.loop.loop_derivatives import LoopDerivatives
 from mancal.loop.output_limits import criterion_value, output_constraint, sensitivity_constraint
 from mancal.loop.periodic_limits import periodic_trajectory_constraint
 from mancal.loop.requirements import requirement_rows
+from mancal.loop.sensitivity import mimo_sensitivity_rows
 from mancal.loop.trajectory_limits import trajectory_constraint
 
 __all__ = ["ConstraintReport", "ConstrainedDesign", "ConstrainedProblem", "casadi_callback_class", "physical_value"]
@@ -263,6 +264,10 @@ class ConstrainedProblem:
                 hv, hj, _ = sensitivity_constraint(ev, self.sensitivity, hessian=False)
                 g.append(hv / self.sensitivity.peak ** 2)
                 jac.append(hj / self.sensitivity.peak ** 2)
+                if self.sensitivity.mimo is not None:
+                    mv, mj, _ = mimo_sensitivity_rows(ev, self.sensitivity.omega, self.sensitivity.Ts)
+                    g.append(mv / self.sensitivity.mimo ** 2)
+                    jac.append(mj / self.sensitivity.mimo ** 2)
             if self.requirements:
                 rv, rj, _ = requirement_rows(ev, self.requirements)
                 g.append(rv)
@@ -311,6 +316,13 @@ class ConstrainedProblem:
                     H += sensitivity_constraint(ev, self.sensitivity, hessian=True, weights=w)[2] / \
                         self.sensitivity.peak ** 2
                 r += nr
+                if self.sensitivity.mimo is not None:
+                    nr = self.sensitivity.omega.size
+                    w = lam_g[r:r + nr]
+                    if np.any(w != 0.0):
+                        H += cast(Any, mimo_sensitivity_rows(ev, self.sensitivity.omega, self.sensitivity.Ts,
+                                                             hessian=True, weights=w)[2]) / self.sensitivity.mimo ** 2
+                    r += nr
             if self.requirements and np.any(lam_g[r:] != 0.0):
                 H += cast(Any, requirement_rows(ev, self.requirements, hessian=True, weights=lam_g[r:])[2])
         except NumericalError:
@@ -323,7 +335,7 @@ class ConstrainedProblem:
         n += sum(lim.points.shape[0] * (lim.steps + 2) for lim in self.trajectories)
         n += sum(lim.rows for lim in self.periodic)
         if self.sensitivity is not None:
-            n += self.sensitivity.omega.size * self.loop.q
+            n += self.sensitivity.omega.size * (self.loop.q + (self.sensitivity.mimo is not None))
         n += len(self.requirements) * self.loop.Abar.shape[0]
         return n
 
@@ -341,7 +353,7 @@ class ConstrainedProblem:
             lo += [-1.0] * lim.rows
             hi += [1.0] * lim.rows
         if self.sensitivity is not None:
-            k = self.sensitivity.omega.size * self.loop.q
+            k = self.sensitivity.omega.size * (self.loop.q + (self.sensitivity.mimo is not None))
             lo += [-np.inf] * k
             hi += [1.0] * k
         k = len(self.requirements) * self.loop.Abar.shape[0]
@@ -371,6 +383,10 @@ class ConstrainedProblem:
                 out.append((f"sensitivity peak, channel {i + 1}", slice(r + i, r + nw * q, q), "sensitivity",
                             "frequency-grid", self.sensitivity))
             r += nw * q
+            if self.sensitivity.mimo is not None:
+                out.append(("sensitivity peak, MIMO", slice(r, r + nw), "sensitivity", "frequency-grid-mimo",
+                            self.sensitivity))
+                r += nw
         n = self.loop.Abar.shape[0]
         for req in self.requirements:
             out.append((req.name, slice(r, r + n), req.kind, "eigenvalue", req))
@@ -400,4 +416,6 @@ def physical_value(group_kind: str, method: str, lim: Any, g: np.ndarray) -> flo
         samples = g[: npts * (lim.steps + 1)]
         tail = g[npts * (lim.steps + 1):]
         return float(max(float(np.max(np.abs(samples))), math.sqrt(max(float(np.max(tail)), 0.0))) * lim.limit)
+    if method == "frequency-grid-mimo":
+        return float(math.sqrt(max(float(np.max(g)), 0.0)) * lim.mimo)
     return float(math.sqrt(max(float(np.max(g)), 0.0)) * lim.peak)

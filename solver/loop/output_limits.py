@@ -251,15 +251,21 @@ class SensitivityLimit:
     omega : ndarray, shape (k,)
     Ts : float or None
         Sampling period of a sampled loop (evaluate at ``z = exp(j w Ts)``).
+    mimo : float or None
+        A bound on ``sigma_max(S(w))`` on the same grid as well
+        (:func:`mancal.loop.sensitivity.mimo_sensitivity_rows`); ``None``: none.
     """
 
     peak: float
     omega: np.ndarray = field(repr=False)
     Ts: float | None = None
+    mimo: float | None = None
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.peak) and self.peak > 0):
             raise ArgumentError(f"sensitivity peak limit must be finite and > 0, got {self.peak!r}")
+        if self.mimo is not None and not (math.isfinite(self.mimo) and self.mimo > 0):
+            raise ArgumentError(f"MIMO sensitivity peak limit must be finite and > 0, got {self.mimo!r}")
 
 
 def sensitivity_constraint(ev: LoopDerivatives, lim: SensitivityLimit, hessian: bool = True,

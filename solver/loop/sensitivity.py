@@ -38,7 +38,7 @@ import numpy as np
 from mancal.iso import iso_zone
 from mancal.errors import ArgumentError, NumericalError
 
-__all__ = ["sensor_sensitivity", "SensorSensitivity", "sensor_sensitivity_peaks", "hinf_peak"]
+__all__ = ["sensor_sensitivity", "SensorSensitivity", "sensor_sensitivity_peaks", "hinf_peak", "mimo_sensitivity_rows"]
 
 
 def _realization(loop: Any, K: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -340,3 +340,98 @@ def sensor_sensitivity_peaks(loop: Any, K: Any, *, Ts: float | None = None, omeg
         vm, wm = hinf_peak(Acl, Bd, Ce, I, Ts=Ts, lower=(vm, wm))
     return SensorSensitivity(peaks=tuple(peaks), peak_hz=tuple(freqs), zones=tuple(zones), mimo_peak=vm,
                              mimo_peak_hz=wm / (2 * math.pi), omega=w)
+
+
+def _resolvent_factors(ev: Any, z: complex) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """``(S, U, X, V)`` at the point ``z`` of the loop ``ev``: ``S = I + Ce R Bd`` and the factors
+    of its derivatives ``dS_a = U E_a V``, ``d2S_ab = U (E_a X E_b + E_b X E_a) V`` with
+    ``R = (zI - Acl)^-1`` (:mod:`mancal.loop.constrained`, section *Derivatives*)."""
+    loop = ev.loop
+    q = loop.q
+    B, C = loop.Bbar, loop.Cbar
+    Ibar = np.zeros((C.shape[0], q))
+    Ibar[:q] = np.eye(q)
+    n, mk = ev.Acl.shape[0], B.shape[1]
+    sol = np.linalg.solve(z * np.eye(n) - ev.Acl, np.hstack([B, B @ ev.K @ Ibar]))
+    U = C[:q] @ sol[:, :mk]
+    X = C @ sol[:, :mk]
+    V = C @ sol[:, mk:] + Ibar
+    return Ibar.T @ V, U, X, V
+
+
+def mimo_sensitivity_rows(ev: Any, omega: Any, Ts: float | None = None, hessian: bool = False,
+                          weights: Any = None) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+    """``h_k = sigma_max(S(w_k))^2`` at the sensor point on a grid, with exact derivatives in ``theta``.
+
+    With ``M = S^H S``, its largest eigenvalue ``lambda_1`` (simple) and eigenvectors ``u_k``:
+    ``dh_a = u_1^H dM_a u_1``, ``dM_a = dS_a^H S + S^H dS_a``, and
+    ``d2h_ab = Re(u_1^H d2M_ab u_1) + 2 Re sum_{k>1} (u_1^H dM_a u_k)(u_k^H dM_b u_1) / (lambda_1 - lambda_k)``
+    with ``d2M_ab = d2S_ab^H S + S^H d2S_ab + dS_a^H dS_b + dS_b^H dS_a``. At a frequency where
+    the peak of ``sigma_max`` is attained and strict, the derivative of the peak itself in
+    ``theta`` is that of the row at the fixed frequency (Danskin: the peak frequency's own
+    motion enters at second order only). A repeated ``sigma_max`` is not differentiable; the
+    Hessian leaves out eigenvalue pairs closer than ``1e-12 lambda_1``.
+
+    Parameters
+    ----------
+    ev : LoopDerivatives
+        The loop point (``Acl``, ``K``, ``loop``, ``par``).
+    omega : array_like, shape (k,)
+        rad/s.
+    Ts : float, optional
+        Sampling period of a sampled loop (``z = exp(j w Ts)``).
+    hessian : bool
+    weights : array_like, shape (k,), optional
+        Multipliers of the rows for the Hessian (default ones).
+
+    Returns
+    -------
+    h : ndarray, shape (k,)
+    jac : ndarray, shape (k, p)
+    hess : ndarray, shape (p, p) or None
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from mancal.loop.augment import augment, decentralized_p
+    >>> from mancal.loop.loop_derivatives import LoopDerivatives
+    >>> from mancal.loop.sensitivity import mimo_sensitivity_rows
+    >>> aug = augment([[0.0]], [[1.0]], [[1.0]], nk=0, Q=[[1.0]], R=[[1.0]])
+    >>> h, J, _ = mimo_sensitivity_rows(LoopDerivatives(aug, decentralized_p(1, 1), [-2.0]), [2.0])
+    >>> round(float(h[0]), 6)                      # |2j / (2j + 2)|^2
+    0.5
+    """
+    w = np.asarray(omega, dtype=float).reshape(-1)
+    lam = _points(w, Ts)
+    E = ev.par.E
+    p = E.shape[0]
+    h = np.empty(w.size)
+    jac = np.empty((w.size, p))
+    H = np.zeros((p, p)) if hessian else None
+    wts = np.ones(w.size) if weights is None else np.asarray(weights, dtype=float).reshape(-1)
+    for k, z in enumerate(lam):
+        S, U, X, V = _resolvent_factors(ev, complex(z))
+        UE = np.einsum("ia,pab->pib", U, E)
+        dS = UE @ V                                             # (p, q, q)
+        ev_, Uv = np.linalg.eigh(S.conj().T @ S)
+        u = Uv[:, -1]
+        Su = S @ u
+        dSu = dS @ u                                            # (p, q)
+        h[k] = float(ev_[-1])
+        jac[k] = 2.0 * (Su.conj() @ dSu.T).real
+        if H is None or wts[k] == 0.0:
+            continue
+        EV = E @ V                                              # (p, m + nk, q)
+        UEX = UE @ X                                            # (p, q, m + nk)
+        d2Su = np.einsum("aic,bc->abi", UEX, EV @ u)            # (U E_a X E_b V) u
+        d2Su = d2Su + np.transpose(d2Su, (1, 0, 2))
+        Hk = 2.0 * (np.einsum("i,abi->ab", Su.conj(), d2Su).real + (dSu.conj() @ dSu.T).real)
+        gap = ev_[-1] - ev_[:-1]
+        ok = gap > 1e-12 * max(ev_[-1], 1e-300)
+        if np.any(ok):
+            # u_k^H dM_a u_1 = (S u_k)^H dS_a u_1 + (dS_a u_k)^H S u_1
+            Uo = Uv[:, :-1][:, ok]
+            C1 = np.einsum("qk,pq->pk", (S @ Uo).conj(), dSu) + np.einsum("pqk,q->pk", (dS @ Uo).conj(), Su)
+            Hk = Hk + 2.0 * ((C1.conj() / gap[ok]) @ C1.T).real
+        H += wts[k] * Hk
+    return h, jac, None if H is None else 0.5 * (H + H.T)
