@@ -84,8 +84,8 @@ def test_lqg_cost_equals_a_direct_lyapunov_solve_and_is_h2_optimal():
     for _ in range(3):
         D = rng.standard_normal(ref.K.shape)
         D[:sp.m, :sp.q] = 0.0                      # the LQG controller is strictly proper
-        slope = (_stochastic_cost(ref, ref.K * (1 + eps * D)) - _stochastic_cost(ref, ref.K * (1 - eps * D))) / (2 * eps)
-        slope_bad = (_stochastic_cost(ref, bad * (1 + eps * D)) - _stochastic_cost(ref, bad * (1 - eps * D))) / (2 * eps)
+        slope, slope_bad = ((_stochastic_cost(ref, K * (1 + eps * D)) - _stochastic_cost(ref, K * (1 - eps * D)))
+                            / (2 * eps) for K in (ref.K, bad))
         assert abs(slope) < 0.1 * J0 and abs(slope_bad) > 1.0 * Jb, (slope / J0, slope_bad / Jb)
 
 

@@ -7,7 +7,7 @@ import pytest
 
 import mancal
 from mancal.errors import ArgumentError
-from mancal.loop import augment_plant, pd2p, realistic_plant
+from mancal.loop import pd2p, realistic_plant
 from mancal.loop.augment import augment, filtered_pd
 from mancal.loop.constrained import design_constrained
 from mancal.loop.loop_derivatives import LoopDerivatives

@@ -161,7 +161,8 @@ def design_constrained(loop: AugmentedPlant | DiscreteAugmented, par: Controller
                        outputs: Sequence[OutputLimit] = (), trajectories: Sequence[TrajectoryLimit] = (),
                        periodic: Sequence[PeriodicTrajectoryLimit] = (),
                        sensitivity: SensitivityLimit | None = None, bounds: Any = None,
-                       requirements: Sequence[ModalRequirement] = (), tol: float = 1e-9, max_iter: int = 300, refine_rounds: int = 8,
+                       requirements: Sequence[ModalRequirement] = (), tol: float = 1e-9, max_iter: int = 300,
+                       refine_rounds: int = 8,
                        verify_points: int = 4000) -> ConstrainedDesign:
     """Minimize the loop's criterion over ``theta`` subject to the given limits (IPOPT via CasADi).
 

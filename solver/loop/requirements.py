@@ -25,7 +25,8 @@ negative real ``z`` axis does not matter: ``Re s`` and ``|s|`` are continuous ac
 Derivatives
 -----------
 ``K(theta) = K0 + sum_i theta_i E_i`` (:class:`mancal.loop.augment.ControllerParametrization`)
-makes the closed loop affine in ``theta``, ``dA_i = Bbar E_i Cbar`` and ``d2A = 0``. For a
+makes the closed loop affine in ``theta``, ``dA_i = Bbar E_i Cbar`` and ``d2A = 0`` (a structure
+whose ``K(theta)`` is not affine adds ``y_k Bbar d2K_ij Cbar v_k``, its gain map's curvature). For a
 simple eigenvalue ``lambda_k`` with right and left eigenvectors ``v_k``, ``w_k``
 (``w_k^H A = lambda_k w_k^H``) and ``y_k = w_k^H / (w_k^H v_k)``::
 
@@ -41,7 +42,12 @@ At a repeated eigenvalue the rows are not differentiable (a defective one moves 
 square root of the step, a semisimple one along directions that depend on the step); there
 the first derivative above is that of the eigenvector pair LAPACK returns, and the second
 leaves out the terms of eigenvalue pairs closer than ``1e-9`` of the spectrum's scale, where
-``1 / (lambda_k - lambda_l)`` has no meaning. :class:`ModalSpectrum` reports each
+``1 / (lambda_k - lambda_l)`` has no meaning. A double eigenvalue that a symmetry of the loop
+keeps double (an axially symmetric rotor at rest with the x and y channels tied: every mode is
+an x and a y copy) is differentiable along the parameters that keep the symmetry: ``dA``
+acts on its eigenspace as a multiple of the identity, so the formula gives the same derivative
+for any basis LAPACK returns, and the cross terms inside the pair, zero in exact arithmetic,
+are the ones left out. :class:`ModalSpectrum` reports each
 eigenvalue's condition number ``|v_k| |w_k| / |w_k^H v_k|`` and the smallest gap, so that a
 result at such a point can be recognized; a generic optimum has simple eigenvalues.
 
@@ -56,8 +62,8 @@ Examples
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
-from typing import Any, Sequence
+from dataclasses import dataclass, field, replace
+from typing import Any, Callable, Sequence, cast
 
 import numpy as np
 import scipy.linalg
@@ -144,6 +150,9 @@ class ModalSpectrum:
         ``y_k dA_i v_l``: the parameter directions in the eigenbasis (for the second derivatives).
     Ts : float or None
         Sampling period of a sampled loop.
+    curvature : callable or None
+        ``k -> y_k (d2Acl / dtheta2) v_k``, shape (p, p), for a closed loop that is not affine
+        in ``theta`` (``None``: affine, ``d2A = 0``).
     """
 
     s: np.ndarray = field(repr=False)
@@ -154,6 +163,9 @@ class ModalSpectrum:
     lam: np.ndarray = field(repr=False)
     M: np.ndarray = field(repr=False)
     Ts: float | None = None
+    curvature: Callable[[int], np.ndarray] | None = field(default=None, repr=False)
+    left: np.ndarray | None = field(default=None, repr=False)
+    right: np.ndarray | None = field(default=None, repr=False)
 
     @property
     def zeta(self) -> np.ndarray:
@@ -225,7 +237,7 @@ def modal_spectrum(Acl: Any, dA: Sequence[np.ndarray], Ts: float | None = None) 
     gap = float(np.min(diff)) / scale if n > 1 else math.inf
     carries = (s.imag >= 0) & ~zero
     return ModalSpectrum(s=s[order], carries=carries[order], ds=ds[order], condition=cond[order], min_gap=gap,
-                         lam=lam[order], M=M[:, order][:, :, order], Ts=Ts)
+                         lam=lam[order], M=M[:, order][:, :, order], Ts=Ts, left=Y[order], right=vr[:, order])
 
 
 def _second(sp: ModalSpectrum, k: int) -> np.ndarray:
@@ -240,6 +252,8 @@ def _second(sp: ModalSpectrum, k: int) -> np.ndarray:
     # sum_l M_i[k, l] M_j[l, k] / (lambda_k - lambda_l), symmetrized in (i, j)
     T = np.einsum("il,jl->ij", M[:, k, :] * inv[None, :], M[:, :, k])
     d2lam = T + T.T
+    if sp.curvature is not None:
+        d2lam = d2lam + sp.curvature(k)
     if sp.Ts is None:
         return d2lam
     z = lam[k]
@@ -334,7 +348,18 @@ def spectrum_of(ev: Any) -> ModalSpectrum:
     [(-2+0j)]
     """
     Ts = float(ev.loop.Ts) if ev.discrete else None
-    return modal_spectrum(ev.Acl, ev.dA, Ts)
+    sp = modal_spectrum(ev.Acl, ev.dA, Ts)
+    if getattr(ev.par, "affine", True):
+        return sp
+    # a nonaffine K(theta) (a block structure): y_k Bbar d2K Cbar v_k is the gain map's curvature
+    # contracted with G = (y_k Bbar)' (Cbar v_k)', real and imaginary parts apart
+    gm, B, C, theta = ev.par.gain_map(), ev.loop.Bbar, ev.loop.Cbar, ev.theta
+
+    def curvature(k: int) -> np.ndarray:
+        G = np.outer(cast(np.ndarray, sp.left)[k] @ B, C @ cast(np.ndarray, sp.right)[:, k])
+        return np.asarray(gm.curvature(theta, G.real)) + 1j * np.asarray(gm.curvature(theta, G.imag))
+
+    return replace(sp, curvature=curvature)
 
 
 def parameter_directions(loop: Any, par: ControllerParametrization) -> list[np.ndarray]:
@@ -415,7 +440,7 @@ def requirement_rows(ev: Any, reqs: Sequence[ModalRequirement], hessian: bool = 
     H = np.zeros((p, p)) if hessian else None
     for a, req in enumerate(reqs):
         wa = None if wts is None else wts[a]
-        need = hessian and (wa is None or np.any(wa != 0.0))
+        need = bool(hessian and (wa is None or np.any(wa != 0.0)))
         v, j, h = modal_rows(ev, req, hessian=need, weights=wa, spectrum=sp)
         g.append(v)
         jac.append(j)
