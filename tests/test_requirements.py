@@ -222,3 +222,57 @@ def test_mimo_sensitivity_bound_is_met_at_the_certified_peak():
     # the Hamiltonian iteration certifies the peak to 1e-10; the bound is met to IPOPT's 1e-9
     assert d.converged and rep.active and abs(pk.mimo_peak / bound - 1) < 1e-6
     assert rep.verified is not None and abs(rep.verified - pk.mimo_peak) < 1e-8 * bound
+
+
+def _ross_sampled_loop():
+    """The ROSS example rotor (18 kept modes) on bearings of k_s = 1e6 N/m, k_i = 200 N/A, sampled
+    at 10 kHz with one sample of delay, and the filtered PD with x and y tied per bearing."""
+    import warnings
+
+    from mancal.interop.ross import BearingCoefficients, example_rotor, rotor_plant
+    from mancal.loop.elements import DigitalSpec, LoopSpec
+    from mancal.loop.spec import tie_channels
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        ex = example_rotor()
+    brg = [BearingCoefficients(n, np.diag([1e6, 1e6]), np.diag([200.0, 200.0])) for n in ex.bearing_nodes]
+    flex = rotor_plant(ex.rotor, 0.0, brg, ex.sensor_nodes, max_frequency=1500.0)
+    digital = DigitalSpec(Ts=1e-4, delay_samples=1)
+    rp = realistic_plant(flex.system, LoopSpec(), positions=flex.positions)
+    sp = sampled_plant(rp, digital)
+    par = discretize_parametrization(tie_channels(filtered_pd(rp.m, rp.q, 1e-4), [[1, 3], [2, 4]]), 1e-4)
+    T = rp.embedding()
+    return flex, sp, par, T @ T.T / T.shape[1], digital
+
+
+@pytest.mark.slow
+def test_ross_rotor_filtered_pd_cannot_damp_the_noncollocated_modes():
+    """On the ROSS rotor the sensors sit outboard of the bearings: the 318 and 411 Hz bending
+    modes have a node between them, their residues have the opposite sign to the rigid-body
+    and first bending modes', and a PD's derivative action takes damping away from them. The
+    best filtered PD stays below the 318 Hz mode's structural damping (beta w / 2 = 0.0100), so
+    zeta >= 0.05 is refused naming the requirement; the design is stable on the full-order plant."""
+    pytest.importorskip("ross")
+    from mancal.errors import NumericalError
+    from mancal.loop.plant import realistic_plant as rplant
+    from mancal.loop.requirements import attained
+
+    flex, sp, par, Wp, digital = _ross_sampled_loop()
+    da = discrete_augment(sp, par.nk)
+    W = da.initial_weight(Wp)
+    free = design_constrained(da, par, [-6000.0, -1.5, -6000.0, -1.5], criterion="trace", W=W)
+    zeta, s = attained(ModalRequirement("damping", 0.05), spectrum_of(LoopDerivatives(da, par, free.theta)))
+    f = abs(s.imag) / (2 * np.pi)
+    structural = 1e-5 * 2 * np.pi * f / 2           # STRUCTURAL_DAMPING beta = 1e-5 s
+    assert free.converged and 300 < f < 330 and zeta < structural
+    with pytest.raises(NumericalError, match="damping ratio >= 0.05"):
+        design_constrained(da, par, free.theta, criterion="trace", W=W,
+                           requirements=[ModalRequirement("damping", 0.05)], max_iter=40)
+    # spillover: the same controller on the untruncated plant (52 modes) is stable, with the
+    # least damped mode the same 318 Hz one (the dropped modes start at 2.4 kHz)
+    full, Cpos = flex.full_order()
+    daf = discrete_augment(sampled_plant(rplant(full, positions=Cpos), digital), par.nk)
+    evf = LoopDerivatives(daf, par, free.theta)
+    zf, sf = attained(ModalRequirement("damping", 0.05), spectrum_of(evf))
+    assert evf.stability < 1 and abs(zf - zeta) < 1e-3 and abs(abs(sf.imag) - abs(s.imag)) < 0.01 * abs(s.imag)
