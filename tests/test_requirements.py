@@ -276,3 +276,47 @@ def test_ross_rotor_filtered_pd_cannot_damp_the_noncollocated_modes():
     evf = LoopDerivatives(daf, par, free.theta)
     zf, sf = attained(ModalRequirement("damping", 0.05), spectrum_of(evf))
     assert evf.stability < 1 and abs(zf - zeta) < 1e-3 and abs(abs(sf.imag) - abs(s.imag)) < 0.01 * abs(s.imag)
+
+
+def _scenario(stiffness: float):
+    """The two-mass loop with its unstable stiffness scaled (a modal frequency off its nominal)."""
+    loop, par = _mass_spring()
+    A = loop.Abar.copy()
+    A[2, 0] *= stiffness
+    A[3, 1] *= stiffness
+    from dataclasses import replace
+    return replace(loop, Abar=A)
+
+
+def test_requirement_on_scenario_models_holds_on_each_and_its_rows_are_exact():
+    from mancal.loop.requirements import requirement_rows
+
+    loop, par = _mass_spring()
+    models = (_scenario(0.8), _scenario(1.2))
+    req = ModalRequirement("damping", 0.45, scenarios=models)
+    ev = LoopDerivatives(loop, par, THETA)
+    g, J, _ = requirement_rows(ev, [req])
+    assert g.size == req.row_count(6) == 18
+    h = 1e-6 * np.abs(THETA)
+    Jfd = np.column_stack([(requirement_rows(LoopDerivatives(loop, par, THETA + h[i] * np.eye(4)[i]), [req])[0]
+                            - requirement_rows(LoopDerivatives(loop, par, THETA - h[i] * np.eye(4)[i]), [req])[0])
+                           / (2 * h[i]) for i in range(4)])
+    np.testing.assert_allclose(J, Jfd, atol=1e-6 * np.abs(J).max())     # as in the nominal test above
+    free = _design(None)
+    nominal = design_constrained(loop, par, free.theta, criterion="trace", W=W6,
+                                 requirements=[ModalRequirement("damping", 0.45)])
+    # the damping rows do not see a real eigenvalue of a scenario model creep towards 0 (its
+    # damping ratio is 1 until it crosses, and the scenario has no cost to blow up): a decay
+    # requirement on the same models keeps them stable with a margin
+    decay = ModalRequirement("decay", 0.1, scenarios=models)
+    robust = design_constrained(loop, par, free.theta, criterion="trace", W=W6, requirements=[req, decay])
+    zetas = []
+    for lp in (loop,) + models:
+        Acl = lp.Abar + lp.Bbar @ par.K(robust.theta) @ lp.Cbar
+        zetas.append(control.damp(control.ss(Acl, np.zeros((6, 1)), np.zeros((1, 6)), 0), doprint=False)[1].min())
+        Anom = lp.Abar + lp.Bbar @ par.K(nominal.theta) @ lp.Cbar
+        zetas.append(control.damp(control.ss(Anom, np.zeros((6, 1)), np.zeros((1, 6)), 0), doprint=False)[1].min())
+    robust_z, nominal_z = np.array(zetas[0::2]), np.array(zetas[1::2])
+    assert robust.converged and robust.constraints[0].active
+    assert np.all(robust_z >= 0.45 * (1 - 1e-7)) and nominal_z.min() < 0.45 * (1 - 1e-3)
+    assert robust.J > nominal.J and abs(robust.constraints[0].value - robust_z.min()) < 1e-9

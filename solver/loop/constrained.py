@@ -124,7 +124,7 @@ from mancal.loop.loop_derivatives import LoopDerivatives
 from mancal.loop.output_limits import (InitialSet, OutputLimit, SensitivityLimit, criterion_value, output_constraint,
                                        sensitivity_constraint)
 from mancal.loop.periodic_limits import PeriodicTrajectoryLimit, periodic_trajectory_constraint
-from mancal.loop.requirements import ModalRequirement, attained, spectrum_of
+from mancal.loop.requirements import ModalRequirement, attained, requirement_spectra
 from mancal.loop.sampled import DiscreteAugmented
 from mancal.loop.sensitivity import sensor_sensitivity_peaks
 from mancal.loop.trajectory_limits import TrajectoryLimit, trajectory_constraint, verify_continuous
@@ -469,7 +469,7 @@ def _requirement_report(req: ModalRequirement, ev: LoopDerivatives, gv: np.ndarr
     """The report of a modal requirement: the attained minimum against its (lower) limit, the
     multiplier of its rows in units of the cost, active when a row is at its bound with a
     positive multiplier."""
-    value, _ = attained(req, spectrum_of(ev))
+    value, _ = attained(req, requirement_spectra(ev, req))
     mult = float(np.sum(np.abs(lam))) * J0
     at = bool(gv.size and float(np.max(gv - ghi)) > -1e-5)
     return ConstraintReport(name=req.name, value=value, limit=req.limit,
@@ -478,11 +478,11 @@ def _requirement_report(req: ModalRequirement, ev: LoopDerivatives, gv: np.ndarr
                             phases="all phases (time-invariant model)", unit=req.unit)
 
 
-def _requirement_entry(r: ConstraintReport, ev: LoopDerivatives) -> dict:
+def _requirement_entry(req: ModalRequirement, r: ConstraintReport, ev: LoopDerivatives) -> dict:
     """The certificate's entry of a modal requirement: value, limit, margin, multiplier, whether
-    active, and the mode that attains the value (its eigenvalue, frequency and damping)."""
-    req = ModalRequirement(r.kind, r.limit, r.name)
-    _, s = attained(req, spectrum_of(ev))
+    active, and the mode that attains the value (its eigenvalue, frequency and damping; over the
+    scenario models too)."""
+    _, s = attained(req, requirement_spectra(ev, req))
     finite = math.isfinite(s.real)
     return {"name": r.name, "value": r.value, "limit": r.limit, "margin": r.value - r.limit,
             "multiplier": r.multiplier, "active": r.active, "unit": r.unit,
@@ -516,20 +516,23 @@ def _finish(loop, par, theta, J0, prob, lam_g, lam_x, lo, hi, d, status, iterati
     f, g, _, _ = prob.rows(xi)
     glo, ghi = prob.bounds()
     reports = _group_reports(loop, par, ev, prob, g, lam_g, J0, theta, sens, verify_points)
-    worst_name, worst = None, 0.0
+    worst_rep, worst = None, 0.0
     for r in reports:
         over = max(r.value, r.value if r.verified is None else r.verified) / r.limit - 1
         if r.method == "eigenvalue":            # a lower bound: how far below its limit
             over = 1 - r.value / r.limit
         if not r.satisfied and over > worst:
-            worst_name, worst = r.name, over
+            worst_rep, worst = r, over
     reports += _bound_reports(par, theta, lam_x, lo, hi, d, J0)
-    if worst_name is not None and worst > 1e-4:
-        raise NumericalError(f"the constraint {worst_name!r} cannot be met from this start: at the best point "
-                             f"IPOPT found ({status}) it is {worst * 100:.3g} % over its limit")
+    if worst_rep is not None and worst > 1e-4:
+        how = (f"it is {worst_rep.value:.4g}, {worst * 100:.3g} % short of its limit" if worst_rep.method == "eigenvalue"
+               else f"it is {worst * 100:.3g} % over its limit")
+        raise NumericalError(f"the constraint {worst_rep.name!r} cannot be met from this start: at the best point "
+                             f"IPOPT found ({status}) {how}")
     cert = _certificate(prob, xi, lam_g, lam_x, lo / d, hi / d, glo, ghi, J0, theta, status, iterations, ev)
     cert["active"] = [r.name for r in reports if r.active]
-    cert["requirements"] = [_requirement_entry(r, ev) for r in reports if r.method == "eigenvalue"]
+    reqs = {lim.name: lim for _, _, _, method, lim in prob.groups() if method == "eigenvalue"}
+    cert["requirements"] = [_requirement_entry(reqs[r.name], r, ev) for r in reports if r.method == "eigenvalue"]
     converged = status in ("Solve_Succeeded", "Solved_To_Acceptable_Level") and all(r.satisfied for r in reports)
     return ConstrainedDesign(theta=theta, names=par.names, J=float(f * J0), J0=float(J0), constraints=tuple(reports),
                              stabilizing=True, stability=float(ev.stability), certificate=cert, converged=converged,

@@ -336,7 +336,7 @@ class ConstrainedProblem:
         n += sum(lim.rows for lim in self.periodic)
         if self.sensitivity is not None:
             n += self.sensitivity.omega.size * (self.loop.q + (self.sensitivity.mimo is not None))
-        n += len(self.requirements) * self.loop.Abar.shape[0]
+        n += sum(req.row_count(self.loop.Abar.shape[0]) for req in self.requirements)
         return n
 
     def bounds(self) -> tuple[np.ndarray, np.ndarray]:
@@ -356,7 +356,7 @@ class ConstrainedProblem:
             k = self.sensitivity.omega.size * (self.loop.q + (self.sensitivity.mimo is not None))
             lo += [-np.inf] * k
             hi += [1.0] * k
-        k = len(self.requirements) * self.loop.Abar.shape[0]
+        k = sum(req.row_count(self.loop.Abar.shape[0]) for req in self.requirements)
         lo += [-np.inf] * k
         hi += [0.0] * k
         return np.array(lo), np.array(hi)
@@ -389,8 +389,8 @@ class ConstrainedProblem:
                 r += nw
         n = self.loop.Abar.shape[0]
         for req in self.requirements:
-            out.append((req.name, slice(r, r + n), req.kind, "eigenvalue", req))
-            r += n
+            out.append((req.name, slice(r, r + req.row_count(n)), req.kind, "eigenvalue", req))
+            r += req.row_count(n)
         return out
 
 

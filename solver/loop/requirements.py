@@ -68,12 +68,12 @@ from typing import Any, Callable, Sequence, cast
 import numpy as np
 import scipy.linalg
 
-from mancal.errors import ArgumentError
+from mancal.errors import ArgumentError, NumericalError
 from mancal.loop.augment import ControllerParametrization
 from mancal.loop.loop_derivatives import sym
 
 __all__ = ["KINDS", "ModalRequirement", "ModalSpectrum", "modal_spectrum", "modal_rows", "attained",
-           "damping_ratios", "spectrum_of", "parameter_directions", "requirement_rows"]
+           "requirement_spectra", "damping_ratios", "spectrum_of", "parameter_directions", "requirement_rows"]
 
 #: The requirement kinds: a minimum damping ratio and a minimum decay rate (1/s).
 KINDS = ("damping", "decay")
@@ -92,6 +92,14 @@ class ModalRequirement:
         ``zeta_min`` in (0, 1) for damping; ``sigma_min > 0`` (1/s) for decay.
     name : str
         The report's name (default from kind and limit).
+    scenarios : tuple of AugmentedPlant or DiscreteAugmented
+        Further models of the same loop (another speed, modal frequencies shifted by their
+        uncertainty: the multi-model scenarios of :mod:`mancal.laws.robust`) on which the
+        requirement holds as well, with the same controller; their rows follow the nominal
+        loop's, ``n`` per model. A point where the controller does not stabilize one of them
+        has no rows (the optimizer backtracks); since a damping row does not see a real
+        eigenvalue creep towards zero (its damping ratio stays 1) and a scenario model has no
+        cost that grows there, pair a damping requirement on scenarios with a decay one.
 
     Examples
     --------
@@ -107,6 +115,7 @@ class ModalRequirement:
     kind: str
     limit: float
     name: str = ""
+    scenarios: tuple = field(default=(), repr=False)
 
     def __post_init__(self) -> None:
         if self.kind not in KINDS:
@@ -117,9 +126,23 @@ class ModalRequirement:
         if self.kind == "decay" and not (math.isfinite(v) and v > 0.0):
             raise ArgumentError(f"decay: sigma_min must be finite and > 0 (1/s), got {self.limit!r}")
         object.__setattr__(self, "limit", v)
+        object.__setattr__(self, "scenarios", tuple(self.scenarios))
         if not self.name:
             shown = f"damping ratio >= {v:g}" if self.kind == "damping" else f"decay rate >= {v:g} 1/s"
+            if self.scenarios:
+                shown += f" (nominal and {len(self.scenarios)} scenario models)"
             object.__setattr__(self, "name", shown)
+
+    def row_count(self, n: int) -> int:
+        """Rows of the requirement on a loop of order ``n``: ``n`` per model.
+
+        Examples
+        --------
+        >>> from mancal.loop.requirements import ModalRequirement
+        >>> ModalRequirement("decay", 2.0).row_count(6)
+        6
+        """
+        return n * (1 + len(self.scenarios))
 
     @property
     def unit(self) -> str:
@@ -334,8 +357,9 @@ def modal_rows(ev: Any, req: ModalRequirement, hessian: bool = False, weights: n
     return g, jac, None if H is None else sym(H)
 
 
-def spectrum_of(ev: Any) -> ModalSpectrum:
-    """The :class:`ModalSpectrum` of a :class:`mancal.loop.loop_derivatives.LoopDerivatives` point.
+def spectrum_of(ev: Any, loop: Any = None) -> ModalSpectrum:
+    """The :class:`ModalSpectrum` of a :class:`mancal.loop.loop_derivatives.LoopDerivatives` point,
+    or of the same controller on another model ``loop`` of the same shapes (a scenario).
 
     Examples
     --------
@@ -347,13 +371,23 @@ def spectrum_of(ev: Any) -> ModalSpectrum:
     >>> spectrum_of(LoopDerivatives(aug, decentralized_p(1, 1), [-1.0])).s.tolist()
     [(-2+0j)]
     """
-    Ts = float(ev.loop.Ts) if ev.discrete else None
-    sp = modal_spectrum(ev.Acl, ev.dA, Ts)
+    if loop is None:
+        Ts = float(ev.loop.Ts) if ev.discrete else None
+        sp = modal_spectrum(ev.Acl, ev.dA, Ts)
+        loop = ev.loop
+    else:
+        if (loop.Abar.shape, loop.K_shape, type(loop)) != (ev.loop.Abar.shape, ev.loop.K_shape, type(ev.loop)):
+            raise ArgumentError(f"a scenario model has {loop.Abar.shape[0]} loop states and gain {loop.K_shape}; "
+                                f"the loop {ev.loop.Abar.shape[0]} and {ev.loop.K_shape}")
+        jac = getattr(ev.par, "jacobian", None)
+        dK = ev.par.E if jac is None else jac(ev.theta)
+        sp = modal_spectrum(loop.Abar + loop.Bbar @ ev.K @ loop.Cbar, [loop.Bbar @ D @ loop.Cbar for D in dK],
+                            float(loop.Ts) if ev.discrete else None)
     if getattr(ev.par, "affine", True):
         return sp
     # a nonaffine K(theta) (a block structure): y_k Bbar d2K Cbar v_k is the gain map's curvature
     # contracted with G = (y_k Bbar)' (Cbar v_k)', real and imaginary parts apart
-    gm, B, C, theta = ev.par.gain_map(), ev.loop.Bbar, ev.loop.Cbar, ev.theta
+    gm, B, C, theta = ev.par.gain_map(), loop.Bbar, loop.Cbar, ev.theta
 
     def curvature(k: int) -> np.ndarray:
         G = np.outer(cast(np.ndarray, sp.left)[k] @ B, C @ cast(np.ndarray, sp.right)[:, k])
@@ -375,8 +409,25 @@ def parameter_directions(loop: Any, par: ControllerParametrization) -> list[np.n
     return [loop.Bbar @ Ei @ loop.Cbar for Ei in par.E]
 
 
-def attained(req: ModalRequirement, spectrum: ModalSpectrum) -> tuple[float, complex]:
-    """The attained value of a requirement and the mode that attains it.
+def requirement_spectra(ev: Any, req: ModalRequirement) -> list[ModalSpectrum]:
+    """The spectra the requirement's rows come from: the loop's, then each scenario model's.
+
+    Examples
+    --------
+    >>> from mancal.loop.augment import augment, decentralized_p
+    >>> from mancal.loop.loop_derivatives import LoopDerivatives
+    >>> from mancal.loop.requirements import ModalRequirement, requirement_spectra
+    >>> aug, slow = (augment([[a]], [[1.0]], [[1.0]], nk=0, Q=[[1.0]], R=[[1.0]]) for a in (-1.0, -0.5))
+    >>> ev = LoopDerivatives(aug, decentralized_p(1, 1), [-1.0])
+    >>> [sp.s.tolist() for sp in requirement_spectra(ev, ModalRequirement("decay", 1.0, scenarios=(slow,)))]
+    [[(-2+0j)], [(-1.5+0j)]]
+    """
+    return [spectrum_of(ev)] + [spectrum_of(ev, lp) for lp in req.scenarios]
+
+
+def attained(req: ModalRequirement, spectrum: ModalSpectrum | Sequence[ModalSpectrum]) -> tuple[float, complex]:
+    """The attained value of a requirement and the mode that attains it (over several models'
+    spectra: the worst).
 
     Returns
     -------
@@ -394,6 +445,8 @@ def attained(req: ModalRequirement, spectrum: ModalSpectrum) -> tuple[float, com
     >>> round(v, 6), round(s.real, 6)
     (0.1, -0.2)
     """
+    if not isinstance(spectrum, ModalSpectrum):
+        return min((attained(req, sp) for sp in spectrum), key=lambda vs: vs[0])
     s = spectrum.s[spectrum.carries]
     if s.size == 0:
         return (1.0 if req.kind == "damping" else math.inf), complex(-math.inf)
@@ -411,14 +464,21 @@ def requirement_rows(ev: Any, reqs: Sequence[ModalRequirement], hessian: bool = 
     ev : LoopDerivatives
     reqs : sequence of ModalRequirement
     hessian : bool
-    weights : ndarray, shape (len(reqs) * n,), optional
-        Multipliers of the stacked rows.
+    weights : ndarray, shape (r,), optional
+        Multipliers of the stacked rows (``r = sum req.row_count(n)``: each requirement's rows
+        on the loop, then on each of its scenario models).
 
     Returns
     -------
-    g : ndarray, shape (len(reqs) * n,)
-    jac : ndarray, shape (len(reqs) * n, p)
+    g : ndarray, shape (r,)
+    jac : ndarray, shape (r, p)
     hess : ndarray, shape (p, p) or None
+
+    Raises
+    ------
+    NumericalError
+        The controller does not stabilize a scenario model (no rows there: the optimizer
+        treats the point as it treats an unstable nominal loop).
 
     Examples
     --------
@@ -433,17 +493,27 @@ def requirement_rows(ev: Any, reqs: Sequence[ModalRequirement], hessian: bool = 
     p = np.asarray(ev.theta).size
     if not reqs:
         return np.zeros(0), np.zeros((0, p)), np.zeros((p, p)) if hessian else None
-    sp = spectrum_of(ev)
-    n = sp.s.size
-    wts = None if weights is None else np.asarray(weights, dtype=float).reshape(len(reqs), n)
+    nominal = spectrum_of(ev)
+    n = nominal.s.size
+    wts = None if weights is None else np.asarray(weights, dtype=float).reshape(-1)
     g, jac = [], []
     H = np.zeros((p, p)) if hessian else None
-    for a, req in enumerate(reqs):
-        wa = None if wts is None else wts[a]
-        need = bool(hessian and (wa is None or np.any(wa != 0.0)))
-        v, j, h = modal_rows(ev, req, hessian=need, weights=wa, spectrum=sp)
-        g.append(v)
-        jac.append(j)
-        if H is not None and h is not None:
-            H += h
+    r = 0
+    for req in reqs:
+        spectra = [nominal] + [spectrum_of(ev, lp) for lp in req.scenarios]
+        for k, sp in enumerate(spectra[1:]):
+            if np.any(sp.s.real >= 0):
+                # an unstable model's real eigenvalue has a flat damping row (zeta = -1): refuse the
+                # point as the nominal loop's own instability is refused (IPOPT backtracks)
+                raise NumericalError(f"{req.name}: the controller does not stabilize scenario model {k + 1} "
+                                     f"(an eigenvalue at Re s = {float(np.max(sp.s.real)):.4g} 1/s)")
+        for sp in spectra:
+            wa = None if wts is None else wts[r:r + n]
+            need = bool(hessian and (wa is None or np.any(wa != 0.0)))
+            v, j, h = modal_rows(ev, req, hessian=need, weights=wa, spectrum=sp)
+            g.append(v)
+            jac.append(j)
+            if H is not None and h is not None:
+                H += h
+            r += n
     return np.concatenate(g), np.vstack(jac), H
