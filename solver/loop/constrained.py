@@ -525,7 +525,8 @@ def _finish(loop, par, theta, J0, prob, lam_g, lam_x, lo, hi, d, status, iterati
             worst_rep, worst = r, over
     reports += _bound_reports(par, theta, lam_x, lo, hi, d, J0)
     if worst_rep is not None and worst > 1e-4:
-        how = (f"it is {worst_rep.value:.4g}, {worst * 100:.3g} % short of its limit" if worst_rep.method == "eigenvalue"
+        lower = worst_rep.method == "eigenvalue"
+        how = (f"it is {worst_rep.value:.4g}, {worst * 100:.3g} % short of its limit" if lower
                else f"it is {worst * 100:.3g} % over its limit")
         raise NumericalError(f"the constraint {worst_rep.name!r} cannot be met from this start: at the best point "
                              f"IPOPT found ({status}) {how}")
