@@ -320,3 +320,62 @@ def test_requirement_on_scenario_models_holds_on_each_and_its_rows_are_exact():
     assert robust.converged and robust.constraints[0].active
     assert np.all(robust_z >= 0.45 * (1 - 1e-7)) and nominal_z.min() < 0.45 * (1 - 1e-3)
     assert robust.J > nominal.J and abs(robust.constraints[0].value - robust_z.min()) < 1e-9
+
+
+def _with_filter_bank(base, freqs, zeta=0.3, groups=((0, 2), (1, 3))):
+    """``base`` (tied filtered PD) plus, per channel, second-order sections
+    ``w^2 / (s^2 + 2 zeta w s + w^2)`` of the channel's sensor at fixed frequencies, whose two
+    states enter the channel's command with free weights (x and y of a bearing alike): an
+    affine structure (fixed poles, free zeros) of ``2 len(freqs)`` more states per axis."""
+    from mancal.loop.augment import ControllerParametrization
+
+    m, q, nk0 = base.m, base.q, base.nk
+    ns = 2 * len(freqs)
+    K0 = np.zeros((m + nk0 + q * ns, q + nk0 + q * ns))
+    K0[:m + nk0, :q + nk0] = base.K0
+    E = [np.pad(Ei, ((0, q * ns), (0, q * ns))) for Ei in base.E]
+    names = list(base.names)
+    for c in range(q):
+        for j, f in enumerate(freqs):
+            w, r, col = 2 * np.pi * f, m + nk0 + c * ns + 2 * j, q + nk0 + c * ns + 2 * j
+            K0[r, col + 1] = 1.0
+            K0[r + 1, col], K0[r + 1, col + 1], K0[r + 1, c] = -w * w, -2 * zeta * w, w * w
+    for g, chans in enumerate(groups):
+        for j in range(len(freqs)):
+            for st in range(2):
+                Ei = np.zeros_like(K0)
+                for c in chans:
+                    Ei[c, q + nk0 + c * ns + 2 * j + st] = 1.0
+                E.append(Ei)
+                names.append(f"c{st}_{j + 1}_{g + 1}")
+    return ControllerParametrization(K0=K0, E=np.array(E), names=tuple(names), m=m, q=q, nk=nk0 + q * ns)
+
+
+@pytest.mark.slow
+def test_ross_rotor_a_filter_bank_damps_beyond_the_filtered_pd():
+    """A second-order section at 360 Hz per axis (3 controller states per axis with the PD's
+    filter) lets the damping rows lift every mode above the best filtered PD's minimum (0.0094
+    on a grid of gains): zeta >= 0.012 is met, active, on the continuous loop and on the
+    full-order plant."""
+    pytest.importorskip("ross")
+    from mancal.loop.augment import augment_plant
+    from mancal.loop.elements import LoopSpec
+    from mancal.loop.requirements import attained
+    from mancal.loop.spec import tie_channels
+
+    flex, _, _, Wp, _ = _ross_sampled_loop()
+    rp = realistic_plant(flex.system, LoopSpec(), positions=flex.positions)
+    par = _with_filter_bank(tie_channels(filtered_pd(rp.m, rp.q, 1e-4), [[1, 3], [2, 4]]), [360.0])
+    aug = augment_plant(rp, par.nk)
+    W = aug.initial_weight(Wp)
+    th0 = np.r_[-5025.56, -1.944, -5025.56, -1.944, np.zeros(par.size - 4)]
+    free = design_constrained(aug, par, th0, criterion="trace", W=W)
+    d = design_constrained(aug, par, free.theta, criterion="trace", W=W,
+                           requirements=[ModalRequirement("damping", 0.012)])
+    rep = d.constraints[0]
+    assert d.converged and rep.active and rep.satisfied and d.J > free.J
+    full, Cpos = flex.full_order()
+    evf = LoopDerivatives(augment_plant(realistic_plant(full, LoopSpec(), positions=Cpos), par.nk), par, d.theta)
+    zf, _ = attained(ModalRequirement("damping", 0.012), spectrum_of(evf))
+    # the dropped modes (from 2.4 kHz) barely move the kept ones: within 1e-4 of the limit
+    assert evf.stability < 0 and zf > 0.012 - 1e-4
