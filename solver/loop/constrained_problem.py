@@ -32,17 +32,20 @@ class ConstraintReport:
         m, a sensitivity peak, a parameter).
     limit : float
     satisfied : bool
-        ``value <= limit`` up to ``1e-6`` relative.
+        ``value <= limit`` up to ``1e-6`` relative (``value >= limit`` for the lower bounds of
+        kind ``"damping"`` and ``"decay"``).
     active : bool
         The constraint is at its limit (``1e-5`` relative) with a positive multiplier.
     multiplier : float
         The sum of its rows' multipliers for the normalized rows ``value/limit <= 1``, in
         units of the cost: ``dJ*/d limit ~ -multiplier / limit``.
     kind : str
-        ``"current"``, ``"gap"``, ``"sensitivity"``, ``"bound"`` or ``"output"``.
+        ``"current"``, ``"gap"``, ``"sensitivity"``, ``"bound"``, ``"output"``, ``"damping"``
+        or ``"decay"``.
     method : str
         ``"trajectory"`` (samples plus the ellipsoid tail), ``"ellipsoid"`` (the invariant
-        ellipsoid of the initial set), ``"frequency-grid"``, ``"bound"``.
+        ellipsoid of the initial set), ``"frequency-grid"`` (``"frequency-grid-mimo"`` for
+        ``sigma_max``), ``"eigenvalue"`` (the closed-loop modes), ``"bound"``.
     verified : float or None
         The value re-checked independently after the solve (a fine frequency grid with
         refinement; a finer time grid on a continuous loop; four times as many start phases,
