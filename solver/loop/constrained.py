@@ -223,6 +223,14 @@ def design_constrained(loop: AugmentedPlant | DiscreteAugmented, par: Controller
     """
     t_start = time.perf_counter()
     periodic = list(periodic)
+    ltp = [lim.name for lim in periodic if getattr(lim.model, "method", "") != "nonlinear-trajectory"]
+    if not par.affine and ltp:
+        # the LTP response's second derivatives take K(theta) affine (E fixed): not yet for a
+        # block structure (the nonlinear model's rows are CasADi's AD of the whole step, and the
+        # sampled LTI rows carry d^2K: exact for any map)
+        raise ArgumentError("time-periodic (LTP) limits do not accept a nonaffine (block) controller structure "
+                            "yet; with blocks use the criterion, output limits on the LTI or the nonlinear model, "
+                            "sensitivity zones and bounds")
     theta0, W, G, ev0, J0, d, lo, hi = _start(loop, par, theta0, criterion, W, G, bounds, periodic)
     sens = sensitivity
     xi0 = theta0 / d
@@ -492,15 +500,17 @@ def _requirement_entry(req: ModalRequirement, r: ConstraintReport, ev: LoopDeriv
 
 
 def _bound_reports(par, theta, lam_x, lo, hi, d, J0) -> list[ConstraintReport]:
-    """The reports of the finite parameter bounds."""
+    """The reports of the finite parameter bounds (a block structure's in its parameters' units)."""
     reports = []
+    unit = (lambda j, x: x) if par.affine else par.physical
     for j, nm in enumerate(par.names):
         for side, b in (("lower", lo[j]), ("upper", hi[j])):
             if math.isfinite(b):
                 mult = abs(float(lam_x[j])) * J0 / d[j] if (lam_x[j] < 0) == (side == "lower") else 0.0
                 ok = theta[j] >= b - 1e-9 * abs(b) if side == "lower" else theta[j] <= b + 1e-9 * abs(b)
                 at_bound = abs(theta[j] - b) <= 1e-6 * max(1, abs(b))
-                reports.append(ConstraintReport(name=f"{side} bound on {nm}", value=float(theta[j]), limit=float(b),
+                reports.append(ConstraintReport(name=f"{side} bound on {nm}", value=unit(j, float(theta[j])),
+                                                limit=unit(j, float(b)),
                                                 satisfied=bool(ok), active=bool(at_bound and mult > 0),
                                                 multiplier=mult, kind="bound", method="bound"))
     return reports

@@ -11,7 +11,9 @@ the gradient is the output-feedback form of the state-feedback one::
 
     dJ/dK = 2 (Rbar K Cbar + Bbar' P) L Cbar'
 
-and for ``K(theta) = K0 + sum theta_j E_j``, ``dJ/dtheta_j = <dJ/dK, E_j>``.
+and for ``K(theta) = K0 + sum theta_j E_j``, ``dJ/dtheta_j = <dJ/dK, E_j>`` (for a structure
+assembled from blocks, :mod:`mancal.loop.blocks`, ``E_j = dK/dtheta_j`` at ``theta``, and the
+Hessian gains the map's curvature ``sum_ab (dJ/dK)_ab d^2 K_ab / dtheta^2``).
 
 The Hessian in ``theta`` (:func:`parametrized_hessian`) differentiates the gradient along
 each ``E_i``: with ``dAcl_i = Bbar E_i Cbar`` and ``dQ_i = Cbar' (E_i' Rbar K + K' Rbar E_i) Cbar``,
@@ -192,7 +194,7 @@ def parametrized_cost(aug: AugmentedPlant, par: ControllerParametrization, theta
     [-0.25]
     """
     _check_fit(aug, par)
-    engine = continuous_engine(aug, par.affine_gain())
+    engine = continuous_engine(aug, par.gain_map())
     pt, W = _stable_point(engine, _theta(par, theta), W)
     L = engine.adjoint(pt, W)
     return LoopCost(J=engine.cost(pt, W), P=pt.P, L=L, grad_K=engine.gain_gradient(pt, L), Acl=pt.Acl,
@@ -217,6 +219,6 @@ def parametrized_hessian(aug: AugmentedPlant, par: ControllerParametrization, th
     [[0.25]]
     """
     _check_fit(aug, par)
-    engine = continuous_engine(aug, par.affine_gain())
+    engine = continuous_engine(aug, par.gain_map())
     pt, W = _stable_point(engine, _theta(par, theta), W)
     return engine.hessian(pt, engine.adjoint(pt, W))
