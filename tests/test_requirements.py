@@ -11,7 +11,7 @@ from mancal.loop import pd2p, realistic_plant
 from mancal.loop.augment import augment, filtered_pd
 from mancal.loop.constrained import design_constrained
 from mancal.loop.loop_derivatives import LoopDerivatives
-from mancal.loop.requirements import ModalRequirement, damping_ratios, modal_rows, spectrum_of
+from mancal.loop.requirements import ModalRequirement, damping_ratios, modal_rows, modal_spectrum, spectrum_of
 from mancal.loop.sampled import discrete_augment, discretize_parametrization, sampled_plant
 
 control = pytest.importorskip("control")
@@ -379,3 +379,34 @@ def test_ross_rotor_a_filter_bank_damps_beyond_the_filtered_pd():
     zf, _ = attained(ModalRequirement("damping", 0.012), spectrum_of(evf))
     # the dropped modes (from 2.4 kHz) barely move the kept ones: within 1e-4 of the limit
     assert evf.stability < 0 and zf > 0.012 - 1e-4
+
+
+def test_rows_of_a_block_structure_match_finite_differences():
+    """A nonaffine K(theta) (a filtered derivative whose time constant is free, on the log map):
+    the rows' Hessian carries the gain map's curvature."""
+    from mancal.loop.blocks import Block, block_structure
+
+    loop, _ = _mass_spring()
+    par = block_structure([Block("gain", {"k": -6.0}, free=("k",), parallel="pd"),
+                           Block("derivative", {"k": -0.4, "tau_s": 0.02}, free=("k", "tau_s"), parallel="pd")],
+                          2, 2)
+    theta = np.asarray(par.start(), dtype=float)
+    req = ModalRequirement("damping", 0.3)
+    ev = LoopDerivatives(loop, par, theta)
+    g, J, _ = modal_rows(ev, req)
+    w = np.linspace(0.5, 1.5, g.size)
+    _, _, H = modal_rows(ev, req, hessian=True, weights=w)
+    _, _, H_affine = modal_rows(ev, req, hessian=True, weights=w, spectrum=modal_spectrum(ev.Acl, ev.dA))
+    h = 1e-6 * np.maximum(np.abs(theta), 1.0)
+    Jfd, Hfd = np.empty_like(J), np.empty_like(H)
+    for i in range(theta.size):
+        e = np.zeros(theta.size)
+        e[i] = h[i]
+        gp, Jp, _ = _rows(loop, par, theta + e, req)
+        gm, Jm, _ = _rows(loop, par, theta - e, req)
+        Jfd[:, i] = (gp - gm) / (2 * h[i])
+        Hfd[:, i] = w @ (Jp - Jm) / (2 * h[i])
+    # as for the affine structure above; the curvature term is what makes the Hessian match
+    np.testing.assert_allclose(J, Jfd, atol=1e-6 * np.max(np.abs(J)))
+    np.testing.assert_allclose(H, Hfd, atol=1e-5 * np.max(np.abs(H)))
+    assert np.max(np.abs(H_affine - Hfd)) > 1e-3 * np.max(np.abs(H))
