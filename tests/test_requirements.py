@@ -410,3 +410,25 @@ def test_rows_of_a_block_structure_match_finite_differences():
     np.testing.assert_allclose(J, Jfd, atol=1e-6 * np.max(np.abs(J)))
     np.testing.assert_allclose(H, Hfd, atol=1e-5 * np.max(np.abs(H)))
     assert np.max(np.abs(H_affine - Hfd)) > 1e-3 * np.max(np.abs(H))
+
+
+def test_mimo_rows_of_a_block_structure_match_finite_differences():
+    from mancal.loop.blocks import Block, block_structure
+    from mancal.loop.sensitivity import mimo_sensitivity_rows
+
+    loop, _ = _mass_spring()
+    par = block_structure([Block("gain", {"k": -6.0}, free=("k",), parallel="pd"),
+                           Block("derivative", {"k": -0.4, "tau_s": 0.02}, free=("k", "tau_s"), parallel="pd")],
+                          2, 2)
+    theta = np.asarray(par.start(), dtype=float)
+    w, wt = np.array([0.3, 1.0, 2.5]), np.array([0.7, 1.0, 1.3])
+    _, J, H = mimo_sensitivity_rows(LoopDerivatives(loop, par, theta), w, hessian=True, weights=wt)
+    h = 1e-6 * np.maximum(np.abs(theta), 1.0)
+    def jac(th):
+        return mimo_sensitivity_rows(LoopDerivatives(loop, par, th), w)[1]
+
+    steps = h[:, None] * np.eye(theta.size)
+    Hfd = np.column_stack([wt @ (jac(theta + steps[i]) - jac(theta - steps[i])) / (2 * h[i])
+                           for i in range(theta.size)])
+    # as for the affine rows above
+    np.testing.assert_allclose(H, Hfd, atol=1e-5 * np.abs(H).max())

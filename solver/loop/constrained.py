@@ -223,14 +223,7 @@ def design_constrained(loop: AugmentedPlant | DiscreteAugmented, par: Controller
     """
     t_start = time.perf_counter()
     periodic = list(periodic)
-    ltp = [lim.name for lim in periodic if getattr(lim.model, "method", "") != "nonlinear-trajectory"]
-    if not par.affine and ltp:
-        # the LTP response's second derivatives take K(theta) affine (E fixed): not yet for a
-        # block structure (the nonlinear model's rows are CasADi's AD of the whole step, and the
-        # sampled LTI rows carry d^2K: exact for any map)
-        raise ArgumentError("time-periodic (LTP) limits do not accept a nonaffine (block) controller structure "
-                            "yet; with blocks use the criterion, output limits on the LTI or the nonlinear model, "
-                            "sensitivity zones and bounds")
+    _check_structure(par, periodic)
     theta0, W, G, ev0, J0, d, lo, hi = _start(loop, par, theta0, criterion, W, G, bounds, periodic)
     sens = sensitivity
     xi0 = theta0 / d
@@ -288,6 +281,18 @@ def _start(loop: Any, par: ControllerParametrization, theta0: Any, criterion: st
         j = int(np.flatnonzero((theta0 < lo) | (theta0 > hi))[0])
         raise ArgumentError(f"theta0 {par.names[j]} = {theta0[j]:g} is outside its bounds [{lo[j]:g}, {hi[j]:g}]")
     return theta0, W, G, ev0, J0, d, lo, hi
+
+
+def _check_structure(par: ControllerParametrization, periodic: Sequence[PeriodicTrajectoryLimit]) -> None:
+    """Refuse the limits whose derivatives need an affine ``K(theta)`` for a block structure."""
+    ltp = [lim.name for lim in periodic if getattr(lim.model, "method", "") != "nonlinear-trajectory"]
+    if not par.affine and ltp:
+        # the LTP response's second derivatives take K(theta) affine (E fixed): not yet for a
+        # block structure (the nonlinear model's rows are CasADi's AD of the whole step, and the
+        # sampled LTI rows carry d^2K: exact for any map)
+        raise ArgumentError("time-periodic (LTP) limits do not accept a nonaffine (block) controller structure "
+                            "yet; with blocks use the criterion, output limits on the LTI or the nonlinear model, "
+                            "sensitivity zones and bounds")
 
 
 def _screen_rows(ev: LoopDerivatives, periodic: Sequence[PeriodicTrajectoryLimit],

@@ -370,7 +370,8 @@ def mimo_sensitivity_rows(ev: Any, omega: Any, Ts: float | None = None, hessian:
     the peak of ``sigma_max`` is attained and strict, the derivative of the peak itself in
     ``theta`` is that of the row at the fixed frequency (Danskin: the peak frequency's own
     motion enters at second order only). A repeated ``sigma_max`` is not differentiable; the
-    Hessian leaves out eigenvalue pairs closer than ``1e-12 lambda_1``.
+    Hessian leaves out eigenvalue pairs closer than ``1e-12 lambda_1``. A structure whose
+    ``K(theta)`` is not affine contributes its curvature ``<sum_k w_k dh_k/dK, d2K>``.
 
     Parameters
     ----------
@@ -403,11 +404,14 @@ def mimo_sensitivity_rows(ev: Any, omega: Any, Ts: float | None = None, hessian:
     """
     w = np.asarray(omega, dtype=float).reshape(-1)
     lam = _points(w, Ts)
-    E = ev.par.E
+    par = ev.par
+    affine = getattr(par, "affine", True)
+    E = par.E if affine else par.jacobian(ev.theta)            # dK/dtheta_j at this point
     p = E.shape[0]
     h = np.empty(w.size)
     jac = np.empty((w.size, p))
     H = np.zeros((p, p)) if hessian else None
+    GK = None if affine or not hessian else np.zeros(E.shape[1:])     # sum_k w_k dh_k/dK
     wts = np.ones(w.size) if weights is None else np.asarray(weights, dtype=float).reshape(-1)
     for k, z in enumerate(lam):
         S, U, X, V = _resolvent_factors(ev, complex(z))
@@ -434,4 +438,9 @@ def mimo_sensitivity_rows(ev: Any, omega: Any, Ts: float | None = None, hessian:
             C1 = np.einsum("qk,pq->pk", (S @ Uo).conj(), dSu) + np.einsum("pqk,q->pk", (dS @ Uo).conj(), Su)
             Hk = Hk + 2.0 * ((C1.conj() / gap[ok]) @ C1.T).real
         H += wts[k] * Hk
+        if GK is not None:
+            # dh/dK_ab = 2 Re((S u)^H U_a (V u)_b): the weight of a nonaffine map's curvature
+            GK += 2.0 * wts[k] * np.outer(U.T @ Su.conj(), V @ u).real
+    if H is not None and GK is not None:
+        H += par.curvature(ev.theta, GK)
     return h, jac, None if H is None else 0.5 * (H + H.T)
