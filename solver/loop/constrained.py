@@ -10,6 +10,7 @@ on the continuous augmented loop (``Acl = Abar + Bbar K Cbar``) or the sampled o
     minimize    J(theta) = tr(P W)          (trace / x0 criteria)   or  lambda_max(G' P G)
     subject to  rho(theta) c' P(theta)^-1 c <= z_max^2     for every limited output c
                 |S_ii(w_k)|^2 <= S_max^2                 on a frequency grid w_k
+                zeta(s_k) >= zeta_min, Re s_k <= -sigma_min  every closed-loop mode s_k
                 lo <= theta <= hi
 
 with ``P`` the cost's Lyapunov matrix (``Acl' P + P Acl + Qcl = 0``, or
@@ -71,6 +72,7 @@ any row over its limit with those near binding there, until none is; the reports
 certificate use every row.
 
 Modules: :mod:`mancal.loop.loop_derivatives` (``P`` and its derivatives),
+:mod:`mancal.loop.requirements` (damping and decay rows from the eigenvalues),
 :mod:`mancal.loop.output_limits` (ellipsoid limits, criterion, sensitivity),
 :mod:`mancal.loop.trajectory_limits` (LTI samples and tail), :mod:`mancal.loop.periodic_limits`
 (LTP and nonlinear rows), :mod:`mancal.loop.constrained_problem` (the NLP and its results);
@@ -122,6 +124,7 @@ from mancal.loop.loop_derivatives import LoopDerivatives
 from mancal.loop.output_limits import (InitialSet, OutputLimit, SensitivityLimit, criterion_value, output_constraint,
                                        sensitivity_constraint)
 from mancal.loop.periodic_limits import PeriodicTrajectoryLimit, periodic_trajectory_constraint
+from mancal.loop.requirements import ModalRequirement, attained, requirement_spectra
 from mancal.loop.sampled import DiscreteAugmented
 from mancal.loop.sensitivity import sensor_sensitivity_peaks
 from mancal.loop.trajectory_limits import TrajectoryLimit, trajectory_constraint, verify_continuous
@@ -129,7 +132,7 @@ from mancal.loop.trajectory_limits import TrajectoryLimit, trajectory_constraint
 __all__ = ["LoopDerivatives", "InitialSet", "OutputLimit", "SensitivityLimit", "ConstraintReport",
            "ConstrainedDesign", "design_constrained", "output_constraint", "sensitivity_constraint",
            "criterion_value", "PeriodicTrajectoryLimit", "periodic_trajectory_constraint", "TrajectoryLimit",
-           "trajectory_constraint"]
+           "trajectory_constraint", "ModalRequirement"]
 
 
 def _bounds(par: ControllerParametrization, bounds: Any) -> tuple[np.ndarray, np.ndarray]:
@@ -158,7 +161,8 @@ def design_constrained(loop: AugmentedPlant | DiscreteAugmented, par: Controller
                        outputs: Sequence[OutputLimit] = (), trajectories: Sequence[TrajectoryLimit] = (),
                        periodic: Sequence[PeriodicTrajectoryLimit] = (),
                        sensitivity: SensitivityLimit | None = None, bounds: Any = None,
-                       tol: float = 1e-9, max_iter: int = 300, refine_rounds: int = 8,
+                       requirements: Sequence[ModalRequirement] = (), tol: float = 1e-9, max_iter: int = 300,
+                       refine_rounds: int = 8,
                        verify_points: int = 4000) -> ConstrainedDesign:
     """Minimize the loop's criterion over ``theta`` subject to the given limits (IPOPT via CasADi).
 
@@ -185,6 +189,11 @@ def design_constrained(loop: AugmentedPlant | DiscreteAugmented, par: Controller
         fine grid with refinement, and a channel's peak frequency above the limit joins the grid
         (``refine_rounds`` times at most).
     bounds : dict name -> (lo, hi) or (lo array, hi array), optional
+    requirements : sequence of ModalRequirement
+        A minimum damping ratio or decay rate of every closed-loop mode
+        (:mod:`mancal.loop.requirements`; on a sampled loop of ``s = log(z) / Ts``). Their
+        reports give the attained minimum, the margin to the limit and the multiplier; the
+        certificate lists them under ``requirements``.
     tol, max_iter : IPOPT's tolerance and iteration limit.
 
     Returns
@@ -214,14 +223,7 @@ def design_constrained(loop: AugmentedPlant | DiscreteAugmented, par: Controller
     """
     t_start = time.perf_counter()
     periodic = list(periodic)
-    ltp = [lim.name for lim in periodic if getattr(lim.model, "method", "") != "nonlinear-trajectory"]
-    if not par.affine and ltp:
-        # the LTP response's second derivatives take K(theta) affine (E fixed): not yet for a
-        # block structure (the nonlinear model's rows are CasADi's AD of the whole step, and the
-        # sampled LTI rows carry d^2K: exact for any map)
-        raise ArgumentError("time-periodic (LTP) limits do not accept a nonaffine (block) controller structure "
-                            "yet; with blocks use the criterion, output limits on the LTI or the nonlinear model, "
-                            "sensitivity zones and bounds")
+    _check_structure(par, periodic)
     theta0, W, G, ev0, J0, d, lo, hi = _start(loop, par, theta0, criterion, W, G, bounds, periodic)
     sens = sensitivity
     xi0 = theta0 / d
@@ -231,7 +233,8 @@ def design_constrained(loop: AugmentedPlant | DiscreteAugmented, par: Controller
     opts = {"ipopt.tol": tol, "ipopt.max_iter": max_iter}
     used, _ = _screen_rows(ev0, periodic, None)
     while True:
-        prob = ConstrainedProblem(loop, par, criterion, W, G, outputs, trajectories, sens, d, J0, used)
+        prob = ConstrainedProblem(loop, par, criterion, W, G, outputs, trajectories, sens, d, J0, used,
+                                  requirements)
         xi, lam_g, lam_x, stats = _solve_ipopt(prob, xi0, lo / d, hi / d, lam0, opts)
         total_iter += int(stats.get("iter_count", 0))
         # the rows change in either step below: restart the multipliers but keep the (stabilizing) point
@@ -248,7 +251,7 @@ def design_constrained(loop: AugmentedPlant | DiscreteAugmented, par: Controller
             break
         sens, xi0, lam0 = (wider or sens), xi, None
         rounds, screens = rounds + (wider is not None), screens + more
-    full = ConstrainedProblem(loop, par, criterion, W, G, outputs, trajectories, sens, d, J0, periodic)
+    full = ConstrainedProblem(loop, par, criterion, W, G, outputs, trajectories, sens, d, J0, periodic, requirements)
     return _finish(loop, par, d * xi, J0, full, _expand(prob, full, lam_g), lam_x, lo, hi, d,
                    str(stats.get("return_status", "")), total_iter, time.perf_counter() - t_start, sens,
                    verify_points)
@@ -278,6 +281,18 @@ def _start(loop: Any, par: ControllerParametrization, theta0: Any, criterion: st
         j = int(np.flatnonzero((theta0 < lo) | (theta0 > hi))[0])
         raise ArgumentError(f"theta0 {par.names[j]} = {theta0[j]:g} is outside its bounds [{lo[j]:g}, {hi[j]:g}]")
     return theta0, W, G, ev0, J0, d, lo, hi
+
+
+def _check_structure(par: ControllerParametrization, periodic: Sequence[PeriodicTrajectoryLimit]) -> None:
+    """Refuse the limits whose derivatives need an affine ``K(theta)`` for a block structure."""
+    ltp = [lim.name for lim in periodic if getattr(lim.model, "method", "") != "nonlinear-trajectory"]
+    if not par.affine and ltp:
+        # the LTP response's second derivatives take K(theta) affine (E fixed): not yet for a
+        # block structure (the nonlinear model's rows are CasADi's AD of the whole step, and the
+        # sampled LTI rows carry d^2K: exact for any map)
+        raise ArgumentError("time-periodic (LTP) limits do not accept a nonaffine (block) controller structure "
+                            "yet; with blocks use the criterion, output limits on the LTI or the nonlinear model, "
+                            "sensitivity zones and bounds")
 
 
 def _screen_rows(ev: LoopDerivatives, periodic: Sequence[PeriodicTrajectoryLimit],
@@ -389,27 +404,46 @@ def _refined_sensitivity(loop: Any, par: ControllerParametrization, theta: np.nd
     """The grid with the frequencies where the fine-grid peaks exceed the limit, or ``None``
     when none does (or the check cannot be made)."""
     try:
-        pk = sensor_sensitivity_peaks(loop, par.K(theta), Ts=sens.Ts, points=verify_points)
+        pk = _certified_peaks(loop, par, theta, sens.Ts, verify_points)
     except (NumericalError, np.linalg.LinAlgError):
         return None
-    bad = [2 * math.pi * f * r for v, f in zip(pk.peaks, pk.peak_hz) if v > sens.peak * (1 + 1e-6)
-           for r in (0.99, 0.998, 1.0, 1.002, 1.01)]
+    over = [(v, f) for v, f in zip(pk.peaks, pk.peak_hz) if v > sens.peak * (1 + 1e-6)]
+    if sens.mimo is not None and pk.mimo_peak > sens.mimo * (1 + 1e-6):
+        over.append((pk.mimo_peak, pk.mimo_peak_hz))
+    bad = [2 * math.pi * f * r for _, f in over for r in (0.99, 0.998, 1.0, 1.002, 1.01)]
     if not bad:
         return None
-    return SensitivityLimit(sens.peak, np.unique(np.r_[sens.omega, bad]), sens.Ts)
+    return replace(sens, omega=np.unique(np.r_[sens.omega, bad]))
+
+
+def _certified_peaks(loop: Any, par: ControllerParametrization, theta: np.ndarray, Ts: float | None,
+                     points: int) -> Any:
+    """The sensitivity peaks at the sensor point, certified by the Hamiltonian iteration
+    (:func:`mancal.loop.sensitivity.hinf_peak`: a sharp peak between grid points is found), or
+    on the refined grid where that iteration does not converge."""
+    K = par.K(theta)
+    try:
+        return sensor_sensitivity_peaks(loop, K, Ts=Ts, points=points, method="hamiltonian")
+    except NumericalError:
+        return sensor_sensitivity_peaks(loop, K, Ts=Ts, points=points)
 
 
 _HOLDS = {"ellipsoid": ("lti", "all phases (time-invariant model), all time (invariant ellipsoid)"),
           "trajectory": ("lti", "all phases (time-invariant model), all time (samples + ellipsoid tail)"),
-          "frequency-grid": ("lti", "")}
+          "frequency-grid": ("lti", ""), "frequency-grid-mimo": ("lti", "")}
 
 
 def _verified(loop: Any, par: ControllerParametrization, ev: LoopDerivatives, name: str, method: str, lim: Any,
-              theta: np.ndarray, sens: SensitivityLimit | None, verify_points: int) -> float | None:
-    """The independent re-check of a constraint group after the solve, when there is one."""
-    if method == "frequency-grid":
-        pk = sensor_sensitivity_peaks(loop, par.K(theta), Ts=cast(Any, sens).Ts, points=verify_points)
-        return float(pk.peaks[int(name.rsplit(" ", 1)[1]) - 1])
+              theta: np.ndarray, sens: SensitivityLimit | None, verify_points: int,
+              cache: dict | None = None) -> float | None:
+    """The independent re-check of a constraint group after the solve, when there is one
+    (``cache`` keeps the certified sensitivity peaks between the groups of one point)."""
+    if method in ("frequency-grid", "frequency-grid-mimo"):
+        cache = {} if cache is None else cache
+        if "peaks" not in cache:
+            cache["peaks"] = _certified_peaks(loop, par, theta, cast(Any, sens).Ts, verify_points)
+        pk = cache["peaks"]
+        return float(pk.mimo_peak if method == "frequency-grid-mimo" else pk.peaks[int(name.rsplit(" ", 1)[1]) - 1])
     if method == "trajectory" and lim.step is not None:
         return verify_continuous(ev, lim, theta)
     if method == "ltp-phase-grid":
@@ -422,13 +456,18 @@ def _group_reports(loop, par, ev, prob, g, lam_g, J0, theta, sens, verify_points
     """One report per named constraint group (value, limit, multiplier, re-check, where it holds)."""
     glo, ghi = prob.bounds()
     reports = []
+    cache: dict = {}
     for name, rows, kind, method, lim in prob.groups():
         gv = g[rows]
+        if method == "eigenvalue":
+            reports.append(_requirement_report(lim, ev, gv, ghi[rows], lam_g[rows], J0))
+            continue
         value = physical_value(kind, method, lim, gv)
-        limit = float(lim.peak if method == "frequency-grid" else lim.limit)
+        limit = float(lim.peak if method == "frequency-grid" else lim.mimo if method == "frequency-grid-mimo"
+                      else lim.limit)
         mult = float(np.sum(np.abs(lam_g[rows]))) * J0
         at = float(np.max(np.maximum(gv - ghi[rows], glo[rows] - gv))) > -1e-5 if gv.size else False
-        verified = _verified(loop, par, ev, name, method, lim, theta, sens, verify_points)
+        verified = _verified(loop, par, ev, name, method, lim, theta, sens, verify_points, cache)
         shown = value if verified is None else max(value, verified)
         model, phases = _HOLDS.get(method) or (lim.model_name, lim.phases)
         reports.append(ConstraintReport(name=name, value=value, limit=limit,
@@ -437,6 +476,33 @@ def _group_reports(loop, par, ev, prob, g, lam_g, J0, theta, sens, verify_points
                                         method=method, verified=verified, model=model, phases=phases,
                                         unit=str(getattr(lim, "unit", ""))))
     return reports
+
+
+def _requirement_report(req: ModalRequirement, ev: LoopDerivatives, gv: np.ndarray, ghi: np.ndarray,
+                        lam: np.ndarray, J0: float) -> ConstraintReport:
+    """The report of a modal requirement: the attained minimum against its (lower) limit, the
+    multiplier of its rows in units of the cost, active when a row is at its bound with a
+    positive multiplier."""
+    value, _ = attained(req, requirement_spectra(ev, req))
+    mult = float(np.sum(np.abs(lam))) * J0
+    at = bool(gv.size and float(np.max(gv - ghi)) > -1e-5)
+    return ConstraintReport(name=req.name, value=value, limit=req.limit,
+                            satisfied=bool(value >= req.limit * (1 - 1e-6)), active=bool(at and mult > 1e-9 * J0),
+                            multiplier=mult, kind=req.kind, method="eigenvalue", model="lti",
+                            phases="all phases (time-invariant model)", unit=req.unit)
+
+
+def _requirement_entry(req: ModalRequirement, r: ConstraintReport, ev: LoopDerivatives) -> dict:
+    """The certificate's entry of a modal requirement: value, limit, margin, multiplier, whether
+    active, and the mode that attains the value (its eigenvalue, frequency and damping; over the
+    scenario models too)."""
+    _, s = attained(req, requirement_spectra(ev, req))
+    finite = math.isfinite(s.real)
+    return {"name": r.name, "value": r.value, "limit": r.limit, "margin": r.value - r.limit,
+            "multiplier": r.multiplier, "active": r.active, "unit": r.unit,
+            "mode": {"s": [s.real, s.imag] if finite else None,
+                     "frequency_hz": abs(s.imag) / (2 * math.pi) if finite else None,
+                     "damping": -s.real / abs(s) if finite and abs(s) > 0 else 1.0}}
 
 
 def _bound_reports(par, theta, lam_x, lo, hi, d, J0) -> list[ConstraintReport]:
@@ -466,17 +532,24 @@ def _finish(loop, par, theta, J0, prob, lam_g, lam_x, lo, hi, d, status, iterati
     f, g, _, _ = prob.rows(xi)
     glo, ghi = prob.bounds()
     reports = _group_reports(loop, par, ev, prob, g, lam_g, J0, theta, sens, verify_points)
-    worst_name, worst = None, 0.0
+    worst_rep, worst = None, 0.0
     for r in reports:
         over = max(r.value, r.value if r.verified is None else r.verified) / r.limit - 1
+        if r.method == "eigenvalue":            # a lower bound: how far below its limit
+            over = 1 - r.value / r.limit
         if not r.satisfied and over > worst:
-            worst_name, worst = r.name, over
+            worst_rep, worst = r, over
     reports += _bound_reports(par, theta, lam_x, lo, hi, d, J0)
-    if worst_name is not None and worst > 1e-4:
-        raise NumericalError(f"the constraint {worst_name!r} cannot be met from this start: at the best point "
-                             f"IPOPT found ({status}) it is {worst * 100:.3g} % over its limit")
+    if worst_rep is not None and worst > 1e-4:
+        lower = worst_rep.method == "eigenvalue"
+        how = (f"it is {worst_rep.value:.4g}, {worst * 100:.3g} % short of its limit" if lower
+               else f"it is {worst * 100:.3g} % over its limit")
+        raise NumericalError(f"the constraint {worst_rep.name!r} cannot be met from this start: at the best point "
+                             f"IPOPT found ({status}) {how}")
     cert = _certificate(prob, xi, lam_g, lam_x, lo / d, hi / d, glo, ghi, J0, theta, status, iterations, ev)
     cert["active"] = [r.name for r in reports if r.active]
+    reqs = {lim.name: lim for _, _, _, method, lim in prob.groups() if method == "eigenvalue"}
+    cert["requirements"] = [_requirement_entry(reqs[r.name], r, ev) for r in reports if r.method == "eigenvalue"]
     converged = status in ("Solve_Succeeded", "Solved_To_Acceptable_Level") and all(r.satisfied for r in reports)
     return ConstrainedDesign(theta=theta, names=par.names, J=float(f * J0), J0=float(J0), constraints=tuple(reports),
                              stabilizing=True, stability=float(ev.stability), certificate=cert, converged=converged,

@@ -13,6 +13,8 @@ from mancal.errors import NumericalError
 from mancal.loop.loop_derivatives import LoopDerivatives
 from mancal.loop.output_limits import criterion_value, output_constraint, sensitivity_constraint
 from mancal.loop.periodic_limits import periodic_trajectory_constraint
+from mancal.loop.requirements import requirement_rows
+from mancal.loop.sensitivity import mimo_sensitivity_rows
 from mancal.loop.trajectory_limits import trajectory_constraint
 
 __all__ = ["ConstraintReport", "ConstrainedDesign", "ConstrainedProblem", "casadi_callback_class", "physical_value"]
@@ -30,17 +32,20 @@ class ConstraintReport:
         m, a sensitivity peak, a parameter).
     limit : float
     satisfied : bool
-        ``value <= limit`` up to ``1e-6`` relative.
+        ``value <= limit`` up to ``1e-6`` relative (``value >= limit`` for the lower bounds of
+        kind ``"damping"`` and ``"decay"``).
     active : bool
         The constraint is at its limit (``1e-5`` relative) with a positive multiplier.
     multiplier : float
         The sum of its rows' multipliers for the normalized rows ``value/limit <= 1``, in
         units of the cost: ``dJ*/d limit ~ -multiplier / limit``.
     kind : str
-        ``"current"``, ``"gap"``, ``"sensitivity"``, ``"bound"`` or ``"output"``.
+        ``"current"``, ``"gap"``, ``"sensitivity"``, ``"bound"``, ``"output"``, ``"damping"``
+        or ``"decay"``.
     method : str
         ``"trajectory"`` (samples plus the ellipsoid tail), ``"ellipsoid"`` (the invariant
-        ellipsoid of the initial set), ``"frequency-grid"``, ``"bound"``.
+        ellipsoid of the initial set), ``"frequency-grid"`` (``"frequency-grid-mimo"`` for
+        ``sigma_max``), ``"eigenvalue"`` (the closed-loop modes), ``"bound"``.
     verified : float or None
         The value re-checked independently after the solve (a fine frequency grid with
         refinement; a finer time grid on a continuous loop; four times as many start phases,
@@ -193,7 +198,8 @@ class ConstrainedProblem:
     """Values and derivatives of the scaled NLP at ``xi`` (``theta = d * xi``), cached.
 
     The criterion is ``J / Js``, the rows ``value / limit`` in the order outputs, trajectories,
-    periodic (time-varying models), sensitivity; :meth:`groups` names them.
+    periodic (time-varying models), sensitivity, then the modal requirements' rows
+    (:mod:`mancal.loop.requirements`, ``<= 0``, one per loop state each); :meth:`groups` names them.
 
     Examples
     --------
@@ -206,8 +212,10 @@ class ConstrainedProblem:
     (1.0, 0)
     """
 
-    def __init__(self, loop, par, criterion, W, G, outputs, trajectories, sensitivity, d, Js, periodic=()):
+    def __init__(self, loop, par, criterion, W, G, outputs, trajectories, sensitivity, d, Js, periodic=(),
+                 requirements=()):
         self.loop, self.par, self.criterion, self.W, self.G = loop, par, criterion, W, G
+        self.requirements = list(requirements)
         self.outputs, self.trajectories, self.sensitivity = list(outputs), list(trajectories), sensitivity
         self.periodic = list(periodic)
         self.d, self.Js = d, Js
@@ -259,6 +267,14 @@ class ConstrainedProblem:
                 hv, hj, _ = sensitivity_constraint(ev, self.sensitivity, hessian=False)
                 g.append(hv / self.sensitivity.peak ** 2)
                 jac.append(hj / self.sensitivity.peak ** 2)
+                if self.sensitivity.mimo is not None:
+                    mv, mj, _ = mimo_sensitivity_rows(ev, self.sensitivity.omega, self.sensitivity.Ts)
+                    g.append(mv / self.sensitivity.mimo ** 2)
+                    jac.append(mj / self.sensitivity.mimo ** 2)
+            if self.requirements:
+                rv, rj, _ = requirement_rows(ev, self.requirements)
+                g.append(rv)
+                jac.append(rj)
             gv = np.concatenate(g) if g else np.zeros(0)
             jv = np.vstack(jac) if jac else np.zeros((0, p))
             out = (J / self.Js, gv, gJ * self.d / self.Js, jv * self.d[None, :])
@@ -297,10 +313,21 @@ class ConstrainedProblem:
                     H += periodic_trajectory_constraint(ev, lim, hessian=True, weights=w, cache=h["traj"])[2]
                 r += nr
             if self.sensitivity is not None:
-                w = lam_g[r:]
+                nr = self.sensitivity.omega.size * self.loop.q
+                w = lam_g[r:r + nr]
                 if np.any(w != 0.0):
                     H += sensitivity_constraint(ev, self.sensitivity, hessian=True, weights=w)[2] / \
                         self.sensitivity.peak ** 2
+                r += nr
+                if self.sensitivity.mimo is not None:
+                    nr = self.sensitivity.omega.size
+                    w = lam_g[r:r + nr]
+                    if np.any(w != 0.0):
+                        H += cast(Any, mimo_sensitivity_rows(ev, self.sensitivity.omega, self.sensitivity.Ts,
+                                                             hessian=True, weights=w)[2]) / self.sensitivity.mimo ** 2
+                    r += nr
+            if self.requirements and np.any(lam_g[r:] != 0.0):
+                H += cast(Any, requirement_rows(ev, self.requirements, hessian=True, weights=lam_g[r:])[2])
         except NumericalError:
             return np.full((p, p), math.nan)
         return self.d[:, None] * H * self.d[None, :]
@@ -311,7 +338,8 @@ class ConstrainedProblem:
         n += sum(lim.points.shape[0] * (lim.steps + 2) for lim in self.trajectories)
         n += sum(lim.rows for lim in self.periodic)
         if self.sensitivity is not None:
-            n += self.sensitivity.omega.size * self.loop.q
+            n += self.sensitivity.omega.size * (self.loop.q + (self.sensitivity.mimo is not None))
+        n += sum(req.row_count(self.loop.Abar.shape[0]) for req in self.requirements)
         return n
 
     def bounds(self) -> tuple[np.ndarray, np.ndarray]:
@@ -328,9 +356,12 @@ class ConstrainedProblem:
             lo += [-1.0] * lim.rows
             hi += [1.0] * lim.rows
         if self.sensitivity is not None:
-            k = self.sensitivity.omega.size * self.loop.q
+            k = self.sensitivity.omega.size * (self.loop.q + (self.sensitivity.mimo is not None))
             lo += [-np.inf] * k
             hi += [1.0] * k
+        k = sum(req.row_count(self.loop.Abar.shape[0]) for req in self.requirements)
+        lo += [-np.inf] * k
+        hi += [0.0] * k
         return np.array(lo), np.array(hi)
 
     def groups(self) -> list[tuple[str, slice, str, str, Any]]:
@@ -354,6 +385,15 @@ class ConstrainedProblem:
             for i in range(q):
                 out.append((f"sensitivity peak, channel {i + 1}", slice(r + i, r + nw * q, q), "sensitivity",
                             "frequency-grid", self.sensitivity))
+            r += nw * q
+            if self.sensitivity.mimo is not None:
+                out.append(("sensitivity peak, MIMO", slice(r, r + nw), "sensitivity", "frequency-grid-mimo",
+                            self.sensitivity))
+                r += nw
+        n = self.loop.Abar.shape[0]
+        for req in self.requirements:
+            out.append((req.name, slice(r, r + req.row_count(n)), req.kind, "eigenvalue", req))
+            r += req.row_count(n)
         return out
 
 
@@ -382,4 +422,6 @@ def physical_value(group_kind: str, method: str, lim: Any, g: np.ndarray) -> flo
         tail = g[npts * (lim.steps + 1):]
         return float(max(float(np.max(np.abs(samples))) * lim.limit,
                          offset + math.sqrt(max(float(np.max(tail)), 0.0)) * lim.room))
+    if method == "frequency-grid-mimo":
+        return float(math.sqrt(max(float(np.max(g)), 0.0)) * lim.mimo)
     return float(math.sqrt(max(float(np.max(g)), 0.0)) * lim.peak)
