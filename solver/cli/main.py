@@ -1,8 +1,11 @@
 """The ``mancal`` command line.
 
-Each subcommand lives in its own module under :mod:`mancal.cli.commands`, which defines
-``NAME`` (the subcommand), ``HELP`` (one line), ``ORDER`` (position in ``--help``),
-``configure(parser)`` and ``run(args) -> int``.
+Each subcommand is a pair of modules under :mod:`mancal.cli.commands`: ``NAME_args`` (the
+parser: ``NAME``, the subcommand; ``HELP``, one line; ``ORDER``, its position in ``--help``;
+``configure(parser)``; argparse and the light checks of flag values only) and ``NAME`` (the
+run: ``run(args) -> int``, and what it needs of the numerics). ``mancal --help``, ``mancal
+COMMAND --help`` and a usage error load the parsers only; the command's run module is imported
+when it runs.
 
 Errors: a :class:`mancal.MancalError` or an ``OSError`` becomes one line on stderr,
 ``mancal COMMAND: error: ...``, and an exit status of :data:`mancal.errors.EXIT_STATUS`.
@@ -51,7 +54,10 @@ import warnings
 from mancal.cli import commands
 from mancal.errors import EXIT_STATUS, MancalError, exit_status
 
-__all__ = ["main", "build_parser", "join_negative_values", "VOCABULARY"]
+__all__ = ["main", "build_parser", "join_negative_values", "run_module_name", "VOCABULARY"]
+
+#: The name ending of a command's parser module (``model_args``; its run module: ``model``).
+_PARSER_SUFFIX = "_args"
 
 #: The flag names every command uses with one meaning (printed by ``mancal --help``).
 VOCABULARY = """
@@ -73,21 +79,33 @@ Flags mean the same in every command:
 
 
 def _command_modules(command: str | None = None) -> list:
-    """The subcommand modules, in ``--help`` order; with ``command``, only the one that defines it.
+    """The parser modules (``*_args``), in ``--help`` order; with ``command``, only the one that defines it.
 
-    The dispatch imports only the command run (the one lazy import of the CLI): a command's
-    start-up then pays for what that command uses, not for every other command's libraries.
+    The parsers import no numerics, so building every one costs little; the dispatch imports
+    the chosen command's run module only when it runs (:func:`run_module_name`).
     """
-    names = [info.name for info in pkgutil.iter_modules(commands.__path__) if not info.name.startswith("_")]
+    names = [info.name for info in pkgutil.iter_modules(commands.__path__)
+             if not info.name.startswith("_") and info.name.endswith(_PARSER_SUFFIX)]
     if command is not None:
         # A module is named for its command, or NAME_cmd where the name is taken (derive_cmd).
-        for name in (command, f"{command}_cmd"):
+        for name in (f"{command}{_PARSER_SUFFIX}", f"{command}_cmd{_PARSER_SUFFIX}"):
             if name in names:
                 mod = importlib.import_module(f"{commands.__name__}.{name}")
                 if getattr(mod, "NAME", None) == command:
                     return [mod]
     mods = [importlib.import_module(f"{commands.__name__}.{name}") for name in names]
     return sorted((m for m in mods if hasattr(m, "NAME")), key=lambda m: (getattr(m, "ORDER", 100), m.NAME))
+
+
+def run_module_name(parser_module: str) -> str:
+    """The run module of a command, named for its parser module without ``_args``.
+
+    Examples
+    --------
+    >>> run_module_name("mancal.cli.commands.derive_cmd_args")
+    'mancal.cli.commands.derive_cmd'
+    """
+    return parser_module.removesuffix(_PARSER_SUFFIX)
 
 
 def _command_of(argv: list[str]) -> str | None:
@@ -189,8 +207,9 @@ def build_parser(command: str | None = None) -> argparse.ArgumentParser:
     Parameters
     ----------
     command : str, optional
-        Configure only this subcommand (what :func:`main` does: it imports only the command it
-        runs); default every one. An unknown name configures every one (argparse then lists them).
+        Configure only this subcommand (what :func:`main` does); default every one. Either way
+        only the parser modules are imported: the command's run module loads when it runs. An
+        unknown name configures every one (argparse then lists them).
 
     Examples
     --------
@@ -216,7 +235,7 @@ def build_parser(command: str | None = None) -> argparse.ArgumentParser:
         p = sub.add_parser(mod.NAME, help=mod.HELP, description=getattr(mod, "DESCRIPTION", mod.HELP),
                            epilog=VOCABULARY, formatter_class=_Formatter)
         mod.configure(p)
-        p.set_defaults(_run=mod.run)
+        p.set_defaults(_run_module=run_module_name(mod.__name__))
     return parser
 
 
@@ -263,7 +282,9 @@ def main(argv: list[str] | None = None) -> int:
 
 def _run(args: argparse.Namespace) -> int:
     try:
-        code = int(args._run(args) or 0)
+        # The subcommand dispatch: the one import of the command's numerics, for the command run.
+        command = importlib.import_module(args._run_module)
+        code = int(command.run(args) or 0)
         sys.stdout.flush()  # a closed pipe shows here, inside the handler, not at exit
         return code
     except BrokenPipeError:

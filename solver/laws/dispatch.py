@@ -51,14 +51,11 @@ from mancal.laws.pd2p import pd2p
 from mancal.laws.results import Design
 from mancal.laws.structured import attach_certificate, design_structured
 from mancal.errors import ArgumentError, MancalWarning
+from mancal.laws.registry import DEFAULT_METHODS, LAWS, METHOD_NAMES, available_methods
 
 __all__ = ["LAWS", "METHODS", "DEFAULT_METHODS", "design", "resolve_init", "load_gain", "available_methods",
            "sign_convention_hint"]
 
-LAWS = ("lqr", "lqrd", "pd2p", "structured")
-
-#: Method used when none is given.
-DEFAULT_METHODS = {"lqr": "riccati", "lqrd": "nlp-reduced", "pd2p": "nlp-reduced", "structured": "nlp-reduced"}
 _PRESET_OF_LAW = {"lqrd": "decentralized", "pd2p": "pd2p"}
 
 
@@ -137,37 +134,11 @@ def _structured(law: str, method: str) -> Callable[..., Any]:
     return run
 
 
-#: ``(law, method) -> function``.
+#: ``(law, method) -> function``, one for each pair of :data:`mancal.laws.registry.METHOD_NAMES`.
 METHODS: dict[tuple[str, str], Callable[..., Any]] = {
-    ("lqr", "fixed-point"): _lqr,
-    ("lqr", "riccati"): _lqr,
-    ("lqrd", "fixed-point"): _lqrd,
-    ("pd2p", "fixed-point"): _pd2p,
-    **{(law, m): _structured(law, m) for law in ("lqrd", "pd2p", "structured") for m in ("nlp-reduced", "nlp")},
+    (law, m): _structured(law, m) if m in ("nlp-reduced", "nlp") else {"lqr": _lqr, "lqrd": _lqrd, "pd2p": _pd2p}[law]
+    for (law, m) in METHOD_NAMES
 }
-
-
-def available_methods(law: str | None = None) -> list[str]:
-    """Method names registered (for ``law``, or all).
-
-    Parameters
-    ----------
-    law : str, optional
-        A design law (``"lqr"``, ``"lqrd"``, ``"pd2p"``, ``"structured"``); ``None``: every law.
-
-    Returns
-    -------
-    list of str
-        The method names, sorted; empty for an unknown law.
-
-    Examples
-    --------
-    >>> available_methods("lqr")
-    ['fixed-point', 'riccati']
-    >>> available_methods("lqrd")
-    ['fixed-point', 'nlp', 'nlp-reduced']
-    """
-    return sorted({m for (l, m) in METHODS if law is None or l == law})
 
 
 def load_gain(path: str | Path, shape: tuple[int, int] | None = None, name: str | None = None) -> np.ndarray:

@@ -80,12 +80,13 @@ from mancal.loop.blocks import Block, BlockStructure
 from mancal.loop.constraint_specs import (CurrentLimitSpec, GapLimitSpec, VoltageLimitSpec, ZoneSpec,
                                           parse_constraints)
 from mancal.loop.elements import LoopSpec, loop_spec_from_dict
+from mancal.model.catalog import CONTROLLER_SPEC_DIR, shipped_controller_specs as shipped_specs
 from mancal.model.tomlfile import boolean, check_keys, choice, numbers, positive, read_toml, resolve_file, table
 
 __all__ = ["ControllerSpec", "load_spec", "spec_from_dict", "shipped_specs", "tie_channels", "spec_parametrization",
            "spec_start"]
 
-DATA_DIR = Path(__file__).parent / "data" / "specs"
+DATA_DIR = CONTROLLER_SPEC_DIR
 FORMS = ("p", "filtered-pd", "pid", "pd2p", "blocks")
 CRITERIA = ("trace", "x0", "lambda_max")
 
@@ -123,18 +124,6 @@ class ControllerSpec:
     def constrained(self) -> bool:
         """Whether the spec has any constraint."""
         return bool(self.current or self.gap or self.zone or self.bounds or self.voltage)
-
-
-def shipped_specs() -> tuple[str, ...]:
-    """Names of the shipped specs.
-
-    Examples
-    --------
-    >>> from mancal.loop.spec import shipped_specs
-    >>> "proto-pd2p-current" in shipped_specs()
-    True
-    """
-    return tuple(sorted(p.stem for p in DATA_DIR.glob("*.toml")))
 
 
 def _shipped(name: str) -> Path:

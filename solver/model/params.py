@@ -29,6 +29,7 @@ from mancal.errors import ParameterError, ParameterWarning
 from mancal.model.tomlfile import check_keys as _check_keys, number as _number, read_toml, required, resolve_file
 from mancal.model.tomlfile import table as _table
 from mancal.linalg.weights import check_weight
+from mancal.model.catalog import SYSTEM_DIR, shipped_systems
 from mancal.model.machine import MACHINE_DIR, load_machine, shipped_machines
 from mancal.model.plausibility import MATRIX_ENTRY_LIMIT, check_range, check_spin_inertia
 from mancal.model.topology import TOPOLOGY_DIR
@@ -44,7 +45,7 @@ __all__ = [
     "shipped_path",
 ]
 
-DATA_DIR = Path(__file__).parent / "data"
+DATA_DIR = SYSTEM_DIR
 MU0 = 4e-7 * math.pi
 #: ``winding.R_coil`` of a motor-bearing file that gives none (ohm): the resistance of
 #: ``n = 165`` turns of 0.8 mm copper wire (1.72e-8 ohm m at 20 C) of mean turn length 0.30 m,
@@ -231,23 +232,6 @@ class MatrixSystemParameters:
     description: str = ""
     kind: str = "state-space"
     signals: dict = field(default_factory=dict, repr=False)
-
-
-def shipped_systems() -> list[str]:
-    """Names of the parameter files shipped with mancal (``mancal/model/data/*.toml``).
-
-    Returns
-    -------
-    list of str
-        Sorted names, each usable as ``--system NAME`` and by :func:`load_parameters`.
-
-    Examples
-    --------
-    >>> import mancal
-    >>> mancal.shipped_systems()
-    ['academic', 'amb-axis', 'prototype']
-    """
-    return sorted(p.stem for p in DATA_DIR.glob("*.toml"))
 
 
 def _machines_carrying(topology: str) -> list[str]:

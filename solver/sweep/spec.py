@@ -66,7 +66,8 @@ from typing import Any, Mapping, cast
 import numpy as np
 
 from mancal.errors import ParameterError
-from mancal.laws.dispatch import LAWS
+from mancal.laws.registry import LAWS
+from mancal.model.catalog import SWEEP_SPEC_DIR, shipped_sweep_specs as shipped_specs
 from mancal.model.params import shipped_path
 from mancal.model.tomlfile import check_keys, choice, number, numbers, read_toml, resolve_file, string, table, whole
 
@@ -74,7 +75,7 @@ __all__ = ["SPEC_DIR", "FIGURES", "GRID_KINDS", "RANDOM_KINDS", "MAX_SCENARIOS",
            "SweepSpec", "load_spec", "parse_spec", "shipped_specs", "spec_path"]
 
 #: Folder of the shipped sweep specifications (``mancal/sweep/data/*.toml``).
-SPEC_DIR = Path(__file__).parent / "data"
+SPEC_DIR = SWEEP_SPEC_DIR
 
 #: Figures a sweep can compute, by their ``[figures] compute`` name.
 FIGURES = ("abscissa", "cost", "current_limit", "floquet", "sensitivity")
@@ -385,22 +386,6 @@ class SweepSpec:
     def _digest(data: dict[str, Any]) -> str:
         text = json.dumps(data, sort_keys=True, separators=(",", ":"))
         return hashlib.sha256(text.encode()).hexdigest()
-
-
-def shipped_specs() -> list[str]:
-    """Names of the shipped sweep specifications.
-
-    Returns
-    -------
-    list of str
-        The names, sorted (each one :func:`load_spec` takes).
-
-    Examples
-    --------
-    >>> shipped_specs()
-    ['eight-pole-load-envelope', 'prototype-envelope', 'prototype-envelope-floquet', 'prototype-map']
-    """
-    return sorted(p.stem for p in SPEC_DIR.glob("*.toml"))
 
 
 def spec_path(name: str) -> Path:

@@ -1,1 +1,2 @@
-"""Subcommands of ``mancal``; one module each (see :mod:`mancal.cli.main`)."""
+"""Subcommands of ``mancal``; two modules each: ``NAME_args`` (the parser) and ``NAME`` (the run)
+(see :mod:`mancal.cli.main`)."""

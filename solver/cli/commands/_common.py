@@ -1,68 +1,27 @@
-"""Argument helpers shared by subcommands.
+"""Helpers shared by the subcommands' run modules: vectors, JSON output, output locations.
 
-Flag values are checked by the ``type=`` functions here, so that argparse's one-line message
-names the flag (``argument --t-end: must be a positive number, got 'nan'``), and every output
-location is checked before the command computes anything (:mod:`mancal.guards`).
+Every output location is checked before the command computes anything (:mod:`mancal.guards`);
+the flags' ``type=`` checks, which the parsers need, are in :mod:`mancal.cli.commands._flags`.
 """
 from __future__ import annotations
 
-import argparse
 import json
-import math
 import sys
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 import numpy as np
 
 from mancal.errors import ArgumentError
 from mancal.guards import prepare_output_file
 from mancal.jsonable import to_jsonable
-from mancal.model.params import shipped_systems
 from mancal.model.plausibility import MATRIX_ENTRY_LIMIT
 
-__all__ = [
-    "add_system_argument", "to_jsonable", "eigen_pairs", "print_json", "write_json", "parse_vector",
-    "positive_float", "finite_float", "positive_int", "nonnegative_int", "figure_output", "state_labels",
-    "FIGURE_SUFFIXES", "SpelledAs", "flag_spelling",
-]
+__all__ = ["to_jsonable", "eigen_pairs", "print_json", "write_json", "parse_vector", "figure_output", "state_labels",
+           "FIGURE_SUFFIXES"]
 
 #: Suffixes accepted by ``--out FILE`` of the figure-writing commands (both files are written).
 FIGURE_SUFFIXES = (".png", ".svg")
-
-
-def add_system_argument(parser: argparse.ArgumentParser, default: str = "prototype") -> None:
-    parser.add_argument(
-        "--system",
-        default=default,
-        metavar="NAME|FILE|DIR",
-        help=f"shipped system name ({', '.join(shipped_systems())}), a TOML parameter file, or the folder "
-             f"of a model package written by mancal derive --topology FILE --out DIR (default: {default})",
-    )
-
-
-class SpelledAs(argparse.Action):
-    """``action=`` of a flag with aliases: stores the value and which spelling was given.
-
-    Messages then name the flag as the user wrote it (:func:`flag_spelling`).
-
-    Examples
-    --------
-    >>> p = argparse.ArgumentParser()
-    >>> _ = p.add_argument("--points", "--count", dest="count", type=int, action=SpelledAs)
-    >>> args = p.parse_args(["--count", "3"])
-    >>> args.count, flag_spelling(args, "count", "--points")
-    (3, '--count')
-    """
-
-    def __call__(self, parser, namespace, values, option_string=None):
-        setattr(namespace, self.dest, values)
-        namespace.flag_spelling = {**(getattr(namespace, "flag_spelling", None) or {}), self.dest: option_string}
-
-
-def flag_spelling(args: argparse.Namespace, dest: str, default: str) -> str:
-    """The spelling under which flag ``dest`` was given (``default`` when it was not)."""
-    return (getattr(args, "flag_spelling", None) or {}).get(dest) or default
 
 
 def eigen_pairs(eigenvalues: np.ndarray) -> list[list[float]]:
@@ -108,41 +67,6 @@ def parse_vector(text: str, name: str, n: int | None = None, what: str = "one pe
     if n is not None and values.size != n:
         raise ArgumentError(f"{name} must have {n} entries ({what}), got {values.size}")
     return values
-
-
-def _number_type(check: Callable[[float], bool], need: str, convert=float):
-    def parse(text: str):
-        try:
-            value = convert(text)
-        except (TypeError, ValueError, OverflowError):
-            raise argparse.ArgumentTypeError(f"must be {need}, got {text!r}") from None
-        if not check(value):
-            raise argparse.ArgumentTypeError(f"must be {need}, got {text!r}")
-        return value
-
-    parse.__name__ = need  # argparse names the type in some messages
-    return parse
-
-
-def _int(text: str) -> int:
-    # "1e3" is a common way to write an integer; accept it when it is one.
-    try:
-        return int(text)
-    except ValueError:
-        v = float(text)
-        if not (math.isfinite(v) and v == int(v)):
-            raise ValueError(text) from None
-        return int(v)
-
-
-#: ``type=`` for flags that take a finite number.
-finite_float = _number_type(math.isfinite, "a finite number")
-#: ``type=`` for flags that take a positive finite number.
-positive_float = _number_type(lambda v: math.isfinite(v) and v > 0, "a positive number")
-#: ``type=`` for flags that take a positive integer.
-positive_int = _number_type(lambda v: v >= 1, "a positive integer", _int)
-#: ``type=`` for flags that take a non-negative integer.
-nonnegative_int = _number_type(lambda v: v >= 0, "a non-negative integer", _int)
 
 
 def figure_output(path: str | None, flag: str = "--out") -> Path | None:
