@@ -4,9 +4,10 @@ Each command runs ``--repeat`` times as ``python -X importtime -m mancal.cli.mai
 fresh interpreter (interleaved with the baselines, so that a change of the machine's load
 hits all alike); the table gives the median CPU time (user + system of the child), its ratio
 to the baseline ``python -c "import numpy"`` (what every command needs at least) and the
-heavy libraries the command imported (matplotlib, pandas, scipy.optimize, dask, casadi,
-sympy), read from ``-X importtime``. A command should import only what it uses: no
-matplotlib without a figure, pandas only for sweeps.
+heavy libraries the command imported (numpy, scipy, matplotlib, pandas, scipy.optimize, dask,
+casadi, sympy), read from ``-X importtime``. A command should import only what it uses: no
+matplotlib without a figure, pandas only for sweeps, and ``--help`` or a usage error (the
+parsers alone) none of them.
 
 ``--source DIR`` also runs another checkout's ``solver/`` (e.g. an earlier commit extracted
 with ``git archive``), interleaved with this one's runs, for a before/after comparison on the
@@ -25,7 +26,7 @@ import sys
 import tempfile
 from pathlib import Path
 
-HEAVY = ("matplotlib", "pandas", "scipy.optimize", "dask", "casadi", "sympy")
+HEAVY = ("numpy", "scipy", "matplotlib", "pandas", "scipy.optimize", "dask", "casadi", "sympy")
 
 COMMANDS = (
     ("model", "--system", "prototype"),
@@ -35,6 +36,8 @@ COMMANDS = (
     ("region", "--system", "academic", "--json", "--step-deg", "5"),
     ("analyze", "margins", "--law", "lqr"),
     ("--help",),
+    ("design", "--help"),
+    ("model", "--no-such-flag"),
 )
 
 
