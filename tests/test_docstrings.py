@@ -5,7 +5,8 @@ what it returns, and has an Examples section; each class has a docstring. The ch
 numpydoc's own validator (:func:`numpydoc.validate.validate`), the one the Sphinx build runs
 with ``numpydoc_validation_checks`` (``docs/conf.py``). The same function checks hold for the
 public functions (each module's ``__all__``) of the analysis, simulation, sweep and laws
-subpackages.
+subpackages, and for every public name of the model, nlp and linalg subpackages (their
+classes have a docstring).
 """
 from __future__ import annotations
 
@@ -66,4 +67,33 @@ def _subpackage_functions():
 def test_subpackage_function_docstring_is_complete(qualified):
     report = numpydoc_validate.validate(qualified)
     errors = [f"{code}: {msg}" for code, msg in report["errors"] if code in FUNCTION_CHECKS]
+    assert not errors, f"{qualified}: " + "; ".join(errors)
+
+
+#: Subpackages whose modules' public names, functions and classes, are all checked.
+CORE_SUBPACKAGES = ("mancal.model", "mancal.nlp", "mancal.linalg")
+
+
+def _core_names():
+    for package_name in CORE_SUBPACKAGES:
+        package = importlib.import_module(package_name)
+        for info in pkgutil.walk_packages(package.__path__, f"{package_name}."):
+            module = importlib.import_module(info.name)
+            for name in getattr(module, "__all__", ()):
+                obj = getattr(module, name)
+                if (inspect.isfunction(obj) or inspect.isclass(obj)) and obj.__module__ == info.name:
+                    yield f"{info.name}.{name}", inspect.isclass(obj)
+
+
+def test_core_subpackages_have_public_names():
+    # Guards the parametrization below against an import path change that would empty it.
+    assert sum(1 for _ in _core_names()) > 100
+
+
+@pytest.mark.parametrize("qualified, is_class", list(_core_names()),
+                         ids=lambda v: v if isinstance(v, str) else "")
+def test_core_docstring_is_complete(qualified, is_class):
+    checks = CLASS_CHECKS if is_class else FUNCTION_CHECKS
+    report = numpydoc_validate.validate(qualified)
+    errors = [f"{code}: {msg}" for code, msg in report["errors"] if code in checks]
     assert not errors, f"{qualified}: " + "; ".join(errors)
