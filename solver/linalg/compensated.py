@@ -28,6 +28,18 @@ DD_EPS = float(np.finfo(float).eps) ** 2
 def two_sum(a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """``s + e = a + b`` exactly, ``s = fl(a + b)`` (Knuth).
 
+    Parameters
+    ----------
+    a, b : float or ndarray
+        Summands, broadcast against each other.
+
+    Returns
+    -------
+    s : float or ndarray
+        The rounded sum ``fl(a + b)``.
+    e : float or ndarray
+        Its rounding error: ``s + e == a + b`` exactly (barring overflow).
+
     Examples
     --------
     >>> from mancal.linalg.compensated import two_sum
@@ -50,6 +62,18 @@ def _split(a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 def two_prod(a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """``p + e = a b`` exactly, ``p = fl(a b)`` (Dekker; no overflow for ``|a|, |b| < 1e150``).
 
+    Parameters
+    ----------
+    a, b : float or ndarray
+        Factors, broadcast against each other.
+
+    Returns
+    -------
+    p : float or ndarray
+        The rounded product ``fl(a b)``.
+    e : float or ndarray
+        Its rounding error: ``p + e == a b`` exactly.
+
     Examples
     --------
     >>> from mancal.linalg.compensated import two_prod
@@ -70,7 +94,9 @@ def matmul_dd(A: np.ndarray, B: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     Parameters
     ----------
     A : ndarray, shape (p, q)
+        Left factor.
     B : ndarray, shape (q, r)
+        Right factor.
 
     Returns
     -------
@@ -107,6 +133,7 @@ def dd_sum(parts: list[np.ndarray]) -> np.ndarray:
     Parameters
     ----------
     parts : list of ndarray, all of one shape
+        The terms to add.
 
     Returns
     -------
@@ -141,6 +168,7 @@ def add_correction(Xh: np.ndarray, Xl: np.ndarray, dX: np.ndarray) -> tuple[np.n
     Returns
     -------
     hi, lo : ndarray
+        The renormalized sum, of the shape of ``Xh``; ``lo`` is of rounding size of ``hi``.
 
     Examples
     --------

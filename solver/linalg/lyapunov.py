@@ -157,6 +157,7 @@ def check_matrix(value: Any, name: str, shape: tuple[int | None, int | None] | N
     Parameters
     ----------
     value : array_like
+        The candidate matrix (a nested list, an ndarray, a real-valued complex array).
     name : str
         Argument name, used in error messages.
     shape : tuple of (int or None), optional
@@ -167,6 +168,7 @@ def check_matrix(value: Any, name: str, shape: tuple[int | None, int | None] | N
     Returns
     -------
     ndarray, float64
+        ``value`` as a 2-D float64 array (a copy when it was converted).
 
     Raises
     ------
@@ -212,6 +214,16 @@ def check_matrix(value: Any, name: str, shape: tuple[int | None, int | None] | N
 def default_rtol(n: int) -> float:
     """Default relative residual tolerance ``1e3 n eps`` (see the module docstring).
 
+    Parameters
+    ----------
+    n : int
+        Order of the equation (number of states); values below 1 count as 1.
+
+    Returns
+    -------
+    float
+        The tolerance (dimensionless, relative to the terms of the equation).
+
     Examples
     --------
     >>> from mancal.linalg.lyapunov import default_rtol
@@ -231,7 +243,9 @@ def compensated_lyapunov_residual(A: Any, X: Any, Q: Any, transpose: bool = Fals
     Parameters
     ----------
     A, X, Q : array_like, shape (n, n)
+        The matrix, the computed solution and the constant term of the equation.
     transpose : bool
+        ``True`` for the cost form ``A' X + X A + Q``.
 
     Returns
     -------
@@ -273,7 +287,9 @@ def lyapunov_residual(A: Any, X: Any, Q: Any, transpose: bool = False) -> float:
     Parameters
     ----------
     A, X, Q : array_like, shape (n, n)
+        The matrix, the computed solution and the constant term of the equation.
     transpose : bool
+        ``True`` for the cost form ``A' X + X A + Q``.
 
     Returns
     -------
@@ -302,13 +318,17 @@ def lyapunov_check(A: Any, X: Any, Q: Any, transpose: bool = False, rtol: float 
     Parameters
     ----------
     A, X, Q : array_like, shape (n, n)
+        The matrix, the computed solution and the constant term of the equation.
     transpose : bool
+        ``True`` for the cost form ``A' X + X A + Q``.
     rtol : float, optional
         Default :func:`default_rtol`.
 
     Returns
     -------
     ResidualCheck
+        The relative residual, the componentwise conditioning ``kappa`` and the tolerance
+        ``rtol max(1, kappa)`` it is held to.
 
     Examples
     --------
@@ -337,6 +357,21 @@ def lyapunov_condition(A: Any) -> float:
 
     Forms the ``n^2 x n^2`` Kronecker matrix ``I (x) A + A (x) I``, so it is meant for the
     small systems of this package (n <= ~30). ``inf`` when the operator is singular.
+
+    Parameters
+    ----------
+    A : array_like, shape (n, n)
+        The matrix of the equation.
+
+    Returns
+    -------
+    float
+        ``sigma_max / sigma_min`` of the Kronecker matrix (dimensionless).
+
+    Raises
+    ------
+    ArgumentError
+        ``A`` is not a real, finite, square matrix.
 
     Examples
     --------
@@ -399,6 +434,7 @@ def solve_lyapunov(A: Any, Q: Any, *, transpose: bool = False, rtol: float | Non
     Returns
     -------
     X : ndarray, shape (n, n)
+        The solution, in the units of ``Q`` divided by those of ``A``.
 
     Raises
     ------
@@ -446,6 +482,31 @@ def controllability_lyapunov(A: Any, Q: Any, *, rtol: float | None = None, name:
                              refine: int = LYAPUNOV_REFINE_STEPS) -> np.ndarray:
     """``X`` with ``A X + X A' + Q = 0`` (Gramian form). See :func:`solve_lyapunov`.
 
+    Parameters
+    ----------
+    A : array_like, shape (n, n)
+        Hurwitz (unless ``require_hurwitz=False``).
+    Q : array_like, shape (n, n)
+        Right-hand side, e.g. ``B B'`` for the controllability Gramian.
+    rtol : float, optional
+        Relative residual tolerance, default :func:`default_rtol`.
+    name : str
+        Name of ``A`` in error messages.
+    require_hurwitz : bool
+        As in :func:`solve_lyapunov`.
+    refine : int
+        Refinement steps at most.
+
+    Returns
+    -------
+    X : ndarray, shape (n, n)
+        The solution.
+
+    Raises
+    ------
+    UnstableError, LyapunovResidualError, ArgumentError
+        As :func:`solve_lyapunov`.
+
     Examples
     --------
     >>> import numpy as np
@@ -461,6 +522,31 @@ def observability_lyapunov(A: Any, Q: Any, *, rtol: float | None = None, name: s
                            require_hurwitz: bool = True,
                            refine: int = LYAPUNOV_REFINE_STEPS) -> np.ndarray:
     """``X`` with ``A' X + X A + Q = 0`` (cost form). See :func:`solve_lyapunov`.
+
+    Parameters
+    ----------
+    A : array_like, shape (n, n)
+        Hurwitz (unless ``require_hurwitz=False``).
+    Q : array_like, shape (n, n)
+        Right-hand side, e.g. ``C' C`` or ``Q + F'RF`` for a cost.
+    rtol : float, optional
+        Relative residual tolerance, default :func:`default_rtol`.
+    name : str
+        Name of ``A`` in error messages.
+    require_hurwitz : bool
+        As in :func:`solve_lyapunov`.
+    refine : int
+        Refinement steps at most.
+
+    Returns
+    -------
+    X : ndarray, shape (n, n)
+        The solution.
+
+    Raises
+    ------
+    UnstableError, LyapunovResidualError, ArgumentError
+        As :func:`solve_lyapunov`.
 
     Examples
     --------
@@ -527,6 +613,7 @@ def lyapunov_cost(A: Any, K: Any, W: Any, *, name: str = "A", rtol: float | None
     Returns
     -------
     LyapunovCost
+        The cost, its estimated relative error, ``P`` and the adjoint ``M``.
 
     Raises
     ------
@@ -605,9 +692,13 @@ def gain_cost(A: Any, B: Any, Q: Any, R: Any, F: Any, W: Any, *, name: str = "cl
     Parameters
     ----------
     A : array_like, shape (n, n)
+        State matrix of the plant.
     B : array_like, shape (n, m)
+        Input matrix.
     Q : array_like, shape (n, n)
+        State weight, symmetric positive semidefinite.
     R : array_like, shape (m, m)
+        Input weight, symmetric positive definite.
     F : array_like, shape (m, n)
         ``A + B F`` must be Hurwitz.
     W : array_like, shape (n, n)
@@ -618,6 +709,7 @@ def gain_cost(A: Any, B: Any, Q: Any, R: Any, F: Any, W: Any, *, name: str = "cl
     Returns
     -------
     LyapunovCost
+        The cost of the gain, its estimated relative error, ``P`` and the adjoint ``M``.
 
     Raises
     ------
@@ -700,6 +792,7 @@ def closed_loop_lyapunov(A: Any, B: Any, Q: Any, R: Any, F: Any, *, name: str = 
     Returns
     -------
     ndarray, shape (n, n)
+        ``P``, symmetric; ``x0' P x0`` is the cost from ``x0``.
 
     Raises
     ------

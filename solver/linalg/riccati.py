@@ -143,11 +143,15 @@ def care_residual(A: Any, B: Any, Q: Any, R: Any, P: Any) -> float:
     Parameters
     ----------
     A : array_like, shape (n, n)
+        State matrix.
     B : array_like, shape (n, m)
+        Input matrix.
     Q : array_like, shape (n, n)
+        State weight.
     R : array_like, shape (m, m)
         Positive definite.
     P : array_like, shape (n, n)
+        The computed solution to check.
 
     Returns
     -------
@@ -181,6 +185,7 @@ def care_check(A: Any, B: Any, Q: Any, R: Any, P: Any, rtol: float | None = None
     Returns
     -------
     ResidualCheck
+        The relative residual, the conditioning ``kappa`` and the tolerance applied.
 
     Examples
     --------
@@ -260,6 +265,7 @@ def care_refine(A: Any, B: Any, Q: Any, R: Any, P0: Any, *, steps: int = CARE_RE
     Returns
     -------
     P : ndarray, shape (n, n)
+        The iterate with the smallest residual, symmetric.
     check : ResidualCheck
         Of ``P``, with ``refinements`` the number of steps that produced it.
 
@@ -404,11 +410,15 @@ def check_stabilizable(A: Any, B: Any) -> None:
     Parameters
     ----------
     A : array_like, shape (n, n)
+        State matrix.
     B : array_like, shape (n, m)
+        Input matrix.
 
     Raises
     ------
     NotStabilizableError
+        An eigenvalue of ``A`` on or right of ``-margin`` is uncontrollable; the message names it
+        and the PBH singular value.
 
     Examples
     --------
@@ -447,7 +457,9 @@ def care(A: Any, B: Any, Q: Any, R: Any, *, rtol: float | None = None,
     Parameters
     ----------
     A : array_like, shape (n, n)
+        State matrix.
     B : array_like, shape (n, m)
+        Input matrix.
     Q : array_like, shape (n, n)
         Symmetric positive semidefinite.
     R : array_like, shape (m, m)

@@ -82,13 +82,16 @@ def dd_lyapunov_residual(Ae: np.ndarray, Xh: np.ndarray, Xl: np.ndarray, Q: np.n
     Parameters
     ----------
     Ae, Xh, Xl, Q : ndarray, shape (n, n)
+        The matrix of the equation, the high and low parts of the solution, the constant term.
     symmetric : bool
         ``X`` and ``Q`` symmetric: the residual is formed as ``S + S' + Q``, ``S = Ae X``.
     Ael, Ql : ndarray, shape (n, n), optional
+        Low-order parts of ``Ae`` and ``Q`` (zero when left out).
 
     Returns
     -------
     ndarray, shape (n, n)
+        The residual, rounded once to double precision.
 
     Examples
     --------
@@ -129,6 +132,7 @@ def refined_lyapunov(A: np.ndarray, Q: np.ndarray, transpose: bool, steps: int,
     Parameters
     ----------
     A, Q : ndarray, shape (n, n)
+        The matrix and the constant term of the equation.
     transpose : bool
         ``True``: the cost form ``A' X + X A + Q = 0`` (``Ae = A'``).
     steps : int
@@ -136,11 +140,14 @@ def refined_lyapunov(A: np.ndarray, Q: np.ndarray, transpose: bool, steps: int,
     op : LyapunovOperator, optional
         The operator of ``Ae``, if already at hand.
     Al, Ql : ndarray, shape (n, n), optional
+        Low-order parts of ``A`` and ``Q`` (zero when left out).
 
     Returns
     -------
     X : ndarray, shape (n, n)
+        The refined solution.
     op : LyapunovOperator
+        The operator of ``Ae``, for further solves (e.g. the adjoint).
     used : int
         Refinement steps kept.
 

@@ -47,6 +47,7 @@ def second_order_blocks(A: Any, B: Any = None) -> SecondOrderBlocks | None:
     Parameters
     ----------
     A : array_like, shape (n, n)
+        The state matrix, positions first then velocities.
     B : array_like, shape (n, m), optional
         If given, its first ``p`` rows must be zero too.
 
@@ -97,6 +98,7 @@ def positions_for_inputs(n: int, m: int | None = None, *, what: str = "this desi
     Returns
     -------
     int
+        ``p = n // 2``.
 
     Raises
     ------

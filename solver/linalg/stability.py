@@ -44,6 +44,7 @@ def spectral_abscissa(A: Any) -> Any:
     Returns
     -------
     float or ndarray, shape (...)
+        ``max Re eig(A)`` (in the units of ``A``, e.g. 1/s), a float for one matrix.
 
     Raises
     ------
@@ -69,10 +70,12 @@ def hurwitz_margin(A: Any) -> Any:
     Parameters
     ----------
     A : array_like, shape (..., n, n)
+        One matrix or a stack of them.
 
     Returns
     -------
     float or ndarray, shape (...)
+        The margin, in the units of the entries of ``A``.
 
     Examples
     --------
@@ -130,6 +133,7 @@ def is_hurwitz(A: Any, margin: float | None = None) -> Any:
     Returns
     -------
     bool or ndarray of bool
+        ``True`` where every eigenvalue lies left of ``-margin``; of shape ``(...)`` for a stack.
 
     Examples
     --------
@@ -147,6 +151,17 @@ def is_hurwitz(A: Any, margin: float | None = None) -> Any:
 
 def format_eigenvalues(eigs: Any) -> str:
     """Eigenvalues as a short one-line list, largest real part first (for messages).
+
+    Parameters
+    ----------
+    eigs : array_like of complex, any shape
+        The eigenvalues (flattened).
+
+    Returns
+    -------
+    str
+        ``[a, b+cj, ...]`` with six significant digits; an imaginary part below ``1e-12 |z|``
+        is left out.
 
     Examples
     --------

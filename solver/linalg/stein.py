@@ -32,10 +32,12 @@ def stein_doubling(Phi: np.ndarray, Q: np.ndarray) -> np.ndarray:
     Phi : ndarray, shape (n, n)
         Schur-stable.
     Q : ndarray, shape (n, n)
+        The constant term.
 
     Returns
     -------
     ndarray, shape (n, n)
+        The summed series, symmetrized.
 
     Examples
     --------
@@ -65,6 +67,7 @@ def solve_stein(Phi: np.ndarray, Q: np.ndarray, what: str = "a discrete Lyapunov
     Parameters
     ----------
     Phi : ndarray, shape (n, n)
+        The transition matrix, Schur-stable (all eigenvalues inside the unit circle).
     Q : ndarray, shape (n, n)
         Symmetric.
     what : str
@@ -76,6 +79,7 @@ def solve_stein(Phi: np.ndarray, Q: np.ndarray, what: str = "a discrete Lyapunov
     Returns
     -------
     X : ndarray, shape (n, n)
+        The solution, after one correction step on the residual.
 
     Raises
     ------
