@@ -488,14 +488,8 @@ def controllability_lyapunov(A: Any, Q: Any, *, rtol: float | None = None, name:
         Hurwitz (unless ``require_hurwitz=False``).
     Q : array_like, shape (n, n)
         Right-hand side, e.g. ``B B'`` for the controllability Gramian.
-    rtol : float, optional
-        Relative residual tolerance, default :func:`default_rtol`.
-    name : str
-        Name of ``A`` in error messages.
-    require_hurwitz : bool
+    rtol, name, require_hurwitz, refine
         As in :func:`solve_lyapunov`.
-    refine : int
-        Refinement steps at most.
 
     Returns
     -------
@@ -529,14 +523,8 @@ def observability_lyapunov(A: Any, Q: Any, *, rtol: float | None = None, name: s
         Hurwitz (unless ``require_hurwitz=False``).
     Q : array_like, shape (n, n)
         Right-hand side, e.g. ``C' C`` or ``Q + F'RF`` for a cost.
-    rtol : float, optional
-        Relative residual tolerance, default :func:`default_rtol`.
-    name : str
-        Name of ``A`` in error messages.
-    require_hurwitz : bool
+    rtol, name, require_hurwitz, refine
         As in :func:`solve_lyapunov`.
-    refine : int
-        Refinement steps at most.
 
     Returns
     -------

@@ -39,6 +39,32 @@ def relative_stationarity(scaling: Scaling, e: Evaluation) -> float:
     The cost factor cancels, so the scaled evaluation suffices. At ``theta = 0`` the norm of
     ``theta`` is replaced by the physical size of a unit normalized parameter, so that the
     measure stays a gradient test.
+
+    Parameters
+    ----------
+    scaling : Scaling
+        The change of variables of the scaled problem ``e`` was evaluated on.
+    e : Evaluation
+        A stable evaluation of the scaled problem, with its gradient.
+
+    Returns
+    -------
+    float
+        Dimensionless; zero at a stationary point.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from mancal.nlp.lqcost import scale_problem
+    >>> from mancal.nlp.reduced_space import newton
+    >>> # A PD gain on an unstable mass (stiffness -4e4 s^-2): the full state feedback, so the
+    >>> # optimum is the Riccati gain, F = -R^-1 B' P = [-800.00125, -4.12310866].
+    >>> A, B = np.array([[0.0, 1.0], [4e4, 0.0]]), np.array([[0.0], [100.0]])
+    >>> E = np.array([[[1.0, 0.0]], [[0.0, 1.0]]])
+    >>> problem, scaling = scale_problem(A, B, np.eye(2), np.eye(1), np.eye(2), E, np.zeros((1, 2)))
+    >>> best = newton(problem, scaling.to_scaled(np.array([-800.0, -4.0])))
+    >>> bool(relative_stationarity(scaling, best.evaluation) < 1e-10)
+    True
     """
     d = scaling.d
     g = np.linalg.norm(d * e.gradient)
@@ -86,6 +112,42 @@ def certify(model, scaling: Scaling, theta_scaled: np.ndarray) -> Certificate:
     For ``lambda_max`` with an *accidental* multiple top eigenvalue (a nonsmooth point), the
     gradient reported is the minimal-norm element of the subdifferential (zero at a
     nonsmooth minimum) and the Hessian is that of the cluster mean.
+
+    Parameters
+    ----------
+    model : TraceCost or LambdaMaxCost
+        The cost model of the scaled problem.
+    scaling : Scaling
+        Its change of variables, for the physical units of the certificate.
+    theta_scaled : ndarray, shape (k,)
+        The point, in normalized parameters.
+
+    Returns
+    -------
+    Certificate
+        Gradient, stationarity, Hessian and its eigenvalues, and the spectral abscissa (1/s),
+        in physical units.
+
+    Raises
+    ------
+    ArgumentError
+        The gain is not stabilizing.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from mancal.nlp.lqcost import scale_problem
+    >>> from mancal.nlp.reduced_space import newton
+    >>> # A PD gain on an unstable mass (stiffness -4e4 s^-2): the full state feedback, so the
+    >>> # optimum is the Riccati gain, F = -R^-1 B' P = [-800.00125, -4.12310866].
+    >>> A, B = np.array([[0.0, 1.0], [4e4, 0.0]]), np.array([[0.0], [100.0]])
+    >>> E = np.array([[[1.0, 0.0]], [[0.0, 1.0]]])
+    >>> problem, scaling = scale_problem(A, B, np.eye(2), np.eye(1), np.eye(2), E, np.zeros((1, 2)))
+    >>> best = newton(problem, scaling.to_scaled(np.array([-800.0, -4.0])))
+    >>> from mancal.nlp.lqcost import TraceCost
+    >>> cert = certify(TraceCost(problem), scaling, best.theta)
+    >>> cert.positive_definite, bool(cert.stationarity < 1e-10), round(cert.spectral_abscissa, 3)
+    (True, True, -156.156)
     """
     th = np.asarray(theta_scaled, float)
     e = model.evaluate(th, 2)
@@ -267,6 +329,7 @@ def grid_costs(problem: LQProblem, thetas: np.ndarray, D: np.ndarray | None = No
     Returns
     -------
     ndarray, shape (N,)
+        The cost of the scaled problem at each point; ``inf`` where not stabilizing.
 
     Examples
     --------
@@ -311,41 +374,13 @@ def grid_costs(problem: LQProblem, thetas: np.ndarray, D: np.ndarray | None = No
     return out
 
 
-def global_check(
-    problem: LQProblem,
-    scaling: Scaling,
-    theta_opt_scaled: np.ndarray,
-    *,
-    lambda_scale: np.ndarray | None = None,
-    grid: int = 121,
-    max_enlarge: int = 3,
-) -> GlobalCheck:
-    """Grid search for every local minimum of a two-parameter structured cost.
+def _grid_candidates(problem: LQProblem, lambda_scale: np.ndarray | None, rho: float, grid: int,
+                     max_enlarge: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, float, bool]:
+    """Grid points no worse than their eight neighbours, on a box doubled while one is on its edge.
 
-    Parameters
-    ----------
-    problem : LQProblem
-        Scaled problem with ``k = 2``.
-    scaling : Scaling
-    theta_opt_scaled : ndarray, shape (2,)
-        The optimum to check (normalized parameters).
-    lambda_scale : ndarray, shape (n,), optional
-        Check ``lambda_max(D P D)`` instead of ``tr(P W)``.
-    grid : int
-        Points per axis.
-    max_enlarge : int
-        Box doublings allowed while a candidate is on the edge.
-
-    Returns
-    -------
-    GlobalCheck
+    Returns the axis, the candidates' index pairs, the grid costs, the final half-width ``rho``
+    and whether a candidate was still on the edge.
     """
-    if problem.k != 2:
-        raise ArgumentError(f"the global check is for two-parameter structures, this one has {problem.k}")
-    model = TraceCost(problem) if lambda_scale is None else LambdaMaxCost(problem, lambda_scale)
-    th_opt = np.asarray(theta_opt_scaled, float)
-    J_opt = model.evaluate(th_opt, 0).J
-    rho = 4.0 * max(float(np.max(np.abs(th_opt))), 1.0)
     edge = True
     for _ in range(max_enlarge + 1):
         axis = np.linspace(-rho, rho, grid)
@@ -364,6 +399,67 @@ def global_check(
         if not edge:
             break
         rho *= 2.0
+    return axis, cand, Jg, rho, edge
+
+
+def global_check(
+    problem: LQProblem,
+    scaling: Scaling,
+    theta_opt_scaled: np.ndarray,
+    *,
+    lambda_scale: np.ndarray | None = None,
+    grid: int = 121,
+    max_enlarge: int = 3,
+) -> GlobalCheck:
+    """Grid search for every local minimum of a two-parameter structured cost.
+
+    Parameters
+    ----------
+    problem : LQProblem
+        Scaled problem with ``k = 2``.
+    scaling : Scaling
+        Its change of variables, for the physical units of the result.
+    theta_opt_scaled : ndarray, shape (2,)
+        The optimum to check (normalized parameters).
+    lambda_scale : ndarray, shape (n,), optional
+        Check ``lambda_max(D P D)`` instead of ``tr(P W)``.
+    grid : int
+        Points per axis.
+    max_enlarge : int
+        Box doublings allowed while a candidate is on the edge.
+
+    Returns
+    -------
+    GlobalCheck
+        The box, the refined local minima and whether the given optimum is the best of them.
+
+    Raises
+    ------
+    ArgumentError
+        The structure does not have two parameters.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from mancal.nlp.lqcost import scale_problem
+    >>> from mancal.nlp.reduced_space import newton
+    >>> # A PD gain on an unstable mass (stiffness -4e4 s^-2): the full state feedback, so the
+    >>> # optimum is the Riccati gain, F = -R^-1 B' P = [-800.00125, -4.12310866].
+    >>> A, B = np.array([[0.0, 1.0], [4e4, 0.0]]), np.array([[0.0], [100.0]])
+    >>> E = np.array([[[1.0, 0.0]], [[0.0, 1.0]]])
+    >>> problem, scaling = scale_problem(A, B, np.eye(2), np.eye(1), np.eye(2), E, np.zeros((1, 2)))
+    >>> best = newton(problem, scaling.to_scaled(np.array([-800.0, -4.0])))
+    >>> check = global_check(problem, scaling, best.theta, grid=41)
+    >>> check.is_global, len(check.minima)
+    (True, 1)
+    """
+    if problem.k != 2:
+        raise ArgumentError(f"the global check is for two-parameter structures, this one has {problem.k}")
+    model = TraceCost(problem) if lambda_scale is None else LambdaMaxCost(problem, lambda_scale)
+    th_opt = np.asarray(theta_opt_scaled, float)
+    J_opt = model.evaluate(th_opt, 0).J
+    rho = 4.0 * max(float(np.max(np.abs(th_opt))), 1.0)
+    axis, cand, Jg, rho, edge = _grid_candidates(problem, lambda_scale, rho, grid, max_enlarge)
     minima: list[LocalMinimum] = []
     seen: list[np.ndarray] = []
     for i, j in cand:

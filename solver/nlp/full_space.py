@@ -216,17 +216,30 @@ def build_nlp(problem: LQProblem, theta0: np.ndarray, *, criterion: str = "trace
     theta0 : ndarray, shape (k,)
         Stabilizing start; the Lyapunov factors start at their exact values for it.
     criterion : {"trace", "lambda_max"}
+        Minimize ``tr(P W)`` or ``lambda_max(D P D)`` (by its epigraph).
     lambda_scale : ndarray, shape (n,), optional
         ``D`` of the ``lambda_max`` epigraph.
 
     Returns
     -------
     FullSpaceNLP
+        The CasADi expressions, the feasible start and the bounds.
 
     Raises
     ------
     ArgumentError
         Too many states, unknown criterion, or a non-stabilizing start.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from mancal.nlp.lqcost import LQProblem
+    >>> from mancal.nlp.full_space import build_nlp, extract, run_ipopt
+    >>> # x' = x + u, u = theta x, cost int x^2 + u^2: optimum theta = -1 - sqrt(2).
+    >>> prob = LQProblem(np.eye(1), np.eye(1), np.eye(1), np.eye(1), np.eye(1), np.ones((1, 1, 1)), np.zeros((1, 1)))
+    >>> nlp = build_nlp(prob, np.array([-2.0]))
+    >>> nlp.k, nlp.n, int(nlp.x.numel()), float(nlp.x0[0])  # theta and one Cholesky entry
+    (1, 1, 2, -2.0)
     """
     e0 = _check(problem, np.asarray(theta0, float), criterion)
     n, k = problem.n, problem.k
@@ -375,6 +388,7 @@ def run_ipopt(nlp: FullSpaceNLP, problem: LQProblem, *, tol: float = 1e-14, max_
     Parameters
     ----------
     nlp : FullSpaceNLP
+        The NLP of :func:`build_nlp`.
     problem : LQProblem
         To evaluate the end points (stability and cost).
     tol, max_iter, verbose
@@ -389,6 +403,20 @@ def run_ipopt(nlp: FullSpaceNLP, problem: LQProblem, *, tol: float = 1e-14, max_
     stats : dict
         IPOPT's statistics of the attempt kept (``success`` False when none was accepted).
     attempts : list of dict
+        One per IPOPT run: ``mu_init``, ``theta_max_fact``, ``status``, ``iterations`` and
+        ``accepted``.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from mancal.nlp.lqcost import LQProblem
+    >>> from mancal.nlp.full_space import build_nlp, extract, run_ipopt
+    >>> # x' = x + u, u = theta x, cost int x^2 + u^2: optimum theta = -1 - sqrt(2).
+    >>> prob = LQProblem(np.eye(1), np.eye(1), np.eye(1), np.eye(1), np.eye(1), np.ones((1, 1, 1)), np.zeros((1, 1)))
+    >>> nlp = build_nlp(prob, np.array([-2.0]))
+    >>> solution, stats, attempts = run_ipopt(nlp, prob)
+    >>> stats["success"], round(float(solution["x"][0]), 8), attempts[0]["status"]
+    (True, -2.41421356, 'Solve_Succeeded')
     """
     k = nlp.k
     attempts: list[dict] = []
@@ -429,7 +457,37 @@ def run_ipopt(nlp: FullSpaceNLP, problem: LQProblem, *, tol: float = 1e-14, max_
 
 
 def extract(nlp: FullSpaceNLP, solution: dict, stats: dict, attempts: list[dict]) -> FullSpaceResult:
-    """The result of a run: ``theta``, the certificate's margin, ``t`` and the multiplier ``Z``."""
+    """The result of a run: ``theta``, the certificate's margin, ``t`` and the multiplier ``Z``.
+
+    Parameters
+    ----------
+    nlp : FullSpaceNLP
+        The NLP that was solved.
+    solution : dict
+        ``x`` and ``lam_g`` of the run kept (from :func:`run_ipopt`).
+    stats : dict
+        IPOPT's statistics of that run.
+    attempts : list of dict
+        Every run, as :func:`run_ipopt` lists them.
+
+    Returns
+    -------
+    FullSpaceResult
+        ``margin_ratio`` is ``lambda_min`` of the stability certificate over its floor ``eps``;
+        ``t`` and ``multiplier`` are set for ``lambda_max`` only.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from mancal.nlp.lqcost import LQProblem
+    >>> from mancal.nlp.full_space import build_nlp, extract, run_ipopt
+    >>> # x' = x + u, u = theta x, cost int x^2 + u^2: optimum theta = -1 - sqrt(2).
+    >>> prob = LQProblem(np.eye(1), np.eye(1), np.eye(1), np.eye(1), np.eye(1), np.ones((1, 1, 1)), np.zeros((1, 1)))
+    >>> nlp = build_nlp(prob, np.array([-2.0]))
+    >>> result = extract(nlp, *run_ipopt(nlp, prob))
+    >>> result.success, round(float(result.theta[0]), 8), result.margin_ratio > 1.0
+    (True, -2.41421356, True)
+    """
     n, k, nt = nlp.n, nlp.k, nlp.nt
     idx = np.tril_indices(n)
     xopt = solution["x"]

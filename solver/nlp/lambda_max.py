@@ -28,7 +28,30 @@ __all__ = ["LambdaMaxCost", "top_eigen"]
 
 
 def top_eigen(P: np.ndarray, D: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Eigenvalues (ascending) and eigenvectors of ``D P D``."""
+    """Eigenvalues (ascending) and eigenvectors of ``D P D``.
+
+    Parameters
+    ----------
+    P : ndarray, shape (n, n)
+        A Lyapunov solution, symmetric up to rounding.
+    D : ndarray, shape (n,)
+        Diagonal of the map to physical coordinates.
+
+    Returns
+    -------
+    eigenvalues : ndarray, shape (n,)
+        Ascending.
+    eigenvectors : ndarray, shape (n, n)
+        Orthonormal, column ``i`` for eigenvalue ``i``.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from mancal.nlp.lambda_max import top_eigen
+    >>> lam, V = top_eigen(np.diag([1.0, 2.0]), np.array([3.0, 1.0]))
+    >>> lam.tolist()  # D P D = diag(9, 2)
+    [2.0, 9.0]
+    """
     Pd = D[:, None] * P * D[None, :]
     return np.linalg.eigh(0.5 * (Pd + Pd.T))
 

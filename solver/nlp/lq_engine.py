@@ -76,6 +76,16 @@ def sym(X: np.ndarray) -> np.ndarray:
     """The symmetric part ``(X + X') / 2`` (Lyapunov right-hand sides and Hessians are symmetric
     up to rounding; the solvers and eigenvalue routines want them exactly so).
 
+    Parameters
+    ----------
+    X : ndarray, shape (n, n)
+        A square matrix.
+
+    Returns
+    -------
+    ndarray, shape (n, n)
+        Its symmetric part, exactly symmetric.
+
     Examples
     --------
     >>> import numpy as np
@@ -323,7 +333,19 @@ class LQPoint:
 
 
 def schur_eigenvalues(T: np.ndarray) -> np.ndarray:
-    """Eigenvalues of a standardized real quasi-triangular Schur factor, shape (n,), complex.
+    """Eigenvalues of a standardized real quasi-triangular Schur factor.
+
+    Parameters
+    ----------
+    T : ndarray, shape (n, n)
+        Real Schur factor as LAPACK returns it: 1x1 blocks and standardized 2x2 blocks
+        (equal diagonal entries, off-diagonal entries of opposite sign) on the diagonal.
+
+    Returns
+    -------
+    ndarray, shape (n,), complex
+        The eigenvalues in the order of the diagonal blocks, each complex pair with the
+        positive imaginary part first.
 
     Examples
     --------

@@ -172,7 +172,29 @@ class Evaluation:
 
 
 def closed_loop_eigenvalues(A: np.ndarray, B: np.ndarray, F: np.ndarray) -> np.ndarray:
-    """Eigenvalues of ``A + B F``."""
+    """Eigenvalues of ``A + B F``.
+
+    Parameters
+    ----------
+    A : ndarray, shape (n, n)
+        State matrix.
+    B : ndarray, shape (n, m)
+        Input matrix.
+    F : ndarray, shape (m, n)
+        State-feedback gain, ``u = F x``.
+
+    Returns
+    -------
+    ndarray, shape (n,), complex
+        The closed-loop eigenvalues (in the time unit of ``A``, e.g. 1/s), unordered.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from mancal.nlp.lqcost import closed_loop_eigenvalues
+    >>> closed_loop_eigenvalues(np.zeros((1, 1)), np.eye(1), np.array([[-2.0]]))
+    array([-2.])
+    """
     return np.linalg.eigvals(A + B @ F)
 
 
@@ -184,12 +206,30 @@ def evaluate(problem: LQProblem, theta: np.ndarray, order: int = 0) -> Evaluatio
     Parameters
     ----------
     problem : LQProblem
+        The structured LQ problem.
     theta : ndarray, shape (k,)
+        The gain parameters, ``F = offset + sum_k theta_k basis[k]``.
     order : {0, 1, 2}
+        Highest derivative wanted.
 
     Returns
     -------
     Evaluation
+        The gain, the closed-loop eigenvalues, the cost and (for a stable gain) the
+        derivatives asked for.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from mancal.nlp.lqcost import LQProblem, evaluate
+    >>> # x' = u, u = theta x, cost int x^2 + u^2 from x0 = 1: J = -(1 + theta^2) / (2 theta).
+    >>> pb = LQProblem(A=np.zeros((1, 1)), B=np.eye(1), Q=np.eye(1), R=np.eye(1), W=np.eye(1),
+    ...                basis=np.ones((1, 1, 1)), offset=np.zeros((1, 1)))
+    >>> e = evaluate(pb, np.array([-2.0]), order=2)
+    >>> e.J, e.gradient.tolist(), e.hessian.tolist()
+    (1.25, [-0.375], [[0.125]])
+    >>> evaluate(pb, np.array([1.0])).J
+    inf
     """
     theta = np.asarray(theta, dtype=float)
     engine = problem.engine
@@ -217,6 +257,36 @@ def derivatives(problem: LQProblem, e: Evaluation, order: int = 2) -> Evaluation
 
     The gradient costs one Lyapunov solve (the adjoint ``L``), the Hessian ``k`` more (the
     forward sensitivities, :meth:`mancal.nlp.lq_engine.LQEngine.hessian`).
+
+    Parameters
+    ----------
+    problem : LQProblem
+        The problem ``e`` was evaluated on.
+    e : Evaluation
+        A stable evaluation (derivatives already present are kept).
+    order : {1, 2}
+        Highest derivative wanted (``0`` returns ``e`` as it is).
+
+    Returns
+    -------
+    Evaluation
+        ``e`` with ``gradient`` (shape (k,)) and, for ``order == 2``, ``hessian`` (shape (k, k)).
+
+    Raises
+    ------
+    ArgumentError
+        ``e`` is not a stabilizing gain.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from mancal.nlp.lqcost import LQProblem, evaluate
+    >>> # x' = u, u = theta x, cost int x^2 + u^2 from x0 = 1: J = -(1 + theta^2) / (2 theta).
+    >>> pb = LQProblem(A=np.zeros((1, 1)), B=np.eye(1), Q=np.eye(1), R=np.eye(1), W=np.eye(1),
+    ...                basis=np.ones((1, 1, 1)), offset=np.zeros((1, 1)))
+    >>> e = derivatives(pb, evaluate(pb, np.array([-2.0])), order=2)
+    >>> e.gradient.tolist(), e.hessian.tolist()
+    ([-0.375], [[0.125]])
     """
     if not e.stable:
         raise ArgumentError("derivatives need a stabilizing gain")
@@ -233,7 +303,35 @@ def derivatives(problem: LQProblem, e: Evaluation, order: int = 2) -> Evaluation
 
 
 def cost_sensitivities(problem: LQProblem, e: Evaluation) -> np.ndarray:
-    """``dP/dtheta_k`` in the problem's coordinates, shape (k, n, n) (one solve per parameter)."""
+    """``dP/dtheta_k`` in the problem's coordinates (one Lyapunov solve per parameter).
+
+    Parameters
+    ----------
+    problem : LQProblem
+        The problem ``e`` was evaluated on.
+    e : Evaluation
+        A stable evaluation.
+
+    Returns
+    -------
+    ndarray, shape (k, n, n)
+        The derivative of ``P`` with respect to each parameter.
+
+    Raises
+    ------
+    ArgumentError
+        ``e`` is not a stabilizing gain.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from mancal.nlp.lqcost import LQProblem, evaluate
+    >>> # x' = u, u = theta x, cost int x^2 + u^2 from x0 = 1: J = -(1 + theta^2) / (2 theta).
+    >>> pb = LQProblem(A=np.zeros((1, 1)), B=np.eye(1), Q=np.eye(1), R=np.eye(1), W=np.eye(1),
+    ...                basis=np.ones((1, 1, 1)), offset=np.zeros((1, 1)))
+    >>> cost_sensitivities(pb, evaluate(pb, np.array([-2.0]))).tolist()  # dJ/dtheta, W = 1
+    [[[-0.375]]]
+    """
     if not e.stable:
         raise ArgumentError("sensitivities need a stabilizing gain")
     engine, pt = _engine_point(problem, e)
@@ -241,7 +339,37 @@ def cost_sensitivities(problem: LQProblem, e: Evaluation) -> np.ndarray:
 
 
 def hessian_vector(problem: LQProblem, e: Evaluation, v: np.ndarray) -> np.ndarray:
-    """Hessian-vector product ``H v`` at a stable evaluation (two Lyapunov solves)."""
+    """Hessian-vector product ``H v`` at a stable evaluation (two Lyapunov solves).
+
+    Parameters
+    ----------
+    problem : LQProblem
+        The problem ``e`` was evaluated on.
+    e : Evaluation
+        A stable evaluation (its adjoint is computed if missing).
+    v : ndarray, shape (k,)
+        The direction in parameter space.
+
+    Returns
+    -------
+    ndarray, shape (k,)
+        ``H v``, with ``H`` the Hessian of ``J`` in ``theta``.
+
+    Raises
+    ------
+    ArgumentError
+        ``e`` is not a stabilizing gain.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from mancal.nlp.lqcost import LQProblem, evaluate
+    >>> # x' = u, u = theta x, cost int x^2 + u^2 from x0 = 1: J = -(1 + theta^2) / (2 theta).
+    >>> pb = LQProblem(A=np.zeros((1, 1)), B=np.eye(1), Q=np.eye(1), R=np.eye(1), W=np.eye(1),
+    ...                basis=np.ones((1, 1, 1)), offset=np.zeros((1, 1)))
+    >>> hessian_vector(pb, evaluate(pb, np.array([-2.0])), np.array([1.0])).tolist()
+    [0.125]
+    """
     e = derivatives(problem, e, 1)
     engine, pt = _engine_point(problem, e)
     return engine.hessian_vector(pt, e.Lh, v, e.Nh)
@@ -259,12 +387,25 @@ def cost_error(problem: LQProblem, e: Evaluation) -> float:
     Parameters
     ----------
     problem : LQProblem
+        The problem ``e`` was evaluated on.
     e : Evaluation
         A stable evaluation (the adjoint is computed if missing).
 
     Returns
     -------
     float
+        The error estimate, in the units of ``J``.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from mancal.nlp.lqcost import LQProblem, evaluate
+    >>> # x' = u, u = theta x, cost int x^2 + u^2 from x0 = 1: J = -(1 + theta^2) / (2 theta).
+    >>> pb = LQProblem(A=np.zeros((1, 1)), B=np.eye(1), Q=np.eye(1), R=np.eye(1), W=np.eye(1),
+    ...                basis=np.ones((1, 1, 1)), offset=np.zeros((1, 1)))
+    >>> e = evaluate(pb, np.array([-2.0]))
+    >>> bool(cost_error(pb, e) < 1e-14 * e.J), cost_error(pb, evaluate(pb, np.array([1.0])))
+    (True, inf)
     """
     if not e.stable:
         return float("inf")
@@ -349,6 +490,51 @@ def scale_problem(A, B, Q, R, W, basis, offset) -> tuple[LQProblem, Scaling]:
     ``S`` from LAPACK's diagonal balancing of ``A`` and ``omega0 = ||S^-1 A S||_2``. The input
     scale makes ``||B~||_2 = 1``; ``c_q`` makes ``||Q~||_2 + ||R~||_2 = 1`` and ``c_w`` makes
     ``tr(W~) = 1``.
+
+    Parameters
+    ----------
+    A : array_like, shape (n, n)
+        State matrix (1/s).
+    B : array_like, shape (n, m)
+        Input matrix.
+    Q : array_like, shape (n, n)
+        State weight.
+    R : array_like, shape (m, m)
+        Input weight.
+    W : array_like, shape (n, n)
+        Initial-state weight, positive semidefinite and nonzero.
+    basis : array_like, shape (k, m, n)
+        The gain's basis matrices ``E_k``.
+    offset : array_like, shape (m, n)
+        The gain's fixed part ``F0``.
+
+    Returns
+    -------
+    problem : LQProblem
+        The scaled problem.
+    scaling : Scaling
+        The change of variables back to the physical problem.
+
+    Raises
+    ------
+    ArgumentError
+        ``W`` has a trace that is not positive.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from mancal.nlp.lqcost import LQProblem, evaluate, scale_problem
+    >>> A, B = np.array([[0.0, 1.0], [4e4, 0.0]]), np.array([[0.0], [100.0]])
+    >>> E = np.array([[[1.0, 0.0]], [[0.0, 1.0]]])
+    >>> scaled, sc = scale_problem(A, B, np.eye(2), np.eye(1), np.eye(2), E, np.zeros((1, 2)))
+    >>> sc.omega0, scaled.A.tolist()
+    (200.0, [[0.0, 1.0], [1.0, 0.0]])
+    >>> theta = np.array([-800.0, -4.0])
+    >>> physical = LQProblem(A=A, B=B, Q=np.eye(2), R=np.eye(1), W=np.eye(2), basis=E,
+    ...                      offset=np.zeros((1, 2)))
+    >>> J, Js = evaluate(physical, theta).J, evaluate(scaled, sc.to_scaled(theta)).J
+    >>> bool(abs(sc.cost_factor * Js - J) < 1e-12 * J)  # the same cost up to rounding
+    True
     """
     A = np.asarray(A, float)
     B = np.asarray(B, float)

@@ -81,7 +81,30 @@ class NewtonResult:
 
 
 def default_stationarity(e: Evaluation) -> float:
-    """``||g|| max(||theta||, 1) / J``."""
+    """``||g|| max(||theta||, 1) / J``, the relative stationarity of an evaluation.
+
+    Invariant under a rescaling of the cost, and of the parameters where they are large.
+
+    Parameters
+    ----------
+    e : Evaluation
+        A stable evaluation with its gradient.
+
+    Returns
+    -------
+    float
+        Dimensionless; zero at a stationary point.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from mancal.nlp.lqcost import LQProblem, evaluate
+    >>> from mancal.nlp.reduced_space import default_stationarity
+    >>> pb = LQProblem(A=np.zeros((1, 1)), B=np.eye(1), Q=np.eye(1), R=np.eye(1), W=np.eye(1),
+    ...                basis=np.ones((1, 1, 1)), offset=np.zeros((1, 1)))
+    >>> default_stationarity(evaluate(pb, np.array([-2.0]), order=1))  # 0.375 * 2 / 1.25
+    0.6
+    """
     return float(np.linalg.norm(e.gradient) * max(float(np.linalg.norm(e.theta)), 1.0) / abs(e.J))
 
 
@@ -406,6 +429,7 @@ def newton(
         Above this many parameters (default :data:`HESSIAN_LIMIT`) the step is truncated CG
         with Hessian-vector products, not the dense Hessian.
     max_backtracks : int
+        Trial steps per line search (halved, or quartered past the stability boundary).
     fallback : bool
         Run phases 2 and 3 when phase 1 does not converge (default True).
     max_total : int, optional

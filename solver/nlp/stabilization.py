@@ -110,7 +110,9 @@ def abscissa_gradients(problem: LQProblem, thetas: np.ndarray) -> tuple[np.ndarr
     Parameters
     ----------
     problem : LQProblem
+        The structured problem (its ``A``, ``B`` and gain map are used).
     thetas : ndarray, shape (N, k)
+        The parameter vectors, one per row.
 
     Returns
     -------
@@ -176,7 +178,9 @@ def gradient_sampling(problem: LQProblem, theta0: np.ndarray, *, target: float, 
     Parameters
     ----------
     problem : LQProblem
+        The structured problem (its ``A``, ``B`` and gain map are used).
     theta0 : ndarray, shape (k,)
+        The starting parameters (any finite closed loop).
     target : float
         Stop as soon as the abscissa is below this (e.g. ``-margin``).
     rng : numpy.random.Generator
@@ -196,6 +200,7 @@ def gradient_sampling(problem: LQProblem, theta0: np.ndarray, *, target: float, 
     alpha : float
         Its abscissa.
     iterations : int
+        Descent iterations taken.
 
     Examples
     --------
@@ -278,8 +283,11 @@ def shifted_barrier(problem: LQProblem, theta: np.ndarray, margin: float, max_ou
     Parameters
     ----------
     problem : LQProblem
+        The structured problem (its ``A``, ``B`` and gain map are used).
     theta : ndarray, shape (k,)
+        The starting parameters (any finite closed loop).
     margin : float
+        Target: spectral abscissa below ``-margin`` (in the problem's time unit).
     max_outer : int
         Shifts at most.
     shifts : list
@@ -428,6 +436,7 @@ def stabilize(problem: LQProblem, theta0: np.ndarray, *, margin: float = 0.05, m
         Ideally scaled (:func:`mancal.nlp.lqcost.scale_problem`), so that eigenvalues are O(1)
         and the sampling radii are in the natural units.
     theta0 : ndarray, shape (k,)
+        The starting parameters (any finite closed loop).
     margin : float
         Target: spectral abscissa below ``-margin``.
     max_outer : int
