@@ -28,6 +28,30 @@ def resolve_file(given: str | Path, what: str, shipped: Callable[[str], Path],
     A value that looks like a path (a ``.toml`` suffix, an existing file, a separator) is a
     path; anything else is a shipped name, looked up by ``shipped`` (which raises when unknown).
 
+    Parameters
+    ----------
+    given : str or pathlib.Path
+        A path or a shipped name.
+    what : str
+        What the file is (``"parameter file"``), for the messages.
+    shipped : callable
+        ``shipped(name) -> Path`` of a shipped file; raises for an unknown name.
+    hint : str
+        Appended to the message for a missing path without a ``.toml`` suffix.
+
+    Returns
+    -------
+    path : pathlib.Path
+        The file to read.
+    shown : str
+        The name as given, for messages.
+
+    Raises
+    ------
+    ParameterError
+        The path does not exist, is a directory or is not a regular file (and whatever
+        ``shipped`` raises for an unknown name).
+
     Examples
     --------
     >>> from mancal.model.params import shipped_path
@@ -50,6 +74,26 @@ def resolve_file(given: str | Path, what: str, shipped: Callable[[str], Path],
 
 def read_toml(path: Path, shown: str, what: str) -> dict[str, Any]:
     """The parsed TOML document of ``path``, refusing oversized, binary, non-UTF-8 or empty files.
+
+    Parameters
+    ----------
+    path : pathlib.Path
+        The file.
+    shown : str
+        Its name as the user gave it, for the messages.
+    what : str
+        What the file is (``"parameter file"``), for the messages.
+
+    Returns
+    -------
+    dict
+        The TOML document.
+
+    Raises
+    ------
+    ParameterError
+        The file cannot be read, is over :data:`MAX_FILE_BYTES`, binary, not UTF-8, empty or not
+        valid TOML.
 
     Examples
     --------
@@ -83,6 +127,22 @@ def read_toml(path: Path, shown: str, what: str) -> dict[str, Any]:
 def check_keys(data: Mapping[str, Any], allowed: set[str], where: str, source: str) -> None:
     """Refuse keys of ``data`` outside ``allowed``, naming them as ``where + key``.
 
+    Parameters
+    ----------
+    data : mapping
+        The table read.
+    allowed : set of str
+        Its known keys.
+    where : str
+        The table's key with its dot (``"magnetic."``), for the messages.
+    source : str
+        The file, first in every message.
+
+    Raises
+    ------
+    ParameterError
+        A key is unknown; the message names it and the allowed keys.
+
     Examples
     --------
     >>> check_keys({"gap": 1.0}, {"gap", "B_sat"}, "magnetic.", "f.toml")
@@ -110,6 +170,16 @@ def table(data: Mapping[str, Any], name: str, source: str, required: bool = True
     where : str
         The enclosing table's key with its dot (``"constraints."``), for the messages.
 
+    Returns
+    -------
+    mapping
+        The table (an empty dict for a missing optional one).
+
+    Raises
+    ------
+    ParameterError
+        The table is missing (when required) or is not a table.
+
     Examples
     --------
     >>> table({"rotor": {"m": 1.0}}, "rotor", "f.toml")
@@ -134,6 +204,27 @@ def table(data: Mapping[str, Any], name: str, source: str, required: bool = True
 def required(data: Mapping[str, Any], key: str, where: str, source: str) -> Any:
     """The value of a required ``key`` of a table, named as ``where + key`` when missing.
 
+    Parameters
+    ----------
+    data : mapping
+        The table.
+    key : str
+        The key wanted.
+    where : str
+        The table's key with its dot (``"rotor."``), for the messages.
+    source : str
+        The file, first in every message.
+
+    Returns
+    -------
+    object
+        The value, unchecked.
+
+    Raises
+    ------
+    ParameterError
+        The key is missing.
+
     Examples
     --------
     >>> required({"gap": 5e-4}, "gap", "magnetic.", "f.toml")
@@ -152,6 +243,25 @@ def required(data: Mapping[str, Any], key: str, where: str, source: str) -> Any:
 def array(data: Mapping[str, Any], key: str, source: str) -> list:
     """The array of tables ``[[key]]`` of a document (empty when absent).
 
+    Parameters
+    ----------
+    data : mapping
+        The document.
+    key : str
+        The array's key.
+    source : str
+        The file, first in every message.
+
+    Returns
+    -------
+    list
+        The tables of the array, unchecked.
+
+    Raises
+    ------
+    ParameterError
+        The value is not an array.
+
     Examples
     --------
     >>> array({"sensors": [{"name": "s"}]}, "sensors", "f.toml")
@@ -167,6 +277,25 @@ def array(data: Mapping[str, Any], key: str, source: str) -> list:
 
 def number(value: Any, key: str, source: str) -> float:
     """``value`` as a finite float (booleans and strings refused), naming ``key``.
+
+    Parameters
+    ----------
+    value : object
+        The value read from the file.
+    key : str
+        The key as the file spells it (``rotor.mass``), named in the message.
+    source : str
+        The file, first in every message.
+
+    Returns
+    -------
+    float
+        ``value``, finite.
+
+    Raises
+    ------
+    ParameterError
+        ``value`` is not a number or not finite.
 
     Examples
     --------
@@ -190,12 +319,23 @@ def in_range(value: float, key: str, source: str, rule: str | None = None) -> fl
     Parameters
     ----------
     value : float
+        The value read, in the SI unit of the key.
     key : str
         The key as the file spells it (``poles[3].turns``).
     source : str
         The file.
     rule : str, optional
         The range entry (``poles.turns``), default ``key``.
+
+    Returns
+    -------
+    float
+        ``value``, unchanged.
+
+    Raises
+    ------
+    ParameterError
+        ``value`` is outside the meaningful range of the key.
 
     Examples
     --------
@@ -218,6 +358,25 @@ def in_range(value: float, key: str, source: str, rule: str | None = None) -> fl
 def positive(value: Any, key: str, source: str) -> float:
     """``value`` as a finite positive float, naming ``key``.
 
+    Parameters
+    ----------
+    value : object
+        The value read from the file.
+    key : str
+        The key as the file spells it (``rotor.mass``), named in the message.
+    source : str
+        The file, first in every message.
+
+    Returns
+    -------
+    float
+        ``value``, finite and positive.
+
+    Raises
+    ------
+    ParameterError
+        ``value`` is not a number, not finite or not positive.
+
     Examples
     --------
     >>> positive(0.5, "magnetic.gap", "f.toml")
@@ -231,6 +390,25 @@ def positive(value: Any, key: str, source: str) -> float:
 
 def nonnegative(value: Any, key: str, source: str) -> float:
     """``value`` as a finite float that is not negative, naming ``key``.
+
+    Parameters
+    ----------
+    value : object
+        The value read from the file.
+    key : str
+        The key as the file spells it (``rotor.mass``), named in the message.
+    source : str
+        The file, first in every message.
+
+    Returns
+    -------
+    float
+        ``value``, finite and not negative.
+
+    Raises
+    ------
+    ParameterError
+        ``value`` is not a number, not finite or negative.
 
     Examples
     --------
@@ -247,6 +425,29 @@ def whole(value: Any, key: str, source: str, low: int = 0, high: int | None = No
     """``value`` as a whole number in ``low..high`` (an integral float such as ``1e5`` counts).
 
     Booleans and fractional numbers are refused, naming ``key``.
+
+    Parameters
+    ----------
+    value : object
+        The value read from the file.
+    key : str
+        The key as the file spells it (``rotor.mass``), named in the message.
+    source : str
+        The file, first in every message.
+    low : int
+        Smallest value allowed.
+    high : int, optional
+        Largest value allowed (no bound by default).
+
+    Returns
+    -------
+    int
+        ``value`` as an int.
+
+    Raises
+    ------
+    ParameterError
+        ``value`` is not a whole number in ``low..high``.
 
     Examples
     --------
@@ -267,6 +468,27 @@ def whole(value: Any, key: str, source: str, low: int = 0, high: int | None = No
 
 def numbers(value: Any, key: str, source: str, count: int | None = None) -> tuple[float, ...]:
     """``value`` as a non-empty list of finite numbers (``count`` of them when given).
+
+    Parameters
+    ----------
+    value : object
+        The value read from the file.
+    key : str
+        The key as the file spells it (``rotor.mass``), named in the message.
+    source : str
+        The file, first in every message.
+    count : int, optional
+        Number of entries required.
+
+    Returns
+    -------
+    tuple of float
+        The entries, each finite.
+
+    Raises
+    ------
+    ParameterError
+        ``value`` is not a non-empty list of finite numbers, or has the wrong length.
 
     Examples
     --------
@@ -291,6 +513,25 @@ def numbers(value: Any, key: str, source: str, count: int | None = None) -> tupl
 def boolean(value: Any, key: str, source: str) -> bool:
     """``value`` if it is ``true`` or ``false`` (numbers and strings refused), naming ``key``.
 
+    Parameters
+    ----------
+    value : object
+        The value read from the file.
+    key : str
+        The key as the file spells it (``rotor.mass``), named in the message.
+    source : str
+        The file, first in every message.
+
+    Returns
+    -------
+    bool
+        ``value``.
+
+    Raises
+    ------
+    ParameterError
+        ``value`` is not a boolean.
+
     Examples
     --------
     >>> boolean(False, "design.continuous_reference", "f.toml")
@@ -303,6 +544,27 @@ def boolean(value: Any, key: str, source: str) -> bool:
 
 def choice(value: Any, key: str, source: str, choices: tuple[str, ...]) -> str:
     """``value`` if it is one of the strings ``choices``, naming ``key`` and the choices otherwise.
+
+    Parameters
+    ----------
+    value : object
+        The value read from the file.
+    key : str
+        The key as the file spells it (``rotor.mass``), named in the message.
+    source : str
+        The file, first in every message.
+    choices : tuple of str
+        The values allowed.
+
+    Returns
+    -------
+    str
+        ``value``.
+
+    Raises
+    ------
+    ParameterError
+        ``value`` is not one of ``choices``.
 
     Examples
     --------
@@ -322,6 +584,25 @@ def choice(value: Any, key: str, source: str, choices: tuple[str, ...]) -> str:
 def string(value: Any, key: str, source: str) -> str:
     """``value`` if it is a string, naming ``key`` otherwise.
 
+    Parameters
+    ----------
+    value : object
+        The value read from the file.
+    key : str
+        The key as the file spells it (``rotor.mass``), named in the message.
+    source : str
+        The file, first in every message.
+
+    Returns
+    -------
+    str
+        ``value``.
+
+    Raises
+    ------
+    ParameterError
+        ``value`` is not a string.
+
     Examples
     --------
     >>> string("eight_pole", "bearings[0].topology", "f.toml")
@@ -334,6 +615,25 @@ def string(value: Any, key: str, source: str) -> str:
 
 def identifier(value: Any, key: str, source: str) -> str:
     """``value`` if it is a Python identifier: names become symbols, parameter and function names.
+
+    Parameters
+    ----------
+    value : object
+        The value read from the file.
+    key : str
+        The key as the file spells it (``rotor.mass``), named in the message.
+    source : str
+        The file, first in every message.
+
+    Returns
+    -------
+    str
+        ``value``.
+
+    Raises
+    ------
+    ParameterError
+        ``value`` is not a Python identifier.
 
     Examples
     --------
