@@ -251,6 +251,11 @@ class Machine:
 def shipped_machines() -> list[str]:
     """Names of the shipped machine files.
 
+    Returns
+    -------
+    list of str
+        The names, sorted, as :func:`load_machine` accepts them.
+
     Examples
     --------
     >>> shipped_machines()
@@ -261,6 +266,16 @@ def shipped_machines() -> list[str]:
 
 def machine_path(name: str) -> Path:
     """Path of a shipped machine (or, failing that, shipped topology) file by name.
+
+    Parameters
+    ----------
+    name : str
+        The shipped name (no ``.toml`` suffix).
+
+    Returns
+    -------
+    pathlib.Path
+        The machine file, or the topology file of that name.
 
     Raises
     ------
@@ -294,6 +309,7 @@ def load_machine(machine: str | Path) -> Machine:
     Returns
     -------
     Machine
+        The rotor, its bearings with their topologies, and the excitation.
 
     Raises
     ------
@@ -331,6 +347,7 @@ def parse_machine(data: Mapping[str, Any], source: str = "<machine>", base: Path
     Returns
     -------
     Machine
+        The rotor, its bearings with their topologies, and the excitation.
 
     Raises
     ------

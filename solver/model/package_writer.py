@@ -129,6 +129,13 @@ def write_test_package(folder: str | Path, name: str = "prototype-package") -> s
     examples use to exercise the runtime on a model known to 1e-12; a real package comes
     from ``mancal derive --topology FILE --out DIR``.
 
+    Parameters
+    ----------
+    folder : str or pathlib.Path
+        The folder to write into (created if missing).
+    name : str
+        The package's name in its manifest.
+
     Returns
     -------
     str

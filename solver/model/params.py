@@ -260,6 +260,16 @@ def _machines_carrying(topology: str) -> list[str]:
 def shipped_path(name: str) -> Path:
     """Path of a shipped parameter file, by name.
 
+    Parameters
+    ----------
+    name : str
+        The shipped name (no ``.toml`` suffix).
+
+    Returns
+    -------
+    pathlib.Path
+        The parameter file.
+
     Raises
     ------
     ParameterError
@@ -352,6 +362,7 @@ def parse_parameters(
     Returns
     -------
     MotorBearingParameters or MatrixSystemParameters
+        The checked parameters: a motor-bearing model, or the matrices of a second-order or state-space system.
 
     Raises
     ------

@@ -181,11 +181,14 @@ def plant_of(parameters: "MotorBearingParameters | MatrixSystemParameters | Pack
         loaded operating point; anything else (matrices from
         a file, ROSS, or none) a :class:`~mancal.model.plant.MatrixPlant` of ``A``, ``B``.
     A : ndarray, shape (n, n)
+        The design model's state matrix (1/s, 1/s^2 in the velocity rows).
     B : ndarray, shape (n, m)
+        Its input matrix.
 
     Returns
     -------
     Plant
+        The plant, which evaluates the model at any operating point.
 
     Examples
     --------
@@ -205,6 +208,16 @@ def system_from_parameters(params: "MotorBearingParameters | MatrixSystemParamet
     """Build the design model of a parameter set (through the generated code if physical).
 
     A model package's ``A`` and ``B`` are its ``numpy_model.A(p)``, ``B(p)``.
+
+    Parameters
+    ----------
+    params : MotorBearingParameters, MatrixSystemParameters or PackageParameters
+        The parameter set, e.g. from :func:`mancal.load_parameters`.
+
+    Returns
+    -------
+    System
+        ``A`` (n, n), ``B`` (n, m), the weights ``Q``, ``R`` and the plant behind them.
 
     Examples
     --------

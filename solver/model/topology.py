@@ -216,6 +216,11 @@ class Topology:
 def shipped_topologies() -> list[str]:
     """Names of the shipped topology files.
 
+    Returns
+    -------
+    list of str
+        The names, sorted, as :func:`load_topology` accepts them.
+
     Examples
     --------
     >>> shipped_topologies()
@@ -226,6 +231,16 @@ def shipped_topologies() -> list[str]:
 
 def topology_path(name: str) -> Path:
     """Path of a shipped topology file by name.
+
+    Parameters
+    ----------
+    name : str
+        The shipped name (no ``.toml`` suffix).
+
+    Returns
+    -------
+    pathlib.Path
+        The topology file.
 
     Raises
     ------
@@ -255,6 +270,7 @@ def load_topology(topology: str | Path) -> Topology:
     Returns
     -------
     Topology
+        The poles (angle in degrees, area in m^2, turns), coils, gap (m) and saturation flux density (T).
 
     Raises
     ------
@@ -286,6 +302,7 @@ def parse_topology(data: Mapping[str, Any], source: str = "<topology>") -> Topol
     Returns
     -------
     Topology
+        The poles (angle in degrees, area in m^2, turns), coils, gap (m) and saturation flux density (T).
 
     Raises
     ------
