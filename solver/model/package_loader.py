@@ -52,6 +52,16 @@ _MAX_MANIFEST_BYTES = 4 << 20
 def is_model_package(path: str | Path) -> bool:
     """Whether ``path`` is a folder (a model package is one; :func:`load_model_package` checks the rest).
 
+    Parameters
+    ----------
+    path : str or pathlib.Path
+        A parameter file's path or name, or a package folder.
+
+    Returns
+    -------
+    bool
+        ``True`` for an existing folder.
+
     Examples
     --------
     >>> is_model_package("prototype"), is_model_package(".")
@@ -262,6 +272,22 @@ def read_verified(folder: Path, fname: str, digest: Any, src: str) -> bytes:
     The caller uses these bytes and only these (:func:`exec_module`): reading the file again,
     or letting the import system read a cached ``.pyc``, would run code that was not checked.
 
+    Parameters
+    ----------
+    folder : pathlib.Path
+        The package folder.
+    fname : str
+        The file's name, as the manifest lists it.
+    digest : str
+        Its expected sha256, in hex (anything else is refused as a mismatch).
+    src : str
+        The package, first in the messages.
+
+    Returns
+    -------
+    bytes
+        The file's content, verified.
+
     Raises
     ------
     ParameterError
@@ -297,6 +323,20 @@ def exec_module(code: bytes, path: Path, folder: Path) -> ModuleType:
     The module is named after the folder and the content (``mancal_model_package_<digest>_<stem>``)
     and is not entered in ``sys.modules``, so that two packages (or two versions of one) coexist.
     :func:`compile` works from the bytes given: no ``__pycache__`` is read or written.
+
+    Parameters
+    ----------
+    code : bytes
+        The verified source (from :func:`read_verified`).
+    path : pathlib.Path
+        The file it came from, for tracebacks and messages.
+    folder : pathlib.Path
+        The package folder, part of the module's name.
+
+    Returns
+    -------
+    types.ModuleType
+        The module, after its code ran.
 
     Raises
     ------
@@ -344,6 +384,16 @@ def parameter_rule(name: str) -> str | None:
     (``h``, ``m``, ``I_0``: a package of the shipped prototype) to the parameter file's
     (:data:`~mancal.model.plausibility.RANGES`).
 
+    Parameters
+    ----------
+    name : str
+        The package parameter's name.
+
+    Returns
+    -------
+    str or None
+        The key of the range in :mod:`mancal.model.plausibility`.
+
     Examples
     --------
     >>> parameter_rule("a.B.turns_per_pole"), parameter_rule("b.pole_area_3"), parameter_rule("h")
@@ -370,6 +420,27 @@ def checked_value(value: float, name: str, source: str, error: type[Exception] =
     Only the meaningful range (:func:`parameter_rule`): a parameter changed by a sweep or
     :meth:`PackageParameters.replace` may well be implausible, and warning there would repeat.
 
+    Parameters
+    ----------
+    value : float
+        The parameter's value, in its SI unit.
+    name : str
+        The parameter's name (see :func:`parameter_rule`).
+    source : str
+        The package, first in the message.
+    error : type of Exception
+        The exception raised (a :mod:`mancal.errors` class).
+
+    Returns
+    -------
+    float
+        ``value``, unchanged.
+
+    Raises
+    ------
+    ParameterError
+        ``value`` is outside the meaningful range (or ``error``, where given).
+
     Examples
     --------
     >>> checked_value(8.0, "rotor.mass", "pkg")
@@ -390,6 +461,27 @@ def checked_value(value: float, name: str, source: str, error: type[Exception] =
 
 def finite_value(value: Any, key: str, source: str, error: type[Exception] = ParameterError) -> float:
     """``value`` as a finite float (numbers only, booleans refused), naming ``key`` and ``source``.
+
+    Parameters
+    ----------
+    value : object
+        The value read (from a manifest or a replacement).
+    key : str
+        Its name, in the message.
+    source : str
+        The package, first in the message.
+    error : type of Exception
+        The exception raised (a :mod:`mancal.errors` class).
+
+    Returns
+    -------
+    float
+        ``value``, finite.
+
+    Raises
+    ------
+    ParameterError
+        ``value`` is not a number or not finite (or ``error``, where given).
 
     Examples
     --------
@@ -420,6 +512,29 @@ def _names(entries: Any, key: str, src: str) -> tuple[tuple[str, ...], tuple[str
 
 def weight_matrix(W: Any, key: str, size: int, definite: bool, src: str) -> np.ndarray:
     """A ``size x size`` LQ weight, finite and checked by :func:`mancal.linalg.weights.check_weight`.
+
+    Parameters
+    ----------
+    W : array_like, shape (size, size)
+        The weight as the manifest holds it.
+    key : str
+        Its name (``weights.Q``), in the messages.
+    size : int
+        Number of states (``Q``) or inputs (``R``).
+    definite : bool
+        Require positive definite (``R``); else positive semidefinite (``Q``).
+    src : str
+        The package, first in the messages.
+
+    Returns
+    -------
+    ndarray, shape (size, size)
+        The weight, symmetric.
+
+    Raises
+    ------
+    ParameterError
+        Not a finite ``size x size`` matrix of numbers, or not symmetric (semi)definite.
 
     Examples
     --------
