@@ -610,11 +610,14 @@ def plant_coils(package: ModelPackage, p: np.ndarray) -> PlantCoils | None:
     Parameters
     ----------
     package : ModelPackage
+        The loaded model package.
     p : ndarray, shape (k,)
+        Its packed parameters (SI units, in the manifest's order).
 
     Returns
     -------
     PlantCoils or None
+        Every bearing's coils (resistance in ohm, flux linkage in Wb) and current law.
 
     Raises
     ------
@@ -666,6 +669,7 @@ def winding_coils(manifest: Mapping[str, Any], functions: Callable[[str], Callab
     Returns
     -------
     PlantCoils
+        Every bearing's windings, their flux linkage (Wb) and the common resistance.
 
     Raises
     ------
@@ -707,12 +711,14 @@ def require_coils(plant: Any, what: str = "the coil equation") -> PlantCoils:
     Parameters
     ----------
     plant : Plant
+        The plant of a system (``system.plant``).
     what : str
         What needed the coils (named in the message).
 
     Returns
     -------
     PlantCoils
+        ``plant.coils``, not ``None``.
 
     Raises
     ------

@@ -156,6 +156,16 @@ class Capacity:
 def load_parameter_names(package: Any) -> tuple[str, ...]:
     """The package's load parameters (``gravity.*``, ``<bearing>.load_x``, ``<bearing>.load_y``).
 
+    Parameters
+    ----------
+    package : ModelPackage
+        The loaded model package.
+
+    Returns
+    -------
+    tuple of str
+        The names, in the package's parameter order; empty for an unloaded package.
+
     Examples
     --------
     >>> import tempfile, mancal
@@ -170,6 +180,16 @@ def load_parameter_names(package: Any) -> tuple[str, ...]:
 
 def is_loaded(package: Any) -> bool:
     """Whether a package states gravity or a bearing load (:func:`load_parameter_names`).
+
+    Parameters
+    ----------
+    package : ModelPackage
+        The loaded model package.
+
+    Returns
+    -------
+    bool
+        ``True`` when the package has a load parameter.
 
     Examples
     --------
@@ -256,6 +276,7 @@ def operating_point(plant: Any, x: Any = None, extra: Any = None, u0: Any = None
     Returns
     -------
     OperatingPoint
+        The inputs ``u`` (A) and the state ``x`` (m, m/s) of the balance, with the Newton record.
 
     Raises
     ------
@@ -302,6 +323,7 @@ def equilibrium_position(plant: Any, u: Any, x0: Any = None) -> OperatingPoint:
     Parameters
     ----------
     plant : PackagePlant
+        The package at its parameters (:class:`~mancal.model.package_plant.PackagePlant`).
     u : array_like, shape (m,)
         Inputs (A).
     x0 : array_like, shape (n,), optional
@@ -310,6 +332,7 @@ def equilibrium_position(plant: Any, u: Any, x0: Any = None) -> OperatingPoint:
     Returns
     -------
     OperatingPoint
+        The inputs ``u`` (A) and the state ``x`` (m, m/s) of the balance, with the Newton record.
 
     Raises
     ------
@@ -366,13 +389,17 @@ def bearing_states(plant: Any, op: OperatingPoint, p: Any = None) -> list[Bearin
     Parameters
     ----------
     plant : PackagePlant
+        The package at its parameters (:class:`~mancal.model.package_plant.PackagePlant`).
     op : OperatingPoint
+        The operating point (:func:`operating_point`).
     p : array_like, shape (k,), optional
         Packed parameters (default ``plant.packed``).
 
     Returns
     -------
     list of BearingState
+        One per bearing: coil currents (A), pole flux densities (T), force (N), stiffness
+        (N/m) and current gain (N/A).
 
     Raises
     ------
@@ -473,6 +500,7 @@ def remaining_capacity(plant: Any, op: OperatingPoint | None = None) -> list[Cap
     Parameters
     ----------
     plant : PackagePlant
+        The package at its parameters (:class:`~mancal.model.package_plant.PackagePlant`).
     op : OperatingPoint, optional
         The loaded operating point (default :func:`operating_point`).
 
@@ -532,10 +560,12 @@ def loaded_operating_point(plant: Any) -> OperatingPoint:
     Parameters
     ----------
     plant : PackagePlant
+        The package at its parameters (:class:`~mancal.model.package_plant.PackagePlant`).
 
     Returns
     -------
     OperatingPoint
+        The inputs ``u`` (A) and the state ``x`` (m, m/s) of the balance, with the Newton record.
 
     Raises
     ------
@@ -620,6 +650,7 @@ def capacity_exceeded(states: list[BearingState]) -> BearingState | None:
     Returns
     -------
     BearingState or None
+        The bearing of smallest negative margin; ``None`` when every bearing is within its capacity.
 
     Examples
     --------
@@ -680,9 +711,11 @@ def loaded_state_space(package: Any, P: Any, u0: Any = None) -> LoadedStateSpace
     Parameters
     ----------
     package : ModelPackage
+        The loaded model package.
     P : array_like, shape (..., k)
         Packed parameter vectors (a load, ``gravity.g``, ... varied like any parameter).
     u0 : array_like, shape (m,), optional
+        Starting inputs (A) of the first Newton solve (default zero).
 
     Returns
     -------

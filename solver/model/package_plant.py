@@ -348,6 +348,7 @@ def parse_package_file(data: Mapping[str, Any], path: Path) -> PackageParameters
     Returns
     -------
     PackageParameters
+        The package, its packed parameter vector with the file's values, and the weights.
 
     Raises
     ------
