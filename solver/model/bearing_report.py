@@ -111,9 +111,11 @@ def load_capacity(force, flux, bias: np.ndarray, control: np.ndarray, B_sat: flo
     flux : callable ``i -> (n_poles,)``
         Pole flux densities (T) at the centre.
     bias : ndarray, shape (n_coils,)
+        Bias currents (A).
     control : ndarray, shape (n_coils, k)
         ``i = bias + control @ u``; the identity with zero bias optimizes the coil currents freely.
     B_sat : float
+        Saturation flux density (T).
     directions, starts, seed : int
         Evenly spaced directions; random starts per direction and their seed.
 
@@ -122,6 +124,7 @@ def load_capacity(force, flux, bias: np.ndarray, control: np.ndarray, B_sat: flo
     capacity : float
         The minimum over the directions (N).
     per_direction : ndarray, shape (directions,)
+        The capacity found along each direction (N), counterclockwise from ``+x``.
 
     Examples
     --------
@@ -193,6 +196,8 @@ def bearing_figures(system, directions: int = 72) -> list[BearingReport]:
     Returns
     -------
     list of BearingReport
+        One per bearing: stiffness (N/m), current gain (N/A), inductance (H), bias flux
+        densities (T), bias force and load capacity (N).
 
     Raises
     ------

@@ -156,11 +156,14 @@ def operating_offsets(plant: Any) -> tuple[np.ndarray, np.ndarray]:
     Parameters
     ----------
     plant : Plant
+        The plant of a system (``system.plant``).
 
     Returns
     -------
     x_op : ndarray, shape (n,)
+        States at the operating point (m, m/s, rad, rad/s as the states are).
     u_op : ndarray, shape (m,)
+        Inputs at the operating point (A, or V for a voltage amplifier).
 
     Examples
     --------
@@ -188,10 +191,12 @@ def bind_casadi(fn: Any, p: np.ndarray) -> Any:
     fn : casadi.Function
         A generated function with an input named ``p``.
     p : ndarray, shape (k,)
+        The packed parameters (SI units, in the package's order).
 
     Returns
     -------
     casadi.Function
+        ``fn`` without its input ``p``.
 
     Examples
     --------
@@ -231,6 +236,7 @@ def batch_call(fn: Callable[..., Any], P: Any, k: int, args: tuple, where: str) 
     fn : callable
         A function of the generated ``numpy_model``.
     P : array_like, shape (..., k)
+        The packed parameter vectors.
     k : int
         Length of the packed vector.
     args : tuple
@@ -241,6 +247,7 @@ def batch_call(fn: Callable[..., Any], P: Any, k: int, args: tuple, where: str) 
     Returns
     -------
     ndarray or tuple of ndarray
+        The function's value(s), with the leading axes of ``P``.
 
     Raises
     ------
@@ -278,6 +285,20 @@ def matrix_signals(parameters: Any, n: int, m: int) -> tuple[tuple[str, ...], ..
 
     The names of its file's ``[signals]`` table, else ``q1..qp, q1'..qp'`` (second-order) or
     ``x1..xn`` (state-space) and ``u1..um``; units ``""`` unless the file gives them.
+
+    Parameters
+    ----------
+    parameters : MatrixSystemParameters or None
+        The parameters read from the file (``None`` or another object: the default names).
+    n : int
+        Number of states.
+    m : int
+        Number of inputs.
+
+    Returns
+    -------
+    tuple of tuple of str
+        The state names and units (``n`` each) and the input names and units (``m`` each).
 
     Examples
     --------

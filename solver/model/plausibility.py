@@ -147,6 +147,8 @@ def check_spin_inertia(m: float, I_xx: float, I_zz: float, w_r: float) -> SpinIn
     Returns
     -------
     SpinInertiaVerdict
+        Whether ``I_zz`` is within the bounds, the bounds (kg m^2), ``I_zz / I_xx``, the
+        solid-cylinder radius (m) and the gyroscopic rate ``I_zz w_r / I_xx`` (rad/s).
 
     Examples
     --------
@@ -318,6 +320,8 @@ def check_range(key: str, value: float, rule: str | None = None) -> RangeVerdict
     Returns
     -------
     RangeVerdict
+        ``verdict`` (``'plausible'``, ``'implausible'`` or ``'meaningless'``) and the message
+        naming the key, the value and the range.
 
     Examples
     --------
