@@ -6,19 +6,25 @@ numpydoc's own validator (:func:`numpydoc.validate.validate`), the one the Sphin
 with ``numpydoc_validation_checks`` (``docs/conf.py``). The same function checks hold for the
 public functions (each module's ``__all__``) of the analysis, simulation, sweep and laws
 subpackages, and for every public name of the model, nlp and linalg subpackages (their
-classes have a docstring).
+classes have a docstring). There, besides, a function that raises a :mod:`mancal.errors`
+exception itself says so under Raises, and every array it takes or returns states its shape.
 """
 from __future__ import annotations
 
+import ast
 import importlib
 import inspect
 import pkgutil
+import re
+import textwrap
 
 import pytest
 
 import mancal
+from mancal.errors import MancalError
 
 numpydoc_validate = pytest.importorskip("numpydoc.validate")
+numpydoc_docscrape = pytest.importorskip("numpydoc.docscrape")
 
 #: numpydoc's codes: parameters documented (PR01), none unknown (PR02), each described (PR07),
 #: a Returns section (RT01) whose values are described (RT03), an Examples section (EX01).
@@ -97,3 +103,56 @@ def test_core_docstring_is_complete(qualified, is_class):
     report = numpydoc_validate.validate(qualified)
     errors = [f"{code}: {msg}" for code, msg in report["errors"] if code in checks]
     assert not errors, f"{qualified}: " + "; ".join(errors)
+
+
+def _core_functions():
+    for qualified, is_class in _core_names():
+        if not is_class:
+            module_name, name = qualified.rsplit(".", 1)
+            yield getattr(importlib.import_module(module_name), name)
+
+
+def _raised_mancal_errors(func) -> set[str]:
+    """Names of the :mod:`mancal.errors` classes that ``func``'s own body raises."""
+    tree = ast.parse(textwrap.dedent(inspect.getsource(func)))
+    names = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Raise) and node.exc is not None:
+            target = node.exc.func if isinstance(node.exc, ast.Call) else node.exc
+            if isinstance(target, ast.Name):
+                obj = func.__globals__.get(target.id)
+                if inspect.isclass(obj) and issubclass(obj, MancalError):
+                    names.add(target.id)
+    return names
+
+
+def test_raises_detection_sees_a_raise():
+    # The AST scan below must find a raise written in the usual form, or the next test passes idly.
+    from mancal.model.tomlfile import number
+    assert _raised_mancal_errors(number) == {"ParameterError"}
+
+
+@pytest.mark.parametrize("func", list(_core_functions()), ids=lambda f: f"{f.__module__}.{f.__name__}")
+def test_core_function_documents_what_it_raises(func):
+    raised = _raised_mancal_errors(func)
+    if raised:
+        sections = numpydoc_docscrape.FunctionDoc(func)["Raises"]
+        assert sections, f"{func.__module__}.{func.__name__} raises {sorted(raised)} but has no Raises section"
+
+
+#: An array's shape is stated in its type or its description (``shape (n, m)``, ``any shape``,
+#: ``the leading axes of P``).
+_SHAPE_WORDS = re.compile(r"\bshapes?\b|\baxes\b")
+
+
+@pytest.mark.parametrize("func", list(_core_functions()), ids=lambda f: f"{f.__module__}.{f.__name__}")
+def test_core_function_arrays_state_their_shapes(func):
+    doc = numpydoc_docscrape.FunctionDoc(func)
+    missing = []
+    for section in ("Parameters", "Returns"):
+        for entry in doc[section]:
+            is_array = "ndarray" in entry.type or "array_like" in entry.type
+            text = entry.type + " " + " ".join(entry.desc)
+            if is_array and not _SHAPE_WORDS.search(text):
+                missing.append(f"{section}: {entry.name or entry.type}")
+    assert not missing, f"{func.__module__}.{func.__name__}: no shape for " + "; ".join(missing)

@@ -31,14 +31,14 @@ def two_sum(a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     Parameters
     ----------
     a, b : float or ndarray
-        Summands, broadcast against each other.
+        Summands, of shapes that broadcast against each other.
 
     Returns
     -------
     s : float or ndarray
-        The rounded sum ``fl(a + b)``.
+        The rounded sum ``fl(a + b)``, of the broadcast shape.
     e : float or ndarray
-        Its rounding error: ``s + e == a + b`` exactly (barring overflow).
+        Its rounding error, of the same shape: ``s + e == a + b`` exactly (barring overflow).
 
     Examples
     --------
@@ -65,14 +65,14 @@ def two_prod(a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     Parameters
     ----------
     a, b : float or ndarray
-        Factors, broadcast against each other.
+        Factors, of shapes that broadcast against each other.
 
     Returns
     -------
     p : float or ndarray
-        The rounded product ``fl(a b)``.
+        The rounded product ``fl(a b)``, of the broadcast shape.
     e : float or ndarray
-        Its rounding error: ``p + e == a b`` exactly.
+        Its rounding error, of the same shape: ``p + e == a b`` exactly.
 
     Examples
     --------
@@ -137,7 +137,7 @@ def dd_sum(parts: list[np.ndarray]) -> np.ndarray:
 
     Returns
     -------
-    ndarray
+    ndarray, shape of the parts
         Accurate to about ``eps |sum| + len(parts) eps^2 sum |parts|`` entrywise.
 
     Examples
@@ -160,7 +160,7 @@ def add_correction(Xh: np.ndarray, Xl: np.ndarray, dX: np.ndarray) -> tuple[np.n
 
     Parameters
     ----------
-    Xh, Xl : ndarray
+    Xh, Xl : ndarray, any shape
         An unevaluated sum (e.g. an iterate of a refinement, ``Xl`` of rounding size).
     dX : ndarray
         A correction of the same shape.

@@ -156,7 +156,7 @@ def check_matrix(value: Any, name: str, shape: tuple[int | None, int | None] | N
 
     Parameters
     ----------
-    value : array_like
+    value : array_like, shape (p, q)
         The candidate matrix (a nested list, an ndarray, a real-valued complex array).
     name : str
         Argument name, used in error messages.
@@ -167,7 +167,7 @@ def check_matrix(value: Any, name: str, shape: tuple[int | None, int | None] | N
 
     Returns
     -------
-    ndarray, float64
+    ndarray, shape (p, q), float64
         ``value`` as a 2-D float64 array (a copy when it was converted).
 
     Raises

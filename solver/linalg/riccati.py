@@ -177,7 +177,7 @@ def care_check(A: Any, B: Any, Q: Any, R: Any, P: Any, rtol: float | None = None
 
     Parameters
     ----------
-    A, B, Q, R, P : array_like
+    A, B, Q, R, P : array_like, shapes (n, n), (n, m), (n, n), (m, m), (n, n)
         As in :func:`care_residual`.
     rtol : float, optional
         Default :func:`default_rtol`; the tolerance is ``rtol * max(1, kappa)``.
@@ -253,7 +253,7 @@ def care_refine(A: Any, B: Any, Q: Any, R: Any, P0: Any, *, steps: int = CARE_RE
 
     Parameters
     ----------
-    A, B, Q, R : array_like
+    A, B, Q, R : array_like, shapes (n, n), (n, m), (n, n), (m, m)
         As in :func:`care`.
     P0 : array_like, shape (n, n)
         Starting approximation (e.g. from the Schur method).
@@ -353,7 +353,7 @@ def care_cost(A: Any, B: Any, Q: Any, R: Any, P: Any, W: Any) -> LyapunovCost:
 
     Parameters
     ----------
-    A, B, Q, R : array_like
+    A, B, Q, R : array_like, shapes (n, n), (n, m), (n, n), (m, m)
         As in :func:`care`.
     P : array_like, shape (n, n)
         Stabilizing Riccati solution (from :func:`care`).
@@ -538,7 +538,7 @@ def hamiltonian_diagnosis(A: Any, B: Any, Q: Any, R: Any) -> str:
 
     Parameters
     ----------
-    A, B, Q, R : array_like
+    A, B, Q, R : array_like, shapes (n, n), (n, m), (n, n), (m, m)
         As in :func:`care` (checked there).
 
     Returns

@@ -28,7 +28,7 @@ def rk4_step(f: Callable[[Any, Any], Any], t: Any, y: Any, h: Any) -> tuple[Any,
         ``f(t, y)``, returning what ``y`` is (an array of ``y``'s shape, or a CasADi expression).
     t : float or CasADi expression
         Time at the start of the step (s).
-    y : ndarray or CasADi expression
+    y : ndarray, shape (..., n), or CasADi expression
         State at ``t``; a NumPy array may carry leading batch axes that ``f`` broadcasts over.
     h : float
         Step length (s).

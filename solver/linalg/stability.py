@@ -103,7 +103,7 @@ def abscissa_is_hurwitz(abscissa: Any, A: Any, margin: float | None = None) -> A
 
     Returns
     -------
-    bool or ndarray of bool
+    bool or ndarray of bool, shape (...)
         ``abscissa < -margin``; ``False`` for a non-finite abscissa.
 
     Examples

@@ -61,6 +61,11 @@ def pack(params: MotorBearingParameters) -> np.ndarray:
     ndarray, shape (len(PARAMETERS),)
         SI values, in the order of :data:`PARAMETERS`.
 
+    Raises
+    ------
+    ArgumentError
+        ``params`` is not a :class:`MotorBearingParameters`.
+
     Examples
     --------
     >>> import mancal
@@ -194,7 +199,7 @@ def periodic_input_matrix(params: MotorBearingParameters, t: np.ndarray | float)
     ----------
     params : MotorBearingParameters
         The physical parameters of the rotor and its two motor-bearings.
-    t : float or ndarray
+    t : float or ndarray, any shape
         Times (s).
 
     Returns

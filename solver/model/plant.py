@@ -198,6 +198,11 @@ def bind_casadi(fn: Any, p: np.ndarray) -> Any:
     casadi.Function
         ``fn`` without its input ``p``.
 
+    Raises
+    ------
+    ArgumentError
+        ``fn`` has no input named ``p``.
+
     Examples
     --------
     >>> from mancal.generated import casadi_model
@@ -247,7 +252,8 @@ def batch_call(fn: Callable[..., Any], P: Any, k: int, args: tuple, where: str) 
     Returns
     -------
     ndarray or tuple of ndarray
-        The function's value(s), with the leading axes of ``P``.
+        The function's value(s), with the leading axes of ``P`` (the generated functions'
+        shapes after them).
 
     Raises
     ------

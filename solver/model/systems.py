@@ -219,6 +219,11 @@ def system_from_parameters(params: "MotorBearingParameters | MatrixSystemParamet
     System
         ``A`` (n, n), ``B`` (n, m), the weights ``Q``, ``R`` and the plant behind them.
 
+    Raises
+    ------
+    ArgumentError
+        A model package whose ``A(p)``, ``B(p)`` do not have the shapes its manifest states.
+
     Examples
     --------
     >>> import mancal

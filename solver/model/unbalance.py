@@ -150,6 +150,11 @@ def bearing_planes(system: Any) -> tuple[float, ...]:
     tuple of float
         One position (m) per bearing.
 
+    Raises
+    ------
+    ArgumentError
+        The system states no bearing positions (a matrix system, or a package without them).
+
     Examples
     --------
     >>> import mancal
