@@ -168,7 +168,7 @@ def check_matrix(value: Any, name: str, shape: tuple[int | None, int | None] | N
     Returns
     -------
     ndarray, shape (p, q), float64
-        ``value`` as a 2-D float64 array (a copy when it was converted).
+        ``value`` as a new 2-D float64 array.
 
     Raises
     ------

@@ -309,7 +309,7 @@ def load_machine(machine: str | Path) -> Machine:
     Returns
     -------
     Machine
-        The rotor, its bearings with their topologies, and the excitation.
+        The rotor, its bearings with their topologies, the sensors, supports and excitation.
 
     Raises
     ------
@@ -347,7 +347,7 @@ def parse_machine(data: Mapping[str, Any], source: str = "<machine>", base: Path
     Returns
     -------
     Machine
-        The rotor, its bearings with their topologies, and the excitation.
+        The rotor, its bearings with their topologies, the sensors, supports and excitation.
 
     Raises
     ------

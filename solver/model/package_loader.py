@@ -279,7 +279,7 @@ def read_verified(folder: Path, fname: str, digest: Any, src: str) -> bytes:
     fname : str
         The file's name, as the manifest lists it.
     digest : str
-        Its expected sha256, in hex (anything else is refused as a mismatch).
+        Its expected sha256, in hex.
     src : str
         The package, first in the messages.
 

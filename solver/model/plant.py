@@ -161,9 +161,9 @@ def operating_offsets(plant: Any) -> tuple[np.ndarray, np.ndarray]:
     Returns
     -------
     x_op : ndarray, shape (n,)
-        States at the operating point (m, m/s, rad, rad/s as the states are).
+        States at the operating point, in the states' SI units.
     u_op : ndarray, shape (m,)
-        Inputs at the operating point (A, or V for a voltage amplifier).
+        Inputs at the operating point, in the inputs' units (A for coil currents).
 
     Examples
     --------

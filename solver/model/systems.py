@@ -181,7 +181,7 @@ def plant_of(parameters: "MotorBearingParameters | MatrixSystemParameters | Pack
         loaded operating point; anything else (matrices from
         a file, ROSS, or none) a :class:`~mancal.model.plant.MatrixPlant` of ``A``, ``B``.
     A : ndarray, shape (n, n)
-        The design model's state matrix (1/s, 1/s^2 in the velocity rows).
+        The design model's state matrix.
     B : ndarray, shape (n, m)
         Its input matrix.
 
