@@ -80,6 +80,7 @@ from mancal.loop.blocks import Block, BlockStructure
 from mancal.loop.constraint_specs import (CurrentLimitSpec, GapLimitSpec, VoltageLimitSpec, ZoneSpec,
                                           parse_constraints)
 from mancal.loop.elements import LoopSpec, loop_spec_from_dict
+from mancal.loop.requirements import ModalRequirement
 from mancal.model.catalog import CONTROLLER_SPEC_DIR, shipped_controller_specs as shipped_specs
 from mancal.model.tomlfile import boolean, check_keys, choice, numbers, positive, read_toml, resolve_file, table
 
@@ -119,11 +120,12 @@ class ControllerSpec:
     bounds: Mapping[str, tuple[float, float]] = field(default_factory=dict, repr=False)
     voltage: VoltageLimitSpec | None = field(default=None, repr=False)
     blocks: tuple[Block, ...] = field(default=(), repr=False)
+    requirements: tuple[ModalRequirement, ...] = field(default=(), repr=False)
 
     @property
     def constrained(self) -> bool:
         """Whether the spec has any constraint."""
-        return bool(self.current or self.gap or self.zone or self.bounds or self.voltage)
+        return bool(self.current or self.gap or self.zone or self.bounds or self.voltage or self.requirements)
 
 
 def _shipped(name: str) -> Path:
@@ -194,7 +196,7 @@ def spec_from_dict(data: Mapping[str, Any], source: str = "controller spec") -> 
     return ControllerSpec(source=src, system=system, form=form, tied=tied, tau=tau, initial=initial,
                           initial_state=istate, loop=loop, criterion=criterion, x0=x0, continuous_reference=cref,
                           current=cons.current, gap=cons.gap, zone=cons.zone, bounds=cons.bounds,
-                          voltage=cons.voltage, blocks=blocks)
+                          voltage=cons.voltage, blocks=blocks, requirements=cons.requirements)
 
 
 def _controller_table(ctl: Mapping[str, Any], src: str) -> tuple[str, bool | str, float, tuple[float, ...] | None,

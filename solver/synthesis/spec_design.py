@@ -265,7 +265,8 @@ class DesignSetup:
             box.update(self.par.theta_bounds())     # a block's bounds are the domain of its parameters
         return design_constrained(self.loop, self.par, theta0, criterion=self.spec.criterion, W=self.W, G=self.G,
                                   outputs=lim["outputs"], trajectories=lim["trajectories"], periodic=lim["periodic"],
-                                  sensitivity=lim["sensitivity"], bounds=box or None)
+                                  sensitivity=lim["sensitivity"], bounds=box or None,
+                                  requirements=self.spec.requirements if which else ())
 
 
 def _final_loop_figures(setup: DesignSetup, theta: np.ndarray, pos_names: list[str],
@@ -417,6 +418,7 @@ def design_from_spec(spec: ControllerSpec | str | Path, system: Any = None, *,
     say(f"{spec.source}: the unconstrained design")
     free = setup.design(setup.theta0, None, bounds=False)
     kinds = tuple(k for k in ("current", "gap", "voltage", "zone") if getattr(spec, k) is not None)
+    kinds += tuple(r.kind for r in spec.requirements)        # "damping", "decay": modal rows
     cons, rounds, per = _constrained_stage(setup, free, kinds, penalties, say)
     final = cons if cons is not None else free
     cont = None
