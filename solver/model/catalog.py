@@ -43,6 +43,7 @@ def shipped_names(folder: Path) -> list[str]:
     Returns
     -------
     list of str
+        The stems of ``folder/*.toml``, sorted (empty for a folder without any).
 
     Examples
     --------
