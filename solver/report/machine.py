@@ -287,7 +287,12 @@ def _same_controller(a: Any, b: Any) -> bool:
 
 def _prepared(loops: dict, system, ctl, model: str) -> Any:
     """The prepared realistic loop of ``ctl`` on ``model``, from the one kept for an earlier
-    controller of the same loop (its LTP transitions reused)."""
+    controller of the same loop (its LTP transitions reused); ``None`` where the fast path does
+    not hold (a voltage amplifier's bus limit on the LTI or LTP model: the clip makes the loop
+    nonlinear, and :func:`~mancal.simulation.realistic.simulate_realistic` takes the reference
+    path)."""
+    if model != "nonlinear" and getattr(ctl.loop.amplifier, "bus_voltage", None) is not None:
+        return None
     prev = loops.get(model)
     loop = FastRealisticLoop(system, ctl, model=model) if prev is None else prev.with_controller(ctl)
     loops[model] = loop
