@@ -22,6 +22,12 @@ Modules
     Unconstrained stabilizing Newton descent on the continuous or sampled cost.
 :mod:`mancal.loop.ellipsoid`
     Invariant-ellipsoid bounds on linear outputs (currents, displacements) with gradients.
+:mod:`mancal.loop.blocks`
+    Controllers assembled from blocks (gain, integrator, filtered derivative, lead-lag,
+    low-passes, notch, state space) in series and parallel stages: a nonaffine map
+    ``K(theta)`` (log map on positive parameters) with its exact Jacobian and curvature for
+    the LQ engine, and its exact zero-order hold; :mod:`mancal.loop.block_realize` holds the
+    realizations, :mod:`mancal.loop.block_spec` the ``[[controller.blocks]]`` tables.
 
 Examples
 --------
