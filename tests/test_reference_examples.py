@@ -22,7 +22,7 @@ from mancal.errors import ParameterWarning
 ROOT = Path(__file__).resolve().parent.parent
 REFERENCE = ROOT / "docs" / "reference"
 #: Pages whose examples derive model packages (they need SymPy, the derive extra).
-DERIVING = {"loads.rst", "bearings.rst"}
+DERIVING = {"loads.rst", "bearings.rst", "sweeps.rst"}
 
 _DIRECTIVE = re.compile(r"^\.\. code-block:: (\w+)\n((?:   :\w+:.*\n)*)\n((?:(?:   .*)?\n)+)", re.MULTILINE)
 
@@ -56,8 +56,9 @@ def test_the_pages_with_examples():
     assert all(f"   {Path(p).stem}\n" in toctree for p in pages)
 
 
-#: Pages whose examples take more than about 5 s (the project's mark "slow"): their derivations.
-SLOW = {"loads.rst"}
+#: Pages whose examples take more than about 5 s (the project's mark "slow"): their derivations,
+#: the 2000 loaded scenarios of sweeps.rst (each its own operating point).
+SLOW = {"loads.rst", "sweeps.rst"}
 
 
 @pytest.mark.parametrize("page", [pytest.param(p, marks=pytest.mark.slow) if p in SLOW else p for p in _pages()])
