@@ -6,21 +6,21 @@ parallel sum of its blocks (blocks sharing a ``parallel`` label form one stage; 
 without a label is a stage of its own). The signal passes the stages in list order. Blocks
 (SISO transfer functions; ``w = 2 pi f``):
 
-=============  ====================================================  ==========================
-kind           transfer function                                     parameters (unit)
-=============  ====================================================  ==========================
-``gain``       ``k``                                                 ``k`` (A/m)
-``integrator`` ``k / s`` (no ``leak_hz``) or ``k / (s + w_l)``        ``k`` (A/(m s)), ``leak_hz``
-``derivative`` ``k s / (tau s + 1)``                                 ``k`` (A s/m), ``tau_s`` (s)
-``leadlag``    ``(s / w_z + 1) / (s / w_p + 1)``                     ``f_zero_hz``, ``f_pole_hz``
-``lowpass``    ``w / (s + w)``                                       ``f_hz``
-``lowpass2``   ``w^2 / (s^2 + 2 zeta w s + w^2)``                    ``f_hz``, ``zeta``
-``notch``      ``(s^2 + 2 zeta_z w s + w^2) / (s^2 + 2 zeta_p w s    ``f_hz``, ``zeta_z``,
-               + w^2)`` (a notch for ``zeta_z < zeta_p``, a peak     ``zeta_p``
-               for ``zeta_z > zeta_p``; depth ``zeta_z / zeta_p``)
-``statespace`` ``C (sI - A)^-1 B + D`` of a given ``order``          ``A11``.., ``B1``..,
-                                                                     ``C1``.., ``D``
-=============  ====================================================  ==========================
+==============  ====================================================  ==========================
+kind            transfer function                                     parameters (unit)
+==============  ====================================================  ==========================
+``gain``        ``k``                                                 ``k`` (A/m)
+``integrator``  ``k / s`` (no ``leak_hz``) or ``k / (s + w_l)``        ``k`` (A/(m s)), ``leak_hz``
+``derivative``  ``k s / (tau s + 1)``                                 ``k`` (A s/m), ``tau_s`` (s)
+``leadlag``     ``(s / w_z + 1) / (s / w_p + 1)``                     ``f_zero_hz``, ``f_pole_hz``
+``lowpass``     ``w / (s + w)``                                       ``f_hz``
+``lowpass2``    ``w^2 / (s^2 + 2 zeta w s + w^2)``                    ``f_hz``, ``zeta``
+``notch``       ``(s^2 + 2 zeta_z w s + w^2) / (s^2 + 2 zeta_p w s    ``f_hz``, ``zeta_z``,
+                + w^2)`` (a notch for ``zeta_z < zeta_p``, a peak     ``zeta_p``
+                for ``zeta_z > zeta_p``; depth ``zeta_z / zeta_p``)
+``statespace``  ``C (sI - A)^-1 B + D`` of a given ``order``          ``A11``.., ``B1``..,
+                                                                      ``C1``.., ``D``
+==============  ====================================================  ==========================
 
 A ``statespace`` block with ``mimo = True`` is one controller from every sensor to every input
 (``B`` of shape (order, q), ``C`` (m, order), ``D`` (m, q)), in parallel with the channels.
