@@ -432,3 +432,18 @@ def test_at_one_current_limit_the_notch_design_costs_less():
         assert worst <= 0.9 * (1 + 1e-6) and any(c.active for c in d.constrained.constraints if c.kind == "current")
         res[spec.form] = d.constrained.J
     assert res["blocks"] < 0.99 * res["filtered-pd"]
+
+
+def test_block_transfer_of_a_bounded_free_block_is_its_transfer_at_its_values():
+    """A block with free parameters and bounds: its transfer function at its values is that of the
+    same block fixed there (the bounds belong to the free parameters, not to the evaluation)."""
+    import numpy as np
+    from mancal.loop.block_spec import block_transfer
+    from mancal.loop.blocks import Block
+
+    values = {"f_hz": 240.0, "zeta_z": 0.05, "zeta_p": 0.5}
+    bounded = Block("notch", values, free=("zeta_z", "zeta_p"), bounds={"zeta_z": (1e-3, 1.0)})
+    s = 2j * np.pi * np.array([10.0, 240.0, 2400.0])
+    w0, zz, zp = 2 * np.pi * 240.0, 0.05, 0.5
+    expected = (s**2 + 2 * zz * w0 * s + w0**2) / (s**2 + 2 * zp * w0 * s + w0**2)
+    np.testing.assert_allclose(block_transfer(bounded, s), expected, rtol=1e-12)

@@ -253,7 +253,7 @@ def block_transfer(block: Block, s: Any) -> np.ndarray:
     >>> round(abs(complex(block_transfer(b, 2j * np.pi))), 12)       # depth zeta_z / zeta_p at the centre
     0.02
     """
-    par = block_structure([replace(block, free=())], 1, 1)
+    par = block_structure([replace(block, free=(), bounds={})], 1, 1)
     A, B, C, D = par.blocks(np.zeros(0))
     s = np.asarray(s, dtype=complex)
     out = np.empty(s.shape, dtype=complex)
