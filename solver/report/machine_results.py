@@ -81,17 +81,19 @@ class DesignOnLoop:
         return str(self.controller.results.get("initial_controller_state") or "settled")
 
     def peak(self, model: str, init: str | None = None) -> float | None:
-        """``max_t max_k |i_k(t)|`` (A) on ``model``, or ``None`` when not simulated."""
+        """``max_t max_k |u_op,k + i_k(t)|`` (A) on ``model``, or ``None`` when not simulated: the
+        coil currents that flow (``i`` alone at the centre; the loop's deviations added to the
+        operating input on a loaded package)."""
         r = self.runs.get((model, init or self.init))
-        return None if r is None else float(np.max(r.max_abs_input))
+        return None if r is None else float(np.max(r.max_abs_total_current))
 
     def within(self, limit: float, init: str | None = None) -> dict[str, bool]:
-        """Per model: the simulated run keeps every coil current within ``limit`` and no contact."""
+        """Per model: the simulated run keeps every coil current ``u_op + i`` within ``limit`` and no contact."""
         out = {}
         for m in MODELS:
             r = self.runs.get((m, init or self.init))
             if r is not None:
-                out[m] = bool(np.max(r.max_abs_input) <= limit and not r.terminated)
+                out[m] = bool(np.max(r.max_abs_total_current) <= limit and not r.terminated)
         return out
 
 

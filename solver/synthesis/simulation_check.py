@@ -27,6 +27,7 @@ import numpy as np
 from mancal.errors import ArgumentError, NumericalError
 from mancal.loop.constraint_specs import CurrentLimitSpec, GapLimitSpec, OutputLimitSpec
 from mancal.loop.phase_grid import ripple_period
+from mancal.model.plant import operating_offsets
 from mancal.simulation.fast_realistic import FastRealisticLoop
 from mancal.simulation.realistic import simulate_realistic
 from mancal.simulation.realistic_compiled import c_compiler
@@ -62,13 +63,21 @@ def limit_values(setup: Any) -> dict[str, float]:
 
 def simulated_peaks(setup: Any, ctl: Any, models: tuple[str, ...], t_end: float,
                     phases: int = 1) -> dict[str, Any]:
-    """``max |i|`` and ``max |z_B|`` of the realistic-loop simulations from every initial point
-    of the LTP limits (the spec's initial set), per model: one batched run per model and, on the
-    time-varying models, per ripple start phase (``phases`` of them over one period)."""
+    """``max |i|``, ``max |u_op + i|`` and ``max |z_B|`` of the realistic-loop simulations from
+    every initial point of the LTP limits (the spec's initial set), per model: one batched run
+    per model and, on the time-varying models, per ripple start phase (``phases`` of them over
+    one period).
+
+    Each model's entry has ``max_abs_input`` (the coil currents ``i`` of the loop, A, per
+    input: deviations from ``u_op`` on a loaded package), ``max_abs_total_current`` (``u_op + i``,
+    what the current limit bounds; equal to ``max_abs_input`` at the centre), ``loaded`` (the
+    plant is linearised at a loaded operating point) and ``max_abs_bearing_displacement``, or
+    ``error``; and ``points``, ``phases``."""
 
     lim = setup.limits(tuple(k for k, _ in ltp_tables(setup.spec)))
     points = {pt.tobytes(): pt for pl in lim["periodic"] for pt in pl.points}
     X0 = np.array([pt[: setup.plant.n] for pt in points.values()])
+    loaded = bool(np.any(operating_offsets(setup.system.plant)[1]))       # the limit is on u_op + i
     out: dict[str, Any] = {}
     dc = ctl.discrete
     base = None if dc is None else (float(t_end), int(phases), setup.spec.initial_state, X0.tobytes(),
@@ -84,6 +93,9 @@ def simulated_peaks(setup: Any, ctl: Any, models: tuple[str, ...], t_end: float,
                 runs = [simulate_realistic(setup.system, ctl, x0, t_end, model=model,
                                            controller_init=setup.spec.initial_state) for x0 in X0]
                 out[model] = {"max_abs_input": np.max([r.max_abs_input for r in runs], axis=0).tolist(),
+                              "max_abs_total_current": np.max([r.max_abs_total_current for r in runs],
+                                                              axis=0).tolist(),
+                              "loaded": loaded,
                               "max_abs_bearing_displacement": (
                                   None if runs[0].max_abs_bearing_displacement is None else
                                   np.max([r.max_abs_bearing_displacement for r in runs], axis=0).tolist())}
@@ -95,7 +107,9 @@ def simulated_peaks(setup: Any, ctl: Any, models: tuple[str, ...], t_end: float,
             loop = (FastRealisticLoop(setup.system, ctl, model=model, compiled=True if many else None)
                     if prev is None else prev.with_controller(ctl))
             setup.sim_loops[model] = loop
-            starts = [0.0] if model == "lti" or phases <= 1 else \
+            # a plant without ripple (a DC-biased package) is the same at every start phase
+            period = getattr(setup.system.plant, "period", None)
+            starts = [0.0] if model == "lti" or phases <= 1 or period is None else \
                 [j * ripple_period(setup.system) / phases for j in range(phases)]
             runs = [loop.simulate(X0, t_end, controller_init=setup.spec.initial_state, store="summary", t0=t0)
                     for t0 in starts]
@@ -108,6 +122,9 @@ def simulated_peaks(setup: Any, ctl: Any, models: tuple[str, ...], t_end: float,
             continue
         bearing = [r.max_abs_bearing_displacement for r in runs if r.max_abs_bearing_displacement is not None]
         out[model] = {"max_abs_input": np.max([np.max(r.max_abs_input, axis=0) for r in runs], axis=0).tolist(),
+                      "max_abs_total_current": np.max([np.max(r.max_abs_total_current, axis=0) for r in runs],
+                                                      axis=0).tolist(),
+                      "loaded": loaded,
                       "max_abs_bearing_displacement": (np.max([np.max(b, axis=0) for b in bearing], axis=0).tolist()
                                                        if bearing else None)}
         if key is not None:
@@ -119,6 +136,9 @@ def simulated_peaks(setup: Any, ctl: Any, models: tuple[str, ...], t_end: float,
 
 def peak_ratios(entry: Mapping[str, Any], limits: Mapping[str, float]) -> dict[str, float]:
     """Simulated peak / limit of each kind (``inf`` when the simulation failed).
+
+    The current's peak is of the total current ``u_op + i`` (``max_abs_total_current``; an entry
+    without it, of a plant at the centre, has its ``max_abs_input``), the gap's of ``|z_B|``.
 
     Examples
     --------
@@ -132,7 +152,8 @@ def peak_ratios(entry: Mapping[str, Any], limits: Mapping[str, float]) -> dict[s
         return {k: math.inf for k in limits}
     out = {}
     for kind, lim in limits.items():
-        v = entry["max_abs_input"] if kind == "current" else entry["max_abs_bearing_displacement"]
+        v = (entry.get("max_abs_total_current", entry.get("max_abs_input")) if kind == "current"
+             else entry["max_abs_bearing_displacement"])
         out[kind] = math.inf if v is None else float(np.max(v)) / lim
     return out
 

@@ -408,7 +408,9 @@ def _print_controller(d: dict, physical: bool = True, amplifier: dict | None = N
         if "max_abs_input" in e:
             at = "every phase (time-invariant)" if model == "lti" else f"{check.get('phases', 1)} start phases"
             print(f"  {model}: checked by simulation (not a proof) at {at}, "
-                  f"{check['points']} initial point(s), {check['t_end_s']:g} s: max |i| {max(e['max_abs_input']):.6g} A"
+                  f"{check['points']} initial point(s), {check['t_end_s']:g} s: "
+                  f"{'max |u_op + i|' if e.get('loaded') else 'max |i|'} "
+                  f"{max(e.get('max_abs_total_current', e['max_abs_input'])):.6g} A"
                   f"{'' if e.get('within_limits') else ' (OVER the limit)'}", file=out)
     sens = d["sensitivity"]
     print("sensitivity at the sensor point: " + ", ".join(
