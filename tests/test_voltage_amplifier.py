@@ -364,4 +364,5 @@ def test_simulate_realistic_takes_the_bus_limit_on_the_linear_models(pd_proto):
     res = simulate_realistic("prototype", volt, X0_PROTO, 0.003, model="lti", controller_init="settled")
     ref = simulate_realistic_reference("prototype", volt, X0_PROTO, 0.003, model="lti", controller_init="settled")
     np.testing.assert_array_equal(res.x, ref.x)                 # the same computation
-    assert res.max_abs_voltage.max() == pytest.approx(100.0 - 2.0 * 1.17)          # the clip at V_bus - R I_0
+    H = realistic_plant("prototype", volt.loop).coils.headroom           # V_bus less the windings' carrier
+    assert res.max_abs_voltage.max() == pytest.approx(float(H.max()))                # the clip at the headroom

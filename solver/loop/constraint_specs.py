@@ -175,7 +175,7 @@ class VoltageLimitSpec(OutputLimitSpec):
         >>> amp = VoltageAmplifierSpec(inductance=0.05, resistance=1.0, bus_voltage=100.0)
         >>> plant = realistic_plant("prototype", LoopSpec(amplifier=amp))
         >>> round(VoltageLimitSpec().volts(plant.coils, "f.toml"), 2)
-        98.83
+        28.56
         """
         if coils is None:
             raise ParameterError(f"{source}: constraints.voltage bounds a voltage amplifier's coil voltage: the "

@@ -23,13 +23,14 @@ cancels the coil's pole: the current follows the reference as the first-order am
 bandwidth ``f_c`` does, and the loop has the first-order loop's eigenvalues plus ``-R/L``.
 The coil figures (:func:`coil_figures`): each of ``L``, ``R``, ``k_e`` the spec's, else the
 model's (``plant.coils``, :mod:`mancal.model.coils`: the coil equation of a model package at
-the centre and bias -- ``L`` the coil inductance ``inductance_<b>``, projected on the channel
-``c' L c / c' c`` for the differential pair ``I_0 +- u_j``, ``R`` the winding resistance,
-``k_e`` the flux linkage's motional derivative, by reciprocity the current-force map), and the
-bias drop the model's ``bias_voltage`` (``R I_0``). The thesis's prototype has no coil data:
-its control currents flow in the two-phase motor-bearing windings, fed through the
-magnetizing circuit, whose inductance and resistance the thesis gives for the motor only, so
-there ``L`` and ``R`` must be given.
+the centre and the operating input -- ``L`` the coil inductance ``inductance_<b>``, projected
+on the channel ``c' L c / c' c`` for the differential pair ``I_0 +- u_j``, ``R`` the winding
+resistance, ``k_e`` the flux linkage's motional derivative, by reciprocity the current-force
+map), and the bias drop (:func:`bias_drops`): the channel's ``bias_voltage``, ``R I_0`` at
+the bias, ``R (I_0 + |u_op|)`` of the more loaded coil on a loaded package, and on the
+prototype's windings (fed through the magnetizing circuit, :class:`mancal.model.coils.WindingCoils`)
+the amplitude of the carrier voltage the currents take at rest. The headroom ``V_bus`` less
+the drop bounds the loop's deviation ``v`` from the operating control voltage in either sense.
 
 The LQ weight on the plant state weights the mechanical states with the system's
 ``Q`` and the *actual* coil currents ``i`` (amplifier states) with ``current_weight``
@@ -46,7 +47,7 @@ Examples
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -54,9 +55,12 @@ import numpy as np
 from mancal.errors import ArgumentError, ParameterError
 from mancal.linalg.second_order import second_order_blocks
 from mancal.loop.elements import LoopSpec, SensorSpec, VoltageAmplifierSpec
+from mancal.model.coils import WindingCoils
+from mancal.model.plant import operating_offsets
 from mancal.model.systems import load_system
 
-__all__ = ["RealisticPlant", "CoilFigures", "coil_figures", "realistic_plant", "position_selector"]
+__all__ = ["RealisticPlant", "CoilFigures", "coil_figures", "bias_drops", "bias_drop_name", "realistic_plant",
+           "position_selector"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -75,15 +79,18 @@ class CoilFigures:
     gain : float
         ``g`` (A per unit command).
     headroom : ndarray or None, shape (m,)
-        ``V_bus`` less the bias drop (V): the largest ``|v|`` the bus leaves to the control;
-        ``None`` without a bus limit.
+        ``V_bus`` less the bias drop (V): the largest ``|v|`` the bus leaves to the control
+        deviation ``v`` in either sense; ``None`` without a bus limit.
     bias_drop : ndarray, shape (m,)
-        The bias drop ``R I_0`` of each channel's coils (V; the model's ``bias_voltage`` when
-        its resistance is used).
+        What each channel's coils take from the bus before any control (V,
+        :func:`bias_drops`): ``R I_0`` at the bias, ``R (I_0 + |u_op|)`` (the more loaded coil)
+        on a loaded package, the carrier voltage on the prototype's windings.
     current_limit : float or None
         ``I_max`` (A) of the current reference ``r = clip(g u, -I_max, I_max)``.
     source : str
         Where ``L``, ``R`` and ``k_e`` came from (``"spec"`` or ``"model"`` each).
+    drop_name : str
+        ``"R I_0"`` where the drop is that, else ``"bias voltage"`` (what the texts call it).
     """
 
     inductance: np.ndarray
@@ -96,6 +103,7 @@ class CoilFigures:
     bias_drop: np.ndarray
     current_limit: float | None
     source: str
+    drop_name: str = "R I_0"
 
     def reference(self, u: Any) -> Any:
         """The current reference ``r = clip(g u, -I_max, I_max)`` (A) of commands ``u``.
@@ -220,8 +228,8 @@ def coil_figures(system: Any, amp: VoltageAmplifierSpec) -> CoilFigures:
     >>> from mancal.loop.elements import VoltageAmplifierSpec
     >>> from mancal.loop.plant import coil_figures
     >>> c = coil_figures("prototype", VoltageAmplifierSpec(inductance=0.05, resistance=1.0, bus_voltage=100.0))
-    >>> c.inductance.tolist(), round(float(c.headroom[0]), 2), c.source
-    ([0.05, 0.05, 0.05, 0.05], 98.83, 'inductance: spec, resistance: spec, back_emf: model')
+    >>> c.inductance.tolist(), round(float(c.headroom[0]), 2), c.source      # 100 V less the windings' carrier
+    ([0.05, 0.05, 0.05, 0.05], 28.56, 'inductance: spec, resistance: spec, back_emf: model')
     """
     system = load_system(system)
     m = np.asarray(system.B).shape[1]
@@ -239,21 +247,91 @@ def coil_figures(system: Any, amp: VoltageAmplifierSpec) -> CoilFigures:
         emf = None if chans is None else _model_emf(system, chans)
         emf_src = "none" if chans is None else "model"
     kp, ki = (np.array(v) for v in zip(*(amp.gains(float(L[j]), float(R[j])) for j in range(m))))
-    if amp.resistance is None:
-        drop = np.array([c.bias_voltage for c in chans or ()])
-    else:
-        bias = float(getattr(system.plant, "bias_current", None) or 0.0) if getattr(system, "is_physical", False) \
-            else 0.0
-        drop = R * bias
+    drop, drop_name = bias_drops(system, amp.resistance)
     headroom = None
     if amp.bus_voltage is not None:
         headroom = amp.bus_voltage - drop
         if np.any(headroom <= 0.0):
             raise ParameterError(f"loop.amplifier.bus_voltage = {amp.bus_voltage:g} V leaves no headroom over the "
-                                 f"bias drop R I_0 = {float(np.max(drop)):g} V")
+                                 f"bias drop {'R I_0' if drop_name == 'R I_0' else '(the bias voltage)'} = "
+                                 f"{float(np.max(drop)):.4g} V")
     src = ", ".join(f"{k}: {'spec' if getattr(amp, k) is not None else 'model'}" for k in ("inductance", "resistance"))
     return CoilFigures(inductance=L, resistance=R, emf=emf, kp=kp, ki=ki, gain=float(amp.gain), headroom=headroom,
-                       bias_drop=drop, current_limit=amp.current_limit, source=f"{src}, back_emf: {emf_src}")
+                       bias_drop=drop, current_limit=amp.current_limit, source=f"{src}, back_emf: {emf_src}",
+                       drop_name=drop_name)
+
+
+def bias_drops(system: Any, resistance: float | None = None) -> tuple[np.ndarray, str]:
+    """The share of the bus each input channel's coils take before any control, and its name.
+
+    A differential pair carries ``I_0 + u_op + i`` and ``I_0 - u_op - i``: its coil voltages are
+    ``R (I_0 + u_op) + v`` and ``R (I_0 - u_op) - v`` about the loop's deviation ``v``, so a bus
+    of ``V_bus`` holds both in either sense of ``v`` while ``|v| <= V_bus - R (I_0 + |u_op|)``,
+    the drop of the more loaded coil. In general the drop is the channel's ``bias_voltage``
+    (:class:`mancal.model.coils.CoilChannel`: ``max_k R_k |i_k|`` over its coils at the plant's
+    operating input, ``u_op`` on a loaded package), and for the prototype's windings the
+    amplitude of their carrier voltage at rest, ``|R + j w alpha e^(j beta) L_self| I_0``, not
+    ``R I_0``.
+
+    Parameters
+    ----------
+    system : mancal.System
+    resistance : float, optional
+        The spec's coil resistance (ohm) in place of the model's: the model's coils recomputed
+        with it (the carrier's reactive part stays the model's); ``None``: the model's. A
+        system without coil data needs it, and takes ``R (I_0 + |u_op,j|)``.
+
+    Returns
+    -------
+    drop : ndarray, shape (m,)
+        V per input channel.
+    name : str
+        ``"R I_0"`` where the drop is that (DC coils, or no coil data, at the bias alone),
+        else ``"bias voltage"``.
+
+    Examples
+    --------
+    >>> import mancal
+    >>> from mancal.loop.plant import bias_drops
+    >>> drop, name = bias_drops(mancal.load_system("prototype"))
+    >>> round(float(drop[0]), 2), name                          # the windings' carrier at rest
+    (71.98, 'bias voltage')
+    >>> drop, name = bias_drops(mancal.load_system("academic"), 2.0)
+    >>> drop.tolist(), name                                     # no bias current in a matrix system
+    ([0.0, 0.0], 'R I_0')
+    """
+    system = load_system(system)
+    physical = getattr(system, "is_physical", False)
+    u_op = operating_offsets(system.plant)[1] if physical else np.zeros(np.asarray(system.B).shape[1])
+    coils = getattr(system.plant, "coils", None) if physical else None
+    name = bias_drop_name(system)
+    if coils is None:
+        if resistance is None:
+            raise ParameterError(f"loop.amplifier.resistance is needed: system {system.name!r} carries no coil data")
+        bias = float(getattr(system.plant, "bias_current", None) or 0.0) if physical else 0.0
+        return resistance * (bias + np.abs(u_op)), name
+    if resistance is not None:          # the same coils with the spec's resistance
+        coils = replace(coils, bearings=tuple(replace(b, resistance=np.full(len(b.coils), float(resistance)))
+                                              for b in coils.bearings))
+    return np.array([c.bias_voltage for c in coils.channels()]), name
+
+
+def bias_drop_name(system: Any) -> str:
+    """What the texts call a system's bias drop (:func:`bias_drops`): ``"R I_0"`` for DC coils
+    (or none) at the bias alone, ``"bias voltage"`` on a loaded package or on windings.
+
+    Examples
+    --------
+    >>> from mancal.loop.plant import bias_drop_name
+    >>> bias_drop_name("prototype"), bias_drop_name("academic")
+    ('bias voltage', 'R I_0')
+    """
+    system = load_system(system)
+    if not getattr(system, "is_physical", False):
+        return "R I_0"
+    coils = getattr(system.plant, "coils", None)
+    windings = coils is not None and any(isinstance(b, WindingCoils) for b in coils.bearings)
+    return "bias voltage" if windings or bool(np.any(operating_offsets(system.plant)[1] != 0.0)) else "R I_0"
 
 
 @dataclass(frozen=True)

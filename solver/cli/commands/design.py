@@ -288,7 +288,8 @@ def amplifier_figures(system, amp) -> dict:
         ``kind`` ``"current"`` with ``bandwidth_hz``; or ``"voltage"`` with ``v_bus`` (V or
         ``None``), per input channel ``inductance`` (H), ``resistance`` (ohm), ``kp`` (V/A),
         ``ki`` (V/(A s)), ``bandwidth_hz`` (the unsaturated PI current loop's -3 dB bandwidth on
-        the coil, Hz) and ``headroom`` (``V_bus - R I_0``, V, or ``None``), and ``source``.
+        the coil, Hz) and ``headroom`` (``V_bus`` less the bias drop, V, or ``None``), ``drop``
+        (what the bias drop is called: ``"R I_0"`` or ``"bias voltage"``) and ``source``.
 
     Examples
     --------
@@ -297,7 +298,7 @@ def amplifier_figures(system, amp) -> dict:
     >>> amp = VoltageAmplifierSpec(inductance=0.05, resistance=2.0, bus_voltage=100.0)
     >>> f = amplifier_figures(mancal.load_system("prototype"), amp)
     >>> round(f["bandwidth_hz"][0], 6), round(f["headroom"][0], 2)
-    (1500.0, 97.66)
+    (1500.0, 27.78)
     """
     if not isinstance(amp, VoltageAmplifierSpec):
         return {"kind": "current", "bandwidth_hz": amp.bandwidth_hz}
@@ -307,7 +308,8 @@ def amplifier_figures(system, amp) -> dict:
           / (2.0 * np.pi) for kp, ki, L, R in zip(c.kp, c.ki, c.inductance, c.resistance)]
     return {"kind": "voltage", "v_bus": amp.bus_voltage, "inductance": c.inductance.tolist(),
             "resistance": c.resistance.tolist(), "kp": c.kp.tolist(), "ki": c.ki.tolist(), "bandwidth_hz": bw,
-            "headroom": None if c.headroom is None else c.headroom.tolist(), "source": c.source}
+            "headroom": None if c.headroom is None else c.headroom.tolist(), "drop": c.drop_name,
+            "source": c.source}
 
 
 def _span(values, fmt: str, scale: float = 1.0) -> str:
@@ -351,7 +353,7 @@ def amplifier_text(amp: dict) -> tuple[str, list[str]]:
              f"L {_span(amp['inductance'], '.5g', 1e3)} mH, R {_span(amp['resistance'], '.5g')} ohm "
              f"({amp['source']})"]
     if amp["headroom"] is not None:
-        lines.append(f"  headroom V_bus - R I_0 = {_span(amp['headroom'], '.5g')} V per coil")
+        lines.append(f"  headroom V_bus - {amp.get('drop', 'R I_0')} = {_span(amp['headroom'], '.5g')} V per coil")
     return f"voltage amplifier {_span(amp['bandwidth_hz'], '.4g')} Hz", lines
 
 

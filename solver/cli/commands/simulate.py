@@ -21,6 +21,7 @@ from mancal.laws import dispatch
 from mancal.laws.dispatch import load_gain, sign_convention_hint
 from mancal.loop.controller import controller_loop, load_controller
 from mancal.loop.elements import VoltageAmplifierSpec
+from mancal.loop.plant import bias_drop_name
 from mancal.model.systems import load_system
 from mancal.plot.simulation import plot_responses
 from mancal.simulation.budget import check_simulation_budget
@@ -495,7 +496,7 @@ def _voltage_text(system, r) -> str:
     H = float(r.voltage_headroom[k])
     # the clip holds |v| at the headroom exactly: reaching it (to rounding) is saturation
     verdict = "at the bus headroom" if v >= H * (1 - 1e-9) else "within the bus headroom"
-    return peak + f" ({verdict} {_quantity(H, 'V')} = V_bus - R I_0)"
+    return peak + f" ({verdict} {_quantity(H, 'V')} = V_bus - {bias_drop_name(system)})"
 
 
 @dataclass(frozen=True)
