@@ -17,9 +17,14 @@ import numpy as np
 import pytest
 
 import mancal
-from mancal.errors import ParameterWarning
+from mancal.cli.commands.design import amplifier_figures, amplifier_text
+from mancal.errors import ParameterError, ParameterWarning
+from mancal.loop.elements import VoltageAmplifierSpec
+from mancal.loop.plant import coil_figures
 from mancal.loop.spec import spec_from_dict
+from mancal.model.machine import MACHINE_DIR
 from mancal.report.machine_results import DesignOnLoop
+from mancal.simulation.fast_realistic import simulate_realistic_batch
 from mancal.simulation.realistic import simulate_realistic
 from mancal.synthesis.simulation_check import peak_ratios
 from mancal.synthesis.spec_design import design_from_spec
@@ -90,3 +95,100 @@ def test_machine_report_peak_is_of_the_total_current(three):
         assert d.peak(m[0]) == pytest.approx(total, rel=1e-15)
         assert float(np.max(r.max_abs_input)) > I0 > total
     assert d.within(I0) == {"lti": True, "nonlinear": True}
+
+
+# ----------------------------------------------------------------------------- the bus headroom
+
+@pytest.fixture(scope="module")
+def heavy(tmp_path_factory):
+    """eight_pole_horizontal with 400 N downwards on bearing a: a.u_op = 1.026 A of the 2 A bias."""
+    tmp = tmp_path_factory.mktemp("heavy")
+    head = 'name = "a"\nposition = -0.15    # m\n'
+    text = (MACHINE_DIR / "eight_pole_horizontal.toml").read_text().replace(
+        'name = "eight_pole_horizontal"', 'name = "heavy"')
+    assert head in text
+    (tmp / "heavy.toml").write_text(text.replace(head, f"{head}load = [0.0, -400.0]\n"))
+    return mancal.load_system(_derive(tmp / "heavy.toml", tmp / "heavy"))
+
+
+HEAVY_X0 = [0, 0, -1e-4, 0, 0, 0, 0, 0]
+
+
+def _heavy_spec(bus: float, limit: float | None = None):
+    volt = {"set": "x0", "horizon_s": 0.02} | ({} if limit is None else {"limit": limit})
+    return spec_from_dict({"controller": {"form": "pd2p", "tau": 1e-4, "initial_state": "settled",
+                                          "initial": [-8282.0, -11.08]},
+                           "loop": {"amplifier": {"kind": "voltage", "bus_voltage": bus}},
+                           "design": {"criterion": "trace", "x0": HEAVY_X0},
+                           "constraints": {"voltage": volt}}, "heavy voltage spec")
+
+
+@pytest.mark.parametrize("resistance", [None, 1.5])
+def test_headroom_of_a_loaded_pair_is_left_by_the_more_loaded_coil(heavy, resistance):
+    """A differential pair carrying ``I_0 +- (u_op + i)``: the coil with ``I_0 + |u_op|`` takes
+    ``R (I_0 + |u_op|)`` of the bus (the model's resistance, or the spec's)."""
+    u_op, I0 = heavy.plant.operating_input, heavy.plant.bias_current
+    c = coil_figures(heavy, VoltageAmplifierSpec(bus_voltage=150.0, resistance=resistance))
+    R = np.full(4, 0.6 if resistance is None else resistance)     # the 8-pole coil's 0.6 ohm
+    np.testing.assert_allclose(c.resistance, R, rtol=1e-12)
+    # rounding of a few operations on the coil currents: 1e-12
+    np.testing.assert_allclose(c.bias_drop, R * (I0 + np.abs(u_op)), rtol=1e-12)
+    np.testing.assert_allclose(c.headroom, 150.0 - R * (I0 + np.abs(u_op)), rtol=1e-12)
+    assert c.drop_name == "bias voltage" and abs(u_op[2]) > 1.0
+    _, lines = amplifier_text(amplifier_figures(heavy, VoltageAmplifierSpec(bus_voltage=150.0,
+                                                                            resistance=resistance)))
+    assert f"headroom V_bus - bias voltage = {150.0 - R[0] * (I0 + u_op[2]):.5g}..{150.0 - R[0] * I0:.5g} V" in lines[1]
+
+
+def test_voltage_rows_of_a_loaded_plant_keep_the_loaded_coil_within_the_bus(heavy):
+    u_op, I0 = heavy.plant.operating_input, heavy.plant.bias_current
+    room = 400.0 - 0.6 * (I0 + abs(u_op[2]))               # a.u_y's loaded coil: 398.18 V
+    # the free design asks 414.8 V of a.u_y: the default rows (the smallest headroom) are active
+    res = design_from_spec(_heavy_spec(400.0), system=heavy, simulate_check=False)
+    assert res.ok
+    rows = {r.name: r for r in res.constrained.constraints}
+    assert rows["coil voltage v(a.u_y)"].limit == pytest.approx(room, rel=1e-12)
+    assert rows["coil voltage v(a.u_y)"].active
+    run = simulate_realistic_batch(heavy, res.controller, [HEAVY_X0], 0.02, model="nonlinear",
+                                   substeps=16).trajectory(0)
+    assert run.voltage_headroom[2] == pytest.approx(room, rel=1e-12)
+    # the nonlinear loop asks a little more than the linearisation's row and the clip holds it at
+    # the loaded coil's headroom (the rows' limit, to IPOPT's 1e-6 feasibility tolerance)
+    assert run.max_abs_voltage[2] == pytest.approx(room, rel=1e-6)
+    # 2 V under the loaded headroom: no clip at all (a limit of R I_0's 398.8 V would have been over it)
+    res = design_from_spec(_heavy_spec(400.0, room - 2.0), system=heavy, simulate_check=False)
+    run = simulate_realistic_batch(heavy, res.controller, [HEAVY_X0], 0.02, model="nonlinear",
+                                   substeps=16).trajectory(0)
+    # the rows hold on the linearisation; 0.1 mm off the loaded point the nonlinear loop's peak
+    # differs from it by 2e-4 here: 1e-3, and below the headroom with room to spare
+    assert run.max_abs_voltage[2] == pytest.approx(room - 2.0, rel=1e-3) and run.max_abs_voltage[2] < room - 1.0
+    assert not [e for e in run.events if e.kind == "voltage"] and run.to_dict()["within_bus_voltage"]
+
+
+def _alpha_beta(p) -> complex:
+    """``H(jw) = i_mag / i_e``: current division between ``L_mag`` and the rotor branch
+    ``R_r/sigma + jw L_r`` (tests/test_prototype_voltage.py)."""
+    jw = 1j * p.w
+    return (1 / p.sigma + jw * p.tau_r) / (1 / p.sigma + jw * (p.tau_r + p.tau_mag))
+
+
+@pytest.mark.parametrize("resistance", [None, 2.0])
+def test_prototype_headroom_is_the_bus_less_the_carrier(resistance):
+    """At the centre each pole's winding links ``n_eq^2 I_0 / R_gap`` of the magnetizing current
+    ``alpha e^(j beta) I_0``: the carrier at rest is ``|R I_0 + j w H psi_bias|`` (72 V at 1.694 ohm),
+    not ``R I_0`` (2 V), with the spec's resistance as with the model's."""
+    proto = mancal.load_system("prototype")
+    p = proto.parameters
+    R = p.R_coil if resistance is None else resistance
+    psi = p.n_eq ** 2 * p.I_0 * p.mu0 * p.S_a / p.h
+    carrier = abs(R * p.I_0 + 1j * p.w * _alpha_beta(p) * psi)
+    c = coil_figures(proto, VoltageAmplifierSpec(inductance=0.05, resistance=resistance, bus_voltage=460.0))
+    # a handful of operations on both sides: 1e-12
+    np.testing.assert_allclose(c.bias_drop, carrier, rtol=1e-12)
+    np.testing.assert_allclose(c.headroom, 460.0 - carrier, rtol=1e-12)
+    assert carrier > 30 * R * p.I_0 and c.drop_name == "bias voltage"
+    _, lines = amplifier_text(amplifier_figures(proto, VoltageAmplifierSpec(resistance=resistance, bus_voltage=460.0)))
+    assert f"headroom V_bus - bias voltage = {460.0 - carrier:.5g} V per coil" in lines[1]
+    with pytest.raises(ParameterError, match=r"bus_voltage = 60 V leaves no headroom over the bias drop "
+                                             r"\(the bias voltage\)"):
+        coil_figures(proto, VoltageAmplifierSpec(resistance=resistance, bus_voltage=60.0))
