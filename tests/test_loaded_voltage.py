@@ -18,7 +18,7 @@ import pytest
 
 import mancal
 from mancal.cli.commands.design import amplifier_figures, amplifier_text
-from mancal.errors import ParameterError, ParameterWarning
+from mancal.errors import ArgumentError, ParameterError, ParameterWarning
 from mancal.loop.elements import VoltageAmplifierSpec
 from mancal.loop.plant import coil_figures
 from mancal.loop.spec import spec_from_dict
@@ -192,3 +192,21 @@ def test_prototype_headroom_is_the_bus_less_the_carrier(resistance):
     with pytest.raises(ParameterError, match=r"bus_voltage = 60 V leaves no headroom over the bias drop "
                                              r"\(the bias voltage\)"):
         coil_figures(proto, VoltageAmplifierSpec(resistance=resistance, bus_voltage=60.0))
+
+
+# ----------------------------------------------------------------------------- ROSS
+
+def test_ross_channel_controller_refuses_a_voltage_amplifier():
+    pytest.importorskip("control")
+    from dataclasses import replace
+
+    from mancal.interop.ross_response import channel_controller
+    from mancal.loop.augment import filtered_pd
+    from mancal.loop.controller import controller_from_parametrization
+
+    c = controller_from_parametrization(filtered_pd(2, 2, tau=1e-4), [-1e4, -20.0, -1e4, -20.0])
+    volt = replace(c, loop=replace(c.loop, amplifier=VoltageAmplifierSpec(inductance=0.05, resistance=1.0)))
+    with pytest.raises(ArgumentError, match="voltage amplifier"):
+        channel_controller(volt, 0)
+    # the controller alone has no amplifier in it: the same as the current-amplifier loop's
+    assert channel_controller(volt, 0, include_loop=False).nstates == channel_controller(c, 0, include_loop=False).nstates

@@ -14,6 +14,7 @@ from matplotlib.figure import Figure
 
 from mancal.errors import ArgumentError
 from mancal.interop.ross_plant import MU0_ROSS, BearingCoefficients, import_ross, lateral_dofs, second_order_system
+from mancal.loop.elements import VoltageAmplifierSpec
 
 __all__ = ["to_ross_bearing", "synchronous_response", "ross_synchronous_response", "rotor_at_table_frequency",
            "channel_controller", "comparison_figure"]
@@ -284,7 +285,9 @@ def channel_controller(controller, channel: int = 0, *, include_loop: bool = Tru
         Input and output index of the diagonal channel.
     include_loop : bool
         Put the amplifier and sensor of ``controller.loop`` in series (ROSS's element has only
-        static amplifier and sensor gains).
+        static amplifier and sensor gains). The amplifier is the first-order current source;
+        a voltage amplifier (a PI loop on the coil, whose back-EMF couples it to the rotor's
+        motion) has no such SISO equivalent and is refused.
 
     Returns
     -------
@@ -292,6 +295,11 @@ def channel_controller(controller, channel: int = 0, *, include_loop: bool = Tru
         From the displacement (m) to the coil current (A). Kept in state space: the
         transfer-function form of the series connection has coefficients up to ``1e28`` and
         loses the resonances to cancellation; convert with ``control.ss2tf`` only for ROSS.
+
+    Raises
+    ------
+    ArgumentError
+        ``channel`` out of range; ``include_loop`` with a voltage amplifier in ``controller.loop``.
 
     Examples
     --------
@@ -306,6 +314,13 @@ def channel_controller(controller, channel: int = 0, *, include_loop: bool = Tru
     """
     import control
 
+    if include_loop and isinstance(controller.loop.amplifier, VoltageAmplifierSpec):
+        # its current loop sees the coil's L, R and the back-EMF of the rotor's velocity: a
+        # series first-order block would drop that coupling without a word
+        raise ArgumentError("the controller's loop has a voltage amplifier (loop.amplifier.kind = \"voltage\"): "
+                            "the ROSS element takes a first-order current amplifier in series, which a PI current "
+                            "loop on the coil (with its back-EMF) is not; use a current amplifier, or "
+                            "include_loop=False for the controller alone")
     ss = controller.to_statespace()
     if not 0 <= channel < min(ss.ninputs, ss.noutputs):
         raise ArgumentError(f"channel must be in 0..{min(ss.ninputs, ss.noutputs) - 1}, got {channel}")
