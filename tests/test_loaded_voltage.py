@@ -10,6 +10,7 @@ scenario's own coil figures; the ROSS response refuses a voltage amplifier.
 """
 from __future__ import annotations
 
+import json
 import warnings
 from pathlib import Path
 
@@ -210,3 +211,65 @@ def test_ross_channel_controller_refuses_a_voltage_amplifier():
         channel_controller(volt, 0)
     # the controller alone has no amplifier in it: the same as the current-amplifier loop's
     assert channel_controller(volt, 0, include_loop=False).nstates == channel_controller(c, 0, include_loop=False).nstates
+
+
+# ----------------------------------------------------------------------------- sweeps
+
+@pytest.fixture(scope="module")
+def rotor(tmp_path_factory):
+    return mancal.load_system(str(_derive("eight_pole_rotor", tmp_path_factory.mktemp("vsweep") / "eight_pole_rotor")))
+
+
+def _toml(d: dict) -> str:
+    """The sweep spec as TOML (tables of scalars, lists and inline tables of these tests)."""
+    def val(v):
+        if isinstance(v, str):
+            return json.dumps(v)
+        if isinstance(v, (list, tuple)):
+            return "[" + ", ".join(val(x) for x in v) + "]"
+        if isinstance(v, dict):
+            return "{ " + ", ".join(f"{k} = {val(x)}" for k, x in v.items()) + " }"
+        return repr(v)
+
+    top = [f"{k} = {val(v)}" for k, v in d.items() if not isinstance(v, dict)]
+    tables = [f"\n[{k}]\n" + "\n".join(f"{json.dumps(kk)} = {val(vv)}" for kk, vv in v.items())
+              for k, v in d.items() if isinstance(v, dict)]
+    return "\n".join(top) + "\n" + "\n".join(tables) + "\n"
+
+
+@pytest.mark.parametrize("sampled", [True, False])
+def test_controller_sweep_takes_each_scenarios_coil(rotor, tmp_path, sampled):
+    """A sweep over ``a.coil_resistance`` of a controller file with a voltage amplifier: each
+    scenario's loop against controller_loop on the system at that resistance (its own coil
+    rows: R, and the PI gains Ki = w_c R that follow from it)."""
+    from mancal.loop.controller import controller_from_parametrization, controller_loop
+    from mancal.loop.augment import filtered_pd
+    from mancal.loop.elements import LoopSpec
+    from mancal.sweep import load_spec, prepare_sweep, run_sweep
+    from mancal.sweep.loops import loop_figures
+
+    loop = LoopSpec(amplifier=VoltageAmplifierSpec(bus_voltage=150.0), **({} if sampled else {"digital": None}))
+    ctl = controller_from_parametrization(filtered_pd(4, 4, tau=1e-4, tied="axes"), [-10000.0, -6.0], loop=loop,
+                                          system=rotor)
+    ctl.write(tmp_path / "ctl.json")
+    d = {"kind": "sweep", "name": "coil", "system": str(rotor.parameters.package.path),
+         "gain": {"controller": str(tmp_path / "ctl.json")},
+         "parameters": {"a.coil_resistance": {"uniform": [0.1, 0.9], "scale": "nominal"}},
+         "scenarios": {"count": 12, "seed": 5, "chunk_size": 12}}
+    (tmp_path / "spec.toml").write_text(_toml(d))
+    prep = prepare_sweep(load_spec(tmp_path / "spec.toml"))
+    t = run_sweep(prep, scheduler="synchronous").table
+    key = "spectral_radius" if sampled else "spectral_abscissa"
+    A, B = rotor.A[None], rotor.B[None]
+    moved = 0
+    for i in range(len(t)):
+        R = float(t["a.coil_resistance"][i])
+        cl = controller_loop(rotor.with_parameters(**{"a.coil_resistance": R}), ctl)
+        got = cl.spectral_radius if sampled else cl.spectral_abscissa
+        # the same matrices (the batched ZOH against the loop's own): rounding of expm, 1e-9
+        assert t[key][i] == pytest.approx(got, rel=1e-9)
+        assert bool(t["stable"][i]) == cl.stabilizing
+        nominal_rows = float(loop_figures(A, B, prep.loop)[key][0])
+        moved += abs(nominal_rows - got) > 1e-6 * abs(got)
+    # below b's 0.6 ohm, bearing a's coil pole -R/L is the slowest: the nominal rows would miss it
+    assert moved >= len(t) - 1

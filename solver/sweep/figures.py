@@ -460,7 +460,8 @@ def closed_loop_figures(A: np.ndarray, B: np.ndarray, F: np.ndarray, Q: np.ndarr
 
 
 def scenario_figures(prep: Any, A: np.ndarray, B: np.ndarray, I0: Any,
-                     ripple: Any, u_op: np.ndarray | None = None) -> dict[str, np.ndarray]:
+                     ripple: Any, u_op: np.ndarray | None = None,
+                     values: Any = None) -> dict[str, np.ndarray]:
     """The figures of a stack of plants: the controller's loop, or the state feedback's figures.
 
     Parameters
@@ -478,6 +479,9 @@ def scenario_figures(prep: Any, A: np.ndarray, B: np.ndarray, I0: Any,
     u_op : ndarray, shape (N, m), optional
         The operating inputs (A) of each scenario (:meth:`BatchedModel.linearised`); the
         current bound is on ``u_op + du``.
+    values : mapping of str to ndarray of shape (N,), optional
+        The scenarios' parameter values: a controller file's voltage amplifier takes each
+        scenario's coil rows from them (:func:`mancal.sweep.loops.loop_figures`).
 
     Returns
     -------
@@ -496,7 +500,7 @@ def scenario_figures(prep: Any, A: np.ndarray, B: np.ndarray, I0: Any,
     (True, ['cost', 'current_bound', 'current_limit'])
     """
     if prep.loop is not None:
-        return loop_figures(A, B, prep.loop)
+        return loop_figures(A, B, prep.loop, values)
     spec = prep.spec
     return closed_loop_figures(A, B, prep.F, prep.Q, prep.R, x0=prep.x0, I0=I0, figures=spec.figures,
                                criterion=spec.criterion, grid=prep.grid, ripple=ripple, scale=prep.scale,

@@ -16,6 +16,13 @@ sampled (digital) controller
     each scenario's ``Ad``, ``Bd`` come from one batched matrix exponential of
     ``[[Ap, Bp], [0, 0]] Ts`` and replace the nominal ones.
 
+With a voltage amplifier (:class:`mancal.loop.elements.VoltageAmplifierSpec`) the coil's own
+rows of the realistic plant (``L i' = Kp (g u - i) + Ki xi - R i - k_e z_b'``) hold the coil
+figures ``L``, ``R``, ``k_e`` and the PI gains that follow from them
+(:func:`mancal.loop.plant.coil_figures`): each scenario's rows are those of its own system,
+``system.with_parameters(...)`` at the scenario's values (a sweep over ``a.coil_resistance``
+changes ``R`` there), not the nominal ones.
+
 Both layouts are checked on the nominal loop when the template is built (so a change in
 :mod:`mancal.loop` cannot silently give wrong figures), and the tests compare scenarios with
 :func:`~mancal.loop.controller.controller_loop` on ``system.with_parameters(...)``.
@@ -40,13 +47,15 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, Mapping
 
 import numpy as np
 
 from mancal.errors import NumericalError
 from mancal.linalg.stability import abscissa_is_hurwitz
 from mancal.loop.controller import controller_loop
+from mancal.loop.elements import VoltageAmplifierSpec
+from mancal.loop.plant import realistic_plant
 
 __all__ = ["LoopTemplate", "loop_template", "loop_figures"]
 
@@ -76,6 +85,14 @@ class LoopTemplate:
         ``Bbar[:N, :m]``.
     K : ndarray
         The controller's SOF gain (continuous or discrete).
+    KC : ndarray or None
+        A continuous loop with a voltage amplifier: the command rows of ``K Cbar``, (m, nbar)
+        (the coil rows of the closed loop are the plant's coil rows plus ``Bp[coil rows] KC``).
+    system : mancal.System or None
+        With a voltage amplifier: the nominal system, whose ``with_parameters`` gives each
+        scenario's coil rows.
+    loop_spec : mancal.loop.elements.LoopSpec or None
+        With a voltage amplifier: the controller's loop.
     """
 
     sampled: bool
@@ -90,14 +107,28 @@ class LoopTemplate:
     Bp: np.ndarray | None = field(default=None, repr=False)
     Ts: float | None = None
     delay_cols: slice | None = None
+    KC: np.ndarray | None = field(default=None, repr=False)
+    system: Any = field(default=None, repr=False)
+    loop_spec: Any = field(default=None, repr=False)
+
+    @property
+    def voltage(self) -> bool:
+        """Whether the loop's amplifier is a voltage amplifier (coil rows per scenario)."""
+        return self.loop_spec is not None
+
+    @property
+    def coil_rows(self) -> slice:
+        """The coil-current rows of the realistic plant (``n .. n + m``)."""
+        return slice(self.n, self.n + self.m)
 
 
 def _zoh(Ap: np.ndarray, Bp: np.ndarray, Ts: float) -> tuple[np.ndarray, np.ndarray]:
-    """Batched ZOH: ``Ad`` (K, N, N), ``Bd`` (K, N, m) of a stack ``Ap`` (K, N, N) and one ``Bp``."""
+    """Batched ZOH: ``Ad`` (K, N, N), ``Bd`` (K, N, m) of a stack ``Ap`` (K, N, N) and ``Bp``
+    (one (N, m), or a stack (K, N, m))."""
     from scipy.linalg import expm
 
     K, N = Ap.shape[0], Ap.shape[-1]
-    m = Bp.shape[1]
+    m = Bp.shape[-1]
     M = np.zeros((K, N + m, N + m))
     M[:, :N, :N] = Ap * Ts
     M[:, :N, N:] = Bp * Ts
@@ -142,13 +173,22 @@ def loop_template(system: Any, controller: Any) -> LoopTemplate:
     plant, loop, K = cl.plant, cl.loop, np.asarray(cl.K, dtype=float)
     n, m = plant.n, plant.m
     A, B = np.asarray(system.A, dtype=float), np.asarray(system.B, dtype=float)
+    volt = _voltage_fields(system, controller, plant)
     if cl.Ts is None:
         Acl = loop.Abar + loop.Bbar @ K @ loop.Cbar
         if not (np.array_equal(Acl[:n, :n], A) and np.array_equal(Acl[:n, n:n + m], B)
                 and not np.any(loop.Bbar[:n])):
             raise NumericalError("the realistic loop's mechanical rows are not [A, B, 0]: mancal.sweep cannot "
                                  "re-use it across scenarios (a change in mancal.loop?)")
-        return LoopTemplate(sampled=False, n=n, m=m, Acl=Acl, K=K, N=plant.N)
+        KC = None
+        if volt:
+            KC = (K @ loop.Cbar)[:m]            # the command u: the first m outputs of the controller
+            rows = slice(n, n + m)
+            if not np.allclose(Acl[rows], _pad(plant.A[rows], Acl.shape[1]) + plant.B[rows] @ KC, rtol=1e-12,
+                               atol=1e-12 * float(np.max(np.abs(Acl[rows])))):
+                raise NumericalError("the continuous loop's coil rows are not the plant's plus Bp K Cbar: "
+                                     "mancal.sweep cannot re-use them across scenarios (a change in mancal.loop?)")
+        return LoopTemplate(sampled=False, n=n, m=m, Acl=Acl, K=K, N=plant.N, KC=KC, **volt)
     Ts = float(cl.Ts)
     Ap, Bp, N = np.asarray(plant.A, dtype=float), np.asarray(plant.B, dtype=float), plant.N
     Ad, Bd = _zoh(Ap[None], Bp, Ts)
@@ -163,10 +203,50 @@ def loop_template(system: Any, controller: Any) -> LoopTemplate:
         raise NumericalError("the sampled loop's ZOH blocks are not where mancal.sweep expects them "
                              "(a change in mancal.loop.sampled?)")
     return LoopTemplate(sampled=True, n=n, m=m, Acl=Abar, K=K, N=N, Bbar_KC=K @ loop.Cbar, Bbar=Bbar, Ap=Ap,
-                        Bp=Bp, Ts=Ts, delay_cols=cols)
+                        Bp=Bp, Ts=Ts, delay_cols=cols, **volt)
 
 
-def loop_figures(A: np.ndarray, B: np.ndarray, tpl: LoopTemplate) -> dict[str, np.ndarray]:
+def _pad(rows: np.ndarray, width: int) -> np.ndarray:
+    """Plant rows (..., r, N) widened with zeros to the loop's ``width`` columns."""
+    out = np.zeros(rows.shape[:-1] + (width,))
+    out[..., :rows.shape[-1]] = rows
+    return out
+
+
+def _voltage_fields(system: Any, controller: Any, plant: Any) -> dict[str, Any]:
+    """The template's fields of a voltage amplifier (``system``, ``loop_spec``; none for a
+    current amplifier), once the nominal plant's coil rows are those :func:`_coil_rows` rebuilds."""
+    spec = controller.loop
+    if not isinstance(spec.amplifier, VoltageAmplifierSpec):
+        return {}
+    again = realistic_plant(system, spec)
+    if not (np.array_equal(again.A, plant.A) and np.array_equal(again.B, plant.B)):
+        raise NumericalError("the controller's realistic plant is not realistic_plant(system, loop): mancal.sweep "
+                             "cannot rebuild its coil rows per scenario (a change in mancal.loop?)")
+    return {"system": system, "loop_spec": spec}
+
+
+def _coil_rows(tpl: LoopTemplate, values: Mapping[str, np.ndarray] | None,
+               valid: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Each scenario's coil rows ``Ap[rows]`` (K, m, N) and ``Bp[rows]`` (K, m, m): of the realistic
+    plant of ``system.with_parameters(**values[k])`` (the nominal rows without ``values``, and
+    for an invalid scenario)."""
+    nominal = realistic_plant(tpl.system, tpl.loop_spec)
+    rows = tpl.coil_rows
+    K = valid.shape[0]
+    RA = np.broadcast_to(nominal.A[rows], (K,) + nominal.A[rows].shape).copy()
+    RB = np.broadcast_to(nominal.B[rows], (K,) + nominal.B[rows].shape).copy()
+    if not values:
+        return RA, RB
+    for k in np.flatnonzero(valid):
+        plant = realistic_plant(tpl.system.with_parameters(**{name: float(v[k]) for name, v in values.items()}),
+                                tpl.loop_spec)
+        RA[k], RB[k] = plant.A[rows], plant.B[rows]
+    return RA, RB
+
+
+def loop_figures(A: np.ndarray, B: np.ndarray, tpl: LoopTemplate,
+                 values: Mapping[str, np.ndarray] | None = None) -> dict[str, np.ndarray]:
     """Stability figures of the controller's loop on a stack of plants ``A`` (K, n, n), ``B`` (K, n, m).
 
     Parameters
@@ -177,6 +257,9 @@ def loop_figures(A: np.ndarray, B: np.ndarray, tpl: LoopTemplate) -> dict[str, n
         Their input matrices.
     tpl : LoopTemplate
         The nominal loop (:func:`loop_template`).
+    values : mapping of str to ndarray of shape (K,), optional
+        The scenarios' parameter values (SI): with a voltage amplifier each scenario's coil rows
+        are its own system's (``None``: the nominal coil rows; ignored for a current amplifier).
 
     Returns
     -------
@@ -202,19 +285,28 @@ def loop_figures(A: np.ndarray, B: np.ndarray, tpl: LoopTemplate) -> dict[str, n
     valid = np.all(np.isfinite(A), axis=(1, 2)) & np.all(np.isfinite(B), axis=(1, 2))
     A = np.where(valid[:, None, None], A, 0.0)
     B = np.where(valid[:, None, None], B, 0.0)
+    RA, RB = _coil_rows(tpl, values, valid) if tpl.voltage else (None, None)
+    rows = tpl.coil_rows
     if not tpl.sampled:
         Acl = np.broadcast_to(tpl.Acl, (Kn,) + tpl.Acl.shape).copy()
         Acl[:, :n, :n] = A
         Acl[:, :n, n:n + m] = B
+        if RA is not None and RB is not None:
+            Acl[:, rows] = _pad(RA, Acl.shape[-1]) + RB @ tpl.KC
         alpha = np.linalg.eigvals(Acl).real.max(axis=1)
         stable = abscissa_is_hurwitz(alpha, Acl) & valid
         return {"valid": valid, "spectral_abscissa": np.where(valid, alpha, np.nan), "stable": stable}
     assert tpl.Ap is not None and tpl.Bp is not None and tpl.Bbar is not None and tpl.Bbar_KC is not None
     N, Ts = tpl.N, float(tpl.Ts or math.nan)
     Ap = np.broadcast_to(tpl.Ap, (Kn,) + tpl.Ap.shape).copy()
+    Bp = tpl.Bp
+    if RA is not None and RB is not None:
+        Ap[:, rows] = RA
+        Bp = np.broadcast_to(tpl.Bp, (Kn,) + tpl.Bp.shape).copy()
+        Bp[:, rows] = RB
     Ap[:, :n, :n] = A
     Ap[:, :n, n:n + m] = B
-    Ad, Bd = _zoh(Ap, tpl.Bp, Ts)
+    Ad, Bd = _zoh(Ap, Bp, Ts)
     Abar = np.broadcast_to(tpl.Acl, (Kn,) + tpl.Acl.shape).copy()
     Bbar = np.broadcast_to(tpl.Bbar, (Kn,) + tpl.Bbar.shape).copy()
     Abar[:, :N, :N] = Ad

@@ -261,7 +261,7 @@ def evaluate_range(prep: PreparedSweep, start: int, stop: int):
         # The limit each scenario's current is judged against: its own where the sweep varies it.
         I0 = model.bias_currents(P, tuple(values))
         I0 = values.get("I_0", prep.I0) if I0 is None else I0
-    figs = scenario_figures(prep, A, lin.B, I0, ripple, lin.u)
+    figs = scenario_figures(prep, A, lin.B, I0, ripple, lin.u, values)
     cols: dict[str, Any] = {"scenario": np.arange(start, stop, dtype=np.int64)}
     cols.update(values)
     cols.update(figs)
