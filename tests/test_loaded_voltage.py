@@ -210,7 +210,8 @@ def test_ross_channel_controller_refuses_a_voltage_amplifier():
     with pytest.raises(ArgumentError, match="voltage amplifier"):
         channel_controller(volt, 0)
     # the controller alone has no amplifier in it: the same as the current-amplifier loop's
-    assert channel_controller(volt, 0, include_loop=False).nstates == channel_controller(c, 0, include_loop=False).nstates
+    alone = channel_controller(volt, 0, include_loop=False)
+    assert alone.nstates == channel_controller(c, 0, include_loop=False).nstates
 
 
 # ----------------------------------------------------------------------------- sweeps

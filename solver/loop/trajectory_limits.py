@@ -251,6 +251,13 @@ def voltage_rows(plant: Any, loop: Any, par: Any, limit: float, delay: int | Non
     the row is ``v`` just after the sample, where it jumps); without one, and on a continuous
     loop, it is the controller's output ``(K(theta) Cbar x)_j``, linear in ``theta`` (``dc``).
 
+    On a loaded package the loop's ``v`` is the deviation from the operating control voltage
+    ``R u_op`` (what holds ``u_op`` against the coil's resistance): the rows bound it in either
+    sense, without an offset, as the simulations clip it, within the headroom the more loaded
+    coil leaves (``V_bus - R (I_0 + |u_op|)``, :func:`mancal.loop.plant.bias_drops`; the
+    default ``limit``). The total ``R u_op + v`` of a differential pair then stays within
+    ``V_bus - R I_0`` both ways; the unloading sense's extra ``2 R |u_op|`` is left unused.
+
     Parameters
     ----------
     plant : mancal.loop.plant.RealisticPlant
@@ -259,7 +266,7 @@ def voltage_rows(plant: Any, loop: Any, par: Any, limit: float, delay: int | Non
         ``Abar``, ``Cbar`` (:func:`mancal.loop.augment.augment_plant` or the discrete one).
     par : mancal.loop.augment.ControllerParametrization
     limit : float
-        V.
+        V, on ``|v_j|`` (the deviation on a loaded package).
     delay : int or None
         The sampled loop's delay in samples (``None``: a continuous loop).
     names : tuple of str
