@@ -274,3 +274,33 @@ def test_controller_sweep_takes_each_scenarios_coil(rotor, tmp_path, sampled):
         moved += abs(nominal_rows - got) > 1e-6 * abs(got)
     # below b's 0.6 ohm, bearing a's coil pole -R/L is the slowest: the nominal rows would miss it
     assert moved >= len(t) - 1
+
+
+def test_design_text_names_the_total_current_of_the_check(three, tmp_path, capsys):
+    from mancal.cli.main import main
+
+    folder = str(three.parameters.package.path)
+    (tmp_path / "spec.toml").write_text(f'''system = {json.dumps(folder)}
+[controller]
+form = "filtered-pd"
+tied = false
+tau = 1e-4
+initial = [-15000.0, -110.0]
+initial_state = "settled"
+[design]
+criterion = "x0"
+x0 = {DOWN}
+[constraints.current]
+set = "x0"
+model = "nonlinear"
+nonlinear_horizon_s = 0.005
+''')
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", ParameterWarning)
+        assert main(["design", "controller", "--spec", str(tmp_path / "spec.toml")]) == 0
+    out = capsys.readouterr().out
+    res = design_from_spec(spec_from_dict(_spec(DOWN), "three-pole spec"), system=three)
+    e = res.controller.results["simulation_check"]["models"]["nonlinear"]
+    line = [ln for ln in out.splitlines() if ln.strip().startswith("nonlinear: checked by simulation")]
+    assert len(line) == 1
+    assert f"max |u_op + i| {max(e['max_abs_total_current']):.6g} A" in line[0] and "OVER" not in line[0]
