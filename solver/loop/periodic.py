@@ -61,6 +61,7 @@ import numpy as np
 from mancal.errors import ArgumentError
 from mancal.loop.augment import AugmentedLoop, ControllerParametrization, augment_blocks, check_order
 from mancal.loop.elements import DigitalSpec
+from mancal.loop.ltv_step import ltv_loop_step
 from mancal.loop.response import LinearStep, SampledResponse, propagate
 
 __all__ = ["time_varying_input", "interval_transitions", "periodic_transitions", "PeriodicTransitions",
@@ -694,8 +695,9 @@ def periodic_response(loop: PeriodicAugmented, par: ControllerParametrization, t
     Parameters
     ----------
     loop : PeriodicAugmented
-    par : ControllerParametrization
-        The discrete structure (:func:`mancal.loop.sampled.discretize_parametrization`).
+    par : ControllerParametrization or BlockStructure
+        The discrete structure (:func:`mancal.loop.sampled.discretize_parametrization`); a
+        nonaffine one (blocks) enters with its Jacobian at ``theta`` and its curvature.
     theta : array_like, shape (p,)
     x0 : array_like, shape (nbar,) or (b, nbar)
         One initial state or a batch (the results then have a leading axis b).
@@ -731,10 +733,13 @@ def periodic_response(loop: PeriodicAugmented, par: ControllerParametrization, t
     if isinstance(steps, bool) or int(steps) != steps or not 0 <= steps <= loop.steps:
         raise ArgumentError(f"steps must be a whole number in [0, {loop.steps}], got {steps!r}")
     steps = int(steps)
-    F = loop.Abar[:steps] + loop.Bbar[:steps] @ (par.K(theta) @ loop.Cbar)      # (K, n, n)
-    EC = par.E @ loop.Cbar                                       # (p, m+nk, n)
-    D = loop.Bbar[:steps, None] @ EC[None]                       # (K, p, n, n): dF_k / dtheta_p
-    return ltv_response(F, D, x0, second)
+    # dF_k/dtheta at theta (E of an affine structure, a block structure's local Jacobian) and a
+    # nonaffine map's curvature Bbar_k d2K Cbar in the second derivatives
+    step = ltv_loop_step(loop.Abar[:steps], loop.Bbar[:steps], loop.Cbar, par, theta, second)
+    x = np.asarray(x0, dtype=float)
+    if x.ndim < 1 or x.shape[-1] != step.n:
+        raise ArgumentError(f"x0 must have {step.n} entries (loop states), got {x.shape[-1] if x.ndim else 1}")
+    return propagate(step, x, second=second)
 
 
 def ltv_response(F: np.ndarray, D: np.ndarray, x0: Any, second: bool = True) -> PeriodicResponse:

@@ -43,6 +43,7 @@ from mancal.loop.augment import ControllerParametrization
 from mancal.loop.elements import DigitalSpec
 from mancal.loop.periodic import (PeriodicAugmented, PeriodicResponse, PeriodicTransitions, periodic_augment,
                                   periodic_sampled_plant, time_varying_input)
+from mancal.loop.ltv_step import gain_directions, ltv_loop_step
 from mancal.loop.response import LinearStep
 
 __all__ = ["ripple_period", "PhaseStep", "PeriodicPhaseGrid", "periodic_phase_grid"]
@@ -112,9 +113,17 @@ class PhaseStep:
         x, s = v[..., :n], v[..., n:]
         return np.concatenate([self.F.dapply(k, x), self.G.dapply(k, x) + self.F.dapply(k, s)], axis=-1)
 
-    def d2apply(self, k: int, v: np.ndarray) -> None:
-        """``None``: both blocks are affine in ``theta``."""
-        return None
+    def d2apply(self, k: int, v: np.ndarray) -> np.ndarray | None:
+        """``[D2_ij x; D2g_ij x + D2_ij s]`` (..., p, p, 2n), or ``None`` where both blocks are
+        affine in ``theta``."""
+        n = self.F.n
+        x, s = v[..., :n], v[..., n:]
+        fx = self.F.d2apply(k, x)
+        if fx is None:
+            return None
+        gx = self.G.d2apply(k, x)
+        fs = self.F.d2apply(k, s)
+        return np.concatenate([fx, fs if gx is None else gx + fs], axis=-1)
 
 
 @dataclass(frozen=True)
@@ -226,7 +235,7 @@ class PeriodicPhaseGrid:
                                     d2X=None if not second else np.concatenate([r.d2X for r in parts], axis=ax))
         H = self._batched(par, theta, x0, second, steps)               # (J, b, steps+1, cols, 2, n)
         J, b, K1, _, _, n = H.shape
-        p = par.E.shape[0]
+        p = np.asarray(theta, dtype=float).size
         h = 0.5 * self.spacing
         lead = (b,) if x0.ndim > 1 else ()
 
@@ -268,12 +277,8 @@ class PeriodicPhaseGrid:
             raise ArgumentError("the phase margin needs loops sampled with phase_sensitivity")
         A, B, dA, dB = (np.stack([getattr(lp, k) for lp in self.loops]) for k in ("Abar", "Bbar", "dAbar", "dBbar"))
         C = self.loops[0].Cbar
-        KC = par.K(np.asarray(theta, dtype=float).reshape(-1)) @ C
-        EC = par.E @ C                                                  # (p, m+nk, n)
-        F = A + (B.reshape(-1, B.shape[-1]) @ KC).reshape(A.shape)      # (J, K, n, n)
-        G = dA + (dB.reshape(-1, dB.shape[-1]) @ KC).reshape(A.shape)
-        D, Dg = B[:, :, None] @ EC[None, None], dB[:, :, None] @ EC[None, None]     # (J, K, p, n, n)
-        return PhaseStep(LinearStep(F, D, time_varying=True), LinearStep(G, Dg, time_varying=True))
+        # G_k = dA_k + dB_k K C: the same map of K as F_k's (its Jacobian and curvature with dB_k)
+        return PhaseStep(ltv_loop_step(A, B, C, par, theta), ltv_loop_step(dA, dB, C, par, theta))
 
     def _blocks(self) -> np.ndarray:
         """The step of the stacked recursion for row vectors ``[x', w', s', w_s']`` of every
@@ -304,7 +309,8 @@ class PeriodicPhaseGrid:
                 raise ArgumentError(f"steps must be a whole number in [0, {self.steps}], got {steps!r}")
             M = M[: int(steps)]
         theta = np.asarray(theta, dtype=float).reshape(-1)
-        inputs = _ColumnInputs(self.loops[0].Cbar, par.K(theta), par.E, second)
+        K, J, d2K = gain_directions(par, theta, second)
+        inputs = _ColumnInputs(self.loops[0].Cbar, K, J, second, d2K)
         pts = np.atleast_2d(x0)
         Z0 = np.zeros((len(self.loops), pts.shape[0], inputs.cols, 2, pts.shape[-1]))
         Z0[:, :, 0, 0] = pts                                            # s_0 = 0 at every phase
@@ -342,7 +348,7 @@ class PeriodicPhaseGrid:
         key = (refine, K.tobytes(), pts.tobytes())
         last = self._fine.get("peaks")
         if last is None or last[0] != key:
-            inputs = _ColumnInputs(self.loops[0].Cbar, K, par.E[:0], False)
+            inputs = _ColumnInputs(self.loops[0].Cbar, K, np.zeros((0,) + K.shape), False)
             Z0 = np.broadcast_to(pts[None, :, None, None, :],
                                  (blocks.shape[1],) + pts.shape[:1] + (1, 1) + pts.shape[1:])
             H = _advance_columns(blocks, inputs, Z0)                          # (J, b, steps+1, 1, 1, n)
@@ -365,13 +371,17 @@ class _ColumnInputs:
         w = K C x,   K C dx_i + E_i C x,   K C d2x_ij + E_i C dx_j + E_j C dx_i
 
     with ``C`` applied first (``q + nk`` readings, fewer than the states) and the ``E_i`` only to
-    the columns of ``x`` and ``dx``."""
+    the columns of ``x`` and ``dx``. ``E_i`` is ``dK/dtheta_i`` at the current ``theta``; a
+    nonaffine map (blocks) adds its curvature ``d^2K/dtheta_i dtheta_j C x`` to ``d2x_ij``'s input
+    (``d2K``, shape (p, p, m + nk, q + nk))."""
 
-    def __init__(self, C: np.ndarray, K: np.ndarray, E: np.ndarray, second: bool):
+    def __init__(self, C: np.ndarray, K: np.ndarray, E: np.ndarray, second: bool, d2K: np.ndarray | None = None):
         self.p = E.shape[0]
         self.cols = 1 + self.p + (self.p * self.p if second else 0)
         self.KCT = np.ascontiguousarray((K @ C).T)                            # (n, m + nk)
         self.ECT = np.ascontiguousarray((E @ C).reshape(-1, C.shape[1]).T)    # (n, p (m + nk))
+        self.D2T = (None if d2K is None or not second or not np.any(d2K)
+                    else np.ascontiguousarray((d2K @ C).reshape(-1, C.shape[1]).T))   # (n, p p (m + nk))
 
     def __call__(self, Z: np.ndarray) -> np.ndarray:
         """``w`` of the columns ``Z`` (J, b, cols, parts, n) -> (J, b, cols, parts, m + nk)."""
@@ -386,6 +396,9 @@ class _ColumnInputs:
         if self.cols > 1 + p:
             A = np.transpose(EY[:, :, 1:], (0, 1, 4, 2, 3, 5))          # [i, j, part] = E_i C dx_j
             W[:, :, 1 + p:] += (A + np.swapaxes(A, 2, 3)).reshape(J, b, p * p, parts, -1)
+            if self.D2T is not None:
+                Y2 = (Z[:, :, 0].reshape(-1, n) @ self.D2T).reshape(J, b, parts, p * p, -1)   # d2K_ij C x
+                W[:, :, 1 + p:] += np.swapaxes(Y2, 2, 3)
         return W
 
 

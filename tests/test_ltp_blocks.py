@@ -1,0 +1,101 @@
+"""Block-structured controllers (:mod:`mancal.loop.blocks`, nonaffine ``K(theta)``) on the
+time-periodic (LTP) sampled loop: the LTV response, the phase grid with its margin and the
+constraint rows against finite differences, the stacked reference recursion against the
+column-batched one, and the prototype's notch design under an LTP current limit.
+"""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import mancal
+from mancal.loop.constrained import LoopDerivatives, PeriodicTrajectoryLimit, periodic_trajectory_constraint
+from mancal.loop.periodic import periodic_augment, periodic_response, periodic_sampled_plant
+from mancal.loop.phase_grid import periodic_phase_grid
+from mancal.loop.response import propagate
+from mancal.loop.spec import load_spec
+from mancal.synthesis.spec_design import DesignSetup
+
+# central differences of a response ~1e-4 (m, A) in log-parametrized block parameters of order
+# 1: truncation ~h^2 ~ 1e-10 relative, rounding ~1e-16 / h ~ 1e-11 relative, both far below the
+# tolerance 1e-6 of the largest derivative; the curvature term is ~10 % of the second
+# derivatives (checked), so a missing one fails by four orders of magnitude
+H_FD = 1e-5
+TOL = 1e-6
+
+
+@pytest.fixture(scope="module")
+def setup():
+    return DesignSetup(load_spec("proto-pd-notch"), mancal.load_system("prototype"), True)
+
+
+def _theta(st):
+    return st.theta0 + np.linspace(-0.04, 0.04, st.par.size)
+
+
+def _fd(fun, th, j):
+    e = np.zeros(th.size)
+    e[j] = H_FD
+    return (fun(th + e) - fun(th - e)) / (2 * H_FD)
+
+
+def test_ltv_response_of_a_block_map_against_finite_differences(setup):
+    st = setup
+    pa = periodic_augment(periodic_sampled_plant(st.plant, st.system, st.spec.loop.digital, steps=25), st.par.nk)
+    th = _theta(st)
+    x0 = np.vstack([st.x0, -0.5 * st.x0])
+    r = periodic_response(pa, st.par, th, x0)
+    assert not st.par.affine and r.d2X.shape == (2, 26, st.par.size, st.par.size, pa.nbar)
+    for j in range(th.size):
+        dX = _fd(lambda t: periodic_response(pa, st.par, t, x0, second=False).X, th, j)
+        d2X = _fd(lambda t: periodic_response(pa, st.par, t, x0, second=False).dX, th, j)
+        assert np.allclose(r.dX[..., j, :], dX, atol=TOL * np.abs(r.dX).max())
+        assert np.allclose(r.d2X[..., j, :], d2X, atol=TOL * np.abs(r.d2X).max())
+    # the tangent affine structure at th has the same response and first derivatives, not the
+    # same second ones: the curvature carries a visible part of them
+    t = periodic_response(pa, st.par.local(th), th, x0)
+    assert np.allclose(t.X, r.X, rtol=1e-12, atol=1e-12 * np.abs(r.X).max())
+    assert np.allclose(t.dX, r.dX, rtol=1e-10, atol=1e-12 * np.abs(r.dX).max())
+    assert np.abs(t.d2X - r.d2X).max() > 0.05 * np.abs(r.d2X).max()
+
+
+def test_phase_grid_of_a_block_map_against_its_reference_and_finite_differences(setup):
+    st = setup
+    g = periodic_phase_grid(st.plant, st.system, st.spec.loop.digital, phases=3, nk=st.par.nk, steps=12)
+    th = _theta(st)
+    r = g.response(st.par, th, st.x0)
+    # the column-batched recursion against the stacked step [x; s] through propagate (the two
+    # formulations share only the loop blocks): rows x_k +- (Delta / 2) s_k, phase-major
+    ref = propagate(g.phase_step(st.par, th), np.r_[st.x0, np.zeros(g.nbar)])
+    h, n, K1 = 0.5 * g.spacing, g.nbar, g.steps + 1
+    for name, a in (("X", r.X), ("dX", r.dX), ("d2X", r.d2X)):
+        b = getattr(ref, name)
+        plus, minus = b[..., :n] + h * b[..., n:], b[..., :n] - h * b[..., n:]
+        want = np.concatenate([np.stack([plus[j], minus[j]]) for j in range(3)]).reshape(a.shape)
+        assert np.allclose(a, want, rtol=1e-10, atol=1e-12 * np.abs(want).max()), name
+    for j in (0, 2, 4):
+        assert np.allclose(r.dX[:, j], _fd(lambda t: g.response(st.par, t, st.x0, second=False).X, th, j),
+                           atol=TOL * np.abs(r.dX).max())
+        assert np.allclose(r.d2X[:, j], _fd(lambda t: g.response(st.par, t, st.x0, second=False).dX, th, j),
+                           atol=TOL * np.abs(r.d2X).max())
+    assert r.X.shape == (3 * 2 * K1, n)
+
+
+def test_ltp_rows_of_a_block_map_against_finite_differences(setup):
+    st = setup
+    g = periodic_phase_grid(st.plant, st.system, st.spec.loop.digital, phases=2, nk=st.par.nk, steps=15)
+    c = np.eye(st.nbar)[st.plant.currents.start]                   # the coil current of a.u_x
+    lim = PeriodicTrajectoryLimit("current", c, 1.0, np.vstack([st.x0, 0.5 * st.x0]), g, offset=0.05)
+    th = _theta(st)
+
+    def rows(t, hessian=False, weights=None):
+        return periodic_trajectory_constraint(LoopDerivatives(st.loop, st.par, t), lim, hessian=hessian,
+                                              weights=weights)
+
+    v, J, _ = rows(th)
+    wts = np.sin(1.0 + np.arange(v.size))
+    H = rows(th, True, wts)[2]
+    for j in range(th.size):
+        assert np.allclose(J[:, j], _fd(lambda t: rows(t)[0], th, j), atol=TOL * np.abs(J).max())
+        assert np.allclose(H[:, j], wts @ _fd(lambda t: rows(t)[1], th, j), atol=TOL * np.abs(H).max())
+    assert np.allclose(H, H.T, rtol=1e-12, atol=1e-12 * np.abs(H).max())
