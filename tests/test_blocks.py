@@ -8,7 +8,6 @@ from __future__ import annotations
 import json
 import math
 from dataclasses import replace
-from types import SimpleNamespace
 
 import casadi as ca
 import numpy as np
@@ -19,7 +18,7 @@ import mancal
 from mancal.cli.main import main
 from mancal.errors import ArgumentError, ParameterError
 from mancal.loop.augment import augment_plant, filtered_pd
-from mancal.loop.constrained import (LoopDerivatives, SensitivityLimit, TrajectoryLimit, design_constrained,
+from mancal.loop.constrained import (LoopDerivatives, SensitivityLimit, TrajectoryLimit,
                                      sensitivity_constraint, trajectory_constraint)
 from mancal.loop.cost import parametrized_cost, parametrized_hessian
 from mancal.loop.design import design_continuous
@@ -356,10 +355,6 @@ def test_bad_block_use_gives_clear_errors():
         par.E
     with pytest.raises(ArgumentError, match="theta must have 4 entries"):
         par.K([1.0])
-    setup = DesignSetup(_spec(), system, True)
-    ltp_row = SimpleNamespace(name="current on the LTP model", model=SimpleNamespace(method="ltp-trajectory"))
-    with pytest.raises(ArgumentError, match="time-periodic.*nonaffine"):
-        design_constrained(setup.loop, setup.par, setup.theta0, criterion="trace", W=setup.W, periodic=[ltp_row])
 
 
 def test_sensitivity_rows_of_a_block_map_against_finite_differences(prototype_setup):

@@ -13,7 +13,9 @@ one the fast realistic simulation uses:
     fused sample function (or CasADi's virtual machine without a compiler);
 ``"ltp"``
     the fourth-order Magnus transitions of :func:`mancal.loop.periodic.periodic_transitions`
-    over every output interval of the run;
+    over the output intervals of one ripple cycle (:func:`mancal.loop.periodic.ripple_cycle`
+    samples, from the table :class:`mancal.loop.periodic.PeriodicTransitions` the fast realistic
+    simulation uses), reused cyclically;
 ``"lti"``
     the exact zero-order-hold pair (:func:`mancal.loop.sampled.zoh`) of one output interval.
 
@@ -57,7 +59,7 @@ import numpy as np
 from mancal.embedded.sil import CompiledController
 from mancal.errors import ArgumentError, NumericalError, ResourceError
 from mancal.loop.controller import Controller
-from mancal.loop.periodic import periodic_transitions, time_varying_input
+from mancal.loop.periodic import PeriodicTransitions, periodic_transitions, ripple_cycle, time_varying_input
 from mancal.loop.sampled import zoh
 from mancal.simulation.fast_realistic import FastRealisticLoop, RealisticBatch
 from mancal.simulation.realistic_compiled import build_plant_interval, c_compiler, compile_sample_function
@@ -75,7 +77,7 @@ class PlantInterval:
     loop : mancal.simulation.fast_realistic.FastRealisticLoop
         The prepared loop (plant, model, substeps).
     k_total : int
-        Samples of the run (the LTP transitions are computed for each of them).
+        Samples of the run (the LTP transitions are computed for one ripple cycle of them).
     t0 : float
         The start on the model's clock (s).
     magnus_steps : int
@@ -105,12 +107,21 @@ class PlantInterval:
         h = loop.Ts / sub
         self.method = {"lti": "zoh", "ltp": "magnus"}.get(loop.model, "dop853-vm")
         self._run: Any = None
+        self._cycle = 1
         if loop.model == "lti":
             Ah, Bh = zoh(loop.plant.A, loop.Br, h)
             self._Phi, self._Gam = np.broadcast_to(Ah, (sub, N, N)), np.broadcast_to(Bh, (sub, N, m))
         elif loop.model == "ltp":
-            self._Phi, self._Gam = periodic_transitions(replace(loop.plant, B=loop.Br), time_varying_input(loop.system),
-                                                        h, k_total * sub, t0=self.t0, substeps=magnus_steps)
+            # the transitions repeat after one ripple cycle of L samples: the table of
+            # mancal.simulation.fast_realistic computes each interval of the cycle once
+            self._cycle = ripple_cycle(loop.Ts, loop.mech.period, k_total)
+            plant, Bt = replace(loop.plant, B=loop.Br), time_varying_input(loop.system)
+            if loop.mech.period:
+                table = PeriodicTransitions(plant, Bt, h, loop.mech.period, magnus_steps)
+                self._Phi, self._Gam = (a[0] for a in table.sequences([self.t0], self._cycle * sub))
+            else:
+                self._Phi, self._Gam = periodic_transitions(plant, Bt, h, self._cycle * sub, t0=self.t0,
+                                                            substeps=magnus_steps)
         else:
             self._interval = build_plant_interval(loop)
             cc = c_compiler() if compiled is not False else None
@@ -140,7 +151,7 @@ class PlantInterval:
         sub, N = lp.substeps, lp.N
         if lp.model in ("lti", "ltp"):
             Phi, Gam = self._Phi, self._Gam
-            j0 = 0 if lp.model == "lti" else k * sub
+            j0 = 0 if lp.model == "lti" else (k % self._cycle) * sub
             x = xp
             for j in range(sub):
                 x = Phi[j0 + j] @ x + Gam[j0 + j] @ r

@@ -214,14 +214,6 @@ def design_constrained(loop: AugmentedPlant | DiscreteAugmented, par: Controller
     """
     t_start = time.perf_counter()
     periodic = list(periodic)
-    ltp = [lim.name for lim in periodic if getattr(lim.model, "method", "") != "nonlinear-trajectory"]
-    if not par.affine and ltp:
-        # the LTP response's second derivatives take K(theta) affine (E fixed): not yet for a
-        # block structure (the nonlinear model's rows are CasADi's AD of the whole step, and the
-        # sampled LTI rows carry d^2K: exact for any map)
-        raise ArgumentError("time-periodic (LTP) limits do not accept a nonaffine (block) controller structure "
-                            "yet; with blocks use the criterion, output limits on the LTI or the nonlinear model, "
-                            "sensitivity zones and bounds")
     theta0, W, G, ev0, J0, d, lo, hi = _start(loop, par, theta0, criterion, W, G, bounds, periodic)
     sens = sensitivity
     xi0 = theta0 / d

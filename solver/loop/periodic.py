@@ -62,11 +62,11 @@ from mancal.errors import ArgumentError
 from mancal.loop.augment import AugmentedLoop, ControllerParametrization, augment_blocks, check_order
 from mancal.loop.elements import DigitalSpec
 from mancal.loop.ltv_step import ltv_loop_step
-from mancal.loop.response import LinearStep, SampledResponse, propagate
+from mancal.loop.response import SampledResponse, propagate
 
 __all__ = ["time_varying_input", "interval_transitions", "periodic_transitions", "PeriodicTransitions",
            "PeriodicSampledPlant", "periodic_sampled_plant", "PeriodicAugmented", "periodic_augment",
-           "PeriodicResponse", "periodic_response", "rows_horizon"]
+           "PeriodicResponse", "periodic_response", "rows_horizon", "ripple_cycle"]
 
 _G = math.sqrt(3.0) / 6.0
 
@@ -264,6 +264,22 @@ def _period_fraction(t: float, period: float) -> Fraction | None:
     r = t / period
     f = Fraction(r).limit_denominator(10 ** 6)
     return f if abs(float(f) - r) <= 1e-12 * max(1.0, abs(r)) else None
+
+
+def ripple_cycle(Ts: float, period: float | None, cap: int) -> int:
+    """Smallest ``L <= cap`` with ``L Ts`` a whole number of ripple periods (else ``cap``): the
+    samples after which the LTP plant's transitions repeat (1 without a ripple).
+
+    Examples
+    --------
+    >>> from mancal.loop.periodic import ripple_cycle
+    >>> ripple_cycle(1e-4, 1.0 / 240.0, 10_000), ripple_cycle(1e-4, 1.0 / 240.0, 50), ripple_cycle(1e-4, None, 9)
+    (125, 50, 1)
+    """
+    if not period:
+        return 1
+    f = _period_fraction(Ts, period)
+    return cap if f is None else min(cap, f.denominator)
 
 
 class PeriodicTransitions:
@@ -740,36 +756,3 @@ def periodic_response(loop: PeriodicAugmented, par: ControllerParametrization, t
     if x.ndim < 1 or x.shape[-1] != step.n:
         raise ArgumentError(f"x0 must have {step.n} entries (loop states), got {x.shape[-1] if x.ndim else 1}")
     return propagate(step, x, second=second)
-
-
-def ltv_response(F: np.ndarray, D: np.ndarray, x0: Any, second: bool = True) -> PeriodicResponse:
-    """The response of ``x_{k+1} = F_k(theta) x_k`` with ``F_k`` affine in ``theta``, with its
-    exact first (and second) derivatives by forward sensitivities.
-
-    Parameters
-    ----------
-    F : ndarray, shape (steps, n, n)
-        ``F_k`` at ``theta``.
-    D : ndarray, shape (steps, p, n, n)
-        ``dF_k / dtheta_i`` (constant: ``F_k`` is affine).
-    x0 : array_like, shape (n,) or (b, n)
-    second : bool
-
-    Returns
-    -------
-    PeriodicResponse
-        By :func:`mancal.loop.response.propagate`.
-
-    Examples
-    --------
-    >>> import numpy as np
-    >>> from mancal.loop.periodic import ltv_response
-    >>> r = ltv_response(np.full((2, 1, 1), 0.5), np.ones((2, 1, 1, 1)), [1.0])
-    >>> r.X.ravel().tolist(), r.dX.ravel().tolist()          # x_k = t^k, dx_k = k t^(k-1)
-    ([1.0, 0.5, 0.25], [0.0, 1.0, 1.0])
-    """
-    F = np.asarray(F, dtype=float)
-    x = np.asarray(x0, dtype=float)
-    if x.ndim < 1 or x.shape[-1] != F.shape[-1]:
-        raise ArgumentError(f"x0 must have {F.shape[-1]} entries (loop states), got {x.shape[-1] if x.ndim else 1}")
-    return propagate(LinearStep(F, D, time_varying=True), x, second=second)

@@ -108,14 +108,13 @@ from __future__ import annotations
 import math
 import os
 from dataclasses import dataclass, field, replace
-from fractions import Fraction
 from typing import Any
 
 import numpy as np
 
 from mancal.errors import ArgumentError, NumericalError, ResourceError
 from mancal.loop.controller import Controller, settled_state
-from mancal.loop.periodic import PeriodicTransitions, periodic_transitions, time_varying_input
+from mancal.loop.periodic import PeriodicTransitions, periodic_transitions, ripple_cycle, time_varying_input
 from mancal.loop.plant import realistic_plant
 from mancal.loop.sampled import zoh
 from mancal.model.systems import load_system
@@ -271,16 +270,6 @@ def _concatenate(parts: list[RealisticBatch]) -> RealisticBatch:
                           max_abs_voltage=None if first.max_abs_voltage is None else cat("max_abs_voltage"),
                           coils=first.coils, xi=None, max_abs_total_current=cat("max_abs_total_current"),
                           operating_input=first.operating_input)
-
-
-def _cycle(Ts: float, period: float | None, cap: int) -> int:
-    """Smallest ``L <= cap`` with ``L Ts`` a whole number of ripple periods (else ``cap``)."""
-    if not period:
-        return 1
-    ratio = Fraction(Ts / period).limit_denominator(10 ** 6)
-    if abs(float(ratio) - Ts / period) > 1e-12 * (Ts / period):
-        return cap
-    return min(cap, ratio.denominator)
 
 
 @dataclass(frozen=True, eq=False)
@@ -454,7 +443,7 @@ class FastRealisticLoop:
         if self.model == "lti":
             Ah, Bh = zoh(A, Br, h)
             return 1, np.broadcast_to(Ah, (sub,) + Ah.shape), np.broadcast_to(Bh, (sub,) + Bh.shape)
-        L = _cycle(self.Ts, self.mech.period, k_total)
+        L = ripple_cycle(self.Ts, self.mech.period, k_total)
         cached = self._transitions.get(t0)
         if cached is not None and (cached[0] == L or cached[0] >= k_total):
             return cached
