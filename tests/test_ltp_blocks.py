@@ -5,11 +5,14 @@ column-batched one, and the prototype's notch design under an LTP current limit.
 """
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
 import mancal
-from mancal.loop.constrained import LoopDerivatives, PeriodicTrajectoryLimit, periodic_trajectory_constraint
+from mancal.loop.constrained import (LoopDerivatives, PeriodicTrajectoryLimit, TrajectoryLimit,
+                                     periodic_trajectory_constraint, trajectory_constraint)
 from mancal.loop.periodic import periodic_augment, periodic_response, periodic_sampled_plant
 from mancal.loop.phase_grid import periodic_phase_grid
 from mancal.loop.response import propagate
@@ -99,3 +102,26 @@ def test_ltp_rows_of_a_block_map_against_finite_differences(setup):
         assert np.allclose(J[:, j], _fd(lambda t: rows(t)[0], th, j), atol=TOL * np.abs(J).max())
         assert np.allclose(H[:, j], wts @ _fd(lambda t: rows(t)[1], th, j), atol=TOL * np.abs(H).max())
     assert np.allclose(H, H.T, rtol=1e-12, atol=1e-12 * np.abs(H).max())
+
+
+def test_continuous_trajectory_rows_of_a_block_map_against_finite_differences():
+    # the continuous loop's rows step with e^{A(theta) h}: a nonaffine A adds the exponential's
+    # Frechet derivative along d2A h to the second derivatives (rows ~1; expm to ~1e-14)
+    spec = load_spec("proto-pd-notch")
+    st = DesignSetup(replace(spec, loop=replace(spec.loop, digital=None)), mancal.load_system("prototype"), False)
+    c = np.eye(st.nbar)[st.plant.currents.start]
+    lim = TrajectoryLimit("current", c, 1.0, np.vstack([st.x0, 0.5 * st.x0]), 20, step=2e-4)
+    th = _theta(st)
+
+    def rows(t, par=st.par, hessian=False, weights=None):
+        return trajectory_constraint(LoopDerivatives(st.loop, par, t), lim, hessian=hessian, weights=weights)
+
+    v, J, _, _ = rows(th)
+    wts = np.sin(1.0 + np.arange(v.size))
+    H = rows(th, hessian=True, weights=wts)[2]
+    for j in range(th.size):
+        assert np.allclose(J[:, j], _fd(lambda t: rows(t)[0], th, j), atol=TOL * np.abs(J).max())
+        assert np.allclose(H[:, j], wts @ _fd(lambda t: rows(t)[1], th, j), atol=TOL * np.abs(H).max())
+    # the tangent affine structure misses the curvature: a visible part of the Hessian
+    H_t = rows(th, st.par.local(th), True, wts)[2]
+    assert np.abs(H_t - H).max() > 0.05 * np.abs(H).max()

@@ -17,12 +17,14 @@ from dataclasses import dataclass, field
 from typing import Any, cast
 
 import numpy as np
+import scipy.linalg
 
 from mancal.errors import ArgumentError
 from mancal.loop.loop_derivatives import LoopDerivatives, sym
 from mancal.loop.response import LinearStep, SampledResponse, output_rows, propagate, transition_derivatives
 
-__all__ = ["TrajectoryLimit", "check_offset", "trajectory_constraint", "verify_continuous", "voltage_rows"]
+__all__ = ["TrajectoryLimit", "check_offset", "curvature_transition", "trajectory_constraint", "verify_continuous",
+           "voltage_rows"]
 
 
 # ------------------------------------------------------------------ trajectory limits
@@ -125,14 +127,48 @@ def _response(ev: LoopDerivatives, lim: TrajectoryLimit, second: bool, cache: di
         else:
             if lim.step is None:
                 raise ArgumentError("a continuous loop's trajectory limit needs a time step")
-            if not ev.par.affine:
-                raise ArgumentError("a continuous loop's trajectory limit does not accept a nonaffine (block) "
-                                    "controller structure yet (its transition derivatives take A affine)")
             Phi, D, D2 = transition_derivatives(ev.Acl, ev.dA, float(lim.step), second)
+            d2A = ev.d2A if second else None
+            if d2A is not None and D2 is not None:
+                D2 = D2 + curvature_transition(ev.Acl, d2A, float(lim.step))
             cache[skey] = LinearStep(Phi, D, D2)
     got = propagate(cache[skey], lim.points, lim.steps, second)
     cache[key + (second,)] = got
     return got
+
+
+def curvature_transition(A: np.ndarray, d2A: np.ndarray, h: float) -> np.ndarray:
+    """The part of ``d^2 e^{A(theta) h} / dtheta_i dtheta_j`` that a nonaffine ``A(theta)``
+    adds to the affine one of :func:`mancal.loop.response.transition_derivatives`: the
+    exponential's Frechet derivative at ``A h`` along ``(d^2 A / dtheta_i dtheta_j) h``.
+
+    Parameters
+    ----------
+    A : ndarray, shape (n, n)
+    d2A : ndarray, shape (p, p, n, n)
+        Symmetric in ``(i, j)`` (a block structure's ``Bbar d^2K Cbar``,
+        :attr:`mancal.loop.loop_derivatives.LoopDerivatives.d2A`).
+    h : float
+        Step (s).
+
+    Returns
+    -------
+    ndarray, shape (p, p, n, n)
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from mancal.loop.trajectory_limits import curvature_transition
+    >>> round(float(curvature_transition(np.array([[-1.0]]), np.full((1, 1, 1, 1), 2.0), 0.5)[0, 0, 0, 0]), 6)
+    0.606531
+    """
+    p = d2A.shape[0]
+    out = np.zeros_like(d2A, dtype=float)
+    for i in range(p):
+        for j in range(i, p):
+            if np.any(d2A[i, j]):
+                out[i, j] = out[j, i] = scipy.linalg.expm_frechet(A * h, d2A[i, j] * h, compute_expm=False)
+    return out
 
 
 def _s_terms(ev: LoopDerivatives, c: np.ndarray, dc: np.ndarray | None,
