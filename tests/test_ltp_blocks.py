@@ -14,10 +14,11 @@ import mancal
 from mancal.loop.constrained import (LoopDerivatives, PeriodicTrajectoryLimit, TrajectoryLimit,
                                      periodic_trajectory_constraint, trajectory_constraint)
 from mancal.loop.periodic import periodic_augment, periodic_response, periodic_sampled_plant
-from mancal.loop.phase_grid import periodic_phase_grid
+from mancal.loop.phase_grid import periodic_phase_grid, ripple_period
 from mancal.loop.response import propagate
 from mancal.loop.spec import load_spec
-from mancal.synthesis.spec_design import DesignSetup
+from mancal.simulation.fast_realistic import simulate_realistic_batch
+from mancal.synthesis.spec_design import DesignSetup, design_from_spec
 
 # central differences of a response ~1e-4 (m, A) in log-parametrized block parameters of order
 # 1: truncation ~h^2 ~ 1e-10 relative, rounding ~1e-16 / h ~ 1e-11 relative, both far below the
@@ -125,3 +126,30 @@ def test_continuous_trajectory_rows_of_a_block_map_against_finite_differences():
     # the tangent affine structure misses the curvature: a visible part of the Hessian
     H_t = rows(th, st.par.local(th), True, wts)[2]
     assert np.abs(H_t - H).max() > 0.05 * np.abs(H).max()
+
+
+def test_notch_design_under_an_ltp_current_limit_keeps_the_simulated_ltp_current():
+    # proto-pd-notch with |i| <= 1.7 A on the LTP model only (16 start phases + margin; the free
+    # design's grid bound is 1.92 A, so the limit binds), tightened until the LTP simulation at
+    # 16 phases keeps it; then simulated on the LTP model, independently of the design, at 8
+    # start phases between those of the design's check, over twice the LTP horizon
+    ltp = load_spec("proto-pd-current-ltp").current
+    limit = 1.7
+    cur = replace(ltp, models=("ltp",), ltp_horizon_s=0.02, phases=16, verify_model="ltp", verify_phases=16,
+                  limit=limit)
+    spec = replace(load_spec("proto-pd-notch"), current=cur, continuous_reference=False)
+    d = design_from_spec(spec, penalties=False, simulate_check=False)
+    assert d.ok
+    rows = [c for c in d.constrained.constraints if c.kind == "current"]
+    assert rows and all("LTP model" in c.name for c in rows)
+    assert max(c.value for c in rows) <= limit * (1 + 1e-6) and any(c.active for c in rows)
+    assert d.constrained.J > d.unconstrained.J           # the limit costs something
+    P = ripple_period(mancal.load_system("prototype"))
+    X0 = np.array(spec.x0)[None]
+    peak = max(float(np.max(simulate_realistic_batch("prototype", d.controller, X0, 0.04, model="ltp",
+                                                     controller_init="settled", store="summary",
+                                                     t0=(j + 0.5) * P / 8).max_abs_input))
+               for j in range(8))
+    # the rows bound the samples and, by the amplifier's convexity, the current between them at
+    # every phase (grid + first-order margin); the LTP simulation integrates the same transitions
+    assert 0.8 * limit < peak <= limit
