@@ -25,11 +25,13 @@ those of :mod:`mancal.loop.sampled`, with the sampled plant's blocks now indexed
 
     xbar_{k+1} = F_k(theta) xbar_k,    F_k = Abar_k + Bbar_k K(theta) Cbar.
 
-``F_k`` is affine in ``theta``, so the response from ``xbar_0`` and its derivatives follow
-exactly by the forward sensitivities of :mod:`mancal.loop.response` (``D_ki = Bbar_k E_i Cbar``)::
+The response from ``xbar_0`` and its derivatives follow exactly by the forward sensitivities
+of :mod:`mancal.loop.response` (``D_ki = Bbar_k E_i Cbar``, ``E_i = dK/dtheta_i`` at ``theta``;
+``D2_kij = Bbar_k (d^2K / dtheta_i dtheta_j) Cbar``, zero for an affine structure, the curvature
+of a block structure's map, :mod:`mancal.loop.ltv_step`)::
 
     dx_{k+1,i}    = F_k dx_{k,i} + D_ki x_k
-    d2x_{k+1,ij}  = F_k d2x_{k,ij} + D_ki dx_{k,j} + D_kj dx_{k,i}
+    d2x_{k+1,ij}  = F_k d2x_{k,ij} + D_ki dx_{k,j} + D_kj dx_{k,i} + D2_kij x_k
 
 (:func:`periodic_response`). The loop starts at ``t = t0`` (default 0, the phase of the
 ripple the simulations start from).

@@ -17,8 +17,9 @@ on a finer grid (:meth:`PeriodicPhaseGrid.peaks`). The derivative ``s_k = dx_k /
 the loop: with ``G_k = dF_k / dt0 = dAbar_k + dBbar_k K Cbar`` (the blocks' phase derivatives,
 :func:`mancal.loop.periodic.phase_derivative`), ``s_{k+1} = F_k s_k + G_k x_k``, ``s_0 = 0``
 (the state at the start is ``x0`` whatever the phase). The stacked recursion of ``[x; s]`` is
-affine in ``theta`` again, so its exact ``theta`` derivatives come from the same forward
-sensitivities (:func:`mancal.loop.response.propagate` with :class:`PhaseStep`).
+the same map of ``K(theta)`` again, so its exact ``theta`` derivatives come from the same forward
+sensitivities (:func:`mancal.loop.response.propagate` with :class:`PhaseStep`; a block
+structure's curvature ``d^2K`` enters both ``F_k`` and ``G_k``).
 
 Examples
 --------
