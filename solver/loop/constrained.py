@@ -51,8 +51,9 @@ sampled response of the LTP loop itself, ``x_{k+1} = F_k(theta) x_k`` with the e
 transition matrices of the plant with ``B(t)`` (:mod:`mancal.loop.periodic`), at every sample
 of a horizon; since the amplifier is LTI on that model too, the convexity argument above
 extends the current bound between samples. The rows are exact in ``theta`` (forward
-sensitivities of the LTV recursion; ``F_k`` is affine in ``theta``, so
-``d2x_{k+1} = F_k d2x_k + D_ki dx_kj + D_kj dx_ki``). After the horizon there is no proof on
+sensitivities of the LTV recursion: ``d2x_{k+1} = F_k d2x_k + D_ki dx_kj + D_kj dx_ki``, plus
+``D2_kij x_k`` for a nonaffine (block) map, its curvature through ``B_k d2K_ij C``,
+:mod:`mancal.loop.ltv_step`). After the horizon there is no proof on
 the LTP model (no invariant set of a periodic Lyapunov matrix is used): SPEC 9.3's "verify by
 simulation" applies. The same rows on the nonlinear model (the model's network forces, the
 sampled loop integrated by Lawson's RK4 around the LTI plant, :mod:`mancal.loop.nonlinear_loop`)
@@ -223,7 +224,6 @@ def design_constrained(loop: AugmentedPlant | DiscreteAugmented, par: Controller
     """
     t_start = time.perf_counter()
     periodic = list(periodic)
-    _check_structure(par, periodic)
     theta0, W, G, ev0, J0, d, lo, hi = _start(loop, par, theta0, criterion, W, G, bounds, periodic)
     sens = sensitivity
     xi0 = theta0 / d
@@ -281,18 +281,6 @@ def _start(loop: Any, par: ControllerParametrization, theta0: Any, criterion: st
         j = int(np.flatnonzero((theta0 < lo) | (theta0 > hi))[0])
         raise ArgumentError(f"theta0 {par.names[j]} = {theta0[j]:g} is outside its bounds [{lo[j]:g}, {hi[j]:g}]")
     return theta0, W, G, ev0, J0, d, lo, hi
-
-
-def _check_structure(par: ControllerParametrization, periodic: Sequence[PeriodicTrajectoryLimit]) -> None:
-    """Refuse the limits whose derivatives need an affine ``K(theta)`` for a block structure."""
-    ltp = [lim.name for lim in periodic if getattr(lim.model, "method", "") != "nonlinear-trajectory"]
-    if not par.affine and ltp:
-        # the LTP response's second derivatives take K(theta) affine (E fixed): not yet for a
-        # block structure (the nonlinear model's rows are CasADi's AD of the whole step, and the
-        # sampled LTI rows carry d^2K: exact for any map)
-        raise ArgumentError("time-periodic (LTP) limits do not accept a nonaffine (block) controller structure "
-                            "yet; with blocks use the criterion, output limits on the LTI or the nonlinear model, "
-                            "sensitivity zones and bounds")
 
 
 def _screen_rows(ev: LoopDerivatives, periodic: Sequence[PeriodicTrajectoryLimit],
