@@ -121,11 +121,12 @@ def test_sensor_noise_is_the_python_loops(pd, tmp_path):
     _compare(res, ref, None)
 
 
-@pytest.mark.parametrize("bus", [None, 20.0], ids=["unlimited", "bus-limited"])
+@pytest.mark.parametrize("bus", [None, 92.0], ids=["unlimited", "bus-limited"])
 def test_voltage_amplifier_in_the_loop(pd, tmp_path, bus):
     """A voltage amplifier (50 mH, 2 Ohm coils, PI current loop): its integrators join the plant
-    interval's state. Unlimited, and with a 20 V bus the voltage clips at once and the rotor
-    reaches the gap: the same voltages, events and end as the Python loop, to 1e-9."""
+    interval's state. Unlimited, and with a 92 V bus (about 20 V over the prototype winding's
+    72 V carrier at the bias) the voltage clips at once and the rotor reaches the gap: the same
+    voltages, events and end as the Python loop, to 1e-9."""
     amp = VoltageAmplifierSpec(inductance=0.05, resistance=2.0, bandwidth_hz=1.5e3, bus_voltage=bus)
     ctl = dataclasses.replace(pd, loop=dataclasses.replace(pd.loop, amplifier=amp))
     code = compile_controller(embedded_plan(ctl), tmp_path, name="pd_volt")
