@@ -151,8 +151,8 @@ class VoltageLimitSpec(OutputLimitSpec):
     Attributes
     ----------
     limit : float or None
-        V; ``None``: the amplifier's headroom ``V_bus - R I_0`` (its ``bus_voltage`` less the
-        bias drop, :class:`mancal.loop.elements.VoltageAmplifierSpec`).
+        V; ``None``: the amplifier's headroom, its ``bus_voltage`` less the bias voltage (``R I_0``
+        for DC coils at the centre; :class:`mancal.loop.elements.VoltageAmplifierSpec`).
     """
 
     limit: float | None = None
@@ -188,7 +188,7 @@ class VoltageLimitSpec(OutputLimitSpec):
             return float(self.limit)
         if coils.headroom is None:
             raise ParameterError(f"{source}: constraints.voltage.limit is needed (or loop.amplifier.bus_voltage, "
-                                 "whose headroom V_bus - R I_0 is the default)")
+                                 "whose headroom, V_bus less the bias voltage, is the default)")
         return float(min(coils.headroom))
 
 

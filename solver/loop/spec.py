@@ -47,7 +47,7 @@ name the file and the key; the ``[constraints]`` tables are parsed by
                                           # Lipschitz margin between them (0: the phase t0 = 0 only)
     verify_phases = 64                    # start phases of the verify_model simulations
     [constraints.voltage]                 # |v_j| <= limit for a voltage amplifier's coils
-    limit = 148.0                         # V; default the headroom V_bus - R I_0 (same keys as current)
+    limit = 148.0                         # V; default the headroom: V_bus less the bias voltage
     [constraints.gap]                     # |z_B,k(t)| <= fraction * h at every bearing axis
     fraction = 0.5
     [constraints.zone]                    # every channel's sensitivity peak at the sensor point

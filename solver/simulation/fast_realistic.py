@@ -56,7 +56,7 @@ transitions included. The LTI results equal the reference's to ``1e-14``.
 A voltage amplifier (:class:`mancal.loop.elements.VoltageAmplifierSpec`) adds its coil
 currents' PI integrators to the state (``[x; i; s; xi]``, :mod:`mancal.loop.plant`). Without
 a bus limit its loop is linear and the LTI and LTP paths take it as they are; the bus limit
-(``v`` clipped to ``V_bus - R I_0`` with back-calculation anti-windup) is simulated on the
+(``v`` clipped to the headroom, ``V_bus`` less the bias voltage, with back-calculation anti-windup) is simulated on the
 nonlinear model, where the coil currents and integrators join the mechanical states in the
 ``DOP853`` steps (the clipped voltage is continuous in the state; its kink costs the scheme's
 order only in the step where saturation starts or ends). The LTI and LTP paths refuse a bus

@@ -21,7 +21,7 @@ a bearing contact or a non-finite state, and records the events:
     the two output points (positions and velocities at both ends; error ``O(dt^4)``,
     :func:`contact_crossing`).
 ``"voltage"``
-    a voltage amplifier's control voltage ``|v_k|`` reaches its headroom ``V_bus - R I_0``
+    a voltage amplifier's control voltage ``|v_k|`` reaches its headroom (``V_bus`` less the bias voltage)
     (the bus limit; the amplifier saturates): at the sample instant where the new command
     asks for it (``v`` jumps there with the held command), else at the root of the linear
     interpolant between the output points. Its ``level`` is the headroom (V).

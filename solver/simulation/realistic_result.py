@@ -65,7 +65,8 @@ class RealisticResult:
         ``max |v_k|`` (V) over the trajectory, the instants just after each sample (where the
         new command makes ``v`` jump) included.
     voltage_headroom : ndarray or None, shape (m,)
-        ``V_bus - R I_0`` (V), the bus limit of ``|v_k|`` (``None``: unlimited).
+        ``V_bus`` less the bias voltage (V; ``R I_0`` for DC coils at the centre), the bus limit
+        of ``|v_k|`` (``None``: unlimited).
     operating_input : ndarray or None, shape (m,)
         ``u_op`` (A) of a plant linearised at a loaded operating point (``None``: the centre);
         the current limit applies to ``u_op + i``.
