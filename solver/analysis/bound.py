@@ -92,6 +92,8 @@ from typing import Any, Callable
 import numpy as np
 import scipy.linalg as sla
 
+from mancal.analysis.bound_coils import (DEFAULT_VOLTAGE_WEIGHT, VoltageBoundProblem, coil_augmentation,
+                                         voltage_activity, voltage_bound_problem)
 from mancal.analysis.bound_transcription import (BoundProblem, GapRows, Tail, bound_plant, dual_bound, gap_rows,
                                                  periodic_riccati, radial, solve_nlp)
 from mancal.errors import ArgumentError, NumericalError, ResourceError
@@ -204,6 +206,15 @@ class Bound:
     x0 : ndarray, shape (n,)
     gap_points : str
         Where the gap limit applies: ``"bearings"``, ``"sensors"`` or ``"both"``.
+    bus_voltage : float or None
+        ``V_bus`` (V) of the voltage-driven coils (:mod:`mancal.analysis.bound_coils`); ``None``:
+        the current is the input. With it the trajectory's states are ``[x; i]`` (n + m), its
+        inputs the control voltages (V), ``max_abs_input`` the largest ``|i_j|`` at the nodes
+        and ``active`` also counts the intervals at the voltage limit.
+    max_abs_voltage : ndarray, shape (m,), or None
+        Largest ``|v_j|`` (V) of the optimum; ``None`` without ``bus_voltage``.
+    voltage_limit : ndarray, shape (m,), or None
+        The headroom ``V_bus`` less each channel's bias drop (V).
     """
 
     cost: float
@@ -227,6 +238,9 @@ class Bound:
     system: str
     x0: np.ndarray = field(repr=False)
     gap_points: str = "bearings"
+    bus_voltage: float | None = None
+    max_abs_voltage: np.ndarray | None = field(default=None, repr=False)
+    voltage_limit: np.ndarray | None = field(default=None, repr=False)
 
     def ratio(self, cost: float) -> float:
         """``cost / self.cost``: how far a design's cost is above the bound (``>= 1`` if certified)."""
@@ -246,7 +260,9 @@ class Bound:
             "intervals": self.intervals, "active": dict(self.active),
             "convergence": [dict(c) for c in self.convergence], "terminal": self.terminal,
             "solver": dict(self.solver), "system": self.system, "x0": self.x0.tolist(),
-            "gap_points": self.gap_points,
+            "gap_points": self.gap_points, "bus_voltage": num(self.bus_voltage),
+            "max_abs_voltage": None if self.max_abs_voltage is None else self.max_abs_voltage.tolist(),
+            "voltage_limit": None if self.voltage_limit is None else self.voltage_limit.tolist(),
         }
         if trajectory:
             d["trajectory"] = self.trajectory.to_dict()
@@ -272,15 +288,20 @@ def _positive(value, name: str, allow_inf: bool = False) -> float:
     return v
 
 
-def _claims(model: str, I_max: float, gap_limit: float | None, converged: bool) -> tuple[bool, str]:
+def _claims(model: str, I_max: float, gap_limit: float | None, converged: bool,
+            bus: str | None = None) -> tuple[bool, str]:
     limits = []
     if math.isfinite(I_max):
-        limits.append(f"|u_i| <= {I_max:g} A")
+        limits.append(f"|{'i' if bus else 'u'}_i| <= {I_max:g} A")
+    if bus:
+        limits.append(bus)
     if gap_limit is not None:
         limits.append(f"radial displacement <= {gap_limit:g} m")
     lim = ("keeps " + " and ".join(limits) + " for all t >= 0") if limits else "(no limits imposed)"
     if model == "lti":
-        return True, ("certified lower bound: every controller whose trajectory on the LTI model from x0 "
+        what = ("the LTI model with voltage-driven coils (state [x; i], cost x'Qx + i'Ri + v'R_v v)" if bus
+                else "the LTI model")
+        return True, (f"certified lower bound: every controller whose trajectory on {what} from x0 "
                       f"{lim} has an infinite-horizon cost >= cost (dual bound of the continuous-time "
                       "problem over all measurable inputs; tail beyond T bounded by the unconstrained LQR value "
                       "x(T)'P x(T))")
@@ -302,7 +323,9 @@ def _claims(model: str, I_max: float, gap_limit: float | None, converged: bool) 
 
 def optimal_bound(system, x0, model: str = "lti", horizon: float | None = None, I_max: float | None = None,
                   gap_fraction: float | None = DEFAULT_GAP_FRACTION, intervals: int = DEFAULT_INTERVALS, *,
-                  gap_points: str = "bearings", refinements: int = 0, max_iter: int = 1000) -> Bound:
+                  gap_points: str = "bearings", refinements: int = 0, max_iter: int = 1000,
+                  bus_voltage: float | None = None, coils=None,
+                  voltage_weight: float = DEFAULT_VOLTAGE_WEIGHT) -> Bound:
     """The constrained open-loop optimal cost from ``x0``: a lower bound for every controller.
 
     See the module docstring for the problem, the proof that it bounds every admissible
@@ -337,6 +360,16 @@ def optimal_bound(system, x0, model: str = "lti", horizon: float | None = None, 
         finest is reported (its dual bound, or the largest of all, which are all valid).
     max_iter : int
         IPOPT iteration limit.
+    bus_voltage : float, optional
+        ``V_bus`` (V) of voltage-driven coils (LTI model only): the plant is augmented with the
+        coil currents, the input is the control voltage with ``|v_j| <= V_bus`` less the
+        channel's bias drop, and ``|i_j| <= I_max`` becomes a state limit at the nodes
+        (:mod:`mancal.analysis.bound_coils`). ``None`` (default): the current is the input.
+    coils : mancal.loop.elements.VoltageAmplifierSpec, optional
+        With ``bus_voltage``: overrides of the coil figures (``inductance``, ``resistance``,
+        ``back_emf``); default those of ``system.plant.coils``.
+    voltage_weight : float
+        With ``bus_voltage``: ``rho`` of the voltage weight ``R_v = rho diag(R_jj / R_coil,j^2)``.
 
     Returns
     -------
@@ -349,7 +382,9 @@ def optimal_bound(system, x0, model: str = "lti", horizon: float | None = None, 
     Raises
     ------
     ArgumentError
-        Bad arguments (the message names the argument), ``x0`` outside the gap limit.
+        Bad arguments (the message names the argument), ``x0`` outside the gap limit;
+        ``bus_voltage`` on a model other than LTI, on a system without coil data (and no
+        ``coils``) or at or below a bias drop.
     NumericalError
         IPOPT fails, or the limits cannot be met from ``x0`` (infeasible).
 
@@ -373,6 +408,13 @@ def optimal_bound(system, x0, model: str = "lti", horizon: float | None = None, 
     I_max = _positive(I_max, "I_max", allow_inf=True)
     rows, gap = _gap_constraint(system, x0, gap_points, gap_fraction)
     problem = _bound_problem(system, model, x0, horizon, I_max, rows, gap, max_iter)
+    if bus_voltage is not None:
+        if model != "lti":
+            raise ArgumentError(f"bus_voltage needs model 'lti' (the coil-augmented plant is the LTI one); "
+                                f"got {model!r}")
+        problem = voltage_bound_problem(problem, coil_augmentation(system, bus_voltage, coils, voltage_weight))
+    elif coils is not None:
+        raise ArgumentError("coils (the coil figures) needs bus_voltage")
     init = None
     if model == "nonlinear":
         # Start the nonconvex problem from the time-periodic optimum (its linearization at 0):
@@ -469,7 +511,7 @@ def _check_gap_fraction(gap_fraction) -> float:
 
 def _refine(problem: BoundProblem, intervals: int, refinements: int, init) -> tuple[list[dict[str, Any]], float]:
     """Solve on ``N, 2N, ...`` intervals (each grid warm-started from the last); the runs and the best bound."""
-    pb, n = problem, problem.system.n
+    pb, n = problem, problem.plant.A.shape[0]
     runs: list[dict[str, Any]] = []
     best_lb = -math.inf
     N = intervals
@@ -500,27 +542,44 @@ def _bound_result(problem: BoundProblem, runs: list[dict[str, Any]], best_lb: fl
     pb = problem
     last = runs[-1]
     X, U, info, N = last["X"], last["U"], last["info"], last["intervals"]
-    gap_limit = pb.gap[2] if pb.gap is not None else None
-    certified, claim = _claims(pb.model, pb.I_max, gap_limit, pb.tail.info["converged"])
+    gap = pb.mechanical_gap if isinstance(pb, VoltageBoundProblem) else pb.gap
+    gap_limit = gap[2] if gap is not None else None
+    bus = None
+    if isinstance(pb, VoltageBoundProblem):
+        head = np.asarray(pb.voltage_limit)
+        bus = (f"|v_i| <= V_bus - bias drop = {float(np.min(head)):.4g} to {float(np.max(head)):.4g} V "
+               f"(bus {pb.bus_voltage:g} V)")
+    certified, claim = _claims(pb.model, pb.I_max, gap_limit, pb.tail.info["converged"], bus)
     cost = best_lb if pb.model != "nonlinear" else last["discrete_cost"]
     if pb.model != "lti":
         info = dict(info, riccati_periods=pb.tail.info["periods"], riccati_change=pb.tail.info["change"])
-    tol_u = 1e-6 * (pb.I_max if math.isfinite(pb.I_max) else 1.0)
-    total = U if pb.u_op is None else U + pb.u_op   # the limit is on the total current u_op + u
-    active = {"current": int(np.sum(np.abs(total) >= pb.I_max - tol_u)) if math.isfinite(pb.I_max) else 0, "gap": 0}
+    extra: dict[str, Any] = {}
+    if isinstance(pb, VoltageBoundProblem):
+        act = voltage_activity(pb, X, U)
+        max_abs = act["max_abs_current"]
+        active = {"current": act["current"], "gap": 0, "voltage": act["voltage"]}
+        extra = {"bus_voltage": pb.bus_voltage, "max_abs_voltage": act["max_abs_voltage"],
+                 "voltage_limit": np.asarray(pb.voltage_limit, dtype=float)}
+    else:
+        tol_u = 1e-6 * (pb.I_max if math.isfinite(pb.I_max) else 1.0)
+        total = U if pb.u_op is None else U + pb.u_op   # the limit is on the total current u_op + u
+        max_abs = np.max(np.abs(total), axis=0)
+        active = {"current": int(np.sum(np.abs(total) >= pb.I_max - tol_u)) if math.isfinite(pb.I_max) else 0,
+                  "gap": 0}
     ratio = None
-    if pb.gap is not None:
-        rad = radial(pb.gap, X[1:]) / gap_limit
+    if gap is not None:
+        rad = radial(gap, X[1:]) / gap_limit
         ratio = float(np.max(rad))
         active["gap"] = int(np.sum(rad >= 1 - 1e-6))
     return Bound(
-        cost=float(cost), horizon_s=pb.T, max_abs_input=np.max(np.abs(total), axis=0), model=pb.model,
+        cost=float(cost), horizon_s=pb.T, max_abs_input=max_abs, model=pb.model,
         trajectory=BoundTrajectory(t=np.linspace(0.0, pb.T, N + 1), x=X, u=U), certified=certified, claim=claim,
         discrete_cost=float(last["discrete_cost"]), lower_bound=None if pb.model == "nonlinear" else float(best_lb),
         unconstrained_cost=float(pb.x0 @ pb.tail.P_0 @ pb.x0), I_max=pb.I_max, gap_limit=gap_limit,
         max_gap_ratio=ratio, intervals=N, active=active,
         convergence=tuple({k: r[k] for k in ("intervals", "discrete_cost", "lower_bound")} for r in runs),
-        terminal=pb.tail.kind, solver=info, system=pb.system.name, x0=pb.x0, gap_points=gap_points,
+        terminal=pb.tail.kind, solver=info, system=pb.system.name, x0=pb.x0[:pb.system.n], gap_points=gap_points,
+        **extra,
     )
 
 
