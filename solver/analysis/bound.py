@@ -547,8 +547,8 @@ def _bound_result(problem: BoundProblem, runs: list[dict[str, Any]], best_lb: fl
     bus = None
     if isinstance(pb, VoltageBoundProblem):
         head = np.asarray(pb.voltage_limit)
-        bus = (f"|v_i| <= V_bus - bias drop = {float(np.min(head)):.4g} to {float(np.max(head)):.4g} V "
-               f"(bus {pb.bus_voltage:g} V)")
+        span = f"{float(np.min(head)):.4g}" + (f" to {float(np.max(head)):.4g}" if np.ptp(head) > 0 else "")
+        bus = f"|v_i| <= V_bus - bias drop = {span} V (bus {pb.bus_voltage:g} V)"
     certified, claim = _claims(pb.model, pb.I_max, gap_limit, pb.tail.info["converged"], bus)
     cost = best_lb if pb.model != "nonlinear" else last["discrete_cost"]
     if pb.model != "lti":

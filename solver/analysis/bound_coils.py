@@ -123,9 +123,13 @@ def coil_augmentation(system, bus_voltage: float, coils: VoltageAmplifierSpec | 
                             "package with the coil equation has it); give coils=VoltageAmplifierSpec(inductance=..., "
                             "resistance=...)")
     try:
-        fig = coil_figures(system, replace(spec, bus_voltage=V))
-    except ParameterError as exc:
-        raise ArgumentError(f"bus_voltage = {V:g} V: {exc}") from None
+        fig = coil_figures(system, replace(spec, bus_voltage=None))
+    except ParameterError as exc:      # e.g. back-EMF figures on a system without bearing axes
+        raise ArgumentError(f"bus_voltage: {exc}") from None
+    if np.any(V <= fig.bias_drop):
+        raise ArgumentError(f"bus_voltage = {V:g} V leaves no headroom over the bias drop of "
+                            f"{float(np.max(fig.bias_drop)):.4g} V (the coil resistance at the bias current)")
+    fig = replace(fig, headroom=V - fig.bias_drop)
     A, B = np.asarray(system.A, dtype=float), np.asarray(system.B, dtype=float)
     n, m = B.shape
     invL = 1.0 / fig.inductance
@@ -140,8 +144,7 @@ def coil_augmentation(system, bus_voltage: float, coils: VoltageAmplifierSpec | 
     Qa = np.zeros((n + m, n + m))
     Qa[:n, :n], Qa[n:, n:] = np.asarray(system.Q, dtype=float), R
     Rv = rho * np.diag(np.diag(R) / fig.resistance ** 2)
-    assert fig.headroom is not None       # a bus voltage was given
-    return CoilAugmentation(A=Aa, B=Ba, Q=Qa, R=Rv, headroom=np.asarray(fig.headroom, dtype=float), bus_voltage=V,
+    return CoilAugmentation(A=Aa, B=Ba, Q=Qa, R=Rv, headroom=V - fig.bias_drop, bus_voltage=V,
                             figures=fig)
 
 

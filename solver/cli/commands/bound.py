@@ -24,6 +24,10 @@ def run(args: argparse.Namespace) -> int:
                             f"at most {MAX_INTERVALS}")
     system = load_system(args.system)
 
+    if args.bus_voltage is not None and (args.designs or args.controller):
+        # the designs and controller files are compared on the current-driven plant and cost
+        raise ArgumentError("--bus-voltage cannot be combined with --designs or --controller: their costs are "
+                            "computed on the current-driven plant, which the voltage-limited bound does not cover")
     controllers = [(path, load_controller(path)) for path in args.controller]   # refused before any work
     x0 = parse_vector(args.x0, "--x0", system.n) if args.x0 else np.eye(system.n)[0] * 1e-4
     if not np.any(x0):
@@ -39,12 +43,14 @@ def run(args: argparse.Namespace) -> int:
         f"{f', {args.refine} refinements' if args.refine else ''})")
     try:
         b = optimal_bound(system, x0, args.model, horizon=args.horizon, I_max=args.i_max, gap_fraction=gap_fraction,
-                          intervals=args.intervals, gap_points=args.gap_points, refinements=args.refine)
+                          intervals=args.intervals, gap_points=args.gap_points, refinements=args.refine,
+                          bus_voltage=args.bus_voltage)
     except ArgumentError as exc:
         # The library names its arguments; name the flags here.
         msg = str(exc)
         for arg, flag in (("gap_fraction", "--gap-fraction"), ("I_max", "--i-max"), ("x0", "--x0"),
-                          ("horizon", "--horizon"), ("intervals", "--intervals")):
+                          ("horizon", "--horizon"), ("intervals", "--intervals"),
+                          ("bus_voltage", "--bus-voltage")):
             msg = msg.replace(arg, flag)
         raise ArgumentError(msg) from None
     rows = compare_designs(system, b, say=say) if args.designs else None
@@ -72,11 +78,18 @@ def run(args: argparse.Namespace) -> int:
     print(f"horizon_s          {b.horizon_s:.6g}")
     print(f"intervals          {b.intervals}")
     print(f"max_abs_input      {', '.join(f'{v:.4g}' for v in b.max_abs_input)}{unit}  (I_max {b.I_max:g}{unit})")
+    if b.bus_voltage is not None and b.max_abs_voltage is not None and b.voltage_limit is not None:
+        print(f"max_abs_voltage    {', '.join(f'{v:.4g}' for v in b.max_abs_voltage)} V  (bus {b.bus_voltage:g} V, "
+              f"headroom {', '.join(f'{v:.4g}' for v in b.voltage_limit)} V)")
     if b.gap_limit is not None:
         print(f"max_gap_ratio      {b.max_gap_ratio:.4g}  (limit {b.gap_limit:.4g} m at the {b.gap_points})")
     print(f"discrete_cost      {b.discrete_cost:.8g}  (piecewise-constant optimum)")
     print(f"unconstrained_cost {b.unconstrained_cost:.8g}  ({'LQR' if b.model == 'lti' else 'periodic LQR'})")
-    print(f"active             current {b.active['current']} intervals, gap {b.active['gap']} nodes")
+    if b.bus_voltage is not None:
+        print(f"active             current {b.active['current']} nodes, voltage {b.active['voltage']} intervals, "
+              f"gap {b.active['gap']} nodes")
+    else:
+        print(f"active             current {b.active['current']} intervals, gap {b.active['gap']} nodes")
     if len(b.convergence) > 1:
         for c in b.convergence:
             lb = "-" if c["lower_bound"] is None else f"{c['lower_bound']:.8g}"

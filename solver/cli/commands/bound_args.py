@@ -75,6 +75,10 @@ def configure(parser: argparse.ArgumentParser) -> None:
                              "--horizon is an alias)")
     parser.add_argument("--i-max", type=_limit("current limit"), metavar="A",
                         help="input limit |u_i| <= A (default the bias I_0; 'none' for no limit)")
+    parser.add_argument("--bus-voltage", type=positive_float, metavar="V",
+                        help="voltage-driven coils on a bus of V volts (lti only): the coil currents become states "
+                             "(L, R and back-EMF from the model package's coil equation), |v| <= V less each "
+                             "channel's bias drop is the input limit and --i-max a limit on the current state")
     parser.add_argument("--gap-fraction", type=_limit("gap fraction", 1.0), default=0.8, metavar="F",
                         help="radial displacement limit as a fraction of the gap h, in (0, 1] (default 0.8; "
                              "'none' for no limit)")
