@@ -408,13 +408,7 @@ def optimal_bound(system, x0, model: str = "lti", horizon: float | None = None, 
     I_max = _positive(I_max, "I_max", allow_inf=True)
     rows, gap = _gap_constraint(system, x0, gap_points, gap_fraction)
     problem = _bound_problem(system, model, x0, horizon, I_max, rows, gap, max_iter)
-    if bus_voltage is not None:
-        if model != "lti":
-            raise ArgumentError(f"bus_voltage needs model 'lti' (the coil-augmented plant is the LTI one); "
-                                f"got {model!r}")
-        problem = voltage_bound_problem(problem, coil_augmentation(system, bus_voltage, coils, voltage_weight))
-    elif coils is not None:
-        raise ArgumentError("coils (the coil figures) needs bus_voltage")
+    problem = _with_coils(problem, bus_voltage, coils, voltage_weight)
     init = None
     if model == "nonlinear":
         # Start the nonconvex problem from the time-periodic optimum (its linearization at 0):
@@ -423,6 +417,24 @@ def optimal_bound(system, x0, model: str = "lti", horizon: float | None = None, 
         init = (lin["X"], lin["U"])
     runs, best_lb = _refine(problem, int(intervals), int(refinements), init)
     return _bound_result(problem, runs, best_lb, gap_points)
+
+
+def _with_coils(problem: BoundProblem, bus_voltage: float | None, coils, voltage_weight: float) -> BoundProblem:
+    """``problem`` on the coil-augmented plant when ``bus_voltage`` is given, else itself.
+
+    Raises
+    ------
+    ArgumentError
+        ``bus_voltage`` on a model other than LTI; ``coils`` without ``bus_voltage``.
+    """
+    if bus_voltage is None:
+        if coils is not None:
+            raise ArgumentError("coils (the coil figures) needs bus_voltage")
+        return problem
+    if problem.model != "lti":
+        raise ArgumentError(f"bus_voltage needs model 'lti' (the coil-augmented plant is the LTI one); "
+                            f"got {problem.model!r}")
+    return voltage_bound_problem(problem, coil_augmentation(problem.system, bus_voltage, coils, voltage_weight))
 
 
 def _bound_problem(system, model: str, x0: np.ndarray, horizon: float | None, I_max: float,

@@ -95,6 +95,8 @@ def coil_augmentation(system, bus_voltage: float, coils: VoltageAmplifierSpec | 
     Returns
     -------
     CoilAugmentation
+        The augmented matrices, the weights ``diag(Q, R)`` and ``R_v``, the headroom (V) and the
+        channel figures used.
 
     Raises
     ------
@@ -220,6 +222,7 @@ def voltage_bound_problem(problem: BoundProblem, aug: CoilAugmentation) -> Volta
     Returns
     -------
     VoltageBoundProblem
+        The problem on ``z = [x; i]`` with the voltage box, the current rows and the augmented tail.
 
     Raises
     ------
@@ -258,6 +261,7 @@ def voltage_activity(problem: VoltageBoundProblem, X: np.ndarray, U: np.ndarray)
     Parameters
     ----------
     problem : VoltageBoundProblem
+        The problem solved: its current limit and voltage headroom.
     X : ndarray, shape (N + 1, n + m)
         The states ``[x; i]`` at the nodes.
     U : ndarray, shape (N, m)
