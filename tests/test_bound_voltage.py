@@ -15,7 +15,7 @@ import scipy.linalg as sla
 from scipy.integrate import solve_ivp, trapezoid
 
 import mancal
-from mancal.analysis.bound import optimal_bound
+from mancal.analysis.bound import compare_designs, optimal_bound
 from mancal.analysis.bound_coils import coil_augmentation
 from mancal.analysis.bound_transcription import gap_rows, radial
 from mancal.cli.main import main
@@ -204,3 +204,22 @@ def test_voltage_limited_design_costs_at_least_the_bound(rotor):
     # below the 41 % margin
     assert b.certified and cost >= b.cost
     assert b.cost > optimal_bound(rotor, X0_ROTOR, intervals=120).cost    # the bus costs the bound
+
+
+def test_current_limit_is_a_state_row(proto):
+    """``|i_j| <= I_max`` on the coil current state: at 0.7 A the rows are active, the currents at
+    the nodes stay within them, and the bound rises above the 1.17 A discrete optimum."""
+    wide = optimal_bound(proto, X0, intervals=60, bus_voltage=100.0, gap_fraction=None)
+    tight = optimal_bound(proto, X0, intervals=60, bus_voltage=100.0, I_max=0.7, gap_fraction=None)
+    assert wide.active["current"] == 0 and tight.active["current"] > 0
+    i = tight.trajectory.x[:, proto.n:]
+    assert np.abs(i).max() <= 0.7 * (1 + 1e-6)       # IPOPT's bound tolerance, relative
+    assert tight.max_abs_input.max() == pytest.approx(0.7, rel=1e-6)
+    assert tight.cost > wide.discrete_cost and tight.cost <= tight.discrete_cost
+    assert "|i_i| <= 0.7 A" in tight.claim and tight.gap_limit is None
+
+
+def test_comparisons_refuse_a_voltage_bound(proto):
+    b = optimal_bound(proto, X0, intervals=20, bus_voltage=150.0)
+    with pytest.raises(ArgumentError, match="compare_designs compares on the current-driven plant"):
+        compare_designs(proto, b)

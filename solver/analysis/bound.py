@@ -76,6 +76,14 @@ the difference subtracted as a margin. The gap ``discrete_cost - LB`` shrinks as
 where the input is interior and ``O(dt)`` at switches; ``refinements`` re-solves on doubled
 grids and reports the sequence (every ``LB`` is valid, the largest is reported).
 
+Voltage-driven coils
+--------------------
+With ``bus_voltage`` (LTI model) the plant is augmented with the coil currents, ``z = [x; i]``,
+``L i' = v - R i - k_e z_b'``; the input is the control voltage with ``|v_j| <= V_bus`` less the
+channel's bias drop, ``|i_j| <= I_max`` becomes a state limit at the nodes and the cost gains a
+small ``v'R_v v`` (:mod:`mancal.analysis.bound_coils`). The argument above holds word for word
+on the augmented LTI plant, with its Riccati solution as the tail.
+
 Nonlinear model
 ---------------
 The problem is nonconvex; IPOPT returns a local optimum (started from the time-periodic
@@ -595,6 +603,13 @@ def _bound_result(problem: BoundProblem, runs: list[dict[str, Any]], best_lb: fl
     )
 
 
+def _current_driven(bound: Bound, what: str) -> None:
+    """Refuse a bound with voltage-driven coils: the comparisons run on the current-driven plant and cost."""
+    if bound.bus_voltage is not None:
+        raise ArgumentError(f"{what} compares on the current-driven plant; this bound is for voltage-driven coils "
+                            f"(bus_voltage = {bound.bus_voltage:g} V), whose cost also weighs the voltage")
+
+
 def compare_designs(system, bound: Bound, laws: tuple[str, ...] = ("lqr", "lqrd", "pd2p"),
                     t_end: float | None = None,
                     say: Callable[[str], None] = lambda msg: None) -> list[dict[str, Any]]:
@@ -631,6 +646,11 @@ def compare_designs(system, bound: Bound, laws: tuple[str, ...] = ("lqr", "lqrd"
         ``cost``, ``ratio`` and ``max_abs_input`` are ``None`` (never a result) and ``note``
         says why (the design's message).
 
+    Raises
+    ------
+    ArgumentError
+        A bound with voltage-driven coils (``bus_voltage``): the designs run on the current-driven plant.
+
     Examples
     --------
     >>> import numpy as np, mancal
@@ -643,6 +663,7 @@ def compare_designs(system, bound: Bound, laws: tuple[str, ...] = ("lqr", "lqrd"
     """
     from scipy.integrate import trapezoid
 
+    _current_driven(bound, "compare_designs")
     system = load_system(system)
     t_end = bound.horizon_s if t_end is None else _positive(t_end, "t_end")
     rows = []
@@ -730,6 +751,11 @@ def compare_controller(system, bound: Bound, controller, t_end: float | None = N
         ``cost``, ``ratio``, ``max_abs_input`` (A, of the total ``u_op + i``), ``admissible``,
         ``terminated`` (contact), ``note``.
 
+    Raises
+    ------
+    ArgumentError
+        A bound with voltage-driven coils (``bus_voltage``): the cost here weighs no voltage.
+
     Examples
     --------
     >>> import numpy as np, mancal
@@ -745,6 +771,7 @@ def compare_controller(system, bound: Bound, controller, t_end: float | None = N
     """
     from scipy.integrate import trapezoid
 
+    _current_driven(bound, "compare_controller")
     system = load_system(system)
     t_end = bound.horizon_s if t_end is None else _positive(t_end, "t_end")
     res = simulate_realistic(system, controller, bound.x0, t_end, model=bound.model, **simulate_kw)
