@@ -610,6 +610,17 @@ def _current_driven(bound: Bound, what: str) -> None:
                             f"(bus_voltage = {bound.bus_voltage:g} V), whose cost also weighs the voltage")
 
 
+def _lti_samples(system, F: np.ndarray, x0: np.ndarray, t_eval: np.ndarray) -> np.ndarray:
+    """The LTI loop ``x' = (A + B F) x`` at the equally spaced ``t_eval`` (samples, n), exactly: its
+    transition matrix over the step (no integrator)."""
+    step = sla.expm((system.A + system.B @ F) * (t_eval[1] - t_eval[0]))
+    xs = np.empty((len(t_eval), system.n))
+    xs[0] = x0
+    for k in range(1, len(t_eval)):
+        xs[k] = step @ xs[k - 1]
+    return xs
+
+
 def compare_designs(system, bound: Bound, laws: tuple[str, ...] = ("lqr", "lqrd", "pd2p"),
                     t_end: float | None = None,
                     say: Callable[[str], None] = lambda msg: None) -> list[dict[str, Any]]:
@@ -682,15 +693,8 @@ def compare_designs(system, bound: Bound, laws: tuple[str, ...] = ("lqr", "lqrd"
         samples = max(4001, int(20 * t_end / period) if period else 4001)
         t_eval = np.linspace(0, t_end, samples)
         if bound.model == "lti":
-            # The LTI loop exactly, by its transition matrix over the sample step (no integrator).
-            AF = system.A + system.B @ d.F
-            step = sla.expm(AF * (t_eval[1] - t_eval[0]))
-            xs = np.empty((samples, system.n))
-            xs[0] = bound.x0
-            for k in range(1, samples):
-                xs[k] = step @ xs[k - 1]
-
-            rx, rt, ru = xs, t_eval, xs @ d.F.T
+            rx, rt = _lti_samples(system, d.F, bound.x0, t_eval), t_eval
+            ru = rx @ d.F.T
         else:
             say(f"simulating {law} on the {bound.model} model")
             try:
