@@ -110,8 +110,8 @@ def coil_augmentation(system, bus_voltage: float, coils: VoltageAmplifierSpec | 
     >>> from mancal.loop.elements import VoltageAmplifierSpec
     >>> s = mancal.load_system("prototype")
     >>> aug = coil_augmentation(s, 100.0, VoltageAmplifierSpec(inductance=0.05, resistance=1.0))
-    >>> aug.A.shape, aug.B.shape, round(float(aug.headroom[0]), 2)
-    ((12, 12), (12, 4), 98.83)
+    >>> aug.A.shape, aug.B.shape, round(float(aug.headroom[0]), 2)     # the bus less the winding's carrier
+    ((12, 12), (12, 4), 28.56)
     """
     V = _positive_value(bus_voltage, "bus_voltage")
     rho = _positive_value(voltage_weight, "voltage_weight")
