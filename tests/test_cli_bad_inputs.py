@@ -375,6 +375,22 @@ CASES = {
                                            r"controller file .*missing\.json: not found"),
     "beyond/analyze controller not json": (["analyze", "--controller", "{d}/gain_bad.json"], 2,
                                            r"controller file .*gain_bad\.json: not valid JSON"),
+    # voltage-driven coils, unbalance in simulations, the notch
+    "beyond/model v-bus negative": (["model", "--v-bus", "-5"], 2, r"argument --v-bus: must be a positive number"),
+    "beyond/bound bus negative": (["bound", "--bus-voltage", "-1"], 2,
+                                  r"argument --bus-voltage: must be a positive number"),
+    "beyond/bound bus below bias drop": (["bound", "--bus-voltage", "50"], 2,
+                                         r"--bus-voltage = 50 V leaves no headroom over the bias drop"),
+    "beyond/bound bus with designs": (["bound", "--bus-voltage", "400", "--designs"], 2,
+                                      r"--bus-voltage cannot be combined with --designs"),
+    "beyond/simulate unbalance negative": (["simulate", "--law", "pd2p", "--unbalance-grade", "-1"], 2,
+                                           r"argument --unbalance-grade: must be a positive number"),
+    "beyond/simulate unbalance speed negative": (["simulate", "--law", "pd2p", "--unbalance-grade", "2.5",
+                                                  "--speed", "-3"], 2, r"argument --speed: must be a positive"),
+    "beyond/analyze notch on state feedback": (["analyze", "unbalance", "--law", "lqr", "--grade", "2.5", "--notch",
+                                                "force"], 2, r"--notch is added to an output-feedback controller"),
+    "beyond/analyze notch gain alone": (["analyze", "unbalance", "--law", "lqr", "--grade", "2.5", "--notch-gain",
+                                         "5"], 2, r"--notch-gain applies with --notch"),
 }
 
 

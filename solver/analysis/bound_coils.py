@@ -130,7 +130,8 @@ def coil_augmentation(system, bus_voltage: float, coils: VoltageAmplifierSpec | 
         raise ArgumentError(f"bus_voltage: {exc}") from None
     if np.any(V <= fig.bias_drop):
         raise ArgumentError(f"bus_voltage = {V:g} V leaves no headroom over the bias drop of "
-                            f"{float(np.max(fig.bias_drop)):.4g} V (the coil resistance at the bias current)")
+                            f"{float(np.max(fig.bias_drop)):.4g} V (the coils' bias voltage: R I_0, or a "
+                            "winding's carrier)")
     fig = replace(fig, headroom=V - fig.bias_drop)
     A, B = np.asarray(system.A, dtype=float), np.asarray(system.B, dtype=float)
     n, m = B.shape
