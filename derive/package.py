@@ -26,7 +26,7 @@ from . import codegen as cg
 from .machine import MachineModel, derive_machine
 from .symbols import sympy_series
 
-__all__ = ["FORMAT", "package_files", "model_files"]
+__all__ = ["FORMAT", "package_files", "model_files", "write_package"]
 
 #: Value of the manifest's ``format`` key.
 FORMAT = "mancal-model-package/1"
@@ -142,3 +142,40 @@ def package_files(source: str | Path) -> dict[str, str]:
     }
     files["manifest.json"] = json.dumps(manifest, indent=1, sort_keys=True) + "\n"
     return files
+
+
+def write_package(source: str | Path, folder: str | Path) -> Path:
+    """Derive ``source`` and write its package into ``folder`` (created if missing).
+
+    What ``mancal derive --topology SOURCE --out FOLDER`` writes, without the command's staleness
+    report: every file of :func:`package_files`, overwritten.
+
+    Parameters
+    ----------
+    source : str or Path
+        A machine file, a topology file with ``[rotor] mass``, or a shipped machine's name.
+    folder : str or Path
+        The package folder.
+
+    Returns
+    -------
+    Path
+        ``folder``, ready for :func:`mancal.load_system`.
+
+    Raises
+    ------
+    ParameterError
+        The source file is missing or invalid (the message names the file and the key).
+
+    Examples
+    --------
+    >>> import tempfile, mancal                                  # doctest: +SKIP
+    >>> folder = write_package("eight_pole_horizontal", tempfile.mkdtemp())   # doctest: +SKIP
+    >>> mancal.load_system(folder).plant.operating_input.round(4).tolist()    # doctest: +SKIP
+    [0.0, 0.0917, 0.0, 0.0917]
+    """
+    out = Path(folder)
+    out.mkdir(parents=True, exist_ok=True)
+    for name, text in package_files(source).items():
+        (out / name).write_text(text)
+    return out

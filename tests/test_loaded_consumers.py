@@ -27,22 +27,14 @@ from mancal.model.machine import MACHINE_DIR
 from mancal.synthesis.spec_design import DesignSetup, design_from_spec
 
 pytest.importorskip("sympy")
-
-
-def _derive(source, folder: Path) -> Path:
-    from mancal.derive.package import package_files
-
-    folder.mkdir(parents=True, exist_ok=True)
-    for name, text in package_files(source).items():
-        (folder / name).write_text(text)
-    return folder
+from mancal.derive.package import write_package  # noqa: E402  (needs SymPy, skipped above without it)
 
 
 def _with_load(tmp: Path, machine: str, name: str, head: str, load: str) -> mancal.System:
     text = (MACHINE_DIR / f"{machine}.toml").read_text().replace(f'name = "{machine}"', f'name = "{name}"')
     assert head in text
     (tmp / f"{name}.toml").write_text(text.replace(head, f"{head}load = {load}\n"))
-    return mancal.load_system(_derive(tmp / f"{name}.toml", tmp / name))
+    return mancal.load_system(write_package(tmp / f"{name}.toml", tmp / name))
 
 
 @pytest.fixture(scope="module")

@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import json
 import warnings
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -31,22 +30,14 @@ from mancal.synthesis.simulation_check import peak_ratios
 from mancal.synthesis.spec_design import design_from_spec
 
 pytest.importorskip("sympy")
-
-
-def _derive(source, folder: Path) -> Path:
-    from mancal.derive.package import package_files
-
-    folder.mkdir(parents=True, exist_ok=True)
-    for name, text in package_files(source).items():
-        (folder / name).write_text(text)
-    return folder
+from mancal.derive.package import write_package  # noqa: E402  (needs SymPy, skipped above without it)
 
 
 @pytest.fixture(scope="module")
 def three(tmp_path_factory):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", ParameterWarning)   # the centre is not an equilibrium
-        return mancal.load_system(_derive("three_pole_mass", tmp_path_factory.mktemp("three") / "pkg"))
+        return mancal.load_system(write_package("three_pole_mass", tmp_path_factory.mktemp("three") / "pkg"))
 
 
 # x0 0.1 mm below the centre: the controller pushes the deviation i_y up to +2.27 A, past
@@ -109,7 +100,7 @@ def heavy(tmp_path_factory):
         'name = "eight_pole_horizontal"', 'name = "heavy"')
     assert head in text
     (tmp / "heavy.toml").write_text(text.replace(head, f"{head}load = [0.0, -400.0]\n"))
-    return mancal.load_system(_derive(tmp / "heavy.toml", tmp / "heavy"))
+    return mancal.load_system(write_package(tmp / "heavy.toml", tmp / "heavy"))
 
 
 HEAVY_X0 = [0, 0, -1e-4, 0, 0, 0, 0, 0]
@@ -218,7 +209,8 @@ def test_ross_channel_controller_refuses_a_voltage_amplifier():
 
 @pytest.fixture(scope="module")
 def rotor(tmp_path_factory):
-    return mancal.load_system(str(_derive("eight_pole_rotor", tmp_path_factory.mktemp("vsweep") / "eight_pole_rotor")))
+    folder = tmp_path_factory.mktemp("vsweep") / "eight_pole_rotor"
+    return mancal.load_system(str(write_package("eight_pole_rotor", folder)))
 
 
 def _toml(d: dict) -> str:

@@ -28,17 +28,9 @@ from mancal.sweep import parse_spec, run_sweep
 from mancal.sweep.scenarios import model_of
 
 pytest.importorskip("sympy")
+from mancal.derive.package import write_package  # noqa: E402  (needs SymPy, skipped above without it)
 
 G = 9.80665
-
-
-def _derive(source, folder: Path) -> Path:
-    from mancal.derive.package import package_files
-
-    folder.mkdir(parents=True, exist_ok=True)
-    for name, text in package_files(source).items():
-        (folder / name).write_text(text)
-    return folder
 
 
 def _with_load(tmp: Path, name: str, load: str) -> Path:
@@ -54,14 +46,14 @@ def _with_load(tmp: Path, name: str, load: str) -> Path:
 
 @pytest.fixture(scope="module")
 def horizontal(tmp_path_factory):
-    return mancal.load_system(_derive("eight_pole_horizontal", tmp_path_factory.mktemp("horizontal")))
+    return mancal.load_system(write_package("eight_pole_horizontal", tmp_path_factory.mktemp("horizontal")))
 
 
 @pytest.fixture(scope="module")
 def heavy(tmp_path_factory):
     """400 N downwards on bearing a besides the weight."""
     tmp = tmp_path_factory.mktemp("heavy")
-    return mancal.load_system(_derive(_with_load(tmp, "heavy", "[0.0, -400.0]"), tmp / "pkg"))
+    return mancal.load_system(write_package(_with_load(tmp, "heavy", "[0.0, -400.0]"), tmp / "pkg"))
 
 
 def _balance_u_y(plant, bearing: str, f_y: float) -> float:
@@ -106,7 +98,7 @@ def test_loads_are_package_parameters(horizontal):
     names = plant.parameter_names
     assert {"gravity.g", "gravity.direction_x", "gravity.direction_y"} <= set(names)
     # the unloaded machine's packed vector is the horizontal one's without the gravity entries
-    unloaded = mancal.load_system(_derive("eight_pole_rotor", Path(plant.package.path).parent / "plain"))
+    unloaded = mancal.load_system(write_package("eight_pole_rotor", Path(plant.package.path).parent / "plain"))
     assert unloaded.plant.parameter_names == names[:len(unloaded.plant.parameter_names)]
     assert type(unloaded.plant).__name__ == "PackagePlant"
     # at the centre with zero inputs the weight accelerates the rotor by g (y rows; 8 kg, both sensors)
@@ -156,7 +148,7 @@ def test_loaded_stiffness_against_finite_differences(heavy):
     assert 0.1 < growth < 0.5
     assert abs(st.stiffness[0, 0] / st.stiffness_centre[0, 0] - 1) < growth
     # the plant's A carries that stiffness: its y block differs from the centred model's
-    centred = mancal.load_system(_derive("eight_pole_rotor", Path(plant.package.path).parent / "centred"))
+    centred = mancal.load_system(write_package("eight_pole_rotor", Path(plant.package.path).parent / "centred"))
     assert np.max(np.abs(heavy.A[6:, 2:4] - centred.A[6:, 2:4])) > 0.05 * np.max(np.abs(centred.A[6:, 2:4]))
 
 
@@ -216,13 +208,13 @@ def test_remaining_capacity_reaches_saturation(horizontal):
 
 
 def test_load_beyond_capacity_names_bearing_and_direction(tmp_path, capsys):
-    folder = _derive(_with_load(tmp_path, "overloaded", "[0.0, -2000.0]"), tmp_path / "pkg")
+    folder = write_package(_with_load(tmp_path, "overloaded", "[0.0, -2000.0]"), tmp_path / "pkg")
     with pytest.raises(ParameterError, match=r"bearing 'a' in -y"):
         mancal.load_system(folder)
     assert main(["model", "--system", str(folder)]) == 2
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and "bearing 'a' in -y" in err and "B_sat" in err
-    side = _derive(_with_load(tmp_path, "sideways", "[1500.0, 0.0]"), tmp_path / "side")
+    side = write_package(_with_load(tmp_path, "sideways", "[1500.0, 0.0]"), tmp_path / "side")
     with pytest.raises(ParameterError, match=r"bearing 'a' in \+x"):
         mancal.load_system(side)
 
@@ -333,7 +325,7 @@ def test_three_pole_bias_force_carries_the_weight(tmp_path):
     """A point mass (2 states per axis pair, one bearing) under a 3-pole bearing whose bias pulls
     115.8 N upwards: there is no zero-input equilibrium, and the Newton solve finds the inputs."""
     (tmp_path / "m.toml").write_text(_THREE_POLE.format(mass=11.0))
-    s = mancal.load_system(_derive(tmp_path / "m.toml", tmp_path / "pkg"))
+    s = mancal.load_system(write_package(tmp_path / "m.toml", tmp_path / "pkg"))
     plant = s.plant
     assert plant.package.n == 4 and isinstance(plant, LoadedPlant)
     b = plant.package.bearings[0]
@@ -357,7 +349,7 @@ def test_three_pole_bias_force_carries_the_weight(tmp_path):
     # a light rotor leaves most of the bias force to be cancelled, beyond the coil currents
     (tmp_path / "light.toml").write_text(_THREE_POLE.format(mass=2.0))
     with pytest.raises(ParameterError, match=r"bearing 'a' cannot balance the loads.*coil c1 of bearing 'a'"):
-        mancal.load_system(_derive(tmp_path / "light.toml", tmp_path / "light"))
+        mancal.load_system(write_package(tmp_path / "light.toml", tmp_path / "light"))
 
 
 def test_loaded_plant_casadi_matches_numpy(horizontal):

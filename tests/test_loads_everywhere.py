@@ -13,7 +13,6 @@ the operating point solved once per system and a point mass's supports without a
 from __future__ import annotations
 
 import warnings
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -32,17 +31,9 @@ from mancal.sweep import parse_spec, run_sweep
 from mancal.sweep.summary import format_summary
 
 pytest.importorskip("sympy")
+from mancal.derive.package import write_package  # noqa: E402  (needs SymPy, skipped above without it)
 
 G = 9.80665
-
-
-def _derive(source, folder: Path) -> Path:
-    from mancal.derive.package import package_files
-
-    folder.mkdir(parents=True, exist_ok=True)
-    for name, text in package_files(source).items():
-        (folder / name).write_text(text)
-    return folder
 
 
 @pytest.fixture(scope="module")
@@ -53,14 +44,14 @@ def heavy(tmp_path_factory):
         'name = "eight_pole_horizontal"', 'name = "heavy"')
     head = 'name = "a"\nposition = -0.15    # m\n'
     (tmp / "heavy.toml").write_text(text.replace(head, f"{head}load = [0.0, -400.0]\n"))
-    return mancal.load_system(_derive(tmp / "heavy.toml", tmp / "pkg"))
+    return mancal.load_system(write_package(tmp / "heavy.toml", tmp / "pkg"))
 
 
 @pytest.fixture(scope="module")
 def three(tmp_path_factory):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", ParameterWarning)   # the centre is not an equilibrium
-        return mancal.load_system(_derive("three_pole_mass", tmp_path_factory.mktemp("three") / "pkg"))
+        return mancal.load_system(write_package("three_pole_mass", tmp_path_factory.mktemp("three") / "pkg"))
 
 
 def _balance_u_y(plant, bearing: str, f_y: float) -> float:
@@ -289,7 +280,7 @@ def test_point_mass_support_needs_no_position(three, tmp_path):
     assert m.supports[0].position == m.bearings[0].position == 0.0
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", ParameterWarning)
-        s = mancal.load_system(_derive(path, tmp_path / "pkg"))
+        s = mancal.load_system(write_package(path, tmp_path / "pkg"))
     # The support's force -k q - c q' acts at the mass: A gains -k/m and -c/m on the accelerations;
     # it has no force at the centre, so the operating input is the bare machine's.
     mass = 11.0

@@ -14,7 +14,6 @@ from __future__ import annotations
 import math
 import warnings
 from dataclasses import replace
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -32,22 +31,14 @@ from mancal.simulation.realistic_reference import simulate_realistic_reference
 from mancal.synthesis.spec_design import design_from_spec
 
 pytest.importorskip("sympy")
-
-
-def _derive(source, folder: Path) -> Path:
-    from mancal.derive.package import package_files
-
-    folder.mkdir(parents=True, exist_ok=True)
-    for name, text in package_files(source).items():
-        (folder / name).write_text(text)
-    return folder
+from mancal.derive.package import write_package  # noqa: E402  (needs SymPy, skipped above without it)
 
 
 @pytest.fixture(scope="module")
 def three(tmp_path_factory):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", ParameterWarning)   # the centre is not an equilibrium
-        return mancal.load_system(_derive("three_pole_mass", tmp_path_factory.mktemp("three") / "pkg"))
+        return mancal.load_system(write_package("three_pole_mass", tmp_path_factory.mktemp("three") / "pkg"))
 
 
 @pytest.fixture(scope="module")

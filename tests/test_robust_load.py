@@ -9,7 +9,6 @@ nominal gains' closed-loop eigenvalues are taken from those.
 from __future__ import annotations
 
 import json
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -24,17 +23,9 @@ from mancal.sweep.spec import load_spec
 from mancal.sweep.validation import scenario_set, validate_gain
 
 pytest.importorskip("sympy")
+from mancal.derive.package import write_package  # noqa: E402  (needs SymPy, skipped above without it)
 
 G = 9.80665
-
-
-def _derive(source, folder: Path) -> Path:
-    from mancal.derive.package import package_files
-
-    folder.mkdir(parents=True, exist_ok=True)
-    for name, text in package_files(source).items():
-        (folder / name).write_text(text)
-    return folder
 
 
 @pytest.fixture(scope="module")
@@ -46,7 +37,7 @@ def loadable(tmp_path_factory):
     head = 'name = "a"\nposition = -0.15    # m\n'
     assert head in text
     (tmp / "loadable.toml").write_text(text.replace(head, f"{head}load = [0.0, 0.0]\n"))
-    return mancal.load_system(_derive(tmp / "loadable.toml", tmp / "pkg"))
+    return mancal.load_system(write_package(tmp / "loadable.toml", tmp / "pkg"))
 
 
 def _balance_u_y(base, bearing: str, f_y: float) -> float:
@@ -166,7 +157,7 @@ def test_scenario_set_drops_loads_beyond_the_capacity(loadable):
 def horizontal_dir(tmp_path_factory):
     """A folder holding the derived eight_pole_horizontal package, as its docs derive it."""
     tmp = tmp_path_factory.mktemp("horizontal")
-    _derive("eight_pole_horizontal", tmp / "eight_pole_horizontal")
+    write_package("eight_pole_horizontal", tmp / "eight_pole_horizontal")
     return tmp
 
 
