@@ -320,6 +320,31 @@ class SynchronousForcing:
         """
         return np.array([[0.0, -self.omega], [self.omega, 0.0]])
 
+    def augment(self, A: np.ndarray) -> np.ndarray:
+        """``[[A, G], [0, W]]`` (N + 2, N + 2): a linear system ``x' = A x`` driven by this forcing,
+        on ``[x; w]``; ``G`` (:meth:`input_matrix`, n rows) enters the first ``n`` of its ``N``
+        states (the mechanical ones of a loop whose state continues with amplifiers and sensors).
+
+        Parameters
+        ----------
+        A : array_like, shape (N, N)
+            The system matrix, ``N >= n``.
+
+        Returns
+        -------
+        ndarray, shape (N + 2, N + 2)
+
+        Examples
+        --------
+        >>> SynchronousForcing([1.0], 2.0).augment(np.diag([-1.0, -2.0, -3.0])).tolist()[0]
+        [-1.0, 0.0, 0.0, 1.0, -0.0]
+        """
+        A = np.asarray(A, dtype=float)
+        N, G = A.shape[0], self.input_matrix()
+        M = np.zeros((N + 2, N + 2))
+        M[:N, :N], M[:G.shape[0], N:], M[N:, N:] = A, G, self.exosystem()
+        return M
+
     def exo_state(self, t: float = 0.0) -> np.ndarray:
         """``w(t) = [cos Omega t, sin Omega t]`` (2,).
 

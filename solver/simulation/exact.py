@@ -239,7 +239,7 @@ def _ltp(system, F: np.ndarray, X0: np.ndarray, t: np.ndarray, ripple: float,
         A_F = system.A + np.asarray(system.plant.B_t(0.0)) @ F
         if forcing is None:
             return lti_propagation(A_F, X0, t)
-        return _strip(lti_propagation(_with_exosystem(A_F, forcing), _exo_start(X0, forcing, float(t[0])), t), system.n)
+        return _strip(lti_propagation(forcing.augment(A_F), _exo_start(X0, forcing, float(t[0])), t), system.n)
     g = closed_loop_rhs(system, F, "ltp", ripple)
     if forcing is None:
         return _floquet(g, system.n, T, X0, t)
@@ -400,7 +400,7 @@ def propagate(system, F: np.ndarray, X0: np.ndarray, t: np.ndarray, *, model: st
     if model == "lti":
         if forcing is None:
             return lti_propagation(system.A + system.B @ F, X0, t)
-        A_aug = _with_exosystem(system.A + system.B @ F, forcing)
+        A_aug = forcing.augment(system.A + system.B @ F)
         return _strip(lti_propagation(A_aug, _exo_start(X0, forcing, float(t[0])), t), system.n)
     if model == "ltp":
         return _ltp(system, F, X0, t, ripple, forcing)
@@ -412,14 +412,6 @@ def propagate(system, F: np.ndarray, X0: np.ndarray, t: np.ndarray, *, model: st
                                    / np.max(state_scale(system)[: system.n // 2])))
         atol = max(min(1e-12, 1e-9 * size), 1e-20)
     return _nonlinear(system, F, X0, t, rtol, atol, forcing)
-
-
-def _with_exosystem(A_F: np.ndarray, forcing: SynchronousForcing) -> np.ndarray:
-    """``[[A_F, G], [0, W]]`` (n + 2): the loop driven by ``d = G w``, ``w' = W w``."""
-    n = A_F.shape[0]
-    M = np.zeros((n + 2, n + 2))
-    M[:n, :n], M[:n, n:], M[n:, n:] = A_F, forcing.input_matrix(), forcing.exosystem()
-    return M
 
 
 def _exo_start(X0: np.ndarray, forcing: SynchronousForcing, t0: float, scale: float = 1.0) -> np.ndarray:

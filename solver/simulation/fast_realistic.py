@@ -429,11 +429,8 @@ class FastRealisticLoop:
     def _augmented(self) -> tuple[np.ndarray, np.ndarray]:
         """The continuous part with the unbalance's exosystem: ``A`` (N + 2, N + 2) on ``[xp; w]``
         (``w' = W w``, ``x' += G w``) and the reference's input (N + 2, m)."""
-        N, n, f = self.N, self.n, self.forcing
-        assert f is not None
-        A = np.zeros((N + 2, N + 2))
-        A[:N, :N], A[:n, N:], A[N:, N:] = self.plant.A, f.input_matrix(), f.exosystem()
-        return A, np.vstack([self.Br, np.zeros((2, self.m))])
+        assert self.forcing is not None
+        return self.forcing.augment(self.plant.A), np.vstack([self.Br, np.zeros((2, self.m))])
 
     def _linear_transitions(self, k_total: int, t0: float = 0.0) -> tuple[int, np.ndarray, np.ndarray]:
         """``(L, Phi, Gamma)``: per output interval of ``L`` samples from ``t0``, reused cyclically;

@@ -310,9 +310,7 @@ def _exact_step(lp: _Loop, h: float) -> tuple[np.ndarray, np.ndarray]:
     A, N = lp.plant.A, lp.plant.N
     if lp.forcing is None:
         return zoh(A, lp.Br, h)
-    M = np.zeros((N + 2, N + 2))
-    M[:N, :N], M[:lp.plant.n, N:], M[N:, N:] = A, lp.forcing.input_matrix(), lp.forcing.exosystem()
-    Ah, Bh = zoh(M, np.vstack([lp.Br, np.zeros((2, lp.Br.shape[1]))]), h)
+    Ah, Bh = zoh(lp.forcing.augment(A), np.vstack([lp.Br, np.zeros((2, lp.Br.shape[1]))]), h)
     return Ah[:N], Bh[:N]
 
 
