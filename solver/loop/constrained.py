@@ -181,7 +181,9 @@ def design_constrained(loop: AugmentedPlant | DiscreteAugmented, par: Controller
     outputs : sequence of OutputLimit
         Invariant-ellipsoid limits (SPEC 9.3).
     trajectories : sequence of TrajectoryLimit
-        Sampled-response limits with the ellipsoid tail.
+        Sampled-response limits with the ellipsoid tail. On a continuous loop a limit whose
+        response the re-check on an 8 times finer grid finds over the limit between the
+        grid's points is solved again on a grid of half the step (6 times at most).
     periodic : sequence of PeriodicTrajectoryLimit
         Sampled-response limits on the time-periodic model over a horizon (a sampled loop;
         no tail: verify by simulation).
@@ -228,7 +230,7 @@ def design_constrained(loop: AugmentedPlant | DiscreteAugmented, par: Controller
     sens = sensitivity
     xi0 = theta0 / d
     lam0 = None
-    rounds = screens = 0
+    rounds = screens = halvings = 0
     total_iter = 0
     opts = {"ipopt.tol": tol, "ipopt.max_iter": max_iter}
     used, _ = _screen_rows(ev0, periodic, None)
@@ -247,10 +249,14 @@ def design_constrained(loop: AugmentedPlant | DiscreteAugmented, par: Controller
                 used, more = _screen_rows(LoopDerivatives(loop, par, d * xi), periodic, used)
             except NumericalError:
                 more = False
-        if wider is None and not more:
+        finer = None
+        if trajectories and halvings < 6:
+            finer = _refined_trajectories(loop, par, d * xi, trajectories)
+        if wider is None and not more and finer is None:
             break
         sens, xi0, lam0 = (wider or sens), xi, None
-        rounds, screens = rounds + (wider is not None), screens + more
+        trajectories = finer or trajectories
+        rounds, screens, halvings = rounds + (wider is not None), screens + more, halvings + (finer is not None)
     full = ConstrainedProblem(loop, par, criterion, W, G, outputs, trajectories, sens, d, J0, periodic, requirements)
     return _finish(loop, par, d * xi, J0, full, _expand(prob, full, lam_g), lam_x, lo, hi, d,
                    str(stats.get("return_status", "")), total_iter, time.perf_counter() - t_start, sens,
@@ -277,6 +283,10 @@ def _start(loop: Any, par: ControllerParametrization, theta0: Any, criterion: st
         raise NumericalError(f"the criterion at the start is {J0!r}; it must be finite and > 0")
     d = np.where(theta0 != 0.0, np.abs(theta0), 1.0)
     lo, hi = _bounds(par, bounds)
+    # a start from an earlier optimum on a bound may sit a rounding outside it: clip that
+    slack = 1e-9 * np.maximum(1.0, np.abs(theta0))
+    theta0 = np.where((theta0 < lo) & (theta0 >= lo - slack), lo, theta0)
+    theta0 = np.where((theta0 > hi) & (theta0 <= hi + slack), hi, theta0)
     if np.any((theta0 < lo) | (theta0 > hi)):
         j = int(np.flatnonzero((theta0 < lo) | (theta0 > hi))[0])
         raise ArgumentError(f"theta0 {par.names[j]} = {theta0[j]:g} is outside its bounds [{lo[j]:g}, {hi[j]:g}]")
@@ -402,6 +412,26 @@ def _refined_sensitivity(loop: Any, par: ControllerParametrization, theta: np.nd
     if not bad:
         return None
     return replace(sens, omega=np.unique(np.r_[sens.omega, bad]))
+
+
+def _refined_trajectories(loop: Any, par: ControllerParametrization, theta: np.ndarray,
+                          trajectories: Sequence[TrajectoryLimit]) -> list[TrajectoryLimit] | None:
+    """The limits of a continuous loop with the time grid halved where the finer re-check
+    (:func:`mancal.loop.trajectory_limits.verify_continuous`) finds the response over the limit
+    between the grid's points, or ``None`` when none is (or the loop is sampled). The peak
+    between points of a grid ``h`` is off the sampled one by ``O(h^2)``: a few halvings close it."""
+    if not any(t.step is not None for t in trajectories):
+        return None
+    try:
+        ev = LoopDerivatives(loop, par, theta)
+    except NumericalError:
+        return None
+    out, changed = [], False
+    for t in trajectories:
+        if t.step is not None and verify_continuous(ev, t, theta) > t.limit * (1 + 1e-6):
+            t, changed = replace(t, step=t.step / 2.0, steps=2 * t.steps), True
+        out.append(t)
+    return out if changed else None
 
 
 def _certified_peaks(loop: Any, par: ControllerParametrization, theta: np.ndarray, Ts: float | None,
