@@ -243,15 +243,8 @@ def design_constrained(loop: AugmentedPlant | DiscreteAugmented, par: Controller
         wider = None
         if sens is not None and rounds < refine_rounds:
             wider = _refined_sensitivity(loop, par, d * xi, sens, verify_points)
-        more = False
-        if periodic and screens < 8:
-            try:
-                used, more = _screen_rows(LoopDerivatives(loop, par, d * xi), periodic, used)
-            except NumericalError:
-                more = False
-        finer = None
-        if trajectories and halvings < 6:
-            finer = _refined_trajectories(loop, par, d * xi, trajectories)
+        used, more = _screen_rows_at(loop, par, d * xi, periodic, used) if screens < 8 else (used, False)
+        finer = _refined_trajectories(loop, par, d * xi, trajectories) if halvings < 6 else None
         if wider is None and not more and finer is None:
             break
         sens, xi0, lam0 = (wider or sens), xi, None
@@ -291,6 +284,18 @@ def _start(loop: Any, par: ControllerParametrization, theta0: Any, criterion: st
         j = int(np.flatnonzero((theta0 < lo) | (theta0 > hi))[0])
         raise ArgumentError(f"theta0 {par.names[j]} = {theta0[j]:g} is outside its bounds [{lo[j]:g}, {hi[j]:g}]")
     return theta0, W, G, ev0, J0, d, lo, hi
+
+
+def _screen_rows_at(loop: Any, par: ControllerParametrization, theta: np.ndarray,
+                    periodic: Sequence[PeriodicTrajectoryLimit], used: Any) -> tuple[Any, bool]:
+    """:func:`_screen_rows` at ``theta`` after a solve; a point whose loop cannot be evaluated
+    keeps the rows it had."""
+    if not periodic:
+        return used, False
+    try:
+        return _screen_rows(LoopDerivatives(loop, par, theta), periodic, used)
+    except NumericalError:
+        return used, False
 
 
 def _screen_rows(ev: LoopDerivatives, periodic: Sequence[PeriodicTrajectoryLimit],
