@@ -119,6 +119,7 @@ import numpy as np
 
 from mancal.errors import ArgumentError, NumericalError
 from mancal.loop.augment import AugmentedPlant, ControllerParametrization
+from mancal.loop.command_output import output_at
 from mancal.loop.constrained_problem import (ConstrainedDesign, ConstrainedProblem, ConstraintReport,
                                              casadi_callback_class, physical_value)
 from mancal.loop.loop_derivatives import LoopDerivatives
@@ -470,7 +471,7 @@ def _verified(loop: Any, par: ControllerParametrization, ev: LoopDerivatives, na
     if method == "trajectory" and lim.step is not None:
         return verify_continuous(ev, lim, theta)
     if method == "ltp-phase-grid":
-        c = lim.c if lim.dc is None else lim.c + theta @ lim.dc
+        c = output_at(lim, ev)[0]
         return float(np.max(lim.model.peaks(par, theta, lim.points, c)))
     return None
 

@@ -19,7 +19,8 @@ import numpy as np
 
 from mancal.errors import ArgumentError, NumericalError
 from mancal.loop.loop_derivatives import LoopDerivatives, sym
-from mancal.loop.trajectory_limits import check_offset
+from mancal.loop.command_output import CommandRow, output_at
+from mancal.loop.trajectory_limits import check_offset, s_terms
 
 __all__ = ["InitialSet", "criterion_value", "OutputLimit", "output_constraint", "SensitivityLimit",
            "sensitivity_constraint"]
@@ -176,8 +177,10 @@ class OutputLimit:
         ``z_max`` (physical units of the output).
     initial : InitialSet
     dc : ndarray, shape (p, nbar), optional
-        ``dc/dtheta`` of an output linear in ``theta`` (the held command of a sampled loop with
-        no delay); ``None``: ``c`` fixed.
+        ``dc/dtheta`` of an output linear in ``theta``; ``None``: ``c`` fixed.
+    command : CommandRow, optional
+        Adds the controller's command ``g (K(theta) Cbar x)_j`` to the output (the held command
+        of a sampled loop with no delay; :mod:`mancal.loop.command_output`).
     kind : str
         ``"current"``, ``"gap"`` or ``"output"`` (what the report groups by).
     unit : str
@@ -195,6 +198,7 @@ class OutputLimit:
     kind: str = "output"
     unit: str = ""
     offset: float = 0.0
+    command: CommandRow | None = field(default=None, repr=False)
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.limit) and self.limit > 0):
@@ -207,11 +211,9 @@ class OutputLimit:
         return self.limit - abs(self.offset)
 
 
-def output_constraint(ev: LoopDerivatives, lim: OutputLimit, c0: np.ndarray | None = None,
+def output_constraint(ev: LoopDerivatives, lim: OutputLimit,
                       hessian: bool = True) -> list[tuple[float, np.ndarray, np.ndarray | None]]:
     """``g = rho c' P^-1 c`` with gradient and Hessian, one per member of the initial set.
-
-    ``c0`` overrides ``lim.c`` (the value of ``c(theta)`` at ``ev.theta`` when ``dc`` is given).
 
     Examples
     --------
@@ -224,22 +226,8 @@ def output_constraint(ev: LoopDerivatives, lim: OutputLimit, c0: np.ndarray | No
     >>> [round(g, 6) for g, _, _ in output_constraint(ev, lim)]      # |x(t)| <= |x0| = 2
     [4.0]
     """
-    c = (lim.c if lim.dc is None else lim.c + ev.theta @ lim.dc) if c0 is None else c0
-    y = ev.P_solve(c)
-    s = float(c @ y)
-    dPy = np.array([dP @ y for dP in ev.dP])                       # (p, nbar)
-    ds = -dPy @ y
-    if lim.dc is not None:
-        ds = ds + 2.0 * lim.dc @ y
-    Hs = None
-    if hessian:
-        Pinv_dPy = np.array([ev.P_solve(v) for v in dPy])           # (p, nbar)
-        Hs = 2.0 * dPy @ Pinv_dPy.T - ev.trace_hessian(np.outer(y, y))
-        if lim.dc is not None:
-            Pinv_dc = np.array([ev.P_solve(v) for v in lim.dc])
-            cross = lim.dc @ Pinv_dPy.T                              # dc_i' P^-1 dP_j y
-            Hs = Hs + 2.0 * lim.dc @ Pinv_dc.T - 2.0 * cross - 2.0 * cross.T
-        Hs = sym(Hs)
+    c, dc = output_at(lim, ev)
+    s, ds, Hs = s_terms(ev, c, dc, hessian, lim)
     out = []
     for rho, drho, Hrho in _rho(ev, lim.initial, hessian):
         g = rho * s

@@ -10,6 +10,7 @@ from typing import Any
 import numpy as np
 
 from mancal.errors import ArgumentError
+from mancal.loop.command_output import CommandRow, output_at, output_curvature
 from mancal.loop.loop_derivatives import LoopDerivatives, sym
 from mancal.loop.periodic import rows_horizon
 from mancal.loop.response import output_rows
@@ -47,7 +48,10 @@ class PeriodicTrajectoryLimit:
         ``response(par, theta, x0, second)`` taking a batch of initial states ``x0`` (b, nbar)
         (a :class:`mancal.loop.response.SampledResponse` of batch shape (b,)).
     dc : ndarray, shape (p, nbar), optional
-        ``c`` linear in ``theta`` (the held command of a loop without computation delay).
+        ``c`` linear in ``theta``.
+    command : CommandRow, optional
+        Adds the controller's command ``g (K(theta) Cbar x)_j`` to the output (the held command
+        of a loop without computation delay; :mod:`mancal.loop.command_output`).
     offset : float
         The output's value at the operating point: the rows bound ``offset + c' x_k`` (a coil
         current ``u_op + du`` of a loaded plant).
@@ -74,6 +78,7 @@ class PeriodicTrajectoryLimit:
     unit: str = ""
     rows_used: np.ndarray | None = field(default=None, repr=False)
     offset: float = 0.0
+    command: CommandRow | None = field(default=None, repr=False)
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.limit) and self.limit > 0):
@@ -157,7 +162,7 @@ def periodic_trajectory_constraint(ev: LoopDerivatives, lim: PeriodicTrajectoryL
     """
     cache = {} if cache is None else cache
     p = len(ev.dP)
-    c0 = lim.c if lim.dc is None else lim.c + ev.theta @ lim.dc
+    c0, dc = output_at(lim, ev)
     points = np.asarray(lim.points, dtype=float)
     rows, horizon = lim.rows_used, lim.steps
     if rows is not None and getattr(lim.model, "partial_response", False):
@@ -184,7 +189,11 @@ def periodic_trajectory_constraint(ev: LoopDerivatives, lim: PeriodicTrajectoryL
             flat = np.zeros(points.shape[0] * per)
             flat[rows] = np.asarray(weights, dtype=float).reshape(-1)
         w = flat.reshape(points.shape[0], per)
-    y, dy, H = output_rows(tr, c0, lim.dc, w, hessian)
+    y, dy, H = output_rows(tr, c0, dc, w, hessian)
+    if H is not None:
+        ws = np.ones(y.shape) if w is None else w
+        curv = output_curvature(lim, ev, np.tensordot(ws, tr.X, axes=(tuple(range(ws.ndim)), tuple(range(ws.ndim)))))
+        H = H if curv is None else H + curv
     v, J = (lim.offset + y.reshape(-1)) / lim.limit, dy.reshape(-1, p) / lim.limit
     if rows is not None:
         v, J = v[rows], J[rows]

@@ -20,6 +20,7 @@ import numpy as np
 import scipy.linalg
 
 from mancal.errors import ArgumentError
+from mancal.loop.command_output import CommandRow, output_at, output_curvature
 from mancal.loop.loop_derivatives import LoopDerivatives, sym
 from mancal.loop.response import LinearStep, SampledResponse, output_rows, propagate, transition_derivatives
 
@@ -50,7 +51,10 @@ class TrajectoryLimit:
     step : float or None
         ``h`` (s) for a continuous loop; ``None`` on a sampled one.
     dc : ndarray, shape (p, nbar), optional
-        ``c`` linear in ``theta`` (held command of a sampled loop without delay).
+        ``c`` linear in ``theta``.
+    command : CommandRow, optional
+        Adds the controller's command ``g (K(theta) Cbar x)_j`` to the output (the held command
+        of a sampled loop without delay; :mod:`mancal.loop.command_output`).
     offset : float
         The output's value at the operating point, in its unit: the limit is on
         ``offset + c' x_k`` (a coil current ``u_op + du`` of a loaded plant, whose loop states
@@ -67,6 +71,7 @@ class TrajectoryLimit:
     kind: str = "output"
     unit: str = ""
     offset: float = 0.0
+    command: CommandRow | None = field(default=None, repr=False)
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.limit) and self.limit > 0):
@@ -171,9 +176,22 @@ def curvature_transition(A: np.ndarray, d2A: np.ndarray, h: float) -> np.ndarray
     return out
 
 
-def _s_terms(ev: LoopDerivatives, c: np.ndarray, dc: np.ndarray | None,
-             hessian: bool) -> tuple[float, np.ndarray, np.ndarray | None]:
-    """``s = c' P^-1 c`` with gradient and Hessian (``c`` possibly linear in theta)."""
+def s_terms(ev: LoopDerivatives, c: np.ndarray, dc: np.ndarray | None, hessian: bool,
+            lim: Any = None) -> tuple[float, np.ndarray, np.ndarray | None]:
+    """``s = c' P^-1 c`` with gradient and Hessian, for ``c(theta)`` with ``dc/dtheta`` (``None``:
+    fixed) and, when ``lim`` has a command row (:mod:`mancal.loop.command_output`), its curvature.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from mancal.loop.augment import augment, decentralized_p
+    >>> from mancal.loop.loop_derivatives import LoopDerivatives
+    >>> from mancal.loop.trajectory_limits import s_terms
+    >>> aug = augment([[-1.0]], [[1.0]], [[1.0]], nk=0, Q=[[1.0]], R=[[1.0]])
+    >>> ev = LoopDerivatives(aug, decentralized_p(1, 1), [-1.0])
+    >>> round(s_terms(ev, np.ones(1), None, False)[0] * float(ev.P[0, 0]), 12)      # c' P^-1 c P
+    1.0
+    """
     y = ev.P_solve(c)
     s = float(c @ y)
     dPy = np.array([dP @ y for dP in ev.dP])
@@ -188,6 +206,9 @@ def _s_terms(ev: LoopDerivatives, c: np.ndarray, dc: np.ndarray | None,
         Pinv_dc = np.array([ev.P_solve(v) for v in dc])
         cross = dc @ Pinv_dPy.T
         Hs = Hs + 2.0 * dc @ Pinv_dc.T - 2.0 * cross - 2.0 * cross.T
+    curv = None if lim is None else output_curvature(lim, ev, 2.0 * y)
+    if curv is not None:
+        Hs = Hs + curv
     return s, ds, sym(Hs)
 
 
@@ -221,8 +242,8 @@ def trajectory_constraint(ev: LoopDerivatives, lim: TrajectoryLimit, hessian: bo
     """
     cache = {} if cache is None else cache
     p = len(ev.dP)
-    c0 = lim.c if lim.dc is None else lim.c + ev.theta @ lim.dc
-    s, ds, Hs = _s_terms(ev, c0, lim.dc, hessian)
+    c0, dc = output_at(lim, ev)
+    s, ds, Hs = s_terms(ev, c0, dc, hessian, lim)
     tails, tjacs = [], []
     H = np.zeros((p, p)) if hessian else None
     npts = lim.points.shape[0]
@@ -230,10 +251,14 @@ def trajectory_constraint(ev: LoopDerivatives, lim: TrajectoryLimit, hessian: bo
     wts = None if weights is None else np.asarray(weights, dtype=float).reshape(-1)
     tr = _response(ev, lim, hessian, cache)
     w_s = None if wts is None else wts[:npts * per].reshape(npts, per)
-    y, dy, Hy = output_rows(tr, c0, lim.dc, w_s, hessian)
+    y, dy, Hy = output_rows(tr, c0, dc, w_s, hessian)
     vals, jacs = [(lim.offset + y.reshape(-1)) / lim.limit], [dy.reshape(-1, p) / lim.limit]
     if hessian:
         H += cast(Any, Hy) / lim.limit
+        ws = np.ones(y.shape) if w_s is None else np.broadcast_to(w_s, y.shape)
+        curv = output_curvature(lim, ev, np.tensordot(ws, tr.X, axes=(tuple(range(ws.ndim)), tuple(range(ws.ndim)))))
+        if curv is not None:
+            H += curv / lim.limit
     L2 = lim.room ** 2
     for a in range(npts):
         xN, dxN = tr.X[a, -1], tr.dX[a, -1]
@@ -272,7 +297,7 @@ def verify_continuous(ev: LoopDerivatives, lim: TrajectoryLimit, theta: np.ndarr
     """
     h = float(cast(Any, lim.step)) / refine
     Phi, D, _ = transition_derivatives(ev.Acl, [], h, False)
-    c = lim.c if lim.dc is None else lim.c + theta @ lim.dc
+    c = output_at(lim, ev)[0]
     y = output_rows(propagate(LinearStep(Phi, D), lim.points, lim.steps * refine, False), c, hessian=False)[0]
     return float(np.max(np.abs(lim.offset + y)))
 
@@ -310,8 +335,9 @@ def voltage_rows(plant: Any, loop: Any, par: Any, limit: float, delay: int | Non
 
     Returns
     -------
-    list of (name, c, limit, unit, dc)
-        ``c`` shape (nbar,), ``dc`` shape (p, nbar) or ``None``.
+    list of (name, c, limit, unit, command)
+        ``c`` shape (nbar,); ``command`` the :class:`mancal.loop.command_output.CommandRow` of
+        ``Dv u`` when ``u`` is the controller's output (no delay), else ``None``.
 
     Examples
     --------
@@ -322,22 +348,20 @@ def voltage_rows(plant: Any, loop: Any, par: Any, limit: float, delay: int | Non
     >>> plant = realistic_plant("academic", LoopSpec(amplifier=amp, digital=None))
     >>> par = decentralized_p(2, 2)
     >>> rows = voltage_rows(plant, augment_plant(plant, par.nk), par, 100.0, None)
-    >>> [r[0] for r in rows], rows[0][4].shape
-    (['coil voltage v(1)', 'coil voltage v(2)'], (2, 10))
+    >>> [r[0] for r in rows], rows[0][4].row, rows[1][4].row
+    (['coil voltage v(1)', 'coil voltage v(2)'], 0, 1)
     """
     Cv, Dv = plant.voltage_output()
     nbar = loop.Abar.shape[0]
     m = plant.m
-    out: list[tuple[str, np.ndarray, float, str, np.ndarray | None]] = []
+    out: list[tuple[str, np.ndarray, float, str, CommandRow | None]] = []
     for j in range(m):
         c = np.zeros(nbar)
         c[:plant.N] = Cv[j]
-        dc = None
+        cmd = None
         if delay:
             c[plant.N + (delay - 1) * m + j] += Dv[j, j]
         else:
-            C = loop.Cbar
-            c = c + Dv[j, j] * (par.K0[j] @ C)
-            dc = Dv[j, j] * np.array([Ei[j] @ C for Ei in par.E])
-        out.append((f"coil voltage v({names[j] if j < len(names) else j + 1})", c, float(limit), "V", dc))
+            cmd = CommandRow(j, float(Dv[j, j]), loop.Cbar)
+        out.append((f"coil voltage v({names[j] if j < len(names) else j + 1})", c, float(limit), "V", cmd))
     return out

@@ -26,6 +26,7 @@ import numpy as np
 from mancal.errors import ParameterError
 from mancal.iso import iso_zone
 from mancal.loop.augment import augment_plant
+from mancal.loop.command_output import CommandRow
 from mancal.loop.constrained import (InitialSet, OutputLimit, PeriodicTrajectoryLimit, SensitivityLimit,
                                      TrajectoryLimit, design_constrained)
 from mancal.loop.constraint_specs import CurrentLimitSpec, GapLimitSpec, OutputLimitSpec, VoltageLimitSpec
@@ -186,14 +187,14 @@ class DesignSetup:
             # rows are the m currents, then the m held commands)
             u_op = operating_offsets(system.plant)[1] if kind == "current" else np.zeros(plant.m)
             offsets = [float(u_op[r % plant.m]) for r in range(len(all_rows))]
-            for (name, c, lim, unit, dc), off in zip(all_rows, offsets):
+            for (name, c, lim, unit, cmd), off in zip(all_rows, offsets):
                 if t.method == "ellipsoid":
-                    out["outputs"].append(OutputLimit(name, c, lim, X, dc=dc, kind=kind, unit=unit, offset=off))
+                    out["outputs"].append(OutputLimit(name, c, lim, X, command=cmd, kind=kind, unit=unit, offset=off))
                 elif "lti" in t.models:
                     step = None if self.sampled else t.step_s
                     h = spec.loop.digital.Ts if self.sampled else t.step_s
                     steps = max(1, int(math.ceil(t.horizon_s / h)))
-                    out["trajectories"].append(TrajectoryLimit(name, c, lim, X.states, steps, step, dc=dc,
+                    out["trajectories"].append(TrajectoryLimit(name, c, lim, X.states, steps, step, command=cmd,
                                                                kind=kind, unit=unit, offset=off))
             for model in ("ltp", "nonlinear"):
                 if t.method != "trajectory" or model not in t.models:
@@ -201,10 +202,10 @@ class DesignSetup:
                 pl = (self.periodic_loop(t.ltp_horizon_s, t.phases) if model == "ltp"
                       else self.nonlinear_loop(t.nonlinear_horizon_s))
                 label = "LTP" if model == "ltp" else "nonlinear"
-                for (name, c, lim, unit, dc), off in zip(all_rows, offsets):
+                for (name, c, lim, unit, cmd), off in zip(all_rows, offsets):
                     out["periodic"].append(PeriodicTrajectoryLimit(f"{name} on the {label} model", c,
                                                                    lim * self.ltp_scale[kind], X.states, pl,
-                                                                   dc=dc, kind=kind, unit=unit, offset=off))
+                                                                   command=cmd, kind=kind, unit=unit, offset=off))
         if spec.zone is not None and "zone" in which:
             Ts = spec.loop.digital.Ts if self.sampled else None
             hi = (math.pi / Ts) * 0.999 if Ts else 2 * math.pi * 2e4
@@ -240,20 +241,19 @@ class DesignSetup:
         return self._periodic[key]
 
     def _with_command(self, kind: str, rows: list) -> list:
-        """``(name, c, limit, unit, dc)``: the rows, and for the current of a sampled loop without
-        computation delay the held command ``g (K(theta) Cbar x_k)_j`` (linear in theta: the
-        amplifier's input between samples, the convexity argument of mancal.loop.constrained)."""
+        """``(name, c, limit, unit, command)``: the rows, and for the current of a sampled loop
+        without computation delay the held command ``g (K(theta) Cbar x_k)_j`` (a
+        :class:`mancal.loop.command_output.CommandRow`: the amplifier's input between samples,
+        the convexity argument of mancal.loop.constrained)."""
         out = [(name, c, lim, unit, None) for name, c, lim, unit in rows]
         if kind != "current" or not self.sampled or self.sp.delay:
             return out
         plant, g = self.plant, self.spec.loop.amplifier.gain
         names = tuple(getattr(self.system, "input_names", ()))
-        C = self.loop.Cbar
         lim = out[0][2]
         for j in range(plant.m):
-            c = g * (self.par.K0[j] @ C)
-            dc = g * np.array([Ei[j] @ C for Ei in self.par.E])
-            out.append((f"held command u({names[j] if j < len(names) else j + 1})", c, lim, "A", dc))
+            out.append((f"held command u({names[j] if j < len(names) else j + 1})", np.zeros(self.nbar), lim, "A",
+                        CommandRow(j, float(g), self.loop.Cbar)))
         return out
 
     def design(self, theta0: np.ndarray, which: tuple[str, ...] | None, bounds: bool = True):
