@@ -1,0 +1,617 @@
+"""The best achievable sensitivity peak by full-order design: the reference that a fixed-order
+controller's peak is reported against, stated as "between L and U".
+
+The sensitivity is the one at the sensor point (:mod:`mancal.loop.sensitivity`, ISO 14839-3):
+``S = (I - G K)^-1`` with the controller ``u = K e`` acting on ``e = y + d``. The reference is
+``inf ||S||_inf`` over every LTI controller (of any order) that stabilizes the loop, for the
+sampled plant with its computation delay (:class:`~mancal.loop.sampled.SampledPlant`, ``S`` on
+the unit circle) or a continuous plant (``S`` on the imaginary axis).
+
+Upper bound U: a synthesized controller
+---------------------------------------
+``min ||S||_inf`` alone is a singular H-infinity problem (no weight on the control, no noise
+on the plant): its infimum is approached by controllers whose gain grows without bound. The
+regularized problem
+
+    min over K of || [[S,        eps S G / g],
+                      [eps g K S, eps^2 K S G]] ||_inf
+
+(``g = sigma_max(G)`` at zero frequency, so that ``eps`` is dimensionless: a control weight
+``eps g`` and a plant-input disturbance ``eps / g``) is regular -- ``D12 = [0; eps g I]`` has
+full column rank, ``D21 = [I, 0]`` full row rank -- and its optimal ``gamma(eps)`` decreases to
+``inf ||S||`` as ``eps -> 0``. SLICOT's ``SB10AD`` (through ``slycot``, the ``hinf`` extra)
+solves it by Glover and Doyle's two Riccati equations with a gamma iteration. The sampled
+problem is solved as a continuous one: the bilinear map ``z = (1 + s) / (1 - s)``
+(:func:`bilinear_to_continuous`) takes the unit circle onto the imaginary axis, so it leaves
+every H-infinity norm and the stability of every interconnection unchanged, and the
+continuous controller maps back exactly (:func:`bilinear_to_discrete`). Near the optimal
+gamma the central controller is ill-conditioned, so controllers are also built at
+``gamma (1 + margin)``; each candidate is closed on the real loop
+(:func:`~mancal.loop.sampled.discrete_augment` with ``nk`` = the plant's order), its
+stability checked from the closed-loop eigenvalues, and its sensitivity peak certified by the
+Hamiltonian peak finder (:func:`~mancal.loop.sensitivity.hinf_peak`). A candidate whose
+certified peak exceeds its own gamma (a synthesis the rounding has spoiled) is discarded; the
+smallest certified peak is U. U is achieved, not estimated: it is the peak of a controller in
+hand, independently of the synthesis' gamma.
+
+Lower bound L: interpolation
+----------------------------
+Internal stability forces interpolation conditions on ``S`` in the unstable region (the
+right half plane, or outside the unit circle):
+
+* at an unstable pole ``p`` of ``G`` with output direction ``u_p = C v_p``: ``S(p) u_p = 0``;
+* at a zero ``z`` of ``G`` there with left direction ``y_z`` (``y_z^H G(z) = 0``):
+  ``y_z^H S(z) = y_z^H``;
+* the sampled loop's delay. A sampled plant is strictly proper and the computation delay adds
+  one sample more: ``G(z) = C A^(r-1) B z^-r + ...`` with ``r = delay + 1`` (the first Markov
+  parameter that is not exactly zero). ``z = infinity`` lies in the unstable region of a
+  discrete loop, and there ``S = I + G K S = I + O(z^-r)`` in every direction: ``S(inf) = I``
+  and its first ``r - 1`` derivatives in ``1/z`` vanish, whatever the controller. (The
+  delay's pole is at ``z = 0``, inside the circle, and constrains nothing; its zero at
+  infinity is what costs.) The bilinear map sends ``z = inf`` to ``s = 1``: a zero of
+  multiplicity ``r`` in all directions. A continuous strictly proper plant has its zero at
+  infinity on the boundary, which only gives ``||S|| >= 1``.
+
+A stable ``S / gamma`` of norm at most one meeting these conditions exists only if the
+bitangential Pick matrix (Ball, Gohberg and Rodman 1990) is positive semidefinite. In the
+half plane, with the zeros as left data ``(J, X, X / gamma)`` (``J`` in Jordan form for the
+multiple zero at ``s = 1``) and the poles as right data ``(P, U, 0)``::
+
+    J L1 + L1 J^H = X X^H,   J L2 + L2 J^H = X X^H,   P^H R + R P = U^H U,
+    Gam P - J Gam = -X U,
+    [[L1 - L2 / gamma^2, Gam / gamma], [Gam^H / gamma, R]] >= 0,
+
+so ``L = sqrt(lambda_max(L1^-1 (L2 + Gam R^-1 Gam^H)))`` (:func:`sensitivity_lower_bound`).
+For one pole and one zero this is Skogestad and Postlethwaite's
+``sqrt(sin^2 phi + cos^2 phi |z + p|^2 / |z - p|^2)`` and for a SISO plant with one unstable
+pole ``|(z + p) / (z - p)|``; for the sampled SISO plant with only its delay zero at infinity
+it is ``prod |p_i|`` over the discrete unstable poles. When the data are all of the
+constraints the bound is the exact infimum (Nevanlinna-Pick); the zeros are computed from the
+Rosenbrock pencil of a square plant (a non-square plant contributes only its poles and its
+zero at infinity), so L is a valid bound to the accuracy of the computed poles and zeros.
+
+The per-channel peaks ``|S_ii|`` of the synthesized controller are reported too; they are
+those of the MIMO-optimal controller, not each channel's own optimum (the pole conditions
+``S(p) u_p = 0`` bind the channels together and give no bound on one entry alone beyond
+``|S_ii(inf)| = 1``).
+
+Examples
+--------
+>>> import pytest
+>>> _ = pytest.importorskip("slycot")
+>>> import mancal
+>>> from mancal.loop.plant import realistic_plant
+>>> from mancal.loop.sampled import sampled_plant
+>>> from mancal.loop.peak_reference import peak_reference
+>>> ref = peak_reference(sampled_plant(realistic_plant(mancal.load_system("prototype"))))
+>>> ref.order, round(ref.lower_bound, 4), bool(ref.lower_bound <= ref.peak < 1.01 * ref.lower_bound)
+(20, 1.1794, True)
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import scipy.linalg
+
+from mancal.errors import ArgumentError, NumericalError, ResourceError
+from mancal.loop.augment import AugmentedLoop, augment
+from mancal.loop.sampled import SampledPlant, discrete_augment, spectral_radius
+from mancal.loop.sensitivity import sensor_sensitivity_peaks
+
+__all__ = ["bilinear_to_continuous", "bilinear_to_discrete", "SensitivityLowerBound", "sensitivity_lower_bound",
+           "PeakReference", "peak_reference", "PeakPrice", "peak_price"]
+
+#: Margins above the synthesis' optimal gamma at which candidate controllers are built (the
+#: central controller at the optimum itself is near singular).
+GAMMA_MARGINS = (1e-3, 1e-2, 1e-1)
+
+
+def bilinear_to_continuous(A: Any, B: Any, C: Any, D: Any) -> tuple[np.ndarray, ...]:
+    """The continuous system ``Gc(s) = Gd((1 + s) / (1 - s))`` of a discrete one.
+
+    The map takes the unit circle onto the imaginary axis (``w Ts = 2 atan(nu)``) and the
+    outside of the circle onto the right half plane: H-infinity norms and the stability of
+    interconnections are unchanged. With ``M = (A + I)^-1``:
+    ``Ac = M (A - I)``, ``Bc = sqrt(2) M B``, ``Cc = sqrt(2) C M``, ``Dc = D - C M B``.
+
+    Parameters
+    ----------
+    A, B, C, D : array_like, shapes (n, n), (n, m), (p, n), (p, m)
+        No eigenvalue of ``A`` at ``z = -1``.
+
+    Returns
+    -------
+    Ac, Bc, Cc, Dc : ndarray
+
+    Raises
+    ------
+    NumericalError
+        ``A`` has an eigenvalue at ``-1`` (the Nyquist frequency maps to infinity).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from mancal.loop.peak_reference import bilinear_to_continuous
+    >>> Ac, Bc, Cc, Dc = bilinear_to_continuous([[0.5]], [[1.0]], [[1.0]], [[0.0]])
+    >>> z = (1 + 2j) / (1 - 2j)             # the point s = 2j
+    >>> bool(np.isclose(Dc[0, 0] + Cc[0, 0] * Bc[0, 0] / (2j - Ac[0, 0]), 1 / (z - 0.5)))
+    True
+    """
+    A, B, C, D = (np.asarray(X, dtype=float) for X in (A, B, C, D))
+    n = A.shape[0]
+    try:
+        M = np.linalg.inv(A + np.eye(n))
+    except np.linalg.LinAlgError:
+        raise NumericalError("the discrete system has a pole at z = -1: no bilinear image") from None
+    return M @ (A - np.eye(n)), math.sqrt(2.0) * M @ B, math.sqrt(2.0) * C @ M, D - C @ M @ B
+
+
+def bilinear_to_discrete(A: Any, B: Any, C: Any, D: Any) -> tuple[np.ndarray, ...]:
+    """The inverse of :func:`bilinear_to_continuous`: ``Gd(z) = Gc((z - 1) / (z + 1))``.
+
+    With ``M = (I - A)^-1``: ``Ad = (I + A) M``, ``Bd = sqrt(2) M B``, ``Cd = sqrt(2) C M``,
+    ``Dd = D + C M B``.
+
+    Parameters
+    ----------
+    A, B, C, D : array_like
+        No eigenvalue of ``A`` at ``s = 1`` (it would map to ``z = inf``).
+
+    Returns
+    -------
+    Ad, Bd, Cd, Dd : ndarray
+
+    Raises
+    ------
+    NumericalError
+        ``A`` has an eigenvalue at ``1``.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from mancal.loop.peak_reference import bilinear_to_continuous, bilinear_to_discrete
+    >>> sys = ([[0.5, 0.1], [0.0, -0.3]], [[1.0], [2.0]], [[1.0, -1.0]], [[0.2]])
+    >>> back = bilinear_to_discrete(*bilinear_to_continuous(*sys))
+    >>> all(np.allclose(a, b) for a, b in zip(back, sys))
+    True
+    """
+    A, B, C, D = (np.asarray(X, dtype=float) for X in (A, B, C, D))
+    n = A.shape[0]
+    try:
+        M = np.linalg.inv(np.eye(n) - A)
+    except np.linalg.LinAlgError:
+        raise NumericalError("the continuous system has a pole at s = 1: no bilinear image") from None
+    return (np.eye(n) + A) @ M, math.sqrt(2.0) * M @ B, math.sqrt(2.0) * C @ M, D + C @ M @ B
+
+
+def _plant_data(plant: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray, float | None]:
+    """``(A, B, C, Ts)`` of a sampled plant (``Ts`` its period) or a continuous one (``None``)."""
+    if isinstance(plant, SampledPlant):
+        return plant.A, plant.B, plant.C, plant.Ts
+    if isinstance(plant, AugmentedLoop):
+        raise ArgumentError("plant must be the plant (a SampledPlant, or an object with A, B, C), not an augmented "
+                            "loop: the reference chooses its own controller order")
+    try:
+        A, B, C = (np.asarray(getattr(plant, k), dtype=float) for k in ("A", "B", "C"))
+    except AttributeError:
+        raise ArgumentError(f"plant must be a SampledPlant or have A, B, C, got {type(plant).__name__}") from None
+    n = A.shape[0]
+    if A.shape != (n, n) or B.ndim != 2 or B.shape[0] != n or C.ndim != 2 or C.shape[1] != n:
+        raise ArgumentError(f"plant A, B, C must have shapes (n, n), (n, m), (q, n), got {A.shape}, {B.shape}, "
+                            f"{C.shape}")
+    return A, B, C, None
+
+
+@dataclass(frozen=True)
+class SensitivityLowerBound:
+    """The interpolation bound ``inf ||S||_inf >= value`` of a plant (module docstring).
+
+    Attributes
+    ----------
+    value : float
+        The bound (``>= 1``).
+    unstable_poles : ndarray, shape (k,)
+        The plant's poles in the unstable region (``z``, or ``s`` for a continuous plant).
+    zeros : ndarray, shape (l,)
+        Its finite zeros there that entered the bound.
+    delay_multiplicity : int
+        ``r`` of the zero at ``z = inf`` (``S = I + O(z^-r)``); ``0`` for a continuous plant.
+    discrete : bool
+    """
+
+    value: float
+    unstable_poles: np.ndarray = field(repr=False)
+    zeros: np.ndarray = field(repr=False)
+    delay_multiplicity: int
+    discrete: bool
+
+
+def _unit(v: np.ndarray) -> np.ndarray:
+    return v / np.linalg.norm(v)
+
+
+def _to_half_plane(points: np.ndarray, discrete: bool) -> np.ndarray:
+    return (points - 1.0) / (points + 1.0) if discrete else points
+
+
+def _unstable_poles(A: np.ndarray, C: np.ndarray, discrete: bool) -> tuple[np.ndarray, np.ndarray]:
+    """Unstable eigenvalues and their output directions ``C v`` (columns)."""
+    lam, V = scipy.linalg.eig(A)
+    bad = np.abs(lam) > 1.0 if discrete else lam.real > 0.0
+    return lam[bad], C @ V[:, bad]
+
+
+def _unstable_zeros(A: np.ndarray, B: np.ndarray, C: np.ndarray, poles: np.ndarray,
+                    discrete: bool) -> tuple[np.ndarray, np.ndarray]:
+    """Finite transmission zeros of a square plant in the unstable region, with their left
+    directions ``y`` (``y^H G(z) = 0``, rows), from the Rosenbrock pencil."""
+    n, m = B.shape
+    q = C.shape[0]
+    if m != q:
+        return np.zeros(0, complex), np.zeros((0, q), complex)
+    M = np.block([[A, B], [C, np.zeros((q, m))]])
+    N = np.zeros_like(M)
+    N[:n, :n] = np.eye(n)
+    ab, VL = scipy.linalg.eig(M, N, left=True, right=False, homogeneous_eigvals=True)
+    alpha, beta = ab
+    # beta ~ 0: the zeros at infinity (the delay's among them, accounted for exactly apart)
+    finite = np.abs(beta) > 1e-10 * np.abs(alpha)
+    z = alpha[finite] / beta[finite]
+    Y = VL[n:, finite].conj().T
+    scale = max(1.0, float(np.max(np.abs(np.linalg.eigvals(A)), initial=0.0)))
+    keep = (np.abs(z) > 1.0) & (np.abs(z) < 1e8 * scale) if discrete else (z.real > 0.0) & (np.abs(z) < 1e8 * scale)
+    # a zero on an unstable pole is a cancelled (hidden) mode: the loop cannot be stabilized
+    # through it and the pencil's vector there is no zero direction
+    for p in poles:
+        keep &= np.abs(z - p) > 1e-8 * max(1.0, abs(p))
+    keep &= np.linalg.norm(Y, axis=1) > 1e-12
+    return z[keep], np.array([_unit(y) for y in Y[keep]]).reshape(-1, q)
+
+
+def _delay_multiplicity(A: np.ndarray, B: np.ndarray, C: np.ndarray) -> int:
+    """``r``: one more than the number of leading Markov parameters ``C A^k B`` that are
+    exactly zero (structurally, through the delay line; a tiny but nonzero one counts as not
+    zero, which keeps the bound valid)."""
+    r, AkB = 1, B
+    while r <= A.shape[0] and not np.any(C @ AkB):
+        AkB = A @ AkB
+        r += 1
+    return r
+
+
+def _left_data(zeros_s: np.ndarray, Y: np.ndarray, r: int, q: int) -> tuple[np.ndarray, np.ndarray]:
+    """``(J, X)``: the zeros as left-tangential data, the delay's ``s = 1`` as ``q`` Jordan
+    blocks of size ``r`` (rows ``r - 1 - k`` of a block carry the ``k``-th derivative)."""
+    blocks, rows = [], []
+    if r > 0:
+        Jr = np.eye(r) + np.eye(r, k=1)
+        for lam in range(q):
+            blocks.append(Jr)
+            X = np.zeros((r, q))
+            X[-1, lam] = 1.0
+            rows.append(X)
+    for s, y in zip(zeros_s, Y):
+        blocks.append(np.array([[s]]))
+        rows.append(y.conj()[None, :])
+    if not blocks:
+        return np.zeros((0, 0), complex), np.zeros((0, q), complex)
+    return scipy.linalg.block_diag(*blocks).astype(complex), np.vstack(rows).astype(complex)
+
+
+def _pick_value(J: np.ndarray, X: np.ndarray, poles_s: np.ndarray, U: np.ndarray) -> float:
+    """The smallest ``gamma`` at which the bitangential Pick matrix is positive semidefinite."""
+    if J.shape[0] == 0 or poles_s.size == 0:
+        return 1.0
+    P = np.diag(poles_s)
+    L1 = scipy.linalg.solve_continuous_lyapunov(J, X @ X.conj().T)
+    R = scipy.linalg.solve_continuous_lyapunov(P.conj().T, U.conj().T @ U)
+    Gam = scipy.linalg.solve_sylvester(-J, P, -X @ U)
+    # pseudo-inverses on the ranges: repeated data (the same point and direction twice) adds
+    # nothing and leaves the matrices singular
+    def half_inv(M: np.ndarray) -> np.ndarray:
+        w, V = np.linalg.eigh(0.5 * (M + M.conj().T))
+        ok = w > 1e-13 * max(float(w.max()), 1e-300)
+        return V[:, ok] / np.sqrt(w[ok])
+    Li, Ri = half_inv(L1), half_inv(R)
+    T = Li.conj().T @ Gam @ Ri
+    return math.sqrt(1.0 + float(np.linalg.norm(T, 2)) ** 2)
+
+
+def sensitivity_lower_bound(plant: Any) -> SensitivityLowerBound:
+    """``inf ||S||_inf >= L`` over all stabilizing controllers, by the bitangential Pick matrix
+    of the unstable poles, the zeros in the unstable region and (sampled) the delay's zero at
+    infinity (module docstring).
+
+    Parameters
+    ----------
+    plant : SampledPlant or object with ``A, B, C``
+        Sampled (with its delay line) or continuous, strictly proper.
+
+    Returns
+    -------
+    SensitivityLowerBound
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from types import SimpleNamespace
+    >>> from mancal.loop.peak_reference import sensitivity_lower_bound
+    >>> # G = (4 - s) / ((s - 1)(s + 1)): one unstable pole p = 1, one zero z = 4
+    >>> A, B, C = np.array([[0.0, 1.0], [1.0, 0.0]]), np.array([[0.0], [1.0]]), np.array([[4.0, -1.0]])
+    >>> b = sensitivity_lower_bound(SimpleNamespace(A=A, B=B, C=C))
+    >>> round(b.value, 12), round(5 / 3, 12)
+    (1.666666666667, 1.666666666667)
+    """
+    A, B, C, Ts = _plant_data(plant)
+    discrete = Ts is not None
+    poles, Upole = _unstable_poles(A, C, discrete)
+    zeros, Y = _unstable_zeros(A, B, C, poles, discrete)
+    r = _delay_multiplicity(A, B, C) if discrete else 0
+    if np.any(np.linalg.norm(Upole, axis=0) == 0.0):
+        raise NumericalError("an unstable pole of the plant is not seen by the sensors: no controller stabilizes it")
+    U = np.column_stack([_unit(u) for u in Upole.T]) if poles.size else Upole
+    J, X = _left_data(_to_half_plane(zeros, discrete), Y, r, C.shape[0])
+    value = _pick_value(J, X, _to_half_plane(poles, discrete), U)
+    return SensitivityLowerBound(value=value, unstable_poles=poles, zeros=zeros, delay_multiplicity=r,
+                                 discrete=discrete)
+
+
+def _slycot() -> Any:
+    try:
+        import slycot  # optional extra: the H-infinity synthesis is SLICOT's SB10AD
+    except ImportError:
+        raise ResourceError("the full-order sensitivity reference needs slycot: pip install 'mancal[hinf]'") from None
+    return slycot
+
+
+def _gain_scale(A: np.ndarray, B: np.ndarray, C: np.ndarray, discrete: bool) -> float:
+    """``g = sigma_max(G)`` at zero frequency (at half the Nyquist frequency, or at the
+    spectrum's median modulus for a continuous plant, when ``G`` has a pole at zero
+    frequency): the scale that makes ``eps`` dimensionless."""
+    n = A.shape[0]
+    mags = np.abs(np.linalg.eigvals(A))
+    w_mid = float(np.median(mags[mags > 0])) if np.any(mags > 0) else 1.0
+    for lam in ((1.0, 1j) if discrete else (0.0, 1j * w_mid)):
+        try:
+            g = float(np.linalg.norm(C @ np.linalg.solve(lam * np.eye(n) - A, B), 2))
+        except np.linalg.LinAlgError:
+            continue
+        if math.isfinite(g) and g > 0.0:
+            return g
+    raise NumericalError("the plant's gain is zero or infinite at zero frequency and mid-band: no scale for eps")
+
+
+def _generalized_plant(A: np.ndarray, B: np.ndarray, C: np.ndarray, eps: float,
+                       g: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """``P`` of the regularized problem: inputs ``[d; d_u; u]`` (sensor and scaled input
+    disturbances, control), outputs ``[e; eps g u; e]`` (the last the measurement)."""
+    n, m = B.shape
+    q = C.shape[0]
+    Bp = np.hstack([np.zeros((n, q)), (eps / g) * B, B])
+    Cp = np.vstack([C, np.zeros((m, n)), C])
+    Dp = np.zeros((2 * q + m, q + 2 * m))
+    Dp[:q, :q] = np.eye(q)
+    Dp[q:q + m, q + m:] = eps * g * np.eye(m)
+    Dp[q + m:, :q] = np.eye(q)
+    return A, Bp, Cp, Dp
+
+
+def _balanced(A: np.ndarray, B: np.ndarray, C: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """A diagonal state scaling (``scipy.linalg.matrix_balance``): the plant's SI states span
+    many decades, and the Riccati equations of the synthesis lose accuracy without it."""
+    _, (sc, _) = scipy.linalg.matrix_balance(A, permute=False, separate=True)
+    return A * sc[None, :] / sc[:, None], B / sc[:, None], C * sc[None, :]
+
+
+def _synthesize(slycot: Any, P: tuple[np.ndarray, ...], m: int, q: int, gamma: float,
+                job: int) -> tuple[float, tuple[np.ndarray, ...]] | None:
+    """One ``SB10AD`` call: ``(gamma, (A_K, B_K, C_K, D_K))``, or ``None`` where it finds no
+    admissible controller at ``gamma``."""
+    A, B, C, D = P
+    try:
+        out = slycot.sb10ad(A.shape[0], q + 2 * m, 2 * q + m, m, q, gamma, A, B, C, D, job=job)
+    except slycot.exceptions.SlycotError:
+        return None
+    return float(out[0]), tuple(np.asarray(X, dtype=float) for X in out[1:5])
+
+
+def _loop_gain(blocks: tuple[np.ndarray, ...], discrete: bool) -> np.ndarray:
+    """The controller as static output feedback ``K = [[D_K, C_K], [B_K, A_K]]``."""
+    Ak, Bk, Ck, Dk = bilinear_to_discrete(*blocks) if discrete else blocks
+    return np.block([[Dk, Ck], [Bk, Ak]])
+
+
+def _stability(loop: AugmentedLoop, K: np.ndarray, discrete: bool) -> float:
+    Acl = loop.closed_loop(K)
+    return spectral_radius(Acl) if discrete else float(np.max(np.linalg.eigvals(Acl).real))
+
+
+@dataclass(frozen=True)
+class PeakReference:
+    """The best achievable sensitivity peak of a plant, between ``lower_bound`` and ``peak``.
+
+    Attributes
+    ----------
+    peak : float
+        U: the certified ``max_w sigma_max(S)`` of the synthesized controller on the real loop.
+    peak_hz : float
+        Where it is, Hz.
+    channel_peaks : tuple of float
+        ``max_w |S_ii|`` of the same controller, per sensor channel.
+    channel_peak_hz : tuple of float
+    lower_bound : float
+        L: no stabilizing LTI controller has a smaller peak (:func:`sensitivity_lower_bound`).
+    bound : SensitivityLowerBound
+        The data of L.
+    gamma : float
+        The synthesis' gamma of the chosen controller (``>= peak``: it bounds the whole
+        regularized matrix).
+    gamma_optimal : float
+        SB10AD's estimate of the regularized problem's optimum.
+    eps : float
+        The regularization.
+    K : ndarray, shape (m + order, q + order)
+        The controller as static output feedback on ``loop``.
+    loop : DiscreteAugmented or AugmentedPlant
+        The plant augmented with ``order`` controller states.
+    order : int
+        Controller states (the plant's, delay line included).
+    stability : float
+        The closed loop's spectral radius (sampled, ``< 1``) or spectral abscissa
+        (continuous, ``< 0``).
+    Ts : float or None
+        Sampling period (s) of a sampled loop.
+    """
+
+    peak: float
+    peak_hz: float
+    channel_peaks: tuple[float, ...]
+    channel_peak_hz: tuple[float, ...]
+    lower_bound: float
+    bound: SensitivityLowerBound = field(repr=False)
+    gamma: float
+    gamma_optimal: float
+    eps: float
+    K: np.ndarray = field(repr=False)
+    loop: AugmentedLoop = field(repr=False)
+    order: int
+    stability: float
+    Ts: float | None
+
+    @property
+    def blocks(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """``(A_K, B_K, C_K, D_K)`` of the controller (discrete for a sampled loop)."""
+        m, q = self.loop.m, self.loop.q
+        return self.K[m:, q:], self.K[m:, :q], self.K[:m, q:], self.K[:m, :q]
+
+    def sentence(self) -> str:
+        """The reference in words, from the computed values.
+
+        Examples
+        --------
+        >>> import numpy as np
+        >>> from mancal.loop.augment import augment
+        >>> from mancal.loop.peak_reference import PeakReference, SensitivityLowerBound
+        >>> b = SensitivityLowerBound(1.1, np.zeros(0), np.zeros(0), 2, True)
+        >>> ref = PeakReference(1.2, 50.0, (1.1,), (40.0,), 1.1, b, 1.21, 1.2, 1e-4, np.zeros((2, 2)),
+        ...                     augment([[0.0]], [[1.0]], [[1.0]], nk=1), 1, 0.9, 1e-4)
+        >>> ref.sentence()[:72]
+        'The smallest sensitivity peak a full-order controller achieves lies betw'
+        """
+        db = 20.0 * math.log10(self.peak)
+        return (f"The smallest sensitivity peak a full-order controller achieves lies between {self.lower_bound:.4f} "
+                f"(interpolation bound) and {self.peak:.4f} ({db:.2f} dB at {self.peak_hz:.4g} Hz, reached by the "
+                f"{self.order}-state H-infinity controller of eps = {self.eps:.3g}).")
+
+    def to_dict(self) -> dict:
+        """JSON-ready form.
+
+        Examples
+        --------
+        >>> import numpy as np
+        >>> from mancal.loop.augment import augment
+        >>> from mancal.loop.peak_reference import PeakReference, SensitivityLowerBound
+        >>> b = SensitivityLowerBound(1.1, np.zeros(0), np.zeros(0), 2, True)
+        >>> ref = PeakReference(1.2, 50.0, (1.1,), (40.0,), 1.1, b, 1.21, 1.2, 1e-4, np.zeros((2, 2)),
+        ...                     augment([[0.0]], [[1.0]], [[1.0]], nk=1), 1, 0.9, 1e-4)
+        >>> sorted(ref.to_dict())[:4]
+        ['channel_peak_hz', 'channel_peaks', 'delay_multiplicity', 'eps']
+        """
+        return {"peak": self.peak, "peak_hz": self.peak_hz, "channel_peaks": list(self.channel_peaks),
+                "channel_peak_hz": list(self.channel_peak_hz), "lower_bound": self.lower_bound,
+                "delay_multiplicity": self.bound.delay_multiplicity, "gamma": self.gamma,
+                "gamma_optimal": self.gamma_optimal, "eps": self.eps, "order": self.order,
+                "stability": self.stability, "sentence": self.sentence()}
+
+
+def _check_eps(eps: Any) -> float:
+    e = float(eps)
+    if not (math.isfinite(e) and 0.0 < e < 1.0):
+        raise ArgumentError(f"eps must be in (0, 1) (the dimensionless control and input-noise weight), got {eps!r}")
+    return e
+
+
+def peak_reference(plant: Any, *, eps: float = 1e-4, margins: tuple[float, ...] = GAMMA_MARGINS) -> PeakReference:
+    """The best achievable sensitivity peak by full-order design, as "between L and U"
+    (module docstring).
+
+    Parameters
+    ----------
+    plant : SampledPlant or object with ``A, B, C``
+        The sampled plant with its delay line (:func:`~mancal.loop.sampled.sampled_plant`), or
+        a continuous strictly proper plant (e.g. a
+        :class:`~mancal.loop.plant.RealisticPlant`).
+    eps : float
+        The regularization in ``(0, 1)``: U decreases towards the infimum as ``eps -> 0``; too
+        small an ``eps`` leaves the Riccati equations ill-conditioned (then the candidates whose
+        certified peak exceeds their gamma are discarded).
+    margins : tuple of float
+        Relative margins above the optimal gamma at which further candidates are built.
+
+    Returns
+    -------
+    PeakReference
+
+    Raises
+    ------
+    ResourceError
+        slycot (the ``hinf`` extra) is not installed.
+    ArgumentError
+        A bad plant or ``eps``.
+    NumericalError
+        The synthesis found no controller, or none of its candidates stabilizes the real loop
+        with a certified peak within its gamma.
+
+    Examples
+    --------
+    >>> import pytest
+    >>> _ = pytest.importorskip("slycot")
+    >>> from types import SimpleNamespace
+    >>> import numpy as np
+    >>> from mancal.loop.peak_reference import peak_reference
+    >>> # G = (4 - s) / ((s - 1)(s + 1)): inf ||S|| = (4 + 1) / (4 - 1)
+    >>> plant = SimpleNamespace(A=[[0.0, 1.0], [1.0, 0.0]], B=[[0.0], [1.0]], C=[[4.0, -1.0]])
+    >>> ref = peak_reference(plant, eps=1e-3)
+    >>> round(ref.lower_bound, 6), bool(ref.lower_bound <= ref.peak < 1.01 * ref.lower_bound)
+    (1.666667, True)
+    """
+    slycot = _slycot()
+    e = _check_eps(eps)
+    A, B, C, Ts = _plant_data(plant)
+    discrete = Ts is not None
+    n, m, q = A.shape[0], B.shape[1], C.shape[0]
+    P = _generalized_plant(A, B, C, e, _gain_scale(A, B, C, discrete))
+    if discrete:
+        P = bilinear_to_continuous(*P)
+    P = (*_balanced(*P[:3]), P[3])
+    first = _synthesize(slycot, P, m, q, 1e8, job=3)
+    if first is None:
+        raise NumericalError("the H-infinity synthesis (SB10AD) found no stabilizing controller of the regularized "
+                             "sensitivity problem (is the plant stabilizable and detectable?)")
+    gamma_opt = first[0]
+    cands = [first] + [c for mu in margins if (c := _synthesize(slycot, P, m, q, gamma_opt * (1.0 + mu), 4))]
+    loop = discrete_augment(plant, n) if discrete else augment(A, B, C, n)
+    best = None
+    for gamma, blocks in cands:
+        K = _loop_gain(blocks, discrete)
+        stab = _stability(loop, K, discrete)
+        if not (stab < 1.0 if discrete else stab < 0.0):
+            continue
+        try:
+            res = sensor_sensitivity_peaks(loop, K, Ts=Ts, method="hamiltonian")
+        except NumericalError:
+            continue
+        # ||S|| <= gamma holds for any controller the synthesis admits: a peak above it is rounding
+        if res.mimo_peak <= gamma * (1.0 + 1e-6) and (best is None or res.mimo_peak < best[0].mimo_peak):
+            best = (res, gamma, K, stab)
+    if best is None:
+        raise NumericalError(f"no H-infinity controller of eps = {e:g} stabilizes the loop with a certified peak within "
+                             f"its gamma (optimal gamma {gamma_opt:.6g}): try a larger eps")
+    res, gamma, K, stab = best
+    bound = sensitivity_lower_bound(plant)
+    return PeakReference(peak=float(res.mimo_peak), peak_hz=float(res.mimo_peak_hz), channel_peaks=res.peaks,
+                         channel_peak_hz=res.peak_hz, lower_bound=bound.value, bound=bound, gamma=gamma,
+                         gamma_optimal=gamma_opt, eps=e, K=K, loop=loop, order=n, stability=float(stab), Ts=Ts)
