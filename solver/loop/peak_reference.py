@@ -418,9 +418,24 @@ def _synthesize(slycot: Any, P: tuple[np.ndarray, ...], m: int, q: int, gamma: f
     return float(out[0]), tuple(np.asarray(X, dtype=float) for X in out[1:5])
 
 
-def _loop_gain(blocks: tuple[np.ndarray, ...], discrete: bool) -> np.ndarray:
-    """The controller as static output feedback ``K = [[D_K, C_K], [B_K, A_K]]``."""
-    Ak, Bk, Ck, Dk = bilinear_to_discrete(*blocks) if discrete else blocks
+def _optimal(slycot: Any, P: tuple[np.ndarray, ...], m: int, q: int) -> tuple[float, tuple[np.ndarray, ...]] | None:
+    """SB10AD's bisection (``job=1``) down from the first admissible start of a ladder: a huge
+    start (``gamma^2 ~ 1e16``) loses the Riccati equations to rounding, one below the optimum is
+    not admissible."""
+    for start in (1e1, 1e2, 1e4, 1e6, 1e8):
+        found = _synthesize(slycot, P, m, q, start, job=1)
+        if found is not None:
+            return found
+    return None
+
+
+def _loop_gain(blocks: tuple[np.ndarray, ...], discrete: bool, w0: float) -> np.ndarray:
+    """The controller as static output feedback ``K = [[D_K, C_K], [B_K, A_K]]``, mapped back
+    from the bilinear image (sampled) or from the time scale ``t' = w0 t`` (continuous)."""
+    if discrete:
+        Ak, Bk, Ck, Dk = bilinear_to_discrete(*blocks)
+    else:
+        Ak, Bk, Ck, Dk = w0 * blocks[0], w0 * blocks[1], blocks[2], blocks[3]
     return np.block([[Dk, Ck], [Bk, Ak]])
 
 
@@ -545,9 +560,11 @@ def peak_reference(plant: Any, *, eps: float = 1e-4, margins: tuple[float, ...] 
         a continuous strictly proper plant (e.g. a
         :class:`~mancal.loop.plant.RealisticPlant`).
     eps : float
-        The regularization in ``(0, 1)``: U decreases towards the infimum as ``eps -> 0``; too
-        small an ``eps`` leaves the Riccati equations ill-conditioned (then the candidates whose
-        certified peak exceeds their gamma are discarded).
+        The regularization in ``(0, 1)``: U decreases towards the infimum as ``eps -> 0``, but
+        the Riccati equations grow ill-conditioned (a continuous plant, whose infimum needs an
+        unbounded bandwidth, sooner than a sampled one). Where the synthesis at ``eps`` yields
+        no stabilizing controller, ``10 eps``, ``100 eps``, ... up to ``1`` are tried; the
+        result's ``eps`` is the one used.
     margins : tuple of float
         Relative margins above the optimal gamma at which further candidates are built.
 
@@ -562,8 +579,7 @@ def peak_reference(plant: Any, *, eps: float = 1e-4, margins: tuple[float, ...] 
     ArgumentError
         A bad plant or ``eps``.
     NumericalError
-        The synthesis found no controller, or none of its candidates stabilizes the real loop
-        with a certified peak within its gamma.
+        No ``eps`` up to ``1`` gives a controller that stabilizes the real loop.
 
     Examples
     --------
@@ -582,21 +598,44 @@ def peak_reference(plant: Any, *, eps: float = 1e-4, margins: tuple[float, ...] 
     e = _check_eps(eps)
     A, B, C, Ts = _plant_data(plant)
     discrete = Ts is not None
-    n, m, q = A.shape[0], B.shape[1], C.shape[0]
-    P = _generalized_plant(A, B, C, e, _gain_scale(A, B, C, discrete))
-    if discrete:
-        P = bilinear_to_continuous(*P)
+    n = A.shape[0]
+    loop = discrete_augment(plant, n) if discrete else augment(A, B, C, n)
+    tried, found = [], None
+    while found is None and e < 1.0:
+        tried.append(e)
+        found = _candidates_at(slycot, (A, B, C), loop, Ts, e, margins)
+        e = e if found is not None else 10.0 * e
+    if found is None:
+        raise NumericalError(f"the H-infinity synthesis (SB10AD) found no controller that stabilizes the loop at eps = "
+                             f"{', '.join(f'{t:g}' for t in tried)} (is the plant stabilizable and detectable?)")
+    res, gamma, gamma_opt, K, stab = found
+    bound = sensitivity_lower_bound(plant)
+    return PeakReference(peak=float(res.mimo_peak), peak_hz=float(res.mimo_peak_hz), channel_peaks=res.peaks,
+                         channel_peak_hz=res.peak_hz, lower_bound=bound.value, bound=bound, gamma=gamma,
+                         gamma_optimal=gamma_opt, eps=e, K=K, loop=loop, order=n, stability=float(stab), Ts=Ts)
+
+
+def _candidates_at(slycot: Any, plant: tuple[np.ndarray, ...], loop: AugmentedLoop, Ts: float | None, eps: float,
+                   margins: tuple[float, ...]) -> tuple[Any, float, float, np.ndarray, float] | None:
+    """The candidate with the smallest certified peak among the synthesis' controllers at
+    ``eps`` that stabilize the real loop: ``(peaks, gamma, gamma_optimal, K, stability)``."""
+    A, B, C = plant
+    discrete = Ts is not None
+    m, q = B.shape[1], C.shape[0]
+    P = _generalized_plant(A, B, C, eps, _gain_scale(A, B, C, discrete))
+    # the synthesis on a spectrum of modulus about one: the bilinear image of a sampled plant
+    # is one already; a continuous plant's time is scaled by its fastest mode (norms unchanged)
+    w0 = 1.0 if discrete else max(float(np.max(np.abs(np.linalg.eigvals(A)))), 1e-300)
+    P = bilinear_to_continuous(*P) if discrete else (P[0] / w0, P[1] / w0, P[2], P[3])
     P = (*_balanced(*P[:3]), P[3])
-    first = _synthesize(slycot, P, m, q, 1e8, job=3)
+    first = _optimal(slycot, P, m, q)
     if first is None:
-        raise NumericalError("the H-infinity synthesis (SB10AD) found no stabilizing controller of the regularized "
-                             "sensitivity problem (is the plant stabilizable and detectable?)")
+        return None
     gamma_opt = first[0]
     cands = [first] + [c for mu in margins if (c := _synthesize(slycot, P, m, q, gamma_opt * (1.0 + mu), 4))]
-    loop = discrete_augment(plant, n) if discrete else augment(A, B, C, n)
     best = None
     for gamma, blocks in cands:
-        K = _loop_gain(blocks, discrete)
+        K = _loop_gain(blocks, discrete, w0)
         stab = _stability(loop, K, discrete)
         if not (stab < 1.0 if discrete else stab < 0.0):
             continue
@@ -604,14 +643,116 @@ def peak_reference(plant: Any, *, eps: float = 1e-4, margins: tuple[float, ...] 
             res = sensor_sensitivity_peaks(loop, K, Ts=Ts, method="hamiltonian")
         except NumericalError:
             continue
-        # ||S|| <= gamma holds for any controller the synthesis admits: a peak above it is rounding
-        if res.mimo_peak <= gamma * (1.0 + 1e-6) and (best is None or res.mimo_peak < best[0].mimo_peak):
-            best = (res, gamma, K, stab)
-    if best is None:
-        raise NumericalError(f"no H-infinity controller of eps = {e:g} stabilizes the loop with a certified peak within "
-                             f"its gamma (optimal gamma {gamma_opt:.6g}): try a larger eps")
-    res, gamma, K, stab = best
-    bound = sensitivity_lower_bound(plant)
-    return PeakReference(peak=float(res.mimo_peak), peak_hz=float(res.mimo_peak_hz), channel_peaks=res.peaks,
-                         channel_peak_hz=res.peak_hz, lower_bound=bound.value, bound=bound, gamma=gamma,
-                         gamma_optimal=gamma_opt, eps=e, K=K, loop=loop, order=n, stability=float(stab), Ts=Ts)
+        # any stabilizing candidate's certified peak is an achieved value: keep the smallest
+        if best is None or res.mimo_peak < best[0].mimo_peak:
+            best = (res, gamma, gamma_opt, K, stab)
+    return best
+
+
+@dataclass(frozen=True)
+class PeakPrice:
+    """A fixed-order controller's sensitivity peak against the full-order reference.
+
+    Attributes
+    ----------
+    peak_fixed : float
+        Its certified MIMO peak on its loop.
+    peak_fixed_hz : float
+    channel_peaks : tuple of float
+        Its per-channel peaks.
+    peak_best : float
+        U of the reference.
+    lower_bound : float
+        L of the reference.
+    ratio : float
+        ``peak_fixed / peak_best``: the price of the fixed order in the peak.
+    ratio_lower : float
+        ``peak_fixed / lower_bound >= 1`` for every stabilizing controller.
+    fixed_order, full_order : int
+    """
+
+    peak_fixed: float
+    peak_fixed_hz: float
+    channel_peaks: tuple[float, ...]
+    peak_best: float
+    lower_bound: float
+    ratio: float
+    ratio_lower: float
+    fixed_order: int
+    full_order: int
+
+    def sentence(self) -> str:
+        """The comparison in words, from the computed values.
+
+        Examples
+        --------
+        >>> from mancal.loop.peak_reference import PeakPrice
+        >>> PeakPrice(1.5, 300.0, (1.4,), 1.2, 1.1, 1.25, 1.5 / 1.1, 4, 20).sentence()[:64]
+        'The 4-state controller peaks at 1.5 (3.52 dB, 300 Hz): 1.25 time'
+        """
+        return (f"The {self.fixed_order}-state controller peaks at {self.peak_fixed:.4g} "
+                f"({20.0 * math.log10(self.peak_fixed):.2f} dB, {self.peak_fixed_hz:.4g} Hz): {self.ratio:.4g} times "
+                f"the {self.full_order}-state H-infinity reference's {self.peak_best:.4g} and {self.ratio_lower:.4g} "
+                f"times the bound {self.lower_bound:.4g} below which no controller reaches.")
+
+    def to_dict(self) -> dict:
+        """JSON-ready form.
+
+        Examples
+        --------
+        >>> from mancal.loop.peak_reference import PeakPrice
+        >>> sorted(PeakPrice(1.5, 300.0, (1.4,), 1.2, 1.1, 1.25, 1.5 / 1.1, 4, 20).to_dict())[:3]
+        ['channel_peaks', 'fixed_order', 'full_order']
+        """
+        return {"peak_fixed": self.peak_fixed, "peak_fixed_hz": self.peak_fixed_hz,
+                "channel_peaks": list(self.channel_peaks), "peak_best": self.peak_best,
+                "lower_bound": self.lower_bound, "ratio": self.ratio, "ratio_lower": self.ratio_lower,
+                "fixed_order": self.fixed_order, "full_order": self.full_order, "sentence": self.sentence()}
+
+
+def peak_price(ref: PeakReference, loop: AugmentedLoop, par: Any, theta: Any) -> PeakPrice:
+    """The price of the fixed order in the sensitivity peak: a designed controller's
+    certified peak against the reference's ``peak / lower_bound`` (the sibling of
+    :func:`mancal.loop.reference.fixed_order_price` for the cost).
+
+    Parameters
+    ----------
+    ref : PeakReference
+        Of the same plant.
+    loop : DiscreteAugmented or AugmentedPlant
+        The fixed-order design's loop (``nk`` controller states), of the reference's kind.
+    par : ControllerParametrization
+        Discrete for a sampled loop.
+    theta : array_like, shape (p,)
+
+    Returns
+    -------
+    PeakPrice
+
+    Raises
+    ------
+    ArgumentError
+        The loop is not the reference's plant (kind, sampling period or plant matrices).
+    NumericalError
+        The fixed-order controller does not stabilize its loop (it has no sensitivity peak).
+
+    Examples
+    --------
+    See ``tests/test_peak_reference.py`` (the prototype's PD2p against its 20-state reference).
+    """
+    n = ref.order
+    same_kind = type(loop) is type(ref.loop) and (ref.Ts is None or math.isclose(getattr(loop, "Ts", 0.0), ref.Ts))
+    if not same_kind or loop.Abar.shape[-1] < n or not np.allclose(loop.Abar[:n, :n], ref.loop.Abar[:n, :n]) \
+            or not np.allclose(loop.Cbar[:loop.q, :n], ref.loop.Cbar[:ref.loop.q, :n]):
+        raise ArgumentError("the fixed-order loop's plant is not the reference's (kind, Ts, or plant matrices): the "
+                            "peaks would not compare like for like")
+    K = par.K(theta)
+    discrete = ref.Ts is not None
+    stab = _stability(loop, K, discrete)
+    if not (stab < 1.0 if discrete else stab < 0.0):
+        what = "spectral radius" if discrete else "spectral abscissa"
+        raise NumericalError(f"the fixed-order controller does not stabilize its loop ({what} {stab:.6g})")
+    res = sensor_sensitivity_peaks(loop, K, Ts=ref.Ts, method="hamiltonian")
+    return PeakPrice(peak_fixed=float(res.mimo_peak), peak_fixed_hz=float(res.mimo_peak_hz), channel_peaks=res.peaks,
+                     peak_best=ref.peak, lower_bound=ref.lower_bound, ratio=float(res.mimo_peak) / ref.peak,
+                     ratio_lower=float(res.mimo_peak) / ref.lower_bound, fixed_order=int(loop.nk), full_order=n)
