@@ -19,19 +19,22 @@ regularized problem
 (``g = sigma_max(G)`` at zero frequency, so that ``eps`` is dimensionless: a control weight
 ``eps g`` and a plant-input disturbance ``eps / g``) is regular -- ``D12 = [0; eps g I]`` has
 full column rank, ``D21 = [I, 0]`` full row rank -- and its optimal ``gamma(eps)`` decreases to
-``inf ||S||`` as ``eps -> 0``. SLICOT's ``SB10AD`` (through ``slycot``, the ``hinf`` extra)
-solves it by Glover and Doyle's two Riccati equations with a gamma iteration. The sampled
-problem is solved as a continuous one: the bilinear map ``z = (1 + s) / (1 - s)``
+``inf ||S||`` as ``eps -> 0``. SLICOT's ``SB10FD`` (through ``slycot``, the ``hinf`` extra)
+gives the central controller at a given gamma from Glover and Doyle's two Riccati equations;
+gamma is bisected from the lower bound L (``gamma(eps) >= inf ||S|| >= L``) down to the
+smallest at which the Riccati conditions hold and the controller stabilizes the real loop.
+The sampled problem is solved as a continuous one: the bilinear map ``z = (1 + s) / (1 - s)``
 (:func:`bilinear_to_continuous`) takes the unit circle onto the imaginary axis, so it leaves
 every H-infinity norm and the stability of every interconnection unchanged, and the
-continuous controller maps back exactly (:func:`bilinear_to_discrete`). Near the optimal
-gamma the central controller is ill-conditioned, so controllers are also built at
-``gamma (1 + margin)``; each candidate is closed on the real loop
-(:func:`~mancal.loop.sampled.discrete_augment` with ``nk`` = the plant's order), its
-stability checked from the closed-loop eigenvalues, and its sensitivity peak certified by the
-Hamiltonian peak finder (:func:`~mancal.loop.sensitivity.hinf_peak`). A candidate whose
-certified peak exceeds its own gamma (a synthesis the rounding has spoiled) is discarded; the
-smallest certified peak is U. U is achieved, not estimated: it is the peak of a controller in
+continuous controller maps back exactly (:func:`bilinear_to_discrete`); a continuous plant's
+time is scaled by its fastest mode instead. The cheap-control Riccati equations are
+ill-conditioned in the plant's SI states, so the synthesis runs in three state coordinates
+(two balancings and the plant's own), and near the optimal gamma the central controller is
+near singular, so controllers are also built at ``gamma (1 + margin)``. Each candidate is
+closed on the real loop (:func:`~mancal.loop.sampled.discrete_augment` with ``nk`` = the
+plant's order), its stability checked from the closed-loop eigenvalues and its sensitivity
+peak certified by the Hamiltonian peak finder (:func:`~mancal.loop.sensitivity.hinf_peak`);
+the smallest certified peak is U. U is achieved, not estimated: the peak of a controller in
 hand, independently of the synthesis' gamma.
 
 Lower bound L: interpolation
@@ -361,7 +364,7 @@ def sensitivity_lower_bound(plant: Any) -> SensitivityLowerBound:
 
 def _slycot() -> Any:
     try:
-        import slycot  # optional extra: the H-infinity synthesis is SLICOT's SB10AD
+        import slycot  # optional extra: the H-infinity synthesis is SLICOT's SB10FD
     except ImportError:
         raise ResourceError("the full-order sensitivity reference needs slycot: pip install 'mancal[hinf]'") from None
     return slycot
@@ -399,34 +402,53 @@ def _generalized_plant(A: np.ndarray, B: np.ndarray, C: np.ndarray, eps: float,
     return A, Bp, Cp, Dp
 
 
-def _balanced(A: np.ndarray, B: np.ndarray, C: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """A diagonal state scaling (``scipy.linalg.matrix_balance``): the plant's SI states span
-    many decades, and the Riccati equations of the synthesis lose accuracy without it."""
+def _coordinates(slycot: Any, A: np.ndarray, B: np.ndarray,
+                 C: np.ndarray) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:
+    """State coordinates to run the synthesis in: SLICOT's ``TB01ID`` balancing of
+    ``[[A, B], [C, 0]]``, a diagonal scaling of ``A`` alone (``scipy.linalg.matrix_balance``),
+    and the plant's own. The plant's SI states span many decades and the cheap-control Riccati
+    equations are ill-conditioned; which coordinates keep them accurate depends on the plant
+    (on the ROSS rotor the first, on the prototype all three), so each is tried."""
+    _, At, Bt, Ct, _ = slycot.tb01id(A.shape[0], B.shape[1], C.shape[0], 0.0, A.copy(), B.copy(), C.copy(), job="A")
     _, (sc, _) = scipy.linalg.matrix_balance(A, permute=False, separate=True)
-    return A * sc[None, :] / sc[:, None], B / sc[:, None], C * sc[None, :]
+    return [(At, Bt, Ct), (A * sc[None, :] / sc[:, None], B / sc[:, None], C * sc[None, :]), (A, B, C)]
 
 
-def _synthesize(slycot: Any, P: tuple[np.ndarray, ...], m: int, q: int, gamma: float,
-                job: int) -> tuple[float, tuple[np.ndarray, ...]] | None:
-    """One ``SB10AD`` call: ``(gamma, (A_K, B_K, C_K, D_K))``, or ``None`` where it finds no
-    admissible controller at ``gamma``."""
+def _central(slycot: Any, P: tuple[np.ndarray, ...], m: int, q: int,
+             gamma: float) -> tuple[np.ndarray, ...] | None:
+    """SLICOT's ``SB10FD``: the central controller ``(A_K, B_K, C_K, D_K)`` at ``gamma``, or
+    ``None`` where its Riccati conditions fail (``gamma`` below the optimum, or rounding)."""
     A, B, C, D = P
     try:
-        out = slycot.sb10ad(A.shape[0], q + 2 * m, 2 * q + m, m, q, gamma, A, B, C, D, job=job)
+        out = slycot.sb10fd(A.shape[0], q + 2 * m, 2 * q + m, m, q, gamma, A, B, C, D)
     except slycot.exceptions.SlycotError:
         return None
-    return float(out[0]), tuple(np.asarray(X, dtype=float) for X in out[1:5])
+    return tuple(np.asarray(X, dtype=float) for X in out[:4])
 
 
-def _optimal(slycot: Any, P: tuple[np.ndarray, ...], m: int, q: int) -> tuple[float, tuple[np.ndarray, ...]] | None:
-    """SB10AD's bisection (``job=1``) down from the first admissible start of a ladder: a huge
-    start (``gamma^2 ~ 1e16``) loses the Riccati equations to rounding, one below the optimum is
-    not admissible."""
-    for start in (1e1, 1e2, 1e4, 1e6, 1e8):
-        found = _synthesize(slycot, P, m, q, start, job=1)
-        if found is not None:
-            return found
-    return None
+def _bisect(admissible: Any, lo: float, margins: tuple[float, ...],
+            rtol: float = 1e-4) -> tuple[float, list[tuple[float, np.ndarray]]] | None:
+    """The smallest admissible gamma above ``lo`` by bisection (to ``rtol``), and the
+    controllers there and at ``(1 + margin)`` above it (the central controller at the optimum
+    is near singular): ``(gamma_optimal, [(gamma, K), ...])``. ``admissible(gamma)`` is the
+    stabilizing loop gain at ``gamma`` or ``None``."""
+    hi, K_hi = None, None
+    for start in (1.5 * lo, 3.0 * lo, 10.0 * lo, 1e2 * lo, 1e4 * lo):
+        K_hi = admissible(start)
+        if K_hi is not None:
+            hi = start
+            break
+    if hi is None:
+        return None
+    while hi - lo > rtol * lo:
+        mid = 0.5 * (lo + hi)
+        K_mid = admissible(mid)
+        if K_mid is None:
+            lo = mid
+        else:
+            hi, K_hi = mid, K_mid
+    cands = [(hi, K_hi)] + [(g, K) for mu in margins if (K := admissible(g := hi * (1.0 + mu))) is not None]
+    return hi, cands
 
 
 def _loop_gain(blocks: tuple[np.ndarray, ...], discrete: bool, w0: float) -> np.ndarray:
@@ -442,6 +464,10 @@ def _loop_gain(blocks: tuple[np.ndarray, ...], discrete: bool, w0: float) -> np.
 def _stability(loop: AugmentedLoop, K: np.ndarray, discrete: bool) -> float:
     Acl = loop.closed_loop(K)
     return spectral_radius(Acl) if discrete else float(np.max(np.linalg.eigvals(Acl).real))
+
+
+def _is_stable(stability: float, discrete: bool) -> bool:
+    return stability < 1.0 if discrete else stability < 0.0
 
 
 @dataclass(frozen=True)
@@ -465,7 +491,8 @@ class PeakReference:
         The synthesis' gamma of the chosen controller (``>= peak``: it bounds the whole
         regularized matrix).
     gamma_optimal : float
-        SB10AD's estimate of the regularized problem's optimum.
+        The smallest admissible gamma of the bisection (relative accuracy ``1e-4``): the
+        regularized problem's optimum.
     eps : float
         The regularization.
     K : ndarray, shape (m + order, q + order)
@@ -600,25 +627,26 @@ def peak_reference(plant: Any, *, eps: float = 1e-4, margins: tuple[float, ...] 
     discrete = Ts is not None
     n = A.shape[0]
     loop = discrete_augment(plant, n) if discrete else augment(A, B, C, n)
+    bound = sensitivity_lower_bound(plant)
     tried, found = [], None
     while found is None and e < 1.0:
         tried.append(e)
-        found = _candidates_at(slycot, (A, B, C), loop, Ts, e, margins)
+        found = _candidates_at(slycot, (A, B, C), loop, Ts, e, bound.value, margins)
         e = e if found is not None else 10.0 * e
     if found is None:
-        raise NumericalError(f"the H-infinity synthesis (SB10AD) found no controller that stabilizes the loop at eps = "
+        raise NumericalError(f"the H-infinity synthesis (SB10FD) found no controller that stabilizes the loop at eps = "
                              f"{', '.join(f'{t:g}' for t in tried)} (is the plant stabilizable and detectable?)")
     res, gamma, gamma_opt, K, stab = found
-    bound = sensitivity_lower_bound(plant)
     return PeakReference(peak=float(res.mimo_peak), peak_hz=float(res.mimo_peak_hz), channel_peaks=res.peaks,
                          channel_peak_hz=res.peak_hz, lower_bound=bound.value, bound=bound, gamma=gamma,
                          gamma_optimal=gamma_opt, eps=e, K=K, loop=loop, order=n, stability=float(stab), Ts=Ts)
 
 
 def _candidates_at(slycot: Any, plant: tuple[np.ndarray, ...], loop: AugmentedLoop, Ts: float | None, eps: float,
-                   margins: tuple[float, ...]) -> tuple[Any, float, float, np.ndarray, float] | None:
-    """The candidate with the smallest certified peak among the synthesis' controllers at
-    ``eps`` that stabilize the real loop: ``(peaks, gamma, gamma_optimal, K, stability)``."""
+                   lower: float, margins: tuple[float, ...]) -> tuple[Any, float, float, np.ndarray, float] | None:
+    """The controller with the smallest certified peak among the synthesis' stabilizing
+    candidates at ``eps`` (over the coordinates of :func:`_coordinates`):
+    ``(peaks, gamma, gamma_optimal, K, stability)``."""
     A, B, C = plant
     discrete = Ts is not None
     m, q = B.shape[1], C.shape[0]
@@ -627,25 +655,30 @@ def _candidates_at(slycot: Any, plant: tuple[np.ndarray, ...], loop: AugmentedLo
     # is one already; a continuous plant's time is scaled by its fastest mode (norms unchanged)
     w0 = 1.0 if discrete else max(float(np.max(np.abs(np.linalg.eigvals(A)))), 1e-300)
     P = bilinear_to_continuous(*P) if discrete else (P[0] / w0, P[1] / w0, P[2], P[3])
-    P = (*_balanced(*P[:3]), P[3])
-    first = _optimal(slycot, P, m, q)
-    if first is None:
-        return None
-    gamma_opt = first[0]
-    cands = [first] + [c for mu in margins if (c := _synthesize(slycot, P, m, q, gamma_opt * (1.0 + mu), 4))]
+    cands, gamma_opt = [], math.inf
+    for coords in _coordinates(slycot, *P[:3]):
+        def admissible(gamma: float, Pc: tuple = (*coords, P[3])) -> np.ndarray | None:
+            blocks = _central(slycot, Pc, m, q, gamma)
+            if blocks is None or not np.all(np.isfinite(blocks[0])):
+                return None
+            K = _loop_gain(blocks, discrete, w0)
+            return K if _is_stable(_stability(loop, K, discrete), discrete) else None
+        found = _bisect(admissible, lower, margins)
+        if found is not None:
+            gamma_opt = min(gamma_opt, found[0])
+            cands += found[1]
     best = None
-    for gamma, blocks in cands:
-        K = _loop_gain(blocks, discrete, w0)
-        stab = _stability(loop, K, discrete)
-        if not (stab < 1.0 if discrete else stab < 0.0):
-            continue
+    for gamma, K in sorted(cands, key=lambda c: c[0]):
+        # the peak is at most the candidate's gamma (to rounding): one above the best
+        # certified peak cannot beat it
+        if best is not None and gamma > best[0].mimo_peak * (1.0 + 1e-3):
+            break
         try:
             res = sensor_sensitivity_peaks(loop, K, Ts=Ts, method="hamiltonian")
         except NumericalError:
             continue
-        # any stabilizing candidate's certified peak is an achieved value: keep the smallest
         if best is None or res.mimo_peak < best[0].mimo_peak:
-            best = (res, gamma, gamma_opt, K, stab)
+            best = (res, gamma, gamma_opt, K, _stability(loop, K, discrete))
     return best
 
 
@@ -749,7 +782,7 @@ def peak_price(ref: PeakReference, loop: AugmentedLoop, par: Any, theta: Any) ->
     K = par.K(theta)
     discrete = ref.Ts is not None
     stab = _stability(loop, K, discrete)
-    if not (stab < 1.0 if discrete else stab < 0.0):
+    if not _is_stable(stab, discrete):
         what = "spectral radius" if discrete else "spectral abscissa"
         raise NumericalError(f"the fixed-order controller does not stabilize its loop ({what} {stab:.6g})")
     res = sensor_sensitivity_peaks(loop, K, Ts=ref.Ts, method="hamiltonian")
