@@ -34,8 +34,9 @@ near singular, so controllers are also built at ``gamma (1 + margin)``. Each can
 closed on the real loop (:func:`~mancal.loop.sampled.discrete_augment` with ``nk`` = the
 plant's order), its stability checked from the closed-loop eigenvalues and its sensitivity
 peak certified by the Hamiltonian peak finder (:func:`~mancal.loop.sensitivity.hinf_peak`);
-the smallest certified peak is U. U is achieved, not estimated: the peak of a controller in
-hand, independently of the synthesis' gamma.
+a candidate whose peak exceeds its own gamma (``||S|| <= gamma`` holds exactly) is one the
+rounding has spoiled and is dropped, and the smallest certified peak is U. U is achieved, not
+estimated: the peak of a controller in hand, independently of the synthesis' gamma.
 
 Lower bound L: interpolation
 ----------------------------
@@ -102,7 +103,7 @@ import scipy.linalg
 from mancal.errors import ArgumentError, NumericalError, ResourceError
 from mancal.loop.augment import AugmentedLoop, augment
 from mancal.loop.sampled import SampledPlant, discrete_augment, spectral_radius
-from mancal.loop.sensitivity import sensor_sensitivity_peaks
+from mancal.loop.sensitivity import sensor_sensitivity, sensor_sensitivity_peaks
 
 __all__ = ["bilinear_to_continuous", "bilinear_to_discrete", "SensitivityLowerBound", "sensitivity_lower_bound",
            "PeakReference", "peak_reference", "PeakPrice", "peak_price"]
@@ -110,6 +111,10 @@ __all__ = ["bilinear_to_continuous", "bilinear_to_discrete", "SensitivityLowerBo
 #: Margins above the synthesis' optimal gamma at which candidate controllers are built (the
 #: central controller at the optimum itself is near singular).
 GAMMA_MARGINS = (1e-3, 1e-2, 1e-1)
+#: A certified peak above the candidate's gamma by more than this (relative) marks a
+#: controller spoiled by rounding: exactly, ``||S|| <= gamma``; the sound candidates on the
+#: prototype exceed it by about ``1e-6``.
+SPOILED = 1e-3
 
 
 def bilinear_to_continuous(A: Any, B: Any, C: Any, D: Any) -> tuple[np.ndarray, ...]:
@@ -655,6 +660,8 @@ def _candidates_at(slycot: Any, plant: tuple[np.ndarray, ...], loop: AugmentedLo
     # is one already; a continuous plant's time is scaled by its fastest mode (norms unchanged)
     w0 = 1.0 if discrete else max(float(np.max(np.abs(np.linalg.eigvals(A)))), 1e-300)
     P = bilinear_to_continuous(*P) if discrete else (P[0] / w0, P[1] / w0, P[2], P[3])
+    hi = math.pi / Ts if discrete else 10.0 * w0
+    grid = np.logspace(math.log10(hi) - 6.0, math.log10(hi), 300)
     cands, gamma_opt = [], math.inf
     for coords in _coordinates(slycot, *P[:3]):
         def admissible(gamma: float, Pc: tuple = (*coords, P[3])) -> np.ndarray | None:
@@ -662,7 +669,12 @@ def _candidates_at(slycot: Any, plant: tuple[np.ndarray, ...], loop: AugmentedLo
             if blocks is None or not np.all(np.isfinite(blocks[0])):
                 return None
             K = _loop_gain(blocks, discrete, w0)
-            return K if _is_stable(_stability(loop, K, discrete), discrete) else None
+            if not _is_stable(_stability(loop, K, discrete), discrete):
+                return None
+            # ||S|| <= gamma for every controller the synthesis admits: a grid peak above it
+            # is a controller the rounding has spoiled
+            S = sensor_sensitivity(loop, K, grid, Ts=Ts)
+            return K if np.linalg.norm(S, ord=2, axis=(1, 2)).max() <= gamma * (1.0 + SPOILED) else None
         found = _bisect(admissible, lower, margins)
         if found is not None:
             gamma_opt = min(gamma_opt, found[0])
@@ -676,6 +688,8 @@ def _candidates_at(slycot: Any, plant: tuple[np.ndarray, ...], loop: AugmentedLo
         try:
             res = sensor_sensitivity_peaks(loop, K, Ts=Ts, method="hamiltonian")
         except NumericalError:
+            continue
+        if res.mimo_peak > gamma * (1.0 + SPOILED):
             continue
         if best is None or res.mimo_peak < best[0].mimo_peak:
             best = (res, gamma, gamma_opt, K, _stability(loop, K, discrete))
