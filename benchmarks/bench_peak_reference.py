@@ -26,7 +26,8 @@ from _timing import best_of  # noqa: E402
 import mancal  # noqa: E402
 from mancal.loop import filtered_pd, pd2p, realistic_plant  # noqa: E402
 from mancal.loop.elements import DigitalSpec, LoopSpec  # noqa: E402
-from mancal.loop.peak_reference import peak_price, peak_reference, sensitivity_lower_bound  # noqa: E402
+from mancal.loop.peak_reference import peak_price, peak_reference  # noqa: E402
+from mancal.loop.sensitivity_bound import sensitivity_lower_bound  # noqa: E402
 from mancal.loop.sampled import discrete_augment, discretize_parametrization, sampled_plant  # noqa: E402
 from mancal.loop.sensitivity import sensor_sensitivity_peaks  # noqa: E402
 from mancal.loop.spec import tie_channels  # noqa: E402

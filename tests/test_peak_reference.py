@@ -17,10 +17,11 @@ from mancal.errors import ArgumentError, NumericalError, ResourceError
 from mancal.loop import filtered_pd, pd2p, realistic_plant
 from mancal.loop.constrained import design_constrained
 from mancal.loop.elements import DigitalSpec, LoopSpec
-from mancal.loop.peak_reference import peak_price, peak_reference, sensitivity_lower_bound
+from mancal.loop.peak_reference import peak_price, peak_reference
 from mancal.loop.reference import lqg_reference
 from mancal.loop.sampled import SampledPlant, discrete_augment, discretize_parametrization, sampled_plant
 from mancal.loop.sensitivity import sensor_sensitivity, sensor_sensitivity_peaks
+from mancal.loop.sensitivity_bound import sensitivity_lower_bound
 from mancal.loop.spec import tie_channels
 
 Ts = 1e-4

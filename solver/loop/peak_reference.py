@@ -24,10 +24,11 @@ gives the central controller at a given gamma from Glover and Doyle's two Riccat
 gamma is bisected from the lower bound L (``gamma(eps) >= inf ||S|| >= L``) down to the
 smallest at which the Riccati conditions hold and the controller stabilizes the real loop.
 The sampled problem is solved as a continuous one: the bilinear map ``z = (1 + s) / (1 - s)``
-(:func:`bilinear_to_continuous`) takes the unit circle onto the imaginary axis, so it leaves
-every H-infinity norm and the stability of every interconnection unchanged, and the
-continuous controller maps back exactly (:func:`bilinear_to_discrete`); a continuous plant's
-time is scaled by its fastest mode instead. The cheap-control Riccati equations are
+(:func:`~mancal.loop.sensitivity_bound.bilinear_to_continuous`) takes the unit circle onto
+the imaginary axis, so it leaves every H-infinity norm and the stability of every
+interconnection unchanged, and the continuous controller maps back exactly
+(:func:`~mancal.loop.sensitivity_bound.bilinear_to_discrete`); a continuous plant's time is
+scaled by its fastest mode instead. The cheap-control Riccati equations are
 ill-conditioned in the plant's SI states, so the synthesis runs in three state coordinates
 (two balancings and the plant's own), and near the optimal gamma the central controller is
 near singular, so controllers are also built at ``gamma (1 + margin)``. Each candidate is
@@ -38,41 +39,11 @@ a candidate whose peak exceeds its own gamma (``||S|| <= gamma`` holds exactly) 
 rounding has spoiled and is dropped, and the smallest certified peak is U. U is achieved, not
 estimated: the peak of a controller in hand, independently of the synthesis' gamma.
 
-Lower bound L: interpolation
-----------------------------
-Internal stability forces interpolation conditions on ``S`` in the unstable region (the
-right half plane, or outside the unit circle):
-
-* at an unstable pole ``p`` of ``G`` with output direction ``u_p = C v_p``: ``S(p) u_p = 0``;
-* at a zero ``z`` of ``G`` there with left direction ``y_z`` (``y_z^H G(z) = 0``):
-  ``y_z^H S(z) = y_z^H``;
-* the sampled loop's delay. A sampled plant is strictly proper and the computation delay adds
-  one sample more: ``G(z) = C A^(r-1) B z^-r + ...`` with ``r = delay + 1`` (the first Markov
-  parameter that is not exactly zero). ``z = infinity`` lies in the unstable region of a
-  discrete loop, and there ``S = I + G K S = I + O(z^-r)`` in every direction: ``S(inf) = I``
-  and its first ``r - 1`` derivatives in ``1/z`` vanish, whatever the controller. (The
-  delay's pole is at ``z = 0``, inside the circle, and constrains nothing; its zero at
-  infinity is what costs.) The bilinear map sends ``z = inf`` to ``s = 1``: a zero of
-  multiplicity ``r`` in all directions. A continuous strictly proper plant has its zero at
-  infinity on the boundary, which only gives ``||S|| >= 1``.
-
-A stable ``S / gamma`` of norm at most one meeting these conditions exists only if the
-bitangential Pick matrix (Ball, Gohberg and Rodman 1990) is positive semidefinite. In the
-half plane, with the zeros as left data ``(J, X, X / gamma)`` (``J`` in Jordan form for the
-multiple zero at ``s = 1``) and the poles as right data ``(P, U, 0)``::
-
-    J L1 + L1 J^H = X X^H,   J L2 + L2 J^H = X X^H,   P^H R + R P = U^H U,
-    Gam P - J Gam = -X U,
-    [[L1 - L2 / gamma^2, Gam / gamma], [Gam^H / gamma, R]] >= 0,
-
-so ``L = sqrt(lambda_max(L1^-1 (L2 + Gam R^-1 Gam^H)))`` (:func:`sensitivity_lower_bound`).
-For one pole and one zero this is Skogestad and Postlethwaite's
-``sqrt(sin^2 phi + cos^2 phi |z + p|^2 / |z - p|^2)`` and for a SISO plant with one unstable
-pole ``|(z + p) / (z - p)|``; for the sampled SISO plant with only its delay zero at infinity
-it is ``prod |p_i|`` over the discrete unstable poles. When the data are all of the
-constraints the bound is the exact infimum (Nevanlinna-Pick); the zeros are computed from the
-Rosenbrock pencil of a square plant (a non-square plant contributes only its poles and its
-zero at infinity), so L is a valid bound to the accuracy of the computed poles and zeros.
+Lower bound L
+-------------
+:func:`mancal.loop.sensitivity_bound.sensitivity_lower_bound`: the bitangential Pick matrix
+of the interpolation conditions that the unstable poles, the zeros in the unstable region and
+(sampled) the computation delay's zero at infinity put on ``S``.
 
 The per-channel peaks ``|S_ii|`` of the synthesized controller are reported too; they are
 those of the MIMO-optimal controller, not each channel's own optimum (the pole conditions
@@ -102,11 +73,12 @@ import scipy.linalg
 
 from mancal.errors import ArgumentError, NumericalError, ResourceError
 from mancal.loop.augment import AugmentedLoop, augment
-from mancal.loop.sampled import SampledPlant, discrete_augment, spectral_radius
+from mancal.loop.sampled import discrete_augment, spectral_radius
 from mancal.loop.sensitivity import sensor_sensitivity, sensor_sensitivity_peaks
+from mancal.loop.sensitivity_bound import (SensitivityLowerBound, bilinear_to_continuous, bilinear_to_discrete,
+                                           plant_matrices, sensitivity_lower_bound)
 
-__all__ = ["bilinear_to_continuous", "bilinear_to_discrete", "SensitivityLowerBound", "sensitivity_lower_bound",
-           "PeakReference", "peak_reference", "PeakPrice", "peak_price"]
+__all__ = ["PeakReference", "peak_reference", "PeakPrice", "peak_price"]
 
 #: Margins above the synthesis' optimal gamma at which candidate controllers are built (the
 #: central controller at the optimum itself is near singular).
@@ -115,256 +87,6 @@ GAMMA_MARGINS = (1e-3, 1e-2, 1e-1)
 #: controller spoiled by rounding: exactly, ``||S|| <= gamma``; the sound candidates on the
 #: prototype exceed it by about ``1e-6``.
 SPOILED = 1e-3
-
-
-def bilinear_to_continuous(A: Any, B: Any, C: Any, D: Any) -> tuple[np.ndarray, ...]:
-    """The continuous system ``Gc(s) = Gd((1 + s) / (1 - s))`` of a discrete one.
-
-    The map takes the unit circle onto the imaginary axis (``w Ts = 2 atan(nu)``) and the
-    outside of the circle onto the right half plane: H-infinity norms and the stability of
-    interconnections are unchanged. With ``M = (A + I)^-1``:
-    ``Ac = M (A - I)``, ``Bc = sqrt(2) M B``, ``Cc = sqrt(2) C M``, ``Dc = D - C M B``.
-
-    Parameters
-    ----------
-    A, B, C, D : array_like, shapes (n, n), (n, m), (p, n), (p, m)
-        No eigenvalue of ``A`` at ``z = -1``.
-
-    Returns
-    -------
-    Ac, Bc, Cc, Dc : ndarray
-
-    Raises
-    ------
-    NumericalError
-        ``A`` has an eigenvalue at ``-1`` (the Nyquist frequency maps to infinity).
-
-    Examples
-    --------
-    >>> import numpy as np
-    >>> from mancal.loop.peak_reference import bilinear_to_continuous
-    >>> Ac, Bc, Cc, Dc = bilinear_to_continuous([[0.5]], [[1.0]], [[1.0]], [[0.0]])
-    >>> z = (1 + 2j) / (1 - 2j)             # the point s = 2j
-    >>> bool(np.isclose(Dc[0, 0] + Cc[0, 0] * Bc[0, 0] / (2j - Ac[0, 0]), 1 / (z - 0.5)))
-    True
-    """
-    A, B, C, D = (np.asarray(X, dtype=float) for X in (A, B, C, D))
-    n = A.shape[0]
-    try:
-        M = np.linalg.inv(A + np.eye(n))
-    except np.linalg.LinAlgError:
-        raise NumericalError("the discrete system has a pole at z = -1: no bilinear image") from None
-    return M @ (A - np.eye(n)), math.sqrt(2.0) * M @ B, math.sqrt(2.0) * C @ M, D - C @ M @ B
-
-
-def bilinear_to_discrete(A: Any, B: Any, C: Any, D: Any) -> tuple[np.ndarray, ...]:
-    """The inverse of :func:`bilinear_to_continuous`: ``Gd(z) = Gc((z - 1) / (z + 1))``.
-
-    With ``M = (I - A)^-1``: ``Ad = (I + A) M``, ``Bd = sqrt(2) M B``, ``Cd = sqrt(2) C M``,
-    ``Dd = D + C M B``.
-
-    Parameters
-    ----------
-    A, B, C, D : array_like
-        No eigenvalue of ``A`` at ``s = 1`` (it would map to ``z = inf``).
-
-    Returns
-    -------
-    Ad, Bd, Cd, Dd : ndarray
-
-    Raises
-    ------
-    NumericalError
-        ``A`` has an eigenvalue at ``1``.
-
-    Examples
-    --------
-    >>> import numpy as np
-    >>> from mancal.loop.peak_reference import bilinear_to_continuous, bilinear_to_discrete
-    >>> sys = ([[0.5, 0.1], [0.0, -0.3]], [[1.0], [2.0]], [[1.0, -1.0]], [[0.2]])
-    >>> back = bilinear_to_discrete(*bilinear_to_continuous(*sys))
-    >>> all(np.allclose(a, b) for a, b in zip(back, sys))
-    True
-    """
-    A, B, C, D = (np.asarray(X, dtype=float) for X in (A, B, C, D))
-    n = A.shape[0]
-    try:
-        M = np.linalg.inv(np.eye(n) - A)
-    except np.linalg.LinAlgError:
-        raise NumericalError("the continuous system has a pole at s = 1: no bilinear image") from None
-    return (np.eye(n) + A) @ M, math.sqrt(2.0) * M @ B, math.sqrt(2.0) * C @ M, D + C @ M @ B
-
-
-def _plant_data(plant: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray, float | None]:
-    """``(A, B, C, Ts)`` of a sampled plant (``Ts`` its period) or a continuous one (``None``)."""
-    if isinstance(plant, SampledPlant):
-        return plant.A, plant.B, plant.C, plant.Ts
-    if isinstance(plant, AugmentedLoop):
-        raise ArgumentError("plant must be the plant (a SampledPlant, or an object with A, B, C), not an augmented "
-                            "loop: the reference chooses its own controller order")
-    try:
-        A, B, C = (np.asarray(getattr(plant, k), dtype=float) for k in ("A", "B", "C"))
-    except AttributeError:
-        raise ArgumentError(f"plant must be a SampledPlant or have A, B, C, got {type(plant).__name__}") from None
-    n = A.shape[0]
-    if A.shape != (n, n) or B.ndim != 2 or B.shape[0] != n or C.ndim != 2 or C.shape[1] != n:
-        raise ArgumentError(f"plant A, B, C must have shapes (n, n), (n, m), (q, n), got {A.shape}, {B.shape}, "
-                            f"{C.shape}")
-    return A, B, C, None
-
-
-@dataclass(frozen=True)
-class SensitivityLowerBound:
-    """The interpolation bound ``inf ||S||_inf >= value`` of a plant (module docstring).
-
-    Attributes
-    ----------
-    value : float
-        The bound (``>= 1``).
-    unstable_poles : ndarray, shape (k,)
-        The plant's poles in the unstable region (``z``, or ``s`` for a continuous plant).
-    zeros : ndarray, shape (l,)
-        Its finite zeros there that entered the bound.
-    delay_multiplicity : int
-        ``r`` of the zero at ``z = inf`` (``S = I + O(z^-r)``); ``0`` for a continuous plant.
-    discrete : bool
-    """
-
-    value: float
-    unstable_poles: np.ndarray = field(repr=False)
-    zeros: np.ndarray = field(repr=False)
-    delay_multiplicity: int
-    discrete: bool
-
-
-def _unit(v: np.ndarray) -> np.ndarray:
-    return v / np.linalg.norm(v)
-
-
-def _to_half_plane(points: np.ndarray, discrete: bool) -> np.ndarray:
-    return (points - 1.0) / (points + 1.0) if discrete else points
-
-
-def _unstable_poles(A: np.ndarray, C: np.ndarray, discrete: bool) -> tuple[np.ndarray, np.ndarray]:
-    """Unstable eigenvalues and their output directions ``C v`` (columns)."""
-    lam, V = scipy.linalg.eig(A)
-    bad = np.abs(lam) > 1.0 if discrete else lam.real > 0.0
-    return lam[bad], C @ V[:, bad]
-
-
-def _unstable_zeros(A: np.ndarray, B: np.ndarray, C: np.ndarray, poles: np.ndarray,
-                    discrete: bool) -> tuple[np.ndarray, np.ndarray]:
-    """Finite transmission zeros of a square plant in the unstable region, with their left
-    directions ``y`` (``y^H G(z) = 0``, rows), from the Rosenbrock pencil."""
-    n, m = B.shape
-    q = C.shape[0]
-    if m != q:
-        return np.zeros(0, complex), np.zeros((0, q), complex)
-    M = np.block([[A, B], [C, np.zeros((q, m))]])
-    N = np.zeros_like(M)
-    N[:n, :n] = np.eye(n)
-    ab, VL = scipy.linalg.eig(M, N, left=True, right=False, homogeneous_eigvals=True)
-    alpha, beta = ab
-    # beta ~ 0: the zeros at infinity (the delay's among them, accounted for exactly apart)
-    finite = np.abs(beta) > 1e-10 * np.abs(alpha)
-    z = alpha[finite] / beta[finite]
-    Y = VL[n:, finite].conj().T
-    scale = max(1.0, float(np.max(np.abs(np.linalg.eigvals(A)), initial=0.0)))
-    keep = (np.abs(z) > 1.0) & (np.abs(z) < 1e8 * scale) if discrete else (z.real > 0.0) & (np.abs(z) < 1e8 * scale)
-    # a zero on an unstable pole is a cancelled (hidden) mode: the loop cannot be stabilized
-    # through it and the pencil's vector there is no zero direction
-    for p in poles:
-        keep &= np.abs(z - p) > 1e-8 * max(1.0, abs(p))
-    keep &= np.linalg.norm(Y, axis=1) > 1e-12
-    return z[keep], np.array([_unit(y) for y in Y[keep]]).reshape(-1, q)
-
-
-def _delay_multiplicity(A: np.ndarray, B: np.ndarray, C: np.ndarray) -> int:
-    """``r``: one more than the number of leading Markov parameters ``C A^k B`` that are
-    exactly zero (structurally, through the delay line; a tiny but nonzero one counts as not
-    zero, which keeps the bound valid)."""
-    r, AkB = 1, B
-    while r <= A.shape[0] and not np.any(C @ AkB):
-        AkB = A @ AkB
-        r += 1
-    return r
-
-
-def _left_data(zeros_s: np.ndarray, Y: np.ndarray, r: int, q: int) -> tuple[np.ndarray, np.ndarray]:
-    """``(J, X)``: the zeros as left-tangential data, the delay's ``s = 1`` as ``q`` Jordan
-    blocks of size ``r`` (rows ``r - 1 - k`` of a block carry the ``k``-th derivative)."""
-    blocks, rows = [], []
-    if r > 0:
-        Jr = np.eye(r) + np.eye(r, k=1)
-        for lam in range(q):
-            blocks.append(Jr)
-            X = np.zeros((r, q))
-            X[-1, lam] = 1.0
-            rows.append(X)
-    for s, y in zip(zeros_s, Y):
-        blocks.append(np.array([[s]]))
-        rows.append(y.conj()[None, :])
-    if not blocks:
-        return np.zeros((0, 0), complex), np.zeros((0, q), complex)
-    return scipy.linalg.block_diag(*blocks).astype(complex), np.vstack(rows).astype(complex)
-
-
-def _pick_value(J: np.ndarray, X: np.ndarray, poles_s: np.ndarray, U: np.ndarray) -> float:
-    """The smallest ``gamma`` at which the bitangential Pick matrix is positive semidefinite."""
-    if J.shape[0] == 0 or poles_s.size == 0:
-        return 1.0
-    P = np.diag(poles_s)
-    L1 = scipy.linalg.solve_continuous_lyapunov(J, X @ X.conj().T)
-    R = scipy.linalg.solve_continuous_lyapunov(P.conj().T, U.conj().T @ U)
-    Gam = scipy.linalg.solve_sylvester(-J, P, -X @ U)
-    # pseudo-inverses on the ranges: repeated data (the same point and direction twice) adds
-    # nothing and leaves the matrices singular
-    def half_inv(M: np.ndarray) -> np.ndarray:
-        w, V = np.linalg.eigh(0.5 * (M + M.conj().T))
-        ok = w > 1e-13 * max(float(w.max()), 1e-300)
-        return V[:, ok] / np.sqrt(w[ok])
-    Li, Ri = half_inv(L1), half_inv(R)
-    T = Li.conj().T @ Gam @ Ri
-    return math.sqrt(1.0 + float(np.linalg.norm(T, 2)) ** 2)
-
-
-def sensitivity_lower_bound(plant: Any) -> SensitivityLowerBound:
-    """``inf ||S||_inf >= L`` over all stabilizing controllers, by the bitangential Pick matrix
-    of the unstable poles, the zeros in the unstable region and (sampled) the delay's zero at
-    infinity (module docstring).
-
-    Parameters
-    ----------
-    plant : SampledPlant or object with ``A, B, C``
-        Sampled (with its delay line) or continuous, strictly proper.
-
-    Returns
-    -------
-    SensitivityLowerBound
-
-    Examples
-    --------
-    >>> import numpy as np
-    >>> from types import SimpleNamespace
-    >>> from mancal.loop.peak_reference import sensitivity_lower_bound
-    >>> # G = (4 - s) / ((s - 1)(s + 1)): one unstable pole p = 1, one zero z = 4
-    >>> A, B, C = np.array([[0.0, 1.0], [1.0, 0.0]]), np.array([[0.0], [1.0]]), np.array([[4.0, -1.0]])
-    >>> b = sensitivity_lower_bound(SimpleNamespace(A=A, B=B, C=C))
-    >>> round(b.value, 12), round(5 / 3, 12)
-    (1.666666666667, 1.666666666667)
-    """
-    A, B, C, Ts = _plant_data(plant)
-    discrete = Ts is not None
-    poles, Upole = _unstable_poles(A, C, discrete)
-    zeros, Y = _unstable_zeros(A, B, C, poles, discrete)
-    r = _delay_multiplicity(A, B, C) if discrete else 0
-    if np.any(np.linalg.norm(Upole, axis=0) == 0.0):
-        raise NumericalError("an unstable pole of the plant is not seen by the sensors: no controller stabilizes it")
-    U = np.column_stack([_unit(u) for u in Upole.T]) if poles.size else Upole
-    J, X = _left_data(_to_half_plane(zeros, discrete), Y, r, C.shape[0])
-    value = _pick_value(J, X, _to_half_plane(poles, discrete), U)
-    return SensitivityLowerBound(value=value, unstable_poles=poles, zeros=zeros, delay_multiplicity=r,
-                                 discrete=discrete)
 
 
 def _slycot() -> Any:
@@ -437,14 +159,11 @@ def _bisect(admissible: Any, lo: float, margins: tuple[float, ...],
     controllers there and at ``(1 + margin)`` above it (the central controller at the optimum
     is near singular): ``(gamma_optimal, [(gamma, K), ...])``. ``admissible(gamma)`` is the
     stabilizing loop gain at ``gamma`` or ``None``."""
-    hi, K_hi = None, None
-    for start in (1.5 * lo, 3.0 * lo, 10.0 * lo, 1e2 * lo, 1e4 * lo):
-        K_hi = admissible(start)
-        if K_hi is not None:
-            hi = start
-            break
-    if hi is None:
+    found = next(((g, K) for g in (1.5 * lo, 3.0 * lo, 10.0 * lo, 1e2 * lo, 1e4 * lo)
+                  if (K := admissible(g)) is not None), None)
+    if found is None:
         return None
+    hi, K_hi = found
     while hi - lo > rtol * lo:
         mid = 0.5 * (lo + hi)
         K_mid = admissible(mid)
@@ -489,7 +208,8 @@ class PeakReference:
         ``max_w |S_ii|`` of the same controller, per sensor channel.
     channel_peak_hz : tuple of float
     lower_bound : float
-        L: no stabilizing LTI controller has a smaller peak (:func:`sensitivity_lower_bound`).
+        L: no stabilizing LTI controller has a smaller peak
+        (:func:`~mancal.loop.sensitivity_bound.sensitivity_lower_bound`).
     bound : SensitivityLowerBound
         The data of L.
     gamma : float
@@ -541,7 +261,8 @@ class PeakReference:
         --------
         >>> import numpy as np
         >>> from mancal.loop.augment import augment
-        >>> from mancal.loop.peak_reference import PeakReference, SensitivityLowerBound
+        >>> from mancal.loop.peak_reference import PeakReference
+        >>> from mancal.loop.sensitivity_bound import SensitivityLowerBound
         >>> b = SensitivityLowerBound(1.1, np.zeros(0), np.zeros(0), 2, True)
         >>> ref = PeakReference(1.2, 50.0, (1.1,), (40.0,), 1.1, b, 1.21, 1.2, 1e-4, np.zeros((2, 2)),
         ...                     augment([[0.0]], [[1.0]], [[1.0]], nk=1), 1, 0.9, 1e-4)
@@ -560,7 +281,8 @@ class PeakReference:
         --------
         >>> import numpy as np
         >>> from mancal.loop.augment import augment
-        >>> from mancal.loop.peak_reference import PeakReference, SensitivityLowerBound
+        >>> from mancal.loop.peak_reference import PeakReference
+        >>> from mancal.loop.sensitivity_bound import SensitivityLowerBound
         >>> b = SensitivityLowerBound(1.1, np.zeros(0), np.zeros(0), 2, True)
         >>> ref = PeakReference(1.2, 50.0, (1.1,), (40.0,), 1.1, b, 1.21, 1.2, 1e-4, np.zeros((2, 2)),
         ...                     augment([[0.0]], [[1.0]], [[1.0]], nk=1), 1, 0.9, 1e-4)
@@ -628,7 +350,7 @@ def peak_reference(plant: Any, *, eps: float = 1e-4, margins: tuple[float, ...] 
     """
     slycot = _slycot()
     e = _check_eps(eps)
-    A, B, C, Ts = _plant_data(plant)
+    A, B, C, Ts = plant_matrices(plant)
     discrete = Ts is not None
     n = A.shape[0]
     loop = discrete_augment(plant, n) if discrete else augment(A, B, C, n)
@@ -660,7 +382,7 @@ def _candidates_at(slycot: Any, plant: tuple[np.ndarray, ...], loop: AugmentedLo
     # is one already; a continuous plant's time is scaled by its fastest mode (norms unchanged)
     w0 = 1.0 if discrete else max(float(np.max(np.abs(np.linalg.eigvals(A)))), 1e-300)
     P = bilinear_to_continuous(*P) if discrete else (P[0] / w0, P[1] / w0, P[2], P[3])
-    hi = math.pi / Ts if discrete else 10.0 * w0
+    hi = math.pi / Ts if Ts is not None else 10.0 * w0
     grid = np.logspace(math.log10(hi) - 6.0, math.log10(hi), 300)
     cands, gamma_opt = [], math.inf
     for coords in _coordinates(slycot, *P[:3]):

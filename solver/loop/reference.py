@@ -33,6 +33,18 @@ fixed-order design minimizes, so the ratio can fall below one; the full-state op
 ``J_sf = tr(X Wp)`` (``X`` the control Riccati solution) is a lower bound of every controller's
 cost from ``Wp``, and ``J_fixed / J_sf >= 1`` always.
 
+The sensitivity peak
+--------------------
+For the sensitivity at the sensor point the reference is the best achievable peak
+``inf ||S||_inf`` over every stabilizing LTI controller, stated as "between L and U":
+:func:`mancal.loop.peak_reference.peak_reference` synthesizes a full-order H-infinity
+controller of a regularized problem and certifies its peak on the real loop (U), and bounds the
+infimum from below by the interpolation conditions that the unstable poles, the zeros outside
+the unit circle and the computation delay's zero at infinity put on ``S`` (L). Its sibling of
+:func:`fixed_order_price`, :func:`mancal.loop.peak_reference.peak_price`, reports a designed
+controller's ``peak_fixed / peak_best`` and ``peak_fixed / L``; the values on the prototype
+and the ROSS rotor are printed by ``benchmarks/bench_peak_reference.py``.
+
 Examples
 --------
 >>> import mancal, numpy as np
