@@ -15,7 +15,7 @@ import mancal
 
 _SKIP = ("mancal.generated.", "mancal.derive.")
 #: Modules of an optional extra: their examples run where the extra is installed (CI installs it).
-_EXTRAS = {"mancal.interop.ross": "ross"}
+_EXTRAS = {"mancal.interop.ross": "ross", "mancal.loop.peak_reference": "slycot"}
 
 
 def _modules() -> list[str]:

@@ -52,8 +52,6 @@ those of the MIMO-optimal controller, not each channel's own optimum (the pole c
 
 Examples
 --------
->>> import pytest
->>> _ = pytest.importorskip("slycot")
 >>> import mancal
 >>> from mancal.loop.plant import realistic_plant
 >>> from mancal.loop.sampled import sampled_plant
@@ -337,8 +335,6 @@ def peak_reference(plant: Any, *, eps: float = 1e-4, margins: tuple[float, ...] 
 
     Examples
     --------
-    >>> import pytest
-    >>> _ = pytest.importorskip("slycot")
     >>> from types import SimpleNamespace
     >>> import numpy as np
     >>> from mancal.loop.peak_reference import peak_reference
@@ -348,8 +344,8 @@ def peak_reference(plant: Any, *, eps: float = 1e-4, margins: tuple[float, ...] 
     >>> round(ref.lower_bound, 6), bool(ref.lower_bound <= ref.peak < 1.01 * ref.lower_bound)
     (1.666667, True)
     """
-    slycot = _slycot()
     e = _check_eps(eps)
+    slycot = _slycot()
     A, B, C, Ts = plant_matrices(plant)
     discrete = Ts is not None
     n = A.shape[0]
