@@ -22,7 +22,7 @@ from mancal.loop.reference import lqg_reference
 from mancal.loop.sampled import SampledPlant, discrete_augment, discretize_parametrization, sampled_plant
 from mancal.loop.sensitivity import sensor_sensitivity, sensor_sensitivity_peaks
 from mancal.loop.sensitivity_bound import sensitivity_lower_bound
-from mancal.loop.spec import tie_channels
+from mancal.loop.spec import load_spec, spec_parametrization, spec_start, tie_channels
 
 Ts = 1e-4
 
@@ -147,14 +147,28 @@ def test_prototype_reference_stabilizes_and_its_peak_agrees_with_a_dense_grid(pr
     assert f"{ref.peak:.4f}" in ref.sentence() and f"{ref.lower_bound:.4f}" in ref.sentence()
 
 
-def test_fixed_and_full_order_controllers_peak_above_the_lower_bound(prototype):
+@pytest.mark.parametrize("name", ["proto-pd", "proto-pd2p"])
+def test_shipped_fixed_order_designs_peak_above_the_lower_bound(prototype, name):
+    """The shipped specs' filtered PD and PD2p, at their start and at their trace-optimal gains."""
+    plant, sp, ref = prototype
+    spec = load_spec(name)
+    par = discretize_parametrization(spec_parametrization(spec, 4, 4, mancal.load_system("prototype")), Ts)
+    da = discrete_augment(sp, par.nk)
+    start = spec_start(spec, par)
+    T = plant.embedding()
+    design = design_constrained(da, par, start, criterion="trace", W=da.initial_weight(T @ T.T / T.shape[1]))
+    for theta in (start, design.theta):
+        price = peak_price(ref, da, par, theta)
+        assert price.ratio_lower >= 1.0 and price.ratio == price.peak_fixed / ref.peak
+        assert price.fixed_order == par.nk and f"{price.ratio:.4g} times" in price.sentence()
+
+
+def test_other_controllers_peak_above_the_lower_bound(prototype):
     plant, sp, ref = prototype
     par = discretize_parametrization(pd2p(4, 4, tau=1e-4), Ts)
     da = discrete_augment(sp, par.nk)
-    for theta in ([-11155.7, -21.733], [-14000.0, -25.0], [-9000.0, -30.0]):
-        price = peak_price(ref, da, par, theta)
-        assert price.ratio_lower >= 1.0 and price.ratio == price.peak_fixed / ref.peak
-        assert f"{price.ratio:.4g} times" in price.sentence()
+    for theta in ([-14000.0, -25.0], [-9000.0, -30.0]):
+        assert peak_price(ref, da, par, theta).ratio_lower >= 1.0
     # full-order controllers that optimize something else (LQG at three sensor noise levels)
     T = plant.embedding()
     for noise in (1e-7, 1e-6, 1e-5):

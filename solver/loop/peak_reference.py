@@ -11,7 +11,7 @@ Upper bound U: a synthesized controller
 ---------------------------------------
 ``min ||S||_inf`` alone is a singular H-infinity problem (no weight on the control, no noise
 on the plant): its infimum is approached by controllers whose gain grows without bound. The
-regularized problem
+regularized problem::
 
     min over K of || [[S,        eps S G / g],
                       [eps g K S, eps^2 K S G]] ||_inf
@@ -457,8 +457,8 @@ class PeakPrice:
         """
         return (f"The {self.fixed_order}-state controller peaks at {self.peak_fixed:.4g} "
                 f"({20.0 * math.log10(self.peak_fixed):.2f} dB, {self.peak_fixed_hz:.4g} Hz): {self.ratio:.4g} times "
-                f"the {self.full_order}-state H-infinity reference's {self.peak_best:.4g} and {self.ratio_lower:.4g} "
-                f"times the bound {self.lower_bound:.4g} below which no controller reaches.")
+                f"the {self.full_order}-state H-infinity reference's {self.peak_best:.5g} and {self.ratio_lower:.4g} "
+                f"times the bound {self.lower_bound:.5g} below which no controller reaches.")
 
     def to_dict(self) -> dict:
         """JSON-ready form.
