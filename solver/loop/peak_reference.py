@@ -315,7 +315,7 @@ def peak_reference(plant: Any, *, eps: float = 1e-4, margins: tuple[float, ...] 
         The regularization in ``(0, 1)``: U decreases towards the infimum as ``eps -> 0``, but
         the Riccati equations grow ill-conditioned (a continuous plant, whose infimum needs an
         unbounded bandwidth, sooner than a sampled one). Where the synthesis at ``eps`` yields
-        no stabilizing controller, ``10 eps``, ``100 eps``, ... up to ``1`` are tried; the
+        no stabilizing controller, ``10 eps``, ``100 eps``, ... below ``1`` are tried; the
         result's ``eps`` is the one used.
     margins : tuple of float
         Relative margins above the optimal gamma at which further candidates are built.
@@ -331,7 +331,7 @@ def peak_reference(plant: Any, *, eps: float = 1e-4, margins: tuple[float, ...] 
     ArgumentError
         A bad plant or ``eps``.
     NumericalError
-        No ``eps`` up to ``1`` gives a controller that stabilizes the real loop.
+        No ``eps`` below ``1`` gives a controller that stabilizes the real loop.
 
     Examples
     --------
@@ -351,11 +351,14 @@ def peak_reference(plant: Any, *, eps: float = 1e-4, margins: tuple[float, ...] 
     n = A.shape[0]
     loop = discrete_augment(plant, n) if discrete else augment(A, B, C, n)
     bound = sensitivity_lower_bound(plant)
+    # eps, 10 eps, ... while below one: the first at which the synthesis yields a controller
+    ladder = [e * 10.0 ** k for k in range(int(math.floor(-math.log10(e) + 1e-9)) + 1) if e * 10.0 ** k < 1.0 - 1e-9]
     tried, found = [], None
-    while found is None and e < 1.0:
+    for e in ladder:
         tried.append(e)
         found = _candidates_at(slycot, (A, B, C), loop, Ts, e, bound.value, margins)
-        e = e if found is not None else 10.0 * e
+        if found is not None:
+            break
     if found is None:
         raise NumericalError(f"the H-infinity synthesis (SB10FD) found no controller that stabilizes the loop at eps = "
                              f"{', '.join(f'{t:g}' for t in tried)} (is the plant stabilizable and detectable?)")
