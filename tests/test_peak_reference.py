@@ -90,6 +90,19 @@ def test_lower_bound_of_the_delay_is_caratheodory_fejer(delay):
     assert b.value == pytest.approx(a ** (delay + 1), rel=1e-8)     # the closed form of both
 
 
+def test_lower_bound_of_two_poles_and_a_simple_zero_at_infinity_is_their_product():
+    """G(z) = (z - 0.5) / ((z - a1)(z - a2)): relative degree one, its finite zero inside the
+    circle; S = 1 at z = inf and S(a_i) = 0 give 1 / |B(0)| = a1 a2 (B the Blaschke product of
+    the poles in 1/z)."""
+    a1, a2 = 1.3, 1.1
+    sp = SampledPlant(A=np.array([[a1 + a2, -a1 * a2], [1.0, 0.0]]), B=np.array([[1.0], [0.0]]),
+                      C=np.array([[1.0, -0.5]]), Wd=np.eye(3), Gx=np.zeros((3, 2)), Gv=np.zeros((3, 1)), Ts=1.0,
+                      delay=0, N=2, m=1, q=1)
+    b = sensitivity_lower_bound(sp)
+    assert b.delay_multiplicity == 1 and b.zeros.size == 0
+    assert b.value == pytest.approx(a1 * a2, rel=1e-10)
+
+
 @pytest.mark.parametrize("theta", [0.0, 0.6, 1.2])
 def test_mimo_lower_bound_is_skogestads_angle_formula(theta):
     """G = A_z R B_p: B_p = diag(1/(s - p), 1/(s + 2)), R a rotation, A_z = diag((z - s)/(s + z), 1):

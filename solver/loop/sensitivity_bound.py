@@ -19,7 +19,11 @@ right half plane, or outside the unit circle):
   discrete loop, and there ``S = I + G K S = I + O(z^-r)`` in every direction: ``S(inf) = I``
   and its first ``r - 1`` derivatives in ``1/z`` vanish, whatever the controller. (The
   delay's pole is at ``z = 0``, inside the circle, and constrains nothing; its zero at
-  infinity is what costs.) The bilinear map sends ``z = inf`` to ``s = 1``: a zero of
+  infinity is what costs. In the backward-shift variable ``lambda = 1/z``, where the stable
+  region is the disc, this is the delay's zero at ``lambda = 0``: ``S(0) = I`` there, with
+  ``r - 1`` vanishing derivatives. For a SISO plant with one unstable pole ``p`` and no other
+  zero the bound is ``|p|^r``: each sample of delay multiplies the least achievable peak by
+  ``|p|``.) The bilinear map sends ``z = inf`` to ``s = 1``: a zero of
   multiplicity ``r`` in all directions. A continuous strictly proper plant has its zero at
   infinity on the boundary, which only gives ``||S|| >= 1``.
 
@@ -28,15 +32,17 @@ bitangential Pick matrix (Ball, Gohberg and Rodman 1990) is positive semidefinit
 half plane, with the zeros as left data ``(J, X, X / gamma)`` (``J`` in Jordan form for the
 multiple zero at ``s = 1``) and the poles as right data ``(P, U, 0)``::
 
-    J L1 + L1 J^H = X X^H,   J L2 + L2 J^H = X X^H,   P^H R + R P = U^H U,
-    Gam P - J Gam = -X U,
-    [[L1 - L2 / gamma^2, Gam / gamma], [Gam^H / gamma, R]] >= 0,
+    J Z + Z J^H = X X^H,   P^H R + R P = U^H U,   Gam P - J Gam = -X U,
+    [[(1 - 1 / gamma^2) Z, Gam / gamma], [Gam^H / gamma, R]] >= 0
 
-so ``L = sqrt(lambda_max(L1^-1 (L2 + Gam R^-1 Gam^H)))`` (:func:`sensitivity_lower_bound`).
-For one pole and one zero this is Skogestad and Postlethwaite's
-``sqrt(sin^2 phi + cos^2 phi |z + p|^2 / |z - p|^2)`` and for a SISO plant with one unstable
-pole ``|(z + p) / (z - p)|``; for the sampled SISO plant with only its delay zero at infinity
-it is ``prod |p_i|`` over the discrete unstable poles. When the data are all of the
+(the zeros' values ``X / gamma`` are their directions scaled, so one Lyapunov solution serves
+both terms), so ``L = sqrt(1 + lambda_max(Z^-1 Gam R^-1 Gam^H))``
+(:func:`sensitivity_lower_bound`). For one pole and one zero this is Skogestad and
+Postlethwaite's ``sqrt(sin^2 phi + cos^2 phi |z + p|^2 / |z - p|^2)``, and for a SISO plant
+with one unstable pole ``|(z + p) / (z - p)|``; for a sampled SISO plant whose only zero
+outside the circle is a simple one at infinity (``r = 1``) it is ``prod |p_i|`` over the
+discrete unstable poles (``1 / |B(0)|``, ``B`` their Blaschke product in ``1/z``), and with
+one unstable pole ``|p|^r``. When the data are all of the
 constraints the bound is the exact infimum (Nevanlinna-Pick); the zeros are computed from the
 Rosenbrock pencil of a square plant (a non-square plant contributes only its poles and its
 zero at infinity), so L is a valid bound to the accuracy of the computed poles and zeros.
