@@ -194,7 +194,8 @@ class VoltageLimitSpec(OutputLimitSpec):
 
 @dataclass(frozen=True)
 class ZoneSpec:
-    """``[constraints.zone]``: every channel's sensitivity peak at the sensor point at most ``peak``.
+    """``[constraints.zone]``: every channel's sensitivity peak at the sensor point at most ``peak``,
+    and optionally the MIMO one, ``sigma_max(S(w)) <= mimo``.
 
     Attributes
     ----------
@@ -202,10 +203,17 @@ class ZoneSpec:
         The bound (> 1), given or from an ISO 14839-3 zone (:data:`mancal.iso.ZONES`).
     points : int
         Frequencies of the constraint's grid.
+    mimo : float or None
+        The bound on the largest singular value of the sensitivity matrix at the sensor point
+        on the same grid (:func:`mancal.loop.sensitivity.mimo_sensitivity_rows`): the file's
+        ``mimo = true`` is ``peak``, a number its own bound (> 1); ``None`` (``mimo = false``,
+        the default): per channel only. Since ``|S_ii| <= sigma_max(S)``, ``mimo <= peak``
+        bounds the channels too.
     """
 
     peak: float = 3.0
     points: int = 150
+    mimo: float | None = None
 
 
 @dataclass(frozen=True)
@@ -272,8 +280,14 @@ def parse_constraints(cons: Mapping[str, Any], source: str, *, x0_given: bool, s
     --------
     >>> c = parse_constraints({"zone": {"zone": "B"}, "bounds": {"kd": [-100, 0]}}, "f.toml",
     ...                       x0_given=False, sampled=False)
-    >>> c.zone.peak, c.bounds["kd"], c.current
-    (4.0, (-100.0, 0.0), None)
+    >>> c.zone.peak, c.zone.mimo, c.bounds["kd"], c.current
+    (4.0, None, (-100.0, 0.0), None)
+    >>> parse_constraints({"zone": {"zone": "A", "mimo": True}}, "f.toml", x0_given=False, sampled=True).zone.mimo
+    3.0
+    >>> parse_constraints({"zone": {"mimo": "yes"}}, "f.toml", x0_given=False, sampled=True)
+    Traceback (most recent call last):
+    ...
+    mancal.errors.ParameterError: f.toml: constraints.zone.mimo must be true, false or a bound > 1, got 'yes'
     >>> parse_constraints({"voltage": {"limit": 150.0}}, "f.toml", x0_given=True, sampled=True).voltage.limit
     150.0
     >>> parse_constraints({"damping": {"zeta": 0.05}}, "f.toml", x0_given=False, sampled=True).requirements[0].name
@@ -334,14 +348,30 @@ def _modal(cons: Mapping[str, Any], kind: str, source: str) -> ModalSpec | None:
 
 
 def _zone(t: Mapping[str, Any], source: str) -> ZoneSpec:
-    check_keys(t, {"peak", "zone", "points"}, "constraints.zone.", source)
+    check_keys(t, {"peak", "zone", "points", "mimo"}, "constraints.zone.", source)
     if "peak" in t and "zone" in t:
         raise ParameterError(f"{source}: constraints.zone: give peak or zone, not both")
     peak = (ZONES[choice(t["zone"], "constraints.zone.zone", source, tuple(ZONES))] if "zone" in t else
             number(t.get("peak", ZoneSpec.peak), "constraints.zone.peak", source))
     if peak <= 1.0:
         raise ParameterError(f"{source}: constraints.zone.peak must be > 1 (a sensitivity peak), got {peak!r}")
-    return ZoneSpec(peak=peak, points=whole(t.get("points", ZoneSpec.points), "constraints.zone.points", source, 10))
+    return ZoneSpec(peak=peak, points=whole(t.get("points", ZoneSpec.points), "constraints.zone.points", source, 10),
+                    mimo=_zone_mimo(t.get("mimo", False), peak, source))
+
+
+def _zone_mimo(v: Any, peak: float, source: str) -> float | None:
+    """``constraints.zone.mimo``: ``true`` (the channels' ``peak``), ``false`` (none) or a bound > 1."""
+    if v is True:
+        return peak
+    if v is False:
+        return None
+    bad = f"{source}: constraints.zone.mimo must be true, false or a bound > 1, got {v!r}"
+    if not isinstance(v, (int, float)):
+        raise ParameterError(bad)
+    bound = float(v)
+    if not (bound > 1.0 and bound < float("inf")):
+        raise ParameterError(bad)
+    return bound
 
 
 def _initial_set(t: Mapping[str, Any], key: str, source: str, x0_given: bool) -> tuple[str, tuple[float, ...] | None]:

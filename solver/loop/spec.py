@@ -53,8 +53,21 @@ name the file and the key; the ``[constraints]`` tables are parsed by
     [constraints.zone]                    # every channel's sensitivity peak at the sensor point
     peak = 3.0                            # or zone = "A" / "B" / "C"
     points = 150
+    mimo = false                          # true: sigma_max(S) <= peak as well; a number: its bound
     [constraints.bounds]
     kd = [-100.0, 0.0]                    # per parameter name: [lo, hi]
+
+The zone table bounds the sensitivity at the sensor point, each channel's ``|S_ii(w)|`` with
+the other loops closed (the ISO 14839-3 figure) on a logarithmic grid of ``points``
+frequencies from 10 Hz to the Nyquist frequency (20 kHz for a continuous loop). ``mimo``
+adds the rows of the MIMO sensitivity ``sigma_max(S(w)) <= bound`` on the same grid
+(:func:`mancal.loop.sensitivity.mimo_sensitivity_rows`): the worst-direction disturbance
+amplification, which the channel peaks do not bound (a disturbance on several axes at once
+can be amplified more than on any one). ``mimo = true`` takes the channels' ``peak`` as its
+bound, a number > 1 sets its own; ``|S_ii| <= sigma_max(S)``, so a MIMO bound below ``peak``
+bounds the channels as well. After the solve both are certified off the grid by the
+Hamiltonian iteration (:func:`mancal.loop.sensitivity.hinf_peak`), the grid refined where a
+peak slipped between its points.
 
 Examples
 --------

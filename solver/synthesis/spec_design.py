@@ -209,7 +209,7 @@ class DesignSetup:
             Ts = spec.loop.digital.Ts if self.sampled else None
             hi = (math.pi / Ts) * 0.999 if Ts else 2 * math.pi * 2e4
             w = np.logspace(math.log10(2 * math.pi * 10.0), math.log10(hi), spec.zone.points)
-            out["sensitivity"] = SensitivityLimit(spec.zone.peak, w, Ts)
+            out["sensitivity"] = SensitivityLimit(spec.zone.peak, w, Ts, mimo=spec.zone.mimo)
         return out
 
     def periodic_loop(self, horizon_s: float, phases: int = 0):
