@@ -427,7 +427,8 @@ class FrequencyMargin:
         ``"down"`` or ``"up"``: the limiting direction.
     common : ShiftBoundary
     modes : tuple of ShiftBoundary
-        One per group of :func:`flexible_groups`, in its order.
+        One per group shifted alone (every group of :func:`flexible_groups` by default, in its
+        order).
     boundary : str
         What was crossed: ``"spectral radius 1"``, ``"spectral abscissa 0"`` or a requirement's name.
     limit : float
@@ -467,7 +468,7 @@ class FrequencyMargin:
 
 def frequency_margin(flex: FlexiblePlant, par: ControllerParametrization, theta: Any, spec: LoopSpec | None = None,
                      *, requirement: ModalRequirement | None = None, limit: float = 0.2, step: float = 0.01,
-                     per_mode: bool = True, damping: str = "stiffness") -> FrequencyMargin:
+                     per_mode: bool | Sequence[int] = True, damping: str = "stiffness") -> FrequencyMargin:
     """The largest fraction of modal frequency shift the controller keeps the loop stable for.
 
     Parameters
@@ -486,8 +487,9 @@ def frequency_margin(flex: FlexiblePlant, par: ControllerParametrization, theta:
         Largest fraction searched, in (0, 1).
     step : float
         The outward scan's step (module docstring).
-    per_mode : bool
-        Also shift each frequency group alone.
+    per_mode : bool or sequence of int
+        Also shift each frequency group alone (``True``), none (``False``), or the groups of
+        these indices in :func:`flexible_groups`.
     damping : str
         As :func:`shifted_plant`.
 
@@ -538,7 +540,10 @@ def frequency_margin(flex: FlexiblePlant, par: ControllerParametrization, theta:
 
     common = crossings("all", None)
     groups = flexible_groups(flex)
-    modes = tuple(crossings(f"{flex.frequencies[g[0]]:.1f} Hz", j) for j, g in enumerate(groups)) if per_mode else ()
+    chosen = range(ng) if per_mode is True else () if per_mode is False else [int(j) for j in per_mode]
+    if any(not 0 <= j < ng for j in chosen):
+        raise ArgumentError(f"per_mode: group indices are 0..{ng - 1} (flexible_groups), got {list(chosen)}")
+    modes = tuple(crossings(f"{flex.frequencies[groups[j][0]]:.1f} Hz", j) for j in chosen)
     best = min([(b.down, b.scenario, "down") for b in (common,) + modes]
                + [(b.up, b.scenario, "up") for b in (common,) + modes], key=lambda t: t[0])
     return FrequencyMargin(delta=best[0], scenario=best[1], direction=best[2], common=common, modes=modes,
