@@ -42,7 +42,7 @@ of the boundary function (so that the first crossing is found, not a later one),
 crossing is located in that step by Brent's method. The margin is the smallest of these
 crossings, with the scenario and direction that give it. It is the margin over the scenarios
 examined, an upper bound of the margin over every combination of factors in
-``[1 - delta, 1 + delta]`` (a crossing closer than one step to another and back is not seen).
+``[1 - delta, 1 + delta]`` (an excursion past the boundary and back within one step is not seen).
 
 :func:`gain_margin` is the classical one: the factors ``k`` on the controller's output (every
 channel together) between which the loop stays stable. An open-loop unstable plant has a lower
