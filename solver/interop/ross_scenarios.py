@@ -182,7 +182,7 @@ def _law(flex: FlexiblePlant, factors: Any, damping: str) -> tuple[np.ndarray, n
     return F, (F if damping == "stiffness" else np.sqrt(F))
 
 
-def shifted_plant(flex: FlexiblePlant, factors: float | Sequence[float], *,
+def shifted_plant(flex: FlexiblePlant, factors: float | Sequence[float] | np.ndarray, *,
                   damping: str = "stiffness") -> FlexiblePlant:
     """The plant with its kept flexible modes' natural frequencies scaled, mode shapes kept.
 
