@@ -238,6 +238,8 @@ def test_gain_margin_of_the_ross_loop_is_on_the_unit_circle(ross_loop):
         assert abs(float(np.max(np.abs(np.linalg.eigvals(da.closed_loop(Kk))))) - 1) < 1e-9
     with pytest.raises(NumericalError, match="needs a stabilizing gain"):
         gain_margin(da, 0.5 * par.K(free.theta))
+    with pytest.raises(ArgumentError, match=r"K must have the loop's shape \(8, 8\), got \(4, 4\)"):
+        gain_margin(da, np.eye(4))
 
 
 @pytest.mark.slow

@@ -599,6 +599,8 @@ def gain_margin(loop: Any, K: Any, *, max_db: float = 60.0, step_db: float = 0.2
 
     Raises
     ------
+    ArgumentError
+        ``K`` not of the loop's shape, a search limit or step that is not positive.
     NumericalError
         ``K`` does not stabilize the loop.
 
@@ -613,6 +615,10 @@ def gain_margin(loop: Any, K: Any, *, max_db: float = 60.0, step_db: float = 0.2
     (0.5, inf)
     """
     K = np.asarray(K, dtype=float)
+    if K.shape != tuple(loop.K_shape):
+        raise ArgumentError(f"gain_margin: K must have the loop's shape {tuple(loop.K_shape)}, got {K.shape}")
+    if not (max_db > 0 and 0 < step_db <= max_db):
+        raise ArgumentError(f"gain_margin: max_db must be > 0 and step_db in (0, max_db], got {max_db!r}, {step_db!r}")
     m = loop.m
 
     def fun(logk: float) -> float:
