@@ -1,5 +1,6 @@
 import warnings
 
+import numpy as np
 import pytest
 
 from mancal.model.params import ParameterWarning
@@ -35,6 +36,27 @@ def academic():
     from mancal.model.systems import load_system
 
     return load_system("academic")
+
+
+@pytest.fixture(scope="session")
+def ss_response():
+    """``C (s I - A)^-1 B + D`` of a python-control state-space system at the complex point
+    ``s``, by a dense LU solve.
+
+    The tests check mancal's loops against python-control's *interconnections* (feedback,
+    series, c2d); evaluating them is left to this solve because python-control evaluates
+    through slycot's TB05AD when slycot is installed, and on the realistic loop (``cond(A)``
+    near 1e11, states from metres to amperes) that loses about 1e-6 relative: measured against
+    a 40-digit mpmath evaluation, this solve and mancal agree with it to 3e-14, TB05AD to 1e-6.
+    """
+
+    def response(sys, s):
+        A, B, C, D = (np.asarray(M, dtype=complex) for M in (sys.A, sys.B, sys.C, sys.D))
+        if A.size == 0:
+            return D
+        return C @ np.linalg.solve(s * np.eye(A.shape[0]) - A, B) + D
+
+    return response
 
 
 # CI runs the property tests on a fixed set of examples (a red CI must mean a regression, not

@@ -380,7 +380,7 @@ def test_sampled_cost_tends_to_the_continuous_one(plant):
 
 # ---------------------------------------------------------------- sensitivity at the sensor point
 
-def test_sensor_sensitivity_against_python_control(proto, plant):
+def test_sensor_sensitivity_against_python_control(proto, plant, ss_response):
     from mancal.loop.sensitivity import sensor_sensitivity, sensor_sensitivity_peaks
 
     tau = 1e-4
@@ -395,7 +395,7 @@ def test_sensor_sensitivity_against_python_control(proto, plant):
     Kc = control.ss(AK, BK, CK, DK)
     S_ref = control.feedback(control.ss([], [], [], np.eye(4)), G * Kc, sign=+1)
     S = sensor_sensitivity(augment_plant(plant, par.nk), par.K(theta), w)
-    assert np.allclose(S, np.array([S_ref(1j * wk) for wk in w]), rtol=1e-8, atol=1e-10)
+    assert np.allclose(S, np.array([ss_response(S_ref, 1j * wk) for wk in w]), rtol=1e-8, atol=1e-10)
     # sampled: the discrete plant (with its delay) and the discrete controller
     dpar = discretize_parametrization(par, TS)
     sp = sampled_plant(plant)
@@ -404,7 +404,7 @@ def test_sensor_sensitivity_against_python_control(proto, plant):
     Kd = control.ss(*dpar.blocks(theta), TS)
     Sd_ref = control.feedback(control.ss([], [], [], np.eye(4), TS), Gd * Kd, sign=+1)
     Sd = sensor_sensitivity(da, dpar.K(theta), w, Ts=TS)
-    assert np.allclose(Sd, np.array([Sd_ref(np.exp(1j * wk * TS)) for wk in w]), rtol=1e-8, atol=1e-10)
+    assert np.allclose(Sd, np.array([ss_response(Sd_ref, np.exp(1j * wk * TS)) for wk in w]), rtol=1e-8, atol=1e-10)
     # peaks: refined maxima are at least the grid values and match a dense scan
     res = sensor_sensitivity_peaks(da, dpar.K(theta), Ts=TS)
     dense = np.logspace(np.log10(2 * np.pi * 50), np.log10(np.pi / TS), 20000)

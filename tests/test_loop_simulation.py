@@ -187,7 +187,7 @@ def test_refusals(proto):
 # ------------------------------------------------------------------ ISO 14839-3 at the sensor point
 
 @pytest.mark.parametrize("sampled", [False, True])
-def test_channel_sensitivity_is_the_loop_broken_there_with_the_others_closed(proto, sampled):
+def test_channel_sensitivity_is_the_loop_broken_there_with_the_others_closed(proto, sampled, ss_response):
     """S_ii from sensor_sensitivity equals 1/(1 + L_i), L_i built by python-control: the loop
     opened at sensor channel i only (the other channels closed through feedback)."""
     ctl = _pd(None if sampled else LoopSpec(digital=None))
@@ -213,13 +213,13 @@ def test_channel_sensitivity_is_the_loop_broken_there_with_the_others_closed(pro
         E = np.eye(4)
         E[i, i] = 0.0                              # every channel closed but i
         Hi = control.feedback(M, E, sign=+1)       # e = M (E e + e_i w): thesis sign, no minus
-        Li = np.array([-Hi(p)[i, i] for p in pts])
+        Li = np.array([-ss_response(Hi, p)[i, i] for p in pts])
         assert np.allclose(S[:, i, i], 1.0 / (1.0 + Li), rtol=1e-8, atol=1e-12)
     # MIMO: sigma_max of (I - G K)^-1 from python-control on a dense grid bounds the reported peak
     Sfull = control.feedback(control.ss([], [], [], np.eye(4), TS if sampled else 0), M, sign=+1)
     dense = np.linspace(2 * np.pi * 50, (np.pi / TS) if sampled else 2 * np.pi * 2e4, 1500)
     dpts = np.exp(1j * dense * TS) if sampled else 1j * dense
-    smax = max(np.linalg.norm(Sfull(p), 2) for p in dpts)
+    smax = max(np.linalg.norm(ss_response(Sfull, p), 2) for p in dpts)
     assert smax <= res.mimo_peak * (1 + 1e-9)
     assert res.mimo_peak <= smax * 1.01
     assert res.mimo_peak >= max(res.peaks) * (1 - 1e-12)

@@ -146,7 +146,7 @@ def test_notch_on_a_spinning_rotor_follows_the_gyroscopics(rotor):
 # --------------------------------------------------------------------------- synchronous rejection
 
 
-def test_continuous_rejection_of_the_unbalance_by_python_control_frequency_response(proto, continuous_ctl):
+def test_continuous_rejection_of_the_unbalance_by_python_control_frequency_response(proto, continuous_ctl, ss_response):
     om = 300.0
     E = unbalance_forcing(proto, grade_unbalance(proto, 6.3), om).phasor
     G = np.zeros((realistic_plant(proto, continuous_ctl.loop).N, 2))
@@ -156,7 +156,7 @@ def test_continuous_rejection_of_the_unbalance_by_python_control_frequency_respo
 
     def response(ctl):
         _, P = _plant_ss(proto, ctl, G)
-        H = _closed_loop(P, ctl.to_statespace(), q, m)(1j * om)
+        H = ss_response(_closed_loop(P, ctl.to_statespace(), q, m), 1j * om)
         out = H[:, m:m + 2] @ w
         return out[q:q + m], out[q + m:]               # currents, positions at the sensors
 
@@ -174,7 +174,7 @@ def test_continuous_rejection_of_the_unbalance_by_python_control_frequency_respo
 
 
 @pytest.mark.parametrize("mode", MODES)
-def test_sampled_rejection_of_a_disturbance_at_the_speed_by_python_control(proto, sampled_ctl, mode):
+def test_sampled_rejection_of_a_disturbance_at_the_speed_by_python_control(proto, sampled_ctl, mode, ss_response):
     om = 250.0
     ctl = notch_controller(proto, sampled_ctl, om, mode=mode, gain=60.0).controller
     q = ctl.q
@@ -185,8 +185,8 @@ def test_sampled_rejection_of_a_disturbance_at_the_speed_by_python_control(proto
         Pd = control.c2d(control.ss(P.A, P.B, P.C[:q], 0), c.discrete.Ts, "zoh")
         K = c.to_statespace(discrete=True, with_delay=True)
         # a held force disturbance added to the command: to y; and to the command itself
-        to_y = control.feedback(Pd, K, sign=1)(z0)
-        to_u = control.feedback(K, Pd, sign=1)(z0)         # a disturbance at the controller's input, to u
+        to_y = ss_response(control.feedback(Pd, K, sign=1), z0)
+        to_u = ss_response(control.feedback(K, Pd, sign=1), z0)     # a disturbance at the controller's input, to u
         return to_y, to_u
 
     y0, u0 = response(sampled_ctl)

@@ -164,17 +164,23 @@ def test_no_good_riccati_answer_is_refused(riccati_results):
 def test_refined_riccati_solution_agrees_with_and_is_no_worse_than_scipy_and_control(riccati_results):
     for seed, (A, B, Q, R), P, Ps, Pc, K in riccati_results:
         nP = np.linalg.norm(P)
-        # The peers are good answers too (the largest difference, 6e-6, is SciPy's error:
-        # see the mpmath test below).
-        assert np.linalg.norm(P - Ps) <= 1e-4 * nP, seed
-        assert np.linalg.norm(P - Pc) <= 1e-4 * nP, seed
-        F = -np.linalg.solve(R, B.T @ P)
-        assert np.linalg.norm(F + K) <= 1e-3 * np.linalg.norm(K), seed
         ours = care_residual(A, B, Q, R, P)
         n = A.shape[0]
         floor = 10 * n * EPS * max(1.0, care_check(A, B, Q, R, P).kappa)
         for peer in (0.5 * (Ps + Ps.T), 0.5 * (Pc + Pc.T)):
-            assert ours <= max(care_residual(A, B, Q, R, peer), floor), seed
+            res = care_residual(A, B, Q, R, peer)
+            assert ours <= max(res, floor), seed
+            # The peers are good answers too (SciPy's largest difference, 6e-6, is its error:
+            # see the mpmath test below), unless their own residual says otherwise: with
+            # slycot installed python-control solves by SB02MD, which on seed 111 is 6e-4 off
+            # the 40-digit solution with a residual 1e7 times ours. A difference beyond 1e-4
+            # must come with a residual a thousand times above ours and the floor.
+            if np.linalg.norm(P - peer) > 1e-4 * nP:
+                assert res > 1e3 * max(ours, floor), seed
+        assert np.linalg.norm(P - Ps) <= 1e-4 * nP, seed        # SciPy's Schur method: always close
+        F = -np.linalg.solve(R, B.T @ P)
+        if np.linalg.norm(P - Pc) <= 1e-4 * nP:
+            assert np.linalg.norm(F + K) <= 1e-3 * np.linalg.norm(K), seed
 
 
 @pytest.mark.parametrize("seed", [960, 547])

@@ -77,7 +77,7 @@ def test_bad_coil_data_is_refused():
                                                                             back_emf=1.0)))
 
 
-def test_plant_against_an_interconnection():
+def test_plant_against_an_interconnection(ss_response):
     """The augmented plant's responses u -> y and u -> v equal python-control's interconnection of
     the PI law, the coil ``1/(L s + R)``, the back-EMF ``k_e V x``, the rotor and the sensors."""
     system = mancal.load_system("prototype")
@@ -109,7 +109,7 @@ def test_plant_against_an_interconnection():
     Cv, Dv = plant.voltage_output()
     for f in (3.0, 50.0, 700.0, 9000.0):
         s = 2j * np.pi * f
-        G = loop(s)
+        G = ss_response(loop, s)
         X = np.linalg.solve(s * np.eye(plant.N) - plant.A, plant.B)
         Gy, Gv = plant.C @ X, Cv @ X + Dv
         # two realizations of an open-loop unstable plant: the resolvent's condition (up to ~1e5
