@@ -24,10 +24,10 @@ gives the central controller at a given gamma from Glover and Doyle's two Riccat
 gamma is bisected from the lower bound L (``gamma(eps) >= inf ||S|| >= L``) down to the
 smallest at which the Riccati conditions hold and the controller stabilizes the real loop.
 The sampled problem is solved as a continuous one: the bilinear map ``z = (1 + s) / (1 - s)``
-(:func:`~mancal.loop.sensitivity_bound.bilinear_to_continuous`) takes the unit circle onto
+(:func:`~mancal.linalg.bilinear.bilinear_to_continuous`) takes the unit circle onto
 the imaginary axis, so it leaves every H-infinity norm and the stability of every
 interconnection unchanged, and the continuous controller maps back exactly
-(:func:`~mancal.loop.sensitivity_bound.bilinear_to_discrete`); a continuous plant's time is
+(:func:`~mancal.linalg.bilinear.bilinear_to_discrete`); a continuous plant's time is
 scaled by its fastest mode instead. The cheap-control Riccati equations are
 ill-conditioned in the plant's SI states, so the synthesis runs in three state coordinates
 (two balancings and the plant's own), and near the optimal gamma the central controller is
@@ -73,8 +73,8 @@ from mancal.errors import ArgumentError, NumericalError, ResourceError
 from mancal.loop.augment import AugmentedLoop, augment
 from mancal.loop.sampled import discrete_augment, spectral_radius
 from mancal.loop.sensitivity import sensor_sensitivity, sensor_sensitivity_peaks
-from mancal.loop.sensitivity_bound import (SensitivityLowerBound, bilinear_to_continuous, bilinear_to_discrete,
-                                           plant_matrices, sensitivity_lower_bound)
+from mancal.linalg.bilinear import bilinear_to_continuous, bilinear_to_discrete
+from mancal.loop.sensitivity_bound import SensitivityLowerBound, plant_matrices, sensitivity_lower_bound
 
 __all__ = ["PeakReference", "peak_reference", "PeakPrice", "peak_price"]
 

@@ -35,8 +35,9 @@ from typing import Any
 
 import numpy as np
 
-from mancal.iso import iso_zone
 from mancal.errors import ArgumentError, NumericalError
+from mancal.iso import iso_zone
+from mancal.linalg.bilinear import bilinear_to_continuous
 
 __all__ = ["sensor_sensitivity", "SensorSensitivity", "sensor_sensitivity_peaks", "hinf_peak", "mimo_sensitivity_rows"]
 
@@ -234,11 +235,7 @@ def hinf_peak(A: Any, B: Any, C: Any, D: Any, *, Ts: float | None = None, lower:
     n = A.shape[0]
     if Ts is not None:
         # bilinear map to a continuous system with the same norm on the boundary
-        M = np.linalg.inv(A + np.eye(n))
-        Ac = M @ (A - np.eye(n))
-        Bc = math.sqrt(2.0) * M @ B
-        Cc = math.sqrt(2.0) * C @ M
-        Dc = D - C @ M @ B
+        Ac, Bc, Cc, Dc = bilinear_to_continuous(A, B, C, D)
         peak, nu = hinf_peak(Ac, Bc, Cc, Dc, lower=None if lower is None else
                              (lower[0], math.tan(lower[1] * Ts / 2.0)), rtol=rtol, max_iter=max_iter)
         return peak, (2.0 * math.atan(nu) / Ts if math.isfinite(nu) else math.pi / Ts)

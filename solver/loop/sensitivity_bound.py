@@ -1,6 +1,7 @@
 """The interpolation bound of the best achievable sensitivity peak, ``inf ||S||_inf >= L`` over
 every stabilizing controller, and the bilinear map between sampled and continuous systems
-that the H-infinity reference (:mod:`mancal.loop.peak_reference`) is solved through.
+that the H-infinity reference (:mod:`mancal.loop.peak_reference`) is solved through
+(:mod:`mancal.linalg.bilinear`).
 
 The sensitivity is the one at the sensor point (:mod:`mancal.loop.sensitivity`):
 ``S = (I - G K)^-1`` with ``u = K e``, ``e = y + d``.
@@ -70,86 +71,7 @@ from mancal.errors import ArgumentError, NumericalError
 from mancal.loop.augment import AugmentedLoop
 from mancal.loop.sampled import SampledPlant
 
-__all__ = ["bilinear_to_continuous", "bilinear_to_discrete", "plant_matrices", "SensitivityLowerBound",
-           "sensitivity_lower_bound"]
-
-
-def bilinear_to_continuous(A: Any, B: Any, C: Any, D: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """The continuous system ``Gc(s) = Gd((1 + s) / (1 - s))`` of a discrete one.
-
-    The map takes the unit circle onto the imaginary axis (``w Ts = 2 atan(nu)``) and the
-    outside of the circle onto the right half plane: H-infinity norms and the stability of
-    interconnections are unchanged. With ``M = (A + I)^-1``:
-    ``Ac = M (A - I)``, ``Bc = sqrt(2) M B``, ``Cc = sqrt(2) C M``, ``Dc = D - C M B``.
-
-    Parameters
-    ----------
-    A, B, C, D : array_like, shapes (n, n), (n, m), (p, n), (p, m)
-        No eigenvalue of ``A`` at ``z = -1``.
-
-    Returns
-    -------
-    Ac, Bc, Cc, Dc : ndarray
-
-    Raises
-    ------
-    NumericalError
-        ``A`` has an eigenvalue at ``-1`` (the Nyquist frequency maps to infinity).
-
-    Examples
-    --------
-    >>> import numpy as np
-    >>> from mancal.loop.sensitivity_bound import bilinear_to_continuous
-    >>> Ac, Bc, Cc, Dc = bilinear_to_continuous([[0.5]], [[1.0]], [[1.0]], [[0.0]])
-    >>> z = (1 + 2j) / (1 - 2j)             # the point s = 2j
-    >>> bool(np.isclose(Dc[0, 0] + Cc[0, 0] * Bc[0, 0] / (2j - Ac[0, 0]), 1 / (z - 0.5)))
-    True
-    """
-    A, B, C, D = (np.asarray(X, dtype=float) for X in (A, B, C, D))
-    n = A.shape[0]
-    try:
-        M = np.linalg.inv(A + np.eye(n))
-    except np.linalg.LinAlgError:
-        raise NumericalError("the discrete system has a pole at z = -1: no bilinear image") from None
-    return M @ (A - np.eye(n)), math.sqrt(2.0) * M @ B, math.sqrt(2.0) * C @ M, D - C @ M @ B
-
-
-def bilinear_to_discrete(A: Any, B: Any, C: Any, D: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """The inverse of :func:`bilinear_to_continuous`: ``Gd(z) = Gc((z - 1) / (z + 1))``.
-
-    With ``M = (I - A)^-1``: ``Ad = (I + A) M``, ``Bd = sqrt(2) M B``, ``Cd = sqrt(2) C M``,
-    ``Dd = D + C M B``.
-
-    Parameters
-    ----------
-    A, B, C, D : array_like
-        No eigenvalue of ``A`` at ``s = 1`` (it would map to ``z = inf``).
-
-    Returns
-    -------
-    Ad, Bd, Cd, Dd : ndarray
-
-    Raises
-    ------
-    NumericalError
-        ``A`` has an eigenvalue at ``1``.
-
-    Examples
-    --------
-    >>> import numpy as np
-    >>> from mancal.loop.sensitivity_bound import bilinear_to_continuous, bilinear_to_discrete
-    >>> sys = ([[0.5, 0.1], [0.0, -0.3]], [[1.0], [2.0]], [[1.0, -1.0]], [[0.2]])
-    >>> back = bilinear_to_discrete(*bilinear_to_continuous(*sys))
-    >>> all(np.allclose(a, b) for a, b in zip(back, sys))
-    True
-    """
-    A, B, C, D = (np.asarray(X, dtype=float) for X in (A, B, C, D))
-    n = A.shape[0]
-    try:
-        M = np.linalg.inv(np.eye(n) - A)
-    except np.linalg.LinAlgError:
-        raise NumericalError("the continuous system has a pole at s = 1: no bilinear image") from None
-    return (np.eye(n) + A) @ M, math.sqrt(2.0) * M @ B, math.sqrt(2.0) * C @ M, D + C @ M @ B
+__all__ = ["plant_matrices", "SensitivityLowerBound", "sensitivity_lower_bound"]
 
 
 def plant_matrices(plant: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray, float | None]:
