@@ -166,12 +166,9 @@ def test_cli_bus_voltage(capsys):
 @pytest.fixture(scope="module")
 def rotor(tmp_path_factory):
     """``mancal derive --topology eight_pole_rotor``, loaded (coil inductance 57.9 mH at the centre)."""
-    from mancal.derive.package import package_files
+    from mancal.derive.package import write_package
 
-    folder = tmp_path_factory.mktemp("boundv") / "eight_pole_rotor"
-    folder.mkdir()
-    for name, text in package_files("eight_pole_rotor").items():
-        (folder / name).write_text(text)
+    folder = write_package("eight_pole_rotor", tmp_path_factory.mktemp("boundv") / "eight_pole_rotor")
     return mancal.load_system(str(folder))
 
 

@@ -17,7 +17,7 @@ import pytest
 import mancal
 from mancal.analysis.unbalance import grade_unbalance, service_speed, synchronous_response
 from mancal.cli.main import main
-from mancal.derive.package import package_files
+from mancal.derive.package import write_package
 from mancal.embedded.files import export_c
 from mancal.errors import ArgumentError, NumericalError
 from mancal.loop.augment import pd2p
@@ -117,10 +117,7 @@ def test_too_large_a_gain_is_refused_not_returned(proto, sampled_ctl):
 @pytest.fixture(scope="module")
 def rotor(tmp_path_factory):
     """The 8-pole machine's package (its gyroscopic terms follow ``rotor.spin``) and a stabilizing PD2p."""
-    folder = tmp_path_factory.mktemp("pkg") / "eight_pole_rotor"
-    folder.mkdir()
-    for name, text in package_files("eight_pole_rotor").items():
-        (folder / name).write_text(text)
+    folder = write_package("eight_pole_rotor", tmp_path_factory.mktemp("pkg") / "eight_pole_rotor")
     system = mancal.load_system(folder)
     return system, controller_from_parametrization(pd2p(4, 4, tau=1e-4), [-5000.0, -10.0], system=str(folder))
 
