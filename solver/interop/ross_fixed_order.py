@@ -539,7 +539,8 @@ def design_damping_controller(flex: FlexiblePlant, *, spec: LoopSpec | None = No
     t0 = time.perf_counter()
     _, sp, Wp = _flex_loop(flex, spec, digital)
     split = plane_split(flex, sp)
-    planes, weights = [], []
+    planes: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
+    weights: list[np.ndarray] = []
     for p in range(len(split.states)):
         t = _mirrors(sp, split, p) if planes else None
         if t is not None:                    # the x plane's design with this plane's mode signs
