@@ -148,3 +148,36 @@ def test_plane_symmetry_finds_the_sign_flips_and_refuses_another_plant():
     T = np.diag(t)
     np.testing.assert_array_equal(plane_symmetry(A0, B0, C0, T @ A0 @ T, T @ B0, C0 @ T, nm), t)
     assert plane_symmetry(A0, B0, C0, T @ A0 @ T + 1e-3, T @ B0, C0 @ T, nm) is None
+
+
+@pytest.mark.slow
+def test_the_exported_c_follows_the_recursion_in_its_own_loop(designed, tmp_path):
+    """The controller through the embedded C path (strict C99, double): on the readings of its
+    own closed loop (the first modal coordinate released from 10 um; the controller alone is
+    not stable, spectral radius just above 1, so a random walk of readings would grow), the
+    compiled commands follow the Python recursion (delay line included) to 1e-12 of the peak
+    command, the bound the other kinds are held to in double (measured here: 4e-15)."""
+    from mancal.embedded import compile_controller, embedded_plan, find_c_compiler
+
+    if find_c_compiler() is None:
+        pytest.skip("no C compiler (gcc, cc, clang) on PATH")
+    _, d = designed
+    loop, dc = d.loop, d.controller.discrete
+    Phi = loop.Abar + loop.Bbar @ d.K @ loop.Cbar
+    x = np.zeros(Phi.shape[0])
+    x[0] = 1e-5
+    Y = []
+    for _ in range(3000):
+        Y.append(loop.Cbar[:loop.q] @ x)
+        x = Phi @ x
+    Y = np.array(Y)
+    c = compile_controller(embedded_plan(d.controller), tmp_path, precision="double", name="ross_damping")
+    c.reset()
+    U = c.run(Y)
+    z, line, ref = np.zeros(dc.nk), [np.zeros(dc.D.shape[0])] * dc.delay_samples, []
+    for y in Y:
+        line.append(dc.C @ z + dc.D @ y)
+        z = dc.A @ z + dc.B @ y
+        ref.append(line.pop(0))
+    ref = np.array(ref)
+    assert np.max(np.abs(U - ref)) <= 1e-12 * np.max(np.abs(ref))
