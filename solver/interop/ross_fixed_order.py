@@ -19,7 +19,7 @@ The design
   and are raised by a factor 3 for the mode that dominates (largest modal-velocity entry of
   the eigenvector) each regulator eigenvalue below the target, until none is.
 * Observer ``xh+ = A xh + B v + L (y - C xh)`` (predictor form): the observer eigenvalues are
-  placed (:func:`scipy.linalg`-based robust placement, :func:`scipy.signal.place_poles`) at the
+  placed (the robust Tits-Yang placement of :func:`scipy.signal.place_poles`) at the
   plant's own, with every oscillatory mode's damping ratio raised to ``observer_damping`` at the
   same natural frequency, the unstable real (rigid-body) ones mirrored into the left half plane
   and the fast amplifier, sensor and delay poles left where they are. A Kalman filter cannot do
