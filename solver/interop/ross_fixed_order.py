@@ -27,6 +27,10 @@ The design
   nearly cancels between them, and for any process noise the filter leaves one eigenvalue near
   the transmission zero there (damping about 0.04); placement moves it.
 
+The y plane is the x plane up to the signs of some mode shapes (:func:`plane_symmetry`), so
+the x plane's controller serves it; each controller is exported in its real modal
+realization (:func:`modal_realization`: two products per state and sample).
+
 By separation, the closed-loop eigenvalues are the regulator's and the observer's, so both
 sets are damped by construction on the model the controller was built on; the checks then
 evaluate the loop independently: the eigenvalues of the closed sampled loop (``s = log z /
@@ -64,7 +68,7 @@ from mancal.loop.sampled import DiscreteAugmented, SampledPlant, discrete_augmen
 from mancal.loop.sensitivity import SensorSensitivity, sensor_sensitivity_peaks
 
 __all__ = ["PlaneSplit", "plane_split", "sampled_eigenvalues", "least_damped", "tustin_inverse", "plane_symmetry",
-           "DampingDesign", "design_damping_controller"]
+           "modal_realization", "DampingDesign", "design_damping_controller"]
 
 
 @dataclass(frozen=True)
@@ -219,6 +223,71 @@ def tustin_inverse(A: Any, B: Any, C: Any, D: Any, Ts: float) -> tuple[np.ndarra
     return 2.0 / Ts * (A - np.eye(n)) @ Pi, 2.0 * Pi @ B / Ts, 2.0 * C @ Pi, D - C @ Pi @ B
 
 
+def modal_realization(A: Any, B: Any, C: Any, *, max_condition: float = 1e8) -> tuple[np.ndarray, ...] | None:
+    """The real block-diagonal (modal) realization of ``(A, B, C)``, or None if ill-conditioned.
+
+    ``A`` becomes one ``[[a, b], [-b, a]]`` block per complex pair ``a +- jb`` and one entry per
+    real eigenvalue (``A T = T A_m``, the columns of ``T`` the real and imaginary parts of the
+    eigenvectors, each pair scaled so that its rows of ``T^-1 B`` have unit norm), so that a
+    sample costs two products per state instead of ``n``; the input-output map is unchanged.
+
+    Parameters
+    ----------
+    A : array_like, shape (n, n)
+    B : array_like, shape (n, q)
+    C : array_like, shape (m, n)
+    max_condition : float
+        Largest condition number of ``T`` accepted (a near-defective ``A`` has none usable).
+
+    Returns
+    -------
+    (A_m, B_m, C_m, T) or None
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> A, B, C = np.array([[0.0, 1.0], [-4.0, -0.4]]), np.array([[0.0], [1.0]]), np.array([[1.0, 0.0]])
+    >>> Am, Bm, Cm, T = modal_realization(A, B, C)
+    >>> np.round(Am, 4).tolist(), bool(np.allclose(Cm @ Bm, C @ B)), bool(np.allclose(Cm @ Am @ Bm, C @ A @ B))
+    ([[-0.2, 1.99], [-1.99, -0.2]], True, True)
+    """
+    A, B, C = (np.asarray(x, dtype=float) for x in (A, B, C))
+    w, V = np.linalg.eig(A)
+    cols, done = [], np.zeros(w.size, dtype=bool)
+    for j in np.argsort(np.abs(w), kind="stable"):
+        if done[j] or w[j].imag < 0:
+            continue
+        if w[j].imag == 0:
+            cols.append(V[:, j].real[:, None])
+            done[j] = True
+            continue
+        mate = int(np.argmin(np.where(done, np.inf, np.abs(w - np.conj(w[j])))))
+        done[j] = done[mate] = True
+        cols.append(np.column_stack([V[:, j].real, V[:, j].imag]))
+    if not cols or int(done.sum()) != w.size:
+        return None
+    T = np.hstack(cols)
+    if np.linalg.cond(T) > max_condition:
+        return None
+    Bm = np.linalg.solve(T, B)
+    at = 0
+    for c in cols:                           # scale each mode by its input gain
+        k = c.shape[1]
+        g = float(np.linalg.norm(Bm[at:at + k]))
+        if g > 0:
+            T[:, at:at + k] *= g
+        at += k
+    Ti = np.linalg.inv(T)
+    Am = Ti @ A @ T
+    blocks = np.zeros_like(Am)
+    at = 0
+    for c in cols:                           # zero what is round-off outside the blocks
+        k = c.shape[1]
+        blocks[at:at + k, at:at + k] = Am[at:at + k, at:at + k]
+        at += k
+    return blocks, Ti @ B, C @ T, T
+
+
 def _plane_weights(sp: SampledPlant, idx: np.ndarray, u: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The loop's stage weights ``(Q, S, R)`` of the sampled plant restricted to one plane."""
     Q = sp.Gx.T @ sp.Wd @ sp.Gx
@@ -306,8 +375,9 @@ def plane_symmetry(A0: np.ndarray, B0: np.ndarray, C0: np.ndarray, A1: np.ndarra
     """The signs ``t`` with ``A1 = T A0 T``, ``B1 = T B0``, ``C1 = C0 T`` (``T = diag(t)``), or None.
 
     The y plane of an axially symmetric rotor is the x plane with some mode shapes' signs
-    flipped (the eigenvectors of a repeated eigenvalue come with arbitrary signs): one
-    design then serves both planes, ``F1 = F0 T``, ``L1 = T L0``, ``A_K1 = T A_K0 T``.
+    flipped (the eigenvectors of a repeated eigenvalue come with arbitrary signs): a state
+    similarity that leaves the inputs and outputs alone, so both planes have one transfer
+    matrix and one controller serves both.
 
     Examples
     --------
@@ -443,7 +513,12 @@ def _plane_controller(flex: FlexiblePlant, sp: SampledPlant, split: PlaneSplit, 
     F, qv = _regulator(A, B, _plane_weights(sp, idx, u), Cy, modes.size, sp.Ts, stiffness_weight,
                        regulator_damping, max_iter)
     L = _observer(A, C, sp.Ts, observer_damping)
-    return (F, L, A - B @ F - L @ C), qv
+    Ak = A - B @ F - L @ C
+    modal = modal_realization(Ak, L, -F)
+    if modal is None:                        # keep the observer's own coordinates
+        return (F, L, Ak), qv
+    Am, Bm, Cm, _ = modal
+    return (-Cm, Bm, Am), qv
 
 
 def _mirrors(sp: SampledPlant, split: PlaneSplit, p: int) -> np.ndarray | None:
@@ -543,9 +618,8 @@ def design_damping_controller(flex: FlexiblePlant, *, spec: LoopSpec | None = No
     weights: list[np.ndarray] = []
     for p in range(len(split.states)):
         t = _mirrors(sp, split, p) if planes else None
-        if t is not None:                    # the x plane's design with this plane's mode signs
-            F, L, Ak = planes[0]
-            planes.append((F * t, t[:, None] * L, t[:, None] * Ak * t))
+        if t is not None:                    # the same transfer matrix as plane 0: the same controller
+            planes.append(planes[0])
             weights.append(weights[0])
             continue
         blocks, qv = _plane_controller(flex, sp, split, p, stiffness_weight=stiffness_weight, regulator_damping=reg,
