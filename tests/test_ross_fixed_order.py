@@ -181,3 +181,21 @@ def test_the_exported_c_follows_the_recursion_in_its_own_loop(designed, tmp_path
         ref.append(line.pop(0))
     ref = np.array(ref)
     assert np.max(np.abs(U - ref)) <= 1e-12 * np.max(np.abs(ref))
+
+
+def test_modal_realization_keeps_the_transfer_matrix():
+    """A random 7-state, 3 x 2 system (three complex pairs, one real eigenvalue): the block-
+    diagonal realization's frequency response equals the original's at five points on the unit
+    circle to 1e-9 relative (the eigenvector basis has condition number 33 here and the
+    resolvents norms below 50: rounding stays near 1e-13), and A_m has at most two nonzeros per row."""
+    from mancal.interop.ross_fixed_order import modal_realization
+
+    rng = np.random.default_rng(7)
+    A = 0.5 * rng.standard_normal((7, 7))
+    B, C = rng.standard_normal((7, 2)), rng.standard_normal((3, 7))
+    Am, Bm, Cm, T = modal_realization(A, B, C)
+    assert np.all(np.count_nonzero(Am, axis=1) <= 2)
+    for z in np.exp(1j * np.linspace(0.1, 3.0, 5)):
+        G = C @ np.linalg.solve(z * np.eye(7) - A, B)
+        Gm = Cm @ np.linalg.solve(z * np.eye(7) - Am, Bm)
+        np.testing.assert_allclose(Gm, G, rtol=1e-9, atol=1e-9 * np.abs(G).max())
