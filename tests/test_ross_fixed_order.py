@@ -187,7 +187,7 @@ def test_modal_realization_keeps_the_transfer_matrix():
     """A random 7-state, 3 x 2 system (three complex pairs, one real eigenvalue): the block-
     diagonal realization's frequency response equals the original's at five points on the unit
     circle to 1e-9 relative (the eigenvector basis has condition number 33 here and the
-    resolvents norms below 50: rounding stays near 1e-13), and A_m has at most two nonzeros per row."""
+    resolvent norms below 50: rounding stays near 1e-13), and A_m has at most two nonzeros per row."""
     from mancal.interop.ross_fixed_order import modal_realization
 
     rng = np.random.default_rng(7)

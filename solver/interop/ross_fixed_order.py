@@ -169,8 +169,8 @@ def sampled_eigenvalues(Phi: Any, Ts: float) -> tuple[np.ndarray, np.ndarray]:
     --------
     >>> import numpy as np
     >>> s, zeta = sampled_eigenvalues(np.diag([0.0, np.exp(-1e-3)]), 1e-3)
-    >>> s.real.tolist(), zeta.tolist()
-    ([-inf, -1.0], [1.0, 1.0])
+    >>> s.real[0], round(float(s.real[1]), 9), zeta.tolist()
+    (np.float64(-inf), -1.0, [1.0, 1.0])
     """
     z = np.linalg.eigvals(np.asarray(Phi, dtype=float)).astype(complex)
     s = np.full(z.shape, complex(-math.inf))
