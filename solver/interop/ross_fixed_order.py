@@ -556,7 +556,7 @@ def _checks(flex: FlexiblePlant, spec: LoopSpec, digital: DigitalSpec, sp: Sampl
 
 def design_damping_controller(flex: FlexiblePlant, *, spec: LoopSpec | None = None,
                               digital: DigitalSpec | None = None, zeta: float = 0.05,
-                              regulator_damping: float | None = None, observer_damping: float = 0.08,
+                              regulator_damping: float | None = None, observer_damping: float = 0.06,
                               stiffness_weight: float = 1e10, sensor_noise_rms: float = 1e-6,
                               max_iter: int = 60) -> DampingDesign:
     """A sampled observer-based controller per bearing plane that damps every mode (module docstring).
@@ -576,7 +576,9 @@ def design_damping_controller(flex: FlexiblePlant, *, spec: LoopSpec | None = No
         The regulator's target, default ``1.25 zeta`` (a margin for the observer's coupling
         through the truncation and the untruncated plant).
     observer_damping : float
-        Damping ratio of the placed observer eigenvalues (> ``zeta``).
+        Damping ratio of the placed observer eigenvalues (> ``zeta``). The LQ cost grows with
+        it (larger observer gains); the default leaves a margin over 0.05 on the untruncated
+        example rotor (:doc:`/reference/flexible_rotor_control`).
     stiffness_weight : float
         ``q_s`` on the sensor displacements (1/(m^2 s) against the coil currents' unit weight):
         the bearing's stiffness and the low-frequency sensitivity.
