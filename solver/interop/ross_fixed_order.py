@@ -601,7 +601,7 @@ def design_damping_controller(flex: FlexiblePlant, *, spec: LoopSpec | None = No
 
     Examples
     --------
-    See ``tests/test_ross_fixed_order.py`` (about ten seconds with the checks).
+    See ``tests/test_ross_fixed_order.py`` (a design and its checks take about two seconds).
     """
     if not 0.0 < zeta < 1.0:
         raise ArgumentError(f"zeta must be in (0, 1), got {zeta!r}")
