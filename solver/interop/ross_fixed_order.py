@@ -63,11 +63,11 @@ from mancal.loop.controller import Controller, controller_from_gain
 from mancal.loop.elements import DigitalSpec, LoopSpec
 from mancal.loop.plant import realistic_plant
 from mancal.loop.reference import FixedOrderPrice, fixed_order_price, lqg_reference
-from mancal.loop.requirements import damping_ratios
+from mancal.loop.requirements import ModalRequirement, attained, modal_spectrum
 from mancal.loop.sampled import DiscreteAugmented, SampledPlant, discrete_augment, sampled_plant, spectral_radius
 from mancal.loop.sensitivity import SensorSensitivity, sensor_sensitivity_peaks
 
-__all__ = ["PlaneSplit", "plane_split", "sampled_eigenvalues", "least_damped", "tustin_inverse", "plane_symmetry",
+__all__ = ["PlaneSplit", "plane_split", "least_damped", "tustin_inverse", "plane_symmetry",
            "modal_realization", "DampingDesign", "design_damping_controller"]
 
 
@@ -149,38 +149,21 @@ def plane_split(flex: FlexiblePlant, sp: SampledPlant) -> PlaneSplit:
     return PlaneSplit(states=tuple(states), inputs=chans, outputs=reads, modes=mode_sets)
 
 
-def sampled_eigenvalues(Phi: Any, Ts: float) -> tuple[np.ndarray, np.ndarray]:
-    """Continuous equivalents ``s = log z / Ts`` of a sampled loop's eigenvalues and their damping.
+def least_damped(Phi: Any, Ts: float) -> tuple[float, float]:
+    """The smallest damping ratio of a sampled loop's eigenvalues (``s = log z / Ts``, by
+    :func:`mancal.loop.requirements.modal_spectrum`) and its natural frequency ``|Im s| / 2 pi`` (Hz).
 
     Parameters
     ----------
     Phi : array_like, shape (n, n)
+        The closed sampled loop.
     Ts : float
         Sampling period (s).
 
     Returns
     -------
-    s : ndarray of complex, shape (n,)
-        ``-inf`` for ``z = 0`` (a delay line's deadbeat eigenvalue).
-    zeta : ndarray, shape (n,)
-        ``-Re s / |s|`` (``1`` for ``z = 0``).
-
-    Examples
-    --------
-    >>> import numpy as np
-    >>> s, zeta = sampled_eigenvalues(np.diag([0.0, np.exp(-1e-3)]), 1e-3)
-    >>> s.real[0], round(float(s.real[1]), 9), zeta.tolist()
-    (np.float64(-inf), -1.0, [1.0, 1.0])
-    """
-    z = np.linalg.eigvals(np.asarray(Phi, dtype=float)).astype(complex)
-    s = np.full(z.shape, complex(-math.inf))
-    ok = np.abs(z) > 1e-300
-    s[ok] = np.log(z[ok]) / Ts
-    return s, damping_ratios(s)
-
-
-def least_damped(Phi: Any, Ts: float) -> tuple[float, float]:
-    """The smallest damping ratio of a sampled loop's eigenvalues and its frequency (Hz).
+    zeta : float
+    frequency : float
 
     Examples
     --------
@@ -190,9 +173,8 @@ def least_damped(Phi: Any, Ts: float) -> tuple[float, float]:
     >>> [round(v, 6) for v in least_damped(Phi, 1e-3)]
     [0.099504, 50.0]
     """
-    s, zeta = sampled_eigenvalues(Phi, Ts)
-    j = int(np.argmin(zeta))
-    return float(zeta[j]), float(abs(s[j].imag) / (2 * math.pi))
+    zeta, s = attained(ModalRequirement("damping", 0.5), modal_spectrum(Phi, [], Ts))
+    return zeta, float(abs(s.imag) / (2 * math.pi))
 
 
 def tustin_inverse(A: Any, B: Any, C: Any, D: Any, Ts: float) -> tuple[np.ndarray, ...]:
@@ -315,14 +297,13 @@ def _regulator(A: np.ndarray, B: np.ndarray, weights: tuple, Cy: np.ndarray, nm:
             raise NumericalError(f"the plane's regulator Riccati equation has no stabilizing solution "
                                  f"({exc})") from None
         F = np.linalg.solve(B.T @ X @ B + R, B.T @ X @ A + S.T)
-        z, V = np.linalg.eig(A - B @ F)
-        s = np.full(z.shape, complex(-math.inf))
-        s[np.abs(z) > 1e-300] = np.log(z[np.abs(z) > 1e-300].astype(complex)) / Ts
-        zeta = damping_ratios(s)
-        zmin = float(zeta.min())
-        low = [j for j in range(z.size) if s[j].imag > 0 and zeta[j] < target]
-        if not low:
+        spec = modal_spectrum(A - B @ F, [], Ts)
+        zeta = spec.zeta
+        zmin = float(np.min(zeta[spec.carries]))
+        low = np.flatnonzero(spec.carries & (zeta < target))
+        if low.size == 0:
             return F, qv
+        V = np.asarray(spec.right)
         for j in low:                       # the mode whose velocity dominates the eigenvector
             i = int(np.argmax(np.abs(V[nm:2 * nm, j])))
             qv[i] = max(3.0 * qv[i], 1.0)
