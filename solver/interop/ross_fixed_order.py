@@ -24,8 +24,9 @@ The design
   same natural frequency, the unstable real (rigid-body) ones mirrored into the left half plane
   and the fast amplifier, sensor and delay poles left where they are. A Kalman filter cannot do
   this here: a sensor sum that reads two symmetric modes (921 and 1009 Hz on the example rotor)
-  nearly cancels between them, and for any process noise the filter leaves one eigenvalue near
-  the transmission zero there (damping about 0.04); placement moves it.
+  nearly cancels between them, and for every process noise tried (bearing forces, modal
+  velocities, all modal states) the filter leaves one eigenvalue near the transmission zero
+  there (damping about 0.04); placement moves it.
 
 The y plane is the x plane up to the signs of some mode shapes (:func:`plane_symmetry`), so
 the x plane's controller serves it; each controller is exported in its real modal
@@ -41,7 +42,7 @@ untruncated plant (spillover) and the cost against the full-order LQG reference
 
 Examples
 --------
-See ``tests/test_ross_fixed_order.py`` (a design takes a few seconds).
+See ``tests/test_ross_fixed_order.py`` and :doc:`/reference/flexible_rotor_control`.
 """
 from __future__ import annotations
 
