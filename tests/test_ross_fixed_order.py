@@ -199,3 +199,12 @@ def test_modal_realization_keeps_the_transfer_matrix():
         G = C @ np.linalg.solve(z * np.eye(7) - A, B)
         Gm = Cm @ np.linalg.solve(z * np.eye(7) - Am, Bm)
         np.testing.assert_allclose(Gm, G, rtol=1e-9, atol=1e-9 * np.abs(G).max())
+
+
+@pytest.mark.slow
+def test_an_unreachable_regulator_target_is_refused_naming_what_it_reached(designed):
+    from mancal.interop.ross_fixed_order import design_damping_controller
+
+    flex, _ = designed
+    with pytest.raises(NumericalError, match=r"regulator reached damping ratio [0-9.]+ < 0\.3 after 3"):
+        design_damping_controller(flex, zeta=0.05, regulator_damping=0.3, observer_damping=0.35, max_iter=3)
