@@ -27,11 +27,16 @@ def _rotor(speed: float = 0.0):
 
 
 @pytest.fixture(scope="module")
-def designed():
+def rotor():
+    return _rotor()
+
+
+@pytest.fixture(scope="module", params=[None, 20], ids=["full-order", "20-per-plane"])
+def designed(rotor, request):
+    """The full observer order per plane (24), and its modal truncation to 20 states."""
     from mancal.interop.ross_fixed_order import design_damping_controller
 
-    flex = _rotor()
-    return flex, design_damping_controller(flex)
+    return rotor, design_damping_controller(rotor, states_per_plane=request.param)
 
 
 def _sampled(system, positions, ctl):
@@ -58,7 +63,7 @@ def test_every_mode_is_damped_on_the_truncated_and_the_full_plant(designed):
     spill over. The agreement is held to 1e-6: two eigen-solves of a loop whose eigenvalues
     have condition numbers below 1e6 (the two loops' realizations differ only in state order)."""
     flex, d = designed
-    assert d.meets and d.states_per_plane == (24, 24)
+    assert d.meets and d.controller.nk == sum(d.states_per_plane) and d.states_per_plane[0] <= 24
     cl, _ = _closed(_sampled(flex.system, flex.positions, d.controller), d.controller)
     _, zeta, _ = control.damp(cl, doprint=False)
     assert abs(float(zeta.min()) - d.min_zeta) < 1e-6
@@ -100,7 +105,7 @@ def test_price_against_the_lqg_reference_and_the_export(designed):
     _, d = designed
     p = d.price
     assert p.J_fixed >= p.J_state_feedback and p.ratio == pytest.approx(p.J_fixed / p.J_lqg, rel=1e-14)
-    assert p.fixed_order == 48 and p.full_order == 48
+    assert p.fixed_order == d.controller.nk and p.full_order == 48
     back = controller_from_dict(d.controller.to_dict())
     for a, b in zip((back.discrete.A, back.discrete.B, back.discrete.C), (d.controller.discrete.A,
                                                                         d.controller.discrete.B,
@@ -202,9 +207,39 @@ def test_modal_realization_keeps_the_transfer_matrix():
 
 
 @pytest.mark.slow
-def test_an_unreachable_regulator_target_is_refused_naming_what_it_reached(designed):
+def test_an_unreachable_regulator_target_is_refused_naming_what_it_reached(rotor):
     from mancal.interop.ross_fixed_order import design_damping_controller
 
-    flex, _ = designed
+    flex = rotor
     with pytest.raises(NumericalError, match=r"regulator reached damping ratio [0-9.]+ < 0\.3 after 3"):
         design_damping_controller(flex, zeta=0.05, regulator_damping=0.3, observer_damping=0.35, max_iter=3)
+
+
+@pytest.mark.slow
+def test_a_truncation_that_loses_stability_is_refused(rotor):
+    """Truncated to 19 states a plane's controller no longer stabilizes (measured spectral radius
+    1.014): the design refuses it rather than return it; an order beyond the plane's is refused."""
+    from mancal.interop.ross_fixed_order import design_damping_controller
+
+    with pytest.raises(NumericalError, match="does not stabilize"):
+        design_damping_controller(rotor, states_per_plane=19)
+    with pytest.raises(ArgumentError, match="states_per_plane"):
+        design_damping_controller(rotor, states_per_plane=25)
+
+
+def test_modal_truncation_keeps_the_heaviest_modes():
+    """Two pairs of equal poles, one with a tenth of the other's input gain, and a fast real
+    mode of gain about 1: order 3 keeps the heavier pair and the real mode and drops the
+    lighter pair; a realization that is not modal is refused."""
+    from mancal.interop.ross_fixed_order import modal_truncation
+
+    pair = np.array([[0.9, 0.1], [-0.1, 0.9]])
+    A = np.zeros((5, 5))
+    A[:2, :2], A[2:4, 2:4], A[4, 4] = pair, pair, 0.01
+    B = np.array([[1.0], [0.0], [0.1], [0.0], [1.0]])
+    C = np.ones((1, 5))
+    Ar, Br, Cr = modal_truncation(A, B, C, 3, 1e-3)
+    np.testing.assert_array_equal(Ar, A[np.ix_([0, 1, 4], [0, 1, 4])])
+    np.testing.assert_array_equal(Br[:, 0], [1.0, 0.0, 1.0])
+    with pytest.raises(ArgumentError, match="block-diagonal"):
+        modal_truncation(np.ones((3, 3)), np.ones((3, 1)), np.ones((1, 3)), 2, 1e-3)

@@ -69,7 +69,7 @@ from mancal.loop.sampled import DiscreteAugmented, SampledPlant, discrete_augmen
 from mancal.loop.sensitivity import SensorSensitivity, sensor_sensitivity_peaks
 
 __all__ = ["PlaneSplit", "plane_split", "least_damped", "tustin_inverse", "plane_symmetry",
-           "modal_realization", "DampingDesign", "design_damping_controller"]
+           "modal_realization", "modal_truncation", "DampingDesign", "design_damping_controller"]
 
 
 @dataclass(frozen=True)
@@ -269,6 +269,67 @@ def modal_realization(A: Any, B: Any, C: Any, *, max_condition: float = 1e8) -> 
         blocks[at:at + k, at:at + k] = Am[at:at + k, at:at + k]
         at += k
     return blocks, Ti @ B, C @ T, T
+
+
+def modal_truncation(A: Any, B: Any, C: Any, order: int, Ts: float,
+                     points: int = 400) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Keep the ``order`` states of a modal realization whose modes weigh most.
+
+    A mode's weight is the peak over ``points`` frequencies (log-spaced from ``1e-3`` rad per
+    sample to Nyquist) of the largest singular value of its own term ``C_i (z I - A_i)^-1 B_i``;
+    the lightest modes are dropped, a complex pair as a whole (so ``order`` may come out one
+    lower). A ranking, not a bound: the truncated controller must be checked on its loop.
+
+    Parameters
+    ----------
+    A, B, C : array_like
+        A discrete realization in the form :func:`modal_realization` returns (shapes
+        ``(n, n)``, ``(n, q)``, ``(m, n)``).
+    order : int
+        States to keep, ``1 <= order <= n``.
+    Ts : float
+        Sampling period (s), for the frequencies' scale only.
+    points : int
+
+    Returns
+    -------
+    (A_r, B_r, C_r)
+
+    Raises
+    ------
+    ArgumentError
+        ``order`` out of range, or ``A`` not block-diagonal with blocks of one or two states.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> A, B, C = np.diag([0.5, 0.01]), np.array([[1.0], [1.0]]), np.array([[1.0, 0.1]])
+    >>> Ar, Br, Cr = modal_truncation(A, B, C, 1, 1e-3)
+    >>> Ar.tolist(), Br.tolist(), Cr.tolist()
+    ([[0.5]], [[1.0]], [[1.0]])
+    """
+    A, B, C = (np.asarray(x, dtype=float) for x in (A, B, C))
+    n = A.shape[0]
+    if not (isinstance(order, (int, np.integer)) and 1 <= order <= n):
+        raise ArgumentError(f"order must be an integer in 1..{n}, got {order!r}")
+    blocks, i = [], 0
+    while i < n:
+        k = 2 if i + 1 < n and A[i, i + 1] != 0.0 else 1
+        off = np.delete(A[i:i + k], np.arange(i, i + k), axis=1)
+        if np.any(off != 0.0):
+            raise ArgumentError("A must be block-diagonal with blocks of one or two states (modal_realization)")
+        blocks.append(np.arange(i, i + k))
+        i += k
+    zs = np.exp(1j * np.logspace(-3, math.log10(math.pi), points))
+    weight = [max(float(np.linalg.norm(C[:, b] @ np.linalg.solve(z * np.eye(b.size) - A[np.ix_(b, b)], B[b]), 2))
+                  for z in zs) for b in blocks]
+    kept, count = [], 0
+    for j in np.argsort(weight)[::-1]:
+        if count + blocks[j].size <= order:
+            kept.append(j)
+            count += blocks[j].size
+    idx = np.concatenate([blocks[j] for j in sorted(kept)])
+    return A[np.ix_(idx, idx)], B[idx], C[:, idx]
 
 
 def _plane_weights(sp: SampledPlant, idx: np.ndarray, u: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -486,9 +547,9 @@ def _flex_loop(flex: FlexiblePlant, spec: LoopSpec, digital: DigitalSpec):
 
 
 def _plane_controller(flex: FlexiblePlant, sp: SampledPlant, split: PlaneSplit, p: int, *, stiffness_weight: float,
-                      regulator_damping: float, observer_damping: float,
-                      max_iter: int) -> tuple[tuple[np.ndarray, np.ndarray, np.ndarray], np.ndarray]:
-    """``((F, L, A_K), q_v)`` of plane ``p``."""
+                      regulator_damping: float, observer_damping: float, max_iter: int,
+                      order: int | None) -> tuple[tuple[np.ndarray, np.ndarray, np.ndarray], np.ndarray]:
+    """``((-C_K, B_K, A_K), q_v)`` of plane ``p`` (``order`` states kept, None: all)."""
     idx, u, y, modes = split.states[p], split.inputs[p], split.outputs[p], split.modes[p]
     A, B, C = sp.A[np.ix_(idx, idx)], sp.B[np.ix_(idx, u)], sp.C[np.ix_(y, idx)]
     Cy = np.asarray(flex.positions)[np.ix_(y, modes)]
@@ -498,8 +559,12 @@ def _plane_controller(flex: FlexiblePlant, sp: SampledPlant, split: PlaneSplit, 
     Ak = A - B @ F - L @ C
     modal = modal_realization(Ak, L, -F)
     if modal is None:                        # keep the observer's own coordinates
+        if order is not None and order < Ak.shape[0]:
+            raise NumericalError("the plane's controller has no well-conditioned modal realization to truncate")
         return (F, L, Ak), qv
     Am, Bm, Cm, _ = modal
+    if order is not None and order < Am.shape[0]:
+        Am, Bm, Cm = modal_truncation(Am, Bm, Cm, order, sp.Ts)
     return (-Cm, Bm, Am), qv
 
 
@@ -540,7 +605,7 @@ def design_damping_controller(flex: FlexiblePlant, *, spec: LoopSpec | None = No
                               digital: DigitalSpec | None = None, zeta: float = 0.05,
                               regulator_damping: float | None = None, observer_damping: float = 0.06,
                               stiffness_weight: float = 1e10, sensor_noise_rms: float = 1e-6,
-                              max_iter: int = 60) -> DampingDesign:
+                              states_per_plane: int | None = None, max_iter: int = 60) -> DampingDesign:
     """A sampled observer-based controller per bearing plane that damps every mode (module docstring).
 
     Parameters
@@ -566,6 +631,10 @@ def design_damping_controller(flex: FlexiblePlant, *, spec: LoopSpec | None = No
         the bearing's stiffness and the low-frequency sensitivity.
     sensor_noise_rms : float
         Sensor noise of the LQG reference's Kalman filter (m per sample).
+    states_per_plane : int, optional
+        Truncate each plane's controller to this many states (:func:`modal_truncation`: the
+        lightest modes of its modal realization dropped); default the full observer order.
+        The checks are made on the truncated controller.
     max_iter : int
         Regulator weight updates at most.
 
@@ -598,6 +667,11 @@ def design_damping_controller(flex: FlexiblePlant, *, spec: LoopSpec | None = No
     t0 = time.perf_counter()
     _, sp, Wp = _flex_loop(flex, spec, digital)
     split = plane_split(flex, sp)
+    top = int(split.states[0].size)
+    if states_per_plane is not None and not (isinstance(states_per_plane, (int, np.integer))
+                                             and 1 <= states_per_plane <= top):
+        raise ArgumentError(f"states_per_plane must be an integer in 1..{top} (the plane's observer order), "
+                            f"got {states_per_plane!r}")
     planes: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
     weights: list[np.ndarray] = []
     for p in range(len(split.states)):
@@ -607,7 +681,7 @@ def design_damping_controller(flex: FlexiblePlant, *, spec: LoopSpec | None = No
             weights.append(weights[0])
             continue
         blocks, qv = _plane_controller(flex, sp, split, p, stiffness_weight=stiffness_weight, regulator_damping=reg,
-                                       observer_damping=observer_damping, max_iter=max_iter)
+                                       observer_damping=observer_damping, max_iter=max_iter, order=states_per_plane)
         planes.append(blocks)
         weights.append(qv)
     K = _assemble(planes, split, sp.m, sp.q)
@@ -625,7 +699,7 @@ def design_damping_controller(flex: FlexiblePlant, *, spec: LoopSpec | None = No
                                 output_names=tuple(f"u{j + 1}" for j in range(m)))
     n = tuple(int(b[2].shape[0]) for b in planes)
     structure = (f"one {n[0]}-state observer controller per bearing plane ({len(n)} planes, two bearing axes each: "
-                 f"{n[0] // 2} states per axis)")
+                 f"{n[0] / 2:g} states per axis)")
     return DampingDesign(controller=ctrl, K=K, structure=structure, states_per_plane=n,
                          regulator_weights=np.array(weights), zeta=float(zeta), design_time=design_time,
                          check_time=check_time, **ck)
