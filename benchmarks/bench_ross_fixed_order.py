@@ -4,7 +4,8 @@ the decentralized filtered PD of the same rotor, in the same process.
 Measured: the design time of each (best of ``--repeat``; the damping controller's checks --
 closed-loop eigenvalues, certified sensitivity peaks, the untruncated plant, the LQG reference
 -- timed apart), the operations per sample of each exported controller (the embedded plan's
-count: multiplications, additions), and what each design attains (least damping ratio, MIMO
+count: multiplications, additions), and what each design attains (the damping controller at its
+full observer order, 24 states per plane, and truncated to 20) (least damping ratio, MIMO
 sensitivity peak, LQ cost against the 48-state LQG controller).
 
 Run: ``python benchmarks/bench_ross_fixed_order.py [--repeat 3]`` (needs ``mancal[ross]``).
@@ -36,17 +37,19 @@ def main() -> None:
     brg = [BearingCoefficients(n, np.diag([1e6, 1e6]), np.diag([200.0, 200.0])) for n in ex.bearing_nodes]
     flex = rotor_plant(ex.rotor, 0.0, brg, ex.sensor_nodes, max_frequency=1500.0)
     t_pd, pd = best_of(lambda: design_filtered_pd(flex), repeat=args.repeat)
-    t_dc, dc = best_of(lambda: design_damping_controller(flex), repeat=args.repeat)
     ops_pd = embedded_plan(pd.controller).operations
-    ops_dc = embedded_plan(dc.controller).operations
     print(f"filtered PD (baseline): design {t_pd:.3f} s, {pd.controller.nk} controller states, "
           f"{ops_pd['mul']} multiplications and {ops_pd['add']} additions per sample")
-    print(f"damping controller: design and checks {t_dc:.3f} s ({t_dc / t_pd:.2f} x the filtered PD; of the last "
-          f"run {dc.design_time:.3f} s design, {dc.check_time:.3f} s checks), {dc.controller.nk} controller states "
-          f"({dc.structure}), {ops_dc['mul']} multiplications and {ops_dc['add']} additions per "
-          f"sample ({ops_dc['mul'] / max(ops_pd['mul'], 1):.1f} x)")
-    print(dc.sentence())
-    print(f"meets zeta >= {dc.zeta} and zone A/B on the truncated and the untruncated plant: {dc.meets}")
+    for order in (None, 20):
+        t_dc, dc = best_of(lambda k=order: design_damping_controller(flex, states_per_plane=k),
+                           repeat=args.repeat)
+        ops = embedded_plan(dc.controller).operations
+        print(f"damping controller, {dc.structure}: design and checks {t_dc:.3f} s ({t_dc / t_pd:.2f} x the "
+              f"filtered PD; of the last run {dc.design_time:.3f} s design, {dc.check_time:.3f} s checks), "
+              f"{ops['mul']} multiplications and {ops['add']} additions per sample "
+              f"({ops['mul'] / max(ops_pd['mul'], 1):.1f} x)")
+        print("  " + dc.sentence())
+        print(f"  meets zeta >= {dc.zeta} and zone A/B on the truncated and the untruncated plant: {dc.meets}")
 
 
 if __name__ == "__main__":
