@@ -601,6 +601,30 @@ def _checks(flex: FlexiblePlant, spec: LoopSpec, digital: DigitalSpec, sp: Sampl
                 price=price)
 
 
+def _targets(zeta: float, regulator_damping: float | None, observer_damping: float, stiffness_weight: float) -> float:
+    """The regulator's target after checking the design's arguments (names each bad one)."""
+    if not 0.0 < zeta < 1.0:
+        raise ArgumentError(f"zeta must be in (0, 1), got {zeta!r}")
+    reg = 1.25 * zeta if regulator_damping is None else float(regulator_damping)
+    if not zeta <= reg < 1.0 or not zeta < observer_damping < 1.0:
+        raise ArgumentError(f"regulator_damping ({reg!r}) and observer_damping ({observer_damping!r}) must lie in "
+                            f"[zeta, 1) = [{zeta}, 1)")
+    if not (math.isfinite(stiffness_weight) and stiffness_weight >= 0.0):
+        raise ArgumentError(f"stiffness_weight must be finite and >= 0, got {stiffness_weight!r}")
+    return reg
+
+
+def _exported(K: np.ndarray, m: int, q: int, spec: LoopSpec, digital: DigitalSpec) -> Controller:
+    """The :class:`Controller` of a discrete SOF gain: exact discrete, Tustin-equivalent continuous."""
+    Kc = np.zeros_like(K)
+    Kc[m:, q:], Kc[m:, :q], Kc[:m, q:], Kc[:m, :q] = tustin_inverse(K[m:, q:], K[m:, :q], K[:m, q:], K[:m, :q],
+                                                                      digital.Ts)
+    loop_spec = LoopSpec(sensor=spec.sensor, amplifier=spec.amplifier, digital=digital)
+    return controller_from_gain(Kc, m, q, loop=loop_spec, system="ross-modal", discrete_K=K,
+                                input_names=tuple(f"y{j + 1}" for j in range(q)),
+                                output_names=tuple(f"u{j + 1}" for j in range(m)))
+
+
 def design_damping_controller(flex: FlexiblePlant, *, spec: LoopSpec | None = None,
                               digital: DigitalSpec | None = None, zeta: float = 0.05,
                               regulator_damping: float | None = None, observer_damping: float = 0.06,
@@ -654,14 +678,7 @@ def design_damping_controller(flex: FlexiblePlant, *, spec: LoopSpec | None = No
     --------
     See ``tests/test_ross_fixed_order.py`` (a design and its checks take about two seconds).
     """
-    if not 0.0 < zeta < 1.0:
-        raise ArgumentError(f"zeta must be in (0, 1), got {zeta!r}")
-    reg = 1.25 * zeta if regulator_damping is None else float(regulator_damping)
-    if not zeta <= reg < 1.0 or not zeta < observer_damping < 1.0:
-        raise ArgumentError(f"regulator_damping ({reg!r}) and observer_damping ({observer_damping!r}) must lie in "
-                            f"[zeta, 1) = [{zeta}, 1)")
-    if not (math.isfinite(stiffness_weight) and stiffness_weight >= 0.0):
-        raise ArgumentError(f"stiffness_weight must be finite and >= 0, got {stiffness_weight!r}")
+    reg = _targets(zeta, regulator_damping, observer_damping, stiffness_weight)
     spec = LoopSpec() if spec is None else spec
     digital = (spec.digital or DigitalSpec()) if digital is None else digital
     t0 = time.perf_counter()
@@ -689,14 +706,7 @@ def design_damping_controller(flex: FlexiblePlant, *, spec: LoopSpec | None = No
     t1 = time.perf_counter()
     ck = _checks(flex, spec, digital, sp, Wp, K, sensor_noise_rms)
     check_time = time.perf_counter() - t1
-    m, q = sp.m, sp.q
-    Kc = np.zeros_like(K)
-    Kc[m:, q:], Kc[m:, :q], Kc[:m, q:], Kc[:m, :q] = tustin_inverse(K[m:, q:], K[m:, :q], K[:m, q:], K[:m, :q],
-                                                                      digital.Ts)
-    loop_spec = LoopSpec(sensor=spec.sensor, amplifier=spec.amplifier, digital=digital)
-    ctrl = controller_from_gain(Kc, m, q, loop=loop_spec, system="ross-modal", discrete_K=K,
-                                input_names=tuple(f"y{j + 1}" for j in range(q)),
-                                output_names=tuple(f"u{j + 1}" for j in range(m)))
+    ctrl = _exported(K, sp.m, sp.q, spec, digital)
     n = tuple(int(b[2].shape[0]) for b in planes)
     structure = (f"one {n[0]}-state observer controller per bearing plane ({len(n)} planes, two bearing axes each: "
                  f"{n[0] / 2:g} states per axis)")
