@@ -243,3 +243,19 @@ def test_modal_truncation_keeps_the_heaviest_modes():
     np.testing.assert_array_equal(Br[:, 0], [1.0, 0.0, 1.0])
     with pytest.raises(ArgumentError, match="block-diagonal"):
         modal_truncation(np.ones((3, 3)), np.ones((3, 1)), np.ones((1, 3)), 2, 1e-3)
+
+
+@pytest.mark.slow
+def test_mancal_export_c_writes_the_controller_file(designed, tmp_path, capsys):
+    """The controller's JSON file goes through ``mancal export c`` like the other designs; the
+    header states the operations per step that the embedded plan counts."""
+    from mancal.cli.main import main
+    from mancal.embedded import embedded_plan
+
+    _, d = designed
+    path = d.controller.write(tmp_path / "damping.json")
+    assert main(["export", "c", str(path), "--out", str(tmp_path / "c"), "--name", "damping"]) == 0
+    ops = embedded_plan(d.controller).operations
+    header = (tmp_path / "c" / "damping.h").read_text()
+    assert f"{ops['mul']} multiplications, {ops['add']} additions" in header
+    assert f"States: {d.controller.nk};" in header
