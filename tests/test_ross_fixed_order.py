@@ -156,12 +156,14 @@ def test_plane_symmetry_finds_the_sign_flips_and_refuses_another_plant():
 
 
 @pytest.mark.slow
-def test_the_exported_c_follows_the_recursion_in_its_own_loop(designed, tmp_path):
-    """The controller through the embedded C path (strict C99, double): on the readings of its
-    own closed loop (the first modal coordinate released from 10 um; the controller alone is
-    not stable, spectral radius just above 1, so a random walk of readings would grow), the
+@pytest.mark.parametrize("precision, tol", [("double", 1e-12), ("float", 1e-4)])
+def test_the_exported_c_follows_the_recursion_in_its_own_loop(designed, tmp_path, precision, tol):
+    """The controller through the embedded C path (strict C99): on the readings of its own
+    closed loop (the first modal coordinate released from 10 um; the controller alone is not
+    stable, spectral radius just above 1, so a random walk of readings would grow), the
     compiled commands follow the Python recursion (delay line included) to 1e-12 of the peak
-    command, the bound the other kinds are held to in double (measured here: 4e-15)."""
+    command in double and 1e-4 in float, the bounds the other kinds are held to (measured here:
+    1e-15 and 1.8e-6; the modal realization has two products per state)."""
     from mancal.embedded import compile_controller, embedded_plan, find_c_compiler
 
     if find_c_compiler() is None:
@@ -176,7 +178,7 @@ def test_the_exported_c_follows_the_recursion_in_its_own_loop(designed, tmp_path
         Y.append(loop.Cbar[:loop.q] @ x)
         x = Phi @ x
     Y = np.array(Y)
-    c = compile_controller(embedded_plan(d.controller), tmp_path, precision="double", name="ross_damping")
+    c = compile_controller(embedded_plan(d.controller), tmp_path, precision=precision, name=f"ross_{precision}")
     c.reset()
     U = c.run(Y)
     z, line, ref = np.zeros(dc.nk), [np.zeros(dc.D.shape[0])] * dc.delay_samples, []
@@ -185,7 +187,7 @@ def test_the_exported_c_follows_the_recursion_in_its_own_loop(designed, tmp_path
         z = dc.A @ z + dc.B @ y
         ref.append(line.pop(0))
     ref = np.array(ref)
-    assert np.max(np.abs(U - ref)) <= 1e-12 * np.max(np.abs(ref))
+    assert np.max(np.abs(U - ref)) <= tol * np.max(np.abs(ref))
 
 
 def test_modal_realization_keeps_the_transfer_matrix():
