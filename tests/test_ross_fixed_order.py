@@ -9,7 +9,8 @@ import numpy as np
 import pytest
 
 from mancal.errors import ArgumentError, NumericalError
-from mancal.interop.ross_fixed_order import plane_symmetry, tustin_inverse
+from mancal.interop.ross_fixed_order import plane_symmetry
+from mancal.linalg.bilinear import tustin_to_continuous
 from mancal.loop.controller import controller_from_dict, discretize_controller
 
 control = pytest.importorskip("control")
@@ -140,7 +141,7 @@ def test_tustin_inverse_undoes_the_bilinear_discretization():
     A = rng.standard_normal((5, 5)) - 4 * np.eye(5)
     B, C, D = rng.standard_normal((5, 3)), rng.standard_normal((2, 5)), rng.standard_normal((2, 3))
     dc = discretize_controller(A, B, C, D, 0.05, "tustin")
-    for x, y in zip(tustin_inverse(dc.A, dc.B, dc.C, dc.D, 0.05), (A, B, C, D)):
+    for x, y in zip(tustin_to_continuous(dc.A, dc.B, dc.C, dc.D, 0.05), (A, B, C, D)):
         np.testing.assert_allclose(x, y, rtol=1e-10, atol=1e-10 * np.abs(y).max())
 
 

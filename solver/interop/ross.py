@@ -57,11 +57,13 @@ Examples
 from __future__ import annotations
 
 from mancal.interop.ross_design import FlexibleDesign, design_filtered_pd
+from mancal.interop.ross_fixed_order import DampingDesign, design_damping_controller
 from mancal.interop.ross_plant import (MU0_ROSS, STRUCTURAL_DAMPING, BearingCoefficients, ExampleRotor, FlexiblePlant,
                                        bearing_coefficients, example_rotor, lateral_dofs, rotor_plant)
 from mancal.interop.ross_response import (channel_controller, comparison_figure, ross_synchronous_response,
                                           synchronous_response, to_ross_bearing)
 
 __all__ = ["BearingCoefficients", "bearing_coefficients", "FlexiblePlant", "FlexibleDesign", "design_filtered_pd",
+           "DampingDesign", "design_damping_controller",
            "ExampleRotor", "example_rotor", "lateral_dofs", "rotor_plant", "to_ross_bearing", "synchronous_response",
            "channel_controller", "comparison_figure", "ross_synchronous_response", "MU0_ROSS", "STRUCTURAL_DAMPING"]

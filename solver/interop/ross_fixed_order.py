@@ -58,6 +58,7 @@ import scipy.signal
 
 from mancal.errors import ArgumentError, NumericalError
 from mancal.interop.ross_plant import FlexiblePlant
+from mancal.linalg.bilinear import tustin_to_continuous
 from mancal.iso import iso_zone
 from mancal.loop.augment import ControllerParametrization
 from mancal.loop.controller import Controller, controller_from_gain
@@ -68,7 +69,7 @@ from mancal.loop.requirements import ModalRequirement, attained, modal_spectrum
 from mancal.loop.sampled import DiscreteAugmented, SampledPlant, discrete_augment, sampled_plant, spectral_radius
 from mancal.loop.sensitivity import SensorSensitivity, sensor_sensitivity_peaks
 
-__all__ = ["PlaneSplit", "plane_split", "least_damped", "tustin_inverse", "plane_symmetry",
+__all__ = ["PlaneSplit", "plane_split", "least_damped", "plane_symmetry",
            "modal_realization", "modal_truncation", "DampingDesign", "design_damping_controller"]
 
 
@@ -176,34 +177,6 @@ def least_damped(Phi: Any, Ts: float) -> tuple[float, float]:
     """
     zeta, s = attained(ModalRequirement("damping", 0.5), modal_spectrum(Phi, [], Ts))
     return zeta, float(abs(s.imag) / (2 * math.pi))
-
-
-def tustin_inverse(A: Any, B: Any, C: Any, D: Any, Ts: float) -> tuple[np.ndarray, ...]:
-    """The continuous realization whose Tustin (bilinear) discretization is ``(A, B, C, D)``.
-
-    The inverse of ``discretize_controller(..., method="tustin")``: ``A_c = (2/Ts)(A - I)(A +
-    I)^-1``, ``B_c = 2 (A + I)^-1 B / Ts``, ``C_c = 2 C (A + I)^-1``, ``D_c = D - C (A + I)^-1 B``.
-
-    Raises
-    ------
-    NumericalError
-        ``A`` has an eigenvalue at ``-1`` (no continuous equivalent).
-
-    Examples
-    --------
-    >>> import numpy as np
-    >>> from mancal.loop.controller import discretize_controller
-    >>> dc = discretize_controller([[-3.0]], [[2.0]], [[1.5]], [[0.5]], 0.1, "tustin")
-    >>> [round(float(x[0, 0]), 12) for x in tustin_inverse(dc.A, dc.B, dc.C, dc.D, 0.1)]
-    [-3.0, 2.0, 1.5, 0.5]
-    """
-    A, B, C, D = (np.asarray(x, dtype=float) for x in (A, B, C, D))
-    n = A.shape[0]
-    P = A + np.eye(n)
-    if n and float(np.min(np.abs(np.linalg.eigvals(A) + 1.0))) < 1e-9:
-        raise NumericalError("the discrete controller has an eigenvalue at z = -1: no Tustin equivalent")
-    Pi = np.linalg.inv(P) if n else P
-    return 2.0 / Ts * (A - np.eye(n)) @ Pi, 2.0 * Pi @ B / Ts, 2.0 * C @ Pi, D - C @ Pi @ B
 
 
 def modal_realization(A: Any, B: Any, C: Any, *, max_condition: float = 1e8) -> tuple[np.ndarray, ...] | None:
@@ -617,7 +590,7 @@ def _targets(zeta: float, regulator_damping: float | None, observer_damping: flo
 def _exported(K: np.ndarray, m: int, q: int, spec: LoopSpec, digital: DigitalSpec) -> Controller:
     """The :class:`Controller` of a discrete SOF gain: exact discrete, Tustin-equivalent continuous."""
     Kc = np.zeros_like(K)
-    Kc[m:, q:], Kc[m:, :q], Kc[:m, q:], Kc[:m, :q] = tustin_inverse(K[m:, q:], K[m:, :q], K[:m, q:], K[:m, :q],
+    Kc[m:, q:], Kc[m:, :q], Kc[:m, q:], Kc[:m, :q] = tustin_to_continuous(K[m:, q:], K[m:, :q], K[:m, q:], K[:m, :q],
                                                                       digital.Ts)
     loop_spec = LoopSpec(sensor=spec.sensor, amplifier=spec.amplifier, digital=digital)
     return controller_from_gain(Kc, m, q, loop=loop_spec, system="ross-modal", discrete_K=K,
