@@ -3,8 +3,8 @@
 Kinds: the shipped proto-pd design (the baseline of the ratios), proto-pd-notch (block
 structure: proto-pd's filter free after a 240 Hz notch block), proto-pd with a force notch
 composed at 300 rad/s (mancal.loop.notch), a decentralized PID with a 3 A limit (integrators:
-the anti-windup's comparisons), and the ROSS example rotor's filtered PD (when ROSS is
-installed). For each, in ``double`` and ``float``: the operation count per ``step`` the
+the anti-windup's comparisons), and the ROSS example rotor's filtered PD and damping controller
+(when ROSS is installed). For each, in ``double`` and ``float``: the operation count per ``step`` the
 generator states in the header, the instructions per ``step`` measured by ``valgrind
 --tool=callgrind`` (only inside the step function, when valgrind is installed), and the time per
 ``step`` of a C loop of ``--steps`` samples (``-O2``, readings cycled from the controller's own
@@ -123,12 +123,13 @@ def _kinds(pd, with_ross: bool) -> dict:
            for k, c in kinds.items()}
     if with_ross:
         try:
-            rc = _ross_controller()
+            rc, dc = _ross_controllers()
         except ImportError:
             print("ROSS not installed: no flexible-rotor figures")
         else:
             walk = 2e-6 * np.cumsum(np.random.default_rng(11).standard_normal((1000, rc.q)), axis=0)
             out["ROSS filtered PD"] = (rc, walk)
+            out["ROSS damping controller"] = (dc, walk)
     return out
 
 
@@ -137,16 +138,20 @@ def _with_limit(ctl, limit: float):
     return dataclasses.replace(ctl, loop=dataclasses.replace(ctl.loop, amplifier=amp))
 
 
-def _ross_controller():
+def _ross_controllers():
+    """The ROSS example rotor's filtered PD and its damping controller (an observer controller per
+    bearing plane, 24 states each, exported in its real modal realization)."""
     import warnings
 
-    from mancal.interop.ross import BearingCoefficients, design_filtered_pd, example_rotor, rotor_plant
+    from mancal.interop.ross import (BearingCoefficients, design_damping_controller, design_filtered_pd,
+                                     example_rotor, rotor_plant)
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         ex = example_rotor()
     bearings = [BearingCoefficients(n, np.diag([1.0e6, 1.0e6]), np.diag([200.0, 200.0])) for n in ex.bearing_nodes]
-    return design_filtered_pd(rotor_plant(ex.rotor, 0.0, bearings, ex.sensor_nodes, max_frequency=1500.0)).controller
+    flex = rotor_plant(ex.rotor, 0.0, bearings, ex.sensor_nodes, max_frequency=1500.0)
+    return design_filtered_pd(flex).controller, design_damping_controller(flex).controller
 
 
 def _python_ns(ctl, Y: np.ndarray, repeat: int) -> float:
