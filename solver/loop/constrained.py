@@ -424,7 +424,8 @@ def _refined_trajectories(loop: Any, par: ControllerParametrization, theta: np.n
                           trajectories: Sequence[TrajectoryLimit]) -> list[TrajectoryLimit] | None:
     """The limits of a continuous loop with the time grid halved where the finer re-check
     (:func:`mancal.loop.trajectory_limits.verify_continuous`) finds the response over the limit
-    between the grid's points, or ``None`` when none is (or the loop is sampled). The peak
+    between the grid's points while the grid's rows hold, or ``None`` when none is (or the loop
+    is sampled). The peak
     between points of a grid ``h`` is off the sampled one by ``O(h^2)``: a few halvings close it."""
     if not any(t.step is not None for t in trajectories):
         return None
@@ -434,7 +435,9 @@ def _refined_trajectories(loop: Any, par: ControllerParametrization, theta: np.n
         return None
     out, changed = [], False
     for t in trajectories:
-        if t.step is not None and verify_continuous(ev, t, theta) > t.limit * (1 + 1e-6):
+        # only a limit its grid rows keep: one they break is infeasible here, not under-resolved
+        if (t.step is not None and verify_continuous(ev, t, theta) > t.limit * (1 + 1e-6)
+                and float(np.max(np.abs(trajectory_constraint(ev, t, hessian=False)[0]))) <= 1 + 1e-6):
             t, changed = replace(t, step=t.step / 2.0, steps=2 * t.steps), True
         out.append(t)
     return out if changed else None
