@@ -83,6 +83,9 @@ def files(tmp_path_factory, prototype, proto_lqr):
     toml("unstab.toml", ss.format(A="[[1.0, 0.0], [0.0, -1.0]]", B="[[0.0], [1.0]]", Q="[1, 1]"))
     toml("so_missing.toml", 'kind = "second-order"\n[second_order]\nA21 = [[1]]\nA22 = [[1]]\n'
          '[weights]\nQ_diag = [1, 0]\nR_diag = [1]\n')
+    toml("zone_mimo_bad.toml", 'system = "prototype"\n[controller]\nform = "filtered-pd"\ntau = 1e-4\n'
+         'initial = [-11155.7, -21.733]\n[design]\ncriterion = "trace"\n'
+         '[constraints.zone]\npeak = 2.0\nmimo = 0.5\n')
     (d / "binary.toml").write_bytes(bytes(range(256)) * 4)
     (d / "latin1.toml").write_bytes("name = \"caf\xe9\"\n".encode("latin-1"))
     (d / "huge.toml").write_bytes(b"# " + b"x" * (2 << 20) + b"\n")
@@ -356,6 +359,9 @@ CASES = {
     "beyond/controller no spec": (["design", "controller"], 2, r"law controller needs --spec"),
     "beyond/controller unknown spec": (["design", "controller", "--spec", "nosuch"], 2,
                                        r"no shipped controller spec 'nosuch'"),
+    "beyond/controller zone mimo below one": (["design", "controller", "--spec", "{d}/zone_mimo_bad.toml"], 2,
+                                              r"zone_mimo_bad\.toml: constraints\.zone\.mimo must be true, false or "
+                                              r"a bound > 1"),
     "beyond/scenarios with lqr": (["design", "lqr", "--scenarios", "prototype-envelope"], 2,
                                   r"--scenarios works with laws pd2p and structured"),
     "beyond/alpha without cvar": (["design", "pd2p", "--scenarios", "prototype-envelope", "--alpha", "0.5"], 2,
